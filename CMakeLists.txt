@@ -1,0 +1,184 @@
+cmake_minimum_required(VERSION 3.16)
+project(mirror_mocap CXX)
+
+# MIRROR_MOCAP_CORE_ONLY builds the ROS-free core and simulator libraries with their unit tests
+# and benchmarks, without catkin (quick iteration, sanitizer and fuzzer builds).
+option(MIRROR_MOCAP_CORE_ONLY "Build only the ROS-free libraries, unit tests and benchmarks" OFF)
+
+set(CMAKE_CXX_STANDARD 17)
+set(CMAKE_CXX_STANDARD_REQUIRED ON)
+if(NOT CMAKE_BUILD_TYPE)
+  set(CMAKE_BUILD_TYPE Release)
+endif()
+set(MIRROR_MOCAP_WARNINGS -Wall -Wextra -Wpedantic -Werror)
+
+# The checkout's real path: the catkin workspace reaches it through a symlink, and test data
+# (../shared/data) lies beside the real checkout.
+get_filename_component(MIRROR_MOCAP_REAL_SOURCE_DIR "${PROJECT_SOURCE_DIR}" REALPATH)
+get_filename_component(MIRROR_MOCAP_SHARED_DATA_DIR "${MIRROR_MOCAP_REAL_SOURCE_DIR}/../shared/data" ABSOLUTE)
+
+find_package(Eigen3 REQUIRED)
+find_package(OpenCV REQUIRED COMPONENTS core imgproc imgcodecs calib3d videoio)
+
+# Sources are collected by folder, so that a new file needs no edit here.
+file(GLOB MIRROR_MOCAP_CORE_SOURCES CONFIGURE_DEPENDS src/core/*.cpp)
+file(GLOB MIRROR_MOCAP_SIM_SOURCES CONFIGURE_DEPENDS src/sim/*.cpp)
+file(GLOB MIRROR_MOCAP_UNIT_TEST_SOURCES CONFIGURE_DEPENDS test/unit/*.cpp)
+file(GLOB MIRROR_MOCAP_BENCH_SOURCES CONFIGURE_DEPENDS bench/*.cpp)
+
+if(NOT MIRROR_MOCAP_CORE_ONLY)
+  find_package(catkin REQUIRED COMPONENTS
+    roscpp nodelet pluginlib std_msgs sensor_msgs geometry_msgs visualization_msgs
+    diagnostic_msgs diagnostic_updater dynamic_reconfigure tf2 tf2_ros tf2_msgs
+    cv_bridge image_transport rosbag message_generation)
+
+  add_message_files(FILES Blob2D.msg Blobs.msg Candidate.msg Candidates.msg Marker.msg MarkerArray.msg)
+  generate_messages(DEPENDENCIES std_msgs geometry_msgs)
+
+  file(GLOB MIRROR_MOCAP_CFG_FILES RELATIVE "${PROJECT_SOURCE_DIR}" CONFIGURE_DEPENDS cfg/*.cfg)
+  if(MIRROR_MOCAP_CFG_FILES)
+    generate_dynamic_reconfigure_options(${MIRROR_MOCAP_CFG_FILES})
+  endif()
+
+  catkin_package(
+    INCLUDE_DIRS include
+    LIBRARIES mirror_mocap_core mirror_mocap_sim mirror_mocap_ros mirror_mocap_nodelets
+    CATKIN_DEPENDS roscpp nodelet std_msgs sensor_msgs geometry_msgs visualization_msgs
+                   diagnostic_updater dynamic_reconfigure tf2 tf2_ros cv_bridge image_transport
+                   rosbag message_runtime
+    DEPENDS OpenCV)
+  set(MIRROR_MOCAP_LIB_DEST ${CATKIN_PACKAGE_LIB_DESTINATION})
+  set(MIRROR_MOCAP_BIN_DEST ${CATKIN_PACKAGE_BIN_DESTINATION})
+else()
+  enable_testing()
+  set(MIRROR_MOCAP_LIB_DEST lib)
+  set(MIRROR_MOCAP_BIN_DEST bin)
+endif()
+
+# ---- Layer 1: ROS-free core (Eigen, OpenCV, std) and simulator -------------------------------
+add_library(mirror_mocap_core SHARED ${MIRROR_MOCAP_CORE_SOURCES})
+target_include_directories(mirror_mocap_core PUBLIC include)
+target_include_directories(mirror_mocap_core SYSTEM PUBLIC ${EIGEN3_INCLUDE_DIR} ${OpenCV_INCLUDE_DIRS})
+target_link_libraries(mirror_mocap_core PUBLIC ${OpenCV_LIBS})
+target_compile_options(mirror_mocap_core PRIVATE ${MIRROR_MOCAP_WARNINGS})
+set_target_properties(mirror_mocap_core PROPERTIES POSITION_INDEPENDENT_CODE ON)
+
+add_library(mirror_mocap_sim SHARED ${MIRROR_MOCAP_SIM_SOURCES})
+target_link_libraries(mirror_mocap_sim PUBLIC mirror_mocap_core)
+target_compile_options(mirror_mocap_sim PRIVATE ${MIRROR_MOCAP_WARNINGS})
+set_target_properties(mirror_mocap_sim PROPERTIES POSITION_INDEPENDENT_CODE ON)
+target_compile_definitions(mirror_mocap_sim PRIVATE MIRROR_MOCAP_DATA_DIR="${MIRROR_MOCAP_REAL_SOURCE_DIR}/data")
+
+set(MIRROR_MOCAP_TEST_DEFINITIONS
+  MIRROR_MOCAP_SOURCE_DIR="${MIRROR_MOCAP_REAL_SOURCE_DIR}"
+  MIRROR_MOCAP_SHARED_DATA_DIR="${MIRROR_MOCAP_SHARED_DATA_DIR}")
+
+# ---- Benchmarks: one program per file in bench/ ------------------------------------------------
+find_package(benchmark QUIET)
+if(benchmark_FOUND)
+  foreach(bench_src ${MIRROR_MOCAP_BENCH_SOURCES})
+    get_filename_component(bench_name ${bench_src} NAME_WE)
+    add_executable(mirror_mocap_${bench_name} ${bench_src})
+    set_target_properties(mirror_mocap_${bench_name} PROPERTIES OUTPUT_NAME ${bench_name})
+    target_link_libraries(mirror_mocap_${bench_name} mirror_mocap_sim benchmark::benchmark)
+    target_compile_options(mirror_mocap_${bench_name} PRIVATE ${MIRROR_MOCAP_WARNINGS})
+    target_compile_definitions(mirror_mocap_${bench_name} PRIVATE ${MIRROR_MOCAP_TEST_DEFINITIONS})
+    install(TARGETS mirror_mocap_${bench_name} RUNTIME DESTINATION ${MIRROR_MOCAP_BIN_DEST})
+  endforeach()
+endif()
+
+if(MIRROR_MOCAP_CORE_ONLY)
+  find_package(GTest REQUIRED)
+  add_executable(mirror_mocap_unit_tests ${MIRROR_MOCAP_UNIT_TEST_SOURCES})
+  target_link_libraries(mirror_mocap_unit_tests mirror_mocap_sim GTest::gtest GTest::gtest_main)
+  target_compile_options(mirror_mocap_unit_tests PRIVATE ${MIRROR_MOCAP_WARNINGS})
+  target_compile_definitions(mirror_mocap_unit_tests PRIVATE ${MIRROR_MOCAP_TEST_DEFINITIONS})
+  add_test(NAME mirror_mocap_unit_tests COMMAND mirror_mocap_unit_tests)
+  return()
+endif()
+
+# ---- Layer 2: message conversions and parameter loading --------------------------------------
+include_directories(SYSTEM ${catkin_INCLUDE_DIRS})
+file(GLOB MIRROR_MOCAP_ROS_SOURCES CONFIGURE_DEPENDS src/ros/*.cpp)
+add_library(mirror_mocap_ros SHARED ${MIRROR_MOCAP_ROS_SOURCES})
+target_link_libraries(mirror_mocap_ros PUBLIC mirror_mocap_sim ${catkin_LIBRARIES})
+target_compile_options(mirror_mocap_ros PRIVATE ${MIRROR_MOCAP_WARNINGS})
+add_dependencies(mirror_mocap_ros ${PROJECT_NAME}_generate_messages_cpp)
+if(MIRROR_MOCAP_CFG_FILES)
+  add_dependencies(mirror_mocap_ros ${PROJECT_NAME}_gencfg)
+endif()
+
+# ---- Layer 3: nodelets (one file each) and their standalone nodes -----------------------------
+file(GLOB MIRROR_MOCAP_NODELET_SOURCES CONFIGURE_DEPENDS src/nodelets/*.cpp)
+set(MIRROR_MOCAP_LIBRARIES mirror_mocap_core mirror_mocap_sim mirror_mocap_ros)
+if(MIRROR_MOCAP_NODELET_SOURCES)
+  add_library(mirror_mocap_nodelets SHARED ${MIRROR_MOCAP_NODELET_SOURCES})
+  target_link_libraries(mirror_mocap_nodelets mirror_mocap_ros ${catkin_LIBRARIES})
+  target_compile_options(mirror_mocap_nodelets PRIVATE ${MIRROR_MOCAP_WARNINGS})
+  list(APPEND MIRROR_MOCAP_LIBRARIES mirror_mocap_nodelets)
+endif()
+
+file(GLOB MIRROR_MOCAP_NODE_SOURCES CONFIGURE_DEPENDS src/nodes/*.cpp)
+foreach(node_src ${MIRROR_MOCAP_NODE_SOURCES})
+  get_filename_component(node_name ${node_src} NAME_WE)
+  add_executable(mirror_mocap_${node_name} ${node_src})
+  set_target_properties(mirror_mocap_${node_name} PROPERTIES OUTPUT_NAME ${node_name})
+  target_link_libraries(mirror_mocap_${node_name} ${catkin_LIBRARIES})
+  target_compile_options(mirror_mocap_${node_name} PRIVATE ${MIRROR_MOCAP_WARNINGS})
+  list(APPEND MIRROR_MOCAP_EXECUTABLES mirror_mocap_${node_name})
+endforeach()
+
+# ---- Layer 4: tools (one program per file in src/tools/) --------------------------------------
+file(GLOB MIRROR_MOCAP_TOOL_SOURCES CONFIGURE_DEPENDS src/tools/*.cpp)
+foreach(tool_src ${MIRROR_MOCAP_TOOL_SOURCES})
+  get_filename_component(tool_name ${tool_src} NAME_WE)
+  add_executable(mirror_mocap_${tool_name} ${tool_src})
+  set_target_properties(mirror_mocap_${tool_name} PROPERTIES OUTPUT_NAME ${tool_name})
+  target_link_libraries(mirror_mocap_${tool_name} mirror_mocap_ros ${catkin_LIBRARIES})
+  target_compile_options(mirror_mocap_${tool_name} PRIVATE ${MIRROR_MOCAP_WARNINGS})
+  list(APPEND MIRROR_MOCAP_EXECUTABLES mirror_mocap_${tool_name})
+endforeach()
+
+install(TARGETS ${MIRROR_MOCAP_LIBRARIES}
+  ARCHIVE DESTINATION ${CATKIN_PACKAGE_LIB_DESTINATION}
+  LIBRARY DESTINATION ${CATKIN_PACKAGE_LIB_DESTINATION}
+  RUNTIME DESTINATION ${CATKIN_GLOBAL_BIN_DESTINATION})
+if(MIRROR_MOCAP_EXECUTABLES)
+  install(TARGETS ${MIRROR_MOCAP_EXECUTABLES} RUNTIME DESTINATION ${CATKIN_PACKAGE_BIN_DESTINATION})
+endif()
+install(DIRECTORY include/${PROJECT_NAME}/ DESTINATION ${CATKIN_PACKAGE_INCLUDE_DESTINATION})
+install(DIRECTORY launch config rviz data DESTINATION ${CATKIN_PACKAGE_SHARE_DESTINATION})
+install(FILES nodelet_plugins.xml DESTINATION ${CATKIN_PACKAGE_SHARE_DESTINATION})
+
+# ---- Tests -----------------------------------------------------------------------------------
+if(CATKIN_ENABLE_TESTING)
+  # Unit tests of the ROS-free layers: one gtest binary, no ROS master.
+  catkin_add_gtest(mirror_mocap_unit_tests ${MIRROR_MOCAP_UNIT_TEST_SOURCES})
+  target_link_libraries(mirror_mocap_unit_tests mirror_mocap_sim gtest_main)
+  target_compile_options(mirror_mocap_unit_tests PRIVATE ${MIRROR_MOCAP_WARNINGS})
+  target_compile_definitions(mirror_mocap_unit_tests PRIVATE ${MIRROR_MOCAP_TEST_DEFINITIONS})
+
+  # Tests of the ROS layers that need no master (conversions, nodelet logic with fake messages).
+  file(GLOB MIRROR_MOCAP_ROS_UNIT_TEST_SOURCES CONFIGURE_DEPENDS test/ros_unit/*.cpp)
+  if(MIRROR_MOCAP_ROS_UNIT_TEST_SOURCES)
+    catkin_add_gtest(mirror_mocap_ros_unit_tests ${MIRROR_MOCAP_ROS_UNIT_TEST_SOURCES})
+    target_link_libraries(mirror_mocap_ros_unit_tests mirror_mocap_ros ${catkin_LIBRARIES} gtest_main)
+    target_compile_options(mirror_mocap_ros_unit_tests PRIVATE ${MIRROR_MOCAP_WARNINGS})
+    target_compile_definitions(mirror_mocap_ros_unit_tests PRIVATE ${MIRROR_MOCAP_TEST_DEFINITIONS})
+  endif()
+
+  # ROS-level tests: test/ros/NAME.test with an optional gtest node test/ros/NAME.cpp.
+  find_package(rostest REQUIRED)
+  file(GLOB MIRROR_MOCAP_ROSTESTS CONFIGURE_DEPENDS test/ros/*.test)
+  foreach(rostest_file ${MIRROR_MOCAP_ROSTESTS})
+    get_filename_component(test_name ${rostest_file} NAME_WE)
+    if(EXISTS "${PROJECT_SOURCE_DIR}/test/ros/${test_name}.cpp")
+      add_rostest_gtest(mirror_mocap_${test_name} test/ros/${test_name}.test test/ros/${test_name}.cpp)
+      target_link_libraries(mirror_mocap_${test_name} mirror_mocap_ros ${catkin_LIBRARIES})
+      target_compile_options(mirror_mocap_${test_name} PRIVATE ${MIRROR_MOCAP_WARNINGS})
+      target_compile_definitions(mirror_mocap_${test_name} PRIVATE ${MIRROR_MOCAP_TEST_DEFINITIONS})
+    else()
+      add_rostest(test/ros/${test_name}.test)
+    endif()
+  endforeach()
+endif()

@@ -1,0 +1,42 @@
+// The one place where core structs and ROS messages meet.
+#pragma once
+
+#include <sensor_msgs/CameraInfo.h>
+#include <geometry_msgs/Transform.h>
+#include <Eigen/Geometry>
+
+#include <string>
+
+#include "mirror_mocap/Blobs.h"
+#include "mirror_mocap/Candidates.h"
+#include "mirror_mocap/MarkerArray.h"
+#include "mirror_mocap/core/camera_model.h"
+#include "mirror_mocap/core/rig.h"
+#include "mirror_mocap/core/types.h"
+
+namespace mirror_mocap {
+namespace conversions {
+
+// Blobs
+void toMsg(const core::BlobFrame& in, Blobs& out);
+core::BlobFrame fromMsg(const Blobs& in);
+
+// Candidates
+void toMsg(const core::CandidateFrame& in, Candidates& out);
+core::CandidateFrame fromMsg(const Candidates& in);
+
+// Markers
+void toMsg(const core::MarkerFrame& in, MarkerArray& out);
+core::MarkerFrame fromMsg(const MarkerArray& in);
+
+// camera_info <-> camera model. fromCameraInfo throws std::invalid_argument naming the field
+// (K all zero or NaN, unsupported distortion model, zero size).
+sensor_msgs::CameraInfo toCameraInfo(const core::CameraModel& camera, const std::string& frame_id);
+core::CameraModel fromCameraInfo(const sensor_msgs::CameraInfo& info);
+
+// Rigid transforms (camera <- head etc.).
+geometry_msgs::Transform toTransformMsg(const Eigen::Isometry3d& pose);
+Eigen::Isometry3d fromTransformMsg(const geometry_msgs::Transform& msg);
+
+}  // namespace conversions
+}  // namespace mirror_mocap

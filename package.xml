@@ -1,0 +1,45 @@
+<?xml version="1.0"?>
+<package format="3">
+  <name>mirror_mocap</name>
+  <version>0.1.0</version>
+  <description>
+    Dense 3D facial motion capture from one video camera and two mirrors
+    (the Mirror MoCap method of Lin and Ouhyoung, 2005): marker extraction, mirrored-epipolar
+    triangulation, Kalman head-pose estimation on tf2 and marker tracking with error rectification,
+    as nodelets over a ROS-free core library, with a ground-truth simulator of the rig.
+  </description>
+  <maintainer email="mirror_mocap@example.org">mirror_mocap maintainers</maintainer>
+  <license>BSD-3-Clause</license>
+
+  <buildtool_depend>catkin</buildtool_depend>
+
+  <build_depend>message_generation</build_depend>
+  <build_export_depend>message_runtime</build_export_depend>
+  <exec_depend>message_runtime</exec_depend>
+
+  <depend>roscpp</depend>
+  <depend>nodelet</depend>
+  <depend>pluginlib</depend>
+  <depend>std_msgs</depend>
+  <depend>sensor_msgs</depend>
+  <depend>geometry_msgs</depend>
+  <depend>visualization_msgs</depend>
+  <depend>diagnostic_msgs</depend>
+  <depend>diagnostic_updater</depend>
+  <depend>dynamic_reconfigure</depend>
+  <depend>tf2</depend>
+  <depend>tf2_ros</depend>
+  <depend>tf2_msgs</depend>
+  <depend>cv_bridge</depend>
+  <depend>image_transport</depend>
+  <depend>rosbag</depend>
+  <depend>eigen</depend>
+  <depend>libopencv-dev</depend>
+
+  <test_depend>rostest</test_depend>
+  <test_depend>gtest</test_depend>
+
+  <export>
+    <nodelet plugin="${prefix}/nodelet_plugins.xml"/>
+  </export>
+</package>
