@@ -1,0 +1,81 @@
+// Ground-truth simulator of the Mirror MoCap rig: a real face mesh carrying N facial markers and 7
+// rigid head markers, moved by head motion and facial motion, seen by the rig's camera directly
+// and in both mirrors. ROS-free (uses core geometry; core never uses sim).
+#pragma once
+
+#include <Eigen/Core>
+#include <Eigen/Geometry>
+#include <opencv2/core.hpp>
+
+#include <array>
+#include <cstdint>
+#include <memory>
+#include <string>
+#include <vector>
+
+#include "mirror_mocap/core/marker_layout.h"
+#include "mirror_mocap/core/rig.h"
+#include "mirror_mocap/core/types.h"
+
+namespace mirror_mocap {
+namespace sim {
+
+// The rendered colour (linear 0..1 RGB) of each marker colour class: pink, cyan-green, dark blue,
+// purple, as fluorescent markers look under UV lamps.
+constexpr int kNumColourClasses = 4;
+extern const std::array<std::array<double, 3>, kNumColourClasses> kClassRgb;
+
+struct SimOptions {
+  int num_markers = 300;          // facial markers, 50..1000
+  int num_head_markers = 7;       // rigid head markers (ears, nose column, forehead edges)
+  std::uint32_t seed = 1;         // everything random (layout, brightness, noise) follows from it
+  double noise_sigma = 2.0;       // Gaussian pixel noise, 8-bit grey levels
+  bool interlaced = false;        // odd rows one field period later (moving markers comb)
+  std::string motion_file;        // AnimFace-format CSV of real facial motion; empty: built-in expressions
+  std::string expression = "talking";  // built-in: talking, jaw_open, smile, pucker, brow_raise, cheek_puff, all, neutral
+  double head_rotation_deg = 25.0;     // amplitude of smooth head rotation about each axis
+  double head_translation_m = 0.03;    // amplitude of head translation along each axis
+  double marker_diameter_m = 0.0035;
+  double neutral_seconds = 0.0;        // a still neutral face for this long at the start
+};
+
+// Everything true about one frame.
+struct FrameTruth {
+  std::uint32_t frame = 0;
+  double stamp = 0.0;                                   // seconds from the clip start
+  Eigen::Isometry3d head_pose = Eigen::Isometry3d::Identity();  // camera <- head: p_cam = R p_head + t
+  std::vector<Eigen::Vector3d> positions;               // per layout marker, camera frame, metres
+  std::vector<std::array<bool, core::kNumViews>> visible;       // indexed by core::View
+  std::vector<std::array<Eigen::Vector2d, core::kNumViews>> pixels;  // true centroid per view (distorted image)
+};
+
+class Simulator {
+ public:
+  // Throws std::invalid_argument on options out of range.
+  Simulator(const core::RigConfig& rig, const SimOptions& options);
+  ~Simulator();
+  Simulator(Simulator&&) noexcept;
+  Simulator& operator=(Simulator&&) noexcept;
+
+  const core::RigConfig& rig() const;
+  const SimOptions& options() const;
+  // Marker ids, names, colours, head flags and neutral positions in the head frame.
+  const core::MarkerLayout& layout() const;
+  // The head pose at the reference (neutral) instant: layout positions map to the camera with it.
+  Eigen::Isometry3d neutralHeadPose() const;
+  // Number of frames the motion source provides (built-in expressions: unbounded, returns 0).
+  std::uint32_t motionFrames() const;
+
+  FrameTruth truth(std::uint32_t frame) const;
+  // Renders the camera image (CV_8UC3, BGR) of a frame's truth.
+  void render(const FrameTruth& truth, cv::Mat& bgr) const;
+  // Ground-truth blobs (one per visible marker per view, marker_id set).
+  core::BlobFrame truthBlobs(const FrameTruth& truth) const;
+
+ private:
+  struct Impl;
+  std::unique_ptr<Impl> impl_;
+};
+
+}  // namespace sim
+}  // namespace mirror_mocap
