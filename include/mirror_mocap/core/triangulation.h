@@ -1,0 +1,154 @@
+// Potential 3D candidates from the blobs of one frame (paper §4.2): every frontal blob is paired
+// with each same-colour mirror blob inside its mirrored epipolar band, and the frontal ray is
+// triangulated with the mirror ray reflected off the mirror plane. A frontal blob with consistent
+// partners in both mirrors also yields a 3-ray candidate.
+//
+// Geometry, in ideal (undistorted) pixel coordinates u = K·(x, y, 1) where mirrored epipolar lines
+// are straight:
+//  - the frontal ray X(s) = s·(x, y, 1) (s = depth) is clipped to the face box and to the part whose
+//    mirror image is seen through the finite mirror (the paper's segment p'a–p'b);
+//  - its mirror image X'(s) = M·X(s) projects to a segment; all such segments of one mirror pass
+//    through the epipole (the image of the virtual camera centre -2d·n);
+//  - a mirror blob is in the band when its distance from the segment, measured in the distorted
+//    image, is at most k pixels (the ideal-pixel distance is converted with the local Jacobian of
+//    the lens distortion at the blob).
+// Mirror blobs are bucketed per colour and sorted by their direction from the epipole, so that a
+// band query is a binary search instead of a scan over all blobs.
+#pragma once
+
+#include <Eigen/Core>
+#include <array>
+#include <cstdint>
+#include <vector>
+
+#include "mirror_mocap/core/camera_model.h"
+#include "mirror_mocap/core/mirror.h"
+#include "mirror_mocap/core/rig.h"
+#include "mirror_mocap/core/types.h"
+
+namespace mirror_mocap {
+namespace core {
+
+struct TriangulationOptions {
+  double band_px = 1.5;            // half-width k of the mirrored epipolar band, distorted-image pixels
+  bool three_view = true;          // add 3-ray candidates for frontal blobs matched in both mirrors
+  double three_view_max_px = 0.0;  // 3-ray consistency: max reprojection residual per view; <= 0: band_px
+  double face_box_margin = 0.0;    // metres added on every side of the face box (search and filter)
+};
+
+// Throws std::invalid_argument naming the option (band_px not positive and finite, etc.).
+void validateTriangulationOptions(const TriangulationOptions& options);
+
+// One ray of a triangulation: origin and unit direction.
+struct Ray {
+  Eigen::Vector3d origin = Eigen::Vector3d::Zero();
+  Eigen::Vector3d direction = Eigen::Vector3d::UnitZ();
+};
+
+// The camera ray of a normalised image point p seen in `mirror`, reflected off the mirror: it starts
+// at the virtual camera centre and passes through the marker.
+Ray mirrorRay(const MirrorPlane& mirror, const Eigen::Vector2d& normalised);
+Ray frontalRay(const Eigen::Vector2d& normalised);
+
+// Weighted least-squares point of 2 or more rays minimising the sum of squared angular errors
+// (distance from each ray divided by the range along it). Returns false when the rays are
+// (nearly) parallel. rms_distance: RMS distance of the point from the rays, metres;
+// max_angle: the largest angular residual, radians.
+bool triangulateRays(const Ray* rays, int count, Eigen::Vector3d* point, double* rms_distance,
+                     double* max_angle = nullptr);
+
+// Counters of the last triangulate() call (for tests, benchmarks and diagnostics).
+struct TriangulationStats {
+  int frontal_blobs = 0;
+  int mirror_blobs[2] = {0, 0};      // left, right
+  int band_tests = 0;                // mirror blobs tested exactly against a band
+  int in_band_pairs = 0;             // pairs inside the band (before the face-box filter)
+  int outside_face_box = 0;          // pairs dropped by the face box
+  int two_view = 0;                  // 2-ray candidates output
+  int three_view = 0;                // 3-ray candidates output
+  int unbucketed_blobs = 0;          // mirror blobs outside the epipole's half-plane (tested linearly)
+};
+
+class CandidateTriangulator {
+ public:
+  // Throws std::invalid_argument on invalid options.
+  CandidateTriangulator(const RigConfig& rig, const TriangulationOptions& options = {});
+  CandidateTriangulator(const CameraModel& camera, const MirrorPlane& left, const MirrorPlane& right,
+                        const Box3& face_box, const TriangulationOptions& options = {});
+
+  // Replaces `out.candidates` with this frame's candidates (out.stamp/frame copied from blobs).
+  // Blob indices in the candidates refer to blobs.blobs.
+  void triangulate(const BlobFrame& blobs, CandidateFrame& out);
+
+  const TriangulationOptions& options() const { return options_; }
+  const TriangulationStats& lastStats() const { return stats_; }
+  const CameraModel& camera() const { return camera_; }
+  const MirrorPlane& mirror(int side) const { return side == 0 ? left_ : right_; }
+  const Box3& faceBox() const { return face_box_; }
+
+  // The band segment of a frontal normalised point in mirror `side` (0 left, 1 right) in ideal
+  // pixels; false when no part of the ray inside the face box is seen in the finite mirror.
+  bool bandSegment(int side, const Eigen::Vector2d& frontal_normalised, Eigen::Vector2d* a,
+                   Eigen::Vector2d* b) const;
+  // Distorted pixel -> normalised coordinates, and the Jacobian d(distorted pixel)/d(ideal pixel)
+  // at that point (Newton with the analytic Jacobian of the plumb_bob model).
+  Eigen::Vector2d undistort(const Eigen::Vector2d& pixel, Eigen::Matrix2d* jacobian = nullptr) const;
+
+ private:
+  struct MirrorGeometry {
+    Eigen::Vector3d normal, virtual_centre;  // n, -2 d n
+    double distance = 0.0;
+    Eigen::Vector3d centre, axis_u, axis_v;
+    double half_width = 0.0, half_height = 0.0;  // infinite for unbounded mirrors
+    // Pencil coordinate t(u) of ideal pixel u: constant along every mirrored epipolar line.
+    bool epipole_finite = true;
+    Eigen::Vector2d epipole = Eigen::Vector2d::Zero();  // ideal px (finite) or pencil direction (infinite)
+    Eigen::Vector2d axis = Eigen::Vector2d::UnitX();    // from the epipole towards the mirror view
+    Eigen::Vector2d axis_perp = Eigen::Vector2d::UnitY();
+  };
+  struct MirrorBlob {
+    double key = 0.0;               // pencil coordinate
+    Eigen::Vector2d ideal;          // ideal pixel
+    Eigen::Vector3d ray_direction;  // of the reflected ray (unit)
+    Eigen::Vector2d normalised;
+    Eigen::Matrix2d jacobian_inv_t;  // (d distorted / d ideal)^-T
+    std::int32_t index = -1;        // into BlobFrame::blobs
+    std::uint8_t colour = 0;
+  };
+  struct SortKey {
+    double key;
+    std::int32_t blob;  // index into mirror_blobs_[side]
+  };
+  struct Partner {
+    std::int32_t mirror_blob = -1;  // index into mirror_blobs_[side]
+    Eigen::Vector3d point;
+  };
+
+  void init();
+  bool pencilKey(const MirrorGeometry& g, const Eigen::Vector2d& ideal, double* key) const;
+  bool clipRay(const MirrorGeometry& g, const Eigen::Vector3d& ray, double* s_min, double* s_max) const;
+  Eigen::Vector2d idealOf(const Eigen::Vector3d& point) const;
+  void findPartners(int side, const Eigen::Vector2d& normalised, std::uint8_t colour,
+                    std::vector<std::int32_t>* hits);
+
+  CameraModel camera_;
+  MirrorPlane left_, right_;
+  Box3 face_box_;
+  Box3 search_box_;
+  TriangulationOptions options_;
+  std::array<MirrorGeometry, 2> geometry_;
+  double ideal_per_distorted_max_ = 1.0;  // bound on ideal px per distorted px over the image
+  double focal_ = 1.0;                    // mean focal length, px (angular residual -> px)
+
+  // Per-frame scratch (kept to avoid allocation).
+  std::array<std::vector<MirrorBlob>, 2> mirror_blobs_;     // in colour buckets
+  std::array<std::vector<SortKey>, 2> sorted_;               // per colour bucket, by pencil coordinate
+  std::array<std::vector<std::int32_t>, 2> unbucketed_;        // indices into mirror_blobs_
+  std::array<std::array<std::int32_t, 257>, 2> colour_start_;  // bucket offsets per colour
+  std::array<std::vector<std::int32_t>, 2> hits_;
+  std::array<std::vector<Partner>, 2> partners_;
+  TriangulationStats stats_;
+};
+
+}  // namespace core
+}  // namespace mirror_mocap

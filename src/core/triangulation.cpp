@@ -1,0 +1,526 @@
+#include "mirror_mocap/core/triangulation.h"
+
+#include <Eigen/LU>
+
+#include <algorithm>
+#include <cmath>
+#include <limits>
+#include <stdexcept>
+#include <string>
+
+namespace mirror_mocap {
+namespace core {
+
+namespace {
+constexpr double kInf = std::numeric_limits<double>::infinity();
+
+// Clips [lo, hi] to the s satisfying g·s + h <= 0.
+inline void clipLinear(double g, double h, double* lo, double* hi) {
+  if (g > 1e-15) {
+    *hi = std::min(*hi, -h / g);
+  } else if (g < -1e-15) {
+    *lo = std::max(*lo, -h / g);
+  } else if (h > 0.0) {
+    *hi = -kInf;
+  }
+}
+
+inline Eigen::Vector2d perp(const Eigen::Vector2d& v) { return {-v.y(), v.x()}; }
+
+// The two closest points of two rays (unit directions) and their ranges along the rays; false when
+// nearly parallel.
+inline bool closestPoints(const Ray& r1, const Ray& r2, Eigen::Vector3d* p1, Eigen::Vector3d* p2, double* t1,
+                          double* t2) {
+  const Eigen::Vector3d w0 = r1.origin - r2.origin;
+  const double b = r1.direction.dot(r2.direction);
+  const double denom = 1.0 - b * b;
+  if (denom < 1e-12) return false;
+  const double d = r1.direction.dot(w0);
+  const double e = r2.direction.dot(w0);
+  *t1 = (b * e - d) / denom;
+  *t2 = (e - b * d) / denom;
+  *p1 = r1.origin + *t1 * r1.direction;
+  *p2 = r2.origin + *t2 * r2.direction;
+  return true;
+}
+
+// Two rays, weights 1/range² (equal angular noise): the optimum lies on the common perpendicular,
+// dividing it in the ratio of the squared ranges.
+inline bool triangulateTwo(const Ray& r1, const Ray& r2, Eigen::Vector3d* point, double* rms, double* max_angle) {
+  Eigen::Vector3d p1, p2;
+  double t1 = 0.0, t2 = 0.0;
+  if (!closestPoints(r1, r2, &p1, &p2, &t1, &t2)) return false;
+  if (!(t1 > 0.0) || !(t2 > 0.0)) return false;
+  const double f = t1 * t1 / (t1 * t1 + t2 * t2);
+  const Eigen::Vector3d gap = p2 - p1;
+  *point = p1 + f * gap;
+  const double D = gap.norm();
+  const double d1 = f * D, d2 = (1.0 - f) * D;
+  *rms = std::sqrt(0.5 * (d1 * d1 + d2 * d2));
+  if (max_angle) *max_angle = std::max(d1 / t1, d2 / t2);
+  return true;
+}
+
+// Symmetric positive semi-definite 3x3 solve by the adjugate (fast for the hot path); false when
+// nearly singular (parallel rays).
+inline bool solveSymmetric3(const Eigen::Matrix3d& A, const Eigen::Vector3d& b, Eigen::Vector3d* x) {
+  const double c00 = A(1, 1) * A(2, 2) - A(1, 2) * A(1, 2);
+  const double c01 = A(0, 2) * A(1, 2) - A(0, 1) * A(2, 2);
+  const double c02 = A(0, 1) * A(1, 2) - A(0, 2) * A(1, 1);
+  const double c11 = A(0, 0) * A(2, 2) - A(0, 2) * A(0, 2);
+  const double c12 = A(0, 1) * A(0, 2) - A(0, 0) * A(1, 2);
+  const double c22 = A(0, 0) * A(1, 1) - A(0, 1) * A(0, 1);
+  const double det = A(0, 0) * c00 + A(0, 1) * c01 + A(0, 2) * c02;
+  const double scale = A.trace();
+  if (!(std::abs(det) > 1e-10 * scale * scale * scale)) return false;
+  const double inv = 1.0 / det;
+  *x = Eigen::Vector3d(c00 * b.x() + c01 * b.y() + c02 * b.z(), c01 * b.x() + c11 * b.y() + c12 * b.z(),
+                       c02 * b.x() + c12 * b.y() + c22 * b.z()) *
+       inv;
+  return x->allFinite();
+}
+
+// Weighted least squares over n rays with weights 1/range² taken at `guess`.
+inline bool solveWeighted(const Ray* rays, int n, const Eigen::Vector3d& guess, Eigen::Vector3d* point) {
+  Eigen::Matrix3d A = Eigen::Matrix3d::Zero();
+  Eigen::Vector3d rhs = Eigen::Vector3d::Zero();
+  for (int i = 0; i < n; ++i) {
+    const double range = rays[i].direction.dot(guess - rays[i].origin);
+    const double w = range > 1e-9 ? 1.0 / (range * range) : 1.0;
+    const Eigen::Matrix3d P = Eigen::Matrix3d::Identity() - rays[i].direction * rays[i].direction.transpose();
+    A += w * P;
+    rhs += w * (P * rays[i].origin);
+  }
+  return solveSymmetric3(A, rhs, point);
+}
+
+inline void residuals(const Ray* rays, int n, const Eigen::Vector3d& point, double* rms, double* max_angle,
+                      bool* in_front) {
+  double sum = 0.0, worst = 0.0;
+  *in_front = true;
+  for (int i = 0; i < n; ++i) {
+    const Eigen::Vector3d v = point - rays[i].origin;
+    const double range = rays[i].direction.dot(v);
+    const double dist = (v - range * rays[i].direction).norm();
+    if (!(range > 0.0)) *in_front = false;
+    sum += dist * dist;
+    worst = std::max(worst, range > 0.0 ? dist / range : kInf);
+  }
+  *rms = std::sqrt(sum / n);
+  if (max_angle) *max_angle = worst;
+}
+}  // namespace
+
+void validateTriangulationOptions(const TriangulationOptions& o) {
+  if (!std::isfinite(o.band_px) || !(o.band_px > 0.0)) {
+    throw std::invalid_argument("band_px must be positive and finite, got " + std::to_string(o.band_px));
+  }
+  if (!std::isfinite(o.three_view_max_px)) {
+    throw std::invalid_argument("three_view_max_px must be finite, got " + std::to_string(o.three_view_max_px));
+  }
+  if (!std::isfinite(o.face_box_margin) || o.face_box_margin < 0.0) {
+    throw std::invalid_argument("face_box_margin must be non-negative and finite, got " +
+                                std::to_string(o.face_box_margin));
+  }
+}
+
+Ray frontalRay(const Eigen::Vector2d& n) {
+  Ray r;
+  r.direction = Eigen::Vector3d(n.x(), n.y(), 1.0).normalized();
+  return r;
+}
+
+Ray mirrorRay(const MirrorPlane& mirror, const Eigen::Vector2d& n) {
+  // The camera ray towards the virtual image, reflected: it passes through the reflection of the
+  // camera centre with the reflected direction.
+  Ray r;
+  r.origin = -2.0 * mirror.distance() * mirror.normal();
+  r.direction = mirror.reflectDirection(Eigen::Vector3d(n.x(), n.y(), 1.0)).normalized();
+  return r;
+}
+
+bool triangulateRays(const Ray* rays, int count, Eigen::Vector3d* point, double* rms_distance, double* max_angle) {
+  if (count < 2) return false;
+  if (count == 2) return triangulateTwo(rays[0], rays[1], point, rms_distance, max_angle);
+  // Unweighted first, then re-weighted by the ranges it gives.
+  Eigen::Matrix3d A = Eigen::Matrix3d::Zero();
+  Eigen::Vector3d rhs = Eigen::Vector3d::Zero();
+  for (int i = 0; i < count; ++i) {
+    const Eigen::Matrix3d P = Eigen::Matrix3d::Identity() - rays[i].direction * rays[i].direction.transpose();
+    A += P;
+    rhs += P * rays[i].origin;
+  }
+  Eigen::Vector3d guess;
+  if (!solveSymmetric3(A, rhs, &guess)) return false;
+  if (!solveWeighted(rays, count, guess, point)) return false;
+  bool in_front = true;
+  residuals(rays, count, *point, rms_distance, max_angle, &in_front);
+  return in_front;
+}
+
+CandidateTriangulator::CandidateTriangulator(const RigConfig& rig, const TriangulationOptions& options)
+    : CandidateTriangulator(rig.camera, rig.left_mirror, rig.right_mirror, rig.face_box, options) {}
+
+CandidateTriangulator::CandidateTriangulator(const CameraModel& camera, const MirrorPlane& left,
+                                             const MirrorPlane& right, const Box3& face_box,
+                                             const TriangulationOptions& options)
+    : camera_(camera), left_(left), right_(right), face_box_(face_box), options_(options) {
+  validateTriangulationOptions(options_);
+  init();
+}
+
+void CandidateTriangulator::init() {
+  const Eigen::Vector3d margin = Eigen::Vector3d::Constant(options_.face_box_margin);
+  search_box_.min = face_box_.min - margin;
+  search_box_.max = face_box_.max + margin;
+  focal_ = 0.5 * (camera_.fx() + camera_.fy());
+
+  // Bound on ideal pixels per distorted pixel (1 / smallest singular value of the distortion
+  // Jacobian) over the image, with a margin: it sizes the conservative search window only.
+  double worst = 1.0;
+  const int steps = 16;
+  for (int iy = 0; iy <= steps; ++iy) {
+    for (int ix = 0; ix <= steps; ++ix) {
+      const Eigen::Vector2d px(camera_.width() * ix / double(steps), camera_.height() * iy / double(steps));
+      Eigen::Matrix2d J;
+      undistort(px, &J);
+      const Eigen::Matrix2d JtJ = J.transpose() * J;
+      const double tr = JtJ.trace(), det = JtJ.determinant();
+      const double smallest = std::sqrt(std::max(1e-12, 0.5 * (tr - std::sqrt(std::max(0.0, tr * tr - 4 * det)))));
+      worst = std::max(worst, 1.0 / smallest);
+    }
+  }
+  ideal_per_distorted_max_ = 1.05 * worst;
+
+  for (int side = 0; side < 2; ++side) {
+    const MirrorPlane& m = mirror(side);
+    MirrorGeometry& g = geometry_[side];
+    g.normal = m.normal();
+    g.distance = m.distance();
+    g.virtual_centre = -2.0 * m.distance() * m.normal();
+    g.centre = m.centre();
+    g.axis_u = m.axisU();
+    g.axis_v = m.axisV();
+    g.half_width = std::isfinite(m.width()) ? 0.5 * m.width() : kInf;
+    g.half_height = std::isfinite(m.height()) ? 0.5 * m.height() : kInf;
+    // Epipole: the image of the virtual camera centre, through which every mirrored epipolar line
+    // passes.
+    const Eigen::Vector3d& o = g.virtual_centre;
+    const Eigen::Vector3d e_h(camera_.fx() * o.x() + camera_.K()[1] * o.y() + camera_.cx() * o.z(),
+                              camera_.fy() * o.y() + camera_.cy() * o.z(), o.z());
+    const double e_xy = e_h.head<2>().norm();
+    // Where the mirror appears: the image of its centre (or of a point on the plane for an
+    // unbounded one), seen from the camera.
+    const Eigen::Vector3d look = m.centre().z() > 1e-6 ? m.centre() : Eigen::Vector3d(0.0, 0.0, 1.0);
+    const Eigen::Vector2d view_centre = idealOf(look);
+    if (std::abs(e_h.z()) * 1e7 > e_xy) {
+      g.epipole_finite = true;
+      g.epipole = e_h.head<2>() / e_h.z();
+      Eigen::Vector2d axis = view_centre - g.epipole;
+      if (axis.norm() < 1e-9) axis = Eigen::Vector2d::UnitX();
+      g.axis = axis.normalized();
+    } else {
+      // Epipole at infinity: the lines are parallel to e_h's direction.
+      g.epipole_finite = false;
+      g.epipole = e_h.head<2>().normalized();
+      g.axis = g.epipole;
+    }
+    g.axis_perp = perp(g.axis);
+  }
+}
+
+Eigen::Vector2d CandidateTriangulator::idealOf(const Eigen::Vector3d& p) const {
+  return camera_.normalisedToIdealPixel(p.head<2>() / p.z());
+}
+
+Eigen::Vector2d CandidateTriangulator::undistort(const Eigen::Vector2d& pixel, Eigen::Matrix2d* jacobian) const {
+  const auto& D = camera_.D();
+  const double k1 = D[0], k2 = D[1], p1 = D[2], p2 = D[3], k3 = D[4];
+  const double skew = camera_.K()[1];
+  const double yd = (pixel.y() - camera_.cy()) / camera_.fy();
+  const double xd = (pixel.x() - camera_.cx() - skew * yd) / camera_.fx();
+  // Start from the radial inverse to first order; Newton then converges in two or three steps.
+  const double rd2 = xd * xd + yd * yd;
+  const double start = 1.0 / (1.0 + rd2 * (k1 + rd2 * (k2 + rd2 * k3)));
+  double x = xd * (std::isfinite(start) && start > 0.0 ? start : 1.0);
+  double y = yd * (std::isfinite(start) && start > 0.0 ? start : 1.0);
+  double j00 = 1.0, j01 = 0.0, j10 = 0.0, j11 = 1.0;
+  for (int iter = 0; iter < 10; ++iter) {
+    const double r2 = x * x + y * y;
+    const double radial = 1.0 + r2 * (k1 + r2 * (k2 + r2 * k3));
+    const double dradial = k1 + r2 * (2.0 * k2 + 3.0 * k3 * r2);  // d radial / d r²
+    const double fx = x * radial + 2.0 * p1 * x * y + p2 * (r2 + 2.0 * x * x) - xd;
+    const double fy = y * radial + p1 * (r2 + 2.0 * y * y) + 2.0 * p2 * x * y - yd;
+    j00 = radial + 2.0 * x * x * dradial + 2.0 * p1 * y + 6.0 * p2 * x;
+    j01 = 2.0 * x * y * dradial + 2.0 * p1 * x + 2.0 * p2 * y;
+    j10 = j01;
+    j11 = radial + 2.0 * y * y * dradial + 6.0 * p1 * y + 2.0 * p2 * x;
+    const double det = j00 * j11 - j01 * j10;
+    if (std::abs(det) < 1e-12) break;
+    const double dx = (j11 * fx - j01 * fy) / det;
+    const double dy = (-j10 * fx + j00 * fy) / det;
+    x -= dx;
+    y -= dy;
+    if (dx * dx + dy * dy < 1e-24) break;  // 1e-12 normalised: far below 1e-6 px
+  }
+  if (jacobian) {
+    // d(distorted px)/d(ideal px) = K2 · J · K2⁻¹ with K2 = [fx s; 0 fy].
+    Eigen::Matrix2d K2;
+    K2 << camera_.fx(), skew, 0.0, camera_.fy();
+    Eigen::Matrix2d J;
+    J << j00, j01, j10, j11;
+    *jacobian = K2 * J * K2.inverse();
+  }
+  return {x, y};
+}
+
+bool CandidateTriangulator::pencilKey(const MirrorGeometry& g, const Eigen::Vector2d& u, double* key) const {
+  if (!g.epipole_finite) {
+    *key = u.dot(g.axis_perp);
+    return true;
+  }
+  const Eigen::Vector2d r = u - g.epipole;
+  const double along = r.dot(g.axis);
+  // Within ±84° of the axis: the tangent is monotone and well conditioned there.
+  if (!(along > 0.0) || !(along * along > 0.01 * r.squaredNorm())) return false;
+  *key = r.dot(g.axis_perp) / along;
+  return true;
+}
+
+bool CandidateTriangulator::clipRay(const MirrorGeometry& g, const Eigen::Vector3d& p, double* s_min,
+                                    double* s_max) const {
+  double lo = 1e-6, hi = kInf;
+  // Inside the (widened) face box: s·p within [min, max] per axis.
+  for (int i = 0; i < 3; ++i) {
+    if (std::abs(p[i]) < 1e-15) {
+      if (search_box_.min[i] > 0.0 || search_box_.max[i] < 0.0) return false;
+      continue;
+    }
+    double a = search_box_.min[i] / p[i], b = search_box_.max[i] / p[i];
+    if (a > b) std::swap(a, b);
+    lo = std::max(lo, a);
+    hi = std::min(hi, b);
+  }
+  const double np = g.normal.dot(p);
+  const double d = g.distance;
+  // In front of the mirror: s·np + d > 0.
+  clipLinear(-np, -d + 1e-9, &lo, &hi);
+  // The virtual point X'(s) = s·R p + o' in front of the camera.
+  const Eigen::Vector3d Rp = p - 2.0 * np * g.normal;
+  clipLinear(-Rp.z(), -g.virtual_centre.z() + 1e-6, &lo, &hi);
+  // The reflection point h(s) (where the camera ray to X'(s) meets the plane) inside the finite
+  // mirror: h(s) - c = (α s + β) / (s np + 2d) along each rectangle axis, with s np + 2d > 0.
+  const Eigen::Vector3d lin = np * g.virtual_centre + d * p - np * g.centre;
+  const Eigen::Vector3d cst = d * (g.virtual_centre - 2.0 * g.centre);
+  const Eigen::Vector3d* axes[2] = {&g.axis_u, &g.axis_v};
+  const double halves[2] = {g.half_width, g.half_height};
+  for (int k = 0; k < 2; ++k) {
+    if (!std::isfinite(halves[k])) continue;
+    const double alpha = axes[k]->dot(lin), beta = axes[k]->dot(cst);
+    clipLinear(alpha - halves[k] * np, beta - 2.0 * d * halves[k], &lo, &hi);
+    clipLinear(-alpha - halves[k] * np, -beta - 2.0 * d * halves[k], &lo, &hi);
+  }
+  if (!(lo < hi) || !std::isfinite(hi)) return false;
+  *s_min = lo;
+  *s_max = hi;
+  return true;
+}
+
+bool CandidateTriangulator::bandSegment(int side, const Eigen::Vector2d& n, Eigen::Vector2d* a,
+                                        Eigen::Vector2d* b) const {
+  const MirrorGeometry& g = geometry_[side];
+  const Eigen::Vector3d p(n.x(), n.y(), 1.0);
+  double s0 = 0.0, s1 = 0.0;
+  if (!clipRay(g, p, &s0, &s1)) return false;
+  const Eigen::Vector3d Rp = p - 2.0 * g.normal.dot(p) * g.normal;
+  *a = idealOf(s0 * Rp + g.virtual_centre);
+  *b = idealOf(s1 * Rp + g.virtual_centre);
+  return true;
+}
+
+void CandidateTriangulator::findPartners(int side, const Eigen::Vector2d& n, std::uint8_t colour,
+                                         std::vector<std::int32_t>* hits) {
+  hits->clear();
+  const std::vector<MirrorBlob>& blobs = mirror_blobs_[side];
+  const std::int32_t begin = colour_start_[side][colour], end = colour_start_[side][colour + 1];
+  const std::vector<std::int32_t>& loose = unbucketed_[side];
+  if (begin == end && loose.empty()) return;
+  Eigen::Vector2d a, b;
+  if (!bandSegment(side, n, &a, &b)) return;
+  const double k = options_.band_px;
+  const double k2 = k * k;
+  const double h = k * ideal_per_distorted_max_;  // conservative half-width in ideal pixels
+  Eigen::Vector2d along = b - a;
+  const double length = along.norm();
+  along = length > 1e-9 ? Eigen::Vector2d(along / length) : Eigen::Vector2d(geometry_[side].axis);
+  const Eigen::Vector2d normal = perp(along);
+
+  auto test = [&](std::int32_t i) {
+    const MirrorBlob& m = blobs[i];
+    ++stats_.band_tests;
+    const Eigen::Vector2d w = m.ideal - a;
+    const double t = w.dot(along);
+    if (t < -h || t > length + h) return;
+    const double r = w.dot(normal);
+    // Distance in the distorted image = |r| / |J⁻ᵀ n̂|.
+    const Eigen::Vector2d gn = m.jacobian_inv_t * normal;
+    if (r * r <= k2 * gn.squaredNorm()) hits->push_back(i);
+  };
+
+  // The window of pencil coordinates covered by the band's bounding parallelogram.
+  const Eigen::Vector2d corners[4] = {a - h * along + h * normal, a - h * along - h * normal,
+                                      b + h * along + h * normal, b + h * along - h * normal};
+  double key_lo = kInf, key_hi = -kInf;
+  bool windowed = true;
+  for (const Eigen::Vector2d& c : corners) {
+    double key = 0.0;
+    if (!pencilKey(geometry_[side], c, &key)) {
+      windowed = false;
+      break;
+    }
+    key_lo = std::min(key_lo, key);
+    key_hi = std::max(key_hi, key);
+  }
+  if (windowed) {
+    const std::vector<SortKey>& keys = sorted_[side];
+    auto first = std::lower_bound(keys.begin() + begin, keys.begin() + end, key_lo,
+                                  [](const SortKey& m, double key) { return m.key < key; });
+    for (auto it = first; it != keys.begin() + end && it->key <= key_hi; ++it) test(it->blob);
+  } else {
+    for (std::int32_t i = begin; i < end; ++i) {
+      if (blobs[i].key != -kInf) test(i);
+    }
+  }
+  for (std::int32_t i : loose) {
+    if (blobs[i].colour == colour) test(i);
+  }
+}
+
+void CandidateTriangulator::triangulate(const BlobFrame& frame, CandidateFrame& out) {
+  out.stamp = frame.stamp;
+  out.frame = frame.frame;
+  out.candidates.clear();
+  stats_ = TriangulationStats();
+
+  // Mirror blobs: undistort, key, bucket by colour (counting sort), then sort each bucket by key.
+  for (int side = 0; side < 2; ++side) {
+    std::vector<MirrorBlob>& blobs = mirror_blobs_[side];
+    blobs.clear();
+    unbucketed_[side].clear();
+    colour_start_[side].fill(0);
+  }
+  std::array<std::array<std::int32_t, 257>, 2>& start = colour_start_;
+  for (const Blob& blob : frame.blobs) {
+    if (blob.view == View::LeftMirror) ++start[0][blob.colour_class + 1];
+    if (blob.view == View::RightMirror) ++start[1][blob.colour_class + 1];
+  }
+  std::array<std::array<std::int32_t, 256>, 2> fill{};
+  for (int side = 0; side < 2; ++side) {
+    for (int c = 0; c < 256; ++c) start[side][c + 1] += start[side][c];
+    for (int c = 0; c < 256; ++c) fill[side][c] = start[side][c];
+    mirror_blobs_[side].resize(start[side][256]);
+    stats_.mirror_blobs[side] = start[side][256];
+  }
+  for (std::size_t i = 0; i < frame.blobs.size(); ++i) {
+    const Blob& blob = frame.blobs[i];
+    if (blob.view == View::Frontal) {
+      ++stats_.frontal_blobs;
+      continue;
+    }
+    const int side = blob.view == View::LeftMirror ? 0 : 1;
+    if (blob.view != View::LeftMirror && blob.view != View::RightMirror) continue;
+    MirrorBlob& m = mirror_blobs_[side][fill[side][blob.colour_class]++];
+    Eigen::Matrix2d J;
+    m.normalised = undistort({blob.x, blob.y}, &J);
+    m.ideal = camera_.normalisedToIdealPixel(m.normalised);
+    m.jacobian_inv_t = J.inverse().transpose();
+    m.ray_direction = mirror(side).reflectDirection(Eigen::Vector3d(m.normalised.x(), m.normalised.y(), 1.0)).normalized();
+    m.index = static_cast<std::int32_t>(i);
+    m.colour = blob.colour_class;
+    if (!m.normalised.allFinite() || !pencilKey(geometry_[side], m.ideal, &m.key)) m.key = -kInf;
+  }
+  for (int side = 0; side < 2; ++side) {
+    std::vector<MirrorBlob>& blobs = mirror_blobs_[side];
+    std::vector<SortKey>& keys = sorted_[side];
+    keys.resize(blobs.size());
+    for (std::size_t i = 0; i < blobs.size(); ++i) keys[i] = {blobs[i].key, static_cast<std::int32_t>(i)};
+    for (int c = 0; c < 256; ++c) {
+      const std::int32_t b = start[side][c], e = start[side][c + 1];
+      if (e - b > 1) {
+        std::sort(keys.begin() + b, keys.begin() + e, [](const SortKey& x, const SortKey& y) { return x.key < y.key; });
+      }
+    }
+    // Blobs without a pencil coordinate (key -inf, sorted first) are tested against every band.
+    for (std::int32_t i = 0; i < static_cast<std::int32_t>(blobs.size()); ++i) {
+      if (blobs[i].key == -kInf && blobs[i].normalised.allFinite()) unbucketed_[side].push_back(i);
+    }
+    stats_.unbucketed_blobs += static_cast<int>(unbucketed_[side].size());
+  }
+
+  const double consistency_px = options_.three_view_max_px > 0.0 ? options_.three_view_max_px : options_.band_px;
+  for (std::size_t fi = 0; fi < frame.blobs.size(); ++fi) {
+    const Blob& blob = frame.blobs[fi];
+    if (blob.view != View::Frontal) continue;
+    const Eigen::Vector2d n = undistort({blob.x, blob.y});
+    if (!n.allFinite()) continue;
+    const Ray front = frontalRay(n);
+    for (int side = 0; side < 2; ++side) {
+      partners_[side].clear();
+      findPartners(side, n, blob.colour_class, &hits_[side]);
+      for (std::int32_t mi : hits_[side]) {
+        const MirrorBlob& m = mirror_blobs_[side][mi];
+        ++stats_.in_band_pairs;
+        Ray reflected;
+        reflected.origin = geometry_[side].virtual_centre;
+        reflected.direction = m.ray_direction;
+        Eigen::Vector3d X;
+        double rms = 0.0;
+        if (!triangulateTwo(front, reflected, &X, &rms, nullptr)) continue;
+        partners_[side].push_back({mi, X});
+        if (!search_box_.contains(X)) {
+          ++stats_.outside_face_box;
+          continue;
+        }
+        Candidate c;
+        c.position = X;
+        c.colour_class = blob.colour_class;
+        c.mirrors = side == 0 ? kMirrorLeftBit : kMirrorRightBit;
+        c.frontal_blob = static_cast<std::int32_t>(fi);
+        (side == 0 ? c.left_blob : c.right_blob) = m.index;
+        c.residual = rms;
+        out.candidates.push_back(c);
+        ++stats_.two_view;
+      }
+    }
+    if (!options_.three_view) continue;
+    for (const Partner& l : partners_[0]) {
+      for (const Partner& r : partners_[1]) {
+        Ray rays[3] = {front, Ray(), Ray()};
+        rays[1].origin = geometry_[0].virtual_centre;
+        rays[1].direction = mirror_blobs_[0][l.mirror_blob].ray_direction;
+        rays[2].origin = geometry_[1].virtual_centre;
+        rays[2].direction = mirror_blobs_[1][r.mirror_blob].ray_direction;
+        Eigen::Vector3d X;
+        if (!solveWeighted(rays, 3, 0.5 * (l.point + r.point), &X)) continue;
+        double rms = 0.0, worst = 0.0;
+        bool in_front = true;
+        residuals(rays, 3, X, &rms, &worst, &in_front);
+        if (!in_front || worst * focal_ > consistency_px) continue;
+        if (!search_box_.contains(X)) continue;
+        Candidate c;
+        c.position = X;
+        c.colour_class = blob.colour_class;
+        c.mirrors = kMirrorLeftBit | kMirrorRightBit;
+        c.frontal_blob = static_cast<std::int32_t>(fi);
+        c.left_blob = mirror_blobs_[0][l.mirror_blob].index;
+        c.right_blob = mirror_blobs_[1][r.mirror_blob].index;
+        c.residual = rms;
+        out.candidates.push_back(c);
+        ++stats_.three_view;
+      }
+    }
+  }
+}
+
+}  // namespace core
+}  // namespace mirror_mocap

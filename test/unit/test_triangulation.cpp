@@ -1,0 +1,376 @@
+// Mirrored epipolar bands and 3D candidates, measured against synthetic ground truth.
+#include <gtest/gtest.h>
+
+#include <cmath>
+#include <cstdio>
+#include <limits>
+#include <map>
+#include <random>
+#include <set>
+#include <tuple>
+
+#include "mirror_mocap/core/rig.h"
+#include "mirror_mocap/core/triangulation.h"
+#include "test_triangulation_synthetic.h"
+
+using namespace mirror_mocap::core;
+using mirror_mocap::testing::SyntheticFace;
+using mirror_mocap::testing::SyntheticFrame;
+
+namespace {
+const std::string kRig = std::string(MIRROR_MOCAP_SOURCE_DIR) + "/config/rig.yaml";
+const std::string kRigHd = std::string(MIRROR_MOCAP_SOURCE_DIR) + "/config/rig_1280x720.yaml";
+
+double segmentDistance(const Eigen::Vector2d& q, const Eigen::Vector2d& a, const Eigen::Vector2d& b) {
+  const Eigen::Vector2d ab = b - a;
+  const double t = std::clamp((q - a).dot(ab) / std::max(1e-18, ab.squaredNorm()), 0.0, 1.0);
+  return (q - (a + t * ab)).norm();
+}
+
+struct Measured {
+  int true_pairs = 0, found_pairs = 0;
+  int true_triples = 0, found_triples = 0;
+  double sq_error_2 = 0.0, sq_error_3 = 0.0;
+  int n_error_2 = 0, n_error_3 = 0;
+  long two_view = 0, three_view = 0, all_pairs_same_colour = 0;
+  double rms2() const { return std::sqrt(sq_error_2 / std::max(1, n_error_2)); }
+  double rms3() const { return std::sqrt(sq_error_3 / std::max(1, n_error_3)); }
+};
+
+Measured measure(const RigConfig& rig, double band_px, double noise_px, int frames, std::uint32_t seed,
+                 int markers = 300) {
+  SyntheticFace face(rig, markers, seed);
+  TriangulationOptions options;
+  options.band_px = band_px;
+  CandidateTriangulator triangulator(rig, options);
+  Measured m;
+  CandidateFrame out;
+  for (int f = 0; f < frames; ++f) {
+    const SyntheticFrame frame = face.frame(f, noise_px);
+    triangulator.triangulate(frame.blobs, out);
+    // Index candidates by their blob triple.
+    std::map<std::tuple<int, int, int>, const Candidate*> by_blobs;
+    for (const Candidate& c : out.candidates) {
+      by_blobs[{c.frontal_blob, c.left_blob, c.right_blob}] = &c;
+      if (c.mirrors == (kMirrorLeftBit | kMirrorRightBit)) {
+        ++m.three_view;
+      } else {
+        ++m.two_view;
+      }
+      EXPECT_TRUE(rig.face_box.contains(c.position));
+    }
+    for (const auto& marker : frame.markers) {
+      const int fb = marker.blob[0], lb = marker.blob[1], rb = marker.blob[2];
+      if (fb < 0) continue;
+      for (int side = 0; side < 2; ++side) {
+        const int mb = side == 0 ? lb : rb;
+        if (mb < 0) continue;
+        ++m.true_pairs;
+        auto it = by_blobs.find(side == 0 ? std::make_tuple(fb, mb, -1) : std::make_tuple(fb, -1, mb));
+        if (it == by_blobs.end()) continue;
+        ++m.found_pairs;
+        m.sq_error_2 += (it->second->position - marker.position).squaredNorm();
+        ++m.n_error_2;
+      }
+      if (lb >= 0 && rb >= 0) {
+        ++m.true_triples;
+        auto it = by_blobs.find({fb, lb, rb});
+        if (it != by_blobs.end()) {
+          ++m.found_triples;
+          m.sq_error_3 += (it->second->position - marker.position).squaredNorm();
+          ++m.n_error_3;
+        }
+      }
+    }
+    // Guenter et al.'s N_f·N_s: every same-colour frontal/mirror pair.
+    std::map<std::pair<int, int>, long> count;  // (view, colour) -> blobs
+    for (const Blob& b : frame.blobs.blobs) ++count[{static_cast<int>(b.view), b.colour_class}];
+    for (int c = 0; c < 256; ++c) {
+      const long nf = count.count({0, c}) ? count[{0, c}] : 0;
+      for (int v = 1; v <= 2; ++v) m.all_pairs_same_colour += nf * (count.count({v, c}) ? count[{v, c}] : 0);
+    }
+  }
+  return m;
+}
+}  // namespace
+
+TEST(Triangulation, UndistortMatchesCameraModelAndJacobian) {
+  for (const std::string& path : {kRig, kRigHd}) {
+    const RigConfig rig = loadRig(path);
+    const CandidateTriangulator t(rig);
+    const CameraModel& cam = rig.camera;
+    double worst = 0.0, worst_jacobian = 0.0;
+    for (int y = 0; y < cam.height(); y += 7) {
+      for (int x = 0; x < cam.width(); x += 7) {
+        const Eigen::Vector2d px(x + 0.3, y + 0.6);
+        Eigen::Matrix2d J;
+        const Eigen::Vector2d n = t.undistort(px, &J);
+        worst = std::max(worst, (cam.normalisedToPixel(n) - px).norm());
+        // Numerical d(distorted px)/d(ideal px).
+        const double h = 1e-4;
+        const Eigen::Vector2d u = cam.normalisedToIdealPixel(n);
+        Eigen::Matrix2d Jn;
+        for (int k = 0; k < 2; ++k) {
+          Eigen::Vector2d du = Eigen::Vector2d::Zero();
+          du[k] = h;
+          const auto toPx = [&](const Eigen::Vector2d& ideal) {
+            const double ny = (ideal.y() - cam.cy()) / cam.fy();
+            const double nx = (ideal.x() - cam.cx() - cam.K()[1] * ny) / cam.fx();
+            return cam.normalisedToPixel({nx, ny});
+          };
+          Jn.col(k) = (toPx(u + du) - toPx(u - du)) / (2 * h);
+        }
+        worst_jacobian = std::max(worst_jacobian, (Jn - J).cwiseAbs().maxCoeff());
+      }
+    }
+    EXPECT_LT(worst, 1e-8) << path;
+    EXPECT_LT(worst_jacobian, 1e-6) << path;
+  }
+}
+
+TEST(Triangulation, RejectsInvalidOptions) {
+  const RigConfig rig = loadRig(kRig);
+  for (double bad : {0.0, -1.0, std::nan(""), std::numeric_limits<double>::infinity()}) {
+    TriangulationOptions o;
+    o.band_px = bad;
+    EXPECT_THROW(CandidateTriangulator(rig, o), std::invalid_argument) << bad;
+  }
+  TriangulationOptions o;
+  o.face_box_margin = -0.01;
+  EXPECT_THROW(CandidateTriangulator(rig, o), std::invalid_argument);
+}
+
+TEST(Triangulation, RaysMeetAtTheMarker) {
+  const RigConfig rig = loadRig(kRig);
+  std::mt19937 rng(5);
+  std::uniform_real_distribution<double> u(0.0, 1.0);
+  int tested = 0;
+  for (int i = 0; i < 2000; ++i) {
+    const Eigen::Vector3d X = rig.face_box.min + (rig.face_box.max - rig.face_box.min).cwiseProduct(
+                                                     Eigen::Vector3d(u(rng), u(rng), u(rng)));
+    if (!rig.left_mirror.seesInMirror(X) || !rig.right_mirror.seesInMirror(X)) continue;
+    const Eigen::Vector3d XL = rig.left_mirror.reflectPoint(X), XR = rig.right_mirror.reflectPoint(X);
+    const Ray rays[3] = {frontalRay(X.head<2>() / X.z()), mirrorRay(rig.left_mirror, XL.head<2>() / XL.z()),
+                         mirrorRay(rig.right_mirror, XR.head<2>() / XR.z())};
+    Eigen::Vector3d P;
+    double rms = 1.0, worst = 1.0;
+    ASSERT_TRUE(triangulateRays(rays, 2, &P, &rms, &worst));
+    EXPECT_LT((P - X).norm(), 1e-9);
+    EXPECT_LT(rms, 1e-9);
+    ASSERT_TRUE(triangulateRays(rays, 3, &P, &rms, &worst));
+    EXPECT_LT((P - X).norm(), 1e-9);
+    EXPECT_LT(worst, 1e-9);
+    ++tested;
+  }
+  EXPECT_GT(tested, 100);
+  // Parallel rays have no point.
+  const Ray parallel[2] = {frontalRay({0.1, 0.0}), frontalRay({0.1, 0.0})};
+  Eigen::Vector3d P;
+  double rms = 0.0;
+  EXPECT_FALSE(triangulateRays(parallel, 2, &P, &rms));
+}
+
+// The band segment is the image of the part of the frontal ray inside the face box whose mirror
+// image is seen through the finite mirror, and nothing more.
+TEST(Triangulation, BandSegmentIsTheVisiblePartOfTheMirroredRay) {
+  const RigConfig rig = loadRig(kRig);
+  const CandidateTriangulator t(rig);
+  std::mt19937 rng(9);
+  std::uniform_real_distribution<double> u(0.0, 1.0);
+  int inside = 0, outside = 0;
+  for (int i = 0; i < 3000; ++i) {
+    const Eigen::Vector3d X = rig.face_box.min + (rig.face_box.max - rig.face_box.min).cwiseProduct(
+                                                     Eigen::Vector3d(u(rng), u(rng), u(rng)));
+    const Eigen::Vector2d n = X.head<2>() / X.z();
+    for (int side = 0; side < 2; ++side) {
+      const MirrorPlane& m = side == 0 ? rig.left_mirror : rig.right_mirror;
+      Eigen::Vector2d a, b;
+      const bool has = t.bandSegment(side, n, &a, &b);
+      const Eigen::Vector3d image = m.reflectPoint(X);
+      const Eigen::Vector2d q = rig.camera.normalisedToIdealPixel(image.head<2>() / image.z());
+      if (m.seesInMirror(X)) {
+        ASSERT_TRUE(has);
+        EXPECT_LT(segmentDistance(q, a, b), 1e-6);
+        ++inside;
+      } else if (has && image.z() > 0.0) {
+        // On the mirrored line but beyond the finite mirror's end (or off the mirror's side).
+        const Eigen::Vector2d ab = b - a;
+        const double t_along = (q - a).dot(ab) / ab.squaredNorm();
+        const double perp = std::abs((q - a).x() * ab.y() - (q - a).y() * ab.x()) / ab.norm();
+        EXPECT_LT(perp, 1e-6);
+        EXPECT_TRUE(t_along < 1e-9 || t_along > 1.0 - 1e-9) << t_along;
+        ++outside;
+      }
+    }
+  }
+  EXPECT_GT(inside, 300);
+  EXPECT_GT(outside, 300);
+}
+
+// A blob 0.9 k px from the true mirror image (perpendicular to the distorted epipolar curve) is in
+// the band; one 1.1 k px away is not: the band is k pixels wide in the distorted image.
+TEST(Triangulation, BandIsKPixelsWideInTheDistortedImage) {
+  const RigConfig rig = loadRig(kRig);
+  const double k = 1.5;
+  TriangulationOptions o;
+  o.band_px = k;
+  o.three_view = false;
+  CandidateTriangulator t(rig, o);
+  std::mt19937 rng(11);
+  std::uniform_real_distribution<double> u(0.0, 1.0);
+  int tested = 0;
+  for (int i = 0; i < 4000 && tested < 400; ++i) {
+    const Eigen::Vector3d X = rig.face_box.min + (rig.face_box.max - rig.face_box.min).cwiseProduct(
+                                                     Eigen::Vector3d(u(rng), u(rng), u(rng)));
+    for (int side = 0; side < 2; ++side) {
+      const MirrorPlane& m = side == 0 ? rig.left_mirror : rig.right_mirror;
+      const Eigen::Vector3d X2 = X * 1.003;  // a nearby point on the same frontal ray
+      if (!m.seesInMirror(X) || !m.seesInMirror(X2) || !m.seesInMirror(X * 0.997)) continue;
+      const Eigen::Vector2d px = rig.camera.project(m.reflectPoint(X));
+      const Eigen::Vector2d tangent = (rig.camera.project(m.reflectPoint(X2)) - px).normalized();
+      const Eigen::Vector2d normal(-tangent.y(), tangent.x());
+      for (double factor : {0.9, 1.1}) {
+        BlobFrame frame;
+        Blob front;
+        const Eigen::Vector2d fp = rig.camera.project(X);
+        front.x = fp.x();
+        front.y = fp.y();
+        frame.blobs.push_back(front);
+        Blob mirror_blob;
+        mirror_blob.view = side == 0 ? View::LeftMirror : View::RightMirror;
+        const Eigen::Vector2d q = px + factor * k * normal;
+        mirror_blob.x = q.x();
+        mirror_blob.y = q.y();
+        frame.blobs.push_back(mirror_blob);
+        CandidateFrame out;
+        t.triangulate(frame, out);
+        // A candidate may still fall outside the face box near its faces; skip those.
+        if (t.lastStats().in_band_pairs == 1 && out.candidates.empty() && factor < 1.0) continue;
+        EXPECT_EQ(t.lastStats().in_band_pairs, factor < 1.0 ? 1 : 0) << "factor " << factor << " at " << px.transpose();
+      }
+      ++tested;
+    }
+  }
+  EXPECT_GE(tested, 400);
+}
+
+// The bucketed search finds exactly what a scan of every same-colour blob with the same band test
+// finds.
+TEST(Triangulation, BucketedSearchEqualsExhaustiveScan) {
+  const RigConfig rig = loadRig(kRig);
+  SyntheticFace face(rig, 300, 21);
+  TriangulationOptions o;
+  o.band_px = 3.0;
+  o.three_view = false;
+  o.face_box_margin = 0.5;  // keep every in-band pair
+  CandidateTriangulator t(rig, o);
+  for (int f = 0; f < 5; ++f) {
+    const SyntheticFrame frame = face.frame(f, 0.3);
+    CandidateFrame out;
+    t.triangulate(frame.blobs, out);
+    std::set<std::pair<int, int>> bucketed, scanned;
+    for (const Candidate& c : out.candidates) bucketed.insert({c.frontal_blob, std::max(c.left_blob, c.right_blob)});
+    const auto& blobs = frame.blobs.blobs;
+    for (std::size_t i = 0; i < blobs.size(); ++i) {
+      if (blobs[i].view != View::Frontal) continue;
+      const Eigen::Vector2d n = t.undistort({blobs[i].x, blobs[i].y});
+      for (int side = 0; side < 2; ++side) {
+        Eigen::Vector2d a, b;
+        if (!t.bandSegment(side, n, &a, &b)) continue;
+        const Eigen::Vector2d e = (b - a).normalized(), nn(-e.y(), e.x());
+        for (std::size_t j = 0; j < blobs.size(); ++j) {
+          if (blobs[j].view != (side == 0 ? View::LeftMirror : View::RightMirror)) continue;
+          if (blobs[j].colour_class != blobs[i].colour_class) continue;
+          Eigen::Matrix2d J;
+          const Eigen::Vector2d q = rig.camera.normalisedToIdealPixel(t.undistort({blobs[j].x, blobs[j].y}, &J));
+          const double along = (q - a).dot(e);
+          const double slack = 1.5 * o.band_px;  // the along tolerance is at most this
+          if (along < -slack || along > (b - a).norm() + slack) continue;
+          const double dist_px = std::abs((q - a).dot(nn)) / (J.inverse().transpose() * nn).norm();
+          if (dist_px <= o.band_px * 0.999) scanned.insert({static_cast<int>(i), static_cast<int>(j)});
+        }
+      }
+    }
+    // Every pair the scan finds is found; the bucketed set is not larger than the scan's with a
+    // slightly wider band.
+    for (const auto& p : scanned) EXPECT_TRUE(bucketed.count(p)) << p.first << "," << p.second;
+    EXPECT_GE(bucketed.size(), scanned.size());
+    EXPECT_LE(bucketed.size(), scanned.size() + scanned.size() / 50 + 2);
+  }
+}
+
+// The paper's claims, measured: the true pair is among the candidates, accurately, with few
+// false pairs.
+TEST(Triangulation, FindsTruePairsAccuratelyWithFewCandidates) {
+  const RigConfig rig = loadRig(kRig);
+  const Measured m = measure(rig, 1.5, 0.1, 40, 1);
+  const double recall = double(m.found_pairs) / m.true_pairs;
+  const double recall3 = double(m.found_triples) / m.true_triples;
+  std::printf("[triangulation] synthetic 300 markers x 40 frames, noise 0.1 px, k 1.5 px: true pairs %d, found %.4f%%; "
+              "3-view %d found %.4f%%\n",
+              m.true_pairs, 100.0 * recall, m.true_triples, 100.0 * recall3);
+  std::printf("[triangulation] 3D error RMS: 2-view %.4f mm (%d), 3-view %.4f mm (%d)\n", 1e3 * m.rms2(), m.n_error_2,
+              1e3 * m.rms3(), m.n_error_3);
+  ASSERT_GT(m.true_pairs, 5000);
+  ASSERT_GT(m.true_triples, 500);
+  EXPECT_GE(recall, 0.999);
+  EXPECT_GE(recall3, 0.999);
+  EXPECT_LE(m.rms2(), 0.3e-3);
+  EXPECT_LE(m.rms3(), 0.3e-3);
+  EXPECT_LT(m.rms3(), m.rms2());  // the third ray helps
+}
+
+TEST(Triangulation, CandidatesPerTrueMarkerVersusBandWidth) {
+  const RigConfig rig = loadRig(kRig);
+  double previous = 0.0;
+  for (double k : {1.0, 1.5, 3.0}) {
+    const Measured m = measure(rig, k, 0.1, 20, 2);
+    const double per_marker = double(m.two_view) / m.true_pairs;
+    const double unbanded = double(m.all_pairs_same_colour) / m.true_pairs;
+    std::printf("[triangulation] k %.1f px: 2-view candidates per true pair %.3f (found %.4f%%), 3-view per true "
+                "triple %.3f; all same-colour pairs N_f*N_s per true pair %.1f\n",
+                k, per_marker, 100.0 * m.found_pairs / m.true_pairs, double(m.three_view) / m.true_triples, unbanded);
+    EXPECT_GE(per_marker, 1.0 * m.found_pairs / m.true_pairs);
+    EXPECT_LT(per_marker, 3.0);
+    EXPECT_LT(per_marker * 10.0, unbanded);
+    EXPECT_GE(per_marker, previous);  // a wider band admits more
+    previous = per_marker;
+  }
+}
+
+// A mirror whose normal has no z component puts the epipole at infinity (parallel epipolar lines).
+TEST(Triangulation, ParallelEpipolarLines) {
+  RigConfig rig = loadRig(kRig);
+  rig.left_mirror = MirrorPlane("left", {1.0, 0.0, 0.0}, 0.17, {-0.17, 0.0, 0.40}, 0.3, 0.3);
+  rig.right_mirror = MirrorPlane("right", {-1.0, 0.0, 0.0}, 0.17, {0.17, 0.0, 0.40}, 0.3, 0.3);
+  const Measured m = measure(rig, 1.5, 0.1, 10, 3);
+  std::printf("[triangulation] parallel epipolar lines: %d true pairs, found %.4f%%, RMS %.4f mm\n", m.true_pairs,
+              100.0 * m.found_pairs / std::max(1, m.true_pairs), 1e3 * m.rms2());
+  ASSERT_GT(m.true_pairs, 300);
+  EXPECT_GE(double(m.found_pairs) / m.true_pairs, 0.999);
+}
+
+TEST(Triangulation, EmptyAndOneSidedFrames) {
+  const RigConfig rig = loadRig(kRig);
+  CandidateTriangulator t(rig);
+  BlobFrame frame;
+  frame.stamp = 12.5;
+  frame.frame = 7;
+  CandidateFrame out;
+  out.candidates.resize(3);
+  t.triangulate(frame, out);
+  EXPECT_TRUE(out.candidates.empty());
+  EXPECT_EQ(out.stamp, 12.5);
+  EXPECT_EQ(out.frame, 7u);
+  // Frontal blobs only, and a non-finite centroid: nothing, and no crash.
+  Blob b;
+  b.x = 360;
+  b.y = 240;
+  frame.blobs.push_back(b);
+  b.x = NAN;
+  frame.blobs.push_back(b);
+  b.view = View::LeftMirror;
+  frame.blobs.push_back(b);
+  t.triangulate(frame, out);
+  EXPECT_TRUE(out.candidates.empty());
+}
