@@ -16,8 +16,8 @@ const std::string kRig = std::string(MIRROR_MOCAP_SOURCE_DIR) + "/config/rig.yam
 
 void BM_Triangulate(benchmark::State& state) {
   const core::RigConfig rig = core::loadRig(kRig);
-  testing::SyntheticFace face(rig, static_cast<int>(state.range(0)), 1);
-  std::vector<testing::SyntheticFrame> frames;
+  synthetic::SyntheticFace face(rig, static_cast<int>(state.range(0)), 1);
+  std::vector<synthetic::SyntheticFrame> frames;
   for (int f = 0; f < 16; ++f) frames.push_back(face.frame(f, 0.1));
   core::TriangulationOptions options;
   options.band_px = static_cast<double>(state.range(1)) / 10.0;
@@ -26,7 +26,7 @@ void BM_Triangulate(benchmark::State& state) {
   std::size_t i = 0;
   long candidates = 0, blobs = 0, band_tests = 0;
   for (auto _ : state) {
-    const testing::SyntheticFrame& frame = frames[i++ % frames.size()];
+    const synthetic::SyntheticFrame& frame = frames[i++ % frames.size()];
     triangulator.triangulate(frame.blobs, out);
     benchmark::DoNotOptimize(out.candidates.data());
     candidates += static_cast<long>(out.candidates.size());

@@ -14,8 +14,8 @@
 #include "test_triangulation_synthetic.h"
 
 using namespace mirror_mocap::core;
-using mirror_mocap::testing::SyntheticFace;
-using mirror_mocap::testing::SyntheticFrame;
+using mirror_mocap::synthetic::SyntheticFace;
+using mirror_mocap::synthetic::SyntheticFrame;
 
 namespace {
 const std::string kRig = std::string(MIRROR_MOCAP_SOURCE_DIR) + "/config/rig.yaml";

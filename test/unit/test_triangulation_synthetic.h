@@ -13,7 +13,7 @@
 #include "mirror_mocap/core/types.h"
 
 namespace mirror_mocap {
-namespace testing {
+namespace synthetic {
 
 struct SyntheticMarker {
   Eigen::Vector3d position;
@@ -135,5 +135,5 @@ class SyntheticFace {
   std::vector<std::uint8_t> colours_;
 };
 
-}  // namespace testing
+}  // namespace synthetic
 }  // namespace mirror_mocap

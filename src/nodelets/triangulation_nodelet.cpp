@@ -1,0 +1,199 @@
+// TriangulationNodelet: 2D blobs -> 3D candidates through mirrored epipolar bands
+// (core::CandidateTriangulator).
+//   subscribes  blobs (mirror_mocap/Blobs), camera/camera_info (intrinsics)
+//   publishes   candidates (mirror_mocap/Candidates; the blobs' stamp, frame_id = camera frame)
+//   parameters  ~rig_file (mirrors, face box), ~band_px (1.5), ~three_view (true),
+//               ~face_box_margin (0.0 m), ~queue_size (5)
+#include <diagnostic_updater/diagnostic_updater.h>
+#include <nodelet/nodelet.h>
+#include <pluginlib/class_list_macros.hpp>
+#include <ros/package.h>
+#include <ros/ros.h>
+
+#include <boost/thread/mutex.hpp>
+
+#include <cmath>
+#include <memory>
+#include <string>
+
+#include "mirror_mocap/Blobs.h"
+#include "mirror_mocap/Candidates.h"
+#include "mirror_mocap/core/rig.h"
+#include "mirror_mocap/core/triangulation.h"
+#include "mirror_mocap/ros/conversions.h"
+
+namespace mirror_mocap {
+
+class TriangulationNodelet : public nodelet::Nodelet {
+ private:
+  void onInit() override;
+  void onBlobs(const BlobsConstPtr& blobs);
+  void onCameraInfo(const sensor_msgs::CameraInfoConstPtr& info);
+  void onTimer(const ros::WallTimerEvent&);
+  void diagnose(diagnostic_updater::DiagnosticStatusWrapper& status);
+  // Why a Blobs message cannot be used, or empty when it can.
+  std::string checkBlobs(const Blobs& blobs) const;
+  void reject(const std::string& topic, const std::string& reason);
+
+  boost::mutex mutex_;
+  core::RigConfig rig_;
+  core::TriangulationOptions options_;
+  std::unique_ptr<core::CandidateTriangulator> triangulator_;  // built from the first camera_info
+  sensor_msgs::CameraInfo last_info_;
+  std::string camera_frame_;
+  ros::Subscriber blobs_sub_, info_sub_;
+  ros::Publisher candidates_pub_;
+  std::unique_ptr<diagnostic_updater::Updater> diagnostics_;
+  ros::WallTimer timer_;
+
+  std::uint64_t good_frames_ = 0, bad_frames_ = 0;
+  std::size_t last_candidates_ = 0, last_two_view_ = 0, last_three_view_ = 0;
+  std::string last_error_;
+};
+
+void TriangulationNodelet::onInit() {
+  ros::NodeHandle& nh = getNodeHandle();
+  ros::NodeHandle& pnh = getPrivateNodeHandle();
+  std::string share;
+  try {
+    share = ros::package::getPath("mirror_mocap");
+  } catch (...) {
+  }
+  const std::string rig_file = pnh.param<std::string>("rig_file", share + "/config/rig.yaml");
+  try {
+    rig_ = core::loadRig(rig_file);
+  } catch (const std::exception& e) {
+    NODELET_FATAL("parameter ~rig_file: %s; not subscribing", e.what());
+    return;
+  }
+  options_.band_px = pnh.param("band_px", options_.band_px);
+  options_.three_view = pnh.param("three_view", options_.three_view);
+  options_.face_box_margin = pnh.param("face_box_margin", options_.face_box_margin);
+  const int queue_size = pnh.param("queue_size", 5);
+  try {
+    core::validateTriangulationOptions(options_);
+    // Built once with the rig's own camera, so that bad mirrors are reported now.
+    triangulator_ = std::make_unique<core::CandidateTriangulator>(rig_, options_);
+    triangulator_.reset();
+  } catch (const std::exception& e) {
+    NODELET_FATAL("parameter ~%s; not subscribing", e.what());
+    return;
+  }
+  if (queue_size < 1) {
+    NODELET_FATAL("parameter ~queue_size must be >= 1, got %d; not subscribing", queue_size);
+    return;
+  }
+  camera_frame_ = rig_.camera_frame;
+  NODELET_INFO("triangulating with band %.2f px, %s, rig '%s'", options_.band_px,
+               options_.three_view ? "3-view candidates on" : "2-view only", rig_file.c_str());
+
+  diagnostics_ = std::make_unique<diagnostic_updater::Updater>(nh, pnh, getName());
+  diagnostics_->setHardwareID("mirror_mocap_triangulation");
+  diagnostics_->add("candidate triangulation", this, &TriangulationNodelet::diagnose);
+
+  candidates_pub_ = nh.advertise<Candidates>("candidates", queue_size);
+  info_sub_ = nh.subscribe("camera/camera_info", 1, &TriangulationNodelet::onCameraInfo, this);
+  blobs_sub_ = nh.subscribe("blobs", queue_size, &TriangulationNodelet::onBlobs, this);
+  timer_ = nh.createWallTimer(ros::WallDuration(0.5), &TriangulationNodelet::onTimer, this);
+}
+
+// Drives the diagnostics (published at ~diagnostic_period); never called with mutex_ held, as
+// diagnose() takes it.
+void TriangulationNodelet::onTimer(const ros::WallTimerEvent&) { diagnostics_->update(); }
+
+void TriangulationNodelet::onCameraInfo(const sensor_msgs::CameraInfoConstPtr& info) {
+  boost::mutex::scoped_lock lock(mutex_);
+  // Rebuild only when the calibration changes.
+  if (triangulator_ && info->K == last_info_.K && info->D == last_info_.D && info->width == last_info_.width &&
+      info->height == last_info_.height && info->distortion_model == last_info_.distortion_model) {
+    if (!info->header.frame_id.empty()) camera_frame_ = info->header.frame_id;
+    return;
+  }
+  try {
+    const core::CameraModel camera = conversions::fromCameraInfo(*info);
+    triangulator_ = std::make_unique<core::CandidateTriangulator>(camera, rig_.left_mirror, rig_.right_mirror,
+                                                                  rig_.face_box, options_);
+    last_info_ = *info;
+    if (!info->header.frame_id.empty()) camera_frame_ = info->header.frame_id;
+  } catch (const std::exception& e) {
+    triangulator_.reset();
+    last_error_ = std::string("camera/camera_info: ") + e.what();
+    NODELET_ERROR_THROTTLE(2.0, "topic camera/camera_info: %s; skipping frames until a valid one arrives", e.what());
+  }
+}
+
+std::string TriangulationNodelet::checkBlobs(const Blobs& blobs) const {
+  const int w = triangulator_->camera().width(), h = triangulator_->camera().height();
+  if ((blobs.image_width != 0 || blobs.image_height != 0) &&
+      (static_cast<int>(blobs.image_width) != w || static_cast<int>(blobs.image_height) != h)) {
+    return "image size " + std::to_string(blobs.image_width) + "x" + std::to_string(blobs.image_height) +
+           " differs from camera_info's " + std::to_string(w) + "x" + std::to_string(h);
+  }
+  for (std::size_t i = 0; i < blobs.blobs.size(); ++i) {
+    const Blob2D& b = blobs.blobs[i];
+    if (!std::isfinite(b.x) || !std::isfinite(b.y)) return "blob " + std::to_string(i) + " has a non-finite centroid";
+    if (b.view > Blob2D::VIEW_RIGHT_MIRROR) {
+      return "blob " + std::to_string(i) + " has an unknown view " + std::to_string(b.view);
+    }
+  }
+  return {};
+}
+
+void TriangulationNodelet::reject(const std::string& topic, const std::string& reason) {
+  ++bad_frames_;
+  last_error_ = topic + ": " + reason;
+  NODELET_ERROR_THROTTLE(2.0, "topic %s: %s; frame skipped", topic.c_str(), reason.c_str());
+}
+
+void TriangulationNodelet::onBlobs(const BlobsConstPtr& msg) {
+  boost::mutex::scoped_lock lock(mutex_);
+  if (!triangulator_) {
+    reject(info_sub_.getTopic(), last_error_.rfind("camera/camera_info", 0) == 0
+                                     ? "no valid camera_info (" + last_error_ + ")"
+                                     : std::string("no camera_info received yet"));
+    return;
+  }
+  const std::string problem = checkBlobs(*msg);
+  if (!problem.empty()) {
+    reject(blobs_sub_.getTopic(), problem);
+    return;
+  }
+  const core::BlobFrame frame = conversions::fromMsg(*msg);
+  core::CandidateFrame candidates;
+  triangulator_->triangulate(frame, candidates);
+  boost::shared_ptr<Candidates> out = boost::make_shared<Candidates>();
+  conversions::toMsg(candidates, *out);
+  out->header.stamp = msg->header.stamp;
+  out->header.seq = msg->header.seq;
+  out->header.frame_id = camera_frame_;
+  out->frame = msg->frame;
+  candidates_pub_.publish(out);
+  ++good_frames_;
+  last_error_.clear();
+  last_candidates_ = candidates.candidates.size();
+  last_two_view_ = static_cast<std::size_t>(triangulator_->lastStats().two_view);
+  last_three_view_ = static_cast<std::size_t>(triangulator_->lastStats().three_view);
+}
+
+void TriangulationNodelet::diagnose(diagnostic_updater::DiagnosticStatusWrapper& status) {
+  boost::mutex::scoped_lock lock(mutex_);
+  if (!last_error_.empty()) {
+    status.summary(diagnostic_msgs::DiagnosticStatus::ERROR, last_error_);
+  } else if (!triangulator_) {
+    status.summary(diagnostic_msgs::DiagnosticStatus::WARN, "waiting for camera/camera_info");
+  } else if (good_frames_ == 0) {
+    status.summary(diagnostic_msgs::DiagnosticStatus::WARN, "no blobs received yet");
+  } else {
+    status.summary(diagnostic_msgs::DiagnosticStatus::OK, "triangulating");
+  }
+  status.add("band_px", options_.band_px);
+  status.add("good frames", good_frames_);
+  status.add("skipped frames", bad_frames_);
+  status.add("candidates (last frame)", last_candidates_);
+  status.add("2-view candidates (last frame)", last_two_view_);
+  status.add("3-view candidates (last frame)", last_three_view_);
+}
+
+}  // namespace mirror_mocap
+
+PLUGINLIB_EXPORT_CLASS(mirror_mocap::TriangulationNodelet, nodelet::Nodelet)

@@ -1,0 +1,268 @@
+// TriangulationNodelet under ROS: synthetic ground-truth Blobs in, Candidates out, checked against
+// the truth; bad input (no camera_info, non-finite blobs, wrong image size) and bad parameters
+// (band width, rig file) are reported and never crash.
+#include <gtest/gtest.h>
+
+#include <diagnostic_msgs/DiagnosticArray.h>
+#include <nodelet/loader.h>
+#include <ros/ros.h>
+#include <rosgraph_msgs/Log.h>
+
+#include <boost/thread/mutex.hpp>
+
+#include <cmath>
+#include <fstream>
+#include <map>
+#include <memory>
+#include <string>
+#include <tuple>
+#include <vector>
+
+#include "../unit/test_triangulation_synthetic.h"
+#include "mirror_mocap/Blobs.h"
+#include "mirror_mocap/Candidates.h"
+#include "mirror_mocap/core/rig.h"
+#include "mirror_mocap/ros/conversions.h"
+
+using namespace mirror_mocap;
+
+namespace {
+const std::string kRigFile = std::string(MIRROR_MOCAP_SOURCE_DIR) + "/config/rig.yaml";
+
+// Collects messages of one type.
+template <class M>
+struct Inbox {
+  boost::mutex mutex;
+  std::vector<boost::shared_ptr<const M>> messages;
+  ros::Subscriber sub;
+  Inbox(ros::NodeHandle& nh, const std::string& topic) {
+    sub = nh.subscribe<M>(topic, 100, [this](const boost::shared_ptr<const M>& m) {
+      boost::mutex::scoped_lock lock(mutex);
+      messages.push_back(m);
+    });
+  }
+  std::size_t size() {
+    boost::mutex::scoped_lock lock(mutex);
+    return messages.size();
+  }
+  std::vector<boost::shared_ptr<const M>> all() {
+    boost::mutex::scoped_lock lock(mutex);
+    return messages;
+  }
+};
+
+bool waitFor(const std::function<bool()>& condition, double seconds) {
+  const ros::WallTime end = ros::WallTime::now() + ros::WallDuration(seconds);
+  while (ros::WallTime::now() < end) {
+    if (condition()) return true;
+    ros::WallDuration(0.01).sleep();
+  }
+  return condition();
+}
+
+Blobs toBlobsMsg(const core::BlobFrame& frame, double stamp) {
+  Blobs msg;
+  conversions::toMsg(frame, msg);
+  msg.header.stamp = ros::Time(stamp);
+  msg.header.frame_id = "camera_optical_frame";
+  return msg;
+}
+
+std::string replaced(std::string text, const std::string& from, const std::string& to) {
+  const auto pos = text.find(from);
+  if (pos != std::string::npos) text.replace(pos, from.size(), to);
+  return text;
+}
+}  // namespace
+
+class TriangulationRos : public ::testing::Test {
+ protected:
+  void SetUp() override { rig = core::loadRig(kRigFile); }
+  ros::NodeHandle nh;
+  core::RigConfig rig;
+};
+
+TEST_F(TriangulationRos, CandidatesMatchTheTruth) {
+  ros::Publisher info_pub = nh.advertise<sensor_msgs::CameraInfo>("/rig/camera/camera_info", 1, true);
+  ros::Publisher blobs_pub = nh.advertise<Blobs>("/rig/blobs", 50);
+  Inbox<Candidates> inbox(nh, "/rig/candidates");
+  info_pub.publish(conversions::toCameraInfo(rig.camera, "camera_optical_frame"));
+  ASSERT_TRUE(waitFor([&] { return blobs_pub.getNumSubscribers() > 0 && inbox.sub.getNumPublishers() > 0; }, 20.0))
+      << "triangulation node did not connect";
+  ros::WallDuration(0.3).sleep();  // camera_info delivered
+
+  synthetic::SyntheticFace face(rig, 300, 7);
+  std::vector<synthetic::SyntheticFrame> frames;
+  const int n = 20;
+  for (int f = 0; f < n; ++f) {
+    frames.push_back(face.frame(f, 0.1));
+    blobs_pub.publish(toBlobsMsg(frames.back().blobs, 100.0 + f / 30.0));
+    ros::WallDuration(0.02).sleep();
+  }
+  ASSERT_TRUE(waitFor([&] { return inbox.size() >= static_cast<std::size_t>(n); }, 20.0)) << inbox.size();
+
+  int true_pairs = 0, found = 0, triples = 0, found_triples = 0;
+  double sq = 0.0;
+  for (const auto& msg : inbox.all()) {
+    const int f = static_cast<int>(msg->frame);
+    ASSERT_GE(f, 0);
+    ASSERT_LT(f, n);
+    EXPECT_NEAR(msg->header.stamp.toSec(), 100.0 + f / 30.0, 1e-6);
+    EXPECT_EQ(msg->header.frame_id, "camera_optical_frame");
+    std::map<std::tuple<int, int, int>, geometry_msgs::Point> by_blobs;
+    for (const Candidate& c : msg->candidates) {
+      by_blobs[{c.frontal_blob, c.left_blob, c.right_blob}] = c.position;
+      EXPECT_TRUE(c.mirrors >= 1 && c.mirrors <= 3);
+      EXPECT_GE(c.residual, 0.0f);
+    }
+    for (const auto& m : frames[f].markers) {
+      if (m.blob[0] < 0) continue;
+      const std::tuple<int, int, int> keys[3] = {
+          {m.blob[0], m.blob[1], -1}, {m.blob[0], -1, m.blob[2]}, {m.blob[0], m.blob[1], m.blob[2]}};
+      for (int k = 0; k < 3; ++k) {
+        const bool expected = k == 0 ? m.blob[1] >= 0 : k == 1 ? m.blob[2] >= 0 : (m.blob[1] >= 0 && m.blob[2] >= 0);
+        if (!expected) continue;
+        (k == 2 ? triples : true_pairs)++;
+        auto it = by_blobs.find(keys[k]);
+        if (it == by_blobs.end()) continue;
+        (k == 2 ? found_triples : found)++;
+        const Eigen::Vector3d p(it->second.x, it->second.y, it->second.z);
+        if (k < 2) sq += (p - m.position).squaredNorm();
+      }
+    }
+  }
+  std::printf("[triangulation rostest] %d true pairs, %.3f%% found, 2-view RMS %.4f mm; %d triples, %.3f%% found\n",
+              true_pairs, 100.0 * found / std::max(1, true_pairs), 1e3 * std::sqrt(sq / std::max(1, found)), triples,
+              100.0 * found_triples / std::max(1, triples));
+  ASSERT_GT(true_pairs, 2000);
+  EXPECT_GE(double(found) / true_pairs, 0.999);
+  EXPECT_GE(double(found_triples) / triples, 0.999);
+  EXPECT_LT(std::sqrt(sq / found), 0.3e-3);
+
+  // Bad frames are skipped (no output for them), and the node keeps working.
+  core::BlobFrame bad = frames[0].blobs;
+  bad.frame = 1000;
+  bad.blobs[3].x = std::nan("");
+  blobs_pub.publish(toBlobsMsg(bad, 200.0));
+  Blobs wrong_view = toBlobsMsg(frames[1].blobs, 201.0);
+  wrong_view.frame = 1001;
+  wrong_view.blobs[0].view = 7;
+  blobs_pub.publish(wrong_view);
+  Blobs wrong_size = toBlobsMsg(frames[2].blobs, 202.0);
+  wrong_size.frame = 1002;
+  wrong_size.image_width = 1280;
+  blobs_pub.publish(wrong_size);
+  core::BlobFrame good = frames[3].blobs;
+  good.frame = 1003;
+  blobs_pub.publish(toBlobsMsg(good, 203.0));
+  ASSERT_TRUE(waitFor([&] { return inbox.size() >= static_cast<std::size_t>(n + 1); }, 10.0));
+  ros::WallDuration(0.3).sleep();
+  const auto all = inbox.all();
+  EXPECT_EQ(all.size(), static_cast<std::size_t>(n + 1));
+  EXPECT_EQ(all.back()->frame, 1003u);
+  EXPECT_FALSE(all.back()->candidates.empty());
+}
+
+TEST_F(TriangulationRos, MissingCameraInfoIsReportedAndFramesSkipped) {
+  Inbox<diagnostic_msgs::DiagnosticArray> diagnostics(nh, "/diagnostics");
+  ros::param::set("/nocam/triangulation/rig_file", kRigFile);
+  nodelet::Loader loader(true);
+  ASSERT_TRUE(loader.load("/nocam/triangulation", "mirror_mocap/TriangulationNodelet", nodelet::M_string(),
+                          nodelet::V_string()));
+  ros::Publisher blobs_pub = nh.advertise<Blobs>("/nocam/blobs", 5);
+  Inbox<Candidates> inbox(nh, "/nocam/candidates");
+  ASSERT_TRUE(waitFor([&] { return blobs_pub.getNumSubscribers() > 0; }, 10.0));
+  synthetic::SyntheticFace face(rig, 100, 3);
+  for (int i = 0; i < 5; ++i) {
+    blobs_pub.publish(toBlobsMsg(face.frame(i, 0.1).blobs, 10.0 + i));
+    ros::WallDuration(0.05).sleep();
+  }
+  auto reported = [&] {
+    for (const auto& array : diagnostics.all()) {
+      for (const auto& status : array->status) {
+        if (status.name.find("nocam") != std::string::npos && status.level == diagnostic_msgs::DiagnosticStatus::ERROR &&
+            status.message.find("camera_info") != std::string::npos) {
+          return true;
+        }
+      }
+    }
+    return false;
+  };
+  EXPECT_TRUE(waitFor(reported, 5.0)) << "no diagnostics ERROR naming camera_info";
+  EXPECT_EQ(inbox.size(), 0u);
+}
+
+// Invalid parameters: a clear fatal error naming the parameter, and the nodelet does not subscribe.
+TEST_F(TriangulationRos, InvalidParametersAreFatalAndNotSubscribed) {
+  Inbox<rosgraph_msgs::Log> log(nh, "/rosout");
+  std::ifstream in(kRigFile);
+  const std::string text((std::istreambuf_iterator<char>(in)), std::istreambuf_iterator<char>());
+  const std::string zero_normal = "/tmp/triangulation_rostest_zero_normal.yaml";
+  std::ofstream(zero_normal) << replaced(text, "normal: [0.994427700126074, 0.0, -0.10542081967983043]",
+                                         "normal: [0.0, 0.0, 0.0]");
+  const std::string behind = "/tmp/triangulation_rostest_behind.yaml";
+  std::ofstream(behind) << replaced(text, "distance: 0.19495151071131417", "distance: -0.19495151071131417");
+  const std::string nan_normal = "/tmp/triangulation_rostest_nan.yaml";
+  std::ofstream(nan_normal) << replaced(text, "normal: [0.994427700126074, 0.0, -0.10542081967983043]",
+                                        "normal: [.nan, 0.0, -0.10542081967983043]");
+
+  // The log's node name is the test process's (the nodelets run in it): tell the cases apart by
+  // what the message must say besides the parameter name.
+  struct Case {
+    std::string ns, param, detail;
+  };
+  const std::vector<Case> cases = {{"badband", "band_px", "-1"},
+                                   {"zeroband", "band_px", "got 0"},
+                                   {"zeronormal", "rig_file", "zero_normal.yaml"},
+                                   {"behind", "rig_file", "behind.yaml"},
+                                   {"nannormal", "rig_file", "nan.yaml"},
+                                   {"nofile", "rig_file", "/nonexistent/rig.yaml"}};
+  ros::WallDuration(0.3).sleep();  // /rosout subscription connected
+  ros::param::set("/badband/triangulation/band_px", -1.0);
+  ros::param::set("/zeroband/triangulation/band_px", 0.0);
+  ros::param::set("/zeronormal/triangulation/rig_file", zero_normal);
+  ros::param::set("/behind/triangulation/rig_file", behind);
+  ros::param::set("/nannormal/triangulation/rig_file", nan_normal);
+  ros::param::set("/nofile/triangulation/rig_file", std::string("/nonexistent/rig.yaml"));
+  for (const Case& c : cases) {
+    if (c.param != "rig_file") ros::param::set("/" + c.ns + "/triangulation/rig_file", kRigFile);
+  }
+  nodelet::Loader loader(true);
+  std::vector<ros::Publisher> pubs;
+  for (const Case& c : cases) {
+    ASSERT_TRUE(loader.load("/" + c.ns + "/triangulation", "mirror_mocap/TriangulationNodelet", nodelet::M_string(),
+                            nodelet::V_string()));
+    pubs.push_back(nh.advertise<Blobs>("/" + c.ns + "/blobs", 1));
+  }
+  ros::WallDuration(1.0).sleep();
+  for (std::size_t i = 0; i < cases.size(); ++i) {
+    EXPECT_EQ(pubs[i].getNumSubscribers(), 0u) << cases[i].ns << " subscribed despite an invalid parameter";
+    auto fatal_named = [&] {
+      for (const auto& m : log.all()) {
+        if (m->level == rosgraph_msgs::Log::FATAL && m->msg.find("~" + cases[i].param) != std::string::npos &&
+            m->msg.find(cases[i].detail) != std::string::npos) {
+          return true;
+        }
+      }
+      return false;
+    };
+    EXPECT_TRUE(waitFor(fatal_named, 3.0)) << cases[i].ns << ": no FATAL naming ~" << cases[i].param;
+  }
+  // The zero-normal case names the mirror key too.
+  bool names_key = false;
+  for (const auto& m : log.all()) {
+    if (m->msg.find("rig_file") != std::string::npos && m->msg.find("normal") != std::string::npos) names_key = true;
+  }
+  EXPECT_TRUE(names_key);
+}
+
+int main(int argc, char** argv) {
+  ::testing::InitGoogleTest(&argc, argv);
+  ros::init(argc, argv, "triangulation_test");
+  ros::AsyncSpinner spinner(2);
+  spinner.start();
+  const int result = RUN_ALL_TESTS();
+  spinner.stop();
+  ros::shutdown();
+  return result;
+}
