@@ -98,6 +98,14 @@ void ConstantVelocityKalman::reset(const State& state, const Covariance& covaria
   initialised_ = x_.allFinite() && P_.allFinite();
 }
 
+void ConstantVelocityKalman::restart(double position, double velocity) {
+  const double R = R_, q = q_;
+  reset(position, velocity);
+  R_ = R;
+  q_ = q;
+  P_(0, 0) = R;
+}
+
 void ConstantVelocityKalman::clear() {
   initialised_ = false;
   x_.setZero();

@@ -90,6 +90,8 @@ class ConstantVelocityKalman {
   // Adapted noise is reset to the initial values.
   void reset(double position, double velocity = 0.0);
   void reset(const State& state, const Covariance& covariance);
+  // Like reset(position, velocity) but keeps the adapted noise (re-locking after a gap).
+  void restart(double position, double velocity = 0.0);
   // Back to "not initialised" (update() then returns NotInitialised).
   void clear();
   bool initialised() const { return initialised_; }
