@@ -1,0 +1,456 @@
+#include "mirror_mocap/core/head_pose.h"
+
+#include <algorithm>
+#include <cmath>
+#include <limits>
+#include <stdexcept>
+#include <string>
+
+namespace mirror_mocap {
+namespace core {
+
+namespace {
+constexpr double kNaN = std::numeric_limits<double>::quiet_NaN();
+constexpr double kDeg2 = (M_PI / 180.0) * (M_PI / 180.0);
+
+Eigen::Isometry3d nanPose() {
+  Eigen::Isometry3d T;
+  T.matrix().setConstant(kNaN);
+  return T;
+}
+
+void requirePositive(double v, const char* name) {
+  if (!std::isfinite(v) || v <= 0.0)
+    throw std::invalid_argument(std::string("HeadPoseParams.") + name + " must be finite and > 0, got " + std::to_string(v));
+}
+}  // namespace
+
+const char* headPoseStatusName(HeadPoseStatus s) {
+  switch (s) {
+    case HeadPoseStatus::Measured: return "measured";
+    case HeadPoseStatus::Predicted: return "predicted";
+    case HeadPoseStatus::Lost: return "lost";
+  }
+  return "unknown";
+}
+
+std::array<ConstantVelocityKalmanParams, kNumHeadPoseAxes> defaultHeadPoseFilters() {
+  const double T = kPaperFramePeriod;
+  const std::array<double, kNumHeadPoseAxes> meas{0.684 * kDeg2, 0.858 * kDeg2, 0.985 * kDeg2, 1.00e-6, 1.00e-6, 1.56e-6};
+  const std::array<double, kNumHeadPoseAxes> vel_change{43.77 * kDeg2, 24.62 * kDeg2, 2.736 * kDeg2, 27.0e-6, 27.0e-6, 27.0e-6};
+  std::array<ConstantVelocityKalmanParams, kNumHeadPoseAxes> f;
+  for (int i = 0; i < kNumHeadPoseAxes; ++i) {
+    auto& p = f[static_cast<std::size_t>(i)];
+    p.measurement_variance = meas[static_cast<std::size_t>(i)];
+    p.process_noise_density = processNoiseDensityFromVelocityChange(vel_change[static_cast<std::size_t>(i)], T);
+    p.angular = i < 3;
+    // A head at rest may start moving at ~1 rad/s, ~0.3 m/s.
+    p.initial_velocity_variance = i < 3 ? 1.0 : 0.09;
+    p.adaptive.enabled = true;
+    p.adaptive.forgetting = 0.03;
+    p.adaptive.warmup = 15;
+    p.adaptive.min_scale = 1e-3;
+    p.adaptive.max_scale = 1e2;
+  }
+  return f;
+}
+
+HeadPoseParams::HeadPoseParams() : filters(defaultHeadPoseFilters()) {}
+
+HeadPoseEstimator::HeadPoseEstimator(const MarkerLayout& layout, const HeadPoseParams& params)
+    : layout_(layout), params_(params),
+      filters_{ConstantVelocityKalman(params.filters[0]), ConstantVelocityKalman(params.filters[1]),
+               ConstantVelocityKalman(params.filters[2]), ConstantVelocityKalman(params.filters[3]),
+               ConstantVelocityKalman(params.filters[4]), ConstantVelocityKalman(params.filters[5])} {
+  requirePositive(params_.search_radius, "search_radius");
+  requirePositive(params_.rigidity_tolerance, "rigidity_tolerance");
+  requirePositive(params_.max_marker_residual, "max_marker_residual");
+  requirePositive(params_.acquire_tolerance, "acquire_tolerance");
+  if (params_.min_markers < 3) throw std::invalid_argument("HeadPoseParams.min_markers must be >= 3");
+  if (params_.min_markers_acquire < 3) throw std::invalid_argument("HeadPoseParams.min_markers_acquire must be >= 3");
+  if (params_.max_frames_without_fit < 0) throw std::invalid_argument("HeadPoseParams.max_frames_without_fit must be >= 0");
+  if (params_.acquire_after_misses < 0) throw std::invalid_argument("HeadPoseParams.acquire_after_misses must be >= 0");
+  if (params_.max_acquire_triples < 1) throw std::invalid_argument("HeadPoseParams.max_acquire_triples must be >= 1");
+
+  head_ = layout_.headMarkerIndices();
+  const int n = static_cast<int>(head_.size());
+  if (n < 3 || n < params_.min_markers) {
+    throw std::invalid_argument("marker layout has " + std::to_string(n) + " head markers; head pose needs at least " +
+                                std::to_string(std::max(3, params_.min_markers)));
+  }
+  for (int h : head_) {
+    neutral_.push_back(layout_.markers[static_cast<std::size_t>(h)].neutral_position);
+    colour_.push_back(layout_.markers[static_cast<std::size_t>(h)].colour_class);
+  }
+  neutral_distance_.resize(n, n);
+  for (int i = 0; i < n; ++i)
+    for (int j = 0; j < n; ++j) neutral_distance_(i, j) = (neutral_[static_cast<std::size_t>(i)] - neutral_[static_cast<std::size_t>(j)]).norm();
+
+  // Acquisition triples, widest (largest triangle area) first: best conditioned hypotheses.
+  std::vector<std::pair<double, std::array<int, 3>>> tri;
+  for (int a = 0; a < n; ++a)
+    for (int b = a + 1; b < n; ++b)
+      for (int c = b + 1; c < n; ++c) {
+        const Eigen::Vector3d& pa = neutral_[static_cast<std::size_t>(a)];
+        const double area = 0.5 * (neutral_[static_cast<std::size_t>(b)] - pa).cross(neutral_[static_cast<std::size_t>(c)] - pa).norm();
+        if (area > 1e-6) tri.push_back({area, {a, b, c}});
+      }
+  if (tri.empty()) throw std::invalid_argument("marker layout: head markers are collinear, no pose can be fitted");
+  std::sort(tri.begin(), tri.end(), [](const auto& x, const auto& y) { return x.first > y.first; });
+  for (std::size_t i = 0; i < tri.size() && static_cast<int>(i) < params_.max_acquire_triples; ++i) triples_.push_back(tri[i].second);
+}
+
+void HeadPoseEstimator::reset() {
+  // Back to Table 2's noise as well: a new recording starts from nothing learnt.
+  for (int i = 0; i < kNumHeadPoseAxes; ++i)
+    filters_[static_cast<std::size_t>(i)] = ConstantVelocityKalman(params_.filters[static_cast<std::size_t>(i)]);
+  tracking_ = false;
+  has_stamp_ = false;
+  frames_without_fit_ = 0;
+}
+
+int HeadPoseEstimator::nearestCandidate(const CandidateFrame& frame, int head, const Eigen::Vector3d& p, double radius,
+                                        const std::vector<int>& taken) const {
+  int best = -1;
+  double best_d2 = radius * radius;
+  const std::uint8_t colour = colour_[static_cast<std::size_t>(head)];
+  for (std::size_t c = 0; c < frame.candidates.size(); ++c) {
+    const Candidate& cand = frame.candidates[c];
+    if (cand.colour_class != colour) continue;
+    const double d2 = (cand.position - p).squaredNorm();
+    if (d2 < best_d2 && std::find(taken.begin(), taken.end(), static_cast<int>(c)) == taken.end()) {
+      best_d2 = d2;
+      best = static_cast<int>(c);
+    }
+  }
+  return best;
+}
+
+void HeadPoseEstimator::consolidate(const CandidateFrame& frame, Match& m) const {
+  const int n = static_cast<int>(head_.size());
+  auto pos = [&](int h) -> const Eigen::Vector3d& {
+    return frame.candidates[static_cast<std::size_t>(m.candidate[static_cast<std::size_t>(h)])].position;
+  };
+  std::vector<int> matched;
+  for (int h = 0; h < n; ++h)
+    if (m.candidate[static_cast<std::size_t>(h)] >= 0) matched.push_back(h);
+  m.matched = static_cast<int>(matched.size());
+
+  // Largest subset whose pairwise distances all match the neutral layout (ties: smallest total
+  // disagreement). Exhaustive up to 16 matched markers, greedy beyond.
+  const int k = static_cast<int>(matched.size());
+  Eigen::MatrixXd err(k, k);
+  for (int i = 0; i < k; ++i)
+    for (int j = 0; j < k; ++j)
+      err(i, j) = std::abs((pos(matched[static_cast<std::size_t>(i)]) - pos(matched[static_cast<std::size_t>(j)])).norm() -
+                           neutral_distance_(matched[static_cast<std::size_t>(i)], matched[static_cast<std::size_t>(j)]));
+  const double tol = params_.rigidity_tolerance;
+  std::vector<int> keep;
+  if (k <= 16) {
+    int best_size = 0;
+    double best_err = INFINITY;
+    std::uint32_t best_mask = 0;
+    for (std::uint32_t mask = 1; mask < (1u << k); ++mask) {
+      const int size = __builtin_popcount(mask);
+      if (size < best_size) continue;
+      double total = 0.0;
+      bool ok = true;
+      for (int i = 0; i < k && ok; ++i) {
+        if (!(mask & (1u << i))) continue;
+        for (int j = i + 1; j < k; ++j) {
+          if (!(mask & (1u << j))) continue;
+          if (err(i, j) > tol) {
+            ok = false;
+            break;
+          }
+          total += err(i, j);
+        }
+      }
+      if (ok && (size > best_size || total < best_err)) {
+        best_size = size;
+        best_err = total;
+        best_mask = mask;
+      }
+    }
+    for (int i = 0; i < k; ++i)
+      if (best_mask & (1u << i)) keep.push_back(i);
+  } else {
+    for (int i = 0; i < k; ++i) keep.push_back(i);
+    for (;;) {
+      int worst = -1, worst_bad = 0;
+      for (int i : keep) {
+        int bad = 0;
+        for (int j : keep) bad += (i != j && err(i, j) > tol);
+        if (bad > worst_bad) {
+          worst_bad = bad;
+          worst = i;
+        }
+      }
+      if (worst < 0) break;
+      keep.erase(std::find(keep.begin(), keep.end(), worst));
+    }
+  }
+  std::vector<int> valid;
+  for (int i : keep) valid.push_back(matched[static_cast<std::size_t>(i)]);
+  for (int h : matched)
+    if (std::find(valid.begin(), valid.end(), h) == valid.end()) m.candidate[static_cast<std::size_t>(h)] = -1;
+
+  auto fit = [&](const std::vector<int>& hs) {
+    Eigen::Matrix3Xd from(3, static_cast<Eigen::Index>(hs.size())), to(3, static_cast<Eigen::Index>(hs.size()));
+    for (std::size_t i = 0; i < hs.size(); ++i) {
+      from.col(static_cast<Eigen::Index>(i)) = neutral_[static_cast<std::size_t>(hs[i])];
+      to.col(static_cast<Eigen::Index>(i)) = pos(hs[i]);
+    }
+    return fitRigidTransform(from, to);
+  };
+
+  // Leave-one-out residual of each valid marker: its distance from the pose fitted to the others.
+  // Unlike the plain residual, the fit cannot bend towards the marker it is judging.
+  auto worstMarker = [&](const std::vector<int>& hs, const RigidFit& all) {
+    int worst = -1;
+    double worst_r = params_.max_marker_residual;
+    for (std::size_t i = 0; i < hs.size(); ++i) {
+      const int h = hs[i];
+      double r;
+      if (static_cast<int>(hs.size()) > params_.min_markers) {
+        std::vector<int> others = hs;
+        others.erase(others.begin() + static_cast<std::ptrdiff_t>(i));
+        const RigidFit f = fit(others);
+        if (!f.ok) continue;
+        r = (f.isometry() * neutral_[static_cast<std::size_t>(h)] - pos(h)).norm();
+      } else {
+        r = (all.isometry() * neutral_[static_cast<std::size_t>(h)] - pos(h)).norm();
+      }
+      if (r > worst_r) {
+        worst_r = r;
+        worst = h;
+      }
+    }
+    return worst;
+  };
+
+  m.fit = RigidFit();
+  bool searched_again = false;
+  while (static_cast<int>(valid.size()) >= params_.min_markers) {
+    m.fit = fit(valid);
+    if (!m.fit.ok) break;
+    const int worst = worstMarker(valid, m.fit);
+    if (worst >= 0) {  // drop the marker that disagrees most with the others, then refit
+      m.candidate[static_cast<std::size_t>(worst)] = -1;
+      valid.erase(std::find(valid.begin(), valid.end(), worst));
+      m.fit.ok = false;
+      continue;
+    }
+    if (searched_again) break;
+    searched_again = true;
+    // Look again for missing head markers next to the fitted pose.
+    const Eigen::Isometry3d T = m.fit.isometry();
+    std::vector<int> taken;
+    for (int c : m.candidate)
+      if (c >= 0) taken.push_back(c);
+    bool added = false;
+    for (int h = 0; h < n; ++h) {
+      if (m.candidate[static_cast<std::size_t>(h)] >= 0) continue;
+      const int c = nearestCandidate(frame, h, T * neutral_[static_cast<std::size_t>(h)], params_.max_marker_residual, taken);
+      if (c < 0) continue;
+      m.candidate[static_cast<std::size_t>(h)] = c;
+      taken.push_back(c);
+      valid.push_back(h);
+      added = true;
+    }
+    if (!added) break;
+  }
+  if (m.fit.ok && static_cast<int>(valid.size()) < params_.min_markers) m.fit.ok = false;
+  m.valid = m.fit.ok ? static_cast<int>(valid.size()) : 0;
+  if (!m.fit.ok) std::fill(m.candidate.begin(), m.candidate.end(), -1);
+}
+
+HeadPoseEstimator::Match HeadPoseEstimator::localSearch(const CandidateFrame& frame, const Eigen::Isometry3d& predicted) const {
+  Match m;
+  m.candidate.assign(head_.size(), -1);
+  std::vector<int> taken;
+  for (std::size_t h = 0; h < head_.size(); ++h) {
+    const int c = nearestCandidate(frame, static_cast<int>(h), predicted * neutral_[h], params_.search_radius, taken);
+    m.candidate[h] = c;
+    if (c >= 0) taken.push_back(c);
+  }
+  consolidate(frame, m);
+  return m;
+}
+
+HeadPoseEstimator::Match HeadPoseEstimator::acquire(const CandidateFrame& frame) const {
+  const int n = static_cast<int>(head_.size());
+  const double tol = params_.acquire_tolerance;
+  const int need = std::min(params_.min_markers_acquire, n);
+  // Candidates per head marker colour.
+  std::vector<std::vector<int>> by_colour(256);
+  for (std::size_t c = 0; c < frame.candidates.size(); ++c)
+    if (frame.candidates[c].position.allFinite()) by_colour[frame.candidates[c].colour_class].push_back(static_cast<int>(c));
+
+  Match best;
+  best.candidate.assign(head_.size(), -1);
+  auto better = [](const Match& a, const Match& b) {
+    return a.valid > b.valid || (a.valid == b.valid && a.valid > 0 && a.fit.rms < b.fit.rms);
+  };
+  for (const auto& tr : triples_) {
+    const int a = tr[0], b = tr[1], c = tr[2];
+    const auto& ca = by_colour[colour_[static_cast<std::size_t>(a)]];
+    const auto& cb = by_colour[colour_[static_cast<std::size_t>(b)]];
+    const auto& cc = by_colour[colour_[static_cast<std::size_t>(c)]];
+    const double dab = neutral_distance_(a, b), dac = neutral_distance_(a, c), dbc = neutral_distance_(b, c);
+    for (int i : ca) {
+      const Eigen::Vector3d& pi = frame.candidates[static_cast<std::size_t>(i)].position;
+      for (int j : cb) {
+        if (j == i) continue;
+        const Eigen::Vector3d& pj = frame.candidates[static_cast<std::size_t>(j)].position;
+        if (std::abs((pi - pj).norm() - dab) > tol) continue;
+        for (int k : cc) {
+          if (k == i || k == j) continue;
+          const Eigen::Vector3d& pk = frame.candidates[static_cast<std::size_t>(k)].position;
+          if (std::abs((pi - pk).norm() - dac) > tol || std::abs((pj - pk).norm() - dbc) > tol) continue;
+          Eigen::Matrix3d from, to;
+          from << neutral_[static_cast<std::size_t>(a)], neutral_[static_cast<std::size_t>(b)], neutral_[static_cast<std::size_t>(c)];
+          to << pi, pj, pk;
+          const RigidFit hyp = fitRigidTransform(Eigen::Matrix3Xd(from), Eigen::Matrix3Xd(to));
+          if (!hyp.ok) continue;
+          // Count the head markers this hypothesis explains before the (costlier) consolidation.
+          const Eigen::Isometry3d T = hyp.isometry();
+          Match m;
+          m.candidate.assign(head_.size(), -1);
+          m.candidate[static_cast<std::size_t>(a)] = i;
+          m.candidate[static_cast<std::size_t>(b)] = j;
+          m.candidate[static_cast<std::size_t>(c)] = k;
+          std::vector<int> taken{i, j, k};
+          int explained = 3;
+          for (int h = 0; h < n; ++h) {
+            if (h == a || h == b || h == c) continue;
+            const int found = nearestCandidate(frame, h, T * neutral_[static_cast<std::size_t>(h)], params_.acquire_tolerance, taken);
+            if (found < 0) continue;
+            m.candidate[static_cast<std::size_t>(h)] = found;
+            taken.push_back(found);
+            ++explained;
+          }
+          if (explained < need || explained < best.valid) continue;
+          consolidate(frame, m);
+          if (m.valid >= need && better(m, best)) best = m;
+          if (best.valid == n) return best;  // every head marker explained: nothing can beat it
+        }
+      }
+    }
+    // Enough of the head is explained; more triples cost time without changing the answer.
+    if (best.valid >= std::max(need, n - 2)) break;
+  }
+  return best;
+}
+
+void HeadPoseEstimator::restartFilters(const Eigen::Vector3d& angles, const Eigen::Vector3d& t) {
+  for (int i = 0; i < kNumHeadPoseAxes; ++i) {
+    const double z = i < 3 ? angles(i) : t(i - 3);
+    auto& f = filters_[static_cast<std::size_t>(i)];
+    // The first acquisition starts from Table 2's noise; a re-lock keeps what was learnt.
+    if (f.acceptedUpdates() > 0 || f.initialised()) f.restart(z); else f.reset(z);
+  }
+}
+
+void HeadPoseEstimator::fillFilterOutputs(HeadPoseEstimate& out) const {
+  for (int i = 0; i < kNumHeadPoseAxes; ++i) {
+    out.measurement_variance[static_cast<std::size_t>(i)] = filters_[static_cast<std::size_t>(i)].measurementVariance();
+    out.process_noise_density[static_cast<std::size_t>(i)] = filters_[static_cast<std::size_t>(i)].processNoiseDensity();
+  }
+  if (!tracking_) return;
+  out.angles = Eigen::Vector3d(filters_[0].position(), filters_[1].position(), filters_[2].position());
+  out.angular_rates = Eigen::Vector3d(filters_[0].velocity(), filters_[1].velocity(), filters_[2].velocity());
+  const Eigen::Vector3d t(filters_[3].position(), filters_[4].position(), filters_[5].position());
+  out.linear_velocity = Eigen::Vector3d(filters_[3].velocity(), filters_[4].velocity(), filters_[5].velocity());
+  out.pose = poseFromEulerZYX(out.angles, t);
+}
+
+HeadPoseEstimate HeadPoseEstimator::process(const CandidateFrame& frame) {
+  HeadPoseEstimate out;
+  out.stamp = frame.stamp;
+  out.frame = frame.frame;
+  out.pose = nanPose();
+  out.measured_pose = nanPose();
+  out.angles = out.angular_rates = out.linear_velocity = Eigen::Vector3d::Constant(kNaN);
+  out.fit_rms = kNaN;
+  out.num_head_markers = static_cast<int>(head_.size());
+  out.marker_candidate.assign(head_.size(), -1);
+
+  if (!std::isfinite(frame.stamp)) {
+    throw std::invalid_argument("HeadPoseEstimator::process: stamp is not finite");
+  }
+  if (has_stamp_ && !(frame.stamp > last_stamp_)) {
+    reset();
+    out.was_reset = true;
+  }
+  const double dt = has_stamp_ ? frame.stamp - last_stamp_ : 0.0;
+  has_stamp_ = true;
+  last_stamp_ = frame.stamp;
+
+  Match m;
+  Eigen::Vector3d hint = Eigen::Vector3d::Constant(kNaN);
+  if (tracking_) {
+    for (auto& f : filters_) f.predict(dt);
+    hint = Eigen::Vector3d(filters_[0].position(), filters_[1].position(), filters_[2].position());
+    const Eigen::Isometry3d predicted =
+        poseFromEulerZYX(hint, Eigen::Vector3d(filters_[3].position(), filters_[4].position(), filters_[5].position()));
+    m = localSearch(frame, predicted);
+    out.num_matched = m.matched;
+  }
+  if (!m.fit.ok && (!tracking_ || frames_without_fit_ + 1 >= params_.acquire_after_misses)) {
+    const Match acquired = acquire(frame);
+    if (acquired.fit.ok) {
+      m = acquired;
+      out.acquired = true;
+      out.num_matched = std::max(out.num_matched, m.matched);
+    }
+  }
+
+  if (m.fit.ok) {
+    const Eigen::Vector3d angles = eulerZYXFromRotation(m.fit.rotation, hint);
+    out.has_fit = true;
+    out.measured_pose = m.fit.isometry();
+    out.fit_rms = m.fit.rms;
+    out.num_valid = m.valid;
+    out.marker_candidate = m.candidate;
+    if (!tracking_ || out.acquired) {
+      restartFilters(angles, m.fit.translation);
+    } else {
+      for (int i = 0; i < kNumHeadPoseAxes; ++i) {
+        const double z = i < 3 ? angles(i) : m.fit.translation(i - 3);
+        if (filters_[static_cast<std::size_t>(i)].update(z) == KalmanUpdateResult::RejectedGate) {
+          // A fit the motion model cannot explain: trust the markers, restart this axis.
+          filters_[static_cast<std::size_t>(i)].restart(z);
+        }
+      }
+    }
+    tracking_ = true;
+    frames_without_fit_ = 0;
+    out.status = HeadPoseStatus::Measured;
+  } else if (tracking_) {
+    ++frames_without_fit_;
+    if (frames_without_fit_ > params_.max_frames_without_fit) {
+      for (auto& f : filters_) f.clear();
+      tracking_ = false;
+      out.status = HeadPoseStatus::Lost;
+    } else {
+      out.status = HeadPoseStatus::Predicted;
+    }
+  } else {
+    ++frames_without_fit_;
+    out.status = HeadPoseStatus::Lost;
+  }
+  out.frames_without_fit = frames_without_fit_;
+  fillFilterOutputs(out);
+  return out;
+}
+
+CandidateFrame toHeadFrame(const CandidateFrame& frame, const Eigen::Isometry3d& camera_from_head) {
+  CandidateFrame out = frame;
+  const Eigen::Isometry3d head_from_camera = camera_from_head.inverse();
+  for (Candidate& c : out.candidates) c.position = head_from_camera * c.position;
+  return out;
+}
+
+}  // namespace core
+}  // namespace mirror_mocap

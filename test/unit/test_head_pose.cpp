@@ -1,0 +1,312 @@
+// Head pose estimation against ground truth on a synthetic scene (test_head_pose_scene.h): accuracy,
+// hidden and false head markers, prediction and re-lock, loss, stamps going backwards, and the
+// Kalman-filtered pose compared with the raw per-frame Kabsch fit.
+#include <gtest/gtest.h>
+
+#include <cmath>
+#include <cstdio>
+#include <random>
+#include <stdexcept>
+
+#include "mirror_mocap/core/head_pose.h"
+#include "test_head_pose_scene.h"
+
+using namespace mirror_mocap::core;
+using namespace head_pose_scene;
+
+namespace {
+// Issue 5's limits.
+constexpr double kMaxRotRmsDeg = 0.3;
+constexpr double kMaxTransRmsMm = 0.5;
+
+struct ErrorStats {
+  double rot2 = 0.0, trans2 = 0.0;  // squared errors, rad^2 and m^2
+  double rot_jitter2 = 0.0, trans_jitter2 = 0.0;
+  int n = 0, jn = 0;
+  Eigen::Vector3d last_rot_err = Eigen::Vector3d::Constant(NAN), last_trans_err = Eigen::Vector3d::Constant(NAN);
+
+  void add(const Eigen::Isometry3d& est, const Eigen::Isometry3d& truth) {
+    // Rotation error as a vector (small angle), to measure jitter as its frame-to-frame change.
+    const Eigen::AngleAxisd aa(truth.linear().transpose() * est.linear());
+    const Eigen::Vector3d re = aa.angle() * aa.axis();
+    const Eigen::Vector3d te = est.translation() - truth.translation();
+    rot2 += re.squaredNorm();
+    trans2 += te.squaredNorm();
+    ++n;
+    if (last_rot_err.allFinite()) {
+      rot_jitter2 += (re - last_rot_err).squaredNorm();
+      trans_jitter2 += (te - last_trans_err).squaredNorm();
+      ++jn;
+    }
+    last_rot_err = re;
+    last_trans_err = te;
+  }
+  void breakJitter() { last_rot_err.setConstant(NAN); }
+  double rotRmsDeg() const { return std::sqrt(rot2 / n) / kDeg; }
+  double transRmsMm() const { return std::sqrt(trans2 / n) * 1e3; }
+  double rotJitterDeg() const { return std::sqrt(rot_jitter2 / jn) / kDeg; }
+  double transJitterMm() const { return std::sqrt(trans_jitter2 / jn) * 1e3; }
+};
+
+double rotErrDeg(const Eigen::Isometry3d& a, const Eigen::Isometry3d& b) {
+  return rotationAngleBetween(a.linear(), b.linear()) / kDeg;
+}
+double transErrMm(const Eigen::Isometry3d& a, const Eigen::Isometry3d& b) {
+  return (a.translation() - b.translation()).norm() * 1e3;
+}
+}  // namespace
+
+TEST(HeadPose, TracksASmoothClipWithinTheIssueLimits) {
+  const MarkerLayout layout = makeLayout();
+  HeadPoseEstimator est(layout);
+  std::mt19937 rng(1);
+  ErrorStats filtered, raw;
+  for (std::uint32_t f = 0; f < 450; ++f) {
+    const SceneFrame s = makeFrame(layout, f, f / kFps, {}, rng);
+    const HeadPoseEstimate e = est.process(s.candidates);
+    ASSERT_EQ(e.status, HeadPoseStatus::Measured) << "frame " << f;
+    ASSERT_TRUE(e.has_fit);
+    EXPECT_EQ(e.num_valid, 7) << "frame " << f;
+    EXPECT_EQ(e.acquired, f == 0) << "frame " << f;
+    // Every head marker took its own true candidate.
+    for (std::size_t h = 0; h < 7; ++h) EXPECT_EQ(e.marker_candidate[h], s.candidate_of_marker[h]) << "frame " << f;
+    EXPECT_LT(e.fit_rms, 0.7e-3);  // ~0.29 mm expected for 0.2 mm noise on 7 markers
+    if (f >= 30) {  // after the filters settle (1 s)
+      filtered.add(e.pose, s.truth);
+      raw.add(e.measured_pose, s.truth);
+    }
+  }
+  std::printf("[head pose] clean clip, %d frames: filtered rot RMS %.3f deg, trans RMS %.3f mm, jitter %.3f deg, "
+              "%.3f mm | raw Kabsch rot RMS %.3f deg, trans RMS %.3f mm, jitter %.3f deg, %.3f mm\n",
+              filtered.n, filtered.rotRmsDeg(), filtered.transRmsMm(), filtered.rotJitterDeg(), filtered.transJitterMm(),
+              raw.rotRmsDeg(), raw.transRmsMm(), raw.rotJitterDeg(), raw.transJitterMm());
+  EXPECT_LT(filtered.rotRmsDeg(), kMaxRotRmsDeg);
+  EXPECT_LT(filtered.transRmsMm(), kMaxTransRmsMm);
+  // The filter must not be worse than the raw fit it is given.
+  EXPECT_LT(filtered.rotRmsDeg(), 1.1 * raw.rotRmsDeg());
+  EXPECT_LT(filtered.transRmsMm(), 1.1 * raw.transRmsMm());
+  EXPECT_LT(filtered.rotJitterDeg(), raw.rotJitterDeg());
+  EXPECT_LT(filtered.transJitterMm(), raw.transJitterMm());
+}
+
+TEST(HeadPose, FirstFrameIsFoundByAFullSearchAwayFromIdentity) {
+  const MarkerLayout layout = makeLayout();
+  std::mt19937 rng(2);
+  for (double t0 : {0.0, 1.3, 2.9, 4.4}) {
+    HeadPoseEstimator est(layout);
+    const SceneFrame s = makeFrame(layout, 0, t0, {}, rng);
+    ASSERT_GT(rotationAngleBetween(s.truth.linear(), Eigen::Matrix3d::Identity()) / kDeg, 5.0);
+    const HeadPoseEstimate e = est.process(s.candidates);
+    ASSERT_EQ(e.status, HeadPoseStatus::Measured) << t0;
+    EXPECT_TRUE(e.acquired);
+    EXPECT_LT(rotErrDeg(e.pose, s.truth), 0.5);
+    EXPECT_LT(transErrMm(e.pose, s.truth), 1.0);
+  }
+}
+
+TEST(HeadPose, TwoHeadMarkersHiddenOrReplacedForThirtyFrames) {
+  const MarkerLayout layout = makeLayout();
+  for (const bool replace : {false, true}) {
+    HeadPoseEstimator est(layout);
+    std::mt19937 rng(replace ? 4 : 3);
+    ErrorStats window;
+    for (std::uint32_t f = 0; f < 200; ++f) {
+      SceneOptions opt;
+      const bool in_window = f >= 100 && f < 130;
+      if (in_window) (replace ? opt.replaced : opt.hidden) = {1, 4};  // an ear and the nose column
+      const SceneFrame s = makeFrame(layout, f, f / kFps, opt, rng);
+      const HeadPoseEstimate e = est.process(s.candidates);
+      ASSERT_EQ(e.status, HeadPoseStatus::Measured) << "frame " << f << (replace ? " replaced" : " hidden");
+      if (in_window) {
+        EXPECT_EQ(e.num_valid, 5) << "frame " << f;
+        EXPECT_EQ(e.marker_candidate[1], -1);  // the false candidates are never used
+        EXPECT_EQ(e.marker_candidate[4], -1);
+        window.add(e.pose, s.truth);
+      } else {
+        EXPECT_EQ(e.num_valid, 7) << "frame " << f;
+      }
+    }
+    std::printf("[head pose] two of seven head markers %s for 30 frames: rot RMS %.3f deg, trans RMS %.3f mm\n",
+                replace ? "replaced by false candidates" : "hidden", window.rotRmsDeg(), window.transRmsMm());
+    EXPECT_LT(window.rotRmsDeg(), 2.0 * kMaxRotRmsDeg);
+    EXPECT_LT(window.transRmsMm(), 2.0 * kMaxTransRmsMm);
+  }
+}
+
+TEST(HeadPose, AllHiddenForTenFramesIsPredictedAndReLocks) {
+  const MarkerLayout layout = makeLayout();
+  HeadPoseEstimator est(layout);
+  std::mt19937 rng(5);
+  const std::vector<int> all_head = {0, 1, 2, 3, 4, 5, 6};
+  int relock_frame = -1;
+  double max_pred_rot = 0.0, max_pred_trans = 0.0;
+  for (std::uint32_t f = 0; f < 220; ++f) {
+    SceneOptions opt;
+    const bool hidden = f >= 150 && f < 160;
+    if (hidden) opt.hidden = all_head;
+    const SceneFrame s = makeFrame(layout, f, f / kFps, opt, rng);
+    const HeadPoseEstimate e = est.process(s.candidates);
+    if (hidden) {
+      ASSERT_EQ(e.status, HeadPoseStatus::Predicted) << "frame " << f;
+      EXPECT_FALSE(e.has_fit);
+      EXPECT_EQ(e.num_valid, 0);
+      EXPECT_EQ(e.frames_without_fit, static_cast<int>(f - 149));
+      ASSERT_TRUE(e.pose.matrix().allFinite());
+      EXPECT_FALSE(e.measured_pose.matrix().allFinite());
+      max_pred_rot = std::max(max_pred_rot, rotErrDeg(e.pose, s.truth));
+      max_pred_trans = std::max(max_pred_trans, transErrMm(e.pose, s.truth));
+    } else if (f >= 160 && relock_frame < 0 && e.status == HeadPoseStatus::Measured) {
+      relock_frame = static_cast<int>(f);
+    }
+    if (f >= 160 && relock_frame >= 0 && static_cast<int>(f) >= relock_frame + 3) {
+      EXPECT_EQ(e.status, HeadPoseStatus::Measured);
+      EXPECT_LT(rotErrDeg(e.pose, s.truth), 2.0 * kMaxRotRmsDeg * 2.0) << "frame " << f;
+      EXPECT_LT(transErrMm(e.pose, s.truth), 2.0 * kMaxTransRmsMm * 2.0) << "frame " << f;
+    }
+  }
+  std::printf("[head pose] all head markers hidden 10 frames: prediction error up to %.2f deg, %.2f mm; "
+              "re-locked %d frame(s) after they returned\n",
+              max_pred_rot, max_pred_trans, relock_frame - 160 + 1);
+  ASSERT_GE(relock_frame, 160);
+  EXPECT_LT(relock_frame, 163);  // re-lock within 3 frames
+}
+
+TEST(HeadPose, LostAfterTooManyFramesNeverReportsAStalePoseAndReAcquires) {
+  const MarkerLayout layout = makeLayout();
+  HeadPoseParams params;
+  params.max_frames_without_fit = 5;
+  HeadPoseEstimator est(layout, params);
+  std::mt19937 rng(6);
+  for (std::uint32_t f = 0; f < 80; ++f) {
+    SceneOptions opt;
+    const bool hidden = f >= 30 && f < 60;
+    if (hidden) opt.hidden = {0, 1, 2, 3, 4, 5};  // one head marker left: no fit possible
+    const SceneFrame s = makeFrame(layout, f, f / kFps, opt, rng);
+    const HeadPoseEstimate e = est.process(s.candidates);
+    if (f >= 30 && f < 35) {
+      EXPECT_EQ(e.status, HeadPoseStatus::Predicted) << f;
+    } else if (f >= 35 && f < 60) {
+      ASSERT_EQ(e.status, HeadPoseStatus::Lost) << f;
+      EXPECT_FALSE(est.tracking());
+      EXPECT_TRUE(e.pose.matrix().array().isNaN().all());
+      EXPECT_TRUE(e.angles.array().isNaN().all());
+    } else {
+      ASSERT_EQ(e.status, HeadPoseStatus::Measured) << f;
+      EXPECT_LT(rotErrDeg(e.pose, s.truth), 1.0) << f;
+      EXPECT_EQ(e.acquired, f == 0 || f == 60) << f;
+    }
+  }
+}
+
+TEST(HeadPose, StampGoingBackwardsResets) {
+  const MarkerLayout layout = makeLayout();
+  HeadPoseEstimator est(layout);
+  std::mt19937 rng(7);
+  for (std::uint32_t f = 0; f < 60; ++f) est.process(makeFrame(layout, f, 10.0 + f / kFps, {}, rng).candidates);
+  // The bag loops: back to t = 10 s, where the head is somewhere else entirely.
+  const SceneFrame s = makeFrame(layout, 0, 10.0, {}, rng);
+  const HeadPoseEstimate e = est.process(s.candidates);
+  EXPECT_TRUE(e.was_reset);
+  EXPECT_TRUE(e.acquired);
+  ASSERT_EQ(e.status, HeadPoseStatus::Measured);
+  EXPECT_LT(rotErrDeg(e.pose, s.truth), 0.5);
+  // Velocity starts again from zero rather than the old clip's.
+  EXPECT_EQ(e.linear_velocity.norm(), 0.0);
+}
+
+TEST(HeadPose, VariableFrameIntervalsFromStamps) {
+  // Frames dropped irregularly (dt of 1, 2 or 3 frame periods): the filters use the stamps.
+  const MarkerLayout layout = makeLayout();
+  HeadPoseEstimator est(layout);
+  std::mt19937 rng(8);
+  ErrorStats stats;
+  std::uint32_t f = 0;
+  for (int k = 0; k < 250; ++k) {
+    f += 1 + static_cast<std::uint32_t>(rng() % 3 == 0) + static_cast<std::uint32_t>(rng() % 7 == 0);
+    const SceneFrame s = makeFrame(layout, f, f / kFps, {}, rng);
+    const HeadPoseEstimate e = est.process(s.candidates);
+    ASSERT_EQ(e.status, HeadPoseStatus::Measured);
+    if (k >= 30) stats.add(e.pose, s.truth);
+  }
+  std::printf("[head pose] irregular frame intervals: rot RMS %.3f deg, trans RMS %.3f mm\n", stats.rotRmsDeg(),
+              stats.transRmsMm());
+  EXPECT_LT(stats.rotRmsDeg(), kMaxRotRmsDeg);
+  EXPECT_LT(stats.transRmsMm(), kMaxTransRmsMm);
+}
+
+TEST(HeadPose, CandidatesReExpressedInTheHeadFrame) {
+  const MarkerLayout layout = makeLayout();
+  HeadPoseEstimator est(layout);
+  std::mt19937 rng(9);
+  SceneFrame s;
+  HeadPoseEstimate e;
+  for (std::uint32_t f = 0; f < 40; ++f) {
+    s = makeFrame(layout, f, f / kFps, {}, rng);
+    e = est.process(s.candidates);
+  }
+  const CandidateFrame head = toHeadFrame(s.candidates, e.pose);
+  ASSERT_EQ(head.candidates.size(), s.candidates.candidates.size());
+  EXPECT_EQ(head.stamp, s.candidates.stamp);
+  for (std::size_t i = 0; i < layout.markers.size(); ++i) {
+    const int c = s.candidate_of_marker[i];
+    ASSERT_GE(c, 0);
+    const Candidate& hc = head.candidates[static_cast<std::size_t>(c)];
+    EXPECT_EQ(hc.frontal_blob, s.candidates.candidates[static_cast<std::size_t>(c)].frontal_blob);
+    EXPECT_EQ(hc.left_blob, s.candidates.candidates[static_cast<std::size_t>(c)].left_blob);
+    // Head markers land on their neutral positions; facial markers within their few mm of expression.
+    const double tol = layout.markers[i].head_marker ? 1.0e-3 : 7.0e-3;
+    EXPECT_LT((hc.position - layout.markers[i].neutral_position).norm(), tol) << i;
+  }
+}
+
+TEST(HeadPose, RejectsLayoutsAndParametersItCannotUse) {
+  MarkerLayout layout = makeLayout(20);
+  for (auto& m : layout.markers) m.head_marker = false;
+  layout.markers[0].head_marker = layout.markers[1].head_marker = true;
+  try {
+    HeadPoseEstimator est(layout);
+    FAIL() << "no exception";
+  } catch (const std::invalid_argument& e) {
+    EXPECT_NE(std::string(e.what()).find("head markers"), std::string::npos) << e.what();
+  }
+  HeadPoseParams p;
+  p.search_radius = 0.0;
+  try {
+    HeadPoseEstimator est(makeLayout(20), p);
+    FAIL() << "no exception";
+  } catch (const std::invalid_argument& e) {
+    EXPECT_NE(std::string(e.what()).find("search_radius"), std::string::npos) << e.what();
+  }
+  p = HeadPoseParams();
+  p.min_markers = 2;
+  EXPECT_THROW(HeadPoseEstimator(makeLayout(20), p), std::invalid_argument);
+  // Table 2 in SI: 0.684 deg^2 and 1 mm^2 of measurement noise, 27 (mm/frame)^2 of velocity change.
+  const auto f = defaultHeadPoseFilters();
+  EXPECT_NEAR(f[kRx].measurement_variance, 0.684 * kDeg * kDeg, 1e-12);
+  EXPECT_NEAR(f[kTz].measurement_variance, 1.56e-6, 1e-15);
+  EXPECT_NEAR(f[kTx].process_noise_density, 27.0e-6 * std::pow(29.97, 3), 1e-9);
+  EXPECT_TRUE(f[kRz].angular);
+  EXPECT_FALSE(f[kTy].angular);
+}
+
+TEST(HeadPose, EmptyFramesAndNoHeadMarkersAreLostNotCrashes) {
+  const MarkerLayout layout = makeLayout();
+  HeadPoseEstimator est(layout);
+  CandidateFrame empty;
+  empty.stamp = 1.0;
+  const HeadPoseEstimate e = est.process(empty);
+  EXPECT_EQ(e.status, HeadPoseStatus::Lost);
+  EXPECT_TRUE(e.pose.matrix().array().isNaN().all());
+  // Only ghosts: nothing must be locked onto.
+  std::mt19937 rng(10);
+  SceneOptions opt;
+  opt.hidden = {0, 1, 2, 3, 4, 5, 6};
+  opt.ghost_ratio = 1.0;
+  for (int f = 0; f < 5; ++f) {
+    const SceneFrame s = makeFrame(layout, static_cast<std::uint32_t>(f), 2.0 + f / kFps, opt, rng);
+    EXPECT_EQ(est.process(s.candidates).status, HeadPoseStatus::Lost);
+  }
+  CandidateFrame bad;
+  bad.stamp = NAN;
+  EXPECT_THROW(est.process(bad), std::invalid_argument);
+}
