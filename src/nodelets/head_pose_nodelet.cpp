@@ -1,0 +1,205 @@
+// HeadPoseNodelet: 3D candidates (camera frame) -> head pose on tf2 and as PoseStamped, plus the
+// candidates re-expressed in the head frame. The maths is core::HeadPoseEstimator.
+//
+// Subscribes  candidates        (mirror_mocap/Candidates, camera optical frame)
+// Publishes   tf2               camera_frame -> head_frame (Measured or Predicted only)
+//             head_pose         (geometry_msgs/PoseStamped, camera_frame; Measured or Predicted only)
+//             candidates_head   (mirror_mocap/Candidates, head_frame; empty while the head is lost)
+//             /diagnostics      status, valid head markers, fit residual, filter noise
+// All outputs carry the input stamp.
+#include <diagnostic_updater/diagnostic_updater.h>
+#include <geometry_msgs/PoseStamped.h>
+#include <geometry_msgs/TransformStamped.h>
+#include <nodelet/nodelet.h>
+#include <pluginlib/class_list_macros.hpp>
+#include <ros/ros.h>
+#include <tf2_ros/transform_broadcaster.h>
+
+#include <cmath>
+#include <memory>
+#include <mutex>
+#include <sstream>
+#include <string>
+
+#include "mirror_mocap/Candidates.h"
+#include "mirror_mocap/core/head_pose.h"
+#include "mirror_mocap/core/marker_layout.h"
+#include "mirror_mocap/ros/conversions.h"
+
+namespace mirror_mocap {
+
+class HeadPoseNodelet : public nodelet::Nodelet {
+ private:
+  void onInit() override {
+    ros::NodeHandle& nh = getNodeHandle();
+    ros::NodeHandle& pnh = getPrivateNodeHandle();
+
+    std::string layout_file;
+    if (!pnh.getParam("layout_file", layout_file) || layout_file.empty()) {
+      NODELET_FATAL("parameter ~layout_file is required (a marker layout YAML with head markers); not subscribing");
+      return;
+    }
+    pnh.param<std::string>("camera_frame", camera_frame_, "camera_optical_frame");
+    pnh.param<std::string>("head_frame", head_frame_, "head");
+    pnh.param("publish_tf", publish_tf_, true);
+    if (camera_frame_.empty() || head_frame_.empty() || camera_frame_ == head_frame_) {
+      NODELET_FATAL("parameters ~camera_frame ('%s') and ~head_frame ('%s') must be non-empty and differ; not subscribing",
+                    camera_frame_.c_str(), head_frame_.c_str());
+      return;
+    }
+
+    core::HeadPoseParams params;
+    pnh.param("search_radius", params.search_radius, params.search_radius);
+    pnh.param("rigidity_tolerance", params.rigidity_tolerance, params.rigidity_tolerance);
+    pnh.param("max_marker_residual", params.max_marker_residual, params.max_marker_residual);
+    pnh.param("acquire_tolerance", params.acquire_tolerance, params.acquire_tolerance);
+    pnh.param("min_markers", params.min_markers, params.min_markers);
+    pnh.param("min_markers_acquire", params.min_markers_acquire, params.min_markers_acquire);
+    pnh.param("max_frames_without_fit", params.max_frames_without_fit, params.max_frames_without_fit);
+    pnh.param("acquire_after_misses", params.acquire_after_misses, params.acquire_after_misses);
+    bool adaptive = true;
+    pnh.param("adaptive_noise", adaptive, adaptive);
+    for (auto& f : params.filters) f.adaptive.enabled = adaptive;
+
+    try {
+      const core::MarkerLayout layout = core::loadLayout(layout_file, 16, true);
+      estimator_ = std::make_unique<core::HeadPoseEstimator>(layout, params);
+    } catch (const std::exception& e) {
+      // Parameter errors name the HeadPoseParams field, which is the parameter's name.
+      NODELET_FATAL("~layout_file '%s' or head pose parameters unusable: %s; not subscribing", layout_file.c_str(), e.what());
+      return;
+    }
+
+    updater_ = std::make_unique<diagnostic_updater::Updater>(nh, pnh, getName());
+    updater_->setHardwareID(camera_frame_);
+    updater_->add("head pose", this, &HeadPoseNodelet::diagnose);
+
+    pose_pub_ = nh.advertise<geometry_msgs::PoseStamped>("head_pose", 10);
+    head_candidates_pub_ = nh.advertise<Candidates>("candidates_head", 10);
+    if (publish_tf_) broadcaster_ = std::make_unique<tf2_ros::TransformBroadcaster>();
+    sub_ = nh.subscribe("candidates", 10, &HeadPoseNodelet::onCandidates, this);
+    diag_timer_ = nh.createWallTimer(ros::WallDuration(1.0), [this](const ros::WallTimerEvent&) {
+      std::lock_guard<std::mutex> lock(mutex_);
+      updater_->update();
+    });
+    NODELET_INFO("head pose: %zu head markers from '%s', %s -> %s", estimator_->headMarkerIndices().size(),
+                 layout_file.c_str(), camera_frame_.c_str(), head_frame_.c_str());
+  }
+
+  void onCandidates(const Candidates::ConstPtr& msg) {
+    std::lock_guard<std::mutex> lock(mutex_);
+    ++frames_;
+    if (!msg->header.frame_id.empty() && msg->header.frame_id != camera_frame_) {
+      bad_input_ = "frame_id '" + msg->header.frame_id + "' is not ~camera_frame '" + camera_frame_ + "'";
+      NODELET_ERROR_THROTTLE(5.0, "topic %s: %s; frame skipped", sub_.getTopic().c_str(), bad_input_.c_str());
+      updater_->force_update();
+      return;
+    }
+    core::HeadPoseEstimate est;
+    try {
+      est = estimator_->process(conversions::fromMsg(*msg));
+    } catch (const std::exception& e) {
+      bad_input_ = e.what();
+      NODELET_ERROR_THROTTLE(5.0, "topic %s: %s; frame skipped", sub_.getTopic().c_str(), e.what());
+      updater_->force_update();
+      return;
+    }
+    bad_input_.clear();
+    if (est.was_reset) {
+      ++resets_;
+      NODELET_WARN("topic %s: stamp %.6f is not after the previous one (bag loop?): head pose filter reset",
+                   sub_.getTopic().c_str(), msg->header.stamp.toSec());
+    }
+    last_ = est;
+    has_last_ = true;
+    if (est.acquired) ++acquisitions_;
+
+    if (est.status != core::HeadPoseStatus::Lost) {
+      const geometry_msgs::Transform tf = conversions::toTransformMsg(est.pose);
+      if (broadcaster_) {
+        geometry_msgs::TransformStamped ts;
+        ts.header.stamp = msg->header.stamp;
+        ts.header.frame_id = camera_frame_;
+        ts.child_frame_id = head_frame_;
+        ts.transform = tf;
+        broadcaster_->sendTransform(ts);
+      }
+      auto pose = boost::make_shared<geometry_msgs::PoseStamped>();
+      pose->header.stamp = msg->header.stamp;
+      pose->header.frame_id = camera_frame_;
+      pose->pose.position.x = tf.translation.x;
+      pose->pose.position.y = tf.translation.y;
+      pose->pose.position.z = tf.translation.z;
+      pose->pose.orientation = tf.rotation;
+      pose_pub_.publish(pose);
+    }
+
+    auto head = boost::make_shared<Candidates>();
+    if (est.status != core::HeadPoseStatus::Lost) {
+      conversions::toMsg(core::toHeadFrame(conversions::fromMsg(*msg), est.pose), *head);
+    }
+    head->frame = msg->frame;  // lost: no candidates, as none can be placed in the head frame
+    head->header.stamp = msg->header.stamp;
+    head->header.frame_id = head_frame_;
+    head_candidates_pub_.publish(head);
+    updater_->update();
+  }
+
+  void diagnose(diagnostic_updater::DiagnosticStatusWrapper& stat) {
+    stat.add("frames", frames_);
+    stat.add("acquisitions (full searches that locked)", acquisitions_);
+    stat.add("filter resets (stamp went backwards)", resets_);
+    if (!bad_input_.empty()) {
+      stat.summary(diagnostic_msgs::DiagnosticStatus::ERROR, "bad input: " + bad_input_);
+      return;
+    }
+    if (!has_last_) {
+      stat.summary(diagnostic_msgs::DiagnosticStatus::WARN, "no candidates received yet");
+      return;
+    }
+    const core::HeadPoseEstimate& e = last_;
+    stat.add("status", core::headPoseStatusName(e.status));
+    stat.add("head markers", e.num_head_markers);
+    stat.add("matched head markers", e.num_matched);
+    stat.add("valid head markers", e.num_valid);
+    stat.addf("fit residual RMS [mm]", "%.3f", e.fit_rms * 1e3);
+    stat.add("frames without fit", e.frames_without_fit);
+    static const char* axes[] = {"rx", "ry", "rz", "tx", "ty", "tz"};
+    for (int i = 0; i < core::kNumHeadPoseAxes; ++i) {
+      const double r = e.measurement_variance[static_cast<std::size_t>(i)];
+      const double q = e.process_noise_density[static_cast<std::size_t>(i)];
+      std::ostringstream os;
+      os << "R " << r << (i < 3 ? " rad^2" : " m^2") << ", q " << q << (i < 3 ? " rad^2/s^3" : " m^2/s^3");
+      stat.add(std::string("filter ") + axes[i], os.str());
+    }
+    switch (e.status) {
+      case core::HeadPoseStatus::Measured:
+        stat.summary(diagnostic_msgs::DiagnosticStatus::OK, "measured");
+        break;
+      case core::HeadPoseStatus::Predicted:
+        stat.summary(diagnostic_msgs::DiagnosticStatus::WARN, "predicted: fewer than the needed head markers");
+        break;
+      case core::HeadPoseStatus::Lost:
+        stat.summary(diagnostic_msgs::DiagnosticStatus::ERROR, "head lost: no pose published");
+        break;
+    }
+  }
+
+  std::mutex mutex_;
+  std::string camera_frame_, head_frame_;
+  bool publish_tf_ = true;
+  std::unique_ptr<core::HeadPoseEstimator> estimator_;
+  std::unique_ptr<diagnostic_updater::Updater> updater_;
+  std::unique_ptr<tf2_ros::TransformBroadcaster> broadcaster_;
+  ros::Publisher pose_pub_, head_candidates_pub_;
+  ros::Subscriber sub_;
+  ros::WallTimer diag_timer_;
+  core::HeadPoseEstimate last_;
+  bool has_last_ = false;
+  std::string bad_input_;
+  long frames_ = 0, acquisitions_ = 0, resets_ = 0;
+};
+
+}  // namespace mirror_mocap
+
+PLUGINLIB_EXPORT_CLASS(mirror_mocap::HeadPoseNodelet, nodelet::Nodelet)
