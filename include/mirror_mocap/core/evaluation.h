@@ -1,0 +1,143 @@
+// Accuracy figures of a tracking result against ground truth (the simulator's), as the paper
+// reports them (Sect. 6: false tracking and conflicts per frame, Figs. 13-14) plus 3D errors.
+//
+// Inputs per frame:
+//   truth   every marker's position in the CAMERA frame and the true head pose camera <- head
+//   result  the pipeline's markers (normally in the HEAD frame, with status) and, when it has one,
+//           the estimated head pose camera <- head
+// Frames are paired by stamp: equal stamps, or the nearest truth stamp within half a truth frame.
+// Markers are paired by id.
+//
+// 3D errors are measured two ways for every TRACKED and every ESTIMATED marker:
+//   head frame   the result position (estimated head frame) against the truth mapped into the
+//                TRUE head frame: the error of the facial motion a user animates with, which
+//                includes the head pose error
+//   camera frame the result mapped to the camera through the ESTIMATED head pose against the
+//                truth: the error of the reconstruction in space (needs the estimated pose)
+//
+// Identity swap: a marker whose output lies closer to another marker's true position than to its
+// own (head frame) for more than `swap_min_frames - 1` consecutive frames. Each such run of one
+// marker counts once, so two markers exchanging identities count as two.
+//
+// Everything is SI (metres, radians, seconds); summaryTable() prints mm and degrees for people.
+#pragma once
+
+#include <Eigen/Geometry>
+#include <cstdint>
+#include <string>
+#include <vector>
+
+#include "mirror_mocap/core/types.h"
+
+namespace mirror_mocap {
+namespace core {
+namespace evaluation {
+
+struct TruthFrame {
+  MarkerFrame markers;  // camera frame
+  Eigen::Isometry3d camera_from_head = Eigen::Isometry3d::Identity();
+};
+
+struct ResultFrame {
+  MarkerFrame markers;
+  bool markers_in_head_frame = true;  // false: markers are in the camera frame
+  bool has_head_pose = false;
+  Eigen::Isometry3d camera_from_head = Eigen::Isometry3d::Identity();
+};
+
+struct Options {
+  int swap_min_frames = 4;        // "more than 3 consecutive frames"
+  double stamp_tolerance = -1.0;  // seconds; < 0: half the median spacing of the truth stamps
+};
+
+struct ErrorStats {
+  std::size_t count = 0;
+  double mean = 0.0;
+  double rms = 0.0;
+  double p95 = 0.0;  // linear interpolation between order statistics
+  double max = 0.0;
+};
+ErrorStats computeStats(std::vector<double> values);
+
+struct SwapEvent {
+  std::uint32_t marker_id = 0;
+  std::uint32_t other_id = 0;  // the marker whose truth it sat closest to (most often in the run)
+  std::uint32_t first_frame = 0;
+  std::uint32_t last_frame = 0;
+  int length = 0;  // frames
+};
+
+struct FrameFigures {
+  double stamp = 0.0;
+  std::uint32_t frame = 0;
+  bool matched = false;        // a result frame was paired with this truth frame
+  int num_markers = 0;         // in the truth
+  int num_tracked = 0;
+  int num_estimated = 0;
+  int num_lost = 0;            // LOST or absent from the result
+  int num_false_tracking = 0;  // the tracker's own counts
+  int num_conflicts = 0;
+  int num_swapped = 0;         // markers in a swap run (of the required length) this frame
+  double tracked_rms = 0.0;    // head frame, metres; NaN when none
+  double estimated_rms = 0.0;
+  double tracked_max = 0.0;
+  bool has_head_pose = false;
+  double rotation_error = 0.0;     // radians
+  double translation_error = 0.0;  // metres
+};
+
+struct Report {
+  std::size_t truth_frames = 0;
+  std::size_t result_frames = 0;
+  std::size_t matched_frames = 0;
+  std::size_t unmatched_result_frames = 0;  // no truth frame near their stamp
+  std::size_t markers = 0;                  // distinct ids in the truth
+  double stamp_tolerance = 0.0;
+
+  ErrorStats tracked_head;  // metres
+  ErrorStats estimated_head;
+  ErrorStats tracked_camera;
+  ErrorStats estimated_camera;
+
+  std::size_t head_pose_frames = 0;  // matched frames with an estimated pose
+  ErrorStats rotation;               // radians
+  ErrorStats translation;            // metres
+
+  // Means over matched frames of (count / markers in the frame), like the paper's percentages.
+  double false_tracking_rate = 0.0;
+  double conflict_rate = 0.0;
+  double output_fraction = 0.0;      // (TRACKED + ESTIMATED) / markers
+  double min_output_fraction = 0.0;  // the worst frame
+  double tracked_fraction = 0.0;
+  double estimated_fraction = 0.0;
+  std::size_t lost_samples = 0;      // LOST or absent, over matched frames
+  int max_lost_in_frame = 0;
+
+  std::size_t identity_swaps = 0;
+  std::size_t swapped_markers = 0;   // distinct markers with at least one swap
+  std::vector<SwapEvent> swaps;
+
+  std::vector<FrameFigures> frames;  // one per truth frame, in stamp order
+};
+
+// Throws std::invalid_argument when the truth is empty.
+Report evaluate(const std::vector<TruthFrame>& truth, const std::vector<ResultFrame>& result,
+                const Options& options = {});
+
+// Rotation angle of R_a^T R_b (radians) and |t_a - t_b| (metres).
+double rotationError(const Eigen::Isometry3d& a, const Eigen::Isometry3d& b);
+double translationError(const Eigen::Isometry3d& a, const Eigen::Isometry3d& b);
+
+// Human-readable table (mm, degrees, %).
+std::string summaryTable(const Report& report);
+// JSON document (SI units; key names carry the unit), per-frame series included when asked.
+std::string toJson(const Report& report, bool include_frames = true);
+// PNG plots: error_over_time.png (tracked/estimated RMS per frame, mm), tracking_errors.png
+// (false tracking, conflicts, lost and swapped markers per frame, like the paper's Fig. 13-14),
+// head_pose_error.png (rotation deg, translation mm). Returns the paths written; throws
+// std::runtime_error when the directory cannot be created or a file not written.
+std::vector<std::string> writePlots(const Report& report, const std::string& directory);
+
+}  // namespace evaluation
+}  // namespace core
+}  // namespace mirror_mocap
