@@ -441,7 +441,7 @@ struct Series {
 // A line chart over time with axes, ticks and a legend, drawn with OpenCV.
 cv::Mat lineChart(const std::string& title, const std::string& y_label, const std::vector<double>& t,
                   const std::vector<Series>& series) {
-  const int width = 1100, height = 480, left = 80, right = 20, top = 44, bottom = 56;
+  const int width = 1100, height = 500, left = 80, right = 20, top = 64, bottom = 56;
   cv::Mat img(height, width, CV_8UC3, cv::Scalar(255, 255, 255));
   const cv::Rect area(left, top, width - left - right, height - top - bottom);
   double t0 = t.empty() ? 0.0 : t.front(), t1 = t.empty() ? 1.0 : t.back();
@@ -478,7 +478,7 @@ cv::Mat lineChart(const std::string& title, const std::string& y_label, const st
     cv::putText(img, num(tt - t0, 1), cv::Point(p.x - 12, p.y + 20), font, 0.45, ink, 1, cv::LINE_AA);
   }
   cv::rectangle(img, area, ink, 1);
-  cv::putText(img, title, cv::Point(left, 28), font, 0.65, ink, 1, cv::LINE_AA);
+  cv::putText(img, title, cv::Point(left, 24), font, 0.65, ink, 1, cv::LINE_AA);
   cv::putText(img, "time (s)", cv::Point(area.x + area.width / 2 - 30, height - 12), font, 0.5, ink, 1, cv::LINE_AA);
   cv::putText(img, y_label, cv::Point(6, top - 8), font, 0.45, ink, 1, cv::LINE_AA);
   int legend_x = width - right - 10;
@@ -486,8 +486,8 @@ cv::Mat lineChart(const std::string& title, const std::string& y_label, const st
     int base = 0;
     const cv::Size sz = cv::getTextSize(it->name, font, 0.5, 1, &base);
     legend_x -= sz.width + 40;
-    cv::line(img, cv::Point(legend_x, 22), cv::Point(legend_x + 24, 22), it->colour, 2);
-    cv::putText(img, it->name, cv::Point(legend_x + 30, 27), font, 0.5, ink, 1, cv::LINE_AA);
+    cv::line(img, cv::Point(legend_x, 44), cv::Point(legend_x + 24, 44), it->colour, 2);
+    cv::putText(img, it->name, cv::Point(legend_x + 30, 49), font, 0.5, ink, 1, cv::LINE_AA);
   }
   for (const Series& s : series) {
     for (std::size_t k = 1; k < s.values.size() && k < t.size(); ++k) {

@@ -1,0 +1,366 @@
+// evaluate: accuracy of a tracking result bag against the simulator's ground-truth bag.
+//
+//   rosrun mirror_mocap evaluate --truth clip.bag --result result.bag [--json F] [--plots DIR]
+//
+// Reads /ground_truth/markers (camera frame) and /tf camera_optical_frame -> head_truth from the
+// truth bag, /markers (head frame), /head_pose (or /tf camera_optical_frame -> head) from the
+// result bag, and prints the figures of core::evaluation. Exit codes: 0 done, 2 bad arguments or
+// unreadable input (missing file or topic, wrong message type, nothing to pair).
+//
+// The bag reading lives in functions of this file (namespace mirror_mocap::evaluate_tool) so that
+// the ROS unit test can call them; the test compiles this file with MIRROR_MOCAP_EVALUATE_NO_MAIN.
+#include <geometry_msgs/PoseStamped.h>
+#include <rosbag/bag.h>
+#include <rosbag/view.h>
+#include <ros/time.h>
+#include <tf2_msgs/TFMessage.h>
+
+#include <algorithm>
+#include <cmath>
+#include <cstdlib>
+#include <fstream>
+#include <iostream>
+#include <map>
+#include <set>
+#include <sstream>
+#include <stdexcept>
+#include <string>
+#include <vector>
+
+#include "mirror_mocap/MarkerArray.h"
+#include "mirror_mocap/core/evaluation.h"
+#include "mirror_mocap/ros/conversions.h"
+
+namespace mirror_mocap {
+namespace evaluate_tool {
+
+namespace ev = core::evaluation;
+
+// Bad input the user can fix: reported as one clear line, exit code 2.
+class InputError : public std::runtime_error {
+ public:
+  using std::runtime_error::runtime_error;
+};
+
+struct BagTopics {
+  std::string truth_markers = "/ground_truth/markers";
+  std::string truth_tf = "/tf";
+  std::string truth_head_frame = "head_truth";
+  std::string result_markers = "/markers";
+  std::string result_pose = "/head_pose";
+  std::string result_tf = "/tf";
+  std::string result_head_frame = "head";
+};
+
+namespace {
+
+std::string stripSlash(const std::string& frame) { return !frame.empty() && frame[0] == '/' ? frame.substr(1) : frame; }
+
+void openBag(rosbag::Bag& bag, const std::string& path, const char* what) {
+  std::ifstream probe(path);
+  if (!probe) throw InputError(std::string("cannot open the ") + what + " bag '" + path + "': no such readable file");
+  try {
+    bag.open(path, rosbag::bagmode::Read);
+  } catch (const rosbag::BagException& e) {
+    throw InputError(std::string("cannot read the ") + what + " bag '" + path + "': " + e.what());
+  }
+}
+
+// Topic -> message type of every connection in the bag.
+std::map<std::string, std::string> topicTypes(const rosbag::Bag& bag) {
+  std::map<std::string, std::string> out;
+  rosbag::View view(bag);
+  for (const rosbag::ConnectionInfo* c : view.getConnections()) out[c->topic] = c->datatype;
+  return out;
+}
+
+std::string listTopics(const std::map<std::string, std::string>& types) {
+  std::ostringstream o;
+  bool first = true;
+  for (const auto& kv : types) {
+    o << (first ? "" : ", ") << kv.first << " (" << kv.second << ")";
+    first = false;
+  }
+  return types.empty() ? "none" : o.str();
+}
+
+// Throws InputError unless the topic is in the bag with the expected type; returns false when it
+// is absent and optional.
+bool checkTopic(const std::map<std::string, std::string>& types, const std::string& topic, const std::string& type,
+                const std::string& bag_path, bool required) {
+  const auto it = types.find(topic);
+  if (it == types.end()) {
+    if (!required) return false;
+    throw InputError("bag '" + bag_path + "' has no topic " + topic + " (" + type + "); it has: " + listTopics(types));
+  }
+  if (it->second != type)
+    throw InputError("bag '" + bag_path + "': topic " + topic + " is " + it->second + ", expected " + type);
+  return true;
+}
+
+// Poses by stamp (nanoseconds) with nearest-stamp lookup.
+class PoseTrack {
+ public:
+  void add(const ros::Time& stamp, const Eigen::Isometry3d& pose) { poses_[stamp.toNSec()] = pose; }
+  bool empty() const { return poses_.empty(); }
+  std::size_t size() const { return poses_.size(); }
+  // The pose at this stamp, or the nearest one within tolerance (seconds).
+  bool find(const ros::Time& stamp, double tolerance, Eigen::Isometry3d& pose) const {
+    if (poses_.empty()) return false;
+    const std::uint64_t t = stamp.toNSec();
+    auto it = poses_.lower_bound(t);
+    auto best = poses_.end();
+    double best_dt = tolerance * 1e9 + 0.5;
+    for (auto c : {it, it == poses_.begin() ? poses_.end() : std::prev(it)}) {
+      if (c == poses_.end()) continue;
+      const double dt = std::fabs(static_cast<double>(c->first) - static_cast<double>(t));
+      if (dt <= best_dt) {
+        best_dt = dt;
+        best = c;
+      }
+    }
+    if (best == poses_.end()) return false;
+    pose = best->second;
+    return true;
+  }
+
+ private:
+  std::map<std::uint64_t, Eigen::Isometry3d> poses_;
+};
+
+void readTf(const rosbag::Bag& bag, const std::string& topic, const std::string& child_frame, PoseTrack& track,
+            std::set<std::string>& parents) {
+  rosbag::View view(bag, rosbag::TopicQuery(topic));
+  for (const rosbag::MessageInstance& mi : view) {
+    const tf2_msgs::TFMessage::ConstPtr tf = mi.instantiate<tf2_msgs::TFMessage>();
+    if (!tf) continue;
+    for (const geometry_msgs::TransformStamped& t : tf->transforms) {
+      if (stripSlash(t.child_frame_id) != child_frame) continue;
+      track.add(t.header.stamp, conversions::fromTransformMsg(t.transform));
+      parents.insert(stripSlash(t.header.frame_id));
+    }
+  }
+}
+
+double medianSpacing(std::vector<double> stamps) {
+  std::sort(stamps.begin(), stamps.end());
+  std::vector<double> d;
+  for (std::size_t k = 1; k < stamps.size(); ++k)
+    if (stamps[k] > stamps[k - 1]) d.push_back(stamps[k] - stamps[k - 1]);
+  if (d.empty()) return 0.0;
+  std::nth_element(d.begin(), d.begin() + static_cast<long>(d.size() / 2), d.end());
+  return d[d.size() / 2];
+}
+
+}  // namespace
+
+// Ground truth: every marker in the camera frame with the true head pose. Frames whose pose is
+// missing (no tf within half a frame) are dropped and counted in `frames_without_pose`.
+std::vector<ev::TruthFrame> readTruthBag(const std::string& path, const BagTopics& topics,
+                                         std::size_t* frames_without_pose = nullptr) {
+  rosbag::Bag bag;
+  openBag(bag, path, "truth");
+  const auto types = topicTypes(bag);
+  checkTopic(types, topics.truth_markers, "mirror_mocap/MarkerArray", path, true);
+  checkTopic(types, topics.truth_tf, "tf2_msgs/TFMessage", path, true);
+
+  PoseTrack poses;
+  std::set<std::string> parents;
+  readTf(bag, topics.truth_tf, topics.truth_head_frame, poses, parents);
+  if (poses.empty())
+    throw InputError("truth bag '" + path + "': " + topics.truth_tf + " has no transform to the frame '" +
+                     topics.truth_head_frame + "' (the true head pose)");
+
+  std::vector<core::MarkerFrame> markers;
+  std::vector<ros::Time> stamps;
+  rosbag::View view(bag, rosbag::TopicQuery(topics.truth_markers));
+  for (const rosbag::MessageInstance& mi : view) {
+    const MarkerArray::ConstPtr msg = mi.instantiate<MarkerArray>();
+    if (!msg) continue;
+    if (!msg->header.frame_id.empty() && !parents.count(stripSlash(msg->header.frame_id)))
+      throw InputError("truth bag '" + path + "': the markers are in frame '" + msg->header.frame_id +
+                       "' but the head pose is given relative to '" + *parents.begin() + "'");
+    markers.push_back(conversions::fromMsg(*msg));
+    stamps.push_back(msg->header.stamp);
+  }
+  if (markers.empty()) throw InputError("truth bag '" + path + "': no messages on " + topics.truth_markers);
+  std::vector<double> secs;
+  for (const ros::Time& t : stamps) secs.push_back(t.toSec());
+  const double tolerance = 0.5 * medianSpacing(secs);
+
+  std::vector<ev::TruthFrame> out;
+  std::size_t dropped = 0;
+  for (std::size_t k = 0; k < markers.size(); ++k) {
+    ev::TruthFrame tf;
+    if (!poses.find(stamps[k], tolerance, tf.camera_from_head)) {
+      ++dropped;
+      continue;
+    }
+    tf.markers = std::move(markers[k]);
+    out.push_back(std::move(tf));
+  }
+  if (frames_without_pose) *frames_without_pose = dropped;
+  if (out.empty()) throw InputError("truth bag '" + path + "': no marker frame has a head pose at its stamp");
+  return out;
+}
+
+// The pipeline's result: markers (head frame, or camera frame when their frame_id says so) and
+// the estimated head pose from the PoseStamped topic, else from tf.
+std::vector<ev::ResultFrame> readResultBag(const std::string& path, const BagTopics& topics,
+                                           const std::string& camera_frame = "camera_optical_frame") {
+  rosbag::Bag bag;
+  openBag(bag, path, "result");
+  const auto types = topicTypes(bag);
+  checkTopic(types, topics.result_markers, "mirror_mocap/MarkerArray", path, true);
+  const bool have_pose_topic = checkTopic(types, topics.result_pose, "geometry_msgs/PoseStamped", path, false);
+  const bool have_tf = checkTopic(types, topics.result_tf, "tf2_msgs/TFMessage", path, false);
+
+  PoseTrack poses;
+  if (have_pose_topic) {
+    rosbag::View view(bag, rosbag::TopicQuery(topics.result_pose));
+    for (const rosbag::MessageInstance& mi : view) {
+      const geometry_msgs::PoseStamped::ConstPtr p = mi.instantiate<geometry_msgs::PoseStamped>();
+      if (!p) continue;
+      Eigen::Isometry3d pose = Eigen::Isometry3d::Identity();
+      const Eigen::Quaterniond q(p->pose.orientation.w, p->pose.orientation.x, p->pose.orientation.y,
+                                 p->pose.orientation.z);
+      if (!(q.norm() > 0.5)) continue;  // NaN or zero orientation: no pose this frame
+      pose.linear() = q.normalized().toRotationMatrix();
+      pose.translation() = Eigen::Vector3d(p->pose.position.x, p->pose.position.y, p->pose.position.z);
+      if (!pose.matrix().allFinite()) continue;
+      poses.add(p->header.stamp, pose);
+    }
+  }
+  if (poses.empty() && have_tf) {
+    std::set<std::string> parents;
+    readTf(bag, topics.result_tf, topics.result_head_frame, poses, parents);
+  }
+
+  std::vector<ev::ResultFrame> out;
+  rosbag::View view(bag, rosbag::TopicQuery(topics.result_markers));
+  for (const rosbag::MessageInstance& mi : view) {
+    const MarkerArray::ConstPtr msg = mi.instantiate<MarkerArray>();
+    if (!msg) continue;
+    ev::ResultFrame rf;
+    rf.markers = conversions::fromMsg(*msg);
+    rf.markers_in_head_frame = stripSlash(msg->header.frame_id) != camera_frame;
+    // Poses carry the marker's own stamp (same image): exact match only.
+    rf.has_head_pose = poses.find(msg->header.stamp, 0.0, rf.camera_from_head);
+    out.push_back(std::move(rf));
+  }
+  if (out.empty()) throw InputError("result bag '" + path + "': no messages on " + topics.result_markers);
+  return out;
+}
+
+namespace {
+
+const char* kUsage =
+    "usage: rosrun mirror_mocap evaluate --truth CLIP.bag --result RESULT.bag [options]\n"
+    "\n"
+    "Compares the tracked markers and head pose of RESULT.bag with the ground truth of CLIP.bag\n"
+    "(a bag written by the simulator) and prints a summary table (mm, degrees, %).\n"
+    "\n"
+    "options:\n"
+    "  --truth FILE           ground-truth bag (required): MarkerArray in the camera frame + tf to the true head\n"
+    "  --result FILE          result bag (required): MarkerArray in the head frame + PoseStamped / tf head pose\n"
+    "  --json FILE            also write every figure (SI units) and the per-frame series as JSON\n"
+    "  --plots DIR            write error_over_time.png, tracking_errors.png, head_pose_error.png into DIR\n"
+    "  --truth-topic T        truth markers topic (default /ground_truth/markers)\n"
+    "  --truth-head-frame F   true head frame in the truth tf (default head_truth)\n"
+    "  --markers-topic T      result markers topic (default /markers)\n"
+    "  --pose-topic T         result head pose topic (default /head_pose; falls back to /tf)\n"
+    "  --head-frame F         estimated head frame in the result tf (default head)\n"
+    "  --camera-frame F       camera frame name (default camera_optical_frame)\n"
+    "  --swap-frames N        frames a marker must sit nearer another's truth to count as a swap (default 4)\n"
+    "  --stamp-tolerance S    seconds for pairing stamps (default: half the truth frame spacing)\n"
+    "  -h, --help             this text\n"
+    "\n"
+    "Exit status: 0 on success, 2 for bad arguments or unreadable input.\n";
+
+}  // namespace
+
+int run(int argc, char** argv, std::ostream& out = std::cout, std::ostream& err = std::cerr) {
+  BagTopics topics;
+  std::string truth_path, result_path, json_path, plots_dir, camera_frame = "camera_optical_frame";
+  ev::Options options;
+  try {
+    for (int i = 1; i < argc; ++i) {
+      const std::string a = argv[i];
+      auto value = [&]() -> std::string {
+        if (i + 1 >= argc) throw InputError("option " + a + " needs a value");
+        return argv[++i];
+      };
+      auto number = [&](const std::string& v) {
+        char* end = nullptr;
+        const double x = std::strtod(v.c_str(), &end);
+        if (v.empty() || *end != '\0' || !std::isfinite(x)) throw InputError("option " + a + ": '" + v + "' is not a number");
+        return x;
+      };
+      if (a == "-h" || a == "--help") {
+        out << kUsage;
+        return 0;
+      } else if (a == "--truth") truth_path = value();
+      else if (a == "--result") result_path = value();
+      else if (a == "--json") json_path = value();
+      else if (a == "--plots") plots_dir = value();
+      else if (a == "--truth-topic") topics.truth_markers = value();
+      else if (a == "--truth-head-frame") topics.truth_head_frame = value();
+      else if (a == "--markers-topic") topics.result_markers = value();
+      else if (a == "--pose-topic") topics.result_pose = value();
+      else if (a == "--head-frame") topics.result_head_frame = value();
+      else if (a == "--camera-frame") camera_frame = value();
+      else if (a == "--swap-frames") {
+        const double n = number(value());
+        if (n < 1 || n != std::floor(n)) throw InputError("--swap-frames must be a whole number >= 1");
+        options.swap_min_frames = static_cast<int>(n);
+      } else if (a == "--stamp-tolerance") {
+        options.stamp_tolerance = number(value());
+        if (options.stamp_tolerance < 0) throw InputError("--stamp-tolerance must be >= 0");
+      } else {
+        throw InputError("unknown argument '" + a + "'");
+      }
+    }
+    if (truth_path.empty() || result_path.empty()) throw InputError("--truth and --result are required");
+
+    std::size_t without_pose = 0;
+    const std::vector<ev::TruthFrame> truth = readTruthBag(truth_path, topics, &without_pose);
+    const std::vector<ev::ResultFrame> result = readResultBag(result_path, topics, camera_frame);
+    if (without_pose > 0) err << "evaluate: warning: " << without_pose << " truth frames have no head pose; skipped\n";
+    const ev::Report report = ev::evaluate(truth, result, options);
+    if (report.matched_frames == 0)
+      throw InputError("no result frame has a ground-truth frame at its stamp (truth " +
+                       std::to_string(truth.front().markers.stamp) + ".." + std::to_string(truth.back().markers.stamp) +
+                       " s, result " + std::to_string(result.front().markers.stamp) + ".." +
+                       std::to_string(result.back().markers.stamp) + " s)");
+    out << ev::summaryTable(report);
+    if (!json_path.empty()) {
+      std::ofstream js(json_path, std::ios::trunc);
+      if (!js) throw InputError("cannot write JSON file '" + json_path + "'");
+      js << ev::toJson(report);
+      js.close();
+      if (!js) throw InputError("error while writing JSON file '" + json_path + "'");
+      out << "  JSON: " << json_path << "\n";
+    }
+    if (!plots_dir.empty()) {
+      try {
+        for (const std::string& p : ev::writePlots(report, plots_dir)) out << "  plot: " << p << "\n";
+      } catch (const std::runtime_error& e) {
+        throw InputError(e.what());
+      }
+    }
+  } catch (const InputError& e) {
+    err << "evaluate: error: " << e.what() << "\n(see --help)\n";
+    return 2;
+  } catch (const rosbag::BagException& e) {
+    err << "evaluate: error reading a bag: " << e.what() << "\n";
+    return 2;
+  }
+  return 0;
+}
+
+}  // namespace evaluate_tool
+}  // namespace mirror_mocap
+
+#ifndef MIRROR_MOCAP_EVALUATE_NO_MAIN
+int main(int argc, char** argv) { return mirror_mocap::evaluate_tool::run(argc, argv); }
+#endif
