@@ -810,6 +810,10 @@ File fromMarkerFrames(const std::vector<MarkerFrame>& frames, const MarkerExport
   return f;
 }
 
+void writeMarkers(const std::vector<MarkerFrame>& frames, const std::string& path, const MarkerExportOptions& options) {
+  write(fromMarkerFrames(frames, options), path);
+}
+
 std::vector<MarkerFrame> toMarkerFrames(const File& file) {
   struct Column {
     std::uint32_t id;

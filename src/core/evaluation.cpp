@@ -332,6 +332,14 @@ std::string jsonNumber(double v) {
   return buf;
 }
 
+// Stamps may be Unix times: keep nanoseconds.
+std::string jsonStamp(double v) {
+  if (!std::isfinite(v)) return "null";
+  char buf[64];
+  std::snprintf(buf, sizeof buf, "%.9f", v);
+  return buf;
+}
+
 std::string jsonStats(const ErrorStats& s, const char* unit) {
   std::ostringstream o;
   o << "{\"count\": " << s.count << ", \"mean_" << unit << "\": " << jsonNumber(s.mean) << ", \"rms_" << unit
@@ -412,7 +420,7 @@ std::string toJson(const Report& r, bool include_frames) {
     o << ",\n  \"frames\": [\n";
     for (std::size_t k = 0; k < r.frames.size(); ++k) {
       const FrameFigures& f = r.frames[k];
-      o << "    {\"frame\": " << f.frame << ", \"stamp_s\": " << jsonNumber(f.stamp)
+      o << "    {\"frame\": " << f.frame << ", \"stamp_s\": " << jsonStamp(f.stamp)
         << ", \"matched\": " << (f.matched ? "true" : "false") << ", \"markers\": " << f.num_markers
         << ", \"tracked\": " << f.num_tracked << ", \"estimated\": " << f.num_estimated << ", \"lost\": " << f.num_lost
         << ", \"false_tracking\": " << f.num_false_tracking << ", \"conflicts\": " << f.num_conflicts

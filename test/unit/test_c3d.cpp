@@ -291,7 +291,7 @@ TEST(C3dWrite, MarkersRoundTripWithStatus) {
   EXPECT_NEAR(f.point_rate, 30.0, 1e-6);
   ASSERT_EQ(f.labels, (std::vector<std::string>{"mk2", "mk7", "mk11"}));  // by id
   const std::string path = tmpPath("markers.c3d");
-  c3d::write(f, path);
+  c3d::writeMarkers(frames, path);
   const c3d::File file = c3d::read(path);
   std::remove(path.c_str());
   // Millimetres in the file; LOST: residual -1 with zero coordinates; ESTIMATED: residual 0.

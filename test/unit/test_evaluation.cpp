@@ -134,6 +134,8 @@ TEST(Evaluation, ConstantOffsetsPerStatus) {
   const std::string json = toJson(r);
   EXPECT_NE(json.find("\"rms_m\": 0.002"), std::string::npos) << json.substr(0, 800);
   EXPECT_NE(json.find("\"identity_swaps\": 0"), std::string::npos);
+  // Stamps keep sub-millisecond digits even as Unix times.
+  EXPECT_NE(json.find("\"stamp_s\": 100.166666667"), std::string::npos) << json.substr(0, 2000);
 }
 
 TEST(Evaluation, HeadPoseErrorSeparatesHeadAndCameraFrames) {

@@ -145,6 +145,9 @@ File fromMarkerFrames(const std::vector<MarkerFrame>& frames, const MarkerExport
 // Inverse mapping (metres; stamps = (frame index) / rate; ids = column indices unless labels
 // are m<id>). Status from the residual as above.
 std::vector<MarkerFrame> toMarkerFrames(const File& file);
+// write(fromMarkerFrames(frames, options), path).
+void writeMarkers(const std::vector<MarkerFrame>& frames, const std::string& path,
+                  const MarkerExportOptions& options = {});
 
 }  // namespace c3d
 }  // namespace core
