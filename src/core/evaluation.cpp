@@ -3,7 +3,9 @@
 #include <algorithm>
 #include <cmath>
 #include <cstdio>
+#include <cstdlib>
 #include <filesystem>
+#include <fstream>
 #include <limits>
 #include <map>
 #include <numeric>
@@ -350,7 +352,47 @@ std::string jsonStats(const ErrorStats& s, const char* unit) {
 
 }  // namespace
 
-std::string summaryTable(const Report& r) {
+std::vector<StageTime> readStageTimes(const std::string& path) {
+  std::ifstream in(path);
+  if (!in) throw std::runtime_error("cannot open stage time file '" + path + "'");
+  std::vector<StageTime> out;
+  std::map<std::string, std::size_t> index;
+  std::string line;
+  for (int n = 1; std::getline(in, line); ++n) {
+    if (!line.empty() && line.back() == '\r') line.pop_back();
+    if (line.empty() || line[0] == '#') continue;
+    const auto comma = line.find(',');
+    const std::string stage = line.substr(0, comma);
+    if (comma == std::string::npos || stage.empty())
+      throw std::runtime_error(path + ":" + std::to_string(n) + ": expected 'stage,seconds', got '" + line + "'");
+    const std::string value = line.substr(comma + 1);
+    if (n == 1 && stage == "stage") continue;  // header
+    char* end = nullptr;
+    const double seconds = std::strtod(value.c_str(), &end);
+    while (end && (*end == ' ' || *end == '\t')) ++end;
+    if (value.empty() || end == value.c_str() || *end != '\0' || !std::isfinite(seconds) || seconds < 0.0)
+      throw std::runtime_error(path + ":" + std::to_string(n) + ": '" + value + "' is not a time in seconds >= 0");
+    const auto it = index.find(stage);
+    if (it == index.end()) {
+      index[stage] = out.size();
+      out.push_back(StageTime{stage, seconds});
+    } else {
+      out[it->second].seconds += seconds;
+    }
+  }
+  if (out.empty()) throw std::runtime_error("stage time file '" + path + "' has no rows");
+  return out;
+}
+
+namespace {
+double totalSeconds(const std::vector<StageTime>& stages) {
+  double t = 0.0;
+  for (const StageTime& s : stages) t += s.seconds;
+  return t;
+}
+}  // namespace
+
+std::string summaryTable(const Report& r, const std::vector<StageTime>& stages) {
   std::ostringstream o;
   const double mm = 1000.0, deg = 180.0 / M_PI;
   o << "mirror_mocap evaluation\n";
@@ -380,10 +422,22 @@ std::string summaryTable(const Report& r) {
     << " %, estimated " << num(r.estimated_fraction * 100.0, 2) << " %\n";
   o << "  lost samples              " << r.lost_samples << " (at most " << r.max_lost_in_frame << " in a frame)\n";
   o << "  identity swaps            " << r.identity_swaps << " (" << r.swapped_markers << " markers)\n";
+  if (!stages.empty()) {
+    const double total = totalSeconds(stages);
+    o << "\n  CPU time by stage (total " << num(total, 3) << " s";
+    if (r.result_frames > 0 && total > 0.0) o << ", " << num(r.result_frames / total, 2) << " frames/s";
+    o << ")\n";
+    for (const StageTime& s : stages) {
+      char buf[160];
+      std::snprintf(buf, sizeof buf, "    %-28s %10.3f s %7.2f %%\n", s.stage.c_str(), s.seconds,
+                    total > 0.0 ? 100.0 * s.seconds / total : 0.0);
+      o << buf;
+    }
+  }
   return o.str();
 }
 
-std::string toJson(const Report& r, bool include_frames) {
+std::string toJson(const Report& r, bool include_frames, const std::vector<StageTime>& stages) {
   std::ostringstream o;
   o << "{\n";
   o << "  \"truth_frames\": " << r.truth_frames << ",\n";
@@ -416,6 +470,20 @@ std::string toJson(const Report& r, bool include_frames) {
       << "}";
   }
   o << "]";
+  if (!stages.empty()) {
+    const double total = totalSeconds(stages);
+    o << ",\n  \"cpu_time\": {\"total_s\": " << jsonNumber(total) << ", \"stages\": [";
+    for (std::size_t k = 0; k < stages.size(); ++k) {
+      std::string name;
+      for (char c : stages[k].stage) {
+        if (c == '"' || c == '\\') name += '\\';
+        if (static_cast<unsigned char>(c) >= 0x20) name += c;
+      }
+      o << (k ? ", " : "") << "{\"stage\": \"" << name << "\", \"seconds\": " << jsonNumber(stages[k].seconds)
+        << ", \"fraction\": " << jsonNumber(total > 0.0 ? stages[k].seconds / total : 0.0) << "}";
+    }
+    o << "]}";
+  }
   if (include_frames) {
     o << ",\n  \"frames\": [\n";
     for (std::size_t k = 0; k < r.frames.size(); ++k) {
@@ -562,6 +630,40 @@ std::vector<std::string> writePlots(const Report& r, const std::string& director
     written.push_back(path);
   }
   return written;
+}
+
+std::string writeStageTimePlot(const std::vector<StageTime>& stages, const std::string& directory) {
+  std::error_code ec;
+  std::filesystem::create_directories(directory, ec);
+  if (ec || !std::filesystem::is_directory(directory))
+    throw std::runtime_error("cannot create plot directory '" + directory + "': " + ec.message());
+  const int row = 34, left = 260, right = 140, top = 56;
+  const int width = 1100, height = top + row * static_cast<int>(std::max<std::size_t>(stages.size(), 1)) + 30;
+  cv::Mat img(height, width, CV_8UC3, cv::Scalar(255, 255, 255));
+  const cv::Scalar ink(40, 40, 40), bar(200, 120, 40);
+  const int font = cv::FONT_HERSHEY_SIMPLEX;
+  const double total = totalSeconds(stages);
+  double largest = 0.0;
+  for (const StageTime& s : stages) largest = std::max(largest, s.seconds);
+  cv::putText(img, "CPU time by pipeline stage (cf. paper Table 1), total " + num(total, 3) + " s", cv::Point(20, 30),
+              font, 0.65, ink, 1, cv::LINE_AA);
+  for (std::size_t k = 0; k < stages.size(); ++k) {
+    const int y = top + row * static_cast<int>(k);
+    const double share = total > 0.0 ? stages[k].seconds / total : 0.0;
+    const int len = largest > 0.0 ? static_cast<int>(std::lround(stages[k].seconds / largest * (width - left - right))) : 0;
+    cv::putText(img, stages[k].stage, cv::Point(20, y + 20), font, 0.5, ink, 1, cv::LINE_AA);
+    cv::rectangle(img, cv::Rect(left, y + 4, std::max(len, 1), row - 10), bar, cv::FILLED);
+    cv::putText(img, num(share * 100.0, 1) + " %", cv::Point(left + len + 8, y + 20), font, 0.5, ink, 1, cv::LINE_AA);
+  }
+  const std::string path = (std::filesystem::path(directory) / "cpu_time.png").string();
+  bool ok = false;
+  try {
+    ok = cv::imwrite(path, img);
+  } catch (const cv::Exception& e) {
+    throw std::runtime_error("cannot write plot '" + path + "': " + e.what());
+  }
+  if (!ok) throw std::runtime_error("cannot write plot '" + path + "'");
+  return path;
 }
 
 }  // namespace evaluation

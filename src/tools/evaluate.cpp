@@ -265,6 +265,8 @@ const char* kUsage =
     "  --result FILE          result bag (required): MarkerArray in the head frame + PoseStamped / tf head pose\n"
     "  --json FILE            also write every figure (SI units) and the per-frame series as JSON\n"
     "  --plots DIR            write error_over_time.png, tracking_errors.png, head_pose_error.png into DIR\n"
+    "  --timings FILE         CPU time per stage, CSV rows 'stage,seconds' (rows of a stage add up): adds the\n"
+    "                         distribution to the table and JSON, and cpu_time.png to --plots\n"
     "  --truth-topic T        truth markers topic (default /ground_truth/markers)\n"
     "  --truth-head-frame F   true head frame in the truth tf (default head_truth)\n"
     "  --markers-topic T      result markers topic (default /markers)\n"
@@ -281,7 +283,7 @@ const char* kUsage =
 
 int run(int argc, char** argv, std::ostream& out = std::cout, std::ostream& err = std::cerr) {
   BagTopics topics;
-  std::string truth_path, result_path, json_path, plots_dir, camera_frame = "camera_optical_frame";
+  std::string truth_path, result_path, json_path, plots_dir, timings_path, camera_frame = "camera_optical_frame";
   ev::Options options;
   try {
     for (int i = 1; i < argc; ++i) {
@@ -303,6 +305,7 @@ int run(int argc, char** argv, std::ostream& out = std::cout, std::ostream& err 
       else if (a == "--result") result_path = value();
       else if (a == "--json") json_path = value();
       else if (a == "--plots") plots_dir = value();
+      else if (a == "--timings") timings_path = value();
       else if (a == "--truth-topic") topics.truth_markers = value();
       else if (a == "--truth-head-frame") topics.truth_head_frame = value();
       else if (a == "--markers-topic") topics.result_markers = value();
@@ -322,6 +325,14 @@ int run(int argc, char** argv, std::ostream& out = std::cout, std::ostream& err 
     }
     if (truth_path.empty() || result_path.empty()) throw InputError("--truth and --result are required");
 
+    std::vector<ev::StageTime> stages;
+    if (!timings_path.empty()) {
+      try {
+        stages = ev::readStageTimes(timings_path);
+      } catch (const std::runtime_error& e) {
+        throw InputError(e.what());
+      }
+    }
     std::size_t without_pose = 0;
     const std::vector<ev::TruthFrame> truth = readTruthBag(truth_path, topics, &without_pose);
     const std::vector<ev::ResultFrame> result = readResultBag(result_path, topics, camera_frame);
@@ -332,11 +343,11 @@ int run(int argc, char** argv, std::ostream& out = std::cout, std::ostream& err 
                        std::to_string(truth.front().markers.stamp) + ".." + std::to_string(truth.back().markers.stamp) +
                        " s, result " + std::to_string(result.front().markers.stamp) + ".." +
                        std::to_string(result.back().markers.stamp) + " s)");
-    out << ev::summaryTable(report);
+    out << ev::summaryTable(report, stages);
     if (!json_path.empty()) {
       std::ofstream js(json_path, std::ios::trunc);
       if (!js) throw InputError("cannot write JSON file '" + json_path + "'");
-      js << ev::toJson(report);
+      js << ev::toJson(report, true, stages);
       js.close();
       if (!js) throw InputError("error while writing JSON file '" + json_path + "'");
       out << "  JSON: " << json_path << "\n";
@@ -344,6 +355,7 @@ int run(int argc, char** argv, std::ostream& out = std::cout, std::ostream& err 
     if (!plots_dir.empty()) {
       try {
         for (const std::string& p : ev::writePlots(report, plots_dir)) out << "  plot: " << p << "\n";
+        if (!stages.empty()) out << "  plot: " << ev::writeStageTimePlot(stages, plots_dir) << "\n";
       } catch (const std::runtime_error& e) {
         throw InputError(e.what());
       }

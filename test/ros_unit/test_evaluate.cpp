@@ -179,16 +179,22 @@ TEST(EvaluateTool, FallsBackToTfForTheHeadPose) {
 
 TEST(EvaluateTool, CommandLineWritesTableJsonAndPlots) {
   const Bags b = writeBags();
-  const std::string json = b.dir + "/eval.json", plots = b.dir + "/plots";
+  const std::string json = b.dir + "/eval.json", plots = b.dir + "/plots", timings = b.dir + "/times.csv";
+  std::ofstream(timings) << "stage,seconds\nextraction,0.3\ntriangulation,0.1\n";
   std::string out, err;
-  ASSERT_EQ(runTool({"--truth", b.truth, "--result", b.result, "--json", json, "--plots", plots}, &out, &err), 0) << err;
+  ASSERT_EQ(runTool({"--truth", b.truth, "--result", b.result, "--json", json, "--plots", plots, "--timings", timings},
+                    &out, &err),
+            0)
+      << err;
+  EXPECT_NE(out.find("75.00 %"), std::string::npos) << out;  // extraction share
   EXPECT_NE(out.find("2.000"), std::string::npos) << out;  // tracked RMS in mm
   EXPECT_NE(out.find("4.000"), std::string::npos) << out;  // estimated RMS in mm
   EXPECT_NE(out.find("translation RMS 1.000 mm"), std::string::npos) << out;
   const std::string js = slurp(json);
   EXPECT_NE(js.find("\"matched_frames\": 30"), std::string::npos) << js.substr(0, 400);
   EXPECT_NE(js.find("\"rms_m\": 0.002"), std::string::npos);
-  for (const char* png : {"error_over_time.png", "tracking_errors.png", "head_pose_error.png"})
+  EXPECT_NE(js.find("\"cpu_time\""), std::string::npos);
+  for (const char* png : {"error_over_time.png", "tracking_errors.png", "head_pose_error.png", "cpu_time.png"})
     EXPECT_GT(std::filesystem::file_size(plots + "/" + png), 1000u) << png;
   std::filesystem::remove_all(b.dir);
 }
@@ -214,5 +220,7 @@ TEST(EvaluateTool, BadInputExitsWithCodeTwo) {
   EXPECT_EQ(runTool({"--truth", junk, "--result", b.result}, nullptr, &err), 2);
   EXPECT_EQ(runTool({"--truth", b.truth, "--result", b.result, "--swap-frames", "x"}, nullptr, &err), 2);
   EXPECT_EQ(runTool({"--bogus"}, nullptr, &err), 2);
+  EXPECT_EQ(runTool({"--truth", b.truth, "--result", b.result, "--timings", b.dir + "/none.csv"}, nullptr, &err), 2);
+  EXPECT_NE(err.find("none.csv"), std::string::npos) << err;
   std::filesystem::remove_all(b.dir);
 }

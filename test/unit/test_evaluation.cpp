@@ -4,6 +4,7 @@
 
 #include <cmath>
 #include <filesystem>
+#include <fstream>
 #include <opencv2/imgcodecs.hpp>
 #include <opencv2/imgproc.hpp>
 
@@ -301,4 +302,43 @@ TEST(Evaluation, PlotsAreWritten) {
   }
   std::filesystem::remove_all(dir);
   EXPECT_THROW(writePlots(rep, "/proc/not_a_dir/x"), std::runtime_error);
+}
+
+TEST(EvaluationStageTimes, ReadSummedTableJsonAndPlot) {
+  const std::string dir = ::testing::TempDir() + "/mirror_mocap_stage_times";
+  std::filesystem::create_directories(dir);
+  const std::string path = dir + "/times.csv";
+  {
+    std::ofstream f(path);
+    f << "stage,seconds\n# per frame rows\nextraction,0.25\ntracking,0.5\nextraction,0.75\nhead pose,0.5\n";
+  }
+  const std::vector<StageTime> st = readStageTimes(path);
+  ASSERT_EQ(st.size(), 3u);
+  EXPECT_EQ(st[0].stage, "extraction");
+  EXPECT_DOUBLE_EQ(st[0].seconds, 1.0);
+  EXPECT_DOUBLE_EQ(st[1].seconds, 0.5);
+  EXPECT_EQ(st[2].stage, "head pose");
+
+  const auto truth = makeTruth(10);
+  const Report rep = evaluate(truth, perfectResult(truth));
+  const std::string table = summaryTable(rep, st);
+  EXPECT_NE(table.find("total 2.000 s, 5.00 frames/s"), std::string::npos) << table;
+  EXPECT_NE(table.find("50.00 %"), std::string::npos) << table;  // extraction 1.0 of 2.0 s
+  const std::string json = toJson(rep, false, st);
+  EXPECT_NE(json.find("{\"stage\": \"tracking\", \"seconds\": 0.5, \"fraction\": 0.25}"), std::string::npos) << json;
+  const std::string png = writeStageTimePlot(st, dir);
+  EXPECT_FALSE(cv::imread(png).empty());
+
+  {
+    std::ofstream f(path);
+    f << "extraction,0.25\ntracking,fast\n";
+  }
+  try {
+    readStageTimes(path);
+    ADD_FAILURE() << "a bad row was accepted";
+  } catch (const std::runtime_error& e) {
+    EXPECT_NE(std::string(e.what()).find(":2:"), std::string::npos) << e.what();
+  }
+  EXPECT_THROW(readStageTimes(dir + "/missing.csv"), std::runtime_error);
+  std::filesystem::remove_all(dir);
 }

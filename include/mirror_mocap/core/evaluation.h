@@ -128,15 +128,28 @@ Report evaluate(const std::vector<TruthFrame>& truth, const std::vector<ResultFr
 double rotationError(const Eigen::Isometry3d& a, const Eigen::Isometry3d& b);
 double translationError(const Eigen::Isometry3d& a, const Eigen::Isometry3d& b);
 
-// Human-readable table (mm, degrees, %).
-std::string summaryTable(const Report& report);
+// CPU time spent in one pipeline stage (the paper's Table 1), e.g. as the offline processing
+// tool measures it.
+struct StageTime {
+  std::string stage;
+  double seconds = 0.0;
+};
+// Reads CSV rows "stage,seconds" ('#' comments and a header line "stage,seconds" allowed); rows
+// of the same stage add up, so a file may hold one row per stage per frame. Order of first
+// appearance. Throws std::runtime_error naming the file and line.
+std::vector<StageTime> readStageTimes(const std::string& path);
+
+// Human-readable table (mm, degrees, %); with stage times, their share of the total too.
+std::string summaryTable(const Report& report, const std::vector<StageTime>& stages = {});
 // JSON document (SI units; key names carry the unit), per-frame series included when asked.
-std::string toJson(const Report& report, bool include_frames = true);
+std::string toJson(const Report& report, bool include_frames = true, const std::vector<StageTime>& stages = {});
 // PNG plots: error_over_time.png (tracked/estimated RMS per frame, mm), tracking_errors.png
 // (false tracking, conflicts, lost and swapped markers per frame, like the paper's Fig. 13-14),
 // head_pose_error.png (rotation deg, translation mm). Returns the paths written; throws
 // std::runtime_error when the directory cannot be created or a file not written.
 std::vector<std::string> writePlots(const Report& report, const std::string& directory);
+// cpu_time.png: one bar per stage with its share of the total (like the paper's Table 1).
+std::string writeStageTimePlot(const std::vector<StageTime>& stages, const std::string& directory);
 
 }  // namespace evaluation
 }  // namespace core
