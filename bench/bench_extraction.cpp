@@ -1,0 +1,265 @@
+// Speed of marker extraction (core::MarkerExtractor) against an OpenCV baseline doing the same job
+// in the same binary: brightness mask, per colour class cv::inRange on the normalised colour, then
+// cv::connectedComponentsWithStats, minimum area and the same merge of near components.
+// Frames: 720x480 and 1920x1080 with 300 facial markers (+ head markers) seen in three views.
+// Single thread. At the end, prints our speed-up over the baseline at each size.
+#include <benchmark/benchmark.h>
+
+#include <opencv2/imgproc.hpp>
+
+#include <cmath>
+#include <cstdio>
+#include <map>
+#include <random>
+#include <string>
+
+#include "mirror_mocap/core/extraction.h"
+#include "mirror_mocap/core/rig.h"
+
+using namespace mirror_mocap;
+
+namespace {
+
+// Synthetic frame: 300 markers in the frontal region, about half of them again in each mirror
+// region (smaller, as they are further away), anti-aliased discs over a dark noisy face.
+struct BenchFrame {
+  core::RigConfig rig;
+  cv::Mat bgr;
+};
+
+core::RigConfig scaledRig(const core::RigConfig& rig, int width, int height) {
+  core::RigConfig out = rig;
+  const double sx = static_cast<double>(width) / rig.camera.width(), sy = static_cast<double>(height) / rig.camera.height();
+  std::array<double, 9> K = rig.camera.K();
+  K[0] *= sx;
+  K[1] *= sx;
+  K[2] = (K[2] + 0.5) * sx - 0.5;
+  K[4] *= sy;
+  K[5] = (K[5] + 0.5) * sy - 0.5;
+  out.camera = core::CameraModel(width, height, K, rig.camera.D());
+  for (auto& r : out.view_regions) {
+    r.x_min *= sx;
+    r.x_max *= sx;
+    r.y_min *= sy;
+    r.y_max *= sy;
+  }
+  return out;
+}
+
+const double kColours[4][3] = {{1.0, 0.35, 0.6}, {0.3, 1.0, 0.75}, {0.25, 0.35, 1.0}, {0.7, 0.3, 1.0}};
+
+void drawDisc(cv::Mat& bgr, double cx, double cy, double radius, const double* rgb, double peak) {
+  const double scale = peak / std::max({rgb[0], rgb[1], rgb[2]});
+  for (int y = static_cast<int>(cy - radius - 1); y <= static_cast<int>(cy + radius + 1); ++y)
+    for (int x = static_cast<int>(cx - radius - 1); x <= static_cast<int>(cx + radius + 1); ++x) {
+      if (x < 0 || y < 0 || x >= bgr.cols || y >= bgr.rows) continue;
+      int inside = 0;
+      for (int s = 0; s < 16; ++s) {
+        const double px = x - 0.5 + (s % 4 + 0.5) / 4 - cx, py = y - 0.5 + (s / 4 + 0.5) / 4 - cy;
+        inside += px * px + py * py <= radius * radius;
+      }
+      cv::Vec3b& p = bgr.at<cv::Vec3b>(y, x);
+      for (int c = 0; c < 3; ++c) p[2 - c] = cv::saturate_cast<std::uint8_t>(p[2 - c] + inside / 16.0 * scale * rgb[c]);
+    }
+}
+
+BenchFrame makeFrame(int width, int height) {
+  BenchFrame f;
+  f.rig = scaledRig(core::loadRig(MIRROR_MOCAP_SOURCE_DIR "/config/rig.yaml"), width, height);
+  f.bgr = cv::Mat(height, width, CV_8UC3, cv::Scalar(14, 10, 12));
+  const double scale = width / 720.0;
+  std::mt19937 rng(42);
+  // The face: a dim ellipse in each view (skin lit by UV is not black).
+  for (int v = 0; v < 3; ++v) {
+    const auto& r = f.rig.view_regions[v];
+    cv::ellipse(f.bgr, cv::Point((r.x_min + r.x_max) / 2, (r.y_min + r.y_max) / 2),
+                cv::Size((r.x_max - r.x_min) * 0.35, (r.y_max - r.y_min) * 0.38), 0, 0, 360, cv::Scalar(30, 24, 34), -1);
+  }
+  for (int v = 0; v < 3; ++v) {
+    const auto& r = f.rig.view_regions[v];
+    const int n = v == 0 ? 300 : 150;
+    const double radius = (v == 0 ? 1.9 : 1.5) * scale;
+    std::uniform_real_distribution<double> ux(r.x_min + (r.x_max - r.x_min) * 0.15, r.x_max - (r.x_max - r.x_min) * 0.15);
+    std::uniform_real_distribution<double> uy(r.y_min + (r.y_max - r.y_min) * 0.12, r.y_max - (r.y_max - r.y_min) * 0.12);
+    std::uniform_real_distribution<double> peak(150.0, 250.0);
+    std::vector<cv::Point2d> placed;
+    while (static_cast<int>(placed.size()) < n) {
+      const cv::Point2d p(ux(rng), uy(rng));
+      bool ok = true;
+      for (const auto& q : placed) ok = ok && cv::norm(p - q) > 4.0 * radius;
+      if (!ok) continue;
+      placed.push_back(p);
+      drawDisc(f.bgr, p.x, p.y, radius, kColours[placed.size() % 4], peak(rng));
+    }
+  }
+  cv::Mat noise(f.bgr.size(), CV_16SC3), wide;
+  cv::theRNG().state = 9;
+  cv::randn(noise, 0.0, 2.0);
+  f.bgr.convertTo(wide, CV_16SC3);
+  wide += noise;
+  wide.convertTo(f.bgr, CV_8UC3);
+  return f;
+}
+
+const BenchFrame& frame(int width, int height) {
+  static std::map<int, BenchFrame> frames;
+  auto it = frames.find(width);
+  if (it == frames.end()) it = frames.emplace(width, makeFrame(width, height)).first;
+  return it->second;
+}
+
+std::vector<core::ColourClass> classes() {
+  return core::loadColourClasses(MIRROR_MOCAP_SOURCE_DIR "/config/colours.yaml");
+}
+
+core::ExtractionParams paramsFor(int width) {
+  core::ExtractionParams p;
+  p.merge_distance *= width / 720.0;
+  p.min_area = static_cast<int>(std::lround(p.min_area * (width / 720.0) * (width / 720.0)));
+  return p;
+}
+
+// The OpenCV baseline: the same stages with library calls.
+class OpenCvBaseline {
+ public:
+  OpenCvBaseline(const std::vector<core::ColourClass>& classes, const core::RigConfig& rig, const core::ExtractionParams& p)
+      : rig_(rig), params_(p) {
+    // Each class's box in normalised colour: its samples' bounds widened to a margin that keeps
+    // boxes of different classes apart.
+    for (const auto& c : classes) {
+      cv::Scalar lo(1, 1, 1), hi(0, 0, 0);
+      for (const auto& s : c.samples)
+        for (int k = 0; k < 3; ++k) {
+          lo[k] = std::min(lo[k], s[2 - k] - 0.08);  // BGR order
+          hi[k] = std::max(hi[k], s[2 - k] + 0.08);
+        }
+      lo_.push_back(lo);
+      hi_.push_back(hi);
+    }
+  }
+
+  void extract(const cv::Mat& bgr, core::BlobFrame& out) {
+    cv::split(bgr, channels_);
+    cv::max(channels_[0], channels_[1], bright_);
+    cv::max(bright_, channels_[2], bright_);
+    cv::compare(bright_, params_.brightness_threshold * 255.0 - 1e-6, bright_, cv::CMP_GE);
+    bgr.convertTo(float_, CV_32FC3);
+    cv::multiply(float_, float_, squared_);
+    cv::transform(squared_, norm_, cv::Matx13f(1, 1, 1));
+    cv::sqrt(norm_, norm_);
+    norm_ += 1e-6f;
+    cv::Mat norm3;
+    cv::merge(std::vector<cv::Mat>{norm_, norm_, norm_}, norm3);
+    cv::divide(float_, norm3, normalised_);
+    out.blobs.clear();
+    for (size_t c = 0; c < lo_.size(); ++c) {
+      cv::inRange(normalised_, lo_[c], hi_[c], mask_);
+      cv::bitwise_and(mask_, bright_, mask_);
+      const int n = cv::connectedComponentsWithStats(mask_, labels_, stats_, centroids_, 8, CV_32S);
+      std::vector<core::Blob> found;
+      for (int i = 1; i < n; ++i) {
+        core::Blob b;
+        b.x = centroids_.at<double>(i, 0);
+        b.y = centroids_.at<double>(i, 1);
+        b.area = static_cast<float>(stats_.at<int>(i, cv::CC_STAT_AREA));
+        b.colour_class = static_cast<std::uint8_t>(c);
+        found.push_back(b);
+      }
+      // Merge near components (area-weighted), then drop small ones and assign views.
+      for (size_t i = 0; i < found.size(); ++i) {
+        if (found[i].area <= 0) continue;
+        for (size_t j = i + 1; j < found.size(); ++j) {
+          if (found[j].area <= 0) continue;
+          if (std::hypot(found[i].x - found[j].x, found[i].y - found[j].y) < params_.merge_distance) {
+            const double a = found[i].area, b = found[j].area;
+            found[i].x = (found[i].x * a + found[j].x * b) / (a + b);
+            found[i].y = (found[i].y * a + found[j].y * b) / (a + b);
+            found[i].area = static_cast<float>(a + b);
+            found[j].area = 0;
+          }
+        }
+      }
+      for (auto& b : found) {
+        core::View v;
+        if (b.area >= params_.min_area && rig_.viewOf(b.x, b.y, &v)) {
+          b.view = v;
+          out.blobs.push_back(b);
+        }
+      }
+    }
+  }
+
+ private:
+  core::RigConfig rig_;
+  core::ExtractionParams params_;
+  std::vector<cv::Scalar> lo_, hi_;
+  std::vector<cv::Mat> channels_;
+  cv::Mat bright_, float_, squared_, norm_, normalised_, mask_, labels_, stats_, centroids_;
+};
+
+void BM_Ours(benchmark::State& state) {
+  const int width = static_cast<int>(state.range(0)), height = static_cast<int>(state.range(1));
+  const BenchFrame& f = frame(width, height);
+  core::MarkerExtractor ex(classes(), f.rig, paramsFor(width));
+  core::BlobFrame out;
+  for (auto _ : state) {
+    ex.extract(f.bgr, core::PixelFormat::Bgr8, out);
+    benchmark::DoNotOptimize(out.blobs.data());
+  }
+  state.counters["blobs"] = static_cast<double>(out.blobs.size());
+  state.counters["bright_px"] = static_cast<double>(ex.lastStats().bright_pixels);
+  state.counters["components"] = static_cast<double>(ex.lastStats().components);
+  state.counters["merged"] = static_cast<double>(ex.lastStats().merged);
+}
+
+void BM_OpenCvBaseline(benchmark::State& state) {
+  const int width = static_cast<int>(state.range(0)), height = static_cast<int>(state.range(1));
+  const BenchFrame& f = frame(width, height);
+  OpenCvBaseline baseline(classes(), f.rig, paramsFor(width));
+  core::BlobFrame out;
+  for (auto _ : state) {
+    baseline.extract(f.bgr, out);
+    benchmark::DoNotOptimize(out.blobs.data());
+  }
+  state.counters["blobs"] = static_cast<double>(out.blobs.size());
+}
+
+BENCHMARK(BM_Ours)->Args({720, 480})->Args({1920, 1080})->Unit(benchmark::kMillisecond);
+BENCHMARK(BM_OpenCvBaseline)->Args({720, 480})->Args({1920, 1080})->Unit(benchmark::kMillisecond);
+
+// Console output plus a closing summary: per frame size, our time, the baseline's and the ratio.
+class SummaryReporter : public benchmark::ConsoleReporter {
+ public:
+  void ReportRuns(const std::vector<Run>& runs) override {
+    for (const auto& run : runs) {
+      if (run.run_type != Run::RT_Iteration || run.error_occurred) continue;
+      const std::string name = run.benchmark_name();
+      const auto slash = name.find('/');
+      times_[name.substr(slash)][name.substr(0, slash)] = run.GetAdjustedRealTime();
+    }
+    ConsoleReporter::ReportRuns(runs);
+  }
+  void Finalize() override {
+    ConsoleReporter::Finalize();
+    for (const auto& [size, t] : times_) {
+      if (!t.count("BM_Ours") || !t.count("BM_OpenCvBaseline")) continue;
+      std::printf("frame %-12s ours %.3f ms, OpenCV baseline %.3f ms: ours is %.1fx faster\n", size.c_str(),
+                  t.at("BM_Ours"), t.at("BM_OpenCvBaseline"), t.at("BM_OpenCvBaseline") / t.at("BM_Ours"));
+    }
+  }
+
+ private:
+  std::map<std::string, std::map<std::string, double>> times_;
+};
+
+}  // namespace
+
+int main(int argc, char** argv) {
+  cv::setNumThreads(1);  // single thread, for the baseline too
+  benchmark::Initialize(&argc, argv);
+  if (benchmark::ReportUnrecognizedArguments(argc, argv)) return 1;
+  SummaryReporter reporter;
+  benchmark::RunSpecifiedBenchmarks(&reporter);
+  benchmark::Shutdown();
+  return 0;
+}

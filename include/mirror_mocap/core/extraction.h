@@ -1,0 +1,102 @@
+// Marker extraction (paper §4.1): camera image -> 2D marker blobs per view.
+//   1. brightness threshold (pixels whose brightest channel is below it are skipped early, 16 bytes
+//      at a time),
+//   2. 1-NN colour class of each bright pixel in normalised colour (ColourLookup),
+//   3. partial connected-component labelling (PCCL): one pass, each pixel looks only at its
+//      preceding neighbours (x-1,y-1), (x,y-1), (x+1,y-1), (x-1,y) of the same class and joins the
+//      first labelled one; no equivalence table, so a U-shaped blob may keep two labels,
+//   4. merge components of the same class and view whose centroids are closer than the merge
+//      distance (a marker diameter: joins interlaced fields and PCCL's split labels), drop
+//      components under the minimum area,
+//   5. per blob: weighted sub-pixel centroid, area, mean brightness, class, view.
+#pragma once
+
+#include <opencv2/core.hpp>
+
+#include <cstdint>
+#include <string>
+#include <vector>
+
+#include "mirror_mocap/core/colour_classes.h"
+#include "mirror_mocap/core/rig.h"
+#include "mirror_mocap/core/types.h"
+
+namespace mirror_mocap {
+namespace core {
+
+// Channel order of an 8-bit image (sensor_msgs encodings bgr8, rgb8, bgra8, rgba8).
+enum class PixelFormat { Bgr8, Rgb8, Bgra8, Rgba8 };
+// False for any other encoding string.
+bool pixelFormatFromEncoding(const std::string& encoding, PixelFormat* format);
+int channelsOf(PixelFormat format);
+
+struct ExtractionParams {
+  // A pixel is bright when its brightest channel is >= this fraction of 255.
+  double brightness_threshold = 0.25;
+  // Merged components with fewer pixels are dropped (noise).
+  int min_area = 4;
+  // Same-class components of one view whose centroids are closer than this (pixels) are one marker.
+  double merge_distance = 4.0;
+};
+// Throws std::invalid_argument naming the field: threshold outside (0, 1], min_area < 1,
+// merge_distance < 0 or not finite.
+void validate(const ExtractionParams& params);
+
+class MarkerExtractor {
+ public:
+  // Throws std::invalid_argument on bad params or colour classes.
+  MarkerExtractor(const std::vector<ColourClass>& classes, const RigConfig& rig, const ExtractionParams& params);
+
+  void setParams(const ExtractionParams& params);  // validates
+  const ExtractionParams& params() const { return params_; }
+  const std::vector<ColourClass>& classes() const { return classes_; }
+  const ColourLookup& lookup() const { return lookup_; }
+  const RigConfig& rig() const { return rig_; }
+
+  // Extracts the blobs of one image (CV_8UC3 for Bgr8/Rgb8, CV_8UC4 for Bgra8/Rgba8; any row
+  // stride, no copy). Fills out.blobs, image_width and image_height; leaves stamp and frame alone.
+  // Blobs whose centroid lies in no view region are dropped. Throws std::invalid_argument on an
+  // empty image or a type that does not match the format. Not thread-safe (reuses scratch buffers).
+  void extract(const cv::Mat& image, PixelFormat format, BlobFrame& out);
+
+  // Statistics of the last extract() call.
+  struct Stats {
+    std::size_t bright_pixels = 0;  // pixels classified
+    std::size_t components = 0;     // PCCL components before merging
+    std::size_t merged = 0;         // components absorbed by merging
+    std::size_t dropped_small = 0;  // merged components under min_area
+    std::size_t outside_views = 0;  // blobs in no view region
+  };
+  const Stats& lastStats() const { return stats_; }
+
+  // Running sums of one component (integers: exact merging, no rounding drift).
+  struct Component {
+    std::int64_t sum_w = 0, sum_wx = 0, sum_wy = 0;  // weights: brightness above threshold + 1
+    std::int64_t sum_i = 0;                            // brightness 0..255
+    std::int32_t area = 0;
+    std::uint8_t colour_class = 0;
+    std::int32_t parent = -1;  // union-find while merging
+  };
+
+ private:
+  template <int kChannels, int kR, int kG, int kB>
+  void label(const cv::Mat& image);
+  void mergeAndMeasure(BlobFrame& out);
+
+  std::vector<ColourClass> classes_;
+  ColourLookup lookup_;
+  RigConfig rig_;
+  ExtractionParams params_;
+  Stats stats_;
+
+  std::vector<Component> components_;
+  std::vector<std::int32_t> row_a_, row_b_;      // PCCL labels of the previous and current row
+  std::vector<std::int32_t> written_a_, written_b_;  // columns set in each, to clear only those
+};
+
+// Draws each blob over a BGR image in its class's colour (mean sample, scaled to full brightness)
+// with a letter for its view (F, L, R).
+void drawBlobs(cv::Mat& bgr, const BlobFrame& blobs, const std::vector<ColourClass>& classes);
+
+}  // namespace core
+}  // namespace mirror_mocap

@@ -1,0 +1,298 @@
+#include "mirror_mocap/core/extraction.h"
+
+#include <opencv2/imgproc.hpp>
+
+#include <algorithm>
+#include <cmath>
+#include <numeric>
+#include <stdexcept>
+
+#if defined(__SSE2__)
+#include <emmintrin.h>
+#endif
+
+namespace mirror_mocap {
+namespace core {
+
+bool pixelFormatFromEncoding(const std::string& encoding, PixelFormat* format) {
+  if (encoding == "bgr8") *format = PixelFormat::Bgr8;
+  else if (encoding == "rgb8") *format = PixelFormat::Rgb8;
+  else if (encoding == "bgra8") *format = PixelFormat::Bgra8;
+  else if (encoding == "rgba8") *format = PixelFormat::Rgba8;
+  else return false;
+  return true;
+}
+
+int channelsOf(PixelFormat format) {
+  return (format == PixelFormat::Bgr8 || format == PixelFormat::Rgb8) ? 3 : 4;
+}
+
+void validate(const ExtractionParams& params) {
+  if (!(params.brightness_threshold > 0.0 && params.brightness_threshold <= 1.0))
+    throw std::invalid_argument("brightness_threshold must be in (0, 1], got " + std::to_string(params.brightness_threshold));
+  if (params.min_area < 1) throw std::invalid_argument("min_area must be >= 1, got " + std::to_string(params.min_area));
+  if (!(std::isfinite(params.merge_distance) && params.merge_distance >= 0.0))
+    throw std::invalid_argument("merge_distance must be finite and >= 0, got " + std::to_string(params.merge_distance));
+}
+
+MarkerExtractor::MarkerExtractor(const std::vector<ColourClass>& classes, const RigConfig& rig,
+                                 const ExtractionParams& params)
+    : classes_(classes), lookup_(classes), rig_(rig) {
+  setParams(params);
+}
+
+void MarkerExtractor::setParams(const ExtractionParams& params) {
+  validate(params);
+  params_ = params;
+}
+
+void MarkerExtractor::extract(const cv::Mat& image, PixelFormat format, BlobFrame& out) {
+  if (image.empty()) throw std::invalid_argument("empty image");
+  const int channels = channelsOf(format);
+  if (image.type() != CV_MAKETYPE(CV_8U, channels))
+    throw std::invalid_argument("image type does not match the pixel format (expected 8-bit, " +
+                                std::to_string(channels) + " channels, got " + std::to_string(image.channels()) +
+                                " channels of depth " + std::to_string(image.depth()) + ")");
+  stats_ = Stats();
+  components_.clear();
+  row_a_.assign(image.cols + 2, -1);
+  row_b_.assign(image.cols + 2, -1);
+  written_a_.clear();
+  written_b_.clear();
+  switch (format) {
+    case PixelFormat::Bgr8: label<3, 2, 1, 0>(image); break;
+    case PixelFormat::Rgb8: label<3, 0, 1, 2>(image); break;
+    case PixelFormat::Bgra8: label<4, 2, 1, 0>(image); break;
+    case PixelFormat::Rgba8: label<4, 0, 1, 2>(image); break;
+  }
+  out.image_width = image.cols;
+  out.image_height = image.rows;
+  mergeAndMeasure(out);
+}
+
+template <int kChannels, int kR, int kG, int kB>
+void MarkerExtractor::label(const cv::Mat& image) {
+  const int width = image.cols;
+  const int threshold = std::clamp(static_cast<int>(std::ceil(params_.brightness_threshold * 255.0 - 1e-9)), 1, 255);
+  std::int32_t* prev = row_a_.data() + 1;  // +1: column -1 and width exist and stay unlabelled
+  std::int32_t* cur = row_b_.data() + 1;
+  std::vector<std::int32_t>* prev_written = &written_a_;
+  std::vector<std::int32_t>* cur_written = &written_b_;
+  std::size_t bright = 0;
+
+  for (int y = 0; y < image.rows; ++y) {
+    std::swap(prev, cur);
+    std::swap(prev_written, cur_written);
+    for (std::int32_t x : *cur_written) cur[x] = -1;  // row y-2's labels
+    cur_written->clear();
+    const std::uint8_t* row = image.ptr<std::uint8_t>(y);
+
+    auto pixel = [&](int x) {
+      const std::uint8_t* p = row + x * kChannels;
+      const unsigned r = p[kR], g = p[kG], b = p[kB];
+      const int intensity = static_cast<int>(std::max(r, std::max(g, b)));
+      if (intensity < threshold) return;
+      const std::uint8_t cls = lookup_.classify(r, g, b);
+      ++bright;
+      // PCCL: join the first preceding neighbour of the same class, without recording equivalences.
+      std::int32_t id = -1;
+      for (std::int32_t n : {cur[x - 1], prev[x - 1], prev[x], prev[x + 1]}) {
+        if (n >= 0 && components_[n].colour_class == cls) {
+          id = n;
+          break;
+        }
+      }
+      if (id < 0) {
+        id = static_cast<std::int32_t>(components_.size());
+        components_.emplace_back();
+        components_.back().colour_class = cls;
+      }
+      cur[x] = id;
+      cur_written->push_back(x);
+      Component& c = components_[id];
+      // Weight by brightness above the threshold: a pixel entering or leaving the blob changes the
+      // centroid continuously, which avoids locking centroids to pixel centres.
+      const std::int64_t w = intensity - threshold + 1;
+      c.sum_w += w;
+      c.sum_wx += w * x;
+      c.sum_wy += w * y;
+      c.sum_i += intensity;
+      ++c.area;
+    };
+
+    int x_next = 0;  // first pixel not yet visited in this row
+    int offset = 0;
+#if defined(__SSE2__)
+    // Skip 64 bytes at a time while no colour byte reaches the threshold (alpha bytes are masked
+    // out), then find the bright bytes 16 at a time.
+    const int bytes = width * kChannels;
+    const __m128i thr = _mm_set1_epi8(static_cast<char>(threshold));
+    const __m128i colour_bytes = kChannels == 4 ? _mm_set1_epi32(0x00FFFFFF) : _mm_set1_epi8(-1);
+    auto load = [&](int at) {
+      return _mm_and_si128(_mm_loadu_si128(reinterpret_cast<const __m128i*>(row + at)), colour_bytes);
+    };
+    auto bright_bytes = [&](__m128i v) {
+      return static_cast<unsigned>(_mm_movemask_epi8(_mm_cmpeq_epi8(_mm_max_epu8(v, thr), v)));
+    };
+    for (; offset + 64 <= bytes; offset += 64) {
+      const __m128i v0 = load(offset), v1 = load(offset + 16), v2 = load(offset + 32), v3 = load(offset + 48);
+      if (!bright_bytes(_mm_max_epu8(_mm_max_epu8(v0, v1), _mm_max_epu8(v2, v3)))) continue;
+      const __m128i parts[4] = {v0, v1, v2, v3};
+      for (int k = 0; k < 4; ++k) {
+        unsigned mask = bright_bytes(parts[k]);
+        while (mask) {
+          const int x = (offset + 16 * k + __builtin_ctz(mask)) / kChannels;
+          mask &= mask - 1;
+          if (x >= x_next) {
+            pixel(x);
+            x_next = x + 1;
+          }
+        }
+      }
+    }
+    offset /= kChannels;
+#endif
+    for (int x = std::max(x_next, offset); x < width; ++x) pixel(x);
+  }
+  stats_.bright_pixels = bright;
+  stats_.components = components_.size();
+}
+
+namespace {
+
+struct Merged {
+  MarkerExtractor::Component sums;
+  double x = 0.0, y = 0.0;
+  int view = -1;
+};
+
+int findRoot(std::vector<std::int32_t>& parent, int i) {
+  while (parent[i] != i) {
+    parent[i] = parent[parent[i]];
+    i = parent[i];
+  }
+  return i;
+}
+
+void measure(Merged& m, const RigConfig& rig) {
+  m.x = static_cast<double>(m.sums.sum_wx) / static_cast<double>(m.sums.sum_w);
+  m.y = static_cast<double>(m.sums.sum_wy) / static_cast<double>(m.sums.sum_w);
+  View v;
+  m.view = rig.viewOf(m.x, m.y, &v) ? static_cast<int>(v) : -1;
+}
+
+// One merge pass: unions same-class, same-view components closer than d, returns how many were
+// absorbed.
+std::size_t mergePass(std::vector<Merged>& items, double d, const RigConfig& rig) {
+  const int n = static_cast<int>(items.size());
+  // Sorted by row, packed tight: the scan below touches only the few entries within d rows.
+  struct Key {
+    double y, x;
+    int group;  // class and view: only equal groups merge
+    int index;
+  };
+  std::vector<Key> keys(n);
+  for (int i = 0; i < n; ++i) keys[i] = {items[i].y, items[i].x, items[i].sums.colour_class * 4 + items[i].view + 1, i};
+  std::sort(keys.begin(), keys.end(), [](const Key& a, const Key& b) { return a.y < b.y; });
+  std::vector<std::int32_t> parent(n);
+  std::iota(parent.begin(), parent.end(), 0);
+  const double d2 = d * d;
+  std::size_t unions = 0;
+  for (int i = 0; i < n; ++i) {
+    const Key& a = keys[i];
+    for (int j = i + 1; j < n && keys[j].y - a.y < d; ++j) {
+      const Key& b = keys[j];
+      const double dx = a.x - b.x, dy = a.y - b.y;
+      if (b.group != a.group || dx * dx + dy * dy >= d2) continue;
+      const int ra = findRoot(parent, a.index), rb = findRoot(parent, b.index);
+      if (ra == rb) continue;
+      parent[std::max(ra, rb)] = std::min(ra, rb);
+      ++unions;
+    }
+  }
+  if (unions == 0) return 0;
+  std::vector<Merged> out;
+  std::vector<std::int32_t> index(n, -1);
+  out.reserve(n - unions);
+  for (int i = 0; i < n; ++i) {
+    const int r = findRoot(parent, i);
+    if (index[r] < 0) {
+      index[r] = static_cast<std::int32_t>(out.size());
+      out.push_back(items[i]);
+    } else {
+      MarkerExtractor::Component& s = out[index[r]].sums;
+      const MarkerExtractor::Component& t = items[i].sums;
+      s.sum_w += t.sum_w;
+      s.sum_wx += t.sum_wx;
+      s.sum_wy += t.sum_wy;
+      s.sum_i += t.sum_i;
+      s.area += t.area;
+    }
+  }
+  for (auto& m : out) measure(m, rig);
+  items.swap(out);
+  return unions;
+}
+
+}  // namespace
+
+void MarkerExtractor::mergeAndMeasure(BlobFrame& out) {
+  std::vector<Merged> items(components_.size());
+  for (size_t i = 0; i < components_.size(); ++i) {
+    items[i].sums = components_[i];
+    measure(items[i], rig_);
+  }
+  // Merging moves centroids, so a merged blob may come within reach of another fragment: repeat
+  // until nothing changes (two or three passes in practice).
+  if (params_.merge_distance > 0.0) {
+    for (int pass = 0; pass < 8; ++pass) {
+      const std::size_t unions = mergePass(items, params_.merge_distance, rig_);
+      stats_.merged += unions;
+      if (unions == 0) break;
+    }
+  }
+  out.blobs.clear();
+  out.blobs.reserve(items.size());
+  for (const Merged& m : items) {
+    if (m.sums.area < params_.min_area) {
+      ++stats_.dropped_small;
+      continue;
+    }
+    if (m.view < 0) {
+      ++stats_.outside_views;
+      continue;
+    }
+    Blob b;
+    b.x = m.x;
+    b.y = m.y;
+    b.area = static_cast<float>(m.sums.area);
+    b.intensity = static_cast<float>(static_cast<double>(m.sums.sum_i) / (255.0 * m.sums.area));
+    b.colour_class = m.sums.colour_class;
+    b.view = static_cast<View>(m.view);
+    out.blobs.push_back(b);
+  }
+}
+
+void drawBlobs(cv::Mat& bgr, const BlobFrame& blobs, const std::vector<ColourClass>& classes) {
+  static const char* kViewLetters[kNumViews] = {"F", "L", "R"};
+  for (const Blob& b : blobs.blobs) {
+    cv::Scalar colour(255, 255, 255);
+    if (b.colour_class < classes.size() && !classes[b.colour_class].samples.empty()) {
+      Eigen::Vector3d mean = Eigen::Vector3d::Zero();
+      for (const auto& s : classes[b.colour_class].samples) mean += s;
+      mean /= mean.maxCoeff() > 0.0 ? mean.maxCoeff() : 1.0;
+      colour = cv::Scalar(255.0 * mean.z(), 255.0 * mean.y(), 255.0 * mean.x());
+    }
+    const double radius = std::max(3.0, std::sqrt(b.area / M_PI) + 2.0);
+    // Sub-pixel drawing: 4 fractional bits.
+    const cv::Point centre(static_cast<int>(std::lround(b.x * 16.0)), static_cast<int>(std::lround(b.y * 16.0)));
+    cv::circle(bgr, centre, static_cast<int>(std::lround(radius * 16.0)), colour, 1, cv::LINE_AA, 4);
+    const int v = static_cast<int>(b.view);
+    cv::putText(bgr, v >= 0 && v < kNumViews ? kViewLetters[v] : "?",
+                cv::Point(static_cast<int>(b.x + radius + 1.0), static_cast<int>(b.y - radius)),
+                cv::FONT_HERSHEY_PLAIN, 0.7, colour, 1, cv::LINE_AA);
+  }
+}
+
+}  // namespace core
+}  // namespace mirror_mocap

@@ -1,0 +1,380 @@
+// Marker extraction on synthetic images drawn here: anti-aliased discs of known sub-pixel centre
+// and class, touching discs, interlaced (combed) discs, noise, every pixel format and row stride.
+#include <gtest/gtest.h>
+
+#include <opencv2/imgproc.hpp>
+
+#include <cmath>
+#include <random>
+
+#include "mirror_mocap/core/extraction.h"
+#include "mirror_mocap/core/rig.h"
+
+using namespace mirror_mocap::core;
+
+namespace {
+
+const double kClassColours[4][3] = {{1.0, 0.35, 0.6}, {0.3, 1.0, 0.75}, {0.25, 0.35, 1.0}, {0.7, 0.3, 1.0}};
+
+std::vector<ColourClass> testClasses() {
+  std::vector<ColourClass> c;
+  const char* names[4] = {"pink", "cyan_green", "dark_blue", "purple"};
+  for (int i = 0; i < 4; ++i)
+    c.push_back({names[i], {normalisedColour(kClassColours[i][0], kClassColours[i][1], kClassColours[i][2])}});
+  return c;
+}
+
+RigConfig testRig() { return loadRig(MIRROR_MOCAP_SOURCE_DIR "/config/rig.yaml"); }
+
+struct Disc {
+  double x, y, radius;
+  int cls;
+  double peak = 230.0;  // brightest channel, grey levels
+};
+
+// Adds an anti-aliased disc (8x8 supersampled coverage) in BGR.
+void drawDisc(cv::Mat& bgr, const Disc& d) {
+  const int x0 = static_cast<int>(std::floor(d.x - d.radius - 1)), x1 = static_cast<int>(std::ceil(d.x + d.radius + 1));
+  const int y0 = static_cast<int>(std::floor(d.y - d.radius - 1)), y1 = static_cast<int>(std::ceil(d.y + d.radius + 1));
+  const double* rgb = kClassColours[d.cls];
+  const double scale = d.peak / std::max({rgb[0], rgb[1], rgb[2]});
+  for (int y = std::max(0, y0); y <= std::min(bgr.rows - 1, y1); ++y) {
+    for (int x = std::max(0, x0); x <= std::min(bgr.cols - 1, x1); ++x) {
+      int inside = 0;
+      for (int sy = 0; sy < 8; ++sy)
+        for (int sx = 0; sx < 8; ++sx) {
+          const double px = x - 0.5 + (sx + 0.5) / 8.0 - d.x, py = y - 0.5 + (sy + 0.5) / 8.0 - d.y;
+          inside += px * px + py * py <= d.radius * d.radius;
+        }
+      if (!inside) continue;
+      const double cover = inside / 64.0;
+      cv::Vec3b& p = bgr.at<cv::Vec3b>(y, x);
+      for (int c = 0; c < 3; ++c)
+        p[2 - c] = cv::saturate_cast<std::uint8_t>(p[2 - c] + cover * scale * rgb[c]);
+    }
+  }
+}
+
+cv::Mat background(int width = 720, int height = 480) { return cv::Mat(height, width, CV_8UC3, cv::Scalar(12, 8, 10)); }
+
+void addNoise(cv::Mat& bgr, double sigma, unsigned seed) {
+  cv::Mat noise(bgr.size(), CV_16SC3);
+  cv::theRNG().state = seed;
+  cv::randn(noise, 0.0, sigma);
+  cv::Mat out;
+  bgr.convertTo(out, CV_16SC3);
+  out += noise;
+  out.convertTo(bgr, CV_8UC3);
+}
+
+// Well separated random discs (at least `spacing` px apart) inside the image margins.
+std::vector<Disc> randomDiscs(int n, double radius, double spacing, unsigned seed, int width = 720, int height = 480) {
+  std::mt19937 rng(seed);
+  std::uniform_real_distribution<double> ux(10, width - 10), uy(10, height - 10);
+  std::vector<Disc> discs;
+  while (static_cast<int>(discs.size()) < n) {
+    Disc d{ux(rng), uy(rng), radius, static_cast<int>(discs.size() % 4)};
+    bool ok = true;
+    for (const auto& e : discs) ok = ok && std::hypot(e.x - d.x, e.y - d.y) >= spacing;
+    // Keep discs off the view borders (x = 210, 510) so each lies in one view.
+    ok = ok && std::abs(d.x - 210) > radius + 2 && std::abs(d.x - 510) > radius + 2;
+    if (ok) discs.push_back(d);
+  }
+  return discs;
+}
+
+// Matches every disc to the nearest blob; returns RMS centroid error, counts found/right class.
+struct MatchResult {
+  int found = 0, right_class = 0;
+  double rms = 0.0;
+};
+MatchResult match(const std::vector<Disc>& discs, const BlobFrame& frame, double gate = 1.5) {
+  MatchResult r;
+  double sum2 = 0.0;
+  for (const auto& d : discs) {
+    double best = gate;
+    const Blob* hit = nullptr;
+    for (const auto& b : frame.blobs) {
+      const double e = std::hypot(b.x - d.x, b.y - d.y);
+      if (e < best) {
+        best = e;
+        hit = &b;
+      }
+    }
+    if (!hit) continue;
+    ++r.found;
+    r.right_class += hit->colour_class == d.cls;
+    sum2 += best * best;
+  }
+  r.rms = r.found ? std::sqrt(sum2 / r.found) : 0.0;
+  return r;
+}
+
+}  // namespace
+
+TEST(MarkerExtractor, FindsDiscsWithSubPixelCentroids) {
+  MarkerExtractor ex(testClasses(), testRig(), ExtractionParams());
+  const auto discs = randomDiscs(200, 2.0, 12.0, 3);
+  cv::Mat img = background();
+  for (const auto& d : discs) drawDisc(img, d);
+  BlobFrame out;
+  ex.extract(img, PixelFormat::Bgr8, out);
+  EXPECT_EQ(out.image_width, 720);
+  EXPECT_EQ(out.image_height, 480);
+  EXPECT_EQ(out.blobs.size(), discs.size());
+  const MatchResult m = match(discs, out);
+  EXPECT_EQ(m.found, static_cast<int>(discs.size()));
+  EXPECT_EQ(m.right_class, static_cast<int>(discs.size()));
+  EXPECT_LT(m.rms, 0.05);
+  for (const auto& b : out.blobs) {
+    EXPECT_GE(b.area, 9.0f);
+    EXPECT_LE(b.area, 21.0f);
+    EXPECT_GT(b.intensity, 0.3f);
+    EXPECT_LE(b.intensity, 1.0f);
+  }
+}
+
+TEST(MarkerExtractor, NoiseKeepsCountsAndAccuracy) {
+  MarkerExtractor ex(testClasses(), testRig(), ExtractionParams());
+  const auto discs = randomDiscs(300, 1.8, 10.0, 4);
+  cv::Mat img = background();
+  for (const auto& d : discs) drawDisc(img, d);
+  addNoise(img, 4.0, 11);
+  BlobFrame out;
+  ex.extract(img, PixelFormat::Bgr8, out);
+  EXPECT_EQ(out.blobs.size(), discs.size());
+  const MatchResult m = match(discs, out);
+  EXPECT_EQ(m.found, static_cast<int>(discs.size()));
+  EXPECT_EQ(m.right_class, static_cast<int>(discs.size()));
+  EXPECT_LT(m.rms, 0.12);
+}
+
+TEST(MarkerExtractor, AllPixelFormatsAndStridesGiveTheSameBlobs) {
+  MarkerExtractor ex(testClasses(), testRig(), ExtractionParams());
+  const auto discs = randomDiscs(100, 2.2, 12.0, 5);
+  cv::Mat bgr = background();
+  for (const auto& d : discs) drawDisc(bgr, d);
+  addNoise(bgr, 2.0, 5);
+  BlobFrame ref;
+  ex.extract(bgr, PixelFormat::Bgr8, ref);
+  ASSERT_EQ(ref.blobs.size(), discs.size());
+
+  cv::Mat rgb, bgra, rgba;
+  cv::cvtColor(bgr, rgb, cv::COLOR_BGR2RGB);
+  cv::cvtColor(bgr, bgra, cv::COLOR_BGR2BGRA);
+  cv::cvtColor(bgr, rgba, cv::COLOR_BGR2RGBA);
+  // A padded buffer whose rows are longer than the image (a non-contiguous view, no copy made).
+  cv::Mat padded(bgr.rows + 2, bgr.cols + 7, CV_8UC3, cv::Scalar(255, 255, 255));
+  cv::Mat strided = padded(cv::Rect(3, 1, bgr.cols, bgr.rows));
+  bgr.copyTo(strided);
+  ASSERT_FALSE(strided.isContinuous());
+  // Opaque alpha must not count as brightness: an alpha of 255 everywhere.
+  struct Case {
+    const cv::Mat* image;
+    PixelFormat format;
+  } cases[] = {{&rgb, PixelFormat::Rgb8}, {&bgra, PixelFormat::Bgra8}, {&rgba, PixelFormat::Rgba8}, {&strided, PixelFormat::Bgr8}};
+  for (const auto& c : cases) {
+    BlobFrame out;
+    ex.extract(*c.image, c.format, out);
+    ASSERT_EQ(out.blobs.size(), ref.blobs.size());
+    for (size_t i = 0; i < out.blobs.size(); ++i) {
+      EXPECT_DOUBLE_EQ(out.blobs[i].x, ref.blobs[i].x);
+      EXPECT_DOUBLE_EQ(out.blobs[i].y, ref.blobs[i].y);
+      EXPECT_EQ(out.blobs[i].area, ref.blobs[i].area);
+      EXPECT_EQ(out.blobs[i].colour_class, ref.blobs[i].colour_class);
+      EXPECT_EQ(out.blobs[i].view, ref.blobs[i].view);
+    }
+  }
+  // The wrong channel order swaps pink (red-heavy) and dark blue (blue-heavy) pixels.
+  BlobFrame swapped;
+  ex.extract(rgb, PixelFormat::Bgr8, swapped);
+  int differ = 0;
+  for (size_t i = 0; i < std::min(swapped.blobs.size(), ref.blobs.size()); ++i)
+    differ += swapped.blobs[i].colour_class != ref.blobs[i].colour_class;
+  EXPECT_GT(differ, 20);
+}
+
+TEST(MarkerExtractor, TouchingDiscsOfDifferentClassesStaySeparate) {
+  MarkerExtractor ex(testClasses(), testRig(), ExtractionParams());
+  cv::Mat img = background();
+  const std::vector<Disc> discs = {{300.3, 200.6, 2.0, 0}, {304.2, 200.4, 2.0, 2}, {320.5, 250.5, 2.0, 1}, {320.7, 254.4, 2.0, 3}};
+  for (const auto& d : discs) drawDisc(img, d);
+  BlobFrame out;
+  ex.extract(img, PixelFormat::Bgr8, out);
+  ASSERT_EQ(out.blobs.size(), 4u);
+  const MatchResult m = match(discs, out);
+  EXPECT_EQ(m.found, 4);
+  EXPECT_EQ(m.right_class, 4);
+  // Their anti-aliased rims mix colours, which shifts centroids a little.
+  EXPECT_LT(m.rms, 0.25);
+}
+
+// Two same-class markers closer than the merge distance are one blob (the method assumes
+// same-class markers are further apart than a diameter); just beyond it, two.
+TEST(MarkerExtractor, SameClassDiscsMergeOnlyWithinTheMergeDistance) {
+  MarkerExtractor ex(testClasses(), testRig(), ExtractionParams());
+  {
+    cv::Mat img = background();
+    drawDisc(img, {300.0, 200.0, 1.8, 1});
+    drawDisc(img, {303.6, 200.0, 1.8, 1});
+    BlobFrame out;
+    ex.extract(img, PixelFormat::Bgr8, out);
+    ASSERT_EQ(out.blobs.size(), 1u);
+    EXPECT_NEAR(out.blobs[0].x, 301.8, 0.05);
+    EXPECT_NEAR(out.blobs[0].y, 200.0, 0.05);
+  }
+  {
+    cv::Mat img = background();
+    drawDisc(img, {300.0, 200.0, 1.5, 1});
+    drawDisc(img, {305.0, 200.0, 1.5, 1});  // 5 px apart, gap of 2 px
+    BlobFrame out;
+    ex.extract(img, PixelFormat::Bgr8, out);
+    ASSERT_EQ(out.blobs.size(), 2u);
+    const MatchResult m = match({{300.0, 200.0, 1.5, 1}, {305.0, 200.0, 1.5, 1}}, out);
+    EXPECT_EQ(m.found, 2);
+    EXPECT_LT(m.rms, 0.05);
+  }
+}
+
+// Interlaced video: the odd field is a field period later, so a moving disc appears as two combs
+// shifted sideways. They are one marker.
+TEST(MarkerExtractor, InterlacedCombsAreOneBlob) {
+  MarkerExtractor ex(testClasses(), testRig(), ExtractionParams());
+  const auto discs = randomDiscs(150, 2.2, 14.0, 8);
+  cv::Mat even = background(), odd = background();
+  for (const auto& d : discs) {
+    drawDisc(even, d);
+    Disc moved = d;
+    moved.x += 2.5;  // ~75 px/s at 30 fps
+    drawDisc(odd, moved);
+  }
+  cv::Mat combed = even.clone();
+  for (int y = 1; y < combed.rows; y += 2) odd.row(y).copyTo(combed.row(y));
+  BlobFrame out;
+  ex.extract(combed, PixelFormat::Bgr8, out);
+  EXPECT_GT(ex.lastStats().merged, 0u);
+  EXPECT_EQ(out.blobs.size(), discs.size());
+  std::vector<Disc> centres = discs;
+  for (auto& d : centres) d.x += 1.25;  // half way between the fields
+  const MatchResult m = match(centres, out);
+  EXPECT_EQ(m.found, static_cast<int>(discs.size()));
+  EXPECT_EQ(m.right_class, static_cast<int>(discs.size()));
+  EXPECT_LT(m.rms, 0.3);
+}
+
+// PCCL keeps two labels for a "V" (the arms meet only below their first rows); merging joins them.
+TEST(MarkerExtractor, PcclSplitLabelsAreMerged) {
+  MarkerExtractor ex(testClasses(), testRig(), ExtractionParams());
+  cv::Mat img = background();
+  const cv::Vec3b pink(150, 90, 255);
+  for (auto [x, y] : std::vector<std::pair<int, int>>{{300, 100}, {304, 100}, {301, 101}, {303, 101}, {302, 102}, {302, 103}})
+    img.at<cv::Vec3b>(y, x) = pink;
+  BlobFrame out;
+  ex.extract(img, PixelFormat::Bgr8, out);
+  EXPECT_EQ(ex.lastStats().components, 2u);
+  ASSERT_EQ(out.blobs.size(), 1u);
+  EXPECT_EQ(out.blobs[0].area, 6.0f);
+  EXPECT_NEAR(out.blobs[0].x, 302.0, 1e-9);
+  EXPECT_NEAR(out.blobs[0].y, (100 * 2 + 101 * 2 + 102 + 103) / 6.0, 1e-9);
+  EXPECT_EQ(out.blobs[0].colour_class, 0);
+
+  ExtractionParams no_merge;
+  no_merge.merge_distance = 0.0;
+  no_merge.min_area = 1;
+  ex.setParams(no_merge);
+  ex.extract(img, PixelFormat::Bgr8, out);
+  EXPECT_EQ(out.blobs.size(), 2u);
+}
+
+TEST(MarkerExtractor, SmallDimAndOutsideBlobsAreDropped) {
+  ExtractionParams params;
+  MarkerExtractor ex(testClasses(), testRig(), params);
+  cv::Mat img = background();
+  const cv::Vec3b pink(150, 90, 255);
+  // 3 px: noise; 4 px: kept.
+  img.at<cv::Vec3b>(100, 300) = img.at<cv::Vec3b>(100, 301) = img.at<cv::Vec3b>(101, 300) = pink;
+  img.at<cv::Vec3b>(200, 300) = img.at<cv::Vec3b>(200, 301) = img.at<cv::Vec3b>(201, 300) = img.at<cv::Vec3b>(201, 301) = pink;
+  // A disc below the brightness threshold (peak 50 < 0.25 * 255).
+  Disc dim{400.0, 300.0, 2.5, 2, 50.0};
+  drawDisc(img, dim);
+  BlobFrame out;
+  ex.extract(img, PixelFormat::Bgr8, out);
+  ASSERT_EQ(out.blobs.size(), 1u);
+  EXPECT_EQ(out.blobs[0].area, 4.0f);
+  EXPECT_NEAR(out.blobs[0].y, 200.5, 1e-9);
+  EXPECT_EQ(ex.lastStats().dropped_small, 1u);
+  // A lower threshold finds the dim disc.
+  params.brightness_threshold = 0.1;
+  ex.setParams(params);
+  ex.extract(img, PixelFormat::Bgr8, out);
+  EXPECT_EQ(out.blobs.size(), 2u);
+  // A rig whose views leave a gap: blobs there are dropped.
+  RigConfig rig = testRig();
+  rig.view_regions[0].y_min = 150.0;
+  MarkerExtractor gap(testClasses(), rig, ExtractionParams());
+  gap.extract(img, PixelFormat::Bgr8, out);
+  EXPECT_EQ(out.blobs.size(), 1u);
+  EXPECT_EQ(gap.lastStats().outside_views, 0u);
+  img.at<cv::Vec3b>(50, 300) = img.at<cv::Vec3b>(50, 301) = img.at<cv::Vec3b>(51, 300) = img.at<cv::Vec3b>(51, 301) = pink;
+  gap.extract(img, PixelFormat::Bgr8, out);
+  EXPECT_EQ(out.blobs.size(), 1u);
+  EXPECT_EQ(gap.lastStats().outside_views, 1u);
+}
+
+TEST(MarkerExtractor, ViewsFollowTheRigRegions) {
+  MarkerExtractor ex(testClasses(), testRig(), ExtractionParams());
+  cv::Mat img = background();
+  const std::vector<Disc> discs = {{100.0, 240.0, 2.0, 0}, {360.0, 240.0, 2.0, 1}, {600.0, 240.0, 2.0, 2}, {716.0, 470.0, 2.0, 3}};
+  for (const auto& d : discs) drawDisc(img, d);
+  BlobFrame out;
+  ex.extract(img, PixelFormat::Bgr8, out);
+  ASSERT_EQ(out.blobs.size(), 4u);
+  std::sort(out.blobs.begin(), out.blobs.end(), [](const Blob& a, const Blob& b) { return a.x < b.x; });
+  EXPECT_EQ(out.blobs[0].view, View::LeftMirror);
+  EXPECT_EQ(out.blobs[1].view, View::Frontal);
+  EXPECT_EQ(out.blobs[2].view, View::RightMirror);
+  EXPECT_EQ(out.blobs[3].view, View::RightMirror);
+}
+
+TEST(MarkerExtractor, RejectsBadImagesAndParams) {
+  MarkerExtractor ex(testClasses(), testRig(), ExtractionParams());
+  BlobFrame out;
+  EXPECT_THROW(ex.extract(cv::Mat(), PixelFormat::Bgr8, out), std::invalid_argument);
+  EXPECT_THROW(ex.extract(cv::Mat(10, 10, CV_8UC3), PixelFormat::Rgba8, out), std::invalid_argument);
+  EXPECT_THROW(ex.extract(cv::Mat(10, 10, CV_8UC4), PixelFormat::Rgb8, out), std::invalid_argument);
+  EXPECT_THROW(ex.extract(cv::Mat(10, 10, CV_16UC3), PixelFormat::Bgr8, out), std::invalid_argument);
+  ExtractionParams p;
+  p.brightness_threshold = 0.0;
+  EXPECT_THROW(ex.setParams(p), std::invalid_argument);
+  p = ExtractionParams();
+  p.min_area = 0;
+  EXPECT_THROW(ex.setParams(p), std::invalid_argument);
+  p = ExtractionParams();
+  p.merge_distance = std::nan("");
+  EXPECT_THROW(ex.setParams(p), std::invalid_argument);
+  PixelFormat f;
+  EXPECT_TRUE(pixelFormatFromEncoding("rgba8", &f));
+  EXPECT_EQ(f, PixelFormat::Rgba8);
+  EXPECT_FALSE(pixelFormatFromEncoding("mono8", &f));
+  EXPECT_FALSE(pixelFormatFromEncoding("bgr16", &f));
+}
+
+TEST(MarkerExtractor, DrawsBlobsInTheirClassColour) {
+  const auto classes = testClasses();
+  MarkerExtractor ex(classes, testRig(), ExtractionParams());
+  cv::Mat img = background();
+  drawDisc(img, {360.0, 240.0, 2.0, 1});
+  BlobFrame out;
+  ex.extract(img, PixelFormat::Bgr8, out);
+  ASSERT_EQ(out.blobs.size(), 1u);
+  cv::Mat canvas(480, 720, CV_8UC3, cv::Scalar(0, 0, 0));
+  drawBlobs(canvas, out, classes);
+  // The circle is drawn with the class's hue: green-dominant pixels around the blob.
+  int greenish = 0;
+  for (int y = 230; y < 250; ++y)
+    for (int x = 350; x < 370; ++x) {
+      const cv::Vec3b p = canvas.at<cv::Vec3b>(y, x);
+      greenish += p[1] > 100 && p[1] > p[2] && p[1] > p[0];
+    }
+  EXPECT_GT(greenish, 5);
+}
