@@ -2,7 +2,9 @@
 
 #include <opencv2/core.hpp>
 
+#include <algorithm>
 #include <cmath>
+#include <numeric>
 #include <fstream>
 #include <iomanip>
 #include <limits>
@@ -165,6 +167,152 @@ ColourLookup::ColourLookup(const std::vector<ColourClass>& classes) {
     for (unsigned v = 0; u + v <= kBins; ++v)
       table_[u * (kBins + 1) + v] = nearestColourClass(classes, cellCentreColour(u, v));
   }
+}
+
+void collectBrightColours(const cv::Mat& bgr, double threshold, int stride, std::vector<Eigen::Vector3f>& out) {
+  if (bgr.type() != CV_8UC3) throw std::invalid_argument("collectBrightColours: expected an 8-bit BGR image");
+  if (stride < 1) throw std::invalid_argument("collectBrightColours: stride must be >= 1");
+  const int t = std::clamp(static_cast<int>(std::ceil(threshold * 255.0 - 1e-9)), 1, 255);
+  int counter = 0;
+  for (int y = 0; y < bgr.rows; ++y) {
+    const cv::Vec3b* row = bgr.ptr<cv::Vec3b>(y);
+    for (int x = 0; x < bgr.cols; ++x) {
+      const cv::Vec3b& p = row[x];
+      if (std::max({p[0], p[1], p[2]}) < t) continue;
+      if (counter++ % stride) continue;
+      out.push_back(normalisedColour(p[2], p[1], p[0]).cast<float>());
+    }
+  }
+}
+
+namespace {
+
+// k-means on rows of `data` (CV_32F, N x 3); returns centres (k x 3) and labels.
+cv::Mat kmeans(const cv::Mat& data, int k, int attempts, std::vector<int>& labels) {
+  cv::Mat centres, label_mat;
+  cv::kmeans(data, k, label_mat, cv::TermCriteria(cv::TermCriteria::EPS + cv::TermCriteria::COUNT, 100, 1e-6), attempts,
+             cv::KMEANS_PP_CENTERS, centres);
+  labels.assign(label_mat.begin<int>(), label_mat.end<int>());
+  return centres;
+}
+
+double hueOf(const Eigen::Vector3d& c) {
+  // Opponent axes: red-green and yellow-blue.
+  return std::atan2(std::sqrt(3.0) * (c.y() - c.z()), 2.0 * c.x() - c.y() - c.z());
+}
+
+}  // namespace
+
+std::vector<ColourClass> learnColourClasses(const std::vector<Eigen::Vector3f>& colours, const ColourLearningOptions& options,
+                                            std::vector<int>* counts) {
+  if (options.num_classes < 1 || options.num_classes >= kNoColourClass)
+    throw std::invalid_argument("num_classes must be in 1..254");
+  if (options.samples_per_class < 1) throw std::invalid_argument("samples_per_class must be >= 1");
+  if (options.attempts < 1) throw std::invalid_argument("attempts must be >= 1");
+  const size_t needed = static_cast<size_t>(options.num_classes) * options.samples_per_class;
+  if (colours.size() < needed)
+    throw std::invalid_argument("only " + std::to_string(colours.size()) + " bright pixels, need at least " +
+                                std::to_string(needed));
+  cv::theRNG().state = options.seed;  // cv::kmeans draws from it: reproducible classes
+  cv::Mat data(static_cast<int>(colours.size()), 3, CV_32F);
+  for (size_t i = 0; i < colours.size(); ++i)
+    for (int k = 0; k < 3; ++k) data.at<float>(static_cast<int>(i), k) = colours[i][k];
+  std::vector<int> labels;
+  const cv::Mat centres = kmeans(data, options.num_classes, options.attempts, labels);
+
+  struct Learned {
+    ColourClass cls;
+    Eigen::Vector3d centre;
+    int count = 0;
+  };
+  std::vector<Learned> learned(options.num_classes);
+  for (int c = 0; c < options.num_classes; ++c) {
+    learned[c].centre = normalisedColour(centres.at<float>(c, 0), centres.at<float>(c, 1), centres.at<float>(c, 2));
+    cv::Mat members;
+    for (size_t i = 0; i < labels.size(); ++i)
+      if (labels[i] == c) members.push_back(data.row(static_cast<int>(i)));
+    learned[c].count = members.rows;
+    const int s = std::min(options.samples_per_class, members.rows);
+    if (s <= 1) {
+      learned[c].cls.samples.push_back(learned[c].centre);
+      continue;
+    }
+    std::vector<int> sub_labels;
+    const cv::Mat sub = kmeans(members, s, 1, sub_labels);
+    for (int j = 0; j < s; ++j)
+      learned[c].cls.samples.push_back(normalisedColour(sub.at<float>(j, 0), sub.at<float>(j, 1), sub.at<float>(j, 2)));
+  }
+  std::sort(learned.begin(), learned.end(), [](const Learned& a, const Learned& b) { return hueOf(a.centre) < hueOf(b.centre); });
+  std::vector<ColourClass> out;
+  if (counts) counts->clear();
+  for (size_t c = 0; c < learned.size(); ++c) {
+    learned[c].cls.name = "class" + std::to_string(c);
+    out.push_back(learned[c].cls);
+    if (counts) counts->push_back(learned[c].count);
+  }
+  return out;
+}
+
+std::vector<double> matchToReference(std::vector<ColourClass>& learned, const std::vector<ColourClass>& reference,
+                                     std::vector<int>* counts) {
+  if (learned.size() != reference.size())
+    throw std::invalid_argument("learned " + std::to_string(learned.size()) + " classes but the reference has " +
+                                std::to_string(reference.size()));
+  const size_t n = learned.size();
+  // cost[l][r]: distance of learned class l's mean sample to reference class r's nearest sample.
+  std::vector<std::vector<double>> cost(n, std::vector<double>(n));
+  for (size_t l = 0; l < n; ++l) {
+    Eigen::Vector3d mean = Eigen::Vector3d::Zero();
+    for (const auto& s : learned[l].samples) mean += s;
+    mean.normalize();
+    for (size_t r = 0; r < n; ++r) {
+      double best = std::numeric_limits<double>::infinity();
+      for (const auto& s : reference[r].samples) best = std::min(best, (s - mean).norm());
+      cost[l][r] = best;
+    }
+  }
+  // Best assignment: every permutation for up to 8 classes, else greedy by cost.
+  std::vector<size_t> assign(n);  // reference r <- learned assign[r]
+  std::iota(assign.begin(), assign.end(), 0);
+  if (n <= 8) {
+    std::vector<size_t> perm = assign;
+    double best = std::numeric_limits<double>::infinity();
+    do {
+      double total = 0.0;
+      for (size_t r = 0; r < n; ++r) total += cost[perm[r]][r];
+      if (total < best) {
+        best = total;
+        assign = perm;
+      }
+    } while (std::next_permutation(perm.begin(), perm.end()));
+  } else {
+    std::vector<bool> used_l(n, false), used_r(n, false);
+    for (size_t step = 0; step < n; ++step) {
+      double best = std::numeric_limits<double>::infinity();
+      size_t bl = 0, br = 0;
+      for (size_t l = 0; l < n; ++l)
+        for (size_t r = 0; r < n; ++r)
+          if (!used_l[l] && !used_r[r] && cost[l][r] < best) {
+            best = cost[l][r];
+            bl = l;
+            br = r;
+          }
+      used_l[bl] = used_r[br] = true;
+      assign[br] = bl;
+    }
+  }
+  std::vector<ColourClass> ordered(n);
+  std::vector<double> distances(n);
+  std::vector<int> ordered_counts;
+  for (size_t r = 0; r < n; ++r) {
+    ordered[r] = learned[assign[r]];
+    ordered[r].name = reference[r].name;
+    distances[r] = cost[assign[r]][r];
+    if (counts && counts->size() == n) ordered_counts.push_back((*counts)[assign[r]]);
+  }
+  learned.swap(ordered);
+  if (counts && counts->size() == n) counts->swap(ordered_counts);
+  return distances;
 }
 
 }  // namespace core

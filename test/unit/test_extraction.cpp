@@ -378,3 +378,48 @@ TEST(MarkerExtractor, DrawsBlobsInTheirClassColour) {
     }
   EXPECT_GT(greenish, 5);
 }
+
+// Classes learned from one synthetic image (k-means in normalised colour) classify another image
+// as well as the hand-written classes, and keep the reference's numbering and names.
+TEST(ColourLearning, LearnedClassesClassifyAnotherImageAsWellAsHandWritten) {
+  const auto reference = testClasses();
+  cv::Mat train = background();
+  for (const auto& d : randomDiscs(200, 2.0, 12.0, 21)) drawDisc(train, d);
+  addNoise(train, 2.0, 21);
+  std::vector<Eigen::Vector3f> colours;
+  collectBrightColours(train, 0.3, 1, colours);
+  ASSERT_GT(colours.size(), 1000u);
+  ColourLearningOptions options;
+  std::vector<int> counts;
+  auto learned = learnColourClasses(colours, options, &counts);
+  ASSERT_EQ(learned.size(), 4u);
+  for (const auto& c : learned) EXPECT_EQ(c.samples.size(), static_cast<size_t>(options.samples_per_class));
+  const auto distances = matchToReference(learned, reference, &counts);
+  for (size_t c = 0; c < learned.size(); ++c) {
+    EXPECT_EQ(learned[c].name, reference[c].name);
+    EXPECT_LT(distances[c], 0.08) << learned[c].name;  // rims mix with the background; classes are > 0.3 apart
+    EXPECT_GT(counts[c], static_cast<int>(colours.size()) / 8);
+  }
+  // Saved and loaded like a hand-written file.
+  const std::string path = ::testing::TempDir() + "/learned_colours.yaml";
+  saveColourClasses(learned, path);
+  learned = loadColourClasses(path);
+
+  const auto discs = randomDiscs(300, 1.8, 10.0, 22);
+  cv::Mat test = background();
+  for (const auto& d : discs) drawDisc(test, d);
+  addNoise(test, 2.0, 22);
+  BlobFrame by_hand, by_learned;
+  MarkerExtractor(reference, testRig(), ExtractionParams()).extract(test, PixelFormat::Bgr8, by_hand);
+  MarkerExtractor(learned, testRig(), ExtractionParams()).extract(test, PixelFormat::Bgr8, by_learned);
+  const MatchResult h = match(discs, by_hand), l = match(discs, by_learned);
+  EXPECT_EQ(h.right_class, static_cast<int>(discs.size()));
+  EXPECT_GE(l.right_class, h.right_class);
+  EXPECT_EQ(l.found, h.found);
+  EXPECT_EQ(by_learned.blobs.size(), by_hand.blobs.size());
+
+  EXPECT_THROW(learnColourClasses(std::vector<Eigen::Vector3f>(10, Eigen::Vector3f(1, 0, 0)), options), std::invalid_argument);
+  auto three = learned;
+  three.pop_back();
+  EXPECT_THROW(matchToReference(three, reference), std::invalid_argument);
+}

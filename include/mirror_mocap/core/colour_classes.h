@@ -4,6 +4,7 @@
 #pragma once
 
 #include <Eigen/Core>
+#include <opencv2/core.hpp>
 
 #include <cstdint>
 #include <string>
@@ -82,6 +83,32 @@ class ColourLookup {
   std::vector<std::uint32_t> reciprocal_;  // index r+g+b in 0..765: floor(kBins 2^kShift / s)
   std::vector<std::uint8_t> table_;        // (kBins+1)^2: u or v reach kBins for pure red/green
 };
+
+// ---- Learning classes from footage (train_colours) --------------------------------------------
+
+// Appends the normalised colour of every pixel of a BGR image whose brightest channel reaches
+// threshold (0..1 of 255), taking every `stride`-th such pixel.
+void collectBrightColours(const cv::Mat& bgr, double threshold, int stride, std::vector<Eigen::Vector3f>& out);
+
+struct ColourLearningOptions {
+  int num_classes = 4;
+  int samples_per_class = 6;  // each class's pixels are clustered again into this many samples
+  unsigned seed = 1;
+  int attempts = 5;           // k-means restarts (k-means++ seeding); the most compact is kept
+};
+// Clusters normalised colours into num_classes classes with k-means (k-means++ seeding) and gives
+// each class samples_per_class samples (k-means within the class). Classes are ordered by hue
+// (atan2 of the opponent colour axes) and named class0, class1, ...; per class the number of
+// colours it got is written to counts if given. Throws std::invalid_argument when there are fewer
+// colours than num_classes * samples_per_class or the options are out of range.
+std::vector<ColourClass> learnColourClasses(const std::vector<Eigen::Vector3f>& colours, const ColourLearningOptions& options,
+                                            std::vector<int>* counts = nullptr);
+
+// Reorders and renames learned classes to an existing file's classes (same count): the assignment
+// minimising the summed distance between each learned class's mean and the reference class's
+// nearest sample. Returns, per reference class, that distance. Throws on a count mismatch.
+std::vector<double> matchToReference(std::vector<ColourClass>& learned, const std::vector<ColourClass>& reference,
+                                     std::vector<int>* counts = nullptr);
 
 }  // namespace core
 }  // namespace mirror_mocap
