@@ -14,14 +14,20 @@ namespace core {
 namespace {
 constexpr double kInf = std::numeric_limits<double>::infinity();
 
-// Clips [lo, hi] to the s satisfying g·s + h <= 0.
+// Clips the finite interval [lo, hi] to the s satisfying g·s + h <= 0. A linear constraint that
+// holds at both ends holds throughout and needs no division (most do not bind).
 inline void clipLinear(double g, double h, double* lo, double* hi) {
-  if (g > 1e-15) {
-    *hi = std::min(*hi, -h / g);
-  } else if (g < -1e-15) {
-    *lo = std::max(*lo, -h / g);
-  } else if (h > 0.0) {
+  const bool ok_lo = g * *lo + h <= 0.0, ok_hi = g * *hi + h <= 0.0;
+  if (ok_lo && ok_hi) return;
+  if (!ok_lo && !ok_hi) {
     *hi = -kInf;
+    return;
+  }
+  const double s = -h / g;
+  if (ok_lo) {
+    *hi = s;
+  } else {
+    *lo = s;
   }
 }
 
@@ -192,6 +198,19 @@ void CandidateTriangulator::init() {
   }
   ideal_per_distorted_max_ = 1.05 * worst;
 
+  if (camera_.hasDistortion()) {
+    // Grid nodes from one step outside the image to one beyond: exact (full Newton) values.
+    grid_cols_ = camera_.width() / kGridStep + 3;
+    grid_rows_ = camera_.height() / kGridStep + 3;
+    std::vector<Eigen::Vector2d> grid(static_cast<std::size_t>(grid_cols_) * grid_rows_);
+    for (int r = 0; r < grid_rows_; ++r) {
+      for (int c = 0; c < grid_cols_; ++c) {
+        grid[r * grid_cols_ + c] = undistort({(c - 1.0) * kGridStep, (r - 1.0) * kGridStep});
+      }
+    }
+    grid_.swap(grid);
+  }
+
   for (int side = 0; side < 2; ++side) {
     const MirrorPlane& m = mirror(side);
     MirrorGeometry& g = geometry_[side];
@@ -234,18 +253,41 @@ Eigen::Vector2d CandidateTriangulator::idealOf(const Eigen::Vector3d& p) const {
 }
 
 Eigen::Vector2d CandidateTriangulator::undistort(const Eigen::Vector2d& pixel, Eigen::Matrix2d* jacobian) const {
+  const double yd = (pixel.y() - camera_.cy()) / camera_.fy();
+  const double xd = (pixel.x() - camera_.cx() - camera_.K()[1] * yd) / camera_.fx();
+  if (!grid_.empty()) {
+    // Bilinear start from the grid (pixel (0,0) is grid node (1,1)): within ~1e-6 of the solution,
+    // so that the first Newton step lands within ~1e-12.
+    const double gx = pixel.x() / kGridStep + 1.0, gy = pixel.y() / kGridStep + 1.0;
+    if (gx >= 0.0 && gy >= 0.0 && gx < grid_cols_ - 1 && gy < grid_rows_ - 1) {
+      const int ix = static_cast<int>(gx), iy = static_cast<int>(gy);
+      const double fx = gx - ix, fy = gy - iy;
+      const Eigen::Vector2d* row0 = &grid_[iy * grid_cols_ + ix];
+      const Eigen::Vector2d* row1 = row0 + grid_cols_;
+      const Eigen::Vector2d start =
+          (1.0 - fy) * ((1.0 - fx) * row0[0] + fx * row0[1]) + fy * ((1.0 - fx) * row1[0] + fx * row1[1]);
+      return newtonUndistort({xd, yd}, start, 1e-5, jacobian);
+    }
+  }
+  // Start from the radial inverse to first order.
+  const auto& D = camera_.D();
+  const double rd2 = xd * xd + yd * yd;
+  const double start = 1.0 / (1.0 + rd2 * (D[0] + rd2 * (D[1] + rd2 * D[4])));
+  const double f = std::isfinite(start) && start > 0.0 ? start : 1.0;
+  return newtonUndistort({xd, yd}, {xd * f, yd * f}, 1e-12, jacobian);
+}
+
+// Newton on distort(n) = target (distorted normalised coordinates), stopping after a step shorter
+// than `tolerance` (the error left is then about the step squared).
+Eigen::Vector2d CandidateTriangulator::newtonUndistort(const Eigen::Vector2d& target, Eigen::Vector2d start,
+                                                       double tolerance, Eigen::Matrix2d* jacobian) const {
   const auto& D = camera_.D();
   const double k1 = D[0], k2 = D[1], p1 = D[2], p2 = D[3], k3 = D[4];
-  const double skew = camera_.K()[1];
-  const double yd = (pixel.y() - camera_.cy()) / camera_.fy();
-  const double xd = (pixel.x() - camera_.cx() - skew * yd) / camera_.fx();
-  // Start from the radial inverse to first order; Newton then converges in two or three steps.
-  const double rd2 = xd * xd + yd * yd;
-  const double start = 1.0 / (1.0 + rd2 * (k1 + rd2 * (k2 + rd2 * k3)));
-  double x = xd * (std::isfinite(start) && start > 0.0 ? start : 1.0);
-  double y = yd * (std::isfinite(start) && start > 0.0 ? start : 1.0);
+  const double xd = target.x(), yd = target.y();
+  double x = start.x(), y = start.y();
   double j00 = 1.0, j01 = 0.0, j10 = 0.0, j11 = 1.0;
-  for (int iter = 0; iter < 10; ++iter) {
+  const double tol2 = tolerance * tolerance;
+  for (int iter = 0; iter < 12; ++iter) {
     const double r2 = x * x + y * y;
     const double radial = 1.0 + r2 * (k1 + r2 * (k2 + r2 * k3));
     const double dradial = k1 + r2 * (2.0 * k2 + 3.0 * k3 * r2);  // d radial / d r²
@@ -256,20 +298,23 @@ Eigen::Vector2d CandidateTriangulator::undistort(const Eigen::Vector2d& pixel, E
     j10 = j01;
     j11 = radial + 2.0 * y * y * dradial + 6.0 * p1 * y + 2.0 * p2 * x;
     const double det = j00 * j11 - j01 * j10;
-    if (std::abs(det) < 1e-12) break;
-    const double dx = (j11 * fx - j01 * fy) / det;
-    const double dy = (-j10 * fx + j00 * fy) / det;
+    if (!(std::abs(det) > 1e-12)) break;
+    const double inv = 1.0 / det;
+    const double dx = (j11 * fx - j01 * fy) * inv;
+    const double dy = (-j10 * fx + j00 * fy) * inv;
     x -= dx;
     y -= dy;
-    if (dx * dx + dy * dy < 1e-24) break;  // 1e-12 normalised: far below 1e-6 px
+    if (dx * dx + dy * dy < tol2) break;
   }
   if (jacobian) {
     // d(distorted px)/d(ideal px) = K2 · J · K2⁻¹ with K2 = [fx s; 0 fy].
-    Eigen::Matrix2d K2;
-    K2 << camera_.fx(), skew, 0.0, camera_.fy();
+    const double f_x = camera_.fx(), f_y = camera_.fy(), sk = camera_.K()[1];
+    Eigen::Matrix2d K2, K2inv;
+    K2 << f_x, sk, 0.0, f_y;
+    K2inv << 1.0 / f_x, -sk / (f_x * f_y), 0.0, 1.0 / f_y;
     Eigen::Matrix2d J;
     J << j00, j01, j10, j11;
-    *jacobian = K2 * J * K2.inverse();
+    *jacobian = K2 * J * K2inv;
   }
   return {x, y};
 }
@@ -287,20 +332,29 @@ bool CandidateTriangulator::pencilKey(const MirrorGeometry& g, const Eigen::Vect
   return true;
 }
 
-bool CandidateTriangulator::clipRay(const MirrorGeometry& g, const Eigen::Vector3d& p, double* s_min,
-                                    double* s_max) const {
-  double lo = 1e-6, hi = kInf;
-  // Inside the (widened) face box: s·p within [min, max] per axis.
-  for (int i = 0; i < 3; ++i) {
+bool CandidateTriangulator::boxInterval(const Eigen::Vector3d& p, double* s_min, double* s_max) const {
+  // Inside the (widened) face box: s·p within [min, max] per axis (p.z = 1).
+  double lo = std::max(1e-6, search_box_.min.z()), hi = std::min(1e3, search_box_.max.z());
+  for (int i = 0; i < 2; ++i) {
     if (std::abs(p[i]) < 1e-15) {
       if (search_box_.min[i] > 0.0 || search_box_.max[i] < 0.0) return false;
       continue;
     }
-    double a = search_box_.min[i] / p[i], b = search_box_.max[i] / p[i];
+    const double inv = 1.0 / p[i];
+    double a = search_box_.min[i] * inv, b = search_box_.max[i] * inv;
     if (a > b) std::swap(a, b);
     lo = std::max(lo, a);
     hi = std::min(hi, b);
   }
+  *s_min = lo;
+  *s_max = hi;
+  return lo < hi;
+}
+
+bool CandidateTriangulator::clipRay(const MirrorGeometry& g, const Eigen::Vector3d& p, double* s_min,
+                                    double* s_max) const {
+  double lo = *s_min, hi = *s_max;
+  if (!(lo < hi)) return false;
   const double np = g.normal.dot(p);
   const double d = g.distance;
   // In front of the mirror: s·np + d > 0.
@@ -320,7 +374,7 @@ bool CandidateTriangulator::clipRay(const MirrorGeometry& g, const Eigen::Vector
     clipLinear(alpha - halves[k] * np, beta - 2.0 * d * halves[k], &lo, &hi);
     clipLinear(-alpha - halves[k] * np, -beta - 2.0 * d * halves[k], &lo, &hi);
   }
-  if (!(lo < hi) || !std::isfinite(hi)) return false;
+  if (!(lo < hi)) return false;
   *s_min = lo;
   *s_max = hi;
   return true;
@@ -328,9 +382,15 @@ bool CandidateTriangulator::clipRay(const MirrorGeometry& g, const Eigen::Vector
 
 bool CandidateTriangulator::bandSegment(int side, const Eigen::Vector2d& n, Eigen::Vector2d* a,
                                         Eigen::Vector2d* b) const {
+  double s0 = 0.0, s1 = 0.0;
+  if (!boxInterval({n.x(), n.y(), 1.0}, &s0, &s1)) return false;
+  return bandSegment(side, n, s0, s1, a, b);
+}
+
+bool CandidateTriangulator::bandSegment(int side, const Eigen::Vector2d& n, double s0, double s1, Eigen::Vector2d* a,
+                                        Eigen::Vector2d* b) const {
   const MirrorGeometry& g = geometry_[side];
   const Eigen::Vector3d p(n.x(), n.y(), 1.0);
-  double s0 = 0.0, s1 = 0.0;
   if (!clipRay(g, p, &s0, &s1)) return false;
   const Eigen::Vector3d Rp = p - 2.0 * g.normal.dot(p) * g.normal;
   *a = idealOf(s0 * Rp + g.virtual_centre);
@@ -338,15 +398,15 @@ bool CandidateTriangulator::bandSegment(int side, const Eigen::Vector2d& n, Eige
   return true;
 }
 
-void CandidateTriangulator::findPartners(int side, const Eigen::Vector2d& n, std::uint8_t colour,
-                                         std::vector<std::int32_t>* hits) {
+void CandidateTriangulator::findPartners(int side, const Eigen::Vector2d& n, double s0, double s1,
+                                         std::uint8_t colour, std::vector<std::int32_t>* hits) {
   hits->clear();
   const std::vector<MirrorBlob>& blobs = mirror_blobs_[side];
   const std::int32_t begin = colour_start_[side][colour], end = colour_start_[side][colour + 1];
   const std::vector<std::int32_t>& loose = unbucketed_[side];
   if (begin == end && loose.empty()) return;
   Eigen::Vector2d a, b;
-  if (!bandSegment(side, n, &a, &b)) return;
+  if (!bandSegment(side, n, s0, s1, &a, &b)) return;
   const double k = options_.band_px;
   const double k2 = k * k;
   const double h = k * ideal_per_distorted_max_;  // conservative half-width in ideal pixels
@@ -464,9 +524,11 @@ void CandidateTriangulator::triangulate(const BlobFrame& frame, CandidateFrame& 
     const Eigen::Vector2d n = undistort({blob.x, blob.y});
     if (!n.allFinite()) continue;
     const Ray front = frontalRay(n);
+    double s0 = 0.0, s1 = 0.0;
+    if (!boxInterval({n.x(), n.y(), 1.0}, &s0, &s1)) continue;
     for (int side = 0; side < 2; ++side) {
       partners_[side].clear();
-      findPartners(side, n, blob.colour_class, &hits_[side]);
+      findPartners(side, n, s0, s1, blob.colour_class, &hits_[side]);
       for (std::int32_t mi : hits_[side]) {
         const MirrorBlob& m = mirror_blobs_[side][mi];
         ++stats_.in_band_pairs;

@@ -126,9 +126,14 @@ class CandidateTriangulator {
 
   void init();
   bool pencilKey(const MirrorGeometry& g, const Eigen::Vector2d& ideal, double* key) const;
+  // Depth interval of the ray s·p (p.z = 1) inside the search box.
+  bool boxInterval(const Eigen::Vector3d& p, double* s_min, double* s_max) const;
+  // Clips [s_min, s_max] to the depths whose mirror image is seen through the finite mirror.
   bool clipRay(const MirrorGeometry& g, const Eigen::Vector3d& ray, double* s_min, double* s_max) const;
+  bool bandSegment(int side, const Eigen::Vector2d& n, double s0, double s1, Eigen::Vector2d* a,
+                   Eigen::Vector2d* b) const;
   Eigen::Vector2d idealOf(const Eigen::Vector3d& point) const;
-  void findPartners(int side, const Eigen::Vector2d& normalised, std::uint8_t colour,
+  void findPartners(int side, const Eigen::Vector2d& normalised, double s0, double s1, std::uint8_t colour,
                     std::vector<std::int32_t>* hits);
 
   CameraModel camera_;
@@ -137,6 +142,12 @@ class CandidateTriangulator {
   Box3 search_box_;
   TriangulationOptions options_;
   std::array<MirrorGeometry, 2> geometry_;
+  // Undistortion start values on a pixel grid (bilinear): one or two Newton steps then suffice.
+  static constexpr int kGridStep = 4;
+  int grid_cols_ = 0, grid_rows_ = 0;
+  std::vector<Eigen::Vector2d> grid_;
+  Eigen::Vector2d newtonUndistort(const Eigen::Vector2d& pixel, Eigen::Vector2d start, double tolerance,
+                                  Eigen::Matrix2d* jacobian) const;
   double ideal_per_distorted_max_ = 1.0;  // bound on ideal px per distorted px over the image
   double focal_ = 1.0;                    // mean focal length, px (angular residual -> px)
 
