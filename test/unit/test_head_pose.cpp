@@ -104,6 +104,23 @@ TEST(HeadPose, FirstFrameIsFoundByAFullSearchAwayFromIdentity) {
   }
 }
 
+TEST(HeadPose, FullSearchFindsTheHeadWithTwoHeadMarkersMissing) {
+  const MarkerLayout layout = makeLayout(300);
+  std::mt19937 rng(12);
+  for (int trial = 0; trial < 10; ++trial) {
+    SceneOptions opt;
+    opt.hidden = {trial % 7, (trial + 3) % 7};
+    opt.ghost_ratio = 1.0;
+    const SceneFrame s = makeFrame(layout, 0, 0.7 * trial, opt, rng);
+    HeadPoseEstimator est(layout);
+    const HeadPoseEstimate e = est.process(s.candidates);
+    ASSERT_EQ(e.status, HeadPoseStatus::Measured) << trial;
+    EXPECT_EQ(e.num_valid, 5);
+    EXPECT_LT(rotErrDeg(e.pose, s.truth), 0.6) << trial;
+    EXPECT_LT(transErrMm(e.pose, s.truth), 1.0) << trial;
+  }
+}
+
 TEST(HeadPose, TwoHeadMarkersHiddenOrReplacedForThirtyFrames) {
   const MarkerLayout layout = makeLayout();
   for (const bool replace : {false, true}) {
@@ -297,14 +314,18 @@ TEST(HeadPose, EmptyFramesAndNoHeadMarkersAreLostNotCrashes) {
   const HeadPoseEstimate e = est.process(empty);
   EXPECT_EQ(e.status, HeadPoseStatus::Lost);
   EXPECT_TRUE(e.pose.matrix().array().isNaN().all());
-  // Only ghosts: nothing must be locked onto.
+  // No head markers, 300 facial markers and as many ghosts: a full search every frame must never
+  // lock onto a chance pattern.
+  const MarkerLayout dense = makeLayout(300);
+  HeadPoseEstimator dense_est(dense);
   std::mt19937 rng(10);
   SceneOptions opt;
   opt.hidden = {0, 1, 2, 3, 4, 5, 6};
   opt.ghost_ratio = 1.0;
-  for (int f = 0; f < 5; ++f) {
-    const SceneFrame s = makeFrame(layout, static_cast<std::uint32_t>(f), 2.0 + f / kFps, opt, rng);
-    EXPECT_EQ(est.process(s.candidates).status, HeadPoseStatus::Lost);
+  for (int f = 0; f < 30; ++f) {
+    const SceneFrame s = makeFrame(dense, static_cast<std::uint32_t>(f), 2.0 + f / kFps, opt, rng);
+    dense_est.reset();
+    EXPECT_EQ(dense_est.process(s.candidates).status, HeadPoseStatus::Lost) << "frame " << f;
   }
   CandidateFrame bad;
   bad.stamp = NAN;

@@ -51,11 +51,11 @@ struct HeadPoseParams {
   double rigidity_tolerance = 0.002;   // m: |d_ij - d_ij(neutral)| allowed between valid head markers
   double max_marker_residual = 0.0015;  // m: a head marker further from the fitted pose is dropped
   int min_markers = 3;                 // valid head markers needed for a fit
-  int min_markers_acquire = 6;         // head markers a full-search hypothesis must explain (capped at
+  int min_markers_acquire = 5;         // head markers a full-search hypothesis must explain (capped at
                                        // the number of head markers): with no prediction to go by,
                                        // fewer would let chance patterns of facial markers and
                                        // ghosts pass for the head
-  double acquire_tolerance = 0.001;    // m: distance and inlier tolerance of the full search
+  double acquire_tolerance = 0.0015;   // m: distance and inlier tolerance of the full search
   int max_frames_without_fit = 15;     // Predicted for at most this many frames, then Lost
   int acquire_after_misses = 1;        // full search after this many frames without a local fit
   int max_acquire_triples = 35;        // head marker triples tried by a full search (all of 7)
