@@ -3,6 +3,7 @@
 // candidates_head against the truth, the Predicted/Lost behaviour, a bag loop and bad parameters.
 #include <gtest/gtest.h>
 
+#include <diagnostic_msgs/DiagnosticArray.h>
 #include <geometry_msgs/PoseStamped.h>
 #include <nodelet/loader.h>
 #include <ros/ros.h>
@@ -83,6 +84,21 @@ TEST_F(HeadPoseNodeletTest, PublishesPoseTfAndHeadFrameCandidatesAgainstTruth) {
       "head_pose", 50, [&](const geometry_msgs::PoseStamped::ConstPtr& m) { poses[m->header.stamp.toSec()] = *m; });
   ros::Subscriber head_sub = nh.subscribe<Candidates>(
       "candidates_head", 50, [&](const Candidates::ConstPtr& m) { heads[m->header.stamp.toSec()] = *m; });
+  diagnostic_msgs::DiagnosticStatus last_diag;
+  int diag_count = 0;
+  ros::Subscriber diag_sub = nh.subscribe<diagnostic_msgs::DiagnosticArray>(
+      "/diagnostics", 50, [&](const diagnostic_msgs::DiagnosticArray::ConstPtr& m) {
+        for (const auto& st : m->status)
+          if (st.name.find("head pose") != std::string::npos) {
+            last_diag = st;
+            ++diag_count;
+          }
+      });
+  auto diagValue = [&](const std::string& key) {
+    for (const auto& kv : last_diag.values)
+      if (kv.key == key) return kv.value;
+    return std::string("<missing>");
+  };
   tf2_ros::Buffer tf_buffer(ros::Duration(60.0));
   tf2_ros::TransformListener tf_listener(tf_buffer);
   ASSERT_TRUE(waitFor([&] {
@@ -151,6 +167,17 @@ TEST_F(HeadPoseNodeletTest, PublishesPoseTfAndHeadFrameCandidatesAgainstTruth) {
     EXPECT_LT(transErrMm(tf, fromPose(poses[key].pose)), 1e-6);
   }
 
+  // Diagnostics: measured, all 7 head markers valid, a sub-millimetre fit residual.
+  {
+    const int before = diag_count;
+    ASSERT_TRUE(waitFor([&] { return diag_count > before; }, 3.0));
+    EXPECT_EQ(last_diag.level, diagnostic_msgs::DiagnosticStatus::OK) << last_diag.message;
+    EXPECT_EQ(diagValue("status"), "measured");
+    EXPECT_EQ(diagValue("valid head markers"), "7");
+    EXPECT_LT(std::stod(diagValue("fit residual RMS [mm]")), 1.0);
+    EXPECT_NE(diagValue("filter rx"), "<missing>");
+  }
+
   // All head markers hidden: 5 frames predicted (pose still published), then lost (nothing).
   SceneOptions hidden;
   hidden.hidden = {0, 1, 2, 3, 4, 5, 6};
@@ -166,6 +193,13 @@ TEST_F(HeadPoseNodeletTest, PublishesPoseTfAndHeadFrameCandidatesAgainstTruth) {
     }
   }
   EXPECT_FALSE(tf_buffer.canTransform("camera_optical_frame", "head", ros::Time(kT0 + 130 / kFps)));
+  {
+    const int before = diag_count;
+    ASSERT_TRUE(waitFor([&] { return diag_count > before; }, 3.0));
+    EXPECT_EQ(last_diag.level, diagnostic_msgs::DiagnosticStatus::ERROR) << last_diag.message;
+    EXPECT_EQ(diagValue("status"), "lost");
+    EXPECT_EQ(diagValue("valid head markers"), "0");
+  }
   // Markers back: re-acquired at once.
   for (std::uint32_t f = 135; f < 140; ++f) {
     const auto [key, s] = send(f, kT0 + f / kFps, {});
