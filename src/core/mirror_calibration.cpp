@@ -377,6 +377,107 @@ PointPairCalibration calibrateMirrorFromPointPairs(const std::vector<Eigen::Vect
   return out;
 }
 
+MirrorsFromVirtualBoards recoverMirrorsFromVirtualBoards(const std::vector<Eigen::Vector3d>& model,
+                                                          const std::vector<BoardPose>& virt,
+                                                          const std::vector<std::vector<Eigen::Vector2d>>& pixels,
+                                                          const CameraModel& camera) {
+  const int n = static_cast<int>(virt.size());
+  if (n < 3 || static_cast<int>(pixels.size()) != n) {
+    throw std::invalid_argument("mirrors from virtual boards: need >= 3 mirror poses (with their corners)");
+  }
+  for (const BoardPose& v : virt) {
+    if (!v.mirrored) throw std::invalid_argument("mirrors from virtual boards: poses must be of mirrored models");
+  }
+  // Rotation axes of R_i R_jᵀ = H_i H_j: orthogonal to n_i and n_j.
+  std::vector<std::vector<Eigen::Vector3d>> axes(n);
+  for (int i = 0; i < n; ++i) {
+    for (int j = i + 1; j < n; ++j) {
+      const Eigen::AngleAxisd aa(virt[i].rotation * virt[j].rotation.transpose());
+      axes[i].push_back(aa.axis());
+      axes[j].push_back(aa.axis());
+    }
+  }
+  MirrorsFromVirtualBoards out;
+  std::vector<Eigen::Matrix3d> H(n);
+  for (int i = 0; i < n; ++i) {
+    Eigen::Matrix3d S = Eigen::Matrix3d::Zero();
+    for (const Eigen::Vector3d& m : axes[i]) S += m * m.transpose();
+    const Eigen::SelfAdjointEigenSolver<Eigen::Matrix3d> eig(S);
+    Eigen::Vector3d normal = eig.eigenvectors().col(0);  // least aligned with the axes
+    // Facing the camera: the virtual board lies behind the mirror, so n points from it to the camera.
+    if (normal.dot(-virt[i].translation) < 0.0) normal = -normal;
+    out.normals.push_back(normal);
+    H[i] = Eigen::Matrix3d::Identity() - 2.0 * normal * normal.transpose();
+  }
+  // R = H_i R_i F for every i: their chordal mean.
+  Eigen::Matrix3d sum = Eigen::Matrix3d::Zero();
+  for (int i = 0; i < n; ++i) sum += H[i] * virt[i].rotation * kFlipX;
+  const Eigen::JacobiSVD<Eigen::Matrix3d> svd(sum, Eigen::ComputeFullU | Eigen::ComputeFullV);
+  Eigen::Matrix3d R = svd.matrixU() * svd.matrixV().transpose();
+  if (R.determinant() < 0.0) {
+    Eigen::Matrix3d U = svd.matrixU();
+    U.col(2) *= -1.0;
+    R = U * svd.matrixV().transpose();
+  }
+  // t_i = H_i t - 2 d_i n_i: linear in (t, d_1..d_n).
+  Eigen::MatrixXd A = Eigen::MatrixXd::Zero(3 * n, 3 + n);
+  Eigen::VectorXd b(3 * n);
+  for (int i = 0; i < n; ++i) {
+    A.block<3, 3>(3 * i, 0) = H[i];
+    A.block<3, 1>(3 * i, 3 + i) = -2.0 * out.normals[i];
+    b.segment<3>(3 * i) = virt[i].translation;
+  }
+  const Eigen::VectorXd x = A.colPivHouseholderQr().solve(b);
+  out.real.rotation = R;
+  out.real.translation = x.head<3>();
+  out.real.mirrored = false;
+  for (int i = 0; i < n; ++i) out.distances.push_back(x[3 + i]);
+
+  // The closed form is sensitive to noise: refine the real pose and every plane on the pixels.
+  std::vector<Eigen::Vector3d> ta(n), tb(n);
+  for (int i = 0; i < n; ++i) tangents(out.normals[i], &ta[i], &tb[i]);
+  const BoardPose start = out.real;
+  const std::vector<Eigen::Vector3d> start_normals = out.normals;
+  const std::vector<double> start_distances = out.distances;
+  auto unpack = [&](const Eigen::VectorXd& p, MirrorsFromVirtualBoards* m) {
+    m->real.rotation = rotationFromVector(p.segment<3>(0)) * start.rotation;
+    m->real.translation = start.translation + p.segment<3>(3);
+    m->real.mirrored = false;
+    m->normals.resize(n);
+    m->distances.resize(n);
+    for (int i = 0; i < n; ++i) {
+      m->normals[i] = (start_normals[i] + p[6 + 3 * i] * ta[i] + p[7 + 3 * i] * tb[i]).normalized();
+      m->distances[i] = start_distances[i] + p[8 + 3 * i];
+    }
+  };
+  const int corners_n = static_cast<int>(model.size());
+  auto residual = [&](const Eigen::VectorXd& p) {
+    MirrorsFromVirtualBoards m;
+    unpack(p, &m);
+    const auto corners = m.real.corners(model);
+    Eigen::VectorXd r(2 * corners_n * n);
+    for (int i = 0; i < n; ++i) {
+      for (int k = 0; k < corners_n; ++k) {
+        r.segment<2>(2 * (corners_n * i + k)) =
+            camera.project(reflect(m.normals[i], m.distances[i], corners[k])) - pixels[i][k];
+      }
+    }
+    return r;
+  };
+  const Eigen::VectorXd p = levenbergMarquardt(residual, Eigen::VectorXd::Zero(6 + 3 * n), 100);
+  unpack(p, &out);
+  const auto real_corners = out.real.corners(model);
+  for (int i = 0; i < n; ++i) {
+    std::vector<Eigen::Vector3d> images;
+    for (const Eigen::Vector3d& c : real_corners) images.push_back(reflect(out.normals[i], out.distances[i], c));
+    double sq = 0.0, worst = 0.0;
+    int count = 0;
+    reprojection(images, pixels[i], camera, &sq, &worst, &count);
+    out.reprojection_rms_px.push_back(std::sqrt(sq / count));
+  }
+  return out;
+}
+
 double normalAngle(const Eigen::Vector3d& a, const Eigen::Vector3d& b) {
   return std::atan2(a.normalized().cross(b.normalized()).norm(), a.normalized().dot(b.normalized()));
 }

@@ -11,7 +11,8 @@
 //   calibrate_mirrors virtual-pose --camera K.txt --model MODEL.txt [--model-scale S] CORNERS.txt...
 //       a board seen only through a mirror: the pose of its virtual (left-handed) image with the
 //       mirrored model, and the reprojection residuals (K.txt: 3x3; MODEL.txt: x y z a line, times S
-//       gives metres; CORNERS.txt: x y a line, pixels; no distortion).
+//       gives metres; CORNERS.txt: x y a line, pixels; no distortion). With >= 3 files (one board,
+//       several mirror poses) also recovers the real board and each mirror plane.
 // Prints the residuals; exit status 0 on success, 1 on failure, 2 on a usage error.
 #include <opencv2/imgcodecs.hpp>
 
@@ -208,6 +209,8 @@ int virtualPose(int argc, char** argv) {
   }
   if (a.positional.empty()) throw UsageError("no corner files");
   bool all_good = true;
+  std::vector<BoardPose> poses;
+  std::vector<std::vector<Eigen::Vector2d>> all_pixels;
   for (const std::string& path : a.positional) {
     std::vector<Eigen::Vector2d> pixels;
     for (const auto& row : readNumbers(path)) {
@@ -221,6 +224,19 @@ int virtualPose(int argc, char** argv) {
                 path.c_str(), pose.translation.x(), pose.translation.y(), pose.translation.z(),
                 aa.angle() * 180.0 / M_PI, aa.axis().x(), aa.axis().y(), aa.axis().z(), pose.rms_px, pose.max_px);
     all_good = all_good && std::isfinite(pose.rms_px);
+    poses.push_back(pose);
+    all_pixels.push_back(pixels);
+  }
+  if (poses.size() >= 3) {
+    // One real board behind all the mirror poses (Takahashi et al.'s orthogonality constraint).
+    const MirrorsFromVirtualBoards rec = recoverMirrorsFromVirtualBoards(model, poses, all_pixels, camera);
+    std::printf("real board at [%.4f, %.4f, %.4f] m\n", rec.real.translation.x(), rec.real.translation.y(),
+                rec.real.translation.z());
+    for (std::size_t i = 0; i < rec.normals.size(); ++i) {
+      std::printf("%s: mirror normal [%.6f, %.6f, %.6f], distance %.4f m; corners re-predicted with RMS %.3f px\n",
+                  a.positional[i].c_str(), rec.normals[i].x(), rec.normals[i].y(), rec.normals[i].z(),
+                  rec.distances[i], rec.reprojection_rms_px[i]);
+    }
   }
   return all_good ? 0 : 1;
 }

@@ -257,6 +257,7 @@ TEST(MirrorCalibration, RealMirroredBoardPosesTakahashi2012) {
   for (const auto& row : readNumbers(kTakahashi + "/model.txt")) model.emplace_back(row[0] / 1e3, row[1] / 1e3, row[2] / 1e3);
   ASSERT_EQ(model.size(), 70u);
   std::vector<BoardPose> poses;
+  std::vector<std::vector<Eigen::Vector2d>> all_pixels;
   for (int n = 1; n <= 5; ++n) {
     std::vector<Eigen::Vector2d> pixels;
     for (const auto& row : readNumbers(kTakahashi + "/input" + std::to_string(n) + ".txt")) pixels.emplace_back(row[0], row[1]);
@@ -269,11 +270,54 @@ TEST(MirrorCalibration, RealMirroredBoardPosesTakahashi2012) {
     EXPECT_GT(pose.translation.z(), 0.1);
     EXPECT_NEAR(pose.rotation.determinant(), 1.0, 1e-9);
     poses.push_back(pose);
+    all_pixels.push_back(pixels);
   }
   // The five virtual boards are images of one real board in five mirror poses: the board's
   // size is preserved (corner spacing equals the model's).
   for (const BoardPose& pose : poses) {
     const auto corners = pose.corners(model);
     EXPECT_NEAR((corners[1] - corners[0]).norm(), 0.0275, 1e-9);
+  }
+  // One real board and five mirrors explain all five images (orthogonality constraint).
+  const MirrorsFromVirtualBoards rec = recoverMirrorsFromVirtualBoards(model, poses, all_pixels, camera);
+  std::printf("[mirror calibration] Takahashi 2012: real board at %.3f m; mirrors re-predict the corners with RMS",
+              rec.real.translation.norm());
+  for (double r : rec.reprojection_rms_px) std::printf(" %.2f", r);
+  std::printf(" px\n");
+  for (std::size_t i = 0; i < rec.normals.size(); ++i) {
+    EXPECT_GT(rec.distances[i], 0.0) << "mirror " << i;
+    EXPECT_LT(rec.reprojection_rms_px[i], 1.5) << "mirror " << i;
+  }
+}
+
+// The recovery from virtual boards alone is exact on exact data.
+TEST(MirrorCalibration, MirrorsFromVirtualBoardsSynthetic) {
+  const CameraModel camera(1600, 1200, {2400, 0, 800, 0, 2400, 600, 0, 0, 1}, {0, 0, 0, 0, 0});
+  const auto model = chessboardModel(10, 7, 0.0275);
+  BoardPose real;
+  real.rotation = Eigen::AngleAxisd(2.6, Eigen::Vector3d(0.1, 1.0, 0.2).normalized()).toRotationMatrix();
+  real.translation = Eigen::Vector3d(-0.1, 0.05, -0.3);  // behind the camera: seen only in mirrors
+  const std::vector<Eigen::Vector3d> normals = {Eigen::Vector3d(0.1, 0.05, -1.0).normalized(),
+                                                Eigen::Vector3d(-0.2, 0.1, -1.0).normalized(),
+                                                Eigen::Vector3d(0.05, -0.25, -1.0).normalized(),
+                                                Eigen::Vector3d(0.25, 0.2, -1.0).normalized()};
+  const std::vector<double> distances = {0.6, 0.7, 0.65, 0.55};
+  std::vector<BoardPose> virt;
+  std::vector<std::vector<Eigen::Vector2d>> pixels;
+  for (std::size_t i = 0; i < normals.size(); ++i) {
+    std::vector<Eigen::Vector2d> px;
+    for (const Eigen::Vector3d& c : real.corners(model)) {
+      px.push_back(camera.project(c - 2.0 * (normals[i].dot(c) + distances[i]) * normals[i]));
+    }
+    virt.push_back(solveBoardPose(model, px, camera, true));
+    pixels.push_back(px);
+  }
+  const MirrorsFromVirtualBoards rec = recoverMirrorsFromVirtualBoards(model, virt, pixels, camera);
+  EXPECT_LT((rec.real.translation - real.translation).norm(), 1e-6);
+  EXPECT_LT(Eigen::AngleAxisd(rec.real.rotation * real.rotation.transpose()).angle(), 1e-6);
+  for (std::size_t i = 0; i < normals.size(); ++i) {
+    EXPECT_LT(normalAngle(rec.normals[i], normals[i]), 1e-6);
+    EXPECT_NEAR(rec.distances[i], distances[i], 1e-6);
+    EXPECT_LT(rec.reprojection_rms_px[i], 1e-3);
   }
 }

@@ -97,6 +97,23 @@ PointPairCalibration calibrateMirrorFromPointPairs(const std::vector<Eigen::Vect
                                                    const std::vector<Eigen::Vector2d>& mirrored_normalised,
                                                    int known_i, int known_j, double known_length_m);
 
+// A board seen only through mirrors, in >= 3 mirror poses (Takahashi, Nobuhara & Matsuyama 2012):
+// from the virtual boards' poses (solveBoardPose with mirrored = true) recovers the real board's
+// pose and every mirror. Two mirrors' reflections compose to a rotation about n_i x n_j, so each
+// normal is orthogonal to the rotation axes of R_i R_jᵀ (the orthogonality constraint); then the
+// real rotation and, linearly, the real translation and the mirror distances follow.
+// reprojection_rms_px: per view, the corners re-predicted through the recovered mirror.
+struct MirrorsFromVirtualBoards {
+  BoardPose real;                   // mirrored = false
+  std::vector<Eigen::Vector3d> normals;
+  std::vector<double> distances;
+  std::vector<double> reprojection_rms_px;
+};
+MirrorsFromVirtualBoards recoverMirrorsFromVirtualBoards(const std::vector<Eigen::Vector3d>& model,
+                                                          const std::vector<BoardPose>& virtual_poses,
+                                                          const std::vector<std::vector<Eigen::Vector2d>>& pixels,
+                                                          const CameraModel& camera);
+
 // The angle between two plane normals, radians.
 double normalAngle(const Eigen::Vector3d& a, const Eigen::Vector3d& b);
 
