@@ -46,7 +46,7 @@ core::RigConfig scaledRig(const core::RigConfig& rig, int width, int height) {
   return out;
 }
 
-const double kColours[4][3] = {{1.0, 0.35, 0.6}, {0.3, 1.0, 0.75}, {0.25, 0.35, 1.0}, {0.7, 0.3, 1.0}};
+const double kColours[4][3] = {{1.00, 0.38, 0.80}, {0.30, 1.00, 0.75}, {0.25, 0.35, 1.00}, {0.72, 0.36, 1.00}};  // sim::kClassRgb
 
 void drawDisc(cv::Mat& bgr, double cx, double cy, double radius, const double* rgb, double peak) {
   const double scale = peak / std::max({rgb[0], rgb[1], rgb[2]});

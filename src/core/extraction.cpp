@@ -116,6 +116,9 @@ void MarkerExtractor::label(const cv::Mat& image) {
       c.sum_w += w;
       c.sum_wx += w * x;
       c.sum_wy += w * y;
+      c.sum_wxx += w * x * x;
+      c.sum_wyy += w * y * y;
+      c.sum_wxy += w * x * y;
       c.sum_i += intensity;
       ++c.area;
     };
@@ -225,6 +228,9 @@ std::size_t mergePass(std::vector<Merged>& items, double d, const RigConfig& rig
       s.sum_w += t.sum_w;
       s.sum_wx += t.sum_wx;
       s.sum_wy += t.sum_wy;
+      s.sum_wxx += t.sum_wxx;
+      s.sum_wyy += t.sum_wyy;
+      s.sum_wxy += t.sum_wxy;
       s.sum_i += t.sum_i;
       s.area += t.area;
     }
@@ -269,6 +275,31 @@ void MarkerExtractor::mergeAndMeasure(BlobFrame& out) {
     b.intensity = static_cast<float>(static_cast<double>(m.sums.sum_i) / (255.0 * m.sums.area));
     b.colour_class = m.sums.colour_class;
     b.view = static_cast<View>(m.view);
+    // Two equal discs a distance s apart have, along their axis, the variance of one disc plus
+    // (s/2)^2, across it that of one disc: s = 2 sqrt(l1 - l2) from the covariance's eigenvalues.
+    const double w = static_cast<double>(m.sums.sum_w);
+    const double cxx = m.sums.sum_wxx / w - m.x * m.x, cyy = m.sums.sum_wyy / w - m.y * m.y;
+    const double cxy = m.sums.sum_wxy / w - m.x * m.y;
+    const double half_diff = 0.5 * (cxx - cyy), root = std::sqrt(half_diff * half_diff + cxy * cxy);
+    const double separation = 2.0 * std::sqrt(2.0 * root);  // l1 - l2 = 2 root
+    if (params_.merge_distance > 0.0 && separation >= params_.merge_distance && m.sums.area >= 2 * params_.min_area) {
+      // Major axis direction (eigenvector of l1).
+      const double angle = 0.5 * std::atan2(2.0 * cxy, cxx - cyy);
+      const double dx = 0.5 * separation * std::cos(angle), dy = 0.5 * separation * std::sin(angle);
+      Blob first = b, second = b;
+      first.area = second.area = 0.5f * b.area;
+      first.x -= dx;
+      first.y -= dy;
+      second.x += dx;
+      second.y += dy;
+      View v1, v2;
+      if (rig_.viewOf(first.x, first.y, &v1) && v1 == b.view && rig_.viewOf(second.x, second.y, &v2) && v2 == b.view) {
+        out.blobs.push_back(first);
+        out.blobs.push_back(second);
+        ++stats_.split;
+        continue;
+      }
+    }
     out.blobs.push_back(b);
   }
 }

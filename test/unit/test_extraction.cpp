@@ -70,14 +70,16 @@ void addNoise(cv::Mat& bgr, double sigma, unsigned seed) {
 // Well separated random discs (at least `spacing` px apart) inside the image margins.
 std::vector<Disc> randomDiscs(int n, double radius, double spacing, unsigned seed, int width = 720, int height = 480) {
   std::mt19937 rng(seed);
+  const RigConfig rig = testRig();
   std::uniform_real_distribution<double> ux(10, width - 10), uy(10, height - 10);
   std::vector<Disc> discs;
   while (static_cast<int>(discs.size()) < n) {
     Disc d{ux(rng), uy(rng), radius, static_cast<int>(discs.size() % 4)};
     bool ok = true;
     for (const auto& e : discs) ok = ok && std::hypot(e.x - d.x, e.y - d.y) >= spacing;
-    // Keep discs off the view borders (x = 210, 510) so each lies in one view.
-    ok = ok && std::abs(d.x - 210) > radius + 2 && std::abs(d.x - 510) > radius + 2;
+    // Keep discs off the view borders so that each lies in one view.
+    for (const auto& r : rig.view_regions)
+      ok = ok && std::abs(d.x - r.x_min) > radius + 4 && std::abs(d.x - r.x_max) > radius + 4;
     if (ok) discs.push_back(d);
   }
   return discs;
@@ -233,6 +235,33 @@ TEST(MarkerExtractor, SameClassDiscsMergeOnlyWithinTheMergeDistance) {
     const MatchResult m = match({{300.0, 200.0, 1.5, 1}, {305.0, 200.0, 1.5, 1}}, out);
     EXPECT_EQ(m.found, 2);
     EXPECT_LT(m.rms, 0.05);
+  }
+}
+
+// Same-class markers further apart than the merge distance whose blurred rims touch form one blob
+// after PCCL and merging; its second moments show two discs, and it is split back into them. On
+// the anti-diagonal PCCL can cut the pair into two fragments that each hold pixels of both discs;
+// they are then reported as two blobs but up to ~0.7 px off.
+TEST(MarkerExtractor, TouchingSameClassDiscsBeyondTheMergeDistanceAreSplit) {
+  MarkerExtractor ex(testClasses(), testRig(), ExtractionParams());
+  const struct {
+    double angle, max_rms;
+  } cases[] = {{0.0, 0.3}, {0.7, 0.3}, {1.5708, 0.3}, {2.4, 0.8}};
+  for (const auto& c : cases) {
+    cv::Mat img = background();
+    const double dx = 2.4 * std::cos(c.angle), dy = 2.4 * std::sin(c.angle);
+    const std::vector<Disc> discs = {{300.3 - dx, 200.2 - dy, 2.2, 3}, {300.3 + dx, 200.2 + dy, 2.2, 3}};
+    for (const auto& d : discs) drawDisc(img, d);
+    BlobFrame out;
+    ex.extract(img, PixelFormat::Bgr8, out);
+    ASSERT_EQ(out.blobs.size(), 2u) << c.angle;
+    const MatchResult m = match(discs, out, 1.0);
+    EXPECT_EQ(m.found, 2) << c.angle;
+    EXPECT_EQ(m.right_class, 2);
+    EXPECT_LT(m.rms, c.max_rms) << c.angle;
+    if (c.max_rms < 0.5) {
+      EXPECT_EQ(ex.lastStats().split, 1u) << c.angle;
+    }
   }
 }
 

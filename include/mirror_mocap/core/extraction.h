@@ -8,7 +8,10 @@
 //   4. merge components of the same class and view whose centroids are closer than the merge
 //      distance (a marker diameter: joins interlaced fields and PCCL's split labels), drop
 //      components under the minimum area,
-//   5. per blob: weighted sub-pixel centroid, area, mean brightness, class, view.
+//   5. a blob elongated like two markers further apart than the merge distance (two same-class
+//      markers whose blurred rims touch, so that PCCL joins them) is split in two along its major
+//      axis, from its second moments,
+//   6. per blob: weighted sub-pixel centroid, area, mean brightness, class, view.
 #pragma once
 
 #include <opencv2/core.hpp>
@@ -66,12 +69,14 @@ class MarkerExtractor {
     std::size_t merged = 0;         // components absorbed by merging
     std::size_t dropped_small = 0;  // merged components under min_area
     std::size_t outside_views = 0;  // blobs in no view region
+    std::size_t split = 0;          // blobs split in two (touching same-class markers)
   };
   const Stats& lastStats() const { return stats_; }
 
   // Running sums of one component (integers: exact merging, no rounding drift).
   struct Component {
     std::int64_t sum_w = 0, sum_wx = 0, sum_wy = 0;  // weights: brightness above threshold + 1
+    std::int64_t sum_wxx = 0, sum_wyy = 0, sum_wxy = 0;  // second moments (shape)
     std::int64_t sum_i = 0;                            // brightness 0..255
     std::int32_t area = 0;
     std::uint8_t colour_class = 0;
