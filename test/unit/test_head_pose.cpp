@@ -327,6 +327,22 @@ TEST(HeadPose, EmptyFramesAndNoHeadMarkersAreLostNotCrashes) {
     dense_est.reset();
     EXPECT_EQ(dense_est.process(s.candidates).status, HeadPoseStatus::Lost) << "frame " << f;
   }
+  // Non-finite candidates are ignored, not matched.
+  {
+    HeadPoseEstimator fresh(layout);
+    std::mt19937 r2(13);
+    SceneFrame s = makeFrame(layout, 0, 3.0, {}, r2);
+    Candidate nan_cand;
+    nan_cand.position = Eigen::Vector3d(NAN, 0.0, 0.5);
+    for (std::uint8_t col = 0; col < 4; ++col) {
+      nan_cand.colour_class = col;
+      s.candidates.candidates.push_back(nan_cand);
+    }
+    const HeadPoseEstimate e = fresh.process(s.candidates);
+    ASSERT_EQ(e.status, HeadPoseStatus::Measured);
+    EXPECT_EQ(e.num_valid, 7);
+    EXPECT_LT(rotErrDeg(e.pose, s.truth), 0.5);
+  }
   CandidateFrame bad;
   bad.stamp = NAN;
   EXPECT_THROW(est.process(bad), std::invalid_argument);
