@@ -37,6 +37,9 @@ struct SimOptions {
   double head_translation_m = 0.03;    // amplitude of head translation along each axis
   double marker_diameter_m = 0.0035;
   double neutral_seconds = 0.0;        // a still neutral face for this long at the start
+  double motion_start_s = 0.0;         // where in the motion file the clip starts (seconds)
+  double face_scale = 1.0;             // scale of the canonical face mesh (1: its adult size)
+  bool occlusion = true;               // depth test against the face (false: only facing and mirror extent)
 };
 
 // Everything true about one frame.
@@ -47,6 +50,10 @@ struct FrameTruth {
   std::vector<Eigen::Vector3d> positions;               // per layout marker, camera frame, metres
   std::vector<std::array<bool, core::kNumViews>> visible;       // indexed by core::View
   std::vector<std::array<Eigen::Vector2d, core::kNumViews>> pixels;  // true centroid per view (distorted image)
+  std::vector<Eigen::Vector3d> mesh_vertices;           // the deformed face mesh, camera frame (for rendering)
+
+  // Number of markers visible in the frontal view and in at least one mirror.
+  int numVisibleFrontalAndMirror() const;
 };
 
 class Simulator {
@@ -67,6 +74,12 @@ class Simulator {
   std::uint32_t motionFrames() const;
 
   FrameTruth truth(std::uint32_t frame) const;
+  // The truth of a frame's facial motion seen with a given head pose (camera <- head) instead
+  // of the simulated head motion, e.g. neutralHeadPose() * a 25 deg turn.
+  FrameTruth truthWithHeadPose(std::uint32_t frame, const Eigen::Isometry3d& head_pose) const;
+  // The face mesh (neutral, head frame) the markers sit on.
+  const std::vector<Eigen::Vector3d>& neutralMeshVertices() const;
+  const std::vector<std::array<int, 3>>& meshTriangles() const;
   // Renders the camera image (CV_8UC3, BGR) of a frame's truth.
   void render(const FrameTruth& truth, cv::Mat& bgr) const;
   // Ground-truth blobs (one per visible marker per view, marker_id set).
