@@ -29,11 +29,13 @@ mirrors:
     width: 0.22
     height: 0.30
 views:
-  # Image regions [x_min, y_min, x_max, y_max] in pixels holding each view.
-  frontal: [325.0, 0.0, 955.0, 720.0]
-  left: [0.0, 0.0, 325.0, 720.0]
-  right: [955.0, 0.0, 1280.0, 720.0]
+  # Image regions [x_min, y_min, x_max, y_max] in pixels holding each view: each mirror region is
+  # where that mirror's rectangle appears in the (distorted) image, the frontal one lies between.
+  frontal: [367.0, 0.0, 913.0, 720.0]
+  left: [0.0, 0.0, 367.0, 720.0]
+  right: [913.0, 0.0, 1280.0, 720.0]
 face_box:
-  # Where markers can be (camera frame, metres): the face with the head's full range of motion.
-  min: [-0.16, -0.20, 0.38]
-  max: [0.16, 0.18, 0.74]
+  # Where markers can be (camera frame, metres): the simulated face (head centre at z = 0.55 m)
+  # with its full range of motion (head +-25 deg, +-30 mm, expressions), plus 3 cm.
+  min: [-0.15, -0.18, 0.38]
+  max: [0.15, 0.17, 0.66]

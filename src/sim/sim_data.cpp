@@ -11,5 +11,7 @@ std::string dataDirectory() {
   return MIRROR_MOCAP_DATA_DIR;
 }
 
+std::string defaultRigFile() { return dataDirectory() + "/../config/rig.yaml"; }
+
 }  // namespace sim
 }  // namespace mirror_mocap

@@ -694,7 +694,7 @@ void Simulator::Impl::renderInto(const FrameTruth& truth, cv::Mat& bgr) const {
   std::vector<float> shade(truth.mesh_vertices.size());
   for (size_t v = 0; v < shade.size(); ++v) {
     const Eigen::Vector3d l = (lamp - truth.mesh_vertices[v]).normalized();
-    shade[v] = static_cast<float>(7.0 + 38.0 * std::max(0.0, normals[v].dot(l)));
+    shade[v] = static_cast<float>(5.0 + 27.0 * std::max(0.0, normals[v].dot(l)));
   }
   ViewGeometry g;
   DepthBuffer depth;
@@ -720,12 +720,12 @@ void Simulator::Impl::renderInto(const FrameTruth& truth, cv::Mat& bgr) const {
       if (!face.skin[t]) level *= 0.35f;  // eyes and mouth opening are darker
       const std::uint8_t v8 = cv::saturate_cast<std::uint8_t>(gain * level);
       cv::Vec3b& px = bgr.at<cv::Vec3b>(y, x);
-      // Skin under UV light: slightly bluish grey.
-      px = cv::Vec3b(cv::saturate_cast<std::uint8_t>(v8 * 1.1f), v8, cv::saturate_cast<std::uint8_t>(v8 * 0.95f));
+      // Dark skin tone (BGR).
+      px = cv::Vec3b(cv::saturate_cast<std::uint8_t>(v8 * 0.85f), cv::saturate_cast<std::uint8_t>(v8 * 0.92f), v8);
     });
   }
   // Markers: anti-aliased emissive discs in their class colour.
-  const double edge = 1.2;  // pixels over which a disc's edge fades (optics + sensor blur)
+  const double edge = 1.5;  // pixels over which a disc's edge fades (optics + sensor blur)
   for (size_t i = 0; i < truth.positions.size(); ++i) {
     const auto& rgb = kClassRgb[layout.markers[i].colour_class];
     for (int vi = 0; vi < core::kNumViews; ++vi) {
@@ -734,7 +734,8 @@ void Simulator::Impl::renderInto(const FrameTruth& truth, cv::Mat& bgr) const {
       const Eigen::Vector3d p = inView(view, truth.positions[i]);
       const double r = markerRadiusPx(p);
       const Eigen::Vector2d c = truth.pixels[i][vi];
-      const double gain = 255.0 * brightness[i] * (view == core::View::Frontal ? 1.0 : kMirrorReflectance);
+      // Bright fluorescence nearly saturates the sensor: a little white mixes into the colour.
+      const double gain = 1.15 * 255.0 * brightness[i] * (view == core::View::Frontal ? 1.0 : kMirrorReflectance);
       const double reach = r + edge;
       const int x0 = std::max(0, static_cast<int>(std::floor(c.x() - reach)));
       const int x1 = std::min(W - 1, static_cast<int>(std::ceil(c.x() + reach)));
@@ -748,7 +749,7 @@ void Simulator::Impl::renderInto(const FrameTruth& truth, cv::Mat& bgr) const {
           if (a <= 0.0) continue;
           cv::Vec3b& px = row[x];
           for (int ch = 0; ch < 3; ++ch) {
-            const double src = gain * rgb[2 - ch];  // BGR
+            const double src = gain * (0.85 * rgb[2 - ch] + 0.15);  // BGR
             px[ch] = cv::saturate_cast<std::uint8_t>(px[ch] * (1.0 - a) + src * a);
           }
         }
@@ -832,6 +833,31 @@ core::BlobFrame Simulator::truthBlobs(const FrameTruth& truth) const {
       out.blobs.push_back(b);
     }
   }
+  return out;
+}
+
+core::MarkerFrame Simulator::truthMarkers(const FrameTruth& truth) const {
+  const Impl& im = *impl_;
+  core::MarkerFrame out;
+  out.stamp = truth.stamp;
+  out.frame = truth.frame;
+  out.markers.resize(truth.positions.size());
+  for (size_t i = 0; i < truth.positions.size(); ++i) {
+    const core::MarkerSpec& spec = im.layout.markers[i];
+    core::MarkerState& m = out.markers[i];
+    m.id = spec.id;
+    m.name = spec.name;
+    m.colour_class = spec.colour_class;
+    m.head_marker = spec.head_marker;
+    m.position = truth.positions[i];
+    m.status = core::MarkerStatus::Tracked;
+    m.quality = 1.0f;
+    m.views = 0;
+    for (int v = 0; v < core::kNumViews; ++v) {
+      if (truth.visible[i][v]) m.views |= core::viewBit(static_cast<core::View>(v));
+    }
+  }
+  out.num_tracked = static_cast<std::uint32_t>(out.markers.size());
   return out;
 }
 

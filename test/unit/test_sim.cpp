@@ -559,3 +559,25 @@ TEST(SimRender, ColoursNoiseAndInterlacing) {
   EXPECT_EQ(even, 0.0);
   EXPECT_GT(odd, 1000.0);
 }
+
+TEST(SimRig, ViewRegionsAndFaceBoxMatchTheSimulatedGeometry) {
+  for (const std::string file : {"rig.yaml", "rig_1280x720.yaml"}) {
+    const core::RigConfig r = core::loadRig(std::string(MIRROR_MOCAP_SOURCE_DIR) + "/config/" + file);
+    sim::SimOptions o;
+    o.expression = "all";
+    const sim::Simulator s(r, o);
+    int wrong_view = 0, outside_box = 0, blobs = 0;
+    for (std::uint32_t f = 0; f < 1800; f += 15) {
+      const sim::FrameTruth t = s.truth(f);
+      for (const auto& b : s.truthBlobs(t).blobs) {
+        core::View v;
+        ++blobs;
+        if (!r.viewOf(b.x, b.y, &v) || v != b.view) ++wrong_view;
+      }
+      for (const auto& p : t.positions) outside_box += r.face_box.contains(p) ? 0 : 1;
+    }
+    EXPECT_GT(blobs, 50000) << file;
+    EXPECT_EQ(wrong_view, 0) << file << ": blobs outside their view's region";
+    EXPECT_EQ(outside_box, 0) << file << ": markers outside face_box";
+  }
+}

@@ -84,6 +84,9 @@ class Simulator {
   void render(const FrameTruth& truth, cv::Mat& bgr) const;
   // Ground-truth blobs (one per visible marker per view, marker_id set).
   core::BlobFrame truthBlobs(const FrameTruth& truth) const;
+  // Ground-truth markers (camera frame): every layout marker, status Tracked, quality 1, views =
+  // bit mask of the views it is visible in.
+  core::MarkerFrame truthMarkers(const FrameTruth& truth) const;
 
  private:
   struct Impl;
