@@ -21,6 +21,7 @@
 using namespace mirror_mocap;
 
 namespace {
+std::string tool;  // the simulate executable, beside this test's executable (devel/lib/mirror_mocap)
 int run(const std::string& command) {
   const int status = std::system((command + " > /dev/null 2>&1").c_str());
   return WIFEXITED(status) ? WEXITSTATUS(status) : -1;
@@ -31,7 +32,7 @@ TEST(SimBag, ToolWritesEveryTopicAtTheCameraRate) {
   const std::string dir = testing::TempDir();
   const std::string bag_path = dir + "/sim_bag_test.bag", png = dir + "/sim_bag_test.png";
   std::remove(png.c_str());
-  ASSERT_EQ(run("rosrun mirror_mocap simulate --out " + bag_path + " --frames 30 --seed 3 --png-frame 5 " + png), 0);
+  ASSERT_EQ(run(tool + " --out " + bag_path + " --frames 30 --seed 3 --png-frame 5 " + png), 0);
   EXPECT_TRUE(std::ifstream(png).good());
   const core::MarkerLayout layout = core::loadLayout(dir + "/sim_bag_test.layout.yaml", 4, true);
   EXPECT_EQ(layout.markers.size(), 307u);
@@ -107,17 +108,19 @@ TEST(SimBag, ToolWritesEveryTopicAtTheCameraRate) {
 
 TEST(SimBag, BadOptionsExitWithCode2) {
   const std::string out = testing::TempDir() + "/sim_bad.bag";
-  EXPECT_EQ(run("rosrun mirror_mocap simulate"), 2);  // --out missing
-  EXPECT_EQ(run("rosrun mirror_mocap simulate --out " + out + " --markers 20"), 2);
-  EXPECT_EQ(run("rosrun mirror_mocap simulate --out " + out + " --frames abc"), 2);
-  EXPECT_EQ(run("rosrun mirror_mocap simulate --out " + out + " --bogus"), 2);
-  EXPECT_EQ(run("rosrun mirror_mocap simulate --out " + out + " --expression frown"), 2);
-  EXPECT_EQ(run("rosrun mirror_mocap simulate --help"), 0);
-  EXPECT_EQ(run("rosrun mirror_mocap simulate --out " + out + " --frames 2 --rig /nonexistent.yaml"), 1);
+  EXPECT_EQ(run(tool), 2);  // --out missing
+  EXPECT_EQ(run(tool + " --out " + out + " --markers 20"), 2);
+  EXPECT_EQ(run(tool + " --out " + out + " --frames abc"), 2);
+  EXPECT_EQ(run(tool + " --out " + out + " --bogus"), 2);
+  EXPECT_EQ(run(tool + " --out " + out + " --expression frown"), 2);
+  EXPECT_EQ(run(tool + " --help"), 0);
+  EXPECT_EQ(run(tool + " --out " + out + " --frames 2 --rig /nonexistent.yaml"), 1);
 }
 
 int main(int argc, char** argv) {
   testing::InitGoogleTest(&argc, argv);
   ros::init(argc, argv, "sim_bag_test", ros::init_options::AnonymousName);
+  const std::string self = argv[0];
+  tool = self.substr(0, self.find_last_of('/') + 1) + "simulate";
   return RUN_ALL_TESTS();
 }
