@@ -29,11 +29,12 @@ mirrors:
     width: 0.22
     height: 0.30
 views:
-  # Image regions [x_min, y_min, x_max, y_max] in pixels holding each view: each mirror region is
-  # where that mirror's rectangle appears in the (distorted) image, the frontal one lies between.
-  frontal: [178.0, 0.0, 542.0, 480.0]
-  left: [0.0, 0.0, 178.0, 480.0]
-  right: [542.0, 0.0, 720.0, 480.0]
+  # Image regions [x_min, y_min, x_max, y_max] in pixels holding each view. The left mirror's
+  # rectangle appears at x < 177, the right one's at x > 543, the frontal face (head turned and
+  # moved to the limits) within 237..481: the borders lie in the dark gaps between the views.
+  frontal: [210.0, 0.0, 510.0, 480.0]
+  left: [0.0, 0.0, 210.0, 480.0]
+  right: [510.0, 0.0, 720.0, 480.0]
 face_box:
   # Where markers can be (camera frame, metres): the simulated face (head centre at z = 0.55 m)
   # with its full range of motion (head +-25 deg, +-30 mm, expressions), plus 3 cm.

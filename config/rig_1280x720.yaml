@@ -29,11 +29,12 @@ mirrors:
     width: 0.22
     height: 0.30
 views:
-  # Image regions [x_min, y_min, x_max, y_max] in pixels holding each view: each mirror region is
-  # where that mirror's rectangle appears in the (distorted) image, the frontal one lies between.
-  frontal: [367.0, 0.0, 913.0, 720.0]
-  left: [0.0, 0.0, 367.0, 720.0]
-  right: [913.0, 0.0, 1280.0, 720.0]
+  # Image regions [x_min, y_min, x_max, y_max] in pixels holding each view. The left mirror's
+  # rectangle appears at x < 366, the right one's at x > 915, the frontal face (head turned and
+  # moved to the limits) within 455..822: the borders lie in the gaps between the views.
+  frontal: [390.0, 0.0, 890.0, 720.0]
+  left: [0.0, 0.0, 390.0, 720.0]
+  right: [890.0, 0.0, 1280.0, 720.0]
 face_box:
   # Where markers can be (camera frame, metres): the simulated face (head centre at z = 0.55 m)
   # with its full range of motion (head +-25 deg, +-30 mm, expressions), plus 3 cm.

@@ -66,12 +66,20 @@ TEST(SimNodelet, PublishesEveryTopicAtTheCameraRate) {
   // The mean period over the received frames is the camera's (29.97 fps) within 15 %.
   const double period = (img.back() - img.front()) / (img.size() - 1);
   EXPECT_NEAR(period, 1.0 / 29.97, 0.15 / 29.97);
-  // Every image stamp appears on the other topics (all messages of a frame share it).
+  // Every image stamp within a topic's received span appears on it (all messages of a frame
+  // share the stamp; subscriptions connect at slightly different times).
   for (const char* topic : {"info", "markers", "blobs", "tf"}) {
-    const std::set<double> other(stamps[topic].begin(), stamps[topic].end());
-    int found = 0;
-    for (double t : img) found += other.count(t) ? 1 : 0;
-    EXPECT_GE(found, static_cast<int>(img.size()) - 2) << topic;
+    const auto& st = stamps[topic];
+    ASSERT_FALSE(st.empty()) << topic;
+    const std::set<double> other(st.begin(), st.end());
+    int expected = 0, found = 0;
+    for (double t : img) {
+      if (t < *other.begin() || t > *other.rbegin()) continue;
+      ++expected;
+      found += other.count(t) ? 1 : 0;
+    }
+    EXPECT_GE(expected, 15) << topic;
+    EXPECT_EQ(found, expected) << topic;
   }
 }
 
