@@ -25,6 +25,7 @@
 #include "mirror_mocap/ExtractionConfig.h"
 #include "mirror_mocap/core/extraction.h"
 #include "mirror_mocap/ros/conversions.h"
+#include "mirror_mocap/ros/frame_statistics.h"
 
 namespace mirror_mocap {
 
@@ -56,6 +57,7 @@ class ExtractionNodelet : public nodelet::Nodelet {
 
   std::uint32_t frame_count_ = 0;
   std::uint64_t good_frames_ = 0, bad_frames_ = 0;
+  FrameStatistics stats_;  // input rate, time per frame, skipped frames by reason
   std::size_t last_blob_count_ = 0;
   std::string last_error_;  // empty while the input is good
   ros::WallTime last_paired_time_, last_image_time_, last_info_time_, start_time_;
@@ -199,7 +201,10 @@ void ExtractionNodelet::reject(const std::string& topic, const std::string& reas
     log = last.isZero() || (now - last).toSec() >= 5.0;
     if (log) last = now;
     if (last_logged_.size() > 100) last_logged_.clear();
-    if (count_frame) ++bad_frames_;
+    if (count_frame) {
+      ++bad_frames_;
+      stats_.skipped(topic, reason);
+    }
     changed = last_error_ != reason;
     last_error_ = reason;
   }
@@ -211,7 +216,9 @@ void ExtractionNodelet::onImage(const sensor_msgs::ImageConstPtr& image, const s
   {
     boost::mutex::scoped_lock lock(mutex_);
     last_paired_time_ = ros::WallTime::now();
+    stats_.received();
   }
+  const ros::WallTime work_start = ros::WallTime::now();
   core::PixelFormat format;
   const std::string problem = checkInput(*image, *info, &format);
   if (!problem.empty()) {
@@ -242,6 +249,7 @@ void ExtractionNodelet::onImage(const sensor_msgs::ImageConstPtr& image, const s
     }
     conversions::toMsg(frame, *msg);
     ++good_frames_;
+    stats_.processed((ros::WallTime::now() - work_start).toSec());
     last_blob_count_ = frame.blobs.size();
     recovered = !last_error_.empty();
     last_error_.clear();
@@ -274,6 +282,7 @@ void ExtractionNodelet::diagnose(diagnostic_updater::DiagnosticStatusWrapper& st
   status.add("good frames", good_frames_);
   status.add("bad frames", bad_frames_);
   status.add("blobs in last frame", last_blob_count_);
+  stats_.addTo(status);
   const auto& p = extractor_->params();
   status.add("brightness_threshold", p.brightness_threshold);
   status.add("min_area", p.min_area);

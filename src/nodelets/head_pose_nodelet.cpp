@@ -25,6 +25,7 @@
 #include "mirror_mocap/core/head_pose.h"
 #include "mirror_mocap/core/marker_layout.h"
 #include "mirror_mocap/ros/conversions.h"
+#include "mirror_mocap/ros/frame_statistics.h"
 
 namespace mirror_mocap {
 
@@ -89,9 +90,12 @@ class HeadPoseNodelet : public nodelet::Nodelet {
   void onCandidates(const Candidates::ConstPtr& msg) {
     std::lock_guard<std::mutex> lock(mutex_);
     ++frames_;
+    stats_.received();
+    const ros::WallTime work_start = ros::WallTime::now();
     if (!msg->header.frame_id.empty() && msg->header.frame_id != camera_frame_) {
       bad_input_ = "frame_id '" + msg->header.frame_id + "' is not ~camera_frame '" + camera_frame_ + "'";
       NODELET_ERROR_THROTTLE(5.0, "topic %s: %s; frame skipped", sub_.getTopic().c_str(), bad_input_.c_str());
+      stats_.skipped(sub_.getTopic(), "frame_id is not ~camera_frame");
       updater_->force_update();
       return;
     }
@@ -101,6 +105,7 @@ class HeadPoseNodelet : public nodelet::Nodelet {
     } catch (const std::exception& e) {
       bad_input_ = e.what();
       NODELET_ERROR_THROTTLE(5.0, "topic %s: %s; frame skipped", sub_.getTopic().c_str(), e.what());
+      stats_.skipped(sub_.getTopic(), e.what());
       updater_->force_update();
       return;
     }
@@ -142,6 +147,7 @@ class HeadPoseNodelet : public nodelet::Nodelet {
     head->header.stamp = msg->header.stamp;
     head->header.frame_id = head_frame_;
     head_candidates_pub_.publish(head);
+    stats_.processed((ros::WallTime::now() - work_start).toSec());
     updater_->update();
   }
 
@@ -149,6 +155,7 @@ class HeadPoseNodelet : public nodelet::Nodelet {
     stat.add("frames", frames_);
     stat.add("acquisitions (full searches that locked)", acquisitions_);
     stat.add("filter resets (stamp went backwards)", resets_);
+    stats_.addTo(stat);
     if (!bad_input_.empty()) {
       stat.summary(diagnostic_msgs::DiagnosticStatus::ERROR, "bad input: " + bad_input_);
       return;
@@ -198,6 +205,7 @@ class HeadPoseNodelet : public nodelet::Nodelet {
   bool has_last_ = false;
   std::string bad_input_;
   long frames_ = 0, acquisitions_ = 0, resets_ = 0;
+  FrameStatistics stats_;  // input rate, time per frame, skipped frames by reason
 };
 
 }  // namespace mirror_mocap

@@ -32,6 +32,7 @@
 #include "mirror_mocap/core/marker_layout.h"
 #include "mirror_mocap/core/rig.h"
 #include "mirror_mocap/ros/conversions.h"
+#include "mirror_mocap/ros/frame_statistics.h"
 #include "mirror_mocap/sim/sim_data.h"
 #include "mirror_mocap/sim/simulator.h"
 
@@ -151,6 +152,9 @@ class SimulatedRigNodelet : public nodelet::Nodelet {
     head.transform = conversions::toTransformMsg(truth.head_pose);
     broadcaster_->sendTransform(head);
     ++frame_;
+    // A source: its "input" is the timer, so the rate is the publishing rate.
+    stats_.received();
+    stats_.processed(std::chrono::duration<double>(std::chrono::steady_clock::now() - t0).count());
     updater_->update();
   }
 
@@ -158,6 +162,7 @@ class SimulatedRigNodelet : public nodelet::Nodelet {
     stat.summary(diagnostic_msgs::DiagnosticStatus::OK, finished_ ? "clip finished" : "publishing");
     stat.add("frames published", frame_);
     stat.add("frames to publish (0 = endless)", frames_);
+    stats_.addTo(stat);
     stat.add("simulation time per frame (ms)", 1e3 * last_sim_seconds_);
     stat.add("markers visible frontally and in a mirror", last_visible_);
   }
@@ -174,6 +179,7 @@ class SimulatedRigNodelet : public nodelet::Nodelet {
   cv::Mat image_;
   std::mutex mutex_;
   std::unique_ptr<diagnostic_updater::Updater> updater_;
+  FrameStatistics stats_;  // publishing rate, time per frame
   image_transport::CameraPublisher camera_pub_;
   ros::Publisher markers_pub_, blobs_pub_;
   std::unique_ptr<tf2_ros::TransformBroadcaster> broadcaster_;

@@ -21,6 +21,7 @@
 #include "mirror_mocap/core/rig.h"
 #include "mirror_mocap/core/triangulation.h"
 #include "mirror_mocap/ros/conversions.h"
+#include "mirror_mocap/ros/frame_statistics.h"
 
 namespace mirror_mocap {
 
@@ -47,6 +48,7 @@ class TriangulationNodelet : public nodelet::Nodelet {
   ros::WallTimer timer_;
 
   std::uint64_t good_frames_ = 0, bad_frames_ = 0;
+  FrameStatistics stats_;  // input rate, time per frame, skipped frames by reason
   std::size_t last_candidates_ = 0, last_two_view_ = 0, last_three_view_ = 0;
   std::string last_error_;
 };
@@ -141,12 +143,15 @@ std::string TriangulationNodelet::checkBlobs(const Blobs& blobs) const {
 
 void TriangulationNodelet::reject(const std::string& topic, const std::string& reason) {
   ++bad_frames_;
+  stats_.skipped(topic, reason);
   last_error_ = topic + ": " + reason;
   NODELET_ERROR_THROTTLE(2.0, "topic %s: %s; frame skipped", topic.c_str(), reason.c_str());
 }
 
 void TriangulationNodelet::onBlobs(const BlobsConstPtr& msg) {
   boost::mutex::scoped_lock lock(mutex_);
+  stats_.received();
+  const ros::WallTime work_start = ros::WallTime::now();
   if (!triangulator_) {
     reject(info_sub_.getTopic(), last_error_.rfind("camera/camera_info", 0) == 0
                                      ? "no valid camera_info (" + last_error_ + ")"
@@ -169,6 +174,7 @@ void TriangulationNodelet::onBlobs(const BlobsConstPtr& msg) {
   out->frame = msg->frame;
   candidates_pub_.publish(out);
   ++good_frames_;
+  stats_.processed((ros::WallTime::now() - work_start).toSec());
   last_error_.clear();
   last_candidates_ = candidates.candidates.size();
   last_two_view_ = static_cast<std::size_t>(triangulator_->lastStats().two_view);
@@ -192,6 +198,7 @@ void TriangulationNodelet::diagnose(diagnostic_updater::DiagnosticStatusWrapper&
   status.add("candidates (last frame)", last_candidates_);
   status.add("2-view candidates (last frame)", last_two_view_);
   status.add("3-view candidates (last frame)", last_three_view_);
+  stats_.addTo(status);
 }
 
 }  // namespace mirror_mocap
