@@ -1,0 +1,75 @@
+// Spatial coherence of the face (paper §5.2-5.3): each marker's neighbours in the neutral face, the
+// validity test JF(i,t) of a tracked motion against its most similar neighbours (eq. 7-8), and the
+// estimation of a missing marker's motion from its neighbours (eq. 9, or RBF interpolation).
+// Motions are v_i(t) = m_i(t) - m_i(1): displacements from the neutral position.
+#pragma once
+
+#include <Eigen/Core>
+
+#include <cstdint>
+#include <vector>
+
+#include "mirror_mocap/core/marker_layout.h"
+
+namespace mirror_mocap {
+namespace core {
+
+enum class EstimationMethod { InverseDistance, RadialBasis };
+
+struct NeighbourParams {
+  double radius = 0.02;       // ε: neighbours lie within this neutral distance, metres
+  int max_neighbours = 16;    // the nearest ones within ε (bounds the cost per marker; <= 32)
+  double alpha = 0.6667;      // fraction of the most similar neighbours forming the sample Ω
+  double k = 0.0006;          // eq. 8's k, metres: keeps JF finite where the neighbours agree
+  double kc = 0.002;          // eq. 9's kc, metres: caps the weight of very close neighbours
+  double rbf_width = 0.012;   // Gaussian kernel width of the RBF estimate, metres
+  double rbf_regularisation = 1e-3;  // ridge on the kernel matrix (noisy motions need no exact fit)
+};
+
+// Throws std::invalid_argument naming the parameter.
+void validateNeighbourParams(const NeighbourParams& params);
+
+struct Neighbour {
+  std::uint32_t index = 0;  // layout index
+  double distance = 0.0;    // neutral distance, metres
+  double weight = 0.0;      // 1 / (distance + kc)
+};
+
+class NeighbourModel {
+ public:
+  NeighbourModel() = default;
+  // Neighbours among the facial markers only: the rigid head markers move with the head, not with
+  // the skin, and have no neighbours here.
+  NeighbourModel(const MarkerLayout& layout, const NeighbourParams& params);
+
+  const NeighbourParams& params() const { return params_; }
+  std::size_t size() const { return neighbours_.size(); }
+  const std::vector<Neighbour>& neighbours(std::size_t i) const { return neighbours_[i]; }
+
+  // JF(i,t) of motion v against the neighbours' motions (one per layout marker; a neighbour whose
+  // `usable` flag is false is skipped). Writes the bit mask (bit b = neighbours(i)[b]) of the
+  // neighbours in Ω when `omega` is given. Returns a negative value when fewer than 2 neighbours
+  // are usable (no judgement possible).
+  double judge(std::size_t i, const Eigen::Vector3d& v, const std::vector<Eigen::Vector3d>& motions,
+               const std::vector<std::uint8_t>& usable, std::uint32_t* omega = nullptr) const;
+
+  // Motion of marker i estimated from the neighbours whose `source` flag is set and, when
+  // `preferred` is non-zero, only from those of its bits if any of them is a source (the neighbours
+  // that moved like marker i when it was last tracked). Returns false when no neighbour is a source.
+  // `support` receives the fraction of i's neighbour weight that took part.
+  bool estimate(std::size_t i, EstimationMethod method, const std::vector<Eigen::Vector3d>& motions,
+                const std::vector<std::uint8_t>& source, std::uint32_t preferred, Eigen::Vector3d* v,
+                double* support) const;
+
+ private:
+  bool estimateRbf(std::size_t i, const std::uint32_t* used, int num_used,
+                   const std::vector<Eigen::Vector3d>& motions, Eigen::Vector3d* v) const;
+
+  NeighbourParams params_;
+  std::vector<Eigen::Vector3d> neutral_;
+  std::vector<std::vector<Neighbour>> neighbours_;
+  std::vector<double> total_weight_;
+};
+
+}  // namespace core
+}  // namespace mirror_mocap

@@ -1,0 +1,121 @@
+// Frame-to-frame marker tracking in the head frame (paper §5.2-5.3): a position-velocity Kalman
+// filter per marker, association to the nearest free same-colour candidate near the prediction,
+// detection of false tracking by the motion of the most similar neighbours (JF, eq. 7-8),
+// resolution of tracking conflicts (one 2D blob, one marker), and estimation of invalid or missing
+// markers from their neighbours' motion (eq. 9 or RBF). Every layout marker is output every frame.
+#pragma once
+
+#include <Eigen/Core>
+
+#include <cstdint>
+#include <vector>
+
+#include "mirror_mocap/core/marker_layout.h"
+#include "mirror_mocap/core/neighbour_model.h"
+#include "mirror_mocap/core/types.h"
+
+namespace mirror_mocap {
+namespace core {
+
+struct TrackerParams {
+  NeighbourParams neighbours;      // ε, α, k, kc, RBF kernel
+  double jf_threshold = 2.5;       // eq. 7: JF above it = invalid tracking
+  double search_radius = 0.005;    // association gate around the prediction, metres
+  EstimationMethod estimation = EstimationMethod::InverseDistance;
+  // Off: plain nearest-candidate Kalman tracking (no JF test, no conflict resolution, missing
+  // markers coast on their prediction) - the baseline that shows what rectification buys.
+  bool rectification = true;
+  double head_marker_tolerance = 0.003;  // head markers are rigid in the head frame: max offset, metres
+  // Kalman filter: white-acceleration spectral density (m²/s³) and measurement sigmas (metres).
+  double process_noise = 2.0;
+  double measurement_sigma = 0.0003;
+  double estimate_sigma = 0.001;   // estimated positions steer the filter, more loosely
+  double nominal_dt = 1.0 / 29.97; // seconds, for the first frame after a reset
+  double max_dt = 0.5;             // a longer gap resets the velocities (the face may have moved anyhow)
+};
+
+// Throws std::invalid_argument naming the offending parameter.
+void validateTrackerParams(const TrackerParams& params);
+
+// The minimal filter interface the tracker needs: a constant-velocity model per axis with an
+// isotropic covariance (all axes share one 2x2 covariance, so a marker costs three numbers).
+struct PointTrack {
+  Eigen::Vector3d position = Eigen::Vector3d::Zero();
+  Eigen::Vector3d velocity = Eigen::Vector3d::Zero();
+  double p_pp = 0.0, p_pv = 0.0, p_vv = 0.0;  // covariance per axis
+
+  void reset(const Eigen::Vector3d& p, double position_variance, double velocity_variance);
+  void predict(double dt, double q);
+  void update(const Eigen::Vector3d& z, double r);
+};
+
+class MarkerTracker {
+ public:
+  // Throws std::invalid_argument on bad parameters or an empty layout.
+  MarkerTracker(const MarkerLayout& layout, const TrackerParams& params);
+
+  // `candidates` in the head frame (head motion removed). Frames whose stamp goes backwards reset
+  // the tracker to the layout first. Output positions are in the head frame.
+  MarkerFrame process(const CandidateFrame& candidates);
+  // Back to the layout's neutral face (e.g. after a jump in time).
+  void reset();
+
+  const MarkerLayout& layout() const { return layout_; }
+  const TrackerParams& params() const { return params_; }
+  const NeighbourModel& neighbourModel() const { return model_; }
+  std::uint64_t framesSinceReset() const { return frames_; }
+  std::uint64_t resets() const { return resets_; }
+  // JF of each marker's association in the last frame (negative: no candidate or no judgement).
+  const std::vector<double>& lastJudgement() const { return jf_; }
+
+ private:
+  void buildCandidateGrid(const CandidateFrame& frame);
+  void associate(const CandidateFrame& frame);
+  template <typename Visit>
+  void forEachNear(const Eigen::Vector3d& p, Visit&& visit) const;
+  bool isValid(std::size_t i, const Eigen::Vector3d& position, double* jf) const;
+  void updateSimilarity();
+  std::uint32_t similarNeighbours(std::size_t i) const;
+  void resolveConflicts(const CandidateFrame& frame, std::uint32_t* num_conflicts);
+
+  MarkerLayout layout_;
+  TrackerParams params_;
+  NeighbourModel model_;
+  std::vector<Eigen::Vector3d> neutral_;
+  std::vector<std::uint8_t> is_head_;
+
+  // Per-marker state across frames.
+  std::vector<PointTrack> tracks_;
+  std::vector<float> dissimilarity_;        // per marker and neighbour slot: running mean ‖v_i - v_j‖²
+  std::vector<std::uint32_t> missing_for_;  // frames since the last valid tracking
+
+  // Per-frame scratch (kept to avoid allocations).
+  std::vector<Eigen::Vector3d> predicted_;
+  std::vector<int> assigned_;               // candidate index or -1
+  std::vector<double> assigned_distance_;
+  std::vector<std::uint8_t> valid_;
+  std::vector<Eigen::Vector3d> motion_;
+  std::vector<std::uint8_t> usable_;
+  std::vector<double> jf_;
+  std::vector<std::uint8_t> candidate_used_;
+  std::vector<std::uint32_t> cell_start_;   // spatial hash of the candidates (counting sort)
+  std::vector<std::uint32_t> cell_items_;
+  std::vector<std::uint32_t> candidate_cell_;
+  struct Pair { double distance; std::uint32_t marker; std::uint32_t candidate; };
+  std::vector<Pair> pairs_;
+  std::vector<Pair> retry_;
+  std::vector<std::int32_t> blob_owner_;
+  std::vector<std::uint32_t> order_;
+  std::vector<std::uint32_t> blob_scratch_;
+  std::vector<double> estimate_support_;
+  std::vector<std::uint8_t> estimated_;
+  std::vector<std::uint8_t> next_known_;
+  std::uint32_t grid_mask_ = 0;
+
+  double last_stamp_ = 0.0;
+  std::uint64_t frames_ = 0;
+  std::uint64_t resets_ = 0;
+};
+
+}  // namespace core
+}  // namespace mirror_mocap

@@ -1,0 +1,158 @@
+#include "mirror_mocap/core/neighbour_model.h"
+
+#include <Eigen/Dense>
+
+#include <algorithm>
+#include <array>
+#include <cmath>
+#include <stdexcept>
+#include <string>
+
+namespace mirror_mocap {
+namespace core {
+
+namespace {
+constexpr int kMaxNeighbours = 32;
+
+void require(bool ok, const std::string& name, const std::string& what) {
+  if (!ok) throw std::invalid_argument("neighbour parameter '" + name + "' " + what);
+}
+}  // namespace
+
+void validateNeighbourParams(const NeighbourParams& p) {
+  require(std::isfinite(p.radius) && p.radius > 0.0, "neighbour_radius", "must be > 0 (metres)");
+  require(p.max_neighbours >= 2 && p.max_neighbours <= kMaxNeighbours, "max_neighbours", "must be in 2..32");
+  require(std::isfinite(p.alpha) && p.alpha > 0.0 && p.alpha <= 1.0, "alpha", "must be in (0, 1]");
+  require(std::isfinite(p.k) && p.k > 0.0, "jf_k", "must be > 0 (metres)");
+  require(std::isfinite(p.kc) && p.kc > 0.0, "kc", "must be > 0 (metres)");
+  require(std::isfinite(p.rbf_width) && p.rbf_width > 0.0, "rbf_width", "must be > 0 (metres)");
+  require(std::isfinite(p.rbf_regularisation) && p.rbf_regularisation >= 0.0, "rbf_regularisation", "must be >= 0");
+}
+
+NeighbourModel::NeighbourModel(const MarkerLayout& layout, const NeighbourParams& params) : params_(params) {
+  validateNeighbourParams(params);
+  const std::size_t n = layout.markers.size();
+  neutral_.resize(n);
+  neighbours_.assign(n, {});
+  total_weight_.assign(n, 0.0);
+  for (std::size_t i = 0; i < n; ++i) neutral_[i] = layout.markers[i].neutral_position;
+  const double r2 = params.radius * params.radius;
+  // O(n²) once at start: 3000 markers take a few tens of milliseconds.
+  for (std::size_t i = 0; i < n; ++i) {
+    if (layout.markers[i].head_marker) continue;
+    std::vector<Neighbour>& list = neighbours_[i];
+    for (std::size_t j = 0; j < n; ++j) {
+      if (j == i || layout.markers[j].head_marker) continue;
+      const double d2 = (neutral_[j] - neutral_[i]).squaredNorm();
+      if (d2 > r2) continue;
+      const double d = std::sqrt(d2);
+      list.push_back({static_cast<std::uint32_t>(j), d, 1.0 / (d + params.kc)});
+    }
+    std::sort(list.begin(), list.end(), [](const Neighbour& a, const Neighbour& b) { return a.distance < b.distance; });
+    if (static_cast<int>(list.size()) > params.max_neighbours) list.resize(params.max_neighbours);
+    for (const Neighbour& nb : list) total_weight_[i] += nb.weight;
+  }
+}
+
+double NeighbourModel::judge(std::size_t i, const Eigen::Vector3d& v, const std::vector<Eigen::Vector3d>& motions,
+                             const std::vector<std::uint8_t>& usable, std::uint32_t* omega) const {
+  const std::vector<Neighbour>& list = neighbours_[i];
+  std::array<std::pair<double, int>, kMaxNeighbours> similarity;
+  int count = 0;
+  for (std::size_t b = 0; b < list.size(); ++b) {
+    const std::uint32_t j = list[b].index;
+    if (!usable[j]) continue;
+    similarity[count++] = {(motions[j] - v).squaredNorm(), static_cast<int>(b)};
+  }
+  if (omega) *omega = 0;
+  if (count < 2) return -1.0;
+  // Ω: the α most similar neighbours, so that a neighbour's own tracking error or a motion
+  // discontinuity (upper vs lower lip) does not contaminate the sample.
+  const int m = std::max(2, static_cast<int>(std::lround(params_.alpha * count)));
+  const int kept = std::min(m, count);
+  std::nth_element(similarity.begin(), similarity.begin() + (kept - 1), similarity.begin() + count);
+  Eigen::Vector3d sum = Eigen::Vector3d::Zero();
+  Eigen::Vector3d sum_sq = Eigen::Vector3d::Zero();
+  std::uint32_t mask = 0;
+  for (int s = 0; s < kept; ++s) {
+    const Eigen::Vector3d& u = motions[list[similarity[s].second].index];
+    sum += u;
+    sum_sq += u.cwiseProduct(u);
+    mask |= 1u << similarity[s].second;
+  }
+  const Eigen::Vector3d mean = sum / kept;
+  const Eigen::Vector3d var = (sum_sq / kept - mean.cwiseProduct(mean)).cwiseMax(0.0);
+  const Eigen::Vector3d sigma = var.cwiseSqrt();
+  if (omega) *omega = mask;
+  // Eq. 8: per-axis divergence from Ω's distribution.
+  const Eigen::Vector3d s = (v - mean).cwiseQuotient(sigma + Eigen::Vector3d::Constant(params_.k));
+  return s.norm();
+}
+
+bool NeighbourModel::estimate(std::size_t i, EstimationMethod method, const std::vector<Eigen::Vector3d>& motions,
+                              const std::vector<std::uint8_t>& source, std::uint32_t preferred, Eigen::Vector3d* v,
+                              double* support) const {
+  const std::vector<Neighbour>& list = neighbours_[i];
+  std::array<std::uint32_t, kMaxNeighbours> used;
+  int num_used = 0;
+  for (int pass = 0; pass < 2 && num_used == 0; ++pass) {
+    const std::uint32_t mask = pass == 0 ? preferred : ~0u;
+    if (pass == 0 && preferred == 0) continue;
+    for (std::size_t b = 0; b < list.size(); ++b) {
+      if ((mask >> b) & 1u) {
+        if (source[list[b].index]) used[num_used++] = static_cast<std::uint32_t>(b);
+      }
+    }
+  }
+  if (num_used == 0) return false;
+  // Eq. 9 with normalised weights 1 / (d_ij + kc).
+  double weight = 0.0;
+  Eigen::Vector3d sum = Eigen::Vector3d::Zero();
+  for (int u = 0; u < num_used; ++u) {
+    const Neighbour& nb = list[used[u]];
+    sum += nb.weight * motions[nb.index];
+    weight += nb.weight;
+  }
+  *v = sum / weight;
+  if (support) *support = total_weight_[i] > 0.0 ? weight / total_weight_[i] : 0.0;
+  if (method == EstimationMethod::RadialBasis && num_used >= 3) {
+    Eigen::Vector3d rbf;
+    if (estimateRbf(i, used.data(), num_used, motions, &rbf)) *v = rbf;
+  }
+  return true;
+}
+
+bool NeighbourModel::estimateRbf(std::size_t i, const std::uint32_t* used, int num_used,
+                                 const std::vector<Eigen::Vector3d>& motions, Eigen::Vector3d* v) const {
+  // Gaussian RBF on the neutral positions of the neighbours, interpolating their motions about
+  // the mean motion (so that far from every neighbour the estimate falls back to the mean).
+  const std::vector<Neighbour>& list = neighbours_[i];
+  const double inv_w2 = 1.0 / (params_.rbf_width * params_.rbf_width);
+  Eigen::MatrixXd phi(num_used, num_used);
+  Eigen::MatrixXd values(num_used, 3);
+  Eigen::VectorXd phi_i(num_used);
+  Eigen::Vector3d mean = Eigen::Vector3d::Zero();
+  for (int a = 0; a < num_used; ++a) mean += motions[list[used[a]].index];
+  mean /= num_used;
+  for (int a = 0; a < num_used; ++a) {
+    const std::uint32_t ja = list[used[a]].index;
+    values.row(a) = (motions[ja] - mean).transpose();
+    phi_i(a) = std::exp(-(neutral_[ja] - neutral_[i]).squaredNorm() * inv_w2);
+    for (int b = a; b < num_used; ++b) {
+      const std::uint32_t jb = list[used[b]].index;
+      const double value = std::exp(-(neutral_[ja] - neutral_[jb]).squaredNorm() * inv_w2);
+      phi(a, b) = value;
+      phi(b, a) = value;
+    }
+    phi(a, a) += params_.rbf_regularisation;
+  }
+  const Eigen::LDLT<Eigen::MatrixXd> ldlt(phi);
+  if (ldlt.info() != Eigen::Success) return false;
+  const Eigen::MatrixXd coefficients = ldlt.solve(values);
+  if (!coefficients.allFinite()) return false;
+  *v = mean + (phi_i.transpose() * coefficients).transpose();
+  return v->allFinite();
+}
+
+}  // namespace core
+}  // namespace mirror_mocap
