@@ -17,10 +17,10 @@ void require(bool ok, const std::string& name, const std::string& what) {
 }
 
 constexpr double kNaN = std::numeric_limits<double>::quiet_NaN();
-constexpr double kInitialPositionSigma = 0.001;  // the layout's neutral face is known to ~1 mm
 constexpr double kInitialVelocitySigma = 0.05;   // m/s
 constexpr double kCoastVelocityDecay = 0.5;        // per frame without a measurement
 constexpr float kSimilarityRate = 0.02f;            // per tracked frame (a ~2 s memory)
+constexpr std::uint32_t kMinSimilaritySamples = 30;   // frames tracked together before it is trusted
 constexpr int kEstimationPasses = 3;             // estimates may feed neighbours' estimates this often
 
 std::uint32_t hashCell(std::int64_t x, std::int64_t y, std::int64_t z, std::uint32_t mask) {
@@ -46,41 +46,8 @@ void validateTrackerParams(const TrackerParams& p) {
           "must be > 0 (metres)");
   require(std::isfinite(p.process_noise) && p.process_noise > 0.0, "process_noise", "must be > 0 (m^2/s^3)");
   require(std::isfinite(p.measurement_sigma) && p.measurement_sigma > 0.0, "measurement_sigma", "must be > 0 (metres)");
-  require(std::isfinite(p.estimate_sigma) && p.estimate_sigma > 0.0, "estimate_sigma", "must be > 0 (metres)");
   require(std::isfinite(p.nominal_dt) && p.nominal_dt > 0.0, "nominal_dt", "must be > 0 (seconds)");
   require(std::isfinite(p.max_dt) && p.max_dt > 0.0, "max_dt", "must be > 0 (seconds)");
-}
-
-// ---- PointTrack: x = (p, v) per axis, F = [1 dt; 0 1], white acceleration noise q ------------
-void PointTrack::reset(const Eigen::Vector3d& p, double position_variance, double velocity_variance) {
-  position = p;
-  velocity.setZero();
-  p_pp = position_variance;
-  p_pv = 0.0;
-  p_vv = velocity_variance;
-}
-
-void PointTrack::predict(double dt, double q) {
-  position += dt * velocity;
-  // P = F P Fᵀ + q [dt³/3 dt²/2; dt²/2 dt]
-  const double dt2 = dt * dt;
-  p_pp += 2.0 * dt * p_pv + dt2 * p_vv + q * dt2 * dt / 3.0;
-  p_pv += dt * p_vv + q * dt2 / 2.0;
-  p_vv += q * dt;
-}
-
-void PointTrack::update(const Eigen::Vector3d& z, double r) {
-  const double s = p_pp + r;
-  const double k_p = p_pp / s;
-  const double k_v = p_pv / s;
-  const Eigen::Vector3d innovation = z - position;
-  position += k_p * innovation;
-  velocity += k_v * innovation;
-  // P = (I - K H) P
-  const double pp = p_pp, pv = p_pv;
-  p_pp = (1.0 - k_p) * pp;
-  p_pv = (1.0 - k_p) * pv;
-  p_vv -= k_v * pv;
 }
 
 // ---- MarkerTracker ---------------------------------------------------------------------------
@@ -96,8 +63,13 @@ MarkerTracker::MarkerTracker(const MarkerLayout& layout, const TrackerParams& pa
     neutral_[i] = layout.markers[i].neutral_position;
     is_head_[i] = layout.markers[i].head_marker ? 1 : 0;
   }
-  tracks_.resize(n);
+  ConstantVelocityKalmanParams filter;
+  filter.measurement_variance = params.measurement_sigma * params.measurement_sigma;
+  filter.process_noise_density = params.process_noise;
+  filter.initial_velocity_variance = kInitialVelocitySigma * kInitialVelocitySigma;
+  tracks_.assign(n, ConstantVelocityKalman3(filter));
   dissimilarity_.assign(n * static_cast<std::size_t>(params.neighbours.max_neighbours), 0.0f);
+  similarity_samples_.assign(n, 0u);
   missing_for_.assign(n, 0);
   predicted_.resize(n);
   assigned_.resize(n);
@@ -112,10 +84,10 @@ MarkerTracker::MarkerTracker(const MarkerLayout& layout, const TrackerParams& pa
 
 void MarkerTracker::reset() {
   for (std::size_t i = 0; i < tracks_.size(); ++i) {
-    tracks_[i].reset(neutral_[i], kInitialPositionSigma * kInitialPositionSigma,
-                     kInitialVelocitySigma * kInitialVelocitySigma);
+    tracks_[i].reset(neutral_[i]);
   }
   std::fill(dissimilarity_.begin(), dissimilarity_.end(), 0.0f);
+  std::fill(similarity_samples_.begin(), similarity_samples_.end(), 0u);
   std::fill(missing_for_.begin(), missing_for_.end(), 0u);
   frames_ = 0;
   last_stamp_ = 0.0;
@@ -129,7 +101,7 @@ void MarkerTracker::buildCandidateGrid(const CandidateFrame& frame) {
   const std::uint32_t mask = table - 1;
   cell_start_.assign(table + 1, 0);
   candidate_cell_.resize(m);
-  const double inv_cell = 1.0 / params_.search_radius;
+  const double inv_cell = 0.5 / params_.search_radius;
   for (std::size_t c = 0; c < m; ++c) {
     const Eigen::Vector3d& p = frame.candidates[c].position;
     if (!p.allFinite()) {
@@ -154,16 +126,18 @@ void MarkerTracker::buildCandidateGrid(const CandidateFrame& frame) {
 
 template <typename Visit>
 void MarkerTracker::forEachNear(const Eigen::Vector3d& p, Visit&& visit) const {
-  const double inv_cell = 1.0 / params_.search_radius;
-  const std::int64_t cx = static_cast<std::int64_t>(std::floor(p.x() * inv_cell));
-  const std::int64_t cy = static_cast<std::int64_t>(std::floor(p.y() * inv_cell));
-  const std::int64_t cz = static_cast<std::int64_t>(std::floor(p.z() * inv_cell));
+  // Cells are twice the gate, so the gate's cube [p - r, p + r] meets at most 2 cells per axis.
+  const double inv_cell = 0.5 / params_.search_radius;
+  const double r = params_.search_radius;
+  const std::int64_t cx = static_cast<std::int64_t>(std::floor((p.x() - r) * inv_cell));
+  const std::int64_t cy = static_cast<std::int64_t>(std::floor((p.y() - r) * inv_cell));
+  const std::int64_t cz = static_cast<std::int64_t>(std::floor((p.z() - r) * inv_cell));
   // Distinct cells may hash alike; a bucket visited twice would list its candidates twice.
-  std::uint32_t seen[27];
+  std::uint32_t seen[8];
   int num_seen = 0;
-  for (std::int64_t dx = -1; dx <= 1; ++dx) {
-    for (std::int64_t dy = -1; dy <= 1; ++dy) {
-      for (std::int64_t dz = -1; dz <= 1; ++dz) {
+  for (std::int64_t dx = 0; dx <= 1; ++dx) {
+    for (std::int64_t dy = 0; dy <= 1; ++dy) {
+      for (std::int64_t dz = 0; dz <= 1; ++dz) {
         const std::uint32_t cell = hashCell(cx + dx, cy + dy, cz + dz, grid_mask_);
         bool again = false;
         for (int s = 0; s < num_seen; ++s) again = again || seen[s] == cell;
@@ -218,6 +192,7 @@ void MarkerTracker::updateSimilarity() {
     if (!valid_[i] || is_head_[i]) continue;
     const std::vector<Neighbour>& list = model_.neighbours(i);
     float* d = &dissimilarity_[i * stride];
+    ++similarity_samples_[i];
     for (std::size_t b = 0; b < list.size(); ++b) {
       const std::uint32_t j = list[b].index;
       if (!valid_[j]) continue;
@@ -276,7 +251,7 @@ MarkerFrame MarkerTracker::process(const CandidateFrame& frame) {
   if (frames_ > 0 && frame.stamp < last_stamp_) reset();
   double dt = frames_ == 0 ? params_.nominal_dt : frame.stamp - last_stamp_;
   if (dt > params_.max_dt) {
-    for (PointTrack& t : tracks_) t.velocity.setZero();
+    for (std::size_t i = 0; i < tracks_.size(); ++i) tracks_[i].reset(tracks_[i].position());
     dt = params_.max_dt;
   }
   last_stamp_ = frame.stamp;
@@ -285,8 +260,8 @@ MarkerFrame MarkerTracker::process(const CandidateFrame& frame) {
   const std::size_t n = tracks_.size();
   const std::size_t m = frame.candidates.size();
   for (std::size_t i = 0; i < n; ++i) {
-    tracks_[i].predict(dt, params_.process_noise);
-    predicted_[i] = tracks_[i].position;
+    tracks_[i].predict(std::max(0.0, dt));
+    predicted_[i] = tracks_[i].position();
   }
   std::fill(assigned_.begin(), assigned_.end(), -1);
   std::fill(valid_.begin(), valid_.end(), 0);
@@ -368,7 +343,9 @@ MarkerFrame MarkerTracker::process(const CandidateFrame& frame) {
         if (valid_[i] || estimated_[i] || is_head_[i]) continue;
         Eigen::Vector3d v;
         double s = 0.0;
-        if (!model_.estimate(i, params_.estimation, motion_, known, similarNeighbours(i), &v, &s)) continue;
+        // The similarity history speaks of tracked neighbours only: later passes use them all.
+        const std::uint32_t preferred = pass == 0 && similarity_samples_[i] >= kMinSimilaritySamples ? similarNeighbours(i) : 0u;
+        if (!model_.estimate(i, params_.estimation, motion_, known, preferred, &v, &s)) continue;
         motion_[i] = v;
         support[i] = pass == 0 ? s : 0.5 * s;
         estimated_[i] = 1;
@@ -380,8 +357,6 @@ MarkerFrame MarkerTracker::process(const CandidateFrame& frame) {
     }
   }
 
-  const double r_meas = params_.measurement_sigma * params_.measurement_sigma;
-  const double r_est = params_.estimate_sigma * params_.estimate_sigma;
   for (std::size_t i = 0; i < n; ++i) {
     const MarkerSpec& spec = layout_.markers[i];
     MarkerState& s = out.markers[i];
@@ -397,7 +372,7 @@ MarkerFrame MarkerTracker::process(const CandidateFrame& frame) {
       s.candidate = assigned_[i];
       s.quality = jf_[i] < 0.0 ? 0.75f
                                : static_cast<float>(1.0 - 0.5 * std::min(1.0, jf_[i] / params_.jf_threshold));
-      tracks_[i].update(c.position, r_meas);
+      tracks_[i].update(c.position);
       missing_for_[i] = 0;
       ++out.num_tracked;
       continue;
@@ -409,7 +384,7 @@ MarkerFrame MarkerTracker::process(const CandidateFrame& frame) {
       // Plain Kalman tracking: a marker without a candidate coasts on its prediction, slowing
       // down (constant-velocity coasting would fly off the face within a second).
       s.position = predicted_[i];
-      tracks_[i].velocity *= kCoastVelocityDecay;
+      tracks_[i].reset(predicted_[i], kCoastVelocityDecay * tracks_[i].velocity());
       s.status = MarkerStatus::Estimated;
       s.quality = static_cast<float>(0.25 * age);
       ++out.num_estimated;
@@ -419,7 +394,7 @@ MarkerFrame MarkerTracker::process(const CandidateFrame& frame) {
       s.position = neutral_[i];
       s.status = MarkerStatus::Estimated;
       s.quality = 0.4f;
-      tracks_[i].update(neutral_[i], r_est);
+      tracks_[i].update(neutral_[i]);
       ++out.num_estimated;
       continue;
     }
@@ -427,7 +402,7 @@ MarkerFrame MarkerTracker::process(const CandidateFrame& frame) {
       s.position = neutral_[i] + motion_[i];
       s.status = MarkerStatus::Estimated;
       s.quality = static_cast<float>(0.5 * support[i] * age);
-      tracks_[i].update(s.position, r_est);
+      tracks_[i].update(s.position);
       ++out.num_estimated;
       continue;
     }

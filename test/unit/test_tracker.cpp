@@ -1,8 +1,12 @@
-// Marker tracking against ground truth: identity, error, rectification on/off.
+// Marker tracking (paper §5.2-5.3) against ground truth: the neighbour model's validity test and
+// estimates, the tracker's association, false-tracking detection, conflicts, gap filling and reset,
+// and whole clips with identity, error and the rectification-off baseline.
 #include <gtest/gtest.h>
 
 #include <cstdio>
+#include <stdexcept>
 
+#include "mirror_mocap/core/neighbour_model.h"
 #include "mirror_mocap/core/rig.h"
 #include "mirror_mocap/core/tracker.h"
 #include "test_tracker_clip.h"
@@ -22,21 +26,337 @@ void print(const char* what, const ClipReport& r) {
       r.tracked_rms * 1e3, r.tracked, r.estimated_rms * 1e3, r.estimated, r.max_estimated_error * 1e3,
       100 * r.false_tracking_rate, 100 * r.conflict_rate, 100 * r.estimated_rate, 100 * derailedAt(r, 0.1),
       100 * derailedAt(r, 0.5), 100 * derailedAt(r, 1.0), 1e3 * r.seconds / std::max<std::size_t>(1, r.frames));
-  for (std::size_t k = 0; k < r.swaps.size() && k < 20; ++k) {
+  for (std::size_t k = 0; k < r.swaps.size() && k < 10; ++k) {
     const auto& e = r.swaps[k];
-    std::printf("  swap: frame %u marker %zu (closer to %zu) status %d error %.2f mm\n", e.frame, e.marker, e.other, e.status, e.error * 1e3);
+    std::printf("  swap: frame %u marker %zu (closer to %zu) status %d error %.2f mm\n", e.frame, e.marker, e.other,
+                e.status, e.error * 1e3);
   }
 }
+
+// A flat 7x7 grid of facial markers 8 mm apart (one colour) plus three head markers.
+MarkerLayout gridLayout(int colours = 1) {
+  MarkerLayout layout;
+  std::uint32_t id = 0;
+  for (int h = 0; h < 3; ++h) {
+    MarkerSpec s;
+    s.id = id++;
+    s.name = "head" + std::to_string(h);
+    s.head_marker = true;
+    s.neutral_position = Eigen::Vector3d(-0.08 + 0.08 * h, -0.08, -0.02);
+    layout.markers.push_back(s);
+  }
+  for (int r = 0; r < 7; ++r) {
+    for (int c = 0; c < 7; ++c) {
+      MarkerSpec s;
+      s.id = id++;
+      s.name = "m" + std::to_string(r) + "_" + std::to_string(c);
+      s.colour_class = static_cast<std::uint8_t>((r * 7 + c) % colours);
+      s.neutral_position = Eigen::Vector3d(0.008 * (c - 3), 0.008 * (r - 3), -0.05);
+      layout.markers.push_back(s);
+    }
+  }
+  return layout;
+}
+
+// One candidate per marker at `positions` (blob indices = marker index in every view).
+CandidateFrame perfectCandidates(const MarkerLayout& layout, const std::vector<Eigen::Vector3d>& positions, double stamp,
+                                 const std::vector<int>& skip = {}) {
+  CandidateFrame f;
+  f.stamp = stamp;
+  for (std::size_t i = 0; i < layout.markers.size(); ++i) {
+    if (std::find(skip.begin(), skip.end(), static_cast<int>(i)) != skip.end()) continue;
+    Candidate c;
+    c.position = positions[i];
+    c.colour_class = layout.markers[i].colour_class;
+    c.frontal_blob = static_cast<int>(i);
+    c.left_blob = static_cast<int>(i);
+    c.mirrors = kMirrorLeftBit;
+    f.candidates.push_back(c);
+  }
+  return f;
+}
+
+std::vector<Eigen::Vector3d> neutral(const MarkerLayout& layout, const Eigen::Vector3d& facial_shift = Eigen::Vector3d::Zero()) {
+  std::vector<Eigen::Vector3d> p;
+  for (const MarkerSpec& s : layout.markers) p.push_back(s.neutral_position + (s.head_marker ? Eigen::Vector3d::Zero() : facial_shift));
+  return p;
+}
+
+constexpr double kFrame = 1.0 / 30.0;
 }  // namespace
 
-TEST(TrackerClip, SyntheticTalkingFace) {
+// ---- Neighbour model ---------------------------------------------------------------------------
+TEST(TrackerNeighbourModel, NeighboursAreFacialMarkersWithinRadiusNearestFirst) {
+  const MarkerLayout layout = gridLayout();
+  NeighbourParams p;
+  p.radius = 0.0115;  // the 8 around a grid point: 8 mm and 11.3 mm
+  const NeighbourModel model(layout, p);
+  const std::size_t centre = 3 + 3 * 7 + 3;
+  ASSERT_EQ(model.neighbours(centre).size(), 8u);
+  EXPECT_NEAR(model.neighbours(centre).front().distance, 0.008, 1e-12);
+  EXPECT_NEAR(model.neighbours(centre).back().distance, 0.008 * std::sqrt(2.0), 1e-12);
+  EXPECT_NEAR(model.neighbours(centre).front().weight, 1.0 / (0.008 + p.kc), 1e-9);
+  EXPECT_EQ(model.neighbours(3).size(), 3u);  // a corner
+  EXPECT_TRUE(model.neighbours(0).empty());   // head markers have none
+  for (const Neighbour& nb : model.neighbours(centre)) EXPECT_FALSE(layout.markers[nb.index].head_marker);
+}
+
+TEST(TrackerNeighbourModel, JudgementSeparatesCoherentFromOutlyingMotion) {
+  const MarkerLayout layout = gridLayout();
+  NeighbourParams p;
+  p.radius = 0.02;
+  const NeighbourModel model(layout, p);
+  const std::size_t centre = 3 + 3 * 7 + 3;
+  std::vector<Eigen::Vector3d> motions(layout.markers.size(), Eigen::Vector3d(0.0, 0.004, 0.0));
+  std::vector<std::uint8_t> usable(layout.markers.size(), 1);
+  // A third of the neighbours moved the other way (a lip edge, or their own false tracking):
+  // Ω keeps the most similar 2/3, so a coherent motion is still valid.
+  for (std::size_t b = 0; b < model.neighbours(centre).size(); b += 3) motions[model.neighbours(centre)[b].index] = Eigen::Vector3d(0.0, -0.006, 0.0);
+  const double coherent = model.judge(centre, Eigen::Vector3d(0.0002, 0.0041, 0.0), motions, usable);
+  const double outlier = model.judge(centre, Eigen::Vector3d(0.006, 0.004, 0.0), motions, usable);
+  EXPECT_GE(coherent, 0.0);
+  EXPECT_LT(coherent, 0.5);
+  EXPECT_GT(outlier, 8.0);
+  // Eq. 8 by hand for all-equal neighbours: σ = 0, S = (v - μ) / k.
+  std::fill(motions.begin(), motions.end(), Eigen::Vector3d(0.001, 0.0, 0.0));
+  EXPECT_NEAR(model.judge(centre, Eigen::Vector3d(0.001, 0.0018, 0.0), motions, usable), 0.0018 / p.k, 1e-6);
+  // Fewer than two usable neighbours: no judgement.
+  std::fill(usable.begin(), usable.end(), 0);
+  usable[model.neighbours(centre)[0].index] = 1;
+  EXPECT_LT(model.judge(centre, Eigen::Vector3d::Zero(), motions, usable), 0.0);
+}
+
+TEST(TrackerNeighbourModel, InverseDistanceAndRbfEstimates) {
+  const MarkerLayout layout = gridLayout();
+  NeighbourParams p;
+  p.radius = 0.0115;
+  const NeighbourModel model(layout, p);
+  const std::size_t centre = 3 + 3 * 7 + 3;
+  std::vector<Eigen::Vector3d> motions(layout.markers.size(), Eigen::Vector3d::Zero());
+  std::vector<std::uint8_t> source(layout.markers.size(), 0);
+  // Two sources: eq. 9 normalised by hand.
+  const Neighbour a = model.neighbours(centre)[0], b = model.neighbours(centre).back();
+  motions[a.index] = Eigen::Vector3d(0.002, 0.0, 0.0);
+  motions[b.index] = Eigen::Vector3d(0.0, 0.004, 0.0);
+  source[a.index] = source[b.index] = 1;
+  Eigen::Vector3d v;
+  double support = 0.0;
+  ASSERT_TRUE(model.estimate(centre, EstimationMethod::InverseDistance, motions, source, 0u, &v, &support));
+  const Eigen::Vector3d expected = (a.weight * motions[a.index] + b.weight * motions[b.index]) / (a.weight + b.weight);
+  EXPECT_LT((v - expected).norm(), 1e-12);
+  EXPECT_GT(support, 0.1);
+  EXPECT_LT(support, 0.5);
+  // Preferred neighbours (bit 0 only) win when they are sources.
+  ASSERT_TRUE(model.estimate(centre, EstimationMethod::InverseDistance, motions, source, 1u, &v, &support));
+  EXPECT_LT((v - motions[a.index]).norm(), 1e-12);
+  // No source: no estimate.
+  std::fill(source.begin(), source.end(), 0);
+  EXPECT_FALSE(model.estimate(centre, EstimationMethod::InverseDistance, motions, source, 0u, &v, &support));
+  // A smooth (linear) motion field: RBF interpolates it better than the IDW average when the
+  // neighbours lie on one side.
+  for (std::size_t i = 0; i < layout.markers.size(); ++i) {
+    motions[i] = Eigen::Vector3d(0.0, 0.3 * layout.markers[i].neutral_position.x(), 0.0);
+  }
+  for (const Neighbour& nb : model.neighbours(centre)) {
+    source[nb.index] = layout.markers[nb.index].neutral_position.x() < layout.markers[centre].neutral_position.x() + 1e-9 ? 1 : 0;
+  }
+  Eigen::Vector3d idw, rbf;
+  ASSERT_TRUE(model.estimate(centre, EstimationMethod::InverseDistance, motions, source, 0u, &idw, &support));
+  ASSERT_TRUE(model.estimate(centre, EstimationMethod::RadialBasis, motions, source, 0u, &rbf, &support));
+  EXPECT_LT((rbf - motions[centre]).norm(), (idw - motions[centre]).norm());
+  EXPECT_LT((rbf - motions[centre]).norm(), 0.0005);
+}
+
+TEST(TrackerParamsValidation, BadValuesNameTheParameter) {
+  const MarkerLayout layout = gridLayout();
+  auto expectNamed = [&](TrackerParams p, const std::string& name) {
+    try {
+      MarkerTracker tracker(layout, p);
+      ADD_FAILURE() << name << " accepted";
+    } catch (const std::invalid_argument& e) {
+      EXPECT_NE(std::string(e.what()).find(name), std::string::npos) << e.what();
+    }
+  };
+  TrackerParams p;
+  p.search_radius = 0.0;
+  expectNamed(p, "search_radius");
+  p = TrackerParams();
+  p.jf_threshold = -1.0;
+  expectNamed(p, "jf_threshold");
+  p = TrackerParams();
+  p.neighbours.alpha = 1.5;
+  expectNamed(p, "alpha");
+  p = TrackerParams();
+  p.neighbours.radius = std::nan("");
+  expectNamed(p, "neighbour_radius");
+  EXPECT_THROW(MarkerTracker(MarkerLayout(), TrackerParams()), std::invalid_argument);
+}
+
+// ---- Tracker, small scenes -----------------------------------------------------------------------
+TEST(MarkerTracker, PerfectCandidatesAreTrackedExactlyInLayoutOrder) {
+  const MarkerLayout layout = gridLayout(2);
+  MarkerTracker tracker(layout, TrackerParams());
+  for (int f = 0; f < 30; ++f) {
+    const Eigen::Vector3d shift(0.0, 0.0001 * f, 0.0);  // 3 mm/s of facial motion
+    const std::vector<Eigen::Vector3d> truth = neutral(layout, shift);
+    const MarkerFrame out = tracker.process(perfectCandidates(layout, truth, f * kFrame));
+    ASSERT_EQ(out.markers.size(), layout.markers.size());
+    EXPECT_EQ(out.num_tracked, layout.markers.size());
+    EXPECT_EQ(out.num_estimated + out.num_lost + out.num_false_tracking + out.num_conflicts, 0u);
+    for (std::size_t i = 0; i < layout.markers.size(); ++i) {
+      EXPECT_EQ(out.markers[i].id, layout.markers[i].id);
+      EXPECT_EQ(out.markers[i].status, MarkerStatus::Tracked);
+      EXPECT_LT((out.markers[i].position - truth[i]).norm(), 1e-12);
+      EXPECT_EQ(out.markers[i].views, viewBit(View::Frontal) | viewBit(View::LeftMirror));
+      EXPECT_GE(out.markers[i].quality, 0.5f);
+      EXPECT_LE(out.markers[i].quality, 1.0f);
+    }
+  }
+}
+
+TEST(MarkerTracker, MissingMarkerIsEstimatedFromNeighboursAndKeepsFollowing) {
+  const MarkerLayout layout = gridLayout();
+  MarkerTracker tracker(layout, TrackerParams());
+  const int missing = 3 + 3 * 7 + 3;
+  for (int f = 0; f < 120; ++f) {
+    const Eigen::Vector3d shift(0.0, 0.00005 * f, 0.0);  // the whole face moves 6 mm
+    const std::vector<Eigen::Vector3d> truth = neutral(layout, shift);
+    const MarkerFrame out = tracker.process(perfectCandidates(layout, truth, f * kFrame, f >= 10 ? std::vector<int>{missing} : std::vector<int>{}));
+    if (f < 10) continue;
+    EXPECT_EQ(out.markers[missing].status, MarkerStatus::Estimated) << f;
+    EXPECT_LT((out.markers[missing].position - truth[missing]).norm(), 1e-9) << f;  // a uniform motion is exact
+    EXPECT_GT(out.markers[missing].quality, 0.0f);
+    EXPECT_LT(out.markers[missing].quality, 0.5f);
+    EXPECT_EQ(out.num_estimated, 1u);
+  }
+}
+
+TEST(MarkerTracker, GhostInPlaceOfAMissingMarkerIsFalseTracking) {
+  const MarkerLayout layout = gridLayout();
+  MarkerTracker tracker(layout, TrackerParams());
+  const int victim = 3 + 2 * 7 + 3;
+  std::vector<Eigen::Vector3d> truth = neutral(layout);
+  for (int f = 0; f < 5; ++f) tracker.process(perfectCandidates(layout, truth, f * kFrame));
+  // The victim's blob is gone; a ghost 3.5 mm off (inside the gate) takes its place.
+  CandidateFrame frame = perfectCandidates(layout, truth, 5 * kFrame, {victim});
+  Candidate ghost;
+  ghost.position = truth[victim] + Eigen::Vector3d(0.0025, 0.0, -0.0025);
+  ghost.frontal_blob = 900;
+  ghost.right_blob = 901;
+  frame.candidates.push_back(ghost);
+  const MarkerFrame out = tracker.process(frame);
+  EXPECT_EQ(out.num_false_tracking, 1u);
+  EXPECT_GT(tracker.lastJudgement()[victim], tracker.params().jf_threshold);
+  EXPECT_EQ(out.markers[victim].status, MarkerStatus::Estimated);
+  EXPECT_LT((out.markers[victim].position - truth[victim]).norm(), 1e-9);
+  // Without rectification the ghost is taken.
+  TrackerParams off;
+  off.rectification = false;
+  MarkerTracker plain(layout, off);
+  for (int f = 0; f < 5; ++f) plain.process(perfectCandidates(layout, truth, f * kFrame));
+  const MarkerFrame derailed = plain.process(frame);
+  EXPECT_EQ(derailed.markers[victim].status, MarkerStatus::Tracked);
+  EXPECT_LT((derailed.markers[victim].position - ghost.position).norm(), 1e-12);
+}
+
+TEST(MarkerTracker, TwoValidMotionsSharingABlobAreAConflict) {
+  const MarkerLayout layout = gridLayout();
+  MarkerTracker tracker(layout, TrackerParams());
+  const int a = 3 + 3 * 7 + 3, b = a + 1;
+  std::vector<Eigen::Vector3d> truth = neutral(layout);
+  for (int f = 0; f < 5; ++f) tracker.process(perfectCandidates(layout, truth, f * kFrame));
+  // b's candidate reuses a's frontal blob (a wrong pairing that happens to lie near b).
+  CandidateFrame frame = perfectCandidates(layout, truth, 5 * kFrame, {b});
+  Candidate wrong;
+  wrong.position = truth[b] + Eigen::Vector3d(0.0003, 0.0, 0.0);
+  wrong.frontal_blob = a;
+  wrong.left_blob = 700;
+  frame.candidates.push_back(wrong);
+  const MarkerFrame out = tracker.process(frame);
+  EXPECT_EQ(out.num_conflicts, 1u);
+  EXPECT_EQ(out.markers[a].status, MarkerStatus::Tracked);  // exactly at its prediction
+  EXPECT_EQ(out.markers[b].status, MarkerStatus::Estimated);
+  EXPECT_EQ(out.num_false_tracking, 0u);
+}
+
+TEST(MarkerTracker, HeadMarkersAreTrackedAndHeldRigid) {
+  const MarkerLayout layout = gridLayout();
+  MarkerTracker tracker(layout, TrackerParams());
+  std::vector<Eigen::Vector3d> truth = neutral(layout, Eigen::Vector3d(0.0, 0.002, 0.0));
+  truth[1] += Eigen::Vector3d(0.0004, 0.0, 0.0);  // head-pose residual: still valid
+  MarkerFrame out = tracker.process(perfectCandidates(layout, truth, 0.0, {2}));
+  EXPECT_EQ(out.markers[1].status, MarkerStatus::Tracked);
+  EXPECT_TRUE(out.markers[1].head_marker);
+  EXPECT_EQ(out.markers[2].status, MarkerStatus::Estimated);  // missing: rigid, at its neutral position
+  EXPECT_LT((out.markers[2].position - layout.markers[2].neutral_position).norm(), 1e-12);
+}
+
+TEST(MarkerTracker, TimeGoingBackwardsResetsToTheLayout) {
+  const MarkerLayout layout = gridLayout();
+  MarkerTracker tracker(layout, TrackerParams());
+  for (int f = 0; f < 40; ++f) tracker.process(perfectCandidates(layout, neutral(layout, Eigen::Vector3d(0.0, 0.0001 * f, 0.0)), 10.0 + f * kFrame));
+  EXPECT_EQ(tracker.resets(), 0u);
+  EXPECT_EQ(tracker.framesSinceReset(), 40u);
+  // An earlier stamp (a bag looped): back to the neutral face, so the neutral candidates are found.
+  const MarkerFrame out = tracker.process(perfectCandidates(layout, neutral(layout), 10.0));
+  EXPECT_EQ(tracker.resets(), 1u);
+  EXPECT_EQ(tracker.framesSinceReset(), 1u);
+  EXPECT_EQ(out.num_tracked, layout.markers.size());
+  tracker.reset();
+  EXPECT_EQ(tracker.resets(), 2u);
+  EXPECT_EQ(tracker.framesSinceReset(), 0u);
+}
+
+TEST(MarkerTracker, BadCandidatesAreIgnored) {
+  const MarkerLayout layout = gridLayout();
+  MarkerTracker tracker(layout, TrackerParams());
+  CandidateFrame frame = perfectCandidates(layout, neutral(layout), 0.0);
+  frame.candidates[5].position = Eigen::Vector3d::Constant(std::nan(""));
+  frame.candidates[6].frontal_blob = -1;
+  const MarkerFrame out = tracker.process(frame);
+  EXPECT_EQ(out.markers[5].status, MarkerStatus::Estimated);
+  EXPECT_TRUE(out.markers[5].position.allFinite());
+  EXPECT_EQ(out.markers.size(), layout.markers.size());
+}
+
+// ---- Whole clips against the truth --------------------------------------------------------------
+// 90 s of talking with expressions and head motion, 300 facial + 7 head markers, ghosts from wrong
+// pairings in the epipolar bands, dropped blobs.
+TEST(TrackerClip, SyntheticTalkingFaceKeepsEveryIdentity) {
   const RigConfig rig = loadRig(kRig);
   const SyntheticFace face(300, 3);
-  std::printf("min spacing %.2f mm\n", face.minSpacing() * 1e3);
+  const auto truth = [&](std::uint32_t f) { return face.truth(f); };
   TrackerParams params;
-  const ClipReport on = runClip(face.layout(), [&](std::uint32_t f) { return face.truth(f); }, 2700, rig, params, CandidateOptions());
-  print("rectification on", on);
+  const ClipReport on = runClip(face.layout(), truth, 2700, rig, params, CandidateOptions());
+  print("synthetic talking, rectification on", on);
+  EXPECT_EQ(on.frames, 2700u);
+  EXPECT_EQ(on.identity_swaps, 0u);
+  EXPECT_EQ(on.missing_outputs, 0u);
+  EXPECT_LE(on.tracked_rms, 0.0005);
+  EXPECT_LE(on.estimated_rms, 0.002);
+  EXPECT_GT(on.estimated, 0u);
+  EXPECT_GT(on.ghosts_per_marker, 0.5);  // the clip really has ghosts
+  EXPECT_LT(derailedAt(on, 1.0), 0.01);
+
   params.rectification = false;
-  const ClipReport off = runClip(face.layout(), [&](std::uint32_t f) { return face.truth(f); }, 2700, rig, params, CandidateOptions());
-  print("rectification off", off);
+  const ClipReport off = runClip(face.layout(), truth, 2700, rig, params, CandidateOptions());
+  print("synthetic talking, rectification off", off);
+  // Plain Kalman tracking derails (paper Fig. 12/14: about a third of the markers).
+  EXPECT_GT(off.identity_swaps, 50u);
+  EXPECT_GT(derailedAt(off, 1.0), 0.15);
+  EXPECT_GT(derailedAt(off, 1.0), derailedAt(off, 0.1));  // errors accumulate
+  EXPECT_GT(off.tracked_rms, 2.0 * on.tracked_rms);
+}
+
+TEST(TrackerClip, RbfEstimationOnAShorterClip) {
+  const RigConfig rig = loadRig(kRig);
+  const SyntheticFace face(300, 5);
+  TrackerParams params;
+  params.estimation = EstimationMethod::RadialBasis;
+  const ClipReport r = runClip(face.layout(), [&](std::uint32_t f) { return face.truth(f); }, 900, rig, params, CandidateOptions());
+  print("synthetic talking, RBF estimation", r);
+  EXPECT_EQ(r.identity_swaps, 0u);
+  EXPECT_EQ(r.missing_outputs, 0u);
+  EXPECT_LE(r.tracked_rms, 0.0005);
+  EXPECT_LE(r.estimated_rms, 0.002);
 }

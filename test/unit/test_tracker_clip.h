@@ -114,8 +114,12 @@ class SyntheticFace {
 
   // Expression controls at time t (seconds), each 0..1.
   struct Controls { double jaw = 0, smile = 0, brow = 0, pucker = 0; };
+  // A neutral face (no facial motion; the head still moves), for initialisation.
+  void setNeutral(bool neutral) { neutral_ = neutral; }
+
   Controls controls(double t) const {
     Controls c;
+    if (neutral_) return c;
     // Syllables at ~4 Hz modulated by phrases; a wide open jaw every 9 s.
     const double phrase = 0.5 + 0.5 * std::sin(2.0 * M_PI * 0.23 * t + phase_[0]);
     const double syllable = 0.5 + 0.5 * std::sin(2.0 * M_PI * 3.9 * t + phase_[1]) * std::sin(2.0 * M_PI * 1.1 * t + phase_[2]);
@@ -216,6 +220,7 @@ class SyntheticFace {
   }
 
   double fps_;
+  bool neutral_ = false;
   MarkerLayout layout_;
   std::array<double, 6> phase_{};
   Eigen::Isometry3d neutral_pose_;

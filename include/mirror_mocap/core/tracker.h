@@ -10,6 +10,7 @@
 #include <cstdint>
 #include <vector>
 
+#include "mirror_mocap/core/kalman.h"
 #include "mirror_mocap/core/marker_layout.h"
 #include "mirror_mocap/core/neighbour_model.h"
 #include "mirror_mocap/core/types.h"
@@ -26,28 +27,17 @@ struct TrackerParams {
   // markers coast on their prediction) - the baseline that shows what rectification buys.
   bool rectification = true;
   double head_marker_tolerance = 0.003;  // head markers are rigid in the head frame: max offset, metres
-  // Kalman filter: white-acceleration spectral density (m²/s³) and measurement sigmas (metres).
+  // Per-marker position-velocity Kalman filter (core/kalman.h): white-acceleration spectral
+  // density (m²/s³) and measurement sigma (metres). Estimated positions steer it like measurements,
+  // so that a marker missing for long follows the face instead of coasting away.
   double process_noise = 2.0;
   double measurement_sigma = 0.0003;
-  double estimate_sigma = 0.001;   // estimated positions steer the filter, more loosely
   double nominal_dt = 1.0 / 29.97; // seconds, for the first frame after a reset
   double max_dt = 0.5;             // a longer gap resets the velocities (the face may have moved anyhow)
 };
 
 // Throws std::invalid_argument naming the offending parameter.
 void validateTrackerParams(const TrackerParams& params);
-
-// The minimal filter interface the tracker needs: a constant-velocity model per axis with an
-// isotropic covariance (all axes share one 2x2 covariance, so a marker costs three numbers).
-struct PointTrack {
-  Eigen::Vector3d position = Eigen::Vector3d::Zero();
-  Eigen::Vector3d velocity = Eigen::Vector3d::Zero();
-  double p_pp = 0.0, p_pv = 0.0, p_vv = 0.0;  // covariance per axis
-
-  void reset(const Eigen::Vector3d& p, double position_variance, double velocity_variance);
-  void predict(double dt, double q);
-  void update(const Eigen::Vector3d& z, double r);
-};
 
 class MarkerTracker {
  public:
@@ -85,7 +75,8 @@ class MarkerTracker {
   std::vector<std::uint8_t> is_head_;
 
   // Per-marker state across frames.
-  std::vector<PointTrack> tracks_;
+  std::vector<ConstantVelocityKalman3> tracks_;
+  std::vector<std::uint32_t> similarity_samples_;
   std::vector<float> dissimilarity_;        // per marker and neighbour slot: running mean ‖v_i - v_j‖²
   std::vector<std::uint32_t> missing_for_;  // frames since the last valid tracking
 
