@@ -360,3 +360,35 @@ TEST(TrackerClip, RbfEstimationOnAShorterClip) {
   EXPECT_LE(r.tracked_rms, 0.0005);
   EXPECT_LE(r.estimated_rms, 0.002);
 }
+
+// The same face moved by REAL captured facial and head motion (AnimFace JawMoCap, 26 s).
+TEST(TrackerClip, RealJawMotionKeepsEveryIdentity) {
+  const RigConfig rig = loadRig(kRig);
+  const SyntheticFace face(300, 3);
+  const RealMotionFace real(face, std::string(MIRROR_MOCAP_SHARED_DATA_DIR) + "/real/animface_bournemouth/JawMoCap.csv");
+  const std::uint32_t frames = real.frames(29.97);
+  EXPECT_GT(frames, 700u);
+  // The captured motion is real: the chin moves by centimetres, the forehead hardly.
+  double chin = 0.0;
+  for (std::uint32_t f = 0; f < frames; f += 10) {
+    const Truth t = real.truth(f);
+    const Eigen::Isometry3d inv = t.head_pose.inverse();
+    for (std::size_t i = 0; i < face.layout().markers.size(); ++i) {
+      chin = std::max(chin, (inv * t.positions[i] - face.layout().markers[i].neutral_position).norm());
+    }
+  }
+  std::printf("largest facial displacement of the real clip: %.1f mm\n", chin * 1e3);
+  EXPECT_GT(chin, 0.005);
+  const auto truth = [&](std::uint32_t f) { return real.truth(f); };
+  TrackerParams params;
+  const ClipReport on = runClip(face.layout(), truth, frames, rig, params, CandidateOptions());
+  print("real jaw motion, rectification on", on);
+  EXPECT_EQ(on.identity_swaps, 0u);
+  EXPECT_EQ(on.missing_outputs, 0u);
+  EXPECT_LE(on.tracked_rms, 0.0005);
+  EXPECT_LE(on.estimated_rms, 0.002);
+  params.rectification = false;
+  const ClipReport off = runClip(face.layout(), truth, frames, rig, params, CandidateOptions());
+  print("real jaw motion, rectification off", off);
+  EXPECT_GT(derailedAt(off, 1.0), 5.0 * std::max(0.002, derailedAt(on, 1.0)));
+}

@@ -11,13 +11,17 @@
 #include <array>
 #include <chrono>
 #include <cmath>
+#include <fstream>
 #include <functional>
+#include <sstream>
+#include <stdexcept>
 #include <random>
 #include <string>
 #include <vector>
 
 #include "mirror_mocap/core/marker_layout.h"
 #include "mirror_mocap/core/rig.h"
+#include "mirror_mocap/core/rigid_transform.h"
 #include "mirror_mocap/core/tracker.h"
 #include "mirror_mocap/core/types.h"
 
@@ -188,6 +192,14 @@ class SyntheticFace {
     return pose;
   }
 
+  double fps() const { return fps_; }
+  // The neutral head pose (camera <- head).
+  const Eigen::Isometry3d& neutralPose() const { return neutral_pose_; }
+  // Surface normal at a head-frame point (the ellipsoid's).
+  static Eigen::Vector3d normal(const Eigen::Vector3d& p) {
+    return Eigen::Vector3d(p.x() / (kA * kA), p.y() / (kB * kB), p.z() / (kC * kC)).normalized();
+  }
+
   Truth truth(std::uint32_t frame) const {
     Truth out;
     out.stamp = frame / fps_;
@@ -203,8 +215,10 @@ class SyntheticFace {
     return out;
   }
 
- private:
+ public:
   static constexpr double kA = 0.075, kB = 0.10, kC = 0.095, kMouthY = 0.05;
+
+ private:
   static bool onFace(double x, double y) {
     if (std::pow(x / 0.06, 2) + std::pow((y - 0.01) / 0.095, 2) > 1.0) return false;
     if (std::pow(x / kA, 2) + std::pow(y / kB, 2) > 0.8) return false;
@@ -224,6 +238,153 @@ class SyntheticFace {
   MarkerLayout layout_;
   std::array<double, 6> phase_{};
   Eigen::Isometry3d neutral_pose_;
+};
+
+// The face's markers moved by REAL facial motion: the 41-marker AnimFace capture (cm, 60 Hz)
+// with its rigid head motion removed (Kabsch on the forehead and nose markers), its neutral
+// markers mapped onto the face, and each marker's displacement interpolated (normalised Gaussian
+// weights) from the captured ones — from the lower-lip/chin group below the lips and the rest
+// above, blended across the lip edge. The captured head motion moves the head.
+class RealMotionFace {
+ public:
+  RealMotionFace(const SyntheticFace& face, const std::string& csv_path) : face_(face) {
+    std::ifstream in(csv_path);
+    if (!in) throw std::runtime_error("cannot read " + csv_path);
+    std::string line;
+    std::vector<std::string> names;
+    while (std::getline(in, line)) {
+      if (line.empty() || line[0] == '#') continue;
+      std::stringstream ss(line);
+      std::string cell;
+      std::vector<std::string> cells;
+      while (std::getline(ss, cell, ',')) cells.push_back(cell);
+      if (names.empty()) {
+        for (std::size_t k = 2; k + 2 < cells.size(); k += 3) names.push_back(cells[k].substr(0, cells[k].size() - 2));
+        continue;
+      }
+      times_.push_back(std::stod(cells[1]));
+      std::vector<Eigen::Vector3d> frame;
+      for (std::size_t m = 0; m < names.size(); ++m) {
+        // Maya: x to the subject's left, y up, z towards the viewer (cm) -> head axes (m):
+        // x right in the image, y down, z away from the camera.
+        frame.emplace_back(0.01 * std::stod(cells[2 + 3 * m]), -0.01 * std::stod(cells[3 + 3 * m]), -0.01 * std::stod(cells[4 + 3 * m]));
+      }
+      frames_.push_back(frame);
+    }
+    if (frames_.size() < 2) throw std::runtime_error(csv_path + ": no frames");
+    const auto index = [&](const std::string& n) {
+      for (std::size_t m = 0; m < names.size(); ++m) if (names[m] == n) return m;
+      throw std::runtime_error(csv_path + ": no marker " + n);
+    };
+    for (const char* n : {"ForeHead_M", "ForeHead_L", "ForeHead_R", "NoseTop", "NoseHead"}) rigid_.push_back(index(n));
+    lower_.assign(names.size(), 0);
+    for (const char* n : {"Mouth_Down", "Mouth_DownL", "Mouth_DownR", "Chin", "Chin_R1", "Chin_R2", "Chin_L1", "Chin_L2"}) lower_[index(n)] = 1;
+    both_.assign(names.size(), 0);
+    for (const char* n : {"Mouth_Lend", "Mouth_Rend"}) both_[index(n)] = 1;
+    // Captured neutral (frame 0) mapped onto the face: centred on the mouth, scaled so the
+    // forehead-to-chin height matches.
+    const std::vector<Eigen::Vector3d>& f0 = frames_[0];
+    const Eigen::Vector3d mouth = 0.5 * (f0[index("Mouth_Up")] + f0[index("Mouth_Down")]);
+    const double height = f0[index("Chin")].y() - f0[index("ForeHead_M")].y();
+    const double scale = (0.10 - (-0.075)) / height;
+    for (const Eigen::Vector3d& p : f0) {
+      const Eigen::Vector2d q = scale * (p - mouth).head<2>() + Eigen::Vector2d(0.0, SyntheticFace::kMouthY);
+      anchors_.push_back(q);
+    }
+    // Per frame: captured head motion (rigid fit frame 0 -> t) and displacements in the head frame.
+    std::vector<Eigen::Vector3d> from, to;
+    for (std::size_t m : rigid_) from.push_back(f0[m]);
+    for (const auto& frame : frames_) {
+      to.clear();
+      for (std::size_t m : rigid_) to.push_back(frame[m]);
+      const auto fit = mirror_mocap::core::fitRigidTransform(from, to);
+      Eigen::Isometry3d motion = fit.isometry();
+      // Rotate about the head centre rather than the capture origin.
+      head_motion_.push_back(motion);
+      std::vector<Eigen::Vector3d> d;
+      const Eigen::Isometry3d inverse = motion.inverse();
+      for (std::size_t m = 0; m < frame.size(); ++m) d.push_back(inverse * frame[m] - f0[m]);
+      displacements_.push_back(d);
+    }
+    const std::size_t n = face.layout().markers.size();
+    weights_upper_.resize(n);
+    weights_lower_.resize(n);
+    below_.resize(n);
+    for (std::size_t i = 0; i < n; ++i) {
+      const Eigen::Vector3d& p = face.layout().markers[i].neutral_position;
+      const double edge = 0.004 + 0.03 * smoothstep((std::abs(p.x()) - 0.022) / 0.015);
+      below_[i] = smoothstep((p.y() - SyntheticFace::kMouthY) / edge + 0.5 * (edge > 0.0045 ? 1.0 : 0.0));
+      weights_upper_[i].assign(anchors_.size(), 0.0);
+      weights_lower_[i].assign(anchors_.size(), 0.0);
+      double su = 0.0, sl = 0.0;
+      for (std::size_t m = 0; m < anchors_.size(); ++m) {
+        const double w = std::exp(-(anchors_[m] - p.head<2>()).squaredNorm() / (2.0 * 0.012 * 0.012)) + 1e-12;
+        if (!lower_[m] || both_[m]) { weights_upper_[i][m] = w; su += w; }
+        if (lower_[m] || both_[m]) { weights_lower_[i][m] = w; sl += w; }
+      }
+      for (double& w : weights_upper_[i]) w /= su;
+      for (double& w : weights_lower_[i]) w /= sl;
+    }
+  }
+
+  std::uint32_t frames(double fps) const { return static_cast<std::uint32_t>(times_.back() * fps); }
+  const mirror_mocap::core::MarkerLayout& layout() const { return face_.layout(); }
+
+  Truth truth(std::uint32_t frame) const {
+    const double t = frame / face_.fps();
+    // Linear interpolation between the captured samples.
+    const std::size_t k = std::min<std::size_t>(times_.size() - 2, static_cast<std::size_t>(std::upper_bound(times_.begin(), times_.end(), t) - times_.begin()) - 1);
+    const double a = std::min(1.0, std::max(0.0, (t - times_[k]) / (times_[k + 1] - times_[k])));
+    Truth out;
+    out.stamp = t;
+    const Eigen::Isometry3d& m0 = head_motion_[k];
+    const Eigen::Isometry3d& m1 = head_motion_[k + 1];
+    Eigen::Isometry3d motion = Eigen::Isometry3d::Identity();
+    motion.linear() = Eigen::Quaterniond(m0.linear()).slerp(a, Eigen::Quaterniond(m1.linear())).toRotationMatrix();
+    motion.translation() = (1 - a) * m0.translation() + a * m1.translation();
+    // Captured head motion about the head centre (its rotation and the motion of the forehead).
+    Eigen::Isometry3d about_centre = Eigen::Isometry3d::Identity();
+    about_centre.linear() = motion.linear();
+    about_centre.translation() = motion * rigidCentre0() - motion.linear() * rigidCentre0();
+    out.head_pose = face_.neutralPose() * about_centre;
+    const std::size_t n = face_.layout().markers.size();
+    out.positions.resize(n);
+    out.normals.resize(n);
+    for (std::size_t i = 0; i < n; ++i) {
+      const auto& spec = face_.layout().markers[i];
+      Eigen::Vector3d p = spec.neutral_position;
+      if (!spec.head_marker) {
+        Eigen::Vector3d up = Eigen::Vector3d::Zero(), low = Eigen::Vector3d::Zero();
+        for (std::size_t m = 0; m < anchors_.size(); ++m) {
+          const Eigen::Vector3d d = (1 - a) * displacements_[k][m] + a * displacements_[k + 1][m];
+          up += weights_upper_[i][m] * d;
+          low += weights_lower_[i][m] * d;
+        }
+        p += (1.0 - below_[i]) * up + below_[i] * low;
+      }
+      out.positions[i] = out.head_pose * p;
+      out.normals[i] = out.head_pose.linear() * SyntheticFace::normal(spec.neutral_position);
+    }
+    return out;
+  }
+
+ private:
+  Eigen::Vector3d rigidCentre0() const {
+    Eigen::Vector3d c = Eigen::Vector3d::Zero();
+    for (std::size_t m : rigid_) c += frames_[0][m];
+    return c / static_cast<double>(rigid_.size());
+  }
+
+  const SyntheticFace& face_;
+  std::vector<double> times_;
+  std::vector<std::vector<Eigen::Vector3d>> frames_;
+  std::vector<std::size_t> rigid_;
+  std::vector<std::uint8_t> lower_, both_;
+  std::vector<Eigen::Vector2d> anchors_;
+  std::vector<Eigen::Isometry3d> head_motion_;
+  std::vector<std::vector<Eigen::Vector3d>> displacements_;
+  std::vector<std::vector<double>> weights_upper_, weights_lower_;
+  std::vector<double> below_;
 };
 
 struct CandidateOptions {
