@@ -392,3 +392,25 @@ TEST(TrackerClip, RealJawMotionKeepsEveryIdentity) {
   print("real jaw motion, rectification off", off);
   EXPECT_GT(derailedAt(off, 1.0), 5.0 * std::max(0.002, derailedAt(on, 1.0)));
 }
+
+// Candidates from the core triangulation of projected blobs (centroid noise 0.15 px): real
+// epipolar-band ghosts, 2- and 3-ray candidates sharing blobs.
+TEST(TrackerClip, TriangulatedBlobsOfTheTalkingFace) {
+  const RigConfig rig = loadRig(kRig);
+  const SyntheticFace face(300, 3);
+  CandidateOptions options;
+  options.triangulate = true;
+  const auto truth = [&](std::uint32_t f) { return face.truth(f); };
+  TrackerParams params;
+  const ClipReport on = runClip(face.layout(), truth, 900, rig, params, options);
+  print("triangulated talking face, rectification on", on);
+  EXPECT_EQ(on.identity_swaps, 0u);
+  EXPECT_EQ(on.missing_outputs, 0u);
+  EXPECT_LE(on.tracked_rms, 0.0005);
+  EXPECT_LE(on.estimated_rms, 0.002);
+  EXPECT_GT(on.ghosts_per_marker, 0.2);
+  params.rectification = false;
+  const ClipReport off = runClip(face.layout(), truth, 900, rig, params, options);
+  print("triangulated talking face, rectification off", off);
+  EXPECT_GT(derailedAt(off, 1.0), 5.0 * std::max(0.002, derailedAt(on, 1.0)));
+}

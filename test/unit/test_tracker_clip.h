@@ -13,6 +13,7 @@
 #include <cmath>
 #include <fstream>
 #include <functional>
+#include <memory>
 #include <sstream>
 #include <stdexcept>
 #include <random>
@@ -23,6 +24,7 @@
 #include "mirror_mocap/core/rig.h"
 #include "mirror_mocap/core/rigid_transform.h"
 #include "mirror_mocap/core/tracker.h"
+#include "mirror_mocap/core/triangulation.h"
 #include "mirror_mocap/core/types.h"
 
 namespace tracker_clip {
@@ -395,6 +397,10 @@ struct CandidateOptions {
   double recover_probability = 0.25;  // ...and comes back
   double min_facing = 0.17;       // cos of the steepest angle a view still sees a marker at
   std::uint32_t seed = 7;
+  // Instead of synthesising candidates: project the markers into the three views (blobs with
+  // centroid noise, inside each view's image region) and run the core triangulation on them.
+  bool triangulate = false;
+  double centroid_sigma_px = 0.15;
 };
 
 // Candidates of consecutive frames, with the hidden truth of each candidate (marker index or -1).
@@ -428,9 +434,10 @@ class CandidateSynthesiser {
         bool& gone = dropped_[i][v];
         gone = gone ? u01(rng_) > options_.recover_probability : u01(rng_) < options_.drop_probability;
         seen[i][v] = geometric && !gone;
-        if (seen[i][v]) blob[i][v] = next_blob[v]++;
+        if (seen[i][v] && !options_.triangulate) blob[i][v] = next_blob[v]++;
       }
     }
+    if (options_.triangulate) return triangulated(truth, frame, colours, seen, truth_of_candidate, num_ghosts);
     // Blob indices shuffled within each view (the extraction's order knows nothing of markers).
     for (int v = 0; v < 3; ++v) {
       std::vector<int> perm(next_blob[v]);
@@ -511,6 +518,57 @@ class CandidateSynthesiser {
   }
 
  private:
+  CandidateFrame triangulated(const Truth& truth, std::uint32_t frame, const std::vector<std::uint8_t>& colours,
+                              const std::vector<std::array<bool, 3>>& seen, std::vector<int>* truth_of_candidate,
+                              std::size_t* num_ghosts) {
+    if (!triangulator_) triangulator_ = std::make_unique<mirror_mocap::core::CandidateTriangulator>(rig_);
+    std::normal_distribution<double> noise(0.0, options_.centroid_sigma_px);
+    mirror_mocap::core::BlobFrame blobs;
+    blobs.stamp = truth.stamp;
+    blobs.frame = frame;
+    blobs.image_width = rig_.camera.width();
+    blobs.image_height = rig_.camera.height();
+    std::vector<int> owner;
+    for (std::size_t i = 0; i < truth.positions.size(); ++i) {
+      for (int v = 0; v < 3; ++v) {
+        if (!seen[i][v]) continue;
+        const Eigen::Vector3d& p = truth.positions[i];
+        const Eigen::Vector3d seen_at = v == 0 ? p : (v == 1 ? rig_.left_mirror : rig_.right_mirror).reflectPoint(p);
+        const Eigen::Vector2d px = rig_.camera.project(seen_at) + Eigen::Vector2d(noise(rng_), noise(rng_));
+        if (!rig_.view_regions[v].contains(px.x(), px.y())) continue;
+        mirror_mocap::core::Blob b;
+        b.x = px.x();
+        b.y = px.y();
+        b.area = 12.0f;
+        b.colour_class = colours[i];
+        b.view = static_cast<View>(v);
+        b.marker_id = static_cast<std::int32_t>(i);
+        blobs.blobs.push_back(b);
+      }
+    }
+    std::shuffle(blobs.blobs.begin(), blobs.blobs.end(), rng_);
+    CandidateFrame camera;
+    triangulator_->triangulate(blobs, camera);
+    CandidateFrame out = camera;
+    const Eigen::Isometry3d head_from_camera = truth.head_pose.inverse();
+    std::vector<int> hidden;
+    std::size_t ghosts = 0;
+    for (Candidate& c : out.candidates) {
+      c.position = head_from_camera * c.position;
+      const int f = blobs.blobs[c.frontal_blob].marker_id;
+      bool same = true;
+      for (const int m : {c.left_blob, c.right_blob}) same = same && (m < 0 || blobs.blobs[m].marker_id == f);
+      hidden.push_back(same ? f : -1);
+      ghosts += same ? 0 : 1;
+    }
+    out.stamp = truth.stamp;
+    out.frame = frame;
+    if (truth_of_candidate) *truth_of_candidate = hidden;
+    if (num_ghosts) *num_ghosts = ghosts;
+    return out;
+  }
+
+  std::unique_ptr<mirror_mocap::core::CandidateTriangulator> triangulator_;
   RigConfig rig_;
   CandidateOptions options_;
   std::mt19937 rng_;
