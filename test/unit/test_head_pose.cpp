@@ -104,6 +104,23 @@ TEST(HeadPose, FirstFrameIsFoundByAFullSearchAwayFromIdentity) {
   }
 }
 
+TEST(HeadPose, FullSearchFindsTheHeadWithTwoHeadMarkersMissing) {
+  const MarkerLayout layout = makeLayout(300);
+  std::mt19937 rng(12);
+  for (int trial = 0; trial < 10; ++trial) {
+    SceneOptions opt;
+    opt.hidden = {trial % 7, (trial + 3) % 7};
+    opt.ghost_ratio = 1.0;
+    const SceneFrame s = makeFrame(layout, 0, 0.7 * trial, opt, rng);
+    HeadPoseEstimator est(layout);
+    const HeadPoseEstimate e = est.process(s.candidates);
+    ASSERT_EQ(e.status, HeadPoseStatus::Measured) << trial;
+    EXPECT_EQ(e.num_valid, 5);
+    EXPECT_LT(rotErrDeg(e.pose, s.truth), 0.6) << trial;
+    EXPECT_LT(transErrMm(e.pose, s.truth), 1.0) << trial;
+  }
+}
+
 TEST(HeadPose, TwoHeadMarkersHiddenOrReplacedForThirtyFrames) {
   const MarkerLayout layout = makeLayout();
   for (const bool replace : {false, true}) {
@@ -297,14 +314,34 @@ TEST(HeadPose, EmptyFramesAndNoHeadMarkersAreLostNotCrashes) {
   const HeadPoseEstimate e = est.process(empty);
   EXPECT_EQ(e.status, HeadPoseStatus::Lost);
   EXPECT_TRUE(e.pose.matrix().array().isNaN().all());
-  // Only ghosts: nothing must be locked onto.
+  // No head markers, 300 facial markers and as many ghosts: a full search every frame must never
+  // lock onto a chance pattern.
+  const MarkerLayout dense = makeLayout(300);
+  HeadPoseEstimator dense_est(dense);
   std::mt19937 rng(10);
   SceneOptions opt;
   opt.hidden = {0, 1, 2, 3, 4, 5, 6};
   opt.ghost_ratio = 1.0;
-  for (int f = 0; f < 5; ++f) {
-    const SceneFrame s = makeFrame(layout, static_cast<std::uint32_t>(f), 2.0 + f / kFps, opt, rng);
-    EXPECT_EQ(est.process(s.candidates).status, HeadPoseStatus::Lost);
+  for (int f = 0; f < 30; ++f) {
+    const SceneFrame s = makeFrame(dense, static_cast<std::uint32_t>(f), 2.0 + f / kFps, opt, rng);
+    dense_est.reset();
+    EXPECT_EQ(dense_est.process(s.candidates).status, HeadPoseStatus::Lost) << "frame " << f;
+  }
+  // Non-finite candidates are ignored, not matched.
+  {
+    HeadPoseEstimator fresh(layout);
+    std::mt19937 r2(13);
+    SceneFrame s = makeFrame(layout, 0, 3.0, {}, r2);
+    Candidate nan_cand;
+    nan_cand.position = Eigen::Vector3d(NAN, 0.0, 0.5);
+    for (std::uint8_t col = 0; col < 4; ++col) {
+      nan_cand.colour_class = col;
+      s.candidates.candidates.push_back(nan_cand);
+    }
+    const HeadPoseEstimate e = fresh.process(s.candidates);
+    ASSERT_EQ(e.status, HeadPoseStatus::Measured);
+    EXPECT_EQ(e.num_valid, 7);
+    EXPECT_LT(rotErrDeg(e.pose, s.truth), 0.5);
   }
   CandidateFrame bad;
   bad.stamp = NAN;
