@@ -13,6 +13,7 @@ namespace core {
 
 namespace {
 constexpr int kMaxNeighbours = 32;
+constexpr std::size_t kMinNeighbours = 4;
 
 void require(bool ok, const std::string& name, const std::string& what) {
   if (!ok) throw std::invalid_argument("neighbour parameter '" + name + "' " + what);
@@ -47,6 +48,18 @@ NeighbourModel::NeighbourModel(const MarkerLayout& layout, const NeighbourParams
       if (d2 > r2) continue;
       const double d = std::sqrt(d2);
       list.push_back({static_cast<std::uint32_t>(j), d, 1.0 / (d + params.kc)});
+    }
+    if (list.size() < kMinNeighbours) {
+      // An isolated marker (nothing within ε) still needs neighbours to be judged and estimated
+      // from: its nearest facial markers, however far.
+      list.clear();
+      for (std::size_t j = 0; j < n; ++j) {
+        if (j == i || layout.markers[j].head_marker) continue;
+        const double d = (neutral_[j] - neutral_[i]).norm();
+        list.push_back({static_cast<std::uint32_t>(j), d, 1.0 / (d + params.kc)});
+      }
+      std::sort(list.begin(), list.end(), [](const Neighbour& a, const Neighbour& b) { return a.distance < b.distance; });
+      if (list.size() > kMinNeighbours) list.resize(kMinNeighbours);
     }
     std::sort(list.begin(), list.end(), [](const Neighbour& a, const Neighbour& b) { return a.distance < b.distance; });
     if (static_cast<int>(list.size()) > params.max_neighbours) list.resize(params.max_neighbours);

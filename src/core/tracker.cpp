@@ -21,7 +21,6 @@ constexpr double kInitialVelocitySigma = 0.05;   // m/s
 constexpr double kCoastVelocityDecay = 0.5;        // per frame without a measurement
 constexpr float kSimilarityRate = 0.02f;            // per tracked frame (a ~2 s memory)
 constexpr std::uint32_t kMinSimilaritySamples = 30;   // frames tracked together before it is trusted
-constexpr int kEstimationPasses = 3;             // estimates may feed neighbours' estimates this often
 
 std::uint32_t hashCell(std::int64_t x, std::int64_t y, std::int64_t z, std::uint32_t mask) {
   const std::uint64_t h = static_cast<std::uint64_t>(x) * 73856093ull ^ static_cast<std::uint64_t>(y) * 19349663ull ^
@@ -336,7 +335,8 @@ MarkerFrame MarkerTracker::process(const CandidateFrame& frame) {
   estimated_.assign(n, 0);
   if (params_.rectification) {
     updateSimilarity();
-    for (int pass = 0; pass < kEstimationPasses; ++pass) {
+    // Until nothing changes: a region seen in no view is filled from its border inwards.
+    for (std::size_t pass = 0; pass < n; ++pass) {
       bool any = false;
       next_known_ = known;
       for (std::size_t i = 0; i < n; ++i) {

@@ -96,7 +96,7 @@ TEST(TrackerNeighbourModel, NeighboursAreFacialMarkersWithinRadiusNearestFirst) 
   EXPECT_NEAR(model.neighbours(centre).front().distance, 0.008, 1e-12);
   EXPECT_NEAR(model.neighbours(centre).back().distance, 0.008 * std::sqrt(2.0), 1e-12);
   EXPECT_NEAR(model.neighbours(centre).front().weight, 1.0 / (0.008 + p.kc), 1e-9);
-  EXPECT_EQ(model.neighbours(3).size(), 3u);  // a corner
+  EXPECT_EQ(model.neighbours(3).size(), 4u);  // a corner: its 3 within ε and the next nearest
   EXPECT_TRUE(model.neighbours(0).empty());   // head markers have none
   for (const Neighbour& nb : model.neighbours(centre)) EXPECT_FALSE(layout.markers[nb.index].head_marker);
 }

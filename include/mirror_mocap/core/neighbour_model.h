@@ -39,7 +39,7 @@ class NeighbourModel {
  public:
   NeighbourModel() = default;
   // Neighbours among the facial markers only: the rigid head markers move with the head, not with
-  // the skin, and have no neighbours here.
+  // the skin, and have no neighbours here. A marker with fewer than 4 within ε gets its 4 nearest.
   NeighbourModel(const MarkerLayout& layout, const NeighbourParams& params);
 
   const NeighbourParams& params() const { return params_; }
