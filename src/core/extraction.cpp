@@ -55,6 +55,7 @@ void MarkerExtractor::extract(const cv::Mat& image, PixelFormat format, BlobFram
                                 " channels of depth " + std::to_string(image.depth()) + ")");
   stats_ = Stats();
   components_.clear();
+  components_.reserve(4096);
   row_a_.assign(image.cols + 2, -1);
   row_b_.assign(image.cols + 2, -1);
   written_a_.clear();
@@ -95,20 +96,23 @@ void MarkerExtractor::label(const cv::Mat& image) {
       const std::uint8_t cls = lookup_.classify(r, g, b);
       ++bright;
       // PCCL: join the first preceding neighbour of the same class, without recording equivalences.
-      std::int32_t id = -1;
+      // Row buffers hold id * 256 + class (-1: none, whose low byte 255 matches no class), so the
+      // neighbours' classes are compared without touching the components.
+      std::int32_t label = -1;
       for (std::int32_t n : {cur[x - 1], prev[x - 1], prev[x], prev[x + 1]}) {
-        if (n >= 0 && components_[n].colour_class == cls) {
-          id = n;
+        if ((n & 0xFF) == cls) {
+          label = n;
           break;
         }
       }
-      if (id < 0) {
-        id = static_cast<std::int32_t>(components_.size());
+      if (label < 0) {
+        label = static_cast<std::int32_t>(components_.size()) * 256 + cls;
         components_.emplace_back();
         components_.back().colour_class = cls;
       }
-      cur[x] = id;
+      cur[x] = label;
       cur_written->push_back(x);
+      const std::int32_t id = label >> 8;
       Component& c = components_[id];
       // Weight by brightness above the threshold: a pixel entering or leaving the blob changes the
       // centroid continuously, which avoids locking centroids to pixel centres.
@@ -143,9 +147,12 @@ void MarkerExtractor::label(const cv::Mat& image) {
       const __m128i parts[4] = {v0, v1, v2, v3};
       for (int k = 0; k < 4; ++k) {
         unsigned mask = bright_bytes(parts[k]);
+        const int chunk = offset + 16 * k;
         while (mask) {
-          const int x = (offset + 16 * k + __builtin_ctz(mask)) / kChannels;
-          mask &= mask - 1;
+          const int x = (chunk + __builtin_ctz(mask)) / kChannels;
+          // Drop the rest of this pixel's bytes from the mask.
+          const int next_byte = (x + 1) * kChannels - chunk;
+          mask = next_byte >= 16 ? 0u : mask & ~((1u << next_byte) - 1u);
           if (x >= x_next) {
             pixel(x);
             x_next = x + 1;
@@ -167,6 +174,7 @@ struct Merged {
   MarkerExtractor::Component sums;
   double x = 0.0, y = 0.0;
   int view = -1;
+  bool changed = true;  // merged in the last pass (or new): only these can have new neighbours
 };
 
 int findRoot(std::vector<std::int32_t>& parent, int i) {
@@ -193,9 +201,10 @@ std::size_t mergePass(std::vector<Merged>& items, double d, const RigConfig& rig
     double y, x;
     int group;  // class and view: only equal groups merge
     int index;
+    bool changed;
   };
   std::vector<Key> keys(n);
-  for (int i = 0; i < n; ++i) keys[i] = {items[i].y, items[i].x, items[i].sums.colour_class * 4 + items[i].view + 1, i};
+  for (int i = 0; i < n; ++i) keys[i] = {items[i].y, items[i].x, items[i].sums.colour_class * 4 + items[i].view + 1, i, items[i].changed};
   std::sort(keys.begin(), keys.end(), [](const Key& a, const Key& b) { return a.y < b.y; });
   std::vector<std::int32_t> parent(n);
   std::iota(parent.begin(), parent.end(), 0);
@@ -206,7 +215,7 @@ std::size_t mergePass(std::vector<Merged>& items, double d, const RigConfig& rig
     for (int j = i + 1; j < n && keys[j].y - a.y < d; ++j) {
       const Key& b = keys[j];
       const double dx = a.x - b.x, dy = a.y - b.y;
-      if (b.group != a.group || dx * dx + dy * dy >= d2) continue;
+      if (b.group != a.group || dx * dx + dy * dy >= d2 || !(a.changed || b.changed)) continue;
       const int ra = findRoot(parent, a.index), rb = findRoot(parent, b.index);
       if (ra == rb) continue;
       parent[std::max(ra, rb)] = std::min(ra, rb);
@@ -222,7 +231,9 @@ std::size_t mergePass(std::vector<Merged>& items, double d, const RigConfig& rig
     if (index[r] < 0) {
       index[r] = static_cast<std::int32_t>(out.size());
       out.push_back(items[i]);
+      out.back().changed = false;
     } else {
+      out[index[r]].changed = true;
       MarkerExtractor::Component& s = out[index[r]].sums;
       const MarkerExtractor::Component& t = items[i].sums;
       s.sum_w += t.sum_w;
@@ -235,7 +246,8 @@ std::size_t mergePass(std::vector<Merged>& items, double d, const RigConfig& rig
       s.area += t.area;
     }
   }
-  for (auto& m : out) measure(m, rig);
+  for (auto& m : out)
+    if (m.changed) measure(m, rig);
   items.swap(out);
   return unions;
 }

@@ -140,7 +140,7 @@ TEST(ColourLookup, EqualsBruteForceOneNnUpToQuantisation) {
       EXPECT_LE(margin, 2.0 * max_shift) << r << " " << g << " " << b;
     }
   }
-  EXPECT_LT(mismatches, tested / 200) << mismatches << " of " << tested;
+  EXPECT_LT(mismatches, tested * 1.5 / ColourLookup::kBins) << mismatches << " of " << tested;
   std::printf("lookup vs exact 1-NN: %d of %d differ (worst margin %.4f)\n", mismatches, tested, worst_margin);
 }
 

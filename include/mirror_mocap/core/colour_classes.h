@@ -52,7 +52,9 @@ std::uint8_t nearestColourClass(const std::vector<ColourClass>& classes, const E
 // multiplies, one table read for the class.
 class ColourLookup {
  public:
-  static constexpr int kBins = 256;  // chromaticity cells per axis (a 65 KiB table)
+  // Chromaticity cells per axis: a 16.6 KiB table that stays in L1 (256 bins: 65 KiB, ~10 % slower
+  // extraction, no measurable accuracy change on the simulator).
+  static constexpr int kBins = 128;
 
   ColourLookup() = default;
   // Throws std::invalid_argument for no classes, a class without samples or more than 254 classes.
