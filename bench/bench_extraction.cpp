@@ -1,7 +1,8 @@
 // Speed of marker extraction (core::MarkerExtractor) against an OpenCV baseline doing the same job
 // in the same binary: brightness mask, per colour class cv::inRange on the normalised colour, then
 // cv::connectedComponentsWithStats, minimum area and the same merge of near components.
-// Frames: 720x480 and 1920x1080 with 300 facial markers (+ head markers) seen in three views.
+// Frames: simulated 720x480 (the default rig) and 1920x1080 (the rig with K and view regions
+// scaled) with 300 facial and 7 head markers seen in three views.
 // Single thread. At the end, prints our speed-up over the baseline at each size.
 #include <benchmark/benchmark.h>
 
@@ -10,21 +11,21 @@
 #include <cmath>
 #include <cstdio>
 #include <map>
-#include <random>
 #include <string>
 
 #include "mirror_mocap/core/extraction.h"
 #include "mirror_mocap/core/rig.h"
+#include "mirror_mocap/sim/simulator.h"
 
 using namespace mirror_mocap;
 
 namespace {
 
-// Synthetic frame: 300 markers in the frontal region, about half of them again in each mirror
-// region (smaller, as they are further away), anti-aliased discs over a dark noisy face.
+// Simulated frames (sim::Simulator: 300 facial + 7 head markers, talking with head motion,
+// default noise) of the default rig, or of the rig scaled to another image size.
 struct BenchFrame {
   core::RigConfig rig;
-  cv::Mat bgr;
+  std::vector<cv::Mat> bgr;  // a few frames of the clip, cycled through
 };
 
 core::RigConfig scaledRig(const core::RigConfig& rig, int width, int height) {
@@ -46,58 +47,16 @@ core::RigConfig scaledRig(const core::RigConfig& rig, int width, int height) {
   return out;
 }
 
-const double kColours[4][3] = {{1.00, 0.38, 0.80}, {0.30, 1.00, 0.75}, {0.25, 0.35, 1.00}, {0.72, 0.36, 1.00}};  // sim::kClassRgb
-
-void drawDisc(cv::Mat& bgr, double cx, double cy, double radius, const double* rgb, double peak) {
-  const double scale = peak / std::max({rgb[0], rgb[1], rgb[2]});
-  for (int y = static_cast<int>(cy - radius - 1); y <= static_cast<int>(cy + radius + 1); ++y)
-    for (int x = static_cast<int>(cx - radius - 1); x <= static_cast<int>(cx + radius + 1); ++x) {
-      if (x < 0 || y < 0 || x >= bgr.cols || y >= bgr.rows) continue;
-      int inside = 0;
-      for (int s = 0; s < 16; ++s) {
-        const double px = x - 0.5 + (s % 4 + 0.5) / 4 - cx, py = y - 0.5 + (s / 4 + 0.5) / 4 - cy;
-        inside += px * px + py * py <= radius * radius;
-      }
-      cv::Vec3b& p = bgr.at<cv::Vec3b>(y, x);
-      for (int c = 0; c < 3; ++c) p[2 - c] = cv::saturate_cast<std::uint8_t>(p[2 - c] + inside / 16.0 * scale * rgb[c]);
-    }
-}
-
 BenchFrame makeFrame(int width, int height) {
   BenchFrame f;
   f.rig = scaledRig(core::loadRig(MIRROR_MOCAP_SOURCE_DIR "/config/rig.yaml"), width, height);
-  f.bgr = cv::Mat(height, width, CV_8UC3, cv::Scalar(14, 10, 12));
-  const double scale = width / 720.0;
-  std::mt19937 rng(42);
-  // The face: a dim ellipse in each view (skin lit by UV is not black).
-  for (int v = 0; v < 3; ++v) {
-    const auto& r = f.rig.view_regions[v];
-    cv::ellipse(f.bgr, cv::Point((r.x_min + r.x_max) / 2, (r.y_min + r.y_max) / 2),
-                cv::Size((r.x_max - r.x_min) * 0.35, (r.y_max - r.y_min) * 0.38), 0, 0, 360, cv::Scalar(30, 24, 34), -1);
+  sim::SimOptions options;
+  options.num_markers = 300;
+  const sim::Simulator simulator(f.rig, options);
+  for (std::uint32_t frame = 0; frame < 40; frame += 5) {
+    f.bgr.emplace_back();
+    simulator.render(simulator.truth(frame), f.bgr.back());
   }
-  for (int v = 0; v < 3; ++v) {
-    const auto& r = f.rig.view_regions[v];
-    const int n = v == 0 ? 300 : 150;
-    const double radius = (v == 0 ? 1.9 : 1.5) * scale;
-    std::uniform_real_distribution<double> ux(r.x_min + (r.x_max - r.x_min) * 0.15, r.x_max - (r.x_max - r.x_min) * 0.15);
-    std::uniform_real_distribution<double> uy(r.y_min + (r.y_max - r.y_min) * 0.12, r.y_max - (r.y_max - r.y_min) * 0.12);
-    std::uniform_real_distribution<double> peak(150.0, 250.0);
-    std::vector<cv::Point2d> placed;
-    while (static_cast<int>(placed.size()) < n) {
-      const cv::Point2d p(ux(rng), uy(rng));
-      bool ok = true;
-      for (const auto& q : placed) ok = ok && cv::norm(p - q) > 4.0 * radius;
-      if (!ok) continue;
-      placed.push_back(p);
-      drawDisc(f.bgr, p.x, p.y, radius, kColours[placed.size() % 4], peak(rng));
-    }
-  }
-  cv::Mat noise(f.bgr.size(), CV_16SC3), wide;
-  cv::theRNG().state = 9;
-  cv::randn(noise, 0.0, 2.0);
-  f.bgr.convertTo(wide, CV_16SC3);
-  wide += noise;
-  wide.convertTo(f.bgr, CV_8UC3);
   return f;
 }
 
@@ -202,8 +161,9 @@ void BM_Ours(benchmark::State& state) {
   const BenchFrame& f = frame(width, height);
   core::MarkerExtractor ex(classes(), f.rig, paramsFor(width));
   core::BlobFrame out;
+  std::size_t i = 0;
   for (auto _ : state) {
-    ex.extract(f.bgr, core::PixelFormat::Bgr8, out);
+    ex.extract(f.bgr[i++ % f.bgr.size()], core::PixelFormat::Bgr8, out);
     benchmark::DoNotOptimize(out.blobs.data());
   }
   state.counters["blobs"] = static_cast<double>(out.blobs.size());
@@ -217,8 +177,9 @@ void BM_OpenCvBaseline(benchmark::State& state) {
   const BenchFrame& f = frame(width, height);
   OpenCvBaseline baseline(classes(), f.rig, paramsFor(width));
   core::BlobFrame out;
+  std::size_t i = 0;
   for (auto _ : state) {
-    baseline.extract(f.bgr, out);
+    baseline.extract(f.bgr[i++ % f.bgr.size()], out);
     benchmark::DoNotOptimize(out.blobs.data());
   }
   state.counters["blobs"] = static_cast<double>(out.blobs.size());
@@ -227,7 +188,8 @@ void BM_OpenCvBaseline(benchmark::State& state) {
 BENCHMARK(BM_Ours)->Args({720, 480})->Args({1920, 1080})->Unit(benchmark::kMillisecond);
 BENCHMARK(BM_OpenCvBaseline)->Args({720, 480})->Args({1920, 1080})->Unit(benchmark::kMillisecond);
 
-// Console output plus a closing summary: per frame size, our time, the baseline's and the ratio.
+// Console output plus a closing summary: per frame size, our CPU time, the baseline's and the
+// ratio (CPU time: the machine may be shared).
 class SummaryReporter : public benchmark::ConsoleReporter {
  public:
   void ReportRuns(const std::vector<Run>& runs) override {
@@ -235,7 +197,7 @@ class SummaryReporter : public benchmark::ConsoleReporter {
       if (run.run_type != Run::RT_Iteration || run.error_occurred) continue;
       const std::string name = run.benchmark_name();
       const auto slash = name.find('/');
-      times_[name.substr(slash)][name.substr(0, slash)] = run.GetAdjustedRealTime();
+      times_[name.substr(slash)][name.substr(0, slash)] = run.GetAdjustedCPUTime();
     }
     ConsoleReporter::ReportRuns(runs);
   }
