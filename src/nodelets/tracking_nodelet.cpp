@@ -20,6 +20,7 @@
 #include "mirror_mocap/core/marker_layout.h"
 #include "mirror_mocap/core/tracker.h"
 #include "mirror_mocap/ros/conversions.h"
+#include "mirror_mocap/ros/frame_statistics.h"
 
 namespace mirror_mocap {
 
@@ -126,6 +127,8 @@ class TrackingNodelet : public nodelet::Nodelet {
   void onCandidates(const Candidates::ConstPtr& msg) {
     std::lock_guard<std::mutex> lock(mutex_);
     if (!tracker_ && !initialiser_) return;
+    stats_.received();
+    const ros::WallTime work_start = ros::WallTime::now();
     const std::string& head_frame = tracker_ ? tracker_->layout().frame_id : auto_init_frame_id_;
     if (msg->header.frame_id != head_frame) {
       return skip("frame_id '" + msg->header.frame_id + "' is not the layout's head frame '" + head_frame + "'");
@@ -150,6 +153,7 @@ class TrackingNodelet : public nodelet::Nodelet {
     status_message_ = "tracking";
     last_ = out;
     ++frames_;
+    stats_.processed((ros::WallTime::now() - work_start).toSec());
     diagnostics_->update();
   }
 
@@ -184,6 +188,7 @@ class TrackingNodelet : public nodelet::Nodelet {
     status_level_ = diagnostic_msgs::DiagnosticStatus::ERROR;
     status_message_ = "candidates_head: " + reason;
     ++skipped_;
+    stats_.skipped("candidates_head", reason);
     diagnostics_->update();
   }
 
@@ -277,6 +282,7 @@ class TrackingNodelet : public nodelet::Nodelet {
     stat.summary(status_level_, status_message_);
     stat.add("frames", frames_);
     stat.add("skipped frames", skipped_);
+    stats_.addTo(stat);
     if (!tracker_) return;
     stat.add("markers", tracker_->layout().markers.size());
     stat.add("resets", tracker_->resets());
@@ -306,6 +312,7 @@ class TrackingNodelet : public nodelet::Nodelet {
   std::vector<std::vector<Eigen::Vector3d>> trails_;
   core::MarkerFrame last_;
   std::uint64_t frames_ = 0, skipped_ = 0;
+  FrameStatistics stats_;  // input rate, time per frame, skipped frames by reason
   unsigned char status_level_ = diagnostic_msgs::DiagnosticStatus::OK;
   std::string status_message_ = "waiting for candidates_head";
 };
