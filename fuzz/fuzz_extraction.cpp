@@ -1,6 +1,8 @@
 // libFuzzer target: random images (size, encoding, row stride, content) and extraction parameters
-// into MarkerExtractor::extract. The view regions are the image's left, middle and right thirds,
-// so that small images reach every stage (merging, splitting, view assignment).
+// into MarkerExtractor::extract. The view regions are thirds of a 288 px wide image (the seeds are
+// three 96 px views side by side), so that small images reach every stage (merging, splitting,
+// view assignment). One extractor serves all inputs (building its colour table per input would
+// make fuzzing slow); only its parameters change.
 #include <opencv2/core.hpp>
 
 #include <cstdint>
@@ -17,13 +19,24 @@ using namespace mirror_mocap;
 
 namespace {
 
+constexpr double kViewWidth = 96.0;
+
+core::RigConfig fuzzRig() {
+  core::RigConfig rig = core::loadRig(MIRROR_MOCAP_SOURCE_DIR "/config/rig.yaml");
+  rig.view_regions[static_cast<int>(core::View::LeftMirror)] = {0.0, 0.0, kViewWidth, 1e6};
+  rig.view_regions[static_cast<int>(core::View::Frontal)] = {kViewWidth, 0.0, 2.0 * kViewWidth, 1e6};
+  rig.view_regions[static_cast<int>(core::View::RightMirror)] = {2.0 * kViewWidth, 0.0, 3.0 * kViewWidth, 1e6};
+  return rig;
+}
+
 struct Fixture {
   std::vector<core::ColourClass> classes = core::loadColourClasses(MIRROR_MOCAP_SOURCE_DIR "/config/colours.yaml");
-  core::RigConfig rig = core::loadRig(MIRROR_MOCAP_SOURCE_DIR "/config/rig.yaml");
+  core::RigConfig rig = fuzzRig();
+  core::MarkerExtractor extractor{classes, rig, core::ExtractionParams()};
 };
 
-const Fixture& fixture() {
-  static const Fixture f;
+Fixture& fixture() {
+  static Fixture f;
   return f;
 }
 
@@ -47,17 +60,13 @@ extern "C" int LLVMFuzzerTestOneInput(const std::uint8_t* data, std::size_t size
   std::memcpy(pixels.data(), data, std::min(size, pixels.size()));
   const cv::Mat image(height, width, CV_8UC(channels), pixels.data(), step);
 
-  core::RigConfig rig = fixture().rig;
-  const double third = width / 3.0;
-  rig.view_regions[static_cast<int>(core::View::LeftMirror)] = {0.0, 0.0, third, double(height)};
-  rig.view_regions[static_cast<int>(core::View::Frontal)] = {third, 0.0, 2.0 * third, double(height)};
-  rig.view_regions[static_cast<int>(core::View::RightMirror)] = {2.0 * third, 0.0, double(width), double(height)};
-
+  const core::RigConfig& rig = fixture().rig;
   core::ExtractionParams params;
   params.brightness_threshold = (1 + h.threshold) / 256.0;
   params.min_area = 1 + h.min_area % 32;
   params.merge_distance = h.merge_distance / 16.0;
-  core::MarkerExtractor extractor(fixture().classes, rig, params);
+  core::MarkerExtractor& extractor = fixture().extractor;
+  extractor.setParams(params);
 
   core::BlobFrame out;
   extractor.extract(image, format, out);

@@ -29,6 +29,8 @@ namespace {
 
 void onlyKeys(const std::string& path, const cv::FileNode& node, const std::string& where,
               const std::set<std::string>& allowed) {
+  // FileNode::keys() throws cv::Exception on anything but a map.
+  if (!node.isMap()) fail(path, where.empty() ? "top level" : where, "not a map of keys");
   for (const auto& key : node.keys()) {
     if (!allowed.count(key)) fail(path, where.empty() ? key : where + "." + key, "unknown key");
   }

@@ -58,6 +58,8 @@ MarkerLayout loadLayout(const std::string& path, int max_colour_classes, bool re
   int i = 0;
   for (const cv::FileNode& n : list) {
     const std::string where = "layout '" + path + "': markers[" + std::to_string(i++) + "]";
+    // FileNode::keys() throws cv::Exception on anything but a map.
+    if (!n.isMap()) throw std::runtime_error(where + ": not a map of keys");
     for (const auto& key : n.keys()) {
       if (key != "id" && key != "name" && key != "colour" && key != "head" && key != "position") {
         throw std::runtime_error(where + ": unknown key '" + key + "'");

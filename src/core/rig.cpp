@@ -51,6 +51,8 @@ struct Reader {
   }
 
   void onlyKeys(const cv::FileNode& node, const std::string& where, const std::set<std::string>& allowed) const {
+    // FileNode::keys() throws cv::Exception on anything but a map.
+    if (!node.isMap()) fail(where.empty() ? "top level" : where, "not a map of keys");
     for (const auto& key : node.keys()) {
       if (!allowed.count(key)) fail(where.empty() ? key : where + "." + key, "unknown key");
     }
