@@ -1,7 +1,8 @@
 // Time faults and occlusion through head pose estimation, on the rig simulator's truth: a rosbag
 // loop (time jumps back), a frame out of order, dropped frames (a gap in the stamps) and the whole
 // face hidden for 2 s (hand over face). Candidates are the markers seen frontally and in a mirror,
-// with triangulation-sized noise.
+// with triangulation-sized noise; the tracker gets them in the head frame (the true head pose
+// removed), each candidate's frontal_blob naming the marker that made it (to check identities).
 #include <gtest/gtest.h>
 
 #include <cmath>
@@ -9,6 +10,7 @@
 
 #include "mirror_mocap/core/head_pose.h"
 #include "mirror_mocap/core/rig.h"
+#include "mirror_mocap/core/tracker.h"
 #include "mirror_mocap/sim/simulator.h"
 
 using namespace mirror_mocap;
@@ -130,4 +132,76 @@ TEST(TimeFaults, FaceHiddenForTwoSecondsIsNeverStaleAndReacquiresWithinFiveFrame
   }
   ASSERT_GE(first_measured, 120);
   EXPECT_LT(first_measured, 125) << "re-acquired only at frame " << first_measured;
+}
+
+namespace {
+
+core::CandidateFrame headFrameCandidates(std::uint32_t f, double stamp, bool hidden = false) {
+  core::CandidateFrame cf = candidates(f, stamp, hidden);
+  return core::toHeadFrame(cf, simulator().truth(f).head_pose);
+}
+
+struct IdentityCount {
+  int tracked = 0, wrong = 0, with_candidate = 0;
+};
+
+IdentityCount identities(const core::MarkerFrame& out, const core::CandidateFrame& in) {
+  IdentityCount n;
+  std::vector<char> has(out.markers.size(), 0);
+  for (const core::Candidate& c : in.candidates) has[static_cast<std::size_t>(c.frontal_blob)] = 1;
+  for (std::size_t i = 0; i < out.markers.size(); ++i) {
+    const core::MarkerState& m = out.markers[i];
+    n.with_candidate += has[i];
+    if (m.status != core::MarkerStatus::Tracked) continue;
+    ++n.tracked;
+    if (in.candidates[static_cast<std::size_t>(m.candidate)].frontal_blob != static_cast<int>(i)) ++n.wrong;
+  }
+  return n;
+}
+
+}  // namespace
+
+TEST(TimeFaults, TrackerFaceHiddenForTwoSecondsNeverStaleTrackedAndReacquiresWithinFiveFrames) {
+  core::MarkerTracker tracker(simulator().layout(), core::TrackerParams());
+  for (std::uint32_t f = 0; f < 60; ++f) tracker.process(headFrameCandidates(f, stampOf(f)));
+  for (std::uint32_t f = 60; f < 120; ++f) {
+    const core::MarkerFrame out = tracker.process(headFrameCandidates(f, stampOf(f), true));
+    ASSERT_EQ(out.num_tracked, 0u) << "frame " << f << ": a marker without a candidate reported TRACKED";
+    for (const core::MarkerState& m : out.markers) ASSERT_NE(m.status, core::MarkerStatus::Tracked);
+    EXPECT_EQ(out.num_estimated + out.num_lost, out.markers.size());
+  }
+  IdentityCount last;
+  for (std::uint32_t f = 120; f < 125; ++f) {
+    const core::CandidateFrame in = headFrameCandidates(f, stampOf(f));
+    last = identities(tracker.process(in), in);
+    EXPECT_EQ(last.wrong, 0) << "frame " << f << ": markers took another marker's candidate";
+  }
+  // By the fifth frame with the face back, nearly every marker seen is tracked again.
+  EXPECT_GE(last.tracked, 0.95 * last.with_candidate) << last.tracked << " of " << last.with_candidate;
+}
+
+TEST(TimeFaults, TrackerRosbagLoopResetsToTheLayoutAndTracks) {
+  core::MarkerTracker tracker(simulator().layout(), core::TrackerParams());
+  for (std::uint32_t f = 0; f < 90; ++f) tracker.process(headFrameCandidates(f, stampOf(f)));
+  EXPECT_EQ(tracker.resets(), 0u);
+  IdentityCount n;
+  for (std::uint32_t f = 0; f < 5; ++f) {
+    const core::CandidateFrame in = headFrameCandidates(f, stampOf(f));
+    n = identities(tracker.process(in), in);
+    EXPECT_EQ(n.wrong, 0) << "frame " << f << " after the loop";
+  }
+  EXPECT_EQ(tracker.resets(), 1u);
+  EXPECT_GE(n.tracked, 0.95 * n.with_candidate) << n.tracked << " of " << n.with_candidate;
+}
+
+TEST(TimeFaults, TrackerSpansDroppedFramesWithoutReset) {
+  core::MarkerTracker tracker(simulator().layout(), core::TrackerParams());
+  for (std::uint32_t f = 0; f < 60; ++f) tracker.process(headFrameCandidates(f, stampOf(f)));
+  for (std::uint32_t f = 70; f < 80; ++f) {  // frames 60..69 dropped
+    const core::CandidateFrame in = headFrameCandidates(f, stampOf(f));
+    const IdentityCount n = identities(tracker.process(in), in);
+    EXPECT_EQ(n.wrong, 0) << "frame " << f;
+    EXPECT_GE(n.tracked, 0.95 * n.with_candidate) << "frame " << f << ": " << n.tracked << " of " << n.with_candidate;
+  }
+  EXPECT_EQ(tracker.resets(), 0u);
 }
