@@ -128,7 +128,9 @@ TEST(TimeFaults, FaceHiddenForTwoSecondsIsNeverStaleAndReacquiresWithinFiveFrame
   for (std::uint32_t f = 120; f < 150; ++f) {
     const core::HeadPoseEstimate e = est.process(candidates(f, stampOf(f)));
     if (e.status == core::HeadPoseStatus::Measured && first_measured < 0) first_measured = static_cast<int>(f);
-    if (first_measured >= 0) EXPECT_LT(poseError(e, f), kPoseTolerance) << "frame " << f;
+    if (first_measured >= 0) {
+      EXPECT_LT(poseError(e, f), kPoseTolerance) << "frame " << f;
+    }
   }
   ASSERT_GE(first_measured, 120);
   EXPECT_LT(first_measured, 125) << "re-acquired only at frame " << first_measured;
