@@ -1,0 +1,67 @@
+<!-- The whole Mirror MoCap pipeline in one nodelet manager:
+       extraction -> triangulation -> head pose (tf2) -> tracking.
+     With no arguments it runs on the built-in simulated rig.
+       roslaunch mirror_mocap track.launch                      # simulated rig
+       roslaunch mirror_mocap track.launch camera:=/my_camera   # live camera: /my_camera/image_raw + camera_info
+       roslaunch mirror_mocap track.launch bag:=/path/clip.bag  # recorded clip (use_sim_time)
+       roslaunch mirror_mocap track.launch rviz:=true           # and show it in rviz -->
+<launch>
+  <arg name="camera" default="" doc="namespace of a live camera publishing image_raw and camera_info; empty: simulated rig (or the bag)"/>
+  <arg name="bag" default="" doc="a recorded clip to play instead of a camera (topics /camera/image_raw, /camera/camera_info)"/>
+  <arg name="rviz" default="false" doc="open rviz with the package's view"/>
+  <arg name="rig" default="$(find mirror_mocap)/config/rig.yaml" doc="rig file: mirrors, view regions, face box (and camera for the simulator)"/>
+  <arg name="colours" default="$(find mirror_mocap)/config/colours.yaml" doc="colour classes of the markers"/>
+  <arg name="layout" default="$(find mirror_mocap)/config/simulated_layout.yaml" doc="marker layout: ids, colours, head markers, neutral positions"/>
+  <arg name="manager" default="mirror_mocap_manager"/>
+  <arg name="camera_frame" default="camera_optical_frame"/>
+  <arg name="head_frame" default="head"/>
+  <arg name="sim_frames" default="0" doc="simulated rig: frames to publish (0 = endless)"/>
+  <arg name="sim_seed" default="1" doc="simulated rig: random seed (must match the layout's)"/>
+  <arg name="standalone" default="false" doc="run each stage as its own process instead of nodelets in one manager"/>
+
+  <arg name="simulated" value="$(eval camera == '' and bag == '')"/>
+  <arg name="camera_ns" value="$(eval camera if camera != '' else 'camera')"/>
+  <param name="use_sim_time" value="true" if="$(eval bag != '')"/>
+
+  <node pkg="nodelet" type="nodelet" name="$(arg manager)" args="manager" output="screen" unless="$(arg standalone)">
+    <param name="num_worker_threads" value="4"/>
+  </node>
+
+  <group if="$(arg simulated)">
+    <node pkg="nodelet" type="nodelet" name="simulated_rig" output="screen"
+          args="$(eval ('standalone' if standalone else 'load') + ' mirror_mocap/SimulatedRigNodelet ' + ('' if standalone else manager))">
+      <param name="rig_file" value="$(arg rig)"/>
+      <param name="frames" value="$(arg sim_frames)"/>
+      <param name="seed" value="$(arg sim_seed)"/>
+    </node>
+  </group>
+  <node if="$(eval bag != '')" pkg="rosbag" type="play" name="player" args="--clock --quiet $(arg bag)" required="true"/>
+
+  <node pkg="nodelet" type="nodelet" name="extraction" output="screen"
+        args="$(eval ('standalone' if standalone else 'load') + ' mirror_mocap/ExtractionNodelet ' + ('' if standalone else manager))">
+    <remap from="camera/image_raw" to="$(arg camera_ns)/image_raw"/>
+    <remap from="camera/camera_info" to="$(arg camera_ns)/camera_info"/>
+    <param name="rig_file" value="$(arg rig)"/>
+    <param name="colours_file" value="$(arg colours)"/>
+  </node>
+
+  <node pkg="nodelet" type="nodelet" name="triangulation" output="screen"
+        args="$(eval ('standalone' if standalone else 'load') + ' mirror_mocap/TriangulationNodelet ' + ('' if standalone else manager))">
+    <remap from="camera/camera_info" to="$(arg camera_ns)/camera_info"/>
+    <param name="rig_file" value="$(arg rig)"/>
+  </node>
+
+  <node pkg="nodelet" type="nodelet" name="head_pose" output="screen"
+        args="$(eval ('standalone' if standalone else 'load') + ' mirror_mocap/HeadPoseNodelet ' + ('' if standalone else manager))">
+    <param name="layout_file" value="$(arg layout)"/>
+    <param name="camera_frame" value="$(arg camera_frame)"/>
+    <param name="head_frame" value="$(arg head_frame)"/>
+  </node>
+
+  <node pkg="nodelet" type="nodelet" name="tracking" output="screen"
+        args="$(eval ('standalone' if standalone else 'load') + ' mirror_mocap/TrackingNodelet ' + ('' if standalone else manager))">
+    <param name="layout_file" value="$(arg layout)"/>
+  </node>
+
+  <node if="$(arg rviz)" pkg="rviz" type="rviz" name="rviz" args="-d $(find mirror_mocap)/rviz/mirror_mocap.rviz"/>
+</launch>
