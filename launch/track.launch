@@ -63,5 +63,11 @@
     <param name="layout_file" value="$(arg layout)"/>
   </node>
 
+  <!-- rviz and users want a z-up world: the camera optical frame (z forward, y down) one metre up. -->
+  <node pkg="tf2_ros" type="static_transform_publisher" name="world_to_camera"
+        args="0 0 1.0 -1.5708 0 -1.5708 world $(arg camera_frame)"/>
+  <node pkg="mirror_mocap" type="rig_visualization" name="rig_visualization">
+    <param name="rig_file" value="$(arg rig)"/>
+  </node>
   <node if="$(arg rviz)" pkg="rviz" type="rviz" name="rviz" args="-d $(find mirror_mocap)/rviz/mirror_mocap.rviz"/>
 </launch>
