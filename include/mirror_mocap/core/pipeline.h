@@ -1,0 +1,83 @@
+// The whole per-frame pipeline of the method, ROS-free: image -> blobs -> candidates -> head pose
+// -> head-frame candidates -> tracked markers. The offline `process` tool, the benchmarks and the
+// end-to-end tests run exactly this; the nodelets run the same stages one per nodelet.
+#pragma once
+
+#include <opencv2/core.hpp>
+
+#include <memory>
+#include <vector>
+
+#include "mirror_mocap/core/colour_classes.h"
+#include "mirror_mocap/core/extraction.h"
+#include "mirror_mocap/core/head_pose.h"
+#include "mirror_mocap/core/marker_layout.h"
+#include "mirror_mocap/core/rig.h"
+#include "mirror_mocap/core/tracker.h"
+#include "mirror_mocap/core/triangulation.h"
+#include "mirror_mocap/core/types.h"
+
+namespace mirror_mocap {
+namespace core {
+
+struct PipelineConfig {
+  RigConfig rig;  // rig.camera is the camera model used (replace it with the camera_info's)
+  std::vector<ColourClass> colours;
+  MarkerLayout layout;
+  ExtractionParams extraction;
+  TriangulationOptions triangulation;
+  HeadPoseParams head_pose;
+  TrackerParams tracking;
+};
+
+// Thread CPU time of each stage for the last frame, seconds.
+struct StageTimes {
+  double extraction = 0.0;
+  double triangulation = 0.0;
+  double head_pose = 0.0;
+  double tracking = 0.0;
+  double total() const { return extraction + triangulation + head_pose + tracking; }
+};
+
+struct PipelineFrame {
+  BlobFrame blobs;
+  CandidateFrame candidates;       // camera frame
+  HeadPoseEstimate head;
+  CandidateFrame head_candidates;  // head frame; empty while the head is lost
+  MarkerFrame markers;             // head frame
+  StageTimes times;
+};
+
+class Pipeline {
+ public:
+  // Throws std::invalid_argument naming the stage and field of any bad configuration.
+  explicit Pipeline(const PipelineConfig& config);
+
+  // Runs every stage on one image. The returned frame is reused by the next call.
+  const PipelineFrame& process(const cv::Mat& image, PixelFormat format, double stamp, std::uint32_t frame);
+  // Runs the stages after extraction (for blobs from elsewhere, e.g. a Blobs topic or ground truth).
+  const PipelineFrame& processBlobs(const BlobFrame& blobs);
+  // Forget all temporal state (head filters, marker tracks).
+  void reset();
+
+  const PipelineConfig& config() const { return config_; }
+  const MarkerExtractor& extractor() const { return *extractor_; }
+  const CandidateTriangulator& triangulator() const { return *triangulator_; }
+
+ private:
+  void runAfterExtraction();
+
+  PipelineConfig config_;
+  std::unique_ptr<MarkerExtractor> extractor_;
+  std::unique_ptr<CandidateTriangulator> triangulator_;
+  std::unique_ptr<HeadPoseEstimator> head_pose_;
+  std::unique_ptr<MarkerTracker> tracker_;
+  PipelineFrame out_;
+};
+
+// Seconds of CPU time used by the calling thread (for per-stage figures that do not count the
+// time other processes take).
+double threadCpuSeconds();
+
+}  // namespace core
+}  // namespace mirror_mocap

@@ -1,0 +1,88 @@
+#include "mirror_mocap/core/pipeline.h"
+
+#include <ctime>
+#include <stdexcept>
+
+namespace mirror_mocap {
+namespace core {
+
+double threadCpuSeconds() {
+  timespec ts{};
+  clock_gettime(CLOCK_THREAD_CPUTIME_ID, &ts);
+  return static_cast<double>(ts.tv_sec) + 1e-9 * static_cast<double>(ts.tv_nsec);
+}
+
+namespace {
+template <typename Make>
+auto makeStage(const char* stage, Make&& make) {
+  try {
+    return make();
+  } catch (const std::invalid_argument& e) {
+    throw std::invalid_argument(std::string(stage) + ": " + e.what());
+  }
+}
+}  // namespace
+
+Pipeline::Pipeline(const PipelineConfig& config) : config_(config) {
+  extractor_ = makeStage("extraction", [&] {
+    return std::make_unique<MarkerExtractor>(config_.colours, config_.rig, config_.extraction);
+  });
+  triangulator_ = makeStage("triangulation", [&] {
+    return std::make_unique<CandidateTriangulator>(config_.rig, config_.triangulation);
+  });
+  head_pose_ = makeStage("head_pose", [&] {
+    return std::make_unique<HeadPoseEstimator>(config_.layout, config_.head_pose);
+  });
+  tracker_ = makeStage("tracking", [&] { return std::make_unique<MarkerTracker>(config_.layout, config_.tracking); });
+}
+
+void Pipeline::reset() {
+  head_pose_->reset();
+  tracker_->reset();
+}
+
+const PipelineFrame& Pipeline::process(const cv::Mat& image, PixelFormat format, double stamp, std::uint32_t frame) {
+  const double t0 = threadCpuSeconds();
+  out_.blobs.stamp = stamp;
+  out_.blobs.frame = frame;
+  extractor_->extract(image, format, out_.blobs);
+  out_.times.extraction = threadCpuSeconds() - t0;
+  runAfterExtraction();
+  return out_;
+}
+
+const PipelineFrame& Pipeline::processBlobs(const BlobFrame& blobs) {
+  out_.blobs = blobs;
+  out_.times.extraction = 0.0;
+  runAfterExtraction();
+  return out_;
+}
+
+void Pipeline::runAfterExtraction() {
+  double t = threadCpuSeconds();
+  triangulator_->triangulate(out_.blobs, out_.candidates);
+  out_.candidates.stamp = out_.blobs.stamp;
+  out_.candidates.frame = out_.blobs.frame;
+  double now = threadCpuSeconds();
+  out_.times.triangulation = now - t;
+  t = now;
+
+  out_.head = head_pose_->process(out_.candidates);
+  if (out_.head.status != HeadPoseStatus::Lost) {
+    out_.head_candidates = toHeadFrame(out_.candidates, out_.head.pose);
+  } else {
+    // No head frame to express candidates in: the tracker sees an empty frame and estimates.
+    out_.head_candidates.candidates.clear();
+  }
+  out_.head_candidates.stamp = out_.blobs.stamp;
+  out_.head_candidates.frame = out_.blobs.frame;
+  now = threadCpuSeconds();
+  out_.times.head_pose = now - t;
+  t = now;
+
+  out_.markers = tracker_->process(out_.head_candidates);
+  out_.times.tracking = threadCpuSeconds() - t;
+}
+
+}  // namespace core
+}  // namespace mirror_mocap
