@@ -136,6 +136,9 @@ foreach(tool_src ${MIRROR_MOCAP_TOOL_SOURCES})
   set_target_properties(mirror_mocap_${tool_name} PROPERTIES OUTPUT_NAME ${tool_name})
   target_link_libraries(mirror_mocap_${tool_name} mirror_mocap_ros ${catkin_LIBRARIES})
   target_compile_options(mirror_mocap_${tool_name} PRIVATE ${MIRROR_MOCAP_WARNINGS})
+  # Default config files of the tools: the package's own config/.
+  target_compile_definitions(mirror_mocap_${tool_name} PRIVATE
+    MIRROR_MOCAP_PACKAGE_SOURCE_DIR="${MIRROR_MOCAP_REAL_SOURCE_DIR}")
   list(APPEND MIRROR_MOCAP_EXECUTABLES mirror_mocap_${tool_name})
 endforeach()
 
