@@ -29,7 +29,10 @@ int run(const std::string& command) {
 }  // namespace
 
 TEST(SimBag, ToolWritesEveryTopicAtTheCameraRate) {
-  const std::string dir = testing::TempDir();
+  // A folder of its own: test runs of other checkouts may run at the same time.
+  char tmpl[] = "/tmp/mirror_mocap_sim_bag_XXXXXX";
+  ASSERT_NE(mkdtemp(tmpl), nullptr);
+  const std::string dir = tmpl;
   const std::string bag_path = dir + "/sim_bag_test.bag", png = dir + "/sim_bag_test.png";
   std::remove(png.c_str());
   ASSERT_EQ(run(tool + " --out " + bag_path + " --frames 30 --seed 3 --png-frame 5 " + png), 0);
