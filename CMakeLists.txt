@@ -172,10 +172,21 @@ if(CATKIN_ENABLE_TESTING)
 
   # ROS-level tests: test/ros/NAME.test with an optional gtest node test/ros/NAME.cpp.
   find_package(rostest REQUIRED)
+  # A simulated clip for the bag-playback rostest of track.launch, made when the tests are built.
+  set(MIRROR_MOCAP_TEST_CLIP ${CMAKE_CURRENT_BINARY_DIR}/test_clip.bag)
+  add_custom_command(OUTPUT ${MIRROR_MOCAP_TEST_CLIP}
+    COMMAND mirror_mocap_simulate --out ${MIRROR_MOCAP_TEST_CLIP} --frames 300 --seed 1
+            --layout-out ${CMAKE_CURRENT_BINARY_DIR}/test_clip.layout.yaml
+    DEPENDS mirror_mocap_simulate)
+  add_custom_target(mirror_mocap_test_clip DEPENDS ${MIRROR_MOCAP_TEST_CLIP})
+  add_dependencies(tests mirror_mocap_test_clip)
   file(GLOB MIRROR_MOCAP_ROSTESTS CONFIGURE_DEPENDS test/ros/*.test)
   foreach(rostest_file ${MIRROR_MOCAP_ROSTESTS})
     get_filename_component(test_name ${rostest_file} NAME_WE)
-    if(EXISTS "${PROJECT_SOURCE_DIR}/test/ros/${test_name}.cpp")
+    if(test_name STREQUAL "track_launch_bag")
+      add_rostest(test/ros/${test_name}.test ARGS bag:=${MIRROR_MOCAP_TEST_CLIP}
+                  layout:=${CMAKE_CURRENT_BINARY_DIR}/test_clip.layout.yaml DEPENDENCIES mirror_mocap_test_clip)
+    elseif(EXISTS "${PROJECT_SOURCE_DIR}/test/ros/${test_name}.cpp")
       add_rostest_gtest(mirror_mocap_${test_name} test/ros/${test_name}.test test/ros/${test_name}.cpp)
       target_link_libraries(mirror_mocap_${test_name} mirror_mocap_ros ${catkin_LIBRARIES})
       target_compile_options(mirror_mocap_${test_name} PRIVATE ${MIRROR_MOCAP_WARNINGS})

@@ -17,6 +17,7 @@
   <arg name="head_frame" default="head"/>
   <arg name="sim_frames" default="0" doc="simulated rig: frames to publish (0 = endless)"/>
   <arg name="sim_seed" default="1" doc="simulated rig: random seed (must match the layout's)"/>
+  <arg name="bag_delay" default="0.2" doc="rosbag play --delay: seconds it waits after advertising each topic (lets subscribers connect)"/>
   <arg name="standalone" default="false" doc="run each stage as its own process instead of nodelets in one manager"/>
 
   <arg name="simulated" value="$(eval camera == '' and bag == '')"/>
@@ -35,7 +36,7 @@
       <param name="seed" value="$(arg sim_seed)"/>
     </node>
   </group>
-  <node if="$(eval bag != '')" pkg="rosbag" type="play" name="player" args="--clock --quiet $(arg bag)" required="true"/>
+  <node if="$(eval bag != '')" pkg="rosbag" type="play" name="player" args="--clock --quiet --delay=$(arg bag_delay) $(arg bag)" required="true"/>
 
   <node pkg="nodelet" type="nodelet" name="extraction" output="screen"
         args="$(eval ('standalone' if standalone else 'load') + ' mirror_mocap/ExtractionNodelet ' + ('' if standalone else manager))">

@@ -124,9 +124,9 @@ TEST(TrackLaunch, MarkersMatchGroundTruth) {
   EXPECT_EQ(lost, 0u);
   // Most markers are measured: at most a fifth of the samples estimated (hidden in the views).
   EXPECT_GT(tracked_sq.size(), 4 * estimated_sq.size());
-  // Camera-frame error includes the head-pose error, so slightly above the tracker's own limits.
-  EXPECT_LT(tracked_rms, 0.0008);
-  EXPECT_LT(estimated_rms, 0.003);
+  // The tracking issue's limits, here in the camera frame (so including the head-pose error).
+  EXPECT_LT(tracked_rms, 0.0005);
+  EXPECT_LT(estimated_rms, 0.002);
 }
 
 int main(int argc, char** argv) {
