@@ -1,5 +1,6 @@
 #include "mirror_mocap/sim/simulator.h"
 
+#include <opencv2/imgcodecs.hpp>
 #include <opencv2/imgproc.hpp>
 
 #include <algorithm>
@@ -288,6 +289,11 @@ void Simulator::Impl::setup() {
     throw std::invalid_argument("motion_start_s must be >= 0");
   }
   if (!(opt.face_scale >= 0.5 && opt.face_scale <= 2.0)) throw std::invalid_argument("face_scale must be in 0.5..2");
+  if (!(opt.shot_noise >= 0.0 && opt.shot_noise <= 8.0)) throw std::invalid_argument("shot_noise must be in 0..8");
+  if (opt.chroma_subsampling != "none" && opt.chroma_subsampling != "4:2:0" && opt.chroma_subsampling != "4:1:1") {
+    throw std::invalid_argument("chroma_subsampling must be none, 4:2:0 or 4:1:1 (got '" + opt.chroma_subsampling + "')");
+  }
+  if (opt.jpeg_quality < 0 || opt.jpeg_quality > 100) throw std::invalid_argument("jpeg_quality must be in 0..100");
   if (!(rig.fps > 0.0) || rig.camera.width() <= 0) throw std::invalid_argument("rig has no valid camera or frame rate");
   expression = parseExpression(opt.expression);
 
@@ -788,6 +794,56 @@ FrameTruth Simulator::truthWithHeadPose(std::uint32_t frame, const Eigen::Isomet
   return impl_->evaluate(frame, frame / impl_->rig.fps, &head_pose);
 }
 
+namespace {
+
+// Shot noise, chroma subsampling and compression (SimOptions) on a rendered BGR frame.
+void applyRecordingEffects(const SimOptions& opt, std::uint32_t frame, cv::Mat& bgr) {
+  if (opt.shot_noise > 0.0) {
+    std::mt19937 rng(opt.seed * 40503u ^ (frame * 2246822519u + 0x85ebca6bu));
+    std::normal_distribution<float> gauss(0.0f, 1.0f);
+    const float k = static_cast<float>(opt.shot_noise);
+    for (int y = 0; y < bgr.rows; ++y) {
+      std::uint8_t* row = bgr.ptr<std::uint8_t>(y);
+      for (int c = 0; c < 3 * bgr.cols; ++c)
+        if (row[c] > 0) row[c] = cv::saturate_cast<std::uint8_t>(row[c] + k * std::sqrt(float(row[c])) * gauss(rng));
+    }
+  }
+  if (opt.chroma_subsampling != "none") {
+    // Full-resolution luma, chroma averaged over 2x2 (4:2:0) or 4x1 (4:1:1) blocks and replicated
+    // back, as a camcorder records and a decoder without chroma interpolation shows it.
+    const int bx = opt.chroma_subsampling == "4:2:0" ? 2 : 4, by = opt.chroma_subsampling == "4:2:0" ? 2 : 1;
+    cv::Mat ycc;
+    cv::cvtColor(bgr, ycc, cv::COLOR_BGR2YCrCb);
+    for (int y0 = 0; y0 < ycc.rows; y0 += by)
+      for (int x0 = 0; x0 < ycc.cols; x0 += bx) {
+        const int y1 = std::min(ycc.rows, y0 + by), x1 = std::min(ycc.cols, x0 + bx);
+        int sum_cr = 0, sum_cb = 0;
+        for (int y = y0; y < y1; ++y)
+          for (int x = x0; x < x1; ++x) {
+            const cv::Vec3b& p = ycc.at<cv::Vec3b>(y, x);
+            sum_cr += p[1];
+            sum_cb += p[2];
+          }
+        const int n = (y1 - y0) * (x1 - x0);
+        const auto cr = static_cast<std::uint8_t>((sum_cr + n / 2) / n), cb = static_cast<std::uint8_t>((sum_cb + n / 2) / n);
+        for (int y = y0; y < y1; ++y)
+          for (int x = x0; x < x1; ++x) {
+            cv::Vec3b& p = ycc.at<cv::Vec3b>(y, x);
+            p[1] = cr;
+            p[2] = cb;
+          }
+      }
+    cv::cvtColor(ycc, bgr, cv::COLOR_YCrCb2BGR);
+  }
+  if (opt.jpeg_quality > 0) {
+    std::vector<std::uint8_t> encoded;
+    cv::imencode(".jpg", bgr, encoded, {cv::IMWRITE_JPEG_QUALITY, opt.jpeg_quality});
+    bgr = cv::imdecode(encoded, cv::IMREAD_COLOR);
+  }
+}
+
+}  // namespace
+
 void Simulator::render(const FrameTruth& truth, cv::Mat& bgr) const {
   const Impl& im = *impl_;
   im.renderInto(truth, bgr);
@@ -808,6 +864,7 @@ void Simulator::render(const FrameTruth& truth, cv::Mat& bgr) const {
       for (int k = 0; k < 3 * bgr.cols; ++k) row[k] = cv::saturate_cast<std::uint8_t>(row[k] + n[k]);
     }
   }
+  applyRecordingEffects(im.opt, truth.frame, bgr);
 }
 
 core::BlobFrame Simulator::truthBlobs(const FrameTruth& truth) const {

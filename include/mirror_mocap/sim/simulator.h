@@ -40,6 +40,17 @@ struct SimOptions {
   double motion_start_s = 0.0;         // where in the motion file the clip starts (seconds)
   double face_scale = 1.0;             // scale of the canonical face mesh (1: its adult size)
   bool occlusion = true;               // depth test against the face (false: only facing and mirror extent)
+
+  // Camera and recording effects of real footage (all off by default), applied after the noise in
+  // this order: chroma subsampling, then compression.
+  // Signal-dependent (shot / path-tracing sampling) noise: sigma = shot_noise * sqrt(level) grey
+  // levels per channel, on top of noise_sigma.
+  double shot_noise = 0.0;
+  // Chroma subsampling of a camcorder's YCbCr recording: "none", "4:2:0" (chroma at half
+  // resolution both ways, DV PAL / MPEG) or "4:1:1" (quarter horizontal resolution, DV NTSC).
+  std::string chroma_subsampling = "none";
+  // JPEG quality 1..100 of an intra-frame (MJPEG / DV-like) compression of each frame; 0: none.
+  int jpeg_quality = 0;
 };
 
 // Everything true about one frame.
