@@ -289,7 +289,9 @@ void Simulator::Impl::setup() {
     throw std::invalid_argument("motion_start_s must be >= 0");
   }
   if (!(opt.face_scale >= 0.5 && opt.face_scale <= 2.0)) throw std::invalid_argument("face_scale must be in 0.5..2");
-  if (!(opt.shot_noise >= 0.0 && opt.shot_noise <= 8.0)) throw std::invalid_argument("shot_noise must be in 0..8");
+  if (!(opt.skin_noise >= 0.0 && opt.skin_noise <= 1.0)) throw std::invalid_argument("skin_noise must be in 0..1");
+  if (!(opt.marker_edge_px >= 0.5 && opt.marker_edge_px <= 6.0)) throw std::invalid_argument("marker_edge_px must be in 0.5..6");
+  if (!(opt.marker_gain > 0.0 && opt.marker_gain <= 4.0)) throw std::invalid_argument("marker_gain must be in (0, 4]");
   if (opt.chroma_subsampling != "none" && opt.chroma_subsampling != "4:2:0" && opt.chroma_subsampling != "4:1:1") {
     throw std::invalid_argument("chroma_subsampling must be none, 4:2:0 or 4:1:1 (got '" + opt.chroma_subsampling + "')");
   }
@@ -685,6 +687,31 @@ FrameTruth Simulator::Impl::evaluate(std::uint32_t frame, double t, const Eigen:
   return truth;
 }
 
+namespace {
+
+// Per-pixel noise that depends only on (x, y, frame, seed): the rasteriser visits pixels in no
+// fixed order across views, so a hash keeps renders reproducible.
+std::uint32_t hashPixel(int x, int y, std::uint32_t frame, std::uint32_t seed) {
+  std::uint32_t h = static_cast<std::uint32_t>(x) * 0x8da6b343u ^ static_cast<std::uint32_t>(y) * 0xd8163841u ^
+                    frame * 0xcb1ab31fu ^ seed * 0x165667b1u;
+  h ^= h >> 15;
+  h *= 0x2c1b3c6du;
+  h ^= h >> 12;
+  return h;
+}
+// Approximately standard normal: the sum of four uniform bytes of successive hashes, centred and
+// scaled (variance of a uniform 0..255 byte: 5461.25).
+float gaussianFromHash(std::uint32_t* h) {
+  *h ^= *h << 13;
+  *h ^= *h >> 17;
+  *h ^= *h << 5;
+  const std::uint32_t v = *h;
+  const int sum = int(v & 255u) + int((v >> 8) & 255u) + int((v >> 16) & 255u) + int(v >> 24);
+  return static_cast<float>((sum - 510.0) / std::sqrt(4.0 * 5461.25));
+}
+
+}  // namespace
+
 void Simulator::Impl::renderInto(const FrameTruth& truth, cv::Mat& bgr) const {
   const int W = rig.camera.width(), H = rig.camera.height();
   bgr.create(H, W, CV_8UC3);
@@ -705,6 +732,7 @@ void Simulator::Impl::renderInto(const FrameTruth& truth, cv::Mat& bgr) const {
   ViewGeometry g;
   DepthBuffer depth;
   const auto& tris = face.mesh.triangles;
+  const float skin_noise = static_cast<float>(opt.skin_noise);
   for (int vi = 0; vi < core::kNumViews; ++vi) {
     const core::View view = static_cast<core::View>(vi);
     const cv::Mat1b* mask = view == core::View::Frontal ? nullptr : &mirror_mask[vi - 1];
@@ -724,14 +752,23 @@ void Simulator::Impl::renderInto(const FrameTruth& truth, cv::Mat& bgr) const {
       *d = iz;
       float level = static_cast<float>(b0 * shade[tri[0]] + b1 * shade[tri[1]] + b2 * shade[tri[2]]);
       if (!face.skin[t]) level *= 0.35f;  // eyes and mouth opening are darker
-      const std::uint8_t v8 = cv::saturate_cast<std::uint8_t>(gain * level);
+      const float v = gain * level;
       cv::Vec3b& px = bgr.at<cv::Vec3b>(y, x);
-      // Dark skin tone (BGR).
-      px = cv::Vec3b(cv::saturate_cast<std::uint8_t>(v8 * 0.85f), cv::saturate_cast<std::uint8_t>(v8 * 0.92f), v8);
+      // Dark skin tone (BGR), with the sampling noise of a lit surface when asked for.
+      if (skin_noise > 0.0f) {
+        std::uint32_t h = hashPixel(x, y, truth.frame, opt.seed);
+        const float tone[3] = {0.85f, 0.92f, 1.0f};
+        for (int ch = 0; ch < 3; ++ch) {
+          px[ch] = cv::saturate_cast<std::uint8_t>(v * tone[ch] * (1.0f + skin_noise * gaussianFromHash(&h)));
+        }
+      } else {
+        const std::uint8_t v8 = cv::saturate_cast<std::uint8_t>(v);
+        px = cv::Vec3b(cv::saturate_cast<std::uint8_t>(v8 * 0.85f), cv::saturate_cast<std::uint8_t>(v8 * 0.92f), v8);
+      }
     });
   }
   // Markers: anti-aliased emissive discs in their class colour.
-  const double edge = 1.5;  // pixels over which a disc's edge fades (optics + sensor blur)
+  const double edge = opt.marker_edge_px;  // pixels over which a disc's edge fades (optics + sensor blur)
   for (size_t i = 0; i < truth.positions.size(); ++i) {
     const auto& rgb = kClassRgb[layout.markers[i].colour_class];
     for (int vi = 0; vi < core::kNumViews; ++vi) {
@@ -741,7 +778,7 @@ void Simulator::Impl::renderInto(const FrameTruth& truth, cv::Mat& bgr) const {
       const double r = markerRadiusPx(p);
       const Eigen::Vector2d c = truth.pixels[i][vi];
       // Bright fluorescence nearly saturates the sensor: a little white mixes into the colour.
-      const double gain = 1.15 * 255.0 * brightness[i] * (view == core::View::Frontal ? 1.0 : kMirrorReflectance);
+      const double gain = opt.marker_gain * 1.15 * 255.0 * brightness[i] * (view == core::View::Frontal ? 1.0 : kMirrorReflectance);
       const double reach = r + edge;
       const int x0 = std::max(0, static_cast<int>(std::floor(c.x() - reach)));
       const int x1 = std::min(W - 1, static_cast<int>(std::ceil(c.x() + reach)));
@@ -796,18 +833,8 @@ FrameTruth Simulator::truthWithHeadPose(std::uint32_t frame, const Eigen::Isomet
 
 namespace {
 
-// Shot noise, chroma subsampling and compression (SimOptions) on a rendered BGR frame.
-void applyRecordingEffects(const SimOptions& opt, std::uint32_t frame, cv::Mat& bgr) {
-  if (opt.shot_noise > 0.0) {
-    std::mt19937 rng(opt.seed * 40503u ^ (frame * 2246822519u + 0x85ebca6bu));
-    std::normal_distribution<float> gauss(0.0f, 1.0f);
-    const float k = static_cast<float>(opt.shot_noise);
-    for (int y = 0; y < bgr.rows; ++y) {
-      std::uint8_t* row = bgr.ptr<std::uint8_t>(y);
-      for (int c = 0; c < 3 * bgr.cols; ++c)
-        if (row[c] > 0) row[c] = cv::saturate_cast<std::uint8_t>(row[c] + k * std::sqrt(float(row[c])) * gauss(rng));
-    }
-  }
+// Chroma subsampling and compression (SimOptions) of a rendered BGR frame.
+void applyRecordingEffects(const SimOptions& opt, cv::Mat& bgr) {
   if (opt.chroma_subsampling != "none") {
     // Full-resolution luma, chroma averaged over 2x2 (4:2:0) or 4x1 (4:1:1) blocks and replicated
     // back, as a camcorder records and a decoder without chroma interpolation shows it.
@@ -864,7 +891,7 @@ void Simulator::render(const FrameTruth& truth, cv::Mat& bgr) const {
       for (int k = 0; k < 3 * bgr.cols; ++k) row[k] = cv::saturate_cast<std::uint8_t>(row[k] + n[k]);
     }
   }
-  applyRecordingEffects(im.opt, truth.frame, bgr);
+  applyRecordingEffects(im.opt, bgr);
 }
 
 core::BlobFrame Simulator::truthBlobs(const FrameTruth& truth) const {

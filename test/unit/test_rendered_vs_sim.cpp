@@ -156,13 +156,58 @@ sim::SimOptions clipOptions() {
   return o;
 }
 
-// What the render shows and the default simulator lacks (measured below): sampling noise that
-// grows with the signal.
+// What the render shows and the default simulator lacks (measured below): sampling noise on the
+// lit skin but little on black, wider blob edges (pixel filter), brighter markers.
 sim::SimOptions realisticOptions() {
   sim::SimOptions o = clipOptions();
-  o.noise_sigma = 1.0;
-  o.shot_noise = 0.6;
+  o.noise_sigma = 1.4;
+  o.skin_noise = 0.18;
+  o.marker_edge_px = 2.5;
+  o.marker_gain = 1.1;
   return o;
+}
+
+// Extraction on a simulated clip against the simulator's truth blobs, with the rendered clip's
+// rules: uncrowded (no same-class truth blob within 5 px) truth blobs found within 1.5 px, RMS.
+void simExtraction(const sim::SimOptions& options, const char* name) {
+  sim::Simulator simulator(loadRig(rt::fixtureDir() + "/rig.yaml"), options);
+  MarkerExtractor extractor(loadColourClasses(MIRROR_MOCAP_SOURCE_DIR "/config/colours.yaml"), simulator.rig(),
+                            ExtractionParams{});
+  long visible = 0, found = 0, crowded = 0, blobs = 0, spurious = 0;
+  double sq = 0.0;
+  for (std::uint32_t k = 0; k < 180; k += 12) {
+    const sim::FrameTruth truth = simulator.truth(k);
+    cv::Mat img;
+    simulator.render(truth, img);
+    BlobFrame bf;
+    extractor.extract(img, PixelFormat::Bgr8, bf);
+    const BlobFrame tb = simulator.truthBlobs(truth);
+    for (const Blob& t : tb.blobs) {
+      bool is_crowded = false;
+      for (const Blob& o : tb.blobs)
+        is_crowded |= &o != &t && o.view == t.view && o.colour_class == t.colour_class && std::hypot(o.x - t.x, o.y - t.y) < 5.0;
+      if (is_crowded) {
+        ++crowded;
+        continue;
+      }
+      ++visible;
+      double best = 1.5;
+      for (const Blob& b : bf.blobs)
+        if (b.view == t.view && b.colour_class == t.colour_class) best = std::min(best, std::hypot(b.x - t.x, b.y - t.y));
+      if (best < 1.5) ++found, sq += best * best;
+    }
+    for (const Blob& b : bf.blobs) {
+      ++blobs;
+      double nearest = 1e9;
+      for (const Blob& t : tb.blobs)
+        if (t.view == b.view) nearest = std::min(nearest, std::hypot(b.x - t.x, b.y - t.y));
+      spurious += nearest > 3.0;
+    }
+  }
+  std::printf("[ compare ] %-22s extraction: uncrowded %ld found %.4f centroid RMS %.3f px | crowded %.1f %% | spurious %.4f\n",
+              name, visible, double(found) / visible, std::sqrt(sq / found), 100.0 * crowded / (crowded + visible),
+              double(spurious) / blobs);
+  EXPECT_GE(double(found) / visible, 0.99) << name;
 }
 
 // A histogram panel (bars) of two samples over [lo, hi).
@@ -242,16 +287,24 @@ TEST(RenderedVsSimulated, ImageStatistics) {
   const ClipStats c = measure(camcorder_clip, sim_classes, rig);
   print("rendered", r);
   print("simulated (default)", d);
-  print("simulated (noise)", s);
+  print("simulated (realistic)", s);
   print("simulated (+4:1:1 jpeg90)", c);
+  simExtraction(clipOptions(), "simulated (default)");
+  simExtraction(realisticOptions(), "simulated (realistic)");
+  simExtraction(camcorder, "simulated (+4:1:1 jpeg90)");
   if (const char* dir = std::getenv("MIRROR_MOCAP_WRITE_FIGURES")) writeFigures(dir, rendered[0], realistic_clip[0], r, s);
 
   // The render's marker blobs: a few pixels each, as the rig's optics make them.
   EXPECT_GT(median(r.areas), 4.0);
   EXPECT_LT(median(r.areas), 30.0);
-  // The realistic options bring the simulator's skin noise within a factor 1.5 of the render's
-  // (the default's flat 2-level Gaussian noise is the same on skin and black).
-  EXPECT_LT(std::abs(std::log(s.skin_noise / r.skin_noise)), std::log(1.5));
+  // The realistic options bring the simulator's noise on skin and on black, and its blob areas,
+  // within 20 % of the render's (the default's flat Gaussian noise is the same on skin and black,
+  // its blobs smaller).
+  auto near = [](double a, double b) { return std::abs(std::log(a / b)) < std::log(1.2); };
+  EXPECT_TRUE(near(s.skin_noise, r.skin_noise)) << s.skin_noise << " vs " << r.skin_noise;
+  EXPECT_TRUE(near(s.background_noise, r.background_noise)) << s.background_noise << " vs " << r.background_noise;
+  EXPECT_TRUE(near(median(s.areas), median(r.areas))) << median(s.areas) << " vs " << median(r.areas);
+  EXPECT_FALSE(near(d.skin_noise, r.skin_noise) && near(median(d.areas), median(r.areas)));
   // Chroma subsampling spreads the classes' colours (rim pixels take neighbours' chroma).
   for (int k = 0; k < 4; ++k) EXPECT_GT(c.colour_spread[k], s.colour_spread[k]) << "class " << k;
 }

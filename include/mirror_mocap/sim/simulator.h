@@ -41,15 +41,21 @@ struct SimOptions {
   double face_scale = 1.0;             // scale of the canonical face mesh (1: its adult size)
   bool occlusion = true;               // depth test against the face (false: only facing and mirror extent)
 
-  // Camera and recording effects of real footage (all off by default), applied after the noise in
-  // this order: chroma subsampling, then compression.
-  // Signal-dependent (shot / path-tracing sampling) noise: sigma = shot_noise * sqrt(level) grey
-  // levels per channel, on top of noise_sigma.
-  double shot_noise = 0.0;
-  // Chroma subsampling of a camcorder's YCbCr recording: "none", "4:2:0" (chroma at half
-  // resolution both ways, DV PAL / MPEG) or "4:1:1" (quarter horizontal resolution, DV NTSC).
+  // Realism measured on the physically rendered clip (README "Rendered footage"); the defaults
+  // keep the original look.
+  // Sampling noise of lit surfaces (a path tracer's, or a sensor's at low light): relative sigma of
+  // the skin's radiance per pixel and channel (0.18 in the Cycles render); the emissive markers
+  // and the black surroundings keep only noise_sigma.
+  double skin_noise = 0.0;
+  // Width (pixels) of the ramp over which a marker disc's edge fades: optics, pixel filter and
+  // sensor blur (the render's Blackman-Harris 1.5 px filter widens blobs like about 2.5).
+  double marker_edge_px = 1.5;
+  double marker_gain = 1.0;  // scales every marker's emitted brightness (the render's saturate: 1.15)
+  // Recording effects of a camcorder, applied after the noise in this order:
+  // chroma subsampling of its YCbCr recording: "none", "4:2:0" (chroma at half resolution both
+  // ways, DV PAL / MPEG) or "4:1:1" (quarter horizontal resolution, DV NTSC);
   std::string chroma_subsampling = "none";
-  // JPEG quality 1..100 of an intra-frame (MJPEG / DV-like) compression of each frame; 0: none.
+  // then an intra-frame (MJPEG / DV-like) JPEG compression of this quality 1..100; 0: none.
   int jpeg_quality = 0;
 };
 
