@@ -40,6 +40,23 @@ struct SimOptions {
   double motion_start_s = 0.0;         // where in the motion file the clip starts (seconds)
   double face_scale = 1.0;             // scale of the canonical face mesh (1: its adult size)
   bool occlusion = true;               // depth test against the face (false: only facing and mirror extent)
+
+  // Realism measured on the physically rendered clip (README "Rendered footage"); the defaults
+  // keep the original look.
+  // Sampling noise of lit surfaces (a path tracer's, or a sensor's at low light): relative sigma of
+  // the skin's radiance per pixel and channel (0.18 in the Cycles render); the emissive markers
+  // and the black surroundings keep only noise_sigma.
+  double skin_noise = 0.0;
+  // Width (pixels) of the ramp over which a marker disc's edge fades: optics, pixel filter and
+  // sensor blur (the render's Blackman-Harris 1.5 px filter widens blobs like about 2.5).
+  double marker_edge_px = 1.5;
+  double marker_gain = 1.0;  // scales every marker's emitted brightness (the render's saturate: 1.15)
+  // Recording effects of a camcorder, applied after the noise in this order:
+  // chroma subsampling of its YCbCr recording: "none", "4:2:0" (chroma at half resolution both
+  // ways, DV PAL / MPEG) or "4:1:1" (quarter horizontal resolution, DV NTSC);
+  std::string chroma_subsampling = "none";
+  // then an intra-frame (MJPEG / DV-like) JPEG compression of this quality 1..100; 0: none.
+  int jpeg_quality = 0;
 };
 
 // Everything true about one frame.
