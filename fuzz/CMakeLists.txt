@@ -19,7 +19,8 @@ get_filename_component(repo "${PROJECT_SOURCE_DIR}/.." REALPATH)
 set(MIRROR_MOCAP_MSG_INCLUDE_DIR "" CACHE PATH "catkin devel/include holding mirror_mocap's generated message headers")
 
 find_package(Eigen3 REQUIRED)
-find_package(OpenCV REQUIRED COMPONENTS core imgproc)
+# The same components as the package (the simulator encodes JPEG, frame sources read video).
+find_package(OpenCV REQUIRED COMPONENTS core imgproc imgcodecs calib3d videoio)
 
 # Stop at the first sanitizer report (a report is a failed run, not a warning).
 set(sanitizers -fsanitize=address,undefined -fno-sanitize-recover=all -fno-omit-frame-pointer)
