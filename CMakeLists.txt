@@ -103,6 +103,9 @@ file(GLOB MIRROR_MOCAP_ROS_SOURCES CONFIGURE_DEPENDS src/ros/*.cpp)
 add_library(mirror_mocap_ros SHARED ${MIRROR_MOCAP_ROS_SOURCES})
 target_link_libraries(mirror_mocap_ros PUBLIC mirror_mocap_sim ${catkin_LIBRARIES})
 target_compile_options(mirror_mocap_ros PRIVATE ${MIRROR_MOCAP_WARNINGS})
+# Fallback for packageDirectory() when the package is not on ROS_PACKAGE_PATH.
+target_compile_definitions(mirror_mocap_ros PRIVATE
+  MIRROR_MOCAP_PACKAGE_SOURCE_DIR="${MIRROR_MOCAP_REAL_SOURCE_DIR}")
 add_dependencies(mirror_mocap_ros ${PROJECT_NAME}_generate_messages_cpp)
 if(MIRROR_MOCAP_CFG_FILES)
   add_dependencies(mirror_mocap_ros ${PROJECT_NAME}_gencfg)
@@ -136,9 +139,6 @@ foreach(tool_src ${MIRROR_MOCAP_TOOL_SOURCES})
   set_target_properties(mirror_mocap_${tool_name} PROPERTIES OUTPUT_NAME ${tool_name})
   target_link_libraries(mirror_mocap_${tool_name} mirror_mocap_ros ${catkin_LIBRARIES})
   target_compile_options(mirror_mocap_${tool_name} PRIVATE ${MIRROR_MOCAP_WARNINGS})
-  # Default config files of the tools: the package's own config/.
-  target_compile_definitions(mirror_mocap_${tool_name} PRIVATE
-    MIRROR_MOCAP_PACKAGE_SOURCE_DIR="${MIRROR_MOCAP_REAL_SOURCE_DIR}")
   list(APPEND MIRROR_MOCAP_EXECUTABLES mirror_mocap_${tool_name})
 endforeach()
 

@@ -8,7 +8,6 @@
 #include <image_transport/image_transport.h>
 #include <nodelet/nodelet.h>
 #include <pluginlib/class_list_macros.hpp>
-#include <ros/package.h>
 #include <ros/ros.h>
 
 #include <opencv2/imgproc.hpp>
@@ -25,6 +24,7 @@
 #include "mirror_mocap/ExtractionConfig.h"
 #include "mirror_mocap/core/extraction.h"
 #include "mirror_mocap/ros/conversions.h"
+#include "mirror_mocap/ros/package_paths.h"
 #include "mirror_mocap/ros/frame_statistics.h"
 
 namespace mirror_mocap {
@@ -67,13 +67,8 @@ class ExtractionNodelet : public nodelet::Nodelet {
 void ExtractionNodelet::onInit() {
   ros::NodeHandle& nh = getNodeHandle();
   ros::NodeHandle& pnh = getPrivateNodeHandle();
-  std::string share;
-  try {
-    share = ros::package::getPath("mirror_mocap");
-  } catch (...) {
-  }
-  const std::string rig_file = pnh.param<std::string>("rig_file", share + "/config/rig.yaml");
-  const std::string colours_file = pnh.param<std::string>("colours_file", share + "/config/colours.yaml");
+  const std::string rig_file = pnh.param<std::string>("rig_file", defaultConfigFile("rig.yaml"));
+  const std::string colours_file = pnh.param<std::string>("colours_file", defaultConfigFile("colours.yaml"));
   core::RigConfig rig;
   std::vector<core::ColourClass> classes;
   try {

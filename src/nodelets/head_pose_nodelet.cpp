@@ -129,13 +129,10 @@ class HeadPoseNodelet : public nodelet::Nodelet {
         ts.transform = tf;
         broadcaster_->sendTransform(ts);
       }
-      auto pose = boost::make_shared<geometry_msgs::PoseStamped>();
-      pose->header.stamp = msg->header.stamp;
-      pose->header.frame_id = camera_frame_;
-      pose->pose.position.x = tf.translation.x;
-      pose->pose.position.y = tf.translation.y;
-      pose->pose.position.z = tf.translation.z;
-      pose->pose.orientation = tf.rotation;
+      std_msgs::Header pose_header;
+      pose_header.stamp = msg->header.stamp;
+      pose_header.frame_id = camera_frame_;
+      auto pose = boost::make_shared<geometry_msgs::PoseStamped>(conversions::toPoseStamped(est.pose, pose_header));
       pose_pub_.publish(pose);
     }
 

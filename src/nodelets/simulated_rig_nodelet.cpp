@@ -32,8 +32,8 @@
 #include "mirror_mocap/core/marker_layout.h"
 #include "mirror_mocap/core/rig.h"
 #include "mirror_mocap/ros/conversions.h"
+#include "mirror_mocap/ros/package_paths.h"
 #include "mirror_mocap/ros/frame_statistics.h"
-#include "mirror_mocap/sim/sim_data.h"
 #include "mirror_mocap/sim/simulator.h"
 
 namespace mirror_mocap {
@@ -45,7 +45,7 @@ class SimulatedRigNodelet : public nodelet::Nodelet {
     ros::NodeHandle& pnh = getPrivateNodeHandle();
 
     std::string rig_file;
-    pnh.param<std::string>("rig_file", rig_file, sim::defaultRigFile());
+    pnh.param<std::string>("rig_file", rig_file, defaultConfigFile("rig.yaml"));
     sim::SimOptions o;
     int seed = static_cast<int>(o.seed);
     pnh.param("num_markers", o.num_markers, o.num_markers);

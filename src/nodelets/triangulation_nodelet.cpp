@@ -7,7 +7,6 @@
 #include <diagnostic_updater/diagnostic_updater.h>
 #include <nodelet/nodelet.h>
 #include <pluginlib/class_list_macros.hpp>
-#include <ros/package.h>
 #include <ros/ros.h>
 
 #include <boost/thread/mutex.hpp>
@@ -21,6 +20,7 @@
 #include "mirror_mocap/core/rig.h"
 #include "mirror_mocap/core/triangulation.h"
 #include "mirror_mocap/ros/conversions.h"
+#include "mirror_mocap/ros/package_paths.h"
 #include "mirror_mocap/ros/frame_statistics.h"
 
 namespace mirror_mocap {
@@ -56,12 +56,7 @@ class TriangulationNodelet : public nodelet::Nodelet {
 void TriangulationNodelet::onInit() {
   ros::NodeHandle& nh = getNodeHandle();
   ros::NodeHandle& pnh = getPrivateNodeHandle();
-  std::string share;
-  try {
-    share = ros::package::getPath("mirror_mocap");
-  } catch (...) {
-  }
-  const std::string rig_file = pnh.param<std::string>("rig_file", share + "/config/rig.yaml");
+  const std::string rig_file = pnh.param<std::string>("rig_file", defaultConfigFile("rig.yaml"));
   try {
     rig_ = core::loadRig(rig_file);
   } catch (const std::exception& e) {

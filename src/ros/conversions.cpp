@@ -6,7 +6,6 @@
 namespace mirror_mocap {
 namespace conversions {
 
-namespace {
 geometry_msgs::Point toPoint(const Eigen::Vector3d& p) {
   geometry_msgs::Point out;
   out.x = p.x();
@@ -15,7 +14,6 @@ geometry_msgs::Point toPoint(const Eigen::Vector3d& p) {
   return out;
 }
 Eigen::Vector3d fromPoint(const geometry_msgs::Point& p) { return {p.x, p.y, p.z}; }
-}  // namespace
 
 void toMsg(const core::BlobFrame& in, Blobs& out) {
   out.frame = in.frame;
@@ -206,6 +204,17 @@ Eigen::Isometry3d fromTransformMsg(const geometry_msgs::Transform& msg) {
   pose.translate(Eigen::Vector3d(msg.translation.x, msg.translation.y, msg.translation.z));
   pose.rotate(Eigen::Quaterniond(msg.rotation.w, msg.rotation.x, msg.rotation.y, msg.rotation.z).normalized());
   return pose;
+}
+
+geometry_msgs::PoseStamped toPoseStamped(const Eigen::Isometry3d& pose, const std_msgs::Header& header) {
+  const geometry_msgs::Transform t = toTransformMsg(pose);
+  geometry_msgs::PoseStamped out;
+  out.header = header;
+  out.pose.position.x = t.translation.x;
+  out.pose.position.y = t.translation.y;
+  out.pose.position.z = t.translation.z;
+  out.pose.orientation = t.rotation;
+  return out;
 }
 
 }  // namespace conversions

@@ -11,7 +11,5 @@ std::string dataDirectory() {
   return MIRROR_MOCAP_DATA_DIR;
 }
 
-std::string defaultRigFile() { return dataDirectory() + "/../config/rig.yaml"; }
-
 }  // namespace sim
 }  // namespace mirror_mocap

@@ -26,6 +26,7 @@
 #include "mirror_mocap/core/pipeline.h"
 #include "mirror_mocap/core/trajectory_export.h"
 #include "mirror_mocap/ros/conversions.h"
+#include "mirror_mocap/ros/package_paths.h"
 
 namespace {
 
@@ -73,16 +74,6 @@ const char* kUsage =
     "  --no-progress         no progress bar\n"
     "  -h, --help            this text\n";
 
-std::string packageDir() {
-  // The tool lives in <ws>/devel/lib/mirror_mocap; the sources are found through the package path.
-  if (const char* env = std::getenv("MIRROR_MOCAP_PACKAGE_DIR")) return env;
-#ifdef MIRROR_MOCAP_PACKAGE_SOURCE_DIR
-  return MIRROR_MOCAP_PACKAGE_SOURCE_DIR;
-#else
-  return ".";
-#endif
-}
-
 bool fileExists(const std::string& path) { return std::ifstream(path).good(); }
 
 Options parse(int argc, char** argv) {
@@ -122,13 +113,12 @@ Options parse(int argc, char** argv) {
   }
   if (o.input.empty()) throw UsageError("no input clip given");
   if (o.output.empty()) throw UsageError("--out is required");
-  const std::string pkg = packageDir();
-  if (o.rig.empty()) o.rig = pkg + "/config/rig.yaml";
-  if (o.colours.empty()) o.colours = pkg + "/config/colours.yaml";
+  if (o.rig.empty()) o.rig = defaultConfigFile("rig.yaml");
+  if (o.colours.empty()) o.colours = defaultConfigFile("colours.yaml");
   if (o.layout.empty()) {
     std::string stem = o.input;
     if (stem.size() > 4 && stem.compare(stem.size() - 4, 4, ".bag") == 0) stem.resize(stem.size() - 4);
-    o.layout = fileExists(stem + ".layout.yaml") ? stem + ".layout.yaml" : pkg + "/config/simulated_layout.yaml";
+    o.layout = fileExists(stem + ".layout.yaml") ? stem + ".layout.yaml" : defaultConfigFile("simulated_layout.yaml");
   }
   return o;
 }
@@ -261,20 +251,16 @@ int run(const Options& o) {
       head_candidates.header.stamp = stamp;
       head_candidates.header.frame_id = o.head_frame;
       out.write("/candidates_head", stamp, head_candidates);
-      geometry_msgs::PoseStamped pose;
-      pose.header.stamp = stamp;
-      pose.header.frame_id = camera_frame;
-      const geometry_msgs::Transform t = conversions::toTransformMsg(f.head.pose);
-      pose.pose.position.x = t.translation.x;
-      pose.pose.position.y = t.translation.y;
-      pose.pose.position.z = t.translation.z;
-      pose.pose.orientation = t.rotation;
+      std_msgs::Header pose_header;
+      pose_header.stamp = stamp;
+      pose_header.frame_id = camera_frame;
+      const geometry_msgs::PoseStamped pose = conversions::toPoseStamped(f.head.pose, pose_header);
       out.write("/head_pose", stamp, pose);
       tf2_msgs::TFMessage tf;
       geometry_msgs::TransformStamped ts;
       ts.header = pose.header;
       ts.child_frame_id = o.head_frame;
-      ts.transform = t;
+      ts.transform = conversions::toTransformMsg(f.head.pose);
       tf.transforms.push_back(ts);
       out.write("/tf", stamp, tf);
     } else {

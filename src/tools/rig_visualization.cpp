@@ -1,22 +1,18 @@
 // Publishes the rig for rviz (latched): the camera's viewing frustum, the two finite mirror
 // rectangles and the face box, from a rig file, in the camera frame.
-//   rosrun mirror_mocap rig_visualization _rig_file:=config/rig.yaml
+//   rosrun mirror_mocap rig_visualization [_rig_file:=my_rig.yaml]   (default: the package's config/rig.yaml)
 #include <ros/ros.h>
 #include <visualization_msgs/MarkerArray.h>
 
 #include <Eigen/Core>
 
 #include "mirror_mocap/core/rig.h"
+#include "mirror_mocap/ros/conversions.h"
+#include "mirror_mocap/ros/package_paths.h"
 
 namespace {
 
-geometry_msgs::Point toPoint(const Eigen::Vector3d& p) {
-  geometry_msgs::Point out;
-  out.x = p.x();
-  out.y = p.y();
-  out.z = p.z();
-  return out;
-}
+using mirror_mocap::conversions::toPoint;
 
 visualization_msgs::Marker baseMarker(const std::string& frame, const std::string& ns, int id, int type, float r,
                                       float g, float b, float a) {
@@ -106,11 +102,7 @@ visualization_msgs::MarkerArray rigMarkers(const mirror_mocap::core::RigConfig& 
 int main(int argc, char** argv) {
   ros::init(argc, argv, "rig_visualization");
   ros::NodeHandle nh, pnh("~");
-  std::string rig_file;
-  if (!pnh.getParam("rig_file", rig_file)) {
-    ROS_FATAL("rig_visualization: parameter ~rig_file is required (path to a rig.yaml)");
-    return 2;
-  }
+  const std::string rig_file = pnh.param<std::string>("rig_file", mirror_mocap::defaultConfigFile("rig.yaml"));
   double frustum_depth = 0.3;
   pnh.param("frustum_depth", frustum_depth, frustum_depth);
   if (!(frustum_depth > 0.0)) {

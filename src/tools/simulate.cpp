@@ -29,7 +29,7 @@
 #include "mirror_mocap/core/marker_layout.h"
 #include "mirror_mocap/core/rig.h"
 #include "mirror_mocap/ros/conversions.h"
-#include "mirror_mocap/sim/sim_data.h"
+#include "mirror_mocap/ros/package_paths.h"
 #include "mirror_mocap/sim/simulator.h"
 
 using namespace mirror_mocap;
@@ -175,7 +175,7 @@ Args parse(int argc, char** argv) {
     const std::string base = a.out.size() > 4 && a.out.substr(a.out.size() - 4) == ".bag" ? a.out.substr(0, a.out.size() - 4) : a.out;
     a.layout_out = base + ".layout.yaml";
   }
-  if (a.rig_file.empty()) a.rig_file = sim::defaultRigFile();
+  if (a.rig_file.empty()) a.rig_file = defaultConfigFile("rig.yaml");
   return a;
 }
 

@@ -2,7 +2,10 @@
 #pragma once
 
 #include <sensor_msgs/CameraInfo.h>
+#include <geometry_msgs/Point.h>
+#include <geometry_msgs/PoseStamped.h>
 #include <geometry_msgs/Transform.h>
+#include <std_msgs/Header.h>
 #include <Eigen/Geometry>
 
 #include <string>
@@ -37,6 +40,12 @@ core::CameraModel fromCameraInfo(const sensor_msgs::CameraInfo& info);
 // Rigid transforms (camera <- head etc.).
 geometry_msgs::Transform toTransformMsg(const Eigen::Isometry3d& pose);
 Eigen::Isometry3d fromTransformMsg(const geometry_msgs::Transform& msg);
+// A pose (e.g. camera <- head) stamped with the given header (stamp, parent frame).
+geometry_msgs::PoseStamped toPoseStamped(const Eigen::Isometry3d& pose, const std_msgs::Header& header);
+
+// Points (metres).
+geometry_msgs::Point toPoint(const Eigen::Vector3d& p);
+Eigen::Vector3d fromPoint(const geometry_msgs::Point& p);
 
 }  // namespace conversions
 }  // namespace mirror_mocap
