@@ -17,7 +17,7 @@
   <arg name="head_frame" default="head"/>
   <arg name="sim_frames" default="0" doc="simulated rig: frames to publish (0 = endless)"/>
   <arg name="sim_seed" default="1" doc="simulated rig: random seed (must match the layout's)"/>
-  <arg name="trail_length" default="0" doc="frames of motion trail drawn behind each tracked marker in rviz (0: none)"/>
+  <arg name="trail_length" default="15" doc="frames of motion trail drawn behind each marker in rviz (0: none)"/>
   <arg name="bag_delay" default="0.2" doc="rosbag play --delay: seconds it waits after advertising each topic (lets subscribers connect)"/>
   <arg name="standalone" default="false" doc="run each stage as its own process instead of nodelets in one manager"/>
 

@@ -10,6 +10,7 @@
 
 #include <array>
 #include <cmath>
+#include <deque>
 #include <memory>
 #include <mutex>
 #include <string>
@@ -100,11 +101,11 @@ class TrackingNodelet : public nodelet::Nodelet {
       return fatal(e.what());
     }
 
-    if (publish_camera_frame_) {
+    if (publish_camera_frame_ || trail_length_ > 0) {  // trails are drawn in the camera frame
       tf_buffer_ = std::make_unique<tf2_ros::Buffer>();
       tf_listener_ = std::make_unique<tf2_ros::TransformListener>(*tf_buffer_, nh);
-      camera_pub_ = nh.advertise<MarkerArray>("markers_camera", 5);
     }
+    if (publish_camera_frame_) camera_pub_ = nh.advertise<MarkerArray>("markers_camera", 5);
     markers_pub_ = nh.advertise<MarkerArray>("markers", 5);
     visualisation_pub_ = nh.advertise<visualization_msgs::MarkerArray>("markers/visualization", 2);
     candidates_sub_ = nh.subscribe("candidates_head", 5, &TrackingNodelet::onCandidates, this);
@@ -146,8 +147,19 @@ class TrackingNodelet : public nodelet::Nodelet {
     conversions::toMsg(out, *markers);
     markers->header = msg->header;
     markers_pub_.publish(markers);
-    if (publish_camera_frame_) publishInCamera(out, msg->header);
-    if (visualisation_pub_.getNumSubscribers() > 0) publishVisualisation(out, msg->header);
+    if (tracker_->resets() != resets) trails_.clear();
+    const bool visualise = visualisation_pub_.getNumSubscribers() > 0;
+    core::MarkerFrame in_camera;
+    const bool have_camera = (publish_camera_frame_ || (visualise && trail_length_ > 0)) &&
+                             toCameraFrame(out, msg->header, in_camera);
+    if (publish_camera_frame_ && have_camera) {
+      MarkerArray::Ptr camera_msg = boost::make_shared<MarkerArray>();
+      conversions::toMsg(in_camera, *camera_msg);
+      camera_msg->header.stamp = msg->header.stamp;
+      camera_msg->header.frame_id = camera_frame_;
+      camera_pub_.publish(camera_msg);
+    }
+    if (visualise) publishVisualisation(out, have_camera ? &in_camera : nullptr, msg->header);
 
     status_level_ = diagnostic_msgs::DiagnosticStatus::OK;
     status_message_ = "tracking";
@@ -192,28 +204,34 @@ class TrackingNodelet : public nodelet::Nodelet {
     diagnostics_->update();
   }
 
-  void publishInCamera(const core::MarkerFrame& out, const std_msgs::Header& header) {
+  // The markers in the camera frame through tf (camera <- head at the frame's stamp); false and a
+  // throttled error when that transform is not available.
+  bool toCameraFrame(const core::MarkerFrame& out, const std_msgs::Header& header, core::MarkerFrame& in_camera) {
+    if (!tf_buffer_) return false;
     geometry_msgs::TransformStamped camera_from_head;
     try {
       camera_from_head = tf_buffer_->lookupTransform(camera_frame_, header.frame_id, header.stamp, ros::Duration(0.05));
     } catch (const tf2::TransformException& e) {
-      NODELET_ERROR_THROTTLE(5.0, "markers_camera: no transform %s <- %s at the frame's stamp: %s", camera_frame_.c_str(),
-                             header.frame_id.c_str(), e.what());
-      return;
+      // A missing markers_camera message is an error; a trail that misses a point is not.
+      if (publish_camera_frame_) {
+        NODELET_ERROR_THROTTLE(5.0, "markers_camera: no transform %s <- %s at the frame's stamp: %s",
+                               camera_frame_.c_str(), header.frame_id.c_str(), e.what());
+      } else {
+        NODELET_DEBUG_THROTTLE(5.0, "trails: no transform %s <- %s at the frame's stamp: %s", camera_frame_.c_str(),
+                               header.frame_id.c_str(), e.what());
+      }
+      return false;
     }
     const Eigen::Isometry3d pose = conversions::fromTransformMsg(camera_from_head.transform);
-    core::MarkerFrame in_camera = out;
+    in_camera = out;
     for (core::MarkerState& s : in_camera.markers) {
       if (s.position.allFinite()) s.position = pose * s.position;
     }
-    MarkerArray::Ptr msg = boost::make_shared<MarkerArray>();
-    conversions::toMsg(in_camera, *msg);
-    msg->header.stamp = header.stamp;
-    msg->header.frame_id = camera_frame_;
-    camera_pub_.publish(msg);
+    return true;
   }
 
-  void publishVisualisation(const core::MarkerFrame& out, const std_msgs::Header& header) {
+  void publishVisualisation(const core::MarkerFrame& out, const core::MarkerFrame* in_camera,
+                            const std_msgs::Header& header) {
     // One sphere list per colour class and status: tracked markers solid, estimated ones smaller
     // and translucent, so that gap filling shows at a glance.
     visualization_msgs::MarkerArray::Ptr vis = boost::make_shared<visualization_msgs::MarkerArray>();
@@ -239,37 +257,37 @@ class TrackingNodelet : public nodelet::Nodelet {
       if (s.status == core::MarkerStatus::Lost || !s.position.allFinite()) continue;
       const int k = (s.colour_class % kVisualisationClasses) +
                     (s.status == core::MarkerStatus::Estimated ? kVisualisationClasses : 0);
-      geometry_msgs::Point p;
-      p.x = s.position.x();
-      p.y = s.position.y();
-      p.z = s.position.z();
-      lists[k].points.push_back(p);
+      lists[k].points.push_back(conversions::toPoint(s.position));
     }
     for (visualization_msgs::Marker& m : lists) {
       if (m.points.empty()) m.action = visualization_msgs::Marker::DELETE;
       vis->markers.push_back(m);
     }
-    if (trail_length_ > 0) {
-      // Short trails of the tracked facial markers: the last positions as one line list.
-      trails_.resize(out.markers.size());
+    if (trail_length_ > 0 && in_camera != nullptr) {
+      // Short trails in the camera frame (head and facial motion, where rviz drew the markers in
+      // the last frames): one line list. Lost markers break their trail.
+      trails_.resize(in_camera->markers.size());
       visualization_msgs::Marker lines;
-      lines.header = header;
+      lines.header.stamp = header.stamp;
+      lines.header.frame_id = camera_frame_;
       lines.ns = "trails";
       lines.type = visualization_msgs::Marker::LINE_LIST;
       lines.pose.orientation.w = 1.0;
-      lines.scale.x = 0.0005;
-      lines.color.r = lines.color.g = lines.color.b = 0.8f;
-      lines.color.a = 0.6f;
-      for (std::size_t i = 0; i < out.markers.size(); ++i) {
-        std::vector<Eigen::Vector3d>& trail = trails_[i];
-        if (out.markers[i].position.allFinite()) trail.push_back(out.markers[i].position);
-        if (static_cast<int>(trail.size()) > trail_length_) trail.erase(trail.begin());
+      lines.scale.x = 0.0006;
+      lines.color.r = lines.color.g = lines.color.b = 0.85f;
+      lines.color.a = 0.7f;
+      for (std::size_t i = 0; i < in_camera->markers.size(); ++i) {
+        const core::MarkerState& s = in_camera->markers[i];
+        std::deque<Eigen::Vector3d>& trail = trails_[i];
+        if (s.status == core::MarkerStatus::Lost || !s.position.allFinite()) {
+          trail.clear();
+          continue;
+        }
+        trail.push_back(s.position);
+        while (static_cast<int>(trail.size()) > trail_length_) trail.pop_front();
         for (std::size_t k = 1; k < trail.size(); ++k) {
-          geometry_msgs::Point a, b;
-          a.x = trail[k - 1].x(), a.y = trail[k - 1].y(), a.z = trail[k - 1].z();
-          b.x = trail[k].x(), b.y = trail[k].y(), b.z = trail[k].z();
-          lines.points.push_back(a);
-          lines.points.push_back(b);
+          lines.points.push_back(conversions::toPoint(trail[k - 1]));
+          lines.points.push_back(conversions::toPoint(trail[k]));
         }
       }
       lines.action = lines.points.empty() ? visualization_msgs::Marker::DELETE : visualization_msgs::Marker::ADD;
@@ -309,7 +327,7 @@ class TrackingNodelet : public nodelet::Nodelet {
   bool publish_camera_frame_ = false;
   std::string camera_frame_;
   int trail_length_ = 0;
-  std::vector<std::vector<Eigen::Vector3d>> trails_;
+  std::vector<std::deque<Eigen::Vector3d>> trails_;  // camera frame, newest last
   core::MarkerFrame last_;
   std::uint64_t frames_ = 0, skipped_ = 0;
   FrameStatistics stats_;  // input rate, time per frame, skipped frames by reason
