@@ -4,10 +4,15 @@
        roslaunch mirror_mocap track.launch                      # simulated rig
        roslaunch mirror_mocap track.launch camera:=/my_camera   # live camera: /my_camera/image_raw + camera_info
        roslaunch mirror_mocap track.launch bag:=/path/clip.bag  # recorded clip (use_sim_time)
+       roslaunch mirror_mocap track.launch video:=/path/clip.mp4 rig:=/path/rig.yaml   # a video file
+       roslaunch mirror_mocap track.launch video:='/path/frames/*.png' fps:=30          # image files
        roslaunch mirror_mocap track.launch rviz:=true           # and show it in rviz -->
 <launch>
   <arg name="camera" default="" doc="namespace of a live camera publishing image_raw and camera_info; empty: simulated rig (or the bag)"/>
   <arg name="bag" default="" doc="a recorded clip to play instead of a camera (topics /camera/image_raw, /camera/camera_info)"/>
+  <arg name="video" default="" doc="a video file, a folder or a glob of image files to play as the camera (camera model from rig)"/>
+  <arg name="fps" default="0" doc="video:= frame rate (images need it; 0 takes a video's own rate)"/>
+  <arg name="video_delay" default="0.5" doc="video:= seconds to wait before the first frame (lets subscribers connect)"/>
   <arg name="rviz" default="false" doc="open rviz with the package's view"/>
   <arg name="rig" default="$(find mirror_mocap)/config/rig.yaml" doc="rig file: mirrors, view regions, face box (and camera for the simulator)"/>
   <arg name="colours" default="$(find mirror_mocap)/config/colours.yaml" doc="colour classes of the markers"/>
@@ -21,7 +26,7 @@
   <arg name="bag_delay" default="0.2" doc="rosbag play --delay: seconds it waits after advertising each topic (lets subscribers connect)"/>
   <arg name="standalone" default="false" doc="run each stage as its own process instead of nodelets in one manager"/>
 
-  <arg name="simulated" value="$(eval camera == '' and bag == '')"/>
+  <arg name="simulated" value="$(eval camera == '' and bag == '' and video == '')"/>
   <arg name="camera_ns" value="$(eval camera if camera != '' else 'camera')"/>
   <param name="use_sim_time" value="true" if="$(eval bag != '')"/>
 
@@ -37,6 +42,13 @@
       <param name="seed" value="$(arg sim_seed)"/>
     </node>
   </group>
+  <node if="$(eval video != '')" pkg="mirror_mocap" type="play_frames" name="video_player" output="screen" required="true">
+    <param name="input" value="$(arg video)"/>
+    <param name="fps" value="$(arg fps)" type="double"/>
+    <param name="rig_file" value="$(arg rig)"/>
+    <param name="frame_id" value="$(arg camera_frame)"/>
+    <param name="start_delay" value="$(arg video_delay)" type="double"/>
+  </node>
   <node if="$(eval bag != '')" pkg="rosbag" type="play" name="player" args="--clock --quiet --delay=$(arg bag_delay) $(arg bag)" required="true"/>
 
   <node pkg="nodelet" type="nodelet" name="extraction" output="screen"

@@ -1,6 +1,9 @@
 // Runs the Mirror MoCap pipeline over a recorded clip, without a ROS master, as fast as the
-// machine allows, and writes a results bag plus optional CSV / TRC / C3D exports.
+// machine allows, and writes a results bag plus optional CSV / TRC / C3D exports. The clip is a
+// bag, a video file, or a folder / glob / list of image files.
 //   rosrun mirror_mocap process clip.bag --out result.bag [--csv F] [--trc F] [--c3d F]
+//   rosrun mirror_mocap process clip.mp4 --rig my_rig.yaml --out result.bag
+//   rosrun mirror_mocap process 'frames/*.png' --fps 30 --rig my_rig.yaml --out result.bag
 #include <cv_bridge/cv_bridge.h>
 #include <geometry_msgs/PoseStamped.h>
 #include <rosbag/bag.h>
@@ -12,17 +15,20 @@
 
 #include <boost/foreach.hpp>
 
+#include <algorithm>
 #include <chrono>
 #include <cmath>
 #include <cstdio>
 #include <fstream>
 #include <iostream>
+#include <memory>
 #include <sstream>
 #include <stdexcept>
 #include <string>
 #include <vector>
 
 #include "mirror_mocap/core/c3d.h"
+#include "mirror_mocap/core/frame_source.h"
 #include "mirror_mocap/core/pipeline.h"
 #include "mirror_mocap/core/trajectory_export.h"
 #include "mirror_mocap/ros/conversions.h"
@@ -36,8 +42,15 @@ struct UsageError : std::runtime_error {
   using std::runtime_error::runtime_error;
 };
 
+core::FrameSourceOptions defaultFrameOptions() {
+  core::FrameSourceOptions f;
+  f.start_stamp = 1.0;  // ROS reads a zero stamp as "no time"; rosbag refuses it
+  return f;
+}
+
 struct Options {
-  std::string input, output, csv, trc, c3d, timings;
+  std::vector<std::string> inputs;  // one bag, one video, or image files / a folder / a glob
+  std::string output, csv, trc, c3d, timings;
   std::string rig, colours, layout;
   std::string image_topic = "/camera/image_raw";
   std::string info_topic = "/camera/camera_info";
@@ -46,14 +59,23 @@ struct Options {
   std::string export_frame = "head";
   long max_frames = -1;
   bool progress = true;
+  core::FrameSourceOptions frames = defaultFrameOptions();  // videos and images: --fps, --start-stamp
 };
 
+bool isBag(const std::string& path) {
+  return path.size() > 4 && path.compare(path.size() - 4, 4, ".bag") == 0;
+}
+
 const char* kUsage =
-    "usage: rosrun mirror_mocap process CLIP.bag --out RESULT.bag [options]\n"
+    "usage: rosrun mirror_mocap process CLIP --out RESULT.bag [options]\n"
     "\n"
-    "Runs extraction, triangulation, head pose and tracking over every image of CLIP.bag (no ROS master\n"
+    "Runs extraction, triangulation, head pose and tracking over every image of CLIP (no ROS master\n"
     "needed) and writes RESULT.bag with /blobs, /candidates, /candidates_head, /head_pose, /tf (camera ->\n"
     "head), /markers (head frame) and /markers_camera (camera frame), stamped like the images.\n"
+    "CLIP is a bag (.bag), a video file (AVI/MP4/MKV/..., what OpenCV's VideoCapture reads), a folder of\n"
+    "image files, a quoted glob ('frames/*.png') or a list of image files (in name order). Videos and\n"
+    "images are 8-bit colour; their camera model is the rig file's. Frames that fail to decode are\n"
+    "skipped and counted (their stamps stay free).\n"
     "\n"
     "options:\n"
     "  --out FILE            results bag (required)\n"
@@ -70,11 +92,24 @@ const char* kUsage =
     "  --info-topic T        camera_info topic in CLIP (default /camera/camera_info); without one the rig's\n"
     "                        camera model is used\n"
     "  --head-frame F        name of the head frame (default head)\n"
+    "  --fps F               videos and images: frames per second for the stamps (images need it; a\n"
+    "                        video defaults to its container's rate)\n"
+    "  --start-stamp S       videos and images: stamp of the first frame in seconds (default 1; ROS\n"
+    "                        reads a zero stamp as 'no time')\n"
     "  --max-frames N        stop after N images\n"
     "  --no-progress         no progress bar\n"
     "  -h, --help            this text\n";
 
 bool fileExists(const std::string& path) { return std::ifstream(path).good(); }
+
+double number(const std::string& option, const std::string& text) {
+  char* end = nullptr;
+  const double v = std::strtod(text.c_str(), &end);
+  if (end == text.c_str() || *end != '\0' || !std::isfinite(v)) {
+    throw UsageError(option + " needs a number, got '" + text + "'");
+  }
+  return v;
+}
 
 Options parse(int argc, char** argv) {
   Options o;
@@ -107,17 +142,29 @@ Options parse(int argc, char** argv) {
       o.max_frames = std::strtol(v.c_str(), &end, 10);
       if (*end != '\0' || o.max_frames < 1) throw UsageError("--max-frames must be a whole number >= 1, got '" + v + "'");
     } else if (a == "--no-progress") o.progress = false;
+    else if (a == "--fps") o.frames.fps = number(a, value());
+    else if (a == "--start-stamp") o.frames.start_stamp = number(a, value());
     else if (!a.empty() && a[0] == '-') throw UsageError("unknown option " + a);
-    else if (o.input.empty()) o.input = a;
-    else throw UsageError("more than one input clip: '" + o.input + "' and '" + a + "'");
+    else o.inputs.push_back(a);
   }
-  if (o.input.empty()) throw UsageError("no input clip given");
+  if (o.inputs.empty()) throw UsageError("no input clip given");
+  for (const std::string& in : o.inputs) {
+    if (isBag(in) && o.inputs.size() > 1) throw UsageError("a bag must be the only input, got '" + in + "' and others");
+  }
+  try {
+    core::validate(o.frames);
+  } catch (const std::invalid_argument& e) {
+    throw UsageError(e.what());
+  }
   if (o.output.empty()) throw UsageError("--out is required");
   if (o.rig.empty()) o.rig = defaultConfigFile("rig.yaml");
   if (o.colours.empty()) o.colours = defaultConfigFile("colours.yaml");
   if (o.layout.empty()) {
-    std::string stem = o.input;
-    if (stem.size() > 4 && stem.compare(stem.size() - 4, 4, ".bag") == 0) stem.resize(stem.size() - 4);
+    // A clip's own layout beside it: clip.bag / clip.mp4 -> clip.layout.yaml, frames/ -> frames.layout.yaml.
+    std::string stem = o.inputs.front();
+    while (stem.size() > 1 && stem.back() == '/') stem.pop_back();
+    const std::size_t dot = stem.find_last_of('.'), slash = stem.find_last_of('/');
+    if (dot != std::string::npos && (slash == std::string::npos || dot > slash)) stem.resize(dot);
     o.layout = fileExists(stem + ".layout.yaml") ? stem + ".layout.yaml" : defaultConfigFile("simulated_layout.yaml");
   }
   return o;
@@ -134,8 +181,14 @@ class ProgressBar {
     const double elapsed = std::chrono::duration<double>(now - start_).count();
     const double rate = elapsed > 0 ? done / elapsed : 0.0;
     const double eta = rate > 0 && total_ > done ? (total_ - done) / rate : 0.0;
+    if (total_ == 0) {  // a video that does not say how long it is
+      std::fprintf(stderr, "\r%zu frames  %.0f frames/s ", done, rate);
+      if (final) std::fprintf(stderr, "\n");
+      std::fflush(stderr);
+      return;
+    }
     const int width = 30;
-    const int filled = total_ ? static_cast<int>(width * done / total_) : width;
+    const int filled = static_cast<int>(width * std::min(done, total_) / total_);
     std::fprintf(stderr, "\r[%s%s] %zu/%zu frames  %.0f frames/s  ETA %d:%02d ", std::string(filled, '#').c_str(),
                  std::string(width - filled, '.').c_str(), done, total_, rate, static_cast<int>(eta) / 60,
                  static_cast<int>(eta) % 60);
@@ -156,25 +209,115 @@ core::MarkerFrame toCameraFrame(const core::MarkerFrame& head_frame, const Eigen
   return out;
 }
 
-int run(const Options& o) {
-  core::PipelineConfig config;
-  config.rig = core::loadRig(o.rig);
-  config.colours = core::loadColourClasses(o.colours);
-  config.layout = core::loadLayout(o.layout, static_cast<int>(config.colours.size()), true);
-  const std::string camera_frame = o.camera_frame.empty() ? config.rig.camera_frame : o.camera_frame;
+// Writes each processed frame to the results bag and keeps what the exports need.
+class ResultWriter {
+ public:
+  ResultWriter(const Options& o, std::string camera_frame) : o_(o), camera_frame_(std::move(camera_frame)) {
+    out_.open(o.output, rosbag::bagmode::Write);
+    out_.setCompression(rosbag::compression::LZ4);
+  }
 
+  void write(const core::PipelineFrame& f, const std_msgs::Header& image_header, std::uint32_t frame_number) {
+    const ros::Time stamp = image_header.stamp;
+    sum_.extraction += f.times.extraction;
+    sum_.triangulation += f.times.triangulation;
+    sum_.head_pose += f.times.head_pose;
+    sum_.tracking += f.times.tracking;
+
+    Blobs blobs;
+    conversions::toMsg(f.blobs, blobs);
+    blobs.header = image_header;
+    out_.write("/blobs", stamp, blobs);
+    Candidates candidates;
+    conversions::toMsg(f.candidates, candidates);
+    candidates.header.stamp = stamp;
+    candidates.header.frame_id = camera_frame_;
+    out_.write("/candidates", stamp, candidates);
+
+    const bool head_known = f.head.status != core::HeadPoseStatus::Lost;
+    if (head_known) {
+      Candidates head_candidates;
+      conversions::toMsg(f.head_candidates, head_candidates);
+      head_candidates.header.stamp = stamp;
+      head_candidates.header.frame_id = o_.head_frame;
+      out_.write("/candidates_head", stamp, head_candidates);
+      std_msgs::Header pose_header;
+      pose_header.stamp = stamp;
+      pose_header.frame_id = camera_frame_;
+      const geometry_msgs::PoseStamped pose = conversions::toPoseStamped(f.head.pose, pose_header);
+      out_.write("/head_pose", stamp, pose);
+      tf2_msgs::TFMessage tf;
+      geometry_msgs::TransformStamped ts;
+      ts.header = pose.header;
+      ts.child_frame_id = o_.head_frame;
+      ts.transform = conversions::toTransformMsg(f.head.pose);
+      tf.transforms.push_back(ts);
+      out_.write("/tf", stamp, tf);
+    } else {
+      ++head_lost_;
+    }
+
+    MarkerArray markers;
+    conversions::toMsg(f.markers, markers);
+    markers.header.stamp = stamp;
+    markers.header.frame_id = o_.head_frame;
+    markers.frame = frame_number;
+    out_.write("/markers", stamp, markers);
+    // In the camera frame only while the head pose is known (never a stale pose).
+    const core::MarkerFrame in_camera =
+        toCameraFrame(f.markers, head_known ? f.head.pose
+                                            : Eigen::Isometry3d(Eigen::Matrix4d::Constant(std::nan(""))));
+    MarkerArray markers_camera;
+    conversions::toMsg(in_camera, markers_camera);
+    markers_camera.header.stamp = stamp;
+    markers_camera.header.frame_id = camera_frame_;
+    markers_camera.frame = frame_number;
+    out_.write("/markers_camera", stamp, markers_camera);
+
+    if (!o_.csv.empty() || !o_.trc.empty() || !o_.c3d.empty()) {
+      exported_.push_back(o_.export_frame == "camera" ? in_camera : f.markers);
+      exported_.back().stamp = stamp.toSec();
+      exported_.back().frame = frame_number;
+    }
+    ++written_;
+  }
+
+  void close() { out_.close(); }
+  std::size_t written() const { return written_; }
+  std::size_t headLost() const { return head_lost_; }
+  const core::StageTimes& times() const { return sum_; }
+  const std::vector<core::MarkerFrame>& exported() const { return exported_; }
+
+ private:
+  const Options& o_;
+  std::string camera_frame_;
+  rosbag::Bag out_;
+  core::StageTimes sum_;
+  std::vector<core::MarkerFrame> exported_;
+  std::size_t written_ = 0, head_lost_ = 0;
+};
+
+struct RunSummary {
+  std::size_t frames = 0, skipped = 0, head_lost = 0;
+  double rate = 0.0;  // frames per second of the clip (for TRC)
+};
+
+// A bag's images: camera model from its camera_info when there is one.
+void processBag(const Options& o, core::PipelineConfig& config, const std::string& camera_frame, RunSummary& summary,
+                core::StageTimes& times, std::vector<core::MarkerFrame>& exported) {
+  const std::string& path = o.inputs.front();
   rosbag::Bag in;
   try {
-    in.open(o.input, rosbag::bagmode::Read);
+    in.open(path, rosbag::bagmode::Read);
   } catch (const rosbag::BagException& e) {
-    throw std::runtime_error("cannot read clip '" + o.input + "': " + e.what());
+    throw std::runtime_error("cannot read clip '" + path + "': " + e.what());
   }
   rosbag::View images(in, rosbag::TopicQuery(std::vector<std::string>{o.image_topic}));
   if (images.size() == 0) {
     std::ostringstream topics;
     rosbag::View all(in);
     for (const rosbag::ConnectionInfo* c : all.getConnections()) topics << " " << c->topic;
-    throw std::runtime_error("clip '" + o.input + "' has no messages on " + o.image_topic + " (its topics:" +
+    throw std::runtime_error("clip '" + path + "' has no messages on " + o.image_topic + " (its topics:" +
                              topics.str() + ")");
   }
   // Camera model: the clip's camera_info (first one) wins over the rig file's camera.
@@ -191,20 +334,14 @@ int run(const Options& o) {
     if (!found) std::cerr << "process: no camera_info on " << o.info_topic << "; using the camera of " << o.rig << "\n";
   }
   core::Pipeline pipeline(config);
+  ResultWriter writer(o, camera_frame);
 
-  rosbag::Bag out;
-  out.open(o.output, rosbag::bagmode::Write);
-  out.setCompression(rosbag::compression::LZ4);
-
-  std::vector<core::MarkerFrame> exported;
-  core::StageTimes sum;
   std::size_t total = images.size();
   if (o.max_frames > 0 && static_cast<std::size_t>(o.max_frames) < total) total = static_cast<std::size_t>(o.max_frames);
   ProgressBar bar(total, o.progress);
-  std::size_t done = 0, skipped = 0, head_lost = 0;
   std::uint32_t frame_number = 0;
   for (const rosbag::MessageInstance& m : images) {
-    if (done >= total) break;
+    if (writer.written() >= total) break;
     const sensor_msgs::Image::ConstPtr image = m.instantiate<sensor_msgs::Image>();
     if (!image) throw std::runtime_error(o.image_topic + " does not hold sensor_msgs/Image messages");
     core::PixelFormat format;
@@ -220,84 +357,82 @@ int run(const Options& o) {
       }
       cv_image = cv_bridge::toCvShare(image);
     } catch (const std::exception& e) {
-      ++skipped;
+      ++summary.skipped;
       std::cerr << "\nprocess: frame " << frame_number << " (stamp " << image->header.stamp << ") skipped: " << e.what()
                 << "\n";
       ++frame_number;
       continue;
     }
-    const core::PipelineFrame& f =
-        pipeline.process(cv_image->image, format, image->header.stamp.toSec(), frame_number);
-    const ros::Time stamp = image->header.stamp;
-    sum.extraction += f.times.extraction;
-    sum.triangulation += f.times.triangulation;
-    sum.head_pose += f.times.head_pose;
-    sum.tracking += f.times.tracking;
-
-    Blobs blobs;
-    conversions::toMsg(f.blobs, blobs);
-    blobs.header = image->header;
-    out.write("/blobs", stamp, blobs);
-    Candidates candidates;
-    conversions::toMsg(f.candidates, candidates);
-    candidates.header.stamp = stamp;
-    candidates.header.frame_id = camera_frame;
-    out.write("/candidates", stamp, candidates);
-
-    const bool head_known = f.head.status != core::HeadPoseStatus::Lost;
-    if (head_known) {
-      Candidates head_candidates;
-      conversions::toMsg(f.head_candidates, head_candidates);
-      head_candidates.header.stamp = stamp;
-      head_candidates.header.frame_id = o.head_frame;
-      out.write("/candidates_head", stamp, head_candidates);
-      std_msgs::Header pose_header;
-      pose_header.stamp = stamp;
-      pose_header.frame_id = camera_frame;
-      const geometry_msgs::PoseStamped pose = conversions::toPoseStamped(f.head.pose, pose_header);
-      out.write("/head_pose", stamp, pose);
-      tf2_msgs::TFMessage tf;
-      geometry_msgs::TransformStamped ts;
-      ts.header = pose.header;
-      ts.child_frame_id = o.head_frame;
-      ts.transform = conversions::toTransformMsg(f.head.pose);
-      tf.transforms.push_back(ts);
-      out.write("/tf", stamp, tf);
-    } else {
-      ++head_lost;
-    }
-
-    MarkerArray markers;
-    conversions::toMsg(f.markers, markers);
-    markers.header.stamp = stamp;
-    markers.header.frame_id = o.head_frame;
-    markers.frame = frame_number;
-    out.write("/markers", stamp, markers);
-    // In the camera frame only while the head pose is known (never a stale pose).
-    const core::MarkerFrame in_camera =
-        toCameraFrame(f.markers, head_known ? f.head.pose
-                                            : Eigen::Isometry3d(Eigen::Matrix4d::Constant(std::nan(""))));
-    MarkerArray markers_camera;
-    conversions::toMsg(in_camera, markers_camera);
-    markers_camera.header.stamp = stamp;
-    markers_camera.header.frame_id = camera_frame;
-    markers_camera.frame = frame_number;
-    out.write("/markers_camera", stamp, markers_camera);
-
-    if (!o.csv.empty() || !o.trc.empty() || !o.c3d.empty()) {
-      exported.push_back(o.export_frame == "camera" ? in_camera : f.markers);
-      exported.back().stamp = stamp.toSec();
-      exported.back().frame = frame_number;
-    }
-    ++done;
+    writer.write(pipeline.process(cv_image->image, format, image->header.stamp.toSec(), frame_number), image->header,
+                 frame_number);
     ++frame_number;
-    bar.update(done);
+    bar.update(writer.written());
   }
-  bar.update(done, true);
-  out.close();
+  bar.update(writer.written(), true);
+  writer.close();
+  summary.frames = writer.written();
+  summary.head_lost = writer.headLost();
+  summary.rate = config.rig.fps;
+  times = writer.times();
+  exported = writer.exported();
+}
+
+// A video file or image files: the rig file's camera model, stamps from --fps / --start-stamp.
+void processFrames(const Options& o, core::PipelineConfig& config, const std::string& camera_frame,
+                   RunSummary& summary, core::StageTimes& times, std::vector<core::MarkerFrame>& exported) {
+  const std::unique_ptr<core::FrameSource> source = core::openFrameSource(o.inputs, o.frames);
+  core::Pipeline pipeline(config);
+  ResultWriter writer(o, camera_frame);
+  std::size_t total = source->size() > 0 ? static_cast<std::size_t>(source->size()) : 0;  // 0: unknown
+  if (o.max_frames > 0 && (total == 0 || static_cast<std::size_t>(o.max_frames) < total)) {
+    total = static_cast<std::size_t>(o.max_frames);
+  }
+  ProgressBar bar(total, o.progress);
+  core::SourceFrame frame;
+  std_msgs::Header header;
+  header.frame_id = camera_frame;
+  while ((o.max_frames <= 0 || writer.written() < static_cast<std::size_t>(o.max_frames)) && source->next(frame)) {
+    if (frame.image.cols != config.rig.camera.width() || frame.image.rows != config.rig.camera.height()) {
+      throw std::runtime_error(frame.name + ": image size " + std::to_string(frame.image.cols) + "x" +
+                               std::to_string(frame.image.rows) + " differs from the camera of " + o.rig + " (" +
+                               std::to_string(config.rig.camera.width()) + "x" +
+                               std::to_string(config.rig.camera.height()) + ")");
+    }
+    header.stamp = ros::Time(frame.stamp);
+    header.seq = frame.index;
+    writer.write(pipeline.process(frame.image, core::PixelFormat::Bgr8, frame.stamp, frame.index), header, frame.index);
+    bar.update(writer.written());
+  }
+  bar.update(writer.written(), true);
+  writer.close();
+  for (const std::string& name : source->skippedNames()) std::cerr << "process: " << name << " skipped: does not decode\n";
+  summary.frames = writer.written();
+  summary.skipped = source->skipped();
+  summary.head_lost = writer.headLost();
+  summary.rate = source->fps();
+  times = writer.times();
+  exported = writer.exported();
+}
+
+int run(const Options& o) {
+  core::PipelineConfig config;
+  config.rig = core::loadRig(o.rig);
+  config.colours = core::loadColourClasses(o.colours);
+  config.layout = core::loadLayout(o.layout, static_cast<int>(config.colours.size()), true);
+  const std::string camera_frame = o.camera_frame.empty() ? config.rig.camera_frame : o.camera_frame;
+
+  RunSummary summary;
+  core::StageTimes sum;
+  std::vector<core::MarkerFrame> exported;
+  if (isBag(o.inputs.front())) {
+    processBag(o, config, camera_frame, summary, sum, exported);
+  } else {
+    processFrames(o, config, camera_frame, summary, sum, exported);
+  }
+  const std::size_t done = summary.frames;
 
   if (!o.csv.empty()) core::writeCsv(exported, o.csv);
-  if (!o.trc.empty()) core::writeTrc(exported, o.trc, config.rig.fps);
+  if (!o.trc.empty()) core::writeTrc(exported, o.trc, summary.rate);
   if (!o.c3d.empty()) core::c3d::writeMarkers(exported, o.c3d);
   if (!o.timings.empty()) {
     std::ofstream t(o.timings);
@@ -310,7 +445,8 @@ int run(const Options& o) {
   }
 
   const double n = done > 0 ? static_cast<double>(done) : 1.0;
-  std::printf("process: %zu frames -> %s (%zu skipped, head lost in %zu)\n", done, o.output.c_str(), skipped, head_lost);
+  std::printf("process: %zu frames -> %s (%zu skipped, head lost in %zu)\n", done, o.output.c_str(), summary.skipped,
+              summary.head_lost);
   std::printf("process: CPU per frame: extraction %.3f ms, triangulation %.3f ms, head pose %.3f ms, tracking %.3f ms,"
               " total %.3f ms (%.0f frames/s excluding bag decoding)\n",
               1e3 * sum.extraction / n, 1e3 * sum.triangulation / n, 1e3 * sum.head_pose / n, 1e3 * sum.tracking / n,
@@ -323,6 +459,7 @@ int run(const Options& o) {
 
 }  // namespace
 
+#ifndef MIRROR_MOCAP_PROCESS_NO_MAIN
 int main(int argc, char** argv) {
   ros::Time::init();
   Options options;
@@ -339,3 +476,4 @@ int main(int argc, char** argv) {
     return 1;
   }
 }
+#endif

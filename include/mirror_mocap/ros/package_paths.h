@@ -5,8 +5,9 @@
 
 namespace mirror_mocap {
 
-// The package folder: $MIRROR_MOCAP_PACKAGE_DIR if set, else the path rospack knows (an installed
-// or sourced workspace), else the source folder this was built from (tools run without sourcing).
+// The package folder: $MIRROR_MOCAP_PACKAGE_DIR if set, else the source folder this was built from
+// while it exists (tools then run without a sourced workspace), else the path rospack knows (an
+// installed package).
 std::string packageDirectory();
 
 // packageDirectory() + "/config/" + name, e.g. defaultConfigFile("rig.yaml").

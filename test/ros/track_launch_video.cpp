@@ -1,0 +1,101 @@
+// track.launch video:= on the path-traced clip: every image the player publishes is matched to its
+// frame of truth.json by its stamp (start + index / fps), and the MarkerArrays of the real nodelet
+// graph are compared with the clip's truth.
+#include <gtest/gtest.h>
+#include <geometry_msgs/PoseStamped.h>
+#include <ros/ros.h>
+#include <sensor_msgs/Image.h>
+
+#include <cmath>
+#include <map>
+#include <mutex>
+#include <string>
+
+#include "../unit/rendered_truth.h"
+#include "marker_comparison.h"
+#include "mirror_mocap/MarkerArray.h"
+
+namespace {
+
+struct Collected {
+  std::mutex mutex;
+  std::vector<ros::Time> image_stamps;  // in publishing order
+  std::map<ros::Time, mirror_mocap::MarkerArray::ConstPtr> result;
+  std::map<ros::Time, Eigen::Isometry3d> head_pose;
+};
+
+}  // namespace
+
+TEST(TrackLaunchVideo, RenderedClipMatchesItsTruth) {
+  ros::NodeHandle nh, pnh("~");
+  const std::string truth_file = pnh.param<std::string>("truth_file", "");
+  const double fps = pnh.param("fps", 30.0);
+  const double timeout = pnh.param("timeout", 150.0);
+  const rendered_truth::Truth truth = rendered_truth::loadTruth(truth_file);
+  const std::size_t frames = truth.frames.size();
+
+  Collected c;
+  auto on_image = [&](const sensor_msgs::Image::ConstPtr& m) {
+    std::lock_guard<std::mutex> lock(c.mutex);
+    c.image_stamps.push_back(m->header.stamp);
+  };
+  auto on_result = [&](const mirror_mocap::MarkerArray::ConstPtr& m) {
+    std::lock_guard<std::mutex> lock(c.mutex);
+    c.result[m->header.stamp] = m;
+  };
+  auto on_pose = [&](const geometry_msgs::PoseStamped::ConstPtr& p) {
+    std::lock_guard<std::mutex> lock(c.mutex);
+    c.head_pose[p->header.stamp] = mirror_mocap_test::fromPoseMsg(p->pose);
+  };
+  ros::Subscriber s1 = nh.subscribe<sensor_msgs::Image>("camera/image_raw", 1000, on_image);
+  ros::Subscriber s2 = nh.subscribe<mirror_mocap::MarkerArray>("markers", 1000, on_result);
+  ros::Subscriber s3 = nh.subscribe<geometry_msgs::PoseStamped>("head_pose", 1000, on_pose);
+  ros::AsyncSpinner spinner(2);
+  spinner.start();
+  const ros::WallTime deadline = ros::WallTime::now() + ros::WallDuration(timeout);
+  while (ros::ok() && ros::WallTime::now() < deadline) {
+    {
+      std::lock_guard<std::mutex> lock(c.mutex);
+      if (c.result.size() >= frames) break;
+    }
+    ros::WallDuration(0.2).sleep();
+  }
+  ros::WallDuration(0.5).sleep();  // the last frame's head pose
+  spinner.stop();
+
+  std::lock_guard<std::mutex> lock(c.mutex);
+  ASSERT_EQ(frames, c.image_stamps.size()) << "the test must see every image the player publishes";
+  const ros::Time start = c.image_stamps.front();
+  for (std::size_t k = 0; k < frames; ++k) {
+    ASSERT_NEAR(k / fps, (c.image_stamps[k] - start).toSec(), 1e-6) << "stamp of frame " << k;
+  }
+  EXPECT_GE(c.result.size(), frames - 2) << "MarkerArrays for (nearly) every image at 30 frames/s";
+
+  mirror_mocap_test::MarkerComparison comparison;
+  for (const auto& entry : c.result) {
+    const long k = std::lround((entry.first - start).toSec() * fps);
+    ASSERT_TRUE(k >= 0 && k < static_cast<long>(frames)) << "a MarkerArray with a stamp of no image";
+    const auto pose = c.head_pose.find(entry.first);
+    if (pose == c.head_pose.end()) continue;
+    std::map<std::uint32_t, Eigen::Vector3d> truth_by_id;
+    for (std::size_t i = 0; i < truth.markers.size(); ++i) {
+      truth_by_id[static_cast<std::uint32_t>(truth.markers[i].id)] = truth.frames[k].markers[i];
+    }
+    ASSERT_TRUE(comparison.addFrame(*entry.second, pose->second, truth_by_id));
+  }
+  comparison.print("track.launch video:= (rendered clip)");
+  EXPECT_GE(comparison.frames(), frames - 5) << "head pose known in (nearly) every frame";
+  EXPECT_EQ(comparison.lost(), 0u);
+  EXPECT_GT(comparison.tracked(), 4 * comparison.estimated());
+  // Today's figures on this clip (README "Rendered footage": 0.51 mm tracked, 3 swaps; crowded markers at
+  // the silhouette merge into one blob); the limits catch a regression of the live path.
+  EXPECT_LT(comparison.trackedRms(), 0.65e-3);
+  EXPECT_LT(comparison.estimatedRms(), 2.0e-3);
+  EXPECT_LE(comparison.swaps(), 10);
+}
+
+int main(int argc, char** argv) {
+  testing::InitGoogleTest(&argc, argv);
+  ros::init(argc, argv, "track_launch_video_test");
+  return RUN_ALL_TESTS();
+}
