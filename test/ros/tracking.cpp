@@ -7,6 +7,7 @@
 
 #include <nodelet/loader.h>
 #include <ros/ros.h>
+#include <tf2_ros/transform_broadcaster.h>
 #include <visualization_msgs/MarkerArray.h>
 
 #include <cmath>
@@ -77,15 +78,23 @@ TEST_F(TrackingNodeletTest, MarkersMatchTheTruthEveryFrame) {
         ++visualisations;
         for (const auto& v : m->markers) {
           if (v.action == visualization_msgs::Marker::ADD) namespaces.insert(v.ns);
-          EXPECT_EQ(v.header.frame_id, "head");
+          // Markers in the frame of the MarkerArray; trails where rviz drew them, in the camera frame.
+          EXPECT_EQ(v.header.frame_id, v.ns == "trails" ? "camera_optical_frame" : "head") << v.ns;
         }
       });
   ASSERT_TRUE(waitFor([&] { return pub.getNumSubscribers() > 0 && sub.getNumPublishers() > 0 && vis_sub.getNumPublishers() > 0; }));
 
   CandidateSynthesiser synth(rig_, CandidateOptions(), face_.layout().markers.size());
   const std::size_t n = face_.layout().markers.size();
+  tf2_ros::TransformBroadcaster head_pose_tf;  // camera <- head, as the head-pose nodelet sends it
   auto send = [&](std::uint32_t f, double stamp) -> const MarkerArray* {
     const Truth truth = face_.truth(f);
+    geometry_msgs::TransformStamped camera_from_head;
+    camera_from_head.header.stamp = ros::Time(stamp);
+    camera_from_head.header.frame_id = "camera_optical_frame";
+    camera_from_head.child_frame_id = "head";
+    camera_from_head.transform = conversions::toTransformMsg(truth.head_pose);
+    head_pose_tf.sendTransform(camera_from_head);
     const core::CandidateFrame frame = synth.make(truth, f, colours_);
     auto msg = boost::make_shared<Candidates>();
     conversions::toMsg(frame, *msg);
