@@ -38,6 +38,9 @@ constexpr double kPi = 3.14159265358979323846;
 constexpr double kFacingCos = 0.1;
 // Depth test slack: the marker centre lies on the skin, the z-buffer interpolates the same skin.
 constexpr double kDepthTolerance = 0.004;
+// Per-pixel test of partial occlusion: the deformed markers sit on the deformed skin to within a
+// fraction of a millimetre.
+constexpr double kPartialOcclusionTolerance = 0.0003;
 constexpr double kMirrorReflectance = 0.92;
 
 double smoothstep(double x) {
@@ -730,7 +733,7 @@ void Simulator::Impl::renderInto(const FrameTruth& truth, cv::Mat& bgr) const {
     shade[v] = static_cast<float>(5.0 + 27.0 * std::max(0.0, normals[v].dot(l)));
   }
   ViewGeometry g;
-  DepthBuffer depth;
+  std::array<DepthBuffer, core::kNumViews> depths;  // kept for the markers' per-pixel depth test
   const auto& tris = face.mesh.triangles;
   const float skin_noise = static_cast<float>(opt.skin_noise);
   for (int vi = 0; vi < core::kNumViews; ++vi) {
@@ -738,6 +741,7 @@ void Simulator::Impl::renderInto(const FrameTruth& truth, cv::Mat& bgr) const {
     const cv::Mat1b* mask = view == core::View::Frontal ? nullptr : &mirror_mask[vi - 1];
     const float gain = view == core::View::Frontal ? 1.0f : static_cast<float>(kMirrorReflectance);
     viewGeometry(view, truth.mesh_vertices, &g);
+    DepthBuffer& depth = depths[vi];
     depth.reset(g.bx0, g.by0, g.bx1, g.by1);
     rasterize(g.pixels, tris, g.bx0, g.by0, g.bx1, g.by1, [&](int x, int y, int t, double b0, double b1, double b2) {
       const auto& tri = tris[t];
@@ -780,6 +784,7 @@ void Simulator::Impl::renderInto(const FrameTruth& truth, cv::Mat& bgr) const {
       // Bright fluorescence nearly saturates the sensor: a little white mixes into the colour.
       const double gain = opt.marker_gain * 1.15 * 255.0 * brightness[i] * (view == core::View::Frontal ? 1.0 : kMirrorReflectance);
       const double reach = r + edge;
+      const double sphere_radius_m = 0.5 * opt.marker_diameter_m;
       const int x0 = std::max(0, static_cast<int>(std::floor(c.x() - reach)));
       const int x1 = std::min(W - 1, static_cast<int>(std::ceil(c.x() + reach)));
       const int y0 = std::max(0, static_cast<int>(std::floor(c.y() - reach)));
@@ -790,6 +795,13 @@ void Simulator::Impl::renderInto(const FrameTruth& truth, cv::Mat& bgr) const {
           const double d = std::hypot(x - c.x(), y - c.y());
           const double a = std::clamp((r + 0.5 * edge - d) / edge, 0.0, 1.0);
           if (a <= 0.0) continue;
+          if (opt.partial_occlusion) {
+            // The sphere's near surface on this pixel's ray against the face's nearest surface.
+            const double u = std::min(1.0, d / r);
+            const double sphere_z = p.z() - sphere_radius_m * std::sqrt(1.0 - u * u);
+            const float face_inv_z = depths[vi].sample(x, y);
+            if (face_inv_z > 0.0f && 1.0 / face_inv_z < sphere_z - kPartialOcclusionTolerance) continue;
+          }
           cv::Vec3b& px = row[x];
           for (int ch = 0; ch < 3; ++ch) {
             const double src = gain * (0.85 * rgb[2 - ch] + 0.15);  // BGR

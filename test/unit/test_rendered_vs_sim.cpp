@@ -32,6 +32,7 @@ struct ClipStats {
   double skin_noise = 0.0, background_noise = 0.0;  // grey levels (robust sigma of a 3x3 high-pass)
   double skin_level = 0.0;                     // median grey level of skin
   double marker_peak = 0.0;                    // median of each blob's brightest channel peak
+  std::vector<double> peak_to_mean;            // per blob: centre pixel / mean brightness (shading)
   std::size_t frames = 0;
 };
 
@@ -95,6 +96,7 @@ ClipStats measure(const std::vector<cv::Mat>& frames, const std::vector<ColourCl
       const int x = int(std::lround(b.x)), y = int(std::lround(b.y));
       const cv::Vec3b p = img.at<cv::Vec3b>(y, x);
       peaks.push_back(std::max({p[0], p[1], p[2]}));
+      if (b.intensity > 0.0f) s.peak_to_mean.push_back(std::max({p[0], p[1], p[2]}) / (255.0 * b.intensity));
     }
     for (int y = 0; y < img.rows; ++y)
       for (int x = 0; x < img.cols; ++x) {
@@ -129,9 +131,9 @@ ClipStats measure(const std::vector<cv::Mat>& frames, const std::vector<ColourCl
 void print(const char* name, const ClipStats& s) {
   std::printf(
       "[ compare ] %-22s blobs/frame %.1f | area px median %.1f p10 %.1f p90 %.1f | brightness median %.3f p10 %.3f "
-      "p90 %.3f | peak grey %.0f | colour spread %.3f %.3f %.3f %.3f | noise skin %.2f (level %.1f) black %.2f\n",
+      "p90 %.3f | peak grey %.0f | peak/mean %.3f | colour spread %.3f %.3f %.3f %.3f | noise skin %.2f (level %.1f) black %.2f\n",
       name, double(s.areas.size()) / std::max<std::size_t>(1, s.frames), median(s.areas), percentile(s.areas, 0.1), percentile(s.areas, 0.9), median(s.intensities),
-      percentile(s.intensities, 0.1), percentile(s.intensities, 0.9), s.marker_peak, s.colour_spread[0],
+      percentile(s.intensities, 0.1), percentile(s.intensities, 0.9), s.marker_peak, median(s.peak_to_mean), s.colour_spread[0],
       s.colour_spread[1], s.colour_spread[2], s.colour_spread[3], s.skin_noise, s.skin_level, s.background_noise);
 }
 
@@ -167,9 +169,19 @@ sim::SimOptions realisticOptions() {
   return o;
 }
 
+// And the render's half-sunk marker spheres, partly hidden by the skin where it tilts away.
+sim::SimOptions sphereOptions() {
+  sim::SimOptions o = realisticOptions();
+  o.partial_occlusion = true;
+  return o;
+}
+
 // Extraction on a simulated clip against the simulator's truth blobs, with the rendered clip's
 // rules: uncrowded (no same-class truth blob within 5 px) truth blobs found within 1.5 px, RMS.
-void simExtraction(const sim::SimOptions& options, const char* name) {
+struct SimExtraction {
+  double found = 0.0, centroid_rms_px = 0.0;
+};
+SimExtraction simExtraction(const sim::SimOptions& options, const char* name) {
   sim::Simulator simulator(loadRig(rt::fixtureDir() + "/rig.yaml"), options);
   MarkerExtractor extractor(loadColourClasses(MIRROR_MOCAP_SOURCE_DIR "/config/colours.yaml"), simulator.rig(),
                             ExtractionParams{});
@@ -208,6 +220,7 @@ void simExtraction(const sim::SimOptions& options, const char* name) {
               name, visible, double(found) / visible, std::sqrt(sq / found), 100.0 * crowded / (crowded + visible),
               double(spurious) / blobs);
   EXPECT_GE(double(found) / visible, 0.99) << name;
+  return {double(found) / visible, std::sqrt(sq / found)};
 }
 
 // A histogram panel (bars) of two samples over [lo, hi).
@@ -285,13 +298,17 @@ TEST(RenderedVsSimulated, ImageStatistics) {
   camcorder.jpeg_quality = 90;
   const auto camcorder_clip = simulatedClip(camcorder, 180, 12);
   const ClipStats c = measure(camcorder_clip, sim_classes, rig);
+  const auto sphere_clip = simulatedClip(sphereOptions(), 180, 12);
+  const ClipStats sp = measure(sphere_clip, sim_classes, rig);
   print("rendered", r);
   print("simulated (default)", d);
   print("simulated (realistic)", s);
   print("simulated (+4:1:1 jpeg90)", c);
+  print("simulated (+spheres)", sp);
   simExtraction(clipOptions(), "simulated (default)");
-  simExtraction(realisticOptions(), "simulated (realistic)");
+  const SimExtraction flat = simExtraction(realisticOptions(), "simulated (realistic)");
   simExtraction(camcorder, "simulated (+4:1:1 jpeg90)");
+  const SimExtraction spheres = simExtraction(sphereOptions(), "simulated (+spheres)");
   if (const char* dir = std::getenv("MIRROR_MOCAP_WRITE_FIGURES")) writeFigures(dir, rendered[0], realistic_clip[0], r, s);
 
   // The render's marker blobs: a few pixels each, as the rig's optics make them.
@@ -305,6 +322,12 @@ TEST(RenderedVsSimulated, ImageStatistics) {
   EXPECT_TRUE(near(s.background_noise, r.background_noise)) << s.background_noise << " vs " << r.background_noise;
   EXPECT_TRUE(near(median(s.areas), median(r.areas))) << median(s.areas) << " vs " << median(r.areas);
   EXPECT_FALSE(near(d.skin_noise, r.skin_noise) && near(median(d.areas), median(r.areas)));
+  // Partly hidden spheres move the blob centroids off the projected centres, as the render's do
+  // (its extraction test: 0.19-0.29 px RMS per view); whole discs keep them within 0.15 px.
+  EXPECT_LT(flat.centroid_rms_px, 0.15);
+  EXPECT_GT(spheres.centroid_rms_px, 0.2);
+  EXPECT_LT(spheres.centroid_rms_px, 0.5);
+  EXPECT_LT(median(sp.areas), median(s.areas)) << "the skin hides part of some spheres";
   // Chroma subsampling spreads the classes' colours (rim pixels take neighbours' chroma).
   for (int k = 0; k < 4; ++k) EXPECT_GT(c.colour_spread[k], s.colour_spread[k]) << "class " << k;
 }

@@ -51,6 +51,11 @@ struct SimOptions {
   // sensor blur (the render's Blackman-Harris 1.5 px filter widens blobs like about 2.5).
   double marker_edge_px = 1.5;
   double marker_gain = 1.0;  // scales every marker's emitted brightness (the render's saturate: 1.15)
+  // Depth test per marker pixel against the face, with the marker a half-sunk emissive sphere
+  // (as in the render): where the skin tilts away from the view, most at the silhouette, the skin
+  // in front hides part of the sphere and the blob's centroid moves off the projected centre.
+  // false: a visible marker is drawn whole.
+  bool partial_occlusion = false;
   // Recording effects of a camcorder, applied after the noise in this order:
   // chroma subsampling of its YCbCr recording: "none", "4:2:0" (chroma at half resolution both
   // ways, DV PAL / MPEG) or "4:1:1" (quarter horizontal resolution, DV NTSC);
