@@ -21,6 +21,18 @@ constexpr double kInitialVelocitySigma = 0.05;   // m/s
 constexpr double kCoastVelocityDecay = 0.5;        // per frame without a measurement
 constexpr float kSimilarityRate = 0.02f;            // per tracked frame (a ~2 s memory)
 constexpr std::uint32_t kMinSimilaritySamples = 30;   // frames tracked together before it is trusted
+constexpr double kMaxGateScale = 2.0;               // widest gate (re-seeding), in search radii
+// A step between stamps this many typical frame periods long is a gap (dropped frames).
+constexpr double kGapSteps = 2.5;
+// Across a gap the prediction extrapolates the velocity for this many frame periods at most:
+// facial motion turns within a fraction of a second, so beyond that the last position is nearer.
+constexpr double kMaxExtrapolationSteps = 2.0;
+// A marker without even an estimate for this long is predicted at its neutral (layout) position.
+constexpr std::uint32_t kRelockFrames = 15;
+// Seeding accepts a marker-candidate pair only if each is the other's nearest and the next nearest
+// rival (candidate or marker) is at least this many times farther.
+constexpr double kSeedRivalRatio = 1.6;
+constexpr int kMaxPropagationRounds = 12;
 
 std::uint32_t hashCell(std::int64_t x, std::int64_t y, std::int64_t z, std::uint32_t mask) {
   const std::uint64_t h = static_cast<std::uint64_t>(x) * 73856093ull ^ static_cast<std::uint64_t>(y) * 19349663ull ^
@@ -70,6 +82,12 @@ MarkerTracker::MarkerTracker(const MarkerLayout& layout, const TrackerParams& pa
   dissimilarity_.assign(n * static_cast<std::size_t>(params.neighbours.max_neighbours), 0.0f);
   similarity_samples_.assign(n, 0u);
   missing_for_.assign(n, 0);
+  lost_for_.assign(n, 0);
+  reliable_.assign(n, 0);
+  reprediction_.resize(n);
+  repredicted_.assign(n, 0);
+  accepted_now_.assign(n, 0);
+  marker_best_.resize(n);
   predicted_.resize(n);
   assigned_.resize(n);
   assigned_distance_.resize(n);
@@ -88,8 +106,10 @@ void MarkerTracker::reset() {
   std::fill(dissimilarity_.begin(), dissimilarity_.end(), 0.0f);
   std::fill(similarity_samples_.begin(), similarity_samples_.end(), 0u);
   std::fill(missing_for_.begin(), missing_for_.end(), 0u);
+  std::fill(lost_for_.begin(), lost_for_.end(), 0u);
   frames_ = 0;
   last_stamp_ = 0.0;
+  frame_period_ = params_.nominal_dt;
   ++resets_;
 }
 
@@ -124,22 +144,26 @@ void MarkerTracker::buildCandidateGrid(const CandidateFrame& frame) {
 }
 
 template <typename Visit>
-void MarkerTracker::forEachNear(const Eigen::Vector3d& p, Visit&& visit) const {
-  // Cells are twice the gate, so the gate's cube [p - r, p + r] meets at most 2 cells per axis.
+void MarkerTracker::forEachNear(const Eigen::Vector3d& p, double radius, Visit&& visit) const {
+  // Cells are twice the gate, so a cube [p - r, p + r] with r <= 2 gates meets at most 3 cells per
+  // axis (2 for r <= 1 gate).
   const double inv_cell = 0.5 / params_.search_radius;
-  const double r = params_.search_radius;
-  const std::int64_t cx = static_cast<std::int64_t>(std::floor((p.x() - r) * inv_cell));
-  const std::int64_t cy = static_cast<std::int64_t>(std::floor((p.y() - r) * inv_cell));
-  const std::int64_t cz = static_cast<std::int64_t>(std::floor((p.z() - r) * inv_cell));
+  const double r = std::min(radius, kMaxGateScale * params_.search_radius);
+  const std::int64_t lo[3] = {static_cast<std::int64_t>(std::floor((p.x() - r) * inv_cell)),
+                              static_cast<std::int64_t>(std::floor((p.y() - r) * inv_cell)),
+                              static_cast<std::int64_t>(std::floor((p.z() - r) * inv_cell))};
+  const std::int64_t hi[3] = {static_cast<std::int64_t>(std::floor((p.x() + r) * inv_cell)),
+                              static_cast<std::int64_t>(std::floor((p.y() + r) * inv_cell)),
+                              static_cast<std::int64_t>(std::floor((p.z() + r) * inv_cell))};
   // Distinct cells may hash alike; a bucket visited twice would list its candidates twice.
-  std::uint32_t seen[8];
+  std::uint32_t seen[27];
   int num_seen = 0;
-  for (std::int64_t dx = 0; dx <= 1; ++dx) {
-    for (std::int64_t dy = 0; dy <= 1; ++dy) {
-      for (std::int64_t dz = 0; dz <= 1; ++dz) {
-        const std::uint32_t cell = hashCell(cx + dx, cy + dy, cz + dz, grid_mask_);
+  for (std::int64_t x = lo[0]; x <= hi[0]; ++x) {
+    for (std::int64_t y = lo[1]; y <= hi[1]; ++y) {
+      for (std::int64_t z = lo[2]; z <= hi[2]; ++z) {
+        const std::uint32_t cell = hashCell(x, y, z, grid_mask_);
         bool again = false;
-        for (int s = 0; s < num_seen; ++s) again = again || seen[s] == cell;
+        for (int k = 0; k < num_seen; ++k) again = again || seen[k] == cell;
         if (again) continue;
         seen[num_seen++] = cell;
         for (std::uint32_t k = cell_start_[cell]; k < cell_start_[cell + 1]; ++k) visit(cell_items_[k]);
@@ -154,9 +178,10 @@ void MarkerTracker::associate(const CandidateFrame& frame) {
   pairs_.clear();
   const double r2 = params_.search_radius * params_.search_radius;
   for (std::size_t i = 0; i < predicted_.size(); ++i) {
+    if (!reliable_[i]) continue;
     const std::uint8_t colour = layout_.markers[i].colour_class;
     const Eigen::Vector3d& p = predicted_[i];
-    forEachNear(p, [&](std::uint32_t c) {
+    forEachNear(p, params_.search_radius, [&](std::uint32_t c) {
       const Candidate& cand = frame.candidates[c];
       if (cand.colour_class != colour) return;
       const double d2 = (cand.position - p).squaredNorm();
@@ -221,6 +246,7 @@ void MarkerTracker::resolveConflicts(const CandidateFrame& frame, std::uint32_t*
   int max_blob = -1;
   for (const Candidate& c : frame.candidates) max_blob = std::max({max_blob, c.frontal_blob, c.left_blob, c.right_blob});
   const std::size_t stride = static_cast<std::size_t>(max_blob + 1);
+  blob_stride_ = stride;
   blob_owner_.assign(stride * kNumViews, -1);
   order_.clear();
   for (std::size_t i = 0; i < valid_.size(); ++i) {
@@ -230,25 +256,209 @@ void MarkerTracker::resolveConflicts(const CandidateFrame& frame, std::uint32_t*
             [&](std::uint32_t a, std::uint32_t b) { return assigned_distance_[a] < assigned_distance_[b]; });
   for (const std::uint32_t i : order_) {
     const Candidate& c = frame.candidates[assigned_[i]];
-    const std::int32_t blobs[kNumViews] = {c.frontal_blob, c.left_blob, c.right_blob};
-    bool taken = false;
-    for (int v = 0; v < kNumViews; ++v) {
-      if (blobs[v] >= 0 && blob_owner_[v * stride + blobs[v]] >= 0) taken = true;
-    }
-    if (taken) {
+    if (!blobsFree(c)) {
       valid_[i] = 0;
       ++*num_conflicts;
       continue;
     }
-    for (int v = 0; v < kNumViews; ++v) {
-      if (blobs[v] >= 0) blob_owner_[v * stride + blobs[v]] = static_cast<std::int32_t>(i);
+    claimBlobs(c, i);
+  }
+}
+
+bool MarkerTracker::blobsFree(const Candidate& c) const {
+  const std::int32_t blobs[kNumViews] = {c.frontal_blob, c.left_blob, c.right_blob};
+  for (int v = 0; v < kNumViews; ++v) {
+    if (blobs[v] >= 0 && blob_owner_[v * blob_stride_ + blobs[v]] >= 0) return false;
+  }
+  return true;
+}
+
+void MarkerTracker::claimBlobs(const Candidate& c, std::size_t i) {
+  const std::int32_t blobs[kNumViews] = {c.frontal_blob, c.left_blob, c.right_blob};
+  for (int v = 0; v < kNumViews; ++v) {
+    if (blobs[v] >= 0) blob_owner_[v * blob_stride_ + blobs[v]] = static_cast<std::int32_t>(i);
+  }
+}
+
+void MarkerTracker::accept(std::size_t i, std::uint32_t candidate, double distance, double jf) {
+  assigned_[i] = static_cast<int>(candidate);
+  assigned_distance_[i] = distance;
+  candidate_used_[candidate] = 1;
+  valid_[i] = 1;
+  jf_[i] = jf;
+  accepted_now_[i] = 1;
+}
+
+std::size_t MarkerTracker::propagate(const CandidateFrame& frame) {
+  // One round: every facial marker without a valid tracking but with tracked neighbours is
+  // predicted from their motion (eq. 9 on this frame's measurements only), and takes the nearest
+  // free candidate in its gate that passes the JF test, unless another such marker's prediction
+  // is nearer to that candidate (it is then more likely that marker's). The motions of this
+  // round's acceptances serve the next round, so a region re-enters from its border inwards.
+  const std::size_t n = valid_.size();
+  for (std::size_t i = 0; i < n; ++i) {
+    repredicted_[i] = 0;
+    if (valid_[i] || is_head_[i]) continue;
+    int sources = 0;
+    for (const Neighbour& nb : model_.neighbours(i)) sources += usable_[nb.index];
+    if (sources < 2) continue;
+    const std::uint32_t preferred = similarity_samples_[i] >= kMinSimilaritySamples ? similarNeighbours(i) : 0u;
+    Eigen::Vector3d v;
+    if (!model_.estimate(i, EstimationMethod::InverseDistance, motion_, usable_, preferred, &v, nullptr)) continue;
+    reprediction_[i] = neutral_[i] + v;
+    repredicted_[i] = 1;
+  }
+  const double r2 = params_.search_radius * params_.search_radius;
+  std::size_t accepted = 0;
+  for (std::size_t i = 0; i < n; ++i) {
+    if (!repredicted_[i]) continue;
+    const Eigen::Vector3d& p = reprediction_[i];
+    const std::uint8_t colour = layout_.markers[i].colour_class;
+    retry_.clear();
+    forEachNear(p, params_.search_radius, [&](std::uint32_t c) {
+      const Candidate& cand = frame.candidates[c];
+      if (candidate_used_[c] || cand.colour_class != colour) return;
+      const double d2 = (cand.position - p).squaredNorm();
+      if (d2 <= r2) retry_.push_back({d2, static_cast<std::uint32_t>(i), c});
+    });
+    std::sort(retry_.begin(), retry_.end(), [](const Pair& a, const Pair& b) { return a.distance < b.distance; });
+    for (const Pair& pr : retry_) {
+      const Candidate& cand = frame.candidates[pr.candidate];
+      if (!blobsFree(cand)) continue;
+      bool rival = false;
+      for (const Neighbour& nb : model_.neighbours(i)) {
+        const std::uint32_t j = nb.index;
+        if (valid_[j] || layout_.markers[j].colour_class != colour) continue;
+        const Eigen::Vector3d& q = repredicted_[j] ? reprediction_[j] : predicted_[j];
+        if ((cand.position - q).squaredNorm() < pr.distance) {
+          rival = true;
+          break;
+        }
+      }
+      if (rival) continue;
+      double jf = -1.0;
+      if (!isValid(i, cand.position, &jf) || jf < 0.0) continue;
+      accept(i, pr.candidate, std::sqrt(pr.distance), jf);
+      claimBlobs(cand, i);
+      ++accepted;
+      break;
     }
+  }
+  for (std::size_t i = 0; i < n; ++i) {
+    if (!accepted_now_[i]) continue;
+    accepted_now_[i] = 0;
+    motion_[i] = frame.candidates[assigned_[i]].position - neutral_[i];
+    usable_[i] = 1;
+  }
+  return accepted;
+}
+
+std::size_t MarkerTracker::seed(const CandidateFrame& frame, bool gap) {
+  // Markers with no tracked neighbour to be predicted from (the face was hidden, frames were
+  // dropped): a one-to-one assignment of the pairs that are each other's nearest with no close
+  // rival on either side, around the marker's own prediction with a wider gate.
+  const std::size_t n = valid_.size();
+  const std::size_t m = frame.candidates.size();
+  candidate_best_.assign(m, {std::numeric_limits<double>::infinity(), std::numeric_limits<double>::infinity(), -1});
+  pairs_.clear();
+  for (std::size_t i = 0; i < n; ++i) {
+    marker_best_[i] = {std::numeric_limits<double>::infinity(), std::numeric_limits<double>::infinity(), -1};
+    if (valid_[i] || is_head_[i]) continue;
+    int sources = 0;
+    for (const Neighbour& nb : model_.neighbours(i)) sources += usable_[nb.index];
+    if (sources >= 2) continue;  // propagation's business
+    const double gate = (gap || lost_for_[i] >= kRelockFrames ? kMaxGateScale : 1.0) * params_.search_radius;
+    const double g2 = gate * gate;
+    const std::uint8_t colour = layout_.markers[i].colour_class;
+    const Eigen::Vector3d& p = predicted_[i];
+    forEachNear(p, gate, [&](std::uint32_t c) {
+      const Candidate& cand = frame.candidates[c];
+      if (cand.colour_class != colour) return;
+      const double d2 = (cand.position - p).squaredNorm();
+      if (d2 > g2) return;
+      // Used candidates count as rivals too: a candidate near a tracked marker is not this one's.
+      Best& mb = marker_best_[i];
+      if (d2 < mb.d1) {
+        mb.d2 = mb.d1;
+        mb.d1 = d2;
+        mb.index = static_cast<std::int32_t>(c);
+      } else if (d2 < mb.d2) {
+        mb.d2 = d2;
+      }
+      Best& cb = candidate_best_[c];
+      if (d2 < cb.d1) {
+        cb.d2 = cb.d1;
+        cb.d1 = d2;
+        cb.index = static_cast<std::int32_t>(i);
+      } else if (d2 < cb.d2) {
+        cb.d2 = d2;
+      }
+    });
+  }
+  const double ratio2 = kSeedRivalRatio * kSeedRivalRatio;
+  std::fill(usable_.begin(), usable_.end(), 0);
+  for (std::size_t i = 0; i < n; ++i) {
+    if (valid_[i]) {
+      usable_[i] = is_head_[i] ? 0 : 1;
+      continue;
+    }
+    const Best& mb = marker_best_[i];
+    if (mb.index < 0 || candidate_used_[mb.index]) continue;
+    const Best& cb = candidate_best_[mb.index];
+    if (cb.index != static_cast<std::int32_t>(i)) continue;
+    if (mb.d2 < ratio2 * mb.d1 || cb.d2 < ratio2 * cb.d1) continue;
+    if (!blobsFree(frame.candidates[mb.index])) continue;
+    pairs_.push_back({mb.d1, static_cast<std::uint32_t>(i), static_cast<std::uint32_t>(mb.index)});
+    motion_[i] = frame.candidates[mb.index].position - neutral_[i];
+    usable_[i] = 1;
+  }
+  // The seeds are judged by JF against the tracked markers and each other.
+  std::size_t accepted = 0;
+  for (const Pair& pr : pairs_) {
+    const Candidate& cand = frame.candidates[pr.candidate];
+    double jf = -1.0;
+    if (!isValid(pr.marker, cand.position, &jf) || !blobsFree(cand)) continue;
+    accept(pr.marker, pr.candidate, std::sqrt(pr.distance), jf);
+    claimBlobs(cand, pr.marker);
+    ++accepted;
+  }
+  for (std::size_t i = 0; i < n; ++i) {
+    accepted_now_[i] = 0;
+    usable_[i] = valid_[i] && !is_head_[i] ? 1 : 0;
+    if (valid_[i]) motion_[i] = frame.candidates[assigned_[i]].position - neutral_[i];
+  }
+  return accepted;
+}
+
+void MarkerTracker::reacquire(const CandidateFrame& frame, bool gap) {
+  const std::size_t n = valid_.size();
+  for (std::size_t i = 0; i < n; ++i) {
+    usable_[i] = valid_[i] && !is_head_[i] ? 1 : 0;
+    if (valid_[i]) motion_[i] = frame.candidates[assigned_[i]].position - neutral_[i];
+  }
+  for (int round = 0; round < kMaxPropagationRounds && propagate(frame) > 0; ++round) {
+  }
+  // Seeding only when the face as a whole was lost (hidden, frames dropped): in an unbroken
+  // sequence a region out of view re-enters from its border, where propagation judges every
+  // candidate, while a seed without tracked neighbours could only be judged by its gate.
+  std::size_t facial = 0, tracked = 0;
+  for (std::size_t i = 0; i < n; ++i) {
+    facial += is_head_[i] ? 0 : 1;
+    tracked += usable_[i];
+  }
+  if (!gap && 2 * tracked >= facial) return;
+  if (seed(frame, gap) == 0) return;
+  for (int round = 0; round < kMaxPropagationRounds && propagate(frame) > 0; ++round) {
   }
 }
 
 MarkerFrame MarkerTracker::process(const CandidateFrame& frame) {
   if (frames_ > 0 && frame.stamp < last_stamp_) reset();
   double dt = frames_ == 0 ? params_.nominal_dt : frame.stamp - last_stamp_;
+  // Dropped frames: a step well above the typical one. The typical step follows the stamps (a
+  // camera slower than nominal_dt is not a gap every frame) but a single gap hardly moves it.
+  const bool gap = params_.rectification && frames_ > 0 && (dt > kGapSteps * frame_period_ || dt > params_.max_dt);
+  if (frames_ > 0) frame_period_ += 0.1 * (std::min(dt, 4.0 * frame_period_) - frame_period_);
   if (dt > params_.max_dt) {
     for (std::size_t i = 0; i < tracks_.size(); ++i) tracks_[i].reset(tracks_[i].position());
     dt = params_.max_dt;
@@ -259,8 +469,26 @@ MarkerFrame MarkerTracker::process(const CandidateFrame& frame) {
   const std::size_t n = tracks_.size();
   const std::size_t m = frame.candidates.size();
   for (std::size_t i = 0; i < n; ++i) {
-    tracks_[i].predict(std::max(0.0, dt));
+    if (!params_.rectification) {
+      tracks_[i].predict(std::max(0.0, dt));
+      predicted_[i] = tracks_[i].position();
+      reliable_[i] = 1;
+      continue;
+    }
+    // Long without even an estimate: the face may have done anything meanwhile; its neutral
+    // position is the best guess left.
+    if (!is_head_[i] && lost_for_[i] >= kRelockFrames) tracks_[i].reset(neutral_[i]);
+    if (gap && missing_for_[i] == 0) {
+      const Eigen::Vector3d p =
+          tracks_[i].position() + std::min(dt, kMaxExtrapolationSteps * frame_period_) * tracks_[i].velocity();
+      tracks_[i].reset(p);
+    } else {
+      tracks_[i].predict(std::max(0.0, dt));
+    }
     predicted_[i] = tracks_[i].position();
+    // Only last frame's tracking makes a prediction good enough for the marker's own gate; the
+    // others are re-acquired from this frame's tracked neighbours (reacquire()).
+    reliable_[i] = is_head_[i] || (!gap && missing_for_[i] == 0) ? 1 : 0;
   }
   std::fill(assigned_.begin(), assigned_.end(), -1);
   std::fill(valid_.begin(), valid_.end(), 0);
@@ -278,7 +506,7 @@ MarkerFrame MarkerTracker::process(const CandidateFrame& frame) {
     // Tentative motions of this frame: the associated candidate, else the prediction.
     for (std::size_t i = 0; i < n; ++i) {
       motion_[i] = (assigned_[i] >= 0 ? frame.candidates[assigned_[i]].position : predicted_[i]) - neutral_[i];
-      usable_[i] = is_head_[i] ? 0 : 1;
+      usable_[i] = reliable_[i] && !is_head_[i] ? 1 : 0;
     }
     for (std::size_t i = 0; i < n; ++i) {
       if (assigned_[i] < 0) continue;
@@ -300,7 +528,7 @@ MarkerFrame MarkerTracker::process(const CandidateFrame& frame) {
       if (assigned_[i] >= 0 || jf_[i] < 0.0) continue;
       retry_.clear();
       const std::uint8_t colour = layout_.markers[i].colour_class;
-      forEachNear(predicted_[i], [&](std::uint32_t c) {
+      forEachNear(predicted_[i], params_.search_radius, [&](std::uint32_t c) {
         const Candidate& cand = frame.candidates[c];
         if (candidate_used_[c] || cand.colour_class != colour) return;
         const double d2 = (cand.position - predicted_[i]).squaredNorm();
@@ -319,6 +547,7 @@ MarkerFrame MarkerTracker::process(const CandidateFrame& frame) {
       }
     }
     resolveConflicts(frame, &out.num_conflicts);
+    reacquire(frame, gap);
   } else {
     for (std::size_t i = 0; i < n; ++i) valid_[i] = assigned_[i] >= 0 ? 1 : 0;
   }
@@ -374,6 +603,7 @@ MarkerFrame MarkerTracker::process(const CandidateFrame& frame) {
                                : static_cast<float>(1.0 - 0.5 * std::min(1.0, jf_[i] / params_.jf_threshold));
       tracks_[i].update(c.position);
       missing_for_[i] = 0;
+      lost_for_[i] = 0;
       ++out.num_tracked;
       continue;
     }
@@ -402,13 +632,18 @@ MarkerFrame MarkerTracker::process(const CandidateFrame& frame) {
       s.position = neutral_[i] + motion_[i];
       s.status = MarkerStatus::Estimated;
       s.quality = static_cast<float>(0.5 * support[i] * age);
-      tracks_[i].update(s.position);
+      // The estimate holds the track without a velocity of its own: an estimate's error must not
+      // integrate into a drift of the prediction.
+      tracks_[i].reset(s.position);
+      lost_for_[i] = 0;
       ++out.num_estimated;
       continue;
     }
     s.position = Eigen::Vector3d::Constant(kNaN);
     s.status = MarkerStatus::Lost;
     s.quality = 0.0f;
+    tracks_[i].reset(tracks_[i].position());
+    ++lost_for_[i];
     ++out.num_lost;
   }
   return out;

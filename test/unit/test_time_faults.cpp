@@ -6,6 +6,7 @@
 #include <gtest/gtest.h>
 
 #include <cmath>
+#include <cstdio>
 #include <random>
 
 #include "mirror_mocap/core/head_pose.h"
@@ -163,9 +164,9 @@ IdentityCount identities(const core::MarkerFrame& out, const core::CandidateFram
 
 }  // namespace
 
-// Disabled until the tracker meets it: after the 2 s gap 2 markers a frame take another marker's
-// candidate and 240 of 267 seen markers are tracked by the fifth frame (needs >= 95 %, 0 wrong).
-TEST(TimeFaults, DISABLED_TrackerFaceHiddenForTwoSecondsNeverStaleTrackedAndReacquiresWithinFiveFrames) {
+// After the 2 s gap every seen marker must take its own candidate, and by the fifth frame nearly
+// all of them are tracked again.
+TEST(TimeFaults, TrackerFaceHiddenForTwoSecondsNeverStaleTrackedAndReacquiresWithinFiveFrames) {
   core::MarkerTracker tracker(simulator().layout(), core::TrackerParams());
   for (std::uint32_t f = 0; f < 60; ++f) tracker.process(headFrameCandidates(f, stampOf(f)));
   for (std::uint32_t f = 60; f < 120; ++f) {
@@ -178,6 +179,8 @@ TEST(TimeFaults, DISABLED_TrackerFaceHiddenForTwoSecondsNeverStaleTrackedAndReac
   for (std::uint32_t f = 120; f < 125; ++f) {
     const core::CandidateFrame in = headFrameCandidates(f, stampOf(f));
     last = identities(tracker.process(in), in);
+    std::printf("[ occlusion ] frame %u after the face reappears: %d of %d seen markers tracked, %d wrong\n", f - 119,
+                last.tracked, last.with_candidate, last.wrong);
     EXPECT_EQ(last.wrong, 0) << "frame " << f << ": markers took another marker's candidate";
   }
   // By the fifth frame with the face back, nearly every marker seen is tracked again.
@@ -198,14 +201,15 @@ TEST(TimeFaults, TrackerRosbagLoopResetsToTheLayoutAndTracks) {
   EXPECT_GE(n.tracked, 0.95 * n.with_candidate) << n.tracked << " of " << n.with_candidate;
 }
 
-// Disabled until the tracker meets it: on the first frame after 10 dropped frames only 98 of 252
-// seen markers are tracked (the prediction does not span the gap).
-TEST(TimeFaults, DISABLED_TrackerSpansDroppedFramesWithoutReset) {
+// Ten dropped frames: the tracker must find every seen marker again on the first frame after the
+// gap, with no reset.
+TEST(TimeFaults, TrackerSpansDroppedFramesWithoutReset) {
   core::MarkerTracker tracker(simulator().layout(), core::TrackerParams());
   for (std::uint32_t f = 0; f < 60; ++f) tracker.process(headFrameCandidates(f, stampOf(f)));
   for (std::uint32_t f = 70; f < 80; ++f) {  // frames 60..69 dropped
     const core::CandidateFrame in = headFrameCandidates(f, stampOf(f));
     const IdentityCount n = identities(tracker.process(in), in);
+    if (f == 70) std::printf("[ dropped frames ] first frame after the gap: %d of %d seen markers tracked, %d wrong\n", n.tracked, n.with_candidate, n.wrong);
     EXPECT_EQ(n.wrong, 0) << "frame " << f;
     EXPECT_GE(n.tracked, 0.95 * n.with_candidate) << "frame " << f << ": " << n.tracked << " of " << n.with_candidate;
   }

@@ -3,6 +3,14 @@
 // detection of false tracking by the motion of the most similar neighbours (JF, eq. 7-8),
 // resolution of tracking conflicts (one 2D blob, one marker), and estimation of invalid or missing
 // markers from their neighbours' motion (eq. 9 or RBF). Every layout marker is output every frame.
+//
+// Only a marker tracked in the previous frame (of an unbroken sequence) is associated by its own
+// prediction. A marker that was estimated or lost is re-acquired from the markers tracked in this
+// frame: its position predicted from their motion, a candidate accepted only if it passes the JF
+// test and no other missing marker's prediction is nearer to it. Where no neighbour is tracked
+// (after the whole face was hidden, or after dropped frames) markers are re-seeded from a globally
+// one-to-one assignment: mutually nearest pairs with no close rival, from the last position or,
+// after a long loss, from the layout's neutral face.
 #pragma once
 
 #include <Eigen/Core>
@@ -62,11 +70,19 @@ class MarkerTracker {
   void buildCandidateGrid(const CandidateFrame& frame);
   void associate(const CandidateFrame& frame);
   template <typename Visit>
-  void forEachNear(const Eigen::Vector3d& p, Visit&& visit) const;
+  void forEachNear(const Eigen::Vector3d& p, double radius, Visit&& visit) const;
   bool isValid(std::size_t i, const Eigen::Vector3d& position, double* jf) const;
   void updateSimilarity();
   std::uint32_t similarNeighbours(std::size_t i) const;
   void resolveConflicts(const CandidateFrame& frame, std::uint32_t* num_conflicts);
+  bool blobsFree(const Candidate& c) const;
+  void claimBlobs(const Candidate& c, std::size_t i);
+  void accept(std::size_t i, std::uint32_t candidate, double distance, double jf);
+  // Re-acquisition of the markers without a valid tracking: from the tracked neighbours' motion,
+  // then by seeding where no neighbour is tracked.
+  void reacquire(const CandidateFrame& frame, bool gap);
+  std::size_t propagate(const CandidateFrame& frame);
+  std::size_t seed(const CandidateFrame& frame, bool gap);
 
   MarkerLayout layout_;
   TrackerParams params_;
@@ -79,6 +95,7 @@ class MarkerTracker {
   std::vector<std::uint32_t> similarity_samples_;
   std::vector<float> dissimilarity_;        // per marker and neighbour slot: running mean ‖v_i - v_j‖²
   std::vector<std::uint32_t> missing_for_;  // frames since the last valid tracking
+  std::vector<std::uint32_t> lost_for_;     // consecutive frames without even an estimate
 
   // Per-frame scratch (kept to avoid allocations).
   std::vector<Eigen::Vector3d> predicted_;
@@ -101,9 +118,18 @@ class MarkerTracker {
   std::vector<double> estimate_support_;
   std::vector<std::uint8_t> estimated_;
   std::vector<std::uint8_t> next_known_;
+  std::vector<std::uint8_t> reliable_;      // prediction from last frame's tracking: own gate
+  std::vector<Eigen::Vector3d> reprediction_;  // from this frame's tracked neighbours
+  std::vector<std::uint8_t> repredicted_;
+  std::vector<std::uint8_t> accepted_now_;
+  struct Best { double d1, d2; std::int32_t index; };
+  std::vector<Best> marker_best_;
+  std::vector<Best> candidate_best_;
+  std::size_t blob_stride_ = 0;
   std::uint32_t grid_mask_ = 0;
 
   double last_stamp_ = 0.0;
+  double frame_period_ = 0.0;  // running typical step between stamps (gaps are steps well above it)
   std::uint64_t frames_ = 0;
   std::uint64_t resets_ = 0;
 };
