@@ -16,6 +16,7 @@
 #include "mirror_mocap/core/extraction.h"
 #include "mirror_mocap/core/rig.h"
 #include "mirror_mocap/sim/simulator.h"
+#include "bench_frames.h"
 
 using namespace mirror_mocap;
 
@@ -28,28 +29,9 @@ struct BenchFrame {
   std::vector<cv::Mat> bgr;  // a few frames of the clip, cycled through
 };
 
-core::RigConfig scaledRig(const core::RigConfig& rig, int width, int height) {
-  core::RigConfig out = rig;
-  const double sx = static_cast<double>(width) / rig.camera.width(), sy = static_cast<double>(height) / rig.camera.height();
-  std::array<double, 9> K = rig.camera.K();
-  K[0] *= sx;
-  K[1] *= sx;
-  K[2] = (K[2] + 0.5) * sx - 0.5;
-  K[4] *= sy;
-  K[5] = (K[5] + 0.5) * sy - 0.5;
-  out.camera = core::CameraModel(width, height, K, rig.camera.D());
-  for (auto& r : out.view_regions) {
-    r.x_min *= sx;
-    r.x_max *= sx;
-    r.y_min *= sy;
-    r.y_max *= sy;
-  }
-  return out;
-}
-
 BenchFrame makeFrame(int width, int height) {
   BenchFrame f;
-  f.rig = scaledRig(core::loadRig(MIRROR_MOCAP_SOURCE_DIR "/config/rig.yaml"), width, height);
+  f.rig = bench::scaledRig(core::loadRig(MIRROR_MOCAP_SOURCE_DIR "/config/rig.yaml"), width, height);
   sim::SimOptions options;
   options.num_markers = 300;
   const sim::Simulator simulator(f.rig, options);
@@ -69,13 +51,6 @@ const BenchFrame& frame(int width, int height) {
 
 std::vector<core::ColourClass> classes() {
   return core::loadColourClasses(MIRROR_MOCAP_SOURCE_DIR "/config/colours.yaml");
-}
-
-core::ExtractionParams paramsFor(int width) {
-  core::ExtractionParams p;
-  p.merge_distance *= width / 720.0;
-  p.min_area = static_cast<int>(std::lround(p.min_area * (width / 720.0) * (width / 720.0)));
-  return p;
 }
 
 // The OpenCV baseline: the same stages with library calls.
@@ -159,7 +134,7 @@ class OpenCvBaseline {
 void BM_Ours(benchmark::State& state) {
   const int width = static_cast<int>(state.range(0)), height = static_cast<int>(state.range(1));
   const BenchFrame& f = frame(width, height);
-  core::MarkerExtractor ex(classes(), f.rig, paramsFor(width));
+  core::MarkerExtractor ex(classes(), f.rig, bench::extractionParamsFor(width));
   core::BlobFrame out;
   std::size_t i = 0;
   for (auto _ : state) {
@@ -175,7 +150,7 @@ void BM_Ours(benchmark::State& state) {
 void BM_OpenCvBaseline(benchmark::State& state) {
   const int width = static_cast<int>(state.range(0)), height = static_cast<int>(state.range(1));
   const BenchFrame& f = frame(width, height);
-  OpenCvBaseline baseline(classes(), f.rig, paramsFor(width));
+  OpenCvBaseline baseline(classes(), f.rig, bench::extractionParamsFor(width));
   core::BlobFrame out;
   std::size_t i = 0;
   for (auto _ : state) {

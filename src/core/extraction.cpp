@@ -54,6 +54,7 @@ void MarkerExtractor::extract(const cv::Mat& image, PixelFormat format, BlobFram
                                 std::to_string(channels) + " channels, got " + std::to_string(image.channels()) +
                                 " channels of depth " + std::to_string(image.depth()) + ")");
   stats_ = Stats();
+  image_height_ = image.rows;
   components_.clear();
   components_.reserve(4096);
   row_a_.assign(image.cols + 2, -1);
@@ -71,12 +72,48 @@ void MarkerExtractor::extract(const cv::Mat& image, PixelFormat format, BlobFram
   mergeAndMeasure(out);
 }
 
+// The first pixel at or after column x whose brightest colour channel reaches the threshold, or
+// width when there is none.
+template <int kChannels>
+static inline int nextBrightPixel(const std::uint8_t* row, int x, int width, int threshold) {
+  int offset = x * kChannels;
+#if defined(__SSE2__)
+  // 64 bytes at a time while no colour byte reaches the threshold (alpha bytes masked out; offsets
+  // stay pixel-aligned for 4 channels), then the first bright byte of 16.
+  const int bytes = width * kChannels;
+  const __m128i thr = _mm_set1_epi8(static_cast<char>(threshold));
+  const __m128i colour_bytes = kChannels == 4 ? _mm_set1_epi32(0x00FFFFFF) : _mm_set1_epi8(-1);
+  auto load = [&](int at) {
+    return _mm_and_si128(_mm_loadu_si128(reinterpret_cast<const __m128i*>(row + at)), colour_bytes);
+  };
+  auto bright_bytes = [&](__m128i v) {
+    return static_cast<unsigned>(_mm_movemask_epi8(_mm_cmpeq_epi8(_mm_max_epu8(v, thr), v)));
+  };
+  for (; offset + 64 <= bytes; offset += 64) {
+    const __m128i v0 = load(offset), v1 = load(offset + 16), v2 = load(offset + 32), v3 = load(offset + 48);
+    if (bright_bytes(_mm_max_epu8(_mm_max_epu8(v0, v1), _mm_max_epu8(v2, v3)))) break;
+  }
+  for (; offset + 16 <= bytes; offset += 16) {
+    const unsigned mask = bright_bytes(load(offset));
+    if (mask) return (offset + __builtin_ctz(mask)) / kChannels;
+  }
+  // The pixel holding `offset` may be partly checked: check it whole.
+  x = offset / kChannels;
+#endif
+  for (; x < width; ++x) {
+    const std::uint8_t* p = row + x * kChannels;
+    if (std::max(p[0], std::max(p[1], p[2])) >= threshold) return x;
+  }
+  return width;
+}
+
 template <int kChannels, int kR, int kG, int kB>
 void MarkerExtractor::label(const cv::Mat& image) {
   const int width = image.cols;
   const int threshold = std::clamp(static_cast<int>(std::ceil(params_.brightness_threshold * 255.0 - 1e-9)), 1, 255);
   std::int32_t* prev = row_a_.data() + 1;  // +1: column -1 and width exist and stay unlabelled
   std::int32_t* cur = row_b_.data() + 1;
+  // Per row, the [begin, end) column ranges labelled, to clear only those.
   std::vector<std::int32_t>* prev_written = &written_a_;
   std::vector<std::int32_t>* cur_written = &written_b_;
   std::size_t bright = 0;
@@ -84,98 +121,82 @@ void MarkerExtractor::label(const cv::Mat& image) {
   for (int y = 0; y < image.rows; ++y) {
     std::swap(prev, cur);
     std::swap(prev_written, cur_written);
-    for (std::int32_t x : *cur_written) cur[x] = -1;  // row y-2's labels
+    for (std::size_t k = 0; k < cur_written->size(); k += 2)  // row y-2's labels
+      std::fill(cur + (*cur_written)[k], cur + (*cur_written)[k + 1], -1);
     cur_written->clear();
     const std::uint8_t* row = image.ptr<std::uint8_t>(y);
 
-    auto pixel = [&](int x) {
-      const std::uint8_t* p = row + x * kChannels;
-      const unsigned r = p[kR], g = p[kG], b = p[kB];
-      const int intensity = static_cast<int>(std::max(r, std::max(g, b)));
-      if (intensity < threshold) return;
-      const std::uint8_t cls = lookup_.classify(r, g, b);
-      ++bright;
-      // PCCL: join the first preceding neighbour of the same class, without recording equivalences.
-      // Row buffers hold id * 256 + class (-1: none, whose low byte 255 matches no class), so the
-      // neighbours' classes are compared without touching the components.
+    for (int x = nextBrightPixel<kChannels>(row, 0, width, threshold); x < width;
+         x = nextBrightPixel<kChannels>(row, x + 1, width, threshold)) {
+      // A stretch of bright pixels, split into runs of one class. PCCL gives every pixel of a run
+      // the run's first pixel's label (its left neighbour is labelled and of the same class), so the
+      // neighbours are looked at once per run and the run's sums are added once; the y terms of
+      // the moments factor out of the run. Integer sums: the same totals as pixel by pixel.
+      const int stretch_begin = x;
       std::int32_t label = -1;
-      for (std::int32_t n : {cur[x - 1], prev[x - 1], prev[x], prev[x + 1]}) {
-        if ((n & 0xFF) == cls) {
-          label = n;
-          break;
-        }
-      }
-      if (label < 0) {
-        label = static_cast<std::int32_t>(components_.size()) * 256 + cls;
-        components_.emplace_back();
-        components_.back().colour_class = cls;
-      }
-      cur[x] = label;
-      cur_written->push_back(x);
-      const std::int32_t id = label >> 8;
-      Component& c = components_[id];
-      // Weight by brightness above the threshold: a pixel entering or leaving the blob changes the
-      // centroid continuously, which avoids locking centroids to pixel centres.
-      const std::int64_t w = intensity - threshold + 1;
-      c.sum_w += w;
-      c.sum_wx += w * x;
-      c.sum_wy += w * y;
-      c.sum_wxx += w * x * x;
-      c.sum_wyy += w * y * y;
-      c.sum_wxy += w * x * y;
-      c.sum_i += intensity;
-      ++c.area;
-    };
-
-    int x_next = 0;  // first pixel not yet visited in this row
-    int offset = 0;
-#if defined(__SSE2__)
-    // Skip 64 bytes at a time while no colour byte reaches the threshold (alpha bytes are masked
-    // out), then find the bright bytes 16 at a time.
-    const int bytes = width * kChannels;
-    const __m128i thr = _mm_set1_epi8(static_cast<char>(threshold));
-    const __m128i colour_bytes = kChannels == 4 ? _mm_set1_epi32(0x00FFFFFF) : _mm_set1_epi8(-1);
-    auto load = [&](int at) {
-      return _mm_and_si128(_mm_loadu_si128(reinterpret_cast<const __m128i*>(row + at)), colour_bytes);
-    };
-    auto bright_bytes = [&](__m128i v) {
-      return static_cast<unsigned>(_mm_movemask_epi8(_mm_cmpeq_epi8(_mm_max_epu8(v, thr), v)));
-    };
-    for (; offset + 64 <= bytes; offset += 64) {
-      const __m128i v0 = load(offset), v1 = load(offset + 16), v2 = load(offset + 32), v3 = load(offset + 48);
-      if (!bright_bytes(_mm_max_epu8(_mm_max_epu8(v0, v1), _mm_max_epu8(v2, v3)))) continue;
-      const __m128i parts[4] = {v0, v1, v2, v3};
-      for (int k = 0; k < 4; ++k) {
-        unsigned mask = bright_bytes(parts[k]);
-        const int chunk = offset + 16 * k;
-        while (mask) {
-          const int x = (chunk + __builtin_ctz(mask)) / kChannels;
-          // Drop the rest of this pixel's bytes from the mask.
-          const int next_byte = (x + 1) * kChannels - chunk;
-          mask = next_byte >= 16 ? 0u : mask & ~((1u << next_byte) - 1u);
-          if (x >= x_next) {
-            pixel(x);
-            x_next = x + 1;
+      int cls = -1;
+      std::int64_t sw = 0, swx = 0, swxx = 0, si = 0;
+      std::int32_t area = 0;
+      auto flush = [&]() {
+        Component& c = components_[label >> 8];
+        c.sum_w += sw;
+        c.sum_wx += swx;
+        c.sum_wy += sw * y;
+        c.sum_wxx += swxx;
+        c.sum_wyy += sw * y * y;
+        c.sum_wxy += swx * y;
+        c.sum_i += si;
+        c.area += area;
+      };
+      for (; x < width; ++x) {
+        const std::uint8_t* p = row + x * kChannels;
+        const unsigned r = p[kR], g = p[kG], b = p[kB];
+        const int intensity = static_cast<int>(std::max(r, std::max(g, b)));
+        if (intensity < threshold) break;
+        const int pixel_class = lookup_.classify(r, g, b);
+        if (pixel_class != cls) {
+          if (label >= 0) flush();
+          cls = pixel_class;
+          sw = swx = swxx = si = 0;
+          area = 0;
+          // PCCL: join the first preceding neighbour of the same class, without recording
+          // equivalences. Row buffers hold id * 256 + class (-1: none, whose low byte 255 matches
+          // no class), so the neighbours' classes are compared without touching the components.
+          // Selected without branches (the neighbour that matches is unpredictable), the first in
+          // order last so that it wins.
+          const std::int32_t n0 = cur[x - 1], n1 = prev[x - 1], n2 = prev[x], n3 = prev[x + 1];
+          label = (n3 & 0xFF) == cls ? n3 : -1;
+          label = (n2 & 0xFF) == cls ? n2 : label;
+          label = (n1 & 0xFF) == cls ? n1 : label;
+          label = (n0 & 0xFF) == cls ? n0 : label;
+          if (label < 0) {
+            label = static_cast<std::int32_t>(components_.size()) * 256 + cls;
+            components_.emplace_back();
+            components_.back().colour_class = static_cast<std::uint8_t>(cls);
           }
         }
+        cur[x] = label;
+        // Weight by brightness above the threshold: a pixel entering or leaving the blob changes
+        // the centroid continuously, which avoids locking centroids to pixel centres.
+        const std::int64_t w = intensity - threshold + 1;
+        sw += w;
+        swx += w * x;
+        swxx += w * x * x;
+        si += intensity;
+        ++area;
       }
+      flush();
+      bright += static_cast<std::size_t>(x - stretch_begin);
+      cur_written->push_back(stretch_begin);
+      cur_written->push_back(x);
+      // Pixel x is dark (or the row's end): the next search starts after it.
     }
-    offset /= kChannels;
-#endif
-    for (int x = std::max(x_next, offset); x < width; ++x) pixel(x);
   }
   stats_.bright_pixels = bright;
   stats_.components = components_.size();
 }
 
 namespace {
-
-struct Merged {
-  MarkerExtractor::Component sums;
-  double x = 0.0, y = 0.0;
-  int view = -1;
-  bool changed = true;  // merged in the last pass (or new): only these can have new neighbours
-};
 
 int findRoot(std::vector<std::int32_t>& parent, int i) {
   while (parent[i] != i) {
@@ -185,57 +206,73 @@ int findRoot(std::vector<std::int32_t>& parent, int i) {
   return i;
 }
 
-void measure(Merged& m, const RigConfig& rig) {
+}  // namespace
+
+void MarkerExtractor::measure(Merged& m) const {
   m.x = static_cast<double>(m.sums.sum_wx) / static_cast<double>(m.sums.sum_w);
   m.y = static_cast<double>(m.sums.sum_wy) / static_cast<double>(m.sums.sum_w);
   View v;
-  m.view = rig.viewOf(m.x, m.y, &v) ? static_cast<int>(v) : -1;
+  m.view = rig_.viewOf(m.x, m.y, &v) ? static_cast<int>(v) : -1;
 }
 
 // One merge pass: unions same-class, same-view components closer than d, returns how many were
-// absorbed.
-std::size_t mergePass(std::vector<Merged>& items, double d, const RigConfig& rig) {
+// absorbed. Which components merge, the merged sums and their order (by first member) do not
+// depend on the order pairs are found in.
+std::size_t MarkerExtractor::mergePass(double d) {
+  std::vector<Merged>& items = merged_;
   const int n = static_cast<int>(items.size());
-  // Sorted by row, packed tight: the scan below touches only the few entries within d rows.
-  struct Key {
-    double y, x;
-    int group;  // class and view: only equal groups merge
-    int index;
-    bool changed;
-  };
-  std::vector<Key> keys(n);
-  for (int i = 0; i < n; ++i) keys[i] = {items[i].y, items[i].x, items[i].sums.colour_class * 4 + items[i].view + 1, i, items[i].changed};
-  std::sort(keys.begin(), keys.end(), [](const Key& a, const Key& b) { return a.y < b.y; });
-  std::vector<std::int32_t> parent(n);
-  std::iota(parent.begin(), parent.end(), 0);
+  // Ordered by group (class and view: only equal groups merge), then pixel row (two stable
+  // counting sorts), packed tight: the scan below touches only the few entries of the same group
+  // within d rows. Rows are whole pixels, so the scan reaches one row further than d.
+  const int rows = std::max(image_height_, 1);
+  const int groups = 4 * (lookup_.numClasses() + 1);
+  keys_.resize(n);
+  keys_by_row_.resize(n);
+  counts_.assign(std::max(rows, groups) + 1, 0);
+  auto rowOf = [rows](double y) { return std::clamp(static_cast<int>(y), 0, rows - 1); };
+  for (int i = 0; i < n; ++i) ++counts_[rowOf(items[i].y) + 1];
+  for (int r = 0; r < rows; ++r) counts_[r + 1] += counts_[r];
+  for (int i = 0; i < n; ++i) {
+    const Merged& m = items[i];
+    const int row = rowOf(m.y);
+    keys_by_row_[counts_[row]++] = {m.y, m.x, m.sums.colour_class * 4 + m.view + 1, row, i, m.changed};
+  }
+  std::fill(counts_.begin(), counts_.begin() + groups + 1, 0);
+  for (const MergeKey& k : keys_by_row_) ++counts_[k.group + 1];
+  for (int g = 0; g < groups; ++g) counts_[g + 1] += counts_[g];
+  for (const MergeKey& k : keys_by_row_) keys_[counts_[k.group]++] = k;
+
+  parent_.resize(n);
+  std::iota(parent_.begin(), parent_.end(), 0);
   const double d2 = d * d;
+  const int row_reach = static_cast<int>(std::floor(d)) + 1;
   std::size_t unions = 0;
   for (int i = 0; i < n; ++i) {
-    const Key& a = keys[i];
-    for (int j = i + 1; j < n && keys[j].y - a.y < d; ++j) {
-      const Key& b = keys[j];
+    const MergeKey& a = keys_[i];
+    for (int j = i + 1; j < n && keys_[j].group == a.group && keys_[j].row - a.row <= row_reach; ++j) {
+      const MergeKey& b = keys_[j];
       const double dx = a.x - b.x, dy = a.y - b.y;
-      if (b.group != a.group || dx * dx + dy * dy >= d2 || !(a.changed || b.changed)) continue;
-      const int ra = findRoot(parent, a.index), rb = findRoot(parent, b.index);
+      if (dx * dx + dy * dy >= d2 || !(a.changed || b.changed)) continue;
+      const int ra = findRoot(parent_, a.index), rb = findRoot(parent_, b.index);
       if (ra == rb) continue;
-      parent[std::max(ra, rb)] = std::min(ra, rb);
+      parent_[std::max(ra, rb)] = std::min(ra, rb);
       ++unions;
     }
   }
   if (unions == 0) return 0;
-  std::vector<Merged> out;
-  std::vector<std::int32_t> index(n, -1);
-  out.reserve(n - unions);
+  std::vector<Merged>& out = merged_next_;
+  out.clear();
+  index_.assign(n, -1);
   for (int i = 0; i < n; ++i) {
-    const int r = findRoot(parent, i);
-    if (index[r] < 0) {
-      index[r] = static_cast<std::int32_t>(out.size());
+    const int r = findRoot(parent_, i);
+    if (index_[r] < 0) {
+      index_[r] = static_cast<std::int32_t>(out.size());
       out.push_back(items[i]);
       out.back().changed = false;
     } else {
-      out[index[r]].changed = true;
-      MarkerExtractor::Component& s = out[index[r]].sums;
-      const MarkerExtractor::Component& t = items[i].sums;
+      out[index_[r]].changed = true;
+      Component& s = out[index_[r]].sums;
+      const Component& t = items[i].sums;
       s.sum_w += t.sum_w;
       s.sum_wx += t.sum_wx;
       s.sum_wy += t.sum_wy;
@@ -247,24 +284,24 @@ std::size_t mergePass(std::vector<Merged>& items, double d, const RigConfig& rig
     }
   }
   for (auto& m : out)
-    if (m.changed) measure(m, rig);
+    if (m.changed) measure(m);
   items.swap(out);
   return unions;
 }
 
-}  // namespace
-
 void MarkerExtractor::mergeAndMeasure(BlobFrame& out) {
-  std::vector<Merged> items(components_.size());
+  std::vector<Merged>& items = merged_;
+  items.resize(components_.size());
   for (size_t i = 0; i < components_.size(); ++i) {
     items[i].sums = components_[i];
-    measure(items[i], rig_);
+    items[i].changed = true;
+    measure(items[i]);
   }
   // Merging moves centroids, so a merged blob may come within reach of another fragment: repeat
   // until nothing changes (two or three passes in practice).
   if (params_.merge_distance > 0.0) {
     for (int pass = 0; pass < 8; ++pass) {
-      const std::size_t unions = mergePass(items, params_.merge_distance, rig_);
+      const std::size_t unions = mergePass(params_.merge_distance);
       stats_.merged += unions;
       if (unions == 0) break;
     }

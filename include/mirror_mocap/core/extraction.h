@@ -84,8 +84,25 @@ class MarkerExtractor {
   };
 
  private:
+  // A component while merging: its sums, centroid and view.
+  struct Merged {
+    Component sums;
+    double x = 0.0, y = 0.0;
+    int view = -1;
+    bool changed = true;  // merged in the last pass (or new): only these can have new neighbours
+  };
+  struct MergeKey {
+    double y, x;
+    int group;  // class and view
+    int row;    // pixel row of y
+    int index;  // into merged_
+    bool changed;
+  };
+
   template <int kChannels, int kR, int kG, int kB>
   void label(const cv::Mat& image);
+  void measure(Merged& m) const;
+  std::size_t mergePass(double distance);
   void mergeAndMeasure(BlobFrame& out);
 
   std::vector<ColourClass> classes_;
@@ -96,7 +113,12 @@ class MarkerExtractor {
 
   std::vector<Component> components_;
   std::vector<std::int32_t> row_a_, row_b_;      // PCCL labels of the previous and current row
-  std::vector<std::int32_t> written_a_, written_b_;  // columns set in each, to clear only those
+  std::vector<std::int32_t> written_a_, written_b_;  // column ranges set in each, to clear only those
+  // Merging scratch, kept between frames.
+  std::vector<Merged> merged_, merged_next_;
+  std::vector<MergeKey> keys_, keys_by_row_;
+  std::vector<std::int32_t> parent_, index_, counts_;
+  int image_height_ = 0;
 };
 
 // Draws each blob over a BGR image in its class's colour (mean sample, scaled to full brightness)

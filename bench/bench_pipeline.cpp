@@ -1,0 +1,141 @@
+// Scaling of the whole per-frame core pipeline (core::Pipeline: extraction -> triangulation ->
+// head pose -> tracking) in markers and in pixels, on one core, over simulated clips:
+//   BM_Pipeline/<markers>/<width>/<height>
+// for 100, 300, 1000, 3000 facial markers (+ 7 head markers) at 720x480, and 300 markers at
+// 720x480, 1280x720 and 1920x1080 (the default rig scaled: the same scene with more pixels).
+// The clip (talking with head motion, default noise) is played forward and back with stamps that
+// keep increasing, so the trackers follow continuous motion and never reset. Counters per frame:
+// CPU milliseconds of each stage, blobs, candidates and the fraction of markers TRACKED (a check
+// that the pipeline works at that size, not just fails quickly).
+// Plot: bench_pipeline --benchmark_format=json > scaling.json && scripts/plot_scaling scaling.json
+#include <benchmark/benchmark.h>
+
+#include <opencv2/core.hpp>
+
+#include <memory>
+#include <stdexcept>
+#include <string>
+#include <vector>
+
+#include "bench_frames.h"
+#include "mirror_mocap/core/colour_classes.h"
+#include "mirror_mocap/core/pipeline.h"
+#include "mirror_mocap/core/rig.h"
+#include "mirror_mocap/sim/simulator.h"
+
+using namespace mirror_mocap;
+
+namespace {
+
+constexpr int kClipFrames = 24;
+
+struct Clip {
+  int markers = 0, width = 0, height = 0;
+  core::PipelineConfig config;
+  std::vector<cv::Mat> bgr;
+  double fps = 30.0;
+};
+
+// Renders (once per configuration; the last one is kept) the clip of a configuration. Throws
+// std::invalid_argument when the simulator does not support it.
+const Clip& clip(int markers, int width, int height) {
+  static std::unique_ptr<Clip> last;
+  if (last && last->markers == markers && last->width == width && last->height == height) return *last;
+  last.reset();
+  auto c = std::make_unique<Clip>();
+  c->markers = markers;
+  c->width = width;
+  c->height = height;
+  const core::RigConfig base = core::loadRig(MIRROR_MOCAP_SOURCE_DIR "/config/rig.yaml");
+  c->config.rig = bench::scaledRig(base, width, height);
+  c->fps = base.fps;
+  sim::SimOptions options;
+  options.num_markers = markers;
+  const sim::Simulator simulator(c->config.rig, options);
+  c->config.colours = core::loadColourClasses(MIRROR_MOCAP_SOURCE_DIR "/config/colours.yaml");
+  c->config.layout = simulator.layout();
+  c->config.extraction = bench::extractionParamsFor(width);
+  for (int f = 0; f < kClipFrames; ++f) {
+    c->bgr.emplace_back();
+    simulator.render(simulator.truth(static_cast<std::uint32_t>(f)), c->bgr.back());
+  }
+  last = std::move(c);
+  return *last;
+}
+
+// Frame i of the forward-and-back playback: 0, 1, ..., n-1, n-2, ..., 1, 0, 1, ...
+int pingPong(long i, int n) {
+  const long period = 2L * (n - 1);
+  const long k = i % period;
+  return static_cast<int>(k < n ? k : period - k);
+}
+
+void BM_Pipeline(benchmark::State& state) {
+  const int markers = static_cast<int>(state.range(0));
+  const int width = static_cast<int>(state.range(1)), height = static_cast<int>(state.range(2));
+  const Clip* c = nullptr;
+  try {
+    c = &clip(markers, width, height);
+  } catch (const std::invalid_argument& e) {
+    state.SkipWithError((std::string("simulator: ") + e.what()).c_str());
+    for (auto _ : state) {
+    }
+    return;
+  }
+  core::Pipeline pipeline(c->config);
+  long frame = 0;
+  auto step = [&]() -> const core::PipelineFrame& {
+    const cv::Mat& image = c->bgr[pingPong(frame, kClipFrames)];
+    const core::PipelineFrame& out =
+        pipeline.process(image, core::PixelFormat::Bgr8, static_cast<double>(frame) / c->fps, static_cast<std::uint32_t>(frame));
+    ++frame;
+    return out;
+  };
+  // Untimed: one forward-and-back pass, so that the head pose and the tracks are initialised.
+  for (int i = 0; i < 2 * (kClipFrames - 1); ++i) step();
+
+  core::StageTimes sum;
+  double blobs = 0.0, candidates = 0.0, tracked = 0.0;
+  for (auto _ : state) {
+    const core::PipelineFrame& out = step();
+    benchmark::DoNotOptimize(out.markers.markers.data());
+    sum.extraction += out.times.extraction;
+    sum.triangulation += out.times.triangulation;
+    sum.head_pose += out.times.head_pose;
+    sum.tracking += out.times.tracking;
+    blobs += static_cast<double>(out.blobs.blobs.size());
+    candidates += static_cast<double>(out.candidates.candidates.size());
+    tracked += static_cast<double>(out.markers.num_tracked) / static_cast<double>(c->config.layout.markers.size());
+  }
+  const double n = static_cast<double>(state.iterations());
+  state.counters["extraction_ms"] = 1e3 * sum.extraction / n;
+  state.counters["triangulation_ms"] = 1e3 * sum.triangulation / n;
+  state.counters["head_pose_ms"] = 1e3 * sum.head_pose / n;
+  state.counters["tracking_ms"] = 1e3 * sum.tracking / n;
+  state.counters["blobs"] = blobs / n;
+  state.counters["candidates"] = candidates / n;
+  state.counters["tracked"] = tracked / n;
+  state.counters["pixels"] = static_cast<double>(width) * height;
+  state.counters["markers"] = static_cast<double>(c->config.layout.markers.size());
+}
+
+}  // namespace
+
+// Arguments: facial markers, image width, image height.
+BENCHMARK(BM_Pipeline)
+    ->Args({100, 720, 480})
+    ->Args({300, 720, 480})
+    ->Args({1000, 720, 480})
+    ->Args({3000, 720, 480})
+    ->Args({300, 1280, 720})
+    ->Args({300, 1920, 1080})
+    ->Unit(benchmark::kMillisecond);
+
+int main(int argc, char** argv) {
+  cv::setNumThreads(1);  // one core
+  benchmark::Initialize(&argc, argv);
+  if (benchmark::ReportUnrecognizedArguments(argc, argv)) return 1;
+  benchmark::RunSpecifiedBenchmarks();
+  benchmark::Shutdown();
+  return 0;
+}
