@@ -100,6 +100,30 @@ inline bool solveWeighted(const Ray* rays, int n, const Eigen::Vector3d& guess, 
   return solveSymmetric3(A, rhs, point);
 }
 
+// solveWeighted for three rays, the normal equations' six distinct entries accumulated directly
+// (P·o = o − d (d·o)).
+inline bool solveWeighted3(const Ray* rays, const Eigen::Vector3d& guess, Eigen::Vector3d* point) {
+  double a00 = 0.0, a01 = 0.0, a02 = 0.0, a11 = 0.0, a12 = 0.0, a22 = 0.0;
+  Eigen::Vector3d rhs = Eigen::Vector3d::Zero();
+  for (int i = 0; i < 3; ++i) {
+    const Eigen::Vector3d& d = rays[i].direction;
+    const Eigen::Vector3d& o = rays[i].origin;
+    const double range = d.dot(guess - o);
+    const double w = range > 1e-9 ? 1.0 / (range * range) : 1.0;
+    const double wx = w * d.x(), wy = w * d.y(), wz = w * d.z();
+    a00 += w - wx * d.x();
+    a01 -= wx * d.y();
+    a02 -= wx * d.z();
+    a11 += w - wy * d.y();
+    a12 -= wy * d.z();
+    a22 += w - wz * d.z();
+    rhs += w * (o - d.dot(o) * d);
+  }
+  Eigen::Matrix3d A;
+  A << a00, a01, a02, a01, a11, a12, a02, a12, a22;
+  return solveSymmetric3(A, rhs, point);
+}
+
 inline void residuals(const Ray* rays, int n, const Eigen::Vector3d& point, double* rms, double* max_angle,
                       bool* in_front) {
   double sum = 0.0, worst = 0.0;
@@ -180,6 +204,9 @@ void CandidateTriangulator::init() {
   search_box_.min = face_box_.min - margin;
   search_box_.max = face_box_.max + margin;
   focal_ = 0.5 * (camera_.fx() + camera_.fy());
+  const double f_x = camera_.fx(), f_y = camera_.fy(), sk = camera_.K()[1];
+  k2_ << f_x, sk, 0.0, f_y;
+  k2_inv_ << 1.0 / f_x, -sk / (f_x * f_y), 0.0, 1.0 / f_y;
 
   // Bound on ideal pixels per distorted pixel (1 / smallest singular value of the distortion
   // Jacobian) over the image, with a margin: it sizes the conservative search window only.
@@ -308,13 +335,9 @@ Eigen::Vector2d CandidateTriangulator::newtonUndistort(const Eigen::Vector2d& ta
   }
   if (jacobian) {
     // d(distorted px)/d(ideal px) = K2 · J · K2⁻¹ with K2 = [fx s; 0 fy].
-    const double f_x = camera_.fx(), f_y = camera_.fy(), sk = camera_.K()[1];
-    Eigen::Matrix2d K2, K2inv;
-    K2 << f_x, sk, 0.0, f_y;
-    K2inv << 1.0 / f_x, -sk / (f_x * f_y), 0.0, 1.0 / f_y;
     Eigen::Matrix2d J;
     J << j00, j01, j10, j11;
-    *jacobian = K2 * J * K2inv;
+    *jacobian = k2_ * J * k2_inv_;
   }
   return {x, y};
 }
@@ -427,14 +450,29 @@ void CandidateTriangulator::findPartners(int side, const Eigen::Vector2d& n, dou
     if (r * r <= k2 * gn.squaredNorm()) hits->push_back(i);
   };
 
-  // The window of pencil coordinates covered by the band's bounding parallelogram.
-  const Eigen::Vector2d corners[4] = {a - h * along + h * normal, a - h * along - h * normal,
-                                      b + h * along + h * normal, b + h * along - h * normal};
+  // The window of pencil coordinates covered by the band's bounding rectangle. Its sides run along
+  // a line through the epipole, so its widest angles there are at the two corners nearest the
+  // epipole; for an epipole at infinity (parallel lines) all four corners are looked at.
+  const MirrorGeometry& g = geometry_[side];
+  Eigen::Vector2d corners[4];
+  int num_corners = 4;
+  if (g.epipole_finite) {
+    const bool a_near = (a - g.epipole).dot(g.axis) <= (b - g.epipole).dot(g.axis);
+    const Eigen::Vector2d near = a_near ? Eigen::Vector2d(a - h * along) : Eigen::Vector2d(b + h * along);
+    corners[0] = near + h * normal;
+    corners[1] = near - h * normal;
+    num_corners = 2;
+  } else {
+    corners[0] = a - h * along + h * normal;
+    corners[1] = a - h * along - h * normal;
+    corners[2] = b + h * along + h * normal;
+    corners[3] = b + h * along - h * normal;
+  }
   double key_lo = kInf, key_hi = -kInf;
   bool windowed = true;
-  for (const Eigen::Vector2d& c : corners) {
+  for (int k = 0; k < num_corners; ++k) {
     double key = 0.0;
-    if (!pencilKey(geometry_[side], c, &key)) {
+    if (!pencilKey(g, corners[k], &key)) {
       windowed = false;
       break;
     }
@@ -442,10 +480,16 @@ void CandidateTriangulator::findPartners(int side, const Eigen::Vector2d& n, dou
     key_hi = std::max(key_hi, key);
   }
   if (windowed) {
-    const std::vector<SortKey>& keys = sorted_[side];
-    auto first = std::lower_bound(keys.begin() + begin, keys.begin() + end, key_lo,
-                                  [](const SortKey& m, double key) { return m.key < key; });
-    for (auto it = first; it != keys.begin() + end && it->key <= key_hi; ++it) test(it->blob);
+    // Branch-free lower bound (the comparisons are unpredictable).
+    const SortKey* first = sorted_[side].data() + begin;
+    const SortKey* const last = sorted_[side].data() + end;
+    for (std::int32_t n = end - begin; n > 1;) {
+      const std::int32_t half = n / 2;
+      first = first[half - 1].key < key_lo ? first + half : first;
+      n -= half;
+    }
+    if (first != last && first->key < key_lo) ++first;
+    for (; first != last && first->key <= key_hi; ++first) test(first->blob);
   } else {
     for (std::int32_t i = begin; i < end; ++i) {
       if (blobs[i].key != -kInf) test(i);
@@ -463,23 +507,26 @@ void CandidateTriangulator::triangulate(const BlobFrame& frame, CandidateFrame& 
   stats_ = TriangulationStats();
 
   // Mirror blobs: undistort, key, bucket by colour (counting sort), then sort each bucket by key.
-  for (int side = 0; side < 2; ++side) {
-    std::vector<MirrorBlob>& blobs = mirror_blobs_[side];
-    blobs.clear();
-    unbucketed_[side].clear();
-    colour_start_[side].fill(0);
-  }
+  // Colour buckets only up to the largest class present; the blob arrays only grow (their
+  // elements are all overwritten), so that a frame allocates and clears nothing.
+  int colours = 0;
+  for (const Blob& blob : frame.blobs) colours = std::max(colours, blob.colour_class + 1);
   std::array<std::array<std::int32_t, 257>, 2>& start = colour_start_;
+  for (int side = 0; side < 2; ++side) {
+    unbucketed_[side].clear();
+    std::fill(start[side].begin(), start[side].begin() + colours + 1, 0);
+  }
   for (const Blob& blob : frame.blobs) {
     if (blob.view == View::LeftMirror) ++start[0][blob.colour_class + 1];
     if (blob.view == View::RightMirror) ++start[1][blob.colour_class + 1];
   }
-  std::array<std::array<std::int32_t, 256>, 2> fill{};
+  std::array<std::array<std::int32_t, 256>, 2> fill;
   for (int side = 0; side < 2; ++side) {
-    for (int c = 0; c < 256; ++c) start[side][c + 1] += start[side][c];
-    for (int c = 0; c < 256; ++c) fill[side][c] = start[side][c];
-    mirror_blobs_[side].resize(start[side][256]);
-    stats_.mirror_blobs[side] = start[side][256];
+    for (int c = 0; c < colours; ++c) start[side][c + 1] += start[side][c];
+    for (int c = 0; c < colours; ++c) fill[side][c] = start[side][c];
+    mirror_count_[side] = start[side][colours];
+    if (mirror_blobs_[side].size() < static_cast<std::size_t>(mirror_count_[side])) mirror_blobs_[side].resize(mirror_count_[side]);
+    stats_.mirror_blobs[side] = mirror_count_[side];
   }
   for (std::size_t i = 0; i < frame.blobs.size(); ++i) {
     const Blob& blob = frame.blobs[i];
@@ -500,18 +547,19 @@ void CandidateTriangulator::triangulate(const BlobFrame& frame, CandidateFrame& 
     if (!m.normalised.allFinite() || !pencilKey(geometry_[side], m.ideal, &m.key)) m.key = -kInf;
   }
   for (int side = 0; side < 2; ++side) {
-    std::vector<MirrorBlob>& blobs = mirror_blobs_[side];
+    const std::vector<MirrorBlob>& blobs = mirror_blobs_[side];
+    const std::int32_t count = mirror_count_[side];
     std::vector<SortKey>& keys = sorted_[side];
-    keys.resize(blobs.size());
-    for (std::size_t i = 0; i < blobs.size(); ++i) keys[i] = {blobs[i].key, static_cast<std::int32_t>(i)};
-    for (int c = 0; c < 256; ++c) {
+    keys.resize(count);
+    for (std::int32_t i = 0; i < count; ++i) keys[i] = {blobs[i].key, i};
+    for (int c = 0; c < colours; ++c) {
       const std::int32_t b = start[side][c], e = start[side][c + 1];
       if (e - b > 1) {
         std::sort(keys.begin() + b, keys.begin() + e, [](const SortKey& x, const SortKey& y) { return x.key < y.key; });
       }
     }
     // Blobs without a pencil coordinate (key -inf, sorted first) are tested against every band.
-    for (std::int32_t i = 0; i < static_cast<std::int32_t>(blobs.size()); ++i) {
+    for (std::int32_t i = 0; i < count; ++i) {
       if (blobs[i].key == -kInf && blobs[i].normalised.allFinite()) unbucketed_[side].push_back(i);
     }
     stats_.unbucketed_blobs += static_cast<int>(unbucketed_[side].size());
@@ -557,13 +605,10 @@ void CandidateTriangulator::triangulate(const BlobFrame& frame, CandidateFrame& 
     if (!options_.three_view) continue;
     for (const Partner& l : partners_[0]) {
       for (const Partner& r : partners_[1]) {
-        Ray rays[3] = {front, Ray(), Ray()};
-        rays[1].origin = geometry_[0].virtual_centre;
-        rays[1].direction = mirror_blobs_[0][l.mirror_blob].ray_direction;
-        rays[2].origin = geometry_[1].virtual_centre;
-        rays[2].direction = mirror_blobs_[1][r.mirror_blob].ray_direction;
+        const Ray rays[3] = {front, {geometry_[0].virtual_centre, mirror_blobs_[0][l.mirror_blob].ray_direction},
+                             {geometry_[1].virtual_centre, mirror_blobs_[1][r.mirror_blob].ray_direction}};
         Eigen::Vector3d X;
-        if (!solveWeighted(rays, 3, 0.5 * (l.point + r.point), &X)) continue;
+        if (!solveWeighted3(rays, 0.5 * (l.point + r.point), &X)) continue;
         double rms = 0.0, worst = 0.0;
         bool in_front = true;
         residuals(rays, 3, X, &rms, &worst, &in_front);

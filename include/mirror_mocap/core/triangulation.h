@@ -150,9 +150,12 @@ class CandidateTriangulator {
                                   Eigen::Matrix2d* jacobian) const;
   double ideal_per_distorted_max_ = 1.0;  // bound on ideal px per distorted px over the image
   double focal_ = 1.0;                    // mean focal length, px (angular residual -> px)
+  // K2 = [fx s; 0 fy] and its inverse: d(distorted px)/d(ideal px) = K2 · J · K2⁻¹.
+  Eigen::Matrix2d k2_ = Eigen::Matrix2d::Identity(), k2_inv_ = Eigen::Matrix2d::Identity();
 
   // Per-frame scratch (kept to avoid allocation).
-  std::array<std::vector<MirrorBlob>, 2> mirror_blobs_;     // in colour buckets
+  std::array<std::vector<MirrorBlob>, 2> mirror_blobs_;     // in colour buckets; only grows
+  std::array<std::int32_t, 2> mirror_count_ = {0, 0};       // mirror blobs of this frame
   std::array<std::vector<SortKey>, 2> sorted_;               // per colour bucket, by pencil coordinate
   std::array<std::vector<std::int32_t>, 2> unbucketed_;        // indices into mirror_blobs_
   std::array<std::array<std::int32_t, 257>, 2> colour_start_;  // bucket offsets per colour
