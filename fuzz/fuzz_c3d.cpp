@@ -1,10 +1,10 @@
 // libFuzzer target: random bytes into c3d::readFromBuffer. c3d::Error (a documented rejection) is
 // fine; anything else (another exception, a crash, a sanitizer report, an allocation beyond
 // libFuzzer's limit) is a finding. A file that reads is written back (the writer must accept or
-// reject with c3d::Error what the reader produced). Reading the written file back is not checked
-// yet: a file whose TRIAL:ACTUAL_START_FIELD holds a frame number above 65535 is written in a
-// form the reader rejects as truncated (a known writer issue, see the README's fuzzing section).
+// reject with c3d::Error what the reader produced), and what the writer wrote must read back with
+// the same first frame, frame count and points.
 #include <cstdint>
+#include <string>
 #include <vector>
 
 #include "mirror_mocap/core/c3d.h"
@@ -22,8 +22,13 @@ extern "C" int LLVMFuzzerTestOneInput(const std::uint8_t* data, std::size_t size
   try {
     const std::vector<std::uint8_t> again = c3d::writeToBuffer(file);
     if (again.size() < 512) __builtin_trap();  // at least the header block
-  } catch (const c3d::Error&) {
-    // e.g. labels the writer cannot store; documented
+    const c3d::File back = c3d::readFromBuffer(again, "rewritten");  // c3d::Error here is a finding too
+    if (back.first_frame != file.first_frame || back.frameCount() != file.frameCount() ||
+        back.pointCount() != file.pointCount())
+      __builtin_trap();
+  } catch (const c3d::Error& e) {
+    // e.g. labels the writer cannot store; documented. The reader rejecting the writer's output is not.
+    if (std::string(e.what()).find("'rewritten'") != std::string::npos) __builtin_trap();
   }
   return 0;
 }

@@ -6,6 +6,7 @@
 #include <cstring>
 #include <fstream>
 #include <iterator>
+#include <limits>
 #include <map>
 #include <sstream>
 
@@ -350,8 +351,18 @@ File readFromBuffer(const std::vector<std::uint8_t>& bytes, const std::string& s
       const std::uint8_t* dims = rd.at(q + 2, ndims, "parameter dimensions");
       for (std::size_t k = 0; k < ndims; ++k) p.dimensions.push_back(dims[k]);
       q += 2 + ndims;
-      const std::size_t count = p.elementCount();
       const std::size_t elem = static_cast<std::size_t>(std::abs(type));
+      // The product of up to 255 one-byte dimensions overflows size_t (and count * elem with
+      // it), so bound it by the bytes left in the file while multiplying.
+      std::size_t count = 1;
+      for (int d : p.dimensions) {
+        if (d == 0) {
+          count = 0;
+          break;
+        }
+        count *= static_cast<std::size_t>(d);
+        if (count > rd.size() / elem) rd.fail("parameter " + name + " declares more data than the file holds");
+      }
       const std::uint8_t* data = rd.at(q, count * elem, ("the data of parameter " + name).c_str());
       switch (p.type) {
         case DataType::Int16:
@@ -412,8 +423,16 @@ File readFromBuffer(const std::vector<std::uint8_t>& bytes, const std::string& s
       te->ints.size() >= 2) {
     first = static_cast<std::uint16_t>(ts->ints[0]) | (static_cast<long>(static_cast<std::uint16_t>(ts->ints[1])) << 16);
     last = static_cast<std::uint16_t>(te->ints[0]) | (static_cast<long>(static_cast<std::uint16_t>(te->ints[1])) << 16);
+  } else if (last == 0xffff) {
+    // The header's last frame saturated at 16 bits: POINT:LONG_FRAMES (a float) has the count.
+    const double long_frames = number("POINT", "LONG_FRAMES", 0.0);
+    if (std::isfinite(long_frames) && long_frames > static_cast<double>(last - first + 1) && long_frames < 2147483647.0)
+      last = first + static_cast<long>(long_frames) - 1;
   }
-  const long num_frames = (num_points == 0 && word(3) == 0) ? 0 : std::max(0L, last - first + 1);
+  long num_frames = std::max(0L, last - first + 1);
+  if (num_frames == 0) last = first - 1;
+  if (first > std::numeric_limits<int>::max() - num_frames)
+    rd.fail("frames " + std::to_string(first) + ".." + std::to_string(last) + " exceed the frame numbers this reader keeps");
   f.first_frame = static_cast<int>(first);
 
   f.labels = numberedStrings(f, "POINT", "LABELS");
@@ -457,7 +476,10 @@ File readFromBuffer(const std::vector<std::uint8_t>& bytes, const std::string& s
   const std::size_t analog_values = static_cast<std::size_t>(f.analog_samples_per_frame) * f.analog_labels.size();
   const std::size_t frame_bytes = static_cast<std::size_t>(num_points) * 4 * w + analog_values * w;
   const std::size_t data_offset = (data_start - 1) * kBlock;
-  if (num_frames > 0 && frame_bytes > 0) {
+  // Frames without points or analog values hold nothing: keep none (a declared count alone
+  // could make the reader allocate billions of empty frames).
+  if (frame_bytes == 0) num_frames = 0;
+  if (num_frames > 0) {
     const std::size_t available = rd.size() > data_offset ? (rd.size() - data_offset) / frame_bytes : 0;
     if (available < static_cast<std::size_t>(num_frames)) {
       std::ostringstream msg;
@@ -662,7 +684,8 @@ std::vector<std::uint8_t> writeToBuffer(const File& f) {
                                      static_cast<std::int16_t>(static_cast<std::uint16_t>((v >> 16) & 0xffff))};
   };
   params.push_back(Parameter::makeInt("TRIAL", "ACTUAL_START_FIELD", split32(f.first_frame), false));
-  params.push_back(Parameter::makeInt("TRIAL", "ACTUAL_END_FIELD", split32(std::max<long>(last, f.first_frame)), false));
+  // An empty trial ends one frame before it starts (the reader then finds 0 frames).
+  params.push_back(Parameter::makeInt("TRIAL", "ACTUAL_END_FIELD", split32(last), false));
   for (const Parameter& p : f.parameters)
     if (!ownedByWriter(p)) params.push_back(p);
   // Analog scaling: keep the file's own when it has one per channel, else neutral values, so the
@@ -702,7 +725,7 @@ std::vector<std::uint8_t> writeToBuffer(const File& f) {
   codec.putU16(out, static_cast<std::uint16_t>(num_points));
   codec.putU16(out, static_cast<std::uint16_t>(analog_values));
   codec.putU16(out, static_cast<std::uint16_t>(std::min<long>(f.first_frame, 0xffff)));
-  codec.putU16(out, static_cast<std::uint16_t>(std::min<long>(std::max<long>(last, f.first_frame), 0xffff)));
+  codec.putU16(out, static_cast<std::uint16_t>(std::min<long>(last, 0xffff)));
   codec.putU16(out, static_cast<std::uint16_t>(std::clamp(f.max_interpolation_gap, 0, 0xffff)));
   codec.putF32(out, f.point_scale);
   codec.putU16(out, static_cast<std::uint16_t>(data_start));

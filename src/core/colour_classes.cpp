@@ -2,6 +2,8 @@
 
 #include <opencv2/core.hpp>
 
+#include "mirror_mocap/core/yaml_check.h"
+
 #include <algorithm>
 #include <cmath>
 #include <numeric>
@@ -52,11 +54,19 @@ void checkClasses(const std::vector<ColourClass>& classes) {
 
 std::vector<ColourClass> loadColourClasses(const std::string& path) {
   cv::FileStorage fs;
+  // Text OpenCV's parser would hang on is rejected before it is parsed.
+  if (const std::string problem = yamlFileIndentationProblem(path); !problem.empty())
+    fail(path, "file", "is not valid YAML: " + problem);
+  bool opened = false;
   try {
-    if (!fs.open(path, cv::FileStorage::READ)) fail(path, "file", "cannot be opened");
+    opened = fs.open(path, cv::FileStorage::READ);
   } catch (const cv::Exception& e) {
     fail(path, "file", std::string("is not valid YAML (it must start with '%YAML 1.0'): ") + e.what());
+  } catch (const std::exception& e) {
+    // OpenCV's parser rethrows what it hits on some malformed text (std::length_error).
+    fail(path, "file", std::string("is not valid YAML: ") + e.what());
   }
+  if (!opened) fail(path, "file", "cannot be opened");
   const cv::FileNode root = fs.root();
   onlyKeys(path, root, "", {"classes"});
   const cv::FileNode list = root["classes"];

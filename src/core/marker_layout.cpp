@@ -2,6 +2,8 @@
 
 #include <opencv2/core.hpp>
 
+#include "mirror_mocap/core/yaml_check.h"
+
 #include <cmath>
 #include <set>
 #include <stdexcept>
@@ -46,11 +48,19 @@ void validateLayout(const MarkerLayout& layout, int max_colour_classes, bool req
 
 MarkerLayout loadLayout(const std::string& path, int max_colour_classes, bool require_head_markers) {
   cv::FileStorage fs;
+  // Text OpenCV's parser would hang on is rejected before it is parsed.
+  if (const std::string problem = yamlFileIndentationProblem(path); !problem.empty())
+    throw std::runtime_error("layout '" + path + "': not valid YAML: " + problem);
+  bool opened = false;
   try {
-    if (!fs.open(path, cv::FileStorage::READ)) throw std::runtime_error("layout '" + path + "': cannot be opened");
+    opened = fs.open(path, cv::FileStorage::READ);
   } catch (const cv::Exception& e) {
     throw std::runtime_error("layout '" + path + "': not valid YAML (it must start with '%YAML 1.0'): " + e.what());
+  } catch (const std::exception& e) {
+    // OpenCV's parser rethrows what it hits on some malformed text (std::length_error).
+    throw std::runtime_error("layout '" + path + "': not valid YAML: " + e.what());
   }
+  if (!opened) throw std::runtime_error("layout '" + path + "': cannot be opened");
   MarkerLayout layout;
   if (!fs["frame_id"].empty()) layout.frame_id = static_cast<std::string>(fs["frame_id"]);
   const cv::FileNode list = fs["markers"];

@@ -2,6 +2,8 @@
 
 #include <opencv2/core.hpp>
 
+#include "mirror_mocap/core/yaml_check.h"
+
 #include <cmath>
 #include <set>
 #include <stdexcept>
@@ -64,11 +66,19 @@ struct Reader {
 RigConfig loadRig(const std::string& path) {
   Reader r{path};
   cv::FileStorage fs;
+  // Text OpenCV's parser would hang on is rejected before it is parsed.
+  if (const std::string problem = yamlFileIndentationProblem(path); !problem.empty())
+    r.fail("file", "is not valid YAML: " + problem);
+  bool opened = false;
   try {
-    if (!fs.open(path, cv::FileStorage::READ)) r.fail("file", "cannot be opened");
+    opened = fs.open(path, cv::FileStorage::READ);
   } catch (const cv::Exception& e) {
     r.fail("file", std::string("is not valid YAML (it must start with '%YAML 1.0'): ") + e.what());
+  } catch (const std::exception& e) {
+    // OpenCV's parser rethrows what it hits on some malformed text (std::length_error).
+    r.fail("file", std::string("is not valid YAML: ") + e.what());
   }
+  if (!opened) r.fail("file", "cannot be opened");
   const cv::FileNode root = fs.root();
   r.onlyKeys(root, "", {"camera", "mirrors", "views", "face_box"});
 

@@ -21,6 +21,7 @@
 #include <memory>
 #include <string>
 
+#include "mirror_mocap/ros/startup_failure.h"
 #include "mirror_mocap/Blobs.h"
 #include "mirror_mocap/ExtractionConfig.h"
 #include "mirror_mocap/core/extraction.h"
@@ -40,6 +41,11 @@ class ExtractionNodelet : public nodelet::Nodelet {
   // Why a frame cannot be used, or empty when it can.
   std::string checkInput(const sensor_msgs::Image& image, const sensor_msgs::CameraInfo& info, core::PixelFormat* format) const;
   void reject(const std::string& topic, const std::string& reason, bool count_frame = true);
+  // A fatal start-up error: logged, and reported on /diagnostics at ERROR.
+  void fail(const std::string& why) {
+    NODELET_FATAL("%s; not subscribing", why.c_str());
+    startup_failure_.report(getNodeHandle(), getPrivateNodeHandle(), getName(), "marker extraction", why);
+  }
 
   boost::mutex mutex_;  // extractor, statistics
   std::unique_ptr<core::MarkerExtractor> extractor_;
@@ -54,6 +60,7 @@ class ExtractionNodelet : public nodelet::Nodelet {
   boost::recursive_mutex reconfigure_mutex_;
   std::unique_ptr<dynamic_reconfigure::Server<ExtractionConfig>> reconfigure_server_;
   ros::WallTimer watchdog_;
+  StartupFailure startup_failure_;
 
   std::uint32_t frame_count_ = 0;
   std::uint64_t good_frames_ = 0, bad_frames_ = 0;
@@ -79,13 +86,13 @@ void ExtractionNodelet::onInit() {
   try {
     rig = core::loadRig(rig_file);
   } catch (const std::exception& e) {
-    NODELET_FATAL("parameter ~rig_file: %s; not subscribing", e.what());
+    fail(std::string("parameter ~rig_file: ") + e.what());
     return;
   }
   try {
     classes = core::loadColourClasses(colours_file);
   } catch (const std::exception& e) {
-    NODELET_FATAL("parameter ~colours_file: %s; not subscribing", e.what());
+    fail(std::string("parameter ~colours_file: ") + e.what());
     return;
   }
   core::ExtractionParams params;
@@ -95,7 +102,7 @@ void ExtractionNodelet::onInit() {
   try {
     extractor_ = std::make_unique<core::MarkerExtractor>(classes, rig, params);
   } catch (const std::exception& e) {
-    NODELET_FATAL("parameter ~%s; not subscribing", e.what());
+    fail(std::string("parameter ~") + e.what());
     return;
   }
   NODELET_INFO("extracting %zu colour classes from '%s', rig '%s'", classes.size(), colours_file.c_str(), rig_file.c_str());
@@ -205,8 +212,9 @@ void ExtractionNodelet::reject(const std::string& topic, const std::string& reas
       ++bad_frames_;
       stats_.skipped(topic, reason);
     }
-    changed = last_error_ != reason;
-    last_error_ = reason;
+    const std::string error = topic + ": " + reason;  // diagnostics name the topic too
+    changed = last_error_ != error;
+    last_error_ = error;
   }
   if (log) NODELET_ERROR("%s: %s; frame skipped", topic.c_str(), reason.c_str());
   if (changed) diagnostics_->force_update();

@@ -21,6 +21,7 @@
 #include <sstream>
 #include <string>
 
+#include "mirror_mocap/ros/startup_failure.h"
 #include "mirror_mocap/Candidates.h"
 #include "mirror_mocap/core/head_pose.h"
 #include "mirror_mocap/core/marker_layout.h"
@@ -37,15 +38,15 @@ class HeadPoseNodelet : public nodelet::Nodelet {
 
     std::string layout_file;
     if (!pnh.getParam("layout_file", layout_file) || layout_file.empty()) {
-      NODELET_FATAL("parameter ~layout_file is required (a marker layout YAML with head markers); not subscribing");
+      fail("parameter ~layout_file is required (a marker layout YAML with head markers)");
       return;
     }
     pnh.param<std::string>("camera_frame", camera_frame_, "camera_optical_frame");
     pnh.param<std::string>("head_frame", head_frame_, "head");
     pnh.param("publish_tf", publish_tf_, true);
     if (camera_frame_.empty() || head_frame_.empty() || camera_frame_ == head_frame_) {
-      NODELET_FATAL("parameters ~camera_frame ('%s') and ~head_frame ('%s') must be non-empty and differ; not subscribing",
-                    camera_frame_.c_str(), head_frame_.c_str());
+      fail("parameters ~camera_frame ('" + camera_frame_ + "') and ~head_frame ('" + head_frame_ +
+           "') must be non-empty and differ");
       return;
     }
 
@@ -67,7 +68,7 @@ class HeadPoseNodelet : public nodelet::Nodelet {
       estimator_ = std::make_unique<core::HeadPoseEstimator>(layout, params);
     } catch (const std::exception& e) {
       // Parameter errors name the HeadPoseParams field, which is the parameter's name.
-      NODELET_FATAL("~layout_file '%s' or head pose parameters unusable: %s; not subscribing", layout_file.c_str(), e.what());
+      fail("parameter ~layout_file '" + layout_file + "' or head pose parameters unusable: " + e.what());
       return;
     }
 
@@ -87,6 +88,12 @@ class HeadPoseNodelet : public nodelet::Nodelet {
                  layout_file.c_str(), camera_frame_.c_str(), head_frame_.c_str());
   }
 
+  // A fatal start-up error: logged, and reported on /diagnostics at ERROR.
+  void fail(const std::string& why) {
+    NODELET_FATAL("%s; not subscribing", why.c_str());
+    startup_failure_.report(getNodeHandle(), getPrivateNodeHandle(), getName(), "head pose", why);
+  }
+
   void onCandidates(const Candidates::ConstPtr& msg) {
     std::lock_guard<std::mutex> lock(mutex_);
     ++frames_;
@@ -98,6 +105,15 @@ class HeadPoseNodelet : public nodelet::Nodelet {
       stats_.skipped(sub_.getTopic(), "frame_id is not ~camera_frame");
       updater_->force_update();
       return;
+    }
+    for (const Candidate& c : msg->candidates) {
+      if (!std::isfinite(c.position.x) || !std::isfinite(c.position.y) || !std::isfinite(c.position.z)) {
+        bad_input_ = "a candidate position is not finite";
+        NODELET_ERROR_THROTTLE(5.0, "topic %s: %s; frame skipped", sub_.getTopic().c_str(), bad_input_.c_str());
+        stats_.skipped(sub_.getTopic(), bad_input_);
+        updater_->force_update();
+        return;
+      }
     }
     core::HeadPoseEstimate est;
     try {
@@ -157,7 +173,7 @@ class HeadPoseNodelet : public nodelet::Nodelet {
     stat.add("filter resets (stamp went backwards)", resets_);
     stats_.addTo(stat);
     if (!bad_input_.empty()) {
-      stat.summary(diagnostic_msgs::DiagnosticStatus::ERROR, "bad input: " + bad_input_);
+      stat.summary(diagnostic_msgs::DiagnosticStatus::ERROR, "bad input on " + sub_.getTopic() + ": " + bad_input_);
       return;
     }
     if (!has_last_) {
@@ -206,6 +222,7 @@ class HeadPoseNodelet : public nodelet::Nodelet {
   std::string bad_input_;
   long frames_ = 0, acquisitions_ = 0, resets_ = 0;
   FrameStatistics stats_;  // input rate, time per frame, skipped frames by reason
+  StartupFailure startup_failure_;
 };
 
 }  // namespace mirror_mocap

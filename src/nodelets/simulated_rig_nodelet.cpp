@@ -27,6 +27,7 @@
 #include <mutex>
 #include <string>
 
+#include "mirror_mocap/ros/startup_failure.h"
 #include "mirror_mocap/Blobs.h"
 #include "mirror_mocap/MarkerArray.h"
 #include "mirror_mocap/core/marker_layout.h"
@@ -112,7 +113,10 @@ class SimulatedRigNodelet : public nodelet::Nodelet {
                  rig_.camera.width(), rig_.camera.height(), rate, frames_ ? "" : " (endless)");
   }
 
-  void fatal(const std::string& what) { NODELET_FATAL("%s; not publishing", what.c_str()); }
+  void fatal(const std::string& what) {
+    NODELET_FATAL("%s; not publishing", what.c_str());
+    startup_failure_.report(getNodeHandle(), getPrivateNodeHandle(), getName(), "simulated rig", what);
+  }
 
   void onTimer(const ros::TimerEvent&) {
     std::lock_guard<std::mutex> lock(mutex_);
@@ -184,6 +188,7 @@ class SimulatedRigNodelet : public nodelet::Nodelet {
   ros::Publisher markers_pub_, blobs_pub_;
   std::unique_ptr<tf2_ros::TransformBroadcaster> broadcaster_;
   ros::Timer timer_;
+  StartupFailure startup_failure_;
 };
 
 }  // namespace mirror_mocap

@@ -97,7 +97,8 @@ class TrackingNodelet : public nodelet::Nodelet {
         tracker_ = std::make_unique<core::MarkerTracker>(core::loadLayout(layout_file), p);
       }
     } catch (const std::exception& e) {
-      return fatal(e.what());
+      const std::string file = auto_init_ ? (head_layout_file.empty() ? layout_file : head_layout_file) : layout_file;
+      return fatal("parameter ~layout_file '" + file + "' or tracker parameters unusable: " + e.what());
     }
 
     if (publish_camera_frame_) {
@@ -122,6 +123,11 @@ class TrackingNodelet : public nodelet::Nodelet {
     std::lock_guard<std::mutex> lock(mutex_);
     status_level_ = diagnostic_msgs::DiagnosticStatus::ERROR;
     status_message_ = what;
+    // Nothing is subscribed, so no frame drives the updater: publish the error every second.
+    fatal_timer_ = getNodeHandle().createWallTimer(ros::WallDuration(1.0), [this](const ros::WallTimerEvent&) {
+      std::lock_guard<std::mutex> lock(mutex_);
+      diagnostics_->force_update();
+    });
   }
 
   void onCandidates(const Candidates::ConstPtr& msg) {
@@ -149,12 +155,17 @@ class TrackingNodelet : public nodelet::Nodelet {
     if (publish_camera_frame_) publishInCamera(out, msg->header);
     if (visualisation_pub_.getNumSubscribers() > 0) publishVisualisation(out, msg->header);
 
+    const bool recovered = status_level_ == diagnostic_msgs::DiagnosticStatus::ERROR;
     status_level_ = diagnostic_msgs::DiagnosticStatus::OK;
     status_message_ = "tracking";
     last_ = out;
     ++frames_;
     stats_.processed((ros::WallTime::now() - work_start).toSec());
-    diagnostics_->update();
+    if (recovered) {
+      diagnostics_->force_update();
+    } else {
+      diagnostics_->update();
+    }
   }
 
   void initialise(const core::CandidateFrame& frame) {
@@ -185,11 +196,19 @@ class TrackingNodelet : public nodelet::Nodelet {
 
   void skip(const std::string& reason) {
     NODELET_ERROR_THROTTLE(5.0, "candidates_head: %s; frame skipped", reason.c_str());
+    // A new error is published at once (update() is rate-limited and the next good frame would
+    // set OK before the ERROR was ever seen).
+    const bool changed = status_level_ != diagnostic_msgs::DiagnosticStatus::ERROR ||
+                         status_message_ != "candidates_head: " + reason;
     status_level_ = diagnostic_msgs::DiagnosticStatus::ERROR;
     status_message_ = "candidates_head: " + reason;
     ++skipped_;
     stats_.skipped("candidates_head", reason);
-    diagnostics_->update();
+    if (changed) {
+      diagnostics_->force_update();
+    } else {
+      diagnostics_->update();
+    }
   }
 
   void publishInCamera(const core::MarkerFrame& out, const std_msgs::Header& header) {
@@ -302,6 +321,7 @@ class TrackingNodelet : public nodelet::Nodelet {
   bool auto_init_ = false;
   std::string layout_out_, auto_init_frame_id_ = "head";
   std::unique_ptr<diagnostic_updater::Updater> diagnostics_;
+  ros::WallTimer fatal_timer_;
   std::unique_ptr<tf2_ros::Buffer> tf_buffer_;
   std::unique_ptr<tf2_ros::TransformListener> tf_listener_;
   ros::Subscriber candidates_sub_;

@@ -13,9 +13,11 @@
 #include <boost/thread/mutex.hpp>
 
 #include <cmath>
+#include <map>
 #include <memory>
 #include <string>
 
+#include "mirror_mocap/ros/startup_failure.h"
 #include "mirror_mocap/Blobs.h"
 #include "mirror_mocap/Candidates.h"
 #include "mirror_mocap/core/rig.h"
@@ -35,6 +37,11 @@ class TriangulationNodelet : public nodelet::Nodelet {
   // Why a Blobs message cannot be used, or empty when it can.
   std::string checkBlobs(const Blobs& blobs) const;
   void reject(const std::string& topic, const std::string& reason);
+  // A fatal start-up error: logged, and reported on /diagnostics at ERROR.
+  void fail(const std::string& why) {
+    NODELET_FATAL("%s; not subscribing", why.c_str());
+    startup_failure_.report(getNodeHandle(), getPrivateNodeHandle(), getName(), "candidate triangulation", why);
+  }
 
   boost::mutex mutex_;
   core::RigConfig rig_;
@@ -46,11 +53,13 @@ class TriangulationNodelet : public nodelet::Nodelet {
   ros::Publisher candidates_pub_;
   std::unique_ptr<diagnostic_updater::Updater> diagnostics_;
   ros::WallTimer timer_;
+  StartupFailure startup_failure_;
 
   std::uint64_t good_frames_ = 0, bad_frames_ = 0;
   FrameStatistics stats_;  // input rate, time per frame, skipped frames by reason
   std::size_t last_candidates_ = 0, last_two_view_ = 0, last_three_view_ = 0;
   std::string last_error_;
+  std::map<std::string, ros::WallTime> last_logged_;  // error -> when last logged
 };
 
 void TriangulationNodelet::onInit() {
@@ -65,7 +74,7 @@ void TriangulationNodelet::onInit() {
   try {
     rig_ = core::loadRig(rig_file);
   } catch (const std::exception& e) {
-    NODELET_FATAL("parameter ~rig_file: %s; not subscribing", e.what());
+    fail(std::string("parameter ~rig_file: ") + e.what());
     return;
   }
   options_.band_px = pnh.param("band_px", options_.band_px);
@@ -78,11 +87,11 @@ void TriangulationNodelet::onInit() {
     triangulator_ = std::make_unique<core::CandidateTriangulator>(rig_, options_);
     triangulator_.reset();
   } catch (const std::exception& e) {
-    NODELET_FATAL("parameter ~%s; not subscribing", e.what());
+    fail(std::string("parameter ~") + e.what());
     return;
   }
   if (queue_size < 1) {
-    NODELET_FATAL("parameter ~queue_size must be >= 1, got %d; not subscribing", queue_size);
+    fail("parameter ~queue_size must be >= 1, got " + std::to_string(queue_size));
     return;
   }
   camera_frame_ = rig_.camera_frame;
@@ -145,7 +154,14 @@ void TriangulationNodelet::reject(const std::string& topic, const std::string& r
   ++bad_frames_;
   stats_.skipped(topic, reason);
   last_error_ = topic + ": " + reason;
-  NODELET_ERROR_THROTTLE(2.0, "topic %s: %s; frame skipped", topic.c_str(), reason.c_str());
+  // Throttled per reason, not per call site: a new kind of problem is logged at once.
+  const ros::WallTime now = ros::WallTime::now();
+  if (last_logged_.size() > 100) last_logged_.clear();
+  ros::WallTime& last = last_logged_[last_error_];
+  if (last.isZero() || (now - last).toSec() >= 2.0) {
+    last = now;
+    NODELET_ERROR("topic %s: %s; frame skipped", topic.c_str(), reason.c_str());
+  }
 }
 
 void TriangulationNodelet::onBlobs(const BlobsConstPtr& msg) {

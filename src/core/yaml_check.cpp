@@ -1,0 +1,78 @@
+#include "mirror_mocap/core/yaml_check.h"
+
+#include <fstream>
+#include <iterator>
+#include <sstream>
+#include <vector>
+
+namespace mirror_mocap {
+namespace core {
+
+std::string yamlIndentationProblem(const std::string& text) {
+  // Columns of the open block collections; flow collections ([...], {...}) and quoted scalars
+  // may continue over lines at any indentation, so lines inside them are not checked.
+  std::vector<std::size_t> levels{0};
+  int flow_depth = 0;
+  char quote = 0;  // the open quote character, if a quoted scalar continues over lines
+  std::istringstream in(text);
+  std::string line;
+  for (int number = 1; std::getline(in, line); ++number) {
+    if (!line.empty() && line.back() == '\r') line.pop_back();
+    std::size_t indent = 0;
+    while (indent < line.size() && line[indent] == ' ') ++indent;
+    const bool blank = indent == line.size() || line[indent] == '#';
+    const bool marker = indent == 0 && (line.rfind("%", 0) == 0 || line.rfind("---", 0) == 0 || line.rfind("...", 0) == 0);
+    if (!blank && !marker && flow_depth == 0 && quote == 0) {
+      if (indent < line.size() && line[indent] == '\t') {
+        std::ostringstream msg;
+        msg << "line " << number << ": a tab in the indentation (YAML indents with spaces)";
+        return msg.str();
+      }
+      if (indent > levels.back()) {
+        levels.push_back(indent);
+      } else {
+        std::size_t ended = levels.back();
+        while (indent < levels.back()) {
+          ended = levels.back();
+          levels.pop_back();
+        }
+        if (indent != levels.back()) {
+          std::ostringstream msg;
+          msg << "line " << number << ": indented " << indent << " spaces, which matches no enclosing block (it ends the "
+              << "block at column " << ended << " but the one around that is at column " << levels.back() << ")";
+          return msg.str();
+        }
+      }
+    }
+    if (marker) continue;
+    // Track flow brackets and quotes to the end of the line (a '#' after a space starts a comment).
+    for (std::size_t k = indent; k < line.size(); ++k) {
+      const char c = line[k];
+      if (quote) {
+        if (c == '\\' && quote == '"') ++k;
+        else if (c == quote) quote = 0;
+        continue;
+      }
+      if (c == '#' && (k == 0 || line[k - 1] == ' ' || line[k - 1] == '\t')) break;
+      if (c == '"' || c == '\'') {
+        // A quote opens a quoted scalar only at the start of a value, not inside a plain word.
+        if (k == 0 || std::string(" \t[{,:-").find(line[k - 1]) != std::string::npos) quote = c;
+      } else if (c == '[' || c == '{') {
+        ++flow_depth;
+      } else if ((c == ']' || c == '}') && flow_depth > 0) {
+        --flow_depth;
+      }
+    }
+  }
+  return {};
+}
+
+std::string yamlFileIndentationProblem(const std::string& path) {
+  std::ifstream in(path, std::ios::binary);
+  if (!in) return {};
+  const std::string text((std::istreambuf_iterator<char>(in)), std::istreambuf_iterator<char>());
+  return yamlIndentationProblem(text);
+}
+
+}  // namespace core
+}  // namespace mirror_mocap

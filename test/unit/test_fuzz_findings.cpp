@@ -1,0 +1,157 @@
+// The inputs libFuzzer found (fuzz/findings/, see the README's Reliability section), each replayed
+// against the reader it broke: the documented rejection, never a crash or another exception.
+#include <gtest/gtest.h>
+
+#include <unistd.h>
+
+#include <cstdint>
+#include <cstdio>
+#include <fstream>
+#include <iterator>
+#include <typeinfo>
+#include <string>
+#include <vector>
+
+#include "mirror_mocap/core/c3d.h"
+#include "mirror_mocap/core/colour_classes.h"
+#include "mirror_mocap/core/marker_layout.h"
+#include "mirror_mocap/core/rig.h"
+#include "mirror_mocap/core/yaml_check.h"
+
+using namespace mirror_mocap::core;
+
+namespace {
+
+const std::string kFindings = std::string(MIRROR_MOCAP_SOURCE_DIR) + "/fuzz/findings/";
+
+std::vector<std::uint8_t> slurp(const std::string& path) {
+  std::ifstream in(path, std::ios::binary);
+  EXPECT_TRUE(in.good()) << path;
+  return std::vector<std::uint8_t>((std::istreambuf_iterator<char>(in)), std::istreambuf_iterator<char>());
+}
+
+std::string tmpYaml(const std::string& name) {
+  return ::testing::TempDir() + "/mirror_mocap_finding_" + std::to_string(getpid()) + "_" + name + ".yaml";
+}
+
+// Expects fn to throw std::runtime_error whose message names `path`; any other exception fails.
+template <typename Fn>
+void expectRejectedNaming(Fn fn, const std::string& path) {
+  try {
+    fn();
+    ADD_FAILURE() << "accepted " << path;
+  } catch (const std::runtime_error& e) {
+    EXPECT_NE(std::string(e.what()).find(path), std::string::npos) << e.what();
+  } catch (const std::exception& e) {
+    ADD_FAILURE() << "not the documented std::runtime_error: " << typeid(e).name() << ": " << e.what();
+  }
+}
+
+c3d::File smallFile(int first_frame, int frames, int points) {
+  c3d::File f;
+  f.point_rate = 60.0;
+  f.first_frame = first_frame;
+  for (int p = 0; p < points; ++p) f.labels.push_back("p" + std::to_string(p));
+  for (int k = 0; k < frames; ++k) {
+    std::vector<c3d::PointSample> row(static_cast<std::size_t>(points));
+    for (int p = 0; p < points; ++p) {
+      row[static_cast<std::size_t>(p)].x = static_cast<float>(k);
+      row[static_cast<std::size_t>(p)].y = static_cast<float>(p);
+      row[static_cast<std::size_t>(p)].z = 1.5f;
+      row[static_cast<std::size_t>(p)].residual = 0.5f;
+    }
+    f.frames.push_back(row);
+  }
+  return f;
+}
+
+}  // namespace
+
+// A parameter whose dimensions multiply past size_t: the element count wrapped, passed the bounds
+// check as a few bytes, and the Int16 loop read far past the buffer (heap-buffer-overflow).
+TEST(FuzzFindings, C3dParameterDimensionsOverflowAreRejected) {
+  const std::vector<std::uint8_t> bytes = slurp(kFindings + "c3d_parameter_overflow");
+  ASSERT_FALSE(bytes.empty());
+  try {
+    c3d::readFromBuffer(bytes, "overflow.c3d");
+    ADD_FAILURE() << "accepted";
+  } catch (const c3d::Error& e) {
+    EXPECT_NE(std::string(e.what()).find("overflow.c3d"), std::string::npos) << e.what();
+  }
+}
+
+// The finding reads as a trial of 0 frames starting at frame 2293761; the writer wrote its end as
+// the start (1 frame), so the rewritten file was "truncated".
+TEST(FuzzFindings, C3dRewriteOfTheFindingReadsBack) {
+  const c3d::File first = c3d::readFromBuffer(slurp(kFindings + "c3d_roundtrip_first_frame"), "finding");
+  EXPECT_EQ(first.frameCount(), 0);
+  EXPECT_EQ(first.first_frame, 2293761);
+  const c3d::File again = c3d::readFromBuffer(c3d::writeToBuffer(first), "rewritten");
+  EXPECT_EQ(again.first_frame, first.first_frame);
+  EXPECT_EQ(again.frameCount(), 0);
+  EXPECT_EQ(again.labels, first.labels);
+}
+
+TEST(FuzzFindings, C3dFirstFramesBeyond16BitsAndEmptyTrialsRoundTrip) {
+  // first frame above 65535 (the header holds 16 bits; TRIAL:ACTUAL_START_FIELD has 32), an empty
+  // trial, and more than 65535 frames from frame 1 (the header's last frame saturates).
+  for (const auto& [first_frame, frames] : std::vector<std::pair<int, int>>{{70000, 3}, {1, 0}, {70000, 0}, {1, 70000}}) {
+    SCOPED_TRACE("first frame " + std::to_string(first_frame) + ", " + std::to_string(frames) + " frames");
+    const c3d::File f = smallFile(first_frame, frames, 2);
+    const std::vector<std::uint8_t> bytes = c3d::writeToBuffer(f);
+    c3d::File back;
+    ASSERT_NO_THROW(back = c3d::readFromBuffer(bytes, "roundtrip"));
+    EXPECT_EQ(back.first_frame, first_frame);
+    ASSERT_EQ(back.frameCount(), frames);
+    EXPECT_EQ(back.lastFrame(), first_frame + frames - 1);
+    if (frames > 0) {
+      EXPECT_EQ(back.frames.back()[1].x, static_cast<float>(frames - 1));
+      EXPECT_EQ(back.frames.back()[1].y, 1.0f);
+    }
+  }
+}
+
+// Text on which OpenCV's YAML parser throws std::length_error (rethrown from FileStorage::open):
+// it escaped the readers, which caught only cv::Exception.
+TEST(FuzzFindings, YamlParserLengthErrorBecomesTheReadersError) {
+  const std::vector<std::uint8_t> finding = slurp(kFindings + "yaml_length_error");
+  ASSERT_GT(finding.size(), 1u);
+  const std::string path = tmpYaml("length_error");
+  {
+    std::ofstream out(path, std::ios::binary);
+    out.write(reinterpret_cast<const char*>(finding.data() + 1), static_cast<std::streamsize>(finding.size() - 1));
+  }
+  expectRejectedNaming([&] { loadLayout(path, 4, true); }, path);
+  expectRejectedNaming([&] { loadRig(path); }, path);
+  expectRejectedNaming([&] { loadColourClasses(path); }, path);
+  std::remove(path.c_str());
+}
+
+// Text on which OpenCV 4.6's YAML parser does not return (a line dedented to a column no
+// enclosing block uses): rejected by the structural check before it reaches cv::FileStorage.
+TEST(FuzzFindings, YamlParserHangIsRejectedBeforeParsing) {
+  const std::vector<std::uint8_t> finding = slurp(kFindings + "yaml_parser_hang");
+  ASSERT_GT(finding.size(), 1u);
+  const std::string path = tmpYaml("parser_hang");
+  {
+    std::ofstream out(path, std::ios::binary);
+    out.write(reinterpret_cast<const char*>(finding.data() + 1), static_cast<std::streamsize>(finding.size() - 1));
+  }
+  expectRejectedNaming([&] { loadColourClasses(path); }, path);
+  expectRejectedNaming([&] { loadLayout(path, 4, true); }, path);
+  expectRejectedNaming([&] { loadRig(path); }, path);
+  std::remove(path.c_str());
+}
+
+TEST(YamlIndentationCheck, PackageFilesPassMalformedIndentationFails) {
+  for (const char* name : {"rig.yaml", "rig_1280x720.yaml", "colours.yaml", "simulated_layout.yaml"}) {
+    EXPECT_EQ(yamlFileIndentationProblem(std::string(MIRROR_MOCAP_SOURCE_DIR) + "/config/" + name), "") << name;
+  }
+  // The minimised finding.
+  EXPECT_NE(yamlIndentationProblem("%YAML 1.0\n      - [0.5, 0.3, 0.7]\n     ent\n      - [0.5, 0.4, 0.6]\n"), "");
+  EXPECT_NE(yamlIndentationProblem("a:\n    b: 1\n  c: 2\n").find("line 3"), std::string::npos);
+  EXPECT_NE(yamlIndentationProblem("a:\n\tb: 1\n").find("tab"), std::string::npos);
+  // Flow collections and quoted scalars continue at any indentation; comments do not count.
+  EXPECT_EQ(yamlIndentationProblem("a:\n  - { id:0, p:[\n       1, 2,\n   3 ] }\n  - x\n# c\n      # c\nb: 'q [\n x'\n"), "");
+  EXPECT_EQ(yamlIndentationProblem("classes:\n- name: a\n  samples:\n    - [1, 0, 0]\n- name: b\n"), "");
+}
