@@ -61,8 +61,13 @@ MarkerLayout loadLayout(const std::string& path, int max_colour_classes, bool re
     throw std::runtime_error("layout '" + path + "': not valid YAML: " + e.what());
   }
   if (!opened) throw std::runtime_error("layout '" + path + "': cannot be opened");
+  // FileStorage::operator[] throws cv::Exception on a top level that is not a map.
+  if (!fs.root().isMap()) throw std::runtime_error("layout '" + path + "': the top level is not a map of keys");
   MarkerLayout layout;
-  if (!fs["frame_id"].empty()) layout.frame_id = static_cast<std::string>(fs["frame_id"]);
+  if (!fs["frame_id"].empty()) {
+    if (!fs["frame_id"].isString()) throw std::runtime_error("layout '" + path + "': 'frame_id' is not a string");
+    layout.frame_id = static_cast<std::string>(fs["frame_id"]);
+  }
   const cv::FileNode list = fs["markers"];
   if (list.empty() || !list.isSeq()) throw std::runtime_error("layout '" + path + "': 'markers' list missing");
   int i = 0;

@@ -14,6 +14,7 @@ std::string yamlIndentationProblem(const std::string& text) {
   std::vector<std::size_t> levels{0};
   int flow_depth = 0;
   char quote = 0;  // the open quote character, if a quoted scalar continues over lines
+  bool seen_content = false, seen_document = false;
   std::istringstream in(text);
   std::string line;
   for (int number = 1; std::getline(in, line); ++number) {
@@ -23,6 +24,17 @@ std::string yamlIndentationProblem(const std::string& text) {
     const bool blank = indent == line.size() || line[indent] == '#';
     const bool marker = indent == 0 && (line.rfind("%", 0) == 0 || line.rfind("---", 0) == 0 || line.rfind("...", 0) == 0);
     if (!blank && !marker && flow_depth == 0 && quote == 0) {
+      if (!seen_content) {
+        // Every file read here is a map of keys; OpenCV's parser does not return on some text
+        // whose top level is a sequence, so only a block map from column 0 is passed on.
+        const char c = line[indent];
+        const bool sequence = c == '-' && (indent + 1 == line.size() || line[indent + 1] == ' ');
+        if (indent != 0 || sequence || c == '[' || c == '{') {
+          std::ostringstream msg;
+          msg << "line " << number << ": the top level must be a map of keys starting at column 0";
+          return msg.str();
+        }
+      }
       if (indent < line.size() && line[indent] == '\t') {
         std::ostringstream msg;
         msg << "line " << number << ": a tab in the indentation (YAML indents with spaces)";
@@ -44,7 +56,19 @@ std::string yamlIndentationProblem(const std::string& text) {
         }
       }
     }
+    if (marker && line.rfind("---", 0) == 0 && (line.size() == 3 || line[3] == ' ' || line[3] == '\t')) {
+      // OpenCV's parser also does not return on a document marker after content or a second one
+      // (several documents); the package's files are one document.
+      if (seen_content || seen_document) {
+        std::ostringstream msg;
+        msg << "line " << number << ": a second document ('---' after " << (seen_document ? "'---'" : "content")
+            << "); one document is expected";
+        return msg.str();
+      }
+      seen_document = true;
+    }
     if (marker) continue;
+    if (!blank) seen_content = true;
     // Track flow brackets and quotes to the end of the line (a '#' after a space starts a comment).
     for (std::size_t k = indent; k < line.size(); ++k) {
       const char c = line[k];

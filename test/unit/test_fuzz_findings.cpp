@@ -128,18 +128,39 @@ TEST(FuzzFindings, YamlParserLengthErrorBecomesTheReadersError) {
 }
 
 // Text on which OpenCV 4.6's YAML parser does not return (a line dedented to a column no
-// enclosing block uses): rejected by the structural check before it reaches cv::FileStorage.
-TEST(FuzzFindings, YamlParserHangIsRejectedBeforeParsing) {
-  const std::vector<std::uint8_t> finding = slurp(kFindings + "yaml_parser_hang");
+// enclosing block uses; several documents): rejected by the structural check before it reaches
+// cv::FileStorage.
+TEST(FuzzFindings, YamlParserHangsAreRejectedBeforeParsing) {
+  for (const char* name : {"yaml_parser_hang", "yaml_parser_hang_documents", "yaml_parser_hang_sequence"}) {
+    SCOPED_TRACE(name);
+    const std::vector<std::uint8_t> finding = slurp(kFindings + name);
+    ASSERT_GT(finding.size(), 1u);
+    const std::string path = tmpYaml(name);
+    {
+      std::ofstream out(path, std::ios::binary);
+      out.write(reinterpret_cast<const char*>(finding.data() + 1), static_cast<std::streamsize>(finding.size() - 1));
+    }
+    expectRejectedNaming([&] { loadColourClasses(path); }, path);
+    expectRejectedNaming([&] { loadLayout(path, 4, true); }, path);
+    expectRejectedNaming([&] { loadRig(path); }, path);
+    std::remove(path.c_str());
+  }
+}
+
+// A layout whose top level is not a map: FileStorage::operator[] threw cv::Exception.
+TEST(FuzzFindings, LayoutWithoutATopLevelMapIsTheReadersError) {
+  const std::vector<std::uint8_t> finding = slurp(kFindings + "yaml_layout_not_a_map");
   ASSERT_GT(finding.size(), 1u);
-  const std::string path = tmpYaml("parser_hang");
+  const std::string path = tmpYaml("layout_not_a_map");
   {
     std::ofstream out(path, std::ios::binary);
     out.write(reinterpret_cast<const char*>(finding.data() + 1), static_cast<std::streamsize>(finding.size() - 1));
   }
-  expectRejectedNaming([&] { loadColourClasses(path); }, path);
   expectRejectedNaming([&] { loadLayout(path, 4, true); }, path);
-  expectRejectedNaming([&] { loadRig(path); }, path);
+  std::ofstream(path) << "%YAML 1.0\n---\n- 1\n- 2\n";
+  expectRejectedNaming([&] { loadLayout(path); }, path);
+  std::ofstream(path) << "%YAML 1.0\n---\nframe_id: [1, 2]\nmarkers: []\n";
+  expectRejectedNaming([&] { loadLayout(path); }, path);
   std::remove(path.c_str());
 }
 
@@ -149,8 +170,18 @@ TEST(YamlIndentationCheck, PackageFilesPassMalformedIndentationFails) {
   }
   // The minimised finding.
   EXPECT_NE(yamlIndentationProblem("%YAML 1.0\n      - [0.5, 0.3, 0.7]\n     ent\n      - [0.5, 0.4, 0.6]\n"), "");
+  EXPECT_NE(yamlIndentationProblem("x:\n      - [0.5, 0.3, 0.7]\n     ent\n").find("line 3"), std::string::npos);
   EXPECT_NE(yamlIndentationProblem("a:\n    b: 1\n  c: 2\n").find("line 3"), std::string::npos);
   EXPECT_NE(yamlIndentationProblem("a:\n\tb: 1\n").find("tab"), std::string::npos);
+  // yaml_parser_hang_documents, minimised: content before '---'; and a second document.
+  EXPECT_NE(yamlIndentationProblem("%YAML 1.0\n      - [0.2, 0.3, 0.9]    #1.0\n---\n  - name: bpurple\""), "");
+  EXPECT_NE(yamlIndentationProblem("%YAML 1.0\na: 1\n---\nb: 2\n").find("line 3: a second document"), std::string::npos);
+  EXPECT_NE(yamlIndentationProblem("%YAML 1.0\n---\na: 1\n---\nb: 2\n").find("second document"), std::string::npos);
+  EXPECT_EQ(yamlIndentationProblem("%YAML 1.0\n# c\n---\n# c\na: 1\n...\n"), "");
+  // yaml_parser_hang_sequence, minimised: a top-level sequence; only a block map from column 0 passes.
+  EXPECT_NE(yamlIndentationProblem("%YAML 1.0\n  - [1]\n1  - a\n").find("top level"), std::string::npos);
+  EXPECT_NE(yamlIndentationProblem("%YAML 1.0\n---\n- a\n").find("top level"), std::string::npos);
+  EXPECT_NE(yamlIndentationProblem("%YAML 1.0\n---\n[1, 2]\n").find("top level"), std::string::npos);
   // Flow collections and quoted scalars continue at any indentation; comments do not count.
   EXPECT_EQ(yamlIndentationProblem("a:\n  - { id:0, p:[\n       1, 2,\n   3 ] }\n  - x\n# c\n      # c\nb: 'q [\n x'\n"), "");
   EXPECT_EQ(yamlIndentationProblem("classes:\n- name: a\n  samples:\n    - [1, 0, 0]\n- name: b\n"), "");

@@ -1,7 +1,9 @@
 // A structural check of YAML text run before cv::FileStorage parses it: OpenCV 4.6's YAML parser
 // does not return on some malformed block indentation (a line dedented to a column that no
-// enclosing block uses; found by fuzzing), so such text is rejected first. Also rejected: tabs in
-// the indentation. YAML allows such a dedent only inside a multi-line plain scalar, which OpenCV's
+// enclosing block uses), on several documents ('---' after content, or twice) and on some text
+// whose top level is a sequence, all found by fuzzing, so such text is rejected first: the top
+// level must be a block map from column 0 (every file the package reads is one). Also rejected:
+// tabs in the indentation. YAML allows such a dedent only inside a multi-line plain scalar, which OpenCV's
 // parser does not support anyway; lines inside flow collections ([...], {...}) and quoted scalars
 // are not checked.
 #pragma once
