@@ -87,6 +87,7 @@ MarkerTracker::MarkerTracker(const MarkerLayout& layout, const TrackerParams& pa
   reprediction_.resize(n);
   repredicted_.assign(n, 0);
   accepted_now_.assign(n, 0);
+  preferred_.assign(n, 0u);
   marker_best_.resize(n);
   predicted_.resize(n);
   assigned_.resize(n);
@@ -289,29 +290,36 @@ void MarkerTracker::accept(std::size_t i, std::uint32_t candidate, double distan
   accepted_now_[i] = 1;
 }
 
-std::size_t MarkerTracker::propagate(const CandidateFrame& frame) {
+std::size_t MarkerTracker::propagate(const CandidateFrame& frame, bool all) {
   // One round: every facial marker without a valid tracking but with tracked neighbours is
   // predicted from their motion (eq. 9 on this frame's measurements only), and takes the nearest
   // free candidate in its gate that passes the JF test, unless another such marker's prediction
   // is nearer to that candidate (it is then more likely that marker's). The motions of this
-  // round's acceptances serve the next round, so a region re-enters from its border inwards.
-  const std::size_t n = valid_.size();
-  for (std::size_t i = 0; i < n; ++i) {
-    repredicted_[i] = 0;
-    if (valid_[i] || is_head_[i]) continue;
+  // round's acceptances serve the next round, so a region re-enters from its border inwards;
+  // after the first round only the markers next to a new acceptance are looked at again.
+  examined_.clear();
+  for (const std::uint32_t i : pending_) {
+    if (valid_[i]) continue;
+    const std::vector<Neighbour>& list = model_.neighbours(i);
+    if (!all) {
+      bool dirty = false;
+      for (const Neighbour& nb : list) dirty = dirty || accepted_now_[nb.index];
+      if (!dirty) continue;
+    }
     int sources = 0;
-    for (const Neighbour& nb : model_.neighbours(i)) sources += usable_[nb.index];
+    for (const Neighbour& nb : list) sources += usable_[nb.index];
+    repredicted_[i] = 0;
     if (sources < 2) continue;
-    const std::uint32_t preferred = similarity_samples_[i] >= kMinSimilaritySamples ? similarNeighbours(i) : 0u;
     Eigen::Vector3d v;
-    if (!model_.estimate(i, EstimationMethod::InverseDistance, motion_, usable_, preferred, &v, nullptr)) continue;
+    if (!model_.estimate(i, EstimationMethod::InverseDistance, motion_, usable_, preferred_[i], &v, nullptr)) continue;
     reprediction_[i] = neutral_[i] + v;
     repredicted_[i] = 1;
+    examined_.push_back(i);
   }
+  for (const std::uint32_t i : just_accepted_) accepted_now_[i] = 0;
+  just_accepted_.clear();
   const double r2 = params_.search_radius * params_.search_radius;
-  std::size_t accepted = 0;
-  for (std::size_t i = 0; i < n; ++i) {
-    if (!repredicted_[i]) continue;
+  for (const std::uint32_t i : examined_) {
     const Eigen::Vector3d& p = reprediction_[i];
     const std::uint8_t colour = layout_.markers[i].colour_class;
     retry_.clear();
@@ -319,7 +327,7 @@ std::size_t MarkerTracker::propagate(const CandidateFrame& frame) {
       const Candidate& cand = frame.candidates[c];
       if (candidate_used_[c] || cand.colour_class != colour) return;
       const double d2 = (cand.position - p).squaredNorm();
-      if (d2 <= r2) retry_.push_back({d2, static_cast<std::uint32_t>(i), c});
+      if (d2 <= r2) retry_.push_back({d2, i, c});
     });
     std::sort(retry_.begin(), retry_.end(), [](const Pair& a, const Pair& b) { return a.distance < b.distance; });
     for (const Pair& pr : retry_) {
@@ -340,17 +348,15 @@ std::size_t MarkerTracker::propagate(const CandidateFrame& frame) {
       if (!isValid(i, cand.position, &jf) || jf < 0.0) continue;
       accept(i, pr.candidate, std::sqrt(pr.distance), jf);
       claimBlobs(cand, i);
-      ++accepted;
+      just_accepted_.push_back(i);
       break;
     }
   }
-  for (std::size_t i = 0; i < n; ++i) {
-    if (!accepted_now_[i]) continue;
-    accepted_now_[i] = 0;
+  for (const std::uint32_t i : just_accepted_) {
     motion_[i] = frame.candidates[assigned_[i]].position - neutral_[i];
     usable_[i] = 1;
   }
-  return accepted;
+  return just_accepted_.size();
 }
 
 std::size_t MarkerTracker::seed(const CandidateFrame& frame, bool gap) {
@@ -432,24 +438,35 @@ std::size_t MarkerTracker::seed(const CandidateFrame& frame, bool gap) {
 
 void MarkerTracker::reacquire(const CandidateFrame& frame, bool gap) {
   const std::size_t n = valid_.size();
+  pending_.clear();
+  std::size_t tracked = 0;
   for (std::size_t i = 0; i < n; ++i) {
     usable_[i] = valid_[i] && !is_head_[i] ? 1 : 0;
+    tracked += usable_[i];
     if (valid_[i]) motion_[i] = frame.candidates[assigned_[i]].position - neutral_[i];
+    if (valid_[i] || is_head_[i]) continue;
+    pending_.push_back(static_cast<std::uint32_t>(i));
+    repredicted_[i] = 0;
+    preferred_[i] = similarity_samples_[i] >= kMinSimilaritySamples ? similarNeighbours(i) : 0u;
   }
-  for (int round = 0; round < kMaxPropagationRounds && propagate(frame) > 0; ++round) {
+  just_accepted_.clear();
+  for (int round = 0; round < kMaxPropagationRounds; ++round) {
+    const std::size_t accepted = propagate(frame, round == 0);
+    tracked += accepted;
+    if (accepted == 0) break;
   }
+  for (const std::uint32_t i : just_accepted_) accepted_now_[i] = 0;
+  just_accepted_.clear();
   // Seeding only when the face as a whole was lost (hidden, frames dropped): in an unbroken
   // sequence a region out of view re-enters from its border, where propagation judges every
   // candidate, while a seed without tracked neighbours could only be judged by its gate.
-  std::size_t facial = 0, tracked = 0;
-  for (std::size_t i = 0; i < n; ++i) {
-    facial += is_head_[i] ? 0 : 1;
-    tracked += usable_[i];
-  }
-  if (!gap && 2 * tracked >= facial) return;
+  if (!gap && 2 * tracked >= pending_.size() + tracked) return;
   if (seed(frame, gap) == 0) return;
-  for (int round = 0; round < kMaxPropagationRounds && propagate(frame) > 0; ++round) {
+  for (int round = 0; round < kMaxPropagationRounds; ++round) {
+    if (propagate(frame, round == 0) == 0) break;
   }
+  for (const std::uint32_t i : just_accepted_) accepted_now_[i] = 0;
+  just_accepted_.clear();
 }
 
 MarkerFrame MarkerTracker::process(const CandidateFrame& frame) {
@@ -565,8 +582,9 @@ MarkerFrame MarkerTracker::process(const CandidateFrame& frame) {
   if (params_.rectification) {
     updateSimilarity();
     // Until nothing changes: a region seen in no view is filled from its border inwards.
-    for (std::size_t pass = 0; pass < n; ++pass) {
-      bool any = false;
+    bool relaxed = false;
+    for (std::size_t pass = 0; pass < 2 * n; ++pass) {
+      bool any = false, waiting = false;
       next_known_ = known;
       for (std::size_t i = 0; i < n; ++i) {
         if (valid_[i] || estimated_[i] || is_head_[i]) continue;
@@ -574,6 +592,14 @@ MarkerFrame MarkerTracker::process(const CandidateFrame& frame) {
         double s = 0.0;
         // The similarity history speaks of tracked neighbours only: later passes use them all.
         const std::uint32_t preferred = pass == 0 && similarity_samples_[i] >= kMinSimilaritySamples ? similarNeighbours(i) : 0u;
+        if (pass > 0 && !relaxed) {
+          int sources = 0;
+          for (const Neighbour& nb : model_.neighbours(i)) sources += known[nb.index];
+          if (sources < 2) {
+            waiting = true;
+            continue;
+          }
+        }
         if (!model_.estimate(i, params_.estimation, motion_, known, preferred, &v, &s)) continue;
         motion_[i] = v;
         support[i] = pass == 0 ? s : 0.5 * s;
@@ -582,7 +608,9 @@ MarkerFrame MarkerTracker::process(const CandidateFrame& frame) {
         any = true;
       }
       known.swap(next_known_);
-      if (!any) break;
+      if (!any && (relaxed || !waiting)) break;
+      // Where nothing could be estimated from two known neighbours, one will do.
+      relaxed = !any;
     }
   }
 

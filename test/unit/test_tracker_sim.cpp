@@ -78,10 +78,7 @@ TEST(TrackerSimulator, RealJawMotionKeepsEveryIdentity) {
   TrackerParams params;
   const ClipReport on = runSim(s, frames, params);
   print("simulator real jaw motion, rectification on", on);
-  // Known gap: one marker under the jaw, seen in no frontal view for over a second while the jaw
-  // opens, is estimated from neighbours that are estimated too, and drifts to 7.5 mm (nearer its
-  // neighbour's truth than its own). Every other marker keeps its identity.
-  EXPECT_LE(on.identity_swaps, 1u);
+  EXPECT_EQ(on.identity_swaps, 0u);
   EXPECT_EQ(on.missing_outputs, 0u);
   EXPECT_LE(on.tracked_rms, 0.0005);
   EXPECT_LE(on.estimated_rms, 0.002);

@@ -81,7 +81,7 @@ class MarkerTracker {
   // Re-acquisition of the markers without a valid tracking: from the tracked neighbours' motion,
   // then by seeding where no neighbour is tracked.
   void reacquire(const CandidateFrame& frame, bool gap);
-  std::size_t propagate(const CandidateFrame& frame);
+  std::size_t propagate(const CandidateFrame& frame, bool all);
   std::size_t seed(const CandidateFrame& frame, bool gap);
 
   MarkerLayout layout_;
@@ -122,6 +122,10 @@ class MarkerTracker {
   std::vector<Eigen::Vector3d> reprediction_;  // from this frame's tracked neighbours
   std::vector<std::uint8_t> repredicted_;
   std::vector<std::uint8_t> accepted_now_;
+  std::vector<std::uint32_t> preferred_;    // similar-neighbour mask of each pending marker
+  std::vector<std::uint32_t> pending_;      // facial markers without a valid tracking yet
+  std::vector<std::uint32_t> examined_;
+  std::vector<std::uint32_t> just_accepted_;
   struct Best { double d1, d2; std::int32_t index; };
   std::vector<Best> marker_best_;
   std::vector<Best> candidate_best_;
