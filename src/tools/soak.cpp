@@ -18,6 +18,7 @@
 #include <iostream>
 #include <string>
 
+#include "mirror_mocap/ros/package_paths.h"
 #include "soak_graph.h"
 
 namespace {
@@ -40,9 +41,8 @@ std::string fixed1(double v) {
 int main(int argc, char** argv) {
   using namespace mirror_mocap;
   soak::SoakOptions options;
-  const std::string config = std::string(MIRROR_MOCAP_PACKAGE_SOURCE_DIR) + "/config/";
-  options.rig_file = config + "rig.yaml";
-  options.colours_file = config + "colours.yaml";
+  options.rig_file = defaultConfigFile("rig.yaml");
+  options.colours_file = defaultConfigFile("colours.yaml");
   int cpu = -1;
   ros::init(argc, argv, "soak", ros::init_options::AnonymousName);  // strips ROS remapping arguments
   for (int i = 1; i < argc; ++i) {
