@@ -67,6 +67,27 @@ inline bool triangulateTwo(const Ray& r1, const Ray& r2, Eigen::Vector3d* point,
   return true;
 }
 
+// triangulateTwo for the frontal ray (origin 0, unit d1) and a mirror ray (origin o, unit d2), with
+// d1·o and d2·o given (per blob, computed once a frame).
+inline bool triangulateFrontMirror(const Eigen::Vector3d& d1, double d1o, const Eigen::Vector3d& d2, double d2o,
+                                   const Eigen::Vector3d& o, Eigen::Vector3d* point, double* rms) {
+  const double b = d1.dot(d2);
+  const double denom = 1.0 - b * b;
+  if (denom < 1e-12) return false;
+  // w0 = -o: d = d1·w0 = -d1o, e = d2·w0 = -d2o.
+  const double inv = 1.0 / denom;
+  const double t1 = (d1o - b * d2o) * inv;
+  const double t2 = (b * d1o - d2o) * inv;
+  if (!(t1 > 0.0) || !(t2 > 0.0)) return false;
+  const Eigen::Vector3d p1 = t1 * d1;
+  const Eigen::Vector3d gap = o + t2 * d2 - p1;
+  const double f = t1 * t1 / (t1 * t1 + t2 * t2);
+  *point = p1 + f * gap;
+  // Distances f·D and (1-f)·D from the two rays.
+  *rms = std::sqrt(0.5 * gap.squaredNorm() * (f * f + (1.0 - f) * (1.0 - f)));
+  return true;
+}
+
 // Symmetric positive semi-definite 3x3 solve by the adjugate (fast for the hot path); false when
 // nearly singular (parallel rays).
 inline bool solveSymmetric3(const Eigen::Matrix3d& A, const Eigen::Vector3d& b, Eigen::Vector3d* x) {
@@ -225,17 +246,32 @@ void CandidateTriangulator::init() {
   }
   ideal_per_distorted_max_ = 1.05 * worst;
 
-  if (camera_.hasDistortion()) {
+  distorted_ = camera_.hasDistortion();
+  if (distorted_) {
     // Grid nodes from one step outside the image to one beyond: exact (full Newton) values.
     grid_cols_ = camera_.width() / kGridStep + 3;
     grid_rows_ = camera_.height() / kGridStep + 3;
-    std::vector<Eigen::Vector2d> grid(static_cast<std::size_t>(grid_cols_) * grid_rows_);
+    std::vector<Eigen::Vector2f> grid(static_cast<std::size_t>(grid_cols_) * grid_rows_);
     for (int r = 0; r < grid_rows_; ++r) {
       for (int c = 0; c < grid_cols_; ++c) {
-        grid[r * grid_cols_ + c] = undistort({(c - 1.0) * kGridStep, (r - 1.0) * kGridStep});
+        const Eigen::Vector2d node((c - 1.0) * kGridStep, (r - 1.0) * kGridStep);
+        grid[r * grid_cols_ + c] = (undistort(node) - linearNormalised(node)).cast<float>();
       }
     }
     grid_.swap(grid);
+    // The bilinear grid alone is used per blob when it is this close to the exact inverse
+    // everywhere (checked on a finer lattice of off-node pixels): far below centroid noise.
+    constexpr double kGridTolerancePx = 1e-3;
+    double grid_error = 0.0;
+    for (double y = 0.37; y < camera_.height() && grid_error <= kGridTolerancePx; y += 2.9) {
+      for (double x = 0.61; x < camera_.width(); x += 2.9) {
+        const Eigen::Vector2d start = gridStart({x, y});
+        const Eigen::Vector2d exact = undistort({x, y});
+        grid_error = std::max(grid_error,
+                              (camera_.normalisedToIdealPixel(start) - camera_.normalisedToIdealPixel(exact)).norm());
+      }
+    }
+    grid_only_ = grid_error <= kGridTolerancePx;
   }
 
   for (int side = 0; side < 2; ++side) {
@@ -282,19 +318,10 @@ Eigen::Vector2d CandidateTriangulator::idealOf(const Eigen::Vector3d& p) const {
 Eigen::Vector2d CandidateTriangulator::undistort(const Eigen::Vector2d& pixel, Eigen::Matrix2d* jacobian) const {
   const double yd = (pixel.y() - camera_.cy()) / camera_.fy();
   const double xd = (pixel.x() - camera_.cx() - camera_.K()[1] * yd) / camera_.fx();
-  if (!grid_.empty()) {
-    // Bilinear start from the grid (pixel (0,0) is grid node (1,1)): within ~1e-6 of the solution,
-    // so that the first Newton step lands within ~1e-12.
-    const double gx = pixel.x() / kGridStep + 1.0, gy = pixel.y() / kGridStep + 1.0;
-    if (gx >= 0.0 && gy >= 0.0 && gx < grid_cols_ - 1 && gy < grid_rows_ - 1) {
-      const int ix = static_cast<int>(gx), iy = static_cast<int>(gy);
-      const double fx = gx - ix, fy = gy - iy;
-      const Eigen::Vector2d* row0 = &grid_[iy * grid_cols_ + ix];
-      const Eigen::Vector2d* row1 = row0 + grid_cols_;
-      const Eigen::Vector2d start =
-          (1.0 - fy) * ((1.0 - fx) * row0[0] + fx * row0[1]) + fy * ((1.0 - fx) * row1[0] + fx * row1[1]);
-      return newtonUndistort({xd, yd}, start, 1e-5, jacobian);
-    }
+  if (!grid_.empty() && insideGrid(pixel)) {
+    // Bilinear start from the grid: within ~1e-6 of the solution, so that the first Newton step
+    // lands within ~1e-12.
+    return newtonUndistort({xd, yd}, gridStart(pixel), 1e-5, jacobian);
   }
   // Start from the radial inverse to first order.
   const auto& D = camera_.D();
@@ -302,6 +329,70 @@ Eigen::Vector2d CandidateTriangulator::undistort(const Eigen::Vector2d& pixel, E
   const double start = 1.0 / (1.0 + rd2 * (D[0] + rd2 * (D[1] + rd2 * D[4])));
   const double f = std::isfinite(start) && start > 0.0 ? start : 1.0;
   return newtonUndistort({xd, yd}, {xd * f, yd * f}, 1e-12, jacobian);
+}
+
+bool CandidateTriangulator::insideGrid(const Eigen::Vector2d& pixel) const {
+  // Pixel (0,0) is grid node (1,1).
+  const double gx = pixel.x() / kGridStep + 1.0, gy = pixel.y() / kGridStep + 1.0;
+  return gx >= 0.0 && gy >= 0.0 && gx < grid_cols_ - 1 && gy < grid_rows_ - 1;
+}
+
+Eigen::Vector2d CandidateTriangulator::gridStart(const Eigen::Vector2d& pixel) const {
+  const double gx = pixel.x() / kGridStep + 1.0, gy = pixel.y() / kGridStep + 1.0;
+  const int ix = static_cast<int>(gx), iy = static_cast<int>(gy);
+  const double fx = gx - ix, fy = gy - iy;
+  const Eigen::Vector2f* row0 = &grid_[iy * grid_cols_ + ix];
+  const Eigen::Vector2f* row1 = row0 + grid_cols_;
+  const double w00 = (1.0 - fy) * (1.0 - fx), w01 = (1.0 - fy) * fx, w10 = fy * (1.0 - fx), w11 = fy * fx;
+  const Eigen::Vector2d linear = linearNormalised(pixel);
+  return {linear.x() + w00 * row0[0].x() + w01 * row0[1].x() + w10 * row1[0].x() + w11 * row1[1].x(),
+          linear.y() + w00 * row0[0].y() + w01 * row0[1].y() + w10 * row1[0].y() + w11 * row1[1].y()};
+}
+
+Eigen::Vector2d CandidateTriangulator::linearNormalised(const Eigen::Vector2d& pixel) const {
+  const double yd = (pixel.y() - camera_.cy()) / camera_.fy();
+  return {(pixel.x() - camera_.cx() - camera_.K()[1] * yd) / camera_.fx(), yd};
+}
+
+Eigen::Vector2d CandidateTriangulator::undistortBlob(const Eigen::Vector2d& pixel, Eigen::Matrix2d* jacobian_inv_t) const {
+  if (!distorted_) {
+    // Distorted and ideal pixels coincide.
+    if (jacobian_inv_t) jacobian_inv_t->setIdentity();
+    return linearNormalised(pixel);
+  }
+  if (!grid_only_ || !insideGrid(pixel)) {
+    Eigen::Matrix2d J;
+    const Eigen::Vector2d n = undistort(pixel, jacobian_inv_t ? &J : nullptr);
+    if (jacobian_inv_t) *jacobian_inv_t = J.inverse().transpose();
+    return n;
+  }
+  const Eigen::Vector2d n = gridStart(pixel);
+  if (jacobian_inv_t) {
+    // (K2 · Jd · K2⁻¹)⁻ᵀ = K2⁻ᵀ · Jd⁻ᵀ · K2ᵀ, Jd the distortion Jacobian at n.
+    double j00 = 0.0, j01 = 0.0, j11 = 0.0;
+    distortionJacobian(n, &j00, &j01, &j11);
+    // Jd is symmetric: Jd⁻¹ = [a b; b c]. M = K2 · Jd⁻¹ · K2⁻¹ written out (K2 = [fx s; 0 fy]).
+    const double inv = 1.0 / (j00 * j11 - j01 * j01);
+    const double a = j11 * inv, b = -j01 * inv, c = j00 * inv;
+    const double f_x = k2_(0, 0), sk = k2_(0, 1), f_y = k2_(1, 1);
+    const double u0 = f_x * a + sk * b, u1 = f_x * b + sk * c;  // first row of K2 · Jd⁻¹
+    const double m00 = u0 / f_x, m01 = (u1 - u0 * sk / f_x) / f_y;
+    const double m10 = f_y * b / f_x, m11 = c - b * sk / f_x;
+    *jacobian_inv_t << m00, m10, m01, m11;  // Mᵀ
+  }
+  return n;
+}
+
+void CandidateTriangulator::distortionJacobian(const Eigen::Vector2d& n, double* j00, double* j01, double* j11) const {
+  const auto& D = camera_.D();
+  const double k1 = D[0], k2 = D[1], p1 = D[2], p2 = D[3], k3 = D[4];
+  const double x = n.x(), y = n.y();
+  const double r2 = x * x + y * y;
+  const double radial = 1.0 + r2 * (k1 + r2 * (k2 + r2 * k3));
+  const double dradial = k1 + r2 * (2.0 * k2 + 3.0 * k3 * r2);  // d radial / d r²
+  *j00 = radial + 2.0 * x * x * dradial + 2.0 * p1 * y + 6.0 * p2 * x;
+  *j01 = 2.0 * x * y * dradial + 2.0 * p1 * x + 2.0 * p2 * y;
+  *j11 = radial + 2.0 * y * y * dradial + 6.0 * p1 * y + 2.0 * p2 * x;
 }
 
 // Newton on distort(n) = target (distorted normalised coordinates), stopping after a step shorter
@@ -317,13 +408,10 @@ Eigen::Vector2d CandidateTriangulator::newtonUndistort(const Eigen::Vector2d& ta
   for (int iter = 0; iter < 12; ++iter) {
     const double r2 = x * x + y * y;
     const double radial = 1.0 + r2 * (k1 + r2 * (k2 + r2 * k3));
-    const double dradial = k1 + r2 * (2.0 * k2 + 3.0 * k3 * r2);  // d radial / d r²
     const double fx = x * radial + 2.0 * p1 * x * y + p2 * (r2 + 2.0 * x * x) - xd;
     const double fy = y * radial + p1 * (r2 + 2.0 * y * y) + 2.0 * p2 * x * y - yd;
-    j00 = radial + 2.0 * x * x * dradial + 2.0 * p1 * y + 6.0 * p2 * x;
-    j01 = 2.0 * x * y * dradial + 2.0 * p1 * x + 2.0 * p2 * y;
+    distortionJacobian({x, y}, &j00, &j01, &j11);
     j10 = j01;
-    j11 = radial + 2.0 * y * y * dradial + 6.0 * p1 * y + 2.0 * p2 * x;
     const double det = j00 * j11 - j01 * j10;
     if (!(std::abs(det) > 1e-12)) break;
     const double inv = 1.0 / det;
@@ -421,79 +509,75 @@ bool CandidateTriangulator::bandSegment(int side, const Eigen::Vector2d& n, doub
   return true;
 }
 
-void CandidateTriangulator::findPartners(int side, const Eigen::Vector2d& n, double s0, double s1,
-                                         std::uint8_t colour, std::vector<std::int32_t>* hits) {
+std::size_t CandidateTriangulator::cellOf(int side, std::uint8_t colour, double key) const {
+  const double x = (key - key_min_[side]) * bin_scale_[side];
+  const int bin = x > 0.0 ? (x < kBins ? static_cast<int>(x) : kBins - 1) : 0;  // NaN -> 0
+  return static_cast<std::size_t>(colour) * kBins + static_cast<std::size_t>(bin);
+}
+
+void CandidateTriangulator::findPartners(int side, const Eigen::Vector3d& p, double s_ref, std::uint8_t colour,
+                                         std::vector<std::int32_t>* hits) {
   hits->clear();
   const std::vector<MirrorBlob>& blobs = mirror_blobs_[side];
   const std::int32_t begin = colour_start_[side][colour], end = colour_start_[side][colour + 1];
   const std::vector<std::int32_t>& loose = unbucketed_[side];
   if (begin == end && loose.empty()) return;
-  Eigen::Vector2d a, b;
-  if (!bandSegment(side, n, s0, s1, &a, &b)) return;
+  const MirrorGeometry& g = geometry_[side];
+  // One point of the mirrored epipolar line: the mirror image of the ray's point at depth s_ref.
+  // The line runs through it and the epipole. Its ends need not be found: a blob seen in the
+  // mirror was reflected inside the mirror's extent, and the pair's point is checked against the
+  // face box and the mirror plane after triangulation.
+  const Eigen::Vector3d image = s_ref * (p - 2.0 * g.normal.dot(p) * g.normal) + g.virtual_centre;
+  if (!(image.z() > 1e-9)) return;
   const double k = options_.band_px;
   const double k2 = k * k;
   const double h = k * ideal_per_distorted_max_;  // conservative half-width in ideal pixels
-  Eigen::Vector2d along = b - a;
-  const double length = along.norm();
-  along = length > 1e-9 ? Eigen::Vector2d(along / length) : Eigen::Vector2d(geometry_[side].axis);
-  const Eigen::Vector2d normal = perp(along);
+  // The band test below is homogeneous in the line's normal, which therefore needs no length.
+  Eigen::Vector2d origin, normal;  // a point of the line (ideal px) and a normal of any length
+  double key_q = 0.0, half_window = h;
+  bool windowed = false;
+  if (g.epipole_finite) {
+    // The line runs through the epipole e and the image u of `image`; z·(u − e) needs no division.
+    const Eigen::Vector2d direction(k2_(0, 0) * image.x() + k2_(0, 1) * image.y() + (camera_.cx() - g.epipole.x()) * image.z(),
+                                    k2_(1, 1) * image.y() + (camera_.cy() - g.epipole.y()) * image.z());
+    origin = g.epipole;
+    normal = perp(direction);
+    const double along = direction.dot(g.axis);
+    // A point at distance δ from the line of pencil coordinate κ, at distance A from the epipole
+    // along the axis, has the coordinate κ ± δ·√(1 + κ²) / A (√(1 + κ²) ≤ 1 + κ²/2); A is at
+    // least the frame's smallest. Within ±84° of the axis as pencilKey().
+    if (along > 0.0 && along * along > 0.01 * direction.squaredNorm() && min_along_[side] > 0.0) {
+      key_q = direction.dot(g.axis_perp) / along;
+      windowed = true;
+      half_window = h * (1.0 + 0.5 * key_q * key_q) / min_along_[side];
+    }
+  } else {
+    origin = idealOf(image);
+    normal = g.axis_perp;  // lines along g.axis
+    key_q = origin.dot(g.axis_perp);
+    windowed = true;
+  }
 
   auto test = [&](std::int32_t i) {
     const MirrorBlob& m = blobs[i];
     ++stats_.band_tests;
-    const Eigen::Vector2d w = m.ideal - a;
-    const double t = w.dot(along);
-    if (t < -h || t > length + h) return;
-    const double r = w.dot(normal);
-    // Distance in the distorted image = |r| / |J⁻ᵀ n̂|.
+    const double r = (m.ideal - origin).dot(normal);
+    // Distance in the distorted image = |r| / |J⁻ᵀ n̂| (both scale with the normal's length).
     const Eigen::Vector2d gn = m.jacobian_inv_t * normal;
     if (r * r <= k2 * gn.squaredNorm()) hits->push_back(i);
   };
 
-  // The window of pencil coordinates covered by the band's bounding rectangle. Its sides run along
-  // a line through the epipole, so its widest angles there are at the two corners nearest the
-  // epipole; for an epipole at infinity (parallel lines) all four corners are looked at.
-  const MirrorGeometry& g = geometry_[side];
-  Eigen::Vector2d corners[4];
-  int num_corners = 4;
-  if (g.epipole_finite) {
-    const bool a_near = (a - g.epipole).dot(g.axis) <= (b - g.epipole).dot(g.axis);
-    const Eigen::Vector2d near = a_near ? Eigen::Vector2d(a - h * along) : Eigen::Vector2d(b + h * along);
-    corners[0] = near + h * normal;
-    corners[1] = near - h * normal;
-    num_corners = 2;
-  } else {
-    corners[0] = a - h * along + h * normal;
-    corners[1] = a - h * along - h * normal;
-    corners[2] = b + h * along + h * normal;
-    corners[3] = b + h * along - h * normal;
-  }
-  double key_lo = kInf, key_hi = -kInf;
-  bool windowed = true;
-  for (int k = 0; k < num_corners; ++k) {
-    double key = 0.0;
-    if (!pencilKey(g, corners[k], &key)) {
-      windowed = false;
-      break;
-    }
-    key_lo = std::min(key_lo, key);
-    key_hi = std::max(key_hi, key);
-  }
+  const std::vector<std::int32_t>& cells = cell_start_[side];
+  const SortKey* const keys = sorted_[side].data();
+  const std::size_t colour_cells = static_cast<std::size_t>(colour) * kBins;
   if (windowed) {
-    // Branch-free lower bound (the comparisons are unpredictable).
-    const SortKey* first = sorted_[side].data() + begin;
-    const SortKey* const last = sorted_[side].data() + end;
-    for (std::int32_t n = end - begin; n > 1;) {
-      const std::int32_t half = n / 2;
-      first = first[half - 1].key < key_lo ? first + half : first;
-      n -= half;
+    const double key_lo = key_q - half_window, key_hi = key_q + half_window;
+    const std::int32_t first = cells[cellOf(side, colour, key_lo)], last = cells[cellOf(side, colour, key_hi) + 1];
+    for (std::int32_t j = first; j < last; ++j) {
+      if (keys[j].key >= key_lo && keys[j].key <= key_hi) test(keys[j].blob);
     }
-    if (first != last && first->key < key_lo) ++first;
-    for (; first != last && first->key <= key_hi; ++first) test(first->blob);
   } else {
-    for (std::int32_t i = begin; i < end; ++i) {
-      if (blobs[i].key != -kInf) test(i);
-    }
+    for (std::int32_t j = cells[colour_cells]; j < cells[colour_cells + kBins]; ++j) test(keys[j].blob);
   }
   for (std::int32_t i : loose) {
     if (blobs[i].colour == colour) test(i);
@@ -537,11 +621,10 @@ void CandidateTriangulator::triangulate(const BlobFrame& frame, CandidateFrame& 
     const int side = blob.view == View::LeftMirror ? 0 : 1;
     if (blob.view != View::LeftMirror && blob.view != View::RightMirror) continue;
     MirrorBlob& m = mirror_blobs_[side][fill[side][blob.colour_class]++];
-    Eigen::Matrix2d J;
-    m.normalised = undistort({blob.x, blob.y}, &J);
+    m.normalised = undistortBlob({blob.x, blob.y}, &m.jacobian_inv_t);
     m.ideal = camera_.normalisedToIdealPixel(m.normalised);
-    m.jacobian_inv_t = J.inverse().transpose();
     m.ray_direction = mirror(side).reflectDirection(Eigen::Vector3d(m.normalised.x(), m.normalised.y(), 1.0)).normalized();
+    m.direction_dot_centre = m.ray_direction.dot(geometry_[side].virtual_centre);
     m.index = static_cast<std::int32_t>(i);
     m.colour = blob.colour_class;
     if (!m.normalised.allFinite() || !pencilKey(geometry_[side], m.ideal, &m.key)) m.key = -kInf;
@@ -549,43 +632,68 @@ void CandidateTriangulator::triangulate(const BlobFrame& frame, CandidateFrame& 
   for (int side = 0; side < 2; ++side) {
     const std::vector<MirrorBlob>& blobs = mirror_blobs_[side];
     const std::int32_t count = mirror_count_[side];
-    std::vector<SortKey>& keys = sorted_[side];
-    keys.resize(count);
-    for (std::int32_t i = 0; i < count; ++i) keys[i] = {blobs[i].key, i};
-    for (int c = 0; c < colours; ++c) {
-      const std::int32_t b = start[side][c], e = start[side][c + 1];
-      if (e - b > 1) {
-        std::sort(keys.begin() + b, keys.begin() + e, [](const SortKey& x, const SortKey& y) { return x.key < y.key; });
-      }
-    }
-    // Blobs without a pencil coordinate (key -inf, sorted first) are tested against every band.
+    // Keyed blobs into (colour, pencil-coordinate bin) cells by a counting sort: a band query is
+    // then one or two cells, found by arithmetic instead of a search.
+    const MirrorGeometry& g = geometry_[side];
+    double min_along = kInf, key_min = kInf, key_max = -kInf;
     for (std::int32_t i = 0; i < count; ++i) {
-      if (blobs[i].key == -kInf && blobs[i].normalised.allFinite()) unbucketed_[side].push_back(i);
+      const MirrorBlob& m = blobs[i];
+      if (m.key == -kInf) {
+        if (m.normalised.allFinite()) unbucketed_[side].push_back(i);  // tested against every band
+        continue;
+      }
+      min_along = std::min(min_along, (m.ideal - g.epipole).dot(g.axis));
+      key_min = std::min(key_min, m.key);
+      key_max = std::max(key_max, m.key);
+    }
+    min_along_[side] = min_along;
+    key_min_[side] = key_min;
+    bin_scale_[side] = key_max > key_min ? (kBins - 1e-9) / (key_max - key_min) : 0.0;
+    std::vector<std::int32_t>& cells = cell_start_[side];
+    const std::size_t num_cells = static_cast<std::size_t>(colours) * kBins;
+    if (cells.size() < num_cells + 1) cells.resize(num_cells + 1);
+    std::fill(cells.begin(), cells.begin() + num_cells + 1, 0);
+    for (std::int32_t i = 0; i < count; ++i) {
+      if (blobs[i].key != -kInf) ++cells[cellOf(side, blobs[i].colour, blobs[i].key) + 1];
+    }
+    for (std::size_t c = 0; c < num_cells; ++c) cells[c + 1] += cells[c];
+    std::vector<SortKey>& keys = sorted_[side];
+    if (keys.size() < static_cast<std::size_t>(count)) keys.resize(count);
+    cell_fill_.assign(cells.begin(), cells.begin() + num_cells);
+    for (std::int32_t i = 0; i < count; ++i) {
+      if (blobs[i].key != -kInf) keys[cell_fill_[cellOf(side, blobs[i].colour, blobs[i].key)]++] = {blobs[i].key, i};
     }
     stats_.unbucketed_blobs += static_cast<int>(unbucketed_[side].size());
   }
 
   const double consistency_px = options_.three_view_max_px > 0.0 ? options_.three_view_max_px : options_.band_px;
+  // (8 ε)², ε the allowed angular residual of a 3-ray candidate.
+  const double prefilter2 = 64.0 * (consistency_px / focal_) * (consistency_px / focal_);
   for (std::size_t fi = 0; fi < frame.blobs.size(); ++fi) {
     const Blob& blob = frame.blobs[fi];
     if (blob.view != View::Frontal) continue;
-    const Eigen::Vector2d n = undistort({blob.x, blob.y});
+    const Eigen::Vector2d n = undistortBlob({blob.x, blob.y}, nullptr);
     if (!n.allFinite()) continue;
     const Ray front = frontalRay(n);
+    const Eigen::Vector3d p(n.x(), n.y(), 1.0);
     double s0 = 0.0, s1 = 0.0;
-    if (!boxInterval({n.x(), n.y(), 1.0}, &s0, &s1)) continue;
+    if (!boxInterval(p, &s0, &s1)) continue;
+    const double front_dot_centre[2] = {front.direction.dot(geometry_[0].virtual_centre),
+                                        front.direction.dot(geometry_[1].virtual_centre)};
     for (int side = 0; side < 2; ++side) {
       partners_[side].clear();
-      findPartners(side, n, s0, s1, blob.colour_class, &hits_[side]);
+      findPartners(side, p, 0.5 * (s0 + s1), blob.colour_class, &hits_[side]);
       for (std::int32_t mi : hits_[side]) {
         const MirrorBlob& m = mirror_blobs_[side][mi];
         ++stats_.in_band_pairs;
-        Ray reflected;
-        reflected.origin = geometry_[side].virtual_centre;
-        reflected.direction = m.ray_direction;
         Eigen::Vector3d X;
         double rms = 0.0;
-        if (!triangulateTwo(front, reflected, &X, &rms, nullptr)) continue;
+        if (!triangulateFrontMirror(front.direction, front_dot_centre[side], m.ray_direction, m.direction_dot_centre,
+                                    geometry_[side].virtual_centre, &X, &rms)) {
+          continue;
+        }
+        // In front of the mirror (a point behind it is not seen in it).
+        if (!(geometry_[side].normal.dot(X) + geometry_[side].distance > 0.0)) continue;
         partners_[side].push_back({mi, X});
         if (!search_box_.contains(X)) {
           ++stats_.outside_face_box;
@@ -607,6 +715,13 @@ void CandidateTriangulator::triangulate(const BlobFrame& frame, CandidateFrame& 
       for (const Partner& r : partners_[1]) {
         const Ray rays[3] = {front, {geometry_[0].virtual_centre, mirror_blobs_[0][l.mirror_blob].ray_direction},
                              {geometry_[1].virtual_centre, mirror_blobs_[1][r.mirror_blob].ray_direction}};
+        // Cheap rejection first. When the three rays are consistent (each within ε of the point), the
+        // right ray passes the front-left point within (1 + 1/sin(θ/2))·ε, θ the angle between the
+        // frontal and left rays: under 8ε for views over 17° apart (measured: at most 3.4ε).
+        const Eigen::Vector3d v = l.point - rays[2].origin;
+        const double along = v.dot(rays[2].direction);
+        const double miss2 = v.squaredNorm() - along * along;
+        if (!(along > 0.0) || miss2 > prefilter2 * along * along) continue;
         Eigen::Vector3d X;
         if (!solveWeighted3(rays, 0.5 * (l.point + r.point), &X)) continue;
         double rms = 0.0, worst = 0.0;

@@ -110,6 +110,7 @@ class CandidateTriangulator {
     double key = 0.0;               // pencil coordinate
     Eigen::Vector2d ideal;          // ideal pixel
     Eigen::Vector3d ray_direction;  // of the reflected ray (unit)
+    double direction_dot_centre = 0.0;  // ray_direction · virtual camera centre
     Eigen::Vector2d normalised;
     Eigen::Matrix2d jacobian_inv_t;  // (d distorted / d ideal)^-T
     std::int32_t index = -1;        // into BlobFrame::blobs
@@ -133,7 +134,9 @@ class CandidateTriangulator {
   bool bandSegment(int side, const Eigen::Vector2d& n, double s0, double s1, Eigen::Vector2d* a,
                    Eigen::Vector2d* b) const;
   Eigen::Vector2d idealOf(const Eigen::Vector3d& point) const;
-  void findPartners(int side, const Eigen::Vector2d& normalised, double s0, double s1, std::uint8_t colour,
+  // The same-colour blobs of mirror `side` within the band of the frontal ray s·p (p.z = 1); s_ref:
+  // a depth inside the face box.
+  void findPartners(int side, const Eigen::Vector3d& p, double s_ref, std::uint8_t colour,
                     std::vector<std::int32_t>* hits);
 
   CameraModel camera_;
@@ -142,10 +145,21 @@ class CandidateTriangulator {
   Box3 search_box_;
   TriangulationOptions options_;
   std::array<MirrorGeometry, 2> geometry_;
-  // Undistortion start values on a pixel grid (bilinear): one or two Newton steps then suffice.
+  // Undistortion on a pixel grid, bilinear: the exact normalised point minus K⁻¹·pixel, small
+  // enough for float (182 kB for 720x480 stays in cache); a start for one Newton step, or the
+  // answer itself where accurate enough.
   static constexpr int kGridStep = 4;
   int grid_cols_ = 0, grid_rows_ = 0;
-  std::vector<Eigen::Vector2d> grid_;
+  std::vector<Eigen::Vector2f> grid_;
+  Eigen::Vector2d linearNormalised(const Eigen::Vector2d& pixel) const;  // K⁻¹·pixel
+  bool distorted_ = false;
+  bool grid_only_ = false;  // the bilinear grid alone is within 1e-3 px of the exact inverse
+  bool insideGrid(const Eigen::Vector2d& pixel) const;
+  Eigen::Vector2d gridStart(const Eigen::Vector2d& pixel) const;
+  // The per-blob undistortion: the grid alone where it is accurate enough, else undistort();
+  // optionally (d distorted px / d ideal px)⁻ᵀ.
+  Eigen::Vector2d undistortBlob(const Eigen::Vector2d& pixel, Eigen::Matrix2d* jacobian_inv_t) const;
+  void distortionJacobian(const Eigen::Vector2d& normalised, double* j00, double* j01, double* j11) const;
   Eigen::Vector2d newtonUndistort(const Eigen::Vector2d& pixel, Eigen::Vector2d start, double tolerance,
                                   Eigen::Matrix2d* jacobian) const;
   double ideal_per_distorted_max_ = 1.0;  // bound on ideal px per distorted px over the image
@@ -156,7 +170,14 @@ class CandidateTriangulator {
   // Per-frame scratch (kept to avoid allocation).
   std::array<std::vector<MirrorBlob>, 2> mirror_blobs_;     // in colour buckets; only grows
   std::array<std::int32_t, 2> mirror_count_ = {0, 0};       // mirror blobs of this frame
-  std::array<std::vector<SortKey>, 2> sorted_;               // per colour bucket, by pencil coordinate
+  std::array<double, 2> min_along_ = {0.0, 0.0};            // smallest distance of a keyed blob from the epipole
+  // Keyed mirror blobs grouped by (colour, pencil-coordinate bin); cell_start_ indexes sorted_.
+  static constexpr int kBins = 64;
+  std::size_t cellOf(int side, std::uint8_t colour, double key) const;
+  std::array<std::vector<SortKey>, 2> sorted_;
+  std::array<std::vector<std::int32_t>, 2> cell_start_;
+  std::vector<std::int32_t> cell_fill_;
+  std::array<double, 2> key_min_ = {0.0, 0.0}, bin_scale_ = {0.0, 0.0};
   std::array<std::vector<std::int32_t>, 2> unbucketed_;        // indices into mirror_blobs_
   std::array<std::array<std::int32_t, 257>, 2> colour_start_;  // bucket offsets per colour
   std::array<std::vector<std::int32_t>, 2> hits_;
