@@ -5,15 +5,17 @@
 //
 // Geometry, in ideal (undistorted) pixel coordinates u = K·(x, y, 1) where mirrored epipolar lines
 // are straight:
-//  - the frontal ray X(s) = s·(x, y, 1) (s = depth) is clipped to the face box and to the part whose
-//    mirror image is seen through the finite mirror (the paper's segment p'a–p'b);
-//  - its mirror image X'(s) = M·X(s) projects to a segment; all such segments of one mirror pass
-//    through the epipole (the image of the virtual camera centre -2d·n);
-//  - a mirror blob is in the band when its distance from the segment, measured in the distorted
+//  - the frontal ray X(s) = s·(x, y, 1) (s = depth), clipped to the face box and to the part whose
+//    mirror image is seen through the finite mirror, is the paper's segment p'a–p'b (bandSegment);
+//  - its mirror image X'(s) = M·X(s) lies on a line through the epipole (the image of the virtual
+//    camera centre -2d·n);
+//  - a mirror blob is in the band when its distance from that line, measured in the distorted
 //    image, is at most k pixels (the ideal-pixel distance is converted with the local Jacobian of
-//    the lens distortion at the blob).
-// Mirror blobs are bucketed per colour and sorted by their direction from the epipole, so that a
-// band query is a binary search instead of a scan over all blobs.
+//    the lens distortion at the blob). The segment's ends are not needed per blob: a blob seen in
+//    the mirror was reflected inside the mirror's extent, and each pair's point must lie in front
+//    of both cameras and the mirror and inside the face box.
+// Mirror blobs are grouped per colour and per bin of their direction from the epipole (a counting
+// sort), so that a band query reads one or two bins instead of scanning every blob.
 #pragma once
 
 #include <Eigen/Core>
