@@ -15,7 +15,10 @@ set(MIRROR_MOCAP_WARNINGS -Wall -Wextra -Wpedantic -Werror)
 # The checkout's real path: the catkin workspace reaches it through a symlink, and test data
 # (../shared/data) lies beside the real checkout.
 get_filename_component(MIRROR_MOCAP_REAL_SOURCE_DIR "${PROJECT_SOURCE_DIR}" REALPATH)
-get_filename_component(MIRROR_MOCAP_SHARED_DATA_DIR "${MIRROR_MOCAP_REAL_SOURCE_DIR}/../shared/data" ABSOLUTE)
+# A checkout elsewhere (a git worktree) names the folder with -DMIRROR_MOCAP_SHARED_DATA_DIR=...
+if(NOT MIRROR_MOCAP_SHARED_DATA_DIR)
+  get_filename_component(MIRROR_MOCAP_SHARED_DATA_DIR "${MIRROR_MOCAP_REAL_SOURCE_DIR}/../shared/data" ABSOLUTE)
+endif()
 
 find_package(Eigen3 REQUIRED)
 find_package(OpenCV REQUIRED COMPONENTS core imgproc imgcodecs calib3d videoio)
