@@ -359,10 +359,12 @@ std::size_t MarkerTracker::propagate(const CandidateFrame& frame, bool all) {
   return just_accepted_.size();
 }
 
-std::size_t MarkerTracker::seed(const CandidateFrame& frame, bool gap) {
-  // Markers with no tracked neighbour to be predicted from (the face was hidden, frames were
-  // dropped): a one-to-one assignment of the pairs that are each other's nearest with no close
-  // rival on either side, around the marker's own prediction with a wider gate.
+std::size_t MarkerTracker::seed(const CandidateFrame& frame, bool gap, bool judged_only) {
+  // Markers with fewer than two tracked neighbours to be predicted from (the face was hidden,
+  // frames were dropped, or a group of a sparse layout whose neighbours are each other and ghosts
+  // went missing together): a one-to-one assignment of the pairs that are each other's nearest
+  // with no close rival on either side, around the marker's own prediction (a wider gate after a
+  // gap or a long loss).
   const std::size_t n = valid_.size();
   const std::size_t m = frame.candidates.size();
   candidate_best_.assign(m, {std::numeric_limits<double>::infinity(), std::numeric_limits<double>::infinity(), -1});
@@ -418,12 +420,13 @@ std::size_t MarkerTracker::seed(const CandidateFrame& frame, bool gap) {
     motion_[i] = frame.candidates[mb.index].position - neutral_[i];
     usable_[i] = 1;
   }
-  // The seeds are judged by JF against the tracked markers and each other.
+  // The seeds are judged by JF against the tracked markers and each other; with `judged_only` a
+  // seed that JF cannot judge (fewer than two such neighbours) is not taken on its gate alone.
   std::size_t accepted = 0;
   for (const Pair& pr : pairs_) {
     const Candidate& cand = frame.candidates[pr.candidate];
     double jf = -1.0;
-    if (!isValid(pr.marker, cand.position, &jf) || !blobsFree(cand)) continue;
+    if (!isValid(pr.marker, cand.position, &jf) || (judged_only && jf < 0.0) || !blobsFree(cand)) continue;
     accept(pr.marker, pr.candidate, std::sqrt(pr.distance), jf);
     claimBlobs(cand, pr.marker);
     ++accepted;
@@ -457,11 +460,14 @@ void MarkerTracker::reacquire(const CandidateFrame& frame, bool gap) {
   }
   for (const std::uint32_t i : just_accepted_) accepted_now_[i] = 0;
   just_accepted_.clear();
-  // Seeding only when the face as a whole was lost (hidden, frames dropped): in an unbroken
-  // sequence a region out of view re-enters from its border, where propagation judges every
-  // candidate, while a seed without tracked neighbours could only be judged by its gate.
-  if (!gap && 2 * tracked >= pending_.size() + tracked) return;
-  if (seed(frame, gap) == 0) return;
+  // Markers that propagation cannot reach are seeded. In an unbroken sequence with most of the face
+  // tracked a seed must pass a JF judgement: a region out of view re-enters from its border, where
+  // propagation judges every candidate, and a lone seed beside it would be judged by its gate only
+  // (which a ghost passes too). Such judged seeds re-acquire a group of markers that has no
+  // tracked neighbour of its own (holes of a sparse layout), which propagation never could. After
+  // the face as a whole was lost (hidden, frames dropped) the gate may decide alone.
+  const bool face_lost = gap || 2 * tracked < pending_.size() + tracked;
+  if (seed(frame, gap, !face_lost) == 0) return;
   for (int round = 0; round < kMaxPropagationRounds; ++round) {
     if (propagate(frame, round == 0) == 0) break;
   }

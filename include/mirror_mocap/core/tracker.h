@@ -7,10 +7,12 @@
 // Only a marker tracked in the previous frame (of an unbroken sequence) is associated by its own
 // prediction. A marker that was estimated or lost is re-acquired from the markers tracked in this
 // frame: its position predicted from their motion, a candidate accepted only if it passes the JF
-// test and no other missing marker's prediction is nearer to it. Where no neighbour is tracked
-// (after the whole face was hidden, or after dropped frames) markers are re-seeded from a globally
-// one-to-one assignment: mutually nearest pairs with no close rival, from the last position or,
-// after a long loss, from the layout's neutral face.
+// test and no other missing marker's prediction is nearer to it. Where fewer than two neighbours
+// are tracked (after the whole face was hidden, after dropped frames, or a group of a sparse layout
+// missing together) markers are re-seeded from a globally one-to-one assignment: mutually nearest
+// pairs with no close rival, from the last position or, after a long loss, from the layout's
+// neutral face; in an unbroken sequence a seed must also pass the JF test against tracked or
+// seeded neighbours.
 #pragma once
 
 #include <Eigen/Core>
@@ -79,10 +81,10 @@ class MarkerTracker {
   void claimBlobs(const Candidate& c, std::size_t i);
   void accept(std::size_t i, std::uint32_t candidate, double distance, double jf);
   // Re-acquisition of the markers without a valid tracking: from the tracked neighbours' motion,
-  // then by seeding where no neighbour is tracked.
+  // then by seeding where fewer than two neighbours are tracked.
   void reacquire(const CandidateFrame& frame, bool gap);
   std::size_t propagate(const CandidateFrame& frame, bool all);
-  std::size_t seed(const CandidateFrame& frame, bool gap);
+  std::size_t seed(const CandidateFrame& frame, bool gap, bool judged_only);
 
   MarkerLayout layout_;
   TrackerParams params_;
