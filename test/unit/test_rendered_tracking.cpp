@@ -19,8 +19,8 @@ namespace rt = rendered_truth;
 
 namespace {
 
-// Issue 9 asks for 0 identity swaps and RMS <= 0.5 mm for TRACKED markers; this clip gives 24
-// swaps in 55,260 samples and 0.564 mm (README "Rendered footage": the centroid noise of the
+// Issue 9 asks for 0 identity swaps and RMS <= 0.5 mm for TRACKED markers; this clip gives 15
+// swaps in 55,260 samples and 0.572 mm (README "Rendered footage": the centroid noise of the
 // render's marker rims, 0.29 px frontally, and its crowded silhouette markers). The bounds below
 // hold the measured figures against regressions; the head-pose and ESTIMATED goals hold as asked.
 TEST(RenderedTracking, TruthLayoutTracksEveryMarkerEveryFrame) {
