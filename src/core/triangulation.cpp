@@ -350,8 +350,9 @@ Eigen::Vector2d CandidateTriangulator::gridStart(const Eigen::Vector2d& pixel) c
 }
 
 Eigen::Vector2d CandidateTriangulator::linearNormalised(const Eigen::Vector2d& pixel) const {
-  const double yd = (pixel.y() - camera_.cy()) / camera_.fy();
-  return {(pixel.x() - camera_.cx() - camera_.K()[1] * yd) / camera_.fx(), yd};
+  // K2⁻¹ · (pixel − c): multiplications only (per blob, on its critical path).
+  const double dx = pixel.x() - camera_.cx(), dy = pixel.y() - camera_.cy();
+  return {k2_inv_(0, 0) * dx + k2_inv_(0, 1) * dy, k2_inv_(1, 1) * dy};
 }
 
 Eigen::Vector2d CandidateTriangulator::undistortBlob(const Eigen::Vector2d& pixel, Eigen::Matrix2d* jacobian_inv_t) const {
@@ -668,7 +669,8 @@ void CandidateTriangulator::triangulate(const BlobFrame& frame, CandidateFrame& 
 
   const double consistency_px = options_.three_view_max_px > 0.0 ? options_.three_view_max_px : options_.band_px;
   // (8 ε)², ε the allowed angular residual of a 3-ray candidate.
-  const double prefilter2 = 64.0 * (consistency_px / focal_) * (consistency_px / focal_);
+  const double angle2 = (consistency_px / focal_) * (consistency_px / focal_);
+  const double prefilter2 = 64.0 * angle2;
   for (std::size_t fi = 0; fi < frame.blobs.size(); ++fi) {
     const Blob& blob = frame.blobs[fi];
     if (blob.view != View::Frontal) continue;
@@ -724,10 +726,18 @@ void CandidateTriangulator::triangulate(const BlobFrame& frame, CandidateFrame& 
         if (!(along > 0.0) || miss2 > prefilter2 * along * along) continue;
         Eigen::Vector3d X;
         if (!solveWeighted3(rays, 0.5 * (l.point + r.point), &X)) continue;
-        double rms = 0.0, worst = 0.0;
-        bool in_front = true;
-        residuals(rays, 3, X, &rms, &worst, &in_front);
-        if (!in_front || worst * focal_ > consistency_px) continue;
+        // Every ray in front and within the angle consistency_px / focal of X (squared, no division).
+        double sum = 0.0;
+        bool consistent = true;
+        for (const Ray& ray : rays) {
+          const Eigen::Vector3d w = X - ray.origin;
+          const double range = ray.direction.dot(w);
+          const double dist2 = w.squaredNorm() - range * range;
+          consistent = consistent && range > 0.0 && dist2 <= angle2 * range * range;
+          sum += std::max(0.0, dist2);
+        }
+        if (!consistent) continue;
+        const double rms = std::sqrt(sum / 3.0);
         if (!search_box_.contains(X)) continue;
         Candidate c;
         c.position = X;
