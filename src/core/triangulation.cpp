@@ -126,11 +126,18 @@ inline bool solveWeighted(const Ray* rays, int n, const Eigen::Vector3d& guess, 
 inline bool solveWeighted3(const Ray* rays, const Eigen::Vector3d& guess, Eigen::Vector3d* point) {
   double a00 = 0.0, a01 = 0.0, a02 = 0.0, a11 = 0.0, a12 = 0.0, a22 = 0.0;
   Eigen::Vector3d rhs = Eigen::Vector3d::Zero();
+  // Weights 1/range² with one division: w_i = Π_{j≠i} range_j² / Π_j range_j².
+  double r2[3];
+  for (int i = 0; i < 3; ++i) {
+    const double range = rays[i].direction.dot(guess - rays[i].origin);
+    r2[i] = range > 1e-9 ? range * range : 1.0;
+  }
+  const double inv = 1.0 / (r2[0] * r2[1] * r2[2]);
+  const double weights[3] = {r2[1] * r2[2] * inv, r2[0] * r2[2] * inv, r2[0] * r2[1] * inv};
   for (int i = 0; i < 3; ++i) {
     const Eigen::Vector3d& d = rays[i].direction;
     const Eigen::Vector3d& o = rays[i].origin;
-    const double range = d.dot(guess - o);
-    const double w = range > 1e-9 ? 1.0 / (range * range) : 1.0;
+    const double w = weights[i];
     const double wx = w * d.x(), wy = w * d.y(), wz = w * d.z();
     a00 += w - wx * d.x();
     a01 -= wx * d.y();
@@ -550,7 +557,7 @@ void CandidateTriangulator::findPartners(int side, const Eigen::Vector3d& p, dou
     if (along > 0.0 && along * along > 0.01 * direction.squaredNorm() && min_along_[side] > 0.0) {
       key_q = direction.dot(g.axis_perp) / along;
       windowed = true;
-      half_window = h * (1.0 + 0.5 * key_q * key_q) / min_along_[side];
+      half_window = h * (1.0 + 0.5 * key_q * key_q) * inv_min_along_[side];
     }
   } else {
     origin = idealOf(image);
@@ -648,6 +655,7 @@ void CandidateTriangulator::triangulate(const BlobFrame& frame, CandidateFrame& 
       key_max = std::max(key_max, m.key);
     }
     min_along_[side] = min_along;
+    inv_min_along_[side] = 1.0 / min_along;
     key_min_[side] = key_min;
     bin_scale_[side] = key_max > key_min ? (kBins - 1e-9) / (key_max - key_min) : 0.0;
     std::vector<std::int32_t>& cells = cell_start_[side];
@@ -670,6 +678,7 @@ void CandidateTriangulator::triangulate(const BlobFrame& frame, CandidateFrame& 
   const double consistency_px = options_.three_view_max_px > 0.0 ? options_.three_view_max_px : options_.band_px;
   // (8 ε)², ε the allowed angular residual of a 3-ray candidate.
   const double angle2 = (consistency_px / focal_) * (consistency_px / focal_);
+  const double s_ref = 0.5 * (search_box_.min.z() + search_box_.max.z());
   const double prefilter2 = 64.0 * angle2;
   for (std::size_t fi = 0; fi < frame.blobs.size(); ++fi) {
     const Blob& blob = frame.blobs[fi];
@@ -678,13 +687,13 @@ void CandidateTriangulator::triangulate(const BlobFrame& frame, CandidateFrame& 
     if (!n.allFinite()) continue;
     const Ray front = frontalRay(n);
     const Eigen::Vector3d p(n.x(), n.y(), 1.0);
-    double s0 = 0.0, s1 = 0.0;
-    if (!boxInterval(p, &s0, &s1)) continue;
     const double front_dot_centre[2] = {front.direction.dot(geometry_[0].virtual_centre),
                                         front.direction.dot(geometry_[1].virtual_centre)};
     for (int side = 0; side < 2; ++side) {
       partners_[side].clear();
-      findPartners(side, p, 0.5 * (s0 + s1), blob.colour_class, &hits_[side]);
+      // Any depth near the face gives a point of the line; a ray missing the face box yields pairs
+      // that the box check drops.
+      findPartners(side, p, s_ref, blob.colour_class, &hits_[side]);
       for (std::int32_t mi : hits_[side]) {
         const MirrorBlob& m = mirror_blobs_[side][mi];
         ++stats_.in_band_pairs;
