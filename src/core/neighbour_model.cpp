@@ -70,7 +70,12 @@ NeighbourModel::NeighbourModel(const MarkerLayout& layout, const NeighbourParams
 double NeighbourModel::judge(std::size_t i, const Eigen::Vector3d& v, const std::vector<Eigen::Vector3d>& motions,
                              const std::vector<std::uint8_t>& usable, std::uint32_t* omega) const {
   const std::vector<Neighbour>& list = neighbours_[i];
-  std::array<std::pair<double, int>, kMaxNeighbours> similarity;
+  // Uninitialised on purpose: filled up to `count` (this runs for every association).
+  struct Similarity {
+    double distance2;
+    int slot;
+  };
+  Similarity similarity[kMaxNeighbours];
   int count = 0;
   for (std::size_t b = 0; b < list.size(); ++b) {
     const std::uint32_t j = list[b].index;
@@ -81,17 +86,18 @@ double NeighbourModel::judge(std::size_t i, const Eigen::Vector3d& v, const std:
   if (count < 2) return -1.0;
   // Ω: the α most similar neighbours, so that a neighbour's own tracking error or a motion
   // discontinuity (upper vs lower lip) does not contaminate the sample.
-  const int m = std::max(2, static_cast<int>(std::lround(params_.alpha * count)));
+  const int m = std::max(2, static_cast<int>(params_.alpha * count + 0.5));
   const int kept = std::min(m, count);
-  std::nth_element(similarity.begin(), similarity.begin() + (kept - 1), similarity.begin() + count);
+  std::nth_element(similarity, similarity + (kept - 1), similarity + count,
+                   [](const Similarity& a, const Similarity& b) { return a.distance2 < b.distance2; });
   Eigen::Vector3d sum = Eigen::Vector3d::Zero();
   Eigen::Vector3d sum_sq = Eigen::Vector3d::Zero();
   std::uint32_t mask = 0;
   for (int s = 0; s < kept; ++s) {
-    const Eigen::Vector3d& u = motions[list[similarity[s].second].index];
+    const Eigen::Vector3d& u = motions[list[similarity[s].slot].index];
     sum += u;
     sum_sq += u.cwiseProduct(u);
-    mask |= 1u << similarity[s].second;
+    mask |= 1u << similarity[s].slot;
   }
   const Eigen::Vector3d mean = sum / kept;
   const Eigen::Vector3d var = (sum_sq / kept - mean.cwiseProduct(mean)).cwiseMax(0.0);
