@@ -9,6 +9,19 @@ namespace mirror_mocap {
 namespace core {
 
 std::string yamlIndentationProblem(const std::string& text) {
+  // YAML text is printable: OpenCV's parser takes a NUL byte for the end of its buffer and does
+  // not return (found by fuzzing); other control characters are rejected with it.
+  int line_number = 1;
+  for (const char ch : text) {
+    const unsigned char c = static_cast<unsigned char>(ch);
+    if (c == '\n') ++line_number;
+    if ((c < 0x20 && c != '\t' && c != '\n' && c != '\r') || c == 0x7f) {
+      std::ostringstream msg;
+      msg << "line " << line_number << ": control character 0x" << std::hex << static_cast<int>(c)
+          << " (YAML text is printable)";
+      return msg.str();
+    }
+  }
   // Columns of the open block collections; flow collections ([...], {...}) and quoted scalars
   // may continue over lines at any indentation, so lines inside them are not checked.
   std::vector<std::size_t> levels{0};

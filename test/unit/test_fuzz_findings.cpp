@@ -128,10 +128,11 @@ TEST(FuzzFindings, YamlParserLengthErrorBecomesTheReadersError) {
 }
 
 // Text on which OpenCV 4.6's YAML parser does not return (a line dedented to a column no
-// enclosing block uses; several documents): rejected by the structural check before it reaches
+// enclosing block uses; several documents; a NUL byte): rejected by the structural check before it reaches
 // cv::FileStorage.
 TEST(FuzzFindings, YamlParserHangsAreRejectedBeforeParsing) {
-  for (const char* name : {"yaml_parser_hang", "yaml_parser_hang_documents", "yaml_parser_hang_sequence"}) {
+  for (const char* name :
+       {"yaml_parser_hang", "yaml_parser_hang_documents", "yaml_parser_hang_sequence", "yaml_parser_hang_nul"}) {
     SCOPED_TRACE(name);
     const std::vector<std::uint8_t> finding = slurp(kFindings + name);
     ASSERT_GT(finding.size(), 1u);
@@ -173,6 +174,10 @@ TEST(YamlIndentationCheck, PackageFilesPassMalformedIndentationFails) {
   EXPECT_NE(yamlIndentationProblem("x:\n      - [0.5, 0.3, 0.7]\n     ent\n").find("line 3"), std::string::npos);
   EXPECT_NE(yamlIndentationProblem("a:\n    b: 1\n  c: 2\n").find("line 3"), std::string::npos);
   EXPECT_NE(yamlIndentationProblem("a:\n\tb: 1\n").find("tab"), std::string::npos);
+  // yaml_parser_hang_nul: a NUL byte (any control character but tab, LF, CR) is rejected.
+  EXPECT_NE(yamlIndentationProblem(std::string("a: 1\nb: \0 2\n", 12)).find("line 2: control character 0x0"), std::string::npos);
+  EXPECT_NE(yamlIndentationProblem("a: \x0b\n").find("control character 0xb"), std::string::npos);
+  EXPECT_EQ(yamlIndentationProblem("a: 1\r\nb: \"x\ty\"\r\n"), "");
   // yaml_parser_hang_documents, minimised: content before '---'; and a second document.
   EXPECT_NE(yamlIndentationProblem("%YAML 1.0\n      - [0.2, 0.3, 0.9]    #1.0\n---\n  - name: bpurple\""), "");
   EXPECT_NE(yamlIndentationProblem("%YAML 1.0\na: 1\n---\nb: 2\n").find("line 3: a second document"), std::string::npos);

@@ -5,7 +5,8 @@
 // level must be a block map from column 0 (every file the package reads is one). Also rejected:
 // tabs in the indentation. YAML allows such a dedent only inside a multi-line plain scalar, which OpenCV's
 // parser does not support anyway; lines inside flow collections ([...], {...}) and quoted scalars
-// are not checked.
+// are not checked. Control characters other than tab, line feed and carriage return (a NUL byte
+// makes the parser loop) are rejected too.
 #pragma once
 
 #include <string>
