@@ -27,7 +27,7 @@ std::string yamlIndentationProblem(const std::string& text) {
   std::vector<std::size_t> levels{0};
   int flow_depth = 0;
   char quote = 0;  // the open quote character, if a quoted scalar continues over lines
-  bool seen_content = false, seen_document = false;
+  bool seen_content = false, seen_document = false, seen_end = false;
   std::istringstream in(text);
   std::string line;
   for (int number = 1; std::getline(in, line); ++number) {
@@ -35,7 +35,25 @@ std::string yamlIndentationProblem(const std::string& text) {
     std::size_t indent = 0;
     while (indent < line.size() && line[indent] == ' ') ++indent;
     const bool blank = indent == line.size() || line[indent] == '#';
-    const bool marker = indent == 0 && (line.rfind("%", 0) == 0 || line.rfind("---", 0) == 0 || line.rfind("...", 0) == 0);
+    const bool dashes = line.rfind("---", 0) == 0, dots = line.rfind("...", 0) == 0;
+    if (dashes || dots) {
+      // A document marker stands alone (a comment may follow); OpenCV's parser does not return on
+      // text after '...' on its line, nor on content after the document end.
+      std::size_t k = 3;
+      while (k < line.size() && (line[k] == ' ' || line[k] == '\t')) ++k;
+      if (k < line.size() && line[k] != '#') {
+        std::ostringstream msg;
+        msg << "line " << number << ": text after the document marker '" << line.substr(0, 3) << "'";
+        return msg.str();
+      }
+      if (dots) seen_end = true;
+    }
+    const bool marker = indent == 0 && (line.rfind("%", 0) == 0 || dashes || dots);
+    if (seen_end && !marker && indent < line.size() && line[indent] != '#') {
+      std::ostringstream msg;
+      msg << "line " << number << ": content after the document end '...'";
+      return msg.str();
+    }
     if (!blank && !marker && flow_depth == 0 && quote == 0) {
       if (!seen_content) {
         // Every file read here is a map of keys; OpenCV's parser does not return on some text

@@ -128,11 +128,12 @@ TEST(FuzzFindings, YamlParserLengthErrorBecomesTheReadersError) {
 }
 
 // Text on which OpenCV 4.6's YAML parser does not return (a line dedented to a column no
-// enclosing block uses; several documents; a NUL byte): rejected by the structural check before it reaches
+// enclosing block uses; several documents; a NUL byte; text after '...'): rejected by the structural check before it reaches
 // cv::FileStorage.
 TEST(FuzzFindings, YamlParserHangsAreRejectedBeforeParsing) {
   for (const char* name :
-       {"yaml_parser_hang", "yaml_parser_hang_documents", "yaml_parser_hang_sequence", "yaml_parser_hang_nul"}) {
+       {"yaml_parser_hang", "yaml_parser_hang_documents", "yaml_parser_hang_sequence", "yaml_parser_hang_nul",
+        "yaml_parser_hang_document_end"}) {
     SCOPED_TRACE(name);
     const std::vector<std::uint8_t> finding = slurp(kFindings + name);
     ASSERT_GT(finding.size(), 1u);
@@ -178,6 +179,12 @@ TEST(YamlIndentationCheck, PackageFilesPassMalformedIndentationFails) {
   EXPECT_NE(yamlIndentationProblem(std::string("a: 1\nb: \0 2\n", 12)).find("line 2: control character 0x0"), std::string::npos);
   EXPECT_NE(yamlIndentationProblem("a: \x0b\n").find("control character 0xb"), std::string::npos);
   EXPECT_EQ(yamlIndentationProblem("a: 1\r\nb: \"x\ty\"\r\n"), "");
+  // yaml_parser_hang_document_end, minimised: text after '...' on its line, or content after it.
+  EXPECT_NE(yamlIndentationProblem("a:\n   - 1\n...- 2\n").find("line 3: text after the document marker '...'"),
+            std::string::npos);
+  EXPECT_NE(yamlIndentationProblem("a: 1\n...\nb: 2\n").find("line 3: content after the document end"), std::string::npos);
+  EXPECT_NE(yamlIndentationProblem("---x: 1\n").find("text after the document marker '---'"), std::string::npos);
+  EXPECT_EQ(yamlIndentationProblem("%YAML:1.0\n--- # c\na: 1\n... # end\n# c\n"), "");
   // yaml_parser_hang_documents, minimised: content before '---'; and a second document.
   EXPECT_NE(yamlIndentationProblem("%YAML 1.0\n      - [0.2, 0.3, 0.9]    #1.0\n---\n  - name: bpurple\""), "");
   EXPECT_NE(yamlIndentationProblem("%YAML 1.0\na: 1\n---\nb: 2\n").find("line 3: a second document"), std::string::npos);

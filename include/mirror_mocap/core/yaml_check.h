@@ -6,7 +6,8 @@
 // tabs in the indentation. YAML allows such a dedent only inside a multi-line plain scalar, which OpenCV's
 // parser does not support anyway; lines inside flow collections ([...], {...}) and quoted scalars
 // are not checked. Control characters other than tab, line feed and carriage return (a NUL byte
-// makes the parser loop) are rejected too.
+// makes the parser loop), text after a document marker on its line and content after the
+// document end '...' are rejected too.
 #pragma once
 
 #include <string>
