@@ -281,7 +281,9 @@ void MarkerTracker::claimBlobs(const Candidate& c, std::size_t i) {
   }
 }
 
-void MarkerTracker::accept(std::size_t i, std::uint32_t candidate, double distance, double jf) {
+void MarkerTracker::accept(const CandidateFrame& frame, std::size_t i, std::uint32_t candidate, double distance,
+                           double jf) {
+  claimBlobs(frame.candidates[candidate], i);
   assigned_[i] = static_cast<int>(candidate);
   assigned_distance_[i] = distance;
   candidate_used_[candidate] = 1;
@@ -306,10 +308,8 @@ std::size_t MarkerTracker::propagate(const CandidateFrame& frame, bool all) {
       for (const Neighbour& nb : list) dirty = dirty || accepted_now_[nb.index];
       if (!dirty) continue;
     }
-    int sources = 0;
-    for (const Neighbour& nb : list) sources += usable_[nb.index];
     repredicted_[i] = 0;
-    if (sources < 2) continue;
+    if (usableNeighbours(i) < 2) continue;
     Eigen::Vector3d v;
     if (!model_.estimate(i, EstimationMethod::InverseDistance, motion_, usable_, preferred_[i], &v, nullptr)) continue;
     reprediction_[i] = neutral_[i] + v;
@@ -346,8 +346,7 @@ std::size_t MarkerTracker::propagate(const CandidateFrame& frame, bool all) {
       if (rival) continue;
       double jf = -1.0;
       if (!isValid(i, cand.position, &jf) || jf < 0.0) continue;
-      accept(i, pr.candidate, std::sqrt(pr.distance), jf);
-      claimBlobs(cand, i);
+      accept(frame, i, pr.candidate, std::sqrt(pr.distance), jf);
       just_accepted_.push_back(i);
       break;
     }
@@ -372,9 +371,7 @@ std::size_t MarkerTracker::seed(const CandidateFrame& frame, bool gap, bool judg
   for (std::size_t i = 0; i < n; ++i) {
     marker_best_[i] = {std::numeric_limits<double>::infinity(), std::numeric_limits<double>::infinity(), -1};
     if (valid_[i] || is_head_[i]) continue;
-    int sources = 0;
-    for (const Neighbour& nb : model_.neighbours(i)) sources += usable_[nb.index];
-    if (sources >= 2) continue;  // propagation's business
+    if (usableNeighbours(i) >= 2) continue;  // propagation's business
     const double gate = (gap || lost_for_[i] >= kRelockFrames ? kMaxGateScale : 1.0) * params_.search_radius;
     const double g2 = gate * gate;
     const std::uint8_t colour = layout_.markers[i].colour_class;
@@ -385,22 +382,8 @@ std::size_t MarkerTracker::seed(const CandidateFrame& frame, bool gap, bool judg
       const double d2 = (cand.position - p).squaredNorm();
       if (d2 > g2) return;
       // Used candidates count as rivals too: a candidate near a tracked marker is not this one's.
-      Best& mb = marker_best_[i];
-      if (d2 < mb.d1) {
-        mb.d2 = mb.d1;
-        mb.d1 = d2;
-        mb.index = static_cast<std::int32_t>(c);
-      } else if (d2 < mb.d2) {
-        mb.d2 = d2;
-      }
-      Best& cb = candidate_best_[c];
-      if (d2 < cb.d1) {
-        cb.d2 = cb.d1;
-        cb.d1 = d2;
-        cb.index = static_cast<std::int32_t>(i);
-      } else if (d2 < cb.d2) {
-        cb.d2 = d2;
-      }
+      marker_best_[i].offer(d2, static_cast<std::int32_t>(c));
+      candidate_best_[c].offer(d2, static_cast<std::int32_t>(i));
     });
   }
   const double ratio2 = kSeedRivalRatio * kSeedRivalRatio;
@@ -427,39 +410,54 @@ std::size_t MarkerTracker::seed(const CandidateFrame& frame, bool gap, bool judg
     const Candidate& cand = frame.candidates[pr.candidate];
     double jf = -1.0;
     if (!isValid(pr.marker, cand.position, &jf) || (judged_only && jf < 0.0) || !blobsFree(cand)) continue;
-    accept(pr.marker, pr.candidate, std::sqrt(pr.distance), jf);
-    claimBlobs(cand, pr.marker);
+    accept(frame, pr.marker, pr.candidate, std::sqrt(pr.distance), jf);
     ++accepted;
   }
-  for (std::size_t i = 0; i < n; ++i) {
-    accepted_now_[i] = 0;
+  std::fill(accepted_now_.begin(), accepted_now_.end(), 0);
+  useValidMotions(frame);
+  return accepted;
+}
+
+std::size_t MarkerTracker::usableNeighbours(std::size_t i) const {
+  std::size_t count = 0;
+  for (const Neighbour& nb : model_.neighbours(i)) count += usable_[nb.index];
+  return count;
+}
+
+std::size_t MarkerTracker::useValidMotions(const CandidateFrame& frame) {
+  std::size_t usable = 0;
+  for (std::size_t i = 0; i < valid_.size(); ++i) {
     usable_[i] = valid_[i] && !is_head_[i] ? 1 : 0;
+    usable += usable_[i];
     if (valid_[i]) motion_[i] = frame.candidates[assigned_[i]].position - neutral_[i];
   }
+  return usable;
+}
+
+std::size_t MarkerTracker::propagateAll(const CandidateFrame& frame) {
+  std::size_t accepted = 0;
+  for (int round = 0; round < kMaxPropagationRounds; ++round) {
+    const std::size_t now = propagate(frame, round == 0);
+    accepted += now;
+    if (now == 0) break;
+  }
+  for (const std::uint32_t i : just_accepted_) accepted_now_[i] = 0;
+  just_accepted_.clear();
   return accepted;
 }
 
 void MarkerTracker::reacquire(const CandidateFrame& frame, bool gap) {
   const std::size_t n = valid_.size();
   pending_.clear();
-  std::size_t tracked = 0;
+  std::size_t tracked = useValidMotions(frame);
   for (std::size_t i = 0; i < n; ++i) {
-    usable_[i] = valid_[i] && !is_head_[i] ? 1 : 0;
-    tracked += usable_[i];
-    if (valid_[i]) motion_[i] = frame.candidates[assigned_[i]].position - neutral_[i];
     if (valid_[i] || is_head_[i]) continue;
     pending_.push_back(static_cast<std::uint32_t>(i));
     repredicted_[i] = 0;
     preferred_[i] = similarity_samples_[i] >= kMinSimilaritySamples ? similarNeighbours(i) : 0u;
   }
   just_accepted_.clear();
-  for (int round = 0; round < kMaxPropagationRounds; ++round) {
-    const std::size_t accepted = propagate(frame, round == 0);
-    tracked += accepted;
-    if (accepted == 0) break;
-  }
-  for (const std::uint32_t i : just_accepted_) accepted_now_[i] = 0;
-  just_accepted_.clear();
+  tracked += propagateAll(frame);
   // Markers that propagation cannot reach are seeded. In an unbroken sequence with most of the face
   // tracked a seed must pass a JF judgement: a region out of view re-enters from its border, where
   // propagation judges every candidate, and a lone seed beside it would be judged by its gate only
@@ -467,12 +465,7 @@ void MarkerTracker::reacquire(const CandidateFrame& frame, bool gap) {
   // tracked neighbour of its own (holes of a sparse layout), which propagation never could. After
   // the face as a whole was lost (hidden, frames dropped) the gate may decide alone.
   const bool face_lost = gap || 2 * tracked < pending_.size() + tracked;
-  if (seed(frame, gap, !face_lost) == 0) return;
-  for (int round = 0; round < kMaxPropagationRounds; ++round) {
-    if (propagate(frame, round == 0) == 0) break;
-  }
-  for (const std::uint32_t i : just_accepted_) accepted_now_[i] = 0;
-  just_accepted_.clear();
+  if (seed(frame, gap, !face_lost) > 0) propagateAll(frame);
 }
 
 MarkerFrame MarkerTracker::process(const CandidateFrame& frame) {

@@ -79,7 +79,14 @@ class MarkerTracker {
   void resolveConflicts(const CandidateFrame& frame, std::uint32_t* num_conflicts);
   bool blobsFree(const Candidate& c) const;
   void claimBlobs(const Candidate& c, std::size_t i);
-  void accept(std::size_t i, std::uint32_t candidate, double distance, double jf);
+  // Marker i takes the candidate and its blobs.
+  void accept(const CandidateFrame& frame, std::size_t i, std::uint32_t candidate, double distance, double jf);
+  // Neighbours of i whose motion is usable this frame.
+  std::size_t usableNeighbours(std::size_t i) const;
+  // usable_ and motion_ from the valid facial markers; returns how many.
+  std::size_t useValidMotions(const CandidateFrame& frame);
+  // propagate() until a round adds no marker; returns how many were added.
+  std::size_t propagateAll(const CandidateFrame& frame);
   // Re-acquisition of the markers without a valid tracking: from the tracked neighbours' motion,
   // then by seeding where fewer than two neighbours are tracked.
   void reacquire(const CandidateFrame& frame, bool gap);
@@ -128,7 +135,20 @@ class MarkerTracker {
   std::vector<std::uint32_t> pending_;      // facial markers without a valid tracking yet
   std::vector<std::uint32_t> examined_;
   std::vector<std::uint32_t> just_accepted_;
-  struct Best { double d1, d2; std::int32_t index; };
+  // The nearest (d1, index) and second-nearest (d2) squared distances offered so far.
+  struct Best {
+    double d1, d2;
+    std::int32_t index;
+    void offer(double d, std::int32_t i) {
+      if (d < d1) {
+        d2 = d1;
+        d1 = d;
+        index = i;
+      } else if (d < d2) {
+        d2 = d;
+      }
+    }
+  };
   std::vector<Best> marker_best_;
   std::vector<Best> candidate_best_;
   std::size_t blob_stride_ = 0;
