@@ -123,13 +123,13 @@ void ConstantVelocityKalman::predict(double dt) {
   // x^- = F x and P^- = F P F^T + Q with F = [1 dt; 0 1], written out (once per marker axis and
   // frame: the tracker's most frequent call).
   x_(0) += dt * x_(1);
+  const Eigen::Matrix2d Q = processNoise(q_, dt);
   const double p00 = P_(0, 0), p01 = 0.5 * (P_(0, 1) + P_(1, 0)), p11 = P_(1, 1);
-  const double dt2 = dt * dt;
-  const double c01 = p01 + dt * p11 + q_ * dt2 / 2.0;
-  P_(0, 0) = p00 + dt * (2.0 * p01 + dt * p11) + q_ * dt2 * dt / 3.0;
+  const double c01 = p01 + dt * p11 + Q(0, 1);
+  P_(0, 0) = p00 + dt * (2.0 * p01 + dt * p11) + Q(0, 0);
   P_(0, 1) = c01;
   P_(1, 0) = c01;
-  P_(1, 1) = p11 + q_ * dt;
+  P_(1, 1) = p11 + Q(1, 1);
   since_update_ += dt;
   if (params_.angular) x_(0) = wrapAngle(x_(0));
 }
