@@ -443,7 +443,10 @@ bool CandidateTriangulator::pencilKey(const MirrorGeometry& g, const Eigen::Vect
     *key = u.dot(g.axis_perp);
     return true;
   }
-  const Eigen::Vector2d r = u - g.epipole;
+  return pencilKeyOfDirection(g, u - g.epipole, key);
+}
+
+bool CandidateTriangulator::pencilKeyOfDirection(const MirrorGeometry& g, const Eigen::Vector2d& r, double* key) {
   const double along = r.dot(g.axis);
   // Within ±84° of the axis: the tangent is monotone and well conditioned there.
   if (!(along > 0.0) || !(along * along > 0.01 * r.squaredNorm())) return false;
@@ -550,12 +553,10 @@ void CandidateTriangulator::findPartners(int side, const Eigen::Vector3d& p, dou
                                     k2_(1, 1) * image.y() + (camera_.cy() - g.epipole.y()) * image.z());
     origin = g.epipole;
     normal = perp(direction);
-    const double along = direction.dot(g.axis);
     // A point at distance δ from the line of pencil coordinate κ, at distance A from the epipole
     // along the axis, has the coordinate κ ± δ·√(1 + κ²) / A (√(1 + κ²) ≤ 1 + κ²/2); A is at
-    // least the frame's smallest. Within ±84° of the axis as pencilKey().
-    if (along > 0.0 && along * along > 0.01 * direction.squaredNorm() && min_along_[side] > 0.0) {
-      key_q = direction.dot(g.axis_perp) / along;
+    // least the frame's smallest.
+    if (inv_min_along_[side] > 0.0 && pencilKeyOfDirection(g, direction, &key_q)) {
       windowed = true;
       half_window = h * (1.0 + 0.5 * key_q * key_q) * inv_min_along_[side];
     }
@@ -654,8 +655,7 @@ void CandidateTriangulator::triangulate(const BlobFrame& frame, CandidateFrame& 
       key_min = std::min(key_min, m.key);
       key_max = std::max(key_max, m.key);
     }
-    min_along_[side] = min_along;
-    inv_min_along_[side] = 1.0 / min_along;
+    inv_min_along_[side] = 1.0 / min_along;  // 0 when no blob has a pencil coordinate
     key_min_[side] = key_min;
     bin_scale_[side] = key_max > key_min ? (kBins - 1e-9) / (key_max - key_min) : 0.0;
     std::vector<std::int32_t>& cells = cell_start_[side];

@@ -129,6 +129,8 @@ class CandidateTriangulator {
 
   void init();
   bool pencilKey(const MirrorGeometry& g, const Eigen::Vector2d& ideal, double* key) const;
+  // The same for a direction from a finite epipole (any positive length).
+  static bool pencilKeyOfDirection(const MirrorGeometry& g, const Eigen::Vector2d& direction, double* key);
   // Depth interval of the ray s·p (p.z = 1) inside the search box.
   bool boxInterval(const Eigen::Vector3d& p, double* s_min, double* s_max) const;
   // Clips [s_min, s_max] to the depths whose mirror image is seen through the finite mirror.
@@ -172,7 +174,7 @@ class CandidateTriangulator {
   // Per-frame scratch (kept to avoid allocation).
   std::array<std::vector<MirrorBlob>, 2> mirror_blobs_;     // in colour buckets; only grows
   std::array<std::int32_t, 2> mirror_count_ = {0, 0};       // mirror blobs of this frame
-  std::array<double, 2> min_along_ = {0.0, 0.0}, inv_min_along_ = {0.0, 0.0};            // smallest distance of a keyed blob from the epipole
+  std::array<double, 2> inv_min_along_ = {0.0, 0.0};  // 1 / smallest distance of a keyed blob from the epipole
   // Keyed mirror blobs grouped by (colour, pencil-coordinate bin); cell_start_ indexes sorted_.
   static constexpr int kBins = 64;
   std::size_t cellOf(int side, std::uint8_t colour, double key) const;
