@@ -8,9 +8,13 @@
 
 #include <Eigen/Geometry>
 
+#include <geometry_msgs/PoseStamped.h>
+#include <ros/ros.h>
+
 #include <cmath>
 #include <cstdio>
 #include <map>
+#include <mutex>
 #include <string>
 #include <vector>
 
@@ -89,5 +93,40 @@ inline Eigen::Isometry3d fromPoseMsg(const geometry_msgs::Pose& p) {
   pose.rotate(Eigen::Quaterniond(p.orientation.w, p.orientation.x, p.orientation.y, p.orientation.z));
   return pose;
 }
+
+// The graph's MarkerArrays ("markers") and head poses ("head_pose") by stamp, collected by a
+// spinner the test runs; a test's own subscribers lock `mutex` too.
+struct GraphOutput {
+  std::mutex mutex;
+  std::map<ros::Time, mirror_mocap::MarkerArray::ConstPtr> result;
+  std::map<ros::Time, Eigen::Isometry3d> head_pose;
+
+  std::vector<ros::Subscriber> subscribe(ros::NodeHandle& nh) {
+    std::vector<ros::Subscriber> subscribers;
+    subscribers.push_back(nh.subscribe<mirror_mocap::MarkerArray>(
+        "markers", 1000, [this](const mirror_mocap::MarkerArray::ConstPtr& m) {
+          std::lock_guard<std::mutex> lock(mutex);
+          result[m->header.stamp] = m;
+        }));
+    subscribers.push_back(nh.subscribe<geometry_msgs::PoseStamped>(
+        "head_pose", 1000, [this](const geometry_msgs::PoseStamped::ConstPtr& p) {
+          std::lock_guard<std::mutex> lock(mutex);
+          head_pose[p->header.stamp] = fromPoseMsg(p->pose);
+        }));
+    return subscribers;
+  }
+
+  // Until `count` MarkerArrays arrived or `timeout` seconds of wall time passed.
+  void waitForResults(std::size_t count, double timeout) {
+    const ros::WallTime deadline = ros::WallTime::now() + ros::WallDuration(timeout);
+    while (ros::ok() && ros::WallTime::now() < deadline) {
+      {
+        std::lock_guard<std::mutex> lock(mutex);
+        if (result.size() >= count) return;
+      }
+      ros::WallDuration(0.2).sleep();
+    }
+  }
+};
 
 }  // namespace mirror_mocap_test

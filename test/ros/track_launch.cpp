@@ -18,12 +18,6 @@
 
 namespace {
 
-struct Collected {
-  std::mutex mutex;
-  std::map<ros::Time, mirror_mocap::MarkerArray::ConstPtr> truth, result;
-  std::map<ros::Time, Eigen::Isometry3d> head_pose;
-};
-
 using mirror_mocap_test::toEigen;
 
 }  // namespace
@@ -35,33 +29,18 @@ TEST(TrackLaunch, MarkersMatchGroundTruth) {
   double timeout = 0;
   pnh.param("timeout", timeout, 200.0);
 
-  Collected c;
+  mirror_mocap_test::GraphOutput c;
+  std::map<ros::Time, mirror_mocap::MarkerArray::ConstPtr> truth;
   auto on_truth = [&](const mirror_mocap::MarkerArray::ConstPtr& m) {
     std::lock_guard<std::mutex> lock(c.mutex);
-    c.truth[m->header.stamp] = m;
-  };
-  auto on_result = [&](const mirror_mocap::MarkerArray::ConstPtr& m) {
-    std::lock_guard<std::mutex> lock(c.mutex);
-    c.result[m->header.stamp] = m;
-  };
-  auto on_pose = [&](const geometry_msgs::PoseStamped::ConstPtr& p) {
-    std::lock_guard<std::mutex> lock(c.mutex);
-    c.head_pose[p->header.stamp] = mirror_mocap_test::fromPoseMsg(p->pose);
+    truth[m->header.stamp] = m;
   };
   ros::Subscriber s1 = nh.subscribe<mirror_mocap::MarkerArray>("ground_truth/markers", 1000, on_truth);
-  ros::Subscriber s2 = nh.subscribe<mirror_mocap::MarkerArray>("markers", 1000, on_result);
-  ros::Subscriber s3 = nh.subscribe<geometry_msgs::PoseStamped>("head_pose", 1000, on_pose);
+  const std::vector<ros::Subscriber> graph = c.subscribe(nh);
 
   ros::AsyncSpinner spinner(2);
   spinner.start();
-  const ros::WallTime deadline = ros::WallTime::now() + ros::WallDuration(timeout);
-  while (ros::ok() && ros::WallTime::now() < deadline) {
-    {
-      std::lock_guard<std::mutex> lock(c.mutex);
-      if (static_cast<int>(c.result.size()) >= frames_expected) break;
-    }
-    ros::WallDuration(0.2).sleep();
-  }
+  c.waitForResults(static_cast<std::size_t>(std::max(0, frames_expected)), timeout);
   spinner.stop();
 
   std::lock_guard<std::mutex> lock(c.mutex);
@@ -70,9 +49,9 @@ TEST(TrackLaunch, MarkersMatchGroundTruth) {
 
   mirror_mocap_test::MarkerComparison comparison;
   for (const auto& entry : c.result) {
-    const auto truth_it = c.truth.find(entry.first);
+    const auto truth_it = truth.find(entry.first);
     const auto pose_it = c.head_pose.find(entry.first);
-    if (truth_it == c.truth.end() || pose_it == c.head_pose.end()) continue;
+    if (truth_it == truth.end() || pose_it == c.head_pose.end()) continue;
     std::map<std::uint32_t, Eigen::Vector3d> truth_by_id;
     for (const auto& t : truth_it->second->markers) truth_by_id[t.id] = toEigen(t.position);
     ASSERT_TRUE(comparison.addFrame(*entry.second, pose_it->second, truth_by_id));

@@ -15,17 +15,6 @@
 #include "marker_comparison.h"
 #include "mirror_mocap/MarkerArray.h"
 
-namespace {
-
-struct Collected {
-  std::mutex mutex;
-  std::vector<ros::Time> image_stamps;  // in publishing order
-  std::map<ros::Time, mirror_mocap::MarkerArray::ConstPtr> result;
-  std::map<ros::Time, Eigen::Isometry3d> head_pose;
-};
-
-}  // namespace
-
 TEST(TrackLaunchVideo, RenderedClipMatchesItsTruth) {
   ros::NodeHandle nh, pnh("~");
   const std::string truth_file = pnh.param<std::string>("truth_file", "");
@@ -34,40 +23,25 @@ TEST(TrackLaunchVideo, RenderedClipMatchesItsTruth) {
   const rendered_truth::Truth truth = rendered_truth::loadTruth(truth_file);
   const std::size_t frames = truth.frames.size();
 
-  Collected c;
+  mirror_mocap_test::GraphOutput c;
+  std::vector<ros::Time> image_stamps;  // in publishing order
   auto on_image = [&](const sensor_msgs::Image::ConstPtr& m) {
     std::lock_guard<std::mutex> lock(c.mutex);
-    c.image_stamps.push_back(m->header.stamp);
-  };
-  auto on_result = [&](const mirror_mocap::MarkerArray::ConstPtr& m) {
-    std::lock_guard<std::mutex> lock(c.mutex);
-    c.result[m->header.stamp] = m;
-  };
-  auto on_pose = [&](const geometry_msgs::PoseStamped::ConstPtr& p) {
-    std::lock_guard<std::mutex> lock(c.mutex);
-    c.head_pose[p->header.stamp] = mirror_mocap_test::fromPoseMsg(p->pose);
+    image_stamps.push_back(m->header.stamp);
   };
   ros::Subscriber s1 = nh.subscribe<sensor_msgs::Image>("camera/image_raw", 1000, on_image);
-  ros::Subscriber s2 = nh.subscribe<mirror_mocap::MarkerArray>("markers", 1000, on_result);
-  ros::Subscriber s3 = nh.subscribe<geometry_msgs::PoseStamped>("head_pose", 1000, on_pose);
+  const std::vector<ros::Subscriber> graph = c.subscribe(nh);
   ros::AsyncSpinner spinner(2);
   spinner.start();
-  const ros::WallTime deadline = ros::WallTime::now() + ros::WallDuration(timeout);
-  while (ros::ok() && ros::WallTime::now() < deadline) {
-    {
-      std::lock_guard<std::mutex> lock(c.mutex);
-      if (c.result.size() >= frames) break;
-    }
-    ros::WallDuration(0.2).sleep();
-  }
+  c.waitForResults(frames, timeout);
   ros::WallDuration(0.5).sleep();  // the last frame's head pose
   spinner.stop();
 
   std::lock_guard<std::mutex> lock(c.mutex);
-  ASSERT_EQ(frames, c.image_stamps.size()) << "the test must see every image the player publishes";
-  const ros::Time start = c.image_stamps.front();
+  ASSERT_EQ(frames, image_stamps.size()) << "the test must see every image the player publishes";
+  const ros::Time start = image_stamps.front();
   for (std::size_t k = 0; k < frames; ++k) {
-    ASSERT_NEAR(k / fps, (c.image_stamps[k] - start).toSec(), 1e-6) << "stamp of frame " << k;
+    ASSERT_NEAR(k / fps, (image_stamps[k] - start).toSec(), 1e-6) << "stamp of frame " << k;
   }
   EXPECT_GE(c.result.size(), frames - 2) << "MarkerArrays for (nearly) every image at 30 frames/s";
 

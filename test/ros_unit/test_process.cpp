@@ -9,6 +9,7 @@
 
 #include <filesystem>
 #include <fstream>
+#include <utility>
 
 // The tool's run() and command line, without its main().
 #define MIRROR_MOCAP_PROCESS_NO_MAIN
@@ -73,6 +74,17 @@ struct Result {
 
 // Reads /markers_camera of a result bag; compares TRACKED markers with the clip's truth of the
 // same frame number.
+// The message of the error `process` stops with on these arguments (a failure, and "", if none).
+std::string errorOf(std::vector<std::string> args) {
+  try {
+    run(parseArgs(std::move(args)));
+  } catch (const std::exception& e) {
+    return e.what();
+  }
+  ADD_FAILURE() << "no error";
+  return "";
+}
+
 Result readResult(const std::string& bag_path, const Clip& clip) {
   Result r;
   rosbag::Bag bag(bag_path, rosbag::bagmode::Read);
@@ -183,12 +195,8 @@ TEST(ProcessTool, ErrorsNameTheFile) {
   const Clip& clip = simulatedClip();
   const std::string dir = freshDir("errors");
   // A missing input.
-  try {
-    run(parseArgs({dir + "/no_such_clip.mp4", "--out", dir + "/r.bag", "--no-progress"}));
-    ADD_FAILURE() << "a missing video must be an error";
-  } catch (const std::exception& e) {
-    EXPECT_NE(std::string::npos, std::string(e.what()).find("no_such_clip.mp4")) << e.what();
-  }
+  std::string error = errorOf({dir + "/no_such_clip.mp4", "--out", dir + "/r.bag", "--no-progress"});
+  EXPECT_NE(std::string::npos, error.find("no_such_clip.mp4")) << error;
   // Mixed image sizes in a folder.
   const std::string mixed = dir + "/mixed";
   fs::create_directories(mixed);
@@ -196,23 +204,15 @@ TEST(ProcessTool, ErrorsNameTheFile) {
   cv::Mat small;
   cv::resize(clip.images[1], small, cv::Size(), 0.5, 0.5);
   ASSERT_TRUE(cv::imwrite(framePath(mixed, 1), small));
-  try {
-    run(parseArgs({mixed, "--fps", "30", "--out", dir + "/r.bag", "--no-progress"}));
-    ADD_FAILURE() << "mixed image sizes must be an error";
-  } catch (const std::exception& e) {
-    EXPECT_NE(std::string::npos, std::string(e.what()).find("frame_0001.png")) << e.what();
-  }
+  error = errorOf({mixed, "--fps", "30", "--out", dir + "/r.bag", "--no-progress"});
+  EXPECT_NE(std::string::npos, error.find("frame_0001.png")) << "mixed image sizes: " << error;
   // Images of another size than the rig's camera.
   const std::string other = dir + "/other";
   fs::create_directories(other);
   ASSERT_TRUE(cv::imwrite(framePath(other, 0), small));
-  try {
-    run(parseArgs({other, "--fps", "30", "--out", dir + "/r.bag", "--no-progress"}));
-    ADD_FAILURE() << "images of another size than the camera must be an error";
-  } catch (const std::exception& e) {
-    EXPECT_NE(std::string::npos, std::string(e.what()).find("frame_0000.png")) << e.what();
-    EXPECT_NE(std::string::npos, std::string(e.what()).find("rig.yaml")) << e.what();
-  }
+  error = errorOf({other, "--fps", "30", "--out", dir + "/r.bag", "--no-progress"});
+  EXPECT_NE(std::string::npos, error.find("frame_0000.png")) << "another size than the camera: " << error;
+  EXPECT_NE(std::string::npos, error.find("rig.yaml")) << error;
 }
 
 TEST(ProcessTool, CommandLineRejectsBadNumbersAndMixedInputs) {

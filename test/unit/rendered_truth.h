@@ -48,6 +48,13 @@ struct TruthFrame {
   Eigen::Vector3d head_t;
   // Per marker, per project view (Frontal, LeftMirror, RightMirror): ray to the centre unblocked.
   std::vector<std::array<bool, 3>> visible;
+
+  // The markers in the head frame, R^T (X - t): what the tracker outputs.
+  std::vector<Eigen::Vector3d> markersInHeadFrame() const {
+    std::vector<Eigen::Vector3d> head(markers.size());
+    for (std::size_t i = 0; i < markers.size(); ++i) head[i] = head_R.transpose() * (markers[i] - head_t);
+    return head;
+  }
 };
 
 struct Truth {

@@ -100,8 +100,7 @@ TEST(RenderedAutoInit, FindsMarkersWithoutALayoutAndTracksThem) {
     const MarkerFrame markers = tracker.process(f.head_candidates);
     ASSERT_EQ(markers.markers.size(), found.markers.size()) << "every found marker every frame";
     const rt::TruthFrame& tf = t.frames[k];
-    std::vector<Eigen::Vector3d> truth_head(t.markers.size());
-    for (std::size_t j = 0; j < t.markers.size(); ++j) truth_head[j] = tf.head_R.transpose() * (tf.markers[j] - tf.head_t);
+    const std::vector<Eigen::Vector3d> truth_head = tf.markersInHeadFrame();
     for (std::size_t i = 0; i < markers.markers.size(); ++i) {
       const MarkerState& m = markers.markers[i];
       if (truth_of[i] < 0 || m.status == MarkerStatus::Lost || !m.position.allFinite()) continue;

@@ -58,9 +58,7 @@ TEST(RenderedTracking, TruthLayoutTracksEveryMarkerEveryFrame) {
     ++head_frames;
     const MarkerFrame markers = tracker.process(toHeadFrame(candidates, head.pose));
     if (markers.markers.size() != layout.markers.size()) ++incomplete;
-    // In the head frame the truth is R_k^T (X_k - t_k).
-    std::vector<Eigen::Vector3d> truth_head(t.markers.size());
-    for (std::size_t i = 0; i < t.markers.size(); ++i) truth_head[i] = f.head_R.transpose() * (f.markers[i] - f.head_t);
+    const std::vector<Eigen::Vector3d> truth_head = f.markersInHeadFrame();
     for (const MarkerState& m : markers.markers) {
       if (m.status == MarkerStatus::Lost || !m.position.allFinite()) {
         ++lost;
