@@ -87,7 +87,7 @@ std::string yamlIndentationProblem(const std::string& text) {
         }
       }
     }
-    if (marker && line.rfind("---", 0) == 0 && (line.size() == 3 || line[3] == ' ' || line[3] == '\t')) {
+    if (dashes) {
       // OpenCV's parser also does not return on a document marker after content or a second one
       // (several documents); the package's files are one document.
       if (seen_content || seen_document) {
