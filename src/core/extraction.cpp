@@ -341,8 +341,14 @@ void MarkerExtractor::mergeAndMeasure(BlobFrame& out) {
       first.y -= dy;
       second.x += dx;
       second.y += dy;
+      // Both halves must stay in the image and the blob's view (a thin blob along the image's edge
+      // would be split past it: a fuzz finding).
+      auto inImage = [&](const Blob& half) {
+        return half.x >= 0.0 && half.x < out.image_width && half.y >= 0.0 && half.y < out.image_height;
+      };
       View v1, v2;
-      if (rig_.viewOf(first.x, first.y, &v1) && v1 == b.view && rig_.viewOf(second.x, second.y, &v2) && v2 == b.view) {
+      if (inImage(first) && inImage(second) && rig_.viewOf(first.x, first.y, &v1) && v1 == b.view &&
+          rig_.viewOf(second.x, second.y, &v2) && v2 == b.view) {
         out.blobs.push_back(first);
         out.blobs.push_back(second);
         ++stats_.split;

@@ -1,11 +1,13 @@
 // The inputs libFuzzer found (fuzz/findings/, see the README's Reliability section), each replayed
 // against the reader it broke: the documented rejection, never a crash or another exception.
 #include <gtest/gtest.h>
+#include <opencv2/core.hpp>
 
 #include <unistd.h>
 
 #include <cstdint>
 #include <cstdio>
+#include <cstring>
 #include <fstream>
 #include <iterator>
 #include <typeinfo>
@@ -17,6 +19,8 @@
 #include "mirror_mocap/core/marker_layout.h"
 #include "mirror_mocap/core/rig.h"
 #include "mirror_mocap/core/yaml_check.h"
+#include "../../fuzz/fuzz_common.h"
+#include "mirror_mocap/core/extraction.h"
 
 using namespace mirror_mocap::core;
 
@@ -198,3 +202,38 @@ TEST(YamlIndentationCheck, PackageFilesPassMalformedIndentationFails) {
   EXPECT_EQ(yamlIndentationProblem("a:\n  - { id:0, p:[\n       1, 2,\n   3 ] }\n  - x\n# c\n      # c\nb: 'q [\n x'\n"), "");
   EXPECT_EQ(yamlIndentationProblem("classes:\n- name: a\n  samples:\n    - [1, 0, 0]\n- name: b\n"), "");
 }
+
+// An image whose thin blob along the bottom edge was split into halves past the edge (a centroid
+// below the last row). Decoded as fuzz_extraction does; every blob must lie in the image.
+TEST(FuzzFindings, ExtractionSplitStaysInsideTheImage) {
+  const std::vector<std::uint8_t> finding = slurp(kFindings + "extraction_split_past_edge");
+  ASSERT_GT(finding.size(), mirror_mocap::fuzz::kExtractionHeaderSize);
+  mirror_mocap::fuzz::ExtractionInputHeader h;
+  std::memcpy(&h, finding.data(), sizeof h);
+  const PixelFormat format = static_cast<PixelFormat>(h.format % 4);
+  const int channels = channelsOf(format);
+  const int width = 1 + h.width_minus_1 + 256 * (h.wide & 1);
+  const int height = 1 + h.height_minus_1;
+  const std::size_t step = static_cast<std::size_t>(width) * channels + h.row_padding % 16;
+  std::vector<std::uint8_t> pixels(step * height, 0);
+  std::memcpy(pixels.data(), finding.data() + sizeof h, std::min(finding.size() - sizeof h, pixels.size()));
+  const cv::Mat image(height, width, CV_8UC(channels), pixels.data(), step);
+  // The fuzz target's rig: three 96 px wide views side by side, unbounded in height.
+  RigConfig rig = loadRig(std::string(MIRROR_MOCAP_SOURCE_DIR) + "/config/rig.yaml");
+  rig.view_regions[static_cast<int>(View::LeftMirror)] = {0.0, 0.0, 96.0, 1e6};
+  rig.view_regions[static_cast<int>(View::Frontal)] = {96.0, 0.0, 192.0, 1e6};
+  rig.view_regions[static_cast<int>(View::RightMirror)] = {192.0, 0.0, 288.0, 1e6};
+  ExtractionParams params;
+  params.brightness_threshold = (1 + h.threshold) / 256.0;
+  params.min_area = 1 + h.min_area % 32;
+  params.merge_distance = h.merge_distance / 16.0;
+  MarkerExtractor extractor(loadColourClasses(std::string(MIRROR_MOCAP_SOURCE_DIR) + "/config/colours.yaml"), rig,
+                            params);
+  BlobFrame out;
+  extractor.extract(image, format, out);
+  ASSERT_FALSE(out.blobs.empty());
+  for (const Blob& b : out.blobs) {
+    EXPECT_TRUE(b.x >= 0.0 && b.x < width && b.y >= 0.0 && b.y < height) << b.x << ", " << b.y;
+  }
+}
+
