@@ -32,11 +32,12 @@ inline core::RigConfig scaledRig(const core::RigConfig& rig, int width, int heig
   return out;
 }
 
-// Marker diameters in pixels grow with the image width: the merge distance with them, the
-// minimum area with their square.
+// Marker diameters in pixels grow with the image width: the merge and split distances with them,
+// the minimum area with their square.
 inline core::ExtractionParams extractionParamsFor(int width) {
   core::ExtractionParams p;
   p.merge_distance *= width / 720.0;
+  p.split_distance *= width / 720.0;
   p.min_area = static_cast<int>(std::lround(p.min_area * (width / 720.0) * (width / 720.0)));
   return p;
 }

@@ -65,6 +65,7 @@ extern "C" int LLVMFuzzerTestOneInput(const std::uint8_t* data, std::size_t size
   params.brightness_threshold = (1 + h.threshold) / 256.0;
   params.min_area = 1 + h.min_area % 32;
   params.merge_distance = h.merge_distance / 16.0;
+  params.split_distance = params.merge_distance * (2.5 / 4.0);  // the defaults' ratio (the header has no byte for it)
   core::MarkerExtractor& extractor = fixture().extractor;
   extractor.setParams(params);
 

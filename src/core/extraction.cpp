@@ -33,6 +33,8 @@ void validate(const ExtractionParams& params) {
   if (params.min_area < 1) throw std::invalid_argument("min_area must be >= 1, got " + std::to_string(params.min_area));
   if (!(std::isfinite(params.merge_distance) && params.merge_distance >= 0.0))
     throw std::invalid_argument("merge_distance must be finite and >= 0, got " + std::to_string(params.merge_distance));
+  if (!(std::isfinite(params.split_distance) && params.split_distance >= 0.0))
+    throw std::invalid_argument("split_distance must be finite and >= 0, got " + std::to_string(params.split_distance));
 }
 
 MarkerExtractor::MarkerExtractor(const std::vector<ColourClass>& classes, const RigConfig& rig,
@@ -57,6 +59,7 @@ void MarkerExtractor::extract(const cv::Mat& image, PixelFormat format, BlobFram
   image_height_ = image.rows;
   components_.clear();
   components_.reserve(4096);
+  touching_.clear();
   row_a_.assign(image.cols + 2, -1);
   row_b_.assign(image.cols + 2, -1);
   written_a_.clear();
@@ -69,6 +72,7 @@ void MarkerExtractor::extract(const cv::Mat& image, PixelFormat format, BlobFram
   }
   out.image_width = image.cols;
   out.image_height = image.rows;
+  joinTouching();
   mergeAndMeasure(out);
 }
 
@@ -137,6 +141,12 @@ void MarkerExtractor::label(const cv::Mat& image) {
       int cls = -1;
       std::int64_t sw = 0, swx = 0, swxx = 0, si = 0;
       std::int32_t area = 0;
+      // Notes that the run's component touches another labelled one of its class.
+      auto noteTouching = [&](std::int32_t other) {
+        if ((other & 0xFF) != cls || other == label) return;
+        const std::pair<std::int32_t, std::int32_t> pair(label >> 8, other >> 8);
+        if (touching_.empty() || touching_.back() != pair) touching_.push_back(pair);
+      };
       auto flush = [&]() {
         Component& c = components_[label >> 8];
         c.sum_w += sw;
@@ -147,6 +157,11 @@ void MarkerExtractor::label(const cv::Mat& image) {
         c.sum_wxy += swx * y;
         c.sum_i += si;
         c.area += area;
+        if (y & 1) {
+          c.sum_w_odd += sw;
+          c.sum_wx_odd += swx;
+          c.sum_wy_odd += sw * y;
+        }
       };
       for (; x < width; ++x) {
         const std::uint8_t* p = row + x * kChannels;
@@ -173,9 +188,14 @@ void MarkerExtractor::label(const cv::Mat& image) {
             label = static_cast<std::int32_t>(components_.size()) * 256 + cls;
             components_.emplace_back();
             components_.back().colour_class = static_cast<std::uint8_t>(cls);
+          } else {
+            noteTouching(n1);
+            noteTouching(n2);
           }
         }
         cur[x] = label;
+        // (x+1, y-1) is the one preceding neighbour that the run's earlier pixels have not seen.
+        noteTouching(prev[x + 1]);
         // Weight by brightness above the threshold: a pixel entering or leaving the blob changes
         // the centroid continuously, which avoids locking centroids to pixel centres.
         const std::int64_t w = intensity - threshold + 1;
@@ -198,6 +218,48 @@ void MarkerExtractor::label(const cv::Mat& image) {
 
 namespace {
 
+void addSums(MarkerExtractor::Component& s, const MarkerExtractor::Component& t) {
+  s.sum_w += t.sum_w;
+  s.sum_wx += t.sum_wx;
+  s.sum_wy += t.sum_wy;
+  s.sum_wxx += t.sum_wxx;
+  s.sum_wyy += t.sum_wyy;
+  s.sum_wxy += t.sum_wxy;
+  s.sum_i += t.sum_i;
+  s.sum_w_odd += t.sum_w_odd;
+  s.sum_wx_odd += t.sum_wx_odd;
+  s.sum_wy_odd += t.sum_wy_odd;
+  s.area += t.area;
+}
+
+// Two equal discs a distance s apart have, along their axis, the variance of one disc plus
+// (s/2)^2, across it that of one disc: s = 2 sqrt(l1 - l2) from the covariance's eigenvalues.
+struct TwoDiscShape {
+  double separation;  // pixels
+  double angle;       // of the major axis, radians from +x
+};
+
+TwoDiscShape twoDiscShapeOf(const MarkerExtractor::Component& c) {
+  const double w = static_cast<double>(c.sum_w);
+  const double x = c.sum_wx / w, y = c.sum_wy / w;
+  const double cxx = c.sum_wxx / w - x * x, cyy = c.sum_wyy / w - y * y, cxy = c.sum_wxy / w - x * y;
+  const double half_diff = 0.5 * (cxx - cyy), root = std::sqrt(half_diff * half_diff + cxy * cxy);
+  return {2.0 * std::sqrt(2.0 * root), 0.5 * std::atan2(2.0 * cxy, cxx - cyy)};  // l1 - l2 = 2 root
+}
+
+// True when the fields of interlaced video explain a blob's elongation: its odd and even rows'
+// centroids lie at least half its two-disc separation apart. Two markers in one frame are sampled
+// by both fields alike, whose centroids then agree to about a row.
+bool isInterlacedComb(const MarkerExtractor::Component& c, double separation) {
+  const std::int64_t w_even = c.sum_w - c.sum_w_odd;
+  if (c.sum_w_odd == 0 || w_even == 0) return false;
+  const double dx = static_cast<double>(c.sum_wx_odd) / static_cast<double>(c.sum_w_odd) -
+                    static_cast<double>(c.sum_wx - c.sum_wx_odd) / static_cast<double>(w_even);
+  const double dy = static_cast<double>(c.sum_wy_odd) / static_cast<double>(c.sum_w_odd) -
+                    static_cast<double>(c.sum_wy - c.sum_wy_odd) / static_cast<double>(w_even);
+  return dx * dx + dy * dy >= 0.25 * separation * separation;
+}
+
 int findRoot(std::vector<std::int32_t>& parent, int i) {
   while (parent[i] != i) {
     parent[i] = parent[parent[i]];
@@ -207,6 +269,38 @@ int findRoot(std::vector<std::int32_t>& parent, int i) {
 }
 
 }  // namespace
+
+bool MarkerExtractor::looksLikeTwoMarkers(const Component& c) const {
+  if (params_.split_distance <= 0.0 || c.area < 2 * params_.min_area) return false;
+  const double separation = twoDiscShapeOf(c).separation;
+  return separation >= params_.split_distance && !isInterlacedComb(c, separation);
+}
+
+// Joins the components that PCCL noted touching (union-find), so that each connected same-class
+// region is one component, in the order of its first label.
+void MarkerExtractor::joinTouching() {
+  if (touching_.empty()) return;
+  const int n = static_cast<int>(components_.size());
+  parent_.resize(n);
+  std::iota(parent_.begin(), parent_.end(), 0);
+  for (const auto& [a, b] : touching_) {
+    const int ra = findRoot(parent_, a), rb = findRoot(parent_, b);
+    if (ra != rb) parent_[std::max(ra, rb)] = std::min(ra, rb);
+  }
+  int kept = 0;
+  index_.assign(n, -1);
+  for (int i = 0; i < n; ++i) {
+    const int r = findRoot(parent_, i);
+    if (r == i) {
+      index_[i] = kept;
+      components_[kept++] = components_[i];
+    } else {
+      addSums(components_[index_[r]], components_[i]);  // the root is earlier: already kept
+    }
+  }
+  stats_.joined = static_cast<std::size_t>(n - kept);
+  components_.resize(kept);
+}
 
 void MarkerExtractor::measure(Merged& m) const {
   m.x = static_cast<double>(m.sums.sum_wx) / static_cast<double>(m.sums.sum_w);
@@ -271,16 +365,7 @@ std::size_t MarkerExtractor::mergePass(double d) {
       out.back().changed = false;
     } else {
       out[index_[r]].changed = true;
-      Component& s = out[index_[r]].sums;
-      const Component& t = items[i].sums;
-      s.sum_w += t.sum_w;
-      s.sum_wx += t.sum_wx;
-      s.sum_wy += t.sum_wy;
-      s.sum_wxx += t.sum_wxx;
-      s.sum_wyy += t.sum_wyy;
-      s.sum_wxy += t.sum_wxy;
-      s.sum_i += t.sum_i;
-      s.area += t.area;
+      addSums(out[index_[r]].sums, items[i].sums);
     }
   }
   for (auto& m : out)
@@ -324,17 +409,10 @@ void MarkerExtractor::mergeAndMeasure(BlobFrame& out) {
     b.intensity = static_cast<float>(static_cast<double>(m.sums.sum_i) / (255.0 * m.sums.area));
     b.colour_class = m.sums.colour_class;
     b.view = static_cast<View>(m.view);
-    // Two equal discs a distance s apart have, along their axis, the variance of one disc plus
-    // (s/2)^2, across it that of one disc: s = 2 sqrt(l1 - l2) from the covariance's eigenvalues.
-    const double w = static_cast<double>(m.sums.sum_w);
-    const double cxx = m.sums.sum_wxx / w - m.x * m.x, cyy = m.sums.sum_wyy / w - m.y * m.y;
-    const double cxy = m.sums.sum_wxy / w - m.x * m.y;
-    const double half_diff = 0.5 * (cxx - cyy), root = std::sqrt(half_diff * half_diff + cxy * cxy);
-    const double separation = 2.0 * std::sqrt(2.0 * root);  // l1 - l2 = 2 root
-    if (params_.merge_distance > 0.0 && separation >= params_.merge_distance && m.sums.area >= 2 * params_.min_area) {
-      // Major axis direction (eigenvector of l1).
-      const double angle = 0.5 * std::atan2(2.0 * cxy, cxx - cyy);
-      const double dx = 0.5 * separation * std::cos(angle), dy = 0.5 * separation * std::sin(angle);
+    if (looksLikeTwoMarkers(m.sums)) {
+      const TwoDiscShape shape = twoDiscShapeOf(m.sums);
+      const double dx = 0.5 * shape.separation * std::cos(shape.angle);
+      const double dy = 0.5 * shape.separation * std::sin(shape.angle);
       Blob first = b, second = b;
       first.area = second.area = 0.5f * b.area;
       first.x -= dx;

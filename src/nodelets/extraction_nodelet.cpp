@@ -94,6 +94,7 @@ void ExtractionNodelet::onInit() {
   params.brightness_threshold = pnh.param("brightness_threshold", params.brightness_threshold);
   params.min_area = pnh.param("min_area", params.min_area);
   params.merge_distance = pnh.param("merge_distance", params.merge_distance);
+  params.split_distance = pnh.param("split_distance", params.split_distance);
   try {
     extractor_ = std::make_unique<core::MarkerExtractor>(classes, rig, params);
   } catch (const std::exception& e) {
@@ -111,6 +112,7 @@ void ExtractionNodelet::onInit() {
   initial.brightness_threshold = params.brightness_threshold;
   initial.min_area = params.min_area;
   initial.merge_distance = params.merge_distance;
+  initial.split_distance = params.split_distance;
   reconfigure_server_->updateConfig(initial);
   reconfigure_server_->setCallback(
       [this](ExtractionConfig& config, std::uint32_t level) { onReconfigure(config, level); });
@@ -136,6 +138,7 @@ void ExtractionNodelet::onReconfigure(ExtractionConfig& config, std::uint32_t) {
   params.brightness_threshold = config.brightness_threshold;
   params.min_area = config.min_area;
   params.merge_distance = config.merge_distance;
+  params.split_distance = config.split_distance;
   boost::mutex::scoped_lock lock(mutex_);
   try {
     extractor_->setParams(params);
@@ -290,6 +293,7 @@ void ExtractionNodelet::diagnose(diagnostic_updater::DiagnosticStatusWrapper& st
   status.add("brightness_threshold", p.brightness_threshold);
   status.add("min_area", p.min_area);
   status.add("merge_distance", p.merge_distance);
+  status.add("split_distance", p.split_distance);
 }
 
 }  // namespace mirror_mocap

@@ -30,6 +30,9 @@ struct Disc {
   double x, y, radius;
   int cls;
   double peak = 230.0;  // brightest channel, grey levels
+  // Foreshortening: the disc is compressed to `squash` of its size along direction `angle` (an
+  // ellipse of semi-axes radius and squash * radius).
+  double squash = 1.0, angle = 0.0;
 };
 
 // Adds an anti-aliased disc (8x8 supersampled coverage) in BGR.
@@ -44,7 +47,9 @@ void drawDisc(cv::Mat& bgr, const Disc& d) {
       for (int sy = 0; sy < 8; ++sy)
         for (int sx = 0; sx < 8; ++sx) {
           const double px = x - 0.5 + (sx + 0.5) / 8.0 - d.x, py = y - 0.5 + (sy + 0.5) / 8.0 - d.y;
-          inside += px * px + py * py <= d.radius * d.radius;
+          const double along = (px * std::cos(d.angle) + py * std::sin(d.angle)) / d.squash;
+          const double across = -px * std::sin(d.angle) + py * std::cos(d.angle);
+          inside += along * along + across * across <= d.radius * d.radius;
         }
       if (!inside) continue;
       const double cover = inside / 64.0;
@@ -211,30 +216,30 @@ TEST(MarkerExtractor, TouchingDiscsOfDifferentClassesStaySeparate) {
   EXPECT_LT(m.rms, 0.25);
 }
 
-// Two same-class markers closer than the merge distance are one blob (the method assumes
-// same-class markers are further apart than a diameter); just beyond it, two.
-TEST(MarkerExtractor, SameClassDiscsMergeOnlyWithinTheMergeDistance) {
+// Same-class blobs closer than the split distance are one marker (fragments; the method assumes
+// same-class markers are further apart than that); further apart, two, whether they touch or not.
+TEST(MarkerExtractor, SameClassDiscsAreOneBlobOnlyCloserThanTheSplitDistance) {
   MarkerExtractor ex(testClasses(), testRig(), ExtractionParams());
   {
     cv::Mat img = background();
     drawDisc(img, {300.0, 200.0, 1.8, 1});
-    drawDisc(img, {303.6, 200.0, 1.8, 1});
+    drawDisc(img, {302.2, 200.0, 1.8, 1});
     BlobFrame out;
     ex.extract(img, PixelFormat::Bgr8, out);
     ASSERT_EQ(out.blobs.size(), 1u);
-    EXPECT_NEAR(out.blobs[0].x, 301.8, 0.05);
+    EXPECT_NEAR(out.blobs[0].x, 301.1, 0.05);
     EXPECT_NEAR(out.blobs[0].y, 200.0, 0.05);
   }
-  {
+  for (const double x2 : {303.6, 304.0, 305.0}) {  // touching at 3.6, a gap of 0.4 and 2 px
     cv::Mat img = background();
-    drawDisc(img, {300.0, 200.0, 1.5, 1});
-    drawDisc(img, {305.0, 200.0, 1.5, 1});  // 5 px apart, gap of 2 px
+    const std::vector<Disc> discs = {{300.0, 200.0, 1.5 + 0.3 * (x2 < 304.5), 1}, {x2, 200.0, 1.5 + 0.3 * (x2 < 304.5), 1}};
+    for (const auto& d : discs) drawDisc(img, d);
     BlobFrame out;
     ex.extract(img, PixelFormat::Bgr8, out);
-    ASSERT_EQ(out.blobs.size(), 2u);
-    const MatchResult m = match({{300.0, 200.0, 1.5, 1}, {305.0, 200.0, 1.5, 1}}, out);
-    EXPECT_EQ(m.found, 2);
-    EXPECT_LT(m.rms, 0.05);
+    ASSERT_EQ(out.blobs.size(), 2u) << x2;
+    const MatchResult m = match(discs, out);
+    EXPECT_EQ(m.found, 2) << x2;
+    EXPECT_LT(m.rms, x2 < 303.8 ? 0.3 : 0.05) << x2;
   }
 }
 
@@ -265,6 +270,46 @@ TEST(MarkerExtractor, TouchingSameClassDiscsBeyondTheMergeDistanceAreSplit) {
   }
 }
 
+// Same-class markers that overlap in the image (crowded at the face's silhouette) are one PCCL
+// component; closer than the merge distance but at least the split distance apart, they are still
+// two markers.
+TEST(MarkerExtractor, OverlappingSameClassDiscsAreSplit) {
+  MarkerExtractor ex(testClasses(), testRig(), ExtractionParams());
+  for (const double separation : {2.8, 3.3}) {
+    for (const double angle : {0.0, 0.7, 1.5708}) {
+      cv::Mat img = background();
+      const double dx = 0.5 * separation * std::cos(angle), dy = 0.5 * separation * std::sin(angle);
+      const std::vector<Disc> discs = {{300.3 - dx, 200.2 - dy, 2.2, 3}, {300.3 + dx, 200.2 + dy, 2.2, 3}};
+      for (const auto& d : discs) drawDisc(img, d);
+      BlobFrame out;
+      ex.extract(img, PixelFormat::Bgr8, out);
+      ASSERT_EQ(out.blobs.size(), 2u) << separation << " " << angle;
+      const MatchResult m = match(discs, out, 1.0);
+      EXPECT_EQ(m.found, 2) << separation << " " << angle;
+      EXPECT_LT(m.rms, 0.5) << separation << " " << angle;
+      EXPECT_EQ(ex.lastStats().split, 1u);
+    }
+  }
+}
+
+// A single marker seen obliquely is an ellipse; however thin, its second moments look like two
+// discs less than half its diameter apart, under the split distance: it stays one blob.
+TEST(MarkerExtractor, ForeshortenedSingleDiscsAreNotSplit) {
+  MarkerExtractor ex(testClasses(), testRig(), ExtractionParams());
+  for (const double radius : {2.0, 2.2, 2.4})
+    for (const double squash : {0.3, 0.5, 0.8})
+      for (const double angle : {0.0, 0.7, 1.5708, 2.4}) {
+        cv::Mat img = background();
+        const std::vector<Disc> discs = {{300.3, 200.2, radius, 2, 230.0, squash, angle}};
+        drawDisc(img, discs[0]);
+        BlobFrame out;
+        ex.extract(img, PixelFormat::Bgr8, out);
+        ASSERT_EQ(out.blobs.size(), 1u) << radius << " " << squash << " " << angle;
+        EXPECT_EQ(ex.lastStats().split, 0u);
+        EXPECT_EQ(match(discs, out, 0.5).found, 1) << radius << " " << squash << " " << angle;
+      }
+}
+
 // Interlaced video: the odd field is a field period later, so a moving disc appears as two combs
 // shifted sideways. They are one marker.
 TEST(MarkerExtractor, InterlacedCombsAreOneBlob) {
@@ -281,7 +326,9 @@ TEST(MarkerExtractor, InterlacedCombsAreOneBlob) {
   for (int y = 1; y < combed.rows; y += 2) odd.row(y).copyTo(combed.row(y));
   BlobFrame out;
   ex.extract(combed, PixelFormat::Bgr8, out);
-  EXPECT_GT(ex.lastStats().merged, 0u);
+  // The fields of each comb touch (joined) or lie apart (merged); neither is split.
+  EXPECT_GT(ex.lastStats().joined + ex.lastStats().merged, 0u);
+  EXPECT_EQ(ex.lastStats().split, 0u);
   EXPECT_EQ(out.blobs.size(), discs.size());
   std::vector<Disc> centres = discs;
   for (auto& d : centres) d.x += 1.25;  // half way between the fields
@@ -291,7 +338,8 @@ TEST(MarkerExtractor, InterlacedCombsAreOneBlob) {
   EXPECT_LT(m.rms, 0.3);
 }
 
-// PCCL keeps two labels for a "V" (the arms meet only below their first rows); merging joins them.
+// PCCL gives a "V" two labels (the arms meet only below their first rows); where they touch the
+// pair is noted and joined, with merging off too.
 TEST(MarkerExtractor, PcclSplitLabelsAreMerged) {
   MarkerExtractor ex(testClasses(), testRig(), ExtractionParams());
   cv::Mat img = background();
@@ -301,6 +349,7 @@ TEST(MarkerExtractor, PcclSplitLabelsAreMerged) {
   BlobFrame out;
   ex.extract(img, PixelFormat::Bgr8, out);
   EXPECT_EQ(ex.lastStats().components, 2u);
+  EXPECT_EQ(ex.lastStats().joined, 1u);
   ASSERT_EQ(out.blobs.size(), 1u);
   EXPECT_EQ(out.blobs[0].area, 6.0f);
   EXPECT_NEAR(out.blobs[0].x, 302.0, 1e-9);
@@ -309,10 +358,13 @@ TEST(MarkerExtractor, PcclSplitLabelsAreMerged) {
 
   ExtractionParams no_merge;
   no_merge.merge_distance = 0.0;
+  no_merge.split_distance = 0.0;
   no_merge.min_area = 1;
   ex.setParams(no_merge);
   ex.extract(img, PixelFormat::Bgr8, out);
-  EXPECT_EQ(out.blobs.size(), 2u);
+  ASSERT_EQ(out.blobs.size(), 1u);
+  EXPECT_EQ(out.blobs[0].area, 6.0f);
+  EXPECT_EQ(ex.lastStats().merged, 0u);
 }
 
 TEST(MarkerExtractor, SmallDimAndOutsideBlobsAreDropped) {
@@ -380,6 +432,11 @@ TEST(MarkerExtractor, RejectsBadImagesAndParams) {
   EXPECT_THROW(ex.setParams(p), std::invalid_argument);
   p = ExtractionParams();
   p.merge_distance = std::nan("");
+  EXPECT_THROW(ex.setParams(p), std::invalid_argument);
+  p = ExtractionParams();
+  p.split_distance = -1.0;
+  EXPECT_THROW(ex.setParams(p), std::invalid_argument);
+  p.split_distance = std::numeric_limits<double>::infinity();
   EXPECT_THROW(ex.setParams(p), std::invalid_argument);
   PixelFormat f;
   EXPECT_TRUE(pixelFormatFromEncoding("rgba8", &f));

@@ -227,6 +227,7 @@ TEST(FuzzFindings, ExtractionSplitStaysInsideTheImage) {
   params.brightness_threshold = (1 + h.threshold) / 256.0;
   params.min_area = 1 + h.min_area % 32;
   params.merge_distance = h.merge_distance / 16.0;
+  params.split_distance = params.merge_distance * (2.5 / 4.0);  // the defaults' ratio (the header has no byte for it)
   MarkerExtractor extractor(loadColourClasses(std::string(MIRROR_MOCAP_SOURCE_DIR) + "/config/colours.yaml"), rig,
                             params);
   BlobFrame out;

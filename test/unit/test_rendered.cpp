@@ -275,7 +275,7 @@ TEST(RenderedCandidates, TruePairPresentForMarkersSeenFrontallyAndInAMirror) {
       pairs, rate, uncrowded, uncrowded_rate, found_blobs, double(found_present) / found_blobs,
       1000.0 * std::sqrt(sq_error / present), double(candidates) / r.blob_frames.size());
   EXPECT_GE(uncrowded_rate, 0.99);
-  EXPECT_GE(rate, 0.96);
+  EXPECT_GE(rate, 0.98);
   EXPECT_LE(1000.0 * std::sqrt(sq_error / present), 0.6);
 }
 

@@ -4,13 +4,14 @@
 //   2. 1-NN colour class of each bright pixel in normalised colour (ColourLookup),
 //   3. partial connected-component labelling (PCCL): one pass, each pixel looks only at its
 //      preceding neighbours (x-1,y-1), (x,y-1), (x+1,y-1), (x-1,y) of the same class and joins the
-//      first labelled one; no equivalence table, so a U-shaped blob may keep two labels,
+//      first labelled one; where another label of the class touches it (the arms of a U or V
+//      meeting), the pair is noted and the two components are joined after the pass,
 //   4. merge components of the same class and view whose centroids are closer than the merge
-//      distance (a marker diameter: joins interlaced fields and PCCL's split labels), drop
-//      components under the minimum area,
-//   5. a blob elongated like two markers further apart than the merge distance (two same-class
-//      markers whose blurred rims touch, so that PCCL joins them) is split in two along its major
-//      axis, from its second moments,
+//      distance (a marker diameter: joins the fields of interlaced video and fragments of a
+//      marker), drop components under the minimum area,
+//   5. a blob elongated like two discs at least the split distance apart (two same-class markers
+//      whose blurred rims touch or overlap, so that PCCL joins them) is split in two along its
+//      major axis, from its second moments,
 //   6. per blob: weighted sub-pixel centroid, area, mean brightness, class, view.
 #pragma once
 
@@ -40,9 +41,15 @@ struct ExtractionParams {
   int min_area = 4;
   // Same-class components of one view whose centroids are closer than this (pixels) are one marker.
   double merge_distance = 4.0;
+  // A blob whose second moments look like two equal discs at least this far apart (pixels) is
+  // split in two; 0 disables splitting. One disc of diameter D, however foreshortened, looks like
+  // two discs less than D/2 apart (an ellipse's sqrt(a^2 - b^2) <= a <= D/2), so a little over
+  // half the merge distance separates markers that overlap in the image without cutting single
+  // ones (silhouette markers, foreshortened and crowded, overlap at 2.5-4 px).
+  double split_distance = 2.5;
 };
 // Throws std::invalid_argument naming the field: threshold outside (0, 1], min_area < 1,
-// merge_distance < 0 or not finite.
+// merge_distance or split_distance < 0 or not finite.
 void validate(const ExtractionParams& params);
 
 class MarkerExtractor {
@@ -65,11 +72,12 @@ class MarkerExtractor {
   // Statistics of the last extract() call.
   struct Stats {
     std::size_t bright_pixels = 0;  // pixels classified
-    std::size_t components = 0;     // PCCL components before merging
+    std::size_t components = 0;     // PCCL components before joining and merging
+    std::size_t joined = 0;         // components joined to a touching one of the same class
     std::size_t merged = 0;         // components absorbed by merging
     std::size_t dropped_small = 0;  // merged components under min_area
     std::size_t outside_views = 0;  // blobs in no view region
-    std::size_t split = 0;          // blobs split in two (touching same-class markers)
+    std::size_t split = 0;          // blobs split in two (overlapping same-class markers)
   };
   const Stats& lastStats() const { return stats_; }
 
@@ -78,9 +86,11 @@ class MarkerExtractor {
     std::int64_t sum_w = 0, sum_wx = 0, sum_wy = 0;  // weights: brightness above threshold + 1
     std::int64_t sum_wxx = 0, sum_wyy = 0, sum_wxy = 0;  // second moments (shape)
     std::int64_t sum_i = 0;                            // brightness 0..255
+    // The odd rows' share (the second field of interlaced video): a comb of two fields shifted
+    // by motion is elongated like two markers, but its fields' centroids differ by the shift.
+    std::int64_t sum_w_odd = 0, sum_wx_odd = 0, sum_wy_odd = 0;
     std::int32_t area = 0;
     std::uint8_t colour_class = 0;
-    std::int32_t parent = -1;  // union-find while merging
   };
 
  private:
@@ -101,6 +111,8 @@ class MarkerExtractor {
 
   template <int kChannels, int kR, int kG, int kB>
   void label(const cv::Mat& image);
+  void joinTouching();
+  bool looksLikeTwoMarkers(const Component& c) const;
   void measure(Merged& m) const;
   std::size_t mergePass(double distance);
   void mergeAndMeasure(BlobFrame& out);
@@ -112,6 +124,7 @@ class MarkerExtractor {
   Stats stats_;
 
   std::vector<Component> components_;
+  std::vector<std::pair<std::int32_t, std::int32_t>> touching_;  // component pairs that touch
   std::vector<std::int32_t> row_a_, row_b_;      // PCCL labels of the previous and current row
   std::vector<std::int32_t> written_a_, written_b_;  // column ranges set in each, to clear only those
   // Merging scratch, kept between frames.
