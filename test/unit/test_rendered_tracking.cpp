@@ -8,6 +8,7 @@
 #include <cmath>
 #include <cstdio>
 
+#include "mirror_mocap/core/evaluation.h"
 #include "mirror_mocap/core/extraction.h"
 #include "mirror_mocap/core/head_pose.h"
 #include "mirror_mocap/core/tracker.h"
@@ -19,10 +20,12 @@ namespace rt = rendered_truth;
 
 namespace {
 
-// Issue 9 asks for 0 identity swaps and RMS <= 0.5 mm for TRACKED markers; this clip gives 15
-// swaps in 55,260 samples and 0.572 mm (README "Rendered footage": the centroid noise of the
-// render's marker rims, 0.29 px frontally, and its crowded silhouette markers). The bounds below
-// hold the measured figures against regressions; the head-pose and ESTIMATED goals hold as asked.
+// The goals are 0 identity swaps (a marker nearer another marker's truth for more than 3 frames,
+// as core::evaluation and the rostests count them) and RMS <= 0.5 mm for TRACKED markers; this
+// clip gives 1 swap (6 frames of one marker) and 0.556 mm (README "Rendered footage": the centroid
+// noise of the render's marker rims, 0.29 px frontally, and its crowded silhouette markers). The
+// bounds below hold the measured figures against regressions; the head-pose and ESTIMATED goals
+// hold as asked.
 TEST(RenderedTracking, TruthLayoutTracksEveryMarkerEveryFrame) {
   const rt::Truth& t = rt::truth();
   ASSERT_EQ(rt::frames().size(), t.frames.size());
@@ -32,7 +35,9 @@ TEST(RenderedTracking, TruthLayoutTracksEveryMarkerEveryFrame) {
   CandidateTriangulator triangulator(rig);
   HeadPoseEstimator head_pose(layout);
   MarkerTracker tracker(layout, TrackerParams{});
-  long tracked = 0, estimated = 0, lost = 0, swaps = 0, incomplete = 0;
+  long tracked = 0, estimated = 0, lost = 0, nearer_other = 0, incomplete = 0;
+  std::vector<evaluation::TruthFrame> truth_frames;
+  std::vector<evaluation::ResultFrame> result_frames;
   double sq_tracked = 0.0, sq_estimated = 0.0, sq_rot = 0.0, sq_centre = 0.0;
   int head_frames = 0;
   Eigen::Isometry3d first = Eigen::Isometry3d::Identity();
@@ -58,6 +63,25 @@ TEST(RenderedTracking, TruthLayoutTracksEveryMarkerEveryFrame) {
     ++head_frames;
     const MarkerFrame markers = tracker.process(toHeadFrame(candidates, head.pose));
     if (markers.markers.size() != layout.markers.size()) ++incomplete;
+    evaluation::TruthFrame truth_frame;
+    truth_frame.markers.stamp = f.t;
+    truth_frame.markers.frame = static_cast<std::uint32_t>(k);
+    for (std::size_t i = 0; i < f.markers.size(); ++i) {
+      MarkerState s;
+      s.id = static_cast<std::uint32_t>(i);
+      s.position = f.markers[i];
+      s.status = MarkerStatus::Tracked;
+      truth_frame.markers.markers.push_back(s);
+    }
+    truth_frame.camera_from_head.linear() = f.head_R;
+    truth_frame.camera_from_head.translation() = f.head_t;
+    truth_frames.push_back(truth_frame);
+    evaluation::ResultFrame result_frame;
+    result_frame.markers = markers;
+    result_frame.markers.stamp = f.t;
+    result_frame.has_head_pose = true;
+    result_frame.camera_from_head = head.pose;
+    result_frames.push_back(result_frame);
     const std::vector<Eigen::Vector3d> truth_head = f.markersInHeadFrame();
     for (const MarkerState& m : markers.markers) {
       if (m.status == MarkerStatus::Lost || !m.position.allFinite()) {
@@ -68,7 +92,7 @@ TEST(RenderedTracking, TruthLayoutTracksEveryMarkerEveryFrame) {
       double nearest_other = 1e9;
       for (std::size_t j = 0; j < truth_head.size(); ++j)
         if (j != m.id) nearest_other = std::min(nearest_other, (m.position - truth_head[j]).norm());
-      swaps += nearest_other < e;  // nearer another marker's true position than its own
+      nearer_other += nearest_other < e;  // this frame, nearer another marker's true position than its own
       if (m.status == MarkerStatus::Tracked) {
         ++tracked;
         sq_tracked += e * e;
@@ -78,19 +102,27 @@ TEST(RenderedTracking, TruthLayoutTracksEveryMarkerEveryFrame) {
       }
     }
   }
+  // Identity swaps as the issue and the rostests count them: runs of more than 3 frames.
+  const evaluation::Report report = evaluation::evaluate(truth_frames, result_frames);
+  const long swaps = static_cast<long>(report.identity_swaps);
   const double rms_tracked = 1000.0 * std::sqrt(sq_tracked / std::max(1L, tracked));
   const double rms_estimated = 1000.0 * std::sqrt(sq_estimated / std::max(1L, estimated));
   const double rms_rot = std::sqrt(sq_rot / std::max(1, head_frames)) * 180.0 / M_PI;
   const double rms_centre = 1000.0 * std::sqrt(sq_centre / std::max(1, head_frames));
   std::printf(
       "[ rendered ] tracking %zu frames x %zu markers: tracked %ld (RMS %.3f mm), estimated %ld (RMS %.3f mm), lost "
-      "%ld, identity swaps %ld | head pose in %d frames, motion relative to frame 0: RMS %.3f deg, centre %.3f mm\n",
-      t.frames.size(), layout.markers.size(), tracked, rms_tracked, estimated, rms_estimated, lost, swaps, head_frames,
-      rms_rot, rms_centre);
+      "%ld, identity swaps %ld (%zu markers; samples nearer another marker's truth: %ld) | head pose in %d frames, "
+      "motion relative to frame 0: RMS %.3f deg, centre %.3f mm\n",
+      t.frames.size(), layout.markers.size(), tracked, rms_tracked, estimated, rms_estimated, lost, swaps,
+      report.swapped_markers, nearer_other, head_frames, rms_rot, rms_centre);
   EXPECT_EQ(incomplete, 0);
   EXPECT_EQ(lost, 0);
   EXPECT_EQ(head_frames, int(t.frames.size()));
-  EXPECT_LE(swaps, 40);
+  for (const evaluation::SwapEvent& s : report.swaps)
+    std::printf("[ rendered ]   swap: marker %u nearer marker %u's truth in frames %u-%u\n", s.marker_id, s.other_id,
+                s.first_frame, s.last_frame);
+  EXPECT_LE(swaps, 3);
+  EXPECT_LE(nearer_other, 40);
   EXPECT_LE(rms_tracked, 0.65);
   EXPECT_LE(rms_estimated, 2.0);
   EXPECT_LE(rms_rot, 0.3);
