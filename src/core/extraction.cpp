@@ -73,7 +73,7 @@ void MarkerExtractor::extract(const cv::Mat& image, PixelFormat format, BlobFram
   out.image_width = image.cols;
   out.image_height = image.rows;
   joinTouching();
-  mergeAndMeasure(out);
+  mergeAndMeasure(image, format, out);
 }
 
 // The first pixel at or after column x whose brightest colour channel reaches the threshold, or
@@ -139,6 +139,7 @@ void MarkerExtractor::label(const cv::Mat& image) {
       const int stretch_begin = x;
       std::int32_t label = -1;
       int cls = -1;
+      int run_begin = x;
       std::int64_t sw = 0, swx = 0, swxx = 0, si = 0;
       std::int32_t area = 0;
       // Notes that the run's component touches another labelled one of its class.
@@ -162,6 +163,10 @@ void MarkerExtractor::label(const cv::Mat& image) {
           c.sum_wx_odd += swx;
           c.sum_wy_odd += sw * y;
         }
+        c.x_min = std::min(c.x_min, run_begin);
+        c.x_max = std::max(c.x_max, x - 1);
+        c.y_min = std::min(c.y_min, y);
+        c.y_max = std::max(c.y_max, y);
       };
       for (; x < width; ++x) {
         const std::uint8_t* p = row + x * kChannels;
@@ -172,10 +177,11 @@ void MarkerExtractor::label(const cv::Mat& image) {
         if (pixel_class != cls) {
           if (label >= 0) flush();
           cls = pixel_class;
+          run_begin = x;
           sw = swx = swxx = si = 0;
           area = 0;
-          // PCCL: join the first preceding neighbour of the same class, without recording
-          // equivalences. Row buffers hold id * 256 + class (-1: none, whose low byte 255 matches
+          // PCCL: join the first preceding neighbour of the same class (the others of the class
+          // are noted as touching). Row buffers hold id * 256 + class (-1: none, whose low byte 255 matches
           // no class), so the neighbours' classes are compared without touching the components.
           // Selected without branches (the neighbour that matches is unpredictable), the first in
           // order last so that it wins.
@@ -230,6 +236,10 @@ void addSums(MarkerExtractor::Component& s, const MarkerExtractor::Component& t)
   s.sum_wx_odd += t.sum_wx_odd;
   s.sum_wy_odd += t.sum_wy_odd;
   s.area += t.area;
+  s.x_min = std::min(s.x_min, t.x_min);
+  s.x_max = std::max(s.x_max, t.x_max);
+  s.y_min = std::min(s.y_min, t.y_min);
+  s.y_max = std::max(s.y_max, t.y_max);
 }
 
 // Two equal discs a distance s apart have, along their axis, the variance of one disc plus
@@ -374,7 +384,119 @@ std::size_t MarkerExtractor::mergePass(double d) {
   return unions;
 }
 
-void MarkerExtractor::mergeAndMeasure(BlobFrame& out) {
+namespace {
+
+// Channel indices of red, green, blue and the channel count of a pixel format.
+struct ChannelOrder {
+  int r, g, b, channels;
+};
+ChannelOrder channelOrderOf(PixelFormat format) {
+  switch (format) {
+    case PixelFormat::Rgb8: return {0, 1, 2, 3};
+    case PixelFormat::Bgra8: return {2, 1, 0, 4};
+    case PixelFormat::Rgba8: return {0, 1, 2, 4};
+    case PixelFormat::Bgr8: break;
+  }
+  return {2, 1, 0, 3};
+}
+
+// A dip between two peaks of a row's profile below this share of the lower peak separates two
+// markers. Overlapping markers add their brightness where they overlap, so the dip between them is
+// shallow (10-15 % for discs 0.85 diameters apart); the smoothed profile of one marker has none.
+constexpr double kRowDip = 0.95;
+constexpr double kRowBin = 0.5;  // pixels along the axis
+// The profile is smoothed over this many bins each side (a triangle): pixel rows cross an oblique
+// axis unevenly, which would otherwise make peaks of their own.
+constexpr int kRowSmoothing = 2;
+
+}  // namespace
+
+int MarkerExtractor::splitRow(const cv::Mat& image, PixelFormat format, const Merged& m, double angle,
+                              std::vector<double>* centres, std::vector<float>* areas) {
+  const ChannelOrder order = channelOrderOf(format);
+  const int threshold = std::clamp(static_cast<int>(std::ceil(params_.brightness_threshold * 255.0 - 1e-9)), 1, 255);
+  const double ux = std::cos(angle), uy = std::sin(angle);
+  row_pixels_.clear();
+  float t_min = 1e9f, t_max = -1e9f;
+  for (int y = m.sums.y_min; y <= m.sums.y_max; ++y) {
+    const std::uint8_t* row = image.ptr<std::uint8_t>(y);
+    for (int x = m.sums.x_min; x <= m.sums.x_max; ++x) {
+      const std::uint8_t* p = row + x * order.channels;
+      const unsigned r = p[order.r], g = p[order.g], b = p[order.b];
+      const int intensity = static_cast<int>(std::max(r, std::max(g, b)));
+      if (intensity < threshold || lookup_.classify(r, g, b) != m.sums.colour_class) continue;
+      const float t = static_cast<float>((x - m.x) * ux + (y - m.y) * uy);
+      row_pixels_.push_back({static_cast<float>(x), static_cast<float>(y), t, static_cast<float>(intensity - threshold + 1)});
+      t_min = std::min(t_min, t);
+      t_max = std::max(t_max, t);
+    }
+  }
+  if (row_pixels_.empty()) return 0;
+  const int bins = static_cast<int>((t_max - t_min) / kRowBin) + 2;
+  raw_profile_.assign(bins, 0.0);
+  for (const RowPixel& p : row_pixels_) {  // each pixel shared by its two nearest bins
+    const double at = (p.t - t_min) / kRowBin;
+    const int bin = static_cast<int>(at);
+    const double frac = at - bin;
+    raw_profile_[bin] += (1.0 - frac) * p.w;
+    raw_profile_[bin + 1] += frac * p.w;
+  }
+  profile_.assign(bins, 0.0);
+  for (int i = 0; i < bins; ++i)
+    for (int d = -kRowSmoothing; d <= kRowSmoothing; ++d)
+      if (i + d >= 0 && i + d < bins) profile_[i] += (kRowSmoothing + 1 - std::abs(d)) * raw_profile_[i + d];
+  // Peaks, left to right; a peak joins the previous one when the dip between them is shallow or
+  // they are closer than the split distance (the higher one stays).
+  std::vector<int> peaks;
+  for (int i = 0; i < bins; ++i) {
+    const double left = i > 0 ? profile_[i - 1] : 0.0, right = i + 1 < bins ? profile_[i + 1] : 0.0;
+    if (!(profile_[i] >= left && profile_[i] > right)) continue;
+    if (!peaks.empty()) {
+      const int prev = peaks.back();
+      const double dip = *std::min_element(profile_.begin() + prev, profile_.begin() + i + 1);
+      if (dip > kRowDip * std::min(profile_[prev], profile_[i]) || (i - prev) * kRowBin < params_.split_distance) {
+        if (profile_[i] > profile_[prev]) peaks.back() = i;
+        continue;
+      }
+    }
+    peaks.push_back(i);
+  }
+  const int k = static_cast<int>(peaks.size());
+  if (k < 3) return k;
+  // Weighted k-means in the image from the peaks: each pixel to its nearest centre.
+  centres->assign(2 * k, 0.0);
+  for (int j = 0; j < k; ++j) {
+    const double t = t_min + peaks[j] * kRowBin;
+    (*centres)[2 * j] = m.x + t * ux;
+    (*centres)[2 * j + 1] = m.y + t * uy;
+  }
+  std::vector<double> sum(3 * k);
+  areas->assign(k, 0.0f);
+  for (int iteration = 0; iteration < 4; ++iteration) {
+    std::fill(sum.begin(), sum.end(), 0.0);
+    std::fill(areas->begin(), areas->end(), 0.0f);
+    for (const RowPixel& p : row_pixels_) {
+      int best = 0;
+      double best_d2 = 1e18;
+      for (int j = 0; j < k; ++j) {
+        const double dx = p.x - (*centres)[2 * j], dy = p.y - (*centres)[2 * j + 1];
+        if (dx * dx + dy * dy < best_d2) best_d2 = dx * dx + dy * dy, best = j;
+      }
+      sum[3 * best] += p.w;
+      sum[3 * best + 1] += p.w * p.x;
+      sum[3 * best + 2] += p.w * p.y;
+      (*areas)[best] += 1.0f;
+    }
+    for (int j = 0; j < k; ++j) {
+      if (sum[3 * j] <= 0.0) return 0;  // an empty cluster: no row after all
+      (*centres)[2 * j] = sum[3 * j + 1] / sum[3 * j];
+      (*centres)[2 * j + 1] = sum[3 * j + 2] / sum[3 * j];
+    }
+  }
+  return k;
+}
+
+void MarkerExtractor::mergeAndMeasure(const cv::Mat& image, PixelFormat format, BlobFrame& out) {
   std::vector<Merged>& items = merged_;
   items.resize(components_.size());
   for (size_t i = 0; i < components_.size(); ++i) {
@@ -411,6 +533,28 @@ void MarkerExtractor::mergeAndMeasure(BlobFrame& out) {
     b.view = static_cast<View>(m.view);
     if (looksLikeTwoMarkers(m.sums)) {
       const TwoDiscShape shape = twoDiscShapeOf(m.sums);
+      // Long enough for three touching markers? Then the pixels tell how many lie in the row.
+      if (shape.separation >= 2.0 * params_.split_distance) {
+        const int k = splitRow(image, format, m, shape.angle, &row_centres_, &row_areas_);
+        if (k >= 3) {
+          bool inside = true;
+          for (int j = 0; j < k && inside; ++j) {
+            View pv;
+            inside = rig_.viewOf(row_centres_[2 * j], row_centres_[2 * j + 1], &pv) && pv == b.view;
+          }
+          if (inside) {
+            for (int j = 0; j < k; ++j) {
+              Blob part = b;
+              part.x = row_centres_[2 * j];
+              part.y = row_centres_[2 * j + 1];
+              part.area = row_areas_[j];
+              out.blobs.push_back(part);
+            }
+            ++stats_.split;
+            continue;
+          }
+        }
+      }
       const double dx = 0.5 * shape.separation * std::cos(shape.angle);
       const double dy = 0.5 * shape.separation * std::sin(shape.angle);
       Blob first = b, second = b;

@@ -292,6 +292,31 @@ TEST(MarkerExtractor, OverlappingSameClassDiscsAreSplit) {
   }
 }
 
+// At the face's silhouette, neighbours of one class overlap in a row, foreshortened or not: the
+// blob's pixel profile along its axis shows each, and it is split into as many.
+TEST(MarkerExtractor, RowsOfOverlappingSameClassDiscsAreSplitIntoEach) {
+  MarkerExtractor ex(testClasses(), testRig(), ExtractionParams());
+  for (const double squash : {1.0, 0.5})
+    for (const int count : {3, 4})
+      for (const double angle : {0.0, 0.4, 1.5708, 2.4}) {
+        cv::Mat img = background();
+        std::vector<Disc> discs;
+        for (int j = 0; j < count; ++j) {
+          const double t = 3.4 * (j - 0.5 * (count - 1));
+          discs.push_back(
+              {300.3 + t * std::cos(angle), 200.2 + t * std::sin(angle), 2.0, 1, 230.0, squash, angle + 1.5708});
+        }
+        for (const auto& d : discs) drawDisc(img, d);
+        BlobFrame out;
+        ex.extract(img, PixelFormat::Bgr8, out);
+        ASSERT_EQ(out.blobs.size(), discs.size()) << squash << " " << count << " " << angle;
+        const MatchResult m = match(discs, out, 1.0);
+        EXPECT_EQ(m.found, count) << squash << " " << count << " " << angle;
+        EXPECT_LT(m.rms, 0.5) << squash << " " << count << " " << angle;
+        EXPECT_EQ(ex.lastStats().split, 1u);
+      }
+}
+
 // A single marker seen obliquely is an ellipse; however thin, its second moments look like two
 // discs less than half its diameter apart, under the split distance: it stays one blob.
 TEST(MarkerExtractor, ForeshortenedSingleDiscsAreNotSplit) {

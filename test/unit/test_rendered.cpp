@@ -233,9 +233,9 @@ TEST(RenderedExtraction, FindsTheVisibleMarkersAtTheirProjectedCentres) {
   }
 }
 
-// The true pair (the blobs extraction found for the marker in both views) among the candidates.
-// Asserted on samples uncrowded in both views (the 99 %); over all samples the figure is
-// bounded by the crowded markers that extraction merges (reported, and held above its measured value).
+// The true pair (the blobs extraction found for the marker in both views) among the candidates,
+// for 99 % of the samples seen frontally and in a mirror, crowded or not, and of those uncrowded in
+// both views.
 TEST(RenderedCandidates, TruePairPresentForMarkersSeenFrontallyAndInAMirror) {
   const rt::Truth& t = rt::truth();
   const ExtractionResult& r = extractClip();
@@ -275,7 +275,7 @@ TEST(RenderedCandidates, TruePairPresentForMarkersSeenFrontallyAndInAMirror) {
       pairs, rate, uncrowded, uncrowded_rate, found_blobs, double(found_present) / found_blobs,
       1000.0 * std::sqrt(sq_error / present), double(candidates) / r.blob_frames.size());
   EXPECT_GE(uncrowded_rate, 0.99);
-  EXPECT_GE(rate, 0.98);
+  EXPECT_GE(rate, 0.99);
   EXPECT_LE(1000.0 * std::sqrt(sq_error / present), 0.6);
 }
 

@@ -9,14 +9,17 @@
 //   4. merge components of the same class and view whose centroids are closer than the merge
 //      distance (a marker diameter: joins the fields of interlaced video and fragments of a
 //      marker), drop components under the minimum area,
-//   5. a blob elongated like two discs at least the split distance apart (two same-class markers
-//      whose blurred rims touch or overlap, so that PCCL joins them) is split in two along its
-//      major axis, from its second moments,
+//   5. a blob elongated like two discs at least the split distance apart (same-class markers
+//      whose blurred rims touch or overlap, so that PCCL joins them) is split along its major
+//      axis: in two from its second moments, or, when it is long enough for three and the
+//      profile of its pixels along the axis shows three or more peaks (a row of markers at the
+//      face's silhouette), into one blob per peak (weighted k-means from the peaks),
 //   6. per blob: weighted sub-pixel centroid, area, mean brightness, class, view.
 #pragma once
 
 #include <opencv2/core.hpp>
 
+#include <climits>
 #include <cstdint>
 #include <string>
 #include <vector>
@@ -91,6 +94,8 @@ class MarkerExtractor {
     std::int64_t sum_w_odd = 0, sum_wx_odd = 0, sum_wy_odd = 0;
     std::int32_t area = 0;
     std::uint8_t colour_class = 0;
+    // Bounding box, pixels (inclusive): where to look again at the pixels of a long blob.
+    std::int32_t x_min = INT32_MAX, x_max = -1, y_min = INT32_MAX, y_max = -1;
   };
 
  private:
@@ -115,7 +120,11 @@ class MarkerExtractor {
   bool looksLikeTwoMarkers(const Component& c) const;
   void measure(Merged& m) const;
   std::size_t mergePass(double distance);
-  void mergeAndMeasure(BlobFrame& out);
+  void mergeAndMeasure(const cv::Mat& image, PixelFormat format, BlobFrame& out);
+  // Peaks of the pixel weights along a long blob's major axis: the markers of a row (>= 3), or
+  // fewer than 3 when the profile shows no row. Fills `centres` (pixels) and `areas`.
+  int splitRow(const cv::Mat& image, PixelFormat format, const Merged& m, double angle, std::vector<double>* centres,
+               std::vector<float>* areas);
 
   std::vector<ColourClass> classes_;
   ColourLookup lookup_;
@@ -131,6 +140,13 @@ class MarkerExtractor {
   std::vector<Merged> merged_, merged_next_;
   std::vector<MergeKey> keys_, keys_by_row_;
   std::vector<std::int32_t> parent_, index_, counts_;
+  struct RowPixel {
+    float x, y, t, w;  // position, along the axis, weight
+  };
+  std::vector<RowPixel> row_pixels_;
+  std::vector<double> raw_profile_, profile_;
+  std::vector<double> row_centres_;
+  std::vector<float> row_areas_;
   int image_height_ = 0;
 };
 
