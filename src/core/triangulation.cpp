@@ -526,13 +526,13 @@ std::size_t CandidateTriangulator::cellOf(int side, std::uint8_t colour, double 
   return static_cast<std::size_t>(colour) * kBins + static_cast<std::size_t>(bin);
 }
 
-void CandidateTriangulator::findPartners(int side, const Eigen::Vector3d& p, double s_ref, std::uint8_t colour,
-                                         std::vector<std::int32_t>* hits) {
-  hits->clear();
-  const std::vector<MirrorBlob>& blobs = mirror_blobs_[side];
-  const std::int32_t begin = colour_start_[side][colour], end = colour_start_[side][colour + 1];
-  const std::vector<std::int32_t>& loose = unbucketed_[side];
-  if (begin == end && loose.empty()) return;
+template <typename Visit>
+void CandidateTriangulator::forEachInBand(int side, const Eigen::Vector3d& p, double s_ref, std::uint8_t colour,
+                                          Visit&& visit) {
+  const std::vector<std::int32_t>& cells = cell_start_[side];
+  const std::size_t colour_cells = static_cast<std::size_t>(colour) * kBins;
+  const std::int32_t loose_begin = loose_begin_[side], loose_end = loose_end_[side];
+  if (cells[colour_cells] == cells[colour_cells + kBins] && loose_begin == loose_end) return;
   const MirrorGeometry& g = geometry_[side];
   // One point of the mirrored epipolar line: the mirror image of the ray's point at depth s_ref.
   // The line runs through it and the epipole. Its ends need not be found: a blob seen in the
@@ -567,29 +567,87 @@ void CandidateTriangulator::findPartners(int side, const Eigen::Vector3d& p, dou
     windowed = true;
   }
 
+  const MirrorBlob* const blobs = mirror_blobs_[side].data();
   auto test = [&](std::int32_t i) {
     const MirrorBlob& m = blobs[i];
     ++stats_.band_tests;
     const double r = (m.ideal - origin).dot(normal);
     // Distance in the distorted image = |r| / |J⁻ᵀ n̂| (both scale with the normal's length).
     const Eigen::Vector2d gn = m.jacobian_inv_t * normal;
-    if (r * r <= k2 * gn.squaredNorm()) hits->push_back(i);
+    if (r * r <= k2 * gn.squaredNorm()) visit(i);
   };
-
-  const std::vector<std::int32_t>& cells = cell_start_[side];
-  const SortKey* const keys = sorted_[side].data();
-  const std::size_t colour_cells = static_cast<std::size_t>(colour) * kBins;
   if (windowed) {
     const double key_lo = key_q - half_window, key_hi = key_q + half_window;
     const std::int32_t first = cells[cellOf(side, colour, key_lo)], last = cells[cellOf(side, colour, key_hi) + 1];
-    for (std::int32_t j = first; j < last; ++j) {
-      if (keys[j].key >= key_lo && keys[j].key <= key_hi) test(keys[j].blob);
+    for (std::int32_t i = first; i < last; ++i) {
+      if (blobs[i].key >= key_lo && blobs[i].key <= key_hi) test(i);
     }
   } else {
-    for (std::int32_t j = cells[colour_cells]; j < cells[colour_cells + kBins]; ++j) test(keys[j].blob);
+    for (std::int32_t i = cells[colour_cells]; i < cells[colour_cells + kBins]; ++i) test(i);
   }
-  for (std::int32_t i : loose) {
+  for (std::int32_t i = loose_begin; i < loose_end; ++i) {
     if (blobs[i].colour == colour) test(i);
+  }
+}
+
+void CandidateTriangulator::prepareMirrorBlobs(const BlobFrame& frame, int colours) {
+  // Undistort, reflect and key each mirror blob, in frame order; the key range and the smallest
+  // distance from the epipole on the way. Blobs without a finite undistorted position are dropped.
+  std::array<double, 2> min_along = {kInf, kInf}, key_min = {kInf, kInf}, key_max = {-kInf, -kInf};
+  mirror_count_ = {0, 0};
+  for (std::vector<MirrorBlob>& blobs : frame_order_) {
+    if (blobs.size() < frame.blobs.size()) blobs.resize(frame.blobs.size());
+  }
+  for (std::size_t i = 0; i < frame.blobs.size(); ++i) {
+    const Blob& blob = frame.blobs[i];
+    if (blob.view != View::LeftMirror && blob.view != View::RightMirror) continue;
+    const int side = blob.view == View::LeftMirror ? 0 : 1;
+    ++stats_.mirror_blobs[side];
+    MirrorBlob& m = frame_order_[side][mirror_count_[side]];
+    const MirrorGeometry& g = geometry_[side];
+    const Eigen::Vector2d n = undistortBlob({blob.x, blob.y}, &m.jacobian_inv_t);
+    if (!n.allFinite()) continue;
+    ++mirror_count_[side];
+    m.ideal = camera_.normalisedToIdealPixel(n);
+    m.ray_direction = mirror(side).reflectDirection(Eigen::Vector3d(n.x(), n.y(), 1.0)).normalized();
+    m.direction_dot_centre = m.ray_direction.dot(g.virtual_centre);
+    m.index = static_cast<std::int32_t>(i);
+    m.colour = blob.colour_class;
+    if (!pencilKey(g, m.ideal, &m.key)) {
+      m.key = -kInf;
+      continue;
+    }
+    min_along[side] = std::min(min_along[side], (m.ideal - g.epipole).dot(g.axis));
+    key_min[side] = std::min(key_min[side], m.key);
+    key_max[side] = std::max(key_max[side], m.key);
+  }
+  // Keyed blobs into (colour, pencil-coordinate bin) cells by a counting sort (stable: frame order
+  // within a cell), then the blobs without a key, which every band query tests.
+  num_cells_ = static_cast<std::size_t>(colours) * kBins;
+  for (int side = 0; side < 2; ++side) {
+    const std::vector<MirrorBlob>& blobs = frame_order_[side];
+    const std::int32_t count = mirror_count_[side];
+    inv_min_along_[side] = 1.0 / min_along[side];  // 0 when no blob has a pencil coordinate
+    key_min_[side] = key_min[side];
+    bin_scale_[side] = key_max[side] > key_min[side] ? (kBins - 1e-9) / (key_max[side] - key_min[side]) : 0.0;
+    std::vector<std::int32_t>& cells = cell_start_[side];
+    if (cells.size() < num_cells_ + 1) cells.resize(num_cells_ + 1);
+    std::fill(cells.begin(), cells.begin() + num_cells_ + 1, 0);
+    for (std::int32_t i = 0; i < count; ++i) {
+      if (blobs[i].key != -kInf) ++cells[cellOf(side, blobs[i].colour, blobs[i].key) + 1];
+    }
+    for (std::size_t c = 0; c < num_cells_; ++c) cells[c + 1] += cells[c];
+    std::vector<MirrorBlob>& sorted = mirror_blobs_[side];
+    if (sorted.size() < static_cast<std::size_t>(count)) sorted.resize(count);
+    cell_fill_.assign(cells.begin(), cells.begin() + num_cells_);
+    std::int32_t loose = cells[num_cells_];
+    loose_begin_[side] = loose;
+    for (std::int32_t i = 0; i < count; ++i) {
+      const MirrorBlob& m = blobs[i];
+      sorted[m.key != -kInf ? cell_fill_[cellOf(side, m.colour, m.key)]++ : loose++] = m;
+    }
+    loose_end_[side] = loose;
+    stats_.unbucketed_blobs += loose - loose_begin_[side];
   }
 }
 
@@ -598,82 +656,10 @@ void CandidateTriangulator::triangulate(const BlobFrame& frame, CandidateFrame& 
   out.frame = frame.frame;
   out.candidates.clear();
   stats_ = TriangulationStats();
-
-  // Mirror blobs: undistort, key, bucket by colour (counting sort), then sort each bucket by key.
-  // Colour buckets only up to the largest class present; the blob arrays only grow (their
-  // elements are all overwritten), so that a frame allocates and clears nothing.
+  // Cells only up to the largest colour class present.
   int colours = 0;
   for (const Blob& blob : frame.blobs) colours = std::max(colours, blob.colour_class + 1);
-  std::array<std::array<std::int32_t, 257>, 2>& start = colour_start_;
-  for (int side = 0; side < 2; ++side) {
-    unbucketed_[side].clear();
-    std::fill(start[side].begin(), start[side].begin() + colours + 1, 0);
-  }
-  for (const Blob& blob : frame.blobs) {
-    if (blob.view == View::LeftMirror) ++start[0][blob.colour_class + 1];
-    if (blob.view == View::RightMirror) ++start[1][blob.colour_class + 1];
-  }
-  std::array<std::array<std::int32_t, 256>, 2> fill;
-  for (int side = 0; side < 2; ++side) {
-    for (int c = 0; c < colours; ++c) start[side][c + 1] += start[side][c];
-    for (int c = 0; c < colours; ++c) fill[side][c] = start[side][c];
-    mirror_count_[side] = start[side][colours];
-    if (mirror_blobs_[side].size() < static_cast<std::size_t>(mirror_count_[side])) mirror_blobs_[side].resize(mirror_count_[side]);
-    stats_.mirror_blobs[side] = mirror_count_[side];
-  }
-  for (std::size_t i = 0; i < frame.blobs.size(); ++i) {
-    const Blob& blob = frame.blobs[i];
-    if (blob.view == View::Frontal) {
-      ++stats_.frontal_blobs;
-      continue;
-    }
-    const int side = blob.view == View::LeftMirror ? 0 : 1;
-    if (blob.view != View::LeftMirror && blob.view != View::RightMirror) continue;
-    MirrorBlob& m = mirror_blobs_[side][fill[side][blob.colour_class]++];
-    m.normalised = undistortBlob({blob.x, blob.y}, &m.jacobian_inv_t);
-    m.ideal = camera_.normalisedToIdealPixel(m.normalised);
-    m.ray_direction = mirror(side).reflectDirection(Eigen::Vector3d(m.normalised.x(), m.normalised.y(), 1.0)).normalized();
-    m.direction_dot_centre = m.ray_direction.dot(geometry_[side].virtual_centre);
-    m.index = static_cast<std::int32_t>(i);
-    m.colour = blob.colour_class;
-    if (!m.normalised.allFinite() || !pencilKey(geometry_[side], m.ideal, &m.key)) m.key = -kInf;
-  }
-  for (int side = 0; side < 2; ++side) {
-    const std::vector<MirrorBlob>& blobs = mirror_blobs_[side];
-    const std::int32_t count = mirror_count_[side];
-    // Keyed blobs into (colour, pencil-coordinate bin) cells by a counting sort: a band query is
-    // then one or two cells, found by arithmetic instead of a search.
-    const MirrorGeometry& g = geometry_[side];
-    double min_along = kInf, key_min = kInf, key_max = -kInf;
-    for (std::int32_t i = 0; i < count; ++i) {
-      const MirrorBlob& m = blobs[i];
-      if (m.key == -kInf) {
-        if (m.normalised.allFinite()) unbucketed_[side].push_back(i);  // tested against every band
-        continue;
-      }
-      min_along = std::min(min_along, (m.ideal - g.epipole).dot(g.axis));
-      key_min = std::min(key_min, m.key);
-      key_max = std::max(key_max, m.key);
-    }
-    inv_min_along_[side] = 1.0 / min_along;  // 0 when no blob has a pencil coordinate
-    key_min_[side] = key_min;
-    bin_scale_[side] = key_max > key_min ? (kBins - 1e-9) / (key_max - key_min) : 0.0;
-    std::vector<std::int32_t>& cells = cell_start_[side];
-    const std::size_t num_cells = static_cast<std::size_t>(colours) * kBins;
-    if (cells.size() < num_cells + 1) cells.resize(num_cells + 1);
-    std::fill(cells.begin(), cells.begin() + num_cells + 1, 0);
-    for (std::int32_t i = 0; i < count; ++i) {
-      if (blobs[i].key != -kInf) ++cells[cellOf(side, blobs[i].colour, blobs[i].key) + 1];
-    }
-    for (std::size_t c = 0; c < num_cells; ++c) cells[c + 1] += cells[c];
-    std::vector<SortKey>& keys = sorted_[side];
-    if (keys.size() < static_cast<std::size_t>(count)) keys.resize(count);
-    cell_fill_.assign(cells.begin(), cells.begin() + num_cells);
-    for (std::int32_t i = 0; i < count; ++i) {
-      if (blobs[i].key != -kInf) keys[cell_fill_[cellOf(side, blobs[i].colour, blobs[i].key)]++] = {blobs[i].key, i};
-    }
-    stats_.unbucketed_blobs += static_cast<int>(unbucketed_[side].size());
-  }
+  prepareMirrorBlobs(frame, colours);
 
   const double consistency_px = options_.three_view_max_px > 0.0 ? options_.three_view_max_px : options_.band_px;
   // (8 ε)², ε the allowed angular residual of a 3-ray candidate.
@@ -683,6 +669,7 @@ void CandidateTriangulator::triangulate(const BlobFrame& frame, CandidateFrame& 
   for (std::size_t fi = 0; fi < frame.blobs.size(); ++fi) {
     const Blob& blob = frame.blobs[fi];
     if (blob.view != View::Frontal) continue;
+    ++stats_.frontal_blobs;
     const Eigen::Vector2d n = undistortBlob({blob.x, blob.y}, nullptr);
     if (!n.allFinite()) continue;
     const Ray front = frontalRay(n);
@@ -693,22 +680,21 @@ void CandidateTriangulator::triangulate(const BlobFrame& frame, CandidateFrame& 
       partners_[side].clear();
       // Any depth near the face gives a point of the line; a ray missing the face box yields pairs
       // that the box check drops.
-      findPartners(side, p, s_ref, blob.colour_class, &hits_[side]);
-      for (std::int32_t mi : hits_[side]) {
+      forEachInBand(side, p, s_ref, blob.colour_class, [&](std::int32_t mi) {
         const MirrorBlob& m = mirror_blobs_[side][mi];
         ++stats_.in_band_pairs;
         Eigen::Vector3d X;
         double rms = 0.0;
         if (!triangulateFrontMirror(front.direction, front_dot_centre[side], m.ray_direction, m.direction_dot_centre,
                                     geometry_[side].virtual_centre, &X, &rms)) {
-          continue;
+          return;
         }
         // In front of the mirror (a point behind it is not seen in it).
-        if (!(geometry_[side].normal.dot(X) + geometry_[side].distance > 0.0)) continue;
+        if (!(geometry_[side].normal.dot(X) + geometry_[side].distance > 0.0)) return;
         partners_[side].push_back({mi, X});
         if (!search_box_.contains(X)) {
           ++stats_.outside_face_box;
-          continue;
+          return;
         }
         Candidate c;
         c.position = X;
@@ -719,7 +705,7 @@ void CandidateTriangulator::triangulate(const BlobFrame& frame, CandidateFrame& 
         c.residual = rms;
         out.candidates.push_back(c);
         ++stats_.two_view;
-      }
+      });
     }
     if (!options_.three_view) continue;
     for (const Partner& l : partners_[0]) {

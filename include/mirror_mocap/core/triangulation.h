@@ -108,19 +108,15 @@ class CandidateTriangulator {
     Eigen::Vector2d axis = Eigen::Vector2d::UnitX();    // from the epipole towards the mirror view
     Eigen::Vector2d axis_perp = Eigen::Vector2d::UnitY();
   };
+  // A mirror blob as the band test and the pair solve read it; the band test's fields first.
   struct MirrorBlob {
-    double key = 0.0;               // pencil coordinate
-    Eigen::Vector2d ideal;          // ideal pixel
-    Eigen::Vector3d ray_direction;  // of the reflected ray (unit)
-    double direction_dot_centre = 0.0;  // ray_direction · virtual camera centre
-    Eigen::Vector2d normalised;
+    Eigen::Vector2d ideal;           // ideal pixel
     Eigen::Matrix2d jacobian_inv_t;  // (d distorted / d ideal)^-T
-    std::int32_t index = -1;        // into BlobFrame::blobs
+    double key = 0.0;                // pencil coordinate; -inf: none (tested against every band)
+    Eigen::Vector3d ray_direction;   // of the reflected ray (unit)
+    double direction_dot_centre = 0.0;  // ray_direction · virtual camera centre
+    std::int32_t index = -1;         // into BlobFrame::blobs
     std::uint8_t colour = 0;
-  };
-  struct SortKey {
-    double key;
-    std::int32_t blob;  // index into mirror_blobs_[side]
   };
   struct Partner {
     std::int32_t mirror_blob = -1;  // index into mirror_blobs_[side]
@@ -138,10 +134,12 @@ class CandidateTriangulator {
   bool bandSegment(int side, const Eigen::Vector2d& n, double s0, double s1, Eigen::Vector2d* a,
                    Eigen::Vector2d* b) const;
   Eigen::Vector2d idealOf(const Eigen::Vector3d& point) const;
-  // The same-colour blobs of mirror `side` within the band of the frontal ray s·p (p.z = 1); s_ref:
-  // a depth inside the face box.
-  void findPartners(int side, const Eigen::Vector3d& p, double s_ref, std::uint8_t colour,
-                    std::vector<std::int32_t>* hits);
+  // Undistorts, reflects and keys this frame's mirror blobs and groups them into cells.
+  void prepareMirrorBlobs(const BlobFrame& frame, int colours);
+  // Calls visit(i) for each same-colour blob mirror_blobs_[side][i] within the band of the frontal
+  // ray s·p (p.z = 1), in cell order; s_ref: a depth inside the face box.
+  template <typename Visit>
+  void forEachInBand(int side, const Eigen::Vector3d& p, double s_ref, std::uint8_t colour, Visit&& visit);
 
   CameraModel camera_;
   MirrorPlane left_, right_;
@@ -171,20 +169,21 @@ class CandidateTriangulator {
   // K2 = [fx s; 0 fy] and its inverse: d(distorted px)/d(ideal px) = K2 · J · K2⁻¹.
   Eigen::Matrix2d k2_ = Eigen::Matrix2d::Identity(), k2_inv_ = Eigen::Matrix2d::Identity();
 
-  // Per-frame scratch (kept to avoid allocation).
-  std::array<std::vector<MirrorBlob>, 2> mirror_blobs_;     // in colour buckets; only grows
-  std::array<std::int32_t, 2> mirror_count_ = {0, 0};       // mirror blobs of this frame
+  // Per-frame scratch (kept to avoid allocation; the vectors only grow).
+  std::array<std::vector<MirrorBlob>, 2> frame_order_;  // this frame's mirror blobs in frame order
+  std::array<std::int32_t, 2> mirror_count_ = {0, 0};  // mirror blobs of this frame (in frame_order_)
   std::array<double, 2> inv_min_along_ = {0.0, 0.0};  // 1 / smallest distance of a keyed blob from the epipole
-  // Keyed mirror blobs grouped by (colour, pencil-coordinate bin); cell_start_ indexes sorted_.
+  // Keyed mirror blobs grouped by (colour, pencil-coordinate bin) cell, cell_start_ indexing
+  // mirror_blobs_, followed by the blobs without a key up to loose_end_: a band query reads
+  // consecutive blobs of one or two cells, found by arithmetic instead of a search.
   static constexpr int kBins = 64;
   std::size_t cellOf(int side, std::uint8_t colour, double key) const;
-  std::array<std::vector<SortKey>, 2> sorted_;
+  std::array<std::vector<MirrorBlob>, 2> mirror_blobs_;
   std::array<std::vector<std::int32_t>, 2> cell_start_;
+  std::array<std::int32_t, 2> loose_begin_ = {0, 0}, loose_end_ = {0, 0};
   std::vector<std::int32_t> cell_fill_;
+  std::size_t num_cells_ = 0;
   std::array<double, 2> key_min_ = {0.0, 0.0}, bin_scale_ = {0.0, 0.0};
-  std::array<std::vector<std::int32_t>, 2> unbucketed_;        // indices into mirror_blobs_
-  std::array<std::array<std::int32_t, 257>, 2> colour_start_;  // bucket offsets per colour
-  std::array<std::vector<std::int32_t>, 2> hits_;
   std::array<std::vector<Partner>, 2> partners_;
   TriangulationStats stats_;
 };
