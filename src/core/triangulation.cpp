@@ -338,13 +338,16 @@ Eigen::Vector2d CandidateTriangulator::undistort(const Eigen::Vector2d& pixel, E
   return newtonUndistort({xd, yd}, {xd * f, yd * f}, 1e-12, jacobian);
 }
 
-bool CandidateTriangulator::insideGrid(const Eigen::Vector2d& pixel) const {
+// The per-blob helpers from here on are defined inline (they are used only in this file): in a
+// position-independent library an out-of-line function with external linkage may be interposed,
+// so the compiler calls it instead of inlining it.
+inline bool CandidateTriangulator::insideGrid(const Eigen::Vector2d& pixel) const {
   // Pixel (0,0) is grid node (1,1).
   const double gx = pixel.x() / kGridStep + 1.0, gy = pixel.y() / kGridStep + 1.0;
   return gx >= 0.0 && gy >= 0.0 && gx < grid_cols_ - 1 && gy < grid_rows_ - 1;
 }
 
-Eigen::Vector2d CandidateTriangulator::gridStart(const Eigen::Vector2d& pixel) const {
+inline Eigen::Vector2d CandidateTriangulator::gridStart(const Eigen::Vector2d& pixel) const {
   const double gx = pixel.x() / kGridStep + 1.0, gy = pixel.y() / kGridStep + 1.0;
   const int ix = static_cast<int>(gx), iy = static_cast<int>(gy);
   const double fx = gx - ix, fy = gy - iy;
@@ -356,13 +359,13 @@ Eigen::Vector2d CandidateTriangulator::gridStart(const Eigen::Vector2d& pixel) c
           linear.y() + w00 * row0[0].y() + w01 * row0[1].y() + w10 * row1[0].y() + w11 * row1[1].y()};
 }
 
-Eigen::Vector2d CandidateTriangulator::linearNormalised(const Eigen::Vector2d& pixel) const {
+inline Eigen::Vector2d CandidateTriangulator::linearNormalised(const Eigen::Vector2d& pixel) const {
   // K2⁻¹ · (pixel − c): multiplications only (per blob, on its critical path).
   const double dx = pixel.x() - camera_.cx(), dy = pixel.y() - camera_.cy();
   return {k2_inv_(0, 0) * dx + k2_inv_(0, 1) * dy, k2_inv_(1, 1) * dy};
 }
 
-Eigen::Vector2d CandidateTriangulator::undistortBlob(const Eigen::Vector2d& pixel, Eigen::Matrix2d* jacobian_inv_t) const {
+inline Eigen::Vector2d CandidateTriangulator::undistortBlob(const Eigen::Vector2d& pixel, Eigen::Matrix2d* jacobian_inv_t) const {
   if (!distorted_) {
     // Distorted and ideal pixels coincide.
     if (jacobian_inv_t) jacobian_inv_t->setIdentity();
@@ -391,7 +394,7 @@ Eigen::Vector2d CandidateTriangulator::undistortBlob(const Eigen::Vector2d& pixe
   return n;
 }
 
-void CandidateTriangulator::distortionJacobian(const Eigen::Vector2d& n, double* j00, double* j01, double* j11) const {
+inline void CandidateTriangulator::distortionJacobian(const Eigen::Vector2d& n, double* j00, double* j01, double* j11) const {
   const auto& D = camera_.D();
   const double k1 = D[0], k2 = D[1], p1 = D[2], p2 = D[3], k3 = D[4];
   const double x = n.x(), y = n.y();
@@ -438,7 +441,7 @@ Eigen::Vector2d CandidateTriangulator::newtonUndistort(const Eigen::Vector2d& ta
   return {x, y};
 }
 
-bool CandidateTriangulator::pencilKey(const MirrorGeometry& g, const Eigen::Vector2d& u, double* key) const {
+inline bool CandidateTriangulator::pencilKey(const MirrorGeometry& g, const Eigen::Vector2d& u, double* key) const {
   if (!g.epipole_finite) {
     *key = u.dot(g.axis_perp);
     return true;
@@ -446,7 +449,7 @@ bool CandidateTriangulator::pencilKey(const MirrorGeometry& g, const Eigen::Vect
   return pencilKeyOfDirection(g, u - g.epipole, key);
 }
 
-bool CandidateTriangulator::pencilKeyOfDirection(const MirrorGeometry& g, const Eigen::Vector2d& r, double* key) {
+inline bool CandidateTriangulator::pencilKeyOfDirection(const MirrorGeometry& g, const Eigen::Vector2d& r, double* key) {
   const double along = r.dot(g.axis);
   // Within ±84° of the axis: the tangent is monotone and well conditioned there.
   if (!(along > 0.0) || !(along * along > 0.01 * r.squaredNorm())) return false;
@@ -520,7 +523,7 @@ bool CandidateTriangulator::bandSegment(int side, const Eigen::Vector2d& n, doub
   return true;
 }
 
-std::size_t CandidateTriangulator::cellOf(int side, std::uint8_t colour, double key) const {
+inline std::size_t CandidateTriangulator::cellOf(int side, std::uint8_t colour, double key) const {
   const double x = (key - key_min_[side]) * bin_scale_[side];
   const int bin = x > 0.0 ? (x < kBins ? static_cast<int>(x) : kBins - 1) : 0;  // NaN -> 0
   return static_cast<std::size_t>(colour) * kBins + static_cast<std::size_t>(bin);
@@ -696,29 +699,30 @@ void CandidateTriangulator::triangulate(const BlobFrame& frame, CandidateFrame& 
           ++stats_.outside_face_box;
           return;
         }
-        Candidate c;
+        Candidate& c = out.candidates.emplace_back();
         c.position = X;
         c.colour_class = blob.colour_class;
         c.mirrors = side == 0 ? kMirrorLeftBit : kMirrorRightBit;
         c.frontal_blob = static_cast<std::int32_t>(fi);
         (side == 0 ? c.left_blob : c.right_blob) = m.index;
         c.residual = rms;
-        out.candidates.push_back(c);
         ++stats_.two_view;
       });
     }
     if (!options_.three_view) continue;
     for (const Partner& l : partners_[0]) {
+      // Cheap rejection first. When the three rays are consistent (each within ε of the point), the
+      // right ray passes the front-left point within (1 + 1/sin(θ/2))·ε, θ the angle between the
+      // frontal and left rays: under 8ε for views over 17° apart (measured: at most 3.4ε).
+      const Eigen::Vector3d v = l.point - geometry_[1].virtual_centre;
+      const double v2 = v.squaredNorm();
       for (const Partner& r : partners_[1]) {
-        const Ray rays[3] = {front, {geometry_[0].virtual_centre, mirror_blobs_[0][l.mirror_blob].ray_direction},
-                             {geometry_[1].virtual_centre, mirror_blobs_[1][r.mirror_blob].ray_direction}};
-        // Cheap rejection first. When the three rays are consistent (each within ε of the point), the
-        // right ray passes the front-left point within (1 + 1/sin(θ/2))·ε, θ the angle between the
-        // frontal and left rays: under 8ε for views over 17° apart (measured: at most 3.4ε).
-        const Eigen::Vector3d v = l.point - rays[2].origin;
-        const double along = v.dot(rays[2].direction);
-        const double miss2 = v.squaredNorm() - along * along;
+        const Eigen::Vector3d& right_direction = mirror_blobs_[1][r.mirror_blob].ray_direction;
+        const double along = v.dot(right_direction);
+        const double miss2 = v2 - along * along;
         if (!(along > 0.0) || miss2 > prefilter2 * along * along) continue;
+        const Ray rays[3] = {front, {geometry_[0].virtual_centre, mirror_blobs_[0][l.mirror_blob].ray_direction},
+                             {geometry_[1].virtual_centre, right_direction}};
         Eigen::Vector3d X;
         if (!solveWeighted3(rays, 0.5 * (l.point + r.point), &X)) continue;
         // Every ray in front and within the angle consistency_px / focal of X (squared, no division).
@@ -734,7 +738,7 @@ void CandidateTriangulator::triangulate(const BlobFrame& frame, CandidateFrame& 
         if (!consistent) continue;
         const double rms = std::sqrt(sum / 3.0);
         if (!search_box_.contains(X)) continue;
-        Candidate c;
+        Candidate& c = out.candidates.emplace_back();
         c.position = X;
         c.colour_class = blob.colour_class;
         c.mirrors = kMirrorLeftBit | kMirrorRightBit;
@@ -742,7 +746,6 @@ void CandidateTriangulator::triangulate(const BlobFrame& frame, CandidateFrame& 
         c.left_blob = mirror_blobs_[0][l.mirror_blob].index;
         c.right_blob = mirror_blobs_[1][r.mirror_blob].index;
         c.residual = rms;
-        out.candidates.push_back(c);
         ++stats_.three_view;
       }
     }
