@@ -33,6 +33,9 @@ inline void clipLinear(double g, double h, double* lo, double* hi) {
 
 inline Eigen::Vector2d perp(const Eigen::Vector2d& v) { return {-v.y(), v.x()}; }
 
+// v / |v| with one division instead of three (per blob, on its critical path).
+inline Eigen::Vector3d unit(const Eigen::Vector3d& v) { return v * (1.0 / v.norm()); }
+
 // The two closest points of two rays (unit directions) and their ranges along the rays; false when
 // nearly parallel.
 inline bool closestPoints(const Ray& r1, const Ray& r2, Eigen::Vector3d* p1, Eigen::Vector3d* p2, double* t1,
@@ -184,7 +187,7 @@ void validateTriangulationOptions(const TriangulationOptions& o) {
 
 Ray frontalRay(const Eigen::Vector2d& n) {
   Ray r;
-  r.direction = Eigen::Vector3d(n.x(), n.y(), 1.0).normalized();
+  r.direction = unit(Eigen::Vector3d(n.x(), n.y(), 1.0));
   return r;
 }
 
@@ -193,7 +196,7 @@ Ray mirrorRay(const MirrorPlane& mirror, const Eigen::Vector2d& n) {
   // camera centre with the reflected direction.
   Ray r;
   r.origin = -2.0 * mirror.distance() * mirror.normal();
-  r.direction = mirror.reflectDirection(Eigen::Vector3d(n.x(), n.y(), 1.0)).normalized();
+  r.direction = unit(mirror.reflectDirection(Eigen::Vector3d(n.x(), n.y(), 1.0)));
   return r;
 }
 
@@ -382,13 +385,15 @@ inline Eigen::Vector2d CandidateTriangulator::undistortBlob(const Eigen::Vector2
     // (K2 · Jd · K2⁻¹)⁻ᵀ = K2⁻ᵀ · Jd⁻ᵀ · K2ᵀ, Jd the distortion Jacobian at n.
     double j00 = 0.0, j01 = 0.0, j11 = 0.0;
     distortionJacobian(n, &j00, &j01, &j11);
-    // Jd is symmetric: Jd⁻¹ = [a b; b c]. M = K2 · Jd⁻¹ · K2⁻¹ written out (K2 = [fx s; 0 fy]).
+    // Jd is symmetric: Jd⁻¹ = [a b; b c]. M = K2 · Jd⁻¹ · K2⁻¹ written out (K2 = [fx s; 0 fy],
+    // K2⁻¹ = [p q; 0 r]) with one division.
     const double inv = 1.0 / (j00 * j11 - j01 * j01);
     const double a = j11 * inv, b = -j01 * inv, c = j00 * inv;
     const double f_x = k2_(0, 0), sk = k2_(0, 1), f_y = k2_(1, 1);
+    const double p = k2_inv_(0, 0), q = k2_inv_(0, 1), r = k2_inv_(1, 1);
     const double u0 = f_x * a + sk * b, u1 = f_x * b + sk * c;  // first row of K2 · Jd⁻¹
-    const double m00 = u0 / f_x, m01 = (u1 - u0 * sk / f_x) / f_y;
-    const double m10 = f_y * b / f_x, m11 = c - b * sk / f_x;
+    const double m00 = u0 * p, m01 = u0 * q + u1 * r;
+    const double m10 = f_y * b * p, m11 = f_y * (b * q + c * r);
     *jacobian_inv_t << m00, m10, m01, m11;  // Mᵀ
   }
   return n;
@@ -612,7 +617,7 @@ void CandidateTriangulator::prepareMirrorBlobs(const BlobFrame& frame, int colou
     if (!n.allFinite()) continue;
     ++mirror_count_[side];
     m.ideal = camera_.normalisedToIdealPixel(n);
-    m.ray_direction = mirror(side).reflectDirection(Eigen::Vector3d(n.x(), n.y(), 1.0)).normalized();
+    m.ray_direction = unit(mirror(side).reflectDirection(Eigen::Vector3d(n.x(), n.y(), 1.0)));
     m.direction_dot_centre = m.ray_direction.dot(g.virtual_centre);
     m.index = static_cast<std::int32_t>(i);
     m.colour = blob.colour_class;
