@@ -261,6 +261,8 @@ void CandidateTriangulator::init() {
     // Grid nodes from one step outside the image to one beyond: exact (full Newton) values.
     grid_cols_ = camera_.width() / kGridStep + 3;
     grid_rows_ = camera_.height() / kGridStep + 3;
+    grid_x_end_ = grid_cols_ - 1;
+    grid_y_end_ = grid_rows_ - 1;
     std::vector<Eigen::Vector2f> grid(static_cast<std::size_t>(grid_cols_) * grid_rows_);
     for (int r = 0; r < grid_rows_; ++r) {
       for (int c = 0; c < grid_cols_; ++c) {
@@ -347,7 +349,7 @@ Eigen::Vector2d CandidateTriangulator::undistort(const Eigen::Vector2d& pixel, E
 inline bool CandidateTriangulator::insideGrid(const Eigen::Vector2d& pixel) const {
   // Pixel (0,0) is grid node (1,1).
   const double gx = pixel.x() / kGridStep + 1.0, gy = pixel.y() / kGridStep + 1.0;
-  return gx >= 0.0 && gy >= 0.0 && gx < grid_cols_ - 1 && gy < grid_rows_ - 1;
+  return gx >= 0.0 && gy >= 0.0 && gx < grid_x_end_ && gy < grid_y_end_;
 }
 
 inline Eigen::Vector2d CandidateTriangulator::gridStart(const Eigen::Vector2d& pixel) const {
@@ -641,8 +643,10 @@ void CandidateTriangulator::prepareMirrorBlobs(const BlobFrame& frame, int colou
     std::vector<std::int32_t>& cells = cell_start_[side];
     if (cells.size() < num_cells_ + 1) cells.resize(num_cells_ + 1);
     std::fill(cells.begin(), cells.begin() + num_cells_ + 1, 0);
+    if (blob_cell_.size() < static_cast<std::size_t>(count)) blob_cell_.resize(count);
     for (std::int32_t i = 0; i < count; ++i) {
-      if (blobs[i].key != -kInf) ++cells[cellOf(side, blobs[i].colour, blobs[i].key) + 1];
+      blob_cell_[i] = blobs[i].key != -kInf ? static_cast<std::int32_t>(cellOf(side, blobs[i].colour, blobs[i].key)) : -1;
+      if (blob_cell_[i] >= 0) ++cells[blob_cell_[i] + 1];
     }
     for (std::size_t c = 0; c < num_cells_; ++c) cells[c + 1] += cells[c];
     std::vector<MirrorBlob>& sorted = mirror_blobs_[side];
@@ -650,10 +654,7 @@ void CandidateTriangulator::prepareMirrorBlobs(const BlobFrame& frame, int colou
     cell_fill_.assign(cells.begin(), cells.begin() + num_cells_);
     std::int32_t loose = cells[num_cells_];
     loose_begin_[side] = loose;
-    for (std::int32_t i = 0; i < count; ++i) {
-      const MirrorBlob& m = blobs[i];
-      sorted[m.key != -kInf ? cell_fill_[cellOf(side, m.colour, m.key)]++ : loose++] = m;
-    }
+    for (std::int32_t i = 0; i < count; ++i) sorted[blob_cell_[i] >= 0 ? cell_fill_[blob_cell_[i]]++ : loose++] = blobs[i];
     loose_end_[side] = loose;
     stats_.unbucketed_blobs += loose - loose_begin_[side];
   }

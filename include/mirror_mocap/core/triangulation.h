@@ -152,6 +152,7 @@ class CandidateTriangulator {
   // answer itself where accurate enough.
   static constexpr int kGridStep = 4;
   int grid_cols_ = 0, grid_rows_ = 0;
+  double grid_x_end_ = 0.0, grid_y_end_ = 0.0;  // grid coordinates insideGrid() accepts are below these
   std::vector<Eigen::Vector2f> grid_;
   Eigen::Vector2d linearNormalised(const Eigen::Vector2d& pixel) const;  // K⁻¹·pixel
   bool distorted_ = false;
@@ -182,6 +183,7 @@ class CandidateTriangulator {
   std::array<std::vector<std::int32_t>, 2> cell_start_;
   std::array<std::int32_t, 2> loose_begin_ = {0, 0}, loose_end_ = {0, 0};
   std::vector<std::int32_t> cell_fill_;
+  std::vector<std::int32_t> blob_cell_;  // cell of each blob in frame_order_[side], -1: no key
   std::size_t num_cells_ = 0;
   std::array<double, 2> key_min_ = {0.0, 0.0}, bin_scale_ = {0.0, 0.0};
   std::array<std::vector<Partner>, 2> partners_;
