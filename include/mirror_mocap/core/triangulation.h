@@ -172,7 +172,7 @@ class CandidateTriangulator {
 
   // Per-frame scratch (kept to avoid allocation; the vectors only grow).
   std::array<std::vector<MirrorBlob>, 2> frame_order_;  // this frame's mirror blobs in frame order
-  std::array<std::int32_t, 2> mirror_count_ = {0, 0};  // mirror blobs of this frame (in frame_order_)
+  std::array<std::int32_t, 2> mirror_count_ = {0, 0};  // blobs in frame_order_ (finite undistorted position)
   std::array<double, 2> inv_min_along_ = {0.0, 0.0};  // 1 / smallest distance of a keyed blob from the epipole
   // Keyed mirror blobs grouped by (colour, pencil-coordinate bin) cell, cell_start_ indexing
   // mirror_blobs_, followed by the blobs without a key up to loose_end_: a band query reads
