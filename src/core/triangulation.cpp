@@ -33,6 +33,9 @@ inline void clipLinear(double g, double h, double* lo, double* hi) {
 
 inline Eigen::Vector2d perp(const Eigen::Vector2d& v) { return {-v.y(), v.x()}; }
 
+// v / |v| with one division instead of three (per blob, on its critical path).
+inline Eigen::Vector3d unit(const Eigen::Vector3d& v) { return v * (1.0 / v.norm()); }
+
 // The two closest points of two rays (unit directions) and their ranges along the rays; false when
 // nearly parallel.
 inline bool closestPoints(const Ray& r1, const Ray& r2, Eigen::Vector3d* p1, Eigen::Vector3d* p2, double* t1,
@@ -184,7 +187,7 @@ void validateTriangulationOptions(const TriangulationOptions& o) {
 
 Ray frontalRay(const Eigen::Vector2d& n) {
   Ray r;
-  r.direction = Eigen::Vector3d(n.x(), n.y(), 1.0).normalized();
+  r.direction = unit(Eigen::Vector3d(n.x(), n.y(), 1.0));
   return r;
 }
 
@@ -193,7 +196,7 @@ Ray mirrorRay(const MirrorPlane& mirror, const Eigen::Vector2d& n) {
   // camera centre with the reflected direction.
   Ray r;
   r.origin = -2.0 * mirror.distance() * mirror.normal();
-  r.direction = mirror.reflectDirection(Eigen::Vector3d(n.x(), n.y(), 1.0)).normalized();
+  r.direction = unit(mirror.reflectDirection(Eigen::Vector3d(n.x(), n.y(), 1.0)));
   return r;
 }
 
@@ -258,6 +261,8 @@ void CandidateTriangulator::init() {
     // Grid nodes from one step outside the image to one beyond: exact (full Newton) values.
     grid_cols_ = camera_.width() / kGridStep + 3;
     grid_rows_ = camera_.height() / kGridStep + 3;
+    grid_x_end_ = grid_cols_ - 1;
+    grid_y_end_ = grid_rows_ - 1;
     std::vector<Eigen::Vector2f> grid(static_cast<std::size_t>(grid_cols_) * grid_rows_);
     for (int r = 0; r < grid_rows_; ++r) {
       for (int c = 0; c < grid_cols_; ++c) {
@@ -338,13 +343,16 @@ Eigen::Vector2d CandidateTriangulator::undistort(const Eigen::Vector2d& pixel, E
   return newtonUndistort({xd, yd}, {xd * f, yd * f}, 1e-12, jacobian);
 }
 
-bool CandidateTriangulator::insideGrid(const Eigen::Vector2d& pixel) const {
+// The per-blob helpers from here on are defined inline (they are used only in this file): in a
+// position-independent library an out-of-line function with external linkage may be interposed,
+// so the compiler calls it instead of inlining it.
+inline bool CandidateTriangulator::insideGrid(const Eigen::Vector2d& pixel) const {
   // Pixel (0,0) is grid node (1,1).
   const double gx = pixel.x() / kGridStep + 1.0, gy = pixel.y() / kGridStep + 1.0;
-  return gx >= 0.0 && gy >= 0.0 && gx < grid_cols_ - 1 && gy < grid_rows_ - 1;
+  return gx >= 0.0 && gy >= 0.0 && gx < grid_x_end_ && gy < grid_y_end_;
 }
 
-Eigen::Vector2d CandidateTriangulator::gridStart(const Eigen::Vector2d& pixel) const {
+inline Eigen::Vector2d CandidateTriangulator::gridStart(const Eigen::Vector2d& pixel) const {
   const double gx = pixel.x() / kGridStep + 1.0, gy = pixel.y() / kGridStep + 1.0;
   const int ix = static_cast<int>(gx), iy = static_cast<int>(gy);
   const double fx = gx - ix, fy = gy - iy;
@@ -356,13 +364,13 @@ Eigen::Vector2d CandidateTriangulator::gridStart(const Eigen::Vector2d& pixel) c
           linear.y() + w00 * row0[0].y() + w01 * row0[1].y() + w10 * row1[0].y() + w11 * row1[1].y()};
 }
 
-Eigen::Vector2d CandidateTriangulator::linearNormalised(const Eigen::Vector2d& pixel) const {
+inline Eigen::Vector2d CandidateTriangulator::linearNormalised(const Eigen::Vector2d& pixel) const {
   // K2⁻¹ · (pixel − c): multiplications only (per blob, on its critical path).
   const double dx = pixel.x() - camera_.cx(), dy = pixel.y() - camera_.cy();
   return {k2_inv_(0, 0) * dx + k2_inv_(0, 1) * dy, k2_inv_(1, 1) * dy};
 }
 
-Eigen::Vector2d CandidateTriangulator::undistortBlob(const Eigen::Vector2d& pixel, Eigen::Matrix2d* jacobian_inv_t) const {
+inline Eigen::Vector2d CandidateTriangulator::undistortBlob(const Eigen::Vector2d& pixel, Eigen::Matrix2d* jacobian_inv_t) const {
   if (!distorted_) {
     // Distorted and ideal pixels coincide.
     if (jacobian_inv_t) jacobian_inv_t->setIdentity();
@@ -379,19 +387,21 @@ Eigen::Vector2d CandidateTriangulator::undistortBlob(const Eigen::Vector2d& pixe
     // (K2 · Jd · K2⁻¹)⁻ᵀ = K2⁻ᵀ · Jd⁻ᵀ · K2ᵀ, Jd the distortion Jacobian at n.
     double j00 = 0.0, j01 = 0.0, j11 = 0.0;
     distortionJacobian(n, &j00, &j01, &j11);
-    // Jd is symmetric: Jd⁻¹ = [a b; b c]. M = K2 · Jd⁻¹ · K2⁻¹ written out (K2 = [fx s; 0 fy]).
+    // Jd is symmetric: Jd⁻¹ = [a b; b c]. M = K2 · Jd⁻¹ · K2⁻¹ written out (K2 = [fx s; 0 fy],
+    // K2⁻¹ = [p q; 0 r]) with one division.
     const double inv = 1.0 / (j00 * j11 - j01 * j01);
     const double a = j11 * inv, b = -j01 * inv, c = j00 * inv;
     const double f_x = k2_(0, 0), sk = k2_(0, 1), f_y = k2_(1, 1);
+    const double p = k2_inv_(0, 0), q = k2_inv_(0, 1), r = k2_inv_(1, 1);
     const double u0 = f_x * a + sk * b, u1 = f_x * b + sk * c;  // first row of K2 · Jd⁻¹
-    const double m00 = u0 / f_x, m01 = (u1 - u0 * sk / f_x) / f_y;
-    const double m10 = f_y * b / f_x, m11 = c - b * sk / f_x;
+    const double m00 = u0 * p, m01 = u0 * q + u1 * r;
+    const double m10 = f_y * b * p, m11 = f_y * (b * q + c * r);
     *jacobian_inv_t << m00, m10, m01, m11;  // Mᵀ
   }
   return n;
 }
 
-void CandidateTriangulator::distortionJacobian(const Eigen::Vector2d& n, double* j00, double* j01, double* j11) const {
+inline void CandidateTriangulator::distortionJacobian(const Eigen::Vector2d& n, double* j00, double* j01, double* j11) const {
   const auto& D = camera_.D();
   const double k1 = D[0], k2 = D[1], p1 = D[2], p2 = D[3], k3 = D[4];
   const double x = n.x(), y = n.y();
@@ -438,7 +448,7 @@ Eigen::Vector2d CandidateTriangulator::newtonUndistort(const Eigen::Vector2d& ta
   return {x, y};
 }
 
-bool CandidateTriangulator::pencilKey(const MirrorGeometry& g, const Eigen::Vector2d& u, double* key) const {
+inline bool CandidateTriangulator::pencilKey(const MirrorGeometry& g, const Eigen::Vector2d& u, double* key) const {
   if (!g.epipole_finite) {
     *key = u.dot(g.axis_perp);
     return true;
@@ -446,7 +456,7 @@ bool CandidateTriangulator::pencilKey(const MirrorGeometry& g, const Eigen::Vect
   return pencilKeyOfDirection(g, u - g.epipole, key);
 }
 
-bool CandidateTriangulator::pencilKeyOfDirection(const MirrorGeometry& g, const Eigen::Vector2d& r, double* key) {
+inline bool CandidateTriangulator::pencilKeyOfDirection(const MirrorGeometry& g, const Eigen::Vector2d& r, double* key) {
   const double along = r.dot(g.axis);
   // Within ±84° of the axis: the tangent is monotone and well conditioned there.
   if (!(along > 0.0) || !(along * along > 0.01 * r.squaredNorm())) return false;
@@ -520,19 +530,19 @@ bool CandidateTriangulator::bandSegment(int side, const Eigen::Vector2d& n, doub
   return true;
 }
 
-std::size_t CandidateTriangulator::cellOf(int side, std::uint8_t colour, double key) const {
+inline std::size_t CandidateTriangulator::cellOf(int side, std::uint8_t colour, double key) const {
   const double x = (key - key_min_[side]) * bin_scale_[side];
   const int bin = x > 0.0 ? (x < kBins ? static_cast<int>(x) : kBins - 1) : 0;  // NaN -> 0
   return static_cast<std::size_t>(colour) * kBins + static_cast<std::size_t>(bin);
 }
 
-void CandidateTriangulator::findPartners(int side, const Eigen::Vector3d& p, double s_ref, std::uint8_t colour,
-                                         std::vector<std::int32_t>* hits) {
-  hits->clear();
-  const std::vector<MirrorBlob>& blobs = mirror_blobs_[side];
-  const std::int32_t begin = colour_start_[side][colour], end = colour_start_[side][colour + 1];
-  const std::vector<std::int32_t>& loose = unbucketed_[side];
-  if (begin == end && loose.empty()) return;
+template <typename Visit>
+void CandidateTriangulator::forEachInBand(int side, const Eigen::Vector3d& p, double s_ref, std::uint8_t colour,
+                                          Visit&& visit) {
+  const std::vector<std::int32_t>& cells = cell_start_[side];
+  const std::size_t colour_cells = static_cast<std::size_t>(colour) * kBins;
+  const std::int32_t loose_begin = loose_begin_[side], loose_end = loose_end_[side];
+  if (cells[colour_cells] == cells[colour_cells + kBins] && loose_begin == loose_end) return;
   const MirrorGeometry& g = geometry_[side];
   // One point of the mirrored epipolar line: the mirror image of the ray's point at depth s_ref.
   // The line runs through it and the epipole. Its ends need not be found: a blob seen in the
@@ -567,29 +577,86 @@ void CandidateTriangulator::findPartners(int side, const Eigen::Vector3d& p, dou
     windowed = true;
   }
 
+  const MirrorBlob* const blobs = mirror_blobs_[side].data();
   auto test = [&](std::int32_t i) {
     const MirrorBlob& m = blobs[i];
     ++stats_.band_tests;
     const double r = (m.ideal - origin).dot(normal);
     // Distance in the distorted image = |r| / |J⁻ᵀ n̂| (both scale with the normal's length).
     const Eigen::Vector2d gn = m.jacobian_inv_t * normal;
-    if (r * r <= k2 * gn.squaredNorm()) hits->push_back(i);
+    if (r * r <= k2 * gn.squaredNorm()) visit(i);
   };
-
-  const std::vector<std::int32_t>& cells = cell_start_[side];
-  const SortKey* const keys = sorted_[side].data();
-  const std::size_t colour_cells = static_cast<std::size_t>(colour) * kBins;
   if (windowed) {
     const double key_lo = key_q - half_window, key_hi = key_q + half_window;
     const std::int32_t first = cells[cellOf(side, colour, key_lo)], last = cells[cellOf(side, colour, key_hi) + 1];
-    for (std::int32_t j = first; j < last; ++j) {
-      if (keys[j].key >= key_lo && keys[j].key <= key_hi) test(keys[j].blob);
+    for (std::int32_t i = first; i < last; ++i) {
+      if (blobs[i].key >= key_lo && blobs[i].key <= key_hi) test(i);
     }
   } else {
-    for (std::int32_t j = cells[colour_cells]; j < cells[colour_cells + kBins]; ++j) test(keys[j].blob);
+    for (std::int32_t i = cells[colour_cells]; i < cells[colour_cells + kBins]; ++i) test(i);
   }
-  for (std::int32_t i : loose) {
+  for (std::int32_t i = loose_begin; i < loose_end; ++i) {
     if (blobs[i].colour == colour) test(i);
+  }
+}
+
+void CandidateTriangulator::prepareMirrorBlobs(const BlobFrame& frame, int colours) {
+  // Undistort, reflect and key each mirror blob, in frame order; the key range and the smallest
+  // distance from the epipole on the way. Blobs without a finite undistorted position are dropped.
+  std::array<double, 2> min_along = {kInf, kInf}, key_min = {kInf, kInf}, key_max = {-kInf, -kInf};
+  mirror_count_ = {0, 0};
+  for (std::vector<MirrorBlob>& blobs : frame_order_) {
+    if (blobs.size() < frame.blobs.size()) blobs.resize(frame.blobs.size());
+  }
+  for (std::size_t i = 0; i < frame.blobs.size(); ++i) {
+    const Blob& blob = frame.blobs[i];
+    if (blob.view != View::LeftMirror && blob.view != View::RightMirror) continue;
+    const int side = blob.view == View::LeftMirror ? 0 : 1;
+    ++stats_.mirror_blobs[side];
+    MirrorBlob& m = frame_order_[side][mirror_count_[side]];
+    const MirrorGeometry& g = geometry_[side];
+    const Eigen::Vector2d n = undistortBlob({blob.x, blob.y}, &m.jacobian_inv_t);
+    if (!n.allFinite()) continue;
+    ++mirror_count_[side];
+    m.ideal = camera_.normalisedToIdealPixel(n);
+    m.ray_direction = unit(mirror(side).reflectDirection(Eigen::Vector3d(n.x(), n.y(), 1.0)));
+    m.direction_dot_centre = m.ray_direction.dot(g.virtual_centre);
+    m.index = static_cast<std::int32_t>(i);
+    m.colour = blob.colour_class;
+    if (!pencilKey(g, m.ideal, &m.key)) {
+      m.key = -kInf;
+      continue;
+    }
+    min_along[side] = std::min(min_along[side], (m.ideal - g.epipole).dot(g.axis));
+    key_min[side] = std::min(key_min[side], m.key);
+    key_max[side] = std::max(key_max[side], m.key);
+  }
+  // Keyed blobs into (colour, pencil-coordinate bin) cells by a counting sort (stable: frame order
+  // within a cell), then the blobs without a key, which every band query tests.
+  num_cells_ = static_cast<std::size_t>(colours) * kBins;
+  for (int side = 0; side < 2; ++side) {
+    const std::vector<MirrorBlob>& blobs = frame_order_[side];
+    const std::int32_t count = mirror_count_[side];
+    inv_min_along_[side] = 1.0 / min_along[side];  // 0 when no blob has a pencil coordinate
+    key_min_[side] = key_min[side];
+    bin_scale_[side] = key_max[side] > key_min[side] ? (kBins - 1e-9) / (key_max[side] - key_min[side]) : 0.0;
+    std::vector<std::int32_t>& cells = cell_start_[side];
+    if (cells.size() < num_cells_ + 1) cells.resize(num_cells_ + 1);
+    std::fill(cells.begin(), cells.begin() + num_cells_ + 1, 0);
+    if (blob_cell_.size() < static_cast<std::size_t>(count)) blob_cell_.resize(count);
+    for (std::int32_t i = 0; i < count; ++i) {
+      blob_cell_[i] = blobs[i].key != -kInf ? static_cast<std::int32_t>(cellOf(side, blobs[i].colour, blobs[i].key)) : -1;
+      if (blob_cell_[i] >= 0) ++cells[blob_cell_[i] + 1];
+    }
+    for (std::size_t c = 0; c < num_cells_; ++c) cells[c + 1] += cells[c];
+    std::vector<MirrorBlob>& sorted = mirror_blobs_[side];
+    if (sorted.size() < static_cast<std::size_t>(count)) sorted.resize(count);
+    cell_fill_.assign(cells.begin(), cells.begin() + num_cells_);
+    std::int32_t loose = cells[num_cells_];
+    loose_begin_[side] = loose;
+    for (std::int32_t i = 0; i < count; ++i) sorted[blob_cell_[i] >= 0 ? cell_fill_[blob_cell_[i]]++ : loose++] = blobs[i];
+    loose_end_[side] = loose;
+    stats_.unbucketed_blobs += loose - loose_begin_[side];
   }
 }
 
@@ -598,82 +665,10 @@ void CandidateTriangulator::triangulate(const BlobFrame& frame, CandidateFrame& 
   out.frame = frame.frame;
   out.candidates.clear();
   stats_ = TriangulationStats();
-
-  // Mirror blobs: undistort, key, bucket by colour (counting sort), then sort each bucket by key.
-  // Colour buckets only up to the largest class present; the blob arrays only grow (their
-  // elements are all overwritten), so that a frame allocates and clears nothing.
+  // Cells only up to the largest colour class present.
   int colours = 0;
   for (const Blob& blob : frame.blobs) colours = std::max(colours, blob.colour_class + 1);
-  std::array<std::array<std::int32_t, 257>, 2>& start = colour_start_;
-  for (int side = 0; side < 2; ++side) {
-    unbucketed_[side].clear();
-    std::fill(start[side].begin(), start[side].begin() + colours + 1, 0);
-  }
-  for (const Blob& blob : frame.blobs) {
-    if (blob.view == View::LeftMirror) ++start[0][blob.colour_class + 1];
-    if (blob.view == View::RightMirror) ++start[1][blob.colour_class + 1];
-  }
-  std::array<std::array<std::int32_t, 256>, 2> fill;
-  for (int side = 0; side < 2; ++side) {
-    for (int c = 0; c < colours; ++c) start[side][c + 1] += start[side][c];
-    for (int c = 0; c < colours; ++c) fill[side][c] = start[side][c];
-    mirror_count_[side] = start[side][colours];
-    if (mirror_blobs_[side].size() < static_cast<std::size_t>(mirror_count_[side])) mirror_blobs_[side].resize(mirror_count_[side]);
-    stats_.mirror_blobs[side] = mirror_count_[side];
-  }
-  for (std::size_t i = 0; i < frame.blobs.size(); ++i) {
-    const Blob& blob = frame.blobs[i];
-    if (blob.view == View::Frontal) {
-      ++stats_.frontal_blobs;
-      continue;
-    }
-    const int side = blob.view == View::LeftMirror ? 0 : 1;
-    if (blob.view != View::LeftMirror && blob.view != View::RightMirror) continue;
-    MirrorBlob& m = mirror_blobs_[side][fill[side][blob.colour_class]++];
-    m.normalised = undistortBlob({blob.x, blob.y}, &m.jacobian_inv_t);
-    m.ideal = camera_.normalisedToIdealPixel(m.normalised);
-    m.ray_direction = mirror(side).reflectDirection(Eigen::Vector3d(m.normalised.x(), m.normalised.y(), 1.0)).normalized();
-    m.direction_dot_centre = m.ray_direction.dot(geometry_[side].virtual_centre);
-    m.index = static_cast<std::int32_t>(i);
-    m.colour = blob.colour_class;
-    if (!m.normalised.allFinite() || !pencilKey(geometry_[side], m.ideal, &m.key)) m.key = -kInf;
-  }
-  for (int side = 0; side < 2; ++side) {
-    const std::vector<MirrorBlob>& blobs = mirror_blobs_[side];
-    const std::int32_t count = mirror_count_[side];
-    // Keyed blobs into (colour, pencil-coordinate bin) cells by a counting sort: a band query is
-    // then one or two cells, found by arithmetic instead of a search.
-    const MirrorGeometry& g = geometry_[side];
-    double min_along = kInf, key_min = kInf, key_max = -kInf;
-    for (std::int32_t i = 0; i < count; ++i) {
-      const MirrorBlob& m = blobs[i];
-      if (m.key == -kInf) {
-        if (m.normalised.allFinite()) unbucketed_[side].push_back(i);  // tested against every band
-        continue;
-      }
-      min_along = std::min(min_along, (m.ideal - g.epipole).dot(g.axis));
-      key_min = std::min(key_min, m.key);
-      key_max = std::max(key_max, m.key);
-    }
-    inv_min_along_[side] = 1.0 / min_along;  // 0 when no blob has a pencil coordinate
-    key_min_[side] = key_min;
-    bin_scale_[side] = key_max > key_min ? (kBins - 1e-9) / (key_max - key_min) : 0.0;
-    std::vector<std::int32_t>& cells = cell_start_[side];
-    const std::size_t num_cells = static_cast<std::size_t>(colours) * kBins;
-    if (cells.size() < num_cells + 1) cells.resize(num_cells + 1);
-    std::fill(cells.begin(), cells.begin() + num_cells + 1, 0);
-    for (std::int32_t i = 0; i < count; ++i) {
-      if (blobs[i].key != -kInf) ++cells[cellOf(side, blobs[i].colour, blobs[i].key) + 1];
-    }
-    for (std::size_t c = 0; c < num_cells; ++c) cells[c + 1] += cells[c];
-    std::vector<SortKey>& keys = sorted_[side];
-    if (keys.size() < static_cast<std::size_t>(count)) keys.resize(count);
-    cell_fill_.assign(cells.begin(), cells.begin() + num_cells);
-    for (std::int32_t i = 0; i < count; ++i) {
-      if (blobs[i].key != -kInf) keys[cell_fill_[cellOf(side, blobs[i].colour, blobs[i].key)]++] = {blobs[i].key, i};
-    }
-    stats_.unbucketed_blobs += static_cast<int>(unbucketed_[side].size());
-  }
+  prepareMirrorBlobs(frame, colours);
 
   const double consistency_px = options_.three_view_max_px > 0.0 ? options_.three_view_max_px : options_.band_px;
   // (8 ε)², ε the allowed angular residual of a 3-ray candidate.
@@ -683,6 +678,7 @@ void CandidateTriangulator::triangulate(const BlobFrame& frame, CandidateFrame& 
   for (std::size_t fi = 0; fi < frame.blobs.size(); ++fi) {
     const Blob& blob = frame.blobs[fi];
     if (blob.view != View::Frontal) continue;
+    ++stats_.frontal_blobs;
     const Eigen::Vector2d n = undistortBlob({blob.x, blob.y}, nullptr);
     if (!n.allFinite()) continue;
     const Ray front = frontalRay(n);
@@ -693,46 +689,46 @@ void CandidateTriangulator::triangulate(const BlobFrame& frame, CandidateFrame& 
       partners_[side].clear();
       // Any depth near the face gives a point of the line; a ray missing the face box yields pairs
       // that the box check drops.
-      findPartners(side, p, s_ref, blob.colour_class, &hits_[side]);
-      for (std::int32_t mi : hits_[side]) {
+      forEachInBand(side, p, s_ref, blob.colour_class, [&](std::int32_t mi) {
         const MirrorBlob& m = mirror_blobs_[side][mi];
         ++stats_.in_band_pairs;
         Eigen::Vector3d X;
         double rms = 0.0;
         if (!triangulateFrontMirror(front.direction, front_dot_centre[side], m.ray_direction, m.direction_dot_centre,
                                     geometry_[side].virtual_centre, &X, &rms)) {
-          continue;
+          return;
         }
         // In front of the mirror (a point behind it is not seen in it).
-        if (!(geometry_[side].normal.dot(X) + geometry_[side].distance > 0.0)) continue;
+        if (!(geometry_[side].normal.dot(X) + geometry_[side].distance > 0.0)) return;
         partners_[side].push_back({mi, X});
         if (!search_box_.contains(X)) {
           ++stats_.outside_face_box;
-          continue;
+          return;
         }
-        Candidate c;
+        Candidate& c = out.candidates.emplace_back();
         c.position = X;
         c.colour_class = blob.colour_class;
         c.mirrors = side == 0 ? kMirrorLeftBit : kMirrorRightBit;
         c.frontal_blob = static_cast<std::int32_t>(fi);
         (side == 0 ? c.left_blob : c.right_blob) = m.index;
         c.residual = rms;
-        out.candidates.push_back(c);
         ++stats_.two_view;
-      }
+      });
     }
     if (!options_.three_view) continue;
     for (const Partner& l : partners_[0]) {
+      // Cheap rejection first. When the three rays are consistent (each within ε of the point), the
+      // right ray passes the front-left point within (1 + 1/sin(θ/2))·ε, θ the angle between the
+      // frontal and left rays: under 8ε for views over 17° apart (measured: at most 3.4ε).
+      const Eigen::Vector3d v = l.point - geometry_[1].virtual_centre;
+      const double v2 = v.squaredNorm();
       for (const Partner& r : partners_[1]) {
-        const Ray rays[3] = {front, {geometry_[0].virtual_centre, mirror_blobs_[0][l.mirror_blob].ray_direction},
-                             {geometry_[1].virtual_centre, mirror_blobs_[1][r.mirror_blob].ray_direction}};
-        // Cheap rejection first. When the three rays are consistent (each within ε of the point), the
-        // right ray passes the front-left point within (1 + 1/sin(θ/2))·ε, θ the angle between the
-        // frontal and left rays: under 8ε for views over 17° apart (measured: at most 3.4ε).
-        const Eigen::Vector3d v = l.point - rays[2].origin;
-        const double along = v.dot(rays[2].direction);
-        const double miss2 = v.squaredNorm() - along * along;
+        const Eigen::Vector3d& right_direction = mirror_blobs_[1][r.mirror_blob].ray_direction;
+        const double along = v.dot(right_direction);
+        const double miss2 = v2 - along * along;
         if (!(along > 0.0) || miss2 > prefilter2 * along * along) continue;
+        const Ray rays[3] = {front, {geometry_[0].virtual_centre, mirror_blobs_[0][l.mirror_blob].ray_direction},
+                             {geometry_[1].virtual_centre, right_direction}};
         Eigen::Vector3d X;
         if (!solveWeighted3(rays, 0.5 * (l.point + r.point), &X)) continue;
         // Every ray in front and within the angle consistency_px / focal of X (squared, no division).
@@ -748,7 +744,7 @@ void CandidateTriangulator::triangulate(const BlobFrame& frame, CandidateFrame& 
         if (!consistent) continue;
         const double rms = std::sqrt(sum / 3.0);
         if (!search_box_.contains(X)) continue;
-        Candidate c;
+        Candidate& c = out.candidates.emplace_back();
         c.position = X;
         c.colour_class = blob.colour_class;
         c.mirrors = kMirrorLeftBit | kMirrorRightBit;
@@ -756,7 +752,6 @@ void CandidateTriangulator::triangulate(const BlobFrame& frame, CandidateFrame& 
         c.left_blob = mirror_blobs_[0][l.mirror_blob].index;
         c.right_blob = mirror_blobs_[1][r.mirror_blob].index;
         c.residual = rms;
-        out.candidates.push_back(c);
         ++stats_.three_view;
       }
     }
