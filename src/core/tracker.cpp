@@ -34,10 +34,18 @@ constexpr std::uint32_t kRelockFrames = 15;
 constexpr double kSeedRivalRatio = 1.6;
 constexpr int kMaxPropagationRounds = 12;
 
-std::uint32_t hashCell(std::int64_t x, std::int64_t y, std::int64_t z, std::uint32_t mask) {
+// Same-colour candidates share a bucket only with their own colour: every query is for one colour.
+std::uint32_t hashCell(std::int64_t x, std::int64_t y, std::int64_t z, std::uint8_t colour, std::uint32_t mask) {
   const std::uint64_t h = static_cast<std::uint64_t>(x) * 73856093ull ^ static_cast<std::uint64_t>(y) * 19349663ull ^
-                          static_cast<std::uint64_t>(z) * 83492791ull;
+                          static_cast<std::uint64_t>(z) * 83492791ull ^ static_cast<std::uint64_t>(colour) * 2654435761ull;
   return static_cast<std::uint32_t>(h ^ (h >> 29)) & mask;
+}
+
+// floor(x) as an integer for finite x in range, without the libm call std::floor is on x86-64
+// without SSE4.1 (several per query).
+std::int64_t floorToInt(double x) {
+  const std::int64_t t = static_cast<std::int64_t>(x);  // towards zero
+  return static_cast<double>(t) > x ? t - 1 : t;
 }
 
 std::uint8_t viewsOf(const Candidate& c) {
@@ -121,16 +129,19 @@ void MarkerTracker::buildCandidateGrid(const CandidateFrame& frame) {
   const std::uint32_t mask = table - 1;
   cell_start_.assign(table + 1, 0);
   candidate_cell_.resize(m);
+  candidate_items_.resize(m);
   const double inv_cell = 0.5 / params_.search_radius;
   for (std::size_t c = 0; c < m; ++c) {
-    const Eigen::Vector3d& p = frame.candidates[c].position;
+    const Candidate& cand = frame.candidates[c];
+    const Eigen::Vector3d& p = cand.position;
     if (!p.allFinite()) {
       candidate_cell_[c] = table;  // never found
       continue;
     }
-    const std::uint32_t cell = hashCell(static_cast<std::int64_t>(std::floor(p.x() * inv_cell)),
-                                        static_cast<std::int64_t>(std::floor(p.y() * inv_cell)),
-                                        static_cast<std::int64_t>(std::floor(p.z() * inv_cell)), mask);
+    GridItem& item = candidate_items_[c];
+    item = {floorToInt(p.x() * inv_cell), floorToInt(p.y() * inv_cell), floorToInt(p.z() * inv_cell),
+            static_cast<std::uint32_t>(c), cand.colour_class};
+    const std::uint32_t cell = hashCell(item.x, item.y, item.z, item.colour, mask);
     candidate_cell_[c] = cell;
     ++cell_start_[cell + 1];
   }
@@ -139,35 +150,31 @@ void MarkerTracker::buildCandidateGrid(const CandidateFrame& frame) {
   std::vector<std::uint32_t>& fill = blob_scratch_;
   fill.assign(cell_start_.begin(), cell_start_.end() - 1);
   for (std::size_t c = 0; c < m; ++c) {
-    if (candidate_cell_[c] < table) cell_items_[fill[candidate_cell_[c]]++] = static_cast<std::uint32_t>(c);
+    if (candidate_cell_[c] < table) cell_items_[fill[candidate_cell_[c]]++] = candidate_items_[c];
   }
   grid_mask_ = mask;
 }
 
 template <typename Visit>
-void MarkerTracker::forEachNear(const Eigen::Vector3d& p, double radius, Visit&& visit) const {
+void MarkerTracker::forEachNear(const Eigen::Vector3d& p, double radius, std::uint8_t colour, Visit&& visit) const {
   // Cells are twice the gate, so a cube [p - r, p + r] with r <= 2 gates meets at most 3 cells per
   // axis (2 for r <= 1 gate).
   const double inv_cell = 0.5 / params_.search_radius;
   const double r = std::min(radius, kMaxGateScale * params_.search_radius);
-  const std::int64_t lo[3] = {static_cast<std::int64_t>(std::floor((p.x() - r) * inv_cell)),
-                              static_cast<std::int64_t>(std::floor((p.y() - r) * inv_cell)),
-                              static_cast<std::int64_t>(std::floor((p.z() - r) * inv_cell))};
-  const std::int64_t hi[3] = {static_cast<std::int64_t>(std::floor((p.x() + r) * inv_cell)),
-                              static_cast<std::int64_t>(std::floor((p.y() + r) * inv_cell)),
-                              static_cast<std::int64_t>(std::floor((p.z() + r) * inv_cell))};
-  // Distinct cells may hash alike; a bucket visited twice would list its candidates twice.
-  std::uint32_t seen[27];
-  int num_seen = 0;
+  const std::int64_t lo[3] = {floorToInt((p.x() - r) * inv_cell), floorToInt((p.y() - r) * inv_cell),
+                              floorToInt((p.z() - r) * inv_cell)};
+  const std::int64_t hi[3] = {floorToInt((p.x() + r) * inv_cell), floorToInt((p.y() + r) * inv_cell),
+                              floorToInt((p.z() + r) * inv_cell)};
+  // Distinct cells (or colours) may hash alike: a bucket's items are matched to the cell visited,
+  // so that each candidate is visited once, from its own cell.
   for (std::int64_t x = lo[0]; x <= hi[0]; ++x) {
     for (std::int64_t y = lo[1]; y <= hi[1]; ++y) {
       for (std::int64_t z = lo[2]; z <= hi[2]; ++z) {
-        const std::uint32_t cell = hashCell(x, y, z, grid_mask_);
-        bool again = false;
-        for (int k = 0; k < num_seen; ++k) again = again || seen[k] == cell;
-        if (again) continue;
-        seen[num_seen++] = cell;
-        for (std::uint32_t k = cell_start_[cell]; k < cell_start_[cell + 1]; ++k) visit(cell_items_[k]);
+        const std::uint32_t cell = hashCell(x, y, z, colour, grid_mask_);
+        for (std::uint32_t k = cell_start_[cell]; k < cell_start_[cell + 1]; ++k) {
+          const GridItem& item = cell_items_[k];
+          if (item.z == z && item.y == y && item.x == x && item.colour == colour) visit(item.candidate);
+        }
       }
     }
   }
@@ -182,10 +189,8 @@ void MarkerTracker::associate(const CandidateFrame& frame) {
     if (!reliable_[i]) continue;
     const std::uint8_t colour = layout_.markers[i].colour_class;
     const Eigen::Vector3d& p = predicted_[i];
-    forEachNear(p, params_.search_radius, [&](std::uint32_t c) {
-      const Candidate& cand = frame.candidates[c];
-      if (cand.colour_class != colour) return;
-      const double d2 = (cand.position - p).squaredNorm();
+    forEachNear(p, params_.search_radius, colour, [&](std::uint32_t c) {
+      const double d2 = (frame.candidates[c].position - p).squaredNorm();
       if (d2 <= r2) pairs_.push_back({d2, static_cast<std::uint32_t>(i), c});
     });
   }
@@ -323,10 +328,9 @@ std::size_t MarkerTracker::propagate(const CandidateFrame& frame, bool all) {
     const Eigen::Vector3d& p = reprediction_[i];
     const std::uint8_t colour = layout_.markers[i].colour_class;
     retry_.clear();
-    forEachNear(p, params_.search_radius, [&](std::uint32_t c) {
-      const Candidate& cand = frame.candidates[c];
-      if (candidate_used_[c] || cand.colour_class != colour) return;
-      const double d2 = (cand.position - p).squaredNorm();
+    forEachNear(p, params_.search_radius, colour, [&](std::uint32_t c) {
+      if (candidate_used_[c]) return;
+      const double d2 = (frame.candidates[c].position - p).squaredNorm();
       if (d2 <= r2) retry_.push_back({d2, i, c});
     });
     std::sort(retry_.begin(), retry_.end(), [](const Pair& a, const Pair& b) { return a.distance < b.distance; });
@@ -376,10 +380,8 @@ std::size_t MarkerTracker::seed(const CandidateFrame& frame, bool gap, bool judg
     const double g2 = gate * gate;
     const std::uint8_t colour = layout_.markers[i].colour_class;
     const Eigen::Vector3d& p = predicted_[i];
-    forEachNear(p, gate, [&](std::uint32_t c) {
-      const Candidate& cand = frame.candidates[c];
-      if (cand.colour_class != colour) return;
-      const double d2 = (cand.position - p).squaredNorm();
+    forEachNear(p, gate, colour, [&](std::uint32_t c) {
+      const double d2 = (frame.candidates[c].position - p).squaredNorm();
       if (d2 > g2) return;
       // Used candidates count as rivals too: a candidate near a tracked marker is not this one's.
       marker_best_[i].offer(d2, static_cast<std::int32_t>(c));
@@ -544,10 +546,9 @@ MarkerFrame MarkerTracker::process(const CandidateFrame& frame) {
       if (assigned_[i] >= 0 || jf_[i] < 0.0) continue;
       retry_.clear();
       const std::uint8_t colour = layout_.markers[i].colour_class;
-      forEachNear(predicted_[i], params_.search_radius, [&](std::uint32_t c) {
-        const Candidate& cand = frame.candidates[c];
-        if (candidate_used_[c] || cand.colour_class != colour) return;
-        const double d2 = (cand.position - predicted_[i]).squaredNorm();
+      forEachNear(predicted_[i], params_.search_radius, colour, [&](std::uint32_t c) {
+        if (candidate_used_[c]) return;
+        const double d2 = (frame.candidates[c].position - predicted_[i]).squaredNorm();
         if (d2 <= r2) retry_.push_back({d2, static_cast<std::uint32_t>(i), c});
       });
       std::sort(retry_.begin(), retry_.end(), [](const Pair& a, const Pair& b) { return a.distance < b.distance; });

@@ -71,8 +71,10 @@ class MarkerTracker {
  private:
   void buildCandidateGrid(const CandidateFrame& frame);
   void associate(const CandidateFrame& frame);
+  // Calls visit(candidate index) for each candidate of the colour within `radius` (at most two
+  // gates) of p per axis, once each.
   template <typename Visit>
-  void forEachNear(const Eigen::Vector3d& p, double radius, Visit&& visit) const;
+  void forEachNear(const Eigen::Vector3d& p, double radius, std::uint8_t colour, Visit&& visit) const;
   bool isValid(std::size_t i, const Eigen::Vector3d& position, double* jf) const;
   void updateSimilarity();
   std::uint32_t similarNeighbours(std::size_t i) const;
@@ -116,7 +118,13 @@ class MarkerTracker {
   std::vector<double> jf_;
   std::vector<std::uint8_t> candidate_used_;
   std::vector<std::uint32_t> cell_start_;   // spatial hash of the candidates (counting sort)
-  std::vector<std::uint32_t> cell_items_;
+  struct GridItem {
+    std::int64_t x, y, z;  // the candidate's cell
+    std::uint32_t candidate;
+    std::uint8_t colour;
+  };
+  std::vector<GridItem> cell_items_;        // by cell
+  std::vector<GridItem> candidate_items_;   // by candidate
   std::vector<std::uint32_t> candidate_cell_;
   struct Pair { double distance; std::uint32_t marker; std::uint32_t candidate; };
   std::vector<Pair> pairs_;
