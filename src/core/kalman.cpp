@@ -120,18 +120,34 @@ void ConstantVelocityKalman::predict(double dt) {
                                 std::to_string(dt));
   }
   if (!initialised_) return;
-  // x^- = F x and P^- = F P F^T + Q with F = [1 dt; 0 1], written out (once per marker axis and
-  // frame: the tracker's most frequent call).
   x_(0) += dt * x_(1);
-  const Eigen::Matrix2d Q = processNoise(q_, dt);
-  const double p00 = P_(0, 0), p01 = 0.5 * (P_(0, 1) + P_(1, 0)), p11 = P_(1, 1);
-  const double c01 = p01 + dt * p11 + Q(0, 1);
-  P_(0, 0) = p00 + dt * (2.0 * p01 + dt * p11) + Q(0, 0);
-  P_(0, 1) = c01;
-  P_(1, 0) = c01;
-  P_(1, 1) = p11 + Q(1, 1);
+  predictCovariance(&P_, q_, dt);
   since_update_ += dt;
   if (params_.angular) x_(0) = wrapAngle(x_(0));
+}
+
+void ConstantVelocityKalman::predictCovariance(Covariance* P, double q, double dt) {
+  // P^- = F P F^T + Q with F = [1 dt; 0 1], written out (once per marker and frame: the tracker's
+  // most frequent call).
+  const Eigen::Matrix2d Q = processNoise(q, dt);
+  Covariance& p = *P;
+  const double p00 = p(0, 0), p01 = 0.5 * (p(0, 1) + p(1, 0)), p11 = p(1, 1);
+  const double c01 = p01 + dt * p11 + Q(0, 1);
+  p(0, 0) = p00 + dt * (2.0 * p01 + dt * p11) + Q(0, 0);
+  p(0, 1) = c01;
+  p(1, 0) = c01;
+  p(1, 1) = p11 + Q(1, 1);
+}
+
+Eigen::Vector2d ConstantVelocityKalman::updateCovariance(Covariance* P, double R) {
+  const double S = (*P)(0, 0) + R;           // S = H P^- H^T + R
+  const Eigen::Vector2d K = P->col(0) / S;  // K = P^- H^T S^-1
+  // Joseph form: P^+ = (I - K H) P^- (I - K H)^T + K R K^T
+  Eigen::Matrix2d IKH = Eigen::Matrix2d::Identity();
+  IKH.col(0) -= K;
+  const Eigen::Matrix2d P_joseph = IKH * (*P) * IKH.transpose() + K * R * K.transpose();
+  *P = 0.5 * (P_joseph + P_joseph.transpose());
+  return K;
 }
 
 double ConstantVelocityKalman::innovation(double z) const {
@@ -159,13 +175,7 @@ KalmanUpdateResult ConstantVelocityKalman::updateImpl(double z, bool apply_gate)
     return KalmanUpdateResult::RejectedGate;
   }
 
-  const Eigen::Vector2d K = P_.col(0) / S;  // K = P^- H^T S^-1
-  x_ += K * nu;
-  // Joseph form: P^+ = (I - K H) P^- (I - K H)^T + K R K^T
-  Eigen::Matrix2d IKH = Eigen::Matrix2d::Identity();
-  IKH.col(0) -= K;
-  const Eigen::Matrix2d P_joseph = IKH * P_ * IKH.transpose() + K * R_ * K.transpose();
-  P_ = 0.5 * (P_joseph + P_joseph.transpose());
+  x_ += updateCovariance(&P_, R_) * nu;
   if (params_.angular) x_(0) = wrapAngle(x_(0));
 
   last_nu_ = nu;
@@ -263,6 +273,44 @@ Eigen::Vector3d ConstantVelocityKalman3::predictedPosition(double dt) const {
 
 Eigen::Vector3d ConstantVelocityKalman3::positionVariance() const {
   return {axes_[0].positionVariance(), axes_[1].positionVariance(), axes_[2].positionVariance()};
+}
+
+// ---- IsotropicConstantVelocityKalman3 --------------------------------------------------------
+
+IsotropicConstantVelocityKalman3::IsotropicConstantVelocityKalman3(const ConstantVelocityKalmanParams& params)
+    : R_(params.measurement_variance), q_(params.process_noise_density),
+      initial_velocity_variance_(params.initial_velocity_variance) {
+  validate(params);
+  if (params.gate_sigma != 0.0 || params.angular || params.adaptive.enabled) {
+    throw std::invalid_argument("IsotropicConstantVelocityKalman3: no gate, angles or adaptive noise");
+  }
+}
+
+void IsotropicConstantVelocityKalman3::reset(const Eigen::Vector3d& position, const Eigen::Vector3d& velocity) {
+  position_ = position;
+  velocity_ = velocity;
+  P_ << R_, 0.0, 0.0, initial_velocity_variance_;
+  initialised_ = position.allFinite() && velocity.allFinite();
+}
+
+void IsotropicConstantVelocityKalman3::predict(double dt) {
+  if (!std::isfinite(dt) || dt < 0.0) {
+    throw std::invalid_argument("IsotropicConstantVelocityKalman3::predict: dt must be finite and >= 0, got " +
+                                std::to_string(dt));
+  }
+  if (!initialised_) return;
+  position_ += dt * velocity_;
+  ConstantVelocityKalman::predictCovariance(&P_, q_, dt);
+}
+
+KalmanUpdateResult IsotropicConstantVelocityKalman3::update(const Eigen::Vector3d& z) {
+  if (!initialised_) return KalmanUpdateResult::NotInitialised;
+  if (!z.allFinite()) return KalmanUpdateResult::RejectedNonFinite;
+  const Eigen::Vector3d nu = z - position_;
+  const Eigen::Vector2d K = ConstantVelocityKalman::updateCovariance(&P_, R_);
+  position_ += K(0) * nu;
+  velocity_ += K(1) * nu;
+  return KalmanUpdateResult::Accepted;
 }
 
 }  // namespace core

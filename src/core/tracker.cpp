@@ -86,7 +86,7 @@ MarkerTracker::MarkerTracker(const MarkerLayout& layout, const TrackerParams& pa
   filter.measurement_variance = params.measurement_sigma * params.measurement_sigma;
   filter.process_noise_density = params.process_noise;
   filter.initial_velocity_variance = kInitialVelocitySigma * kInitialVelocitySigma;
-  tracks_.assign(n, ConstantVelocityKalman3(filter));
+  tracks_.assign(n, IsotropicConstantVelocityKalman3(filter));
   dissimilarity_.assign(n * static_cast<std::size_t>(params.neighbours.max_neighbours), 0.0f);
   similarity_samples_.assign(n, 0u);
   missing_for_.assign(n, 0);

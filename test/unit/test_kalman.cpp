@@ -262,3 +262,40 @@ TEST(Kalman3, JointGateAndPerAxisUpdate) {
   EXPECT_EQ(kf.update(Eigen::Vector3d(NAN, 0, 0)), KalmanUpdateResult::RejectedNonFinite);
   EXPECT_EQ(kf.update(before + 1.5 * sd, 3.0), KalmanUpdateResult::Accepted);
 }
+
+TEST(Kalman3, IsotropicFilterEqualsThePerAxisOneExactly) {
+  // The tracker's shared-covariance filter must give the per-axis filter's numbers, not close ones.
+  ConstantVelocityKalmanParams p;
+  p.measurement_variance = 0.0003 * 0.0003;
+  p.process_noise_density = 2.0;
+  p.initial_velocity_variance = 0.05 * 0.05;
+  ConstantVelocityKalman3 per_axis(p);
+  IsotropicConstantVelocityKalman3 shared(p);
+  EXPECT_EQ(shared.update(Eigen::Vector3d::Zero()), KalmanUpdateResult::NotInitialised);
+  std::mt19937 rng(7);
+  std::uniform_real_distribution<double> u(-0.01, 0.01), step(0.0, 0.1);
+  const Eigen::Vector3d start(0.01, -0.02, 0.5);
+  per_axis.reset(start);
+  shared.reset(start);
+  for (int k = 0; k < 500; ++k) {
+    const double dt = k % 50 == 7 ? 0.0 : step(rng);
+    per_axis.predict(dt);
+    shared.predict(dt);
+    const Eigen::Vector3d z = shared.position() + Eigen::Vector3d(u(rng), u(rng), u(rng));
+    if (k % 40 == 39) {
+      per_axis.reset(z, 0.5 * per_axis.velocity());
+      shared.reset(z, 0.5 * shared.velocity());
+    } else if (k % 9 != 4) {
+      ASSERT_EQ(per_axis.update(z), KalmanUpdateResult::Accepted);
+      ASSERT_EQ(shared.update(z), KalmanUpdateResult::Accepted);
+    }
+    ASSERT_EQ(per_axis.position(), shared.position()) << "step " << k;
+    ASSERT_EQ(per_axis.velocity(), shared.velocity()) << "step " << k;
+    for (int a = 0; a < 3; ++a) ASSERT_EQ(per_axis.axis(a).covariance(), shared.axisCovariance()) << "step " << k;
+  }
+  EXPECT_EQ(shared.update(Eigen::Vector3d(NAN, 0.0, 0.0)), KalmanUpdateResult::RejectedNonFinite);
+  EXPECT_THROW(shared.predict(-1.0), std::invalid_argument);
+  ConstantVelocityKalmanParams gated = p;
+  gated.gate_sigma = 3.0;
+  EXPECT_THROW(IsotropicConstantVelocityKalman3{gated}, std::invalid_argument);
+}

@@ -125,6 +125,10 @@ class ConstantVelocityKalman {
 
   static Eigen::Matrix2d transition(double dt);
   static Eigen::Matrix2d processNoise(double q, double dt);
+  // P^- = F P F^T + Q(q, dt).
+  static void predictCovariance(Covariance* P, double q, double dt);
+  // Joseph-form update of P for a position measurement of variance R; returns the gain K.
+  static Eigen::Vector2d updateCovariance(Covariance* P, double R);
 
  private:
   friend class ConstantVelocityKalman3;
@@ -176,6 +180,37 @@ class ConstantVelocityKalman3 {
 
  private:
   std::array<ConstantVelocityKalman, 3> axes_;
+};
+
+// A 3D point as three axes with the same parameters that are always predicted and measured
+// together (the tracker's markers): their covariances then stay equal, so one 2x2 covariance and
+// one gain serve all three - the same arithmetic as ConstantVelocityKalman3, a third of the work.
+// No gate, no angles, no adaptive noise (the constructor throws std::invalid_argument for them).
+class IsotropicConstantVelocityKalman3 {
+ public:
+  explicit IsotropicConstantVelocityKalman3(const ConstantVelocityKalmanParams& params = {});
+
+  // P = diag(R, initial_velocity_variance) per axis. Non-finite values leave the filter not
+  // initialised: predict() does nothing and update() returns NotInitialised.
+  void reset(const Eigen::Vector3d& position, const Eigen::Vector3d& velocity = Eigen::Vector3d::Zero());
+  bool initialised() const { return initialised_; }
+  // dt >= 0 (throws std::invalid_argument otherwise).
+  void predict(double dt);
+  KalmanUpdateResult update(const Eigen::Vector3d& z);
+
+  const Eigen::Vector3d& position() const { return position_; }
+  const Eigen::Vector3d& velocity() const { return velocity_; }
+  // Each axis' [position, velocity] covariance.
+  const Eigen::Matrix2d& axisCovariance() const { return P_; }
+
+ private:
+  Eigen::Vector3d position_ = Eigen::Vector3d::Zero();
+  Eigen::Vector3d velocity_ = Eigen::Vector3d::Zero();
+  Eigen::Matrix2d P_ = Eigen::Matrix2d::Identity();
+  double R_;
+  double q_;
+  double initial_velocity_variance_;
+  bool initialised_ = false;
 };
 
 }  // namespace core

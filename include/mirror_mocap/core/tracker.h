@@ -102,7 +102,7 @@ class MarkerTracker {
   std::vector<std::uint8_t> is_head_;
 
   // Per-marker state across frames.
-  std::vector<ConstantVelocityKalman3> tracks_;
+  std::vector<IsotropicConstantVelocityKalman3> tracks_;
   std::vector<std::uint32_t> similarity_samples_;
   std::vector<float> dissimilarity_;        // per marker and neighbour slot: running mean ‖v_i - v_j‖²
   std::vector<std::uint32_t> missing_for_;  // frames since the last valid tracking
