@@ -87,7 +87,27 @@ MarkerTracker::MarkerTracker(const MarkerLayout& layout, const TrackerParams& pa
   filter.process_noise_density = params.process_noise;
   filter.initial_velocity_variance = kInitialVelocitySigma * kInitialVelocitySigma;
   tracks_.assign(n, IsotropicConstantVelocityKalman3(filter));
-  dissimilarity_.assign(n * static_cast<std::size_t>(params.neighbours.max_neighbours), 0.0f);
+  // Each unordered neighbour pair once: slot_pair_[i * stride + b] is the pair of marker i and its
+  // neighbour b.
+  const std::size_t stride = static_cast<std::size_t>(params.neighbours.max_neighbours);
+  std::vector<std::array<std::uint32_t, 3>> slots;  // lower index, higher index, i * stride + b
+  for (std::size_t i = 0; i < n; ++i) {
+    const std::vector<Neighbour>& list = model_.neighbours(i);
+    for (std::size_t b = 0; b < list.size(); ++b) {
+      const std::uint32_t j = list[b].index;
+      slots.push_back({std::min(static_cast<std::uint32_t>(i), j), std::max(static_cast<std::uint32_t>(i), j),
+                       static_cast<std::uint32_t>(i * stride + b)});
+    }
+  }
+  std::sort(slots.begin(), slots.end());
+  slot_pair_.assign(n * stride, 0u);
+  for (std::size_t k = 0; k < slots.size(); ++k) {
+    if (k == 0 || slots[k][0] != slots[k - 1][0] || slots[k][1] != slots[k - 1][1]) {
+      similarity_pairs_.push_back({slots[k][0], slots[k][1]});
+    }
+    slot_pair_[slots[k][2]] = static_cast<std::uint32_t>(similarity_pairs_.size() - 1);
+  }
+  dissimilarity_.assign(similarity_pairs_.size(), 0.0f);
   similarity_samples_.assign(n, 0u);
   missing_for_.assign(n, 0);
   lost_for_.assign(n, 0);
@@ -215,20 +235,16 @@ bool MarkerTracker::isValid(std::size_t i, const Eigen::Vector3d& position, doub
 }
 
 void MarkerTracker::updateSimilarity() {
-  // Running mean of each neighbour's squared motion difference, over the frames where both are
-  // tracked: the neighbours that move like marker i, to estimate it from when it goes missing.
-  const std::size_t stride = static_cast<std::size_t>(params_.neighbours.max_neighbours);
+  // Running mean of each neighbour pair's squared motion difference, over the frames where both
+  // are tracked: the neighbours that move like marker i, to estimate it from when it goes missing.
   for (std::size_t i = 0; i < valid_.size(); ++i) {
-    if (!valid_[i] || is_head_[i]) continue;
-    const std::vector<Neighbour>& list = model_.neighbours(i);
-    float* d = &dissimilarity_[i * stride];
-    ++similarity_samples_[i];
-    for (std::size_t b = 0; b < list.size(); ++b) {
-      const std::uint32_t j = list[b].index;
-      if (!valid_[j]) continue;
-      const float d2 = static_cast<float>((motion_[i] - motion_[j]).squaredNorm());
-      d[b] += kSimilarityRate * (d2 - d[b]);
-    }
+    if (valid_[i] && !is_head_[i]) ++similarity_samples_[i];
+  }
+  for (std::size_t k = 0; k < similarity_pairs_.size(); ++k) {
+    const std::array<std::uint32_t, 2>& pair = similarity_pairs_[k];
+    if (!valid_[pair[0]] || !valid_[pair[1]]) continue;
+    const float d2 = static_cast<float>((motion_[pair[0]] - motion_[pair[1]]).squaredNorm());
+    dissimilarity_[k] += kSimilarityRate * (d2 - dissimilarity_[k]);
   }
 }
 
@@ -236,9 +252,9 @@ std::uint32_t MarkerTracker::similarNeighbours(std::size_t i) const {
   const std::vector<Neighbour>& list = model_.neighbours(i);
   const std::size_t count = list.size();
   if (count == 0) return 0;
-  const float* d = &dissimilarity_[i * static_cast<std::size_t>(params_.neighbours.max_neighbours)];
+  const std::uint32_t* pair = &slot_pair_[i * static_cast<std::size_t>(params_.neighbours.max_neighbours)];
   std::array<std::pair<float, int>, 32> order;
-  for (std::size_t b = 0; b < count; ++b) order[b] = {d[b], static_cast<int>(b)};
+  for (std::size_t b = 0; b < count; ++b) order[b] = {dissimilarity_[pair[b]], static_cast<int>(b)};
   const std::size_t kept = std::max<std::size_t>(1, static_cast<std::size_t>(std::lround(params_.neighbours.alpha * count)));
   std::nth_element(order.begin(), order.begin() + (kept - 1), order.begin() + count);
   std::uint32_t mask = 0;

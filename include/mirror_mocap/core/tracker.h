@@ -17,6 +17,7 @@
 
 #include <Eigen/Core>
 
+#include <array>
 #include <cstdint>
 #include <vector>
 
@@ -104,7 +105,10 @@ class MarkerTracker {
   // Per-marker state across frames.
   std::vector<IsotropicConstantVelocityKalman3> tracks_;
   std::vector<std::uint32_t> similarity_samples_;
-  std::vector<float> dissimilarity_;        // per marker and neighbour slot: running mean ‖v_i - v_j‖²
+  // Per neighbour pair (i, j): running mean ‖v_i - v_j‖², the same for both (one update per pair).
+  std::vector<float> dissimilarity_;
+  std::vector<std::array<std::uint32_t, 2>> similarity_pairs_;
+  std::vector<std::uint32_t> slot_pair_;    // per marker and neighbour slot: its pair
   std::vector<std::uint32_t> missing_for_;  // frames since the last valid tracking
   std::vector<std::uint32_t> lost_for_;     // consecutive frames without even an estimate
 
