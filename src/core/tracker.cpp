@@ -607,7 +607,9 @@ MarkerFrame MarkerTracker::process(const CandidateFrame& frame) {
         Eigen::Vector3d v;
         double s = 0.0;
         // The similarity history speaks of tracked neighbours only: later passes use them all.
-        const std::uint32_t preferred = pass == 0 && similarity_samples_[i] >= kMinSimilaritySamples ? similarNeighbours(i) : 0u;
+        // reacquire() found each untracked marker's similar neighbours, and updateSimilarity()
+        // changed nothing of an untracked marker.
+        const std::uint32_t preferred = pass == 0 ? preferred_[i] : 0u;
         if (pass > 0 && !relaxed) {
           int sources = 0;
           for (const Neighbour& nb : model_.neighbours(i)) sources += known[nb.index];
