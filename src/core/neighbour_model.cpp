@@ -70,34 +70,41 @@ NeighbourModel::NeighbourModel(const MarkerLayout& layout, const NeighbourParams
 double NeighbourModel::judge(std::size_t i, const Eigen::Vector3d& v, const std::vector<Eigen::Vector3d>& motions,
                              const std::vector<std::uint8_t>& usable, std::uint32_t* omega) const {
   const std::vector<Neighbour>& list = neighbours_[i];
-  // Uninitialised on purpose: filled up to `count` (this runs for every association).
-  struct Similarity {
-    double distance2;
-    int slot;
-  };
-  Similarity similarity[kMaxNeighbours];
+  // The usable neighbours in slot order. Uninitialised on purpose: filled up to `count` (this runs
+  // for every association).
+  double distance2[kMaxNeighbours];
+  std::uint32_t index[kMaxNeighbours];
+  std::uint8_t slot[kMaxNeighbours];
   int count = 0;
   for (std::size_t b = 0; b < list.size(); ++b) {
     const std::uint32_t j = list[b].index;
     if (!usable[j]) continue;
-    similarity[count++] = {(motions[j] - v).squaredNorm(), static_cast<int>(b)};
+    distance2[count] = (motions[j] - v).squaredNorm();
+    index[count] = j;
+    slot[count] = static_cast<std::uint8_t>(b);
+    ++count;
   }
   if (omega) *omega = 0;
   if (count < 2) return -1.0;
   // Ω: the α most similar neighbours, so that a neighbour's own tracking error or a motion
-  // discontinuity (upper vs lower lip) does not contaminate the sample.
+  // discontinuity (upper vs lower lip) does not contaminate the sample. A neighbour is in Ω when
+  // fewer than `kept` others are more similar (ties to the earlier slot). Counting comparisons
+  // takes more instructions than a selection (nth_element) but no unpredictable branches, and
+  // less time.
   const int m = std::max(2, static_cast<int>(params_.alpha * count + 0.5));
   const int kept = std::min(m, count);
-  std::nth_element(similarity, similarity + (kept - 1), similarity + count,
-                   [](const Similarity& a, const Similarity& b) { return a.distance2 < b.distance2; });
   Eigen::Vector3d sum = Eigen::Vector3d::Zero();
   Eigen::Vector3d sum_sq = Eigen::Vector3d::Zero();
   std::uint32_t mask = 0;
-  for (int s = 0; s < kept; ++s) {
-    const Eigen::Vector3d& u = motions[list[similarity[s].slot].index];
-    sum += u;
-    sum_sq += u.cwiseProduct(u);
-    mask |= 1u << similarity[s].slot;
+  for (int u = 0; u < count; ++u) {
+    int rank = 0;
+    for (int w = 0; w < u; ++w) rank += distance2[w] <= distance2[u];
+    for (int w = u + 1; w < count; ++w) rank += distance2[w] < distance2[u];
+    if (rank >= kept) continue;
+    const Eigen::Vector3d& motion = motions[index[u]];
+    sum += motion;
+    sum_sq += motion.cwiseProduct(motion);
+    mask |= 1u << slot[u];
   }
   const Eigen::Vector3d mean = sum / kept;
   const Eigen::Vector3d var = (sum_sq / kept - mean.cwiseProduct(mean)).cwiseMax(0.0);
