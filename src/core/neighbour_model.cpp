@@ -93,14 +93,19 @@ double NeighbourModel::judge(std::size_t i, const Eigen::Vector3d& v, const std:
   // less time.
   const int m = std::max(2, static_cast<int>(params_.alpha * count + 0.5));
   const int kept = std::min(m, count);
+  int rank[kMaxNeighbours] = {};  // how many neighbours are more similar
+  for (int u = 0; u < count; ++u) {
+    for (int w = u + 1; w < count; ++w) {
+      const int w_first = distance2[w] < distance2[u];
+      rank[u] += w_first;
+      rank[w] += 1 - w_first;
+    }
+  }
   Eigen::Vector3d sum = Eigen::Vector3d::Zero();
   Eigen::Vector3d sum_sq = Eigen::Vector3d::Zero();
   std::uint32_t mask = 0;
   for (int u = 0; u < count; ++u) {
-    int rank = 0;
-    for (int w = 0; w < u; ++w) rank += distance2[w] <= distance2[u];
-    for (int w = u + 1; w < count; ++w) rank += distance2[w] < distance2[u];
-    if (rank >= kept) continue;
+    if (rank[u] >= kept) continue;
     const Eigen::Vector3d& motion = motions[index[u]];
     sum += motion;
     sum_sq += motion.cwiseProduct(motion);
