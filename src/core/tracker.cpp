@@ -34,10 +34,18 @@ constexpr std::uint32_t kRelockFrames = 15;
 constexpr double kSeedRivalRatio = 1.6;
 constexpr int kMaxPropagationRounds = 12;
 
-std::uint32_t hashCell(std::int64_t x, std::int64_t y, std::int64_t z, std::uint32_t mask) {
+// Same-colour candidates share a bucket only with their own colour: every query is for one colour.
+std::uint32_t hashCell(std::int64_t x, std::int64_t y, std::int64_t z, std::uint8_t colour, std::uint32_t mask) {
   const std::uint64_t h = static_cast<std::uint64_t>(x) * 73856093ull ^ static_cast<std::uint64_t>(y) * 19349663ull ^
-                          static_cast<std::uint64_t>(z) * 83492791ull;
+                          static_cast<std::uint64_t>(z) * 83492791ull ^ static_cast<std::uint64_t>(colour) * 2654435761ull;
   return static_cast<std::uint32_t>(h ^ (h >> 29)) & mask;
+}
+
+// floor(x) as an integer for finite x in range, without the libm call std::floor is on x86-64
+// without SSE4.1 (several per query).
+std::int64_t floorToInt(double x) {
+  const std::int64_t t = static_cast<std::int64_t>(x);  // towards zero
+  return static_cast<double>(t) > x ? t - 1 : t;
 }
 
 std::uint8_t viewsOf(const Candidate& c) {
@@ -78,8 +86,28 @@ MarkerTracker::MarkerTracker(const MarkerLayout& layout, const TrackerParams& pa
   filter.measurement_variance = params.measurement_sigma * params.measurement_sigma;
   filter.process_noise_density = params.process_noise;
   filter.initial_velocity_variance = kInitialVelocitySigma * kInitialVelocitySigma;
-  tracks_.assign(n, ConstantVelocityKalman3(filter));
-  dissimilarity_.assign(n * static_cast<std::size_t>(params.neighbours.max_neighbours), 0.0f);
+  tracks_.assign(n, IsotropicConstantVelocityKalman3(filter));
+  // Each unordered neighbour pair once: slot_pair_[i * stride + b] is the pair of marker i and its
+  // neighbour b.
+  const std::size_t stride = static_cast<std::size_t>(params.neighbours.max_neighbours);
+  std::vector<std::array<std::uint32_t, 3>> slots;  // lower index, higher index, i * stride + b
+  for (std::size_t i = 0; i < n; ++i) {
+    const std::vector<Neighbour>& list = model_.neighbours(i);
+    for (std::size_t b = 0; b < list.size(); ++b) {
+      const std::uint32_t j = list[b].index;
+      slots.push_back({std::min(static_cast<std::uint32_t>(i), j), std::max(static_cast<std::uint32_t>(i), j),
+                       static_cast<std::uint32_t>(i * stride + b)});
+    }
+  }
+  std::sort(slots.begin(), slots.end());
+  slot_pair_.assign(n * stride, 0u);
+  for (std::size_t k = 0; k < slots.size(); ++k) {
+    if (k == 0 || slots[k][0] != slots[k - 1][0] || slots[k][1] != slots[k - 1][1]) {
+      similarity_pairs_.push_back({slots[k][0], slots[k][1]});
+    }
+    slot_pair_[slots[k][2]] = static_cast<std::uint32_t>(similarity_pairs_.size() - 1);
+  }
+  dissimilarity_.assign(similarity_pairs_.size(), 0.0f);
   similarity_samples_.assign(n, 0u);
   missing_for_.assign(n, 0);
   lost_for_.assign(n, 0);
@@ -121,16 +149,19 @@ void MarkerTracker::buildCandidateGrid(const CandidateFrame& frame) {
   const std::uint32_t mask = table - 1;
   cell_start_.assign(table + 1, 0);
   candidate_cell_.resize(m);
+  candidate_items_.resize(m);
   const double inv_cell = 0.5 / params_.search_radius;
   for (std::size_t c = 0; c < m; ++c) {
-    const Eigen::Vector3d& p = frame.candidates[c].position;
+    const Candidate& cand = frame.candidates[c];
+    const Eigen::Vector3d& p = cand.position;
     if (!p.allFinite()) {
       candidate_cell_[c] = table;  // never found
       continue;
     }
-    const std::uint32_t cell = hashCell(static_cast<std::int64_t>(std::floor(p.x() * inv_cell)),
-                                        static_cast<std::int64_t>(std::floor(p.y() * inv_cell)),
-                                        static_cast<std::int64_t>(std::floor(p.z() * inv_cell)), mask);
+    GridItem& item = candidate_items_[c];
+    item = {floorToInt(p.x() * inv_cell), floorToInt(p.y() * inv_cell), floorToInt(p.z() * inv_cell),
+            static_cast<std::uint32_t>(c), cand.colour_class};
+    const std::uint32_t cell = hashCell(item.x, item.y, item.z, item.colour, mask);
     candidate_cell_[c] = cell;
     ++cell_start_[cell + 1];
   }
@@ -139,35 +170,31 @@ void MarkerTracker::buildCandidateGrid(const CandidateFrame& frame) {
   std::vector<std::uint32_t>& fill = blob_scratch_;
   fill.assign(cell_start_.begin(), cell_start_.end() - 1);
   for (std::size_t c = 0; c < m; ++c) {
-    if (candidate_cell_[c] < table) cell_items_[fill[candidate_cell_[c]]++] = static_cast<std::uint32_t>(c);
+    if (candidate_cell_[c] < table) cell_items_[fill[candidate_cell_[c]]++] = candidate_items_[c];
   }
   grid_mask_ = mask;
 }
 
 template <typename Visit>
-void MarkerTracker::forEachNear(const Eigen::Vector3d& p, double radius, Visit&& visit) const {
+void MarkerTracker::forEachNear(const Eigen::Vector3d& p, double radius, std::uint8_t colour, Visit&& visit) const {
   // Cells are twice the gate, so a cube [p - r, p + r] with r <= 2 gates meets at most 3 cells per
   // axis (2 for r <= 1 gate).
   const double inv_cell = 0.5 / params_.search_radius;
   const double r = std::min(radius, kMaxGateScale * params_.search_radius);
-  const std::int64_t lo[3] = {static_cast<std::int64_t>(std::floor((p.x() - r) * inv_cell)),
-                              static_cast<std::int64_t>(std::floor((p.y() - r) * inv_cell)),
-                              static_cast<std::int64_t>(std::floor((p.z() - r) * inv_cell))};
-  const std::int64_t hi[3] = {static_cast<std::int64_t>(std::floor((p.x() + r) * inv_cell)),
-                              static_cast<std::int64_t>(std::floor((p.y() + r) * inv_cell)),
-                              static_cast<std::int64_t>(std::floor((p.z() + r) * inv_cell))};
-  // Distinct cells may hash alike; a bucket visited twice would list its candidates twice.
-  std::uint32_t seen[27];
-  int num_seen = 0;
+  const std::int64_t lo[3] = {floorToInt((p.x() - r) * inv_cell), floorToInt((p.y() - r) * inv_cell),
+                              floorToInt((p.z() - r) * inv_cell)};
+  const std::int64_t hi[3] = {floorToInt((p.x() + r) * inv_cell), floorToInt((p.y() + r) * inv_cell),
+                              floorToInt((p.z() + r) * inv_cell)};
+  // Distinct cells (or colours) may hash alike: a bucket's items are matched to the cell visited,
+  // so that each candidate is visited once, from its own cell.
   for (std::int64_t x = lo[0]; x <= hi[0]; ++x) {
     for (std::int64_t y = lo[1]; y <= hi[1]; ++y) {
       for (std::int64_t z = lo[2]; z <= hi[2]; ++z) {
-        const std::uint32_t cell = hashCell(x, y, z, grid_mask_);
-        bool again = false;
-        for (int k = 0; k < num_seen; ++k) again = again || seen[k] == cell;
-        if (again) continue;
-        seen[num_seen++] = cell;
-        for (std::uint32_t k = cell_start_[cell]; k < cell_start_[cell + 1]; ++k) visit(cell_items_[k]);
+        const std::uint32_t cell = hashCell(x, y, z, colour, grid_mask_);
+        for (std::uint32_t k = cell_start_[cell]; k < cell_start_[cell + 1]; ++k) {
+          const GridItem& item = cell_items_[k];
+          if (item.z == z && item.y == y && item.x == x && item.colour == colour) visit(item.candidate);
+        }
       }
     }
   }
@@ -182,10 +209,8 @@ void MarkerTracker::associate(const CandidateFrame& frame) {
     if (!reliable_[i]) continue;
     const std::uint8_t colour = layout_.markers[i].colour_class;
     const Eigen::Vector3d& p = predicted_[i];
-    forEachNear(p, params_.search_radius, [&](std::uint32_t c) {
-      const Candidate& cand = frame.candidates[c];
-      if (cand.colour_class != colour) return;
-      const double d2 = (cand.position - p).squaredNorm();
+    forEachNear(p, params_.search_radius, colour, [&](std::uint32_t c) {
+      const double d2 = (frame.candidates[c].position - p).squaredNorm();
       if (d2 <= r2) pairs_.push_back({d2, static_cast<std::uint32_t>(i), c});
     });
   }
@@ -210,20 +235,16 @@ bool MarkerTracker::isValid(std::size_t i, const Eigen::Vector3d& position, doub
 }
 
 void MarkerTracker::updateSimilarity() {
-  // Running mean of each neighbour's squared motion difference, over the frames where both are
-  // tracked: the neighbours that move like marker i, to estimate it from when it goes missing.
-  const std::size_t stride = static_cast<std::size_t>(params_.neighbours.max_neighbours);
+  // Running mean of each neighbour pair's squared motion difference, over the frames where both
+  // are tracked: the neighbours that move like marker i, to estimate it from when it goes missing.
   for (std::size_t i = 0; i < valid_.size(); ++i) {
-    if (!valid_[i] || is_head_[i]) continue;
-    const std::vector<Neighbour>& list = model_.neighbours(i);
-    float* d = &dissimilarity_[i * stride];
-    ++similarity_samples_[i];
-    for (std::size_t b = 0; b < list.size(); ++b) {
-      const std::uint32_t j = list[b].index;
-      if (!valid_[j]) continue;
-      const float d2 = static_cast<float>((motion_[i] - motion_[j]).squaredNorm());
-      d[b] += kSimilarityRate * (d2 - d[b]);
-    }
+    if (valid_[i] && !is_head_[i]) ++similarity_samples_[i];
+  }
+  for (std::size_t k = 0; k < similarity_pairs_.size(); ++k) {
+    const std::array<std::uint32_t, 2>& pair = similarity_pairs_[k];
+    if (!valid_[pair[0]] || !valid_[pair[1]]) continue;
+    const float d2 = static_cast<float>((motion_[pair[0]] - motion_[pair[1]]).squaredNorm());
+    dissimilarity_[k] += kSimilarityRate * (d2 - dissimilarity_[k]);
   }
 }
 
@@ -231,9 +252,9 @@ std::uint32_t MarkerTracker::similarNeighbours(std::size_t i) const {
   const std::vector<Neighbour>& list = model_.neighbours(i);
   const std::size_t count = list.size();
   if (count == 0) return 0;
-  const float* d = &dissimilarity_[i * static_cast<std::size_t>(params_.neighbours.max_neighbours)];
+  const std::uint32_t* pair = &slot_pair_[i * static_cast<std::size_t>(params_.neighbours.max_neighbours)];
   std::array<std::pair<float, int>, 32> order;
-  for (std::size_t b = 0; b < count; ++b) order[b] = {d[b], static_cast<int>(b)};
+  for (std::size_t b = 0; b < count; ++b) order[b] = {dissimilarity_[pair[b]], static_cast<int>(b)};
   const std::size_t kept = std::max<std::size_t>(1, static_cast<std::size_t>(std::lround(params_.neighbours.alpha * count)));
   std::nth_element(order.begin(), order.begin() + (kept - 1), order.begin() + count);
   std::uint32_t mask = 0;
@@ -323,10 +344,9 @@ std::size_t MarkerTracker::propagate(const CandidateFrame& frame, bool all) {
     const Eigen::Vector3d& p = reprediction_[i];
     const std::uint8_t colour = layout_.markers[i].colour_class;
     retry_.clear();
-    forEachNear(p, params_.search_radius, [&](std::uint32_t c) {
-      const Candidate& cand = frame.candidates[c];
-      if (candidate_used_[c] || cand.colour_class != colour) return;
-      const double d2 = (cand.position - p).squaredNorm();
+    forEachNear(p, params_.search_radius, colour, [&](std::uint32_t c) {
+      if (candidate_used_[c]) return;
+      const double d2 = (frame.candidates[c].position - p).squaredNorm();
       if (d2 <= r2) retry_.push_back({d2, i, c});
     });
     std::sort(retry_.begin(), retry_.end(), [](const Pair& a, const Pair& b) { return a.distance < b.distance; });
@@ -376,10 +396,8 @@ std::size_t MarkerTracker::seed(const CandidateFrame& frame, bool gap, bool judg
     const double g2 = gate * gate;
     const std::uint8_t colour = layout_.markers[i].colour_class;
     const Eigen::Vector3d& p = predicted_[i];
-    forEachNear(p, gate, [&](std::uint32_t c) {
-      const Candidate& cand = frame.candidates[c];
-      if (cand.colour_class != colour) return;
-      const double d2 = (cand.position - p).squaredNorm();
+    forEachNear(p, gate, colour, [&](std::uint32_t c) {
+      const double d2 = (frame.candidates[c].position - p).squaredNorm();
       if (d2 > g2) return;
       // Used candidates count as rivals too: a candidate near a tracked marker is not this one's.
       marker_best_[i].offer(d2, static_cast<std::int32_t>(c));
@@ -544,10 +562,9 @@ MarkerFrame MarkerTracker::process(const CandidateFrame& frame) {
       if (assigned_[i] >= 0 || jf_[i] < 0.0) continue;
       retry_.clear();
       const std::uint8_t colour = layout_.markers[i].colour_class;
-      forEachNear(predicted_[i], params_.search_radius, [&](std::uint32_t c) {
-        const Candidate& cand = frame.candidates[c];
-        if (candidate_used_[c] || cand.colour_class != colour) return;
-        const double d2 = (cand.position - predicted_[i]).squaredNorm();
+      forEachNear(predicted_[i], params_.search_radius, colour, [&](std::uint32_t c) {
+        if (candidate_used_[c]) return;
+        const double d2 = (frame.candidates[c].position - predicted_[i]).squaredNorm();
         if (d2 <= r2) retry_.push_back({d2, static_cast<std::uint32_t>(i), c});
       });
       std::sort(retry_.begin(), retry_.end(), [](const Pair& a, const Pair& b) { return a.distance < b.distance; });
@@ -590,7 +607,9 @@ MarkerFrame MarkerTracker::process(const CandidateFrame& frame) {
         Eigen::Vector3d v;
         double s = 0.0;
         // The similarity history speaks of tracked neighbours only: later passes use them all.
-        const std::uint32_t preferred = pass == 0 && similarity_samples_[i] >= kMinSimilaritySamples ? similarNeighbours(i) : 0u;
+        // reacquire() found each untracked marker's similar neighbours, and updateSimilarity()
+        // changed nothing of an untracked marker.
+        const std::uint32_t preferred = pass == 0 ? preferred_[i] : 0u;
         if (pass > 0 && !relaxed) {
           int sources = 0;
           for (const Neighbour& nb : model_.neighbours(i)) sources += known[nb.index];

@@ -17,6 +17,7 @@
 
 #include <Eigen/Core>
 
+#include <array>
 #include <cstdint>
 #include <vector>
 
@@ -71,8 +72,10 @@ class MarkerTracker {
  private:
   void buildCandidateGrid(const CandidateFrame& frame);
   void associate(const CandidateFrame& frame);
+  // Calls visit(candidate index) for each candidate of the colour within `radius` (at most two
+  // gates) of p per axis, once each.
   template <typename Visit>
-  void forEachNear(const Eigen::Vector3d& p, double radius, Visit&& visit) const;
+  void forEachNear(const Eigen::Vector3d& p, double radius, std::uint8_t colour, Visit&& visit) const;
   bool isValid(std::size_t i, const Eigen::Vector3d& position, double* jf) const;
   void updateSimilarity();
   std::uint32_t similarNeighbours(std::size_t i) const;
@@ -100,9 +103,12 @@ class MarkerTracker {
   std::vector<std::uint8_t> is_head_;
 
   // Per-marker state across frames.
-  std::vector<ConstantVelocityKalman3> tracks_;
+  std::vector<IsotropicConstantVelocityKalman3> tracks_;
   std::vector<std::uint32_t> similarity_samples_;
-  std::vector<float> dissimilarity_;        // per marker and neighbour slot: running mean ‖v_i - v_j‖²
+  // Per neighbour pair (i, j): running mean ‖v_i - v_j‖², the same for both (one update per pair).
+  std::vector<float> dissimilarity_;
+  std::vector<std::array<std::uint32_t, 2>> similarity_pairs_;
+  std::vector<std::uint32_t> slot_pair_;    // per marker and neighbour slot: its pair
   std::vector<std::uint32_t> missing_for_;  // frames since the last valid tracking
   std::vector<std::uint32_t> lost_for_;     // consecutive frames without even an estimate
 
@@ -116,7 +122,13 @@ class MarkerTracker {
   std::vector<double> jf_;
   std::vector<std::uint8_t> candidate_used_;
   std::vector<std::uint32_t> cell_start_;   // spatial hash of the candidates (counting sort)
-  std::vector<std::uint32_t> cell_items_;
+  struct GridItem {
+    std::int64_t x, y, z;  // the candidate's cell
+    std::uint32_t candidate;
+    std::uint8_t colour;
+  };
+  std::vector<GridItem> cell_items_;        // by cell
+  std::vector<GridItem> candidate_items_;   // by candidate
   std::vector<std::uint32_t> candidate_cell_;
   struct Pair { double distance; std::uint32_t marker; std::uint32_t candidate; };
   std::vector<Pair> pairs_;
