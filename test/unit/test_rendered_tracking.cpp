@@ -22,10 +22,10 @@ namespace {
 
 // The goals are 0 identity swaps (a marker nearer another marker's truth for more than 3 frames,
 // as core::evaluation and the rostests count them) and RMS <= 0.5 mm for TRACKED markers; this
-// clip gives 1 swap (6 frames of one marker) and 0.556 mm (README "Rendered footage": the centroid
-// noise of the render's marker rims, 0.29 px frontally, and its crowded silhouette markers). The
-// bounds below hold the measured figures against regressions; the head-pose and ESTIMATED goals
-// hold as asked.
+// clip gives 0 swaps and 0.553 mm (README "Rendered footage": the centroid noise of the render's
+// marker rims, 0.29 px frontally, and partly hidden spheres at the silhouette). The RMS bound
+// holds the measured figure against regressions; the swap, head-pose and ESTIMATED goals hold as
+// asked.
 TEST(RenderedTracking, TruthLayoutTracksEveryMarkerEveryFrame) {
   const rt::Truth& t = rt::truth();
   ASSERT_EQ(rt::frames().size(), t.frames.size());
@@ -121,7 +121,7 @@ TEST(RenderedTracking, TruthLayoutTracksEveryMarkerEveryFrame) {
   for (const evaluation::SwapEvent& s : report.swaps)
     std::printf("[ rendered ]   swap: marker %u nearer marker %u's truth in frames %u-%u\n", s.marker_id, s.other_id,
                 s.first_frame, s.last_frame);
-  EXPECT_LE(swaps, 3);
+  EXPECT_EQ(swaps, 0);
   EXPECT_LE(nearer_other, 40);
   EXPECT_LE(rms_tracked, 0.65);
   EXPECT_LE(rms_estimated, 2.0);
