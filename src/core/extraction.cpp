@@ -64,6 +64,8 @@ void MarkerExtractor::extract(const cv::Mat& image, PixelFormat format, BlobFram
   row_b_.assign(image.cols + 2, -1);
   written_a_.clear();
   written_b_.clear();
+  runs_a_.clear();
+  runs_b_.clear();
   switch (format) {
     case PixelFormat::Bgr8: label<3, 2, 1, 0>(image); break;
     case PixelFormat::Rgb8: label<3, 0, 1, 2>(image); break;
@@ -120,11 +122,17 @@ void MarkerExtractor::label(const cv::Mat& image) {
   // Per row, the [begin, end) column ranges labelled, to clear only those.
   std::vector<std::int32_t>* prev_written = &written_a_;
   std::vector<std::int32_t>* cur_written = &written_b_;
+  // Per row, its runs in column order.
+  std::vector<Run>* prev_runs = &runs_a_;
+  std::vector<Run>* cur_runs = &runs_b_;
   std::size_t bright = 0;
 
   for (int y = 0; y < image.rows; ++y) {
     std::swap(prev, cur);
     std::swap(prev_written, cur_written);
+    std::swap(prev_runs, cur_runs);
+    cur_runs->clear();
+    std::size_t prev_run = 0;  // the first run of the row above that may touch the next run
     for (std::size_t k = 0; k < cur_written->size(); k += 2)  // row y-2's labels
       std::fill(cur + (*cur_written)[k], cur + (*cur_written)[k + 1], -1);
     cur_written->clear();
@@ -142,12 +150,6 @@ void MarkerExtractor::label(const cv::Mat& image) {
       int run_begin = x;
       std::int64_t sw = 0, swx = 0, swxx = 0, si = 0;
       std::int32_t area = 0;
-      // Notes that the run's component touches another labelled one of its class.
-      auto noteTouching = [&](std::int32_t other) {
-        if ((other & 0xFF) != cls || other == label) return;
-        const std::pair<std::int32_t, std::int32_t> pair(label >> 8, other >> 8);
-        if (touching_.empty() || touching_.back() != pair) touching_.push_back(pair);
-      };
       auto flush = [&]() {
         Component& c = components_[label >> 8];
         c.sum_w += sw;
@@ -158,15 +160,14 @@ void MarkerExtractor::label(const cv::Mat& image) {
         c.sum_wxy += swx * y;
         c.sum_i += si;
         c.area += area;
-        if (y & 1) {
-          c.sum_w_odd += sw;
-          c.sum_wx_odd += swx;
-          c.sum_wy_odd += sw * y;
+        // The runs of the row above within columns run_begin-1 .. x touch this one: another
+        // label of its class among them is noted (a run at a time, off the per-pixel path).
+        while (prev_run < prev_runs->size() && (*prev_runs)[prev_run].end < run_begin) ++prev_run;
+        for (std::size_t q = prev_run; q < prev_runs->size() && (*prev_runs)[q].begin <= x; ++q) {
+          const std::int32_t other = (*prev_runs)[q].label;
+          if ((other & 0xFF) == cls && other != label) noteTouching(label >> 8, other >> 8);
         }
-        c.x_min = std::min(c.x_min, run_begin);
-        c.x_max = std::max(c.x_max, x - 1);
-        c.y_min = std::min(c.y_min, y);
-        c.y_max = std::max(c.y_max, y);
+        cur_runs->push_back({run_begin, x, label});
       };
       for (; x < width; ++x) {
         const std::uint8_t* p = row + x * kChannels;
@@ -194,14 +195,9 @@ void MarkerExtractor::label(const cv::Mat& image) {
             label = static_cast<std::int32_t>(components_.size()) * 256 + cls;
             components_.emplace_back();
             components_.back().colour_class = static_cast<std::uint8_t>(cls);
-          } else {
-            noteTouching(n1);
-            noteTouching(n2);
           }
         }
         cur[x] = label;
-        // (x+1, y-1) is the one preceding neighbour that the run's earlier pixels have not seen.
-        noteTouching(prev[x + 1]);
         // Weight by brightness above the threshold: a pixel entering or leaving the blob changes
         // the centroid continuously, which avoids locking centroids to pixel centres.
         const std::int64_t w = intensity - threshold + 1;
@@ -222,6 +218,11 @@ void MarkerExtractor::label(const cv::Mat& image) {
   stats_.components = components_.size();
 }
 
+void MarkerExtractor::noteTouching(std::int32_t component, std::int32_t other) {
+  const std::pair<std::int32_t, std::int32_t> pair(component, other);
+  if (touching_.empty() || touching_.back() != pair) touching_.push_back(pair);
+}
+
 namespace {
 
 void addSums(MarkerExtractor::Component& s, const MarkerExtractor::Component& t) {
@@ -232,14 +233,7 @@ void addSums(MarkerExtractor::Component& s, const MarkerExtractor::Component& t)
   s.sum_wyy += t.sum_wyy;
   s.sum_wxy += t.sum_wxy;
   s.sum_i += t.sum_i;
-  s.sum_w_odd += t.sum_w_odd;
-  s.sum_wx_odd += t.sum_wx_odd;
-  s.sum_wy_odd += t.sum_wy_odd;
   s.area += t.area;
-  s.x_min = std::min(s.x_min, t.x_min);
-  s.x_max = std::max(s.x_max, t.x_max);
-  s.y_min = std::min(s.y_min, t.y_min);
-  s.y_max = std::max(s.y_max, t.y_max);
 }
 
 // Two equal discs a distance s apart have, along their axis, the variance of one disc plus
@@ -249,25 +243,14 @@ struct TwoDiscShape {
   double angle;       // of the major axis, radians from +x
 };
 
-TwoDiscShape twoDiscShapeOf(const MarkerExtractor::Component& c) {
+// The angle (an atan2) only when asked: every blob's separation is looked at, few blobs are split.
+TwoDiscShape twoDiscShapeOf(const MarkerExtractor::Component& c, bool with_angle) {
   const double w = static_cast<double>(c.sum_w);
   const double x = c.sum_wx / w, y = c.sum_wy / w;
   const double cxx = c.sum_wxx / w - x * x, cyy = c.sum_wyy / w - y * y, cxy = c.sum_wxy / w - x * y;
   const double half_diff = 0.5 * (cxx - cyy), root = std::sqrt(half_diff * half_diff + cxy * cxy);
-  return {2.0 * std::sqrt(2.0 * root), 0.5 * std::atan2(2.0 * cxy, cxx - cyy)};  // l1 - l2 = 2 root
-}
-
-// True when the fields of interlaced video explain a blob's elongation: its odd and even rows'
-// centroids lie at least half its two-disc separation apart. Two markers in one frame are sampled
-// by both fields alike, whose centroids then agree to about a row.
-bool isInterlacedComb(const MarkerExtractor::Component& c, double separation) {
-  const std::int64_t w_even = c.sum_w - c.sum_w_odd;
-  if (c.sum_w_odd == 0 || w_even == 0) return false;
-  const double dx = static_cast<double>(c.sum_wx_odd) / static_cast<double>(c.sum_w_odd) -
-                    static_cast<double>(c.sum_wx - c.sum_wx_odd) / static_cast<double>(w_even);
-  const double dy = static_cast<double>(c.sum_wy_odd) / static_cast<double>(c.sum_w_odd) -
-                    static_cast<double>(c.sum_wy - c.sum_wy_odd) / static_cast<double>(w_even);
-  return dx * dx + dy * dy >= 0.25 * separation * separation;
+  return {2.0 * std::sqrt(2.0 * root),  // l1 - l2 = 2 root
+          with_angle ? 0.5 * std::atan2(2.0 * cxy, cxx - cyy) : 0.0};
 }
 
 int findRoot(std::vector<std::int32_t>& parent, int i) {
@@ -280,11 +263,6 @@ int findRoot(std::vector<std::int32_t>& parent, int i) {
 
 }  // namespace
 
-bool MarkerExtractor::looksLikeTwoMarkers(const Component& c) const {
-  if (params_.split_distance <= 0.0 || c.area < 2 * params_.min_area) return false;
-  const double separation = twoDiscShapeOf(c).separation;
-  return separation >= params_.split_distance && !isInterlacedComb(c, separation);
-}
 
 // Joins the components that PCCL noted touching (union-find), so that each connected same-class
 // region is one component, in the order of its first label.
@@ -411,31 +389,63 @@ constexpr int kRowSmoothing = 2;
 
 }  // namespace
 
-int MarkerExtractor::splitRow(const cv::Mat& image, PixelFormat format, const Merged& m, double angle,
-                              std::vector<double>* centres, std::vector<float>* areas) {
+void MarkerExtractor::gatherPixels(const cv::Mat& image, PixelFormat format, const Merged& m) {
   const ChannelOrder order = channelOrderOf(format);
   const int threshold = std::clamp(static_cast<int>(std::ceil(params_.brightness_threshold * 255.0 - 1e-9)), 1, 255);
-  const double ux = std::cos(angle), uy = std::sin(angle);
-  row_pixels_.clear();
-  float t_min = 1e9f, t_max = -1e9f;
-  for (int y = m.sums.y_min; y <= m.sums.y_max; ++y) {
+  // Twice the standard deviation plus a disc radius holds a disc, or a row of them, whole.
+  const double w = static_cast<double>(m.sums.sum_w);
+  const double sd_x = std::sqrt(std::max(0.0, m.sums.sum_wxx / w - m.x * m.x));
+  const double sd_y = std::sqrt(std::max(0.0, m.sums.sum_wyy / w - m.y * m.y));
+  const int x0 = std::max(0, static_cast<int>(std::floor(m.x - 2.0 * sd_x - 2.0)));
+  const int x1 = std::min(image.cols - 1, static_cast<int>(std::ceil(m.x + 2.0 * sd_x + 2.0)));
+  const int y0 = std::max(0, static_cast<int>(std::floor(m.y - 2.0 * sd_y - 2.0)));
+  const int y1 = std::min(image.rows - 1, static_cast<int>(std::ceil(m.y + 2.0 * sd_y + 2.0)));
+  blob_pixels_.clear();
+  for (int y = y0; y <= y1; ++y) {
     const std::uint8_t* row = image.ptr<std::uint8_t>(y);
-    for (int x = m.sums.x_min; x <= m.sums.x_max; ++x) {
+    for (int x = x0; x <= x1; ++x) {
       const std::uint8_t* p = row + x * order.channels;
       const unsigned r = p[order.r], g = p[order.g], b = p[order.b];
       const int intensity = static_cast<int>(std::max(r, std::max(g, b)));
       if (intensity < threshold || lookup_.classify(r, g, b) != m.sums.colour_class) continue;
-      const float t = static_cast<float>((x - m.x) * ux + (y - m.y) * uy);
-      row_pixels_.push_back({static_cast<float>(x), static_cast<float>(y), t, static_cast<float>(intensity - threshold + 1)});
-      t_min = std::min(t_min, t);
-      t_max = std::max(t_max, t);
+      blob_pixels_.push_back({static_cast<float>(x), static_cast<float>(y), static_cast<float>(intensity - threshold + 1)});
     }
   }
-  if (row_pixels_.empty()) return 0;
+}
+
+// True when the fields of interlaced video explain a blob's elongation: its odd and even rows'
+// centroids lie at least half its two-disc separation apart. Two markers in one frame are sampled
+// by both fields alike, whose centroids then agree to about a row.
+bool MarkerExtractor::isInterlacedComb(double separation) const {
+  double sum[2][3] = {{0.0, 0.0, 0.0}, {0.0, 0.0, 0.0}};  // per field: weight, weighted x, y
+  for (const BlobPixel& p : blob_pixels_) {
+    double* s = sum[static_cast<int>(p.y) & 1];
+    s[0] += p.w;
+    s[1] += p.w * p.x;
+    s[2] += p.w * p.y;
+  }
+  if (sum[0][0] <= 0.0 || sum[1][0] <= 0.0) return false;
+  const double dx = sum[1][1] / sum[1][0] - sum[0][1] / sum[0][0];
+  const double dy = sum[1][2] / sum[1][0] - sum[0][2] / sum[0][0];
+  return dx * dx + dy * dy >= 0.25 * separation * separation;
+}
+
+int MarkerExtractor::splitRow(const Merged& m, double angle, std::vector<double>* centres, std::vector<float>* areas) {
+  const double ux = std::cos(angle), uy = std::sin(angle);
+  along_.resize(blob_pixels_.size());
+  float t_min = 1e9f, t_max = -1e9f;
+  for (std::size_t i = 0; i < blob_pixels_.size(); ++i) {
+    const float t = static_cast<float>((blob_pixels_[i].x - m.x) * ux + (blob_pixels_[i].y - m.y) * uy);
+    along_[i] = t;
+    t_min = std::min(t_min, t);
+    t_max = std::max(t_max, t);
+  }
+  if (blob_pixels_.empty()) return 0;
   const int bins = static_cast<int>((t_max - t_min) / kRowBin) + 2;
   raw_profile_.assign(bins, 0.0);
-  for (const RowPixel& p : row_pixels_) {  // each pixel shared by its two nearest bins
-    const double at = (p.t - t_min) / kRowBin;
+  for (std::size_t i = 0; i < blob_pixels_.size(); ++i) {  // each pixel shared by its two nearest bins
+    const BlobPixel& p = blob_pixels_[i];
+    const double at = (along_[i] - t_min) / kRowBin;
     const int bin = static_cast<int>(at);
     const double frac = at - bin;
     raw_profile_[bin] += (1.0 - frac) * p.w;
@@ -475,7 +485,7 @@ int MarkerExtractor::splitRow(const cv::Mat& image, PixelFormat format, const Me
   for (int iteration = 0; iteration < 4; ++iteration) {
     std::fill(sum.begin(), sum.end(), 0.0);
     std::fill(areas->begin(), areas->end(), 0.0f);
-    for (const RowPixel& p : row_pixels_) {
+    for (const BlobPixel& p : blob_pixels_) {
       int best = 0;
       double best_d2 = 1e18;
       for (int j = 0; j < k; ++j) {
@@ -531,11 +541,19 @@ void MarkerExtractor::mergeAndMeasure(const cv::Mat& image, PixelFormat format, 
     b.intensity = static_cast<float>(static_cast<double>(m.sums.sum_i) / (255.0 * m.sums.area));
     b.colour_class = m.sums.colour_class;
     b.view = static_cast<View>(m.view);
-    if (looksLikeTwoMarkers(m.sums)) {
-      const TwoDiscShape shape = twoDiscShapeOf(m.sums);
+    // Two or more markers? Elongated like two discs at least the split distance apart, and not the
+    // two fields of interlaced video (seen in the blob's pixels).
+    const double separation = twoDiscShapeOf(m.sums, false).separation;
+    bool split = params_.split_distance > 0.0 && separation >= params_.split_distance && m.sums.area >= 2 * params_.min_area;
+    if (split) {
+      gatherPixels(image, format, m);
+      split = !isInterlacedComb(separation);
+    }
+    if (split) {
+      const TwoDiscShape shape = twoDiscShapeOf(m.sums, true);
       // Long enough for three touching markers? Then the pixels tell how many lie in the row.
       if (shape.separation >= 2.0 * params_.split_distance) {
-        const int k = splitRow(image, format, m, shape.angle, &row_centres_, &row_areas_);
+        const int k = splitRow(m, shape.angle, &row_centres_, &row_areas_);
         if (k >= 3) {
           bool inside = true;
           for (int j = 0; j < k && inside; ++j) {

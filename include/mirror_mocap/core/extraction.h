@@ -19,7 +19,6 @@
 
 #include <opencv2/core.hpp>
 
-#include <climits>
 #include <cstdint>
 #include <string>
 #include <vector>
@@ -89,13 +88,8 @@ class MarkerExtractor {
     std::int64_t sum_w = 0, sum_wx = 0, sum_wy = 0;  // weights: brightness above threshold + 1
     std::int64_t sum_wxx = 0, sum_wyy = 0, sum_wxy = 0;  // second moments (shape)
     std::int64_t sum_i = 0;                            // brightness 0..255
-    // The odd rows' share (the second field of interlaced video): a comb of two fields shifted
-    // by motion is elongated like two markers, but its fields' centroids differ by the shift.
-    std::int64_t sum_w_odd = 0, sum_wx_odd = 0, sum_wy_odd = 0;
     std::int32_t area = 0;
     std::uint8_t colour_class = 0;
-    // Bounding box, pixels (inclusive): where to look again at the pixels of a long blob.
-    std::int32_t x_min = INT32_MAX, x_max = -1, y_min = INT32_MAX, y_max = -1;
   };
 
  private:
@@ -116,15 +110,21 @@ class MarkerExtractor {
 
   template <int kChannels, int kR, int kG, int kB>
   void label(const cv::Mat& image);
+  void noteTouching(std::int32_t component, std::int32_t other);
   void joinTouching();
-  bool looksLikeTwoMarkers(const Component& c) const;
   void measure(Merged& m) const;
   std::size_t mergePass(double distance);
   void mergeAndMeasure(const cv::Mat& image, PixelFormat format, BlobFrame& out);
-  // Peaks of the pixel weights along a long blob's major axis: the markers of a row (>= 3), or
-  // fewer than 3 when the profile shows no row. Fills `centres` (pixels) and `areas`.
-  int splitRow(const cv::Mat& image, PixelFormat format, const Merged& m, double angle, std::vector<double>* centres,
-               std::vector<float>* areas);
+  struct BlobPixel {
+    float x, y, w;  // position, weight
+  };
+  // The bright pixels of a blob's class around it (a window from its second moments) into
+  // blob_pixels_: a second look at the few blobs that may hold more than one marker.
+  void gatherPixels(const cv::Mat& image, PixelFormat format, const Merged& m);
+  bool isInterlacedComb(double separation) const;  // of blob_pixels_
+  // Peaks of blob_pixels_' weights along the major axis: the markers of a row (>= 3), or fewer
+  // than 3 when the profile shows no row. Fills `centres` (pixels) and `areas`.
+  int splitRow(const Merged& m, double angle, std::vector<double>* centres, std::vector<float>* areas);
 
   std::vector<ColourClass> classes_;
   ColourLookup lookup_;
@@ -136,14 +136,17 @@ class MarkerExtractor {
   std::vector<std::pair<std::int32_t, std::int32_t>> touching_;  // component pairs that touch
   std::vector<std::int32_t> row_a_, row_b_;      // PCCL labels of the previous and current row
   std::vector<std::int32_t> written_a_, written_b_;  // column ranges set in each, to clear only those
+  struct Run {
+    std::int32_t begin, end;  // columns [begin, end)
+    std::int32_t label;       // id * 256 + class, as in the row buffers
+  };
+  std::vector<Run> runs_a_, runs_b_;  // the runs of the previous and current row
   // Merging scratch, kept between frames.
   std::vector<Merged> merged_, merged_next_;
   std::vector<MergeKey> keys_, keys_by_row_;
   std::vector<std::int32_t> parent_, index_, counts_;
-  struct RowPixel {
-    float x, y, t, w;  // position, along the axis, weight
-  };
-  std::vector<RowPixel> row_pixels_;
+  std::vector<BlobPixel> blob_pixels_;
+  std::vector<float> along_;  // each blob pixel's coordinate along the axis
   std::vector<double> raw_profile_, profile_;
   std::vector<double> row_centres_;
   std::vector<float> row_areas_;
