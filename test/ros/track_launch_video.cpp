@@ -61,11 +61,12 @@ TEST(TrackLaunchVideo, RenderedClipMatchesItsTruth) {
   EXPECT_GE(comparison.frames(), frames - 5) << "head pose known in (nearly) every frame";
   EXPECT_EQ(comparison.lost(), 0u);
   EXPECT_GT(comparison.tracked(), 4 * comparison.estimated());
-  // Today's figures on this clip (README "Rendered footage": 0.51 mm tracked, 3 swaps; crowded markers at
-  // the silhouette merge into one blob); the limits catch a regression of the live path.
-  EXPECT_LT(comparison.trackedRms(), 0.65e-3);
+  // Today's figures on this clip (README "Rendered footage": 0.488 mm tracked, 1.278 mm estimated,
+  // 0 swaps, as the core pipeline gives them in RenderedTracking); the limits leave room for the
+  // live graph's timing and catch a regression of the live path.
+  EXPECT_LT(comparison.trackedRms(), 0.55e-3);
   EXPECT_LT(comparison.estimatedRms(), 2.0e-3);
-  EXPECT_LE(comparison.swaps(), 10);
+  EXPECT_LE(comparison.swaps(), 2);
 }
 
 int main(int argc, char** argv) {
