@@ -160,6 +160,10 @@ void MarkerExtractor::label(const cv::Mat& image) {
         c.sum_wxy += swx * y;
         c.sum_i += si;
         c.area += area;
+        const std::int64_t odd = y & 1;  // without a branch: rows alternate
+        c.sum_w_odd += odd * sw;
+        c.sum_wx_odd += odd * swx;
+        c.sum_wy_odd += odd * sw * y;
         // The runs of the row above within columns run_begin-1 .. x touch this one: another
         // label of its class among them is noted (a run at a time, off the per-pixel path).
         while (prev_run < prev_runs->size() && (*prev_runs)[prev_run].end < run_begin) ++prev_run;
@@ -233,6 +237,9 @@ void addSums(MarkerExtractor::Component& s, const MarkerExtractor::Component& t)
   s.sum_wyy += t.sum_wyy;
   s.sum_wxy += t.sum_wxy;
   s.sum_i += t.sum_i;
+  s.sum_w_odd += t.sum_w_odd;
+  s.sum_wx_odd += t.sum_wx_odd;
+  s.sum_wy_odd += t.sum_wy_odd;
   s.area += t.area;
 }
 
@@ -251,6 +258,19 @@ TwoDiscShape twoDiscShapeOf(const MarkerExtractor::Component& c, bool with_angle
   const double half_diff = 0.5 * (cxx - cyy), root = std::sqrt(half_diff * half_diff + cxy * cxy);
   return {2.0 * std::sqrt(2.0 * root),  // l1 - l2 = 2 root
           with_angle ? 0.5 * std::atan2(2.0 * cxy, cxx - cyy) : 0.0};
+}
+
+// True when the fields of interlaced video explain a blob's elongation: its odd and even rows'
+// centroids lie at least half its two-disc separation apart. Two markers in one frame are sampled
+// by both fields alike, whose centroids then agree to about a row.
+bool isInterlacedComb(const MarkerExtractor::Component& c, double separation) {
+  const std::int64_t w_even = c.sum_w - c.sum_w_odd;
+  if (c.sum_w_odd == 0 || w_even == 0) return false;
+  const double dx = static_cast<double>(c.sum_wx_odd) / static_cast<double>(c.sum_w_odd) -
+                    static_cast<double>(c.sum_wx - c.sum_wx_odd) / static_cast<double>(w_even);
+  const double dy = static_cast<double>(c.sum_wy_odd) / static_cast<double>(c.sum_w_odd) -
+                    static_cast<double>(c.sum_wy - c.sum_wy_odd) / static_cast<double>(w_even);
+  return dx * dx + dy * dy >= 0.25 * separation * separation;
 }
 
 int findRoot(std::vector<std::int32_t>& parent, int i) {
@@ -413,23 +433,6 @@ void MarkerExtractor::gatherPixels(const cv::Mat& image, PixelFormat format, con
   }
 }
 
-// True when the fields of interlaced video explain a blob's elongation: its odd and even rows'
-// centroids lie at least half its two-disc separation apart. Two markers in one frame are sampled
-// by both fields alike, whose centroids then agree to about a row.
-bool MarkerExtractor::isInterlacedComb(double separation) const {
-  double sum[2][3] = {{0.0, 0.0, 0.0}, {0.0, 0.0, 0.0}};  // per field: weight, weighted x, y
-  for (const BlobPixel& p : blob_pixels_) {
-    double* s = sum[static_cast<int>(p.y) & 1];
-    s[0] += p.w;
-    s[1] += p.w * p.x;
-    s[2] += p.w * p.y;
-  }
-  if (sum[0][0] <= 0.0 || sum[1][0] <= 0.0) return false;
-  const double dx = sum[1][1] / sum[1][0] - sum[0][1] / sum[0][0];
-  const double dy = sum[1][2] / sum[1][0] - sum[0][2] / sum[0][0];
-  return dx * dx + dy * dy >= 0.25 * separation * separation;
-}
-
 int MarkerExtractor::splitRow(const Merged& m, double angle, std::vector<double>* centres, std::vector<float>* areas) {
   const double ux = std::cos(angle), uy = std::sin(angle);
   along_.resize(blob_pixels_.size());
@@ -542,17 +545,14 @@ void MarkerExtractor::mergeAndMeasure(const cv::Mat& image, PixelFormat format, 
     b.colour_class = m.sums.colour_class;
     b.view = static_cast<View>(m.view);
     // Two or more markers? Elongated like two discs at least the split distance apart, and not the
-    // two fields of interlaced video (seen in the blob's pixels).
+    // two fields of interlaced video.
     const double separation = twoDiscShapeOf(m.sums, false).separation;
-    bool split = params_.split_distance > 0.0 && separation >= params_.split_distance && m.sums.area >= 2 * params_.min_area;
-    if (split) {
-      gatherPixels(image, format, m);
-      split = !isInterlacedComb(separation);
-    }
-    if (split) {
+    if (params_.split_distance > 0.0 && separation >= params_.split_distance && m.sums.area >= 2 * params_.min_area &&
+        !isInterlacedComb(m.sums, separation)) {
       const TwoDiscShape shape = twoDiscShapeOf(m.sums, true);
       // Long enough for three touching markers? Then the pixels tell how many lie in the row.
       if (shape.separation >= 2.0 * params_.split_distance) {
+        gatherPixels(image, format, m);
         const int k = splitRow(m, shape.angle, &row_centres_, &row_areas_);
         if (k >= 3) {
           bool inside = true;

@@ -88,6 +88,9 @@ class MarkerExtractor {
     std::int64_t sum_w = 0, sum_wx = 0, sum_wy = 0;  // weights: brightness above threshold + 1
     std::int64_t sum_wxx = 0, sum_wyy = 0, sum_wxy = 0;  // second moments (shape)
     std::int64_t sum_i = 0;                            // brightness 0..255
+    // The odd rows' share (the second field of interlaced video): a comb of two fields shifted
+    // by motion is elongated like two markers, but its fields' centroids differ by the shift.
+    std::int64_t sum_w_odd = 0, sum_wx_odd = 0, sum_wy_odd = 0;
     std::int32_t area = 0;
     std::uint8_t colour_class = 0;
   };
@@ -121,7 +124,6 @@ class MarkerExtractor {
   // The bright pixels of a blob's class around it (a window from its second moments) into
   // blob_pixels_: a second look at the few blobs that may hold more than one marker.
   void gatherPixels(const cv::Mat& image, PixelFormat format, const Merged& m);
-  bool isInterlacedComb(double separation) const;  // of blob_pixels_
   // Peaks of blob_pixels_' weights along the major axis: the markers of a row (>= 3), or fewer
   // than 3 when the profile shows no row. Fills `centres` (pixels) and `areas`.
   int splitRow(const Merged& m, double angle, std::vector<double>* centres, std::vector<float>* areas);
