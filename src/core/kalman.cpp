@@ -19,6 +19,13 @@ void requirePositive(double value, const char* name) {
   }
 }
 
+// Both filters' predict(): a time step must be finite and not negative.
+void requireTimeStep(double dt, const char* filter) {
+  if (!std::isfinite(dt) || dt < 0.0) {
+    throw std::invalid_argument(std::string(filter) + "::predict: dt must be finite and >= 0, got " + std::to_string(dt));
+  }
+}
+
 void validate(const ConstantVelocityKalmanParams& p) {
   requirePositive(p.measurement_variance, "measurement_variance");
   requirePositive(p.process_noise_density, "process_noise_density");
@@ -115,10 +122,7 @@ void ConstantVelocityKalman::clear() {
 }
 
 void ConstantVelocityKalman::predict(double dt) {
-  if (!std::isfinite(dt) || dt < 0.0) {
-    throw std::invalid_argument("ConstantVelocityKalman::predict: dt must be finite and >= 0, got " +
-                                std::to_string(dt));
-  }
+  requireTimeStep(dt, "ConstantVelocityKalman");
   if (!initialised_) return;
   x_(0) += dt * x_(1);
   predictCovariance(&P_, q_, dt);
@@ -294,10 +298,7 @@ void IsotropicConstantVelocityKalman3::reset(const Eigen::Vector3d& position, co
 }
 
 void IsotropicConstantVelocityKalman3::predict(double dt) {
-  if (!std::isfinite(dt) || dt < 0.0) {
-    throw std::invalid_argument("IsotropicConstantVelocityKalman3::predict: dt must be finite and >= 0, got " +
-                                std::to_string(dt));
-  }
+  requireTimeStep(dt, "IsotropicConstantVelocityKalman3");
   if (!initialised_) return;
   position_ += dt * velocity_;
   ConstantVelocityKalman::predictCovariance(&P_, q_, dt);
