@@ -37,6 +37,10 @@ void validate(const ExtractionParams& params) {
     throw std::invalid_argument("split_distance must be finite and >= 0, got " + std::to_string(params.split_distance));
 }
 
+int MarkerExtractor::thresholdLevel() const {
+  return std::clamp(static_cast<int>(std::ceil(params_.brightness_threshold * 255.0 - 1e-9)), 1, 255);
+}
+
 MarkerExtractor::MarkerExtractor(const std::vector<ColourClass>& classes, const RigConfig& rig,
                                  const ExtractionParams& params)
     : classes_(classes), lookup_(classes), rig_(rig) {
@@ -116,7 +120,7 @@ static inline int nextBrightPixel(const std::uint8_t* row, int x, int width, int
 template <int kChannels, int kR, int kG, int kB>
 void MarkerExtractor::label(const cv::Mat& image) {
   const int width = image.cols;
-  const int threshold = std::clamp(static_cast<int>(std::ceil(params_.brightness_threshold * 255.0 - 1e-9)), 1, 255);
+  const int threshold = thresholdLevel();
   std::int32_t* prev = row_a_.data() + 1;  // +1: column -1 and width exist and stay unlabelled
   std::int32_t* cur = row_b_.data() + 1;
   // Per row, the [begin, end) column ranges labelled, to clear only those.
@@ -186,8 +190,9 @@ void MarkerExtractor::label(const cv::Mat& image) {
           sw = swx = swxx = si = 0;
           area = 0;
           // PCCL: join the first preceding neighbour of the same class (the others of the class
-          // are noted as touching). Row buffers hold id * 256 + class (-1: none, whose low byte 255 matches
-          // no class), so the neighbours' classes are compared without touching the components.
+          // are noted as touching). Row buffers hold id * 256 + class (-1: none, whose low byte
+          // 255 matches no class), so the neighbours' classes are compared without touching the
+          // components.
           // Selected without branches (the neighbour that matches is unpredictable), the first in
           // order last so that it wins.
           const std::int32_t n0 = cur[x - 1], n1 = prev[x - 1], n2 = prev[x], n3 = prev[x + 1];
@@ -282,7 +287,6 @@ int findRoot(std::vector<std::int32_t>& parent, int i) {
 }
 
 }  // namespace
-
 
 // Joins the components that PCCL noted touching (union-find), so that each connected same-class
 // region is one component, in the order of its first label.
@@ -384,18 +388,13 @@ std::size_t MarkerExtractor::mergePass(double d) {
 
 namespace {
 
-// Channel indices of red, green, blue and the channel count of a pixel format.
+// Channel indices of red, green and blue in a pixel format (the run-time twin of label()'s
+// template arguments, for the few pixels looked at again).
 struct ChannelOrder {
-  int r, g, b, channels;
+  int r, g, b;
 };
 ChannelOrder channelOrderOf(PixelFormat format) {
-  switch (format) {
-    case PixelFormat::Rgb8: return {0, 1, 2, 3};
-    case PixelFormat::Bgra8: return {2, 1, 0, 4};
-    case PixelFormat::Rgba8: return {0, 1, 2, 4};
-    case PixelFormat::Bgr8: break;
-  }
-  return {2, 1, 0, 3};
+  return format == PixelFormat::Rgb8 || format == PixelFormat::Rgba8 ? ChannelOrder{0, 1, 2} : ChannelOrder{2, 1, 0};
 }
 
 // A dip between two peaks of a row's profile below this share of the lower peak separates two
@@ -411,7 +410,8 @@ constexpr int kRowSmoothing = 2;
 
 void MarkerExtractor::gatherPixels(const cv::Mat& image, PixelFormat format, const Merged& m) {
   const ChannelOrder order = channelOrderOf(format);
-  const int threshold = std::clamp(static_cast<int>(std::ceil(params_.brightness_threshold * 255.0 - 1e-9)), 1, 255);
+  const int channels = channelsOf(format);
+  const int threshold = thresholdLevel();
   // Twice the standard deviation plus a disc radius holds a disc, or a row of them, whole.
   const double w = static_cast<double>(m.sums.sum_w);
   const double sd_x = std::sqrt(std::max(0.0, m.sums.sum_wxx / w - m.x * m.x));
@@ -424,7 +424,7 @@ void MarkerExtractor::gatherPixels(const cv::Mat& image, PixelFormat format, con
   for (int y = y0; y <= y1; ++y) {
     const std::uint8_t* row = image.ptr<std::uint8_t>(y);
     for (int x = x0; x <= x1; ++x) {
-      const std::uint8_t* p = row + x * order.channels;
+      const std::uint8_t* p = row + x * channels;
       const unsigned r = p[order.r], g = p[order.g], b = p[order.b];
       const int intensity = static_cast<int>(std::max(r, std::max(g, b)));
       if (intensity < threshold || lookup_.classify(r, g, b) != m.sums.colour_class) continue;
@@ -544,6 +544,13 @@ void MarkerExtractor::mergeAndMeasure(const cv::Mat& image, PixelFormat format, 
     b.intensity = static_cast<float>(static_cast<double>(m.sums.sum_i) / (255.0 * m.sums.area));
     b.colour_class = m.sums.colour_class;
     b.view = static_cast<View>(m.view);
+    // A split part must lie in the image and in the blob's view (a thin blob along the image's
+    // edge would be split past it: a fuzz finding).
+    auto liesInBlobView = [&](double x, double y) {
+      View v;
+      return x >= 0.0 && x < out.image_width && y >= 0.0 && y < out.image_height && rig_.viewOf(x, y, &v) &&
+             v == b.view;
+    };
     // Two or more markers? Elongated like two discs at least the split distance apart, and not the
     // two fields of interlaced video.
     const double separation = twoDiscShapeOf(m.sums, false).separation;
@@ -556,10 +563,7 @@ void MarkerExtractor::mergeAndMeasure(const cv::Mat& image, PixelFormat format, 
         const int k = splitRow(m, shape.angle, &row_centres_, &row_areas_);
         if (k >= 3) {
           bool inside = true;
-          for (int j = 0; j < k && inside; ++j) {
-            View pv;
-            inside = rig_.viewOf(row_centres_[2 * j], row_centres_[2 * j + 1], &pv) && pv == b.view;
-          }
+          for (int j = 0; j < k && inside; ++j) inside = liesInBlobView(row_centres_[2 * j], row_centres_[2 * j + 1]);
           if (inside) {
             for (int j = 0; j < k; ++j) {
               Blob part = b;
@@ -581,14 +585,7 @@ void MarkerExtractor::mergeAndMeasure(const cv::Mat& image, PixelFormat format, 
       first.y -= dy;
       second.x += dx;
       second.y += dy;
-      // Both halves must stay in the image and the blob's view (a thin blob along the image's edge
-      // would be split past it: a fuzz finding).
-      auto inImage = [&](const Blob& half) {
-        return half.x >= 0.0 && half.x < out.image_width && half.y >= 0.0 && half.y < out.image_height;
-      };
-      View v1, v2;
-      if (inImage(first) && inImage(second) && rig_.viewOf(first.x, first.y, &v1) && v1 == b.view &&
-          rig_.viewOf(second.x, second.y, &v2) && v2 == b.view) {
+      if (liesInBlobView(first.x, first.y) && liesInBlobView(second.x, second.y)) {
         out.blobs.push_back(first);
         out.blobs.push_back(second);
         ++stats_.split;

@@ -79,7 +79,7 @@ class MarkerExtractor {
     std::size_t merged = 0;         // components absorbed by merging
     std::size_t dropped_small = 0;  // merged components under min_area
     std::size_t outside_views = 0;  // blobs in no view region
-    std::size_t split = 0;          // blobs split in two (overlapping same-class markers)
+    std::size_t split = 0;          // blobs split in two or more (overlapping same-class markers)
   };
   const Stats& lastStats() const { return stats_; }
 
@@ -111,6 +111,7 @@ class MarkerExtractor {
     bool changed;
   };
 
+  int thresholdLevel() const;  // brightness_threshold as a grey level 1..255
   template <int kChannels, int kR, int kG, int kB>
   void label(const cv::Mat& image);
   void noteTouching(std::int32_t component, std::int32_t other);
