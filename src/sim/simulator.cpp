@@ -42,6 +42,15 @@ constexpr double kDepthTolerance = 0.004;
 // fraction of a millimetre.
 constexpr double kPartialOcclusionTolerance = 0.0003;
 constexpr double kMirrorReflectance = 0.92;
+// A marker's emitted colour at a gain (8-bit full scale times brightness and reflectance):
+// bright fluorescence nearly saturates the sensor, so a little white mixes into the colour.
+double markerChannel(double gain, double rgb_channel) { return gain * (0.85 * rgb_channel + 0.15); }
+// Full-brightness gain of a marker seen directly (its brightness and the mirror scale it).
+constexpr double kMarkerFullScale = 1.15 * 255.0;
+// Markers are given brightness 0.7..1.
+constexpr double kMinMarkerBrightness = 0.7;
+// UV-lit skin near a marker (linear 8-bit RGB): the rim pixels blend the marker over it.
+constexpr double kSkinRgb[3] = {30.0, 27.6, 25.5};
 
 double smoothstep(double x) {
   x = std::clamp(x, 0.0, 1.0);
@@ -211,6 +220,52 @@ struct TriangleGrid {
 
 }  // namespace
 
+std::array<double, 3> classRgb(int colour_class, int num_colour_classes) {
+  if (num_colour_classes < 1 || num_colour_classes > kMaxColourClasses) {
+    throw std::invalid_argument("number of colour classes must be in 1.." + std::to_string(kMaxColourClasses));
+  }
+  if (colour_class < 0 || colour_class >= num_colour_classes) {
+    throw std::invalid_argument("colour class " + std::to_string(colour_class) + " of " +
+                                std::to_string(num_colour_classes));
+  }
+  if (num_colour_classes <= kNumColourClasses) return kClassRgb[colour_class];
+  // Hue wheel (HSV, value and saturation 1): neighbours differ by 360/n degrees of hue.
+  const double h = 6.0 * colour_class / num_colour_classes, s = 1.0;
+  const int sector = static_cast<int>(std::floor(h)) % 6;
+  const double f = h - std::floor(h), p = 1.0 - s, q = 1.0 - s * f, t = 1.0 - s * (1.0 - f);
+  switch (sector) {
+    case 0: return {{1.0, t, p}};
+    case 1: return {{q, 1.0, p}};
+    case 2: return {{p, 1.0, t}};
+    case 3: return {{p, q, 1.0}};
+    case 4: return {{t, p, 1.0}};
+    default: return {{1.0, p, q}};
+  }
+}
+
+std::vector<core::ColourClass> renderedColourClasses(int num_colour_classes, double marker_gain) {
+  std::vector<core::ColourClass> classes;
+  for (int k = 0; k < num_colour_classes; ++k) {
+    const std::array<double, 3> rgb = classRgb(k, num_colour_classes);
+    core::ColourClass c;
+    c.name = "c" + std::to_string(k);
+    auto add = [&](double gain, double coverage) {
+      double v[3];
+      for (int ch = 0; ch < 3; ++ch) {
+        const double marker = std::clamp(std::round(markerChannel(gain, rgb[ch])), 0.0, 255.0);
+        v[ch] = coverage * marker + (1.0 - coverage) * kSkinRgb[ch];
+      }
+      c.samples.push_back(core::normalisedColour(v[0], v[1], v[2]));
+    };
+    for (double brightness : {kMinMarkerBrightness, 1.0}) {
+      for (double reflectance : {1.0, kMirrorReflectance}) add(marker_gain * kMarkerFullScale * brightness * reflectance, 1.0);
+    }
+    for (double coverage : {0.6, 0.35, 0.2}) add(marker_gain * kMarkerFullScale * 0.85, coverage);
+    classes.push_back(std::move(c));
+  }
+  return classes;
+}
+
 struct Simulator::Impl {
   core::RigConfig rig;
   SimOptions opt;
@@ -221,6 +276,7 @@ struct Simulator::Impl {
   std::vector<SurfacePoint> attach;  // facial markers on the mesh
   std::vector<int> head_vertex;      // rigid head markers: their mesh vertex
   std::vector<float> brightness;     // per marker, 0..1
+  std::vector<std::array<double, 3>> class_rgb;  // rendered colour per colour class
   Eigen::Isometry3d neutral = Eigen::Isometry3d::Identity();
 
   // Head motion: 6 dofs (rx, ry, rz, tx, ty, tz), each a sum of 3 sinusoids.
@@ -270,8 +326,12 @@ struct Simulator::Impl {
 };
 
 void Simulator::Impl::setup() {
-  if (opt.num_markers < 50 || opt.num_markers > 1000) {
-    throw std::invalid_argument("num_markers must be in 50..1000 (got " + std::to_string(opt.num_markers) + ")");
+  if (opt.num_markers < 50 || opt.num_markers > 3000) {
+    throw std::invalid_argument("num_markers must be in 50..3000 (got " + std::to_string(opt.num_markers) + ")");
+  }
+  if (opt.num_colour_classes < 1 || opt.num_colour_classes > kMaxColourClasses) {
+    throw std::invalid_argument("num_colour_classes must be in 1.." + std::to_string(kMaxColourClasses) + " (got " +
+                                std::to_string(opt.num_colour_classes) + ")");
   }
   if (!(opt.noise_sigma >= 0.0) || !std::isfinite(opt.noise_sigma) || opt.noise_sigma > 64.0) {
     throw std::invalid_argument("noise_sigma must be in 0..64 grey levels");
@@ -315,10 +375,14 @@ void Simulator::Impl::setup() {
     head_points.push_back(face.mesh.vertices[head_vertex.back()]);
   }
   num_facial = opt.num_markers;
-  attach = placeFacialMarkers(face, num_facial, head_points, PlacementOptions{}, rng);
+  PlacementOptions placement;
+  // Enough surface samples that the farthest-point spread stays even for dense layouts.
+  placement.candidates = std::max(placement.candidates, 8 * num_facial);
+  attach = placeFacialMarkers(face, num_facial, head_points, placement, rng);
   std::vector<Eigen::Vector3d> all_points = head_points;
   for (const auto& a : attach) all_points.push_back(a.position);
-  const std::vector<std::uint8_t> classes = assignColourClasses(all_points, kNumColourClasses);
+  const std::vector<std::uint8_t> classes = assignColourClasses(all_points, opt.num_colour_classes);
+  for (int k = 0; k < opt.num_colour_classes; ++k) class_rgb.push_back(classRgb(k, opt.num_colour_classes));
 
   layout = core::MarkerLayout{};
   layout.frame_id = "head";
@@ -342,7 +406,7 @@ void Simulator::Impl::setup() {
     m.head_marker = true;
     m.neutral_position = head_points[h];
   }
-  std::uniform_real_distribution<float> bright(0.7f, 1.0f);
+  std::uniform_real_distribution<float> bright(static_cast<float>(kMinMarkerBrightness), 1.0f);
   brightness.resize(total);
   for (auto& b : brightness) b = bright(rng);
 
@@ -774,15 +838,14 @@ void Simulator::Impl::renderInto(const FrameTruth& truth, cv::Mat& bgr) const {
   // Markers: anti-aliased emissive discs in their class colour.
   const double edge = opt.marker_edge_px;  // pixels over which a disc's edge fades (optics + sensor blur)
   for (size_t i = 0; i < truth.positions.size(); ++i) {
-    const auto& rgb = kClassRgb[layout.markers[i].colour_class];
+    const auto& rgb = class_rgb[layout.markers[i].colour_class];
     for (int vi = 0; vi < core::kNumViews; ++vi) {
       if (!truth.visible[i][vi]) continue;
       const core::View view = static_cast<core::View>(vi);
       const Eigen::Vector3d p = inView(view, truth.positions[i]);
       const double r = markerRadiusPx(p);
       const Eigen::Vector2d c = truth.pixels[i][vi];
-      // Bright fluorescence nearly saturates the sensor: a little white mixes into the colour.
-      const double gain = opt.marker_gain * 1.15 * 255.0 * brightness[i] * (view == core::View::Frontal ? 1.0 : kMirrorReflectance);
+      const double gain = opt.marker_gain * kMarkerFullScale * brightness[i] * (view == core::View::Frontal ? 1.0 : kMirrorReflectance);
       const double reach = r + edge;
       const double sphere_radius_m = 0.5 * opt.marker_diameter_m;
       const int x0 = std::max(0, static_cast<int>(std::floor(c.x() - reach)));
@@ -804,7 +867,7 @@ void Simulator::Impl::renderInto(const FrameTruth& truth, cv::Mat& bgr) const {
           }
           cv::Vec3b& px = row[x];
           for (int ch = 0; ch < 3; ++ch) {
-            const double src = gain * (0.85 * rgb[2 - ch] + 0.15);  // BGR
+            const double src = markerChannel(gain, rgb[2 - ch]);  // BGR
             px[ch] = cv::saturate_cast<std::uint8_t>(px[ch] * (1.0 - a) + src * a);
           }
         }

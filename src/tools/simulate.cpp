@@ -50,7 +50,11 @@ mirrors) with exact ground truth, and writes it into a bag at the camera rate:
 options:
   --out FILE             output bag (required)
   --frames N             number of frames (default 300; with --motion: the recording's length)
-  --markers N            facial markers, 50..1000 (default 300), plus 7 rigid head markers
+  --markers N            facial markers, 50..3000 (default 300), plus 7 rigid head markers
+  --colour-classes N     marker colours, 1..64 (default 4: the pigments of config/colours.yaml;
+                         more: hues evenly around the colour wheel). Not 4: the classifier's
+                         colours file is written as well (see --colours-out)
+  --marker-diameter M    marker diameter, metres, 0.001..0.02 (default 0.0035)
   --head-markers N       rigid head markers, 0..7 (default 7)
   --motion FILE          real facial motion: an AnimFace-format CSV (41 named markers, cm, Y up)
   --motion-start S       start this many seconds into the motion file (default 0)
@@ -66,6 +70,9 @@ options:
   --start-stamp S        stamp of the first frame, seconds (default 1.0)
   --layout-out FILE      marker layout (neutral positions, head frame) to write
                          (default: the --out path without .bag, plus .layout.yaml)
+  --colours-out FILE     colour classes as rendered (extraction's ~colours_file) to write
+                         (default with --colour-classes: the --out path without .bag, plus
+                         .colours.yaml)
   --png-frame K FILE     also save frame K as a PNG image (may be repeated)
   --quiet                print only errors
   -h, --help             this help
@@ -104,7 +111,8 @@ double parseReal(const std::string& opt, const std::string& v, double lo, double
 }
 
 struct Args {
-  std::string out, rig_file, layout_out;
+  std::string out, rig_file, layout_out, colours_out;
+  bool colour_classes_given = false;
   long frames = -1;
   double start_stamp = 1.0;
   bool quiet = false;
@@ -129,7 +137,12 @@ Args parse(int argc, char** argv) {
     } else if (o == "--frames") {
       a.frames = parseInt(o, value(), 1, 10000000);
     } else if (o == "--markers") {
-      a.sim.num_markers = static_cast<int>(parseInt(o, value(), 50, 1000));
+      a.sim.num_markers = static_cast<int>(parseInt(o, value(), 50, 3000));
+    } else if (o == "--colour-classes") {
+      a.sim.num_colour_classes = static_cast<int>(parseInt(o, value(), 1, sim::kMaxColourClasses));
+      a.colour_classes_given = true;
+    } else if (o == "--marker-diameter") {
+      a.sim.marker_diameter_m = parseReal(o, value(), 0.001, 0.02);
     } else if (o == "--head-markers") {
       a.sim.num_head_markers = static_cast<int>(parseInt(o, value(), 0, 7));
     } else if (o == "--motion") {
@@ -156,6 +169,8 @@ Args parse(int argc, char** argv) {
       a.start_stamp = parseReal(o, value(), 0.0, 4e9);
     } else if (o == "--layout-out") {
       a.layout_out = value();
+    } else if (o == "--colours-out") {
+      a.colours_out = value();
     } else if (o == "--png-frame") {
       const long k = parseInt(o, value(), 0, 10000000);
       a.png_frames[k] = value();
@@ -171,9 +186,11 @@ Args parse(int argc, char** argv) {
   if (std::find(expressions.begin(), expressions.end(), a.sim.expression) == expressions.end()) {
     throw UsageError("--expression: unknown expression '" + a.sim.expression + "'");
   }
-  if (a.layout_out.empty()) {
-    const std::string base = a.out.size() > 4 && a.out.substr(a.out.size() - 4) == ".bag" ? a.out.substr(0, a.out.size() - 4) : a.out;
-    a.layout_out = base + ".layout.yaml";
+  const std::string base = a.out.size() > 4 && a.out.substr(a.out.size() - 4) == ".bag" ? a.out.substr(0, a.out.size() - 4) : a.out;
+  if (a.layout_out.empty()) a.layout_out = base + ".layout.yaml";
+  // The shipped colours file describes the 4 default pigments; any other palette needs its own.
+  if (a.colours_out.empty() && a.colour_classes_given && a.sim.num_colour_classes != sim::kNumColourClasses) {
+    a.colours_out = base + ".colours.yaml";
   }
   if (a.rig_file.empty()) a.rig_file = defaultConfigFile("rig.yaml");
   return a;
@@ -205,6 +222,11 @@ int main(int argc, char** argv) {
       }
     }
     core::saveLayout(simulator.layout(), args.layout_out);
+    if (!args.colours_out.empty()) {
+      core::saveColourClasses(sim::renderedColourClasses(args.sim.num_colour_classes), args.colours_out,
+                              "Colour classes of a simulated rig painted with " +
+                                  std::to_string(args.sim.num_colour_classes) + " colours, as the simulator renders them");
+    }
     rosbag::Bag bag(args.out, rosbag::bagmode::Write);
     const std::string& frame_id = rig.camera_frame;
     sensor_msgs::CameraInfo info = conversions::toCameraInfo(rig.camera, frame_id);
@@ -256,6 +278,7 @@ int main(int argc, char** argv) {
       std::printf("simulate: wrote %u frames (%dx%d at %.2f fps, %zu markers) to %s, layout to %s\n", frames,
                   rig.camera.width(), rig.camera.height(), rig.fps, simulator.layout().markers.size(), args.out.c_str(),
                   args.layout_out.c_str());
+      if (!args.colours_out.empty()) std::printf("simulate: colour classes to %s\n", args.colours_out.c_str());
       std::printf("simulate: simulation %.1f frames/s (truth + render), %.1f frames/s including the bag; "
                   "%.1f %% of markers visible frontally and in >= 1 mirror\n",
                   frames / std::max(sim_seconds, 1e-9), frames / std::max(wall, 1e-9), 100.0 * visible / std::max(total, 1L));

@@ -3,6 +3,8 @@
 // same-class pairs) so that they can be quoted.
 #include <gtest/gtest.h>
 
+#include <algorithm>
+#include <array>
 #include <cmath>
 #include <cstdio>
 #include <limits>
@@ -179,4 +181,33 @@ TEST(ExtractionVsSimulator, LearnedColoursClassifyAnotherClipAsWellAsTheShippedF
   EXPECT_GE(l.colourRate(), h.colourRate() - 0.0005);
   EXPECT_GE(l.recall(), h.recall() - 0.001);
   EXPECT_GE(l.precision(), h.precision() - 0.001);
+}
+
+// A denser layout painted with more colours (1000 markers, 13 hues: about 75 markers per class, as
+// on the default rig), classified with the colour classes the simulator renders them in. Hues
+// 28 degrees apart are closer than the 4 pigments: where markers of neighbouring hues touch, the
+// blended rim takes a hue in between, so about 1 % of the blobs get a neighbouring class (the
+// 4-colour clip: 0.1 %) and the rims make a few spurious blobs.
+TEST(ExtractionVsSimulator, DenseLayoutWithThirteenColoursIsExtracted) {
+  const core::RigConfig rig = defaultRig();
+  sim::SimOptions options;
+  options.num_markers = 1000;
+  options.num_colour_classes = 13;
+  const sim::Simulator simulator(rig, options);
+  std::array<int, 13> per_class{};
+  for (const auto& m : simulator.layout().markers) {
+    ASSERT_LT(m.colour_class, 13);
+    ++per_class[m.colour_class];
+  }
+  for (int c = 0; c < 13; ++c) EXPECT_NEAR(per_class[c], 1007 / 13.0, 0.11 * 1007 / 13.0 + 1) << "class " << c;
+  const std::vector<core::ColourClass> classes = sim::renderedColourClasses(13);
+  ASSERT_EQ(classes.size(), 13u);
+  core::MarkerExtractor extractor(classes, rig, core::ExtractionParams());
+  const ClipScore score = scoreClip(simulator, extractor, 0, 6, 11, 1.5);
+  score.print("1000 markers, 13 colours");
+  EXPECT_GT(score.truth, 6u * 1800u);
+  EXPECT_GE(score.recall(), 0.98);
+  EXPECT_GE(score.precision(), 0.96);
+  EXPECT_GE(score.colourRate(), 0.98);
+  EXPECT_LE(score.rms(), 0.27);
 }

@@ -13,6 +13,7 @@
 #include <string>
 #include <vector>
 
+#include "mirror_mocap/core/colour_classes.h"
 #include "mirror_mocap/core/marker_layout.h"
 #include "mirror_mocap/core/rig.h"
 #include "mirror_mocap/core/types.h"
@@ -24,9 +25,24 @@ namespace sim {
 // purple, as fluorescent markers look under UV lamps.
 constexpr int kNumColourClasses = 4;
 extern const std::array<std::array<double, 3>, kNumColourClasses> kClassRgb;
+// Most colour classes the simulator paints (SimOptions::num_colour_classes).
+constexpr int kMaxColourClasses = 64;
+
+// The rendered colour (linear 0..1 RGB) of class `colour_class` of a rig painted with
+// `num_colour_classes` colours: up to 4, the pigments of kClassRgb; more, as many hues evenly
+// spaced around the colour wheel at one saturation (a denser layout needs more classes to keep
+// the same-colour markers as far apart as on the default one). Throws std::invalid_argument
+// outside 1..kMaxColourClasses or for a class index >= num_colour_classes.
+std::array<double, 3> classRgb(int colour_class, int num_colour_classes);
+// The classifier's colour classes for such a rig, as the simulator renders them: per class its
+// marker's 8-bit colour at the dimmest and brightest marker brightness, directly and through a
+// mirror, and blended over the skin at 60, 35 and 20 % (rim pixels), as config/colours.yaml
+// holds them for the 4 pigments, at a SimOptions::marker_gain. Names "c0", "c1", ...
+std::vector<core::ColourClass> renderedColourClasses(int num_colour_classes, double marker_gain = 1.0);
 
 struct SimOptions {
-  int num_markers = 300;          // facial markers, 50..1000
+  int num_markers = 300;          // facial markers, 50..3000
+  int num_colour_classes = kNumColourClasses;  // 1..kMaxColourClasses (see classRgb)
   int num_head_markers = 7;       // rigid head markers (ears, nose column, forehead edges)
   std::uint32_t seed = 1;         // everything random (layout, brightness, noise) follows from it
   double noise_sigma = 2.0;       // Gaussian pixel noise, 8-bit grey levels
