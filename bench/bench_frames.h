@@ -2,6 +2,7 @@
 // another image size, and extraction parameters scaled with it.
 #pragma once
 
+#include <algorithm>
 #include <array>
 #include <cmath>
 
@@ -32,13 +33,15 @@ inline core::RigConfig scaledRig(const core::RigConfig& rig, int width, int heig
   return out;
 }
 
-// Marker diameters in pixels grow with the image width: the merge and split distances with them,
-// the minimum area with their square.
-inline core::ExtractionParams extractionParamsFor(int width) {
+// Marker diameters in pixels grow with the image width and the markers' size (diameter_scale:
+// relative to the default 3.5 mm): the merge and split distances with them, the minimum area with
+// their square.
+inline core::ExtractionParams extractionParamsFor(int width, double diameter_scale = 1.0) {
   core::ExtractionParams p;
-  p.merge_distance *= width / 720.0;
-  p.split_distance *= width / 720.0;
-  p.min_area = static_cast<int>(std::lround(p.min_area * (width / 720.0) * (width / 720.0)));
+  const double scale = width / 720.0 * diameter_scale;
+  p.merge_distance *= scale;
+  p.split_distance *= scale;
+  p.min_area = std::max(1, static_cast<int>(std::lround(p.min_area * scale * scale)));
   return p;
 }
 

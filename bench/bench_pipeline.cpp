@@ -1,8 +1,14 @@
 // Scaling of the whole per-frame core pipeline (core::Pipeline: extraction -> triangulation ->
 // head pose -> tracking) in markers and in pixels, on one core, over simulated clips:
-//   BM_Pipeline/<markers>/<width>/<height>
-// for 100, 300, 1000, 3000 facial markers (+ 7 head markers) at 720x480, and 300 markers at
-// 720x480, 1280x720 and 1920x1080 (the default rig scaled: the same scene with more pixels).
+//   BM_Pipeline/<facial markers>/<width>/<height>/<colour classes>/<marker diameter, µm>
+// Three sweeps:
+//   - markers with the default rig's 4 colours and 3.5 mm markers at 720x480 (100, 300, 1000);
+//   - pixels: 300 markers at 720x480, 1280x720 and 1920x1080 (the default rig scaled: the same
+//     scene with more pixels);
+//   - dense layouts at 1920x1080 with 2 mm markers (3000 do not fit on a face at 720x480): 100,
+//     300, 1000 and 3000 markers with 4 colours; 1000 and 3000 with 13 (hues 28 degrees apart,
+//     about 75 markers per class at 1000 as on the default rig); 3000 with 40 (75 per class
+//     again, but hues 9 degrees apart: rim pixels take neighbouring classes).
 // The clip (talking with head motion, default noise) is played forward and back with stamps that
 // keep increasing, so the trackers follow continuous motion and never reset. Counters per frame:
 // CPU milliseconds of each stage, blobs, candidates and the fraction of markers TRACKED (a check
@@ -30,7 +36,7 @@ namespace {
 constexpr int kClipFrames = 24;
 
 struct Clip {
-  int markers = 0, width = 0, height = 0;
+  int markers = 0, width = 0, height = 0, colours = 0, diameter_um = 0;
   core::PipelineConfig config;
   std::vector<cv::Mat> bgr;
   double fps = 30.0;
@@ -38,23 +44,33 @@ struct Clip {
 
 // Renders (once per configuration; the last one is kept) the clip of a configuration. Throws
 // std::invalid_argument when the simulator does not support it.
-const Clip& clip(int markers, int width, int height) {
+const Clip& clip(int markers, int width, int height, int colours, int diameter_um) {
   static std::unique_ptr<Clip> last;
-  if (last && last->markers == markers && last->width == width && last->height == height) return *last;
+  if (last && last->markers == markers && last->width == width && last->height == height && last->colours == colours &&
+      last->diameter_um == diameter_um) {
+    return *last;
+  }
   last.reset();
   auto c = std::make_unique<Clip>();
   c->markers = markers;
   c->width = width;
   c->height = height;
+  c->colours = colours;
+  c->diameter_um = diameter_um;
   const core::RigConfig base = core::loadRig(MIRROR_MOCAP_SOURCE_DIR "/config/rig.yaml");
   c->config.rig = bench::scaledRig(base, width, height);
   c->fps = base.fps;
   sim::SimOptions options;
   options.num_markers = markers;
+  options.num_colour_classes = colours;
+  options.marker_diameter_m = 1e-6 * diameter_um;
   const sim::Simulator simulator(c->config.rig, options);
-  c->config.colours = core::loadColourClasses(MIRROR_MOCAP_SOURCE_DIR "/config/colours.yaml");
+  // The default pigments have their shipped classifier file; other palettes the simulator's own.
+  c->config.colours = colours == sim::kNumColourClasses
+                          ? core::loadColourClasses(MIRROR_MOCAP_SOURCE_DIR "/config/colours.yaml")
+                          : sim::renderedColourClasses(colours);
   c->config.layout = simulator.layout();
-  c->config.extraction = bench::extractionParamsFor(width);
+  c->config.extraction = bench::extractionParamsFor(width, options.marker_diameter_m / sim::SimOptions{}.marker_diameter_m);
   for (int f = 0; f < kClipFrames; ++f) {
     c->bgr.emplace_back();
     simulator.render(simulator.truth(static_cast<std::uint32_t>(f)), c->bgr.back());
@@ -73,9 +89,10 @@ int pingPong(long i, int n) {
 void BM_Pipeline(benchmark::State& state) {
   const int markers = static_cast<int>(state.range(0));
   const int width = static_cast<int>(state.range(1)), height = static_cast<int>(state.range(2));
+  const int colours = static_cast<int>(state.range(3)), diameter_um = static_cast<int>(state.range(4));
   const Clip* c = nullptr;
   try {
-    c = &clip(markers, width, height);
+    c = &clip(markers, width, height, colours, diameter_um);
   } catch (const std::invalid_argument& e) {
     state.SkipWithError((std::string("simulator: ") + e.what()).c_str());
     for (auto _ : state) {
@@ -117,18 +134,25 @@ void BM_Pipeline(benchmark::State& state) {
   state.counters["tracked"] = tracked / n;
   state.counters["pixels"] = static_cast<double>(width) * height;
   state.counters["markers"] = static_cast<double>(c->config.layout.markers.size());
+  state.counters["colours"] = colours;
 }
 
 }  // namespace
 
-// Arguments: facial markers, image width, image height.
+// Arguments: facial markers, image width, image height, colour classes, marker diameter (µm).
 BENCHMARK(BM_Pipeline)
-    ->Args({100, 720, 480})
-    ->Args({300, 720, 480})
-    ->Args({1000, 720, 480})
-    ->Args({3000, 720, 480})
-    ->Args({300, 1280, 720})
-    ->Args({300, 1920, 1080})
+    ->Args({100, 720, 480, 4, 3500})
+    ->Args({300, 720, 480, 4, 3500})
+    ->Args({1000, 720, 480, 4, 3500})
+    ->Args({300, 1280, 720, 4, 3500})
+    ->Args({300, 1920, 1080, 4, 3500})
+    ->Args({100, 1920, 1080, 4, 2000})
+    ->Args({300, 1920, 1080, 4, 2000})
+    ->Args({1000, 1920, 1080, 4, 2000})
+    ->Args({3000, 1920, 1080, 4, 2000})
+    ->Args({1000, 1920, 1080, 13, 2000})
+    ->Args({3000, 1920, 1080, 13, 2000})
+    ->Args({3000, 1920, 1080, 40, 2000})
     ->Unit(benchmark::kMillisecond);
 
 int main(int argc, char** argv) {
