@@ -71,6 +71,7 @@ HeadPoseEstimator::HeadPoseEstimator(const MarkerLayout& layout, const HeadPoseP
   if (params_.max_frames_without_fit < 0) throw std::invalid_argument("HeadPoseParams.max_frames_without_fit must be >= 0");
   if (params_.acquire_after_misses < 0) throw std::invalid_argument("HeadPoseParams.acquire_after_misses must be >= 0");
   if (params_.max_acquire_triples < 1) throw std::invalid_argument("HeadPoseParams.max_acquire_triples must be >= 1");
+  if (params_.max_acquire_tests < 1) throw std::invalid_argument("HeadPoseParams.max_acquire_tests must be >= 1");
 
   head_ = layout_.headMarkerIndices();
   const int n = static_cast<int>(head_.size());
@@ -98,6 +99,20 @@ HeadPoseEstimator::HeadPoseEstimator(const MarkerLayout& layout, const HeadPoseP
   if (tri.empty()) throw std::invalid_argument("marker layout: head markers are collinear, no pose can be fitted");
   std::sort(tri.begin(), tri.end(), [](const auto& x, const auto& y) { return x.first > y.first; });
   for (std::size_t i = 0; i < tri.size() && static_cast<int>(i) < params_.max_acquire_triples; ++i) triples_.push_back(tri[i].second);
+  // The 3-view seeds try compact triangles first: central head markers (nasion, nose column,
+  // forehead) are the ones seen in both mirrors, and short sides keep the pair test's shell small.
+  // Thin triangles (height under 1 cm) would fix the rotation about their long side poorly.
+  std::vector<std::pair<double, std::array<int, 3>>> compact;
+  for (const auto& t : triples_) {
+    const double ab = neutral_distance_(t[0], t[1]), ac = neutral_distance_(t[0], t[2]), bc = neutral_distance_(t[1], t[2]);
+    const double longest = std::max({ab, ac, bc});
+    const Eigen::Vector3d& pa = neutral_[static_cast<std::size_t>(t[0])];
+    const double area = 0.5 * (neutral_[static_cast<std::size_t>(t[1])] - pa).cross(neutral_[static_cast<std::size_t>(t[2])] - pa).norm();
+    if (2.0 * area / longest >= 0.01) compact.push_back({longest, t});
+  }
+  std::stable_sort(compact.begin(), compact.end(), [](const auto& x, const auto& y) { return x.first < y.first; });
+  for (const auto& c : compact) compact_triples_.push_back(c.second);
+  if (compact_triples_.empty()) compact_triples_ = triples_;
 }
 
 void HeadPoseEstimator::reset() {
@@ -109,24 +124,84 @@ void HeadPoseEstimator::reset() {
   frames_without_fit_ = 0;
 }
 
+// Candidates sorted by (colour, cell) key; a cell's members are one contiguous run.
+class HeadPoseEstimator::CandidateGrid {
+ public:
+  CandidateGrid(const CandidateFrame& frame, double cell) : inv_cell_(1.0 / cell) {
+    entries_.reserve(frame.candidates.size());
+    for (std::size_t c = 0; c < frame.candidates.size(); ++c) {
+      const Candidate& cand = frame.candidates[c];
+      if (!cand.position.allFinite()) continue;
+      std::int64_t ix, iy, iz;
+      if (!cellOf(cand.position, &ix, &iy, &iz)) continue;
+      entries_.push_back({key(cand.colour_class, ix, iy, iz), static_cast<int>(c)});
+    }
+    std::sort(entries_.begin(), entries_.end());
+  }
+  // Calls visit(candidate index) for the candidates of `colour` in the 27 cells around p.
+  template <typename Visit>
+  void forEachAround(const Eigen::Vector3d& p, std::uint8_t colour, Visit&& visit) const {
+    std::int64_t ix, iy, iz;
+    if (!cellOf(p, &ix, &iy, &iz)) return;
+    for (std::int64_t dx = -1; dx <= 1; ++dx)
+      for (std::int64_t dy = -1; dy <= 1; ++dy)
+        for (std::int64_t dz = -1; dz <= 1; ++dz) {
+          const std::uint64_t k = key(colour, ix + dx, iy + dy, iz + dz);
+          auto it = std::lower_bound(entries_.begin(), entries_.end(), Entry{k, -1});
+          for (; it != entries_.end() && it->key == k; ++it) visit(it->candidate);
+        }
+  }
+
+ private:
+  struct Entry {
+    std::uint64_t key;
+    int candidate;
+    bool operator<(const Entry& o) const { return key < o.key || (key == o.key && candidate < o.candidate); }
+  };
+  // 18 bits a coordinate (cells of 1.5 mm: ±190 m), 8 for the colour.
+  static constexpr std::int64_t kOffset = 1 << 17;
+  bool cellOf(const Eigen::Vector3d& p, std::int64_t* ix, std::int64_t* iy, std::int64_t* iz) const {
+    const double limit = static_cast<double>(kOffset - 2);
+    const double x = std::floor(p.x() * inv_cell_), y = std::floor(p.y() * inv_cell_), z = std::floor(p.z() * inv_cell_);
+    if (!(std::abs(x) < limit && std::abs(y) < limit && std::abs(z) < limit)) return false;
+    *ix = static_cast<std::int64_t>(x);
+    *iy = static_cast<std::int64_t>(y);
+    *iz = static_cast<std::int64_t>(z);
+    return true;
+  }
+  static std::uint64_t key(std::uint8_t colour, std::int64_t ix, std::int64_t iy, std::int64_t iz) {
+    return (static_cast<std::uint64_t>(colour) << 54) | (static_cast<std::uint64_t>(ix + kOffset) << 36) |
+           (static_cast<std::uint64_t>(iy + kOffset) << 18) | static_cast<std::uint64_t>(iz + kOffset);
+  }
+  double inv_cell_;
+  std::vector<Entry> entries_;
+};
+
 int HeadPoseEstimator::nearestCandidate(const CandidateFrame& frame, int head, const Eigen::Vector3d& p, double radius,
-                                        const std::vector<int>& taken) const {
+                                        const std::vector<int>& taken, const CandidateGrid* grid) const {
   int best = -1;
   double best_d2 = radius * radius;
   const std::uint8_t colour = colour_[static_cast<std::size_t>(head)];
-  for (std::size_t c = 0; c < frame.candidates.size(); ++c) {
+  auto consider = [&](std::size_t c) {
     const Candidate& cand = frame.candidates[c];
-    if (cand.colour_class != colour) continue;
+    if (cand.colour_class != colour) return;
     const double d2 = (cand.position - p).squaredNorm();
-    if (d2 < best_d2 && std::find(taken.begin(), taken.end(), static_cast<int>(c)) == taken.end()) {
+    // Ties go to the lower index, as a scan in candidate order gives them.
+    if ((d2 < best_d2 || (d2 == best_d2 && best >= 0 && static_cast<int>(c) < best)) &&
+        std::find(taken.begin(), taken.end(), static_cast<int>(c)) == taken.end()) {
       best_d2 = d2;
       best = static_cast<int>(c);
     }
+  };
+  if (grid) {
+    grid->forEachAround(p, colour, [&](int c) { consider(static_cast<std::size_t>(c)); });
+  } else {
+    for (std::size_t c = 0; c < frame.candidates.size(); ++c) consider(c);
   }
   return best;
 }
 
-void HeadPoseEstimator::consolidate(const CandidateFrame& frame, Match& m) const {
+void HeadPoseEstimator::consolidate(const CandidateFrame& frame, Match& m, const CandidateGrid* grid) const {
   const int n = static_cast<int>(head_.size());
   auto pos = [&](int h) -> const Eigen::Vector3d& {
     return frame.candidates[static_cast<std::size_t>(m.candidate[static_cast<std::size_t>(h)])].position;
@@ -251,7 +326,7 @@ void HeadPoseEstimator::consolidate(const CandidateFrame& frame, Match& m) const
     bool added = false;
     for (int h = 0; h < n; ++h) {
       if (m.candidate[static_cast<std::size_t>(h)] >= 0) continue;
-      const int c = nearestCandidate(frame, h, T * neutral_[static_cast<std::size_t>(h)], params_.max_marker_residual, taken);
+      const int c = nearestCandidate(frame, h, T * neutral_[static_cast<std::size_t>(h)], params_.max_marker_residual, taken, grid);
       if (c < 0) continue;
       m.candidate[static_cast<std::size_t>(h)] = c;
       taken.push_back(c);
@@ -280,19 +355,54 @@ HeadPoseEstimator::Match HeadPoseEstimator::localSearch(const CandidateFrame& fr
 
 HeadPoseEstimator::Match HeadPoseEstimator::acquire(const CandidateFrame& frame) const {
   const int n = static_cast<int>(head_.size());
-  const double tol = params_.acquire_tolerance;
   const int need = std::min(params_.min_markers_acquire, n);
-  // Candidates per head marker colour.
-  std::vector<std::vector<int>> by_colour(256);
-  for (std::size_t c = 0; c < frame.candidates.size(); ++c)
-    if (frame.candidates[c].position.allFinite()) by_colour[frame.candidates[c].colour_class].push_back(static_cast<int>(c));
-
+  // Neighbour queries of radius acquire_tolerance and max_marker_residual: cells that wide.
+  const CandidateGrid grid(frame, std::max(params_.acquire_tolerance, params_.max_marker_residual));
+  // Candidates per colour: first those seen in all three views (few are false: a chance match
+  // must agree in two mirrors), then every candidate. The triple search grows with the cube of
+  // the candidates per colour, and dense layouts have many false 2-view ones (3000 markers in 4
+  // colours: 23 k candidates, 80 s for one search over all of them); the seeds of a head seen
+  // from the front are 3-view, and the other head markers are looked up among all candidates.
+  std::vector<std::vector<int>> three_view(256), all(256);
+  std::size_t num_three_view = 0, num_all = 0;
+  for (std::size_t c = 0; c < frame.candidates.size(); ++c) {
+    const Candidate& cand = frame.candidates[c];
+    if (!cand.position.allFinite()) continue;
+    all[cand.colour_class].push_back(static_cast<int>(c));
+    ++num_all;
+    if (cand.mirrors == (kMirrorLeftBit | kMirrorRightBit)) {
+      three_view[cand.colour_class].push_back(static_cast<int>(c));
+      ++num_three_view;
+    }
+  }
+  // Among 3-view seeds a hypothesis must explain all head markers but one to end the search
+  // (one may be hidden): with thousands of candidates a chance pattern explains five of seven,
+  // and the search over all candidates below may find better.
   Match best;
   best.candidate.assign(head_.size(), -1);
+  long tests = 0;
+  const int enough_three_view = std::max(need, n - 1);
+  searchTriples(frame, grid, compact_triples_, three_view, enough_three_view, params_.max_acquire_tests, best, tests);
+  // (Every candidate 3-view: the first pass has tried every hypothesis already.)
+  if (best.valid < enough_three_view && num_three_view < num_all) {
+    searchTriples(frame, grid, triples_, all, std::max(need, n - 2), params_.max_acquire_tests, best, tests);
+  }
+  best.tests = tests;
+  return best;
+}
+
+void HeadPoseEstimator::searchTriples(const CandidateFrame& frame, const CandidateGrid& grid,
+                                      const std::vector<std::array<int, 3>>& triples,
+                                      const std::vector<std::vector<int>>& by_colour, int enough, long budget,
+                                      Match& best, long& spent) const {
+  const int n = static_cast<int>(head_.size());
+  const double tol = params_.acquire_tolerance;
+  const int need = std::min(params_.min_markers_acquire, n);
   auto better = [](const Match& a, const Match& b) {
     return a.valid > b.valid || (a.valid == b.valid && a.valid > 0 && a.fit.rms < b.fit.rms);
   };
-  for (const auto& tr : triples_) {
+  const long start = spent;
+  for (const auto& tr : triples) {
     const int a = tr[0], b = tr[1], c = tr[2];
     const auto& ca = by_colour[colour_[static_cast<std::size_t>(a)]];
     const auto& cb = by_colour[colour_[static_cast<std::size_t>(b)]];
@@ -300,10 +410,13 @@ HeadPoseEstimator::Match HeadPoseEstimator::acquire(const CandidateFrame& frame)
     const double dab = neutral_distance_(a, b), dac = neutral_distance_(a, c), dbc = neutral_distance_(b, c);
     for (int i : ca) {
       const Eigen::Vector3d& pi = frame.candidates[static_cast<std::size_t>(i)].position;
+      spent += static_cast<long>(cb.size());
+      if (spent - start > budget) return;  // give up this frame rather than stall the stream
       for (int j : cb) {
         if (j == i) continue;
         const Eigen::Vector3d& pj = frame.candidates[static_cast<std::size_t>(j)].position;
         if (std::abs((pi - pj).norm() - dab) > tol) continue;
+        spent += static_cast<long>(cc.size());
         for (int k : cc) {
           if (k == i || k == j) continue;
           const Eigen::Vector3d& pk = frame.candidates[static_cast<std::size_t>(k)].position;
@@ -324,23 +437,22 @@ HeadPoseEstimator::Match HeadPoseEstimator::acquire(const CandidateFrame& frame)
           int explained = 3;
           for (int h = 0; h < n; ++h) {
             if (h == a || h == b || h == c) continue;
-            const int found = nearestCandidate(frame, h, T * neutral_[static_cast<std::size_t>(h)], params_.acquire_tolerance, taken);
+            const int found = nearestCandidate(frame, h, T * neutral_[static_cast<std::size_t>(h)], tol, taken, &grid);
             if (found < 0) continue;
             m.candidate[static_cast<std::size_t>(h)] = found;
             taken.push_back(found);
             ++explained;
           }
           if (explained < need || explained < best.valid) continue;
-          consolidate(frame, m);
+          consolidate(frame, m, &grid);
           if (m.valid >= need && better(m, best)) best = m;
-          if (best.valid == n) return best;  // every head marker explained: nothing can beat it
+          if (best.valid == n) return;  // every head marker explained: nothing can beat it
         }
       }
     }
     // Enough of the head is explained; more triples cost time without changing the answer.
-    if (best.valid >= std::max(need, n - 2)) break;
+    if (best.valid >= enough) return;
   }
-  return best;
 }
 
 void HeadPoseEstimator::restartFilters(const Eigen::Vector3d& angles, const Eigen::Vector3d& t) {
@@ -399,6 +511,7 @@ HeadPoseEstimate HeadPoseEstimator::process(const CandidateFrame& frame) {
   }
   if (!m.fit.ok && (!tracking_ || frames_without_fit_ + 1 >= params_.acquire_after_misses)) {
     const Match acquired = acquire(frame);
+    out.acquire_tests = acquired.tests;
     if (acquired.fit.ok) {
       m = acquired;
       out.acquired = true;

@@ -64,7 +64,7 @@ class HeadPoseNodelet : public nodelet::Nodelet {
     for (auto& f : params.filters) f.adaptive.enabled = adaptive;
 
     try {
-      const core::MarkerLayout layout = core::loadLayout(layout_file, 16, true);
+      const core::MarkerLayout layout = core::loadLayout(layout_file, 254, true);
       estimator_ = std::make_unique<core::HeadPoseEstimator>(layout, params);
     } catch (const std::exception& e) {
       // Parameter errors name the HeadPoseParams field, which is the parameter's name.

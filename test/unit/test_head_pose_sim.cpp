@@ -9,8 +9,12 @@
 #include <cstdio>
 #include <random>
 
+#include "mirror_mocap/core/colour_classes.h"
+#include "mirror_mocap/core/extraction.h"
 #include "mirror_mocap/core/head_pose.h"
 #include "mirror_mocap/core/rig.h"
+#include "mirror_mocap/core/triangulation.h"
+#include "../../bench/bench_frames.h"  // the default rig scaled to another image size
 #include "mirror_mocap/sim/simulator.h"
 
 using namespace mirror_mocap;
@@ -171,4 +175,48 @@ TEST(HeadPoseSim, AllHeadMarkersHiddenForTenFramesThenReLock) {
               relock - 159);
   ASSERT_GE(relock, 160);
   EXPECT_LE(relock, 162);
+}
+
+// Acquisition among the candidates of a dense layout: 3000 facial markers in 4 colours, 2 mm
+// across, rendered at 1920x1080 (the default rig scaled), extracted and triangulated, so that the
+// false pairs of crowded epipolar bands (about 23 k candidates for 7000 blobs) come with the true
+// ones. The full search finds the head from the 3-view seeds: an exhaustive one over every
+// candidate spent about 10^9 distance tests (80 s) on such a frame.
+TEST(HeadPoseSim, DenseLayoutIsAcquiredFromThreeViewSeeds) {
+  const core::RigConfig rig =
+      bench::scaledRig(core::loadRig(std::string(MIRROR_MOCAP_SOURCE_DIR) + "/config/rig.yaml"), 1920, 1080);
+  sim::SimOptions o;
+  o.num_markers = 3000;
+  o.marker_diameter_m = 0.002;
+  const sim::Simulator s(rig, o);
+  core::MarkerExtractor extractor(core::loadColourClasses(std::string(MIRROR_MOCAP_SOURCE_DIR) + "/config/colours.yaml"),
+                                  rig, bench::extractionParamsFor(1920, o.marker_diameter_m / sim::SimOptions{}.marker_diameter_m));
+  core::CandidateTriangulator triangulator(rig);
+  core::HeadPoseEstimator estimator(s.layout());
+  cv::Mat image;
+  for (std::uint32_t frame : {0u, 40u}) {
+    const sim::FrameTruth truth = s.truth(frame);
+    s.render(truth, image);
+    core::BlobFrame blobs;
+    extractor.extract(image, core::PixelFormat::Bgr8, blobs);
+    blobs.stamp = truth.stamp;
+    core::CandidateFrame candidates;
+    triangulator.triangulate(blobs, candidates);
+    std::size_t three_view = 0;
+    for (const auto& c : candidates.candidates) three_view += c.mirrors == (core::kMirrorLeftBit | core::kMirrorRightBit);
+    estimator.reset();
+    const core::HeadPoseEstimate est = estimator.process(candidates);
+    const Eigen::Isometry3d error = truth.head_pose.inverse() * est.pose;
+    std::printf("[head pose sim] 3000 markers, frame %u: %zu candidates (%zu 3-view), full search %ld distance tests, "
+                "%d of 7 head markers, error %.3f deg, %.3f mm\n",
+                frame, candidates.candidates.size(), three_view, est.acquire_tests, est.num_valid,
+                Eigen::AngleAxisd(error.linear()).angle() / kDeg, 1e3 * error.translation().norm());
+    EXPECT_GT(candidates.candidates.size(), 3u * 3000u);
+    ASSERT_EQ(est.status, core::HeadPoseStatus::Measured);
+    EXPECT_TRUE(est.acquired);
+    EXPECT_GE(est.num_valid, 6);
+    EXPECT_LT(Eigen::AngleAxisd(error.linear()).angle(), 0.5 * kDeg);
+    EXPECT_LT(error.translation().norm(), 0.001);
+    EXPECT_LT(est.acquire_tests, 20000000L);
+  }
 }

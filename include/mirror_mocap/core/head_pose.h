@@ -20,7 +20,10 @@
 // search has failed acquire_after_misses frames in a row. Hypotheses come from triples of head
 // markers and triples of same-colour candidates whose pairwise distances match the layout; the
 // hypothesis explaining the most head markers (then the lowest residual) wins, and it needs at
-// least min_markers_acquire of them. The filters restart at an acquired pose.
+// least min_markers_acquire of them. Seeds are first the 3-view candidates, compact triangles
+// first; only when no hypothesis explains all head markers but one, all candidates, widest
+// triangles first. Each pass stops after max_acquire_tests distance tests (dense layouts: the search grows
+// with the cube of the candidates per colour). The filters restart at an acquired pose.
 // A stamp that does not increase (a rosbag loop) resets the estimator.
 #pragma once
 
@@ -59,6 +62,8 @@ struct HeadPoseParams {
   int max_frames_without_fit = 15;     // Predicted for at most this many frames, then Lost
   int acquire_after_misses = 1;        // full search after this many frames without a local fit
   int max_acquire_triples = 35;        // head marker triples tried by a full search (all of 7)
+  long max_acquire_tests = 50000000;   // distance tests each pass of a full search may spend (a few
+                                       // tenths of a second): past them it gives up until the next frame
 
   // Filters: one per axis, radians for rx..rz, metres for tx..tz. Defaults: the paper's Table 2 in
   // SI (see defaultHeadPoseFilters()).
@@ -86,6 +91,7 @@ struct HeadPoseEstimate {
   Eigen::Isometry3d measured_pose;
   double fit_rms = 0.0;  // m; NaN without a fit
   bool acquired = false;      // the fit came from a full search (the filters restarted)
+  long acquire_tests = 0;     // candidate distance tests of this frame's full search (0: none ran)
   bool was_reset = false;     // the stamp did not increase: everything restarted
   int num_head_markers = 0;
   int num_matched = 0;        // head markers with a candidate near the prediction
@@ -120,14 +126,27 @@ class HeadPoseEstimator {
     RigidFit fit;
     int valid = 0;
     int matched = 0;
+    long tests = 0;  // distance tests a full search spent
   };
+
+  // The frame's candidates in cubic cells by colour, for the full search's neighbour queries
+  // (defined in head_pose.cpp).
+  class CandidateGrid;
 
   Match localSearch(const CandidateFrame& frame, const Eigen::Isometry3d& predicted) const;
   Match acquire(const CandidateFrame& frame) const;
+  // The triple search of acquire() over the given candidates per colour, until a hypothesis
+  // explains every head marker, `enough` of them after a whole triple, or `budget` distance tests
+  // are spent. Keeps the best hypothesis in `best`.
+  void searchTriples(const CandidateFrame& frame, const CandidateGrid& grid, const std::vector<std::array<int, 3>>& triples,
+                     const std::vector<std::vector<int>>& by_colour, int enough, long budget, Match& best,
+                     long& spent) const;
   // Consensus, fit, residual pruning and re-search near the fit, starting from matched candidates.
-  void consolidate(const CandidateFrame& frame, Match& m) const;
+  void consolidate(const CandidateFrame& frame, Match& m, const CandidateGrid* grid = nullptr) const;
+  // The nearest candidate of the head marker's colour within radius of p, not taken; through the
+  // grid when given (radius at most its cell size).
   int nearestCandidate(const CandidateFrame& frame, int head, const Eigen::Vector3d& p, double radius,
-                       const std::vector<int>& taken) const;
+                       const std::vector<int>& taken, const CandidateGrid* grid = nullptr) const;
   void restartFilters(const Eigen::Vector3d& angles, const Eigen::Vector3d& t);
   void fillFilterOutputs(HeadPoseEstimate& out) const;
 
@@ -138,6 +157,7 @@ class HeadPoseEstimator {
   std::vector<std::uint8_t> colour_;      // per head marker
   Eigen::MatrixXd neutral_distance_;      // head marker pairwise distances
   std::vector<std::array<int, 3>> triples_;  // acquisition order: widest triangles first
+  std::vector<std::array<int, 3>> compact_triples_;  // the 3-view seeds' order: shortest longest side first
 
   std::array<ConstantVelocityKalman, kNumHeadPoseAxes> filters_;
   bool tracking_ = false;

@@ -37,7 +37,8 @@ struct MarkerLayout {
 
 // Throws std::runtime_error naming the file and the offending entry: duplicate ids, non-finite
 // positions, colour classes >= max_colour_classes, or no head markers when require_head_markers.
-MarkerLayout loadLayout(const std::string& path, int max_colour_classes = 16, bool require_head_markers = false);
+// The default bound is the classifier's (254 classes, colour_classes.h).
+MarkerLayout loadLayout(const std::string& path, int max_colour_classes = 254, bool require_head_markers = false);
 void saveLayout(const MarkerLayout& layout, const std::string& path);
 // Throws std::runtime_error describing the first inconsistency (used by loadLayout).
 void validateLayout(const MarkerLayout& layout, int max_colour_classes, bool require_head_markers,
