@@ -59,6 +59,9 @@ class HeadPoseNodelet : public nodelet::Nodelet {
     pnh.param("min_markers_acquire", params.min_markers_acquire, params.min_markers_acquire);
     pnh.param("max_frames_without_fit", params.max_frames_without_fit, params.max_frames_without_fit);
     pnh.param("acquire_after_misses", params.acquire_after_misses, params.acquire_after_misses);
+    int max_acquire_tests = static_cast<int>(params.max_acquire_tests);
+    pnh.param("max_acquire_tests", max_acquire_tests, max_acquire_tests);
+    params.max_acquire_tests = max_acquire_tests;
     bool adaptive = true;
     pnh.param("adaptive_noise", adaptive, adaptive);
     for (auto& f : params.filters) f.adaptive.enabled = adaptive;
