@@ -61,7 +61,7 @@ TEST(TrackLaunchVideo, RenderedClipMatchesItsTruth) {
   EXPECT_GE(comparison.frames(), frames - 5) << "head pose known in (nearly) every frame";
   EXPECT_EQ(comparison.lost(), 0u);
   EXPECT_GT(comparison.tracked(), 4 * comparison.estimated());
-  // Today's figures on this clip (README "Rendered footage": 0.488 mm tracked, 1.278 mm estimated,
+  // Today's figures on this clip (README "Rendered footage": 0.489 mm tracked, 1.278 mm estimated,
   // 0 swaps, as the core pipeline gives them in RenderedTracking); the limits leave room for the
   // live graph's timing and catch a regression of the live path.
   EXPECT_LT(comparison.trackedRms(), 0.55e-3);
