@@ -5,9 +5,10 @@
 // throughput and the latency image stamp -> MarkerArray. Needs a ROS master (roscore).
 //
 //   rosrun mirror_mocap soak [--frames N (3000)] [--rate HZ (30) | --unpaced] [--in-flight K (2)]
-//                            [--cpu C] [--markers N (300)] [--clip-frames F (120)]
+//                            [--cpu C] [--workers W (4)] [--markers N (300)] [--clip-frames F (120)]
 //                            [--rig FILE] [--colours FILE] [--progress SECONDS]
 //   --cpu C pins the whole process (the feeder and every nodelet thread) to CPU C: "one core".
+//   --workers W: the nodelet manager's worker threads (track.launch's num_worker_threads).
 #include <ros/ros.h>
 
 #include <sched.h>
@@ -25,7 +26,7 @@ namespace {
 
 void usage(const char* argv0) {
   std::fprintf(stderr,
-               "usage: %s [--frames N] [--rate HZ | --unpaced] [--in-flight K] [--cpu C] [--markers N]\n"
+               "usage: %s [--frames N] [--rate HZ | --unpaced] [--in-flight K] [--cpu C] [--workers W] [--markers N]\n"
                "          [--clip-frames F] [--rig FILE] [--colours FILE] [--progress SECONDS]\n",
                argv0);
 }
@@ -60,6 +61,7 @@ int main(int argc, char** argv) {
       else if (a == "--unpaced") options.rate_hz = 0.0;
       else if (a == "--in-flight") options.in_flight = std::stoi(value());
       else if (a == "--cpu") cpu = std::stoi(value());
+      else if (a == "--workers") options.worker_threads = std::stoi(value());
       else if (a == "--markers") options.num_markers = std::stoi(value());
       else if (a == "--clip-frames") options.clip_frames = std::stoi(value());
       else if (a == "--rig") options.rig_file = value();
