@@ -1,5 +1,7 @@
 #include "mirror_mocap/core/head_pose.h"
 
+#include "mirror_mocap/core/candidate_grid.h"
+
 #include <algorithm>
 #include <cmath>
 #include <limits>
@@ -124,59 +126,6 @@ void HeadPoseEstimator::reset() {
   frames_without_fit_ = 0;
 }
 
-// Candidates sorted by (colour, cell) key; a cell's members are one contiguous run.
-class HeadPoseEstimator::CandidateGrid {
- public:
-  CandidateGrid(const CandidateFrame& frame, double cell) : inv_cell_(1.0 / cell) {
-    entries_.reserve(frame.candidates.size());
-    for (std::size_t c = 0; c < frame.candidates.size(); ++c) {
-      const Candidate& cand = frame.candidates[c];
-      if (!cand.position.allFinite()) continue;
-      std::int64_t ix, iy, iz;
-      if (!cellOf(cand.position, &ix, &iy, &iz)) continue;
-      entries_.push_back({key(cand.colour_class, ix, iy, iz), static_cast<int>(c)});
-    }
-    std::sort(entries_.begin(), entries_.end());
-  }
-  // Calls visit(candidate index) for the candidates of `colour` in the 27 cells around p.
-  template <typename Visit>
-  void forEachAround(const Eigen::Vector3d& p, std::uint8_t colour, Visit&& visit) const {
-    std::int64_t ix, iy, iz;
-    if (!cellOf(p, &ix, &iy, &iz)) return;
-    for (std::int64_t dx = -1; dx <= 1; ++dx)
-      for (std::int64_t dy = -1; dy <= 1; ++dy)
-        for (std::int64_t dz = -1; dz <= 1; ++dz) {
-          const std::uint64_t k = key(colour, ix + dx, iy + dy, iz + dz);
-          auto it = std::lower_bound(entries_.begin(), entries_.end(), Entry{k, -1});
-          for (; it != entries_.end() && it->key == k; ++it) visit(it->candidate);
-        }
-  }
-
- private:
-  struct Entry {
-    std::uint64_t key;
-    int candidate;
-    bool operator<(const Entry& o) const { return key < o.key || (key == o.key && candidate < o.candidate); }
-  };
-  // 18 bits a coordinate (cells of 1.5 mm: ±190 m), 8 for the colour.
-  static constexpr std::int64_t kOffset = 1 << 17;
-  bool cellOf(const Eigen::Vector3d& p, std::int64_t* ix, std::int64_t* iy, std::int64_t* iz) const {
-    const double limit = static_cast<double>(kOffset - 2);
-    const double x = std::floor(p.x() * inv_cell_), y = std::floor(p.y() * inv_cell_), z = std::floor(p.z() * inv_cell_);
-    if (!(std::abs(x) < limit && std::abs(y) < limit && std::abs(z) < limit)) return false;
-    *ix = static_cast<std::int64_t>(x);
-    *iy = static_cast<std::int64_t>(y);
-    *iz = static_cast<std::int64_t>(z);
-    return true;
-  }
-  static std::uint64_t key(std::uint8_t colour, std::int64_t ix, std::int64_t iy, std::int64_t iz) {
-    return (static_cast<std::uint64_t>(colour) << 54) | (static_cast<std::uint64_t>(ix + kOffset) << 36) |
-           (static_cast<std::uint64_t>(iy + kOffset) << 18) | static_cast<std::uint64_t>(iz + kOffset);
-  }
-  double inv_cell_;
-  std::vector<Entry> entries_;
-};
-
 int HeadPoseEstimator::nearestCandidate(const CandidateFrame& frame, int head, const Eigen::Vector3d& p, double radius,
                                         const std::vector<int>& taken, const CandidateGrid* grid) const {
   int best = -1;
@@ -194,7 +143,7 @@ int HeadPoseEstimator::nearestCandidate(const CandidateFrame& frame, int head, c
     }
   };
   if (grid) {
-    grid->forEachAround(p, colour, [&](int c) { consider(static_cast<std::size_t>(c)); });
+    grid->forEachNear(p, radius, colour, [&](std::uint32_t c) { consider(c); });
   } else {
     for (std::size_t c = 0; c < frame.candidates.size(); ++c) consider(c);
   }
@@ -356,8 +305,9 @@ HeadPoseEstimator::Match HeadPoseEstimator::localSearch(const CandidateFrame& fr
 HeadPoseEstimator::Match HeadPoseEstimator::acquire(const CandidateFrame& frame) const {
   const int n = static_cast<int>(head_.size());
   const int need = std::min(params_.min_markers_acquire, n);
-  // Neighbour queries of radius acquire_tolerance and max_marker_residual: cells that wide.
-  const CandidateGrid grid(frame, std::max(params_.acquire_tolerance, params_.max_marker_residual));
+  // Neighbour queries of radius acquire_tolerance and max_marker_residual: cells twice that wide.
+  CandidateGrid grid;
+  grid.build(frame, 2.0 * std::max(params_.acquire_tolerance, params_.max_marker_residual));
   // Candidates per colour: first those seen in all three views (few are false: a chance match
   // must agree in two mirrors), then every candidate. The triple search grows with the cube of
   // the candidates per colour, and dense layouts have many false 2-view ones (3000 markers in 4

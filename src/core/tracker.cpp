@@ -4,7 +4,6 @@
 #include <array>
 #include <cmath>
 #include <limits>
-#include <numeric>
 #include <stdexcept>
 #include <string>
 
@@ -34,19 +33,6 @@ constexpr std::uint32_t kRelockFrames = 15;
 constexpr double kSeedRivalRatio = 1.6;
 constexpr int kMaxPropagationRounds = 12;
 
-// Same-colour candidates share a bucket only with their own colour: every query is for one colour.
-std::uint32_t hashCell(std::int64_t x, std::int64_t y, std::int64_t z, std::uint8_t colour, std::uint32_t mask) {
-  const std::uint64_t h = static_cast<std::uint64_t>(x) * 73856093ull ^ static_cast<std::uint64_t>(y) * 19349663ull ^
-                          static_cast<std::uint64_t>(z) * 83492791ull ^ static_cast<std::uint64_t>(colour) * 2654435761ull;
-  return static_cast<std::uint32_t>(h ^ (h >> 29)) & mask;
-}
-
-// floor(x) as an integer for finite x in range, without the libm call std::floor is on x86-64
-// without SSE4.1 (several per query).
-std::int64_t floorToInt(double x) {
-  const std::int64_t t = static_cast<std::int64_t>(x);  // towards zero
-  return static_cast<double>(t) > x ? t - 1 : t;
-}
 
 std::uint8_t viewsOf(const Candidate& c) {
   std::uint8_t views = 0;
@@ -142,62 +128,11 @@ void MarkerTracker::reset() {
   ++resets_;
 }
 
-void MarkerTracker::buildCandidateGrid(const CandidateFrame& frame) {
-  const std::size_t m = frame.candidates.size();
-  std::uint32_t table = 64;
-  while (table < 2 * m) table <<= 1;
-  const std::uint32_t mask = table - 1;
-  cell_start_.assign(table + 1, 0);
-  candidate_cell_.resize(m);
-  candidate_items_.resize(m);
-  const double inv_cell = 0.5 / params_.search_radius;
-  for (std::size_t c = 0; c < m; ++c) {
-    const Candidate& cand = frame.candidates[c];
-    const Eigen::Vector3d& p = cand.position;
-    if (!p.allFinite()) {
-      candidate_cell_[c] = table;  // never found
-      continue;
-    }
-    GridItem& item = candidate_items_[c];
-    item = {floorToInt(p.x() * inv_cell), floorToInt(p.y() * inv_cell), floorToInt(p.z() * inv_cell),
-            static_cast<std::uint32_t>(c), cand.colour_class};
-    const std::uint32_t cell = hashCell(item.x, item.y, item.z, item.colour, mask);
-    candidate_cell_[c] = cell;
-    ++cell_start_[cell + 1];
-  }
-  std::partial_sum(cell_start_.begin(), cell_start_.end(), cell_start_.begin());
-  cell_items_.resize(cell_start_[table]);
-  std::vector<std::uint32_t>& fill = blob_scratch_;
-  fill.assign(cell_start_.begin(), cell_start_.end() - 1);
-  for (std::size_t c = 0; c < m; ++c) {
-    if (candidate_cell_[c] < table) cell_items_[fill[candidate_cell_[c]]++] = candidate_items_[c];
-  }
-  grid_mask_ = mask;
-}
-
 template <typename Visit>
 void MarkerTracker::forEachNear(const Eigen::Vector3d& p, double radius, std::uint8_t colour, Visit&& visit) const {
   // Cells are twice the gate, so a cube [p - r, p + r] with r <= 2 gates meets at most 3 cells per
   // axis (2 for r <= 1 gate).
-  const double inv_cell = 0.5 / params_.search_radius;
-  const double r = std::min(radius, kMaxGateScale * params_.search_radius);
-  const std::int64_t lo[3] = {floorToInt((p.x() - r) * inv_cell), floorToInt((p.y() - r) * inv_cell),
-                              floorToInt((p.z() - r) * inv_cell)};
-  const std::int64_t hi[3] = {floorToInt((p.x() + r) * inv_cell), floorToInt((p.y() + r) * inv_cell),
-                              floorToInt((p.z() + r) * inv_cell)};
-  // Distinct cells (or colours) may hash alike: a bucket's items are matched to the cell visited,
-  // so that each candidate is visited once, from its own cell.
-  for (std::int64_t x = lo[0]; x <= hi[0]; ++x) {
-    for (std::int64_t y = lo[1]; y <= hi[1]; ++y) {
-      for (std::int64_t z = lo[2]; z <= hi[2]; ++z) {
-        const std::uint32_t cell = hashCell(x, y, z, colour, grid_mask_);
-        for (std::uint32_t k = cell_start_[cell]; k < cell_start_[cell + 1]; ++k) {
-          const GridItem& item = cell_items_[k];
-          if (item.z == z && item.y == y && item.x == x && item.colour == colour) visit(item.candidate);
-        }
-      }
-    }
-  }
+  grid_.forEachNear(p, std::min(radius, kMaxGateScale * params_.search_radius), colour, visit);
 }
 
 void MarkerTracker::associate(const CandidateFrame& frame) {
@@ -528,7 +463,7 @@ MarkerFrame MarkerTracker::process(const CandidateFrame& frame) {
   std::fill(valid_.begin(), valid_.end(), 0);
   std::fill(jf_.begin(), jf_.end(), -1.0);
   candidate_used_.assign(m, 0);
-  buildCandidateGrid(frame);
+  grid_.build(frame, 2.0 * params_.search_radius);
   associate(frame);
 
   MarkerFrame out;

@@ -105,6 +105,8 @@ struct HeadPoseEstimate {
   std::array<double, kNumHeadPoseAxes> process_noise_density{};
 };
 
+class CandidateGrid;
+
 class HeadPoseEstimator {
  public:
   // Throws std::invalid_argument naming the field for bad parameters, or when the layout has fewer
@@ -129,10 +131,6 @@ class HeadPoseEstimator {
     long tests = 0;  // distance tests a full search spent
   };
 
-  // The frame's candidates in cubic cells by colour, for the full search's neighbour queries
-  // (defined in head_pose.cpp).
-  class CandidateGrid;
-
   Match localSearch(const CandidateFrame& frame, const Eigen::Isometry3d& predicted) const;
   Match acquire(const CandidateFrame& frame) const;
   // The triple search of acquire() over the given candidates per colour, until a hypothesis
@@ -144,7 +142,7 @@ class HeadPoseEstimator {
   // Consensus, fit, residual pruning and re-search near the fit, starting from matched candidates.
   void consolidate(const CandidateFrame& frame, Match& m, const CandidateGrid* grid = nullptr) const;
   // The nearest candidate of the head marker's colour within radius of p, not taken; through the
-  // grid when given (radius at most its cell size).
+  // grid of the frame's candidates when given.
   int nearestCandidate(const CandidateFrame& frame, int head, const Eigen::Vector3d& p, double radius,
                        const std::vector<int>& taken, const CandidateGrid* grid = nullptr) const;
   void restartFilters(const Eigen::Vector3d& angles, const Eigen::Vector3d& t);

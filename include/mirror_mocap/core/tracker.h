@@ -21,6 +21,7 @@
 #include <cstdint>
 #include <vector>
 
+#include "mirror_mocap/core/candidate_grid.h"
 #include "mirror_mocap/core/kalman.h"
 #include "mirror_mocap/core/marker_layout.h"
 #include "mirror_mocap/core/neighbour_model.h"
@@ -70,7 +71,6 @@ class MarkerTracker {
   const std::vector<double>& lastJudgement() const { return jf_; }
 
  private:
-  void buildCandidateGrid(const CandidateFrame& frame);
   void associate(const CandidateFrame& frame);
   // Calls visit(candidate index) for each candidate of the colour within `radius` (at most two
   // gates) of p per axis, once each.
@@ -121,21 +121,12 @@ class MarkerTracker {
   std::vector<std::uint8_t> usable_;
   std::vector<double> jf_;
   std::vector<std::uint8_t> candidate_used_;
-  std::vector<std::uint32_t> cell_start_;   // spatial hash of the candidates (counting sort)
-  struct GridItem {
-    std::int64_t x, y, z;  // the candidate's cell
-    std::uint32_t candidate;
-    std::uint8_t colour;
-  };
-  std::vector<GridItem> cell_items_;        // by cell
-  std::vector<GridItem> candidate_items_;   // by candidate
-  std::vector<std::uint32_t> candidate_cell_;
+  CandidateGrid grid_;  // this frame's candidates, cells twice the search radius
   struct Pair { double distance; std::uint32_t marker; std::uint32_t candidate; };
   std::vector<Pair> pairs_;
   std::vector<Pair> retry_;
   std::vector<std::int32_t> blob_owner_;
   std::vector<std::uint32_t> order_;
-  std::vector<std::uint32_t> blob_scratch_;
   std::vector<double> estimate_support_;
   std::vector<std::uint8_t> estimated_;
   std::vector<std::uint8_t> next_known_;
@@ -164,7 +155,6 @@ class MarkerTracker {
   std::vector<Best> marker_best_;
   std::vector<Best> candidate_best_;
   std::size_t blob_stride_ = 0;
-  std::uint32_t grid_mask_ = 0;
 
   double last_stamp_ = 0.0;
   double frame_period_ = 0.0;  // running typical step between stamps (gaps are steps well above it)
