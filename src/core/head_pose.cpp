@@ -105,11 +105,10 @@ HeadPoseEstimator::HeadPoseEstimator(const MarkerLayout& layout, const HeadPoseP
   // forehead) are the ones seen in both mirrors, and short sides keep the pair test's shell small.
   // Thin triangles (height under 1 cm) would fix the rotation about their long side poorly.
   std::vector<std::pair<double, std::array<int, 3>>> compact;
-  for (const auto& t : triples_) {
-    const double ab = neutral_distance_(t[0], t[1]), ac = neutral_distance_(t[0], t[2]), bc = neutral_distance_(t[1], t[2]);
-    const double longest = std::max({ab, ac, bc});
-    const Eigen::Vector3d& pa = neutral_[static_cast<std::size_t>(t[0])];
-    const double area = 0.5 * (neutral_[static_cast<std::size_t>(t[1])] - pa).cross(neutral_[static_cast<std::size_t>(t[2])] - pa).norm();
+  for (std::size_t i = 0; i < triples_.size(); ++i) {  // triples_ are the first of tri
+    const double area = tri[i].first;
+    const std::array<int, 3>& t = tri[i].second;
+    const double longest = std::max({neutral_distance_(t[0], t[1]), neutral_distance_(t[0], t[2]), neutral_distance_(t[1], t[2])});
     if (2.0 * area / longest >= 0.01) compact.push_back({longest, t});
   }
   std::stable_sort(compact.begin(), compact.end(), [](const auto& x, const auto& y) { return x.first < y.first; });
