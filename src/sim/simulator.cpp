@@ -229,17 +229,18 @@ std::array<double, 3> classRgb(int colour_class, int num_colour_classes) {
                                 std::to_string(num_colour_classes));
   }
   if (num_colour_classes <= kNumColourClasses) return kClassRgb[colour_class];
-  // Hue wheel (HSV, value and saturation 1): neighbours differ by 360/n degrees of hue.
-  const double h = 6.0 * colour_class / num_colour_classes, s = 1.0;
+  // Hue wheel (HSV, value and saturation 1): neighbours differ by 360/n degrees of hue. In each
+  // sixth of the wheel one channel is 1, one 0, and one ramps by the fraction f of the sixth.
+  const double h = 6.0 * colour_class / num_colour_classes;
   const int sector = static_cast<int>(std::floor(h)) % 6;
-  const double f = h - std::floor(h), p = 1.0 - s, q = 1.0 - s * f, t = 1.0 - s * (1.0 - f);
+  const double f = h - std::floor(h);
   switch (sector) {
-    case 0: return {{1.0, t, p}};
-    case 1: return {{q, 1.0, p}};
-    case 2: return {{p, 1.0, t}};
-    case 3: return {{p, q, 1.0}};
-    case 4: return {{t, p, 1.0}};
-    default: return {{1.0, p, q}};
+    case 0: return {{1.0, f, 0.0}};
+    case 1: return {{1.0 - f, 1.0, 0.0}};
+    case 2: return {{0.0, 1.0, f}};
+    case 3: return {{0.0, 1.0 - f, 1.0}};
+    case 4: return {{f, 0.0, 1.0}};
+    default: return {{1.0, 0.0, 1.0 - f}};
   }
 }
 
