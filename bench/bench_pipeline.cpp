@@ -1,7 +1,8 @@
 // Scaling of the whole per-frame core pipeline (core::Pipeline: extraction -> triangulation ->
 // head pose -> tracking) in markers and in pixels, on one core, over simulated clips:
-//   BM_Pipeline/<facial markers>/<width>/<height>/<colour classes>/<marker diameter, µm>
-// Three sweeps:
+//   BM_Pipeline/<facial markers>/<width>/<height>/<colour classes>/<marker diameter, µm>/<depth gate>
+// (depth gate 1: the triangulation's default, gated by the previous frame's tracked markers; 0: off,
+// every pair along the whole face box as on the first frame). Three sweeps:
 //   - markers with the default rig's 4 colours and 3.5 mm markers at 720x480 (100, 300, 1000);
 //   - pixels: 300 markers at 720x480, 1280x720 and 1920x1080 (the default rig scaled: the same
 //     scene with more pixels);
@@ -9,6 +10,7 @@
 //     300, 1000 and 3000 markers with 4 colours; 1000 and 3000 with 13 (hues 28 degrees apart,
 //     about 75 markers per class at 1000 as on the default rig); 3000 with 40 (75 per class
 //     again, but hues 9 degrees apart: rim pixels take neighbouring classes).
+// The dense points are also run without the depth gate, to show what it saves.
 // The clip (talking with head motion, default noise) is played forward and back with stamps that
 // keep increasing, so the trackers follow continuous motion and never reset. Counters per frame:
 // CPU milliseconds of each stage, blobs, candidates and the fraction of markers TRACKED (a check
@@ -90,6 +92,7 @@ void BM_Pipeline(benchmark::State& state) {
   const int markers = static_cast<int>(state.range(0));
   const int width = static_cast<int>(state.range(1)), height = static_cast<int>(state.range(2));
   const int colours = static_cast<int>(state.range(3)), diameter_um = static_cast<int>(state.range(4));
+  const bool depth_gate = state.range(5) != 0;
   const Clip* c = nullptr;
   try {
     c = &clip(markers, width, height, colours, diameter_um);
@@ -99,7 +102,9 @@ void BM_Pipeline(benchmark::State& state) {
     }
     return;
   }
-  core::Pipeline pipeline(c->config);
+  core::PipelineConfig config = c->config;
+  if (!depth_gate) config.triangulation.depth_gate_margin = 0.0;
+  core::Pipeline pipeline(config);
   long frame = 0;
   auto step = [&]() -> const core::PipelineFrame& {
     const cv::Mat& image = c->bgr[pingPong(frame, kClipFrames)];
@@ -112,7 +117,7 @@ void BM_Pipeline(benchmark::State& state) {
   for (int i = 0; i < 2 * (kClipFrames - 1); ++i) step();
 
   core::StageTimes sum;
-  double blobs = 0.0, candidates = 0.0, tracked = 0.0;
+  double blobs = 0.0, candidates = 0.0, tracked = 0.0, gated = 0.0;
   for (auto _ : state) {
     const core::PipelineFrame& out = step();
     benchmark::DoNotOptimize(out.markers.markers.data());
@@ -122,6 +127,8 @@ void BM_Pipeline(benchmark::State& state) {
     sum.tracking += out.times.tracking;
     blobs += static_cast<double>(out.blobs.blobs.size());
     candidates += static_cast<double>(out.candidates.candidates.size());
+    const core::TriangulationStats& stats = pipeline.triangulator().lastStats();
+    gated += stats.frontal_blobs > 0 ? static_cast<double>(stats.gated_frontal_blobs) / stats.frontal_blobs : 0.0;
     tracked += static_cast<double>(out.markers.num_tracked) / static_cast<double>(c->config.layout.markers.size());
   }
   const double n = static_cast<double>(state.iterations());
@@ -132,6 +139,7 @@ void BM_Pipeline(benchmark::State& state) {
   state.counters["blobs"] = blobs / n;
   state.counters["candidates"] = candidates / n;
   state.counters["tracked"] = tracked / n;
+  state.counters["gated"] = gated / n;  // fraction of frontal blobs the depth gate bounded
   state.counters["pixels"] = static_cast<double>(width) * height;
   state.counters["markers"] = static_cast<double>(c->config.layout.markers.size());
   state.counters["colours"] = colours;
@@ -139,20 +147,24 @@ void BM_Pipeline(benchmark::State& state) {
 
 }  // namespace
 
-// Arguments: facial markers, image width, image height, colour classes, marker diameter (µm).
+// Arguments: facial markers, image width, image height, colour classes, marker diameter (µm), depth gate.
 BENCHMARK(BM_Pipeline)
-    ->Args({100, 720, 480, 4, 3500})
-    ->Args({300, 720, 480, 4, 3500})
-    ->Args({1000, 720, 480, 4, 3500})
-    ->Args({300, 1280, 720, 4, 3500})
-    ->Args({300, 1920, 1080, 4, 3500})
-    ->Args({100, 1920, 1080, 4, 2000})
-    ->Args({300, 1920, 1080, 4, 2000})
-    ->Args({1000, 1920, 1080, 4, 2000})
-    ->Args({3000, 1920, 1080, 4, 2000})
-    ->Args({1000, 1920, 1080, 13, 2000})
-    ->Args({3000, 1920, 1080, 13, 2000})
-    ->Args({3000, 1920, 1080, 40, 2000})
+    ->Args({100, 720, 480, 4, 3500, 1})
+    ->Args({300, 720, 480, 4, 3500, 1})
+    ->Args({1000, 720, 480, 4, 3500, 1})
+    ->Args({300, 1280, 720, 4, 3500, 1})
+    ->Args({300, 1920, 1080, 4, 3500, 1})
+    ->Args({100, 1920, 1080, 4, 2000, 1})
+    ->Args({300, 1920, 1080, 4, 2000, 1})
+    ->Args({1000, 1920, 1080, 4, 2000, 1})
+    ->Args({3000, 1920, 1080, 4, 2000, 1})
+    ->Args({1000, 1920, 1080, 13, 2000, 1})
+    ->Args({3000, 1920, 1080, 13, 2000, 1})
+    ->Args({3000, 1920, 1080, 40, 2000, 1})
+    ->Args({300, 720, 480, 4, 3500, 0})
+    ->Args({1000, 720, 480, 4, 3500, 0})
+    ->Args({1000, 1920, 1080, 4, 2000, 0})
+    ->Args({3000, 1920, 1080, 4, 2000, 0})
     ->Unit(benchmark::kMillisecond);
 
 int main(int argc, char** argv) {

@@ -39,6 +39,7 @@ Pipeline::Pipeline(const PipelineConfig& config) : config_(config) {
 void Pipeline::reset() {
   head_pose_->reset();
   tracker_->reset();
+  triangulator_->clearDepthPrior();
 }
 
 const PipelineFrame& Pipeline::process(const cv::Mat& image, PixelFormat format, double stamp, std::uint32_t frame) {
@@ -81,7 +82,22 @@ void Pipeline::runAfterExtraction() {
   t = now;
 
   out_.markers = tracker_->process(out_.head_candidates);
-  out_.times.tracking = threadCpuSeconds() - t;
+  now = threadCpuSeconds();
+  out_.times.tracking = now - t;
+  t = now;
+  // The facial markers gate the next frame's triangulation (in the camera frame, through this
+  // frame's head pose): the tracked ones and the estimated ones, so that a marker whose frontal blob
+  // merged with a nearer one's still has its depth in the gate. Head markers may sit off the skin
+  // (a headband), so they say nothing of the face's depth next to them.
+  prior_points_.clear();
+  if (out_.head.status != HeadPoseStatus::Lost) {
+    for (const MarkerState& m : out_.markers.markers) {
+      if (m.head_marker || m.status == MarkerStatus::Lost || !m.position.allFinite()) continue;
+      prior_points_.push_back(out_.head.pose * m.position);
+    }
+  }
+  triangulator_->setDepthPrior(prior_points_, out_.blobs.stamp);
+  out_.times.triangulation += threadCpuSeconds() - t;  // the gate is the triangulation's work
 }
 
 }  // namespace core

@@ -183,6 +183,18 @@ void validateTriangulationOptions(const TriangulationOptions& o) {
     throw std::invalid_argument("face_box_margin must be non-negative and finite, got " +
                                 std::to_string(o.face_box_margin));
   }
+  if (!std::isfinite(o.depth_gate_margin) || o.depth_gate_margin < 0.0) {
+    throw std::invalid_argument("depth_gate_margin must be non-negative and finite (0: off), got " +
+                                std::to_string(o.depth_gate_margin));
+  }
+  if (!std::isfinite(o.depth_gate_cell_px) || !(o.depth_gate_cell_px >= 1.0)) {
+    throw std::invalid_argument("depth_gate_cell_px must be finite and at least 1, got " +
+                                std::to_string(o.depth_gate_cell_px));
+  }
+  if (!std::isfinite(o.depth_gate_max_age) || !(o.depth_gate_max_age > 0.0)) {
+    throw std::invalid_argument("depth_gate_max_age must be positive and finite, got " +
+                                std::to_string(o.depth_gate_max_age));
+  }
 }
 
 Ray frontalRay(const Eigen::Vector2d& n) {
@@ -321,6 +333,60 @@ void CandidateTriangulator::init() {
     }
     g.axis_perp = perp(g.axis);
   }
+
+  // The gate grid covers the image and one cell around it (ideal pixels of a distorted image
+  // reach a little beyond it).
+  gate_inv_cell_ = 1.0 / options_.depth_gate_cell_px;
+  gate_cols_ = static_cast<int>(std::ceil(camera_.width() * gate_inv_cell_)) + 2;
+  gate_rows_ = static_cast<int>(std::ceil(camera_.height() * gate_inv_cell_)) + 2;
+  gate_min_.assign(static_cast<std::size_t>(gate_cols_) * gate_rows_, std::numeric_limits<float>::infinity());
+  gate_max_.assign(gate_min_.size(), -std::numeric_limits<float>::infinity());
+  gate_touched_.clear();
+  prior_points_ = 0;
+}
+
+void CandidateTriangulator::clearDepthPrior() {
+  for (const std::int32_t c : gate_touched_) {
+    gate_min_[c] = std::numeric_limits<float>::infinity();
+    gate_max_[c] = -std::numeric_limits<float>::infinity();
+  }
+  gate_touched_.clear();
+  prior_points_ = 0;
+}
+
+void CandidateTriangulator::setDepthPrior(const std::vector<Eigen::Vector3d>& points, double stamp) {
+  clearDepthPrior();
+  prior_stamp_ = stamp;
+  if (options_.depth_gate_margin <= 0.0 || !std::isfinite(stamp)) return;
+  for (const Eigen::Vector3d& p : points) {
+    if (!p.allFinite() || !(p.z() > 1e-6)) continue;
+    const Eigen::Vector2d u = idealOf(p);
+    // Cell (1, 1) holds pixel (0, 0); a point outside the grid has no frontal blob near it.
+    const double gx = u.x() * gate_inv_cell_ + 1.0, gy = u.y() * gate_inv_cell_ + 1.0;
+    if (!(gx >= 0.0 && gy >= 0.0 && gx < gate_cols_ && gy < gate_rows_)) continue;
+    const int cx = static_cast<int>(gx), cy = static_cast<int>(gy);
+    const float z = static_cast<float>(p.z());
+    // Written into the 3x3 cells around it, so that a lookup reads one cell.
+    for (int y = std::max(0, cy - 1); y <= std::min(gate_rows_ - 1, cy + 1); ++y) {
+      for (int x = std::max(0, cx - 1); x <= std::min(gate_cols_ - 1, cx + 1); ++x) {
+        const std::int32_t c = y * gate_cols_ + x;
+        if (gate_min_[c] > gate_max_[c]) gate_touched_.push_back(c);
+        gate_min_[c] = std::min(gate_min_[c], z);
+        gate_max_[c] = std::max(gate_max_[c], z);
+      }
+    }
+    ++prior_points_;
+  }
+}
+
+inline bool CandidateTriangulator::gateInterval(const Eigen::Vector2d& u, double* s_min, double* s_max) const {
+  const double gx = u.x() * gate_inv_cell_ + 1.0, gy = u.y() * gate_inv_cell_ + 1.0;
+  if (!(gx >= 0.0 && gy >= 0.0 && gx < gate_cols_ && gy < gate_rows_)) return false;
+  const std::size_t c = static_cast<std::size_t>(static_cast<int>(gy)) * gate_cols_ + static_cast<int>(gx);
+  if (!(gate_min_[c] <= gate_max_[c])) return false;
+  *s_min = gate_min_[c] - options_.depth_gate_margin;
+  *s_max = gate_max_[c] + options_.depth_gate_margin;
+  return true;
 }
 
 Eigen::Vector2d CandidateTriangulator::idealOf(const Eigen::Vector3d& p) const {
@@ -532,17 +598,19 @@ bool CandidateTriangulator::bandSegment(int side, const Eigen::Vector2d& n, doub
 
 inline std::size_t CandidateTriangulator::cellOf(int side, std::uint8_t colour, double key) const {
   const double x = (key - key_min_[side]) * bin_scale_[side];
-  const int bin = x > 0.0 ? (x < kBins ? static_cast<int>(x) : kBins - 1) : 0;  // NaN -> 0
-  return static_cast<std::size_t>(colour) * kBins + static_cast<std::size_t>(bin);
+  const int bins = bins_[side];
+  const int bin = x > 0.0 ? (x < bins ? static_cast<int>(x) : bins - 1) : 0;  // NaN -> 0
+  return static_cast<std::size_t>(colour) * bins + static_cast<std::size_t>(bin);
 }
 
 template <typename Visit>
 void CandidateTriangulator::forEachInBand(int side, const Eigen::Vector3d& p, double s_ref, std::uint8_t colour,
-                                          Visit&& visit) {
+                                          double along_lo, double along_hi, Visit&& visit) {
   const std::vector<std::int32_t>& cells = cell_start_[side];
-  const std::size_t colour_cells = static_cast<std::size_t>(colour) * kBins;
+  const int bins = bins_[side];
+  const std::size_t colour_cells = static_cast<std::size_t>(colour) * bins;
   const std::int32_t loose_begin = loose_begin_[side], loose_end = loose_end_[side];
-  if (cells[colour_cells] == cells[colour_cells + kBins] && loose_begin == loose_end) return;
+  if (cells[colour_cells] == cells[colour_cells + bins] && loose_begin == loose_end) return;
   const MirrorGeometry& g = geometry_[side];
   // One point of the mirrored epipolar line: the mirror image of the ray's point at depth s_ref.
   // The line runs through it and the epipole. Its ends need not be found: a blob seen in the
@@ -586,14 +654,27 @@ void CandidateTriangulator::forEachInBand(int side, const Eigen::Vector3d& p, do
     const Eigen::Vector2d gn = m.jacobian_inv_t * normal;
     if (r * r <= k2 * gn.squaredNorm()) visit(i);
   };
+  // The cells of [first_cell, last_cell], in each only the blobs with `along` in the window.
+  const bool along_window = along_lo > -kInf || along_hi < kInf;
+  auto scan = [&](std::size_t first_cell, std::size_t last_cell, auto&& consider) {
+    if (!along_window) {
+      for (std::int32_t i = cells[first_cell]; i < cells[last_cell + 1]; ++i) consider(i);
+      return;
+    }
+    for (std::size_t c = first_cell; c <= last_cell; ++c) {
+      const MirrorBlob* end = blobs + cells[c + 1];
+      const MirrorBlob* it = std::lower_bound(blobs + cells[c], end, along_lo,
+                                              [](const MirrorBlob& m, double a) { return m.along < a; });
+      for (; it != end && it->along <= along_hi; ++it) consider(static_cast<std::int32_t>(it - blobs));
+    }
+  };
   if (windowed) {
     const double key_lo = key_q - half_window, key_hi = key_q + half_window;
-    const std::int32_t first = cells[cellOf(side, colour, key_lo)], last = cells[cellOf(side, colour, key_hi) + 1];
-    for (std::int32_t i = first; i < last; ++i) {
+    scan(cellOf(side, colour, key_lo), cellOf(side, colour, key_hi), [&](std::int32_t i) {
       if (blobs[i].key >= key_lo && blobs[i].key <= key_hi) test(i);
-    }
+    });
   } else {
-    for (std::int32_t i = cells[colour_cells]; i < cells[colour_cells + kBins]; ++i) test(i);
+    scan(colour_cells, colour_cells + bins - 1, test);
   }
   for (std::int32_t i = loose_begin; i < loose_end; ++i) {
     if (blobs[i].colour == colour) test(i);
@@ -627,35 +708,45 @@ void CandidateTriangulator::prepareMirrorBlobs(const BlobFrame& frame, int colou
       m.key = -kInf;
       continue;
     }
-    min_along[side] = std::min(min_along[side], (m.ideal - g.epipole).dot(g.axis));
+    m.along = alongOf(g, m.ideal);
+    min_along[side] = std::min(min_along[side], m.along);
     key_min[side] = std::min(key_min[side], m.key);
     key_max[side] = std::max(key_max[side], m.key);
   }
   // Keyed blobs into (colour, pencil-coordinate bin) cells by a counting sort (stable: frame order
   // within a cell), then the blobs without a key, which every band query tests.
-  num_cells_ = static_cast<std::size_t>(colours) * kBins;
   for (int side = 0; side < 2; ++side) {
     const std::vector<MirrorBlob>& blobs = frame_order_[side];
     const std::int32_t count = mirror_count_[side];
+    // A few blobs of a colour per bin, so that a band query reads few blobs beyond its own however
+    // many markers there are.
+    bins_[side] = std::clamp(count / (4 * std::max(1, colours)), kMinBins, kMaxBins);
+    const int bins = bins_[side];
+    const std::size_t num_cells = static_cast<std::size_t>(colours) * bins;
     inv_min_along_[side] = 1.0 / min_along[side];  // 0 when no blob has a pencil coordinate
     key_min_[side] = key_min[side];
-    bin_scale_[side] = key_max[side] > key_min[side] ? (kBins - 1e-9) / (key_max[side] - key_min[side]) : 0.0;
+    bin_scale_[side] = key_max[side] > key_min[side] ? (bins - 1e-9) / (key_max[side] - key_min[side]) : 0.0;
     std::vector<std::int32_t>& cells = cell_start_[side];
-    if (cells.size() < num_cells_ + 1) cells.resize(num_cells_ + 1);
-    std::fill(cells.begin(), cells.begin() + num_cells_ + 1, 0);
+    if (cells.size() < num_cells + 1) cells.resize(num_cells + 1);
+    std::fill(cells.begin(), cells.begin() + num_cells + 1, 0);
     if (blob_cell_.size() < static_cast<std::size_t>(count)) blob_cell_.resize(count);
     for (std::int32_t i = 0; i < count; ++i) {
       blob_cell_[i] = blobs[i].key != -kInf ? static_cast<std::int32_t>(cellOf(side, blobs[i].colour, blobs[i].key)) : -1;
       if (blob_cell_[i] >= 0) ++cells[blob_cell_[i] + 1];
     }
-    for (std::size_t c = 0; c < num_cells_; ++c) cells[c + 1] += cells[c];
+    for (std::size_t c = 0; c < num_cells; ++c) cells[c + 1] += cells[c];
     std::vector<MirrorBlob>& sorted = mirror_blobs_[side];
     if (sorted.size() < static_cast<std::size_t>(count)) sorted.resize(count);
-    cell_fill_.assign(cells.begin(), cells.begin() + num_cells_);
-    std::int32_t loose = cells[num_cells_];
+    cell_fill_.assign(cells.begin(), cells.begin() + num_cells);
+    std::int32_t loose = cells[num_cells];
     loose_begin_[side] = loose;
     for (std::int32_t i = 0; i < count; ++i) sorted[blob_cell_[i] >= 0 ? cell_fill_[blob_cell_[i]]++ : loose++] = blobs[i];
     loose_end_[side] = loose;
+    for (std::size_t c = 0; c < num_cells; ++c) {
+      if (cells[c + 1] - cells[c] < 2) continue;
+      std::sort(sorted.begin() + cells[c], sorted.begin() + cells[c + 1],
+                [](const MirrorBlob& a, const MirrorBlob& b) { return a.along < b.along; });
+    }
     stats_.unbucketed_blobs += loose - loose_begin_[side];
   }
 }
@@ -669,6 +760,11 @@ void CandidateTriangulator::triangulate(const BlobFrame& frame, CandidateFrame& 
   int colours = 0;
   for (const Blob& blob : frame.blobs) colours = std::max(colours, blob.colour_class + 1);
   prepareMirrorBlobs(frame, colours);
+  // The prior gates only the frames that follow it closely; a frame at or before it (time went
+  // back) makes it meaningless.
+  if (prior_points_ > 0 && !(frame.stamp > prior_stamp_)) clearDepthPrior();
+  const bool gate = prior_points_ > 0 && frame.stamp - prior_stamp_ <= options_.depth_gate_max_age;
+  stats_.depth_gate = gate;
 
   const double consistency_px = options_.three_view_max_px > 0.0 ? options_.three_view_max_px : options_.band_px;
   // (8 ε)², ε the allowed angular residual of a 3-ray candidate.
@@ -683,13 +779,30 @@ void CandidateTriangulator::triangulate(const BlobFrame& frame, CandidateFrame& 
     if (!n.allFinite()) continue;
     const Ray front = frontalRay(n);
     const Eigen::Vector3d p(n.x(), n.y(), 1.0);
+    // Depth interval of the pair points (depth s = z, as p.z = 1); unbounded without a gate.
+    double gate_lo = -kInf, gate_hi = kInf;
+    if (gate && gateInterval(camera_.normalisedToIdealPixel(n), &gate_lo, &gate_hi)) ++stats_.gated_frontal_blobs;
     const double front_dot_centre[2] = {front.direction.dot(geometry_[0].virtual_centre),
                                         front.direction.dot(geometry_[1].virtual_centre)};
     for (int side = 0; side < 2; ++side) {
       partners_[side].clear();
+      // With a gate, only the part of the mirrored line its depths map to, widened by the band's
+      // half-width (a blob within h of the line is within h of it along the axis too).
+      double along_lo = -kInf, along_hi = kInf;
+      if (std::isfinite(gate_lo)) {
+        const MirrorGeometry& g = geometry_[side];
+        const Eigen::Vector3d Rp = p - 2.0 * g.normal.dot(p) * g.normal;
+        const Eigen::Vector3d near = gate_lo * Rp + g.virtual_centre, far = gate_hi * Rp + g.virtual_centre;
+        if (near.z() > 1e-9 && far.z() > 1e-9) {
+          const double a = alongOf(g, idealOf(near)), b = alongOf(g, idealOf(far));
+          const double h = options_.band_px * ideal_per_distorted_max_;
+          along_lo = std::min(a, b) - h;
+          along_hi = std::max(a, b) + h;
+        }
+      }
       // Any depth near the face gives a point of the line; a ray missing the face box yields pairs
       // that the box check drops.
-      forEachInBand(side, p, s_ref, blob.colour_class, [&](std::int32_t mi) {
+      forEachInBand(side, p, s_ref, blob.colour_class, along_lo, along_hi, [&](std::int32_t mi) {
         const MirrorBlob& m = mirror_blobs_[side][mi];
         ++stats_.in_band_pairs;
         Eigen::Vector3d X;
@@ -700,6 +813,11 @@ void CandidateTriangulator::triangulate(const BlobFrame& frame, CandidateFrame& 
         }
         // In front of the mirror (a point behind it is not seen in it).
         if (!(geometry_[side].normal.dot(X) + geometry_[side].distance > 0.0)) return;
+        // Outside the gate: neither a candidate nor a partner of a 3-ray one.
+        if (!(X.z() >= gate_lo && X.z() <= gate_hi)) {
+          ++stats_.outside_depth_gate;
+          return;
+        }
         partners_[side].push_back({mi, X});
         if (!search_box_.contains(X)) {
           ++stats_.outside_face_box;

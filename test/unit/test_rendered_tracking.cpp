@@ -1,6 +1,7 @@
-// Tracking the rendered clip end to end (image -> blobs -> candidates -> head pose -> head-frame
-// candidates -> tracked markers, the stages chained as core::Pipeline chains them) with the
-// truth-derived layout (test/fixtures/blender_jaw/layout.yaml), against the exact ground truth.
+// Tracking the rendered clip end to end through core::Pipeline (image -> blobs -> candidates ->
+// head pose -> head-frame candidates -> tracked markers, the next frame's depth gate from them)
+// with the truth-derived layout (test/fixtures/blender_jaw/layout.yaml), against the exact ground
+// truth.
 #include <gtest/gtest.h>
 
 #include <Eigen/Geometry>
@@ -11,6 +12,7 @@
 #include "mirror_mocap/core/evaluation.h"
 #include "mirror_mocap/core/extraction.h"
 #include "mirror_mocap/core/head_pose.h"
+#include "mirror_mocap/core/pipeline.h"
 #include "mirror_mocap/core/tracker.h"
 #include "mirror_mocap/core/triangulation.h"
 #include "rendered_truth.h"
@@ -20,6 +22,14 @@ namespace rt = rendered_truth;
 
 namespace {
 
+PipelineConfig renderedConfig() {
+  PipelineConfig config;
+  config.rig = loadRig(rt::fixtureDir() + "/rig.yaml");
+  config.colours = loadColourClasses(rt::fixtureDir() + "/colours.yaml");
+  config.layout = loadLayout(rt::fixtureDir() + "/layout.yaml", 4, true);
+  return config;
+}
+
 // The goals are 0 identity swaps (a marker nearer another marker's truth for more than 3 frames,
 // as core::evaluation and the rostests count them) and RMS <= 0.5 mm for TRACKED markers: met in
 // the camera frame (0.489 mm); in the head frame, which adds the head pose's error, the clip gives
@@ -27,12 +37,9 @@ namespace {
 TEST(RenderedTracking, TruthLayoutTracksEveryMarkerEveryFrame) {
   const rt::Truth& t = rt::truth();
   ASSERT_EQ(rt::frames().size(), t.frames.size());
-  const RigConfig rig = loadRig(rt::fixtureDir() + "/rig.yaml");
-  const MarkerLayout layout = loadLayout(rt::fixtureDir() + "/layout.yaml", 4, true);
-  MarkerExtractor extractor(loadColourClasses(rt::fixtureDir() + "/colours.yaml"), rig, ExtractionParams{});
-  CandidateTriangulator triangulator(rig);
-  HeadPoseEstimator head_pose(layout);
-  MarkerTracker tracker(layout, TrackerParams{});
+  const PipelineConfig config = renderedConfig();
+  const MarkerLayout& layout = config.layout;
+  Pipeline pipeline(config);
   long tracked = 0, estimated = 0, lost = 0, nearer_other = 0, incomplete = 0;
   std::vector<evaluation::TruthFrame> truth_frames;
   std::vector<evaluation::ResultFrame> result_frames;
@@ -41,13 +48,8 @@ TEST(RenderedTracking, TruthLayoutTracksEveryMarkerEveryFrame) {
   Eigen::Isometry3d first = Eigen::Isometry3d::Identity();
   for (std::size_t k = 0; k < t.frames.size(); ++k) {
     const rt::TruthFrame& f = t.frames[k];
-    BlobFrame blobs;
-    extractor.extract(rt::frames()[k], PixelFormat::Bgr8, blobs);
-    blobs.stamp = f.t;
-    blobs.frame = static_cast<std::uint32_t>(k);
-    CandidateFrame candidates;
-    triangulator.triangulate(blobs, candidates);
-    const HeadPoseEstimate head = head_pose.process(candidates);
+    const PipelineFrame& out = pipeline.process(rt::frames()[k], PixelFormat::Bgr8, f.t, static_cast<std::uint32_t>(k));
+    const HeadPoseEstimate& head = out.head;
     if (head.status == HeadPoseStatus::Lost) {
       ++incomplete;
       continue;
@@ -59,7 +61,7 @@ TEST(RenderedTracking, TruthLayoutTracksEveryMarkerEveryFrame) {
     sq_rot += rot_err.angle() * rot_err.angle();
     sq_centre += ((head.pose.translation() - first.translation()) - (f.head_t - t.frames[0].head_t)).squaredNorm();
     ++head_frames;
-    const MarkerFrame markers = tracker.process(toHeadFrame(candidates, head.pose));
+    const MarkerFrame& markers = out.markers;
     if (markers.markers.size() != layout.markers.size()) ++incomplete;
     evaluation::TruthFrame truth_frame;
     truth_frame.markers.stamp = f.t;
@@ -133,6 +135,57 @@ TEST(RenderedTracking, TruthLayoutTracksEveryMarkerEveryFrame) {
   EXPECT_LE(rms_estimated, 2.0);
   EXPECT_LE(rms_rot, 0.3);
   EXPECT_LE(rms_centre, 0.5);
+}
+
+// The depth gate (the previous frame's facial markers bound each frontal blob's pairs in depth)
+// drops false pairs only: every pair of the ungated triangulation within 1 mm of a true marker
+// position is also among the gated candidates, from the same blobs. On this clip (300 markers)
+// it drops about a fifth of the candidates; a gate that drops nothing fails here.
+TEST(RenderedTracking, DepthGateDropsOnlyFalsePairs) {
+  const rt::Truth& t = rt::truth();
+  const PipelineConfig config = renderedConfig();
+  Pipeline pipeline(config);
+  TriangulationOptions ungated_options = config.triangulation;
+  ungated_options.depth_gate_margin = 0.0;
+  CandidateTriangulator ungated(config.rig, ungated_options);
+  long gated_total = 0, ungated_total = 0, true_pairs = 0, true_pairs_kept = 0, gated_frames = 0;
+  long gated_blobs = 0, frontal_blobs = 0;
+  CandidateFrame reference;
+  for (std::size_t k = 0; k < t.frames.size(); ++k) {
+    const rt::TruthFrame& f = t.frames[k];
+    const PipelineFrame& out = pipeline.process(rt::frames()[k], PixelFormat::Bgr8, f.t, static_cast<std::uint32_t>(k));
+    const TriangulationStats& stats = pipeline.triangulator().lastStats();
+    gated_frames += stats.depth_gate ? 1 : 0;
+    gated_blobs += stats.gated_frontal_blobs;
+    frontal_blobs += stats.frontal_blobs;
+    ungated.triangulate(out.blobs, reference);
+    gated_total += static_cast<long>(out.candidates.candidates.size());
+    ungated_total += static_cast<long>(reference.candidates.size());
+    const std::vector<Eigen::Vector3d>& truth_camera = f.markers;
+    for (const Candidate& c : reference.candidates) {
+      bool is_true = false;
+      for (const Eigen::Vector3d& p : truth_camera) is_true = is_true || (c.position - p).norm() < 0.001;
+      if (!is_true) continue;
+      ++true_pairs;
+      for (const Candidate& g : out.candidates.candidates) {
+        if (g.frontal_blob == c.frontal_blob && g.left_blob == c.left_blob && g.right_blob == c.right_blob) {
+          ++true_pairs_kept;
+          break;
+        }
+      }
+    }
+  }
+  std::printf("[ rendered ] depth gate: %ld of %zu frames gated, %.1f %% of frontal blobs bounded; candidates %.0f "
+              "per frame (ungated %.0f); true pairs kept %ld of %ld\n",
+              gated_frames, t.frames.size(), 100.0 * gated_blobs / std::max(1L, frontal_blobs),
+              double(gated_total) / t.frames.size(), double(ungated_total) / t.frames.size(), true_pairs_kept,
+              true_pairs);
+  // Every frame after the first has the previous frame's tracked markers.
+  EXPECT_EQ(gated_frames, long(t.frames.size()) - 1);
+  EXPECT_GT(gated_blobs, 0.9 * frontal_blobs);
+  EXPECT_GT(true_pairs, 300L * long(t.frames.size()));
+  EXPECT_EQ(true_pairs_kept, true_pairs);
+  EXPECT_LT(gated_total, 0.85 * ungated_total);
 }
 
 }  // namespace

@@ -374,3 +374,163 @@ TEST(Triangulation, EmptyAndOneSidedFrames) {
   t.triangulate(frame, out);
   EXPECT_TRUE(out.candidates.empty());
 }
+
+TEST(TriangulationDepthGate, RejectsInvalidOptions) {
+  const RigConfig rig = loadRig(kRig);
+  const double nan = std::nan(""), inf = std::numeric_limits<double>::infinity();
+  for (double bad : {-0.01, nan, inf}) {
+    TriangulationOptions o;
+    o.depth_gate_margin = bad;
+    EXPECT_THROW(CandidateTriangulator(rig, o), std::invalid_argument) << bad;
+  }
+  for (double bad : {0.0, 0.5, nan, inf}) {
+    TriangulationOptions o;
+    o.depth_gate_cell_px = bad;
+    EXPECT_THROW(CandidateTriangulator(rig, o), std::invalid_argument) << bad;
+  }
+  for (double bad : {0.0, -1.0, nan, inf}) {
+    TriangulationOptions o;
+    o.depth_gate_max_age = bad;
+    EXPECT_THROW(CandidateTriangulator(rig, o), std::invalid_argument) << bad;
+  }
+  try {
+    TriangulationOptions o;
+    o.depth_gate_margin = nan;
+    CandidateTriangulator t(rig, o);
+    ADD_FAILURE() << "no exception";
+  } catch (const std::invalid_argument& e) {
+    EXPECT_NE(std::string(e.what()).find("depth_gate_margin"), std::string::npos) << e.what();
+  }
+  TriangulationOptions off;
+  off.depth_gate_margin = 0.0;  // 0: the gate is off, not an error
+  EXPECT_NO_THROW(CandidateTriangulator(rig, off));
+}
+
+namespace {
+using PairKey = std::tuple<int, int, int>;
+std::set<PairKey> pairKeys(const CandidateFrame& frame) {
+  std::set<PairKey> keys;
+  for (const Candidate& c : frame.candidates) keys.insert({c.frontal_blob, c.left_blob, c.right_blob});
+  return keys;
+}
+}  // namespace
+
+// With the true marker positions as the prior, the gate keeps every pair the ungated search finds
+// that is within the margin of the surface (so every true pair) and drops pairs at other depths
+// (on this spherical face, whose depth varies more in a gate cell than a face's, a quarter).
+TEST(TriangulationDepthGate, KeepsTruePairsAndDropsOthers) {
+  const RigConfig rig = loadRig(kRig);
+  SyntheticFace face(rig, 1000, 11);
+  TriangulationOptions ungated_options;
+  ungated_options.depth_gate_margin = 0.0;
+  CandidateTriangulator ungated(rig, ungated_options);
+  CandidateTriangulator gated(rig);
+  const double margin = gated.options().depth_gate_margin;
+  long true_pairs = 0, true_kept = 0, all = 0, kept = 0, near_surface = 0, near_kept = 0;
+  for (std::uint32_t f = 0; f < 5; ++f) {
+    SyntheticFrame frame = face.frame(f, 0.1);
+    frame.blobs.stamp = 1.0 + f;
+    std::vector<Eigen::Vector3d> prior;
+    for (const auto& m : frame.markers) prior.push_back(m.position);
+    gated.setDepthPrior(prior, frame.blobs.stamp - 0.033);
+    CandidateFrame a, b;
+    ungated.triangulate(frame.blobs, a);
+    gated.triangulate(frame.blobs, b);
+    ASSERT_TRUE(gated.lastStats().depth_gate);
+    EXPECT_FALSE(ungated.lastStats().depth_gate);
+    EXPECT_EQ(gated.lastStats().gated_frontal_blobs, gated.lastStats().frontal_blobs);
+    const std::set<PairKey> in_a = pairKeys(a), in_b = pairKeys(b);
+    // Gated candidates are a subset of the ungated ones.
+    for (const PairKey& k : in_b) EXPECT_TRUE(in_a.count(k)) << "a gated candidate the full search lacks";
+    for (const auto& m : frame.markers) {
+      const int fb = m.blob[0];
+      if (fb < 0) continue;
+      for (const PairKey& k : {PairKey{fb, m.blob[1], -1}, PairKey{fb, -1, m.blob[2]}, PairKey{fb, m.blob[1], m.blob[2]}}) {
+        if (std::get<1>(k) < 0 && std::get<2>(k) < 0) continue;
+        if ((std::get<1>(k) == -1 && m.blob[2] < 0) || (std::get<2>(k) == -1 && m.blob[1] < 0)) continue;
+        if (!in_a.count(k)) continue;
+        ++true_pairs;
+        true_kept += in_b.count(k);
+      }
+    }
+    // A pair is within the margin of the surface where its depth is within the margin of the prior
+    // point nearest to its frontal ray; those are kept, and most of the rest are dropped.
+    for (const Candidate& c : a.candidates) {
+      ++all;
+      const bool in = in_b.count({c.frontal_blob, c.left_blob, c.right_blob}) > 0;
+      kept += in;
+      double nearest = 1e9, depth = 0.0;
+      const Eigen::Vector2d ray = c.position.head<2>() / c.position.z();
+      for (const Eigen::Vector3d& p : prior) {
+        const double d = (p.head<2>() / p.z() - ray).norm();
+        if (d < nearest) {
+          nearest = d;
+          depth = p.z();
+        }
+      }
+      if (std::abs(c.position.z() - depth) < 0.5 * margin) {
+        ++near_surface;
+        near_kept += in;
+      }
+    }
+  }
+  std::printf("[ gate ] true pairs kept %ld of %ld; candidates kept %ld of %ld; near the surface kept %ld of %ld\n",
+              true_kept, true_pairs, kept, all, near_kept, near_surface);
+  EXPECT_GT(true_pairs, 5000);
+  EXPECT_EQ(true_kept, true_pairs);
+  EXPECT_EQ(near_kept, near_surface);
+  EXPECT_LT(kept, 0.85 * all);
+}
+
+// The prior gates only frames shortly after it; an old prior, one stamped at or after the frame (a
+// loop back in time), an empty or all-NaN one, and blobs far from every prior point are not gated.
+TEST(TriangulationDepthGate, AppliesOnlyToRecentPriorsAndNearbyBlobs) {
+  const RigConfig rig = loadRig(kRig);
+  SyntheticFace face(rig, 300, 5);
+  SyntheticFrame frame = face.frame(0, 0.1);
+  frame.blobs.stamp = 10.0;
+  std::vector<Eigen::Vector3d> prior;
+  for (const auto& m : frame.markers) prior.push_back(m.position);
+  CandidateTriangulator t(rig);
+  CandidateFrame out;
+  const double max_age = t.options().depth_gate_max_age;
+
+  t.setDepthPrior(prior, 10.0 - 0.5 * max_age);
+  t.triangulate(frame.blobs, out);
+  EXPECT_TRUE(t.lastStats().depth_gate);
+  EXPECT_TRUE(t.hasDepthPrior());
+
+  t.setDepthPrior(prior, 10.0 - 2.0 * max_age);  // too old: not used, but kept for nothing newer
+  t.triangulate(frame.blobs, out);
+  EXPECT_FALSE(t.lastStats().depth_gate);
+  EXPECT_EQ(t.lastStats().outside_depth_gate, 0);
+
+  t.setDepthPrior(prior, 10.5);  // from the future: time went back, the prior is dropped
+  t.triangulate(frame.blobs, out);
+  EXPECT_FALSE(t.lastStats().depth_gate);
+  EXPECT_FALSE(t.hasDepthPrior());
+
+  t.setDepthPrior({}, 9.99);
+  t.triangulate(frame.blobs, out);
+  EXPECT_FALSE(t.lastStats().depth_gate);
+  const double nan = std::nan("");
+  t.setDepthPrior({Eigen::Vector3d(nan, 0.0, 0.5), Eigen::Vector3d(0.0, 0.0, -0.5)}, 9.99);
+  EXPECT_FALSE(t.hasDepthPrior());
+  t.triangulate(frame.blobs, out);
+  EXPECT_FALSE(t.lastStats().depth_gate);
+
+  // One prior point: only the frontal blobs near its image are bounded, and the rest keep every pair.
+  CandidateFrame full;
+  t.clearDepthPrior();
+  t.triangulate(frame.blobs, full);
+  t.setDepthPrior({prior.front()}, 9.99);
+  t.triangulate(frame.blobs, out);
+  EXPECT_TRUE(t.lastStats().depth_gate);
+  EXPECT_GE(t.lastStats().gated_frontal_blobs, 1);
+  EXPECT_LE(t.lastStats().gated_frontal_blobs, 5);
+  const std::set<PairKey> kept = pairKeys(out);
+  int dropped = 0;
+  for (const Candidate& c : full.candidates) dropped += kept.count({c.frontal_blob, c.left_blob, c.right_blob}) ? 0 : 1;
+  EXPECT_EQ(static_cast<int>(full.candidates.size()) - dropped, static_cast<int>(out.candidates.size()));
+  EXPECT_LE(dropped, 12);
+}

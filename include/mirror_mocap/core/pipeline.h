@@ -1,5 +1,6 @@
 // The whole per-frame pipeline of the method, ROS-free: image -> blobs -> candidates -> head pose
-// -> head-frame candidates -> tracked markers. The offline `process` tool, the benchmarks and the
+// -> head-frame candidates -> tracked markers, whose camera-frame positions gate the next frame's
+// triangulation in depth. The offline `process` tool, the benchmarks and the
 // end-to-end tests run exactly this; the nodelets run the same stages one per nodelet.
 #pragma once
 
@@ -73,6 +74,7 @@ class Pipeline {
   std::unique_ptr<HeadPoseEstimator> head_pose_;
   std::unique_ptr<MarkerTracker> tracker_;
   PipelineFrame out_;
+  std::vector<Eigen::Vector3d> prior_points_;  // scratch: this frame's facial markers, camera frame (the depth gate's prior)
 };
 
 // Seconds of CPU time used by the calling thread (for per-stage figures that do not count the

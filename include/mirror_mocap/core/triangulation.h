@@ -16,6 +16,13 @@
 //    of both cameras and the mirror and inside the face box.
 // Mirror blobs are grouped per colour and per bin of their direction from the epipole (a counting
 // sort), so that a band query reads one or two bins instead of scanning every blob.
+//
+// Depth gate: with many markers, each band holds many same-colour mirror blobs along the whole face
+// box, and the false pairs grow with the square of the markers. Where the previous frame's facial
+// markers (setDepthPrior) project near a frontal blob, only pairs within depth_gate_margin of their
+// depths are kept: the face is a continuous surface that moves little in one frame. Frontal blobs
+// without a prior marker nearby, and every blob while there is no recent prior, keep the whole box.
+// Mirror blobs in each cell are sorted along the line, so a gated query reads only its part of it.
 #pragma once
 
 #include <Eigen/Core>
@@ -36,6 +43,11 @@ struct TriangulationOptions {
   bool three_view = true;          // add 3-ray candidates for frontal blobs matched in both mirrors
   double three_view_max_px = 0.0;  // 3-ray consistency: max reprojection residual per view; <= 0: band_px
   double face_box_margin = 0.0;    // metres added on every side of the face box (search and filter)
+  // Depth gate (see above): metres of depth allowed beyond the depths of the prior's markers near a
+  // frontal blob (motion within a frame or two, expression, a wrong track); 0: off.
+  double depth_gate_margin = 0.02;
+  double depth_gate_cell_px = 12.0;  // gate grid cell, ideal px; a blob reads its cell and the 8 around it
+  double depth_gate_max_age = 0.2;   // seconds: an older prior is not used
 };
 
 // Throws std::invalid_argument naming the option (band_px not positive and finite, etc.).
@@ -69,6 +81,9 @@ struct TriangulationStats {
   int two_view = 0;                  // 2-ray candidates output
   int three_view = 0;                // 3-ray candidates output
   int unbucketed_blobs = 0;          // mirror blobs outside the epipole's half-plane (tested linearly)
+  bool depth_gate = false;           // a depth prior was used this frame
+  int gated_frontal_blobs = 0;       // frontal blobs with a depth interval from the prior
+  int outside_depth_gate = 0;        // pairs dropped by the depth gate
 };
 
 class CandidateTriangulator {
@@ -81,6 +96,14 @@ class CandidateTriangulator {
   // Replaces `out.candidates` with this frame's candidates (out.stamp/frame copied from blobs).
   // Blob indices in the candidates refer to blobs.blobs.
   void triangulate(const BlobFrame& blobs, CandidateFrame& out);
+
+  // The depth gate's prior: camera-frame positions (metres) of the facial markers of the frame at
+  // `stamp` (tracked or estimated; core::Pipeline passes its own). It gates frames stamped after `stamp` by at most
+  // depth_gate_max_age; a frame stamped at or before it (a loop, a reset) drops it. Non-finite
+  // points and points behind the camera are skipped; no points: no gate.
+  void setDepthPrior(const std::vector<Eigen::Vector3d>& points, double stamp);
+  void clearDepthPrior();
+  bool hasDepthPrior() const { return prior_points_ > 0; }
 
   const TriangulationOptions& options() const { return options_; }
   const TriangulationStats& lastStats() const { return stats_; }
@@ -113,6 +136,7 @@ class CandidateTriangulator {
     Eigen::Vector2d ideal;           // ideal pixel
     Eigen::Matrix2d jacobian_inv_t;  // (d distorted / d ideal)^-T
     double key = 0.0;                // pencil coordinate; -inf: none (tested against every band)
+    double along = 0.0;              // position along the mirror's axis, ideal px (cells sort by it)
     Eigen::Vector3d ray_direction;   // of the reflected ray (unit)
     double direction_dot_centre = 0.0;  // ray_direction · virtual camera centre
     std::int32_t index = -1;         // into BlobFrame::blobs
@@ -137,9 +161,15 @@ class CandidateTriangulator {
   // Undistorts, reflects and keys this frame's mirror blobs and groups them into cells.
   void prepareMirrorBlobs(const BlobFrame& frame, int colours);
   // Calls visit(i) for each same-colour blob mirror_blobs_[side][i] within the band of the frontal
-  // ray s·p (p.z = 1), in cell order; s_ref: a depth inside the face box.
+  // ray s·p (p.z = 1), in cell order; s_ref: a depth inside the face box. Keyed blobs whose
+  // `along` lies outside [along_lo, along_hi] are skipped (a depth gate's part of the line).
   template <typename Visit>
-  void forEachInBand(int side, const Eigen::Vector3d& p, double s_ref, std::uint8_t colour, Visit&& visit);
+  void forEachInBand(int side, const Eigen::Vector3d& p, double s_ref, std::uint8_t colour, double along_lo,
+                     double along_hi, Visit&& visit);
+  // Position along the mirror's axis of ideal pixel u (monotone along every mirrored epipolar line).
+  static double alongOf(const MirrorGeometry& g, const Eigen::Vector2d& u) {
+    return (g.epipole_finite ? u - g.epipole : u).dot(g.axis);
+  }
 
   CameraModel camera_;
   MirrorPlane left_, right_;
@@ -176,18 +206,30 @@ class CandidateTriangulator {
   std::array<double, 2> inv_min_along_ = {0.0, 0.0};  // 1 / smallest distance of a keyed blob from the epipole
   // Keyed mirror blobs grouped by (colour, pencil-coordinate bin) cell, cell_start_ indexing
   // mirror_blobs_, followed by the blobs without a key up to loose_end_: a band query reads
-  // consecutive blobs of one or two cells, found by arithmetic instead of a search.
-  static constexpr int kBins = 64;
+  // consecutive blobs of one or two cells, found by arithmetic instead of a search. Each cell is
+  // sorted by `along`, so that a depth-gated query reads only the part of its line in the gate.
+  static constexpr int kMinBins = 64, kMaxBins = 4096;
+  std::array<int, 2> bins_ = {kMinBins, kMinBins};  // pencil-coordinate bins per colour, per side
   std::size_t cellOf(int side, std::uint8_t colour, double key) const;
   std::array<std::vector<MirrorBlob>, 2> mirror_blobs_;
   std::array<std::vector<std::int32_t>, 2> cell_start_;
   std::array<std::int32_t, 2> loose_begin_ = {0, 0}, loose_end_ = {0, 0};
   std::vector<std::int32_t> cell_fill_;
   std::vector<std::int32_t> blob_cell_;  // cell of each blob in frame_order_[side], -1: no key
-  std::size_t num_cells_ = 0;
   std::array<double, 2> key_min_ = {0.0, 0.0}, bin_scale_ = {0.0, 0.0};
   std::array<std::vector<Partner>, 2> partners_;
   TriangulationStats stats_;
+
+  // Depth gate grid over the image in ideal pixels: per cell, the depth range of the prior's points
+  // in it and its 8 neighbours (min > max: none). Only the cells touched are reset.
+  int gate_cols_ = 0, gate_rows_ = 0;
+  double gate_inv_cell_ = 0.0;
+  std::vector<float> gate_min_, gate_max_;
+  std::vector<std::int32_t> gate_touched_;
+  int prior_points_ = 0;
+  double prior_stamp_ = 0.0;
+  // The depth interval of ideal pixel u from the prior; false where it has none.
+  bool gateInterval(const Eigen::Vector2d& ideal, double* s_min, double* s_max) const;
 };
 
 }  // namespace core
