@@ -1,17 +1,24 @@
 // TriangulationNodelet: 2D blobs -> 3D candidates through mirrored epipolar bands
 // (core::CandidateTriangulator).
-//   subscribes  blobs (mirror_mocap/Blobs), camera/camera_info (intrinsics)
+//   subscribes  blobs (mirror_mocap/Blobs), camera/camera_info (intrinsics);
+//               for the depth gate, the graph's own later outputs: markers (mirror_mocap/MarkerArray,
+//               head frame) and head_pose (geometry_msgs/PoseStamped, camera frame) of a frame
+//               bound the next frames' pairs to the depths of the face
 //   publishes   candidates (mirror_mocap/Candidates; the blobs' stamp, frame_id = camera frame)
 //   parameters  ~rig_file (mirrors, face box), ~band_px (1.5), ~three_view (true),
-//               ~face_box_margin (0.0 m), ~queue_size (5)
+//               ~face_box_margin (0.0 m), ~depth_gate_margin (0.02 m; 0: off),
+//               ~depth_gate_cell_px (12), ~depth_gate_max_age (0.2 s), ~queue_size (5)
 #include <diagnostic_updater/diagnostic_updater.h>
 #include <nodelet/nodelet.h>
 #include <pluginlib/class_list_macros.hpp>
 #include <ros/ros.h>
 
+#include <geometry_msgs/PoseStamped.h>
+
 #include <boost/thread/mutex.hpp>
 
 #include <cmath>
+#include <deque>
 #include <map>
 #include <memory>
 #include <string>
@@ -19,6 +26,7 @@
 #include "mirror_mocap/ros/startup_failure.h"
 #include "mirror_mocap/Blobs.h"
 #include "mirror_mocap/Candidates.h"
+#include "mirror_mocap/MarkerArray.h"
 #include "mirror_mocap/core/rig.h"
 #include "mirror_mocap/core/triangulation.h"
 #include "mirror_mocap/ros/conversions.h"
@@ -32,6 +40,11 @@ class TriangulationNodelet : public nodelet::Nodelet {
   void onInit() override;
   void onBlobs(const BlobsConstPtr& blobs);
   void onCameraInfo(const sensor_msgs::CameraInfoConstPtr& info);
+  void onHeadPose(const geometry_msgs::PoseStampedConstPtr& pose);
+  void onMarkers(const MarkerArrayConstPtr& markers);
+  // Turns the pending markers into the triangulator's depth prior once the head pose of their
+  // frame is known (mutex_ held).
+  void updateDepthPrior();
   void onTimer(const ros::WallTimerEvent&);
   void diagnose(diagnostic_updater::DiagnosticStatusWrapper& status);
   // Why a Blobs message cannot be used, or empty when it can.
@@ -49,7 +62,7 @@ class TriangulationNodelet : public nodelet::Nodelet {
   std::unique_ptr<core::CandidateTriangulator> triangulator_;  // built from the first camera_info
   sensor_msgs::CameraInfo last_info_;
   std::string camera_frame_;
-  ros::Subscriber blobs_sub_, info_sub_;
+  ros::Subscriber blobs_sub_, info_sub_, markers_sub_, head_pose_sub_;
   ros::Publisher candidates_pub_;
   std::unique_ptr<diagnostic_updater::Updater> diagnostics_;
   ros::WallTimer timer_;
@@ -58,6 +71,12 @@ class TriangulationNodelet : public nodelet::Nodelet {
   std::uint64_t good_frames_ = 0, bad_frames_ = 0;
   FrameStatistics stats_;  // input rate, time per frame, skipped frames by reason
   std::size_t last_candidates_ = 0, last_two_view_ = 0, last_three_view_ = 0;
+  // Depth gate: the last head poses (camera <- head) by stamp, the markers waiting for theirs.
+  std::deque<geometry_msgs::PoseStampedConstPtr> head_poses_;
+  MarkerArrayConstPtr pending_markers_;
+  std::vector<Eigen::Vector3d> prior_points_;
+  std::uint64_t gated_frames_ = 0, priors_ = 0, priors_without_pose_ = 0;
+  double last_bounded_fraction_ = 0.0;
   std::string last_error_;
   std::map<std::string, ros::WallTime> last_logged_;  // error -> when last logged
 };
@@ -75,6 +94,9 @@ void TriangulationNodelet::onInit() {
   options_.band_px = pnh.param("band_px", options_.band_px);
   options_.three_view = pnh.param("three_view", options_.three_view);
   options_.face_box_margin = pnh.param("face_box_margin", options_.face_box_margin);
+  options_.depth_gate_margin = pnh.param("depth_gate_margin", options_.depth_gate_margin);
+  options_.depth_gate_cell_px = pnh.param("depth_gate_cell_px", options_.depth_gate_cell_px);
+  options_.depth_gate_max_age = pnh.param("depth_gate_max_age", options_.depth_gate_max_age);
   const int queue_size = pnh.param("queue_size", 5);
   try {
     core::validateTriangulationOptions(options_);
@@ -90,8 +112,10 @@ void TriangulationNodelet::onInit() {
     return;
   }
   camera_frame_ = rig_.camera_frame;
-  NODELET_INFO("triangulating with band %.2f px, %s, rig '%s'", options_.band_px,
-               options_.three_view ? "3-view candidates on" : "2-view only", rig_file.c_str());
+  NODELET_INFO("triangulating with band %.2f px, %s, depth gate %s, rig '%s'", options_.band_px,
+               options_.three_view ? "3-view candidates on" : "2-view only",
+               options_.depth_gate_margin > 0.0 ? (std::to_string(options_.depth_gate_margin) + " m").c_str() : "off",
+               rig_file.c_str());
 
   diagnostics_ = std::make_unique<diagnostic_updater::Updater>(nh, pnh, getName());
   diagnostics_->setHardwareID("mirror_mocap_triangulation");
@@ -100,6 +124,10 @@ void TriangulationNodelet::onInit() {
   candidates_pub_ = nh.advertise<Candidates>("candidates", queue_size);
   info_sub_ = nh.subscribe("camera/camera_info", 1, &TriangulationNodelet::onCameraInfo, this);
   blobs_sub_ = nh.subscribe("blobs", queue_size, &TriangulationNodelet::onBlobs, this);
+  if (options_.depth_gate_margin > 0.0) {
+    head_pose_sub_ = nh.subscribe("head_pose", 10, &TriangulationNodelet::onHeadPose, this);
+    markers_sub_ = nh.subscribe("markers", 2, &TriangulationNodelet::onMarkers, this);
+  }
   timer_ = nh.createWallTimer(ros::WallDuration(0.5), &TriangulationNodelet::onTimer, this);
 }
 
@@ -126,6 +154,53 @@ void TriangulationNodelet::onCameraInfo(const sensor_msgs::CameraInfoConstPtr& i
     last_error_ = std::string("camera/camera_info: ") + e.what();
     NODELET_ERROR_THROTTLE(2.0, "topic camera/camera_info: %s; skipping frames until a valid one arrives", e.what());
   }
+}
+
+void TriangulationNodelet::onHeadPose(const geometry_msgs::PoseStampedConstPtr& pose) {
+  boost::mutex::scoped_lock lock(mutex_);
+  // Time went back (a bag loops): the older poses belong to another pass.
+  if (!head_poses_.empty() && pose->header.stamp <= head_poses_.back()->header.stamp) head_poses_.clear();
+  head_poses_.push_back(pose);
+  if (head_poses_.size() > 16) head_poses_.pop_front();
+  updateDepthPrior();
+}
+
+void TriangulationNodelet::onMarkers(const MarkerArrayConstPtr& markers) {
+  boost::mutex::scoped_lock lock(mutex_);
+  pending_markers_ = markers;
+  updateDepthPrior();
+}
+
+void TriangulationNodelet::updateDepthPrior() {
+  if (!pending_markers_ || !triangulator_) return;
+  const MarkerArray& markers = *pending_markers_;
+  Eigen::Isometry3d camera_from_markers = Eigen::Isometry3d::Identity();
+  if (markers.header.frame_id != camera_frame_) {
+    // The head pose of the markers' own frame; none yet: wait for it, unless a later one came
+    // (the head was lost in that frame, and so is the prior).
+    const geometry_msgs::PoseStamped* match = nullptr;
+    for (const geometry_msgs::PoseStampedConstPtr& p : head_poses_) {
+      if (p->header.stamp == markers.header.stamp && p->header.frame_id == camera_frame_) match = p.get();
+    }
+    if (!match) {
+      if (!head_poses_.empty() && head_poses_.back()->header.stamp > markers.header.stamp) {
+        ++priors_without_pose_;
+        pending_markers_.reset();
+      }
+      return;
+    }
+    camera_from_markers = conversions::fromPoseMsg(match->pose);
+  }
+  // Facial markers only: head markers may sit off the skin. Lost ones have no position.
+  prior_points_.clear();
+  for (const Marker& m : markers.markers) {
+    if (m.head_marker || m.status == Marker::LOST) continue;
+    const Eigen::Vector3d p = conversions::fromPoint(m.position);
+    if (p.allFinite()) prior_points_.push_back(camera_from_markers * p);
+  }
+  triangulator_->setDepthPrior(prior_points_, markers.header.stamp.toSec());
+  ++priors_;
+  pending_markers_.reset();
 }
 
 std::string TriangulationNodelet::checkBlobs(const Blobs& blobs) const {
@@ -190,6 +265,10 @@ void TriangulationNodelet::onBlobs(const BlobsConstPtr& msg) {
   last_candidates_ = candidates.candidates.size();
   last_two_view_ = static_cast<std::size_t>(triangulator_->lastStats().two_view);
   last_three_view_ = static_cast<std::size_t>(triangulator_->lastStats().three_view);
+  const core::TriangulationStats& stats = triangulator_->lastStats();
+  gated_frames_ += stats.depth_gate ? 1 : 0;
+  last_bounded_fraction_ =
+      stats.frontal_blobs > 0 ? static_cast<double>(stats.gated_frontal_blobs) / stats.frontal_blobs : 0.0;
 }
 
 void TriangulationNodelet::diagnose(diagnostic_updater::DiagnosticStatusWrapper& status) {
@@ -209,6 +288,11 @@ void TriangulationNodelet::diagnose(diagnostic_updater::DiagnosticStatusWrapper&
   status.add("candidates (last frame)", last_candidates_);
   status.add("2-view candidates (last frame)", last_two_view_);
   status.add("3-view candidates (last frame)", last_three_view_);
+  status.add("depth gate margin (m; 0: off)", options_.depth_gate_margin);
+  status.add("depth-gated frames", gated_frames_);
+  status.add("frontal blobs depth-bounded (last frame)", last_bounded_fraction_);
+  status.add("depth priors received", priors_);
+  status.add("depth priors without a head pose", priors_without_pose_);
   stats_.addTo(status);
 }
 

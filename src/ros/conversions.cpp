@@ -217,5 +217,14 @@ geometry_msgs::PoseStamped toPoseStamped(const Eigen::Isometry3d& pose, const st
   return out;
 }
 
+Eigen::Isometry3d fromPoseMsg(const geometry_msgs::Pose& msg) {
+  geometry_msgs::Transform t;
+  t.translation.x = msg.position.x;
+  t.translation.y = msg.position.y;
+  t.translation.z = msg.position.z;
+  t.rotation = msg.orientation;
+  return fromTransformMsg(t);
+}
+
 }  // namespace conversions
 }  // namespace mirror_mocap

@@ -2,6 +2,7 @@
 // the tracked markers (head frame, mapped to the camera with the estimated head pose) are compared
 // with the simulator's ground truth, frame by frame, marker by marker.
 #include <gtest/gtest.h>
+#include <diagnostic_msgs/DiagnosticArray.h>
 #include <geometry_msgs/PoseStamped.h>
 #include <ros/ros.h>
 
@@ -11,6 +12,7 @@
 #include <cmath>
 #include <map>
 #include <mutex>
+#include <string>
 #include <vector>
 
 #include "marker_comparison.h"
@@ -36,6 +38,16 @@ TEST(TrackLaunch, MarkersMatchGroundTruth) {
     truth[m->header.stamp] = m;
   };
   ros::Subscriber s1 = nh.subscribe<mirror_mocap::MarkerArray>("ground_truth/markers", 1000, on_truth);
+  // The triangulation's last diagnostics: whether the depth gate is fed by the graph's own markers.
+  std::map<std::string, std::string> triangulation_status;
+  auto on_diagnostics = [&](const diagnostic_msgs::DiagnosticArray::ConstPtr& array) {
+    std::lock_guard<std::mutex> lock(c.mutex);
+    for (const auto& status : array->status) {
+      if (status.name.find("candidate triangulation") == std::string::npos) continue;
+      for (const auto& kv : status.values) triangulation_status[kv.key] = kv.value;
+    }
+  };
+  ros::Subscriber s2 = nh.subscribe<diagnostic_msgs::DiagnosticArray>("/diagnostics", 100, on_diagnostics);
   const std::vector<ros::Subscriber> graph = c.subscribe(nh);
 
   ros::AsyncSpinner spinner(2);
@@ -65,6 +77,17 @@ TEST(TrackLaunch, MarkersMatchGroundTruth) {
   // The tracking issue's limits, here in the camera frame (so including the head-pose error).
   EXPECT_LT(comparison.trackedRms(), 0.0005);
   EXPECT_LT(comparison.estimatedRms(), 0.002);
+  // The depth gate ran: after the first frames, each frame was gated by the markers of an earlier
+  // one, and nearly every frontal blob had prior markers around it.
+  ASSERT_TRUE(triangulation_status.count("good frames")) << "no triangulation diagnostics";
+  const double good = std::stod(triangulation_status["good frames"]);
+  const double gated = std::stod(triangulation_status["depth-gated frames"]);
+  const double bounded = std::stod(triangulation_status["frontal blobs depth-bounded (last frame)"]);
+  std::printf("track.launch: depth gate on %.0f of %.0f frames, %.1f %% of the last frame's frontal blobs bounded\n",
+              gated, good, 100.0 * bounded);
+  EXPECT_GT(good, 100.0);
+  EXPECT_GT(gated, 0.9 * good);
+  EXPECT_GT(bounded, 0.9);
 }
 
 int main(int argc, char** argv) {

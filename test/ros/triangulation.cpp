@@ -3,7 +3,9 @@
 // (band width, rig file) are reported and never crash.
 #include <gtest/gtest.h>
 
+#include <Eigen/Geometry>
 #include <diagnostic_msgs/DiagnosticArray.h>
+#include <geometry_msgs/PoseStamped.h>
 #include <nodelet/loader.h>
 #include <ros/ros.h>
 #include <rosgraph_msgs/Log.h>
@@ -12,8 +14,10 @@
 
 #include <cmath>
 #include <fstream>
+#include <limits>
 #include <map>
 #include <memory>
+#include <set>
 #include <string>
 #include <tuple>
 #include <vector>
@@ -21,7 +25,9 @@
 #include "../unit/test_triangulation_synthetic.h"
 #include "mirror_mocap/Blobs.h"
 #include "mirror_mocap/Candidates.h"
+#include "mirror_mocap/MarkerArray.h"
 #include "mirror_mocap/core/rig.h"
+#include "mirror_mocap/core/triangulation.h"
 #include "mirror_mocap/ros/conversions.h"
 
 using namespace mirror_mocap;
@@ -192,6 +198,94 @@ TEST_F(TriangulationRos, MissingCameraInfoIsReportedAndFramesSkipped) {
   EXPECT_EQ(inbox.size(), 0u);
 }
 
+// The depth gate through the graph's feedback topics: markers (head frame) and the head pose of a
+// frame bound the next frame's pairs. Every true pair stays, the others mostly go; a prior older
+// than depth_gate_max_age is not used.
+TEST_F(TriangulationRos, DepthGateFromMarkersAndHeadPose) {
+  ros::Publisher info_pub = nh.advertise<sensor_msgs::CameraInfo>("/rig/camera/camera_info", 1, true);
+  ros::Publisher blobs_pub = nh.advertise<Blobs>("/rig/blobs", 50);
+  ros::Publisher markers_pub = nh.advertise<MarkerArray>("/rig/markers", 5);
+  ros::Publisher pose_pub = nh.advertise<geometry_msgs::PoseStamped>("/rig/head_pose", 5);
+  Inbox<Candidates> inbox(nh, "/rig/candidates");
+  info_pub.publish(conversions::toCameraInfo(rig.camera, "camera_optical_frame"));
+  ASSERT_TRUE(waitFor([&] {
+    return blobs_pub.getNumSubscribers() > 0 && markers_pub.getNumSubscribers() > 0 &&
+           pose_pub.getNumSubscribers() > 0 && inbox.sub.getNumPublishers() > 0;
+  }, 20.0)) << "triangulation node did not connect to blobs, markers and head_pose";
+  ros::WallDuration(0.3).sleep();
+
+  synthetic::SyntheticFace face(rig, 1000, 21);
+  const synthetic::SyntheticFrame frame = face.frame(0, 0.1);
+  const double t0 = 300.0;
+  // The head pose and markers of the frame before (the same face here), in a head frame.
+  Eigen::Isometry3d camera_from_head = Eigen::Isometry3d::Identity();
+  camera_from_head.translate(Eigen::Vector3d(0.01, -0.02, 0.55));
+  camera_from_head.rotate(Eigen::AngleAxisd(0.3, Eigen::Vector3d::UnitY()));
+  std_msgs::Header header;
+  header.stamp = ros::Time(t0);
+  header.frame_id = "camera_optical_frame";
+  pose_pub.publish(conversions::toPoseStamped(camera_from_head, header));
+  MarkerArray markers;
+  markers.header.stamp = ros::Time(t0);
+  markers.header.frame_id = "head";
+  for (std::size_t i = 0; i < frame.markers.size(); ++i) {
+    Marker m;
+    m.id = static_cast<std::uint32_t>(i);
+    m.status = Marker::TRACKED;
+    m.position = conversions::toPoint(camera_from_head.inverse() * frame.markers[i].position);
+    markers.markers.push_back(m);
+  }
+  // A lost marker (NaN) and a head marker far off the face (it must not widen the gate).
+  Marker lost;
+  lost.status = Marker::LOST;
+  lost.position.x = lost.position.y = lost.position.z = std::numeric_limits<double>::quiet_NaN();
+  markers.markers.push_back(lost);
+  Marker head_marker;
+  head_marker.head_marker = true;
+  head_marker.position = conversions::toPoint(camera_from_head.inverse() * Eigen::Vector3d(0.0, 0.0, 0.40));
+  markers.markers.push_back(head_marker);
+  ros::WallDuration(0.2).sleep();
+  markers_pub.publish(markers);
+  ros::WallDuration(0.3).sleep();
+  blobs_pub.publish(toBlobsMsg(frame.blobs, t0 + 1.0 / 30.0));  // gated
+  ros::WallDuration(0.1).sleep();
+  blobs_pub.publish(toBlobsMsg(frame.blobs, t0 + 1.0));  // the prior is too old by now
+  ASSERT_TRUE(waitFor([&] { return inbox.size() >= 2; }, 10.0)) << inbox.size();
+
+  core::TriangulationOptions off;
+  off.depth_gate_margin = 0.0;
+  core::CandidateTriangulator ungated(rig, off);
+  core::CandidateFrame reference;
+  ungated.triangulate(frame.blobs, reference);
+  std::set<std::tuple<int, int, int>> true_keys;
+  for (const auto& m : frame.markers) {
+    if (m.blob[0] < 0) continue;
+    if (m.blob[1] >= 0) true_keys.insert({m.blob[0], m.blob[1], -1});
+    if (m.blob[2] >= 0) true_keys.insert({m.blob[0], -1, m.blob[2]});
+    if (m.blob[1] >= 0 && m.blob[2] >= 0) true_keys.insert({m.blob[0], m.blob[1], m.blob[2]});
+  }
+  std::size_t gated = 0, stale = 0;
+  int true_kept = 0, true_found_ungated = 0;
+  for (const auto& msg : inbox.all()) {
+    const double t = msg->header.stamp.toSec();
+    if (std::abs(t - (t0 + 1.0 / 30.0)) < 1e-6) {
+      gated = msg->candidates.size();
+      for (const Candidate& c : msg->candidates) true_kept += true_keys.count({c.frontal_blob, c.left_blob, c.right_blob});
+    } else if (std::abs(t - (t0 + 1.0)) < 1e-6) {
+      stale = msg->candidates.size();
+    }
+  }
+  for (const core::Candidate& c : reference.candidates) {
+    true_found_ungated += true_keys.count({c.frontal_blob, c.left_blob, c.right_blob});
+  }
+  std::printf("[triangulation rostest] depth gate: %zu candidates (ungated %zu, with a stale prior %zu); true pairs "
+              "%d of %d\n", gated, reference.candidates.size(), stale, true_kept, true_found_ungated);
+  ASSERT_GT(true_found_ungated, 1000);
+  EXPECT_EQ(true_kept, true_found_ungated);
+  EXPECT_LT(gated, 0.85 * reference.candidates.size());
+  EXPECT_EQ(stale, reference.candidates.size());
+}
+
 // Invalid parameters: a clear fatal error naming the parameter, and the nodelet does not subscribe.
 TEST_F(TriangulationRos, InvalidParametersAreFatalAndNotSubscribed) {
   Inbox<rosgraph_msgs::Log> log(nh, "/rosout");
@@ -216,7 +310,10 @@ TEST_F(TriangulationRos, InvalidParametersAreFatalAndNotSubscribed) {
                                    {"zeronormal", "rig_file", "zero_normal.yaml"},
                                    {"behind", "rig_file", "behind.yaml"},
                                    {"nannormal", "rig_file", "nan.yaml"},
-                                   {"nofile", "rig_file", "/nonexistent/rig.yaml"}};
+                                   {"nofile", "rig_file", "/nonexistent/rig.yaml"},
+                                   {"nangate", "depth_gate_margin", "non-negative and finite"},
+                                   {"zerocell", "depth_gate_cell_px", "at least 1"},
+                                   {"zeroage", "depth_gate_max_age", "positive and finite"}};
   ros::WallDuration(0.3).sleep();  // /rosout subscription connected
   ros::param::set("/badband/triangulation/band_px", -1.0);
   ros::param::set("/zeroband/triangulation/band_px", 0.0);
@@ -224,6 +321,9 @@ TEST_F(TriangulationRos, InvalidParametersAreFatalAndNotSubscribed) {
   ros::param::set("/behind/triangulation/rig_file", behind);
   ros::param::set("/nannormal/triangulation/rig_file", nan_normal);
   ros::param::set("/nofile/triangulation/rig_file", std::string("/nonexistent/rig.yaml"));
+  ros::param::set("/nangate/triangulation/depth_gate_margin", std::numeric_limits<double>::quiet_NaN());
+  ros::param::set("/zerocell/triangulation/depth_gate_cell_px", 0.0);
+  ros::param::set("/zeroage/triangulation/depth_gate_max_age", 0.0);
   for (const Case& c : cases) {
     if (c.param != "rig_file") ros::param::set("/" + c.ns + "/triangulation/rig_file", kRigFile);
   }

@@ -42,6 +42,8 @@ geometry_msgs::Transform toTransformMsg(const Eigen::Isometry3d& pose);
 Eigen::Isometry3d fromTransformMsg(const geometry_msgs::Transform& msg);
 // A pose (e.g. camera <- head) stamped with the given header (stamp, parent frame).
 geometry_msgs::PoseStamped toPoseStamped(const Eigen::Isometry3d& pose, const std_msgs::Header& header);
+// The pose of a PoseStamped (its quaternion normalised).
+Eigen::Isometry3d fromPoseMsg(const geometry_msgs::Pose& msg);
 
 // Points (metres).
 geometry_msgs::Point toPoint(const Eigen::Vector3d& p);
