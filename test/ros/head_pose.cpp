@@ -29,15 +29,6 @@ namespace {
 
 constexpr double kT0 = 100.0;  // stamp of frame 0
 
-Eigen::Isometry3d fromPose(const geometry_msgs::Pose& p) {
-  geometry_msgs::Transform t;
-  t.translation.x = p.position.x;
-  t.translation.y = p.position.y;
-  t.translation.z = p.position.z;
-  t.rotation = p.orientation;
-  return conversions::fromTransformMsg(t);
-}
-
 double rotErrDeg(const Eigen::Isometry3d& a, const Eigen::Isometry3d& b) {
   return core::rotationAngleBetween(a.linear(), b.linear()) / kDeg;
 }
@@ -131,7 +122,7 @@ TEST_F(HeadPoseNodeletTest, PublishesPoseTfAndHeadFrameCandidatesAgainstTruth) {
     ASSERT_EQ(poses.count(key), 1u) << "frame " << f;
     const geometry_msgs::PoseStamped& p = poses[key];
     EXPECT_EQ(p.header.frame_id, "camera_optical_frame");
-    const Eigen::Isometry3d est = fromPose(p.pose);
+    const Eigen::Isometry3d est = conversions::fromPoseMsg(p.pose);
     if (f >= 30) {
       rot2 += std::pow(rotErrDeg(est, s.truth), 2);
       trans2 += std::pow(transErrMm(est, s.truth), 2);
@@ -163,8 +154,8 @@ TEST_F(HeadPoseNodeletTest, PublishesPoseTfAndHeadFrameCandidatesAgainstTruth) {
         << "frame " << f;
     const auto ts = tf_buffer.lookupTransform("camera_optical_frame", "head", ros::Time(key));
     const Eigen::Isometry3d tf = conversions::fromTransformMsg(ts.transform);
-    EXPECT_LT(rotErrDeg(tf, fromPose(poses[key].pose)), 1e-6);
-    EXPECT_LT(transErrMm(tf, fromPose(poses[key].pose)), 1e-6);
+    EXPECT_LT(rotErrDeg(tf, conversions::fromPoseMsg(poses[key].pose)), 1e-6);
+    EXPECT_LT(transErrMm(tf, conversions::fromPoseMsg(poses[key].pose)), 1e-6);
   }
 
   // Diagnostics: measured, all 7 head markers valid, a sub-millimetre fit residual.
@@ -204,14 +195,14 @@ TEST_F(HeadPoseNodeletTest, PublishesPoseTfAndHeadFrameCandidatesAgainstTruth) {
   for (std::uint32_t f = 135; f < 140; ++f) {
     const auto [key, s] = send(f, kT0 + f / kFps, {});
     ASSERT_EQ(poses.count(key), 1u) << "frame " << f;
-    EXPECT_LT(rotErrDeg(fromPose(poses[key].pose), s.truth), 0.6);
+    EXPECT_LT(rotErrDeg(conversions::fromPoseMsg(poses[key].pose), s.truth), 0.6);
   }
   // Bag loop: stamps jump back to the start; the filter resets and locks on the old frames' pose.
   for (std::uint32_t f = 0; f < 5; ++f) {
     const auto [key, s] = send(f, kT0 + f / kFps, {});
     ASSERT_EQ(poses.count(key), 1u) << "loop frame " << f;
-    EXPECT_LT(rotErrDeg(fromPose(poses[key].pose), s.truth), 0.6);
-    EXPECT_LT(transErrMm(fromPose(poses[key].pose), s.truth), 1.0);
+    EXPECT_LT(rotErrDeg(conversions::fromPoseMsg(poses[key].pose), s.truth), 0.6);
+    EXPECT_LT(transErrMm(conversions::fromPoseMsg(poses[key].pose), s.truth), 1.0);
   }
   // Candidates in another frame are skipped, not processed.
   {
