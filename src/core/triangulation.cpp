@@ -681,7 +681,7 @@ void CandidateTriangulator::forEachInBand(int side, const Eigen::Vector3d& p, do
   }
 }
 
-void CandidateTriangulator::prepareMirrorBlobs(const BlobFrame& frame, int colours) {
+void CandidateTriangulator::prepareMirrorBlobs(const BlobFrame& frame, int colours, bool sort_along) {
   // Undistort, reflect and key each mirror blob, in frame order; the key range and the smallest
   // distance from the epipole on the way. Blobs without a finite undistorted position are dropped.
   std::array<double, 2> min_along = {kInf, kInf}, key_min = {kInf, kInf}, key_max = {-kInf, -kInf};
@@ -742,7 +742,7 @@ void CandidateTriangulator::prepareMirrorBlobs(const BlobFrame& frame, int colou
     loose_begin_[side] = loose;
     for (std::int32_t i = 0; i < count; ++i) sorted[blob_cell_[i] >= 0 ? cell_fill_[blob_cell_[i]]++ : loose++] = blobs[i];
     loose_end_[side] = loose;
-    for (std::size_t c = 0; c < num_cells; ++c) {
+    for (std::size_t c = 0; sort_along && c < num_cells; ++c) {
       if (cells[c + 1] - cells[c] < 2) continue;
       std::sort(sorted.begin() + cells[c], sorted.begin() + cells[c + 1],
                 [](const MirrorBlob& a, const MirrorBlob& b) { return a.along < b.along; });
@@ -759,12 +759,12 @@ void CandidateTriangulator::triangulate(const BlobFrame& frame, CandidateFrame& 
   // Cells only up to the largest colour class present.
   int colours = 0;
   for (const Blob& blob : frame.blobs) colours = std::max(colours, blob.colour_class + 1);
-  prepareMirrorBlobs(frame, colours);
   // The prior gates only the frames that follow it closely; a frame at or before it (time went
   // back) makes it meaningless.
   if (prior_points_ > 0 && !(frame.stamp > prior_stamp_)) clearDepthPrior();
   const bool gate = prior_points_ > 0 && frame.stamp - prior_stamp_ <= options_.depth_gate_max_age;
   stats_.depth_gate = gate;
+  prepareMirrorBlobs(frame, colours, gate);
 
   const double consistency_px = options_.three_view_max_px > 0.0 ? options_.three_view_max_px : options_.band_px;
   // (8 ε)², ε the allowed angular residual of a 3-ray candidate.

@@ -158,8 +158,9 @@ class CandidateTriangulator {
   bool bandSegment(int side, const Eigen::Vector2d& n, double s0, double s1, Eigen::Vector2d* a,
                    Eigen::Vector2d* b) const;
   Eigen::Vector2d idealOf(const Eigen::Vector3d& point) const;
-  // Undistorts, reflects and keys this frame's mirror blobs and groups them into cells.
-  void prepareMirrorBlobs(const BlobFrame& frame, int colours);
+  // Undistorts, reflects and keys this frame's mirror blobs and groups them into cells, each cell
+  // sorted by `along` when the frame is depth-gated (an ungated query reads whole cells).
+  void prepareMirrorBlobs(const BlobFrame& frame, int colours, bool sort_along);
   // Calls visit(i) for each same-colour blob mirror_blobs_[side][i] within the band of the frontal
   // ray s·p (p.z = 1), in cell order; s_ref: a depth inside the face box. Keyed blobs whose
   // `along` lies outside [along_lo, along_hi] are skipped (a depth gate's part of the line).
@@ -207,7 +208,7 @@ class CandidateTriangulator {
   // Keyed mirror blobs grouped by (colour, pencil-coordinate bin) cell, cell_start_ indexing
   // mirror_blobs_, followed by the blobs without a key up to loose_end_: a band query reads
   // consecutive blobs of one or two cells, found by arithmetic instead of a search. Each cell is
-  // sorted by `along`, so that a depth-gated query reads only the part of its line in the gate.
+  // sorted by `along` in a gated frame, so that a query reads only the part of its line in the gate.
   static constexpr int kMinBins = 64, kMaxBins = 4096;
   std::array<int, 2> bins_ = {kMinBins, kMinBins};  // pencil-coordinate bins per colour, per side
   std::size_t cellOf(int side, std::uint8_t colour, double key) const;
