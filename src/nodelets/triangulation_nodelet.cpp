@@ -112,10 +112,14 @@ void TriangulationNodelet::onInit() {
     return;
   }
   camera_frame_ = rig_.camera_frame;
-  NODELET_INFO("triangulating with band %.2f px, %s, depth gate %s, rig '%s'", options_.band_px,
-               options_.three_view ? "3-view candidates on" : "2-view only",
-               options_.depth_gate_margin > 0.0 ? (std::to_string(options_.depth_gate_margin) + " m").c_str() : "off",
-               rig_file.c_str());
+  if (options_.depth_gate_margin > 0.0) {
+    NODELET_INFO("triangulating with band %.2f px, %s, depth gate +-%.3f m, rig '%s'", options_.band_px,
+                 options_.three_view ? "3-view candidates on" : "2-view only", options_.depth_gate_margin,
+                 rig_file.c_str());
+  } else {
+    NODELET_INFO("triangulating with band %.2f px, %s, depth gate off, rig '%s'", options_.band_px,
+                 options_.three_view ? "3-view candidates on" : "2-view only", rig_file.c_str());
+  }
 
   diagnostics_ = std::make_unique<diagnostic_updater::Updater>(nh, pnh, getName());
   diagnostics_->setHardwareID("mirror_mocap_triangulation");
