@@ -1,5 +1,8 @@
 // Cost of MarkerTracker::process per frame for 300, 1000 and 3000 facial markers (+7 head
-// markers) on the synthetic talking face, with ~0.8 ghosts per marker and dropped blobs.
+// markers) on the synthetic talking face, with ~0.8 ghosts per marker and dropped blobs. Two
+// settings of the gates for denser faces: scaled with the marker spacing (idw), or the defaults
+// fixed in millimetres (idw_fixed_gates: the 5 mm association gate and 2 cm neighbourhood that
+// core::Pipeline and the nodelets use), where a gate holds more markers as they get denser.
 #include <benchmark/benchmark.h>
 
 #include <map>
@@ -36,14 +39,14 @@ const Clip& clip(int markers) {
   return *slot;
 }
 
-void BM_TrackFrame(benchmark::State& state, EstimationMethod method, bool rectification) {
+void BM_TrackFrame(benchmark::State& state, EstimationMethod method, bool rectification, bool scaled_gates = true) {
   const int markers = static_cast<int>(state.range(0));
   const Clip& c = clip(markers);
   TrackerParams params;
   params.estimation = method;
   params.rectification = rectification;
   // Denser faces: the same gate/neighbour radius scaled with the marker spacing.
-  const double scale = std::sqrt(300.0 / markers);
+  const double scale = scaled_gates ? std::sqrt(300.0 / markers) : 1.0;
   params.search_radius *= scale;
   params.neighbours.radius *= scale;
   MarkerTracker tracker(c.layout, params);
@@ -63,12 +66,17 @@ void BM_TrackFrame(benchmark::State& state, EstimationMethod method, bool rectif
     ++k;
   }
   state.counters["markers"] = static_cast<double>(c.layout.markers.size());
+  double neighbours = 0.0;
+  for (std::size_t i = 0; i < c.layout.markers.size(); ++i) neighbours += tracker.neighbourModel().neighbours(i).size();
+  state.counters["neighbours"] = neighbours / c.layout.markers.size();  // per marker (facial: up to max_neighbours)
   state.counters["candidates"] = benchmark::Counter(static_cast<double>(candidates), benchmark::Counter::kAvgIterations);
   state.counters["tracked"] = benchmark::Counter(static_cast<double>(tracked), benchmark::Counter::kAvgIterations);
 }
 }  // namespace
 
 BENCHMARK_CAPTURE(BM_TrackFrame, idw, EstimationMethod::InverseDistance, true)
+    ->Arg(300)->Arg(1000)->Arg(3000)->Unit(benchmark::kMicrosecond);
+BENCHMARK_CAPTURE(BM_TrackFrame, idw_fixed_gates, EstimationMethod::InverseDistance, true, false)
     ->Arg(300)->Arg(1000)->Arg(3000)->Unit(benchmark::kMicrosecond);
 BENCHMARK_CAPTURE(BM_TrackFrame, rbf, EstimationMethod::RadialBasis, true)
     ->Arg(300)->Unit(benchmark::kMicrosecond);
