@@ -53,6 +53,29 @@ void validateTrackerParams(const TrackerParams& p) {
   require(std::isfinite(p.measurement_sigma) && p.measurement_sigma > 0.0, "measurement_sigma", "must be > 0 (metres)");
   require(std::isfinite(p.nominal_dt) && p.nominal_dt > 0.0, "nominal_dt", "must be > 0 (seconds)");
   require(std::isfinite(p.max_dt) && p.max_dt > 0.0, "max_dt", "must be > 0 (seconds)");
+  require(std::isfinite(p.reference_spacing) && p.reference_spacing >= 0.0, "reference_spacing",
+          "must be >= 0 (metres; 0: radii as given)");
+}
+
+double layoutGateScale(const MarkerLayout& layout, double reference_spacing) {
+  if (!(reference_spacing > 0.0)) return 1.0;
+  std::vector<Eigen::Vector3d> facial;
+  for (const MarkerSpec& m : layout.markers) {
+    if (!m.head_marker && m.neutral_position.allFinite()) facial.push_back(m.neutral_position);
+  }
+  if (facial.size() < 2) return 1.0;
+  // Once per layout: all pairs (3000 markers: a few tens of milliseconds).
+  std::vector<double> nearest(facial.size(), std::numeric_limits<double>::infinity());
+  for (std::size_t i = 0; i < facial.size(); ++i) {
+    for (std::size_t j = i + 1; j < facial.size(); ++j) {
+      const double d2 = (facial[i] - facial[j]).squaredNorm();
+      nearest[i] = std::min(nearest[i], d2);
+      nearest[j] = std::min(nearest[j], d2);
+    }
+  }
+  std::nth_element(nearest.begin(), nearest.begin() + nearest.size() / 2, nearest.end());
+  const double median = std::sqrt(nearest[nearest.size() / 2]);
+  return std::isfinite(median) ? std::min(1.0, median / reference_spacing) : 1.0;
 }
 
 // ---- MarkerTracker ---------------------------------------------------------------------------
@@ -60,7 +83,10 @@ MarkerTracker::MarkerTracker(const MarkerLayout& layout, const TrackerParams& pa
     : layout_(layout), params_(params) {
   validateTrackerParams(params);
   if (layout.markers.empty()) throw std::invalid_argument("tracker: the marker layout has no markers");
-  model_ = NeighbourModel(layout, params.neighbours);
+  gate_scale_ = layoutGateScale(layout, params.reference_spacing);
+  params_.search_radius *= gate_scale_;
+  params_.neighbours.radius *= gate_scale_;
+  model_ = NeighbourModel(layout, params_.neighbours);
   const std::size_t n = layout.markers.size();
   neutral_.resize(n);
   is_head_.resize(n);

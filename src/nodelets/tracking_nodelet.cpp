@@ -62,6 +62,7 @@ class TrackingNodelet : public nodelet::Nodelet {
     pnh.param("rbf_width", p.neighbours.rbf_width, p.neighbours.rbf_width);
     pnh.param("jf_threshold", p.jf_threshold, p.jf_threshold);
     pnh.param("search_radius", p.search_radius, p.search_radius);
+    pnh.param("reference_spacing", p.reference_spacing, p.reference_spacing);
     pnh.param("estimation", estimation, estimation);
     pnh.param("rectification", p.rectification, p.rectification);
     pnh.param("head_marker_tolerance", p.head_marker_tolerance, p.head_marker_tolerance);
@@ -111,9 +112,11 @@ class TrackingNodelet : public nodelet::Nodelet {
     visualisation_pub_ = nh.advertise<visualization_msgs::MarkerArray>("markers/visualization", 2);
     candidates_sub_ = nh.subscribe("candidates_head", 5, &TrackingNodelet::onCandidates, this);
     if (tracker_) {
-      NODELET_INFO("tracking %zu markers of '%s' (rectification %s, %s estimation)",
+      NODELET_INFO("tracking %zu markers of '%s' (rectification %s, %s estimation; gate %.1f mm, neighbourhood "
+                   "%.1f mm)",
                    tracker_->layout().markers.size(), layout_file.c_str(), p.rectification ? "on" : "off",
-                   estimation.c_str());
+                   estimation.c_str(), 1e3 * tracker_->params().search_radius,
+                   1e3 * tracker_->params().neighbours.radius);
     } else {
       NODELET_INFO("initialising the marker layout automatically from %d frames of a neutral face", auto_params_.frames);
     }

@@ -6,6 +6,7 @@
 #include <cstdio>
 #include <stdexcept>
 
+#include "mirror_mocap/core/marker_layout.h"
 #include "mirror_mocap/core/neighbour_model.h"
 #include "mirror_mocap/core/rig.h"
 #include "mirror_mocap/core/tracker.h"
@@ -189,6 +190,12 @@ TEST(TrackerParamsValidation, BadValuesNameTheParameter) {
   p = TrackerParams();
   p.neighbours.radius = std::nan("");
   expectNamed(p, "neighbour_radius");
+  p = TrackerParams();
+  p.reference_spacing = std::nan("");
+  expectNamed(p, "reference_spacing");
+  p = TrackerParams();
+  p.reference_spacing = -0.001;
+  expectNamed(p, "reference_spacing");
   EXPECT_THROW(MarkerTracker(MarkerLayout(), TrackerParams()), std::invalid_argument);
 }
 
@@ -414,3 +421,46 @@ TEST(TrackerClip, TriangulatedBlobsOfTheTalkingFace) {
   print("triangulated talking face, rectification off", off);
   EXPECT_GT(derailedAt(off, 1.0), 5.0 * std::max(0.002, derailedAt(on, 1.0)));
 }
+
+// ---- Dense layouts: gates scaled to the marker spacing ------------------------------------------
+
+// The 300-marker faces keep the radii as given; denser ones shrink them by their spacing.
+TEST(TrackerGateScale, ShippedLayoutsKeepTheirGatesDenseOnesShrink) {
+  const double reference = TrackerParams().reference_spacing;
+  EXPECT_EQ(layoutGateScale(loadLayout(std::string(MIRROR_MOCAP_SOURCE_DIR) + "/config/simulated_layout.yaml"), reference), 1.0);
+  EXPECT_EQ(layoutGateScale(loadLayout(std::string(MIRROR_MOCAP_SOURCE_DIR) + "/test/fixtures/blender_jaw/layout.yaml"),
+                            reference),
+            1.0);
+  EXPECT_EQ(layoutGateScale(SyntheticFace(300, 3).layout(), reference), 1.0);
+  const SyntheticFace dense(1000, 3);
+  const double scale = layoutGateScale(dense.layout(), reference);
+  EXPECT_GT(scale, 0.45);
+  EXPECT_LT(scale, 0.65);
+  EXPECT_EQ(layoutGateScale(dense.layout(), 0.0), 1.0);
+  const MarkerTracker tracker(dense.layout(), TrackerParams());
+  EXPECT_DOUBLE_EQ(tracker.gateScale(), scale);
+  EXPECT_DOUBLE_EQ(tracker.params().search_radius, scale * TrackerParams().search_radius);
+  EXPECT_DOUBLE_EQ(tracker.params().neighbours.radius, scale * TrackerParams().neighbours.radius);
+}
+
+// 3000 markers on the synthetic talking face (2.3 mm apart): with the gate and neighbourhood fixed
+// in millimetres a gate holds several markers' candidates and identities swap (88 in 60 frames);
+// scaled to the spacing, far fewer swap (7) and the TRACKED error falls (0.38 -> 0.29 mm).
+TEST(TrackerGateScale, DenseFaceSwapsFarLessWithScaledGates) {
+  const RigConfig rig = loadRig(kRig);
+  const SyntheticFace face(3000, 3);
+  const auto truth = [&](std::uint32_t f) { return face.truth(f); };
+  TrackerParams fixed;
+  fixed.reference_spacing = 0.0;
+  const ClipReport a = runClip(face.layout(), truth, 60, rig, fixed, CandidateOptions());
+  const ClipReport b = runClip(face.layout(), truth, 60, rig, TrackerParams(), CandidateOptions());
+  print("dense 3000, gates fixed", a);
+  print("dense 3000, gates scaled", b);
+  EXPECT_EQ(b.missing_outputs, 0u);
+  EXPECT_GT(a.identity_swaps, 40u);  // the clip is dense enough to show it
+  EXPECT_LT(5 * b.identity_swaps, a.identity_swaps);
+  EXPECT_LT(b.tracked_rms, 0.0005);
+  EXPECT_LT(b.tracked_rms, 0.85 * a.tracked_rms);
+  EXPECT_GE(b.tracked, a.tracked * 99 / 100);
+}
+

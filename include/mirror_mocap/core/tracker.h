@@ -46,7 +46,17 @@ struct TrackerParams {
   double measurement_sigma = 0.0003;
   double nominal_dt = 1.0 / 29.97; // seconds, for the first frame after a reset
   double max_dt = 0.5;             // a longer gap resets the velocities (the face may have moved anyhow)
+  // Layouts denser than the defaults were set for: search_radius and neighbours.radius shrink by
+  // the layout's median nearest-neighbour distance (facial markers) over this spacing, never
+  // grow. A gate that holds several markers' candidates only adds work and chances of a wrong
+  // pick, and a neighbourhood of the nearest 16 stays local. 0: use the radii as given.
+  double reference_spacing = 0.0075;  // metres (300-marker faces: 7.6-10.8 mm)
 };
+
+// The factor (<= 1) MarkerTracker scales its gates by for `layout`: the facial markers' median
+// nearest-neighbour distance over reference_spacing, at most 1 (1 with fewer than two facial
+// markers or reference_spacing 0).
+double layoutGateScale(const MarkerLayout& layout, double reference_spacing);
 
 // Throws std::invalid_argument naming the offending parameter.
 void validateTrackerParams(const TrackerParams& params);
@@ -63,7 +73,9 @@ class MarkerTracker {
   void reset();
 
   const MarkerLayout& layout() const { return layout_; }
+  // The parameters in use: search_radius and neighbours.radius after the layout's gate scale.
   const TrackerParams& params() const { return params_; }
+  double gateScale() const { return gate_scale_; }
   const NeighbourModel& neighbourModel() const { return model_; }
   std::uint64_t framesSinceReset() const { return frames_; }
   std::uint64_t resets() const { return resets_; }
@@ -123,6 +135,7 @@ class MarkerTracker {
   std::vector<std::uint8_t> candidate_used_;
   CandidateGrid grid_;  // this frame's candidates, cells twice the search radius
   struct Pair { double distance; std::uint32_t marker; std::uint32_t candidate; };
+  double gate_scale_ = 1.0;
   std::vector<Pair> pairs_;
   std::vector<Pair> retry_;
   std::vector<std::int32_t> blob_owner_;
