@@ -1,8 +1,9 @@
 // Cost of MarkerTracker::process per frame for 300, 1000 and 3000 facial markers (+7 head
 // markers) on the synthetic talking face, with ~0.8 ghosts per marker and dropped blobs. Two
-// settings of the gates for denser faces: scaled with the marker spacing (idw), or the defaults
-// fixed in millimetres (idw_fixed_gates: the 5 mm association gate and 2 cm neighbourhood that
-// core::Pipeline and the nodelets use), where a gate holds more markers as they get denser.
+// settings of the gates for denser faces: the defaults, which the tracker shrinks with the
+// layout's marker spacing (idw), or the 5 mm association gate and 2 cm neighbourhood fixed in
+// millimetres (idw_fixed_gates: reference_spacing 0), where a gate holds more markers as they get
+// denser.
 #include <benchmark/benchmark.h>
 
 #include <map>
@@ -45,10 +46,7 @@ void BM_TrackFrame(benchmark::State& state, EstimationMethod method, bool rectif
   TrackerParams params;
   params.estimation = method;
   params.rectification = rectification;
-  // Denser faces: the same gate/neighbour radius scaled with the marker spacing.
-  const double scale = scaled_gates ? std::sqrt(300.0 / markers) : 1.0;
-  params.search_radius *= scale;
-  params.neighbours.radius *= scale;
+  if (!scaled_gates) params.reference_spacing = 0.0;
   MarkerTracker tracker(c.layout, params);
   std::size_t k = 0;
   std::size_t candidates = 0, tracked = 0;
@@ -69,6 +67,7 @@ void BM_TrackFrame(benchmark::State& state, EstimationMethod method, bool rectif
   double neighbours = 0.0;
   for (std::size_t i = 0; i < c.layout.markers.size(); ++i) neighbours += tracker.neighbourModel().neighbours(i).size();
   state.counters["neighbours"] = neighbours / c.layout.markers.size();  // per marker (facial: up to max_neighbours)
+  state.counters["gate_mm"] = 1e3 * tracker.params().search_radius;
   state.counters["candidates"] = benchmark::Counter(static_cast<double>(candidates), benchmark::Counter::kAvgIterations);
   state.counters["tracked"] = benchmark::Counter(static_cast<double>(tracked), benchmark::Counter::kAvgIterations);
 }
