@@ -33,7 +33,6 @@ constexpr std::uint32_t kRelockFrames = 15;
 constexpr double kSeedRivalRatio = 1.6;
 constexpr int kMaxPropagationRounds = 12;
 
-
 std::uint8_t viewsOf(const Candidate& c) {
   std::uint8_t views = 0;
   if (c.frontal_blob >= 0) views |= viewBit(View::Frontal);

@@ -197,6 +197,15 @@ void validateTriangulationOptions(const TriangulationOptions& o) {
   }
 }
 
+void depthPriorPoints(const MarkerFrame& markers, const Eigen::Isometry3d& camera_from_markers,
+                      std::vector<Eigen::Vector3d>* points) {
+  points->clear();
+  for (const MarkerState& m : markers.markers) {
+    if (m.head_marker || m.status == MarkerStatus::Lost || !m.position.allFinite()) continue;
+    points->push_back(camera_from_markers * m.position);
+  }
+}
+
 Ray frontalRay(const Eigen::Vector2d& n) {
   Ray r;
   r.direction = unit(Eigen::Vector3d(n.x(), n.y(), 1.0));
@@ -354,17 +363,23 @@ void CandidateTriangulator::clearDepthPrior() {
   prior_points_ = 0;
 }
 
+inline bool CandidateTriangulator::gateCell(const Eigen::Vector2d& u, int* cx, int* cy) const {
+  // Cell (1, 1) holds pixel (0, 0).
+  const double gx = u.x() * gate_inv_cell_ + 1.0, gy = u.y() * gate_inv_cell_ + 1.0;
+  if (!(gx >= 0.0 && gy >= 0.0 && gx < gate_cols_ && gy < gate_rows_)) return false;
+  *cx = static_cast<int>(gx);
+  *cy = static_cast<int>(gy);
+  return true;
+}
+
 void CandidateTriangulator::setDepthPrior(const std::vector<Eigen::Vector3d>& points, double stamp) {
   clearDepthPrior();
   prior_stamp_ = stamp;
   if (options_.depth_gate_margin <= 0.0 || !std::isfinite(stamp)) return;
   for (const Eigen::Vector3d& p : points) {
     if (!p.allFinite() || !(p.z() > 1e-6)) continue;
-    const Eigen::Vector2d u = idealOf(p);
-    // Cell (1, 1) holds pixel (0, 0); a point outside the grid has no frontal blob near it.
-    const double gx = u.x() * gate_inv_cell_ + 1.0, gy = u.y() * gate_inv_cell_ + 1.0;
-    if (!(gx >= 0.0 && gy >= 0.0 && gx < gate_cols_ && gy < gate_rows_)) continue;
-    const int cx = static_cast<int>(gx), cy = static_cast<int>(gy);
+    int cx = 0, cy = 0;
+    if (!gateCell(idealOf(p), &cx, &cy)) continue;  // no frontal blob near it
     const float z = static_cast<float>(p.z());
     // Written into the 3x3 cells around it, so that a lookup reads one cell.
     for (int y = std::max(0, cy - 1); y <= std::min(gate_rows_ - 1, cy + 1); ++y) {
@@ -380,9 +395,9 @@ void CandidateTriangulator::setDepthPrior(const std::vector<Eigen::Vector3d>& po
 }
 
 inline bool CandidateTriangulator::gateInterval(const Eigen::Vector2d& u, double* s_min, double* s_max) const {
-  const double gx = u.x() * gate_inv_cell_ + 1.0, gy = u.y() * gate_inv_cell_ + 1.0;
-  if (!(gx >= 0.0 && gy >= 0.0 && gx < gate_cols_ && gy < gate_rows_)) return false;
-  const std::size_t c = static_cast<std::size_t>(static_cast<int>(gy)) * gate_cols_ + static_cast<int>(gx);
+  int cx = 0, cy = 0;
+  if (!gateCell(u, &cx, &cy)) return false;
+  const std::size_t c = static_cast<std::size_t>(cy) * gate_cols_ + cx;
   if (!(gate_min_[c] <= gate_max_[c])) return false;
   *s_min = gate_min_[c] - options_.depth_gate_margin;
   *s_max = gate_max_[c] + options_.depth_gate_margin;
@@ -605,7 +620,7 @@ inline std::size_t CandidateTriangulator::cellOf(int side, std::uint8_t colour, 
 
 template <typename Visit>
 void CandidateTriangulator::forEachInBand(int side, const Eigen::Vector3d& p, double s_ref, std::uint8_t colour,
-                                          double along_lo, double along_hi, Visit&& visit) {
+                                          double depth_lo, double depth_hi, Visit&& visit) {
   const std::vector<std::int32_t>& cells = cell_start_[side];
   const int bins = bins_[side];
   const std::size_t colour_cells = static_cast<std::size_t>(colour) * bins;
@@ -616,11 +631,23 @@ void CandidateTriangulator::forEachInBand(int side, const Eigen::Vector3d& p, do
   // The line runs through it and the epipole. Its ends need not be found: a blob seen in the
   // mirror was reflected inside the mirror's extent, and the pair's point is checked against the
   // face box and the mirror plane after triangulation.
-  const Eigen::Vector3d image = s_ref * (p - 2.0 * g.normal.dot(p) * g.normal) + g.virtual_centre;
+  const Eigen::Vector3d reflected = p - 2.0 * g.normal.dot(p) * g.normal;  // X'(s) = s·reflected + o'
+  const Eigen::Vector3d image = s_ref * reflected + g.virtual_centre;
   if (!(image.z() > 1e-9)) return;
   const double k = options_.band_px;
   const double k2 = k * k;
   const double h = k * ideal_per_distorted_max_;  // conservative half-width in ideal pixels
+  // With a depth gate, only the part of the line its depths map to, widened by h (a blob within h
+  // of the line is within h of it along the axis too).
+  double along_lo = -kInf, along_hi = kInf;
+  if (std::isfinite(depth_lo)) {
+    const Eigen::Vector3d near = depth_lo * reflected + g.virtual_centre, far = depth_hi * reflected + g.virtual_centre;
+    if (near.z() > 1e-9 && far.z() > 1e-9) {
+      const double a = alongOf(g, idealOf(near)), b = alongOf(g, idealOf(far));
+      along_lo = std::min(a, b) - h;
+      along_hi = std::max(a, b) + h;
+    }
+  }
   // The band test below is homogeneous in the line's normal, which therefore needs no length.
   Eigen::Vector2d origin, normal;  // a point of the line (ideal px) and a normal of any length
   double key_q = 0.0, half_window = h;
@@ -786,23 +813,9 @@ void CandidateTriangulator::triangulate(const BlobFrame& frame, CandidateFrame& 
                                         front.direction.dot(geometry_[1].virtual_centre)};
     for (int side = 0; side < 2; ++side) {
       partners_[side].clear();
-      // With a gate, only the part of the mirrored line its depths map to, widened by the band's
-      // half-width (a blob within h of the line is within h of it along the axis too).
-      double along_lo = -kInf, along_hi = kInf;
-      if (std::isfinite(gate_lo)) {
-        const MirrorGeometry& g = geometry_[side];
-        const Eigen::Vector3d Rp = p - 2.0 * g.normal.dot(p) * g.normal;
-        const Eigen::Vector3d near = gate_lo * Rp + g.virtual_centre, far = gate_hi * Rp + g.virtual_centre;
-        if (near.z() > 1e-9 && far.z() > 1e-9) {
-          const double a = alongOf(g, idealOf(near)), b = alongOf(g, idealOf(far));
-          const double h = options_.band_px * ideal_per_distorted_max_;
-          along_lo = std::min(a, b) - h;
-          along_hi = std::max(a, b) + h;
-        }
-      }
       // Any depth near the face gives a point of the line; a ray missing the face box yields pairs
       // that the box check drops.
-      forEachInBand(side, p, s_ref, blob.colour_class, along_lo, along_hi, [&](std::int32_t mi) {
+      forEachInBand(side, p, s_ref, blob.colour_class, gate_lo, gate_hi, [&](std::int32_t mi) {
         const MirrorBlob& m = mirror_blobs_[side][mi];
         ++stats_.in_band_pairs;
         Eigen::Vector3d X;

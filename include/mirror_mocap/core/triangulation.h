@@ -26,6 +26,7 @@
 #pragma once
 
 #include <Eigen/Core>
+#include <Eigen/Geometry>
 #include <array>
 #include <cstdint>
 #include <vector>
@@ -85,6 +86,13 @@ struct TriangulationStats {
   int gated_frontal_blobs = 0;       // frontal blobs with a depth interval from the prior
   int outside_depth_gate = 0;        // pairs dropped by the depth gate
 };
+
+// The depth gate's prior from one frame of markers: every facial marker with a position (tracked
+// or estimated, so that a marker whose frontal blob merged with a nearer one's keeps its depth),
+// mapped to the camera frame by camera_from_markers. Head markers are left out: they may sit off
+// the skin (a headband) and say nothing of the face's depth beside them. Replaces *points.
+void depthPriorPoints(const MarkerFrame& markers, const Eigen::Isometry3d& camera_from_markers,
+                      std::vector<Eigen::Vector3d>* points);
 
 class CandidateTriangulator {
  public:
@@ -162,11 +170,11 @@ class CandidateTriangulator {
   // sorted by `along` when the frame is depth-gated (an ungated query reads whole cells).
   void prepareMirrorBlobs(const BlobFrame& frame, int colours, bool sort_along);
   // Calls visit(i) for each same-colour blob mirror_blobs_[side][i] within the band of the frontal
-  // ray s·p (p.z = 1), in cell order; s_ref: a depth inside the face box. Keyed blobs whose
-  // `along` lies outside [along_lo, along_hi] are skipped (a depth gate's part of the line).
+  // ray s·p (p.z = 1), in cell order; s_ref: a depth inside the face box. With finite depths
+  // [depth_lo, depth_hi] (a depth gate) keyed blobs beyond that part of the line are skipped.
   template <typename Visit>
-  void forEachInBand(int side, const Eigen::Vector3d& p, double s_ref, std::uint8_t colour, double along_lo,
-                     double along_hi, Visit&& visit);
+  void forEachInBand(int side, const Eigen::Vector3d& p, double s_ref, std::uint8_t colour, double depth_lo,
+                     double depth_hi, Visit&& visit);
   // Position along the mirror's axis of ideal pixel u (monotone along every mirrored epipolar line).
   static double alongOf(const MirrorGeometry& g, const Eigen::Vector2d& u) {
     return (g.epipole_finite ? u - g.epipole : u).dot(g.axis);
@@ -229,6 +237,8 @@ class CandidateTriangulator {
   std::vector<std::int32_t> gate_touched_;
   int prior_points_ = 0;
   double prior_stamp_ = 0.0;
+  // The gate grid cell of ideal pixel u; false outside the grid.
+  bool gateCell(const Eigen::Vector2d& ideal, int* cx, int* cy) const;
   // The depth interval of ideal pixel u from the prior; false where it has none.
   bool gateInterval(const Eigen::Vector2d& ideal, double* s_min, double* s_max) const;
 };
