@@ -85,17 +85,10 @@ void Pipeline::runAfterExtraction() {
   now = threadCpuSeconds();
   out_.times.tracking = now - t;
   t = now;
-  // The facial markers gate the next frame's triangulation (in the camera frame, through this
-  // frame's head pose): the tracked ones and the estimated ones, so that a marker whose frontal blob
-  // merged with a nearer one's still has its depth in the gate. Head markers may sit off the skin
-  // (a headband), so they say nothing of the face's depth next to them.
+  // The facial markers gate the next frame's triangulation, in the camera frame through this
+  // frame's head pose (none while the head is lost).
   prior_points_.clear();
-  if (out_.head.status != HeadPoseStatus::Lost) {
-    for (const MarkerState& m : out_.markers.markers) {
-      if (m.head_marker || m.status == MarkerStatus::Lost || !m.position.allFinite()) continue;
-      prior_points_.push_back(out_.head.pose * m.position);
-    }
-  }
+  if (out_.head.status != HeadPoseStatus::Lost) depthPriorPoints(out_.markers, out_.head.pose, &prior_points_);
   triangulator_->setDepthPrior(prior_points_, out_.blobs.stamp);
   out_.times.triangulation += threadCpuSeconds() - t;  // the gate is the triangulation's work
 }

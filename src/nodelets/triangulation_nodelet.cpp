@@ -18,6 +18,7 @@
 #include <boost/thread/mutex.hpp>
 
 #include <cmath>
+#include <cstdio>
 #include <deque>
 #include <map>
 #include <memory>
@@ -112,14 +113,10 @@ void TriangulationNodelet::onInit() {
     return;
   }
   camera_frame_ = rig_.camera_frame;
-  if (options_.depth_gate_margin > 0.0) {
-    NODELET_INFO("triangulating with band %.2f px, %s, depth gate +-%.3f m, rig '%s'", options_.band_px,
-                 options_.three_view ? "3-view candidates on" : "2-view only", options_.depth_gate_margin,
-                 rig_file.c_str());
-  } else {
-    NODELET_INFO("triangulating with band %.2f px, %s, depth gate off, rig '%s'", options_.band_px,
-                 options_.three_view ? "3-view candidates on" : "2-view only", rig_file.c_str());
-  }
+  char gate[48] = "off";
+  if (options_.depth_gate_margin > 0.0) std::snprintf(gate, sizeof gate, "+-%.3f m", options_.depth_gate_margin);
+  NODELET_INFO("triangulating with band %.2f px, %s, depth gate %s, rig '%s'", options_.band_px,
+               options_.three_view ? "3-view candidates on" : "2-view only", gate, rig_file.c_str());
 
   diagnostics_ = std::make_unique<diagnostic_updater::Updater>(nh, pnh, getName());
   diagnostics_->setHardwareID("mirror_mocap_triangulation");
@@ -195,13 +192,7 @@ void TriangulationNodelet::updateDepthPrior() {
     }
     camera_from_markers = conversions::fromPoseMsg(match->pose);
   }
-  // Facial markers only: head markers may sit off the skin. Lost ones have no position.
-  prior_points_.clear();
-  for (const Marker& m : markers.markers) {
-    if (m.head_marker || m.status == Marker::LOST) continue;
-    const Eigen::Vector3d p = conversions::fromPoint(m.position);
-    if (p.allFinite()) prior_points_.push_back(camera_from_markers * p);
-  }
+  core::depthPriorPoints(conversions::fromMsg(markers), camera_from_markers, &prior_points_);
   triangulator_->setDepthPrior(prior_points_, markers.header.stamp.toSec());
   ++priors_;
   pending_markers_.reset();
@@ -267,9 +258,9 @@ void TriangulationNodelet::onBlobs(const BlobsConstPtr& msg) {
   stats_.processed((ros::WallTime::now() - work_start).toSec());
   last_error_.clear();
   last_candidates_ = candidates.candidates.size();
-  last_two_view_ = static_cast<std::size_t>(triangulator_->lastStats().two_view);
-  last_three_view_ = static_cast<std::size_t>(triangulator_->lastStats().three_view);
   const core::TriangulationStats& stats = triangulator_->lastStats();
+  last_two_view_ = static_cast<std::size_t>(stats.two_view);
+  last_three_view_ = static_cast<std::size_t>(stats.three_view);
   gated_frames_ += stats.depth_gate ? 1 : 0;
   last_bounded_fraction_ =
       stats.frontal_blobs > 0 ? static_cast<double>(stats.gated_frontal_blobs) / stats.frontal_blobs : 0.0;
