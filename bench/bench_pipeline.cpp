@@ -14,7 +14,9 @@
 // The clip (talking with head motion, default noise) is played forward and back with stamps that
 // keep increasing, so the trackers follow continuous motion and never reset. Counters per frame:
 // CPU milliseconds of each stage, blobs, candidates and the fraction of markers TRACKED (a check
-// that the pipeline works at that size, not just fails quickly).
+// that the pipeline works at that size, not just fails quickly); per marker, the tracker's work
+// (core::TrackerStats): pairs in its association gates, markers it re-acquires from neighbours,
+// and its re-predictions from neighbours.
 // Plot: bench_pipeline --benchmark_format=json > scaling.json && scripts/plot_scaling scaling.json
 #include <benchmark/benchmark.h>
 
@@ -117,7 +119,7 @@ void BM_Pipeline(benchmark::State& state) {
   for (int i = 0; i < 2 * (kClipFrames - 1); ++i) step();
 
   core::StageTimes sum;
-  double blobs = 0.0, candidates = 0.0, tracked = 0.0, gated = 0.0;
+  double blobs = 0.0, candidates = 0.0, tracked = 0.0, gated = 0.0, gate_pairs = 0.0, reacquiring = 0.0, examined = 0.0;
   for (auto _ : state) {
     const core::PipelineFrame& out = step();
     benchmark::DoNotOptimize(out.markers.markers.data());
@@ -130,6 +132,10 @@ void BM_Pipeline(benchmark::State& state) {
     const core::TriangulationStats& stats = pipeline.triangulator().lastStats();
     gated += stats.frontal_blobs > 0 ? static_cast<double>(stats.gated_frontal_blobs) / stats.frontal_blobs : 0.0;
     tracked += static_cast<double>(out.markers.num_tracked) / static_cast<double>(c->config.layout.markers.size());
+    const core::TrackerStats& work = pipeline.tracker().lastStats();
+    gate_pairs += work.gate_pairs;
+    reacquiring += work.reacquiring;
+    examined += work.propagation_examined;
   }
   const double n = static_cast<double>(state.iterations());
   state.counters["extraction_ms"] = 1e3 * sum.extraction / n;
@@ -140,8 +146,14 @@ void BM_Pipeline(benchmark::State& state) {
   state.counters["candidates"] = candidates / n;
   state.counters["tracked"] = tracked / n;
   state.counters["gated"] = gated / n;  // fraction of frontal blobs the depth gate bounded
+  // The tracker's work per marker: pairs in the association gates, markers it had to re-acquire
+  // from their neighbours, and the re-predictions that took.
+  const double marker_count = static_cast<double>(c->config.layout.markers.size());
+  state.counters["gate_pairs"] = gate_pairs / n / marker_count;
+  state.counters["reacquiring"] = reacquiring / n / marker_count;
+  state.counters["reexamined"] = examined / n / marker_count;
   state.counters["pixels"] = static_cast<double>(width) * height;
-  state.counters["markers"] = static_cast<double>(c->config.layout.markers.size());
+  state.counters["markers"] = marker_count;
   state.counters["colours"] = colours;
 }
 

@@ -174,6 +174,7 @@ void MarkerTracker::associate(const CandidateFrame& frame) {
       if (d2 <= r2) pairs_.push_back({d2, static_cast<std::uint32_t>(i), c});
     });
   }
+  stats_.gate_pairs = static_cast<std::uint32_t>(pairs_.size());
   std::sort(pairs_.begin(), pairs_.end(), [](const Pair& a, const Pair& b) { return a.distance < b.distance; });
   for (const Pair& pr : pairs_) {
     if (assigned_[pr.marker] >= 0 || candidate_used_[pr.candidate]) continue;
@@ -299,6 +300,8 @@ std::size_t MarkerTracker::propagate(const CandidateFrame& frame, bool all) {
   }
   for (const std::uint32_t i : just_accepted_) accepted_now_[i] = 0;
   just_accepted_.clear();
+  ++stats_.propagation_rounds;
+  stats_.propagation_examined += static_cast<std::uint32_t>(examined_.size());
   const double r2 = params_.search_radius * params_.search_radius;
   for (const std::uint32_t i : examined_) {
     const Eigen::Vector3d& p = reprediction_[i];
@@ -414,9 +417,11 @@ std::size_t MarkerTracker::useValidMotions(const CandidateFrame& frame) {
 
 std::size_t MarkerTracker::propagateAll(const CandidateFrame& frame) {
   std::size_t accepted = 0;
+  if (pending_.empty()) return 0;  // every facial marker is tracked
   for (int round = 0; round < kMaxPropagationRounds; ++round) {
     const std::size_t now = propagate(frame, round == 0);
     accepted += now;
+    stats_.propagated += static_cast<std::uint32_t>(now);
     if (now == 0) break;
   }
   for (const std::uint32_t i : just_accepted_) accepted_now_[i] = 0;
@@ -435,6 +440,7 @@ void MarkerTracker::reacquire(const CandidateFrame& frame, bool gap) {
     preferred_[i] = similarity_samples_[i] >= kMinSimilaritySamples ? similarNeighbours(i) : 0u;
   }
   just_accepted_.clear();
+  stats_.reacquiring = static_cast<std::uint32_t>(pending_.size());
   tracked += propagateAll(frame);
   // Markers that propagation cannot reach are seeded. In an unbroken sequence with most of the face
   // tracked a seed must pass a JF judgement: a region out of view re-enters from its border, where
@@ -443,7 +449,8 @@ void MarkerTracker::reacquire(const CandidateFrame& frame, bool gap) {
   // tracked neighbour of its own (holes of a sparse layout), which propagation never could. After
   // the face as a whole was lost (hidden, frames dropped) the gate may decide alone.
   const bool face_lost = gap || 2 * tracked < pending_.size() + tracked;
-  if (seed(frame, gap, !face_lost) > 0) propagateAll(frame);
+  stats_.seeded = static_cast<std::uint32_t>(seed(frame, gap, !face_lost));
+  if (stats_.seeded > 0) propagateAll(frame);
 }
 
 MarkerFrame MarkerTracker::process(const CandidateFrame& frame) {
@@ -459,6 +466,7 @@ MarkerFrame MarkerTracker::process(const CandidateFrame& frame) {
   }
   last_stamp_ = frame.stamp;
   ++frames_;
+  stats_ = TrackerStats();
 
   const std::size_t n = tracks_.size();
   const std::size_t m = frame.candidates.size();
@@ -585,6 +593,7 @@ MarkerFrame MarkerTracker::process(const CandidateFrame& frame) {
         next_known_[i] = 1;
         any = true;
       }
+      if (any) ++stats_.estimation_passes;
       known.swap(next_known_);
       if (!any && (relaxed || !waiting)) break;
       // Where nothing could be estimated from two known neighbours, one will do.

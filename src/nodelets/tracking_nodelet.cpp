@@ -331,6 +331,10 @@ class TrackingNodelet : public nodelet::Nodelet {
     stat.add("lost", last_.num_lost);
     stat.add("false tracking", last_.num_false_tracking);
     stat.add("conflicts", last_.num_conflicts);
+    const core::TrackerStats& work = tracker_->lastStats();
+    stat.add("re-acquiring (last frame)", work.reacquiring);
+    stat.add("re-acquired from neighbours (last frame)", work.propagated);
+    stat.add("re-acquired by seeds (last frame)", work.seeded);
   }
 
   std::mutex mutex_;

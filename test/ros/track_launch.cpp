@@ -39,12 +39,15 @@ TEST(TrackLaunch, MarkersMatchGroundTruth) {
   };
   ros::Subscriber s1 = nh.subscribe<mirror_mocap::MarkerArray>("ground_truth/markers", 1000, on_truth);
   // The triangulation's last diagnostics: whether the depth gate is fed by the graph's own markers.
-  std::map<std::string, std::string> triangulation_status;
+  std::map<std::string, std::string> triangulation_status, tracking_status;
   auto on_diagnostics = [&](const diagnostic_msgs::DiagnosticArray::ConstPtr& array) {
     std::lock_guard<std::mutex> lock(c.mutex);
     for (const auto& status : array->status) {
-      if (status.name.find("candidate triangulation") == std::string::npos) continue;
-      for (const auto& kv : status.values) triangulation_status[kv.key] = kv.value;
+      std::map<std::string, std::string> values;
+      for (const auto& kv : status.values) values[kv.key] = kv.value;
+      if (status.name.find("candidate triangulation") != std::string::npos) triangulation_status = values;
+      // The tracking's: one status message holds one frame's counts.
+      if (values.count("re-acquiring (last frame)")) tracking_status = values;
     }
   };
   ros::Subscriber s2 = nh.subscribe<diagnostic_msgs::DiagnosticArray>("/diagnostics", 100, on_diagnostics);
@@ -88,6 +91,19 @@ TEST(TrackLaunch, MarkersMatchGroundTruth) {
   EXPECT_GT(good, 100.0);
   EXPECT_GT(gated, 0.9 * good);
   EXPECT_GT(bounded, 0.9);
+  // The tracker's work counters: every facial marker not tracked after association was re-acquired
+  // or left estimated; those re-acquired are among them.
+  ASSERT_TRUE(tracking_status.count("tracked")) << "no tracking diagnostics";
+  const int markers = std::stoi(tracking_status["markers"]), tracked = std::stoi(tracking_status["tracked"]);
+  const int reacquiring = std::stoi(tracking_status["re-acquiring (last frame)"]);
+  const int reacquired = std::stoi(tracking_status["re-acquired from neighbours (last frame)"]) +
+                         std::stoi(tracking_status["re-acquired by seeds (last frame)"]);
+  std::printf("track.launch: last frame %d of %d markers tracked, %d re-acquiring, %d re-acquired\n", tracked, markers,
+              reacquiring, reacquired);
+  EXPECT_LE(reacquired, reacquiring);
+  EXPECT_LT(reacquiring, markers / 4);  // most markers keep their own track from frame to frame
+  EXPECT_GE(reacquiring + tracked - reacquired, markers - 7);  // 7 head markers, held rigid when unseen
+  EXPECT_LE(reacquiring + tracked - reacquired, markers);
 }
 
 int main(int argc, char** argv) {

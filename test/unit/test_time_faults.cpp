@@ -179,8 +179,18 @@ TEST(TimeFaults, TrackerFaceHiddenForTwoSecondsNeverStaleTrackedAndReacquiresWit
   for (std::uint32_t f = 120; f < 125; ++f) {
     const core::CandidateFrame in = headFrameCandidates(f, stampOf(f));
     last = identities(tracker.process(in), in);
-    std::printf("[ occlusion ] frame %u after the face reappears: %d of %d seen markers tracked, %d wrong\n", f - 119,
-                last.tracked, last.with_candidate, last.wrong);
+    const core::TrackerStats& stats = tracker.lastStats();
+    std::printf("[ occlusion ] frame %u after the face reappears: %d of %d seen markers tracked, %d wrong "
+                "(re-acquiring %u: %u seeded, %u from neighbours)\n",
+                f - 119, last.tracked, last.with_candidate, last.wrong, stats.reacquiring, stats.seeded, stats.propagated);
+    if (f == 120) {
+      // No facial marker was tracked a frame ago, so only the head markers (held rigid) have
+      // gates of their own: the face is re-acquired by seeds and from them.
+      const int head = static_cast<int>(tracker.layout().headMarkerIndices().size());
+      EXPECT_LE(stats.gate_pairs, static_cast<std::uint32_t>(head));
+      EXPECT_GT(stats.seeded, 0u);
+      EXPECT_GE(static_cast<int>(stats.seeded + stats.propagated), last.tracked - head);
+    }
     EXPECT_EQ(last.wrong, 0) << "frame " << f << ": markers took another marker's candidate";
   }
   // By the fifth frame with the face back, nearly every marker seen is tracked again.

@@ -238,6 +238,34 @@ TEST(MarkerTracker, MissingMarkerIsEstimatedFromNeighboursAndKeepsFollowing) {
   }
 }
 
+TEST(MarkerTracker, StatsCountTheWorkOfTheFrame) {
+  const MarkerLayout layout = gridLayout();
+  MarkerTracker tracker(layout, TrackerParams());
+  const int missing = 3 + 3 * 7 + 3;
+  for (int f = 0; f < 20; ++f) {
+    const std::vector<Eigen::Vector3d> truth = neutral(layout, Eigen::Vector3d(0.0, 0.00005 * f, 0.0));
+    const MarkerFrame out =
+        tracker.process(perfectCandidates(layout, truth, f * kFrame, f >= 10 ? std::vector<int>{missing} : std::vector<int>{}));
+    const TrackerStats& s = tracker.lastStats();
+    // Every candidate lies in its own marker's gate only; nothing is re-acquired.
+    EXPECT_EQ(s.gate_pairs, out.num_tracked) << f;
+    EXPECT_EQ(s.propagated + s.seeded, 0u) << f;
+    if (f < 10) {
+      EXPECT_EQ(s.reacquiring, 0u) << f;
+      EXPECT_EQ(s.propagation_rounds, 0u) << f;
+      EXPECT_EQ(s.estimation_passes, 0u) << f;
+    } else {
+      // The missing marker tries re-acquisition from its neighbours (one round, one re-prediction,
+      // no candidate) and is estimated in one pass.
+      EXPECT_EQ(s.reacquiring, 1u) << f;
+      EXPECT_EQ(s.propagation_rounds, 1u) << f;
+      EXPECT_EQ(s.propagation_examined, 1u) << f;
+      EXPECT_EQ(s.estimation_passes, 1u) << f;
+      EXPECT_EQ(out.num_estimated, 1u) << f;
+    }
+  }
+}
+
 TEST(MarkerTracker, GhostInPlaceOfAMissingMarkerIsFalseTracking) {
   const MarkerLayout layout = gridLayout();
   MarkerTracker tracker(layout, TrackerParams());

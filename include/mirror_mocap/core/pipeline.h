@@ -64,6 +64,7 @@ class Pipeline {
   const PipelineConfig& config() const { return config_; }
   const MarkerExtractor& extractor() const { return *extractor_; }
   const CandidateTriangulator& triangulator() const { return *triangulator_; }
+  const MarkerTracker& tracker() const { return *tracker_; }
 
  private:
   void runAfterExtraction();

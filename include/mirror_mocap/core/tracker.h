@@ -61,6 +61,18 @@ double layoutGateScale(const MarkerLayout& layout, double reference_spacing);
 // Throws std::invalid_argument naming the offending parameter.
 void validateTrackerParams(const TrackerParams& params);
 
+// Work counters of the last process() call (for diagnostics and benchmarks): how much of the frame
+// was settled by the markers' own gates and how much had to be re-acquired from neighbours.
+struct TrackerStats {
+  std::uint32_t gate_pairs = 0;            // (marker, candidate) pairs inside the association gates
+  std::uint32_t reacquiring = 0;           // facial markers without a valid tracking after association
+  std::uint32_t propagation_rounds = 0;    // rounds of re-acquisition from tracked neighbours
+  std::uint32_t propagation_examined = 0;  // re-predictions from neighbours, over all rounds
+  std::uint32_t propagated = 0;            // markers re-acquired from their neighbours' motion
+  std::uint32_t seeded = 0;                // markers re-acquired by a one-to-one seed
+  std::uint32_t estimation_passes = 0;     // passes that estimated untracked markers (a hole fills inwards)
+};
+
 class MarkerTracker {
  public:
   // Throws std::invalid_argument on bad parameters or an empty layout.
@@ -81,6 +93,7 @@ class MarkerTracker {
   std::uint64_t resets() const { return resets_; }
   // JF of each marker's association in the last frame (negative: no candidate or no judgement).
   const std::vector<double>& lastJudgement() const { return jf_; }
+  const TrackerStats& lastStats() const { return stats_; }
 
  private:
   void associate(const CandidateFrame& frame);
@@ -136,6 +149,7 @@ class MarkerTracker {
   CandidateGrid grid_;  // this frame's candidates, cells twice the search radius
   struct Pair { double distance; std::uint32_t marker; std::uint32_t candidate; };
   double gate_scale_ = 1.0;
+  TrackerStats stats_;
   std::vector<Pair> pairs_;
   std::vector<Pair> retry_;
   std::vector<std::int32_t> blob_owner_;
