@@ -10,6 +10,11 @@
 //     300, 1000 and 3000 markers with 4 colours; 1000 and 3000 with 13 (hues 28 degrees apart,
 //     about 75 markers per class at 1000 as on the default rig); 3000 with 40 (75 per class
 //     again, but hues 9 degrees apart: rim pixels take neighbouring classes).
+//   - constant crowding at 1920x1080: 100, 300, 1000 markers with the marker diameter in
+//     proportion to their spacing (10.95, 6.32, 3.46 mm), ending at the 3000 markers of 2 mm above.
+//     Fixed 2 mm markers crowd as they get denser (merged blobs, markers re-acquired from their
+//     neighbours); this sweep keeps the gaps between markers in proportion and so shows the cost
+//     of more markers alone.
 // The dense points are also run without the depth gate, to show what it saves.
 // The clip (talking with head motion, default noise) is played forward and back with stamps that
 // keep increasing, so the trackers follow continuous motion and never reset. Counters per frame:
@@ -173,6 +178,9 @@ BENCHMARK(BM_Pipeline)
     ->Args({1000, 1920, 1080, 13, 2000, 1})
     ->Args({3000, 1920, 1080, 13, 2000, 1})
     ->Args({3000, 1920, 1080, 40, 2000, 1})
+    ->Args({100, 1920, 1080, 4, 10954, 1})
+    ->Args({300, 1920, 1080, 4, 6325, 1})
+    ->Args({1000, 1920, 1080, 4, 3464, 1})
     ->Args({300, 720, 480, 4, 3500, 0})
     ->Args({1000, 720, 480, 4, 3500, 0})
     ->Args({1000, 1920, 1080, 4, 2000, 0})
