@@ -134,8 +134,7 @@ void BM_Pipeline(benchmark::State& state) {
     sum.tracking += out.times.tracking;
     blobs += static_cast<double>(out.blobs.blobs.size());
     candidates += static_cast<double>(out.candidates.candidates.size());
-    const core::TriangulationStats& stats = pipeline.triangulator().lastStats();
-    gated += stats.frontal_blobs > 0 ? static_cast<double>(stats.gated_frontal_blobs) / stats.frontal_blobs : 0.0;
+    gated += pipeline.triangulator().lastStats().depthBoundedFraction();
     tracked += static_cast<double>(out.markers.num_tracked) / static_cast<double>(c->config.layout.markers.size());
     const core::TrackerStats& work = pipeline.tracker().lastStats();
     gate_pairs += work.gate_pairs;

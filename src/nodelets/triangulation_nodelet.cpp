@@ -262,8 +262,7 @@ void TriangulationNodelet::onBlobs(const BlobsConstPtr& msg) {
   last_two_view_ = static_cast<std::size_t>(stats.two_view);
   last_three_view_ = static_cast<std::size_t>(stats.three_view);
   gated_frames_ += stats.depth_gate ? 1 : 0;
-  last_bounded_fraction_ =
-      stats.frontal_blobs > 0 ? static_cast<double>(stats.gated_frontal_blobs) / stats.frontal_blobs : 0.0;
+  last_bounded_fraction_ = stats.depthBoundedFraction();
 }
 
 void TriangulationNodelet::diagnose(diagnostic_updater::DiagnosticStatusWrapper& status) {

@@ -85,6 +85,10 @@ struct TriangulationStats {
   bool depth_gate = false;           // a depth prior was used this frame
   int gated_frontal_blobs = 0;       // frontal blobs with a depth interval from the prior
   int outside_depth_gate = 0;        // pairs dropped by the depth gate
+  // The share of frontal blobs the depth gate bounded (0 without frontal blobs).
+  double depthBoundedFraction() const {
+    return frontal_blobs > 0 ? static_cast<double>(gated_frontal_blobs) / frontal_blobs : 0.0;
+  }
 };
 
 // The depth gate's prior from one frame of markers: every facial marker with a position (tracked
