@@ -257,13 +257,7 @@ TEST_F(TriangulationRos, DepthGateFromMarkersAndHeadPose) {
   core::CandidateTriangulator ungated(rig, off);
   core::CandidateFrame reference;
   ungated.triangulate(frame.blobs, reference);
-  std::set<std::tuple<int, int, int>> true_keys;
-  for (const auto& m : frame.markers) {
-    if (m.blob[0] < 0) continue;
-    if (m.blob[1] >= 0) true_keys.insert({m.blob[0], m.blob[1], -1});
-    if (m.blob[2] >= 0) true_keys.insert({m.blob[0], -1, m.blob[2]});
-    if (m.blob[1] >= 0 && m.blob[2] >= 0) true_keys.insert({m.blob[0], m.blob[1], m.blob[2]});
-  }
+  const std::set<std::tuple<int, int, int>> true_keys = synthetic::truePairKeys(frame);
   std::size_t gated = 0, stale = 0;
   int true_kept = 0, true_found_ungated = 0;
   for (const auto& msg : inbox.all()) {

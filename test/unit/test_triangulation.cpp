@@ -16,6 +16,7 @@
 using namespace mirror_mocap::core;
 using mirror_mocap::synthetic::SyntheticFace;
 using mirror_mocap::synthetic::SyntheticFrame;
+using mirror_mocap::synthetic::truePairKeys;
 
 namespace {
 const std::string kRig = std::string(MIRROR_MOCAP_SOURCE_DIR) + "/config/rig.yaml";
@@ -442,16 +443,10 @@ TEST(TriangulationDepthGate, KeepsTruePairsAndDropsOthers) {
     const std::set<PairKey> in_a = pairKeys(a), in_b = pairKeys(b);
     // Gated candidates are a subset of the ungated ones.
     for (const PairKey& k : in_b) EXPECT_TRUE(in_a.count(k)) << "a gated candidate the full search lacks";
-    for (const auto& m : frame.markers) {
-      const int fb = m.blob[0];
-      if (fb < 0) continue;
-      for (const PairKey& k : {PairKey{fb, m.blob[1], -1}, PairKey{fb, -1, m.blob[2]}, PairKey{fb, m.blob[1], m.blob[2]}}) {
-        if (std::get<1>(k) < 0 && std::get<2>(k) < 0) continue;
-        if ((std::get<1>(k) == -1 && m.blob[2] < 0) || (std::get<2>(k) == -1 && m.blob[1] < 0)) continue;
-        if (!in_a.count(k)) continue;
-        ++true_pairs;
-        true_kept += in_b.count(k);
-      }
+    for (const PairKey& k : truePairKeys(frame)) {
+      if (!in_a.count(k)) continue;
+      ++true_pairs;
+      true_kept += in_b.count(k);
     }
     // A pair is within the margin of the surface where its depth is within the margin of the prior
     // point nearest to its frontal ray; those are kept, and most of the rest are dropped.

@@ -7,6 +7,8 @@
 #include <algorithm>
 #include <cmath>
 #include <random>
+#include <set>
+#include <tuple>
 #include <vector>
 
 #include "mirror_mocap/core/rig.h"
@@ -134,6 +136,20 @@ class SyntheticFace {
   std::vector<Eigen::Vector3d> unit_;
   std::vector<std::uint8_t> colours_;
 };
+
+// The true pairs of a frame as (frontal, left, right) blob indices, -1 for a view not in the pair:
+// each marker seen frontally gives a pair with each mirror that sees it, and a 3-view triple when
+// both do (the keys a candidate's blobs are compared with).
+inline std::set<std::tuple<int, int, int>> truePairKeys(const SyntheticFrame& frame) {
+  std::set<std::tuple<int, int, int>> keys;
+  for (const SyntheticMarker& m : frame.markers) {
+    if (m.blob[0] < 0) continue;
+    if (m.blob[1] >= 0) keys.insert({m.blob[0], m.blob[1], -1});
+    if (m.blob[2] >= 0) keys.insert({m.blob[0], -1, m.blob[2]});
+    if (m.blob[1] >= 0 && m.blob[2] >= 0) keys.insert({m.blob[0], m.blob[1], m.blob[2]});
+  }
+  return keys;
+}
 
 }  // namespace synthetic
 }  // namespace mirror_mocap
