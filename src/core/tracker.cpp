@@ -4,6 +4,7 @@
 #include <array>
 #include <cmath>
 #include <limits>
+#include <numeric>
 #include <stdexcept>
 #include <string>
 
@@ -39,6 +40,45 @@ std::uint8_t viewsOf(const Candidate& c) {
   if (c.left_blob >= 0 || (c.mirrors & kMirrorLeftBit)) views |= viewBit(View::LeftMirror);
   if (c.right_blob >= 0 || (c.mirrors & kMirrorRightBit)) views |= viewBit(View::RightMirror);
   return views;
+}
+// Bits 0, 3, 6, ... of the result are bits 0, 1, 2, ... of v (21 bits): one axis of a Morton key.
+std::uint64_t spreadBits(std::uint64_t v) {
+  std::uint64_t r = 0;
+  for (int b = 0; b < 21; ++b) r |= ((v >> b) & 1u) << (3 * b);
+  return r;
+}
+
+// Layout indices in the tracker's internal order: along a Morton curve of the neutral positions
+// over their bounding box, ties (and markers without a finite position, last) by id, so that any
+// order of the same layout gives the same internal order.
+std::vector<std::uint32_t> spatialOrder(const MarkerLayout& layout) {
+  const std::size_t n = layout.markers.size();
+  Eigen::Vector3d lo = Eigen::Vector3d::Constant(std::numeric_limits<double>::infinity());
+  Eigen::Vector3d hi = -lo;
+  for (const MarkerSpec& m : layout.markers) {
+    if (!m.neutral_position.allFinite()) continue;
+    lo = lo.cwiseMin(m.neutral_position);
+    hi = hi.cwiseMax(m.neutral_position);
+  }
+  const double cells = static_cast<double>((1u << 21) - 1);
+  std::vector<std::uint64_t> key(n, std::numeric_limits<std::uint64_t>::max());
+  for (std::size_t i = 0; i < n; ++i) {
+    const Eigen::Vector3d& p = layout.markers[i].neutral_position;
+    if (!p.allFinite()) continue;
+    std::uint64_t k = 0;
+    for (int a = 0; a < 3; ++a) {
+      const double extent = hi[a] - lo[a];
+      const double q = extent > 0.0 ? (p[a] - lo[a]) / extent * cells : 0.0;
+      k |= spreadBits(static_cast<std::uint64_t>(std::clamp(q, 0.0, cells))) << a;
+    }
+    key[i] = k;
+  }
+  std::vector<std::uint32_t> order(n);
+  std::iota(order.begin(), order.end(), 0u);
+  std::sort(order.begin(), order.end(), [&](std::uint32_t a, std::uint32_t b) {
+    return key[a] != key[b] ? key[a] < key[b] : layout.markers[a].id < layout.markers[b].id;
+  });
+  return order;
 }
 }  // namespace
 
@@ -85,13 +125,19 @@ MarkerTracker::MarkerTracker(const MarkerLayout& layout, const TrackerParams& pa
   gate_scale_ = layoutGateScale(layout, params.reference_spacing);
   params_.search_radius *= gate_scale_;
   params_.neighbours.radius *= gate_scale_;
-  model_ = NeighbourModel(layout, params_.neighbours);
   const std::size_t n = layout.markers.size();
+  layout_index_ = spatialOrder(layout);
+  MarkerLayout internal;
+  internal.markers.reserve(n);
+  for (const std::uint32_t li : layout_index_) internal.markers.push_back(layout.markers[li]);
+  model_ = NeighbourModel(internal, params_.neighbours);
   neutral_.resize(n);
   is_head_.resize(n);
+  colour_.resize(n);
   for (std::size_t i = 0; i < n; ++i) {
-    neutral_[i] = layout.markers[i].neutral_position;
-    is_head_[i] = layout.markers[i].head_marker ? 1 : 0;
+    neutral_[i] = internal.markers[i].neutral_position;
+    is_head_[i] = internal.markers[i].head_marker ? 1 : 0;
+    colour_[i] = internal.markers[i].colour_class;
   }
   ConstantVelocityKalmanParams filter;
   filter.measurement_variance = params.measurement_sigma * params.measurement_sigma;
@@ -135,6 +181,7 @@ MarkerTracker::MarkerTracker(const MarkerLayout& layout, const TrackerParams& pa
   motion_.resize(n);
   usable_.resize(n);
   jf_.resize(n);
+  jf_layout_.assign(n, -1.0);
   reset();
   resets_ = 0;
 }
@@ -167,7 +214,7 @@ void MarkerTracker::associate(const CandidateFrame& frame) {
   const double r2 = params_.search_radius * params_.search_radius;
   for (std::size_t i = 0; i < predicted_.size(); ++i) {
     if (!reliable_[i]) continue;
-    const std::uint8_t colour = layout_.markers[i].colour_class;
+    const std::uint8_t colour = colour_[i];
     const Eigen::Vector3d& p = predicted_[i];
     forEachNear(p, params_.search_radius, colour, [&](std::uint32_t c) {
       const double d2 = (frame.candidates[c].position - p).squaredNorm();
@@ -305,7 +352,7 @@ std::size_t MarkerTracker::propagate(const CandidateFrame& frame, bool all) {
   const double r2 = params_.search_radius * params_.search_radius;
   for (const std::uint32_t i : examined_) {
     const Eigen::Vector3d& p = reprediction_[i];
-    const std::uint8_t colour = layout_.markers[i].colour_class;
+    const std::uint8_t colour = colour_[i];
     retry_.clear();
     forEachNear(p, params_.search_radius, colour, [&](std::uint32_t c) {
       if (candidate_used_[c]) return;
@@ -319,7 +366,7 @@ std::size_t MarkerTracker::propagate(const CandidateFrame& frame, bool all) {
       bool rival = false;
       for (const Neighbour& nb : model_.neighbours(i)) {
         const std::uint32_t j = nb.index;
-        if (valid_[j] || layout_.markers[j].colour_class != colour) continue;
+        if (valid_[j] || colour_[j] != colour) continue;
         const Eigen::Vector3d& q = repredicted_[j] ? reprediction_[j] : predicted_[j];
         if ((cand.position - q).squaredNorm() < pr.distance) {
           rival = true;
@@ -357,7 +404,7 @@ std::size_t MarkerTracker::seed(const CandidateFrame& frame, bool gap, bool judg
     if (usableNeighbours(i) >= 2) continue;  // propagation's business
     const double gate = (gap || lost_for_[i] >= kRelockFrames ? kMaxGateScale : 1.0) * params_.search_radius;
     const double g2 = gate * gate;
-    const std::uint8_t colour = layout_.markers[i].colour_class;
+    const std::uint8_t colour = colour_[i];
     const Eigen::Vector3d& p = predicted_[i];
     forEachNear(p, gate, colour, [&](std::uint32_t c) {
       const double d2 = (frame.candidates[c].position - p).squaredNorm();
@@ -529,7 +576,7 @@ MarkerFrame MarkerTracker::process(const CandidateFrame& frame) {
     for (std::size_t i = 0; i < n; ++i) {
       if (assigned_[i] >= 0 || jf_[i] < 0.0) continue;
       retry_.clear();
-      const std::uint8_t colour = layout_.markers[i].colour_class;
+      const std::uint8_t colour = colour_[i];
       forEachNear(predicted_[i], params_.search_radius, colour, [&](std::uint32_t c) {
         if (candidate_used_[c]) return;
         const double d2 = (frame.candidates[c].position - predicted_[i]).squaredNorm();
@@ -602,8 +649,10 @@ MarkerFrame MarkerTracker::process(const CandidateFrame& frame) {
   }
 
   for (std::size_t i = 0; i < n; ++i) {
-    const MarkerSpec& spec = layout_.markers[i];
-    MarkerState& s = out.markers[i];
+    const std::size_t li = layout_index_[i];
+    const MarkerSpec& spec = layout_.markers[li];
+    MarkerState& s = out.markers[li];
+    jf_layout_[li] = jf_[i];
     s.id = spec.id;
     s.name = spec.name;
     s.colour_class = spec.colour_class;

@@ -3,7 +3,9 @@
 // triangulation of the truth's blobs with centroid noise, ghosts included.
 #include <gtest/gtest.h>
 
+#include <algorithm>
 #include <cstdio>
+#include <random>
 
 #include "mirror_mocap/core/rig.h"
 #include "mirror_mocap/core/tracker.h"
@@ -86,4 +88,65 @@ TEST(TrackerSimulator, RealJawMotionKeepsEveryIdentity) {
   const ClipReport off = runSim(s, frames, params);
   print("simulator real jaw motion, rectification off", off);
   EXPECT_GT(derailedAt(off, 1.0), 2.0 * std::max(0.002, derailedAt(on, 1.0)));
+}
+
+// The tracker keeps its markers in a spatial order of its own: the same layout in another order
+// gives every marker the same result, to the bit, on a clip with ghosts, false tracking, conflicts
+// and estimated markers. (In the layout's order, marker turns taken in another order gave some
+// markers other candidates.)
+TEST(TrackerSimulator, ResultDoesNotDependOnLayoutOrder) {
+  sim::SimOptions o;
+  o.num_markers = 1000;  // dense enough that the order of the markers' turns matters
+  o.expression = "talking";
+  o.neutral_seconds = 0.2;
+  const sim::Simulator s(loadRig(kRig), o);
+  const MarkerLayout& layout = s.layout();
+  MarkerLayout shuffled = layout;
+  std::mt19937 rng(7);
+  std::shuffle(shuffled.markers.begin(), shuffled.markers.end(), rng);
+  ASSERT_NE(shuffled.markers.front().id, layout.markers.front().id);
+  std::vector<int> shuffled_index(layout.markers.size());
+  for (std::size_t i = 0; i < layout.markers.size(); ++i) {
+    shuffled_index[i] = shuffled.indexOf(layout.markers[i].id);
+    ASSERT_GE(shuffled_index[i], 0);
+  }
+  CandidateOptions options;
+  options.triangulate = true;
+  CandidateSynthesiser synth(s.rig(), options, layout.markers.size());
+  std::vector<std::uint8_t> colours;
+  for (const MarkerSpec& m : layout.markers) colours.push_back(m.colour_class);
+  MarkerTracker a(layout, TrackerParams()), b(shuffled, TrackerParams());
+  std::size_t false_tracking = 0, conflicts = 0, estimated = 0, compared = 0;
+  for (std::uint32_t f = 0; f < 400; ++f) {
+    const CandidateFrame frame = synth.make(fromSimulator(s.truth(f)), f, colours, nullptr, nullptr);
+    const MarkerFrame out_a = a.process(frame), out_b = b.process(frame);
+    ASSERT_EQ(out_a.num_tracked, out_b.num_tracked) << "frame " << f;
+    ASSERT_EQ(out_a.num_false_tracking, out_b.num_false_tracking) << "frame " << f;
+    ASSERT_EQ(out_a.num_conflicts, out_b.num_conflicts) << "frame " << f;
+    false_tracking += out_a.num_false_tracking;
+    conflicts += out_a.num_conflicts;
+    estimated += out_a.num_estimated;
+    for (std::size_t i = 0; i < layout.markers.size(); ++i) {
+      const MarkerState& ma = out_a.markers[i];
+      const MarkerState& mb = out_b.markers[shuffled_index[i]];
+      ASSERT_EQ(ma.id, mb.id);
+      ASSERT_EQ(ma.status, mb.status) << "frame " << f << " marker " << ma.id;
+      ASSERT_EQ(ma.candidate, mb.candidate) << "frame " << f << " marker " << ma.id;
+      ASSERT_EQ(ma.views, mb.views);
+      ASSERT_EQ(ma.quality, mb.quality);
+      if (ma.status != MarkerStatus::Lost) {
+        ASSERT_EQ(ma.position.x(), mb.position.x()) << "frame " << f << " marker " << ma.id;
+        ASSERT_EQ(ma.position.y(), mb.position.y());
+        ASSERT_EQ(ma.position.z(), mb.position.z());
+      }
+      ASSERT_EQ(a.lastJudgement()[i], b.lastJudgement()[shuffled_index[i]]);
+      ++compared;
+    }
+  }
+  std::printf("[layout order] %zu marker states equal; false tracking %zu, conflicts %zu, estimated %zu\n", compared,
+              false_tracking, conflicts, estimated);
+  // The clip exercises the order-sensitive parts: JF retries, conflicts and estimation.
+  EXPECT_GT(false_tracking, 0u);
+  EXPECT_GT(conflicts, 0u);
+  EXPECT_GT(estimated, 0u);
 }

@@ -13,6 +13,10 @@
 // pairs with no close rival, from the last position or, after a long loss, from the layout's
 // neutral face; in an unbroken sequence a seed must also pass the JF test against tracked or
 // seeded neighbours.
+//
+// Inside, the markers are kept in a spatial order (a Morton curve of their neutral positions, ties
+// by id): a marker's neighbours, gate cells and candidates are then mostly near it in memory, and
+// the result does not depend on the order of the markers in the layout.
 #pragma once
 
 #include <Eigen/Core>
@@ -88,11 +92,15 @@ class MarkerTracker {
   // The parameters in use: search_radius and neighbours.radius after the layout's gate scale.
   const TrackerParams& params() const { return params_; }
   double gateScale() const { return gate_scale_; }
+  // Over the tracker's internal marker order: neighbourModel().neighbours(k) are those of layout
+  // marker internalOrder()[k], and their indices are internal too.
   const NeighbourModel& neighbourModel() const { return model_; }
+  const std::vector<std::uint32_t>& internalOrder() const { return layout_index_; }
   std::uint64_t framesSinceReset() const { return frames_; }
   std::uint64_t resets() const { return resets_; }
-  // JF of each marker's association in the last frame (negative: no candidate or no judgement).
-  const std::vector<double>& lastJudgement() const { return jf_; }
+  // JF of each layout marker's association in the last frame (negative: no candidate or no
+  // judgement).
+  const std::vector<double>& lastJudgement() const { return jf_layout_; }
   const TrackerStats& lastStats() const { return stats_; }
 
  private:
@@ -121,11 +129,13 @@ class MarkerTracker {
   std::size_t propagate(const CandidateFrame& frame, bool all);
   std::size_t seed(const CandidateFrame& frame, bool gap, bool judged_only);
 
-  MarkerLayout layout_;
+  MarkerLayout layout_;  // as given; everything else below is in the internal order
   TrackerParams params_;
+  std::vector<std::uint32_t> layout_index_;  // internal index -> layout index
   NeighbourModel model_;
   std::vector<Eigen::Vector3d> neutral_;
   std::vector<std::uint8_t> is_head_;
+  std::vector<std::uint8_t> colour_;
 
   // Per-marker state across frames.
   std::vector<IsotropicConstantVelocityKalman3> tracks_;
@@ -145,6 +155,7 @@ class MarkerTracker {
   std::vector<Eigen::Vector3d> motion_;
   std::vector<std::uint8_t> usable_;
   std::vector<double> jf_;
+  std::vector<double> jf_layout_;           // jf_ in layout order, for lastJudgement()
   std::vector<std::uint8_t> candidate_used_;
   CandidateGrid grid_;  // this frame's candidates, cells twice the search radius
   struct Pair { double distance; std::uint32_t marker; std::uint32_t candidate; };
