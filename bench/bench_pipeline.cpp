@@ -21,18 +21,26 @@
 // CPU milliseconds of each stage, blobs, candidates and the fraction of markers TRACKED (a check
 // that the pipeline works at that size, not just fails quickly); per marker, the tracker's work
 // (core::TrackerStats): pairs in its association gates, markers it re-acquires from neighbours,
-// and its re-predictions from neighbours.
+// and its re-predictions from neighbours. After the timed frames, one untimed forward-and-back pass
+// compares the output with the simulator's truth, per facial marker seen in the frontal view and a
+// mirror (the ones that can be triangulated): `crowded`, the share with another visible marker's
+// frontal image within one marker diameter (seen face-on) of theirs, so that their discs touch or
+// overlap in the image unless foreshortened (a property of the scene, not of the pipeline);
+// `unresolved`, the share with no same-colour
+// candidate within 1 mm of the truth; `missed`, the share with one that the tracker did not TRACK.
 // Plot: bench_pipeline --benchmark_format=json > scaling.json && scripts/plot_scaling scaling.json
 #include <benchmark/benchmark.h>
 
 #include <opencv2/core.hpp>
 
+#include <algorithm>
 #include <memory>
 #include <stdexcept>
 #include <string>
 #include <vector>
 
 #include "bench_frames.h"
+#include "mirror_mocap/core/candidate_grid.h"
 #include "mirror_mocap/core/colour_classes.h"
 #include "mirror_mocap/core/pipeline.h"
 #include "mirror_mocap/core/rig.h"
@@ -48,6 +56,7 @@ struct Clip {
   int markers = 0, width = 0, height = 0, colours = 0, diameter_um = 0;
   core::PipelineConfig config;
   std::vector<cv::Mat> bgr;
+  std::vector<sim::FrameTruth> truth;  // per clip frame, without the mesh
   double fps = 30.0;
 };
 
@@ -82,7 +91,9 @@ const Clip& clip(int markers, int width, int height, int colours, int diameter_u
   c->config.extraction = bench::extractionParamsFor(width, options.marker_diameter_m / sim::SimOptions{}.marker_diameter_m);
   for (int f = 0; f < kClipFrames; ++f) {
     c->bgr.emplace_back();
-    simulator.render(simulator.truth(static_cast<std::uint32_t>(f)), c->bgr.back());
+    c->truth.push_back(simulator.truth(static_cast<std::uint32_t>(f)));
+    simulator.render(c->truth.back(), c->bgr.back());
+    c->truth.back().mesh_vertices.clear();
   }
   last = std::move(c);
   return *last;
@@ -93,6 +104,53 @@ int pingPong(long i, int n) {
   const long period = 2L * (n - 1);
   const long k = i % period;
   return static_cast<int>(k < n ? k : period - k);
+}
+
+// The truth counters of one output frame (see the file comment), as counts.
+struct TruthCounts {
+  double seen = 0.0, crowded = 0.0, unresolved = 0.0, missed = 0.0;
+};
+
+void countAgainstTruth(const Clip& c, const sim::FrameTruth& truth, const core::PipelineFrame& out,
+                       core::CandidateGrid* grid, TruthCounts* counts) {
+  constexpr double kResolved = 0.001;  // metres
+  const std::vector<core::MarkerSpec>& markers = c.config.layout.markers;
+  const double diameter = 1e-6 * c.diameter_um;
+  const double fx = c.config.rig.camera.fx();
+  grid->build(out.candidates, 2.0 * kResolved);
+  // Frontal image positions of the visible markers, ordered by x for the overlap search.
+  std::vector<std::pair<double, std::size_t>> by_x;
+  for (std::size_t i = 0; i < markers.size(); ++i) {
+    if (truth.visible[i][0]) by_x.emplace_back(truth.pixels[i][0].x(), i);
+  }
+  std::sort(by_x.begin(), by_x.end());
+  for (std::size_t k = 0; k < by_x.size(); ++k) {
+    const std::size_t i = by_x[k].second;
+    const std::array<bool, core::kNumViews>& v = truth.visible[i];
+    if (markers[i].head_marker || !(v[1] || v[2])) continue;
+    counts->seen += 1.0;
+    // Projected diameter of marker i (seen face-on), pixels.
+    const double reach = fx * diameter / truth.positions[i].z();
+    bool crowded = false;
+    for (std::size_t dir = 0; dir < 2 && !crowded; ++dir) {
+      for (std::size_t j = k; !crowded;) {
+        if (dir == 0 ? ++j >= by_x.size() : j-- == 0) break;
+        if (std::abs(by_x[j].first - by_x[k].first) > reach) break;
+        crowded = (truth.pixels[by_x[j].second][0] - truth.pixels[i][0]).norm() < reach;
+      }
+    }
+    counts->crowded += crowded ? 1.0 : 0.0;
+    const Eigen::Vector3d& p = truth.positions[i];
+    bool resolved = false;
+    grid->forEachNear(p, kResolved, markers[i].colour_class, [&](std::uint32_t cand) {
+      resolved = resolved || (out.candidates.candidates[cand].position - p).norm() <= kResolved;
+    });
+    if (!resolved) {
+      counts->unresolved += 1.0;
+    } else if (out.markers.markers[i].status != core::MarkerStatus::Tracked) {
+      counts->missed += 1.0;
+    }
+  }
 }
 
 void BM_Pipeline(benchmark::State& state) {
@@ -141,6 +199,13 @@ void BM_Pipeline(benchmark::State& state) {
     reacquiring += work.reacquiring;
     examined += work.propagation_examined;
   }
+  // Untimed: one more forward-and-back pass against the truth.
+  TruthCounts truth;
+  core::CandidateGrid grid;
+  for (int i = 0; i < 2 * (kClipFrames - 1); ++i) {
+    const int k = pingPong(frame, kClipFrames);
+    countAgainstTruth(*c, c->truth[k], step(), &grid, &truth);
+  }
   const double n = static_cast<double>(state.iterations());
   state.counters["extraction_ms"] = 1e3 * sum.extraction / n;
   state.counters["triangulation_ms"] = 1e3 * sum.triangulation / n;
@@ -156,6 +221,10 @@ void BM_Pipeline(benchmark::State& state) {
   state.counters["gate_pairs"] = gate_pairs / n / marker_count;
   state.counters["reacquiring"] = reacquiring / n / marker_count;
   state.counters["reexamined"] = examined / n / marker_count;
+  const double seen = std::max(1.0, truth.seen);
+  state.counters["crowded"] = truth.crowded / seen;
+  state.counters["unresolved"] = truth.unresolved / seen;
+  state.counters["missed"] = truth.missed / seen;
   state.counters["pixels"] = static_cast<double>(width) * height;
   state.counters["markers"] = marker_count;
   state.counters["colours"] = colours;
