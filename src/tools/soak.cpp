@@ -2,7 +2,8 @@
 // triangulation, head pose, tracking) loaded in this one process with nodelet::Loader
 // (intra-process, zero copy), paced like a camera or as fast as the graph takes them. Prints
 // frames in vs MarkerArrays out, the backlog between stages, resident memory at start and end,
-// throughput and the latency image stamp -> MarkerArray. Needs a ROS master (roscore).
+// throughput and the latency image stamp -> MarkerArray (and to each stage's output on the way).
+// Needs a ROS master (roscore).
 //
 //   rosrun mirror_mocap soak [--frames N (3000)] [--rate HZ (30) | --unpaced] [--in-flight K (2)]
 //                            [--cpu C] [--workers W (4)] [--markers N (300)] [--clip-frames F (120)]
@@ -124,6 +125,11 @@ int main(int argc, char** argv) {
     std::printf("  throughput %.1f frames/s over %.2f s\n", r.framesPerSecond(), r.seconds);
     std::printf("  latency image published -> its MarkerArray received: median %.3f ms, p95 %.3f ms, p99 %.3f ms, max %.3f ms\n",
                 r.latencyQuantile(0.5), r.latencyQuantile(0.95), r.latencyQuantile(0.99), r.latencyMax());
+    std::printf("  latency to each stage's output, median / p99: Blobs %.3f / %.3f ms, Candidates %.3f / %.3f ms, "
+                "candidates_head %.3f / %.3f ms, MarkerArray %.3f / %.3f ms\n",
+                r.blobs_latency.quantile(0.5), r.blobs_latency.quantile(0.99), r.candidates_latency.quantile(0.5),
+                r.candidates_latency.quantile(0.99), r.head_latency.quantile(0.5), r.head_latency.quantile(0.99),
+                r.latency.quantile(0.5), r.latency.quantile(0.99));
     std::printf("  markers per MarkerArray: tracked %.1f %%, estimated %.1f %%, lost %.1f %%\n", 100.0 * r.tracked_fraction,
                 100.0 * r.estimated_fraction, 100.0 * r.lost_fraction);
     spinner.stop();

@@ -7,7 +7,8 @@
 //     published ahead of the last MarkerArray (fewer than any subscriber queue, so a frame lost is
 //     a real loss, not a full queue).
 // It reports frames in vs MarkerArrays out, the backlog between stages, resident memory
-// (/proc/self/status VmRSS) and the latency image stamp -> MarkerArray.
+// (/proc/self/status VmRSS) and the latency image stamp -> MarkerArray, and to each stage's output
+// on the way.
 #pragma once
 
 #include <nodelet/loader.h>
@@ -57,6 +58,39 @@ struct SoakOptions {
   int worker_threads = 4;         // the nodelet manager's, as in track.launch
 };
 
+// Latencies in 10 us bins up to 1 s (a fixed, pre-touched table: recording does not grow the
+// memory being measured).
+struct LatencyHistogram {
+  static constexpr std::size_t kBins = 100000;
+  static constexpr double kBinMs = 0.01;
+  std::vector<std::uint32_t> bins;
+  double max_ms = 0.0;
+  std::uint64_t samples = 0;
+
+  void prepare() {
+    bins.assign(kBins, 1);  // touch every page now, then clear
+    std::fill(bins.begin(), bins.end(), 0u);
+    max_ms = 0.0;
+    samples = 0;
+  }
+  void add(double ms) {
+    ++bins[std::min(kBins - 1, static_cast<std::size_t>(std::max(0.0, ms) / kBinMs))];
+    max_ms = std::max(max_ms, ms);
+    ++samples;
+  }
+  // q in [0, 1] of the latencies (nearest rank, to the 10 us bin's upper edge).
+  double quantile(double q) const {
+    if (samples == 0) return 0.0;
+    const std::uint64_t rank = std::min<std::uint64_t>(samples, static_cast<std::uint64_t>(q * samples) + 1);
+    std::uint64_t seen = 0;
+    for (std::size_t b = 0; b < bins.size(); ++b) {
+      seen += bins[b];
+      if (seen >= rank) return std::min(max_ms, (b + 1) * kBinMs);
+    }
+    return max_ms;
+  }
+};
+
 struct SoakReport {
   std::uint64_t frames_in = 0, blobs_out = 0, candidates_out = 0, head_out = 0, markers_out = 0;
   std::uint64_t dropped = 0;           // frames_in - markers_out after the graph drained
@@ -71,28 +105,16 @@ struct SoakReport {
                 max_tracking_backlog = 0;
   std::uint64_t in_flight_end = 0;
   double seconds = 0.0;                // first frame published -> last MarkerArray
-  // Latency per MarkerArray (its receipt - the publication of its image), in 10 us bins up to 1 s
-  // (a fixed, pre-touched table: recording does not grow the memory being measured).
-  static constexpr std::size_t kLatencyBins = 100000;
-  static constexpr double kBinMs = 0.01;
-  std::vector<std::uint32_t> latency_histogram;
-  double latency_max_ms = 0.0;
-  std::uint64_t latency_samples = 0;
+  // Latency of each stage's output (its receipt here - the publication of its image): Blobs,
+  // Candidates, candidates_head and the MarkerArray, the last one being the graph's latency. On
+  // one core the receipt of a stage's output may wait for the next stage's work (every thread
+  // shares the core), so the stages' shares are upper bounds there.
+  LatencyHistogram blobs_latency, candidates_latency, head_latency, latency;
   double tracked_fraction = 0.0, estimated_fraction = 0.0, lost_fraction = 0.0;  // over all MarkerArrays
 
   double framesPerSecond() const { return seconds > 0.0 ? markers_out / seconds : 0.0; }
-  // q in [0, 1] of the latencies (nearest rank, to the 10 us bin's upper edge).
-  double latencyQuantile(double q) const {
-    if (latency_samples == 0) return 0.0;
-    const std::uint64_t rank = std::min<std::uint64_t>(latency_samples, static_cast<std::uint64_t>(q * latency_samples) + 1);
-    std::uint64_t seen = 0;
-    for (std::size_t b = 0; b < latency_histogram.size(); ++b) {
-      seen += latency_histogram[b];
-      if (seen >= rank) return std::min(latency_max_ms, (b + 1) * kBinMs);
-    }
-    return latency_max_ms;
-  }
-  double latencyMax() const { return latency_max_ms; }
+  double latencyQuantile(double q) const { return latency.quantile(q); }
+  double latencyMax() const { return latency.max_ms; }
 };
 
 // Resident memory of this process in kB (VmRSS of /proc/self/status).
@@ -114,8 +136,7 @@ class SoakGraph {
     if (options_.clip_frames < 2) throw std::invalid_argument("clip_frames must be >= 2");
     renderClip();
     loadGraph();
-    latency_histogram_.assign(SoakReport::kLatencyBins, 1);  // touch every page now, then clear
-    std::fill(latency_histogram_.begin(), latency_histogram_.end(), 0u);
+    for (LatencyHistogram* h : {&blobs_latency_, &candidates_latency_, &head_latency_, &latency_}) h->prepare();
     frame_period_ = 1.0 / (options_.rate_hz > 0.0 ? options_.rate_hz : sim_->rig().fps);
     clock_start_ = ros::Time::now();
   }
@@ -176,9 +197,10 @@ class SoakGraph {
     report.markers_out = markers_out_;
     report.dropped = published_ - std::min(published_, markers_out_);
     report.in_flight_end = report.dropped;
-    report.latency_histogram = latency_histogram_;
-    report.latency_max_ms = latency_max_ms_;
-    report.latency_samples = latency_samples_;
+    report.blobs_latency = blobs_latency_;
+    report.candidates_latency = candidates_latency_;
+    report.head_latency = head_latency_;
+    report.latency = latency_;
     report.max_in_flight = std::max(report.max_in_flight, max_in_flight_);
     report.rss_end_kb = residentKb();
     report.rss_max_kb = std::max(report.rss_max_kb, report.rss_end_kb);
@@ -238,17 +260,23 @@ class SoakGraph {
     }
     image_pub_ = nh_.advertise<sensor_msgs::Image>(ns + "/camera/image_raw", 5);
     info_pub_ = nh_.advertise<sensor_msgs::CameraInfo>(ns + "/camera/camera_info", 5);
-    blobs_sub_ = nh_.subscribe<Blobs>(ns + "/blobs", 100, [this](const Blobs::ConstPtr&) {
+    blobs_sub_ = nh_.subscribe<Blobs>(ns + "/blobs", 100, [this](const Blobs::ConstPtr& m) {
+      const ros::WallTime now = ros::WallTime::now();
       boost::mutex::scoped_lock lock(mutex_);
       ++blobs_out_;
+      recordLatency(m->header.stamp, now, &blobs_latency_);
     });
-    candidates_sub_ = nh_.subscribe<Candidates>(ns + "/candidates", 100, [this](const Candidates::ConstPtr&) {
+    candidates_sub_ = nh_.subscribe<Candidates>(ns + "/candidates", 100, [this](const Candidates::ConstPtr& m) {
+      const ros::WallTime now = ros::WallTime::now();
       boost::mutex::scoped_lock lock(mutex_);
       ++candidates_out_;
+      recordLatency(m->header.stamp, now, &candidates_latency_);
     });
-    head_sub_ = nh_.subscribe<Candidates>(ns + "/candidates_head", 100, [this](const Candidates::ConstPtr&) {
+    head_sub_ = nh_.subscribe<Candidates>(ns + "/candidates_head", 100, [this](const Candidates::ConstPtr& m) {
+      const ros::WallTime now = ros::WallTime::now();
       boost::mutex::scoped_lock lock(mutex_);
       ++head_out_;
+      recordLatency(m->header.stamp, now, &head_latency_);
     });
     markers_sub_ = nh_.subscribe<MarkerArray>(ns + "/markers", 100, [this](const MarkerArray::ConstPtr& m) {
       const ros::WallTime now = ros::WallTime::now();
@@ -257,10 +285,7 @@ class SoakGraph {
       last_out_time_ = now;
       const auto sent = published_at_.find(m->header.stamp);
       if (sent != published_at_.end()) {
-        const double ms = (now - sent->second).toSec() * 1e3;
-        ++latency_histogram_[std::min(SoakReport::kLatencyBins - 1, static_cast<std::size_t>(ms / SoakReport::kBinMs))];
-        latency_max_ms_ = std::max(latency_max_ms_, ms);
-        ++latency_samples_;
+        latency_.add((now - sent->second).toSec() * 1e3);
         published_at_.erase(published_at_.begin(), std::next(sent));  // and older (dropped) ones
       }
       tracked_ += m->num_tracked;
@@ -331,6 +356,13 @@ class SoakGraph {
     image_pub_.publish(boost::shared_ptr<const sensor_msgs::Image>(image));
   }
 
+  // An intermediate stage's output: its latency, if its frame is still in flight (an output that
+  // comes after the frame's MarkerArray, or of a dropped frame, is not counted). Under mutex_.
+  void recordLatency(const ros::Time& stamp, const ros::WallTime& now, LatencyHistogram* histogram) {
+    const auto sent = published_at_.find(stamp);
+    if (sent != published_at_.end()) histogram->add((now - sent->second).toSec() * 1e3);
+  }
+
   void sampleBacklog(SoakReport& report) {
     boost::mutex::scoped_lock lock(mutex_);
     auto gap = [](std::uint64_t in, std::uint64_t out) { return in - std::min(in, out); };
@@ -355,9 +387,7 @@ class SoakGraph {
   std::uint64_t published_ = 0, released_ = 0, blobs_out_ = 0, candidates_out_ = 0, head_out_ = 0, markers_out_ = 0;
   std::uint64_t max_in_flight_ = 0;
   std::map<ros::Time, ros::WallTime> published_at_;  // frames in flight: image stamp -> when published
-  std::vector<std::uint32_t> latency_histogram_;
-  double latency_max_ms_ = 0.0;
-  std::uint64_t latency_samples_ = 0;
+  LatencyHistogram blobs_latency_, candidates_latency_, head_latency_, latency_;
   ros::Time clock_start_;
   double frame_period_ = 1.0 / 30.0;
   double tracked_ = 0.0, estimated_ = 0.0, lost_ = 0.0;
