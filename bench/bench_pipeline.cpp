@@ -26,14 +26,16 @@
 // mirror (the ones that can be triangulated): `crowded`, the share with another visible marker's
 // frontal image within one marker diameter (seen face-on) of theirs, so that their discs touch or
 // overlap in the image unless foreshortened (a property of the scene, not of the pipeline);
-// `unresolved`, the share with no same-colour
-// candidate within 1 mm of the truth; `missed`, the share with one that the tracker did not TRACK.
+// `unresolved`, the share with no same-colour candidate within 1 mm of the truth; `missed`, the
+// share with one that the tracker did not TRACK.
 // Plot: bench_pipeline --benchmark_format=json > scaling.json && scripts/plot_scaling scaling.json
 #include <benchmark/benchmark.h>
 
 #include <opencv2/core.hpp>
 
 #include <algorithm>
+#include <array>
+#include <cmath>
 #include <memory>
 #include <stdexcept>
 #include <string>

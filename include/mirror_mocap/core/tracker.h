@@ -14,9 +14,9 @@
 // neutral face; in an unbroken sequence a seed must also pass the JF test against tracked or
 // seeded neighbours.
 //
-// Inside, the markers are kept in a spatial order (a Morton curve of their neutral positions, ties
-// by id): a marker's neighbours, gate cells and candidates are then mostly near it in memory, and
-// the result does not depend on the order of the markers in the layout.
+// Inside, the markers are kept in a spatial order of their own (a Morton curve of their neutral
+// positions, ties by id): the greedy steps take markers in turn, and so the result does not depend
+// on the order of the markers in the layout.
 #pragma once
 
 #include <Eigen/Core>
