@@ -283,11 +283,8 @@ class SoakGraph {
       boost::mutex::scoped_lock lock(mutex_);
       ++markers_out_;
       last_out_time_ = now;
-      const auto sent = published_at_.find(m->header.stamp);
-      if (sent != published_at_.end()) {
-        latency_.add((now - sent->second).toSec() * 1e3);
-        published_at_.erase(published_at_.begin(), std::next(sent));  // and older (dropped) ones
-      }
+      const auto sent = recordLatency(m->header.stamp, now, &latency_);
+      if (sent != published_at_.end()) published_at_.erase(published_at_.begin(), std::next(sent));  // and older (dropped) ones
       tracked_ += m->num_tracked;
       estimated_ += m->num_estimated;
       lost_ += m->num_lost;
@@ -356,11 +353,14 @@ class SoakGraph {
     image_pub_.publish(boost::shared_ptr<const sensor_msgs::Image>(image));
   }
 
-  // An intermediate stage's output: its latency, if its frame is still in flight (an output that
-  // comes after the frame's MarkerArray, or of a dropped frame, is not counted). Under mutex_.
-  void recordLatency(const ros::Time& stamp, const ros::WallTime& now, LatencyHistogram* histogram) {
+  // A stage's output received at `now`: its latency, if its frame is still in flight (an output
+  // that comes after the frame's MarkerArray, or of a dropped frame, is not counted). Returns the
+  // frame's entry (end() when none). Under mutex_.
+  std::map<ros::Time, ros::WallTime>::iterator recordLatency(const ros::Time& stamp, const ros::WallTime& now,
+                                                             LatencyHistogram* histogram) {
     const auto sent = published_at_.find(stamp);
     if (sent != published_at_.end()) histogram->add((now - sent->second).toSec() * 1e3);
+    return sent;
   }
 
   void sampleBacklog(SoakReport& report) {
