@@ -392,6 +392,41 @@ TEST(MarkerExtractor, PcclSplitLabelsAreMerged) {
   EXPECT_EQ(ex.lastStats().merged, 0u);
 }
 
+// A crowded image puts many fragments in the same rows: merging pairs each fragment with those
+// within the merge distance whatever their order in the row, across rows either way, and with no
+// fragment beyond it. Rows of 2x2 fragment pairs: offset (3, 2), (3, 0) and (-3, 2) merge (3.6 and
+// 3 px apart), (4, 2) does not (4.5 px).
+TEST(MarkerExtractor, MergesFragmentsWithinTheMergeDistanceInCrowdedRows) {
+  ExtractionParams params;
+  params.split_distance = 0.0;  // a merged pair stays one blob
+  MarkerExtractor ex(testClasses(), testRig(), params);
+  cv::Mat img = background();
+  const cv::Vec3b pink(150, 90, 255);
+  auto square = [&](int x, int y) {
+    for (int dy = 0; dy < 2; ++dy)
+      for (int dx = 0; dx < 2; ++dx) img.at<cv::Vec3b>(y + dy, x + dx) = pink;
+  };
+  const int offsets[4][2] = {{3, 2}, {4, 2}, {3, 0}, {-3, 2}};
+  int merging = 0, apart = 0;
+  for (int row = 0; row < 6; ++row) {
+    for (int k = 0; k < 20; ++k) {
+      const int x = 218 + 14 * k, y = 100 + 8 * row;
+      const int* o = offsets[(k + row) % 4];
+      square(x, y);
+      square(x + o[0], y + o[1]);
+      (o[0] == 4 ? apart : merging) += 1;
+    }
+  }
+  BlobFrame out;
+  ex.extract(img, PixelFormat::Bgr8, out);
+  EXPECT_EQ(ex.lastStats().joined, 0u);
+  EXPECT_EQ(ex.lastStats().merged, static_cast<std::size_t>(merging));
+  ASSERT_EQ(out.blobs.size(), static_cast<std::size_t>(merging + 2 * apart));
+  int merged_blobs = 0;
+  for (const Blob& b : out.blobs) merged_blobs += b.area == 8.0f ? 1 : 0;
+  EXPECT_EQ(merged_blobs, merging);
+}
+
 TEST(MarkerExtractor, SmallDimAndOutsideBlobsAreDropped) {
   ExtractionParams params;
   MarkerExtractor ex(testClasses(), testRig(), params);
