@@ -187,6 +187,10 @@ void validateTriangulationOptions(const TriangulationOptions& o) {
     throw std::invalid_argument("depth_gate_margin must be non-negative and finite (0: off), got " +
                                 std::to_string(o.depth_gate_margin));
   }
+  if (!std::isfinite(o.depth_gate_face_speed) || o.depth_gate_face_speed < 0.0) {
+    throw std::invalid_argument("depth_gate_face_speed must be non-negative and finite, got " +
+                                std::to_string(o.depth_gate_face_speed));
+  }
   if (!std::isfinite(o.depth_gate_cell_px) || !(o.depth_gate_cell_px >= 1.0)) {
     throw std::invalid_argument("depth_gate_cell_px must be finite and at least 1, got " +
                                 std::to_string(o.depth_gate_cell_px));
@@ -197,13 +201,41 @@ void validateTriangulationOptions(const TriangulationOptions& o) {
   }
 }
 
-void depthPriorPoints(const MarkerFrame& markers, const Eigen::Isometry3d& camera_from_markers,
-                      std::vector<Eigen::Vector3d>* points) {
-  points->clear();
-  for (const MarkerState& m : markers.markers) {
-    if (m.head_marker || m.status == MarkerStatus::Lost || !m.position.allFinite()) continue;
-    points->push_back(camera_from_markers * m.position);
+namespace {
+// Calls visit(marker) for the markers of the gate's prior, the facial markers first; returns how
+// many of them are facial.
+template <typename Visit>
+std::size_t forEachPriorMarker(const MarkerFrame& markers, Visit&& visit) {
+  std::size_t facial = 0;
+  for (const bool head : {false, true}) {
+    for (const MarkerState& m : markers.markers) {
+      if (m.head_marker != head || m.status == MarkerStatus::Lost || !m.position.allFinite()) continue;
+      visit(m);
+      facial += head ? 0 : 1;
+    }
   }
+  return facial;
+}
+}  // namespace
+
+std::size_t depthPriorPoints(const MarkerFrame& markers, const Eigen::Isometry3d& camera_from_markers,
+                             std::vector<Eigen::Vector3d>* points) {
+  points->clear();
+  return forEachPriorMarker(markers, [&](const MarkerState& m) { points->push_back(camera_from_markers * m.position); });
+}
+
+std::size_t depthPriorPoints(const MarkerFrame& markers, const Eigen::Isometry3d& camera_from_markers,
+                             const Eigen::Isometry3d& previous_camera_from_markers, double dt,
+                             std::vector<Eigen::Vector3d>* points, std::vector<Eigen::Vector3d>* velocities) {
+  const std::size_t facial = depthPriorPoints(markers, camera_from_markers, points);
+  velocities->assign(points->size(), Eigen::Vector3d::Zero());
+  if (!(std::isfinite(dt) && dt > 0.0)) return facial;
+  // v = (P_now m - P_prev m) / dt = (R_now - R_prev) m / dt + (t_now - t_prev) / dt.
+  const Eigen::Matrix3d dR = (camera_from_markers.linear() - previous_camera_from_markers.linear()) / dt;
+  const Eigen::Vector3d dt_t = (camera_from_markers.translation() - previous_camera_from_markers.translation()) / dt;
+  std::size_t k = 0;
+  forEachPriorMarker(markers, [&](const MarkerState& m) { (*velocities)[k++] = dR * m.position + dt_t; });
+  return facial;
 }
 
 Ray frontalRay(const Eigen::Vector2d& n) {
@@ -354,12 +386,20 @@ void CandidateTriangulator::init() {
   prior_points_ = 0;
 }
 
-void CandidateTriangulator::clearDepthPrior() {
+void CandidateTriangulator::clearGate() {
   for (const std::int32_t c : gate_touched_) {
     gate_min_[c] = std::numeric_limits<float>::infinity();
     gate_max_[c] = -std::numeric_limits<float>::infinity();
   }
   gate_touched_.clear();
+}
+
+void CandidateTriangulator::clearDepthPrior() {
+  clearGate();
+  prior_position_.clear();
+  prior_velocity_.clear();
+  prior_moving_ = false;
+  prior_bounding_ = 0;
   prior_points_ = 0;
 }
 
@@ -373,24 +413,55 @@ inline bool CandidateTriangulator::gateCell(const Eigen::Vector2d& u, int* cx, i
 }
 
 void CandidateTriangulator::setDepthPrior(const std::vector<Eigen::Vector3d>& points, double stamp) {
+  setDepthPrior(points, {}, stamp);
+}
+
+void CandidateTriangulator::setDepthPrior(const std::vector<Eigen::Vector3d>& points,
+                                          const std::vector<Eigen::Vector3d>& velocities, double stamp,
+                                          std::size_t bounding) {
+  if (!velocities.empty() && velocities.size() != points.size()) {
+    throw std::invalid_argument("setDepthPrior: " + std::to_string(velocities.size()) + " velocities for " +
+                                std::to_string(points.size()) + " points");
+  }
   clearDepthPrior();
   prior_stamp_ = stamp;
   if (options_.depth_gate_margin <= 0.0 || !std::isfinite(stamp)) return;
-  for (const Eigen::Vector3d& p : points) {
+  for (std::size_t i = 0; i < points.size(); ++i) {
+    const Eigen::Vector3d& p = points[i];
     if (!p.allFinite() || !(p.z() > 1e-6)) continue;
+    Eigen::Vector3d v = velocities.empty() ? Eigen::Vector3d::Zero() : velocities[i];
+    if (!v.allFinite()) v.setZero();
+    prior_moving_ = prior_moving_ || !v.isZero(0.0);
+    prior_position_.push_back(p);
+    prior_velocity_.push_back(v);
+    if (i < bounding) prior_bounding_ = prior_position_.size();
+  }
+  // Points that only widen do not make a gate.
+  prior_points_ = static_cast<int>(prior_bounding_);
+}
+
+void CandidateTriangulator::buildGate(double dt) {
+  clearGate();
+  for (std::size_t i = 0; i < prior_position_.size(); ++i) {
+    const Eigen::Vector3d p = prior_moving_ ? Eigen::Vector3d(prior_position_[i] + dt * prior_velocity_[i])
+                                            : prior_position_[i];
+    if (!(p.z() > 1e-6)) continue;
     int cx = 0, cy = 0;
     if (!gateCell(idealOf(p), &cx, &cy)) continue;  // no frontal blob near it
     const float z = static_cast<float>(p.z());
+    const bool bounds = i < prior_bounding_;  // the bounding points come first
     // Written into the 3x3 cells around it, so that a lookup reads one cell.
     for (int y = std::max(0, cy - 1); y <= std::min(gate_rows_ - 1, cy + 1); ++y) {
       for (int x = std::max(0, cx - 1); x <= std::min(gate_cols_ - 1, cx + 1); ++x) {
         const std::int32_t c = y * gate_cols_ + x;
-        if (gate_min_[c] > gate_max_[c]) gate_touched_.push_back(c);
+        if (gate_min_[c] > gate_max_[c]) {
+          if (!bounds) continue;
+          gate_touched_.push_back(c);
+        }
         gate_min_[c] = std::min(gate_min_[c], z);
         gate_max_[c] = std::max(gate_max_[c], z);
       }
     }
-    ++prior_points_;
   }
 }
 
@@ -399,8 +470,8 @@ inline bool CandidateTriangulator::gateInterval(const Eigen::Vector2d& u, double
   if (!gateCell(u, &cx, &cy)) return false;
   const std::size_t c = static_cast<std::size_t>(cy) * gate_cols_ + cx;
   if (!(gate_min_[c] <= gate_max_[c])) return false;
-  *s_min = gate_min_[c] - options_.depth_gate_margin;
-  *s_max = gate_max_[c] + options_.depth_gate_margin;
+  *s_min = gate_min_[c] - gate_half_width_;
+  *s_max = gate_max_[c] + gate_half_width_;
   return true;
 }
 
@@ -791,6 +862,12 @@ void CandidateTriangulator::triangulate(const BlobFrame& frame, CandidateFrame& 
   if (prior_points_ > 0 && !(frame.stamp > prior_stamp_)) clearDepthPrior();
   const bool gate = prior_points_ > 0 && frame.stamp - prior_stamp_ <= options_.depth_gate_max_age;
   stats_.depth_gate = gate;
+  if (gate) {
+    const double dt = frame.stamp - prior_stamp_;
+    gate_half_width_ = options_.depth_gate_margin + options_.depth_gate_face_speed * dt;
+    stats_.depth_gate_half_width = gate_half_width_;
+    buildGate(dt);
+  }
   prepareMirrorBlobs(frame, colours, gate);
 
   const double consistency_px = options_.three_view_max_px > 0.0 ? options_.three_view_max_px : options_.band_px;

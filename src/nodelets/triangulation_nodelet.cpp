@@ -3,11 +3,13 @@
 //   subscribes  blobs (mirror_mocap/Blobs), camera/camera_info (intrinsics);
 //               for the depth gate, the graph's own later outputs: markers (mirror_mocap/MarkerArray,
 //               head frame) and head_pose (geometry_msgs/PoseStamped, camera frame) of a frame
-//               bound the next frames' pairs to the depths of the face
+//               bound the next frames' pairs to the depths of the face, moved on with the head's
+//               motion since the head pose before
 //   publishes   candidates (mirror_mocap/Candidates; the blobs' stamp, frame_id = camera frame)
 //   parameters  ~rig_file (mirrors, face box), ~band_px (1.5), ~three_view (true),
-//               ~face_box_margin (0.0 m), ~depth_gate_margin (0.02 m; 0: off),
-//               ~depth_gate_cell_px (12), ~depth_gate_max_age (0.2 s), ~queue_size (5)
+//               ~face_box_margin (0.0 m), ~depth_gate_margin (0.005 m; 0: off),
+//               ~depth_gate_face_speed (0.15 m/s), ~depth_gate_cell_px (12),
+//               ~depth_gate_max_age (0.2 s), ~queue_size (5)
 #include <diagnostic_updater/diagnostic_updater.h>
 #include <nodelet/nodelet.h>
 #include <pluginlib/class_list_macros.hpp>
@@ -75,9 +77,10 @@ class TriangulationNodelet : public nodelet::Nodelet {
   // Depth gate: the last head poses (camera <- head) by stamp, the markers waiting for theirs.
   std::deque<geometry_msgs::PoseStampedConstPtr> head_poses_;
   MarkerArrayConstPtr pending_markers_;
-  std::vector<Eigen::Vector3d> prior_points_;
+  std::vector<Eigen::Vector3d> prior_points_, prior_velocities_;
   std::uint64_t gated_frames_ = 0, priors_ = 0, priors_without_pose_ = 0;
   double last_bounded_fraction_ = 0.0;
+  double last_gate_half_width_ = 0.0;
   std::string last_error_;
   std::map<std::string, ros::WallTime> last_logged_;  // error -> when last logged
 };
@@ -96,6 +99,7 @@ void TriangulationNodelet::onInit() {
   options_.three_view = pnh.param("three_view", options_.three_view);
   options_.face_box_margin = pnh.param("face_box_margin", options_.face_box_margin);
   options_.depth_gate_margin = pnh.param("depth_gate_margin", options_.depth_gate_margin);
+  options_.depth_gate_face_speed = pnh.param("depth_gate_face_speed", options_.depth_gate_face_speed);
   options_.depth_gate_cell_px = pnh.param("depth_gate_cell_px", options_.depth_gate_cell_px);
   options_.depth_gate_max_age = pnh.param("depth_gate_max_age", options_.depth_gate_max_age);
   const int queue_size = pnh.param("queue_size", 5);
@@ -113,8 +117,11 @@ void TriangulationNodelet::onInit() {
     return;
   }
   camera_frame_ = rig_.camera_frame;
-  char gate[48] = "off";
-  if (options_.depth_gate_margin > 0.0) std::snprintf(gate, sizeof gate, "+-%.3f m", options_.depth_gate_margin);
+  char gate[64] = "off";
+  if (options_.depth_gate_margin > 0.0) {
+    std::snprintf(gate, sizeof gate, "+-(%.3f m + %.3f m/s * dt)", options_.depth_gate_margin,
+                  options_.depth_gate_face_speed);
+  }
   NODELET_INFO("triangulating with band %.2f px, %s, depth gate %s, rig '%s'", options_.band_px,
                options_.three_view ? "3-view candidates on" : "2-view only", gate, rig_file.c_str());
 
@@ -176,12 +183,20 @@ void TriangulationNodelet::updateDepthPrior() {
   if (!pending_markers_ || !triangulator_) return;
   const MarkerArray& markers = *pending_markers_;
   Eigen::Isometry3d camera_from_markers = Eigen::Isometry3d::Identity();
+  Eigen::Isometry3d previous_camera_from_markers = Eigen::Isometry3d::Identity();
+  double dt = 0.0;  // to the previous head pose; 0: the prior does not move
   if (markers.header.frame_id != camera_frame_) {
     // The head pose of the markers' own frame; none yet: wait for it, unless a later one came
-    // (the head was lost in that frame, and so is the prior).
+    // (the head was lost in that frame, and so is the prior). The pose before it, when recent,
+    // gives the head's motion.
     const geometry_msgs::PoseStamped* match = nullptr;
-    for (const geometry_msgs::PoseStampedConstPtr& p : head_poses_) {
-      if (p->header.stamp == markers.header.stamp && p->header.frame_id == camera_frame_) match = p.get();
+    const geometry_msgs::PoseStamped* previous = nullptr;
+    for (std::size_t i = 0; i < head_poses_.size(); ++i) {
+      const geometry_msgs::PoseStamped& p = *head_poses_[i];
+      if (p.header.stamp == markers.header.stamp && p.header.frame_id == camera_frame_) {
+        match = &p;
+        previous = i > 0 && head_poses_[i - 1]->header.frame_id == camera_frame_ ? head_poses_[i - 1].get() : nullptr;
+      }
     }
     if (!match) {
       if (!head_poses_.empty() && head_poses_.back()->header.stamp > markers.header.stamp) {
@@ -191,9 +206,17 @@ void TriangulationNodelet::updateDepthPrior() {
       return;
     }
     camera_from_markers = conversions::fromPoseMsg(match->pose);
+    if (previous) {
+      const double gap = (match->header.stamp - previous->header.stamp).toSec();
+      if (gap > 0.0 && gap <= options_.depth_gate_max_age) {
+        previous_camera_from_markers = conversions::fromPoseMsg(previous->pose);
+        dt = gap;
+      }
+    }
   }
-  core::depthPriorPoints(conversions::fromMsg(markers), camera_from_markers, &prior_points_);
-  triangulator_->setDepthPrior(prior_points_, markers.header.stamp.toSec());
+  const std::size_t facial = core::depthPriorPoints(conversions::fromMsg(markers), camera_from_markers,
+                                                    previous_camera_from_markers, dt, &prior_points_, &prior_velocities_);
+  triangulator_->setDepthPrior(prior_points_, prior_velocities_, markers.header.stamp.toSec(), facial);
   ++priors_;
   pending_markers_.reset();
 }
@@ -263,6 +286,7 @@ void TriangulationNodelet::onBlobs(const BlobsConstPtr& msg) {
   last_three_view_ = static_cast<std::size_t>(stats.three_view);
   gated_frames_ += stats.depth_gate ? 1 : 0;
   last_bounded_fraction_ = stats.depthBoundedFraction();
+  if (stats.depth_gate) last_gate_half_width_ = stats.depth_gate_half_width;
 }
 
 void TriangulationNodelet::diagnose(diagnostic_updater::DiagnosticStatusWrapper& status) {
@@ -283,6 +307,8 @@ void TriangulationNodelet::diagnose(diagnostic_updater::DiagnosticStatusWrapper&
   status.add("2-view candidates (last frame)", last_two_view_);
   status.add("3-view candidates (last frame)", last_three_view_);
   status.add("depth gate margin (m; 0: off)", options_.depth_gate_margin);
+  status.add("depth gate face speed (m/s)", options_.depth_gate_face_speed);
+  status.add("depth gate half-width (m, last gated frame)", last_gate_half_width_);
   status.add("depth-gated frames", gated_frames_);
   status.add("frontal blobs depth-bounded (last frame)", last_bounded_fraction_);
   status.add("depth priors received", priors_);

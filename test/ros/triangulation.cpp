@@ -81,6 +81,29 @@ std::string replaced(std::string text, const std::string& from, const std::strin
 }
 }  // namespace
 
+// The /rig triangulation node's topics, the depth gate's feedback topics among them; camera_info
+// is latched.
+struct GateTopics {
+  ros::Publisher info, blobs, markers, pose;
+  Inbox<Candidates> inbox;
+  GateTopics(ros::NodeHandle& nh, const core::RigConfig& rig) : inbox(nh, "/rig/candidates") {
+    info = nh.advertise<sensor_msgs::CameraInfo>("/rig/camera/camera_info", 1, true);
+    blobs = nh.advertise<Blobs>("/rig/blobs", 50);
+    markers = nh.advertise<MarkerArray>("/rig/markers", 5);
+    pose = nh.advertise<geometry_msgs::PoseStamped>("/rig/head_pose", 5);
+    info.publish(conversions::toCameraInfo(rig.camera, "camera_optical_frame"));
+  }
+  // Waits until the node subscribes to all and publishes candidates, and camera_info arrived.
+  bool connect() {
+    const bool connected = waitFor([&] {
+      return blobs.getNumSubscribers() > 0 && markers.getNumSubscribers() > 0 && pose.getNumSubscribers() > 0 &&
+             inbox.sub.getNumPublishers() > 0;
+    }, 20.0);
+    ros::WallDuration(0.3).sleep();
+    return connected;
+  }
+};
+
 class TriangulationRos : public ::testing::Test {
  protected:
   void SetUp() override { rig = core::loadRig(kRigFile); }
@@ -202,17 +225,12 @@ TEST_F(TriangulationRos, MissingCameraInfoIsReportedAndFramesSkipped) {
 // frame bound the next frame's pairs. Every true pair stays, the others mostly go; a prior older
 // than depth_gate_max_age is not used.
 TEST_F(TriangulationRos, DepthGateFromMarkersAndHeadPose) {
-  ros::Publisher info_pub = nh.advertise<sensor_msgs::CameraInfo>("/rig/camera/camera_info", 1, true);
-  ros::Publisher blobs_pub = nh.advertise<Blobs>("/rig/blobs", 50);
-  ros::Publisher markers_pub = nh.advertise<MarkerArray>("/rig/markers", 5);
-  ros::Publisher pose_pub = nh.advertise<geometry_msgs::PoseStamped>("/rig/head_pose", 5);
-  Inbox<Candidates> inbox(nh, "/rig/candidates");
-  info_pub.publish(conversions::toCameraInfo(rig.camera, "camera_optical_frame"));
-  ASSERT_TRUE(waitFor([&] {
-    return blobs_pub.getNumSubscribers() > 0 && markers_pub.getNumSubscribers() > 0 &&
-           pose_pub.getNumSubscribers() > 0 && inbox.sub.getNumPublishers() > 0;
-  }, 20.0)) << "triangulation node did not connect to blobs, markers and head_pose";
-  ros::WallDuration(0.3).sleep();
+  GateTopics topics(nh, rig);
+  ASSERT_TRUE(topics.connect()) << "triangulation node did not connect to blobs, markers and head_pose";
+  ros::Publisher& blobs_pub = topics.blobs;
+  ros::Publisher& markers_pub = topics.markers;
+  ros::Publisher& pose_pub = topics.pose;
+  Inbox<Candidates>& inbox = topics.inbox;
 
   synthetic::SyntheticFace face(rig, 1000, 21);
   const synthetic::SyntheticFrame frame = face.frame(0, 0.1);
@@ -235,7 +253,8 @@ TEST_F(TriangulationRos, DepthGateFromMarkersAndHeadPose) {
     m.position = conversions::toPoint(camera_from_head.inverse() * frame.markers[i].position);
     markers.markers.push_back(m);
   }
-  // A lost marker (NaN) and a head marker far off the face (it must not widen the gate).
+  // A lost marker (NaN) and a head marker far off the face (it widens the gate only around its own
+  // image, where facial markers bound it).
   Marker lost;
   lost.status = Marker::LOST;
   lost.position.x = lost.position.y = lost.position.z = std::numeric_limits<double>::quiet_NaN();
@@ -280,6 +299,86 @@ TEST_F(TriangulationRos, DepthGateFromMarkersAndHeadPose) {
   EXPECT_EQ(stale, reference.candidates.size());
 }
 
+// The gate moves the prior on with the head: two head poses 0.05 s apart, the head coming 30 mm
+// nearer in that time, and the markers of the second bound a frame 0.05 s later where the face has
+// come 30 mm nearer again. Every true pair stays. The same prior without a recent pose before it
+// (no motion known) is 30 mm off, beyond the 12.5 mm allowance, and loses most true pairs.
+TEST_F(TriangulationRos, DepthGateFollowsTheHeadsMotion) {
+  GateTopics topics(nh, rig);
+  ASSERT_TRUE(topics.connect()) << "triangulation node did not connect to blobs, markers and head_pose";
+  ros::Publisher& blobs_pub = topics.blobs;
+  ros::Publisher& markers_pub = topics.markers;
+  ros::Publisher& pose_pub = topics.pose;
+  Inbox<Candidates>& inbox = topics.inbox;
+
+  synthetic::SyntheticFace face(rig, 1000, 29);
+  const synthetic::SyntheticFrame frame = face.frame(0, 0.1);  // the face at the gated frames
+  const Eigen::Vector3d step(0.0, 0.0, 0.03);                   // the head's motion in 0.05 s, metres
+  const double gap = 0.05;
+  Eigen::Isometry3d camera_from_head = Eigen::Isometry3d::Identity();
+  camera_from_head.translate(Eigen::Vector3d(0.01, -0.02, 0.55));
+  camera_from_head.rotate(Eigen::AngleAxisd(0.3, Eigen::Vector3d::UnitY()));
+  auto publishPose = [&](const Eigen::Isometry3d& pose, double stamp) {
+    std_msgs::Header header;
+    header.stamp = ros::Time(stamp);
+    header.frame_id = "camera_optical_frame";
+    pose_pub.publish(conversions::toPoseStamped(pose, header));
+  };
+  // Head-frame markers; with camera_from_head moved by -step they lie step farther than the frame.
+  MarkerArray markers;
+  markers.header.frame_id = "head";
+  for (std::size_t i = 0; i < frame.markers.size(); ++i) {
+    Marker m;
+    m.id = static_cast<std::uint32_t>(i);
+    m.status = Marker::TRACKED;
+    m.position = conversions::toPoint(camera_from_head.inverse() * frame.markers[i].position);
+    markers.markers.push_back(m);
+  }
+  const Eigen::Isometry3d before = Eigen::Translation3d(2.0 * step) * camera_from_head;
+  const Eigen::Isometry3d now = Eigen::Translation3d(step) * camera_from_head;
+  const double t0 = 400.0, t1 = 401.0;
+  publishPose(before, t0 - gap);
+  ros::WallDuration(0.1).sleep();
+  publishPose(now, t0);
+  ros::WallDuration(0.2).sleep();
+  markers.header.stamp = ros::Time(t0);
+  markers_pub.publish(markers);
+  ros::WallDuration(0.3).sleep();
+  blobs_pub.publish(toBlobsMsg(frame.blobs, t0 + gap));
+  ros::WallDuration(0.2).sleep();
+  publishPose(now, t1);  // the pose before it is 1 s old: no motion known
+  ros::WallDuration(0.2).sleep();
+  markers.header.stamp = ros::Time(t1);
+  markers_pub.publish(markers);
+  ros::WallDuration(0.3).sleep();
+  blobs_pub.publish(toBlobsMsg(frame.blobs, t1 + gap));
+  ASSERT_TRUE(waitFor([&] { return inbox.size() >= 2; }, 10.0)) << inbox.size();
+
+  const std::set<std::tuple<int, int, int>> true_keys = synthetic::truePairKeys(frame);
+  core::TriangulationOptions off;
+  off.depth_gate_margin = 0.0;
+  core::CandidateTriangulator ungated(rig, off);
+  core::CandidateFrame reference;
+  ungated.triangulate(frame.blobs, reference);
+  int true_found_ungated = 0, kept_moving = -1, kept_still = -1;
+  for (const core::Candidate& c : reference.candidates) {
+    true_found_ungated += true_keys.count({c.frontal_blob, c.left_blob, c.right_blob});
+  }
+  for (const auto& msg : inbox.all()) {
+    int kept = 0;
+    for (const Candidate& c : msg->candidates) kept += true_keys.count({c.frontal_blob, c.left_blob, c.right_blob});
+    const double t = msg->header.stamp.toSec();
+    if (std::abs(t - (t0 + gap)) < 1e-6) kept_moving = kept;
+    if (std::abs(t - (t1 + gap)) < 1e-6) kept_still = kept;
+  }
+  std::printf("[triangulation rostest] moving head: true pairs kept %d of %d with the head's motion, %d without\n",
+              kept_moving, true_found_ungated, kept_still);
+  ASSERT_GT(true_found_ungated, 1000);
+  EXPECT_EQ(kept_moving, true_found_ungated);
+  EXPECT_GE(kept_still, 0);
+  EXPECT_LT(kept_still, true_found_ungated / 2);
+}
+
 // Invalid parameters: a clear fatal error naming the parameter, and the nodelet does not subscribe.
 TEST_F(TriangulationRos, InvalidParametersAreFatalAndNotSubscribed) {
   Inbox<rosgraph_msgs::Log> log(nh, "/rosout");
@@ -307,7 +406,8 @@ TEST_F(TriangulationRos, InvalidParametersAreFatalAndNotSubscribed) {
                                    {"nofile", "rig_file", "/nonexistent/rig.yaml"},
                                    {"nangate", "depth_gate_margin", "non-negative and finite"},
                                    {"zerocell", "depth_gate_cell_px", "at least 1"},
-                                   {"zeroage", "depth_gate_max_age", "positive and finite"}};
+                                   {"zeroage", "depth_gate_max_age", "positive and finite"},
+                                   {"nanspeed", "depth_gate_face_speed", "non-negative and finite"}};
   ros::WallDuration(0.3).sleep();  // /rosout subscription connected
   ros::param::set("/badband/triangulation/band_px", -1.0);
   ros::param::set("/zeroband/triangulation/band_px", 0.0);
@@ -318,6 +418,7 @@ TEST_F(TriangulationRos, InvalidParametersAreFatalAndNotSubscribed) {
   ros::param::set("/nangate/triangulation/depth_gate_margin", std::numeric_limits<double>::quiet_NaN());
   ros::param::set("/zerocell/triangulation/depth_gate_cell_px", 0.0);
   ros::param::set("/zeroage/triangulation/depth_gate_max_age", 0.0);
+  ros::param::set("/nanspeed/triangulation/depth_gate_face_speed", std::numeric_limits<double>::quiet_NaN());
   for (const Case& c : cases) {
     if (c.param != "rig_file") ros::param::set("/" + c.ns + "/triangulation/rig_file", kRigFile);
   }

@@ -394,6 +394,11 @@ TEST(TriangulationDepthGate, RejectsInvalidOptions) {
     o.depth_gate_max_age = bad;
     EXPECT_THROW(CandidateTriangulator(rig, o), std::invalid_argument) << bad;
   }
+  for (double bad : {-0.1, nan, inf}) {
+    TriangulationOptions o;
+    o.depth_gate_face_speed = bad;
+    EXPECT_THROW(CandidateTriangulator(rig, o), std::invalid_argument) << bad;
+  }
   try {
     TriangulationOptions o;
     o.depth_gate_margin = nan;
@@ -528,4 +533,169 @@ TEST(TriangulationDepthGate, AppliesOnlyToRecentPriorsAndNearbyBlobs) {
   for (const Candidate& c : full.candidates) dropped += kept.count({c.frontal_blob, c.left_blob, c.right_blob}) ? 0 : 1;
   EXPECT_EQ(static_cast<int>(full.candidates.size()) - dropped, static_cast<int>(out.candidates.size()));
   EXPECT_LE(dropped, 12);
+}
+
+namespace {
+// Triangulates `frame` gated by a prior and counts the true pairs the ungated search finds that
+// the gated one keeps.
+struct KeptPairs {
+  long true_pairs = 0, kept = 0;
+};
+KeptPairs keptTruePairs(CandidateTriangulator& gated, const SyntheticFrame& frame) {
+  TriangulationOptions off = gated.options();
+  off.depth_gate_margin = 0.0;
+  CandidateTriangulator ungated(gated.camera(), gated.mirror(0), gated.mirror(1), gated.faceBox(), off);
+  CandidateFrame a, b;
+  ungated.triangulate(frame.blobs, a);
+  gated.triangulate(frame.blobs, b);
+  const std::set<PairKey> in_a = pairKeys(a), in_b = pairKeys(b);
+  KeptPairs k;
+  for (const PairKey& key : truePairKeys(frame)) {
+    if (!in_a.count(key)) continue;
+    ++k.true_pairs;
+    k.kept += in_b.count(key);
+  }
+  return k;
+}
+}  // namespace
+
+// A prior with velocities is moved to the frame's stamp: markers of 0.1 s before, 50 mm nearer and
+// moving away at 0.5 m/s (a fast head), gate every true pair; the same points without their
+// velocities, 50 mm off with a 20 mm allowance, lose most of them (on this spherical face the
+// depths in a gate cell span more than on a face).
+TEST(TriangulationDepthGate, MovingPriorIsMovedToTheFrame) {
+  const RigConfig rig = loadRig(kRig);
+  SyntheticFace face(rig, 300, 17);
+  SyntheticFrame frame = face.frame(0, 0.1);
+  frame.blobs.stamp = 10.0;
+  const double dt = 0.1;
+  const Eigen::Vector3d velocity(0.0, 0.0, 0.5);
+  std::vector<Eigen::Vector3d> before, velocities;
+  for (const auto& m : frame.markers) {
+    before.push_back(m.position - dt * velocity);
+    velocities.push_back(velocity);
+  }
+  CandidateTriangulator t(rig);
+  const TriangulationOptions& o = t.options();
+  const double allowance = o.depth_gate_margin + o.depth_gate_face_speed * dt;
+  ASSERT_LT(allowance, (dt * velocity).norm());
+
+  t.setDepthPrior(before, velocities, frame.blobs.stamp - dt);
+  const KeptPairs moving = keptTruePairs(t, frame);
+  ASSERT_TRUE(t.lastStats().depth_gate);
+  EXPECT_NEAR(t.lastStats().depth_gate_half_width, allowance, 1e-12);
+  EXPECT_GT(moving.true_pairs, 300);
+  EXPECT_EQ(moving.kept, moving.true_pairs);
+
+  t.setDepthPrior(before, frame.blobs.stamp - dt);
+  const KeptPairs still = keptTruePairs(t, frame);
+  ASSERT_TRUE(t.lastStats().depth_gate);
+  std::printf("[ gate ] prior 50 mm behind: with its velocity %ld of %ld true pairs kept, without %ld\n", moving.kept,
+              moving.true_pairs, still.kept);
+  EXPECT_LT(still.kept, still.true_pairs / 2);
+
+  // Non-finite velocities count as zero; a velocity list of another length is refused.
+  std::vector<Eigen::Vector3d> nan_velocities(before.size(), Eigen::Vector3d::Constant(std::nan("")));
+  t.setDepthPrior(before, nan_velocities, frame.blobs.stamp - dt);
+  EXPECT_EQ(keptTruePairs(t, frame).kept, still.kept);
+  EXPECT_THROW(t.setDepthPrior(before, {velocity}, frame.blobs.stamp - dt), std::invalid_argument);
+}
+
+// The allowance grows with the time since the prior (the face moves on): a prior 30 mm off in
+// depth loses most true pairs one frame later, and keeps them all after a gap of 0.19 s.
+TEST(TriangulationDepthGate, AllowanceGrowsWithTheTimeSinceThePrior) {
+  const RigConfig rig = loadRig(kRig);
+  SyntheticFace face(rig, 300, 19);
+  SyntheticFrame frame = face.frame(0, 0.1);
+  frame.blobs.stamp = 10.0;
+  std::vector<Eigen::Vector3d> off;
+  for (const auto& m : frame.markers) off.push_back(m.position + Eigen::Vector3d(0.0, 0.0, 0.03));
+  CandidateTriangulator t(rig);
+  const TriangulationOptions& o = t.options();
+  const double gap = 0.19;
+  ASSERT_LT(o.depth_gate_margin + o.depth_gate_face_speed / 30.0, 0.03);
+  ASSERT_GT(o.depth_gate_margin + o.depth_gate_face_speed * gap, 0.03);
+  ASSERT_LE(gap, o.depth_gate_max_age);
+
+  t.setDepthPrior(off, frame.blobs.stamp - 1.0 / 30.0);
+  const KeptPairs next = keptTruePairs(t, frame);
+  t.setDepthPrior(off, frame.blobs.stamp - gap);
+  const KeptPairs after_gap = keptTruePairs(t, frame);
+  ASSERT_TRUE(t.lastStats().depth_gate);
+  EXPECT_NEAR(t.lastStats().depth_gate_half_width, o.depth_gate_margin + o.depth_gate_face_speed * gap, 1e-12);
+  std::printf("[ gate ] prior 30 mm off: %ld of %ld true pairs kept 1/30 s later, %ld of %ld after %.2f s\n", next.kept,
+              next.true_pairs, after_gap.kept, after_gap.true_pairs, gap);
+  EXPECT_LT(next.kept, next.true_pairs / 2);
+  EXPECT_EQ(after_gap.kept, after_gap.true_pairs);
+}
+
+// Points past `bounding` (head markers) widen the depths the others bound, and alone bound
+// nothing: a prior of the true positions as widening points only is no gate; behind a bounding
+// prior 30 mm off, they bring every true pair back.
+TEST(TriangulationDepthGate, WideningPointsOnlyWidenBoundedDepths) {
+  const RigConfig rig = loadRig(kRig);
+  SyntheticFace face(rig, 300, 23);
+  SyntheticFrame frame = face.frame(0, 0.1);
+  frame.blobs.stamp = 10.0;
+  std::vector<Eigen::Vector3d> truth, off;
+  for (const auto& m : frame.markers) {
+    truth.push_back(m.position);
+    off.push_back(m.position + Eigen::Vector3d(0.0, 0.0, 0.03));
+  }
+  CandidateTriangulator t(rig);
+  t.setDepthPrior(truth, {}, 9.97, 0);
+  EXPECT_FALSE(t.hasDepthPrior());
+  const KeptPairs alone = keptTruePairs(t, frame);
+  EXPECT_FALSE(t.lastStats().depth_gate);
+  EXPECT_EQ(alone.kept, alone.true_pairs);
+
+  t.setDepthPrior(off, 9.97);
+  const KeptPairs bounded = keptTruePairs(t, frame);
+  EXPECT_LT(bounded.kept, bounded.true_pairs / 2);
+  std::vector<Eigen::Vector3d> both = off;
+  both.insert(both.end(), truth.begin(), truth.end());
+  t.setDepthPrior(both, {}, 9.97, off.size());
+  EXPECT_TRUE(t.hasDepthPrior());
+  const KeptPairs widened = keptTruePairs(t, frame);
+  EXPECT_TRUE(t.lastStats().depth_gate);
+  EXPECT_EQ(widened.kept, widened.true_pairs);
+}
+
+// The prior from a frame of markers: tracked and estimated ones, facial first, head markers after
+// them; velocities are the head's rigid motion between the two poses at each marker.
+TEST(DepthPriorPoints, FacialFirstWithTheHeadsRigidVelocities) {
+  MarkerFrame markers;
+  auto add = [&](bool head, MarkerStatus status, const Eigen::Vector3d& p) {
+    MarkerState m;
+    m.id = static_cast<std::uint32_t>(markers.markers.size());
+    m.head_marker = head;
+    m.status = status;
+    m.position = p;
+    markers.markers.push_back(m);
+  };
+  add(true, MarkerStatus::Tracked, Eigen::Vector3d(0.0, -0.08, 0.02));
+  add(false, MarkerStatus::Tracked, Eigen::Vector3d(0.03, 0.01, 0.05));
+  add(false, MarkerStatus::Lost, Eigen::Vector3d(0.0, 0.0, 0.0));
+  add(false, MarkerStatus::Estimated, Eigen::Vector3d(-0.02, 0.04, 0.06));
+  add(false, MarkerStatus::Tracked, Eigen::Vector3d::Constant(std::nan("")));
+  const Eigen::Isometry3d before = Eigen::Translation3d(0.01, 0.0, 0.5) * Eigen::AngleAxisd(0.2, Eigen::Vector3d::UnitY());
+  const Eigen::Isometry3d now = Eigen::Translation3d(0.012, -0.001, 0.49) *
+                                Eigen::AngleAxisd(0.21, Eigen::Vector3d(0.1, 1.0, 0.0).normalized());
+  const double dt = 0.025;
+  std::vector<Eigen::Vector3d> points, velocities;
+  ASSERT_EQ(depthPriorPoints(markers, now, before, dt, &points, &velocities), 2u);
+  ASSERT_EQ(points.size(), 3u);
+  ASSERT_EQ(velocities.size(), 3u);
+  const int order[3] = {1, 3, 0};
+  for (int k = 0; k < 3; ++k) {
+    const Eigen::Vector3d& m = markers.markers[order[k]].position;
+    EXPECT_LT((points[k] - now * m).norm(), 1e-12) << k;
+    EXPECT_LT((velocities[k] - (now * m - before * m) / dt).norm(), 1e-9) << k;
+  }
+  // No time between the poses: no velocity.
+  ASSERT_EQ(depthPriorPoints(markers, now, before, 0.0, &points, &velocities), 2u);
+  for (const Eigen::Vector3d& v : velocities) EXPECT_EQ(v, Eigen::Vector3d::Zero());
+  std::vector<Eigen::Vector3d> still;
+  EXPECT_EQ(depthPriorPoints(markers, now, &still), 2u);
+  EXPECT_EQ(still, points);
 }

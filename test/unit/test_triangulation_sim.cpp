@@ -10,6 +10,7 @@
 
 #include "mirror_mocap/core/colour_classes.h"
 #include "mirror_mocap/core/extraction.h"
+#include "mirror_mocap/core/pipeline.h"
 #include "mirror_mocap/core/rig.h"
 #include "mirror_mocap/core/triangulation.h"
 #include "mirror_mocap/sim/simulator.h"
@@ -178,4 +179,54 @@ TEST(TriangulationSim, ExtractedBlobsOfRenderedFrames) {
   ASSERT_GT(m.true_pairs, 500);
   EXPECT_GE(double(m.found_pairs) / m.true_pairs, 0.99);
   EXPECT_LE(m.rms2(), std::max(0.3e-3, 3.0e-3 * centroid_rms));
+}
+
+// The pipeline's depth gate follows the head: the simulated clip played 8 times faster (markers move
+// up to 23 mm in depth a frame) leaves no more markers without a true candidate than with the gate
+// off, while the gate still drops candidates. A prior that stayed where the head was (no head
+// velocity) left 0.76 % of the markers seen unresolved here; the gate off, 0.24 %.
+TEST(TriangulationSim, PipelineDepthGateFollowsAFastHead) {
+  core::PipelineConfig config;
+  config.rig = core::loadRig(kRig);
+  config.colours = core::loadColourClasses(kColours);
+  sim::SimOptions options;
+  const sim::Simulator simulator(config.rig, options);
+  config.layout = simulator.layout();
+  core::PipelineConfig ungated_config = config;
+  ungated_config.triangulation.depth_gate_margin = 0.0;
+  core::Pipeline gated(config), ungated(ungated_config);
+  constexpr int kSpeed = 8, kFrames = 90;
+  long seen = 0, unresolved[2] = {0, 0}, candidates[2] = {0, 0}, gated_frames = 0;
+  cv::Mat image;
+  for (int f = 0; f < kFrames; ++f) {
+    const sim::FrameTruth truth = simulator.truth(static_cast<std::uint32_t>(f * kSpeed));
+    simulator.render(truth, image);
+    const double stamp = f / config.rig.fps;
+    core::Pipeline* pipelines[2] = {&gated, &ungated};
+    for (int k = 0; k < 2; ++k) {
+      const core::PipelineFrame& out = pipelines[k]->process(image, core::PixelFormat::Bgr8, stamp, static_cast<std::uint32_t>(f));
+      if (k == 0) gated_frames += pipelines[k]->triangulator().lastStats().depth_gate ? 1 : 0;
+      if (f < 5) continue;  // the head pose and the tracks start
+      candidates[k] += static_cast<long>(out.candidates.candidates.size());
+      for (std::size_t i = 0; i < truth.positions.size(); ++i) {
+        const std::array<bool, core::kNumViews>& v = truth.visible[i];
+        if (!(v[0] && (v[1] || v[2]))) continue;
+        seen += k == 0 ? 1 : 0;
+        bool resolved = false;
+        for (const core::Candidate& c : out.candidates.candidates) {
+          resolved = resolved || (c.colour_class == config.layout.markers[i].colour_class &&
+                                  (c.position - truth.positions[i]).norm() < 0.001);
+        }
+        unresolved[k] += resolved ? 0 : 1;
+      }
+    }
+  }
+  std::printf("[triangulation sim] clip at %dx speed: %ld markers seen; unresolved %.2f %% gated, %.2f %% ungated; "
+              "candidates %.0f / %.0f a frame\n",
+              kSpeed, seen, 100.0 * unresolved[0] / seen, 100.0 * unresolved[1] / seen,
+              double(candidates[0]) / (kFrames - 5), double(candidates[1]) / (kFrames - 5));
+  EXPECT_GE(gated_frames, kFrames - 2);
+  EXPECT_GT(seen, 200L * (kFrames - 5));
+  EXPECT_LE(unresolved[0], unresolved[1] + seen / 1000);
+  EXPECT_LT(candidates[0], 0.9 * candidates[1]);
 }

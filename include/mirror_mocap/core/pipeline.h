@@ -6,6 +6,7 @@
 
 #include <opencv2/core.hpp>
 
+#include <limits>
 #include <memory>
 #include <vector>
 
@@ -75,7 +76,11 @@ class Pipeline {
   std::unique_ptr<HeadPoseEstimator> head_pose_;
   std::unique_ptr<MarkerTracker> tracker_;
   PipelineFrame out_;
-  std::vector<Eigen::Vector3d> prior_points_;  // scratch: this frame's facial markers, camera frame (the depth gate's prior)
+  std::vector<Eigen::Vector3d> prior_points_;  // scratch: this frame's markers, camera frame (the depth gate's prior)
+  std::vector<Eigen::Vector3d> prior_velocities_;  // scratch: their velocities under the head's motion
+  // The last head pose found (camera <- head) and its stamp; NaN stamp: none.
+  Eigen::Isometry3d last_head_pose_ = Eigen::Isometry3d::Identity();
+  double last_head_stamp_ = std::numeric_limits<double>::quiet_NaN();
 };
 
 // Seconds of CPU time used by the calling thread (for per-stage figures that do not count the

@@ -23,12 +23,15 @@
 // depths are kept: the face is a continuous surface that moves little in one frame. Frontal blobs
 // without a prior marker nearby, and every blob while there is no recent prior, keep the whole box.
 // Mirror blobs in each cell are sorted along the line, so a gated query reads only its part of it.
+// Prior points may carry a velocity (the head's rigid motion over the last frame): they are moved
+// to the frame's stamp before the gate is built, so the margin need not cover the head's own motion.
 #pragma once
 
 #include <Eigen/Core>
 #include <Eigen/Geometry>
 #include <array>
 #include <cstdint>
+#include <limits>
 #include <vector>
 
 #include "mirror_mocap/core/camera_model.h"
@@ -44,9 +47,13 @@ struct TriangulationOptions {
   bool three_view = true;          // add 3-ray candidates for frontal blobs matched in both mirrors
   double three_view_max_px = 0.0;  // 3-ray consistency: max reprojection residual per view; <= 0: band_px
   double face_box_margin = 0.0;    // metres added on every side of the face box (search and filter)
-  // Depth gate (see above): metres of depth allowed beyond the depths of the prior's markers near a
-  // frontal blob (motion within a frame or two, expression, a wrong track); 0: off.
-  double depth_gate_margin = 0.02;
+  // Depth gate (see above): depth allowed beyond the depths of the prior's markers near a frontal
+  // blob, depth_gate_margin + depth_gate_face_speed * (time since the prior). The margin covers the
+  // prior's own error (an estimated marker, a wrong track), the speed the face's own motion: the
+  // head's is predicted. Real facial motion capture (AnimFace, 60 Hz) moves at most 4.0 mm in 1/30 s
+  // relative to the head, 0.12 m/s. At 30 fps the defaults allow 10 mm. depth_gate_margin 0: off.
+  double depth_gate_margin = 0.005;
+  double depth_gate_face_speed = 0.15;  // m/s
   double depth_gate_cell_px = 12.0;  // gate grid cell, ideal px; a blob reads its cell and the 8 around it
   double depth_gate_max_age = 0.2;   // seconds: an older prior is not used
 };
@@ -83,6 +90,7 @@ struct TriangulationStats {
   int three_view = 0;                // 3-ray candidates output
   int unbucketed_blobs = 0;          // mirror blobs outside the epipole's half-plane (tested linearly)
   bool depth_gate = false;           // a depth prior was used this frame
+  double depth_gate_half_width = 0.0;  // its depth allowance beyond the prior's depths, metres
   int gated_frontal_blobs = 0;       // frontal blobs with a depth interval from the prior
   int outside_depth_gate = 0;        // pairs dropped by the depth gate
   // The share of frontal blobs the depth gate bounded (0 without frontal blobs).
@@ -91,12 +99,22 @@ struct TriangulationStats {
   }
 };
 
-// The depth gate's prior from one frame of markers: every facial marker with a position (tracked
-// or estimated, so that a marker whose frontal blob merged with a nearer one's keeps its depth),
-// mapped to the camera frame by camera_from_markers. Head markers are left out: they may sit off
-// the skin (a headband) and say nothing of the face's depth beside them. Replaces *points.
-void depthPriorPoints(const MarkerFrame& markers, const Eigen::Isometry3d& camera_from_markers,
-                      std::vector<Eigen::Vector3d>* points);
+// The depth gate's prior from one frame of markers: every marker with a position (tracked or
+// estimated, so that a marker whose frontal blob merged with a nearer one's keeps its depth),
+// mapped to the camera frame by camera_from_markers; the facial markers first. Returns how many
+// are facial: they bound the gate (setDepthPrior's `bounding`). The head markers after them only
+// widen it where facial markers bound it: the head pose needs their pairs, but a head marker may
+// sit off the skin (a headband), and alone (a layout of head markers only, before automatic
+// initialisation) says nothing of the face beside it. Replaces *points.
+std::size_t depthPriorPoints(const MarkerFrame& markers, const Eigen::Isometry3d& camera_from_markers,
+                             std::vector<Eigen::Vector3d>* points);
+// The same points, and each one's velocity (m/s, camera frame) under the head's rigid motion from
+// previous_camera_from_markers, `dt` seconds before, to camera_from_markers. The face's own motion
+// is left out: differenced tracks are noisy, and a wrong track's velocity would move its point far.
+// Replaces *points and *velocities (same length); dt not positive and finite: zero velocities.
+std::size_t depthPriorPoints(const MarkerFrame& markers, const Eigen::Isometry3d& camera_from_markers,
+                             const Eigen::Isometry3d& previous_camera_from_markers, double dt,
+                             std::vector<Eigen::Vector3d>* points, std::vector<Eigen::Vector3d>* velocities);
 
 class CandidateTriangulator {
  public:
@@ -109,11 +127,17 @@ class CandidateTriangulator {
   // Blob indices in the candidates refer to blobs.blobs.
   void triangulate(const BlobFrame& blobs, CandidateFrame& out);
 
-  // The depth gate's prior: camera-frame positions (metres) of the facial markers of the frame at
+  // The depth gate's prior: camera-frame positions (metres) of the markers of the frame at
   // `stamp` (tracked or estimated; core::Pipeline passes its own). It gates frames stamped after `stamp` by at most
   // depth_gate_max_age; a frame stamped at or before it (a loop, a reset) drops it. Non-finite
   // points and points behind the camera are skipped; no points: no gate.
   void setDepthPrior(const std::vector<Eigen::Vector3d>& points, double stamp);
+  // With a velocity per point (m/s; empty: none): a frame at stamp + dt is gated by point + velocity·dt.
+  // Non-finite velocities count as zero. Only the first `bounding` points bound the depths near
+  // them; the others only widen the bounds the first ones set (see depthPriorPoints). Throws
+  // std::invalid_argument when the sizes differ.
+  void setDepthPrior(const std::vector<Eigen::Vector3d>& points, const std::vector<Eigen::Vector3d>& velocities,
+                     double stamp, std::size_t bounding = std::numeric_limits<std::size_t>::max());
   void clearDepthPrior();
   bool hasDepthPrior() const { return prior_points_ > 0; }
 
@@ -241,6 +265,14 @@ class CandidateTriangulator {
   std::vector<std::int32_t> gate_touched_;
   int prior_points_ = 0;
   double prior_stamp_ = 0.0;
+  // The prior's valid points and their velocities (zero without one); the grid is built from them
+  // at each gated frame's stamp.
+  std::vector<Eigen::Vector3d> prior_position_, prior_velocity_;
+  std::size_t prior_bounding_ = 0;  // prior_position_[0, prior_bounding_) bound, the rest widen
+  bool prior_moving_ = false;  // some velocity is not zero
+  double gate_half_width_ = 0.0;  // this frame's depth allowance (see depth_gate_face_speed)
+  void buildGate(double dt);
+  void clearGate();
   // The gate grid cell of ideal pixel u; false outside the grid.
   bool gateCell(const Eigen::Vector2d& ideal, int* cx, int* cy) const;
   // The depth interval of ideal pixel u from the prior; false where it has none.
