@@ -222,12 +222,39 @@ void MarkerTracker::associate(const CandidateFrame& frame) {
     });
   }
   stats_.gate_pairs = static_cast<std::uint32_t>(pairs_.size());
-  std::sort(pairs_.begin(), pairs_.end(), [](const Pair& a, const Pair& b) { return a.distance < b.distance; });
-  for (const Pair& pr : pairs_) {
-    if (assigned_[pr.marker] >= 0 || candidate_used_[pr.candidate]) continue;
+  auto assign = [&](const Pair& pr) {
     assigned_[pr.marker] = static_cast<int>(pr.candidate);
     assigned_distance_[pr.marker] = std::sqrt(pr.distance);
     candidate_used_[pr.candidate] = 1;
+  };
+  // A pair that is both its marker's and its candidate's strictly nearest is settled at once: the
+  // greedy order takes it before any other pair of either side. Only the rest are sorted (most
+  // markers have such a pair, and the sort is the part of the work that grows faster than the
+  // markers).
+  constexpr double kInf = std::numeric_limits<double>::infinity();
+  marker_best_.assign(predicted_.size(), {kInf, kInf, -1});
+  candidate_best_.assign(frame.candidates.size(), {kInf, kInf, -1});
+  for (const Pair& pr : pairs_) {
+    marker_best_[pr.marker].offer(pr.distance, static_cast<std::int32_t>(pr.candidate));
+    candidate_best_[pr.candidate].offer(pr.distance, static_cast<std::int32_t>(pr.marker));
+  }
+  std::size_t rest = 0;
+  for (const Pair& pr : pairs_) {
+    const Best& mb = marker_best_[pr.marker];
+    const Best& cb = candidate_best_[pr.candidate];
+    if (mb.index == static_cast<std::int32_t>(pr.candidate) && cb.index == static_cast<std::int32_t>(pr.marker) &&
+        mb.d1 < mb.d2 && cb.d1 < cb.d2) {
+      assign(pr);
+    }
+  }
+  for (const Pair& pr : pairs_) {
+    if (assigned_[pr.marker] < 0 && !candidate_used_[pr.candidate]) pairs_[rest++] = pr;
+  }
+  pairs_.resize(rest);
+  std::sort(pairs_.begin(), pairs_.end(), [](const Pair& a, const Pair& b) { return a.distance < b.distance; });
+  for (const Pair& pr : pairs_) {
+    if (assigned_[pr.marker] >= 0 || candidate_used_[pr.candidate]) continue;
+    assign(pr);
   }
 }
 
@@ -278,10 +305,34 @@ void MarkerTracker::resolveConflicts(const CandidateFrame& frame, std::uint32_t*
   const std::size_t stride = static_cast<std::size_t>(max_blob + 1);
   blob_stride_ = stride;
   blob_owner_.assign(stride * kNumViews, -1);
+  // A motion whose blobs no other valid motion uses can neither lose nor win a conflict: it claims
+  // them at once, and only the motions sharing a blob are ordered. blob_owner_ counts the claims
+  // first (-1 - count).
+  auto forEachBlob = [&](const Candidate& c, auto&& f) {
+    const std::int32_t blobs[kNumViews] = {c.frontal_blob, c.left_blob, c.right_blob};
+    for (int v = 0; v < kNumViews; ++v) {
+      if (blobs[v] >= 0) f(static_cast<std::size_t>(v) * stride + static_cast<std::size_t>(blobs[v]));
+    }
+  };
+  for (std::size_t i = 0; i < valid_.size(); ++i) {
+    if (valid_[i]) forEachBlob(frame.candidates[assigned_[i]], [&](std::size_t b) { --blob_owner_[b]; });
+  }
   order_.clear();
   for (std::size_t i = 0; i < valid_.size(); ++i) {
-    if (valid_[i]) order_.push_back(static_cast<std::uint32_t>(i));
+    if (!valid_[i]) continue;
+    bool shared = false;
+    forEachBlob(frame.candidates[assigned_[i]], [&](std::size_t b) { shared = shared || blob_owner_[b] < -2; });
+    if (shared) order_.push_back(static_cast<std::uint32_t>(i));
   }
+  // Unshared motions claim their blobs (each counted once: no shared motion uses them); then the
+  // shared motions' blobs are freed for the ordered pass.
+  for (std::size_t i = 0; i < valid_.size(); ++i) {
+    if (!valid_[i]) continue;
+    bool unshared = true;
+    forEachBlob(frame.candidates[assigned_[i]], [&](std::size_t b) { unshared = unshared && blob_owner_[b] == -2; });
+    if (unshared) forEachBlob(frame.candidates[assigned_[i]], [&](std::size_t b) { blob_owner_[b] = static_cast<std::int32_t>(i); });
+  }
+  for (const std::uint32_t i : order_) forEachBlob(frame.candidates[assigned_[i]], [&](std::size_t b) { blob_owner_[b] = -1; });
   std::sort(order_.begin(), order_.end(),
             [&](std::uint32_t a, std::uint32_t b) { return assigned_distance_[a] < assigned_distance_[b]; });
   for (const std::uint32_t i : order_) {
