@@ -353,16 +353,26 @@ std::size_t MarkerExtractor::mergePass(double d) {
   const double d2 = d * d;
   const int row_reach = static_cast<int>(std::floor(d)) + 1;
   std::size_t unions = 0;
+  auto tryUnion = [&](const MergeKey& a, const MergeKey& b) {
+    const double dx = a.x - b.x, dy = a.y - b.y;
+    if (dx * dx + dy * dy >= d2) return;
+    const int ra = findRoot(parent_, a.index), rb = findRoot(parent_, b.index);
+    if (ra == rb) return;
+    parent_[std::max(ra, rb)] = std::min(ra, rb);
+    ++unions;
+  };
+  // Only pairs with a changed entry can merge. The first pass (all changed) scans forward from
+  // every entry; later passes, with a few merged entries changed, scan around those only:
+  // forward to every entry, backward to the unchanged ones (a changed one there finds this one).
+  bool all_changed = true;
+  for (int i = 0; i < n && all_changed; ++i) all_changed = keys_[i].changed;
   for (int i = 0; i < n; ++i) {
     const MergeKey& a = keys_[i];
-    for (int j = i + 1; j < n && keys_[j].group == a.group && keys_[j].row - a.row <= row_reach; ++j) {
-      const MergeKey& b = keys_[j];
-      const double dx = a.x - b.x, dy = a.y - b.y;
-      if (dx * dx + dy * dy >= d2 || !(a.changed || b.changed)) continue;
-      const int ra = findRoot(parent_, a.index), rb = findRoot(parent_, b.index);
-      if (ra == rb) continue;
-      parent_[std::max(ra, rb)] = std::min(ra, rb);
-      ++unions;
+    if (!all_changed && !a.changed) continue;
+    for (int j = i + 1; j < n && keys_[j].group == a.group && keys_[j].row - a.row <= row_reach; ++j) tryUnion(a, keys_[j]);
+    if (all_changed) continue;
+    for (int j = i - 1; j >= 0 && keys_[j].group == a.group && a.row - keys_[j].row <= row_reach; --j) {
+      if (!keys_[j].changed) tryUnion(a, keys_[j]);
     }
   }
   if (unions == 0) return 0;
