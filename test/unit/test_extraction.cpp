@@ -427,6 +427,36 @@ TEST(MarkerExtractor, MergesFragmentsWithinTheMergeDistanceInCrowdedRows) {
   EXPECT_EQ(merged_blobs, merging);
 }
 
+// Merging moves a centroid, which may bring a third fragment within the merge distance (4 px)
+// in a later pass: fragments A and B (3.6 px apart) merge first, and C, 4.03 px from each of them
+// but 3.6 px from their merged centroid, joins in the next pass, whether it lies below the pair
+// (a later row) or above it.
+TEST(MarkerExtractor, AMergedFragmentReachesAThirdInTheNextPass) {
+  ExtractionParams params;
+  params.split_distance = 0.0;
+  MarkerExtractor ex(testClasses(), testRig(), params);
+  cv::Mat img = background();
+  const cv::Vec3b pink(150, 90, 255);
+  auto rect = [&](int x0, int y0, int w, int h) {
+    for (int y = y0; y < y0 + h; ++y)
+      for (int x = x0; x < x0 + w; ++x) img.at<cv::Vec3b>(y, x) = pink;
+  };
+  // Below: A (300.5, 200.5), B (303.5, 202.5), C (300, 204.5).
+  rect(300, 200, 2, 2);
+  rect(303, 202, 2, 2);
+  rect(299, 204, 3, 2);
+  // Above, mirrored in y and 40 px to the right: C is in the earliest rows.
+  rect(340, 304, 2, 2);
+  rect(343, 302, 2, 2);
+  rect(339, 300, 3, 2);
+  BlobFrame out;
+  ex.extract(img, PixelFormat::Bgr8, out);
+  EXPECT_EQ(ex.lastStats().components, 6u);
+  EXPECT_EQ(ex.lastStats().merged, 4u);
+  ASSERT_EQ(out.blobs.size(), 2u);
+  for (const Blob& b : out.blobs) EXPECT_EQ(b.area, 14.0f);
+}
+
 TEST(MarkerExtractor, SmallDimAndOutsideBlobsAreDropped) {
   ExtractionParams params;
   MarkerExtractor ex(testClasses(), testRig(), params);
