@@ -81,6 +81,14 @@ std::string replaced(std::string text, const std::string& from, const std::strin
 }
 }  // namespace
 
+// A head pose of the frame before, camera <- head.
+Eigen::Isometry3d exampleHeadPose() {
+  Eigen::Isometry3d camera_from_head = Eigen::Isometry3d::Identity();
+  camera_from_head.translate(Eigen::Vector3d(0.01, -0.02, 0.55));
+  camera_from_head.rotate(Eigen::AngleAxisd(0.3, Eigen::Vector3d::UnitY()));
+  return camera_from_head;
+}
+
 // The /rig triangulation node's topics, the depth gate's feedback topics among them; camera_info
 // is latched.
 struct GateTopics {
@@ -227,22 +235,16 @@ TEST_F(TriangulationRos, MissingCameraInfoIsReportedAndFramesSkipped) {
 TEST_F(TriangulationRos, DepthGateFromMarkersAndHeadPose) {
   GateTopics topics(nh, rig);
   ASSERT_TRUE(topics.connect()) << "triangulation node did not connect to blobs, markers and head_pose";
-  ros::Publisher& blobs_pub = topics.blobs;
-  ros::Publisher& markers_pub = topics.markers;
-  ros::Publisher& pose_pub = topics.pose;
-  Inbox<Candidates>& inbox = topics.inbox;
 
   synthetic::SyntheticFace face(rig, 1000, 21);
   const synthetic::SyntheticFrame frame = face.frame(0, 0.1);
   const double t0 = 300.0;
   // The head pose and markers of the frame before (the same face here), in a head frame.
-  Eigen::Isometry3d camera_from_head = Eigen::Isometry3d::Identity();
-  camera_from_head.translate(Eigen::Vector3d(0.01, -0.02, 0.55));
-  camera_from_head.rotate(Eigen::AngleAxisd(0.3, Eigen::Vector3d::UnitY()));
+  const Eigen::Isometry3d camera_from_head = exampleHeadPose();
   std_msgs::Header header;
   header.stamp = ros::Time(t0);
   header.frame_id = "camera_optical_frame";
-  pose_pub.publish(conversions::toPoseStamped(camera_from_head, header));
+  topics.pose.publish(conversions::toPoseStamped(camera_from_head, header));
   MarkerArray markers;
   markers.header.stamp = ros::Time(t0);
   markers.header.frame_id = "head";
@@ -264,12 +266,12 @@ TEST_F(TriangulationRos, DepthGateFromMarkersAndHeadPose) {
   head_marker.position = conversions::toPoint(camera_from_head.inverse() * Eigen::Vector3d(0.0, 0.0, 0.40));
   markers.markers.push_back(head_marker);
   ros::WallDuration(0.2).sleep();
-  markers_pub.publish(markers);
+  topics.markers.publish(markers);
   ros::WallDuration(0.3).sleep();
-  blobs_pub.publish(toBlobsMsg(frame.blobs, t0 + 1.0 / 30.0));  // gated
+  topics.blobs.publish(toBlobsMsg(frame.blobs, t0 + 1.0 / 30.0));  // gated
   ros::WallDuration(0.1).sleep();
-  blobs_pub.publish(toBlobsMsg(frame.blobs, t0 + 1.0));  // the prior is too old by now
-  ASSERT_TRUE(waitFor([&] { return inbox.size() >= 2; }, 10.0)) << inbox.size();
+  topics.blobs.publish(toBlobsMsg(frame.blobs, t0 + 1.0));  // the prior is too old by now
+  ASSERT_TRUE(waitFor([&] { return topics.inbox.size() >= 2; }, 10.0)) << topics.inbox.size();
 
   core::TriangulationOptions off;
   off.depth_gate_margin = 0.0;
@@ -279,7 +281,7 @@ TEST_F(TriangulationRos, DepthGateFromMarkersAndHeadPose) {
   const std::set<std::tuple<int, int, int>> true_keys = synthetic::truePairKeys(frame);
   std::size_t gated = 0, stale = 0;
   int true_kept = 0, true_found_ungated = 0;
-  for (const auto& msg : inbox.all()) {
+  for (const auto& msg : topics.inbox.all()) {
     const double t = msg->header.stamp.toSec();
     if (std::abs(t - (t0 + 1.0 / 30.0)) < 1e-6) {
       gated = msg->candidates.size();
@@ -306,23 +308,17 @@ TEST_F(TriangulationRos, DepthGateFromMarkersAndHeadPose) {
 TEST_F(TriangulationRos, DepthGateFollowsTheHeadsMotion) {
   GateTopics topics(nh, rig);
   ASSERT_TRUE(topics.connect()) << "triangulation node did not connect to blobs, markers and head_pose";
-  ros::Publisher& blobs_pub = topics.blobs;
-  ros::Publisher& markers_pub = topics.markers;
-  ros::Publisher& pose_pub = topics.pose;
-  Inbox<Candidates>& inbox = topics.inbox;
 
   synthetic::SyntheticFace face(rig, 1000, 29);
   const synthetic::SyntheticFrame frame = face.frame(0, 0.1);  // the face at the gated frames
   const Eigen::Vector3d step(0.0, 0.0, 0.03);                   // the head's motion in 0.05 s, metres
   const double gap = 0.05;
-  Eigen::Isometry3d camera_from_head = Eigen::Isometry3d::Identity();
-  camera_from_head.translate(Eigen::Vector3d(0.01, -0.02, 0.55));
-  camera_from_head.rotate(Eigen::AngleAxisd(0.3, Eigen::Vector3d::UnitY()));
+  const Eigen::Isometry3d camera_from_head = exampleHeadPose();
   auto publishPose = [&](const Eigen::Isometry3d& pose, double stamp) {
     std_msgs::Header header;
     header.stamp = ros::Time(stamp);
     header.frame_id = "camera_optical_frame";
-    pose_pub.publish(conversions::toPoseStamped(pose, header));
+    topics.pose.publish(conversions::toPoseStamped(pose, header));
   };
   // Head-frame markers; with camera_from_head moved by -step they lie step farther than the frame.
   MarkerArray markers;
@@ -342,17 +338,17 @@ TEST_F(TriangulationRos, DepthGateFollowsTheHeadsMotion) {
   publishPose(now, t0);
   ros::WallDuration(0.2).sleep();
   markers.header.stamp = ros::Time(t0);
-  markers_pub.publish(markers);
+  topics.markers.publish(markers);
   ros::WallDuration(0.3).sleep();
-  blobs_pub.publish(toBlobsMsg(frame.blobs, t0 + gap));
+  topics.blobs.publish(toBlobsMsg(frame.blobs, t0 + gap));
   ros::WallDuration(0.2).sleep();
   publishPose(now, t1);  // the pose before it is 1 s old: no motion known
   ros::WallDuration(0.2).sleep();
   markers.header.stamp = ros::Time(t1);
-  markers_pub.publish(markers);
+  topics.markers.publish(markers);
   ros::WallDuration(0.3).sleep();
-  blobs_pub.publish(toBlobsMsg(frame.blobs, t1 + gap));
-  ASSERT_TRUE(waitFor([&] { return inbox.size() >= 2; }, 10.0)) << inbox.size();
+  topics.blobs.publish(toBlobsMsg(frame.blobs, t1 + gap));
+  ASSERT_TRUE(waitFor([&] { return topics.inbox.size() >= 2; }, 10.0)) << topics.inbox.size();
 
   const std::set<std::tuple<int, int, int>> true_keys = synthetic::truePairKeys(frame);
   core::TriangulationOptions off;
@@ -364,7 +360,7 @@ TEST_F(TriangulationRos, DepthGateFollowsTheHeadsMotion) {
   for (const core::Candidate& c : reference.candidates) {
     true_found_ungated += true_keys.count({c.frontal_blob, c.left_blob, c.right_blob});
   }
-  for (const auto& msg : inbox.all()) {
+  for (const auto& msg : topics.inbox.all()) {
     int kept = 0;
     for (const Candidate& c : msg->candidates) kept += true_keys.count({c.frontal_blob, c.left_blob, c.right_blob});
     const double t = msg->header.stamp.toSec();
