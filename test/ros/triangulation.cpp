@@ -89,6 +89,20 @@ Eigen::Isometry3d exampleHeadPose() {
   return camera_from_head;
 }
 
+// The frame's markers, all TRACKED, in the head frame of camera_from_head (frame_id "head").
+MarkerArray trackedInHeadFrame(const synthetic::SyntheticFrame& frame, const Eigen::Isometry3d& camera_from_head) {
+  MarkerArray markers;
+  markers.header.frame_id = "head";
+  for (std::size_t i = 0; i < frame.markers.size(); ++i) {
+    Marker m;
+    m.id = static_cast<std::uint32_t>(i);
+    m.status = Marker::TRACKED;
+    m.position = conversions::toPoint(camera_from_head.inverse() * frame.markers[i].position);
+    markers.markers.push_back(m);
+  }
+  return markers;
+}
+
 // The /rig triangulation node's topics, the depth gate's feedback topics among them; camera_info
 // is latched.
 struct GateTopics {
@@ -245,16 +259,8 @@ TEST_F(TriangulationRos, DepthGateFromMarkersAndHeadPose) {
   header.stamp = ros::Time(t0);
   header.frame_id = "camera_optical_frame";
   topics.pose.publish(conversions::toPoseStamped(camera_from_head, header));
-  MarkerArray markers;
+  MarkerArray markers = trackedInHeadFrame(frame, camera_from_head);
   markers.header.stamp = ros::Time(t0);
-  markers.header.frame_id = "head";
-  for (std::size_t i = 0; i < frame.markers.size(); ++i) {
-    Marker m;
-    m.id = static_cast<std::uint32_t>(i);
-    m.status = Marker::TRACKED;
-    m.position = conversions::toPoint(camera_from_head.inverse() * frame.markers[i].position);
-    markers.markers.push_back(m);
-  }
   // A lost marker (NaN) and a head marker far off the face (it widens the gate only around its own
   // image, where facial markers bound it).
   Marker lost;
@@ -321,15 +327,7 @@ TEST_F(TriangulationRos, DepthGateFollowsTheHeadsMotion) {
     topics.pose.publish(conversions::toPoseStamped(pose, header));
   };
   // Head-frame markers; with camera_from_head moved by -step they lie step farther than the frame.
-  MarkerArray markers;
-  markers.header.frame_id = "head";
-  for (std::size_t i = 0; i < frame.markers.size(); ++i) {
-    Marker m;
-    m.id = static_cast<std::uint32_t>(i);
-    m.status = Marker::TRACKED;
-    m.position = conversions::toPoint(camera_from_head.inverse() * frame.markers[i].position);
-    markers.markers.push_back(m);
-  }
+  MarkerArray markers = trackedInHeadFrame(frame, camera_from_head);
   const Eigen::Isometry3d before = Eigen::Translation3d(2.0 * step) * camera_from_head;
   const Eigen::Isometry3d now = Eigen::Translation3d(step) * camera_from_head;
   const double t0 = 400.0, t1 = 401.0;
