@@ -207,6 +207,14 @@ void MarkerTracker::forEachNear(const Eigen::Vector3d& p, double radius, std::ui
   grid_.forEachNear(p, std::min(radius, kMaxGateScale * params_.search_radius), colour, visit);
 }
 
+template <typename F>
+void MarkerTracker::forEachBlobSlot(const Candidate& c, F&& f) const {
+  const std::int32_t blobs[kNumViews] = {c.frontal_blob, c.left_blob, c.right_blob};
+  for (int v = 0; v < kNumViews; ++v) {
+    if (blobs[v] >= 0) f(static_cast<std::size_t>(v) * blob_stride_ + static_cast<std::size_t>(blobs[v]));
+  }
+}
+
 void MarkerTracker::associate(const CandidateFrame& frame) {
   // All (marker, candidate) pairs inside the gate, then greedy by distance: each marker and each
   // candidate is used at most once, and the closest pairs are settled first.
@@ -307,32 +315,25 @@ void MarkerTracker::resolveConflicts(const CandidateFrame& frame, std::uint32_t*
   blob_owner_.assign(stride * kNumViews, -1);
   // A motion whose blobs no other valid motion uses can neither lose nor win a conflict: it claims
   // them at once, and only the motions sharing a blob are ordered. blob_owner_ counts the claims
-  // first (-1 - count).
-  auto forEachBlob = [&](const Candidate& c, auto&& f) {
-    const std::int32_t blobs[kNumViews] = {c.frontal_blob, c.left_blob, c.right_blob};
-    for (int v = 0; v < kNumViews; ++v) {
-      if (blobs[v] >= 0) f(static_cast<std::size_t>(v) * stride + static_cast<std::size_t>(blobs[v]));
-    }
-  };
+  // first (-1 - count); an unshared motion's blobs are no other motion's, so claiming them does
+  // not change what the others read.
   for (std::size_t i = 0; i < valid_.size(); ++i) {
-    if (valid_[i]) forEachBlob(frame.candidates[assigned_[i]], [&](std::size_t b) { --blob_owner_[b]; });
+    if (valid_[i]) forEachBlobSlot(frame.candidates[assigned_[i]], [&](std::size_t b) { --blob_owner_[b]; });
   }
   order_.clear();
   for (std::size_t i = 0; i < valid_.size(); ++i) {
     if (!valid_[i]) continue;
+    const Candidate& c = frame.candidates[assigned_[i]];
     bool shared = false;
-    forEachBlob(frame.candidates[assigned_[i]], [&](std::size_t b) { shared = shared || blob_owner_[b] < -2; });
-    if (shared) order_.push_back(static_cast<std::uint32_t>(i));
+    forEachBlobSlot(c, [&](std::size_t b) { shared = shared || blob_owner_[b] < -2; });
+    if (shared) {
+      order_.push_back(static_cast<std::uint32_t>(i));
+    } else {
+      claimBlobs(c, i);
+    }
   }
-  // Unshared motions claim their blobs (each counted once: no shared motion uses them); then the
-  // shared motions' blobs are freed for the ordered pass.
-  for (std::size_t i = 0; i < valid_.size(); ++i) {
-    if (!valid_[i]) continue;
-    bool unshared = true;
-    forEachBlob(frame.candidates[assigned_[i]], [&](std::size_t b) { unshared = unshared && blob_owner_[b] == -2; });
-    if (unshared) forEachBlob(frame.candidates[assigned_[i]], [&](std::size_t b) { blob_owner_[b] = static_cast<std::int32_t>(i); });
-  }
-  for (const std::uint32_t i : order_) forEachBlob(frame.candidates[assigned_[i]], [&](std::size_t b) { blob_owner_[b] = -1; });
+  // The shared motions' blobs are freed for the ordered pass.
+  for (const std::uint32_t i : order_) forEachBlobSlot(frame.candidates[assigned_[i]], [&](std::size_t b) { blob_owner_[b] = -1; });
   std::sort(order_.begin(), order_.end(),
             [&](std::uint32_t a, std::uint32_t b) { return assigned_distance_[a] < assigned_distance_[b]; });
   for (const std::uint32_t i : order_) {
@@ -347,18 +348,13 @@ void MarkerTracker::resolveConflicts(const CandidateFrame& frame, std::uint32_t*
 }
 
 bool MarkerTracker::blobsFree(const Candidate& c) const {
-  const std::int32_t blobs[kNumViews] = {c.frontal_blob, c.left_blob, c.right_blob};
-  for (int v = 0; v < kNumViews; ++v) {
-    if (blobs[v] >= 0 && blob_owner_[v * blob_stride_ + blobs[v]] >= 0) return false;
-  }
-  return true;
+  bool free = true;
+  forEachBlobSlot(c, [&](std::size_t b) { free = free && blob_owner_[b] < 0; });
+  return free;
 }
 
 void MarkerTracker::claimBlobs(const Candidate& c, std::size_t i) {
-  const std::int32_t blobs[kNumViews] = {c.frontal_blob, c.left_blob, c.right_blob};
-  for (int v = 0; v < kNumViews; ++v) {
-    if (blobs[v] >= 0) blob_owner_[v * blob_stride_ + blobs[v]] = static_cast<std::int32_t>(i);
-  }
+  forEachBlobSlot(c, [&](std::size_t b) { blob_owner_[b] = static_cast<std::int32_t>(i); });
 }
 
 void MarkerTracker::accept(const CandidateFrame& frame, std::size_t i, std::uint32_t candidate, double distance,

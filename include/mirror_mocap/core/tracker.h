@@ -115,6 +115,9 @@ class MarkerTracker {
   void resolveConflicts(const CandidateFrame& frame, std::uint32_t* num_conflicts);
   bool blobsFree(const Candidate& c) const;
   void claimBlobs(const Candidate& c, std::size_t i);
+  // Calls f(slot) with the blob_owner_ slot of each view's blob of c.
+  template <typename F>
+  void forEachBlobSlot(const Candidate& c, F&& f) const;
   // Marker i takes the candidate and its blobs.
   void accept(const CandidateFrame& frame, std::size_t i, std::uint32_t candidate, double distance, double jf);
   // Neighbours of i whose motion is usable this frame.
