@@ -189,6 +189,9 @@ class SoakGraph {
       ros::WallDuration(0.0005).sleep();
     }
     boost::mutex::scoped_lock lock(mutex_);
+    // Before the report's own copies of the histograms (1.6 MB), which are not the graph's memory.
+    report.rss_end_kb = residentKb();
+    report.rss_max_kb = std::max(report.rss_max_kb, report.rss_end_kb);
     report.seconds = (last_out_time_ - start).toSec();
     report.frames_in = published_;
     report.blobs_out = blobs_out_;
@@ -202,8 +205,6 @@ class SoakGraph {
     report.head_latency = head_latency_;
     report.latency = latency_;
     report.max_in_flight = std::max(report.max_in_flight, max_in_flight_);
-    report.rss_end_kb = residentKb();
-    report.rss_max_kb = std::max(report.rss_max_kb, report.rss_end_kb);
     if (report.rss_warm_kb == 0) report.rss_warm_kb = report.rss_start_kb;
     const double markers = static_cast<double>(std::max<std::uint64_t>(1, marker_samples_));
     report.tracked_fraction = tracked_ / markers;
