@@ -68,8 +68,8 @@ void MarkerExtractor::extract(const cv::Mat& image, PixelFormat format, BlobFram
   row_b_.assign(image.cols + 2, -1);
   written_a_.clear();
   written_b_.clear();
-  runs_a_.clear();
-  runs_b_.clear();
+  runs_.clear();
+  row_runs_.assign(image.rows + 1, 0);
   switch (format) {
     case PixelFormat::Bgr8: label<3, 2, 1, 0>(image); break;
     case PixelFormat::Rgb8: label<3, 0, 1, 2>(image); break;
@@ -126,17 +126,17 @@ void MarkerExtractor::label(const cv::Mat& image) {
   // Per row, the [begin, end) column ranges labelled, to clear only those.
   std::vector<std::int32_t>* prev_written = &written_a_;
   std::vector<std::int32_t>* cur_written = &written_b_;
-  // Per row, its runs in column order.
-  std::vector<Run>* prev_runs = &runs_a_;
-  std::vector<Run>* cur_runs = &runs_b_;
+  // Every row's runs in column order, kept for the blobs looked at again (gatherPixels): row y's
+  // are runs_[row_runs_[y], row_runs_[y + 1]).
   std::size_t bright = 0;
 
   for (int y = 0; y < image.rows; ++y) {
     std::swap(prev, cur);
     std::swap(prev_written, cur_written);
-    std::swap(prev_runs, cur_runs);
-    cur_runs->clear();
-    std::size_t prev_run = 0;  // the first run of the row above that may touch the next run
+    // The first run of the row above that may touch the next run, and the end of that row's.
+    std::size_t prev_run = y > 0 ? row_runs_[y - 1] : 0;
+    const std::size_t prev_end = runs_.size();
+    row_runs_[y] = static_cast<std::int32_t>(runs_.size());
     for (std::size_t k = 0; k < cur_written->size(); k += 2)  // row y-2's labels
       std::fill(cur + (*cur_written)[k], cur + (*cur_written)[k + 1], -1);
     cur_written->clear();
@@ -170,12 +170,12 @@ void MarkerExtractor::label(const cv::Mat& image) {
         c.sum_wy_odd += odd * sw * y;
         // The runs of the row above within columns run_begin-1 .. x touch this one: another
         // label of its class among them is noted (a run at a time, off the per-pixel path).
-        while (prev_run < prev_runs->size() && (*prev_runs)[prev_run].end < run_begin) ++prev_run;
-        for (std::size_t q = prev_run; q < prev_runs->size() && (*prev_runs)[q].begin <= x; ++q) {
-          const std::int32_t other = (*prev_runs)[q].label;
+        while (prev_run < prev_end && runs_[prev_run].end < run_begin) ++prev_run;
+        for (std::size_t q = prev_run; q < prev_end && runs_[q].begin <= x; ++q) {
+          const std::int32_t other = runs_[q].label;
           if ((other & 0xFF) == cls && other != label) noteTouching(label >> 8, other >> 8);
         }
-        cur_runs->push_back({run_begin, x, label});
+        runs_.push_back({run_begin, x, label});
       };
       for (; x < width; ++x) {
         const std::uint8_t* p = row + x * kChannels;
@@ -223,6 +223,7 @@ void MarkerExtractor::label(const cv::Mat& image) {
       // Pixel x is dark (or the row's end): the next search starts after it.
     }
   }
+  row_runs_[image.rows] = static_cast<std::int32_t>(runs_.size());
   stats_.bright_pixels = bright;
   stats_.components = components_.size();
 }
@@ -291,8 +292,10 @@ int findRoot(std::vector<std::int32_t>& parent, int i) {
 // Joins the components that PCCL noted touching (union-find), so that each connected same-class
 // region is one component, in the order of its first label.
 void MarkerExtractor::joinTouching() {
-  if (touching_.empty()) return;
   const int n = static_cast<int>(components_.size());
+  joined_of_label_.resize(n);
+  std::iota(joined_of_label_.begin(), joined_of_label_.end(), 0);
+  if (touching_.empty()) return;
   parent_.resize(n);
   std::iota(parent_.begin(), parent_.end(), 0);
   for (const auto& [a, b] : touching_) {
@@ -309,6 +312,7 @@ void MarkerExtractor::joinTouching() {
     } else {
       addSums(components_[index_[r]], components_[i]);  // the root is earlier: already kept
     }
+    joined_of_label_[i] = index_[r];
   }
   stats_.joined = static_cast<std::size_t>(n - kept);
   components_.resize(kept);
@@ -379,6 +383,7 @@ std::size_t MarkerExtractor::mergePass(double d) {
   std::vector<Merged>& out = merged_next_;
   out.clear();
   index_.assign(n, -1);
+  entry_to_merged_.resize(n);
   for (int i = 0; i < n; ++i) {
     const int r = findRoot(parent_, i);
     if (index_[r] < 0) {
@@ -389,7 +394,9 @@ std::size_t MarkerExtractor::mergePass(double d) {
       out[index_[r]].changed = true;
       addSums(out[index_[r]].sums, items[i].sums);
     }
+    entry_to_merged_[i] = index_[r];
   }
+  for (std::int32_t& m : merged_of_joined_) m = entry_to_merged_[m];
   for (auto& m : out)
     if (m.changed) measure(m);
   items.swap(out);
@@ -418,7 +425,7 @@ constexpr int kRowSmoothing = 2;
 
 }  // namespace
 
-void MarkerExtractor::gatherPixels(const cv::Mat& image, PixelFormat format, const Merged& m) {
+void MarkerExtractor::gatherPixels(const cv::Mat& image, PixelFormat format, const Merged& m, std::int32_t merged_index) {
   const ChannelOrder order = channelOrderOf(format);
   const int channels = channelsOf(format);
   const int threshold = thresholdLevel();
@@ -431,14 +438,19 @@ void MarkerExtractor::gatherPixels(const cv::Mat& image, PixelFormat format, con
   const int y0 = std::max(0, static_cast<int>(std::floor(m.y - 2.0 * sd_y - 2.0)));
   const int y1 = std::min(image.rows - 1, static_cast<int>(std::ceil(m.y + 2.0 * sd_y + 2.0)));
   blob_pixels_.clear();
+  // Only the blob's own runs: a same-class marker beside the row is a blob of its own, and its
+  // pixels would make a peak (a second blob on it) or pull the row's end centre.
   for (int y = y0; y <= y1; ++y) {
     const std::uint8_t* row = image.ptr<std::uint8_t>(y);
-    for (int x = x0; x <= x1; ++x) {
-      const std::uint8_t* p = row + x * channels;
-      const unsigned r = p[order.r], g = p[order.g], b = p[order.b];
-      const int intensity = static_cast<int>(std::max(r, std::max(g, b)));
-      if (intensity < threshold || lookup_.classify(r, g, b) != m.sums.colour_class) continue;
-      blob_pixels_.push_back({static_cast<float>(x), static_cast<float>(y), static_cast<float>(intensity - threshold + 1)});
+    const auto begin = runs_.begin() + row_runs_[y], end = runs_.begin() + row_runs_[y + 1];
+    for (auto run = std::partition_point(begin, end, [x0](const Run& r) { return r.end <= x0; });
+         run != end && run->begin <= x1; ++run) {
+      if (merged_of_joined_[joined_of_label_[run->label >> 8]] != merged_index) continue;
+      for (int x = std::max(run->begin, x0), stop = std::min(run->end, x1 + 1); x < stop; ++x) {
+        const std::uint8_t* p = row + x * channels;
+        const int intensity = static_cast<int>(std::max(p[order.r], std::max(p[order.g], p[order.b])));
+        blob_pixels_.push_back({static_cast<float>(x), static_cast<float>(y), static_cast<float>(intensity - threshold + 1)});
+      }
     }
   }
 }
@@ -522,6 +534,8 @@ int MarkerExtractor::splitRow(const Merged& m, double angle, std::vector<double>
 void MarkerExtractor::mergeAndMeasure(const cv::Mat& image, PixelFormat format, BlobFrame& out) {
   std::vector<Merged>& items = merged_;
   items.resize(components_.size());
+  merged_of_joined_.resize(components_.size());
+  std::iota(merged_of_joined_.begin(), merged_of_joined_.end(), 0);
   for (size_t i = 0; i < components_.size(); ++i) {
     items[i].sums = components_[i];
     items[i].changed = true;
@@ -539,6 +553,7 @@ void MarkerExtractor::mergeAndMeasure(const cv::Mat& image, PixelFormat format, 
   out.blobs.clear();
   out.blobs.reserve(items.size());
   for (const Merged& m : items) {
+    const auto merged_index = static_cast<std::int32_t>(&m - items.data());
     if (m.sums.area < params_.min_area) {
       ++stats_.dropped_small;
       continue;
@@ -569,7 +584,7 @@ void MarkerExtractor::mergeAndMeasure(const cv::Mat& image, PixelFormat format, 
       const TwoDiscShape shape = twoDiscShapeOf(m.sums, true);
       // Long enough for three touching markers? Then the pixels tell how many lie in the row.
       if (shape.separation >= 2.0 * params_.split_distance) {
-        gatherPixels(image, format, m);
+        gatherPixels(image, format, m, merged_index);
         const int k = splitRow(m, shape.angle, &row_centres_, &row_areas_);
         if (k >= 3) {
           bool inside = true;

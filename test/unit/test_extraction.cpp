@@ -317,6 +317,37 @@ TEST(MarkerExtractor, RowsOfOverlappingSameClassDiscsAreSplitIntoEach) {
       }
 }
 
+// A marker of the same class beside a row, apart from it but inside the window the row's pixels
+// are looked at again in, is a blob of its own: the row's split must not count it as one more
+// peak (a second blob on that marker) or pull the row's end towards it.
+TEST(MarkerExtractor, ASameClassMarkerBesideARowIsNotSplitFromTheRow) {
+  MarkerExtractor ex(testClasses(), testRig(), ExtractionParams());
+  for (const double side : {-1.0, 1.0})
+    for (const double angle : {0.0, 0.4, 1.5708, 2.4}) {
+      cv::Mat img = background();
+      const double ux = std::cos(angle), uy = std::sin(angle), nx = -uy, ny = ux;
+      std::vector<Disc> discs;
+      for (int j = 0; j < 3; ++j) {
+        const double t = 3.4 * (j - 1);
+        discs.push_back({300.3 + t * ux, 200.2 + t * uy, 2.0, 1, 230.0});
+      }
+      // Beyond the row's end along it and to one side: 6 px from the end marker, no pixel touching.
+      const double along = 3.4 + 3.3, across = 5.0 * side;
+      discs.push_back({300.3 + along * ux + across * nx, 200.2 + along * uy + across * ny, 2.0, 1, 230.0});
+      for (const auto& d : discs) drawDisc(img, d);
+      BlobFrame out;
+      ex.extract(img, PixelFormat::Bgr8, out);
+      EXPECT_EQ(out.blobs.size(), discs.size()) << side << " " << angle;
+      const MatchResult m = match(discs, out, 1.0);
+      EXPECT_EQ(m.found, 4) << side << " " << angle;
+      EXPECT_LT(m.rms, 0.5) << side << " " << angle;
+      for (std::size_t i = 0; i < out.blobs.size(); ++i)
+        for (std::size_t j = i + 1; j < out.blobs.size(); ++j)
+          EXPECT_GT(std::hypot(out.blobs[i].x - out.blobs[j].x, out.blobs[i].y - out.blobs[j].y), 2.0)
+              << side << " " << angle << ": blobs " << i << " and " << j;
+    }
+}
+
 // A single marker seen obliquely is an ellipse; however thin, its second moments look like two
 // discs less than half its diameter apart, under the split distance: it stays one blob.
 TEST(MarkerExtractor, ForeshortenedSingleDiscsAreNotSplit) {

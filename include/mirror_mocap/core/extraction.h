@@ -122,9 +122,9 @@ class MarkerExtractor {
   struct BlobPixel {
     float x, y, w;  // position, weight
   };
-  // The bright pixels of a blob's class around it (a window from its second moments) into
-  // blob_pixels_: a second look at the few blobs that may hold more than one marker.
-  void gatherPixels(const cv::Mat& image, PixelFormat format, const Merged& m);
+  // The pixels of merged blob `merged_index` (m) into blob_pixels_, from its runs within a window
+  // of its second moments: a second look at the few blobs that may hold more than one marker.
+  void gatherPixels(const cv::Mat& image, PixelFormat format, const Merged& m, std::int32_t merged_index);
   // Peaks of blob_pixels_' weights along the major axis: the markers of a row (>= 3), or fewer
   // than 3 when the profile shows no row. Fills `centres` (pixels) and `areas`.
   int splitRow(const Merged& m, double angle, std::vector<double>* centres, std::vector<float>* areas);
@@ -143,7 +143,10 @@ class MarkerExtractor {
     std::int32_t begin, end;  // columns [begin, end)
     std::int32_t label;       // id * 256 + class, as in the row buffers
   };
-  std::vector<Run> runs_a_, runs_b_;  // the runs of the previous and current row
+  std::vector<Run> runs_;               // every run of the frame, row by row
+  std::vector<std::int32_t> row_runs_;  // row y's runs start at row_runs_[y]; one more for the end
+  // Which blob a run's pixels ended in: PCCL label id -> joined component -> merged entry.
+  std::vector<std::int32_t> joined_of_label_, merged_of_joined_, entry_to_merged_;
   // Merging scratch, kept between frames.
   std::vector<Merged> merged_, merged_next_;
   std::vector<MergeKey> keys_, keys_by_row_;
