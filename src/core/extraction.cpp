@@ -383,7 +383,6 @@ std::size_t MarkerExtractor::mergePass(double d) {
   std::vector<Merged>& out = merged_next_;
   out.clear();
   index_.assign(n, -1);
-  entry_to_merged_.resize(n);
   for (int i = 0; i < n; ++i) {
     const int r = findRoot(parent_, i);
     if (index_[r] < 0) {
@@ -394,9 +393,9 @@ std::size_t MarkerExtractor::mergePass(double d) {
       out[index_[r]].changed = true;
       addSums(out[index_[r]].sums, items[i].sums);
     }
-    entry_to_merged_[i] = index_[r];
   }
-  for (std::int32_t& m : merged_of_joined_) m = entry_to_merged_[m];
+  // Each joined component's entry now lies in the merged entry of its root.
+  for (std::int32_t& m : merged_of_joined_) m = index_[findRoot(parent_, m)];
   for (auto& m : out)
     if (m.changed) measure(m);
   items.swap(out);

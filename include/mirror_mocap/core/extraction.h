@@ -146,7 +146,7 @@ class MarkerExtractor {
   std::vector<Run> runs_;               // every run of the frame, row by row
   std::vector<std::int32_t> row_runs_;  // row y's runs start at row_runs_[y]; one more for the end
   // Which blob a run's pixels ended in: PCCL label id -> joined component -> merged entry.
-  std::vector<std::int32_t> joined_of_label_, merged_of_joined_, entry_to_merged_;
+  std::vector<std::int32_t> joined_of_label_, merged_of_joined_;
   // Merging scratch, kept between frames.
   std::vector<Merged> merged_, merged_next_;
   std::vector<MergeKey> keys_, keys_by_row_;
