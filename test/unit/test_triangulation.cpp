@@ -419,6 +419,23 @@ std::set<PairKey> pairKeys(const CandidateFrame& frame) {
   for (const Candidate& c : frame.candidates) keys.insert({c.frontal_blob, c.left_blob, c.right_blob});
   return keys;
 }
+
+// The markers' camera-frame positions in `frame`, each moved by `offset` (a prior off in depth or
+// from an earlier time).
+std::vector<Eigen::Vector3d> markerPositions(const SyntheticFrame& frame,
+                                             const Eigen::Vector3d& offset = Eigen::Vector3d::Zero()) {
+  std::vector<Eigen::Vector3d> positions;
+  for (const auto& m : frame.markers) positions.push_back(m.position + offset);
+  return positions;
+}
+
+// The first frame of a synthetic face of 300 markers (seed `seed`), its blobs stamped at 10 s.
+SyntheticFrame gateTestFrame(const RigConfig& rig, std::uint32_t seed) {
+  SyntheticFace face(rig, 300, seed);
+  SyntheticFrame frame = face.frame(0, 0.1);
+  frame.blobs.stamp = 10.0;
+  return frame;
+}
 }  // namespace
 
 // With the true marker positions as the prior, the gate keeps every pair the ungated search finds
@@ -436,8 +453,7 @@ TEST(TriangulationDepthGate, KeepsTruePairsAndDropsOthers) {
   for (std::uint32_t f = 0; f < 5; ++f) {
     SyntheticFrame frame = face.frame(f, 0.1);
     frame.blobs.stamp = 1.0 + f;
-    std::vector<Eigen::Vector3d> prior;
-    for (const auto& m : frame.markers) prior.push_back(m.position);
+    const std::vector<Eigen::Vector3d> prior = markerPositions(frame);
     gated.setDepthPrior(prior, frame.blobs.stamp - 0.033);
     CandidateFrame a, b;
     ungated.triangulate(frame.blobs, a);
@@ -486,11 +502,8 @@ TEST(TriangulationDepthGate, KeepsTruePairsAndDropsOthers) {
 // loop back in time), an empty or all-NaN one, and blobs far from every prior point are not gated.
 TEST(TriangulationDepthGate, AppliesOnlyToRecentPriorsAndNearbyBlobs) {
   const RigConfig rig = loadRig(kRig);
-  SyntheticFace face(rig, 300, 5);
-  SyntheticFrame frame = face.frame(0, 0.1);
-  frame.blobs.stamp = 10.0;
-  std::vector<Eigen::Vector3d> prior;
-  for (const auto& m : frame.markers) prior.push_back(m.position);
+  const SyntheticFrame frame = gateTestFrame(rig, 5);
+  const std::vector<Eigen::Vector3d> prior = markerPositions(frame);
   CandidateTriangulator t(rig);
   CandidateFrame out;
   const double max_age = t.options().depth_gate_max_age;
@@ -565,16 +578,11 @@ KeptPairs keptTruePairs(CandidateTriangulator& gated, const SyntheticFrame& fram
 // depths in a gate cell span more than on a face).
 TEST(TriangulationDepthGate, MovingPriorIsMovedToTheFrame) {
   const RigConfig rig = loadRig(kRig);
-  SyntheticFace face(rig, 300, 17);
-  SyntheticFrame frame = face.frame(0, 0.1);
-  frame.blobs.stamp = 10.0;
+  const SyntheticFrame frame = gateTestFrame(rig, 17);
   const double dt = 0.1;
   const Eigen::Vector3d velocity(0.0, 0.0, 0.5);
-  std::vector<Eigen::Vector3d> before, velocities;
-  for (const auto& m : frame.markers) {
-    before.push_back(m.position - dt * velocity);
-    velocities.push_back(velocity);
-  }
+  const std::vector<Eigen::Vector3d> before = markerPositions(frame, -dt * velocity);
+  const std::vector<Eigen::Vector3d> velocities(before.size(), velocity);
   CandidateTriangulator t(rig);
   const TriangulationOptions& o = t.options();
   const double allowance = o.depth_gate_margin + o.depth_gate_face_speed * dt;
@@ -605,11 +613,8 @@ TEST(TriangulationDepthGate, MovingPriorIsMovedToTheFrame) {
 // depth loses most true pairs one frame later, and keeps them all after a gap of 0.19 s.
 TEST(TriangulationDepthGate, AllowanceGrowsWithTheTimeSinceThePrior) {
   const RigConfig rig = loadRig(kRig);
-  SyntheticFace face(rig, 300, 19);
-  SyntheticFrame frame = face.frame(0, 0.1);
-  frame.blobs.stamp = 10.0;
-  std::vector<Eigen::Vector3d> off;
-  for (const auto& m : frame.markers) off.push_back(m.position + Eigen::Vector3d(0.0, 0.0, 0.03));
+  const SyntheticFrame frame = gateTestFrame(rig, 19);
+  const std::vector<Eigen::Vector3d> off = markerPositions(frame, Eigen::Vector3d(0.0, 0.0, 0.03));
   CandidateTriangulator t(rig);
   const TriangulationOptions& o = t.options();
   const double gap = 0.19;
@@ -634,14 +639,9 @@ TEST(TriangulationDepthGate, AllowanceGrowsWithTheTimeSinceThePrior) {
 // prior 30 mm off, they bring every true pair back.
 TEST(TriangulationDepthGate, WideningPointsOnlyWidenBoundedDepths) {
   const RigConfig rig = loadRig(kRig);
-  SyntheticFace face(rig, 300, 23);
-  SyntheticFrame frame = face.frame(0, 0.1);
-  frame.blobs.stamp = 10.0;
-  std::vector<Eigen::Vector3d> truth, off;
-  for (const auto& m : frame.markers) {
-    truth.push_back(m.position);
-    off.push_back(m.position + Eigen::Vector3d(0.0, 0.0, 0.03));
-  }
+  const SyntheticFrame frame = gateTestFrame(rig, 23);
+  const std::vector<Eigen::Vector3d> truth = markerPositions(frame);
+  const std::vector<Eigen::Vector3d> off = markerPositions(frame, Eigen::Vector3d(0.0, 0.0, 0.03));
   CandidateTriangulator t(rig);
   t.setDepthPrior(truth, {}, 9.97, 0);
   EXPECT_FALSE(t.hasDepthPrior());
