@@ -92,6 +92,7 @@ void validateTrackerParams(const TrackerParams& p) {
   require(std::isfinite(p.measurement_sigma) && p.measurement_sigma > 0.0, "measurement_sigma", "must be > 0 (metres)");
   require(std::isfinite(p.nominal_dt) && p.nominal_dt > 0.0, "nominal_dt", "must be > 0 (seconds)");
   require(std::isfinite(p.max_dt) && p.max_dt > 0.0, "max_dt", "must be > 0 (seconds)");
+  require(p.estimate_refinements >= 0 && p.estimate_refinements <= 10, "estimate_refinements", "must be in 0..10");
   require(std::isfinite(p.reference_spacing) && p.reference_spacing >= 0.0, "reference_spacing",
           "must be >= 0 (metres; 0: radii as given)");
 }
@@ -692,6 +693,21 @@ MarkerFrame MarkerTracker::process(const CandidateFrame& frame) {
       if (!any && (relaxed || !waiting)) break;
       // Where nothing could be estimated from two known neighbours, one will do.
       relaxed = !any;
+    }
+    // A marker filled in an early pass leant on the neighbours known then, on its region's border
+    // side; estimated again from all its known neighbours at once (eq. 9, similar ones first), it
+    // hears those filled after it too. Few rounds: converged, a hole that moves more than its
+    // border (the chin of an opening jaw) would be flattened to the border's motion.
+    const int refinements = stats_.estimation_passes > 0 ? params_.estimate_refinements : 0;
+    for (int round = 0; round < refinements; ++round) {
+      refined_motion_ = motion_;
+      for (std::size_t i = 0; i < n; ++i) {
+        if (!estimated_[i]) continue;
+        Eigen::Vector3d v;
+        if (model_.estimate(i, EstimationMethod::InverseDistance, refined_motion_, known, preferred_[i], &v, nullptr)) {
+          motion_[i] = v;
+        }
+      }
     }
   }
 

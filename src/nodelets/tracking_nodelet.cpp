@@ -64,6 +64,7 @@ class TrackingNodelet : public nodelet::Nodelet {
     pnh.param("search_radius", p.search_radius, p.search_radius);
     pnh.param("reference_spacing", p.reference_spacing, p.reference_spacing);
     pnh.param("estimation", estimation, estimation);
+    pnh.param("estimate_refinements", p.estimate_refinements, p.estimate_refinements);
     pnh.param("rectification", p.rectification, p.rectification);
     pnh.param("head_marker_tolerance", p.head_marker_tolerance, p.head_marker_tolerance);
     pnh.param("process_noise", p.process_noise, p.process_noise);

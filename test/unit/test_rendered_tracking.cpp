@@ -32,8 +32,8 @@ PipelineConfig renderedConfig() {
 
 // The goals are 0 identity swaps (a marker nearer another marker's truth for more than 3 frames,
 // as core::evaluation and the rostests count them) and RMS <= 0.5 mm for TRACKED markers: met in
-// the camera frame (0.489 mm); in the head frame, which adds the head pose's error, the clip gives
-// 0.551 mm (README "Rendered footage"), held against regressions.
+// the camera frame (0.491 mm); in the head frame, which adds the head pose's error, the clip gives
+// 0.553 mm (README "Rendered footage"), held against regressions.
 TEST(RenderedTracking, TruthLayoutTracksEveryMarkerEveryFrame) {
   const rt::Truth& t = rt::truth();
   ASSERT_EQ(rt::frames().size(), t.frames.size());

@@ -3,6 +3,7 @@
 // and whole clips with identity, error and the rectification-off baseline.
 #include <gtest/gtest.h>
 
+#include <cmath>
 #include <cstdio>
 #include <stdexcept>
 
@@ -196,6 +197,9 @@ TEST(TrackerParamsValidation, BadValuesNameTheParameter) {
   p = TrackerParams();
   p.reference_spacing = -0.001;
   expectNamed(p, "reference_spacing");
+  p = TrackerParams();
+  p.estimate_refinements = -1;
+  expectNamed(p, "estimate_refinements");
   EXPECT_THROW(MarkerTracker(MarkerLayout(), TrackerParams()), std::invalid_argument);
 }
 
@@ -236,6 +240,44 @@ TEST(MarkerTracker, MissingMarkerIsEstimatedFromNeighboursAndKeepsFollowing) {
     EXPECT_LT(out.markers[missing].quality, 0.5f);
     EXPECT_EQ(out.num_estimated, 1u);
   }
+}
+
+// A 3x3 hole in a face whose motion grows linearly across it. The passes fill the hole's ring from
+// the tracked markers outside it, all on one side of each ring marker, so the ring takes the
+// outside's motion and the centre the ring's; estimated again from the whole filled neighbourhood
+// (tracked and estimated), the hole comes nearer the linear field. Twelve neighbours: the 8, 11.3
+// and 16 mm rings of the grid, symmetric about every marker of the hole.
+TEST(MarkerTracker, EstimatesOfAHoleAreRefinedFromTheirWholeNeighbourhood) {
+  const MarkerLayout layout = gridLayout();
+  std::vector<int> hole;
+  for (int r = 2; r <= 4; ++r) {
+    for (int c = 2; c <= 4; ++c) hole.push_back(3 + 7 * r + c);
+  }
+  auto holeRms = [&](int refinements) {
+    TrackerParams params;
+    params.neighbours.max_neighbours = 12;
+    params.estimate_refinements = refinements;
+    MarkerTracker tracker(layout, params);
+    double sq = 0.0;
+    for (int f = 0; f < 30; ++f) {
+      // z motion = gradient * x, the gradient growing to 0.1 (3.2 mm at the grid's sides).
+      const double gradient = 0.1 * f / 29.0;
+      std::vector<Eigen::Vector3d> truth = neutral(layout);
+      for (std::size_t i = 3; i < truth.size(); ++i) truth[i].z() += gradient * truth[i].x();
+      const MarkerFrame out = tracker.process(perfectCandidates(layout, truth, f * kFrame, hole));
+      if (f < 29) continue;
+      for (const int i : hole) {
+        EXPECT_EQ(out.markers[i].status, MarkerStatus::Estimated) << i;
+        sq += (out.markers[i].position - truth[i]).squaredNorm();
+      }
+    }
+    return std::sqrt(sq / hole.size());
+  };
+  const double passes_only = holeRms(0), refined = holeRms(2);
+  std::printf("[ hole ] 3x3 hole in a linear motion field: estimate RMS %.3f mm after the passes, %.3f mm refined twice\n",
+              1e3 * passes_only, 1e3 * refined);
+  EXPECT_GT(passes_only, 0.0002);  // the passes leave the ring on its tracked side's motion
+  EXPECT_LT(refined, 0.6 * passes_only);
 }
 
 TEST(MarkerTracker, StatsCountTheWorkOfTheFrame) {

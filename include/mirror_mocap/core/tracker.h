@@ -39,6 +39,9 @@ struct TrackerParams {
   double jf_threshold = 2.5;       // eq. 7: JF above it = invalid tracking
   double search_radius = 0.005;    // association gate around the prediction, metres
   EstimationMethod estimation = EstimationMethod::InverseDistance;
+  // After a frame's estimation passes, every estimated marker is estimated again this many times
+  // from all its known neighbours (tracked and estimated) at once, with eq. 9. 0: off.
+  int estimate_refinements = 2;
   // Off: plain nearest-candidate Kalman tracking (no JF test, no conflict resolution, missing
   // markers coast on their prediction) - the baseline that shows what rectification buys.
   bool rectification = true;
@@ -171,6 +174,7 @@ class MarkerTracker {
   std::vector<double> estimate_support_;
   std::vector<std::uint8_t> estimated_;
   std::vector<std::uint8_t> next_known_;
+  std::vector<Eigen::Vector3d> refined_motion_;  // the motions a refinement round reads
   std::vector<std::uint8_t> reliable_;      // prediction from last frame's tracking: own gate
   std::vector<Eigen::Vector3d> reprediction_;  // from this frame's tracked neighbours
   std::vector<std::uint8_t> repredicted_;
