@@ -454,6 +454,46 @@ void MarkerExtractor::gatherPixels(const cv::Mat& image, PixelFormat format, con
   }
 }
 
+// Two touching markers, equal or not (one more face-on, better lit or less covered than the
+// other): as a mixture of two equally wide markers with weights p and 1 - p a distance d apart
+// along the axis, the blob's variance along the axis exceeds its variance across by p(1-p) d^2,
+// and its third central moment along the axis is p(1-p)(2p-1) d^3. The parts lie at -(1-p) d and
+// p d from the centroid; equal halves give the symmetric split. From the pixels, read again only
+// for the blobs split: third-moment sums over the image's coordinates would overflow or cancel.
+bool MarkerExtractor::splitPair(const Merged& m, double angle, double centres[4]) const {
+  // One pass about the centroid of the blob's sums (the pixels' own, unless the window cut a far
+  // rim pixel): raw moments about a point so near do not cancel.
+  const double ux = std::cos(angle), uy = std::sin(angle);
+  double w = 0.0, st = 0.0, stt = 0.0, sttt = 0.0, sn = 0.0, snn = 0.0;
+  for (const BlobPixel& p : blob_pixels_) {
+    const double t = (p.x - m.x) * ux + (p.y - m.y) * uy, n = (p.y - m.y) * ux - (p.x - m.x) * uy;
+    const double wt = p.w * t;
+    w += p.w;
+    st += wt;
+    stt += wt * t;
+    sttt += wt * t * t;
+    sn += p.w * n;
+    snn += p.w * n * n;
+  }
+  if (!(w > 0.0)) return false;
+  const double mt = st / w, mn = sn / w;
+  const double along = stt / w - mt * mt, across = snn / w - mn * mn;
+  const double third = sttt / w - 3.0 * mt * (stt / w) + 2.0 * mt * mt * mt;
+  const double cx = m.x + mt * ux - mn * uy, cy = m.y + mt * uy + mn * ux;
+  const double spread = along - across;  // p(1-p) d^2
+  if (!(spread > 0.0)) return false;
+  // p(1-p) = q from (2p-1)^2 = 1 - 4q: third^2 / spread^3 = (1 - 4q) / q. A pair more unequal
+  // than 1 : 9 is not taken for one (a disc and a fragment, a marker and a rim).
+  const double q = std::max(0.09, 1.0 / (third * third / (spread * spread * spread) + 4.0));
+  const double d = std::sqrt(spread / q);
+  const double p = std::clamp(0.5 * (1.0 + third / (q * d * d * d)), 0.1, 0.9);
+  centres[0] = cx - (1.0 - p) * d * ux;
+  centres[1] = cy - (1.0 - p) * d * uy;
+  centres[2] = cx + p * d * ux;
+  centres[3] = cy + p * d * uy;
+  return true;
+}
+
 int MarkerExtractor::splitRow(const Merged& m, double angle, std::vector<double>* centres, std::vector<float>* areas) {
   const double ux = std::cos(angle), uy = std::sin(angle);
   along_.resize(blob_pixels_.size());
@@ -601,14 +641,22 @@ void MarkerExtractor::mergeAndMeasure(const cv::Mat& image, PixelFormat format, 
           }
         }
       }
-      const double dx = 0.5 * shape.separation * std::cos(shape.angle);
-      const double dy = 0.5 * shape.separation * std::sin(shape.angle);
+      if (shape.separation < 2.0 * params_.split_distance) gatherPixels(image, format, m, merged_index);
+      double centres[4];
+      if (!splitPair(m, shape.angle, centres)) {  // no pixels or no elongation seen in them: symmetric
+        const double dx = 0.5 * shape.separation * std::cos(shape.angle);
+        const double dy = 0.5 * shape.separation * std::sin(shape.angle);
+        centres[0] = b.x - dx;
+        centres[1] = b.y - dy;
+        centres[2] = b.x + dx;
+        centres[3] = b.y + dy;
+      }
       Blob first = b, second = b;
       first.area = second.area = 0.5f * b.area;
-      first.x -= dx;
-      first.y -= dy;
-      second.x += dx;
-      second.y += dy;
+      first.x = centres[0];
+      first.y = centres[1];
+      second.x = centres[2];
+      second.y = centres[3];
       if (liesInBlobView(first.x, first.y) && liesInBlobView(second.x, second.y)) {
         out.blobs.push_back(first);
         out.blobs.push_back(second);

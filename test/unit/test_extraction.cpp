@@ -292,6 +292,37 @@ TEST(MarkerExtractor, OverlappingSameClassDiscsAreSplit) {
   }
 }
 
+// Two overlapping markers of unequal brightness (one more face-on or better lit): the blob's
+// weighted centroid lies nearer the brighter one, but each part is placed on its own marker.
+TEST(MarkerExtractor, UnequalOverlappingDiscsAreSplitAtTheirOwnCentres) {
+  MarkerExtractor ex(testClasses(), testRig(), ExtractionParams());
+  double worst = 0.0, sum_squares = 0.0;
+  int parts = 0;
+  for (const double dimmer : {160.0, 120.0})
+    for (const double separation : {3.3, 3.8, 4.4})
+      for (const double angle : {0.0, 0.7, 1.5708, 2.4}) {
+        cv::Mat img = background();
+        const double dx = 0.5 * separation * std::cos(angle), dy = 0.5 * separation * std::sin(angle);
+        const std::vector<Disc> discs = {{300.3 - dx, 200.2 - dy, 2.2, 3, 240.0}, {300.3 + dx, 200.2 + dy, 2.2, 3, dimmer}};
+        for (const auto& d : discs) drawDisc(img, d);
+        BlobFrame out;
+        ex.extract(img, PixelFormat::Bgr8, out);
+        ASSERT_EQ(out.blobs.size(), 2u) << dimmer << " " << separation << " " << angle;
+        for (const Disc& d : discs) {
+          double nearest = 1e9;
+          for (const Blob& b : out.blobs) nearest = std::min(nearest, std::hypot(b.x - d.x, b.y - d.y));
+          worst = std::max(worst, nearest);
+          sum_squares += nearest * nearest;
+          ++parts;
+        }
+      }
+  const double rms = std::sqrt(sum_squares / parts);
+  std::printf("[extraction] unequal overlapping pairs: part error RMS %.3f px, worst %.3f px\n", rms, worst);
+  // Split at the midpoint: 0.80 px RMS, worst 1.45 px.
+  EXPECT_LT(rms, 0.3);
+  EXPECT_LT(worst, 0.5);
+}
+
 // At the face's silhouette, neighbours of one class overlap in a row, foreshortened or not: the
 // blob's pixel profile along its axis shows each, and it is split into as many.
 TEST(MarkerExtractor, RowsOfOverlappingSameClassDiscsAreSplitIntoEach) {

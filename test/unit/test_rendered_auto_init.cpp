@@ -9,6 +9,7 @@
 #include <map>
 
 #include "mirror_mocap/core/auto_init.h"
+#include "mirror_mocap/core/neighbour_model.h"
 #include "mirror_mocap/core/pipeline.h"
 #include "rendered_truth.h"
 
@@ -91,8 +92,16 @@ TEST(RenderedAutoInit, FindsMarkersWithoutALayoutAndTracksThem) {
   // (head frame: R_k^T (X_k - t_k)). A swap: nearer another true marker than its own for more than
   // 3 frames in a row.
   MarkerTracker tracker(found, TrackerParams{});
-  long tracked = 0, estimated = 0, swaps = 0;
-  double sq_tracked = 0.0, sq_estimated = 0.0;
+  // A found marker with fewer than 4 found markers within the neighbourhood radius ε (a hole of
+  // the found layout around it) is estimated from its 4 nearest, however far: its estimates are
+  // counted apart.
+  std::vector<bool> thin(found.markers.size(), false);
+  for (std::size_t q = 0; q < tracker.internalOrder().size(); ++q) {
+    const std::vector<Neighbour>& list = tracker.neighbourModel().neighbours(q);
+    thin[tracker.internalOrder()[q]] = !list.empty() && list.back().distance > tracker.params().neighbours.radius;
+  }
+  long tracked = 0, estimated = 0, swaps = 0, estimated_thin = 0;
+  double sq_tracked = 0.0, sq_estimated = 0.0, sq_estimated_thin = 0.0;
   std::map<std::size_t, int> nearer_run;
   for (; k < t.frames.size(); ++k) {
     const PipelineFrame& f = pipeline.process(rt::frames()[k], PixelFormat::Bgr8, t.frames[k].t, k);
@@ -116,6 +125,9 @@ TEST(RenderedAutoInit, FindsMarkersWithoutALayoutAndTracksThem) {
       if (m.status == MarkerStatus::Tracked) {
         ++tracked;
         sq_tracked += e * e;
+      } else if (thin[i]) {
+        ++estimated_thin;
+        sq_estimated_thin += e * e;
       } else {
         ++estimated;
         sq_estimated += e * e;
@@ -124,24 +136,33 @@ TEST(RenderedAutoInit, FindsMarkersWithoutALayoutAndTracksThem) {
   }
   const double rms_tracked = 1e3 * std::sqrt(sq_tracked / std::max(1L, tracked));
   const double rms_estimated = 1e3 * std::sqrt(sq_estimated / std::max(1L, estimated));
+  const double rms_estimated_thin = 1e3 * std::sqrt(sq_estimated_thin / std::max(1L, estimated_thin));
+  const double rms_estimated_all =
+      1e3 * std::sqrt((sq_estimated + sq_estimated_thin) / std::max(1L, estimated + estimated_thin));
   std::printf(
       "[ rendered ] automatic initialisation over %zu frames: %zu clusters, %zu facial markers found: %zu of %zu true "
       "markers recovered (%zu seen in >= 80 %% of the frames; layout RMS %.3f mm), %zu ghosts; rejected: support %zu spread %zu duplicate %zu | tracking "
-      "%zu frames: tracked %ld (RMS %.3f mm), estimated %ld (RMS %.3f mm), identity swaps %ld\n",
+      "%zu frames: tracked %ld (RMS %.3f mm), estimated %ld (RMS %.3f mm; %ld of markers with fewer than 4 found "
+      "markers within %.0f mm, RMS %.3f mm; all %.3f mm), identity swaps %ld\n",
       stats.frames, stats.clusters, facial_found, recovered, facial_true, recoverable,
       1e3 * std::sqrt(sq_layout / std::max<std::size_t>(1, recovered)), ghosts, stats.rejected_support,
       stats.rejected_spread, stats.rejected_duplicate, t.frames.size() - params.frames, tracked, rms_tracked,
-      estimated, rms_estimated, swaps);
+      estimated, rms_estimated, estimated_thin, 1e3 * tracker.params().neighbours.radius, rms_estimated_thin,
+      rms_estimated_all, swaps);
   EXPECT_EQ(stats.head_markers, 7u);
   // The clip's face is not neutral at the start (its jaw already moves), so markers that move more
   // than the cluster radius over the 2 s split into weak clusters and are not found. Bounds that
-  // hold today's figures (README "Rendered footage": 177 recovered, 8 ghosts, 0 swaps, 0.51 mm)
-  // against regressions; the markers found track as well as with the truth's layout.
+  // hold today's figures (README "Rendered footage": 190 recovered, 7 ghosts, 0 swaps, TRACKED
+  // 0.485 mm, ESTIMATED 1.40 mm with a full neighbourhood) against regressions; the markers found
+  // track as well as with the truth's layout. In the found layout's holes the estimates are
+  // poorer (4.8 mm RMS): the chin's tip moves 17 mm with the jaw, and the found markers nearest
+  // to it, a ghost 18 mm away and three markers 36-39 mm away, move 6-8 mm.
   EXPECT_GE(recovered, 160u);
   EXPECT_LE(ghosts, 12u);
   EXPECT_LE(swaps, 2);
   EXPECT_LE(rms_tracked, 0.65);
   EXPECT_LE(rms_estimated, 2.0);
+  EXPECT_LE(rms_estimated_thin, 8.0);
 }
 
 }  // namespace

@@ -128,6 +128,9 @@ class MarkerExtractor {
   // Peaks of blob_pixels_' weights along the major axis: the markers of a row (>= 3), or fewer
   // than 3 when the profile shows no row. Fills `centres` (pixels) and `areas`.
   int splitRow(const Merged& m, double angle, std::vector<double>* centres, std::vector<float>* areas);
+  // The centres (x, y, x, y pixels) of the two touching markers of blob_pixels_ along `angle`, from
+  // the pixels' moments (see extraction.cpp); false when the pixels show no pair.
+  bool splitPair(const Merged& m, double angle, double centres[4]) const;
 
   std::vector<ColourClass> classes_;
   ColourLookup lookup_;
