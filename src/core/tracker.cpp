@@ -174,6 +174,7 @@ MarkerTracker::MarkerTracker(const MarkerLayout& layout, const TrackerParams& pa
   repredicted_.assign(n, 0);
   accepted_now_.assign(n, 0);
   preferred_.assign(n, 0u);
+  preferred_current_.assign(n, 0);
   marker_best_.resize(n);
   predicted_.resize(n);
   assigned_.resize(n);
@@ -193,6 +194,7 @@ void MarkerTracker::reset() {
   }
   std::fill(dissimilarity_.begin(), dissimilarity_.end(), 0.0f);
   std::fill(similarity_samples_.begin(), similarity_samples_.end(), 0u);
+  std::fill(preferred_current_.begin(), preferred_current_.end(), 0);
   std::fill(missing_for_.begin(), missing_for_.end(), 0u);
   std::fill(lost_for_.begin(), lost_for_.end(), 0u);
   frames_ = 0;
@@ -283,6 +285,7 @@ void MarkerTracker::updateSimilarity() {
   // are tracked: the neighbours that move like marker i, to estimate it from when it goes missing.
   for (std::size_t i = 0; i < valid_.size(); ++i) {
     if (valid_[i] && !is_head_[i]) ++similarity_samples_[i];
+    if (valid_[i]) preferred_current_[i] = 0;  // its pairs change now
   }
   for (std::size_t k = 0; k < similarity_pairs_.size(); ++k) {
     const std::array<std::uint32_t, 2>& pair = similarity_pairs_[k];
@@ -532,7 +535,11 @@ void MarkerTracker::reacquire(const CandidateFrame& frame, bool gap) {
     if (valid_[i] || is_head_[i]) continue;
     pending_.push_back(static_cast<std::uint32_t>(i));
     repredicted_[i] = 0;
-    preferred_[i] = similarity_samples_[i] >= kMinSimilaritySamples ? similarNeighbours(i) : 0u;
+    // A marker untracked since its mask was found has the same pairs' history: the same mask.
+    if (!preferred_current_[i]) {
+      preferred_[i] = similarity_samples_[i] >= kMinSimilaritySamples ? similarNeighbours(i) : 0u;
+      preferred_current_[i] = 1;
+    }
   }
   just_accepted_.clear();
   stats_.reacquiring = static_cast<std::uint32_t>(pending_.size());

@@ -180,6 +180,7 @@ class MarkerTracker {
   std::vector<std::uint8_t> repredicted_;
   std::vector<std::uint8_t> accepted_now_;
   std::vector<std::uint32_t> preferred_;    // similar-neighbour mask of each pending marker
+  std::vector<std::uint8_t> preferred_current_;  // its mask still holds (untracked since it was found)
   std::vector<std::uint32_t> pending_;      // facial markers without a valid tracking yet
   std::vector<std::uint32_t> examined_;
   std::vector<std::uint32_t> just_accepted_;
