@@ -142,12 +142,12 @@ TEST(RenderedAutoInit, FindsMarkersWithoutALayoutAndTracksThem) {
   std::printf(
       "[ rendered ] automatic initialisation over %zu frames: %zu clusters, %zu facial markers found: %zu of %zu true "
       "markers recovered (%zu seen in >= 80 %% of the frames; layout RMS %.3f mm), %zu ghosts; rejected: support %zu spread %zu duplicate %zu | tracking "
-      "%zu frames: tracked %ld (RMS %.3f mm), estimated %ld (RMS %.3f mm; %ld of markers with fewer than 4 found "
-      "markers within %.0f mm, RMS %.3f mm; all %.3f mm), identity swaps %ld\n",
+      "%zu frames: tracked %ld (RMS %.3f mm), estimated %ld (RMS %.3f mm) with at least 4 found markers within %.0f mm "
+      "and %ld (RMS %.3f mm) with fewer (all: RMS %.3f mm), identity swaps %ld\n",
       stats.frames, stats.clusters, facial_found, recovered, facial_true, recoverable,
       1e3 * std::sqrt(sq_layout / std::max<std::size_t>(1, recovered)), ghosts, stats.rejected_support,
       stats.rejected_spread, stats.rejected_duplicate, t.frames.size() - params.frames, tracked, rms_tracked,
-      estimated, rms_estimated, estimated_thin, 1e3 * tracker.params().neighbours.radius, rms_estimated_thin,
+      estimated, rms_estimated, 1e3 * tracker.params().neighbours.radius, estimated_thin, rms_estimated_thin,
       rms_estimated_all, swaps);
   EXPECT_EQ(stats.head_markers, 7u);
   // The clip's face is not neutral at the start (its jaw already moves), so markers that move more
