@@ -621,9 +621,10 @@ void MarkerExtractor::mergeAndMeasure(const cv::Mat& image, PixelFormat format, 
     if (params_.split_distance > 0.0 && separation >= params_.split_distance && m.sums.area >= 2 * params_.min_area &&
         !isInterlacedComb(m.sums, separation)) {
       const TwoDiscShape shape = twoDiscShapeOf(m.sums, true);
+      // A row or a pair: either way its own pixels place the parts.
+      gatherPixels(image, format, m, merged_index);
       // Long enough for three touching markers? Then the pixels tell how many lie in the row.
       if (shape.separation >= 2.0 * params_.split_distance) {
-        gatherPixels(image, format, m, merged_index);
         const int k = splitRow(m, shape.angle, &row_centres_, &row_areas_);
         if (k >= 3) {
           bool inside = true;
@@ -641,7 +642,6 @@ void MarkerExtractor::mergeAndMeasure(const cv::Mat& image, PixelFormat format, 
           }
         }
       }
-      if (shape.separation < 2.0 * params_.split_distance) gatherPixels(image, format, m, merged_index);
       double centres[4];
       if (!splitPair(m, shape.angle, centres)) {  // no pixels or no elongation seen in them: symmetric
         const double dx = 0.5 * shape.separation * std::cos(shape.angle);
