@@ -8,6 +8,10 @@
 #include <stdexcept>
 #include <string>
 
+#if defined(__SSE2__) && defined(__x86_64__)
+#include <emmintrin.h>
+#endif
+
 namespace mirror_mocap {
 namespace core {
 
@@ -93,13 +97,29 @@ double NeighbourModel::judge(std::size_t i, const Eigen::Vector3d& v, const std:
   // less time.
   const int m = std::max(2, static_cast<int>(params_.alpha * count + 0.5));
   const int kept = std::min(m, count);
-  int rank[kMaxNeighbours] = {};  // how many neighbours are more similar
+  // rank[u]: how many neighbours are more similar than neighbour u, the earlier one on a tie
+  // (those before u at most as far from v, those after it nearer). Each count is a reduction of
+  // its own, two comparisons at a time with SSE2, and all are counted before any is used, so that
+  // they do not wait on the branch below. Counting both sides of each comparison at once chained
+  // every count through memory.
+  int rank[kMaxNeighbours];
   for (int u = 0; u < count; ++u) {
-    for (int w = u + 1; w < count; ++w) {
-      const int w_first = distance2[w] < distance2[u];
-      rank[u] += w_first;
-      rank[w] += 1 - w_first;
-    }
+    const double du = distance2[u];
+    int r = 0;
+    int w = 0;
+#if defined(__SSE2__) && defined(__x86_64__)
+    const __m128d vu = _mm_set1_pd(du);
+    __m128i lanes = _mm_setzero_si128();  // a compare's true lane is -1
+    for (; w + 2 <= u; w += 2) lanes = _mm_sub_epi64(lanes, _mm_castpd_si128(_mm_cmple_pd(_mm_loadu_pd(distance2 + w), vu)));
+#endif
+    for (; w < u; ++w) r += distance2[w] <= du;
+    w = u + 1;
+#if defined(__SSE2__) && defined(__x86_64__)
+    for (; w + 2 <= count; w += 2) lanes = _mm_sub_epi64(lanes, _mm_castpd_si128(_mm_cmplt_pd(_mm_loadu_pd(distance2 + w), vu)));
+    r += static_cast<int>(_mm_cvtsi128_si64(lanes) + _mm_cvtsi128_si64(_mm_unpackhi_epi64(lanes, lanes)));
+#endif
+    for (; w < count; ++w) r += distance2[w] < du;
+    rank[u] = r;
   }
   Eigen::Vector3d sum = Eigen::Vector3d::Zero();
   Eigen::Vector3d sum_sq = Eigen::Vector3d::Zero();

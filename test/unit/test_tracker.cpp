@@ -3,8 +3,10 @@
 // and whole clips with identity, error and the rectification-off baseline.
 #include <gtest/gtest.h>
 
+#include <algorithm>
 #include <cmath>
 #include <cstdio>
+#include <random>
 #include <stdexcept>
 
 #include "mirror_mocap/core/marker_layout.h"
@@ -126,6 +128,48 @@ TEST(TrackerNeighbourModel, JudgementSeparatesCoherentFromOutlyingMotion) {
   std::fill(usable.begin(), usable.end(), 0);
   usable[model.neighbours(centre)[0].index] = 1;
   EXPECT_LT(model.judge(centre, Eigen::Vector3d::Zero(), motions, usable), 0.0);
+}
+
+// Ω is the α most similar usable neighbours, the earlier slot first on a tie, for every count of
+// usable neighbours (odd and even, which the paired comparisons treat apart) and with many ties
+// (motions drawn from a few values, as where a region has not moved yet).
+TEST(TrackerNeighbourModel, OmegaIsTheMostSimilarNeighboursEarlierSlotsFirstOnTies) {
+  const MarkerLayout layout = gridLayout();
+  NeighbourParams p;
+  p.radius = 0.02;
+  const NeighbourModel model(layout, p);
+  const std::size_t centre = 3 + 3 * 7 + 3;
+  const std::vector<Neighbour>& list = model.neighbours(centre);
+  ASSERT_GE(list.size(), 12u);
+  std::mt19937 rng(7);
+  int tied_cases = 0;
+  for (int trial = 0; trial < 2000; ++trial) {
+    std::vector<Eigen::Vector3d> motions(layout.markers.size(), Eigen::Vector3d::Zero());
+    std::vector<std::uint8_t> usable(layout.markers.size(), 0);
+    const int levels = 1 + trial % 4;  // 1: every motion equal
+    for (Eigen::Vector3d& m : motions) m = Eigen::Vector3d(0.001 * (rng() % levels), 0.0, 0.0);
+    for (const Neighbour& nb : list) usable[nb.index] = rng() % 4 != 0;
+    const Eigen::Vector3d v(0.0005, 0.0, 0.0);
+    // By hand: the usable slots ordered by (distance to v, slot), the first round(α n) kept.
+    std::vector<std::pair<double, int>> order;
+    for (std::size_t b = 0; b < list.size(); ++b) {
+      if (usable[list[b].index]) order.emplace_back((motions[list[b].index] - v).squaredNorm(), static_cast<int>(b));
+    }
+    std::uint32_t omega = 0;
+    const double jf = model.judge(centre, v, motions, usable, &omega);
+    if (order.size() < 2) {
+      EXPECT_LT(jf, 0.0);
+      continue;
+    }
+    std::sort(order.begin(), order.end());
+    const int n = static_cast<int>(order.size());
+    const int kept = std::min(n, std::max(2, static_cast<int>(p.alpha * n + 0.5)));
+    std::uint32_t expected = 0;
+    for (int k = 0; k < kept; ++k) expected |= 1u << order[k].second;
+    tied_cases += kept < n && order[kept - 1].first == order[kept].first;
+    ASSERT_EQ(omega, expected) << "trial " << trial << ", " << n << " usable neighbours";
+  }
+  EXPECT_GT(tied_cases, 500);  // the ties at Ω's edge were exercised
 }
 
 TEST(TrackerNeighbourModel, InverseDistanceAndRbfEstimates) {
