@@ -61,6 +61,7 @@ void MarkerExtractor::extract(const cv::Mat& image, PixelFormat format, BlobFram
                                 " channels of depth " + std::to_string(image.depth()) + ")");
   stats_ = Stats();
   image_height_ = image.rows;
+  image_width_ = image.cols;
   components_.clear();
   components_.reserve(4096);
   touching_.clear();
@@ -424,32 +425,64 @@ constexpr int kRowSmoothing = 2;
 
 }  // namespace
 
-void MarkerExtractor::gatherPixels(const cv::Mat& image, PixelFormat format, const Merged& m, std::int32_t merged_index) {
-  const ChannelOrder order = channelOrderOf(format);
-  const int channels = channelsOf(format);
-  const int threshold = thresholdLevel();
-  // Twice the standard deviation plus a disc radius holds a disc, or a row of them, whole.
+// The window of a blob that may be split: twice the standard deviation plus a disc radius holds a
+// disc, or a row of them, whole.
+MarkerExtractor::PixelWindow MarkerExtractor::splitWindow(const Merged& m) const {
   const double w = static_cast<double>(m.sums.sum_w);
   const double sd_x = std::sqrt(std::max(0.0, m.sums.sum_wxx / w - m.x * m.x));
   const double sd_y = std::sqrt(std::max(0.0, m.sums.sum_wyy / w - m.y * m.y));
-  const int x0 = std::max(0, static_cast<int>(std::floor(m.x - 2.0 * sd_x - 2.0)));
-  const int x1 = std::min(image.cols - 1, static_cast<int>(std::ceil(m.x + 2.0 * sd_x + 2.0)));
-  const int y0 = std::max(0, static_cast<int>(std::floor(m.y - 2.0 * sd_y - 2.0)));
-  const int y1 = std::min(image.rows - 1, static_cast<int>(std::ceil(m.y + 2.0 * sd_y + 2.0)));
+  PixelWindow win;
+  win.x0 = std::max(0, static_cast<int>(std::floor(m.x - 2.0 * sd_x - 2.0)));
+  win.x1 = std::min(image_width_ - 1, static_cast<int>(std::ceil(m.x + 2.0 * sd_x + 2.0)));
+  win.y0 = std::max(0, static_cast<int>(std::floor(m.y - 2.0 * sd_y - 2.0)));
+  win.y1 = std::min(image_height_ - 1, static_cast<int>(std::ceil(m.y + 2.0 * sd_y + 2.0)));
+  return win;
+}
+
+void MarkerExtractor::collectSplitRuns() {
+  // One pass over the runs of the rows some window covers, each run to its blob's list when that
+  // blob is to be looked at again: a blob's runs in row order, found without searching each row
+  // or passing the runs of the markers beside it (many, where markers crowd).
+  const int slots = static_cast<int>(split_windows_.size());
+  split_run_begin_.assign(slots + 1, 0);
+  split_runs_.clear();
+  if (slots == 0) return;
+  row_covered_.assign(image_height_, 0);
+  for (const PixelWindow& win : split_windows_) std::fill(row_covered_.begin() + win.y0, row_covered_.begin() + win.y1 + 1, 1);
+  unsorted_runs_.clear();
+  for (int y = 0; y < image_height_; ++y) {
+    if (!row_covered_[y]) continue;
+    for (std::int32_t r = row_runs_[y]; r < row_runs_[y + 1]; ++r) {
+      const std::int32_t slot = split_slot_[merged_of_joined_[joined_of_label_[runs_[r].label >> 8]]];
+      if (slot < 0) continue;
+      const PixelWindow& win = split_windows_[slot];
+      if (y < win.y0 || y > win.y1 || runs_[r].end <= win.x0 || runs_[r].begin > win.x1) continue;
+      unsorted_runs_.push_back({slot, r, y});
+      ++split_run_begin_[slot + 1];
+    }
+  }
+  for (int k = 0; k < slots; ++k) split_run_begin_[k + 1] += split_run_begin_[k];
+  split_runs_.resize(unsorted_runs_.size());
+  split_fill_.assign(split_run_begin_.begin(), split_run_begin_.end() - 1);
+  for (const SplitRun& sr : unsorted_runs_) split_runs_[split_fill_[sr.slot]++] = sr;  // stable: row order kept
+}
+
+void MarkerExtractor::gatherPixels(const cv::Mat& image, PixelFormat format, std::int32_t slot) {
+  const ChannelOrder order = channelOrderOf(format);
+  const int channels = channelsOf(format);
+  const int threshold = thresholdLevel();
+  const PixelWindow& win = split_windows_[slot];
   blob_pixels_.clear();
   // Only the blob's own runs: a same-class marker beside the row is a blob of its own, and its
   // pixels would make a peak (a second blob on it) or pull the row's end centre.
-  for (int y = y0; y <= y1; ++y) {
+  for (std::int32_t k = split_run_begin_[slot]; k < split_run_begin_[slot + 1]; ++k) {
+    const Run& run = runs_[split_runs_[k].run];
+    const int y = split_runs_[k].y;
     const std::uint8_t* row = image.ptr<std::uint8_t>(y);
-    const auto begin = runs_.begin() + row_runs_[y], end = runs_.begin() + row_runs_[y + 1];
-    for (auto run = std::partition_point(begin, end, [x0](const Run& r) { return r.end <= x0; });
-         run != end && run->begin <= x1; ++run) {
-      if (merged_of_joined_[joined_of_label_[run->label >> 8]] != merged_index) continue;
-      for (int x = std::max(run->begin, x0), stop = std::min(run->end, x1 + 1); x < stop; ++x) {
-        const std::uint8_t* p = row + x * channels;
-        const int intensity = static_cast<int>(std::max(p[order.r], std::max(p[order.g], p[order.b])));
-        blob_pixels_.push_back({static_cast<float>(x), static_cast<float>(y), static_cast<float>(intensity - threshold + 1)});
-      }
+    for (int x = std::max(run.begin, win.x0), stop = std::min(run.end, win.x1 + 1); x < stop; ++x) {
+      const std::uint8_t* p = row + x * channels;
+      const int intensity = static_cast<int>(std::max(p[order.r], std::max(p[order.g], p[order.b])));
+      blob_pixels_.push_back({static_cast<float>(x), static_cast<float>(y), static_cast<float>(intensity - threshold + 1)});
     }
   }
 }
@@ -589,10 +622,26 @@ void MarkerExtractor::mergeAndMeasure(const cv::Mat& image, PixelFormat format, 
       if (unions == 0) break;
     }
   }
+  // The blobs that may hold more than one marker: elongated like two discs at least the split
+  // distance apart, and not the two fields of interlaced video. Their pixels are read again.
+  split_slot_.assign(items.size(), -1);
+  split_windows_.clear();
+  if (params_.split_distance > 0.0) {
+    for (std::size_t i = 0; i < items.size(); ++i) {
+      const Merged& m = items[i];
+      if (m.sums.area < 2 * params_.min_area || m.view < 0) continue;
+      const double separation = twoDiscShapeOf(m.sums, false).separation;
+      if (separation >= params_.split_distance && !isInterlacedComb(m.sums, separation)) {
+        split_slot_[i] = static_cast<std::int32_t>(split_windows_.size());
+        split_windows_.push_back(splitWindow(m));
+      }
+    }
+  }
+  collectSplitRuns();
   out.blobs.clear();
   out.blobs.reserve(items.size());
   for (const Merged& m : items) {
-    const auto merged_index = static_cast<std::int32_t>(&m - items.data());
+    const std::int32_t slot = split_slot_[&m - items.data()];
     if (m.sums.area < params_.min_area) {
       ++stats_.dropped_small;
       continue;
@@ -615,14 +664,11 @@ void MarkerExtractor::mergeAndMeasure(const cv::Mat& image, PixelFormat format, 
       return x >= 0.0 && x < out.image_width && y >= 0.0 && y < out.image_height && rig_.viewOf(x, y, &v) &&
              v == b.view;
     };
-    // Two or more markers? Elongated like two discs at least the split distance apart, and not the
-    // two fields of interlaced video.
-    const double separation = twoDiscShapeOf(m.sums, false).separation;
-    if (params_.split_distance > 0.0 && separation >= params_.split_distance && m.sums.area >= 2 * params_.min_area &&
-        !isInterlacedComb(m.sums, separation)) {
+    // Two or more markers?
+    if (slot >= 0) {
       const TwoDiscShape shape = twoDiscShapeOf(m.sums, true);
       // A row or a pair: either way its own pixels place the parts.
-      gatherPixels(image, format, m, merged_index);
+      gatherPixels(image, format, slot);
       // Long enough for three touching markers? Then the pixels tell how many lie in the row.
       if (shape.separation >= 2.0 * params_.split_distance) {
         const int k = splitRow(m, shape.angle, &row_centres_, &row_areas_);

@@ -122,9 +122,16 @@ class MarkerExtractor {
   struct BlobPixel {
     float x, y, w;  // position, weight
   };
-  // The pixels of merged blob `merged_index` (m) into blob_pixels_, from its runs within a window
-  // of its second moments: a second look at the few blobs that may hold more than one marker.
-  void gatherPixels(const cv::Mat& image, PixelFormat format, const Merged& m, std::int32_t merged_index);
+  // A second look at the few blobs that may hold more than one marker (split_slot_ >= 0): their
+  // pixels within a window of their second moments, from their own runs.
+  struct PixelWindow {
+    int x0, x1, y0, y1;  // inclusive
+  };
+  PixelWindow splitWindow(const Merged& m) const;
+  // Each such blob's runs within its window, into split_runs_ (blob k's from split_run_begin_[k]).
+  void collectSplitRuns();
+  // Blob `slot`'s pixels into blob_pixels_.
+  void gatherPixels(const cv::Mat& image, PixelFormat format, std::int32_t slot);
   // Peaks of blob_pixels_' weights along the major axis: the markers of a row (>= 3), or fewer
   // than 3 when the profile shows no row. Fills `centres` (pixels) and `areas`.
   int splitRow(const Merged& m, double angle, std::vector<double>* centres, std::vector<float>* areas);
@@ -159,7 +166,16 @@ class MarkerExtractor {
   std::vector<double> raw_profile_, profile_;
   std::vector<double> row_centres_;
   std::vector<float> row_areas_;
-  int image_height_ = 0;
+  // The blobs looked at again: slot per merged entry (-1: none), windows and runs per slot.
+  struct SplitRun {
+    std::int32_t slot, run, y;
+  };
+  std::vector<std::int32_t> split_slot_;
+  std::vector<PixelWindow> split_windows_;
+  std::vector<SplitRun> split_runs_, unsorted_runs_;
+  std::vector<std::int32_t> split_run_begin_, split_fill_;
+  std::vector<std::uint8_t> row_covered_;
+  int image_width_ = 0, image_height_ = 0;
 };
 
 // Draws each blob over a BGR image in its class's colour (mean sample, scaled to full brightness)
