@@ -62,6 +62,9 @@ MarkerLayout gridLayout(int colours = 1) {
   return layout;
 }
 
+// gridLayout()'s middle marker (row 3, column 3, after the three head markers).
+constexpr std::size_t kGridCentre = 3 + 3 * 7 + 3;
+
 // One candidate per marker at `positions` (blob indices = marker index in every view).
 CandidateFrame perfectCandidates(const MarkerLayout& layout, const std::vector<Eigen::Vector3d>& positions, double stamp,
                                  const std::vector<int>& skip = {}) {
@@ -95,7 +98,7 @@ TEST(TrackerNeighbourModel, NeighboursAreFacialMarkersWithinRadiusNearestFirst) 
   NeighbourParams p;
   p.radius = 0.0115;  // the 8 around a grid point: 8 mm and 11.3 mm
   const NeighbourModel model(layout, p);
-  const std::size_t centre = 3 + 3 * 7 + 3;
+  const std::size_t centre = kGridCentre;
   ASSERT_EQ(model.neighbours(centre).size(), 8u);
   EXPECT_NEAR(model.neighbours(centre).front().distance, 0.008, 1e-12);
   EXPECT_NEAR(model.neighbours(centre).back().distance, 0.008 * std::sqrt(2.0), 1e-12);
@@ -110,7 +113,7 @@ TEST(TrackerNeighbourModel, JudgementSeparatesCoherentFromOutlyingMotion) {
   NeighbourParams p;
   p.radius = 0.02;
   const NeighbourModel model(layout, p);
-  const std::size_t centre = 3 + 3 * 7 + 3;
+  const std::size_t centre = kGridCentre;
   std::vector<Eigen::Vector3d> motions(layout.markers.size(), Eigen::Vector3d(0.0, 0.004, 0.0));
   std::vector<std::uint8_t> usable(layout.markers.size(), 1);
   // A third of the neighbours moved the other way (a lip edge, or their own false tracking):
@@ -138,7 +141,7 @@ TEST(TrackerNeighbourModel, OmegaIsTheMostSimilarNeighboursEarlierSlotsFirstOnTi
   NeighbourParams p;
   p.radius = 0.02;
   const NeighbourModel model(layout, p);
-  const std::size_t centre = 3 + 3 * 7 + 3;
+  const std::size_t centre = kGridCentre;
   const std::vector<Neighbour>& list = model.neighbours(centre);
   ASSERT_GE(list.size(), 12u);
   std::mt19937 rng(7);
@@ -177,7 +180,7 @@ TEST(TrackerNeighbourModel, InverseDistanceAndRbfEstimates) {
   NeighbourParams p;
   p.radius = 0.0115;
   const NeighbourModel model(layout, p);
-  const std::size_t centre = 3 + 3 * 7 + 3;
+  const std::size_t centre = kGridCentre;
   std::vector<Eigen::Vector3d> motions(layout.markers.size(), Eigen::Vector3d::Zero());
   std::vector<std::uint8_t> source(layout.markers.size(), 0);
   // Two sources: eq. 9 normalised by hand.
