@@ -326,81 +326,108 @@ void MarkerExtractor::measure(Merged& m) const {
   m.view = rig_.viewOf(m.x, m.y, &v) ? static_cast<int>(v) : -1;
 }
 
-// One merge pass: unions same-class, same-view components closer than d, returns how many were
-// absorbed. Which components merge, the merged sums and their order (by first member) do not
-// depend on the order pairs are found in.
-std::size_t MarkerExtractor::mergePass(double d) {
+// One merge pass: unions same-class, same-view entries closer than d, returns how many were
+// absorbed. Which entries merge, the merged sums and their order (by first member) do not depend
+// on the order pairs are found in. Merging is in place: an absorbed entry stays where it is, dead,
+// until the passes end (mergeAndMeasure), so that a later pass costs what its few merged entries
+// need, not a copy and a sort of every entry.
+std::size_t MarkerExtractor::mergePass(double d, bool first) {
   std::vector<Merged>& items = merged_;
   const int n = static_cast<int>(items.size());
-  // Ordered by group (class and view: only equal groups merge), then pixel row (two stable
-  // counting sorts), packed tight: the scan below touches only the few entries of the same group
-  // within d rows. Rows are whole pixels, so the scan reaches one row further than d.
   const int rows = std::max(image_height_, 1);
   const int groups = 4 * (lookup_.numClasses() + 1);
-  keys_.resize(n);
-  keys_by_row_.resize(n);
-  counts_.assign(std::max(rows, groups) + 1, 0);
   auto rowOf = [rows](double y) { return std::clamp(static_cast<int>(y), 0, rows - 1); };
-  for (int i = 0; i < n; ++i) ++counts_[rowOf(items[i].y) + 1];
-  for (int r = 0; r < rows; ++r) counts_[r + 1] += counts_[r];
-  for (int i = 0; i < n; ++i) {
+  auto keyOf = [&](int i) {
     const Merged& m = items[i];
-    const int row = rowOf(m.y);
-    keys_by_row_[counts_[row]++] = {m.y, m.x, m.sums.colour_class * 4 + m.view + 1, row, i, m.changed};
-  }
-  std::fill(counts_.begin(), counts_.begin() + groups + 1, 0);
-  for (const MergeKey& k : keys_by_row_) ++counts_[k.group + 1];
-  for (int g = 0; g < groups; ++g) counts_[g + 1] += counts_[g];
-  for (const MergeKey& k : keys_by_row_) keys_[counts_[k.group]++] = k;
-
-  parent_.resize(n);
-  std::iota(parent_.begin(), parent_.end(), 0);
+    return MergeKey{m.y, m.x, m.sums.colour_class * 4 + m.view + 1, rowOf(m.y), i};
+  };
   const double d2 = d * d;
-  const int row_reach = static_cast<int>(std::floor(d)) + 1;
-  std::size_t unions = 0;
+  const int row_reach = static_cast<int>(std::floor(d)) + 1;  // rows are whole pixels
+  absorbed_.clear();
   auto tryUnion = [&](const MergeKey& a, const MergeKey& b) {
     const double dx = a.x - b.x, dy = a.y - b.y;
     if (dx * dx + dy * dy >= d2) return;
     const int ra = findRoot(parent_, a.index), rb = findRoot(parent_, b.index);
     if (ra == rb) return;
     parent_[std::max(ra, rb)] = std::min(ra, rb);
-    ++unions;
+    absorbed_.push_back(std::max(ra, rb));
   };
-  // Only pairs with a changed entry can merge. The first pass (all changed) scans forward from
-  // every entry; later passes, with a few merged entries changed, scan around those only:
-  // forward to every entry, backward to the unchanged ones (a changed one there finds this one).
-  bool all_changed = true;
-  for (int i = 0; i < n && all_changed; ++i) all_changed = keys_[i].changed;
-  for (int i = 0; i < n; ++i) {
-    const MergeKey& a = keys_[i];
-    if (!all_changed && !a.changed) continue;
-    for (int j = i + 1; j < n && keys_[j].group == a.group && keys_[j].row - a.row <= row_reach; ++j) tryUnion(a, keys_[j]);
-    if (all_changed) continue;
-    for (int j = i - 1; j >= 0 && keys_[j].group == a.group && a.row - keys_[j].row <= row_reach; --j) {
-      if (!keys_[j].changed) tryUnion(a, keys_[j]);
+  // Entries [begin, end) of a list ordered by row whose rows lie within reach of `row`.
+  auto rowsNear = [row_reach](const std::vector<MergeKey>& list, int begin, int end, int row) {
+    return std::lower_bound(list.begin() + begin, list.begin() + end, row - row_reach,
+                            [](const MergeKey& k, int r) { return k.row < r; }) - list.begin();
+  };
+  if (first) {
+    // Every entry, ordered by group (class and view: only equal groups merge), then pixel row (two
+    // stable counting sorts), packed tight: the scan touches only the few entries of the same
+    // group within d rows. Kept for the later passes: an entry that has not merged since is
+    // still where its key says.
+    parent_.resize(n);
+    std::iota(parent_.begin(), parent_.end(), 0);
+    moved_.assign(n, 0);
+    changed_.clear();
+    keys_.resize(n);
+    keys_by_row_.resize(n);
+    counts_.assign(std::max(rows, groups) + 1, 0);
+    for (int i = 0; i < n; ++i) ++counts_[rowOf(items[i].y) + 1];
+    for (int r = 0; r < rows; ++r) counts_[r + 1] += counts_[r];
+    for (int i = 0; i < n; ++i) keys_by_row_[counts_[rowOf(items[i].y)]++] = keyOf(i);
+    std::fill(counts_.begin(), counts_.begin() + groups + 1, 0);
+    for (const MergeKey& k : keys_by_row_) ++counts_[k.group + 1];
+    for (int g = 0; g < groups; ++g) counts_[g + 1] += counts_[g];
+    group_begin_.assign(counts_.begin(), counts_.begin() + groups + 1);
+    for (const MergeKey& k : keys_by_row_) keys_[counts_[k.group]++] = k;
+    // All are new: each pair once, forward from its earlier entry.
+    for (int i = 0; i < n; ++i) {
+      const MergeKey& a = keys_[i];
+      for (int j = i + 1; j < n && keys_[j].group == a.group && keys_[j].row - a.row <= row_reach; ++j) tryUnion(a, keys_[j]);
+    }
+    for (Merged& m : items) m.changed = false;
+  } else {
+    // Only pairs with an entry merged in the last pass (changed, so moved) can merge now: each
+    // such entry meets the unmoved entries through the first pass's keys and the moved ones
+    // (every entry that has merged, at its present centroid) through their own ordered keys.
+    moved_keys_.clear();
+    for (const std::int32_t i : moved_list_) {
+      if (parent_[i] == i) moved_keys_.push_back(keyOf(i));
+    }
+    auto byGroupRow = [](const MergeKey& a, const MergeKey& b) {
+      return a.group != b.group ? a.group < b.group : a.row != b.row ? a.row < b.row : a.index < b.index;
+    };
+    std::sort(moved_keys_.begin(), moved_keys_.end(), byGroupRow);
+    for (const std::int32_t i : changed_) {
+      const MergeKey a = keyOf(i);
+      const int end = group_begin_[a.group + 1];
+      for (int j = static_cast<int>(rowsNear(keys_, group_begin_[a.group], end, a.row));
+           j < end && keys_[j].row - a.row <= row_reach; ++j) {
+        const std::int32_t b = keys_[j].index;
+        if (!dead_[b] && !moved_[b]) tryUnion(a, keys_[j]);
+      }
+      const MergeKey low{0.0, 0.0, a.group, a.row - row_reach, -1};
+      for (auto it = std::lower_bound(moved_keys_.begin(), moved_keys_.end(), low, byGroupRow);
+           it != moved_keys_.end() && it->group == a.group && it->row - a.row <= row_reach; ++it) {
+        if (it->index != i) tryUnion(a, *it);
+      }
     }
   }
-  if (unions == 0) return 0;
-  std::vector<Merged>& out = merged_next_;
-  out.clear();
-  index_.assign(n, -1);
-  for (int i = 0; i < n; ++i) {
-    const int r = findRoot(parent_, i);
-    if (index_[r] < 0) {
-      index_[r] = static_cast<std::int32_t>(out.size());
-      out.push_back(items[i]);
-      out.back().changed = false;
-    } else {
-      out[index_[r]].changed = true;
-      addSums(out[index_[r]].sums, items[i].sums);
+  for (const std::int32_t i : changed_) items[i].changed = false;
+  changed_.clear();
+  if (absorbed_.empty()) return 0;
+  // Each entry absorbed now adds its sums (from before this pass) to its new root, which has
+  // moved and is changed for the next pass.
+  for (const std::int32_t x : absorbed_) {
+    const int r = findRoot(parent_, x);
+    addSums(items[r].sums, items[x].sums);
+    dead_[x] = 1;
+    if (!items[r].changed) {
+      items[r].changed = true;
+      changed_.push_back(r);
+      if (!moved_[r]) moved_list_.push_back(r);
+      moved_[r] = 1;
     }
   }
-  // Each joined component's entry now lies in the merged entry of its root.
-  for (std::int32_t& m : merged_of_joined_) m = index_[findRoot(parent_, m)];
-  for (auto& m : out)
-    if (m.changed) measure(m);
-  items.swap(out);
-  return unions;
+  for (const std::int32_t r : changed_) measure(items[r]);
+  return absorbed_.size();
 }
 
 namespace {
@@ -616,10 +643,27 @@ void MarkerExtractor::mergeAndMeasure(const cv::Mat& image, PixelFormat format, 
   // Merging moves centroids, so a merged blob may come within reach of another fragment: repeat
   // until nothing changes (two or three passes in practice).
   if (params_.merge_distance > 0.0) {
+    dead_.assign(items.size(), 0);
+    moved_list_.clear();
+    std::size_t merged = 0;
     for (int pass = 0; pass < 8; ++pass) {
-      const std::size_t unions = mergePass(params_.merge_distance);
-      stats_.merged += unions;
+      const std::size_t unions = mergePass(params_.merge_distance, pass == 0);
+      merged += unions;
       if (unions == 0) break;
+    }
+    stats_.merged += merged;
+    if (merged > 0) {
+      // The live entries, packed in their order; each joined component to its merged entry.
+      index_.assign(items.size(), -1);
+      std::size_t kept = 0;
+      for (std::size_t i = 0; i < items.size(); ++i) {
+        if (dead_[i]) continue;
+        index_[i] = static_cast<std::int32_t>(kept);
+        if (kept != i) items[kept] = items[i];
+        ++kept;
+      }
+      for (std::int32_t& m : merged_of_joined_) m = index_[findRoot(parent_, m)];
+      items.resize(kept);
     }
   }
   // The blobs that may hold more than one marker: elongated like two discs at least the split

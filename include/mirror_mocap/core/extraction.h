@@ -108,7 +108,6 @@ class MarkerExtractor {
     int group;  // class and view
     int row;    // pixel row of y
     int index;  // into merged_
-    bool changed;
   };
 
   int thresholdLevel() const;  // brightness_threshold as a grey level 1..255
@@ -117,7 +116,7 @@ class MarkerExtractor {
   void noteTouching(std::int32_t component, std::int32_t other);
   void joinTouching();
   void measure(Merged& m) const;
-  std::size_t mergePass(double distance);
+  std::size_t mergePass(double distance, bool first);
   void mergeAndMeasure(const cv::Mat& image, PixelFormat format, BlobFrame& out);
   struct BlobPixel {
     float x, y, w;  // position, weight
@@ -158,9 +157,13 @@ class MarkerExtractor {
   // Which blob a run's pixels ended in: PCCL label id -> joined component -> merged entry.
   std::vector<std::int32_t> joined_of_label_, merged_of_joined_;
   // Merging scratch, kept between frames.
-  std::vector<Merged> merged_, merged_next_;
-  std::vector<MergeKey> keys_, keys_by_row_;
-  std::vector<std::int32_t> parent_, index_, counts_;
+  std::vector<Merged> merged_;
+  std::vector<MergeKey> keys_, keys_by_row_, moved_keys_;
+  std::vector<std::int32_t> parent_, index_, counts_, group_begin_;
+  std::vector<std::int32_t> absorbed_;    // entries absorbed in this pass
+  std::vector<std::int32_t> changed_;     // entries that absorbed in the last pass
+  std::vector<std::int32_t> moved_list_;  // entries that have absorbed (moved) in any pass
+  std::vector<std::uint8_t> dead_, moved_;
   std::vector<BlobPixel> blob_pixels_;
   std::vector<float> along_;  // each blob pixel's coordinate along the axis
   std::vector<double> raw_profile_, profile_;
