@@ -236,6 +236,13 @@ void MarkerExtractor::noteTouching(std::int32_t component, std::int32_t other) {
 
 namespace {
 
+// Merge buckets: bands of columns this many merge distances wide (2 or 8 cost within 1 % of it),
+// at most this many, once a window of rows holds this many entries on average. With fewer, one
+// band: sorting into the buckets would cost more than it saves (300 markers at 720x480).
+constexpr double kMergeBandWidth = 4.0;
+constexpr int kMaxMergeBands = 512;
+constexpr double kMinEntriesForBands = 24.0;
+
 void addSums(MarkerExtractor::Component& s, const MarkerExtractor::Component& t) {
   s.sum_w += t.sum_w;
   s.sum_wx += t.sum_wx;
@@ -335,14 +342,27 @@ std::size_t MarkerExtractor::mergePass(double d, bool first) {
   std::vector<Merged>& items = merged_;
   const int n = static_cast<int>(items.size());
   const int rows = std::max(image_height_, 1);
-  const int groups = 4 * (lookup_.numClasses() + 1);
+  // Buckets: group (class and view: only equal groups merge), then a band of columns at least d
+  // wide, so that an entry meets only its own band and the two beside it, not every entry of its
+  // rows across the face (where markers crowd, many).
+  const int columns = std::max(image_width_, 1);
+  const int row_reach = static_cast<int>(std::floor(d)) + 1;  // rows are whole pixels
+  if (first) {  // the later passes look up the first pass's keys: the same bands
+    const double entries_in_reach = static_cast<double>(n) * row_reach / rows;
+    merge_bands_ = entries_in_reach < kMinEntriesForBands
+                       ? 1
+                       : std::clamp(static_cast<int>(columns / (kMergeBandWidth * std::max(d, 1.0))), 1, kMaxMergeBands);
+  }
+  const int bands = merge_bands_;
+  const double band_width = static_cast<double>(columns) / bands;
+  const int buckets = 4 * (lookup_.numClasses() + 1) * bands;
   auto rowOf = [rows](double y) { return std::clamp(static_cast<int>(y), 0, rows - 1); };
   auto keyOf = [&](int i) {
     const Merged& m = items[i];
-    return MergeKey{m.y, m.x, m.sums.colour_class * 4 + m.view + 1, rowOf(m.y), i};
+    const int band = std::clamp(static_cast<int>(m.x / band_width), 0, bands - 1);
+    return MergeKey{m.y, m.x, (m.sums.colour_class * 4 + m.view + 1) * bands + band, rowOf(m.y), i};
   };
   const double d2 = d * d;
-  const int row_reach = static_cast<int>(std::floor(d)) + 1;  // rows are whole pixels
   absorbed_.clear();
   auto tryUnion = [&](const MergeKey& a, const MergeKey& b) {
     const double dx = a.x - b.x, dy = a.y - b.y;
@@ -358,29 +378,38 @@ std::size_t MarkerExtractor::mergePass(double d, bool first) {
                             [](const MergeKey& k, int r) { return k.row < r; }) - list.begin();
   };
   if (first) {
-    // Every entry, ordered by group (class and view: only equal groups merge), then pixel row (two
-    // stable counting sorts), packed tight: the scan touches only the few entries of the same
-    // group within d rows. Kept for the later passes: an entry that has not merged since is
-    // still where its key says.
+    // Every entry, ordered by bucket, then pixel row (two stable counting sorts), packed tight:
+    // the scan touches only the few entries of the buckets beside within d rows. Kept for the
+    // later passes: an entry that has not merged since is still where its key says.
     parent_.resize(n);
     std::iota(parent_.begin(), parent_.end(), 0);
     moved_.assign(n, 0);
     changed_.clear();
     keys_.resize(n);
     keys_by_row_.resize(n);
-    counts_.assign(std::max(rows, groups) + 1, 0);
+    counts_.assign(std::max(rows, buckets) + 1, 0);
     for (int i = 0; i < n; ++i) ++counts_[rowOf(items[i].y) + 1];
     for (int r = 0; r < rows; ++r) counts_[r + 1] += counts_[r];
     for (int i = 0; i < n; ++i) keys_by_row_[counts_[rowOf(items[i].y)]++] = keyOf(i);
-    std::fill(counts_.begin(), counts_.begin() + groups + 1, 0);
-    for (const MergeKey& k : keys_by_row_) ++counts_[k.group + 1];
-    for (int g = 0; g < groups; ++g) counts_[g + 1] += counts_[g];
-    group_begin_.assign(counts_.begin(), counts_.begin() + groups + 1);
-    for (const MergeKey& k : keys_by_row_) keys_[counts_[k.group]++] = k;
-    // All are new: each pair once, forward from its earlier entry.
-    for (int i = 0; i < n; ++i) {
-      const MergeKey& a = keys_[i];
-      for (int j = i + 1; j < n && keys_[j].group == a.group && keys_[j].row - a.row <= row_reach; ++j) tryUnion(a, keys_[j]);
+    std::fill(counts_.begin(), counts_.begin() + buckets + 1, 0);
+    for (const MergeKey& k : keys_by_row_) ++counts_[k.bucket + 1];
+    for (int b = 0; b < buckets; ++b) counts_[b + 1] += counts_[b];
+    bucket_begin_.assign(counts_.begin(), counts_.begin() + buckets + 1);
+    for (const MergeKey& k : keys_by_row_) keys_[counts_[k.bucket]++] = k;
+    // All are new: each pair once, from its earlier entry in its bucket, or from the entry in the
+    // band to the left. The next band's entries within reach begin at `next`, which only moves on
+    // as the rows do.
+    for (int bucket = 0; bucket < buckets; ++bucket) {
+      const int begin = bucket_begin_[bucket], end = bucket_begin_[bucket + 1];
+      const bool has_next = (bucket + 1) % bands != 0;
+      int next = has_next ? end : 0;
+      const int next_end = has_next ? bucket_begin_[bucket + 2] : 0;
+      for (int i = begin; i < end; ++i) {
+        const MergeKey& a = keys_[i];
+        for (int j = i + 1; j < end && keys_[j].row - a.row <= row_reach; ++j) tryUnion(a, keys_[j]);
+        while (next < next_end && keys_[next].row < a.row - row_reach) ++next;
+        for (int j = next; j < next_end && keys_[j].row - a.row <= row_reach; ++j) tryUnion(a, keys_[j]);
+      }
     }
     for (Merged& m : items) m.changed = false;
   } else {
@@ -391,22 +420,25 @@ std::size_t MarkerExtractor::mergePass(double d, bool first) {
     for (const std::int32_t i : moved_list_) {
       if (parent_[i] == i) moved_keys_.push_back(keyOf(i));
     }
-    auto byGroupRow = [](const MergeKey& a, const MergeKey& b) {
-      return a.group != b.group ? a.group < b.group : a.row != b.row ? a.row < b.row : a.index < b.index;
+    auto byBucketRow = [](const MergeKey& a, const MergeKey& b) {
+      return a.bucket != b.bucket ? a.bucket < b.bucket : a.row != b.row ? a.row < b.row : a.index < b.index;
     };
-    std::sort(moved_keys_.begin(), moved_keys_.end(), byGroupRow);
+    std::sort(moved_keys_.begin(), moved_keys_.end(), byBucketRow);
     for (const std::int32_t i : changed_) {
       const MergeKey a = keyOf(i);
-      const int end = group_begin_[a.group + 1];
-      for (int j = static_cast<int>(rowsNear(keys_, group_begin_[a.group], end, a.row));
-           j < end && keys_[j].row - a.row <= row_reach; ++j) {
-        const std::int32_t b = keys_[j].index;
-        if (!dead_[b] && !moved_[b]) tryUnion(a, keys_[j]);
-      }
-      const MergeKey low{0.0, 0.0, a.group, a.row - row_reach, -1};
-      for (auto it = std::lower_bound(moved_keys_.begin(), moved_keys_.end(), low, byGroupRow);
-           it != moved_keys_.end() && it->group == a.group && it->row - a.row <= row_reach; ++it) {
-        if (it->index != i) tryUnion(a, *it);
+      const int band = a.bucket % bands;
+      for (int bucket = a.bucket - (band > 0 ? 1 : 0); bucket <= a.bucket + (band + 1 < bands ? 1 : 0); ++bucket) {
+        const int end = bucket_begin_[bucket + 1];
+        for (int j = static_cast<int>(rowsNear(keys_, bucket_begin_[bucket], end, a.row));
+             j < end && keys_[j].row - a.row <= row_reach; ++j) {
+          const std::int32_t b = keys_[j].index;
+          if (!dead_[b] && !moved_[b]) tryUnion(a, keys_[j]);
+        }
+        const MergeKey low{0.0, 0.0, bucket, a.row - row_reach, -1};
+        for (auto it = std::lower_bound(moved_keys_.begin(), moved_keys_.end(), low, byBucketRow);
+             it != moved_keys_.end() && it->bucket == bucket && it->row - a.row <= row_reach; ++it) {
+          if (it->index != i) tryUnion(a, *it);
+        }
       }
     }
   }

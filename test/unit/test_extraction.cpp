@@ -489,6 +489,67 @@ TEST(MarkerExtractor, MergesFragmentsWithinTheMergeDistanceInCrowdedRows) {
   EXPECT_EQ(merged_blobs, merging);
 }
 
+// A frame as dense as thousands of markers: merging then sorts the fragments into bands of
+// columns as well as rows, and a fragment must still meet those across a band's edge, in the
+// first pass and in the next. Rows of fragment pairs as above (offset (4, 2) stays apart), and
+// rows of the three fragments of the next test (the third joins in the second pass), 14 px apart
+// so that they fall at every place across the bands, over all three views.
+TEST(MarkerExtractor, MergesAcrossColumnBandsInADenseFrame) {
+  ExtractionParams params;
+  params.split_distance = 0.0;
+  const RigConfig rig = testRig();
+  MarkerExtractor ex(testClasses(), rig, params);
+  cv::Mat img = background();
+  const cv::Vec3b pink(150, 90, 255);
+  auto rect = [&](int x0, int y0, int w, int h) {
+    for (int y = y0; y < y0 + h; ++y)
+      for (int x = x0; x < x0 + w; ++x) img.at<cv::Vec3b>(y, x) = pink;
+  };
+  // Whole patterns only (x - 3 .. x + 5), inside one view.
+  auto insideOneView = [&](int x, int y) {
+    for (const ImageRegion& r : rig.view_regions) {
+      if (r.contains(x - 5, y) && r.contains(x + 7, y)) return true;
+    }
+    return false;
+  };
+  const int offsets[4][2] = {{3, 2}, {4, 2}, {3, 0}, {-3, 2}};
+  int merging = 0, apart = 0, triples = 0, fragments = 0;
+  for (int row = 0; 4 + 10 * row + 6 <= img.rows; ++row) {
+    const int y = 4 + 10 * row;
+    for (int k = 0; 5 + 14 * k + 6 <= img.cols; ++k) {
+      const int x = 5 + 14 * k;
+      if (!insideOneView(x, y)) continue;
+      if (row % 2 == 0) {
+        const int* o = offsets[(k + row / 2) % 4];
+        rect(x, y, 2, 2);
+        rect(x + o[0], y + o[1], 2, 2);
+        (o[0] == 4 ? apart : merging) += 1;
+        fragments += 2;
+      } else {
+        rect(x, y, 2, 2);
+        rect(x + 3, y + 2, 2, 2);
+        rect(x - 1, y + 4, 3, 2);
+        ++triples;
+        fragments += 3;
+      }
+    }
+  }
+  ASSERT_GT(fragments, 4000);  // dense enough for bands (a window of 5 rows holds over 24)
+  BlobFrame out;
+  ex.extract(img, PixelFormat::Bgr8, out);
+  EXPECT_EQ(ex.lastStats().components, static_cast<std::size_t>(fragments));
+  EXPECT_EQ(ex.lastStats().joined, 0u);
+  EXPECT_EQ(ex.lastStats().merged, static_cast<std::size_t>(merging + 2 * triples));
+  ASSERT_EQ(out.blobs.size(), static_cast<std::size_t>(merging + 2 * apart + triples));
+  int merged_pairs = 0, merged_triples = 0;
+  for (const Blob& b : out.blobs) {
+    merged_pairs += b.area == 8.0f ? 1 : 0;
+    merged_triples += b.area == 14.0f ? 1 : 0;
+  }
+  EXPECT_EQ(merged_pairs, merging);
+  EXPECT_EQ(merged_triples, triples);
+}
+
 // Merging moves a centroid, which may bring a third fragment within the merge distance (4 px)
 // in a later pass: fragments A and B (3.6 px apart) merge first, and C, 4.03 px from each of them
 // but 3.6 px from their merged centroid, joins in the next pass, whether it lies below the pair

@@ -105,7 +105,7 @@ class MarkerExtractor {
   };
   struct MergeKey {
     double y, x;
-    int group;  // class and view
+    int bucket;  // class and view, then band of columns
     int row;    // pixel row of y
     int index;  // into merged_
   };
@@ -159,11 +159,12 @@ class MarkerExtractor {
   // Merging scratch, kept between frames.
   std::vector<Merged> merged_;
   std::vector<MergeKey> keys_, keys_by_row_, moved_keys_;
-  std::vector<std::int32_t> parent_, index_, counts_, group_begin_;
+  std::vector<std::int32_t> parent_, index_, counts_, bucket_begin_;
   std::vector<std::int32_t> absorbed_;    // entries absorbed in this pass
   std::vector<std::int32_t> changed_;     // entries that absorbed in the last pass
   std::vector<std::int32_t> moved_list_;  // entries that have absorbed (moved) in any pass
   std::vector<std::uint8_t> dead_, moved_;
+  int merge_bands_ = 1;                   // column bands of this frame's merge buckets
   std::vector<BlobPixel> blob_pixels_;
   std::vector<float> along_;  // each blob pixel's coordinate along the axis
   std::vector<double> raw_profile_, profile_;
