@@ -41,7 +41,7 @@
 #include <string>
 #include <vector>
 
-#include "bench_frames.h"
+#include "bench_clip.h"
 #include "mirror_mocap/core/candidate_grid.h"
 #include "mirror_mocap/core/colour_classes.h"
 #include "mirror_mocap/core/pipeline.h"
@@ -52,17 +52,11 @@ using namespace mirror_mocap;
 
 namespace {
 
-constexpr int kClipFrames = 24;
+using bench::Clip;
+using bench::kClipFrames;
+using bench::pingPong;
 
-struct Clip {
-  int markers = 0, width = 0, height = 0, colours = 0, diameter_um = 0;
-  core::PipelineConfig config;
-  std::vector<cv::Mat> bgr;
-  std::vector<sim::FrameTruth> truth;  // per clip frame, without the mesh
-  double fps = 30.0;
-};
-
-// Renders (once per configuration; the last one is kept) the clip of a configuration. Throws
+// The clip of a configuration, rendered once (the last one is kept). Throws
 // std::invalid_argument when the simulator does not support it.
 const Clip& clip(int markers, int width, int height, int colours, int diameter_um) {
   static std::unique_ptr<Clip> last;
@@ -71,41 +65,8 @@ const Clip& clip(int markers, int width, int height, int colours, int diameter_u
     return *last;
   }
   last.reset();
-  auto c = std::make_unique<Clip>();
-  c->markers = markers;
-  c->width = width;
-  c->height = height;
-  c->colours = colours;
-  c->diameter_um = diameter_um;
-  const core::RigConfig base = core::loadRig(MIRROR_MOCAP_SOURCE_DIR "/config/rig.yaml");
-  c->config.rig = bench::scaledRig(base, width, height);
-  c->fps = base.fps;
-  sim::SimOptions options;
-  options.num_markers = markers;
-  options.num_colour_classes = colours;
-  options.marker_diameter_m = 1e-6 * diameter_um;
-  const sim::Simulator simulator(c->config.rig, options);
-  // The default pigments have their shipped classifier file; other palettes the simulator's own.
-  c->config.colours = colours == sim::kNumColourClasses
-                          ? core::loadColourClasses(MIRROR_MOCAP_SOURCE_DIR "/config/colours.yaml")
-                          : sim::renderedColourClasses(colours);
-  c->config.layout = simulator.layout();
-  c->config.extraction = bench::extractionParamsFor(width, options.marker_diameter_m / sim::SimOptions{}.marker_diameter_m);
-  for (int f = 0; f < kClipFrames; ++f) {
-    c->bgr.emplace_back();
-    c->truth.push_back(simulator.truth(static_cast<std::uint32_t>(f)));
-    simulator.render(c->truth.back(), c->bgr.back());
-    c->truth.back().mesh_vertices.clear();
-  }
-  last = std::move(c);
+  last = bench::renderClip(markers, width, height, colours, diameter_um);
   return *last;
-}
-
-// Frame i of the forward-and-back playback: 0, 1, ..., n-1, n-2, ..., 1, 0, 1, ...
-int pingPong(long i, int n) {
-  const long period = 2L * (n - 1);
-  const long k = i % period;
-  return static_cast<int>(k < n ? k : period - k);
 }
 
 // The truth counters of one output frame (see the file comment), as counts.
@@ -173,13 +134,7 @@ void BM_Pipeline(benchmark::State& state) {
   if (!depth_gate) config.triangulation.depth_gate_margin = 0.0;
   core::Pipeline pipeline(config);
   long frame = 0;
-  auto step = [&]() -> const core::PipelineFrame& {
-    const cv::Mat& image = c->bgr[pingPong(frame, kClipFrames)];
-    const core::PipelineFrame& out =
-        pipeline.process(image, core::PixelFormat::Bgr8, static_cast<double>(frame) / c->fps, static_cast<std::uint32_t>(frame));
-    ++frame;
-    return out;
-  };
+  auto step = [&]() -> const core::PipelineFrame& { return bench::playFrame(pipeline, *c, frame++); };
   // Untimed: one forward-and-back pass, so that the head pose and the tracks are initialised.
   for (int i = 0; i < 2 * (kClipFrames - 1); ++i) step();
 
