@@ -638,16 +638,21 @@ int MarkerExtractor::splitRow(const Merged& m, double angle, std::vector<double>
   }
   std::vector<double> sum(3 * k);
   areas->assign(k, 0.0f);
+  cluster_of_pixel_.assign(blob_pixels_.size(), -1);
   for (int iteration = 0; iteration < 4; ++iteration) {
     std::fill(sum.begin(), sum.end(), 0.0);
     std::fill(areas->begin(), areas->end(), 0.0f);
-    for (const BlobPixel& p : blob_pixels_) {
+    bool reassigned = false;
+    for (std::size_t i = 0; i < blob_pixels_.size(); ++i) {
+      const BlobPixel& p = blob_pixels_[i];
       int best = 0;
       double best_d2 = 1e18;
       for (int j = 0; j < k; ++j) {
         const double dx = p.x - (*centres)[2 * j], dy = p.y - (*centres)[2 * j + 1];
         if (dx * dx + dy * dy < best_d2) best_d2 = dx * dx + dy * dy, best = j;
       }
+      reassigned = reassigned || cluster_of_pixel_[i] != best;
+      cluster_of_pixel_[i] = best;
       sum[3 * best] += p.w;
       sum[3 * best + 1] += p.w * p.x;
       sum[3 * best + 2] += p.w * p.y;
@@ -658,6 +663,9 @@ int MarkerExtractor::splitRow(const Merged& m, double angle, std::vector<double>
       (*centres)[2 * j] = sum[3 * j + 1] / sum[3 * j];
       (*centres)[2 * j + 1] = sum[3 * j + 2] / sum[3 * j];
     }
+    // The same clusters as the last iteration give the same centres, and so every iteration after
+    // this one would too.
+    if (!reassigned) break;
   }
   return k;
 }

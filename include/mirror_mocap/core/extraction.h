@@ -167,6 +167,7 @@ class MarkerExtractor {
   int merge_bands_ = 1;                   // column bands of this frame's merge buckets
   std::vector<BlobPixel> blob_pixels_;
   std::vector<float> along_;  // each blob pixel's coordinate along the axis
+  std::vector<int> cluster_of_pixel_;  // each blob pixel's centre in a row's k-means
   std::vector<double> raw_profile_, profile_;
   std::vector<double> row_centres_;
   std::vector<float> row_areas_;
