@@ -411,14 +411,13 @@ std::size_t MarkerExtractor::mergePass(double d, bool first) {
         for (int j = next; j < next_end && keys_[j].row - a.row <= row_reach; ++j) tryUnion(a, keys_[j]);
       }
     }
-    for (Merged& m : items) m.changed = false;
   } else {
     // Only pairs with an entry merged in the last pass (changed, so moved) can merge now: each
     // such entry meets the unmoved entries through the first pass's keys and the moved ones
     // (every entry that has merged, at its present centroid) through their own ordered keys.
     moved_keys_.clear();
     for (const std::int32_t i : moved_list_) {
-      if (parent_[i] == i) moved_keys_.push_back(keyOf(i));
+      if (!dead_[i]) moved_keys_.push_back(keyOf(i));
     }
     auto byBucketRow = [](const MergeKey& a, const MergeKey& b) {
       return a.bucket != b.bucket ? a.bucket < b.bucket : a.row != b.row ? a.row < b.row : a.index < b.index;
@@ -677,7 +676,7 @@ void MarkerExtractor::mergeAndMeasure(const cv::Mat& image, PixelFormat format, 
   std::iota(merged_of_joined_.begin(), merged_of_joined_.end(), 0);
   for (size_t i = 0; i < components_.size(); ++i) {
     items[i].sums = components_[i];
-    items[i].changed = true;
+    items[i].changed = false;
     measure(items[i]);
   }
   // Merging moves centroids, so a merged blob may come within reach of another fragment: repeat

@@ -101,7 +101,7 @@ class MarkerExtractor {
     Component sums;
     double x = 0.0, y = 0.0;
     int view = -1;
-    bool changed = true;  // merged in the last pass (or new): only these can have new neighbours
+    bool changed = false;  // absorbed an entry in the last merge pass: only these can have new neighbours
   };
   struct MergeKey {
     double y, x;
