@@ -20,6 +20,8 @@ namespace mirror_mocap {
 namespace bench {
 
 constexpr int kClipFrames = 24;
+// Frames of one forward-and-back pass of the playback below.
+constexpr int kRoundTripFrames = 2 * (kClipFrames - 1);
 
 struct Clip {
   int markers = 0, width = 0, height = 0, colours = 0, diameter_um = 0;

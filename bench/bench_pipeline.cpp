@@ -136,7 +136,7 @@ void BM_Pipeline(benchmark::State& state) {
   long frame = 0;
   auto step = [&]() -> const core::PipelineFrame& { return bench::playFrame(pipeline, *c, frame++); };
   // Untimed: one forward-and-back pass, so that the head pose and the tracks are initialised.
-  for (int i = 0; i < 2 * (kClipFrames - 1); ++i) step();
+  for (int i = 0; i < bench::kRoundTripFrames; ++i) step();
 
   core::StageTimes sum;
   double blobs = 0.0, candidates = 0.0, tracked = 0.0, gated = 0.0, gate_pairs = 0.0, reacquiring = 0.0, examined = 0.0;
@@ -159,7 +159,7 @@ void BM_Pipeline(benchmark::State& state) {
   // Untimed: one more forward-and-back pass against the truth.
   TruthCounts truth;
   core::CandidateGrid grid;
-  for (int i = 0; i < 2 * (kClipFrames - 1); ++i) {
+  for (int i = 0; i < bench::kRoundTripFrames; ++i) {
     const int k = pingPong(frame, kClipFrames);
     countAgainstTruth(*c, c->truth[k], step(), &grid, &truth);
   }

@@ -58,10 +58,10 @@ int main(int argc, char** argv) {
     std::fprintf(stderr,
                  "usage: count_pipeline <facial markers> <width> <height> <colour classes> <marker diameter, um> "
                  "[frames, default %d]\n",
-                 2 * (bench::kClipFrames - 1));
+                 bench::kRoundTripFrames);
     return 2;
   }
-  int value[6] = {0, 0, 0, 0, 0, 2 * (bench::kClipFrames - 1)};
+  int value[6] = {0, 0, 0, 0, 0, bench::kRoundTripFrames};
   for (int i = 1; i < argc; ++i) {
     char* end = nullptr;
     const long v = std::strtol(argv[i], &end, 10);
@@ -81,7 +81,7 @@ int main(int argc, char** argv) {
   }
   core::Pipeline pipeline(clip->config);
   long frame = 0;
-  for (int i = 0; i < 2 * (bench::kClipFrames - 1); ++i) bench::playFrame(pipeline, *clip, frame++);
+  for (int i = 0; i < bench::kRoundTripFrames; ++i) bench::playFrame(pipeline, *clip, frame++);
   MIRROR_MOCAP_START_INSTRUMENTATION();
   Totals totals;
   const int frames = value[5];
