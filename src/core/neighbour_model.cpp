@@ -27,6 +27,7 @@ void require(bool ok, const std::string& name, const std::string& what) {
 void validateNeighbourParams(const NeighbourParams& p) {
   require(std::isfinite(p.radius) && p.radius > 0.0, "neighbour_radius", "must be > 0 (metres)");
   require(p.max_neighbours >= 2 && p.max_neighbours <= kMaxNeighbours, "max_neighbours", "must be in 2..32");
+  require(p.jf_neighbours >= 2 && p.jf_neighbours <= kMaxNeighbours, "jf_neighbours", "must be in 2..32");
   require(std::isfinite(p.alpha) && p.alpha > 0.0 && p.alpha <= 1.0, "alpha", "must be in (0, 1]");
   require(std::isfinite(p.k) && p.k > 0.0, "jf_k", "must be > 0 (metres)");
   require(std::isfinite(p.kc) && p.kc > 0.0, "kc", "must be > 0 (metres)");
@@ -74,13 +75,15 @@ NeighbourModel::NeighbourModel(const MarkerLayout& layout, const NeighbourParams
 double NeighbourModel::judge(std::size_t i, const Eigen::Vector3d& v, const std::vector<Eigen::Vector3d>& motions,
                              const std::vector<std::uint8_t>& usable, std::uint32_t* omega) const {
   const std::vector<Neighbour>& list = neighbours_[i];
-  // The usable neighbours in slot order. Uninitialised on purpose: filled up to `count` (this runs
-  // for every association).
+  // The nearest usable neighbours, in slot order (nearest first). Uninitialised on purpose: filled
+  // up to `count` (this runs for every association). The ranking below costs count², and on a dense
+  // face the farther neighbours add cost without changing what the sample says.
   double distance2[kMaxNeighbours];
   std::uint32_t index[kMaxNeighbours];
   std::uint8_t slot[kMaxNeighbours];
   int count = 0;
-  for (std::size_t b = 0; b < list.size(); ++b) {
+  const int cap = params_.jf_neighbours;
+  for (std::size_t b = 0; b < list.size() && count < cap; ++b) {
     const std::uint32_t j = list[b].index;
     if (!usable[j]) continue;
     distance2[count] = (motions[j] - v).squaredNorm();

@@ -56,6 +56,7 @@ class TrackingNodelet : public nodelet::Nodelet {
     pnh.param("auto_init_min_support", auto_params_.min_support, auto_params_.min_support);
     pnh.param("neighbour_radius", p.neighbours.radius, p.neighbours.radius);
     pnh.param("max_neighbours", p.neighbours.max_neighbours, p.neighbours.max_neighbours);
+    pnh.param("jf_neighbours", p.neighbours.jf_neighbours, p.neighbours.jf_neighbours);
     pnh.param("alpha", p.neighbours.alpha, p.neighbours.alpha);
     pnh.param("jf_k", p.neighbours.k, p.neighbours.k);
     pnh.param("kc", p.neighbours.kc, p.neighbours.kc);

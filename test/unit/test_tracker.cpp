@@ -4,6 +4,7 @@
 #include <gtest/gtest.h>
 
 #include <algorithm>
+#include <array>
 #include <cmath>
 #include <cstdio>
 #include <random>
@@ -133,31 +134,41 @@ TEST(TrackerNeighbourModel, JudgementSeparatesCoherentFromOutlyingMotion) {
   EXPECT_LT(model.judge(centre, Eigen::Vector3d::Zero(), motions, usable), 0.0);
 }
 
-// Ω is the α most similar usable neighbours, the earlier slot first on a tie, for every count of
-// usable neighbours (odd and even, which the paired comparisons treat apart) and with many ties
-// (motions drawn from a few values, as where a region has not moved yet).
+// Ω is the α most similar of the nearest `jf_neighbours` usable neighbours, the earlier slot first
+// on a tie, for every count of usable neighbours (odd and even, which the paired comparisons treat
+// apart), with many ties (motions drawn from a few values, as where a region has not moved yet),
+// and with the cap below, at and above the neighbours a marker has.
 TEST(TrackerNeighbourModel, OmegaIsTheMostSimilarNeighboursEarlierSlotsFirstOnTies) {
   const MarkerLayout layout = gridLayout();
   NeighbourParams p;
   p.radius = 0.02;
-  const NeighbourModel model(layout, p);
+  const NeighbourModel full(layout, p);
   const std::size_t centre = kGridCentre;
-  const std::vector<Neighbour>& list = model.neighbours(centre);
+  const std::vector<Neighbour>& list = full.neighbours(centre);
   ASSERT_GE(list.size(), 12u);
   std::mt19937 rng(7);
-  int tied_cases = 0;
-  for (int trial = 0; trial < 2000; ++trial) {
+  int tied_cases = 0, capped_cases = 0;
+  for (int trial = 0; trial < 4000; ++trial) {
+    p.jf_neighbours = std::array<int, 4>{2, 5, 9, 32}[trial % 4];
+    const NeighbourModel model(layout, p);
     std::vector<Eigen::Vector3d> motions(layout.markers.size(), Eigen::Vector3d::Zero());
     std::vector<std::uint8_t> usable(layout.markers.size(), 0);
     const int levels = 1 + trial % 4;  // 1: every motion equal
     for (Eigen::Vector3d& m : motions) m = Eigen::Vector3d(0.001 * (rng() % levels), 0.0, 0.0);
     for (const Neighbour& nb : list) usable[nb.index] = rng() % 4 != 0;
     const Eigen::Vector3d v(0.0005, 0.0, 0.0);
-    // By hand: the usable slots ordered by (distance to v, slot), the first round(α n) kept.
+    // By hand: the first jf_neighbours usable slots (the list is nearest first) ordered by
+    // (distance to v, slot), the first round(α n) kept.
     std::vector<std::pair<double, int>> order;
+    int usable_count = 0;
     for (std::size_t b = 0; b < list.size(); ++b) {
-      if (usable[list[b].index]) order.emplace_back((motions[list[b].index] - v).squaredNorm(), static_cast<int>(b));
+      if (!usable[list[b].index]) continue;
+      ++usable_count;
+      if (static_cast<int>(order.size()) < p.jf_neighbours) {
+        order.emplace_back((motions[list[b].index] - v).squaredNorm(), static_cast<int>(b));
+      }
     }
+    capped_cases += usable_count > p.jf_neighbours;
     std::uint32_t omega = 0;
     const double jf = model.judge(centre, v, motions, usable, &omega);
     if (order.size() < 2) {
@@ -170,9 +181,40 @@ TEST(TrackerNeighbourModel, OmegaIsTheMostSimilarNeighboursEarlierSlotsFirstOnTi
     std::uint32_t expected = 0;
     for (int k = 0; k < kept; ++k) expected |= 1u << order[k].second;
     tied_cases += kept < n && order[kept - 1].first == order[kept].first;
-    ASSERT_EQ(omega, expected) << "trial " << trial << ", " << n << " usable neighbours";
+    ASSERT_EQ(omega, expected) << "trial " << trial << ", " << n << " usable neighbours judged, cap "
+                               << p.jf_neighbours;
   }
-  EXPECT_GT(tied_cases, 500);  // the ties at Ω's edge were exercised
+  EXPECT_GT(tied_cases, 500);    // the ties at Ω's edge were exercised
+  EXPECT_GT(capped_cases, 1500);  // and the cap, where it binds
+}
+
+// The cap changes the judgement only through the neighbours it leaves out: a farther usable
+// neighbour moving exactly as the judged marker does not enter Ω, a nearer one does (and moves JF).
+TEST(TrackerNeighbourModel, JudgementReadsOnlyTheNearestUsableNeighbours) {
+  const MarkerLayout layout = gridLayout();
+  NeighbourParams p;
+  p.radius = 0.02;
+  p.jf_neighbours = 6;
+  const NeighbourModel model(layout, p);
+  const std::size_t centre = kGridCentre;
+  const std::vector<Neighbour>& list = model.neighbours(centre);
+  ASSERT_GE(list.size(), 12u);
+  std::vector<Eigen::Vector3d> motions(layout.markers.size(), Eigen::Vector3d(0.0, 0.004, 0.0));
+  std::vector<std::uint8_t> usable(layout.markers.size(), 1);
+  usable[list[1].index] = 0;  // slots 0, 2..6 are the six judged
+  for (std::size_t b = 0; b < list.size(); ++b) motions[list[b].index].x() = 0.0001 * static_cast<double>(b);
+  const Eigen::Vector3d v(0.0002, 0.0041, 0.0);
+  const double jf = model.judge(centre, v, motions, usable);
+  ASSERT_GE(jf, 0.0);
+  std::vector<Eigen::Vector3d> far_moved = motions;
+  for (std::size_t b = 7; b < list.size(); ++b) far_moved[list[b].index] = v;
+  EXPECT_EQ(model.judge(centre, v, far_moved, usable), jf);
+  std::vector<Eigen::Vector3d> near_moved = motions;
+  near_moved[list[6].index] = v;
+  EXPECT_NE(model.judge(centre, v, near_moved, usable), jf);
+  // The unusable slot 1 is skipped, not counted: moving it changes nothing either.
+  far_moved[list[1].index] = v;
+  EXPECT_EQ(model.judge(centre, v, far_moved, usable), jf);
 }
 
 TEST(TrackerNeighbourModel, InverseDistanceAndRbfEstimates) {
@@ -235,6 +277,11 @@ TEST(TrackerParamsValidation, BadValuesNameTheParameter) {
   p = TrackerParams();
   p.neighbours.alpha = 1.5;
   expectNamed(p, "alpha");
+  p = TrackerParams();
+  p.neighbours.jf_neighbours = 1;
+  expectNamed(p, "jf_neighbours");
+  p.neighbours.jf_neighbours = 33;
+  expectNamed(p, "jf_neighbours");
   p = TrackerParams();
   p.neighbours.radius = std::nan("");
   expectNamed(p, "neighbour_radius");
