@@ -76,8 +76,8 @@ double NeighbourModel::judge(std::size_t i, const Eigen::Vector3d& v, const std:
                              const std::vector<std::uint8_t>& usable, std::uint32_t* omega) const {
   const std::vector<Neighbour>& list = neighbours_[i];
   // The nearest usable neighbours, in slot order (nearest first). Uninitialised on purpose: filled
-  // up to `count` (this runs for every association). The ranking below costs count², and on a dense
-  // face the farther neighbours add cost without changing what the sample says.
+  // up to `count` (this runs for every association). The ranking below costs count², and on a
+  // dense face the farther neighbours cost more than they tell.
   double distance2[kMaxNeighbours];
   std::uint32_t index[kMaxNeighbours];
   std::uint8_t slot[kMaxNeighbours];

@@ -137,7 +137,7 @@ TEST(TrackerNeighbourModel, JudgementSeparatesCoherentFromOutlyingMotion) {
 // Ω is the α most similar of the nearest `jf_neighbours` usable neighbours, the earlier slot first
 // on a tie, for every count of usable neighbours (odd and even, which the paired comparisons treat
 // apart), with many ties (motions drawn from a few values, as where a region has not moved yet),
-// and with the cap below, at and above the neighbours a marker has.
+// and with caps below, near and above the number of usable neighbours.
 TEST(TrackerNeighbourModel, OmegaIsTheMostSimilarNeighboursEarlierSlotsFirstOnTies) {
   const MarkerLayout layout = gridLayout();
   NeighbourParams p;
@@ -149,7 +149,7 @@ TEST(TrackerNeighbourModel, OmegaIsTheMostSimilarNeighboursEarlierSlotsFirstOnTi
   std::mt19937 rng(7);
   int tied_cases = 0, capped_cases = 0;
   for (int trial = 0; trial < 4000; ++trial) {
-    p.jf_neighbours = std::array<int, 4>{2, 5, 9, 32}[trial % 4];
+    p.jf_neighbours = std::array<int, 4>{2, 5, 9, 32}[(trial / 4) % 4];  // each with every level count
     const NeighbourModel model(layout, p);
     std::vector<Eigen::Vector3d> motions(layout.markers.size(), Eigen::Vector3d::Zero());
     std::vector<std::uint8_t> usable(layout.markers.size(), 0);

@@ -20,7 +20,7 @@ struct NeighbourParams {
   double radius = 0.02;       // ε: neighbours lie within this neutral distance, metres
   int max_neighbours = 16;    // the nearest ones within ε (bounds the cost per marker; <= 32)
   int jf_neighbours = 9;      // JF judges from the nearest this many usable ones (2..32): on dense
-                              // faces more add cost, not information
+                              // faces the farther ones cost more than they tell
   double alpha = 0.6667;      // fraction of the most similar neighbours forming the sample Ω
   double k = 0.0006;          // eq. 8's k, metres: keeps JF finite where the neighbours agree
   double kc = 0.002;          // eq. 9's kc, metres: caps the weight of very close neighbours
@@ -48,9 +48,9 @@ class NeighbourModel {
   std::size_t size() const { return neighbours_.size(); }
   const std::vector<Neighbour>& neighbours(std::size_t i) const { return neighbours_[i]; }
 
-  // JF(i,t) of motion v against the neighbours' motions (one per layout marker; a neighbour whose
-  // `usable` flag is false is skipped), from the nearest `jf_neighbours` usable ones. Writes the bit mask (bit b = neighbours(i)[b]) of the
-  // neighbours in Ω when `omega` is given. Returns a negative value when fewer than 2 neighbours
+  // JF(i,t) of motion v against the motions of the nearest `jf_neighbours` usable neighbours (one
+  // motion per layout marker; a neighbour whose `usable` flag is false is skipped). Writes the bit
+  // mask (bit b = neighbours(i)[b]) of the neighbours in Ω when `omega` is given. Returns a negative value when fewer than 2 neighbours
   // are usable (no judgement possible).
   double judge(std::size_t i, const Eigen::Vector3d& v, const std::vector<Eigen::Vector3d>& motions,
                const std::vector<std::uint8_t>& usable, std::uint32_t* omega = nullptr) const;
