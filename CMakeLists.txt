@@ -22,10 +22,16 @@ endif()
 
 find_package(Eigen3 REQUIRED)
 find_package(OpenCV REQUIRED COMPONENTS core imgproc imgcodecs calib3d videoio)
+# The core needs no video codecs: videoio (FFmpeg, GStreamer and the libraries they bring) is linked
+# by the footage library alone, so that the nodelets, the simulator and the benchmarks load without
+# it. (It also brings libhwy, whose start-up code runs RDTSCP: valgrind announces that instruction
+# but cannot run it on a CPU without it, so count_pipeline could not be counted there.)
+set(MIRROR_MOCAP_CORE_OPENCV_LIBS opencv_core opencv_imgproc opencv_imgcodecs opencv_calib3d)
 
 # Sources are collected by folder, so that a new file needs no edit here.
 file(GLOB MIRROR_MOCAP_CORE_SOURCES CONFIGURE_DEPENDS src/core/*.cpp)
 file(GLOB MIRROR_MOCAP_SIM_SOURCES CONFIGURE_DEPENDS src/sim/*.cpp)
+file(GLOB MIRROR_MOCAP_VIDEO_SOURCES CONFIGURE_DEPENDS src/video/*.cpp)
 file(GLOB MIRROR_MOCAP_UNIT_TEST_SOURCES CONFIGURE_DEPENDS test/unit/*.cpp)
 file(GLOB MIRROR_MOCAP_BENCH_SOURCES CONFIGURE_DEPENDS bench/*.cpp)
 
@@ -45,7 +51,7 @@ if(NOT MIRROR_MOCAP_CORE_ONLY)
 
   catkin_package(
     INCLUDE_DIRS include
-    LIBRARIES mirror_mocap_core mirror_mocap_sim mirror_mocap_ros mirror_mocap_nodelets
+    LIBRARIES mirror_mocap_core mirror_mocap_sim mirror_mocap_video mirror_mocap_ros mirror_mocap_nodelets
     CATKIN_DEPENDS roscpp nodelet std_msgs sensor_msgs geometry_msgs visualization_msgs
                    diagnostic_updater dynamic_reconfigure tf2 tf2_ros cv_bridge image_transport
                    rosbag message_runtime
@@ -62,7 +68,7 @@ endif()
 add_library(mirror_mocap_core SHARED ${MIRROR_MOCAP_CORE_SOURCES})
 target_include_directories(mirror_mocap_core PUBLIC include)
 target_include_directories(mirror_mocap_core SYSTEM PUBLIC ${EIGEN3_INCLUDE_DIR} ${OpenCV_INCLUDE_DIRS})
-target_link_libraries(mirror_mocap_core PUBLIC ${OpenCV_LIBS})
+target_link_libraries(mirror_mocap_core PUBLIC ${MIRROR_MOCAP_CORE_OPENCV_LIBS})
 target_compile_options(mirror_mocap_core PRIVATE ${MIRROR_MOCAP_WARNINGS})
 set_target_properties(mirror_mocap_core PROPERTIES POSITION_INDEPENDENT_CODE ON)
 
@@ -71,6 +77,12 @@ target_link_libraries(mirror_mocap_sim PUBLIC mirror_mocap_core)
 target_compile_options(mirror_mocap_sim PRIVATE ${MIRROR_MOCAP_WARNINGS})
 set_target_properties(mirror_mocap_sim PROPERTIES POSITION_INDEPENDENT_CODE ON)
 target_compile_definitions(mirror_mocap_sim PRIVATE MIRROR_MOCAP_DATA_DIR="${MIRROR_MOCAP_REAL_SOURCE_DIR}/data")
+
+# Recorded footage (video files, image sequences) for the tools that read it.
+add_library(mirror_mocap_video SHARED ${MIRROR_MOCAP_VIDEO_SOURCES})
+target_link_libraries(mirror_mocap_video PUBLIC mirror_mocap_core opencv_videoio)
+target_compile_options(mirror_mocap_video PRIVATE ${MIRROR_MOCAP_WARNINGS})
+set_target_properties(mirror_mocap_video PROPERTIES POSITION_INDEPENDENT_CODE ON)
 
 set(MIRROR_MOCAP_TEST_DEFINITIONS
   MIRROR_MOCAP_SOURCE_DIR="${MIRROR_MOCAP_REAL_SOURCE_DIR}"
@@ -93,7 +105,7 @@ endif()
 if(MIRROR_MOCAP_CORE_ONLY)
   find_package(GTest REQUIRED)
   add_executable(mirror_mocap_unit_tests ${MIRROR_MOCAP_UNIT_TEST_SOURCES})
-  target_link_libraries(mirror_mocap_unit_tests mirror_mocap_sim GTest::gtest GTest::gtest_main)
+  target_link_libraries(mirror_mocap_unit_tests mirror_mocap_sim mirror_mocap_video GTest::gtest GTest::gtest_main)
   target_compile_options(mirror_mocap_unit_tests PRIVATE ${MIRROR_MOCAP_WARNINGS})
   target_compile_definitions(mirror_mocap_unit_tests PRIVATE ${MIRROR_MOCAP_TEST_DEFINITIONS})
   add_test(NAME mirror_mocap_unit_tests COMMAND mirror_mocap_unit_tests)
@@ -116,7 +128,7 @@ endif()
 
 # ---- Layer 3: nodelets (one file each) and their standalone nodes -----------------------------
 file(GLOB MIRROR_MOCAP_NODELET_SOURCES CONFIGURE_DEPENDS src/nodelets/*.cpp)
-set(MIRROR_MOCAP_LIBRARIES mirror_mocap_core mirror_mocap_sim mirror_mocap_ros)
+set(MIRROR_MOCAP_LIBRARIES mirror_mocap_core mirror_mocap_sim mirror_mocap_video mirror_mocap_ros)
 if(MIRROR_MOCAP_NODELET_SOURCES)
   add_library(mirror_mocap_nodelets SHARED ${MIRROR_MOCAP_NODELET_SOURCES})
   target_link_libraries(mirror_mocap_nodelets mirror_mocap_ros ${catkin_LIBRARIES})
@@ -141,6 +153,9 @@ foreach(tool_src ${MIRROR_MOCAP_TOOL_SOURCES})
   add_executable(mirror_mocap_${tool_name} ${tool_src})
   set_target_properties(mirror_mocap_${tool_name} PROPERTIES OUTPUT_NAME ${tool_name})
   target_link_libraries(mirror_mocap_${tool_name} mirror_mocap_ros ${catkin_LIBRARIES})
+  if(tool_name MATCHES "^(process|play_frames)$")  # the tools that read recorded footage
+    target_link_libraries(mirror_mocap_${tool_name} mirror_mocap_video)
+  endif()
   target_compile_options(mirror_mocap_${tool_name} PRIVATE ${MIRROR_MOCAP_WARNINGS})
   list(APPEND MIRROR_MOCAP_EXECUTABLES mirror_mocap_${tool_name})
 endforeach()
@@ -160,7 +175,7 @@ install(FILES nodelet_plugins.xml DESTINATION ${CATKIN_PACKAGE_SHARE_DESTINATION
 if(CATKIN_ENABLE_TESTING)
   # Unit tests of the ROS-free layers: one gtest binary, no ROS master.
   catkin_add_gtest(mirror_mocap_unit_tests ${MIRROR_MOCAP_UNIT_TEST_SOURCES})
-  target_link_libraries(mirror_mocap_unit_tests mirror_mocap_sim gtest_main)
+  target_link_libraries(mirror_mocap_unit_tests mirror_mocap_sim mirror_mocap_video gtest_main)
   target_compile_options(mirror_mocap_unit_tests PRIVATE ${MIRROR_MOCAP_WARNINGS})
   target_compile_definitions(mirror_mocap_unit_tests PRIVATE ${MIRROR_MOCAP_TEST_DEFINITIONS})
 
@@ -168,7 +183,7 @@ if(CATKIN_ENABLE_TESTING)
   file(GLOB MIRROR_MOCAP_ROS_UNIT_TEST_SOURCES CONFIGURE_DEPENDS test/ros_unit/*.cpp)
   if(MIRROR_MOCAP_ROS_UNIT_TEST_SOURCES)
     catkin_add_gtest(mirror_mocap_ros_unit_tests ${MIRROR_MOCAP_ROS_UNIT_TEST_SOURCES})
-    target_link_libraries(mirror_mocap_ros_unit_tests mirror_mocap_ros ${catkin_LIBRARIES} gtest_main)
+    target_link_libraries(mirror_mocap_ros_unit_tests mirror_mocap_ros mirror_mocap_video ${catkin_LIBRARIES} gtest_main)
     target_compile_options(mirror_mocap_ros_unit_tests PRIVATE ${MIRROR_MOCAP_WARNINGS})
     target_compile_definitions(mirror_mocap_ros_unit_tests PRIVATE ${MIRROR_MOCAP_TEST_DEFINITIONS})
   endif()

@@ -19,8 +19,9 @@ get_filename_component(repo "${PROJECT_SOURCE_DIR}/.." REALPATH)
 set(MIRROR_MOCAP_MSG_INCLUDE_DIR "" CACHE PATH "catkin devel/include holding mirror_mocap's generated message headers")
 
 find_package(Eigen3 REQUIRED)
-# The same components as the package (the simulator encodes JPEG, frame sources read video).
-find_package(OpenCV REQUIRED COMPONENTS core imgproc imgcodecs calib3d videoio)
+# The components of the package's core and simulator (the simulator encodes JPEG); the footage
+# readers of src/video are not fuzzed.
+find_package(OpenCV REQUIRED COMPONENTS core imgproc imgcodecs calib3d)
 
 # Stop at the first sanitizer report (a report is a failed run, not a warning).
 set(sanitizers -fsanitize=address,undefined -fno-sanitize-recover=all -fno-omit-frame-pointer)

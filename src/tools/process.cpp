@@ -28,11 +28,11 @@
 #include <vector>
 
 #include "mirror_mocap/core/c3d.h"
-#include "mirror_mocap/core/frame_source.h"
 #include "mirror_mocap/core/pipeline.h"
 #include "mirror_mocap/core/trajectory_export.h"
 #include "mirror_mocap/ros/conversions.h"
 #include "mirror_mocap/ros/package_paths.h"
+#include "mirror_mocap/video/frame_source.h"
 
 namespace {
 

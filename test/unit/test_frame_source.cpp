@@ -8,7 +8,7 @@
 #include <filesystem>
 #include <fstream>
 
-#include "mirror_mocap/core/frame_source.h"
+#include "mirror_mocap/video/frame_source.h"
 
 using namespace mirror_mocap::core;
 namespace fs = std::filesystem;

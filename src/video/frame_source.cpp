@@ -1,4 +1,4 @@
-#include "mirror_mocap/core/frame_source.h"
+#include "mirror_mocap/video/frame_source.h"
 
 #include <opencv2/core/utility.hpp>
 #include <opencv2/imgcodecs.hpp>

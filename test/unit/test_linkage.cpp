@@ -1,0 +1,88 @@
+// The libraries' direct dependencies, read from the shared objects the tests run against: the core
+// and the simulator must not need OpenCV's videoio, which brings FFmpeg, GStreamer and their codec
+// libraries into every nodelet and benchmark (and libhwy, whose start-up code valgrind cannot run
+// on a CPU without RDTSCP). Only the footage library reads videos.
+#include <dlfcn.h>
+#include <elf.h>
+#include <gtest/gtest.h>
+
+#include <cstring>
+#include <fstream>
+#include <iterator>
+#include <string>
+#include <vector>
+
+#include "mirror_mocap/core/rig.h"
+#include "mirror_mocap/sim/face_model.h"
+#include "mirror_mocap/video/frame_source.h"
+
+namespace {
+
+// The file of the shared object that holds `symbol`.
+std::string objectPath(const void* symbol) {
+  Dl_info info{};
+  if (dladdr(symbol, &info) == 0 || info.dli_fname == nullptr) return {};
+  return info.dli_fname;
+}
+
+// DT_NEEDED entries of a 64-bit little-endian ELF file, from its section headers (.dynamic and the
+// string table it links to). Empty when the file cannot be read or parsed.
+std::vector<std::string> neededLibraries(const std::string& path) {
+  std::ifstream in(path, std::ios::binary);
+  const std::vector<char> bytes((std::istreambuf_iterator<char>(in)), std::istreambuf_iterator<char>());
+  if (bytes.size() < sizeof(Elf64_Ehdr) || std::memcmp(bytes.data(), ELFMAG, SELFMAG) != 0 ||
+      bytes[EI_CLASS] != ELFCLASS64) {
+    return {};
+  }
+  Elf64_Ehdr header;
+  std::memcpy(&header, bytes.data(), sizeof header);
+  const auto section = [&](std::size_t index, Elf64_Shdr& out) {
+    const std::size_t offset = header.e_shoff + index * sizeof(Elf64_Shdr);
+    if (index >= header.e_shnum || offset + sizeof(Elf64_Shdr) > bytes.size()) return false;
+    std::memcpy(&out, bytes.data() + offset, sizeof out);
+    return out.sh_offset + out.sh_size <= bytes.size();
+  };
+  std::vector<std::string> needed;
+  for (std::size_t i = 0; i < header.e_shnum; ++i) {
+    Elf64_Shdr dynamic, strings;
+    if (!section(i, dynamic) || dynamic.sh_type != SHT_DYNAMIC || !section(dynamic.sh_link, strings)) continue;
+    for (std::size_t k = 0; (k + 1) * sizeof(Elf64_Dyn) <= dynamic.sh_size; ++k) {
+      Elf64_Dyn entry;
+      std::memcpy(&entry, bytes.data() + dynamic.sh_offset + k * sizeof(Elf64_Dyn), sizeof entry);
+      if (entry.d_tag == DT_NULL) break;
+      if (entry.d_tag != DT_NEEDED || entry.d_un.d_val >= strings.sh_size) continue;
+      const char* name = bytes.data() + strings.sh_offset + entry.d_un.d_val;
+      needed.emplace_back(name, strnlen(name, strings.sh_size - entry.d_un.d_val));
+    }
+  }
+  return needed;
+}
+
+bool needsVideoio(const std::vector<std::string>& needed) {
+  for (const std::string& name : needed) {
+    if (name.find("opencv_videoio") != std::string::npos) return true;
+  }
+  return false;
+}
+
+TEST(Linkage, OnlyTheFootageLibraryNeedsOpenCvVideoio) {
+  const std::string core = objectPath(reinterpret_cast<const void*>(&mirror_mocap::core::loadRig));
+  const std::string sim = objectPath(reinterpret_cast<const void*>(&mirror_mocap::sim::loadObj));
+  const std::string video = objectPath(reinterpret_cast<const void*>(&mirror_mocap::core::openFrameSource));
+  ASSERT_NE(core.find("libmirror_mocap_core"), std::string::npos) << core;
+  ASSERT_NE(sim.find("libmirror_mocap_sim"), std::string::npos) << sim;
+  ASSERT_NE(video.find("libmirror_mocap_video"), std::string::npos) << video;
+
+  const std::vector<std::string> core_needed = neededLibraries(core);
+  const std::vector<std::string> video_needed = neededLibraries(video);
+  // The reader finds what is there: the core needs OpenCV's core module, the footage library videoio.
+  bool core_needs_opencv_core = false;
+  for (const std::string& name : core_needed) core_needs_opencv_core |= name.rfind("libopencv_core.so", 0) == 0;
+  EXPECT_TRUE(core_needs_opencv_core) << core;
+  EXPECT_TRUE(needsVideoio(video_needed)) << video;
+
+  EXPECT_FALSE(needsVideoio(core_needed)) << core << " needs opencv_videoio";
+  EXPECT_FALSE(needsVideoio(neededLibraries(sim))) << sim << " needs opencv_videoio";
+}
+
+}  // namespace
