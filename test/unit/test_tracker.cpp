@@ -4,7 +4,6 @@
 #include <gtest/gtest.h>
 
 #include <algorithm>
-#include <array>
 #include <cmath>
 #include <cstdio>
 #include <random>
@@ -140,17 +139,22 @@ TEST(TrackerNeighbourModel, JudgementSeparatesCoherentFromOutlyingMotion) {
 // and with caps below, near and above the number of usable neighbours.
 TEST(TrackerNeighbourModel, OmegaIsTheMostSimilarNeighboursEarlierSlotsFirstOnTies) {
   const MarkerLayout layout = gridLayout();
-  NeighbourParams p;
-  p.radius = 0.02;
-  const NeighbourModel full(layout, p);
+  // One model per cap: the cap leaves the neighbourhoods as they are.
+  std::vector<NeighbourModel> models;
+  for (const int cap : {2, 5, 9, 32}) {
+    NeighbourParams p;
+    p.radius = 0.02;
+    p.jf_neighbours = cap;
+    models.emplace_back(layout, p);
+  }
   const std::size_t centre = kGridCentre;
-  const std::vector<Neighbour>& list = full.neighbours(centre);
+  const std::vector<Neighbour>& list = models.front().neighbours(centre);
   ASSERT_GE(list.size(), 12u);
   std::mt19937 rng(7);
   int tied_cases = 0, capped_cases = 0;
   for (int trial = 0; trial < 4000; ++trial) {
-    p.jf_neighbours = std::array<int, 4>{2, 5, 9, 32}[(trial / 4) % 4];  // each with every level count
-    const NeighbourModel model(layout, p);
+    const NeighbourModel& model = models[static_cast<std::size_t>((trial / 4) % 4)];  // each with every level count
+    const int cap = model.params().jf_neighbours;
     std::vector<Eigen::Vector3d> motions(layout.markers.size(), Eigen::Vector3d::Zero());
     std::vector<std::uint8_t> usable(layout.markers.size(), 0);
     const int levels = 1 + trial % 4;  // 1: every motion equal
@@ -164,11 +168,11 @@ TEST(TrackerNeighbourModel, OmegaIsTheMostSimilarNeighboursEarlierSlotsFirstOnTi
     for (std::size_t b = 0; b < list.size(); ++b) {
       if (!usable[list[b].index]) continue;
       ++usable_count;
-      if (static_cast<int>(order.size()) < p.jf_neighbours) {
+      if (static_cast<int>(order.size()) < cap) {
         order.emplace_back((motions[list[b].index] - v).squaredNorm(), static_cast<int>(b));
       }
     }
-    capped_cases += usable_count > p.jf_neighbours;
+    capped_cases += usable_count > cap;
     std::uint32_t omega = 0;
     const double jf = model.judge(centre, v, motions, usable, &omega);
     if (order.size() < 2) {
@@ -177,12 +181,11 @@ TEST(TrackerNeighbourModel, OmegaIsTheMostSimilarNeighboursEarlierSlotsFirstOnTi
     }
     std::sort(order.begin(), order.end());
     const int n = static_cast<int>(order.size());
-    const int kept = std::min(n, std::max(2, static_cast<int>(p.alpha * n + 0.5)));
+    const int kept = std::min(n, std::max(2, static_cast<int>(model.params().alpha * n + 0.5)));
     std::uint32_t expected = 0;
     for (int k = 0; k < kept; ++k) expected |= 1u << order[k].second;
     tied_cases += kept < n && order[kept - 1].first == order[kept].first;
-    ASSERT_EQ(omega, expected) << "trial " << trial << ", " << n << " usable neighbours judged, cap "
-                               << p.jf_neighbours;
+    ASSERT_EQ(omega, expected) << "trial " << trial << ", " << n << " usable neighbours judged, cap " << cap;
   }
   EXPECT_GT(tied_cases, 500);    // the ties at Ω's edge were exercised
   EXPECT_GT(capped_cases, 1500);  // and the cap, where it binds

@@ -50,8 +50,8 @@ class NeighbourModel {
 
   // JF(i,t) of motion v against the motions of the nearest `jf_neighbours` usable neighbours (one
   // motion per layout marker; a neighbour whose `usable` flag is false is skipped). Writes the bit
-  // mask (bit b = neighbours(i)[b]) of the neighbours in Ω when `omega` is given. Returns a negative value when fewer than 2 neighbours
-  // are usable (no judgement possible).
+  // mask (bit b = neighbours(i)[b]) of the neighbours in Ω when `omega` is given. Returns a
+  // negative value when fewer than 2 neighbours are usable (no judgement possible).
   double judge(std::size_t i, const Eigen::Vector3d& v, const std::vector<Eigen::Vector3d>& motions,
                const std::vector<std::uint8_t>& usable, std::uint32_t* omega = nullptr) const;
 
