@@ -148,12 +148,13 @@ endforeach()
 
 # ---- Layer 4: tools (one program per file in src/tools/) --------------------------------------
 file(GLOB MIRROR_MOCAP_TOOL_SOURCES CONFIGURE_DEPENDS src/tools/*.cpp)
+set(MIRROR_MOCAP_FOOTAGE_TOOLS process play_frames)  # the tools that read recorded footage
 foreach(tool_src ${MIRROR_MOCAP_TOOL_SOURCES})
   get_filename_component(tool_name ${tool_src} NAME_WE)
   add_executable(mirror_mocap_${tool_name} ${tool_src})
   set_target_properties(mirror_mocap_${tool_name} PROPERTIES OUTPUT_NAME ${tool_name})
   target_link_libraries(mirror_mocap_${tool_name} mirror_mocap_ros ${catkin_LIBRARIES})
-  if(tool_name MATCHES "^(process|play_frames)$")  # the tools that read recorded footage
+  if(tool_name IN_LIST MIRROR_MOCAP_FOOTAGE_TOOLS)
     target_link_libraries(mirror_mocap_${tool_name} mirror_mocap_video)
   endif()
   target_compile_options(mirror_mocap_${tool_name} PRIVATE ${MIRROR_MOCAP_WARNINGS})
