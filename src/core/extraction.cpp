@@ -507,11 +507,16 @@ void MarkerExtractor::collectSplitRuns() {
   if (slots == 0) return;
   row_covered_.assign(image_height_, 0);
   for (const PixelWindow& win : split_windows_) std::fill(row_covered_.begin() + win.y0, row_covered_.begin() + win.y1 + 1, 1);
+  // Each PCCL label's slot once, so that a run costs one lookup, not three dependent ones.
+  split_slot_of_label_.resize(joined_of_label_.size());
+  for (std::size_t label = 0; label < joined_of_label_.size(); ++label) {
+    split_slot_of_label_[label] = split_slot_[merged_of_joined_[joined_of_label_[label]]];
+  }
   unsorted_runs_.clear();
   for (int y = 0; y < image_height_; ++y) {
     if (!row_covered_[y]) continue;
     for (std::int32_t r = row_runs_[y]; r < row_runs_[y + 1]; ++r) {
-      const std::int32_t slot = split_slot_[merged_of_joined_[joined_of_label_[runs_[r].label >> 8]]];
+      const std::int32_t slot = split_slot_of_label_[runs_[r].label >> 8];
       if (slot < 0) continue;
       const PixelWindow& win = split_windows_[slot];
       if (y < win.y0 || y > win.y1 || runs_[r].end <= win.x0 || runs_[r].begin > win.x1) continue;

@@ -175,7 +175,7 @@ class MarkerExtractor {
   struct SplitRun {
     std::int32_t slot, run, y;
   };
-  std::vector<std::int32_t> split_slot_;
+  std::vector<std::int32_t> split_slot_, split_slot_of_label_;
   std::vector<PixelWindow> split_windows_;
   std::vector<SplitRun> split_runs_, unsorted_runs_;
   std::vector<std::int32_t> split_run_begin_, split_fill_;
