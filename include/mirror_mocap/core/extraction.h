@@ -171,7 +171,8 @@ class MarkerExtractor {
   std::vector<double> raw_profile_, profile_;
   std::vector<double> row_centres_;
   std::vector<float> row_areas_;
-  // The blobs looked at again: slot per merged entry (-1: none), windows and runs per slot.
+  // The blobs looked at again: slot per merged entry and per PCCL label (-1: none), windows and
+  // runs per slot.
   struct SplitRun {
     std::int32_t slot, run, y;
   };
