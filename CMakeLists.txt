@@ -84,8 +84,11 @@ target_link_libraries(mirror_mocap_video PUBLIC mirror_mocap_core opencv_videoio
 target_compile_options(mirror_mocap_video PRIVATE ${MIRROR_MOCAP_WARNINGS})
 set_target_properties(mirror_mocap_video PROPERTIES POSITION_INDEPENDENT_CODE ON)
 
+# Real third-party data the tests and benchmarks need is in the checkout (test/data); only the
+# large rendered clip is read from the shared data folder, and its tests skip without it.
 set(MIRROR_MOCAP_TEST_DEFINITIONS
   MIRROR_MOCAP_SOURCE_DIR="${MIRROR_MOCAP_REAL_SOURCE_DIR}"
+  MIRROR_MOCAP_TEST_DATA_DIR="${MIRROR_MOCAP_REAL_SOURCE_DIR}/test/data"
   MIRROR_MOCAP_SHARED_DATA_DIR="${MIRROR_MOCAP_SHARED_DATA_DIR}")
 
 # ---- Benchmarks: one program per file in bench/ ------------------------------------------------

@@ -14,7 +14,7 @@ namespace {
 sim::Simulator make(const std::string& rig_name, int markers, bool recorded) {
   sim::SimOptions o;
   o.num_markers = markers;
-  if (recorded) o.motion_file = std::string(MIRROR_MOCAP_SHARED_DATA_DIR) + "/real/animface_bournemouth/JawMoCap.csv";
+  if (recorded) o.motion_file = std::string(MIRROR_MOCAP_TEST_DATA_DIR) + "/animface_bournemouth/JawMoCap.csv";
   return sim::Simulator(core::loadRig(std::string(MIRROR_MOCAP_SOURCE_DIR) + "/config/" + rig_name), o);
 }
 

@@ -16,11 +16,11 @@ using namespace mirror_mocap::core;
 
 namespace {
 
-const std::string kSamples = std::string(MIRROR_MOCAP_SHARED_DATA_DIR) + "/real/c3d_samples/";
+const std::string kSamples = std::string(MIRROR_MOCAP_TEST_DATA_DIR) + "/c3d_samples/";
 
+// The file's bytes; empty when it cannot be read (the tests assert on that before indexing).
 std::vector<std::uint8_t> slurp(const std::string& path) {
   std::ifstream in(path, std::ios::binary);
-  EXPECT_TRUE(in.good()) << path;
   return std::vector<std::uint8_t>((std::istreambuf_iterator<char>(in)), std::istreambuf_iterator<char>());
 }
 
@@ -71,12 +71,13 @@ void expectSameFile(const c3d::File& a, const c3d::File& b) {
 TEST(C3dRead, ViconRealFile) {
   const std::string path = kSamples + "Vicon.c3d";
   const std::vector<std::uint8_t> raw = slurp(path);
+  ASSERT_FALSE(raw.empty()) << "cannot read " << path;
   const c3d::File f = c3d::read(path);
 
-  // README section 5: 51 points, 580 frames, 100 Hz; Intel floats.
+  // test/data/c3d_samples/README.txt: 51 points, 580 frames, 100 Hz; Intel floats.
   EXPECT_EQ(f.processor, c3d::Processor::Intel);
-  EXPECT_EQ(f.pointCount(), 51);
-  EXPECT_EQ(f.frameCount(), 580);
+  ASSERT_EQ(f.pointCount(), 51);  // ASSERT: the samples below are indexed
+  ASSERT_EQ(f.frameCount(), 580);
   EXPECT_EQ(f.first_frame, 1);
   EXPECT_EQ(f.lastFrame(), 580);
   EXPECT_DOUBLE_EQ(f.point_rate, 100.0);
@@ -130,10 +131,11 @@ TEST(C3dRead, ViconRealFile) {
 TEST(C3dRead, QualisysRealFile) {
   const std::string path = kSamples + "Qualisys.c3d";
   const std::vector<std::uint8_t> raw = slurp(path);
+  ASSERT_FALSE(raw.empty()) << "cannot read " << path;
   const c3d::File f = c3d::read(path);
 
-  EXPECT_EQ(f.pointCount(), 55);
-  EXPECT_EQ(f.frameCount(), 340);
+  ASSERT_EQ(f.pointCount(), 55);  // ASSERT: the samples below are indexed
+  ASSERT_EQ(f.frameCount(), 340);
   EXPECT_EQ(f.first_frame, 705);  // a cropped trial
   EXPECT_EQ(f.lastFrame(), 1044);
   EXPECT_DOUBLE_EQ(f.point_rate, 200.0);
@@ -333,6 +335,8 @@ TEST(C3dWrite, MarkersRoundTripWithStatus) {
 TEST(C3dRead, BadFilesThrowWithTheReason) {
   EXPECT_THROW(c3d::read("/nonexistent/file.c3d"), c3d::Error);
   std::vector<std::uint8_t> bytes = slurp(kSamples + "Qualisys.c3d");
+  // The cuts below need more than the header and parameter blocks of the real file.
+  ASSERT_GT(bytes.size(), 100000u) << "cannot read " << kSamples << "Qualisys.c3d";
   std::vector<std::uint8_t> truncated(bytes.begin(), bytes.begin() + 100000);
   try {
     c3d::readFromBuffer(truncated, "cut.c3d");

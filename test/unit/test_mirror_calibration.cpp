@@ -18,7 +18,7 @@ using namespace mirror_mocap::core;
 
 namespace {
 const std::string kRig = std::string(MIRROR_MOCAP_SOURCE_DIR) + "/config/rig.yaml";
-const std::string kTakahashi = std::string(MIRROR_MOCAP_SHARED_DATA_DIR) + "/real/mirror_calib_takahashi2012";
+const std::string kTakahashi = std::string(MIRROR_MOCAP_TEST_DATA_DIR) + "/mirror_calib_takahashi2012";
 constexpr double kDeg = M_PI / 180.0;
 
 std::vector<std::vector<double>> readNumbers(const std::string& path) {

@@ -151,7 +151,7 @@ std::vector<cv::Mat> simulatedClip(const sim::SimOptions& options, int frames, i
 
 sim::SimOptions clipOptions() {
   sim::SimOptions o;
-  o.motion_file = MIRROR_MOCAP_SHARED_DATA_DIR "/real/animface_bournemouth/JawMoCap.csv";
+  o.motion_file = MIRROR_MOCAP_TEST_DATA_DIR "/animface_bournemouth/JawMoCap.csv";
   o.motion_start_s = 4.0;
   o.head_rotation_deg = 10.0;
   o.head_translation_m = 0.01;

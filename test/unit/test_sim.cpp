@@ -22,7 +22,7 @@ using namespace mirror_mocap;
 namespace {
 
 const std::string kRigFile = std::string(MIRROR_MOCAP_SOURCE_DIR) + "/config/rig.yaml";
-const std::string kJawCsv = std::string(MIRROR_MOCAP_SHARED_DATA_DIR) + "/real/animface_bournemouth/JawMoCap.csv";
+const std::string kJawCsv = std::string(MIRROR_MOCAP_TEST_DATA_DIR) + "/animface_bournemouth/JawMoCap.csv";
 
 const core::RigConfig& rig() {
   static const core::RigConfig r = core::loadRig(kRigFile);

@@ -539,7 +539,7 @@ TEST(TrackerClip, RbfEstimationOnAShorterClip) {
 TEST(TrackerClip, RealJawMotionKeepsEveryIdentity) {
   const RigConfig rig = loadRig(kRig);
   const SyntheticFace face(300, 3);
-  const RealMotionFace real(face, std::string(MIRROR_MOCAP_SHARED_DATA_DIR) + "/real/animface_bournemouth/JawMoCap.csv");
+  const RealMotionFace real(face, std::string(MIRROR_MOCAP_TEST_DATA_DIR) + "/animface_bournemouth/JawMoCap.csv");
   const std::uint32_t frames = real.frames(29.97);
   EXPECT_GT(frames, 700u);
   // The captured motion is real: the chin moves by centimetres, the forehead hardly.

@@ -73,7 +73,7 @@ TEST(TrackerSimulator, TalkingClipKeepsEveryIdentity) {
 TEST(TrackerSimulator, RealJawMotionKeepsEveryIdentity) {
   sim::SimOptions o;
   o.num_markers = 300;
-  o.motion_file = std::string(MIRROR_MOCAP_SHARED_DATA_DIR) + "/real/animface_bournemouth/JawMoCap.csv";
+  o.motion_file = std::string(MIRROR_MOCAP_TEST_DATA_DIR) + "/animface_bournemouth/JawMoCap.csv";
   const sim::Simulator s(loadRig(kRig), o);
   const std::uint32_t frames = s.motionFrames();
   ASSERT_GT(frames, 500u);
