@@ -212,7 +212,14 @@ if(CATKIN_ENABLE_TESTING)
       # add_rostest_gtest without its limits: launch arguments for the tests that need them.
       set(rostest_args "")
       if(test_name STREQUAL "track_launch_video")
-        set(rostest_args ARGS clip:=${MIRROR_MOCAP_SHARED_DATA_DIR}/rendered/blender_jaw)
+        # The clip lies beside the checkout, not in it: without it the launch starts no graph and
+        # the test skips (CMake looks once; re-run it after adding the clip).
+        set(clip_dir ${MIRROR_MOCAP_SHARED_DATA_DIR}/rendered/blender_jaw)
+        set(clip_present false)
+        if(EXISTS "${clip_dir}/truth.json")
+          set(clip_present true)
+        endif()
+        set(rostest_args ARGS clip:=${clip_dir} clip_present:=${clip_present})
       endif()
       add_executable(mirror_mocap_${test_name} EXCLUDE_FROM_ALL test/ros/${test_name}.cpp)
       target_include_directories(mirror_mocap_${test_name} SYSTEM PRIVATE ${GTEST_INCLUDE_DIRS})

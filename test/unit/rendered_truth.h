@@ -7,10 +7,12 @@
 #include <Eigen/Core>
 #include <opencv2/core.hpp>
 #include <opencv2/imgcodecs.hpp>
+#include <gtest/gtest.h>
 
 #include <algorithm>
 #include <array>
 #include <cstdio>
+#include <fstream>
 #include <limits>
 #include <stdexcept>
 #include <string>
@@ -22,6 +24,12 @@
 namespace rendered_truth {
 
 inline std::string clipDir() { return MIRROR_MOCAP_SHARED_DATA_DIR "/rendered/blender_jaw"; }
+// The clip is too large for the checkout: it lies in the shared data folder beside it, and
+// the tests on it skip, naming the folder, where it is absent.
+constexpr const char* kClipMissing = "needs ../shared/data/rendered/blender_jaw (not beside this checkout)";
+inline bool clipPresent(const std::string& truth_file = clipDir() + "/truth.json") {
+  return std::ifstream(truth_file).good();
+}
 inline std::string fixtureDir() { return MIRROR_MOCAP_SOURCE_DIR "/test/fixtures/blender_jaw"; }
 inline std::string framePath(int k) {
   char name[32];
@@ -226,3 +234,7 @@ inline const Truth& truth() {
 }
 
 }  // namespace rendered_truth
+
+// First statement of a test on the clip (GTEST_SKIP returns from the test body itself).
+#define SKIP_WITHOUT_RENDERED_CLIP() \
+  if (!rendered_truth::clipPresent()) GTEST_SKIP() << rendered_truth::kClipMissing

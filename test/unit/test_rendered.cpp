@@ -24,6 +24,7 @@ constexpr double kMatchPx = 1.5;    // a blob this close to the projected truth 
 // The fixtures are what rigFromTruth/layoutFromTruth make of truth.json (regenerated with
 // MIRROR_MOCAP_WRITE_FIXTURES=1).
 TEST(RenderedFixtures, RigAndLayoutMatchTheTruth) {
+  SKIP_WITHOUT_RENDERED_CLIP();
   const rt::Truth& t = rt::truth();
   ASSERT_EQ(t.frames.size(), 180u);
   ASSERT_EQ(t.markers.size(), 307u);
@@ -110,6 +111,7 @@ double ownClassFraction(const std::vector<ColourClass>& classes, std::vector<dou
 // config/colours.yaml, whose classes are the clip's 0..3). Learning again from the clip gives
 // classes that label the markers' centre pixels as well.
 TEST(RenderedColours, LearnedClassesClassifyTheMarkers) {
+  SKIP_WITHOUT_RENDERED_CLIP();
   ASSERT_EQ(rt::frames().size(), 180u);
   const auto committed = loadColourClasses(rt::fixtureDir() + "/colours.yaml");
   ASSERT_EQ(committed.size(), 4u);
@@ -215,6 +217,7 @@ const ExtractionResult& extractClip() {
 }
 
 TEST(RenderedExtraction, FindsTheVisibleMarkersAtTheirProjectedCentres) {
+  SKIP_WITHOUT_RENDERED_CLIP();
   ASSERT_EQ(rt::frames().size(), 180u);
   const ExtractionResult& r = extractClip();
   for (int v = 0; v < 3; ++v) {
@@ -237,6 +240,7 @@ TEST(RenderedExtraction, FindsTheVisibleMarkersAtTheirProjectedCentres) {
 // for 99 % of the samples seen frontally and in a mirror, crowded or not, and of those uncrowded in
 // both views.
 TEST(RenderedCandidates, TruePairPresentForMarkersSeenFrontallyAndInAMirror) {
+  SKIP_WITHOUT_RENDERED_CLIP();
   const rt::Truth& t = rt::truth();
   const ExtractionResult& r = extractClip();
   CandidateTriangulator triangulator(loadRig(rt::fixtureDir() + "/rig.yaml"));

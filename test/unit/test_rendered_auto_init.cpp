@@ -28,6 +28,7 @@ MarkerLayout headMarkersOf(const MarkerLayout& layout) {
 }
 
 TEST(RenderedAutoInit, FindsMarkersWithoutALayoutAndTracksThem) {
+  SKIP_WITHOUT_RENDERED_CLIP();
   const rt::Truth& t = rt::truth();
   ASSERT_EQ(rt::frames().size(), t.frames.size());
   const MarkerLayout truth_layout = loadLayout(rt::fixtureDir() + "/layout.yaml", 4, true);

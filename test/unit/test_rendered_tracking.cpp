@@ -35,6 +35,7 @@ PipelineConfig renderedConfig() {
 // the camera frame (0.491 mm); in the head frame, which adds the head pose's error, the clip gives
 // 0.553 mm (README "Rendered footage"), held against regressions.
 TEST(RenderedTracking, TruthLayoutTracksEveryMarkerEveryFrame) {
+  SKIP_WITHOUT_RENDERED_CLIP();
   const rt::Truth& t = rt::truth();
   ASSERT_EQ(rt::frames().size(), t.frames.size());
   const PipelineConfig config = renderedConfig();
@@ -142,6 +143,7 @@ TEST(RenderedTracking, TruthLayoutTracksEveryMarkerEveryFrame) {
 // position is also among the gated candidates, from the same blobs. On this clip (300 markers)
 // it drops about a fifth of the candidates; a gate that drops nothing fails here.
 TEST(RenderedTracking, DepthGateDropsOnlyFalsePairs) {
+  SKIP_WITHOUT_RENDERED_CLIP();
   const rt::Truth& t = rt::truth();
   const PipelineConfig config = renderedConfig();
   Pipeline pipeline(config);

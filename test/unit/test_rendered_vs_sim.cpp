@@ -282,6 +282,7 @@ void writeFigures(const std::string& dir, const cv::Mat& rendered, const cv::Mat
 }
 
 TEST(RenderedVsSimulated, ImageStatistics) {
+  SKIP_WITHOUT_RENDERED_CLIP();
   ASSERT_EQ(rt::frames().size(), 180u);
   const RigConfig rig = loadRig(rt::fixtureDir() + "/rig.yaml");
   std::vector<cv::Mat> rendered;
