@@ -21,6 +21,10 @@ if(NOT MIRROR_MOCAP_SHARED_DATA_DIR)
 endif()
 
 find_package(Eigen3 REQUIRED)
+# catkin_package(DEPENDS EIGEN3) exports EIGEN3_INCLUDE_DIRS, which not every Eigen3Config sets.
+if(NOT EIGEN3_INCLUDE_DIRS)
+  set(EIGEN3_INCLUDE_DIRS ${EIGEN3_INCLUDE_DIR})
+endif()
 find_package(OpenCV REQUIRED COMPONENTS core imgproc imgcodecs calib3d videoio)
 # The core needs no video codecs: videoio (FFmpeg, GStreamer and the libraries they bring) is linked
 # by the footage library alone, so that the nodelets, the simulator and the benchmarks load without
@@ -49,20 +53,34 @@ if(NOT MIRROR_MOCAP_CORE_ONLY)
     generate_dynamic_reconfigure_options(${MIRROR_MOCAP_CFG_FILES})
   endif()
 
+  # This workspace's own devel space is no underlay of its install space: kept out of the library
+  # search paths catkin writes into the installed mirror_mocapConfig.cmake (it is listed when the
+  # build is configured with the devel space sourced).
+  list(REMOVE_ITEM CATKIN_WORKSPACES ${CATKIN_DEVEL_PREFIX})
   catkin_package(
     INCLUDE_DIRS include
     LIBRARIES mirror_mocap_core mirror_mocap_sim mirror_mocap_video mirror_mocap_ros mirror_mocap_nodelets
     CATKIN_DEPENDS roscpp nodelet std_msgs sensor_msgs geometry_msgs visualization_msgs
                    diagnostic_updater dynamic_reconfigure tf2 tf2_ros cv_bridge image_transport
                    rosbag message_runtime
-    DEPENDS OpenCV)
-  set(MIRROR_MOCAP_LIB_DEST ${CATKIN_PACKAGE_LIB_DESTINATION})
-  set(MIRROR_MOCAP_BIN_DEST ${CATKIN_PACKAGE_BIN_DESTINATION})
+    DEPENDS OpenCV EIGEN3)
+  set(MIRROR_MOCAP_BUILD_SHARE_DIR ${CATKIN_DEVEL_PREFIX}/${CATKIN_PACKAGE_SHARE_DESTINATION})
 else()
   enable_testing()
-  set(MIRROR_MOCAP_LIB_DEST lib)
-  set(MIRROR_MOCAP_BIN_DEST bin)
+  # The libraries in lib/ beside share/: the layout the run-time data lookup expects.
+  set(CMAKE_LIBRARY_OUTPUT_DIRECTORY ${CMAKE_BINARY_DIR}/lib)
+  set(MIRROR_MOCAP_BUILD_SHARE_DIR ${CMAKE_BINARY_DIR}/share/mirror_mocap)
 endif()
+
+# The package's files are found at run time in <lib>/../share/mirror_mocap, beside the libraries
+# (sim::dataDirectory, packageDirectory): no build path is compiled into a library or program, so
+# that the installed package uses its own share folder. In the build tree that folder links to
+# the source's files.
+set(MIRROR_MOCAP_SHARE_ITEMS config data launch rviz nodelet_plugins.xml)
+file(MAKE_DIRECTORY ${MIRROR_MOCAP_BUILD_SHARE_DIR})
+foreach(item ${MIRROR_MOCAP_SHARE_ITEMS})
+  file(CREATE_LINK ${MIRROR_MOCAP_REAL_SOURCE_DIR}/${item} ${MIRROR_MOCAP_BUILD_SHARE_DIR}/${item} SYMBOLIC)
+endforeach()
 
 # ---- Layer 1: ROS-free core (Eigen, OpenCV, std) and simulator -------------------------------
 add_library(mirror_mocap_core SHARED ${MIRROR_MOCAP_CORE_SOURCES})
@@ -76,7 +94,7 @@ add_library(mirror_mocap_sim SHARED ${MIRROR_MOCAP_SIM_SOURCES})
 target_link_libraries(mirror_mocap_sim PUBLIC mirror_mocap_core)
 target_compile_options(mirror_mocap_sim PRIVATE ${MIRROR_MOCAP_WARNINGS})
 set_target_properties(mirror_mocap_sim PROPERTIES POSITION_INDEPENDENT_CODE ON)
-target_compile_definitions(mirror_mocap_sim PRIVATE MIRROR_MOCAP_DATA_DIR="${MIRROR_MOCAP_REAL_SOURCE_DIR}/data")
+target_link_libraries(mirror_mocap_sim PRIVATE ${CMAKE_DL_LIBS})  # dladdr: the library's own path
 
 # Recorded footage (video files, image sequences) for the tools that read it.
 add_library(mirror_mocap_video SHARED ${MIRROR_MOCAP_VIDEO_SOURCES})
@@ -89,6 +107,9 @@ set(MIRROR_MOCAP_TEST_DEFINITIONS
   MIRROR_MOCAP_SHARED_DATA_DIR="${MIRROR_MOCAP_SHARED_DATA_DIR}")
 
 # ---- Benchmarks: one program per file in bench/ ------------------------------------------------
+# Built for the developers (they read config/ from the source tree and measure the build at hand;
+# scripts/count_instructions runs them from the devel space), not installed: Google Benchmark is
+# an optional build-time find, so an installed package would differ with the build machine.
 find_package(benchmark QUIET)
 if(benchmark_FOUND)
   foreach(bench_src ${MIRROR_MOCAP_BENCH_SOURCES})
@@ -98,7 +119,6 @@ if(benchmark_FOUND)
     target_link_libraries(mirror_mocap_${bench_name} mirror_mocap_sim benchmark::benchmark)
     target_compile_options(mirror_mocap_${bench_name} PRIVATE ${MIRROR_MOCAP_WARNINGS})
     target_compile_definitions(mirror_mocap_${bench_name} PRIVATE ${MIRROR_MOCAP_TEST_DEFINITIONS})
-    install(TARGETS mirror_mocap_${bench_name} RUNTIME DESTINATION ${MIRROR_MOCAP_BIN_DEST})
   endforeach()
 endif()
 
@@ -116,11 +136,8 @@ endif()
 include_directories(SYSTEM ${catkin_INCLUDE_DIRS})
 file(GLOB MIRROR_MOCAP_ROS_SOURCES CONFIGURE_DEPENDS src/ros/*.cpp)
 add_library(mirror_mocap_ros SHARED ${MIRROR_MOCAP_ROS_SOURCES})
-target_link_libraries(mirror_mocap_ros PUBLIC mirror_mocap_sim ${catkin_LIBRARIES})
+target_link_libraries(mirror_mocap_ros PUBLIC mirror_mocap_sim ${catkin_LIBRARIES} PRIVATE ${CMAKE_DL_LIBS})
 target_compile_options(mirror_mocap_ros PRIVATE ${MIRROR_MOCAP_WARNINGS})
-# Fallback for packageDirectory() when the package is not on ROS_PACKAGE_PATH.
-target_compile_definitions(mirror_mocap_ros PRIVATE
-  MIRROR_MOCAP_PACKAGE_SOURCE_DIR="${MIRROR_MOCAP_REAL_SOURCE_DIR}")
 add_dependencies(mirror_mocap_ros ${PROJECT_NAME}_generate_messages_cpp)
 if(MIRROR_MOCAP_CFG_FILES)
   add_dependencies(mirror_mocap_ros ${PROJECT_NAME}_gencfg)

@@ -35,7 +35,6 @@ target_include_directories(fuzz_core SYSTEM PUBLIC ${EIGEN3_INCLUDE_DIR} ${OpenC
 target_link_libraries(fuzz_core PUBLIC ${OpenCV_LIBS})
 target_compile_options(fuzz_core PUBLIC ${sanitizers} PRIVATE -fsanitize=fuzzer-no-link ${warnings})
 target_link_options(fuzz_core PUBLIC ${sanitizers})
-target_compile_definitions(fuzz_core PRIVATE MIRROR_MOCAP_DATA_DIR="${repo}/data")
 target_compile_definitions(fuzz_core PUBLIC MIRROR_MOCAP_SOURCE_DIR="${repo}")
 
 foreach(target fuzz_extraction fuzz_c3d fuzz_yaml)

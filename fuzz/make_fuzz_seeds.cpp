@@ -17,6 +17,7 @@
 #include "mirror_mocap/core/c3d.h"
 #include "mirror_mocap/core/marker_layout.h"
 #include "mirror_mocap/core/rig.h"
+#include "mirror_mocap/sim/sim_data.h"
 #include "mirror_mocap/sim/simulator.h"
 
 using namespace mirror_mocap;
@@ -38,6 +39,8 @@ int main(int argc, char** argv) {
   }
   const std::string extraction_dir = argv[1], c3d_dir = argv[2], yaml_dir = argv[3];
   const core::RigConfig rig = core::loadRig(MIRROR_MOCAP_SOURCE_DIR "/config/rig.yaml");
+  // The simulator is linked in statically here: no share folder beside a shared library to find.
+  sim::setDataDirectory(MIRROR_MOCAP_SOURCE_DIR "/data");
 
   {
     sim::SimOptions options;

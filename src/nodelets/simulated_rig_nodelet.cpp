@@ -83,6 +83,7 @@ class SimulatedRigNodelet : public nodelet::Nodelet {
       return fatal("~rig_file '" + rig_file + "' unusable: " + e.what());
     }
     if (head_frame_ == rig_.camera_frame) return fatal("~head_frame must differ from the rig's camera frame");
+    usePackageDataDirectory();
     try {
       sim_ = std::make_unique<sim::Simulator>(rig_, o);
     } catch (const std::exception& e) {

@@ -208,6 +208,7 @@ int main(int argc, char** argv) {
   }
   try {
     const core::RigConfig rig = core::loadRig(args.rig_file);
+    usePackageDataDirectory();
     const sim::Simulator simulator(rig, args.sim);
     std::uint32_t frames = 300;
     if (args.frames > 0) {

@@ -5,12 +5,18 @@
 
 namespace mirror_mocap {
 
-// The package folder: $MIRROR_MOCAP_PACKAGE_DIR if set, else the source folder this was built from
-// while it exists (tools then run without a sourced workspace), else the path rospack knows (an
-// installed package).
+// The package's share folder, the first of: $MIRROR_MOCAP_PACKAGE_DIR if set; the share folder
+// beside this library (<lib>/../share/mirror_mocap: an install prefix, or a catkin devel space,
+// where the build links config/, data/, launch/ and rviz/ to the source's), when it holds config/;
+// the path rospack knows. No build path is compiled in, so that an installed or relocated package
+// uses its own files.
 std::string packageDirectory();
 
 // packageDirectory() + "/config/" + name, e.g. defaultConfigFile("rig.yaml").
 std::string defaultConfigFile(const std::string& name);
+
+// Points the simulator's data lookup (sim::dataDirectory) at packageDirectory() + "/data", unless
+// $MIRROR_MOCAP_DATA_DIR overrides it. Called by the programs that run the simulator.
+void usePackageDataDirectory();
 
 }  // namespace mirror_mocap

@@ -6,8 +6,20 @@
 namespace mirror_mocap {
 namespace sim {
 
-// The package's data/ folder (override with the environment variable MIRROR_MOCAP_DATA_DIR).
+// The package's data/ folder, the first of:
+//   1. $MIRROR_MOCAP_DATA_DIR (a user's override),
+//   2. the folder given to setDataDirectory() (the ROS tools pass the package's share folder),
+//   3. libraryDataDirectory(): the share folder beside this library.
+// No build path is compiled in, so that an installed or relocated package finds its own data.
 std::string dataDirectory();
+
+// Sets (2) above; an empty string clears it.
+void setDataDirectory(const std::string& dir);
+
+// <folder of libmirror_mocap_sim.so>/../share/mirror_mocap/data: the install prefix's share folder,
+// or in a catkin devel space the link to the source's data/ that the build makes there. Empty when
+// the library's own path cannot be found.
+std::string libraryDataDirectory();
 
 }  // namespace sim
 }  // namespace mirror_mocap
