@@ -10,7 +10,14 @@ set(CMAKE_CXX_STANDARD_REQUIRED ON)
 if(NOT CMAKE_BUILD_TYPE)
   set(CMAKE_BUILD_TYPE Release)
 endif()
-set(MIRROR_MOCAP_WARNINGS -Wall -Wextra -Wpedantic -Werror)
+# Warnings are always on; as errors only on request (CI: scripts/setup passes
+# -DMIRROR_MOCAP_WERROR=ON when $MIRROR_MOCAP_WERROR says so), so that a newer compiler's new
+# warning does not break a user's build.
+option(MIRROR_MOCAP_WERROR "Treat compiler warnings as errors" OFF)
+set(MIRROR_MOCAP_WARNINGS -Wall -Wextra -Wpedantic)
+if(MIRROR_MOCAP_WERROR)
+  list(APPEND MIRROR_MOCAP_WARNINGS -Werror)
+endif()
 
 # The checkout's real path: the catkin workspace reaches it through a symlink, and test data
 # (../shared/data) lies beside the real checkout.
