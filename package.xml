@@ -35,9 +35,17 @@
   <depend>rosbag</depend>
   <depend>eigen</depend>
   <depend>libopencv-dev</depend>
+  <depend>boost</depend>
+  <depend>yaml-cpp</depend>
+
+  <!-- Started by the launch files: rosbag play/record, tf2_ros's static_transform_publisher (above)
+       and rviz (track.launch rviz:=true). -->
+  <exec_depend>rviz</exec_depend>
 
   <test_depend>rostest</test_depend>
   <test_depend>gtest</test_depend>
+  <!-- The install test resolves track.launch from the installed package. -->
+  <test_depend>roslaunch</test_depend>
 
   <export>
     <nodelet plugin="${prefix}/nodelet_plugins.xml"/>
