@@ -194,7 +194,15 @@ if(MIRROR_MOCAP_EXECUTABLES)
 endif()
 install(DIRECTORY include/${PROJECT_NAME}/ DESTINATION ${CATKIN_PACKAGE_INCLUDE_DESTINATION})
 install(DIRECTORY launch config rviz data DESTINATION ${CATKIN_PACKAGE_SHARE_DESTINATION})
-install(FILES nodelet_plugins.xml DESTINATION ${CATKIN_PACKAGE_SHARE_DESTINATION})
+install(FILES nodelet_plugins.xml LICENSE CHANGELOG.rst DESTINATION ${CATKIN_PACKAGE_SHARE_DESTINATION})
+# The generated Python modules are installed from the devel space together with the byte code
+# compiled there, which names the devel space's files; Python compiles them again where installed.
+install(CODE "
+  file(GLOB_RECURSE mirror_mocap_devel_byte_code
+       \"\$ENV{DESTDIR}\${CMAKE_INSTALL_PREFIX}/${CATKIN_PACKAGE_PYTHON_DESTINATION}/*.pyc\")
+  if(mirror_mocap_devel_byte_code)
+    file(REMOVE \${mirror_mocap_devel_byte_code})
+  endif()")
 
 # ---- Tests -----------------------------------------------------------------------------------
 if(CATKIN_ENABLE_TESTING)
