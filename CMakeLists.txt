@@ -221,6 +221,19 @@ if(CATKIN_ENABLE_TESTING)
     target_compile_definitions(mirror_mocap_ros_unit_tests PRIVATE ${MIRROR_MOCAP_TEST_DEFINITIONS})
   endif()
 
+  # The installed package on its own: test/install/install_test.py installs the workspace's build
+  # into a temporary folder (DESTDIR=... cmake --install) and runs simulate -> process -> evaluate and track.launch
+  # from there with the source and build trees hidden, and looks for their paths in every
+  # installed file.
+  set(MIRROR_MOCAP_BUILD_PATHS ${MIRROR_MOCAP_REAL_SOURCE_DIR} ${PROJECT_SOURCE_DIR} ${CMAKE_SOURCE_DIR}
+      ${CMAKE_BINARY_DIR} ${CATKIN_DEVEL_PREFIX})
+  list(REMOVE_DUPLICATES MIRROR_MOCAP_BUILD_PATHS)
+  string(REPLACE ";" " " MIRROR_MOCAP_BUILD_PATH_ARGS "${MIRROR_MOCAP_BUILD_PATHS}")
+  # One shell command line: catkin's run_tests.py runs each COMMAND item through the shell.
+  catkin_run_tests_target(install simulated_demo install-simulated_demo.xml
+    COMMAND "${PYTHON_EXECUTABLE} ${PROJECT_SOURCE_DIR}/test/install/install_test.py --build-dir ${CMAKE_BINARY_DIR} --install-prefix ${CMAKE_INSTALL_PREFIX} --devel-prefix ${CATKIN_DEVEL_PREFIX} --forbid ${MIRROR_MOCAP_BUILD_PATH_ARGS} --hide ${MIRROR_MOCAP_BUILD_PATH_ARGS} --results ${CATKIN_TEST_RESULTS_DIR}/${PROJECT_NAME}/install-simulated_demo.xml"
+    DEPENDENCIES ${MIRROR_MOCAP_LIBRARIES} ${MIRROR_MOCAP_EXECUTABLES})
+
   # ROS-level tests: test/ros/NAME.test with an optional gtest node test/ros/NAME.cpp.
   find_package(rostest REQUIRED)
   # A simulated clip for the bag-playback rostest of track.launch, made when the tests are built.
