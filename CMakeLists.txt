@@ -147,13 +147,15 @@ foreach(node_src ${MIRROR_MOCAP_NODE_SOURCES})
 endforeach()
 
 # ---- Layer 4: tools (one program per file in src/tools/) --------------------------------------
+# The tools read their command lines with Boost.Program_options (src/tools/command_line.h).
+find_package(Boost REQUIRED COMPONENTS program_options)
 file(GLOB MIRROR_MOCAP_TOOL_SOURCES CONFIGURE_DEPENDS src/tools/*.cpp)
 set(MIRROR_MOCAP_FOOTAGE_TOOLS process play_frames)  # the tools that read recorded footage
 foreach(tool_src ${MIRROR_MOCAP_TOOL_SOURCES})
   get_filename_component(tool_name ${tool_src} NAME_WE)
   add_executable(mirror_mocap_${tool_name} ${tool_src})
   set_target_properties(mirror_mocap_${tool_name} PROPERTIES OUTPUT_NAME ${tool_name})
-  target_link_libraries(mirror_mocap_${tool_name} mirror_mocap_ros ${catkin_LIBRARIES})
+  target_link_libraries(mirror_mocap_${tool_name} mirror_mocap_ros ${catkin_LIBRARIES} Boost::program_options)
   if(tool_name IN_LIST MIRROR_MOCAP_FOOTAGE_TOOLS)
     target_link_libraries(mirror_mocap_${tool_name} mirror_mocap_video)
   endif()
@@ -184,7 +186,10 @@ if(CATKIN_ENABLE_TESTING)
   file(GLOB MIRROR_MOCAP_ROS_UNIT_TEST_SOURCES CONFIGURE_DEPENDS test/ros_unit/*.cpp)
   if(MIRROR_MOCAP_ROS_UNIT_TEST_SOURCES)
     catkin_add_gtest(mirror_mocap_ros_unit_tests ${MIRROR_MOCAP_ROS_UNIT_TEST_SOURCES})
-    target_link_libraries(mirror_mocap_ros_unit_tests mirror_mocap_ros mirror_mocap_video ${catkin_LIBRARIES} gtest_main)
+    # Boost.Program_options: the tests compile the process and evaluate tools' sources.
+    target_link_libraries(mirror_mocap_ros_unit_tests mirror_mocap_ros mirror_mocap_video ${catkin_LIBRARIES}
+                          Boost::program_options gtest_main)
+    add_dependencies(mirror_mocap_ros_unit_tests ${MIRROR_MOCAP_EXECUTABLES})  # some tests run the tools
     target_compile_options(mirror_mocap_ros_unit_tests PRIVATE ${MIRROR_MOCAP_WARNINGS})
     target_compile_definitions(mirror_mocap_ros_unit_tests PRIVATE ${MIRROR_MOCAP_TEST_DEFINITIONS})
   endif()
