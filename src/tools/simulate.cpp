@@ -31,12 +31,14 @@
 #include "mirror_mocap/ros/conversions.h"
 #include "mirror_mocap/ros/package_paths.h"
 #include "mirror_mocap/sim/simulator.h"
+#include "command_line.h"
 
 using namespace mirror_mocap;
+namespace po = boost::program_options;
 
 namespace {
 
-const char* kUsage = R"(usage: simulate --out clip.bag [options]
+const char* kHead = R"(usage: simulate --out clip.bag [options]
 
 Renders the simulated Mirror MoCap rig (a face with dense markers seen directly and in two
 mirrors) with exact ground truth, and writes it into a bag at the camera rate:
@@ -46,73 +48,15 @@ mirrors) with exact ground truth, and writes it into a bag at the camera rate:
                            views = bit mask of the views it is visible in (1 frontal, 2 left, 4 right)
   /ground_truth/blobs      mirror_mocap/Blobs: one per visible marker and view, marker_id set
   /tf                      camera frame -> head_truth (the true head pose)
-
-options:
-  --out FILE             output bag (required)
-  --frames N             number of frames (default 300; with --motion: the recording's length)
-  --markers N            facial markers, 50..3000 (default 300), plus 7 rigid head markers
-  --colour-classes N     marker colours, 1..64 (default 4: the pigments of config/colours.yaml;
-                         more: hues evenly around the colour wheel). Not 4: the classifier's
-                         colours file is written as well (see --colours-out)
-  --marker-diameter M    marker diameter, metres, 0.001..0.02 (default 0.0035)
-  --head-markers N       rigid head markers, 0..7 (default 7)
-  --motion FILE          real facial motion: an AnimFace-format CSV (41 named markers, cm, Y up)
-  --motion-start S       start this many seconds into the motion file (default 0)
-  --expression NAME      built-in facial motion when no --motion: talking (default), jaw_open,
-                         smile, pucker, brow_raise, cheek_puff, all, neutral
-  --rig FILE             rig description (default: the package's config/rig.yaml)
-  --seed S               seed of everything random: layout, colours, brightness, motion, noise (default 1)
-  --noise SIGMA          Gaussian pixel noise, 8-bit grey levels (default 2)
-  --head-rotation DEG    amplitude of the head rotation about each axis (default 25)
-  --head-translation M   amplitude of the head translation along each axis, metres (default 0.03)
-  --neutral-seconds S    hold a still neutral face for S seconds at the start (default 0)
-  --interlaced           interlaced fields: odd rows exposed half a frame later
-  --start-stamp S        stamp of the first frame, seconds (default 1.0)
-  --layout-out FILE      marker layout (neutral positions, head frame) to write
-                         (default: the --out path without .bag, plus .layout.yaml)
-  --colours-out FILE     colour classes as rendered (extraction's ~colours_file) to write
-                         (default with --colour-classes: the --out path without .bag, plus
-                         .colours.yaml)
-  --png-frame K FILE     also save frame K as a PNG image (may be repeated)
-  --quiet                print only errors
-  -h, --help             this help
-
-exit codes: 0 success, 1 runtime failure (unreadable file, ...), 2 bad options.
 )";
 
-struct UsageError : std::runtime_error {
-  using std::runtime_error::runtime_error;
-};
+const char* kTail = "exit codes: 0 success, 1 runtime failure (unreadable file, ...), 2 bad options.\n";
 
-long parseInt(const std::string& opt, const std::string& v, long lo, long hi) {
-  size_t used = 0;
-  long x = 0;
-  try {
-    x = std::stol(v, &used);
-  } catch (const std::exception&) {
-    used = 0;
-  }
-  if (used != v.size() || v.empty()) throw UsageError(opt + ": '" + v + "' is not an integer");
-  if (x < lo || x > hi) throw UsageError(opt + ": " + v + " is out of range " + std::to_string(lo) + ".." + std::to_string(hi));
-  return x;
-}
-
-double parseReal(const std::string& opt, const std::string& v, double lo, double hi) {
-  size_t used = 0;
-  double x = 0.0;
-  try {
-    x = std::stod(v, &used);
-  } catch (const std::exception&) {
-    used = 0;
-  }
-  if (used != v.size() || v.empty() || !std::isfinite(x)) throw UsageError(opt + ": '" + v + "' is not a number");
-  if (x < lo || x > hi) throw UsageError(opt + ": " + v + " is out of range " + std::to_string(lo) + ".." + std::to_string(hi));
-  return x;
-}
+const std::vector<std::string> kExpressions = {"talking", "jaw_open",   "smile", "pucker",
+                                               "brow_raise", "cheek_puff", "all", "neutral"};
 
 struct Args {
   std::string out, rig_file, layout_out, colours_out;
-  bool colour_classes_given = false;
   long frames = -1;
   double start_stamp = 1.0;
   bool quiet = false;
@@ -120,76 +64,82 @@ struct Args {
   sim::SimOptions sim;
 };
 
+// The options; their values go into `a` (and `seed`, `png_frames` for the conversions after parsing).
+po::options_description describeOptions(Args& a, long& seed, std::vector<std::string>& png_frames) {
+  sim::SimOptions& s = a.sim;
+  po::options_description options = tools::optionGroup("options");
+  options.add_options()
+      ("out", po::value(&a.out)->required()->value_name("FILE"), "output bag (required)")
+      ("frames", tools::inRange(&a.frames, 1L, 10000000L)->value_name("N"),
+       "number of frames (default 300; with --motion: the recording's length)")
+      ("markers", tools::inRange(&s.num_markers, 50, 3000)->default_value(s.num_markers)->value_name("N"),
+       "facial markers, 50..3000, plus the rigid head markers")
+      ("colour-classes",
+       tools::inRange(&s.num_colour_classes, 1, sim::kMaxColourClasses)->default_value(s.num_colour_classes)->value_name("N"),
+       ("marker colours, 1.." + std::to_string(sim::kMaxColourClasses) +
+        " (4: the pigments of config/colours.yaml; more: hues evenly around the colour wheel). Not 4: the "
+        "classifier's colours file is written as well (see --colours-out)").c_str())
+      ("marker-diameter",
+       tools::withDefault(tools::inRange(&s.marker_diameter_m, 0.001, 0.02), s.marker_diameter_m)->value_name("M"),
+       "marker diameter, metres, 0.001..0.02")
+      ("head-markers", tools::inRange(&s.num_head_markers, 0, 7)->default_value(s.num_head_markers)->value_name("N"),
+       "rigid head markers, 0..7")
+      ("motion", po::value(&s.motion_file)->value_name("FILE"),
+       "real facial motion: an AnimFace-format CSV (41 named markers, cm, Y up)")
+      ("motion-start",
+       tools::withDefault(tools::inRange(&s.motion_start_s, 0.0, 1e6), s.motion_start_s)->value_name("S"),
+       "start this many seconds into the motion file")
+      ("expression", tools::oneOf(&s.expression, kExpressions)->default_value(s.expression)->value_name("NAME"),
+       "built-in facial motion when no --motion: talking, jaw_open, smile, pucker, brow_raise, cheek_puff, all, "
+       "neutral")
+      ("rig", po::value(&a.rig_file)->value_name("FILE"), "rig description (default: the package's config/rig.yaml)")
+      ("seed", tools::inRange(&seed, 0L, 4294967295L)->default_value(seed)->value_name("S"),
+       "seed of everything random: layout, colours, brightness, motion, noise")
+      ("noise", tools::withDefault(tools::inRange(&s.noise_sigma, 0.0, 64.0), s.noise_sigma)->value_name("SIGMA"),
+       "Gaussian pixel noise, 8-bit grey levels, 0..64")
+      ("head-rotation",
+       tools::withDefault(tools::inRange(&s.head_rotation_deg, 0.0, 60.0), s.head_rotation_deg)->value_name("DEG"),
+       "amplitude of the head rotation about each axis, degrees, 0..60")
+      ("head-translation",
+       tools::withDefault(tools::inRange(&s.head_translation_m, 0.0, 0.1), s.head_translation_m)->value_name("M"),
+       "amplitude of the head translation along each axis, metres, 0..0.1")
+      ("neutral-seconds",
+       tools::withDefault(tools::inRange(&s.neutral_seconds, 0.0, 1e6), s.neutral_seconds)->value_name("S"),
+       "hold a still neutral face for S seconds at the start")
+      ("interlaced", po::bool_switch(&s.interlaced), "interlaced fields: odd rows exposed half a frame later")
+      ("start-stamp", tools::withDefault(tools::inRange(&a.start_stamp, 0.0, 4e9), a.start_stamp)->value_name("S"),
+       "stamp of the first frame, seconds")
+      ("layout-out", po::value(&a.layout_out)->value_name("FILE"),
+       "marker layout (neutral positions, head frame) to write (default: the --out path without .bag, plus "
+       ".layout.yaml)")
+      ("colours-out", po::value(&a.colours_out)->value_name("FILE"),
+       "colour classes as rendered (extraction's ~colours_file) to write (default with --colour-classes other "
+       "than 4: the --out path without .bag, plus .colours.yaml)")
+      ("png-frame", tools::tuple(&png_frames, 2)->composing()->value_name("K FILE"),
+       "also save frame K as a PNG image (may be repeated)")
+      ("quiet", po::bool_switch(&a.quiet), "print only errors");
+  tools::addHelpOption(options);
+  return options;
+}
+
 Args parse(int argc, char** argv) {
   Args a;
-  std::vector<std::string> v(argv + 1, argv + argc);
-  for (size_t i = 0; i < v.size(); ++i) {
-    const std::string& o = v[i];
-    auto value = [&]() -> std::string {
-      if (i + 1 >= v.size()) throw UsageError(o + " needs a value");
-      return v[++i];
-    };
-    if (o == "-h" || o == "--help") {
-      std::cout << kUsage;
-      std::exit(0);
-    } else if (o == "--out") {
-      a.out = value();
-    } else if (o == "--frames") {
-      a.frames = parseInt(o, value(), 1, 10000000);
-    } else if (o == "--markers") {
-      a.sim.num_markers = static_cast<int>(parseInt(o, value(), 50, 3000));
-    } else if (o == "--colour-classes") {
-      a.sim.num_colour_classes = static_cast<int>(parseInt(o, value(), 1, sim::kMaxColourClasses));
-      a.colour_classes_given = true;
-    } else if (o == "--marker-diameter") {
-      a.sim.marker_diameter_m = parseReal(o, value(), 0.001, 0.02);
-    } else if (o == "--head-markers") {
-      a.sim.num_head_markers = static_cast<int>(parseInt(o, value(), 0, 7));
-    } else if (o == "--motion") {
-      a.sim.motion_file = value();
-    } else if (o == "--motion-start") {
-      a.sim.motion_start_s = parseReal(o, value(), 0.0, 1e6);
-    } else if (o == "--expression") {
-      a.sim.expression = value();
-    } else if (o == "--rig") {
-      a.rig_file = value();
-    } else if (o == "--seed") {
-      a.sim.seed = static_cast<std::uint32_t>(parseInt(o, value(), 0, 4294967295L));
-    } else if (o == "--noise") {
-      a.sim.noise_sigma = parseReal(o, value(), 0.0, 64.0);
-    } else if (o == "--head-rotation") {
-      a.sim.head_rotation_deg = parseReal(o, value(), 0.0, 60.0);
-    } else if (o == "--head-translation") {
-      a.sim.head_translation_m = parseReal(o, value(), 0.0, 0.1);
-    } else if (o == "--neutral-seconds") {
-      a.sim.neutral_seconds = parseReal(o, value(), 0.0, 1e6);
-    } else if (o == "--interlaced") {
-      a.sim.interlaced = true;
-    } else if (o == "--start-stamp") {
-      a.start_stamp = parseReal(o, value(), 0.0, 4e9);
-    } else if (o == "--layout-out") {
-      a.layout_out = value();
-    } else if (o == "--colours-out") {
-      a.colours_out = value();
-    } else if (o == "--png-frame") {
-      const long k = parseInt(o, value(), 0, 10000000);
-      a.png_frames[k] = value();
-    } else if (o == "--quiet") {
-      a.quiet = true;
-    } else {
-      throw UsageError("unknown option '" + o + "'");
-    }
+  long seed = a.sim.seed;
+  std::vector<std::string> png_frames;
+  const po::options_description options = describeOptions(a, seed, png_frames);
+  const tools::CommandLine line = tools::parseCommandLine(tools::arguments(argc, argv), options);
+  if (line.help) {
+    std::cout << tools::helpText(kHead, options, kTail);
+    std::exit(0);
   }
-  if (a.out.empty()) throw UsageError("--out is required");
-  static const std::vector<std::string> expressions = {"talking", "jaw_open", "smile", "pucker",
-                                                       "brow_raise", "cheek_puff", "all", "neutral"};
-  if (std::find(expressions.begin(), expressions.end(), a.sim.expression) == expressions.end()) {
-    throw UsageError("--expression: unknown expression '" + a.sim.expression + "'");
+  a.sim.seed = static_cast<std::uint32_t>(seed);
+  for (std::size_t k = 0; k + 1 < png_frames.size(); k += 2) {
+    a.png_frames[tools::number("--png-frame", png_frames[k], 0L, 10000000L)] = png_frames[k + 1];
   }
   const std::string base = a.out.size() > 4 && a.out.substr(a.out.size() - 4) == ".bag" ? a.out.substr(0, a.out.size() - 4) : a.out;
   if (a.layout_out.empty()) a.layout_out = base + ".layout.yaml";
   // The shipped colours file describes the 4 default pigments; any other palette needs its own.
-  if (a.colours_out.empty() && a.colour_classes_given && a.sim.num_colour_classes != sim::kNumColourClasses) {
+  if (a.colours_out.empty() && line.given("colour-classes") && a.sim.num_colour_classes != sim::kNumColourClasses) {
     a.colours_out = base + ".colours.yaml";
   }
   if (a.rig_file.empty()) a.rig_file = defaultConfigFile("rig.yaml");
@@ -202,9 +152,8 @@ int main(int argc, char** argv) {
   Args args;
   try {
     args = parse(argc, argv);
-  } catch (const UsageError& e) {
-    std::cerr << "simulate: " << e.what() << "\n(see simulate --help)\n";
-    return 2;
+  } catch (const tools::UsageError& e) {
+    return tools::reportUsageError(std::cerr, "simulate", e.what());
   }
   try {
     const core::RigConfig rig = core::loadRig(args.rig_file);
@@ -217,8 +166,9 @@ int main(int argc, char** argv) {
     }
     for (const auto& [k, file] : args.png_frames) {
       if (k >= static_cast<long>(frames)) {
-        std::cerr << "simulate: --png-frame " << k << " is beyond the clip (" << frames << " frames)\n(see simulate --help)\n";
-        return 2;
+        return tools::reportUsageError(std::cerr, "simulate", "option '--png-frame' needs a frame of the clip (0.." +
+                                                                  std::to_string(frames - 1) + "), got '" +
+                                                                  std::to_string(k) + "'");
       }
     }
     core::saveLayout(simulator.layout(), args.layout_out);
@@ -284,8 +234,7 @@ int main(int argc, char** argv) {
                   frames / std::max(sim_seconds, 1e-9), frames / std::max(wall, 1e-9), 100.0 * visible / std::max(total, 1L));
     }
   } catch (const std::invalid_argument& e) {  // an option the simulator rejects
-    std::cerr << "simulate: " << e.what() << "\n(see simulate --help)\n";
-    return 2;
+    return tools::reportUsageError(std::cerr, "simulate", e.what());
   } catch (const std::exception& e) {
     std::cerr << "simulate: " << e.what() << "\n";
     return 1;
