@@ -33,14 +33,14 @@
 #include "mirror_mocap/ros/conversions.h"
 #include "mirror_mocap/ros/package_paths.h"
 #include "mirror_mocap/video/frame_source.h"
+#include "command_line.h"
 
 namespace {
 
 using namespace mirror_mocap;
 
-struct UsageError : std::runtime_error {
-  using std::runtime_error::runtime_error;
-};
+namespace po = boost::program_options;
+using tools::UsageError;
 
 core::FrameSourceOptions defaultFrameOptions() {
   core::FrameSourceOptions f;
@@ -66,7 +66,7 @@ bool isBag(const std::string& path) {
   return path.size() > 4 && path.compare(path.size() - 4, 4, ".bag") == 0;
 }
 
-const char* kUsage =
+const char* kHead =
     "usage: rosrun mirror_mocap process CLIP --out RESULT.bag [options]\n"
     "\n"
     "Runs extraction, triangulation, head pose and tracking over every image of CLIP (no ROS master\n"
@@ -75,78 +75,53 @@ const char* kUsage =
     "CLIP is a bag (.bag), a video file (AVI/MP4/MKV/..., what OpenCV's VideoCapture reads), a folder of\n"
     "image files, a quoted glob ('frames/*.png') or a list of image files (in name order). Videos and\n"
     "images are 8-bit colour; their camera model is the rig file's. Frames that fail to decode are\n"
-    "skipped and counted (their stamps stay free).\n"
-    "\n"
-    "options:\n"
-    "  --out FILE            results bag (required)\n"
-    "  --csv FILE            also export the markers as CSV (one row a frame, metres)\n"
-    "  --trc FILE            also export as TRC (mm)\n"
-    "  --c3d FILE            also export as C3D (mm; estimated samples residual 0, lost -1)\n"
-    "  --export-frame F      head (facial motion only, default) or camera: the frame of the exports\n"
-    "  --timings FILE        write CPU seconds per stage as CSV rows 'stage,seconds' (for evaluate --timings)\n"
-    "  --rig FILE            rig file (default: the package's config/rig.yaml)\n"
-    "  --colours FILE        colour classes (default: config/colours.yaml)\n"
-    "  --layout FILE         marker layout (default: CLIP's layout file CLIP.layout.yaml if present, else\n"
-    "                        config/simulated_layout.yaml)\n"
-    "  --image-topic T       image topic in CLIP (default /camera/image_raw)\n"
-    "  --info-topic T        camera_info topic in CLIP (default /camera/camera_info); without one the rig's\n"
-    "                        camera model is used\n"
-    "  --head-frame F        name of the head frame (default head)\n"
-    "  --fps F               videos and images: frames per second for the stamps (images need it; a\n"
-    "                        video defaults to its container's rate)\n"
-    "  --start-stamp S       videos and images: stamp of the first frame in seconds (default 1; ROS\n"
-    "                        reads a zero stamp as 'no time')\n"
-    "  --max-frames N        stop after N images\n"
-    "  --no-progress         no progress bar\n"
-    "  -h, --help            this text\n";
+    "skipped and counted (their stamps stay free).\n";
+
+const char* kTail =
+    "exit codes: 0 success, 1 runtime failure (unreadable or inconsistent input, ...), 2 bad options.\n";
 
 bool fileExists(const std::string& path) { return std::ifstream(path).good(); }
 
-double number(const std::string& option, const std::string& text) {
-  char* end = nullptr;
-  const double v = std::strtod(text.c_str(), &end);
-  if (end == text.c_str() || *end != '\0' || !std::isfinite(v)) {
-    throw UsageError(option + " needs a number, got '" + text + "'");
-  }
-  return v;
-}
-
 Options parse(int argc, char** argv) {
   Options o;
-  for (int i = 1; i < argc; ++i) {
-    const std::string a = argv[i];
-    auto value = [&]() -> std::string {
-      if (i + 1 >= argc) throw UsageError(a + " needs a value");
-      return argv[++i];
-    };
-    if (a == "-h" || a == "--help") {
-      std::cout << kUsage;
-      std::exit(0);
-    } else if (a == "--out") o.output = value();
-    else if (a == "--csv") o.csv = value();
-    else if (a == "--trc") o.trc = value();
-    else if (a == "--c3d") o.c3d = value();
-    else if (a == "--timings") o.timings = value();
-    else if (a == "--rig") o.rig = value();
-    else if (a == "--colours") o.colours = value();
-    else if (a == "--layout") o.layout = value();
-    else if (a == "--image-topic") o.image_topic = value();
-    else if (a == "--info-topic") o.info_topic = value();
-    else if (a == "--head-frame") o.head_frame = value();
-    else if (a == "--export-frame") {
-      o.export_frame = value();
-      if (o.export_frame != "head" && o.export_frame != "camera") throw UsageError("--export-frame must be head or camera");
-    } else if (a == "--max-frames") {
-      const std::string v = value();
-      char* end = nullptr;
-      o.max_frames = std::strtol(v.c_str(), &end, 10);
-      if (*end != '\0' || o.max_frames < 1) throw UsageError("--max-frames must be a whole number >= 1, got '" + v + "'");
-    } else if (a == "--no-progress") o.progress = false;
-    else if (a == "--fps") o.frames.fps = number(a, value());
-    else if (a == "--start-stamp") o.frames.start_stamp = number(a, value());
-    else if (!a.empty() && a[0] == '-') throw UsageError("unknown option " + a);
-    else o.inputs.push_back(a);
+  bool no_progress = false;
+  po::options_description options = tools::optionGroup("options");
+  options.add_options()
+      ("out", po::value(&o.output)->required()->value_name("FILE"), "results bag (required)")
+      ("csv", po::value(&o.csv)->value_name("FILE"), "also export the markers as CSV (one row a frame, metres)")
+      ("trc", po::value(&o.trc)->value_name("FILE"), "also export as TRC (mm)")
+      ("c3d", po::value(&o.c3d)->value_name("FILE"), "also export as C3D (mm; estimated samples residual 0, lost -1)")
+      ("export-frame",
+       tools::oneOf(&o.export_frame, {"head", "camera"})->default_value(o.export_frame)->value_name("F"),
+       "the frame of the exports: head (facial motion only) or camera")
+      ("timings", po::value(&o.timings)->value_name("FILE"),
+       "write CPU seconds per stage as CSV rows 'stage,seconds' (for evaluate --timings)")
+      ("rig", po::value(&o.rig)->value_name("FILE"), "rig file (default: the package's config/rig.yaml)")
+      ("colours", po::value(&o.colours)->value_name("FILE"), "colour classes (default: config/colours.yaml)")
+      ("layout", po::value(&o.layout)->value_name("FILE"),
+       "marker layout (default: CLIP's layout file CLIP.layout.yaml if present, else config/simulated_layout.yaml)")
+      ("image-topic", po::value(&o.image_topic)->default_value(o.image_topic)->value_name("T"), "image topic in CLIP")
+      ("info-topic", po::value(&o.info_topic)->default_value(o.info_topic)->value_name("T"),
+       "camera_info topic in CLIP; without one the rig's camera model is used")
+      ("head-frame", po::value(&o.head_frame)->default_value(o.head_frame)->value_name("F"), "name of the head frame")
+      ("fps", tools::finite(&o.frames.fps)->value_name("F"),
+       "videos and images: frames per second for the stamps, Hz (images need it; a video defaults to its "
+       "container's rate)")
+      ("start-stamp", tools::withDefault(tools::finite(&o.frames.start_stamp), o.frames.start_stamp)->value_name("S"),
+       "videos and images: stamp of the first frame, seconds (ROS reads a zero stamp as 'no time')")
+      ("max-frames", tools::atLeast(&o.max_frames, 1L)->value_name("N"), "stop after N images")
+      ("no-progress", po::bool_switch(&no_progress), "no progress bar");
+  tools::addHelpOption(options);
+  po::options_description hidden;
+  hidden.add_options()("clip", po::value(&o.inputs), "one bag, one video, or image files / a folder / a glob");
+  po::positional_options_description positional;
+  positional.add("clip", -1);
+  const tools::CommandLine line = tools::parseCommandLine(tools::arguments(argc, argv), options, positional, hidden);
+  if (line.help) {
+    std::cout << tools::helpText(kHead, options, kTail);
+    std::exit(0);
   }
+  o.progress = !no_progress;
   if (o.inputs.empty()) throw UsageError("no input clip given");
   for (const std::string& in : o.inputs) {
     if (isBag(in) && o.inputs.size() > 1) throw UsageError("a bag must be the only input, got '" + in + "' and others");
@@ -156,7 +131,6 @@ Options parse(int argc, char** argv) {
   } catch (const std::invalid_argument& e) {
     throw UsageError(e.what());
   }
-  if (o.output.empty()) throw UsageError("--out is required");
   if (o.rig.empty()) o.rig = defaultConfigFile("rig.yaml");
   if (o.colours.empty()) o.colours = defaultConfigFile("colours.yaml");
   if (o.layout.empty()) {
@@ -466,8 +440,7 @@ int main(int argc, char** argv) {
   try {
     options = parse(argc, argv);
   } catch (const UsageError& e) {
-    std::cerr << "process: error: " << e.what() << "\n(see --help)\n";
-    return 2;
+    return tools::reportUsageError(std::cerr, "process", e.what());
   }
   try {
     return run(options);
