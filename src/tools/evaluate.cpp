@@ -30,11 +30,13 @@
 #include "mirror_mocap/MarkerArray.h"
 #include "mirror_mocap/core/evaluation.h"
 #include "mirror_mocap/ros/conversions.h"
+#include "command_line.h"
 
 namespace mirror_mocap {
 namespace evaluate_tool {
 
 namespace ev = core::evaluation;
+namespace po = boost::program_options;
 
 // Bad input the user can fix: reported as one clear line, exit code 2.
 class InputError : public std::runtime_error {
@@ -254,30 +256,13 @@ std::vector<ev::ResultFrame> readResultBag(const std::string& path, const BagTop
 
 namespace {
 
-const char* kUsage =
+const char* kHead =
     "usage: rosrun mirror_mocap evaluate --truth CLIP.bag --result RESULT.bag [options]\n"
     "\n"
     "Compares the tracked markers and head pose of RESULT.bag with the ground truth of CLIP.bag\n"
-    "(a bag written by the simulator) and prints a summary table (mm, degrees, %).\n"
-    "\n"
-    "options:\n"
-    "  --truth FILE           ground-truth bag (required): MarkerArray in the camera frame + tf to the true head\n"
-    "  --result FILE          result bag (required): MarkerArray in the head frame + PoseStamped / tf head pose\n"
-    "  --json FILE            also write every figure (SI units) and the per-frame series as JSON\n"
-    "  --plots DIR            write error_over_time.png, tracking_errors.png, head_pose_error.png into DIR\n"
-    "  --timings FILE         CPU time per stage, CSV rows 'stage,seconds' (rows of a stage add up): adds the\n"
-    "                         distribution to the table and JSON, and cpu_time.png to --plots\n"
-    "  --truth-topic T        truth markers topic (default /ground_truth/markers)\n"
-    "  --truth-head-frame F   true head frame in the truth tf (default head_truth)\n"
-    "  --markers-topic T      result markers topic (default /markers)\n"
-    "  --pose-topic T         result head pose topic (default /head_pose; falls back to /tf)\n"
-    "  --head-frame F         estimated head frame in the result tf (default head)\n"
-    "  --camera-frame F       camera frame name (default camera_optical_frame)\n"
-    "  --swap-frames N        frames a marker must sit nearer another's truth to count as a swap (default 4)\n"
-    "  --stamp-tolerance S    seconds for pairing stamps (default: half the truth frame spacing)\n"
-    "  -h, --help             this text\n"
-    "\n"
-    "Exit status: 0 on success, 2 for bad arguments or unreadable input.\n";
+    "(a bag written by the simulator) and prints a summary table (mm, degrees, %).\n";
+
+const char* kTail = "Exit status: 0 on success, 2 for bad arguments or unreadable input.\n";
 
 }  // namespace
 
@@ -285,45 +270,41 @@ int run(int argc, char** argv, std::ostream& out = std::cout, std::ostream& err 
   BagTopics topics;
   std::string truth_path, result_path, json_path, plots_dir, timings_path, camera_frame = "camera_optical_frame";
   ev::Options options;
+  po::options_description cli = tools::optionGroup("options");
+  cli.add_options()
+      ("truth", po::value(&truth_path)->required()->value_name("FILE"),
+       "ground-truth bag (required): MarkerArray in the camera frame + tf to the true head")
+      ("result", po::value(&result_path)->required()->value_name("FILE"),
+       "result bag (required): MarkerArray in the head frame + PoseStamped / tf head pose")
+      ("json", po::value(&json_path)->value_name("FILE"),
+       "also write every figure (SI units) and the per-frame series as JSON")
+      ("plots", po::value(&plots_dir)->value_name("DIR"),
+       "write error_over_time.png, tracking_errors.png, head_pose_error.png into DIR")
+      ("timings", po::value(&timings_path)->value_name("FILE"),
+       "CPU time per stage, CSV rows 'stage,seconds' (rows of a stage add up): adds the distribution to the "
+       "table and JSON, and cpu_time.png to --plots")
+      ("truth-topic", po::value(&topics.truth_markers)->default_value(topics.truth_markers)->value_name("T"),
+       "truth markers topic")
+      ("truth-head-frame", po::value(&topics.truth_head_frame)->default_value(topics.truth_head_frame)->value_name("F"),
+       "true head frame in the truth tf")
+      ("markers-topic", po::value(&topics.result_markers)->default_value(topics.result_markers)->value_name("T"),
+       "result markers topic")
+      ("pose-topic", po::value(&topics.result_pose)->default_value(topics.result_pose)->value_name("T"),
+       "result head pose topic (falls back to /tf)")
+      ("head-frame", po::value(&topics.result_head_frame)->default_value(topics.result_head_frame)->value_name("F"),
+       "estimated head frame in the result tf")
+      ("camera-frame", po::value(&camera_frame)->default_value(camera_frame)->value_name("F"), "camera frame name")
+      ("swap-frames",
+       tools::atLeast(&options.swap_min_frames, 1)->default_value(options.swap_min_frames)->value_name("N"),
+       "frames a marker must sit nearer another's truth to count as a swap")
+      ("stamp-tolerance", tools::atLeast(&options.stamp_tolerance, 0.0)->value_name("S"),
+       "seconds for pairing stamps (default: half the truth frame spacing)");
+  tools::addHelpOption(cli);
   try {
-    for (int i = 1; i < argc; ++i) {
-      const std::string a = argv[i];
-      auto value = [&]() -> std::string {
-        if (i + 1 >= argc) throw InputError("option " + a + " needs a value");
-        return argv[++i];
-      };
-      auto number = [&](const std::string& v) {
-        char* end = nullptr;
-        const double x = std::strtod(v.c_str(), &end);
-        if (v.empty() || *end != '\0' || !std::isfinite(x)) throw InputError("option " + a + ": '" + v + "' is not a number");
-        return x;
-      };
-      if (a == "-h" || a == "--help") {
-        out << kUsage;
-        return 0;
-      } else if (a == "--truth") truth_path = value();
-      else if (a == "--result") result_path = value();
-      else if (a == "--json") json_path = value();
-      else if (a == "--plots") plots_dir = value();
-      else if (a == "--timings") timings_path = value();
-      else if (a == "--truth-topic") topics.truth_markers = value();
-      else if (a == "--truth-head-frame") topics.truth_head_frame = value();
-      else if (a == "--markers-topic") topics.result_markers = value();
-      else if (a == "--pose-topic") topics.result_pose = value();
-      else if (a == "--head-frame") topics.result_head_frame = value();
-      else if (a == "--camera-frame") camera_frame = value();
-      else if (a == "--swap-frames") {
-        const double n = number(value());
-        if (n < 1 || n != std::floor(n)) throw InputError("--swap-frames must be a whole number >= 1");
-        options.swap_min_frames = static_cast<int>(n);
-      } else if (a == "--stamp-tolerance") {
-        options.stamp_tolerance = number(value());
-        if (options.stamp_tolerance < 0) throw InputError("--stamp-tolerance must be >= 0");
-      } else {
-        throw InputError("unknown argument '" + a + "'");
-      }
+    if (tools::parseCommandLine(tools::arguments(argc, argv), cli).help) {
+      out << tools::helpText(kHead, cli, kTail);
+      return 0;
     }
-    if (truth_path.empty() || result_path.empty()) throw InputError("--truth and --result are required");
 
     std::vector<ev::StageTime> stages;
     if (!timings_path.empty()) {
@@ -360,6 +341,8 @@ int run(int argc, char** argv, std::ostream& out = std::cout, std::ostream& err 
         throw InputError(e.what());
       }
     }
+  } catch (const tools::UsageError& e) {
+    return tools::reportUsageError(err, "evaluate", e.what());
   } catch (const InputError& e) {
     err << "evaluate: error: " << e.what() << "\n(see --help)\n";
     return 2;
