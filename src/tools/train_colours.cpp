@@ -15,40 +15,26 @@
 #include <vector>
 
 #include "mirror_mocap/core/colour_classes.h"
+#include "command_line.h"
 
 using namespace mirror_mocap;
+namespace po = boost::program_options;
 
 namespace {
 
-const char* kUsage = R"(usage: train_colours [options] --output colours.yaml (--bag clip.bag | image...)
+const char* kHead = R"(usage: train_colours [options] --output colours.yaml (--bag clip.bag | image...)
 
 Learns marker colour classes from footage of the rig: collects the pixels whose brightest channel
 reaches --brightness, clusters their normalised colours (R,G,B)/|(R,G,B)| into --classes classes
 with k-means (k-means++ seeding, several restarts), then gives each class --samples samples
 (k-means within the class) and writes a colours.yaml that ExtractionNodelet reads.
-
-input (one of):
-  --bag FILE          a bag holding sensor_msgs/Image messages
-  --topic NAME        the image topic in the bag (default /camera/image_raw)
-  --max-frames N      use at most N images of the bag, evenly spread over it (default 100)
-  image...            image files (any format OpenCV reads)
-
-classes:
-  --classes K         number of classes (default 4, or the reference's count)
-  --reference FILE    an existing colours.yaml: keep its class order and names, matching each
-                      learned class to the reference class with the nearest sample (best
-                      one-to-one assignment); prints how far each class moved
-  --names a,b,...     class names (without --reference); default: class0, class1, ... in hue order
-
-options:
-  --output FILE       the colours.yaml to write (required)
-  --brightness T      brightness threshold, fraction of 255 (default 0.3; use at least the
-                      extraction threshold so that dim marker rims do not blur the classes)
-  --samples S         samples per class (default 6)
-  --max-pixels N      cluster at most about N pixels (default 200000; every k-th is taken)
-  --seed N            random seed of k-means (default 1)
-  --help              this text
+The input is either --bag or image files (any format OpenCV reads) as arguments.
 )";
+
+const char* kTail = "exit codes: 0 success, 1 runtime failure (unreadable input, ...), 2 bad options.\n";
+
+// Counts and sizes: the old parser's ceiling, far above any real use.
+constexpr int kMaxCount = 100000000;
 
 struct Options {
   std::string bag, topic = "/camera/image_raw", output, reference, names;
@@ -58,50 +44,53 @@ struct Options {
   unsigned seed = 1;
 };
 
-[[noreturn]] void usageError(const std::string& why) {
-  std::cerr << "train_colours: " << why << "\n\n" << kUsage;
-  std::exit(2);
-}
-
-int toInt(const std::string& option, const std::string& value, int min) {
-  char* end = nullptr;
-  const long v = std::strtol(value.c_str(), &end, 10);
-  if (value.empty() || *end || v < min || v > 100000000) usageError(option + " expects an integer >= " + std::to_string(min) + ", got '" + value + "'");
-  return static_cast<int>(v);
-}
-
 Options parse(int argc, char** argv) {
   Options o;
-  for (int i = 1; i < argc; ++i) {
-    const std::string a = argv[i];
-    auto value = [&]() -> std::string {
-      if (i + 1 >= argc) usageError(a + " needs a value");
-      return argv[++i];
-    };
-    if (a == "--help" || a == "-h") {
-      std::cout << kUsage;
-      std::exit(0);
-    } else if (a == "--bag") o.bag = value();
-    else if (a == "--topic") o.topic = value();
-    else if (a == "--max-frames") o.max_frames = toInt(a, value(), 1);
-    else if (a == "--classes") o.classes = toInt(a, value(), 1);
-    else if (a == "--reference") o.reference = value();
-    else if (a == "--names") o.names = value();
-    else if (a == "--output") o.output = value();
-    else if (a == "--samples") o.samples = toInt(a, value(), 1);
-    else if (a == "--max-pixels") o.max_pixels = toInt(a, value(), 100);
-    else if (a == "--seed") o.seed = static_cast<unsigned>(toInt(a, value(), 0));
-    else if (a == "--brightness") {
-      const std::string v = value();
-      char* end = nullptr;
-      o.brightness = std::strtod(v.c_str(), &end);
-      if (v.empty() || *end || !(o.brightness > 0.0 && o.brightness <= 1.0)) usageError("--brightness expects a number in (0, 1], got '" + v + "'");
-    } else if (!a.empty() && a[0] == '-') usageError("unknown option " + a);
-    else o.images.push_back(a);
+  int seed = static_cast<int>(o.seed);
+  po::options_description input = tools::optionGroup("input (--bag, or image files as arguments)");
+  input.add_options()
+      ("bag", po::value(&o.bag)->value_name("FILE"), "a bag holding sensor_msgs/Image messages")
+      ("topic", po::value(&o.topic)->default_value(o.topic)->value_name("NAME"), "the image topic in the bag")
+      ("max-frames", tools::inRange(&o.max_frames, 1, kMaxCount)->default_value(o.max_frames)->value_name("N"),
+       "use at most N images of the bag, evenly spread over it");
+  po::options_description classes = tools::optionGroup("classes");
+  classes.add_options()
+      ("classes", tools::inRange(&o.classes, 1, kMaxCount)->value_name("K"),
+       "number of classes (default 4, or the reference's count)")
+      ("reference", po::value(&o.reference)->value_name("FILE"),
+       "an existing colours.yaml: keep its class order and names, matching each learned class to the reference "
+       "class with the nearest sample (best one-to-one assignment); prints how far each class moved")
+      ("names", po::value(&o.names)->value_name("a,b,..."),
+       "class names (without --reference); default: class0, class1, ... in hue order");
+  po::options_description general = tools::optionGroup("options");
+  general.add_options()
+      ("output", po::value(&o.output)->required()->value_name("FILE"), "the colours.yaml to write (required)")
+      ("brightness",
+       tools::withDefault(tools::checked<double>(
+                              &o.brightness, [](const double& b) { return b > 0.0 && b <= 1.0; }, "a number in (0, 1]"),
+                          o.brightness)
+           ->value_name("T"),
+       "brightness threshold, fraction of 255 (use at least the extraction threshold so that dim marker rims do "
+       "not blur the classes)")
+      ("samples", tools::inRange(&o.samples, 1, kMaxCount)->default_value(o.samples)->value_name("S"), "samples per class")
+      ("max-pixels", tools::inRange(&o.max_pixels, 100, kMaxCount)->default_value(o.max_pixels)->value_name("N"),
+       "cluster at most about N pixels (every k-th is taken)")
+      ("seed", tools::inRange(&seed, 0, kMaxCount)->default_value(seed)->value_name("N"), "random seed of k-means");
+  tools::addHelpOption(general);
+  po::options_description visible = tools::optionGroup("");
+  visible.add(input).add(classes).add(general);
+  po::options_description hidden;
+  hidden.add_options()("image", po::value(&o.images), "image files");
+  po::positional_options_description positional;
+  positional.add("image", -1);
+  const tools::CommandLine line = tools::parseCommandLine(tools::arguments(argc, argv), visible, positional, hidden);
+  if (line.help) {
+    std::cout << tools::helpText(kHead, visible, kTail);
+    std::exit(0);
   }
-  if (o.output.empty()) usageError("--output is required");
-  if (o.bag.empty() == o.images.empty()) usageError("give either --bag or image files");
-  if (!o.reference.empty() && !o.names.empty()) usageError("--names and --reference exclude each other");
+  o.seed = static_cast<unsigned>(seed);
+  if (o.bag.empty() == o.images.empty()) throw tools::UsageError("give either --bag or image files");
+  if (!o.reference.empty() && !o.names.empty()) throw tools::UsageError("--names and --reference exclude each other");
   return o;
 }
 
@@ -134,7 +123,12 @@ std::vector<cv::Mat> loadFrames(const Options& o) {
 }  // namespace
 
 int main(int argc, char** argv) {
-  const Options o = parse(argc, argv);
+  Options o;
+  try {
+    o = parse(argc, argv);
+  } catch (const tools::UsageError& e) {
+    return tools::reportUsageError(std::cerr, "train_colours", e.what());
+  }
   try {
     std::vector<core::ColourClass> reference;
     if (!o.reference.empty()) reference = core::loadColourClasses(o.reference);
