@@ -21,16 +21,20 @@
 #include <string>
 
 #include "mirror_mocap/ros/package_paths.h"
+#include "command_line.h"
 #include "soak_graph.h"
 
 namespace {
 
-void usage(const char* argv0) {
-  std::fprintf(stderr,
-               "usage: %s [--frames N] [--rate HZ | --unpaced] [--in-flight K] [--cpu C] [--workers W] [--markers N]\n"
-               "          [--clip-frames F] [--rig FILE] [--colours FILE] [--progress SECONDS]\n",
-               argv0);
-}
+const char* kHead =
+    "usage: soak [options]\n"
+    "\n"
+    "Simulated camera frames through the nodelet graph of launch/track.launch (extraction, triangulation,\n"
+    "head pose, tracking), loaded in this one process; prints frames in vs MarkerArrays out, the backlog\n"
+    "between stages, resident memory, throughput and latencies. Needs a ROS master (roscore).\n";
+
+const char* kTail =
+    "exit codes: 0 no frame dropped, 3 frames dropped, 1 runtime failure (no master, ...), 2 bad options.\n";
 
 std::string fixed1(double v) {
   char buffer[32];
@@ -42,45 +46,46 @@ std::string fixed1(double v) {
 
 int main(int argc, char** argv) {
   using namespace mirror_mocap;
+  namespace po = boost::program_options;
   soak::SoakOptions options;
   options.rig_file = defaultConfigFile("rig.yaml");
   options.colours_file = defaultConfigFile("colours.yaml");
   int cpu = -1;
   ros::init(argc, argv, "soak", ros::init_options::AnonymousName);  // strips ROS remapping arguments
-  for (int i = 1; i < argc; ++i) {
-    const std::string a = argv[i];
-    auto value = [&]() -> std::string {
-      if (i + 1 >= argc) {
-        std::fprintf(stderr, "soak: %s needs a value\n", a.c_str());
-        std::exit(2);
-      }
-      return argv[++i];
-    };
-    try {
-      if (a == "--frames") options.frames = std::stoull(value());
-      else if (a == "--rate") options.rate_hz = std::stod(value());
-      else if (a == "--unpaced") options.rate_hz = 0.0;
-      else if (a == "--in-flight") options.in_flight = std::stoi(value());
-      else if (a == "--cpu") cpu = std::stoi(value());
-      else if (a == "--workers") options.worker_threads = std::stoi(value());
-      else if (a == "--markers") options.num_markers = std::stoi(value());
-      else if (a == "--clip-frames") options.clip_frames = std::stoi(value());
-      else if (a == "--rig") options.rig_file = value();
-      else if (a == "--colours") options.colours_file = value();
-      else if (a == "--progress") options.progress_every_s = std::stod(value());
-      else if (a == "-h" || a == "--help") {
-        usage(argv[0]);
-        return 0;
-      } else {
-        std::fprintf(stderr, "soak: unknown option '%s'\n", a.c_str());
-        usage(argv[0]);
-        return 2;
-      }
-    } catch (const std::exception&) {
-      std::fprintf(stderr, "soak: bad value for %s\n", a.c_str());
-      return 2;
+  long long frames = static_cast<long long>(options.frames);
+  bool unpaced = false;
+  po::options_description cli = tools::optionGroup("options");
+  cli.add_options()
+      ("frames", tools::atLeast(&frames, 1LL)->default_value(frames)->value_name("N"), "camera frames to feed")
+      ("rate", tools::withDefault(tools::atLeast(&options.rate_hz, 0.0), options.rate_hz)->value_name("HZ"),
+       "camera rate, frames per second (0: unpaced)")
+      ("unpaced", po::bool_switch(&unpaced), "as fast as the graph takes frames (same as --rate 0)")
+      ("in-flight", tools::atLeast(&options.in_flight, 1)->default_value(options.in_flight)->value_name("K"),
+       "unpaced: frames published ahead of the last MarkerArray")
+      ("cpu", tools::atLeast(&cpu, 0)->value_name("C"),
+       "pin the whole process (the feeder and every nodelet thread) to CPU C: \"one core\" (default: not pinned)")
+      ("workers", tools::atLeast(&options.worker_threads, 1)->default_value(options.worker_threads)->value_name("W"),
+       "the nodelet manager's worker threads (track.launch's num_worker_threads)")
+      ("markers", tools::inRange(&options.num_markers, 50, 3000)->default_value(options.num_markers)->value_name("N"),
+       "facial markers of the simulated face, 50..3000 (plus 7 head markers)")
+      ("clip-frames", tools::atLeast(&options.clip_frames, 1)->default_value(options.clip_frames)->value_name("F"),
+       "distinct rendered frames, played forwards then backwards")
+      ("rig", po::value(&options.rig_file)->value_name("FILE"), "rig file (default: the package's config/rig.yaml)")
+      ("colours", po::value(&options.colours_file)->value_name("FILE"),
+       "colour classes (default: config/colours.yaml)")
+      ("progress", tools::atLeast(&options.progress_every_s, 0.0)->value_name("SECONDS"),
+       "a progress line on stderr this often, seconds (default: none)");
+  tools::addHelpOption(cli);
+  try {
+    if (tools::parseCommandLine(tools::arguments(argc, argv), cli).help) {
+      std::cout << tools::helpText(kHead, cli, kTail);
+      return 0;
     }
+  } catch (const tools::UsageError& e) {
+    return tools::reportUsageError(std::cerr, "soak", e.what());
   }
+  options.frames = static_cast<std::uint64_t>(frames);
+  if (unpaced) options.rate_hz = 0.0;
   if (cpu >= 0) {
     // Before any thread exists, so that every thread (spinner, nodelet workers) inherits it.
     cpu_set_t set;
