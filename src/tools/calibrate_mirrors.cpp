@@ -16,21 +16,27 @@
 // Prints the residuals; exit status 0 on success, 1 on failure, 2 on a usage error.
 #include <opencv2/imgcodecs.hpp>
 
+#include <algorithm>
 #include <cmath>
 #include <cstdio>
 #include <fstream>
 #include <iostream>
-#include <map>
+#include <limits>
 #include <sstream>
 #include <string>
 #include <vector>
 
 #include "mirror_mocap/core/mirror_calibration.h"
 #include "mirror_mocap/core/rig.h"
+#include "command_line.h"
 
 using namespace mirror_mocap::core;
+namespace tools = mirror_mocap::tools;
 
 namespace {
+namespace po = boost::program_options;
+using tools::UsageError;
+
 const char* kUsage =
     "usage:\n"
     "  calibrate_mirrors board --rig RIG.yaml --mirror left|right --pattern COLSxROWS --square METRES --out OUT.yaml "
@@ -38,9 +44,103 @@ const char* kUsage =
     "  calibrate_mirrors pairs --rig RIG.yaml --mirror left|right --pairs FILE --known I J METRES --out OUT.yaml\n"
     "  calibrate_mirrors virtual-pose --camera K.txt --model MODEL.txt [--model-scale S] CORNERS.txt...\n";
 
-struct UsageError : std::runtime_error {
-  using std::runtime_error::runtime_error;
+const char* kTail = "exit codes: 0 success, 1 failure, 2 usage error.\n";
+
+const std::vector<std::string> kModes = {"board", "pairs", "virtual-pose"};
+
+// What a mode's command line says.
+struct Args {
+  std::string rig, mirror, pattern, out, pairs, camera, model;
+  double square = 0.0, model_scale = 1.0;
+  std::vector<std::string> known;  // I J METRES
+  std::vector<std::string> files;  // images (board), corner files (virtual-pose)
 };
+
+bool parsePattern(const std::string& text, int* cols, int* rows) {
+  char rest = 0;
+  return std::sscanf(text.c_str(), "%dx%d%c", cols, rows, &rest) == 2 && *cols >= 2 && *rows >= 2 && *cols != *rows;
+}
+
+// A mode's options (shown by its --help); `files` names its positional arguments, if any.
+po::options_description modeOptions(const std::string& mode, Args& a, std::string* files = nullptr) {
+  po::options_description options = tools::optionGroup("options");
+  auto common = [&] {
+    options.add_options()
+        ("rig", po::value(&a.rig)->required()->value_name("RIG.yaml"), "the rig file whose mirror plane is estimated")
+        ("mirror", tools::oneOf(&a.mirror, {"left", "right"})->required()->value_name("left|right"),
+         "the mirror to calibrate");
+  };
+  if (mode == "board") {
+    common();
+    options.add_options()
+        ("pattern",
+         tools::checked<std::string>(
+             &a.pattern, [](const std::string& p) { int c = 0, r = 0; return parsePattern(p, &c, &r); },
+             "COLSxROWS inner corners, both >= 2 and different")
+             ->required()->value_name("COLSxROWS"),
+         "the chessboard's inner corners (columns x rows, different counts)")
+        ("square",
+         tools::checked<double>(
+             &a.square, [](const double& v) { return v > 0.0 && std::isfinite(v); }, "a positive number")
+             ->required()->value_name("METRES"),
+         "the chessboard's square side, metres")
+        ("out", po::value(&a.out)->required()->value_name("OUT.yaml"), "the rig file to write, with the new plane");
+    if (files) *files = "IMAGE...: images in which the board is seen directly and in the mirror at the same time";
+  } else if (mode == "pairs") {
+    common();
+    options.add_options()
+        ("pairs", po::value(&a.pairs)->required()->value_name("FILE"),
+         "one point a line, \"x y x' y'\": pixels of the point seen directly and in the mirror")
+        ("known", tools::tuple(&a.known, 3)->required()->value_name("I J METRES"),
+         "points I and J (counted from 0 in the file's order) are METRES apart")
+        ("out", po::value(&a.out)->required()->value_name("OUT.yaml"), "the rig file to write, with the new plane");
+  } else {
+    options.add_options()
+        ("camera", po::value(&a.camera)->required()->value_name("K.txt"), "the camera matrix, 3x3 (no distortion)")
+        ("model", po::value(&a.model)->required()->value_name("MODEL.txt"), "the board's points, x y z a line")
+        ("model-scale",
+         tools::withDefault(tools::finite(&a.model_scale), a.model_scale)->value_name("S"),
+         "the model's coordinates times S give metres");
+    if (files) *files = "CORNERS.txt...: the board's corners seen through a mirror, x y a line, pixels";
+  }
+  tools::addHelpOption(options);
+  return options;
+}
+
+// A mode's help: what it does, its positional arguments and its options.
+std::string modeHelp(const std::string& mode) {
+  Args unused;
+  std::string files;
+  const po::options_description options = modeOptions(mode, unused, &files);
+  const char* what =
+      mode == "board"   ? "a chessboard seen directly and in the mirror at the same time in every image (the direct\n"
+                          "board inside the frontal view region, the mirrored one inside the mirror's region)"
+      : mode == "pairs" ? "points seen directly and in the mirror, two of them a known distance apart"
+                        : "a board seen only through a mirror: the pose of its virtual (left-handed) image with the\n"
+                          "mirrored model, and the reprojection residuals; with >= 3 corner files (one board, several\n"
+                          "mirror poses) also the real board and each mirror plane";
+  std::ostringstream out;
+  out << what << "\n\n";
+  if (!files.empty()) out << "arguments:\n  " << files << "\n\n";
+  out << options;
+  return out.str();
+}
+
+// Parses a mode's command line (argv[2..]); false when --help was given (and printed).
+bool parseMode(const std::string& mode, int argc, char** argv, Args& a) {
+  std::string files;
+  const po::options_description options = modeOptions(mode, a, &files);
+  po::options_description hidden;
+  hidden.add_options()("file", po::value(&a.files), "positional arguments");
+  po::positional_options_description positional;
+  if (!files.empty()) positional.add("file", -1);
+  if (tools::parseCommandLine(tools::arguments(argc, argv, 2), options, positional, hidden).help) {
+    const std::string arguments = files.empty() ? "" : " " + files.substr(0, files.find(':'));
+    std::cout << "usage: calibrate_mirrors " << mode << " [options]" << arguments << "\n\n" << modeHelp(mode) << "\n" << kTail;
+    return false;
+  }
+  return true;
+}
 
 std::vector<std::vector<double>> readNumbers(const std::string& path) {
   std::ifstream in(path);
@@ -62,49 +162,10 @@ std::vector<std::vector<double>> readNumbers(const std::string& path) {
   return rows;
 }
 
-struct Args {
-  std::map<std::string, std::vector<std::string>> options;
-  std::vector<std::string> positional;
-  std::string get(const std::string& key) const {
-    auto it = options.find(key);
-    if (it == options.end() || it->second.empty()) throw UsageError("missing --" + key);
-    return it->second[0];
-  }
-  bool has(const std::string& key) const { return options.count(key) > 0; }
-};
-
-Args parse(int argc, char** argv, const std::map<std::string, int>& arity) {
-  Args a;
-  for (int i = 2; i < argc; ++i) {
-    const std::string s = argv[i];
-    if (s.rfind("--", 0) == 0) {
-      const std::string key = s.substr(2);
-      auto it = arity.find(key);
-      if (it == arity.end()) throw UsageError("unknown option " + s);
-      if (i + it->second >= argc) throw UsageError(s + " needs " + std::to_string(it->second) + " value(s)");
-      for (int k = 0; k < it->second; ++k) a.options[key].push_back(argv[++i]);
-    } else {
-      a.positional.push_back(s);
-    }
-  }
-  return a;
-}
-
-double number(const std::string& s, const std::string& what) {
-  try {
-    std::size_t used = 0;
-    const double v = std::stod(s, &used);
-    if (used != s.size() || !std::isfinite(v)) throw std::invalid_argument(s);
-    return v;
-  } catch (const std::exception&) {
-    throw UsageError(what + ": '" + s + "' is not a finite number");
-  }
-}
-
 View mirrorView(const std::string& name) {
   if (name == "left") return View::LeftMirror;
   if (name == "right") return View::RightMirror;
-  throw UsageError("--mirror must be left or right, got '" + name + "'");
+  throw UsageError("option '--mirror' needs one of left, right, got '" + name + "'");
 }
 
 // Replaces one mirror's plane (keeping its extent, the centre moved onto the new plane) and saves.
@@ -117,21 +178,17 @@ void writeRig(RigConfig rig, View view, const Eigen::Vector3d& normal, double di
   loadRig(out);
 }
 
-int board(int argc, char** argv) {
-  const Args a = parse(argc, argv, {{"rig", 1}, {"mirror", 1}, {"pattern", 1}, {"square", 1}, {"out", 1}});
-  const RigConfig rig = loadRig(a.get("rig"));
-  const View view = mirrorView(a.get("mirror"));
+int board(const Args& a) {
   int cols = 0, rows = 0;
-  if (std::sscanf(a.get("pattern").c_str(), "%dx%d", &cols, &rows) != 2 || cols < 2 || rows < 2 || cols == rows) {
-    throw UsageError("--pattern must be COLSxROWS inner corners, both >= 2 and different (got '" + a.get("pattern") + "')");
-  }
-  const double square = number(a.get("square"), "--square");
-  if (!(square > 0.0)) throw UsageError("--square must be positive");
-  const std::string out = a.get("out");
-  if (a.positional.empty()) throw UsageError("no images");
+  parsePattern(a.pattern, &cols, &rows);
+  if (a.files.empty()) throw UsageError("no images given");
+  const RigConfig rig = loadRig(a.rig);
+  const View view = mirrorView(a.mirror);
+  const double square = a.square;
+  const std::string& out = a.out;
   const auto model = chessboardModel(cols, rows, square);
   std::vector<MirrorBoardView> views;
-  for (const std::string& path : a.positional) {
+  for (const std::string& path : a.files) {
     const cv::Mat image = cv::imread(path, cv::IMREAD_GRAYSCALE);
     if (image.empty()) {
       std::cerr << "calibrate_mirrors: cannot read image '" << path << "'\n";
@@ -166,16 +223,16 @@ int board(int argc, char** argv) {
   return 0;
 }
 
-int pairs(int argc, char** argv) {
-  const Args a = parse(argc, argv, {{"rig", 1}, {"mirror", 1}, {"pairs", 1}, {"known", 3}, {"out", 1}});
-  const RigConfig rig = loadRig(a.get("rig"));
-  const View view = mirrorView(a.get("mirror"));
-  const auto& known = a.options.at("known");
-  const int i = static_cast<int>(number(known[0], "--known I")), j = static_cast<int>(number(known[1], "--known J"));
-  const double length = number(known[2], "--known METRES");
+int pairs(const Args& a) {
+  const int i = tools::number("--known", a.known[0], 0, std::numeric_limits<int>::max());
+  const int j = tools::number("--known", a.known[1], 0, std::numeric_limits<int>::max());
+  const double length = tools::number<double>(
+      "--known", a.known[2], [](const double& v) { return v > 0.0 && std::isfinite(v); }, "a positive number of metres");
+  const RigConfig rig = loadRig(a.rig);
+  const View view = mirrorView(a.mirror);
   std::vector<Eigen::Vector2d> p, q;
-  for (const auto& row : readNumbers(a.get("pairs"))) {
-    if (row.size() != 4) throw std::runtime_error(a.get("pairs") + ": every line needs 4 numbers x y x' y'");
+  for (const auto& row : readNumbers(a.pairs)) {
+    if (row.size() != 4) throw std::runtime_error(a.pairs + ": every line needs 4 numbers x y x' y'");
     p.push_back(rig.camera.pixelToNormalised({row[0], row[1]}));
     q.push_back(rig.camera.pixelToNormalised({row[2], row[3]}));
   }
@@ -183,17 +240,17 @@ int pairs(int argc, char** argv) {
   std::printf("mirror %s from %zu point pairs: normal [%.9f, %.9f, %.9f], distance %.6f m\n", viewName(view), p.size(),
               cal.normal.x(), cal.normal.y(), cal.normal.z(), cal.distance);
   std::printf("epipolar residual RMS %.3f px\n", cal.epipolar_rms * rig.camera.fx());
-  const std::string out = a.get("out");
+  const std::string& out = a.out;
   writeRig(rig, view, cal.normal, cal.distance, out);
   std::printf("wrote %s\n", out.c_str());
   return 0;
 }
 
-int virtualPose(int argc, char** argv) {
-  const Args a = parse(argc, argv, {{"camera", 1}, {"model", 1}, {"model-scale", 1}});
-  const auto K_rows = readNumbers(a.get("camera"));
+int virtualPose(const Args& a) {
+  if (a.files.empty()) throw UsageError("no corner files given");
+  const auto K_rows = readNumbers(a.camera);
   if (K_rows.size() != 3 || K_rows[0].size() != 3 || K_rows[1].size() != 3 || K_rows[2].size() != 3) {
-    throw std::runtime_error(a.get("camera") + ": need a 3x3 matrix");
+    throw std::runtime_error(a.camera + ": need a 3x3 matrix");
   }
   std::array<double, 9> K{};
   for (int r = 0; r < 3; ++r) {
@@ -201,17 +258,16 @@ int virtualPose(int argc, char** argv) {
   }
   // The image size only bounds the model's validity; take it generously from the principal point.
   const CameraModel camera(static_cast<int>(2 * K[2]) + 2, static_cast<int>(2 * K[5]) + 2, K, {0, 0, 0, 0, 0});
-  const double scale = a.has("model-scale") ? number(a.get("model-scale"), "--model-scale") : 1.0;
+  const double scale = a.model_scale;
   std::vector<Eigen::Vector3d> model;
-  for (const auto& row : readNumbers(a.get("model"))) {
-    if (row.size() != 3) throw std::runtime_error(a.get("model") + ": every line needs x y z");
+  for (const auto& row : readNumbers(a.model)) {
+    if (row.size() != 3) throw std::runtime_error(a.model + ": every line needs x y z");
     model.emplace_back(scale * row[0], scale * row[1], scale * row[2]);
   }
-  if (a.positional.empty()) throw UsageError("no corner files");
   bool all_good = true;
   std::vector<BoardPose> poses;
   std::vector<std::vector<Eigen::Vector2d>> all_pixels;
-  for (const std::string& path : a.positional) {
+  for (const std::string& path : a.files) {
     std::vector<Eigen::Vector2d> pixels;
     for (const auto& row : readNumbers(path)) {
       if (row.size() != 2) throw std::runtime_error(path + ": every line needs x y");
@@ -234,7 +290,7 @@ int virtualPose(int argc, char** argv) {
                 rec.real.translation.z());
     for (std::size_t i = 0; i < rec.normals.size(); ++i) {
       std::printf("%s: mirror normal [%.6f, %.6f, %.6f], distance %.4f m; corners re-predicted with RMS %.3f px\n",
-                  a.positional[i].c_str(), rec.normals[i].x(), rec.normals[i].y(), rec.normals[i].z(),
+                  a.files[i].c_str(), rec.normals[i].x(), rec.normals[i].y(), rec.normals[i].z(),
                   rec.distances[i], rec.reprojection_rms_px[i]);
     }
   }
@@ -243,23 +299,27 @@ int virtualPose(int argc, char** argv) {
 }  // namespace
 
 int main(int argc, char** argv) {
-  if (argc < 2) {
-    std::cerr << kUsage;
-    return 2;
+  const std::string mode = argc >= 2 ? argv[1] : "";
+  if (mode == "-h" || mode == "--help") {
+    std::cout << kUsage;
+    for (const std::string& m : kModes) std::cout << "\ncalibrate_mirrors " << m << ":\n" << modeHelp(m);
+    std::cout << "\n" << kTail;
+    return 0;
   }
-  const std::string mode = argv[1];
+  const bool known_mode = std::find(kModes.begin(), kModes.end(), mode) != kModes.end();
+  const std::string tool = known_mode ? "calibrate_mirrors " + mode : "calibrate_mirrors";
   try {
-    if (mode == "board") return board(argc, argv);
-    if (mode == "pairs") return pairs(argc, argv);
-    if (mode == "virtual-pose") return virtualPose(argc, argv);
-    if (mode == "-h" || mode == "--help") {
-      std::cout << kUsage;
-      return 0;
+    if (!known_mode) {
+      throw UsageError(mode.empty() ? "no mode given (board, pairs or virtual-pose)"
+                                    : "unknown mode '" + mode + "' (board, pairs or virtual-pose)");
     }
-    throw UsageError("unknown mode '" + mode + "'");
+    Args a;
+    if (!parseMode(mode, argc, argv, a)) return 0;
+    if (mode == "board") return board(a);
+    if (mode == "pairs") return pairs(a);
+    return virtualPose(a);
   } catch (const UsageError& e) {
-    std::cerr << "calibrate_mirrors: " << e.what() << "\n" << kUsage;
-    return 2;
+    return tools::reportUsageError(std::cerr, tool, e.what());
   } catch (const std::exception& e) {
     std::cerr << "calibrate_mirrors: " << e.what() << "\n";
     return 1;
