@@ -1,5 +1,7 @@
 #include "mirror_mocap/core/candidate_grid.h"
 
+#include <algorithm>
+#include <limits>
 #include <numeric>
 
 namespace mirror_mocap {
@@ -14,16 +16,25 @@ void CandidateGrid::build(const CandidateFrame& frame, double cell) {
   cell_start_.assign(table + 1, 0);
   candidate_cell_.resize(m);
   candidate_items_.resize(m);
+  for (int a = 0; a < 3; ++a) {
+    occupied_min_[a] = std::numeric_limits<std::int64_t>::max();
+    occupied_max_[a] = std::numeric_limits<std::int64_t>::min();
+  }
   for (std::size_t c = 0; c < m; ++c) {
     const Candidate& cand = frame.candidates[c];
     const Eigen::Vector3d& p = cand.position;
-    if (!p.allFinite()) {
+    if (!p.allFinite() || (p * inv_cell_).hasNaN()) {
       candidate_cell_[c] = table;  // never found
       continue;
     }
     Item& item = candidate_items_[c];
-    item = {floorToInt(p.x() * inv_cell_), floorToInt(p.y() * inv_cell_), floorToInt(p.z() * inv_cell_),
+    item = {cellIndex(p.x() * inv_cell_), cellIndex(p.y() * inv_cell_), cellIndex(p.z() * inv_cell_),
             static_cast<std::uint32_t>(c), cand.colour_class};
+    const std::int64_t at[3] = {item.x, item.y, item.z};
+    for (int a = 0; a < 3; ++a) {
+      occupied_min_[a] = std::min(occupied_min_[a], at[a]);
+      occupied_max_[a] = std::max(occupied_max_[a], at[a]);
+    }
     const std::uint32_t bucket = hashCell(item.x, item.y, item.z, item.colour, mask_);
     candidate_cell_[c] = bucket;
     ++cell_start_[bucket + 1];

@@ -346,7 +346,9 @@ std::size_t MarkerExtractor::mergePass(double d, bool first) {
   // wide, so that an entry meets only its own band and the two beside it, not every entry of its
   // rows across the face (where markers crowd, many).
   const int columns = std::max(image_width_, 1);
-  const int row_reach = static_cast<int>(std::floor(d)) + 1;  // rows are whole pixels
+  // Rows are whole pixels; a reach beyond the image's rows reaches every row (and the cast stays
+  // defined however large d is).
+  const int row_reach = static_cast<int>(std::min(std::floor(d), static_cast<double>(rows))) + 1;
   if (first) {  // the later passes look up the first pass's keys: the same bands
     const double entries_in_reach = static_cast<double>(n) * row_reach / rows;
     merge_bands_ = entries_in_reach < kMinEntriesForBands
@@ -489,11 +491,14 @@ MarkerExtractor::PixelWindow MarkerExtractor::splitWindow(const Merged& m) const
   const double w = static_cast<double>(m.sums.sum_w);
   const double sd_x = std::sqrt(std::max(0.0, m.sums.sum_wxx / w - m.x * m.x));
   const double sd_y = std::sqrt(std::max(0.0, m.sums.sum_wyy / w - m.y * m.y));
+  // Clamped to the image before the conversion to int (defined for any value; NaN -> 0), so that
+  // the window's rows and columns always lie inside the image.
+  auto inside = [](double v, int last) { return v > 0.0 ? (v < last ? static_cast<int>(v) : last) : 0; };
   PixelWindow win;
-  win.x0 = std::max(0, static_cast<int>(std::floor(m.x - 2.0 * sd_x - 2.0)));
-  win.x1 = std::min(image_width_ - 1, static_cast<int>(std::ceil(m.x + 2.0 * sd_x + 2.0)));
-  win.y0 = std::max(0, static_cast<int>(std::floor(m.y - 2.0 * sd_y - 2.0)));
-  win.y1 = std::min(image_height_ - 1, static_cast<int>(std::ceil(m.y + 2.0 * sd_y + 2.0)));
+  win.x0 = inside(std::floor(m.x - 2.0 * sd_x - 2.0), image_width_ - 1);
+  win.x1 = inside(std::ceil(m.x + 2.0 * sd_x + 2.0), image_width_ - 1);
+  win.y0 = inside(std::floor(m.y - 2.0 * sd_y - 2.0), image_height_ - 1);
+  win.y1 = inside(std::ceil(m.y + 2.0 * sd_y + 2.0), image_height_ - 1);
   return win;
 }
 

@@ -6,6 +6,7 @@
 
 #include <cmath>
 #include <set>
+#include <sstream>
 #include <stdexcept>
 
 namespace mirror_mocap {
@@ -34,6 +35,16 @@ void validateLayout(const MarkerLayout& layout, int max_colour_classes, bool req
     const std::string where = "layout '" + source + "': marker " + std::to_string(i) + " (id " + std::to_string(m.id) + ")";
     if (!ids.insert(m.id).second) throw std::runtime_error(where + ": duplicate id");
     if (!m.neutral_position.allFinite()) throw std::runtime_error(where + ": position is not finite");
+    // A face fits well inside this sphere about the head origin; a coordinate beyond it is a typo
+    // or a value the parser made up, and would send the head-pose search far from any candidate.
+    if (!(m.neutral_position.norm() <= kMaxLayoutRadius)) {
+      std::ostringstream os;
+      os.precision(17);
+      os << where << " '" << m.name << "': position [" << m.neutral_position.x() << ", " << m.neutral_position.y()
+         << ", " << m.neutral_position.z() << "] is " << m.neutral_position.norm()
+         << " m from the head origin (at most " << kMaxLayoutRadius << " m)";
+      throw std::runtime_error(os.str());
+    }
     if (m.colour_class >= max_colour_classes) {
       throw std::runtime_error(where + ": colour class " + std::to_string(m.colour_class) + " >= " +
                                std::to_string(max_colour_classes));

@@ -5,6 +5,7 @@
 
 #include <Eigen/Core>
 
+#include <algorithm>
 #include <cstdint>
 #include <vector>
 
@@ -16,18 +17,36 @@ namespace core {
 class CandidateGrid {
  public:
   // Rebuilds the grid over the frame's candidates, cells `cell` metres wide. Candidates with a
-  // non-finite position are never visited.
+  // non-finite position are never visited; those beyond 2^52 cells share the outermost cell.
   void build(const CandidateFrame& frame, double cell);
 
   // Calls visit(candidate index) once for every candidate of `colour` in the cells that meet the
   // cube [p - radius, p + radius]: all candidates within `radius` of p, and some farther ones.
-  // radius <= cell keeps a query to at most 2 cells per axis.
+  // radius <= cell keeps a query to at most 2 cells per axis. Bounded whatever p and radius are:
+  // a non-finite p or radius visits nothing, the cells are clipped to those the candidates occupy,
+  // and a cube of more cells than there are candidates is answered by one pass over them.
   template <typename Visit>
   void forEachNear(const Eigen::Vector3d& p, double radius, std::uint8_t colour, Visit&& visit) const {
-    const std::int64_t lo[3] = {floorToInt((p.x() - radius) * inv_cell_), floorToInt((p.y() - radius) * inv_cell_),
-                                floorToInt((p.z() - radius) * inv_cell_)};
-    const std::int64_t hi[3] = {floorToInt((p.x() + radius) * inv_cell_), floorToInt((p.y() + radius) * inv_cell_),
-                                floorToInt((p.z() + radius) * inv_cell_)};
+    std::int64_t lo[3], hi[3];
+    for (int a = 0; a < 3; ++a) {
+      const double from = (p[a] - radius) * inv_cell_, to = (p[a] + radius) * inv_cell_;
+      if (!(from <= to)) return;  // NaN, or a negative radius
+      lo[a] = std::max(cellIndex(from), occupied_min_[a]);
+      hi[a] = std::min(cellIndex(to), occupied_max_[a]);
+      if (lo[a] > hi[a]) return;  // no candidate's cell (also: no candidates)
+    }
+    const double cells = static_cast<double>(hi[0] - lo[0] + 1) * static_cast<double>(hi[1] - lo[1] + 1) *
+                         static_cast<double>(hi[2] - lo[2] + 1);
+    if (cells > static_cast<double>(cell_items_.size()) + kCellsBeforeScan) {
+      for (std::uint32_t c = 0; c < candidate_items_.size(); ++c) {
+        if (candidate_cell_[c] > mask_) continue;  // not finite: never found
+        const Item& item = candidate_items_[c];
+        if (item.colour == colour && item.x >= lo[0] && item.x <= hi[0] && item.y >= lo[1] && item.y <= hi[1] &&
+            item.z >= lo[2] && item.z <= hi[2])
+          visit(item.candidate);
+      }
+      return;
+    }
     // Distinct cells (or colours) may hash alike: a bucket's items are matched to the cell visited,
     // so that each candidate is visited once, from its own cell.
     for (std::int64_t x = lo[0]; x <= hi[0]; ++x) {
@@ -61,9 +80,19 @@ class CandidateGrid {
     const std::int64_t t = static_cast<std::int64_t>(x);  // towards zero
     return static_cast<double>(t) > x ? t - 1 : t;
   }
+  // The cell of a scaled coordinate, clamped to +-2^52 cells so that the conversion is defined
+  // and cell ranges cannot overflow (farther positions share the outermost cell). x not NaN.
+  static std::int64_t cellIndex(double x) {
+    constexpr double kMaxCell = 4503599627370496.0;  // 2^52
+    return floorToInt(std::min(std::max(x, -kMaxCell), kMaxCell));
+  }
+  // A query whose cube spans this many more cells than there are candidates scans the candidates.
+  static constexpr double kCellsBeforeScan = 64.0;
 
   double inv_cell_ = 1.0;
   std::uint32_t mask_ = 0;
+  // The cells the finite candidates occupy, per axis (min > max: none).
+  std::int64_t occupied_min_[3] = {1, 1, 1}, occupied_max_[3] = {0, 0, 0};
   std::vector<std::uint32_t> cell_start_ = std::vector<std::uint32_t>(2, 0);  // bucket ranges into cell_items_
   std::vector<Item> cell_items_;       // by bucket
   std::vector<Item> candidate_items_;  // by candidate

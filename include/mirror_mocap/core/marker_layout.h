@@ -40,7 +40,11 @@ struct MarkerLayout {
 // The default bound is the classifier's (254 classes, colour_classes.h).
 MarkerLayout loadLayout(const std::string& path, int max_colour_classes = 254, bool require_head_markers = false);
 void saveLayout(const MarkerLayout& layout, const std::string& path);
-// Throws std::runtime_error describing the first inconsistency (used by loadLayout).
+// Markers lie within this distance of the head origin (metres).
+constexpr double kMaxLayoutRadius = 1.0;
+// Throws std::runtime_error describing the first inconsistency (used by loadLayout): those above
+// and positions farther than kMaxLayoutRadius from the head origin (naming the marker, the key
+// 'position' and the value).
 void validateLayout(const MarkerLayout& layout, int max_colour_classes, bool require_head_markers,
                     const std::string& source);
 
