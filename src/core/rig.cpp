@@ -6,6 +6,7 @@
 
 #include <cmath>
 #include <set>
+#include <sstream>
 #include <stdexcept>
 
 namespace mirror_mocap {
@@ -19,6 +20,74 @@ bool RigConfig::viewOf(double x, double y, View* view) const {
     }
   }
   return false;
+}
+
+void validateRig(const RigConfig& rig, const std::string& source) {
+  auto fail = [&](const std::string& key, const std::string& why) {
+    throw std::runtime_error("rig file '" + source + "': " + key + ": " + why);
+  };
+  auto num = [](double v) {
+    std::ostringstream os;
+    os << v;
+    return os.str();
+  };
+  auto vec = [&](const Eigen::Vector3d& v) { return "[" + num(v.x()) + ", " + num(v.y()) + ", " + num(v.z()) + "]"; };
+  const double width = rig.camera.width(), height = rig.camera.height();
+  const std::string image = num(width) + "x" + num(height);
+
+  // Views: inside the image, and no pixel in two of them (a blob is one view's).
+  const View views[] = {View::Frontal, View::LeftMirror, View::RightMirror};
+  auto regionText = [&](const ImageRegion& g) {
+    return "[" + num(g.x_min) + ", " + num(g.y_min) + ", " + num(g.x_max) + ", " + num(g.y_max) + "]";
+  };
+  for (View v : views) {
+    const ImageRegion& g = rig.view_regions[static_cast<int>(v)];
+    const std::string key = std::string("views.") + viewName(v);
+    if (!(std::isfinite(g.x_min) && std::isfinite(g.y_min) && std::isfinite(g.x_max) && std::isfinite(g.y_max)))
+      fail(key, "not finite");
+    if (!(g.x_max > g.x_min && g.y_max > g.y_min)) fail(key, regionText(g) + " is empty (needs [x_min, y_min, x_max, y_max])");
+    if (g.x_min < 0.0 || g.y_min < 0.0 || g.x_max > width || g.y_max > height)
+      fail(key, regionText(g) + " reaches outside the " + image + " image (camera.width, camera.height)");
+  }
+  for (int a = 0; a < kNumViews; ++a) {
+    for (int b = a + 1; b < kNumViews; ++b) {
+      const ImageRegion& p = rig.view_regions[static_cast<int>(views[a])];
+      const ImageRegion& q = rig.view_regions[static_cast<int>(views[b])];
+      const double overlap_x = std::min(p.x_max, q.x_max) - std::max(p.x_min, q.x_min);
+      const double overlap_y = std::min(p.y_max, q.y_max) - std::max(p.y_min, q.y_min);
+      if (overlap_x > 0.0 && overlap_y > 0.0) {
+        fail(std::string("views.") + viewName(views[a]), regionText(p) + " overlaps views." + viewName(views[b]) + " " +
+                                                            regionText(q) + " (each pixel belongs to one view)");
+      }
+    }
+  }
+
+  // Face box: in front of the camera.
+  const Box3& box = rig.face_box;
+  if (!box.min.allFinite() || !box.max.allFinite()) fail("face_box", "not finite");
+  if (!(box.max.array() > box.min.array()).all()) fail("face_box", "max " + vec(box.max) + " must exceed min " + vec(box.min));
+  if (!(box.min.z() > 0.0))
+    fail("face_box.min", "z = " + num(box.min.z()) + " m: the face box must lie in front of the camera (z > 0)");
+
+  // Mirrors: in front of the camera, facing it and the face, and showing the face in the image.
+  const Eigen::Vector3d face = 0.5 * (box.min + box.max);
+  for (const MirrorPlane* m : {&rig.left_mirror, &rig.right_mirror}) {
+    const std::string key = std::string("mirrors.") + (m == &rig.left_mirror ? "left" : "right");
+    const Eigen::Vector3d& c = m->centre();
+    const Eigen::Vector3d& n = m->normal();
+    if (!(c.z() > 0.0)) fail(key + ".centre", vec(c) + " is not in front of the camera (z > 0)");
+    if (!(n.dot(-c) > 0.0)) fail(key + ".normal", vec(n) + " does not face the camera (normal . (camera - centre) <= 0)");
+    if (!(n.dot(face - c) > 0.0))
+      fail(key + ".normal", vec(n) + " does not face the face box centre " + vec(face) + " (normal . (face - centre) <= 0)");
+    const Eigen::Vector3d mirrored = m->reflectPoint(face);
+    if (!(mirrored.z() > 0.0))
+      fail(key, "the mirrored face box centre " + vec(mirrored) + " is behind the camera: the mirror cannot show the face");
+    const Eigen::Vector2d px = rig.camera.project(mirrored);
+    if (!(px.allFinite() && px.x() >= 0.0 && px.x() < width && px.y() >= 0.0 && px.y() < height)) {
+      fail(key, "the mirrored face box centre projects to pixel (" + num(px.x()) + ", " + num(px.y()) + "), outside the " +
+                    image + " image: the mirror does not show the face");
+    }
+  }
 }
 
 namespace {
@@ -138,6 +207,7 @@ RigConfig loadRig(const std::string& path) {
   rig.face_box.min = r.vec3(box["min"], "face_box.min");
   rig.face_box.max = r.vec3(box["max"], "face_box.max");
   if (!(rig.face_box.max.array() > rig.face_box.min.array()).all()) r.fail("face_box", "max must exceed min");
+  validateRig(rig, path);
   return rig;
 }
 

@@ -48,6 +48,12 @@ struct RigConfig {
 // non-finite or inconsistent value (and on unknown top-level keys, to catch typos).
 RigConfig loadRig(const std::string& path);
 void saveRig(const RigConfig& rig, const std::string& path);
+// Throws std::runtime_error naming `source` and the key when the rig's geometry cannot work: a view
+// region empty, outside the image or overlapping another; the face box not in front of the camera
+// (min z <= 0); a mirror whose centre is not in front of the camera (z <= 0), that does not face
+// the camera and the face box centre (normal . (X - centre) <= 0), or whose image of the face box
+// centre falls outside the image. loadRig calls it; rigs built in code may.
+void validateRig(const RigConfig& rig, const std::string& source = "(built in code)");
 
 }  // namespace core
 }  // namespace mirror_mocap
