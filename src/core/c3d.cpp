@@ -808,7 +808,8 @@ File fromMarkerFrames(const std::vector<MarkerFrame>& frames, const MarkerExport
   }
   const float unit = std::fabs(options.scale);
   f.frames.reserve(frames.size());
-  for (const MarkerFrame& mf : frames) {
+  for (const std::size_t k : stampOrder(frames)) {
+    const MarkerFrame& mf = frames[k];
     std::vector<PointSample> row(columns.columns.size());
     for (const MarkerState& m : mf.markers) {
       const int col = columns.indexOf(m.id);

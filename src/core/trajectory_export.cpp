@@ -5,6 +5,7 @@
 #include <cstdio>
 #include <fstream>
 #include <map>
+#include <numeric>
 #include <stdexcept>
 
 namespace mirror_mocap {
@@ -73,10 +74,23 @@ MarkerColumns markerColumns(const std::vector<MarkerFrame>& frames) {
   return out;
 }
 
+std::vector<std::size_t> stampOrder(const std::vector<MarkerFrame>& frames) {
+  std::vector<std::size_t> order(frames.size());
+  std::iota(order.begin(), order.end(), 0);
+  auto before = [&](std::size_t a, std::size_t b) {
+    const double sa = frames[a].stamp, sb = frames[b].stamp;
+    if (std::isnan(sa) || std::isnan(sb)) return !std::isnan(sa) && std::isnan(sb);  // NaN last
+    return sa < sb;
+  };
+  if (!std::is_sorted(order.begin(), order.end(), before)) std::stable_sort(order.begin(), order.end(), before);
+  return order;
+}
+
 double estimateRate(const std::vector<MarkerFrame>& frames) {
+  const std::vector<std::size_t> order = stampOrder(frames);
   std::vector<double> dt;
-  for (std::size_t k = 1; k < frames.size(); ++k) {
-    const double d = frames[k].stamp - frames[k - 1].stamp;
+  for (std::size_t k = 1; k < order.size(); ++k) {
+    const double d = frames[order[k]].stamp - frames[order[k - 1]].stamp;
     if (d > 0.0) dt.push_back(d);
   }
   if (dt.empty()) return 0.0;
@@ -102,7 +116,8 @@ void writeCsv(const std::vector<MarkerFrame>& frames, const std::string& path) {
   for (const MarkerColumn& c : cols.columns)
     out << ',' << c.name << "_x," << c.name << "_y," << c.name << "_z," << c.name << "_status";
   out << '\n';
-  for (const MarkerFrame& f : frames) {
+  for (const std::size_t k : stampOrder(frames)) {
+    const MarkerFrame& f = frames[k];
     out << f.frame << ',' << fmt(f.stamp, 6);
     for (const MarkerState* m : byColumn(f, cols)) {
       if (hasPosition(m))
@@ -125,7 +140,8 @@ void writeTrc(const std::vector<MarkerFrame>& frames, const std::string& path, d
   std::ofstream out = openOrThrow(path, "TRC");
   out << "PathFileType\t4\t(X/Y/Z)\t" << file_name << '\n';
   out << "DataRate\tCameraRate\tNumFrames\tNumMarkers\tUnits\tOrigDataRate\tOrigDataStartFrame\tOrigNumFrames\n";
-  const std::uint32_t first_frame = frames.empty() ? 1 : frames.front().frame;
+  const std::vector<std::size_t> order = stampOrder(frames);
+  const std::uint32_t first_frame = frames.empty() ? 1 : frames[order.front()].frame;
   out << fmt(rate, 6) << '\t' << fmt(rate, 6) << '\t' << frames.size() << '\t' << cols.columns.size() << "\tmm\t"
       << fmt(rate, 6) << '\t' << first_frame << '\t' << frames.size() << '\n';
   out << "Frame#\tTime";
@@ -133,9 +149,9 @@ void writeTrc(const std::vector<MarkerFrame>& frames, const std::string& path, d
   out << "\n\t";
   for (std::size_t k = 1; k <= cols.columns.size(); ++k) out << "\tX" << k << "\tY" << k << "\tZ" << k;
   out << "\n\n";
-  const double t0 = frames.empty() ? 0.0 : frames.front().stamp;
-  for (std::size_t k = 0; k < frames.size(); ++k) {
-    const MarkerFrame& f = frames[k];
+  const double t0 = frames.empty() ? 0.0 : frames[order.front()].stamp;
+  for (std::size_t k = 0; k < order.size(); ++k) {
+    const MarkerFrame& f = frames[order[k]];
     out << (k + 1) << '\t' << fmt(f.stamp - t0, 6);
     for (const MarkerState* m : byColumn(f, cols)) {
       if (hasPosition(m))

@@ -135,7 +135,8 @@ std::vector<std::uint8_t> writeToBuffer(const File& file);
 //   ESTIMATED  residual 0 (C3D: "not measured by cameras"), camera mask 0, coordinates kept
 //   LOST       residual −1, coordinates 0
 // Markers are columns in the order of `marker_ids` (or of the first frame when empty), labelled
-// by their names (m<id> when unnamed). Positions metres -> mm.
+// by their names (m<id> when unnamed). Positions metres -> mm. Frames are written in stamp order
+// (trajectory_export.h's stampOrder: stable, equal stamps each written, in their order).
 struct MarkerExportOptions {
   double rate_hz = 0.0;  // 0: from the frame stamps (median spacing)
   float scale = -0.01f;  // float storage; residual resolution 0.01 mm

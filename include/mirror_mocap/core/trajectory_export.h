@@ -13,6 +13,7 @@
 // missing).
 #pragma once
 
+#include <cstddef>
 #include <cstdint>
 #include <string>
 #include <vector>
@@ -40,12 +41,19 @@ struct MarkerColumns {
 };
 MarkerColumns markerColumns(const std::vector<MarkerFrame>& frames);
 
-// Median spacing of the stamps as a rate in Hz; 0 when fewer than two distinct stamps.
+// The frames' indices in stamp order, the order every export writes them in (a clip's frames may
+// arrive in another: a bag whose record time jumps back). Stable: frames with equal stamps keep
+// their order and each is written (one row each); frames with a NaN stamp come last.
+std::vector<std::size_t> stampOrder(const std::vector<MarkerFrame>& frames);
+
+// Median spacing of the stamps (in stamp order) as a rate in Hz; 0 when fewer than two distinct
+// stamps.
 double estimateRate(const std::vector<MarkerFrame>& frames);
 
 const char* statusName(MarkerStatus status);
 
-// Both throw std::runtime_error naming the file when it cannot be written.
+// Both write the frames in stamp order (stampOrder) and throw std::runtime_error naming the file
+// when it cannot be written.
 void writeCsv(const std::vector<MarkerFrame>& frames, const std::string& path);
 // rate_hz 0: estimated from the stamps (and 1 Hz when a single frame is written).
 void writeTrc(const std::vector<MarkerFrame>& frames, const std::string& path, double rate_hz = 0.0);
