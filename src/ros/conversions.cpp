@@ -1,6 +1,7 @@
 #include "mirror_mocap/ros/conversions.h"
 
 #include <cmath>
+#include <cstdio>
 #include <stdexcept>
 
 namespace mirror_mocap {
@@ -184,6 +185,39 @@ core::CameraModel fromCameraInfo(const sensor_msgs::CameraInfo& info) {
   } catch (const std::invalid_argument& e) {
     throw std::invalid_argument(std::string("camera_info: ") + e.what());
   }
+}
+
+CameraInfoCheck checkCameraInfo(const sensor_msgs::CameraInfo& info, const core::CameraModel& rig_camera,
+                                const std::string& rig_source) {
+  CameraInfoCheck check;
+  try {
+    check.camera = fromCameraInfo(info);
+  } catch (const std::invalid_argument& e) {
+    check.malformed = e.what();
+    return check;
+  }
+  const core::CameraModel& c = check.camera;
+  auto size = [](int w, int h) { return std::to_string(w) + "x" + std::to_string(h); };
+  if (c.width() != rig_camera.width() || c.height() != rig_camera.height()) {
+    check.size_mismatch = "camera_info image size " + size(c.width(), c.height()) + " differs from the rig's " +
+                          size(rig_camera.width(), rig_camera.height()) + " (camera.width, camera.height of '" +
+                          rig_source + "'): the rig's views do not describe these images";
+    return check;
+  }
+  auto differs = [&](const char* name, double info_value, double rig_value, double tolerance) {
+    if (std::abs(info_value - rig_value) <= tolerance) return;
+    char text[256];
+    std::snprintf(text, sizeof text, "camera_info %s %.6g differs from the rig's %.6g ('%s')", name, info_value, rig_value,
+                  rig_source.c_str());
+    check.warnings.push_back(text);
+  };
+  differs("fx", c.fx(), rig_camera.fx(), kCameraInfoFocalTolerance * rig_camera.fx());
+  differs("fy", c.fy(), rig_camera.fy(), kCameraInfoFocalTolerance * rig_camera.fy());
+  differs("cx", c.cx(), rig_camera.cx(), kCameraInfoPrincipalPointTolerancePx);
+  differs("cy", c.cy(), rig_camera.cy(), kCameraInfoPrincipalPointTolerancePx);
+  static const char* const kD[5] = {"D[0] (k1)", "D[1] (k2)", "D[2] (p1)", "D[3] (p2)", "D[4] (k3)"};
+  for (int i = 0; i < 5; ++i) differs(kD[i], c.D()[i], rig_camera.D()[i], kCameraInfoDistortionTolerance);
+  return check;
 }
 
 geometry_msgs::Transform toTransformMsg(const Eigen::Isometry3d& pose) {

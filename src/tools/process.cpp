@@ -320,18 +320,30 @@ void processBag(const Options& o, core::PipelineConfig& config, const std::strin
     throw std::runtime_error("clip '" + path + "' has no messages on " + o.image_topic + " (its topics:" +
                              topics.str() + ")");
   }
-  // Camera model: the clip's camera_info (first one) wins over the rig file's camera.
+  // Camera model: the clip's first usable camera_info wins over the rig file's camera (malformed
+  // ones are skipped and counted); one for another image size than the rig's is an error, one
+  // whose calibration differs from the rig's a warning (conversions::checkCameraInfo).
   {
     rosbag::View infos(in, rosbag::TopicQuery(std::vector<std::string>{o.info_topic}));
     bool found = false;
+    std::size_t malformed = 0;
     for (const rosbag::MessageInstance& m : infos) {
-      if (auto info = m.instantiate<sensor_msgs::CameraInfo>()) {
-        config.rig.camera = conversions::fromCameraInfo(*info);
-        found = true;
-        break;
+      const sensor_msgs::CameraInfo::ConstPtr info = m.instantiate<sensor_msgs::CameraInfo>();
+      if (!info) continue;
+      const conversions::CameraInfoCheck check = conversions::checkCameraInfo(*info, config.rig.camera, o.rig);
+      if (!check.malformed.empty()) {
+        ++malformed;
+        std::cerr << "process: " << o.info_topic << " message at " << m.getTime() << " skipped: " << check.malformed << "\n";
+        continue;
       }
+      if (!check.size_mismatch.empty()) throw std::runtime_error(o.info_topic + ": " + check.size_mismatch);
+      for (const std::string& w : check.warnings) std::cerr << "process: warning: " << o.info_topic << ": " << w << "\n";
+      config.rig.camera = check.camera;
+      found = true;
+      break;
     }
-    if (!found) std::cerr << "process: no camera_info on " << o.info_topic << "; using the camera of " << o.rig << "\n";
+    if (malformed > 0) std::cerr << "process: " << malformed << " malformed camera_info message(s) skipped\n";
+    if (!found) std::cerr << "process: no usable camera_info on " << o.info_topic << "; using the camera of " << o.rig << "\n";
   }
   core::Pipeline pipeline(config);
   ResultWriter writer(o, camera_frame);

@@ -9,6 +9,7 @@
 #include <Eigen/Geometry>
 
 #include <string>
+#include <vector>
 
 #include "mirror_mocap/Blobs.h"
 #include "mirror_mocap/Candidates.h"
@@ -36,6 +37,24 @@ core::MarkerFrame fromMsg(const MarkerArray& in);
 // (K all zero or NaN, unsupported distortion model, zero size).
 sensor_msgs::CameraInfo toCameraInfo(const core::CameraModel& camera, const std::string& frame_id);
 core::CameraModel fromCameraInfo(const sensor_msgs::CameraInfo& info);
+
+// A camera_info compared with the rig's camera, the one rule for every consumer (nodelets and the
+// process tool). `malformed`: fromCameraInfo's reason; skip the message (count it) and keep what
+// was used before. `size_mismatch`: the image sizes differ, an error naming both (the rig's view
+// regions do not describe the images). `warnings`: fx, fy (relative), cx, cy (pixels) or a
+// distortion coefficient beyond its tolerance, each naming both values; the camera_info's
+// calibration is used. `camera` holds the camera_info's model unless malformed.
+constexpr double kCameraInfoFocalTolerance = 0.01;            // of the rig's focal length
+constexpr double kCameraInfoPrincipalPointTolerancePx = 2.0;  // pixels
+constexpr double kCameraInfoDistortionTolerance = 0.01;       // per coefficient
+struct CameraInfoCheck {
+  core::CameraModel camera;
+  std::string malformed, size_mismatch;
+  std::vector<std::string> warnings;
+  bool usable() const { return malformed.empty() && size_mismatch.empty(); }
+};
+CameraInfoCheck checkCameraInfo(const sensor_msgs::CameraInfo& info, const core::CameraModel& rig_camera,
+                                const std::string& rig_source);
 
 // Rigid transforms (camera <- head etc.).
 geometry_msgs::Transform toTransformMsg(const Eigen::Isometry3d& pose);
