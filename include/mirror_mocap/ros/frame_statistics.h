@@ -1,5 +1,6 @@
-// Per-nodelet frame statistics for diagnostic_updater: input rate, processing time per frame and
-// skipped frames counted by reason. Not thread-safe: call under the nodelet's own lock.
+// Per-nodelet frame statistics for diagnostic_updater: input rate (over a real-time window),
+// processing time per frame, skipped frames counted by reason, and a watchdog that turns the
+// status stale when input stops. Not thread-safe: call under the nodelet's own lock.
 #pragma once
 
 #include <diagnostic_updater/DiagnosticStatusWrapper.h>
@@ -7,6 +8,8 @@
 #include <algorithm>
 #include <cctype>
 #include <chrono>
+#include <cmath>
+#include <cstdio>
 #include <cstdint>
 #include <deque>
 #include <map>
@@ -23,7 +26,7 @@ class FrameStatistics {
     const Clock::time_point now = Clock::now();
     arrivals_.push_back(now);
     // The rate is taken over the last few seconds of arrivals.
-    while (arrivals_.size() > 2 && now - arrivals_.front() > std::chrono::seconds(5)) arrivals_.pop_front();
+    while (arrivals_.size() > 2 && now - arrivals_.front() > kRateWindow) arrivals_.pop_front();
     ++received_;
   }
   // A frame was processed and published; seconds of work it took.
@@ -51,13 +54,43 @@ class FrameStatistics {
 
   std::uint64_t skippedFrames() const { return skipped_; }
 
+  // Input rate over the last kRateWindow seconds of real time, up to now: it falls to 0 when the
+  // input stops, however long ago the last frame came.
+  double rate(Clock::time_point now = Clock::now()) const {
+    const Clock::time_point since = now - kRateWindow;
+    auto first = std::lower_bound(arrivals_.begin(), arrivals_.end(), since);
+    const std::size_t n = static_cast<std::size_t>(arrivals_.end() - first);
+    if (n < 2) return 0.0;
+    const double span = std::chrono::duration<double>(arrivals_.back() - *first).count();
+    const double to_now = std::chrono::duration<double>(now - *first).count();
+    if (!(span > 0.0)) return 0.0;
+    // While frames keep coming, over the arrivals; once the next is overdue (two periods), up to
+    // now, so that the rate decays as the silence grows.
+    const double period = span / (n - 1);
+    return (n - 1) / (to_now - span > 2.0 * period ? to_now : span);
+  }
+  // Seconds since the last input frame; negative before the first.
+  double secondsSinceInput(Clock::time_point now = Clock::now()) const {
+    return arrivals_.empty() ? -1.0 : std::chrono::duration<double>(now - arrivals_.back()).count();
+  }
+
+  // The watchdog: raises the status to WARN after warn_after seconds without input and to ERROR
+  // after error_after ("no input for N s"), once input has come (before that the nodelet's own
+  // "waiting" status stands). Call after the status's own summary, from a timer-driven update.
+  void addStaleness(diagnostic_updater::DiagnosticStatusWrapper& status, double warn_after = kStaleWarnAfter,
+                    double error_after = kStaleErrorAfter) const {
+    const double idle = secondsSinceInput();
+    status.addf("seconds since the last input", "%.1f", idle);
+    if (idle < 0.0 || idle < warn_after) return;
+    char text[64];
+    std::snprintf(text, sizeof text, "no input for %.0f s", std::floor(idle));
+    status.mergeSummary(idle >= error_after ? diagnostic_msgs::DiagnosticStatus::ERROR
+                                            : diagnostic_msgs::DiagnosticStatus::WARN,
+                        text);
+  }
+
   void addTo(diagnostic_updater::DiagnosticStatusWrapper& status) const {
-    double rate = 0.0;
-    if (arrivals_.size() >= 2) {
-      const double span = std::chrono::duration<double>(arrivals_.back() - arrivals_.front()).count();
-      if (span > 0.0) rate = (arrivals_.size() - 1) / span;
-    }
-    status.addf("input rate (Hz)", "%.2f", rate);
+    status.addf("input rate (Hz)", "%.2f", rate());
     status.add("frames received", received_);
     status.add("frames processed", processed_);
     status.addf("processing time per frame, last (ms)", "%.3f", 1e3 * last_seconds_);
@@ -69,6 +102,8 @@ class FrameStatistics {
 
  private:
   static constexpr std::size_t kMaxReasons = 16;
+  static constexpr std::chrono::seconds kRateWindow{5};
+  static constexpr double kStaleWarnAfter = 2.0, kStaleErrorAfter = 5.0;  // seconds without input
   std::deque<Clock::time_point> arrivals_;
   std::uint64_t received_ = 0, processed_ = 0, skipped_ = 0;
   double last_seconds_ = 0.0, mean_seconds_ = 0.0, max_seconds_ = 0.0;
