@@ -19,6 +19,7 @@
 #include <map>
 #include <memory>
 #include <string>
+#include <vector>
 
 #include "mirror_mocap/ros/startup_failure.h"
 #include "mirror_mocap/Blobs.h"
@@ -39,7 +40,9 @@ class ExtractionNodelet : public nodelet::Nodelet {
   void diagnose(diagnostic_updater::DiagnosticStatusWrapper& status);
   void onWatchdog(const ros::WallTimerEvent&);
   // Why a frame cannot be used, or empty when it can.
-  std::string checkInput(const sensor_msgs::Image& image, const sensor_msgs::CameraInfo& info, core::PixelFormat* format) const;
+  // The camera_info's calibration warnings against the rig go to *warnings.
+  std::string checkInput(const sensor_msgs::Image& image, const sensor_msgs::CameraInfo& info, core::PixelFormat* format,
+                         std::vector<std::string>* warnings) const;
   void reject(const std::string& topic, const std::string& reason, bool count_frame = true);
   // A fatal start-up error: logged, and reported on /diagnostics at ERROR.
   void fail(const std::string& why) {
@@ -49,6 +52,9 @@ class ExtractionNodelet : public nodelet::Nodelet {
 
   boost::mutex mutex_;  // extractor, statistics
   std::unique_ptr<core::MarkerExtractor> extractor_;
+  core::CameraModel rig_camera_;  // the rig file's, to compare camera_info with
+  std::string rig_file_;
+  std::vector<std::string> info_warnings_;  // the last camera_info's calibration vs the rig's
   std::unique_ptr<image_transport::ImageTransport> it_;
   image_transport::CameraSubscriber camera_sub_;
   // See images and camera_info alone (same connection as camera_sub_'s, no extra copy), to tell a
@@ -80,6 +86,8 @@ void ExtractionNodelet::onInit() {
   std::vector<core::ColourClass> classes;
   try {
     rig = core::loadRig(rig_file);
+    rig_camera_ = rig.camera;
+    rig_file_ = rig_file;
   } catch (const std::exception& e) {
     fail(std::string("parameter ~rig_file: ") + e.what());
     return;
@@ -173,7 +181,7 @@ void ExtractionNodelet::onWatchdog(const ros::WallTimerEvent&) {
 }
 
 std::string ExtractionNodelet::checkInput(const sensor_msgs::Image& image, const sensor_msgs::CameraInfo& info,
-                                          core::PixelFormat* format) const {
+                                          core::PixelFormat* format, std::vector<std::string>* warnings) const {
   if (image.width == 0 || image.height == 0 || image.data.empty())
     return "empty image (" + std::to_string(image.width) + "x" + std::to_string(image.height) + ", " +
            std::to_string(image.data.size()) + " bytes)";
@@ -185,14 +193,13 @@ std::string ExtractionNodelet::checkInput(const sensor_msgs::Image& image, const
   if (static_cast<std::size_t>(image.height) * image.step != image.data.size())
     return "height*step = " + std::to_string(static_cast<std::size_t>(image.height) * image.step) +
            " differs from the data size " + std::to_string(image.data.size());
-  try {
-    conversions::fromCameraInfo(info);
-  } catch (const std::exception& e) {
-    return std::string("bad camera_info: ") + e.what();
-  }
+  const conversions::CameraInfoCheck check = conversions::checkCameraInfo(info, rig_camera_, rig_file_);
+  if (!check.malformed.empty()) return "bad camera_info: " + check.malformed;
   if (info.width != image.width || info.height != image.height)
     return "image size " + std::to_string(image.width) + "x" + std::to_string(image.height) +
            " differs from camera_info size " + std::to_string(info.width) + "x" + std::to_string(info.height);
+  if (!check.size_mismatch.empty()) return check.size_mismatch;
+  *warnings = check.warnings;
   return "";
 }
 
@@ -226,10 +233,18 @@ void ExtractionNodelet::onImage(const sensor_msgs::ImageConstPtr& image, const s
   }
   const ros::WallTime work_start = ros::WallTime::now();
   core::PixelFormat format;
-  const std::string problem = checkInput(*image, *info, &format);
+  std::vector<std::string> warnings;
+  const std::string problem = checkInput(*image, *info, &format, &warnings);
   if (!problem.empty()) {
     reject(camera_sub_.getTopic(), problem);
     return;
+  }
+  {
+    boost::mutex::scoped_lock lock(mutex_);
+    if (warnings != info_warnings_) {  // logged when the calibration (or its difference) changes
+      for (const std::string& w : warnings) NODELET_WARN("%s: %s", camera_sub_.getInfoTopic().c_str(), w.c_str());
+      info_warnings_ = warnings;
+    }
   }
   cv_bridge::CvImageConstPtr cv_image;
   try {
@@ -288,7 +303,10 @@ void ExtractionNodelet::diagnose(diagnostic_updater::DiagnosticStatusWrapper& st
   status.add("good frames", good_frames_);
   status.add("bad frames", bad_frames_);
   status.add("blobs in last frame", last_blob_count_);
+  for (std::size_t i = 0; i < info_warnings_.size(); ++i)
+    status.add("camera_info vs rig " + std::to_string(i + 1), info_warnings_[i]);
   stats_.addTo(status);
+  stats_.addStaleness(status);
   const auto& p = extractor_->params();
   status.add("brightness_threshold", p.brightness_threshold);
   status.add("min_area", p.min_area);

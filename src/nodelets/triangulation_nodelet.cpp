@@ -35,6 +35,7 @@
 #include "mirror_mocap/ros/conversions.h"
 #include "mirror_mocap/ros/package_paths.h"
 #include "mirror_mocap/ros/frame_statistics.h"
+#include "mirror_mocap/ros/stamp_order.h"
 
 namespace mirror_mocap {
 
@@ -73,6 +74,7 @@ class TriangulationNodelet : public nodelet::Nodelet {
 
   std::uint64_t good_frames_ = 0, bad_frames_ = 0;
   FrameStatistics stats_;  // input rate, time per frame, skipped frames by reason
+  StampOrderGuard blobs_order_, head_pose_order_;  // strays dropped, restarts let through
   std::size_t last_candidates_ = 0, last_two_view_ = 0, last_three_view_ = 0;
   // Depth gate: the last head poses (camera <- head) by stamp, the markers waiting for theirs.
   std::deque<geometry_msgs::PoseStampedConstPtr> head_poses_;
@@ -82,6 +84,12 @@ class TriangulationNodelet : public nodelet::Nodelet {
   double last_bounded_fraction_ = 0.0;
   double last_gate_half_width_ = 0.0;
   std::string last_error_;
+  std::string rig_file_;
+  std::string info_error_;                  // why there is no calibration to use (empty: none came yet)
+  std::uint64_t malformed_infos_ = 0;       // camera_info messages skipped
+  std::string last_info_problem_;           // why the last one was
+  bool info_skipped_now_ = false;           // the latest camera_info was skipped
+  std::vector<std::string> info_warnings_;  // the calibration in use vs the rig's
   std::map<std::string, ros::WallTime> last_logged_;  // error -> when last logged
 };
 
@@ -89,6 +97,7 @@ void TriangulationNodelet::onInit() {
   ros::NodeHandle& nh = getNodeHandle();
   ros::NodeHandle& pnh = getPrivateNodeHandle();
   const std::string rig_file = pnh.param<std::string>("rig_file", defaultConfigFile("rig.yaml"));
+  rig_file_ = rig_file;
   try {
     rig_ = core::loadRig(rig_file);
   } catch (const std::exception& e) {
@@ -149,25 +158,51 @@ void TriangulationNodelet::onCameraInfo(const sensor_msgs::CameraInfoConstPtr& i
   if (triangulator_ && info->K == last_info_.K && info->D == last_info_.D && info->width == last_info_.width &&
       info->height == last_info_.height && info->distortion_model == last_info_.distortion_model) {
     if (!info->header.frame_id.empty()) camera_frame_ = info->header.frame_id;
+    info_skipped_now_ = false;
+    return;
+  }
+  const conversions::CameraInfoCheck check = conversions::checkCameraInfo(*info, rig_.camera, rig_file_);
+  const std::string topic = info_sub_.getTopic();
+  if (!check.malformed.empty()) {
+    // Skipped and counted; the calibration used before (if any) stays.
+    ++malformed_infos_;
+    last_info_problem_ = check.malformed;
+    info_skipped_now_ = true;
+    if (!triangulator_) info_error_ = "camera/camera_info: " + check.malformed;
+    NODELET_ERROR_THROTTLE(2.0, "topic %s: %s; message skipped (%s)", topic.c_str(), check.malformed.c_str(),
+                           triangulator_ ? "keeping the previous calibration" : "no calibration yet: frames skipped");
+    return;
+  }
+  if (!check.size_mismatch.empty()) {
+    triangulator_.reset();
+    last_info_.width = last_info_.height = 0;
+    info_error_ = "camera/camera_info: " + check.size_mismatch;
+    NODELET_ERROR_THROTTLE(2.0, "topic %s: %s; frames skipped", topic.c_str(), check.size_mismatch.c_str());
     return;
   }
   try {
-    const core::CameraModel camera = conversions::fromCameraInfo(*info);
-    triangulator_ = std::make_unique<core::CandidateTriangulator>(camera, rig_.left_mirror, rig_.right_mirror,
+    triangulator_ = std::make_unique<core::CandidateTriangulator>(check.camera, rig_.left_mirror, rig_.right_mirror,
                                                                   rig_.face_box, options_);
     last_info_ = *info;
     if (!info->header.frame_id.empty()) camera_frame_ = info->header.frame_id;
+    info_warnings_ = check.warnings;
+    for (const std::string& w : check.warnings) NODELET_WARN("topic %s: %s", topic.c_str(), w.c_str());
+    info_error_.clear();
+    info_skipped_now_ = false;
   } catch (const std::exception& e) {
     triangulator_.reset();
-    last_error_ = std::string("camera/camera_info: ") + e.what();
+    info_error_ = std::string("camera/camera_info: ") + e.what();
     NODELET_ERROR_THROTTLE(2.0, "topic camera/camera_info: %s; skipping frames until a valid one arrives", e.what());
   }
 }
 
 void TriangulationNodelet::onHeadPose(const geometry_msgs::PoseStampedConstPtr& pose) {
   boost::mutex::scoped_lock lock(mutex_);
-  // Time went back (a bag loops): the older poses belong to another pass.
-  if (!head_poses_.empty() && pose->header.stamp <= head_poses_.back()->header.stamp) head_poses_.clear();
+  // Time went back (a bag loops): the older poses belong to another pass. A single stray pose is
+  // dropped instead.
+  const StampOrderGuard::Verdict order = head_pose_order_.check(pose->header.stamp, ros::Time::now());
+  if (order == StampOrderGuard::Verdict::Stray) return;
+  if (order == StampOrderGuard::Verdict::Restart) head_poses_.clear();
   head_poses_.push_back(pose);
   if (head_poses_.size() > 16) head_poses_.pop_front();
   updateDepthPrior();
@@ -257,14 +292,21 @@ void TriangulationNodelet::onBlobs(const BlobsConstPtr& msg) {
   stats_.received();
   const ros::WallTime work_start = ros::WallTime::now();
   if (!triangulator_) {
-    reject(info_sub_.getTopic(), last_error_.rfind("camera/camera_info", 0) == 0
-                                     ? "no valid camera_info (" + last_error_ + ")"
-                                     : std::string("no camera_info received yet"));
+    reject(info_sub_.getTopic(), info_error_.empty() ? std::string("no camera_info received yet")
+                                                     : "no valid camera_info (" + info_error_ + ")");
     return;
   }
   const std::string problem = checkBlobs(*msg);
   if (!problem.empty()) {
     reject(blobs_sub_.getTopic(), problem);
+    return;
+  }
+  // A single out-of-order Blobs message is dropped (it would clear the depth gate); a restart
+  // (bag loop) goes through, and the triangulator drops its prior by itself.
+  if (blobs_order_.check(msg->header.stamp, ros::Time::now()) == StampOrderGuard::Verdict::Stray) {
+    stats_.skipped(blobs_sub_.getTopic(), "out of order (stamp not after the last)");
+    NODELET_WARN_THROTTLE(5.0, "topic %s: stamp %.6f is not after the previous one; message dropped",
+                          blobs_sub_.getTopic().c_str(), msg->header.stamp.toSec());
     return;
   }
   const core::BlobFrame frame = conversions::fromMsg(*msg);
@@ -293,6 +335,8 @@ void TriangulationNodelet::diagnose(diagnostic_updater::DiagnosticStatusWrapper&
   boost::mutex::scoped_lock lock(mutex_);
   if (!last_error_.empty()) {
     status.summary(diagnostic_msgs::DiagnosticStatus::ERROR, last_error_);
+  } else if (!triangulator_ && !info_error_.empty()) {
+    status.summary(diagnostic_msgs::DiagnosticStatus::ERROR, info_error_);
   } else if (!triangulator_) {
     status.summary(diagnostic_msgs::DiagnosticStatus::WARN, "waiting for camera/camera_info");
   } else if (good_frames_ == 0) {
@@ -300,6 +344,11 @@ void TriangulationNodelet::diagnose(diagnostic_updater::DiagnosticStatusWrapper&
   } else {
     status.summary(diagnostic_msgs::DiagnosticStatus::OK, "triangulating");
   }
+  if (triangulator_ && info_skipped_now_) {
+    status.mergeSummary(diagnostic_msgs::DiagnosticStatus::WARN,
+                        "camera/camera_info skipped (" + last_info_problem_ + "); using the previous calibration");
+  }
+  stats_.addStaleness(status);
   status.add("band_px", options_.band_px);
   status.add("good frames", good_frames_);
   status.add("skipped frames", bad_frames_);
@@ -313,7 +362,13 @@ void TriangulationNodelet::diagnose(diagnostic_updater::DiagnosticStatusWrapper&
   status.add("frontal blobs depth-bounded (last frame)", last_bounded_fraction_);
   status.add("depth priors received", priors_);
   status.add("depth priors without a head pose", priors_without_pose_);
+  status.add("camera_info messages skipped (malformed)", malformed_infos_);
+  if (!last_info_problem_.empty()) status.add("last skipped camera_info", last_info_problem_);
+  for (std::size_t i = 0; i < info_warnings_.size(); ++i)
+    status.add("camera_info vs rig " + std::to_string(i + 1), info_warnings_[i]);
   stats_.addTo(status);
+  blobs_order_.addTo(status, blobs_sub_.getTopic());
+  if (head_pose_sub_) head_pose_order_.addTo(status, head_pose_sub_.getTopic());
 }
 
 }  // namespace mirror_mocap

@@ -122,6 +122,20 @@ class Monitor {
     }
     return false;
   }
+  // A WARN status of a node whose name contains `node`, with a message containing every part.
+  bool warnStatus(std::string node, const std::vector<std::string>& parts, std::size_t since = 0) {
+    if (!node.empty() && node[0] == '/') node.erase(0, 1);
+    const auto arrays = diagnostics_.all();
+    for (std::size_t i = since; i < arrays.size(); ++i) {
+      for (const auto& s : arrays[i]->status) {
+        if (s.level != diagnostic_msgs::DiagnosticStatus::WARN || s.name.find(node) == std::string::npos) continue;
+        bool all = true;
+        for (const std::string& p : parts) all = all && s.message.find(p) != std::string::npos;
+        if (all) return true;
+      }
+    }
+    return false;
+  }
   bool okStatus(std::string node, std::size_t since) {
     if (!node.empty() && node[0] == '/') node.erase(0, 1);
     const auto arrays = diagnostics_.all();
@@ -307,19 +321,33 @@ class TriangulationInput : public BadInput {
 };
 
 TEST_F(TriangulationInput, CameraInfoFaultsAreSkippedAndRecovered) {
-  // No camera_info yet.
-  expectSkippedThenResumed(nullptr, "camera_info", "no camera_info received yet");
+  // A malformed first camera_info: nothing to triangulate with yet.
   sensor_msgs::CameraInfo zero_k = goodInfo();
   zero_k.K.fill(0.0);
   expectSkippedThenResumed(&zero_k, "camera/camera_info", "K");
+  // Malformed ones after a good one are skipped and counted: the good calibration stays in use.
   sensor_msgs::CameraInfo nan_k = goodInfo();
   nan_k.K[2] = std::numeric_limits<double>::quiet_NaN();
-  expectSkippedThenResumed(&nan_k, "camera/camera_info", "K");
-  // The blobs come from a 720x480 image; a camera_info for another size does not describe it.
+  {
+    const std::size_t mark = monitor.diagnosticsMark();
+    info_pub.publish(nan_k);
+    ros::WallDuration(0.2).sleep();
+    const ros::Time t = publishBlobs();
+    EXPECT_TRUE(waitFor([&] { return candidatesFor(t); }, 5.0)) << "a malformed camera_info stopped the triangulation";
+    EXPECT_TRUE(waitFor([&] { return monitor.warnStatus("/tri_in/", {"camera_info skipped", "K"}, mark); }, 5.0))
+        << "no diagnostics WARN naming the skipped camera_info";
+    info_pub.publish(goodInfo());
+    ros::WallDuration(0.2).sleep();
+  }
+  // A camera_info for another image size than the rig's: an error naming both, no candidates.
   sensor_msgs::CameraInfo other_size = goodInfo();
   other_size.width = 1280;
   other_size.height = 720;
-  expectSkippedThenResumed(&other_size, "blobs", "differs from camera_info");
+  expectSkippedThenResumed(&other_size, "camera_info", "1280x720 differs from the rig's 720x480");
+}
+
+TEST_F(TriangulationInput, NoCameraInfoYetSkipsFrames) {
+  expectSkippedThenResumed(nullptr, "camera_info", "no camera_info received yet");
 }
 
 // ---- HeadPoseNodelet and TrackingNodelet: non-finite candidates ------------------------------------
