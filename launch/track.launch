@@ -25,17 +25,25 @@
   <arg name="trail_length" default="15" doc="frames of motion trail drawn behind each marker in rviz (0: none)"/>
   <arg name="bag_delay" default="0.2" doc="rosbag play --delay: seconds it waits after advertising each topic (lets subscribers connect)"/>
   <arg name="standalone" default="false" doc="run each stage as its own process instead of nodelets in one manager"/>
+  <arg name="respawn_delay" default="3" doc="seconds before a dead manager or stage is started again"/>
 
   <arg name="simulated" value="$(eval camera == '' and bag == '' and video == '')"/>
   <arg name="camera_ns" value="$(eval camera if camera != '' else 'camera')"/>
   <param name="use_sim_time" value="true" if="$(eval bag != '')"/>
 
-  <node pkg="nodelet" type="nodelet" name="$(arg manager)" args="manager" output="screen" unless="$(arg standalone)">
+  <!-- Faults: a live capture should come back by itself, so the manager and every stage respawn.
+       When the manager dies, each loader exits (its bond breaks) and is started again, and loads
+       its nodelet into the manager started again. A stage that dies alone is started again into
+       the running manager. Until then the stages downstream report "no input for N s" on
+       /diagnostics (WARN, then ERROR), so a monitor sees the gap. (The players of bag:= and
+       video:= stay required: their end is the end of the run.) -->
+  <node pkg="nodelet" type="nodelet" name="$(arg manager)" args="manager" output="screen" unless="$(arg standalone)"
+        respawn="true" respawn_delay="$(arg respawn_delay)">
     <param name="num_worker_threads" value="4"/>
   </node>
 
   <group if="$(arg simulated)">
-    <node pkg="nodelet" type="nodelet" name="simulated_rig" output="screen"
+    <node pkg="nodelet" type="nodelet" name="simulated_rig" output="screen" respawn="true" respawn_delay="$(arg respawn_delay)"
           args="$(eval ('standalone' if standalone else 'load') + ' mirror_mocap/SimulatedRigNodelet ' + ('' if standalone else manager))">
       <param name="rig_file" value="$(arg rig)"/>
       <param name="frames" value="$(arg sim_frames)"/>
@@ -51,7 +59,7 @@
   </node>
   <node if="$(eval bag != '')" pkg="rosbag" type="play" name="player" args="--clock --quiet --delay=$(arg bag_delay) $(arg bag)" required="true"/>
 
-  <node pkg="nodelet" type="nodelet" name="extraction" output="screen"
+  <node pkg="nodelet" type="nodelet" name="extraction" output="screen" respawn="true" respawn_delay="$(arg respawn_delay)"
         args="$(eval ('standalone' if standalone else 'load') + ' mirror_mocap/ExtractionNodelet ' + ('' if standalone else manager))">
     <remap from="camera/image_raw" to="$(arg camera_ns)/image_raw"/>
     <remap from="camera/camera_info" to="$(arg camera_ns)/camera_info"/>
@@ -59,20 +67,20 @@
     <param name="colours_file" value="$(arg colours)"/>
   </node>
 
-  <node pkg="nodelet" type="nodelet" name="triangulation" output="screen"
+  <node pkg="nodelet" type="nodelet" name="triangulation" output="screen" respawn="true" respawn_delay="$(arg respawn_delay)"
         args="$(eval ('standalone' if standalone else 'load') + ' mirror_mocap/TriangulationNodelet ' + ('' if standalone else manager))">
     <remap from="camera/camera_info" to="$(arg camera_ns)/camera_info"/>
     <param name="rig_file" value="$(arg rig)"/>
   </node>
 
-  <node pkg="nodelet" type="nodelet" name="head_pose" output="screen"
+  <node pkg="nodelet" type="nodelet" name="head_pose" output="screen" respawn="true" respawn_delay="$(arg respawn_delay)"
         args="$(eval ('standalone' if standalone else 'load') + ' mirror_mocap/HeadPoseNodelet ' + ('' if standalone else manager))">
     <param name="layout_file" value="$(arg layout)"/>
     <param name="camera_frame" value="$(arg camera_frame)"/>
     <param name="head_frame" value="$(arg head_frame)"/>
   </node>
 
-  <node pkg="nodelet" type="nodelet" name="tracking" output="screen"
+  <node pkg="nodelet" type="nodelet" name="tracking" output="screen" respawn="true" respawn_delay="$(arg respawn_delay)"
         args="$(eval ('standalone' if standalone else 'load') + ' mirror_mocap/TrackingNodelet ' + ('' if standalone else manager))">
     <param name="layout_file" value="$(arg layout)"/>
     <param name="trail_length" value="$(arg trail_length)"/>

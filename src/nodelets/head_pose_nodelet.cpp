@@ -27,6 +27,7 @@
 #include "mirror_mocap/core/marker_layout.h"
 #include "mirror_mocap/ros/conversions.h"
 #include "mirror_mocap/ros/frame_statistics.h"
+#include "mirror_mocap/ros/stamp_order.h"
 
 namespace mirror_mocap {
 
@@ -83,7 +84,7 @@ class HeadPoseNodelet : public nodelet::Nodelet {
     head_candidates_pub_ = nh.advertise<Candidates>("candidates_head", 10);
     if (publish_tf_) broadcaster_ = std::make_unique<tf2_ros::TransformBroadcaster>();
     sub_ = nh.subscribe("candidates", 10, &HeadPoseNodelet::onCandidates, this);
-    diag_timer_ = nh.createWallTimer(ros::WallDuration(1.0), [this](const ros::WallTimerEvent&) {
+    diag_timer_ = nh.createWallTimer(ros::WallDuration(0.5), [this](const ros::WallTimerEvent&) {
       std::lock_guard<std::mutex> lock(mutex_);
       updater_->update();
     });
@@ -118,6 +119,15 @@ class HeadPoseNodelet : public nodelet::Nodelet {
         return;
       }
     }
+    // A single out-of-order message is dropped; a real restart (bag loop) goes on to reset the
+    // filter (the estimator resets on a stamp that is not after the last).
+    if (order_.check(msg->header.stamp, ros::Time::now()) == StampOrderGuard::Verdict::Stray) {
+      NODELET_WARN_THROTTLE(5.0, "topic %s: stamp %.6f is not after the previous one; message dropped (%llu so far)",
+                            sub_.getTopic().c_str(), msg->header.stamp.toSec(),
+                            static_cast<unsigned long long>(order_.dropped()));
+      stats_.skipped(sub_.getTopic(), "out of order (stamp not after the last)");
+      return;
+    }
     core::HeadPoseEstimate est;
     try {
       est = estimator_->process(conversions::fromMsg(*msg));
@@ -131,7 +141,7 @@ class HeadPoseNodelet : public nodelet::Nodelet {
     bad_input_.clear();
     if (est.was_reset) {
       ++resets_;
-      NODELET_WARN("topic %s: stamp %.6f is not after the previous one (bag loop?): head pose filter reset",
+      NODELET_WARN("topic %s: stamps went back to %.6f (bag loop or restart): head pose filter reset",
                    sub_.getTopic().c_str(), msg->header.stamp.toSec());
     }
     last_ = est;
@@ -168,9 +178,15 @@ class HeadPoseNodelet : public nodelet::Nodelet {
   }
 
   void diagnose(diagnostic_updater::DiagnosticStatusWrapper& stat) {
+    diagnoseFrames(stat);
+    stats_.addStaleness(stat);
+  }
+
+  void diagnoseFrames(diagnostic_updater::DiagnosticStatusWrapper& stat) {
     stat.add("frames", frames_);
     stat.add("acquisitions (full searches that locked)", acquisitions_);
     stat.add("filter resets (stamp went backwards)", resets_);
+    order_.addTo(stat, sub_.getTopic());
     stats_.addTo(stat);
     if (!bad_input_.empty()) {
       stat.summary(diagnostic_msgs::DiagnosticStatus::ERROR, "bad input on " + sub_.getTopic() + ": " + bad_input_);
@@ -222,6 +238,7 @@ class HeadPoseNodelet : public nodelet::Nodelet {
   std::string bad_input_;
   long frames_ = 0, acquisitions_ = 0, resets_ = 0;
   FrameStatistics stats_;  // input rate, time per frame, skipped frames by reason
+  StampOrderGuard order_;  // strays dropped, restarts let through
   StartupFailure startup_failure_;
 };
 

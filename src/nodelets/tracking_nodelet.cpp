@@ -22,6 +22,7 @@
 #include "mirror_mocap/core/tracker.h"
 #include "mirror_mocap/ros/conversions.h"
 #include "mirror_mocap/ros/frame_statistics.h"
+#include "mirror_mocap/ros/stamp_order.h"
 
 namespace mirror_mocap {
 
@@ -113,6 +114,11 @@ class TrackingNodelet : public nodelet::Nodelet {
     markers_pub_ = nh.advertise<MarkerArray>("markers", 5);
     visualisation_pub_ = nh.advertise<visualization_msgs::MarkerArray>("markers/visualization", 2);
     candidates_sub_ = nh.subscribe("candidates_head", 5, &TrackingNodelet::onCandidates, this);
+    // Frames drive the diagnostics; the timer keeps them coming (and going stale) when none do.
+    diagnostics_timer_ = nh.createWallTimer(ros::WallDuration(0.5), [this](const ros::WallTimerEvent&) {
+      std::lock_guard<std::mutex> lock(mutex_);
+      diagnostics_->update();
+    });
     if (tracker_) {
       NODELET_INFO("tracking %zu markers of '%s' (rectification %s, %s estimation; gate %.1f mm, neighbourhood "
                    "%.1f mm)",
@@ -150,6 +156,13 @@ class TrackingNodelet : public nodelet::Nodelet {
       if (!c.position.allFinite()) return skip("a candidate position is not finite");
     }
     if (!tracker_) return initialise(frame);
+    // A single out-of-order message is dropped; a restart (bag loop) goes on to reset the tracker.
+    if (order_.check(msg->header.stamp, ros::Time::now()) == StampOrderGuard::Verdict::Stray) {
+      NODELET_WARN_THROTTLE(5.0, "candidates_head: stamp %.6f is not after the previous one; message dropped",
+                            msg->header.stamp.toSec());
+      stats_.skipped("candidates_head", "out of order (stamp not after the last)");
+      return;
+    }
     const std::uint64_t resets = tracker_->resets();
     const core::MarkerFrame out = tracker_->process(frame);
     if (tracker_->resets() != resets) NODELET_WARN("candidates_head: time went backwards; tracking reset to the layout");
@@ -325,6 +338,8 @@ class TrackingNodelet : public nodelet::Nodelet {
     stat.add("frames", frames_);
     stat.add("skipped frames", skipped_);
     stats_.addTo(stat);
+    stats_.addStaleness(stat);
+    order_.addTo(stat, "candidates_head");
     if (!tracker_) return;
     stat.add("markers", tracker_->layout().markers.size());
     stat.add("resets", tracker_->resets());
@@ -360,6 +375,8 @@ class TrackingNodelet : public nodelet::Nodelet {
   core::MarkerFrame last_;
   std::uint64_t frames_ = 0, skipped_ = 0;
   FrameStatistics stats_;  // input rate, time per frame, skipped frames by reason
+  StampOrderGuard order_;  // strays dropped, restarts let through
+  ros::WallTimer diagnostics_timer_;  // updates the diagnostics when no frame comes
   unsigned char status_level_ = diagnostic_msgs::DiagnosticStatus::OK;
   std::string status_message_ = "waiting for candidates_head";
 };

@@ -21,6 +21,7 @@
 #include "mirror_mocap/Candidates.h"
 #include "mirror_mocap/core/marker_layout.h"
 #include "mirror_mocap/ros/conversions.h"
+#include "mirror_mocap/ros/stamp_order.h"
 
 using namespace mirror_mocap;
 using namespace head_pose_scene;
@@ -98,7 +99,7 @@ TEST_F(HeadPoseNodeletTest, PublishesPoseTfAndHeadFrameCandidatesAgainstTruth) {
 
   std::mt19937 rng(21);
   std::map<double, Eigen::Isometry3d> truth;
-  auto send = [&](std::uint32_t f, double stamp, const SceneOptions& opt) {
+  auto send = [&](std::uint32_t f, double stamp, const SceneOptions& opt, bool expect_output = true) {
     const SceneFrame s = makeFrame(layout_, f, stamp - kT0, opt, rng);
     auto msg = boost::make_shared<Candidates>();
     conversions::toMsg(s.candidates, *msg);
@@ -110,6 +111,10 @@ TEST_F(HeadPoseNodeletTest, PublishesPoseTfAndHeadFrameCandidatesAgainstTruth) {
     poses.erase(key);
     pub.publish(msg);
     // candidates_head always comes; the pose (published first) gets a moment more.
+    if (!expect_output) {  // dropped: nothing comes
+      EXPECT_FALSE(waitFor([&] { return heads.count(key) > 0 || poses.count(key) > 0; }, 0.5)) << "frame " << f;
+      return std::make_pair(key, s);
+    }
     EXPECT_TRUE(waitFor([&] { return heads.count(key) > 0; })) << "frame " << f;
     waitFor([&] { return poses.count(key) > 0; }, heads.count(key) && heads[key].candidates.empty() ? 0.05 : 1.0);
     return std::make_pair(key, s);
@@ -197,8 +202,18 @@ TEST_F(HeadPoseNodeletTest, PublishesPoseTfAndHeadFrameCandidatesAgainstTruth) {
     ASSERT_EQ(poses.count(key), 1u) << "frame " << f;
     EXPECT_LT(rotErrDeg(conversions::fromPoseMsg(poses[key].pose), s.truth), 0.6);
   }
-  // Bag loop: stamps jump back to the start; the filter resets and locks on the old frames' pose.
-  for (std::uint32_t f = 0; f < 5; ++f) {
+  // One stray message stamped long before: dropped (no output); the next frame is tracked.
+  send(60, kT0 + 60 / kFps, {}, false);
+  {
+    const auto [key, s] = send(140, kT0 + 140 / kFps, {});
+    ASSERT_EQ(poses.count(key), 1u) << "frame after the stray";
+    EXPECT_LT(rotErrDeg(conversions::fromPoseMsg(poses[key].pose), s.truth), 0.6);
+  }
+  // Bag loop: stamps jump back to the start and carry on from there; the first are held back as
+  // strays, then the filter resets and locks on the old frames' pose.
+  const std::uint32_t held = mirror_mocap::StampOrderGuard::kConfirmMessages - 1;
+  for (std::uint32_t f = 0; f < held; ++f) send(f, kT0 + f / kFps, {}, false);
+  for (std::uint32_t f = held; f < held + 5; ++f) {
     const auto [key, s] = send(f, kT0 + f / kFps, {});
     ASSERT_EQ(poses.count(key), 1u) << "loop frame " << f;
     EXPECT_LT(rotErrDeg(conversions::fromPoseMsg(poses[key].pose), s.truth), 0.6);

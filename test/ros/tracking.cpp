@@ -22,6 +22,7 @@
 #include "mirror_mocap/core/marker_layout.h"
 #include "mirror_mocap/core/rig.h"
 #include "mirror_mocap/ros/conversions.h"
+#include "mirror_mocap/ros/stamp_order.h"
 
 using namespace mirror_mocap;
 using namespace tracker_clip;
@@ -87,7 +88,7 @@ TEST_F(TrackingNodeletTest, MarkersMatchTheTruthEveryFrame) {
   CandidateSynthesiser synth(rig_, CandidateOptions(), face_.layout().markers.size());
   const std::size_t n = face_.layout().markers.size();
   tf2_ros::TransformBroadcaster head_pose_tf;  // camera <- head, as the head-pose nodelet sends it
-  auto send = [&](std::uint32_t f, double stamp) -> const MarkerArray* {
+  auto send = [&](std::uint32_t f, double stamp, double wait = 5.0) -> const MarkerArray* {
     const Truth truth = face_.truth(f);
     geometry_msgs::TransformStamped camera_from_head;
     camera_from_head.header.stamp = ros::Time(stamp);
@@ -103,7 +104,7 @@ TEST_F(TrackingNodeletTest, MarkersMatchTheTruthEveryFrame) {
     const double key = msg->header.stamp.toSec();
     markers.erase(key);
     pub.publish(msg);
-    if (!waitFor([&] { return markers.count(key) > 0; })) return nullptr;
+    if (!waitFor([&] { return markers.count(key) > 0; }, wait)) return nullptr;
     return &markers[key];
   };
 
@@ -155,8 +156,17 @@ TEST_F(TrackingNodeletTest, MarkersMatchTheTruthEveryFrame) {
   EXPECT_TRUE(namespaces.count("estimated"));
   EXPECT_TRUE(namespaces.count("trails"));
 
-  // Time goes back to the clip start (a bag looped): the nodelet resets to the layout and tracks.
-  const MarkerArray* again = send(0, kT0);
+  // One stray message stamped long before: dropped, nothing reset.
+  EXPECT_EQ(send(3, kT0 + 3 / 29.97, 0.5), nullptr) << "a stray old stamp was tracked";
+  const MarkerArray* after_stray = send(frames, kT0 + frames / 29.97);
+  ASSERT_NE(after_stray, nullptr);
+  EXPECT_GT(after_stray->num_tracked, n * 8 / 10);
+  // Time goes back to the clip start and the stream carries on from there (a bag looped): the
+  // first messages are held back as strays, then the nodelet resets to the layout and tracks.
+  for (int f = 0; f + 1 < mirror_mocap::StampOrderGuard::kConfirmMessages; ++f)
+    EXPECT_EQ(send(f, kT0 + f / 29.97, 0.5), nullptr) << "loop frame " << f << " was not held back";
+  const int restart = mirror_mocap::StampOrderGuard::kConfirmMessages - 1;
+  const MarkerArray* again = send(restart, kT0 + restart / 29.97);
   ASSERT_NE(again, nullptr);
   ASSERT_EQ(again->markers.size(), n);
   EXPECT_GT(again->num_tracked, n * 8 / 10);
