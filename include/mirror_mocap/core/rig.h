@@ -39,8 +39,8 @@ struct RigConfig {
   Box3 face_box;
 
   const MirrorPlane& mirror(View v) const { return v == View::LeftMirror ? left_mirror : right_mirror; }
-  // The view whose region holds the pixel; Frontal regions are checked last so that mirror regions
-  // may overlap the frontal one's margin. Returns false when none holds it.
+  // The view whose region holds the pixel (validateRig keeps the regions apart; mirror regions are
+  // checked first). Returns false when none holds it.
   bool viewOf(double x, double y, View* view) const;
 };
 
