@@ -9,8 +9,10 @@
 #include <random>
 #include <stdexcept>
 
+#include "mirror_mocap/core/blendshape_export.h"
 #include "mirror_mocap/sim/face_model.h"
 #include "mirror_mocap/sim/facial_motion.h"
+#include "mirror_mocap/sim/ict_face.h"
 #include "mirror_mocap/sim/marker_placement.h"
 
 namespace mirror_mocap {
@@ -302,6 +304,17 @@ struct Simulator::Impl {
   Similarity file_to_head;                   // trajectory (file axes) -> head frame
   Eigen::MatrixXd vertex_rbf;                // vertices x centres
 
+  // The ICT blendshape face (SimOptions::face "ict") and its weight curves: random bumps from
+  // curve_seed, or keyframes (visemes, a file) interpolated between key_times.
+  bool is_ict = false;
+  IctFace ict;
+  enum class Curves { Random, Keyframes } curves = Curves::Random;
+  std::uint32_t curve_seed = 0;
+  std::vector<double> key_times;
+  std::vector<std::vector<double>> key_weights;
+  bool keys_smooth = false;  // smoothstep between keys (visemes) instead of linear (recorded rows)
+  double keys_period = 0.0;  // > 0: the keys repeat with this period
+
   // Rendering.
   std::array<cv::Mat1b, 2> mirror_mask;      // pixels showing each mirror
   std::vector<std::int16_t> noise_table;
@@ -310,9 +323,12 @@ struct Simulator::Impl {
   void setupHeadMotion(std::mt19937& rng);
   void setupExpressions(std::mt19937& rng);
   void setupMotionFile();
+  void setupBlendshapeCurves();
+  std::vector<double> blendshapeWeights(double tt) const;
   void setupMirrorMasks();
   Eigen::Isometry3d headMotion(double t) const;
-  void deform(double t, std::vector<Eigen::Vector3d>* vertices, Eigen::Isometry3d* recorded_rigid) const;
+  void deform(double t, std::vector<Eigen::Vector3d>* vertices, Eigen::Isometry3d* recorded_rigid,
+              std::vector<double>* blendshape_weights) const;
   FrameTruth evaluate(std::uint32_t frame, double t, const Eigen::Isometry3d* head_pose_override) const;
   void computeVisibility(FrameTruth* truth, const std::vector<Eigen::Vector3d>& marker_normals,
                          const std::vector<Eigen::Vector3d>& vertex_normals) const;
@@ -362,8 +378,19 @@ void Simulator::Impl::setup() {
   if (opt.jpeg_quality < 0 || opt.jpeg_quality > 100) throw std::invalid_argument("jpeg_quality must be in 0..100");
   if (!(rig.fps > 0.0) || rig.camera.width() <= 0) throw std::invalid_argument("rig has no valid camera or frame rate");
   expression = parseExpression(opt.expression);
-
-  face = loadFaceModel("", opt.face_scale);
+  if (opt.face != "mediapipe" && opt.face != "ict") {
+    throw std::invalid_argument("face must be mediapipe or ict (got '" + opt.face + "')");
+  }
+  is_ict = opt.face == "ict";
+  if (is_ict) {
+    if (!opt.motion_file.empty()) throw std::invalid_argument("a motion file moves the mediapipe face only, not the ict face");
+    const std::vector<double> identity =
+        opt.identity_seed >= 0 ? randomIdentityWeights(static_cast<std::uint32_t>(opt.identity_seed)) : std::vector<double>();
+    ict = loadIctFace("", opt.face_scale, identity);
+    face = ict.face;
+  } else {
+    face = loadFaceModel("", opt.face_scale);
+  }
   if (opt.num_head_markers < 0 || opt.num_head_markers > static_cast<int>(face.head_marker_vertices.size())) {
     throw std::invalid_argument("num_head_markers must be in 0.." + std::to_string(face.head_marker_vertices.size()));
   }
@@ -416,7 +443,11 @@ void Simulator::Impl::setup() {
   neutral.translation() = Eigen::Vector3d(0.0, -0.01, 0.55);
 
   setupHeadMotion(rng);
-  setupExpressions(rng);
+  if (is_ict) {
+    setupBlendshapeCurves();
+  } else {
+    setupExpressions(rng);
+  }
   if (!opt.motion_file.empty()) setupMotionFile();
   setupMirrorMasks();
 
@@ -552,11 +583,18 @@ void Simulator::Impl::setupMotionFile() {
   has_motion = true;
 }
 
-void Simulator::Impl::deform(double t, std::vector<Eigen::Vector3d>* vertices, Eigen::Isometry3d* recorded_rigid) const {
+void Simulator::Impl::deform(double t, std::vector<Eigen::Vector3d>* vertices, Eigen::Isometry3d* recorded_rigid,
+                             std::vector<double>* blendshape_weights) const {
   const auto& V0 = face.mesh.vertices;
   *vertices = V0;
   recorded_rigid->setIdentity();
   const double tt = std::max(0.0, t - opt.neutral_seconds);
+  if (is_ict) {
+    std::vector<double> w = blendshapeWeights(tt);
+    ict.deform(w, vertices);
+    if (blendshape_weights) *blendshape_weights = std::move(w);
+    return;
+  }
   if (has_motion) {
     std::vector<Eigen::Vector3d> now;
     traj.sample(opt.motion_start_s + tt, &now);
@@ -628,6 +666,91 @@ void Simulator::Impl::deform(double t, std::vector<Eigen::Vector3d>* vertices, E
     }
     (*vertices)[v] = p;
   }
+}
+
+void Simulator::Impl::setupBlendshapeCurves() {
+  const int K = static_cast<int>(ict.expression_names.size());
+  const std::string& c = opt.blendshape_curves;
+  if (c == "random") {
+    curves = Curves::Random;
+    curve_seed = opt.seed;
+    return;
+  }
+  curves = Curves::Keyframes;
+  if (c == "visemes") {
+    // The vowels a-i-u-e-o as jaw and lip poses, each reached from the one before in 0.5 s,
+    // the cycle starting and ending at the neutral face.
+    const std::vector<std::vector<std::pair<const char*, double>>> vowels = {
+        {},
+        {{"jawOpen", 0.55}, {"mouthLowerDown_L", 0.3}, {"mouthLowerDown_R", 0.3}, {"mouthStretch_L", 0.15}, {"mouthStretch_R", 0.15}},
+        {{"jawOpen", 0.12}, {"mouthSmile_L", 0.45}, {"mouthSmile_R", 0.45}, {"mouthStretch_L", 0.4}, {"mouthStretch_R", 0.4}},
+        {{"jawOpen", 0.1}, {"mouthPucker", 0.75}, {"mouthFunnel", 0.35}},
+        {{"jawOpen", 0.3}, {"mouthSmile_L", 0.25}, {"mouthSmile_R", 0.25}, {"mouthStretch_L", 0.3}, {"mouthStretch_R", 0.3},
+         {"mouthUpperUp_L", 0.2}, {"mouthUpperUp_R", 0.2}},
+        {{"jawOpen", 0.4}, {"mouthFunnel", 0.65}, {"mouthPucker", 0.3}},
+    };
+    for (size_t v = 0; v < vowels.size(); ++v) {
+      std::vector<double> w(K, 0.0);
+      for (const auto& [name, value] : vowels[v]) {
+        const int k = ict.expressionIndex(name);
+        if (k < 0) throw std::runtime_error(std::string("the ICT face has no shape '") + name + "'");
+        w[k] = value;
+      }
+      key_times.push_back(0.5 * static_cast<double>(v));
+      key_weights.push_back(std::move(w));
+    }
+    keys_smooth = true;
+    keys_period = 0.5 * static_cast<double>(vowels.size());
+    return;
+  }
+  // A Live Link Face CSV: its ARKit weights on the ICT shapes.
+  const std::vector<core::LiveLinkFrame> rows = core::readLiveLinkFaceCsv(c, rig.fps);
+  const core::ArkitMapping mapping(ict.expression_names);
+  for (const auto& row : rows) {
+    key_times.push_back(row.time);
+    std::vector<double> w = mapping.fromArkit(row.weights);
+    for (auto& x : w) x = std::clamp(x, 0.0, 1.0);
+    key_weights.push_back(std::move(w));
+  }
+}
+
+std::vector<double> Simulator::Impl::blendshapeWeights(double tt) const {
+  const int K = static_cast<int>(ict.expression_names.size());
+  std::vector<double> w(K, 0.0);
+  if (curves == Curves::Random) {
+    // Bumps w = peak sin^2(pi (t - start) / duration): one starts every kSpacing seconds on a shape
+    // drawn at random, so that about duration / kSpacing (3 to 4) are active at once.
+    constexpr double kSpacing = 0.35, kMaxDuration = 1.6;
+    const long last = static_cast<long>(std::floor(tt / kSpacing));
+    const long first = std::max(0L, static_cast<long>(std::floor((tt - kMaxDuration) / kSpacing)));
+    for (long j = first; j <= last; ++j) {
+      std::mt19937 rng(curve_seed * 2654435761u ^ static_cast<std::uint32_t>(j * 40503 + 1));
+      const int k = std::uniform_int_distribution<int>(0, K - 1)(rng);
+      const double duration = std::uniform_real_distribution<double>(0.7, kMaxDuration)(rng);
+      const double peak = std::uniform_real_distribution<double>(0.3, 1.0)(rng);
+      const double u = (tt - j * kSpacing) / duration;
+      if (u <= 0.0 || u >= 1.0) continue;
+      const double s = std::sin(kPi * u);
+      w[k] += peak * s * s;
+    }
+    for (auto& x : w) x = std::min(x, 1.0);
+    return w;
+  }
+  double t = tt;
+  if (keys_period > 0.0) t = std::fmod(tt, keys_period);
+  if (t <= key_times.front()) return key_weights.front();
+  if (keys_period > 0.0 && t >= key_times.back()) {
+    // Back to the first key over the last stretch of the period.
+    const double a = smoothstep((t - key_times.back()) / (keys_period - key_times.back()));
+    for (int k = 0; k < K; ++k) w[k] = (1.0 - a) * key_weights.back()[k] + a * key_weights.front()[k];
+    return w;
+  }
+  if (t >= key_times.back()) return key_weights.back();
+  const size_t i = static_cast<size_t>(std::upper_bound(key_times.begin(), key_times.end(), t) - key_times.begin()) - 1;
+  double a = (t - key_times[i]) / (key_times[i + 1] - key_times[i]);
+  if (keys_smooth) a = smoothstep(a);
+  for (int k = 0; k < K; ++k) w[k] = (1.0 - a) * key_weights[i][k] + a * key_weights[i + 1][k];
+  return w;
 }
 
 void Simulator::Impl::setupMirrorMasks() {
@@ -730,7 +853,7 @@ FrameTruth Simulator::Impl::evaluate(std::uint32_t frame, double t, const Eigen:
   truth.stamp = t;
   std::vector<Eigen::Vector3d> head_vertices;
   Eigen::Isometry3d recorded = Eigen::Isometry3d::Identity();
-  deform(t, &head_vertices, &recorded);
+  deform(t, &head_vertices, &recorded, &truth.blendshape_weights);
   truth.head_pose = head_pose_override ? *head_pose_override : Eigen::Isometry3d(neutral * headMotion(t) * recorded);
   const Eigen::Isometry3d& T = truth.head_pose;
   truth.mesh_vertices.resize(head_vertices.size());
@@ -892,8 +1015,12 @@ const core::MarkerLayout& Simulator::layout() const { return impl_->layout; }
 Eigen::Isometry3d Simulator::neutralHeadPose() const { return impl_->neutral; }
 const std::vector<Eigen::Vector3d>& Simulator::neutralMeshVertices() const { return impl_->face.mesh.vertices; }
 const std::vector<std::array<int, 3>>& Simulator::meshTriangles() const { return impl_->face.mesh.triangles; }
+const std::vector<std::string>& Simulator::blendshapeNames() const { return impl_->ict.expression_names; }
 
 std::uint32_t Simulator::motionFrames() const {
+  if (impl_->is_ict && impl_->curves == Impl::Curves::Keyframes && impl_->keys_period == 0.0) {
+    return static_cast<std::uint32_t>(std::floor((impl_->key_times.back() + impl_->opt.neutral_seconds) * impl_->rig.fps + 1e-9)) + 1;
+  }
   if (!impl_->has_motion) return 0;
   const double usable = impl_->traj.duration() - impl_->opt.motion_start_s;
   return static_cast<std::uint32_t>(std::floor((usable + impl_->opt.neutral_seconds) * impl_->rig.fps + 1e-9)) + 1;

@@ -24,6 +24,7 @@
 #include <string>
 #include <vector>
 
+#include "mirror_mocap/Blendshapes.h"
 #include "mirror_mocap/Blobs.h"
 #include "mirror_mocap/MarkerArray.h"
 #include "mirror_mocap/core/marker_layout.h"
@@ -46,6 +47,8 @@ mirrors) with exact ground truth, and writes it into a bag at the camera rate:
                            views = bit mask of the views it is visible in (1 frontal, 2 left, 4 right)
   /ground_truth/blobs      mirror_mocap/Blobs: one per visible marker and view, marker_id set
   /tf                      camera frame -> head_truth (the true head pose)
+  /ground_truth/blendshapes  mirror_mocap/Blendshapes (with --face ict): the true expression
+                           weights, the ICT face's names (browDown_L .. noseSneer_R)
 
 options:
   --out FILE             output bag (required)
@@ -74,6 +77,13 @@ options:
                          (default with --colour-classes: the --out path without .bag, plus
                          .colours.yaml)
   --png-frame K FILE     also save frame K as a PNG image (may be repeated)
+  --face NAME            mediapipe (default: the canonical face, --expression / --motion) or ict
+                         (the ICT blendshape face with its own marker layout, moved by known
+                         ARKit-named weights, see --expressions)
+  --expressions CURVES   weights of the ICT face: random (default; smooth, a few shapes at a time,
+                         from --seed), visemes (a-i-u-e-o over jaw and lips) or FILE.csv (a Live
+                         Link Face CSV as process --blendshapes writes it; default --frames: its length)
+  --identity SEED        ICT face of another person: identity weights from N(0, 1) with SEED
   --quiet                print only errors
   -h, --help             this help
 
@@ -113,6 +123,7 @@ double parseReal(const std::string& opt, const std::string& v, double lo, double
 struct Args {
   std::string out, rig_file, layout_out, colours_out;
   bool colour_classes_given = false;
+  bool blendshape_curves_given = false;
   long frames = -1;
   double start_stamp = 1.0;
   bool quiet = false;
@@ -174,6 +185,14 @@ Args parse(int argc, char** argv) {
     } else if (o == "--png-frame") {
       const long k = parseInt(o, value(), 0, 10000000);
       a.png_frames[k] = value();
+    } else if (o == "--face") {
+      a.sim.face = value();
+      if (a.sim.face != "mediapipe" && a.sim.face != "ict") throw UsageError("--face must be mediapipe or ict");
+    } else if (o == "--expressions") {
+      a.sim.blendshape_curves = value();
+      a.blendshape_curves_given = true;
+    } else if (o == "--identity") {
+      a.sim.identity_seed = parseInt(o, value(), 0, 4294967295L);
     } else if (o == "--quiet") {
       a.quiet = true;
     } else {
@@ -181,6 +200,9 @@ Args parse(int argc, char** argv) {
     }
   }
   if (a.out.empty()) throw UsageError("--out is required");
+  if (a.sim.face != "ict" && (a.blendshape_curves_given || a.sim.identity_seed >= 0)) {
+    throw UsageError("--expressions and --identity need --face ict");
+  }
   static const std::vector<std::string> expressions = {"talking", "jaw_open", "smile", "pucker",
                                                        "brow_raise", "cheek_puff", "all", "neutral"};
   if (std::find(expressions.begin(), expressions.end(), a.sim.expression) == expressions.end()) {
@@ -266,6 +288,14 @@ int main(int argc, char** argv) {
       bag.write("/ground_truth/markers", header.stamp, markers);
       bag.write("/ground_truth/blobs", header.stamp, blobs);
       bag.write("/tf", header.stamp, tf);
+      if (!truth.blendshape_weights.empty()) {
+        Blendshapes shapes;
+        shapes.header = header;
+        shapes.header.frame_id = "head_truth";
+        shapes.names = simulator.blendshapeNames();
+        shapes.weights.assign(truth.blendshape_weights.begin(), truth.blendshape_weights.end());
+        bag.write("/ground_truth/blendshapes", header.stamp, shapes);
+      }
 
       const auto png = args.png_frames.find(static_cast<long>(f));
       if (png != args.png_frames.end() && !cv::imwrite(png->second, image)) {

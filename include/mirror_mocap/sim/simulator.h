@@ -78,6 +78,17 @@ struct SimOptions {
   std::string chroma_subsampling = "none";
   // then an intra-frame (MJPEG / DV-like) JPEG compression of this quality 1..100; 0: none.
   int jpeg_quality = 0;
+
+  // The face: "mediapipe" (the canonical face moved by the built-in expressions or motion_file)
+  // or "ict" (the ICT blendshape face, sim/ict_face.h, moved by known ARKit-named weights with
+  // its own layout and head markers; motion_file and expression do not apply).
+  std::string face = "mediapipe";
+  // Weight curves of the ICT face: "random" (smooth bumps, a few shapes at a time, from seed),
+  // "visemes" (a-i-u-e-o keyframes over jaw and lips) or a Live Link Face CSV file
+  // (core/blendshape_export.h; its head angles are not used).
+  std::string blendshape_curves = "random";
+  // ICT identity: < 0 the generic face; otherwise identity weights drawn from N(0, 1) with it.
+  long identity_seed = -1;
 };
 
 // Everything true about one frame.
@@ -89,6 +100,8 @@ struct FrameTruth {
   std::vector<std::array<bool, core::kNumViews>> visible;       // indexed by core::View
   std::vector<std::array<Eigen::Vector2d, core::kNumViews>> pixels;  // true centroid per view (distorted image)
   std::vector<Eigen::Vector3d> mesh_vertices;           // the deformed face mesh, camera frame (for rendering)
+  // The ICT face's expression weights (Simulator::blendshapeNames() order); empty otherwise.
+  std::vector<double> blendshape_weights;
 
   // Number of markers visible in the frontal view and in at least one mirror.
   int numVisibleFrontalAndMirror() const;
@@ -118,6 +131,8 @@ class Simulator {
   // The face mesh (neutral, head frame) the markers sit on.
   const std::vector<Eigen::Vector3d>& neutralMeshVertices() const;
   const std::vector<std::array<int, 3>>& meshTriangles() const;
+  // The ICT face's expression names (empty for the MediaPipe face).
+  const std::vector<std::string>& blendshapeNames() const;
   // Renders the camera image (CV_8UC3, BGR) of a frame's truth.
   void render(const FrameTruth& truth, cv::Mat& bgr) const;
   // Ground-truth blobs (one per visible marker per view, marker_id set).
