@@ -27,11 +27,15 @@
 #include <string>
 #include <vector>
 
+#include "mirror_mocap/Blendshapes.h"
+#include "mirror_mocap/core/blendshape_export.h"
+#include "mirror_mocap/core/blendshape_solver.h"
 #include "mirror_mocap/core/c3d.h"
 #include "mirror_mocap/core/pipeline.h"
 #include "mirror_mocap/core/trajectory_export.h"
 #include "mirror_mocap/ros/conversions.h"
 #include "mirror_mocap/ros/package_paths.h"
+#include "mirror_mocap/sim/ict_face.h"
 #include "mirror_mocap/video/frame_source.h"
 
 namespace {
@@ -51,6 +55,7 @@ core::FrameSourceOptions defaultFrameOptions() {
 struct Options {
   std::vector<std::string> inputs;  // one bag, one video, or image files / a folder / a glob
   std::string output, csv, trc, c3d, timings;
+  std::string blendshapes_csv, blendshapes_json;  // ARKit weights (Live Link Face CSV / JSON)
   std::string rig, colours, layout;
   std::string image_topic = "/camera/image_raw";
   std::string info_topic = "/camera/camera_info";
@@ -83,6 +88,12 @@ const char* kUsage =
     "  --trc FILE            also export as TRC (mm)\n"
     "  --c3d FILE            also export as C3D (mm; estimated samples residual 0, lost -1)\n"
     "  --export-frame F      head (facial motion only, default) or camera: the frame of the exports\n"
+    "  --blendshapes FILE    also fit the ICT face's ARKit blendshape weights to the markers (bag topic\n"
+    "                        /blendshapes) and write them as a Live Link Face CSV: Timecode (HH:MM:SS:FF.mmm\n"
+    "                        at the clip's rate, from its first frame), BlendShapeCount, the 52 ARKit\n"
+    "                        weights, HeadYaw/HeadPitch/HeadRoll (radians, the head pose's ZYX angles,\n"
+    "                        0 while the head is lost) and the eye rotations (0, not measured)\n"
+    "  --blendshapes-json FILE  the same as JSON\n"
     "  --timings FILE        write CPU seconds per stage as CSV rows 'stage,seconds' (for evaluate --timings)\n"
     "  --rig FILE            rig file (default: the package's config/rig.yaml)\n"
     "  --colours FILE        colour classes (default: config/colours.yaml)\n"
@@ -127,6 +138,8 @@ Options parse(int argc, char** argv) {
     else if (a == "--trc") o.trc = value();
     else if (a == "--c3d") o.c3d = value();
     else if (a == "--timings") o.timings = value();
+    else if (a == "--blendshapes") o.blendshapes_csv = value();
+    else if (a == "--blendshapes-json") o.blendshapes_json = value();
     else if (a == "--rig") o.rig = value();
     else if (a == "--colours") o.colours = value();
     else if (a == "--layout") o.layout = value();
@@ -209,12 +222,69 @@ core::MarkerFrame toCameraFrame(const core::MarkerFrame& head_frame, const Eigen
   return out;
 }
 
+// Blendshape weights of each frame's markers (head frame) on the package's ICT face: the bag's
+// /blendshapes and the rows of the CSV / JSON exports.
+class BlendshapeWriter {
+ public:
+  BlendshapeWriter(const core::MarkerLayout& layout, double fps) : fps_(fps) {
+    const sim::IctFace ict = sim::loadIctFace();
+    solver_ = std::make_unique<core::BlendshapeSolver>(ict.basis(), layout);
+    mapping_ = std::make_unique<core::ArkitMapping>(solver_->names());
+    if (!solver_->unitsNote().empty()) std::cerr << "process: blendshapes: " << solver_->unitsNote() << "\n";
+    if (!solver_->unobservable().empty()) {
+      std::cerr << "process: blendshapes: the layout cannot see (fixed at 0):";
+      for (const auto& n : solver_->unobservable()) std::cerr << " " << n;
+      std::cerr << "\n";
+    }
+  }
+
+  void write(const core::PipelineFrame& f, const ros::Time& stamp, const std::string& head_frame, rosbag::Bag& bag) {
+    const core::BlendshapeFit& fit = solver_->solve(f.markers);
+    Blendshapes msg;
+    msg.header.stamp = stamp;
+    msg.header.frame_id = head_frame;
+    msg.names = solver_->names();
+    msg.weights.assign(fit.weights.begin(), fit.weights.end());
+    bag.write("/blendshapes", stamp, msg);
+    if (frames_.empty()) first_stamp_ = stamp.toSec();
+    core::LiveLinkFrame row;
+    row.time = stamp.toSec() - first_stamp_;
+    row.weights = mapping_->toArkit(fit.weights);
+    if (f.head.status != core::HeadPoseStatus::Lost) row.head_yaw_pitch_roll = core::headYawPitchRoll(f.head.pose.linear());
+    frames_.push_back(row);
+    if (fit.ok) {
+      residual2_ += fit.residual_rms * fit.residual_rms;
+      ++fitted_;
+    }
+  }
+
+  void exportTo(const Options& o) const {
+    if (!o.blendshapes_csv.empty()) core::writeLiveLinkFaceCsv(o.blendshapes_csv, frames_, fps_);
+    if (!o.blendshapes_json.empty()) core::writeBlendshapeJson(o.blendshapes_json, frames_, fps_);
+    std::printf("process: blendshapes: %zu frames, %zu fitted, fit residual RMS %.3f mm\n", frames_.size(), fitted_,
+                fitted_ ? 1e3 * std::sqrt(residual2_ / fitted_) : 0.0);
+  }
+
+ private:
+  double fps_;
+  std::unique_ptr<core::BlendshapeSolver> solver_;
+  std::unique_ptr<core::ArkitMapping> mapping_;
+  std::vector<core::LiveLinkFrame> frames_;
+  double first_stamp_ = 0.0, residual2_ = 0.0;
+  std::size_t fitted_ = 0;
+};
+
 // Writes each processed frame to the results bag and keeps what the exports need.
 class ResultWriter {
  public:
   ResultWriter(const Options& o, std::string camera_frame) : o_(o), camera_frame_(std::move(camera_frame)) {
     out_.open(o.output, rosbag::bagmode::Write);
     out_.setCompression(rosbag::compression::LZ4);
+  }
+  // Fit blendshapes as well (--blendshapes, --blendshapes-json).
+  void addBlendshapes(const core::MarkerLayout& layout, double fps) { blendshapes_ = std::make_unique<BlendshapeWriter>(layout, fps); }
+  void exportBlendshapes() const {
+    if (blendshapes_) blendshapes_->exportTo(o_);
   }
 
   void write(const core::PipelineFrame& f, const std_msgs::Header& image_header, std::uint32_t frame_number) {
@@ -273,6 +343,7 @@ class ResultWriter {
     markers_camera.header.frame_id = camera_frame_;
     markers_camera.frame = frame_number;
     out_.write("/markers_camera", stamp, markers_camera);
+    if (blendshapes_) blendshapes_->write(f, stamp, o_.head_frame, out_);
 
     if (!o_.csv.empty() || !o_.trc.empty() || !o_.c3d.empty()) {
       exported_.push_back(o_.export_frame == "camera" ? in_camera : f.markers);
@@ -295,6 +366,7 @@ class ResultWriter {
   core::StageTimes sum_;
   std::vector<core::MarkerFrame> exported_;
   std::size_t written_ = 0, head_lost_ = 0;
+  std::unique_ptr<BlendshapeWriter> blendshapes_;
 };
 
 struct RunSummary {
@@ -335,6 +407,7 @@ void processBag(const Options& o, core::PipelineConfig& config, const std::strin
   }
   core::Pipeline pipeline(config);
   ResultWriter writer(o, camera_frame);
+  if (!o.blendshapes_csv.empty() || !o.blendshapes_json.empty()) writer.addBlendshapes(config.layout, config.rig.fps);
 
   std::size_t total = images.size();
   if (o.max_frames > 0 && static_cast<std::size_t>(o.max_frames) < total) total = static_cast<std::size_t>(o.max_frames);
@@ -370,6 +443,7 @@ void processBag(const Options& o, core::PipelineConfig& config, const std::strin
   }
   bar.update(writer.written(), true);
   writer.close();
+  writer.exportBlendshapes();
   summary.frames = writer.written();
   summary.head_lost = writer.headLost();
   summary.rate = config.rig.fps;
@@ -383,6 +457,7 @@ void processFrames(const Options& o, core::PipelineConfig& config, const std::st
   const std::unique_ptr<core::FrameSource> source = core::openFrameSource(o.inputs, o.frames);
   core::Pipeline pipeline(config);
   ResultWriter writer(o, camera_frame);
+  if (!o.blendshapes_csv.empty() || !o.blendshapes_json.empty()) writer.addBlendshapes(config.layout, source->fps());
   std::size_t total = source->size() > 0 ? static_cast<std::size_t>(source->size()) : 0;  // 0: unknown
   if (o.max_frames > 0 && (total == 0 || static_cast<std::size_t>(o.max_frames) < total)) {
     total = static_cast<std::size_t>(o.max_frames);
@@ -405,6 +480,7 @@ void processFrames(const Options& o, core::PipelineConfig& config, const std::st
   }
   bar.update(writer.written(), true);
   writer.close();
+  writer.exportBlendshapes();
   for (const std::string& name : source->skippedNames()) std::cerr << "process: " << name << " skipped: does not decode\n";
   summary.frames = writer.written();
   summary.skipped = source->skipped();
