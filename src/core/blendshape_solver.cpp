@@ -160,6 +160,9 @@ BlendshapeSolver::BlendshapeSolver(const BlendshapeBasis& basis, const MarkerLay
   for (const auto& o : basis.offsets) {
     if (o.size() != nv) throw std::invalid_argument("BlendshapeSolver: a shape's offsets do not match the neutral's vertices");
   }
+  for (const auto& o : basis.identity_modes) {
+    if (o.size() != nv) throw std::invalid_argument("BlendshapeSolver: an identity mode does not match the neutral's vertices");
+  }
   for (const auto& t : basis.triangles) {
     for (int v : t) {
       if (v < 0 || v >= static_cast<int>(nv)) throw std::invalid_argument("BlendshapeSolver: triangle vertex out of range");
@@ -196,10 +199,13 @@ BlendshapeSolver::BlendshapeSolver(const BlendshapeBasis& basis, const MarkerLay
   sm = std::sqrt(sm / nv);
   sl = std::sqrt(sl / nm);
   if (!(sm > 0.0) || !(sl > 0.0)) throw std::invalid_argument("BlendshapeSolver: degenerate model or layout");
-  const ClosestPointFinder model_finder(basis.neutral, basis.triangles);
   std::vector<MeshPoint> attach(nm);
-  auto icp = [&](SimilarityFit sim, double* rms) {
+  const int num_modes = static_cast<int>(basis.identity_modes.size());
+  // The model's neutral, with its identity modes fitted as the registration goes on.
+  auto icp = [&](SimilarityFit sim, double* rms, std::vector<Eigen::Vector3d>* model) {
+    *model = basis.neutral;
     for (int it = 0; it < opt_.registration_iterations; ++it) {
+      const ClosestPointFinder model_finder(*model, basis.triangles);
       // Markers into the model's frame, their closest model points, then the model -> layout fit.
       std::vector<Eigen::Vector3d> from, to;
       std::vector<double> dist(nm);
@@ -214,11 +220,13 @@ BlendshapeSolver::BlendshapeSolver(const BlendshapeBasis& basis, const MarkerLay
       const double median = sorted[sorted.size() / 2];
       const double cut = it < 3 ? std::numeric_limits<double>::infinity() : std::max(opt_.max_attach_distance, 3.0 * median);
       double sum2 = 0.0;
+      std::vector<int> inliers;
       for (int i = 0; i < nm; ++i) {
         sum2 += dist[i] * dist[i];
         if (dist[i] > cut) continue;
         from.push_back(attach[i].position);
         to.push_back(marker_pos[i]);
+        inliers.push_back(i);
       }
       *rms = std::sqrt(sum2 / nm);
       if (*rms < 1e-12 * sl) break;  // the layout lies on the model as it is
@@ -227,8 +235,40 @@ BlendshapeSolver::BlendshapeSolver(const BlendshapeBasis& basis, const MarkerLay
         *rms = std::numeric_limits<double>::infinity();
         break;
       }
-      const double change = (next.R - sim.R).norm() + std::abs(next.scale / sim.scale - 1.0) + (next.t - sim.t).norm() / sl;
+      double change = (next.R - sim.R).norm() + std::abs(next.scale / sim.scale - 1.0) + (next.t - sim.t).norm() / sl;
       sim = next;
+      if (num_modes > 0 && it >= 2) {
+        // Identity modes (weights ~ N(0, 1)): linear least squares on the same attachments,
+        // x_i - (s R p_i + t) = s R sum_k a_k m_k(i), with the prior as a ridge of a 1 % of the
+        // layout's size residual per unit weight.
+        const Eigen::Matrix3d SR = sim.scale * sim.R;
+        Eigen::MatrixXd J(3 * inliers.size(), num_modes);
+        Eigen::VectorXd r(3 * inliers.size());
+        for (size_t n = 0; n < inliers.size(); ++n) {
+          const int i = inliers[n];
+          const auto& tri = basis.triangles[attach[i].triangle];
+          const Eigen::Vector3d& b = attach[i].barycentric;
+          Eigen::Vector3d p0 = Eigen::Vector3d::Zero();
+          for (int c = 0; c < 3; ++c) p0 += b[c] * basis.neutral[tri[c]];
+          r.segment<3>(3 * n) = marker_pos[i] - (SR * p0 + sim.t);
+          for (int k = 0; k < num_modes; ++k) {
+            const auto& m = basis.identity_modes[k];
+            J.block<3, 1>(3 * n, k) = SR * (b[0] * m[tri[0]] + b[1] * m[tri[1]] + b[2] * m[tri[2]]);
+          }
+        }
+        const double prior = 0.01 * sl;
+        Eigen::MatrixXd JtJ = J.transpose() * J;
+        JtJ.diagonal().array() += prior * prior;
+        const Eigen::VectorXd a = JtJ.ldlt().solve(J.transpose() * r);
+        double moved = 0.0;
+        for (size_t v = 0; v < nv; ++v) {
+          Eigen::Vector3d p = basis.neutral[v];
+          for (int k = 0; k < num_modes; ++k) p += a[k] * basis.identity_modes[k][v];
+          moved = std::max(moved, (p - (*model)[v]).norm());
+          (*model)[v] = p;
+        }
+        change += sim.scale * moved / sl;
+      }
       if (change < 1e-10) break;
     }
     return sim;
@@ -241,12 +281,15 @@ BlendshapeSolver::BlendshapeSolver(const BlendshapeBasis& basis, const MarkerLay
   spread.scale = sl / sm;
   spread.t = cl - spread.scale * cm;
   double rms_as_is = 0.0, rms_spread = 0.0;
-  const SimilarityFit fit_spread = icp(spread, &rms_spread);
-  const SimilarityFit fit_as_is = icp(as_is, &rms_as_is);
+  std::vector<Eigen::Vector3d> model_as_is, model_spread;
+  const SimilarityFit fit_spread = icp(spread, &rms_spread, &model_spread);
+  const SimilarityFit fit_as_is = icp(as_is, &rms_as_is, &model_as_is);
   if (!(std::min(rms_as_is, rms_spread) < std::numeric_limits<double>::infinity())) {
     throw std::invalid_argument("BlendshapeSolver: the layout cannot be registered to the model");
   }
-  const SimilarityFit sim = rms_as_is <= rms_spread ? fit_as_is : fit_spread;
+  const bool take_as_is = rms_as_is <= rms_spread;
+  const SimilarityFit sim = take_as_is ? fit_as_is : fit_spread;
+  const std::vector<Eigen::Vector3d>& model = take_as_is ? model_as_is : model_spread;
   scale_ = sim.scale;
   {
     std::ostringstream note;
@@ -268,7 +311,7 @@ BlendshapeSolver::BlendshapeSolver(const BlendshapeBasis& basis, const MarkerLay
 
   // ---- 2. Attachment on the registered mesh and the RBF warp through the markers.
   std::vector<Eigen::Vector3d> registered(nv);
-  for (size_t v = 0; v < nv; ++v) registered[v] = sim.scale * (sim.R * basis.neutral[v]) + sim.t;
+  for (size_t v = 0; v < nv; ++v) registered[v] = sim.scale * (sim.R * model[v]) + sim.t;
   const ClosestPointFinder finder(registered, basis.triangles);
   row_of_marker_.assign(nm, -1);
   std::vector<bool> attached(nm, false);

@@ -38,6 +38,7 @@ core::BlendshapeBasis IctFace::basis() const {
   b.triangles = face.mesh.triangles;
   b.names = expression_names;
   b.offsets = expressions;
+  b.identity_modes = identity_modes;
   return b;
 }
 

@@ -405,3 +405,37 @@ TEST(BlendshapeSolver, AFrameCostsWellUnderHalfAMillisecond) {
   std::printf("[ figures  ] 300 markers: %.3f ms CPU a frame\n", 1e3 * per_frame);
   EXPECT_LT(per_frame, 0.0005);
 }
+
+TEST(BlendshapeSolver, FitsTheIdentityOfAnotherIctPerson) {
+  // A layout on another person's face (identity modes applied); the solver's basis is the generic
+  // face and fits the identity while registering.
+  const sim::IctFace person = sim::loadIctFace(MIRROR_MOCAP_SOURCE_DIR "/data", 1.0, sim::randomIdentityWeights(3));
+  std::mt19937 rng(21);
+  std::vector<Eigen::Vector3d> heads;
+  for (const auto& h : person.face.head_marker_vertices) heads.push_back(person.face.mesh.vertices[h.second]);
+  IctLayout l;
+  l.points = sim::placeFacialMarkers(person.face, 300, heads, sim::PlacementOptions(), rng);
+  for (size_t i = 0; i < l.points.size(); ++i) {
+    core::MarkerSpec m;
+    m.id = static_cast<std::uint32_t>(i);
+    m.neutral_position = l.points[i].position;
+    l.layout.markers.push_back(m);
+  }
+  core::BlendshapeBasis without_modes = ictFace().basis();
+  without_modes.identity_modes.clear();
+  const core::BlendshapeSolver rigid_only(without_modes, l.layout, unregularised());
+  core::BlendshapeSolver solver(ictFace().basis(), l.layout, unregularised());
+  std::printf("[ figures  ] another ICT identity: registration rms %.3f mm with identity modes, %.3f mm without\n",
+              1e3 * solver.registrationRms(), 1e3 * rigid_only.registrationRms());
+  EXPECT_LT(solver.registrationRms(), 0.5 * rigid_only.registrationRms());
+  std::vector<double> truth(53, 0.0);
+  truth[ictFace().expressionIndex("jawOpen")] = 0.5;
+  truth[ictFace().expressionIndex("mouthSmile_R")] = 0.6;
+  truth[ictFace().expressionIndex("browInnerUp_L")] = 0.4;
+  // The person's expression offsets are the generic ones (the model is linear).
+  const core::BlendshapeFit& fit = solver.solveDisplacements(displacements(l, truth));
+  for (const char* name : {"jawOpen", "mouthSmile_R", "browInnerUp_L"}) {
+    const int k = ictFace().expressionIndex(name);
+    EXPECT_NEAR(fit.weights[k], truth[k], 0.05) << name;
+  }
+}

@@ -5,7 +5,9 @@
 //
 // Registration (once, at construction):
 //   1. rigid + scale: iterated closest points, each step an Umeyama similarity fit of the model's
-//      closest surface points to the layout markers (mesh -> layout: p' = s R p + t);
+//      closest surface points to the layout markers (mesh -> layout: p' = s R p + t), then (when
+//      the basis has identity modes) a least-squares fit of the identity weights on the same
+//      correspondences;
 //   2. every layout marker is attached to its closest point on the registered mesh (triangle +
 //      barycentric weights); a biharmonic RBF warp (phi(r) = r, affine term) carries each closest
 //      point onto its marker, so that the warped neutral passes through every marker;
@@ -53,6 +55,9 @@ struct BlendshapeBasis {
   std::vector<std::array<int, 3>> triangles;
   std::vector<std::string> names;
   std::vector<std::vector<Eigen::Vector3d>> offsets;  // [shape][vertex]
+  // Optional shape modes of the neutral (another person: neutral + sum a_k mode_k, a_k ~ N(0, 1)),
+  // fitted along with the registration so that the model takes the layout's face shape.
+  std::vector<std::vector<Eigen::Vector3d>> identity_modes;
 };
 
 struct BlendshapeSolverOptions {
