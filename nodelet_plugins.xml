@@ -14,4 +14,7 @@
   <class name="mirror_mocap/TrackingNodelet" type="mirror_mocap::TrackingNodelet" base_class_type="nodelet::Nodelet">
     <description>Per-marker Kalman tracking with false-tracking detection, conflict resolution and gap filling.</description>
   </class>
+  <class name="mirror_mocap/FaceAnimationNodelet" type="mirror_mocap::FaceAnimationNodelet" base_class_type="nodelet::Nodelet">
+    <description>Tracked markers to the ICT face's ARKit-named blendshape weights (bounded least squares).</description>
+  </class>
 </library>

@@ -6,7 +6,8 @@
        roslaunch mirror_mocap track.launch bag:=/path/clip.bag  # recorded clip (use_sim_time)
        roslaunch mirror_mocap track.launch video:=/path/clip.mp4 rig:=/path/rig.yaml   # a video file
        roslaunch mirror_mocap track.launch video:='/path/frames/*.png' fps:=30          # image files
-       roslaunch mirror_mocap track.launch rviz:=true           # and show it in rviz -->
+       roslaunch mirror_mocap track.launch rviz:=true           # and show it in rviz
+       roslaunch mirror_mocap track.launch animate:=true        # and ARKit blendshape weights on /blendshapes -->
 <launch>
   <arg name="camera" default="" doc="namespace of a live camera publishing image_raw and camera_info; empty: simulated rig (or the bag)"/>
   <arg name="bag" default="" doc="a recorded clip to play instead of a camera (topics /camera/image_raw, /camera/camera_info)"/>
@@ -25,6 +26,7 @@
   <arg name="trail_length" default="15" doc="frames of motion trail drawn behind each marker in rviz (0: none)"/>
   <arg name="bag_delay" default="0.2" doc="rosbag play --delay: seconds it waits after advertising each topic (lets subscribers connect)"/>
   <arg name="standalone" default="false" doc="run each stage as its own process instead of nodelets in one manager"/>
+  <arg name="animate" default="false" doc="fit the ICT face's ARKit blendshape weights to the markers (topic blendshapes)"/>
 
   <arg name="simulated" value="$(eval camera == '' and bag == '' and video == '')"/>
   <arg name="camera_ns" value="$(eval camera if camera != '' else 'camera')"/>
@@ -76,6 +78,12 @@
         args="$(eval ('standalone' if standalone else 'load') + ' mirror_mocap/TrackingNodelet ' + ('' if standalone else manager))">
     <param name="layout_file" value="$(arg layout)"/>
     <param name="trail_length" value="$(arg trail_length)"/>
+  </node>
+
+  <node if="$(arg animate)" pkg="nodelet" type="nodelet" name="face_animation" output="screen"
+        args="$(eval ('standalone' if standalone else 'load') + ' mirror_mocap/FaceAnimationNodelet ' + ('' if standalone else manager))">
+    <param name="layout_file" value="$(arg layout)"/>
+    <param name="head_frame" value="$(arg head_frame)"/>
   </node>
 
   <!-- rviz and users want a z-up world: the camera optical frame (z forward, y down) one metre up. -->

@@ -1,0 +1,143 @@
+// FaceAnimationNodelet: tracked markers (head frame) -> ARKit-named blendshape weights of the ICT
+// face (data/ict_face). The maths is core::BlendshapeSolver, registered once to the layout.
+//
+// Subscribes  markers       (mirror_mocap/MarkerArray, head frame, from TrackingNodelet)
+// Publishes   blendshapes   (mirror_mocap/Blendshapes, stamped and framed like the markers)
+//             /diagnostics  fit residual, markers used, shapes the layout cannot see, units
+// Parameters  ~layout_file (required), ~head_frame (default head), ~temporal_weight, ~sparsity,
+//             ~estimated_weight (core::BlendshapeSolverOptions).
+#include <diagnostic_updater/diagnostic_updater.h>
+#include <nodelet/nodelet.h>
+#include <pluginlib/class_list_macros.hpp>
+#include <ros/ros.h>
+
+#include <cmath>
+#include <memory>
+#include <mutex>
+#include <sstream>
+#include <string>
+
+#include "mirror_mocap/Blendshapes.h"
+#include "mirror_mocap/MarkerArray.h"
+#include "mirror_mocap/core/blendshape_solver.h"
+#include "mirror_mocap/core/marker_layout.h"
+#include "mirror_mocap/ros/conversions.h"
+#include "mirror_mocap/ros/frame_statistics.h"
+#include "mirror_mocap/ros/startup_failure.h"
+#include "mirror_mocap/sim/ict_face.h"
+
+namespace mirror_mocap {
+
+class FaceAnimationNodelet : public nodelet::Nodelet {
+ private:
+  void onInit() override {
+    ros::NodeHandle& nh = getNodeHandle();
+    ros::NodeHandle& pnh = getPrivateNodeHandle();
+    std::string layout_file;
+    if (!pnh.getParam("layout_file", layout_file) || layout_file.empty()) {
+      fail("parameter ~layout_file is required (the marker layout the markers follow)");
+      return;
+    }
+    pnh.param<std::string>("head_frame", head_frame_, "head");
+    core::BlendshapeSolverOptions options;
+    pnh.param("temporal_weight", options.temporal_weight, options.temporal_weight);
+    pnh.param("sparsity", options.sparsity, options.sparsity);
+    pnh.param("estimated_weight", options.estimated_weight, options.estimated_weight);
+    core::MarkerLayout layout;
+    try {
+      layout = core::loadLayout(layout_file);
+      const sim::IctFace ict = sim::loadIctFace();
+      solver_ = std::make_unique<core::BlendshapeSolver>(ict.basis(), layout, options);
+    } catch (const std::exception& e) {
+      fail("parameter ~layout_file '" + layout_file + "', the ICT face or the solver parameters unusable: " + e.what());
+      return;
+    }
+    for (const auto& n : solver_->unobservable()) unobservable_ += (unobservable_.empty() ? "" : " ") + n;
+    if (!solver_->unitsNote().empty()) NODELET_WARN("face animation: %s", solver_->unitsNote().c_str());
+
+    updater_ = std::make_unique<diagnostic_updater::Updater>(nh, pnh, getName());
+    updater_->setHardwareID(head_frame_);
+    updater_->add("face animation", this, &FaceAnimationNodelet::diagnose);
+    pub_ = nh.advertise<Blendshapes>("blendshapes", 10);
+    sub_ = nh.subscribe("markers", 10, &FaceAnimationNodelet::onMarkers, this);
+    diag_timer_ = nh.createWallTimer(ros::WallDuration(1.0), [this](const ros::WallTimerEvent&) {
+      std::lock_guard<std::mutex> lock(mutex_);
+      updater_->update();
+    });
+    NODELET_INFO("face animation: %zu ICT shapes on %d of %zu layout markers of '%s' (registration rms %.2f mm)%s%s",
+                 solver_->names().size(), solver_->numAttached(), layout.markers.size(), layout_file.c_str(),
+                 1e3 * solver_->registrationRms(), unobservable_.empty() ? "" : "; not seen: ", unobservable_.c_str());
+  }
+
+  void fail(const std::string& why) {
+    NODELET_FATAL("%s; not subscribing", why.c_str());
+    startup_failure_.report(getNodeHandle(), getPrivateNodeHandle(), getName(), "face animation", why);
+  }
+
+  void onMarkers(const MarkerArray::ConstPtr& msg) {
+    std::lock_guard<std::mutex> lock(mutex_);
+    stats_.received();
+    const ros::WallTime start = ros::WallTime::now();
+    if (!msg->header.frame_id.empty() && msg->header.frame_id != head_frame_) {
+      bad_input_ = "frame_id '" + msg->header.frame_id + "' is not ~head_frame '" + head_frame_ + "'";
+      NODELET_ERROR_THROTTLE(5.0, "topic %s: %s; frame skipped", sub_.getTopic().c_str(), bad_input_.c_str());
+      stats_.skipped(sub_.getTopic(), "frame_id is not ~head_frame");
+      return;
+    }
+    bad_input_.clear();
+    const core::BlendshapeFit& fit = solver_->solve(conversions::fromMsg(*msg));
+    auto out = boost::make_shared<Blendshapes>();
+    out->header = msg->header;
+    out->names = solver_->names();
+    out->weights.assign(fit.weights.begin(), fit.weights.end());
+    pub_.publish(out);
+    last_ok_ = fit.ok;
+    last_residual_ = fit.residual_rms;
+    last_markers_ = fit.num_markers;
+    ++frames_;
+    stats_.processed((ros::WallTime::now() - start).toSec());
+  }
+
+  void diagnose(diagnostic_updater::DiagnosticStatusWrapper& stat) {
+    stat.add("frames", frames_);
+    stats_.addTo(stat);
+    stat.add("layout markers on the face model", solver_->numAttached());
+    stat.addf("registration RMS [mm]", "%.3f", 1e3 * solver_->registrationRms());
+    stat.add("shapes the layout cannot see (fixed at 0)", unobservable_.empty() ? std::string("none") : unobservable_);
+    if (!solver_->unitsNote().empty()) stat.add("units", solver_->unitsNote());
+    if (!bad_input_.empty()) {
+      stat.summary(diagnostic_msgs::DiagnosticStatus::ERROR, "bad input on " + sub_.getTopic() + ": " + bad_input_);
+      return;
+    }
+    if (frames_ == 0) {
+      stat.summary(diagnostic_msgs::DiagnosticStatus::WARN, "no markers received yet");
+      return;
+    }
+    stat.add("markers used", last_markers_);
+    stat.addf("fit residual RMS [mm]", "%.3f", 1e3 * last_residual_);
+    if (!last_ok_) {
+      stat.summary(diagnostic_msgs::DiagnosticStatus::WARN, "no usable markers: weights held");
+    } else {
+      stat.summary(diagnostic_msgs::DiagnosticStatus::OK, "fitting");
+    }
+  }
+
+  std::mutex mutex_;
+  std::string head_frame_;
+  std::unique_ptr<core::BlendshapeSolver> solver_;
+  std::unique_ptr<diagnostic_updater::Updater> updater_;
+  ros::Publisher pub_;
+  ros::Subscriber sub_;
+  ros::WallTimer diag_timer_;
+  std::string unobservable_, bad_input_;
+  bool last_ok_ = false;
+  double last_residual_ = 0.0;
+  int last_markers_ = 0;
+  long frames_ = 0;
+  FrameStatistics stats_;
+  StartupFailure startup_failure_;
+};
+
+}  // namespace mirror_mocap
+
+PLUGINLIB_EXPORT_CLASS(mirror_mocap::FaceAnimationNodelet, nodelet::Nodelet)

@@ -1,0 +1,144 @@
+// Rostest of FaceAnimationNodelet: loads the nodelet (through pluginlib), feeds it MarkerArrays of
+// the simulator's default layout moved by known ICT weights (the solver's own prediction) and
+// checks the published weights, their stamps and names, LOST markers, a wrong frame and the
+// missing-parameter failure.
+#include <gtest/gtest.h>
+
+#include <diagnostic_msgs/DiagnosticArray.h>
+#include <nodelet/loader.h>
+#include <ros/ros.h>
+
+#include <functional>
+#include <map>
+#include <string>
+
+#include "mirror_mocap/Blendshapes.h"
+#include "mirror_mocap/MarkerArray.h"
+#include "mirror_mocap/core/blendshape_solver.h"
+#include "mirror_mocap/core/marker_layout.h"
+#include "mirror_mocap/ros/conversions.h"
+#include "mirror_mocap/sim/ict_face.h"
+
+using namespace mirror_mocap;
+
+namespace {
+
+const std::string kLayout = MIRROR_MOCAP_SOURCE_DIR "/config/simulated_layout.yaml";
+
+bool waitFor(const std::function<bool()>& done, double seconds = 10.0) {
+  const ros::WallTime end = ros::WallTime::now() + ros::WallDuration(seconds);
+  while (ros::ok() && ros::WallTime::now() < end) {
+    ros::spinOnce();
+    if (done()) return true;
+    ros::WallDuration(0.002).sleep();
+  }
+  return done();
+}
+
+MarkerArray markersAt(const core::MarkerLayout& layout, const std::vector<Eigen::Vector3d>& positions, double stamp,
+                      const std::string& frame_id) {
+  core::MarkerFrame f;
+  f.stamp = stamp;
+  for (size_t i = 0; i < layout.markers.size(); ++i) {
+    core::MarkerState m;
+    m.id = layout.markers[i].id;
+    m.name = layout.markers[i].name;
+    m.head_marker = layout.markers[i].head_marker;
+    m.position = positions[i];
+    m.status = core::MarkerStatus::Tracked;
+    f.markers.push_back(m);
+  }
+  MarkerArray msg;
+  conversions::toMsg(f, msg);
+  msg.header.stamp = ros::Time(stamp);
+  msg.header.frame_id = frame_id;
+  return msg;
+}
+
+}  // namespace
+
+TEST(FaceAnimationNodelet, PublishesTheWeightsOfKnownMarkerMotion) {
+  ros::NodeHandle nh;
+  const std::string name = "/face_animation";
+  ros::param::set(name + "/layout_file", kLayout);
+  ros::param::set(name + "/temporal_weight", 0.0);
+  nodelet::Loader loader(false);
+  ASSERT_TRUE(loader.load(name, "mirror_mocap/FaceAnimationNodelet", {}, {}));
+
+  const core::MarkerLayout layout = core::loadLayout(kLayout);
+  core::BlendshapeSolverOptions options;
+  options.temporal_weight = 0.0;
+  const core::BlendshapeSolver model(sim::loadIctFace().basis(), layout, options);
+  std::vector<double> truth(model.names().size(), 0.0);
+  int jaw = -1, smile = -1;
+  for (size_t k = 0; k < model.names().size(); ++k) {
+    if (model.names()[k] == "jawOpen") jaw = static_cast<int>(k);
+    if (model.names()[k] == "mouthSmile_L") smile = static_cast<int>(k);
+  }
+  ASSERT_GE(jaw, 0);
+  ASSERT_GE(smile, 0);
+  truth[jaw] = 0.5;
+  truth[smile] = 0.3;
+
+  std::map<double, Blendshapes> received;
+  ros::Subscriber sub = nh.subscribe<Blendshapes>("blendshapes", 20, [&](const Blendshapes::ConstPtr& m) {
+    received[m->header.stamp.toSec()] = *m;
+  });
+  ros::Publisher pub = nh.advertise<MarkerArray>("markers", 20);
+  ASSERT_TRUE(waitFor([&] { return pub.getNumSubscribers() > 0 && sub.getNumPublishers() > 0; }));
+
+  pub.publish(markersAt(layout, model.predictMarkers(std::vector<double>(truth.size(), 0.0)), 10.0, "head"));
+  ASSERT_TRUE(waitFor([&] { return received.count(10.0) > 0; }));
+  std::vector<Eigen::Vector3d> moved = model.predictMarkers(truth);
+  MarkerArray msg = markersAt(layout, moved, 10.1, "head");
+  // A LOST marker's stale position must not count.
+  msg.markers[5].status = Marker::LOST;
+  msg.markers[5].position.x += 0.05;
+  pub.publish(msg);
+  ASSERT_TRUE(waitFor([&] { return received.count(10.1) > 0; }));
+
+  const Blendshapes& rest = received[10.0];
+  EXPECT_EQ(rest.header.frame_id, "head");
+  ASSERT_EQ(rest.names, model.names());
+  for (float w : rest.weights) EXPECT_NEAR(w, 0.0, 0.01);
+  const Blendshapes& active = received[10.1];
+  ASSERT_EQ(active.weights.size(), truth.size());
+  EXPECT_NEAR(active.weights[jaw], 0.5, 0.02);
+  EXPECT_NEAR(active.weights[smile], 0.3, 0.02);
+  for (float w : active.weights) {
+    EXPECT_GE(w, 0.0f);
+    EXPECT_LE(w, 1.0f);
+  }
+
+  // Markers in another frame are not head-frame displacements: skipped.
+  pub.publish(markersAt(layout, moved, 10.2, "camera_optical_frame"));
+  waitFor([&] { return received.count(10.2) > 0; }, 1.0);
+  EXPECT_EQ(received.count(10.2), 0u);
+}
+
+TEST(FaceAnimationNodelet, WithoutALayoutItReportsAnError) {
+  ros::NodeHandle nh;
+  const std::string name = "/face_animation_unconfigured";
+  diagnostic_msgs::DiagnosticStatus status;
+  bool got = false;
+  ros::Subscriber diag = nh.subscribe<diagnostic_msgs::DiagnosticArray>(
+      "/diagnostics", 20, [&](const diagnostic_msgs::DiagnosticArray::ConstPtr& a) {
+        for (const auto& s : a->status) {
+          if (s.name.find("face animation") != std::string::npos && s.message.find("layout_file") != std::string::npos) {
+            status = s;
+            got = true;
+          }
+        }
+      });
+  nodelet::Loader loader(false);
+  ASSERT_TRUE(loader.load(name, "mirror_mocap/FaceAnimationNodelet", {}, {}));
+  ASSERT_TRUE(waitFor([&] { return got; }));
+  EXPECT_EQ(status.level, diagnostic_msgs::DiagnosticStatus::ERROR);
+}
+
+int main(int argc, char** argv) {
+  testing::InitGoogleTest(&argc, argv);
+  ros::init(argc, argv, "face_animation_test");
+  ros::NodeHandle nh;
+  return RUN_ALL_TESTS();
+}
