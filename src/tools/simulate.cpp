@@ -124,6 +124,7 @@ struct Args {
   std::string out, rig_file, layout_out, colours_out;
   bool colour_classes_given = false;
   bool blendshape_curves_given = false;
+  bool expression_given = false;
   long frames = -1;
   double start_stamp = 1.0;
   bool quiet = false;
@@ -162,6 +163,7 @@ Args parse(int argc, char** argv) {
       a.sim.motion_start_s = parseReal(o, value(), 0.0, 1e6);
     } else if (o == "--expression") {
       a.sim.expression = value();
+      a.expression_given = true;
     } else if (o == "--rig") {
       a.rig_file = value();
     } else if (o == "--seed") {
@@ -202,6 +204,9 @@ Args parse(int argc, char** argv) {
   if (a.out.empty()) throw UsageError("--out is required");
   if (a.sim.face != "ict" && (a.blendshape_curves_given || a.sim.identity_seed >= 0)) {
     throw UsageError("--expressions and --identity need --face ict");
+  }
+  if (a.sim.face == "ict" && (a.expression_given || !a.sim.motion_file.empty())) {
+    throw UsageError("--face ict moves by --expressions (random, visemes or a CSV), not --expression or --motion");
   }
   static const std::vector<std::string> expressions = {"talking", "jaw_open", "smile", "pucker",
                                                        "brow_raise", "cheek_puff", "all", "neutral"};
