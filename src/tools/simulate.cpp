@@ -24,6 +24,7 @@
 #include <string>
 #include <vector>
 
+#include "mirror_mocap/Blendshapes.h"
 #include "mirror_mocap/Blobs.h"
 #include "mirror_mocap/MarkerArray.h"
 #include "mirror_mocap/core/marker_layout.h"
@@ -48,6 +49,8 @@ mirrors) with exact ground truth, and writes it into a bag at the camera rate:
                            views = bit mask of the views it is visible in (1 frontal, 2 left, 4 right)
   /ground_truth/blobs      mirror_mocap/Blobs: one per visible marker and view, marker_id set
   /tf                      camera frame -> head_truth (the true head pose)
+  /ground_truth/blendshapes  mirror_mocap/Blendshapes (with --face ict): the true expression
+                           weights, the ICT face's names (browDown_L .. noseSneer_R)
 )";
 
 const char* kTail = "exit codes: 0 success, 1 runtime failure (unreadable file, ...), 2 bad options.\n";
@@ -117,6 +120,15 @@ po::options_description describeOptions(Args& a, long& seed, std::vector<std::st
        "than 4: the --out path without .bag, plus .colours.yaml)")
       ("png-frame", tools::tuple(&png_frames, 2)->composing()->value_name("K FILE"),
        "also save frame K as a PNG image (may be repeated)")
+      ("face", tools::oneOf(&s.face, {"mediapipe", "ict"})->default_value(s.face)->value_name("NAME"),
+       "mediapipe (the canonical face, moved by --expression / --motion) or ict (the ICT blendshape face with "
+       "its own marker layout, moved by known ARKit-named weights, see --expressions)")
+      ("expressions", po::value(&s.blendshape_curves)->value_name("CURVES"),
+       "weights of the ICT face: random (default; smooth, a few shapes at a time, from --seed), visemes "
+       "(a-i-u-e-o over jaw and lips) or FILE.csv (a Live Link Face CSV as process --blendshapes writes it; "
+       "default --frames: its length)")
+      ("identity", tools::inRange(&s.identity_seed, 0L, 4294967295L)->value_name("SEED"),
+       "ICT face of another person: identity weights from N(0, 1) with SEED")
       ("quiet", po::bool_switch(&a.quiet), "print only errors");
   tools::addHelpOption(options);
   return options;
@@ -133,6 +145,12 @@ Args parse(int argc, char** argv) {
     std::exit(0);
   }
   a.sim.seed = static_cast<std::uint32_t>(seed);
+  if (a.sim.face != "ict" && (line.given("expressions") || line.given("identity"))) {
+    throw tools::UsageError("--expressions and --identity need --face ict");
+  }
+  if (a.sim.face == "ict" && (line.given("expression") || line.given("motion"))) {
+    throw tools::UsageError("--face ict moves by --expressions (random, visemes or a CSV), not --expression or --motion");
+  }
   for (std::size_t k = 0; k + 1 < png_frames.size(); k += 2) {
     a.png_frames[tools::number("--png-frame", png_frames[k], 0L, 10000000L)] = png_frames[k + 1];
   }
@@ -217,6 +235,14 @@ int main(int argc, char** argv) {
       bag.write("/ground_truth/markers", header.stamp, markers);
       bag.write("/ground_truth/blobs", header.stamp, blobs);
       bag.write("/tf", header.stamp, tf);
+      if (!truth.blendshape_weights.empty()) {
+        Blendshapes shapes;
+        shapes.header = header;
+        shapes.header.frame_id = "head_truth";
+        shapes.names = simulator.blendshapeNames();
+        shapes.weights.assign(truth.blendshape_weights.begin(), truth.blendshape_weights.end());
+        bag.write("/ground_truth/blendshapes", header.stamp, shapes);
+      }
 
       const auto png = args.png_frames.find(static_cast<long>(f));
       if (png != args.png_frames.end() && !cv::imwrite(png->second, image)) {
