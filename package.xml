@@ -33,7 +33,6 @@
   <depend>cv_bridge</depend>
   <depend>image_transport</depend>
   <depend>rosbag</depend>
-  <depend>boost</depend>
   <depend>eigen</depend>
   <depend>libopencv-dev</depend>
   <depend>boost</depend>

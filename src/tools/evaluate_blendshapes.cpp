@@ -21,12 +21,14 @@
 #include "mirror_mocap/core/blendshape_solver.h"
 #include "mirror_mocap/core/marker_layout.h"
 #include "mirror_mocap/sim/ict_face.h"
+#include "command_line.h"
 
 using namespace mirror_mocap;
+namespace po = boost::program_options;
 
 namespace {
 
-const char* kUsage = R"(usage: evaluate_blendshapes CLIP.bag RESULT.bag [options]
+const char* kHead = R"(usage: evaluate_blendshapes CLIP.bag RESULT.bag [options]
 
 Compares the blendshape weights of RESULT.bag (/blendshapes, from process --blendshapes) with the
 truth of CLIP.bag (/ground_truth/blendshapes, from simulate --face ict), frame by frame (matched by
@@ -34,14 +36,9 @@ stamp), and prints each shape's RMS weight error. The overall RMS is over the sh
 marked skin: those the layout's markers see (the blendshape solver's test) apart from the eye-look
 shapes (eyeLook*, which turn the eyeball and barely move the lids); the others (eye look, shapes
 the layout cannot see, a tongue if the model had one) are reported apart.
-
-options:
-  --layout FILE     the clip's marker layout (default: CLIP without .bag, plus .layout.yaml)
-  --max-rms X       exit with status 3 when the overall RMS exceeds X
-  -h, --help        this help
-
-exit codes: 0 success, 1 runtime failure, 2 bad options, 3 above --max-rms.
 )";
+
+const char* kTail = "exit codes: 0 success, 1 runtime failure, 2 bad options, 3 above --max-rms.\n";
 
 struct Series {
   std::vector<std::string> names;
@@ -77,29 +74,24 @@ int main(int argc, char** argv) {
   std::string layout_file;
   double max_rms = -1.0;
   try {
-    for (int i = 1; i < argc; ++i) {
-      const std::string a = argv[i];
-      auto value = [&]() -> std::string {
-        if (i + 1 >= argc) throw std::invalid_argument(a + " needs a value");
-        return argv[++i];
-      };
-      if (a == "-h" || a == "--help") {
-        std::cout << kUsage;
-        return 0;
-      } else if (a == "--layout") {
-        layout_file = value();
-      } else if (a == "--max-rms") {
-        max_rms = std::stod(value());
-      } else if (!a.empty() && a[0] == '-') {
-        throw std::invalid_argument("unknown option " + a);
-      } else {
-        positional.push_back(a);
-      }
+    po::options_description options = tools::optionGroup("options");
+    options.add_options()
+        ("layout", po::value(&layout_file)->value_name("FILE"),
+         "the clip's marker layout (default: CLIP without .bag, plus .layout.yaml)")
+        ("max-rms", tools::atLeast(&max_rms, 0.0)->value_name("X"),
+         "exit with status 3 when the overall RMS weight error exceeds X");
+    tools::addHelpOption(options);
+    po::options_description hidden;
+    hidden.add_options()("bags", po::value(&positional), "CLIP.bag RESULT.bag");
+    po::positional_options_description bags;
+    bags.add("bags", 2);
+    if (tools::parseCommandLine(tools::arguments(argc, argv), options, bags, hidden).help) {
+      std::cout << tools::helpText(kHead, options, kTail);
+      return 0;
     }
-    if (positional.size() != 2) throw std::invalid_argument("needs CLIP.bag and RESULT.bag");
-  } catch (const std::exception& e) {
-    std::cerr << "evaluate_blendshapes: " << e.what() << "\n(see --help)\n";
-    return 2;
+    if (positional.size() != 2) throw tools::UsageError("needs CLIP.bag and RESULT.bag");
+  } catch (const tools::UsageError& e) {
+    return tools::reportUsageError(std::cerr, "evaluate_blendshapes", e.what());
   }
   try {
     const std::string& clip = positional[0];
