@@ -27,6 +27,8 @@ find_package(OpenCV REQUIRED COMPONENTS core imgproc imgcodecs calib3d videoio)
 # it. (It also brings libhwy, whose start-up code runs RDTSCP: valgrind announces that instruction
 # but cannot run it on a CPU without it, so count_pipeline could not be counted there.)
 set(MIRROR_MOCAP_CORE_OPENCV_LIBS opencv_core opencv_imgproc opencv_imgcodecs opencv_calib3d)
+# Every file the package reads or writes is YAML through yaml-cpp (target yaml-cpp).
+find_package(yaml-cpp REQUIRED)
 
 # Sources are collected by folder, so that a new file needs no edit here.
 file(GLOB MIRROR_MOCAP_CORE_SOURCES CONFIGURE_DEPENDS src/core/*.cpp)
@@ -36,6 +38,8 @@ file(GLOB MIRROR_MOCAP_UNIT_TEST_SOURCES CONFIGURE_DEPENDS test/unit/*.cpp)
 file(GLOB MIRROR_MOCAP_BENCH_SOURCES CONFIGURE_DEPENDS bench/*.cpp)
 
 if(NOT MIRROR_MOCAP_CORE_ONLY)
+  # The tools' command lines.
+  find_package(Boost REQUIRED COMPONENTS program_options)
   find_package(catkin REQUIRED COMPONENTS
     roscpp nodelet pluginlib std_msgs sensor_msgs geometry_msgs visualization_msgs
     diagnostic_msgs diagnostic_updater dynamic_reconfigure tf2 tf2_ros tf2_msgs
@@ -68,7 +72,7 @@ endif()
 add_library(mirror_mocap_core SHARED ${MIRROR_MOCAP_CORE_SOURCES})
 target_include_directories(mirror_mocap_core PUBLIC include)
 target_include_directories(mirror_mocap_core SYSTEM PUBLIC ${EIGEN3_INCLUDE_DIR} ${OpenCV_INCLUDE_DIRS})
-target_link_libraries(mirror_mocap_core PUBLIC ${MIRROR_MOCAP_CORE_OPENCV_LIBS})
+target_link_libraries(mirror_mocap_core PUBLIC ${MIRROR_MOCAP_CORE_OPENCV_LIBS} yaml-cpp)
 target_compile_options(mirror_mocap_core PRIVATE ${MIRROR_MOCAP_WARNINGS})
 set_target_properties(mirror_mocap_core PROPERTIES POSITION_INDEPENDENT_CODE ON)
 
@@ -156,6 +160,9 @@ foreach(tool_src ${MIRROR_MOCAP_TOOL_SOURCES})
   target_link_libraries(mirror_mocap_${tool_name} mirror_mocap_ros ${catkin_LIBRARIES})
   if(tool_name IN_LIST MIRROR_MOCAP_FOOTAGE_TOOLS)
     target_link_libraries(mirror_mocap_${tool_name} mirror_mocap_video)
+  endif()
+  if(tool_name STREQUAL "convert_config")
+    target_link_libraries(mirror_mocap_${tool_name} Boost::program_options)
   endif()
   target_compile_options(mirror_mocap_${tool_name} PRIVATE ${MIRROR_MOCAP_WARNINGS})
   list(APPEND MIRROR_MOCAP_EXECUTABLES mirror_mocap_${tool_name})

@@ -35,9 +35,12 @@
   <depend>rosbag</depend>
   <depend>eigen</depend>
   <depend>libopencv-dev</depend>
+  <depend>yaml-cpp</depend>
+  <depend>boost</depend>
 
   <test_depend>rostest</test_depend>
   <test_depend>gtest</test_depend>
+  <test_depend>python3-yaml</test_depend>
 
   <export>
     <nodelet plugin="${prefix}/nodelet_plugins.xml"/>

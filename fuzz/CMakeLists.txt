@@ -22,6 +22,9 @@ find_package(Eigen3 REQUIRED)
 # The components of the package's core and simulator (the simulator encodes JPEG); the footage
 # readers of src/video are not fuzzed.
 find_package(OpenCV REQUIRED COMPONENTS core imgproc imgcodecs calib3d)
+# The YAML readers parse with yaml-cpp (Debian's build: the parser itself is not instrumented, the
+# package's readers around it are).
+find_package(yaml-cpp REQUIRED)
 
 # Stop at the first sanitizer report (a report is a failed run, not a warning).
 set(sanitizers -fsanitize=address,undefined -fno-sanitize-recover=all -fno-omit-frame-pointer)
@@ -32,7 +35,7 @@ file(GLOB sim_sources CONFIGURE_DEPENDS "${repo}/src/sim/*.cpp")
 add_library(fuzz_core STATIC ${core_sources} ${sim_sources})
 target_include_directories(fuzz_core PUBLIC "${repo}/include")
 target_include_directories(fuzz_core SYSTEM PUBLIC ${EIGEN3_INCLUDE_DIR} ${OpenCV_INCLUDE_DIRS})
-target_link_libraries(fuzz_core PUBLIC ${OpenCV_LIBS})
+target_link_libraries(fuzz_core PUBLIC ${OpenCV_LIBS} yaml-cpp)
 target_compile_options(fuzz_core PUBLIC ${sanitizers} PRIVATE -fsanitize=fuzzer-no-link ${warnings})
 target_link_options(fuzz_core PUBLIC ${sanitizers})
 target_compile_definitions(fuzz_core PRIVATE MIRROR_MOCAP_DATA_DIR="${repo}/data")

@@ -1,7 +1,8 @@
-// libFuzzer target: random text as a rig, marker layout or colours file (first byte chooses the
-// reader). The readers take a path and parse with cv::FileStorage, so the text goes to a temp
-// file. Their documented rejection is std::runtime_error naming the file; any other exception, a
-// crash or a sanitizer report is a finding.
+// libFuzzer target: random text as a rig, marker layout, colours file or the face model's landmark
+// table (first byte chooses the reader). The readers take a path and parse with yaml-cpp (after
+// rewriting OpenCV's YAML dialect), so the text goes to a temp file. Their documented rejection is
+// std::runtime_error naming the file; any other exception, a crash, a hang or a sanitizer report is
+// a finding.
 #include <unistd.h>
 
 #include <cstdint>
@@ -13,13 +14,13 @@
 #include "mirror_mocap/core/colour_classes.h"
 #include "mirror_mocap/core/marker_layout.h"
 #include "mirror_mocap/core/rig.h"
+#include "mirror_mocap/sim/face_model.h"
 
 using namespace mirror_mocap::core;
 
 namespace {
 
 const std::string& tempPath() {
-  // FileStorage picks the format from the extension: keep ".yaml".
   static const std::string path = [] {
     const char* dir = std::getenv("TMPDIR");
     return std::string(dir ? dir : "/tmp") + "/mirror_mocap_fuzz_yaml_" + std::to_string(getpid()) + ".yaml";
@@ -31,7 +32,7 @@ const std::string& tempPath() {
 
 extern "C" int LLVMFuzzerTestOneInput(const std::uint8_t* data, std::size_t size) {
   if (size < 1) return -1;
-  const int reader = data[0] % 3;
+  const int reader = data[0] % 4;
   {
     std::FILE* f = std::fopen(tempPath().c_str(), "wb");
     if (!f) std::abort();
@@ -52,6 +53,11 @@ extern "C" int LLVMFuzzerTestOneInput(const std::uint8_t* data, std::size_t size
         for (const MarkerSpec& m : layout.markers) {
           if (!m.neutral_position.allFinite() || m.colour_class >= 4) __builtin_trap();
         }
+        break;
+      }
+      case 3: {
+        const mirror_mocap::sim::LandmarkTable table = mirror_mocap::sim::loadLandmarkTable(tempPath());
+        if (!(table.mesh_units_m > 0.0) || !table.head_centre.allFinite() || table.mesh_file.empty()) __builtin_trap();
         break;
       }
       default: {

@@ -2,13 +2,11 @@
 
 #include <opencv2/core.hpp>
 
-#include "mirror_mocap/core/yaml_check.h"
+#include "mirror_mocap/core/yaml_io.h"
 
 #include <algorithm>
 #include <cmath>
 #include <numeric>
-#include <fstream>
-#include <iomanip>
 #include <limits>
 #include <set>
 #include <sstream>
@@ -25,19 +23,6 @@ Eigen::Vector3d normalisedColour(double r, double g, double b) {
 
 namespace {
 
-[[noreturn]] void fail(const std::string& path, const std::string& key, const std::string& why) {
-  throw std::runtime_error("colours file '" + path + "': " + key + ": " + why);
-}
-
-void onlyKeys(const std::string& path, const cv::FileNode& node, const std::string& where,
-              const std::set<std::string>& allowed) {
-  // FileNode::keys() throws cv::Exception on anything but a map.
-  if (!node.isMap()) fail(path, where.empty() ? "top level" : where, "not a map of keys");
-  for (const auto& key : node.keys()) {
-    if (!allowed.count(key)) fail(path, where.empty() ? key : where + "." + key, "unknown key");
-  }
-}
-
 void checkClasses(const std::vector<ColourClass>& classes) {
   if (classes.empty()) throw std::invalid_argument("colour classes: none given");
   if (classes.size() >= kNoColourClass) throw std::invalid_argument("colour classes: more than 254");
@@ -53,58 +38,41 @@ void checkClasses(const std::vector<ColourClass>& classes) {
 }  // namespace
 
 std::vector<ColourClass> loadColourClasses(const std::string& path) {
-  cv::FileStorage fs;
-  // Text OpenCV's parser would hang on is rejected before it is parsed.
-  if (const std::string problem = yamlFileIndentationProblem(path); !problem.empty())
-    fail(path, "file", "is not valid YAML: " + problem);
-  bool opened = false;
-  try {
-    opened = fs.open(path, cv::FileStorage::READ);
-  } catch (const cv::Exception& e) {
-    fail(path, "file", std::string("is not valid YAML (it must start with '%YAML 1.0'): ") + e.what());
-  } catch (const std::exception& e) {
-    // OpenCV's parser rethrows what it hits on some malformed text (std::length_error).
-    fail(path, "file", std::string("is not valid YAML: ") + e.what());
-  }
-  if (!opened) fail(path, "file", "cannot be opened");
-  const cv::FileNode root = fs.root();
-  onlyKeys(path, root, "", {"classes"});
-  const cv::FileNode list = root["classes"];
-  if (list.empty() || list.isNone()) fail(path, "classes", "missing or empty");
-  if (!list.isSeq()) fail(path, "classes", "not a list");
-  if (list.size() == 0) fail(path, "classes", "no classes");
-  if (list.size() >= kNoColourClass) fail(path, "classes", "more than 254 classes");
+  const YamlFileReader r("colours file", path);
+  const YAML::Node& root = r.root();
+  r.onlyKeys(root, "", {"classes"});
+  if (!r.has(root, "classes")) r.fail(root["classes"], "classes", "missing or empty");
+  const YAML::Node list = root["classes"];
+  if (!list.IsSequence()) r.fail(list, "classes", "not a list");
+  if (list.size() == 0) r.fail(list, "classes", "no classes");
+  if (list.size() >= kNoColourClass) r.fail(list, "classes", "more than 254 classes");
 
   std::vector<ColourClass> classes;
   std::set<std::string> names;
-  for (size_t i = 0; i < list.size(); ++i) {
+  for (std::size_t i = 0; i < list.size(); ++i) {
     const std::string where = "classes[" + std::to_string(i) + "]";
-    const cv::FileNode node = list[static_cast<int>(i)];
-    if (!node.isMap()) fail(path, where, "not a map with name and samples");
-    onlyKeys(path, node, where, {"name", "samples"});
+    const YAML::Node node = list[i];
+    if (!node.IsMap()) r.fail(node, where, "not a map with name and samples");
+    r.onlyKeys(node, where, {"name", "samples"});
     ColourClass c;
-    const cv::FileNode name = node["name"];
-    if (name.empty() || !name.isString()) fail(path, where + ".name", "missing or not a string");
-    c.name = static_cast<std::string>(name);
-    if (c.name.empty()) fail(path, where + ".name", "empty");
-    if (!names.insert(c.name).second) fail(path, where + ".name", "duplicate class name '" + c.name + "'");
-    const cv::FileNode samples = node["samples"];
-    if (samples.empty() || samples.isNone()) fail(path, where + ".samples", "missing or empty (class '" + c.name + "')");
-    if (!samples.isSeq()) fail(path, where + ".samples", "not a list");
-    if (samples.size() == 0) fail(path, where + ".samples", "no samples (class '" + c.name + "')");
-    for (size_t j = 0; j < samples.size(); ++j) {
+    c.name = r.string(node["name"], where + ".name");
+    if (c.name.empty()) r.fail(node["name"], where + ".name", "empty");
+    if (!names.insert(c.name).second) r.fail(node["name"], where + ".name", "duplicate class name '" + c.name + "'");
+    const YAML::Node samples = node["samples"];
+    if (!r.has(node, "samples")) r.fail(samples, where + ".samples", "missing or empty (class '" + c.name + "')");
+    if (!samples.IsSequence()) r.fail(samples, where + ".samples", "not a list");
+    if (samples.size() == 0) r.fail(samples, where + ".samples", "no samples (class '" + c.name + "')");
+    for (std::size_t j = 0; j < samples.size(); ++j) {
       const std::string key = where + ".samples[" + std::to_string(j) + "]";
-      const cv::FileNode s = samples[static_cast<int>(j)];
-      if (!s.isSeq() || s.size() != 3) fail(path, key, "expected 3 numbers [r, g, b]");
+      const YAML::Node s = samples[j];
+      if (!s.IsSequence() || s.size() != 3) r.fail(s, key, "expected 3 numbers [r, g, b]");
       double v[3];
-      for (int k = 0; k < 3; ++k) {
-        const cv::FileNode e = s[k];
-        if (!e.isReal() && !e.isInt()) fail(path, key + "[" + std::to_string(k) + "]", "not a number");
-        v[k] = static_cast<double>(e);
-        if (!std::isfinite(v[k])) fail(path, key + "[" + std::to_string(k) + "]", "not finite");
-        if (v[k] < 0.0) fail(path, key + "[" + std::to_string(k) + "]", "negative");
+      for (std::size_t k = 0; k < 3; ++k) {
+        const std::string element = key + "[" + std::to_string(k) + "]";
+        v[k] = r.number(s[k], element);
+        if (v[k] < 0.0) r.fail(s[k], element, "negative");
       }
-      if (v[0] + v[1] + v[2] <= 0.0) fail(path, key, "all zero (black has no colour)");
+      if (v[0] + v[1] + v[2] <= 0.0) r.fail(s, key, "all zero (black has no colour)");
       c.samples.push_back(normalisedColour(v[0], v[1], v[2]));
     }
     classes.push_back(std::move(c));
@@ -114,24 +82,24 @@ std::vector<ColourClass> loadColourClasses(const std::string& path) {
 
 void saveColourClasses(const std::vector<ColourClass>& classes, const std::string& path, const std::string& comment) {
   checkClasses(classes);
-  std::ostringstream out;
-  out << "%YAML 1.0\n---\n";
+  YAML::Emitter out;
+  out.SetIndent(2);
   if (!comment.empty()) {
     std::istringstream lines(comment);
     std::string line;
-    while (std::getline(lines, line)) out << "# " << line << "\n";
+    while (std::getline(lines, line)) out << YAML::Comment(line) << YAML::Newline;
   }
-  out << "# Marker colour classes: per class its samples in normalised colour (r, g, b)/|(r, g, b)|.\n";
-  out << "classes:\n";
-  out << std::fixed << std::setprecision(6);
+  out << YAML::Comment("Marker colour classes: per class its samples in normalised colour (r, g, b)/|(r, g, b)|.")
+      << YAML::Newline;
+  out << YAML::BeginMap << YAML::Key << "classes" << YAML::Value << YAML::BeginSeq;
   for (const auto& c : classes) {
-    out << "  - name: \"" << c.name << "\"\n    samples:\n";
-    for (const auto& s : c.samples) out << "      - [" << s.x() << ", " << s.y() << ", " << s.z() << "]\n";
+    out << YAML::BeginMap << YAML::Key << "name" << YAML::Value << YAML::DoubleQuoted << c.name;
+    out << YAML::Key << "samples" << YAML::Value << YAML::BeginSeq;
+    for (const auto& s : c.samples) emitDoubles(out, {s.x(), s.y(), s.z()});
+    out << YAML::EndSeq << YAML::EndMap;
   }
-  std::ofstream file(path);
-  if (!file) throw std::runtime_error("colours file '" + path + "': cannot be written");
-  file << out.str();
-  if (!file) throw std::runtime_error("colours file '" + path + "': write failed");
+  out << YAML::EndSeq << YAML::EndMap;
+  writeYamlFile(out, path, "colours file");
 }
 
 std::uint8_t nearestColourClass(const std::vector<ColourClass>& classes, const Eigen::Vector3d& normalised,

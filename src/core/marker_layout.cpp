@@ -1,10 +1,9 @@
 #include "mirror_mocap/core/marker_layout.h"
 
-#include <opencv2/core.hpp>
-
-#include "mirror_mocap/core/yaml_check.h"
+#include "mirror_mocap/core/yaml_io.h"
 
 #include <cmath>
+#include <limits>
 #include <set>
 #include <stdexcept>
 
@@ -47,51 +46,31 @@ void validateLayout(const MarkerLayout& layout, int max_colour_classes, bool req
 }
 
 MarkerLayout loadLayout(const std::string& path, int max_colour_classes, bool require_head_markers) {
-  cv::FileStorage fs;
-  // Text OpenCV's parser would hang on is rejected before it is parsed.
-  if (const std::string problem = yamlFileIndentationProblem(path); !problem.empty())
-    throw std::runtime_error("layout '" + path + "': not valid YAML: " + problem);
-  bool opened = false;
-  try {
-    opened = fs.open(path, cv::FileStorage::READ);
-  } catch (const cv::Exception& e) {
-    throw std::runtime_error("layout '" + path + "': not valid YAML (it must start with '%YAML 1.0'): " + e.what());
-  } catch (const std::exception& e) {
-    // OpenCV's parser rethrows what it hits on some malformed text (std::length_error).
-    throw std::runtime_error("layout '" + path + "': not valid YAML: " + e.what());
-  }
-  if (!opened) throw std::runtime_error("layout '" + path + "': cannot be opened");
-  // FileStorage::operator[] throws cv::Exception on a top level that is not a map.
-  if (!fs.root().isMap()) throw std::runtime_error("layout '" + path + "': the top level is not a map of keys");
+  const YamlFileReader r("layout", path);
+  const YAML::Node& root = r.root();
+  r.onlyKeys(root, "", {"frame_id", "markers"});
   MarkerLayout layout;
-  if (!fs["frame_id"].empty()) {
-    if (!fs["frame_id"].isString()) throw std::runtime_error("layout '" + path + "': 'frame_id' is not a string");
-    layout.frame_id = static_cast<std::string>(fs["frame_id"]);
-  }
-  const cv::FileNode list = fs["markers"];
-  if (list.empty() || !list.isSeq()) throw std::runtime_error("layout '" + path + "': 'markers' list missing");
-  int i = 0;
-  for (const cv::FileNode& n : list) {
-    const std::string where = "layout '" + path + "': markers[" + std::to_string(i++) + "]";
-    // FileNode::keys() throws cv::Exception on anything but a map.
-    if (!n.isMap()) throw std::runtime_error(where + ": not a map of keys");
-    for (const auto& key : n.keys()) {
-      if (key != "id" && key != "name" && key != "colour" && key != "head" && key != "position") {
-        throw std::runtime_error(where + ": unknown key '" + key + "'");
-      }
+  if (r.has(root, "frame_id")) layout.frame_id = r.string(root["frame_id"], "frame_id");
+  if (!r.has(root, "markers") || !root["markers"].IsSequence()) r.fail(root["markers"], "markers", "list missing");
+  const YAML::Node list = root["markers"];
+  // Class numbers are 8 bits with 255 meaning "none" (colour_classes.h); validateLayout then
+  // checks them against the classes of the rig.
+  const std::int64_t max_class = 253;
+  for (std::size_t i = 0; i < list.size(); ++i) {
+    const std::string where = "markers[" + std::to_string(i) + "]";
+    const YAML::Node n = list[i];
+    if (!n.IsMap()) r.fail(n, where, "not a map of keys");
+    for (const auto& kv : n) {
+      const std::string& key = kv.first.Scalar();
+      if (key != "id" && key != "name" && key != "colour" && key != "head" && key != "position")
+        r.fail(kv.first, where, "unknown key '" + key + "'");
     }
-    if (!n["id"].isInt() || static_cast<int>(n["id"]) < 0) throw std::runtime_error(where + ": 'id' must be an integer >= 0");
-    if (!n["colour"].isInt() || static_cast<int>(n["colour"]) < 0) {
-      throw std::runtime_error(where + ": 'colour' must be an integer >= 0");
-    }
-    const cv::FileNode p = n["position"];
-    if (!p.isSeq() || p.size() != 3) throw std::runtime_error(where + ": 'position' must be [x, y, z]");
     MarkerSpec m;
-    m.id = static_cast<std::uint32_t>(static_cast<int>(n["id"]));
-    m.colour_class = static_cast<std::uint8_t>(static_cast<int>(n["colour"]));
-    m.head_marker = !n["head"].empty() && static_cast<int>(n["head"]) != 0;
-    m.name = n["name"].empty() ? "m" + std::to_string(m.id) : static_cast<std::string>(n["name"]);
-    m.neutral_position = {static_cast<double>(p[0]), static_cast<double>(p[1]), static_cast<double>(p[2])};
+    m.id = static_cast<std::uint32_t>(r.integer(n["id"], where + ".id", 0, std::numeric_limits<std::uint32_t>::max()));
+    m.colour_class = static_cast<std::uint8_t>(r.integer(n["colour"], where + ".colour", 0, max_class));
+    m.head_marker = r.has(n, "head") && r.integer(n["head"], where + ".head", 0, 1) == 1;
+    m.name = r.has(n, "name") ? r.string(n["name"], where + ".name") : "m" + std::to_string(m.id);
+    m.neutral_position = r.vec3(n["position"], where + ".position");
     layout.markers.push_back(m);
   }
   validateLayout(layout, max_colour_classes, require_head_markers, path);
@@ -99,16 +78,27 @@ MarkerLayout loadLayout(const std::string& path, int max_colour_classes, bool re
 }
 
 void saveLayout(const MarkerLayout& layout, const std::string& path) {
-  cv::FileStorage fs(path, cv::FileStorage::WRITE | cv::FileStorage::FORMAT_YAML);
-  if (!fs.isOpened()) throw std::runtime_error("cannot write layout '" + path + "'");
-  fs << "frame_id" << layout.frame_id;
-  fs << "markers" << "[";
+  YAML::Emitter out;
+  out.SetIndent(2);
+  out << YAML::BeginMap;
+  out << YAML::Key << "frame_id" << YAML::Value;
+  emitString(out, layout.frame_id);
+  out << YAML::Key << "markers" << YAML::Value << YAML::BeginSeq;
   for (const MarkerSpec& m : layout.markers) {
-    fs << "{:" << "id" << static_cast<int>(m.id) << "name" << m.name << "colour" << static_cast<int>(m.colour_class)
-       << "head" << (m.head_marker ? 1 : 0) << "position" << "[:" << m.neutral_position.x() << m.neutral_position.y()
-       << m.neutral_position.z() << "]" << "}";
+    // One marker per line.
+    out << YAML::Flow << YAML::BeginMap;
+    out << YAML::Key << "id" << YAML::Value << m.id;
+    out << YAML::Key << "name" << YAML::Value;
+    emitString(out, m.name);
+    out << YAML::Key << "colour" << YAML::Value << static_cast<int>(m.colour_class);
+    out << YAML::Key << "head" << YAML::Value << (m.head_marker ? 1 : 0);
+    out << YAML::Key << "position" << YAML::Value;
+    emitDoubles(out, {m.neutral_position.x(), m.neutral_position.y(), m.neutral_position.z()});
+    out << YAML::EndMap;
   }
-  fs << "]";
+  out << YAML::EndSeq;
+  out << YAML::EndMap;
+  writeYamlFile(out, path, "layout");
 }
 
 }  // namespace core

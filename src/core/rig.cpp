@@ -1,11 +1,9 @@
 #include "mirror_mocap/core/rig.h"
 
-#include <opencv2/core.hpp>
-
-#include "mirror_mocap/core/yaml_check.h"
+#include "mirror_mocap/core/yaml_io.h"
 
 #include <cmath>
-#include <set>
+#include <limits>
 #include <stdexcept>
 
 namespace mirror_mocap {
@@ -21,95 +19,40 @@ bool RigConfig::viewOf(double x, double y, View* view) const {
   return false;
 }
 
-namespace {
-
-struct Reader {
-  std::string path;
-
-  [[noreturn]] void fail(const std::string& key, const std::string& why) const {
-    throw std::runtime_error("rig file '" + path + "': " + key + ": " + why);
-  }
-
-  double number(const cv::FileNode& node, const std::string& key) const {
-    if (node.empty() || node.isNone()) fail(key, "missing");
-    if (!node.isReal() && !node.isInt()) fail(key, "not a number");
-    const double v = static_cast<double>(node);
-    if (!std::isfinite(v)) fail(key, "not finite");
-    return v;
-  }
-
-  std::vector<double> numbers(const cv::FileNode& node, const std::string& key, size_t n) const {
-    if (node.empty() || node.isNone()) fail(key, "missing");
-    if (!node.isSeq()) fail(key, "not a list");
-    if (node.size() != n) fail(key, "expected " + std::to_string(n) + " numbers, got " + std::to_string(node.size()));
-    std::vector<double> out;
-    for (size_t i = 0; i < n; ++i) out.push_back(number(node[static_cast<int>(i)], key + "[" + std::to_string(i) + "]"));
-    return out;
-  }
-
-  Eigen::Vector3d vec3(const cv::FileNode& node, const std::string& key) const {
-    const auto v = numbers(node, key, 3);
-    return {v[0], v[1], v[2]};
-  }
-
-  void onlyKeys(const cv::FileNode& node, const std::string& where, const std::set<std::string>& allowed) const {
-    // FileNode::keys() throws cv::Exception on anything but a map.
-    if (!node.isMap()) fail(where.empty() ? "top level" : where, "not a map of keys");
-    for (const auto& key : node.keys()) {
-      if (!allowed.count(key)) fail(where.empty() ? key : where + "." + key, "unknown key");
-    }
-  }
-};
-
-}  // namespace
-
 RigConfig loadRig(const std::string& path) {
-  Reader r{path};
-  cv::FileStorage fs;
-  // Text OpenCV's parser would hang on is rejected before it is parsed.
-  if (const std::string problem = yamlFileIndentationProblem(path); !problem.empty())
-    r.fail("file", "is not valid YAML: " + problem);
-  bool opened = false;
-  try {
-    opened = fs.open(path, cv::FileStorage::READ);
-  } catch (const cv::Exception& e) {
-    r.fail("file", std::string("is not valid YAML (it must start with '%YAML 1.0'): ") + e.what());
-  } catch (const std::exception& e) {
-    // OpenCV's parser rethrows what it hits on some malformed text (std::length_error).
-    r.fail("file", std::string("is not valid YAML: ") + e.what());
-  }
-  if (!opened) r.fail("file", "cannot be opened");
-  const cv::FileNode root = fs.root();
+  const YamlFileReader r("rig file", path);
+  const YAML::Node& root = r.root();
   r.onlyKeys(root, "", {"camera", "mirrors", "views", "face_box"});
 
   RigConfig rig;
-  const cv::FileNode cam = root["camera"];
-  if (cam.empty()) r.fail("camera", "missing");
+  if (!r.has(root, "camera")) r.fail("camera", "missing");
+  const YAML::Node cam = root["camera"];
   r.onlyKeys(cam, "camera", {"frame_id", "width", "height", "fps", "K", "D", "distortion_model"});
-  if (!cam["frame_id"].empty()) rig.camera_frame = static_cast<std::string>(cam["frame_id"]);
+  if (r.has(cam, "frame_id")) rig.camera_frame = r.string(cam["frame_id"], "camera.frame_id");
   rig.fps = r.number(cam["fps"], "camera.fps");
-  if (!(rig.fps > 0.0)) r.fail("camera.fps", "must be positive");
-  const double width = r.number(cam["width"], "camera.width");
-  const double height = r.number(cam["height"], "camera.height");
+  if (!(rig.fps > 0.0)) r.fail(cam["fps"], "camera.fps", "must be positive");
+  const int max_size = std::numeric_limits<int>::max();
+  const auto width = static_cast<int>(r.integer(cam["width"], "camera.width", 1, max_size));
+  const auto height = static_cast<int>(r.integer(cam["height"], "camera.height", 1, max_size));
   const auto k = r.numbers(cam["K"], "camera.K", 9);
   const auto d = r.numbers(cam["D"], "camera.D", 5);
-  if (!cam["distortion_model"].empty() && static_cast<std::string>(cam["distortion_model"]) != "plumb_bob") {
-    r.fail("camera.distortion_model", "only plumb_bob is supported");
+  if (r.has(cam, "distortion_model") && r.string(cam["distortion_model"], "camera.distortion_model") != "plumb_bob") {
+    r.fail(cam["distortion_model"], "camera.distortion_model", "only plumb_bob is supported");
   }
   try {
-    rig.camera = CameraModel(static_cast<int>(width), static_cast<int>(height),
-                             {k[0], k[1], k[2], k[3], k[4], k[5], k[6], k[7], k[8]}, {d[0], d[1], d[2], d[3], d[4]});
+    rig.camera = CameraModel(width, height, {k[0], k[1], k[2], k[3], k[4], k[5], k[6], k[7], k[8]},
+                             {d[0], d[1], d[2], d[3], d[4]});
   } catch (const std::invalid_argument& e) {
-    r.fail("camera", e.what());
+    r.fail(cam, "camera", e.what());
   }
 
-  const cv::FileNode mirrors = root["mirrors"];
-  if (mirrors.empty() || !mirrors.isMap()) r.fail("mirrors", "missing (a map with 'left' and 'right')");
+  if (!r.has(root, "mirrors") || !root["mirrors"].IsMap()) r.fail("mirrors", "missing (a map with 'left' and 'right')");
+  const YAML::Node mirrors = root["mirrors"];
   r.onlyKeys(mirrors, "mirrors", {"left", "right"});
   for (const std::string side : {"left", "right"}) {
-    const cv::FileNode m = mirrors[side];
     const std::string key = "mirrors." + side;
-    if (m.empty()) r.fail(key, "missing");
+    if (!r.has(mirrors, side)) r.fail(key, "missing");
+    const YAML::Node m = mirrors[side];
     r.onlyKeys(m, key, {"normal", "distance", "centre", "width", "height"});
     try {
       MirrorPlane plane(side, r.vec3(m["normal"], key + ".normal"), r.number(m["distance"], key + ".distance"),
@@ -117,68 +60,75 @@ RigConfig loadRig(const std::string& path) {
                         r.number(m["height"], key + ".height"));
       (side == "left" ? rig.left_mirror : rig.right_mirror) = plane;
     } catch (const std::invalid_argument& e) {
-      r.fail(key, e.what());
+      r.fail(m, key, e.what());
     }
   }
 
-  const cv::FileNode views = root["views"];
-  if (views.empty()) r.fail("views", "missing");
+  if (!r.has(root, "views")) r.fail("views", "missing");
+  const YAML::Node views = root["views"];
   r.onlyKeys(views, "views", {"frontal", "left", "right"});
   for (View v : {View::Frontal, View::LeftMirror, View::RightMirror}) {
     const std::string key = std::string("views.") + viewName(v);
     const auto b = r.numbers(views[viewName(v)], key, 4);
     ImageRegion reg{b[0], b[1], b[2], b[3]};
-    if (!(reg.x_max > reg.x_min) || !(reg.y_max > reg.y_min)) r.fail(key, "needs [x_min, y_min, x_max, y_max]");
+    if (!(reg.x_max > reg.x_min) || !(reg.y_max > reg.y_min))
+      r.fail(views[viewName(v)], key, "needs [x_min, y_min, x_max, y_max]");
     rig.view_regions[static_cast<int>(v)] = reg;
   }
 
-  const cv::FileNode box = root["face_box"];
-  if (box.empty()) r.fail("face_box", "missing");
+  if (!r.has(root, "face_box")) r.fail("face_box", "missing");
+  const YAML::Node box = root["face_box"];
   r.onlyKeys(box, "face_box", {"min", "max"});
   rig.face_box.min = r.vec3(box["min"], "face_box.min");
   rig.face_box.max = r.vec3(box["max"], "face_box.max");
-  if (!(rig.face_box.max.array() > rig.face_box.min.array()).all()) r.fail("face_box", "max must exceed min");
+  if (!(rig.face_box.max.array() > rig.face_box.min.array()).all()) r.fail(box, "face_box", "max must exceed min");
   return rig;
 }
 
 namespace {
-void writeVec(cv::FileStorage& fs, const std::string& key, const std::vector<double>& v) {
-  fs << key << "[:";
-  for (double x : v) fs << x;
-  fs << "]";
+void keyDoubles(YAML::Emitter& out, const std::string& key, const std::vector<double>& v) {
+  out << YAML::Key << key << YAML::Value;
+  emitDoubles(out, v);
 }
 }  // namespace
 
 void saveRig(const RigConfig& rig, const std::string& path) {
-  cv::FileStorage fs(path, cv::FileStorage::WRITE | cv::FileStorage::FORMAT_YAML);
-  if (!fs.isOpened()) throw std::runtime_error("cannot write rig file '" + path + "'");
   const CameraModel& c = rig.camera;
-  fs << "camera" << "{";
-  fs << "frame_id" << rig.camera_frame << "width" << c.width() << "height" << c.height() << "fps" << rig.fps;
-  writeVec(fs, "K", {c.K().begin(), c.K().end()});
-  fs << "distortion_model" << "plumb_bob";
-  writeVec(fs, "D", {c.D().begin(), c.D().end()});
-  fs << "}";
-  fs << "mirrors" << "{";
+  YAML::Emitter out;
+  out.SetIndent(2);
+  out << YAML::BeginMap;
+  out << YAML::Key << "camera" << YAML::Value << YAML::BeginMap;
+  out << YAML::Key << "frame_id" << YAML::Value;
+  emitString(out, rig.camera_frame);
+  out << YAML::Key << "width" << YAML::Value << c.width() << YAML::Key << "height" << YAML::Value << c.height();
+  out << YAML::Key << "fps" << YAML::Value << yamlDouble(rig.fps);
+  keyDoubles(out, "K", {c.K().begin(), c.K().end()});
+  out << YAML::Key << "distortion_model" << YAML::Value << "plumb_bob";
+  keyDoubles(out, "D", {c.D().begin(), c.D().end()});
+  out << YAML::EndMap;
+  out << YAML::Key << "mirrors" << YAML::Value << YAML::BeginMap;
   for (const MirrorPlane* m : {&rig.left_mirror, &rig.right_mirror}) {
-    fs << (m == &rig.left_mirror ? "left" : "right") << "{";
-    writeVec(fs, "normal", {m->normal().x(), m->normal().y(), m->normal().z()});
-    fs << "distance" << m->distance();
-    writeVec(fs, "centre", {m->centre().x(), m->centre().y(), m->centre().z()});
-    fs << "width" << m->width() << "height" << m->height();
-    fs << "}";
+    out << YAML::Key << (m == &rig.left_mirror ? "left" : "right") << YAML::Value << YAML::BeginMap;
+    keyDoubles(out, "normal", {m->normal().x(), m->normal().y(), m->normal().z()});
+    out << YAML::Key << "distance" << YAML::Value << yamlDouble(m->distance());
+    keyDoubles(out, "centre", {m->centre().x(), m->centre().y(), m->centre().z()});
+    out << YAML::Key << "width" << YAML::Value << yamlDouble(m->width());
+    out << YAML::Key << "height" << YAML::Value << yamlDouble(m->height());
+    out << YAML::EndMap;
   }
-  fs << "}";
-  fs << "views" << "{";
+  out << YAML::EndMap;
+  out << YAML::Key << "views" << YAML::Value << YAML::BeginMap;
   for (View v : {View::Frontal, View::LeftMirror, View::RightMirror}) {
     const ImageRegion& g = rig.view_regions[static_cast<int>(v)];
-    writeVec(fs, viewName(v), {g.x_min, g.y_min, g.x_max, g.y_max});
+    keyDoubles(out, viewName(v), {g.x_min, g.y_min, g.x_max, g.y_max});
   }
-  fs << "}";
-  fs << "face_box" << "{";
-  writeVec(fs, "min", {rig.face_box.min.x(), rig.face_box.min.y(), rig.face_box.min.z()});
-  writeVec(fs, "max", {rig.face_box.max.x(), rig.face_box.max.y(), rig.face_box.max.z()});
-  fs << "}";
+  out << YAML::EndMap;
+  out << YAML::Key << "face_box" << YAML::Value << YAML::BeginMap;
+  keyDoubles(out, "min", {rig.face_box.min.x(), rig.face_box.min.y(), rig.face_box.min.z()});
+  keyDoubles(out, "max", {rig.face_box.max.x(), rig.face_box.max.y(), rig.face_box.max.z()});
+  out << YAML::EndMap;
+  out << YAML::EndMap;
+  writeYamlFile(out, path, "rig file");
 }
 
 }  // namespace core

@@ -1,13 +1,14 @@
 #include "mirror_mocap/sim/face_model.h"
 
 #include <Eigen/Geometry>
-#include <opencv2/core.hpp>
 
 #include <cmath>
 #include <fstream>
+#include <limits>
 #include <sstream>
 #include <stdexcept>
 
+#include "mirror_mocap/core/yaml_io.h"
 #include "mirror_mocap/sim/sim_data.h"
 
 namespace mirror_mocap {
@@ -83,37 +84,54 @@ int FaceModel::anatomyVertex(const std::string& name) const {
   return it->second;
 }
 
-namespace {
-
-std::vector<int> readIntSeq(const cv::FileNode& node, const std::string& what, const std::string& file) {
-  if (node.empty() || !node.isSeq()) throw std::runtime_error(file + ": missing list '" + what + "'");
-  std::vector<int> out;
-  for (const auto& v : node) out.push_back(static_cast<int>(v));
-  return out;
+LandmarkTable loadLandmarkTable(const std::string& path) {
+  const core::YamlFileReader r("landmark table", path);
+  const YAML::Node& root = r.root();
+  r.onlyKeys(root, "", {"mesh_file", "mesh_units_m", "head_centre", "head_markers", "anatomy", "animface",
+                        "eye_contours", "inner_lips"});
+  const int max_vertex = std::numeric_limits<int>::max();
+  LandmarkTable t;
+  t.mesh_file = r.string(root["mesh_file"], "mesh_file");
+  if (t.mesh_file.empty()) r.fail(root["mesh_file"], "mesh_file", "empty");
+  t.mesh_units_m = r.number(root["mesh_units_m"], "mesh_units_m");
+  if (!(t.mesh_units_m > 0.0)) r.fail(root["mesh_units_m"], "mesh_units_m", "must be positive");
+  t.head_centre = r.vec3(root["head_centre"], "head_centre");
+  const YAML::Node heads = root["head_markers"];
+  r.sequence(heads, "head_markers");
+  for (std::size_t i = 0; i < heads.size(); ++i) {
+    const std::string key = "head_markers[" + std::to_string(i) + "]";
+    r.onlyKeys(heads[i], key, {"name", "vertex"});
+    t.head_markers.emplace_back(r.string(heads[i]["name"], key + ".name"),
+                                static_cast<int>(r.integer(heads[i]["vertex"], key + ".vertex", 0, max_vertex)));
+  }
+  for (const auto& [name, table] : {std::pair<std::string, std::map<std::string, int>*>{"anatomy", &t.anatomy},
+                                    std::pair<std::string, std::map<std::string, int>*>{"animface", &t.animface}}) {
+    if (!r.has(root, name)) r.fail(name, "missing (a map of name: vertex)");
+    const YAML::Node map = root[name];
+    if (!map.IsMap()) r.fail(map, name, "not a map of name: vertex");
+    for (const auto& kv : map) {
+      const std::string& entry = kv.first.Scalar();
+      (*table)[entry] = static_cast<int>(r.integer(kv.second, name + "." + entry, 0, max_vertex));
+    }
+  }
+  for (const auto& [name, list] : {std::pair<std::string, std::vector<int>*>{"eye_contours", &t.eye_contours},
+                                   std::pair<std::string, std::vector<int>*>{"inner_lips", &t.inner_lips}}) {
+    const YAML::Node seq = root[name];
+    r.sequence(seq, name);
+    for (std::size_t i = 0; i < seq.size(); ++i)
+      list->push_back(static_cast<int>(r.integer(seq[i], name + "[" + std::to_string(i) + "]", 0, max_vertex)));
+  }
+  return t;
 }
-
-}  // namespace
 
 FaceModel loadFaceModel(const std::string& data_dir_in, double scale) {
   if (!(scale > 0.0) || !std::isfinite(scale)) throw std::runtime_error("face model scale must be positive");
   const std::string data_dir = data_dir_in.empty() ? dataDirectory() : data_dir_in;
   const std::string table_path = data_dir + "/face/landmarks.yaml";
-  cv::FileStorage fs;
-  try {
-    fs.open(table_path, cv::FileStorage::READ);
-  } catch (const cv::Exception& e) {
-    throw std::runtime_error("cannot parse landmark table '" + table_path + "': " + e.what());
-  }
-  if (!fs.isOpened()) throw std::runtime_error("cannot open landmark table '" + table_path + "'");
-  const cv::FileNode root = fs.root();
-  const std::string mesh_file = static_cast<std::string>(root["mesh_file"]);
-  if (mesh_file.empty()) throw std::runtime_error(table_path + ": missing 'mesh_file'");
-  const double units = static_cast<double>(root["mesh_units_m"]);
-  if (!(units > 0.0)) throw std::runtime_error(table_path + ": 'mesh_units_m' must be positive");
-  const cv::FileNode centre_node = root["head_centre"];
-  if (centre_node.empty() || centre_node.size() != 3) throw std::runtime_error(table_path + ": 'head_centre' needs 3 numbers");
-  const Eigen::Vector3d centre(static_cast<double>(centre_node[0]), static_cast<double>(centre_node[1]),
-                               static_cast<double>(centre_node[2]));
+  const LandmarkTable table = loadLandmarkTable(table_path);
+  const double units = table.mesh_units_m;
+  const Eigen::Vector3d& centre = table.head_centre;
+  const std::string& mesh_file = table.mesh_file;
 
   FaceModel face;
   face.mesh = loadObj(data_dir + "/face/" + mesh_file);
@@ -128,20 +146,11 @@ FaceModel loadFaceModel(const std::string& data_dir_in, double scale) {
     if (v < 0 || v >= n) throw std::runtime_error(table_path + ": vertex " + std::to_string(v) + " of '" + what + "' out of range");
     return v;
   };
-  const cv::FileNode animface = root["animface"];
-  if (animface.empty() || !animface.isMap()) throw std::runtime_error(table_path + ": missing map 'animface'");
-  for (const auto& entry : animface) face.animface_landmarks[entry.name()] = checkVertex(static_cast<int>(entry), entry.name());
-  const cv::FileNode anatomy = root["anatomy"];
-  if (anatomy.empty() || !anatomy.isMap()) throw std::runtime_error(table_path + ": missing map 'anatomy'");
-  for (const auto& entry : anatomy) face.anatomy[entry.name()] = checkVertex(static_cast<int>(entry), entry.name());
-  const cv::FileNode heads = root["head_markers"];
-  if (heads.empty() || !heads.isSeq()) throw std::runtime_error(table_path + ": missing list 'head_markers'");
-  for (const auto& entry : heads) {
-    const std::string name = static_cast<std::string>(entry["name"]);
-    face.head_marker_vertices.emplace_back(name, checkVertex(static_cast<int>(entry["vertex"]), name));
-  }
-  for (int v : readIntSeq(root["eye_contours"], "eye_contours", table_path)) face.eye_contour_vertices.push_back(checkVertex(v, "eye_contours"));
-  for (int v : readIntSeq(root["inner_lips"], "inner_lips", table_path)) face.inner_lip_vertices.push_back(checkVertex(v, "inner_lips"));
+  for (const auto& [name, v] : table.animface) face.animface_landmarks[name] = checkVertex(v, name);
+  for (const auto& [name, v] : table.anatomy) face.anatomy[name] = checkVertex(v, name);
+  for (const auto& [name, v] : table.head_markers) face.head_marker_vertices.emplace_back(name, checkVertex(v, name));
+  for (int v : table.eye_contours) face.eye_contour_vertices.push_back(checkVertex(v, "eye_contours"));
+  for (int v : table.inner_lips) face.inner_lip_vertices.push_back(checkVertex(v, "inner_lips"));
 
   // Triangles spanning an eye or the mouth opening (all corners on one contour) are not skin.
   std::vector<int> contour_id(n, 0);

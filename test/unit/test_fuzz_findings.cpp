@@ -18,7 +18,7 @@
 #include "mirror_mocap/core/colour_classes.h"
 #include "mirror_mocap/core/marker_layout.h"
 #include "mirror_mocap/core/rig.h"
-#include "mirror_mocap/core/yaml_check.h"
+#include "mirror_mocap/sim/face_model.h"
 #include "../../fuzz/fuzz_common.h"
 #include "mirror_mocap/core/extraction.h"
 
@@ -115,8 +115,8 @@ TEST(FuzzFindings, C3dFirstFramesBeyond16BitsAndEmptyTrialsRoundTrip) {
   }
 }
 
-// Text on which OpenCV's YAML parser throws std::length_error (rethrown from FileStorage::open):
-// it escaped the readers, which caught only cv::Exception.
+// Text on which OpenCV's YAML parser threw std::length_error (rethrown from FileStorage::open),
+// which escaped the readers: now yaml-cpp's parse error, naming the file.
 TEST(FuzzFindings, YamlParserLengthErrorBecomesTheReadersError) {
   const std::vector<std::uint8_t> finding = slurp(kFindings + "yaml_length_error");
   ASSERT_GT(finding.size(), 1u);
@@ -128,13 +128,14 @@ TEST(FuzzFindings, YamlParserLengthErrorBecomesTheReadersError) {
   expectRejectedNaming([&] { loadLayout(path, 4, true); }, path);
   expectRejectedNaming([&] { loadRig(path); }, path);
   expectRejectedNaming([&] { loadColourClasses(path); }, path);
+  expectRejectedNaming([&] { mirror_mocap::sim::loadLandmarkTable(path); }, path);
   std::remove(path.c_str());
 }
 
-// Text on which OpenCV 4.6's YAML parser does not return (a line dedented to a column no
-// enclosing block uses; several documents; a NUL byte; text after '...'): rejected by the structural check before it reaches
-// cv::FileStorage.
-TEST(FuzzFindings, YamlParserHangsAreRejectedBeforeParsing) {
+// Text on which OpenCV 4.6's YAML parser did not return (a line dedented to a column no enclosing
+// block uses; several documents; a NUL byte; text after '...'; a top-level sequence): every reader
+// rejects it, naming the file, and returns (a hang fails the test by its timeout).
+TEST(FuzzFindings, YamlParserHangsAreRejected) {
   for (const char* name :
        {"yaml_parser_hang", "yaml_parser_hang_documents", "yaml_parser_hang_sequence", "yaml_parser_hang_nul",
         "yaml_parser_hang_document_end"}) {
@@ -149,6 +150,7 @@ TEST(FuzzFindings, YamlParserHangsAreRejectedBeforeParsing) {
     expectRejectedNaming([&] { loadColourClasses(path); }, path);
     expectRejectedNaming([&] { loadLayout(path, 4, true); }, path);
     expectRejectedNaming([&] { loadRig(path); }, path);
+    expectRejectedNaming([&] { mirror_mocap::sim::loadLandmarkTable(path); }, path);
     std::remove(path.c_str());
   }
 }
@@ -163,44 +165,55 @@ TEST(FuzzFindings, LayoutWithoutATopLevelMapIsTheReadersError) {
     out.write(reinterpret_cast<const char*>(finding.data() + 1), static_cast<std::streamsize>(finding.size() - 1));
   }
   expectRejectedNaming([&] { loadLayout(path, 4, true); }, path);
-  std::ofstream(path) << "%YAML 1.0\n---\n- 1\n- 2\n";
+  std::ofstream(path) << "- 1\n- 2\n";
   expectRejectedNaming([&] { loadLayout(path); }, path);
-  std::ofstream(path) << "%YAML 1.0\n---\nframe_id: [1, 2]\nmarkers: []\n";
+  std::ofstream(path) << "frame_id: [1, 2]\nmarkers: []\n";
   expectRejectedNaming([&] { loadLayout(path); }, path);
   std::remove(path.c_str());
 }
 
-TEST(YamlIndentationCheck, PackageFilesPassMalformedIndentationFails) {
-  for (const char* name : {"rig.yaml", "rig_1280x720.yaml", "colours.yaml", "simulated_layout.yaml"}) {
-    EXPECT_EQ(yamlFileIndentationProblem(std::string(MIRROR_MOCAP_SOURCE_DIR) + "/config/" + name), "") << name;
-  }
-  // The minimised finding.
-  EXPECT_NE(yamlIndentationProblem("%YAML 1.0\n      - [0.5, 0.3, 0.7]\n     ent\n      - [0.5, 0.4, 0.6]\n"), "");
-  EXPECT_NE(yamlIndentationProblem("x:\n      - [0.5, 0.3, 0.7]\n     ent\n").find("line 3"), std::string::npos);
-  EXPECT_NE(yamlIndentationProblem("a:\n    b: 1\n  c: 2\n").find("line 3"), std::string::npos);
-  EXPECT_NE(yamlIndentationProblem("a:\n\tb: 1\n").find("tab"), std::string::npos);
-  // yaml_parser_hang_nul: a NUL byte (any control character but tab, LF, CR) is rejected.
-  EXPECT_NE(yamlIndentationProblem(std::string("a: 1\nb: \0 2\n", 12)).find("line 2: control character 0x0"), std::string::npos);
-  EXPECT_NE(yamlIndentationProblem("a: \x0b\n").find("control character 0xb"), std::string::npos);
-  EXPECT_EQ(yamlIndentationProblem("a: 1\r\nb: \"x\ty\"\r\n"), "");
-  // yaml_parser_hang_document_end, minimised: text after '...' on its line, or content after it.
-  EXPECT_NE(yamlIndentationProblem("a:\n   - 1\n...- 2\n").find("line 3: text after the document marker '...'"),
-            std::string::npos);
-  EXPECT_NE(yamlIndentationProblem("a: 1\n...\nb: 2\n").find("line 3: content after the document end"), std::string::npos);
-  EXPECT_NE(yamlIndentationProblem("---x: 1\n").find("text after the document marker '---'"), std::string::npos);
-  EXPECT_EQ(yamlIndentationProblem("%YAML:1.0\n--- # c\na: 1\n... # end\n# c\n"), "");
-  // yaml_parser_hang_documents, minimised: content before '---'; and a second document.
-  EXPECT_NE(yamlIndentationProblem("%YAML 1.0\n      - [0.2, 0.3, 0.9]    #1.0\n---\n  - name: bpurple\""), "");
-  EXPECT_NE(yamlIndentationProblem("%YAML 1.0\na: 1\n---\nb: 2\n").find("line 3: a second document"), std::string::npos);
-  EXPECT_NE(yamlIndentationProblem("%YAML 1.0\n---\na: 1\n---\nb: 2\n").find("second document"), std::string::npos);
-  EXPECT_EQ(yamlIndentationProblem("%YAML 1.0\n# c\n---\n# c\na: 1\n...\n"), "");
-  // yaml_parser_hang_sequence, minimised: a top-level sequence; only a block map from column 0 passes.
-  EXPECT_NE(yamlIndentationProblem("%YAML 1.0\n  - [1]\n1  - a\n").find("top level"), std::string::npos);
-  EXPECT_NE(yamlIndentationProblem("%YAML 1.0\n---\n- a\n").find("top level"), std::string::npos);
-  EXPECT_NE(yamlIndentationProblem("%YAML 1.0\n---\n[1, 2]\n").find("top level"), std::string::npos);
-  // Flow collections and quoted scalars continue at any indentation; comments do not count.
-  EXPECT_EQ(yamlIndentationProblem("a:\n  - { id:0, p:[\n       1, 2,\n   3 ] }\n  - x\n# c\n      # c\nb: 'q [\n x'\n"), "");
-  EXPECT_EQ(yamlIndentationProblem("classes:\n- name: a\n  samples:\n    - [1, 0, 0]\n- name: b\n"), "");
+// The findings' minimised texts (each once hung OpenCV's parser): each is rejected with what is
+// wrong and, where the text has a place for it, its line.
+TEST(FuzzFindings, MinimisedYamlFindingsAreRejectedWithTheirPlace) {
+  const std::string path = tmpYaml("minimised");
+  const auto expectError = [&](const std::string& text, const std::string& part) {
+    SCOPED_TRACE(text);
+    std::ofstream(path, std::ios::binary | std::ios::trunc) << text;
+    try {
+      loadColourClasses(path);
+      ADD_FAILURE() << "accepted";
+    } catch (const std::runtime_error& e) {
+      const std::string what = e.what();
+      EXPECT_NE(what.find("colours file '" + path + "'"), std::string::npos) << what;
+      EXPECT_NE(what.find(part), std::string::npos) << what;
+    }
+  };
+  // yaml_parser_hang: a dedent to a column no enclosing block uses.
+  expectError("classes:\n      - [0.5, 0.3, 0.7]\n     ent\n      - [0.5, 0.4, 0.6]\n", "line 3, column");
+  expectError("a:\n    b: 1\n  c: 2\n", "line 3, column");
+  expectError("a:\n\tb: 1\n", "line 2");
+  // yaml_parser_hang_nul: control characters.
+  expectError(std::string("classes: \0 2\n", 13), "line 1, column 10: control character 0x00");
+  expectError("classes: \x0b\n", "control character 0x0b");
+  // yaml_parser_hang_document_end and _documents: several documents, content after '...'.
+  expectError("classes:\n   - 1\n...- 2\n", "line 3");
+  expectError("classes: 1\n...\nb: 2\n", "several YAML documents");
+  expectError("a: 1\n---\nb: 2\n", "several YAML documents");
+  expectError("%YAML 1.0\n      - [0.2, 0.3, 0.9]    #1.0\n---\n  - name: bpurple\"", "line");
+  // yaml_parser_hang_sequence: a top level that is not a map.
+  expectError("- a\n", "top level: not a map of keys");
+  expectError("[1, 2]\n", "top level: not a map of keys");
+  // Aliases that multiply into a huge tree are refused, not walked.
+  std::string laughs = "a0: &a0 [x, x, x, x, x, x, x, x, x, x]\n";
+  for (int i = 1; i < 9; ++i)
+    laughs += "a" + std::to_string(i) + ": &a" + std::to_string(i) + " [*a" + std::to_string(i - 1) + ", *a" +
+              std::to_string(i - 1) + ", *a" + std::to_string(i - 1) + ", *a" + std::to_string(i - 1) + ", *a" +
+              std::to_string(i - 1) + ", *a" + std::to_string(i - 1) + ", *a" + std::to_string(i - 1) + ", *a" +
+              std::to_string(i - 1) + ", *a" + std::to_string(i - 1) + ", *a" + std::to_string(i - 1) + "]\n";
+  expectError(laughs, "nodes");
+  // Deep nesting: yaml-cpp's depth limit, a parse error.
+  expectError("classes: " + std::string(5000, '[') + "\n", "not valid YAML");
+  std::remove(path.c_str());
 }
 
 // An image whose thin blob along the bottom edge was split into halves past the edge (a centroid

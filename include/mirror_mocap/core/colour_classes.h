@@ -24,9 +24,7 @@ constexpr std::uint8_t kNoColourClass = 255;
 // Unit-length normalised colour of (r, g, b); zero for black.
 Eigen::Vector3d normalisedColour(double r, double g, double b);
 
-// Reads a colours file:
-//   %YAML 1.0
-//   ---
+// Reads a colours file (YAML):
 //   classes:
 //     - name: pink
 //       samples:
@@ -35,7 +33,8 @@ Eigen::Vector3d normalisedColour(double r, double g, double b);
 // class without samples, a sample that is not 3 finite non-negative numbers or is all zero, a
 // duplicate class name, or more than 254 classes.
 std::vector<ColourClass> loadColourClasses(const std::string& path);
-// Writes a file loadColourClasses reads back (samples with 6 decimals). Throws on I/O errors.
+// Writes a file loadColourClasses reads back (samples with the digits that read back to the same
+// doubles), with `comment` as comment lines on top. Throws on I/O errors.
 void saveColourClasses(const std::vector<ColourClass>& classes, const std::string& path,
                        const std::string& comment = "");
 

@@ -3,8 +3,6 @@
 // by head-pose estimation and tracking.
 //
 // File format (YAML, metres, head frame = camera axes at the neutral pose, origin at the head centre):
-//   %YAML 1.0
-//   ---
 //   frame_id: head
 //   markers:
 //     - {id: 0, name: m000, colour: 2, head: 0, position: [0.012, -0.034, -0.081]}

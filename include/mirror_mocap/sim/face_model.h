@@ -49,6 +49,22 @@ struct FaceModel {
   const Eigen::Vector3d& anatomyPoint(const std::string& name) const { return mesh.vertices[anatomyVertex(name)]; }
 };
 
+// The landmark table (data/face/landmarks.yaml) as written: vertex numbers are 0-based mesh
+// vertex indices, positions in mesh coordinates and units.
+struct LandmarkTable {
+  std::string mesh_file;          // beside the table
+  double mesh_units_m = 0.0;      // metres per mesh unit
+  Eigen::Vector3d head_centre = Eigen::Vector3d::Zero();  // mesh coordinates
+  std::vector<std::pair<std::string, int>> head_markers;  // name -> vertex, in file order
+  std::map<std::string, int> anatomy;
+  std::map<std::string, int> animface;
+  std::vector<int> eye_contours;
+  std::vector<int> inner_lips;
+};
+// Reads a landmark table; throws std::runtime_error naming the file and the key on any problem
+// (vertex numbers are checked against the mesh by loadFaceModel).
+LandmarkTable loadLandmarkTable(const std::string& path);
+
 // Loads data/face (mesh + landmarks.yaml) from `data_dir` (default: sim::dataDirectory()).
 // `scale` multiplies the mesh (1.0 = the canonical mesh's own, adult-sized dimensions).
 // Throws std::runtime_error naming the file on any problem.
