@@ -1,5 +1,3 @@
-%YAML 1.0
----
 # Marker colour classes of the default rig (fluorescent pigments under UV lamps), in the order of
 # the class numbers used everywhere (Blob2D.colour_class, marker layouts, the simulator's
 # sim::kClassRgb). Each class lists colour samples as (r, g, b), normalised to unit length on load

@@ -1,5 +1,3 @@
-%YAML 1.0
----
 # The 1280x720 variant of rig.yaml: an HD camera at 29.97 fps (like a DV camcorder) looking along +z
 # at a face about 0.55 m away, with two mirrors beside and in front of the face that each show a
 # side view of it. Camera optical frame: x right, y down, z forward; metres.

@@ -1,5 +1,3 @@
-%YAML:1.0
----
 # Landmark table of the simulator's face model (see README.md beside this file).
 # Vertex numbers are 0-based indices into canonical_face_model.obj (= MediaPipe face-mesh landmark
 # numbers). Mesh axes: x = the person's left, y up, z out of the face; units cm.

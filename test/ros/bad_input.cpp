@@ -190,14 +190,14 @@ TEST_F(BadInput, BadConfigurationFilesAreFatalNamedAndOnDiagnostics) {
   const std::string rig_nan = writeTemp("rig_nan", replaced(rig, "K: [560.0,", "K: [.nan,"));
   const std::string rig_zero = writeTemp("rig_zero_normal", replaced(rig, left_normal, "normal: [0.0, 0.0, 0.0]"));
   const std::string rig_unknown = writeTemp("rig_unknown_key", replaced(rig, "camera:\n", "lens_colour: blue\ncamera:\n"));
-  const std::string colours_empty = writeTemp("colours_empty", "%YAML 1.0\n---\nclasses: []\n");
+  const std::string colours_empty = writeTemp("colours_empty", "classes: []\n");
   const std::string colours_no_samples =
-      writeTemp("colours_no_samples", "%YAML 1.0\n---\nclasses:\n  - name: \"pink\"\n    samples: []\n");
+      writeTemp("colours_no_samples", "classes:\n  - name: \"pink\"\n    samples: []\n");
   const std::string colours_unknown = writeTemp("colours_unknown_key", replaced(colours, "classes:\n", "brightness: 3\nclasses:\n"));
-  const std::string layout_dup = writeTemp("layout_duplicate_id", replaced(layout, "id:1,", "id:0,"));
-  const std::string layout_no_head = writeTemp("layout_no_head", replaced(layout, "head:1", "head:0", true));
-  const std::string layout_nan = writeTemp("layout_nan", replaced(layout, "-4.4946438824250236e-02", ".nan"));
-  const std::string layout_unknown = writeTemp("layout_unknown_key", replaced(layout, "name:m000,", "name:m000, size:3,"));
+  const std::string layout_dup = writeTemp("layout_duplicate_id", replaced(layout, "id: 1,", "id: 0,"));
+  const std::string layout_no_head = writeTemp("layout_no_head", replaced(layout, "head: 1", "head: 0", true));
+  const std::string layout_nan = writeTemp("layout_nan", replaced(layout, "-0.044946438824250236", ".nan"));
+  const std::string layout_unknown = writeTemp("layout_unknown_key", replaced(layout, "name: m000,", "name: m000, size: 3,"));
 
   const std::string ex = "mirror_mocap/ExtractionNodelet", tri = "mirror_mocap/TriangulationNodelet",
                     head = "mirror_mocap/HeadPoseNodelet", track = "mirror_mocap/TrackingNodelet",
