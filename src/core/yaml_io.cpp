@@ -2,6 +2,8 @@
 
 #include <unistd.h>
 
+#include <yaml-cpp/eventhandler.h>
+
 #include <charconv>
 #include <cmath>
 #include <cstdio>
@@ -163,6 +165,20 @@ void warnOnce(const std::string& path, const NormalisedYamlText& fixed) {
             << path << " NEW" << std::endl;
 }
 
+// Parser events that only note where each document starts.
+struct DocumentStarts : YAML::EventHandler {
+  YAML::Mark last;
+  void OnDocumentStart(const YAML::Mark& mark) override { last = mark; }
+  void OnDocumentEnd() override {}
+  void OnNull(const YAML::Mark&, YAML::anchor_t) override {}
+  void OnAlias(const YAML::Mark&, YAML::anchor_t) override {}
+  void OnScalar(const YAML::Mark&, const std::string&, YAML::anchor_t, const std::string&) override {}
+  void OnSequenceStart(const YAML::Mark&, const std::string&, YAML::anchor_t, YAML::EmitterStyle::value) override {}
+  void OnSequenceEnd() override {}
+  void OnMapStart(const YAML::Mark&, const std::string&, YAML::anchor_t, YAML::EmitterStyle::value) override {}
+  void OnMapEnd() override {}
+};
+
 constexpr long kMaxNodes = 1000000;  // aliases can make a small text a huge tree
 
 }  // namespace
@@ -197,22 +213,32 @@ YamlFileReader::YamlFileReader(const std::string& kind, const std::string& path)
   const NormalisedYamlText fixed = normaliseOpenCvYaml(raw);
   inserted_at_ = fixed.inserted_at;
   opencv_dialect_ = fixed.changed();
-  std::vector<YAML::Node> documents;
+  // The number of documents is found with yaml-cpp's event parser, two documents at most:
+  // YAML::LoadAll (0.7) does not return on some malformed text after the first document (found
+  // by fuzzing, fuzz/findings/yaml_loadall_hang).
+  const auto place = [&](const YAML::Mark& m) {
+    int col = m.column;
+    for (const auto& [l, c] : inserted_at_)
+      if (l == m.line && c < m.column) --col;
+    return "line " + std::to_string(m.line + 1) + ", column " + std::to_string(col + 1);
+  };
   try {
-    documents = YAML::LoadAll(fixed.text);
+    std::istringstream stream(fixed.text);
+    YAML::Parser parser(stream);
+    DocumentStarts starts;
+    if (!parser.HandleNextDocument(starts)) fail("file", "empty (no YAML content)");
+    if (parser.HandleNextDocument(starts)) fail(place(starts.last), "several YAML documents; one is expected");
+    root_ = YAML::Load(fixed.text);
   } catch (const YAML::Exception& e) {
     if (e.mark.is_null()) fail("file", "not valid YAML: " + e.msg);
-    int col = e.mark.column;
-    for (const auto& [l, c] : inserted_at_)
-      if (l == e.mark.line && c < e.mark.column) --col;
-    fail("line " + std::to_string(e.mark.line + 1) + ", column " + std::to_string(col + 1), "not valid YAML: " + e.msg);
+    fail(place(e.mark), "not valid YAML: " + e.msg);
+  } catch (const std::runtime_error&) {
+    throw;
   } catch (const std::exception& e) {
     fail("file", std::string("not valid YAML: ") + e.what());
   }
   if (opencv_dialect_) warnOnce(path, fixed);
-  if (documents.empty() || documents[0].IsNull()) fail("file", "empty (no YAML content)");
-  if (documents.size() > 1) fail(documents[1], "file", "several YAML documents; one is expected");
-  root_ = documents[0];
+  if (root_.IsNull()) fail("file", "empty (no YAML content)");
   if (!root_.IsMap()) fail(root_, "top level", "not a map of keys");
 
   // Keys: unique strings to every reader (yaml-cpp keeps both of two equal keys, Python the last).

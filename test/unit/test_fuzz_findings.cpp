@@ -134,11 +134,12 @@ TEST(FuzzFindings, YamlParserLengthErrorBecomesTheReadersError) {
 
 // Text on which OpenCV 4.6's YAML parser did not return (a line dedented to a column no enclosing
 // block uses; several documents; a NUL byte; text after '...'; a top-level sequence): every reader
-// rejects it, naming the file, and returns (a hang fails the test by its timeout).
+// rejects it, naming the file, and returns (a hang fails the test by its timeout). And text after
+// a first document on which yaml-cpp 0.7's YAML::LoadAll does not return (yaml_loadall_hang).
 TEST(FuzzFindings, YamlParserHangsAreRejected) {
   for (const char* name :
        {"yaml_parser_hang", "yaml_parser_hang_documents", "yaml_parser_hang_sequence", "yaml_parser_hang_nul",
-        "yaml_parser_hang_document_end"}) {
+        "yaml_parser_hang_document_end", "yaml_loadall_hang"}) {
     SCOPED_TRACE(name);
     const std::vector<std::uint8_t> finding = slurp(kFindings + name);
     ASSERT_GT(finding.size(), 1u);
