@@ -44,6 +44,8 @@
 
   <test_depend>rostest</test_depend>
   <test_depend>gtest</test_depend>
+  <!-- The YAML agreement test reads every config file with Python's yaml too. -->
+  <test_depend>python3-yaml</test_depend>
   <!-- The install test resolves track.launch from the installed package. -->
   <test_depend>roslaunch</test_depend>
 
