@@ -1,6 +1,6 @@
 <!-- Records a camera's image and camera_info (and tf) to a bag for later processing:
        roslaunch mirror_mocap record.launch camera:=/my_camera bag:=/data/session1.bag
-     then   rosrun mirror_mocap process /data/session1.bag --image-topic /my_camera/image_raw ...
+     then   rosrun mirror_mocap process /data/session1.bag (with its image-topic option: /my_camera/image_raw)
      or     roslaunch mirror_mocap track.launch bag:=/data/session1.bag camera:=/my_camera -->
 <launch>
   <arg name="camera" default="/camera" doc="namespace of the camera (image_raw + camera_info)"/>

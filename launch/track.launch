@@ -17,17 +17,17 @@
   <arg name="rig" default="$(find mirror_mocap)/config/rig.yaml" doc="rig file: mirrors, view regions, face box (and camera for the simulator)"/>
   <arg name="colours" default="$(find mirror_mocap)/config/colours.yaml" doc="colour classes of the markers"/>
   <arg name="layout" default="$(find mirror_mocap)/config/simulated_layout.yaml" doc="marker layout: ids, colours, head markers, neutral positions"/>
-  <arg name="manager" default="mirror_mocap_manager"/>
-  <arg name="camera_frame" default="camera_optical_frame"/>
-  <arg name="head_frame" default="head"/>
+  <arg name="manager" default="mirror_mocap_manager" doc="name of the nodelet manager the stages are loaded into (unless standalone)"/>
+  <arg name="camera_frame" default="camera_optical_frame" doc="tf frame of the camera (optical: x right, y down, z forward); parent of the head frame"/>
+  <arg name="head_frame" default="head" doc="tf frame published for the estimated head pose"/>
   <arg name="sim_frames" default="0" doc="simulated rig: frames to publish (0 = endless)"/>
   <arg name="sim_seed" default="1" doc="simulated rig: random seed (must match the layout's)"/>
   <arg name="trail_length" default="15" doc="frames of motion trail drawn behind each marker in rviz (0: none)"/>
   <arg name="bag_delay" default="0.2" doc="rosbag play --delay: seconds it waits after advertising each topic (lets subscribers connect)"/>
   <arg name="standalone" default="false" doc="run each stage as its own process instead of nodelets in one manager"/>
 
-  <arg name="simulated" value="$(eval camera == '' and bag == '' and video == '')"/>
-  <arg name="camera_ns" value="$(eval camera if camera != '' else 'camera')"/>
+  <arg name="simulated" value="$(eval camera == '' and bag == '' and video == '')" doc="(derived) true when no camera, bag or video is given: the simulated rig is the camera"/>
+  <arg name="camera_ns" value="$(eval camera if camera != '' else 'camera')" doc="(derived) namespace the stages read image_raw and camera_info from"/>
   <param name="use_sim_time" value="true" if="$(eval bag != '')"/>
 
   <node pkg="nodelet" type="nodelet" name="$(arg manager)" args="manager" output="screen" unless="$(arg standalone)">
