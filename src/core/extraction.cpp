@@ -236,9 +236,9 @@ void MarkerExtractor::noteTouching(std::int32_t component, std::int32_t other) {
 
 namespace {
 
-// Merge buckets: bands of columns this many merge distances wide (2 or 8 cost within 1 % of it),
+// Merge buckets: bands of columns this many merge distances wide (the cost is flat around it),
 // at most this many, once a window of rows holds this many entries on average. With fewer, one
-// band: sorting into the buckets would cost more than it saves (300 markers at 720x480).
+// band: sorting into the buckets would cost more than it saves (a 300-marker face at 720x480).
 constexpr double kMergeBandWidth = 4.0;
 constexpr int kMaxMergeBands = 512;
 constexpr double kMinEntriesForBands = 24.0;
@@ -474,7 +474,7 @@ ChannelOrder channelOrderOf(PixelFormat format) {
 
 // A dip between two peaks of a row's profile below this share of the lower peak separates two
 // markers. Overlapping markers add their brightness where they overlap, so the dip between them is
-// shallow (10-15 % for discs 0.85 diameters apart); the smoothed profile of one marker has none.
+// shallow; the smoothed profile of one marker has none, so a dip just below the peak is enough.
 constexpr double kRowDip = 0.95;
 constexpr double kRowBin = 0.5;  // pixels along the axis
 // The profile is smoothed over this many bins each side (a triangle): pixel rows cross an oblique

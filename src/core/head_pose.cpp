@@ -309,8 +309,8 @@ HeadPoseEstimator::Match HeadPoseEstimator::acquire(const CandidateFrame& frame)
   grid.build(frame, 2.0 * std::max(params_.acquire_tolerance, params_.max_marker_residual));
   // Candidates per colour: first those seen in all three views (few are false: a chance match
   // must agree in two mirrors), then every candidate. The triple search grows with the cube of
-  // the candidates per colour, and dense layouts have many false 2-view ones (3000 markers in 4
-  // colours: 23 k candidates, 80 s for one search over all of them); the seeds of a head seen
+  // the candidates per colour, and dense layouts have many false 2-view ones (far too many for
+  // one search over all of them); the seeds of a head seen
   // from the front are 3-view, and the other head markers are looked up among all candidates.
   std::vector<std::vector<int>> three_view(256), all(256);
   std::size_t num_three_view = 0, num_all = 0;

@@ -52,8 +52,8 @@ std::uint8_t nearestColourClass(const std::vector<ColourClass>& classes, const E
 // multiplies, one table read for the class.
 class ColourLookup {
  public:
-  // Chromaticity cells per axis: a 16.6 KiB table that stays in L1 (256 bins: 65 KiB, ~10 % slower
-  // extraction, no measurable accuracy change on the simulator).
+  // Chromaticity cells per axis: a 16.6 KiB table that stays in L1 (finer cells make a table that
+  // does not, which slows extraction without changing its accuracy on the simulator).
   static constexpr int kBins = 128;
 
   ColourLookup() = default;

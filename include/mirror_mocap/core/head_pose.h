@@ -62,8 +62,8 @@ struct HeadPoseParams {
   int max_frames_without_fit = 15;     // Predicted for at most this many frames, then Lost
   int acquire_after_misses = 1;        // full search after this many frames without a local fit
   int max_acquire_triples = 35;        // head marker triples tried by a full search (all of 7)
-  long max_acquire_tests = 50000000;   // distance tests each pass of a full search may spend (a few
-                                       // tenths of a second): past them it gives up until the next frame
+  long max_acquire_tests = 50000000;   // distance tests each pass of a full search may spend (bounds
+                                       // a frame's time): past them it gives up until the next frame
 
   // Filters: one per axis, radians for rx..rz, metres for tx..tz. Defaults: the paper's Table 2 in
   // SI (see defaultHeadPoseFilters()).

@@ -57,7 +57,7 @@ struct TrackerParams {
   // the layout's median nearest-neighbour distance (facial markers) over this spacing, never
   // grow. A gate that holds several markers' candidates only adds work and chances of a wrong
   // pick, and a neighbourhood of the nearest 16 stays local. 0: use the radii as given.
-  double reference_spacing = 0.0075;  // metres (300-marker faces: 7.6-10.8 mm)
+  double reference_spacing = 0.0075;  // metres (about a 300-marker face's spacing: those keep the radii)
 };
 
 // The factor (<= 1) MarkerTracker scales its gates by for `layout`: the facial markers' median

@@ -50,8 +50,9 @@ struct TriangulationOptions {
   // Depth gate (see above): depth allowed beyond the depths of the prior's markers near a frontal
   // blob, depth_gate_margin + depth_gate_face_speed * (time since the prior). The margin covers the
   // prior's own error (an estimated marker, a wrong track), the speed the face's own motion: the
-  // head's is predicted. Real facial motion capture (AnimFace, 60 Hz) moves at most 4.0 mm in 1/30 s
-  // relative to the head, 0.12 m/s. At 30 fps the defaults allow 10 mm. depth_gate_margin 0: off.
+  // head's is predicted. The speed is set a little above the fastest facial motion relative to the
+  // head in real facial motion capture (AnimFace, 60 Hz). At 30 fps the defaults allow 10 mm.
+  // depth_gate_margin 0: off.
   double depth_gate_margin = 0.005;
   double depth_gate_face_speed = 0.15;  // m/s
   double depth_gate_cell_px = 12.0;  // gate grid cell, ideal px; a blob reads its cell and the 8 around it

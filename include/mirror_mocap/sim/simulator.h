@@ -57,16 +57,16 @@ struct SimOptions {
   double face_scale = 1.0;             // scale of the canonical face mesh (1: its adult size)
   bool occlusion = true;               // depth test against the face (false: only facing and mirror extent)
 
-  // Realism measured on the physically rendered clip (README "Rendered footage"); the defaults
-  // keep the original look.
+  // Realism, chosen against the physically rendered clip (docs/simulator.md, "Realism options");
+  // the defaults keep the original look.
   // Sampling noise of lit surfaces (a path tracer's, or a sensor's at low light): relative sigma of
-  // the skin's radiance per pixel and channel (0.18 in the Cycles render); the emissive markers
-  // and the black surroundings keep only noise_sigma.
+  // the skin's radiance per pixel and channel (RenderedVsSimulated compares it with the Cycles
+  // render); the emissive markers and the black surroundings keep only noise_sigma.
   double skin_noise = 0.0;
   // Width (pixels) of the ramp over which a marker disc's edge fades: optics, pixel filter and
-  // sensor blur (the render's Blackman-Harris 1.5 px filter widens blobs like about 2.5).
+  // sensor blur (the render's Blackman-Harris pixel filter widens blobs more than its own width).
   double marker_edge_px = 1.5;
-  double marker_gain = 1.0;  // scales every marker's emitted brightness (the render's saturate: 1.15)
+  double marker_gain = 1.0;  // scales every marker's emitted brightness (the render saturates its markers)
   // Depth test per marker pixel against the face, with the marker a half-sunk emissive sphere
   // (as in the render): where the skin tilts away from the view, most at the silhouette, the skin
   // in front hides part of the sphere and the blob's centroid moves off the projected centre.
