@@ -120,6 +120,7 @@ class FaceAnimationNodelet : public nodelet::Nodelet {
     } else {
       stat.summary(diagnostic_msgs::DiagnosticStatus::OK, "fitting");
     }
+    stats_.addStaleness(stat);  // markers that stop arriving are reported, not a stale "fitting"
   }
 
   std::mutex mutex_;
