@@ -197,7 +197,8 @@ TEST(YamlAgreement, PackageFilesAndWriterOutputReadTheSameInPython) {
   const char* names[] = {"007", "yes", "null", "~", "1e5", "0x1f", "1:30", "2001-01-01", "a: b", "#c", "-", "'q'", "on"};
   for (std::size_t i = 0; i < std::size(names); ++i) layout.markers[i].name = names[i];
   layout.markers.back().id = std::numeric_limits<std::uint32_t>::max();
-  layout.markers[20].neutral_position = {1e-5, 1e22, -2.5e-300};
+  // Digits a short writer would lose, and a tiny exponent (layouts lie within 1 m of the head).
+  layout.markers[20].neutral_position = {1e-5, 0.1 + 0.2, -2.5e-300};
   layout.frame_id = "true";
   core::saveLayout(layout, dir + "/written_layout.yaml");
   core::RigConfig rig = core::loadRig(kSource + "/config/rig_1280x720.yaml");

@@ -279,15 +279,20 @@ TEST(YamlWrite, DoublesReadBackToTheBit) {
     ASSERT_NE(s.find('.'), std::string::npos) << s;  // a float to YAML 1.1 readers too
     EXPECT_EQ(std::strtod(s.c_str(), nullptr), v) << s;
   }
-  // Read through the layout reader.
+  // Read through the layout reader: the values a layout may hold (within 1 m of the head origin).
+  std::vector<double> positions;
+  for (const double v : values) {
+    if (std::abs(v) <= 0.5) positions.push_back(v);
+  }
   MarkerLayout layout;
-  for (std::size_t i = 0; i + 2 < values.size(); i += 3) {
+  for (std::size_t i = 0; i + 2 < positions.size(); i += 3) {
     MarkerSpec m;
     m.id = static_cast<std::uint32_t>(i);
     m.name = "m" + std::to_string(i);
-    m.neutral_position = {values[i], values[i + 1], values[i + 2]};
+    m.neutral_position = {positions[i], positions[i + 1], positions[i + 2]};
     layout.markers.push_back(m);
   }
+  ASSERT_GT(layout.markers.size(), 600u);
   const std::string path = tempPath("layout_doubles.yaml");
   saveLayout(layout, path);
   expectSameLayout(loadLayout(path), layout);
