@@ -26,7 +26,7 @@ void setDataDirectory(const std::string& dir) {
   explicitDataDirectory() = dir;
 }
 
-std::string libraryDataDirectory() {
+std::string libraryShareDirectory() {
   // The path the dynamic loader opened this library from: dladdr names the object holding an
   // address, here one of this library's own variables.
   static const char anchor = 0;
@@ -35,7 +35,12 @@ std::string libraryDataDirectory() {
   const std::string library = info.dli_fname;
   const std::string::size_type slash = library.find_last_of('/');
   const std::string library_dir = slash == std::string::npos ? "." : library.substr(0, slash);
-  return library_dir + "/../share/mirror_mocap/data";
+  return library_dir + "/../share/mirror_mocap";
+}
+
+std::string libraryDataDirectory() {
+  const std::string share = libraryShareDirectory();
+  return share.empty() ? "" : share + "/data";
 }
 
 std::string dataDirectory() {

@@ -16,9 +16,13 @@ std::string dataDirectory();
 // Sets (2) above; an empty string clears it.
 void setDataDirectory(const std::string& dir);
 
-// <folder of libmirror_mocap_sim.so>/../share/mirror_mocap/data: the install prefix's share folder,
-// or in a catkin devel space the link to the source's data/ that the build makes there. Empty when
-// the library's own path cannot be found.
+// <folder of libmirror_mocap_sim.so>/../share/mirror_mocap: the install prefix's share folder, or in
+// a catkin devel space the folder where the build links the source's config/, data/, launch/ and
+// rviz/. The package's libraries are installed side by side, so it is every library's share folder.
+// Empty when the library's own path cannot be found.
+std::string libraryShareDirectory();
+
+// libraryShareDirectory() + "/data" (empty when that is empty).
 std::string libraryDataDirectory();
 
 }  // namespace sim
