@@ -10,6 +10,7 @@
 #include <vector>
 
 #include "mirror_mocap/core/blendshape_solver.h"
+#include "blendshape_test_options.h"
 #include "mirror_mocap/core/pipeline.h"
 #include "mirror_mocap/sim/face_model.h"
 #include "mirror_mocap/sim/ict_face.h"
@@ -86,16 +87,6 @@ std::vector<double> randomWeights(const core::BlendshapeSolver& solver, int acti
   return w;
 }
 
-core::BlendshapeSolverOptions unregularised() {
-  core::BlendshapeSolverOptions o;
-  o.temporal_weight = 0.0;
-  o.sparsity = 0.0;
-  o.ridge = 1e-9;
-  o.max_sweeps = 20000;
-  o.tolerance = 1e-10;
-  return o;
-}
-
 double maxError(const std::vector<double>& a, const std::vector<double>& b, const core::BlendshapeSolver& s) {
   double e = 0.0;
   for (size_t k = 0; k < a.size(); ++k) {
@@ -154,7 +145,7 @@ TEST(BlendshapeSolver, LeftShapesActOnTheSubjectsLeftWhichIsPlusX) {
   }
   // And the solver keeps them apart: a left smile is found as mouthSmile_L.
   const IctLayout l = ictLayout(300, 3);
-  core::BlendshapeSolver solver(ict.basis(), l.layout, unregularised());
+  core::BlendshapeSolver solver(ict.basis(), l.layout, test::unregularisedSolverOptions());
   std::vector<double> w(53, 0.0);
   const int left = ict.expressionIndex("mouthSmile_L"), right = ict.expressionIndex("mouthSmile_R");
   w[left] = 0.8;
@@ -174,7 +165,7 @@ TEST(BlendshapeSolver, RegistersItsOwnFaceExactly) {
 
 TEST(BlendshapeSolver, RecoversKnownWeightsNoiseFree) {
   const IctLayout l = ictLayout(300, 1);
-  core::BlendshapeSolver solver(ictFace().basis(), l.layout, unregularised());
+  core::BlendshapeSolver solver(ictFace().basis(), l.layout, test::unregularisedSolverOptions());
   std::printf("[ figures  ] 300 markers on the ICT face: %zu shapes unobservable:", solver.unobservable().size());
   for (const auto& n : solver.unobservable()) std::printf(" %s", n.c_str());
   std::printf("\n[ figures  ] distinct offsets (mm):");
@@ -236,7 +227,7 @@ TEST(BlendshapeSolver, WeightsStayInTheBox) {
 
 TEST(BlendshapeSolver, LostEstimatedAndNaNMarkers) {
   const IctLayout l = ictLayout(300, 5);
-  core::BlendshapeSolver solver(ictFace().basis(), l.layout, unregularised());
+  core::BlendshapeSolver solver(ictFace().basis(), l.layout, test::unregularisedSolverOptions());
   std::mt19937 rng(13);
   const std::vector<double> truth = randomWeights(solver, 5, rng);
   const std::vector<Eigen::Vector3d> d = displacements(l, truth);
@@ -319,7 +310,7 @@ TEST(BlendshapeSolver, SaysWhenTheModelIsInCentimetres) {
   for (auto& shape : cm.offsets) {
     for (auto& d : shape) d *= 100.0;
   }
-  core::BlendshapeSolver solver(cm, l.layout, unregularised());
+  core::BlendshapeSolver solver(cm, l.layout, test::unregularisedSolverOptions());
   EXPECT_NEAR(solver.registrationScale(), 0.01, 1e-6);
   EXPECT_NE(solver.unitsNote().find("cm"), std::string::npos) << solver.unitsNote();
   std::vector<double> w(53, 0.0);
@@ -423,8 +414,8 @@ TEST(BlendshapeSolver, FitsTheIdentityOfAnotherIctPerson) {
   }
   core::BlendshapeBasis without_modes = ictFace().basis();
   without_modes.identity_modes.clear();
-  const core::BlendshapeSolver rigid_only(without_modes, l.layout, unregularised());
-  core::BlendshapeSolver solver(ictFace().basis(), l.layout, unregularised());
+  const core::BlendshapeSolver rigid_only(without_modes, l.layout, test::unregularisedSolverOptions());
+  core::BlendshapeSolver solver(ictFace().basis(), l.layout, test::unregularisedSolverOptions());
   std::printf("[ figures  ] another ICT identity: registration rms %.3f mm with identity modes, %.3f mm without\n",
               1e3 * solver.registrationRms(), 1e3 * rigid_only.registrationRms());
   EXPECT_LT(solver.registrationRms(), 0.5 * rigid_only.registrationRms());

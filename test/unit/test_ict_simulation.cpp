@@ -15,6 +15,7 @@
 #include "mirror_mocap/core/rig.h"
 #include "mirror_mocap/sim/ict_face.h"
 #include "mirror_mocap/sim/simulator.h"
+#include "blendshape_test_options.h"
 
 using namespace mirror_mocap;
 
@@ -90,14 +91,8 @@ TEST(IctSimulation, RandomCurvesAreSmoothBoundedAndSparse) {
 
 TEST(IctSimulation, MarkersMoveByTheModelsOffsets) {
   const sim::Simulator s(defaultRig(), ictOptions("random"));
-  core::BlendshapeSolverOptions exact;
-  exact.temporal_weight = 0.0;
-  exact.sparsity = 0.0;
-  exact.ridge = 1e-9;
-  exact.max_sweeps = 20000;
-  exact.tolerance = 1e-10;
   const sim::IctFace ict = sim::loadIctFace(MIRROR_MOCAP_SOURCE_DIR "/data");
-  core::BlendshapeSolver solver(ict.basis(), s.layout(), exact);
+  core::BlendshapeSolver solver(ict.basis(), s.layout(), test::unregularisedSolverOptions());
   EXPECT_NEAR(solver.registrationScale(), 1.0, 1e-6);
   for (std::uint32_t f : {40u, 170u, 260u}) {
     const sim::FrameTruth t = s.truth(f);
