@@ -83,6 +83,18 @@ else()
   set(MIRROR_MOCAP_BUILD_SHARE_DIR ${CMAKE_BINARY_DIR}/share/mirror_mocap)
 endif()
 
+# Source file names (__FILE__ in ROS_* log macros and assertions) are compiled relative to the
+# package, so that no build path lands in an installed library or program.
+set(MIRROR_MOCAP_PREFIX_MAPS ${MIRROR_MOCAP_REAL_SOURCE_DIR}=mirror_mocap ${PROJECT_SOURCE_DIR}=mirror_mocap
+    ${CMAKE_BINARY_DIR}=build)
+if(CATKIN_DEVEL_PREFIX)
+  list(APPEND MIRROR_MOCAP_PREFIX_MAPS ${CATKIN_DEVEL_PREFIX}=devel)
+endif()
+list(REMOVE_DUPLICATES MIRROR_MOCAP_PREFIX_MAPS)
+foreach(prefix_map ${MIRROR_MOCAP_PREFIX_MAPS})
+  add_compile_options(-ffile-prefix-map=${prefix_map})
+endforeach()
+
 # The package's files are found at run time in <lib>/../share/mirror_mocap, beside the libraries
 # (sim::dataDirectory, packageDirectory): no build path is compiled into a library or program, so
 # that the installed package uses its own share folder. In the build tree that folder links to
