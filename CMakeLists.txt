@@ -84,9 +84,10 @@ else()
 endif()
 
 # Source file names (__FILE__ in ROS_* log macros and assertions) are compiled relative to the
-# package, so that no build path lands in an installed library or program.
-set(MIRROR_MOCAP_PREFIX_MAPS ${MIRROR_MOCAP_REAL_SOURCE_DIR}=mirror_mocap ${PROJECT_SOURCE_DIR}=mirror_mocap
-    ${CMAKE_BINARY_DIR}=build)
+# package, so that no build path lands in an installed library or program. (The compiler sees the
+# sources through PROJECT_SOURCE_DIR, the workspace's link, never through the checkout's real path,
+# which is left out so that ccache hits across checkouts.)
+set(MIRROR_MOCAP_PREFIX_MAPS ${PROJECT_SOURCE_DIR}=mirror_mocap ${CMAKE_BINARY_DIR}=build)
 if(CATKIN_DEVEL_PREFIX)
   list(APPEND MIRROR_MOCAP_PREFIX_MAPS ${CATKIN_DEVEL_PREFIX}=devel)
 endif()
