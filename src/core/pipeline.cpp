@@ -40,7 +40,7 @@ void Pipeline::reset() {
   head_pose_->reset();
   tracker_->reset();
   triangulator_->clearDepthPrior();
-  last_head_stamp_ = std::numeric_limits<double>::quiet_NaN();
+  depth_gate_.reset();
 }
 
 const PipelineFrame& Pipeline::process(const cv::Mat& image, PixelFormat format, double stamp, std::uint32_t frame) {
@@ -89,21 +89,8 @@ void Pipeline::runAfterExtraction() {
   // The markers gate the next frame's triangulation, in the camera frame through this
   // frame's head pose (none while the head is lost), moving with the head since its last pose when
   // that one is recent (not across a reset or a long loss).
-  prior_points_.clear();
-  prior_velocities_.clear();
-  std::size_t facial = 0;
-  const double stamp = out_.blobs.stamp;
-  if (out_.head.status != HeadPoseStatus::Lost) {
-    const double dt = stamp - last_head_stamp_;  // NaN without a last pose
-    const bool recent = dt > 0.0 && dt <= config_.triangulation.depth_gate_max_age;
-    facial = depthPriorPoints(out_.markers, out_.head.pose, last_head_pose_, recent ? dt : 0.0, &prior_points_,
-                              &prior_velocities_);
-    last_head_pose_ = out_.head.pose;
-    last_head_stamp_ = stamp;
-  } else if (!(stamp > last_head_stamp_)) {
-    last_head_stamp_ = std::numeric_limits<double>::quiet_NaN();  // time went back
-  }
-  triangulator_->setDepthPrior(prior_points_, prior_velocities_, stamp, facial);
+  const bool have_head = out_.head.status != HeadPoseStatus::Lost;
+  depth_gate_.feedInOrder(out_.markers, have_head ? &out_.head.pose : nullptr, out_.blobs.stamp, *triangulator_);
   out_.times.triangulation += threadCpuSeconds() - t;  // the gate is the triangulation's work
 }
 

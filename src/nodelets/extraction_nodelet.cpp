@@ -16,7 +16,6 @@
 #include <boost/thread/recursive_mutex.hpp>
 
 #include <cmath>
-#include <map>
 #include <memory>
 #include <string>
 #include <vector>
@@ -27,6 +26,7 @@
 #include "mirror_mocap/core/extraction.h"
 #include "mirror_mocap/ros/conversions.h"
 #include "mirror_mocap/ros/package_paths.h"
+#include "mirror_mocap/ros/frame_rejection.h"
 #include "mirror_mocap/ros/frame_statistics.h"
 
 namespace mirror_mocap {
@@ -69,12 +69,11 @@ class ExtractionNodelet : public nodelet::Nodelet {
   StartupFailure startup_failure_;
 
   std::uint32_t frame_count_ = 0;
-  std::uint64_t good_frames_ = 0, bad_frames_ = 0;
-  FrameStatistics stats_;  // input rate, time per frame, skipped frames by reason
+  std::uint64_t good_frames_ = 0;
+  FrameStatistics stats_;     // input rate, time per frame, skipped frames by reason
+  FrameRejection rejection_;  // frames skipped, the last error
   std::size_t last_blob_count_ = 0;
-  std::string last_error_;  // empty while the input is good
   ros::WallTime last_paired_time_, last_image_time_, last_info_time_, start_time_;
-  std::map<std::string, ros::WallTime> last_logged_;  // error reason -> when last logged
 };
 
 void ExtractionNodelet::onInit() {
@@ -204,25 +203,13 @@ std::string ExtractionNodelet::checkInput(const sensor_msgs::Image& image, const
 }
 
 void ExtractionNodelet::reject(const std::string& topic, const std::string& reason, bool count_frame) {
-  bool changed, log;
+  FrameRejection::Verdict verdict;
   {
     boost::mutex::scoped_lock lock(mutex_);
-    // Throttled per reason (not per call site), so that a new kind of problem is logged at once.
-    const ros::WallTime now = ros::WallTime::now();
-    ros::WallTime& last = last_logged_[reason];
-    log = last.isZero() || (now - last).toSec() >= 5.0;
-    if (log) last = now;
-    if (last_logged_.size() > 100) last_logged_.clear();
-    if (count_frame) {
-      ++bad_frames_;
-      stats_.skipped(topic, reason);
-    }
-    const std::string error = topic + ": " + reason;  // diagnostics name the topic too
-    changed = last_error_ != error;
-    last_error_ = error;
+    verdict = count_frame ? rejection_.reject(stats_, topic, reason) : rejection_.report(topic, reason);
   }
-  if (log) NODELET_ERROR("%s: %s; frame skipped", topic.c_str(), reason.c_str());
-  if (changed) diagnostics_->force_update();
+  if (verdict.log) NODELET_ERROR("%s", verdict.message.c_str());
+  if (verdict.changed) diagnostics_->force_update();  // outside the lock: diagnose() takes it
 }
 
 void ExtractionNodelet::onImage(const sensor_msgs::ImageConstPtr& image, const sensor_msgs::CameraInfoConstPtr& info) {
@@ -272,8 +259,7 @@ void ExtractionNodelet::onImage(const sensor_msgs::ImageConstPtr& image, const s
     ++good_frames_;
     stats_.processed((ros::WallTime::now() - work_start).toSec());
     last_blob_count_ = frame.blobs.size();
-    recovered = !last_error_.empty();
-    last_error_.clear();
+    recovered = rejection_.clear();
   }
   msg->header = image->header;
   blobs_pub_.publish(msg);
@@ -294,14 +280,14 @@ void ExtractionNodelet::onImage(const sensor_msgs::ImageConstPtr& image, const s
 
 void ExtractionNodelet::diagnose(diagnostic_updater::DiagnosticStatusWrapper& status) {
   boost::mutex::scoped_lock lock(mutex_);
-  if (!last_error_.empty())
-    status.summary(diagnostic_msgs::DiagnosticStatus::ERROR, last_error_);
+  if (!rejection_.lastError().empty())
+    status.summary(diagnostic_msgs::DiagnosticStatus::ERROR, rejection_.lastError());
   else if (good_frames_ == 0)
     status.summary(diagnostic_msgs::DiagnosticStatus::WARN, "no image yet");
   else
     status.summary(diagnostic_msgs::DiagnosticStatus::OK, "extracting");
   status.add("good frames", good_frames_);
-  status.add("bad frames", bad_frames_);
+  status.add("bad frames", rejection_.rejected());
   status.add("blobs in last frame", last_blob_count_);
   for (std::size_t i = 0; i < info_warnings_.size(); ++i)
     status.add("camera_info vs rig " + std::to_string(i + 1), info_warnings_[i]);

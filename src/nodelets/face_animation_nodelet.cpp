@@ -22,6 +22,7 @@
 #include "mirror_mocap/core/blendshape_solver.h"
 #include "mirror_mocap/core/marker_layout.h"
 #include "mirror_mocap/ros/conversions.h"
+#include "mirror_mocap/ros/frame_rejection.h"
 #include "mirror_mocap/ros/frame_statistics.h"
 #include "mirror_mocap/ros/startup_failure.h"
 #include "mirror_mocap/sim/ict_face.h"
@@ -80,8 +81,9 @@ class FaceAnimationNodelet : public nodelet::Nodelet {
     const ros::WallTime start = ros::WallTime::now();
     if (!msg->header.frame_id.empty() && msg->header.frame_id != head_frame_) {
       bad_input_ = "frame_id '" + msg->header.frame_id + "' is not ~head_frame '" + head_frame_ + "'";
-      NODELET_ERROR_THROTTLE(5.0, "topic %s: %s; frame skipped", sub_.getTopic().c_str(), bad_input_.c_str());
-      stats_.skipped(sub_.getTopic(), "frame_id is not ~head_frame");
+      const FrameRejection::Verdict verdict =
+          rejection_.reject(stats_, sub_.getTopic(), bad_input_, "frame_id is not ~head_frame");
+      if (verdict.log) NODELET_ERROR("%s", verdict.message.c_str());
       return;
     }
     bad_input_.clear();
@@ -136,6 +138,7 @@ class FaceAnimationNodelet : public nodelet::Nodelet {
   int last_markers_ = 0;
   long frames_ = 0;
   FrameStatistics stats_;
+  FrameRejection rejection_;  // skipped frames logged per reason
   StartupFailure startup_failure_;
 };
 

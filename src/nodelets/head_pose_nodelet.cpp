@@ -26,6 +26,7 @@
 #include "mirror_mocap/core/head_pose.h"
 #include "mirror_mocap/core/marker_layout.h"
 #include "mirror_mocap/ros/conversions.h"
+#include "mirror_mocap/ros/frame_rejection.h"
 #include "mirror_mocap/ros/frame_statistics.h"
 #include "mirror_mocap/ros/stamp_order.h"
 
@@ -98,25 +99,26 @@ class HeadPoseNodelet : public nodelet::Nodelet {
     startup_failure_.report(getNodeHandle(), getPrivateNodeHandle(), getName(), "head pose", why);
   }
 
+  // The input frame skipped (FrameRejection); counted_as: see FrameRejection::reject.
+  void reject(const std::string& reason, const std::string& counted_as = std::string()) {
+    bad_input_ = reason;
+    const FrameRejection::Verdict verdict = rejection_.reject(stats_, sub_.getTopic(), reason, counted_as);
+    if (verdict.log) NODELET_ERROR("%s", verdict.message.c_str());
+    updater_->force_update();
+  }
+
   void onCandidates(const Candidates::ConstPtr& msg) {
     std::lock_guard<std::mutex> lock(mutex_);
     ++frames_;
     stats_.received();
     const ros::WallTime work_start = ros::WallTime::now();
     if (!msg->header.frame_id.empty() && msg->header.frame_id != camera_frame_) {
-      bad_input_ = "frame_id '" + msg->header.frame_id + "' is not ~camera_frame '" + camera_frame_ + "'";
-      NODELET_ERROR_THROTTLE(5.0, "topic %s: %s; frame skipped", sub_.getTopic().c_str(), bad_input_.c_str());
-      stats_.skipped(sub_.getTopic(), "frame_id is not ~camera_frame");
-      updater_->force_update();
-      return;
+      return reject("frame_id '" + msg->header.frame_id + "' is not ~camera_frame '" + camera_frame_ + "'",
+                    "frame_id is not ~camera_frame");
     }
     for (const Candidate& c : msg->candidates) {
       if (!std::isfinite(c.position.x) || !std::isfinite(c.position.y) || !std::isfinite(c.position.z)) {
-        bad_input_ = "a candidate position is not finite";
-        NODELET_ERROR_THROTTLE(5.0, "topic %s: %s; frame skipped", sub_.getTopic().c_str(), bad_input_.c_str());
-        stats_.skipped(sub_.getTopic(), bad_input_);
-        updater_->force_update();
-        return;
+        return reject("a candidate position is not finite");
       }
     }
     // A single out-of-order message is dropped; a real restart (bag loop) goes on to reset the
@@ -132,11 +134,7 @@ class HeadPoseNodelet : public nodelet::Nodelet {
     try {
       est = estimator_->process(conversions::fromMsg(*msg));
     } catch (const std::exception& e) {
-      bad_input_ = e.what();
-      NODELET_ERROR_THROTTLE(5.0, "topic %s: %s; frame skipped", sub_.getTopic().c_str(), e.what());
-      stats_.skipped(sub_.getTopic(), e.what());
-      updater_->force_update();
-      return;
+      return reject(e.what());
     }
     bad_input_.clear();
     if (est.was_reset) {
@@ -237,7 +235,8 @@ class HeadPoseNodelet : public nodelet::Nodelet {
   bool has_last_ = false;
   std::string bad_input_;
   long frames_ = 0, acquisitions_ = 0, resets_ = 0;
-  FrameStatistics stats_;  // input rate, time per frame, skipped frames by reason
+  FrameStatistics stats_;     // input rate, time per frame, skipped frames by reason
+  FrameRejection rejection_;  // skipped frames logged per reason
   StampOrderGuard order_;  // strays dropped, restarts let through
   StartupFailure startup_failure_;
 };

@@ -21,7 +21,9 @@
 #include "mirror_mocap/core/marker_layout.h"
 #include "mirror_mocap/core/tracker.h"
 #include "mirror_mocap/ros/conversions.h"
+#include "mirror_mocap/ros/frame_rejection.h"
 #include "mirror_mocap/ros/frame_statistics.h"
+#include "mirror_mocap/ros/startup_failure.h"
 #include "mirror_mocap/ros/stamp_order.h"
 
 namespace mirror_mocap {
@@ -42,10 +44,6 @@ class TrackingNodelet : public nodelet::Nodelet {
   void onInit() override {
     ros::NodeHandle& nh = getNodeHandle();
     ros::NodeHandle& pnh = getPrivateNodeHandle();
-    diagnostics_ = std::make_unique<diagnostic_updater::Updater>(nh, pnh, getName());
-    diagnostics_->setHardwareID("mirror_mocap tracking");
-    diagnostics_->add("tracking", this, &TrackingNodelet::diagnose);
-
     core::TrackerParams p;
     std::string layout_file, estimation = "idw", head_layout_file;
     pnh.param("layout_file", layout_file, std::string());
@@ -80,9 +78,9 @@ class TrackingNodelet : public nodelet::Nodelet {
     } else if (estimation == "rbf") {
       p.estimation = core::EstimationMethod::RadialBasis;
     } else {
-      return fatal("parameter 'estimation' must be 'idw' or 'rbf', got '" + estimation + "'");
+      return fail("parameter 'estimation' must be 'idw' or 'rbf', got '" + estimation + "'");
     }
-    if (trail_length_ < 0 || trail_length_ > 300) return fatal("parameter 'trail_length' must be in 0..300 frames");
+    if (trail_length_ < 0 || trail_length_ > 300) return fail("parameter 'trail_length' must be in 0..300 frames");
     try {
       core::validateTrackerParams(p);
       params_ = p;
@@ -97,14 +95,18 @@ class TrackingNodelet : public nodelet::Nodelet {
         initialiser_ = std::make_unique<core::AutoInitialiser>(auto_params_, head_layout_);
       } else {
         if (layout_file.empty()) {
-          return fatal("parameter 'layout_file' is required (a marker layout YAML) unless auto_init is true");
+          return fail("parameter 'layout_file' is required (a marker layout YAML) unless auto_init is true");
         }
         tracker_ = std::make_unique<core::MarkerTracker>(core::loadLayout(layout_file), p);
       }
     } catch (const std::exception& e) {
       const std::string file = auto_init_ ? (head_layout_file.empty() ? layout_file : head_layout_file) : layout_file;
-      return fatal("parameter ~layout_file '" + file + "' or tracker parameters unusable: " + e.what());
+      return fail("parameter ~layout_file '" + file + "' or tracker parameters unusable: " + e.what());
     }
+
+    diagnostics_ = std::make_unique<diagnostic_updater::Updater>(nh, pnh, getName());
+    diagnostics_->setHardwareID("mirror_mocap tracking");
+    diagnostics_->add("tracking", this, &TrackingNodelet::diagnose);
 
     if (publish_camera_frame_ || trail_length_ > 0) {  // trails are drawn in the camera frame
       tf_buffer_ = std::make_unique<tf2_ros::Buffer>();
@@ -130,16 +132,10 @@ class TrackingNodelet : public nodelet::Nodelet {
     }
   }
 
-  void fatal(const std::string& what) {
-    NODELET_FATAL("%s; not tracking", what.c_str());
-    std::lock_guard<std::mutex> lock(mutex_);
-    status_level_ = diagnostic_msgs::DiagnosticStatus::ERROR;
-    status_message_ = what;
-    // Nothing is subscribed, so no frame drives the updater: publish the error every second.
-    fatal_timer_ = getNodeHandle().createWallTimer(ros::WallDuration(1.0), [this](const ros::WallTimerEvent&) {
-      std::lock_guard<std::mutex> lock(mutex_);
-      diagnostics_->force_update();
-    });
+  // A fatal start-up error: logged, and reported on /diagnostics at ERROR.
+  void fail(const std::string& why) {
+    NODELET_FATAL("%s; not subscribing", why.c_str());
+    startup_failure_.report(getNodeHandle(), getPrivateNodeHandle(), getName(), "tracking", why);
   }
 
   void onCandidates(const Candidates::ConstPtr& msg) {
@@ -225,15 +221,14 @@ class TrackingNodelet : public nodelet::Nodelet {
   }
 
   void skip(const std::string& reason) {
-    NODELET_ERROR_THROTTLE(5.0, "candidates_head: %s; frame skipped", reason.c_str());
+    const FrameRejection::Verdict verdict = rejection_.reject(stats_, "candidates_head", reason);
+    if (verdict.log) NODELET_ERROR("%s", verdict.message.c_str());
     // A new error is published at once (update() is rate-limited and the next good frame would
     // set OK before the ERROR was ever seen).
     const bool changed = status_level_ != diagnostic_msgs::DiagnosticStatus::ERROR ||
-                         status_message_ != "candidates_head: " + reason;
+                         status_message_ != rejection_.lastError();
     status_level_ = diagnostic_msgs::DiagnosticStatus::ERROR;
-    status_message_ = "candidates_head: " + reason;
-    ++skipped_;
-    stats_.skipped("candidates_head", reason);
+    status_message_ = rejection_.lastError();
     if (changed) {
       diagnostics_->force_update();
     } else {
@@ -336,7 +331,7 @@ class TrackingNodelet : public nodelet::Nodelet {
   void diagnose(diagnostic_updater::DiagnosticStatusWrapper& stat) {
     stat.summary(status_level_, status_message_);
     stat.add("frames", frames_);
-    stat.add("skipped frames", skipped_);
+    stat.add("skipped frames", rejection_.rejected());
     stats_.addTo(stat);
     stats_.addStaleness(stat);
     order_.addTo(stat, "candidates_head");
@@ -363,7 +358,7 @@ class TrackingNodelet : public nodelet::Nodelet {
   bool auto_init_ = false;
   std::string layout_out_, auto_init_frame_id_ = "head";
   std::unique_ptr<diagnostic_updater::Updater> diagnostics_;
-  ros::WallTimer fatal_timer_;
+  StartupFailure startup_failure_;
   std::unique_ptr<tf2_ros::Buffer> tf_buffer_;
   std::unique_ptr<tf2_ros::TransformListener> tf_listener_;
   ros::Subscriber candidates_sub_;
@@ -373,8 +368,9 @@ class TrackingNodelet : public nodelet::Nodelet {
   int trail_length_ = 0;
   std::vector<std::deque<Eigen::Vector3d>> trails_;  // camera frame, newest last
   core::MarkerFrame last_;
-  std::uint64_t frames_ = 0, skipped_ = 0;
-  FrameStatistics stats_;  // input rate, time per frame, skipped frames by reason
+  std::uint64_t frames_ = 0;
+  FrameStatistics stats_;     // input rate, time per frame, skipped frames by reason
+  FrameRejection rejection_;  // frames skipped, the last error
   StampOrderGuard order_;  // strays dropped, restarts let through
   ros::WallTimer diagnostics_timer_;  // updates the diagnostics when no frame comes
   unsigned char status_level_ = diagnostic_msgs::DiagnosticStatus::OK;

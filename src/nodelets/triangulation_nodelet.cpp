@@ -22,7 +22,6 @@
 #include <cmath>
 #include <cstdio>
 #include <deque>
-#include <map>
 #include <memory>
 #include <string>
 
@@ -30,10 +29,12 @@
 #include "mirror_mocap/Blobs.h"
 #include "mirror_mocap/Candidates.h"
 #include "mirror_mocap/MarkerArray.h"
+#include "mirror_mocap/core/depth_gate.h"
 #include "mirror_mocap/core/rig.h"
 #include "mirror_mocap/core/triangulation.h"
 #include "mirror_mocap/ros/conversions.h"
 #include "mirror_mocap/ros/package_paths.h"
+#include "mirror_mocap/ros/frame_rejection.h"
 #include "mirror_mocap/ros/frame_statistics.h"
 #include "mirror_mocap/ros/stamp_order.h"
 
@@ -72,25 +73,24 @@ class TriangulationNodelet : public nodelet::Nodelet {
   ros::WallTimer timer_;
   StartupFailure startup_failure_;
 
-  std::uint64_t good_frames_ = 0, bad_frames_ = 0;
+  std::uint64_t good_frames_ = 0;
   FrameStatistics stats_;  // input rate, time per frame, skipped frames by reason
+  FrameRejection rejection_{2.0};  // frames skipped, the last error; a reason logged every 2 s at most
   StampOrderGuard blobs_order_, head_pose_order_;  // strays dropped, restarts let through
   std::size_t last_candidates_ = 0, last_two_view_ = 0, last_three_view_ = 0;
   // Depth gate: the last head poses (camera <- head) by stamp, the markers waiting for theirs.
   std::deque<geometry_msgs::PoseStampedConstPtr> head_poses_;
   MarkerArrayConstPtr pending_markers_;
-  std::vector<Eigen::Vector3d> prior_points_, prior_velocities_;
+  core::DepthGateFeedback depth_gate_;
   std::uint64_t gated_frames_ = 0, priors_ = 0, priors_without_pose_ = 0;
   double last_bounded_fraction_ = 0.0;
   double last_gate_half_width_ = 0.0;
-  std::string last_error_;
   std::string rig_file_;
   std::string info_error_;                  // why there is no calibration to use (empty: none came yet)
   std::uint64_t malformed_infos_ = 0;       // camera_info messages skipped
   std::string last_info_problem_;           // why the last one was
   bool info_skipped_now_ = false;           // the latest camera_info was skipped
   std::vector<std::string> info_warnings_;  // the calibration in use vs the rig's
-  std::map<std::string, ros::WallTime> last_logged_;  // error -> when last logged
 };
 
 void TriangulationNodelet::onInit() {
@@ -218,12 +218,12 @@ void TriangulationNodelet::updateDepthPrior() {
   if (!pending_markers_ || !triangulator_) return;
   const MarkerArray& markers = *pending_markers_;
   Eigen::Isometry3d camera_from_markers = Eigen::Isometry3d::Identity();
-  Eigen::Isometry3d previous_camera_from_markers = Eigen::Isometry3d::Identity();
-  double dt = 0.0;  // to the previous head pose; 0: the prior does not move
+  core::DepthGateFeedback::PreviousPose previous_pose;
+  bool have_previous = false;
   if (markers.header.frame_id != camera_frame_) {
     // The head pose of the markers' own frame; none yet: wait for it, unless a later one came
-    // (the head was lost in that frame, and so is the prior). The pose before it, when recent,
-    // gives the head's motion.
+    // (the head was lost in that frame, and so is the prior). The pose before it gives the head's
+    // motion.
     const geometry_msgs::PoseStamped* match = nullptr;
     const geometry_msgs::PoseStamped* previous = nullptr;
     for (std::size_t i = 0; i < head_poses_.size(); ++i) {
@@ -242,16 +242,13 @@ void TriangulationNodelet::updateDepthPrior() {
     }
     camera_from_markers = conversions::fromPoseMsg(match->pose);
     if (previous) {
-      const double gap = (match->header.stamp - previous->header.stamp).toSec();
-      if (gap > 0.0 && gap <= options_.depth_gate_max_age) {
-        previous_camera_from_markers = conversions::fromPoseMsg(previous->pose);
-        dt = gap;
-      }
+      previous_pose.camera_from_head = conversions::fromPoseMsg(previous->pose);
+      previous_pose.seconds_before = (match->header.stamp - previous->header.stamp).toSec();
+      have_previous = true;
     }
   }
-  const std::size_t facial = core::depthPriorPoints(conversions::fromMsg(markers), camera_from_markers,
-                                                    previous_camera_from_markers, dt, &prior_points_, &prior_velocities_);
-  triangulator_->setDepthPrior(prior_points_, prior_velocities_, markers.header.stamp.toSec(), facial);
+  depth_gate_.feed(conversions::fromMsg(markers), camera_from_markers, markers.header.stamp.toSec(),
+                   have_previous ? &previous_pose : nullptr, *triangulator_);
   ++priors_;
   pending_markers_.reset();
 }
@@ -274,17 +271,9 @@ std::string TriangulationNodelet::checkBlobs(const Blobs& blobs) const {
 }
 
 void TriangulationNodelet::reject(const std::string& topic, const std::string& reason) {
-  ++bad_frames_;
-  stats_.skipped(topic, reason);
-  last_error_ = topic + ": " + reason;
-  // Throttled per reason, not per call site: a new kind of problem is logged at once.
-  const ros::WallTime now = ros::WallTime::now();
-  if (last_logged_.size() > 100) last_logged_.clear();
-  ros::WallTime& last = last_logged_[last_error_];
-  if (last.isZero() || (now - last).toSec() >= 2.0) {
-    last = now;
-    NODELET_ERROR("topic %s: %s; frame skipped", topic.c_str(), reason.c_str());
-  }
+  // The caller holds mutex_, so the diagnostics show the error at their next update.
+  const FrameRejection::Verdict verdict = rejection_.reject(stats_, topic, reason);
+  if (verdict.log) NODELET_ERROR("%s", verdict.message.c_str());
 }
 
 void TriangulationNodelet::onBlobs(const BlobsConstPtr& msg) {
@@ -321,7 +310,7 @@ void TriangulationNodelet::onBlobs(const BlobsConstPtr& msg) {
   candidates_pub_.publish(out);
   ++good_frames_;
   stats_.processed((ros::WallTime::now() - work_start).toSec());
-  last_error_.clear();
+  rejection_.clear();
   last_candidates_ = candidates.candidates.size();
   const core::TriangulationStats& stats = triangulator_->lastStats();
   last_two_view_ = static_cast<std::size_t>(stats.two_view);
@@ -333,8 +322,8 @@ void TriangulationNodelet::onBlobs(const BlobsConstPtr& msg) {
 
 void TriangulationNodelet::diagnose(diagnostic_updater::DiagnosticStatusWrapper& status) {
   boost::mutex::scoped_lock lock(mutex_);
-  if (!last_error_.empty()) {
-    status.summary(diagnostic_msgs::DiagnosticStatus::ERROR, last_error_);
+  if (!rejection_.lastError().empty()) {
+    status.summary(diagnostic_msgs::DiagnosticStatus::ERROR, rejection_.lastError());
   } else if (!triangulator_ && !info_error_.empty()) {
     status.summary(diagnostic_msgs::DiagnosticStatus::ERROR, info_error_);
   } else if (!triangulator_) {
@@ -351,7 +340,7 @@ void TriangulationNodelet::diagnose(diagnostic_updater::DiagnosticStatusWrapper&
   stats_.addStaleness(status);
   status.add("band_px", options_.band_px);
   status.add("good frames", good_frames_);
-  status.add("skipped frames", bad_frames_);
+  status.add("skipped frames", rejection_.rejected());
   status.add("candidates (last frame)", last_candidates_);
   status.add("2-view candidates (last frame)", last_two_view_);
   status.add("3-view candidates (last frame)", last_three_view_);

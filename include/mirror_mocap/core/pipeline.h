@@ -11,6 +11,7 @@
 #include <vector>
 
 #include "mirror_mocap/core/colour_classes.h"
+#include "mirror_mocap/core/depth_gate.h"
 #include "mirror_mocap/core/extraction.h"
 #include "mirror_mocap/core/head_pose.h"
 #include "mirror_mocap/core/marker_layout.h"
@@ -76,11 +77,7 @@ class Pipeline {
   std::unique_ptr<HeadPoseEstimator> head_pose_;
   std::unique_ptr<MarkerTracker> tracker_;
   PipelineFrame out_;
-  std::vector<Eigen::Vector3d> prior_points_;  // scratch: this frame's markers, camera frame (the depth gate's prior)
-  std::vector<Eigen::Vector3d> prior_velocities_;  // scratch: their velocities under the head's motion
-  // The last head pose found (camera <- head) and its stamp; NaN stamp: none.
-  Eigen::Isometry3d last_head_pose_ = Eigen::Isometry3d::Identity();
-  double last_head_stamp_ = std::numeric_limits<double>::quiet_NaN();
+  DepthGateFeedback depth_gate_;  // this frame's markers gate the next frame's triangulation
 };
 
 // Seconds of CPU time used by the calling thread (for per-stage figures that do not count the
