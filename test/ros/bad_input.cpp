@@ -37,6 +37,7 @@
 #include "mirror_mocap/core/marker_layout.h"
 #include "mirror_mocap/core/rig.h"
 #include "mirror_mocap/ros/conversions.h"
+#include "ros_test_helpers.h"
 
 using namespace mirror_mocap;
 
@@ -47,35 +48,8 @@ const std::string kRigFile = kConfig + "rig.yaml";
 const std::string kColoursFile = kConfig + "colours.yaml";
 const std::string kLayoutFile = kConfig + "simulated_layout.yaml";
 
-template <class M>
-struct Inbox {
-  boost::mutex mutex;
-  std::vector<boost::shared_ptr<const M>> messages;
-  ros::Subscriber sub;
-  Inbox(ros::NodeHandle& nh, const std::string& topic) {
-    sub = nh.subscribe<M>(topic, 1000, [this](const boost::shared_ptr<const M>& m) {
-      boost::mutex::scoped_lock lock(mutex);
-      messages.push_back(m);
-    });
-  }
-  std::vector<boost::shared_ptr<const M>> all() {
-    boost::mutex::scoped_lock lock(mutex);
-    return messages;
-  }
-  std::size_t size() {
-    boost::mutex::scoped_lock lock(mutex);
-    return messages.size();
-  }
-};
-
-bool waitFor(const std::function<bool()>& condition, double seconds) {
-  const ros::WallTime end = ros::WallTime::now() + ros::WallDuration(seconds);
-  while (ros::WallTime::now() < end) {
-    if (condition()) return true;
-    ros::WallDuration(0.01).sleep();
-  }
-  return condition();
-}
+using mirror_mocap_test::Inbox;
+using mirror_mocap_test::waitFor;
 
 std::string slurp(const std::string& path) {
   std::ifstream in(path);
@@ -432,13 +406,4 @@ TEST_F(BadInput, TrackingSkipsNonFiniteCandidatesAndResumes) {
 
 }  // namespace
 
-int main(int argc, char** argv) {
-  ::testing::InitGoogleTest(&argc, argv);
-  ros::init(argc, argv, "bad_input_test");
-  ros::AsyncSpinner spinner(2);
-  spinner.start();
-  const int result = RUN_ALL_TESTS();
-  spinner.stop();
-  ros::shutdown();
-  return result;
-}
+int main(int argc, char** argv) { return mirror_mocap_test::runTestsWithSpinner(argc, argv, "bad_input_test"); }

@@ -21,8 +21,11 @@
 
 #include "mirror_mocap/Blobs.h"
 #include "mirror_mocap/ExtractionConfig.h"
+#include "ros_test_helpers.h"
 
 namespace {
+
+using mirror_mocap_test::waitFor;
 
 constexpr int kWidth = 720, kHeight = 480;
 constexpr int kMarkers = 12;
@@ -40,15 +43,6 @@ class ExtractionNodeletTest : public ::testing::Test {
              diag_sub_.getNumPublishers() > 0;
     }, 20.0)) << "the nodelet did not come up";
     ros::WallDuration(0.5).sleep();
-  }
-
-  static bool waitFor(const std::function<bool()>& done, double seconds) {
-    const ros::WallTime end = ros::WallTime::now() + ros::WallDuration(seconds);
-    while (ros::WallTime::now() < end) {
-      if (done()) return true;
-      ros::WallDuration(0.01).sleep();
-    }
-    return done();
   }
 
   void onBlobs(const mirror_mocap::Blobs::ConstPtr& msg) {
@@ -309,13 +303,4 @@ TEST_F(ExtractionNodeletTest, DebugImageDrawsTheBlobs) {
 
 }  // namespace
 
-int main(int argc, char** argv) {
-  ::testing::InitGoogleTest(&argc, argv);
-  ros::init(argc, argv, "extraction_nodelet_test");
-  ros::AsyncSpinner spinner(2);
-  spinner.start();
-  const int result = RUN_ALL_TESTS();
-  spinner.stop();
-  ros::shutdown();
-  return result;
-}
+int main(int argc, char** argv) { return mirror_mocap_test::runTestsWithSpinner(argc, argv, "extraction_nodelet_test"); }

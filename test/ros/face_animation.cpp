@@ -18,22 +18,15 @@
 #include "mirror_mocap/core/marker_layout.h"
 #include "mirror_mocap/ros/conversions.h"
 #include "mirror_mocap/sim/ict_face.h"
+#include "ros_test_helpers.h"
 
 using namespace mirror_mocap;
 
 namespace {
 
-const std::string kLayout = MIRROR_MOCAP_SOURCE_DIR "/config/simulated_layout.yaml";
+using mirror_mocap_test::spinUntil;
 
-bool waitFor(const std::function<bool()>& done, double seconds = 10.0) {
-  const ros::WallTime end = ros::WallTime::now() + ros::WallDuration(seconds);
-  while (ros::ok() && ros::WallTime::now() < end) {
-    ros::spinOnce();
-    if (done()) return true;
-    ros::WallDuration(0.002).sleep();
-  }
-  return done();
-}
+const std::string kLayout = MIRROR_MOCAP_SOURCE_DIR "/config/simulated_layout.yaml";
 
 MarkerArray markersAt(const core::MarkerLayout& layout, const std::vector<Eigen::Vector3d>& positions, double stamp,
                       const std::string& frame_id) {
@@ -85,17 +78,17 @@ TEST(FaceAnimationNodelet, PublishesTheWeightsOfKnownMarkerMotion) {
     received[m->header.stamp.toSec()] = *m;
   });
   ros::Publisher pub = nh.advertise<MarkerArray>("markers", 20);
-  ASSERT_TRUE(waitFor([&] { return pub.getNumSubscribers() > 0 && sub.getNumPublishers() > 0; }));
+  ASSERT_TRUE(spinUntil([&] { return pub.getNumSubscribers() > 0 && sub.getNumPublishers() > 0; }, 10.0));
 
   pub.publish(markersAt(layout, model.predictMarkers(std::vector<double>(truth.size(), 0.0)), 10.0, "head"));
-  ASSERT_TRUE(waitFor([&] { return received.count(10.0) > 0; }));
+  ASSERT_TRUE(spinUntil([&] { return received.count(10.0) > 0; }, 10.0));
   std::vector<Eigen::Vector3d> moved = model.predictMarkers(truth);
   MarkerArray msg = markersAt(layout, moved, 10.1, "head");
   // A LOST marker's stale position must not count.
   msg.markers[5].status = Marker::LOST;
   msg.markers[5].position.x += 0.05;
   pub.publish(msg);
-  ASSERT_TRUE(waitFor([&] { return received.count(10.1) > 0; }));
+  ASSERT_TRUE(spinUntil([&] { return received.count(10.1) > 0; }, 10.0));
 
   const Blendshapes& rest = received[10.0];
   EXPECT_EQ(rest.header.frame_id, "head");
@@ -112,7 +105,7 @@ TEST(FaceAnimationNodelet, PublishesTheWeightsOfKnownMarkerMotion) {
 
   // Markers in another frame are not head-frame displacements: skipped.
   pub.publish(markersAt(layout, moved, 10.2, "camera_optical_frame"));
-  waitFor([&] { return received.count(10.2) > 0; }, 1.0);
+  spinUntil([&] { return received.count(10.2) > 0; }, 1.0);
   EXPECT_EQ(received.count(10.2), 0u);
 }
 
@@ -132,7 +125,7 @@ TEST(FaceAnimationNodelet, WithoutALayoutItReportsAnError) {
       });
   nodelet::Loader loader(false);
   ASSERT_TRUE(loader.load(name, "mirror_mocap/FaceAnimationNodelet", {}, {}));
-  ASSERT_TRUE(waitFor([&] { return got; }));
+  ASSERT_TRUE(spinUntil([&] { return got; }, 10.0));
   EXPECT_EQ(status.level, diagnostic_msgs::DiagnosticStatus::ERROR);
 }
 

@@ -15,8 +15,11 @@
 #include <string>
 
 #include "mirror_mocap/MarkerArray.h"
+#include "ros_test_helpers.h"
 
 namespace {
+
+using mirror_mocap_test::waitFor;
 
 struct Graph {
   std::mutex mutex;
@@ -58,15 +61,6 @@ struct Graph {
     return "(none)";
   }
 };
-
-bool waitFor(const std::function<bool()>& done, double seconds) {
-  const ros::WallTime end = ros::WallTime::now() + ros::WallDuration(seconds);
-  while (ros::ok() && ros::WallTime::now() < end) {
-    if (done()) return true;
-    ros::WallDuration(0.05).sleep();
-  }
-  return done();
-}
 
 // Healthy without a break for `steady` seconds (so that every respawned loader has formed its bond
 // with the manager before the next fault), within `seconds`.

@@ -22,11 +22,14 @@
 #include "mirror_mocap/core/marker_layout.h"
 #include "mirror_mocap/ros/conversions.h"
 #include "mirror_mocap/ros/stamp_order.h"
+#include "ros_test_helpers.h"
 
 using namespace mirror_mocap;
 using namespace head_pose_scene;
 
 namespace {
+
+using mirror_mocap_test::spinUntil;
 
 constexpr double kT0 = 100.0;  // stamp of frame 0
 
@@ -43,16 +46,6 @@ class HeadPoseNodeletTest : public ::testing::Test {
     layout_ = makeLayout();
     layout_path_ = ::testing::TempDir() + "head_pose_rostest_layout.yaml";
     core::saveLayout(layout_, layout_path_);
-  }
-
-  static bool waitFor(const std::function<bool()>& done, double seconds = 5.0) {
-    const ros::WallTime end = ros::WallTime::now() + ros::WallDuration(seconds);
-    while (ros::ok() && ros::WallTime::now() < end) {
-      ros::spinOnce();
-      if (done()) return true;
-      ros::WallDuration(0.001).sleep();
-    }
-    return done();
   }
 
   MarkerLayout layout_;
@@ -93,9 +86,9 @@ TEST_F(HeadPoseNodeletTest, PublishesPoseTfAndHeadFrameCandidatesAgainstTruth) {
   };
   tf2_ros::Buffer tf_buffer(ros::Duration(60.0));
   tf2_ros::TransformListener tf_listener(tf_buffer);
-  ASSERT_TRUE(waitFor([&] {
+  ASSERT_TRUE(spinUntil([&] {
     return pub.getNumSubscribers() > 0 && pose_sub.getNumPublishers() > 0 && head_sub.getNumPublishers() > 0;
-  }));
+  }, 5.0));
 
   std::mt19937 rng(21);
   std::map<double, Eigen::Isometry3d> truth;
@@ -112,11 +105,11 @@ TEST_F(HeadPoseNodeletTest, PublishesPoseTfAndHeadFrameCandidatesAgainstTruth) {
     pub.publish(msg);
     // candidates_head always comes; the pose (published first) gets a moment more.
     if (!expect_output) {  // dropped: nothing comes
-      EXPECT_FALSE(waitFor([&] { return heads.count(key) > 0 || poses.count(key) > 0; }, 0.5)) << "frame " << f;
+      EXPECT_FALSE(spinUntil([&] { return heads.count(key) > 0 || poses.count(key) > 0; }, 0.5)) << "frame " << f;
       return std::make_pair(key, s);
     }
-    EXPECT_TRUE(waitFor([&] { return heads.count(key) > 0; })) << "frame " << f;
-    waitFor([&] { return poses.count(key) > 0; }, heads.count(key) && heads[key].candidates.empty() ? 0.05 : 1.0);
+    EXPECT_TRUE(spinUntil([&] { return heads.count(key) > 0; }, 5.0)) << "frame " << f;
+    spinUntil([&] { return poses.count(key) > 0; }, heads.count(key) && heads[key].candidates.empty() ? 0.05 : 1.0);
     return std::make_pair(key, s);
   };
 
@@ -155,7 +148,7 @@ TEST_F(HeadPoseNodeletTest, PublishesPoseTfAndHeadFrameCandidatesAgainstTruth) {
   // tf2 carries the same pose at the same stamps.
   for (std::uint32_t f : {10u, 60u, 119u}) {
     const double key = ros::Time(kT0 + f / kFps).toSec();
-    ASSERT_TRUE(waitFor([&] { return tf_buffer.canTransform("camera_optical_frame", "head", ros::Time(key)); }))
+    ASSERT_TRUE(spinUntil([&] { return tf_buffer.canTransform("camera_optical_frame", "head", ros::Time(key)); }, 5.0))
         << "frame " << f;
     const auto ts = tf_buffer.lookupTransform("camera_optical_frame", "head", ros::Time(key));
     const Eigen::Isometry3d tf = conversions::fromTransformMsg(ts.transform);
@@ -166,7 +159,7 @@ TEST_F(HeadPoseNodeletTest, PublishesPoseTfAndHeadFrameCandidatesAgainstTruth) {
   // Diagnostics: measured, all 7 head markers valid, a sub-millimetre fit residual.
   {
     const int before = diag_count;
-    ASSERT_TRUE(waitFor([&] { return diag_count > before; }, 3.0));
+    ASSERT_TRUE(spinUntil([&] { return diag_count > before; }, 3.0));
     EXPECT_EQ(last_diag.level, diagnostic_msgs::DiagnosticStatus::OK) << last_diag.message;
     EXPECT_EQ(diagValue("status"), "measured");
     EXPECT_EQ(diagValue("valid head markers"), "7");
@@ -191,7 +184,7 @@ TEST_F(HeadPoseNodeletTest, PublishesPoseTfAndHeadFrameCandidatesAgainstTruth) {
   EXPECT_FALSE(tf_buffer.canTransform("camera_optical_frame", "head", ros::Time(kT0 + 130 / kFps)));
   {
     const int before = diag_count;
-    ASSERT_TRUE(waitFor([&] { return diag_count > before; }, 3.0));
+    ASSERT_TRUE(spinUntil([&] { return diag_count > before; }, 3.0));
     EXPECT_EQ(last_diag.level, diagnostic_msgs::DiagnosticStatus::ERROR) << last_diag.message;
     EXPECT_EQ(diagValue("status"), "lost");
     EXPECT_EQ(diagValue("valid head markers"), "0");
@@ -225,7 +218,7 @@ TEST_F(HeadPoseNodeletTest, PublishesPoseTfAndHeadFrameCandidatesAgainstTruth) {
     msg->header.stamp = ros::Time(kT0 + 10.0);
     msg->header.frame_id = "some_other_frame";
     pub.publish(msg);
-    EXPECT_FALSE(waitFor([&] { return heads.count(msg->header.stamp.toSec()) > 0; }, 0.5));
+    EXPECT_FALSE(spinUntil([&] { return heads.count(msg->header.stamp.toSec()) > 0; }, 0.5));
   }
   EXPECT_TRUE(loader.unload(name));
 }

@@ -1,7 +1,7 @@
 // Compares tracked MarkerArrays (head frame, mapped to the camera with the estimated head pose)
-// with ground-truth marker positions (camera frame), frame by frame, marker by marker: RMS error
-// of TRACKED and ESTIMATED markers, LOST count and identity swaps (a marker nearer another
-// marker's truth than its own for more than 3 frames in a row).
+// with ground-truth marker positions (camera frame), frame by frame, marker by marker, through
+// core::evaluation: RMS error of TRACKED and ESTIMATED markers, LOST count and identity swaps (a
+// marker nearer another marker's truth than its own for more than 3 frames in a row).
 #pragma once
 
 #include <gtest/gtest.h>
@@ -11,7 +11,6 @@
 #include <geometry_msgs/PoseStamped.h>
 #include <ros/ros.h>
 
-#include <cmath>
 #include <cstdio>
 #include <map>
 #include <mutex>
@@ -19,6 +18,9 @@
 #include <vector>
 
 #include "mirror_mocap/MarkerArray.h"
+#include "mirror_mocap/core/evaluation.h"
+#include "mirror_mocap/ros/conversions.h"
+#include "ros_test_helpers.h"
 
 namespace mirror_mocap_test {
 
@@ -32,67 +34,65 @@ class MarkerComparison {
                 const std::map<std::uint32_t, Eigen::Vector3d>& truth_by_id) {
     EXPECT_EQ(result.markers.size(), truth_by_id.size()) << "every marker every frame";
     if (result.markers.size() != truth_by_id.size()) return false;
-    ++frames_;
     for (const auto& m : result.markers) {
-      ++samples_;
-      if (m.status == mirror_mocap::Marker::LOST) {
-        ++lost_;
-        continue;
-      }
-      const auto t = truth_by_id.find(m.id);
-      EXPECT_NE(t, truth_by_id.end()) << "marker id " << m.id << " not in the truth";
-      if (t == truth_by_id.end()) return false;
-      const Eigen::Vector3d p = camera_from_head * toEigen(m.position);
-      const double err = (p - t->second).norm();
-      (m.status == mirror_mocap::Marker::TRACKED ? tracked_sq_ : estimated_sq_).push_back(err * err);
-      bool nearer_other = false;
-      for (const auto& o : truth_by_id) {
-        if (o.first != m.id && (p - o.second).norm() < err) {
-          nearer_other = true;
-          break;
-        }
-      }
-      int& run = nearer_run_[m.id];
-      run = nearer_other ? run + 1 : 0;
-      if (run == 4) ++swaps_;
+      EXPECT_TRUE(truth_by_id.count(m.id)) << "marker id " << m.id << " not in the truth";
+      if (!truth_by_id.count(m.id)) return false;
     }
+    // Frames are paired by their index. The truth has no head pose of its own here: its head frame
+    // is the estimated one, so that the head-frame swap test measures the camera frame's distances.
+    const double stamp = static_cast<double>(truth_.size());
+    mirror_mocap::core::evaluation::TruthFrame truth;
+    truth.markers.stamp = stamp;
+    truth.markers.frame = static_cast<std::uint32_t>(truth_.size());
+    for (const auto& t : truth_by_id) {
+      mirror_mocap::core::MarkerState m;
+      m.id = t.first;
+      m.position = t.second;
+      truth.markers.markers.push_back(m);
+    }
+    truth.camera_from_head = camera_from_head;
+    mirror_mocap::core::evaluation::ResultFrame out;
+    out.markers = mirror_mocap::conversions::fromMsg(result);
+    out.markers.stamp = stamp;
+    out.has_head_pose = true;
+    out.camera_from_head = camera_from_head;
+    truth_.push_back(std::move(truth));
+    result_.push_back(std::move(out));
+    evaluated_ = false;
     return true;
   }
 
-  std::size_t frames() const { return frames_; }
-  std::size_t samples() const { return samples_; }
-  std::size_t lost() const { return lost_; }
-  std::size_t tracked() const { return tracked_sq_.size(); }
-  std::size_t estimated() const { return estimated_sq_.size(); }
-  int swaps() const { return swaps_; }
-  double trackedRms() const { return rms(tracked_sq_); }
-  double estimatedRms() const { return rms(estimated_sq_); }
+  std::size_t frames() const { return report().matched_frames; }
+  std::size_t samples() const { return tracked() + estimated() + lost(); }
+  std::size_t lost() const { return report().lost_samples; }
+  std::size_t tracked() const { return report().tracked_camera.count; }
+  std::size_t estimated() const { return report().estimated_camera.count; }
+  int swaps() const { return static_cast<int>(report().identity_swaps); }
+  double trackedRms() const { return report().tracked_camera.rms; }
+  double estimatedRms() const { return report().estimated_camera.rms; }
 
   void print(const std::string& what) const {
-    std::printf("%s: %zu frames compared, %zu marker samples: %zu tracked (RMS %.3f mm), %zu estimated "
-                "(RMS %.3f mm), %zu lost, %d identity swaps\n",
-                what.c_str(), frames_, samples_, tracked(), 1e3 * trackedRms(), estimated(), 1e3 * estimatedRms(),
-                lost_, swaps_);
+    std::printf(
+        "%s: %zu frames compared, %zu marker samples: %zu tracked (RMS %.3f mm), %zu estimated "
+        "(RMS %.3f mm), %zu lost, %d identity swaps\n",
+        what.c_str(), frames(), samples(), tracked(), 1e3 * trackedRms(), estimated(), 1e3 * estimatedRms(), lost(), swaps());
   }
 
  private:
-  static double rms(const std::vector<double>& sq) {
-    double s = 0;
-    for (double v : sq) s += v;
-    return sq.empty() ? 0.0 : std::sqrt(s / sq.size());
+  const mirror_mocap::core::evaluation::Report& report() const {
+    if (!evaluated_) {
+      report_ =
+          truth_.empty() ? mirror_mocap::core::evaluation::Report{} : mirror_mocap::core::evaluation::evaluate(truth_, result_);
+      evaluated_ = true;
+    }
+    return report_;
   }
-  std::vector<double> tracked_sq_, estimated_sq_;
-  std::size_t frames_ = 0, samples_ = 0, lost_ = 0;
-  std::map<std::uint32_t, int> nearer_run_;
-  int swaps_ = 0;
-};
 
-inline Eigen::Isometry3d fromPoseMsg(const geometry_msgs::Pose& p) {
-  Eigen::Isometry3d pose = Eigen::Isometry3d::Identity();
-  pose.translate(toEigen(p.position));
-  pose.rotate(Eigen::Quaterniond(p.orientation.w, p.orientation.x, p.orientation.y, p.orientation.z));
-  return pose;
-}
+  std::vector<mirror_mocap::core::evaluation::TruthFrame> truth_;
+  std::vector<mirror_mocap::core::evaluation::ResultFrame> result_;
+  mutable mirror_mocap::core::evaluation::Report report_;
+  mutable bool evaluated_ = false;
+};
 
 // The graph's MarkerArrays ("markers") and head poses ("head_pose") by stamp, collected by a
 // spinner the test runs; a test's own subscribers lock `mutex` too.
@@ -103,29 +103,27 @@ struct GraphOutput {
 
   std::vector<ros::Subscriber> subscribe(ros::NodeHandle& nh) {
     std::vector<ros::Subscriber> subscribers;
-    subscribers.push_back(nh.subscribe<mirror_mocap::MarkerArray>(
-        "markers", 1000, [this](const mirror_mocap::MarkerArray::ConstPtr& m) {
+    subscribers.push_back(
+        nh.subscribe<mirror_mocap::MarkerArray>("markers", 1000, [this](const mirror_mocap::MarkerArray::ConstPtr& m) {
           std::lock_guard<std::mutex> lock(mutex);
           result[m->header.stamp] = m;
         }));
-    subscribers.push_back(nh.subscribe<geometry_msgs::PoseStamped>(
-        "head_pose", 1000, [this](const geometry_msgs::PoseStamped::ConstPtr& p) {
+    subscribers.push_back(
+        nh.subscribe<geometry_msgs::PoseStamped>("head_pose", 1000, [this](const geometry_msgs::PoseStamped::ConstPtr& p) {
           std::lock_guard<std::mutex> lock(mutex);
-          head_pose[p->header.stamp] = fromPoseMsg(p->pose);
+          head_pose[p->header.stamp] = mirror_mocap::conversions::fromPoseMsg(p->pose);
         }));
     return subscribers;
   }
 
   // Until `count` MarkerArrays arrived or `timeout` seconds of wall time passed.
   void waitForResults(std::size_t count, double timeout) {
-    const ros::WallTime deadline = ros::WallTime::now() + ros::WallDuration(timeout);
-    while (ros::ok() && ros::WallTime::now() < deadline) {
-      {
-        std::lock_guard<std::mutex> lock(mutex);
-        if (result.size() >= count) return;
-      }
-      ros::WallDuration(0.2).sleep();
-    }
+    waitFor(
+        [&] {
+          std::lock_guard<std::mutex> lock(mutex);
+          return result.size() >= count;
+        },
+        timeout, 0.2);
   }
 };
 

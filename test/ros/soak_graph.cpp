@@ -12,6 +12,7 @@
 #include <string>
 
 #include "../../src/tools/soak_graph.h"
+#include "ros_test_helpers.h"
 
 using namespace mirror_mocap;
 
@@ -42,13 +43,4 @@ TEST(Soak, ThirtySecondsAt30FpsDropNoFrameAndMemoryStaysFlat) {
   EXPECT_GT(r.tracked_fraction, 0.8);
 }
 
-int main(int argc, char** argv) {
-  ::testing::InitGoogleTest(&argc, argv);
-  ros::init(argc, argv, "soak_test");
-  ros::AsyncSpinner spinner(1);
-  spinner.start();
-  const int result = RUN_ALL_TESTS();
-  spinner.stop();
-  ros::shutdown();
-  return result;
-}
+int main(int argc, char** argv) { return mirror_mocap_test::runTestsWithSpinner(argc, argv, "soak_test", 1); }

@@ -23,22 +23,15 @@
 #include "mirror_mocap/core/rig.h"
 #include "mirror_mocap/ros/conversions.h"
 #include "mirror_mocap/ros/stamp_order.h"
+#include "ros_test_helpers.h"
 
 using namespace mirror_mocap;
 using namespace tracker_clip;
 
 namespace {
-constexpr double kT0 = 50.0;
 
-bool waitFor(const std::function<bool()>& done, double seconds = 5.0) {
-  const ros::WallTime end = ros::WallTime::now() + ros::WallDuration(seconds);
-  while (ros::ok() && ros::WallTime::now() < end) {
-    ros::spinOnce();
-    if (done()) return true;
-    ros::WallDuration(0.0005).sleep();
-  }
-  return done();
-}
+using mirror_mocap_test::spinUntil;
+constexpr double kT0 = 50.0;
 
 core::MarkerLayout headOnly(const core::MarkerLayout& layout) {
   core::MarkerLayout out;
@@ -83,7 +76,7 @@ TEST_F(TrackingNodeletTest, MarkersMatchTheTruthEveryFrame) {
           EXPECT_EQ(v.header.frame_id, v.ns == "trails" ? "camera_optical_frame" : "head") << v.ns;
         }
       });
-  ASSERT_TRUE(waitFor([&] { return pub.getNumSubscribers() > 0 && sub.getNumPublishers() > 0 && vis_sub.getNumPublishers() > 0; }));
+  ASSERT_TRUE(spinUntil([&] { return pub.getNumSubscribers() > 0 && sub.getNumPublishers() > 0 && vis_sub.getNumPublishers() > 0; }, 5.0));
 
   CandidateSynthesiser synth(rig_, CandidateOptions(), face_.layout().markers.size());
   const std::size_t n = face_.layout().markers.size();
@@ -104,7 +97,7 @@ TEST_F(TrackingNodeletTest, MarkersMatchTheTruthEveryFrame) {
     const double key = msg->header.stamp.toSec();
     markers.erase(key);
     pub.publish(msg);
-    if (!waitFor([&] { return markers.count(key) > 0; }, wait)) return nullptr;
+    if (!spinUntil([&] { return markers.count(key) > 0; }, wait)) return nullptr;
     return &markers[key];
   };
 
@@ -151,7 +144,7 @@ TEST_F(TrackingNodeletTest, MarkersMatchTheTruthEveryFrame) {
   EXPECT_LE(tracked_rms, 0.0005);
   EXPECT_LE(estimated_rms, 0.002);
   EXPECT_GT(estimated, 0u);
-  EXPECT_TRUE(waitFor([&] { return visualisations >= frames / 2; }));
+  EXPECT_TRUE(spinUntil([&] { return visualisations >= frames / 2; }, 5.0));
   EXPECT_TRUE(namespaces.count("tracked"));
   EXPECT_TRUE(namespaces.count("estimated"));
   EXPECT_TRUE(namespaces.count("trails"));
@@ -176,7 +169,7 @@ TEST_F(TrackingNodeletTest, MarkersMatchTheTruthEveryFrame) {
   wrong->header.stamp = ros::Time(kT0 + 1000.0);
   wrong->header.frame_id = "camera_optical_frame";
   pub.publish(wrong);
-  EXPECT_FALSE(waitFor([&] { return markers.count(kT0 + 1000.0) > 0; }, 0.5));
+  EXPECT_FALSE(spinUntil([&] { return markers.count(kT0 + 1000.0) > 0; }, 0.5));
   EXPECT_TRUE(loader.unload(name));
 }
 
@@ -198,7 +191,7 @@ TEST_F(TrackingNodeletTest, AutomaticInitialisationWritesALayoutAndTracks) {
   ros::Publisher pub = nh.advertise<Candidates>(ns + "/candidates_head", 50);
   ros::Subscriber sub = nh.subscribe<MarkerArray>(
       ns + "/markers", 50, [&](const MarkerArray::ConstPtr& m) { markers[m->header.stamp.toSec()] = *m; });
-  ASSERT_TRUE(waitFor([&] { return pub.getNumSubscribers() > 0; }));
+  ASSERT_TRUE(spinUntil([&] { return pub.getNumSubscribers() > 0; }, 5.0));
   SyntheticFace neutral(300, 3);
   neutral.setNeutral(true);
   CandidateSynthesiser synth(rig_, CandidateOptions(), neutral.layout().markers.size());
@@ -211,7 +204,7 @@ TEST_F(TrackingNodeletTest, AutomaticInitialisationWritesALayoutAndTracks) {
     ros::WallDuration(0.005).sleep();
     ros::spinOnce();
   }
-  ASSERT_TRUE(waitFor([&] { return markers.size() >= 5; }));
+  ASSERT_TRUE(spinUntil([&] { return markers.size() >= 5; }, 5.0));
   const core::MarkerLayout found = core::loadLayout(out_path);
   std::size_t facial = 0;
   for (const core::MarkerSpec& s : found.markers) facial += s.head_marker ? 0 : 1;

@@ -29,42 +29,15 @@
 #include "mirror_mocap/core/rig.h"
 #include "mirror_mocap/core/triangulation.h"
 #include "mirror_mocap/ros/conversions.h"
+#include "ros_test_helpers.h"
 
 using namespace mirror_mocap;
 
 namespace {
 const std::string kRigFile = std::string(MIRROR_MOCAP_SOURCE_DIR) + "/config/rig.yaml";
 
-// Collects messages of one type.
-template <class M>
-struct Inbox {
-  boost::mutex mutex;
-  std::vector<boost::shared_ptr<const M>> messages;
-  ros::Subscriber sub;
-  Inbox(ros::NodeHandle& nh, const std::string& topic) {
-    sub = nh.subscribe<M>(topic, 100, [this](const boost::shared_ptr<const M>& m) {
-      boost::mutex::scoped_lock lock(mutex);
-      messages.push_back(m);
-    });
-  }
-  std::size_t size() {
-    boost::mutex::scoped_lock lock(mutex);
-    return messages.size();
-  }
-  std::vector<boost::shared_ptr<const M>> all() {
-    boost::mutex::scoped_lock lock(mutex);
-    return messages;
-  }
-};
-
-bool waitFor(const std::function<bool()>& condition, double seconds) {
-  const ros::WallTime end = ros::WallTime::now() + ros::WallDuration(seconds);
-  while (ros::WallTime::now() < end) {
-    if (condition()) return true;
-    ros::WallDuration(0.01).sleep();
-  }
-  return condition();
-}
+using mirror_mocap_test::Inbox;
+using mirror_mocap_test::waitFor;
 
 Blobs toBlobsMsg(const core::BlobFrame& frame, double stamp) {
   Blobs msg;
@@ -445,13 +418,4 @@ TEST_F(TriangulationRos, InvalidParametersAreFatalAndNotSubscribed) {
   EXPECT_TRUE(names_key);
 }
 
-int main(int argc, char** argv) {
-  ::testing::InitGoogleTest(&argc, argv);
-  ros::init(argc, argv, "triangulation_test");
-  ros::AsyncSpinner spinner(2);
-  spinner.start();
-  const int result = RUN_ALL_TESTS();
-  spinner.stop();
-  ros::shutdown();
-  return result;
-}
+int main(int argc, char** argv) { return mirror_mocap_test::runTestsWithSpinner(argc, argv, "triangulation_test"); }
