@@ -17,11 +17,11 @@ void require(bool ok, const std::string& name, const std::string& what) {
 }
 
 constexpr double kNaN = std::numeric_limits<double>::quiet_NaN();
-constexpr double kInitialVelocitySigma = 0.05;   // m/s
-constexpr double kCoastVelocityDecay = 0.5;        // per frame without a measurement
-constexpr float kSimilarityRate = 0.02f;            // per tracked frame (a ~2 s memory)
-constexpr std::uint32_t kMinSimilaritySamples = 30;   // frames tracked together before it is trusted
-constexpr double kMaxGateScale = 2.0;               // widest gate (re-seeding), in search radii
+constexpr double kInitialVelocitySigma = 0.05;       // m/s
+constexpr double kCoastVelocityDecay = 0.5;          // per frame without a measurement
+constexpr float kSimilarityRate = 0.02f;             // per tracked frame (a ~2 s memory)
+constexpr std::uint32_t kMinSimilaritySamples = 30;  // frames tracked together before it is trusted
+constexpr double kMaxGateScale = 2.0;                // widest gate (re-seeding), in search radii
 // A step between stamps this many typical frame periods long is a gap (dropped frames).
 constexpr double kGapSteps = 2.5;
 // Across a gap the prediction extrapolates the velocity for this many frame periods at most:
@@ -119,8 +119,7 @@ double layoutGateScale(const MarkerLayout& layout, double reference_spacing) {
 }
 
 // ---- MarkerTracker ---------------------------------------------------------------------------
-MarkerTracker::MarkerTracker(const MarkerLayout& layout, const TrackerParams& params)
-    : layout_(layout), params_(params) {
+MarkerTracker::MarkerTracker(const MarkerLayout& layout, const TrackerParams& params) : layout_(layout), params_(params) {
   validateTrackerParams(params);
   if (layout.markers.empty()) throw std::invalid_argument("tracker: the marker layout has no markers");
   gate_scale_ = layoutGateScale(layout, params.reference_spacing);
@@ -218,19 +217,27 @@ void MarkerTracker::forEachBlobSlot(const Candidate& c, F&& f) const {
   }
 }
 
+void MarkerTracker::gatePairs(const CandidateFrame& frame, std::uint32_t i, const Eigen::Vector3d& p, bool free_only,
+                              std::vector<Pair>* pairs) const {
+  const double r2 = params_.search_radius * params_.search_radius;
+  forEachNear(p, params_.search_radius, colour_[i], [&](std::uint32_t c) {
+    if (free_only && candidate_used_[c]) return;
+    const double d2 = (frame.candidates[c].position - p).squaredNorm();
+    if (d2 <= r2) pairs->push_back({d2, i, c});
+  });
+}
+
 void MarkerTracker::associate(const CandidateFrame& frame) {
+  std::fill(assigned_.begin(), assigned_.end(), -1);
+  std::fill(valid_.begin(), valid_.end(), 0);
+  std::fill(jf_.begin(), jf_.end(), -1.0);
+  candidate_used_.assign(frame.candidates.size(), 0);
+  grid_.build(frame, 2.0 * params_.search_radius);
   // All (marker, candidate) pairs inside the gate, then greedy by distance: each marker and each
   // candidate is used at most once, and the closest pairs are settled first.
   pairs_.clear();
-  const double r2 = params_.search_radius * params_.search_radius;
   for (std::size_t i = 0; i < predicted_.size(); ++i) {
-    if (!reliable_[i]) continue;
-    const std::uint8_t colour = colour_[i];
-    const Eigen::Vector3d& p = predicted_[i];
-    forEachNear(p, params_.search_radius, colour, [&](std::uint32_t c) {
-      const double d2 = (frame.candidates[c].position - p).squaredNorm();
-      if (d2 <= r2) pairs_.push_back({d2, static_cast<std::uint32_t>(i), c});
-    });
+    if (reliable_[i]) gatePairs(frame, static_cast<std::uint32_t>(i), predicted_[i], false, &pairs_);
   }
   stats_.gate_pairs = static_cast<std::uint32_t>(pairs_.size());
   auto assign = [&](const Pair& pr) {
@@ -337,7 +344,8 @@ void MarkerTracker::resolveConflicts(const CandidateFrame& frame, std::uint32_t*
     }
   }
   // The shared motions' blobs are freed for the ordered pass.
-  for (const std::uint32_t i : order_) forEachBlobSlot(frame.candidates[assigned_[i]], [&](std::size_t b) { blob_owner_[b] = -1; });
+  for (const std::uint32_t i : order_)
+    forEachBlobSlot(frame.candidates[assigned_[i]], [&](std::size_t b) { blob_owner_[b] = -1; });
   std::sort(order_.begin(), order_.end(),
             [&](std::uint32_t a, std::uint32_t b) { return assigned_distance_[a] < assigned_distance_[b]; });
   for (const std::uint32_t i : order_) {
@@ -361,14 +369,17 @@ void MarkerTracker::claimBlobs(const Candidate& c, std::size_t i) {
   forEachBlobSlot(c, [&](std::size_t b) { blob_owner_[b] = static_cast<std::int32_t>(i); });
 }
 
-void MarkerTracker::accept(const CandidateFrame& frame, std::size_t i, std::uint32_t candidate, double distance,
-                           double jf) {
-  claimBlobs(frame.candidates[candidate], i);
+void MarkerTracker::take(std::size_t i, std::uint32_t candidate, double distance, double jf) {
   assigned_[i] = static_cast<int>(candidate);
   assigned_distance_[i] = distance;
   candidate_used_[candidate] = 1;
   valid_[i] = 1;
   jf_[i] = jf;
+}
+
+void MarkerTracker::accept(const CandidateFrame& frame, std::size_t i, std::uint32_t candidate, double distance, double jf) {
+  claimBlobs(frame.candidates[candidate], i);
+  take(i, candidate, distance, jf);
   accepted_now_[i] = 1;
 }
 
@@ -400,16 +411,10 @@ std::size_t MarkerTracker::propagate(const CandidateFrame& frame, bool all) {
   just_accepted_.clear();
   ++stats_.propagation_rounds;
   stats_.propagation_examined += static_cast<std::uint32_t>(examined_.size());
-  const double r2 = params_.search_radius * params_.search_radius;
   for (const std::uint32_t i : examined_) {
-    const Eigen::Vector3d& p = reprediction_[i];
     const std::uint8_t colour = colour_[i];
     retry_.clear();
-    forEachNear(p, params_.search_radius, colour, [&](std::uint32_t c) {
-      if (candidate_used_[c]) return;
-      const double d2 = (frame.candidates[c].position - p).squaredNorm();
-      if (d2 <= r2) retry_.push_back({d2, i, c});
-    });
+    gatePairs(frame, i, reprediction_[i], true, &retry_);
     std::sort(retry_.begin(), retry_.end(), [](const Pair& a, const Pair& b) { return a.distance < b.distance; });
     for (const Pair& pr : retry_) {
       const Candidate& cand = frame.candidates[pr.candidate];
@@ -555,24 +560,24 @@ void MarkerTracker::reacquire(const CandidateFrame& frame, bool gap) {
   if (stats_.seeded > 0) propagateAll(frame);
 }
 
-MarkerFrame MarkerTracker::process(const CandidateFrame& frame) {
-  if (frames_ > 0 && frame.stamp < last_stamp_) reset();
-  double dt = frames_ == 0 ? params_.nominal_dt : frame.stamp - last_stamp_;
+double MarkerTracker::advanceTime(double stamp, bool* gap) {
+  if (frames_ > 0 && stamp < last_stamp_) reset();
+  double dt = frames_ == 0 ? params_.nominal_dt : stamp - last_stamp_;
   // Dropped frames: a step well above the typical one. The typical step follows the stamps (a
   // camera slower than nominal_dt is not a gap every frame) but a single gap hardly moves it.
-  const bool gap = params_.rectification && frames_ > 0 && (dt > kGapSteps * frame_period_ || dt > params_.max_dt);
+  *gap = params_.rectification && frames_ > 0 && (dt > kGapSteps * frame_period_ || dt > params_.max_dt);
   if (frames_ > 0) frame_period_ += 0.1 * (std::min(dt, 4.0 * frame_period_) - frame_period_);
   if (dt > params_.max_dt) {
     for (std::size_t i = 0; i < tracks_.size(); ++i) tracks_[i].reset(tracks_[i].position());
     dt = params_.max_dt;
   }
-  last_stamp_ = frame.stamp;
+  last_stamp_ = stamp;
   ++frames_;
-  stats_ = TrackerStats();
+  return dt;
+}
 
-  const std::size_t n = tracks_.size();
-  const std::size_t m = frame.candidates.size();
-  for (std::size_t i = 0; i < n; ++i) {
+void MarkerTracker::predict(double dt, bool gap) {
+  for (std::size_t i = 0; i < tracks_.size(); ++i) {
     if (!params_.rectification) {
       tracks_[i].predict(std::max(0.0, dt));
       predicted_[i] = tracks_[i].position();
@@ -594,69 +599,53 @@ MarkerFrame MarkerTracker::process(const CandidateFrame& frame) {
     // others are re-acquired from this frame's tracked neighbours (reacquire()).
     reliable_[i] = is_head_[i] || (!gap && missing_for_[i] == 0) ? 1 : 0;
   }
-  std::fill(assigned_.begin(), assigned_.end(), -1);
-  std::fill(valid_.begin(), valid_.end(), 0);
-  std::fill(jf_.begin(), jf_.end(), -1.0);
-  candidate_used_.assign(m, 0);
-  grid_.build(frame, 2.0 * params_.search_radius);
-  associate(frame);
+}
 
-  MarkerFrame out;
-  out.stamp = frame.stamp;
-  out.frame = frame.frame;
-  out.markers.resize(n);
-
-  if (params_.rectification) {
-    // Tentative motions of this frame: the associated candidate, else the prediction.
-    for (std::size_t i = 0; i < n; ++i) {
-      motion_[i] = (assigned_[i] >= 0 ? frame.candidates[assigned_[i]].position : predicted_[i]) - neutral_[i];
-      usable_[i] = reliable_[i] && !is_head_[i] ? 1 : 0;
-    }
-    for (std::size_t i = 0; i < n; ++i) {
-      if (assigned_[i] < 0) continue;
-      double jf = -1.0;
-      valid_[i] = isValid(i, frame.candidates[assigned_[i]].position, &jf) ? 1 : 0;
-      jf_[i] = jf;
-      if (!valid_[i]) ++out.num_false_tracking;
-    }
-    // A falsely tracked marker gives its candidate back and tries the other free candidates in
-    // its gate, nearest first (the true one may lie just behind a ghost).
-    const double r2 = params_.search_radius * params_.search_radius;
-    for (std::size_t i = 0; i < n; ++i) {
-      if (assigned_[i] < 0 || valid_[i]) continue;
-      candidate_used_[assigned_[i]] = 0;
-      assigned_[i] = -1;
-      motion_[i] = predicted_[i] - neutral_[i];
-    }
-    for (std::size_t i = 0; i < n; ++i) {
-      if (assigned_[i] >= 0 || jf_[i] < 0.0) continue;
-      retry_.clear();
-      const std::uint8_t colour = colour_[i];
-      forEachNear(predicted_[i], params_.search_radius, colour, [&](std::uint32_t c) {
-        if (candidate_used_[c]) return;
-        const double d2 = (frame.candidates[c].position - predicted_[i]).squaredNorm();
-        if (d2 <= r2) retry_.push_back({d2, static_cast<std::uint32_t>(i), c});
-      });
-      std::sort(retry_.begin(), retry_.end(), [](const Pair& a, const Pair& b) { return a.distance < b.distance; });
-      for (const Pair& pr : retry_) {
-        double jf = -1.0;
-        if (!isValid(i, frame.candidates[pr.candidate].position, &jf)) continue;
-        assigned_[i] = static_cast<int>(pr.candidate);
-        assigned_distance_[i] = std::sqrt(pr.distance);
-        candidate_used_[pr.candidate] = 1;
-        valid_[i] = 1;
-        jf_[i] = jf;
-        break;
-      }
-    }
-    resolveConflicts(frame, &out.num_conflicts);
-    reacquire(frame, gap);
-  } else {
-    for (std::size_t i = 0; i < n; ++i) valid_[i] = assigned_[i] >= 0 ? 1 : 0;
+std::uint32_t MarkerTracker::judgeAssociations(const CandidateFrame& frame) {
+  const std::size_t n = tracks_.size();
+  // Tentative motions of this frame: the associated candidate, else the prediction.
+  for (std::size_t i = 0; i < n; ++i) {
+    motion_[i] = (assigned_[i] >= 0 ? frame.candidates[assigned_[i]].position : predicted_[i]) - neutral_[i];
+    usable_[i] = reliable_[i] && !is_head_[i] ? 1 : 0;
   }
+  std::uint32_t false_tracking = 0;
+  for (std::size_t i = 0; i < n; ++i) {
+    if (assigned_[i] < 0) continue;
+    double jf = -1.0;
+    valid_[i] = isValid(i, frame.candidates[assigned_[i]].position, &jf) ? 1 : 0;
+    jf_[i] = jf;
+    if (!valid_[i]) ++false_tracking;
+  }
+  return false_tracking;
+}
 
+void MarkerTracker::retryFalseTracks(const CandidateFrame& frame) {
+  // The true candidate may lie just behind a ghost: the others are tried nearest first.
+  const std::size_t n = tracks_.size();
+  for (std::size_t i = 0; i < n; ++i) {
+    if (assigned_[i] < 0 || valid_[i]) continue;
+    candidate_used_[assigned_[i]] = 0;
+    assigned_[i] = -1;
+    motion_[i] = predicted_[i] - neutral_[i];
+  }
+  for (std::size_t i = 0; i < n; ++i) {
+    if (assigned_[i] >= 0 || jf_[i] < 0.0) continue;
+    retry_.clear();
+    gatePairs(frame, static_cast<std::uint32_t>(i), predicted_[i], true, &retry_);
+    std::sort(retry_.begin(), retry_.end(), [](const Pair& a, const Pair& b) { return a.distance < b.distance; });
+    for (const Pair& pr : retry_) {
+      double jf = -1.0;
+      if (!isValid(i, frame.candidates[pr.candidate].position, &jf)) continue;
+      take(i, pr.candidate, std::sqrt(pr.distance), jf);
+      break;
+    }
+  }
+}
+
+void MarkerTracker::estimateMissing(const CandidateFrame& frame) {
   // Final motions: tracked markers measured; the others estimated from their neighbours, in
   // passes so that an estimate can lean on a neighbour estimated in the previous pass.
+  const std::size_t n = tracks_.size();
   std::vector<std::uint8_t>& known = usable_;
   std::vector<double>& support = estimate_support_;
   support.assign(n, 0.0);
@@ -665,60 +654,62 @@ MarkerFrame MarkerTracker::process(const CandidateFrame& frame) {
     if (valid_[i]) motion_[i] = frame.candidates[assigned_[i]].position - neutral_[i];
   }
   estimated_.assign(n, 0);
-  if (params_.rectification) {
-    updateSimilarity();
-    // Until nothing changes: a region seen in no view is filled from its border inwards.
-    bool relaxed = false;
-    for (std::size_t pass = 0; pass < 2 * n; ++pass) {
-      bool any = false, waiting = false;
-      next_known_ = known;
-      for (std::size_t i = 0; i < n; ++i) {
-        if (valid_[i] || estimated_[i] || is_head_[i]) continue;
-        Eigen::Vector3d v;
-        double s = 0.0;
-        // The similarity history speaks of tracked neighbours only: later passes use them all.
-        // reacquire() found each untracked marker's similar neighbours, and updateSimilarity()
-        // changed nothing of an untracked marker.
-        const std::uint32_t preferred = pass == 0 ? preferred_[i] : 0u;
-        if (pass > 0 && !relaxed) {
-          int sources = 0;
-          for (const Neighbour& nb : model_.neighbours(i)) sources += known[nb.index];
-          if (sources < 2) {
-            waiting = true;
-            continue;
-          }
+  if (!params_.rectification) return;
+  updateSimilarity();
+  // Until nothing changes: a region seen in no view is filled from its border inwards.
+  bool relaxed = false;
+  for (std::size_t pass = 0; pass < 2 * n; ++pass) {
+    bool any = false, waiting = false;
+    next_known_ = known;
+    for (std::size_t i = 0; i < n; ++i) {
+      if (valid_[i] || estimated_[i] || is_head_[i]) continue;
+      Eigen::Vector3d v;
+      double s = 0.0;
+      // The similarity history speaks of tracked neighbours only: later passes use them all.
+      // reacquire() found each untracked marker's similar neighbours, and updateSimilarity()
+      // changed nothing of an untracked marker.
+      const std::uint32_t preferred = pass == 0 ? preferred_[i] : 0u;
+      if (pass > 0 && !relaxed) {
+        int sources = 0;
+        for (const Neighbour& nb : model_.neighbours(i)) sources += known[nb.index];
+        if (sources < 2) {
+          waiting = true;
+          continue;
         }
-        if (!model_.estimate(i, params_.estimation, motion_, known, preferred, &v, &s)) continue;
-        motion_[i] = v;
-        support[i] = pass == 0 ? s : 0.5 * s;
-        estimated_[i] = 1;
-        next_known_[i] = 1;
-        any = true;
       }
-      if (any) ++stats_.estimation_passes;
-      known.swap(next_known_);
-      if (!any && (relaxed || !waiting)) break;
-      // Where nothing could be estimated from two known neighbours, one will do.
-      relaxed = !any;
+      if (!model_.estimate(i, params_.estimation, motion_, known, preferred, &v, &s)) continue;
+      motion_[i] = v;
+      support[i] = pass == 0 ? s : 0.5 * s;
+      estimated_[i] = 1;
+      next_known_[i] = 1;
+      any = true;
     }
-    // A marker filled in an early pass leant on the neighbours known then, on its region's border
-    // side; estimated again from all its known neighbours at once (eq. 9, similar ones first), it
-    // hears those filled after it too. Few rounds: converged, a hole that moves more than its
-    // border (the chin of an opening jaw) would be flattened to the border's motion.
-    const int refinements = stats_.estimation_passes > 0 ? params_.estimate_refinements : 0;
-    for (int round = 0; round < refinements; ++round) {
-      refined_motion_ = motion_;
-      for (std::size_t i = 0; i < n; ++i) {
-        if (!estimated_[i]) continue;
-        Eigen::Vector3d v;
-        if (model_.estimate(i, EstimationMethod::InverseDistance, refined_motion_, known, preferred_[i], &v, nullptr)) {
-          motion_[i] = v;
-        }
+    if (any) ++stats_.estimation_passes;
+    known.swap(next_known_);
+    if (!any && (relaxed || !waiting)) break;
+    // Where nothing could be estimated from two known neighbours, one will do.
+    relaxed = !any;
+  }
+  // A marker filled in an early pass leant on the neighbours known then, on its region's border
+  // side; estimated again from all its known neighbours at once (eq. 9, similar ones first), it
+  // hears those filled after it too. Few rounds: converged, a hole that moves more than its
+  // border (the chin of an opening jaw) would be flattened to the border's motion.
+  const int refinements = stats_.estimation_passes > 0 ? params_.estimate_refinements : 0;
+  for (int round = 0; round < refinements; ++round) {
+    refined_motion_ = motion_;
+    for (std::size_t i = 0; i < n; ++i) {
+      if (!estimated_[i]) continue;
+      Eigen::Vector3d v;
+      if (model_.estimate(i, EstimationMethod::InverseDistance, refined_motion_, known, preferred_[i], &v, nullptr)) {
+        motion_[i] = v;
       }
     }
   }
+}
 
-  for (std::size_t i = 0; i < n; ++i) {
+void MarkerTracker::writeMarkers(const CandidateFrame& frame, MarkerFrame& out) {
+  const std::vector<double>& support = estimate_support_;
+  for (std::size_t i = 0; i < tracks_.size(); ++i) {
     const std::size_t li = layout_index_[i];
     const MarkerSpec& spec = layout_.markers[li];
     MarkerState& s = out.markers[li];
@@ -733,8 +724,7 @@ MarkerFrame MarkerTracker::process(const CandidateFrame& frame) {
       s.status = MarkerStatus::Tracked;
       s.views = viewsOf(c);
       s.candidate = assigned_[i];
-      s.quality = jf_[i] < 0.0 ? 0.75f
-                               : static_cast<float>(1.0 - 0.5 * std::min(1.0, jf_[i] / params_.jf_threshold));
+      s.quality = jf_[i] < 0.0 ? 0.75f : static_cast<float>(1.0 - 0.5 * std::min(1.0, jf_[i] / params_.jf_threshold));
       tracks_[i].update(c.position);
       missing_for_[i] = 0;
       lost_for_[i] = 0;
@@ -780,6 +770,29 @@ MarkerFrame MarkerTracker::process(const CandidateFrame& frame) {
     ++lost_for_[i];
     ++out.num_lost;
   }
+}
+
+MarkerFrame MarkerTracker::process(const CandidateFrame& frame) {
+  bool gap = false;
+  const double dt = advanceTime(frame.stamp, &gap);
+  stats_ = TrackerStats();
+  predict(dt, gap);
+  associate(frame);
+
+  MarkerFrame out;
+  out.stamp = frame.stamp;
+  out.frame = frame.frame;
+  out.markers.resize(tracks_.size());
+  if (params_.rectification) {
+    out.num_false_tracking = judgeAssociations(frame);
+    retryFalseTracks(frame);
+    resolveConflicts(frame, &out.num_conflicts);
+    reacquire(frame, gap);
+  } else {
+    for (std::size_t i = 0; i < valid_.size(); ++i) valid_[i] = assigned_[i] >= 0 ? 1 : 0;
+  }
+  estimateMissing(frame);
+  writeMarkers(frame, out);
   return out;
 }
 

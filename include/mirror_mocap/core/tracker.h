@@ -107,7 +107,30 @@ class MarkerTracker {
   const TrackerStats& lastStats() const { return stats_; }
 
  private:
+  struct Pair { double distance; std::uint32_t marker; std::uint32_t candidate; };
+
+  // The phases of process(), in order.
+  // The step since the last frame (seconds, at most max_dt; a reset when time went back) and
+  // whether frames were dropped (*gap).
+  double advanceTime(double stamp, bool* gap);
+  // Every marker's prediction for this frame, and whether it may use its own gate (reliable_).
+  void predict(double dt, bool gap);
+  // Each reliable marker's nearest candidate in its gate (assigned_), one-to-one.
   void associate(const CandidateFrame& frame);
+  // Rectification: the JF judgement of each association (valid_); returns the false ones.
+  std::uint32_t judgeAssociations(const CandidateFrame& frame);
+  // A falsely tracked marker gives its candidate back and takes the nearest other free one in its
+  // gate that passes the judgement.
+  void retryFalseTracks(const CandidateFrame& frame);
+  // Rectification: the motions of the markers without a valid tracking, from their neighbours'.
+  void estimateMissing(const CandidateFrame& frame);
+  // The output, and the tracks updated with it.
+  void writeMarkers(const CandidateFrame& frame, MarkerFrame& out);
+
+  // The gate search: appends a pair (squared distance, i, candidate) for each candidate of marker
+  // i's colour within search_radius of p (with free_only, the unused ones only).
+  void gatePairs(const CandidateFrame& frame, std::uint32_t i, const Eigen::Vector3d& p, bool free_only,
+                 std::vector<Pair>* pairs) const;
   // Calls visit(candidate index) for each candidate of the colour within `radius` (at most two
   // gates) of p per axis, once each.
   template <typename Visit>
@@ -121,7 +144,9 @@ class MarkerTracker {
   // Calls f(slot) with the blob_owner_ slot of each view's blob of c.
   template <typename F>
   void forEachBlobSlot(const Candidate& c, F&& f) const;
-  // Marker i takes the candidate and its blobs.
+  // Marker i takes the candidate as a valid tracking with judgement jf.
+  void take(std::size_t i, std::uint32_t candidate, double distance, double jf);
+  // The same with the candidate's blobs, during re-acquisition.
   void accept(const CandidateFrame& frame, std::size_t i, std::uint32_t candidate, double distance, double jf);
   // Neighbours of i whose motion is usable this frame.
   std::size_t usableNeighbours(std::size_t i) const;
@@ -164,7 +189,6 @@ class MarkerTracker {
   std::vector<double> jf_layout_;           // jf_ in layout order, for lastJudgement()
   std::vector<std::uint8_t> candidate_used_;
   CandidateGrid grid_;  // this frame's candidates, cells twice the search radius
-  struct Pair { double distance; std::uint32_t marker; std::uint32_t candidate; };
   double gate_scale_ = 1.0;
   TrackerStats stats_;
   std::vector<Pair> pairs_;
