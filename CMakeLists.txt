@@ -43,6 +43,7 @@ find_package(yaml-cpp REQUIRED)
 
 # Sources are collected by folder, so that a new file needs no edit here.
 file(GLOB MIRROR_MOCAP_CORE_SOURCES CONFIGURE_DEPENDS src/core/*.cpp)
+file(GLOB MIRROR_MOCAP_OFFLINE_SOURCES CONFIGURE_DEPENDS src/offline/*.cpp)
 file(GLOB MIRROR_MOCAP_SIM_SOURCES CONFIGURE_DEPENDS src/sim/*.cpp)
 file(GLOB MIRROR_MOCAP_VIDEO_SOURCES CONFIGURE_DEPENDS src/video/*.cpp)
 file(GLOB MIRROR_MOCAP_UNIT_TEST_SOURCES CONFIGURE_DEPENDS test/unit/*.cpp)
@@ -70,7 +71,8 @@ if(NOT MIRROR_MOCAP_CORE_ONLY)
   list(REMOVE_ITEM CATKIN_WORKSPACES ${CATKIN_DEVEL_PREFIX})
   catkin_package(
     INCLUDE_DIRS include
-    LIBRARIES mirror_mocap_core mirror_mocap_sim mirror_mocap_video mirror_mocap_ros mirror_mocap_nodelets
+    LIBRARIES mirror_mocap_core mirror_mocap_offline mirror_mocap_sim mirror_mocap_video mirror_mocap_ros
+              mirror_mocap_nodelets
     CATKIN_DEPENDS roscpp nodelet std_msgs sensor_msgs geometry_msgs visualization_msgs
                    diagnostic_updater dynamic_reconfigure tf2 tf2_ros cv_bridge image_transport
                    rosbag message_runtime
@@ -107,12 +109,21 @@ foreach(item ${MIRROR_MOCAP_SHARE_ITEMS})
 endforeach()
 
 # ---- Layer 1: ROS-free core (Eigen, OpenCV, std) and simulator -------------------------------
+# The core is the run-time library: what the nodelets and the offline pipeline run (src/core).
 add_library(mirror_mocap_core SHARED ${MIRROR_MOCAP_CORE_SOURCES})
 target_include_directories(mirror_mocap_core PUBLIC include)
 target_include_directories(mirror_mocap_core SYSTEM PUBLIC ${EIGEN3_INCLUDE_DIR} ${OpenCV_INCLUDE_DIRS})
 target_link_libraries(mirror_mocap_core PUBLIC ${MIRROR_MOCAP_CORE_OPENCV_LIBS} yaml-cpp)
 target_compile_options(mirror_mocap_core PRIVATE ${MIRROR_MOCAP_WARNINGS})
 set_target_properties(mirror_mocap_core PROPERTIES POSITION_INDEPENDENT_CODE ON)
+
+# The offline library (src/offline; headers in include/mirror_mocap/core): C3D files, the
+# evaluation against ground truth with its PNG plots, mirror calibration. For the tools and the
+# tests; no nodelet loads it.
+add_library(mirror_mocap_offline SHARED ${MIRROR_MOCAP_OFFLINE_SOURCES})
+target_link_libraries(mirror_mocap_offline PUBLIC mirror_mocap_core)
+target_compile_options(mirror_mocap_offline PRIVATE ${MIRROR_MOCAP_WARNINGS})
+set_target_properties(mirror_mocap_offline PROPERTIES POSITION_INDEPENDENT_CODE ON)
 
 add_library(mirror_mocap_sim SHARED ${MIRROR_MOCAP_SIM_SOURCES})
 target_link_libraries(mirror_mocap_sim PUBLIC mirror_mocap_core)
@@ -152,7 +163,8 @@ endif()
 if(MIRROR_MOCAP_CORE_ONLY)
   find_package(GTest REQUIRED)
   add_executable(mirror_mocap_unit_tests ${MIRROR_MOCAP_UNIT_TEST_SOURCES})
-  target_link_libraries(mirror_mocap_unit_tests mirror_mocap_sim mirror_mocap_video GTest::gtest GTest::gtest_main)
+  target_link_libraries(mirror_mocap_unit_tests mirror_mocap_sim mirror_mocap_video mirror_mocap_offline GTest::gtest
+                        GTest::gtest_main)
   target_compile_options(mirror_mocap_unit_tests PRIVATE ${MIRROR_MOCAP_WARNINGS})
   target_compile_definitions(mirror_mocap_unit_tests PRIVATE ${MIRROR_MOCAP_TEST_DEFINITIONS})
   add_test(NAME mirror_mocap_unit_tests COMMAND mirror_mocap_unit_tests)
@@ -172,7 +184,7 @@ endif()
 
 # ---- Layer 3: nodelets (one file each) and their standalone nodes -----------------------------
 file(GLOB MIRROR_MOCAP_NODELET_SOURCES CONFIGURE_DEPENDS src/nodelets/*.cpp)
-set(MIRROR_MOCAP_LIBRARIES mirror_mocap_core mirror_mocap_sim mirror_mocap_video mirror_mocap_ros)
+set(MIRROR_MOCAP_LIBRARIES mirror_mocap_core mirror_mocap_offline mirror_mocap_sim mirror_mocap_video mirror_mocap_ros)
 if(MIRROR_MOCAP_NODELET_SOURCES)
   add_library(mirror_mocap_nodelets SHARED ${MIRROR_MOCAP_NODELET_SOURCES})
   target_link_libraries(mirror_mocap_nodelets mirror_mocap_ros ${catkin_LIBRARIES})
@@ -195,6 +207,7 @@ endforeach()
 find_package(Boost REQUIRED COMPONENTS program_options)
 file(GLOB MIRROR_MOCAP_TOOL_SOURCES CONFIGURE_DEPENDS src/tools/*.cpp)
 set(MIRROR_MOCAP_FOOTAGE_TOOLS process play_frames)  # the tools that read recorded footage
+set(MIRROR_MOCAP_OFFLINE_TOOLS process evaluate calibrate_mirrors)  # C3D, evaluation, mirror calibration
 foreach(tool_src ${MIRROR_MOCAP_TOOL_SOURCES})
   get_filename_component(tool_name ${tool_src} NAME_WE)
   add_executable(mirror_mocap_${tool_name} ${tool_src})
@@ -202,6 +215,9 @@ foreach(tool_src ${MIRROR_MOCAP_TOOL_SOURCES})
   target_link_libraries(mirror_mocap_${tool_name} mirror_mocap_ros ${catkin_LIBRARIES} Boost::program_options)
   if(tool_name IN_LIST MIRROR_MOCAP_FOOTAGE_TOOLS)
     target_link_libraries(mirror_mocap_${tool_name} mirror_mocap_video)
+  endif()
+  if(tool_name IN_LIST MIRROR_MOCAP_OFFLINE_TOOLS)
+    target_link_libraries(mirror_mocap_${tool_name} mirror_mocap_offline)
   endif()
   if(tool_name STREQUAL "convert_config")
     target_link_libraries(mirror_mocap_${tool_name} Boost::program_options)
@@ -233,7 +249,7 @@ install(CODE "
 if(CATKIN_ENABLE_TESTING)
   # Unit tests of the ROS-free layers: one gtest binary, no ROS master.
   catkin_add_gtest(mirror_mocap_unit_tests ${MIRROR_MOCAP_UNIT_TEST_SOURCES})
-  target_link_libraries(mirror_mocap_unit_tests mirror_mocap_sim mirror_mocap_video gtest_main)
+  target_link_libraries(mirror_mocap_unit_tests mirror_mocap_sim mirror_mocap_video mirror_mocap_offline gtest_main)
   target_compile_options(mirror_mocap_unit_tests PRIVATE ${MIRROR_MOCAP_WARNINGS})
   target_compile_definitions(mirror_mocap_unit_tests PRIVATE ${MIRROR_MOCAP_TEST_DEFINITIONS})
 
@@ -242,7 +258,7 @@ if(CATKIN_ENABLE_TESTING)
   if(MIRROR_MOCAP_ROS_UNIT_TEST_SOURCES)
     catkin_add_gtest(mirror_mocap_ros_unit_tests ${MIRROR_MOCAP_ROS_UNIT_TEST_SOURCES})
     # Boost.Program_options: the tests compile the process and evaluate tools' sources.
-    target_link_libraries(mirror_mocap_ros_unit_tests mirror_mocap_ros mirror_mocap_video ${catkin_LIBRARIES}
+    target_link_libraries(mirror_mocap_ros_unit_tests mirror_mocap_ros mirror_mocap_video mirror_mocap_offline ${catkin_LIBRARIES}
                           Boost::program_options gtest_main)
     add_dependencies(mirror_mocap_ros_unit_tests ${MIRROR_MOCAP_EXECUTABLES})  # some tests run the tools
     target_compile_options(mirror_mocap_ros_unit_tests PRIVATE ${MIRROR_MOCAP_WARNINGS})
@@ -293,7 +309,9 @@ if(CATKIN_ENABLE_TESTING)
       endif()
       add_executable(mirror_mocap_${test_name} EXCLUDE_FROM_ALL test/ros/${test_name}.cpp)
       target_include_directories(mirror_mocap_${test_name} SYSTEM PRIVATE ${GTEST_INCLUDE_DIRS})
-      target_link_libraries(mirror_mocap_${test_name} mirror_mocap_ros ${catkin_LIBRARIES} ${GTEST_LIBRARIES})
+      # The offline library: marker_comparison.h evaluates with core::evaluation.
+      target_link_libraries(mirror_mocap_${test_name} mirror_mocap_ros mirror_mocap_offline ${catkin_LIBRARIES}
+                            ${GTEST_LIBRARIES})
       target_compile_options(mirror_mocap_${test_name} PRIVATE ${MIRROR_MOCAP_WARNINGS})
       target_compile_definitions(mirror_mocap_${test_name} PRIVATE ${MIRROR_MOCAP_TEST_DEFINITIONS})
       add_dependencies(tests mirror_mocap_${test_name})

@@ -30,7 +30,7 @@ find_package(yaml-cpp REQUIRED)
 set(sanitizers -fsanitize=address,undefined -fno-sanitize-recover=all -fno-omit-frame-pointer)
 set(warnings -Wall -Wextra -Wpedantic -Werror)
 
-file(GLOB core_sources CONFIGURE_DEPENDS "${repo}/src/core/*.cpp")
+file(GLOB core_sources CONFIGURE_DEPENDS "${repo}/src/core/*.cpp" "${repo}/src/offline/*.cpp")
 file(GLOB sim_sources CONFIGURE_DEPENDS "${repo}/src/sim/*.cpp")
 add_library(fuzz_core STATIC ${core_sources} ${sim_sources})
 target_include_directories(fuzz_core PUBLIC "${repo}/include")

@@ -19,10 +19,8 @@
 #include <algorithm>
 #include <cmath>
 #include <cstdio>
-#include <fstream>
 #include <iostream>
 #include <limits>
-#include <sstream>
 #include <string>
 #include <vector>
 
@@ -142,26 +140,6 @@ bool parseMode(const std::string& mode, int argc, char** argv, Args& a) {
   return true;
 }
 
-std::vector<std::vector<double>> readNumbers(const std::string& path) {
-  std::ifstream in(path);
-  if (!in) throw std::runtime_error("cannot open '" + path + "'");
-  std::vector<std::vector<double>> rows;
-  std::string line;
-  while (std::getline(in, line)) {
-    const auto hash = line.find('#');
-    if (hash != std::string::npos) line.erase(hash);
-    for (char& c : line) {
-      if (c == ',') c = ' ';
-    }
-    std::istringstream ss(line);
-    std::vector<double> row;
-    double v;
-    while (ss >> v) row.push_back(v);
-    if (!row.empty()) rows.push_back(row);
-  }
-  return rows;
-}
-
 View mirrorView(const std::string& name) {
   if (name == "left") return View::LeftMirror;
   if (name == "right") return View::RightMirror;
@@ -231,7 +209,7 @@ int pairs(const Args& a) {
   const RigConfig rig = loadRig(a.rig);
   const View view = mirrorView(a.mirror);
   std::vector<Eigen::Vector2d> p, q;
-  for (const auto& row : readNumbers(a.pairs)) {
+  for (const auto& row : readNumberRows(a.pairs)) {
     if (row.size() != 4) throw std::runtime_error(a.pairs + ": every line needs 4 numbers x y x' y'");
     p.push_back(rig.camera.pixelToNormalised({row[0], row[1]}));
     q.push_back(rig.camera.pixelToNormalised({row[2], row[3]}));
@@ -248,7 +226,7 @@ int pairs(const Args& a) {
 
 int virtualPose(const Args& a) {
   if (a.files.empty()) throw UsageError("no corner files given");
-  const auto K_rows = readNumbers(a.camera);
+  const auto K_rows = readNumberRows(a.camera);
   if (K_rows.size() != 3 || K_rows[0].size() != 3 || K_rows[1].size() != 3 || K_rows[2].size() != 3) {
     throw std::runtime_error(a.camera + ": need a 3x3 matrix");
   }
@@ -260,7 +238,7 @@ int virtualPose(const Args& a) {
   const CameraModel camera(static_cast<int>(2 * K[2]) + 2, static_cast<int>(2 * K[5]) + 2, K, {0, 0, 0, 0, 0});
   const double scale = a.model_scale;
   std::vector<Eigen::Vector3d> model;
-  for (const auto& row : readNumbers(a.model)) {
+  for (const auto& row : readNumberRows(a.model)) {
     if (row.size() != 3) throw std::runtime_error(a.model + ": every line needs x y z");
     model.emplace_back(scale * row[0], scale * row[1], scale * row[2]);
   }
@@ -269,7 +247,7 @@ int virtualPose(const Args& a) {
   std::vector<std::vector<Eigen::Vector2d>> all_pixels;
   for (const std::string& path : a.files) {
     std::vector<Eigen::Vector2d> pixels;
-    for (const auto& row : readNumbers(path)) {
+    for (const auto& row : readNumberRows(path)) {
       if (row.size() != 2) throw std::runtime_error(path + ": every line needs x y");
       pixels.emplace_back(row[0], row[1]);
     }

@@ -1,17 +1,23 @@
 // The libraries' direct dependencies, read from the shared objects the tests run against: the core
 // and the simulator must not need OpenCV's videoio, which brings FFmpeg, GStreamer and their codec
 // libraries into every nodelet and benchmark (and libhwy, whose start-up code valgrind cannot run
-// on a CPU without RDTSCP). Only the footage library reads videos.
+// on a CPU without RDTSCP). Only the footage library reads videos. The offline code (C3D,
+// evaluation, mirror calibration) is a library of its own, which no library the nodelets load
+// needs.
 #include <dlfcn.h>
 #include <elf.h>
 #include <gtest/gtest.h>
 
 #include <cstring>
+#include <filesystem>
 #include <fstream>
 #include <iterator>
 #include <string>
 #include <vector>
 
+#include "mirror_mocap/core/c3d.h"
+#include "mirror_mocap/core/evaluation.h"
+#include "mirror_mocap/core/mirror_calibration.h"
 #include "mirror_mocap/core/rig.h"
 #include "mirror_mocap/sim/face_model.h"
 #include "mirror_mocap/video/frame_source.h"
@@ -83,6 +89,34 @@ TEST(Linkage, OnlyTheFootageLibraryNeedsOpenCvVideoio) {
 
   EXPECT_FALSE(needsVideoio(core_needed)) << core << " needs opencv_videoio";
   EXPECT_FALSE(needsVideoio(neededLibraries(sim))) << sim << " needs opencv_videoio";
+}
+
+bool needsOffline(const std::vector<std::string>& needed) {
+  for (const std::string& name : needed) {
+    if (name.find("mirror_mocap_offline") != std::string::npos) return true;
+  }
+  return false;
+}
+
+TEST(Linkage, NoLibraryOfTheNodeletsNeedsTheOfflineLibrary) {
+  const std::string offline[] = {
+      objectPath(reinterpret_cast<const void*>(&mirror_mocap::core::c3d::readFromBuffer)),
+      objectPath(reinterpret_cast<const void*>(&mirror_mocap::core::evaluation::evaluate)),
+      objectPath(reinterpret_cast<const void*>(&mirror_mocap::core::calibrateMirrorFromBoard))};
+  for (const std::string& path : offline) EXPECT_NE(path.find("libmirror_mocap_offline"), std::string::npos) << path;
+  const std::string core = objectPath(reinterpret_cast<const void*>(&mirror_mocap::core::loadRig));
+  const std::string sim = objectPath(reinterpret_cast<const void*>(&mirror_mocap::sim::loadObj));
+  EXPECT_FALSE(needsOffline(neededLibraries(core))) << core;
+  EXPECT_FALSE(needsOffline(neededLibraries(sim))) << sim;
+  // The ROS libraries lie beside the core in a catkin build (none in a core-only build).
+  const std::filesystem::path dir = std::filesystem::path(core).parent_path();
+  for (const char* name : {"libmirror_mocap_ros.so", "libmirror_mocap_nodelets.so"}) {
+    const std::filesystem::path path = dir / name;
+    if (!std::filesystem::exists(path)) continue;
+    const std::vector<std::string> needed = neededLibraries(path.string());
+    EXPECT_FALSE(needed.empty()) << path << ": no dependencies read";
+    EXPECT_FALSE(needsOffline(needed)) << path << " needs the offline library";
+  }
 }
 
 }  // namespace

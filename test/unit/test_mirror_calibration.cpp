@@ -9,7 +9,6 @@
 #include <cstdio>
 #include <fstream>
 #include <random>
-#include <sstream>
 
 #include "mirror_mocap/core/mirror_calibration.h"
 #include "mirror_mocap/core/rig.h"
@@ -20,23 +19,6 @@ namespace {
 const std::string kRig = std::string(MIRROR_MOCAP_SOURCE_DIR) + "/config/rig.yaml";
 const std::string kTakahashi = std::string(MIRROR_MOCAP_TEST_DATA_DIR) + "/mirror_calib_takahashi2012";
 constexpr double kDeg = M_PI / 180.0;
-
-std::vector<std::vector<double>> readNumbers(const std::string& path) {
-  std::ifstream in(path);
-  std::vector<std::vector<double>> rows;
-  std::string line;
-  while (std::getline(in, line)) {
-    for (char& c : line) {
-      if (c == ',') c = ' ';
-    }
-    std::istringstream ss(line);
-    std::vector<double> row;
-    double v;
-    while (ss >> v) row.push_back(v);
-    if (!row.empty()) rows.push_back(row);
-  }
-  return rows;
-}
 
 // A board pose facing halfway between the camera and the mirror's virtual camera.
 Eigen::Isometry3d boardPose(double yaw_deg, double pitch_deg, const Eigen::Vector3d& centre, int cols, int rows,
@@ -245,8 +227,21 @@ TEST(MirrorCalibration, PlaneFromPointPairsAndOneLength) {
 
 // Real photographs: a chessboard seen only through a mirror (Takahashi, Nobuhara, Matsuyama 2012).
 // The pose of the virtual (left-handed) board with the mirrored model fits each image.
+// calibrate_mirrors' reader of its text files: white space or commas between numbers, '#'
+// comments, blank lines skipped; a missing file is an error, not an empty table.
+TEST(MirrorCalibration, NumberRowsOfCalibrationFiles) {
+  const std::string path = ::testing::TempDir() + "/mirror_mocap_number_rows.txt";
+  std::ofstream(path) << "# x y x' y'\n1 2.5 -3 4e-3\n\n5,6, 7 ,8  # pixels\n   \n9\n";
+  const std::vector<std::vector<double>> rows = readNumberRows(path);
+  ASSERT_EQ(rows.size(), 3u);
+  EXPECT_EQ(rows[0], (std::vector<double>{1.0, 2.5, -3.0, 4e-3}));
+  EXPECT_EQ(rows[1], (std::vector<double>{5.0, 6.0, 7.0, 8.0}));
+  EXPECT_EQ(rows[2], (std::vector<double>{9.0}));
+  EXPECT_THROW(readNumberRows(path + ".missing"), std::runtime_error);
+}
+
 TEST(MirrorCalibration, RealMirroredBoardPosesTakahashi2012) {
-  const auto K_rows = readNumbers(kTakahashi + "/camera.txt");
+  const auto K_rows = readNumberRows(kTakahashi + "/camera.txt");
   ASSERT_EQ(K_rows.size(), 3u) << kTakahashi;
   std::array<double, 9> K{};
   for (int r = 0; r < 3; ++r) {
@@ -254,13 +249,13 @@ TEST(MirrorCalibration, RealMirroredBoardPosesTakahashi2012) {
   }
   const CameraModel camera(1600, 1200, K, {0, 0, 0, 0, 0});
   std::vector<Eigen::Vector3d> model;
-  for (const auto& row : readNumbers(kTakahashi + "/model.txt")) model.emplace_back(row[0] / 1e3, row[1] / 1e3, row[2] / 1e3);
+  for (const auto& row : readNumberRows(kTakahashi + "/model.txt")) model.emplace_back(row[0] / 1e3, row[1] / 1e3, row[2] / 1e3);
   ASSERT_EQ(model.size(), 70u);
   std::vector<BoardPose> poses;
   std::vector<std::vector<Eigen::Vector2d>> all_pixels;
   for (int n = 1; n <= 5; ++n) {
     std::vector<Eigen::Vector2d> pixels;
-    for (const auto& row : readNumbers(kTakahashi + "/input" + std::to_string(n) + ".txt")) pixels.emplace_back(row[0], row[1]);
+    for (const auto& row : readNumberRows(kTakahashi + "/input" + std::to_string(n) + ".txt")) pixels.emplace_back(row[0], row[1]);
     ASSERT_EQ(pixels.size(), 70u);
     const BoardPose pose = solveBoardPose(model, pixels, camera, true);
     std::printf("[mirror calibration] Takahashi 2012 input%d: virtual board (mirrored model) reprojection RMS %.3f px, "

@@ -117,5 +117,10 @@ MirrorsFromVirtualBoards recoverMirrorsFromVirtualBoards(const std::vector<Eigen
 // The angle between two plane normals, radians.
 double normalAngle(const Eigen::Vector3d& a, const Eigen::Vector3d& b);
 
+// The numbers of a calibration text file (calibrate_mirrors' point pairs, camera matrix, board
+// model and corners), a row per non-empty line, separated by white space or commas; '#' starts a
+// comment. Throws std::runtime_error when the file cannot be opened.
+std::vector<std::vector<double>> readNumberRows(const std::string& path);
+
 }  // namespace core
 }  // namespace mirror_mocap

@@ -8,8 +8,10 @@
 
 #include <algorithm>
 #include <cmath>
+#include <fstream>
 #include <functional>
 #include <limits>
+#include <sstream>
 #include <stdexcept>
 #include <string>
 
@@ -480,6 +482,26 @@ MirrorsFromVirtualBoards recoverMirrorsFromVirtualBoards(const std::vector<Eigen
 
 double normalAngle(const Eigen::Vector3d& a, const Eigen::Vector3d& b) {
   return std::atan2(a.normalized().cross(b.normalized()).norm(), a.normalized().dot(b.normalized()));
+}
+
+std::vector<std::vector<double>> readNumberRows(const std::string& path) {
+  std::ifstream in(path);
+  if (!in) throw std::runtime_error("cannot open '" + path + "'");
+  std::vector<std::vector<double>> rows;
+  std::string line;
+  while (std::getline(in, line)) {
+    const auto hash = line.find('#');
+    if (hash != std::string::npos) line.erase(hash);
+    for (char& c : line) {
+      if (c == ',') c = ' ';
+    }
+    std::istringstream ss(line);
+    std::vector<double> row;
+    double v;
+    while (ss >> v) row.push_back(v);
+    if (!row.empty()) rows.push_back(row);
+  }
+  return rows;
 }
 
 }  // namespace core

@@ -123,8 +123,8 @@ class Reader {
   const std::uint8_t* at(std::size_t offset, std::size_t length, const char* what) const {
     if (offset > bytes_.size() || length > bytes_.size() - offset) {
       std::ostringstream msg;
-      msg << "C3D file '" << name_ << "' is truncated: " << what << " needs bytes " << offset << ".."
-          << offset + length << " but the file has " << bytes_.size();
+      msg << "C3D file '" << name_ << "' is truncated: " << what << " needs bytes " << offset << ".." << offset + length
+          << " but the file has " << bytes_.size();
       throw Error(msg.str());
     }
     return bytes_.data() + offset;
@@ -194,8 +194,8 @@ std::vector<std::string> Parameter::strings() const {
   const std::size_t len = static_cast<std::size_t>(dimensions[0]);
   const std::size_t count = len == 0 ? 0 : bytes.size() / len;
   for (std::size_t k = 0; k < count; ++k)
-    out.push_back(rtrim(std::string(bytes.begin() + static_cast<long>(k * len),
-                                    bytes.begin() + static_cast<long>((k + 1) * len))));
+    out.push_back(
+        rtrim(std::string(bytes.begin() + static_cast<long>(k * len), bytes.begin() + static_cast<long>((k + 1) * len))));
   return out;
 }
 
@@ -210,14 +210,12 @@ double Parameter::number(std::size_t index) const {
     case DataType::Byte:
       if (index < bytes.size()) return bytes[index];
       break;
-    case DataType::Char:
-      throw Error("C3D parameter " + group + ":" + name + " is text, not a number");
+    case DataType::Char: throw Error("C3D parameter " + group + ":" + name + " is text, not a number");
   }
   throw Error("C3D parameter " + group + ":" + name + " has no element " + std::to_string(index));
 }
 
-Parameter Parameter::makeInt(const std::string& group, const std::string& name, std::vector<std::int16_t> values,
-                             bool scalar) {
+Parameter Parameter::makeInt(const std::string& group, const std::string& name, std::vector<std::int16_t> values, bool scalar) {
   Parameter p;
   p.group = group;
   p.name = name;
@@ -227,8 +225,7 @@ Parameter Parameter::makeInt(const std::string& group, const std::string& name, 
   return p;
 }
 
-Parameter Parameter::makeFloat(const std::string& group, const std::string& name, std::vector<float> values,
-                               bool scalar) {
+Parameter Parameter::makeFloat(const std::string& group, const std::string& name, std::vector<float> values, bool scalar) {
   Parameter p;
   p.group = group;
   p.name = name;
@@ -248,8 +245,8 @@ Parameter Parameter::makeString(const std::string& group, const std::string& nam
   return p;
 }
 
-Parameter Parameter::makeStrings(const std::string& group, const std::string& name,
-                                 const std::vector<std::string>& values, int min_length) {
+Parameter Parameter::makeStrings(const std::string& group, const std::string& name, const std::vector<std::string>& values,
+                                 int min_length) {
   Parameter p;
   p.group = group;
   p.name = name;
@@ -286,39 +283,114 @@ File read(const std::string& path) {
   return readFromBuffer(bytes, path);
 }
 
-File readFromBuffer(const std::vector<std::uint8_t>& bytes, const std::string& source_name) {
-  Reader rd(bytes, source_name);
-  const std::uint8_t* header = rd.at(0, kBlock, "the header block");
-  if (header[1] != kHeaderMagic) {
+namespace {
+
+// The header block's 16-bit words and floats, numbered from 1 as in the spec.
+struct HeaderWords {
+  const Codec& codec;
+  const std::uint8_t* header;
+  std::uint16_t word(int k) const { return codec.u16(header + 2 * (k - 1)); }
+  float real(int k) const { return codec.f32(header + 2 * (k - 1)); }
+};
+
+// Where the sections lie, from the header block and the parameter section's own header.
+struct Sections {
+  const std::uint8_t* header = nullptr;
+  std::size_t param_offset = 0;       // bytes
+  std::size_t param_end = 0;          // bytes, within the file
+  std::size_t header_data_start = 0;  // header word 9: the data section's block (0: POINT:DATA_START)
+};
+
+// The header block and the processor type (f.processor).
+Sections readSections(const Reader& rd, File& f) {
+  Sections s;
+  s.header = rd.at(0, kBlock, "the header block");
+  if (s.header[1] != kHeaderMagic) {
     std::ostringstream msg;
-    msg << "not a C3D file (byte 2 is " << int(header[1]) << ", expected 80)";
+    msg << "not a C3D file (byte 2 is " << int(s.header[1]) << ", expected 80)";
     rd.fail(msg.str());
   }
-  const std::size_t param_block = header[0];
+  const std::size_t param_block = s.header[0];
   if (param_block < 2) rd.fail("parameter section block number " + std::to_string(param_block) + " < 2");
-  const std::size_t param_offset = (param_block - 1) * kBlock;
-  const std::uint8_t* param_header = rd.at(param_offset, 4, "the parameter section header");
+  s.param_offset = (param_block - 1) * kBlock;
+  const std::uint8_t* param_header = rd.at(s.param_offset, 4, "the parameter section header");
   const int processor_byte = param_header[3];
   if (processor_byte < 84 || processor_byte > 86)
     rd.fail("unknown processor type " + std::to_string(processor_byte) + " (expected 84 Intel, 85 DEC, 86 MIPS)");
-
-  File f;
   f.processor = static_cast<Processor>(processor_byte);
-  const Codec codec(f.processor);
-  auto word = [&](int k) { return codec.u16(header + 2 * (k - 1)); };  // 1-based word numbers as in the spec
-  auto headerFloat = [&](int k) { return codec.f32(header + 2 * (k - 1)); };
 
   // Parameter section: blocks as counted in its header; some writers leave the count 0, so
   // fall back to the data start block.
   std::size_t param_blocks = param_header[2];
-  const std::size_t header_data_start = word(9);
-  if (param_blocks == 0 && header_data_start > param_block) param_blocks = header_data_start - param_block;
-  const std::size_t param_end = std::min(rd.size(), param_offset + param_blocks * kBlock);
+  s.header_data_start = HeaderWords{Codec(f.processor), s.header}.word(9);
+  if (param_blocks == 0 && s.header_data_start > param_block) param_blocks = s.header_data_start - param_block;
+  s.param_end = std::min(rd.size(), s.param_offset + param_blocks * kBlock);
+  return s;
+}
 
+// A group record's description, at q (after the name and the offset to the next record).
+Group readGroup(const Reader& rd, std::size_t q, int id, const std::string& name, bool locked) {
+  Group g;
+  g.id = id;
+  g.name = name;
+  g.locked = locked;
+  const std::size_t dlen = *rd.at(q, 1, "a group description length");
+  const std::uint8_t* d = rd.at(q + 1, dlen, "a group description");
+  g.description.assign(d, d + dlen);
+  return g;
+}
+
+// A parameter record's type, dimensions, data and description, at q.
+Parameter readParameter(const Reader& rd, const Codec& codec, std::size_t q, const std::string& name, bool locked) {
+  Parameter p;
+  p.name = name;
+  p.locked = locked;
+  const std::uint8_t* td = rd.at(q, 2, "a parameter type");
+  const int type = static_cast<std::int8_t>(td[0]);
+  if (type != -1 && type != 1 && type != 2 && type != 4)
+    rd.fail("parameter " + name + " has unknown data type " + std::to_string(type));
+  p.type = static_cast<DataType>(type);
+  const std::size_t ndims = td[1];
+  const std::uint8_t* dims = rd.at(q + 2, ndims, "parameter dimensions");
+  for (std::size_t k = 0; k < ndims; ++k) p.dimensions.push_back(dims[k]);
+  q += 2 + ndims;
+  const std::size_t elem = static_cast<std::size_t>(std::abs(type));
+  // The product of up to 255 one-byte dimensions overflows size_t (and count * elem with
+  // it), so bound it by the bytes left in the file while multiplying.
+  std::size_t count = 1;
+  for (int d : p.dimensions) {
+    if (d == 0) {
+      count = 0;
+      break;
+    }
+    count *= static_cast<std::size_t>(d);
+    if (count > rd.size() / elem) rd.fail("parameter " + name + " declares more data than the file holds");
+  }
+  const std::uint8_t* data = rd.at(q, count * elem, ("the data of parameter " + name).c_str());
+  switch (p.type) {
+    case DataType::Int16:
+      for (std::size_t k = 0; k < count; ++k) p.ints.push_back(codec.i16(data + 2 * k));
+      break;
+    case DataType::Float:
+      for (std::size_t k = 0; k < count; ++k) p.floats.push_back(codec.f32(data + 4 * k));
+      break;
+    case DataType::Byte:
+    case DataType::Char: p.bytes.assign(data, data + count); break;
+  }
+  q += count * elem;
+  const std::size_t dlen = *rd.at(q, 1, "a parameter description length");
+  const std::uint8_t* d = rd.at(q + 1, dlen, "a parameter description");
+  p.description.assign(d, d + dlen);
+  return p;
+}
+
+// The parameter section's groups and parameters (f.groups, f.parameters with their group names).
+void readParameters(const Reader& rd, const std::vector<std::uint8_t>& bytes, const Codec& codec, const Sections& sections,
+                    File& f) {
   std::map<int, std::string> group_names;
   std::vector<std::pair<int, Parameter>> params;  // group id, parameter
-  std::size_t pos = param_offset + 4;
-  while (pos + 2 <= param_end) {
+  std::size_t pos = sections.param_offset + 4;
+  while (pos + 2 <= sections.param_end) {
     const std::int8_t name_len = static_cast<std::int8_t>(bytes[pos]);
     const std::int8_t group_id = static_cast<std::int8_t>(bytes[pos + 1]);
     if (name_len == 0) break;
@@ -327,60 +399,11 @@ File readFromBuffer(const std::vector<std::uint8_t>& bytes, const std::string& s
     const std::string name(name_bytes, name_bytes + len);
     const std::size_t off_pos = pos + 2 + len;
     const std::size_t next_offset = codec.u16(bytes.data() + off_pos);
-    std::size_t q = off_pos + 2;
     if (group_id < 0) {
-      Group g;
-      g.id = -group_id;
-      g.name = name;
-      g.locked = name_len < 0;
-      const std::size_t dlen = *rd.at(q, 1, "a group description length");
-      const std::uint8_t* d = rd.at(q + 1, dlen, "a group description");
-      g.description.assign(d, d + dlen);
-      group_names[g.id] = g.name;
-      f.groups.push_back(g);
+      f.groups.push_back(readGroup(rd, off_pos + 2, -group_id, name, name_len < 0));
+      group_names[f.groups.back().id] = name;
     } else if (group_id > 0) {
-      Parameter p;
-      p.name = name;
-      p.locked = name_len < 0;
-      const std::uint8_t* td = rd.at(q, 2, "a parameter type");
-      const int type = static_cast<std::int8_t>(td[0]);
-      if (type != -1 && type != 1 && type != 2 && type != 4)
-        rd.fail("parameter " + name + " has unknown data type " + std::to_string(type));
-      p.type = static_cast<DataType>(type);
-      const std::size_t ndims = td[1];
-      const std::uint8_t* dims = rd.at(q + 2, ndims, "parameter dimensions");
-      for (std::size_t k = 0; k < ndims; ++k) p.dimensions.push_back(dims[k]);
-      q += 2 + ndims;
-      const std::size_t elem = static_cast<std::size_t>(std::abs(type));
-      // The product of up to 255 one-byte dimensions overflows size_t (and count * elem with
-      // it), so bound it by the bytes left in the file while multiplying.
-      std::size_t count = 1;
-      for (int d : p.dimensions) {
-        if (d == 0) {
-          count = 0;
-          break;
-        }
-        count *= static_cast<std::size_t>(d);
-        if (count > rd.size() / elem) rd.fail("parameter " + name + " declares more data than the file holds");
-      }
-      const std::uint8_t* data = rd.at(q, count * elem, ("the data of parameter " + name).c_str());
-      switch (p.type) {
-        case DataType::Int16:
-          for (std::size_t k = 0; k < count; ++k) p.ints.push_back(codec.i16(data + 2 * k));
-          break;
-        case DataType::Float:
-          for (std::size_t k = 0; k < count; ++k) p.floats.push_back(codec.f32(data + 4 * k));
-          break;
-        case DataType::Byte:
-        case DataType::Char:
-          p.bytes.assign(data, data + count);
-          break;
-      }
-      q += count * elem;
-      const std::size_t dlen = *rd.at(q, 1, "a parameter description length");
-      const std::uint8_t* d = rd.at(q + 1, dlen, "a parameter description");
-      p.description.assign(d, d + dlen);
-      params.emplace_back(group_id, std::move(p));
+      params.emplace_back(group_id, readParameter(rd, codec, off_pos + 2, name, name_len < 0));
     }
     if (next_offset == 0) break;
     pos = off_pos + next_offset;
@@ -390,74 +413,90 @@ File readFromBuffer(const std::vector<std::uint8_t>& bytes, const std::string& s
     gp.second.group = it != group_names.end() ? it->second : "GROUP" + std::to_string(gp.first);
     f.parameters.push_back(std::move(gp.second));
   }
+}
 
-  // ---- interpret POINT / ANALOG / TRIAL, header as fallback
-  auto number = [&](const char* g, const char* n, double fallback) {
-    const Parameter* p = f.findParameter(g, n);
-    return (p && p->type != DataType::Char && p->elementCount() > 0) ? p->number() : fallback;
-  };
+// A numeric parameter's first element, or `fallback` when there is none.
+double parameterNumber(const File& f, const char* group, const char* name, double fallback) {
+  const Parameter* p = f.findParameter(group, name);
+  return (p && p->type != DataType::Char && p->elementCount() > 0) ? p->number() : fallback;
+}
+
+// POINT: scale, rate, units and the data section's block, the header as fallback. Returns the
+// number of points.
+int interpretPoints(const Reader& rd, const HeaderWords& h, const Sections& sections, File& f, std::size_t* data_start) {
   const Parameter* used = f.findParameter("POINT", "USED");
   // USED is a signed word in the spec but counts above 32767 are written unsigned.
-  const int num_points = used && used->type == DataType::Int16 && !used->ints.empty()
-                             ? static_cast<std::uint16_t>(used->ints[0])
-                             : word(2);
-  f.point_scale = static_cast<float>(number("POINT", "SCALE", headerFloat(7)));
+  const int num_points =
+      used && used->type == DataType::Int16 && !used->ints.empty() ? static_cast<std::uint16_t>(used->ints[0]) : h.word(2);
+  f.point_scale = static_cast<float>(parameterNumber(f, "POINT", "SCALE", h.real(7)));
   if (f.point_scale == 0.0f) rd.fail("POINT:SCALE is 0");
-  f.point_rate = headerFloat(11);
-  if (!(f.point_rate > 0.0)) f.point_rate = number("POINT", "RATE", 0.0);
-  f.max_interpolation_gap = word(6);
+  f.point_rate = h.real(11);
+  if (!(f.point_rate > 0.0)) f.point_rate = parameterNumber(f, "POINT", "RATE", 0.0);
+  f.max_interpolation_gap = h.word(6);
   if (const Parameter* u = f.findParameter("POINT", "UNITS"); u && u->type == DataType::Char) {
     const auto s = u->strings();
     if (!s.empty()) f.point_units = s[0];
   }
-  std::size_t data_start = header_data_start;
-  if (data_start == 0) data_start = static_cast<std::size_t>(number("POINT", "DATA_START", 0));
-  if (data_start < 2) rd.fail("data start block " + std::to_string(data_start) + " < 2");
+  *data_start = sections.header_data_start;
+  if (*data_start == 0) *data_start = static_cast<std::size_t>(parameterNumber(f, "POINT", "DATA_START", 0));
+  if (*data_start < 2) rd.fail("data start block " + std::to_string(*data_start) + " < 2");
+  return num_points;
+}
 
-  long first = word(4);
-  long last = word(5);
+// The frame range (f.first_frame, *first, *last): the header's, or TRIAL's 32-bit frame numbers
+// of a long trial. Returns the number of frames.
+long interpretFrames(const Reader& rd, const HeaderWords& h, File& f, long* first_out, long* last_out) {
+  long first = h.word(4);
+  long last = h.word(5);
   // Long trials: TRIAL:ACTUAL_START_FIELD / END_FIELD hold 32-bit frame numbers as two words.
   const Parameter* ts = f.findParameter("TRIAL", "ACTUAL_START_FIELD");
   const Parameter* te = f.findParameter("TRIAL", "ACTUAL_END_FIELD");
-  if (ts && te && ts->type == DataType::Int16 && te->type == DataType::Int16 && ts->ints.size() >= 2 &&
-      te->ints.size() >= 2) {
+  if (ts && te && ts->type == DataType::Int16 && te->type == DataType::Int16 && ts->ints.size() >= 2 && te->ints.size() >= 2) {
     first = static_cast<std::uint16_t>(ts->ints[0]) | (static_cast<long>(static_cast<std::uint16_t>(ts->ints[1])) << 16);
     last = static_cast<std::uint16_t>(te->ints[0]) | (static_cast<long>(static_cast<std::uint16_t>(te->ints[1])) << 16);
   } else if (last == 0xffff) {
     // The header's last frame saturated at 16 bits: POINT:LONG_FRAMES (a float) has the count.
-    const double long_frames = number("POINT", "LONG_FRAMES", 0.0);
+    const double long_frames = parameterNumber(f, "POINT", "LONG_FRAMES", 0.0);
     if (std::isfinite(long_frames) && long_frames > static_cast<double>(last - first + 1) && long_frames < 2147483647.0)
       last = first + static_cast<long>(long_frames) - 1;
   }
-  long num_frames = std::max(0L, last - first + 1);
+  const long num_frames = std::max(0L, last - first + 1);
   if (num_frames == 0) last = first - 1;
   if (first > std::numeric_limits<int>::max() - num_frames)
     rd.fail("frames " + std::to_string(first) + ".." + std::to_string(last) + " exceed the frame numbers this reader keeps");
   f.first_frame = static_cast<int>(first);
+  *first_out = first;
+  *last_out = last;
+  return num_frames;
+}
 
+// Point labels and descriptions, one per point ("pointN" where a label is missing).
+void labelPoints(File& f, int num_points) {
   f.labels = numberedStrings(f, "POINT", "LABELS");
   f.labels.resize(static_cast<std::size_t>(num_points));
   for (int k = 0; k < num_points; ++k)
     if (f.labels[static_cast<std::size_t>(k)].empty()) f.labels[static_cast<std::size_t>(k)] = "point" + std::to_string(k + 1);
   f.descriptions = numberedStrings(f, "POINT", "DESCRIPTIONS");
   if (!f.descriptions.empty()) f.descriptions.resize(static_cast<std::size_t>(num_points));
+}
 
-  const int analog_total = word(3);  // analog values per point frame (channels x samples)
-  int channels = static_cast<int>(number("ANALOG", "USED", 0));
+// ANALOG: channels, samples per point frame, rate, labels and format.
+void interpretAnalog(const Reader& rd, const HeaderWords& h, File& f) {
+  const int analog_total = h.word(3);  // analog values per point frame (channels x samples)
+  int channels = static_cast<int>(parameterNumber(f, "ANALOG", "USED", 0));
   if (channels <= 0 && analog_total > 0) {
-    const int spf = word(10) > 0 ? word(10) : 1;
+    const int spf = h.word(10) > 0 ? h.word(10) : 1;
     channels = analog_total / spf;
   }
   if (channels > 0) {
     if (analog_total % channels != 0) {
       std::ostringstream msg;
-      msg << "header word 3 (" << analog_total << " analog values a frame) is not a multiple of ANALOG:USED ("
-          << channels << ")";
+      msg << "header word 3 (" << analog_total << " analog values a frame) is not a multiple of ANALOG:USED (" << channels << ")";
       rd.fail(msg.str());
     }
     f.analog_samples_per_frame = analog_total / channels;
   }
-  f.analog_rate = number("ANALOG", "RATE", f.point_rate * f.analog_samples_per_frame);
+  f.analog_rate = parameterNumber(f, "ANALOG", "RATE", f.point_rate * f.analog_samples_per_frame);
   if (channels > 0) {
     f.analog_labels = numberedStrings(f, "ANALOG", "LABELS");
     f.analog_labels.resize(static_cast<std::size_t>(channels));
@@ -469,8 +508,11 @@ File readFromBuffer(const std::vector<std::uint8_t>& bytes, const std::string& s
     const auto s = fm->strings();
     f.analog_unsigned = !s.empty() && upper(s[0]) == "UNSIGNED";
   }
+}
 
-  // ---- data section
+// The data section: every frame's points and analog values (f.frames, f.analog).
+void readData(const Reader& rd, const std::vector<std::uint8_t>& bytes, const Codec& codec, std::size_t data_start,
+              int num_points, long num_frames, long first, long last, File& f) {
   const bool is_float = f.point_scale < 0.0f;
   const std::size_t w = is_float ? 4 : 2;
   const std::size_t analog_values = static_cast<std::size_t>(f.analog_samples_per_frame) * f.analog_labels.size();
@@ -483,8 +525,8 @@ File readFromBuffer(const std::vector<std::uint8_t>& bytes, const std::string& s
     const std::size_t available = rd.size() > data_offset ? (rd.size() - data_offset) / frame_bytes : 0;
     if (available < static_cast<std::size_t>(num_frames)) {
       std::ostringstream msg;
-      msg << "is truncated: " << num_frames << " frames declared (" << first << ".." << last << ", " << num_points
-          << " points, " << analog_values << " analog values each) but data for " << available;
+      msg << "is truncated: " << num_frames << " frames declared (" << first << ".." << last << ", " << num_points << " points, "
+          << analog_values << " analog values each) but data for " << available;
       rd.fail(msg.str());
     }
   }
@@ -514,10 +556,30 @@ File readFromBuffer(const std::vector<std::uint8_t>& bytes, const std::string& s
     }
     float* a = f.analog.data() + static_cast<std::size_t>(fr) * analog_values;
     for (std::size_t k = 0; k < analog_values; ++k, b += w) {
-      if (is_float) a[k] = codec.f32(b);
-      else a[k] = f.analog_unsigned ? static_cast<float>(codec.u16(b)) : static_cast<float>(codec.i16(b));
+      if (is_float)
+        a[k] = codec.f32(b);
+      else
+        a[k] = f.analog_unsigned ? static_cast<float>(codec.u16(b)) : static_cast<float>(codec.i16(b));
     }
   }
+}
+
+}  // namespace
+
+File readFromBuffer(const std::vector<std::uint8_t>& bytes, const std::string& source_name) {
+  const Reader rd(bytes, source_name);
+  File f;
+  const Sections sections = readSections(rd, f);
+  const Codec codec(f.processor);
+  const HeaderWords h{codec, sections.header};
+  readParameters(rd, bytes, codec, sections, f);
+  std::size_t data_start = 0;
+  const int num_points = interpretPoints(rd, h, sections, f, &data_start);
+  long first = 0, last = 0;
+  const long num_frames = interpretFrames(rd, h, f, &first, &last);
+  labelPoints(f, num_points);
+  interpretAnalog(rd, h, f);
+  readData(rd, bytes, codec, data_start, num_points, num_frames, first, last, f);
   return f;
 }
 
@@ -666,7 +728,8 @@ std::vector<std::uint8_t> writeToBuffer(const File& f) {
   params.push_back(Parameter::makeFloat("POINT", "RATE", {static_cast<float>(f.point_rate)}));
   params.push_back(Parameter::makeInt("POINT", "DATA_START", {0}));  // filled below
   params.push_back(Parameter::makeInt(
-      "POINT", "FRAMES", {static_cast<std::int16_t>(static_cast<std::uint16_t>(std::min<std::size_t>(f.frames.size(), 0xffff)))}));
+      "POINT", "FRAMES",
+      {static_cast<std::int16_t>(static_cast<std::uint16_t>(std::min<std::size_t>(f.frames.size(), 0xffff)))}));
   params.push_back(Parameter::makeFloat("POINT", "LONG_FRAMES", {static_cast<float>(f.frames.size())}));
   params.push_back(Parameter::makeString("POINT", "UNITS", f.point_units));
   appendNumbered(params, "POINT", "LABELS", f.labels);
@@ -701,10 +764,12 @@ std::vector<std::uint8_t> writeToBuffer(const File& f) {
       params.erase(std::remove_if(params.begin(), params.end(),
                                   [&](const Parameter& p) { return upper(p.group) == "ANALOG" && upper(p.name) == name; }),
                    params.end());
-      if (std::string(name) == "SCALE") params.push_back(Parameter::makeFloat("ANALOG", "SCALE", std::vector<float>(channels, 1.0f), false));
+      if (std::string(name) == "SCALE")
+        params.push_back(Parameter::makeFloat("ANALOG", "SCALE", std::vector<float>(channels, 1.0f), false));
       else if (std::string(name) == "OFFSET")
         params.push_back(Parameter::makeInt("ANALOG", "OFFSET", std::vector<std::int16_t>(channels, 0), false));
-      else params.push_back(Parameter::makeStrings("ANALOG", "UNITS", std::vector<std::string>(channels, "V")));
+      else
+        params.push_back(Parameter::makeStrings("ANALOG", "UNITS", std::vector<std::string>(channels, "V")));
     }
   }
 
@@ -768,9 +833,12 @@ std::vector<std::uint8_t> writeToBuffer(const File& f) {
     }
     const float* a = f.analog.data() + fr * analog_values;
     for (std::size_t k = 0; k < analog_values; ++k) {
-      if (is_float) codec.putF32(out, a[k]);
-      else if (f.analog_unsigned) codec.putU16(out, static_cast<std::uint16_t>(std::clamp(std::lround(a[k]), 0L, 65535L)));
-      else codec.putI16(out, static_cast<std::int16_t>(std::clamp(std::lround(a[k]), -32768L, 32767L)));
+      if (is_float)
+        codec.putF32(out, a[k]);
+      else if (f.analog_unsigned)
+        codec.putU16(out, static_cast<std::uint16_t>(std::clamp(std::lround(a[k]), 0L, 65535L)));
+      else
+        codec.putI16(out, static_cast<std::int16_t>(std::clamp(std::lround(a[k]), -32768L, 32767L)));
     }
   }
   out.resize((out.size() + kBlock - 1) / kBlock * kBlock, 0);
@@ -857,9 +925,12 @@ std::vector<MarkerFrame> toMarkerFrames(const File& file) {
           if (eq == std::string::npos) continue;
           const std::string key = item.substr(0, eq);
           const long v = std::strtol(item.c_str() + eq + 1, nullptr, 10);
-          if (key == "id") c.id = static_cast<std::uint32_t>(v);
-          else if (key == "colour") c.colour = static_cast<std::uint8_t>(v);
-          else if (key == "head") c.head = v != 0;
+          if (key == "id")
+            c.id = static_cast<std::uint32_t>(v);
+          else if (key == "colour")
+            c.colour = static_cast<std::uint8_t>(v);
+          else if (key == "head")
+            c.head = v != 0;
         }
       }
     }

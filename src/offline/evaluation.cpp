@@ -78,94 +78,94 @@ double translationError(const Eigen::Isometry3d& a, const Eigen::Isometry3d& b) 
   return (a.translation() - b.translation()).norm();
 }
 
-Report evaluate(const std::vector<TruthFrame>& truth, const std::vector<ResultFrame>& result, const Options& options) {
-  if (truth.empty()) throw std::invalid_argument("evaluation: the ground truth has no frames");
-  Report rep;
-  rep.truth_frames = truth.size();
-  rep.result_frames = result.size();
+namespace {
 
-  std::vector<std::size_t> order(truth.size());
-  std::iota(order.begin(), order.end(), 0);
-  std::stable_sort(order.begin(), order.end(),
-                   [&](std::size_t a, std::size_t b) { return truth[a].markers.stamp < truth[b].markers.stamp; });
-  std::vector<double> stamps;
-  for (std::size_t i : order) stamps.push_back(truth[i].markers.stamp);
-  std::vector<double> spacing;
-  for (std::size_t k = 1; k < stamps.size(); ++k)
-    if (stamps[k] > stamps[k - 1]) spacing.push_back(stamps[k] - stamps[k - 1]);
-  rep.stamp_tolerance = options.stamp_tolerance >= 0.0 ? options.stamp_tolerance
-                        : spacing.empty()              ? 1e-6
-                                                       : 0.5 * median(spacing);
+// One evaluation, in phases: the truth frames in stamp order, result frames paired with them, then
+// frame by frame the markers compared and identity-swap runs followed, then the summary figures.
+class Evaluation {
+ public:
+  Evaluation(const std::vector<TruthFrame>& truth, const std::vector<ResultFrame>& result, const Options& options)
+      : truth_(truth), result_(result), options_(options) {}
 
-  // Pair every result frame with the nearest truth stamp; a truth frame keeps the closest result.
-  std::vector<int> match(truth.size(), -1);  // by sorted truth index
-  std::vector<double> match_dt(truth.size(), std::numeric_limits<double>::infinity());
-  for (std::size_t r = 0; r < result.size(); ++r) {
-    const double t = result[r].markers.stamp;
-    const auto it = std::lower_bound(stamps.begin(), stamps.end(), t);
-    int best = -1;
-    double best_dt = std::numeric_limits<double>::infinity();
-    for (auto c : {it, it == stamps.begin() ? it : it - 1}) {
-      if (c == stamps.end()) continue;
-      const double dt = std::fabs(*c - t);
-      if (dt < best_dt) {
-        best_dt = dt;
-        best = static_cast<int>(c - stamps.begin());
-      }
-    }
-    if (best < 0 || best_dt > rep.stamp_tolerance + 1e-12) {
-      ++rep.unmatched_result_frames;
-      continue;
-    }
-    if (match[static_cast<std::size_t>(best)] >= 0) {
-      ++rep.unmatched_result_frames;  // a duplicate: the farther one counts as unmatched
-      if (best_dt >= match_dt[static_cast<std::size_t>(best)]) continue;
-    }
-    match[static_cast<std::size_t>(best)] = static_cast<int>(r);
-    match_dt[static_cast<std::size_t>(best)] = best_dt;
+  Report run() {
+    rep_.truth_frames = truth_.size();
+    rep_.result_frames = result_.size();
+    sortTruth();
+    pairFrames();
+    indexMarkers();
+    rep_.frames.resize(truth_.size());
+    for (std::size_t k = 0; k < order_.size(); ++k) evaluateFrame(k);
+    for (std::size_t i = 0; i < runs_.size(); ++i)
+      if (runs_[i].length > 0) closeRun(static_cast<int>(i));
+    summarise();
+    return rep_;
   }
 
-  std::map<std::uint32_t, int> marker_index;  // id -> dense index
-  for (const TruthFrame& tf : truth)
-    for (const MarkerState& m : tf.markers.markers) marker_index.emplace(m.id, 0);
-  {
-    int k = 0;
-    for (auto& kv : marker_index) kv.second = k++;
+ private:
+  // The truth frames' order by stamp, and the pairing tolerance.
+  void sortTruth() {
+    order_.resize(truth_.size());
+    std::iota(order_.begin(), order_.end(), 0);
+    std::stable_sort(order_.begin(), order_.end(),
+                     [&](std::size_t a, std::size_t b) { return truth_[a].markers.stamp < truth_[b].markers.stamp; });
+    for (std::size_t i : order_) stamps_.push_back(truth_[i].markers.stamp);
+    std::vector<double> spacing;
+    for (std::size_t k = 1; k < stamps_.size(); ++k)
+      if (stamps_[k] > stamps_[k - 1]) spacing.push_back(stamps_[k] - stamps_[k - 1]);
+    rep_.stamp_tolerance = options_.stamp_tolerance >= 0.0 ? options_.stamp_tolerance
+                           : spacing.empty()               ? 1e-6
+                                                           : 0.5 * median(spacing);
   }
-  rep.markers = marker_index.size();
-  std::vector<SwapRun> runs(marker_index.size());
-  std::vector<std::uint32_t> ids_by_index(marker_index.size());
-  for (const auto& kv : marker_index) ids_by_index[static_cast<std::size_t>(kv.second)] = kv.first;
-  std::vector<bool> ever_swapped(marker_index.size(), false);
 
-  auto closeRun = [&](int marker) {
-    SwapRun& run = runs[static_cast<std::size_t>(marker)];
-    if (run.length >= options.swap_min_frames && run.length > 0) {
-      SwapEvent ev;
-      ev.marker_id = ids_by_index[static_cast<std::size_t>(marker)];
+  // Pairs every result frame with the nearest truth stamp; a truth frame keeps the closest result.
+  void pairFrames() {
+    match_.assign(truth_.size(), -1);  // by sorted truth index
+    std::vector<double> match_dt(truth_.size(), std::numeric_limits<double>::infinity());
+    for (std::size_t r = 0; r < result_.size(); ++r) {
+      const double t = result_[r].markers.stamp;
+      const auto it = std::lower_bound(stamps_.begin(), stamps_.end(), t);
       int best = -1;
-      for (const auto& kv : run.others)
-        if (kv.second > best) {
-          best = kv.second;
-          ev.other_id = kv.first;
+      double best_dt = std::numeric_limits<double>::infinity();
+      for (auto c : {it, it == stamps_.begin() ? it : it - 1}) {
+        if (c == stamps_.end()) continue;
+        const double dt = std::fabs(*c - t);
+        if (dt < best_dt) {
+          best_dt = dt;
+          best = static_cast<int>(c - stamps_.begin());
         }
-      ev.first_frame = rep.frames[static_cast<std::size_t>(run.start)].frame;
-      ev.last_frame = rep.frames[static_cast<std::size_t>(run.start + run.length - 1)].frame;
-      ev.length = run.length;
-      rep.swaps.push_back(ev);
-      ever_swapped[static_cast<std::size_t>(marker)] = true;
-      for (int k = run.start; k < run.start + run.length; ++k) ++rep.frames[static_cast<std::size_t>(k)].num_swapped;
+      }
+      if (best < 0 || best_dt > rep_.stamp_tolerance + 1e-12) {
+        ++rep_.unmatched_result_frames;
+        continue;
+      }
+      if (match_[static_cast<std::size_t>(best)] >= 0) {
+        ++rep_.unmatched_result_frames;  // a duplicate: the farther one counts as unmatched
+        if (best_dt >= match_dt[static_cast<std::size_t>(best)]) continue;
+      }
+      match_[static_cast<std::size_t>(best)] = static_cast<int>(r);
+      match_dt[static_cast<std::size_t>(best)] = best_dt;
     }
-    run = SwapRun{};
-  };
+  }
 
-  std::vector<double> tracked_head, estimated_head, tracked_camera, estimated_camera, rotation, translation;
-  std::vector<double> false_rates, conflict_rates, output_fractions, tracked_fractions, estimated_fractions;
-  rep.frames.resize(truth.size());
+  // A dense index per marker id of the truth.
+  void indexMarkers() {
+    for (const TruthFrame& tf : truth_)
+      for (const MarkerState& m : tf.markers.markers) marker_index_.emplace(m.id, 0);
+    int k = 0;
+    for (auto& kv : marker_index_) kv.second = k++;
+    rep_.markers = marker_index_.size();
+    runs_.resize(marker_index_.size());
+    ids_by_index_.resize(marker_index_.size());
+    for (const auto& kv : marker_index_) ids_by_index_[static_cast<std::size_t>(kv.second)] = kv.first;
+    ever_swapped_.assign(marker_index_.size(), false);
+    truth_cam_.resize(marker_index_.size());
+    truth_head_.resize(marker_index_.size());
+  }
 
-  for (std::size_t k = 0; k < order.size(); ++k) {
-    const TruthFrame& tf = truth[order[k]];
-    FrameFigures& ff = rep.frames[k];
+  // Truth frame k (in stamp order) against its result frame, if any.
+  void evaluateFrame(std::size_t k) {
+    const TruthFrame& tf = truth_[order_[k]];
+    FrameFigures& ff = rep_.frames[k];
     ff.stamp = tf.markers.stamp;
     ff.frame = tf.markers.frame;
     ff.tracked_rms = ff.estimated_rms = ff.tracked_max = kNaN;
@@ -173,136 +173,199 @@ Report evaluate(const std::vector<TruthFrame>& truth, const std::vector<ResultFr
 
     // Truth in both frames, by dense marker index.
     const Eigen::Isometry3d head_from_camera_true = tf.camera_from_head.inverse();
-    std::vector<int> truth_markers;  // dense indices present and finite this frame
-    std::vector<Eigen::Vector3d> truth_cam(marker_index.size()), truth_head(marker_index.size());
+    truth_markers_.clear();  // dense indices present and finite this frame
     for (const MarkerState& m : tf.markers.markers) {
       if (!m.position.allFinite()) continue;
-      const int i = marker_index[m.id];
-      truth_cam[static_cast<std::size_t>(i)] = m.position;
-      truth_head[static_cast<std::size_t>(i)] = head_from_camera_true * m.position;
-      truth_markers.push_back(i);
+      const int i = marker_index_[m.id];
+      truth_cam_[static_cast<std::size_t>(i)] = m.position;
+      truth_head_[static_cast<std::size_t>(i)] = head_from_camera_true * m.position;
+      truth_markers_.push_back(i);
     }
-    ff.num_markers = static_cast<int>(truth_markers.size());
+    ff.num_markers = static_cast<int>(truth_markers_.size());
 
-    const int r = match[k];
-    std::vector<bool> confused(marker_index.size(), false);
-    std::vector<std::uint32_t> confused_with(marker_index.size(), 0);
-    if (r >= 0) {
-      const ResultFrame& rf = result[static_cast<std::size_t>(r)];
-      ++rep.matched_frames;
-      ff.matched = true;
-      ff.num_false_tracking = static_cast<int>(rf.markers.num_false_tracking);
-      ff.num_conflicts = static_cast<int>(rf.markers.num_conflicts);
-      ff.has_head_pose = rf.has_head_pose;
-      if (rf.has_head_pose) {
-        ++rep.head_pose_frames;
-        ff.rotation_error = rotationError(tf.camera_from_head, rf.camera_from_head);
-        ff.translation_error = translationError(tf.camera_from_head, rf.camera_from_head);
-        rotation.push_back(ff.rotation_error);
-        translation.push_back(ff.translation_error);
-      }
-      const Eigen::Isometry3d head_from_camera_est = rf.camera_from_head.inverse();
-      std::unordered_map<std::uint32_t, const MarkerState*> by_id;
-      for (const MarkerState& m : rf.markers.markers) by_id[m.id] = &m;
-
-      std::vector<double> frame_tracked, frame_estimated;
-      for (int i : truth_markers) {
-        const auto it = by_id.find(ids_by_index[static_cast<std::size_t>(i)]);
-        const MarkerState* m = it == by_id.end() ? nullptr : it->second;
-        if (!m || !outputs(m->status) || !m->position.allFinite()) {
-          ++ff.num_lost;
-          continue;
-        }
-        const bool tracked = m->status == MarkerStatus::Tracked;
-        ++(tracked ? ff.num_tracked : ff.num_estimated);
-        bool have_head = true, have_camera = rf.has_head_pose;
-        Eigen::Vector3d in_head = Eigen::Vector3d::Zero(), in_camera = Eigen::Vector3d::Zero();
-        if (rf.markers_in_head_frame) {
-          in_head = m->position;
-          if (have_camera) in_camera = rf.camera_from_head * m->position;
-        } else {
-          in_camera = m->position;
-          have_camera = true;
-          have_head = rf.has_head_pose;
-          if (have_head) in_head = head_from_camera_est * m->position;
-        }
-        if (have_head) {
-          const double e = (in_head - truth_head[static_cast<std::size_t>(i)]).norm();
-          (tracked ? tracked_head : estimated_head).push_back(e);
-          (tracked ? frame_tracked : frame_estimated).push_back(e);
-          // Closer to another marker's truth than to its own?
-          double best = e;
-          int other = -1;
-          for (int j : truth_markers) {
-            if (j == i) continue;
-            const double d = (in_head - truth_head[static_cast<std::size_t>(j)]).squaredNorm();
-            if (d < best * best) {
-              best = std::sqrt(d);
-              other = j;
-            }
-          }
-          if (other >= 0) {
-            confused[static_cast<std::size_t>(i)] = true;
-            confused_with[static_cast<std::size_t>(i)] = ids_by_index[static_cast<std::size_t>(other)];
-          }
-        }
-        if (have_camera) {
-          const double e = (in_camera - truth_cam[static_cast<std::size_t>(i)]).norm();
-          (tracked ? tracked_camera : estimated_camera).push_back(e);
-        }
-      }
-      ff.tracked_rms = rmsOf(frame_tracked);
-      ff.estimated_rms = rmsOf(frame_estimated);
-      if (!frame_tracked.empty()) ff.tracked_max = *std::max_element(frame_tracked.begin(), frame_tracked.end());
-
-      const double n_truth = std::max(1, ff.num_markers);
-      const double n_result = rf.markers.markers.empty() ? n_truth : static_cast<double>(rf.markers.markers.size());
-      false_rates.push_back(ff.num_false_tracking / n_result);
-      conflict_rates.push_back(ff.num_conflicts / n_result);
-      output_fractions.push_back((ff.num_tracked + ff.num_estimated) / n_truth);
-      tracked_fractions.push_back(ff.num_tracked / n_truth);
-      estimated_fractions.push_back(ff.num_estimated / n_truth);
-      rep.lost_samples += static_cast<std::size_t>(ff.num_lost);
-      rep.max_lost_in_frame = std::max(rep.max_lost_in_frame, ff.num_lost);
+    confused_.assign(marker_index_.size(), false);
+    confused_with_.assign(marker_index_.size(), 0);
+    if (match_[k] >= 0) {
+      compareFrame(tf, result_[static_cast<std::size_t>(match_[k])], ff);
     } else {
       ff.num_lost = ff.num_markers;
     }
+    followSwapRuns(k);
+  }
 
-    for (std::size_t i = 0; i < runs.size(); ++i) {
-      if (confused[i]) {
-        SwapRun& run = runs[i];
+  // The matched result frame's head pose and markers against the truth.
+  void compareFrame(const TruthFrame& tf, const ResultFrame& rf, FrameFigures& ff) {
+    ++rep_.matched_frames;
+    ff.matched = true;
+    ff.num_false_tracking = static_cast<int>(rf.markers.num_false_tracking);
+    ff.num_conflicts = static_cast<int>(rf.markers.num_conflicts);
+    ff.has_head_pose = rf.has_head_pose;
+    if (rf.has_head_pose) {
+      ++rep_.head_pose_frames;
+      ff.rotation_error = rotationError(tf.camera_from_head, rf.camera_from_head);
+      ff.translation_error = translationError(tf.camera_from_head, rf.camera_from_head);
+      rotation_.push_back(ff.rotation_error);
+      translation_.push_back(ff.translation_error);
+    }
+    const Eigen::Isometry3d head_from_camera_est = rf.camera_from_head.inverse();
+    std::unordered_map<std::uint32_t, const MarkerState*> by_id;
+    for (const MarkerState& m : rf.markers.markers) by_id[m.id] = &m;
+
+    std::vector<double> frame_tracked, frame_estimated;
+    for (int i : truth_markers_) {
+      const auto it = by_id.find(ids_by_index_[static_cast<std::size_t>(i)]);
+      const MarkerState* m = it == by_id.end() ? nullptr : it->second;
+      if (!m || !outputs(m->status) || !m->position.allFinite()) {
+        ++ff.num_lost;
+        continue;
+      }
+      const bool tracked = m->status == MarkerStatus::Tracked;
+      ++(tracked ? ff.num_tracked : ff.num_estimated);
+      bool have_head = true, have_camera = rf.has_head_pose;
+      Eigen::Vector3d in_head = Eigen::Vector3d::Zero(), in_camera = Eigen::Vector3d::Zero();
+      if (rf.markers_in_head_frame) {
+        in_head = m->position;
+        if (have_camera) in_camera = rf.camera_from_head * m->position;
+      } else {
+        in_camera = m->position;
+        have_camera = true;
+        have_head = rf.has_head_pose;
+        if (have_head) in_head = head_from_camera_est * m->position;
+      }
+      if (have_head) {
+        const double e = (in_head - truth_head_[static_cast<std::size_t>(i)]).norm();
+        (tracked ? tracked_head_ : estimated_head_).push_back(e);
+        (tracked ? frame_tracked : frame_estimated).push_back(e);
+        markConfusion(i, in_head, e);
+      }
+      if (have_camera) {
+        const double e = (in_camera - truth_cam_[static_cast<std::size_t>(i)]).norm();
+        (tracked ? tracked_camera_ : estimated_camera_).push_back(e);
+      }
+    }
+    ff.tracked_rms = rmsOf(frame_tracked);
+    ff.estimated_rms = rmsOf(frame_estimated);
+    if (!frame_tracked.empty()) ff.tracked_max = *std::max_element(frame_tracked.begin(), frame_tracked.end());
+
+    const double n_truth = std::max(1, ff.num_markers);
+    const double n_result = rf.markers.markers.empty() ? n_truth : static_cast<double>(rf.markers.markers.size());
+    false_rates_.push_back(ff.num_false_tracking / n_result);
+    conflict_rates_.push_back(ff.num_conflicts / n_result);
+    output_fractions_.push_back((ff.num_tracked + ff.num_estimated) / n_truth);
+    tracked_fractions_.push_back(ff.num_tracked / n_truth);
+    estimated_fractions_.push_back(ff.num_estimated / n_truth);
+    rep_.lost_samples += static_cast<std::size_t>(ff.num_lost);
+    rep_.max_lost_in_frame = std::max(rep_.max_lost_in_frame, ff.num_lost);
+  }
+
+  // Marker i's output (head frame, `error` from its own truth) closer to another marker's truth?
+  void markConfusion(int i, const Eigen::Vector3d& in_head, double error) {
+    double best = error;
+    int other = -1;
+    for (int j : truth_markers_) {
+      if (j == i) continue;
+      const double d = (in_head - truth_head_[static_cast<std::size_t>(j)]).squaredNorm();
+      if (d < best * best) {
+        best = std::sqrt(d);
+        other = j;
+      }
+    }
+    if (other >= 0) {
+      confused_[static_cast<std::size_t>(i)] = true;
+      confused_with_[static_cast<std::size_t>(i)] = ids_by_index_[static_cast<std::size_t>(other)];
+    }
+  }
+
+  // Each marker's run of confused frames grows with frame k, or ends before it.
+  void followSwapRuns(std::size_t k) {
+    for (std::size_t i = 0; i < runs_.size(); ++i) {
+      if (confused_[i]) {
+        SwapRun& run = runs_[i];
         if (run.length == 0) run.start = static_cast<int>(k);
         ++run.length;
-        ++run.others[confused_with[i]];
-      } else if (runs[i].length > 0) {
+        ++run.others[confused_with_[i]];
+      } else if (runs_[i].length > 0) {
         closeRun(static_cast<int>(i));
       }
     }
   }
-  for (std::size_t i = 0; i < runs.size(); ++i)
-    if (runs[i].length > 0) closeRun(static_cast<int>(i));
-  std::sort(rep.swaps.begin(), rep.swaps.end(), [](const SwapEvent& a, const SwapEvent& b) {
-    return a.first_frame != b.first_frame ? a.first_frame < b.first_frame : a.marker_id < b.marker_id;
-  });
-  rep.identity_swaps = rep.swaps.size();
-  rep.swapped_markers = static_cast<std::size_t>(std::count(ever_swapped.begin(), ever_swapped.end(), true));
 
-  rep.tracked_head = computeStats(tracked_head);
-  rep.estimated_head = computeStats(estimated_head);
-  rep.tracked_camera = computeStats(tracked_camera);
-  rep.estimated_camera = computeStats(estimated_camera);
-  rep.rotation = computeStats(rotation);
-  rep.translation = computeStats(translation);
-  auto mean = [](const std::vector<double>& v) {
-    return v.empty() ? 0.0 : std::accumulate(v.begin(), v.end(), 0.0) / static_cast<double>(v.size());
-  };
-  rep.false_tracking_rate = mean(false_rates);
-  rep.conflict_rate = mean(conflict_rates);
-  rep.output_fraction = mean(output_fractions);
-  rep.min_output_fraction = output_fractions.empty() ? 0.0 : *std::min_element(output_fractions.begin(), output_fractions.end());
-  rep.tracked_fraction = mean(tracked_fractions);
-  rep.estimated_fraction = mean(estimated_fractions);
-  return rep;
+  // A run long enough is an identity swap.
+  void closeRun(int marker) {
+    SwapRun& run = runs_[static_cast<std::size_t>(marker)];
+    if (run.length >= options_.swap_min_frames && run.length > 0) {
+      SwapEvent ev;
+      ev.marker_id = ids_by_index_[static_cast<std::size_t>(marker)];
+      int best = -1;
+      for (const auto& kv : run.others)
+        if (kv.second > best) {
+          best = kv.second;
+          ev.other_id = kv.first;
+        }
+      ev.first_frame = rep_.frames[static_cast<std::size_t>(run.start)].frame;
+      ev.last_frame = rep_.frames[static_cast<std::size_t>(run.start + run.length - 1)].frame;
+      ev.length = run.length;
+      rep_.swaps.push_back(ev);
+      ever_swapped_[static_cast<std::size_t>(marker)] = true;
+      for (int k = run.start; k < run.start + run.length; ++k) ++rep_.frames[static_cast<std::size_t>(k)].num_swapped;
+    }
+    run = SwapRun{};
+  }
+
+  void summarise() {
+    std::sort(rep_.swaps.begin(), rep_.swaps.end(), [](const SwapEvent& a, const SwapEvent& b) {
+      return a.first_frame != b.first_frame ? a.first_frame < b.first_frame : a.marker_id < b.marker_id;
+    });
+    rep_.identity_swaps = rep_.swaps.size();
+    rep_.swapped_markers = static_cast<std::size_t>(std::count(ever_swapped_.begin(), ever_swapped_.end(), true));
+
+    rep_.tracked_head = computeStats(tracked_head_);
+    rep_.estimated_head = computeStats(estimated_head_);
+    rep_.tracked_camera = computeStats(tracked_camera_);
+    rep_.estimated_camera = computeStats(estimated_camera_);
+    rep_.rotation = computeStats(rotation_);
+    rep_.translation = computeStats(translation_);
+    auto mean = [](const std::vector<double>& v) {
+      return v.empty() ? 0.0 : std::accumulate(v.begin(), v.end(), 0.0) / static_cast<double>(v.size());
+    };
+    rep_.false_tracking_rate = mean(false_rates_);
+    rep_.conflict_rate = mean(conflict_rates_);
+    rep_.output_fraction = mean(output_fractions_);
+    rep_.min_output_fraction =
+        output_fractions_.empty() ? 0.0 : *std::min_element(output_fractions_.begin(), output_fractions_.end());
+    rep_.tracked_fraction = mean(tracked_fractions_);
+    rep_.estimated_fraction = mean(estimated_fractions_);
+  }
+
+  const std::vector<TruthFrame>& truth_;
+  const std::vector<ResultFrame>& result_;
+  const Options& options_;
+  Report rep_;
+
+  std::vector<std::size_t> order_;             // truth frames by stamp
+  std::vector<double> stamps_;                 // their stamps
+  std::vector<int> match_;                     // by sorted truth index: the result frame, or -1
+  std::map<std::uint32_t, int> marker_index_;  // id -> dense index
+  std::vector<std::uint32_t> ids_by_index_;
+  std::vector<SwapRun> runs_;
+  std::vector<bool> ever_swapped_;
+
+  // This frame's truth by dense index (camera and true head frame), the indices present, and the
+  // markers closer to another's truth (with whose).
+  std::vector<Eigen::Vector3d> truth_cam_, truth_head_;
+  std::vector<int> truth_markers_;
+  std::vector<bool> confused_;
+  std::vector<std::uint32_t> confused_with_;
+
+  std::vector<double> tracked_head_, estimated_head_, tracked_camera_, estimated_camera_, rotation_, translation_;
+  std::vector<double> false_rates_, conflict_rates_, output_fractions_, tracked_fractions_, estimated_fractions_;
+};
+
+}  // namespace
+
+Report evaluate(const std::vector<TruthFrame>& truth, const std::vector<ResultFrame>& result, const Options& options) {
+  if (truth.empty()) throw std::invalid_argument("evaluation: the ground truth has no frames");
+  return Evaluation(truth, result, options).run();
 }
 
 // ---- Reports ---------------------------------------------------------------------------------
@@ -321,8 +384,7 @@ std::string statsRow(const char* label, const ErrorStats& s, double unit) {
   if (s.count == 0) {
     std::snprintf(buf, sizeof buf, "  %-26s %9zu %9s %9s %9s\n", label, s.count, "-", "-", "-");
   } else {
-    std::snprintf(buf, sizeof buf, "  %-26s %9zu %9.3f %9.3f %9.3f\n", label, s.count, s.rms * unit, s.p95 * unit,
-                  s.max * unit);
+    std::snprintf(buf, sizeof buf, "  %-26s %9zu %9.3f %9.3f %9.3f\n", label, s.count, s.rms * unit, s.p95 * unit, s.max * unit);
   }
   return buf;
 }
@@ -409,17 +471,17 @@ std::string summaryTable(const Report& r, const std::vector<StageTime>& stages) 
   o << statsRow("estimated (camera frame)", r.estimated_camera, mm);
   o << "\n";
   if (r.head_pose_frames > 0) {
-    o << "  head pose (" << r.head_pose_frames << " frames): rotation RMS " << num(r.rotation.rms * deg, 3)
-      << " deg (max " << num(r.rotation.max * deg, 3) << "), translation RMS " << num(r.translation.rms * mm, 3)
-      << " mm (max " << num(r.translation.max * mm, 3) << ")\n";
+    o << "  head pose (" << r.head_pose_frames << " frames): rotation RMS " << num(r.rotation.rms * deg, 3) << " deg (max "
+      << num(r.rotation.max * deg, 3) << "), translation RMS " << num(r.translation.rms * mm, 3) << " mm (max "
+      << num(r.translation.max * mm, 3) << ")\n";
   } else {
     o << "  head pose: no estimated pose in the result\n";
   }
   o << "  false tracking per frame  " << num(r.false_tracking_rate * 100.0, 2) << " %   (paper: 7.45 %)\n";
   o << "  conflicts per frame       " << num(r.conflict_rate * 100.0, 2) << " %   (paper: 0.34 %)\n";
   o << "  markers output per frame  " << num(r.output_fraction * 100.0, 2) << " % (worst frame "
-    << num(r.min_output_fraction * 100.0, 2) << " %): tracked " << num(r.tracked_fraction * 100.0, 2)
-    << " %, estimated " << num(r.estimated_fraction * 100.0, 2) << " %\n";
+    << num(r.min_output_fraction * 100.0, 2) << " %): tracked " << num(r.tracked_fraction * 100.0, 2) << " %, estimated "
+    << num(r.estimated_fraction * 100.0, 2) << " %\n";
   o << "  lost samples              " << r.lost_samples << " (at most " << r.max_lost_in_frame << " in a frame)\n";
   o << "  identity swaps            " << r.identity_swaps << " (" << r.swapped_markers << " markers)\n";
   if (!stages.empty()) {
@@ -466,8 +528,7 @@ std::string toJson(const Report& r, bool include_frames, const std::vector<Stage
   for (std::size_t k = 0; k < r.swaps.size(); ++k) {
     const SwapEvent& s = r.swaps[k];
     o << (k ? ", " : "") << "{\"marker_id\": " << s.marker_id << ", \"other_id\": " << s.other_id
-      << ", \"first_frame\": " << s.first_frame << ", \"last_frame\": " << s.last_frame << ", \"length\": " << s.length
-      << "}";
+      << ", \"first_frame\": " << s.first_frame << ", \"last_frame\": " << s.last_frame << ", \"length\": " << s.length << "}";
   }
   o << "]";
   if (!stages.empty()) {
@@ -598,12 +659,12 @@ std::vector<std::string> writePlots(const Report& r, const std::string& director
   const cv::Scalar blue(200, 90, 20), orange(20, 130, 240), red(40, 40, 220), green(60, 160, 60), grey(120, 120, 120),
       purple(160, 60, 140);
   std::vector<std::pair<std::string, cv::Mat>> plots;
-  plots.emplace_back("error_over_time.png",
-                     lineChart("3D marker error per frame (head frame)", "mm", t,
-                               {{"tracked RMS", blue, series([](const FrameFigures& f) { return f.tracked_rms; }, 1000.0)},
-                                {"tracked max", grey, series([](const FrameFigures& f) { return f.tracked_max; }, 1000.0)},
-                                {"estimated RMS", orange,
-                                 series([](const FrameFigures& f) { return f.estimated_rms; }, 1000.0)}}));
+  plots.emplace_back(
+      "error_over_time.png",
+      lineChart("3D marker error per frame (head frame)", "mm", t,
+                {{"tracked RMS", blue, series([](const FrameFigures& f) { return f.tracked_rms; }, 1000.0)},
+                 {"tracked max", grey, series([](const FrameFigures& f) { return f.tracked_max; }, 1000.0)},
+                 {"estimated RMS", orange, series([](const FrameFigures& f) { return f.estimated_rms; }, 1000.0)}}));
   plots.emplace_back(
       "tracking_errors.png",
       lineChart("Tracking errors per frame (cf. paper Fig. 13-14)", "markers", t,
@@ -645,8 +706,8 @@ std::string writeStageTimePlot(const std::vector<StageTime>& stages, const std::
   const double total = totalSeconds(stages);
   double largest = 0.0;
   for (const StageTime& s : stages) largest = std::max(largest, s.seconds);
-  cv::putText(img, "CPU time by pipeline stage (cf. paper Table 1), total " + num(total, 3) + " s", cv::Point(20, 30),
-              font, 0.65, ink, 1, cv::LINE_AA);
+  cv::putText(img, "CPU time by pipeline stage (cf. paper Table 1), total " + num(total, 3) + " s", cv::Point(20, 30), font, 0.65,
+              ink, 1, cv::LINE_AA);
   for (std::size_t k = 0; k < stages.size(); ++k) {
     const int y = top + row * static_cast<int>(k);
     const double share = total > 0.0 ? stages[k].seconds / total : 0.0;
