@@ -8,6 +8,7 @@
 #include <sstream>
 #include <stdexcept>
 
+#include "mirror_mocap/core/output_files.h"
 #include "mirror_mocap/core/rigid_transform.h"
 
 namespace mirror_mocap {
@@ -124,8 +125,7 @@ double parseTimecode(const std::string& tc, double fps, const std::string& where
 }  // namespace
 
 void writeLiveLinkFaceCsv(const std::string& path, const std::vector<LiveLinkFrame>& frames, double fps) {
-  std::ofstream out(path);
-  if (!out) throw std::runtime_error("cannot write blendshape CSV '" + path + "'");
+  std::ofstream out = openForWriting(path, "blendshape CSV");
   out << "Timecode,BlendShapeCount";
   for (const char* n : kArkitNames) out << ',' << n;
   for (const char* n : kLiveLinkExtraNames) out << ',' << n;
@@ -144,12 +144,11 @@ void writeLiveLinkFaceCsv(const std::string& path, const std::vector<LiveLinkFra
     for (int k = 3; k < kNumLiveLinkExtras; ++k) out << ",0";
     out << '\n';
   }
-  if (!out) throw std::runtime_error("error writing blendshape CSV '" + path + "'");
+  closeWritten(out, path, "blendshape CSV");
 }
 
 void writeBlendshapeJson(const std::string& path, const std::vector<LiveLinkFrame>& frames, double fps) {
-  std::ofstream out(path);
-  if (!out) throw std::runtime_error("cannot write blendshape JSON '" + path + "'");
+  std::ofstream out = openForWriting(path, "blendshape JSON");
   char buf[64];
   std::snprintf(buf, sizeof(buf), "%.6f", fps);
   out << "{\"fps\": " << buf << ", \"names\": [";
@@ -172,7 +171,7 @@ void writeBlendshapeJson(const std::string& path, const std::vector<LiveLinkFram
     out << "]}";
   }
   out << "\n]}\n";
-  if (!out) throw std::runtime_error("error writing blendshape JSON '" + path + "'");
+  closeWritten(out, path, "blendshape JSON");
 }
 
 std::vector<LiveLinkFrame> readLiveLinkFaceCsv(const std::string& path, double fps) {

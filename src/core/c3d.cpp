@@ -10,6 +10,7 @@
 #include <map>
 #include <sstream>
 
+#include "mirror_mocap/core/output_files.h"
 #include "mirror_mocap/core/trajectory_export.h"
 
 namespace mirror_mocap {
@@ -779,10 +780,11 @@ std::vector<std::uint8_t> writeToBuffer(const File& f) {
 
 void write(const File& file, const std::string& path) {
   const std::vector<std::uint8_t> bytes = writeToBuffer(file);
-  std::ofstream out(path, std::ios::binary | std::ios::trunc);
-  if (!out) throw Error("cannot open '" + path + "' for writing");
-  out.write(reinterpret_cast<const char*>(bytes.data()), static_cast<std::streamsize>(bytes.size()));
-  if (!out) throw Error("error while writing '" + path + "'");
+  try {
+    writeFileBytes(path, "C3D file", std::string(bytes.begin(), bytes.end()));
+  } catch (const WriteError& e) {
+    throw Error(e.what());
+  }
 }
 
 // ---- Markers <-> C3D ---------------------------------------------------------------------------

@@ -1,5 +1,7 @@
 #include "mirror_mocap/core/evaluation.h"
 
+#include "mirror_mocap/core/output_files.h"
+
 #include <algorithm>
 #include <cmath>
 #include <cstdio>
@@ -583,11 +585,7 @@ cv::Mat lineChart(const std::string& title, const std::string& y_label, const st
 
 }  // namespace
 
-std::vector<std::string> writePlots(const Report& r, const std::string& directory) {
-  std::error_code ec;
-  std::filesystem::create_directories(directory, ec);
-  if (ec || !std::filesystem::is_directory(directory))
-    throw std::runtime_error("cannot create plot directory '" + directory + "': " + ec.message());
+std::vector<std::pair<std::string, cv::Mat>> plotImages(const Report& r) {
   std::vector<double> t;
   for (const FrameFigures& f : r.frames) t.push_back(f.stamp);
   auto series = [&](auto get, double scale) {
@@ -617,26 +615,40 @@ std::vector<std::string> writePlots(const Report& r, const std::string& director
       lineChart("Head pose error per frame", "deg / mm", t,
                 {{"rotation (deg)", green, series([](const FrameFigures& f) { return f.rotation_error; }, 180.0 / M_PI)},
                  {"translation (mm)", blue, series([](const FrameFigures& f) { return f.translation_error; }, 1000.0)}}));
+  return plots;
+}
+
+void createPlotDirectory(const std::string& directory) {
+  std::error_code ec;
+  std::filesystem::create_directories(directory, ec);
+  if (ec || !std::filesystem::is_directory(directory))
+    throw std::runtime_error("cannot create plot directory '" + directory + "': " + ec.message());
+}
+
+void writePng(const std::string& path, const cv::Mat& image) {
+  std::vector<unsigned char> bytes;
+  bool ok = false;
+  try {
+    ok = cv::imencode(".png", image, bytes);
+  } catch (const cv::Exception& e) {
+    throw std::runtime_error("cannot encode plot '" + path + "': " + e.what());
+  }
+  if (!ok) throw std::runtime_error("cannot encode plot '" + path + "'");
+  writeFileBytes(path, "plot", std::string(bytes.begin(), bytes.end()));
+}
+
+std::vector<std::string> writePlots(const Report& r, const std::string& directory) {
+  createPlotDirectory(directory);
   std::vector<std::string> written;
-  for (const auto& p : plots) {
+  for (const auto& p : plotImages(r)) {
     const std::string path = (std::filesystem::path(directory) / p.first).string();
-    bool ok = false;
-    try {
-      ok = cv::imwrite(path, p.second);
-    } catch (const cv::Exception& e) {
-      throw std::runtime_error("cannot write plot '" + path + "': " + e.what());
-    }
-    if (!ok) throw std::runtime_error("cannot write plot '" + path + "'");
+    writePng(path, p.second);
     written.push_back(path);
   }
   return written;
 }
 
-std::string writeStageTimePlot(const std::vector<StageTime>& stages, const std::string& directory) {
-  std::error_code ec;
-  std::filesystem::create_directories(directory, ec);
-  if (ec || !std::filesystem::is_directory(directory))
-    throw std::runtime_error("cannot create plot directory '" + directory + "': " + ec.message());
+cv::Mat stageTimePlotImage(const std::vector<StageTime>& stages) {
   const int row = 34, left = 260, right = 140, top = 56;
   const int width = 1100, height = top + row * static_cast<int>(std::max<std::size_t>(stages.size(), 1)) + 30;
   cv::Mat img(height, width, CV_8UC3, cv::Scalar(255, 255, 255));
@@ -655,14 +667,13 @@ std::string writeStageTimePlot(const std::vector<StageTime>& stages, const std::
     cv::rectangle(img, cv::Rect(left, y + 4, std::max(len, 1), row - 10), bar, cv::FILLED);
     cv::putText(img, num(share * 100.0, 1) + " %", cv::Point(left + len + 8, y + 20), font, 0.5, ink, 1, cv::LINE_AA);
   }
-  const std::string path = (std::filesystem::path(directory) / "cpu_time.png").string();
-  bool ok = false;
-  try {
-    ok = cv::imwrite(path, img);
-  } catch (const cv::Exception& e) {
-    throw std::runtime_error("cannot write plot '" + path + "': " + e.what());
-  }
-  if (!ok) throw std::runtime_error("cannot write plot '" + path + "'");
+  return img;
+}
+
+std::string writeStageTimePlot(const std::vector<StageTime>& stages, const std::string& directory) {
+  createPlotDirectory(directory);
+  const std::string path = (std::filesystem::path(directory) / kStageTimePlotName).string();
+  writePng(path, stageTimePlotImage(stages));
   return path;
 }
 

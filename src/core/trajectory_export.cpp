@@ -1,5 +1,7 @@
 #include "mirror_mocap/core/trajectory_export.h"
 
+#include "mirror_mocap/core/output_files.h"
+
 #include <algorithm>
 #include <cmath>
 #include <cstdio>
@@ -19,17 +21,6 @@ std::string columnName(const MarkerState& m) {
   for (char& c : name)
     if (c == ',' || c == '\t' || c == '\n' || c == '\r' || c == ' ') c = '_';
   return name;
-}
-
-std::ofstream openOrThrow(const std::string& path, const char* what) {
-  std::ofstream out(path, std::ios::trunc);
-  if (!out) throw std::runtime_error(std::string("cannot open ") + what + " file '" + path + "' for writing");
-  return out;
-}
-
-void closeOrThrow(std::ofstream& out, const std::string& path) {
-  out.close();
-  if (!out) throw std::runtime_error("error while writing '" + path + "'");
 }
 
 // Fixed-precision number without locale surprises.
@@ -109,7 +100,7 @@ const char* statusName(MarkerStatus status) {
 
 void writeCsv(const std::vector<MarkerFrame>& frames, const std::string& path) {
   const MarkerColumns cols = markerColumns(frames);
-  std::ofstream out = openOrThrow(path, "CSV");
+  std::ofstream out = openForWriting(path, "CSV file");
   out << "# mirror_mocap marker trajectories: positions in metres in the MarkerArray frame; status "
          "tracked/estimated/lost; lost markers have empty coordinates\n";
   out << "frame,time_s";
@@ -128,16 +119,17 @@ void writeCsv(const std::vector<MarkerFrame>& frames, const std::string& path) {
     }
     out << '\n';
   }
-  closeOrThrow(out, path);
+  closeWritten(out, path, "CSV file");
 }
 
-void writeTrc(const std::vector<MarkerFrame>& frames, const std::string& path, double rate_hz) {
+void writeTrc(const std::vector<MarkerFrame>& frames, const std::string& path, double rate_hz,
+              const std::string& header_name) {
   const MarkerColumns cols = markerColumns(frames);
   double rate = rate_hz > 0.0 ? rate_hz : estimateRate(frames);
   if (!(rate > 0.0)) rate = 1.0;
-  std::string file_name = path;
+  std::string file_name = header_name.empty() ? path : header_name;
   if (const auto slash = file_name.find_last_of('/'); slash != std::string::npos) file_name = file_name.substr(slash + 1);
-  std::ofstream out = openOrThrow(path, "TRC");
+  std::ofstream out = openForWriting(path, "TRC file");
   out << "PathFileType\t4\t(X/Y/Z)\t" << file_name << '\n';
   out << "DataRate\tCameraRate\tNumFrames\tNumMarkers\tUnits\tOrigDataRate\tOrigDataStartFrame\tOrigNumFrames\n";
   const std::vector<std::size_t> order = stampOrder(frames);
@@ -162,7 +154,7 @@ void writeTrc(const std::vector<MarkerFrame>& frames, const std::string& path, d
     }
     out << '\n';
   }
-  closeOrThrow(out, path);
+  closeWritten(out, path, "TRC file");
 }
 
 }  // namespace core

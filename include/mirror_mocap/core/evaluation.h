@@ -23,6 +23,9 @@
 #pragma once
 
 #include <Eigen/Geometry>
+#include <opencv2/core.hpp>
+
+#include <utility>
 #include <cstdint>
 #include <string>
 #include <vector>
@@ -149,7 +152,15 @@ std::string toJson(const Report& report, bool include_frames = true, const std::
 // std::runtime_error when the directory cannot be created or a file not written.
 std::vector<std::string> writePlots(const Report& report, const std::string& directory);
 // cpu_time.png: one bar per stage with its share of the total (like the paper's Table 1).
+constexpr const char* kStageTimePlotName = "cpu_time.png";
 std::string writeStageTimePlot(const std::vector<StageTime>& stages, const std::string& directory);
+// The same plots as images (file name, BGR image), for a program that writes them itself;
+// createPlotDirectory makes the folder (std::runtime_error naming it when it cannot), writePng
+// encodes and writes one (core::WriteError naming the file and the reason).
+std::vector<std::pair<std::string, cv::Mat>> plotImages(const Report& report);
+cv::Mat stageTimePlotImage(const std::vector<StageTime>& stages);
+void createPlotDirectory(const std::string& directory);
+void writePng(const std::string& path, const cv::Mat& image);
 
 }  // namespace evaluation
 }  // namespace core

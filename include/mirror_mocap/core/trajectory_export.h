@@ -52,11 +52,14 @@ double estimateRate(const std::vector<MarkerFrame>& frames);
 
 const char* statusName(MarkerStatus status);
 
-// Both write the frames in stamp order (stampOrder) and throw std::runtime_error naming the file
-// when it cannot be written.
+// Both write the frames in stamp order (stampOrder) and throw WriteError (a std::runtime_error)
+// naming the file and the reason when it cannot be written.
 void writeCsv(const std::vector<MarkerFrame>& frames, const std::string& path);
-// rate_hz 0: estimated from the stamps (and 1 Hz when a single frame is written).
-void writeTrc(const std::vector<MarkerFrame>& frames, const std::string& path, double rate_hz = 0.0);
+// rate_hz 0: estimated from the stamps (and 1 Hz when a single frame is written). header_name: the
+// file name in the TRC header (default: the name of `path`; a file written under a temporary name
+// gives the name it will have).
+void writeTrc(const std::vector<MarkerFrame>& frames, const std::string& path, double rate_hz = 0.0,
+              const std::string& header_name = "");
 
 }  // namespace core
 }  // namespace mirror_mocap
