@@ -23,14 +23,23 @@ Eigen::Vector3d normalisedColour(double r, double g, double b) {
 
 namespace {
 
+constexpr double kMaxSampleValue = 1e100;
+
 void checkClasses(const std::vector<ColourClass>& classes) {
   if (classes.empty()) throw std::invalid_argument("colour classes: none given");
   if (classes.size() >= kNoColourClass) throw std::invalid_argument("colour classes: more than 254");
-  for (const auto& c : classes) {
-    if (c.samples.empty()) throw std::invalid_argument("colour class '" + c.name + "': no samples");
-    for (const auto& s : c.samples) {
-      if (!s.allFinite() || std::abs(s.norm() - 1.0) > 1e-6)
-        throw std::invalid_argument("colour class '" + c.name + "': a sample is not a unit normalised colour");
+  for (std::size_t i = 0; i < classes.size(); ++i) {
+    const ColourClass& c = classes[i];
+    const std::string where = "colour class '" + c.name + "' (classes[" + std::to_string(i) + "])";
+    if (c.samples.empty()) throw std::invalid_argument(where + ": no samples");
+    for (std::size_t j = 0; j < c.samples.size(); ++j) {
+      const Eigen::Vector3d& s = c.samples[j];
+      if (!s.allFinite() || std::abs(s.norm() - 1.0) > 1e-6) {
+        std::ostringstream os;
+        os << where << ": samples[" << j << "] [" << s.x() << ", " << s.y() << ", " << s.z()
+           << "] is not a unit normalised colour (length " << s.norm() << ")";
+        throw std::invalid_argument(os.str());
+      }
     }
   }
 }
@@ -70,10 +79,16 @@ std::vector<ColourClass> loadColourClasses(const std::string& path) {
       for (std::size_t k = 0; k < 3; ++k) {
         const std::string element = key + "[" + std::to_string(k) + "]";
         v[k] = r.number(s[k], element);
-        if (v[k] < 0.0) r.fail(s[k], element, "negative");
+        if (v[k] < 0.0) r.fail(s[k], element, "negative (" + s[k].Scalar() + ")");
+        // Any scale of (r, g, b) is one colour; past this its square overflows.
+        if (v[k] > kMaxSampleValue) r.fail(s[k], element, s[k].Scalar() + " is out of range (0..1e+100)");
       }
       if (v[0] + v[1] + v[2] <= 0.0) r.fail(s, key, "all zero (black has no colour)");
-      c.samples.push_back(normalisedColour(v[0], v[1], v[2]));
+      const Eigen::Vector3d colour = normalisedColour(v[0], v[1], v[2]);
+      if (!colour.allFinite() || std::abs(colour.norm() - 1.0) > 1e-6)
+        r.fail(s, key, "[" + s[0].Scalar() + ", " + s[1].Scalar() + ", " + s[2].Scalar() +
+                           "] cannot be normalised (too small); scale it up (class '" + c.name + "')");
+      c.samples.push_back(colour);
     }
     classes.push_back(std::move(c));
   }
@@ -81,7 +96,11 @@ std::vector<ColourClass> loadColourClasses(const std::string& path) {
 }
 
 void saveColourClasses(const std::vector<ColourClass>& classes, const std::string& path, const std::string& comment) {
-  checkClasses(classes);
+  try {
+    checkClasses(classes);
+  } catch (const std::invalid_argument& e) {
+    throw std::invalid_argument("colours file '" + path + "' not written: " + e.what());
+  }
   YAML::Emitter out;
   out.SetIndent(2);
   if (!comment.empty()) {

@@ -2,6 +2,7 @@
 
 #include "mirror_mocap/core/yaml_io.h"
 
+#include <algorithm>
 #include <cmath>
 #include <limits>
 #include <set>
@@ -56,6 +57,17 @@ void validateLayout(const MarkerLayout& layout, int max_colour_classes, bool req
   }
 }
 
+namespace {
+
+// `head`: true or false, or 1 or 0 (what saveLayout writes, which every YAML reader reads alike).
+bool headFlag(const YamlFileReader& r, const YAML::Node& node, const std::string& key) {
+  const bool digits = node.IsScalar() && !node.Scalar().empty() &&
+                      std::string("+-0123456789").find(node.Scalar()[0]) != std::string::npos;
+  return digits ? r.integer(node, key, 0, 1) == 1 : r.boolean(node, key);
+}
+
+}  // namespace
+
 MarkerLayout loadLayout(const std::string& path, int max_colour_classes, bool require_head_markers) {
   const YamlFileReader r("layout", path);
   const YAML::Node& root = r.root();
@@ -64,9 +76,10 @@ MarkerLayout loadLayout(const std::string& path, int max_colour_classes, bool re
   if (r.has(root, "frame_id")) layout.frame_id = r.string(root["frame_id"], "frame_id");
   if (!r.has(root, "markers") || !root["markers"].IsSequence()) r.fail(root["markers"], "markers", "list missing");
   const YAML::Node list = root["markers"];
-  // Class numbers are 8 bits with 255 meaning "none" (colour_classes.h); validateLayout then
-  // checks them against the classes of the rig.
-  const std::int64_t max_class = 253;
+  // Class numbers index the classes of the colours file (at most 254: 8 bits, 255 meaning "none",
+  // colour_classes.h); a number past them is an error here, naming the key and the value, not a
+  // class that wraps around.
+  const std::int64_t max_class = std::min<std::int64_t>(253, std::max(max_colour_classes, 1) - 1);
   for (std::size_t i = 0; i < list.size(); ++i) {
     const std::string where = "markers[" + std::to_string(i) + "]";
     const YAML::Node n = list[i];
@@ -78,8 +91,14 @@ MarkerLayout loadLayout(const std::string& path, int max_colour_classes, bool re
     }
     MarkerSpec m;
     m.id = static_cast<std::uint32_t>(r.integer(n["id"], where + ".id", 0, std::numeric_limits<std::uint32_t>::max()));
-    m.colour_class = static_cast<std::uint8_t>(r.integer(n["colour"], where + ".colour", 0, max_class));
-    m.head_marker = r.has(n, "head") && r.integer(n["head"], where + ".head", 0, 1) == 1;
+    const std::int64_t colour = r.integer(n["colour"], where + ".colour", 0, 253);
+    if (colour > max_class) {
+      r.fail(n["colour"], where + ".colour",
+             "class " + std::to_string(colour) + " is not defined (the colour classes are 0.." + std::to_string(max_class) +
+                 ")");
+    }
+    m.colour_class = static_cast<std::uint8_t>(colour);
+    m.head_marker = r.has(n, "head") && headFlag(r, n["head"], where + ".head");
     m.name = r.has(n, "name") ? r.string(n["name"], where + ".name") : "m" + std::to_string(m.id);
     m.neutral_position = r.vec3(n["position"], where + ".position");
     layout.markers.push_back(m);

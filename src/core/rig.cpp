@@ -2,6 +2,7 @@
 
 #include "mirror_mocap/core/yaml_io.h"
 
+#include <algorithm>
 #include <cmath>
 #include <limits>
 #include <sstream>
@@ -85,7 +86,58 @@ void validateRig(const RigConfig& rig, const std::string& source) {
       fail(key, "the mirrored face box centre projects to pixel (" + num(px.x()) + ", " + num(px.y()) + "), outside the " +
                     image + " image: the mirror does not show the face");
     }
+    if (!m->seesInMirror(face)) {
+      fail(key, "the camera's ray to the mirrored face box centre " + vec(mirrored) + " misses the " + num(m->width()) +
+                    " x " + num(m->height()) + " m mirror about " + vec(c) + ": the mirror does not show the face");
+    }
+    const View v = m == &rig.left_mirror ? View::LeftMirror : View::RightMirror;
+    const ImageRegion& region = rig.view_regions[static_cast<int>(v)];
+    if (!region.contains(px.x(), px.y())) {
+      fail(std::string("views.") + viewName(v), regionText(region) + " does not hold pixel (" + num(px.x()) + ", " +
+                                                   num(px.y()) + "), where " + key + " shows the face box centre");
+    }
   }
+  // The face seen directly: the face box centre inside the frontal view.
+  const Eigen::Vector2d px = rig.camera.project(face);
+  const ImageRegion& frontal = rig.view_regions[static_cast<int>(View::Frontal)];
+  if (!(px.allFinite() && frontal.contains(px.x(), px.y()))) {
+    fail("views.frontal", regionText(frontal) + " does not hold pixel (" + num(px.x()) + ", " + num(px.y()) +
+                              "), where the camera sees the face box centre " + vec(face));
+  }
+}
+
+std::string radialDistortionFold(const CameraModel& camera) {
+  const auto& D = camera.D();
+  const double k1 = D[0], k2 = D[1], k3 = D[4];
+  // The distorted radius of the image's farthest corner, in normalised coordinates.
+  double corner = 0.0;
+  for (const double x : {0.0, static_cast<double>(camera.width())}) {
+    for (const double y : {0.0, static_cast<double>(camera.height())}) {
+      corner = std::max(corner, std::hypot((x - camera.cx()) / camera.fx(), (y - camera.cy()) / camera.fy()));
+    }
+  }
+  if (!(corner > 0.0)) return {};
+  // r_d(r) = r (1 + k1 r^2 + k2 r^4 + k3 r^6) must rise until it reaches the corner.
+  constexpr int kSteps = 4000;
+  const double step = 4.0 * corner / kSteps;
+  for (int i = 0; i <= kSteps; ++i) {
+    const double r = i * step, r2 = r * r;
+    const double slope = 1.0 + 3.0 * k1 * r2 + 5.0 * k2 * r2 * r2 + 7.0 * k3 * r2 * r2 * r2;
+    const double rd = r * (1.0 + k1 * r2 + k2 * r2 * r2 + k3 * r2 * r2 * r2);
+    if (rd >= corner) return {};
+    if (!(slope > 0.0)) {
+      std::ostringstream os;
+      os << "the radial distortion (k1 " << k1 << ", k2 " << k2 << ", k3 " << k3 << ") folds back at "
+         << rd / corner * 100.0 << " % of the way to the image corners (normalised radius " << rd
+         << "): not a calibration of this " << camera.width() << "x" << camera.height() << " camera";
+      return os.str();
+    }
+  }
+  std::ostringstream os;
+  os << "the radial distortion (k1 " << k1 << ", k2 " << k2 << ", k3 " << k3
+     << ") never reaches the image corners: not a calibration of this " << camera.width() << "x" << camera.height()
+     << " camera";
+  return os.str();
 }
 
 RigConfig loadRig(const std::string& path) {
@@ -98,13 +150,32 @@ RigConfig loadRig(const std::string& path) {
   const YAML::Node cam = root["camera"];
   r.onlyKeys(cam, "camera", {"frame_id", "width", "height", "fps", "K", "D", "distortion_model"});
   if (r.has(cam, "frame_id")) rig.camera_frame = r.string(cam["frame_id"], "camera.frame_id");
-  rig.fps = r.number(cam["fps"], "camera.fps");
-  if (!(rig.fps > 0.0)) r.fail(cam["fps"], "camera.fps", "must be positive");
-  const int max_size = std::numeric_limits<int>::max();
-  const auto width = static_cast<int>(r.integer(cam["width"], "camera.width", 1, max_size));
-  const auto height = static_cast<int>(r.integer(cam["height"], "camera.height", 1, max_size));
-  const auto k = r.numbers(cam["K"], "camera.K", 9);
-  const auto d = r.numbers(cam["D"], "camera.D", 5);
+  rig.fps = r.number(cam["fps"], "camera.fps", kMinRigFps, kMaxRigFps);
+  const auto width = static_cast<int>(r.integer(cam["width"], "camera.width", 1, kMaxImageSide));
+  const auto height = static_cast<int>(r.integer(cam["height"], "camera.height", 1, kMaxImageSide));
+  // K = [fx s cx; 0 fy cy; 0 0 1]: focal lengths in pixels, the principal point inside the image.
+  r.sequence(cam["K"], "camera.K", 9);
+  const YAML::Node kn = cam["K"];
+  const auto kKey = [](int i) { return "camera.K[" + std::to_string(i) + "]"; };
+  std::vector<double> k(9);
+  k[0] = r.number(kn[0], kKey(0) + " (fx)", kMinFocalLength, kMaxFocalLength);
+  k[1] = r.number(kn[1], kKey(1) + " (skew)", -kMaxFocalLength, kMaxFocalLength);
+  k[2] = r.number(kn[2], kKey(2) + " (cx)", 0.0, width);
+  k[3] = r.number(kn[3], kKey(3), 0.0, 0.0);
+  k[4] = r.number(kn[4], kKey(4) + " (fy)", kMinFocalLength, kMaxFocalLength);
+  k[5] = r.number(kn[5], kKey(5) + " (cy)", 0.0, height);
+  k[6] = r.number(kn[6], kKey(6), 0.0, 0.0);
+  k[7] = r.number(kn[7], kKey(7), 0.0, 0.0);
+  k[8] = r.number(kn[8], kKey(8), 1.0, 1.0);
+  // D = [k1 k2 p1 p2 k3]
+  r.sequence(cam["D"], "camera.D", 5);
+  const YAML::Node dn = cam["D"];
+  const char* const kD[5] = {" (k1)", " (k2)", " (p1)", " (p2)", " (k3)"};
+  std::vector<double> d(5);
+  for (int i = 0; i < 5; ++i) {
+    const double limit = i == 2 || i == 3 ? kMaxTangentialDistortion : kMaxRadialDistortion;
+    d[i] = r.number(dn[i], "camera.D[" + std::to_string(i) + "]" + kD[i], -limit, limit);
+  }
   if (r.has(cam, "distortion_model") && r.string(cam["distortion_model"], "camera.distortion_model") != "plumb_bob") {
     r.fail(cam["distortion_model"], "camera.distortion_model", "only plumb_bob is supported");
   }
@@ -114,6 +185,8 @@ RigConfig loadRig(const std::string& path) {
   } catch (const std::invalid_argument& e) {
     r.fail(cam, "camera", e.what());
   }
+  const std::string folds = radialDistortionFold(rig.camera);
+  if (!folds.empty()) r.fail(cam["D"], "camera.D", folds);
 
   if (!r.has(root, "mirrors") || !root["mirrors"].IsMap()) r.fail("mirrors", "missing (a map with 'left' and 'right')");
   const YAML::Node mirrors = root["mirrors"];
@@ -124,9 +197,11 @@ RigConfig loadRig(const std::string& path) {
     const YAML::Node m = mirrors[side];
     r.onlyKeys(m, key, {"normal", "distance", "centre", "width", "height"});
     try {
-      MirrorPlane plane(side, r.vec3(m["normal"], key + ".normal"), r.number(m["distance"], key + ".distance"),
-                        r.vec3(m["centre"], key + ".centre"), r.number(m["width"], key + ".width"),
-                        r.number(m["height"], key + ".height"));
+      MirrorPlane plane(side, r.vec3(m["normal"], key + ".normal", -1e6, 1e6),
+                        r.number(m["distance"], key + ".distance", -kMaxRigDistance, kMaxRigDistance),
+                        r.vec3(m["centre"], key + ".centre", -kMaxRigDistance, kMaxRigDistance),
+                        r.number(m["width"], key + ".width", 1e-3, kMaxRigDistance),
+                        r.number(m["height"], key + ".height", 1e-3, kMaxRigDistance));
       (side == "left" ? rig.left_mirror : rig.right_mirror) = plane;
     } catch (const std::invalid_argument& e) {
       r.fail(m, key, e.what());
@@ -138,7 +213,7 @@ RigConfig loadRig(const std::string& path) {
   r.onlyKeys(views, "views", {"frontal", "left", "right"});
   for (View v : {View::Frontal, View::LeftMirror, View::RightMirror}) {
     const std::string key = std::string("views.") + viewName(v);
-    const auto b = r.numbers(views[viewName(v)], key, 4);
+    const auto b = r.numbers(views[viewName(v)], key, 4, -kMaxImageSide, 2.0 * kMaxImageSide);
     ImageRegion reg{b[0], b[1], b[2], b[3]};
     if (!(reg.x_max > reg.x_min) || !(reg.y_max > reg.y_min))
       r.fail(views[viewName(v)], key, "needs [x_min, y_min, x_max, y_max]");
@@ -148,8 +223,8 @@ RigConfig loadRig(const std::string& path) {
   if (!r.has(root, "face_box")) r.fail("face_box", "missing");
   const YAML::Node box = root["face_box"];
   r.onlyKeys(box, "face_box", {"min", "max"});
-  rig.face_box.min = r.vec3(box["min"], "face_box.min");
-  rig.face_box.max = r.vec3(box["max"], "face_box.max");
+  rig.face_box.min = r.vec3(box["min"], "face_box.min", -kMaxRigDistance, kMaxRigDistance);
+  rig.face_box.max = r.vec3(box["max"], "face_box.max", -kMaxRigDistance, kMaxRigDistance);
   if (!(rig.face_box.max.array() > rig.face_box.min.array()).all()) r.fail(box, "face_box", "max must exceed min");
   validateRig(rig, path);
   return rig;

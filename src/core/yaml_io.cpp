@@ -1,5 +1,7 @@
 #include "mirror_mocap/core/yaml_io.h"
 
+#include "mirror_mocap/core/output_files.h"
+
 #include <unistd.h>
 
 #include <yaml-cpp/eventhandler.h>
@@ -191,8 +193,14 @@ void suppressOpenCvDialectWarning(const std::string& path) {
 YamlFileReader::YamlFileReader(const std::string& kind, const std::string& path) : kind_(kind), path_(path) {
   std::ifstream in(path, std::ios::binary);
   if (!in) fail("file", "cannot be opened");
-  const std::string raw((std::istreambuf_iterator<char>(in)), std::istreambuf_iterator<char>());
+  std::string raw((std::istreambuf_iterator<char>(in)), std::istreambuf_iterator<char>());
   if (in.bad()) fail("file", "cannot be read");
+  // A UTF-8 byte order mark (editors on Windows write one) is allowed by YAML at the start and
+  // dropped; UTF-16 or UTF-32 text is named as such rather than as its first NUL byte.
+  if (raw.compare(0, 3, "\xEF\xBB\xBF") == 0) raw.erase(0, 3);
+  if (raw.compare(0, 2, "\xFF\xFE") == 0 || raw.compare(0, 2, "\xFE\xFF") == 0 ||
+      raw.compare(0, 4, std::string("\0\0\xFE\xFF", 4)) == 0)
+    fail("file", "UTF-16 or UTF-32 text (its byte order mark); save it as UTF-8");
   // YAML text is printable (other readers refuse control characters, and a NUL ends C strings).
   int line = 1, column = 1;
   for (const char ch : raw) {
@@ -317,6 +325,39 @@ double YamlFileReader::number(const YAML::Node& node, const std::string& key) co
   return v;
 }
 
+namespace {
+
+std::string shortNumber(double v) {
+  std::ostringstream os;
+  os << v;
+  return os.str();
+}
+
+}  // namespace
+
+double YamlFileReader::number(const YAML::Node& node, const std::string& key, double min, double max) const {
+  const double v = number(node, key);
+  if (!(v >= min && v <= max))
+    fail(node, key, node.Scalar() + " is out of range (" + shortNumber(min) + ".." + shortNumber(max) + ")");
+  return v;
+}
+
+bool YamlFileReader::boolean(const YAML::Node& node, const std::string& key) const {
+  if (!node.IsDefined() || node.IsNull()) fail(node, key, "missing");
+  if (!node.IsScalar() || node.Tag() != "?") fail(node, key, "not true or false");
+  // YAML 1.2's booleans, which YAML 1.1 readers read the same way.
+  static const std::set<std::string> yes = {"true", "True", "TRUE"}, no = {"false", "False", "FALSE"};
+  const std::string& s = node.Scalar();
+  if (yes.count(s)) return true;
+  if (no.count(s)) return false;
+  // yes/no/on/off/y/n: a boolean to YAML 1.1 readers (rosparam, PyYAML), a string to YAML 1.2 ones.
+  static const std::set<std::string> yaml11 = {"y", "Y", "yes", "Yes", "YES", "n", "N", "no", "No", "NO",
+                                               "on", "On", "ON", "off", "Off", "OFF"};
+  if (yaml11.count(s))
+    fail(node, key, "'" + s + "' is a boolean to some YAML readers and a string to others; write true or false");
+  fail(node, key, "not true or false ('" + s + "')");
+}
+
 std::int64_t YamlFileReader::integer(const YAML::Node& node, const std::string& key, std::int64_t min,
                                      std::int64_t max) const {
   if (!node.IsDefined() || node.IsNull()) fail(node, key, "missing");
@@ -356,8 +397,22 @@ std::vector<double> YamlFileReader::numbers(const YAML::Node& node, const std::s
   return out;
 }
 
+std::vector<double> YamlFileReader::numbers(const YAML::Node& node, const std::string& key, std::size_t n, double min,
+                                            double max) const {
+  sequence(node, key, n);
+  std::vector<double> out;
+  for (std::size_t i = 0; i < node.size(); ++i)
+    out.push_back(number(node[i], key + "[" + std::to_string(i) + "]", min, max));
+  return out;
+}
+
 Eigen::Vector3d YamlFileReader::vec3(const YAML::Node& node, const std::string& key) const {
   const auto v = numbers(node, key, 3);
+  return {v[0], v[1], v[2]};
+}
+
+Eigen::Vector3d YamlFileReader::vec3(const YAML::Node& node, const std::string& key, double min, double max) const {
+  const auto v = numbers(node, key, 3, min, max);
   return {v[0], v[1], v[2]};
 }
 
@@ -387,21 +442,10 @@ void emitDoubles(YAML::Emitter& out, const std::vector<double>& values) {
 
 void writeYamlFile(const YAML::Emitter& out, const std::string& path, const std::string& kind) {
   if (!out.good()) throw std::logic_error(kind + " '" + path + "': YAML emitter: " + out.GetLastError());
-  const std::string temp = path + ".tmp" + std::to_string(getpid());
-  {
-    std::ofstream file(temp, std::ios::binary | std::ios::trunc);
-    if (!file) throw std::runtime_error(kind + " '" + path + "': cannot be written ('" + temp + "' cannot be created)");
-    file << out.c_str() << '\n';
-    file.flush();
-    if (!file) {
-      std::remove(temp.c_str());
-      throw std::runtime_error(kind + " '" + path + "': write failed");
-    }
-  }
-  if (std::rename(temp.c_str(), path.c_str()) != 0) {
-    std::remove(temp.c_str());
-    throw std::runtime_error(kind + " '" + path + "': cannot be written (rename failed)");
-  }
+  OutputFiles files;
+  files.addOutput(path, kind);
+  files.write(path, [&](const std::string& temp) { writeFileBytes(temp, kind, std::string(out.c_str()) + "\n"); });
+  files.commit();
 }
 
 }  // namespace core

@@ -157,6 +157,13 @@ core::CameraModel fromCameraInfo(const sensor_msgs::CameraInfo& info) {
     throw std::invalid_argument("camera_info has zero image size (" + std::to_string(info.width) + "x" +
                                 std::to_string(info.height) + ")");
   }
+  // Checked before the sizes become ints (4e9 would wrap to a negative width).
+  if (info.width > static_cast<std::uint32_t>(core::kMaxImageSide) ||
+      info.height > static_cast<std::uint32_t>(core::kMaxImageSide)) {
+    throw std::invalid_argument("camera_info image size " + std::to_string(info.width) + "x" +
+                                std::to_string(info.height) + " is out of range (sides 1.." +
+                                std::to_string(core::kMaxImageSide) + ")");
+  }
   std::array<double, 9> K{};
   bool all_zero = true;
   for (int i = 0; i < 9; ++i) {

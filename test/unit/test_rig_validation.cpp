@@ -128,3 +128,16 @@ TEST(RigValidation, MirrorsBehindTheCameraOrNotShowingTheFaceAreRejected) {
     }
   }
 }
+
+TEST(RigValidation, ViewsAndMirrorsThatDoNotShowTheFaceAreRejected) {
+  const std::string good = readFile(kSource + "/config/rig.yaml");
+  // The left view region away from where the left mirror shows the face.
+  expectRejected(replaced(good, "left: [0.0, 0.0, 210.0, 480.0]", "left: [0.0, 0.0, 210.0, 100.0]"),
+                 {"views.left", "does not hold pixel", "mirrors.left"});
+  // The frontal region away from the face.
+  expectRejected(replaced(good, "frontal: [210.0, 0.0, 510.0, 480.0]", "frontal: [210.0, 0.0, 510.0, 100.0]"),
+                 {"views.frontal", "does not hold pixel", "face box centre"});
+  // The left mirror's rectangle moved up its plane: the camera's ray to the face's image misses it.
+  expectRejected(replaced(good, "centre: [-0.16, 0.0, 0.34]", "centre: [-0.16, 0.25, 0.34]"),
+                 {"mirrors.left", "misses", "does not show the face"});
+}

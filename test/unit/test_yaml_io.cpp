@@ -15,6 +15,8 @@
 #include <random>
 #include <sstream>
 #include <string>
+#include <utility>
+#include <vector>
 
 #include "mirror_mocap/core/colour_classes.h"
 #include "mirror_mocap/core/marker_layout.h"
@@ -227,7 +229,7 @@ TEST(YamlErrors, NumbersAreStrict) {
     SCOPED_TRACE(bad);
     const std::string path = writeTemp("rig_width.yaml", replaced(rig, "width: 720", "width: " + bad));
     const std::string what = errorOf([&] { loadRig(path); });
-    EXPECT_EQ(what.rfind("rig file '" + path + "': camera.width: not an integer in 1..2147483647", 0), 0u) << what;
+    EXPECT_EQ(what.rfind("rig file '" + path + "': camera.width: not an integer in 1..32768", 0), 0u) << what;
   }
 }
 
@@ -246,7 +248,8 @@ TEST(YamlErrors, LayoutIntegersAndStringsAreStrict) {
   expectError("{id: -1, name: a, colour: 0, head: 0, position: [0.0, 0.0, 0.0]}", "markers[0].id: not an integer");
   expectError("{id: 1.5, name: a, colour: 0, head: 0, position: [0.0, 0.0, 0.0]}", "markers[0].id: not an integer");
   expectError("{id: 0, name: a, colour: 256, head: 0, position: [0.0, 0.0, 0.0]}", "markers[0].colour: not an integer in 0..253");
-  expectError("{id: 0, name: a, colour: 4, head: 0, position: [0.0, 0.0, 0.0]}", "colour class 4 >= 4");
+  expectError("{id: 0, name: a, colour: 4, head: 0, position: [0.0, 0.0, 0.0]}",
+              "markers[0].colour: class 4 is not defined (the colour classes are 0..3)");
   expectError("{id: 0, name: a, colour: 0, head: 2, position: [0.0, 0.0, 0.0]}", "markers[0].head: not an integer in 0..1");
   expectError("{id: 0, name: yes, colour: 0, head: 0, position: [0.0, 0.0, 0.0]}", "markers[0].name: not a string");
   expectError("{id: 0, name: 007, colour: 0, head: 0, position: [0.0, 0.0, 0.0]}", "markers[0].name: not a string");
@@ -372,4 +375,157 @@ TEST(YamlRead, LandmarkTableOfTheFaceModel) {
   EXPECT_NE(errorOf([&] { mirror_mocap::sim::loadLandmarkTable(bad); })
                 .find("landmark table '" + bad + "': anatomy.nose_tip: not an integer"),
             std::string::npos);
+}
+
+// ---- ranges at load time -----------------------------------------------------------------------
+// Every number a configuration file gives is checked at load time against what it can mean, and
+// the error names the file, the key and the value as written: colour classes past those defined,
+// booleans that are not true or false, ids past 32 bits or negative, image sizes, focal lengths,
+// the principal point, distortion that folds the image, frame rates, distances; colour samples
+// that cannot be normalised. A UTF-8 byte order mark is read as YAML allows; UTF-16 is named.
+
+namespace {
+
+template <typename Load>
+void expectError(Load load, const std::string& path, const std::vector<std::string>& parts) {
+  try {
+    load(path);
+    ADD_FAILURE() << "accepted; expected an error naming " << parts.front();
+  } catch (const std::runtime_error& e) {
+    const std::string what = e.what();
+    EXPECT_NE(what.find("'" + path + "'"), std::string::npos) << what;
+    for (const std::string& p : parts) EXPECT_NE(what.find(p), std::string::npos) << "'" << p << "' not in: " << what;
+  }
+}
+
+const std::string& rigText() {
+  static const std::string text = slurp(kSource + "/config/rig.yaml");
+  return text;
+}
+
+void expectRigError(const std::string& from, const std::string& to, const std::vector<std::string>& parts) {
+  SCOPED_TRACE(to);
+  expectError([](const std::string& p) { loadRig(p); }, writeTemp("rig.yaml", replaced(rigText(), from, to)), parts);
+}
+
+const std::string kLayoutHead = "frame_id: head\nmarkers:\n";
+const std::string kLayoutRest = "  - {id: 1, name: b, colour: 1, head: 1, position: [0.1, 0.2, 0.3]}\n";
+
+std::string layoutFile(const std::string& marker) {
+  return writeTemp("layout.yaml", kLayoutHead + "  - " + marker + "\n" + kLayoutRest);
+}
+
+}  // namespace
+
+TEST(LoadRanges, ColourClassesPastThoseDefinedAreErrors) {
+  for (const std::string colour : {"4", "5", "253", "254", "256", "257", "-1", "1.0"}) {
+    SCOPED_TRACE(colour);
+    const std::string path = layoutFile("{id: 0, name: a, colour: " + colour + ", head: 0, position: [0.0, 0.0, 0.0]}");
+    expectError([](const std::string& p) { loadLayout(p, 4); }, path, {"markers[0].colour", colour});
+  }
+  // Within the classes: read as written, never wrapped.
+  const std::string path = layoutFile("{id: 0, name: a, colour: 3, head: 0, position: [0.0, 0.0, 0.0]}");
+  EXPECT_EQ(loadLayout(path, 4).markers[0].colour_class, 3);
+  // Without a colours file the bound is the classifier's 254 classes.
+  EXPECT_EQ(loadLayout(layoutFile("{id: 0, name: a, colour: 253, head: 0, position: [0.0, 0.0, 0.0]}")).markers[0].colour_class,
+            253);
+}
+
+TEST(LoadRanges, HeadIsTrueOrFalseOrOneOrZero) {
+  for (const auto& [text, value] : std::vector<std::pair<std::string, bool>>{
+           {"true", true}, {"True", true}, {"false", false}, {"FALSE", false}, {"1", true}, {"0", false}}) {
+    SCOPED_TRACE(text);
+    const std::string path = layoutFile("{id: 0, name: a, colour: 0, head: " + text + ", position: [0.0, 0.0, 0.0]}");
+    EXPECT_EQ(loadLayout(path).markers[0].head_marker, value);
+  }
+  // YAML 1.1's other words are booleans to some readers and strings to others: an error, not "no".
+  for (const std::string bad : {"yes", "no", "on", "off", "y", "Y", "N"}) {
+    SCOPED_TRACE(bad);
+    const std::string path = layoutFile("{id: 0, name: a, colour: 0, head: " + bad + ", position: [0.0, 0.0, 0.0]}");
+    expectError([](const std::string& p) { loadLayout(p); }, path, {"markers[0].head", "'" + bad + "'", "true or false"});
+  }
+  for (const std::string bad : {"2", "-1", "\"true\"", "maybe", "[1]"}) {
+    SCOPED_TRACE(bad);
+    const std::string path = layoutFile("{id: 0, name: a, colour: 0, head: " + bad + ", position: [0.0, 0.0, 0.0]}");
+    expectError([](const std::string& p) { loadLayout(p); }, path, {"markers[0].head"});
+  }
+}
+
+TEST(LoadRanges, IdsPast32BitsOrNegativeNameTheirMarker) {
+  for (const std::string id : {"4294967296", "4294967297", "18446744073709551616", "-1", "-4294967295"}) {
+    SCOPED_TRACE(id);
+    // The marker with the bad id is the second: the error names it, not the one it would wrap onto.
+    const std::string path = writeTemp("layout.yaml", kLayoutHead + kLayoutRest + "  - {id: " + id +
+                                                          ", name: c, colour: 0, head: 0, position: [0.0, 0.0, 0.0]}\n");
+    expectError([](const std::string& p) { loadLayout(p); }, path, {"markers[1].id", id});
+  }
+}
+
+TEST(LoadRanges, CameraNumbersAreCheckedWithTheirValue) {
+  // Image sizes: whole numbers up to 32768, never wrapped ("1e12" is no integer; 1000000000000 is too large).
+  expectRigError("width: 720", "width: 1e12", {"camera.width", "1e12"});
+  expectRigError("width: 720", "width: 1000000000000", {"camera.width", "1000000000000", "1..32768"});
+  expectRigError("height: 480", "height: 40000", {"camera.height", "40000"});
+  expectRigError("fps: 29.97", "fps: 0", {"camera.fps", "0 is out of range"});
+  expectRigError("fps: 29.97", "fps: 1000000.0", {"camera.fps", "1000000.0 is out of range"});
+  // K = [fx s cx; 0 fy cy; 0 0 1]
+  const std::string k = "K: [560.0, 0.0, 359.5, 0.0, 560.0, 239.5, 0.0, 0.0, 1.0]";
+  expectRigError(k, "K: [0.0, 0.0, 359.5, 0.0, 560.0, 239.5, 0.0, 0.0, 1.0]", {"camera.K[0] (fx)", "0.0 is out of range"});
+  expectRigError(k, "K: [1.0e+12, 0.0, 359.5, 0.0, 560.0, 239.5, 0.0, 0.0, 1.0]", {"camera.K[0] (fx)", "1.0e+12"});
+  expectRigError(k, "K: [560.0, 0.0, 359.5, 0.0, -560.0, 239.5, 0.0, 0.0, 1.0]", {"camera.K[4] (fy)", "-560.0"});
+  expectRigError(k, "K: [560.0, 0.0, 900.0, 0.0, 560.0, 239.5, 0.0, 0.0, 1.0]", {"camera.K[2] (cx)", "900.0", "0..720"});
+  expectRigError(k, "K: [560.0, 0.0, 359.5, 0.0, 560.0, -1.0, 0.0, 0.0, 1.0]", {"camera.K[5] (cy)", "-1.0"});
+  expectRigError(k, "K: [560.0, 0.0, 359.5, 0.0, 560.0, 239.5, 0.0, 0.0, 2.0]", {"camera.K[8]", "2.0"});
+  // Distortion: bounded, and the image may not fold over itself.
+  const std::string d = rigText().substr(rigText().find("D: ["));
+  const std::string d_line = d.substr(0, d.find('\n'));
+  expectRigError(d_line, "D: [-0.06, 0.02, 0.0, 0.0, 5000.0]", {"camera.D[4] (k3)", "5000.0"});
+  expectRigError(d_line, "D: [-0.06, 0.02, 2.0, 0.0, 0.0]", {"camera.D[2] (p1)", "2.0"});
+  expectRigError(d_line, "D: [-2.0, 0.0, 0.0, 0.0, 0.0]", {"camera.D", "folds back", "720x480"});
+  expectRigError(d_line, "D: [0.0, 0.0, 0.0, 0.0, -50.0]", {"camera.D", "folds back"});
+}
+
+TEST(LoadRanges, RigDistancesAreCheckedWithTheirValue) {
+  expectRigError("min: [-0.15, -0.18, 0.38]", "min: [-0.15, -0.18, 1.0e+18]", {"face_box.min[2]", "1.0e+18", "out of range"});
+  expectRigError("width: 0.22", "width: 0.0", {"mirrors.left.width", "0.0 is out of range"});
+  expectRigError("distance: 0.19495151071131417", "distance: 1.0e+300", {"mirrors.left.distance", "1.0e+300"});
+}
+
+TEST(LoadRanges, ColourSamplesThatCannotBeNormalisedNameFileAndKey) {
+  const std::string head = "classes:\n  - name: red\n    samples: [[1.0, 0.0, 0.0]]\n  - name: green\n    samples:\n";
+  const auto load = [](const std::string& p) { loadColourClasses(p); };
+  expectError(load, writeTemp("colours.yaml", head + "      - [0.0, 1.0, 0.0]\n      - [1.0e-200, 0.0, 0.0]\n"),
+              {"classes[1].samples[1]", "cannot be normalised", "green"});
+  expectError(load, writeTemp("colours.yaml", head + "      - [1.0e+300, 1.0e+300, 0.0]\n"),
+              {"classes[1].samples[0][0]", "1.0e+300", "out of range"});
+  expectError(load, writeTemp("colours.yaml", head + "      - [0.0, -0.5, 0.0]\n"), {"classes[1].samples[0][1]", "-0.5"});
+  // A colours file written from classes that are not unit colours names the file, the class and the sample.
+  std::vector<ColourClass> classes(1);
+  classes[0].name = "red";
+  classes[0].samples = {Eigen::Vector3d(1, 0, 0), Eigen::Vector3d(0, 0, 0)};
+  const std::string out = writeTemp("written.yaml", "");
+  try {
+    saveColourClasses(classes, out);
+    ADD_FAILURE() << "written";
+  } catch (const std::invalid_argument& e) {
+    const std::string what = e.what();
+    EXPECT_NE(what.find(out), std::string::npos) << what;
+    EXPECT_NE(what.find("'red' (classes[0]): samples[1]"), std::string::npos) << what;
+  }
+}
+
+TEST(LoadRanges, AUtf8ByteOrderMarkIsReadAndUtf16IsNamed) {
+  const std::string bom = "\xEF\xBB\xBF";
+  const RigConfig with_bom = loadRig(writeTemp("rig_bom.yaml", bom + rigText()));
+  const RigConfig without = loadRig(kSource + "/config/rig.yaml");
+  EXPECT_EQ(with_bom.camera.width(), without.camera.width());
+  EXPECT_EQ(with_bom.fps, without.fps);
+  const MarkerLayout layout = loadLayout(writeTemp("layout_bom.yaml", bom + kLayoutHead + kLayoutRest));
+  EXPECT_EQ(layout.markers.size(), 1u);
+  // Errors after a byte order mark keep the line and column the user sees.
+  expectError([](const std::string& p) { loadRig(p); }, writeTemp("rig_bom_bad.yaml", bom + replaced(rigText(), "fps: 29.97", "fps: fast")),
+              {"camera.fps", "column"});
+  std::string utf16 = "\xFF\xFE";
+  for (const char c : std::string("classes: []\n")) utf16 += std::string(1, c) + '\0';
+  expectError([](const std::string& p) { loadColourClasses(p); }, writeTemp("utf16.yaml", utf16), {"UTF-16", "UTF-8"});
 }

@@ -44,8 +44,19 @@ struct RigConfig {
   bool viewOf(double x, double y, View* view) const;
 };
 
-// Reads a rig file. Throws std::runtime_error naming the file and the key on any missing,
-// non-finite or inconsistent value (and on unknown top-level keys, to catch typos).
+// The ranges loadRig checks a rig file's numbers against (beyond them a value is a typo or a unit
+// mistake): image sides in pixels, frame rate in Hz, focal lengths in pixels (the principal point
+// lies inside the image), distortion coefficients, and the mirrors' and face box's coordinates in
+// metres from the camera.
+constexpr int kMaxImageSide = 32768;
+constexpr double kMinRigFps = 0.01, kMaxRigFps = 10000.0;
+constexpr double kMinFocalLength = 1.0, kMaxFocalLength = 1e6;
+constexpr double kMaxRadialDistortion = 1000.0, kMaxTangentialDistortion = 1.0;
+constexpr double kMaxRigDistance = 10.0;
+
+// Reads a rig file. Throws std::runtime_error naming the file, the key and the value on any
+// missing, non-finite, out-of-range (above) or inconsistent value (and on unknown keys, to catch
+// typos), and on geometry that cannot work (validateRig).
 RigConfig loadRig(const std::string& path);
 void saveRig(const RigConfig& rig, const std::string& path);
 // Throws std::runtime_error naming `source` and the key when the rig's geometry cannot work: a view
@@ -53,7 +64,14 @@ void saveRig(const RigConfig& rig, const std::string& path);
 // (min z <= 0); a mirror whose centre is not in front of the camera (z <= 0), that does not face
 // the camera and the face box centre (normal . (X - centre) <= 0), or whose image of the face box
 // centre falls outside the image. loadRig calls it; rigs built in code may.
+// Also: a mirror whose finite rectangle does not reflect the face box centre to the camera, a mirror
+// view region that does not hold the mirror's image of it, a frontal view region that does not hold
+// the face box centre.
 void validateRig(const RigConfig& rig, const std::string& source = "(built in code)");
+// Why the camera's radial distortion cannot be a calibration of it ("" when it can): the distorted
+// radius must grow with the undistorted one out to the image's corners (otherwise the image folds
+// over itself and cannot be undistorted).
+std::string radialDistortionFold(const CameraModel& camera);
 
 }  // namespace core
 }  // namespace mirror_mocap

@@ -68,14 +68,22 @@ class YamlFileReader {
 
   // A finite number (an integer is a number too).
   double number(const YAML::Node& node, const std::string& key) const;
-  // A decimal integer in [min, max].
+  // A finite number in [min, max]; otherwise "KEY: VALUE is out of range (MIN..MAX)".
+  double number(const YAML::Node& node, const std::string& key, double min, double max) const;
+  // A decimal integer in [min, max]; otherwise "KEY: not an integer in MIN..MAX ('VALUE')".
   std::int64_t integer(const YAML::Node& node, const std::string& key, std::int64_t min, std::int64_t max) const;
+  // true or false (YAML 1.2's booleans: true, True, TRUE, false, False, FALSE). YAML 1.1's other
+  // words (yes, no, on, off, y, n), which YAML 1.2 readers take for strings, are refused.
+  bool boolean(const YAML::Node& node, const std::string& key) const;
   // A string (plain scalars that other readers would not take for strings are refused).
   std::string string(const YAML::Node& node, const std::string& key) const;
   // A sequence (n > 0: of exactly n elements).
   void sequence(const YAML::Node& node, const std::string& key, std::size_t n = 0) const;
   std::vector<double> numbers(const YAML::Node& node, const std::string& key, std::size_t n) const;
+  std::vector<double> numbers(const YAML::Node& node, const std::string& key, std::size_t n, double min,
+                              double max) const;
   Eigen::Vector3d vec3(const YAML::Node& node, const std::string& key) const;
+  Eigen::Vector3d vec3(const YAML::Node& node, const std::string& key, double min, double max) const;
 
  private:
   std::string where(const YAML::Node& node) const;  // " (line L, column C)" or ""
@@ -96,7 +104,8 @@ void emitString(YAML::Emitter& out, const std::string& s);
 void emitDoubles(YAML::Emitter& out, const std::vector<double>& values);
 
 // Writes the emitter's document to `path` (through a temporary file renamed over it, so that a
-// reader never sees half a file); throws std::runtime_error "<kind> 'PATH': ..." on any failure.
+// reader never sees half a file, core/output_files.h); throws WriteError "cannot write <kind>
+// 'PATH': REASON" on any failure.
 void writeYamlFile(const YAML::Emitter& out, const std::string& path, const std::string& kind);
 
 }  // namespace core
