@@ -19,6 +19,7 @@
 #include <algorithm>
 #include <cmath>
 #include <cstdio>
+#include <cstdlib>
 #include <fstream>
 #include <iostream>
 #include <limits>
@@ -27,8 +28,10 @@
 #include <vector>
 
 #include "mirror_mocap/core/mirror_calibration.h"
+#include "mirror_mocap/core/output_files.h"
 #include "mirror_mocap/core/rig.h"
 #include "command_line.h"
+#include "tool_main.h"
 
 using namespace mirror_mocap::core;
 namespace tools = mirror_mocap::tools;
@@ -44,7 +47,9 @@ const char* kUsage =
     "  calibrate_mirrors pairs --rig RIG.yaml --mirror left|right --pairs FILE --known I J METRES --out OUT.yaml\n"
     "  calibrate_mirrors virtual-pose --camera K.txt --model MODEL.txt [--model-scale S] CORNERS.txt...\n";
 
-const char* kTail = "exit codes: 0 success, 1 failure, 2 usage error.\n";
+const char* kTail =
+    "exit codes: 0 done; 1 error (a file that cannot be read or written, ...); 2 usage error, or --out is one of\n"
+    "the files read.\n";
 
 const std::vector<std::string> kModes = {"board", "pairs", "virtual-pose"};
 
@@ -147,7 +152,7 @@ std::vector<std::vector<double>> readNumbers(const std::string& path) {
   if (!in) throw std::runtime_error("cannot open '" + path + "'");
   std::vector<std::vector<double>> rows;
   std::string line;
-  while (std::getline(in, line)) {
+  for (int number = 1; std::getline(in, line); ++number) {
     const auto hash = line.find('#');
     if (hash != std::string::npos) line.erase(hash);
     for (char& c : line) {
@@ -155,8 +160,15 @@ std::vector<std::vector<double>> readNumbers(const std::string& path) {
     }
     std::istringstream ss(line);
     std::vector<double> row;
-    double v;
-    while (ss >> v) row.push_back(v);
+    // Every word a finite number, whole (strtod would read "0.0.27" as 0.0 and stop).
+    for (std::string word; ss >> word;) {
+      char* end = nullptr;
+      const double v = std::strtod(word.c_str(), &end);
+      if (end == word.c_str() || *end != '\0' || !std::isfinite(v)) {
+        throw std::runtime_error(path + ":" + std::to_string(number) + ": '" + word + "' is not a finite number");
+      }
+      row.push_back(v);
+    }
     if (!row.empty()) rows.push_back(row);
   }
   return rows;
@@ -168,14 +180,25 @@ View mirrorView(const std::string& name) {
   throw UsageError("option '--mirror' needs one of left, right, got '" + name + "'");
 }
 
+// The rig file to write, checked before any work: it may not be one of the files read.
+void stageRigOutput(const Args& a, OutputFiles& files) {
+  files.addInput(a.rig, "the rig (--rig)");
+  files.addInput(a.pairs, "the point pairs (--pairs)");
+  for (const std::string& path : a.files) files.addInput(path, "the image");
+  files.addOutput(a.out, "the rig file (--out)");
+}
+
 // Replaces one mirror's plane (keeping its extent, the centre moved onto the new plane) and saves.
-void writeRig(RigConfig rig, View view, const Eigen::Vector3d& normal, double distance, const std::string& out) {
+void writeRig(RigConfig rig, View view, const Eigen::Vector3d& normal, double distance, const std::string& out,
+              OutputFiles& files) {
   MirrorPlane& old = view == View::LeftMirror ? rig.left_mirror : rig.right_mirror;
   const Eigen::Vector3d centre = old.centre() - (normal.dot(old.centre()) + distance) * normal;
   old = MirrorPlane(old.name(), normal, distance, centre, old.width(), old.height());
-  saveRig(rig, out);
-  // Read back: the written file must load.
-  loadRig(out);
+  files.write(out, [&](const std::string& path) {
+    saveRig(rig, path);
+    loadRig(path);  // read back: the written file must load
+  });
+  files.commit();
 }
 
 int board(const Args& a) {
@@ -184,6 +207,8 @@ int board(const Args& a) {
   if (a.files.empty()) throw UsageError("no images given");
   const RigConfig rig = loadRig(a.rig);
   const View view = mirrorView(a.mirror);
+  OutputFiles files;
+  stageRigOutput(a, files);
   const double square = a.square;
   const std::string& out = a.out;
   const auto model = chessboardModel(cols, rows, square);
@@ -218,7 +243,7 @@ int board(const Args& a) {
   }
   std::printf("change from the input rig: normal %.4f deg, distance %.3f mm\n",
               normalAngle(cal.normal, before.normal()) * 180.0 / M_PI, 1e3 * (cal.distance - before.distance()));
-  writeRig(rig, view, cal.normal, cal.distance, out);
+  writeRig(rig, view, cal.normal, cal.distance, out, files);
   std::printf("wrote %s\n", out.c_str());
   return 0;
 }
@@ -230,6 +255,8 @@ int pairs(const Args& a) {
       "--known", a.known[2], [](const double& v) { return v > 0.0 && std::isfinite(v); }, "a positive number of metres");
   const RigConfig rig = loadRig(a.rig);
   const View view = mirrorView(a.mirror);
+  OutputFiles files;
+  stageRigOutput(a, files);
   std::vector<Eigen::Vector2d> p, q;
   for (const auto& row : readNumbers(a.pairs)) {
     if (row.size() != 4) throw std::runtime_error(a.pairs + ": every line needs 4 numbers x y x' y'");
@@ -241,7 +268,7 @@ int pairs(const Args& a) {
               cal.normal.x(), cal.normal.y(), cal.normal.z(), cal.distance);
   std::printf("epipolar residual RMS %.3f px\n", cal.epipolar_rms * rig.camera.fx());
   const std::string& out = a.out;
-  writeRig(rig, view, cal.normal, cal.distance, out);
+  writeRig(rig, view, cal.normal, cal.distance, out, files);
   std::printf("wrote %s\n", out.c_str());
   return 0;
 }
@@ -256,6 +283,17 @@ int virtualPose(const Args& a) {
   for (int r = 0; r < 3; ++r) {
     for (int c = 0; c < 3; ++c) K[3 * r + c] = K_rows[r][c];
   }
+  // Each within what a camera can have, before the image size is taken from the principal point.
+  const auto check = [&](int index, const char* name, double lo, double hi) {
+    if (!(K[index] >= lo && K[index] <= hi)) {
+      throw std::runtime_error(a.camera + ": " + name + " " + tools::text(K[index]) + " is out of range (" +
+                               tools::text(lo) + ".." + tools::text(hi) + ")");
+    }
+  };
+  check(0, "fx", kMinFocalLength, kMaxFocalLength);
+  check(4, "fy", kMinFocalLength, kMaxFocalLength);
+  check(2, "cx", 0.0, kMaxImageSide / 2 - 1);
+  check(5, "cy", 0.0, kMaxImageSide / 2 - 1);
   // The image size only bounds the model's validity; take it generously from the principal point.
   const CameraModel camera(static_cast<int>(2 * K[2]) + 2, static_cast<int>(2 * K[5]) + 2, K, {0, 0, 0, 0, 0});
   const double scale = a.model_scale;
@@ -308,7 +346,7 @@ int main(int argc, char** argv) {
   }
   const bool known_mode = std::find(kModes.begin(), kModes.end(), mode) != kModes.end();
   const std::string tool = known_mode ? "calibrate_mirrors " + mode : "calibrate_mirrors";
-  try {
+  return tools::runReportingErrors(tool, [&] {
     if (!known_mode) {
       throw UsageError(mode.empty() ? "no mode given (board, pairs or virtual-pose)"
                                     : "unknown mode '" + mode + "' (board, pairs or virtual-pose)");
@@ -318,10 +356,5 @@ int main(int argc, char** argv) {
     if (mode == "board") return board(a);
     if (mode == "pairs") return pairs(a);
     return virtualPose(a);
-  } catch (const UsageError& e) {
-    return tools::reportUsageError(std::cerr, tool, e.what());
-  } catch (const std::exception& e) {
-    std::cerr << "calibrate_mirrors: " << e.what() << "\n";
-    return 1;
-  }
+  });
 }

@@ -141,6 +141,14 @@ inline po::typed_value<double>* finite(double* store) {
       store, [](const double& v) { return std::isfinite(v); }, "a finite number");
 }
 
+// A stamp a bag can hold, seconds: above 0 (a zero stamp means "no time" to ROS, and rosbag
+// refuses it) and at most 4e9 (ros::Time counts 32-bit seconds).
+inline po::typed_value<double>* bagStamp(double* store) {
+  return checked<double>(
+      store, [](const double& v) { return std::isfinite(v) && v > 0.0 && v <= 4e9; },
+      "a stamp in seconds above 0 and at most 4e9 (0 means 'no time' to ROS)");
+}
+
 // One word of a fixed list.
 inline po::typed_value<std::string>* oneOf(std::string* store, const std::vector<std::string>& choices) {
   std::string list;

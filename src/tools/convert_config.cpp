@@ -7,8 +7,6 @@
 // The kind is found from the top-level keys unless given. NEW is written through a temporary file
 // renamed over it; NEW may not be OLD. Colour samples are written normalised (as they are read);
 // comments are not kept. Exit status 0 on success, 1 on failure, 2 on a usage error.
-#include <sys/stat.h>
-
 #include <boost/program_options.hpp>
 
 #include <fstream>
@@ -18,8 +16,10 @@
 
 #include "mirror_mocap/core/colour_classes.h"
 #include "mirror_mocap/core/marker_layout.h"
+#include "mirror_mocap/core/output_files.h"
 #include "mirror_mocap/core/rig.h"
 #include "mirror_mocap/core/yaml_io.h"
+#include "tool_main.h"
 
 namespace po = boost::program_options;
 using namespace mirror_mocap::core;
@@ -44,11 +44,6 @@ std::string kindOf(const std::string& path) {
   }
   throw std::runtime_error("'" + path + "': neither a rig (camera:), colours (classes:) nor layout (markers:) file; "
                            "give --kind");
-}
-
-bool sameFile(const std::string& a, const std::string& b) {
-  struct stat sa {}, sb {};
-  return stat(a.c_str(), &sa) == 0 && stat(b.c_str(), &sb) == 0 && sa.st_dev == sb.st_dev && sa.st_ino == sb.st_ino;
 }
 
 }  // namespace
@@ -82,25 +77,27 @@ int main(int argc, char** argv) {
     std::cerr << "convert_config: --kind must be rig, colours, layout or auto, not '" << kind << "'\n";
     return 2;
   }
-  if (sameFile(old_path, new_path)) {
-    std::cerr << "convert_config: NEW '" << new_path << "' is the same file as OLD '" << old_path
-              << "'; write to another name\n";
-    return 2;
-  }
-  try {
+  return mirror_mocap::tools::runReportingErrors("convert_config", [&] {
+    // NEW may not be OLD (the same file, also through a link): it is checked before anything is read.
+    OutputFiles files;
+    files.addInput(old_path, "OLD");
+    files.addOutput(new_path, "NEW");
     if (kind == "auto") kind = kindOf(old_path);
     suppressOpenCvDialectWarning(old_path);  // this tool is what the warning recommends
     if (kind == "rig") {
-      saveRig(loadRig(old_path), new_path);
+      const RigConfig rig = loadRig(old_path);
+      files.write(new_path, [&](const std::string& path) { saveRig(rig, path); });
     } else if (kind == "colours") {
-      saveColourClasses(loadColourClasses(old_path), new_path, "Converted from " + old_path + " by convert_config.");
+      const std::vector<ColourClass> classes = loadColourClasses(old_path);
+      files.write(new_path, [&](const std::string& path) {
+        saveColourClasses(classes, path, "Converted from " + old_path + " by convert_config.");
+      });
     } else {
-      saveLayout(loadLayout(old_path), new_path);
+      const MarkerLayout layout = loadLayout(old_path);
+      files.write(new_path, [&](const std::string& path) { saveLayout(layout, path); });
     }
+    files.commit();
     std::cout << "convert_config: wrote " << kind << " file '" << new_path << "'\n";
-  } catch (const std::exception& e) {
-    std::cerr << "convert_config: " << e.what() << "\n";
-    return 1;
-  }
-  return 0;
+    return 0;
+  });
 }

@@ -4,8 +4,9 @@
 //
 // Reads /ground_truth/markers (camera frame) and /tf camera_optical_frame -> head_truth from the
 // truth bag, /markers (head frame), /head_pose (or /tf camera_optical_frame -> head) from the
-// result bag, and prints the figures of core::evaluation. Exit codes: 0 done, 2 bad arguments or
-// unreadable input (missing file or topic, wrong message type, nothing to pair).
+// result bag, and prints the figures of core::evaluation. Exit codes: 0 done, 1 an output that cannot
+// be written (or another error), 2 bad arguments, unreadable input (missing file or topic, wrong
+// message type, nothing to pair) or an output that is an input.
 //
 // The bag reading lives in functions of this file (namespace mirror_mocap::evaluate_tool) so that
 // the ROS unit test can call them; the test compiles this file with MIRROR_MOCAP_EVALUATE_NO_MAIN.
@@ -18,6 +19,7 @@
 #include <algorithm>
 #include <cmath>
 #include <cstdlib>
+#include <filesystem>
 #include <fstream>
 #include <iostream>
 #include <map>
@@ -29,6 +31,8 @@
 
 #include "mirror_mocap/MarkerArray.h"
 #include "mirror_mocap/core/evaluation.h"
+#include "mirror_mocap/core/output_files.h"
+#include "mirror_mocap/ros/bag_files.h"
 #include "mirror_mocap/ros/conversions.h"
 #include "command_line.h"
 
@@ -64,7 +68,7 @@ void openBag(rosbag::Bag& bag, const std::string& path, const char* what) {
   try {
     bag.open(path, rosbag::bagmode::Read);
   } catch (const rosbag::BagException& e) {
-    throw InputError(std::string("cannot read the ") + what + " bag '" + path + "': " + e.what());
+    throw InputError(bagReadError(std::string("the ") + what + " bag", path, e));
   }
 }
 
@@ -262,7 +266,9 @@ const char* kHead =
     "Compares the tracked markers and head pose of RESULT.bag with the ground truth of CLIP.bag\n"
     "(a bag written by the simulator) and prints a summary table (mm, degrees, %).\n";
 
-const char* kTail = "Exit status: 0 on success, 2 for bad arguments or unreadable input.\n";
+const char* kTail =
+    "Exit status: 0 on success, 1 when an output cannot be written (named, with the reason), 2 for bad\n"
+    "arguments, unreadable input or an output that is an input.\n";
 
 }  // namespace
 
@@ -315,8 +321,18 @@ int run(int argc, char** argv, std::ostream& out = std::cout, std::ostream& err 
       }
     }
     std::size_t without_pose = 0;
-    const std::vector<ev::TruthFrame> truth = readTruthBag(truth_path, topics, &without_pose);
-    const std::vector<ev::ResultFrame> result = readResultBag(result_path, topics, camera_frame);
+    std::vector<ev::TruthFrame> truth;
+    std::vector<ev::ResultFrame> result;
+    try {
+      truth = readTruthBag(truth_path, topics, &without_pose);
+    } catch (const rosbag::BagException& e) {  // a chunk cut off or damaged
+      throw InputError(bagReadError("the truth bag", truth_path, e));
+    }
+    try {
+      result = readResultBag(result_path, topics, camera_frame);
+    } catch (const rosbag::BagException& e) {
+      throw InputError(bagReadError("the result bag", result_path, e));
+    }
     if (without_pose > 0) err << "evaluate: warning: " << without_pose << " truth frames have no head pose; skipped\n";
     const ev::Report report = ev::evaluate(truth, result, options);
     if (report.matched_frames == 0)
@@ -324,24 +340,40 @@ int run(int argc, char** argv, std::ostream& out = std::cout, std::ostream& err 
                        std::to_string(truth.front().markers.stamp) + ".." + std::to_string(truth.back().markers.stamp) +
                        " s, result " + std::to_string(result.front().markers.stamp) + ".." +
                        std::to_string(result.back().markers.stamp) + " s)");
-    out << ev::summaryTable(report, stages);
-    if (!json_path.empty()) {
-      std::ofstream js(json_path, std::ios::trunc);
-      if (!js) throw InputError("cannot write JSON file '" + json_path + "'");
-      js << ev::toJson(report, true, stages);
-      js.close();
-      if (!js) throw InputError("error while writing JSON file '" + json_path + "'");
-      out << "  JSON: " << json_path << "\n";
-    }
+    // The outputs: none may be an input; each is written under a temporary name and renamed
+    // into place once all are written.
+    core::OutputFiles files;
+    files.addInput(truth_path, "the truth bag (--truth)");
+    files.addInput(result_path, "the result bag (--result)");
+    files.addInput(timings_path, "the timings file (--timings)");
+    if (!json_path.empty()) files.addOutput(json_path, "the JSON file (--json)");
+    std::vector<std::pair<std::string, cv::Mat>> plots;
     if (!plots_dir.empty()) {
-      try {
-        for (const std::string& p : ev::writePlots(report, plots_dir)) out << "  plot: " << p << "\n";
-        if (!stages.empty()) out << "  plot: " << ev::writeStageTimePlot(stages, plots_dir) << "\n";
-      } catch (const std::runtime_error& e) {
-        throw InputError(e.what());
+      plots = ev::plotImages(report);
+      if (!stages.empty()) plots.emplace_back(ev::kStageTimePlotName, ev::stageTimePlotImage(stages));
+      ev::createPlotDirectory(plots_dir);
+      for (auto& [name, image] : plots) {
+        name = (std::filesystem::path(plots_dir) / name).string();
+        files.addOutput(name, "the plot (--plots)");
       }
     }
+    out << ev::summaryTable(report, stages);
+    if (!json_path.empty()) {
+      files.write(json_path, [&](const std::string& path) {
+        std::ofstream js = core::openForWriting(path, "JSON file");
+        js << ev::toJson(report, true, stages);
+        core::closeWritten(js, path, "JSON file");
+      });
+    }
+    for (const auto& [path, image] : plots) {
+      files.write(path, [&](const std::string& write_path) { ev::writePng(write_path, image); });
+    }
+    files.commit();
+    if (!json_path.empty()) out << "  JSON: " << json_path << "\n";
+    for (const auto& plot : plots) out << "  plot: " << plot.first << "\n";
   } catch (const tools::UsageError& e) {
+    return tools::reportUsageError(err, "evaluate", e.what());
+  } catch (const core::OutputClash& e) {
     return tools::reportUsageError(err, "evaluate", e.what());
   } catch (const InputError& e) {
     err << "evaluate: error: " << e.what() << "\n(see --help)\n";
@@ -349,6 +381,9 @@ int run(int argc, char** argv, std::ostream& out = std::cout, std::ostream& err 
   } catch (const rosbag::BagException& e) {
     err << "evaluate: error reading a bag: " << e.what() << "\n";
     return 2;
+  } catch (const std::exception& e) {  // an output that cannot be written, or another failure
+    err << "evaluate: error: " << e.what() << "\n";
+    return 1;
   }
   return 0;
 }

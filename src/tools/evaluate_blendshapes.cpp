@@ -20,6 +20,7 @@
 #include "mirror_mocap/Blendshapes.h"
 #include "mirror_mocap/core/blendshape_solver.h"
 #include "mirror_mocap/core/marker_layout.h"
+#include "mirror_mocap/ros/bag_files.h"
 #include "mirror_mocap/sim/ict_face.h"
 #include "command_line.h"
 
@@ -47,11 +48,7 @@ struct Series {
 
 Series readSeries(const std::string& path, const std::string& topic) {
   rosbag::Bag bag;
-  try {
-    bag.open(path, rosbag::bagmode::Read);
-  } catch (const rosbag::BagException& e) {
-    throw std::runtime_error("cannot read '" + path + "': " + e.what());
-  }
+  openBagForReading(bag, path, "the bag");
   Series s;
   rosbag::View view(bag, rosbag::TopicQuery(std::vector<std::string>{topic}));
   for (const rosbag::MessageInstance& m : view) {

@@ -19,6 +19,7 @@
 #include <chrono>
 #include <cmath>
 #include <cstdio>
+#include <filesystem>
 #include <fstream>
 #include <iostream>
 #include <memory>
@@ -31,13 +32,16 @@
 #include "mirror_mocap/core/blendshape_export.h"
 #include "mirror_mocap/core/blendshape_solver.h"
 #include "mirror_mocap/core/c3d.h"
+#include "mirror_mocap/core/output_files.h"
 #include "mirror_mocap/core/pipeline.h"
 #include "mirror_mocap/core/trajectory_export.h"
+#include "mirror_mocap/ros/bag_files.h"
 #include "mirror_mocap/ros/conversions.h"
 #include "mirror_mocap/ros/package_paths.h"
 #include "mirror_mocap/sim/ict_face.h"
 #include "mirror_mocap/video/frame_source.h"
 #include "command_line.h"
+#include "tool_main.h"
 
 namespace {
 
@@ -83,7 +87,11 @@ const char* kHead =
     "skipped and counted (their stamps stay free).\n";
 
 const char* kTail =
-    "exit codes: 0 success, 1 runtime failure (unreadable or inconsistent input, ...), 2 bad options.\n";
+    "Outputs are written under temporary names and renamed into place when the run succeeds; an output\n"
+    "that is an input or another output (the same file, also through a link) is refused.\n"
+    "exit codes: 0 done; 1 error (unreadable or inconsistent input, a file that cannot be written); 2 bad\n"
+    "options or an output that is an input; 3 no usable result (no frame processed, or the head lost in\n"
+    "every frame; the counts are printed).\n";
 
 bool fileExists(const std::string& path) { return std::ifstream(path).good(); }
 
@@ -118,7 +126,7 @@ Options parse(int argc, char** argv) {
       ("fps", tools::finite(&o.frames.fps)->value_name("F"),
        "videos and images: frames per second for the stamps, Hz (images need it; a video defaults to its "
        "container's rate)")
-      ("start-stamp", tools::withDefault(tools::finite(&o.frames.start_stamp), o.frames.start_stamp)->value_name("S"),
+      ("start-stamp", tools::withDefault(tools::bagStamp(&o.frames.start_stamp), o.frames.start_stamp)->value_name("S"),
        "videos and images: stamp of the first frame, seconds (ROS reads a zero stamp as 'no time')")
       ("max-frames", tools::atLeast(&o.max_frames, 1L)->value_name("N"), "stop after N images")
       ("no-progress", po::bool_switch(&no_progress), "no progress bar");
@@ -210,7 +218,7 @@ class BlendshapeWriter {
     }
   }
 
-  void write(const core::PipelineFrame& f, const ros::Time& stamp, const std::string& head_frame, rosbag::Bag& bag) {
+  void write(const core::PipelineFrame& f, const ros::Time& stamp, const std::string& head_frame, BagWriter& bag) {
     const core::BlendshapeFit& fit = solver_->solve(f.markers);
     Blendshapes msg;
     msg.header.stamp = stamp;
@@ -230,9 +238,13 @@ class BlendshapeWriter {
     }
   }
 
-  void exportTo(const Options& o) const {
-    if (!o.blendshapes_csv.empty()) core::writeLiveLinkFaceCsv(o.blendshapes_csv, frames_, fps_);
-    if (!o.blendshapes_json.empty()) core::writeBlendshapeJson(o.blendshapes_json, frames_, fps_);
+  void exportTo(const Options& o, const core::OutputFiles& files) const {
+    if (!o.blendshapes_csv.empty()) {
+      files.write(o.blendshapes_csv, [&](const std::string& path) { core::writeLiveLinkFaceCsv(path, frames_, fps_); });
+    }
+    if (!o.blendshapes_json.empty()) {
+      files.write(o.blendshapes_json, [&](const std::string& path) { core::writeBlendshapeJson(path, frames_, fps_); });
+    }
     std::printf("process: blendshapes: %zu frames, %zu fitted, fit residual RMS %.3f mm\n", frames_.size(), fitted_,
                 fitted_ ? 1e3 * std::sqrt(residual2_ / fitted_) : 0.0);
   }
@@ -246,17 +258,17 @@ class BlendshapeWriter {
   std::size_t fitted_ = 0;
 };
 
-// Writes each processed frame to the results bag and keeps what the exports need.
+// Writes each processed frame to the results bag (under the temporary name `files` gives it) and
+// keeps what the exports need.
 class ResultWriter {
  public:
-  ResultWriter(const Options& o, std::string camera_frame) : o_(o), camera_frame_(std::move(camera_frame)) {
-    out_.open(o.output, rosbag::bagmode::Write);
-    out_.setCompression(rosbag::compression::LZ4);
-  }
+  ResultWriter(const Options& o, std::string camera_frame, const core::OutputFiles& files)
+      : o_(o), camera_frame_(std::move(camera_frame)), files_(files),
+        out_(files.writePath(o.output), o.output, "the results bag (--out)", true) {}
   // Fit blendshapes as well (--blendshapes, --blendshapes-json).
   void addBlendshapes(const core::MarkerLayout& layout, double fps) { blendshapes_ = std::make_unique<BlendshapeWriter>(layout, fps); }
   void exportBlendshapes() const {
-    if (blendshapes_) blendshapes_->exportTo(o_);
+    if (blendshapes_) blendshapes_->exportTo(o_, files_);
   }
 
   void write(const core::PipelineFrame& f, const std_msgs::Header& image_header, std::uint32_t frame_number) {
@@ -334,7 +346,8 @@ class ResultWriter {
  private:
   const Options& o_;
   std::string camera_frame_;
-  rosbag::Bag out_;
+  const core::OutputFiles& files_;
+  BagWriter out_;
   core::StageTimes sum_;
   std::vector<core::MarkerFrame> exported_;
   std::size_t written_ = 0, head_lost_ = 0;
@@ -347,15 +360,12 @@ struct RunSummary {
 };
 
 // A bag's images: camera model from its camera_info when there is one.
-void processBag(const Options& o, core::PipelineConfig& config, const std::string& camera_frame, RunSummary& summary,
-                core::StageTimes& times, std::vector<core::MarkerFrame>& exported) {
+void processBag(const Options& o, core::PipelineConfig& config, const std::string& camera_frame,
+                const core::OutputFiles& files, RunSummary& summary, core::StageTimes& times,
+                std::vector<core::MarkerFrame>& exported) {
   const std::string& path = o.inputs.front();
   rosbag::Bag in;
-  try {
-    in.open(path, rosbag::bagmode::Read);
-  } catch (const rosbag::BagException& e) {
-    throw std::runtime_error("cannot read clip '" + path + "': " + e.what());
-  }
+  openBagForReading(in, path, "the clip");
   rosbag::View images(in, rosbag::TopicQuery(std::vector<std::string>{o.image_topic}));
   if (images.size() == 0) {
     std::ostringstream topics;
@@ -390,7 +400,7 @@ void processBag(const Options& o, core::PipelineConfig& config, const std::strin
     if (!found) std::cerr << "process: no usable camera_info on " << o.info_topic << "; using the camera of " << o.rig << "\n";
   }
   core::Pipeline pipeline(config);
-  ResultWriter writer(o, camera_frame);
+  ResultWriter writer(o, camera_frame, files);
   if (!o.blendshapes_csv.empty() || !o.blendshapes_json.empty()) writer.addBlendshapes(config.layout, config.rig.fps);
 
   std::size_t total = images.size();
@@ -404,6 +414,7 @@ void processBag(const Options& o, core::PipelineConfig& config, const std::strin
     core::PixelFormat format;
     cv_bridge::CvImageConstPtr cv_image;
     try {
+      requireBagTime(image->header.stamp, o.image_topic);
       if (!core::pixelFormatFromEncoding(image->encoding, &format)) {
         throw std::runtime_error("unsupported encoding '" + image->encoding + "'");
       }
@@ -437,10 +448,11 @@ void processBag(const Options& o, core::PipelineConfig& config, const std::strin
 
 // A video file or image files: the rig file's camera model, stamps from --fps / --start-stamp.
 void processFrames(const Options& o, core::PipelineConfig& config, const std::string& camera_frame,
-                   RunSummary& summary, core::StageTimes& times, std::vector<core::MarkerFrame>& exported) {
+                   const core::OutputFiles& files, RunSummary& summary, core::StageTimes& times,
+                   std::vector<core::MarkerFrame>& exported) {
   const std::unique_ptr<core::FrameSource> source = core::openFrameSource(o.inputs, o.frames);
   core::Pipeline pipeline(config);
-  ResultWriter writer(o, camera_frame);
+  ResultWriter writer(o, camera_frame, files);
   if (!o.blendshapes_csv.empty() || !o.blendshapes_json.empty()) writer.addBlendshapes(config.layout, source->fps());
   std::size_t total = source->size() > 0 ? static_cast<std::size_t>(source->size()) : 0;  // 0: unknown
   if (o.max_frames > 0 && (total == 0 || static_cast<std::size_t>(o.max_frames) < total)) {
@@ -474,35 +486,77 @@ void processFrames(const Options& o, core::PipelineConfig& config, const std::st
   exported = writer.exported();
 }
 
+// The files the run reads and writes: no output may be an input or another output, and every
+// output is written under a temporary name until the run has succeeded.
+void stageFiles(const Options& o, core::OutputFiles& files) {
+  for (const std::string& in : o.inputs) {
+    files.addInput(in, "the clip");
+    if (!isBag(in) && !std::ifstream(in).good()) {  // a folder or a glob: its image files
+      try {
+        for (const std::string& image : core::listImageFiles(in)) files.addInput(image, "the clip's image");
+      } catch (const std::runtime_error&) {
+        // An input that names no image: opening the clip reports it.
+      }
+    }
+  }
+  files.addInput(o.rig, "the rig file (--rig)");
+  files.addInput(o.colours, "the colours file (--colours)");
+  files.addInput(o.layout, "the layout (--layout)");
+  files.addOutput(o.output, "the results bag (--out)");
+  const std::pair<const std::string*, const char*> exports[] = {
+      {&o.csv, "the CSV export (--csv)"},
+      {&o.trc, "the TRC export (--trc)"},
+      {&o.c3d, "the C3D export (--c3d)"},
+      {&o.blendshapes_csv, "the blendshape CSV (--blendshapes)"},
+      {&o.blendshapes_json, "the blendshape JSON (--blendshapes-json)"},
+      {&o.timings, "the timings file (--timings)"}};
+  for (const auto& [path, what] : exports) {
+    if (!path->empty()) files.addOutput(*path, what);
+  }
+}
+
 int run(const Options& o) {
   core::PipelineConfig config;
   config.rig = core::loadRig(o.rig);
   config.colours = core::loadColourClasses(o.colours);
   config.layout = core::loadLayout(o.layout, static_cast<int>(config.colours.size()), true);
   const std::string camera_frame = o.camera_frame.empty() ? config.rig.camera_frame : o.camera_frame;
+  core::OutputFiles files;
+  stageFiles(o, files);
 
   RunSummary summary;
   core::StageTimes sum;
   std::vector<core::MarkerFrame> exported;
   if (isBag(o.inputs.front())) {
-    processBag(o, config, camera_frame, summary, sum, exported);
+    try {
+      processBag(o, config, camera_frame, files, summary, sum, exported);
+    } catch (const rosbag::BagException& e) {  // reading the clip (writes report core::WriteError)
+      throw std::runtime_error(bagReadError("the clip", o.inputs.front(), e));
+    }
   } else {
-    processFrames(o, config, camera_frame, summary, sum, exported);
+    processFrames(o, config, camera_frame, files, summary, sum, exported);
   }
   const std::size_t done = summary.frames;
 
-  if (!o.csv.empty()) core::writeCsv(exported, o.csv);
-  if (!o.trc.empty()) core::writeTrc(exported, o.trc, summary.rate);
-  if (!o.c3d.empty()) core::c3d::writeMarkers(exported, o.c3d);
-  if (!o.timings.empty()) {
-    std::ofstream t(o.timings);
-    t << "stage,seconds\n"
-      << "extraction," << sum.extraction << "\n"
-      << "triangulation," << sum.triangulation << "\n"
-      << "head_pose," << sum.head_pose << "\n"
-      << "tracking," << sum.tracking << "\n";
-    if (!t) throw std::runtime_error("cannot write timings file '" + o.timings + "'");
+  if (!o.csv.empty()) files.write(o.csv, [&](const std::string& path) { core::writeCsv(exported, path); });
+  if (!o.trc.empty()) {
+    files.write(o.trc, [&](const std::string& path) {
+      core::writeTrc(exported, path, summary.rate, std::filesystem::path(o.trc).filename().string());
+    });
   }
+  if (!o.c3d.empty()) files.write(o.c3d, [&](const std::string& path) { core::c3d::writeMarkers(exported, path); });
+  if (!o.timings.empty()) {
+    files.write(o.timings, [&](const std::string& path) {
+      std::ofstream t = core::openForWriting(path, "timings file");
+      t << "stage,seconds\n"
+        << "extraction," << sum.extraction << "\n"
+        << "triangulation," << sum.triangulation << "\n"
+        << "head_pose," << sum.head_pose << "\n"
+        << "tracking," << sum.tracking << "\n";
+      core::closeWritten(t, path, "timings file");
+    });
+  }
+  files.commit();
 
   const double n = done > 0 ? static_cast<double>(done) : 1.0;
   std::printf("process: %zu frames -> %s (%zu skipped, head lost in %zu)\n", done, o.output.c_str(), summary.skipped,
@@ -514,6 +568,14 @@ int run(const Options& o) {
   if (!o.csv.empty()) std::printf("process: CSV  %s\n", o.csv.c_str());
   if (!o.trc.empty()) std::printf("process: TRC  %s\n", o.trc.c_str());
   if (!o.c3d.empty()) std::printf("process: C3D  %s\n", o.c3d.c_str());
+  // A run that went through but gave nothing a user can use says so in its exit code, so that a
+  // batch script can tell (the outputs are still written: they show what was seen).
+  if (done == 0 || summary.head_lost == done) {
+    std::fprintf(stderr, "process: no usable result: %zu frames processed, %zu skipped, head lost in %zu%s\n", done,
+                 summary.skipped, summary.head_lost,
+                 done == 0 ? " (no frame could be processed)" : " (the head was lost in every frame)");
+    return tools::kNoResultExitCode;
+  }
   return 0;
 }
 
@@ -522,17 +584,7 @@ int run(const Options& o) {
 #ifndef MIRROR_MOCAP_PROCESS_NO_MAIN
 int main(int argc, char** argv) {
   ros::Time::init();
-  Options options;
-  try {
-    options = parse(argc, argv);
-  } catch (const UsageError& e) {
-    return tools::reportUsageError(std::cerr, "process", e.what());
-  }
-  try {
-    return run(options);
-  } catch (const std::exception& e) {
-    std::cerr << "\nprocess: error: " << e.what() << "\n";
-    return 1;
-  }
+  return tools::runReportingErrors(
+      "process", [&] { return run(parse(argc, argv)); }, true);
 }
 #endif

@@ -28,11 +28,14 @@
 #include "mirror_mocap/Blobs.h"
 #include "mirror_mocap/MarkerArray.h"
 #include "mirror_mocap/core/marker_layout.h"
+#include "mirror_mocap/core/output_files.h"
 #include "mirror_mocap/core/rig.h"
+#include "mirror_mocap/ros/bag_files.h"
 #include "mirror_mocap/ros/conversions.h"
 #include "mirror_mocap/ros/package_paths.h"
 #include "mirror_mocap/sim/simulator.h"
 #include "command_line.h"
+#include "tool_main.h"
 
 using namespace mirror_mocap;
 namespace po = boost::program_options;
@@ -53,7 +56,10 @@ mirrors) with exact ground truth, and writes it into a bag at the camera rate:
                            weights, the ICT face's names (browDown_L .. noseSneer_R)
 )";
 
-const char* kTail = "exit codes: 0 success, 1 runtime failure (unreadable file, ...), 2 bad options.\n";
+const char* kTail =
+    "Outputs are written under temporary names and renamed into place when the run succeeds.\n"
+    "exit codes: 0 done; 1 error (unreadable file, a file that cannot be written); 2 bad options or an output\n"
+    "that is an input or another output.\n";
 
 const std::vector<std::string> kExpressions = {"talking", "jaw_open",   "smile", "pucker",
                                                "brow_raise", "cheek_puff", "all", "neutral"};
@@ -110,7 +116,7 @@ po::options_description describeOptions(Args& a, long& seed, std::vector<std::st
        tools::withDefault(tools::inRange(&s.neutral_seconds, 0.0, 1e6), s.neutral_seconds)->value_name("S"),
        "hold a still neutral face for S seconds at the start")
       ("interlaced", po::bool_switch(&s.interlaced), "interlaced fields: odd rows exposed half a frame later")
-      ("start-stamp", tools::withDefault(tools::inRange(&a.start_stamp, 0.0, 4e9), a.start_stamp)->value_name("S"),
+      ("start-stamp", tools::withDefault(tools::bagStamp(&a.start_stamp), a.start_stamp)->value_name("S"),
        "stamp of the first frame, seconds")
       ("layout-out", po::value(&a.layout_out)->value_name("FILE"),
        "marker layout (neutral positions, head frame) to write (default: the --out path without .bag, plus "
@@ -164,107 +170,121 @@ Args parse(int argc, char** argv) {
   return a;
 }
 
+// Encodes a frame as PNG and writes it (checked like every output).
+void writePng(const std::string& path, const cv::Mat& image) {
+  std::vector<unsigned char> bytes;
+  if (!cv::imencode(".png", image, bytes)) throw std::runtime_error("cannot encode PNG '" + path + "'");
+  core::writeFileBytes(path, "PNG", std::string(bytes.begin(), bytes.end()));
+}
+
+int simulate(const Args& args) {
+  const core::RigConfig rig = core::loadRig(args.rig_file);
+  usePackageDataDirectory();
+  const sim::Simulator simulator(rig, args.sim);
+  std::uint32_t frames = 300;
+  if (args.frames > 0) {
+    frames = static_cast<std::uint32_t>(args.frames);
+  } else if (simulator.motionFrames() > 0) {
+    frames = simulator.motionFrames();
+  }
+  for (const auto& [k, file] : args.png_frames) {
+    if (k >= static_cast<long>(frames)) {
+      throw tools::UsageError("option '--png-frame' needs a frame of the clip (0.." + std::to_string(frames - 1) +
+                              "), got '" + std::to_string(k) + "'");
+    }
+  }
+  core::OutputFiles files;
+  files.addInput(args.rig_file, "the rig file (--rig)");
+  files.addInput(args.sim.motion_file, "the motion file (--motion)");
+  files.addInput(args.sim.blendshape_curves, "the expressions file (--expressions)");
+  files.addOutput(args.out, "the clip (--out)");
+  files.addOutput(args.layout_out, "the layout (--layout-out)");
+  if (!args.colours_out.empty()) files.addOutput(args.colours_out, "the colours file (--colours-out)");
+  for (const auto& [k, file] : args.png_frames) files.addOutput(file, "the PNG of frame " + std::to_string(k) + " (--png-frame)");
+
+  files.write(args.layout_out, [&](const std::string& path) { core::saveLayout(simulator.layout(), path); });
+  if (!args.colours_out.empty()) {
+    files.write(args.colours_out, [&](const std::string& path) {
+      core::saveColourClasses(sim::renderedColourClasses(args.sim.num_colour_classes), path,
+                              "Colour classes of a simulated rig painted with " +
+                                  std::to_string(args.sim.num_colour_classes) + " colours, as the simulator renders them");
+    });
+  }
+  BagWriter bag(files.writePath(args.out), args.out, "the clip (--out)");
+  const std::string& frame_id = rig.camera_frame;
+  sensor_msgs::CameraInfo info = conversions::toCameraInfo(rig.camera, frame_id);
+  double sim_seconds = 0.0;
+  long visible = 0, total = 0;
+  cv::Mat image;
+  const auto wall0 = std::chrono::steady_clock::now();
+  for (std::uint32_t f = 0; f < frames; ++f) {
+    const auto t0 = std::chrono::steady_clock::now();
+    const sim::FrameTruth truth = simulator.truth(f);
+    simulator.render(truth, image);
+    sim_seconds += std::chrono::duration<double>(std::chrono::steady_clock::now() - t0).count();
+    visible += truth.numVisibleFrontalAndMirror();
+    total += static_cast<long>(truth.positions.size());
+
+    std_msgs::Header header;
+    header.seq = f;
+    header.stamp = ros::Time(args.start_stamp + truth.stamp);
+    header.frame_id = frame_id;
+    const sensor_msgs::ImagePtr img = cv_bridge::CvImage(header, "bgr8", image).toImageMsg();
+    info.header = header;
+    MarkerArray markers;
+    conversions::toMsg(simulator.truthMarkers(truth), markers);
+    markers.header = header;
+    Blobs blobs;
+    conversions::toMsg(simulator.truthBlobs(truth), blobs);
+    blobs.header = header;
+    tf2_msgs::TFMessage tf;
+    geometry_msgs::TransformStamped head;
+    head.header = header;
+    head.child_frame_id = "head_truth";
+    head.transform = conversions::toTransformMsg(truth.head_pose);
+    tf.transforms.push_back(head);
+
+    bag.write("/camera/image_raw", header.stamp, *img);
+    bag.write("/camera/camera_info", header.stamp, info);
+    bag.write("/ground_truth/markers", header.stamp, markers);
+    bag.write("/ground_truth/blobs", header.stamp, blobs);
+    bag.write("/tf", header.stamp, tf);
+    if (!truth.blendshape_weights.empty()) {
+      Blendshapes shapes;
+      shapes.header = header;
+      shapes.header.frame_id = "head_truth";
+      shapes.names = simulator.blendshapeNames();
+      shapes.weights.assign(truth.blendshape_weights.begin(), truth.blendshape_weights.end());
+      bag.write("/ground_truth/blendshapes", header.stamp, shapes);
+    }
+
+    const auto png = args.png_frames.find(static_cast<long>(f));
+    if (png != args.png_frames.end()) files.write(png->second, [&](const std::string& path) { writePng(path, image); });
+  }
+  bag.close();
+  files.commit();
+  const double wall = std::chrono::duration<double>(std::chrono::steady_clock::now() - wall0).count();
+  if (!args.quiet) {
+    std::printf("simulate: wrote %u frames (%dx%d at %.2f fps, %zu markers) to %s, layout to %s\n", frames,
+                rig.camera.width(), rig.camera.height(), rig.fps, simulator.layout().markers.size(), args.out.c_str(),
+                args.layout_out.c_str());
+    if (!args.colours_out.empty()) std::printf("simulate: colour classes to %s\n", args.colours_out.c_str());
+    std::printf("simulate: simulation %.1f frames/s (truth + render), %.1f frames/s including the bag; "
+                "%.1f %% of markers visible frontally and in >= 1 mirror\n",
+                frames / std::max(sim_seconds, 1e-9), frames / std::max(wall, 1e-9), 100.0 * visible / std::max(total, 1L));
+  }
+  return 0;
+}
+
 }  // namespace
 
 int main(int argc, char** argv) {
-  Args args;
-  try {
-    args = parse(argc, argv);
-  } catch (const tools::UsageError& e) {
-    return tools::reportUsageError(std::cerr, "simulate", e.what());
-  }
-  try {
-    const core::RigConfig rig = core::loadRig(args.rig_file);
-    usePackageDataDirectory();
-    const sim::Simulator simulator(rig, args.sim);
-    std::uint32_t frames = 300;
-    if (args.frames > 0) {
-      frames = static_cast<std::uint32_t>(args.frames);
-    } else if (simulator.motionFrames() > 0) {
-      frames = simulator.motionFrames();
+  return tools::runReportingErrors("simulate", [&] {
+    const Args args = parse(argc, argv);
+    try {
+      return simulate(args);
+    } catch (const std::invalid_argument& e) {  // an option the simulator rejects (an output clash is one too)
+      throw tools::UsageError(e.what());
     }
-    for (const auto& [k, file] : args.png_frames) {
-      if (k >= static_cast<long>(frames)) {
-        return tools::reportUsageError(std::cerr, "simulate", "option '--png-frame' needs a frame of the clip (0.." +
-                                                                  std::to_string(frames - 1) + "), got '" +
-                                                                  std::to_string(k) + "'");
-      }
-    }
-    core::saveLayout(simulator.layout(), args.layout_out);
-    if (!args.colours_out.empty()) {
-      core::saveColourClasses(sim::renderedColourClasses(args.sim.num_colour_classes), args.colours_out,
-                              "Colour classes of a simulated rig painted with " +
-                                  std::to_string(args.sim.num_colour_classes) + " colours, as the simulator renders them");
-    }
-    rosbag::Bag bag(args.out, rosbag::bagmode::Write);
-    const std::string& frame_id = rig.camera_frame;
-    sensor_msgs::CameraInfo info = conversions::toCameraInfo(rig.camera, frame_id);
-    double sim_seconds = 0.0;
-    long visible = 0, total = 0;
-    cv::Mat image;
-    const auto wall0 = std::chrono::steady_clock::now();
-    for (std::uint32_t f = 0; f < frames; ++f) {
-      const auto t0 = std::chrono::steady_clock::now();
-      const sim::FrameTruth truth = simulator.truth(f);
-      simulator.render(truth, image);
-      sim_seconds += std::chrono::duration<double>(std::chrono::steady_clock::now() - t0).count();
-      visible += truth.numVisibleFrontalAndMirror();
-      total += static_cast<long>(truth.positions.size());
-
-      std_msgs::Header header;
-      header.seq = f;
-      header.stamp = ros::Time(args.start_stamp + truth.stamp);
-      header.frame_id = frame_id;
-      const sensor_msgs::ImagePtr img = cv_bridge::CvImage(header, "bgr8", image).toImageMsg();
-      info.header = header;
-      MarkerArray markers;
-      conversions::toMsg(simulator.truthMarkers(truth), markers);
-      markers.header = header;
-      Blobs blobs;
-      conversions::toMsg(simulator.truthBlobs(truth), blobs);
-      blobs.header = header;
-      tf2_msgs::TFMessage tf;
-      geometry_msgs::TransformStamped head;
-      head.header = header;
-      head.child_frame_id = "head_truth";
-      head.transform = conversions::toTransformMsg(truth.head_pose);
-      tf.transforms.push_back(head);
-
-      bag.write("/camera/image_raw", header.stamp, *img);
-      bag.write("/camera/camera_info", header.stamp, info);
-      bag.write("/ground_truth/markers", header.stamp, markers);
-      bag.write("/ground_truth/blobs", header.stamp, blobs);
-      bag.write("/tf", header.stamp, tf);
-      if (!truth.blendshape_weights.empty()) {
-        Blendshapes shapes;
-        shapes.header = header;
-        shapes.header.frame_id = "head_truth";
-        shapes.names = simulator.blendshapeNames();
-        shapes.weights.assign(truth.blendshape_weights.begin(), truth.blendshape_weights.end());
-        bag.write("/ground_truth/blendshapes", header.stamp, shapes);
-      }
-
-      const auto png = args.png_frames.find(static_cast<long>(f));
-      if (png != args.png_frames.end() && !cv::imwrite(png->second, image)) {
-        throw std::runtime_error("cannot write PNG '" + png->second + "'");
-      }
-    }
-    bag.close();
-    const double wall = std::chrono::duration<double>(std::chrono::steady_clock::now() - wall0).count();
-    if (!args.quiet) {
-      std::printf("simulate: wrote %u frames (%dx%d at %.2f fps, %zu markers) to %s, layout to %s\n", frames,
-                  rig.camera.width(), rig.camera.height(), rig.fps, simulator.layout().markers.size(), args.out.c_str(),
-                  args.layout_out.c_str());
-      if (!args.colours_out.empty()) std::printf("simulate: colour classes to %s\n", args.colours_out.c_str());
-      std::printf("simulate: simulation %.1f frames/s (truth + render), %.1f frames/s including the bag; "
-                  "%.1f %% of markers visible frontally and in >= 1 mirror\n",
-                  frames / std::max(sim_seconds, 1e-9), frames / std::max(wall, 1e-9), 100.0 * visible / std::max(total, 1L));
-    }
-  } catch (const std::invalid_argument& e) {  // an option the simulator rejects
-    return tools::reportUsageError(std::cerr, "simulate", e.what());
-  } catch (const std::exception& e) {
-    std::cerr << "simulate: " << e.what() << "\n";
-    return 1;
-  }
-  return 0;
+  });
 }

@@ -15,7 +15,10 @@
 #include <vector>
 
 #include "mirror_mocap/core/colour_classes.h"
+#include "mirror_mocap/core/output_files.h"
+#include "mirror_mocap/ros/bag_files.h"
 #include "command_line.h"
+#include "tool_main.h"
 
 using namespace mirror_mocap;
 namespace po = boost::program_options;
@@ -98,18 +101,23 @@ Options parse(int argc, char** argv) {
 std::vector<cv::Mat> loadFrames(const Options& o) {
   std::vector<cv::Mat> frames;
   if (!o.bag.empty()) {
-    rosbag::Bag bag(o.bag, rosbag::bagmode::Read);
-    rosbag::View view(bag, rosbag::TopicQuery(o.topic));
-    const std::uint32_t total = view.size();
-    if (total == 0) throw std::runtime_error("bag '" + o.bag + "' has no messages on topic " + o.topic);
-    const std::uint32_t every = std::max<std::uint32_t>(1, total / static_cast<std::uint32_t>(o.max_frames));
-    std::uint32_t index = 0;
-    for (const rosbag::MessageInstance& m : view) {
-      if (index++ % every) continue;
-      const sensor_msgs::ImageConstPtr image = m.instantiate<sensor_msgs::Image>();
-      if (!image) throw std::runtime_error("topic " + o.topic + " in '" + o.bag + "' is not sensor_msgs/Image");
-      frames.push_back(cv_bridge::toCvCopy(image, "bgr8")->image);
-      if (static_cast<int>(frames.size()) >= o.max_frames) break;
+    try {
+      rosbag::Bag bag;
+      openBagForReading(bag, o.bag, "the bag (--bag)");
+      rosbag::View view(bag, rosbag::TopicQuery(o.topic));
+      const std::uint32_t total = view.size();
+      if (total == 0) throw std::runtime_error("bag '" + o.bag + "' has no messages on topic " + o.topic);
+      const std::uint32_t every = std::max<std::uint32_t>(1, total / static_cast<std::uint32_t>(o.max_frames));
+      std::uint32_t index = 0;
+      for (const rosbag::MessageInstance& m : view) {
+        if (index++ % every) continue;
+        const sensor_msgs::ImageConstPtr image = m.instantiate<sensor_msgs::Image>();
+        if (!image) throw std::runtime_error("topic " + o.topic + " in '" + o.bag + "' is not sensor_msgs/Image");
+        frames.push_back(cv_bridge::toCvCopy(image, "bgr8")->image);
+        if (static_cast<int>(frames.size()) >= o.max_frames) break;
+      }
+    } catch (const rosbag::BagException& e) {  // a chunk cut off or damaged
+      throw std::runtime_error(bagReadError("the bag (--bag)", o.bag, e));
     }
   }
   for (const auto& file : o.images) {
@@ -123,13 +131,13 @@ std::vector<cv::Mat> loadFrames(const Options& o) {
 }  // namespace
 
 int main(int argc, char** argv) {
-  Options o;
-  try {
-    o = parse(argc, argv);
-  } catch (const tools::UsageError& e) {
-    return tools::reportUsageError(std::cerr, "train_colours", e.what());
-  }
-  try {
+  return tools::runReportingErrors("train_colours", [&] {
+    const Options o = parse(argc, argv);
+    core::OutputFiles files;
+    files.addInput(o.bag, "the bag (--bag)");
+    for (const std::string& image : o.images) files.addInput(image, "the image");
+    files.addInput(o.reference, "the reference (--reference)");
+    files.addOutput(o.output, "the colours file (--output)");
     std::vector<core::ColourClass> reference;
     if (!o.reference.empty()) reference = core::loadColourClasses(o.reference);
     core::ColourLearningOptions learning;
@@ -138,7 +146,7 @@ int main(int argc, char** argv) {
     learning.seed = o.seed;
     if (!reference.empty() && learning.num_classes != static_cast<int>(reference.size()))
       throw std::runtime_error("--classes " + std::to_string(learning.num_classes) + " differs from the reference's " +
-                               std::to_string(reference.size()) + " classes");
+                               std::to_string(reference.size()) + " classes ('" + o.reference + "')");
     std::vector<std::string> names;
     if (!o.names.empty()) {
       std::stringstream ss(o.names);
@@ -184,11 +192,9 @@ int main(int argc, char** argv) {
             << ": " << colours.size() << " bright pixels (brightness >= " << o.brightness << "), "
             << learning.num_classes << " classes x " << learning.samples_per_class << " samples"
             << (reference.empty() ? "" : ", numbered as '" + o.reference + "'") << ".";
-    core::saveColourClasses(classes, o.output, comment.str());
+    files.write(o.output, [&](const std::string& path) { core::saveColourClasses(classes, path, comment.str()); });
+    files.commit();
     std::printf("wrote %s\n", o.output.c_str());
-  } catch (const std::exception& e) {
-    std::cerr << "train_colours: " << e.what() << "\n";
-    return 1;
-  }
-  return 0;
+    return 0;
+  });
 }

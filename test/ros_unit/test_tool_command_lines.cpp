@@ -3,6 +3,8 @@
 // or out of range, and a missing value exit with the usage status 2 and a message naming the option.
 #include <gtest/gtest.h>
 
+#include "tool_runner.h"
+
 #include <sys/wait.h>
 #include <unistd.h>
 
@@ -15,38 +17,9 @@
 
 namespace {
 
-struct Outcome {
-  int status = -1;
-  std::string out, err;
-};
+using tool_test::Outcome;
 
-std::string slurp(const std::string& path) {
-  std::ifstream in(path);
-  std::stringstream s;
-  s << in.rdbuf();
-  return s.str();
-}
-
-// The tools are built beside this test binary (devel/lib/mirror_mocap).
-std::string toolPath(const std::string& tool) {
-  char buffer[4096];
-  const ssize_t n = readlink("/proc/self/exe", buffer, sizeof(buffer) - 1);
-  const std::string self(buffer, n > 0 ? static_cast<std::size_t>(n) : 0);
-  return self.substr(0, self.rfind('/') + 1) + tool;
-}
-
-Outcome run(const std::string& tool, const std::string& args) {
-  const std::string base = ::testing::TempDir() + "/mirror_mocap_cli_" + std::to_string(getpid());
-  const int status =
-      std::system((toolPath(tool) + " " + args + " > " + base + ".out 2> " + base + ".err < /dev/null").c_str());
-  Outcome o;
-  o.status = WIFEXITED(status) ? WEXITSTATUS(status) : -1;
-  o.out = slurp(base + ".out");
-  o.err = slurp(base + ".err");
-  std::remove((base + ".out").c_str());
-  std::remove((base + ".err").c_str());
-  return o;
-}
+Outcome run(const std::string& tool, const std::string& args) { return tool_test::runTool(tool, args); }
 
 bool has(const std::string& text, const std::string& part) { return text.find(part) != std::string::npos; }
 
