@@ -8,6 +8,7 @@
 
 #include <algorithm>
 #include <cmath>
+#include <cstdlib>
 #include <fstream>
 #include <functional>
 #include <limits>
@@ -489,7 +490,7 @@ std::vector<std::vector<double>> readNumberRows(const std::string& path) {
   if (!in) throw std::runtime_error("cannot open '" + path + "'");
   std::vector<std::vector<double>> rows;
   std::string line;
-  while (std::getline(in, line)) {
+  for (int number = 1; std::getline(in, line); ++number) {
     const auto hash = line.find('#');
     if (hash != std::string::npos) line.erase(hash);
     for (char& c : line) {
@@ -497,8 +498,15 @@ std::vector<std::vector<double>> readNumberRows(const std::string& path) {
     }
     std::istringstream ss(line);
     std::vector<double> row;
-    double v;
-    while (ss >> v) row.push_back(v);
+    // Every word a finite number, whole (strtod would read "0.0.27" as 0.0 and stop).
+    for (std::string word; ss >> word;) {
+      char* end = nullptr;
+      const double v = std::strtod(word.c_str(), &end);
+      if (end == word.c_str() || *end != '\0' || !std::isfinite(v)) {
+        throw std::runtime_error(path + ":" + std::to_string(number) + ": '" + word + "' is not a finite number");
+      }
+      row.push_back(v);
+    }
     if (!row.empty()) rows.push_back(row);
   }
   return rows;

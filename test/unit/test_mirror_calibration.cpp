@@ -238,6 +238,16 @@ TEST(MirrorCalibration, NumberRowsOfCalibrationFiles) {
   EXPECT_EQ(rows[1], (std::vector<double>{5.0, 6.0, 7.0, 8.0}));
   EXPECT_EQ(rows[2], (std::vector<double>{9.0}));
   EXPECT_THROW(readNumberRows(path + ".missing"), std::runtime_error);
+  // A typo is an error naming the line, never a shorter row.
+  for (const std::string bad : {"1 0.0.27", "1 fast", "1 1e999", "1 nan"}) {
+    std::ofstream(path) << "# x y\n" << bad << "\n";
+    try {
+      readNumberRows(path);
+      ADD_FAILURE() << "'" << bad << "' was read";
+    } catch (const std::runtime_error& e) {
+      EXPECT_NE(std::string(e.what()).find(":2: "), std::string::npos) << e.what();
+    }
+  }
 }
 
 TEST(MirrorCalibration, RealMirroredBoardPosesTakahashi2012) {
