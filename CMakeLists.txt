@@ -40,6 +40,8 @@ find_package(OpenCV REQUIRED COMPONENTS core imgproc imgcodecs calib3d videoio)
 set(MIRROR_MOCAP_CORE_OPENCV_LIBS opencv_core opencv_imgproc opencv_imgcodecs opencv_calib3d)
 # Every file the package reads or writes is YAML through yaml-cpp (target yaml-cpp).
 find_package(yaml-cpp REQUIRED)
+# Face animation exports glTF 2.0 (core/gltf_export.h) through Debian's tinygltf.
+find_package(TinyGLTF REQUIRED)
 
 # Sources are collected by folder, so that a new file needs no edit here.
 file(GLOB MIRROR_MOCAP_CORE_SOURCES CONFIGURE_DEPENDS src/core/*.cpp)
@@ -110,7 +112,7 @@ endforeach()
 add_library(mirror_mocap_core SHARED ${MIRROR_MOCAP_CORE_SOURCES})
 target_include_directories(mirror_mocap_core PUBLIC include)
 target_include_directories(mirror_mocap_core SYSTEM PUBLIC ${EIGEN3_INCLUDE_DIR} ${OpenCV_INCLUDE_DIRS})
-target_link_libraries(mirror_mocap_core PUBLIC ${MIRROR_MOCAP_CORE_OPENCV_LIBS} yaml-cpp)
+target_link_libraries(mirror_mocap_core PUBLIC ${MIRROR_MOCAP_CORE_OPENCV_LIBS} yaml-cpp PRIVATE TinyGLTF::TinyGLTF)
 target_compile_options(mirror_mocap_core PRIVATE ${MIRROR_MOCAP_WARNINGS})
 set_target_properties(mirror_mocap_core PROPERTIES POSITION_INDEPENDENT_CODE ON)
 
@@ -152,7 +154,7 @@ endif()
 if(MIRROR_MOCAP_CORE_ONLY)
   find_package(GTest REQUIRED)
   add_executable(mirror_mocap_unit_tests ${MIRROR_MOCAP_UNIT_TEST_SOURCES})
-  target_link_libraries(mirror_mocap_unit_tests mirror_mocap_sim mirror_mocap_video GTest::gtest GTest::gtest_main)
+  target_link_libraries(mirror_mocap_unit_tests mirror_mocap_sim mirror_mocap_video TinyGLTF::TinyGLTF GTest::gtest GTest::gtest_main)
   target_compile_options(mirror_mocap_unit_tests PRIVATE ${MIRROR_MOCAP_WARNINGS})
   target_compile_definitions(mirror_mocap_unit_tests PRIVATE ${MIRROR_MOCAP_TEST_DEFINITIONS})
   add_test(NAME mirror_mocap_unit_tests COMMAND mirror_mocap_unit_tests)
@@ -233,7 +235,7 @@ install(CODE "
 if(CATKIN_ENABLE_TESTING)
   # Unit tests of the ROS-free layers: one gtest binary, no ROS master.
   catkin_add_gtest(mirror_mocap_unit_tests ${MIRROR_MOCAP_UNIT_TEST_SOURCES})
-  target_link_libraries(mirror_mocap_unit_tests mirror_mocap_sim mirror_mocap_video gtest_main)
+  target_link_libraries(mirror_mocap_unit_tests mirror_mocap_sim mirror_mocap_video TinyGLTF::TinyGLTF gtest_main)  # tinygltf: the glTF read-back
   target_compile_options(mirror_mocap_unit_tests PRIVATE ${MIRROR_MOCAP_WARNINGS})
   target_compile_definitions(mirror_mocap_unit_tests PRIVATE ${MIRROR_MOCAP_TEST_DEFINITIONS})
 

@@ -11,144 +11,10 @@
 #include <stdexcept>
 #include <unordered_map>
 
-#include "mirror_mocap/core/rigid_transform.h"
+#include "mirror_mocap/core/mesh_registration.h"
 
 namespace mirror_mocap {
 namespace core {
-
-Eigen::Vector3d closestPointOnTriangle(const Eigen::Vector3d& p, const Eigen::Vector3d& a, const Eigen::Vector3d& b,
-                                       const Eigen::Vector3d& c, Eigen::Vector3d* bary) {
-  // Ericson, Real-Time Collision Detection, 5.1.5: the Voronoi region of p decides the feature.
-  const Eigen::Vector3d ab = b - a, ac = c - a, ap = p - a;
-  const double d1 = ab.dot(ap), d2 = ac.dot(ap);
-  if (d1 <= 0.0 && d2 <= 0.0) {
-    *bary = Eigen::Vector3d(1, 0, 0);
-    return a;
-  }
-  const Eigen::Vector3d bp = p - b;
-  const double d3 = ab.dot(bp), d4 = ac.dot(bp);
-  if (d3 >= 0.0 && d4 <= d3) {
-    *bary = Eigen::Vector3d(0, 1, 0);
-    return b;
-  }
-  const double vc = d1 * d4 - d3 * d2;
-  if (vc <= 0.0 && d1 >= 0.0 && d3 <= 0.0) {
-    const double v = d1 / (d1 - d3);
-    *bary = Eigen::Vector3d(1 - v, v, 0);
-    return a + v * ab;
-  }
-  const Eigen::Vector3d cp = p - c;
-  const double d5 = ab.dot(cp), d6 = ac.dot(cp);
-  if (d6 >= 0.0 && d5 <= d6) {
-    *bary = Eigen::Vector3d(0, 0, 1);
-    return c;
-  }
-  const double vb = d5 * d2 - d1 * d6;
-  if (vb <= 0.0 && d2 >= 0.0 && d6 <= 0.0) {
-    const double w = d2 / (d2 - d6);
-    *bary = Eigen::Vector3d(1 - w, 0, w);
-    return a + w * ac;
-  }
-  const double va = d3 * d6 - d5 * d4;
-  if (va <= 0.0 && (d4 - d3) >= 0.0 && (d5 - d6) >= 0.0) {
-    const double w = (d4 - d3) / ((d4 - d3) + (d5 - d6));
-    *bary = Eigen::Vector3d(0, 1 - w, w);
-    return b + w * (c - b);
-  }
-  const double denom = va + vb + vc;
-  if (!(std::abs(denom) > 0.0)) {  // degenerate triangle: its first corner
-    *bary = Eigen::Vector3d(1, 0, 0);
-    return a;
-  }
-  const double v = vb / denom, w = vc / denom;
-  *bary = Eigen::Vector3d(1 - v - w, v, w);
-  return a + ab * v + ac * w;
-}
-
-namespace {
-
-// Closest surface points by way of the nearest vertices and their incident triangles (the mesh is
-// dense compared with a marker's distance from it after the first registration steps).
-class ClosestPointFinder {
- public:
-  ClosestPointFinder(const std::vector<Eigen::Vector3d>& vertices, const std::vector<std::array<int, 3>>& triangles)
-      : vertices_(vertices), triangles_(triangles), incident_(vertices.size()) {
-    for (size_t t = 0; t < triangles.size(); ++t) {
-      for (int v : triangles[t]) incident_[v].push_back(static_cast<int>(t));
-    }
-  }
-  MeshPoint find(const Eigen::Vector3d& q) const {
-    constexpr int kNearest = 8;
-    std::array<std::pair<double, int>, kNearest> best;
-    best.fill({std::numeric_limits<double>::infinity(), -1});
-    for (size_t v = 0; v < vertices_.size(); ++v) {
-      const double d = (vertices_[v] - q).squaredNorm();
-      if (d < best.back().first) {
-        best.back() = {d, static_cast<int>(v)};
-        for (int k = kNearest - 1; k > 0 && best[k].first < best[k - 1].first; --k) std::swap(best[k], best[k - 1]);
-      }
-    }
-    MeshPoint out;
-    out.distance = std::numeric_limits<double>::infinity();
-    for (const auto& [d, v] : best) {
-      if (v < 0) continue;
-      for (int t : incident_[v]) {
-        const auto& tri = triangles_[t];
-        Eigen::Vector3d bary;
-        const Eigen::Vector3d p = closestPointOnTriangle(q, vertices_[tri[0]], vertices_[tri[1]], vertices_[tri[2]], &bary);
-        const double dist = (p - q).norm();
-        if (dist < out.distance) {
-          out.distance = dist;
-          out.triangle = t;
-          out.barycentric = bary;
-          out.position = p;
-        }
-      }
-    }
-    return out;
-  }
-
- private:
-  const std::vector<Eigen::Vector3d>& vertices_;
-  const std::vector<std::array<int, 3>>& triangles_;
-  std::vector<std::vector<int>> incident_;
-};
-
-struct SimilarityFit {
-  bool ok = false;
-  double scale = 1.0;
-  Eigen::Matrix3d R = Eigen::Matrix3d::Identity();
-  Eigen::Vector3d t = Eigen::Vector3d::Zero();
-};
-
-// to ~ s R from + t (Umeyama 1991): the rotation of the Kabsch fit of the centred points, then
-// s = sum b_i . R a_i / sum |a_i|^2 over the centred points.
-SimilarityFit fitUmeyama(const std::vector<Eigen::Vector3d>& from, const std::vector<Eigen::Vector3d>& to) {
-  SimilarityFit out;
-  const RigidFit rigid = fitRigidTransform(from, to);
-  if (!rigid.ok) return out;
-  Eigen::Vector3d ca = Eigen::Vector3d::Zero(), cb = Eigen::Vector3d::Zero();
-  for (size_t i = 0; i < from.size(); ++i) {
-    ca += from[i];
-    cb += to[i];
-  }
-  ca /= static_cast<double>(from.size());
-  cb /= static_cast<double>(to.size());
-  double num = 0.0, den = 0.0;
-  for (size_t i = 0; i < from.size(); ++i) {
-    const Eigen::Vector3d a = from[i] - ca, b = to[i] - cb;
-    num += b.dot(rigid.rotation * a);
-    den += a.squaredNorm();
-  }
-  if (!(den > 0.0) || !(num > 0.0)) return out;
-  out.ok = true;
-  out.R = rigid.rotation;
-  out.scale = num / den;
-  out.t = cb - out.scale * (out.R * ca);
-  return out;
-}
-
-}  // namespace
 
 BlendshapeSolver::BlendshapeSolver(const BlendshapeBasis& basis, const MarkerLayout& layout,
                                    const BlendshapeSolverOptions& options)
@@ -184,183 +50,30 @@ BlendshapeSolver::BlendshapeSolver(const BlendshapeBasis& basis, const MarkerLay
     if (!marker_pos[i].allFinite()) throw std::invalid_argument("BlendshapeSolver: a layout position is not finite");
   }
 
-  // ---- 1. Similarity by iterated closest points, from two starts: the axes and origin as they
-  // are (model and layout both in head-frame axes about the head centre) at the power of ten that
-  // matches their sizes (a model in other units), and centroids and spreads matched. The start
-  // whose fit ends nearer the markers wins.
-  Eigen::Vector3d cm = Eigen::Vector3d::Zero(), cl = Eigen::Vector3d::Zero();
-  for (const auto& v : basis.neutral) cm += v;
-  cm /= static_cast<double>(nv);
-  for (const auto& p : marker_pos) cl += p;
-  cl /= static_cast<double>(nm);
-  double sm = 0.0, sl = 0.0;
-  for (const auto& v : basis.neutral) sm += (v - cm).squaredNorm();
-  for (const auto& p : marker_pos) sl += (p - cl).squaredNorm();
-  sm = std::sqrt(sm / nv);
-  sl = std::sqrt(sl / nm);
-  if (!(sm > 0.0) || !(sl > 0.0)) throw std::invalid_argument("BlendshapeSolver: degenerate model or layout");
-  std::vector<MeshPoint> attach(nm);
-  const int num_modes = static_cast<int>(basis.identity_modes.size());
-  // The model's neutral, with its identity modes fitted as the registration goes on.
-  auto icp = [&](SimilarityFit sim, double* rms, std::vector<Eigen::Vector3d>* model) {
-    *model = basis.neutral;
-    for (int it = 0; it < opt_.registration_iterations; ++it) {
-      const ClosestPointFinder model_finder(*model, basis.triangles);
-      // Markers into the model's frame, their closest model points, then the model -> layout fit.
-      std::vector<Eigen::Vector3d> from, to;
-      std::vector<double> dist(nm);
-      for (int i = 0; i < nm; ++i) {
-        const Eigen::Vector3d q = sim.R.transpose() * (marker_pos[i] - sim.t) / sim.scale;
-        attach[i] = model_finder.find(q);
-        dist[i] = attach[i].distance * sim.scale;
-      }
-      // Later steps leave out markers off the model (a layout reaching beyond the model's surface).
-      std::vector<double> sorted = dist;
-      std::sort(sorted.begin(), sorted.end());
-      const double median = sorted[sorted.size() / 2];
-      const double cut = it < 3 ? std::numeric_limits<double>::infinity() : std::max(opt_.max_attach_distance, 3.0 * median);
-      double sum2 = 0.0;
-      std::vector<int> inliers;
-      for (int i = 0; i < nm; ++i) {
-        sum2 += dist[i] * dist[i];
-        if (dist[i] > cut) continue;
-        from.push_back(attach[i].position);
-        to.push_back(marker_pos[i]);
-        inliers.push_back(i);
-      }
-      *rms = std::sqrt(sum2 / nm);
-      if (*rms < 1e-12 * sl) break;  // the layout lies on the model as it is
-      const SimilarityFit next = fitUmeyama(from, to);
-      if (!next.ok) {
-        *rms = std::numeric_limits<double>::infinity();
-        break;
-      }
-      double change = (next.R - sim.R).norm() + std::abs(next.scale / sim.scale - 1.0) + (next.t - sim.t).norm() / sl;
-      sim = next;
-      if (num_modes > 0 && it >= 2) {
-        // Identity modes (weights ~ N(0, 1)): linear least squares on the same attachments,
-        // x_i - (s R p_i + t) = s R sum_k a_k m_k(i), with the prior as a ridge of a 1 % of the
-        // layout's size residual per unit weight.
-        const Eigen::Matrix3d SR = sim.scale * sim.R;
-        Eigen::MatrixXd J(3 * inliers.size(), num_modes);
-        Eigen::VectorXd r(3 * inliers.size());
-        for (size_t n = 0; n < inliers.size(); ++n) {
-          const int i = inliers[n];
-          const auto& tri = basis.triangles[attach[i].triangle];
-          const Eigen::Vector3d& b = attach[i].barycentric;
-          Eigen::Vector3d p0 = Eigen::Vector3d::Zero();
-          for (int c = 0; c < 3; ++c) p0 += b[c] * basis.neutral[tri[c]];
-          r.segment<3>(3 * n) = marker_pos[i] - (SR * p0 + sim.t);
-          for (int k = 0; k < num_modes; ++k) {
-            const auto& m = basis.identity_modes[k];
-            J.block<3, 1>(3 * n, k) = SR * (b[0] * m[tri[0]] + b[1] * m[tri[1]] + b[2] * m[tri[2]]);
-          }
-        }
-        const double prior = 0.01 * sl;
-        Eigen::MatrixXd JtJ = J.transpose() * J;
-        JtJ.diagonal().array() += prior * prior;
-        const Eigen::VectorXd a = JtJ.ldlt().solve(J.transpose() * r);
-        double moved = 0.0;
-        for (size_t v = 0; v < nv; ++v) {
-          Eigen::Vector3d p = basis.neutral[v];
-          for (int k = 0; k < num_modes; ++k) p += a[k] * basis.identity_modes[k][v];
-          moved = std::max(moved, (p - (*model)[v]).norm());
-          (*model)[v] = p;
-        }
-        change += sim.scale * moved / sl;
-      }
-      if (change < 1e-10) break;
-    }
-    return sim;
-  };
-  SimilarityFit as_is;
-  as_is.ok = true;
-  as_is.scale = std::pow(10.0, std::round(std::log10(sl / sm)));
-  SimilarityFit spread;
-  spread.ok = true;
-  spread.scale = sl / sm;
-  spread.t = cl - spread.scale * cm;
-  double rms_as_is = 0.0, rms_spread = 0.0;
-  std::vector<Eigen::Vector3d> model_as_is, model_spread;
-  const SimilarityFit fit_spread = icp(spread, &rms_spread, &model_spread);
-  const SimilarityFit fit_as_is = icp(as_is, &rms_as_is, &model_as_is);
-  if (!(std::min(rms_as_is, rms_spread) < std::numeric_limits<double>::infinity())) {
-    throw std::invalid_argument("BlendshapeSolver: the layout cannot be registered to the model");
-  }
-  const bool take_as_is = rms_as_is <= rms_spread;
-  const SimilarityFit sim = take_as_is ? fit_as_is : fit_spread;
-  const std::vector<Eigen::Vector3d>& model = take_as_is ? model_as_is : model_spread;
-  scale_ = sim.scale;
-  {
-    std::ostringstream note;
-    // scale = layout units per model unit: 0.01 is a model in cm against a layout in m.
-    if (scale_ > 1.0 / 300.0 && scale_ < 1.0 / 30.0) {
-      note << "the face model's units are about 1/" << 1.0 / scale_
-           << " of the layout's (model in cm, layout in m?): the registration scales it";
-    } else if (scale_ > 1.0 / 3000.0 && scale_ < 1.0 / 300.0) {
-      note << "the face model's units are about 1/" << 1.0 / scale_
-           << " of the layout's (model in mm, layout in m?): the registration scales it";
-    } else if (scale_ > 30.0 && scale_ < 300.0) {
-      note << "the face model's units are about " << scale_
-           << " times the layout's (model in m, layout in cm?): the registration scales it";
-    } else if (!(scale_ > 0.5 && scale_ < 2.0)) {
-      note << "the registration scaled the face model by " << scale_ << ": check the units of model and layout";
-    }
-    units_note_ = note.str();
-  }
-
-  // ---- 2. Attachment on the registered mesh and the RBF warp through the markers.
-  std::vector<Eigen::Vector3d> registered(nv);
-  for (size_t v = 0; v < nv; ++v) registered[v] = sim.scale * (sim.R * model[v]) + sim.t;
-  const ClosestPointFinder finder(registered, basis.triangles);
+  // ---- 1.-2. Registration (core/mesh_registration.h): similarity, identity, attachment, warp.
+  MeshRegistrationOptions reg_options;
+  reg_options.iterations = opt_.registration_iterations;
+  reg_options.max_attach_distance = opt_.max_attach_distance;
+  const MeshRegistration reg = registerMeshToMarkers(basis.neutral, basis.triangles, basis.identity_modes, marker_pos,
+                                                     reg_options);
+  if (!reg.ok) throw std::invalid_argument("BlendshapeSolver: the layout cannot be registered to the model");
+  const std::vector<MeshPoint>& attach = reg.attachments;
+  const std::vector<bool>& attached = reg.attached;
+  scale_ = reg.scale;
+  units_note_ = reg.units_note;
   row_of_marker_.assign(nm, -1);
-  std::vector<bool> attached(nm, false);
-  double sum2 = 0.0;
+  num_attached_ = reg.num_attached;
   for (int i = 0; i < nm; ++i) {
-    attach[i] = finder.find(marker_pos[i]);
-    attached[i] = attach[i].distance <= opt_.max_attach_distance;
-    if (!attached[i]) continue;
-    ++num_attached_;
-    sum2 += attach[i].distance * attach[i].distance;
-    if (!layout.markers[i].head_marker) {
-      row_of_marker_[i] = static_cast<int>(facial_.size());
-      facial_.push_back(i);
-    }
+    if (!attached[i] || layout.markers[i].head_marker) continue;
+    row_of_marker_[i] = static_cast<int>(facial_.size());
+    facial_.push_back(i);
   }
   if (num_attached_ < 4) throw std::invalid_argument("BlendshapeSolver: fewer than 4 layout markers lie on the face model");
-  registration_rms_ = std::sqrt(sum2 / num_attached_);
-  {
-    // phi(r) = r with an affine term: [Phi P; P^T 0] [w; a] = [r; 0], r = marker - closest point.
-    std::vector<Eigen::Vector3d> centres;
-    std::vector<Eigen::Vector3d> values;
-    for (int i = 0; i < nm; ++i) {
-      if (!attached[i]) continue;
-      centres.push_back(attach[i].position);
-      values.push_back(marker_pos[i] - attach[i].position);
-    }
-    const int c = static_cast<int>(centres.size());
-    Eigen::MatrixXd M = Eigen::MatrixXd::Zero(c + 4, c + 4);
-    Eigen::MatrixXd rhs = Eigen::MatrixXd::Zero(c + 4, 3);
-    for (int a = 0; a < c; ++a) {
-      for (int b = 0; b < c; ++b) M(a, b) = (centres[a] - centres[b]).norm();
-      // A tiny diagonal keeps coincident closest points (two markers over one mesh point) solvable.
-      M(a, a) += 1e-9 * sl;
-      M(a, c) = M(c, a) = 1.0;
-      for (int k = 0; k < 3; ++k) M(a, c + 1 + k) = M(c + 1 + k, a) = centres[a][k];
-      rhs.row(a) = values[a].transpose();
-    }
-    const Eigen::MatrixXd coef = M.partialPivLu().solve(rhs);
-    warped_neutral_.resize(nv);
-    for (size_t v = 0; v < nv; ++v) {
-      Eigen::Vector3d d = coef.row(c).transpose();
-      for (int k = 0; k < 3; ++k) d += coef.row(c + 1 + k).transpose() * registered[v][k];
-      for (int a = 0; a < c; ++a) d += coef.row(a).transpose() * (registered[v] - centres[a]).norm();
-      warped_neutral_[v] = registered[v] + (d.allFinite() ? d : Eigen::Vector3d::Zero());
-    }
-  }
+  registration_rms_ = reg.rms;
+  warped_neutral_ = reg.warped;
 
   // ---- 3. Shape offsets at the markers, carried into the layout by s R.
-  const Eigen::Matrix3d SR = sim.scale * sim.R;
+  const Eigen::Matrix3d SR = reg.scale * reg.rotation;
   offsets_all_ = Eigen::MatrixXd::Zero(3 * nm, num_shapes_);
   for (int i = 0; i < nm; ++i) {
     if (!attached[i] || layout.markers[i].head_marker) continue;  // head markers do not move with the face

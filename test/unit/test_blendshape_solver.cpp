@@ -14,6 +14,7 @@
 #include "mirror_mocap/core/pipeline.h"
 #include "mirror_mocap/sim/face_model.h"
 #include "mirror_mocap/sim/ict_face.h"
+#include "mirror_mocap/sim/ict_markers.h"
 #include "mirror_mocap/sim/marker_placement.h"
 
 using namespace mirror_mocap;
@@ -33,27 +34,11 @@ struct IctLayout {
 };
 
 IctLayout ictLayout(int count, std::uint32_t seed) {
-  const sim::FaceModel& face = ictFace().face;
-  std::mt19937 rng(seed);
-  std::vector<Eigen::Vector3d> heads;
-  for (const auto& h : face.head_marker_vertices) heads.push_back(face.mesh.vertices[h.second]);
+  const sim::IctMarkers markers = sim::placeIctMarkers(ictFace(), count, seed);
   IctLayout out;
-  out.points = sim::placeFacialMarkers(face, count, heads, sim::PlacementOptions(), rng);
-  for (size_t i = 0; i < out.points.size(); ++i) {
-    core::MarkerSpec m;
-    m.id = static_cast<std::uint32_t>(i);
-    m.name = "m" + std::to_string(i);
-    m.neutral_position = out.points[i].position;
-    out.layout.markers.push_back(m);
-  }
-  for (size_t h = 0; h < heads.size(); ++h) {
-    core::MarkerSpec m;
-    m.id = static_cast<std::uint32_t>(out.points.size() + h);
-    m.name = face.head_marker_vertices[h].first;
-    m.head_marker = true;
-    m.neutral_position = heads[h];
-    out.layout.markers.push_back(m);
-  }
+  out.layout = markers.layout;
+  // The facial markers' points (the head markers' follow).
+  out.points.assign(markers.points.begin(), markers.points.end() - static_cast<long>(ictFace().face.head_marker_vertices.size()));
   return out;
 }
 
