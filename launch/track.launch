@@ -7,7 +7,9 @@
        roslaunch mirror_mocap track.launch video:=/path/clip.mp4 rig:=/path/rig.yaml   # a video file
        roslaunch mirror_mocap track.launch video:='/path/frames/*.png' fps:=30          # image files
        roslaunch mirror_mocap track.launch rviz:=true           # and show it in rviz
-       roslaunch mirror_mocap track.launch animate:=true        # and ARKit blendshape weights on /blendshapes -->
+       roslaunch mirror_mocap track.launch animate:=true        # and ARKit blendshape weights on /blendshapes
+                                                                 # and the driven face mesh on /face_mesh
+       roslaunch mirror_mocap track.launch animate:=true face:=/path/scan.obj target:=/path/other.obj target_landmarks:=/path/pairs.yaml -->
 <launch>
   <arg name="camera" default="" doc="namespace of a live camera publishing image_raw and camera_info; empty: simulated rig (or the bag)"/>
   <arg name="bag" default="" doc="a recorded clip to play instead of a camera (topics /camera/image_raw, /camera/camera_info)"/>
@@ -27,7 +29,11 @@
   <arg name="bag_delay" default="0.2" doc="rosbag play --delay: seconds it waits after advertising each topic (lets subscribers connect)"/>
   <arg name="standalone" default="false" doc="run each stage as its own process instead of nodelets in one manager"/>
   <arg name="respawn_delay" default="3" doc="seconds before a dead manager or stage is started again"/>
-  <arg name="animate" default="false" doc="fit the ICT face's ARKit blendshape weights to the markers (topic blendshapes)"/>
+  <arg name="animate" default="false" doc="fit the ICT face's ARKit blendshape weights to the markers (topic blendshapes) and drive a face mesh (topic face_mesh)"/>
+  <arg name="face" default="" doc="animate:= the face mesh the markers drive (OBJ, head frame, metres); empty: the ICT face"/>
+  <arg name="target" default="" doc="animate:= a face mesh (OBJ, metres) to retarget the motion onto; empty: none"/>
+  <arg name="target_landmarks" default="ict" doc="animate:= correspondences face -> target: 'ict' (two ICT-topology meshes) or a YAML file of point pairs"/>
+  <arg name="face_distance" default="geodesic" doc="animate:= RBF distances on the face: geodesic (follows the lips' and lids' cuts) or euclidean"/>
 
   <arg name="simulated" value="$(eval camera == '' and bag == '' and video == '')" doc="(derived) true when no camera, bag or video is given: the simulated rig is the camera"/>
   <arg name="camera_ns" value="$(eval camera if camera != '' else 'camera')" doc="(derived) namespace the stages read image_raw and camera_info from"/>
@@ -92,6 +98,10 @@
         args="$(eval ('standalone' if standalone else 'load') + ' mirror_mocap/FaceAnimationNodelet ' + ('' if standalone else manager))">
     <param name="layout_file" value="$(arg layout)"/>
     <param name="head_frame" value="$(arg head_frame)"/>
+    <param name="face" value="$(arg face)"/>
+    <param name="target" value="$(arg target)"/>
+    <param name="target_landmarks" value="$(arg target_landmarks)"/>
+    <param name="face_distance" value="$(arg face_distance)"/>
   </node>
 
   <!-- rviz and users want a z-up world: the camera optical frame (z forward, y down) one metre up. -->

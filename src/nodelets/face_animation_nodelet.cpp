@@ -3,13 +3,21 @@
 //
 // Subscribes  markers       (mirror_mocap/MarkerArray, head frame, from TrackingNodelet)
 // Publishes   blendshapes   (mirror_mocap/Blendshapes, stamped and framed like the markers)
+//             face_mesh     (visualization_msgs/Marker TRIANGLE_LIST, head frame, a message per
+//                            markers message: the face mesh the markers drive by RBF, coloured by
+//                            displacement; sim/face_animation.h)
 //             /diagnostics  fit residual, markers used, shapes the layout cannot see, units
 // Parameters  ~layout_file (required), ~head_frame (default head), ~temporal_weight, ~sparsity,
-//             ~estimated_weight (core::BlendshapeSolverOptions).
+//             ~estimated_weight (core::BlendshapeSolverOptions);
+//             ~face_mesh (default true: publish face_mesh), ~face (OBJ, head frame, metres; empty:
+//             the ICT neutral), ~target (OBJ to retarget onto; empty: none), ~target_landmarks
+//             ("ict" or a YAML file of point pairs), ~face_distance (geodesic | euclidean),
+//             ~face_colour_full_scale (m, displacement shown red, default 0.01).
 #include <diagnostic_updater/diagnostic_updater.h>
 #include <nodelet/nodelet.h>
 #include <pluginlib/class_list_macros.hpp>
 #include <ros/ros.h>
+#include <visualization_msgs/Marker.h>
 
 #include <cmath>
 #include <memory>
@@ -22,8 +30,10 @@
 #include "mirror_mocap/core/blendshape_solver.h"
 #include "mirror_mocap/core/marker_layout.h"
 #include "mirror_mocap/ros/conversions.h"
+#include "mirror_mocap/ros/face_mesh_marker.h"
 #include "mirror_mocap/ros/frame_statistics.h"
 #include "mirror_mocap/ros/startup_failure.h"
+#include "mirror_mocap/sim/face_animation.h"
 #include "mirror_mocap/sim/ict_face.h"
 
 namespace mirror_mocap {
@@ -52,6 +62,7 @@ class FaceAnimationNodelet : public nodelet::Nodelet {
       fail("parameter ~layout_file '" + layout_file + "', the ICT face or the solver parameters unusable: " + e.what());
       return;
     }
+    if (!initFaceMesh(layout)) return;
     for (const auto& n : solver_->unobservable()) unobservable_ += (unobservable_.empty() ? "" : " ") + n;
     if (!solver_->unitsNote().empty()) NODELET_WARN("face animation: %s", solver_->unitsNote().c_str());
 
@@ -85,17 +96,58 @@ class FaceAnimationNodelet : public nodelet::Nodelet {
       return;
     }
     bad_input_.clear();
-    const core::BlendshapeFit& fit = solver_->solve(conversions::fromMsg(*msg));
+    const core::MarkerFrame frame = conversions::fromMsg(*msg);
+    const core::BlendshapeFit& fit = solver_->solve(frame);
     auto out = boost::make_shared<Blendshapes>();
     out->header = msg->header;
     out->names = solver_->names();
     out->weights.assign(fit.weights.begin(), fit.weights.end());
     pub_.publish(out);
+    publishFaceMesh(frame, msg->header);
     last_ok_ = fit.ok;
     last_residual_ = fit.residual_rms;
     last_markers_ = fit.num_markers;
     ++frames_;
     stats_.processed((ros::WallTime::now() - start).toSec());
+  }
+
+  // The face mesh the markers drive (~face, ~target): set up once; false (after fail()) when the
+  // meshes or correspondences are unusable.
+  bool initFaceMesh(const core::MarkerLayout& layout) {
+    ros::NodeHandle& pnh = getPrivateNodeHandle();
+    bool publish = true;
+    pnh.param("face_mesh", publish, publish);
+    if (!publish) return true;
+    sim::FaceAnimationSetup setup;
+    std::string distance = "geodesic";
+    pnh.param<std::string>("face", setup.face_mesh, "");
+    pnh.param<std::string>("target", setup.target_mesh, "");
+    pnh.param<std::string>("target_landmarks", setup.target_landmarks, setup.target_landmarks);
+    pnh.param<std::string>("face_distance", distance, distance);
+    pnh.param("face_colour_full_scale", face_colour_full_scale_, face_colour_full_scale_);
+    try {
+      setup.distance = core::rbfDistanceFromName(distance);
+      face_animator_ = std::make_unique<sim::FaceAnimator>(setup, layout);
+    } catch (const std::exception& e) {
+      fail("face mesh (~face '" + setup.face_mesh + "', ~target '" + setup.target_mesh + "', ~target_landmarks '" +
+           setup.target_landmarks + "', ~face_distance '" + distance + "') unusable: " + e.what());
+      return false;
+    }
+    face_mesh_pub_ = getNodeHandle().advertise<visualization_msgs::Marker>("face_mesh", 2);
+    NODELET_INFO("face animation: face_mesh: %s", face_animator_->description().c_str());
+    return true;
+  }
+
+  void publishFaceMesh(const core::MarkerFrame& frame, const std_msgs::Header& header) {
+    if (!face_animator_) return;
+    face_animator_->deform(frame, &face_vertices_);
+    if (face_mesh_pub_.getNumSubscribers() == 0) return;  // the deformation keeps its held markers current
+    auto marker = boost::make_shared<visualization_msgs::Marker>();
+    marker->header = header;
+    marker->ns = "face_mesh";
+    const core::FaceDeformer& mesh = face_animator_->output();
+    conversions::toFaceMeshMarker(face_vertices_, mesh.neutral(), mesh.triangles(), face_colour_full_scale_, *marker);
+    face_mesh_pub_.publish(marker);
   }
 
   void diagnose(diagnostic_updater::DiagnosticStatusWrapper& stat) {
@@ -137,6 +189,10 @@ class FaceAnimationNodelet : public nodelet::Nodelet {
   long frames_ = 0;
   FrameStatistics stats_;
   StartupFailure startup_failure_;
+  std::unique_ptr<sim::FaceAnimator> face_animator_;
+  core::MeshVertices face_vertices_;
+  ros::Publisher face_mesh_pub_;
+  double face_colour_full_scale_ = 0.01;
 };
 
 }  // namespace mirror_mocap

@@ -1,13 +1,15 @@
 // Rostest of FaceAnimationNodelet: loads the nodelet (through pluginlib), feeds it MarkerArrays of
 // the simulator's default layout moved by known ICT weights (the solver's own prediction) and
 // checks the published weights, their stamps and names, LOST markers, a wrong frame and the
-// missing-parameter failure.
+// missing-parameter failure; and the face mesh it drives (face_mesh) and a face mesh it cannot use.
 #include <gtest/gtest.h>
 
 #include <diagnostic_msgs/DiagnosticArray.h>
 #include <nodelet/loader.h>
 #include <ros/ros.h>
+#include <visualization_msgs/Marker.h>
 
+#include <algorithm>
 #include <functional>
 #include <map>
 #include <string>
@@ -114,6 +116,72 @@ TEST(FaceAnimationNodelet, PublishesTheWeightsOfKnownMarkerMotion) {
   pub.publish(markersAt(layout, moved, 10.2, "camera_optical_frame"));
   waitFor([&] { return received.count(10.2) > 0; }, 1.0);
   EXPECT_EQ(received.count(10.2), 0u);
+}
+
+TEST(FaceAnimationNodelet, PublishesTheFaceMeshTheMarkersDrive) {
+  ros::NodeHandle nh;
+  const std::string name = "/face_animation_mesh";
+  ros::param::set(name + "/layout_file", kLayout);
+  ros::param::set(name + "/face_distance", "euclidean");
+  nodelet::Loader loader(false);
+  ASSERT_TRUE(loader.load(name, "mirror_mocap/FaceAnimationNodelet", {}, {}));
+  const core::MarkerLayout layout = core::loadLayout(kLayout);
+  const sim::IctFace ict = sim::loadIctFace();
+  const core::BlendshapeSolver model(ict.basis(), layout);
+  std::vector<double> jaw(model.names().size(), 0.0);
+  jaw[ict.expressionIndex("jawOpen")] = 0.8;
+
+  std::map<double, visualization_msgs::Marker> received;
+  ros::Subscriber sub = nh.subscribe<visualization_msgs::Marker>(
+      "face_mesh", 20, [&](const visualization_msgs::Marker::ConstPtr& m) { received[m->header.stamp.toSec()] = *m; });
+  ros::Publisher pub = nh.advertise<MarkerArray>("markers", 20);
+  ASSERT_TRUE(waitFor([&] { return pub.getNumSubscribers() > 0 && sub.getNumPublishers() > 0; }, 30.0));
+  pub.publish(markersAt(layout, model.predictMarkers(std::vector<double>(jaw.size(), 0.0)), 20.0, "head"));
+  ASSERT_TRUE(waitFor([&] { return received.count(20.0) > 0; }));
+  pub.publish(markersAt(layout, model.predictMarkers(jaw), 20.1, "head"));
+  ASSERT_TRUE(waitFor([&] { return received.count(20.1) > 0; }));
+
+  const visualization_msgs::Marker& rest = received[20.0];
+  const visualization_msgs::Marker& open = received[20.1];
+  EXPECT_EQ(rest.header.frame_id, "head");
+  EXPECT_EQ(rest.type, visualization_msgs::Marker::TRIANGLE_LIST);
+  ASSERT_EQ(rest.points.size(), 3 * ict.face.mesh.triangles.size());
+  ASSERT_EQ(rest.colors.size(), rest.points.size());
+  // At rest every corner has the rest colour; with the jaw open the chin moves down (+y, head
+  // frame) and turns warm, the forehead stays.
+  double rest_red = 0.0, chin_drop = 0.0;
+  int warm = 0;
+  for (size_t k = 0; k < rest.points.size(); ++k) {
+    rest_red = std::max(rest_red, static_cast<double>(rest.colors[k].r));
+    if (open.colors[k].r > 0.9f) ++warm;
+    chin_drop = std::max(chin_drop, open.points[k].y - rest.points[k].y);
+  }
+  EXPECT_LT(rest_red, 0.61);
+  EXPECT_GT(warm, 100);
+  EXPECT_GT(chin_drop, 0.005);
+}
+
+TEST(FaceAnimationNodelet, AFaceMeshItCannotUseIsAnError) {
+  ros::NodeHandle nh;
+  const std::string name = "/face_animation_bad_mesh";
+  ros::param::set(name + "/layout_file", kLayout);
+  ros::param::set(name + "/face", "/nonexistent/scan.obj");
+  diagnostic_msgs::DiagnosticStatus status;
+  bool got = false;
+  ros::Subscriber diag = nh.subscribe<diagnostic_msgs::DiagnosticArray>(
+      "/diagnostics", 20, [&](const diagnostic_msgs::DiagnosticArray::ConstPtr& a) {
+        for (const auto& s : a->status) {
+          if (s.message.find("scan.obj") != std::string::npos) {
+            status = s;
+            got = true;
+          }
+        }
+      });
+  nodelet::Loader loader(false);
+  ASSERT_TRUE(loader.load(name, "mirror_mocap/FaceAnimationNodelet", {}, {}));
+  ASSERT_TRUE(waitFor([&] { return got; }, 30.0));
+  EXPECT_EQ(status.level, diagnostic_msgs::DiagnosticStatus::ERROR);
+  EXPECT_NE(status.message.find("face mesh"), std::string::npos) << status.message;
 }
 
 TEST(FaceAnimationNodelet, WithoutALayoutItReportsAnError) {
