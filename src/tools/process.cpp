@@ -15,10 +15,15 @@
 
 #include <boost/foreach.hpp>
 
+#include <sys/stat.h>
+#include <unistd.h>
+
 #include <algorithm>
 #include <chrono>
 #include <cmath>
+#include <cerrno>
 #include <cstdio>
+#include <cstring>
 #include <fstream>
 #include <iostream>
 #include <memory>
@@ -35,6 +40,8 @@
 #include "mirror_mocap/core/trajectory_export.h"
 #include "mirror_mocap/ros/conversions.h"
 #include "mirror_mocap/ros/package_paths.h"
+#include "mirror_mocap/core/gltf_export.h"
+#include "mirror_mocap/sim/face_animation.h"
 #include "mirror_mocap/sim/ict_face.h"
 #include "mirror_mocap/video/frame_source.h"
 #include "command_line.h"
@@ -56,6 +63,8 @@ struct Options {
   std::vector<std::string> inputs;  // one bag, one video, or image files / a folder / a glob
   std::string output, csv, trc, c3d, timings;
   std::string blendshapes_csv, blendshapes_json;  // ARKit weights (Live Link Face CSV / JSON)
+  std::string gltf, obj_sequence;                 // face animation exports
+  sim::FaceAnimationSetup face;                   // --face, --target, --target-landmarks, --face-distance
   std::string rig, colours, layout;
   std::string image_topic = "/camera/image_raw";
   std::string info_topic = "/camera/camera_info";
@@ -105,6 +114,20 @@ Options parse(int argc, char** argv) {
        "BlendShapeCount, the 52 ARKit weights, HeadYaw/HeadPitch/HeadRoll (radians, the head pose's ZYX angles, "
        "0 while the head is lost) and the eye rotations (0, not measured)")
       ("blendshapes-json", po::value(&o.blendshapes_json)->value_name("FILE"), "the same as JSON")
+      ("gltf", po::value(&o.gltf)->value_name("FILE"),
+       "also write the face animation as glTF 2.0 binary (.glb: mesh, morph targets, their weights over time; "
+       "y up, metres): without --face / --target the ICT face's 53 ARKit shapes driven by the fitted blendshape "
+       "weights, else the mesh the markers drive by RBF with a compact per-clip set of morph targets")
+      ("face", po::value(&o.face.face_mesh)->value_name("OBJ"),
+       "the face mesh the markers drive (the subject's scan, head frame, metres; default: the ICT face)")
+      ("target", po::value(&o.face.target_mesh)->value_name("OBJ"), "retarget the motion onto this face mesh (metres)")
+      ("target-landmarks", po::value(&o.face.target_landmarks)->default_value(o.face.target_landmarks)->value_name("F"),
+       "correspondences face -> target: 'ict' (the ICT face's 68 landmarks, two meshes of its topology) or a YAML "
+       "file of point pairs (pairs: [{source: [x, y, z], target: [x, y, z]} | {source_vertex: i, target_vertex: j}])")
+      ("face-distance", po::value<std::string>()->default_value("geodesic")->value_name("D"),
+       "RBF distances on the face mesh: geodesic (along the surface: the lips and lids stay apart) or euclidean")
+      ("obj-sequence", po::value(&o.obj_sequence)->value_name("DIR"),
+       "also write the driven face mesh as one OBJ a frame (head frame, metres) into DIR (created; must not exist)")
       ("timings", po::value(&o.timings)->value_name("FILE"),
        "write CPU seconds per stage as CSV rows 'stage,seconds' (for evaluate --timings)")
       ("rig", po::value(&o.rig)->value_name("FILE"), "rig file (default: the package's config/rig.yaml)")
@@ -133,6 +156,17 @@ Options parse(int argc, char** argv) {
     std::exit(0);
   }
   o.progress = !no_progress;
+  try {
+    o.face.distance = core::rbfDistanceFromName(line.values["face-distance"].as<std::string>());
+  } catch (const std::invalid_argument& e) {
+    throw UsageError(e.what());
+  }
+  if (!o.face.target_mesh.empty() && o.gltf.empty() && o.obj_sequence.empty()) {
+    throw UsageError("--target needs --gltf or --obj-sequence");
+  }
+  if (!o.face.face_mesh.empty() && o.gltf.empty() && o.obj_sequence.empty()) {
+    throw UsageError("--face needs --gltf or --obj-sequence");
+  }
   if (o.inputs.empty()) throw UsageError("no input clip given");
   for (const std::string& in : o.inputs) {
     if (isBag(in) && o.inputs.size() > 1) throw UsageError("a bag must be the only input, got '" + in + "' and others");
@@ -224,6 +258,8 @@ class BlendshapeWriter {
     row.weights = mapping_->toArkit(fit.weights);
     if (f.head.status != core::HeadPoseStatus::Lost) row.head_yaw_pitch_roll = core::headYawPitchRoll(f.head.pose.linear());
     frames_.push_back(row);
+    model_weights_.emplace_back(fit.weights.begin(), fit.weights.end());
+    times_.push_back(stamp.toSec());
     if (fit.ok) {
       residual2_ += fit.residual_rms * fit.residual_rms;
       ++fitted_;
@@ -233,6 +269,20 @@ class BlendshapeWriter {
   void exportTo(const Options& o) const {
     if (!o.blendshapes_csv.empty()) core::writeLiveLinkFaceCsv(o.blendshapes_csv, frames_, fps_);
     if (!o.blendshapes_json.empty()) core::writeBlendshapeJson(o.blendshapes_json, frames_, fps_);
+    if (!o.gltf.empty() && o.face.face_mesh.empty() && o.face.target_mesh.empty()) {
+      // The ICT face with its ARKit-named shapes as morph targets, driven by the fitted weights.
+      const sim::IctFace ict = sim::loadIctFace();
+      core::MorphAnimation anim;
+      anim.base = toMeshVertices(ict.face.mesh.vertices);
+      anim.triangles = ict.face.mesh.triangles;
+      anim.target_names = ict.expression_names;
+      for (const auto& e : ict.expressions) anim.targets.push_back(toMeshVertices(e));
+      anim.times = times_;
+      anim.weights = model_weights_;
+      core::writeGltfAnimation(anim, o.gltf);
+      std::printf("process: glTF %s (the ICT face, %zu ARKit morph targets, %zu frames)\n", o.gltf.c_str(),
+                  anim.targets.size(), anim.times.size());
+    }
     std::printf("process: blendshapes: %zu frames, %zu fitted, fit residual RMS %.3f mm\n", frames_.size(), fitted_,
                 fitted_ ? 1e3 * std::sqrt(residual2_ / fitted_) : 0.0);
   }
@@ -241,9 +291,85 @@ class BlendshapeWriter {
   double fps_;
   std::unique_ptr<core::BlendshapeSolver> solver_;
   std::unique_ptr<core::ArkitMapping> mapping_;
+  static core::MeshVertices toMeshVertices(const std::vector<Eigen::Vector3d>& v) {
+    core::MeshVertices out(v.size(), 3);
+    for (std::size_t i = 0; i < v.size(); ++i) out.row(i) = v[i].cast<float>().transpose();
+    return out;
+  }
+
   std::vector<core::LiveLinkFrame> frames_;
+  std::vector<std::vector<float>> model_weights_;  // per frame, the model's shapes (names())
+  std::vector<double> times_;                      // stamps, s
   double first_stamp_ = 0.0, residual2_ = 0.0;
   std::size_t fitted_ = 0;
+};
+
+// The face mesh the markers drive by RBF (--face, --target): one OBJ a frame (--obj-sequence) and
+// the glTF export's compact morph targets. Set up before the clip is read, so that a bad mesh or
+// correspondence file stops the run before anything is written.
+class FaceMeshWriter {
+ public:
+  FaceMeshWriter(const Options& o, const core::MarkerLayout& layout)
+      : o_(o), animator_(o.face, layout),
+        gltf_(!o.gltf.empty() && (!o.face.face_mesh.empty() || !o.face.target_mesh.empty())) {
+    std::printf("process: face mesh: %s\n", animator_.description().c_str());
+    if (!o.obj_sequence.empty()) {
+      if (std::ifstream(o.obj_sequence).good() || ::access(o.obj_sequence.c_str(), F_OK) == 0) {
+        throw std::runtime_error("--obj-sequence '" + o.obj_sequence + "' exists already");
+      }
+      partial_dir_ = o.obj_sequence + ".partial";
+      if (::mkdir(partial_dir_.c_str(), 0755) != 0) {
+        throw std::runtime_error("cannot create folder '" + partial_dir_ + "': " + std::strerror(errno));
+      }
+    }
+  }
+  ~FaceMeshWriter() {
+    if (partial_dir_.empty()) return;  // finished (renamed) or never asked for
+    for (std::size_t f = 0; f < written_; ++f) std::remove(objPath(partial_dir_, f).c_str());
+    ::rmdir(partial_dir_.c_str());
+  }
+
+  void write(const core::PipelineFrame& f, const ros::Time& stamp) {
+    animator_.deform(f.markers, &vertices_);
+    if (!partial_dir_.empty()) core::writeObj(vertices_, animator_.output().triangles(), objPath(partial_dir_, written_));
+    if (gltf_) {
+      displacements_.push_back(animator_.lastCentreDisplacements());
+      times_.push_back(stamp.toSec());
+    }
+    ++written_;
+  }
+
+  void finish() {
+    if (gltf_) {
+      const core::MorphAnimation anim = core::compactMorphAnimation(animator_.output(), displacements_, times_);
+      core::writeGltfAnimation(anim, o_.gltf);
+      std::printf("process: glTF %s (%d vertices, %zu morph targets, %zu frames)\n", o_.gltf.c_str(),
+                  animator_.output().numVertices(), anim.targets.size(), anim.times.size());
+    }
+    if (!partial_dir_.empty()) {
+      if (std::rename(partial_dir_.c_str(), o_.obj_sequence.c_str()) != 0) {
+        throw std::runtime_error("cannot rename '" + partial_dir_ + "' to '" + o_.obj_sequence + "': " + std::strerror(errno));
+      }
+      partial_dir_.clear();
+      std::printf("process: OBJ  %s (%zu frames)\n", o_.obj_sequence.c_str(), written_);
+    }
+  }
+
+ private:
+  static std::string objPath(const std::string& dir, std::size_t frame) {
+    char name[32];
+    std::snprintf(name, sizeof name, "/frame_%06zu.obj", frame);
+    return dir + name;
+  }
+
+  const Options& o_;
+  sim::FaceAnimator animator_;
+  bool gltf_;  // the RBF mesh's glTF (else the ARKit face's, from the blendshape fit)
+  core::MeshVertices vertices_;
+  std::vector<core::MeshVertices> displacements_;
+  std::vector<double> times_;
+  std::string partial_dir_;
+  std::size_t written_ = 0;
 };
 
 // Writes each processed frame to the results bag and keeps what the exports need.
@@ -257,7 +383,10 @@ class ResultWriter {
   void addBlendshapes(const core::MarkerLayout& layout, double fps) { blendshapes_ = std::make_unique<BlendshapeWriter>(layout, fps); }
   void exportBlendshapes() const {
     if (blendshapes_) blendshapes_->exportTo(o_);
+    if (face_mesh_) face_mesh_->finish();
   }
+  // Drive a face mesh as well (--face, --target, --obj-sequence, --gltf with either).
+  void addFaceMesh(FaceMeshWriter* writer) { face_mesh_ = writer; }
 
   void write(const core::PipelineFrame& f, const std_msgs::Header& image_header, std::uint32_t frame_number) {
     const ros::Time stamp = image_header.stamp;
@@ -316,6 +445,7 @@ class ResultWriter {
     markers_camera.frame = frame_number;
     out_.write("/markers_camera", stamp, markers_camera);
     if (blendshapes_) blendshapes_->write(f, stamp, o_.head_frame, out_);
+    if (face_mesh_) face_mesh_->write(f, stamp);
 
     if (!o_.csv.empty() || !o_.trc.empty() || !o_.c3d.empty()) {
       exported_.push_back(o_.export_frame == "camera" ? in_camera : f.markers);
@@ -339,6 +469,7 @@ class ResultWriter {
   std::vector<core::MarkerFrame> exported_;
   std::size_t written_ = 0, head_lost_ = 0;
   std::unique_ptr<BlendshapeWriter> blendshapes_;
+  FaceMeshWriter* face_mesh_ = nullptr;
 };
 
 struct RunSummary {
@@ -347,8 +478,14 @@ struct RunSummary {
 };
 
 // A bag's images: camera model from its camera_info when there is one.
+// The blendshape fit runs for its exports and for the ARKit glTF (--gltf without --face / --target).
+bool needsBlendshapes(const Options& o) {
+  return !o.blendshapes_csv.empty() || !o.blendshapes_json.empty() ||
+         (!o.gltf.empty() && o.face.face_mesh.empty() && o.face.target_mesh.empty());
+}
+
 void processBag(const Options& o, core::PipelineConfig& config, const std::string& camera_frame, RunSummary& summary,
-                core::StageTimes& times, std::vector<core::MarkerFrame>& exported) {
+                core::StageTimes& times, std::vector<core::MarkerFrame>& exported, FaceMeshWriter* face_mesh) {
   const std::string& path = o.inputs.front();
   rosbag::Bag in;
   try {
@@ -391,7 +528,8 @@ void processBag(const Options& o, core::PipelineConfig& config, const std::strin
   }
   core::Pipeline pipeline(config);
   ResultWriter writer(o, camera_frame);
-  if (!o.blendshapes_csv.empty() || !o.blendshapes_json.empty()) writer.addBlendshapes(config.layout, config.rig.fps);
+  if (needsBlendshapes(o)) writer.addBlendshapes(config.layout, config.rig.fps);
+  writer.addFaceMesh(face_mesh);
 
   std::size_t total = images.size();
   if (o.max_frames > 0 && static_cast<std::size_t>(o.max_frames) < total) total = static_cast<std::size_t>(o.max_frames);
@@ -437,11 +575,13 @@ void processBag(const Options& o, core::PipelineConfig& config, const std::strin
 
 // A video file or image files: the rig file's camera model, stamps from --fps / --start-stamp.
 void processFrames(const Options& o, core::PipelineConfig& config, const std::string& camera_frame,
-                   RunSummary& summary, core::StageTimes& times, std::vector<core::MarkerFrame>& exported) {
+                   RunSummary& summary, core::StageTimes& times, std::vector<core::MarkerFrame>& exported,
+                   FaceMeshWriter* face_mesh) {
   const std::unique_ptr<core::FrameSource> source = core::openFrameSource(o.inputs, o.frames);
   core::Pipeline pipeline(config);
   ResultWriter writer(o, camera_frame);
-  if (!o.blendshapes_csv.empty() || !o.blendshapes_json.empty()) writer.addBlendshapes(config.layout, source->fps());
+  if (needsBlendshapes(o)) writer.addBlendshapes(config.layout, source->fps());
+  writer.addFaceMesh(face_mesh);
   std::size_t total = source->size() > 0 ? static_cast<std::size_t>(source->size()) : 0;  // 0: unknown
   if (o.max_frames > 0 && (total == 0 || static_cast<std::size_t>(o.max_frames) < total)) {
     total = static_cast<std::size_t>(o.max_frames);
@@ -484,10 +624,14 @@ int run(const Options& o) {
   RunSummary summary;
   core::StageTimes sum;
   std::vector<core::MarkerFrame> exported;
+  std::unique_ptr<FaceMeshWriter> face_mesh;
+  if (!o.obj_sequence.empty() || !o.face.face_mesh.empty() || !o.face.target_mesh.empty()) {
+    face_mesh = std::make_unique<FaceMeshWriter>(o, config.layout);
+  }
   if (isBag(o.inputs.front())) {
-    processBag(o, config, camera_frame, summary, sum, exported);
+    processBag(o, config, camera_frame, summary, sum, exported, face_mesh.get());
   } else {
-    processFrames(o, config, camera_frame, summary, sum, exported);
+    processFrames(o, config, camera_frame, summary, sum, exported, face_mesh.get());
   }
   const std::size_t done = summary.frames;
 

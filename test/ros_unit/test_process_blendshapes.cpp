@@ -1,6 +1,7 @@
 // process --blendshapes end to end: frames of the simulator's ICT face moved by known weights go
 // through the whole pipeline (images -> blobs -> candidates -> head pose -> markers -> weights),
-// and the Live Link Face CSV it writes is compared with the truth.
+// and the Live Link Face CSV it writes is compared with the truth; the face mesh exports (--gltf,
+// --face, --obj-sequence) and their bad inputs.
 #include <gtest/gtest.h>
 
 #include <opencv2/imgcodecs.hpp>
@@ -8,7 +9,10 @@
 #include <cmath>
 #include <filesystem>
 #include <fstream>
+#include <iterator>
+#include <string>
 #include <utility>
+#include <vector>
 
 // The tool's run() and command line, without its main().
 #define MIRROR_MOCAP_PROCESS_NO_MAIN
@@ -87,4 +91,103 @@ TEST(ProcessBlendshapes, LiveLinkFaceCsvOfTheIctFaceAgainstTruth) {
   std::size_t count = 0;
   for (std::size_t p = text.find("\"timecode\""); p != std::string::npos; p = text.find("\"timecode\"", p + 1)) ++count;
   EXPECT_EQ(count, static_cast<std::size_t>(kFrames));
+}
+
+namespace {
+
+// 20 frames of the ICT face moved by visemes, rendered once (with their layout) for the face
+// mesh exports' tests.
+const std::string& ictFrames() {
+  static const std::string dir = [] {
+    const core::RigConfig rig = core::loadRig(MIRROR_MOCAP_SOURCE_DIR "/config/rig.yaml");
+    sim::SimOptions options;
+    options.face = "ict";
+    options.blendshape_curves = "visemes";
+    const sim::Simulator simulator(rig, options);
+    const std::string d = ::testing::TempDir() + "/mirror_mocap_process_face_mesh";
+    fs::remove_all(d);
+    fs::create_directories(d + "/frames");
+    for (int f = 0; f < 20; ++f) {
+      cv::Mat bgr;
+      simulator.render(simulator.truth(static_cast<std::uint32_t>(f)), bgr);
+      char name[32];
+      std::snprintf(name, sizeof name, "/frames/f%04d.png", f);
+      cv::imwrite(d + name, bgr);
+    }
+    core::saveLayout(simulator.layout(), d + "/frames.layout.yaml");
+    return d;
+  }();
+  return dir;
+}
+
+std::string readFile(const std::string& path) {
+  std::ifstream in(path, std::ios::binary);
+  return std::string((std::istreambuf_iterator<char>(in)), std::istreambuf_iterator<char>());
+}
+
+}  // namespace
+
+TEST(ProcessFaceMesh, GltfOfTheArkitFaceAndOfAnRbfMeshWithAnObjSequence) {
+  const std::string& dir = ictFrames();
+  const std::string fps = "--fps=30";
+  ASSERT_EQ(0, run(parseArguments({dir + "/frames", fps, "--out", dir + "/arkit.bag", "--gltf", dir + "/arkit.glb",
+                                   "--no-progress"})));
+  const std::string arkit = readFile(dir + "/arkit.glb");
+  ASSERT_GT(arkit.size(), 1000000u);  // 53 morph targets of 9409 vertices
+  EXPECT_EQ(arkit.substr(0, 4), "glTF");
+  EXPECT_NE(arkit.find("jawOpen"), std::string::npos);
+  EXPECT_NE(arkit.find("\"weights\""), std::string::npos);
+
+  // The ICT neutral as the subject's scan (head frame, metres): an RBF-driven mesh.
+  const sim::IctFace ict = sim::loadIctFace();
+  core::MeshVertices neutral(ict.face.mesh.vertices.size(), 3);
+  for (size_t v = 0; v < ict.face.mesh.vertices.size(); ++v) neutral.row(v) = ict.face.mesh.vertices[v].cast<float>().transpose();
+  core::writeObj(neutral, ict.face.mesh.triangles, dir + "/scan.obj");
+  fs::remove_all(dir + "/objs");
+  ASSERT_EQ(0, run(parseArguments({dir + "/frames", fps, "--out", dir + "/rbf.bag", "--face", dir + "/scan.obj", "--gltf",
+                                   dir + "/rbf.glb", "--obj-sequence", dir + "/objs", "--no-progress"})));
+  const std::string rbf = readFile(dir + "/rbf.glb");
+  EXPECT_EQ(rbf.substr(0, 4), "glTF");
+  EXPECT_NE(rbf.find("component0"), std::string::npos);
+  std::size_t objs = 0;
+  for (const auto& e : fs::directory_iterator(dir + "/objs")) objs += e.path().extension() == ".obj";
+  EXPECT_EQ(objs, 20u);
+  EXPECT_FALSE(fs::exists(dir + "/objs.partial"));
+  EXPECT_FALSE(fs::exists(dir + "/rbf.glb.partial"));
+}
+
+TEST(ProcessFaceMesh, BadMeshesAndCorrespondencesStopBeforeAnythingIsWritten) {
+  const std::string& dir = ictFrames();
+  const sim::IctFace ict = sim::loadIctFace();
+  core::MeshVertices in_cm(ict.face.mesh.vertices.size(), 3);
+  for (size_t v = 0; v < ict.face.mesh.vertices.size(); ++v) in_cm.row(v) = 100.0f * ict.face.mesh.vertices[v].cast<float>().transpose();
+  core::writeObj(in_cm, ict.face.mesh.triangles, dir + "/scan_cm.obj");
+  {
+    std::ofstream pairs(dir + "/few.yaml");
+    pairs << "pairs:\n  - {source_vertex: 1, target_vertex: 1}\n  - {source_vertex: 2, target_vertex: 2}\n";
+  }
+  core::MeshVertices neutral(ict.face.mesh.vertices.size(), 3);
+  for (size_t v = 0; v < ict.face.mesh.vertices.size(); ++v) neutral.row(v) = ict.face.mesh.vertices[v].cast<float>().transpose();
+  core::writeObj(neutral, ict.face.mesh.triangles, dir + "/target.obj");
+  const std::vector<std::pair<std::vector<std::string>, std::string>> cases = {
+      {{"--face", dir + "/scan_cm.obj"}, "centimetres"},
+      {{"--target", dir + "/target.obj", "--target-landmarks", dir + "/few.yaml"}, "2 correspondences"},
+      {{"--face", dir + "/missing.obj"}, "missing.obj"},
+  };
+  for (const auto& [extra, expected] : cases) {
+    fs::remove(dir + "/bad.bag");
+    std::vector<std::string> args = {dir + "/frames", "--fps=30", "--out", dir + "/bad.bag", "--gltf", dir + "/bad.glb",
+                                     "--obj-sequence", dir + "/bad_objs", "--no-progress"};
+    args.insert(args.end(), extra.begin(), extra.end());
+    try {
+      run(parseArguments(args));
+      ADD_FAILURE() << "no error for " << expected;
+    } catch (const std::runtime_error& e) {
+      EXPECT_NE(std::string(e.what()).find(expected), std::string::npos) << e.what();
+    }
+    EXPECT_FALSE(fs::exists(dir + "/bad.bag")) << expected;
+    EXPECT_FALSE(fs::exists(dir + "/bad.glb")) << expected;
+    EXPECT_FALSE(fs::exists(dir + "/bad_objs")) << expected;
+    EXPECT_FALSE(fs::exists(dir + "/bad_objs.partial")) << expected;
+  }
 }
