@@ -3,13 +3,17 @@
 #include <Eigen/Geometry>
 #include <opencv2/core.hpp>
 
+#include <algorithm>
+#include <array>
 #include <cmath>
 #include <cstdlib>
 #include <fstream>
+#include <limits>
 #include <random>
 #include <sstream>
 #include <stdexcept>
 
+#include "mirror_mocap/sim/facial_motion.h"
 #include "mirror_mocap/sim/sim_data.h"
 
 namespace mirror_mocap {
@@ -184,6 +188,62 @@ IctFace loadIctFace(const std::string& data_dir_in, double scale, const std::vec
                     {"ear_right", L[0]}};
   }
   return ict;
+}
+
+void applyIctIdentity(const IctFace& generic, const std::vector<double>& identity_weights, FaceModel* face) {
+  if (identity_weights.size() > generic.identity_modes.size()) {
+    throw std::runtime_error("the ICT face has " + std::to_string(generic.identity_modes.size()) + " identity modes, " +
+                             std::to_string(identity_weights.size()) + " weights given");
+  }
+  std::vector<Eigen::Vector3d> src, dst;
+  for (const auto& [name, v] : generic.face.anatomy) {
+    const auto it = face->anatomy.find(name);
+    if (it == face->anatomy.end()) continue;
+    src.push_back(generic.face.mesh.vertices[v]);
+    dst.push_back(face->mesh.vertices[it->second]);
+  }
+  if (src.size() < 6) {
+    throw std::runtime_error("the face shares only " + std::to_string(src.size()) +
+                             " anatomical landmarks with the ICT face (need >= 6) to take its identity");
+  }
+  const Similarity to_face = fitSimilarity(src, dst, true);
+  const Eigen::Matrix3d offset_map = to_face.scale * to_face.R;
+  const std::vector<Eigen::Vector3d>& ict_vertices = generic.face.mesh.vertices;
+  std::vector<Eigen::Vector3d> aligned(ict_vertices.size()), offsets(ict_vertices.size(), Eigen::Vector3d::Zero());
+  for (size_t v = 0; v < ict_vertices.size(); ++v) {
+    aligned[v] = to_face.apply(ict_vertices[v]);
+    for (size_t k = 0; k < identity_weights.size(); ++k) offsets[v] += identity_weights[k] * generic.identity_modes[k][v];
+    offsets[v] = offset_map * offsets[v];
+  }
+  // Inverse-distance blend of the nearest ICT vertices: smooth where the two meshes' vertices interleave.
+  constexpr int kNearest = 4;
+  constexpr double kSoftening = 0.001;  // m
+  for (Eigen::Vector3d& p : face->mesh.vertices) {
+    std::array<std::pair<double, int>, kNearest> best;
+    best.fill({std::numeric_limits<double>::infinity(), -1});
+    for (size_t v = 0; v < aligned.size(); ++v) {
+      const double d2 = (aligned[v] - p).squaredNorm();
+      if (d2 >= best.back().first) continue;
+      best.back() = {d2, static_cast<int>(v)};
+      std::sort(best.begin(), best.end());
+    }
+    Eigen::Vector3d sum = Eigen::Vector3d::Zero();
+    double weight = 0.0;
+    for (const auto& [d2, v] : best) {
+      if (v < 0) continue;
+      const double w = 1.0 / (std::sqrt(d2) + kSoftening);
+      sum += w * offsets[v];
+      weight += w;
+    }
+    if (weight > 0.0) p += sum / weight;
+  }
+  const auto& V = face->mesh.vertices;
+  face->triangle_area.resize(face->mesh.triangles.size());
+  for (size_t t = 0; t < face->mesh.triangles.size(); ++t) {
+    const auto& tri = face->mesh.triangles[t];
+    face->triangle_area[t] = 0.5 * (V[tri[1]] - V[tri[0]]).cross(V[tri[2]] - V[tri[0]]).norm();
+  }
+  computeVertexNormals(face->mesh.vertices, face->mesh.triangles, &face->normals);
 }
 
 std::vector<double> randomIdentityWeights(std::uint32_t seed, int count) {

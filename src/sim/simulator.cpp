@@ -327,6 +327,11 @@ struct Simulator::Impl {
   std::vector<double> blendshapeWeights(double tt) const;
   void setupMirrorMasks();
   Eigen::Isometry3d headMotion(double t) const;
+  // A motion file's rigid motion at tt (seconds after the neutral start): its sample `now` and the
+  // fit of its stable markers, and that motion in the head frame.
+  Similarity recordedMotion(double tt, std::vector<Eigen::Vector3d>* now, Eigen::Isometry3d* recorded_rigid) const;
+  // The head pose the simulated motion gives at t (camera <- head).
+  Eigen::Isometry3d simulatedHeadPose(double t) const;
   void deform(double t, std::vector<Eigen::Vector3d>* vertices, Eigen::Isometry3d* recorded_rigid,
               std::vector<double>* blendshape_weights) const;
   FrameTruth evaluate(std::uint32_t frame, double t, const Eigen::Isometry3d* head_pose_override) const;
@@ -334,6 +339,7 @@ struct Simulator::Impl {
                          const std::vector<Eigen::Vector3d>& vertex_normals) const;
   void viewGeometry(core::View view, const std::vector<Eigen::Vector3d>& cam_vertices, ViewGeometry* g) const;
   void renderInto(const FrameTruth& truth, cv::Mat& bgr) const;
+  void renderExposure(const FrameTruth& truth, cv::Mat& bgr) const;
   double markerRadiusPx(const Eigen::Vector3d& view_point) const {
     return rig.camera.fx() * 0.5 * opt.marker_diameter_m / view_point.z();
   }
@@ -376,6 +382,10 @@ void Simulator::Impl::setup() {
     throw std::invalid_argument("chroma_subsampling must be none, 4:2:0 or 4:1:1 (got '" + opt.chroma_subsampling + "')");
   }
   if (opt.jpeg_quality < 0 || opt.jpeg_quality > 100) throw std::invalid_argument("jpeg_quality must be in 0..100");
+  if (!(opt.head_distance_m >= 0.2 && opt.head_distance_m <= 2.0)) throw std::invalid_argument("head_distance_m must be in 0.2..2 m");
+  if (!(opt.head_speed >= 0.0 && opt.head_speed <= 20.0)) throw std::invalid_argument("head_speed must be in 0..20");
+  if (!(opt.shutter >= 0.0 && opt.shutter <= 1.0)) throw std::invalid_argument("shutter must be in 0..1 (a fraction of the frame period)");
+  if (!(opt.expression_scale >= 0.0 && opt.expression_scale <= 4.0)) throw std::invalid_argument("expression_scale must be in 0..4");
   if (!(rig.fps > 0.0) || rig.camera.width() <= 0) throw std::invalid_argument("rig has no valid camera or frame rate");
   expression = parseExpression(opt.expression);
   if (opt.face != "mediapipe" && opt.face != "ict") {
@@ -390,6 +400,10 @@ void Simulator::Impl::setup() {
     face = ict.face;
   } else {
     face = loadFaceModel("", opt.face_scale);
+    if (opt.identity_seed >= 0) {
+      applyIctIdentity(loadIctFace("", opt.face_scale), randomIdentityWeights(static_cast<std::uint32_t>(opt.identity_seed)),
+                       &face);
+    }
   }
   if (opt.num_head_markers < 0 || opt.num_head_markers > static_cast<int>(face.head_marker_vertices.size())) {
     throw std::invalid_argument("num_head_markers must be in 0.." + std::to_string(face.head_marker_vertices.size()));
@@ -438,9 +452,9 @@ void Simulator::Impl::setup() {
   brightness.resize(total);
   for (auto& b : brightness) b = bright(rng);
 
-  // The head centre about 0.55 m in front of the camera, face centred in the image.
+  // The head centre head_distance_m in front of the camera, face centred in the image.
   neutral = Eigen::Isometry3d::Identity();
-  neutral.translation() = Eigen::Vector3d(0.0, -0.01, 0.55);
+  neutral.translation() = Eigen::Vector3d(0.0, -0.01, opt.head_distance_m);
 
   setupHeadMotion(rng);
   if (is_ict) {
@@ -475,7 +489,7 @@ void Simulator::Impl::setupHeadMotion(std::mt19937& rng) {
 }
 
 Eigen::Isometry3d Simulator::Impl::headMotion(double t) const {
-  const double tt = std::max(0.0, t - opt.neutral_seconds);
+  const double tt = opt.head_speed * std::max(0.0, t - opt.neutral_seconds);
   std::array<double, 6> q{};
   for (int d = 0; d < 6; ++d) {
     for (const auto& term : head_terms[d]) q[d] += term.weight * std::sin(2.0 * kPi * term.freq * tt + term.phase);
@@ -583,6 +597,32 @@ void Simulator::Impl::setupMotionFile() {
   has_motion = true;
 }
 
+Similarity Simulator::Impl::recordedMotion(double tt, std::vector<Eigen::Vector3d>* now,
+                                           Eigen::Isometry3d* recorded_rigid) const {
+  traj.sample(opt.motion_start_s + tt, now);
+  std::vector<Eigen::Vector3d> a, b;
+  for (int m : stable_markers) {
+    a.push_back(traj_reference[m]);
+    b.push_back((*now)[m]);
+  }
+  const Similarity rigid = fitSimilarity(a, b, false);  // now ≈ R ref + c
+  // The recorded head motion, expressed in the head frame: T_h = S T S^-1.
+  const Eigen::Matrix3d R = file_to_head.R;
+  recorded_rigid->linear() = R * rigid.R * R.transpose();
+  recorded_rigid->translation() =
+      file_to_head.scale * (R * rigid.t) + file_to_head.t - recorded_rigid->linear() * file_to_head.t;
+  return rigid;
+}
+
+Eigen::Isometry3d Simulator::Impl::simulatedHeadPose(double t) const {
+  Eigen::Isometry3d recorded = Eigen::Isometry3d::Identity();
+  if (has_motion) {
+    std::vector<Eigen::Vector3d> now;
+    recordedMotion(std::max(0.0, t - opt.neutral_seconds), &now, &recorded);
+  }
+  return neutral * headMotion(t) * recorded;
+}
+
 void Simulator::Impl::deform(double t, std::vector<Eigen::Vector3d>* vertices, Eigen::Isometry3d* recorded_rigid,
                              std::vector<double>* blendshape_weights) const {
   const auto& V0 = face.mesh.vertices;
@@ -591,19 +631,16 @@ void Simulator::Impl::deform(double t, std::vector<Eigen::Vector3d>* vertices, E
   const double tt = std::max(0.0, t - opt.neutral_seconds);
   if (is_ict) {
     std::vector<double> w = blendshapeWeights(tt);
+    if (opt.expression_scale != 1.0) {
+      for (auto& x : w) x = std::clamp(opt.expression_scale * x, 0.0, 1.0);
+    }
     ict.deform(w, vertices);
     if (blendshape_weights) *blendshape_weights = std::move(w);
     return;
   }
   if (has_motion) {
     std::vector<Eigen::Vector3d> now;
-    traj.sample(opt.motion_start_s + tt, &now);
-    std::vector<Eigen::Vector3d> a, b;
-    for (int m : stable_markers) {
-      a.push_back(traj_reference[m]);
-      b.push_back(now[m]);
-    }
-    const Similarity rigid = fitSimilarity(a, b, false);  // now ≈ R ref + c
+    const Similarity rigid = recordedMotion(tt, &now, recorded_rigid);
     const int c = static_cast<int>(centre_traj_marker.size());
     Eigen::MatrixXd D = Eigen::MatrixXd::Zero(c, 3);
     const Eigen::Matrix3d to_head = file_to_head.scale * file_to_head.R;
@@ -611,15 +648,10 @@ void Simulator::Impl::deform(double t, std::vector<Eigen::Vector3d>* vertices, E
       const int m = centre_traj_marker[j];
       if (m < 0) continue;
       const Eigen::Vector3d local = rigid.R.transpose() * (now[m] - rigid.t) - traj_reference[m];
-      D.row(j) = (to_head * local).transpose();
+      D.row(j) = (opt.expression_scale * (to_head * local)).transpose();
     }
     const Eigen::MatrixXd disp = vertex_rbf * D;
     for (size_t v = 0; v < V0.size(); ++v) (*vertices)[v] += disp.row(static_cast<int>(v)).transpose();
-    // The recorded head motion, expressed in the head frame: T_h = S T S^-1.
-    const Eigen::Matrix3d R = file_to_head.R;
-    recorded_rigid->linear() = R * rigid.R * R.transpose();
-    recorded_rigid->translation() =
-        file_to_head.scale * (R * rigid.t) + file_to_head.t - recorded_rigid->linear() * file_to_head.t;
     return;
   }
   double w_smile = 0.0, w_pucker = 0.0, w_brow = 0.0, w_puff = 0.0, w_jaw = 0.0;
@@ -656,6 +688,12 @@ void Simulator::Impl::deform(double t, std::vector<Eigen::Vector3d>* vertices, E
       break;
     }
   }
+  const double scale = opt.expression_scale;
+  w_smile *= scale;
+  w_pucker *= scale;
+  w_brow *= scale;
+  w_puff *= scale;
+  w_jaw *= scale;
   for (size_t v = 0; v < V0.size(); ++v) {
     Eigen::Vector3d p = V0[v] + w_smile * smile_field[v] + w_pucker * pucker_field[v] + w_brow * brow_field[v] + w_puff * puff_field[v];
     const double angle = w_jaw * jaw_max_rad * jaw_weight[v];
@@ -1074,14 +1112,46 @@ void applyRecordingEffects(const SimOptions& opt, cv::Mat& bgr) {
 
 }  // namespace
 
+int shutterSamples(double shutter) {
+  // About 16 renders per frame period keep a marker's blur smooth up to fast heads (a few pixels
+  // of travel per frame); at least 2 once the exposure is not instantaneous.
+  if (!(shutter > 0.0)) return 1;
+  return std::max(2, static_cast<int>(std::ceil(16.0 * std::min(shutter, 1.0))));
+}
+
+void Simulator::Impl::renderExposure(const FrameTruth& truth, cv::Mat& bgr) const {
+  const int samples = shutterSamples(opt.shutter);
+  if (samples == 1) {
+    renderInto(truth, bgr);
+    return;
+  }
+  // The mean of renders at evenly spaced instants across the exposure, centred on the frame's stamp.
+  // The head moves over the exposure as the simulated motion does around the truth's own pose
+  // (the same pose for a frame of the simulated motion; a given pose moves by the same amount).
+  const double exposure = opt.shutter / rig.fps;
+  const Eigen::Isometry3d from_stamp = truth.head_pose * simulatedHeadPose(truth.stamp).inverse();
+  cv::Mat sum, sub;
+  for (int k = 0; k < samples; ++k) {
+    const double t = truth.stamp + exposure * ((k + 0.5) / samples - 0.5);
+    const Eigen::Isometry3d pose = from_stamp * simulatedHeadPose(t);
+    renderInto(evaluate(truth.frame, t, &pose), sub);
+    if (k == 0) {
+      sub.convertTo(sum, CV_32FC3);
+    } else {
+      cv::accumulate(sub, sum);
+    }
+  }
+  sum.convertTo(bgr, CV_8UC3, 1.0 / samples);
+}
+
 void Simulator::render(const FrameTruth& truth, cv::Mat& bgr) const {
   const Impl& im = *impl_;
-  im.renderInto(truth, bgr);
+  im.renderExposure(truth, bgr);
   if (im.opt.interlaced) {
     // The odd field is exposed half a frame later.
     const FrameTruth later = im.evaluate(truth.frame, truth.stamp + 0.5 / im.rig.fps, nullptr);
     cv::Mat second;
-    im.renderInto(later, second);
+    im.renderExposure(later, second);
     for (int y = 1; y < bgr.rows; y += 2) second.row(y).copyTo(bgr.row(y));
   }
   if (!im.noise_table.empty()) {

@@ -44,6 +44,15 @@ IctFace loadIctFace(const std::string& data_dir = "", double scale = 1.0,
 // Identity weights drawn from N(0, 1) with this seed (as upstream's sample_random.py draws them).
 std::vector<double> randomIdentityWeights(std::uint32_t seed, int count = 12);
 
+// Gives another face model (the MediaPipe face) the identity `identity_weights` of the ICT face
+// model: the ICT face's identity offsets sum_k w_k mode_k, carried over to each vertex of `face`
+// from its nearest ICT vertices after a similarity fit of the ICT face onto `face` by their shared
+// anatomical landmarks (nose tip, nasion, lips, chin, brows, ears). Landmark, head-marker and
+// contour vertices keep their indices, so markers go on the new face as on the default one.
+// Normals and triangle areas are recomputed. Throws std::runtime_error with fewer than 6 shared
+// landmarks or more weights than identity modes.
+void applyIctIdentity(const IctFace& generic, const std::vector<double>& identity_weights, FaceModel* face);
+
 // Reads a sparse offset file ("shape NAME COUNT" then COUNT lines "vertex dx dy dz"; '#' comments)
 // into dense per-vertex offsets in the file's units and axes.
 void loadSparseOffsets(const std::string& path, int num_vertices, std::vector<std::string>* names,

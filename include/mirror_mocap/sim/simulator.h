@@ -87,9 +87,26 @@ struct SimOptions {
   // "visemes" (a-i-u-e-o keyframes over jaw and lips) or a Live Link Face CSV file
   // (core/blendshape_export.h; its head angles are not used).
   std::string blendshape_curves = "random";
-  // ICT identity: < 0 the generic face; otherwise identity weights drawn from N(0, 1) with it.
+  // Another person's face: < 0 the generic face; otherwise the ICT face model's identity weights
+  // drawn from N(0, 1) with it. The ICT face takes them directly; the MediaPipe face takes the same
+  // identity's offsets carried over from the ICT face (applyIctIdentity), so both vary.
   long identity_seed = -1;
+
+  // Where the neutral head centre sits: this far in front of the camera (z), 1 cm above the axis.
+  double head_distance_m = 0.55;
+  // Speed of the simulated head motion (1: the default sinusoids; 2: twice as fast, half the
+  // period). The rigid motion recorded in a motion file keeps its own speed.
+  double head_speed = 1.0;
+  // Exposure as a fraction of the frame period, 0..1: each frame averages renders over the exposure,
+  // centred on the frame's stamp (0: an instantaneous exposure, no motion blur).
+  double shutter = 0.0;
+  // Scales the facial motion (1: as today): built-in expressions' displacements and jaw angle, a
+  // motion file's displacements from its first sample, the ICT face's weights (kept within 0..1).
+  double expression_scale = 1.0;
 };
+
+// Sub-frame renders a frame's exposure of `shutter` (a fraction of the frame period) averages.
+int shutterSamples(double shutter);
 
 // Everything true about one frame.
 struct FrameTruth {
