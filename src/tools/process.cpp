@@ -107,7 +107,8 @@ Options parse(int argc, char** argv) {
       ("blendshapes-json", po::value(&o.blendshapes_json)->value_name("FILE"), "the same as JSON")
       ("timings", po::value(&o.timings)->value_name("FILE"),
        "write CPU seconds per stage as CSV rows 'stage,seconds' (for evaluate --timings)")
-      ("rig", po::value(&o.rig)->value_name("FILE"), "rig file (default: the package's config/rig.yaml)")
+      ("rig", po::value(&o.rig)->value_name("FILE"),
+       "rig file (default: CLIP's rig file CLIP.rig.yaml if present, else the package's config/rig.yaml)")
       ("colours", po::value(&o.colours)->value_name("FILE"), "colour classes (default: config/colours.yaml)")
       ("layout", po::value(&o.layout)->value_name("FILE"),
        "marker layout (default: CLIP's layout file CLIP.layout.yaml if present, else config/simulated_layout.yaml)")
@@ -142,14 +143,15 @@ Options parse(int argc, char** argv) {
   } catch (const std::invalid_argument& e) {
     throw UsageError(e.what());
   }
-  if (o.rig.empty()) o.rig = defaultConfigFile("rig.yaml");
   if (o.colours.empty()) o.colours = defaultConfigFile("colours.yaml");
+  // A clip's own rig and layout beside it: clip.bag / clip.mp4 -> clip.rig.yaml, clip.layout.yaml;
+  // frames/ -> frames.rig.yaml, frames.layout.yaml.
+  std::string stem = o.inputs.front();
+  while (stem.size() > 1 && stem.back() == '/') stem.pop_back();
+  const std::size_t dot = stem.find_last_of('.'), slash = stem.find_last_of('/');
+  if (dot != std::string::npos && (slash == std::string::npos || dot > slash)) stem.resize(dot);
+  if (o.rig.empty()) o.rig = fileExists(stem + ".rig.yaml") ? stem + ".rig.yaml" : defaultConfigFile("rig.yaml");
   if (o.layout.empty()) {
-    // A clip's own layout beside it: clip.bag / clip.mp4 -> clip.layout.yaml, frames/ -> frames.layout.yaml.
-    std::string stem = o.inputs.front();
-    while (stem.size() > 1 && stem.back() == '/') stem.pop_back();
-    const std::size_t dot = stem.find_last_of('.'), slash = stem.find_last_of('/');
-    if (dot != std::string::npos && (slash == std::string::npos || dot > slash)) stem.resize(dot);
     o.layout = fileExists(stem + ".layout.yaml") ? stem + ".layout.yaml" : defaultConfigFile("simulated_layout.yaml");
   }
   return o;

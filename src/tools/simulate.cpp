@@ -31,6 +31,7 @@
 #include "mirror_mocap/core/rig.h"
 #include "mirror_mocap/ros/conversions.h"
 #include "mirror_mocap/ros/package_paths.h"
+#include "mirror_mocap/sim/random_rig.h"
 #include "mirror_mocap/sim/simulator.h"
 #include "command_line.h"
 
@@ -59,7 +60,8 @@ const std::vector<std::string> kExpressions = {"talking", "jaw_open",   "smile",
                                                "brow_raise", "cheek_puff", "all", "neutral"};
 
 struct Args {
-  std::string out, rig_file, layout_out, colours_out;
+  std::string out, rig_file, layout_out, colours_out, rig_out;
+  long random_rig = -1;  // >= 0: draw the rig from this seed
   long frames = -1;
   double start_stamp = 1.0;
   bool quiet = false;
@@ -96,6 +98,24 @@ po::options_description describeOptions(Args& a, long& seed, std::vector<std::st
        "built-in facial motion when no --motion: talking, jaw_open, smile, pucker, brow_raise, cheek_puff, all, "
        "neutral")
       ("rig", po::value(&a.rig_file)->value_name("FILE"), "rig description (default: the package's config/rig.yaml)")
+      ("random-rig", tools::inRange(&a.random_rig, 0L, 4294967295L)->value_name("SEED"),
+       "draw a rig from SEED instead (image 720x480 or 1280x720, focal length 500..800 px, mild distortion, head "
+       "0.50..0.65 m away, mirrors at x +-0.14..0.20 m, z 0.30..0.40 m, 0.18..0.26 m wide, turned to the face; view "
+       "borders and face box from the geometry) and write it (see --rig-out)")
+      ("rig-out", po::value(&a.rig_out)->value_name("FILE"),
+       "with --random-rig: the rig file to write (default: the --out path without .bag, plus .rig.yaml; process "
+       "reads it from there)")
+      ("head-distance",
+       tools::withDefault(tools::inRange(&s.head_distance_m, 0.2, 2.0), s.head_distance_m)->value_name("M"),
+       "distance of the neutral head centre from the camera, metres, 0.2..2 (--random-rig draws it)")
+      ("head-speed", tools::withDefault(tools::inRange(&s.head_speed, 0.0, 20.0), s.head_speed)->value_name("S"),
+       "speed of the simulated head motion, 0..20 (1: the default; 2: twice as fast, half the period)")
+      ("shutter", tools::withDefault(tools::inRange(&s.shutter, 0.0, 1.0), s.shutter)->value_name("F"),
+       "exposure as a fraction of the frame period, 0..1: each frame is blurred over it, centred on its stamp "
+       "(0: no motion blur)")
+      ("expression-scale",
+       tools::withDefault(tools::inRange(&s.expression_scale, 0.0, 4.0), s.expression_scale)->value_name("S"),
+       "scales the facial motion, 0..4 (1: as recorded or built in; the ICT face's weights stay within 0..1)")
       ("seed", tools::inRange(&seed, 0L, 4294967295L)->default_value(seed)->value_name("S"),
        "seed of everything random: layout, colours, brightness, motion, noise")
       ("noise", tools::withDefault(tools::inRange(&s.noise_sigma, 0.0, 64.0), s.noise_sigma)->value_name("SIGMA"),
@@ -128,7 +148,8 @@ po::options_description describeOptions(Args& a, long& seed, std::vector<std::st
        "(a-i-u-e-o over jaw and lips) or FILE.csv (a Live Link Face CSV as process --blendshapes writes it; "
        "default --frames: its length)")
       ("identity", tools::inRange(&s.identity_seed, 0L, 4294967295L)->value_name("SEED"),
-       "ICT face of another person: identity weights from N(0, 1) with SEED")
+       "another person's face: the ICT face model's identity weights from N(0, 1) with SEED (the MediaPipe face "
+       "takes the same identity's shape)")
       ("quiet", po::bool_switch(&a.quiet), "print only errors");
   tools::addHelpOption(options);
   return options;
@@ -145,9 +166,11 @@ Args parse(int argc, char** argv) {
     std::exit(0);
   }
   a.sim.seed = static_cast<std::uint32_t>(seed);
-  if (a.sim.face != "ict" && (line.given("expressions") || line.given("identity"))) {
-    throw tools::UsageError("--expressions and --identity need --face ict");
+  if (a.sim.face != "ict" && line.given("expressions")) throw tools::UsageError("--expressions needs --face ict");
+  if (line.given("random-rig") && (line.given("rig") || line.given("head-distance"))) {
+    throw tools::UsageError("--random-rig draws the rig and the head distance: give neither --rig nor --head-distance");
   }
+  if (line.given("rig-out") && !line.given("random-rig")) throw tools::UsageError("--rig-out needs --random-rig");
   if (a.sim.face == "ict" && (line.given("expression") || line.given("motion"))) {
     throw tools::UsageError("--face ict moves by --expressions (random, visemes or a CSV), not --expression or --motion");
   }
@@ -156,6 +179,7 @@ Args parse(int argc, char** argv) {
   }
   const std::string base = a.out.size() > 4 && a.out.substr(a.out.size() - 4) == ".bag" ? a.out.substr(0, a.out.size() - 4) : a.out;
   if (a.layout_out.empty()) a.layout_out = base + ".layout.yaml";
+  if (a.rig_out.empty() && a.random_rig >= 0) a.rig_out = base + ".rig.yaml";
   // The shipped colours file describes the 4 default pigments; any other palette needs its own.
   if (a.colours_out.empty() && line.given("colour-classes") && a.sim.num_colour_classes != sim::kNumColourClasses) {
     a.colours_out = base + ".colours.yaml";
@@ -174,8 +198,20 @@ int main(int argc, char** argv) {
     return tools::reportUsageError(std::cerr, "simulate", e.what());
   }
   try {
-    const core::RigConfig rig = core::loadRig(args.rig_file);
     usePackageDataDirectory();
+    core::RigConfig rig;
+    if (args.random_rig >= 0) {
+      const sim::RandomRig drawn = sim::drawRandomRig(static_cast<std::uint32_t>(args.random_rig), args.sim);
+      rig = drawn.rig;
+      args.sim.head_distance_m = drawn.head_distance_m;
+      core::saveRig(rig, args.rig_out);
+      if (!args.quiet) {
+        std::printf("simulate: random rig %ld (draw %d): %s; written to %s\n", args.random_rig, drawn.attempts,
+                    sim::describeRandomRig(drawn).c_str(), args.rig_out.c_str());
+      }
+    } else {
+      rig = core::loadRig(args.rig_file);
+    }
     const sim::Simulator simulator(rig, args.sim);
     std::uint32_t frames = 300;
     if (args.frames > 0) {
@@ -201,6 +237,8 @@ int main(int argc, char** argv) {
     sensor_msgs::CameraInfo info = conversions::toCameraInfo(rig.camera, frame_id);
     double sim_seconds = 0.0;
     long visible = 0, total = 0;
+    double peak_head_speed = 0.0;  // rad/s between successive frames
+    Eigen::Isometry3d previous_head = Eigen::Isometry3d::Identity();
     cv::Mat image;
     const auto wall0 = std::chrono::steady_clock::now();
     for (std::uint32_t f = 0; f < frames; ++f) {
@@ -209,6 +247,11 @@ int main(int argc, char** argv) {
       simulator.render(truth, image);
       sim_seconds += std::chrono::duration<double>(std::chrono::steady_clock::now() - t0).count();
       visible += truth.numVisibleFrontalAndMirror();
+      if (f > 0) {
+        const Eigen::AngleAxisd turn(previous_head.linear().transpose() * truth.head_pose.linear());
+        peak_head_speed = std::max(peak_head_speed, std::abs(turn.angle()) * rig.fps);
+      }
+      previous_head = truth.head_pose;
       total += static_cast<long>(truth.positions.size());
 
       std_msgs::Header header;
@@ -259,6 +302,7 @@ int main(int argc, char** argv) {
       std::printf("simulate: simulation %.1f frames/s (truth + render), %.1f frames/s including the bag; "
                   "%.1f %% of markers visible frontally and in >= 1 mirror\n",
                   frames / std::max(sim_seconds, 1e-9), frames / std::max(wall, 1e-9), 100.0 * visible / std::max(total, 1L));
+      std::printf("simulate: head turning at up to %.1f deg/s\n", peak_head_speed * 180.0 / M_PI);
     }
   } catch (const std::invalid_argument& e) {  // an option the simulator rejects
     return tools::reportUsageError(std::cerr, "simulate", e.what());
