@@ -61,10 +61,14 @@ ErrorStats computeStats(std::vector<double> values) {
   s.mean = sum / n;
   s.rms = std::sqrt(sq / n);
   s.max = values.back();
-  const double pos = 0.95 * (n - 1.0);
-  const std::size_t lo = static_cast<std::size_t>(std::floor(pos));
-  const std::size_t hi = std::min(lo + 1, values.size() - 1);
-  s.p95 = values[lo] + (pos - static_cast<double>(lo)) * (values[hi] - values[lo]);
+  const auto percentile = [&](double fraction) {
+    const double pos = fraction * (n - 1.0);
+    const std::size_t lo = static_cast<std::size_t>(std::floor(pos));
+    const std::size_t hi = std::min(lo + 1, values.size() - 1);
+    return values[lo] + (pos - static_cast<double>(lo)) * (values[hi] - values[lo]);
+  };
+  s.p95 = percentile(0.95);
+  s.p99 = percentile(0.99);
   return s;
 }
 
@@ -345,7 +349,8 @@ std::string jsonStamp(double v) {
 std::string jsonStats(const ErrorStats& s, const char* unit) {
   std::ostringstream o;
   o << "{\"count\": " << s.count << ", \"mean_" << unit << "\": " << jsonNumber(s.mean) << ", \"rms_" << unit
-    << "\": " << jsonNumber(s.rms) << ", \"p95_" << unit << "\": " << jsonNumber(s.p95) << ", \"max_" << unit
+    << "\": " << jsonNumber(s.rms) << ", \"p95_" << unit << "\": " << jsonNumber(s.p95) << ", \"p99_" << unit << "\": " << jsonNumber(s.p99)
+    << ", \"max_" << unit
     << "\": " << jsonNumber(s.max) << "}";
   return o.str();
 }

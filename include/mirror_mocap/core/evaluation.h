@@ -55,6 +55,7 @@ struct ErrorStats {
   double mean = 0.0;
   double rms = 0.0;
   double p95 = 0.0;  // linear interpolation between order statistics
+  double p99 = 0.0;  // likewise
   double max = 0.0;
 };
 ErrorStats computeStats(std::vector<double> values);
