@@ -23,6 +23,7 @@
   <arg name="head_frame" default="head" doc="tf frame published for the estimated head pose"/>
   <arg name="sim_frames" default="0" doc="simulated rig: frames to publish (0 = endless)"/>
   <arg name="sim_seed" default="1" doc="simulated rig: random seed (must match the layout's)"/>
+  <arg name="sim_head_distance" default="0.55" doc="simulated rig: distance of the neutral head centre from the camera, m (a drawn rig's, as simulate --random-rig prints it)"/>
   <arg name="trail_length" default="15" doc="frames of motion trail drawn behind each marker in rviz (0: none)"/>
   <arg name="bag_delay" default="0.2" doc="rosbag play --delay: seconds it waits after advertising each topic (lets subscribers connect)"/>
   <arg name="standalone" default="false" doc="run each stage as its own process instead of nodelets in one manager"/>
@@ -50,6 +51,7 @@
       <param name="rig_file" value="$(arg rig)"/>
       <param name="frames" value="$(arg sim_frames)"/>
       <param name="seed" value="$(arg sim_seed)"/>
+      <param name="head_distance" value="$(arg sim_head_distance)" type="double"/>
     </node>
   </group>
   <node if="$(eval video != '')" pkg="mirror_mocap" type="play_frames" name="video_player" output="screen" required="true">

@@ -11,6 +11,7 @@
 //             ~motion_start (0 s), ~expression ("talking"), ~frames (0 = endless), ~rate_scale (1.0),
 //             ~publish_rate (0 = camera fps x rate_scale), ~interlaced (false),
 //             ~head_rotation_deg (25), ~head_translation (0.03 m), ~neutral_seconds (0),
+//             ~head_distance (0.55 m: the neutral head centre's distance, as simulate --head-distance),
 //             ~head_frame ("head_truth"), ~layout_out ("" = do not write the layout).
 // All messages of a frame carry the same stamp (the time it is published).
 #include <cv_bridge/cv_bridge.h>
@@ -59,6 +60,7 @@ class SimulatedRigNodelet : public nodelet::Nodelet {
     pnh.param("interlaced", o.interlaced, o.interlaced);
     pnh.param("head_rotation_deg", o.head_rotation_deg, o.head_rotation_deg);
     pnh.param("head_translation", o.head_translation_m, o.head_translation_m);
+    pnh.param("head_distance", o.head_distance_m, o.head_distance_m);
     pnh.param("neutral_seconds", o.neutral_seconds, o.neutral_seconds);
     int frames = 0;
     pnh.param("frames", frames, 0);
