@@ -314,7 +314,7 @@ int simulate(const Args& args) {
                 args.layout_out.c_str());
     if (!args.colours_out.empty()) std::printf("simulate: colour classes to %s\n", args.colours_out.c_str());
     if (!args.rig_out.empty()) {
-      std::printf("simulate: %s written to %s\n", random_rig_description.empty() ? "rig" : random_rig_description.c_str(),
+      std::printf("simulate: %s; written to %s\n", random_rig_description.empty() ? "the rig" : random_rig_description.c_str(),
                   args.rig_out.c_str());
     }
     std::printf("simulate: simulation %.1f frames/s (truth + render), %.1f frames/s including the bag; "
