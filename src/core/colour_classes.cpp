@@ -40,7 +40,7 @@ void checkClasses(const std::vector<ColourClass>& classes) {
 std::vector<ColourClass> loadColourClasses(const std::string& path) {
   const YamlFileReader r("colours file", path);
   const YAML::Node& root = r.root();
-  r.onlyKeys(root, "", {"classes"});
+  r.onlyKeys(root, "", {"classes", "head_colour"});  // head_colour: core::loadHeadColour
   if (!r.has(root, "classes")) r.fail(root["classes"], "classes", "missing or empty");
   const YAML::Node list = root["classes"];
   if (!list.IsSequence()) r.fail(list, "classes", "not a list");

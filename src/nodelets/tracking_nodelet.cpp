@@ -17,7 +17,7 @@
 
 #include "mirror_mocap/Candidates.h"
 #include "mirror_mocap/MarkerArray.h"
-#include "mirror_mocap/core/auto_init.h"
+#include "mirror_mocap/core/layout_init.h"
 #include "mirror_mocap/core/marker_layout.h"
 #include "mirror_mocap/core/tracker.h"
 #include "mirror_mocap/ros/conversions.h"
@@ -94,7 +94,7 @@ class TrackingNodelet : public nodelet::Nodelet {
           head_layout_ = core::loadLayout(layout_file);
         }
         auto_init_frame_id_ = head_layout_.markers.empty() ? std::string("head") : head_layout_.frame_id;
-        initialiser_ = std::make_unique<core::AutoInitialiser>(auto_params_, head_layout_);
+        initialiser_ = std::make_unique<core::AutoInitSequence>(auto_params_, head_layout_);
       } else {
         if (layout_file.empty()) {
           return fatal("parameter 'layout_file' is required (a marker layout YAML) unless auto_init is true");
@@ -199,25 +199,33 @@ class TrackingNodelet : public nodelet::Nodelet {
   }
 
   void initialise(const core::CandidateFrame& frame) {
-    initialiser_->addFrame(frame);
-    status_message_ = "initialising: " + std::to_string(initialiser_->frames()) + " of " +
-                      std::to_string(auto_params_.frames) + " frames";
-    if (!initialiser_->ready()) return diagnostics_->update();
+    const core::AutoInitSequence::Step step = initialiser_->addFrame(frame);
+    if (step == core::AutoInitSequence::Step::Collecting) {
+      status_message_ = "initialising: " + std::to_string(initialiser_->frames()) + " of " +
+                        std::to_string(initialiser_->framesNeeded()) + " frames";
+      return diagnostics_->update();
+    }
+    if (step == core::AutoInitSequence::Step::Failed) {
+      NODELET_ERROR_THROTTLE(5.0, "candidates_head: automatic initialisation failed (%s); retrying",
+                             initialiser_->error().c_str());
+      status_level_ = diagnostic_msgs::DiagnosticStatus::WARN;
+      status_message_ = "automatic initialisation failed: " + initialiser_->error();
+      return diagnostics_->update();
+    }
     try {
-      core::AutoInitStats stats;
-      core::MarkerLayout layout = initialiser_->layout(&stats);
+      core::MarkerLayout layout = initialiser_->layout();
       layout.frame_id = auto_init_frame_id_;
       if (!layout_out_.empty()) core::saveLayout(layout, layout_out_);
       tracker_ = std::make_unique<core::MarkerTracker>(layout, params_);
       NODELET_INFO("automatic initialisation: %zu facial and %zu head markers from %zu clusters%s%s",
-                   stats.facial_markers, layout.headMarkerIndices().size(), stats.clusters,
-                   layout_out_.empty() ? "" : "; layout written to ", layout_out_.c_str());
+                   initialiser_->stats().facial_markers, layout.headMarkerIndices().size(),
+                   initialiser_->stats().clusters, layout_out_.empty() ? "" : "; layout written to ",
+                   layout_out_.c_str());
       status_message_ = "tracking";
       initialiser_.reset();
     } catch (const std::exception& e) {
-      // Not enough consistent candidates yet (e.g. no face in view): start over.
-      NODELET_ERROR_THROTTLE(5.0, "candidates_head: automatic initialisation failed (%s); retrying", e.what());
-      initialiser_ = std::make_unique<core::AutoInitialiser>(auto_params_, head_layout_);
+      NODELET_ERROR_THROTTLE(5.0, "candidates_head: the initialised layout is unusable (%s); retrying", e.what());
+      initialiser_ = std::make_unique<core::AutoInitSequence>(auto_params_, head_layout_);
       status_level_ = diagnostic_msgs::DiagnosticStatus::WARN;
       status_message_ = std::string("automatic initialisation failed: ") + e.what();
     }
@@ -356,7 +364,7 @@ class TrackingNodelet : public nodelet::Nodelet {
 
   std::mutex mutex_;
   std::unique_ptr<core::MarkerTracker> tracker_;
-  std::unique_ptr<core::AutoInitialiser> initialiser_;
+  std::unique_ptr<core::AutoInitSequence> initialiser_;  // the core's sequencing
   core::TrackerParams params_;
   core::AutoInitParams auto_params_;
   core::MarkerLayout head_layout_;
