@@ -327,6 +327,8 @@ struct Simulator::Impl {
   std::vector<double> blendshapeWeights(double tt) const;
   void setupMirrorMasks();
   Eigen::Isometry3d headMotion(double t) const;
+  // The head pose (about the head centre) of the initialisation sequence at t < neutral_start_s.
+  Eigen::Isometry3d initialisationHeadMove(double t) const;
   void deform(double t, std::vector<Eigen::Vector3d>* vertices, Eigen::Isometry3d* recorded_rigid,
               std::vector<double>* blendshape_weights) const;
   FrameTruth evaluate(std::uint32_t frame, double t, const Eigen::Isometry3d* head_pose_override) const;
@@ -361,6 +363,13 @@ void Simulator::Impl::setup() {
   }
   if (!(opt.marker_diameter_m >= 0.001 && opt.marker_diameter_m <= 0.02)) {
     throw std::invalid_argument("marker_diameter_m must be in 0.001..0.02 m");
+  }
+  if (!(opt.neutral_start_s >= 0.0) || !std::isfinite(opt.neutral_start_s)) {
+    throw std::invalid_argument("neutral_start_s must be >= 0");
+  }
+  if (opt.head_colour >= 0 && (opt.head_colour >= opt.num_colour_classes || opt.num_colour_classes < 2)) {
+    throw std::invalid_argument("head_colour must be a class below num_colour_classes (" +
+                                std::to_string(opt.num_colour_classes) + "), with another class left for the face");
   }
   if (!(opt.neutral_seconds >= 0.0) || !std::isfinite(opt.neutral_seconds)) {
     throw std::invalid_argument("neutral_seconds must be >= 0");
@@ -409,7 +418,16 @@ void Simulator::Impl::setup() {
   attach = placeFacialMarkers(face, num_facial, head_points, placement, rng);
   std::vector<Eigen::Vector3d> all_points = head_points;
   for (const auto& a : attach) all_points.push_back(a.position);
-  const std::vector<std::uint8_t> classes = assignColourClasses(all_points, opt.num_colour_classes);
+  std::vector<std::uint8_t> classes = assignColourClasses(all_points, opt.num_colour_classes);
+  if (opt.head_colour >= 0) {
+    // Head markers in their own class; the facial markers spread over the other classes.
+    std::vector<Eigen::Vector3d> facial_points(all_points.begin() + opt.num_head_markers, all_points.end());
+    const std::vector<std::uint8_t> facial = assignColourClasses(facial_points, opt.num_colour_classes - 1);
+    for (int h = 0; h < opt.num_head_markers; ++h) classes[h] = static_cast<std::uint8_t>(opt.head_colour);
+    for (std::size_t i = 0; i < facial.size(); ++i) {
+      classes[opt.num_head_markers + i] = static_cast<std::uint8_t>(facial[i] + (facial[i] >= opt.head_colour ? 1 : 0));
+    }
+  }
   for (int k = 0; k < opt.num_colour_classes; ++k) class_rgb.push_back(classRgb(k, opt.num_colour_classes));
 
   layout = core::MarkerLayout{};
@@ -475,7 +493,8 @@ void Simulator::Impl::setupHeadMotion(std::mt19937& rng) {
 }
 
 Eigen::Isometry3d Simulator::Impl::headMotion(double t) const {
-  const double tt = std::max(0.0, t - opt.neutral_seconds);
+  if (t < opt.neutral_start_s) return initialisationHeadMove(t);
+  const double tt = std::max(0.0, t - opt.neutral_start_s - opt.neutral_seconds);
   std::array<double, 6> q{};
   for (int d = 0; d < 6; ++d) {
     for (const auto& term : head_terms[d]) q[d] += term.weight * std::sin(2.0 * kPi * term.freq * tt + term.phase);
@@ -490,6 +509,22 @@ Eigen::Isometry3d Simulator::Impl::headMotion(double t) const {
   Eigen::Isometry3d m = Eigen::Isometry3d::Identity();
   m.linear() = R;
   m.translation() = Eigen::Vector3d(tr * q[3], tr * q[4], tr * q[5]);
+  return m;
+}
+
+Eigen::Isometry3d Simulator::Impl::initialisationHeadMove(double t) const {
+  // Four slow moves about the head centre, each out to its corner and back with a sin^2 profile:
+  // right-up, right-down, left-up, left-down (the subject's right is the image's left, -x).
+  constexpr double kYaw = 12.0 * kPi / 180.0, kPitch = 8.0 * kPi / 180.0;
+  const double quarter = opt.neutral_start_s / 4.0;
+  const int move = std::min(3, static_cast<int>(t / quarter));
+  const double u = (t - move * quarter) / quarter;
+  const double s = std::sin(kPi * u) * std::sin(kPi * u);
+  const double yaw = (move < 2 ? 1.0 : -1.0) * kYaw * s;   // about the camera's y axis
+  const double pitch = (move % 2 == 0 ? 1.0 : -1.0) * kPitch * s;  // about x: +: chin down, face up
+  Eigen::Isometry3d m = Eigen::Isometry3d::Identity();
+  m.linear() = (Eigen::AngleAxisd(yaw, Eigen::Vector3d::UnitY()) * Eigen::AngleAxisd(pitch, Eigen::Vector3d::UnitX()))
+                   .toRotationMatrix();
   return m;
 }
 
@@ -588,7 +623,7 @@ void Simulator::Impl::deform(double t, std::vector<Eigen::Vector3d>* vertices, E
   const auto& V0 = face.mesh.vertices;
   *vertices = V0;
   recorded_rigid->setIdentity();
-  const double tt = std::max(0.0, t - opt.neutral_seconds);
+  const double tt = std::max(0.0, t - opt.neutral_start_s - opt.neutral_seconds);
   if (is_ict) {
     std::vector<double> w = blendshapeWeights(tt);
     ict.deform(w, vertices);
@@ -1019,11 +1054,11 @@ const std::vector<std::string>& Simulator::blendshapeNames() const { return impl
 
 std::uint32_t Simulator::motionFrames() const {
   if (impl_->is_ict && impl_->curves == Impl::Curves::Keyframes && impl_->keys_period == 0.0) {
-    return static_cast<std::uint32_t>(std::floor((impl_->key_times.back() + impl_->opt.neutral_seconds) * impl_->rig.fps + 1e-9)) + 1;
+    return static_cast<std::uint32_t>(std::floor((impl_->key_times.back() + impl_->opt.neutral_seconds + impl_->opt.neutral_start_s) * impl_->rig.fps + 1e-9)) + 1;
   }
   if (!impl_->has_motion) return 0;
   const double usable = impl_->traj.duration() - impl_->opt.motion_start_s;
-  return static_cast<std::uint32_t>(std::floor((usable + impl_->opt.neutral_seconds) * impl_->rig.fps + 1e-9)) + 1;
+  return static_cast<std::uint32_t>(std::floor((usable + impl_->opt.neutral_seconds + impl_->opt.neutral_start_s) * impl_->rig.fps + 1e-9)) + 1;
 }
 
 FrameTruth Simulator::truth(std::uint32_t frame) const {

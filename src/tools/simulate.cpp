@@ -31,6 +31,7 @@
 #include "mirror_mocap/core/rig.h"
 #include "mirror_mocap/ros/conversions.h"
 #include "mirror_mocap/ros/package_paths.h"
+#include "mirror_mocap/sim/face_scan.h"
 #include "mirror_mocap/sim/simulator.h"
 #include "command_line.h"
 
@@ -60,6 +61,8 @@ const std::vector<std::string> kExpressions = {"talking", "jaw_open",   "smile",
 
 struct Args {
   std::string out, rig_file, layout_out, colours_out;
+  std::string scan_out;  // --scan-out
+  sim::FaceScanOptions scan;
   long frames = -1;
   double start_stamp = 1.0;
   bool quiet = false;
@@ -109,6 +112,19 @@ po::options_description describeOptions(Args& a, long& seed, std::vector<std::st
       ("neutral-seconds",
        tools::withDefault(tools::inRange(&s.neutral_seconds, 0.0, 1e6), s.neutral_seconds)->value_name("S"),
        "hold a still neutral face for S seconds at the start")
+      // Initialisation footage (init_layout): the paper's neutral start, head markers of their own
+      // colour, a scan of the face.
+      ("neutral-start",
+       tools::withDefault(tools::inRange(&s.neutral_start_s, 0.0, 1e6), s.neutral_start_s)->value_name("S"),
+       "start with S seconds of a neutral face whose head moves slowly right-up, right-down, left-up and left-down "
+       "(the paper's initialisation), then the motion")
+      ("head-colour", tools::inRange(&s.head_colour, -1, sim::kMaxColourClasses - 1)->default_value(s.head_colour)->value_name("K"),
+       "the head markers wear colour class K and no facial marker does (-1: they share the classes)")
+      ("scan-out", po::value(&a.scan_out)->value_name("FILE.obj"),
+       "also write the neutral face as a 3D scanner gives it (OBJ, metres, a frame of its own, --scan-noise) and "
+       "the true pairs for init_layout --scan (FILE.pairs.yaml: frontal pixels of the first frame, scan points)")
+      ("scan-noise", tools::withDefault(tools::inRange(&a.scan.noise_sigma, 0.0, 0.01), a.scan.noise_sigma)->value_name("M"),
+       "the scan's noise, sigma per vertex coordinate, metres")
       ("interlaced", po::bool_switch(&s.interlaced), "interlaced fields: odd rows exposed half a frame later")
       ("start-stamp", tools::withDefault(tools::inRange(&a.start_stamp, 0.0, 4e9), a.start_stamp)->value_name("S"),
        "stamp of the first frame, seconds")
@@ -191,6 +207,14 @@ int main(int argc, char** argv) {
       }
     }
     core::saveLayout(simulator.layout(), args.layout_out);
+    if (!args.scan_out.empty()) {
+      args.scan.seed = args.sim.seed;
+      const sim::FaceScan scan = sim::makeFaceScan(simulator, args.scan);
+      sim::writeObj(scan.mesh, args.scan_out);
+      const std::size_t dot = args.scan_out.find_last_of('.');
+      core::saveScanPairs(scan.pairs, args.scan_out.substr(0, dot) + ".pairs.yaml",
+                          "the true pairs of the simulated scan " + args.scan_out);
+    }
     if (!args.colours_out.empty()) {
       core::saveColourClasses(sim::renderedColourClasses(args.sim.num_colour_classes), args.colours_out,
                               "Colour classes of a simulated rig painted with " +

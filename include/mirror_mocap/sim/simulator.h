@@ -54,6 +54,12 @@ struct SimOptions {
   double marker_diameter_m = 0.0035;
   double neutral_seconds = 0.0;        // a still neutral face for this long at the start
   double motion_start_s = 0.0;         // where in the motion file the clip starts (seconds)
+  // The paper's initialisation sequence (Sect. 3.2) for this long at the start: a neutral face whose
+  // head moves slowly right-up, right-down, left-up and left-down (each out and back to the
+  // neutral pose), then the head motion and facial motion as without it.
+  double neutral_start_s = 0.0;
+  // >= 0: the head markers wear this colour class and no facial marker does (a class of their own).
+  int head_colour = -1;
   double face_scale = 1.0;             // scale of the canonical face mesh (1: its adult size)
   bool occlusion = true;               // depth test against the face (false: only facing and mirror extent)
 
