@@ -51,6 +51,9 @@ file(GLOB MIRROR_MOCAP_BENCH_SOURCES CONFIGURE_DEPENDS bench/*.cpp)
 if(NOT MIRROR_MOCAP_CORE_ONLY)
   # The tools' command lines.
   find_package(Boost REQUIRED COMPONENTS program_options)
+  # init_layout's scan files.
+  find_package(tinyobjloader REQUIRED)
+  find_package(assimp REQUIRED)
   find_package(catkin REQUIRED COMPONENTS
     roscpp nodelet pluginlib std_msgs sensor_msgs geometry_msgs visualization_msgs
     diagnostic_msgs diagnostic_updater dynamic_reconfigure tf2 tf2_ros tf2_msgs
@@ -194,7 +197,7 @@ endforeach()
 # The tools read their command lines with Boost.Program_options (src/tools/command_line.h).
 find_package(Boost REQUIRED COMPONENTS program_options)
 file(GLOB MIRROR_MOCAP_TOOL_SOURCES CONFIGURE_DEPENDS src/tools/*.cpp)
-set(MIRROR_MOCAP_FOOTAGE_TOOLS process play_frames)  # the tools that read recorded footage
+set(MIRROR_MOCAP_FOOTAGE_TOOLS process play_frames init_layout)  # the tools that read recorded footage
 foreach(tool_src ${MIRROR_MOCAP_TOOL_SOURCES})
   get_filename_component(tool_name ${tool_src} NAME_WE)
   add_executable(mirror_mocap_${tool_name} ${tool_src})
@@ -202,6 +205,10 @@ foreach(tool_src ${MIRROR_MOCAP_TOOL_SOURCES})
   target_link_libraries(mirror_mocap_${tool_name} mirror_mocap_ros ${catkin_LIBRARIES} Boost::program_options)
   if(tool_name IN_LIST MIRROR_MOCAP_FOOTAGE_TOOLS)
     target_link_libraries(mirror_mocap_${tool_name} mirror_mocap_video)
+  endif()
+  if(tool_name STREQUAL "init_layout")
+    # --pick (highgui); --scan: OBJ (tinyobjloader, the file's vertex order) and PLY (Assimp).
+    target_link_libraries(mirror_mocap_${tool_name} opencv_highgui tinyobjloader::tinyobjloader assimp::assimp)
   endif()
   if(tool_name STREQUAL "convert_config")
     target_link_libraries(mirror_mocap_${tool_name} Boost::program_options)

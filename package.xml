@@ -37,6 +37,8 @@
   <depend>libopencv-dev</depend>
   <depend>boost</depend>
   <depend>yaml-cpp</depend>
+  <depend>assimp</depend>
+  <depend>tinyobjloader</depend>
 
   <!-- Started by the launch files: rosbag play/record, tf2_ros's static_transform_publisher (above)
        and rviz (track.launch rviz:=true). -->
