@@ -38,6 +38,7 @@
 #include "mirror_mocap/sim/ict_face.h"
 #include "mirror_mocap/video/frame_source.h"
 #include "command_line.h"
+#include "layout_initialisation.h"
 
 namespace {
 
@@ -57,6 +58,7 @@ struct Options {
   std::string output, csv, trc, c3d, timings;
   std::string blendshapes_csv, blendshapes_json;  // ARKit weights (Live Link Face CSV / JSON)
   std::string rig, colours, layout;
+  bool initialise = false;  // no layout: initialise one from the clip's first frames
   std::string image_topic = "/camera/image_raw";
   std::string info_topic = "/camera/camera_info";
   std::string camera_frame;  // default: the rig's
@@ -87,6 +89,9 @@ const char* kTail =
 
 bool fileExists(const std::string& path) { return std::ifstream(path).good(); }
 
+// RESULT.bag -> RESULT (where the initialised layout goes: RESULT.layout.yaml).
+std::string resultStem(const std::string& output) { return isBag(output) ? output.substr(0, output.size() - 4) : output; }
+
 Options parse(int argc, char** argv) {
   Options o;
   bool no_progress = false;
@@ -110,7 +115,9 @@ Options parse(int argc, char** argv) {
       ("rig", po::value(&o.rig)->value_name("FILE"), "rig file (default: the package's config/rig.yaml)")
       ("colours", po::value(&o.colours)->value_name("FILE"), "colour classes (default: config/colours.yaml)")
       ("layout", po::value(&o.layout)->value_name("FILE"),
-       "marker layout (default: CLIP's layout file CLIP.layout.yaml if present, else config/simulated_layout.yaml)")
+       "marker layout (default: CLIP's layout file CLIP.layout.yaml if present; else, with the built-in simulated "
+       "rig (no --rig), config/simulated_layout.yaml; else one initialised from CLIP's neutral start as init_layout "
+       "does, written beside the results as RESULT.layout.yaml)")
       ("image-topic", po::value(&o.image_topic)->default_value(o.image_topic)->value_name("T"), "image topic in CLIP")
       ("info-topic", po::value(&o.info_topic)->default_value(o.info_topic)->value_name("T"),
        "camera_info topic in CLIP; without one the rig's camera model is used")
@@ -142,6 +149,7 @@ Options parse(int argc, char** argv) {
   } catch (const std::invalid_argument& e) {
     throw UsageError(e.what());
   }
+  const bool simulated_rig = o.rig.empty();
   if (o.rig.empty()) o.rig = defaultConfigFile("rig.yaml");
   if (o.colours.empty()) o.colours = defaultConfigFile("colours.yaml");
   if (o.layout.empty()) {
@@ -150,7 +158,14 @@ Options parse(int argc, char** argv) {
     while (stem.size() > 1 && stem.back() == '/') stem.pop_back();
     const std::size_t dot = stem.find_last_of('.'), slash = stem.find_last_of('/');
     if (dot != std::string::npos && (slash == std::string::npos || dot > slash)) stem.resize(dot);
-    o.layout = fileExists(stem + ".layout.yaml") ? stem + ".layout.yaml" : defaultConfigFile("simulated_layout.yaml");
+    if (fileExists(stem + ".layout.yaml")) {
+      o.layout = stem + ".layout.yaml";
+    } else if (simulated_rig) {
+      o.layout = defaultConfigFile("simulated_layout.yaml");  // the built-in simulated face
+    } else {
+      o.initialise = true;
+      o.layout = resultStem(o.output) + ".layout.yaml";
+    }
   }
   return o;
 }
@@ -478,7 +493,31 @@ int run(const Options& o) {
   core::PipelineConfig config;
   config.rig = core::loadRig(o.rig);
   config.colours = core::loadColourClasses(o.colours);
-  config.layout = core::loadLayout(o.layout, static_cast<int>(config.colours.size()), true);
+  if (o.initialise) {
+    // No layout for this rig: the clip's neutral start gives one (init_layout's defaults).
+    tools::ClipInput clip;
+    clip.inputs = o.inputs;
+    clip.image_topic = o.image_topic;
+    clip.frames = o.frames;
+    core::LayoutInitOptions init;
+    const int head_colour = core::loadHeadColour(o.colours);
+    if (head_colour >= 0) {
+      init.head_source = core::HeadMarkerSource::Colour;
+      init.head_colour = head_colour;
+    }
+    core::LayoutInitReport report;
+    try {
+      config.layout = tools::initialiseLayoutFromClip(clip, config, init, &report);
+    } catch (const core::InitialisationError& e) {
+      throw std::runtime_error(std::string("no layout given and none could be initialised from the clip: ") + e.what() +
+                               " (or give --layout)");
+    }
+    tools::printInitReport(std::cout, "process", report, config.layout);
+    core::saveLayout(config.layout, o.layout);
+    std::printf("process: layout initialised from the clip written to %s\n", o.layout.c_str());
+  } else {
+    config.layout = core::loadLayout(o.layout, static_cast<int>(config.colours.size()), true);
+  }
   const std::string camera_frame = o.camera_frame.empty() ? config.rig.camera_frame : o.camera_frame;
 
   RunSummary summary;
