@@ -434,6 +434,11 @@ MarkerLayout LayoutInitialiser::run(LayoutInitReport* report_out) const {
     throw InitialisationError(sequence.error() + ": check that a face is in view and the rig and colours files");
   }
   MarkerLayout layout = sequence.layout();
+  if (o.head_source == HeadMarkerSource::Colour) {
+    // The class is the head markers' own: one that step A missed (or merged away) but the head
+    // frame's clustering found is a head marker too.
+    for (MarkerSpec& s : layout.markers) s.head_marker = s.head_marker || s.colour_class == o.head_colour;
+  }
   report.stats = sequence.stats();
   report.markers = layout.markers.size();
   for (const MarkerSpec& s : layout.markers) {

@@ -82,7 +82,7 @@ Options parse(int argc, char** argv) {
       ("pairs", po::value(&o.pairs)->value_name("FILE"),
        "YAML pairs: a marker's frontal pixel in the first frame and the same point on the scan (vertex or point), "
        "at least 4")
-      ("image", po::value(&o.image)->value_name("FILE"), "write the first frame with every marker's id drawn (PNG)")
+      ("image", po::value(&o.image)->value_name("FILE"), "write the first frame, enlarged, with every marker's id drawn (PNG; head markers in yellow)")
       ("neutral-frames", tools::atLeast(&o.init.auto_init.frames, 10)->default_value(o.init.auto_init.frames)->value_name("N"),
        "frames of the neutral start")
       ("watch-frames", tools::atLeast(&o.init.rigidity_frames, 10)->default_value(o.init.rigidity_frames)->value_name("N"),
@@ -203,14 +203,19 @@ core::ScanMesh loadScan(const std::string& path) {
 // The first frame with every marker's id at its frontal image (head markers in yellow).
 void drawIds(const cv::Mat& first, const core::MarkerLayout& layout, const core::LayoutInitReport& report,
              const core::CameraModel& camera, const std::string& path) {
-  cv::Mat image = first.clone();
+  // Enlarged (whole pixels) so that ids of dense layouts stay legible; pixel (x, y) of the frame is
+  // at (scale x, scale y) in the picture.
+  const int scale = first.cols < 1280 ? 3 : 1;
+  cv::Mat image;
+  cv::resize(first, image, cv::Size(), scale, scale, cv::INTER_NEAREST);
   for (const core::MarkerSpec& s : layout.markers) {
     const Eigen::Vector3d p = report.camera_from_head * s.neutral_position;
     if (p.z() <= 0.0) continue;
-    const Eigen::Vector2d px = camera.project(p);
+    const Eigen::Vector2d px = scale * camera.project(p);
     const cv::Scalar colour = s.head_marker ? cv::Scalar(0, 255, 255) : cv::Scalar(255, 255, 255);
-    cv::circle(image, cv::Point(px.x(), px.y()), 4, colour, 1);
-    cv::putText(image, std::to_string(s.id), cv::Point(px.x() + 4, px.y() - 3), cv::FONT_HERSHEY_PLAIN, 0.6, colour, 1);
+    cv::circle(image, cv::Point(px.x(), px.y()), 2 * scale, colour, 1);
+    cv::putText(image, std::to_string(s.id), cv::Point(px.x() + 2 * scale, px.y() - scale), cv::FONT_HERSHEY_PLAIN,
+                0.3 * scale, colour, 1);
   }
   if (!cv::imwrite(path, image)) throw std::runtime_error("cannot write '" + path + "'");
 }
