@@ -190,3 +190,88 @@ TEST(ToolCommandLines, CalibrateMirrorsKnownTakesThreeValues) {
   EXPECT_EQ(o.status, 1) << o.err;
   EXPECT_TRUE(has(o.err, "/nonexistent/rig.yaml")) << o.err;
 }
+
+TEST(ToolCommandLines, InitLayout) {
+  expectHelpLists("init_layout", "",
+                  {"--out FILE", "--rig FILE", "--colours FILE", "--head-colour K", "--head-pixels x,y ...", "--pick",
+                   "--scan FILE", "--pairs FILE", "--image FILE", "--neutral-frames N (=60)", "--watch-frames N (=90)",
+                   "--rigidity M (=0.0005)", "--accept-motion", "exit codes"});
+  expectUsageError("init_layout", "clip.bag", "--out");
+  expectUsageError("init_layout", "--out l.yaml", "no input clip");
+  expectUsageError("init_layout", "clip.bag --out l.yaml --head-colour 1 --pick", "give one of");
+  expectUsageError("init_layout", "clip.bag --out l.yaml --head-pixels 12", "x,y");
+  expectUsageError("init_layout", "clip.bag --out l.yaml --scan face.obj", "--scan and --pairs go together");
+  expectUsageError("init_layout", "clip.bag --out l.yaml --neutral-frames 3", "--neutral-frames");
+}
+
+// init_layout on a simulated clip with a neutral start: a layout with the head markers by colour,
+// the first frame drawn; bad input (too few designated head markers, a scan in centimetres, --pick
+// without a display) exits 1 with a message that says what to do and writes no layout.
+TEST(ToolCommandLines, InitLayoutOnASimulatedClip) {
+  const std::string dir = ::testing::TempDir() + "/mirror_mocap_init_" + std::to_string(getpid());
+  ASSERT_EQ(std::system(("mkdir -p " + dir).c_str()), 0);
+  const std::string rig = " --rig " MIRROR_MOCAP_SOURCE_DIR "/config/rig.yaml";
+  const Outcome sim = run("simulate", "--out " + dir + "/clip.bag --frames 75 --markers 100 --seed 3 --neutral-start 2.5 "
+                                      "--head-colour 3 --scan-out " + dir + "/face.obj --layout-out " + dir +
+                                      "/truth.layout.yaml --quiet" + rig);
+  ASSERT_EQ(sim.status, 0) << sim.err;
+  const std::string clip = dir + "/clip.bag" + rig + " --neutral-frames 70";
+  const Outcome ok = run("init_layout", clip + " --head-colour 3 --out " + dir + "/l.yaml --image " + dir + "/first.png");
+  ASSERT_EQ(ok.status, 0) << ok.out << ok.err;
+  EXPECT_TRUE(has(ok.out, "suspected ghosts")) << ok.out;
+  const std::string layout = slurp(dir + "/l.yaml");
+  std::size_t head_markers = 0;
+  for (std::size_t at = layout.find("head: 1"); at != std::string::npos; at = layout.find("head: 1", at + 1)) ++head_markers;
+  EXPECT_GE(head_markers, 5u) << "of the 7 head markers, in the layout";
+  EXPECT_LE(head_markers, 7u) << "only the head colour's markers";
+  EXPECT_TRUE(has(ok.out, "head markers: " + std::to_string(head_markers) + " ")) << ok.out;
+  EXPECT_FALSE(slurp(dir + "/first.png").empty());
+  // From the scan and its true pairs.
+  const Outcome scan = run("init_layout", dir + "/clip.bag" + rig + " --head-colour 3 --scan " + dir + "/face.obj --pairs " +
+                                              dir + "/face.pairs.yaml --out " + dir + "/scan.yaml");
+  EXPECT_EQ(scan.status, 0) << scan.out << scan.err;
+  EXPECT_TRUE(has(scan.out, "scan registered by 6 pairs")) << scan.out;
+
+  // process without a layout on a rig of its own (and a colours file naming the head colour)
+  // initialises one and writes it beside its result.
+  {
+    std::ofstream colours(dir + "/colours.yaml");
+    colours << slurp(MIRROR_MOCAP_SOURCE_DIR "/config/colours.yaml") << "head_colour: 3\n";
+  }
+  const Outcome processed = run("process", dir + "/clip.bag" + rig + " --colours " + dir + "/colours.yaml --out " + dir +
+                                               "/result.bag --no-progress");
+  EXPECT_EQ(processed.status, 0) << processed.out << processed.err;
+  EXPECT_TRUE(has(processed.out, "layout initialised from the clip written to " + dir + "/result.layout.yaml"))
+      << processed.out;
+  EXPECT_TRUE(has(slurp(dir + "/result.layout.yaml"), "head: 1"));
+
+  const auto refused = [&](const std::string& args, const std::string& says) {
+    const std::string out = dir + "/never.yaml";
+    const Outcome o = run("init_layout", args + " --out " + out);
+    EXPECT_EQ(o.status, 1) << args << ": " << o.out << o.err;
+    EXPECT_TRUE(has(o.err, says)) << args << ": " << o.err;
+    EXPECT_FALSE(std::ifstream(out).good()) << args << ": a layout was written";
+  };
+  refused(clip + " --head-pixels 10,10", "no marker found in the first frame");
+  {
+    std::ifstream in(dir + "/face.obj");
+    std::ofstream out(dir + "/face_cm.obj");
+    std::string line;
+    while (std::getline(in, line)) {
+      if (line.rfind("v ", 0) == 0) {
+        double x, y, z;
+        std::sscanf(line.c_str(), "v %lf %lf %lf", &x, &y, &z);
+        out << "v " << 100 * x << ' ' << 100 * y << ' ' << 100 * z << '\n';
+      } else {
+        out << line << '\n';
+      }
+    }
+  }
+  refused(clip + " --head-colour 3 --scan " + dir + "/face_cm.obj --pairs " + dir + "/face.pairs.yaml", "centimetres");
+  const char* display = std::getenv("DISPLAY");
+  const std::string saved = display ? display : "";
+  unsetenv("DISPLAY");
+  refused(clip + " --pick", "--pick needs a display");
+  if (display) setenv("DISPLAY", saved.c_str(), 1);
+  std::system(("rm -rf " + dir).c_str());
+}
