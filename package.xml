@@ -39,6 +39,8 @@
   <depend>yaml-cpp</depend>
   <!-- glTF export (core/gltf_export.h); Debian libtinygltf-dev -->
   <depend>libtinygltf-dev</depend>
+  <depend>assimp</depend>
+  <depend>tinyobjloader</depend>
 
   <!-- Started by the launch files: rosbag play/record, tf2_ros's static_transform_publisher (above)
        and rviz (track.launch rviz:=true). -->

@@ -49,6 +49,7 @@
 #include "mirror_mocap/video/frame_source.h"
 #include "command_line.h"
 #include "tool_main.h"
+#include "layout_initialisation.h"
 
 namespace {
 
@@ -70,6 +71,7 @@ struct Options {
   std::string gltf, obj_sequence;                 // face animation exports
   sim::FaceAnimationSetup face;                   // --face, --target, --target-landmarks, --face-distance
   std::string rig, colours, layout;
+  bool initialise = false;  // no layout: initialise one from the clip's first frames
   std::string image_topic = "/camera/image_raw";
   std::string info_topic = "/camera/camera_info";
   std::string camera_frame;  // default: the rig's
@@ -103,6 +105,9 @@ const char* kTail =
     "every frame; the counts are printed).\n";
 
 bool fileExists(const std::string& path) { return std::ifstream(path).good(); }
+
+// RESULT.bag -> RESULT (where the initialised layout goes: RESULT.layout.yaml).
+std::string resultStem(const std::string& output) { return isBag(output) ? output.substr(0, output.size() - 4) : output; }
 
 Options parse(int argc, char** argv) {
   Options o;
@@ -142,7 +147,9 @@ Options parse(int argc, char** argv) {
        "rig file (default: CLIP's rig file CLIP.rig.yaml if present, else the package's config/rig.yaml)")
       ("colours", po::value(&o.colours)->value_name("FILE"), "colour classes (default: config/colours.yaml)")
       ("layout", po::value(&o.layout)->value_name("FILE"),
-       "marker layout (default: CLIP's layout file CLIP.layout.yaml if present, else config/simulated_layout.yaml)")
+       "marker layout (default: CLIP's layout file CLIP.layout.yaml if present; else, with the built-in simulated "
+       "rig (no --rig), config/simulated_layout.yaml; else one initialised from CLIP's neutral start as init_layout "
+       "does, written beside the results as RESULT.layout.yaml)")
       ("image-topic", po::value(&o.image_topic)->default_value(o.image_topic)->value_name("T"), "image topic in CLIP")
       ("info-topic", po::value(&o.info_topic)->default_value(o.info_topic)->value_name("T"),
        "camera_info topic in CLIP; without one the rig's camera model is used")
@@ -192,9 +199,17 @@ Options parse(int argc, char** argv) {
   while (stem.size() > 1 && stem.back() == '/') stem.pop_back();
   const std::size_t dot = stem.find_last_of('.'), slash = stem.find_last_of('/');
   if (dot != std::string::npos && (slash == std::string::npos || dot > slash)) stem.resize(dot);
+  const bool builtin_rig = o.rig.empty() && !fileExists(stem + ".rig.yaml");
   if (o.rig.empty()) o.rig = fileExists(stem + ".rig.yaml") ? stem + ".rig.yaml" : defaultConfigFile("rig.yaml");
   if (o.layout.empty()) {
-    o.layout = fileExists(stem + ".layout.yaml") ? stem + ".layout.yaml" : defaultConfigFile("simulated_layout.yaml");
+    if (fileExists(stem + ".layout.yaml")) {
+      o.layout = stem + ".layout.yaml";
+    } else if (builtin_rig) {
+      o.layout = defaultConfigFile("simulated_layout.yaml");  // the built-in simulated face
+    } else {
+      o.initialise = true;  // a rig of one's own: the clip's neutral start gives the layout
+      o.layout = resultStem(o.output) + ".layout.yaml";
+    }
   }
   return o;
 }
@@ -642,7 +657,11 @@ void stageFiles(const Options& o, core::OutputFiles& files) {
   }
   files.addInput(o.rig, "the rig file (--rig)");
   files.addInput(o.colours, "the colours file (--colours)");
-  files.addInput(o.layout, "the layout (--layout)");
+  if (o.initialise) {
+    files.addOutput(o.layout, "the initialised layout");
+  } else {
+    files.addInput(o.layout, "the layout (--layout)");
+  }
   files.addInput(o.face.face_mesh, "the face mesh (--face)");
   files.addInput(o.face.target_mesh, "the target mesh (--target)");
   files.addOutput(o.output, "the results bag (--out)");
@@ -663,10 +682,34 @@ int run(const Options& o) {
   core::PipelineConfig config;
   config.rig = core::loadRig(o.rig);
   config.colours = core::loadColourClasses(o.colours);
-  config.layout = core::loadLayout(o.layout, static_cast<int>(config.colours.size()), true);
-  const std::string camera_frame = o.camera_frame.empty() ? config.rig.camera_frame : o.camera_frame;
   core::OutputFiles files;
   stageFiles(o, files);
+  if (o.initialise) {
+    // No layout for this rig: the clip's neutral start gives one (init_layout's defaults).
+    tools::ClipInput clip;
+    clip.inputs = o.inputs;
+    clip.image_topic = o.image_topic;
+    clip.frames = o.frames;
+    core::LayoutInitOptions init;
+    const int head_colour = core::loadHeadColour(o.colours);
+    if (head_colour >= 0) {
+      init.head_source = core::HeadMarkerSource::Colour;
+      init.head_colour = head_colour;
+    }
+    core::LayoutInitReport report;
+    try {
+      config.layout = tools::initialiseLayoutFromClip(clip, config, init, &report);
+    } catch (const core::InitialisationError& e) {
+      throw std::runtime_error(std::string("no layout given and none could be initialised from the clip: ") + e.what() +
+                               " (or give --layout)");
+    }
+    tools::printInitReport(std::cout, "process", report, config.layout);
+    files.write(o.layout, [&](const std::string& path) { core::saveLayout(config.layout, path); });
+    std::printf("process: layout initialised from the clip written to %s\n", o.layout.c_str());
+  } else {
+    config.layout = core::loadLayout(o.layout, static_cast<int>(config.colours.size()), true);
+  }
+  const std::string camera_frame = o.camera_frame.empty() ? config.rig.camera_frame : o.camera_frame;
 
   RunSummary summary;
   core::StageTimes sum;

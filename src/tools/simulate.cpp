@@ -34,6 +34,7 @@
 #include "mirror_mocap/ros/conversions.h"
 #include "mirror_mocap/ros/package_paths.h"
 #include "mirror_mocap/sim/random_rig.h"
+#include "mirror_mocap/sim/face_scan.h"
 #include "mirror_mocap/sim/simulator.h"
 #include "command_line.h"
 #include "tool_main.h"
@@ -68,6 +69,8 @@ const std::vector<std::string> kExpressions = {"talking", "jaw_open",   "smile",
 struct Args {
   std::string out, rig_file, layout_out, colours_out, rig_out;
   long random_rig = -1;  // >= 0: draw the rig from this seed
+  std::string scan_out;  // --scan-out
+  sim::FaceScanOptions scan;
   long frames = -1;
   double start_stamp = 1.0;
   bool quiet = false;
@@ -135,6 +138,19 @@ po::options_description describeOptions(Args& a, long& seed, std::vector<std::st
       ("neutral-seconds",
        tools::withDefault(tools::inRange(&s.neutral_seconds, 0.0, 1e6), s.neutral_seconds)->value_name("S"),
        "hold a still neutral face for S seconds at the start")
+      // Initialisation footage (init_layout): the paper's neutral start, head markers of their own
+      // colour, a scan of the face.
+      ("neutral-start",
+       tools::withDefault(tools::inRange(&s.neutral_start_s, 0.0, 1e6), s.neutral_start_s)->value_name("S"),
+       "start with S seconds of a neutral face whose head moves slowly right-up, right-down, left-up and left-down "
+       "(the paper's initialisation), then the motion")
+      ("head-colour", tools::inRange(&s.head_colour, -1, sim::kMaxColourClasses - 1)->default_value(s.head_colour)->value_name("K"),
+       "the head markers wear colour class K and no facial marker does (-1: they share the classes)")
+      ("scan-out", po::value(&a.scan_out)->value_name("FILE.obj"),
+       "also write the neutral face as a 3D scanner gives it (OBJ, metres, a frame of its own, --scan-noise) and "
+       "the true pairs for init_layout --scan (FILE.pairs.yaml: frontal pixels of the first frame, scan points)")
+      ("scan-noise", tools::withDefault(tools::inRange(&a.scan.noise_sigma, 0.0, 0.01), a.scan.noise_sigma)->value_name("M"),
+       "the scan's noise, sigma per vertex coordinate, metres")
       ("interlaced", po::bool_switch(&s.interlaced), "interlaced fields: odd rows exposed half a frame later")
       ("start-stamp", tools::withDefault(tools::bagStamp(&a.start_stamp), a.start_stamp)->value_name("S"),
        "stamp of the first frame, seconds")
@@ -236,10 +252,24 @@ int simulate(const Args& args) {
   files.addOutput(args.layout_out, "the layout (--layout-out)");
   if (!args.colours_out.empty()) files.addOutput(args.colours_out, "the colours file (--colours-out)");
   if (!args.rig_out.empty()) files.addOutput(args.rig_out, "the drawn rig (--rig-out)");
+  const std::string scan_pairs_out = args.scan_out.empty() ? "" : args.scan_out.substr(0, args.scan_out.find_last_of('.')) + ".pairs.yaml";
+  if (!args.scan_out.empty()) {
+    files.addOutput(args.scan_out, "the scan (--scan-out)");
+    files.addOutput(scan_pairs_out, "the scan's true pairs");
+  }
   for (const auto& [k, file] : args.png_frames) files.addOutput(file, "the PNG of frame " + std::to_string(k) + " (--png-frame)");
 
   files.write(args.layout_out, [&](const std::string& path) { core::saveLayout(simulator.layout(), path); });
   if (!args.rig_out.empty()) files.write(args.rig_out, [&](const std::string& path) { core::saveRig(rig, path); });
+  if (!args.scan_out.empty()) {
+    sim::FaceScanOptions scan_options = args.scan;
+    scan_options.seed = args.sim.seed;
+    const sim::FaceScan scan = sim::makeFaceScan(simulator, scan_options);
+    files.write(args.scan_out, [&](const std::string& path) { sim::writeObj(scan.mesh, path); });
+    files.write(scan_pairs_out, [&](const std::string& path) {
+      core::saveScanPairs(scan.pairs, path, "the true pairs of the simulated scan " + args.scan_out);
+    });
+  }
   if (!args.colours_out.empty()) {
     files.write(args.colours_out, [&](const std::string& path) {
       core::saveColourClasses(sim::renderedColourClasses(args.sim.num_colour_classes), path,
