@@ -1,11 +1,15 @@
 // evaluate: accuracy of a tracking result bag against the simulator's ground-truth bag.
 //
 //   rosrun mirror_mocap evaluate --truth clip.bag --result result.bag [--json F] [--plots DIR]
+//                                [--blendshapes [--layout FILE]]
 //
 // Reads /ground_truth/markers (camera frame) and /tf camera_optical_frame -> head_truth from the
 // truth bag, /markers (head frame), /head_pose (or /tf camera_optical_frame -> head) from the
-// result bag, and prints the figures of core::evaluation. Exit codes: 0 done, 2 bad arguments or
-// unreadable input (missing file or topic, wrong message type, nothing to pair).
+// result bag, and prints the figures of core::evaluation. With --blendshapes, also
+// /ground_truth/blendshapes (simulate --face ict) against /blendshapes (process --blendshapes):
+// core/blendshape_evaluation.h, the shapes the layout's markers see told by the ICT face's
+// blendshape solver on the clip's layout. Exit codes: 0 done, 2 bad arguments or unreadable input
+// (missing file or topic, wrong message type, nothing to pair), 3 above --max-blendshape-rms.
 //
 // The bag reading lives in functions of this file (namespace mirror_mocap::evaluate_tool) so that
 // the ROS unit test can call them; the test compiles this file with MIRROR_MOCAP_EVALUATE_NO_MAIN.
@@ -27,8 +31,13 @@
 #include <string>
 #include <vector>
 
+#include "mirror_mocap/Blendshapes.h"
 #include "mirror_mocap/MarkerArray.h"
+#include "mirror_mocap/core/blendshape_evaluation.h"
+#include "mirror_mocap/core/blendshape_solver.h"
 #include "mirror_mocap/core/evaluation.h"
+#include "mirror_mocap/core/marker_layout.h"
+#include "mirror_mocap/sim/ict_face.h"
 #include "mirror_mocap/ros/conversions.h"
 #include "command_line.h"
 
@@ -254,21 +263,76 @@ std::vector<ev::ResultFrame> readResultBag(const std::string& path, const BagTop
   return out;
 }
 
+// Blendshape weights of a topic (mirror_mocap/Blendshapes): the names of its first message, which
+// every message must keep.
+core::BlendshapeSeries readBlendshapes(const std::string& path, const std::string& topic, const char* what) {
+  rosbag::Bag bag;
+  openBag(bag, path, what);
+  checkTopic(topicTypes(bag), topic, "mirror_mocap/Blendshapes", path, true);
+  core::BlendshapeSeries s;
+  rosbag::View view(bag, rosbag::TopicQuery(topic));
+  for (const rosbag::MessageInstance& mi : view) {
+    const Blendshapes::ConstPtr msg = mi.instantiate<Blendshapes>();
+    if (!msg) continue;
+    if (s.samples.empty()) s.names = msg->names;
+    if (msg->names != s.names || msg->weights.size() != s.names.size())
+      throw InputError("bag '" + path + "': " + topic + " changes its names or has a wrong number of weights");
+    s.samples.push_back({msg->header.stamp.toSec(), std::vector<double>(msg->weights.begin(), msg->weights.end())});
+  }
+  if (s.samples.empty()) throw InputError("bag '" + path + "': no messages on " + topic);
+  return s;
+}
+
+// The clip's layout beside it: CLIP without .bag, plus .layout.yaml (as simulate writes it).
+std::string layoutBeside(const std::string& clip) {
+  const bool bag = clip.size() > 4 && clip.compare(clip.size() - 4, 4, ".bag") == 0;
+  return (bag ? clip.substr(0, clip.size() - 4) : clip) + ".layout.yaml";
+}
+
+// The weights of the result against the truth's, per shape of the ICT face.
+core::BlendshapeReport evaluateBlendshapeBags(const std::string& truth_path, const std::string& result_path,
+                                              const std::string& layout_path) {
+  const core::BlendshapeSeries truth = readBlendshapes(truth_path, "/ground_truth/blendshapes", "truth");
+  const core::BlendshapeSeries fitted = readBlendshapes(result_path, "/blendshapes", "result");
+  core::MarkerLayout layout;
+  try {
+    layout = core::loadLayout(layout_path);
+  } catch (const std::exception& e) {
+    throw InputError("the clip's layout (--layout): " + std::string(e.what()));
+  }
+  const core::BlendshapeSolver solver(sim::loadIctFace().basis(), layout);
+  std::vector<bool> seen;
+  for (int k = 0; k < static_cast<int>(solver.names().size()); ++k) seen.push_back(solver.observable(k));
+  try {
+    return core::evaluateBlendshapes(truth, fitted, solver.names(), seen);
+  } catch (const std::invalid_argument& e) {
+    throw InputError(e.what());
+  }
+}
+
 namespace {
 
 const char* kHead =
     "usage: rosrun mirror_mocap evaluate --truth CLIP.bag --result RESULT.bag [options]\n"
     "\n"
     "Compares the tracked markers and head pose of RESULT.bag with the ground truth of CLIP.bag\n"
-    "(a bag written by the simulator) and prints a summary table (mm, degrees, %).\n";
+    "(a bag written by the simulator) and prints a summary table (mm, degrees, %). With --blendshapes,\n"
+    "also each ARKit-named shape's weight error (RMS) against the truth of a clip of the ICT face\n"
+    "(simulate --face ict); the overall RMS is over the shapes that move marked skin, the others (eye\n"
+    "look, tongue, pupils, shapes the layout cannot see) are reported apart.\n";
 
-const char* kTail = "Exit status: 0 on success, 2 for bad arguments or unreadable input.\n";
+const char* kTail =
+    "Exit status: 0 on success, 2 for bad arguments or unreadable input, 3 when the blendshape RMS is\n"
+    "above --max-blendshape-rms.\n";
 
 }  // namespace
 
 int run(int argc, char** argv, std::ostream& out = std::cout, std::ostream& err = std::cerr) {
   BagTopics topics;
   std::string truth_path, result_path, json_path, plots_dir, timings_path, camera_frame = "camera_optical_frame";
+  std::string layout_path;
+  bool blendshapes = false;
+  double max_blendshape_rms = -1.0;
   ev::Options options;
   po::options_description cli = tools::optionGroup("options");
   cli.add_options()
@@ -298,13 +362,21 @@ int run(int argc, char** argv, std::ostream& out = std::cout, std::ostream& err 
        tools::atLeast(&options.swap_min_frames, 1)->default_value(options.swap_min_frames)->value_name("N"),
        "frames a marker must sit nearer another's truth to count as a swap")
       ("stamp-tolerance", tools::atLeast(&options.stamp_tolerance, 0.0)->value_name("S"),
-       "seconds for pairing stamps (default: half the truth frame spacing)");
+       "seconds for pairing stamps (default: half the truth frame spacing)")
+      ("blendshapes", po::bool_switch(&blendshapes),
+       "also compare /blendshapes of the result with /ground_truth/blendshapes of the truth, per shape")
+      ("layout", po::value(&layout_path)->value_name("FILE"),
+       "with --blendshapes: the clip's marker layout (default: the truth bag without .bag, plus .layout.yaml)")
+      ("max-blendshape-rms", tools::atLeast(&max_blendshape_rms, 0.0)->value_name("X"),
+       "with --blendshapes: exit with status 3 when the RMS over the shapes that move marked skin exceeds X");
   tools::addHelpOption(cli);
   try {
     if (tools::parseCommandLine(tools::arguments(argc, argv), cli).help) {
       out << tools::helpText(kHead, cli, kTail);
       return 0;
     }
+    if (!blendshapes && (!layout_path.empty() || max_blendshape_rms >= 0.0))
+      throw tools::UsageError("--layout and --max-blendshape-rms need --blendshapes");
 
     std::vector<ev::StageTime> stages;
     if (!timings_path.empty()) {
@@ -325,6 +397,15 @@ int run(int argc, char** argv, std::ostream& out = std::cout, std::ostream& err 
                        " s, result " + std::to_string(result.front().markers.stamp) + ".." +
                        std::to_string(result.back().markers.stamp) + " s)");
     out << ev::summaryTable(report, stages);
+    if (blendshapes) {
+      const core::BlendshapeReport weights =
+          evaluateBlendshapeBags(truth_path, result_path, layout_path.empty() ? layoutBeside(truth_path) : layout_path);
+      out << core::blendshapeTable(weights);
+      if (max_blendshape_rms >= 0.0 && weights.marked_rms > max_blendshape_rms) {
+        out << "  blendshape weight RMS above --max-blendshape-rms " << max_blendshape_rms << "\n";
+        return 3;
+      }
+    }
     if (!json_path.empty()) {
       std::ofstream js(json_path, std::ios::trunc);
       if (!js) throw InputError("cannot write JSON file '" + json_path + "'");

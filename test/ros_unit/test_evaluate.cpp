@@ -4,6 +4,8 @@
 
 #include <filesystem>
 #include <fstream>
+#include <map>
+#include <regex>
 #include <sstream>
 
 // The tool's bag reading and command line, without its main().
@@ -222,5 +224,48 @@ TEST(EvaluateTool, BadInputExitsWithCodeTwo) {
   EXPECT_EQ(runTool({"--bogus"}, nullptr, &err), 2);
   EXPECT_EQ(runTool({"--truth", b.truth, "--result", b.result, "--timings", b.dir + "/none.csv"}, nullptr, &err), 2);
   EXPECT_NE(err.find("none.csv"), std::string::npos) << err;
+  std::filesystem::remove_all(b.dir);
+}
+
+TEST(EvaluateTool, BlendshapesPerShapeAgainstTruth) {
+  const Bags b = writeBags();
+  const std::string layout = MIRROR_MOCAP_SOURCE_DIR "/config/simulated_layout.yaml";
+  std::string out, err;
+  // Bags without weights: 2, naming the topic.
+  EXPECT_EQ(runTool({"--truth", b.truth, "--result", b.result, "--blendshapes", "--layout", layout}, nullptr, &err), 2);
+  EXPECT_NE(err.find("/ground_truth/blendshapes"), std::string::npos) << err;
+  const std::vector<std::string> names = sim::loadIctFace().expression_names;
+  auto weightsWith = [&](std::map<std::string, float> set) {
+    std::vector<float> w(names.size(), 0.0f);
+    for (std::size_t k = 0; k < names.size(); ++k)
+      if (set.count(names[k])) w[k] = set[names[k]];
+    return w;
+  };
+  {
+    rosbag::Bag truth(b.truth, rosbag::bagmode::Append);
+    rosbag::Bag result(b.result, rosbag::bagmode::Append);
+    for (int f = 0; f < kFrames; ++f) {
+      Blendshapes t, r;
+      t.header.stamp = r.header.stamp = stampOf(f);
+      t.names = r.names = names;
+      // jawOpen 0.1 off in every frame; eye look (no marked skin) 0.3 off, reported apart.
+      t.weights = weightsWith({{"jawOpen", 0.5f}, {"eyeLookUp_L", 0.3f}});
+      r.weights = weightsWith({{"jawOpen", 0.4f}});
+      truth.write("/ground_truth/blendshapes", stampOf(f), t);
+      result.write("/blendshapes", stampOf(f), r);
+    }
+  }
+  ASSERT_EQ(runTool({"--truth", b.truth, "--result", b.result, "--blendshapes", "--layout", layout}, &out, &err), 0)
+      << err;
+  EXPECT_NE(out.find("blendshape weights: 30 frames, 53 shapes"), std::string::npos) << out;
+  EXPECT_TRUE(std::regex_search(out, std::regex("\n  jawOpen +0\\.1000 +0\\.1000 +0\\.500  marked skin\n"))) << out;
+  EXPECT_TRUE(std::regex_search(out, std::regex("\n  eyeLookUp_L +0\\.3000 +0\\.3000 +0\\.300  eye look"))) << out;
+  EXPECT_NE(out.find("shapes that move marked skin"), std::string::npos) << out;
+  EXPECT_NE(out.find("tracked"), std::string::npos) << out;  // the marker figures too
+  // Above the bound: 3. Blendshape options without --blendshapes: 2.
+  EXPECT_EQ(runTool({"--truth", b.truth, "--result", b.result, "--blendshapes", "--layout", layout,
+                     "--max-blendshape-rms", "0.001"}, &out, &err), 3);
+  EXPECT_EQ(runTool({"--truth", b.truth, "--result", b.result, "--layout", layout}, nullptr, &err), 2);
+  EXPECT_NE(err.find("--blendshapes"), std::string::npos) << err;
   std::filesystem::remove_all(b.dir);
 }
