@@ -522,26 +522,34 @@ cv::Mat lineChart(const std::string& title, const std::string& y_label, const st
   const cv::Rect area(left, top, width - left - right, height - top - bottom);
   double t0 = t.empty() ? 0.0 : t.front(), t1 = t.empty() ? 1.0 : t.back();
   if (!(t1 > t0)) t1 = t0 + 1.0;
-  double ymax = 0.0;
+  double ymax = 0.0, ymin = 0.0;
   for (const Series& s : series)
     for (double v : s.values)
-      if (std::isfinite(v)) ymax = std::max(ymax, v);
+      if (std::isfinite(v)) {
+        ymax = std::max(ymax, v);
+        ymin = std::min(ymin, v);
+      }
   if (!(ymax > 0.0)) ymax = 1.0;
-  // A round upper bound: 1, 2 or 5 x 10^k.
-  const double mag = std::pow(10.0, std::floor(std::log10(ymax)));
-  double ytop = mag;
-  for (double m : {1.0, 2.0, 5.0, 10.0})
-    if (m * mag >= ymax) {
-      ytop = m * mag;
-      break;
-    }
+  // A round top: 1, 2 or 5 x 10^k.
+  auto roundUp = [](double v) {
+    const double mag = std::pow(10.0, std::floor(std::log10(v)));
+    for (double m : {1.0, 2.0, 5.0, 10.0})
+      if (m * mag >= v) return m * mag;
+    return 10.0 * mag;
+  };
+  const double ytop = roundUp(ymax);
+  // Ticks every fifth of the top; below 0 as many of them as the lowest value needs.
+  const double ystep = ytop / 5.0;
+  const int ticks_below = ymin < 0.0 ? static_cast<int>(std::ceil(-ymin / ystep - 1e-9)) : 0;
+  const double ybottom = -ystep * ticks_below;
+  auto clampY = [&](double v) { return std::clamp(v, ybottom, ytop); };
   auto px = [&](double tt, double v) {
     return cv::Point(area.x + static_cast<int>(std::lround((tt - t0) / (t1 - t0) * area.width)),
-                     area.y + area.height - static_cast<int>(std::lround(v / ytop * area.height)));
+                     area.y + area.height - static_cast<int>(std::lround((v - ybottom) / (ytop - ybottom) * area.height)));
   };
   const cv::Scalar grid(225, 225, 225), ink(40, 40, 40);
   const int font = cv::FONT_HERSHEY_SIMPLEX;
-  for (int k = 0; k <= 5; ++k) {
+  for (int k = -ticks_below; k <= 5; ++k) {
     const double v = ytop * k / 5.0;
     const cv::Point p = px(t0, v);
     cv::line(img, p, cv::Point(area.x + area.width, p.y), grid, 1);
@@ -549,7 +557,7 @@ cv::Mat lineChart(const std::string& title, const std::string& y_label, const st
   }
   for (int k = 0; k <= 10; ++k) {
     const double tt = t0 + (t1 - t0) * k / 10.0;
-    const cv::Point p = px(tt, 0.0);
+    const cv::Point p = px(tt, ybottom);
     cv::line(img, p, cv::Point(p.x, area.y), grid, 1);
     cv::putText(img, num(tt - t0, 1), cv::Point(p.x - 12, p.y + 20), font, 0.45, ink, 1, cv::LINE_AA);
   }
@@ -568,20 +576,36 @@ cv::Mat lineChart(const std::string& title, const std::string& y_label, const st
   for (const Series& s : series) {
     for (std::size_t k = 1; k < s.values.size() && k < t.size(); ++k) {
       if (!std::isfinite(s.values[k - 1]) || !std::isfinite(s.values[k])) continue;
-      cv::line(img, px(t[k - 1], std::min(s.values[k - 1], ytop)), px(t[k], std::min(s.values[k], ytop)), s.colour, 2,
-               cv::LINE_AA);
+      cv::line(img, px(t[k - 1], clampY(s.values[k - 1])), px(t[k], clampY(s.values[k])), s.colour, 2, cv::LINE_AA);
     }
     // Isolated samples (between gaps) as dots, so that they stay visible.
     for (std::size_t k = 0; k < s.values.size() && k < t.size(); ++k) {
       const bool prev = k > 0 && std::isfinite(s.values[k - 1]);
       const bool next = k + 1 < s.values.size() && std::isfinite(s.values[k + 1]);
-      if (std::isfinite(s.values[k]) && !prev && !next) cv::circle(img, px(t[k], std::min(s.values[k], ytop)), 2, s.colour, -1);
+      if (std::isfinite(s.values[k]) && !prev && !next) cv::circle(img, px(t[k], clampY(s.values[k])), 2, s.colour, -1);
     }
   }
   return img;
 }
 
+void writePng(const std::string& path, const cv::Mat& img) {
+  bool ok = false;
+  try {
+    ok = cv::imwrite(path, img);
+  } catch (const cv::Exception& e) {
+    throw std::runtime_error("cannot write plot '" + path + "': " + e.what());
+  }
+  if (!ok) throw std::runtime_error("cannot write plot '" + path + "'");
+}
+
 }  // namespace
+
+void writeLineChart(const std::string& path, const std::string& title, const std::string& y_label,
+                    const std::vector<double>& t, const std::vector<PlotSeries>& series) {
+  std::vector<Series> drawn;
+  for (const PlotSeries& p : series) drawn.push_back({p.name, cv::Scalar(p.bgr[0], p.bgr[1], p.bgr[2]), p.values});
+  writePng(path, lineChart(title, y_label, t, drawn));
+}
 
 std::vector<std::string> writePlots(const Report& r, const std::string& directory) {
   std::error_code ec;
@@ -620,13 +644,7 @@ std::vector<std::string> writePlots(const Report& r, const std::string& director
   std::vector<std::string> written;
   for (const auto& p : plots) {
     const std::string path = (std::filesystem::path(directory) / p.first).string();
-    bool ok = false;
-    try {
-      ok = cv::imwrite(path, p.second);
-    } catch (const cv::Exception& e) {
-      throw std::runtime_error("cannot write plot '" + path + "': " + e.what());
-    }
-    if (!ok) throw std::runtime_error("cannot write plot '" + path + "'");
+    writePng(path, p.second);
     written.push_back(path);
   }
   return written;
@@ -656,13 +674,7 @@ std::string writeStageTimePlot(const std::vector<StageTime>& stages, const std::
     cv::putText(img, num(share * 100.0, 1) + " %", cv::Point(left + len + 8, y + 20), font, 0.5, ink, 1, cv::LINE_AA);
   }
   const std::string path = (std::filesystem::path(directory) / "cpu_time.png").string();
-  bool ok = false;
-  try {
-    ok = cv::imwrite(path, img);
-  } catch (const cv::Exception& e) {
-    throw std::runtime_error("cannot write plot '" + path + "': " + e.what());
-  }
-  if (!ok) throw std::runtime_error("cannot write plot '" + path + "'");
+  writePng(path, img);
   return path;
 }
 

@@ -23,6 +23,7 @@
 #pragma once
 
 #include <Eigen/Geometry>
+#include <array>
 #include <cstdint>
 #include <string>
 #include <vector>
@@ -148,6 +149,17 @@ std::string toJson(const Report& report, bool include_frames = true, const std::
 // head_pose_error.png (rotation deg, translation mm). Returns the paths written; throws
 // std::runtime_error when the directory cannot be created or a file not written.
 std::vector<std::string> writePlots(const Report& report, const std::string& directory);
+// One line chart over time t (seconds; the axis starts at t's first value), as the plots above
+// draw theirs: per series a name for the legend, a colour (blue, green, red 0..255) and one
+// value per t (NaN: a gap). The y axis runs from 0 (or a round value below the lowest) to a
+// round value above the highest. Throws std::runtime_error when the file cannot be written.
+struct PlotSeries {
+  std::string name;
+  std::array<int, 3> bgr{{200, 90, 20}};
+  std::vector<double> values;
+};
+void writeLineChart(const std::string& path, const std::string& title, const std::string& y_label,
+                    const std::vector<double>& t, const std::vector<PlotSeries>& series);
 // cpu_time.png: one bar per stage with its share of the total (like the paper's Table 1).
 std::string writeStageTimePlot(const std::vector<StageTime>& stages, const std::string& directory);
 
