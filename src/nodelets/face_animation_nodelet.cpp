@@ -3,9 +3,12 @@
 //
 // Subscribes  markers       (mirror_mocap/MarkerArray, head frame, from TrackingNodelet)
 // Publishes   blendshapes   (mirror_mocap/Blendshapes, stamped and framed like the markers)
+//             blendshape_bars (visualization_msgs/MarkerArray: the weights as bars beside the head,
+//                           ros/blendshape_bars.h; built only while someone subscribes)
 //             /diagnostics  fit residual, markers used, shapes the layout cannot see, units
 // Parameters  ~layout_file (required), ~head_frame (default head), ~temporal_weight, ~sparsity,
-//             ~estimated_weight (core::BlendshapeSolverOptions).
+//             ~estimated_weight (core::BlendshapeSolverOptions), ~bars_origin ([x, y, z] m in the
+//             head frame: the top bar's left end; default beside the subject's left cheek).
 #include <diagnostic_updater/diagnostic_updater.h>
 #include <nodelet/nodelet.h>
 #include <pluginlib/class_list_macros.hpp>
@@ -16,11 +19,13 @@
 #include <mutex>
 #include <sstream>
 #include <string>
+#include <vector>
 
 #include "mirror_mocap/Blendshapes.h"
 #include "mirror_mocap/MarkerArray.h"
 #include "mirror_mocap/core/blendshape_solver.h"
 #include "mirror_mocap/core/marker_layout.h"
+#include "mirror_mocap/ros/blendshape_bars.h"
 #include "mirror_mocap/ros/conversions.h"
 #include "mirror_mocap/ros/frame_statistics.h"
 #include "mirror_mocap/ros/startup_failure.h"
@@ -59,6 +64,7 @@ class FaceAnimationNodelet : public nodelet::Nodelet {
     updater_->setHardwareID(head_frame_);
     updater_->add("face animation", this, &FaceAnimationNodelet::diagnose);
     pub_ = nh.advertise<Blendshapes>("blendshapes", 10);
+    setUpBars(nh, pnh);
     sub_ = nh.subscribe("markers", 10, &FaceAnimationNodelet::onMarkers, this);
     diag_timer_ = nh.createWallTimer(ros::WallDuration(1.0), [this](const ros::WallTimerEvent&) {
       std::lock_guard<std::mutex> lock(mutex_);
@@ -91,11 +97,32 @@ class FaceAnimationNodelet : public nodelet::Nodelet {
     out->names = solver_->names();
     out->weights.assign(fit.weights.begin(), fit.weights.end());
     pub_.publish(out);
+    publishBars(*out);
     last_ok_ = fit.ok;
     last_residual_ = fit.residual_rms;
     last_markers_ = fit.num_markers;
     ++frames_;
     stats_.processed((ros::WallTime::now() - start).toSec());
+  }
+
+  // The weights as bars in rviz (ros/blendshape_bars.h).
+  void setUpBars(ros::NodeHandle& nh, ros::NodeHandle& pnh) {
+    std::vector<double> origin;
+    if (pnh.getParam("bars_origin", origin)) {
+      if (origin.size() == 3 && std::isfinite(origin[0]) && std::isfinite(origin[1]) && std::isfinite(origin[2])) {
+        bar_layout_.origin = Eigen::Vector3d(origin[0], origin[1], origin[2]);
+      } else {
+        NODELET_WARN("face animation: ~bars_origin must be 3 finite numbers [x, y, z] (m); the default is kept");
+      }
+    }
+    for (int k = 0; k < static_cast<int>(solver_->names().size()); ++k) bar_observable_.push_back(solver_->observable(k));
+    bars_pub_ = nh.advertise<visualization_msgs::MarkerArray>("blendshape_bars", 2);
+  }
+
+  void publishBars(const Blendshapes& weights) {
+    if (bars_pub_.getNumSubscribers() == 0) return;
+    bars_pub_.publish(visualization::blendshapeBars(weights.header, weights.names, weights.weights, bar_observable_,
+                                                    bar_layout_));
   }
 
   void diagnose(diagnostic_updater::DiagnosticStatusWrapper& stat) {
@@ -129,6 +156,9 @@ class FaceAnimationNodelet : public nodelet::Nodelet {
   std::unique_ptr<diagnostic_updater::Updater> updater_;
   ros::Publisher pub_;
   ros::Subscriber sub_;
+  ros::Publisher bars_pub_;
+  visualization::BlendshapeBarLayout bar_layout_;
+  std::vector<bool> bar_observable_;
   ros::WallTimer diag_timer_;
   std::string unobservable_, bad_input_;
   bool last_ok_ = false;

@@ -1,11 +1,12 @@
 // Rostest of FaceAnimationNodelet: loads the nodelet (through pluginlib), feeds it MarkerArrays of
 // the simulator's default layout moved by known ICT weights (the solver's own prediction) and
-// checks the published weights, their stamps and names, LOST markers, a wrong frame and the
-// missing-parameter failure.
+// checks the published weights, their stamps and names, the rviz bars, the fit residual in the
+// diagnostics, LOST markers, a wrong frame and the missing-parameter failure.
 #include <gtest/gtest.h>
 
 #include <diagnostic_msgs/DiagnosticArray.h>
 #include <nodelet/loader.h>
+#include <visualization_msgs/MarkerArray.h>
 #include <ros/ros.h>
 
 #include <functional>
@@ -84,8 +85,25 @@ TEST(FaceAnimationNodelet, PublishesTheWeightsOfKnownMarkerMotion) {
   ros::Subscriber sub = nh.subscribe<Blendshapes>("blendshapes", 20, [&](const Blendshapes::ConstPtr& m) {
     received[m->header.stamp.toSec()] = *m;
   });
+  std::map<double, visualization_msgs::MarkerArray> bars;
+  ros::Subscriber bars_sub = nh.subscribe<visualization_msgs::MarkerArray>(
+      "blendshape_bars", 20, [&](const visualization_msgs::MarkerArray::ConstPtr& m) {
+        if (!m->markers.empty()) bars[m->markers.front().header.stamp.toSec()] = *m;
+      });
+  std::string residual_mm;
+  ros::Subscriber diag = nh.subscribe<diagnostic_msgs::DiagnosticArray>(
+      "/diagnostics", 20, [&](const diagnostic_msgs::DiagnosticArray::ConstPtr& a) {
+        for (const auto& s : a->status) {
+          if (s.name.find("face animation") == std::string::npos) continue;
+          for (const auto& kv : s.values) {
+            if (kv.key == "fit residual RMS [mm]") residual_mm = kv.value;
+          }
+        }
+      });
   ros::Publisher pub = nh.advertise<MarkerArray>("markers", 20);
-  ASSERT_TRUE(waitFor([&] { return pub.getNumSubscribers() > 0 && sub.getNumPublishers() > 0; }));
+  ASSERT_TRUE(waitFor([&] {
+    return pub.getNumSubscribers() > 0 && sub.getNumPublishers() > 0 && bars_sub.getNumPublishers() > 0;
+  }));
 
   pub.publish(markersAt(layout, model.predictMarkers(std::vector<double>(truth.size(), 0.0)), 10.0, "head"));
   ASSERT_TRUE(waitFor([&] { return received.count(10.0) > 0; }));
@@ -109,6 +127,23 @@ TEST(FaceAnimationNodelet, PublishesTheWeightsOfKnownMarkerMotion) {
     EXPECT_GE(w, 0.0f);
     EXPECT_LE(w, 1.0f);
   }
+
+  // The bars: one CUBE per shape, its length the weight (6 cm at 1), and each shape's name.
+  ASSERT_TRUE(waitFor([&] { return bars.count(10.1) > 0; }));
+  std::map<std::string, std::map<int, visualization_msgs::Marker>> by_ns;
+  for (const auto& m : bars[10.1].markers) by_ns[m.ns][m.id] = m;
+  ASSERT_EQ(by_ns["blendshape_bars"].size(), truth.size());
+  ASSERT_EQ(by_ns["blendshape_names"].size(), truth.size());
+  EXPECT_EQ(by_ns["blendshape_bars"][jaw].type, visualization_msgs::Marker::CUBE);
+  EXPECT_EQ(by_ns["blendshape_bars"][jaw].header.frame_id, "head");
+  EXPECT_NEAR(by_ns["blendshape_bars"][jaw].scale.x, 0.06 * active.weights[jaw], 1e-6);
+  EXPECT_NEAR(by_ns["blendshape_bars"][smile].scale.x, 0.06 * active.weights[smile], 1e-6);
+  EXPECT_EQ(by_ns["blendshape_names"][jaw].text, "jawOpen");
+  EXPECT_EQ(by_ns["blendshape_names"][jaw].type, visualization_msgs::Marker::TEXT_VIEW_FACING);
+
+  // The diagnostics report the fit residual: the markers are the model's own, so it is tiny.
+  ASSERT_TRUE(waitFor([&] { return !residual_mm.empty(); }, 5.0));
+  EXPECT_LT(std::stod(residual_mm), 0.1) << residual_mm;
 
   // Markers in another frame are not head-frame displacements: skipped.
   pub.publish(markersAt(layout, moved, 10.2, "camera_optical_frame"));
