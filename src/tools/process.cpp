@@ -208,6 +208,13 @@ class BlendshapeWriter {
       for (const auto& n : solver_->unobservable()) std::cerr << " " << n;
       std::cerr << "\n";
     }
+    // ARKit shapes the model lacks (the ICT face has no tongue) are exported as 0, and said so.
+    const std::vector<std::string> missing = mapping_->missing();
+    if (!missing.empty()) {
+      std::cerr << "process: blendshapes: the face model has no shape for (exported as 0):";
+      for (const auto& n : missing) std::cerr << " " << n;
+      std::cerr << "\n";
+    }
   }
 
   void write(const core::PipelineFrame& f, const ros::Time& stamp, const std::string& head_frame, rosbag::Bag& bag) {

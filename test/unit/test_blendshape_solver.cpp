@@ -6,6 +6,7 @@
 #include <algorithm>
 #include <cmath>
 #include <cstdio>
+#include <limits>
 #include <random>
 #include <vector>
 
@@ -303,20 +304,67 @@ TEST(BlendshapeSolver, ASparseLayoutNamesTheShapesItCannotSee) {
   EXPECT_NEAR(fit.weights[ictFace().expressionIndex("browOuterUp_L")], 0.5, 0.05);
 }
 
-TEST(BlendshapeSolver, SaysWhenTheModelIsInCentimetres) {
+TEST(BlendshapeSolver, SaysWhenTheUnitsOfModelAndLayoutDiffer) {
   const IctLayout l = ictLayout(200, 8);
-  core::BlendshapeBasis cm = ictFace().basis();
-  for (auto& v : cm.neutral) v *= 100.0;
-  for (auto& shape : cm.offsets) {
-    for (auto& d : shape) d *= 100.0;
-  }
-  core::BlendshapeSolver solver(cm, l.layout, test::unregularisedSolverOptions());
-  EXPECT_NEAR(solver.registrationScale(), 0.01, 1e-6);
-  EXPECT_NE(solver.unitsNote().find("cm"), std::string::npos) << solver.unitsNote();
   std::vector<double> w(53, 0.0);
   w[ictFace().expressionIndex("jawOpen")] = 0.4;
-  const core::BlendshapeFit& fit = solver.solveDisplacements(displacements(l, w));
-  EXPECT_NEAR(fit.weights[ictFace().expressionIndex("jawOpen")], 0.4, 1e-3);
+  // The model in cm or mm, the layout in m.
+  for (const double model_units_per_m : {100.0, 1000.0}) {
+    core::BlendshapeBasis scaled = ictFace().basis();
+    for (auto& v : scaled.neutral) v *= model_units_per_m;
+    for (auto& shape : scaled.offsets) {
+      for (auto& d : shape) d *= model_units_per_m;
+    }
+    core::BlendshapeSolver solver(scaled, l.layout, test::unregularisedSolverOptions());
+    EXPECT_NEAR(solver.registrationScale(), 1.0 / model_units_per_m, 1e-6);
+    const char* unit = model_units_per_m == 100.0 ? "model in cm" : "model in mm";
+    EXPECT_NE(solver.unitsNote().find(unit), std::string::npos) << solver.unitsNote();
+    const core::BlendshapeFit& fit = solver.solveDisplacements(displacements(l, w));
+    EXPECT_NEAR(fit.weights[ictFace().expressionIndex("jawOpen")], 0.4, 1e-3) << unit;
+  }
+  // The model in m, the layout in cm (displacements in cm too).
+  core::MarkerLayout cm = l.layout;
+  for (auto& m : cm.markers) m.neutral_position *= 100.0;
+  core::BlendshapeSolverOptions options = test::unregularisedSolverOptions();
+  options.max_attach_distance *= 100.0;  // layout units
+  core::BlendshapeSolver layout_cm(ictFace().basis(), cm, options);
+  EXPECT_NEAR(layout_cm.registrationScale(), 100.0, 1e-3);
+  EXPECT_NE(layout_cm.unitsNote().find("layout in cm"), std::string::npos) << layout_cm.unitsNote();
+  std::vector<Eigen::Vector3d> d = displacements(l, w);
+  for (auto& x : d) x *= 100.0;
+  EXPECT_NEAR(layout_cm.solveDisplacements(d).weights[ictFace().expressionIndex("jawOpen")], 0.4, 1e-3);
+  // The same units: no note.
+  EXPECT_TRUE(core::BlendshapeSolver(ictFace().basis(), l.layout).unitsNote().empty());
+}
+
+TEST(BlendshapeSolver, NaNMarkersAreNeverTurnedIntoWeights) {
+  const IctLayout l = ictLayout(300, 5);
+  core::BlendshapeSolver solver(ictFace().basis(), l.layout, test::unregularisedSolverOptions());
+  std::vector<double> truth(53, 0.0);
+  truth[ictFace().expressionIndex("jawOpen")] = 0.6;
+  const std::vector<double> before = solver.solveDisplacements(displacements(l, truth)).weights;
+  // Every marker NaN or infinite (TRACKED, as a broken upstream stage might send them): no fit,
+  // the last weights held, nothing NaN.
+  const double nan = std::numeric_limits<double>::quiet_NaN(), inf = std::numeric_limits<double>::infinity();
+  core::MarkerFrame frame;
+  for (size_t i = 0; i < l.layout.markers.size(); ++i) {
+    core::MarkerState m;
+    m.id = l.layout.markers[i].id;
+    m.status = core::MarkerStatus::Tracked;
+    m.position = i % 2 ? Eigen::Vector3d(nan, 0.0, 0.0) : Eigen::Vector3d(0.0, inf, 0.0);
+    frame.markers.push_back(m);
+  }
+  const core::BlendshapeFit& none = solver.solve(frame);
+  EXPECT_FALSE(none.ok);
+  EXPECT_EQ(none.num_markers, 0);
+  EXPECT_TRUE(std::isnan(none.residual_rms));
+  ASSERT_EQ(none.weights.size(), before.size());
+  for (size_t k = 0; k < before.size(); ++k) EXPECT_EQ(none.weights[k], before[k]) << k;
+  // NaN displacements alike.
+  const core::BlendshapeFit& also_none =
+      solver.solveDisplacements(std::vector<Eigen::Vector3d>(l.layout.markers.size(), Eigen::Vector3d(nan, nan, nan)));
+  EXPECT_FALSE(also_none.ok);
+  for (double x : also_none.weights) EXPECT_TRUE(std::isfinite(x));
 }
 
 TEST(BlendshapeSolver, RegistersALayoutFromAnotherFace) {
