@@ -6,13 +6,16 @@
 //             face_mesh     (visualization_msgs/Marker TRIANGLE_LIST, head frame, a message per
 //                            markers message: the face mesh the markers drive by RBF, coloured by
 //                            displacement; sim/face_animation.h)
+//             blendshape_bars (visualization_msgs/MarkerArray: the weights as bars beside the head,
+//                           ros/blendshape_bars.h; built only while someone subscribes)
 //             /diagnostics  fit residual, markers used, shapes the layout cannot see, units
 // Parameters  ~layout_file (required), ~head_frame (default head), ~temporal_weight, ~sparsity,
 //             ~estimated_weight (core::BlendshapeSolverOptions);
 //             ~face_mesh (default true: publish face_mesh), ~face (OBJ, head frame, metres; empty:
 //             the ICT neutral), ~target (OBJ to retarget onto; empty: none), ~target_landmarks
 //             ("ict" or a YAML file of point pairs), ~face_distance (geodesic | euclidean),
-//             ~face_colour_full_scale (m, displacement shown red, default 0.01).
+//             ~face_colour_full_scale (m, displacement shown red, default 0.01); ~bars_origin
+//             ([x, y, z] m in the head frame: the top bar's left end; default beside the left cheek).
 #include <diagnostic_updater/diagnostic_updater.h>
 #include <nodelet/nodelet.h>
 #include <pluginlib/class_list_macros.hpp>
@@ -24,11 +27,13 @@
 #include <mutex>
 #include <sstream>
 #include <string>
+#include <vector>
 
 #include "mirror_mocap/Blendshapes.h"
 #include "mirror_mocap/MarkerArray.h"
 #include "mirror_mocap/core/blendshape_solver.h"
 #include "mirror_mocap/core/marker_layout.h"
+#include "mirror_mocap/ros/blendshape_bars.h"
 #include "mirror_mocap/ros/conversions.h"
 #include "mirror_mocap/ros/face_mesh_marker.h"
 #include "mirror_mocap/ros/frame_rejection.h"
@@ -71,6 +76,7 @@ class FaceAnimationNodelet : public nodelet::Nodelet {
     updater_->setHardwareID(head_frame_);
     updater_->add("face animation", this, &FaceAnimationNodelet::diagnose);
     pub_ = nh.advertise<Blendshapes>("blendshapes", 10);
+    setUpBars(nh, pnh);
     sub_ = nh.subscribe("markers", 10, &FaceAnimationNodelet::onMarkers, this);
     diag_timer_ = nh.createWallTimer(ros::WallDuration(1.0), [this](const ros::WallTimerEvent&) {
       std::lock_guard<std::mutex> lock(mutex_);
@@ -106,6 +112,7 @@ class FaceAnimationNodelet : public nodelet::Nodelet {
     out->weights.assign(fit.weights.begin(), fit.weights.end());
     pub_.publish(out);
     publishFaceMesh(frame, msg->header);
+    publishBars(*out);
     last_ok_ = fit.ok;
     last_residual_ = fit.residual_rms;
     last_markers_ = fit.num_markers;
@@ -152,6 +159,26 @@ class FaceAnimationNodelet : public nodelet::Nodelet {
     face_mesh_pub_.publish(marker);
   }
 
+  // The weights as bars in rviz (ros/blendshape_bars.h).
+  void setUpBars(ros::NodeHandle& nh, ros::NodeHandle& pnh) {
+    std::vector<double> origin;
+    if (pnh.getParam("bars_origin", origin)) {
+      if (origin.size() == 3 && std::isfinite(origin[0]) && std::isfinite(origin[1]) && std::isfinite(origin[2])) {
+        bar_layout_.origin = Eigen::Vector3d(origin[0], origin[1], origin[2]);
+      } else {
+        NODELET_WARN("face animation: ~bars_origin must be 3 finite numbers [x, y, z] (m); the default is kept");
+      }
+    }
+    for (int k = 0; k < static_cast<int>(solver_->names().size()); ++k) bar_observable_.push_back(solver_->observable(k));
+    bars_pub_ = nh.advertise<visualization_msgs::MarkerArray>("blendshape_bars", 2);
+  }
+
+  void publishBars(const Blendshapes& weights) {
+    if (bars_pub_.getNumSubscribers() == 0) return;
+    bars_pub_.publish(visualization::blendshapeBars(weights.header, weights.names, weights.weights, bar_observable_,
+                                                    bar_layout_));
+  }
+
   void diagnose(diagnostic_updater::DiagnosticStatusWrapper& stat) {
     stat.add("frames", frames_);
     stats_.addTo(stat);
@@ -183,6 +210,9 @@ class FaceAnimationNodelet : public nodelet::Nodelet {
   std::unique_ptr<diagnostic_updater::Updater> updater_;
   ros::Publisher pub_;
   ros::Subscriber sub_;
+  ros::Publisher bars_pub_;
+  visualization::BlendshapeBarLayout bar_layout_;
+  std::vector<bool> bar_observable_;
   ros::WallTimer diag_timer_;
   std::string unobservable_, bad_input_;
   bool last_ok_ = false;
