@@ -37,6 +37,7 @@
   <depend>libopencv-dev</depend>
   <depend>boost</depend>
   <depend>yaml-cpp</depend>
+  <depend>libhwy-dev</depend>
 
   <!-- Started by the launch files: rosbag play/record, tf2_ros's static_transform_publisher (above)
        and rviz (track.launch rviz:=true). -->

@@ -141,7 +141,7 @@ ColourLookup::ColourLookup(const std::vector<ColourClass>& classes) {
   reciprocal_.assign(3 * 255 + 1, 0);
   for (unsigned s = 1; s < reciprocal_.size(); ++s)
     reciprocal_[s] = static_cast<std::uint32_t>((static_cast<std::uint64_t>(kBins) << kShift) / s);
-  table_.assign((kBins + 1) * (kBins + 1), kNoColourClass);
+  table_.assign((kBins + 1) * (kBins + 1) + 3, kNoColourClass);
   for (unsigned u = 0; u <= kBins; ++u) {
     // Cells with u + v > kBins cannot be reached (r + g <= r + g + b); they keep kNoColourClass.
     for (unsigned v = 0; u + v <= kBins; ++v)

@@ -7,6 +7,8 @@
 #include <numeric>
 #include <stdexcept>
 
+#include "extraction_pixels.h"
+
 #if defined(__SSE2__)
 #include <emmintrin.h>
 #endif
@@ -47,40 +49,11 @@ MarkerExtractor::MarkerExtractor(const std::vector<ColourClass>& classes, const 
   setParams(params);
 }
 
+const char* MarkerExtractor::pixelPassTarget() { return core::pixelPassTarget(); }
+
 void MarkerExtractor::setParams(const ExtractionParams& params) {
   validate(params);
   params_ = params;
-}
-
-void MarkerExtractor::extract(const cv::Mat& image, PixelFormat format, BlobFrame& out) {
-  if (image.empty()) throw std::invalid_argument("empty image");
-  const int channels = channelsOf(format);
-  if (image.type() != CV_MAKETYPE(CV_8U, channels))
-    throw std::invalid_argument("image type does not match the pixel format (expected 8-bit, " +
-                                std::to_string(channels) + " channels, got " + std::to_string(image.channels()) +
-                                " channels of depth " + std::to_string(image.depth()) + ")");
-  stats_ = Stats();
-  image_height_ = image.rows;
-  image_width_ = image.cols;
-  components_.clear();
-  components_.reserve(4096);
-  touching_.clear();
-  row_a_.assign(image.cols + 2, -1);
-  row_b_.assign(image.cols + 2, -1);
-  written_a_.clear();
-  written_b_.clear();
-  runs_.clear();
-  row_runs_.assign(image.rows + 1, 0);
-  switch (format) {
-    case PixelFormat::Bgr8: label<3, 2, 1, 0>(image); break;
-    case PixelFormat::Rgb8: label<3, 0, 1, 2>(image); break;
-    case PixelFormat::Bgra8: label<4, 2, 1, 0>(image); break;
-    case PixelFormat::Rgba8: label<4, 0, 1, 2>(image); break;
-  }
-  out.image_width = image.cols;
-  out.image_height = image.rows;
-  joinTouching();
-  mergeAndMeasure(image, format, out);
 }
 
 // The first pixel at or after column x whose brightest colour channel reaches the threshold, or
@@ -118,8 +91,82 @@ static inline int nextBrightPixel(const std::uint8_t* row, int x, int width, int
   return width;
 }
 
+namespace {
+
+// The scalar reference of the pixel pass: each pixel read from the image and classified on its own.
 template <int kChannels, int kR, int kG, int kB>
-void MarkerExtractor::label(const cv::Mat& image) {
+class ScalarRowPixels {
+ public:
+  ScalarRowPixels(const cv::Mat& image, const ColourLookup& lookup, int threshold)
+      : image_(image), lookup_(lookup), width_(image.cols), threshold_(threshold) {}
+  void start(int y) { row_ = image_.ptr<std::uint8_t>(y); }
+  int next(int x) const { return nextBrightPixel<kChannels>(row_, x, width_, threshold_); }
+  // False for a dark pixel; else its brightest channel and class.
+  bool pixel(int x, int* intensity, int* cls) const {
+    const std::uint8_t* p = row_ + x * kChannels;
+    const unsigned r = p[kR], g = p[kG], b = p[kB];
+    *intensity = static_cast<int>(std::max(r, std::max(g, b)));
+    if (*intensity < threshold_) return false;
+    *cls = lookup_.classify(r, g, b);
+    return true;
+  }
+
+ private:
+  const cv::Mat& image_;
+  const ColourLookup& lookup_;
+  const int width_, threshold_;
+  const std::uint8_t* row_ = nullptr;
+};
+
+// The SIMD pixel pass (extraction_pixels.h): a row's bright pixels, their brightest channels and
+// classes at once, read back in column order by the run building.
+class SimdRowPixels {
+ public:
+  SimdRowPixels(const cv::Mat& image, PixelFormat format, const ColourLookup& lookup, int threshold,
+                std::vector<std::int32_t>& columns, std::vector<std::uint8_t>& bytes)
+      : image_(image), channels_(channelsOf(format)),
+        red_(format == PixelFormat::Rgb8 || format == PixelFormat::Rgba8 ? 0 : 2), width_(image.cols),
+        threshold_(threshold),
+        tables_{lookup.reciprocalTable(), lookup.classTable(), ColourLookup::kShift, ColourLookup::kBins} {
+    const std::size_t size = static_cast<std::size_t>(pixelRowBufferSize(width_));
+    if (columns.size() < size) columns.resize(size);
+    if (bytes.size() < 2 * size) bytes.resize(2 * size);
+    columns_ = columns.data();
+    intensity_ = bytes.data();
+    classes_ = intensity_ + size;
+  }
+  void start(int y) {
+    count_ = classifyPixelRow(image_.ptr<std::uint8_t>(y), width_, channels_, red_, threshold_, tables_, columns_,
+                              intensity_, classes_);
+    next_ = 0;
+  }
+  // The first bright pixel at or after x (width: none).
+  int next(int x) {
+    while (next_ < count_ && columns_[next_] < x) ++next_;
+    return next_ < count_ ? columns_[next_] : width_;
+  }
+  // Pixels are asked for in increasing columns: the next bright one is x or x is dark.
+  bool pixel(int x, int* intensity, int* cls) {
+    if (next_ >= count_ || columns_[next_] != x) return false;
+    *intensity = intensity_[next_];
+    *cls = classes_[next_];
+    ++next_;
+    return true;
+  }
+
+ private:
+  const cv::Mat& image_;
+  const int channels_, red_, width_, threshold_;
+  const PixelRowTables tables_;
+  std::int32_t* columns_;
+  std::uint8_t *intensity_, *classes_;
+  int count_ = 0, next_ = 0;
+};
+
+}  // namespace
+
+template <class RowPixels>
+void MarkerExtractor::label(const cv::Mat& image, RowPixels&& pixels) {
   const int width = image.cols;
   const int threshold = thresholdLevel();
   std::int32_t* prev = row_a_.data() + 1;  // +1: column -1 and width exist and stay unlabelled
@@ -141,10 +188,9 @@ void MarkerExtractor::label(const cv::Mat& image) {
     for (std::size_t k = 0; k < cur_written->size(); k += 2)  // row y-2's labels
       std::fill(cur + (*cur_written)[k], cur + (*cur_written)[k + 1], -1);
     cur_written->clear();
-    const std::uint8_t* row = image.ptr<std::uint8_t>(y);
+    pixels.start(y);
 
-    for (int x = nextBrightPixel<kChannels>(row, 0, width, threshold); x < width;
-         x = nextBrightPixel<kChannels>(row, x + 1, width, threshold)) {
+    for (int x = pixels.next(0); x < width; x = pixels.next(x + 1)) {
       // A stretch of bright pixels, split into runs of one class. PCCL gives every pixel of a run
       // the run's first pixel's label (its left neighbour is labelled and of the same class), so the
       // neighbours are looked at once per run and the run's sums are added once; the y terms of
@@ -179,11 +225,8 @@ void MarkerExtractor::label(const cv::Mat& image) {
         runs_.push_back({run_begin, x, label});
       };
       for (; x < width; ++x) {
-        const std::uint8_t* p = row + x * kChannels;
-        const unsigned r = p[kR], g = p[kG], b = p[kB];
-        const int intensity = static_cast<int>(std::max(r, std::max(g, b)));
-        if (intensity < threshold) break;
-        const int pixel_class = lookup_.classify(r, g, b);
+        int intensity, pixel_class;
+        if (!pixels.pixel(x, &intensity, &pixel_class)) break;
         if (pixel_class != cls) {
           if (label >= 0) flush();
           cls = pixel_class;
@@ -227,6 +270,42 @@ void MarkerExtractor::label(const cv::Mat& image) {
   row_runs_[image.rows] = static_cast<std::int32_t>(runs_.size());
   stats_.bright_pixels = bright;
   stats_.components = components_.size();
+}
+
+void MarkerExtractor::extract(const cv::Mat& image, PixelFormat format, BlobFrame& out) {
+  if (image.empty()) throw std::invalid_argument("empty image");
+  const int channels = channelsOf(format);
+  if (image.type() != CV_MAKETYPE(CV_8U, channels))
+    throw std::invalid_argument("image type does not match the pixel format (expected 8-bit, " +
+                                std::to_string(channels) + " channels, got " + std::to_string(image.channels()) +
+                                " channels of depth " + std::to_string(image.depth()) + ")");
+  stats_ = Stats();
+  image_height_ = image.rows;
+  image_width_ = image.cols;
+  components_.clear();
+  components_.reserve(4096);
+  touching_.clear();
+  row_a_.assign(image.cols + 2, -1);
+  row_b_.assign(image.cols + 2, -1);
+  written_a_.clear();
+  written_b_.clear();
+  runs_.clear();
+  row_runs_.assign(image.rows + 1, 0);
+  const int threshold = thresholdLevel();
+  if (pixel_pass_ == PixelPass::Simd) {
+    label(image, SimdRowPixels(image, format, lookup_, threshold, pixel_columns_, pixel_bytes_));
+  } else {
+    switch (format) {
+      case PixelFormat::Bgr8: label(image, ScalarRowPixels<3, 2, 1, 0>(image, lookup_, threshold)); break;
+      case PixelFormat::Rgb8: label(image, ScalarRowPixels<3, 0, 1, 2>(image, lookup_, threshold)); break;
+      case PixelFormat::Bgra8: label(image, ScalarRowPixels<4, 2, 1, 0>(image, lookup_, threshold)); break;
+      case PixelFormat::Rgba8: label(image, ScalarRowPixels<4, 0, 1, 2>(image, lookup_, threshold)); break;
+    }
+  }
+  out.image_width = image.cols;
+  out.image_height = image.rows;
+  joinTouching();
+  mergeAndMeasure(image, format, out);
 }
 
 void MarkerExtractor::noteTouching(std::int32_t component, std::int32_t other) {

@@ -78,11 +78,16 @@ class ColourLookup {
     return table_[u * (kBins + 1) + v];
   }
 
- private:
+  // The tables classify() reads, for SIMD code doing the same integer arithmetic (extraction's
+  // pixel pass): the class table may be read up to 3 bytes past its last cell (4-byte gathers).
   static constexpr int kShift = 22;
+  const std::uint32_t* reciprocalTable() const { return reciprocal_.data(); }
+  const std::uint8_t* classTable() const { return table_.data(); }
+
+ private:
   int num_classes_ = 0;
   std::vector<std::uint32_t> reciprocal_;  // index r+g+b in 0..765: floor(kBins 2^kShift / s)
-  std::vector<std::uint8_t> table_;        // (kBins+1)^2: u or v reach kBins for pure red/green
+  std::vector<std::uint8_t> table_;        // (kBins+1)^2 (+3 padding): u or v reach kBins for pure red/green
 };
 
 // ---- Learning classes from footage (train_colours) --------------------------------------------

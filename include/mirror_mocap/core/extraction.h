@@ -71,6 +71,15 @@ class MarkerExtractor {
   // empty image or a type that does not match the format. Not thread-safe (reuses scratch buffers).
   void extract(const cv::Mat& image, PixelFormat format, BlobFrame& out);
 
+  // How the pixels are tested and classified: SIMD (the default; the best instruction set of the
+  // machine, chosen at run time) or the scalar reference. Both give the same blobs, bit for bit.
+  enum class PixelPass { Simd, Scalar };
+  void setPixelPass(PixelPass pass) { pixel_pass_ = pass; }
+  PixelPass pixelPass() const { return pixel_pass_; }
+  // The instruction set the SIMD pass runs on here (Highway's name: "SSE4", "AVX2", "AVX3" for
+  // AVX-512, ...).
+  static const char* pixelPassTarget();
+
   // Statistics of the last extract() call.
   struct Stats {
     std::size_t bright_pixels = 0;  // pixels classified
@@ -111,8 +120,9 @@ class MarkerExtractor {
   };
 
   int thresholdLevel() const;  // brightness_threshold as a grey level 1..255
-  template <int kChannels, int kR, int kG, int kB>
-  void label(const cv::Mat& image);
+  // PCCL over the rows of `pixels` (ScalarRowPixels or SimdRowPixels in extraction.cpp).
+  template <class RowPixels>
+  void label(const cv::Mat& image, RowPixels&& pixels);
   void noteTouching(std::int32_t component, std::int32_t other);
   void joinTouching();
   void measure(Merged& m) const;
@@ -143,6 +153,9 @@ class MarkerExtractor {
   RigConfig rig_;
   ExtractionParams params_;
   Stats stats_;
+  PixelPass pixel_pass_ = PixelPass::Simd;
+  std::vector<std::int32_t> pixel_columns_;  // the SIMD pass's row buffers
+  std::vector<std::uint8_t> pixel_bytes_;
 
   std::vector<Component> components_;
   std::vector<std::pair<std::int32_t, std::int32_t>> touching_;  // component pairs that touch

@@ -1,0 +1,155 @@
+// The SIMD pixel pass of extraction against the scalar reference: the same blobs and statistics,
+// bit for bit, on every instruction set this machine runs (Highway's targets, each forced in turn),
+// for simulated frames in every pixel format and row stride, noise images that classify every
+// kind of pixel, and the physically rendered clip.
+#include <gtest/gtest.h>
+#include <hwy/targets.h>
+
+#include <opencv2/imgproc.hpp>
+
+#include <cstring>
+#include <random>
+#include <string>
+#include <vector>
+
+#include "mirror_mocap/core/colour_classes.h"
+#include "mirror_mocap/core/extraction.h"
+#include "mirror_mocap/core/rig.h"
+#include "mirror_mocap/sim/simulator.h"
+#include "rendered_truth.h"
+
+using namespace mirror_mocap;
+using core::MarkerExtractor;
+
+namespace {
+
+bool sameBits(double a, double b) { return std::memcmp(&a, &b, sizeof(a)) == 0; }
+bool sameBits(float a, float b) { return std::memcmp(&a, &b, sizeof(a)) == 0; }
+
+// Every field of every blob and every statistic equal, floating-point values to the bit.
+void expectSameBlobs(const core::BlobFrame& simd, const MarkerExtractor::Stats& simd_stats,
+                     const core::BlobFrame& scalar, const MarkerExtractor::Stats& scalar_stats,
+                     const std::string& what) {
+  ASSERT_EQ(simd.blobs.size(), scalar.blobs.size()) << what;
+  for (std::size_t i = 0; i < simd.blobs.size(); ++i) {
+    const core::Blob &a = simd.blobs[i], &b = scalar.blobs[i];
+    EXPECT_TRUE(sameBits(a.x, b.x) && sameBits(a.y, b.y) && sameBits(a.area, b.area) &&
+                sameBits(a.intensity, b.intensity) && a.colour_class == b.colour_class && a.view == b.view)
+        << what << ": blob " << i << " SIMD (" << a.x << ", " << a.y << ", area " << a.area << ", class "
+        << int(a.colour_class) << ") scalar (" << b.x << ", " << b.y << ", area " << b.area << ", class "
+        << int(b.colour_class) << ")";
+  }
+  EXPECT_EQ(simd_stats.bright_pixels, scalar_stats.bright_pixels) << what;
+  EXPECT_EQ(simd_stats.components, scalar_stats.components) << what;
+  EXPECT_EQ(simd_stats.joined, scalar_stats.joined) << what;
+  EXPECT_EQ(simd_stats.merged, scalar_stats.merged) << what;
+  EXPECT_EQ(simd_stats.dropped_small, scalar_stats.dropped_small) << what;
+  EXPECT_EQ(simd_stats.split, scalar_stats.split) << what;
+  EXPECT_EQ(simd.image_width, scalar.image_width) << what;
+  EXPECT_EQ(simd.image_height, scalar.image_height) << what;
+}
+
+// Extracts `image` with the scalar reference, then with the SIMD pass on each instruction set
+// Highway compiled and this machine supports, and compares. Returns the reference's blob count.
+std::size_t compareOnEveryTarget(MarkerExtractor& extractor, const cv::Mat& image, core::PixelFormat format,
+                                 const std::string& what) {
+  core::BlobFrame scalar, simd;
+  extractor.setPixelPass(MarkerExtractor::PixelPass::Scalar);
+  extractor.extract(image, format, scalar);
+  const MarkerExtractor::Stats scalar_stats = extractor.lastStats();
+  extractor.setPixelPass(MarkerExtractor::PixelPass::Simd);
+  for (const std::int64_t target : hwy::SupportedAndGeneratedTargets()) {
+    hwy::SetSupportedTargetsForTest(target);
+    extractor.extract(image, format, simd);
+    expectSameBlobs(simd, extractor.lastStats(), scalar, scalar_stats, what + " on " + hwy::TargetName(target));
+  }
+  hwy::SetSupportedTargetsForTest(0);  // back to what the machine supports
+  return scalar.blobs.size();
+}
+
+core::RigConfig defaultRig() { return core::loadRig(MIRROR_MOCAP_SOURCE_DIR "/config/rig.yaml"); }
+std::vector<core::ColourClass> shippedColours() {
+  return core::loadColourClasses(MIRROR_MOCAP_SOURCE_DIR "/config/colours.yaml");
+}
+
+// The image in another channel order (bgr8 in, the format's layout out).
+cv::Mat inFormat(const cv::Mat& bgr, core::PixelFormat format) {
+  cv::Mat out;
+  switch (format) {
+    case core::PixelFormat::Bgr8: out = bgr.clone(); break;
+    case core::PixelFormat::Rgb8: cv::cvtColor(bgr, out, cv::COLOR_BGR2RGB); break;
+    case core::PixelFormat::Bgra8: cv::cvtColor(bgr, out, cv::COLOR_BGR2BGRA); break;
+    case core::PixelFormat::Rgba8: cv::cvtColor(bgr, out, cv::COLOR_BGR2RGBA); break;
+  }
+  return out;
+}
+
+}  // namespace
+
+TEST(ExtractionSimd, MoreThanTheFallbackIsCompiled) {
+  // The targets compared below: at least one SIMD instruction set besides the portable fallback
+  // on any x86-64 machine (SSSE3 and SSE4 are older than every CPU this runs on).
+  const auto targets = hwy::SupportedAndGeneratedTargets();
+  std::string names;
+  for (const std::int64_t t : targets) names += std::string(" ") + hwy::TargetName(t);
+  std::printf("pixel pass targets compared:%s; dispatched here: %s\n", names.c_str(), MarkerExtractor::pixelPassTarget());
+  EXPECT_GE(targets.size(), 2u) << names;
+}
+
+TEST(ExtractionSimd, SimulatedFramesInEveryFormatAndStrideMatchTheScalarReference) {
+  const core::RigConfig rig = defaultRig();
+  sim::SimOptions options;
+  options.num_markers = 300;
+  const sim::Simulator simulator(rig, options);
+  MarkerExtractor extractor(shippedColours(), rig, core::ExtractionParams{});
+  const core::PixelFormat formats[] = {core::PixelFormat::Bgr8, core::PixelFormat::Rgb8, core::PixelFormat::Bgra8,
+                                       core::PixelFormat::Rgba8};
+  cv::Mat bgr;
+  for (std::uint32_t frame = 0; frame < 60; frame += 7) {
+    simulator.render(simulator.truth(frame), bgr);
+    for (const core::PixelFormat format : formats) {
+      const cv::Mat image = inFormat(bgr, format);
+      const std::string what = "frame " + std::to_string(frame) + " format " + std::to_string(int(format));
+      EXPECT_GT(compareOnEveryTarget(extractor, image, format, what), 500u) << what;
+      // A window of the image: odd width (pixels after the last whole vector), rows longer than
+      // the pixels (a stride), a start that is not vector-aligned.
+      const cv::Mat window = image(cv::Rect(3, 5, image.cols - 20, image.rows - 9));
+      compareOnEveryTarget(extractor, window, format, what + " window");
+    }
+  }
+}
+
+TEST(ExtractionSimd, NoiseImagesMatchTheScalarReference) {
+  // Every colour and brightness, and bright pixels next to each other of changing classes: every
+  // cell of the class table and every run boundary case, at the brightness threshold and beside it.
+  const core::RigConfig rig = defaultRig();
+  MarkerExtractor extractor(shippedColours(), rig, core::ExtractionParams{});
+  std::mt19937 rng(7);
+  for (int k = 0; k < 4; ++k) {
+    cv::Mat noise(rig.camera.height(), rig.camera.width(), CV_8UC3);
+    cv::randu(noise, 0, 256);
+    if (k % 2) {  // sparse bright pixels on black
+      cv::Mat keep(noise.size(), CV_8U);
+      cv::randu(keep, 0, 256);
+      noise.setTo(cv::Scalar::all(0), keep < 200);
+    }
+    compareOnEveryTarget(extractor, noise, core::PixelFormat::Bgr8, "noise " + std::to_string(k));
+    compareOnEveryTarget(extractor, inFormat(noise, core::PixelFormat::Rgba8), core::PixelFormat::Rgba8,
+                         "noise rgba " + std::to_string(k));
+    // Narrow images: rows shorter than one vector of the widest instruction set.
+    const int width = 1 + static_cast<int>(rng() % 70);
+    compareOnEveryTarget(extractor, noise(cv::Rect(0, 0, width, 50)), core::PixelFormat::Bgr8,
+                         "noise width " + std::to_string(width));
+  }
+}
+
+TEST(ExtractionSimd, RenderedClipMatchesTheScalarReference) {
+  SKIP_WITHOUT_RENDERED_CLIP();
+  namespace rt = rendered_truth;
+  MarkerExtractor extractor(core::loadColourClasses(rt::fixtureDir() + "/colours.yaml"),
+                            core::loadRig(rt::fixtureDir() + "/rig.yaml"), core::ExtractionParams{});
+  for (std::size_t k = 0; k < rt::frames().size(); ++k) {
+    const std::string what = "rendered frame " + std::to_string(k);
+    EXPECT_GT(compareOnEveryTarget(extractor, rt::frames()[k], core::PixelFormat::Bgr8, what), 100u) << what;
+  }
+}
