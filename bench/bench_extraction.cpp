@@ -1,9 +1,15 @@
-// Speed of marker extraction (core::MarkerExtractor) against an OpenCV baseline doing the same job
-// in the same binary: brightness mask, per colour class cv::inRange on the normalised colour, then
-// cv::connectedComponentsWithStats, minimum area and the same merge of near components.
+// Speed of marker extraction (core::MarkerExtractor) against two OpenCV pipelines in the same binary:
+//   BM_OpenCvBaseline: what an OpenCV user would write for the same output: a bright mask from the
+//     brightest channel, one cv::connectedComponentsWithStats, each component classified by the
+//     normalised colour of its mean colour, minimum area, view;
+//   BM_OpenCvPerClass: brightness mask, per colour class cv::inRange on every pixel's normalised
+//     colour (in float), a cv::connectedComponentsWithStats per class, minimum area and the same
+//     merge of near components.
+// BM_Ours runs the SIMD pixel pass (the machine's best instruction set), BM_OursScalar the scalar
+// reference it is tested against (the same blobs, bit for bit).
 // Frames: simulated 720x480 (the default rig) and 1920x1080 (the rig with K and view regions
 // scaled) with 300 facial and 7 head markers seen in three views.
-// Single thread. At the end, prints our speed-up over the baseline at each size.
+// Single thread. At the end, prints our speed-up over each baseline at each size.
 #include <benchmark/benchmark.h>
 
 #include <opencv2/imgproc.hpp>
@@ -53,10 +59,62 @@ std::vector<core::ColourClass> classes() {
   return core::loadColourClasses(MIRROR_MOCAP_SOURCE_DIR "/config/colours.yaml");
 }
 
-// The OpenCV baseline: the same stages with library calls.
+// The OpenCV pipeline an OpenCV user would write for the same output. It does less than ours:
+// touching markers are left unsplit (two touching markers of different colours are one component
+// of a mixed colour, two of one colour one blob), centroids are not weighted by brightness, and no
+// near components are merged (fragments, the fields of interlaced video).
 class OpenCvBaseline {
  public:
   OpenCvBaseline(const std::vector<core::ColourClass>& classes, const core::RigConfig& rig, const core::ExtractionParams& p)
+      : classes_(classes), rig_(rig), params_(p) {}
+
+  void extract(const cv::Mat& bgr, core::BlobFrame& out) {
+    cv::split(bgr, channels_);
+    cv::max(channels_[0], channels_[1], bright_);
+    cv::max(bright_, channels_[2], bright_);
+    cv::compare(bright_, params_.brightness_threshold * 255.0 - 1e-6, bright_, cv::CMP_GE);
+    const int n = cv::connectedComponentsWithStats(bright_, labels_, stats_, centroids_, 8, CV_32S);
+    // Each component's colour sums, in one pass over the labels.
+    sums_.assign(3 * static_cast<std::size_t>(n), 0.0);
+    for (int y = 0; y < bgr.rows; ++y) {
+      const int* label = labels_.ptr<int>(y);
+      const cv::Vec3b* pixel = bgr.ptr<cv::Vec3b>(y);
+      for (int x = 0; x < bgr.cols; ++x) {
+        if (label[x] == 0) continue;
+        double* sum = &sums_[3 * static_cast<std::size_t>(label[x])];
+        sum[0] += pixel[x][2];  // r, g, b
+        sum[1] += pixel[x][1];
+        sum[2] += pixel[x][0];
+      }
+    }
+    out.blobs.clear();
+    for (int i = 1; i < n; ++i) {
+      core::Blob b;
+      b.area = static_cast<float>(stats_.at<int>(i, cv::CC_STAT_AREA));
+      b.x = centroids_.at<double>(i, 0);
+      b.y = centroids_.at<double>(i, 1);
+      core::View v;
+      if (b.area < params_.min_area || !rig_.viewOf(b.x, b.y, &v)) continue;
+      const double* sum = &sums_[3 * static_cast<std::size_t>(i)];
+      b.colour_class = core::nearestColourClass(classes_, core::normalisedColour(sum[0], sum[1], sum[2]));
+      b.view = v;
+      out.blobs.push_back(b);
+    }
+  }
+
+ private:
+  std::vector<core::ColourClass> classes_;
+  core::RigConfig rig_;
+  core::ExtractionParams params_;
+  std::vector<cv::Mat> channels_;
+  cv::Mat bright_, labels_, stats_, centroids_;
+  std::vector<double> sums_;
+};
+
+// The OpenCV pipeline of the same stages as ours with library calls, a class at a time.
+class OpenCvPerClass {
+ public:
+  OpenCvPerClass(const std::vector<core::ColourClass>& classes, const core::RigConfig& rig, const core::ExtractionParams& p)
       : rig_(rig), params_(p) {
     // Each class's box in normalised colour: its samples' bounds widened to a margin that keeps
     // boxes of different classes apart.
@@ -131,10 +189,11 @@ class OpenCvBaseline {
   cv::Mat bright_, float_, squared_, norm_, normalised_, mask_, labels_, stats_, centroids_;
 };
 
-void BM_Ours(benchmark::State& state) {
+void runOurs(benchmark::State& state, core::MarkerExtractor::PixelPass pass) {
   const int width = static_cast<int>(state.range(0)), height = static_cast<int>(state.range(1));
   const BenchFrame& f = frame(width, height);
   core::MarkerExtractor ex(classes(), f.rig, bench::extractionParamsFor(width));
+  ex.setPixelPass(pass);
   core::BlobFrame out;
   std::size_t i = 0;
   for (auto _ : state) {
@@ -147,46 +206,72 @@ void BM_Ours(benchmark::State& state) {
   state.counters["merged"] = static_cast<double>(ex.lastStats().merged);
 }
 
-void BM_OpenCvBaseline(benchmark::State& state) {
+void BM_Ours(benchmark::State& state) {
+  runOurs(state, core::MarkerExtractor::PixelPass::Simd);
+  state.SetLabel(core::MarkerExtractor::pixelPassTarget());
+}
+void BM_OursScalar(benchmark::State& state) { runOurs(state, core::MarkerExtractor::PixelPass::Scalar); }
+
+template <class Pipeline>
+void runOpenCv(benchmark::State& state) {
   const int width = static_cast<int>(state.range(0)), height = static_cast<int>(state.range(1));
   const BenchFrame& f = frame(width, height);
-  OpenCvBaseline baseline(classes(), f.rig, bench::extractionParamsFor(width));
+  Pipeline pipeline(classes(), f.rig, bench::extractionParamsFor(width));
   core::BlobFrame out;
   std::size_t i = 0;
   for (auto _ : state) {
-    baseline.extract(f.bgr[i++ % f.bgr.size()], out);
+    pipeline.extract(f.bgr[i++ % f.bgr.size()], out);
     benchmark::DoNotOptimize(out.blobs.data());
   }
   state.counters["blobs"] = static_cast<double>(out.blobs.size());
 }
+void BM_OpenCvBaseline(benchmark::State& state) { runOpenCv<OpenCvBaseline>(state); }
+void BM_OpenCvPerClass(benchmark::State& state) { runOpenCv<OpenCvPerClass>(state); }
 
 BENCHMARK(BM_Ours)->Args({720, 480})->Args({1920, 1080})->Unit(benchmark::kMillisecond);
+BENCHMARK(BM_OursScalar)->Args({720, 480})->Args({1920, 1080})->Unit(benchmark::kMillisecond);
 BENCHMARK(BM_OpenCvBaseline)->Args({720, 480})->Args({1920, 1080})->Unit(benchmark::kMillisecond);
+BENCHMARK(BM_OpenCvPerClass)->Args({720, 480})->Args({1920, 1080})->Unit(benchmark::kMillisecond);
 
-// Console output plus a closing summary: per frame size, our CPU time, the baseline's and the
-// ratio (CPU time: the machine may be shared).
+// Console output plus a closing summary: per frame size, our CPU time, the scalar reference's, each
+// OpenCV pipeline's and our speed-up over them (CPU time: the machine may be shared; the median of
+// the repetitions when there are several).
 class SummaryReporter : public benchmark::ConsoleReporter {
  public:
   void ReportRuns(const std::vector<Run>& runs) override {
     for (const auto& run : runs) {
-      if (run.run_type != Run::RT_Iteration || run.error_occurred) continue;
-      const std::string name = run.benchmark_name();
-      const auto slash = name.find('/');
-      times_[name.substr(slash)][name.substr(0, slash)] = run.GetAdjustedCPUTime();
+      if (run.error_occurred) continue;
+      auto& t = times_[run.run_name.args][run.run_name.function_name];
+      if (run.run_type == Run::RT_Aggregate && run.aggregate_name == "median") {
+        t = {run.GetAdjustedCPUTime(), true};
+      } else if (run.run_type == Run::RT_Iteration && !t.median) {
+        t = {run.GetAdjustedCPUTime(), false};
+      }
     }
     ConsoleReporter::ReportRuns(runs);
   }
   void Finalize() override {
     ConsoleReporter::Finalize();
     for (const auto& [size, t] : times_) {
-      if (!t.count("BM_Ours") || !t.count("BM_OpenCvBaseline")) continue;
-      std::printf("frame %-12s ours %.3f ms, OpenCV baseline %.3f ms: ours is %.1fx faster\n", size.c_str(),
-                  t.at("BM_Ours"), t.at("BM_OpenCvBaseline"), t.at("BM_OpenCvBaseline") / t.at("BM_Ours"));
+      if (!t.count("BM_Ours")) continue;
+      const double ours = t.at("BM_Ours").ms;
+      std::printf("frame %-10s ours %.4f ms (%s)", size.c_str(), ours, core::MarkerExtractor::pixelPassTarget());
+      const char* others[][2] = {{"BM_OursScalar", "scalar reference"},
+                                 {"BM_OpenCvBaseline", "OpenCV baseline"},
+                                 {"BM_OpenCvPerClass", "OpenCV per class"}};
+      for (const auto& [name, what] : others) {
+        if (t.count(name)) std::printf(", %s %.4f ms (%.2fx)", what, t.at(name).ms, t.at(name).ms / ours);
+      }
+      std::printf("\n");
     }
   }
 
  private:
-  std::map<std::string, std::map<std::string, double>> times_;
+  struct Time {
+    double ms = 0.0;
+    bool median = false;
+  };
+  std::map<std::string, std::map<std::string, Time>> times_;
 };
 
 }  // namespace
