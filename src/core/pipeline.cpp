@@ -2,6 +2,7 @@
 
 #include <ctime>
 #include <stdexcept>
+#include <utility>
 
 namespace mirror_mocap {
 namespace core {
@@ -56,6 +57,13 @@ const PipelineFrame& Pipeline::process(const cv::Mat& image, PixelFormat format,
 const PipelineFrame& Pipeline::processBlobs(const BlobFrame& blobs) {
   out_.blobs = blobs;
   out_.times.extraction = 0.0;
+  runAfterExtraction();
+  return out_;
+}
+
+const PipelineFrame& Pipeline::processExtracted(BlobFrame& blobs, double extraction_seconds) {
+  std::swap(out_.blobs, blobs);
+  out_.times.extraction = extraction_seconds;
   runAfterExtraction();
   return out_;
 }

@@ -32,6 +32,7 @@
 #include "mirror_mocap/core/blendshape_solver.h"
 #include "mirror_mocap/core/c3d.h"
 #include "mirror_mocap/core/pipeline.h"
+#include "mirror_mocap/core/pipeline_runner.h"
 #include "mirror_mocap/core/trajectory_export.h"
 #include "mirror_mocap/ros/conversions.h"
 #include "mirror_mocap/ros/package_paths.h"
@@ -63,6 +64,7 @@ struct Options {
   std::string head_frame = "head";
   std::string export_frame = "head";
   long max_frames = -1;
+  int threads = core::PipelineRunner::machineThreads();
   bool progress = true;
   core::FrameSourceOptions frames = defaultFrameOptions();  // videos and images: --fps, --start-stamp
 };
@@ -121,6 +123,9 @@ Options parse(int argc, char** argv) {
       ("start-stamp", tools::withDefault(tools::finite(&o.frames.start_stamp), o.frames.start_stamp)->value_name("S"),
        "videos and images: stamp of the first frame, seconds (ROS reads a zero stamp as 'no time')")
       ("max-frames", tools::atLeast(&o.max_frames, 1L)->value_name("N"), "stop after N images")
+      ("threads", tools::withDefault(tools::atLeast(&o.threads, 1), o.threads)->value_name("N"),
+       "threads: 1 runs every stage in turn; 2 reads and extracts the next frames while one is tracked; 3 or "
+       "more read and extract on threads of their own (default: the machine's cores; the output is the same)")
       ("no-progress", po::bool_switch(&no_progress), "no progress bar");
   tools::addHelpOption(options);
   po::options_description hidden;
@@ -397,34 +402,44 @@ void processBag(const Options& o, core::PipelineConfig& config, const std::strin
   if (o.max_frames > 0 && static_cast<std::size_t>(o.max_frames) < total) total = static_cast<std::size_t>(o.max_frames);
   ProgressBar bar(total, o.progress);
   std::uint32_t frame_number = 0;
-  for (const rosbag::MessageInstance& m : images) {
-    if (writer.written() >= total) break;
-    const sensor_msgs::Image::ConstPtr image = m.instantiate<sensor_msgs::Image>();
-    if (!image) throw std::runtime_error(o.image_topic + " does not hold sensor_msgs/Image messages");
-    core::PixelFormat format;
-    cv_bridge::CvImageConstPtr cv_image;
-    try {
-      if (!core::pixelFormatFromEncoding(image->encoding, &format)) {
-        throw std::runtime_error("unsupported encoding '" + image->encoding + "'");
+  std::size_t read = 0;
+  rosbag::View::iterator next = images.begin();
+  // Reads the next usable image (on the runner's reader thread); the image keeps its message.
+  auto readImage = [&](core::RunnerFrame& f) {
+    for (; next != images.end() && read < total; ++next) {
+      const sensor_msgs::Image::ConstPtr image = next->instantiate<sensor_msgs::Image>();
+      if (!image) throw std::runtime_error(o.image_topic + " does not hold sensor_msgs/Image messages");
+      try {
+        if (!core::pixelFormatFromEncoding(image->encoding, &f.format)) {
+          throw std::runtime_error("unsupported encoding '" + image->encoding + "'");
+        }
+        if (image->width != static_cast<std::uint32_t>(config.rig.camera.width()) ||
+            image->height != static_cast<std::uint32_t>(config.rig.camera.height())) {
+          throw std::runtime_error("image size " + std::to_string(image->width) + "x" + std::to_string(image->height) +
+                                   " differs from the camera's");
+        }
+        const cv_bridge::CvImageConstPtr cv_image = cv_bridge::toCvShare(image);
+        f.image = cv_image->image;
+        f.source_data = std::shared_ptr<const void>(cv_image.get(), [cv_image](const void*) {});  // keeps it
+      } catch (const std::exception& e) {
+        ++summary.skipped;
+        std::cerr << "\nprocess: frame " << frame_number << " (stamp " << image->header.stamp << ") skipped: " << e.what()
+                  << "\n";
+        ++frame_number;
+        continue;
       }
-      if (image->width != static_cast<std::uint32_t>(config.rig.camera.width()) ||
-          image->height != static_cast<std::uint32_t>(config.rig.camera.height())) {
-        throw std::runtime_error("image size " + std::to_string(image->width) + "x" + std::to_string(image->height) +
-                                 " differs from the camera's");
-      }
-      cv_image = cv_bridge::toCvShare(image);
-    } catch (const std::exception& e) {
-      ++summary.skipped;
-      std::cerr << "\nprocess: frame " << frame_number << " (stamp " << image->header.stamp << ") skipped: " << e.what()
-                << "\n";
-      ++frame_number;
-      continue;
+      f.stamp = image->header.stamp.toSec();
+      f.frame = frame_number++;
+      ++read;
+      ++next;
+      return true;
     }
-    writer.write(pipeline.process(cv_image->image, format, image->header.stamp.toSec(), frame_number), image->header,
-                 frame_number);
-    ++frame_number;
+    return false;
+  };
+  core::PipelineRunner(pipeline, o.threads).run(readImage, [&](const core::PipelineFrame& out, const core::RunnerFrame& f) {
+    writer.write(out, static_cast<const cv_bridge::CvImage*>(f.source_data.get())->header, f.frame);
     bar.update(writer.written());
-  }
+  });
   bar.update(writer.written(), true);
   writer.close();
   writer.exportBlendshapes();
@@ -447,21 +462,32 @@ void processFrames(const Options& o, core::PipelineConfig& config, const std::st
     total = static_cast<std::size_t>(o.max_frames);
   }
   ProgressBar bar(total, o.progress);
-  core::SourceFrame frame;
-  std_msgs::Header header;
-  header.frame_id = camera_frame;
-  while ((o.max_frames <= 0 || writer.written() < static_cast<std::size_t>(o.max_frames)) && source->next(frame)) {
+  std::size_t read = 0;
+  // Decodes the next frame (on the runner's reader thread).
+  auto decodeFrame = [&](core::RunnerFrame& f) {
+    core::SourceFrame frame;
+    if ((o.max_frames > 0 && read >= static_cast<std::size_t>(o.max_frames)) || !source->next(frame)) return false;
     if (frame.image.cols != config.rig.camera.width() || frame.image.rows != config.rig.camera.height()) {
       throw std::runtime_error(frame.name + ": image size " + std::to_string(frame.image.cols) + "x" +
                                std::to_string(frame.image.rows) + " differs from the camera of " + o.rig + " (" +
                                std::to_string(config.rig.camera.width()) + "x" +
                                std::to_string(config.rig.camera.height()) + ")");
     }
-    header.stamp = ros::Time(frame.stamp);
-    header.seq = frame.index;
-    writer.write(pipeline.process(frame.image, core::PixelFormat::Bgr8, frame.stamp, frame.index), header, frame.index);
+    f.image = frame.image;
+    f.format = core::PixelFormat::Bgr8;
+    f.stamp = frame.stamp;
+    f.frame = frame.index;
+    ++read;
+    return true;
+  };
+  std_msgs::Header header;
+  header.frame_id = camera_frame;
+  core::PipelineRunner(pipeline, o.threads).run(decodeFrame, [&](const core::PipelineFrame& out, const core::RunnerFrame& f) {
+    header.stamp = ros::Time(f.stamp);
+    header.seq = f.frame;
+    writer.write(out, header, f.frame);
     bar.update(writer.written());
-  }
+  });
   bar.update(writer.written(), true);
   writer.close();
   writer.exportBlendshapes();

@@ -59,6 +59,9 @@ class Pipeline {
   const PipelineFrame& process(const cv::Mat& image, PixelFormat format, double stamp, std::uint32_t frame);
   // Runs the stages after extraction (for blobs from elsewhere, e.g. a Blobs topic or ground truth).
   const PipelineFrame& processBlobs(const BlobFrame& blobs);
+  // The same for blobs extracted elsewhere (PipelineRunner's extraction thread), taken over (swapped
+  // with the last frame's), with the CPU seconds their extraction took.
+  const PipelineFrame& processExtracted(BlobFrame& blobs, double extraction_seconds);
   // Forget all temporal state (head filters, marker tracks).
   void reset();
 

@@ -1,0 +1,60 @@
+// Runs a Pipeline over a stream of frames on several threads, the stages of successive frames
+// overlapped: frame k+1 is read (decoded, converted) and its blobs extracted while frame k is
+// triangulated, its head pose found and its markers tracked. Triangulation waits for the last
+// frame's markers (its depth gate), so every stage after extraction runs in frame order on the
+// calling thread, and the output is the same, to the bit, as Pipeline::process frame by frame.
+#pragma once
+
+#include <opencv2/core.hpp>
+
+#include <cstddef>
+#include <cstdint>
+#include <functional>
+#include <memory>
+
+#include "mirror_mocap/core/pipeline.h"
+
+namespace mirror_mocap {
+namespace core {
+
+// One frame on its way through the runner.
+struct RunnerFrame {
+  cv::Mat image;
+  PixelFormat format = PixelFormat::Bgr8;
+  double stamp = 0.0;
+  std::uint32_t frame = 0;
+  // What the source wants back with the frame (e.g. the message the image's pixels belong to,
+  // which keeps them alive until the frame is done).
+  std::shared_ptr<const void> source_data;
+};
+
+class PipelineRunner {
+ public:
+  // threads: 1 runs everything on the calling thread; 2 reads and extracts on a second thread
+  // while the calling thread runs the rest; 3 or more read on one thread and extract on another.
+  // queue_depth: frames each hand-over holds at most (bounds the memory of frames read ahead).
+  // Throws std::invalid_argument for threads or queue_depth < 1.
+  PipelineRunner(Pipeline& pipeline, int threads, std::size_t queue_depth = 8);
+
+  // Fills the next frame; false at the end. Called on a reader thread (threads > 1), one call at
+  // a time. An exception ends the run and is thrown again by run().
+  using Source = std::function<bool(RunnerFrame&)>;
+  // Called in frame order on the calling thread with the pipeline's output for each frame.
+  using Sink = std::function<void(const PipelineFrame&, const RunnerFrame&)>;
+
+  // Runs until the source ends or the source or the sink throws (then throws that, after every
+  // thread has stopped).
+  void run(const Source& source, const Sink& sink);
+
+  // The number of threads the machine runs at once (at least 1).
+  static int machineThreads();
+
+ private:
+  Pipeline& pipeline_;
+  int threads_;
+  std::size_t queue_depth_;
+  std::unique_ptr<MarkerExtractor> extractor_;  // the extraction thread's
+};
+
+}  // namespace core
+}  // namespace mirror_mocap

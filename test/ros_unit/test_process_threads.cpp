@@ -1,0 +1,149 @@
+// `process --threads N`: the stages of successive frames overlapped on N threads write the same
+// results bag, message for message and byte for byte, as every stage in turn on one thread, for a
+// bag (with a frame to skip) and for a folder of image files.
+#include <gtest/gtest.h>
+
+#include <opencv2/imgcodecs.hpp>
+#include <topic_tools/shape_shifter.h>
+
+#include <filesystem>
+#include <tuple>
+
+// The tool's run() and command line, without its main().
+#define MIRROR_MOCAP_PROCESS_NO_MAIN
+#include "../../src/tools/process.cpp"
+
+#include "mirror_mocap/sim/simulator.h"
+
+using namespace mirror_mocap;
+namespace fs = std::filesystem;
+
+namespace {
+
+const std::string kSource = MIRROR_MOCAP_SOURCE_DIR;
+
+std::string freshDir(const std::string& name) {
+  const std::string dir = ::testing::TempDir() + "/mirror_mocap_process_threads_" + name;
+  fs::remove_all(dir);
+  fs::create_directories(dir);
+  return dir;
+}
+
+std::vector<cv::Mat> simulatedImages(int frames) {
+  const sim::Simulator simulator(core::loadRig(kSource + "/config/rig.yaml"), sim::SimOptions());
+  std::vector<cv::Mat> images;
+  for (int f = 0; f < frames; ++f) {
+    images.emplace_back();
+    simulator.render(simulator.truth(static_cast<std::uint32_t>(f)), images.back());
+  }
+  return images;
+}
+
+void runProcess(std::vector<std::string> args) {
+  args.insert(args.begin(), "process");
+  args.push_back("--no-progress");
+  std::vector<char*> argv;
+  for (std::string& a : args) argv.push_back(a.data());
+  ASSERT_EQ(run(parse(static_cast<int>(argv.size()), argv.data())), 0);
+}
+
+struct Message {
+  std::string topic;
+  ros::Time time;
+  std::vector<std::uint8_t> bytes;
+  bool operator==(const Message& o) const { return std::tie(topic, time, bytes) == std::tie(o.topic, o.time, o.bytes); }
+};
+
+// Every message of a bag in its order, serialized.
+std::vector<Message> messagesOf(const std::string& path) {
+  rosbag::Bag bag(path, rosbag::bagmode::Read);
+  rosbag::View view(bag);
+  std::vector<Message> out;
+  for (const rosbag::MessageInstance& m : view) {
+    const topic_tools::ShapeShifter::ConstPtr shape = m.instantiate<topic_tools::ShapeShifter>();
+    Message msg{m.getTopic(), m.getTime(), std::vector<std::uint8_t>(shape->size())};
+    ros::serialization::OStream stream(msg.bytes.data(), static_cast<std::uint32_t>(msg.bytes.size()));
+    shape->write(stream);
+    out.push_back(std::move(msg));
+  }
+  return out;
+}
+
+void expectSameBags(const std::string& expected_path, const std::string& path) {
+  const std::vector<Message> expected = messagesOf(expected_path), got = messagesOf(path);
+  ASSERT_EQ(got.size(), expected.size()) << path;
+  for (std::size_t i = 0; i < got.size(); ++i) {
+    EXPECT_TRUE(got[i] == expected[i]) << path << ": message " << i << " on " << got[i].topic << " differs";
+  }
+}
+
+}  // namespace
+
+TEST(ProcessThreads, BagOnSeveralThreadsWritesTheSameBagAsOne) {
+  const std::string dir = freshDir("bag");
+  const std::vector<cv::Mat> images = simulatedImages(40);
+  {
+    rosbag::Bag clip(dir + "/clip.bag", rosbag::bagmode::Write);
+    for (std::size_t k = 0; k < images.size(); ++k) {
+      std_msgs::Header header;
+      header.stamp = ros::Time(1.0 + k / 30.0);
+      header.seq = static_cast<std::uint32_t>(k);
+      header.frame_id = "camera";
+      sensor_msgs::ImagePtr msg = cv_bridge::CvImage(header, k == 7 ? "mono8" : "bgr8",
+                                                     k == 7 ? cv::Mat(images[k].size(), CV_8U, cv::Scalar(0)) : images[k])
+                                      .toImageMsg();
+      clip.write("/camera/image_raw", header.stamp, *msg);  // frame 7: an encoding process skips
+    }
+  }
+  runProcess({dir + "/clip.bag", "--out", dir + "/one.bag", "--threads", "1"});
+  ASSERT_GT(messagesOf(dir + "/one.bag").size(), 39u * 4u);
+  for (const char* threads : {"2", "3", "5"}) {
+    const std::string out = dir + "/threads" + threads + ".bag";
+    runProcess({dir + "/clip.bag", "--out", out, "--threads", threads});
+    expectSameBags(dir + "/one.bag", out);
+  }
+  // --max-frames stops at the same frame.
+  runProcess({dir + "/clip.bag", "--out", dir + "/one_max.bag", "--threads", "1", "--max-frames", "12"});
+  runProcess({dir + "/clip.bag", "--out", dir + "/two_max.bag", "--threads", "2", "--max-frames", "12"});
+  expectSameBags(dir + "/one_max.bag", dir + "/two_max.bag");
+}
+
+TEST(ProcessThreads, ImageFilesOnSeveralThreadsWriteTheSameBagAsOne) {
+  const std::string dir = freshDir("images");
+  const std::vector<cv::Mat> images = simulatedImages(30);
+  fs::create_directories(dir + "/frames");
+  for (std::size_t k = 0; k < images.size(); ++k) {
+    char name[32];
+    std::snprintf(name, sizeof name, "/frames/frame_%04zu.png", k);
+    ASSERT_TRUE(cv::imwrite(dir + name, images[k]));
+  }
+  runProcess({dir + "/frames", "--fps", "30", "--out", dir + "/one.bag", "--threads", "1"});
+  ASSERT_GT(messagesOf(dir + "/one.bag").size(), 30u * 4u);
+  runProcess({dir + "/frames", "--fps", "30", "--out", dir + "/two.bag", "--threads", "2"});
+  expectSameBags(dir + "/one.bag", dir + "/two.bag");
+  runProcess({dir + "/frames", "--fps", "30", "--out", dir + "/three.bag", "--threads", "3"});
+  expectSameBags(dir + "/one.bag", dir + "/three.bag");
+}
+
+TEST(ProcessThreads, AnErrorWhileReadingStopsEveryThread) {
+  // A bag whose image topic holds another type: the reader thread's error reaches run().
+  const std::string dir = freshDir("error");
+  {
+    rosbag::Bag clip(dir + "/clip.bag", rosbag::bagmode::Write);
+    std_msgs::Header header;
+    header.stamp = ros::Time(1.0);
+    clip.write("/camera/image_raw", header.stamp, header);
+  }
+  for (const char* threads : {"1", "2", "3"}) {
+    std::vector<std::string> args = {"process", dir + "/clip.bag", "--out", dir + "/out.bag", "--threads", threads,
+                                     "--no-progress"};
+    std::vector<char*> argv;
+    for (std::string& a : args) argv.push_back(a.data());
+    try {
+      run(parse(static_cast<int>(argv.size()), argv.data()));
+      ADD_FAILURE() << "no error with --threads " << threads;
+    } catch (const std::runtime_error& e) {
+      EXPECT_NE(std::string(e.what()).find("does not hold sensor_msgs/Image"), std::string::npos) << e.what();
+    }
+  }
+}
