@@ -1,7 +1,7 @@
 // Speed of marker extraction (core::MarkerExtractor) against two OpenCV pipelines in the same binary:
 //   BM_OpenCvBaseline: what an OpenCV user would write for the same output: a bright mask from the
 //     brightest channel, one cv::connectedComponentsWithStats, each component classified by the
-//     normalised colour of its mean colour, minimum area, view;
+//     normalised colour of its mean colour (summed over its bounding box), minimum area, view;
 //   BM_OpenCvPerClass: brightness mask, per colour class cv::inRange on every pixel's normalised
 //     colour (in float), a cv::connectedComponentsWithStats per class, minimum area and the same
 //     merge of near components.
@@ -74,19 +74,6 @@ class OpenCvBaseline {
     cv::max(bright_, channels_[2], bright_);
     cv::compare(bright_, params_.brightness_threshold * 255.0 - 1e-6, bright_, cv::CMP_GE);
     const int n = cv::connectedComponentsWithStats(bright_, labels_, stats_, centroids_, 8, CV_32S);
-    // Each component's colour sums, in one pass over the labels.
-    sums_.assign(3 * static_cast<std::size_t>(n), 0.0);
-    for (int y = 0; y < bgr.rows; ++y) {
-      const int* label = labels_.ptr<int>(y);
-      const cv::Vec3b* pixel = bgr.ptr<cv::Vec3b>(y);
-      for (int x = 0; x < bgr.cols; ++x) {
-        if (label[x] == 0) continue;
-        double* sum = &sums_[3 * static_cast<std::size_t>(label[x])];
-        sum[0] += pixel[x][2];  // r, g, b
-        sum[1] += pixel[x][1];
-        sum[2] += pixel[x][0];
-      }
-    }
     out.blobs.clear();
     for (int i = 1; i < n; ++i) {
       core::Blob b;
@@ -95,7 +82,19 @@ class OpenCvBaseline {
       b.y = centroids_.at<double>(i, 1);
       core::View v;
       if (b.area < params_.min_area || !rig_.viewOf(b.x, b.y, &v)) continue;
-      const double* sum = &sums_[3 * static_cast<std::size_t>(i)];
+      // The component's colour sums over its bounding box (the stats give it).
+      const int left = stats_.at<int>(i, cv::CC_STAT_LEFT), top = stats_.at<int>(i, cv::CC_STAT_TOP);
+      double sum[3] = {0.0, 0.0, 0.0};  // r, g, b
+      for (int y = top; y < top + stats_.at<int>(i, cv::CC_STAT_HEIGHT); ++y) {
+        const int* label = labels_.ptr<int>(y);
+        const cv::Vec3b* pixel = bgr.ptr<cv::Vec3b>(y);
+        for (int x = left; x < left + stats_.at<int>(i, cv::CC_STAT_WIDTH); ++x) {
+          if (label[x] != i) continue;
+          sum[0] += pixel[x][2];
+          sum[1] += pixel[x][1];
+          sum[2] += pixel[x][0];
+        }
+      }
       b.colour_class = core::nearestColourClass(classes_, core::normalisedColour(sum[0], sum[1], sum[2]));
       b.view = v;
       out.blobs.push_back(b);
@@ -108,7 +107,6 @@ class OpenCvBaseline {
   core::ExtractionParams params_;
   std::vector<cv::Mat> channels_;
   cv::Mat bright_, labels_, stats_, centroids_;
-  std::vector<double> sums_;
 };
 
 // The OpenCV pipeline of the same stages as ours with library calls, a class at a time.
