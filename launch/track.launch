@@ -7,7 +7,9 @@
        roslaunch mirror_mocap track.launch video:=/path/clip.mp4 rig:=/path/rig.yaml   # a video file
        roslaunch mirror_mocap track.launch video:='/path/frames/*.png' fps:=30          # image files
        roslaunch mirror_mocap track.launch rviz:=true           # and show it in rviz
-       roslaunch mirror_mocap track.launch animate:=true        # and ARKit blendshape weights on /blendshapes -->
+       roslaunch mirror_mocap track.launch animate:=true        # and ARKit blendshape weights on /blendshapes
+       roslaunch mirror_mocap track.launch extraction_machine:=camhost extraction_env_loader:=/ws/devel/env.sh
+                                                                 # camera and extraction on camhost: only blobs cross the network -->
 <launch>
   <arg name="camera" default="" doc="namespace of a live camera publishing image_raw and camera_info; empty: simulated rig (or the bag)"/>
   <arg name="bag" default="" doc="a recorded clip to play instead of a camera (topics /camera/image_raw, /camera/camera_info)"/>
@@ -28,10 +30,24 @@
   <arg name="standalone" default="false" doc="run each stage as its own process instead of nodelets in one manager"/>
   <arg name="respawn_delay" default="3" doc="seconds before a dead manager or stage is started again"/>
   <arg name="animate" default="false" doc="fit the ICT face's ARKit blendshape weights to the markers (topic blendshapes)"/>
+  <arg name="extraction_machine" default="" doc="host (ROS machine address) of the camera: the simulated rig or video:= player and the extraction nodelet run there, in a nodelet manager of their own, so that only blobs, not images, cross the network; empty: this host"/>
+  <arg name="extraction_env_loader" default="" doc="extraction_machine:= the env-loader on that host: a script that sets up the ROS environment with mirror_mocap and runs its arguments, e.g. the workspace's devel/env.sh (see docs/real_rig.md)"/>
 
   <arg name="simulated" value="$(eval camera == '' and bag == '' and video == '')" doc="(derived) true when no camera, bag or video is given: the simulated rig is the camera"/>
   <arg name="camera_ns" value="$(eval camera if camera != '' else 'camera')" doc="(derived) namespace the stages read image_raw and camera_info from"/>
+  <arg name="remote_extraction" value="$(eval extraction_machine != '')" doc="(derived) true when extraction runs on extraction_machine"/>
+  <arg name="extraction_manager" value="$(eval manager + '_camera' if extraction_machine != '' else manager)" doc="(derived) the manager the camera side is loaded into"/>
   <param name="use_sim_time" value="true" if="$(eval bag != '')"/>
+
+  <!-- The camera side (the camera's driver and extraction) on the camera's host: a ROS machine
+       started over ssh with its env-loader; the same machine name is this host when none is given. -->
+  <machine if="$(arg remote_extraction)" name="camera_host" address="$(arg extraction_machine)"
+           env-loader="$(arg extraction_env_loader)" default="never"/>
+  <machine unless="$(arg remote_extraction)" name="camera_host" address="localhost" default="never"/>
+  <node if="$(eval remote_extraction and not standalone)" machine="camera_host" pkg="nodelet" type="nodelet"
+        name="$(arg extraction_manager)" args="manager" output="screen" respawn="true" respawn_delay="$(arg respawn_delay)">
+    <param name="num_worker_threads" value="2"/>
+  </node>
 
   <!-- Faults: a live capture should come back by itself, so the manager and every stage respawn.
        When the manager dies, each loader exits (its bond breaks) and is started again, and loads
@@ -46,13 +62,15 @@
 
   <group if="$(arg simulated)">
     <node pkg="nodelet" type="nodelet" name="simulated_rig" output="screen" respawn="true" respawn_delay="$(arg respawn_delay)"
-          args="$(eval ('standalone' if standalone else 'load') + ' mirror_mocap/SimulatedRigNodelet ' + ('' if standalone else manager))">
+          machine="camera_host"
+          args="$(eval ('standalone' if standalone else 'load') + ' mirror_mocap/SimulatedRigNodelet ' + ('' if standalone else extraction_manager))">
       <param name="rig_file" value="$(arg rig)"/>
       <param name="frames" value="$(arg sim_frames)"/>
       <param name="seed" value="$(arg sim_seed)"/>
     </node>
   </group>
-  <node if="$(eval video != '')" pkg="mirror_mocap" type="play_frames" name="video_player" output="screen" required="true">
+  <node if="$(eval video != '')" pkg="mirror_mocap" type="play_frames" name="video_player" output="screen" required="true"
+        machine="camera_host">
     <param name="input" value="$(arg video)"/>
     <param name="fps" value="$(arg fps)" type="double"/>
     <param name="rig_file" value="$(arg rig)"/>
@@ -62,7 +80,8 @@
   <node if="$(eval bag != '')" pkg="rosbag" type="play" name="player" args="--clock --quiet --delay=$(arg bag_delay) $(arg bag)" required="true"/>
 
   <node pkg="nodelet" type="nodelet" name="extraction" output="screen" respawn="true" respawn_delay="$(arg respawn_delay)"
-        args="$(eval ('standalone' if standalone else 'load') + ' mirror_mocap/ExtractionNodelet ' + ('' if standalone else manager))">
+        machine="camera_host"
+        args="$(eval ('standalone' if standalone else 'load') + ' mirror_mocap/ExtractionNodelet ' + ('' if standalone else extraction_manager))">
     <remap from="camera/image_raw" to="$(arg camera_ns)/image_raw"/>
     <remap from="camera/camera_info" to="$(arg camera_ns)/camera_info"/>
     <param name="rig_file" value="$(arg rig)"/>
