@@ -40,7 +40,8 @@ find_package(OpenCV REQUIRED COMPONENTS core imgproc imgcodecs calib3d videoio)
 set(MIRROR_MOCAP_CORE_OPENCV_LIBS opencv_core opencv_imgproc opencv_imgcodecs opencv_calib3d)
 # Every file the package reads or writes is YAML through yaml-cpp (target yaml-cpp).
 find_package(yaml-cpp REQUIRED)
-# Extraction's per-pixel pass in SIMD, dispatched at run time to the machine's instruction set.
+# Extraction's per-pixel pass in SIMD (Highway's headers; the pass picks the machine's instruction
+# set itself, so libhwy, whose start-up code valgrind cannot run here, is not linked).
 find_package(hwy REQUIRED)
 
 # Sources are collected by folder, so that a new file needs no edit here.
@@ -112,7 +113,7 @@ endforeach()
 add_library(mirror_mocap_core SHARED ${MIRROR_MOCAP_CORE_SOURCES})
 target_include_directories(mirror_mocap_core PUBLIC include)
 target_include_directories(mirror_mocap_core SYSTEM PUBLIC ${EIGEN3_INCLUDE_DIR} ${OpenCV_INCLUDE_DIRS})
-target_link_libraries(mirror_mocap_core PUBLIC ${MIRROR_MOCAP_CORE_OPENCV_LIBS} yaml-cpp hwy::hwy)
+target_link_libraries(mirror_mocap_core PUBLIC ${MIRROR_MOCAP_CORE_OPENCV_LIBS} yaml-cpp)
 # Highway's foreach_target includes the SIMD file again by its path from the package's root.
 target_include_directories(mirror_mocap_core PRIVATE ${CMAKE_CURRENT_SOURCE_DIR})
 target_compile_options(mirror_mocap_core PRIVATE ${MIRROR_MOCAP_WARNINGS})

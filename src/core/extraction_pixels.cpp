@@ -1,9 +1,11 @@
 // The per-pixel pass of extraction in SIMD (see extraction_pixels.h). Highway compiles this file
-// once per instruction set (foreach_target re-includes it) and HWY_DYNAMIC_DISPATCH calls the
-// best one the machine supports.
+// once per instruction set (foreach_target re-includes it); classifyPixelRow calls the best one
+// the machine supports.
 #include "src/core/extraction_pixels.h"
 
 #include <algorithm>
+#include <string>
+#include <vector>
 
 #undef HWY_TARGET_INCLUDE
 #define HWY_TARGET_INCLUDE "src/core/extraction_pixels.cpp"
@@ -105,8 +107,6 @@ int ClassifyRow(const std::uint8_t* row, int width, int channels, int red, int t
                   : ClassifyRowT<3, 2>(row, width, threshold, t, columns, intensity, classes);
 }
 
-const char* TargetName() { return hwy::TargetName(HWY_TARGET); }
-
 }  // namespace HWY_NAMESPACE
 }  // namespace core
 }  // namespace mirror_mocap
@@ -116,20 +116,89 @@ HWY_AFTER_NAMESPACE();
 namespace mirror_mocap {
 namespace core {
 
-HWY_EXPORT(ClassifyRow);
-HWY_EXPORT(TargetName);
+namespace {
+
+using ClassifyRowFn = int (*)(const std::uint8_t*, int, int, int, int, const PixelRowTables&, std::int32_t*,
+                              std::uint8_t*, std::uint8_t*);
+
+// The instruction sets compiled, best first, with what the CPU (and the system, for the wider
+// registers' state) must support for each (Highway's requirements of the target). The choice is
+// made here rather than by HWY_DYNAMIC_DISPATCH, which lives in libhwy: that library's start-up
+// code runs RDTSCP, which valgrind cannot run on a CPU without it (scripts/count_instructions).
+struct PixelTarget {
+  const char* name;
+  bool (*supported)();
+  ClassifyRowFn classify;
+};
+const PixelTarget kTargets[] = {
+    {"AVX3",
+     [] {
+       return __builtin_cpu_supports("avx512f") && __builtin_cpu_supports("avx512vl") &&
+              __builtin_cpu_supports("avx512dq") && __builtin_cpu_supports("avx512bw");
+     },
+     HWY_CHOOSE_AVX3(ClassifyRow)},
+    {"AVX2",
+     [] {
+       return __builtin_cpu_supports("avx2") && __builtin_cpu_supports("bmi") && __builtin_cpu_supports("bmi2") &&
+              __builtin_cpu_supports("fma");
+     },
+     HWY_CHOOSE_AVX2(ClassifyRow)},
+    {"SSE4",
+     [] {
+       return __builtin_cpu_supports("sse4.2") && __builtin_cpu_supports("pclmul") && __builtin_cpu_supports("aes");
+     },
+     HWY_CHOOSE_SSE4(ClassifyRow)},
+    {"SSSE3", [] { return __builtin_cpu_supports("ssse3") != 0; }, HWY_CHOOSE_SSSE3(ClassifyRow)},
+    {"EMU128", [] { return true; }, HWY_CHOOSE_FALLBACK(ClassifyRow)},
+};
+
+const PixelTarget* bestTarget() {
+  for (const PixelTarget& t : kTargets) {
+    if (t.classify != nullptr && t.supported()) return &t;
+  }
+  return &kTargets[sizeof(kTargets) / sizeof(kTargets[0]) - 1];
+}
+
+const PixelTarget*& chosenTarget() {
+  static const PixelTarget* chosen = bestTarget();
+  return chosen;
+}
+
+}  // namespace
 
 int classifyPixelRow(const std::uint8_t* row, int width, int channels, int red, int threshold,
                      const PixelRowTables& tables, std::int32_t* columns, std::uint8_t* intensity,
                      std::uint8_t* classes) {
-  return HWY_DYNAMIC_DISPATCH(ClassifyRow)(row, width, channels, red, threshold, tables, columns, intensity, classes);
+  return chosenTarget()->classify(row, width, channels, red, threshold, tables, columns, intensity, classes);
 }
 
 // The row's pixels, and whole vectors of the widest instruction set (AVX-512: 16 lanes of 32 bits)
 // past the last.
 int pixelRowBufferSize(int width) { return width + 64; }
 
-const char* pixelPassTarget() { return HWY_DYNAMIC_DISPATCH(TargetName)(); }
+const char* pixelPassTarget() { return chosenTarget()->name; }
+
+std::vector<std::string> pixelPassTargets() {
+  std::vector<std::string> names;
+  for (const PixelTarget& t : kTargets) {
+    if (t.classify != nullptr && t.supported()) names.push_back(t.name);
+  }
+  return names;
+}
+
+bool usePixelPassTarget(const std::string& name) {
+  if (name.empty()) {
+    chosenTarget() = bestTarget();
+    return true;
+  }
+  for (const PixelTarget& t : kTargets) {
+    if (name == t.name && t.classify != nullptr && t.supported()) {
+      chosenTarget() = &t;
+      return true;
+    }
+  }
+  return false;
+}
 
 }  // namespace core
 }  // namespace mirror_mocap

@@ -6,6 +6,8 @@
 #pragma once
 
 #include <cstdint>
+#include <string>
+#include <vector>
 
 namespace mirror_mocap {
 namespace core {
@@ -31,6 +33,11 @@ int pixelRowBufferSize(int width);
 
 // The instruction set classifyPixelRow runs on here (e.g. "AVX2", "AVX3" for AVX-512).
 const char* pixelPassTarget();
+// The instruction sets it is compiled for that this machine runs, best first.
+std::vector<std::string> pixelPassTargets();
+// Runs classifyPixelRow on that one from now on (a name of pixelPassTargets(); empty: the best
+// again); false for another name. For tests; not thread-safe.
+bool usePixelPassTarget(const std::string& name);
 
 }  // namespace core
 }  // namespace mirror_mocap

@@ -1,9 +1,8 @@
 // The SIMD pixel pass of extraction against the scalar reference: the same blobs and statistics,
-// bit for bit, on every instruction set this machine runs (Highway's targets, each forced in turn),
+// bit for bit, on every instruction set this machine runs (each compiled target forced in turn),
 // for simulated frames in every pixel format and row stride, noise images that classify every
 // kind of pixel, and the physically rendered clip.
 #include <gtest/gtest.h>
-#include <hwy/targets.h>
 
 #include <opencv2/imgproc.hpp>
 
@@ -17,6 +16,7 @@
 #include "mirror_mocap/core/rig.h"
 #include "mirror_mocap/sim/simulator.h"
 #include "rendered_truth.h"
+#include "../../src/core/extraction_pixels.h"  // the instruction sets, to force each in turn
 
 using namespace mirror_mocap;
 using core::MarkerExtractor;
@@ -58,12 +58,12 @@ std::size_t compareOnEveryTarget(MarkerExtractor& extractor, const cv::Mat& imag
   extractor.extract(image, format, scalar);
   const MarkerExtractor::Stats scalar_stats = extractor.lastStats();
   extractor.setPixelPass(MarkerExtractor::PixelPass::Simd);
-  for (const std::int64_t target : hwy::SupportedAndGeneratedTargets()) {
-    hwy::SetSupportedTargetsForTest(target);
+  for (const std::string& target : core::pixelPassTargets()) {
+    EXPECT_TRUE(core::usePixelPassTarget(target)) << target;
     extractor.extract(image, format, simd);
-    expectSameBlobs(simd, extractor.lastStats(), scalar, scalar_stats, what + " on " + hwy::TargetName(target));
+    expectSameBlobs(simd, extractor.lastStats(), scalar, scalar_stats, what + " on " + target);
   }
-  hwy::SetSupportedTargetsForTest(0);  // back to what the machine supports
+  core::usePixelPassTarget("");  // back to the best
   return scalar.blobs.size();
 }
 
@@ -89,11 +89,13 @@ cv::Mat inFormat(const cv::Mat& bgr, core::PixelFormat format) {
 TEST(ExtractionSimd, MoreThanTheFallbackIsCompiled) {
   // The targets compared below: at least one SIMD instruction set besides the portable fallback
   // on any x86-64 machine (SSSE3 and SSE4 are older than every CPU this runs on).
-  const auto targets = hwy::SupportedAndGeneratedTargets();
+  const std::vector<std::string> targets = core::pixelPassTargets();
   std::string names;
-  for (const std::int64_t t : targets) names += std::string(" ") + hwy::TargetName(t);
+  for (const std::string& t : targets) names += " " + t;
   std::printf("pixel pass targets compared:%s; dispatched here: %s\n", names.c_str(), MarkerExtractor::pixelPassTarget());
   EXPECT_GE(targets.size(), 2u) << names;
+  EXPECT_EQ(targets.front(), MarkerExtractor::pixelPassTarget());
+  EXPECT_FALSE(core::usePixelPassTarget("no such instruction set"));
 }
 
 TEST(ExtractionSimd, SimulatedFramesInEveryFormatAndStrideMatchTheScalarReference) {

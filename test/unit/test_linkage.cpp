@@ -83,6 +83,8 @@ TEST(Linkage, OnlyTheFootageLibraryNeedsOpenCvVideoio) {
 
   EXPECT_FALSE(needsVideoio(core_needed)) << core << " needs opencv_videoio";
   EXPECT_FALSE(needsVideoio(neededLibraries(sim))) << sim << " needs opencv_videoio";
+  // The core's SIMD pass uses Highway's headers only: libhwy's start-up code would stop valgrind.
+  for (const std::string& name : core_needed) EXPECT_EQ(name.find("libhwy"), std::string::npos) << core << " needs " << name;
 }
 
 }  // namespace
