@@ -34,6 +34,8 @@ file(GLOB core_sources CONFIGURE_DEPENDS "${repo}/src/core/*.cpp")
 file(GLOB sim_sources CONFIGURE_DEPENDS "${repo}/src/sim/*.cpp")
 add_library(fuzz_core STATIC ${core_sources} ${sim_sources})
 target_include_directories(fuzz_core PUBLIC "${repo}/include")
+# Highway's foreach_target includes extraction's SIMD file again by its path from the repository.
+target_include_directories(fuzz_core PRIVATE "${repo}")
 target_include_directories(fuzz_core SYSTEM PUBLIC ${EIGEN3_INCLUDE_DIR} ${OpenCV_INCLUDE_DIRS})
 target_link_libraries(fuzz_core PUBLIC ${OpenCV_LIBS} yaml-cpp)
 target_compile_options(fuzz_core PUBLIC ${sanitizers} PRIVATE -fsanitize=fuzzer-no-link ${warnings})
