@@ -42,6 +42,9 @@ set(MIRROR_MOCAP_CORE_OPENCV_LIBS opencv_core opencv_imgproc opencv_imgcodecs op
 find_package(yaml-cpp REQUIRED)
 # Face animation exports glTF 2.0 (core/gltf_export.h) through Debian's tinygltf.
 find_package(TinyGLTF REQUIRED)
+# Extraction's per-pixel pass in SIMD (Highway's headers; the pass picks the machine's instruction
+# set itself, so libhwy, whose start-up code valgrind cannot run here, is not linked).
+find_package(hwy REQUIRED)
 
 # Sources are collected by folder, so that a new file needs no edit here.
 file(GLOB MIRROR_MOCAP_CORE_SOURCES CONFIGURE_DEPENDS src/core/*.cpp)
@@ -119,6 +122,8 @@ add_library(mirror_mocap_core SHARED ${MIRROR_MOCAP_CORE_SOURCES})
 target_include_directories(mirror_mocap_core PUBLIC include)
 target_include_directories(mirror_mocap_core SYSTEM PUBLIC ${EIGEN3_INCLUDE_DIR} ${OpenCV_INCLUDE_DIRS})
 target_link_libraries(mirror_mocap_core PUBLIC ${MIRROR_MOCAP_CORE_OPENCV_LIBS} yaml-cpp PRIVATE TinyGLTF::TinyGLTF)
+# Highway's foreach_target includes the SIMD file again by its path from the package's root.
+target_include_directories(mirror_mocap_core PRIVATE ${CMAKE_CURRENT_SOURCE_DIR})
 target_compile_options(mirror_mocap_core PRIVATE ${MIRROR_MOCAP_WARNINGS})
 set_target_properties(mirror_mocap_core PROPERTIES POSITION_INDEPENDENT_CODE ON)
 

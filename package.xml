@@ -41,6 +41,7 @@
   <depend>libtinygltf-dev</depend>
   <depend>assimp</depend>
   <depend>tinyobjloader</depend>
+  <depend>libhwy-dev</depend>
 
   <!-- Started by the launch files: rosbag play/record, tf2_ros's static_transform_publisher (above)
        and rviz (track.launch rviz:=true). -->
