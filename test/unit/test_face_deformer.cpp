@@ -139,7 +139,9 @@ TEST(FaceDeformer, LostMarkersHoldAndHeadMarkersStayPinned) {
   EXPECT_LT((first - second).cwiseAbs().maxCoeff(), 1e-9);
   d.centreDisplacements(frame, &disp);
   for (int c = 0; c < d.numCentres(); ++c) {
-    if (d.layout().markers[d.centreMarkers()[c]].head_marker) EXPECT_EQ(disp.row(c).norm(), 0.0f);
+    if (d.layout().markers[d.centreMarkers()[c]].head_marker) {
+      EXPECT_EQ(disp.row(c).norm(), 0.0f);
+    }
   }
   d.reset();
 }
