@@ -113,7 +113,7 @@ TEST(ProcessThreads, ImageFilesOnSeveralThreadsWriteTheSameBagAsOne) {
   const std::vector<cv::Mat> images = simulatedImages(30);
   fs::create_directories(dir + "/frames");
   for (std::size_t k = 0; k < images.size(); ++k) {
-    char name[32];
+    char name[64];  // room for any std::size_t
     std::snprintf(name, sizeof name, "/frames/frame_%04zu.png", k);
     ASSERT_TRUE(cv::imwrite(dir + name, images[k]));
   }
