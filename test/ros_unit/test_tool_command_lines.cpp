@@ -18,6 +18,7 @@
 namespace {
 
 using tool_test::Outcome;
+using tool_test::slurp;
 
 Outcome run(const std::string& tool, const std::string& args) { return tool_test::runTool(tool, args); }
 
