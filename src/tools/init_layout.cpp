@@ -23,6 +23,7 @@
 #include "mirror_mocap/core/scan_registration.h"
 #include "mirror_mocap/ros/package_paths.h"
 #include "command_line.h"
+#include "mirror_mocap/core/output_files.h"
 #include "layout_initialisation.h"
 
 namespace {
@@ -201,8 +202,8 @@ core::ScanMesh loadScan(const std::string& path) {
 }
 
 // The first frame with every marker's id at its frontal image (head markers in yellow).
-void drawIds(const cv::Mat& first, const core::MarkerLayout& layout, const core::LayoutInitReport& report,
-             const core::CameraModel& camera, const std::string& path) {
+cv::Mat drawIds(const cv::Mat& first, const core::MarkerLayout& layout, const core::LayoutInitReport& report,
+                const core::CameraModel& camera) {
   // Enlarged (whole pixels) so that ids of dense layouts stay legible; pixel (x, y) of the frame is
   // at (scale x, scale y) in the picture.
   const int scale = first.cols < 1280 ? 3 : 1;
@@ -217,10 +218,19 @@ void drawIds(const cv::Mat& first, const core::MarkerLayout& layout, const core:
     cv::putText(image, std::to_string(s.id), cv::Point(px.x() + 2 * scale, px.y() - scale), cv::FONT_HERSHEY_PLAIN,
                 0.3 * scale, colour, 1);
   }
-  if (!cv::imwrite(path, image)) throw std::runtime_error("cannot write '" + path + "'");
+  return image;
 }
 
 int run(Options& o) {
+  // No output may be an input; both appear only once the layout has been made.
+  core::OutputFiles files;
+  for (const std::string& in : o.clip.inputs) files.addInput(in, "the clip");
+  files.addInput(o.rig, "the rig file (--rig)");
+  files.addInput(o.colours, "the colours file (--colours)");
+  files.addInput(o.scan, "the scan (--scan)");
+  files.addInput(o.pairs, "the pairs file (--pairs)");
+  files.addOutput(o.out, "the layout (--out)");
+  if (!o.image.empty()) files.addOutput(o.image, "the picture (--image)");
   core::PipelineConfig config;
   config.rig = core::loadRig(o.rig);
   config.colours = core::loadColourClasses(o.colours);
@@ -263,12 +273,21 @@ int run(Options& o) {
                 scan_result.cast, scan_result.matched);
   }
   tools::printInitReport(std::cout, "init_layout", report, layout);
-  core::saveLayout(layout, o.out);
-  std::printf("init_layout: layout of %zu markers written to %s\n", layout.markers.size(), o.out.c_str());
+  files.write(o.out, [&](const std::string& path) { core::saveLayout(layout, path); });
   if (!o.image.empty()) {
-    drawIds(first, layout, report, config.rig.camera, o.image);
-    std::printf("init_layout: first frame with the ids drawn written to %s\n", o.image.c_str());
+    const cv::Mat picture = drawIds(first, layout, report, config.rig.camera);
+    files.write(o.image, [&](const std::string& path) {
+      std::vector<unsigned char> bytes;  // encoded by the output's own extension, written to its temporary name
+      const std::size_t dot = o.image.find_last_of('.');
+      if (dot == std::string::npos || !cv::imencode(o.image.substr(dot), picture, bytes)) {
+        throw std::runtime_error("cannot encode a picture as '" + o.image + "' (give --image a .png or .jpg name)");
+      }
+      core::writeFileBytes(path, "picture", std::string(bytes.begin(), bytes.end()));
+    });
   }
+  files.commit();
+  std::printf("init_layout: layout of %zu markers written to %s\n", layout.markers.size(), o.out.c_str());
+  if (!o.image.empty()) std::printf("init_layout: first frame with the ids drawn written to %s\n", o.image.c_str());
   return 0;
 }
 
@@ -285,6 +304,8 @@ int main(int argc, char** argv) {
   try {
     return run(options);
   } catch (const UsageError& e) {
+    return tools::reportUsageError(std::cerr, "init_layout", e.what());
+  } catch (const core::OutputClash& e) {
     return tools::reportUsageError(std::cerr, "init_layout", e.what());
   } catch (const core::InitialisationError& e) {
     std::cerr << "init_layout: no layout written: " << e.what() << "\n";

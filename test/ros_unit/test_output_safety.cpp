@@ -141,6 +141,9 @@ TEST(OutputSafety, OtherToolsRefuseAnOutputThatIsAnInput) {
   fs::copy_file(kSource + "/config/colours.yaml", colours, fs::copy_options::overwrite_existing);
   expectRefused("train_colours", "--bag " + dir + "/clip.bag --reference " + colours + " --output " + colours, colours,
                 {"--output", "--reference"});
+  expectRefused("init_layout", dir + "/clip.bag --rig " + kSource + "/config/rig.yaml --colours " + colours + " --out " +
+                                   dir + "/clip.bag",
+                dir + "/clip.bag", {"--out", "the clip"});
   // evaluate: the JSON and the plots may not be the bags it reads.
   ASSERT_EQ(runTool("process", dir + "/clip.bag --out " + dir + "/result.bag --no-progress").status, 0);
   expectRefused("evaluate", "--truth " + dir + "/clip.bag --result " + dir + "/result.bag --json " + dir + "/clip.bag",
