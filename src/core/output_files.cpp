@@ -1,5 +1,7 @@
 #include "mirror_mocap/core/output_files.h"
 
+#include <opencv2/imgcodecs.hpp>
+
 #include <sys/stat.h>
 #include <unistd.h>
 
@@ -54,6 +56,18 @@ void closeWritten(std::ofstream& out, const std::string& path, const std::string
   errno = 0;
   out.close();
   if (!out) throw WriteError(cannotWrite(what, path, reasonOr("write failed")));
+}
+
+void writeImageFile(const std::string& path, const std::string& what, const cv::Mat& image, const std::string& format) {
+  std::vector<unsigned char> bytes;
+  bool ok = false;
+  try {
+    ok = cv::imencode(format, image, bytes);
+  } catch (const cv::Exception& e) {
+    throw std::runtime_error("cannot encode " + what + " '" + path + "' as " + format + ": " + e.what());
+  }
+  if (!ok) throw std::runtime_error("cannot encode " + what + " '" + path + "' as " + format);
+  writeFileBytes(path, what, std::string(bytes.begin(), bytes.end()));
 }
 
 void writeFileBytes(const std::string& path, const std::string& what, const std::string& bytes) {

@@ -698,17 +698,7 @@ void createPlotDirectory(const std::string& directory) {
     throw std::runtime_error("cannot create plot directory '" + directory + "': " + ec.message());
 }
 
-void writePng(const std::string& path, const cv::Mat& image) {
-  std::vector<unsigned char> bytes;
-  bool ok = false;
-  try {
-    ok = cv::imencode(".png", image, bytes);
-  } catch (const cv::Exception& e) {
-    throw std::runtime_error("cannot encode plot '" + path + "': " + e.what());
-  }
-  if (!ok) throw std::runtime_error("cannot encode plot '" + path + "'");
-  writeFileBytes(path, "plot", std::string(bytes.begin(), bytes.end()));
-}
+void writePng(const std::string& path, const cv::Mat& image) { writeImageFile(path, "plot", image, ".png"); }
 
 void writeLineChart(const std::string& path, const std::string& title, const std::string& y_label,
                     const std::vector<double>& t, const std::vector<PlotSeries>& series) {

@@ -276,14 +276,11 @@ int run(Options& o) {
   files.write(o.out, [&](const std::string& path) { core::saveLayout(layout, path); });
   if (!o.image.empty()) {
     const cv::Mat picture = drawIds(first, layout, report, config.rig.camera);
-    files.write(o.image, [&](const std::string& path) {
-      std::vector<unsigned char> bytes;  // encoded by the output's own extension, written to its temporary name
-      const std::size_t dot = o.image.find_last_of('.');
-      if (dot == std::string::npos || !cv::imencode(o.image.substr(dot), picture, bytes)) {
-        throw std::runtime_error("cannot encode a picture as '" + o.image + "' (give --image a .png or .jpg name)");
-      }
-      core::writeFileBytes(path, "picture", std::string(bytes.begin(), bytes.end()));
-    });
+    // Encoded by the output's own extension (its temporary file has none).
+    const std::size_t dot = o.image.find_last_of('.');
+    if (dot == std::string::npos) throw std::runtime_error("cannot encode a picture as '" + o.image + "' (give --image a .png or .jpg name)");
+    const std::string format = o.image.substr(dot);
+    files.write(o.image, [&](const std::string& path) { core::writeImageFile(path, "picture", picture, format); });
   }
   files.commit();
   std::printf("init_layout: layout of %zu markers written to %s\n", layout.markers.size(), o.out.c_str());

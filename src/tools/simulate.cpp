@@ -210,13 +210,6 @@ Args parse(int argc, char** argv) {
   return a;
 }
 
-// Encodes a frame as PNG and writes it (checked like every output).
-void writePng(const std::string& path, const cv::Mat& image) {
-  std::vector<unsigned char> bytes;
-  if (!cv::imencode(".png", image, bytes)) throw std::runtime_error("cannot encode PNG '" + path + "'");
-  core::writeFileBytes(path, "PNG", std::string(bytes.begin(), bytes.end()));
-}
-
 int simulate(const Args& args) {
   usePackageDataDirectory();
   core::RigConfig rig;
@@ -333,7 +326,9 @@ int simulate(const Args& args) {
     }
 
     const auto png = args.png_frames.find(static_cast<long>(f));
-    if (png != args.png_frames.end()) files.write(png->second, [&](const std::string& path) { writePng(path, image); });
+    if (png != args.png_frames.end()) {
+      files.write(png->second, [&](const std::string& path) { core::writeImageFile(path, "PNG", image, ".png"); });
+    }
   }
   bag.close();
   files.commit();

@@ -11,6 +11,8 @@
 
 #include <sys/types.h>
 
+#include <opencv2/core.hpp>
+
 #include <fstream>
 #include <functional>
 #include <stdexcept>
@@ -43,6 +45,10 @@ std::ofstream openForWriting(const std::string& path, const std::string& what, b
 void closeWritten(std::ofstream& out, const std::string& path, const std::string& what);
 // Writes `bytes` to `path` (open, write, close, each checked).
 void writeFileBytes(const std::string& path, const std::string& what, const std::string& bytes);
+// Encodes `image` in the format of the file extension `format` (".png", ".jpg", as cv::imencode
+// takes it) and writes it to `path` like writeFileBytes; std::runtime_error naming WHAT and PATH
+// when the image cannot be encoded so.
+void writeImageFile(const std::string& path, const std::string& what, const cv::Mat& image, const std::string& format);
 
 class OutputFiles {
  public:
