@@ -36,6 +36,18 @@ const char* headPoseStatusName(HeadPoseStatus s) {
   return "unknown";
 }
 
+const char* headFitRejectionName(HeadFitRejection r) {
+  switch (r) {
+    case HeadFitRejection::None: return "none";
+    case HeadFitRejection::TooFewMarkers: return "too few head markers";
+    case HeadFitRejection::NotSpread: return "head markers not spread";
+    case HeadFitRejection::HighResidual: return "high residual";
+    case HeadFitRejection::Gate: return "outside the prediction's gate";
+    case HeadFitRejection::NoFacialSupport: return "no facial support";
+  }
+  return "unknown";
+}
+
 std::array<ConstantVelocityKalmanParams, kNumHeadPoseAxes> defaultHeadPoseFilters() {
   const double T = kPaperFramePeriod;
   const std::array<double, kNumHeadPoseAxes> meas{0.684 * kDeg2, 0.858 * kDeg2, 0.985 * kDeg2, 1.00e-6, 1.00e-6, 1.56e-6};
@@ -68,6 +80,18 @@ HeadPoseEstimator::HeadPoseEstimator(const MarkerLayout& layout, const HeadPoseP
   requirePositive(params_.rigidity_tolerance, "rigidity_tolerance");
   requirePositive(params_.max_marker_residual, "max_marker_residual");
   requirePositive(params_.acquire_tolerance, "acquire_tolerance");
+  requirePositive(params_.search_sigma, "search_sigma");
+  requirePositive(params_.max_search_radius, "max_search_radius");
+  if (params_.max_search_radius < params_.search_radius)
+    throw std::invalid_argument("HeadPoseParams.max_search_radius must be >= search_radius");
+  requirePositive(params_.min_spread, "min_spread");
+  requirePositive(params_.max_fit_rms, "max_fit_rms");
+  requirePositive(params_.gate_sigma, "gate_sigma");
+  requirePositive(params_.support_radius, "support_radius");
+  if (!(params_.min_support >= 0.0 && params_.min_support <= 1.0))
+    throw std::invalid_argument("HeadPoseParams.min_support must be in 0..1, got " + std::to_string(params_.min_support));
+  if (params_.trusted_markers < 3) throw std::invalid_argument("HeadPoseParams.trusted_markers must be >= 3");
+  if (params_.max_unsupported_frames < 1) throw std::invalid_argument("HeadPoseParams.max_unsupported_frames must be >= 1");
   if (params_.min_markers < 3) throw std::invalid_argument("HeadPoseParams.min_markers must be >= 3");
   if (params_.min_markers_acquire < 3) throw std::invalid_argument("HeadPoseParams.min_markers_acquire must be >= 3");
   if (params_.max_frames_without_fit < 0) throw std::invalid_argument("HeadPoseParams.max_frames_without_fit must be >= 0");
@@ -84,7 +108,10 @@ HeadPoseEstimator::HeadPoseEstimator(const MarkerLayout& layout, const HeadPoseP
   for (int h : head_) {
     neutral_.push_back(layout_.markers[static_cast<std::size_t>(h)].neutral_position);
     colour_.push_back(layout_.markers[static_cast<std::size_t>(h)].colour_class);
+    max_lever_ = std::max(max_lever_, neutral_.back().norm());
   }
+  for (std::size_t i = 0; i < layout_.markers.size(); ++i)
+    if (!layout_.markers[i].head_marker) facial_.push_back(static_cast<int>(i));
   neutral_distance_.resize(n, n);
   for (int i = 0; i < n; ++i)
     for (int j = 0; j < n; ++j) neutral_distance_(i, j) = (neutral_[static_cast<std::size_t>(i)] - neutral_[static_cast<std::size_t>(j)]).norm();
@@ -98,7 +125,14 @@ HeadPoseEstimator::HeadPoseEstimator(const MarkerLayout& layout, const HeadPoseP
         const double area = 0.5 * (neutral_[static_cast<std::size_t>(b)] - pa).cross(neutral_[static_cast<std::size_t>(c)] - pa).norm();
         if (area > 1e-6) tri.push_back({area, {a, b, c}});
       }
-  if (tri.empty()) throw std::invalid_argument("marker layout: head markers are collinear, no pose can be fitted");
+  std::vector<int> all_head(static_cast<std::size_t>(n));
+  for (int h = 0; h < n; ++h) all_head[static_cast<std::size_t>(h)] = h;
+  if (tri.empty() || spread(all_head) < params_.min_spread) {
+    throw std::invalid_argument("marker layout: the " + std::to_string(n) +
+                                " head markers are (nearly) collinear: their widest triangle is " +
+                                std::to_string(spread(all_head) * 1e3) + " mm high, a head pose needs at least " +
+                                std::to_string(params_.min_spread * 1e3) + " mm (HeadPoseParams.min_spread)");
+  }
   std::sort(tri.begin(), tri.end(), [](const auto& x, const auto& y) { return x.first > y.first; });
   for (std::size_t i = 0; i < tri.size() && static_cast<int>(i) < params_.max_acquire_triples; ++i) triples_.push_back(tri[i].second);
   // The 3-view seeds try compact triangles first: central head markers (nasion, nose column,
@@ -123,6 +157,7 @@ void HeadPoseEstimator::reset() {
   tracking_ = false;
   has_stamp_ = false;
   frames_without_fit_ = 0;
+  unsupported_frames_ = 0;
 }
 
 int HeadPoseEstimator::nearestCandidate(const CandidateFrame& frame, int head, const Eigen::Vector3d& p, double radius,
@@ -149,7 +184,8 @@ int HeadPoseEstimator::nearestCandidate(const CandidateFrame& frame, int head, c
   return best;
 }
 
-void HeadPoseEstimator::consolidate(const CandidateFrame& frame, Match& m, const CandidateGrid* grid) const {
+void HeadPoseEstimator::consolidate(const CandidateFrame& frame, Match& m, const CandidateGrid* grid,
+                                    const Eigen::Isometry3d* predicted) const {
   const int n = static_cast<int>(head_.size());
   auto pos = [&](int h) -> const Eigen::Vector3d& {
     return frame.candidates[static_cast<std::size_t>(m.candidate[static_cast<std::size_t>(h)])].position;
@@ -159,8 +195,10 @@ void HeadPoseEstimator::consolidate(const CandidateFrame& frame, Match& m, const
     if (m.candidate[static_cast<std::size_t>(h)] >= 0) matched.push_back(h);
   m.matched = static_cast<int>(matched.size());
 
-  // Largest subset whose pairwise distances all match the neutral layout (ties: smallest total
-  // disagreement). Exhaustive up to 16 matched markers, greedy beyond.
+  // Largest subset whose pairwise distances all match the neutral layout. Ties: nearest to the
+  // prediction when there is one (decoys beside hidden head markers can agree with one another as
+  // well as the true ones do), else the smallest total disagreement. Exhaustive up to 16 matched
+  // markers, greedy beyond.
   const int k = static_cast<int>(matched.size());
   Eigen::MatrixXd err(k, k);
   for (int i = 0; i < k; ++i)
@@ -168,6 +206,13 @@ void HeadPoseEstimator::consolidate(const CandidateFrame& frame, Match& m, const
       err(i, j) = std::abs((pos(matched[static_cast<std::size_t>(i)]) - pos(matched[static_cast<std::size_t>(j)])).norm() -
                            neutral_distance_(matched[static_cast<std::size_t>(i)], matched[static_cast<std::size_t>(j)]));
   const double tol = params_.rigidity_tolerance;
+  std::vector<double> off_prediction(static_cast<std::size_t>(k), 0.0);
+  if (predicted) {
+    for (int i = 0; i < k; ++i) {
+      const int h = matched[static_cast<std::size_t>(i)];
+      off_prediction[static_cast<std::size_t>(i)] = (pos(h) - *predicted * neutral_[static_cast<std::size_t>(h)]).norm();
+    }
+  }
   std::vector<int> keep;
   if (k <= 16) {
     int best_size = 0;
@@ -180,13 +225,14 @@ void HeadPoseEstimator::consolidate(const CandidateFrame& frame, Match& m, const
       bool ok = true;
       for (int i = 0; i < k && ok; ++i) {
         if (!(mask & (1u << i))) continue;
+        if (predicted) total += off_prediction[static_cast<std::size_t>(i)];
         for (int j = i + 1; j < k; ++j) {
           if (!(mask & (1u << j))) continue;
           if (err(i, j) > tol) {
             ok = false;
             break;
           }
-          total += err(i, j);
+          if (!predicted) total += err(i, j);
         }
       }
       if (ok && (size > best_size || total < best_err)) {
@@ -227,29 +273,55 @@ void HeadPoseEstimator::consolidate(const CandidateFrame& frame, Match& m, const
     return fitRigidTransform(from, to);
   };
 
-  // Leave-one-out residual of each valid marker: its distance from the pose fitted to the others.
-  // Unlike the plain residual, the fit cannot bend towards the marker it is judging.
+  // Pruning by all-but-one subsets: fit every subset that leaves one head marker out; the subset
+  // that fits best is the one without the worst candidate (a wrong candidate spoils every subset
+  // it is in, and the pose fitted to a subset cannot bend towards the marker it leaves out).
+  // From 6 head markers on, subsets leave two out, so that two wrong candidates (a frame without
+  // a prediction has more ghosts) cannot shield each other. Returns the left-out marker furthest
+  // from that subset's pose when it lies further than max_marker_residual. With min_markers
+  // only, there is no redundancy: the marker furthest from the fit of all.
   auto worstMarker = [&](const std::vector<int>& hs, const RigidFit& all) {
-    int worst = -1;
-    double worst_r = params_.max_marker_residual;
-    for (std::size_t i = 0; i < hs.size(); ++i) {
-      const int h = hs[i];
-      double r;
-      if (static_cast<int>(hs.size()) > params_.min_markers) {
-        std::vector<int> others = hs;
-        others.erase(others.begin() + static_cast<std::ptrdiff_t>(i));
-        const RigidFit f = fit(others);
-        if (!f.ok) continue;
-        r = (f.isometry() * neutral_[static_cast<std::size_t>(h)] - pos(h)).norm();
-      } else {
-        r = (all.isometry() * neutral_[static_cast<std::size_t>(h)] - pos(h)).norm();
+    const int k = static_cast<int>(hs.size());
+    if (k <= params_.min_markers) {
+      int worst = -1;
+      double worst_r = params_.max_marker_residual;
+      for (int h : hs) {
+        const double r = (all.isometry() * neutral_[static_cast<std::size_t>(h)] - pos(h)).norm();
+        if (r > worst_r) {
+          worst_r = r;
+          worst = h;
+        }
       }
-      if (r > worst_r) {
-        worst_r = r;
-        worst = h;
+      return worst;
+    }
+    const int leave = k >= 6 ? 2 : 1;
+    int left_out = -1;
+    double best_rms = INFINITY, left_out_r = 0.0;
+    std::vector<int> others;
+    for (int i = 0; i < k; ++i) {
+      // Leaving one out: j == i only (a subset of k - 1); two: every j after i (subsets of k - 2).
+      // Subsets of different sizes must not compete: a smaller one fits its few markers closer.
+      const int j_end = leave == 2 ? k : i + 1;
+      for (int j = leave == 2 ? i + 1 : i; j < j_end; ++j) {
+        others.clear();
+        for (int q = 0; q < k; ++q)
+          if (q != i && q != j) others.push_back(hs[static_cast<std::size_t>(q)]);
+        const RigidFit f = fit(others);
+        if (!f.ok || !(f.rms < best_rms)) continue;
+        best_rms = f.rms;
+        left_out = -1;
+        left_out_r = 0.0;
+        for (int q : {i, j}) {
+          const int h = hs[static_cast<std::size_t>(q)];
+          const double r = (f.isometry() * neutral_[static_cast<std::size_t>(h)] - pos(h)).norm();
+          if (r > left_out_r) {
+            left_out_r = r;
+            left_out = h;
+          }
+        }
       }
     }
-    return worst;
+    return left_out_r > params_.max_marker_residual ? left_out : -1;
   };
 
   m.fit = RigidFit();
@@ -284,20 +356,153 @@ void HeadPoseEstimator::consolidate(const CandidateFrame& frame, Match& m, const
     if (!added) break;
   }
   if (m.fit.ok && static_cast<int>(valid.size()) < params_.min_markers) m.fit.ok = false;
+  if (!m.fit.ok) {
+    m.why = HeadFitRejection::TooFewMarkers;
+  } else if (spread(valid) < params_.min_spread) {  // a thin triangle leaves a rotation free
+    m.fit.ok = false;
+    m.why = HeadFitRejection::NotSpread;
+  }
   m.valid = m.fit.ok ? static_cast<int>(valid.size()) : 0;
   if (!m.fit.ok) std::fill(m.candidate.begin(), m.candidate.end(), -1);
 }
 
-HeadPoseEstimator::Match HeadPoseEstimator::localSearch(const CandidateFrame& frame, const Eigen::Isometry3d& predicted) const {
+double HeadPoseEstimator::searchRadius(int h) const {
+  // Position variance of the predicted head marker: each angle's variance times the marker's
+  // lever arm about the head origin squared (a bound), plus the translation variances.
+  const double lever2 = neutral_[static_cast<std::size_t>(h)].squaredNorm();
+  double var = 0.0;
+  for (int i = 0; i < kNumHeadPoseAxes; ++i)
+    var += filters_[static_cast<std::size_t>(i)].positionVariance() * (i < 3 ? lever2 : 1.0);
+  return std::clamp(params_.search_sigma * std::sqrt(var), params_.search_radius, params_.max_search_radius);
+}
+
+double HeadPoseEstimator::mahalanobis(const Eigen::Vector3d& angles, const Eigen::Vector3d& t) const {
+  // S = P^- + R per axis, with R at least Table 2's: the filters adapt R to the fits of all head
+  // markers, and a fit from three or four of them is noisier than those.
+  double d2 = 0.0;
+  for (int i = 0; i < kNumHeadPoseAxes; ++i) {
+    const ConstantVelocityKalman& f = filters_[static_cast<std::size_t>(i)];
+    const double z = i < 3 ? angles(i) : t(i - 3);
+    const double nu = i < 3 ? wrapAngle(z - f.position()) : z - f.position();
+    const double R = std::max(f.measurementVariance(), params_.filters[static_cast<std::size_t>(i)].measurement_variance);
+    d2 += nu * nu / (f.positionVariance() + R);
+  }
+  return std::sqrt(d2);
+}
+
+double HeadPoseEstimator::spread(const std::vector<int>& hs) const {
+  double best = 0.0;
+  for (std::size_t a = 0; a < hs.size(); ++a)
+    for (std::size_t b = a + 1; b < hs.size(); ++b)
+      for (std::size_t c = b + 1; c < hs.size(); ++c) {
+        const Eigen::Vector3d& pa = neutral_[static_cast<std::size_t>(hs[a])];
+        const Eigen::Vector3d ab = neutral_[static_cast<std::size_t>(hs[b])] - pa;
+        const Eigen::Vector3d ac = neutral_[static_cast<std::size_t>(hs[c])] - pa;
+        const double longest = std::max({ab.norm(), ac.norm(), (ac - ab).norm()});
+        if (longest > 0.0) best = std::max(best, ab.cross(ac).norm() / longest);  // 2 area / base
+      }
+  return best;
+}
+
+double HeadPoseEstimator::facialSupport(const CandidateFrame& frame, const Eigen::Isometry3d& pose) const {
+  if (facial_.empty()) return kNaN;
+  const double r = params_.support_radius;
+  support_grid_.build(frame, 2.0 * r);
+  int supported = 0;
+  for (int i : facial_) {
+    const MarkerSpec& spec = layout_.markers[static_cast<std::size_t>(i)];
+    const Eigen::Vector3d p = pose * spec.neutral_position;
+    bool found = false;
+    support_grid_.forEachNear(p, r, spec.colour_class, [&](std::uint32_t c) {
+      if (!found && (frame.candidates[c].position - p).squaredNorm() <= r * r) found = true;
+    });
+    supported += found;
+  }
+  return static_cast<double>(supported) / static_cast<double>(facial_.size());
+}
+
+void HeadPoseEstimator::ransac(const CandidateFrame& frame, const Eigen::Isometry3d& predicted, Match& m) const {
+  std::vector<int> matched;
+  for (std::size_t h = 0; h < head_.size(); ++h)
+    if (m.candidate[h] >= 0) matched.push_back(static_cast<int>(h));
+  const int k = static_cast<int>(matched.size());
+  if (k <= 3) return;
+  auto pos = [&](int h) -> const Eigen::Vector3d& {
+    return frame.candidates[static_cast<std::size_t>(m.candidate[static_cast<std::size_t>(h)])].position;
+  };
+  const double tol = params_.max_marker_residual;
+  struct Hypothesis {
+    std::vector<int> inliers;
+    double residual_sum = 0.0;
+    double off_prediction = 0.0;  // mean distance of the inliers' candidates from the prediction
+  };
+  std::vector<Hypothesis> hyps;
+  int best_count = 0;
+  for (int a = 0; a < k; ++a)
+    for (int b = a + 1; b < k; ++b)
+      for (int c = b + 1; c < k; ++c) {
+        const std::vector<int> tri{matched[static_cast<std::size_t>(a)], matched[static_cast<std::size_t>(b)],
+                                   matched[static_cast<std::size_t>(c)]};
+        if (spread(tri) < params_.min_spread) continue;
+        Eigen::Matrix3d from, to;
+        for (int q = 0; q < 3; ++q) {
+          from.col(q) = neutral_[static_cast<std::size_t>(tri[static_cast<std::size_t>(q)])];
+          to.col(q) = pos(tri[static_cast<std::size_t>(q)]);
+        }
+        const RigidFit hyp = fitRigidTransform(Eigen::Matrix3Xd(from), Eigen::Matrix3Xd(to));
+        if (!hyp.ok) continue;
+        const Eigen::Isometry3d T = hyp.isometry();
+        Hypothesis hyp_out;
+        for (int h : matched) {
+          const double r = (T * neutral_[static_cast<std::size_t>(h)] - pos(h)).norm();
+          if (r > tol) continue;
+          hyp_out.inliers.push_back(h);
+          hyp_out.residual_sum += r;
+          hyp_out.off_prediction += (pos(h) - predicted * neutral_[static_cast<std::size_t>(h)]).norm();
+        }
+        hyp_out.off_prediction /= static_cast<double>(hyp_out.inliers.size());
+        best_count = std::max(best_count, static_cast<int>(hyp_out.inliers.size()));
+        hyps.push_back(std::move(hyp_out));
+      }
+  if (best_count < 3) return;  // no hypothesis: leave it to the consensus
+  // The hypothesis explaining the most (then nearest to the prediction); but when its candidates
+  // lie further than max_marker_residual from the prediction on average, one explaining one head
+  // marker fewer and nearer to the prediction: a set of decoys can explain one head marker more
+  // than the head does, never while also sitting where the head is predicted. A true marker left
+  // out comes back in the search near the fit.
+  const Hypothesis* best = nullptr;
+  for (const Hypothesis& h : hyps) {
+    if (static_cast<int>(h.inliers.size()) < best_count) continue;
+    if (!best || h.off_prediction < best->off_prediction ||
+        (h.off_prediction == best->off_prediction && h.residual_sum < best->residual_sum))
+      best = &h;
+  }
+  if (best->off_prediction > tol) {
+    for (const Hypothesis& h : hyps) {
+      if (static_cast<int>(h.inliers.size()) < std::max(3, best_count - 1)) continue;
+      if (h.off_prediction < best->off_prediction) best = &h;
+    }
+  }
+  for (int h : matched)
+    if (std::find(best->inliers.begin(), best->inliers.end(), h) == best->inliers.end())
+      m.candidate[static_cast<std::size_t>(h)] = -1;
+}
+
+HeadPoseEstimator::Match HeadPoseEstimator::localSearch(const CandidateFrame& frame, const Eigen::Isometry3d& predicted,
+                                                        double* widest_radius) const {
   Match m;
   m.candidate.assign(head_.size(), -1);
   std::vector<int> taken;
+  *widest_radius = 0.0;
   for (std::size_t h = 0; h < head_.size(); ++h) {
-    const int c = nearestCandidate(frame, static_cast<int>(h), predicted * neutral_[h], params_.search_radius, taken);
+    const double radius = searchRadius(static_cast<int>(h));
+    *widest_radius = std::max(*widest_radius, radius);
+    const int c = nearestCandidate(frame, static_cast<int>(h), predicted * neutral_[h], radius, taken);
     m.candidate[h] = c;
     if (c >= 0) taken.push_back(c);
   }
-  consolidate(frame, m);
+  ransac(frame, predicted, m);
+  consolidate(frame, m, nullptr, &predicted);
   return m;
 }
 
@@ -426,6 +631,21 @@ void HeadPoseEstimator::fillFilterOutputs(HeadPoseEstimate& out) const {
   out.pose = poseFromEulerZYX(out.angles, t);
 }
 
+HeadFitRejection HeadPoseEstimator::review(const CandidateFrame& frame, const Match& m, const Eigen::Vector3d& angles,
+                                           HeadPoseEstimate& out) const {
+  if (m.fit.rms > params_.max_fit_rms) return HeadFitRejection::HighResidual;
+  // So many head markers agreeing are the head, however far it moved from the prediction.
+  if (m.valid >= std::min(params_.trusted_markers, static_cast<int>(head_.size()))) return HeadFitRejection::None;
+  if (tracking_) {
+    out.mahalanobis = mahalanobis(angles, m.fit.translation);
+    if (out.mahalanobis > params_.gate_sigma) return HeadFitRejection::Gate;
+  }
+  // Few head markers: a wrong candidate among them may still fit; the face must agree as well.
+  out.facial_support = facialSupport(frame, m.fit.isometry());
+  if (out.facial_support < params_.min_support) return HeadFitRejection::NoFacialSupport;
+  return HeadFitRejection::None;
+}
+
 HeadPoseEstimate HeadPoseEstimator::process(const CandidateFrame& frame) {
   HeadPoseEstimate out;
   out.stamp = frame.stamp;
@@ -434,6 +654,8 @@ HeadPoseEstimate HeadPoseEstimator::process(const CandidateFrame& frame) {
   out.measured_pose = nanPose();
   out.angles = out.angular_rates = out.linear_velocity = Eigen::Vector3d::Constant(kNaN);
   out.fit_rms = kNaN;
+  out.mahalanobis = kNaN;
+  out.facial_support = kNaN;
   out.num_head_markers = static_cast<int>(head_.size());
   out.marker_candidate.assign(head_.size(), -1);
 
@@ -450,31 +672,57 @@ HeadPoseEstimate HeadPoseEstimator::process(const CandidateFrame& frame) {
 
   Match m;
   Eigen::Vector3d hint = Eigen::Vector3d::Constant(kNaN);
+  Eigen::Vector3d angles = hint;
+  // A fit found but rejected: the first reason is reported (a full search may still find the head).
+  auto reject = [&](HeadFitRejection why) {
+    if (out.rejection == HeadFitRejection::None) out.rejection = why;
+    out.fit_rejected = out.fit_rejected || (why != HeadFitRejection::TooFewMarkers && why != HeadFitRejection::NotSpread);
+  };
   if (tracking_) {
     for (auto& f : filters_) f.predict(dt);
     hint = Eigen::Vector3d(filters_[0].position(), filters_[1].position(), filters_[2].position());
     const Eigen::Isometry3d predicted =
         poseFromEulerZYX(hint, Eigen::Vector3d(filters_[3].position(), filters_[4].position(), filters_[5].position()));
-    m = localSearch(frame, predicted);
+    m = localSearch(frame, predicted, &out.search_radius_used);
     out.num_matched = m.matched;
+    if (m.fit.ok) {
+      angles = eulerZYXFromRotation(m.fit.rotation, hint);
+      const HeadFitRejection why = review(frame, m, angles, out);
+      if (why != HeadFitRejection::None) {
+        m.fit.ok = false;
+        reject(why);
+      }
+    } else {
+      reject(m.why);
+    }
   }
   if (!m.fit.ok && (!tracking_ || frames_without_fit_ + 1 >= params_.acquire_after_misses)) {
-    const Match acquired = acquire(frame);
+    Match acquired = acquire(frame);
     out.acquire_tests = acquired.tests;
     if (acquired.fit.ok) {
-      m = acquired;
-      out.acquired = true;
-      out.num_matched = std::max(out.num_matched, m.matched);
+      const Eigen::Vector3d acquired_angles = eulerZYXFromRotation(acquired.fit.rotation, hint);
+      const HeadFitRejection why = review(frame, acquired, acquired_angles, out);
+      if (why == HeadFitRejection::None) {
+        m = acquired;
+        angles = acquired_angles;
+        out.acquired = true;
+        out.num_matched = std::max(out.num_matched, m.matched);
+      } else {
+        reject(why);
+      }
     }
   }
 
   if (m.fit.ok) {
-    const Eigen::Vector3d angles = eulerZYXFromRotation(m.fit.rotation, hint);
     out.has_fit = true;
+    out.fit_rejected = false;
+    out.rejection = HeadFitRejection::None;
     out.measured_pose = m.fit.isometry();
     out.fit_rms = m.fit.rms;
     out.num_valid = m.valid;
     out.marker_candidate = m.candidate;
+    for (std::size_t h = 0; h < head_.size(); ++h)
+      if (m.candidate[h] >= 0) out.used_marker_ids.push_back(layout_.markers[static_cast<std::size_t>(head_[h])].id);
     if (!tracking_ || out.acquired) {
       restartFilters(angles, m.fit.translation);
     } else {
@@ -488,12 +736,19 @@ HeadPoseEstimate HeadPoseEstimator::process(const CandidateFrame& frame) {
     }
     tracking_ = true;
     frames_without_fit_ = 0;
+    unsupported_frames_ = 0;
     out.status = HeadPoseStatus::Measured;
   } else if (tracking_) {
     ++frames_without_fit_;
-    if (frames_without_fit_ > params_.max_frames_without_fit) {
+    // The prediction must still explain the frame: the facial candidates must agree with it.
+    const Eigen::Isometry3d predicted =
+        poseFromEulerZYX(hint, Eigen::Vector3d(filters_[3].position(), filters_[4].position(), filters_[5].position()));
+    out.facial_support = facialSupport(frame, predicted);
+    unsupported_frames_ = out.facial_support < params_.min_support ? unsupported_frames_ + 1 : 0;
+    if (frames_without_fit_ > params_.max_frames_without_fit || unsupported_frames_ >= params_.max_unsupported_frames) {
       for (auto& f : filters_) f.clear();
       tracking_ = false;
+      unsupported_frames_ = 0;
       out.status = HeadPoseStatus::Lost;
     } else {
       out.status = HeadPoseStatus::Predicted;
@@ -502,6 +757,9 @@ HeadPoseEstimate HeadPoseEstimator::process(const CandidateFrame& frame) {
     ++frames_without_fit_;
     out.status = HeadPoseStatus::Lost;
   }
+  // No fit and no rejected one: no consistent set of head markers was found at all.
+  if (out.status != HeadPoseStatus::Measured && out.rejection == HeadFitRejection::None)
+    out.rejection = HeadFitRejection::TooFewMarkers;
   out.frames_without_fit = frames_without_fit_;
   fillFilterOutputs(out);
   return out;

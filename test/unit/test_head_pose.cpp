@@ -347,3 +347,173 @@ TEST(HeadPose, EmptyFramesAndNoHeadMarkersAreLostNotCrashes) {
   bad.stamp = NAN;
   EXPECT_THROW(est.process(bad), std::invalid_argument);
 }
+
+namespace {
+// A same-colour candidate `offset` from where head marker `h` truly is (its own candidate gone):
+// the decoy a facial marker or a wrong mirror match makes next to a head marker seen in one view.
+void addDecoy(SceneFrame& s, const MarkerLayout& layout, int h, double offset, std::mt19937& rng) {
+  std::uniform_real_distribution<double> u(-1.0, 1.0);
+  Candidate c;
+  c.colour_class = layout.markers[static_cast<std::size_t>(h)].colour_class;
+  c.frontal_blob = -3;
+  c.position = s.truth * layout.markers[static_cast<std::size_t>(h)].neutral_position +
+               offset * Eigen::Vector3d(u(rng), u(rng), u(rng)).normalized();
+  s.candidates.candidates.push_back(c);
+}
+}  // namespace
+
+// The decoy next to a missing head marker is within the search radius of its prediction; with
+// seven head markers and with only four (three real ones and the decoy), the fitted head is the
+// one fitted without the decoy.
+TEST(HeadPose, DecoyNextToAMissingHeadMarkerDoesNotMoveTheHead) {
+  const MarkerLayout layout = makeLayout();
+  for (const std::vector<int>& hidden : {std::vector<int>{1}, std::vector<int>{1, 2, 3}}) {
+    HeadPoseEstimator with_decoy(layout), without_decoy(layout);
+    std::mt19937 rng(21), decoy_rng(22);
+    double max_moved = 0.0, max_err = 0.0;
+    for (std::uint32_t f = 0; f < 150; ++f) {
+      SceneOptions opt;
+      const bool in_window = f >= 40 && f < 110;
+      if (in_window) opt.hidden = hidden;
+      const SceneFrame plain = makeFrame(layout, f, f / kFps, opt, rng);
+      SceneFrame decoyed = plain;
+      // 2..6 mm off: beyond max_marker_residual, inside the search radius.
+      if (in_window) addDecoy(decoyed, layout, hidden.front(), 0.002 + 0.004 * (f % 7) / 6.0, decoy_rng);
+      const HeadPoseEstimate a = with_decoy.process(decoyed.candidates);
+      const HeadPoseEstimate b = without_decoy.process(plain.candidates);
+      ASSERT_EQ(a.status, HeadPoseStatus::Measured) << "frame " << f;
+      ASSERT_EQ(b.status, HeadPoseStatus::Measured) << "frame " << f;
+      if (!in_window) continue;
+      EXPECT_EQ(a.marker_candidate[static_cast<std::size_t>(hidden.front())], -1) << "frame " << f;
+      EXPECT_EQ(a.num_valid, 7 - static_cast<int>(hidden.size())) << "frame " << f;
+      max_moved = std::max(max_moved, rotErrDeg(a.pose, b.pose));
+      max_err = std::max(max_err, rotErrDeg(a.pose, plain.truth));
+    }
+    std::printf("[head pose] decoy beside a missing head marker, %zu of 7 hidden: the head moved by up to %.4f deg "
+                "(error up to %.3f deg)\n",
+                hidden.size(), max_moved, max_err);
+    EXPECT_LT(max_moved, 1e-6);
+    EXPECT_LT(max_err, 0.6);
+  }
+}
+
+// Three head markers left, all three consistent with one another but off by a 4 degree turn (a
+// wrong match of the whole set): the wrong fit is never used. Where it is found, it is rejected
+// (by the Mahalanobis gate, or else by the facial candidates, which stay where the head is) and
+// the filter predicts, saying so: the pose is exactly that of an estimator that saw no head
+// marker in those frames (a constant-velocity prediction of a fast turn drifts by itself, so the
+// predicted frames are compared with that prediction, not with the truth). When the head
+// markers come back it re-locks without a jump.
+TEST(HeadPose, WrongFitIsRejectedAndTheFilterPredicts) {
+  const MarkerLayout layout = makeLayout();
+  HeadPoseEstimator est(layout), predicting(layout);
+  std::mt19937 rng(23);
+  const Eigen::Isometry3d turn = poseFromEulerZYX(Eigen::Vector3d(0.0, 4.0 * kDeg, 0.0), Eigen::Vector3d::Zero());
+  double max_moved = 0.0, max_relock_err = 0.0;
+  int gated = 0, rejected = 0;
+  for (std::uint32_t f = 0; f < 100; ++f) {
+    SceneOptions opt;
+    const bool wrong = f >= 50 && f < 56;
+    if (wrong) opt.hidden = {0, 1, 2, 3};
+    SceneFrame s = makeFrame(layout, f, f / kFps, opt, rng);
+    CandidateFrame no_head = s.candidates;
+    if (wrong) {
+      std::vector<Candidate> kept;
+      for (Candidate& c : s.candidates.candidates) {
+        if (c.frontal_blob < 4 || c.frontal_blob > 6) {  // head markers 4, 5, 6
+          kept.push_back(c);
+          continue;
+        }
+        c.position = s.truth * turn * s.truth.inverse() * c.position;
+      }
+      no_head.candidates = kept;
+    }
+    const HeadPoseEstimate e = est.process(s.candidates);
+    const HeadPoseEstimate p = predicting.process(no_head);
+    if (wrong) {
+      ASSERT_EQ(e.status, HeadPoseStatus::Predicted) << "frame " << f;
+      ASSERT_EQ(p.status, HeadPoseStatus::Predicted) << "frame " << f;
+      // Rejected, or (once the prediction has drifted) no consistent head markers found at all.
+      EXPECT_TRUE(e.rejection == HeadFitRejection::Gate || e.rejection == HeadFitRejection::NoFacialSupport ||
+                  e.rejection == HeadFitRejection::TooFewMarkers)
+          << "frame " << f << ": " << headFitRejectionName(e.rejection);
+      EXPECT_EQ(e.fit_rejected, e.rejection != HeadFitRejection::TooFewMarkers) << "frame " << f;
+      if (f == 50) EXPECT_TRUE(e.fit_rejected);  // the first wrong fit is found, and rejected
+      gated += e.rejection == HeadFitRejection::Gate;
+      rejected += e.fit_rejected;
+      EXPECT_FALSE(e.has_fit);
+      EXPECT_TRUE(e.used_marker_ids.empty());
+      max_moved = std::max(max_moved, rotErrDeg(e.pose, p.pose));
+    } else {
+      ASSERT_EQ(e.status, HeadPoseStatus::Measured) << "frame " << f;
+      EXPECT_FALSE(e.fit_rejected);
+      EXPECT_EQ(e.used_marker_ids.size(), 7u);
+      if (f >= 56 && f < 70) max_relock_err = std::max(max_relock_err, rotErrDeg(e.pose, s.truth));
+    }
+  }
+  std::printf("[head pose] a wrong three-marker fit in 6 frames: %d rejected (%d by the gate), the prediction moved by "
+              "up to %.4f deg; error up to %.3f deg after re-locking\n",
+              rejected, gated, max_moved, max_relock_err);
+  EXPECT_LT(max_moved, 1e-6);
+  EXPECT_LT(max_relock_err, 0.6);
+}
+
+// The head turns away by 30 degrees between two frames while only two head markers are seen: the
+// prediction explains nothing (its facial markers have no candidates), so the head is lost within
+// max_unsupported_frames, not after max_frames_without_fit, and found again by the full search.
+TEST(HeadPose, LossIsFlaggedWhenThePredictionNoLongerExplainsTheFrame) {
+  const MarkerLayout layout = makeLayout();
+  HeadPoseParams params;
+  HeadPoseEstimator est(layout, params);
+  std::mt19937 rng(24);
+  const Eigen::Isometry3d away = poseFromEulerZYX(Eigen::Vector3d(0.0, 30.0 * kDeg, 0.0), Eigen::Vector3d::Zero());
+  int lost_at = -1, found_at = -1;
+  for (std::uint32_t f = 0; f < 60; ++f) {
+    SceneOptions opt;
+    const bool turned = f >= 30;
+    if (turned && f < 45) opt.hidden = {0, 1, 2, 3, 4};
+    SceneFrame s = makeFrame(layout, f, f / kFps, opt, rng);
+    Eigen::Isometry3d truth = s.truth;
+    if (turned) {
+      truth = s.truth * away;
+      for (Candidate& c : s.candidates.candidates) c.position = truth * s.truth.inverse() * c.position;
+    }
+    const HeadPoseEstimate e = est.process(s.candidates);
+    if (!turned) {
+      ASSERT_EQ(e.status, HeadPoseStatus::Measured) << "frame " << f;
+      continue;
+    }
+    if (e.status == HeadPoseStatus::Lost && lost_at < 0) lost_at = static_cast<int>(f);
+    if (e.status == HeadPoseStatus::Lost) EXPECT_TRUE(e.pose.matrix().array().isNaN().all());
+    if (e.status == HeadPoseStatus::Predicted) EXPECT_LT(e.facial_support, params.min_support) << "frame " << f;
+    if (f >= 45 && e.status == HeadPoseStatus::Measured && found_at < 0) {
+      found_at = static_cast<int>(f);
+      EXPECT_TRUE(e.acquired);
+    }
+    if (found_at >= 0) EXPECT_LT(rotErrDeg(e.pose, truth), 0.6) << "frame " << f;
+  }
+  std::printf("[head pose] a 30 degree jump with two head markers seen: lost after %d frame(s), found again %d "
+              "frame(s) after the head markers returned\n",
+              lost_at - 29, found_at - 44);
+  ASSERT_GE(lost_at, 30);
+  EXPECT_LT(lost_at, 30 + params.max_unsupported_frames);
+  EXPECT_EQ(found_at, 45);
+}
+
+TEST(HeadPose, CollinearHeadMarkersAreAClearError) {
+  MarkerLayout layout = makeLayout(20);
+  int k = 0;
+  for (auto& m : layout.markers) {
+    if (!m.head_marker) continue;
+    m.neutral_position = Eigen::Vector3d(-0.06 + 0.02 * k++, 0.01, 0.0);  // a row along x
+  }
+  try {
+    HeadPoseEstimator est(layout);
+    FAIL() << "no exception";
+  } catch (const std::invalid_argument& e) {
+    EXPECT_NE(std::string(e.what()).find("collinear"), std::string::npos) << e.what();
+  }
+  // Nearly collinear (2 mm off the row): no better.
+  layout.markers[0].neutral_position.y() += 0.002;
+  EXPECT_THROW(HeadPoseEstimator est(layout), std::invalid_argument);
+}

@@ -1,21 +1,40 @@
-// Head pose from the rigid head markers (Lin & Ouhyoung 2005, Sect. 5.1, steps 3-7).
+// Head pose from the rigid head markers (Lin & Ouhyoung 2005, Sect. 5.1, steps 3-7), made robust so
+// that no single wrong candidate moves the head.
 //
 // Per frame:
 //   1. predict (rx, ry, rz, tx, ty, tz) with six adaptive position-velocity Kalman filters
 //      (core/kalman.h) and build the predicted pose T^- = [Rz Ry Rx | t] (camera <- head);
 //   2. predict each head marker ms_i^- = T^- ms_i(neutral) and take the nearest same-colour
-//      candidate within search_radius (d_srch);
-//   3. keep the largest subset of matched head markers whose pairwise distances all agree with the
-//      neutral layout within rigidity_tolerance (a majority consensus: a false candidate disagrees
-//      with the others);
-//   4. fit R, t on the valid ones (Kabsch/Arun, >= min_markers); drop the marker whose
-//      leave-one-out residual (distance from the pose fitted to the others) exceeds
-//      max_marker_residual, refit, repeat; look again for missing head markers near the
-//      fitted pose (a ghost nearer to the prediction may have hidden the true candidate);
-//   5. extract the angles (continuous with the prediction) and update the filters.
-// Status: Measured (a fit this frame); Predicted (no fit: the pose is the filter's prediction, for
-// at most max_frames_without_fit frames); Lost (after that, or before the first fit: pose NaN, the
-// filters are cleared, nothing stale is reported).
+//      candidate within its search radius: search_radius (d_srch), widened to search_sigma times
+//      the predicted marker's standard deviation (from the filters' covariance) up to
+//      max_search_radius, so that the search follows the prediction's uncertainty;
+//   3. RANSAC over the matched head markers: fit every well-spread triple of them and keep the
+//      inliers (within max_marker_residual) of the triple nearest to the prediction among those
+//      explaining all but one of the most, so that wrong candidates that agree with one another
+//      cannot outvote the head; then score them against the layout's rigid geometry: keep the largest subset
+//      whose pairwise distances all agree with the neutral layout within rigidity_tolerance (a
+//      false candidate disagrees with the others; of equally large subsets, the one nearest to
+//      the prediction);
+//   4. fit R, t on them (Kabsch/Arun) and prune by all-but-one subsets: fit every subset that
+//      leaves one head marker out (two from 6 head markers on, so that two wrong candidates cannot
+//      shield each other), take the subset that fits best (lowest RMS), and drop the left-out
+//      marker furthest from that subset's pose when it lies further than max_marker_residual;
+//      repeat; look again for missing head markers near the fitted pose (a ghost nearer to the
+//      prediction may have hidden the true candidate). A head marker with no good candidate is
+//      missing; the fit needs min_markers of them spanning a triangle at least min_spread high;
+//   5. check the fit: its RMS (max_fit_rms), its Mahalanobis distance from the prediction with the
+//      innovation covariance S = P^- + R of each axis, R at least Table 2's (gate_sigma; a fit from trusted_markers or
+//      more passes whatever the prediction: so many agreeing head markers are the head, however
+//      fast it moved), and, for a fit from fewer than trusted_markers, the support of the facial
+//      candidates: the share of the layout's facial markers with a same-colour candidate within
+//      support_radius of where the pose puts them (min_support). A rejected fit is not given to
+//      the filters: the pose is the prediction (Predicted, fit_rejected says why);
+//   6. extract the angles (continuous with the prediction) and update the filters.
+// Status: Measured (an accepted fit this frame); Predicted (no accepted fit: the pose is the
+// filter's prediction, for at most max_frames_without_fit frames); Lost (after that, when the
+// predicted pose has too little facial support for max_unsupported_frames frames, or before the
+// first fit: pose NaN, the filters are cleared, nothing stale is reported; the next frame runs the
+// full search).
 // Acquisition ("full search", no prediction): on the first frame, when lost, and when the local
 // search has failed acquire_after_misses frames in a row. Hypotheses come from triples of head
 // markers and triples of same-colour candidates whose pairwise distances match the layout; the
@@ -34,6 +53,7 @@
 #include <cstdint>
 #include <vector>
 
+#include "mirror_mocap/core/candidate_grid.h"
 #include "mirror_mocap/core/kalman.h"
 #include "mirror_mocap/core/marker_layout.h"
 #include "mirror_mocap/core/rigid_transform.h"
@@ -45,15 +65,37 @@ namespace core {
 enum class HeadPoseStatus : std::uint8_t { Measured = 0, Predicted = 1, Lost = 2 };
 const char* headPoseStatusName(HeadPoseStatus s);
 
+// Why a frame has no accepted fit (None: it has one, or no fit was attempted).
+enum class HeadFitRejection : std::uint8_t {
+  None = 0,
+  TooFewMarkers = 1,   // fewer than min_markers consistent head markers near the prediction
+  NotSpread = 2,       // the head markers left span too thin a triangle (min_spread)
+  HighResidual = 3,    // fit RMS above max_fit_rms
+  Gate = 4,            // too far from the prediction for its innovation covariance (gate_sigma)
+  NoFacialSupport = 5, // the facial candidates do not agree with the pose (min_support)
+};
+const char* headFitRejectionName(HeadFitRejection r);
+
 // Order of the six filtered parameters.
 enum HeadPoseAxis : int { kRx = 0, kRy = 1, kRz = 2, kTx = 3, kTy = 4, kTz = 5 };
 constexpr int kNumHeadPoseAxes = 6;
 
 struct HeadPoseParams {
-  double search_radius = 0.010;        // d_srch, m: head marker to its predicted position
+  double search_radius = 0.010;        // d_srch, m: head marker to its predicted position (at least)
+  double search_sigma = 4.0;           // the radius widens to this many predicted standard deviations
+  double max_search_radius = 0.030;    // m: ... but no further
   double rigidity_tolerance = 0.002;   // m: |d_ij - d_ij(neutral)| allowed between valid head markers
   double max_marker_residual = 0.0015;  // m: a head marker further from the fitted pose is dropped
   int min_markers = 3;                 // valid head markers needed for a fit
+  double min_spread = 0.01;            // m: the valid head markers must span a triangle this high
+  double max_fit_rms = 0.001;          // m: a fit with a higher residual RMS is rejected
+  double gate_sigma = 5.0;             // Mahalanobis gate of a fit against the prediction (6 dof)
+  int trusted_markers = 5;             // a fit from this many head markers passes the gate and
+                                       // needs no facial support
+  double support_radius = 0.004;       // m: a facial marker supports a pose with a same-colour
+                                       // candidate this close to where the pose puts it
+  double min_support = 0.3;            // share of the facial markers that must support a pose
+  int max_unsupported_frames = 3;      // predicted frames in a row without support before Lost
   int min_markers_acquire = 5;         // head markers a full-search hypothesis must explain (capped at
                                        // the number of head markers): with no prediction to go by,
                                        // fewer would let chance patterns of facial markers and
@@ -91,21 +133,27 @@ struct HeadPoseEstimate {
   Eigen::Isometry3d measured_pose;
   double fit_rms = 0.0;  // m; NaN without a fit
   bool acquired = false;      // the fit came from a full search (the filters restarted)
+  // A fit was found but not accepted (the filters predicted instead), and why.
+  bool fit_rejected = false;
+  HeadFitRejection rejection = HeadFitRejection::None;
+  double mahalanobis = 0.0;   // sqrt(d^2) of the fit against the prediction; NaN without both
+  double facial_support = 0.0;  // share of facial markers supporting the reported pose; NaN if not checked
+  double search_radius_used = 0.0;  // m: the widest search radius of this frame's local search (0: none)
   long acquire_tests = 0;     // candidate distance tests of this frame's full search (0: none ran)
   bool was_reset = false;     // the stamp did not increase: everything restarted
   int num_head_markers = 0;
   int num_matched = 0;        // head markers with a candidate near the prediction
-  int num_valid = 0;          // head markers used in the fit
+  int num_valid = 0;          // head markers used in the (accepted) fit
   int frames_without_fit = 0;
   // Per head marker (in MarkerLayout::headMarkerIndices() order): the candidate index used in the
-  // fit, or -1.
+  // accepted fit, or -1.
   std::vector<int> marker_candidate;
+  // Layout ids of the head markers used in the accepted fit (empty without one).
+  std::vector<std::uint32_t> used_marker_ids;
   // The filters' current (adapted) noise, per axis.
   std::array<double, kNumHeadPoseAxes> measurement_variance{};
   std::array<double, kNumHeadPoseAxes> process_noise_density{};
 };
-
-class CandidateGrid;
 
 class HeadPoseEstimator {
  public:
@@ -129,9 +177,19 @@ class HeadPoseEstimator {
     int valid = 0;
     int matched = 0;
     long tests = 0;  // distance tests a full search spent
+    HeadFitRejection why = HeadFitRejection::None;  // why there is no fit
   };
 
-  Match localSearch(const CandidateFrame& frame, const Eigen::Isometry3d& predicted) const;
+  Match localSearch(const CandidateFrame& frame, const Eigen::Isometry3d& predicted, double* widest_radius) const;
+  // The search radius of head marker h around the current (predicted) filter state.
+  double searchRadius(int h) const;
+  // Mahalanobis distance sqrt(sum nu_i^2 / S_i) of a measured pose against the prediction.
+  double mahalanobis(const Eigen::Vector3d& angles, const Eigen::Vector3d& t) const;
+  // Share of the layout's facial markers with a same-colour candidate within support_radius of
+  // pose * neutral position (NaN without facial markers).
+  double facialSupport(const CandidateFrame& frame, const Eigen::Isometry3d& pose) const;
+  // Height of the widest triangle of the given head markers (neutral positions), metres.
+  double spread(const std::vector<int>& hs) const;
   Match acquire(const CandidateFrame& frame) const;
   // The triple search of acquire() over the given candidates per colour, until a hypothesis
   // explains every head marker, `enough` of them after a whole triple, or `budget` distance tests
@@ -140,19 +198,32 @@ class HeadPoseEstimator {
                      const std::vector<std::vector<int>>& by_colour, int enough, long budget, Match& best,
                      long& spent) const;
   // Consensus, fit, residual pruning and re-search near the fit, starting from matched candidates.
-  void consolidate(const CandidateFrame& frame, Match& m, const CandidateGrid* grid = nullptr) const;
+  // RANSAC over the matched head markers: the pose of every well-spread triple, and the head
+  // markers within max_marker_residual of it; unmatches those outside the chosen one's inliers
+  // (of those explaining all but one of the most, the nearest to the prediction).
+  void ransac(const CandidateFrame& frame, const Eigen::Isometry3d& predicted, Match& m) const;
+  // Ties of the consensus go to the candidates nearest to `predicted` when given.
+  void consolidate(const CandidateFrame& frame, Match& m, const CandidateGrid* grid = nullptr,
+                   const Eigen::Isometry3d* predicted = nullptr) const;
   // The nearest candidate of the head marker's colour within radius of p, not taken; through the
   // grid of the frame's candidates when given.
   int nearestCandidate(const CandidateFrame& frame, int head, const Eigen::Vector3d& p, double radius,
                        const std::vector<int>& taken, const CandidateGrid* grid = nullptr) const;
   void restartFilters(const Eigen::Vector3d& angles, const Eigen::Vector3d& t);
   void fillFilterOutputs(HeadPoseEstimate& out) const;
+  // Whether a fit may be given to the filters (None) or why not; records the gate's distance and
+  // the facial support in `out`.
+  HeadFitRejection review(const CandidateFrame& frame, const Match& m, const Eigen::Vector3d& angles,
+                          HeadPoseEstimate& out) const;
 
   MarkerLayout layout_;
   HeadPoseParams params_;
   std::vector<int> head_;                 // layout indices
   std::vector<Eigen::Vector3d> neutral_;  // per head marker, head frame
   std::vector<std::uint8_t> colour_;      // per head marker
+  std::vector<int> facial_;               // layout indices of the facial markers
+  double max_lever_ = 0.0;                // m: farthest head marker from the head origin
+  mutable CandidateGrid support_grid_;    // this frame's candidates, for facialSupport()
   Eigen::MatrixXd neutral_distance_;      // head marker pairwise distances
   std::vector<std::array<int, 3>> triples_;  // acquisition order: widest triangles first
   std::vector<std::array<int, 3>> compact_triples_;  // the 3-view seeds' order: shortest longest side first
@@ -162,6 +233,7 @@ class HeadPoseEstimator {
   bool has_stamp_ = false;
   double last_stamp_ = 0.0;
   int frames_without_fit_ = 0;
+  int unsupported_frames_ = 0;
 };
 
 // The candidates re-expressed in the head frame, p_head = T^-1 p_camera (head motion removed);
