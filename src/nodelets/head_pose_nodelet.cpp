@@ -4,8 +4,11 @@
 // Subscribes  candidates        (mirror_mocap/Candidates, camera optical frame)
 // Publishes   tf2               camera_frame -> head_frame (Measured or Predicted only)
 //             head_pose         (geometry_msgs/PoseStamped, camera_frame; Measured or Predicted only)
+//             head_pose_status  (mirror_mocap/HeadPose, every frame: status, pose, head markers used,
+//                               residual, why a fit was rejected)
 //             candidates_head   (mirror_mocap/Candidates, head_frame; empty while the head is lost)
-//             /diagnostics      status, valid head markers, fit residual, filter noise
+//             /diagnostics      status, valid head markers (WARN below 4, ERROR below 3), fit residual,
+//                               filter noise
 // All outputs carry the input stamp.
 #include <diagnostic_updater/diagnostic_updater.h>
 #include <geometry_msgs/PoseStamped.h>
@@ -23,6 +26,7 @@
 
 #include "mirror_mocap/ros/startup_failure.h"
 #include "mirror_mocap/Candidates.h"
+#include "mirror_mocap/HeadPose.h"
 #include "mirror_mocap/core/head_pose.h"
 #include "mirror_mocap/core/marker_layout.h"
 #include "mirror_mocap/ros/conversions.h"
@@ -57,6 +61,15 @@ class HeadPoseNodelet : public nodelet::Nodelet {
     pnh.param("max_marker_residual", params.max_marker_residual, params.max_marker_residual);
     pnh.param("acquire_tolerance", params.acquire_tolerance, params.acquire_tolerance);
     pnh.param("min_markers", params.min_markers, params.min_markers);
+    pnh.param("search_sigma", params.search_sigma, params.search_sigma);
+    pnh.param("max_search_radius", params.max_search_radius, params.max_search_radius);
+    pnh.param("min_spread", params.min_spread, params.min_spread);
+    pnh.param("max_fit_rms", params.max_fit_rms, params.max_fit_rms);
+    pnh.param("gate_sigma", params.gate_sigma, params.gate_sigma);
+    pnh.param("trusted_markers", params.trusted_markers, params.trusted_markers);
+    pnh.param("support_radius", params.support_radius, params.support_radius);
+    pnh.param("min_support", params.min_support, params.min_support);
+    pnh.param("max_unsupported_frames", params.max_unsupported_frames, params.max_unsupported_frames);
     pnh.param("min_markers_acquire", params.min_markers_acquire, params.min_markers_acquire);
     pnh.param("max_frames_without_fit", params.max_frames_without_fit, params.max_frames_without_fit);
     pnh.param("acquire_after_misses", params.acquire_after_misses, params.acquire_after_misses);
@@ -81,6 +94,7 @@ class HeadPoseNodelet : public nodelet::Nodelet {
     updater_->add("head pose", this, &HeadPoseNodelet::diagnose);
 
     pose_pub_ = nh.advertise<geometry_msgs::PoseStamped>("head_pose", 10);
+    status_pub_ = nh.advertise<HeadPose>("head_pose_status", 10);
     head_candidates_pub_ = nh.advertise<Candidates>("candidates_head", 10);
     if (publish_tf_) broadcaster_ = std::make_unique<tf2_ros::TransformBroadcaster>();
     sub_ = nh.subscribe("candidates", 10, &HeadPoseNodelet::onCandidates, this);
@@ -165,6 +179,11 @@ class HeadPoseNodelet : public nodelet::Nodelet {
       pose_pub_.publish(pose);
     }
 
+    std_msgs::Header status_header;
+    status_header.stamp = msg->header.stamp;
+    status_header.frame_id = camera_frame_;
+    status_pub_.publish(boost::make_shared<HeadPose>(conversions::toHeadPoseMsg(est, status_header, head_frame_)));
+
     auto head = boost::make_shared<Candidates>();
     if (est.status != core::HeadPoseStatus::Lost) {
       conversions::toMsg(core::toHeadFrame(conversions::fromMsg(*msg), est.pose), *head);
@@ -201,6 +220,11 @@ class HeadPoseNodelet : public nodelet::Nodelet {
     stat.add("head markers", e.num_head_markers);
     stat.add("matched head markers", e.num_matched);
     stat.add("valid head markers", e.num_valid);
+    std::string used;
+    for (std::uint32_t id : e.used_marker_ids) used += (used.empty() ? "" : " ") + std::to_string(id);
+    stat.add("head marker ids used", used);
+    stat.add("fit rejected", e.fit_rejected ? std::string("yes: ") + core::headFitRejectionName(e.rejection) : "no");
+    stat.addf("search radius [mm]", "%.1f", e.search_radius_used * 1e3);
     stat.addf("fit residual RMS [mm]", "%.3f", e.fit_rms * 1e3);
     stat.add("frames without fit", e.frames_without_fit);
     static const char* axes[] = {"rx", "ry", "rz", "tx", "ty", "tz"};
@@ -211,15 +235,24 @@ class HeadPoseNodelet : public nodelet::Nodelet {
       os << "R " << r << (i < 3 ? " rad^2" : " m^2") << ", q " << q << (i < 3 ? " rad^2/s^3" : " m^2/s^3");
       stat.add(std::string("filter ") + axes[i], os.str());
     }
+    // Fewer than 4 head markers leave no redundancy against a wrong candidate; fewer than 3 no fit.
+    const std::string markers = std::to_string(e.num_valid) + " head markers";
     switch (e.status) {
       case core::HeadPoseStatus::Measured:
-        stat.summary(diagnostic_msgs::DiagnosticStatus::OK, "measured");
+        if (e.num_valid >= 4) {
+          stat.summary(diagnostic_msgs::DiagnosticStatus::OK, "measured from " + markers);
+        } else {
+          stat.summary(diagnostic_msgs::DiagnosticStatus::WARN, "measured from only " + markers);
+        }
         break;
       case core::HeadPoseStatus::Predicted:
-        stat.summary(diagnostic_msgs::DiagnosticStatus::WARN, "predicted: fewer than the needed head markers");
+        stat.summary(diagnostic_msgs::DiagnosticStatus::ERROR,
+                     std::string("predicted (no fit from >= 3 head markers: ") + core::headFitRejectionName(e.rejection) +
+                         ")");
         break;
       case core::HeadPoseStatus::Lost:
-        stat.summary(diagnostic_msgs::DiagnosticStatus::ERROR, "head lost: no pose published");
+        stat.summary(diagnostic_msgs::DiagnosticStatus::ERROR,
+                     std::string("head lost (") + core::headFitRejectionName(e.rejection) + "): no pose published");
         break;
     }
   }
@@ -230,7 +263,7 @@ class HeadPoseNodelet : public nodelet::Nodelet {
   std::unique_ptr<core::HeadPoseEstimator> estimator_;
   std::unique_ptr<diagnostic_updater::Updater> updater_;
   std::unique_ptr<tf2_ros::TransformBroadcaster> broadcaster_;
-  ros::Publisher pose_pub_, head_candidates_pub_;
+  ros::Publisher pose_pub_, status_pub_, head_candidates_pub_;
   ros::Subscriber sub_;
   ros::WallTimer diag_timer_;
   core::HeadPoseEstimate last_;

@@ -2,6 +2,7 @@
 
 #include <cmath>
 #include <cstdio>
+#include <limits>
 #include <stdexcept>
 
 namespace mirror_mocap {
@@ -248,6 +249,27 @@ geometry_msgs::PoseStamped toPoseStamped(const Eigen::Isometry3d& pose, const st
   out.pose.position.y = t.translation.y;
   out.pose.position.z = t.translation.z;
   out.pose.orientation = t.rotation;
+  return out;
+}
+
+HeadPose toHeadPoseMsg(const core::HeadPoseEstimate& estimate, const std_msgs::Header& header,
+                       const std::string& head_frame) {
+  HeadPose out;
+  out.header = header;
+  out.frame = estimate.frame;
+  out.child_frame_id = head_frame;
+  switch (estimate.status) {
+    case core::HeadPoseStatus::Measured: out.status = HeadPose::TRACKING; break;
+    case core::HeadPoseStatus::Predicted: out.status = HeadPose::PREDICTED; break;
+    case core::HeadPoseStatus::Lost: out.status = HeadPose::LOST; break;
+  }
+  out.pose = toPoseStamped(estimate.pose, header).pose;  // NaN while lost
+  if (estimate.status == core::HeadPoseStatus::Measured) out.head_marker_ids = estimate.used_marker_ids;
+  out.num_head_markers = static_cast<std::uint32_t>(estimate.num_head_markers);
+  out.residual = estimate.has_fit ? estimate.fit_rms : std::numeric_limits<double>::quiet_NaN();
+  out.fit_rejected = estimate.fit_rejected;
+  out.rejection = core::headFitRejectionName(estimate.rejection);
+  out.facial_support = estimate.facial_support;
   return out;
 }
 

@@ -76,7 +76,8 @@ const char* kHead =
     "\n"
     "Runs extraction, triangulation, head pose and tracking over every image of CLIP (no ROS master\n"
     "needed) and writes RESULT.bag with /blobs, /candidates, /candidates_head, /head_pose, /tf (camera ->\n"
-    "head), /markers (head frame) and /markers_camera (camera frame), stamped like the images.\n"
+    "head), /head_pose_status (every frame: tracking, predicted or lost, the head markers used), /markers\n"
+    "(head frame) and /markers_camera (camera frame), stamped like the images.\n"
     "CLIP is a bag (.bag), a video file (AVI/MP4/MKV/..., what OpenCV's VideoCapture reads), a folder of\n"
     "image files, a quoted glob ('frames/*.png') or a list of image files (in name order). Videos and\n"
     "images are 8-bit colour; their camera model is the rig file's. Frames that fail to decode are\n"
@@ -277,6 +278,13 @@ class ResultWriter {
     out_.write("/candidates", stamp, candidates);
 
     const bool head_known = f.head.status != core::HeadPoseStatus::Lost;
+    {
+      std_msgs::Header status_header;
+      status_header.stamp = stamp;
+      status_header.frame_id = camera_frame_;
+      out_.write("/head_pose_status", stamp, conversions::toHeadPoseMsg(f.head, status_header, o_.head_frame));
+    }
+    if (f.head.status == core::HeadPoseStatus::Predicted) ++head_predicted_;
     if (head_known) {
       Candidates head_candidates;
       conversions::toMsg(f.head_candidates, head_candidates);
@@ -328,6 +336,7 @@ class ResultWriter {
   void close() { out_.close(); }
   std::size_t written() const { return written_; }
   std::size_t headLost() const { return head_lost_; }
+  std::size_t headPredicted() const { return head_predicted_; }
   const core::StageTimes& times() const { return sum_; }
   const std::vector<core::MarkerFrame>& exported() const { return exported_; }
 
@@ -337,12 +346,12 @@ class ResultWriter {
   rosbag::Bag out_;
   core::StageTimes sum_;
   std::vector<core::MarkerFrame> exported_;
-  std::size_t written_ = 0, head_lost_ = 0;
+  std::size_t written_ = 0, head_lost_ = 0, head_predicted_ = 0;
   std::unique_ptr<BlendshapeWriter> blendshapes_;
 };
 
 struct RunSummary {
-  std::size_t frames = 0, skipped = 0, head_lost = 0;
+  std::size_t frames = 0, skipped = 0, head_lost = 0, head_predicted = 0;
   double rate = 0.0;  // frames per second of the clip (for TRC)
 };
 
@@ -430,6 +439,7 @@ void processBag(const Options& o, core::PipelineConfig& config, const std::strin
   writer.exportBlendshapes();
   summary.frames = writer.written();
   summary.head_lost = writer.headLost();
+  summary.head_predicted = writer.headPredicted();
   summary.rate = config.rig.fps;
   times = writer.times();
   exported = writer.exported();
@@ -469,6 +479,7 @@ void processFrames(const Options& o, core::PipelineConfig& config, const std::st
   summary.frames = writer.written();
   summary.skipped = source->skipped();
   summary.head_lost = writer.headLost();
+  summary.head_predicted = writer.headPredicted();
   summary.rate = source->fps();
   times = writer.times();
   exported = writer.exported();
@@ -505,8 +516,8 @@ int run(const Options& o) {
   }
 
   const double n = done > 0 ? static_cast<double>(done) : 1.0;
-  std::printf("process: %zu frames -> %s (%zu skipped, head lost in %zu)\n", done, o.output.c_str(), summary.skipped,
-              summary.head_lost);
+  std::printf("process: %zu frames -> %s (%zu skipped, head lost in %zu, predicted in %zu)\n", done, o.output.c_str(),
+              summary.skipped, summary.head_lost, summary.head_predicted);
   std::printf("process: CPU per frame: extraction %.3f ms, triangulation %.3f ms, head pose %.3f ms, tracking %.3f ms,"
               " total %.3f ms (%.0f frames/s excluding bag decoding)\n",
               1e3 * sum.extraction / n, 1e3 * sum.triangulation / n, 1e3 * sum.head_pose / n, 1e3 * sum.tracking / n,

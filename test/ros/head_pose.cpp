@@ -19,6 +19,7 @@
 
 #include "../unit/test_head_pose_scene.h"
 #include "mirror_mocap/Candidates.h"
+#include "mirror_mocap/HeadPose.h"
 #include "mirror_mocap/core/marker_layout.h"
 #include "mirror_mocap/ros/conversions.h"
 #include "mirror_mocap/ros/stamp_order.h"
@@ -71,11 +72,14 @@ TEST_F(HeadPoseNodeletTest, PublishesPoseTfAndHeadFrameCandidatesAgainstTruth) {
 
   std::map<double, geometry_msgs::PoseStamped> poses;
   std::map<double, Candidates> heads;
+  std::map<double, HeadPose> statuses;
   ros::Publisher pub = nh.advertise<Candidates>("candidates", 50);
   ros::Subscriber pose_sub = nh.subscribe<geometry_msgs::PoseStamped>(
       "head_pose", 50, [&](const geometry_msgs::PoseStamped::ConstPtr& m) { poses[m->header.stamp.toSec()] = *m; });
   ros::Subscriber head_sub = nh.subscribe<Candidates>(
       "candidates_head", 50, [&](const Candidates::ConstPtr& m) { heads[m->header.stamp.toSec()] = *m; });
+  ros::Subscriber status_sub = nh.subscribe<HeadPose>(
+      "head_pose_status", 50, [&](const HeadPose::ConstPtr& m) { statuses[m->header.stamp.toSec()] = *m; });
   diagnostic_msgs::DiagnosticStatus last_diag;
   int diag_count = 0;
   ros::Subscriber diag_sub = nh.subscribe<diagnostic_msgs::DiagnosticArray>(
@@ -94,7 +98,8 @@ TEST_F(HeadPoseNodeletTest, PublishesPoseTfAndHeadFrameCandidatesAgainstTruth) {
   tf2_ros::Buffer tf_buffer(ros::Duration(60.0));
   tf2_ros::TransformListener tf_listener(tf_buffer);
   ASSERT_TRUE(waitFor([&] {
-    return pub.getNumSubscribers() > 0 && pose_sub.getNumPublishers() > 0 && head_sub.getNumPublishers() > 0;
+    return pub.getNumSubscribers() > 0 && pose_sub.getNumPublishers() > 0 && head_sub.getNumPublishers() > 0 &&
+           status_sub.getNumPublishers() > 0;
   }));
 
   std::mt19937 rng(21);
@@ -109,6 +114,7 @@ TEST_F(HeadPoseNodeletTest, PublishesPoseTfAndHeadFrameCandidatesAgainstTruth) {
     truth[key] = s.truth;
     heads.erase(key);
     poses.erase(key);
+    statuses.erase(key);
     pub.publish(msg);
     // candidates_head always comes; the pose (published first) gets a moment more.
     if (!expect_output) {  // dropped: nothing comes
@@ -116,6 +122,7 @@ TEST_F(HeadPoseNodeletTest, PublishesPoseTfAndHeadFrameCandidatesAgainstTruth) {
       return std::make_pair(key, s);
     }
     EXPECT_TRUE(waitFor([&] { return heads.count(key) > 0; })) << "frame " << f;
+    EXPECT_TRUE(waitFor([&] { return statuses.count(key) > 0; }, 1.0)) << "frame " << f << ": no head_pose_status";
     waitFor([&] { return poses.count(key) > 0; }, heads.count(key) && heads[key].candidates.empty() ? 0.05 : 1.0);
     return std::make_pair(key, s);
   };
@@ -127,6 +134,14 @@ TEST_F(HeadPoseNodeletTest, PublishesPoseTfAndHeadFrameCandidatesAgainstTruth) {
     ASSERT_EQ(poses.count(key), 1u) << "frame " << f;
     const geometry_msgs::PoseStamped& p = poses[key];
     EXPECT_EQ(p.header.frame_id, "camera_optical_frame");
+    // The status message: tracking from all 7 head markers, the same pose.
+    const HeadPose& st = statuses[key];
+    EXPECT_EQ(st.status, HeadPose::TRACKING) << "frame " << f;
+    EXPECT_EQ(st.header.frame_id, "camera_optical_frame");
+    EXPECT_EQ(st.child_frame_id, "head");
+    EXPECT_EQ(st.head_marker_ids.size(), 7u) << "frame " << f;
+    EXPECT_LT(st.residual, 1e-3);
+    EXPECT_DOUBLE_EQ(st.pose.position.x, p.pose.position.x);
     const Eigen::Isometry3d est = conversions::fromPoseMsg(p.pose);
     if (f >= 30) {
       rot2 += std::pow(rotErrDeg(est, s.truth), 2);
@@ -174,21 +189,43 @@ TEST_F(HeadPoseNodeletTest, PublishesPoseTfAndHeadFrameCandidatesAgainstTruth) {
     EXPECT_NE(diagValue("filter rx"), "<missing>");
   }
 
+  // Three head markers left: still measured (from ids 4, 5, 6), with a diagnostics warning.
+  SceneOptions three;
+  three.hidden = {0, 1, 2, 3};
+  for (std::uint32_t f = 120; f < 123; ++f) {
+    const auto [key, s] = send(f, kT0 + f / kFps, three);
+    ASSERT_EQ(poses.count(key), 1u) << "frame " << f;
+    EXPECT_EQ(statuses[key].status, HeadPose::TRACKING) << "frame " << f;
+    EXPECT_EQ(statuses[key].head_marker_ids, (std::vector<std::uint32_t>{4, 5, 6})) << "frame " << f;
+    EXPECT_LT(rotErrDeg(conversions::fromPoseMsg(poses[key].pose), s.truth), 0.6);
+  }
+  {
+    const int before = diag_count;
+    ASSERT_TRUE(waitFor([&] { return diag_count > before; }, 3.0));
+    EXPECT_EQ(last_diag.level, diagnostic_msgs::DiagnosticStatus::WARN) << last_diag.message;
+    EXPECT_EQ(diagValue("valid head markers"), "3");
+    EXPECT_EQ(diagValue("head marker ids used"), "4 5 6");
+  }
+
   // All head markers hidden: 5 frames predicted (pose still published), then lost (nothing).
   SceneOptions hidden;
   hidden.hidden = {0, 1, 2, 3, 4, 5, 6};
-  for (std::uint32_t f = 120; f < 135; ++f) {
+  for (std::uint32_t f = 123; f < 138; ++f) {
     const auto [key, s] = send(f, kT0 + f / kFps, hidden);
-    if (f < 125) {
+    if (f < 128) {
       EXPECT_EQ(poses.count(key), 1u) << "frame " << f << " should be predicted";
       EXPECT_FALSE(heads[key].candidates.empty());
+      EXPECT_EQ(statuses[key].status, HeadPose::PREDICTED) << "frame " << f;
+      EXPECT_TRUE(statuses[key].head_marker_ids.empty());
     } else {
+      EXPECT_EQ(statuses[key].status, HeadPose::LOST) << "frame " << f;
+      EXPECT_TRUE(std::isnan(statuses[key].pose.position.x));
       EXPECT_EQ(poses.count(key), 0u) << "frame " << f << " is lost: no pose";
       EXPECT_TRUE(heads[key].candidates.empty());
       EXPECT_EQ(heads[key].header.frame_id, "head");
     }
   }
-  EXPECT_FALSE(tf_buffer.canTransform("camera_optical_frame", "head", ros::Time(kT0 + 130 / kFps)));
+  EXPECT_FALSE(tf_buffer.canTransform("camera_optical_frame", "head", ros::Time(kT0 + 133 / kFps)));
   {
     const int before = diag_count;
     ASSERT_TRUE(waitFor([&] { return diag_count > before; }, 3.0));
@@ -197,7 +234,7 @@ TEST_F(HeadPoseNodeletTest, PublishesPoseTfAndHeadFrameCandidatesAgainstTruth) {
     EXPECT_EQ(diagValue("valid head markers"), "0");
   }
   // Markers back: re-acquired at once.
-  for (std::uint32_t f = 135; f < 140; ++f) {
+  for (std::uint32_t f = 138; f < 140; ++f) {
     const auto [key, s] = send(f, kT0 + f / kFps, {});
     ASSERT_EQ(poses.count(key), 1u) << "frame " << f;
     EXPECT_LT(rotErrDeg(conversions::fromPoseMsg(poses[key].pose), s.truth), 0.6);

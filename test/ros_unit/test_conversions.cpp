@@ -96,3 +96,49 @@ TEST(Conversions, TransformRoundTrip) {
   const Eigen::Isometry3d back = conversions::fromTransformMsg(conversions::toTransformMsg(pose));
   EXPECT_LT((back.matrix() - pose.matrix()).norm(), 1e-12);
 }
+
+TEST(Conversions, HeadPoseEstimateToMessage) {
+  core::HeadPoseEstimate e;
+  e.frame = 42;
+  e.status = core::HeadPoseStatus::Measured;
+  e.pose = Eigen::Translation3d(0.01, -0.02, 0.55) * Eigen::AngleAxisd(0.3, Eigen::Vector3d::UnitY());
+  e.has_fit = true;
+  e.fit_rms = 0.0004;
+  e.num_head_markers = 7;
+  e.used_marker_ids = {300, 301, 305};
+  e.facial_support = 0.75;
+  std_msgs::Header header;
+  header.stamp = ros::Time(12.5);
+  header.frame_id = "camera_optical_frame";
+  HeadPose m = conversions::toHeadPoseMsg(e, header, "head");
+  EXPECT_EQ(m.header.stamp, header.stamp);
+  EXPECT_EQ(m.header.frame_id, "camera_optical_frame");
+  EXPECT_EQ(m.child_frame_id, "head");
+  EXPECT_EQ(m.frame, 42u);
+  EXPECT_EQ(m.status, HeadPose::TRACKING);
+  EXPECT_EQ(m.head_marker_ids, e.used_marker_ids);
+  EXPECT_EQ(m.num_head_markers, 7u);
+  EXPECT_DOUBLE_EQ(m.residual, 0.0004);
+  EXPECT_FALSE(m.fit_rejected);
+  EXPECT_EQ(m.rejection, "none");
+  EXPECT_DOUBLE_EQ(m.facial_support, 0.75);
+  EXPECT_LT((conversions::fromPoseMsg(m.pose).matrix() - e.pose.matrix()).norm(), 1e-12);
+  // Predicted after a rejected fit: no head markers used, the reason given.
+  e.status = core::HeadPoseStatus::Predicted;
+  e.has_fit = false;
+  e.fit_rejected = true;
+  e.rejection = core::HeadFitRejection::Gate;
+  m = conversions::toHeadPoseMsg(e, header, "head");
+  EXPECT_EQ(m.status, HeadPose::PREDICTED);
+  EXPECT_TRUE(m.head_marker_ids.empty());
+  EXPECT_TRUE(std::isnan(m.residual));
+  EXPECT_TRUE(m.fit_rejected);
+  EXPECT_EQ(m.rejection, core::headFitRejectionName(core::HeadFitRejection::Gate));
+  // Lost: a NaN pose, never a stale one.
+  e.status = core::HeadPoseStatus::Lost;
+  e.pose.matrix().setConstant(std::nan(""));
+  m = conversions::toHeadPoseMsg(e, header, "head");
+  EXPECT_EQ(m.status, HeadPose::LOST);
+  EXPECT_TRUE(std::isnan(m.pose.position.x));
+  EXPECT_TRUE(std::isnan(m.pose.orientation.w));
+}

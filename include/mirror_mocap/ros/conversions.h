@@ -13,8 +13,10 @@
 
 #include "mirror_mocap/Blobs.h"
 #include "mirror_mocap/Candidates.h"
+#include "mirror_mocap/HeadPose.h"
 #include "mirror_mocap/MarkerArray.h"
 #include "mirror_mocap/core/camera_model.h"
+#include "mirror_mocap/core/head_pose.h"
 #include "mirror_mocap/core/rig.h"
 #include "mirror_mocap/core/types.h"
 
@@ -63,6 +65,10 @@ Eigen::Isometry3d fromTransformMsg(const geometry_msgs::Transform& msg);
 geometry_msgs::PoseStamped toPoseStamped(const Eigen::Isometry3d& pose, const std_msgs::Header& header);
 // The pose of a PoseStamped (its quaternion normalised).
 Eigen::Isometry3d fromPoseMsg(const geometry_msgs::Pose& msg);
+
+// A head pose estimate, stamped with the given header (stamp, camera frame), head frame named.
+HeadPose toHeadPoseMsg(const core::HeadPoseEstimate& estimate, const std_msgs::Header& header,
+                       const std::string& head_frame);
 
 // Points (metres).
 geometry_msgs::Point toPoint(const Eigen::Vector3d& p);
