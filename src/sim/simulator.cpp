@@ -279,6 +279,7 @@ struct Simulator::Impl {
   std::vector<SurfacePoint> attach;  // facial markers on the mesh
   std::vector<int> head_vertex;      // rigid head markers: their mesh vertex
   std::vector<float> brightness;     // per marker, 0..1
+  std::vector<std::pair<std::size_t, std::size_t>> hidden_index;  // per hidden head marker: its index, its decoy's
   std::vector<std::array<double, 3>> class_rgb;  // rendered colour per colour class
   Eigen::Isometry3d neutral = Eigen::Isometry3d::Identity();
 
@@ -326,6 +327,7 @@ struct Simulator::Impl {
   void setupBlendshapeCurves();
   std::vector<double> blendshapeWeights(double tt) const;
   void setupMirrorMasks();
+  void setupHiddenHeadMarkers();
   Eigen::Isometry3d headMotion(double t) const;
   void deform(double t, std::vector<Eigen::Vector3d>* vertices, Eigen::Isometry3d* recorded_rigid,
               std::vector<double>* blendshape_weights) const;
@@ -441,6 +443,7 @@ void Simulator::Impl::setup() {
   // The head centre about 0.55 m in front of the camera, face centred in the image.
   neutral = Eigen::Isometry3d::Identity();
   neutral.translation() = Eigen::Vector3d(0.0, -0.01, 0.55);
+  setupHiddenHeadMarkers();
 
   setupHeadMotion(rng);
   if (is_ict) {
@@ -456,6 +459,29 @@ void Simulator::Impl::setup() {
     std::normal_distribution<double> gauss(0.0, opt.noise_sigma);
     noise_table.resize((1u << 18) + 3 * static_cast<size_t>(rig.camera.width()));
     for (auto& v : noise_table) v = static_cast<std::int16_t>(std::lround(std::clamp(gauss(rng), -255.0, 255.0)));
+  }
+}
+
+// Decoys come after every other marker and draw nothing from the random generator: the rest of
+// the clip is the one without hidden head markers.
+void Simulator::Impl::setupHiddenHeadMarkers() {
+  for (const HiddenHeadMarker& hidden : opt.hidden_head_markers) {
+    std::size_t head = layout.markers.size();
+    for (std::size_t i = 0; i < layout.markers.size(); ++i)
+      if (layout.markers[i].head_marker && layout.markers[i].id == hidden.id) head = i;
+    if (head == layout.markers.size()) {
+      throw std::invalid_argument("hidden head marker " + std::to_string(hidden.id) + " is not a head marker id (ids " +
+                                  std::to_string(num_facial) + ".." + std::to_string(num_facial + opt.num_head_markers - 1) +
+                                  ")");
+    }
+    core::MarkerSpec decoy = layout.markers[head];
+    decoy.id = static_cast<std::uint32_t>(layout.markers.size());
+    decoy.name = "decoy_" + decoy.name;
+    decoy.head_marker = false;
+    decoy.neutral_position = neutral.inverse() * decoyPosition(rig, hidden, neutral * decoy.neutral_position);
+    hidden_index.emplace_back(head, layout.markers.size());
+    layout.markers.push_back(decoy);
+    brightness.push_back(brightness[head]);
   }
 }
 
@@ -874,7 +900,14 @@ FrameTruth Simulator::Impl::evaluate(std::uint32_t frame, double t, const Eigen:
     truth.positions[num_facial + h] = T * layout.markers[num_facial + h].neutral_position;
     marker_normals[num_facial + h] = vertex_normals[head_vertex[h]];
   }
+  for (std::size_t k = 0; k < hidden_index.size(); ++k) {
+    const auto [head, decoy] = hidden_index[k];
+    truth.positions[decoy] = decoyPosition(rig, opt.hidden_head_markers[k], truth.positions[head]);
+    marker_normals[decoy] = marker_normals[head];
+  }
   computeVisibility(&truth, marker_normals, vertex_normals);
+  for (std::size_t k = 0; k < hidden_index.size(); ++k)
+    applyHiddenHeadMarker(opt.hidden_head_markers[k], frame, hidden_index[k].first, hidden_index[k].second, &truth.visible);
   return truth;
 }
 

@@ -64,6 +64,7 @@ struct Args {
   double start_stamp = 1.0;
   bool quiet = false;
   std::map<long, std::string> png_frames;
+  std::vector<std::string> hidden_head_markers;  // --hide-head-marker specs
   sim::SimOptions sim;
 };
 
@@ -130,6 +131,12 @@ po::options_description describeOptions(Args& a, long& seed, std::vector<std::st
       ("identity", tools::inRange(&s.identity_seed, 0L, 4294967295L)->value_name("SEED"),
        "ICT face of another person: identity weights from N(0, 1) with SEED")
       ("quiet", po::bool_switch(&a.quiet), "print only errors");
+  // A head marker hidden from some views, with a decoy (sim/hidden_head_marker.h).
+  options.add_options()("hide-head-marker",
+                        po::value(&a.hidden_head_markers)->composing()->value_name("ID:FROM:TO:VIEWS"),
+                        "head marker ID seen only in VIEWS (comma-separated frontal, left, right; or none) in frames "
+                        "FROM..TO, with a same-colour facial marker (a decoy, appended to the layout) where it would "
+                        "show in the other views (may be repeated)");
   tools::addHelpOption(options);
   return options;
 }
@@ -150,6 +157,13 @@ Args parse(int argc, char** argv) {
   }
   if (a.sim.face == "ict" && (line.given("expression") || line.given("motion"))) {
     throw tools::UsageError("--face ict moves by --expressions (random, visemes or a CSV), not --expression or --motion");
+  }
+  for (const std::string& spec : a.hidden_head_markers) {
+    try {
+      a.sim.hidden_head_markers.push_back(sim::parseHiddenHeadMarker(spec));
+    } catch (const std::invalid_argument& e) {
+      throw tools::UsageError(std::string("option '--hide-head-marker': ") + e.what());
+    }
   }
   for (std::size_t k = 0; k + 1 < png_frames.size(); k += 2) {
     a.png_frames[tools::number("--png-frame", png_frames[k], 0L, 10000000L)] = png_frames[k + 1];

@@ -92,6 +92,11 @@ TEST(ToolCommandLines, Simulate) {
   expectUsageError("simulate", out + " --noise", "--noise");
   expectUsageError("simulate", out + " --quiet=1", "--quiet");
   expectUsageError("simulate", out + " stray", "stray");
+  // A hidden head marker: its specification, and an id that is no head marker.
+  expectHelpLists("simulate", "", {"--hide-head-marker ID:FROM:TO:VIEWS"});
+  expectUsageError("simulate", out + " --hide-head-marker 303:5:2:frontal", "--hide-head-marker");
+  expectUsageError("simulate", out + " --hide-head-marker 303:1:2:top", "top");
+  expectUsageError("simulate", out + " --hide-head-marker 5:1:2:frontal", "not a head marker");
 }
 
 TEST(ToolCommandLines, Process) {

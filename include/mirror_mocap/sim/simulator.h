@@ -17,6 +17,7 @@
 #include "mirror_mocap/core/marker_layout.h"
 #include "mirror_mocap/core/rig.h"
 #include "mirror_mocap/core/types.h"
+#include "mirror_mocap/sim/hidden_head_marker.h"
 
 namespace mirror_mocap {
 namespace sim {
@@ -89,6 +90,9 @@ struct SimOptions {
   std::string blendshape_curves = "random";
   // ICT identity: < 0 the generic face; otherwise identity weights drawn from N(0, 1) with it.
   long identity_seed = -1;
+  // Head markers seen only in some views for a span of frames, each with a same-colour decoy
+  // appended to the layout as a facial marker (sim/hidden_head_marker.h).
+  std::vector<HiddenHeadMarker> hidden_head_markers;
 };
 
 // Everything true about one frame.
