@@ -17,6 +17,7 @@
 #include "mirror_mocap/core/marker_layout.h"
 #include "mirror_mocap/core/rig.h"
 #include "mirror_mocap/core/types.h"
+#include "mirror_mocap/sim/hidden_head_marker.h"
 
 namespace mirror_mocap {
 namespace sim {
@@ -109,6 +110,9 @@ struct SimOptions {
   // Scales the facial motion (1: as today): built-in expressions' displacements and jaw angle, a
   // motion file's displacements from its first sample, the ICT face's weights (kept within 0..1).
   double expression_scale = 1.0;
+  // Head markers seen only in some views for a span of frames, each with a same-colour decoy
+  // appended to the layout as a facial marker (sim/hidden_head_marker.h).
+  std::vector<HiddenHeadMarker> hidden_head_markers;
 };
 
 // Sub-frame renders a frame's exposure of `shutter` (a fraction of the frame period) averages.
