@@ -49,9 +49,8 @@ inline std::unique_ptr<Clip> renderClip(int markers, int width, int height, int 
   options.marker_diameter_m = 1e-6 * diameter_um;
   const sim::Simulator simulator(c->config.rig, options);
   // The default pigments have their shipped classifier file; other palettes the simulator's own.
-  c->config.colours = colours == sim::kNumColourClasses
-                          ? core::loadColourClasses(MIRROR_MOCAP_SOURCE_DIR "/config/colours.yaml")
-                          : sim::renderedColourClasses(colours);
+  c->config.colours = colours == sim::kNumColourClasses ? core::loadColourClasses(MIRROR_MOCAP_SOURCE_DIR "/config/colours.yaml")
+                                                        : sim::renderedColourClasses(colours);
   c->config.layout = simulator.layout();
   c->config.extraction = extractionParamsFor(width, options.marker_diameter_m / sim::SimOptions{}.marker_diameter_m);
   for (int f = 0; f < kClipFrames; ++f) {

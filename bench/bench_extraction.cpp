@@ -55,9 +55,7 @@ const BenchFrame& frame(int width, int height) {
   return it->second;
 }
 
-std::vector<core::ColourClass> classes() {
-  return core::loadColourClasses(MIRROR_MOCAP_SOURCE_DIR "/config/colours.yaml");
-}
+std::vector<core::ColourClass> classes() { return core::loadColourClasses(MIRROR_MOCAP_SOURCE_DIR "/config/colours.yaml"); }
 
 // The OpenCV pipeline an OpenCV user would write for the same output. It does less than ours:
 // touching markers are left unsplit (two touching markers of different colours are one component

@@ -25,8 +25,8 @@ namespace {
 
 struct Clip {
   core::MarkerLayout layout;
-  std::vector<core::MarkerFrame> frames;         // head frame, as the tracker outputs them
-  std::vector<std::vector<double>> weights;      // the truth per frame
+  std::vector<core::MarkerFrame> frames;     // head frame, as the tracker outputs them
+  std::vector<std::vector<double>> weights;  // the truth per frame
 };
 
 Clip makeClip(int markers, int frames) {
@@ -50,8 +50,8 @@ Clip makeClip(int markers, int frames) {
       m.id = clip.layout.markers[i].id;
       m.head_marker = clip.layout.markers[i].head_marker;
       m.position = head_from_camera * t.positions[i] + Eigen::Vector3d(noise(rng), noise(rng), noise(rng));
-      m.status = i % 17 == 0 ? core::MarkerStatus::Lost
-                             : (i % 5 == 0 ? core::MarkerStatus::Estimated : core::MarkerStatus::Tracked);
+      m.status =
+          i % 17 == 0 ? core::MarkerStatus::Lost : (i % 5 == 0 ? core::MarkerStatus::Estimated : core::MarkerStatus::Tracked);
       frame.markers.push_back(m);
     }
     clip.frames.push_back(std::move(frame));

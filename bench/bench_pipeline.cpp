@@ -74,8 +74,8 @@ struct TruthCounts {
   double seen = 0.0, crowded = 0.0, unresolved = 0.0, missed = 0.0;
 };
 
-void countAgainstTruth(const Clip& c, const sim::FrameTruth& truth, const core::PipelineFrame& out,
-                       core::CandidateGrid* grid, TruthCounts* counts) {
+void countAgainstTruth(const Clip& c, const sim::FrameTruth& truth, const core::PipelineFrame& out, core::CandidateGrid* grid,
+                       TruthCounts* counts) {
   constexpr double kResolved = 0.001;  // metres
   const std::vector<core::MarkerSpec>& markers = c.config.layout.markers;
   const double diameter = 1e-6 * c.diameter_um;

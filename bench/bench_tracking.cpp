@@ -74,12 +74,18 @@ void BM_TrackFrame(benchmark::State& state, EstimationMethod method, bool rectif
 }  // namespace
 
 BENCHMARK_CAPTURE(BM_TrackFrame, idw, EstimationMethod::InverseDistance, true)
-    ->Arg(300)->Arg(1000)->Arg(3000)->Unit(benchmark::kMicrosecond);
+    ->Arg(300)
+    ->Arg(1000)
+    ->Arg(3000)
+    ->Unit(benchmark::kMicrosecond);
 BENCHMARK_CAPTURE(BM_TrackFrame, idw_fixed_gates, EstimationMethod::InverseDistance, true, false)
-    ->Arg(300)->Arg(1000)->Arg(3000)->Unit(benchmark::kMicrosecond);
-BENCHMARK_CAPTURE(BM_TrackFrame, rbf, EstimationMethod::RadialBasis, true)
-    ->Arg(300)->Unit(benchmark::kMicrosecond);
+    ->Arg(300)
+    ->Arg(1000)
+    ->Arg(3000)
+    ->Unit(benchmark::kMicrosecond);
+BENCHMARK_CAPTURE(BM_TrackFrame, rbf, EstimationMethod::RadialBasis, true)->Arg(300)->Unit(benchmark::kMicrosecond);
 BENCHMARK_CAPTURE(BM_TrackFrame, no_rectification, EstimationMethod::InverseDistance, false)
-    ->Arg(300)->Unit(benchmark::kMicrosecond);
+    ->Arg(300)
+    ->Unit(benchmark::kMicrosecond);
 
 BENCHMARK_MAIN();

@@ -40,8 +40,8 @@ struct Totals {
 }  // namespace
 
 // The counted frames (not inlined, and with a name callgrind's --toggle-collect can match).
-extern "C" __attribute__((noinline)) void count_pipeline_frames(core::Pipeline& pipeline, const bench::Clip& clip,
-                                                                 long* frame, int frames, Totals* totals) {
+extern "C" __attribute__((noinline)) void count_pipeline_frames(core::Pipeline& pipeline, const bench::Clip& clip, long* frame,
+                                                                int frames, Totals* totals) {
   for (int i = 0; i < frames; ++i) {
     const core::PipelineFrame& out = bench::playFrame(pipeline, clip, (*frame)++);
     benchmark::DoNotOptimize(out.markers.markers.data());
@@ -87,10 +87,10 @@ int main(int argc, char** argv) {
   const int frames = value[5];
   count_pipeline_frames(pipeline, *clip, &frame, frames, &totals);
   const double ms = 1e3 / frames;
-  std::printf("%d markers, %dx%d, %d colours, %d um: %d frames counted, tracked %.1f %%, CPU ms per frame: extraction "
-              "%.3f, triangulation %.3f, head pose %.3f, tracking %.3f\n",
-              value[0], value[1], value[2], value[3], value[4], frames, 100.0 * totals.tracked / frames,
-              ms * totals.times.extraction, ms * totals.times.triangulation, ms * totals.times.head_pose,
-              ms * totals.times.tracking);
+  std::printf(
+      "%d markers, %dx%d, %d colours, %d um: %d frames counted, tracked %.1f %%, CPU ms per frame: extraction "
+      "%.3f, triangulation %.3f, head pose %.3f, tracking %.3f\n",
+      value[0], value[1], value[2], value[3], value[4], frames, 100.0 * totals.tracked / frames, ms * totals.times.extraction,
+      ms * totals.times.triangulation, ms * totals.times.head_pose, ms * totals.times.tracking);
   return 0;
 }

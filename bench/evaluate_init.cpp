@@ -65,7 +65,10 @@ std::vector<int> matchToTruth(const std::vector<Eigen::Vector3d>& found, const s
                               const ClipTruth& truth, double* sq_sum) {
   std::vector<int> truth_of(found.size(), -1);
   std::vector<bool> taken(truth.head.size(), false);
-  struct Pair { double d; std::size_t f, t; };
+  struct Pair {
+    double d;
+    std::size_t f, t;
+  };
   std::vector<Pair> pairs;
   for (std::size_t f = 0; f < found.size(); ++f) {
     for (std::size_t t = 0; t < truth.head.size(); ++t) {
@@ -223,13 +226,13 @@ void print(const std::string& clip, const std::string& how, const Figures& f) {
     return;
   }
   std::printf(
-      "[ init ] %-28s %-22s head markers %d found, %d of %d true (%d of the %d seen in >= 80 %%) | recovered %zu of %zu (%.1f %%) within 1.5 mm, "
+      "[ init ] %-28s %-22s head markers %d found, %d of %d true (%d of the %d seen in >= 80 %%) | recovered %zu of %zu (%.1f "
+      "%%) within 1.5 mm, "
       "layout RMS %.3f mm | ghosts %zu of %zu (%.2f %%) | unexplained %.1f %% | head rigidity %.3f mm | rest of clip: "
       "swaps %ld, TRACKED RMS %.3f mm (%ld samples)\n",
-      clip.c_str(), how.c_str(), f.head_found, f.head_true_found, f.head_true, f.head_recoverable_found,
-      f.head_recoverable, f.recovered, f.recoverable,
-      f.recoverable ? 100.0 * f.recovered / f.recoverable : 0.0, 1e3 * f.layout_rms, f.ghosts, f.found,
-      f.found ? 100.0 * f.ghosts / f.found : 0.0, 100.0 * f.unexplained, 1e3 * f.head_rigidity, f.swaps,
+      clip.c_str(), how.c_str(), f.head_found, f.head_true_found, f.head_true, f.head_recoverable_found, f.head_recoverable,
+      f.recovered, f.recoverable, f.recoverable ? 100.0 * f.recovered / f.recoverable : 0.0, 1e3 * f.layout_rms, f.ghosts,
+      f.found, f.found ? 100.0 * f.ghosts / f.found : 0.0, 100.0 * f.unexplained, 1e3 * f.head_rigidity, f.swaps,
       1e3 * f.tracked_rms, f.tracked);
 }
 
@@ -343,7 +346,8 @@ int main(int argc, char** argv) {
     core::LayoutInitOptions picked = automatic;
     picked.head_source = core::HeadMarkerSource::Pixels;
     for (std::size_t i = 0; i < t.markers.size(); ++i) {
-      if (t.markers[i].head && t.frames[0].visible[i][0]) picked.head_pixels.push_back(rendered_truth::projectInView(t, t.frames[0].markers[i], 0));
+      if (t.markers[i].head && t.frames[0].visible[i][0])
+        picked.head_pixels.push_back(rendered_truth::projectInView(t, t.frames[0].markers[i], 0));
     }
     print(clip.name, "picked (--head-pixels)", evaluate(clip, picked));
     core::LayoutInitOptions strict = picked;

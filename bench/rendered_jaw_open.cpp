@@ -107,16 +107,16 @@ int run(const std::string& png) {
   }
   if (paired_weight.size() < 3) throw std::runtime_error("fewer than 3 frames with a fit");
   const double r = pearson(paired_weight, paired_opening);
-  std::printf("rendered_jaw_open: %zu frames, %zu with a fit; chin marker %s, %.2f mm from the nasion in the layout\n",
-              t.size(), paired_weight.size(), layout.markers[chin].name.c_str(), 1e3 * rest);
+  std::printf("rendered_jaw_open: %zu frames, %zu with a fit; chin marker %s, %.2f mm from the nasion in the layout\n", t.size(),
+              paired_weight.size(), layout.markers[chin].name.c_str(), 1e3 * rest);
   std::printf("rendered_jaw_open: the jaw's opening (truth) %.2f .. %.2f mm; the ICT jawOpen at weight 1 opens it %.2f mm\n",
               1e3 * lo, 1e3 * hi, 1e3 * model_opening);
   std::printf("rendered_jaw_open: jawOpen against the jaw's opening: Pearson r = %.3f\n", r);
   char title[160];
   std::snprintf(title, sizeof(title), "Rendered clip (real AnimFace jaw motion): jawOpen and the jaw's opening, r = %.3f", r);
-  core::evaluation::writeLineChart(png, title, "weight; opening / ICT jawOpen's at 1", t,
-                                   {{"jawOpen (fitted)", {{200, 90, 20}}, weight},
-                                    {"jaw opening (truth)", {{20, 130, 240}}, opening}});
+  core::evaluation::writeLineChart(
+      png, title, "weight; opening / ICT jawOpen's at 1", t,
+      {{"jawOpen (fitted)", {{200, 90, 20}}, weight}, {"jaw opening (truth)", {{20, 130, 240}}, opening}});
   std::printf("rendered_jaw_open: plot %s\n", png.c_str());
   return 0;
 }

@@ -21,10 +21,9 @@ extern "C" int LLVMFuzzerTestOneInput(const std::uint8_t* data, std::size_t size
   }
   try {
     const std::vector<std::uint8_t> again = c3d::writeToBuffer(file);
-    if (again.size() < 512) __builtin_trap();  // at least the header block
+    if (again.size() < 512) __builtin_trap();                        // at least the header block
     const c3d::File back = c3d::readFromBuffer(again, "rewritten");  // c3d::Error here is a finding too
-    if (back.first_frame != file.first_frame || back.frameCount() != file.frameCount() ||
-        back.pointCount() != file.pointCount())
+    if (back.first_frame != file.first_frame || back.frameCount() != file.frameCount() || back.pointCount() != file.pointCount())
       __builtin_trap();
   } catch (const c3d::Error& e) {
     // e.g. labels the writer cannot store; documented. The reader rejecting the writer's output is not.

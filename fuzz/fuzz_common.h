@@ -11,8 +11,8 @@ namespace fuzz {
 // fuzz_extraction input: this header, then pixel bytes (row by row, `row_padding` bytes after
 // each row; missing bytes are zero).
 struct ExtractionInputHeader {
-  std::uint8_t format;          // PixelFormat index, mod 4
-  std::uint8_t width_minus_1;   // width = 1 + width_minus_1 + 256 * (wide & 1)
+  std::uint8_t format;         // PixelFormat index, mod 4
+  std::uint8_t width_minus_1;  // width = 1 + width_minus_1 + 256 * (wide & 1)
   std::uint8_t height_minus_1;
   std::uint8_t wide;
   std::uint8_t row_padding;     // extra bytes per row (a step larger than width * channels), mod 16

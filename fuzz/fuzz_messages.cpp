@@ -124,7 +124,10 @@ extern "C" int LLVMFuzzerTestOneInput(const std::uint8_t* data, std::size_t size
       msg.width = p.ConsumeIntegralInRange<std::uint32_t>(0, 5000) * (p.ConsumeBool() ? 1u : 1000000u);
       msg.height = p.ConsumeIntegralInRange<std::uint32_t>(0, 5000);
       const int models = p.ConsumeIntegralInRange<int>(0, 3);
-      msg.distortion_model = models == 0 ? "plumb_bob" : models == 1 ? "rational_polynomial" : models == 2 ? "" : p.ConsumeRandomLengthString(16);
+      msg.distortion_model = models == 0   ? "plumb_bob"
+                             : models == 1 ? "rational_polynomial"
+                             : models == 2 ? ""
+                                           : p.ConsumeRandomLengthString(16);
       msg.D.resize(p.ConsumeIntegralInRange<std::size_t>(0, 14));
       for (double& d : msg.D) d = p.ConsumeBool() ? 0.0 : anyDouble(p) * 1e-4;
       for (double& k : msg.K) k = p.ConsumeBool() ? p.ConsumeFloatingPointInRange<double>(0.0, 2000.0) : anyDouble(p);

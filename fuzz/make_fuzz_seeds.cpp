@@ -72,15 +72,18 @@ int main(int argc, char** argv) {
     const int codes[] = {-1, cv::COLOR_BGR2RGB, cv::COLOR_BGR2BGRA, cv::COLOR_BGR2RGBA};
     for (int format = 0; format < 4; ++format) {
       cv::Mat image;
-      if (codes[format] < 0) image = mosaic.clone(); else cv::cvtColor(mosaic, image, codes[format]);
+      if (codes[format] < 0)
+        image = mosaic.clone();
+      else
+        cv::cvtColor(mosaic, image, codes[format]);
       fuzz::ExtractionInputHeader h{};
       h.format = static_cast<std::uint8_t>(format);
       h.width_minus_1 = static_cast<std::uint8_t>((image.cols - 1) % 256);
       h.wide = static_cast<std::uint8_t>((image.cols - 1) / 256);
       h.height_minus_1 = static_cast<std::uint8_t>(image.rows - 1);
       h.row_padding = static_cast<std::uint8_t>(format * 3);
-      h.threshold = 63;  // 0.25, the default
-      h.min_area = 3;    // 4
+      h.threshold = 63;       // 0.25, the default
+      h.min_area = 3;         // 4
       h.merge_distance = 64;  // 4 px
       std::vector<std::uint8_t> bytes(sizeof h);
       std::memcpy(bytes.data(), &h, sizeof h);

@@ -51,8 +51,12 @@ void AutoInitialiser::addFrame(const CandidateFrame& frame) {
   const double inv_cell = 1.0 / r;
   std::unordered_map<std::int64_t, std::vector<std::uint32_t>> grid;
   grid.reserve(clusters_.size() * 2 + 16);
-  for (std::size_t k = 0; k < clusters_.size(); ++k) grid[cellKey(clusters_[k].mean(), inv_cell)].push_back(static_cast<std::uint32_t>(k));
-  struct Pair { double d2; std::uint32_t candidate, cluster; };
+  for (std::size_t k = 0; k < clusters_.size(); ++k)
+    grid[cellKey(clusters_[k].mean(), inv_cell)].push_back(static_cast<std::uint32_t>(k));
+  struct Pair {
+    double d2;
+    std::uint32_t candidate, cluster;
+  };
   std::vector<Pair> pairs;
   for (std::size_t c = 0; c < frame.candidates.size(); ++c) {
     const Candidate& cand = frame.candidates[c];

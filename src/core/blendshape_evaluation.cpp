@@ -34,8 +34,7 @@ std::vector<int> columns(const BlendshapeSeries& s, const std::vector<std::strin
   for (const BlendshapeSample& x : s.samples) {
     if (x.weights.size() != s.names.size()) {
       throw std::invalid_argument(std::string("evaluateBlendshapes: a sample of the ") + what + " has " +
-                                  std::to_string(x.weights.size()) + " weights for " + std::to_string(s.names.size()) +
-                                  " names");
+                                  std::to_string(x.weights.size()) + " weights for " + std::to_string(s.names.size()) + " names");
     }
   }
   std::vector<int> out;
@@ -112,9 +111,8 @@ std::string blendshapeTable(const BlendshapeReport& r) {
                   shapeGroupName(e.group));
     o << line;
   }
-  std::snprintf(line, sizeof(line),
-                "  weight RMS %.4f over the %d shapes that move marked skin; %.4f over the other %d\n", r.marked_rms,
-                r.marked_shapes, r.other_rms, r.other_shapes);
+  std::snprintf(line, sizeof(line), "  weight RMS %.4f over the %d shapes that move marked skin; %.4f over the other %d\n",
+                r.marked_rms, r.marked_shapes, r.other_rms, r.other_shapes);
   o << line;
   return o.str();
 }

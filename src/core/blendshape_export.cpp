@@ -15,21 +15,26 @@ namespace mirror_mocap {
 namespace core {
 
 const std::array<const char*, kNumArkitShapes> kArkitNames = {{
-    "EyeBlinkLeft",      "EyeLookDownLeft",   "EyeLookInLeft",      "EyeLookOutLeft",      "EyeLookUpLeft",
-    "EyeSquintLeft",     "EyeWideLeft",       "EyeBlinkRight",      "EyeLookDownRight",    "EyeLookInRight",
-    "EyeLookOutRight",   "EyeLookUpRight",    "EyeSquintRight",     "EyeWideRight",        "JawForward",
-    "JawLeft",           "JawRight",          "JawOpen",            "MouthClose",          "MouthFunnel",
-    "MouthPucker",       "MouthLeft",         "MouthRight",         "MouthSmileLeft",      "MouthSmileRight",
-    "MouthFrownLeft",    "MouthFrownRight",   "MouthDimpleLeft",    "MouthDimpleRight",    "MouthStretchLeft",
-    "MouthStretchRight", "MouthRollLower",    "MouthRollUpper",     "MouthShrugLower",     "MouthShrugUpper",
-    "MouthPressLeft",    "MouthPressRight",   "MouthLowerDownLeft", "MouthLowerDownRight", "MouthUpperUpLeft",
-    "MouthUpperUpRight", "BrowDownLeft",      "BrowDownRight",      "BrowInnerUp",         "BrowOuterUpLeft",
-    "BrowOuterUpRight",  "CheekPuff",         "CheekSquintLeft",    "CheekSquintRight",    "NoseSneerLeft",
-    "NoseSneerRight",    "TongueOut",
+    "EyeBlinkLeft",      "EyeLookDownLeft",    "EyeLookInLeft",       "EyeLookOutLeft",   "EyeLookUpLeft",     "EyeSquintLeft",
+    "EyeWideLeft",       "EyeBlinkRight",      "EyeLookDownRight",    "EyeLookInRight",   "EyeLookOutRight",   "EyeLookUpRight",
+    "EyeSquintRight",    "EyeWideRight",       "JawForward",          "JawLeft",          "JawRight",          "JawOpen",
+    "MouthClose",        "MouthFunnel",        "MouthPucker",         "MouthLeft",        "MouthRight",        "MouthSmileLeft",
+    "MouthSmileRight",   "MouthFrownLeft",     "MouthFrownRight",     "MouthDimpleLeft",  "MouthDimpleRight",  "MouthStretchLeft",
+    "MouthStretchRight", "MouthRollLower",     "MouthRollUpper",      "MouthShrugLower",  "MouthShrugUpper",   "MouthPressLeft",
+    "MouthPressRight",   "MouthLowerDownLeft", "MouthLowerDownRight", "MouthUpperUpLeft", "MouthUpperUpRight", "BrowDownLeft",
+    "BrowDownRight",     "BrowInnerUp",        "BrowOuterUpLeft",     "BrowOuterUpRight", "CheekPuff",         "CheekSquintLeft",
+    "CheekSquintRight",  "NoseSneerLeft",      "NoseSneerRight",      "TongueOut",
 }};
 
 const std::array<const char*, kNumLiveLinkExtras> kLiveLinkExtraNames = {{
-    "HeadYaw", "HeadPitch", "HeadRoll", "LeftEyeYaw", "LeftEyePitch", "LeftEyeRoll", "RightEyeYaw", "RightEyePitch",
+    "HeadYaw",
+    "HeadPitch",
+    "HeadRoll",
+    "LeftEyeYaw",
+    "LeftEyePitch",
+    "LeftEyeRoll",
+    "RightEyeYaw",
+    "RightEyePitch",
     "RightEyeRoll",
 }};
 
@@ -50,8 +55,8 @@ ArkitMapping::ArkitMapping(const std::vector<std::string>& model_names) : num_mo
     for (int a = 0; a < kNumArkitShapes; ++a) {
       const std::string arkit = kArkitNames[a];
       // BrowInnerUp and CheekPuff are one shape in ARKit, two in a model with _L and _R.
-      const bool one_of_a_pair = (arkit == "BrowInnerUp" || arkit == "CheekPuff") &&
-                                 (name == arkit + "Left" || name == arkit + "Right");
+      const bool one_of_a_pair =
+          (arkit == "BrowInnerUp" || arkit == "CheekPuff") && (name == arkit + "Left" || name == arkit + "Right");
       if (name == arkit || one_of_a_pair) sources_[a].push_back(m);
     }
   }
@@ -103,8 +108,7 @@ std::string liveLinkTimecode(double seconds, double fps) {
   const long ff = whole % per_second;
   const long total_s = whole / per_second;
   char buf[64];
-  std::snprintf(buf, sizeof(buf), "%02ld:%02ld:%02ld:%02ld.%03d", total_s / 3600, (total_s / 60) % 60, total_s % 60, ff,
-                milli);
+  std::snprintf(buf, sizeof(buf), "%02ld:%02ld:%02ld:%02ld.%03d", total_s / 3600, (total_s / 60) % 60, total_s % 60, ff, milli);
   return buf;
 }
 
@@ -215,7 +219,9 @@ std::vector<LiveLinkFrame> readLiveLinkFaceCsv(const std::string& path, double f
     if (line.empty()) continue;
     const std::vector<std::string> cells = split(line);
     const std::string where = path + ":" + std::to_string(line_no);
-    if (cells.size() < header.size()) throw std::runtime_error(where + ": " + std::to_string(cells.size()) + " columns, the header has " + std::to_string(header.size()));
+    if (cells.size() < header.size())
+      throw std::runtime_error(where + ": " + std::to_string(cells.size()) + " columns, the header has " +
+                               std::to_string(header.size()));
     LiveLinkFrame f;
     const double t = parseTimecode(cells[0], fps, where);
     if (frames.empty()) t0 = t;

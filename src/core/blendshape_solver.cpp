@@ -22,7 +22,8 @@ BlendshapeSolver::BlendshapeSolver(const BlendshapeBasis& basis, const MarkerLay
   const size_t nv = basis.neutral.size();
   num_shapes_ = static_cast<int>(basis.offsets.size());
   if (nv < 3 || basis.triangles.empty() || num_shapes_ == 0) throw std::invalid_argument("BlendshapeSolver: empty basis");
-  if (basis.names.size() != basis.offsets.size()) throw std::invalid_argument("BlendshapeSolver: names and offsets differ in number");
+  if (basis.names.size() != basis.offsets.size())
+    throw std::invalid_argument("BlendshapeSolver: names and offsets differ in number");
   for (const auto& o : basis.offsets) {
     if (o.size() != nv) throw std::invalid_argument("BlendshapeSolver: a shape's offsets do not match the neutral's vertices");
   }
@@ -34,7 +35,8 @@ BlendshapeSolver::BlendshapeSolver(const BlendshapeBasis& basis, const MarkerLay
       if (v < 0 || v >= static_cast<int>(nv)) throw std::invalid_argument("BlendshapeSolver: triangle vertex out of range");
     }
   }
-  if (!(opt_.estimated_weight >= 0.0 && opt_.estimated_weight <= 1.0)) throw std::invalid_argument("BlendshapeSolver: estimated_weight must be in 0..1");
+  if (!(opt_.estimated_weight >= 0.0 && opt_.estimated_weight <= 1.0))
+    throw std::invalid_argument("BlendshapeSolver: estimated_weight must be in 0..1");
   if (!(opt_.temporal_weight >= 0.0) || !(opt_.sparsity >= 0.0) || !(opt_.ridge > 0.0)) {
     throw std::invalid_argument("BlendshapeSolver: temporal_weight and sparsity must be >= 0, ridge > 0");
   }
@@ -54,8 +56,8 @@ BlendshapeSolver::BlendshapeSolver(const BlendshapeBasis& basis, const MarkerLay
   MeshRegistrationOptions reg_options;
   reg_options.iterations = opt_.registration_iterations;
   reg_options.max_attach_distance = opt_.max_attach_distance;
-  const MeshRegistration reg = registerMeshToMarkers(basis.neutral, basis.triangles, basis.identity_modes, marker_pos,
-                                                     reg_options);
+  const MeshRegistration reg =
+      registerMeshToMarkers(basis.neutral, basis.triangles, basis.identity_modes, marker_pos, reg_options);
   if (!reg.ok) throw std::invalid_argument("BlendshapeSolver: the layout cannot be registered to the model");
   const std::vector<MeshPoint>& attach = reg.attachments;
   const std::vector<bool>& attached = reg.attached;

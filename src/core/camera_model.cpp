@@ -9,8 +9,7 @@
 namespace mirror_mocap {
 namespace core {
 
-CameraModel::CameraModel(int width, int height, const std::array<double, 9>& K,
-                         const std::array<double, 5>& D)
+CameraModel::CameraModel(int width, int height, const std::array<double, 9>& K, const std::array<double, 5>& D)
     : width_(width), height_(height), K_(K), D_(D) {
   if (width <= 0 || height <= 0) {
     throw std::invalid_argument("camera image size must be positive, got " + std::to_string(width) + "x" +

@@ -86,8 +86,9 @@ std::vector<ColourClass> loadColourClasses(const std::string& path) {
       if (v[0] + v[1] + v[2] <= 0.0) r.fail(s, key, "all zero (black has no colour)");
       const Eigen::Vector3d colour = normalisedColour(v[0], v[1], v[2]);
       if (!colour.allFinite() || std::abs(colour.norm() - 1.0) > 1e-6)
-        r.fail(s, key, "[" + s[0].Scalar() + ", " + s[1].Scalar() + ", " + s[2].Scalar() +
-                           "] cannot be normalised (too small); scale it up (class '" + c.name + "')");
+        r.fail(s, key,
+               "[" + s[0].Scalar() + ", " + s[1].Scalar() + ", " + s[2].Scalar() +
+                   "] cannot be normalised (too small); scale it up (class '" + c.name + "')");
       c.samples.push_back(colour);
     }
     classes.push_back(std::move(c));
@@ -121,8 +122,8 @@ void saveColourClasses(const std::vector<ColourClass>& classes, const std::strin
   writeYamlFile(out, path, "colours file");
 }
 
-std::uint8_t nearestColourClass(const std::vector<ColourClass>& classes, const Eigen::Vector3d& normalised,
-                                double* nearest_sq, double* other_class_sq) {
+std::uint8_t nearestColourClass(const std::vector<ColourClass>& classes, const Eigen::Vector3d& normalised, double* nearest_sq,
+                                double* other_class_sq) {
   double best = std::numeric_limits<double>::infinity();
   std::uint8_t best_class = kNoColourClass;
   std::vector<double> per_class(classes.size(), std::numeric_limits<double>::infinity());
@@ -163,8 +164,7 @@ ColourLookup::ColourLookup(const std::vector<ColourClass>& classes) {
   table_.assign((kBins + 1) * (kBins + 1) + 3, kNoColourClass);
   for (unsigned u = 0; u <= kBins; ++u) {
     // Cells with u + v > kBins cannot be reached (r + g <= r + g + b); they keep kNoColourClass.
-    for (unsigned v = 0; u + v <= kBins; ++v)
-      table_[u * (kBins + 1) + v] = nearestColourClass(classes, cellCentreColour(u, v));
+    for (unsigned v = 0; u + v <= kBins; ++v) table_[u * (kBins + 1) + v] = nearestColourClass(classes, cellCentreColour(u, v));
   }
 }
 

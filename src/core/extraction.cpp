@@ -17,17 +17,20 @@ namespace mirror_mocap {
 namespace core {
 
 bool pixelFormatFromEncoding(const std::string& encoding, PixelFormat* format) {
-  if (encoding == "bgr8") *format = PixelFormat::Bgr8;
-  else if (encoding == "rgb8") *format = PixelFormat::Rgb8;
-  else if (encoding == "bgra8") *format = PixelFormat::Bgra8;
-  else if (encoding == "rgba8") *format = PixelFormat::Rgba8;
-  else return false;
+  if (encoding == "bgr8")
+    *format = PixelFormat::Bgr8;
+  else if (encoding == "rgb8")
+    *format = PixelFormat::Rgb8;
+  else if (encoding == "bgra8")
+    *format = PixelFormat::Bgra8;
+  else if (encoding == "rgba8")
+    *format = PixelFormat::Rgba8;
+  else
+    return false;
   return true;
 }
 
-int channelsOf(PixelFormat format) {
-  return (format == PixelFormat::Bgr8 || format == PixelFormat::Rgb8) ? 3 : 4;
-}
+int channelsOf(PixelFormat format) { return (format == PixelFormat::Bgr8 || format == PixelFormat::Rgb8) ? 3 : 4; }
 
 void validate(const ExtractionParams& params) {
   if (!(params.brightness_threshold > 0.0 && params.brightness_threshold <= 1.0))
@@ -43,8 +46,7 @@ int MarkerExtractor::thresholdLevel() const {
   return std::clamp(static_cast<int>(std::ceil(params_.brightness_threshold * 255.0 - 1e-9)), 1, 255);
 }
 
-MarkerExtractor::MarkerExtractor(const std::vector<ColourClass>& classes, const RigConfig& rig,
-                                 const ExtractionParams& params)
+MarkerExtractor::MarkerExtractor(const std::vector<ColourClass>& classes, const RigConfig& rig, const ExtractionParams& params)
     : classes_(classes), lookup_(classes), rig_(rig) {
   setParams(params);
 }
@@ -67,9 +69,7 @@ static inline int nextBrightPixel(const std::uint8_t* row, int x, int width, int
   const int bytes = width * kChannels;
   const __m128i thr = _mm_set1_epi8(static_cast<char>(threshold));
   const __m128i colour_bytes = kChannels == 4 ? _mm_set1_epi32(0x00FFFFFF) : _mm_set1_epi8(-1);
-  auto load = [&](int at) {
-    return _mm_and_si128(_mm_loadu_si128(reinterpret_cast<const __m128i*>(row + at)), colour_bytes);
-  };
+  auto load = [&](int at) { return _mm_and_si128(_mm_loadu_si128(reinterpret_cast<const __m128i*>(row + at)), colour_bytes); };
   auto bright_bytes = [&](__m128i v) {
     return static_cast<unsigned>(_mm_movemask_epi8(_mm_cmpeq_epi8(_mm_max_epu8(v, thr), v)));
   };
@@ -124,10 +124,9 @@ class SimdRowPixels {
  public:
   SimdRowPixels(const cv::Mat& image, PixelFormat format, const ColourLookup& lookup, int threshold,
                 std::vector<std::int32_t>& columns, std::vector<std::uint8_t>& bytes)
-      : image_(image), channels_(channelsOf(format)),
-        red_(format == PixelFormat::Rgb8 || format == PixelFormat::Rgba8 ? 0 : 2), width_(image.cols),
-        threshold_(threshold),
-        tables_{lookup.reciprocalTable(), lookup.classTable(), ColourLookup::kShift, ColourLookup::kBins} {
+      : image_(image), channels_(channelsOf(format)), red_(format == PixelFormat::Rgb8 || format == PixelFormat::Rgba8 ? 0 : 2),
+        width_(image.cols),
+        threshold_(threshold), tables_{lookup.reciprocalTable(), lookup.classTable(), ColourLookup::kShift, ColourLookup::kBins} {
     const std::size_t size = static_cast<std::size_t>(pixelRowBufferSize(width_));
     if (columns.size() < size) columns.resize(size);
     if (bytes.size() < 2 * size) bytes.resize(2 * size);
@@ -136,8 +135,8 @@ class SimdRowPixels {
     classes_ = intensity_ + size;
   }
   void start(int y) {
-    count_ = classifyPixelRow(image_.ptr<std::uint8_t>(y), width_, channels_, red_, threshold_, tables_, columns_,
-                              intensity_, classes_);
+    count_ = classifyPixelRow(image_.ptr<std::uint8_t>(y), width_, channels_, red_, threshold_, tables_, columns_, intensity_,
+                              classes_);
     next_ = 0;
   }
   // The first bright pixel at or after x (width: none).
@@ -276,9 +275,9 @@ void MarkerExtractor::extract(const cv::Mat& image, PixelFormat format, BlobFram
   if (image.empty()) throw std::invalid_argument("empty image");
   const int channels = channelsOf(format);
   if (image.type() != CV_MAKETYPE(CV_8U, channels))
-    throw std::invalid_argument("image type does not match the pixel format (expected 8-bit, " +
-                                std::to_string(channels) + " channels, got " + std::to_string(image.channels()) +
-                                " channels of depth " + std::to_string(image.depth()) + ")");
+    throw std::invalid_argument("image type does not match the pixel format (expected 8-bit, " + std::to_string(channels) +
+                                " channels, got " + std::to_string(image.channels()) + " channels of depth " +
+                                std::to_string(image.depth()) + ")");
   stats_ = Stats();
   image_height_ = image.rows;
   image_width_ = image.cols;
@@ -456,7 +455,8 @@ std::size_t MarkerExtractor::mergePass(double d, bool first) {
   // Entries [begin, end) of a list ordered by row whose rows lie within reach of `row`.
   auto rowsNear = [row_reach](const std::vector<MergeKey>& list, int begin, int end, int row) {
     return std::lower_bound(list.begin() + begin, list.begin() + end, row - row_reach,
-                            [](const MergeKey& k, int r) { return k.row < r; }) - list.begin();
+                            [](const MergeKey& k, int r) { return k.row < r; }) -
+           list.begin();
   };
   if (first) {
     // Every entry, ordered by bucket, then pixel row (two stable counting sorts), packed tight:
@@ -833,8 +833,7 @@ void MarkerExtractor::mergeAndMeasure(const cv::Mat& image, PixelFormat format, 
     // edge would be split past it: a fuzz finding).
     auto liesInBlobView = [&](double x, double y) {
       View v;
-      return x >= 0.0 && x < out.image_width && y >= 0.0 && y < out.image_height && rig_.viewOf(x, y, &v) &&
-             v == b.view;
+      return x >= 0.0 && x < out.image_width && y >= 0.0 && y < out.image_height && rig_.viewOf(x, y, &v) && v == b.view;
     };
     // Two or more markers?
     if (slot >= 0) {
@@ -902,8 +901,8 @@ void drawBlobs(cv::Mat& bgr, const BlobFrame& blobs, const std::vector<ColourCla
     cv::circle(bgr, centre, static_cast<int>(std::lround(radius * 16.0)), colour, 1, cv::LINE_AA, 4);
     const int v = static_cast<int>(b.view);
     cv::putText(bgr, v >= 0 && v < kNumViews ? kViewLetters[v] : "?",
-                cv::Point(static_cast<int>(b.x + radius + 1.0), static_cast<int>(b.y - radius)),
-                cv::FONT_HERSHEY_PLAIN, 0.7, colour, 1, cv::LINE_AA);
+                cv::Point(static_cast<int>(b.x + radius + 1.0), static_cast<int>(b.y - radius)), cv::FONT_HERSHEY_PLAIN, 0.7,
+                colour, 1, cv::LINE_AA);
   }
 }
 

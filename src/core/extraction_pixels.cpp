@@ -26,8 +26,7 @@ inline std::uint8_t classifyOne(unsigned r, unsigned g, unsigned b, const PixelR
 
 template <int kChannels, int kRed>
 int ClassifyRowT(const std::uint8_t* HWY_RESTRICT row, int width, int threshold, const PixelRowTables& t,
-                 std::int32_t* HWY_RESTRICT columns, std::uint8_t* HWY_RESTRICT intensity,
-                 std::uint8_t* HWY_RESTRICT classes) {
+                 std::int32_t* HWY_RESTRICT columns, std::uint8_t* HWY_RESTRICT intensity, std::uint8_t* HWY_RESTRICT classes) {
   const hn::ScalableTag<std::uint8_t> d8;
   const hn::ScalableTag<std::uint32_t> d32;
   const hn::RebindToSigned<decltype(d32)> di32;
@@ -42,8 +41,7 @@ int ClassifyRowT(const std::uint8_t* HWY_RESTRICT row, int width, int threshold,
   for (; n % 8 == 0 && n <= 64 && x + n <= width; x += n) {
     const std::uint8_t* p = row + x * kChannels;
     // Dark stretches first, on the raw bytes: no colour byte of these pixels reaches the threshold.
-    auto brightest = hn::And(hn::Max(hn::LoadU(d8, p), hn::Max(hn::LoadU(d8, p + n), hn::LoadU(d8, p + 2 * n))),
-                             colour_bytes);
+    auto brightest = hn::And(hn::Max(hn::LoadU(d8, p), hn::Max(hn::LoadU(d8, p + n), hn::LoadU(d8, p + 2 * n))), colour_bytes);
     if (kChannels == 4) brightest = hn::Max(brightest, hn::And(hn::LoadU(d8, p + 3 * n), colour_bytes));
     if (hn::AllFalse(d8, hn::Eq(hn::Max(brightest, thr), brightest))) continue;
     hn::Vec<decltype(d8)> c0, c1, c2, c3;
@@ -73,14 +71,13 @@ int ClassifyRowT(const std::uint8_t* HWY_RESTRICT row, int width, int threshold,
     i = 1;
   }
   for (int k = count; k < count + n32; ++k) columns[k] = columns[count - 1];  // whole vectors
-  constexpr int kFirstByte = kChannels == 3 ? 8 : 0;  // bit of the pixel's first channel in the word
+  constexpr int kFirstByte = kChannels == 3 ? 8 : 0;                          // bit of the pixel's first channel in the word
   const auto low_byte = hn::Set(d32, 0xFFu);
   const auto cell_row = hn::Set(d32, static_cast<std::uint32_t>(t.bins + 1));
   const auto* words = reinterpret_cast<const std::uint32_t*>(row);
   for (; i < count; i += n32) {
     const auto column = hn::LoadU(di32, columns + i);
-    const auto offset = kChannels == 3 ? hn::Sub(hn::Mul(column, hn::Set(di32, 3)), hn::Set(di32, 1))
-                                       : hn::ShiftLeft<2>(column);
+    const auto offset = kChannels == 3 ? hn::Sub(hn::Mul(column, hn::Set(di32, 3)), hn::Set(di32, 1)) : hn::ShiftLeft<2>(column);
     const auto word = hn::GatherOffset(d32, words, offset);
     const auto ch0 = hn::And(hn::ShiftRight<kFirstByte>(word), low_byte);
     const auto g = hn::And(hn::ShiftRight<kFirstByte + 8>(word), low_byte);
@@ -118,8 +115,8 @@ namespace core {
 
 namespace {
 
-using ClassifyRowFn = int (*)(const std::uint8_t*, int, int, int, int, const PixelRowTables&, std::int32_t*,
-                              std::uint8_t*, std::uint8_t*);
+using ClassifyRowFn = int (*)(const std::uint8_t*, int, int, int, int, const PixelRowTables&, std::int32_t*, std::uint8_t*,
+                              std::uint8_t*);
 
 // The instruction sets compiled, best first, with what the CPU (and the system, for the wider
 // registers' state) must support for each (Highway's requirements of the target). The choice is
@@ -133,8 +130,8 @@ struct PixelTarget {
 const PixelTarget kTargets[] = {
     {"AVX3",
      [] {
-       return __builtin_cpu_supports("avx512f") && __builtin_cpu_supports("avx512vl") &&
-              __builtin_cpu_supports("avx512dq") && __builtin_cpu_supports("avx512bw");
+       return __builtin_cpu_supports("avx512f") && __builtin_cpu_supports("avx512vl") && __builtin_cpu_supports("avx512dq") &&
+              __builtin_cpu_supports("avx512bw");
      },
      HWY_CHOOSE_AVX3(ClassifyRow)},
     {"AVX2",
@@ -143,10 +140,7 @@ const PixelTarget kTargets[] = {
               __builtin_cpu_supports("fma");
      },
      HWY_CHOOSE_AVX2(ClassifyRow)},
-    {"SSE4",
-     [] {
-       return __builtin_cpu_supports("sse4.2") && __builtin_cpu_supports("pclmul") && __builtin_cpu_supports("aes");
-     },
+    {"SSE4", [] { return __builtin_cpu_supports("sse4.2") && __builtin_cpu_supports("pclmul") && __builtin_cpu_supports("aes"); },
      HWY_CHOOSE_SSE4(ClassifyRow)},
     {"SSSE3", [] { return __builtin_cpu_supports("ssse3") != 0; }, HWY_CHOOSE_SSSE3(ClassifyRow)},
     {"EMU128", [] { return true; }, HWY_CHOOSE_FALLBACK(ClassifyRow)},
@@ -166,9 +160,8 @@ const PixelTarget*& chosenTarget() {
 
 }  // namespace
 
-int classifyPixelRow(const std::uint8_t* row, int width, int channels, int red, int threshold,
-                     const PixelRowTables& tables, std::int32_t* columns, std::uint8_t* intensity,
-                     std::uint8_t* classes) {
+int classifyPixelRow(const std::uint8_t* row, int width, int channels, int red, int threshold, const PixelRowTables& tables,
+                     std::int32_t* columns, std::uint8_t* intensity, std::uint8_t* classes) {
   return chosenTarget()->classify(row, width, channels, red, threshold, tables, columns, intensity, classes);
 }
 

@@ -23,9 +23,8 @@ struct PixelRowTables {
 // at 1, blue at 2 - red. Finds the row's bright pixels (brightest colour channel >= threshold) and
 // returns how many, n; columns[0..n) are their columns in increasing order, intensity[0..n) their
 // brightest channels and classes[0..n) their colour classes (ColourLookup::classify).
-int classifyPixelRow(const std::uint8_t* row, int width, int channels, int red, int threshold,
-                     const PixelRowTables& tables, std::int32_t* columns, std::uint8_t* intensity,
-                     std::uint8_t* classes);
+int classifyPixelRow(const std::uint8_t* row, int width, int channels, int red, int threshold, const PixelRowTables& tables,
+                     std::int32_t* columns, std::uint8_t* intensity, std::uint8_t* classes);
 
 // Entries each output array of classifyPixelRow needs for a row of `width` pixels (the row's
 // pixels, and room for whole vectors).

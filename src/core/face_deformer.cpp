@@ -35,8 +35,8 @@ void validateFaceMesh(const std::vector<Eigen::Vector3d>& vertices, const std::v
     const auto& tri = triangles[t];
     for (int c = 0; c < 3; ++c) {
       if (tri[c] < 0 || tri[c] >= n) {
-        throw std::invalid_argument(what + ": face " + std::to_string(t) + " names vertex " + std::to_string(tri[c]) +
-                                    " of " + std::to_string(n));
+        throw std::invalid_argument(what + ": face " + std::to_string(t) + " names vertex " + std::to_string(tri[c]) + " of " +
+                                    std::to_string(n));
       }
     }
     for (int c = 0; c < 3; ++c) {
@@ -65,8 +65,7 @@ void validateFaceMesh(const std::vector<Eigen::Vector3d>& vertices, const std::v
   }
 }
 
-Eigen::MatrixXd surfaceDistances(const std::vector<Eigen::Vector3d>& vertices,
-                                 const std::vector<std::array<int, 3>>& triangles,
+Eigen::MatrixXd surfaceDistances(const std::vector<Eigen::Vector3d>& vertices, const std::vector<std::array<int, 3>>& triangles,
                                  const std::vector<int>& point_triangles, const std::vector<Eigen::Vector3d>& points) {
   const int n = static_cast<int>(vertices.size());
   std::vector<std::vector<std::pair<int, double>>> edges(n);
@@ -113,8 +112,9 @@ FaceDeformer::FaceDeformer(const std::vector<Eigen::Vector3d>& vertices, const s
   validateFaceMesh(vertices, triangles, "face mesh");
   if (opt_.registration_iterations < 1 || !(opt_.max_attach_distance > 0.0) || !(opt_.max_registration_rms > 0.0) ||
       !(opt_.regularisation >= 0.0) || !(opt_.support_spacings >= 0.0)) {
-    throw std::invalid_argument("FaceDeformer: iterations, max_attach_distance and max_registration_rms must be positive, "
-                                "regularisation and support >= 0");
+    throw std::invalid_argument(
+        "FaceDeformer: iterations, max_attach_distance and max_registration_rms must be positive, "
+        "regularisation and support >= 0");
   }
   const int nm = static_cast<int>(layout.markers.size());
   if (nm < 4) throw std::invalid_argument("FaceDeformer: the layout has fewer than 4 markers");
@@ -141,8 +141,8 @@ FaceDeformer::FaceDeformer(const std::vector<Eigen::Vector3d>& vertices, const s
     if (reg.num_attached < 4 || !(reg.rms <= opt_.max_registration_rms)) {
       std::ostringstream msg;
       msg << "FaceDeformer: the layout does not register to the face mesh: " << reg.num_attached << " of " << nm
-          << " markers within " << 1e3 * opt_.max_attach_distance << " mm, residual RMS " << 1e3 * reg.rms
-          << " mm (at most " << 1e3 * opt_.max_registration_rms << " mm)";
+          << " markers within " << 1e3 * opt_.max_attach_distance << " mm, residual RMS " << 1e3 * reg.rms << " mm (at most "
+          << 1e3 * opt_.max_registration_rms << " mm)";
       throw std::invalid_argument(msg.str());
     }
     rest = reg.warped;

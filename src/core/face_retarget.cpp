@@ -31,8 +31,8 @@ PointPairs loadPointPairs(const std::string& path, const std::vector<Eigen::Vect
       if (has_point == has_vertex) file.fail(entry, where, "needs one of '" + name + "' and '" + name + "_vertex'");
       if (has_point) return file.vec3(entry[name], where + "." + name);
       if (mesh.empty()) file.fail(entry, where + "." + name + "_vertex", "vertex entries need the " + name + " mesh");
-      const auto v = file.integer(entry[name + "_vertex"], where + "." + name + "_vertex", 0,
-                                  static_cast<std::int64_t>(mesh.size()) - 1);
+      const auto v =
+          file.integer(entry[name + "_vertex"], where + "." + name + "_vertex", 0, static_cast<std::int64_t>(mesh.size()) - 1);
       return mesh[static_cast<std::size_t>(v)];
     };
     out.source.push_back(side("source", source_vertices));
@@ -47,8 +47,8 @@ PointPairs vertexPairs(const std::vector<int>& vertices, const std::vector<Eigen
   for (int v : vertices) {
     if (v < 0 || v >= static_cast<int>(source_vertices.size()) || v >= static_cast<int>(target_vertices.size())) {
       throw std::invalid_argument("vertexPairs: vertex " + std::to_string(v) + " is not on both meshes (" +
-                                  std::to_string(source_vertices.size()) + " and " +
-                                  std::to_string(target_vertices.size()) + " vertices)");
+                                  std::to_string(source_vertices.size()) + " and " + std::to_string(target_vertices.size()) +
+                                  " vertices)");
     }
     out.source.push_back(source_vertices[v]);
     out.target.push_back(target_vertices[v]);

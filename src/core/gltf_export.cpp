@@ -214,7 +214,7 @@ MorphAnimation compactMorphAnimation(const FaceDeformer& deformer, const std::ve
   int k = 0;
   double kept = 0.0;
   while (k < std::min(options.max_targets, dim) && (k == 0 || kept < options.kept_energy * total)) kept += values[k++];
-  if (!(total > 0.0)) k = 0;  // a clip that never moves
+  if (!(total > 0.0)) k = 0;                                                         // a clip that never moves
   const Eigen::MatrixXd basis = eig.eigenvectors().rowwise().reverse().leftCols(k);  // dim x k
   const Eigen::MatrixXd coef = X * basis;                                            // frames x k
   for (int j = 0; j < k; ++j) {

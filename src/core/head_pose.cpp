@@ -72,10 +72,10 @@ std::array<ConstantVelocityKalmanParams, kNumHeadPoseAxes> defaultHeadPoseFilter
 HeadPoseParams::HeadPoseParams() : filters(defaultHeadPoseFilters()) {}
 
 HeadPoseEstimator::HeadPoseEstimator(const MarkerLayout& layout, const HeadPoseParams& params)
-    : layout_(layout), params_(params),
-      filters_{ConstantVelocityKalman(params.filters[0]), ConstantVelocityKalman(params.filters[1]),
-               ConstantVelocityKalman(params.filters[2]), ConstantVelocityKalman(params.filters[3]),
-               ConstantVelocityKalman(params.filters[4]), ConstantVelocityKalman(params.filters[5])} {
+    : layout_(layout),
+      params_(params), filters_{ConstantVelocityKalman(params.filters[0]), ConstantVelocityKalman(params.filters[1]),
+                                ConstantVelocityKalman(params.filters[2]), ConstantVelocityKalman(params.filters[3]),
+                                ConstantVelocityKalman(params.filters[4]), ConstantVelocityKalman(params.filters[5])} {
   requirePositive(params_.search_radius, "search_radius");
   requirePositive(params_.rigidity_tolerance, "rigidity_tolerance");
   requirePositive(params_.max_marker_residual, "max_marker_residual");
@@ -114,7 +114,8 @@ HeadPoseEstimator::HeadPoseEstimator(const MarkerLayout& layout, const HeadPoseP
     if (!layout_.markers[i].head_marker) facial_.push_back(static_cast<int>(i));
   neutral_distance_.resize(n, n);
   for (int i = 0; i < n; ++i)
-    for (int j = 0; j < n; ++j) neutral_distance_(i, j) = (neutral_[static_cast<std::size_t>(i)] - neutral_[static_cast<std::size_t>(j)]).norm();
+    for (int j = 0; j < n; ++j)
+      neutral_distance_(i, j) = (neutral_[static_cast<std::size_t>(i)] - neutral_[static_cast<std::size_t>(j)]).norm();
 
   // Acquisition triples, widest (largest triangle area) first: best conditioned hypotheses.
   std::vector<std::pair<double, std::array<int, 3>>> tri;
@@ -122,7 +123,8 @@ HeadPoseEstimator::HeadPoseEstimator(const MarkerLayout& layout, const HeadPoseP
     for (int b = a + 1; b < n; ++b)
       for (int c = b + 1; c < n; ++c) {
         const Eigen::Vector3d& pa = neutral_[static_cast<std::size_t>(a)];
-        const double area = 0.5 * (neutral_[static_cast<std::size_t>(b)] - pa).cross(neutral_[static_cast<std::size_t>(c)] - pa).norm();
+        const double area =
+            0.5 * (neutral_[static_cast<std::size_t>(b)] - pa).cross(neutral_[static_cast<std::size_t>(c)] - pa).norm();
         if (area > 1e-6) tri.push_back({area, {a, b, c}});
       }
   std::vector<int> all_head(static_cast<std::size_t>(n));
@@ -134,7 +136,8 @@ HeadPoseEstimator::HeadPoseEstimator(const MarkerLayout& layout, const HeadPoseP
                                 std::to_string(params_.min_spread * 1e3) + " mm (HeadPoseParams.min_spread)");
   }
   std::sort(tri.begin(), tri.end(), [](const auto& x, const auto& y) { return x.first > y.first; });
-  for (std::size_t i = 0; i < tri.size() && static_cast<int>(i) < params_.max_acquire_triples; ++i) triples_.push_back(tri[i].second);
+  for (std::size_t i = 0; i < tri.size() && static_cast<int>(i) < params_.max_acquire_triples; ++i)
+    triples_.push_back(tri[i].second);
   // The 3-view seeds try compact triangles first: central head markers (nasion, nose column,
   // forehead) are the ones seen in both mirrors, and short sides keep the pair test's shell small.
   // Thin triangles (height under 1 cm) would fix the rotation about their long side poorly.
@@ -142,7 +145,8 @@ HeadPoseEstimator::HeadPoseEstimator(const MarkerLayout& layout, const HeadPoseP
   for (std::size_t i = 0; i < triples_.size(); ++i) {  // triples_ are the first of tri
     const double area = tri[i].first;
     const std::array<int, 3>& t = tri[i].second;
-    const double longest = std::max({neutral_distance_(t[0], t[1]), neutral_distance_(t[0], t[2]), neutral_distance_(t[1], t[2])});
+    const double longest =
+        std::max({neutral_distance_(t[0], t[1]), neutral_distance_(t[0], t[2]), neutral_distance_(t[1], t[2])});
     if (2.0 * area / longest >= 0.01) compact.push_back({longest, t});
   }
   std::stable_sort(compact.begin(), compact.end(), [](const auto& x, const auto& y) { return x.first < y.first; });
@@ -346,7 +350,8 @@ void HeadPoseEstimator::consolidate(const CandidateFrame& frame, Match& m, const
     bool added = false;
     for (int h = 0; h < n; ++h) {
       if (m.candidate[static_cast<std::size_t>(h)] >= 0) continue;
-      const int c = nearestCandidate(frame, h, T * neutral_[static_cast<std::size_t>(h)], params_.max_marker_residual, taken, grid);
+      const int c =
+          nearestCandidate(frame, h, T * neutral_[static_cast<std::size_t>(h)], params_.max_marker_residual, taken, grid);
       if (c < 0) continue;
       m.candidate[static_cast<std::size_t>(h)] = c;
       taken.push_back(c);
@@ -547,8 +552,8 @@ HeadPoseEstimator::Match HeadPoseEstimator::acquire(const CandidateFrame& frame)
 
 void HeadPoseEstimator::searchTriples(const CandidateFrame& frame, const CandidateGrid& grid,
                                       const std::vector<std::array<int, 3>>& triples,
-                                      const std::vector<std::vector<int>>& by_colour, int enough, long budget,
-                                      Match& best, long& spent) const {
+                                      const std::vector<std::vector<int>>& by_colour, int enough, long budget, Match& best,
+                                      long& spent) const {
   const int n = static_cast<int>(head_.size());
   const double tol = params_.acquire_tolerance;
   const int need = std::min(params_.min_markers_acquire, n);
@@ -576,7 +581,8 @@ void HeadPoseEstimator::searchTriples(const CandidateFrame& frame, const Candida
           const Eigen::Vector3d& pk = frame.candidates[static_cast<std::size_t>(k)].position;
           if (std::abs((pi - pk).norm() - dac) > tol || std::abs((pj - pk).norm() - dbc) > tol) continue;
           Eigen::Matrix3d from, to;
-          from << neutral_[static_cast<std::size_t>(a)], neutral_[static_cast<std::size_t>(b)], neutral_[static_cast<std::size_t>(c)];
+          from << neutral_[static_cast<std::size_t>(a)], neutral_[static_cast<std::size_t>(b)],
+              neutral_[static_cast<std::size_t>(c)];
           to << pi, pj, pk;
           const RigidFit hyp = fitRigidTransform(Eigen::Matrix3Xd(from), Eigen::Matrix3Xd(to));
           if (!hyp.ok) continue;
@@ -614,7 +620,10 @@ void HeadPoseEstimator::restartFilters(const Eigen::Vector3d& angles, const Eige
     const double z = i < 3 ? angles(i) : t(i - 3);
     auto& f = filters_[static_cast<std::size_t>(i)];
     // The first acquisition starts from Table 2's noise; a re-lock keeps what was learnt.
-    if (f.acceptedUpdates() > 0 || f.initialised()) f.restart(z); else f.reset(z);
+    if (f.acceptedUpdates() > 0 || f.initialised())
+      f.restart(z);
+    else
+      f.reset(z);
   }
 }
 

@@ -14,8 +14,8 @@ constexpr double kNaN = std::numeric_limits<double>::quiet_NaN();
 
 void requirePositive(double value, const char* name) {
   if (!std::isfinite(value) || value <= 0.0) {
-    throw std::invalid_argument(std::string("ConstantVelocityKalmanParams.") + name +
-                                " must be finite and > 0, got " + std::to_string(value));
+    throw std::invalid_argument(std::string("ConstantVelocityKalmanParams.") + name + " must be finite and > 0, got " +
+                                std::to_string(value));
   }
 }
 
@@ -62,8 +62,7 @@ double wrapAngle(double a) {
 // ---- ConstantVelocityKalman -----------------------------------------------------------------
 
 ConstantVelocityKalman::ConstantVelocityKalman(const ConstantVelocityKalmanParams& params)
-    : params_(params), R_(params.measurement_variance), q_(params.process_noise_density),
-      last_nu_(kNaN), last_S_(kNaN) {
+    : params_(params), R_(params.measurement_variance), q_(params.process_noise_density), last_nu_(kNaN), last_S_(kNaN) {
   validate(params_);
 }
 
@@ -144,7 +143,7 @@ void ConstantVelocityKalman::predictCovariance(Covariance* P, double q, double d
 }
 
 Eigen::Vector2d ConstantVelocityKalman::updateCovariance(Covariance* P, double R) {
-  const double S = (*P)(0, 0) + R;           // S = H P^- H^T + R
+  const double S = (*P)(0, 0) + R;          // S = H P^- H^T + R
   const Eigen::Vector2d K = P->col(0) / S;  // K = P^- H^T S^-1
   // Joseph form: P^+ = (I - K H) P^- (I - K H)^T + K R K^T
   Eigen::Matrix2d IKH = Eigen::Matrix2d::Identity();
@@ -170,9 +169,9 @@ KalmanUpdateResult ConstantVelocityKalman::updateImpl(double z, bool apply_gate)
   if (!initialised_) return KalmanUpdateResult::NotInitialised;
   if (!std::isfinite(z)) return KalmanUpdateResult::RejectedNonFinite;
 
-  const double nu = innovation(z);        // nu = z - H x^-
-  const double prior_var = P_(0, 0);      // H P^- H^T
-  const double S = prior_var + R_;        // S = H P^- H^T + R
+  const double nu = innovation(z);    // nu = z - H x^-
+  const double prior_var = P_(0, 0);  // H P^- H^T
+  const double S = prior_var + R_;    // S = H P^- H^T + R
   if (apply_gate && params_.gate_sigma > 0.0 && nu * nu > params_.gate_sigma * params_.gate_sigma * S) {
     last_nu_ = nu;
     last_S_ = S;

@@ -217,8 +217,7 @@ void validateLayoutInitOptions(const LayoutInitOptions& o) {
   }
 }
 
-LayoutInitialiser::LayoutInitialiser(const RigConfig& rig, const LayoutInitOptions& options)
-    : rig_(rig), options_(options) {
+LayoutInitialiser::LayoutInitialiser(const RigConfig& rig, const LayoutInitOptions& options) : rig_(rig), options_(options) {
   validateLayoutInitOptions(options_);
 }
 
@@ -266,8 +265,9 @@ MarkerLayout LayoutInitialiser::run(LayoutInitReport* report_out) const {
 
   MarkerLayout head_layout;
   if (o.head_source == HeadMarkerSource::Layout && from_scan) {
-    throw InitialisationError("a layout's head markers cannot be matched to a scan's markers: designate the head "
-                              "markers by colour, by pixels or automatically");
+    throw InitialisationError(
+        "a layout's head markers cannot be matched to a scan's markers: designate the head "
+        "markers by colour, by pixels or automatically");
   }
   if (o.head_source == HeadMarkerSource::Layout) {
     for (const MarkerSpec& s : o.head_layout.markers) {
@@ -280,36 +280,37 @@ MarkerLayout LayoutInitialiser::run(LayoutInitReport* report_out) const {
     if (from_scan) {
       all = first_frame_markers_;
     } else {
-    // A. Every marker's first-frame position, the face taken as rigid while neutral.
-    std::vector<Eigen::Vector3d> reference;
-    std::vector<std::uint8_t> reference_colour;
-    for (const Candidate& c : frames_.front().candidates.candidates) {
-      if (!c.position.allFinite()) continue;
-      reference.push_back(c.position);
-      reference_colour.push_back(c.colour_class);
-    }
-    for (std::size_t k = 1; k < neutral; ++k) {
-      Eigen::Isometry3d predicted = motion[k - 1];
-      if (k >= 2) predicted = motion[k - 1] * motion[k - 2].inverse() * motion[k - 1];
-      if (!fitRigidMotion(reference, reference_colour, frames_[k].candidates, o.motion_gate, predicted)) {
-        throw InitialisationError("lost the face at frame " + std::to_string(k) +
-                                  " of the neutral frames (fewer than 4 of the first frame's markers within " +
-                                  mm(o.motion_gate) + " of where its motion put them): move the head more slowly, or "
-                                  "check the rig and colours files");
+      // A. Every marker's first-frame position, the face taken as rigid while neutral.
+      std::vector<Eigen::Vector3d> reference;
+      std::vector<std::uint8_t> reference_colour;
+      for (const Candidate& c : frames_.front().candidates.candidates) {
+        if (!c.position.allFinite()) continue;
+        reference.push_back(c.position);
+        reference_colour.push_back(c.colour_class);
       }
-      motion[k] = predicted;
-    }
-    AutoInitParams first_params = o.auto_init;
-    AutoInitialiser first(first_params);
-    for (std::size_t k = 0; k < neutral; ++k) {
-      first.addFrame(toHeadFrame(frames_[k].candidates, motion[k]));
-    }
-    try {
-      all = first.layout();
-    } catch (const std::exception& e) {
-      throw InitialisationError(std::string(e.what()) + ": check that a face is in view and the rig and colours files");
-    }
-    report.neutral_motion = motion;
+      for (std::size_t k = 1; k < neutral; ++k) {
+        Eigen::Isometry3d predicted = motion[k - 1];
+        if (k >= 2) predicted = motion[k - 1] * motion[k - 2].inverse() * motion[k - 1];
+        if (!fitRigidMotion(reference, reference_colour, frames_[k].candidates, o.motion_gate, predicted)) {
+          throw InitialisationError("lost the face at frame " + std::to_string(k) +
+                                    " of the neutral frames (fewer than 4 of the first frame's markers within " +
+                                    mm(o.motion_gate) +
+                                    " of where its motion put them): move the head more slowly, or "
+                                    "check the rig and colours files");
+        }
+        motion[k] = predicted;
+      }
+      AutoInitParams first_params = o.auto_init;
+      AutoInitialiser first(first_params);
+      for (std::size_t k = 0; k < neutral; ++k) {
+        first.addFrame(toHeadFrame(frames_[k].candidates, motion[k]));
+      }
+      try {
+        all = first.layout();
+      } catch (const std::exception& e) {
+        throw InitialisationError(std::string(e.what()) + ": check that a face is in view and the rig and colours files");
+      }
+      report.neutral_motion = motion;
     }
     report.first_frame_markers = all;
 
@@ -350,8 +351,8 @@ MarkerLayout LayoutInitialiser::run(LayoutInitReport* report_out) const {
                                 std::to_string(o.min_head_markers) + "): " +
                                 (o.head_source == HeadMarkerSource::Colour
                                      ? "check the head markers' colour class and that they are seen directly and in a mirror"
-                                     : o.head_source == HeadMarkerSource::Pixels ? "designate more of them"
-                                                                                 : kHeadAdvice));
+                                 : o.head_source == HeadMarkerSource::Pixels ? "designate more of them"
+                                                                             : kHeadAdvice));
     }
     std::vector<Eigen::Vector3d> head_points;
     for (const int i : head) head_points.push_back(points[i]);
@@ -421,8 +422,10 @@ MarkerLayout LayoutInitialiser::run(LayoutInitReport* report_out) const {
   }
   if (head_frames.size() < 0.8 * neutral) {
     throw InitialisationError("the head pose was found in only " + std::to_string(head_frames.size()) + " of the " +
-                              std::to_string(neutral) + " neutral frames: the head markers must be seen directly and in "
-                              "a mirror (at least " + std::to_string(head_params.min_markers_acquire) + " of them)");
+                              std::to_string(neutral) +
+                              " neutral frames: the head markers must be seen directly and in "
+                              "a mirror (at least " +
+                              std::to_string(head_params.min_markers_acquire) + " of them)");
   }
   AutoInitParams params = o.auto_init;
   params.frames = static_cast<int>(head_frames.size());
@@ -519,7 +522,8 @@ MarkerLayout LayoutInitialiser::run(LayoutInitReport* report_out) const {
   if (o.head_source != HeadMarkerSource::Automatic) {
     for (std::size_t a = 0; a < head_index.size(); ++a) {
       for (std::size_t b = a + 1; b < head_index.size(); ++b) {
-        const double d0 = (layout.markers[head_index[a]].neutral_position - layout.markers[head_index[b]].neutral_position).norm();
+        const double d0 =
+            (layout.markers[head_index[a]].neutral_position - layout.markers[head_index[b]].neutral_position).norm();
         std::vector<double> dev;
         for (const auto& f : head_seen) {
           if (f[a].allFinite() && f[b].allFinite()) dev.push_back(std::abs((f[a] - f[b]).norm() - d0));
@@ -553,8 +557,10 @@ std::vector<int> LayoutInitialiser::automaticHeadMarkers(const MarkerLayout& all
   const std::size_t watched = frames_.size() > neutral ? std::min<std::size_t>(frames_.size() - neutral, o.rigidity_frames) : 0;
   report.watched_frames = watched;
   if (watched < 10) {
-    throw InitialisationError("the clip ends with the neutral frames: finding the head markers automatically needs "
-                              "frames after them in which the face moves; " + std::string(kHeadAdvice));
+    throw InitialisationError(
+        "the clip ends with the neutral frames: finding the head markers automatically needs "
+        "frames after them in which the face moves; " +
+        std::string(kHeadAdvice));
   }
   std::vector<Eigen::Vector3d> points;
   std::vector<std::uint8_t> colours;
@@ -595,8 +601,8 @@ std::vector<int> LayoutInitialiser::automaticHeadMarkers(const MarkerLayout& all
       for (std::size_t w = 0; w < watched; ++w) {
         if (seen[w][i].allFinite() && seen[w][j].allFinite()) dev.push_back(std::abs((seen[w][i] - seen[w][j]).norm() - d0));
       }
-      const double q = dev.size() >= o.rigidity_min_seen * watched * 0.5 ? percentile(dev, 0.9)
-                                                                          : std::numeric_limits<double>::infinity();
+      const double q =
+          dev.size() >= o.rigidity_min_seen * watched * 0.5 ? percentile(dev, 0.9) : std::numeric_limits<double>::infinity();
       change[a][b] = change[b][a] = q;
       rigid[a][b] = rigid[b][a] = q <= o.rigidity_tolerance;
     }
@@ -608,8 +614,9 @@ std::vector<int> LayoutInitialiser::automaticHeadMarkers(const MarkerLayout& all
     return spreadAcrossMainAxis(p) >= o.min_head_spread;
   });
   if (clique.size() > m / 2 && m >= 2 * static_cast<std::size_t>(o.min_head_markers)) {
-    throw InitialisationError("the face did not move after the neutral frames (" + std::to_string(clique.size()) +
-                              " of " + std::to_string(m) + " markers stayed rigid together), so head markers cannot be "
+    throw InitialisationError("the face did not move after the neutral frames (" + std::to_string(clique.size()) + " of " +
+                              std::to_string(m) +
+                              " markers stayed rigid together), so head markers cannot be "
                               "told from facial ones: give a clip whose face moves after its neutral start, or " +
                               std::string(kHeadAdvice));
   }

@@ -27,8 +27,7 @@ int MarkerLayout::indexOf(std::uint32_t id) const {
   return -1;
 }
 
-void validateLayout(const MarkerLayout& layout, int max_colour_classes, bool require_head_markers,
-                    const std::string& source) {
+void validateLayout(const MarkerLayout& layout, int max_colour_classes, bool require_head_markers, const std::string& source) {
   std::set<std::uint32_t> ids;
   for (size_t i = 0; i < layout.markers.size(); ++i) {
     const MarkerSpec& m = layout.markers[i];
@@ -40,14 +39,14 @@ void validateLayout(const MarkerLayout& layout, int max_colour_classes, bool req
     if (!(m.neutral_position.norm() <= kMaxLayoutRadius)) {
       std::ostringstream os;
       os.precision(17);
-      os << where << " '" << m.name << "': position [" << m.neutral_position.x() << ", " << m.neutral_position.y()
-         << ", " << m.neutral_position.z() << "] is " << m.neutral_position.norm()
-         << " m from the head origin (at most " << kMaxLayoutRadius << " m)";
+      os << where << " '" << m.name << "': position [" << m.neutral_position.x() << ", " << m.neutral_position.y() << ", "
+         << m.neutral_position.z() << "] is " << m.neutral_position.norm() << " m from the head origin (at most "
+         << kMaxLayoutRadius << " m)";
       throw std::runtime_error(os.str());
     }
     if (m.colour_class >= max_colour_classes) {
-      throw std::runtime_error(where + ": colour class " + std::to_string(m.colour_class) + " >= " +
-                               std::to_string(max_colour_classes));
+      throw std::runtime_error(where + ": colour class " + std::to_string(m.colour_class) +
+                               " >= " + std::to_string(max_colour_classes));
     }
   }
   if (layout.markers.empty()) throw std::runtime_error("layout '" + source + "': no markers");
@@ -61,8 +60,8 @@ namespace {
 
 // `head`: true or false, or 1 or 0 (what saveLayout writes, which every YAML reader reads alike).
 bool headFlag(const YamlFileReader& r, const YAML::Node& node, const std::string& key) {
-  const bool digits = node.IsScalar() && !node.Scalar().empty() &&
-                      std::string("+-0123456789").find(node.Scalar()[0]) != std::string::npos;
+  const bool digits =
+      node.IsScalar() && !node.Scalar().empty() && std::string("+-0123456789").find(node.Scalar()[0]) != std::string::npos;
   return digits ? r.integer(node, key, 0, 1) == 1 : r.boolean(node, key);
 }
 
@@ -94,8 +93,7 @@ MarkerLayout loadLayout(const std::string& path, int max_colour_classes, bool re
     const std::int64_t colour = r.integer(n["colour"], where + ".colour", 0, 253);
     if (colour > max_class) {
       r.fail(n["colour"], where + ".colour",
-             "class " + std::to_string(colour) + " is not defined (the colour classes are 0.." + std::to_string(max_class) +
-                 ")");
+             "class " + std::to_string(colour) + " is not defined (the colour classes are 0.." + std::to_string(max_class) + ")");
     }
     m.colour_class = static_cast<std::uint8_t>(colour);
     m.head_marker = r.has(n, "head") && headFlag(r, n["head"], where + ".head");

@@ -131,8 +131,8 @@ SimilarityFit fitUmeyama(const std::vector<Eigen::Vector3d>& from, const std::ve
 MeshRegistration registerMeshToMarkers(const std::vector<Eigen::Vector3d>& neutral,
                                        const std::vector<std::array<int, 3>>& triangles,
                                        const std::vector<std::vector<Eigen::Vector3d>>& identity_modes,
-                                       const std::vector<Eigen::Vector3d>& marker_pos,
-                                       const MeshRegistrationOptions& options, bool warp) {
+                                       const std::vector<Eigen::Vector3d>& marker_pos, const MeshRegistrationOptions& options,
+                                       bool warp) {
   const size_t nv = neutral.size();
   const int nm = static_cast<int>(marker_pos.size());
   if (nv < 3 || triangles.empty()) throw std::invalid_argument("registerMeshToMarkers: empty mesh");

@@ -15,8 +15,8 @@ Eigen::Matrix3d skew(const Eigen::Vector3d& v) {
 }
 }  // namespace
 
-MirrorPlane::MirrorPlane(const std::string& name, const Eigen::Vector3d& normal, double distance,
-                         const Eigen::Vector3d& centre, double width, double height)
+MirrorPlane::MirrorPlane(const std::string& name, const Eigen::Vector3d& normal, double distance, const Eigen::Vector3d& centre,
+                         double width, double height)
     : name_(name), distance_(distance), centre_(centre), width_(width), height_(height) {
   const std::string what = "mirror '" + name + "': ";
   if (!normal.allFinite()) throw std::invalid_argument(what + "normal has a non-finite component");
@@ -30,8 +30,9 @@ MirrorPlane::MirrorPlane(const std::string& name, const Eigen::Vector3d& normal,
   distance_ = distance / normal.norm();
   // The camera must be on the reflecting side (the side the normal points to): n·0 + d > 0.
   if (!(distance_ > 1e-6)) {
-    throw std::invalid_argument(what + "camera is not in front of the mirror (need n.0 + d > 0 with the normal "
-                                       "facing the camera)");
+    throw std::invalid_argument(what +
+                                "camera is not in front of the mirror (need n.0 + d > 0 with the normal "
+                                "facing the camera)");
   }
   if (std::abs(signedDistance(centre_)) > 1e-3) {
     throw std::invalid_argument(what + "centre is not on the plane n.X + d = 0 (off by " +

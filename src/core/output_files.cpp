@@ -116,7 +116,8 @@ std::string OutputFiles::addOutput(const std::string& path, const std::string& w
   if (!o.in_place) {
     struct stat dir {};
     errno = 0;
-    if (stat(folder.c_str(), &dir) != 0) throw WriteError(cannotWrite(what, path, "folder '" + folder + "': " + reasonOr("missing")));
+    if (stat(folder.c_str(), &dir) != 0)
+      throw WriteError(cannotWrite(what, path, "folder '" + folder + "': " + reasonOr("missing")));
     if (!S_ISDIR(dir.st_mode)) throw WriteError(cannotWrite(what, path, "'" + folder + "' is not a folder"));
     o.folder = {dir.st_dev, dir.st_ino};
   }

@@ -25,15 +25,11 @@ auto makeStage(const char* stage, Make&& make) {
 }  // namespace
 
 Pipeline::Pipeline(const PipelineConfig& config) : config_(config) {
-  extractor_ = makeStage("extraction", [&] {
-    return std::make_unique<MarkerExtractor>(config_.colours, config_.rig, config_.extraction);
-  });
-  triangulator_ = makeStage("triangulation", [&] {
-    return std::make_unique<CandidateTriangulator>(config_.rig, config_.triangulation);
-  });
-  head_pose_ = makeStage("head_pose", [&] {
-    return std::make_unique<HeadPoseEstimator>(config_.layout, config_.head_pose);
-  });
+  extractor_ = makeStage("extraction",
+                         [&] { return std::make_unique<MarkerExtractor>(config_.colours, config_.rig, config_.extraction); });
+  triangulator_ =
+      makeStage("triangulation", [&] { return std::make_unique<CandidateTriangulator>(config_.rig, config_.triangulation); });
+  head_pose_ = makeStage("head_pose", [&] { return std::make_unique<HeadPoseEstimator>(config_.layout, config_.head_pose); });
   tracker_ = makeStage("tracking", [&] { return std::make_unique<MarkerTracker>(config_.layout, config_.tracking); });
 }
 

@@ -55,8 +55,8 @@ void validateRig(const RigConfig& rig, const std::string& source) {
       const double overlap_x = std::min(p.x_max, q.x_max) - std::max(p.x_min, q.x_min);
       const double overlap_y = std::min(p.y_max, q.y_max) - std::max(p.y_min, q.y_min);
       if (overlap_x > 0.0 && overlap_y > 0.0) {
-        fail(std::string("views.") + viewName(views[a]), regionText(p) + " overlaps views." + viewName(views[b]) + " " +
-                                                            regionText(q) + " (each pixel belongs to one view)");
+        fail(std::string("views.") + viewName(views[a]),
+             regionText(p) + " overlaps views." + viewName(views[b]) + " " + regionText(q) + " (each pixel belongs to one view)");
       }
     }
   }
@@ -87,14 +87,14 @@ void validateRig(const RigConfig& rig, const std::string& source) {
                     image + " image: the mirror does not show the face");
     }
     if (!m->seesInMirror(face)) {
-      fail(key, "the camera's ray to the mirrored face box centre " + vec(mirrored) + " misses the " + num(m->width()) +
-                    " x " + num(m->height()) + " m mirror about " + vec(c) + ": the mirror does not show the face");
+      fail(key, "the camera's ray to the mirrored face box centre " + vec(mirrored) + " misses the " + num(m->width()) + " x " +
+                    num(m->height()) + " m mirror about " + vec(c) + ": the mirror does not show the face");
     }
     const View v = m == &rig.left_mirror ? View::LeftMirror : View::RightMirror;
     const ImageRegion& region = rig.view_regions[static_cast<int>(v)];
     if (!region.contains(px.x(), px.y())) {
-      fail(std::string("views.") + viewName(v), regionText(region) + " does not hold pixel (" + num(px.x()) + ", " +
-                                                   num(px.y()) + "), where " + key + " shows the face box centre");
+      fail(std::string("views.") + viewName(v), regionText(region) + " does not hold pixel (" + num(px.x()) + ", " + num(px.y()) +
+                                                    "), where " + key + " shows the face box centre");
     }
   }
   // The face seen directly: the face box centre inside the frontal view.
@@ -127,16 +127,15 @@ std::string radialDistortionFold(const CameraModel& camera) {
     if (rd >= corner) return {};
     if (!(slope > 0.0)) {
       std::ostringstream os;
-      os << "the radial distortion (k1 " << k1 << ", k2 " << k2 << ", k3 " << k3 << ") folds back at "
-         << rd / corner * 100.0 << " % of the way to the image corners (normalised radius " << rd
-         << "): not a calibration of this " << camera.width() << "x" << camera.height() << " camera";
+      os << "the radial distortion (k1 " << k1 << ", k2 " << k2 << ", k3 " << k3 << ") folds back at " << rd / corner * 100.0
+         << " % of the way to the image corners (normalised radius " << rd << "): not a calibration of this " << camera.width()
+         << "x" << camera.height() << " camera";
       return os.str();
     }
   }
   std::ostringstream os;
   os << "the radial distortion (k1 " << k1 << ", k2 " << k2 << ", k3 " << k3
-     << ") never reaches the image corners: not a calibration of this " << camera.width() << "x" << camera.height()
-     << " camera";
+     << ") never reaches the image corners: not a calibration of this " << camera.width() << "x" << camera.height() << " camera";
   return os.str();
 }
 
@@ -180,8 +179,8 @@ RigConfig loadRig(const std::string& path) {
     r.fail(cam["distortion_model"], "camera.distortion_model", "only plumb_bob is supported");
   }
   try {
-    rig.camera = CameraModel(width, height, {k[0], k[1], k[2], k[3], k[4], k[5], k[6], k[7], k[8]},
-                             {d[0], d[1], d[2], d[3], d[4]});
+    rig.camera =
+        CameraModel(width, height, {k[0], k[1], k[2], k[3], k[4], k[5], k[6], k[7], k[8]}, {d[0], d[1], d[2], d[3], d[4]});
   } catch (const std::invalid_argument& e) {
     r.fail(cam, "camera", e.what());
   }

@@ -119,15 +119,16 @@ bool castRay(const std::vector<Eigen::Vector3d>& vertices, const std::vector<std
   return true;
 }
 
-ScanResult markersFromScan(const ScanMesh& scan, const std::vector<ScanPair>& pairs, const RigConfig& rig,
-                           const BlobFrame& blobs, const CandidateFrame& candidates, const ScanOptions& options) {
+ScanResult markersFromScan(const ScanMesh& scan, const std::vector<ScanPair>& pairs, const RigConfig& rig, const BlobFrame& blobs,
+                           const CandidateFrame& candidates, const ScanOptions& options) {
   if (pairs.size() < 4) {
     throw InitialisationError("registering the scan needs at least 4 pairs (frontal pixel and scan point), got " +
                               std::to_string(pairs.size()));
   }
   for (const auto& t : scan.triangles) {
     for (const int v : t) {
-      if (v < 0 || v >= static_cast<int>(scan.vertices.size())) throw InitialisationError("the scan has a triangle with a vertex index out of range");
+      if (v < 0 || v >= static_cast<int>(scan.vertices.size()))
+        throw InitialisationError("the scan has a triangle with a vertex index out of range");
     }
   }
   // 1. Each pair's marker: the frontal blob at its pixel and that blob's candidates.
@@ -136,8 +137,8 @@ ScanResult markersFromScan(const ScanMesh& scan, const std::vector<ScanPair>& pa
   for (std::size_t k = 0; k < pairs.size(); ++k) {
     const ScanPair& p = pairs[k];
     if (p.vertex >= static_cast<int>(scan.vertices.size())) {
-      throw InitialisationError("pair " + std::to_string(k) + " names vertex " + std::to_string(p.vertex) +
-                                " but the scan has " + std::to_string(scan.vertices.size()));
+      throw InitialisationError("pair " + std::to_string(k) + " names vertex " + std::to_string(p.vertex) + " but the scan has " +
+                                std::to_string(scan.vertices.size()));
     }
     scan_points.push_back(p.vertex >= 0 ? scan.vertices[p.vertex] : p.point);
     int blob = -1;
@@ -241,7 +242,8 @@ ScanResult markersFromScan(const ScanMesh& scan, const std::vector<ScanPair>& pa
       const Candidate& cand = candidates.candidates[c];
       if (cand.frontal_blob != static_cast<int>(b)) continue;
       const bool left = found[1] >= 0 && cand.left_blob == found[1], right = found[2] >= 0 && cand.right_blob == found[2];
-      const bool wrong = (cand.left_blob >= 0 && cand.left_blob != found[1]) || (cand.right_blob >= 0 && cand.right_blob != found[2]);
+      const bool wrong =
+          (cand.left_blob >= 0 && cand.left_blob != found[1]) || (cand.right_blob >= 0 && cand.right_blob != found[2]);
       const int views = left + right;
       if (!wrong && views > chosen_views) chosen = static_cast<int>(c), chosen_views = views;
     }

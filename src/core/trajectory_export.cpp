@@ -40,9 +40,7 @@ std::vector<const MarkerState*> byColumn(const MarkerFrame& f, const MarkerColum
   return row;
 }
 
-bool hasPosition(const MarkerState* m) {
-  return m && m->status != MarkerStatus::Lost && m->position.allFinite();
-}
+bool hasPosition(const MarkerState* m) { return m && m->status != MarkerStatus::Lost && m->position.allFinite(); }
 
 }  // namespace
 
@@ -122,8 +120,7 @@ void writeCsv(const std::vector<MarkerFrame>& frames, const std::string& path) {
   closeWritten(out, path, "CSV file");
 }
 
-void writeTrc(const std::vector<MarkerFrame>& frames, const std::string& path, double rate_hz,
-              const std::string& header_name) {
+void writeTrc(const std::vector<MarkerFrame>& frames, const std::string& path, double rate_hz, const std::string& header_name) {
   const MarkerColumns cols = markerColumns(frames);
   double rate = rate_hz > 0.0 ? rate_hz : estimateRate(frames);
   if (!(rate > 0.0)) rate = 1.0;
@@ -134,8 +131,8 @@ void writeTrc(const std::vector<MarkerFrame>& frames, const std::string& path, d
   out << "DataRate\tCameraRate\tNumFrames\tNumMarkers\tUnits\tOrigDataRate\tOrigDataStartFrame\tOrigNumFrames\n";
   const std::vector<std::size_t> order = stampOrder(frames);
   const std::uint32_t first_frame = frames.empty() ? 1 : frames[order.front()].frame;
-  out << fmt(rate, 6) << '\t' << fmt(rate, 6) << '\t' << frames.size() << '\t' << cols.columns.size() << "\tmm\t"
-      << fmt(rate, 6) << '\t' << first_frame << '\t' << frames.size() << '\n';
+  out << fmt(rate, 6) << '\t' << fmt(rate, 6) << '\t' << frames.size() << '\t' << cols.columns.size() << "\tmm\t" << fmt(rate, 6)
+      << '\t' << first_frame << '\t' << frames.size() << '\n';
   out << "Frame#\tTime";
   for (const MarkerColumn& c : cols.columns) out << '\t' << c.name << "\t\t";
   out << "\n\t";

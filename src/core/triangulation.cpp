@@ -38,8 +38,7 @@ inline Eigen::Vector3d unit(const Eigen::Vector3d& v) { return v * (1.0 / v.norm
 
 // The two closest points of two rays (unit directions) and their ranges along the rays; false when
 // nearly parallel.
-inline bool closestPoints(const Ray& r1, const Ray& r2, Eigen::Vector3d* p1, Eigen::Vector3d* p2, double* t1,
-                          double* t2) {
+inline bool closestPoints(const Ray& r1, const Ray& r2, Eigen::Vector3d* p1, Eigen::Vector3d* p2, double* t1, double* t2) {
   const Eigen::Vector3d w0 = r1.origin - r2.origin;
   const double b = r1.direction.dot(r2.direction);
   const double denom = 1.0 - b * b;
@@ -155,8 +154,7 @@ inline bool solveWeighted3(const Ray* rays, const Eigen::Vector3d& guess, Eigen:
   return solveSymmetric3(A, rhs, point);
 }
 
-inline void residuals(const Ray* rays, int n, const Eigen::Vector3d& point, double* rms, double* max_angle,
-                      bool* in_front) {
+inline void residuals(const Ray* rays, int n, const Eigen::Vector3d& point, double* rms, double* max_angle, bool* in_front) {
   double sum = 0.0, worst = 0.0;
   *in_front = true;
   for (int i = 0; i < n; ++i) {
@@ -180,8 +178,7 @@ void validateTriangulationOptions(const TriangulationOptions& o) {
     throw std::invalid_argument("three_view_max_px must be finite, got " + std::to_string(o.three_view_max_px));
   }
   if (!std::isfinite(o.face_box_margin) || o.face_box_margin < 0.0) {
-    throw std::invalid_argument("face_box_margin must be non-negative and finite, got " +
-                                std::to_string(o.face_box_margin));
+    throw std::invalid_argument("face_box_margin must be non-negative and finite, got " + std::to_string(o.face_box_margin));
   }
   if (!std::isfinite(o.depth_gate_margin) || o.depth_gate_margin < 0.0) {
     throw std::invalid_argument("depth_gate_margin must be non-negative and finite (0: off), got " +
@@ -192,12 +189,10 @@ void validateTriangulationOptions(const TriangulationOptions& o) {
                                 std::to_string(o.depth_gate_face_speed));
   }
   if (!std::isfinite(o.depth_gate_cell_px) || !(o.depth_gate_cell_px >= 1.0)) {
-    throw std::invalid_argument("depth_gate_cell_px must be finite and at least 1, got " +
-                                std::to_string(o.depth_gate_cell_px));
+    throw std::invalid_argument("depth_gate_cell_px must be finite and at least 1, got " + std::to_string(o.depth_gate_cell_px));
   }
   if (!std::isfinite(o.depth_gate_max_age) || !(o.depth_gate_max_age > 0.0)) {
-    throw std::invalid_argument("depth_gate_max_age must be positive and finite, got " +
-                                std::to_string(o.depth_gate_max_age));
+    throw std::invalid_argument("depth_gate_max_age must be positive and finite, got " + std::to_string(o.depth_gate_max_age));
   }
 }
 
@@ -275,9 +270,8 @@ bool triangulateRays(const Ray* rays, int count, Eigen::Vector3d* point, double*
 CandidateTriangulator::CandidateTriangulator(const RigConfig& rig, const TriangulationOptions& options)
     : CandidateTriangulator(rig.camera, rig.left_mirror, rig.right_mirror, rig.face_box, options) {}
 
-CandidateTriangulator::CandidateTriangulator(const CameraModel& camera, const MirrorPlane& left,
-                                             const MirrorPlane& right, const Box3& face_box,
-                                             const TriangulationOptions& options)
+CandidateTriangulator::CandidateTriangulator(const CameraModel& camera, const MirrorPlane& left, const MirrorPlane& right,
+                                             const Box3& face_box, const TriangulationOptions& options)
     : camera_(camera), left_(left), right_(right), face_box_(face_box), options_(options) {
   validateTriangulationOptions(options_);
   init();
@@ -332,8 +326,7 @@ void CandidateTriangulator::init() {
       for (double x = 0.61; x < camera_.width(); x += 2.9) {
         const Eigen::Vector2d start = gridStart({x, y});
         const Eigen::Vector2d exact = undistort({x, y});
-        grid_error = std::max(grid_error,
-                              (camera_.normalisedToIdealPixel(start) - camera_.normalisedToIdealPixel(exact)).norm());
+        grid_error = std::max(grid_error, (camera_.normalisedToIdealPixel(start) - camera_.normalisedToIdealPixel(exact)).norm());
       }
     }
     grid_only_ = grid_error <= kGridTolerancePx;
@@ -417,8 +410,7 @@ void CandidateTriangulator::setDepthPrior(const std::vector<Eigen::Vector3d>& po
 }
 
 void CandidateTriangulator::setDepthPrior(const std::vector<Eigen::Vector3d>& points,
-                                          const std::vector<Eigen::Vector3d>& velocities, double stamp,
-                                          std::size_t bounding) {
+                                          const std::vector<Eigen::Vector3d>& velocities, double stamp, std::size_t bounding) {
   if (!velocities.empty() && velocities.size() != points.size()) {
     throw std::invalid_argument("setDepthPrior: " + std::to_string(velocities.size()) + " velocities for " +
                                 std::to_string(points.size()) + " points");
@@ -443,8 +435,7 @@ void CandidateTriangulator::setDepthPrior(const std::vector<Eigen::Vector3d>& po
 void CandidateTriangulator::buildGate(double dt) {
   clearGate();
   for (std::size_t i = 0; i < prior_position_.size(); ++i) {
-    const Eigen::Vector3d p = prior_moving_ ? Eigen::Vector3d(prior_position_[i] + dt * prior_velocity_[i])
-                                            : prior_position_[i];
+    const Eigen::Vector3d p = prior_moving_ ? Eigen::Vector3d(prior_position_[i] + dt * prior_velocity_[i]) : prior_position_[i];
     if (!(p.z() > 1e-6)) continue;
     int cx = 0, cy = 0;
     if (!gateCell(idealOf(p), &cx, &cy)) continue;  // no frontal blob near it
@@ -567,8 +558,8 @@ inline void CandidateTriangulator::distortionJacobian(const Eigen::Vector2d& n, 
 
 // Newton on distort(n) = target (distorted normalised coordinates), stopping after a step shorter
 // than `tolerance` (the error left is then about the step squared).
-Eigen::Vector2d CandidateTriangulator::newtonUndistort(const Eigen::Vector2d& target, Eigen::Vector2d start,
-                                                       double tolerance, Eigen::Matrix2d* jacobian) const {
+Eigen::Vector2d CandidateTriangulator::newtonUndistort(const Eigen::Vector2d& target, Eigen::Vector2d start, double tolerance,
+                                                       Eigen::Matrix2d* jacobian) const {
   const auto& D = camera_.D();
   const double k1 = D[0], k2 = D[1], p1 = D[2], p2 = D[3], k3 = D[4];
   const double xd = target.x(), yd = target.y();
@@ -635,8 +626,7 @@ bool CandidateTriangulator::boxInterval(const Eigen::Vector3d& p, double* s_min,
   return lo < hi;
 }
 
-bool CandidateTriangulator::clipRay(const MirrorGeometry& g, const Eigen::Vector3d& p, double* s_min,
-                                    double* s_max) const {
+bool CandidateTriangulator::clipRay(const MirrorGeometry& g, const Eigen::Vector3d& p, double* s_min, double* s_max) const {
   double lo = *s_min, hi = *s_max;
   if (!(lo < hi)) return false;
   const double np = g.normal.dot(p);
@@ -664,8 +654,7 @@ bool CandidateTriangulator::clipRay(const MirrorGeometry& g, const Eigen::Vector
   return true;
 }
 
-bool CandidateTriangulator::bandSegment(int side, const Eigen::Vector2d& n, Eigen::Vector2d* a,
-                                        Eigen::Vector2d* b) const {
+bool CandidateTriangulator::bandSegment(int side, const Eigen::Vector2d& n, Eigen::Vector2d* a, Eigen::Vector2d* b) const {
   double s0 = 0.0, s1 = 0.0;
   if (!boxInterval({n.x(), n.y(), 1.0}, &s0, &s1)) return false;
   return bandSegment(side, n, s0, s1, a, b);
@@ -690,8 +679,8 @@ inline std::size_t CandidateTriangulator::cellOf(int side, std::uint8_t colour, 
 }
 
 template <typename Visit>
-void CandidateTriangulator::forEachInBand(int side, const Eigen::Vector3d& p, double s_ref, std::uint8_t colour,
-                                          double depth_lo, double depth_hi, Visit&& visit) {
+void CandidateTriangulator::forEachInBand(int side, const Eigen::Vector3d& p, double s_ref, std::uint8_t colour, double depth_lo,
+                                          double depth_hi, Visit&& visit) {
   const std::vector<std::int32_t>& cells = cell_start_[side];
   const int bins = bins_[side];
   const std::size_t colour_cells = static_cast<std::size_t>(colour) * bins;
@@ -761,8 +750,8 @@ void CandidateTriangulator::forEachInBand(int side, const Eigen::Vector3d& p, do
     }
     for (std::size_t c = first_cell; c <= last_cell; ++c) {
       const MirrorBlob* end = blobs + cells[c + 1];
-      const MirrorBlob* it = std::lower_bound(blobs + cells[c], end, along_lo,
-                                              [](const MirrorBlob& m, double a) { return m.along < a; });
+      const MirrorBlob* it =
+          std::lower_bound(blobs + cells[c], end, along_lo, [](const MirrorBlob& m, double a) { return m.along < a; });
       for (; it != end && it->along <= along_hi; ++it) consider(static_cast<std::int32_t>(it - blobs));
     }
   };
@@ -935,7 +924,8 @@ void CandidateTriangulator::triangulate(const BlobFrame& frame, CandidateFrame& 
         const double along = v.dot(right_direction);
         const double miss2 = v2 - along * along;
         if (!(along > 0.0) || miss2 > prefilter2 * along * along) continue;
-        const Ray rays[3] = {front, {geometry_[0].virtual_centre, mirror_blobs_[0][l.mirror_blob].ray_direction},
+        const Ray rays[3] = {front,
+                             {geometry_[0].virtual_centre, mirror_blobs_[0][l.mirror_blob].ray_direction},
                              {geometry_[1].virtual_centre, right_direction}};
         Eigen::Vector3d X;
         if (!solveWeighted3(rays, 0.5 * (l.point + r.point), &X)) continue;

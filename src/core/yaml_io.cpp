@@ -101,17 +101,16 @@ NormalisedYamlText normaliseOpenCvYaml(const std::string& in) {
 
 bool plainScalarMayNotBeString(const std::string& s) {
   if (s.empty()) return true;
-  static const std::set<std::string> words = {
-      "~",    "null", "Null", "NULL", "y",     "Y",     "yes",   "Yes", "YES", "n",   "N",   "no",  "No",
-      "NO",   "true", "True", "TRUE", "false", "False", "FALSE", "on",  "On",  "ON",  "off", "Off", "OFF",
-      "<<",   "="};
+  static const std::set<std::string> words = {"~",  "null", "Null", "NULL", "y",    "Y",    "yes",  "Yes",   "YES",   "n",
+                                              "N",  "no",   "No",   "NO",   "true", "True", "TRUE", "false", "False", "FALSE",
+                                              "on", "On",   "ON",   "off",  "Off",  "OFF",  "<<",   "="};
   if (words.count(s)) return true;
   const auto digit = [](char c) { return c >= '0' && c <= '9'; };
   const char c0 = s[0];
   const char c1 = s.size() > 1 ? s[1] : '\0';
-  if (digit(c0)) return true;                                            // numbers, dates, 1:30
+  if (digit(c0)) return true;                                             // numbers, dates, 1:30
   if ((c0 == '+' || c0 == '-') && (digit(c1) || c1 == '.')) return true;  // signed numbers, -.inf
-  if (c0 == '.' && s.size() > 1) return true;                              // .5, .inf, .nan
+  if (c0 == '.' && s.size() > 1) return true;                             // .5, .inf, .nan
   return false;
 }
 
@@ -147,8 +146,8 @@ bool isDecimalFloat(const std::string& s) {
 }
 
 bool isNonFiniteWord(const std::string& s) {
-  static const std::set<std::string> words = {".inf", ".Inf", ".INF", "+.inf", "+.Inf", "+.INF", "-.inf",
-                                              "-.Inf", "-.INF", ".nan", ".NaN", ".NAN"};
+  static const std::set<std::string> words = {".inf",  ".Inf",  ".INF",  "+.inf", "+.Inf", "+.INF",
+                                              "-.inf", "-.Inf", "-.INF", ".nan",  ".NaN",  ".NAN"};
   return words.count(s) > 0;
 }
 
@@ -351,15 +350,14 @@ bool YamlFileReader::boolean(const YAML::Node& node, const std::string& key) con
   if (yes.count(s)) return true;
   if (no.count(s)) return false;
   // yes/no/on/off/y/n: a boolean to YAML 1.1 readers (rosparam, PyYAML), a string to YAML 1.2 ones.
-  static const std::set<std::string> yaml11 = {"y", "Y", "yes", "Yes", "YES", "n", "N", "no", "No", "NO",
-                                               "on", "On", "ON", "off", "Off", "OFF"};
+  static const std::set<std::string> yaml11 = {"y",  "Y",  "yes", "Yes", "YES", "n",   "N",   "no",
+                                               "No", "NO", "on",  "On",  "ON",  "off", "Off", "OFF"};
   if (yaml11.count(s))
     fail(node, key, "'" + s + "' is a boolean to some YAML readers and a string to others; write true or false");
   fail(node, key, "not true or false ('" + s + "')");
 }
 
-std::int64_t YamlFileReader::integer(const YAML::Node& node, const std::string& key, std::int64_t min,
-                                     std::int64_t max) const {
+std::int64_t YamlFileReader::integer(const YAML::Node& node, const std::string& key, std::int64_t min, std::int64_t max) const {
   if (!node.IsDefined() || node.IsNull()) fail(node, key, "missing");
   const std::string range = "an integer in " + std::to_string(min) + ".." + std::to_string(max);
   if (!node.IsScalar() || node.Tag() != "?" || !isDecimalInteger(node.Scalar()))
@@ -401,8 +399,7 @@ std::vector<double> YamlFileReader::numbers(const YAML::Node& node, const std::s
                                             double max) const {
   sequence(node, key, n);
   std::vector<double> out;
-  for (std::size_t i = 0; i < node.size(); ++i)
-    out.push_back(number(node[i], key + "[" + std::to_string(i) + "]", min, max));
+  for (std::size_t i = 0; i < node.size(); ++i) out.push_back(number(node[i], key + "[" + std::to_string(i) + "]", min, max));
   return out;
 }
 

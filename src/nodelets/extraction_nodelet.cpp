@@ -121,8 +121,7 @@ void ExtractionNodelet::onInit() {
   initial.merge_distance = params.merge_distance;
   initial.split_distance = params.split_distance;
   reconfigure_server_->updateConfig(initial);
-  reconfigure_server_->setCallback(
-      [this](ExtractionConfig& config, std::uint32_t level) { onReconfigure(config, level); });
+  reconfigure_server_->setCallback([this](ExtractionConfig& config, std::uint32_t level) { onReconfigure(config, level); });
 
   it_ = std::make_unique<image_transport::ImageTransport>(nh);
   blobs_pub_ = nh.advertise<Blobs>("blobs", 5);
@@ -169,8 +168,8 @@ void ExtractionNodelet::onWatchdog(const ros::WallTimerEvent&) {
     boost::mutex::scoped_lock lock(mutex_);
     const bool frames_recent = !last_paired_time_.isZero() && (now - last_paired_time_).toSec() < 2.0;
     const bool info_recent = !last_info_time_.isZero() && (now - last_info_time_).toSec() < 2.0;
-    const bool images_recent = image_watch_ ? !last_image_time_.isZero() && (now - last_image_time_).toSec() < 1.0
-                                            : camera_sub_.getNumPublishers() > 0;
+    const bool images_recent =
+        image_watch_ ? !last_image_time_.isZero() && (now - last_image_time_).toSec() < 1.0 : camera_sub_.getNumPublishers() > 0;
     // Images arrive but none is paired with a camera_info (give the pairing a second).
     if (!images_recent || frames_recent || (now - start_time_).toSec() < 2.0) return;
     reason = info_recent ? "images and camera_info are not synchronised (no image has a camera_info with its stamp)"
@@ -195,8 +194,8 @@ std::string ExtractionNodelet::checkInput(const sensor_msgs::Image& image, const
   const conversions::CameraInfoCheck check = conversions::checkCameraInfo(info, rig_camera_, rig_file_);
   if (!check.malformed.empty()) return "bad camera_info: " + check.malformed;
   if (info.width != image.width || info.height != image.height)
-    return "image size " + std::to_string(image.width) + "x" + std::to_string(image.height) +
-           " differs from camera_info size " + std::to_string(info.width) + "x" + std::to_string(info.height);
+    return "image size " + std::to_string(image.width) + "x" + std::to_string(image.height) + " differs from camera_info size " +
+           std::to_string(info.width) + "x" + std::to_string(info.height);
   if (!check.size_mismatch.empty()) return check.size_mismatch;
   *warnings = check.warnings;
   return "";

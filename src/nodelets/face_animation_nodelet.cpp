@@ -175,8 +175,8 @@ class FaceAnimationNodelet : public nodelet::Nodelet {
 
   void publishBars(const Blendshapes& weights) {
     if (bars_pub_.getNumSubscribers() == 0) return;
-    bars_pub_.publish(visualization::blendshapeBars(weights.header, weights.names, weights.weights, bar_observable_,
-                                                    bar_layout_));
+    bars_pub_.publish(
+        visualization::blendshapeBars(weights.header, weights.names, weights.weights, bar_observable_, bar_layout_));
   }
 
   void diagnose(diagnostic_updater::DiagnosticStatusWrapper& stat) {

@@ -103,8 +103,8 @@ class HeadPoseNodelet : public nodelet::Nodelet {
       std::lock_guard<std::mutex> lock(mutex_);
       updater_->update();
     });
-    NODELET_INFO("head pose: %zu head markers from '%s', %s -> %s", estimator_->headMarkerIndices().size(),
-                 layout_file.c_str(), camera_frame_.c_str(), head_frame_.c_str());
+    NODELET_INFO("head pose: %zu head markers from '%s', %s -> %s", estimator_->headMarkerIndices().size(), layout_file.c_str(),
+                 camera_frame_.c_str(), head_frame_.c_str());
   }
 
   // A fatal start-up error: logged, and reported on /diagnostics at ERROR.
@@ -153,8 +153,8 @@ class HeadPoseNodelet : public nodelet::Nodelet {
     bad_input_.clear();
     if (est.was_reset) {
       ++resets_;
-      NODELET_WARN("topic %s: stamps went back to %.6f (bag loop or restart): head pose filter reset",
-                   sub_.getTopic().c_str(), msg->header.stamp.toSec());
+      NODELET_WARN("topic %s: stamps went back to %.6f (bag loop or restart): head pose filter reset", sub_.getTopic().c_str(),
+                   msg->header.stamp.toSec());
     }
     last_ = est;
     has_last_ = true;
@@ -245,8 +245,7 @@ class HeadPoseNodelet : public nodelet::Nodelet {
         break;
       case core::HeadPoseStatus::Predicted:
         stat.summary(diagnostic_msgs::DiagnosticStatus::ERROR,
-                     std::string("predicted (no fit from >= 3 head markers: ") + core::headFitRejectionName(e.rejection) +
-                         ")");
+                     std::string("predicted (no fit from >= 3 head markers: ") + core::headFitRejectionName(e.rejection) + ")");
         break;
       case core::HeadPoseStatus::Lost:
         stat.summary(diagnostic_msgs::DiagnosticStatus::ERROR,
@@ -270,7 +269,7 @@ class HeadPoseNodelet : public nodelet::Nodelet {
   long frames_ = 0, acquisitions_ = 0, resets_ = 0;
   FrameStatistics stats_;     // input rate, time per frame, skipped frames by reason
   FrameRejection rejection_;  // skipped frames logged per reason
-  StampOrderGuard order_;  // strays dropped, restarts let through
+  StampOrderGuard order_;     // strays dropped, restarts let through
   StartupFailure startup_failure_;
 };
 

@@ -112,8 +112,8 @@ class SimulatedRigNodelet : public nodelet::Nodelet {
     broadcaster_ = std::make_unique<tf2_ros::TransformBroadcaster>();
     const double rate = publish_rate > 0.0 ? publish_rate : rig_.fps * rate_scale;
     timer_ = nh.createTimer(ros::Duration(1.0 / rate), &SimulatedRigNodelet::onTimer, this);
-    NODELET_INFO("simulated rig: %zu markers, %dx%d, publishing at %.2f Hz%s", sim_->layout().markers.size(),
-                 rig_.camera.width(), rig_.camera.height(), rate, frames_ ? "" : " (endless)");
+    NODELET_INFO("simulated rig: %zu markers, %dx%d, publishing at %.2f Hz%s", sim_->layout().markers.size(), rig_.camera.width(),
+                 rig_.camera.height(), rate, frames_ ? "" : " (endless)");
   }
 
   void fatal(const std::string& what) {

@@ -31,8 +31,8 @@ namespace mirror_mocap {
 namespace {
 // The colour classes as the fluorescent markers look under UV light (pink, cyan-green, dark blue,
 // purple); further classes cycle.
-constexpr std::array<std::array<float, 3>, 4> kClassColour = {{{1.0f, 0.35f, 0.7f}, {0.2f, 0.95f, 0.75f},
-                                                               {0.2f, 0.3f, 1.0f}, {0.65f, 0.3f, 0.95f}}};
+constexpr std::array<std::array<float, 3>, 4> kClassColour = {
+    {{1.0f, 0.35f, 0.7f}, {0.2f, 0.95f, 0.75f}, {0.2f, 0.3f, 1.0f}, {0.65f, 0.3f, 0.95f}}};
 constexpr int kVisualisationClasses = 16;
 }  // namespace
 
@@ -122,11 +122,11 @@ class TrackingNodelet : public nodelet::Nodelet {
       diagnostics_->update();
     });
     if (tracker_) {
-      NODELET_INFO("tracking %zu markers of '%s' (rectification %s, %s estimation; gate %.1f mm, neighbourhood "
-                   "%.1f mm)",
-                   tracker_->layout().markers.size(), layout_file.c_str(), p.rectification ? "on" : "off",
-                   estimation.c_str(), 1e3 * tracker_->params().search_radius,
-                   1e3 * tracker_->params().neighbours.radius);
+      NODELET_INFO(
+          "tracking %zu markers of '%s' (rectification %s, %s estimation; gate %.1f mm, neighbourhood "
+          "%.1f mm)",
+          tracker_->layout().markers.size(), layout_file.c_str(), p.rectification ? "on" : "off", estimation.c_str(),
+          1e3 * tracker_->params().search_radius, 1e3 * tracker_->params().neighbours.radius);
     } else {
       NODELET_INFO("initialising the marker layout automatically from %d frames of a neutral face", auto_params_.frames);
     }
@@ -170,8 +170,8 @@ class TrackingNodelet : public nodelet::Nodelet {
     if (tracker_->resets() != resets) trails_.clear();
     const bool visualise = visualisation_pub_.getNumSubscribers() > 0;
     core::MarkerFrame in_camera;
-    const bool have_camera = (publish_camera_frame_ || (visualise && trail_length_ > 0)) &&
-                             toCameraFrame(out, msg->header, in_camera);
+    const bool have_camera =
+        (publish_camera_frame_ || (visualise && trail_length_ > 0)) && toCameraFrame(out, msg->header, in_camera);
     if (publish_camera_frame_ && have_camera) {
       MarkerArray::Ptr camera_msg = boost::make_shared<MarkerArray>();
       conversions::toMsg(in_camera, *camera_msg);
@@ -214,9 +214,8 @@ class TrackingNodelet : public nodelet::Nodelet {
       if (!layout_out_.empty()) core::saveLayout(layout, layout_out_);
       tracker_ = std::make_unique<core::MarkerTracker>(layout, params_);
       NODELET_INFO("automatic initialisation: %zu facial and %zu head markers from %zu clusters%s%s",
-                   initialiser_->stats().facial_markers, layout.headMarkerIndices().size(),
-                   initialiser_->stats().clusters, layout_out_.empty() ? "" : "; layout written to ",
-                   layout_out_.c_str());
+                   initialiser_->stats().facial_markers, layout.headMarkerIndices().size(), initialiser_->stats().clusters,
+                   layout_out_.empty() ? "" : "; layout written to ", layout_out_.c_str());
       status_message_ = "tracking";
       initialiser_.reset();
     } catch (const std::exception& e) {
@@ -233,8 +232,7 @@ class TrackingNodelet : public nodelet::Nodelet {
     if (verdict.log) NODELET_ERROR("%s", verdict.message.c_str());
     // A new error is published at once (update() is rate-limited and the next good frame would
     // set OK before the ERROR was ever seen).
-    const bool changed = status_level_ != diagnostic_msgs::DiagnosticStatus::ERROR ||
-                         status_message_ != rejection_.lastError();
+    const bool changed = status_level_ != diagnostic_msgs::DiagnosticStatus::ERROR || status_message_ != rejection_.lastError();
     status_level_ = diagnostic_msgs::DiagnosticStatus::ERROR;
     status_message_ = rejection_.lastError();
     if (changed) {
@@ -254,8 +252,8 @@ class TrackingNodelet : public nodelet::Nodelet {
     } catch (const tf2::TransformException& e) {
       // A missing markers_camera message is an error; a trail that misses a point is not.
       if (publish_camera_frame_) {
-        NODELET_ERROR_THROTTLE(5.0, "markers_camera: no transform %s <- %s at the frame's stamp: %s",
-                               camera_frame_.c_str(), header.frame_id.c_str(), e.what());
+        NODELET_ERROR_THROTTLE(5.0, "markers_camera: no transform %s <- %s at the frame's stamp: %s", camera_frame_.c_str(),
+                               header.frame_id.c_str(), e.what());
       } else {
         NODELET_DEBUG_THROTTLE(5.0, "trails: no transform %s <- %s at the frame's stamp: %s", camera_frame_.c_str(),
                                header.frame_id.c_str(), e.what());
@@ -270,8 +268,7 @@ class TrackingNodelet : public nodelet::Nodelet {
     return true;
   }
 
-  void publishVisualisation(const core::MarkerFrame& out, const core::MarkerFrame* in_camera,
-                            const std_msgs::Header& header) {
+  void publishVisualisation(const core::MarkerFrame& out, const core::MarkerFrame* in_camera, const std_msgs::Header& header) {
     // One sphere list per colour class and status: tracked markers solid, estimated ones smaller
     // and translucent, so that gap filling shows at a glance.
     visualization_msgs::MarkerArray::Ptr vis = boost::make_shared<visualization_msgs::MarkerArray>();
@@ -295,8 +292,8 @@ class TrackingNodelet : public nodelet::Nodelet {
     }
     for (const core::MarkerState& s : out.markers) {
       if (s.status == core::MarkerStatus::Lost || !s.position.allFinite()) continue;
-      const int k = (s.colour_class % kVisualisationClasses) +
-                    (s.status == core::MarkerStatus::Estimated ? kVisualisationClasses : 0);
+      const int k =
+          (s.colour_class % kVisualisationClasses) + (s.status == core::MarkerStatus::Estimated ? kVisualisationClasses : 0);
       lists[k].points.push_back(conversions::toPoint(s.position));
     }
     for (visualization_msgs::Marker& m : lists) {
@@ -377,9 +374,9 @@ class TrackingNodelet : public nodelet::Nodelet {
   std::vector<std::deque<Eigen::Vector3d>> trails_;  // camera frame, newest last
   core::MarkerFrame last_;
   std::uint64_t frames_ = 0;
-  FrameStatistics stats_;     // input rate, time per frame, skipped frames by reason
-  FrameRejection rejection_;  // frames skipped, the last error
-  StampOrderGuard order_;  // strays dropped, restarts let through
+  FrameStatistics stats_;             // input rate, time per frame, skipped frames by reason
+  FrameRejection rejection_;          // frames skipped, the last error
+  StampOrderGuard order_;             // strays dropped, restarts let through
   ros::WallTimer diagnostics_timer_;  // updates the diagnostics when no frame comes
   unsigned char status_level_ = diagnostic_msgs::DiagnosticStatus::OK;
   std::string status_message_ = "waiting for candidates_head";

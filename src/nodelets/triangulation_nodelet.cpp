@@ -74,8 +74,8 @@ class TriangulationNodelet : public nodelet::Nodelet {
   StartupFailure startup_failure_;
 
   std::uint64_t good_frames_ = 0;
-  FrameStatistics stats_;  // input rate, time per frame, skipped frames by reason
-  FrameRejection rejection_{2.0};  // frames skipped, the last error; a reason logged every 2 s at most
+  FrameStatistics stats_;                          // input rate, time per frame, skipped frames by reason
+  FrameRejection rejection_{2.0};                  // frames skipped, the last error; a reason logged every 2 s at most
   StampOrderGuard blobs_order_, head_pose_order_;  // strays dropped, restarts let through
   std::size_t last_candidates_ = 0, last_two_view_ = 0, last_three_view_ = 0;
   // Depth gate: the last head poses (camera <- head) by stamp, the markers waiting for theirs.
@@ -128,8 +128,7 @@ void TriangulationNodelet::onInit() {
   camera_frame_ = rig_.camera_frame;
   char gate[64] = "off";
   if (options_.depth_gate_margin > 0.0) {
-    std::snprintf(gate, sizeof gate, "+-(%.3f m + %.3f m/s * dt)", options_.depth_gate_margin,
-                  options_.depth_gate_face_speed);
+    std::snprintf(gate, sizeof gate, "+-(%.3f m + %.3f m/s * dt)", options_.depth_gate_margin, options_.depth_gate_face_speed);
   }
   NODELET_INFO("triangulating with band %.2f px, %s, depth gate %s, rig '%s'", options_.band_px,
                options_.three_view ? "3-view candidates on" : "2-view only", gate, rig_file.c_str());
@@ -181,8 +180,8 @@ void TriangulationNodelet::onCameraInfo(const sensor_msgs::CameraInfoConstPtr& i
     return;
   }
   try {
-    triangulator_ = std::make_unique<core::CandidateTriangulator>(check.camera, rig_.left_mirror, rig_.right_mirror,
-                                                                  rig_.face_box, options_);
+    triangulator_ =
+        std::make_unique<core::CandidateTriangulator>(check.camera, rig_.left_mirror, rig_.right_mirror, rig_.face_box, options_);
     last_info_ = *info;
     if (!info->header.frame_id.empty()) camera_frame_ = info->header.frame_id;
     info_warnings_ = check.warnings;
@@ -281,8 +280,8 @@ void TriangulationNodelet::onBlobs(const BlobsConstPtr& msg) {
   stats_.received();
   const ros::WallTime work_start = ros::WallTime::now();
   if (!triangulator_) {
-    reject(info_sub_.getTopic(), info_error_.empty() ? std::string("no camera_info received yet")
-                                                     : "no valid camera_info (" + info_error_ + ")");
+    reject(info_sub_.getTopic(),
+           info_error_.empty() ? std::string("no camera_info received yet") : "no valid camera_info (" + info_error_ + ")");
     return;
   }
   const std::string problem = checkBlobs(*msg);

@@ -413,9 +413,8 @@ std::string jsonStamp(double v) {
 std::string jsonStats(const ErrorStats& s, const char* unit) {
   std::ostringstream o;
   o << "{\"count\": " << s.count << ", \"mean_" << unit << "\": " << jsonNumber(s.mean) << ", \"rms_" << unit
-    << "\": " << jsonNumber(s.rms) << ", \"p95_" << unit << "\": " << jsonNumber(s.p95) << ", \"p99_" << unit << "\": " << jsonNumber(s.p99)
-    << ", \"max_" << unit
-    << "\": " << jsonNumber(s.max) << "}";
+    << "\": " << jsonNumber(s.rms) << ", \"p95_" << unit << "\": " << jsonNumber(s.p95) << ", \"p99_" << unit
+    << "\": " << jsonNumber(s.p99) << ", \"max_" << unit << "\": " << jsonNumber(s.max) << "}";
   return o.str();
 }
 
@@ -700,8 +699,8 @@ void createPlotDirectory(const std::string& directory) {
 
 void writePng(const std::string& path, const cv::Mat& image) { writeImageFile(path, "plot", image, ".png"); }
 
-void writeLineChart(const std::string& path, const std::string& title, const std::string& y_label,
-                    const std::vector<double>& t, const std::vector<PlotSeries>& series) {
+void writeLineChart(const std::string& path, const std::string& title, const std::string& y_label, const std::vector<double>& t,
+                    const std::vector<PlotSeries>& series) {
   std::vector<Series> drawn;
   for (const PlotSeries& p : series) drawn.push_back({p.name, cv::Scalar(p.bgr[0], p.bgr[1], p.bgr[2]), p.values});
   writePng(path, lineChart(title, y_label, t, drawn));

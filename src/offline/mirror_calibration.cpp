@@ -22,9 +22,7 @@ namespace core {
 namespace {
 const Eigen::Matrix3d kFlipX = Eigen::Vector3d(-1.0, 1.0, 1.0).asDiagonal();
 
-Eigen::Vector3d reflect(const Eigen::Vector3d& n, double d, const Eigen::Vector3d& X) {
-  return X - 2.0 * (n.dot(X) + d) * n;
-}
+Eigen::Vector3d reflect(const Eigen::Vector3d& n, double d, const Eigen::Vector3d& X) { return X - 2.0 * (n.dot(X) + d) * n; }
 
 Eigen::Matrix3d rotationFromVector(const Eigen::Vector3d& w) {
   const double angle = w.norm();
@@ -40,8 +38,8 @@ void tangents(const Eigen::Vector3d& n, Eigen::Vector3d* a, Eigen::Vector3d* b) 
 }
 
 // Levenberg-Marquardt with a forward-difference Jacobian; small dense problems only.
-Eigen::VectorXd levenbergMarquardt(const std::function<Eigen::VectorXd(const Eigen::VectorXd&)>& residual,
-                                   Eigen::VectorXd x, int max_iterations = 50) {
+Eigen::VectorXd levenbergMarquardt(const std::function<Eigen::VectorXd(const Eigen::VectorXd&)>& residual, Eigen::VectorXd x,
+                                   int max_iterations = 50) {
   Eigen::VectorXd r = residual(x);
   double cost = r.squaredNorm();
   double lambda = 1e-3;
@@ -163,7 +161,8 @@ PlaneFit bisectorPlane(const std::vector<Eigen::Vector3d>& real, const std::vect
 }
 
 std::vector<Eigen::Vector3d> chessboardModel(int cols, int rows, double square_m) {
-  if (cols < 2 || rows < 2 || !(square_m > 0.0)) throw std::invalid_argument("chessboard: need >= 2x2 corners and a positive square");
+  if (cols < 2 || rows < 2 || !(square_m > 0.0))
+    throw std::invalid_argument("chessboard: need >= 2x2 corners and a positive square");
   std::vector<Eigen::Vector3d> model;
   for (int r = 0; r < rows; ++r) {
     for (int c = 0; c < cols; ++c) model.emplace_back(c * square_m, r * square_m, 0.0);
@@ -203,18 +202,17 @@ bool detectMirrorBoardView(const cv::Mat& image, int cols, int rows, const Image
   return detect(direct_region, &view->direct) && detect(mirror_region, &view->mirrored);
 }
 
-MirrorCalibration calibrateMirrorFromBoard(const std::vector<Eigen::Vector3d>& model,
-                                           const std::vector<MirrorBoardView>& views, const CameraModel& camera) {
+MirrorCalibration calibrateMirrorFromBoard(const std::vector<Eigen::Vector3d>& model, const std::vector<MirrorBoardView>& views,
+                                           const CameraModel& camera) {
   if (views.empty()) throw std::invalid_argument("mirror calibration: no views");
   std::vector<Eigen::Vector3d> real_all, virt_all;
   std::vector<BoardPose> poses;
   std::vector<std::vector<Eigen::Vector2d>> mirrored_pixels(views.size());
   for (std::size_t v = 0; v < views.size(); ++v) {
     if (views[v].direct.size() != model.size() || views[v].mirrored.size() != model.size()) {
-      throw std::invalid_argument("mirror calibration: view " + std::to_string(v) + " has " +
-                                  std::to_string(views[v].direct.size()) + " direct and " +
-                                  std::to_string(views[v].mirrored.size()) + " mirrored corners, model has " +
-                                  std::to_string(model.size()));
+      throw std::invalid_argument(
+          "mirror calibration: view " + std::to_string(v) + " has " + std::to_string(views[v].direct.size()) + " direct and " +
+          std::to_string(views[v].mirrored.size()) + " mirrored corners, model has " + std::to_string(model.size()));
     }
     const BoardPose real = solveBoardPose(model, views[v].direct, camera, false);
     const auto rc = real.corners(model);
@@ -319,8 +317,8 @@ MirrorCalibration calibrateMirrorFromBoard(const std::vector<Eigen::Vector3d>& m
 }
 
 PointPairCalibration calibrateMirrorFromPointPairs(const std::vector<Eigen::Vector2d>& direct,
-                                                   const std::vector<Eigen::Vector2d>& mirrored, int known_i,
-                                                   int known_j, double known_length_m) {
+                                                   const std::vector<Eigen::Vector2d>& mirrored, int known_i, int known_j,
+                                                   double known_length_m) {
   const int n = static_cast<int>(direct.size());
   if (n < 2 || static_cast<int>(mirrored.size()) != n) {
     throw std::invalid_argument("point pairs: need >= 2 pairs with equally many direct and mirrored points");
@@ -381,9 +379,9 @@ PointPairCalibration calibrateMirrorFromPointPairs(const std::vector<Eigen::Vect
 }
 
 MirrorsFromVirtualBoards recoverMirrorsFromVirtualBoards(const std::vector<Eigen::Vector3d>& model,
-                                                          const std::vector<BoardPose>& virt,
-                                                          const std::vector<std::vector<Eigen::Vector2d>>& pixels,
-                                                          const CameraModel& camera) {
+                                                         const std::vector<BoardPose>& virt,
+                                                         const std::vector<std::vector<Eigen::Vector2d>>& pixels,
+                                                         const CameraModel& camera) {
   const int n = static_cast<int>(virt.size());
   if (n < 3 || static_cast<int>(pixels.size()) != n) {
     throw std::invalid_argument("mirrors from virtual boards: need >= 3 mirror poses (with their corners)");
@@ -461,8 +459,7 @@ MirrorsFromVirtualBoards recoverMirrorsFromVirtualBoards(const std::vector<Eigen
     Eigen::VectorXd r(2 * corners_n * n);
     for (int i = 0; i < n; ++i) {
       for (int k = 0; k < corners_n; ++k) {
-        r.segment<2>(2 * (corners_n * i + k)) =
-            camera.project(reflect(m.normals[i], m.distances[i], corners[k])) - pixels[i][k];
+        r.segment<2>(2 * (corners_n * i + k)) = camera.project(reflect(m.normals[i], m.distances[i], corners[k])) - pixels[i][k];
       }
     }
     return r;

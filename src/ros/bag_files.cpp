@@ -34,8 +34,8 @@ void openBagForReading(rosbag::Bag& bag, const std::string& path, const std::str
 void requireBagTime(const ros::Time& time, const std::string& topic) {
   if (time >= ros::TIME_MIN) return;
   std::ostringstream text;
-  text << "the message on " << topic << " has stamp " << time.toSec()
-       << " s (zero means 'no time'); a bag holds stamps from " << ros::TIME_MIN.toSec() << " s on";
+  text << "the message on " << topic << " has stamp " << time.toSec() << " s (zero means 'no time'); a bag holds stamps from "
+       << ros::TIME_MIN.toSec() << " s on";
   throw std::runtime_error(text.str());
 }
 

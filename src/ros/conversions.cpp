@@ -161,9 +161,8 @@ core::CameraModel fromCameraInfo(const sensor_msgs::CameraInfo& info) {
   // Checked before the sizes become ints (4e9 would wrap to a negative width).
   if (info.width > static_cast<std::uint32_t>(core::kMaxImageSide) ||
       info.height > static_cast<std::uint32_t>(core::kMaxImageSide)) {
-    throw std::invalid_argument("camera_info image size " + std::to_string(info.width) + "x" +
-                                std::to_string(info.height) + " is out of range (sides 1.." +
-                                std::to_string(core::kMaxImageSide) + ")");
+    throw std::invalid_argument("camera_info image size " + std::to_string(info.width) + "x" + std::to_string(info.height) +
+                                " is out of range (sides 1.." + std::to_string(core::kMaxImageSide) + ")");
   }
   std::array<double, 9> K{};
   bool all_zero = true;
@@ -208,8 +207,8 @@ CameraInfoCheck checkCameraInfo(const sensor_msgs::CameraInfo& info, const core:
   auto size = [](int w, int h) { return std::to_string(w) + "x" + std::to_string(h); };
   if (c.width() != rig_camera.width() || c.height() != rig_camera.height()) {
     check.size_mismatch = "camera_info image size " + size(c.width(), c.height()) + " differs from the rig's " +
-                          size(rig_camera.width(), rig_camera.height()) + " (camera.width, camera.height of '" +
-                          rig_source + "'): the rig's views do not describe these images";
+                          size(rig_camera.width(), rig_camera.height()) + " (camera.width, camera.height of '" + rig_source +
+                          "'): the rig's views do not describe these images";
     return check;
   }
   auto differs = [&](const char* name, double info_value, double rig_value, double tolerance) {
@@ -259,8 +258,7 @@ geometry_msgs::PoseStamped toPoseStamped(const Eigen::Isometry3d& pose, const st
   return out;
 }
 
-HeadPose toHeadPoseMsg(const core::HeadPoseEstimate& estimate, const std_msgs::Header& header,
-                       const std::string& head_frame) {
+HeadPose toHeadPoseMsg(const core::HeadPoseEstimate& estimate, const std_msgs::Header& header, const std::string& head_frame) {
   HeadPose out;
   out.header = header;
   out.frame = estimate.frame;

@@ -6,8 +6,7 @@ namespace mirror_mocap {
 namespace conversions {
 
 void toFaceMeshMarker(const core::MeshVertices& vertices, const core::MeshVertices& rest,
-                      const std::vector<std::array<int, 3>>& triangles, double full_scale,
-                      visualization_msgs::Marker& marker) {
+                      const std::vector<std::array<int, 3>>& triangles, double full_scale, visualization_msgs::Marker& marker) {
   marker.type = visualization_msgs::Marker::TRIANGLE_LIST;
   marker.action = visualization_msgs::Marker::ADD;
   marker.pose.orientation.w = 1.0;

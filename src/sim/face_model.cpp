@@ -64,8 +64,8 @@ TriangleMesh loadObj(const std::string& path) {
   return mesh;
 }
 
-void computeVertexNormals(const std::vector<Eigen::Vector3d>& vertices,
-                          const std::vector<std::array<int, 3>>& triangles, std::vector<Eigen::Vector3d>* normals) {
+void computeVertexNormals(const std::vector<Eigen::Vector3d>& vertices, const std::vector<std::array<int, 3>>& triangles,
+                          std::vector<Eigen::Vector3d>* normals) {
   normals->assign(vertices.size(), Eigen::Vector3d::Zero());
   for (const auto& t : triangles) {
     // The cross product's length is twice the area: area weighting for free.
@@ -87,8 +87,8 @@ int FaceModel::anatomyVertex(const std::string& name) const {
 LandmarkTable loadLandmarkTable(const std::string& path) {
   const core::YamlFileReader r("landmark table", path);
   const YAML::Node& root = r.root();
-  r.onlyKeys(root, "", {"mesh_file", "mesh_units_m", "head_centre", "head_markers", "anatomy", "animface",
-                        "eye_contours", "inner_lips"});
+  r.onlyKeys(root, "",
+             {"mesh_file", "mesh_units_m", "head_centre", "head_markers", "anatomy", "animface", "eye_contours", "inner_lips"});
   const int max_vertex = std::numeric_limits<int>::max();
   LandmarkTable t;
   t.mesh_file = r.string(root["mesh_file"], "mesh_file");
@@ -143,7 +143,8 @@ FaceModel loadFaceModel(const std::string& data_dir_in, double scale) {
     v = Eigen::Vector3d(d.x(), -d.y(), -d.z());
   }
   auto checkVertex = [&](int v, const std::string& what) {
-    if (v < 0 || v >= n) throw std::runtime_error(table_path + ": vertex " + std::to_string(v) + " of '" + what + "' out of range");
+    if (v < 0 || v >= n)
+      throw std::runtime_error(table_path + ": vertex " + std::to_string(v) + " of '" + what + "' out of range");
     return v;
   };
   for (const auto& [name, v] : table.animface) face.animface_landmarks[name] = checkVertex(v, name);

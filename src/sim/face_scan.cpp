@@ -26,9 +26,9 @@ FaceScan makeFaceScan(const Simulator& simulator, const FaceScanOptions& options
   scan.scan_from_head.translation() = distance(rng) * Eigen::Vector3d(unit(rng), unit(rng), unit(rng)).normalized();
   std::normal_distribution<double> noise(0.0, options.noise_sigma);
   for (const Eigen::Vector3d& v : simulator.neutralMeshVertices()) {
-    scan.mesh.vertices.push_back(scan.scan_from_head * v +
-                                 (options.noise_sigma > 0.0 ? Eigen::Vector3d(noise(rng), noise(rng), noise(rng))
-                                                            : Eigen::Vector3d::Zero()));
+    scan.mesh.vertices.push_back(scan.scan_from_head * v + (options.noise_sigma > 0.0
+                                                                ? Eigen::Vector3d(noise(rng), noise(rng), noise(rng))
+                                                                : Eigen::Vector3d::Zero()));
   }
   scan.mesh.triangles = simulator.meshTriangles();
 
@@ -48,7 +48,8 @@ FaceScan makeFaceScan(const Simulator& simulator, const FaceScanOptions& options
   std::vector<int> chosen;
   int start = seen.front();
   for (const int i : seen) {
-    if ((layout.markers[i].neutral_position - centre).norm() < (layout.markers[start].neutral_position - centre).norm()) start = i;
+    if ((layout.markers[i].neutral_position - centre).norm() < (layout.markers[start].neutral_position - centre).norm())
+      start = i;
   }
   chosen.push_back(start);
   while (static_cast<int>(chosen.size()) < options.num_pairs) {
@@ -56,7 +57,8 @@ FaceScan makeFaceScan(const Simulator& simulator, const FaceScanOptions& options
     double best_d = -1.0;
     for (const int i : seen) {
       double d = std::numeric_limits<double>::infinity();
-      for (const int c : chosen) d = std::min(d, (layout.markers[i].neutral_position - layout.markers[c].neutral_position).norm());
+      for (const int c : chosen)
+        d = std::min(d, (layout.markers[i].neutral_position - layout.markers[c].neutral_position).norm());
       if (d > best_d) best_d = d, best = i;
     }
     chosen.push_back(best);

@@ -35,9 +35,7 @@ MarkerTrajectories loadAnimFaceCsv(const std::string& path) {
   std::string line;
   int line_no = 0;
   bool have_header = false;
-  auto fail = [&](const std::string& why) {
-    throw std::runtime_error(path + ":" + std::to_string(line_no) + ": " + why);
-  };
+  auto fail = [&](const std::string& why) { throw std::runtime_error(path + ":" + std::to_string(line_no) + ": " + why); };
   while (std::getline(in, line)) {
     ++line_no;
     if (!line.empty() && line.back() == '\r') line.pop_back();
@@ -82,8 +80,7 @@ MarkerTrajectories loadAnimFaceCsv(const std::string& path) {
   return traj;
 }
 
-Similarity fitSimilarity(const std::vector<Eigen::Vector3d>& src, const std::vector<Eigen::Vector3d>& dst,
-                         bool with_scale) {
+Similarity fitSimilarity(const std::vector<Eigen::Vector3d>& src, const std::vector<Eigen::Vector3d>& dst, bool with_scale) {
   if (src.size() != dst.size() || src.size() < 3) throw std::invalid_argument("fitSimilarity: need >= 3 point pairs");
   const double n = static_cast<double>(src.size());
   Eigen::Vector3d ms = Eigen::Vector3d::Zero(), md = Eigen::Vector3d::Zero();

@@ -58,8 +58,7 @@ HiddenHeadMarker parseHiddenHeadMarker(const std::string& spec) {
   return h;
 }
 
-Eigen::Vector3d decoyPosition(const core::RigConfig& rig, const HiddenHeadMarker& hidden,
-                              const Eigen::Vector3d& head_marker) {
+Eigen::Vector3d decoyPosition(const core::RigConfig& rig, const HiddenHeadMarker& hidden, const Eigen::Vector3d& head_marker) {
   // The camera the first visible view sees from: the real one, or a mirror's virtual camera
   // (the camera centre reflected in the mirror, behind it: the light goes along that line).
   Eigen::Vector3d camera = Eigen::Vector3d::Zero();
@@ -72,8 +71,8 @@ Eigen::Vector3d decoyPosition(const core::RigConfig& rig, const HiddenHeadMarker
   return head_marker + hidden.decoy_offset * (camera - head_marker).normalized();
 }
 
-void applyHiddenHeadMarker(const HiddenHeadMarker& hidden, std::uint32_t frame, std::size_t head_index,
-                           std::size_t decoy_index, std::vector<std::array<bool, core::kNumViews>>* visible) {
+void applyHiddenHeadMarker(const HiddenHeadMarker& hidden, std::uint32_t frame, std::size_t head_index, std::size_t decoy_index,
+                           std::vector<std::array<bool, core::kNumViews>>* visible) {
   const bool inside = frame >= hidden.first_frame && frame <= hidden.last_frame;
   for (int v = 0; v < core::kNumViews; ++v) {
     const bool keeps = (hidden.views & core::viewBit(static_cast<core::View>(v))) != 0;

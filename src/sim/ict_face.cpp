@@ -181,10 +181,9 @@ IctFace loadIctFace(const std::string& data_dir_in, double scale, const std::vec
   // Anatomical names used elsewhere in the simulator, from the 68 landmarks (iBUG order).
   const auto& L = ict.landmarks_68;
   if (L.size() == 68) {
-    face.anatomy = {{"nose_tip", L[30]},          {"nasion", L[27]},           {"mouth_corner_left", L[54]},
-                    {"mouth_corner_right", L[48]}, {"upper_lip", L[51]},        {"lower_lip", L[57]},
-                    {"lip_inner_upper", L[62]},    {"lip_inner_lower", L[66]},  {"chin", L[8]},
-                    {"brow_left", L[24]},          {"brow_right", L[19]},       {"ear_left", L[16]},
+    face.anatomy = {{"nose_tip", L[30]},  {"nasion", L[27]},    {"mouth_corner_left", L[54]}, {"mouth_corner_right", L[48]},
+                    {"upper_lip", L[51]}, {"lower_lip", L[57]}, {"lip_inner_upper", L[62]},   {"lip_inner_lower", L[66]},
+                    {"chin", L[8]},       {"brow_left", L[24]}, {"brow_right", L[19]},        {"ear_left", L[16]},
                     {"ear_right", L[0]}};
   }
   return ict;

@@ -41,8 +41,7 @@ std::vector<std::pair<Eigen::Vector3d, Eigen::Vector3d>> contourEdges(const Face
 
 }  // namespace
 
-std::vector<SurfacePoint> placeFacialMarkers(const FaceModel& face, int count,
-                                             const std::vector<Eigen::Vector3d>& fixed_points,
+std::vector<SurfacePoint> placeFacialMarkers(const FaceModel& face, int count, const std::vector<Eigen::Vector3d>& fixed_points,
                                              const PlacementOptions& options, std::mt19937& rng) {
   if (count < 0) throw std::invalid_argument("placeFacialMarkers: negative count");
   const auto& V = face.mesh.vertices;
@@ -58,7 +57,8 @@ std::vector<SurfacePoint> placeFacialMarkers(const FaceModel& face, int count,
   std::uniform_real_distribution<double> uni(0.0, 1.0);
   std::vector<SurfacePoint> samples;
   samples.reserve(options.candidates);
-  for (int attempts = 0; static_cast<int>(samples.size()) < options.candidates && attempts < 20 * options.candidates; ++attempts) {
+  for (int attempts = 0; static_cast<int>(samples.size()) < options.candidates && attempts < 20 * options.candidates;
+       ++attempts) {
     const double r = uni(rng) * total;
     const int t = static_cast<int>(std::lower_bound(cumulative.begin(), cumulative.end(), r) - cumulative.begin());
     if (t >= static_cast<int>(T.size()) || !face.skin[t]) continue;
@@ -183,47 +183,47 @@ std::vector<std::uint8_t> assignColourClasses(const std::vector<Eigen::Vector3d>
     }
     bool improved = false;
     for (int i : {worst, partner}) {
-    if (i < 0 || improved) continue;
-    const int ci = cls[i];
-    // Recolour.
-    for (int c = 0; c < num_classes && !improved; ++c) {
-      if (c == ci || size[c] >= max_size || size[ci] <= min_size) continue;
-      if (localDistance(i, c) > before * 1.0001) {
-        // Check that the new class's members near i stay above `before` too.
-        cls[i] = static_cast<std::uint8_t>(c);
-        bool ok = true;
-        for (int j : nn[i]) {
-          if (cls[j] == c && localDistance(j, c) <= before) ok = false;
+      if (i < 0 || improved) continue;
+      const int ci = cls[i];
+      // Recolour.
+      for (int c = 0; c < num_classes && !improved; ++c) {
+        if (c == ci || size[c] >= max_size || size[ci] <= min_size) continue;
+        if (localDistance(i, c) > before * 1.0001) {
+          // Check that the new class's members near i stay above `before` too.
+          cls[i] = static_cast<std::uint8_t>(c);
+          bool ok = true;
+          for (int j : nn[i]) {
+            if (cls[j] == c && localDistance(j, c) <= before) ok = false;
+          }
+          if (ok) {
+            --size[ci];
+            ++size[c];
+            refresh(i);
+            improved = true;
+          } else {
+            cls[i] = static_cast<std::uint8_t>(ci);
+          }
         }
-        if (ok) {
-          --size[ci];
-          ++size[c];
+      }
+      // Swap with a neighbour of another class (keeps the class sizes).
+      for (int j : nn[i]) {
+        if (improved) break;
+        const int cj = cls[j];
+        if (cj == ci) continue;
+        const double pair_before = std::min(before, own[j]);
+        if (j == worst || j == partner) continue;
+        std::swap(cls[i], cls[j]);
+        double worst_after = std::min(localDistance(i, cls[i]), localDistance(j, cls[j]));
+        for (int m : nn[i]) worst_after = std::min(worst_after, localDistance(m, cls[m]));
+        for (int m : nn[j]) worst_after = std::min(worst_after, localDistance(m, cls[m]));
+        if (worst_after > pair_before * 1.0001 && worst_after > before * 1.0001) {
           refresh(i);
+          refresh(j);
           improved = true;
         } else {
-          cls[i] = static_cast<std::uint8_t>(ci);
+          std::swap(cls[i], cls[j]);
         }
       }
-    }
-    // Swap with a neighbour of another class (keeps the class sizes).
-    for (int j : nn[i]) {
-      if (improved) break;
-      const int cj = cls[j];
-      if (cj == ci) continue;
-      const double pair_before = std::min(before, own[j]);
-      if (j == worst || j == partner) continue;
-      std::swap(cls[i], cls[j]);
-      double worst_after = std::min(localDistance(i, cls[i]), localDistance(j, cls[j]));
-      for (int m : nn[i]) worst_after = std::min(worst_after, localDistance(m, cls[m]));
-      for (int m : nn[j]) worst_after = std::min(worst_after, localDistance(m, cls[m]));
-      if (worst_after > pair_before * 1.0001 && worst_after > before * 1.0001) {
-        refresh(i);
-        refresh(j);
-        improved = true;
-      } else {
-        std::swap(cls[i], cls[j]);
-      }
-    }
     }
     // Stuck at the global worst pair: the minimum cannot rise further by these local moves.
     if (!improved) break;

@@ -39,8 +39,7 @@ struct Extent {
 // The mirror at `centre` turned so that the camera's ray to its centre is reflected towards `aim`:
 // the normal halves the angle between the directions to the camera and to the aim, kept in the
 // camera's x-z plane so that the mirror's height edges stay vertical.
-core::MirrorPlane aimedMirror(const std::string& name, const Eigen::Vector3d& centre, const Eigen::Vector3d& aim,
-                              double width) {
+core::MirrorPlane aimedMirror(const std::string& name, const Eigen::Vector3d& centre, const Eigen::Vector3d& aim, double width) {
   Eigen::Vector3d n = (-centre).normalized() + (aim - centre).normalized();
   n.y() = 0.0;
   n.normalize();
@@ -54,8 +53,8 @@ Extent outlineExtent(const core::MirrorPlane& mirror, const core::CameraModel& c
   constexpr int kSteps = 40;
   for (int k = 0; k <= kSteps; ++k) {
     const double a = -1.0 + 2.0 * k / kSteps;
-    for (const Eigen::Vector2d& uv : {Eigen::Vector2d(a * hw, -hh), Eigen::Vector2d(a * hw, hh), Eigen::Vector2d(-hw, a * hh),
-                                      Eigen::Vector2d(hw, a * hh)}) {
+    for (const Eigen::Vector2d& uv :
+         {Eigen::Vector2d(a * hw, -hh), Eigen::Vector2d(a * hw, hh), Eigen::Vector2d(-hw, a * hh), Eigen::Vector2d(hw, a * hh)}) {
       const Eigen::Vector3d p = mirror.centre() + uv.x() * mirror.axisU() + uv.y() * mirror.axisV();
       x.add(camera.project(p).x());
     }
@@ -74,9 +73,10 @@ std::vector<Eigen::Isometry3d> motionRange(double rotation_deg, double translati
           for (int ty = -1; ty <= 1; ++ty)
             for (int tz = -1; tz <= 1; ++tz) {
               Eigen::Isometry3d m = Eigen::Isometry3d::Identity();
-              m.linear() = (Eigen::AngleAxisd(a * rz, Eigen::Vector3d::UnitZ()) * Eigen::AngleAxisd(a * ry, Eigen::Vector3d::UnitY()) *
-                            Eigen::AngleAxisd(a * rx, Eigen::Vector3d::UnitX()))
-                               .toRotationMatrix();
+              m.linear() =
+                  (Eigen::AngleAxisd(a * rz, Eigen::Vector3d::UnitZ()) * Eigen::AngleAxisd(a * ry, Eigen::Vector3d::UnitY()) *
+                   Eigen::AngleAxisd(a * rx, Eigen::Vector3d::UnitX()))
+                      .toRotationMatrix();
               m.translation() = translation_m * Eigen::Vector3d(tx, ty, tz);
               out.push_back(m);
             }
@@ -186,8 +186,8 @@ RandomRig drawParameters(std::uint32_t seed, int attempt) {
   const int W = hd ? 1280 : 720, H = hd ? 720 : 480;
   const double f = uniform(500.0, 800.0);
   // Mild distortion: barrel k1 as a camcorder's, a smaller k2, decentring of a tenth of a percent.
-  const std::array<double, 5> D = {{uniform(-0.10, -0.02), uniform(0.0, 0.04), uniform(-0.001, 0.001),
-                                    uniform(-0.001, 0.001), 0.0}};
+  const std::array<double, 5> D = {
+      {uniform(-0.10, -0.02), uniform(0.0, 0.04), uniform(-0.001, 0.001), uniform(-0.001, 0.001), 0.0}};
   out.rig.camera = core::CameraModel(W, H, {{f, 0.0, 0.5 * (W - 1), 0.0, f, 0.5 * (H - 1), 0.0, 0.0, 1.0}}, D);
   out.head_distance_m = uniform(0.50, 0.65);
   const Eigen::Vector3d head(0.0, -0.01, out.head_distance_m);
@@ -197,8 +197,7 @@ RandomRig drawParameters(std::uint32_t seed, int attempt) {
     // Aimed near the head centre, a little towards the mirror's side of the face and forwards or back.
     const Eigen::Vector3d aim = head + Eigen::Vector3d(sign * uniform(0.0, 0.03), 0.0, uniform(-0.03, 0.03));
     const double width = uniform(0.18, 0.26);
-    (side == 0 ? out.rig.left_mirror : out.rig.right_mirror) =
-        aimedMirror(side == 0 ? "left" : "right", centre, aim, width);
+    (side == 0 ? out.rig.left_mirror : out.rig.right_mirror) = aimedMirror(side == 0 ? "left" : "right", centre, aim, width);
   }
   return out;
 }

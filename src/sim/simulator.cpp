@@ -135,7 +135,7 @@ struct DepthBuffer {
 
 // The mesh seen in one view: projected vertices, inverse depths, normals in the view.
 struct ViewGeometry {
-  std::vector<Eigen::Vector3d> points;   // mesh vertices in the view (reflected for mirrors)
+  std::vector<Eigen::Vector3d> points;  // mesh vertices in the view (reflected for mirrors)
   std::vector<Eigen::Vector2d> pixels;
   std::vector<double> inv_z;
   int bx0 = 0, by0 = 0, bx1 = 0, by1 = 0;  // pixel bounding box, clipped to the image
@@ -227,8 +227,7 @@ std::array<double, 3> classRgb(int colour_class, int num_colour_classes) {
     throw std::invalid_argument("number of colour classes must be in 1.." + std::to_string(kMaxColourClasses));
   }
   if (colour_class < 0 || colour_class >= num_colour_classes) {
-    throw std::invalid_argument("colour class " + std::to_string(colour_class) + " of " +
-                                std::to_string(num_colour_classes));
+    throw std::invalid_argument("colour class " + std::to_string(colour_class) + " of " + std::to_string(num_colour_classes));
   }
   if (num_colour_classes <= kNumColourClasses) return kClassRgb[colour_class];
   // Hue wheel (HSV, value and saturation 1): neighbours differ by 360/n degrees of hue. In each
@@ -276,11 +275,11 @@ struct Simulator::Impl {
   FaceModel face;
   core::MarkerLayout layout;
   int num_facial = 0;
-  std::vector<SurfacePoint> attach;  // facial markers on the mesh
-  std::vector<int> head_vertex;      // rigid head markers: their mesh vertex
-  std::vector<float> brightness;     // per marker, 0..1
+  std::vector<SurfacePoint> attach;                               // facial markers on the mesh
+  std::vector<int> head_vertex;                                   // rigid head markers: their mesh vertex
+  std::vector<float> brightness;                                  // per marker, 0..1
   std::vector<std::pair<std::size_t, std::size_t>> hidden_index;  // per hidden head marker: its index, its decoy's
-  std::vector<std::array<double, 3>> class_rgb;  // rendered colour per colour class
+  std::vector<std::array<double, 3>> class_rgb;                   // rendered colour per colour class
   Eigen::Isometry3d neutral = Eigen::Isometry3d::Identity();
 
   // Head motion: 6 dofs (rx, ry, rz, tx, ty, tz), each a sum of 3 sinusoids.
@@ -299,11 +298,11 @@ struct Simulator::Impl {
   // Real motion.
   bool has_motion = false;
   MarkerTrajectories traj;
-  std::vector<int> centre_traj_marker;       // per RBF centre: trajectory marker, or -1 (fixed anchor)
-  std::vector<int> stable_markers;           // trajectory markers for the rigid fit
+  std::vector<int> centre_traj_marker;          // per RBF centre: trajectory marker, or -1 (fixed anchor)
+  std::vector<int> stable_markers;              // trajectory markers for the rigid fit
   std::vector<Eigen::Vector3d> traj_reference;  // first sample of the clip (file axes)
-  Similarity file_to_head;                   // trajectory (file axes) -> head frame
-  Eigen::MatrixXd vertex_rbf;                // vertices x centres
+  Similarity file_to_head;                      // trajectory (file axes) -> head frame
+  Eigen::MatrixXd vertex_rbf;                   // vertices x centres
 
   // The ICT blendshape face (SimOptions::face "ict") and its weight curves: random bumps from
   // curve_seed, or keyframes (visemes, a file) interpolated between key_times.
@@ -317,7 +316,7 @@ struct Simulator::Impl {
   double keys_period = 0.0;  // > 0: the keys repeat with this period
 
   // Rendering.
-  std::array<cv::Mat1b, 2> mirror_mask;      // pixels showing each mirror
+  std::array<cv::Mat1b, 2> mirror_mask;  // pixels showing each mirror
   std::vector<std::int16_t> noise_table;
 
   void setup();
@@ -393,10 +392,13 @@ void Simulator::Impl::setup() {
     throw std::invalid_argument("chroma_subsampling must be none, 4:2:0 or 4:1:1 (got '" + opt.chroma_subsampling + "')");
   }
   if (opt.jpeg_quality < 0 || opt.jpeg_quality > 100) throw std::invalid_argument("jpeg_quality must be in 0..100");
-  if (!(opt.head_distance_m >= 0.2 && opt.head_distance_m <= 2.0)) throw std::invalid_argument("head_distance_m must be in 0.2..2 m");
+  if (!(opt.head_distance_m >= 0.2 && opt.head_distance_m <= 2.0))
+    throw std::invalid_argument("head_distance_m must be in 0.2..2 m");
   if (!(opt.head_speed >= 0.0 && opt.head_speed <= 20.0)) throw std::invalid_argument("head_speed must be in 0..20");
-  if (!(opt.shutter >= 0.0 && opt.shutter <= 1.0)) throw std::invalid_argument("shutter must be in 0..1 (a fraction of the frame period)");
-  if (!(opt.expression_scale >= 0.0 && opt.expression_scale <= 4.0)) throw std::invalid_argument("expression_scale must be in 0..4");
+  if (!(opt.shutter >= 0.0 && opt.shutter <= 1.0))
+    throw std::invalid_argument("shutter must be in 0..1 (a fraction of the frame period)");
+  if (!(opt.expression_scale >= 0.0 && opt.expression_scale <= 4.0))
+    throw std::invalid_argument("expression_scale must be in 0..4");
   if (!(rig.fps > 0.0) || rig.camera.width() <= 0) throw std::invalid_argument("rig has no valid camera or frame rate");
   expression = parseExpression(opt.expression);
   if (opt.face != "mediapipe" && opt.face != "ict") {
@@ -542,10 +544,10 @@ Eigen::Isometry3d Simulator::Impl::headMotion(double t) const {
   const double rot = opt.head_rotation_deg * kPi / 180.0;
   const double tr = opt.head_translation_m;
   // R = Rz * Ry * Rx about the head centre.
-  const Eigen::Matrix3d R = (Eigen::AngleAxisd(rot * q[2], Eigen::Vector3d::UnitZ()) *
-                             Eigen::AngleAxisd(rot * q[1], Eigen::Vector3d::UnitY()) *
-                             Eigen::AngleAxisd(rot * q[0], Eigen::Vector3d::UnitX()))
-                                .toRotationMatrix();
+  const Eigen::Matrix3d R =
+      (Eigen::AngleAxisd(rot * q[2], Eigen::Vector3d::UnitZ()) * Eigen::AngleAxisd(rot * q[1], Eigen::Vector3d::UnitY()) *
+       Eigen::AngleAxisd(rot * q[0], Eigen::Vector3d::UnitX()))
+          .toRotationMatrix();
   Eigen::Isometry3d m = Eigen::Isometry3d::Identity();
   m.linear() = R;
   m.translation() = Eigen::Vector3d(tr * q[3], tr * q[4], tr * q[5]);
@@ -560,11 +562,11 @@ Eigen::Isometry3d Simulator::Impl::initialisationHeadMove(double t) const {
   const int move = std::min(3, static_cast<int>(t / quarter));
   const double u = (t - move * quarter) / quarter;
   const double s = std::sin(kPi * u) * std::sin(kPi * u);
-  const double yaw = (move < 2 ? 1.0 : -1.0) * kYaw * s;   // about the camera's y axis
+  const double yaw = (move < 2 ? 1.0 : -1.0) * kYaw * s;           // about the camera's y axis
   const double pitch = (move % 2 == 0 ? 1.0 : -1.0) * kPitch * s;  // about x: +: chin down, face up
   Eigen::Isometry3d m = Eigen::Isometry3d::Identity();
-  m.linear() = (Eigen::AngleAxisd(yaw, Eigen::Vector3d::UnitY()) * Eigen::AngleAxisd(pitch, Eigen::Vector3d::UnitX()))
-                   .toRotationMatrix();
+  m.linear() =
+      (Eigen::AngleAxisd(yaw, Eigen::Vector3d::UnitY()) * Eigen::AngleAxisd(pitch, Eigen::Vector3d::UnitX())).toRotationMatrix();
   return m;
 }
 
@@ -593,12 +595,15 @@ void Simulator::Impl::setupExpressions(std::mt19937& rng) {
     // Fields fade to zero at the rigid head markers (they sit on bone / a headband).
     double mask = 1.0;
     for (const auto& h : heads) mask *= smoothstep((p - h).norm() / (0.025 * s));
-    smile_field[i] = mask * (gaussian(p, mc_l, 0.016 * s) * Eigen::Vector3d(0.006, -0.004, 0.003) +
-                             gaussian(p, mc_r, 0.016 * s) * Eigen::Vector3d(-0.006, -0.004, 0.003) +
-                             (gaussian(p, cb_l, 0.018 * s) + gaussian(p, cb_r, 0.018 * s)) * Eigen::Vector3d(0.0, -0.003, -0.0015)) * s;
+    smile_field[i] = mask *
+                     (gaussian(p, mc_l, 0.016 * s) * Eigen::Vector3d(0.006, -0.004, 0.003) +
+                      gaussian(p, mc_r, 0.016 * s) * Eigen::Vector3d(-0.006, -0.004, 0.003) +
+                      (gaussian(p, cb_l, 0.018 * s) + gaussian(p, cb_r, 0.018 * s)) * Eigen::Vector3d(0.0, -0.003, -0.0015)) *
+                     s;
     pucker_field[i] = mask * gaussian(p, lips, 0.016 * s) * Eigen::Vector3d(-(p.x() - lips.x()) * 0.6, 0.0, -0.007 * s);
     const double above = smoothstep((lid_y - p.y()) / (0.012 * s));
-    brow_field[i] = mask * above * (gaussian(p, brow_l, 0.02 * s) + gaussian(p, brow_r, 0.02 * s)) * Eigen::Vector3d(0.0, -0.008 * s, 0.0);
+    brow_field[i] =
+        mask * above * (gaussian(p, brow_l, 0.02 * s) + gaussian(p, brow_r, 0.02 * s)) * Eigen::Vector3d(0.0, -0.008 * s, 0.0);
     puff_field[i] = mask * 0.008 * s * (gaussian(p, ch_l, 0.018 * s) + gaussian(p, ch_r, 0.018 * s)) * face.normals[i];
     // Jaw: everything below the lip slit turns about the hinge; the band widens beside the mouth.
     const double band = 0.004 * s + std::max(0.0, std::abs(p.x()) - 0.02 * s);
@@ -638,8 +643,9 @@ void Simulator::Impl::setupMotionFile() {
     if (m >= 0) stable_markers.push_back(m);
   }
   if (stable_markers.size() < 3) {
-    throw std::runtime_error("motion file '" + opt.motion_file +
-                             "': needs at least 3 of the stable markers ForeHead_M/L/R, NoseTop, NoseHead, Leye_Inside, Reye_Inside");
+    throw std::runtime_error(
+        "motion file '" + opt.motion_file +
+        "': needs at least 3 of the stable markers ForeHead_M/L/R, NoseTop, NoseHead, Leye_Inside, Reye_Inside");
   }
   // Fixed anchors (zero facial displacement) at the head markers and ears keep the far head still.
   std::vector<int> anchors = head_vertex;
@@ -670,8 +676,7 @@ Similarity Simulator::Impl::recordedMotion(double tt, std::vector<Eigen::Vector3
   // The recorded head motion, expressed in the head frame: T_h = S T S^-1.
   const Eigen::Matrix3d R = file_to_head.R;
   recorded_rigid->linear() = R * rigid.R * R.transpose();
-  recorded_rigid->translation() =
-      file_to_head.scale * (R * rigid.t) + file_to_head.t - recorded_rigid->linear() * file_to_head.t;
+  recorded_rigid->translation() = file_to_head.scale * (R * rigid.t) + file_to_head.t - recorded_rigid->linear() * file_to_head.t;
   return rigid;
 }
 
@@ -727,7 +732,8 @@ void Simulator::Impl::deform(double t, std::vector<Eigen::Vector3d>* vertices, E
     case Expression::Talking: {
       // Syllables (~2.7 Hz jaw), with slower lip rounding, smiles and brow accents.
       const auto& ph = talk_phase;
-      w_jaw = ramp * 0.45 * (0.5 - 0.5 * std::cos(2.0 * kPi * 2.7 * tt + ph[0])) * (0.6 + 0.4 * std::sin(2.0 * kPi * 0.31 * tt + ph[1]));
+      w_jaw = ramp * 0.45 * (0.5 - 0.5 * std::cos(2.0 * kPi * 2.7 * tt + ph[0])) *
+              (0.6 + 0.4 * std::sin(2.0 * kPi * 0.31 * tt + ph[1]));
       w_pucker = ramp * 0.5 * std::pow(std::max(0.0, std::sin(2.0 * kPi * 0.9 * tt + ph[2])), 2);
       w_smile = 0.35 * cycle(tt, 1.0 / 0.23);
       w_brow = ramp * 0.4 * std::pow(std::max(0.0, std::sin(2.0 * kPi * 0.37 * tt + ph[3])), 2);
@@ -756,7 +762,8 @@ void Simulator::Impl::deform(double t, std::vector<Eigen::Vector3d>* vertices, E
   w_puff *= scale;
   w_jaw *= scale;
   for (size_t v = 0; v < V0.size(); ++v) {
-    Eigen::Vector3d p = V0[v] + w_smile * smile_field[v] + w_pucker * pucker_field[v] + w_brow * brow_field[v] + w_puff * puff_field[v];
+    Eigen::Vector3d p =
+        V0[v] + w_smile * smile_field[v] + w_pucker * pucker_field[v] + w_brow * brow_field[v] + w_puff * puff_field[v];
     const double angle = w_jaw * jaw_max_rad * jaw_weight[v];
     if (angle != 0.0) {
       const double c = std::cos(angle), s = std::sin(angle);
@@ -781,11 +788,20 @@ void Simulator::Impl::setupBlendshapeCurves() {
     // the cycle starting and ending at the neutral face.
     const std::vector<std::vector<std::pair<const char*, double>>> vowels = {
         {},
-        {{"jawOpen", 0.55}, {"mouthLowerDown_L", 0.3}, {"mouthLowerDown_R", 0.3}, {"mouthStretch_L", 0.15}, {"mouthStretch_R", 0.15}},
+        {{"jawOpen", 0.55},
+         {"mouthLowerDown_L", 0.3},
+         {"mouthLowerDown_R", 0.3},
+         {"mouthStretch_L", 0.15},
+         {"mouthStretch_R", 0.15}},
         {{"jawOpen", 0.12}, {"mouthSmile_L", 0.45}, {"mouthSmile_R", 0.45}, {"mouthStretch_L", 0.4}, {"mouthStretch_R", 0.4}},
         {{"jawOpen", 0.1}, {"mouthPucker", 0.75}, {"mouthFunnel", 0.35}},
-        {{"jawOpen", 0.3}, {"mouthSmile_L", 0.25}, {"mouthSmile_R", 0.25}, {"mouthStretch_L", 0.3}, {"mouthStretch_R", 0.3},
-         {"mouthUpperUp_L", 0.2}, {"mouthUpperUp_R", 0.2}},
+        {{"jawOpen", 0.3},
+         {"mouthSmile_L", 0.25},
+         {"mouthSmile_R", 0.25},
+         {"mouthStretch_L", 0.3},
+         {"mouthStretch_R", 0.3},
+         {"mouthUpperUp_L", 0.2},
+         {"mouthUpperUp_R", 0.2}},
         {{"jawOpen", 0.4}, {"mouthFunnel", 0.65}, {"mouthPucker", 0.3}},
     };
     for (size_t v = 0; v < vowels.size(); ++v) {
@@ -966,8 +982,10 @@ FrameTruth Simulator::Impl::evaluate(std::uint32_t frame, double t, const Eigen:
   for (int i = 0; i < num_facial; ++i) {
     const auto& tri = face.mesh.triangles[attach[i].triangle];
     const Eigen::Vector3d& b = attach[i].barycentric;
-    truth.positions[i] = b[0] * truth.mesh_vertices[tri[0]] + b[1] * truth.mesh_vertices[tri[1]] + b[2] * truth.mesh_vertices[tri[2]];
-    marker_normals[i] = (b[0] * vertex_normals[tri[0]] + b[1] * vertex_normals[tri[1]] + b[2] * vertex_normals[tri[2]]).normalized();
+    truth.positions[i] =
+        b[0] * truth.mesh_vertices[tri[0]] + b[1] * truth.mesh_vertices[tri[1]] + b[2] * truth.mesh_vertices[tri[2]];
+    marker_normals[i] =
+        (b[0] * vertex_normals[tri[0]] + b[1] * vertex_normals[tri[1]] + b[2] * vertex_normals[tri[2]]).normalized();
   }
   for (size_t h = 0; h < head_vertex.size(); ++h) {
     truth.positions[num_facial + h] = T * layout.markers[num_facial + h].neutral_position;
@@ -1075,7 +1093,8 @@ void Simulator::Impl::renderInto(const FrameTruth& truth, cv::Mat& bgr) const {
       const Eigen::Vector3d p = inView(view, truth.positions[i]);
       const double r = markerRadiusPx(p);
       const Eigen::Vector2d c = truth.pixels[i][vi];
-      const double gain = opt.marker_gain * kMarkerFullScale * brightness[i] * (view == core::View::Frontal ? 1.0 : kMirrorReflectance);
+      const double gain =
+          opt.marker_gain * kMarkerFullScale * brightness[i] * (view == core::View::Frontal ? 1.0 : kMirrorReflectance);
       const double reach = r + edge;
       const double sphere_radius_m = 0.5 * opt.marker_diameter_m;
       const int x0 = std::max(0, static_cast<int>(std::floor(c.x() - reach)));
@@ -1125,16 +1144,18 @@ const std::vector<std::string>& Simulator::blendshapeNames() const { return impl
 
 std::uint32_t Simulator::motionFrames() const {
   if (impl_->is_ict && impl_->curves == Impl::Curves::Keyframes && impl_->keys_period == 0.0) {
-    return static_cast<std::uint32_t>(std::floor((impl_->key_times.back() + impl_->opt.neutral_seconds + impl_->opt.neutral_start_s) * impl_->rig.fps + 1e-9)) + 1;
+    return static_cast<std::uint32_t>(std::floor(
+               (impl_->key_times.back() + impl_->opt.neutral_seconds + impl_->opt.neutral_start_s) * impl_->rig.fps + 1e-9)) +
+           1;
   }
   if (!impl_->has_motion) return 0;
   const double usable = impl_->traj.duration() - impl_->opt.motion_start_s;
-  return static_cast<std::uint32_t>(std::floor((usable + impl_->opt.neutral_seconds + impl_->opt.neutral_start_s) * impl_->rig.fps + 1e-9)) + 1;
+  return static_cast<std::uint32_t>(
+             std::floor((usable + impl_->opt.neutral_seconds + impl_->opt.neutral_start_s) * impl_->rig.fps + 1e-9)) +
+         1;
 }
 
-FrameTruth Simulator::truth(std::uint32_t frame) const {
-  return impl_->evaluate(frame, frame / impl_->rig.fps, nullptr);
-}
+FrameTruth Simulator::truth(std::uint32_t frame) const { return impl_->evaluate(frame, frame / impl_->rig.fps, nullptr); }
 
 FrameTruth Simulator::truthWithHeadPose(std::uint32_t frame, const Eigen::Isometry3d& head_pose) const {
   return impl_->evaluate(frame, frame / impl_->rig.fps, &head_pose);

@@ -67,42 +67,44 @@ bool parsePattern(const std::string& text, int* cols, int* rows) {
 po::options_description modeOptions(const std::string& mode, Args& a, std::string* files = nullptr) {
   po::options_description options = tools::optionGroup("options");
   auto common = [&] {
-    options.add_options()
-        ("rig", po::value(&a.rig)->required()->value_name("RIG.yaml"), "the rig file whose mirror plane is estimated")
-        ("mirror", tools::oneOf(&a.mirror, {"left", "right"})->required()->value_name("left|right"),
-         "the mirror to calibrate");
+    options.add_options()("rig", po::value(&a.rig)->required()->value_name("RIG.yaml"),
+                          "the rig file whose mirror plane is estimated")(
+        "mirror", tools::oneOf(&a.mirror, {"left", "right"})->required()->value_name("left|right"), "the mirror to calibrate");
   };
   if (mode == "board") {
     common();
-    options.add_options()
-        ("pattern",
-         tools::checked<std::string>(
-             &a.pattern, [](const std::string& p) { int c = 0, r = 0; return parsePattern(p, &c, &r); },
-             "COLSxROWS inner corners, both >= 2 and different")
-             ->required()->value_name("COLSxROWS"),
-         "the chessboard's inner corners (columns x rows, different counts)")
-        ("square",
-         tools::checked<double>(
-             &a.square, [](const double& v) { return v > 0.0 && std::isfinite(v); }, "a positive number")
-             ->required()->value_name("METRES"),
-         "the chessboard's square side, metres")
-        ("out", po::value(&a.out)->required()->value_name("OUT.yaml"), "the rig file to write, with the new plane");
+    options.add_options()("pattern",
+                          tools::checked<std::string>(
+                              &a.pattern,
+                              [](const std::string& p) {
+                                int c = 0, r = 0;
+                                return parsePattern(p, &c, &r);
+                              },
+                              "COLSxROWS inner corners, both >= 2 and different")
+                              ->required()
+                              ->value_name("COLSxROWS"),
+                          "the chessboard's inner corners (columns x rows, different counts)")(
+        "square",
+        tools::checked<double>(
+            &a.square, [](const double& v) { return v > 0.0 && std::isfinite(v); }, "a positive number")
+            ->required()
+            ->value_name("METRES"),
+        "the chessboard's square side, metres")("out", po::value(&a.out)->required()->value_name("OUT.yaml"),
+                                                "the rig file to write, with the new plane");
     if (files) *files = "IMAGE...: images in which the board is seen directly and in the mirror at the same time";
   } else if (mode == "pairs") {
     common();
-    options.add_options()
-        ("pairs", po::value(&a.pairs)->required()->value_name("FILE"),
-         "one point a line, \"x y x' y'\": pixels of the point seen directly and in the mirror")
-        ("known", tools::tuple(&a.known, 3)->required()->value_name("I J METRES"),
-         "points I and J (counted from 0 in the file's order) are METRES apart")
-        ("out", po::value(&a.out)->required()->value_name("OUT.yaml"), "the rig file to write, with the new plane");
+    options.add_options()("pairs", po::value(&a.pairs)->required()->value_name("FILE"),
+                          "one point a line, \"x y x' y'\": pixels of the point seen directly and in the mirror")(
+        "known", tools::tuple(&a.known, 3)->required()->value_name("I J METRES"),
+        "points I and J (counted from 0 in the file's order) are METRES apart")(
+        "out", po::value(&a.out)->required()->value_name("OUT.yaml"), "the rig file to write, with the new plane");
   } else {
-    options.add_options()
-        ("camera", po::value(&a.camera)->required()->value_name("K.txt"), "the camera matrix, 3x3 (no distortion)")
-        ("model", po::value(&a.model)->required()->value_name("MODEL.txt"), "the board's points, x y z a line")
-        ("model-scale",
-         tools::withDefault(tools::finite(&a.model_scale), a.model_scale)->value_name("S"),
-         "the model's coordinates times S give metres");
+    options.add_options()("camera", po::value(&a.camera)->required()->value_name("K.txt"),
+                          "the camera matrix, 3x3 (no distortion)")(
+        "model", po::value(&a.model)->required()->value_name("MODEL.txt"), "the board's points, x y z a line")(
+        "model-scale", tools::withDefault(tools::finite(&a.model_scale), a.model_scale)->value_name("S"),
+        "the model's coordinates times S give metres");
     if (files) *files = "CORNERS.txt...: the board's corners seen through a mirror, x y a line, pixels";
   }
   tools::addHelpOption(options);
@@ -205,8 +207,8 @@ int board(const Args& a) {
   const MirrorPlane& before = rig.mirror(view);
   std::printf("mirror %s from %zu image(s): normal [%.9f, %.9f, %.9f], distance %.6f m\n", viewName(view), views.size(),
               cal.normal.x(), cal.normal.y(), cal.normal.z(), cal.distance);
-  std::printf("reprojection RMS %.3f px (direct %.3f, mirrored %.3f, max %.3f); bisector plane alone %.3f px\n",
-              cal.rms_px, cal.direct_rms_px, cal.mirrored_rms_px, cal.max_px, cal.initial_rms_px);
+  std::printf("reprojection RMS %.3f px (direct %.3f, mirrored %.3f, max %.3f); bisector plane alone %.3f px\n", cal.rms_px,
+              cal.direct_rms_px, cal.mirrored_rms_px, cal.max_px, cal.initial_rms_px);
   for (std::size_t i = 0; i < cal.real_poses.size(); ++i) {
     std::printf("  image %zu: board at %.4f m, direct RMS %.3f px\n", i, cal.real_poses[i].translation.norm(),
                 cal.real_poses[i].rms_px);
@@ -256,8 +258,8 @@ int virtualPose(const Args& a) {
   // Each within what a camera can have, before the image size is taken from the principal point.
   const auto check = [&](int index, const char* name, double lo, double hi) {
     if (!(K[index] >= lo && K[index] <= hi)) {
-      throw std::runtime_error(a.camera + ": " + name + " " + tools::text(K[index]) + " is out of range (" +
-                               tools::text(lo) + ".." + tools::text(hi) + ")");
+      throw std::runtime_error(a.camera + ": " + name + " " + tools::text(K[index]) + " is out of range (" + tools::text(lo) +
+                               ".." + tools::text(hi) + ")");
     }
   };
   check(0, "fx", kMinFocalLength, kMaxFocalLength);
@@ -283,10 +285,11 @@ int virtualPose(const Args& a) {
     }
     const BoardPose pose = solveBoardPose(model, pixels, camera, true);
     const Eigen::AngleAxisd aa(pose.rotation);
-    std::printf("%s: virtual board at [%.4f, %.4f, %.4f] m, rotation %.3f deg about [%.4f, %.4f, %.4f]; reprojection "
-                "RMS %.3f px, max %.3f px\n",
-                path.c_str(), pose.translation.x(), pose.translation.y(), pose.translation.z(),
-                aa.angle() * 180.0 / M_PI, aa.axis().x(), aa.axis().y(), aa.axis().z(), pose.rms_px, pose.max_px);
+    std::printf(
+        "%s: virtual board at [%.4f, %.4f, %.4f] m, rotation %.3f deg about [%.4f, %.4f, %.4f]; reprojection "
+        "RMS %.3f px, max %.3f px\n",
+        path.c_str(), pose.translation.x(), pose.translation.y(), pose.translation.z(), aa.angle() * 180.0 / M_PI, aa.axis().x(),
+        aa.axis().y(), aa.axis().z(), pose.rms_px, pose.max_px);
     all_good = all_good && std::isfinite(pose.rms_px);
     poses.push_back(pose);
     all_pixels.push_back(pixels);
@@ -298,8 +301,8 @@ int virtualPose(const Args& a) {
                 rec.real.translation.z());
     for (std::size_t i = 0; i < rec.normals.size(); ++i) {
       std::printf("%s: mirror normal [%.6f, %.6f, %.6f], distance %.4f m; corners re-predicted with RMS %.3f px\n",
-                  a.files[i].c_str(), rec.normals[i].x(), rec.normals[i].y(), rec.normals[i].z(),
-                  rec.distances[i], rec.reprojection_rms_px[i]);
+                  a.files[i].c_str(), rec.normals[i].x(), rec.normals[i].y(), rec.normals[i].z(), rec.distances[i],
+                  rec.reprojection_rms_px[i]);
     }
   }
   return all_good ? 0 : 1;

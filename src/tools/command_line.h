@@ -77,8 +77,7 @@ class TupleValue : public po::typed_value<std::vector<T>> {
 
   void xparse(boost::any& value_store, const std::vector<std::string>& tokens) const override {
     if (tokens.size() != count_) {
-      po::error_with_option_name error("option '%canonical_option%' needs " + std::to_string(count_) +
-                                       " values, got '%value%'");
+      po::error_with_option_name error("option '%canonical_option%' needs " + std::to_string(count_) + " values, got '%value%'");
       std::string given;
       for (const std::string& token : tokens) given += (given.empty() ? "" : " ") + token;
       error.set_substitute("value", given);
@@ -185,9 +184,7 @@ po::typed_value<T>* withDefault(po::typed_value<T>* value, const T& present) {
 }
 
 // Adds --help / -h to a tool's options.
-inline void addHelpOption(po::options_description& options) {
-  options.add_options()("help,h", "print this help and exit");
-}
+inline void addHelpOption(po::options_description& options) { options.add_options()("help,h", "print this help and exit"); }
 
 // A parsed command line. When --help was given the values are not checked for required options
 // nor stored into the program's variables.
@@ -236,8 +233,7 @@ inline CommandLine parseCommandLine(const std::vector<std::string>& args, const 
 
 // The --help text: usage and description, the option table as program_options lays it out
 // (name, value, default, description), and closing notes.
-inline std::string helpText(const std::string& head, const po::options_description& options,
-                            const std::string& tail = "") {
+inline std::string helpText(const std::string& head, const po::options_description& options, const std::string& tail = "") {
   std::ostringstream out;
   out << head;
   if (!head.empty() && head.back() != '\n') out << '\n';

@@ -42,7 +42,8 @@ std::string kindOf(const std::string& path) {
     if (root["classes"]) return "colours";
     if (root["markers"]) return "layout";
   }
-  throw std::runtime_error("'" + path + "': neither a rig (camera:), colours (classes:) nor layout (markers:) file; "
+  throw std::runtime_error("'" + path +
+                           "': neither a rig (camera:), colours (classes:) nor layout (markers:) file; "
                            "give --kind");
 }
 
@@ -51,16 +52,17 @@ std::string kindOf(const std::string& path) {
 int main(int argc, char** argv) {
   std::string old_path, new_path, kind = "auto";
   po::options_description visible("options");
-  visible.add_options()("help,h", "this help")(
-      "kind", po::value<std::string>(&kind)->default_value("auto"), "rig, colours, layout or auto (from the top-level keys)");
+  visible.add_options()("help,h", "this help")("kind", po::value<std::string>(&kind)->default_value("auto"),
+                                               "rig, colours, layout or auto (from the top-level keys)");
   po::options_description all;
   all.add(visible).add_options()("old", po::value<std::string>(&old_path)->required(), "the file to read")(
       "new", po::value<std::string>(&new_path)->required(), "the file to write");
   po::positional_options_description positional;
   positional.add("old", 1).add("new", 1);
-  const std::string usage = "usage: convert_config OLD NEW [--kind rig|colours|layout]\n"
-                            "Rewrites a rig, colours or marker layout file (e.g. in OpenCV's YAML dialect) as "
-                            "standard YAML.\n";
+  const std::string usage =
+      "usage: convert_config OLD NEW [--kind rig|colours|layout]\n"
+      "Rewrites a rig, colours or marker layout file (e.g. in OpenCV's YAML dialect) as "
+      "standard YAML.\n";
   po::variables_map vm;
   try {
     po::store(po::command_line_parser(argc, argv).options(all).positional(positional).run(), vm);

@@ -108,8 +108,7 @@ bool checkTopic(const std::map<std::string, std::string>& types, const std::stri
     if (!required) return false;
     throw InputError("bag '" + bag_path + "' has no topic " + topic + " (" + type + "); it has: " + listTopics(types));
   }
-  if (it->second != type)
-    throw InputError("bag '" + bag_path + "': topic " + topic + " is " + it->second + ", expected " + type);
+  if (it->second != type) throw InputError("bag '" + bag_path + "': topic " + topic + " is " + it->second + ", expected " + type);
   return true;
 }
 
@@ -237,8 +236,7 @@ std::vector<ev::ResultFrame> readResultBag(const std::string& path, const BagTop
       const geometry_msgs::PoseStamped::ConstPtr p = mi.instantiate<geometry_msgs::PoseStamped>();
       if (!p) continue;
       Eigen::Isometry3d pose = Eigen::Isometry3d::Identity();
-      const Eigen::Quaterniond q(p->pose.orientation.w, p->pose.orientation.x, p->pose.orientation.y,
-                                 p->pose.orientation.z);
+      const Eigen::Quaterniond q(p->pose.orientation.w, p->pose.orientation.x, p->pose.orientation.y, p->pose.orientation.z);
       if (!(q.norm() > 0.5)) continue;  // NaN or zero orientation: no pose this frame
       pose.linear() = q.normalized().toRotationMatrix();
       pose.translation() = Eigen::Vector3d(p->pose.position.x, p->pose.position.y, p->pose.position.z);
@@ -340,40 +338,36 @@ int run(int argc, char** argv, std::ostream& out = std::cout, std::ostream& err 
   double max_blendshape_rms = -1.0;
   ev::Options options;
   po::options_description cli = tools::optionGroup("options");
-  cli.add_options()
-      ("truth", po::value(&truth_path)->required()->value_name("FILE"),
-       "ground-truth bag (required): MarkerArray in the camera frame + tf to the true head")
-      ("result", po::value(&result_path)->required()->value_name("FILE"),
-       "result bag (required): MarkerArray in the head frame + PoseStamped / tf head pose")
-      ("json", po::value(&json_path)->value_name("FILE"),
-       "also write every figure (SI units) and the per-frame series as JSON")
-      ("plots", po::value(&plots_dir)->value_name("DIR"),
-       "write error_over_time.png, tracking_errors.png, head_pose_error.png into DIR")
-      ("timings", po::value(&timings_path)->value_name("FILE"),
-       "CPU time per stage, CSV rows 'stage,seconds' (rows of a stage add up): adds the distribution to the "
-       "table and JSON, and cpu_time.png to --plots")
-      ("truth-topic", po::value(&topics.truth_markers)->default_value(topics.truth_markers)->value_name("T"),
-       "truth markers topic")
-      ("truth-head-frame", po::value(&topics.truth_head_frame)->default_value(topics.truth_head_frame)->value_name("F"),
-       "true head frame in the truth tf")
-      ("markers-topic", po::value(&topics.result_markers)->default_value(topics.result_markers)->value_name("T"),
-       "result markers topic")
-      ("pose-topic", po::value(&topics.result_pose)->default_value(topics.result_pose)->value_name("T"),
-       "result head pose topic (falls back to /tf)")
-      ("head-frame", po::value(&topics.result_head_frame)->default_value(topics.result_head_frame)->value_name("F"),
-       "estimated head frame in the result tf")
-      ("camera-frame", po::value(&camera_frame)->default_value(camera_frame)->value_name("F"), "camera frame name")
-      ("swap-frames",
-       tools::atLeast(&options.swap_min_frames, 1)->default_value(options.swap_min_frames)->value_name("N"),
-       "frames a marker must sit nearer another's truth to count as a swap")
-      ("stamp-tolerance", tools::atLeast(&options.stamp_tolerance, 0.0)->value_name("S"),
-       "seconds for pairing stamps (default: half the truth frame spacing)")
-      ("blendshapes", po::bool_switch(&blendshapes),
-       "also compare /blendshapes of the result with /ground_truth/blendshapes of the truth, per shape")
-      ("layout", po::value(&layout_path)->value_name("FILE"),
-       "with --blendshapes: the clip's marker layout (default: the truth bag without .bag, plus .layout.yaml)")
-      ("max-blendshape-rms", tools::atLeast(&max_blendshape_rms, 0.0)->value_name("X"),
-       "with --blendshapes: exit with status 3 when the RMS over the shapes that move marked skin exceeds X");
+  cli.add_options()("truth", po::value(&truth_path)->required()->value_name("FILE"),
+                    "ground-truth bag (required): MarkerArray in the camera frame + tf to the true head")(
+      "result", po::value(&result_path)->required()->value_name("FILE"),
+      "result bag (required): MarkerArray in the head frame + PoseStamped / tf head pose")(
+      "json", po::value(&json_path)->value_name("FILE"), "also write every figure (SI units) and the per-frame series as JSON")(
+      "plots", po::value(&plots_dir)->value_name("DIR"),
+      "write error_over_time.png, tracking_errors.png, head_pose_error.png into DIR")(
+      "timings", po::value(&timings_path)->value_name("FILE"),
+      "CPU time per stage, CSV rows 'stage,seconds' (rows of a stage add up): adds the distribution to the "
+      "table and JSON, and cpu_time.png to --plots")(
+      "truth-topic", po::value(&topics.truth_markers)->default_value(topics.truth_markers)->value_name("T"),
+      "truth markers topic")("truth-head-frame",
+                             po::value(&topics.truth_head_frame)->default_value(topics.truth_head_frame)->value_name("F"),
+                             "true head frame in the truth tf")(
+      "markers-topic", po::value(&topics.result_markers)->default_value(topics.result_markers)->value_name("T"),
+      "result markers topic")("pose-topic", po::value(&topics.result_pose)->default_value(topics.result_pose)->value_name("T"),
+                              "result head pose topic (falls back to /tf)")(
+      "head-frame", po::value(&topics.result_head_frame)->default_value(topics.result_head_frame)->value_name("F"),
+      "estimated head frame in the result tf")(
+      "camera-frame", po::value(&camera_frame)->default_value(camera_frame)->value_name("F"), "camera frame name")(
+      "swap-frames", tools::atLeast(&options.swap_min_frames, 1)->default_value(options.swap_min_frames)->value_name("N"),
+      "frames a marker must sit nearer another's truth to count as a swap")(
+      "stamp-tolerance", tools::atLeast(&options.stamp_tolerance, 0.0)->value_name("S"),
+      "seconds for pairing stamps (default: half the truth frame spacing)")(
+      "blendshapes", po::bool_switch(&blendshapes),
+      "also compare /blendshapes of the result with /ground_truth/blendshapes of the truth, per shape")(
+      "layout", po::value(&layout_path)->value_name("FILE"),
+      "with --blendshapes: the clip's marker layout (default: the truth bag without .bag, plus .layout.yaml)")(
+      "max-blendshape-rms", tools::atLeast(&max_blendshape_rms, 0.0)->value_name("X"),
+      "with --blendshapes: exit with status 3 when the RMS over the shapes that move marked skin exceeds X");
   tools::addHelpOption(cli);
   try {
     if (tools::parseCommandLine(tools::arguments(argc, argv), cli).help) {

@@ -79,17 +79,17 @@ int main(int argc, char** argv) {
   std::string out_dir = "/tmp";
   try {
     po::options_description options = tools::optionGroup("options");
-    options.add_options()
-        ("markers", tools::atLeast(&num_markers, 20)->default_value(num_markers)->value_name("N"), "facial markers")
-        ("frames", tools::atLeast(&num_frames, 1)->default_value(num_frames)->value_name("N"), "weight sets compared")
-        ("seed", po::value(&seed)->default_value(seed)->value_name("S"), "seed of the placement and the weights")
-        ("identity-seed", po::value(&identity_seed)->default_value(identity_seed)->value_name("S"),
-         "seed of the retargeting target's identity weights")
-        ("tmp", po::value(&out_dir)->default_value(out_dir)->value_name("DIR"), "folder for the timed glTF files (removed)")
-        ("max-rms", tools::atLeast(&max_rms, 0.0)->value_name("M"),
-         "exit with status 3 when a distance's deformed-mesh RMS exceeds M metres")
-        ("max-retarget-rms", tools::atLeast(&max_retarget_rms, 0.0)->value_name("M"),
-         "exit with status 3 when a distance's retargeted RMS exceeds M metres");
+    options.add_options()("markers", tools::atLeast(&num_markers, 20)->default_value(num_markers)->value_name("N"),
+                          "facial markers")("frames", tools::atLeast(&num_frames, 1)->default_value(num_frames)->value_name("N"),
+                                            "weight sets compared")(
+        "seed", po::value(&seed)->default_value(seed)->value_name("S"), "seed of the placement and the weights")(
+        "identity-seed", po::value(&identity_seed)->default_value(identity_seed)->value_name("S"),
+        "seed of the retargeting target's identity weights")(
+        "tmp", po::value(&out_dir)->default_value(out_dir)->value_name("DIR"), "folder for the timed glTF files (removed)")(
+        "max-rms", tools::atLeast(&max_rms, 0.0)->value_name("M"),
+        "exit with status 3 when a distance's deformed-mesh RMS exceeds M metres")(
+        "max-retarget-rms", tools::atLeast(&max_retarget_rms, 0.0)->value_name("M"),
+        "exit with status 3 when a distance's retargeted RMS exceeds M metres");
     tools::addHelpOption(options);
     if (tools::parseCommandLine(tools::arguments(argc, argv), options, po::positional_options_description(),
                                 po::options_description())
@@ -104,15 +104,16 @@ int main(int argc, char** argv) {
     const sim::IctFace ict = sim::loadIctFace();
     const sim::IctMarkers markers = sim::placeIctMarkers(ict, num_markers, static_cast<std::uint32_t>(seed));
     const sim::IctFace target = sim::loadIctFace("", 1.0, sim::randomIdentityWeights(static_cast<std::uint32_t>(identity_seed)));
-    const auto weight_sets = randomWeightSets(static_cast<int>(ict.expression_names.size()), num_frames,
-                                              static_cast<std::uint32_t>(seed) + 1000);
+    const auto weight_sets =
+        randomWeightSets(static_cast<int>(ict.expression_names.size()), num_frames, static_cast<std::uint32_t>(seed) + 1000);
     std::vector<core::MarkerFrame> frames;
     for (const auto& w : weight_sets) frames.push_back(sim::ictMarkerFrame(ict, markers, w));
     const std::vector<int> skin = sim::skinBetweenMarkers(ict, markers.layout);
-    std::printf("evaluate_face_mesh: ICT face %zu vertices, %zu markers (%zu facial), %d frames, %zu skin vertices "
-                "between the markers\n",
-                ict.face.mesh.vertices.size(), markers.layout.markers.size(), markers.layout.markers.size() -
-                ict.face.head_marker_vertices.size(), num_frames, skin.size());
+    std::printf(
+        "evaluate_face_mesh: ICT face %zu vertices, %zu markers (%zu facial), %d frames, %zu skin vertices "
+        "between the markers\n",
+        ict.face.mesh.vertices.size(), markers.layout.markers.size(),
+        markers.layout.markers.size() - ict.face.head_marker_vertices.size(), num_frames, skin.size());
     bool above = false;
     for (const core::RbfDistance distance : {core::RbfDistance::Euclidean, core::RbfDistance::Geodesic}) {
       const char* name = core::rbfDistanceName(distance);
@@ -134,10 +135,10 @@ int main(int argc, char** argv) {
         error.add(vertices, truth, skin);
       }
       const sim::MeshError e = error.summary();
-      std::printf("evaluate_face_mesh: %-9s deformed vs true mesh: RMS %.3f mm, p99 %.3f mm, max %.3f mm "
-                  "(set-up %.2f s, %.3f ms a frame, support %.1f mm)\n",
-                  name, 1e3 * e.rms, 1e3 * e.p99, 1e3 * e.max, setup, 1e3 * deform_time / frames.size(),
-                  1e3 * deformer.support());
+      std::printf(
+          "evaluate_face_mesh: %-9s deformed vs true mesh: RMS %.3f mm, p99 %.3f mm, max %.3f mm "
+          "(set-up %.2f s, %.3f ms a frame, support %.1f mm)\n",
+          name, 1e3 * e.rms, 1e3 * e.p99, 1e3 * e.max, setup, 1e3 * deform_time / frames.size(), 1e3 * deformer.support());
       if (max_rms >= 0.0 && e.rms > max_rms) above = true;
 
       // Retargeted onto another identity.
@@ -156,10 +157,10 @@ int main(int argc, char** argv) {
         retarget_error.add(vertices, truth, target_skin);
       }
       const sim::MeshError r = retarget_error.summary();
-      std::printf("evaluate_face_mesh: %-9s retargeted vs true identity (landmark residual %.2f mm, scale %.3f): "
-                  "RMS %.3f mm, p99 %.3f mm, max %.3f mm\n",
-                  name, 1e3 * retarget.pairResidualRms(), retarget.similarityScale(), 1e3 * r.rms, 1e3 * r.p99,
-                  1e3 * r.max);
+      std::printf(
+          "evaluate_face_mesh: %-9s retargeted vs true identity (landmark residual %.2f mm, scale %.3f): "
+          "RMS %.3f mm, p99 %.3f mm, max %.3f mm\n",
+          name, 1e3 * retarget.pairResidualRms(), retarget.similarityScale(), 1e3 * r.rms, 1e3 * r.p99, 1e3 * r.max);
       if (max_retarget_rms >= 0.0 && r.rms > max_retarget_rms) above = true;
 
       if (distance == core::RbfDistance::Geodesic) {
@@ -211,8 +212,8 @@ int main(int argc, char** argv) {
         const std::string arkit_path = out_dir + "/evaluate_face_mesh_arkit.glb";
         start = cpuNow();
         core::writeGltfAnimation(arkit, arkit_path);
-        std::printf("evaluate_face_mesh: glTF, %d frames, ICT face with %zu ARKit morph targets: %.2f s, %.2f MB\n",
-                    clip_frames, arkit.targets.size(), seconds(start), fileSize(arkit_path) / 1e6);
+        std::printf("evaluate_face_mesh: glTF, %d frames, ICT face with %zu ARKit morph targets: %.2f s, %.2f MB\n", clip_frames,
+                    arkit.targets.size(), seconds(start), fileSize(arkit_path) / 1e6);
         std::remove(arkit_path.c_str());
       }
     }

@@ -70,30 +70,30 @@ Options parse(int argc, char** argv) {
   o.clip.frames.start_stamp = 1.0;
   bool accept_motion = false;
   po::options_description options = tools::optionGroup("options");
-  options.add_options()
-      ("out", po::value(&o.out)->required()->value_name("FILE"), "the marker layout to write (required)")
-      ("rig", po::value(&o.rig)->value_name("FILE"), "rig file (default: the package's config/rig.yaml)")
-      ("colours", po::value(&o.colours)->value_name("FILE"), "colour classes (default: config/colours.yaml)")
-      ("head-colour", tools::atLeast(&o.head_colour, 0)->value_name("K"),
-       "the head markers wear colour class K, no facial marker does (default: the colours file's head_colour)")
-      ("head-pixels", po::value(&o.head_pixels)->multitoken()->value_name("x,y ..."),
-       "the head markers' pixels in the frontal view of the first frame (at least 4)")
-      ("pick", po::bool_switch(&o.pick), "click the head markers in the first frame (needs a display)")
-      ("scan", po::value(&o.scan)->value_name("FILE"), "a 3D scan of the face, metres: OBJ or PLY mesh (needs --pairs)")
-      ("pairs", po::value(&o.pairs)->value_name("FILE"),
-       "YAML pairs: a marker's frontal pixel in the first frame and the same point on the scan (vertex or point), "
-       "at least 4")
-      ("image", po::value(&o.image)->value_name("FILE"), "write the first frame, enlarged, with every marker's id drawn (PNG; head markers in yellow)")
-      ("neutral-frames", tools::atLeast(&o.init.auto_init.frames, 10)->default_value(o.init.auto_init.frames)->value_name("N"),
-       "frames of the neutral start")
-      ("watch-frames", tools::atLeast(&o.init.rigidity_frames, 10)->default_value(o.init.rigidity_frames)->value_name("N"),
-       "automatic head markers: frames after the neutral ones watched for rigidity")
-      ("rigidity", tools::withDefault(tools::inRange(&o.init.rigidity_tolerance, 1e-5, 0.01), o.init.rigidity_tolerance)->value_name("M"),
-       "automatic head markers: their mutual distances stay within this, metres")
-      ("accept-motion", po::bool_switch(&accept_motion),
-       "a face that moves during the neutral frames is a warning, not an error (the moving markers are missing)")
-      ("image-topic", po::value(&o.clip.image_topic)->default_value(o.clip.image_topic)->value_name("T"), "image topic of a bag")
-      ("fps", tools::finite(&o.clip.frames.fps)->value_name("F"), "videos and images: frames per second, Hz");
+  options.add_options()("out", po::value(&o.out)->required()->value_name("FILE"), "the marker layout to write (required)")(
+      "rig", po::value(&o.rig)->value_name("FILE"), "rig file (default: the package's config/rig.yaml)")(
+      "colours", po::value(&o.colours)->value_name("FILE"), "colour classes (default: config/colours.yaml)")(
+      "head-colour", tools::atLeast(&o.head_colour, 0)->value_name("K"),
+      "the head markers wear colour class K, no facial marker does (default: the colours file's head_colour)")(
+      "head-pixels", po::value(&o.head_pixels)->multitoken()->value_name("x,y ..."),
+      "the head markers' pixels in the frontal view of the first frame (at least 4)")(
+      "pick", po::bool_switch(&o.pick), "click the head markers in the first frame (needs a display)")(
+      "scan", po::value(&o.scan)->value_name("FILE"), "a 3D scan of the face, metres: OBJ or PLY mesh (needs --pairs)")(
+      "pairs", po::value(&o.pairs)->value_name("FILE"),
+      "YAML pairs: a marker's frontal pixel in the first frame and the same point on the scan (vertex or point), "
+      "at least 4")("image", po::value(&o.image)->value_name("FILE"),
+                    "write the first frame, enlarged, with every marker's id drawn (PNG; head markers in yellow)")(
+      "neutral-frames", tools::atLeast(&o.init.auto_init.frames, 10)->default_value(o.init.auto_init.frames)->value_name("N"),
+      "frames of the neutral start")(
+      "watch-frames", tools::atLeast(&o.init.rigidity_frames, 10)->default_value(o.init.rigidity_frames)->value_name("N"),
+      "automatic head markers: frames after the neutral ones watched for rigidity")(
+      "rigidity",
+      tools::withDefault(tools::inRange(&o.init.rigidity_tolerance, 1e-5, 0.01), o.init.rigidity_tolerance)->value_name("M"),
+      "automatic head markers: their mutual distances stay within this, metres")(
+      "accept-motion", po::bool_switch(&accept_motion),
+      "a face that moves during the neutral frames is a warning, not an error (the moving markers are missing)")(
+      "image-topic", po::value(&o.clip.image_topic)->default_value(o.clip.image_topic)->value_name("T"), "image topic of a bag")(
+      "fps", tools::finite(&o.clip.frames.fps)->value_name("F"), "videos and images: frames per second, Hz");
   tools::addHelpOption(options);
   po::options_description hidden;
   hidden.add_options()("clip", po::value(&o.clip.inputs), "the clip");
@@ -140,15 +140,19 @@ cv::Mat firstFrame(const tools::ClipInput& clip) {
 std::vector<Eigen::Vector2d> pickPixels(const cv::Mat& first) {
   const char* display = std::getenv("DISPLAY");
   if (display == nullptr || *display == '\0') {
-    throw std::runtime_error("--pick needs a display (DISPLAY is not set): give the head markers' pixels with "
-                             "--head-pixels x,y ... instead (write the first frame with --image and read them off it)");
+    throw std::runtime_error(
+        "--pick needs a display (DISPLAY is not set): give the head markers' pixels with "
+        "--head-pixels x,y ... instead (write the first frame with --image and read them off it)");
   }
   std::vector<Eigen::Vector2d> pixels;
   const std::string window = "init_layout: click the head markers, then press Enter";
   cv::namedWindow(window, cv::WINDOW_AUTOSIZE);
-  cv::setMouseCallback(window, [](int event, int x, int y, int, void* data) {
-    if (event == cv::EVENT_LBUTTONDOWN) static_cast<std::vector<Eigen::Vector2d>*>(data)->emplace_back(x, y);
-  }, &pixels);
+  cv::setMouseCallback(
+      window,
+      [](int event, int x, int y, int, void* data) {
+        if (event == cv::EVENT_LBUTTONDOWN) static_cast<std::vector<Eigen::Vector2d>*>(data)->emplace_back(x, y);
+      },
+      &pixels);
   for (;;) {
     cv::Mat shown = first.clone();
     for (const Eigen::Vector2d& p : pixels) cv::circle(shown, cv::Point(p.x(), p.y()), 6, cv::Scalar(0, 255, 255), 1);
@@ -215,8 +219,8 @@ cv::Mat drawIds(const cv::Mat& first, const core::MarkerLayout& layout, const co
     const Eigen::Vector2d px = scale * camera.project(p);
     const cv::Scalar colour = s.head_marker ? cv::Scalar(0, 255, 255) : cv::Scalar(255, 255, 255);
     cv::circle(image, cv::Point(px.x(), px.y()), 2 * scale, colour, 1);
-    cv::putText(image, std::to_string(s.id), cv::Point(px.x() + 2 * scale, px.y() - scale), cv::FONT_HERSHEY_PLAIN,
-                0.3 * scale, colour, 1);
+    cv::putText(image, std::to_string(s.id), cv::Point(px.x() + 2 * scale, px.y() - scale), cv::FONT_HERSHEY_PLAIN, 0.3 * scale,
+                colour, 1);
   }
   return image;
 }
@@ -267,10 +271,11 @@ int run(Options& o) {
   }
   const core::MarkerLayout layout = tools::initialiseLayoutFromClip(o.clip, config, o.init, &report, &first, from_scan);
   if (!o.scan.empty()) {
-    std::printf("init_layout: scan registered by %zu pairs, RMS residual %.3f mm; %zu frontal blobs, %zu cast onto the "
-                "scan, %zu matched in a mirror\n",
-                scan_result.pair_residuals.size(), 1e3 * scan_result.registration_rms, scan_result.frontal_blobs,
-                scan_result.cast, scan_result.matched);
+    std::printf(
+        "init_layout: scan registered by %zu pairs, RMS residual %.3f mm; %zu frontal blobs, %zu cast onto the "
+        "scan, %zu matched in a mirror\n",
+        scan_result.pair_residuals.size(), 1e3 * scan_result.registration_rms, scan_result.frontal_blobs, scan_result.cast,
+        scan_result.matched);
   }
   tools::printInitReport(std::cout, "init_layout", report, layout);
   files.write(o.out, [&](const std::string& path) { core::saveLayout(layout, path); });
@@ -278,7 +283,8 @@ int run(Options& o) {
     const cv::Mat picture = drawIds(first, layout, report, config.rig.camera);
     // Encoded by the output's own extension (its temporary file has none).
     const std::size_t dot = o.image.find_last_of('.');
-    if (dot == std::string::npos) throw std::runtime_error("cannot encode a picture as '" + o.image + "' (give --image a .png or .jpg name)");
+    if (dot == std::string::npos)
+      throw std::runtime_error("cannot encode a picture as '" + o.image + "' (give --image a .png or .jpg name)");
     const std::string format = o.image.substr(dot);
     files.write(o.image, [&](const std::string& path) { core::writeImageFile(path, "picture", picture, format); });
   }

@@ -30,9 +30,7 @@ struct ClipInput {
   core::FrameSourceOptions frames;
 };
 
-inline bool isBagFile(const std::string& path) {
-  return path.size() > 4 && path.compare(path.size() - 4, 4, ".bag") == 0;
-}
+inline bool isBagFile(const std::string& path) { return path.size() > 4 && path.compare(path.size() - 4, 4, ".bag") == 0; }
 
 // Calls visit(image, format, stamp, index) for the clip's images in order until it returns false.
 inline void forEachClipImage(const ClipInput& clip,
@@ -67,17 +65,17 @@ inline void forEachClipImage(const ClipInput& clip,
 // Runs the initialisation over the clip's first frames. `first_image` (optional) gets the first
 // frame as BGR. Throws core::InitialisationError (bad footage) or std::runtime_error.
 // `after_first` (optional) runs once the first frame is in (a scan's markers are set there).
-inline core::MarkerLayout initialiseLayoutFromClip(
-    const ClipInput& clip, const core::PipelineConfig& config, const core::LayoutInitOptions& options,
-    core::LayoutInitReport* report, cv::Mat* first_image = nullptr,
-    const std::function<void(core::LayoutInitialiser&)>& after_first = {}) {
+inline core::MarkerLayout initialiseLayoutFromClip(const ClipInput& clip, const core::PipelineConfig& config,
+                                                   const core::LayoutInitOptions& options, core::LayoutInitReport* report,
+                                                   cv::Mat* first_image = nullptr,
+                                                   const std::function<void(core::LayoutInitialiser&)>& after_first = {}) {
   core::LayoutInitialiser initialiser(config, options);
   forEachClipImage(clip, [&](const cv::Mat& image, core::PixelFormat format, double stamp, std::uint32_t index) {
     if (image.cols != config.rig.camera.width() || image.rows != config.rig.camera.height()) {
       throw std::runtime_error("frame " + std::to_string(index) + ": image size " + std::to_string(image.cols) + "x" +
                                std::to_string(image.rows) + " differs from the rig's camera (" +
-                               std::to_string(config.rig.camera.width()) + "x" +
-                               std::to_string(config.rig.camera.height()) + ")");
+                               std::to_string(config.rig.camera.width()) + "x" + std::to_string(config.rig.camera.height()) +
+                               ")");
     }
     if (first_image && index == 0) {
       if (format == core::PixelFormat::Rgb8) {
@@ -105,8 +103,8 @@ inline void printInitReport(std::ostream& out, const std::string& tool, const co
   std::snprintf(line, sizeof(line),
                 "%s: markers found: %zu (%zu head, %zu facial) from %zu clusters (rejected: %zu too rarely seen, %zu "
                 "spread out, %zu duplicates)\n",
-                tool.c_str(), r.markers, r.head_markers, r.markers - r.head_markers, r.stats.clusters,
-                r.stats.rejected_support, r.stats.rejected_spread, r.stats.rejected_duplicate);
+                tool.c_str(), r.markers, r.head_markers, r.markers - r.head_markers, r.stats.clusters, r.stats.rejected_support,
+                r.stats.rejected_spread, r.stats.rejected_duplicate);
   out << line;
   std::size_t both = 0, left = 0, right = 0;
   double frames = 0.0;
@@ -125,8 +123,8 @@ inline void printInitReport(std::ostream& out, const std::string& tool, const co
                 "found in %.1f of %zu neutral frames on average\n",
                 tool.c_str(), both, left, right, r.views.empty() ? 0.0 : frames / r.views.size(), r.neutral_frames);
   out << line;
-  std::snprintf(line, sizeof(line), "%s: suspected ghosts (sharing their frontal blob with another marker): %zu\n",
-                tool.c_str(), r.suspected_ghosts);
+  std::snprintf(line, sizeof(line), "%s: suspected ghosts (sharing their frontal blob with another marker): %zu\n", tool.c_str(),
+                r.suspected_ghosts);
   out << line;
   std::string ids;
   for (std::size_t k = 0; k < r.head_ids.size(); ++k) {

@@ -62,15 +62,14 @@ int main(int argc, char** argv) {
       ROS_FATAL("play_frames: parameter ~input: %s", e.what());
       return 1;
     }
-    ROS_INFO("play_frames: %s at %.2f frames/s -> %s", source->description().c_str(), source->fps(),
-             pub.getTopic().c_str());
+    ROS_INFO("play_frames: %s at %.2f frames/s -> %s", source->description().c_str(), source->fps(), pub.getTopic().c_str());
     ros::Rate rate(source->fps());
     const ros::Time start = ros::Time::now();
     core::SourceFrame frame;
     while (ros::ok() && source->next(frame)) {
       if (frame.image.cols != rig.camera.width() || frame.image.rows != rig.camera.height()) {
-        ROS_FATAL("play_frames: %s: image size %dx%d differs from the camera of %s (%dx%d)", frame.name.c_str(),
-                  frame.image.cols, frame.image.rows, rig_file.c_str(), rig.camera.width(), rig.camera.height());
+        ROS_FATAL("play_frames: %s: image size %dx%d differs from the camera of %s (%dx%d)", frame.name.c_str(), frame.image.cols,
+                  frame.image.rows, rig_file.c_str(), rig.camera.width(), rig.camera.height());
         return 1;
       }
       std_msgs::Header header;

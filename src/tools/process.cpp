@@ -84,9 +84,7 @@ struct Options {
   core::FrameSourceOptions frames = defaultFrameOptions();  // videos and images: --fps, --start-stamp
 };
 
-bool isBag(const std::string& path) {
-  return path.size() > 4 && path.compare(path.size() - 4, 4, ".bag") == 0;
-}
+bool isBag(const std::string& path) { return path.size() > 4 && path.compare(path.size() - 4, 4, ".bag") == 0; }
 
 const char* kHead =
     "usage: rosrun mirror_mocap process CLIP --out RESULT.bag [options]\n"
@@ -116,57 +114,55 @@ Options parse(int argc, char** argv) {
   Options o;
   bool no_progress = false;
   po::options_description options = tools::optionGroup("options");
-  options.add_options()
-      ("out", po::value(&o.output)->required()->value_name("FILE"), "results bag (required)")
-      ("csv", po::value(&o.csv)->value_name("FILE"), "also export the markers as CSV (one row a frame, metres)")
-      ("trc", po::value(&o.trc)->value_name("FILE"), "also export as TRC (mm)")
-      ("c3d", po::value(&o.c3d)->value_name("FILE"), "also export as C3D (mm; estimated samples residual 0, lost -1)")
-      ("export-frame",
-       tools::oneOf(&o.export_frame, {"head", "camera"})->default_value(o.export_frame)->value_name("F"),
-       "the frame of the exports: head (facial motion only) or camera")
-      ("blendshapes", po::value(&o.blendshapes_csv)->value_name("FILE"),
-       "also fit the ICT face's ARKit blendshape weights to the markers (bag topic /blendshapes) and write them "
-       "as a Live Link Face CSV: Timecode (HH:MM:SS:FF.mmm at the clip's rate, from its first frame), "
-       "BlendShapeCount, the 52 ARKit weights, HeadYaw/HeadPitch/HeadRoll (radians, the head pose's ZYX angles, "
-       "0 while the head is lost) and the eye rotations (0, not measured)")
-      ("blendshapes-json", po::value(&o.blendshapes_json)->value_name("FILE"), "the same as JSON")
-      ("gltf", po::value(&o.gltf)->value_name("FILE"),
-       "also write the face animation as glTF 2.0 binary (.glb: mesh, morph targets, their weights over time; "
-       "y up, metres): without --face / --target the ICT face's 53 ARKit shapes driven by the fitted blendshape "
-       "weights, else the mesh the markers drive by RBF with a compact per-clip set of morph targets")
-      ("face", po::value(&o.face.face_mesh)->value_name("OBJ"),
-       "the face mesh the markers drive (the subject's scan, head frame, metres; default: the ICT face)")
-      ("target", po::value(&o.face.target_mesh)->value_name("OBJ"), "retarget the motion onto this face mesh (metres)")
-      ("target-landmarks", po::value(&o.face.target_landmarks)->default_value(o.face.target_landmarks)->value_name("F"),
-       "correspondences face -> target: 'ict' (the ICT face's 68 landmarks, two meshes of its topology) or a YAML "
-       "file of point pairs (pairs: [{source: [x, y, z], target: [x, y, z]} | {source_vertex: i, target_vertex: j}])")
-      ("face-distance", po::value<std::string>()->default_value("geodesic")->value_name("D"),
-       "RBF distances on the face mesh: geodesic (along the surface: the lips and lids stay apart) or euclidean")
-      ("obj-sequence", po::value(&o.obj_sequence)->value_name("DIR"),
-       "also write the driven face mesh as one OBJ a frame (head frame, metres) into DIR (created; must not exist)")
-      ("timings", po::value(&o.timings)->value_name("FILE"),
-       "write CPU seconds per stage as CSV rows 'stage,seconds' (for evaluate --timings)")
-      ("rig", po::value(&o.rig)->value_name("FILE"),
-       "rig file (default: CLIP's rig file CLIP.rig.yaml if present, else the package's config/rig.yaml)")
-      ("colours", po::value(&o.colours)->value_name("FILE"), "colour classes (default: config/colours.yaml)")
-      ("layout", po::value(&o.layout)->value_name("FILE"),
-       "marker layout (default: CLIP's layout file CLIP.layout.yaml if present; else, with the built-in simulated "
-       "rig (no --rig), config/simulated_layout.yaml; else one initialised from CLIP's neutral start as init_layout "
-       "does, written beside the results as RESULT.layout.yaml)")
-      ("image-topic", po::value(&o.image_topic)->default_value(o.image_topic)->value_name("T"), "image topic in CLIP")
-      ("info-topic", po::value(&o.info_topic)->default_value(o.info_topic)->value_name("T"),
-       "camera_info topic in CLIP; without one the rig's camera model is used")
-      ("head-frame", po::value(&o.head_frame)->default_value(o.head_frame)->value_name("F"), "name of the head frame")
-      ("fps", tools::finite(&o.frames.fps)->value_name("F"),
-       "videos and images: frames per second for the stamps, Hz (images need it; a video defaults to its "
-       "container's rate)")
-      ("start-stamp", tools::withDefault(tools::bagStamp(&o.frames.start_stamp), o.frames.start_stamp)->value_name("S"),
-       "videos and images: stamp of the first frame, seconds (ROS reads a zero stamp as 'no time')")
-      ("max-frames", tools::atLeast(&o.max_frames, 1L)->value_name("N"), "stop after N images")
-      ("threads", tools::withDefault(tools::atLeast(&o.threads, 1), o.threads)->value_name("N"),
-       "threads: 1 runs every stage in turn; 2 reads and extracts the next frames while one is tracked; 3 or "
-       "more read and extract on threads of their own (default: the machine's cores; the output is the same)")
-      ("no-progress", po::bool_switch(&no_progress), "no progress bar");
+  options.add_options()("out", po::value(&o.output)->required()->value_name("FILE"), "results bag (required)")(
+      "csv", po::value(&o.csv)->value_name("FILE"), "also export the markers as CSV (one row a frame, metres)")(
+      "trc", po::value(&o.trc)->value_name("FILE"), "also export as TRC (mm)")(
+      "c3d", po::value(&o.c3d)->value_name("FILE"), "also export as C3D (mm; estimated samples residual 0, lost -1)")(
+      "export-frame", tools::oneOf(&o.export_frame, {"head", "camera"})->default_value(o.export_frame)->value_name("F"),
+      "the frame of the exports: head (facial motion only) or camera")(
+      "blendshapes", po::value(&o.blendshapes_csv)->value_name("FILE"),
+      "also fit the ICT face's ARKit blendshape weights to the markers (bag topic /blendshapes) and write them "
+      "as a Live Link Face CSV: Timecode (HH:MM:SS:FF.mmm at the clip's rate, from its first frame), "
+      "BlendShapeCount, the 52 ARKit weights, HeadYaw/HeadPitch/HeadRoll (radians, the head pose's ZYX angles, "
+      "0 while the head is lost) and the eye rotations (0, not measured)")(
+      "blendshapes-json", po::value(&o.blendshapes_json)->value_name("FILE"), "the same as JSON")(
+      "gltf", po::value(&o.gltf)->value_name("FILE"),
+      "also write the face animation as glTF 2.0 binary (.glb: mesh, morph targets, their weights over time; "
+      "y up, metres): without --face / --target the ICT face's 53 ARKit shapes driven by the fitted blendshape "
+      "weights, else the mesh the markers drive by RBF with a compact per-clip set of morph targets")(
+      "face", po::value(&o.face.face_mesh)->value_name("OBJ"),
+      "the face mesh the markers drive (the subject's scan, head frame, metres; default: the ICT face)")(
+      "target", po::value(&o.face.target_mesh)->value_name("OBJ"), "retarget the motion onto this face mesh (metres)")(
+      "target-landmarks", po::value(&o.face.target_landmarks)->default_value(o.face.target_landmarks)->value_name("F"),
+      "correspondences face -> target: 'ict' (the ICT face's 68 landmarks, two meshes of its topology) or a YAML "
+      "file of point pairs (pairs: [{source: [x, y, z], target: [x, y, z]} | {source_vertex: i, target_vertex: j}])")(
+      "face-distance", po::value<std::string>()->default_value("geodesic")->value_name("D"),
+      "RBF distances on the face mesh: geodesic (along the surface: the lips and lids stay apart) or euclidean")(
+      "obj-sequence", po::value(&o.obj_sequence)->value_name("DIR"),
+      "also write the driven face mesh as one OBJ a frame (head frame, metres) into DIR (created; must not exist)")(
+      "timings", po::value(&o.timings)->value_name("FILE"),
+      "write CPU seconds per stage as CSV rows 'stage,seconds' (for evaluate --timings)")(
+      "rig", po::value(&o.rig)->value_name("FILE"),
+      "rig file (default: CLIP's rig file CLIP.rig.yaml if present, else the package's config/rig.yaml)")(
+      "colours", po::value(&o.colours)->value_name("FILE"), "colour classes (default: config/colours.yaml)")(
+      "layout", po::value(&o.layout)->value_name("FILE"),
+      "marker layout (default: CLIP's layout file CLIP.layout.yaml if present; else, with the built-in simulated "
+      "rig (no --rig), config/simulated_layout.yaml; else one initialised from CLIP's neutral start as init_layout "
+      "does, written beside the results as RESULT.layout.yaml)")(
+      "image-topic", po::value(&o.image_topic)->default_value(o.image_topic)->value_name("T"), "image topic in CLIP")(
+      "info-topic", po::value(&o.info_topic)->default_value(o.info_topic)->value_name("T"),
+      "camera_info topic in CLIP; without one the rig's camera model is used")(
+      "head-frame", po::value(&o.head_frame)->default_value(o.head_frame)->value_name("F"), "name of the head frame")(
+      "fps", tools::finite(&o.frames.fps)->value_name("F"),
+      "videos and images: frames per second for the stamps, Hz (images need it; a video defaults to its "
+      "container's rate)")("start-stamp",
+                           tools::withDefault(tools::bagStamp(&o.frames.start_stamp), o.frames.start_stamp)->value_name("S"),
+                           "videos and images: stamp of the first frame, seconds (ROS reads a zero stamp as 'no time')")(
+      "max-frames", tools::atLeast(&o.max_frames, 1L)->value_name("N"), "stop after N images")(
+      "threads", tools::withDefault(tools::atLeast(&o.threads, 1), o.threads)->value_name("N"),
+      "threads: 1 runs every stage in turn; 2 reads and extracts the next frames while one is tracked; 3 or "
+      "more read and extract on threads of their own (default: the machine's cores; the output is the same)")(
+      "no-progress", po::bool_switch(&no_progress), "no progress bar");
   tools::addHelpOption(options);
   po::options_description hidden;
   hidden.add_options()("clip", po::value(&o.inputs), "one bag, one video, or image files / a folder / a glob");
@@ -322,8 +318,8 @@ class BlendshapeWriter {
       anim.times = times_;
       anim.weights = model_weights_;
       files.write(o.gltf, [&](const std::string& path) { core::writeGltfAnimation(anim, path); });
-      std::printf("process: glTF %s (the ICT face, %zu ARKit morph targets, %zu frames)\n", o.gltf.c_str(),
-                  anim.targets.size(), anim.times.size());
+      std::printf("process: glTF %s (the ICT face, %zu ARKit morph targets, %zu frames)\n", o.gltf.c_str(), anim.targets.size(),
+                  anim.times.size());
     }
     std::printf("process: blendshapes: %zu frames, %zu fitted, fit residual RMS %.3f mm\n", frames_.size(), fitted_,
                 fitted_ ? 1e3 * std::sqrt(residual2_ / fitted_) : 0.0);
@@ -352,8 +348,7 @@ class BlendshapeWriter {
 class FaceMeshWriter {
  public:
   FaceMeshWriter(const Options& o, const core::MarkerLayout& layout)
-      : o_(o), animator_(o.face, layout),
-        gltf_(!o.gltf.empty() && (!o.face.face_mesh.empty() || !o.face.target_mesh.empty())) {
+      : o_(o), animator_(o.face, layout), gltf_(!o.gltf.empty() && (!o.face.face_mesh.empty() || !o.face.target_mesh.empty())) {
     std::printf("process: face mesh: %s\n", animator_.description().c_str());
     if (!o.obj_sequence.empty()) {
       if (std::ifstream(o.obj_sequence).good() || ::access(o.obj_sequence.c_str(), F_OK) == 0) {
@@ -422,7 +417,9 @@ class ResultWriter {
       : o_(o), camera_frame_(std::move(camera_frame)), files_(files),
         out_(files.writePath(o.output), o.output, "the results bag (--out)", true) {}
   // Fit blendshapes as well (--blendshapes, --blendshapes-json).
-  void addBlendshapes(const core::MarkerLayout& layout, double fps) { blendshapes_ = std::make_unique<BlendshapeWriter>(layout, fps); }
+  void addBlendshapes(const core::MarkerLayout& layout, double fps) {
+    blendshapes_ = std::make_unique<BlendshapeWriter>(layout, fps);
+  }
   void exportBlendshapes() const {
     if (blendshapes_) blendshapes_->exportTo(o_, files_);
     if (face_mesh_) face_mesh_->finish(files_);
@@ -485,8 +482,7 @@ class ResultWriter {
     out_.write("/markers", stamp, markers);
     // In the camera frame only while the head pose is known (never a stale pose).
     const core::MarkerFrame in_camera =
-        toCameraFrame(f.markers, head_known ? f.head.pose
-                                            : Eigen::Isometry3d(Eigen::Matrix4d::Constant(std::nan(""))));
+        toCameraFrame(f.markers, head_known ? f.head.pose : Eigen::Isometry3d(Eigen::Matrix4d::Constant(std::nan(""))));
     MarkerArray markers_camera;
     conversions::toMsg(in_camera, markers_camera);
     markers_camera.header.stamp = stamp;
@@ -535,9 +531,9 @@ bool needsBlendshapes(const Options& o) {
          (!o.gltf.empty() && o.face.face_mesh.empty() && o.face.target_mesh.empty());
 }
 
-void processBag(const Options& o, core::PipelineConfig& config, const std::string& camera_frame,
-                const core::OutputFiles& files, RunSummary& summary, core::StageTimes& times,
-                std::vector<core::MarkerFrame>& exported, FaceMeshWriter* face_mesh) {
+void processBag(const Options& o, core::PipelineConfig& config, const std::string& camera_frame, const core::OutputFiles& files,
+                RunSummary& summary, core::StageTimes& times, std::vector<core::MarkerFrame>& exported,
+                FaceMeshWriter* face_mesh) {
   const std::string& path = o.inputs.front();
   rosbag::Bag in;
   openBagForReading(in, path, "the clip");
@@ -546,8 +542,7 @@ void processBag(const Options& o, core::PipelineConfig& config, const std::strin
     std::ostringstream topics;
     rosbag::View all(in);
     for (const rosbag::ConnectionInfo* c : all.getConnections()) topics << " " << c->topic;
-    throw std::runtime_error("clip '" + path + "' has no messages on " + o.image_topic + " (its topics:" +
-                             topics.str() + ")");
+    throw std::runtime_error("clip '" + path + "' has no messages on " + o.image_topic + " (its topics:" + topics.str() + ")");
   }
   // Camera model: the clip's first usable camera_info wins over the rig file's camera (malformed
   // ones are skipped and counted); one for another image size than the rig's is an error, one
@@ -655,8 +650,8 @@ void processFrames(const Options& o, core::PipelineConfig& config, const std::st
     if (frame.image.cols != config.rig.camera.width() || frame.image.rows != config.rig.camera.height()) {
       throw std::runtime_error(frame.name + ": image size " + std::to_string(frame.image.cols) + "x" +
                                std::to_string(frame.image.rows) + " differs from the camera of " + o.rig + " (" +
-                               std::to_string(config.rig.camera.width()) + "x" +
-                               std::to_string(config.rig.camera.height()) + ")");
+                               std::to_string(config.rig.camera.width()) + "x" + std::to_string(config.rig.camera.height()) +
+                               ")");
     }
     f.image = frame.image;
     f.format = core::PixelFormat::Bgr8;
@@ -709,14 +704,13 @@ void stageFiles(const Options& o, core::OutputFiles& files) {
   files.addInput(o.face.face_mesh, "the face mesh (--face)");
   files.addInput(o.face.target_mesh, "the target mesh (--target)");
   files.addOutput(o.output, "the results bag (--out)");
-  const std::pair<const std::string*, const char*> exports[] = {
-      {&o.csv, "the CSV export (--csv)"},
-      {&o.trc, "the TRC export (--trc)"},
-      {&o.c3d, "the C3D export (--c3d)"},
-      {&o.blendshapes_csv, "the blendshape CSV (--blendshapes)"},
-      {&o.blendshapes_json, "the blendshape JSON (--blendshapes-json)"},
-      {&o.gltf, "the glTF export (--gltf)"},
-      {&o.timings, "the timings file (--timings)"}};
+  const std::pair<const std::string*, const char*> exports[] = {{&o.csv, "the CSV export (--csv)"},
+                                                                {&o.trc, "the TRC export (--trc)"},
+                                                                {&o.c3d, "the C3D export (--c3d)"},
+                                                                {&o.blendshapes_csv, "the blendshape CSV (--blendshapes)"},
+                                                                {&o.blendshapes_json, "the blendshape JSON (--blendshapes-json)"},
+                                                                {&o.gltf, "the glTF export (--gltf)"},
+                                                                {&o.timings, "the timings file (--timings)"}};
   for (const auto& [path, what] : exports) {
     if (!path->empty()) files.addOutput(*path, what);
   }
@@ -796,10 +790,11 @@ int run(const Options& o) {
   const double n = done > 0 ? static_cast<double>(done) : 1.0;
   std::printf("process: %zu frames -> %s (%zu skipped, head lost in %zu, predicted in %zu)\n", done, o.output.c_str(),
               summary.skipped, summary.head_lost, summary.head_predicted);
-  std::printf("process: CPU per frame: extraction %.3f ms, triangulation %.3f ms, head pose %.3f ms, tracking %.3f ms,"
-              " total %.3f ms (%.0f frames/s excluding bag decoding)\n",
-              1e3 * sum.extraction / n, 1e3 * sum.triangulation / n, 1e3 * sum.head_pose / n, 1e3 * sum.tracking / n,
-              1e3 * sum.total() / n, sum.total() > 0 ? n / sum.total() : 0.0);
+  std::printf(
+      "process: CPU per frame: extraction %.3f ms, triangulation %.3f ms, head pose %.3f ms, tracking %.3f ms,"
+      " total %.3f ms (%.0f frames/s excluding bag decoding)\n",
+      1e3 * sum.extraction / n, 1e3 * sum.triangulation / n, 1e3 * sum.head_pose / n, 1e3 * sum.tracking / n,
+      1e3 * sum.total() / n, sum.total() > 0 ? n / sum.total() : 0.0);
   if (!o.csv.empty()) std::printf("process: CSV  %s\n", o.csv.c_str());
   if (!o.trc.empty()) std::printf("process: TRC  %s\n", o.trc.c_str());
   if (!o.c3d.empty()) std::printf("process: C3D  %s\n", o.c3d.c_str());

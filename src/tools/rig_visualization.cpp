@@ -14,8 +14,8 @@ namespace {
 
 using mirror_mocap::conversions::toPoint;
 
-visualization_msgs::Marker baseMarker(const std::string& frame, const std::string& ns, int id, int type, float r,
-                                      float g, float b, float a) {
+visualization_msgs::Marker baseMarker(const std::string& frame, const std::string& ns, int id, int type, float r, float g,
+                                      float b, float a) {
   visualization_msgs::Marker m;
   m.header.frame_id = frame;
   m.ns = ns;
@@ -31,8 +31,7 @@ visualization_msgs::Marker baseMarker(const std::string& frame, const std::strin
   return m;
 }
 
-visualization_msgs::Marker lineList(const std::string& frame, const std::string& ns, int id, float r, float g,
-                                    float b) {
+visualization_msgs::Marker lineList(const std::string& frame, const std::string& ns, int id, float r, float g, float b) {
   visualization_msgs::Marker m = baseMarker(frame, ns, id, visualization_msgs::Marker::LINE_LIST, r, g, b, 1.0f);
   m.scale.x = 0.002;  // line width, metres
   return m;
@@ -46,8 +45,8 @@ visualization_msgs::MarkerArray rigMarkers(const mirror_mocap::core::RigConfig& 
   // Camera frustum: rays through the image corners out to frustum_depth.
   visualization_msgs::Marker frustum = lineList(frame, "camera", 0, 0.9f, 0.9f, 0.9f);
   const auto& cam = rig.camera;
-  const Eigen::Vector2d corners[4] = {{0.0, 0.0}, {cam.width() - 1.0, 0.0}, {cam.width() - 1.0, cam.height() - 1.0},
-                                      {0.0, cam.height() - 1.0}};
+  const Eigen::Vector2d corners[4] = {
+      {0.0, 0.0}, {cam.width() - 1.0, 0.0}, {cam.width() - 1.0, cam.height() - 1.0}, {0.0, cam.height() - 1.0}};
   Eigen::Vector3d far[4];
   for (int i = 0; i < 4; ++i) {
     const Eigen::Vector3d ray = cam.pixelToRay(corners[i]);
@@ -65,8 +64,7 @@ visualization_msgs::MarkerArray rigMarkers(const mirror_mocap::core::RigConfig& 
   int id = 0;
   for (const MirrorPlane* m : {&rig.left_mirror, &rig.right_mirror}) {
     const Eigen::Vector3d hu = 0.5 * m->width() * m->axisU(), hv = 0.5 * m->height() * m->axisV();
-    const Eigen::Vector3d c[4] = {m->centre() - hu - hv, m->centre() + hu - hv, m->centre() + hu + hv,
-                                  m->centre() - hu + hv};
+    const Eigen::Vector3d c[4] = {m->centre() - hu - hv, m->centre() + hu - hv, m->centre() + hu + hv, m->centre() - hu + hv};
     visualization_msgs::Marker outline = lineList(frame, "mirrors", id++, 0.4f, 0.7f, 1.0f);
     for (int i = 0; i < 4; ++i) {
       outline.points.push_back(toPoint(c[i]));

@@ -63,8 +63,8 @@ const char* kTail =
     "exit codes: 0 done; 1 error (unreadable file, a file that cannot be written); 2 bad options or an output\n"
     "that is an input or another output.\n";
 
-const std::vector<std::string> kExpressions = {"talking", "jaw_open",   "smile", "pucker",
-                                               "brow_raise", "cheek_puff", "all", "neutral"};
+const std::vector<std::string> kExpressions = {"talking",    "jaw_open",   "smile", "pucker",
+                                               "brow_raise", "cheek_puff", "all",   "neutral"};
 
 struct Args {
   std::string out, rig_file, layout_out, colours_out, rig_out;
@@ -83,100 +83,91 @@ struct Args {
 po::options_description describeOptions(Args& a, long& seed, std::vector<std::string>& png_frames) {
   sim::SimOptions& s = a.sim;
   po::options_description options = tools::optionGroup("options");
-  options.add_options()
-      ("out", po::value(&a.out)->required()->value_name("FILE"), "output bag (required)")
-      ("frames", tools::inRange(&a.frames, 1L, 10000000L)->value_name("N"),
-       "number of frames (default 300; with --motion: the recording's length)")
-      ("markers", tools::inRange(&s.num_markers, 50, 3000)->default_value(s.num_markers)->value_name("N"),
-       "facial markers, 50..3000, plus the rigid head markers")
-      ("colour-classes",
-       tools::inRange(&s.num_colour_classes, 1, sim::kMaxColourClasses)->default_value(s.num_colour_classes)->value_name("N"),
-       ("marker colours, 1.." + std::to_string(sim::kMaxColourClasses) +
-        " (4: the pigments of config/colours.yaml; more: hues evenly around the colour wheel). Not 4: the "
-        "classifier's colours file is written as well (see --colours-out)").c_str())
-      ("marker-diameter",
-       tools::withDefault(tools::inRange(&s.marker_diameter_m, 0.001, 0.02), s.marker_diameter_m)->value_name("M"),
-       "marker diameter, metres, 0.001..0.02")
-      ("head-markers", tools::inRange(&s.num_head_markers, 0, 7)->default_value(s.num_head_markers)->value_name("N"),
-       "rigid head markers, 0..7")
-      ("motion", po::value(&s.motion_file)->value_name("FILE"),
-       "real facial motion: an AnimFace-format CSV (41 named markers, cm, Y up)")
-      ("motion-start",
-       tools::withDefault(tools::inRange(&s.motion_start_s, 0.0, 1e6), s.motion_start_s)->value_name("S"),
-       "start this many seconds into the motion file")
-      ("expression", tools::oneOf(&s.expression, kExpressions)->default_value(s.expression)->value_name("NAME"),
-       "built-in facial motion when no --motion: talking, jaw_open, smile, pucker, brow_raise, cheek_puff, all, "
-       "neutral")
-      ("rig", po::value(&a.rig_file)->value_name("FILE"), "rig description (default: the package's config/rig.yaml)")
-      ("random-rig", tools::inRange(&a.random_rig, 0L, 4294967295L)->value_name("SEED"),
-       "draw a rig from SEED instead (image 720x480 or 1280x720, focal length 500..800 px, mild distortion, head "
-       "0.50..0.65 m away, mirrors at x +-0.14..0.20 m, z 0.30..0.40 m, 0.18..0.26 m wide, turned to the face; view "
-       "borders and face box from the geometry) and write it (see --rig-out)")
-      ("rig-out", po::value(&a.rig_out)->value_name("FILE"),
-       "with --random-rig: the rig file to write (default: the --out path without .bag, plus .rig.yaml; process "
-       "reads it from there)")
-      ("head-distance",
-       tools::withDefault(tools::inRange(&s.head_distance_m, 0.2, 2.0), s.head_distance_m)->value_name("M"),
-       "distance of the neutral head centre from the camera, metres, 0.2..2 (--random-rig draws it)")
-      ("head-speed", tools::withDefault(tools::inRange(&s.head_speed, 0.0, 20.0), s.head_speed)->value_name("S"),
-       "speed of the simulated head motion, 0..20 (1: the default; 2: twice as fast, half the period)")
-      ("shutter", tools::withDefault(tools::inRange(&s.shutter, 0.0, 1.0), s.shutter)->value_name("F"),
-       "exposure as a fraction of the frame period, 0..1: each frame is blurred over it, centred on its stamp "
-       "(0: no motion blur)")
-      ("expression-scale",
-       tools::withDefault(tools::inRange(&s.expression_scale, 0.0, 4.0), s.expression_scale)->value_name("S"),
-       "scales the facial motion, 0..4 (1: as recorded or built in; the ICT face's weights stay within 0..1)")
-      ("seed", tools::inRange(&seed, 0L, 4294967295L)->default_value(seed)->value_name("S"),
-       "seed of everything random: layout, colours, brightness, motion, noise")
-      ("noise", tools::withDefault(tools::inRange(&s.noise_sigma, 0.0, 64.0), s.noise_sigma)->value_name("SIGMA"),
-       "Gaussian pixel noise, 8-bit grey levels, 0..64")
-      ("head-rotation",
-       tools::withDefault(tools::inRange(&s.head_rotation_deg, 0.0, 60.0), s.head_rotation_deg)->value_name("DEG"),
-       "amplitude of the head rotation about each axis, degrees, 0..60")
-      ("head-translation",
-       tools::withDefault(tools::inRange(&s.head_translation_m, 0.0, 0.1), s.head_translation_m)->value_name("M"),
-       "amplitude of the head translation along each axis, metres, 0..0.1")
-      ("neutral-seconds",
-       tools::withDefault(tools::inRange(&s.neutral_seconds, 0.0, 1e6), s.neutral_seconds)->value_name("S"),
-       "hold a still neutral face for S seconds at the start")
+  options.add_options()("out", po::value(&a.out)->required()->value_name("FILE"), "output bag (required)")(
+      "frames", tools::inRange(&a.frames, 1L, 10000000L)->value_name("N"),
+      "number of frames (default 300; with --motion: the recording's length)")(
+      "markers", tools::inRange(&s.num_markers, 50, 3000)->default_value(s.num_markers)->value_name("N"),
+      "facial markers, 50..3000, plus the rigid head markers")(
+      "colour-classes",
+      tools::inRange(&s.num_colour_classes, 1, sim::kMaxColourClasses)->default_value(s.num_colour_classes)->value_name("N"),
+      ("marker colours, 1.." + std::to_string(sim::kMaxColourClasses) +
+       " (4: the pigments of config/colours.yaml; more: hues evenly around the colour wheel). Not 4: the "
+       "classifier's colours file is written as well (see --colours-out)")
+          .c_str())("marker-diameter",
+                    tools::withDefault(tools::inRange(&s.marker_diameter_m, 0.001, 0.02), s.marker_diameter_m)->value_name("M"),
+                    "marker diameter, metres, 0.001..0.02")(
+      "head-markers", tools::inRange(&s.num_head_markers, 0, 7)->default_value(s.num_head_markers)->value_name("N"),
+      "rigid head markers, 0..7")("motion", po::value(&s.motion_file)->value_name("FILE"),
+                                  "real facial motion: an AnimFace-format CSV (41 named markers, cm, Y up)")(
+      "motion-start", tools::withDefault(tools::inRange(&s.motion_start_s, 0.0, 1e6), s.motion_start_s)->value_name("S"),
+      "start this many seconds into the motion file")(
+      "expression", tools::oneOf(&s.expression, kExpressions)->default_value(s.expression)->value_name("NAME"),
+      "built-in facial motion when no --motion: talking, jaw_open, smile, pucker, brow_raise, cheek_puff, all, "
+      "neutral")("rig", po::value(&a.rig_file)->value_name("FILE"), "rig description (default: the package's config/rig.yaml)")(
+      "random-rig", tools::inRange(&a.random_rig, 0L, 4294967295L)->value_name("SEED"),
+      "draw a rig from SEED instead (image 720x480 or 1280x720, focal length 500..800 px, mild distortion, head "
+      "0.50..0.65 m away, mirrors at x +-0.14..0.20 m, z 0.30..0.40 m, 0.18..0.26 m wide, turned to the face; view "
+      "borders and face box from the geometry) and write it (see --rig-out)")(
+      "rig-out", po::value(&a.rig_out)->value_name("FILE"),
+      "with --random-rig: the rig file to write (default: the --out path without .bag, plus .rig.yaml; process "
+      "reads it from there)")(
+      "head-distance", tools::withDefault(tools::inRange(&s.head_distance_m, 0.2, 2.0), s.head_distance_m)->value_name("M"),
+      "distance of the neutral head centre from the camera, metres, 0.2..2 (--random-rig draws it)")(
+      "head-speed", tools::withDefault(tools::inRange(&s.head_speed, 0.0, 20.0), s.head_speed)->value_name("S"),
+      "speed of the simulated head motion, 0..20 (1: the default; 2: twice as fast, half the period)")(
+      "shutter", tools::withDefault(tools::inRange(&s.shutter, 0.0, 1.0), s.shutter)->value_name("F"),
+      "exposure as a fraction of the frame period, 0..1: each frame is blurred over it, centred on its stamp "
+      "(0: no motion blur)")(
+      "expression-scale", tools::withDefault(tools::inRange(&s.expression_scale, 0.0, 4.0), s.expression_scale)->value_name("S"),
+      "scales the facial motion, 0..4 (1: as recorded or built in; the ICT face's weights stay within 0..1)")(
+      "seed", tools::inRange(&seed, 0L, 4294967295L)->default_value(seed)->value_name("S"),
+      "seed of everything random: layout, colours, brightness, motion, noise")(
+      "noise", tools::withDefault(tools::inRange(&s.noise_sigma, 0.0, 64.0), s.noise_sigma)->value_name("SIGMA"),
+      "Gaussian pixel noise, 8-bit grey levels, 0..64")(
+      "head-rotation",
+      tools::withDefault(tools::inRange(&s.head_rotation_deg, 0.0, 60.0), s.head_rotation_deg)->value_name("DEG"),
+      "amplitude of the head rotation about each axis, degrees, 0..60")(
+      "head-translation",
+      tools::withDefault(tools::inRange(&s.head_translation_m, 0.0, 0.1), s.head_translation_m)->value_name("M"),
+      "amplitude of the head translation along each axis, metres, 0..0.1")(
+      "neutral-seconds", tools::withDefault(tools::inRange(&s.neutral_seconds, 0.0, 1e6), s.neutral_seconds)->value_name("S"),
+      "hold a still neutral face for S seconds at the start")
       // Initialisation footage (init_layout): the paper's neutral start, head markers of their own
       // colour, a scan of the face.
-      ("neutral-start",
-       tools::withDefault(tools::inRange(&s.neutral_start_s, 0.0, 1e6), s.neutral_start_s)->value_name("S"),
+      ("neutral-start", tools::withDefault(tools::inRange(&s.neutral_start_s, 0.0, 1e6), s.neutral_start_s)->value_name("S"),
        "start with S seconds of a neutral face whose head moves slowly right-up, right-down, left-up and left-down "
-       "(the paper's initialisation), then the motion")
-      ("head-colour", tools::inRange(&s.head_colour, -1, sim::kMaxColourClasses - 1)->default_value(s.head_colour)->value_name("K"),
-       "the head markers wear colour class K and no facial marker does (-1: they share the classes)")
-      ("scan-out", po::value(&a.scan_out)->value_name("FILE.obj"),
-       "also write the neutral face as a 3D scanner gives it (OBJ, metres, a frame of its own, --scan-noise) and "
-       "the true pairs for init_layout --scan (FILE.pairs.yaml: frontal pixels of the first frame, scan points)")
-      ("scan-noise", tools::withDefault(tools::inRange(&a.scan.noise_sigma, 0.0, 0.01), a.scan.noise_sigma)->value_name("M"),
-       "the scan's noise, sigma per vertex coordinate, metres")
-      ("interlaced", po::bool_switch(&s.interlaced), "interlaced fields: odd rows exposed half a frame later")
-      ("start-stamp", tools::withDefault(tools::bagStamp(&a.start_stamp), a.start_stamp)->value_name("S"),
-       "stamp of the first frame, seconds")
-      ("layout-out", po::value(&a.layout_out)->value_name("FILE"),
-       "marker layout (neutral positions, head frame) to write (default: the --out path without .bag, plus "
-       ".layout.yaml)")
-      ("colours-out", po::value(&a.colours_out)->value_name("FILE"),
-       "colour classes as rendered (extraction's ~colours_file) to write (default with --colour-classes other "
-       "than 4: the --out path without .bag, plus .colours.yaml)")
-      ("png-frame", tools::tuple(&png_frames, 2)->composing()->value_name("K FILE"),
-       "also save frame K as a PNG image (may be repeated)")
-      ("face", tools::oneOf(&s.face, {"mediapipe", "ict"})->default_value(s.face)->value_name("NAME"),
-       "mediapipe (the canonical face, moved by --expression / --motion) or ict (the ICT blendshape face with "
-       "its own marker layout, moved by known ARKit-named weights, see --expressions)")
-      ("expressions", po::value(&s.blendshape_curves)->value_name("CURVES"),
-       "weights of the ICT face: random (default; smooth, a few shapes at a time, from --seed), visemes "
-       "(a-i-u-e-o over jaw and lips) or FILE.csv (a Live Link Face CSV as process --blendshapes writes it; "
-       "default --frames: its length)")
-      ("identity", tools::inRange(&s.identity_seed, 0L, 4294967295L)->value_name("SEED"),
-       "another person's face: the ICT face model's identity weights from N(0, 1) with SEED (the MediaPipe face "
-       "takes the same identity's shape)")
-      ("quiet", po::bool_switch(&a.quiet), "print only errors");
+       "(the paper's initialisation), then the motion")(
+          "head-colour",
+          tools::inRange(&s.head_colour, -1, sim::kMaxColourClasses - 1)->default_value(s.head_colour)->value_name("K"),
+          "the head markers wear colour class K and no facial marker does (-1: they share the classes)")(
+          "scan-out", po::value(&a.scan_out)->value_name("FILE.obj"),
+          "also write the neutral face as a 3D scanner gives it (OBJ, metres, a frame of its own, --scan-noise) and "
+          "the true pairs for init_layout --scan (FILE.pairs.yaml: frontal pixels of the first frame, scan points)")(
+          "scan-noise", tools::withDefault(tools::inRange(&a.scan.noise_sigma, 0.0, 0.01), a.scan.noise_sigma)->value_name("M"),
+          "the scan's noise, sigma per vertex coordinate, metres")("interlaced", po::bool_switch(&s.interlaced),
+                                                                   "interlaced fields: odd rows exposed half a frame later")(
+          "start-stamp", tools::withDefault(tools::bagStamp(&a.start_stamp), a.start_stamp)->value_name("S"),
+          "stamp of the first frame, seconds")(
+          "layout-out", po::value(&a.layout_out)->value_name("FILE"),
+          "marker layout (neutral positions, head frame) to write (default: the --out path without .bag, plus "
+          ".layout.yaml)")(
+          "colours-out", po::value(&a.colours_out)->value_name("FILE"),
+          "colour classes as rendered (extraction's ~colours_file) to write (default with --colour-classes other "
+          "than 4: the --out path without .bag, plus .colours.yaml)")(
+          "png-frame", tools::tuple(&png_frames, 2)->composing()->value_name("K FILE"),
+          "also save frame K as a PNG image (may be repeated)")(
+          "face", tools::oneOf(&s.face, {"mediapipe", "ict"})->default_value(s.face)->value_name("NAME"),
+          "mediapipe (the canonical face, moved by --expression / --motion) or ict (the ICT blendshape face with "
+          "its own marker layout, moved by known ARKit-named weights, see --expressions)")(
+          "expressions", po::value(&s.blendshape_curves)->value_name("CURVES"),
+          "weights of the ICT face: random (default; smooth, a few shapes at a time, from --seed), visemes "
+          "(a-i-u-e-o over jaw and lips) or FILE.csv (a Live Link Face CSV as process --blendshapes writes it; "
+          "default --frames: its length)")(
+          "identity", tools::inRange(&s.identity_seed, 0L, 4294967295L)->value_name("SEED"),
+          "another person's face: the ICT face model's identity weights from N(0, 1) with SEED (the MediaPipe face "
+          "takes the same identity's shape)")("quiet", po::bool_switch(&a.quiet), "print only errors");
   // A head marker hidden from some views, with a decoy (sim/hidden_head_marker.h).
-  options.add_options()("hide-head-marker",
-                        po::value(&a.hidden_head_markers)->composing()->value_name("ID:FROM:TO:VIEWS"),
+  options.add_options()("hide-head-marker", po::value(&a.hidden_head_markers)->composing()->value_name("ID:FROM:TO:VIEWS"),
                         "head marker ID seen only in VIEWS (comma-separated frontal, left, right; or none) in frames "
                         "FROM..TO, with a same-colour facial marker (a decoy, appended to the layout) where it would "
                         "show in the other views (may be repeated)");
@@ -213,7 +204,8 @@ Args parse(int argc, char** argv) {
   for (std::size_t k = 0; k + 1 < png_frames.size(); k += 2) {
     a.png_frames[tools::number("--png-frame", png_frames[k], 0L, 10000000L)] = png_frames[k + 1];
   }
-  const std::string base = a.out.size() > 4 && a.out.substr(a.out.size() - 4) == ".bag" ? a.out.substr(0, a.out.size() - 4) : a.out;
+  const std::string base =
+      a.out.size() > 4 && a.out.substr(a.out.size() - 4) == ".bag" ? a.out.substr(0, a.out.size() - 4) : a.out;
   if (a.layout_out.empty()) a.layout_out = base + ".layout.yaml";
   if (a.rig_out.empty() && a.random_rig >= 0) a.rig_out = base + ".rig.yaml";
   // The shipped colours file describes the 4 default pigments; any other palette needs its own.
@@ -247,8 +239,8 @@ int simulate(const Args& args) {
   }
   for (const auto& [k, file] : args.png_frames) {
     if (k >= static_cast<long>(frames)) {
-      throw tools::UsageError("option '--png-frame' needs a frame of the clip (0.." + std::to_string(frames - 1) +
-                              "), got '" + std::to_string(k) + "'");
+      throw tools::UsageError("option '--png-frame' needs a frame of the clip (0.." + std::to_string(frames - 1) + "), got '" +
+                              std::to_string(k) + "'");
     }
   }
   core::OutputFiles files;
@@ -259,7 +251,8 @@ int simulate(const Args& args) {
   files.addOutput(args.layout_out, "the layout (--layout-out)");
   if (!args.colours_out.empty()) files.addOutput(args.colours_out, "the colours file (--colours-out)");
   if (!args.rig_out.empty()) files.addOutput(args.rig_out, "the drawn rig (--rig-out)");
-  const std::string scan_pairs_out = args.scan_out.empty() ? "" : args.scan_out.substr(0, args.scan_out.find_last_of('.')) + ".pairs.yaml";
+  const std::string scan_pairs_out =
+      args.scan_out.empty() ? "" : args.scan_out.substr(0, args.scan_out.find_last_of('.')) + ".pairs.yaml";
   if (!args.scan_out.empty()) {
     files.addOutput(args.scan_out, "the scan (--scan-out)");
     files.addOutput(scan_pairs_out, "the scan's true pairs");
@@ -280,8 +273,8 @@ int simulate(const Args& args) {
   if (!args.colours_out.empty()) {
     files.write(args.colours_out, [&](const std::string& path) {
       core::saveColourClasses(sim::renderedColourClasses(args.sim.num_colour_classes), path,
-                              "Colour classes of a simulated rig painted with " +
-                                  std::to_string(args.sim.num_colour_classes) + " colours, as the simulator renders them");
+                              "Colour classes of a simulated rig painted with " + std::to_string(args.sim.num_colour_classes) +
+                                  " colours, as the simulator renders them");
     });
   }
   BagWriter bag(files.writePath(args.out), args.out, "the clip (--out)");
@@ -348,17 +341,17 @@ int simulate(const Args& args) {
   files.commit();
   const double wall = std::chrono::duration<double>(std::chrono::steady_clock::now() - wall0).count();
   if (!args.quiet) {
-    std::printf("simulate: wrote %u frames (%dx%d at %.2f fps, %zu markers) to %s, layout to %s\n", frames,
-                rig.camera.width(), rig.camera.height(), rig.fps, simulator.layout().markers.size(), args.out.c_str(),
-                args.layout_out.c_str());
+    std::printf("simulate: wrote %u frames (%dx%d at %.2f fps, %zu markers) to %s, layout to %s\n", frames, rig.camera.width(),
+                rig.camera.height(), rig.fps, simulator.layout().markers.size(), args.out.c_str(), args.layout_out.c_str());
     if (!args.colours_out.empty()) std::printf("simulate: colour classes to %s\n", args.colours_out.c_str());
     if (!args.rig_out.empty()) {
       std::printf("simulate: %s; written to %s\n", random_rig_description.empty() ? "the rig" : random_rig_description.c_str(),
                   args.rig_out.c_str());
     }
-    std::printf("simulate: simulation %.1f frames/s (truth + render), %.1f frames/s including the bag; "
-                "%.1f %% of markers visible frontally and in >= 1 mirror\n",
-                frames / std::max(sim_seconds, 1e-9), frames / std::max(wall, 1e-9), 100.0 * visible / std::max(total, 1L));
+    std::printf(
+        "simulate: simulation %.1f frames/s (truth + render), %.1f frames/s including the bag; "
+        "%.1f %% of markers visible frontally and in >= 1 mirror\n",
+        frames / std::max(sim_seconds, 1e-9), frames / std::max(wall, 1e-9), 100.0 * visible / std::max(total, 1L));
     std::printf("simulate: head turning at up to %.1f deg/s\n", peak_head_speed * 180.0 / M_PI);
   }
   return 0;

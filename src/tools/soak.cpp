@@ -33,8 +33,7 @@ const char* kHead =
     "head pose, tracking), loaded in this one process; prints frames in vs MarkerArrays out, the backlog\n"
     "between stages, resident memory, throughput and latencies. Needs a ROS master (roscore).\n";
 
-const char* kTail =
-    "exit codes: 0 no frame dropped, 3 frames dropped, 1 runtime failure (no master, ...), 2 bad options.\n";
+const char* kTail = "exit codes: 0 no frame dropped, 3 frames dropped, 1 runtime failure (no master, ...), 2 bad options.\n";
 
 std::string fixed1(double v) {
   char buffer[32];
@@ -55,26 +54,24 @@ int main(int argc, char** argv) {
   long long frames = static_cast<long long>(options.frames);
   bool unpaced = false;
   po::options_description cli = tools::optionGroup("options");
-  cli.add_options()
-      ("frames", tools::atLeast(&frames, 1LL)->default_value(frames)->value_name("N"), "camera frames to feed")
-      ("rate", tools::withDefault(tools::atLeast(&options.rate_hz, 0.0), options.rate_hz)->value_name("HZ"),
-       "camera rate, frames per second (0: unpaced)")
-      ("unpaced", po::bool_switch(&unpaced), "as fast as the graph takes frames (same as --rate 0)")
-      ("in-flight", tools::atLeast(&options.in_flight, 1)->default_value(options.in_flight)->value_name("K"),
-       "unpaced: frames published ahead of the last MarkerArray")
-      ("cpu", tools::atLeast(&cpu, 0)->value_name("C"),
-       "pin the whole process (the feeder and every nodelet thread) to CPU C: \"one core\" (default: not pinned)")
-      ("workers", tools::atLeast(&options.worker_threads, 1)->default_value(options.worker_threads)->value_name("W"),
-       "the nodelet manager's worker threads (track.launch's num_worker_threads)")
-      ("markers", tools::inRange(&options.num_markers, 50, 3000)->default_value(options.num_markers)->value_name("N"),
-       "facial markers of the simulated face, 50..3000 (plus 7 head markers)")
-      ("clip-frames", tools::atLeast(&options.clip_frames, 1)->default_value(options.clip_frames)->value_name("F"),
-       "distinct rendered frames, played forwards then backwards")
-      ("rig", po::value(&options.rig_file)->value_name("FILE"), "rig file (default: the package's config/rig.yaml)")
-      ("colours", po::value(&options.colours_file)->value_name("FILE"),
-       "colour classes (default: config/colours.yaml)")
-      ("progress", tools::atLeast(&options.progress_every_s, 0.0)->value_name("SECONDS"),
-       "a progress line on stderr this often, seconds (default: none)");
+  cli.add_options()("frames", tools::atLeast(&frames, 1LL)->default_value(frames)->value_name("N"), "camera frames to feed")(
+      "rate", tools::withDefault(tools::atLeast(&options.rate_hz, 0.0), options.rate_hz)->value_name("HZ"),
+      "camera rate, frames per second (0: unpaced)")("unpaced", po::bool_switch(&unpaced),
+                                                     "as fast as the graph takes frames (same as --rate 0)")(
+      "in-flight", tools::atLeast(&options.in_flight, 1)->default_value(options.in_flight)->value_name("K"),
+      "unpaced: frames published ahead of the last MarkerArray")(
+      "cpu", tools::atLeast(&cpu, 0)->value_name("C"),
+      "pin the whole process (the feeder and every nodelet thread) to CPU C: \"one core\" (default: not pinned)")(
+      "workers", tools::atLeast(&options.worker_threads, 1)->default_value(options.worker_threads)->value_name("W"),
+      "the nodelet manager's worker threads (track.launch's num_worker_threads)")(
+      "markers", tools::inRange(&options.num_markers, 50, 3000)->default_value(options.num_markers)->value_name("N"),
+      "facial markers of the simulated face, 50..3000 (plus 7 head markers)")(
+      "clip-frames", tools::atLeast(&options.clip_frames, 1)->default_value(options.clip_frames)->value_name("F"),
+      "distinct rendered frames, played forwards then backwards")("rig", po::value(&options.rig_file)->value_name("FILE"),
+                                                                  "rig file (default: the package's config/rig.yaml)")(
+      "colours", po::value(&options.colours_file)->value_name("FILE"), "colour classes (default: config/colours.yaml)")(
+      "progress", tools::atLeast(&options.progress_every_s, 0.0)->value_name("SECONDS"),
+      "a progress line on stderr this often, seconds (default: none)");
   tools::addHelpOption(cli);
   try {
     if (tools::parseCommandLine(tools::arguments(argc, argv), cli).help) {
@@ -111,30 +108,33 @@ int main(int argc, char** argv) {
                                       : ("unpaced, " + std::to_string(options.in_flight) + " in flight").c_str(),
                 options.num_markers, graph.simulator().rig().camera.width(), graph.simulator().rig().camera.height(),
                 cpu >= 0 ? ("pinned to CPU " + std::to_string(cpu)).c_str() : "all CPUs");
-    std::printf("  frames in %llu, Blobs %llu, Candidates %llu, candidates_head %llu, MarkerArrays out %llu, dropped %llu"
-                " (input messages copied: %llu)\n",
-                static_cast<unsigned long long>(r.frames_in), static_cast<unsigned long long>(r.blobs_out),
-                static_cast<unsigned long long>(r.candidates_out), static_cast<unsigned long long>(r.head_out),
-                static_cast<unsigned long long>(r.markers_out), static_cast<unsigned long long>(r.dropped),
-                static_cast<unsigned long long>(r.frames_copied));
-    std::printf("  backlog (max): images->MarkerArrays %llu; extraction %llu, triangulation %llu, head pose %llu, "
-                "tracking %llu; at the end %llu\n",
-                static_cast<unsigned long long>(r.max_in_flight), static_cast<unsigned long long>(r.max_extraction_backlog),
-                static_cast<unsigned long long>(r.max_triangulation_backlog),
-                static_cast<unsigned long long>(r.max_head_pose_backlog),
-                static_cast<unsigned long long>(r.max_tracking_backlog), static_cast<unsigned long long>(r.in_flight_end));
-    std::printf("  resident memory (VmRSS): start %.1f MB, after 10%% %.1f MB, end %.1f MB (end - start %+.1f MB, "
-                "end - 10%% %+.1f MB), max %.1f MB\n",
-                r.rss_start_kb / 1024.0, r.rss_warm_kb / 1024.0, r.rss_end_kb / 1024.0,
-                (r.rss_end_kb - r.rss_start_kb) / 1024.0, (r.rss_end_kb - r.rss_warm_kb) / 1024.0, r.rss_max_kb / 1024.0);
+    std::printf(
+        "  frames in %llu, Blobs %llu, Candidates %llu, candidates_head %llu, MarkerArrays out %llu, dropped %llu"
+        " (input messages copied: %llu)\n",
+        static_cast<unsigned long long>(r.frames_in), static_cast<unsigned long long>(r.blobs_out),
+        static_cast<unsigned long long>(r.candidates_out), static_cast<unsigned long long>(r.head_out),
+        static_cast<unsigned long long>(r.markers_out), static_cast<unsigned long long>(r.dropped),
+        static_cast<unsigned long long>(r.frames_copied));
+    std::printf(
+        "  backlog (max): images->MarkerArrays %llu; extraction %llu, triangulation %llu, head pose %llu, "
+        "tracking %llu; at the end %llu\n",
+        static_cast<unsigned long long>(r.max_in_flight), static_cast<unsigned long long>(r.max_extraction_backlog),
+        static_cast<unsigned long long>(r.max_triangulation_backlog), static_cast<unsigned long long>(r.max_head_pose_backlog),
+        static_cast<unsigned long long>(r.max_tracking_backlog), static_cast<unsigned long long>(r.in_flight_end));
+    std::printf(
+        "  resident memory (VmRSS): start %.1f MB, after 10%% %.1f MB, end %.1f MB (end - start %+.1f MB, "
+        "end - 10%% %+.1f MB), max %.1f MB\n",
+        r.rss_start_kb / 1024.0, r.rss_warm_kb / 1024.0, r.rss_end_kb / 1024.0, (r.rss_end_kb - r.rss_start_kb) / 1024.0,
+        (r.rss_end_kb - r.rss_warm_kb) / 1024.0, r.rss_max_kb / 1024.0);
     std::printf("  throughput %.1f frames/s over %.2f s\n", r.framesPerSecond(), r.seconds);
     std::printf("  latency image published -> its MarkerArray received: median %.3f ms, p95 %.3f ms, p99 %.3f ms, max %.3f ms\n",
                 r.latencyQuantile(0.5), r.latencyQuantile(0.95), r.latencyQuantile(0.99), r.latencyMax());
-    std::printf("  latency to each stage's output, median / p99: Blobs %.3f / %.3f ms, Candidates %.3f / %.3f ms, "
-                "candidates_head %.3f / %.3f ms, MarkerArray %.3f / %.3f ms\n",
-                r.blobs_latency.quantile(0.5), r.blobs_latency.quantile(0.99), r.candidates_latency.quantile(0.5),
-                r.candidates_latency.quantile(0.99), r.head_latency.quantile(0.5), r.head_latency.quantile(0.99),
-                r.latency.quantile(0.5), r.latency.quantile(0.99));
+    std::printf(
+        "  latency to each stage's output, median / p99: Blobs %.3f / %.3f ms, Candidates %.3f / %.3f ms, "
+        "candidates_head %.3f / %.3f ms, MarkerArray %.3f / %.3f ms\n",
+        r.blobs_latency.quantile(0.5), r.blobs_latency.quantile(0.99), r.candidates_latency.quantile(0.5),
+        r.candidates_latency.quantile(0.99), r.head_latency.quantile(0.5), r.head_latency.quantile(0.99), r.latency.quantile(0.5),
+        r.latency.quantile(0.99));
     std::printf("  markers per MarkerArray: tracked %.1f %%, estimated %.1f %%, lost %.1f %%\n", 100.0 * r.tracked_fraction,
                 100.0 * r.estimated_fraction, 100.0 * r.lost_fraction);
     spinner.stop();

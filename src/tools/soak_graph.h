@@ -46,14 +46,14 @@ namespace soak {
 
 struct SoakOptions {
   std::uint64_t frames = 3000;
-  double rate_hz = 30.0;     // 0: unpaced, as fast as the graph takes frames
-  int in_flight = 2;         // unpaced: frames published ahead of the last MarkerArray
-  int clip_frames = 120;     // distinct rendered frames, played forwards then backwards (no jump)
-  int num_markers = 300;     // facial markers of the simulated face (plus 7 head markers)
-  std::string rig_file;      // the rig (720x480 by default)
+  double rate_hz = 30.0;  // 0: unpaced, as fast as the graph takes frames
+  int in_flight = 2;      // unpaced: frames published ahead of the last MarkerArray
+  int clip_frames = 120;  // distinct rendered frames, played forwards then backwards (no jump)
+  int num_markers = 300;  // facial markers of the simulated face (plus 7 head markers)
+  std::string rig_file;   // the rig (720x480 by default)
   std::string colours_file;
-  std::string ns = "/soak";  // namespace of the graph's topics
-  double drop_timeout_s = 2.0;   // unpaced: a frame without a MarkerArray after this long is dropped
+  std::string ns = "/soak";       // namespace of the graph's topics
+  double drop_timeout_s = 2.0;    // unpaced: a frame without a MarkerArray after this long is dropped
   double progress_every_s = 0.0;  // > 0: a progress line on stderr this often
   int worker_threads = 4;         // the nodelet manager's, as in track.launch
 };
@@ -93,18 +93,17 @@ struct LatencyHistogram {
 
 struct SoakReport {
   std::uint64_t frames_in = 0, blobs_out = 0, candidates_out = 0, head_out = 0, markers_out = 0;
-  std::uint64_t dropped = 0;           // frames_in - markers_out after the graph drained
-  std::uint64_t frames_copied = 0;     // input frames that could not reuse their message
-  long rss_start_kb = 0;               // graph loaded, clip rendered, before the first frame
-  long rss_warm_kb = 0;                // after 10 % of the frames
-  long rss_end_kb = 0;                 // after the last MarkerArray
+  std::uint64_t dropped = 0;        // frames_in - markers_out after the graph drained
+  std::uint64_t frames_copied = 0;  // input frames that could not reuse their message
+  long rss_start_kb = 0;            // graph loaded, clip rendered, before the first frame
+  long rss_warm_kb = 0;             // after 10 % of the frames
+  long rss_end_kb = 0;              // after the last MarkerArray
   long rss_max_kb = 0;
   // Backlog (messages published upstream and not yet out downstream), maximum seen:
-  std::uint64_t max_in_flight = 0;     // images -> MarkerArrays
-  std::uint64_t max_extraction_backlog = 0, max_triangulation_backlog = 0, max_head_pose_backlog = 0,
-                max_tracking_backlog = 0;
+  std::uint64_t max_in_flight = 0;  // images -> MarkerArrays
+  std::uint64_t max_extraction_backlog = 0, max_triangulation_backlog = 0, max_head_pose_backlog = 0, max_tracking_backlog = 0;
   std::uint64_t in_flight_end = 0;
-  double seconds = 0.0;                // first frame published -> last MarkerArray
+  double seconds = 0.0;  // first frame published -> last MarkerArray
   // Latency of each stage's output (its receipt here - the publication of its image): Blobs,
   // Candidates, candidates_head and the MarkerArray, the last one being the graph's latency. On
   // one core the receipt of a stage's output may wait for the next stage's work (every thread
@@ -251,11 +250,11 @@ class SoakGraph {
     ros::param::set(ns + "/triangulation/rig_file", options_.rig_file);
     ros::param::set(ns + "/head_pose/layout_file", layout_file_);
     ros::param::set(ns + "/tracking/layout_file", layout_file_);
-    for (const auto& [name, type] : std::vector<std::pair<std::string, std::string>>{
-             {"extraction", "mirror_mocap/ExtractionNodelet"},
-             {"triangulation", "mirror_mocap/TriangulationNodelet"},
-             {"head_pose", "mirror_mocap/HeadPoseNodelet"},
-             {"tracking", "mirror_mocap/TrackingNodelet"}}) {
+    for (const auto& [name, type] :
+         std::vector<std::pair<std::string, std::string>>{{"extraction", "mirror_mocap/ExtractionNodelet"},
+                                                          {"triangulation", "mirror_mocap/TriangulationNodelet"},
+                                                          {"head_pose", "mirror_mocap/HeadPoseNodelet"},
+                                                          {"tracking", "mirror_mocap/TrackingNodelet"}}) {
       if (!loader_->load(ns + "/" + name, type, nodelet::M_string(), nodelet::V_string()))
         throw std::runtime_error("cannot load " + type);
     }

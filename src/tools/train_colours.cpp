@@ -51,34 +51,31 @@ Options parse(int argc, char** argv) {
   Options o;
   int seed = static_cast<int>(o.seed);
   po::options_description input = tools::optionGroup("input (--bag, or image files as arguments)");
-  input.add_options()
-      ("bag", po::value(&o.bag)->value_name("FILE"), "a bag holding sensor_msgs/Image messages")
-      ("topic", po::value(&o.topic)->default_value(o.topic)->value_name("NAME"), "the image topic in the bag")
-      ("max-frames", tools::inRange(&o.max_frames, 1, kMaxCount)->default_value(o.max_frames)->value_name("N"),
-       "use at most N images of the bag, evenly spread over it");
+  input.add_options()("bag", po::value(&o.bag)->value_name("FILE"), "a bag holding sensor_msgs/Image messages")(
+      "topic", po::value(&o.topic)->default_value(o.topic)->value_name("NAME"), "the image topic in the bag")(
+      "max-frames", tools::inRange(&o.max_frames, 1, kMaxCount)->default_value(o.max_frames)->value_name("N"),
+      "use at most N images of the bag, evenly spread over it");
   po::options_description classes = tools::optionGroup("classes");
-  classes.add_options()
-      ("classes", tools::inRange(&o.classes, 1, kMaxCount)->value_name("K"),
-       "number of classes (default 4, or the reference's count)")
-      ("reference", po::value(&o.reference)->value_name("FILE"),
-       "an existing colours.yaml: keep its class order and names, matching each learned class to the reference "
-       "class with the nearest sample (best one-to-one assignment); prints how far each class moved")
-      ("names", po::value(&o.names)->value_name("a,b,..."),
-       "class names (without --reference); default: class0, class1, ... in hue order");
+  classes.add_options()("classes", tools::inRange(&o.classes, 1, kMaxCount)->value_name("K"),
+                        "number of classes (default 4, or the reference's count)")(
+      "reference", po::value(&o.reference)->value_name("FILE"),
+      "an existing colours.yaml: keep its class order and names, matching each learned class to the reference "
+      "class with the nearest sample (best one-to-one assignment); prints how far each class moved")(
+      "names", po::value(&o.names)->value_name("a,b,..."),
+      "class names (without --reference); default: class0, class1, ... in hue order");
   po::options_description general = tools::optionGroup("options");
-  general.add_options()
-      ("output", po::value(&o.output)->required()->value_name("FILE"), "the colours.yaml to write (required)")
-      ("brightness",
-       tools::withDefault(tools::checked<double>(
-                              &o.brightness, [](const double& b) { return b > 0.0 && b <= 1.0; }, "a number in (0, 1]"),
-                          o.brightness)
-           ->value_name("T"),
-       "brightness threshold, fraction of 255 (use at least the extraction threshold so that dim marker rims do "
-       "not blur the classes)")
-      ("samples", tools::inRange(&o.samples, 1, kMaxCount)->default_value(o.samples)->value_name("S"), "samples per class")
-      ("max-pixels", tools::inRange(&o.max_pixels, 100, kMaxCount)->default_value(o.max_pixels)->value_name("N"),
-       "cluster at most about N pixels (every k-th is taken)")
-      ("seed", tools::inRange(&seed, 0, kMaxCount)->default_value(seed)->value_name("N"), "random seed of k-means");
+  general.add_options()("output", po::value(&o.output)->required()->value_name("FILE"), "the colours.yaml to write (required)")(
+      "brightness",
+      tools::withDefault(tools::checked<double>(
+                             &o.brightness, [](const double& b) { return b > 0.0 && b <= 1.0; }, "a number in (0, 1]"),
+                         o.brightness)
+          ->value_name("T"),
+      "brightness threshold, fraction of 255 (use at least the extraction threshold so that dim marker rims do "
+      "not blur the classes)")("samples", tools::inRange(&o.samples, 1, kMaxCount)->default_value(o.samples)->value_name("S"),
+                               "samples per class")(
+      "max-pixels", tools::inRange(&o.max_pixels, 100, kMaxCount)->default_value(o.max_pixels)->value_name("N"),
+      "cluster at most about N pixels (every k-th is taken)")(
+      "seed", tools::inRange(&seed, 0, kMaxCount)->default_value(seed)->value_name("N"), "random seed of k-means");
   tools::addHelpOption(general);
   po::options_description visible = tools::optionGroup("");
   visible.add(input).add(classes).add(general);
@@ -183,14 +180,15 @@ int main(int argc, char** argv) {
         Eigen::Vector3d mean = Eigen::Vector3d::Zero();
         for (const auto& s : classes[c].samples) mean += s;
         mean.normalize();
-        std::printf("class %zu %-12s %8d px, mean colour (%.3f, %.3f, %.3f)\n", c, classes[c].name.c_str(), counts[c],
-                    mean.x(), mean.y(), mean.z());
+        std::printf("class %zu %-12s %8d px, mean colour (%.3f, %.3f, %.3f)\n", c, classes[c].name.c_str(), counts[c], mean.x(),
+                    mean.y(), mean.z());
       }
     }
     std::ostringstream comment;
-    comment << "Learned by train_colours from " << (o.bag.empty() ? std::to_string(o.images.size()) + " image file(s)" : "'" + o.bag + "' " + o.topic)
-            << ": " << colours.size() << " bright pixels (brightness >= " << o.brightness << "), "
-            << learning.num_classes << " classes x " << learning.samples_per_class << " samples"
+    comment << "Learned by train_colours from "
+            << (o.bag.empty() ? std::to_string(o.images.size()) + " image file(s)" : "'" + o.bag + "' " + o.topic) << ": "
+            << colours.size() << " bright pixels (brightness >= " << o.brightness << "), " << learning.num_classes
+            << " classes x " << learning.samples_per_class << " samples"
             << (reference.empty() ? "" : ", numbered as '" + o.reference + "'") << ".";
     files.write(o.output, [&](const std::string& path) { core::saveColourClasses(classes, path, comment.str()); });
     files.commit();

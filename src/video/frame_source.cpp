@@ -25,8 +25,8 @@ void validate(const FrameSourceOptions& options) {
 bool isImageFileName(const std::string& path) {
   std::string ext = fs::path(path).extension().string();
   std::transform(ext.begin(), ext.end(), ext.begin(), [](unsigned char c) { return char(std::tolower(c)); });
-  static const char* kExtensions[] = {".png", ".jpg", ".jpeg", ".bmp", ".tif", ".tiff", ".ppm",
-                                      ".pgm", ".pnm", ".pbm", ".webp", ".exr", ".hdr"};
+  static const char* kExtensions[] = {".png", ".jpg", ".jpeg", ".bmp",  ".tif", ".tiff", ".ppm",
+                                      ".pgm", ".pnm", ".pbm",  ".webp", ".exr", ".hdr"};
   for (const char* e : kExtensions)
     if (ext == e) return true;
   return false;
@@ -48,8 +48,10 @@ void requireReadable(const std::string& path) {
 // Any 8-bit or 16-bit, 1/3/4-channel decoded image as 8-bit BGR.
 cv::Mat toBgr8(const cv::Mat& image) {
   cv::Mat eight = image;
-  if (image.depth() == CV_16U) image.convertTo(eight, CV_8U, 1.0 / 257.0);
-  else if (image.depth() != CV_8U) image.convertTo(eight, CV_8U, 255.0);  // float images are 0..1
+  if (image.depth() == CV_16U)
+    image.convertTo(eight, CV_8U, 1.0 / 257.0);
+  else if (image.depth() != CV_8U)
+    image.convertTo(eight, CV_8U, 255.0);  // float images are 0..1
   if (eight.channels() == 3) return eight;
   cv::Mat bgr;
   cv::cvtColor(eight, bgr, eight.channels() == 1 ? cv::COLOR_GRAY2BGR : cv::COLOR_BGRA2BGR);
@@ -64,7 +66,8 @@ std::vector<std::string> listImageFiles(const std::string& input) {
   if (hasGlobCharacters(fs::path(input).filename().string())) {
     std::vector<cv::String> matches;
     const fs::path dir = fs::path(input).parent_path();
-    if (!dir.empty() && !fs::is_directory(dir, ec)) throw std::runtime_error("no such folder: " + dir.string() + " (in " + input + ")");
+    if (!dir.empty() && !fs::is_directory(dir, ec))
+      throw std::runtime_error("no such folder: " + dir.string() + " (in " + input + ")");
     cv::glob(input, matches, false);
     for (const auto& m : matches)
       if (!fs::is_directory(std::string(m), ec)) files.push_back(m);
@@ -107,9 +110,8 @@ bool ImageSequenceSource::next(SourceFrame& frame) {
       width_ = decoded.cols;
       height_ = decoded.rows;
     } else if (decoded.cols != width_ || decoded.rows != height_) {
-      throw std::runtime_error("image size " + std::to_string(decoded.cols) + "x" + std::to_string(decoded.rows) +
-                               " of " + file + " differs from the first image's " + std::to_string(width_) + "x" +
-                               std::to_string(height_));
+      throw std::runtime_error("image size " + std::to_string(decoded.cols) + "x" + std::to_string(decoded.rows) + " of " + file +
+                               " differs from the first image's " + std::to_string(width_) + "x" + std::to_string(height_));
     }
     frame.image = toBgr8(decoded);
     frame.index = static_cast<std::uint32_t>(index);

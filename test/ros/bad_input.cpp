@@ -179,9 +179,9 @@ TEST_F(BadInput, BadConfigurationFilesAreFatalNamedAndOnDiagnostics) {
   const std::string rig_zero = writeTemp("rig_zero_normal", replaced(rig, left_normal, "normal: [0.0, 0.0, 0.0]"));
   const std::string rig_unknown = writeTemp("rig_unknown_key", replaced(rig, "camera:\n", "lens_colour: blue\ncamera:\n"));
   const std::string colours_empty = writeTemp("colours_empty", "classes: []\n");
-  const std::string colours_no_samples =
-      writeTemp("colours_no_samples", "classes:\n  - name: \"pink\"\n    samples: []\n");
-  const std::string colours_unknown = writeTemp("colours_unknown_key", replaced(colours, "classes:\n", "brightness: 3\nclasses:\n"));
+  const std::string colours_no_samples = writeTemp("colours_no_samples", "classes:\n  - name: \"pink\"\n    samples: []\n");
+  const std::string colours_unknown =
+      writeTemp("colours_unknown_key", replaced(colours, "classes:\n", "brightness: 3\nclasses:\n"));
   const std::string layout_dup = writeTemp("layout_duplicate_id", replaced(layout, "id: 1,", "id: 0,"));
   const std::string layout_no_head = writeTemp("layout_no_head", replaced(layout, "head: 1", "head: 0", true));
   const std::string layout_nan = writeTemp("layout_nan", replaced(layout, "-0.044946438824250236", ".nan"));
@@ -221,9 +221,17 @@ TEST_F(BadInput, BadConfigurationFilesAreFatalNamedAndOnDiagnostics) {
   ros::WallDuration(1.0).sleep();
   for (const ConfigCase& c : cases) {
     SCOPED_TRACE(c.ns + " (" + c.type + ", ~" + c.param + ")");
-    EXPECT_TRUE(waitFor([&] { return monitor.logged(rosgraph_msgs::Log::FATAL, {"~" + c.param, c.file, c.detail}); }, 5.0))
+    EXPECT_TRUE(waitFor(
+        [&] {
+          return monitor.logged(rosgraph_msgs::Log::FATAL, {"~" + c.param, c.file, c.detail});
+        },
+        5.0))
         << "no FATAL naming ~" << c.param << ", the file and '" << c.detail << "'";
-    EXPECT_TRUE(waitFor([&] { return monitor.errorStatus("/" + c.ns + "/", {"~" + c.param, c.detail}); }, 5.0))
+    EXPECT_TRUE(waitFor(
+        [&] {
+          return monitor.errorStatus("/" + c.ns + "/", {"~" + c.param, c.detail});
+        },
+        5.0))
         << "no diagnostics ERROR naming ~" << c.param << " and '" << c.detail << "'";
     if (!c.in_topic.empty()) {
       EXPECT_FALSE(subscribed("/" + c.ns + "/" + c.in_topic)) << "subscribed despite the bad file";
@@ -272,10 +280,18 @@ class TriangulationInput : public BadInput {
     if (info) info_pub.publish(*info);
     ros::WallDuration(0.2).sleep();
     const ros::Time bad = publishBlobs();
-    EXPECT_TRUE(waitFor([&] { return monitor.errorStatus("/tri_in/", {topic, reason}, mark); }, 5.0))
+    EXPECT_TRUE(waitFor(
+        [&] {
+          return monitor.errorStatus("/tri_in/", {topic, reason}, mark);
+        },
+        5.0))
         << "no diagnostics ERROR naming " << topic << " and '" << reason << "'";
     EXPECT_TRUE(monitor.logged(rosgraph_msgs::Log::ERROR, {topic, reason}) ||
-                waitFor([&] { return monitor.logged(rosgraph_msgs::Log::ERROR, {topic, reason}); }, 3.0))
+                waitFor(
+                    [&] {
+                      return monitor.logged(rosgraph_msgs::Log::ERROR, {topic, reason});
+                    },
+                    3.0))
         << "no logged error naming " << topic;
     info_pub.publish(goodInfo());
     ros::WallDuration(0.2).sleep();
@@ -308,7 +324,11 @@ TEST_F(TriangulationInput, CameraInfoFaultsAreSkippedAndRecovered) {
     ros::WallDuration(0.2).sleep();
     const ros::Time t = publishBlobs();
     EXPECT_TRUE(waitFor([&] { return candidatesFor(t); }, 5.0)) << "a malformed camera_info stopped the triangulation";
-    EXPECT_TRUE(waitFor([&] { return monitor.warnStatus("/tri_in/", {"camera_info skipped", "K"}, mark); }, 5.0))
+    EXPECT_TRUE(waitFor(
+        [&] {
+          return monitor.warnStatus("/tri_in/", {"camera_info skipped", "K"}, mark);
+        },
+        5.0))
         << "no diagnostics WARN naming the skipped camera_info";
     info_pub.publish(goodInfo());
     ros::WallDuration(0.2).sleep();
@@ -349,8 +369,8 @@ Candidates layoutCandidates(const core::MarkerLayout& layout, const Eigen::Vecto
 
 template <class Out>
 void expectNonFiniteCandidatesSkipped(ros::NodeHandle& nh, const std::string& type, const std::string& ns,
-                                      const std::string& in_topic, const std::string& out_topic,
-                                      const Eigen::Vector3d& offset, const std::string& frame_id) {
+                                      const std::string& in_topic, const std::string& out_topic, const Eigen::Vector3d& offset,
+                                      const std::string& frame_id) {
   const core::MarkerLayout layout = core::loadLayout(kLayoutFile);
   Monitor monitor(nh);
   nodelet::Loader loader(false);
@@ -380,7 +400,11 @@ void expectNonFiniteCandidatesSkipped(ros::NodeHandle& nh, const std::string& ty
     bad.candidates[5].position.y = bad_value;
     pub.publish(bad);
     const ros::Time bad_stamp = stamp;
-    EXPECT_TRUE(waitFor([&] { return monitor.errorStatus(ns + "/", {in_topic, "not finite"}, mark); }, 5.0))
+    EXPECT_TRUE(waitFor(
+        [&] {
+          return monitor.errorStatus(ns + "/", {in_topic, "not finite"}, mark);
+        },
+        5.0))
         << "no diagnostics ERROR naming " << in_topic;
     EXPECT_TRUE(waitFor([&] { return monitor.logged(rosgraph_msgs::Log::ERROR, {in_topic, "not finite"}); }, 3.0));
     const std::size_t ok_mark = monitor.diagnosticsMark();
@@ -400,8 +424,8 @@ TEST_F(BadInput, HeadPoseSkipsNonFiniteCandidatesAndResumes) {
 }
 
 TEST_F(BadInput, TrackingSkipsNonFiniteCandidatesAndResumes) {
-  expectNonFiniteCandidatesSkipped<MarkerArray>(nh, "mirror_mocap/TrackingNodelet", "/track_in", "candidates_head",
-                                                "markers", Eigen::Vector3d::Zero(), "head");
+  expectNonFiniteCandidatesSkipped<MarkerArray>(nh, "mirror_mocap/TrackingNodelet", "/track_in", "candidates_head", "markers",
+                                                Eigen::Vector3d::Zero(), "head");
 }
 
 }  // namespace

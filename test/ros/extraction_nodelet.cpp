@@ -38,10 +38,13 @@ class ExtractionNodeletTest : public ::testing::Test {
     blobs_sub_ = nh_.subscribe("blobs", 50, &ExtractionNodeletTest::onBlobs, this);
     diag_sub_ = nh_.subscribe("/diagnostics", 50, &ExtractionNodeletTest::onDiagnostics, this);
     log_sub_ = nh_.subscribe("/rosout", 100, &ExtractionNodeletTest::onLog, this);
-    ASSERT_TRUE(waitFor([&] {
-      return image_pub_.getNumSubscribers() > 0 && info_pub_.getNumSubscribers() > 0 && blobs_sub_.getNumPublishers() > 0 &&
-             diag_sub_.getNumPublishers() > 0;
-    }, 20.0)) << "the nodelet did not come up";
+    ASSERT_TRUE(waitFor(
+        [&] {
+          return image_pub_.getNumSubscribers() > 0 && info_pub_.getNumSubscribers() > 0 && blobs_sub_.getNumPublishers() > 0 &&
+                 diag_sub_.getNumPublishers() > 0;
+        },
+        20.0))
+        << "the nodelet did not come up";
     ros::WallDuration(0.5).sleep();
   }
 
@@ -287,10 +290,12 @@ TEST_F(ExtractionNodeletTest, DebugImageDrawsTheBlobs) {
   ros::WallDuration(0.3).sleep();
   const auto frame = goodFrame();
   ASSERT_TRUE(frame != nullptr);
-  ASSERT_TRUE(waitFor([&] {
-    boost::mutex::scoped_lock lock(debug_mutex);
-    return debug && debug->header.stamp == frame->header.stamp;
-  }, 5.0));
+  ASSERT_TRUE(waitFor(
+      [&] {
+        boost::mutex::scoped_lock lock(debug_mutex);
+        return debug && debug->header.stamp == frame->header.stamp;
+      },
+      5.0));
   boost::mutex::scoped_lock lock(debug_mutex);
   EXPECT_EQ(debug->encoding, "bgr8");
   EXPECT_EQ(debug->width, static_cast<unsigned>(kWidth));

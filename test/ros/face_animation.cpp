@@ -78,9 +78,8 @@ TEST(FaceAnimationNodelet, PublishesTheWeightsOfKnownMarkerMotion) {
   truth[smile] = 0.3;
 
   std::map<double, Blendshapes> received;
-  ros::Subscriber sub = nh.subscribe<Blendshapes>("blendshapes", 20, [&](const Blendshapes::ConstPtr& m) {
-    received[m->header.stamp.toSec()] = *m;
-  });
+  ros::Subscriber sub = nh.subscribe<Blendshapes>(
+      "blendshapes", 20, [&](const Blendshapes::ConstPtr& m) { received[m->header.stamp.toSec()] = *m; });
   std::map<double, visualization_msgs::MarkerArray> bars;
   ros::Subscriber bars_sub = nh.subscribe<visualization_msgs::MarkerArray>(
       "blendshape_bars", 20, [&](const visualization_msgs::MarkerArray::ConstPtr& m) {
@@ -97,9 +96,8 @@ TEST(FaceAnimationNodelet, PublishesTheWeightsOfKnownMarkerMotion) {
         }
       });
   ros::Publisher pub = nh.advertise<MarkerArray>("markers", 20);
-  ASSERT_TRUE(spinUntil([&] {
-    return pub.getNumSubscribers() > 0 && sub.getNumPublishers() > 0 && bars_sub.getNumPublishers() > 0;
-  }, 10.0));
+  ASSERT_TRUE(spinUntil(
+      [&] { return pub.getNumSubscribers() > 0 && sub.getNumPublishers() > 0 && bars_sub.getNumPublishers() > 0; }, 10.0));
 
   pub.publish(markersAt(layout, model.predictMarkers(std::vector<double>(truth.size(), 0.0)), 10.0, "head"));
   ASSERT_TRUE(spinUntil([&] { return received.count(10.0) > 0; }, 10.0));
@@ -197,15 +195,15 @@ TEST(FaceAnimationNodelet, AFaceMeshItCannotUseIsAnError) {
   ros::param::set(name + "/face", "/nonexistent/scan.obj");
   diagnostic_msgs::DiagnosticStatus status;
   bool got = false;
-  ros::Subscriber diag = nh.subscribe<diagnostic_msgs::DiagnosticArray>(
-      "/diagnostics", 20, [&](const diagnostic_msgs::DiagnosticArray::ConstPtr& a) {
-        for (const auto& s : a->status) {
-          if (s.message.find("scan.obj") != std::string::npos) {
-            status = s;
-            got = true;
-          }
-        }
-      });
+  ros::Subscriber diag = nh.subscribe<diagnostic_msgs::DiagnosticArray>("/diagnostics", 20,
+                                                                        [&](const diagnostic_msgs::DiagnosticArray::ConstPtr& a) {
+                                                                          for (const auto& s : a->status) {
+                                                                            if (s.message.find("scan.obj") != std::string::npos) {
+                                                                              status = s;
+                                                                              got = true;
+                                                                            }
+                                                                          }
+                                                                        });
   nodelet::Loader loader(false);
   ASSERT_TRUE(loader.load(name, "mirror_mocap/FaceAnimationNodelet", {}, {}));
   ASSERT_TRUE(spinUntil([&] { return got; }, 30.0));

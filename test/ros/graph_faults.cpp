@@ -40,8 +40,8 @@ struct Graph {
     std::lock_guard<std::mutex> lock(mutex);
     for (const auto& s : array->status) {
       status[s.name] = {s.level, s.message};
-      const bool stale = s.level >= diagnostic_msgs::DiagnosticStatus::WARN &&
-                         s.message.find("no input for") != std::string::npos;
+      const bool stale =
+          s.level >= diagnostic_msgs::DiagnosticStatus::WARN && s.message.find("no input for") != std::string::npos;
       if (stale && s.name.find("head pose") != std::string::npos) ++stale_head_pose;
       if (stale && s.name.find("tracking") != std::string::npos) ++stale_tracking;
     }
@@ -99,24 +99,28 @@ TEST(GraphFaults, StagesGoStaleAndTheGraphComesBack) {
 
   // The triangulation stage dies: head pose and tracking get no input and say so.
   kill("/triangulation");
-  EXPECT_TRUE(waitFor([&] {
-    std::lock_guard<std::mutex> lock(g.mutex);
-    return g.stale_head_pose > 0 && g.stale_tracking > 0;
-  }, 20.0)) << "diagnostics did not go stale; head pose: " << g.headPoseStatus();
+  EXPECT_TRUE(waitFor(
+      [&] {
+        std::lock_guard<std::mutex> lock(g.mutex);
+        return g.stale_head_pose > 0 && g.stale_tracking > 0;
+      },
+      20.0))
+      << "diagnostics did not go stale; head pose: " << g.headPoseStatus();
   std::printf("[graph faults] triangulation killed: head pose status went stale (%zu stale reports)\n", g.stale_head_pose);
   // It is started again and the graph tracks again.
-  ASSERT_TRUE(waitForSteady(g, 5.0, 60.0)) << "no recovery after triangulation died; head pose: "
-                                           << g.headPoseStatus();
+  ASSERT_TRUE(waitForSteady(g, 5.0, 60.0)) << "no recovery after triangulation died; head pose: " << g.headPoseStatus();
 
   // The manager dies: every stage with it. All are started again.
   kill("/mirror_mocap_manager");
-  EXPECT_TRUE(waitFor([&] {
-    std::lock_guard<std::mutex> lock(g.mutex);
-    return (ros::WallTime::now() - g.last_markers).toSec() > 2.0;
-  }, 20.0)) << "markers kept coming although the manager was killed";
+  EXPECT_TRUE(waitFor(
+      [&] {
+        std::lock_guard<std::mutex> lock(g.mutex);
+        return (ros::WallTime::now() - g.last_markers).toSec() > 2.0;
+      },
+      20.0))
+      << "markers kept coming although the manager was killed";
   const ros::WallTime killed = ros::WallTime::now();
-  EXPECT_TRUE(waitForSteady(g, 2.0, 120.0)) << "no recovery after the manager died; head pose: "
-                                            << g.headPoseStatus();
+  EXPECT_TRUE(waitForSteady(g, 2.0, 120.0)) << "no recovery after the manager died; head pose: " << g.headPoseStatus();
   std::printf("[graph faults] manager killed: tracking again after %.1f s\n", (ros::WallTime::now() - killed).toSec());
   spinner.stop();
 }

@@ -90,10 +90,12 @@ TEST_F(HeadPoseNodeletTest, PublishesPoseTfAndHeadFrameCandidatesAgainstTruth) {
   };
   tf2_ros::Buffer tf_buffer(ros::Duration(60.0));
   tf2_ros::TransformListener tf_listener(tf_buffer);
-  ASSERT_TRUE(spinUntil([&] {
-    return pub.getNumSubscribers() > 0 && pose_sub.getNumPublishers() > 0 && head_sub.getNumPublishers() > 0 &&
-           status_sub.getNumPublishers() > 0;
-  }, 5.0));
+  ASSERT_TRUE(spinUntil(
+      [&] {
+        return pub.getNumSubscribers() > 0 && pose_sub.getNumPublishers() > 0 && head_sub.getNumPublishers() > 0 &&
+               status_sub.getNumPublishers() > 0;
+      },
+      5.0));
 
   std::mt19937 rng(21);
   std::map<double, Eigen::Isometry3d> truth;

@@ -43,8 +43,8 @@ TEST(RandomRigClip, ProcessReadsTheRigBesideTheClipAndTracks) {
   const std::string dir = tmpl;
   const std::string clip = dir + "/clip.bag", result = dir + "/result.bag", json = dir + "/evaluation.json";
   const std::string motion = std::string(MIRROR_MOCAP_SOURCE_DIR) + "/test/data/animface_bournemouth/JawMoCap.csv";
-  ASSERT_EQ(run(bin + "simulate --out " + clip + " --random-rig " + kRigSeed + " --seed " + kRigSeed + " --identity " +
-                kRigSeed + " --frames 150 --motion " + motion + " --motion-start 4"),
+  ASSERT_EQ(run(bin + "simulate --out " + clip + " --random-rig " + kRigSeed + " --seed " + kRigSeed + " --identity " + kRigSeed +
+                " --frames 150 --motion " + motion + " --motion-start 4"),
             0);
   const core::RigConfig rig = core::loadRig(dir + "/clip.rig.yaml");
   EXPECT_EQ(rig.camera.width(), 1280);

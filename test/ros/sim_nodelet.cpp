@@ -35,9 +35,8 @@ TEST(SimNodelet, PublishesEveryTopicAtTheCameraRate) {
     EXPECT_EQ(m->encoding, "bgr8");
     record("image", m->header.stamp);
   });
-  const auto s2 = subscribe<sensor_msgs::CameraInfo>(nh, "camera/camera_info", [](const sensor_msgs::CameraInfoConstPtr& m) {
-    record("info", m->header.stamp);
-  });
+  const auto s2 = subscribe<sensor_msgs::CameraInfo>(
+      nh, "camera/camera_info", [](const sensor_msgs::CameraInfoConstPtr& m) { record("info", m->header.stamp); });
   const auto s3 = subscribe<MarkerArray>(nh, "ground_truth/markers", [](const MarkerArray::ConstPtr& m) {
     num_markers = m->markers.size();
     record("markers", m->header.stamp);

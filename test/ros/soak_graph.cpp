@@ -25,12 +25,13 @@ TEST(Soak, ThirtySecondsAt30FpsDropNoFrameAndMemoryStaysFlat) {
   options.colours_file = std::string(MIRROR_MOCAP_SOURCE_DIR) + "/config/colours.yaml";
   soak::SoakGraph graph(options);
   const soak::SoakReport r = graph.run();
-  std::printf("[soak] %llu frames in, %llu MarkerArrays out, dropped %llu; backlog max %llu; RSS start %.1f MB, "
-              "after 10%% %.1f MB, end %.1f MB; latency median %.2f ms, p95 %.2f ms, max %.2f ms; tracked %.1f %%\n",
-              static_cast<unsigned long long>(r.frames_in), static_cast<unsigned long long>(r.markers_out),
-              static_cast<unsigned long long>(r.dropped), static_cast<unsigned long long>(r.max_in_flight),
-              r.rss_start_kb / 1024.0, r.rss_warm_kb / 1024.0, r.rss_end_kb / 1024.0, r.latencyQuantile(0.5),
-              r.latencyQuantile(0.95), r.latencyMax(), 100.0 * r.tracked_fraction);
+  std::printf(
+      "[soak] %llu frames in, %llu MarkerArrays out, dropped %llu; backlog max %llu; RSS start %.1f MB, "
+      "after 10%% %.1f MB, end %.1f MB; latency median %.2f ms, p95 %.2f ms, max %.2f ms; tracked %.1f %%\n",
+      static_cast<unsigned long long>(r.frames_in), static_cast<unsigned long long>(r.markers_out),
+      static_cast<unsigned long long>(r.dropped), static_cast<unsigned long long>(r.max_in_flight), r.rss_start_kb / 1024.0,
+      r.rss_warm_kb / 1024.0, r.rss_end_kb / 1024.0, r.latencyQuantile(0.5), r.latencyQuantile(0.95), r.latencyMax(),
+      100.0 * r.tracked_fraction);
   EXPECT_EQ(r.frames_in, 900u);
   EXPECT_EQ(r.markers_out, 900u);
   EXPECT_EQ(r.dropped, 0u);

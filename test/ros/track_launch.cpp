@@ -86,8 +86,8 @@ TEST(TrackLaunch, MarkersMatchGroundTruth) {
   const double good = std::stod(triangulation_status["good frames"]);
   const double gated = std::stod(triangulation_status["depth-gated frames"]);
   const double bounded = std::stod(triangulation_status["frontal blobs depth-bounded (last frame)"]);
-  std::printf("track.launch: depth gate on %.0f of %.0f frames, %.1f %% of the last frame's frontal blobs bounded\n",
-              gated, good, 100.0 * bounded);
+  std::printf("track.launch: depth gate on %.0f of %.0f frames, %.1f %% of the last frame's frontal blobs bounded\n", gated, good,
+              100.0 * bounded);
   EXPECT_GT(good, 100.0);
   EXPECT_GT(gated, 0.9 * good);
   EXPECT_GT(bounded, 0.9);
@@ -101,7 +101,7 @@ TEST(TrackLaunch, MarkersMatchGroundTruth) {
   std::printf("track.launch: last frame %d of %d markers tracked, %d re-acquiring, %d re-acquired\n", tracked, markers,
               reacquiring, reacquired);
   EXPECT_LE(reacquired, reacquiring);
-  EXPECT_LT(reacquiring, markers / 4);  // most markers keep their own track from frame to frame
+  EXPECT_LT(reacquiring, markers / 4);                         // most markers keep their own track from frame to frame
   EXPECT_GE(reacquiring + tracked - reacquired, markers - 7);  // 7 head markers, held rigid when unseen
   EXPECT_LE(reacquiring + tracked - reacquired, markers);
 }

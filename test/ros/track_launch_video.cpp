@@ -21,8 +21,7 @@ TEST(TrackLaunchVideo, RenderedClipMatchesItsTruth) {
   const double fps = pnh.param("fps", 30.0);
   const double timeout = pnh.param("timeout", 150.0);
   // Without the clip the launch file starts no graph.
-  if (!pnh.param("clip_present", false) || !rendered_truth::clipPresent(truth_file))
-    GTEST_SKIP() << rendered_truth::kClipMissing;
+  if (!pnh.param("clip_present", false) || !rendered_truth::clipPresent(truth_file)) GTEST_SKIP() << rendered_truth::kClipMissing;
   const rendered_truth::Truth truth = rendered_truth::loadTruth(truth_file);
   const std::size_t frames = truth.frames.size();
 

@@ -65,8 +65,8 @@ TEST_F(TrackingNodeletTest, MarkersMatchTheTruthEveryFrame) {
   std::size_t visualisations = 0;
   std::set<std::string> namespaces;
   ros::Publisher pub = nh.advertise<Candidates>("candidates_head", 50);
-  ros::Subscriber sub = nh.subscribe<MarkerArray>(
-      "markers", 50, [&](const MarkerArray::ConstPtr& m) { markers[m->header.stamp.toSec()] = *m; });
+  ros::Subscriber sub =
+      nh.subscribe<MarkerArray>("markers", 50, [&](const MarkerArray::ConstPtr& m) { markers[m->header.stamp.toSec()] = *m; });
   ros::Subscriber vis_sub = nh.subscribe<visualization_msgs::MarkerArray>(
       "markers/visualization", 50, [&](const visualization_msgs::MarkerArray::ConstPtr& m) {
         ++visualisations;
@@ -76,7 +76,8 @@ TEST_F(TrackingNodeletTest, MarkersMatchTheTruthEveryFrame) {
           EXPECT_EQ(v.header.frame_id, v.ns == "trails" ? "camera_optical_frame" : "head") << v.ns;
         }
       });
-  ASSERT_TRUE(spinUntil([&] { return pub.getNumSubscribers() > 0 && sub.getNumPublishers() > 0 && vis_sub.getNumPublishers() > 0; }, 5.0));
+  ASSERT_TRUE(spinUntil(
+      [&] { return pub.getNumSubscribers() > 0 && sub.getNumPublishers() > 0 && vis_sub.getNumPublishers() > 0; }, 5.0));
 
   CandidateSynthesiser synth(rig_, CandidateOptions(), face_.layout().markers.size());
   const std::size_t n = face_.layout().markers.size();
@@ -189,8 +190,8 @@ TEST_F(TrackingNodeletTest, AutomaticInitialisationWritesALayoutAndTracks) {
   ASSERT_TRUE(loader.load(name, "mirror_mocap/TrackingNodelet", {}, {}));
   std::map<double, MarkerArray> markers;
   ros::Publisher pub = nh.advertise<Candidates>(ns + "/candidates_head", 50);
-  ros::Subscriber sub = nh.subscribe<MarkerArray>(
-      ns + "/markers", 50, [&](const MarkerArray::ConstPtr& m) { markers[m->header.stamp.toSec()] = *m; });
+  ros::Subscriber sub = nh.subscribe<MarkerArray>(ns + "/markers", 50,
+                                                  [&](const MarkerArray::ConstPtr& m) { markers[m->header.stamp.toSec()] = *m; });
   ASSERT_TRUE(spinUntil([&] { return pub.getNumSubscribers() > 0; }, 5.0));
   SyntheticFace neutral(300, 3);
   neutral.setNeutral(true);
@@ -208,8 +209,8 @@ TEST_F(TrackingNodeletTest, AutomaticInitialisationWritesALayoutAndTracks) {
   const core::MarkerLayout found = core::loadLayout(out_path);
   std::size_t facial = 0;
   for (const core::MarkerSpec& s : found.markers) facial += s.head_marker ? 0 : 1;
-  std::printf("[tracking nodelet auto init] %zu facial + %zu head markers in %s\n", facial,
-              found.headMarkerIndices().size(), out_path.c_str());
+  std::printf("[tracking nodelet auto init] %zu facial + %zu head markers in %s\n", facial, found.headMarkerIndices().size(),
+              out_path.c_str());
   EXPECT_GE(facial, 250u);
   EXPECT_LE(facial, 300u);
   EXPECT_EQ(found.headMarkerIndices().size(), 7u);

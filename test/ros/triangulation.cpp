@@ -90,10 +90,12 @@ struct GateTopics {
   }
   // Waits until the node subscribes to all and publishes candidates, and camera_info arrived.
   bool connect() {
-    const bool connected = waitFor([&] {
-      return blobs.getNumSubscribers() > 0 && markers.getNumSubscribers() > 0 && pose.getNumSubscribers() > 0 &&
-             inbox.sub.getNumPublishers() > 0;
-    }, 20.0);
+    const bool connected = waitFor(
+        [&] {
+          return blobs.getNumSubscribers() > 0 && markers.getNumSubscribers() > 0 && pose.getNumSubscribers() > 0 &&
+                 inbox.sub.getNumPublishers() > 0;
+        },
+        20.0);
     ros::WallDuration(0.3).sleep();
     return connected;
   }
@@ -155,8 +157,8 @@ TEST_F(TriangulationRos, CandidatesMatchTheTruth) {
       }
     }
   }
-  std::printf("[triangulation rostest] %d true pairs, %.3f%% found, 2-view RMS %.4f mm; %d triples, %.3f%% found\n",
-              true_pairs, 100.0 * found / std::max(1, true_pairs), 1e3 * std::sqrt(sq / std::max(1, found)), triples,
+  std::printf("[triangulation rostest] %d true pairs, %.3f%% found, 2-view RMS %.4f mm; %d triples, %.3f%% found\n", true_pairs,
+              100.0 * found / std::max(1, true_pairs), 1e3 * std::sqrt(sq / std::max(1, found)), triples,
               100.0 * found_triples / std::max(1, triples));
   ASSERT_GT(true_pairs, 2000);
   EXPECT_GE(double(found) / true_pairs, 0.999);
@@ -191,8 +193,7 @@ TEST_F(TriangulationRos, MissingCameraInfoIsReportedAndFramesSkipped) {
   Inbox<diagnostic_msgs::DiagnosticArray> diagnostics(nh, "/diagnostics");
   ros::param::set("/nocam/triangulation/rig_file", kRigFile);
   nodelet::Loader loader(true);
-  ASSERT_TRUE(loader.load("/nocam/triangulation", "mirror_mocap/TriangulationNodelet", nodelet::M_string(),
-                          nodelet::V_string()));
+  ASSERT_TRUE(loader.load("/nocam/triangulation", "mirror_mocap/TriangulationNodelet", nodelet::M_string(), nodelet::V_string()));
   ros::Publisher blobs_pub = nh.advertise<Blobs>("/nocam/blobs", 5);
   Inbox<Candidates> inbox(nh, "/nocam/candidates");
   ASSERT_TRUE(waitFor([&] { return blobs_pub.getNumSubscribers() > 0; }, 10.0));
@@ -272,8 +273,10 @@ TEST_F(TriangulationRos, DepthGateFromMarkersAndHeadPose) {
   for (const core::Candidate& c : reference.candidates) {
     true_found_ungated += true_keys.count({c.frontal_blob, c.left_blob, c.right_blob});
   }
-  std::printf("[triangulation rostest] depth gate: %zu candidates (ungated %zu, with a stale prior %zu); true pairs "
-              "%d of %d\n", gated, reference.candidates.size(), stale, true_kept, true_found_ungated);
+  std::printf(
+      "[triangulation rostest] depth gate: %zu candidates (ungated %zu, with a stale prior %zu); true pairs "
+      "%d of %d\n",
+      gated, reference.candidates.size(), stale, true_kept, true_found_ungated);
   ASSERT_GT(true_found_ungated, 1000);
   EXPECT_EQ(true_kept, true_found_ungated);
   EXPECT_LT(gated, 0.85 * reference.candidates.size());
@@ -290,7 +293,7 @@ TEST_F(TriangulationRos, DepthGateFollowsTheHeadsMotion) {
 
   synthetic::SyntheticFace face(rig, 1000, 29);
   const synthetic::SyntheticFrame frame = face.frame(0, 0.1);  // the face at the gated frames
-  const Eigen::Vector3d step(0.0, 0.0, 0.03);                   // the head's motion in 0.05 s, metres
+  const Eigen::Vector3d step(0.0, 0.0, 0.03);                  // the head's motion in 0.05 s, metres
   const double gap = 0.05;
   const Eigen::Isometry3d camera_from_head = exampleHeadPose();
   auto publishPose = [&](const Eigen::Isometry3d& pose, double stamp) {
@@ -338,8 +341,8 @@ TEST_F(TriangulationRos, DepthGateFollowsTheHeadsMotion) {
     if (std::abs(t - (t0 + gap)) < 1e-6) kept_moving = kept;
     if (std::abs(t - (t1 + gap)) < 1e-6) kept_still = kept;
   }
-  std::printf("[triangulation rostest] moving head: true pairs kept %d of %d with the head's motion, %d without\n",
-              kept_moving, true_found_ungated, kept_still);
+  std::printf("[triangulation rostest] moving head: true pairs kept %d of %d with the head's motion, %d without\n", kept_moving,
+              true_found_ungated, kept_still);
   ASSERT_GT(true_found_ungated, 1000);
   EXPECT_EQ(kept_moving, true_found_ungated);
   EXPECT_GE(kept_still, 0);

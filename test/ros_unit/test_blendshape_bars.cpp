@@ -33,9 +33,9 @@ TEST(BlendshapeBars, OneBarPerShapeScaledByItsWeight) {
   const auto& bars = by_ns["blendshape_bars"];
   EXPECT_NEAR(bars[0].scale.x, 0.5 * layout.full_length, 1e-9);
   EXPECT_NEAR(bars[1].scale.x, layout.full_length, 1e-9);  // clamped to 1
-  EXPECT_GT(bars[3].scale.x, 0.0);                          // clamped to 0, still a valid scale for rviz
+  EXPECT_GT(bars[3].scale.x, 0.0);                         // clamped to 0, still a valid scale for rviz
   EXPECT_LT(bars[3].scale.x, 1e-3);
-  EXPECT_EQ(bars[2].color.a, 0.0f);                         // NaN: not drawn
+  EXPECT_EQ(bars[2].color.a, 0.0f);  // NaN: not drawn
   // Each bar starts at the origin's x, rows go down (+y) one pitch each.
   for (std::size_t k = 0; k < bars.size(); ++k) {
     EXPECT_EQ(bars[k].type, visualization_msgs::Marker::CUBE);

@@ -83,8 +83,7 @@ Bags writeBags(bool write_pose_topic = true) {
 
     // Result: markers 0..3 tracked 2 mm off in x, marker 4 estimated 4 mm off in y, marker 5 lost.
     MarkerArray res = markerArray(f, "head");
-    for (int i = 0; i < 4; ++i)
-      res.markers.push_back(marker(i, headPosition(i) + Eigen::Vector3d(0.002, 0, 0), Marker::TRACKED));
+    for (int i = 0; i < 4; ++i) res.markers.push_back(marker(i, headPosition(i) + Eigen::Vector3d(0.002, 0, 0), Marker::TRACKED));
     res.markers.push_back(marker(4, headPosition(4) + Eigen::Vector3d(0, 0.004, 0), Marker::ESTIMATED));
     res.markers.push_back(marker(5, Eigen::Vector3d::Constant(std::nan("")), Marker::LOST));
     res.num_tracked = 4;
@@ -184,13 +183,12 @@ TEST(EvaluateTool, CommandLineWritesTableJsonAndPlots) {
   const std::string json = b.dir + "/eval.json", plots = b.dir + "/plots", timings = b.dir + "/times.csv";
   std::ofstream(timings) << "stage,seconds\nextraction,0.3\ntriangulation,0.1\n";
   std::string out, err;
-  ASSERT_EQ(runTool({"--truth", b.truth, "--result", b.result, "--json", json, "--plots", plots, "--timings", timings},
-                    &out, &err),
-            0)
+  ASSERT_EQ(
+      runTool({"--truth", b.truth, "--result", b.result, "--json", json, "--plots", plots, "--timings", timings}, &out, &err), 0)
       << err;
   EXPECT_NE(out.find("75.00 %"), std::string::npos) << out;  // extraction share
-  EXPECT_NE(out.find("2.000"), std::string::npos) << out;  // tracked RMS in mm
-  EXPECT_NE(out.find("4.000"), std::string::npos) << out;  // estimated RMS in mm
+  EXPECT_NE(out.find("2.000"), std::string::npos) << out;    // tracked RMS in mm
+  EXPECT_NE(out.find("4.000"), std::string::npos) << out;    // estimated RMS in mm
   EXPECT_NE(out.find("translation RMS 1.000 mm"), std::string::npos) << out;
   const std::string js = slurp(json);
   EXPECT_NE(js.find("\"matched_frames\": 30"), std::string::npos) << js.substr(0, 400);
@@ -255,16 +253,17 @@ TEST(EvaluateTool, BlendshapesPerShapeAgainstTruth) {
       result.write("/blendshapes", stampOf(f), r);
     }
   }
-  ASSERT_EQ(runTool({"--truth", b.truth, "--result", b.result, "--blendshapes", "--layout", layout}, &out, &err), 0)
-      << err;
+  ASSERT_EQ(runTool({"--truth", b.truth, "--result", b.result, "--blendshapes", "--layout", layout}, &out, &err), 0) << err;
   EXPECT_NE(out.find("blendshape weights: 30 frames, 53 shapes"), std::string::npos) << out;
   EXPECT_TRUE(std::regex_search(out, std::regex("\n  jawOpen +0\\.1000 +0\\.1000 +0\\.500  marked skin\n"))) << out;
   EXPECT_TRUE(std::regex_search(out, std::regex("\n  eyeLookUp_L +0\\.3000 +0\\.3000 +0\\.300  eye look"))) << out;
   EXPECT_NE(out.find("shapes that move marked skin"), std::string::npos) << out;
   EXPECT_NE(out.find("tracked"), std::string::npos) << out;  // the marker figures too
   // Above the bound: 3. Blendshape options without --blendshapes: 2.
-  EXPECT_EQ(runTool({"--truth", b.truth, "--result", b.result, "--blendshapes", "--layout", layout,
-                     "--max-blendshape-rms", "0.001"}, &out, &err), 3);
+  EXPECT_EQ(
+      runTool({"--truth", b.truth, "--result", b.result, "--blendshapes", "--layout", layout, "--max-blendshape-rms", "0.001"},
+              &out, &err),
+      3);
   EXPECT_EQ(runTool({"--truth", b.truth, "--result", b.result, "--layout", layout}, nullptr, &err), 2);
   EXPECT_NE(err.find("--blendshapes"), std::string::npos) << err;
   std::filesystem::remove_all(b.dir);

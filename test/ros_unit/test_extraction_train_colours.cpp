@@ -119,9 +119,9 @@ TEST(TrainColours, LearnsFromImageFilesWithNames) {
 
 TEST(TrainColours, HelpAndUsageErrors) {
   EXPECT_EQ(run("--help"), 0);
-  EXPECT_EQ(run("--output /tmp/x.yaml"), 2);                        // no input
-  EXPECT_EQ(run("--bogus 1 --output /tmp/x.yaml img.png"), 2);      // unknown option
-  EXPECT_EQ(run("--samples 0 --output /tmp/x.yaml img.png"), 2);    // out of range
-  EXPECT_EQ(run("--output /tmp/x.yaml /nonexistent/img.png"), 1);   // unreadable input
+  EXPECT_EQ(run("--output /tmp/x.yaml"), 2);                       // no input
+  EXPECT_EQ(run("--bogus 1 --output /tmp/x.yaml img.png"), 2);     // unknown option
+  EXPECT_EQ(run("--samples 0 --output /tmp/x.yaml img.png"), 2);   // out of range
+  EXPECT_EQ(run("--output /tmp/x.yaml /nonexistent/img.png"), 1);  // unreadable input
   EXPECT_EQ(run("--bag /nonexistent.bag --output /tmp/x.yaml"), 1);
 }

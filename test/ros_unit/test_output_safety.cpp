@@ -46,9 +46,7 @@ struct Fingerprint {
   std::size_t hash = 0;
   bool operator==(const Fingerprint& o) const { return size == o.size && hash == o.hash; }
 };
-Fingerprint fingerprint(const std::string& path) {
-  return {fs::file_size(path), std::hash<std::string>()(slurp(path))};
-}
+Fingerprint fingerprint(const std::string& path) { return {fs::file_size(path), std::hash<std::string>()(slurp(path))}; }
 
 // The files of a folder whose names show a temporary output left behind.
 std::vector<std::string> leftovers(const std::string& dir) {
@@ -117,8 +115,8 @@ TEST(OutputSafety, ProcessRefusesAnOutputThatIsTheInput) {
   const std::string rig = dir + "/rig.yaml";
   fs::copy_file(kSource + "/config/rig.yaml", rig, fs::copy_options::overwrite_existing);
   expectRefused("process", clip + " --rig " + rig + " --out " + dir + "/r.bag --trc " + rig + quiet, rig, {"--rig"});
-  const Outcome twice = runTool("process", clip + " --out " + dir + "/r.bag --csv " + dir + "/m.txt --trc " + dir +
-                                               "/m.txt" + quiet);
+  const Outcome twice =
+      runTool("process", clip + " --out " + dir + "/r.bag --csv " + dir + "/m.txt --trc " + dir + "/m.txt" + quiet);
   EXPECT_EQ(twice.status, 2) << twice.err;
   EXPECT_TRUE(has(twice.err, "--trc") && has(twice.err, "--csv")) << twice.err;
   EXPECT_FALSE(fs::exists(dir + "/r.bag"));
@@ -134,15 +132,16 @@ TEST(OutputSafety, OtherToolsRefuseAnOutputThatIsAnInput) {
   expectRefused("convert_config", rig + " " + dir + "/rig_hard.yaml", rig, {"NEW", "OLD"});
   expectRefused("simulate", "--out " + dir + "/s.bag --rig " + rig + " --layout-out " + rig + " --quiet", rig,
                 {"--layout-out", "--rig"});
-  expectRefused("calibrate_mirrors", "pairs --rig " + rig + " --mirror left --pairs " + dir + "/none.txt --known 0 1 0.01 --out " +
-                                         dir + "/rig_hard.yaml",
-                rig, {"--out", "--rig"});
+  expectRefused(
+      "calibrate_mirrors",
+      "pairs --rig " + rig + " --mirror left --pairs " + dir + "/none.txt --known 0 1 0.01 --out " + dir + "/rig_hard.yaml", rig,
+      {"--out", "--rig"});
   const std::string colours = dir + "/colours_copy.yaml";
   fs::copy_file(kSource + "/config/colours.yaml", colours, fs::copy_options::overwrite_existing);
   expectRefused("train_colours", "--bag " + dir + "/clip.bag --reference " + colours + " --output " + colours, colours,
                 {"--output", "--reference"});
-  expectRefused("init_layout", dir + "/clip.bag --rig " + kSource + "/config/rig.yaml --colours " + colours + " --out " +
-                                   dir + "/clip.bag",
+  expectRefused("init_layout",
+                dir + "/clip.bag --rig " + kSource + "/config/rig.yaml --colours " + colours + " --out " + dir + "/clip.bag",
                 dir + "/clip.bag", {"--out", "the clip"});
   // evaluate: the JSON and the plots may not be the bags it reads.
   ASSERT_EQ(runTool("process", dir + "/clip.bag --out " + dir + "/result.bag --no-progress").status, 0);
@@ -155,8 +154,8 @@ TEST(OutputSafety, WriteErrorsAreStatusOneWithThePathAndTheReason) {
   const std::string clip = dir + "/clip.bag";
   const std::string out = freshDir("write_errors");
   for (const std::string option : {"--out", "--csv", "--trc", "--c3d", "--timings", "--blendshapes"}) {
-    const std::string args = clip + " --no-progress " + (option == "--out" ? "" : "--out " + out + "/r.bag ") + option +
-                             " /dev/full";
+    const std::string args =
+        clip + " --no-progress " + (option == "--out" ? "" : "--out " + out + "/r.bag ") + option + " /dev/full";
     const Outcome o = runTool("process", args);
     EXPECT_EQ(o.status, 1) << "process " << args << " (signal " << o.signal << ")\n" << o.err;
     EXPECT_TRUE(has(o.err, "/dev/full")) << o.err;
@@ -195,8 +194,8 @@ TEST(OutputSafety, ASuccessfulRunReplacesTheOutputsOnlyWhenDone) {
   const std::string out = freshDir("replace");
   std::ofstream(out + "/m.csv") << "an older export\n";
   // A run that fails late (its timings cannot be written) keeps the older file.
-  const Outcome failed = runTool("process", dir + "/clip.bag --no-progress --out " + out + "/r.bag --csv " + out +
-                                                "/m.csv --timings /dev/full");
+  const Outcome failed =
+      runTool("process", dir + "/clip.bag --no-progress --out " + out + "/r.bag --csv " + out + "/m.csv --timings /dev/full");
   EXPECT_EQ(failed.status, 1) << failed.err;
   EXPECT_EQ(slurp(out + "/m.csv"), "an older export\n");
   const Outcome ok = runTool("process", dir + "/clip.bag --no-progress --out " + out + "/r.bag --csv " + out + "/m.csv");

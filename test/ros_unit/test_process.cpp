@@ -116,8 +116,7 @@ TEST(ProcessTool, FolderOfImagesIsTrackedAgainstTruth) {
   const std::string frames = dir + "/frames";
   fs::create_directories(frames);
   for (std::size_t i = 0; i < clip.images.size(); ++i) ASSERT_TRUE(cv::imwrite(framePath(frames, i), clip.images[i]));
-  const Options o = parseArgs({frames, "--fps", "30", "--out", dir + "/result.bag", "--csv", dir + "/m.csv",
-                               "--no-progress"});
+  const Options o = parseArgs({frames, "--fps", "30", "--out", dir + "/result.bag", "--csv", dir + "/m.csv", "--no-progress"});
   ASSERT_EQ(0, run(o));
   const Result r = readResult(dir + "/result.bag", clip);
   ASSERT_EQ(clip.images.size(), r.stamps.size());
@@ -170,8 +169,8 @@ TEST(ProcessTool, UndecodableImageIsSkippedAndLeavesAGapInTheStamps) {
     }
     args.push_back(path);
   }
-  for (const std::string& a : {std::string("--fps"), std::string("30"), std::string("--out"), dir + "/result.bag",
-                                std::string("--no-progress")}) {
+  for (const std::string& a :
+       {std::string("--fps"), std::string("30"), std::string("--out"), dir + "/result.bag", std::string("--no-progress")}) {
     args.push_back(a);
   }
   const Options o = parseArgs(args);

@@ -130,8 +130,8 @@ std::string readFile(const std::string& path) {
 TEST(ProcessFaceMesh, GltfOfTheArkitFaceAndOfAnRbfMeshWithAnObjSequence) {
   const std::string& dir = ictFrames();
   const std::string fps = "--fps=30";
-  ASSERT_EQ(0, run(parseArguments({dir + "/frames", fps, "--out", dir + "/arkit.bag", "--gltf", dir + "/arkit.glb",
-                                   "--no-progress"})));
+  ASSERT_EQ(
+      0, run(parseArguments({dir + "/frames", fps, "--out", dir + "/arkit.bag", "--gltf", dir + "/arkit.glb", "--no-progress"})));
   const std::string arkit = readFile(dir + "/arkit.glb");
   ASSERT_GT(arkit.size(), 1000000u);  // 53 morph targets of 9409 vertices
   EXPECT_EQ(arkit.substr(0, 4), "glTF");
@@ -160,7 +160,8 @@ TEST(ProcessFaceMesh, BadMeshesAndCorrespondencesStopBeforeAnythingIsWritten) {
   const std::string& dir = ictFrames();
   const sim::IctFace ict = sim::loadIctFace();
   core::MeshVertices in_cm(ict.face.mesh.vertices.size(), 3);
-  for (size_t v = 0; v < ict.face.mesh.vertices.size(); ++v) in_cm.row(v) = 100.0f * ict.face.mesh.vertices[v].cast<float>().transpose();
+  for (size_t v = 0; v < ict.face.mesh.vertices.size(); ++v)
+    in_cm.row(v) = 100.0f * ict.face.mesh.vertices[v].cast<float>().transpose();
   core::writeObj(in_cm, ict.face.mesh.triangles, dir + "/scan_cm.obj");
   {
     std::ofstream pairs(dir + "/few.yaml");
@@ -176,8 +177,8 @@ TEST(ProcessFaceMesh, BadMeshesAndCorrespondencesStopBeforeAnythingIsWritten) {
   };
   for (const auto& [extra, expected] : cases) {
     fs::remove(dir + "/bad.bag");
-    std::vector<std::string> args = {dir + "/frames", "--fps=30", "--out", dir + "/bad.bag", "--gltf", dir + "/bad.glb",
-                                     "--obj-sequence", dir + "/bad_objs", "--no-progress"};
+    std::vector<std::string> args = {dir + "/frames",  "--fps=30",       "--out",           dir + "/bad.bag", "--gltf",
+                                     dir + "/bad.glb", "--obj-sequence", dir + "/bad_objs", "--no-progress"};
     args.insert(args.end(), extra.begin(), extra.end());
     try {
       run(parseArguments(args));

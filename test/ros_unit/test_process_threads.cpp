@@ -135,8 +135,8 @@ TEST(ProcessThreads, AnErrorWhileReadingStopsEveryThread) {
     clip.write("/camera/image_raw", header.stamp, header);
   }
   for (const char* threads : {"1", "2", "3"}) {
-    std::vector<std::string> args = {"process", dir + "/clip.bag", "--out", dir + "/out.bag", "--threads", threads,
-                                     "--no-progress"};
+    std::vector<std::string> args = {"process",   dir + "/clip.bag", "--out",        dir + "/out.bag",
+                                     "--threads", threads,           "--no-progress"};
     std::vector<char*> argv;
     for (std::string& a : args) argv.push_back(a.data());
     try {

@@ -30,7 +30,8 @@ void expectHelpLists(const std::string& tool, const std::string& mode, const std
     const Outcome o = run(tool, mode + flag);
     EXPECT_EQ(o.status, 0) << tool << " " << mode << flag << ": " << o.err;
     EXPECT_TRUE(o.err.empty()) << o.err;
-    for (const std::string& option : options) EXPECT_TRUE(has(o.out, option)) << tool << " " << mode << flag << " lacks " << option << ":\n" << o.out;
+    for (const std::string& option : options)
+      EXPECT_TRUE(has(o.out, option)) << tool << " " << mode << flag << " lacks " << option << ":\n" << o.out;
   }
 }
 
@@ -47,11 +48,29 @@ void expectUsageError(const std::string& tool, const std::string& args, const st
 
 TEST(ToolCommandLines, Simulate) {
   expectHelpLists("simulate", "",
-                  {"--out FILE", "--frames N", "--markers N (=300)", "--colour-classes N (=4)", "--marker-diameter M (=0.0035)",
-                   "--head-markers N (=7)", "--motion FILE", "--motion-start S (=0)", "--expression NAME (=talking)",
-                   "--rig FILE", "--seed S (=1)", "--noise SIGMA (=2)", "--head-rotation DEG (=25)",
-                   "--head-translation M (=0.03)", "--neutral-seconds S (=0)", "--interlaced", "--start-stamp S (=1)",
-                   "--layout-out FILE", "--colours-out FILE", "--png-frame K FILE", "--quiet", "metres", "exit codes"});
+                  {"--out FILE",
+                   "--frames N",
+                   "--markers N (=300)",
+                   "--colour-classes N (=4)",
+                   "--marker-diameter M (=0.0035)",
+                   "--head-markers N (=7)",
+                   "--motion FILE",
+                   "--motion-start S (=0)",
+                   "--expression NAME (=talking)",
+                   "--rig FILE",
+                   "--seed S (=1)",
+                   "--noise SIGMA (=2)",
+                   "--head-rotation DEG (=25)",
+                   "--head-translation M (=0.03)",
+                   "--neutral-seconds S (=0)",
+                   "--interlaced",
+                   "--start-stamp S (=1)",
+                   "--layout-out FILE",
+                   "--colours-out FILE",
+                   "--png-frame K FILE",
+                   "--quiet",
+                   "metres",
+                   "exit codes"});
   const std::string out = " --out " + ::testing::TempDir() + "/mirror_mocap_cli_never_written.bag";
   expectUsageError("simulate", "", "--out");
   expectUsageError("simulate", out + " --bogus", "--bogus");
@@ -74,11 +93,11 @@ TEST(ToolCommandLines, Simulate) {
 }
 
 TEST(ToolCommandLines, Process) {
-  expectHelpLists("process", "",
-                  {"--out FILE", "--csv FILE", "--trc FILE", "--c3d FILE", "--export-frame F (=head)", "--timings FILE",
-                   "--rig FILE", "--colours FILE", "--layout FILE", "--image-topic T (=/camera/image_raw)",
-                   "--info-topic T (=/camera/camera_info)", "--head-frame F (=head)", "--fps F", "--start-stamp S (=1)",
-                   "--max-frames N", "--no-progress", "CLIP"});
+  expectHelpLists(
+      "process", "",
+      {"--out FILE", "--csv FILE", "--trc FILE", "--c3d FILE", "--export-frame F (=head)", "--timings FILE", "--rig FILE",
+       "--colours FILE", "--layout FILE", "--image-topic T (=/camera/image_raw)", "--info-topic T (=/camera/camera_info)",
+       "--head-frame F (=head)", "--fps F", "--start-stamp S (=1)", "--max-frames N", "--no-progress", "CLIP"});
   expectUsageError("process", "clip.bag", "--out");
   expectUsageError("process", "--out r.bag", "no input clip");
   expectUsageError("process", "clip.bag --out r.bag --bogus", "--bogus");
@@ -105,9 +124,9 @@ TEST(ToolCommandLines, Evaluate) {
 
 TEST(ToolCommandLines, TrainColours) {
   expectHelpLists("train_colours", "",
-                  {"--bag FILE", "--topic NAME (=/camera/image_raw)", "--max-frames N (=100)", "--classes K",
-                   "--reference FILE", "--names a,b,...", "--output FILE", "--brightness T (=0.3)", "--samples S (=6)",
-                   "--max-pixels N (=200000)", "--seed N (=1)"});
+                  {"--bag FILE", "--topic NAME (=/camera/image_raw)", "--max-frames N (=100)", "--classes K", "--reference FILE",
+                   "--names a,b,...", "--output FILE", "--brightness T (=0.3)", "--samples S (=6)", "--max-pixels N (=200000)",
+                   "--seed N (=1)"});
   expectUsageError("train_colours", "img.png", "--output");
   expectUsageError("train_colours", "--output x.yaml", "either --bag or image files");
   expectUsageError("train_colours", "--output x.yaml img.png --bogus 1", "--bogus");
@@ -129,11 +148,11 @@ TEST(ToolCommandLines, Soak) {
 }
 
 TEST(ToolCommandLines, CalibrateMirrors) {
-  expectHelpLists("calibrate_mirrors", "", {"board", "pairs", "virtual-pose", "--pattern COLSxROWS", "--known I J METRES",
-                                            "--model-scale S (=1)"});
-  expectHelpLists("calibrate_mirrors", "board ",
-                  {"--rig RIG.yaml", "--mirror left|right", "--pattern COLSxROWS", "--square METRES", "--out OUT.yaml",
-                   "IMAGE..."});
+  expectHelpLists("calibrate_mirrors", "",
+                  {"board", "pairs", "virtual-pose", "--pattern COLSxROWS", "--known I J METRES", "--model-scale S (=1)"});
+  expectHelpLists(
+      "calibrate_mirrors", "board ",
+      {"--rig RIG.yaml", "--mirror left|right", "--pattern COLSxROWS", "--square METRES", "--out OUT.yaml", "IMAGE..."});
   expectHelpLists("calibrate_mirrors", "pairs ",
                   {"--rig RIG.yaml", "--mirror left|right", "--pairs FILE", "--known I J METRES", "--out OUT.yaml"});
   expectHelpLists("calibrate_mirrors", "virtual-pose ",
@@ -157,15 +176,14 @@ TEST(ToolCommandLines, CalibrateMirrors) {
   expectUsageError("calibrate_mirrors", pairs + " --known 0 x 0.1", "--known");
   expectUsageError("calibrate_mirrors", pairs + " --known 0 1 0.1m", "--known");
   expectUsageError("calibrate_mirrors", pairs + " --known 0 1 0.1 stray", "stray");
-  expectUsageError("calibrate_mirrors", "virtual-pose --camera K.txt --model m.txt --model-scale 1e-3x c.txt",
-                   "--model-scale");
+  expectUsageError("calibrate_mirrors", "virtual-pose --camera K.txt --model m.txt --model-scale 1e-3x c.txt", "--model-scale");
   expectUsageError("calibrate_mirrors", "virtual-pose --camera K.txt --model m.txt", "no corner files");
 }
 
 // --known takes its three values, and the tool goes on to read the files (missing: status 1).
 TEST(ToolCommandLines, CalibrateMirrorsKnownTakesThreeValues) {
-  const Outcome o = run("calibrate_mirrors",
-                        "pairs --rig /nonexistent/rig.yaml --mirror right --pairs p.txt --known 0 1 0.1 --out o.yaml");
+  const Outcome o =
+      run("calibrate_mirrors", "pairs --rig /nonexistent/rig.yaml --mirror right --pairs p.txt --known 0 1 0.1 --out o.yaml");
   EXPECT_EQ(o.status, 1) << o.err;
   EXPECT_TRUE(has(o.err, "/nonexistent/rig.yaml")) << o.err;
 }
@@ -190,9 +208,10 @@ TEST(ToolCommandLines, InitLayoutOnASimulatedClip) {
   const std::string dir = ::testing::TempDir() + "/mirror_mocap_init_" + std::to_string(getpid());
   ASSERT_EQ(std::system(("mkdir -p " + dir).c_str()), 0);
   const std::string rig = " --rig " MIRROR_MOCAP_SOURCE_DIR "/config/rig.yaml";
-  const Outcome sim = run("simulate", "--out " + dir + "/clip.bag --frames 75 --markers 100 --seed 3 --neutral-start 2.5 "
-                                      "--head-colour 3 --scan-out " + dir + "/face.obj --layout-out " + dir +
-                                      "/truth.layout.yaml --quiet" + rig);
+  const Outcome sim = run("simulate", "--out " + dir +
+                                          "/clip.bag --frames 75 --markers 100 --seed 3 --neutral-start 2.5 "
+                                          "--head-colour 3 --scan-out " +
+                                          dir + "/face.obj --layout-out " + dir + "/truth.layout.yaml --quiet" + rig);
   ASSERT_EQ(sim.status, 0) << sim.err;
   const std::string clip = dir + "/clip.bag" + rig + " --neutral-frames 70";
   const Outcome ok = run("init_layout", clip + " --head-colour 3 --out " + dir + "/l.yaml --image " + dir + "/first.png");
@@ -217,11 +236,10 @@ TEST(ToolCommandLines, InitLayoutOnASimulatedClip) {
     std::ofstream colours(dir + "/colours.yaml");
     colours << slurp(MIRROR_MOCAP_SOURCE_DIR "/config/colours.yaml") << "head_colour: 3\n";
   }
-  const Outcome processed = run("process", dir + "/clip.bag" + rig + " --colours " + dir + "/colours.yaml --out " + dir +
-                                               "/result.bag --no-progress");
+  const Outcome processed =
+      run("process", dir + "/clip.bag" + rig + " --colours " + dir + "/colours.yaml --out " + dir + "/result.bag --no-progress");
   EXPECT_EQ(processed.status, 0) << processed.out << processed.err;
-  EXPECT_TRUE(has(processed.out, "layout initialised from the clip written to " + dir + "/result.layout.yaml"))
-      << processed.out;
+  EXPECT_TRUE(has(processed.out, "layout initialised from the clip written to " + dir + "/result.layout.yaml")) << processed.out;
   EXPECT_TRUE(has(slurp(dir + "/result.layout.yaml"), "head: 1"));
 
   const auto refused = [&](const std::string& args, const std::string& says) {

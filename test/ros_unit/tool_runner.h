@@ -39,9 +39,8 @@ inline std::string toolPath(const std::string& tool) {
 inline Outcome runTool(const std::string& tool, const std::string& args) {
   const std::string base = ::testing::TempDir() + "/mirror_mocap_cli_" + std::to_string(getpid());
   // exec: the shell's status is the tool's own (a tool killed by a signal shows as that signal).
-  const int status = std::system(("exec " + toolPath(tool) + " " + args + " > " + base + ".out 2> " + base +
-                                  ".err < /dev/null")
-                                     .c_str());
+  const int status =
+      std::system(("exec " + toolPath(tool) + " " + args + " > " + base + ".out 2> " + base + ".err < /dev/null").c_str());
   Outcome o;
   o.status = WIFEXITED(status) ? WEXITSTATUS(status) : -1;
   o.signal = WIFSIGNALED(status) ? WTERMSIG(status) : 0;

@@ -27,9 +27,7 @@ inline std::string clipDir() { return MIRROR_MOCAP_SHARED_DATA_DIR "/rendered/bl
 // The clip is too large for the checkout: it lies in the shared data folder beside it, and
 // the tests on it skip, naming the folder, where it is absent.
 constexpr const char* kClipMissing = "needs ../shared/data/rendered/blender_jaw (not beside this checkout)";
-inline bool clipPresent(const std::string& truth_file = clipDir() + "/truth.json") {
-  return std::ifstream(truth_file).good();
-}
+inline bool clipPresent(const std::string& truth_file = clipDir() + "/truth.json") { return std::ifstream(truth_file).good(); }
 inline std::string fixtureDir() { return MIRROR_MOCAP_SOURCE_DIR "/test/fixtures/blender_jaw"; }
 inline std::string framePath(int k) {
   char name[32];
@@ -189,8 +187,8 @@ inline mirror_mocap::core::RigConfig rigFromTruth(const Truth& t) {
 
 // Names of the 7 rigid head markers, ids 300..306 in the order the clip's README lists them.
 inline const char* headMarkerName(int k) {
-  static const char* names[7] = {"nasion", "nose_bridge", "forehead_left", "forehead_centre", "forehead_right",
-                                 "temple_left", "temple_right"};
+  static const char* names[7] = {"nasion",         "nose_bridge", "forehead_left", "forehead_centre",
+                                 "forehead_right", "temple_left", "temple_right"};
   return k >= 0 && k < 7 ? names[k] : "head";
 }
 

@@ -155,7 +155,8 @@ TEST(BlendshapeSolver, RecoversKnownWeightsNoiseFree) {
   std::printf("[ figures  ] 300 markers on the ICT face: %zu shapes unobservable:", solver.unobservable().size());
   for (const auto& n : solver.unobservable()) std::printf(" %s", n.c_str());
   std::printf("\n[ figures  ] distinct offsets (mm):");
-  for (size_t k = 0; k < solver.names().size(); ++k) std::printf(" %s %.2f", solver.names()[k].c_str(), 1e3 * solver.distinctOffsets()[k]);
+  for (size_t k = 0; k < solver.names().size(); ++k)
+    std::printf(" %s %.2f", solver.names()[k].c_str(), 1e3 * solver.distinctOffsets()[k]);
   std::printf("\n");
   std::mt19937 rng(7);
   for (int trial = 0; trial < 10; ++trial) {
@@ -200,7 +201,7 @@ TEST(BlendshapeSolver, WeightsStayInTheBox) {
   const sim::IctFace& ict = ictFace();
   core::BlendshapeSolver solver(ict.basis(), l.layout);
   std::vector<double> w(53, 0.0);
-  w[ict.expressionIndex("jawOpen")] = 1.6;      // beyond the model's range
+  w[ict.expressionIndex("jawOpen")] = 1.6;        // beyond the model's range
   w[ict.expressionIndex("mouthSmile_R")] = -0.7;  // against the shape
   const core::BlendshapeFit& fit = solver.solveDisplacements(displacements(l, w));
   for (double x : fit.weights) {
@@ -381,7 +382,8 @@ TEST(BlendshapeSolver, RegistersALayoutFromAnotherFace) {
     double best = 1e9;
     for (const auto& t : tris) {
       Eigen::Vector3d b;
-      const Eigen::Vector3d p = core::closestPointOnTriangle(layout.markers[i].neutral_position, warped[t[0]], warped[t[1]], warped[t[2]], &b);
+      const Eigen::Vector3d p =
+          core::closestPointOnTriangle(layout.markers[i].neutral_position, warped[t[0]], warped[t[1]], warped[t[2]], &b);
       best = std::min(best, (p - layout.markers[i].neutral_position).norm());
     }
     worst = std::max(worst, best);
@@ -391,7 +393,8 @@ TEST(BlendshapeSolver, RegistersALayoutFromAnotherFace) {
   const int corner_left = mp.anatomyVertex("mouth_corner_left");
   int nearest = 0;
   for (size_t i = 0; i < points.size(); ++i) {
-    if ((points[i].position - mp.mesh.vertices[corner_left]).norm() < (points[nearest].position - mp.mesh.vertices[corner_left]).norm()) {
+    if ((points[i].position - mp.mesh.vertices[corner_left]).norm() <
+        (points[nearest].position - mp.mesh.vertices[corner_left]).norm()) {
       nearest = static_cast<int>(i);
     }
   }
@@ -412,7 +415,8 @@ TEST(BlendshapeSolver, AFrameCostsWellUnderHalfAMillisecond) {
       core::MarkerState m;
       m.id = l.layout.markers[i].id;
       m.position = l.layout.markers[i].neutral_position + d[i] + Eigen::Vector3d(noise(rng), noise(rng), noise(rng));
-      m.status = (i % 17 == 0) ? core::MarkerStatus::Lost : (i % 5 == 0 ? core::MarkerStatus::Estimated : core::MarkerStatus::Tracked);
+      m.status =
+          (i % 17 == 0) ? core::MarkerStatus::Lost : (i % 5 == 0 ? core::MarkerStatus::Estimated : core::MarkerStatus::Tracked);
       frame.markers.push_back(m);
     }
     frames.push_back(frame);

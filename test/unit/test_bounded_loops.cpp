@@ -94,10 +94,13 @@ TEST(BoundedLoops, CandidateGridQueriesReturnPromptlyAndStayCorrect) {
   for (double v : kHostile) {
     for (double r : radii) {
       for (const Eigen::Vector3d& p : {Eigen::Vector3d(v, 0.0, 0.5), Eigen::Vector3d(0.0, v, v), Eigen::Vector3d(v, v, v)}) {
-        expectPrompt([&grid, p, r] {
-          long visits = 0;
-          for (std::uint8_t colour = 0; colour < 4; ++colour) grid.forEachNear(p, r, colour, [&](std::uint32_t) { ++visits; });
-        }, "grid query at " + std::to_string(v) + " radius " + std::to_string(r), 5.0);
+        expectPrompt(
+            [&grid, p, r] {
+              long visits = 0;
+              for (std::uint8_t colour = 0; colour < 4; ++colour)
+                grid.forEachNear(p, r, colour, [&](std::uint32_t) { ++visits; });
+            },
+            "grid query at " + std::to_string(v) + " radius " + std::to_string(r), 5.0);
       }
     }
   }
@@ -132,13 +135,15 @@ TEST(BoundedLoops, HeadPoseWithAFarHeadMarkerReturnsPromptly) {
     layout.markers[2].neutral_position.x() = v;
     std::mt19937 rng(2);
     const MarkerLayout truth_layout = head_pose_scene::makeLayout(20);
-    expectPrompt([layout, truth_layout, rng]() mutable {
-      HeadPoseEstimator est(layout);
-      for (std::uint32_t f = 0; f < 4; ++f) {
-        const head_pose_scene::SceneFrame s = head_pose_scene::makeFrame(truth_layout, f, f / 29.97, {}, rng);
-        est.process(s.candidates);
-      }
-    }, "head pose, head marker x = " + std::to_string(v));
+    expectPrompt(
+        [layout, truth_layout, rng]() mutable {
+          HeadPoseEstimator est(layout);
+          for (std::uint32_t f = 0; f < 4; ++f) {
+            const head_pose_scene::SceneFrame s = head_pose_scene::makeFrame(truth_layout, f, f / 29.97, {}, rng);
+            est.process(s.candidates);
+          }
+        },
+        "head pose, head marker x = " + std::to_string(v));
   }
 }
 
@@ -146,76 +151,83 @@ TEST(BoundedLoops, HeadPoseWithHostileCandidatesReturnsPromptly) {
   const MarkerLayout layout = head_pose_scene::makeLayout(20);
   for (double v : kHostile) {
     std::mt19937 rng(3);
-    expectPrompt([layout, rng, v]() mutable {
-      HeadPoseEstimator est(layout);
-      for (std::uint32_t f = 0; f < 6; ++f) {
-        head_pose_scene::SceneFrame s = head_pose_scene::makeFrame(layout, f, f / 29.97, {}, rng);
-        // From frame 3 on (tracking: local search) the head markers' candidates go far away.
-        if (f >= 3) {
-          for (std::size_t h = 0; h < 7; ++h) {
-            const int c = s.candidate_of_marker[h];
-            if (c >= 0) s.candidates.candidates[static_cast<std::size_t>(c)].position = Eigen::Vector3d(v, v, 0.5);
+    expectPrompt(
+        [layout, rng, v]() mutable {
+          HeadPoseEstimator est(layout);
+          for (std::uint32_t f = 0; f < 6; ++f) {
+            head_pose_scene::SceneFrame s = head_pose_scene::makeFrame(layout, f, f / 29.97, {}, rng);
+            // From frame 3 on (tracking: local search) the head markers' candidates go far away.
+            if (f >= 3) {
+              for (std::size_t h = 0; h < 7; ++h) {
+                const int c = s.candidate_of_marker[h];
+                if (c >= 0) s.candidates.candidates[static_cast<std::size_t>(c)].position = Eigen::Vector3d(v, v, 0.5);
+              }
+            }
+            for (int k = 0; k < 5; ++k)
+              s.candidates.candidates.push_back(candidateAt({v, -v, v}, static_cast<std::uint8_t>(k % 4)));
+            est.process(s.candidates);
           }
-        }
-        for (int k = 0; k < 5; ++k) s.candidates.candidates.push_back(candidateAt({v, -v, v}, static_cast<std::uint8_t>(k % 4)));
-        est.process(s.candidates);
-      }
-    }, "head pose, candidates at " + std::to_string(v));
+        },
+        "head pose, candidates at " + std::to_string(v));
   }
 }
 
 TEST(BoundedLoops, TrackerWithHostileCandidatesReturnsPromptly) {
   const MarkerLayout layout = head_pose_scene::makeLayout(60);
   for (double v : kHostile) {
-    expectPrompt([layout, v] {
-      MarkerTracker tracker(layout, TrackerParams());
-      for (std::uint32_t f = 0; f < 5; ++f) {
-        CandidateFrame cf;
-        cf.stamp = 1.0 + f / 29.97;
-        cf.frame = f;
-        for (std::size_t i = 0; i < layout.markers.size(); ++i) {
-          Eigen::Vector3d p = layout.markers[i].neutral_position;
-          if (f >= 2 && i % 3 == 0) p = Eigen::Vector3d(v, p.y(), v);  // tracked markers sent far away
-          Candidate c = candidateAt(p, layout.markers[i].colour_class);
-          c.frontal_blob = static_cast<std::int32_t>(i);
-          cf.candidates.push_back(c);
-        }
-        tracker.process(cf);
-      }
-    }, "tracker, candidates at " + std::to_string(v));
+    expectPrompt(
+        [layout, v] {
+          MarkerTracker tracker(layout, TrackerParams());
+          for (std::uint32_t f = 0; f < 5; ++f) {
+            CandidateFrame cf;
+            cf.stamp = 1.0 + f / 29.97;
+            cf.frame = f;
+            for (std::size_t i = 0; i < layout.markers.size(); ++i) {
+              Eigen::Vector3d p = layout.markers[i].neutral_position;
+              if (f >= 2 && i % 3 == 0) p = Eigen::Vector3d(v, p.y(), v);  // tracked markers sent far away
+              Candidate c = candidateAt(p, layout.markers[i].colour_class);
+              c.frontal_blob = static_cast<std::int32_t>(i);
+              cf.candidates.push_back(c);
+            }
+            tracker.process(cf);
+          }
+        },
+        "tracker, candidates at " + std::to_string(v));
   }
 }
 
 TEST(BoundedLoops, TriangulationWithHostileBlobsReturnsPromptly) {
   const RigConfig rig = loadRig(kRig);
   for (double v : kHostile) {
-    expectPrompt([rig, v] {
-      CandidateTriangulator t(rig);
-      // A depth prior with far points too, then frames whose blobs lie far outside the image.
-      t.setDepthPrior({Eigen::Vector3d(0.0, 0.0, 0.55), Eigen::Vector3d(v, v, v), Eigen::Vector3d(0.01, v, 0.5)}, 1.0);
-      for (int f = 0; f < 3; ++f) {
-        BlobFrame frame;
-        frame.stamp = 1.0 + (f + 1) / 29.97;
-        frame.frame = static_cast<std::uint32_t>(f);
-        for (View view : {View::Frontal, View::LeftMirror, View::RightMirror}) {
-          for (int k = 0; k < 4; ++k) {
-            Blob b;
-            b.view = view;
-            b.colour_class = static_cast<std::uint8_t>(k);
-            b.x = k % 2 ? v : 100.0 + 50.0 * k;
-            b.y = k % 2 ? 240.0 : v;
-            frame.blobs.push_back(b);
+    expectPrompt(
+        [rig, v] {
+          CandidateTriangulator t(rig);
+          // A depth prior with far points too, then frames whose blobs lie far outside the image.
+          t.setDepthPrior({Eigen::Vector3d(0.0, 0.0, 0.55), Eigen::Vector3d(v, v, v), Eigen::Vector3d(0.01, v, 0.5)}, 1.0);
+          for (int f = 0; f < 3; ++f) {
+            BlobFrame frame;
+            frame.stamp = 1.0 + (f + 1) / 29.97;
+            frame.frame = static_cast<std::uint32_t>(f);
+            for (View view : {View::Frontal, View::LeftMirror, View::RightMirror}) {
+              for (int k = 0; k < 4; ++k) {
+                Blob b;
+                b.view = view;
+                b.colour_class = static_cast<std::uint8_t>(k);
+                b.x = k % 2 ? v : 100.0 + 50.0 * k;
+                b.y = k % 2 ? 240.0 : v;
+                frame.blobs.push_back(b);
+              }
+              Blob ok;
+              ok.view = view;
+              ok.x = view == View::Frontal ? 360.0 : view == View::LeftMirror ? 100.0 : 620.0;
+              ok.y = 240.0;
+              frame.blobs.push_back(ok);
+            }
+            CandidateFrame out;
+            t.triangulate(frame, out);
           }
-          Blob ok;
-          ok.view = view;
-          ok.x = view == View::Frontal ? 360.0 : view == View::LeftMirror ? 100.0 : 620.0;
-          ok.y = 240.0;
-          frame.blobs.push_back(ok);
-        }
-        CandidateFrame out;
-        t.triangulate(frame, out);
-      }
-    }, "triangulation, blobs at " + std::to_string(v));
+        },
+        "triangulation, blobs at " + std::to_string(v));
   }
 }
 
@@ -230,11 +242,13 @@ TEST(BoundedLoops, ExtractionWithHugeDistancesReturnsPromptly) {
     ExtractionParams params;
     params.merge_distance = d;
     params.split_distance = d;
-    expectPrompt([classes, rig, params, image] {
-      MarkerExtractor extractor(classes, rig, params);
-      BlobFrame frame;
-      extractor.extract(image, PixelFormat::Bgr8, frame);
-    }, "extraction, merge and split distance " + std::to_string(d));
+    expectPrompt(
+        [classes, rig, params, image] {
+          MarkerExtractor extractor(classes, rig, params);
+          BlobFrame frame;
+          extractor.extract(image, PixelFormat::Bgr8, frame);
+        },
+        "extraction, merge and split distance " + std::to_string(d));
   }
 }
 

@@ -57,8 +57,8 @@ void expectSameFile(const c3d::File& a, const c3d::File& b) {
       if (s.x != t.x || s.y != t.y || s.z != t.z || s.residual != t.residual || s.camera_mask != t.camera_mask) {
         if (++mismatches < 5)
           ADD_FAILURE() << "frame " << f << " point " << p << ": (" << s.x << "," << s.y << "," << s.z << " r" << s.residual
-                        << " m" << int(s.camera_mask) << ") vs (" << t.x << "," << t.y << "," << t.z << " r" << t.residual
-                        << " m" << int(t.camera_mask) << ")";
+                        << " m" << int(s.camera_mask) << ") vs (" << t.x << "," << t.y << "," << t.z << " r" << t.residual << " m"
+                        << int(t.camera_mask) << ")";
       }
     }
   }
@@ -221,9 +221,8 @@ TEST(C3dWrite, RoundTripEveryStorageFormat) {
     float scale;
     c3d::Processor processor;
   };
-  for (const Case& c : {Case{-0.01f, c3d::Processor::Intel}, Case{0.1f, c3d::Processor::Intel},
-                        Case{-0.5f, c3d::Processor::Dec}, Case{0.25f, c3d::Processor::Dec},
-                        Case{-0.01f, c3d::Processor::Mips}, Case{0.1f, c3d::Processor::Mips}}) {
+  for (const Case& c : {Case{-0.01f, c3d::Processor::Intel}, Case{0.1f, c3d::Processor::Intel}, Case{-0.5f, c3d::Processor::Dec},
+                        Case{0.25f, c3d::Processor::Dec}, Case{-0.01f, c3d::Processor::Mips}, Case{0.1f, c3d::Processor::Mips}}) {
     SCOPED_TRACE("scale " + std::to_string(c.scale) + " processor " + std::to_string(int(c.processor)));
     const c3d::File f = syntheticFile(c.scale, c.processor, 300);  // > 255 labels: LABELS2 needed
     const std::vector<std::uint8_t> bytes = c3d::writeToBuffer(f);

@@ -61,14 +61,13 @@ TEST(ColourClasses, SaveLoadRoundTrip) {
   for (size_t c = 0; c < classes.size(); ++c) {
     EXPECT_EQ(back[c].name, classes[c].name);
     ASSERT_EQ(back[c].samples.size(), classes[c].samples.size());
-    for (size_t s = 0; s < classes[c].samples.size(); ++s)
-      EXPECT_LT((back[c].samples[s] - classes[c].samples[s]).norm(), 2e-6);
+    for (size_t s = 0; s < classes[c].samples.size(); ++s) EXPECT_LT((back[c].samples[s] - classes[c].samples[s]).norm(), 2e-6);
   }
 }
 
 TEST(ColourClasses, LoaderNormalisesSamples) {
-  const auto classes = loadColourClasses(writeTemp("colours_scale.yaml",
-      "%YAML 1.0\n---\nclasses:\n  - name: a\n    samples:\n      - [200, 0, 0]\n      - [3, 4, 0]\n"));
+  const auto classes = loadColourClasses(writeTemp(
+      "colours_scale.yaml", "%YAML 1.0\n---\nclasses:\n  - name: a\n    samples:\n      - [200, 0, 0]\n      - [3, 4, 0]\n"));
   ASSERT_EQ(classes.size(), 1u);
   EXPECT_LT((classes[0].samples[0] - Eigen::Vector3d(1, 0, 0)).norm(), 1e-12);
   EXPECT_LT((classes[0].samples[1] - Eigen::Vector3d(0.6, 0.8, 0)).norm(), 1e-12);
@@ -84,10 +83,8 @@ TEST(ColourClasses, LoaderErrorsNameFileAndKey) {
   expectLoadError(head + "classes:\n  - name: a\n    samples: [[1, 0]]\n", "classes[0].samples[0]: expected 3");
   expectLoadError(head + "classes:\n  - name: a\n    samples: [[1, -1, 0]]\n", "negative");
   expectLoadError(head + "classes:\n  - name: a\n    samples: [[0, 0, 0]]\n", "all zero");
-  expectLoadError(head + "classes:\n  - name: a\n    samples: [[1, 0, 0]]\n    colour: red\n",
-                  "classes[0].colour: unknown key");
-  expectLoadError(head + "classes:\n  - name: a\n    samples: [[1, 0, 0]]\n  - name: a\n    samples: [[0, 1, 0]]\n",
-                  "duplicate");
+  expectLoadError(head + "classes:\n  - name: a\n    samples: [[1, 0, 0]]\n    colour: red\n", "classes[0].colour: unknown key");
+  expectLoadError(head + "classes:\n  - name: a\n    samples: [[1, 0, 0]]\n  - name: a\n    samples: [[0, 1, 0]]\n", "duplicate");
   expectLoadError(head + "classes:\n  - samples: [[1, 0, 0]]\n", "classes[0].name");
   try {
     loadColourClasses("/nonexistent/colours.yaml");

@@ -25,8 +25,7 @@ Eigen::Vector3d headPosition(int i, int frame) {
 
 Eigen::Isometry3d truePose(int frame) {
   Eigen::Isometry3d T = Eigen::Isometry3d::Identity();
-  T.linear() = (Eigen::AngleAxisd(0.01 * frame, Eigen::Vector3d::UnitY()) *
-                Eigen::AngleAxisd(0.2, Eigen::Vector3d::UnitX()))
+  T.linear() = (Eigen::AngleAxisd(0.01 * frame, Eigen::Vector3d::UnitY()) * Eigen::AngleAxisd(0.2, Eigen::Vector3d::UnitX()))
                    .toRotationMatrix();
   T.translation() = Eigen::Vector3d(0.01, -0.02 + 0.001 * frame, 0.6);
   return T;

@@ -77,8 +77,7 @@ TEST(ExportCsv, OneRowAFrameInMetres) {
   const std::vector<std::string> l = lines(path);
   ASSERT_EQ(l.size(), 2u + 4u);
   EXPECT_EQ(l[0][0], '#');
-  EXPECT_EQ(l[1],
-            "frame,time_s,mk1_x,mk1_y,mk1_z,mk1_status,m4_x,m4_y,m4_z,m4_status,mk9_x,mk9_y,mk9_z,mk9_status");
+  EXPECT_EQ(l[1], "frame,time_s,mk1_x,mk1_y,mk1_z,mk1_status,m4_x,m4_y,m4_z,m4_status,mk9_x,mk9_y,mk9_z,mk9_status");
   for (int fr = 0; fr < 4; ++fr) {
     const std::vector<std::string> c = split(l[static_cast<std::size_t>(2 + fr)], ',');
     ASSERT_EQ(c.size(), 2u + 3u * 4u) << l[static_cast<std::size_t>(2 + fr)];
@@ -136,7 +135,7 @@ TEST(ExportTrc, HeaderAndMillimetres) {
     const std::vector<std::string> c = split(l[static_cast<std::size_t>(6 + fr)], '\t');
     ASSERT_EQ(c.size(), 2u + 9u);
     EXPECT_EQ(std::stoi(c[0]), fr + 1);
-    EXPECT_NEAR(std::stod(c[1]), 0.04 * fr, 1e-9);  // time from the first frame
+    EXPECT_NEAR(std::stod(c[1]), 0.04 * fr, 1e-9);       // time from the first frame
     EXPECT_NEAR(std::stod(c[8]), 9.0 + 0.1 * fr, 1e-4);  // mk9 x in mm
     EXPECT_NEAR(std::stod(c[10]), 600.0 + 10.0 * fr, 1e-4);
   }

@@ -55,8 +55,7 @@ TEST(ExportOrder, FramesAreWrittenInStampOrder) {
   writeCsv(frames, dir + "/order.csv");
   const std::vector<std::string> csv = dataRows(dir + "/order.csv", 2);
   ASSERT_EQ(csv.size(), 20u);
-  for (std::size_t i = 0; i < csv.size(); ++i)
-    EXPECT_EQ(csv[i].substr(0, csv[i].find(',')), std::to_string(i)) << csv[i];
+  for (std::size_t i = 0; i < csv.size(); ++i) EXPECT_EQ(csv[i].substr(0, csv[i].find(',')), std::to_string(i)) << csv[i];
 
   writeTrc(frames, dir + "/order.trc", 30.0);
   const std::vector<std::string> trc = dataRows(dir + "/order.trc", 6);

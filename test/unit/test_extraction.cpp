@@ -54,8 +54,7 @@ void drawDisc(cv::Mat& bgr, const Disc& d) {
       if (!inside) continue;
       const double cover = inside / 64.0;
       cv::Vec3b& p = bgr.at<cv::Vec3b>(y, x);
-      for (int c = 0; c < 3; ++c)
-        p[2 - c] = cv::saturate_cast<std::uint8_t>(p[2 - c] + cover * scale * rgb[c]);
+      for (int c = 0; c < 3; ++c) p[2 - c] = cv::saturate_cast<std::uint8_t>(p[2 - c] + cover * scale * rgb[c]);
     }
   }
 }
@@ -179,7 +178,8 @@ TEST(MarkerExtractor, AllPixelFormatsAndStridesGiveTheSameBlobs) {
   struct Case {
     const cv::Mat* image;
     PixelFormat format;
-  } cases[] = {{&rgb, PixelFormat::Rgb8}, {&bgra, PixelFormat::Bgra8}, {&rgba, PixelFormat::Rgba8}, {&strided, PixelFormat::Bgr8}};
+  } cases[] = {
+      {&rgb, PixelFormat::Rgb8}, {&bgra, PixelFormat::Bgra8}, {&rgba, PixelFormat::Rgba8}, {&strided, PixelFormat::Bgr8}};
   for (const auto& c : cases) {
     BlobFrame out;
     ex.extract(*c.image, c.format, out);
@@ -204,7 +204,8 @@ TEST(MarkerExtractor, AllPixelFormatsAndStridesGiveTheSameBlobs) {
 TEST(MarkerExtractor, TouchingDiscsOfDifferentClassesStaySeparate) {
   MarkerExtractor ex(testClasses(), testRig(), ExtractionParams());
   cv::Mat img = background();
-  const std::vector<Disc> discs = {{300.3, 200.6, 2.0, 0}, {304.2, 200.4, 2.0, 2}, {320.5, 250.5, 2.0, 1}, {320.7, 254.4, 2.0, 3}};
+  const std::vector<Disc> discs = {
+      {300.3, 200.6, 2.0, 0}, {304.2, 200.4, 2.0, 2}, {320.5, 250.5, 2.0, 1}, {320.7, 254.4, 2.0, 3}};
   for (const auto& d : discs) drawDisc(img, d);
   BlobFrame out;
   ex.extract(img, PixelFormat::Bgr8, out);
@@ -249,9 +250,7 @@ TEST(MarkerExtractor, SameClassDiscsAreOneBlobOnlyCloserThanTheSplitDistance) {
 // they are then reported as two blobs but up to ~0.7 px off.
 TEST(MarkerExtractor, TouchingSameClassDiscsBeyondTheMergeDistanceAreSplit) {
   MarkerExtractor ex(testClasses(), testRig(), ExtractionParams());
-  const struct {
-    double angle, max_rms;
-  } cases[] = {{0.0, 0.3}, {0.7, 0.3}, {1.5708, 0.3}, {2.4, 0.8}};
+  const struct { double angle, max_rms; } cases[] = {{0.0, 0.3}, {0.7, 0.3}, {1.5708, 0.3}, {2.4, 0.8}};
   for (const auto& c : cases) {
     cv::Mat img = background();
     const double dx = 2.4 * std::cos(c.angle), dy = 2.4 * std::sin(c.angle);
@@ -334,8 +333,7 @@ TEST(MarkerExtractor, RowsOfOverlappingSameClassDiscsAreSplitIntoEach) {
         std::vector<Disc> discs;
         for (int j = 0; j < count; ++j) {
           const double t = 3.4 * (j - 0.5 * (count - 1));
-          discs.push_back(
-              {300.3 + t * std::cos(angle), 200.2 + t * std::sin(angle), 2.0, 1, 230.0, squash, angle + 1.5708});
+          discs.push_back({300.3 + t * std::cos(angle), 200.2 + t * std::sin(angle), 2.0, 1, 230.0, squash, angle + 1.5708});
         }
         for (const auto& d : discs) drawDisc(img, d);
         BlobFrame out;
@@ -618,7 +616,8 @@ TEST(MarkerExtractor, SmallDimAndOutsideBlobsAreDropped) {
 TEST(MarkerExtractor, ViewsFollowTheRigRegions) {
   MarkerExtractor ex(testClasses(), testRig(), ExtractionParams());
   cv::Mat img = background();
-  const std::vector<Disc> discs = {{100.0, 240.0, 2.0, 0}, {360.0, 240.0, 2.0, 1}, {600.0, 240.0, 2.0, 2}, {716.0, 470.0, 2.0, 3}};
+  const std::vector<Disc> discs = {
+      {100.0, 240.0, 2.0, 0}, {360.0, 240.0, 2.0, 1}, {600.0, 240.0, 2.0, 2}, {716.0, 470.0, 2.0, 3}};
   for (const auto& d : discs) drawDisc(img, d);
   BlobFrame out;
   ex.extract(img, PixelFormat::Bgr8, out);

@@ -27,8 +27,8 @@ std::vector<core::ColourClass> shippedColours() {
 struct ClipScore {
   std::size_t truth = 0, extracted = 0, matched = 0, colour_right = 0;
   double sum_sq = 0.0;
-  std::size_t near_pairs = 0;         // same-class truth pairs in one view closer than 2 merge distances
-  std::size_t near_pairs_merged = 0;  // ... of which extraction gave one blob for both
+  std::size_t near_pairs = 0;           // same-class truth pairs in one view closer than 2 merge distances
+  std::size_t near_pairs_merged = 0;    // ... of which extraction gave one blob for both
   std::size_t near_pairs_touching = 0;  // ... closer than the merge distance
   std::array<std::size_t, core::kNumViews> truth_per_view{}, extracted_per_view{};
   std::vector<std::size_t> blobs_per_frame;
@@ -38,17 +38,17 @@ struct ClipScore {
   double colourRate() const { return matched ? double(colour_right) / matched : 0.0; }
   double rms() const { return matched ? std::sqrt(sum_sq / matched) : 0.0; }
   void print(const char* what) const {
-    std::printf("%s: %zu truth blobs, %zu extracted, recall %.4f, precision %.4f, colour %.5f, centroid RMS %.4f px; "
-                "same-class pairs < 2 merge distances: %zu (%zu < merge distance), merged into one blob: %zu\n",
-                what, truth, extracted, recall(), precision(), colourRate(), rms(), near_pairs, near_pairs_touching,
-                near_pairs_merged);
+    std::printf(
+        "%s: %zu truth blobs, %zu extracted, recall %.4f, precision %.4f, colour %.5f, centroid RMS %.4f px; "
+        "same-class pairs < 2 merge distances: %zu (%zu < merge distance), merged into one blob: %zu\n",
+        what, truth, extracted, recall(), precision(), colourRate(), rms(), near_pairs, near_pairs_touching, near_pairs_merged);
   }
 };
 
 // One-to-one matching, greedy by distance, truth blob <-> extracted blob of the same view within
 // `gate` pixels.
-ClipScore scoreClip(const sim::Simulator& simulator, core::MarkerExtractor& extractor, std::uint32_t first,
-                    std::uint32_t frames, std::uint32_t step, double gate) {
+ClipScore scoreClip(const sim::Simulator& simulator, core::MarkerExtractor& extractor, std::uint32_t first, std::uint32_t frames,
+                    std::uint32_t step, double gate) {
   ClipScore score;
   cv::Mat bgr;
   const double merge = extractor.params().merge_distance;
@@ -116,7 +116,8 @@ TEST(ExtractionVsSimulator, ShippedColoursMatchTheSimulatorsClassColours) {
     // At the brightness of a dim marker, after 8-bit rounding.
     const double peak = std::max({rgb[0], rgb[1], rgb[2]});
     for (double level : {80.0, 160.0, 250.0}) {
-      const unsigned r = std::lround(level * rgb[0] / peak), g = std::lround(level * rgb[1] / peak), b = std::lround(level * rgb[2] / peak);
+      const unsigned r = std::lround(level * rgb[0] / peak), g = std::lround(level * rgb[1] / peak),
+                     b = std::lround(level * rgb[2] / peak);
       EXPECT_EQ(lookup.classify(r, g, b), c) << classes[c].name << " at " << level;
     }
   }

@@ -27,17 +27,15 @@ bool sameBits(double a, double b) { return std::memcmp(&a, &b, sizeof(a)) == 0; 
 bool sameBits(float a, float b) { return std::memcmp(&a, &b, sizeof(a)) == 0; }
 
 // Every field of every blob and every statistic equal, floating-point values to the bit.
-void expectSameBlobs(const core::BlobFrame& simd, const MarkerExtractor::Stats& simd_stats,
-                     const core::BlobFrame& scalar, const MarkerExtractor::Stats& scalar_stats,
-                     const std::string& what) {
+void expectSameBlobs(const core::BlobFrame& simd, const MarkerExtractor::Stats& simd_stats, const core::BlobFrame& scalar,
+                     const MarkerExtractor::Stats& scalar_stats, const std::string& what) {
   ASSERT_EQ(simd.blobs.size(), scalar.blobs.size()) << what;
   for (std::size_t i = 0; i < simd.blobs.size(); ++i) {
     const core::Blob &a = simd.blobs[i], &b = scalar.blobs[i];
-    EXPECT_TRUE(sameBits(a.x, b.x) && sameBits(a.y, b.y) && sameBits(a.area, b.area) &&
-                sameBits(a.intensity, b.intensity) && a.colour_class == b.colour_class && a.view == b.view)
-        << what << ": blob " << i << " SIMD (" << a.x << ", " << a.y << ", area " << a.area << ", class "
-        << int(a.colour_class) << ") scalar (" << b.x << ", " << b.y << ", area " << b.area << ", class "
-        << int(b.colour_class) << ")";
+    EXPECT_TRUE(sameBits(a.x, b.x) && sameBits(a.y, b.y) && sameBits(a.area, b.area) && sameBits(a.intensity, b.intensity) &&
+                a.colour_class == b.colour_class && a.view == b.view)
+        << what << ": blob " << i << " SIMD (" << a.x << ", " << a.y << ", area " << a.area << ", class " << int(a.colour_class)
+        << ") scalar (" << b.x << ", " << b.y << ", area " << b.area << ", class " << int(b.colour_class) << ")";
   }
   EXPECT_EQ(simd_stats.bright_pixels, scalar_stats.bright_pixels) << what;
   EXPECT_EQ(simd_stats.components, scalar_stats.components) << what;

@@ -109,8 +109,8 @@ TEST(FaceDeformer, RestsAtTheNeutralAndFollowsTheMarkers) {
     // distances nearer (the open lips).
     const auto w = weightsOf({{"jawOpen", 0.8}, {"mouthSmile_L", 0.7}, {"mouthSmile_R", 0.6}, {"browInnerUp_L", 0.5}});
     const sim::MeshError e = meshError(d, w, skin);
-    std::printf("[ figures  ] %s, 200 markers, jaw open and smiling: RMS %.3f mm, p99 %.3f mm\n",
-                core::rbfDistanceName(distance), 1e3 * e.rms, 1e3 * e.p99);
+    std::printf("[ figures  ] %s, 200 markers, jaw open and smiling: RMS %.3f mm, p99 %.3f mm\n", core::rbfDistanceName(distance),
+                1e3 * e.rms, 1e3 * e.p99);
     EXPECT_LT(e.rms, distance == core::RbfDistance::Geodesic ? 0.0025 : 0.005) << core::rbfDistanceName(distance);
   }
 }
@@ -239,7 +239,8 @@ TEST(GltfExport, WritesAValidAnimatedGlbThatReadsBack) {
   for (int f = 0; f < 30; ++f) {
     const double s = 0.5 + 0.5 * std::sin(0.3 * f);
     core::MeshVertices disp;
-    d.centreDisplacements(sim::ictMarkerFrame(ictFace(), ictMarkers(), weightsOf({{"jawOpen", s}, {"mouthSmile_L", 1 - s}})), &disp);
+    d.centreDisplacements(sim::ictMarkerFrame(ictFace(), ictMarkers(), weightsOf({{"jawOpen", s}, {"mouthSmile_L", 1 - s}})),
+                          &disp);
     frames.push_back(disp);
     times.push_back(1.0 + f / 30.0);
   }
@@ -290,9 +291,9 @@ TEST(GltfExport, WritesAValidAnimatedGlbThatReadsBack) {
                  << " (scripts/setup installs it with npm): the glTF file was read back but not validated";
   }
   const std::string report = tempPath("report.json");
-  const int rc = std::system(("node " MIRROR_MOCAP_SOURCE_DIR "/test/unit/validate_gltf.js '" + validator + "' '" + path +
-                              "' > '" + report + "'")
-                                 .c_str());
+  const int rc = std::system(
+      ("node " MIRROR_MOCAP_SOURCE_DIR "/test/unit/validate_gltf.js '" + validator + "' '" + path + "' > '" + report + "'")
+          .c_str());
   std::ifstream in(report);
   const std::string text((std::istreambuf_iterator<char>(in)), std::istreambuf_iterator<char>());
   EXPECT_EQ(rc, 0) << text;

@@ -137,9 +137,8 @@ TEST(FuzzFindings, YamlParserLengthErrorBecomesTheReadersError) {
 // rejects it, naming the file, and returns (a hang fails the test by its timeout). And text after
 // a first document on which yaml-cpp 0.7's YAML::LoadAll does not return (yaml_loadall_hang).
 TEST(FuzzFindings, YamlParserHangsAreRejected) {
-  for (const char* name :
-       {"yaml_parser_hang", "yaml_parser_hang_documents", "yaml_parser_hang_sequence", "yaml_parser_hang_nul",
-        "yaml_parser_hang_document_end", "yaml_loadall_hang"}) {
+  for (const char* name : {"yaml_parser_hang", "yaml_parser_hang_documents", "yaml_parser_hang_sequence", "yaml_parser_hang_nul",
+                           "yaml_parser_hang_document_end", "yaml_loadall_hang"}) {
     SCOPED_TRACE(name);
     const std::vector<std::uint8_t> finding = slurp(kFindings + name);
     ASSERT_GT(finding.size(), 1u);
@@ -242,8 +241,7 @@ TEST(FuzzFindings, ExtractionSplitStaysInsideTheImage) {
   params.min_area = 1 + h.min_area % 32;
   params.merge_distance = h.merge_distance / 16.0;
   params.split_distance = params.merge_distance * (2.5 / 4.0);  // the defaults' ratio (the header has no byte for it)
-  MarkerExtractor extractor(loadColourClasses(std::string(MIRROR_MOCAP_SOURCE_DIR) + "/config/colours.yaml"), rig,
-                            params);
+  MarkerExtractor extractor(loadColourClasses(std::string(MIRROR_MOCAP_SOURCE_DIR) + "/config/colours.yaml"), rig, params);
   BlobFrame out;
   extractor.extract(image, format, out);
   ASSERT_FALSE(out.blobs.empty());
@@ -251,4 +249,3 @@ TEST(FuzzFindings, ExtractionSplitStaysInsideTheImage) {
     EXPECT_TRUE(b.x >= 0.0 && b.x < width && b.y >= 0.0 && b.y < height) << b.x << ", " << b.y;
   }
 }
-

@@ -171,8 +171,7 @@ TEST(Rig, BadFilesNameTheKey) {
   };
   const std::string good = rigText();
   expectError(replaced(good, "fps: 29.97", "fps: .nan"), "camera.fps");
-  expectError(replaced(good, "normal: [0.994427700126074, 0.0, -0.10542081967983043]", "normal: [0, 0, 0]"),
-              "mirrors.left");
+  expectError(replaced(good, "normal: [0.994427700126074, 0.0, -0.10542081967983043]", "normal: [0, 0, 0]"), "mirrors.left");
   expectError(replaced(good, "face_box:", "face_bx:"), "face_bx");
   expectError(replaced(good, "K: [560.0, 0.0, 359.5", "K: [0.0, 0.0, 359.5"), "camera");
   expectError(replaced(good, "D: [-0.06, 0.02, 0.0005, -0.0003, 0.0]", "D: [-0.06, 0.02]"), "camera.D");

@@ -71,15 +71,16 @@ TEST(HeadPose, TracksASmoothClipWithinTheIssueLimits) {
     // Every head marker took its own true candidate.
     for (std::size_t h = 0; h < 7; ++h) EXPECT_EQ(e.marker_candidate[h], s.candidate_of_marker[h]) << "frame " << f;
     EXPECT_LT(e.fit_rms, 0.7e-3);  // ~0.29 mm expected for 0.2 mm noise on 7 markers
-    if (f >= 30) {  // after the filters settle (1 s)
+    if (f >= 30) {                 // after the filters settle (1 s)
       filtered.add(e.pose, s.truth);
       raw.add(e.measured_pose, s.truth);
     }
   }
-  std::printf("[head pose] clean clip, %d frames: filtered rot RMS %.3f deg, trans RMS %.3f mm, jitter %.3f deg, "
-              "%.3f mm | raw Kabsch rot RMS %.3f deg, trans RMS %.3f mm, jitter %.3f deg, %.3f mm\n",
-              filtered.n, filtered.rotRmsDeg(), filtered.transRmsMm(), filtered.rotJitterDeg(), filtered.transJitterMm(),
-              raw.rotRmsDeg(), raw.transRmsMm(), raw.rotJitterDeg(), raw.transJitterMm());
+  std::printf(
+      "[head pose] clean clip, %d frames: filtered rot RMS %.3f deg, trans RMS %.3f mm, jitter %.3f deg, "
+      "%.3f mm | raw Kabsch rot RMS %.3f deg, trans RMS %.3f mm, jitter %.3f deg, %.3f mm\n",
+      filtered.n, filtered.rotRmsDeg(), filtered.transRmsMm(), filtered.rotJitterDeg(), filtered.transJitterMm(), raw.rotRmsDeg(),
+      raw.transRmsMm(), raw.rotJitterDeg(), raw.transJitterMm());
   EXPECT_LT(filtered.rotRmsDeg(), kMaxRotRmsDeg);
   EXPECT_LT(filtered.transRmsMm(), kMaxTransRmsMm);
   // The filter must not be worse than the raw fit it is given.
@@ -181,9 +182,10 @@ TEST(HeadPose, AllHiddenForTenFramesIsPredictedAndReLocks) {
       EXPECT_LT(transErrMm(e.pose, s.truth), 2.0 * kMaxTransRmsMm * 2.0) << "frame " << f;
     }
   }
-  std::printf("[head pose] all head markers hidden 10 frames: prediction error up to %.2f deg, %.2f mm; "
-              "re-locked %d frame(s) after they returned\n",
-              max_pred_rot, max_pred_trans, relock_frame - 160 + 1);
+  std::printf(
+      "[head pose] all head markers hidden 10 frames: prediction error up to %.2f deg, %.2f mm; "
+      "re-locked %d frame(s) after they returned\n",
+      max_pred_rot, max_pred_trans, relock_frame - 160 + 1);
   ASSERT_GE(relock_frame, 160);
   EXPECT_LT(relock_frame, 163);  // re-lock within 3 frames
 }
@@ -389,9 +391,10 @@ TEST(HeadPose, DecoyNextToAMissingHeadMarkerDoesNotMoveTheHead) {
       max_moved = std::max(max_moved, rotErrDeg(a.pose, b.pose));
       max_err = std::max(max_err, rotErrDeg(a.pose, plain.truth));
     }
-    std::printf("[head pose] decoy beside a missing head marker, %zu of 7 hidden: the head moved by up to %.4f deg "
-                "(error up to %.3f deg)\n",
-                hidden.size(), max_moved, max_err);
+    std::printf(
+        "[head pose] decoy beside a missing head marker, %zu of 7 hidden: the head moved by up to %.4f deg "
+        "(error up to %.3f deg)\n",
+        hidden.size(), max_moved, max_err);
     EXPECT_LT(max_moved, 1e-6);
     EXPECT_LT(max_err, 0.6);
   }
@@ -451,9 +454,10 @@ TEST(HeadPose, WrongFitIsRejectedAndTheFilterPredicts) {
       if (f >= 56 && f < 70) max_relock_err = std::max(max_relock_err, rotErrDeg(e.pose, s.truth));
     }
   }
-  std::printf("[head pose] a wrong three-marker fit in 6 frames: %d rejected (%d by the gate), the prediction moved by "
-              "up to %.4f deg; error up to %.3f deg after re-locking\n",
-              rejected, gated, max_moved, max_relock_err);
+  std::printf(
+      "[head pose] a wrong three-marker fit in 6 frames: %d rejected (%d by the gate), the prediction moved by "
+      "up to %.4f deg; error up to %.3f deg after re-locking\n",
+      rejected, gated, max_moved, max_relock_err);
   EXPECT_LT(max_moved, 1e-6);
   EXPECT_LT(max_relock_err, 0.6);
 }
@@ -492,9 +496,10 @@ TEST(HeadPose, LossIsFlaggedWhenThePredictionNoLongerExplainsTheFrame) {
     }
     if (found_at >= 0) EXPECT_LT(rotErrDeg(e.pose, truth), 0.6) << "frame " << f;
   }
-  std::printf("[head pose] a 30 degree jump with two head markers seen: lost after %d frame(s), found again %d "
-              "frame(s) after the head markers returned\n",
-              lost_at - 29, found_at - 44);
+  std::printf(
+      "[head pose] a 30 degree jump with two head markers seen: lost after %d frame(s), found again %d "
+      "frame(s) after the head markers returned\n",
+      lost_at - 29, found_at - 44);
   ASSERT_GE(lost_at, 30);
   EXPECT_LT(lost_at, 30 + params.max_unsupported_frames);
   EXPECT_EQ(found_at, 45);

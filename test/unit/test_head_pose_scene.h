@@ -31,8 +31,8 @@ inline MarkerLayout makeLayout(int num_facial = 150, unsigned seed = 1) {
   MarkerLayout layout;
   // Head markers, head frame (camera axes at the neutral pose: x right, y down, z away), metres.
   const std::vector<Eigen::Vector3d> head = {
-      {-0.075, 0.005, 0.010}, {0.075, 0.005, 0.010},     // ears
-      {-0.072, -0.020, 0.020}, {0.072, -0.020, 0.020},   // above the ears
+      {-0.075, 0.005, 0.010},   {0.075, 0.005, 0.010},   // ears
+      {-0.072, -0.020, 0.020},  {0.072, -0.020, 0.020},  // above the ears
       {0.0, 0.030, -0.085},                              // nose column
       {-0.045, -0.065, -0.060}, {0.045, -0.065, -0.060}  // forehead edges
   };
@@ -56,8 +56,8 @@ inline MarkerLayout makeLayout(int num_facial = 150, unsigned seed = 1) {
     m.id = id++;
     m.name = "m" + std::to_string(m.id);
     m.colour_class = static_cast<std::uint8_t>(rng() % 4);
-    m.neutral_position = Eigen::Vector3d(0.070 * std::sin(az) * std::cos(el), 0.095 * std::sin(el),
-                                         -0.090 * std::cos(az) * std::cos(el));
+    m.neutral_position =
+        Eigen::Vector3d(0.070 * std::sin(az) * std::cos(el), 0.095 * std::sin(el), -0.090 * std::cos(az) * std::cos(el));
     layout.markers.push_back(m);
   }
   return layout;

@@ -114,9 +114,10 @@ TEST(HeadPoseSim, TalkingClipWithHeadMotionWithinTheIssueLimits) {
       raw.add(e.measured_pose, clip.truth[f]);
     }
   }
-  std::printf("[head pose sim] talking clip, %d frames: filtered rot RMS %.3f deg, trans RMS %.3f mm | raw Kabsch "
-              "%.3f deg, %.3f mm\n",
-              filtered.n, filtered.rotDeg(), filtered.transMm(), raw.rotDeg(), raw.transMm());
+  std::printf(
+      "[head pose sim] talking clip, %d frames: filtered rot RMS %.3f deg, trans RMS %.3f mm | raw Kabsch "
+      "%.3f deg, %.3f mm\n",
+      filtered.n, filtered.rotDeg(), filtered.transMm(), raw.rotDeg(), raw.transMm());
   std::printf("[head pose sim] every visible head marker used in %d of %zu frames (at least %d visible)\n", all_used,
               clip.frames.size(), min_visible);
   EXPECT_GT(all_used, static_cast<int>(0.97 * static_cast<double>(clip.frames.size())));
@@ -149,9 +150,7 @@ TEST(HeadPoseSim, TwoHeadMarkersHiddenOrReplacedForThirtyFrames) {
 
 TEST(HeadPoseSim, AllHeadMarkersHiddenForTenFramesThenReLock) {
   const auto head = simulator().layout().headMarkerIndices();
-  auto hidden = [&](int f, int i) {
-    return f >= 150 && f < 160 && std::find(head.begin(), head.end(), i) != head.end();
-  };
+  auto hidden = [&](int f, int i) { return f >= 150 && f < 160 && std::find(head.begin(), head.end(), i) != head.end(); };
   const Clip clip = makeClip(200, hidden, none, 3);
   core::HeadPoseEstimator est(simulator().layout());
   int relock = -1;
@@ -189,8 +188,8 @@ TEST(HeadPoseSim, DenseLayoutIsAcquiredFromThreeViewSeeds) {
   o.num_markers = 3000;
   o.marker_diameter_m = 0.002;
   const sim::Simulator s(rig, o);
-  core::MarkerExtractor extractor(core::loadColourClasses(std::string(MIRROR_MOCAP_SOURCE_DIR) + "/config/colours.yaml"),
-                                  rig, bench::extractionParamsFor(1920, o.marker_diameter_m / sim::SimOptions{}.marker_diameter_m));
+  core::MarkerExtractor extractor(core::loadColourClasses(std::string(MIRROR_MOCAP_SOURCE_DIR) + "/config/colours.yaml"), rig,
+                                  bench::extractionParamsFor(1920, o.marker_diameter_m / sim::SimOptions{}.marker_diameter_m));
   core::CandidateTriangulator triangulator(rig);
   core::HeadPoseEstimator estimator(s.layout());
   cv::Mat image;
@@ -207,10 +206,11 @@ TEST(HeadPoseSim, DenseLayoutIsAcquiredFromThreeViewSeeds) {
     estimator.reset();
     const core::HeadPoseEstimate est = estimator.process(candidates);
     const Eigen::Isometry3d error = truth.head_pose.inverse() * est.pose;
-    std::printf("[head pose sim] 3000 markers, frame %u: %zu candidates (%zu 3-view), full search %ld distance tests, "
-                "%d of 7 head markers, error %.3f deg, %.3f mm\n",
-                frame, candidates.candidates.size(), three_view, est.acquire_tests, est.num_valid,
-                Eigen::AngleAxisd(error.linear()).angle() / kDeg, 1e3 * error.translation().norm());
+    std::printf(
+        "[head pose sim] 3000 markers, frame %u: %zu candidates (%zu 3-view), full search %ld distance tests, "
+        "%d of 7 head markers, error %.3f deg, %.3f mm\n",
+        frame, candidates.candidates.size(), three_view, est.acquire_tests, est.num_valid,
+        Eigen::AngleAxisd(error.linear()).angle() / kDeg, 1e3 * error.translation().norm());
     EXPECT_GT(candidates.candidates.size(), 3u * 3000u);
     ASSERT_EQ(est.status, core::HeadPoseStatus::Measured);
     EXPECT_TRUE(est.acquired);

@@ -69,11 +69,12 @@ TEST(HiddenHeadMarker, TheHeadMarkerKeepsItsViewsAndTheDecoyTakesTheOthers) {
     EXPECT_FALSE(b.visible[n][0]);
     EXPECT_NEAR((b.positions[n] - b.positions[head]).norm(), offset, 1e-9);
   }
-  EXPECT_THROW(sim::Simulator(rig, [] {
-                 sim::SimOptions o;
-                 o.hidden_head_markers.push_back(sim::parseHiddenHeadMarker("5:1:2:frontal"));  // a facial marker
-                 return o;
-               }()),
+  EXPECT_THROW(sim::Simulator(rig,
+                              [] {
+                                sim::SimOptions o;
+                                o.hidden_head_markers.push_back(sim::parseHiddenHeadMarker("5:1:2:frontal"));  // a facial marker
+                                return o;
+                              }()),
                std::invalid_argument);
 }
 
@@ -122,9 +123,10 @@ TEST(HiddenHeadMarker, PipelineKeepsTheHeadWithinTheLimitInEveryFrame) {
           << "frame " << f << " head marker " << config.layout.markers[static_cast<std::size_t>(head[h])].id;
     }
   }
-  std::printf("[hidden head marker] 302, 303, 305 seen only frontally in frames 20..79 beside decoys (%d decoy "
-              "candidates in %d frames): head rotation error up to %.3f deg in the window, %.3f deg over 100 frames; "
-              "%d of 100 measured\n",
-              decoy_candidates, window_frames, worst_window, worst, measured);
+  std::printf(
+      "[hidden head marker] 302, 303, 305 seen only frontally in frames 20..79 beside decoys (%d decoy "
+      "candidates in %d frames): head rotation error up to %.3f deg in the window, %.3f deg over 100 frames; "
+      "%d of 100 measured\n",
+      decoy_candidates, window_frames, worst_window, worst, measured);
   EXPECT_GT(decoy_candidates, window_frames);  // the scenario does put wrong candidates there
 }

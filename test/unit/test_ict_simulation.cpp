@@ -31,9 +31,7 @@ sim::SimOptions ictOptions(const std::string& curves) {
   return o;
 }
 
-std::string tempPath(const std::string& name) {
-  return "/tmp/mirror_mocap_test_" + std::to_string(::getpid()) + "_" + name;
-}
+std::string tempPath(const std::string& name) { return "/tmp/mirror_mocap_test_" + std::to_string(::getpid()) + "_" + name; }
 
 // Head-frame marker positions of a truth.
 std::vector<Eigen::Vector3d> headFrame(const sim::FrameTruth& t) {
@@ -125,10 +123,10 @@ TEST(IctSimulation, VisemesFollowTheKeyframes) {
   };
   const double fps = s.rig().fps;
   const double a = std::round(0.5 * fps) / fps, u = std::round(1.5 * fps) / fps;
-  EXPECT_NEAR(weight(a, "jawOpen"), 0.55, 0.02);     // "a": the jaw open
+  EXPECT_NEAR(weight(a, "jawOpen"), 0.55, 0.02);      // "a": the jaw open
   EXPECT_NEAR(weight(u, "mouthPucker"), 0.75, 0.02);  // "u": the lips pushed forward
   EXPECT_NEAR(weight(0.0, "jawOpen"), 0.0, 1e-12);
-  EXPECT_NEAR(weight(3.0, "jawOpen"), 0.0, 0.02);     // the cycle ends at the neutral face
+  EXPECT_NEAR(weight(3.0, "jawOpen"), 0.0, 0.02);  // the cycle ends at the neutral face
 }
 
 TEST(IctSimulation, AnotherIdentityIsAnotherFace) {
@@ -176,8 +174,10 @@ TEST(LiveLinkFaceCsv, ColumnOrderAndTimecode) {
   std::string header;
   std::getline(in, header);
   EXPECT_EQ(header.rfind("Timecode,BlendShapeCount,EyeBlinkLeft,EyeLookDownLeft,EyeLookInLeft,", 0), 0u) << header;
-  EXPECT_NE(header.find(",TongueOut,HeadYaw,HeadPitch,HeadRoll,LeftEyeYaw,LeftEyePitch,LeftEyeRoll,RightEyeYaw,RightEyePitch,RightEyeRoll"),
-            std::string::npos);
+  EXPECT_NE(
+      header.find(
+          ",TongueOut,HeadYaw,HeadPitch,HeadRoll,LeftEyeYaw,LeftEyePitch,LeftEyeRoll,RightEyeYaw,RightEyePitch,RightEyeRoll"),
+      std::string::npos);
   std::string row;
   std::getline(in, row);
   EXPECT_EQ(std::count(row.begin(), row.end(), ','), 2 + 52 + 9 - 1);

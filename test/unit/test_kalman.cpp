@@ -143,7 +143,11 @@ TEST(Kalman, AdaptiveNoiseConvergesToTheTrueMeasurementNoise) {
   p.adaptive.forgetting = 0.02;
   p.adaptive.min_scale = 1e-5;
   ConstantVelocityKalman kf(p);
-  ConstantVelocityKalman fixed([&] { auto f = p; f.adaptive.enabled = false; return f; }());
+  ConstantVelocityKalman fixed([&] {
+    auto f = p;
+    f.adaptive.enabled = false;
+    return f;
+  }());
   const double sigma = 0.2e-3;
   std::mt19937 rng(11);
   std::normal_distribution<double> noise(0.0, sigma);

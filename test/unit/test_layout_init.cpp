@@ -147,7 +147,8 @@ TEST(LayoutInit, HeadMarkersByColourGiveEveryMarker) {
   // Every true marker at its found position (first-frame camera coordinates).
   for (std::size_t i = 0; i < f.points.size(); ++i) {
     double best = 1.0;
-    for (const MarkerSpec& s : layout.markers) best = std::min(best, (report.camera_from_head * s.neutral_position - f.points[i]).norm());
+    for (const MarkerSpec& s : layout.markers)
+      best = std::min(best, (report.camera_from_head * s.neutral_position - f.points[i]).norm());
     EXPECT_LT(best, 1e-5) << "marker " << i;  // the head pose is filtered
   }
 }
@@ -230,7 +231,8 @@ TEST(AutoInitSequence, FailsOnEmptyFramesAndStartsOver) {
 
 TEST(LayoutInit, HeadColourOfTheColoursFile) {
   const std::string path = ::testing::TempDir() + "/head_colour_colours.yaml";
-  std::ofstream(path) << "head_colour: 1\nclasses:\n  - name: a\n    samples: [[1.0, 0.0, 0.0]]\n  - name: b\n    samples: [[0.0, 1.0, 0.0]]\n";
+  std::ofstream(path)
+      << "head_colour: 1\nclasses:\n  - name: a\n    samples: [[1.0, 0.0, 0.0]]\n  - name: b\n    samples: [[0.0, 1.0, 0.0]]\n";
   EXPECT_EQ(loadHeadColour(path), 1);
   EXPECT_EQ(loadColourClasses(path).size(), 2u);
   std::ofstream(path) << "head_colour: 2\nclasses:\n  - name: a\n    samples: [[1.0, 0.0, 0.0]]\n";

@@ -36,8 +36,7 @@ std::string objectPath(const void* symbol) {
 std::vector<std::string> neededLibraries(const std::string& path) {
   std::ifstream in(path, std::ios::binary);
   const std::vector<char> bytes((std::istreambuf_iterator<char>(in)), std::istreambuf_iterator<char>());
-  if (bytes.size() < sizeof(Elf64_Ehdr) || std::memcmp(bytes.data(), ELFMAG, SELFMAG) != 0 ||
-      bytes[EI_CLASS] != ELFCLASS64) {
+  if (bytes.size() < sizeof(Elf64_Ehdr) || std::memcmp(bytes.data(), ELFMAG, SELFMAG) != 0 || bytes[EI_CLASS] != ELFCLASS64) {
     return {};
   }
   Elf64_Ehdr header;
@@ -101,10 +100,9 @@ bool needsOffline(const std::vector<std::string>& needed) {
 }
 
 TEST(Linkage, NoLibraryOfTheNodeletsNeedsTheOfflineLibrary) {
-  const std::string offline[] = {
-      objectPath(reinterpret_cast<const void*>(&mirror_mocap::core::c3d::readFromBuffer)),
-      objectPath(reinterpret_cast<const void*>(&mirror_mocap::core::evaluation::evaluate)),
-      objectPath(reinterpret_cast<const void*>(&mirror_mocap::core::calibrateMirrorFromBoard))};
+  const std::string offline[] = {objectPath(reinterpret_cast<const void*>(&mirror_mocap::core::c3d::readFromBuffer)),
+                                 objectPath(reinterpret_cast<const void*>(&mirror_mocap::core::evaluation::evaluate)),
+                                 objectPath(reinterpret_cast<const void*>(&mirror_mocap::core::calibrateMirrorFromBoard))};
   for (const std::string& path : offline) EXPECT_NE(path.find("libmirror_mocap_offline"), std::string::npos) << path;
   const std::string core = objectPath(reinterpret_cast<const void*>(&mirror_mocap::core::loadRig));
   const std::string sim = objectPath(reinterpret_cast<const void*>(&mirror_mocap::sim::loadObj));

@@ -21,8 +21,7 @@ const std::string kTakahashi = std::string(MIRROR_MOCAP_TEST_DATA_DIR) + "/mirro
 constexpr double kDeg = M_PI / 180.0;
 
 // A board pose facing halfway between the camera and the mirror's virtual camera.
-Eigen::Isometry3d boardPose(double yaw_deg, double pitch_deg, const Eigen::Vector3d& centre, int cols, int rows,
-                            double square) {
+Eigen::Isometry3d boardPose(double yaw_deg, double pitch_deg, const Eigen::Vector3d& centre, int cols, int rows, double square) {
   Eigen::Isometry3d pose = Eigen::Isometry3d::Identity();
   pose.linear() = (Eigen::AngleAxisd(yaw_deg * kDeg, Eigen::Vector3d::UnitY()) *
                    Eigen::AngleAxisd(pitch_deg * kDeg, Eigen::Vector3d::UnitX()))
@@ -34,8 +33,8 @@ Eigen::Isometry3d boardPose(double yaw_deg, double pitch_deg, const Eigen::Vecto
 
 // Renders the board (with a white quiet zone) directly and through the mirror, 4x supersampled
 // with sub-pixel polygon vertices, then area-averaged down, plus grey-level noise.
-cv::Mat renderBoard(const RigConfig& rig, const MirrorPlane& mirror, const Eigen::Isometry3d& pose, int cols,
-                    int rows, double square, std::mt19937& rng) {
+cv::Mat renderBoard(const RigConfig& rig, const MirrorPlane& mirror, const Eigen::Isometry3d& pose, int cols, int rows,
+                    double square, std::mt19937& rng) {
   const int ss = 4, shift = 4;
   cv::Mat big(rig.camera.height() * ss, rig.camera.width() * ss, CV_8UC1, cv::Scalar(90));
   auto draw = [&](const std::vector<Eigen::Vector3d>& board_points, bool through_mirror, int value) {
@@ -52,7 +51,9 @@ cv::Mat renderBoard(const RigConfig& rig, const MirrorPlane& mirror, const Eigen
   };
   for (bool through_mirror : {false, true}) {
     const double m = 1.5 * square;
-    draw({{-m, -m, 0}, {(cols - 1) * square + m, -m, 0}, {(cols - 1) * square + m, (rows - 1) * square + m, 0},
+    draw({{-m, -m, 0},
+          {(cols - 1) * square + m, -m, 0},
+          {(cols - 1) * square + m, (rows - 1) * square + m, 0},
           {-m, (rows - 1) * square + m, 0}},
          through_mirror, 235);
     for (int b = -1; b < rows; ++b) {
@@ -126,9 +127,8 @@ TEST(MirrorCalibration, PlaneFromSyntheticCornersWithNoise) {
     const double s = side == 0 ? 1.0 : -1.0;
     std::vector<MirrorBoardView> views;
     for (int k = 0; k < 4; ++k) {
-      const Eigen::Isometry3d pose =
-          boardPose(s * (22 + 4 * k), -8 + 5 * k, {s * (-0.03 + 0.01 * k), -0.04 + 0.025 * k, 0.5 + 0.02 * k}, cols, rows,
-                    square);
+      const Eigen::Isometry3d pose = boardPose(s * (22 + 4 * k), -8 + 5 * k,
+                                               {s * (-0.03 + 0.01 * k), -0.04 + 0.025 * k, 0.5 + 0.02 * k}, cols, rows, square);
       MirrorBoardView v;
       for (const auto& m : model) {
         const Eigen::Vector3d X = pose * m;
@@ -141,9 +141,10 @@ TEST(MirrorCalibration, PlaneFromSyntheticCornersWithNoise) {
     const MirrorCalibration cal = calibrateMirrorFromBoard(model, views, rig.camera);
     const double angle = normalAngle(cal.normal, mirror.normal()) / kDeg;
     const double dd = std::abs(cal.distance - mirror.distance());
-    std::printf("[mirror calibration] synthetic corners (0.1 px), %s mirror, 4 views: normal off by %.4f deg, d off by "
-                "%.4f mm; reprojection RMS %.3f px (bisector only %.3f px)\n",
-                mirror.name().c_str(), angle, 1e3 * dd, cal.rms_px, cal.initial_rms_px);
+    std::printf(
+        "[mirror calibration] synthetic corners (0.1 px), %s mirror, 4 views: normal off by %.4f deg, d off by "
+        "%.4f mm; reprojection RMS %.3f px (bisector only %.3f px)\n",
+        mirror.name().c_str(), angle, 1e3 * dd, cal.rms_px, cal.initial_rms_px);
     EXPECT_LT(angle, 0.1);
     EXPECT_LT(dd, 0.5e-3);
     EXPECT_LT(cal.rms_px, 0.2);
@@ -165,8 +166,7 @@ TEST(MirrorCalibration, PlaneFromRenderedChessboardImages) {
     std::vector<MirrorBoardView> views;
     for (int k = 0; k < 4; ++k) {
       const Eigen::Isometry3d pose = boardPose(s * (22 + 4 * k), -8 + 5 * k,
-                                               {s * (-0.03 + 0.01 * k), -0.04 + 0.025 * k, 0.5 + 0.02 * k}, cols, rows,
-                                               square);
+                                               {s * (-0.03 + 0.01 * k), -0.04 + 0.025 * k, 0.5 + 0.02 * k}, cols, rows, square);
       for (const auto& m : model) ASSERT_TRUE(mirror.seesInMirror(pose * m)) << mirror.name() << " view " << k;
       const cv::Mat image = renderBoard(rig, mirror, pose, cols, rows, square, rng);
       if (side == 0 && k == 0) cv::imwrite(::testing::TempDir() + "mirror_calibration_rendered.png", image);
@@ -179,9 +179,10 @@ TEST(MirrorCalibration, PlaneFromRenderedChessboardImages) {
     const MirrorCalibration cal = calibrateMirrorFromBoard(model, views, rig.camera);
     const double angle = normalAngle(cal.normal, mirror.normal()) / kDeg;
     const double dd = std::abs(cal.distance - mirror.distance());
-    std::printf("[mirror calibration] rendered images, %s mirror, 4 views: normal off by %.4f deg, d off by %.4f mm; "
-                "reprojection RMS direct %.3f px, mirrored %.3f px\n",
-                mirror.name().c_str(), angle, 1e3 * dd, cal.direct_rms_px, cal.mirrored_rms_px);
+    std::printf(
+        "[mirror calibration] rendered images, %s mirror, 4 views: normal off by %.4f deg, d off by %.4f mm; "
+        "reprojection RMS direct %.3f px, mirrored %.3f px\n",
+        mirror.name().c_str(), angle, 1e3 * dd, cal.direct_rms_px, cal.mirrored_rms_px);
     EXPECT_LT(angle, 0.1);
     EXPECT_LT(dd, 0.5e-3);
     EXPECT_LT(cal.rms_px, 0.3);
@@ -215,9 +216,10 @@ TEST(MirrorCalibration, PlaneFromPointPairsAndOneLength) {
     const PointPairCalibration cal = calibrateMirrorFromPointPairs(p, q, bi, bj, (truth[bi] - truth[bj]).norm());
     const double angle = normalAngle(cal.normal, mirror.normal()) / kDeg;
     const double dd = std::abs(cal.distance - mirror.distance());
-    std::printf("[mirror calibration] 60 point pairs (0.1 px), %s mirror: normal off by %.4f deg, d off by %.3f mm, "
-                "epipolar RMS %.3f px\n",
-                mirror.name().c_str(), angle, 1e3 * dd, cal.epipolar_rms * rig.camera.fx());
+    std::printf(
+        "[mirror calibration] 60 point pairs (0.1 px), %s mirror: normal off by %.4f deg, d off by %.3f mm, "
+        "epipolar RMS %.3f px\n",
+        mirror.name().c_str(), angle, 1e3 * dd, cal.epipolar_rms * rig.camera.fx());
     EXPECT_LT(angle, 0.1);
     EXPECT_LT(dd, 1e-3);
     EXPECT_GT(cal.distance, 0.0);
@@ -265,12 +267,14 @@ TEST(MirrorCalibration, RealMirroredBoardPosesTakahashi2012) {
   std::vector<std::vector<Eigen::Vector2d>> all_pixels;
   for (int n = 1; n <= 5; ++n) {
     std::vector<Eigen::Vector2d> pixels;
-    for (const auto& row : readNumberRows(kTakahashi + "/input" + std::to_string(n) + ".txt")) pixels.emplace_back(row[0], row[1]);
+    for (const auto& row : readNumberRows(kTakahashi + "/input" + std::to_string(n) + ".txt"))
+      pixels.emplace_back(row[0], row[1]);
     ASSERT_EQ(pixels.size(), 70u);
     const BoardPose pose = solveBoardPose(model, pixels, camera, true);
-    std::printf("[mirror calibration] Takahashi 2012 input%d: virtual board (mirrored model) reprojection RMS %.3f px, "
-                "max %.3f px, distance %.3f m\n",
-                n, pose.rms_px, pose.max_px, pose.translation.norm());
+    std::printf(
+        "[mirror calibration] Takahashi 2012 input%d: virtual board (mirrored model) reprojection RMS %.3f px, "
+        "max %.3f px, distance %.3f m\n",
+        n, pose.rms_px, pose.max_px, pose.translation.norm());
     EXPECT_LT(pose.rms_px, 1.0) << "input" << n;
     EXPECT_GT(pose.translation.z(), 0.1);
     EXPECT_NEAR(pose.rotation.determinant(), 1.0, 1e-9);
@@ -302,10 +306,9 @@ TEST(MirrorCalibration, MirrorsFromVirtualBoardsSynthetic) {
   BoardPose real;
   real.rotation = Eigen::AngleAxisd(2.6, Eigen::Vector3d(0.1, 1.0, 0.2).normalized()).toRotationMatrix();
   real.translation = Eigen::Vector3d(-0.1, 0.05, -0.3);  // behind the camera: seen only in mirrors
-  const std::vector<Eigen::Vector3d> normals = {Eigen::Vector3d(0.1, 0.05, -1.0).normalized(),
-                                                Eigen::Vector3d(-0.2, 0.1, -1.0).normalized(),
-                                                Eigen::Vector3d(0.05, -0.25, -1.0).normalized(),
-                                                Eigen::Vector3d(0.25, 0.2, -1.0).normalized()};
+  const std::vector<Eigen::Vector3d> normals = {
+      Eigen::Vector3d(0.1, 0.05, -1.0).normalized(), Eigen::Vector3d(-0.2, 0.1, -1.0).normalized(),
+      Eigen::Vector3d(0.05, -0.25, -1.0).normalized(), Eigen::Vector3d(0.25, 0.2, -1.0).normalized()};
   const std::vector<double> distances = {0.6, 0.7, 0.65, 0.55};
   std::vector<BoardPose> virt;
   std::vector<std::vector<Eigen::Vector2d>> pixels;

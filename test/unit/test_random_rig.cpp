@@ -22,9 +22,7 @@ namespace {
 
 core::RigConfig defaultRig() { return core::loadRig(MIRROR_MOCAP_SOURCE_DIR "/config/rig.yaml"); }
 
-std::string tempPath(const std::string& name) {
-  return "/tmp/mirror_mocap_test_" + std::to_string(::getpid()) + "_" + name;
-}
+std::string tempPath(const std::string& name) { return "/tmp/mirror_mocap_test_" + std::to_string(::getpid()) + "_" + name; }
 
 std::string fileText(const std::string& path) {
   std::ifstream in(path);
@@ -121,8 +119,8 @@ TEST(RandomRig, WrittenFileReadsBack) {
   EXPECT_EQ(back.camera.height(), r.rig.camera.height());
   for (int k = 0; k < 9; ++k) EXPECT_NEAR(back.camera.K()[k], r.rig.camera.K()[k], 1e-9);
   for (int k = 0; k < 5; ++k) EXPECT_NEAR(back.camera.D()[k], r.rig.camera.D()[k], 1e-12);
-  for (const auto& [m, n] : {std::make_pair(&back.left_mirror, &r.rig.left_mirror),
-                             std::make_pair(&back.right_mirror, &r.rig.right_mirror)}) {
+  for (const auto& [m, n] :
+       {std::make_pair(&back.left_mirror, &r.rig.left_mirror), std::make_pair(&back.right_mirror, &r.rig.right_mirror)}) {
     EXPECT_LT((m->normal() - n->normal()).norm(), 1e-12);
     EXPECT_NEAR(m->distance(), n->distance(), 1e-12);
     EXPECT_LT((m->centre() - n->centre()).norm(), 1e-12);

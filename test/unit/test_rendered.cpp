@@ -203,8 +203,10 @@ const ExtractionResult& extractClip() {
             const double d = (Eigen::Vector2d(blob.x, blob.y) - proj[i][v]).norm();
             if (d < nearest) nearest = d, nearest_colour = t.markers[i].colour;
           }
-          if (nearest > 3.0) ++c.spurious;
-          else if (nearest_colour != blob.colour_class) ++c.wrong_class;
+          if (nearest > 3.0)
+            ++c.spurious;
+          else if (nearest_colour != blob.colour_class)
+            ++c.wrong_class;
         }
       }
       r.blob_of.push_back(std::move(blob_of));

@@ -117,8 +117,8 @@ TEST(RenderedAutoInit, FindsMarkersWithoutALayoutAndTracksThem) {
       const double e = (m.position - truth_head[truth_layout.markers[truth_of[i]].id]).norm();
       bool nearer_other = false;
       for (std::size_t j = 0; j < truth_head.size() && !nearer_other; ++j) {
-        nearer_other = j != static_cast<std::size_t>(truth_layout.markers[truth_of[i]].id) &&
-                       (m.position - truth_head[j]).norm() < e;
+        nearer_other =
+            j != static_cast<std::size_t>(truth_layout.markers[truth_of[i]].id) && (m.position - truth_head[j]).norm() < e;
       }
       int& run = nearer_run[i];
       run = nearer_other ? run + 1 : 0;
@@ -138,18 +138,17 @@ TEST(RenderedAutoInit, FindsMarkersWithoutALayoutAndTracksThem) {
   const double rms_tracked = 1e3 * std::sqrt(sq_tracked / std::max(1L, tracked));
   const double rms_estimated = 1e3 * std::sqrt(sq_estimated / std::max(1L, estimated));
   const double rms_estimated_thin = 1e3 * std::sqrt(sq_estimated_thin / std::max(1L, estimated_thin));
-  const double rms_estimated_all =
-      1e3 * std::sqrt((sq_estimated + sq_estimated_thin) / std::max(1L, estimated + estimated_thin));
+  const double rms_estimated_all = 1e3 * std::sqrt((sq_estimated + sq_estimated_thin) / std::max(1L, estimated + estimated_thin));
   std::printf(
       "[ rendered ] automatic initialisation over %zu frames: %zu clusters, %zu facial markers found: %zu of %zu true "
-      "markers recovered (%zu seen in >= 80 %% of the frames; layout RMS %.3f mm), %zu ghosts; rejected: support %zu spread %zu duplicate %zu | tracking "
+      "markers recovered (%zu seen in >= 80 %% of the frames; layout RMS %.3f mm), %zu ghosts; rejected: support %zu spread %zu "
+      "duplicate %zu | tracking "
       "%zu frames: tracked %ld (RMS %.3f mm), estimated %ld (RMS %.3f mm) with at least 4 found markers within %.0f mm "
       "and %ld (RMS %.3f mm) with fewer (all: RMS %.3f mm), identity swaps %ld\n",
       stats.frames, stats.clusters, facial_found, recovered, facial_true, recoverable,
-      1e3 * std::sqrt(sq_layout / std::max<std::size_t>(1, recovered)), ghosts, stats.rejected_support,
-      stats.rejected_spread, stats.rejected_duplicate, t.frames.size() - params.frames, tracked, rms_tracked,
-      estimated, rms_estimated, 1e3 * tracker.params().neighbours.radius, estimated_thin, rms_estimated_thin,
-      rms_estimated_all, swaps);
+      1e3 * std::sqrt(sq_layout / std::max<std::size_t>(1, recovered)), ghosts, stats.rejected_support, stats.rejected_spread,
+      stats.rejected_duplicate, t.frames.size() - params.frames, tracked, rms_tracked, estimated, rms_estimated,
+      1e3 * tracker.params().neighbours.radius, estimated_thin, rms_estimated_thin, rms_estimated_all, swaps);
   EXPECT_EQ(stats.head_markers, 7u);
   // The clip's face is not neutral at the start (its jaw already moves), so markers that move more
   // than the cluster radius over the 2 s split into weak clusters and are not found. Bounds that

@@ -114,8 +114,8 @@ TEST(RenderedTracking, TruthLayoutTracksEveryMarkerEveryFrame) {
       "[ rendered ] tracking %zu frames x %zu markers: tracked %ld (RMS %.3f mm), estimated %ld (RMS %.3f mm), lost "
       "%ld, identity swaps %ld (%zu markers; samples nearer another marker's truth: %ld) | head pose in %d frames, "
       "motion relative to frame 0: RMS %.3f deg, centre %.3f mm\n",
-      t.frames.size(), layout.markers.size(), tracked, rms_tracked, estimated, rms_estimated, lost, swaps,
-      report.swapped_markers, nearer_other, head_frames, rms_rot, rms_centre);
+      t.frames.size(), layout.markers.size(), tracked, rms_tracked, estimated, rms_estimated, lost, swaps, report.swapped_markers,
+      nearer_other, head_frames, rms_rot, rms_centre);
   EXPECT_EQ(incomplete, 0);
   EXPECT_EQ(lost, 0);
   EXPECT_EQ(head_frames, int(t.frames.size()));
@@ -177,11 +177,11 @@ TEST(RenderedTracking, DepthGateDropsOnlyFalsePairs) {
       }
     }
   }
-  std::printf("[ rendered ] depth gate: %ld of %zu frames gated, %.1f %% of frontal blobs bounded; candidates %.0f "
-              "per frame (ungated %.0f); true pairs kept %ld of %ld\n",
-              gated_frames, t.frames.size(), 100.0 * gated_blobs / std::max(1L, frontal_blobs),
-              double(gated_total) / t.frames.size(), double(ungated_total) / t.frames.size(), true_pairs_kept,
-              true_pairs);
+  std::printf(
+      "[ rendered ] depth gate: %ld of %zu frames gated, %.1f %% of frontal blobs bounded; candidates %.0f "
+      "per frame (ungated %.0f); true pairs kept %ld of %ld\n",
+      gated_frames, t.frames.size(), 100.0 * gated_blobs / std::max(1L, frontal_blobs), double(gated_total) / t.frames.size(),
+      double(ungated_total) / t.frames.size(), true_pairs_kept, true_pairs);
   // Every frame after the first has the previous frame's tracked markers.
   EXPECT_EQ(gated_frames, long(t.frames.size()) - 1);
   EXPECT_GT(gated_blobs, 0.9 * frontal_blobs);

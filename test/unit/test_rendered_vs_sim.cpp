@@ -26,13 +26,13 @@ namespace rt = rendered_truth;
 namespace {
 
 struct ClipStats {
-  std::vector<double> areas, intensities;     // per blob
-  double colour_spread[4] = {0, 0, 0, 0};      // RMS distance of class pixels from the class mean
+  std::vector<double> areas, intensities;  // per blob
+  double colour_spread[4] = {0, 0, 0, 0};  // RMS distance of class pixels from the class mean
   long class_pixels[4] = {0, 0, 0, 0};
   double skin_noise = 0.0, background_noise = 0.0;  // grey levels (robust sigma of a 3x3 high-pass)
-  double skin_level = 0.0;                     // median grey level of skin
-  double marker_peak = 0.0;                    // median of each blob's brightest channel peak
-  std::vector<double> peak_to_mean;            // per blob: centre pixel / mean brightness (shading)
+  double skin_level = 0.0;                          // median grey level of skin
+  double marker_peak = 0.0;                         // median of each blob's brightest channel peak
+  std::vector<double> peak_to_mean;                 // per blob: centre pixel / mean brightness (shading)
   std::size_t frames = 0;
 };
 
@@ -131,10 +131,12 @@ ClipStats measure(const std::vector<cv::Mat>& frames, const std::vector<ColourCl
 void print(const char* name, const ClipStats& s) {
   std::printf(
       "[ compare ] %-22s blobs/frame %.1f | area px median %.1f p10 %.1f p90 %.1f | brightness median %.3f p10 %.3f "
-      "p90 %.3f | peak grey %.0f | peak/mean %.3f | colour spread %.3f %.3f %.3f %.3f | noise skin %.2f (level %.1f) black %.2f\n",
-      name, double(s.areas.size()) / std::max<std::size_t>(1, s.frames), median(s.areas), percentile(s.areas, 0.1), percentile(s.areas, 0.9), median(s.intensities),
-      percentile(s.intensities, 0.1), percentile(s.intensities, 0.9), s.marker_peak, median(s.peak_to_mean), s.colour_spread[0],
-      s.colour_spread[1], s.colour_spread[2], s.colour_spread[3], s.skin_noise, s.skin_level, s.background_noise);
+      "p90 %.3f | peak grey %.0f | peak/mean %.3f | colour spread %.3f %.3f %.3f %.3f | noise skin %.2f (level %.1f) black "
+      "%.2f\n",
+      name, double(s.areas.size()) / std::max<std::size_t>(1, s.frames), median(s.areas), percentile(s.areas, 0.1),
+      percentile(s.areas, 0.9), median(s.intensities), percentile(s.intensities, 0.1), percentile(s.intensities, 0.9),
+      s.marker_peak, median(s.peak_to_mean), s.colour_spread[0], s.colour_spread[1], s.colour_spread[2], s.colour_spread[3],
+      s.skin_noise, s.skin_level, s.background_noise);
 }
 
 // Simulated clip on the rendered clip's rig with the same real motion (JawMoCap from 4 s).
@@ -252,8 +254,8 @@ cv::Mat histogramPanel(const std::vector<double>& a, const std::vector<double>& 
   cv::putText(panel, range, cv::Point(8, h - 8), cv::FONT_HERSHEY_SIMPLEX, 0.4, cv::Scalar(0, 0, 0), 1, cv::LINE_AA);
   std::snprintf(range, sizeof(range), "%g", hi);
   cv::putText(panel, range, cv::Point(w - 40, h - 8), cv::FONT_HERSHEY_SIMPLEX, 0.4, cv::Scalar(0, 0, 0), 1, cv::LINE_AA);
-  cv::putText(panel, "red: rendered  blue: simulated", cv::Point(150, 36), cv::FONT_HERSHEY_SIMPLEX, 0.4,
-              cv::Scalar(0, 0, 0), 1, cv::LINE_AA);
+  cv::putText(panel, "red: rendered  blue: simulated", cv::Point(150, 36), cv::FONT_HERSHEY_SIMPLEX, 0.4, cv::Scalar(0, 0, 0), 1,
+              cv::LINE_AA);
   return panel;
 }
 

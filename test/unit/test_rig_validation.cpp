@@ -48,8 +48,8 @@ void expectRejected(const std::string& text, const std::vector<std::string>& wor
 }  // namespace
 
 TEST(RigValidation, PackageRigsPass) {
-  for (const std::string& file : {kSource + "/config/rig.yaml", kSource + "/config/rig_1280x720.yaml",
-                                  kSource + "/test/fixtures/blender_jaw/rig.yaml"}) {
+  for (const std::string& file :
+       {kSource + "/config/rig.yaml", kSource + "/config/rig_1280x720.yaml", kSource + "/test/fixtures/blender_jaw/rig.yaml"}) {
     EXPECT_NO_THROW(loadRig(file)) << file;
   }
   // The scaled rigs the benchmarks and tests build in code.
@@ -63,8 +63,7 @@ TEST(RigValidation, ViewsOutsideTheImageOrOverlappingAreRejected) {
   const std::string good = readFile(kSource + "/config/rig.yaml");
   expectRejected(replaced(good, "right: [510.0, 0.0, 720.0, 480.0]", "right: [510.0, 0.0, 800.0, 480.0]"),
                  {"views.right", "outside"});
-  expectRejected(replaced(good, "left: [0.0, 0.0, 210.0, 480.0]", "left: [-5.0, 0.0, 210.0, 480.0]"),
-                 {"views.left", "outside"});
+  expectRejected(replaced(good, "left: [0.0, 0.0, 210.0, 480.0]", "left: [-5.0, 0.0, 210.0, 480.0]"), {"views.left", "outside"});
   expectRejected(replaced(good, "frontal: [210.0, 0.0, 510.0, 480.0]", "frontal: [210.0, 0.0, 510.0, 481.0]"),
                  {"views.frontal", "outside"});
   expectRejected(replaced(good, "frontal: [210.0, 0.0, 510.0, 480.0]", "frontal: [200.0, 0.0, 510.0, 480.0]"),
@@ -89,10 +88,11 @@ TEST(RigValidation, MirrorsBehindTheCameraOrNotShowingTheFaceAreRejected) {
   const std::string good = readFile(kSource + "/config/rig.yaml");
   // The left mirror moved behind the camera (its plane still faces the camera: n.0 + d > 0).
   const std::string behind =
-      replaced(good, "    normal: [0.994427700126074, 0.0, -0.10542081967983043]\n    distance: 0.19495151071131417\n"
-                              "    centre: [-0.16, 0.0, 0.34]",
-                        "    normal: [0.994427700126074, 0.0, 0.10542081967983043]\n    distance: 0.19495151071131417\n"
-                        "    centre: [-0.16, 0.0, -0.34]");
+      replaced(good,
+               "    normal: [0.994427700126074, 0.0, -0.10542081967983043]\n    distance: 0.19495151071131417\n"
+               "    centre: [-0.16, 0.0, 0.34]",
+               "    normal: [0.994427700126074, 0.0, 0.10542081967983043]\n    distance: 0.19495151071131417\n"
+               "    centre: [-0.16, 0.0, -0.34]");
   expectRejected(behind, {"mirrors.left.centre", "in front"});
   // A mirror facing away from the face: the face box centre is behind its plane.
   RigConfig rig = loadRig(kSource + "/config/rig.yaml");

@@ -140,8 +140,7 @@ TEST(RigidFit, DegenerateInputIsRejected) {
 
 TEST(EulerZYX, MatchesTheExplicitMatrixOfThePaper) {
   const double rx = 0.3, ry = -0.4, rz = 1.1;
-  const double cx = std::cos(rx), sx = std::sin(rx), cy = std::cos(ry), sy = std::sin(ry), cz = std::cos(rz),
-               sz = std::sin(rz);
+  const double cx = std::cos(rx), sx = std::sin(rx), cy = std::cos(ry), sy = std::sin(ry), cz = std::cos(rz), sz = std::sin(rz);
   Eigen::Matrix3d expected;
   expected << cz * cy, cz * sy * sx - sz * cx, cz * sy * cx + sz * sx,  //
       sz * cy, sz * sy * sx + cz * cx, sz * sy * cx - cz * sx,          //
@@ -200,6 +199,5 @@ TEST(EulerZYX, HintKeepsSequencesContinuous) {
   const Eigen::Isometry3d T = poseFromEulerZYX(e, Eigen::Vector3d(1, 2, 3));
   EXPECT_LT((T * Eigen::Vector3d::Zero() - Eigen::Vector3d(1, 2, 3)).norm(), 1e-15);
   EXPECT_NEAR(rotationAngleBetween(T.linear(), rotationFromEulerZYX(e)), 0.0, 1e-12);
-  EXPECT_NEAR(rotationAngleBetween(Eigen::Matrix3d::Identity(), rotationFromEulerZYX(Eigen::Vector3d(0, 0, 0.25))),
-              0.25, 1e-12);
+  EXPECT_NEAR(rotationAngleBetween(Eigen::Matrix3d::Identity(), rotationFromEulerZYX(Eigen::Vector3d(0, 0, 0.25))), 0.25, 1e-12);
 }

@@ -70,9 +70,7 @@ TEST(SimFaceModel, LoadsCanonicalMeshInHeadFrame) {
   EXPECT_NEAR((face.anatomyPoint("nasion") - face.anatomyPoint("chin")).norm(), 0.127, 0.003);
 }
 
-TEST(SimFaceModel, MissingDataFails) {
-  EXPECT_THROW(sim::loadFaceModel("/nonexistent_dir"), std::runtime_error);
-}
+TEST(SimFaceModel, MissingDataFails) { EXPECT_THROW(sim::loadFaceModel("/nonexistent_dir"), std::runtime_error); }
 
 class SimPlacementCounts : public ::testing::TestWithParam<int> {};
 
@@ -106,8 +104,8 @@ TEST_P(SimPlacementCounts, CountsClassesAndSpread) {
   const double spacing = std::sqrt(2.0 * 0.037 / (std::sqrt(3.0) * L.markers.size()));
   const double min_pair = sim::minPairDistance(pos);
   const double min_same = sim::minSameClassDistance(pos, cls);
-  std::printf("[ sim ] %d markers: ideal spacing %.1f mm, closest pair %.1f mm, closest same-class pair %.1f mm\n",
-              o.num_markers, spacing * 1e3, min_pair * 1e3, min_same * 1e3);
+  std::printf("[ sim ] %d markers: ideal spacing %.1f mm, closest pair %.1f mm, closest same-class pair %.1f mm\n", o.num_markers,
+              spacing * 1e3, min_pair * 1e3, min_same * 1e3);
   EXPECT_GT(min_pair, 0.55 * spacing);
   EXPECT_GT(min_same, 1.4 * min_pair);
   // (3000 markers: the local recolouring stops at 0.95 of the spacing, 3.6 mm against 3.8.)
@@ -139,7 +137,8 @@ TEST(SimColours, PaletteAndRenderedClasses) {
     EXPECT_EQ(core::nearestColourClass(classes, classes[a].samples.front()), a);
     for (int b = a + 1; b < n; ++b) {
       const auto rb = sim::classRgb(b, n);
-      closest = std::min(closest, (core::normalisedColour(ra[0], ra[1], ra[2]) - core::normalisedColour(rb[0], rb[1], rb[2])).norm());
+      closest =
+          std::min(closest, (core::normalisedColour(ra[0], ra[1], ra[2]) - core::normalisedColour(rb[0], rb[1], rb[2])).norm());
     }
   }
   EXPECT_GT(closest, 0.05);
@@ -236,11 +235,11 @@ TEST(SimMotion, StartsNeutralAndStaysInRange) {
   }
   std::printf("[ sim ] 60 s of head motion: max rotation %.1f deg, max translation %.1f mm, max step %.2f deg/frame\n",
               max_angle * 180 / M_PI, max_t * 1e3, max_step * 180 / M_PI);
-  EXPECT_GT(max_angle, rad(12.0));             // it really moves
+  EXPECT_GT(max_angle, rad(12.0));  // it really moves
   EXPECT_LT(max_angle, rad(25.0 * std::sqrt(3.0)));
-  EXPECT_LE(max_t, 0.030 + 1e-9);              // <= 30 mm per axis
+  EXPECT_LE(max_t, 0.030 + 1e-9);  // <= 30 mm per axis
   EXPECT_GT(max_t, 0.010);
-  EXPECT_LT(max_step, rad(2.0));               // smooth (< 60 deg/s)
+  EXPECT_LT(max_step, rad(2.0));  // smooth (< 60 deg/s)
 }
 
 TEST(SimMotion, ExpressionsMoveTheFaceButNotTheHeadMarkers) {
@@ -256,7 +255,8 @@ TEST(SimMotion, ExpressionsMoveTheFaceButNotTheHeadMarkers) {
       const Eigen::Isometry3d inv = t.head_pose.inverse();
       for (size_t i = 0; i < t.positions.size(); ++i) {
         const double d = (inv * t.positions[i] - s.layout().markers[i].neutral_position).norm();
-        (s.layout().markers[i].head_marker ? max_head : max_face) = std::max(s.layout().markers[i].head_marker ? max_head : max_face, d);
+        (s.layout().markers[i].head_marker ? max_head : max_face) =
+            std::max(s.layout().markers[i].head_marker ? max_head : max_face, d);
       }
     }
     std::printf("[ sim ] %-10s largest facial displacement %.1f mm\n", expr.c_str(), max_face * 1e3);
@@ -303,9 +303,7 @@ TEST(SimAnimFace, LoadsRealCsv) {
 
 TEST(SimAnimFace, BadFilesFailWithLineNumbers) {
   const std::string path = testing::TempDir() + "/bad_motion.csv";
-  auto write = [&](const std::string& text) {
-    std::ofstream(path) << text;
-  };
+  auto write = [&](const std::string& text) { std::ofstream(path) << text; };
   auto message = [&]() -> std::string {
     try {
       sim::loadAnimFaceCsv(path);
@@ -379,8 +377,7 @@ TEST(SimAnimFace, RecordedMotionDrivesTheLandmarks) {
       bool rigid_vertex = false;  // a landmark on a rigid head marker's vertex does not move
       for (const auto& hv : face.head_marker_vertices) rigid_vertex |= hv.second == v;
       if (rigid_vertex) continue;
-      const Eigen::Vector3d expected = to_head.scale * to_head.R *
-                                       (rigid.R.transpose() * (now[m] - rigid.t) - traj.frames[0][m]);
+      const Eigen::Vector3d expected = to_head.scale * to_head.R * (rigid.R.transpose() * (now[m] - rigid.t) - traj.frames[0][m]);
       const Eigen::Vector3d got = inv * t.mesh_vertices[v] - face.mesh.vertices[v];
       max_err = std::max(max_err, (got - expected).norm());
     }
@@ -390,9 +387,9 @@ TEST(SimAnimFace, RecordedMotionDrivesTheLandmarks) {
   }
   std::printf("[ sim ] AnimFace jaw: chin-nose opening up to %.1f mm, recorded head travel %.1f mm, landmark error %.2g m\n",
               max_jaw * 1e3, max_head_motion * 1e3, max_err);
-  EXPECT_LT(max_err, 1e-6);          // RBF exact at the landmarks
-  EXPECT_GT(max_jaw, 0.015);         // the recording opens the jaw by ~3 cm (x 0.87)
-  EXPECT_GT(max_head_motion, 0.003); // its rigid head motion is kept
+  EXPECT_LT(max_err, 1e-6);           // RBF exact at the landmarks
+  EXPECT_GT(max_jaw, 0.015);          // the recording opens the jaw by ~3 cm (x 0.87)
+  EXPECT_GT(max_head_motion, 0.003);  // its rigid head motion is kept
 }
 
 TEST(SimVisibility, MostMarkersSeenFrontallyAndInAMirror) {
@@ -409,9 +406,10 @@ TEST(SimVisibility, MostMarkersSeenFrontallyAndInAMirror) {
     for (const auto& v : t.visible) frontal += v[0] ? 1 : 0;
   }
   const double fraction = static_cast<double>(seen) / total;
-  std::printf("[ sim ] 30 s clip with head motion: %.1f %% of markers visible frontally + in >= 1 mirror "
-              "(worst frame %d of 307), %.1f %% frontally\n",
-              100.0 * fraction, min_frame, 100.0 * frontal / total);
+  std::printf(
+      "[ sim ] 30 s clip with head motion: %.1f %% of markers visible frontally + in >= 1 mirror "
+      "(worst frame %d of 307), %.1f %% frontally\n",
+      100.0 * fraction, min_frame, 100.0 * frontal / total);
   EXPECT_GT(fraction, 0.75);
   EXPECT_LT(fraction, 0.99);  // the head turns: some markers do get hidden
   EXPECT_GT(min_frame, 150);
@@ -440,10 +438,11 @@ TEST(SimVisibility, HeadTurnHidesMarkersInOneMirror) {
       seen0[v] += t0.visible[i][v] ? 1 : 0;
     }
   }
-  std::printf("[ sim ] 25 deg turn: visible frontal/left/right %d/%d/%d (neutral %d/%d/%d); hidden by the face "
-              "%d/%d/%d, of them by the depth test %d/%d/%d\n",
-              seen[0], seen[1], seen[2], seen0[0], seen0[1], seen0[2], hidden_in_extent[0], hidden_in_extent[1],
-              hidden_in_extent[2], hidden_by_depth[0], hidden_by_depth[1], hidden_by_depth[2]);
+  std::printf(
+      "[ sim ] 25 deg turn: visible frontal/left/right %d/%d/%d (neutral %d/%d/%d); hidden by the face "
+      "%d/%d/%d, of them by the depth test %d/%d/%d\n",
+      seen[0], seen[1], seen[2], seen0[0], seen0[1], seen0[2], hidden_in_extent[0], hidden_in_extent[1], hidden_in_extent[2],
+      hidden_by_depth[0], hidden_by_depth[1], hidden_by_depth[2]);
   // Turning about +y turns the face towards the left mirror: the right mirror loses markers
   // behind the nose, cheek and jaw, the left one gains.
   EXPECT_LT(seen[2], seen0[2] - 30);
@@ -473,7 +472,8 @@ TEST(SimVisibility, AgreesWithRayCastingAgainstTheMesh) {
         for (const auto& tri : tris) {
           std::array<Eigen::Vector3d, 3> c;
           for (int k = 0; k < 3; ++k) {
-            c[k] = view == core::View::Frontal ? t.mesh_vertices[tri[k]] : rig().mirror(view).reflectPoint(t.mesh_vertices[tri[k]]);
+            c[k] =
+                view == core::View::Frontal ? t.mesh_vertices[tri[k]] : rig().mirror(view).reflectPoint(t.mesh_vertices[tri[k]]);
           }
           const double d = rayTriangle(dir, c[0], c[1], c[2]);
           if (d > 0.0) nearest = std::min(nearest, d);

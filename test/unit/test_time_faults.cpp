@@ -180,9 +180,10 @@ TEST(TimeFaults, TrackerFaceHiddenForTwoSecondsNeverStaleTrackedAndReacquiresWit
     const core::CandidateFrame in = headFrameCandidates(f, stampOf(f));
     last = identities(tracker.process(in), in);
     const core::TrackerStats& stats = tracker.lastStats();
-    std::printf("[ occlusion ] frame %u after the face reappears: %d of %d seen markers tracked, %d wrong "
-                "(re-acquiring %u: %u seeded, %u from neighbours)\n",
-                f - 119, last.tracked, last.with_candidate, last.wrong, stats.reacquiring, stats.seeded, stats.propagated);
+    std::printf(
+        "[ occlusion ] frame %u after the face reappears: %d of %d seen markers tracked, %d wrong "
+        "(re-acquiring %u: %u seeded, %u from neighbours)\n",
+        f - 119, last.tracked, last.with_candidate, last.wrong, stats.reacquiring, stats.seeded, stats.propagated);
     if (f == 120) {
       // No facial marker was tracked a frame ago, so only the head markers (held rigid) have
       // gates of their own: the face is re-acquired by seeds and from them.
@@ -219,7 +220,9 @@ TEST(TimeFaults, TrackerSpansDroppedFramesWithoutReset) {
   for (std::uint32_t f = 70; f < 80; ++f) {  // frames 60..69 dropped
     const core::CandidateFrame in = headFrameCandidates(f, stampOf(f));
     const IdentityCount n = identities(tracker.process(in), in);
-    if (f == 70) std::printf("[ dropped frames ] first frame after the gap: %d of %d seen markers tracked, %d wrong\n", n.tracked, n.with_candidate, n.wrong);
+    if (f == 70)
+      std::printf("[ dropped frames ] first frame after the gap: %d of %d seen markers tracked, %d wrong\n", n.tracked,
+                  n.with_candidate, n.wrong);
     EXPECT_EQ(n.wrong, 0) << "frame " << f;
     EXPECT_GE(n.tracked, 0.95 * n.with_candidate) << "frame " << f << ": " << n.tracked << " of " << n.with_candidate;
   }

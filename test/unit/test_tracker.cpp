@@ -32,8 +32,8 @@ void print(const char* what, const ClipReport& r) {
       100 * derailedAt(r, 0.5), 100 * derailedAt(r, 1.0), 1e3 * r.seconds / std::max<std::size_t>(1, r.frames));
   for (std::size_t k = 0; k < r.swaps.size() && k < 10; ++k) {
     const auto& e = r.swaps[k];
-    std::printf("  swap: frame %u marker %zu (closer to %zu) status %d error %.2f mm\n", e.frame, e.marker, e.other,
-                e.status, e.error * 1e3);
+    std::printf("  swap: frame %u marker %zu (closer to %zu) status %d error %.2f mm\n", e.frame, e.marker, e.other, e.status,
+                e.error * 1e3);
   }
 }
 
@@ -85,7 +85,8 @@ CandidateFrame perfectCandidates(const MarkerLayout& layout, const std::vector<E
 
 std::vector<Eigen::Vector3d> neutral(const MarkerLayout& layout, const Eigen::Vector3d& facial_shift = Eigen::Vector3d::Zero()) {
   std::vector<Eigen::Vector3d> p;
-  for (const MarkerSpec& s : layout.markers) p.push_back(s.neutral_position + (s.head_marker ? Eigen::Vector3d::Zero() : facial_shift));
+  for (const MarkerSpec& s : layout.markers)
+    p.push_back(s.neutral_position + (s.head_marker ? Eigen::Vector3d::Zero() : facial_shift));
   return p;
 }
 
@@ -118,7 +119,8 @@ TEST(TrackerNeighbourModel, JudgementSeparatesCoherentFromOutlyingMotion) {
   std::vector<std::uint8_t> usable(layout.markers.size(), 1);
   // A third of the neighbours moved the other way (a lip edge, or their own false tracking):
   // Ω keeps the most similar 2/3, so a coherent motion is still valid.
-  for (std::size_t b = 0; b < model.neighbours(centre).size(); b += 3) motions[model.neighbours(centre)[b].index] = Eigen::Vector3d(0.0, -0.006, 0.0);
+  for (std::size_t b = 0; b < model.neighbours(centre).size(); b += 3)
+    motions[model.neighbours(centre)[b].index] = Eigen::Vector3d(0.0, -0.006, 0.0);
   const double coherent = model.judge(centre, Eigen::Vector3d(0.0002, 0.0041, 0.0), motions, usable);
   const double outlier = model.judge(centre, Eigen::Vector3d(0.006, 0.004, 0.0), motions, usable);
   EXPECT_GE(coherent, 0.0);
@@ -187,7 +189,7 @@ TEST(TrackerNeighbourModel, OmegaIsTheMostSimilarNeighboursEarlierSlotsFirstOnTi
     tied_cases += kept < n && order[kept - 1].first == order[kept].first;
     ASSERT_EQ(omega, expected) << "trial " << trial << ", " << n << " usable neighbours judged, cap " << cap;
   }
-  EXPECT_GT(tied_cases, 500);    // the ties at Ω's edge were exercised
+  EXPECT_GT(tied_cases, 500);     // the ties at Ω's edge were exercised
   EXPECT_GT(capped_cases, 1500);  // and the cap, where it binds
 }
 
@@ -329,7 +331,8 @@ TEST(MarkerTracker, MissingMarkerIsEstimatedFromNeighboursAndKeepsFollowing) {
   for (int f = 0; f < 120; ++f) {
     const Eigen::Vector3d shift(0.0, 0.00005 * f, 0.0);  // the whole face moves 6 mm
     const std::vector<Eigen::Vector3d> truth = neutral(layout, shift);
-    const MarkerFrame out = tracker.process(perfectCandidates(layout, truth, f * kFrame, f >= 10 ? std::vector<int>{missing} : std::vector<int>{}));
+    const MarkerFrame out =
+        tracker.process(perfectCandidates(layout, truth, f * kFrame, f >= 10 ? std::vector<int>{missing} : std::vector<int>{}));
     if (f < 10) continue;
     EXPECT_EQ(out.markers[missing].status, MarkerStatus::Estimated) << f;
     EXPECT_LT((out.markers[missing].position - truth[missing]).norm(), 1e-9) << f;  // a uniform motion is exact
@@ -468,7 +471,8 @@ TEST(MarkerTracker, HeadMarkersAreTrackedAndHeldRigid) {
 TEST(MarkerTracker, TimeGoingBackwardsResetsToTheLayout) {
   const MarkerLayout layout = gridLayout();
   MarkerTracker tracker(layout, TrackerParams());
-  for (int f = 0; f < 40; ++f) tracker.process(perfectCandidates(layout, neutral(layout, Eigen::Vector3d(0.0, 0.0001 * f, 0.0)), 10.0 + f * kFrame));
+  for (int f = 0; f < 40; ++f)
+    tracker.process(perfectCandidates(layout, neutral(layout, Eigen::Vector3d(0.0, 0.0001 * f, 0.0)), 10.0 + f * kFrame));
   EXPECT_EQ(tracker.resets(), 0u);
   EXPECT_EQ(tracker.framesSinceReset(), 40u);
   // An earlier stamp (a bag looped): back to the neutral face, so the neutral candidates are found.
@@ -527,7 +531,8 @@ TEST(TrackerClip, RbfEstimationOnAShorterClip) {
   const SyntheticFace face(300, 5);
   TrackerParams params;
   params.estimation = EstimationMethod::RadialBasis;
-  const ClipReport r = runClip(face.layout(), [&](std::uint32_t f) { return face.truth(f); }, 900, rig, params, CandidateOptions());
+  const ClipReport r = runClip(
+      face.layout(), [&](std::uint32_t f) { return face.truth(f); }, 900, rig, params, CandidateOptions());
   print("synthetic talking, RBF estimation", r);
   EXPECT_EQ(r.identity_swaps, 0u);
   EXPECT_EQ(r.missing_outputs, 0u);
@@ -595,9 +600,9 @@ TEST(TrackerClip, TriangulatedBlobsOfTheTalkingFace) {
 TEST(TrackerGateScale, ShippedLayoutsKeepTheirGatesDenseOnesShrink) {
   const double reference = TrackerParams().reference_spacing;
   EXPECT_EQ(layoutGateScale(loadLayout(std::string(MIRROR_MOCAP_SOURCE_DIR) + "/config/simulated_layout.yaml"), reference), 1.0);
-  EXPECT_EQ(layoutGateScale(loadLayout(std::string(MIRROR_MOCAP_SOURCE_DIR) + "/test/fixtures/blender_jaw/layout.yaml"),
-                            reference),
-            1.0);
+  EXPECT_EQ(
+      layoutGateScale(loadLayout(std::string(MIRROR_MOCAP_SOURCE_DIR) + "/test/fixtures/blender_jaw/layout.yaml"), reference),
+      1.0);
   EXPECT_EQ(layoutGateScale(SyntheticFace(300, 3).layout(), reference), 1.0);
   const SyntheticFace dense(1000, 3);
   const double scale = layoutGateScale(dense.layout(), reference);
@@ -630,4 +635,3 @@ TEST(TrackerGateScale, DenseFaceSwapsFarLessWithScaledGates) {
   EXPECT_LT(b.tracked_rms, 0.85 * a.tracked_rms);
   EXPECT_GE(b.tracked, a.tracked * 99 / 100);
 }
-

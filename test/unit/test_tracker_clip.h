@@ -66,9 +66,9 @@ class SyntheticFace {
   SyntheticFace(int num_markers, std::uint32_t seed, double fps = 29.97) : fps_(fps) {
     std::mt19937 rng(seed);
     std::uniform_real_distribution<double> ux(-0.06, 0.06), uy(-0.085, 0.105);
-    const std::array<Eigen::Vector2d, 7> head_xy = {Eigen::Vector2d(0.0, -0.082), Eigen::Vector2d(-0.045, -0.072),
+    const std::array<Eigen::Vector2d, 7> head_xy = {Eigen::Vector2d(0.0, -0.082),   Eigen::Vector2d(-0.045, -0.072),
                                                     Eigen::Vector2d(0.045, -0.072), Eigen::Vector2d(-0.064, -0.02),
-                                                    Eigen::Vector2d(0.064, -0.02), Eigen::Vector2d(0.0, -0.028),
+                                                    Eigen::Vector2d(0.064, -0.02),  Eigen::Vector2d(0.0, -0.028),
                                                     Eigen::Vector2d(0.0, 0.012)};
     for (int h = 0; h < 7; ++h) {
       MarkerSpec s;
@@ -119,7 +119,9 @@ class SyntheticFace {
   }
 
   // Expression controls at time t (seconds), each 0..1.
-  struct Controls { double jaw = 0, smile = 0, brow = 0, pucker = 0; };
+  struct Controls {
+    double jaw = 0, smile = 0, brow = 0, pucker = 0;
+  };
   // A neutral face (no facial motion; the head still moves), for initialisation.
   void setNeutral(bool neutral) { neutral_ = neutral; }
 
@@ -212,7 +214,8 @@ class SyntheticFace {
     for (std::size_t i = 0; i < n; ++i) {
       out.positions[i] = out.head_pose * facial(i, out.stamp);
       const Eigen::Vector3d& p = layout_.markers[i].neutral_position;
-      out.normals[i] = out.head_pose.linear() * Eigen::Vector3d(p.x() / (kA * kA), p.y() / (kB * kB), p.z() / (kC * kC)).normalized();
+      out.normals[i] =
+          out.head_pose.linear() * Eigen::Vector3d(p.x() / (kA * kA), p.y() / (kB * kB), p.z() / (kC * kC)).normalized();
     }
     return out;
   }
@@ -269,18 +272,21 @@ class RealMotionFace {
       for (std::size_t m = 0; m < names.size(); ++m) {
         // Maya: x to the subject's left, y up, z towards the viewer (cm) -> head axes (m):
         // x right in the image, y down, z away from the camera.
-        frame.emplace_back(0.01 * std::stod(cells[2 + 3 * m]), -0.01 * std::stod(cells[3 + 3 * m]), -0.01 * std::stod(cells[4 + 3 * m]));
+        frame.emplace_back(0.01 * std::stod(cells[2 + 3 * m]), -0.01 * std::stod(cells[3 + 3 * m]),
+                           -0.01 * std::stod(cells[4 + 3 * m]));
       }
       frames_.push_back(frame);
     }
     if (frames_.size() < 2) throw std::runtime_error(csv_path + ": no frames");
     const auto index = [&](const std::string& n) {
-      for (std::size_t m = 0; m < names.size(); ++m) if (names[m] == n) return m;
+      for (std::size_t m = 0; m < names.size(); ++m)
+        if (names[m] == n) return m;
       throw std::runtime_error(csv_path + ": no marker " + n);
     };
     for (const char* n : {"ForeHead_M", "ForeHead_L", "ForeHead_R", "NoseTop", "NoseHead"}) rigid_.push_back(index(n));
     lower_.assign(names.size(), 0);
-    for (const char* n : {"Mouth_Down", "Mouth_DownL", "Mouth_DownR", "Chin", "Chin_R1", "Chin_R2", "Chin_L1", "Chin_L2"}) lower_[index(n)] = 1;
+    for (const char* n : {"Mouth_Down", "Mouth_DownL", "Mouth_DownR", "Chin", "Chin_R1", "Chin_R2", "Chin_L1", "Chin_L2"})
+      lower_[index(n)] = 1;
     both_.assign(names.size(), 0);
     for (const char* n : {"Mouth_Lend", "Mouth_Rend"}) both_[index(n)] = 1;
     // Captured neutral (frame 0) mapped onto the face: centred on the mouth, scaled so the
@@ -321,8 +327,14 @@ class RealMotionFace {
       double su = 0.0, sl = 0.0;
       for (std::size_t m = 0; m < anchors_.size(); ++m) {
         const double w = std::exp(-(anchors_[m] - p.head<2>()).squaredNorm() / (2.0 * 0.012 * 0.012)) + 1e-12;
-        if (!lower_[m] || both_[m]) { weights_upper_[i][m] = w; su += w; }
-        if (lower_[m] || both_[m]) { weights_lower_[i][m] = w; sl += w; }
+        if (!lower_[m] || both_[m]) {
+          weights_upper_[i][m] = w;
+          su += w;
+        }
+        if (lower_[m] || both_[m]) {
+          weights_lower_[i][m] = w;
+          sl += w;
+        }
       }
       for (double& w : weights_upper_[i]) w /= su;
       for (double& w : weights_lower_[i]) w /= sl;
@@ -335,7 +347,8 @@ class RealMotionFace {
   Truth truth(std::uint32_t frame) const {
     const double t = frame / face_.fps();
     // Linear interpolation between the captured samples.
-    const std::size_t k = std::min<std::size_t>(times_.size() - 2, static_cast<std::size_t>(std::upper_bound(times_.begin(), times_.end(), t) - times_.begin()) - 1);
+    const std::size_t k = std::min<std::size_t>(
+        times_.size() - 2, static_cast<std::size_t>(std::upper_bound(times_.begin(), times_.end(), t) - times_.begin()) - 1);
     const double a = std::min(1.0, std::max(0.0, (t - times_[k]) / (times_[k + 1] - times_[k])));
     Truth out;
     out.stamp = t;
@@ -390,12 +403,12 @@ class RealMotionFace {
 };
 
 struct CandidateOptions {
-  double noise_sigma = 0.00015;   // metres per axis (3D RMS ~0.26 mm)
-  double band_px = 1.5;           // epipolar band half width for ghost pairings
-  double ghost_ratio = 0.8;       // at most this many ghosts per marker (random subset)
-  double drop_probability = 0.01; // per view per frame: a blob disappears (occlusion, colour error)...
+  double noise_sigma = 0.00015;       // metres per axis (3D RMS ~0.26 mm)
+  double band_px = 1.5;               // epipolar band half width for ghost pairings
+  double ghost_ratio = 0.8;           // at most this many ghosts per marker (random subset)
+  double drop_probability = 0.01;     // per view per frame: a blob disappears (occlusion, colour error)...
   double recover_probability = 0.25;  // ...and comes back
-  double min_facing = 0.17;       // cos of the steepest angle a view still sees a marker at
+  double min_facing = 0.17;           // cos of the steepest angle a view still sees a marker at
   std::uint32_t seed = 7;
   // Instead of synthesising candidates: project the markers into the three views (blobs with
   // centroid noise, inside each view's image region) and run the core triangulation on them.
@@ -470,7 +483,11 @@ class CandidateSynthesiser {
     }
     const std::size_t num_true = out.candidates.size();
     // Ghosts: frontal ray of a against the mirrored ray of b, inside the band and the face box.
-    struct Ghost { Eigen::Vector3d p; std::uint8_t colour; int f, l, r; };
+    struct Ghost {
+      Eigen::Vector3d p;
+      std::uint8_t colour;
+      int f, l, r;
+    };
     std::vector<Ghost> ghosts;
     const double f_px = rig_.camera.fx();
     for (std::size_t a = 0; a < n; ++a) {
@@ -579,34 +596,40 @@ class CandidateSynthesiser {
 struct ClipReport {
   std::size_t frames = 0;
   std::size_t markers = 0;
-  std::size_t missing_outputs = 0;       // marker absent from the frame, LOST, or NaN
-  std::size_t identity_swaps = 0;        // closer to another marker's truth for > 3 frames in a row
+  std::size_t missing_outputs = 0;                // marker absent from the frame, LOST, or NaN
+  std::size_t identity_swaps = 0;                 // closer to another marker's truth for > 3 frames in a row
   double tracked_rms = 0.0, estimated_rms = 0.0;  // metres
   std::size_t tracked = 0, estimated = 0;
-  double false_tracking_rate = 0.0;      // per frame, fraction of markers
+  double false_tracking_rate = 0.0;  // per frame, fraction of markers
   double conflict_rate = 0.0;
   double estimated_rate = 0.0;
   double ghosts_per_marker = 0.0;
   double candidates_per_marker = 0.0;
-  std::vector<double> derailed_fraction; // per frame: markers more than `derail_distance` off
+  std::vector<double> derailed_fraction;  // per frame: markers more than `derail_distance` off
   double max_estimated_error = 0.0;
-  double seconds = 0.0;                   // time spent in MarkerTracker::process
-  struct Event { std::uint32_t frame; std::size_t marker; std::size_t other; int status; double error; };
-  std::vector<Event> swaps;              // the first frame of each identity swap
+  double seconds = 0.0;  // time spent in MarkerTracker::process
+  struct Event {
+    std::uint32_t frame;
+    std::size_t marker;
+    std::size_t other;
+    int status;
+    double error;
+  };
+  std::vector<Event> swaps;  // the first frame of each identity swap
 };
 
 inline double derailedAt(const ClipReport& r, double fraction_of_clip) {
   if (r.derailed_fraction.empty()) return 0.0;
-  const std::size_t k = std::min(r.derailed_fraction.size() - 1, static_cast<std::size_t>(fraction_of_clip * r.derailed_fraction.size()));
+  const std::size_t k =
+      std::min(r.derailed_fraction.size() - 1, static_cast<std::size_t>(fraction_of_clip * r.derailed_fraction.size()));
   return r.derailed_fraction[k];
 }
 
 using TruthSource = std::function<Truth(std::uint32_t)>;
 
-inline ClipReport runClip(const MarkerLayout& layout, const TruthSource& truth_of, std::uint32_t num_frames,
-                          const RigConfig& rig, const mirror_mocap::core::TrackerParams& params,
-                          const CandidateOptions& options, double derail_distance = 0.004,
-                          std::uint32_t first_frame = 0) {
+inline ClipReport runClip(const MarkerLayout& layout, const TruthSource& truth_of, std::uint32_t num_frames, const RigConfig& rig,
+                          const mirror_mocap::core::TrackerParams& params, const CandidateOptions& options,
+                          double derail_distance = 0.004, std::uint32_t first_frame = 0) {
   mirror_mocap::core::MarkerTracker tracker(layout, params);
   CandidateSynthesiser synth(rig, options, layout.markers.size());
   std::vector<std::uint8_t> colours;

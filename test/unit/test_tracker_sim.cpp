@@ -39,15 +39,16 @@ void print(const char* what, const ClipReport& r) {
       100 * derailedAt(r, 0.5), 100 * derailedAt(r, 1.0));
   for (std::size_t k = 0; k < r.swaps.size() && k < 10; ++k) {
     const auto& e = r.swaps[k];
-    std::printf("  swap: frame %u marker %zu (closer to %zu) status %d error %.2f mm\n", e.frame, e.marker, e.other,
-                e.status, e.error * 1e3);
+    std::printf("  swap: frame %u marker %zu (closer to %zu) status %d error %.2f mm\n", e.frame, e.marker, e.other, e.status,
+                e.error * 1e3);
   }
 }
 
 ClipReport runSim(const sim::Simulator& s, std::uint32_t frames, const TrackerParams& params) {
   CandidateOptions options;
   options.triangulate = true;
-  return runClip(s.layout(), [&](std::uint32_t f) { return fromSimulator(s.truth(f)); }, frames, s.rig(), params, options);
+  return runClip(
+      s.layout(), [&](std::uint32_t f) { return fromSimulator(s.truth(f)); }, frames, s.rig(), params, options);
 }
 }  // namespace
 

@@ -38,8 +38,7 @@ struct Measured {
   double rms3() const { return std::sqrt(sq_error_3 / std::max(1, n_error_3)); }
 };
 
-Measured measure(const RigConfig& rig, double band_px, double noise_px, int frames, std::uint32_t seed,
-                 int markers = 300) {
+Measured measure(const RigConfig& rig, double band_px, double noise_px, int frames, std::uint32_t seed, int markers = 300) {
   SyntheticFace face(rig, markers, seed);
   TriangulationOptions options;
   options.band_px = band_px;
@@ -147,8 +146,8 @@ TEST(Triangulation, RaysMeetAtTheMarker) {
   std::uniform_real_distribution<double> u(0.0, 1.0);
   int tested = 0;
   for (int i = 0; i < 2000; ++i) {
-    const Eigen::Vector3d X = rig.face_box.min + (rig.face_box.max - rig.face_box.min).cwiseProduct(
-                                                     Eigen::Vector3d(u(rng), u(rng), u(rng)));
+    const Eigen::Vector3d X =
+        rig.face_box.min + (rig.face_box.max - rig.face_box.min).cwiseProduct(Eigen::Vector3d(u(rng), u(rng), u(rng)));
     if (!rig.left_mirror.seesInMirror(X) || !rig.right_mirror.seesInMirror(X)) continue;
     const Eigen::Vector3d XL = rig.left_mirror.reflectPoint(X), XR = rig.right_mirror.reflectPoint(X);
     const Ray rays[3] = {frontalRay(X.head<2>() / X.z()), mirrorRay(rig.left_mirror, XL.head<2>() / XL.z()),
@@ -180,8 +179,8 @@ TEST(Triangulation, BandSegmentIsTheVisiblePartOfTheMirroredRay) {
   std::uniform_real_distribution<double> u(0.0, 1.0);
   int inside = 0, outside = 0;
   for (int i = 0; i < 3000; ++i) {
-    const Eigen::Vector3d X = rig.face_box.min + (rig.face_box.max - rig.face_box.min).cwiseProduct(
-                                                     Eigen::Vector3d(u(rng), u(rng), u(rng)));
+    const Eigen::Vector3d X =
+        rig.face_box.min + (rig.face_box.max - rig.face_box.min).cwiseProduct(Eigen::Vector3d(u(rng), u(rng), u(rng)));
     const Eigen::Vector2d n = X.head<2>() / X.z();
     for (int side = 0; side < 2; ++side) {
       const MirrorPlane& m = side == 0 ? rig.left_mirror : rig.right_mirror;
@@ -221,8 +220,8 @@ TEST(Triangulation, BandIsKPixelsWideInTheDistortedImage) {
   std::uniform_real_distribution<double> u(0.0, 1.0);
   int tested = 0;
   for (int i = 0; i < 4000 && tested < 400; ++i) {
-    const Eigen::Vector3d X = rig.face_box.min + (rig.face_box.max - rig.face_box.min).cwiseProduct(
-                                                     Eigen::Vector3d(u(rng), u(rng), u(rng)));
+    const Eigen::Vector3d X =
+        rig.face_box.min + (rig.face_box.max - rig.face_box.min).cwiseProduct(Eigen::Vector3d(u(rng), u(rng), u(rng)));
     for (int side = 0; side < 2; ++side) {
       const MirrorPlane& m = side == 0 ? rig.left_mirror : rig.right_mirror;
       const Eigen::Vector3d X2 = X * 1.003;  // a nearby point on the same frontal ray
@@ -307,9 +306,10 @@ TEST(Triangulation, FindsTruePairsAccuratelyWithFewCandidates) {
   const Measured m = measure(rig, 1.5, 0.1, 40, 1);
   const double recall = double(m.found_pairs) / m.true_pairs;
   const double recall3 = double(m.found_triples) / m.true_triples;
-  std::printf("[triangulation] synthetic 300 markers x 40 frames, noise 0.1 px, k 1.5 px: true pairs %d, found %.4f%%; "
-              "3-view %d found %.4f%%\n",
-              m.true_pairs, 100.0 * recall, m.true_triples, 100.0 * recall3);
+  std::printf(
+      "[triangulation] synthetic 300 markers x 40 frames, noise 0.1 px, k 1.5 px: true pairs %d, found %.4f%%; "
+      "3-view %d found %.4f%%\n",
+      m.true_pairs, 100.0 * recall, m.true_triples, 100.0 * recall3);
   std::printf("[triangulation] 3D error RMS: 2-view %.4f mm (%d), 3-view %.4f mm (%d)\n", 1e3 * m.rms2(), m.n_error_2,
               1e3 * m.rms3(), m.n_error_3);
   ASSERT_GT(m.true_pairs, 5000);
@@ -328,9 +328,10 @@ TEST(Triangulation, CandidatesPerTrueMarkerVersusBandWidth) {
     const Measured m = measure(rig, k, 0.1, 20, 2);
     const double per_marker = double(m.two_view) / m.true_pairs;
     const double unbanded = double(m.all_pairs_same_colour) / m.true_pairs;
-    std::printf("[triangulation] k %.1f px: 2-view candidates per true pair %.3f (found %.4f%%), 3-view per true "
-                "triple %.3f; all same-colour pairs N_f*N_s per true pair %.1f\n",
-                k, per_marker, 100.0 * m.found_pairs / m.true_pairs, double(m.three_view) / m.true_triples, unbanded);
+    std::printf(
+        "[triangulation] k %.1f px: 2-view candidates per true pair %.3f (found %.4f%%), 3-view per true "
+        "triple %.3f; all same-colour pairs N_f*N_s per true pair %.1f\n",
+        k, per_marker, 100.0 * m.found_pairs / m.true_pairs, double(m.three_view) / m.true_triples, unbanded);
     EXPECT_GE(per_marker, 1.0 * m.found_pairs / m.true_pairs);
     EXPECT_LT(per_marker, 3.0);
     EXPECT_LT(per_marker * 10.0, unbanded);
@@ -490,8 +491,8 @@ TEST(TriangulationDepthGate, KeepsTruePairsAndDropsOthers) {
       }
     }
   }
-  std::printf("[ gate ] true pairs kept %ld of %ld; candidates kept %ld of %ld; near the surface kept %ld of %ld\n",
-              true_kept, true_pairs, kept, all, near_kept, near_surface);
+  std::printf("[ gate ] true pairs kept %ld of %ld; candidates kept %ld of %ld; near the surface kept %ld of %ld\n", true_kept,
+              true_pairs, kept, all, near_kept, near_surface);
   EXPECT_GT(true_pairs, 5000);
   EXPECT_EQ(true_kept, true_pairs);
   EXPECT_EQ(near_kept, near_surface);
@@ -679,8 +680,8 @@ TEST(DepthPriorPoints, FacialFirstWithTheHeadsRigidVelocities) {
   add(false, MarkerStatus::Estimated, Eigen::Vector3d(-0.02, 0.04, 0.06));
   add(false, MarkerStatus::Tracked, Eigen::Vector3d::Constant(std::nan("")));
   const Eigen::Isometry3d before = Eigen::Translation3d(0.01, 0.0, 0.5) * Eigen::AngleAxisd(0.2, Eigen::Vector3d::UnitY());
-  const Eigen::Isometry3d now = Eigen::Translation3d(0.012, -0.001, 0.49) *
-                                Eigen::AngleAxisd(0.21, Eigen::Vector3d(0.1, 1.0, 0.0).normalized());
+  const Eigen::Isometry3d now =
+      Eigen::Translation3d(0.012, -0.001, 0.49) * Eigen::AngleAxisd(0.21, Eigen::Vector3d(0.1, 1.0, 0.0).normalized());
   const double dt = 0.025;
   std::vector<Eigen::Vector3d> points, velocities;
   ASSERT_EQ(depthPriorPoints(markers, now, before, dt, &points, &velocities), 2u);

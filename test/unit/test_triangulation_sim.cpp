@@ -103,10 +103,11 @@ TEST(TriangulationSim, TrueBlobsWithCentroidNoise) {
   const core::RigConfig rig = core::loadRig(kRig);
   for (double noise : {0.1, 0.2}) {
     const SimMeasure m = onTruthBlobs(rig, 1.5, noise, 30);
-    std::printf("[triangulation sim] truth blobs + %.2f px noise, k 1.5: %d true pairs found %.3f%%, %d triples found "
-                "%.3f%%; RMS 2-view %.4f mm, 3-view %.4f mm\n",
-                noise, m.true_pairs, 100.0 * m.found_pairs / m.true_pairs, m.true_triples,
-                100.0 * m.found_triples / std::max(1, m.true_triples), 1e3 * m.rms2(), 1e3 * m.rms3());
+    std::printf(
+        "[triangulation sim] truth blobs + %.2f px noise, k 1.5: %d true pairs found %.3f%%, %d triples found "
+        "%.3f%%; RMS 2-view %.4f mm, 3-view %.4f mm\n",
+        noise, m.true_pairs, 100.0 * m.found_pairs / m.true_pairs, m.true_triples,
+        100.0 * m.found_triples / std::max(1, m.true_triples), 1e3 * m.rms2(), 1e3 * m.rms3());
     ASSERT_GT(m.true_pairs, 3000);
     EXPECT_GE(double(m.found_pairs) / m.true_pairs, 0.999);
     EXPECT_LE(m.rms2(), noise * 3.0e-3);  // 0.3 mm at 0.1 px, scaling with the noise
@@ -122,10 +123,11 @@ TEST(TriangulationSim, CandidatesPerTrueMarker) {
   for (double k : {1.0, 1.5, 3.0}) {
     const SimMeasure m = onTruthBlobs(rig, k, 0.1, 15);
     const double per_pair = double(m.two_view) / m.true_pairs;
-    std::printf("[triangulation sim] k %.1f px: 2-view candidates per true pair %.3f (found %.3f%%), 3-view per true "
-                "triple %.3f; N_f*N_s per true pair %.1f\n",
-                k, per_pair, 100.0 * m.found_pairs / m.true_pairs, double(m.three_view) / std::max(1, m.true_triples),
-                double(m.all_pairs) / m.true_pairs);
+    std::printf(
+        "[triangulation sim] k %.1f px: 2-view candidates per true pair %.3f (found %.3f%%), 3-view per true "
+        "triple %.3f; N_f*N_s per true pair %.1f\n",
+        k, per_pair, 100.0 * m.found_pairs / m.true_pairs, double(m.three_view) / std::max(1, m.true_triples),
+        double(m.all_pairs) / m.true_pairs);
     EXPECT_LT(per_pair, 3.5);
     EXPECT_LT(per_pair * 10.0, double(m.all_pairs) / m.true_pairs);
   }
@@ -172,10 +174,11 @@ TEST(TriangulationSim, ExtractedBlobsOfRenderedFrames) {
     score(blobs, blob_marker, truth, out, &m);
   }
   const double centroid_rms = std::sqrt(sq_centroid / std::max(1, n_centroid));
-  std::printf("[triangulation sim] extracted blobs of rendered frames: centroid error RMS %.3f px; %d true pairs found "
-              "%.3f%%, %d triples found %.3f%%; RMS 2-view %.4f mm, 3-view %.4f mm\n",
-              centroid_rms, m.true_pairs, 100.0 * m.found_pairs / std::max(1, m.true_pairs), m.true_triples,
-              100.0 * m.found_triples / std::max(1, m.true_triples), 1e3 * m.rms2(), 1e3 * m.rms3());
+  std::printf(
+      "[triangulation sim] extracted blobs of rendered frames: centroid error RMS %.3f px; %d true pairs found "
+      "%.3f%%, %d triples found %.3f%%; RMS 2-view %.4f mm, 3-view %.4f mm\n",
+      centroid_rms, m.true_pairs, 100.0 * m.found_pairs / std::max(1, m.true_pairs), m.true_triples,
+      100.0 * m.found_triples / std::max(1, m.true_triples), 1e3 * m.rms2(), 1e3 * m.rms3());
   ASSERT_GT(m.true_pairs, 500);
   EXPECT_GE(double(m.found_pairs) / m.true_pairs, 0.99);
   EXPECT_LE(m.rms2(), std::max(0.3e-3, 3.0e-3 * centroid_rms));
@@ -204,7 +207,8 @@ TEST(TriangulationSim, PipelineDepthGateFollowsAFastHead) {
     const double stamp = f / config.rig.fps;
     core::Pipeline* pipelines[2] = {&gated, &ungated};
     for (int k = 0; k < 2; ++k) {
-      const core::PipelineFrame& out = pipelines[k]->process(image, core::PixelFormat::Bgr8, stamp, static_cast<std::uint32_t>(f));
+      const core::PipelineFrame& out =
+          pipelines[k]->process(image, core::PixelFormat::Bgr8, stamp, static_cast<std::uint32_t>(f));
       if (k == 0) gated_frames += pipelines[k]->triangulator().lastStats().depth_gate ? 1 : 0;
       if (f < 5) continue;  // the head pose and the tracks start
       candidates[k] += static_cast<long>(out.candidates.candidates.size());
@@ -221,10 +225,11 @@ TEST(TriangulationSim, PipelineDepthGateFollowsAFastHead) {
       }
     }
   }
-  std::printf("[triangulation sim] clip at %dx speed: %ld markers seen; unresolved %.2f %% gated, %.2f %% ungated; "
-              "candidates %.0f / %.0f a frame\n",
-              kSpeed, seen, 100.0 * unresolved[0] / seen, 100.0 * unresolved[1] / seen,
-              double(candidates[0]) / (kFrames - 5), double(candidates[1]) / (kFrames - 5));
+  std::printf(
+      "[triangulation sim] clip at %dx speed: %ld markers seen; unresolved %.2f %% gated, %.2f %% ungated; "
+      "candidates %.0f / %.0f a frame\n",
+      kSpeed, seen, 100.0 * unresolved[0] / seen, 100.0 * unresolved[1] / seen, double(candidates[0]) / (kFrames - 5),
+      double(candidates[1]) / (kFrames - 5));
   EXPECT_GE(gated_frames, kFrames - 2);
   EXPECT_GT(seen, 200L * (kFrames - 5));
   EXPECT_LE(unresolved[0], unresolved[1] + seen / 1000);

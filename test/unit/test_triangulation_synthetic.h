@@ -30,8 +30,7 @@ struct SyntheticFrame {
 
 class SyntheticFace {
  public:
-  SyntheticFace(const core::RigConfig& rig, int num_markers, std::uint32_t seed, int num_colours = 4)
-      : rig_(rig), rng_(seed) {
+  SyntheticFace(const core::RigConfig& rig, int num_markers, std::uint32_t seed, int num_colours = 4) : rig_(rig), rng_(seed) {
     // Marker directions on the front part of the unit sphere, at least min_angle apart.
     std::normal_distribution<double> g(0.0, 1.0);
     std::uniform_int_distribution<int> colour(0, num_colours - 1);
@@ -53,8 +52,7 @@ class SyntheticFace {
   int size() const { return static_cast<int>(unit_.size()); }
 
   // A frame with a random head pose (±rotation_deg about each axis, ±translation_m) and pixel noise.
-  SyntheticFrame frame(std::uint32_t index, double noise_px, double rotation_deg = 15.0,
-                       double translation_m = 0.02) {
+  SyntheticFrame frame(std::uint32_t index, double noise_px, double rotation_deg = 15.0, double translation_m = 0.02) {
     std::uniform_real_distribution<double> u(-1.0, 1.0);
     std::normal_distribution<double> noise(0.0, noise_px);
     const double deg = M_PI / 180.0;
@@ -62,8 +60,7 @@ class SyntheticFace {
                                Eigen::AngleAxisd(rotation_deg * deg * u(rng_), Eigen::Vector3d::UnitX()) *
                                Eigen::AngleAxisd(0.5 * rotation_deg * deg * u(rng_), Eigen::Vector3d::UnitZ()))
                                   .toRotationMatrix();
-    const Eigen::Vector3d centre =
-        Eigen::Vector3d(0.0, -0.01, 0.58) + translation_m * Eigen::Vector3d(u(rng_), u(rng_), u(rng_));
+    const Eigen::Vector3d centre = Eigen::Vector3d(0.0, -0.01, 0.58) + translation_m * Eigen::Vector3d(u(rng_), u(rng_), u(rng_));
     const Eigen::Vector3d semi(0.075, 0.10, 0.085);
 
     SyntheticFrame f;
@@ -80,8 +77,8 @@ class SyntheticFace {
       m.position = centre + R * local;
       const Eigen::Vector3d normal = R * local_normal;
       const Eigen::Vector3d eyes[core::kNumViews] = {Eigen::Vector3d::Zero(),
-                                                      rig_.left_mirror.reflectPoint(Eigen::Vector3d::Zero()),
-                                                      rig_.right_mirror.reflectPoint(Eigen::Vector3d::Zero())};
+                                                     rig_.left_mirror.reflectPoint(Eigen::Vector3d::Zero()),
+                                                     rig_.right_mirror.reflectPoint(Eigen::Vector3d::Zero())};
       for (int v = 0; v < core::kNumViews; ++v) {
         const core::View view = static_cast<core::View>(v);
         // Facing the (virtual) camera, with a grazing-angle cut like a real marker's.

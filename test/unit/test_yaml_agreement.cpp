@@ -70,30 +70,38 @@ std::string jsonMap(const std::vector<std::pair<std::string, std::string>>& entr
 std::string rigValues(const core::RigConfig& rig) {
   const core::CameraModel& c = rig.camera;
   const auto mirror = [](const core::MirrorPlane& m) {
-    return jsonMap({{"normal", jsonVec3(m.normal())}, {"distance", json(m.distance())}, {"centre", jsonVec3(m.centre())},
-                    {"width", json(m.width())}, {"height", json(m.height())}});
+    return jsonMap({{"normal", jsonVec3(m.normal())},
+                    {"distance", json(m.distance())},
+                    {"centre", jsonVec3(m.centre())},
+                    {"width", json(m.width())},
+                    {"height", json(m.height())}});
   };
   const auto region = [&](core::View v) {
     const core::ImageRegion& g = rig.view_regions[static_cast<int>(v)];
     return jsonDoubles({g.x_min, g.y_min, g.x_max, g.y_max});
   };
-  return jsonMap(
-      {{"camera", jsonMap({{"frame_id", json(rig.camera_frame)}, {"width", jsonInt(c.width())}, {"height", jsonInt(c.height())},
-                           {"fps", json(rig.fps)}, {"K", jsonDoubles({c.K().begin(), c.K().end()})},
-                           {"distortion_model", json(std::string("plumb_bob"))},
-                           {"D", jsonDoubles({c.D().begin(), c.D().end()})}})},
-       {"mirrors", jsonMap({{"left", mirror(rig.left_mirror)}, {"right", mirror(rig.right_mirror)}})},
-       {"views", jsonMap({{"frontal", region(core::View::Frontal)}, {"left", region(core::View::LeftMirror)},
-                          {"right", region(core::View::RightMirror)}})},
-       {"face_box", jsonMap({{"min", jsonVec3(rig.face_box.min)}, {"max", jsonVec3(rig.face_box.max)}})}});
+  return jsonMap({{"camera", jsonMap({{"frame_id", json(rig.camera_frame)},
+                                      {"width", jsonInt(c.width())},
+                                      {"height", jsonInt(c.height())},
+                                      {"fps", json(rig.fps)},
+                                      {"K", jsonDoubles({c.K().begin(), c.K().end()})},
+                                      {"distortion_model", json(std::string("plumb_bob"))},
+                                      {"D", jsonDoubles({c.D().begin(), c.D().end()})}})},
+                  {"mirrors", jsonMap({{"left", mirror(rig.left_mirror)}, {"right", mirror(rig.right_mirror)}})},
+                  {"views", jsonMap({{"frontal", region(core::View::Frontal)},
+                                     {"left", region(core::View::LeftMirror)},
+                                     {"right", region(core::View::RightMirror)}})},
+                  {"face_box", jsonMap({{"min", jsonVec3(rig.face_box.min)}, {"max", jsonVec3(rig.face_box.max)}})}});
 }
 
 std::string layoutValues(const core::MarkerLayout& layout) {
-  return jsonMap({{"frame_id", json(layout.frame_id)},
-                  {"markers", jsonList(layout.markers, [](const core::MarkerSpec& m) {
-                     return jsonMap({{"id", jsonInt(m.id)}, {"name", json(m.name)}, {"colour", jsonInt(m.colour_class)},
-                                     {"head", jsonInt(m.head_marker ? 1 : 0)}, {"position", jsonVec3(m.neutral_position)}});
-                   })}});
+  return jsonMap({{"frame_id", json(layout.frame_id)}, {"markers", jsonList(layout.markers, [](const core::MarkerSpec& m) {
+                                                          return jsonMap({{"id", jsonInt(m.id)},
+                                                                          {"name", json(m.name)},
+                                                                          {"colour", jsonInt(m.colour_class)},
+                                                                          {"head", jsonInt(m.head_marker ? 1 : 0)},
+                                                                          {"position", jsonVec3(m.neutral_position)}});
+                                                        })}});
 }
 
 std::string coloursValues(const std::vector<core::ColourClass>& classes) {
@@ -113,9 +121,10 @@ std::string landmarkValues(const sim::LandmarkTable& t) {
   return jsonMap({{"mesh_file", json(t.mesh_file)},
                   {"mesh_units_m", json(t.mesh_units_m)},
                   {"head_centre", jsonVec3(t.head_centre)},
-                  {"head_markers", jsonList(t.head_markers, [](const std::pair<std::string, int>& h) {
-                     return jsonMap({{"name", json(h.first)}, {"vertex", jsonInt(h.second)}});
-                   })},
+                  {"head_markers", jsonList(t.head_markers,
+                                            [](const std::pair<std::string, int>& h) {
+                                              return jsonMap({{"name", json(h.first)}, {"vertex", jsonInt(h.second)}});
+                                            })},
                   {"anatomy", names(t.anatomy)},
                   {"animface", names(t.animface)},
                   {"eye_contours", ints(t.eye_contours)},
@@ -145,8 +154,7 @@ struct Entry {
 
 // Runs the comparison script on the entries; returns its exit status and output.
 int compareWithPython(const std::vector<Entry>& entries, std::string* output) {
-  const std::string manifest =
-      ::testing::TempDir() + "/mirror_mocap_yaml_agreement_" + std::to_string(getpid()) + ".json";
+  const std::string manifest = ::testing::TempDir() + "/mirror_mocap_yaml_agreement_" + std::to_string(getpid()) + ".json";
   {
     std::ofstream out(manifest);
     out << jsonList(entries, [](const Entry& e) {

@@ -39,8 +39,8 @@ std::string slurp(const std::string& path) {
 
 std::string tempPath(const std::string& name) {
   static int counter = 0;
-  return ::testing::TempDir() + "/mirror_mocap_yaml_io_" + std::to_string(getpid()) + "_" +
-         std::to_string(counter++) + "_" + name;
+  return ::testing::TempDir() + "/mirror_mocap_yaml_io_" + std::to_string(getpid()) + "_" + std::to_string(counter++) + "_" +
+         name;
 }
 
 std::string writeTemp(const std::string& name, const std::string& text) {
@@ -150,9 +150,10 @@ TEST(YamlOpenCvDialect, OldFilesLoadWithOneWarningEach) {
   // The values are OpenCV's: the same as those of the files rewritten in standard YAML.
   expectSameRig(rig, loadRig(kSource + "/test/fixtures/blender_jaw/rig.yaml"));
   expectSameLayout(layout, loadLayout(kSource + "/test/fixtures/blender_jaw/layout.yaml"));
-  const auto standard = loadColourClasses(writeTemp("new_colours.yaml",
-      "classes:\n  - {name: pink, samples: [[0.749, 0.284, 0.599], [0.738, 0.315, 0.597]]}\n"
-      "  - {name: cyan_green, samples: [[0.233, 0.778, 0.583]]}\n"));
+  const auto standard =
+      loadColourClasses(writeTemp("new_colours.yaml",
+                                  "classes:\n  - {name: pink, samples: [[0.749, 0.284, 0.599], [0.738, 0.315, 0.597]]}\n"
+                                  "  - {name: cyan_green, samples: [[0.233, 0.778, 0.583]]}\n"));
   ASSERT_EQ(colours.size(), standard.size());
   for (std::size_t c = 0; c < colours.size(); ++c) {
     EXPECT_EQ(colours[c].name, standard[c].name);
@@ -167,8 +168,8 @@ TEST(YamlOpenCvDialect, OldFilesLoadWithOneWarningEach) {
 }
 
 TEST(YamlOpenCvDialect, ErrorColumnsAreThoseOfTheOriginalText) {
-  const std::string path = writeTemp("old_bad.yaml",
-      "%YAML:1.0\n---\nmarkers:\n  - { id:0, name:m0, colour:x, head:0, position:[1.0, 2.0, 3.0] }\n");
+  const std::string path =
+      writeTemp("old_bad.yaml", "%YAML:1.0\n---\nmarkers:\n  - { id:0, name:m0, colour:x, head:0, position:[1.0, 2.0, 3.0] }\n");
   ::testing::internal::CaptureStderr();
   const std::string what = errorOf([&] { loadLayout(path); });
   EXPECT_NE(::testing::internal::GetCapturedStderr().find("convert_config"), std::string::npos);
@@ -212,8 +213,8 @@ TEST(YamlErrors, ParseErrorsNameFileLineAndColumn) {
 
 TEST(YamlErrors, NumbersAreStrict) {
   const std::string rig = slurp(kSource + "/config/rig.yaml");
-  for (const std::string bad : {"0.0.27", "fast", "1e999", "1.0e+999", "yes", "1e5", "\"29.97\"", "010", ".inf",
-                                 "-.5", "[29.97]", "0x1d", "29,97", "1_000.0", "!!float 29.97"}) {
+  for (const std::string bad : {"0.0.27", "fast", "1e999", "1.0e+999", "yes", "1e5", "\"29.97\"", "010", ".inf", "-.5", "[29.97]",
+                                "0x1d", "29,97", "1_000.0", "!!float 29.97"}) {
     SCOPED_TRACE(bad);
     const std::string path = writeTemp("rig_fps.yaml", replaced(rig, "fps: 29.97", "fps: " + bad));
     const std::string what = errorOf([&] { loadRig(path); });
@@ -259,7 +260,7 @@ TEST(YamlErrors, LayoutIntegersAndStringsAreStrict) {
   expectError("{id: 1, name: a, colour: 0, head: 0, position: [0.0, 0.0, 0.0]}", "duplicate id");
   // Quoted, such names are strings.
   const std::string path = writeTemp("layout_quoted.yaml",
-      head + "  - {id: 0, name: \"007\", colour: 0, head: 0, position: [0.0, 0.0, 0.0]}\n" + rest);
+                                     head + "  - {id: 0, name: \"007\", colour: 0, head: 0, position: [0.0, 0.0, 0.0]}\n" + rest);
   EXPECT_EQ(loadLayout(path).markers[0].name, "007");
 }
 
@@ -267,8 +268,18 @@ TEST(YamlErrors, LayoutIntegersAndStringsAreStrict) {
 
 TEST(YamlWrite, DoublesReadBackToTheBit) {
   std::mt19937_64 rng(7);
-  std::vector<double> values = {0.0, -0.0, 1.0, 0.1, 1e-5, 560.0, 1e16, 1e22, 2.5e-300, 1.7976931348623157e308,
-                                std::numeric_limits<double>::min(), -0.044946438824250236};
+  std::vector<double> values = {0.0,
+                                -0.0,
+                                1.0,
+                                0.1,
+                                1e-5,
+                                560.0,
+                                1e16,
+                                1e22,
+                                2.5e-300,
+                                1.7976931348623157e308,
+                                std::numeric_limits<double>::min(),
+                                -0.044946438824250236};
   for (int i = 0; i < 2000; ++i) {
     std::uint64_t bits = rng();
     double v;
@@ -313,8 +324,10 @@ TEST(YamlWrite, RoundTripsGiveTheSameValues) {
   saveLayout(layout, layout_path);
   expectSameLayout(loadLayout(layout_path), layout);
   const std::string layout_text = slurp(layout_path);
-  EXPECT_NE(layout_text.find("\n  - {id: 5, name: m005, colour: 2, head: 0, position: [0.05039453054435078, 0.019391294145642373, "
-                             "-0.06682054815427672]}\n"), std::string::npos)
+  EXPECT_NE(
+      layout_text.find("\n  - {id: 5, name: m005, colour: 2, head: 0, position: [0.05039453054435078, 0.019391294145642373, "
+                       "-0.06682054815427672]}\n"),
+      std::string::npos)
       << "one marker per line, in flow style";
 
   // Rigs: the writer writes what the loader made of the file; reading that back and writing it
@@ -370,10 +383,11 @@ TEST(YamlRead, LandmarkTableOfTheFaceModel) {
   EXPECT_EQ(t.head_markers[0], std::make_pair(std::string("head_nasion"), 168));
   EXPECT_EQ(t.anatomy.at("nose_tip"), 1);
   EXPECT_EQ(t.animface.at("Chin_L2"), 364);
-  const std::string bad = writeTemp("landmarks.yaml", replaced(slurp(kSource + "/data/face/landmarks.yaml"),
-                                                               "nose_tip: 1\n", "nose_tip: 1.5\n"));
-  EXPECT_NE(errorOf([&] { mirror_mocap::sim::loadLandmarkTable(bad); })
-                .find("landmark table '" + bad + "': anatomy.nose_tip: not an integer"),
+  const std::string bad =
+      writeTemp("landmarks.yaml", replaced(slurp(kSource + "/data/face/landmarks.yaml"), "nose_tip: 1\n", "nose_tip: 1.5\n"));
+  EXPECT_NE(errorOf([&] {
+              mirror_mocap::sim::loadLandmarkTable(bad);
+            }).find("landmark table '" + bad + "': anatomy.nose_tip: not an integer"),
             std::string::npos);
 }
 
@@ -523,8 +537,8 @@ TEST(LoadRanges, AUtf8ByteOrderMarkIsReadAndUtf16IsNamed) {
   const MarkerLayout layout = loadLayout(writeTemp("layout_bom.yaml", bom + kLayoutHead + kLayoutRest));
   EXPECT_EQ(layout.markers.size(), 1u);
   // Errors after a byte order mark keep the line and column the user sees.
-  expectError([](const std::string& p) { loadRig(p); }, writeTemp("rig_bom_bad.yaml", bom + replaced(rigText(), "fps: 29.97", "fps: fast")),
-              {"camera.fps", "column"});
+  expectError([](const std::string& p) { loadRig(p); },
+              writeTemp("rig_bom_bad.yaml", bom + replaced(rigText(), "fps: 29.97", "fps: fast")), {"camera.fps", "column"});
   std::string utf16 = "\xFF\xFE";
   for (const char c : std::string("classes: []\n")) utf16 += std::string(1, c) + '\0';
   expectError([](const std::string& p) { loadColourClasses(p); }, writeTemp("utf16.yaml", utf16), {"UTF-16", "UTF-8"});

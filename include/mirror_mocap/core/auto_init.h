@@ -33,12 +33,12 @@ void validateAutoInitParams(const AutoInitParams& params);
 
 struct AutoInitStats {
   std::size_t frames = 0;
-  std::size_t clusters = 0;             // all clusters formed
-  std::size_t rejected_support = 0;     // seen in too few frames (mostly drifting ghosts)
-  std::size_t rejected_spread = 0;      // too spread out
-  std::size_t rejected_duplicate = 0;   // too close to a better-supported cluster
-  std::size_t head_markers = 0;         // given head markers matched
-  std::size_t facial_markers = 0;       // new facial markers
+  std::size_t clusters = 0;            // all clusters formed
+  std::size_t rejected_support = 0;    // seen in too few frames (mostly drifting ghosts)
+  std::size_t rejected_spread = 0;     // too spread out
+  std::size_t rejected_duplicate = 0;  // too close to a better-supported cluster
+  std::size_t head_markers = 0;        // given head markers matched
+  std::size_t facial_markers = 0;      // new facial markers
 };
 
 class AutoInitialiser {

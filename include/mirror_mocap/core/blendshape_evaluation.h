@@ -16,7 +16,7 @@ namespace mirror_mocap {
 namespace core {
 
 struct BlendshapeSample {
-  double stamp = 0.0;  // seconds
+  double stamp = 0.0;           // seconds
   std::vector<double> weights;  // per name of its series
 };
 
@@ -33,9 +33,9 @@ ShapeGroup shapeGroupOfName(const std::string& name);
 struct ShapeError {
   std::string name;
   ShapeGroup group = ShapeGroup::MarkedSkin;
-  double rms = 0.0;       // weight error over the paired frames
-  double max = 0.0;       // largest |error|
-  double truth_max = 0.0; // largest true weight (0: the shape never moved)
+  double rms = 0.0;        // weight error over the paired frames
+  double max = 0.0;        // largest |error|
+  double truth_max = 0.0;  // largest true weight (0: the shape never moved)
 };
 
 struct BlendshapeReport {
@@ -43,7 +43,7 @@ struct BlendshapeReport {
   std::vector<ShapeError> shapes;  // in the order of `shapes` given to evaluateBlendshapes
   double marked_rms = 0.0;         // RMS over the marked-skin shapes' errors (all their samples)
   int marked_shapes = 0;
-  double other_rms = 0.0;          // the same over the rest
+  double other_rms = 0.0;  // the same over the rest
   int other_shapes = 0;
 };
 

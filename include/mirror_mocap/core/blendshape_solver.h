@@ -62,15 +62,15 @@ struct BlendshapeBasis {
 
 struct BlendshapeSolverOptions {
   int registration_iterations = 30;
-  double max_attach_distance = 0.015;   // m (layout units): farther markers are not on the model
-  double estimated_weight = 0.25;       // weight of ESTIMATED markers (TRACKED: 1, LOST: 0)
-  double temporal_weight = 0.02;        // towards the last frame's weights (x (B^T B)_kk)
-  double sparsity = 0.002;              // L1 in the box (x (B^T B)_kk)
-  double ridge = 1e-6;                  // keeps the normal matrix positive definite (x (B^T B)_kk)
-  double min_visible_offset = 0.0005;   // m: a shape moving no marker this far is not seen
-  double min_distinct_offset = 0.001;   // m: a shape this close to a mix of the others is not seen
-  int max_sweeps = 400;                 // coordinate descent sweeps per frame
-  double tolerance = 1e-7;              // stop when no weight changes more than this in a sweep
+  double max_attach_distance = 0.015;  // m (layout units): farther markers are not on the model
+  double estimated_weight = 0.25;      // weight of ESTIMATED markers (TRACKED: 1, LOST: 0)
+  double temporal_weight = 0.02;       // towards the last frame's weights (x (B^T B)_kk)
+  double sparsity = 0.002;             // L1 in the box (x (B^T B)_kk)
+  double ridge = 1e-6;                 // keeps the normal matrix positive definite (x (B^T B)_kk)
+  double min_visible_offset = 0.0005;  // m: a shape moving no marker this far is not seen
+  double min_distinct_offset = 0.001;  // m: a shape this close to a mix of the others is not seen
+  int max_sweeps = 400;                // coordinate descent sweeps per frame
+  double tolerance = 1e-7;             // stop when no weight changes more than this in a sweep
 };
 
 struct BlendshapeFit {
@@ -80,7 +80,7 @@ struct BlendshapeFit {
   int num_markers = 0;          // facial markers used this frame
   double residual_rms = 0.0;    // m: RMS of |B_i w - d_i| over the used markers; NaN when none
   int sweeps = 0;
-  bool ok = false;              // false: no usable markers (weights held at the last frame's)
+  bool ok = false;  // false: no usable markers (weights held at the last frame's)
 };
 
 class BlendshapeSolver {
@@ -106,7 +106,7 @@ class BlendshapeSolver {
   // e times this. (Unobservable shapes: the value when they were dropped.)
   const std::vector<double>& distinctOffsets() const { return distinct_; }
   // Registration figures.
-  double registrationScale() const { return scale_; }        // layout units per model unit
+  double registrationScale() const { return scale_; }           // layout units per model unit
   double registrationRms() const { return registration_rms_; }  // m, markers to the registered mesh
   int numAttached() const { return num_attached_; }
   // Non-empty when the model's units are not the layout's (scale near 100 or 0.01, ...).
@@ -126,11 +126,11 @@ class BlendshapeSolver {
   MarkerLayout layout_;
   std::vector<std::string> names_;
   int num_shapes_ = 0;
-  std::vector<int> facial_;          // layout indices of attached facial markers
-  std::vector<int> row_of_marker_;   // per layout marker: index into facial_, or -1
-  Eigen::MatrixXd B_;                // (3 * facial) x shapes, per attached facial marker
-  Eigen::MatrixXd offsets_all_;      // (3 * layout markers) x shapes (zero rows: unattached)
-  Eigen::MatrixXd normal_full_;      // B^T B with every facial marker at weight 1
+  std::vector<int> facial_;                         // layout indices of attached facial markers
+  std::vector<int> row_of_marker_;                  // per layout marker: index into facial_, or -1
+  Eigen::MatrixXd B_;                               // (3 * facial) x shapes, per attached facial marker
+  Eigen::MatrixXd offsets_all_;                     // (3 * layout markers) x shapes (zero rows: unattached)
+  Eigen::MatrixXd normal_full_;                     // B^T B with every facial marker at weight 1
   Eigen::VectorXd lambda_t_, lambda_s_, lambda_r_;  // per shape
   std::vector<bool> observable_;
   std::vector<double> distinct_;

@@ -53,12 +53,11 @@ struct Parameter {
 
   static Parameter makeInt(const std::string& group, const std::string& name, std::vector<std::int16_t> values,
                            bool scalar = true);
-  static Parameter makeFloat(const std::string& group, const std::string& name, std::vector<float> values,
-                             bool scalar = true);
+  static Parameter makeFloat(const std::string& group, const std::string& name, std::vector<float> values, bool scalar = true);
   static Parameter makeString(const std::string& group, const std::string& name, const std::string& value);
   // A 2D char array: every string padded with blanks to the longest (at least min_length).
-  static Parameter makeStrings(const std::string& group, const std::string& name,
-                               const std::vector<std::string>& values, int min_length = 1);
+  static Parameter makeStrings(const std::string& group, const std::string& name, const std::vector<std::string>& values,
+                               int min_length = 1);
 };
 
 struct Group {
@@ -85,7 +84,7 @@ struct File {
   float point_scale = -0.01f;
   double point_rate = 0.0;  // Hz
   std::string point_units = "mm";
-  int first_frame = 1;      // C3D frames are 1-based
+  int first_frame = 1;  // C3D frames are 1-based
   int max_interpolation_gap = 0;
   std::vector<std::string> labels;        // POINT:LABELS (+LABELS2, ...), one per point
   std::vector<std::string> descriptions;  // POINT:DESCRIPTIONS, may be empty
@@ -147,8 +146,7 @@ File fromMarkerFrames(const std::vector<MarkerFrame>& frames, const MarkerExport
 // are m<id>). Status from the residual as above.
 std::vector<MarkerFrame> toMarkerFrames(const File& file);
 // write(fromMarkerFrames(frames, options), path).
-void writeMarkers(const std::vector<MarkerFrame>& frames, const std::string& path,
-                  const MarkerExportOptions& options = {});
+void writeMarkers(const std::vector<MarkerFrame>& frames, const std::string& path, const MarkerExportOptions& options = {});
 
 }  // namespace c3d
 }  // namespace core

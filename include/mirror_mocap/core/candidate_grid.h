@@ -35,8 +35,8 @@ class CandidateGrid {
       hi[a] = std::min(cellIndex(to), occupied_max_[a]);
       if (lo[a] > hi[a]) return;  // no candidate's cell (also: no candidates)
     }
-    const double cells = static_cast<double>(hi[0] - lo[0] + 1) * static_cast<double>(hi[1] - lo[1] + 1) *
-                         static_cast<double>(hi[2] - lo[2] + 1);
+    const double cells =
+        static_cast<double>(hi[0] - lo[0] + 1) * static_cast<double>(hi[1] - lo[1] + 1) * static_cast<double>(hi[2] - lo[2] + 1);
     if (cells > static_cast<double>(cell_items_.size()) + kCellsBeforeScan) {
       for (std::uint32_t c = 0; c < candidate_items_.size(); ++c) {
         if (candidate_cell_[c] > mask_) continue;  // not finite: never found
@@ -94,8 +94,8 @@ class CandidateGrid {
   // The cells the finite candidates occupy, per axis (min > max: none).
   std::int64_t occupied_min_[3] = {1, 1, 1}, occupied_max_[3] = {0, 0, 0};
   std::vector<std::uint32_t> cell_start_ = std::vector<std::uint32_t>(2, 0);  // bucket ranges into cell_items_
-  std::vector<Item> cell_items_;       // by bucket
-  std::vector<Item> candidate_items_;  // by candidate
+  std::vector<Item> cell_items_;                                              // by bucket
+  std::vector<Item> candidate_items_;                                         // by candidate
   std::vector<std::uint32_t> candidate_cell_;
   std::vector<std::uint32_t> fill_;
 };

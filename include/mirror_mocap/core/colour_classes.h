@@ -35,8 +35,7 @@ Eigen::Vector3d normalisedColour(double r, double g, double b);
 std::vector<ColourClass> loadColourClasses(const std::string& path);
 // Writes a file loadColourClasses reads back (samples with the digits that read back to the same
 // doubles), with `comment` as comment lines on top. Throws on I/O errors.
-void saveColourClasses(const std::vector<ColourClass>& classes, const std::string& path,
-                       const std::string& comment = "");
+void saveColourClasses(const std::vector<ColourClass>& classes, const std::string& path, const std::string& comment = "");
 
 // Brute-force 1-NN over all samples: the reference the lookup table is tested against.
 // Returns the class index, or kNoColourClass for black. Optionally the squared distances to the
@@ -100,7 +99,7 @@ struct ColourLearningOptions {
   int num_classes = 4;
   int samples_per_class = 6;  // each class's pixels are clustered again into this many samples
   unsigned seed = 1;
-  int attempts = 5;           // k-means restarts (k-means++ seeding); the most compact is kept
+  int attempts = 5;  // k-means restarts (k-means++ seeding); the most compact is kept
 };
 // Clusters normalised colours into num_classes classes with k-means (k-means++ seeding) and gives
 // each class samples_per_class samples (k-means within the class). Classes are ordered by hue

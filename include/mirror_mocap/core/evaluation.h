@@ -75,15 +75,15 @@ struct SwapEvent {
 struct FrameFigures {
   double stamp = 0.0;
   std::uint32_t frame = 0;
-  bool matched = false;        // a result frame was paired with this truth frame
-  int num_markers = 0;         // in the truth
+  bool matched = false;  // a result frame was paired with this truth frame
+  int num_markers = 0;   // in the truth
   int num_tracked = 0;
   int num_estimated = 0;
   int num_lost = 0;            // LOST or absent from the result
   int num_false_tracking = 0;  // the tracker's own counts
   int num_conflicts = 0;
-  int num_swapped = 0;         // markers in a swap run (of the required length) this frame
-  double tracked_rms = 0.0;    // head frame, metres; NaN when none
+  int num_swapped = 0;       // markers in a swap run (of the required length) this frame
+  double tracked_rms = 0.0;  // head frame, metres; NaN when none
   double estimated_rms = 0.0;
   double tracked_max = 0.0;
   bool has_head_pose = false;
@@ -115,19 +115,18 @@ struct Report {
   double min_output_fraction = 0.0;  // the worst frame
   double tracked_fraction = 0.0;
   double estimated_fraction = 0.0;
-  std::size_t lost_samples = 0;      // LOST or absent, over matched frames
+  std::size_t lost_samples = 0;  // LOST or absent, over matched frames
   int max_lost_in_frame = 0;
 
   std::size_t identity_swaps = 0;
-  std::size_t swapped_markers = 0;   // distinct markers with at least one swap
+  std::size_t swapped_markers = 0;  // distinct markers with at least one swap
   std::vector<SwapEvent> swaps;
 
   std::vector<FrameFigures> frames;  // one per truth frame, in stamp order
 };
 
 // Throws std::invalid_argument when the truth is empty.
-Report evaluate(const std::vector<TruthFrame>& truth, const std::vector<ResultFrame>& result,
-                const Options& options = {});
+Report evaluate(const std::vector<TruthFrame>& truth, const std::vector<ResultFrame>& result, const Options& options = {});
 
 // Rotation angle of R_a^T R_b (radians) and |t_a - t_b| (metres).
 double rotationError(const Eigen::Isometry3d& a, const Eigen::Isometry3d& b);
@@ -162,8 +161,8 @@ struct PlotSeries {
   std::array<int, 3> bgr{{200, 90, 20}};
   std::vector<double> values;
 };
-void writeLineChart(const std::string& path, const std::string& title, const std::string& y_label,
-                    const std::vector<double>& t, const std::vector<PlotSeries>& series);
+void writeLineChart(const std::string& path, const std::string& title, const std::string& y_label, const std::vector<double>& t,
+                    const std::vector<PlotSeries>& series);
 // cpu_time.png: one bar per stage with its share of the total (like the paper's Table 1).
 constexpr const char* kStageTimePlotName = "cpu_time.png";
 std::string writeStageTimePlot(const std::vector<StageTime>& stages, const std::string& directory);

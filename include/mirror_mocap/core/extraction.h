@@ -94,9 +94,9 @@ class MarkerExtractor {
 
   // Running sums of one component (integers: exact merging, no rounding drift).
   struct Component {
-    std::int64_t sum_w = 0, sum_wx = 0, sum_wy = 0;  // weights: brightness above threshold + 1
+    std::int64_t sum_w = 0, sum_wx = 0, sum_wy = 0;      // weights: brightness above threshold + 1
     std::int64_t sum_wxx = 0, sum_wyy = 0, sum_wxy = 0;  // second moments (shape)
-    std::int64_t sum_i = 0;                            // brightness 0..255
+    std::int64_t sum_i = 0;                              // brightness 0..255
     // The odd rows' share (the second field of interlaced video): a comb of two fields shifted
     // by motion is elongated like two markers, but its fields' centroids differ by the shift.
     std::int64_t sum_w_odd = 0, sum_wx_odd = 0, sum_wy_odd = 0;
@@ -115,8 +115,8 @@ class MarkerExtractor {
   struct MergeKey {
     double y, x;
     int bucket;  // class and view, then band of columns
-    int row;    // pixel row of y
-    int index;  // into merged_
+    int row;     // pixel row of y
+    int index;   // into merged_
   };
 
   int thresholdLevel() const;  // brightness_threshold as a grey level 1..255
@@ -159,8 +159,8 @@ class MarkerExtractor {
 
   std::vector<Component> components_;
   std::vector<std::pair<std::int32_t, std::int32_t>> touching_;  // component pairs that touch
-  std::vector<std::int32_t> row_a_, row_b_;      // PCCL labels of the previous and current row
-  std::vector<std::int32_t> written_a_, written_b_;  // column ranges set in each, to clear only those
+  std::vector<std::int32_t> row_a_, row_b_;                      // PCCL labels of the previous and current row
+  std::vector<std::int32_t> written_a_, written_b_;              // column ranges set in each, to clear only those
   struct Run {
     std::int32_t begin, end;  // columns [begin, end)
     std::int32_t label;       // id * 256 + class, as in the row buffers
@@ -177,9 +177,9 @@ class MarkerExtractor {
   std::vector<std::int32_t> changed_;     // entries that absorbed in the last pass
   std::vector<std::int32_t> moved_list_;  // entries that have absorbed (moved) in any pass
   std::vector<std::uint8_t> dead_, moved_;
-  int merge_bands_ = 1;                   // column bands of this frame's merge buckets
+  int merge_bands_ = 1;  // column bands of this frame's merge buckets
   std::vector<BlobPixel> blob_pixels_;
-  std::vector<float> along_;  // each blob pixel's coordinate along the axis
+  std::vector<float> along_;           // each blob pixel's coordinate along the axis
   std::vector<int> cluster_of_pixel_;  // each blob pixel's centre in a row's k-means
   std::vector<double> raw_profile_, profile_;
   std::vector<double> row_centres_;

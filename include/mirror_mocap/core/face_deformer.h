@@ -67,8 +67,7 @@ void validateFaceMesh(const std::vector<Eigen::Vector3d>& vertices, const std::v
 // Shortest-path distances along the mesh's edges from points on its surface (triangle +
 // barycentric, as core::MeshPoint) to every vertex: points x vertices, infinity where no path
 // reaches.
-Eigen::MatrixXd surfaceDistances(const std::vector<Eigen::Vector3d>& vertices,
-                                 const std::vector<std::array<int, 3>>& triangles,
+Eigen::MatrixXd surfaceDistances(const std::vector<Eigen::Vector3d>& vertices, const std::vector<std::array<int, 3>>& triangles,
                                  const std::vector<int>& point_triangles, const std::vector<Eigen::Vector3d>& points);
 
 class FaceDeformer {
@@ -115,10 +114,10 @@ class FaceDeformer {
   std::vector<int> centre_of_marker_;  // per layout marker: centre or -1
   std::unordered_map<std::uint32_t, int> index_of_id_;
   double support_ = 0.0;
-  Eigen::MatrixXf weights_;                                // biharmonic: vertices x centres
-  Eigen::MatrixXf coefficient_map_;                        // compact: (centres + 4) x centres
+  Eigen::MatrixXf weights_;                                  // biharmonic: vertices x centres
+  Eigen::MatrixXf coefficient_map_;                          // compact: (centres + 4) x centres
   Eigen::SparseMatrix<float, Eigen::RowMajor> kernel_rows_;  // compact: vertices x centres
-  Eigen::Matrix<float, Eigen::Dynamic, 4> affine_rows_;    // compact: [1 x y z] per vertex
+  Eigen::Matrix<float, Eigen::Dynamic, 4> affine_rows_;      // compact: [1 x y z] per vertex
   mutable MeshVertices coefficients_;
   MeshVertices held_;
   double scale_ = 1.0, registration_rms_ = 0.0;

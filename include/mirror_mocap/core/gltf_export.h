@@ -26,12 +26,12 @@ namespace core {
 
 struct MorphAnimation {
   std::string name = "face";
-  MeshVertices base;                                // head frame, metres
+  MeshVertices base;  // head frame, metres
   std::vector<std::array<int, 3>> triangles;
   std::vector<std::string> target_names;
-  std::vector<MeshVertices> targets;                // per target: vertex offsets, head frame
-  std::vector<double> times;                        // seconds, strictly increasing
-  std::vector<std::vector<float>> weights;          // [frame][target]
+  std::vector<MeshVertices> targets;        // per target: vertex offsets, head frame
+  std::vector<double> times;                // seconds, strictly increasing
+  std::vector<std::vector<float>> weights;  // [frame][target]
 };
 
 // Throws std::invalid_argument for inconsistent sizes or times, std::runtime_error when the file

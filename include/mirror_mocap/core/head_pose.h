@@ -68,11 +68,11 @@ const char* headPoseStatusName(HeadPoseStatus s);
 // Why a frame has no accepted fit (None: it has one, or no fit was attempted).
 enum class HeadFitRejection : std::uint8_t {
   None = 0,
-  TooFewMarkers = 1,   // fewer than min_markers consistent head markers near the prediction
-  NotSpread = 2,       // the head markers left span too thin a triangle (min_spread)
-  HighResidual = 3,    // fit RMS above max_fit_rms
-  Gate = 4,            // too far from the prediction for its innovation covariance (gate_sigma)
-  NoFacialSupport = 5, // the facial candidates do not agree with the pose (min_support)
+  TooFewMarkers = 1,    // fewer than min_markers consistent head markers near the prediction
+  NotSpread = 2,        // the head markers left span too thin a triangle (min_spread)
+  HighResidual = 3,     // fit RMS above max_fit_rms
+  Gate = 4,             // too far from the prediction for its innovation covariance (gate_sigma)
+  NoFacialSupport = 5,  // the facial candidates do not agree with the pose (min_support)
 };
 const char* headFitRejectionName(HeadFitRejection r);
 
@@ -81,31 +81,31 @@ enum HeadPoseAxis : int { kRx = 0, kRy = 1, kRz = 2, kTx = 3, kTy = 4, kTz = 5 }
 constexpr int kNumHeadPoseAxes = 6;
 
 struct HeadPoseParams {
-  double search_radius = 0.010;        // d_srch, m: head marker to its predicted position (at least)
-  double search_sigma = 4.0;           // the radius widens to this many predicted standard deviations
-  double max_search_radius = 0.030;    // m: ... but no further
-  double rigidity_tolerance = 0.002;   // m: |d_ij - d_ij(neutral)| allowed between valid head markers
+  double search_radius = 0.010;         // d_srch, m: head marker to its predicted position (at least)
+  double search_sigma = 4.0;            // the radius widens to this many predicted standard deviations
+  double max_search_radius = 0.030;     // m: ... but no further
+  double rigidity_tolerance = 0.002;    // m: |d_ij - d_ij(neutral)| allowed between valid head markers
   double max_marker_residual = 0.0015;  // m: a head marker further from the fitted pose is dropped
-  int min_markers = 3;                 // valid head markers needed for a fit
-  double min_spread = 0.01;            // m: the valid head markers must span a triangle this high
-  double max_fit_rms = 0.001;          // m: a fit with a higher residual RMS is rejected
-  double gate_sigma = 5.0;             // Mahalanobis gate of a fit against the prediction (6 dof)
-  int trusted_markers = 5;             // a fit from this many head markers passes the gate and
-                                       // needs no facial support
-  double support_radius = 0.004;       // m: a facial marker supports a pose with a same-colour
-                                       // candidate this close to where the pose puts it
-  double min_support = 0.3;            // share of the facial markers that must support a pose
-  int max_unsupported_frames = 3;      // predicted frames in a row without support before Lost
-  int min_markers_acquire = 5;         // head markers a full-search hypothesis must explain (capped at
-                                       // the number of head markers): with no prediction to go by,
-                                       // fewer would let chance patterns of facial markers and
-                                       // ghosts pass for the head
-  double acquire_tolerance = 0.0015;   // m: distance and inlier tolerance of the full search
-  int max_frames_without_fit = 15;     // Predicted for at most this many frames, then Lost
-  int acquire_after_misses = 1;        // full search after this many frames without a local fit
-  int max_acquire_triples = 35;        // head marker triples tried by a full search (all of 7)
-  long max_acquire_tests = 50000000;   // distance tests each pass of a full search may spend (bounds
-                                       // a frame's time): past them it gives up until the next frame
+  int min_markers = 3;                  // valid head markers needed for a fit
+  double min_spread = 0.01;             // m: the valid head markers must span a triangle this high
+  double max_fit_rms = 0.001;           // m: a fit with a higher residual RMS is rejected
+  double gate_sigma = 5.0;              // Mahalanobis gate of a fit against the prediction (6 dof)
+  int trusted_markers = 5;              // a fit from this many head markers passes the gate and
+                                        // needs no facial support
+  double support_radius = 0.004;        // m: a facial marker supports a pose with a same-colour
+                                        // candidate this close to where the pose puts it
+  double min_support = 0.3;             // share of the facial markers that must support a pose
+  int max_unsupported_frames = 3;       // predicted frames in a row without support before Lost
+  int min_markers_acquire = 5;          // head markers a full-search hypothesis must explain (capped at
+                                        // the number of head markers): with no prediction to go by,
+                                        // fewer would let chance patterns of facial markers and
+                                        // ghosts pass for the head
+  double acquire_tolerance = 0.0015;    // m: distance and inlier tolerance of the full search
+  int max_frames_without_fit = 15;      // Predicted for at most this many frames, then Lost
+  int acquire_after_misses = 1;         // full search after this many frames without a local fit
+  int max_acquire_triples = 35;         // head marker triples tried by a full search (all of 7)
+  long max_acquire_tests = 50000000;    // distance tests each pass of a full search may spend (bounds
+                                        // a frame's time): past them it gives up until the next frame
 
   // Filters: one per axis, radians for rx..rz, metres for tx..tz. Defaults: the paper's Table 2 in
   // SI (see defaultHeadPoseFilters()).
@@ -131,19 +131,19 @@ struct HeadPoseEstimate {
   // This frame's raw rigid fit (NaN pose when there was none): what the filters were given.
   bool has_fit = false;
   Eigen::Isometry3d measured_pose;
-  double fit_rms = 0.0;  // m; NaN without a fit
-  bool acquired = false;      // the fit came from a full search (the filters restarted)
+  double fit_rms = 0.0;   // m; NaN without a fit
+  bool acquired = false;  // the fit came from a full search (the filters restarted)
   // A fit was found but not accepted (the filters predicted instead), and why.
   bool fit_rejected = false;
   HeadFitRejection rejection = HeadFitRejection::None;
-  double mahalanobis = 0.0;   // sqrt(d^2) of the fit against the prediction; NaN without both
-  double facial_support = 0.0;  // share of facial markers supporting the reported pose; NaN if not checked
+  double mahalanobis = 0.0;         // sqrt(d^2) of the fit against the prediction; NaN without both
+  double facial_support = 0.0;      // share of facial markers supporting the reported pose; NaN if not checked
   double search_radius_used = 0.0;  // m: the widest search radius of this frame's local search (0: none)
-  long acquire_tests = 0;     // candidate distance tests of this frame's full search (0: none ran)
-  bool was_reset = false;     // the stamp did not increase: everything restarted
+  long acquire_tests = 0;           // candidate distance tests of this frame's full search (0: none ran)
+  bool was_reset = false;           // the stamp did not increase: everything restarted
   int num_head_markers = 0;
-  int num_matched = 0;        // head markers with a candidate near the prediction
-  int num_valid = 0;          // head markers used in the (accepted) fit
+  int num_matched = 0;  // head markers with a candidate near the prediction
+  int num_valid = 0;    // head markers used in the (accepted) fit
   int frames_without_fit = 0;
   // Per head marker (in MarkerLayout::headMarkerIndices() order): the candidate index used in the
   // accepted fit, or -1.
@@ -176,7 +176,7 @@ class HeadPoseEstimator {
     RigidFit fit;
     int valid = 0;
     int matched = 0;
-    long tests = 0;  // distance tests a full search spent
+    long tests = 0;                                 // distance tests a full search spent
     HeadFitRejection why = HeadFitRejection::None;  // why there is no fit
   };
 
@@ -195,8 +195,7 @@ class HeadPoseEstimator {
   // explains every head marker, `enough` of them after a whole triple, or `budget` distance tests
   // are spent. Keeps the best hypothesis in `best`.
   void searchTriples(const CandidateFrame& frame, const CandidateGrid& grid, const std::vector<std::array<int, 3>>& triples,
-                     const std::vector<std::vector<int>>& by_colour, int enough, long budget, Match& best,
-                     long& spent) const;
+                     const std::vector<std::vector<int>>& by_colour, int enough, long budget, Match& best, long& spent) const;
   // Consensus, fit, residual pruning and re-search near the fit, starting from matched candidates.
   // RANSAC over the matched head markers: the pose of every well-spread triple, and the head
   // markers within max_marker_residual of it; unmatches those outside the chosen one's inliers
@@ -218,14 +217,14 @@ class HeadPoseEstimator {
 
   MarkerLayout layout_;
   HeadPoseParams params_;
-  std::vector<int> head_;                 // layout indices
-  std::vector<Eigen::Vector3d> neutral_;  // per head marker, head frame
-  std::vector<std::uint8_t> colour_;      // per head marker
-  std::vector<int> facial_;               // layout indices of the facial markers
-  double max_lever_ = 0.0;                // m: farthest head marker from the head origin
-  mutable CandidateGrid support_grid_;    // this frame's candidates, for facialSupport()
-  Eigen::MatrixXd neutral_distance_;      // head marker pairwise distances
-  std::vector<std::array<int, 3>> triples_;  // acquisition order: widest triangles first
+  std::vector<int> head_;                            // layout indices
+  std::vector<Eigen::Vector3d> neutral_;             // per head marker, head frame
+  std::vector<std::uint8_t> colour_;                 // per head marker
+  std::vector<int> facial_;                          // layout indices of the facial markers
+  double max_lever_ = 0.0;                           // m: farthest head marker from the head origin
+  mutable CandidateGrid support_grid_;               // this frame's candidates, for facialSupport()
+  Eigen::MatrixXd neutral_distance_;                 // head marker pairwise distances
+  std::vector<std::array<int, 3>> triples_;          // acquisition order: widest triangles first
   std::vector<std::array<int, 3>> compact_triples_;  // the 3-view seeds' order: shortest longest side first
 
   std::array<ConstantVelocityKalman, kNumHeadPoseAxes> filters_;

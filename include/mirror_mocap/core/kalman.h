@@ -58,11 +58,11 @@ struct AdaptiveNoiseParams {
 };
 
 struct ConstantVelocityKalmanParams {
-  double measurement_variance = 1e-6;    // R0, unit^2 (default: 1 mm^2 for metres)
-  double process_noise_density = 1.0;    // q0, unit^2/s^3
+  double measurement_variance = 1e-6;      // R0, unit^2 (default: 1 mm^2 for metres)
+  double process_noise_density = 1.0;      // q0, unit^2/s^3
   double initial_velocity_variance = 1.0;  // P_vv after reset(), unit^2/s^2
-  double gate_sigma = 0.0;               // reject |nu| > gate_sigma * sqrt(S); <= 0: no gate
-  bool angular = false;                  // angles in radians: innovations wrapped to (-pi, pi]
+  double gate_sigma = 0.0;                 // reject |nu| > gate_sigma * sqrt(S); <= 0: no gate
+  bool angular = false;                    // angles in radians: innovations wrapped to (-pi, pi]
   AdaptiveNoiseParams adaptive;
 };
 
@@ -80,7 +80,7 @@ double wrapAngle(double a);
 // One axis. Cheap to copy (a few dozen doubles), no allocation.
 class ConstantVelocityKalman {
  public:
-  using State = Eigen::Vector2d;       // [position, velocity]
+  using State = Eigen::Vector2d;  // [position, velocity]
   using Covariance = Eigen::Matrix2d;
 
   // Throws std::invalid_argument naming the field when a parameter is not positive/finite.
@@ -143,13 +143,13 @@ class ConstantVelocityKalman {
   double q_ = 0.0;
   int accepted_ = 0;
   // Adaptive noise statistics (see the header comment).
-  double since_update_ = 0.0;  // time since the last accepted measurement
+  double since_update_ = 0.0;   // time since the last accepted measurement
   double z1_ = 0.0, z2_ = 0.0;  // last two accepted measurements
-  double dt1_ = 0.0;           // step between them
-  double d1_ = 0.0;            // last prediction-error sample
-  int history_ = 0;            // consecutive uniform measurements in z1_, z2_
-  int samples_ = 0;            // prediction-error samples in the statistics
-  int d_run_ = 0;              // consecutive samples ending in d1_
+  double dt1_ = 0.0;            // step between them
+  double d1_ = 0.0;             // last prediction-error sample
+  int history_ = 0;             // consecutive uniform measurements in z1_, z2_
+  int samples_ = 0;             // prediction-error samples in the statistics
+  int d_run_ = 0;               // consecutive samples ending in d1_
   int e_samples_ = 0;
   double mean_d2_ = 0.0, mean_e2_ = 0.0, mean_dt_ = 0.0;
   void adapt(double z);

@@ -78,22 +78,22 @@ class AutoInitSequence {
 enum class HeadMarkerSource { Layout, Colour, Pixels, Automatic };
 
 struct LayoutInitOptions {
-  AutoInitParams auto_init;        // auto_init.frames: the neutral frames
+  AutoInitParams auto_init;  // auto_init.frames: the neutral frames
   HeadMarkerSource head_source = HeadMarkerSource::Automatic;
-  MarkerLayout head_layout;        // Layout: the given head markers (head frame)
-  int head_colour = -1;            // Colour: the class of the head markers
+  MarkerLayout head_layout;                  // Layout: the given head markers (head frame)
+  int head_colour = -1;                      // Colour: the class of the head markers
   std::vector<Eigen::Vector2d> head_pixels;  // Pixels: frontal view of the first frame
-  double pixel_tolerance = 6.0;    // px: a designated pixel to its marker's frontal image
-  int rigidity_frames = 90;        // Automatic: frames after the neutral ones watched
-  double rigidity_tolerance = 0.0005;  // m: |d_ij - d_ij(neutral)| of head markers (90th percentile)
-  double rigidity_min_seen = 0.6;  // fraction of the watched frames a head marker must be followed in
+  double pixel_tolerance = 6.0;              // px: a designated pixel to its marker's frontal image
+  int rigidity_frames = 90;                  // Automatic: frames after the neutral ones watched
+  double rigidity_tolerance = 0.0005;        // m: |d_ij - d_ij(neutral)| of head markers (90th percentile)
+  double rigidity_min_seen = 0.6;            // fraction of the watched frames a head marker must be followed in
   int min_head_markers = 4;
   double min_head_spread = 0.008;  // m: RMS extent of the head markers across their main axis
   // The neutral check: the share of frontal blobs (with a mirror partner) that no found marker
   // explains, averaged over the neutral frames; more means the face moved.
   double max_unexplained = 0.12;
-  bool accept_motion = false;      // warn instead of failing the neutral check
-  double motion_gate = 0.004;      // m: a frame's candidate to its predicted marker (step A, B)
+  bool accept_motion = false;  // warn instead of failing the neutral check
+  double motion_gate = 0.004;  // m: a frame's candidate to its predicted marker (step A, B)
   HeadPoseParams head_pose;
 };
 
@@ -106,23 +106,23 @@ int loadHeadColour(const std::string& path);
 
 struct InitMarkerViews {
   std::uint32_t id = 0;
-  int frames = 0;        // neutral frames it was found in
+  int frames = 0;                     // neutral frames it was found in
   int left = 0, right = 0, both = 0;  // of those, seen in the left, the right, both mirrors
-  bool suspected_ghost = false;  // shares its frontal blob with another marker in most of its frames
+  bool suspected_ghost = false;       // shares its frontal blob with another marker in most of its frames
 };
 
 struct LayoutInitReport {
-  std::size_t frames = 0;            // frames given
-  std::size_t neutral_frames = 0;    // used for the layout
-  std::size_t watched_frames = 0;    // watched for rigidity (automatic head markers)
+  std::size_t frames = 0;             // frames given
+  std::size_t neutral_frames = 0;     // used for the layout
+  std::size_t watched_frames = 0;     // watched for rigidity (automatic head markers)
   std::size_t first_frame_blobs = 0;  // frontal blobs of the first frame
   std::size_t markers = 0, head_markers = 0;
   std::vector<std::uint32_t> head_ids;
   // m: the largest 90th-percentile change of a distance between two head markers, over the watched
   // frames (automatic) or the neutral frames (head frame; otherwise)
   double head_rigidity = 0.0;
-  double head_spread = 0.0;          // m: RMS extent across their main axis
-  double unexplained = 0.0;          // the neutral check's share
+  double head_spread = 0.0;  // m: RMS extent across their main axis
+  double unexplained = 0.0;  // the neutral check's share
   std::size_t suspected_ghosts = 0;
   std::vector<InitMarkerViews> views;
   AutoInitStats stats;
@@ -181,14 +181,12 @@ class LayoutInitialiser {
 // candidate to predicted * reference within gate, trimmed Arun fits at shrinking gates).
 // Returns false (and leaves pose) with fewer than 4 pairs.
 bool fitRigidMotion(const std::vector<Eigen::Vector3d>& reference, const std::vector<std::uint8_t>& colours,
-                    const CandidateFrame& frame, double gate, Eigen::Isometry3d& pose,
-                    std::vector<int>* match = nullptr);
+                    const CandidateFrame& frame, double gate, Eigen::Isometry3d& pose, std::vector<int>* match = nullptr);
 
 // The largest set of nodes that are pairwise joined (adjacency: symmetric), among the maximal
 // cliques that pass `accept` (Bron-Kerbosch with pivoting, at most max_calls recursions).
 std::vector<int> largestClique(const std::vector<std::vector<bool>>& adjacency,
-                               const std::function<bool(const std::vector<int>&)>& accept,
-                               long max_calls = 2000000);
+                               const std::function<bool(const std::vector<int>&)>& accept, long max_calls = 2000000);
 
 // RMS extent of points across their main axis (0 for collinear points), metres.
 double spreadAcrossMainAxis(const std::vector<Eigen::Vector3d>& points);

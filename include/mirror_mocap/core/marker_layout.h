@@ -43,8 +43,7 @@ constexpr double kMaxLayoutRadius = 1.0;
 // Throws std::runtime_error describing the first inconsistency (used by loadLayout): those above
 // and positions farther than kMaxLayoutRadius from the head origin (naming the marker, the key
 // 'position' and the value).
-void validateLayout(const MarkerLayout& layout, int max_colour_classes, bool require_head_markers,
-                    const std::string& source);
+void validateLayout(const MarkerLayout& layout, int max_colour_classes, bool require_head_markers, const std::string& source);
 
 }  // namespace core
 }  // namespace mirror_mocap

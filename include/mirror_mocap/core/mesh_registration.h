@@ -52,18 +52,18 @@ struct MeshRegistrationOptions {
 };
 
 struct MeshRegistration {
-  bool ok = false;  // false: no start of the closest-point iteration converged to a finite fit
+  bool ok = false;     // false: no start of the closest-point iteration converged to a finite fit
   double scale = 1.0;  // layout units per mesh unit
   Eigen::Matrix3d rotation = Eigen::Matrix3d::Identity();
   Eigen::Vector3d translation = Eigen::Vector3d::Zero();
-  std::vector<double> identity_weights;        // per identity mode
-  std::vector<Eigen::Vector3d> registered;     // s R (neutral + identity) + t, layout frame
-  std::vector<MeshPoint> attachments;          // per marker, on `registered`
-  std::vector<bool> attached;                  // per marker
+  std::vector<double> identity_weights;     // per identity mode
+  std::vector<Eigen::Vector3d> registered;  // s R (neutral + identity) + t, layout frame
+  std::vector<MeshPoint> attachments;       // per marker, on `registered`
+  std::vector<bool> attached;               // per marker
   int num_attached = 0;
-  double rms = 0.0;                            // attached markers to the registered mesh
-  std::vector<Eigen::Vector3d> warped;         // `registered` warped through the attached markers
-  std::string units_note;                      // non-empty when the scale says other units
+  double rms = 0.0;                     // attached markers to the registered mesh
+  std::vector<Eigen::Vector3d> warped;  // `registered` warped through the attached markers
+  std::string units_note;               // non-empty when the scale says other units
 };
 
 // Throws std::invalid_argument for an empty or inconsistent mesh or markers, or degenerate sizes.
@@ -71,8 +71,8 @@ struct MeshRegistration {
 MeshRegistration registerMeshToMarkers(const std::vector<Eigen::Vector3d>& neutral,
                                        const std::vector<std::array<int, 3>>& triangles,
                                        const std::vector<std::vector<Eigen::Vector3d>>& identity_modes,
-                                       const std::vector<Eigen::Vector3d>& markers,
-                                       const MeshRegistrationOptions& options, bool warp = true);
+                                       const std::vector<Eigen::Vector3d>& markers, const MeshRegistrationOptions& options,
+                                       bool warp = true);
 
 }  // namespace core
 }  // namespace mirror_mocap

@@ -15,8 +15,8 @@ class MirrorPlane {
   MirrorPlane() = default;
   // Throws std::invalid_argument on a zero-length or non-finite normal, a non-finite distance, a
   // plane through or behind the camera, or a non-positive extent.
-  MirrorPlane(const std::string& name, const Eigen::Vector3d& normal, double distance,
-              const Eigen::Vector3d& centre, double width, double height);
+  MirrorPlane(const std::string& name, const Eigen::Vector3d& normal, double distance, const Eigen::Vector3d& centre,
+              double width, double height);
   // Unbounded plane (extent infinite), e.g. during calibration.
   static MirrorPlane unbounded(const Eigen::Vector3d& normal, double distance);
 
@@ -31,9 +31,7 @@ class MirrorPlane {
   const Eigen::Vector3d& axisV() const { return axis_v_; }
 
   double signedDistance(const Eigen::Vector3d& point) const { return normal_.dot(point) + distance_; }
-  Eigen::Vector3d reflectPoint(const Eigen::Vector3d& point) const {
-    return point - 2.0 * signedDistance(point) * normal_;
-  }
+  Eigen::Vector3d reflectPoint(const Eigen::Vector3d& point) const { return point - 2.0 * signedDistance(point) * normal_; }
   Eigen::Vector3d reflectDirection(const Eigen::Vector3d& direction) const {
     return direction - 2.0 * normal_.dot(direction) * normal_;
   }

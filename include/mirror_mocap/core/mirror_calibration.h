@@ -80,8 +80,8 @@ struct MirrorCalibration {
 
 // Method (a) over one or more views of a board in front of one fixed mirror. Throws
 // std::invalid_argument on no views or mismatched corner counts.
-MirrorCalibration calibrateMirrorFromBoard(const std::vector<Eigen::Vector3d>& model,
-                                           const std::vector<MirrorBoardView>& views, const CameraModel& camera);
+MirrorCalibration calibrateMirrorFromBoard(const std::vector<Eigen::Vector3d>& model, const std::vector<MirrorBoardView>& views,
+                                           const CameraModel& camera);
 
 // Method (b): u from pairs of normalised points (>= 2 pairs, not all collinear with the epipole),
 // then d from the known distance between points i and j of the pairs. Returns the plane with its
@@ -94,8 +94,8 @@ struct PointPairCalibration {
   double epipolar_rms = 0.0;  // normalised units: distance of p' from p's mirrored epipolar line
 };
 PointPairCalibration calibrateMirrorFromPointPairs(const std::vector<Eigen::Vector2d>& direct_normalised,
-                                                   const std::vector<Eigen::Vector2d>& mirrored_normalised,
-                                                   int known_i, int known_j, double known_length_m);
+                                                   const std::vector<Eigen::Vector2d>& mirrored_normalised, int known_i,
+                                                   int known_j, double known_length_m);
 
 // A board seen only through mirrors, in >= 3 mirror poses (Takahashi, Nobuhara & Matsuyama 2012):
 // from the virtual boards' poses (solveBoardPose with mirrored = true) recovers the real board's
@@ -104,15 +104,15 @@ PointPairCalibration calibrateMirrorFromPointPairs(const std::vector<Eigen::Vect
 // real rotation and, linearly, the real translation and the mirror distances follow.
 // reprojection_rms_px: per view, the corners re-predicted through the recovered mirror.
 struct MirrorsFromVirtualBoards {
-  BoardPose real;                   // mirrored = false
+  BoardPose real;  // mirrored = false
   std::vector<Eigen::Vector3d> normals;
   std::vector<double> distances;
   std::vector<double> reprojection_rms_px;
 };
 MirrorsFromVirtualBoards recoverMirrorsFromVirtualBoards(const std::vector<Eigen::Vector3d>& model,
-                                                          const std::vector<BoardPose>& virtual_poses,
-                                                          const std::vector<std::vector<Eigen::Vector2d>>& pixels,
-                                                          const CameraModel& camera);
+                                                         const std::vector<BoardPose>& virtual_poses,
+                                                         const std::vector<std::vector<Eigen::Vector2d>>& pixels,
+                                                         const CameraModel& camera);
 
 // The angle between two plane normals, radians.
 double normalAngle(const Eigen::Vector3d& a, const Eigen::Vector3d& b);

@@ -17,14 +17,14 @@ namespace core {
 enum class EstimationMethod { InverseDistance, RadialBasis };
 
 struct NeighbourParams {
-  double radius = 0.02;       // ε: neighbours lie within this neutral distance, metres
-  int max_neighbours = 16;    // the nearest ones within ε (bounds the cost per marker; <= 32)
-  int jf_neighbours = 9;      // JF judges from the nearest this many usable ones (2..32): on dense
-                              // faces the farther ones cost more than they tell
-  double alpha = 0.6667;      // fraction of the most similar neighbours forming the sample Ω
-  double k = 0.0006;          // eq. 8's k, metres: keeps JF finite where the neighbours agree
-  double kc = 0.002;          // eq. 9's kc, metres: caps the weight of very close neighbours
-  double rbf_width = 0.012;   // Gaussian kernel width of the RBF estimate, metres
+  double radius = 0.02;              // ε: neighbours lie within this neutral distance, metres
+  int max_neighbours = 16;           // the nearest ones within ε (bounds the cost per marker; <= 32)
+  int jf_neighbours = 9;             // JF judges from the nearest this many usable ones (2..32): on dense
+                                     // faces the farther ones cost more than they tell
+  double alpha = 0.6667;             // fraction of the most similar neighbours forming the sample Ω
+  double k = 0.0006;                 // eq. 8's k, metres: keeps JF finite where the neighbours agree
+  double kc = 0.002;                 // eq. 9's kc, metres: caps the weight of very close neighbours
+  double rbf_width = 0.012;          // Gaussian kernel width of the RBF estimate, metres
   double rbf_regularisation = 1e-3;  // ridge on the kernel matrix (noisy motions need no exact fit)
 };
 
@@ -60,12 +60,11 @@ class NeighbourModel {
   // that moved like marker i when it was last tracked). Returns false when no neighbour is a source.
   // `support` receives the fraction of i's neighbour weight that took part.
   bool estimate(std::size_t i, EstimationMethod method, const std::vector<Eigen::Vector3d>& motions,
-                const std::vector<std::uint8_t>& source, std::uint32_t preferred, Eigen::Vector3d* v,
-                double* support) const;
+                const std::vector<std::uint8_t>& source, std::uint32_t preferred, Eigen::Vector3d* v, double* support) const;
 
  private:
-  bool estimateRbf(std::size_t i, const std::uint32_t* used, int num_used,
-                   const std::vector<Eigen::Vector3d>& motions, Eigen::Vector3d* v) const;
+  bool estimateRbf(std::size_t i, const std::uint32_t* used, int num_used, const std::vector<Eigen::Vector3d>& motions,
+                   Eigen::Vector3d* v) const;
 
   NeighbourParams params_;
   std::vector<Eigen::Vector3d> neutral_;

@@ -87,9 +87,9 @@ class OutputFiles {
     std::string target;      // where the file ends up: the path with its symbolic links resolved
     std::string write_path;  // the temporary file, or target when written in place
     bool in_place = false;
-    bool exists = false;     // target existed (then id is its file)
+    bool exists = false;  // target existed (then id is its file)
     FileId id;
-    FileId folder;           // the target's folder, with name: the identity of a new file
+    FileId folder;  // the target's folder, with name: the identity of a new file
     std::string name;
   };
   const Output& find(const std::string& path) const;

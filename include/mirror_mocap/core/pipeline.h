@@ -44,7 +44,7 @@ struct StageTimes {
 
 struct PipelineFrame {
   BlobFrame blobs;
-  CandidateFrame candidates;       // camera frame
+  CandidateFrame candidates;  // camera frame
   HeadPoseEstimate head;
   CandidateFrame head_candidates;  // head frame; empty while the head is lost
   MarkerFrame markers;             // head frame

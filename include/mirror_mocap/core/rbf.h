@@ -24,8 +24,8 @@ class RbfInterpolator {
   // Euclidean distances between the centres.
   RbfInterpolator(const std::vector<Eigen::Vector3d>& centres, double regularisation, double support = 0.0);
   // centre_distances: centres x centres (symmetric, zero diagonal).
-  RbfInterpolator(const std::vector<Eigen::Vector3d>& centres, const Eigen::MatrixXd& centre_distances,
-                  double regularisation, double support = 0.0);
+  RbfInterpolator(const std::vector<Eigen::Vector3d>& centres, const Eigen::MatrixXd& centre_distances, double regularisation,
+                  double support = 0.0);
 
   double kernel(double r) const;
   double kernelDerivative(double r) const;

@@ -24,17 +24,15 @@ struct ImageRegion {
 struct Box3 {
   Eigen::Vector3d min = Eigen::Vector3d::Zero();
   Eigen::Vector3d max = Eigen::Vector3d::Zero();
-  bool contains(const Eigen::Vector3d& p) const {
-    return (p.array() >= min.array()).all() && (p.array() <= max.array()).all();
-  }
+  bool contains(const Eigen::Vector3d& p) const { return (p.array() >= min.array()).all() && (p.array() <= max.array()).all(); }
 };
 
 struct RigConfig {
   std::string camera_frame = "camera_optical_frame";
   double fps = 29.97;
   CameraModel camera;
-  MirrorPlane left_mirror;   // on the image's left (-x)
-  MirrorPlane right_mirror;  // on the image's right (+x)
+  MirrorPlane left_mirror;                          // on the image's left (-x)
+  MirrorPlane right_mirror;                         // on the image's right (+x)
   std::array<ImageRegion, kNumViews> view_regions;  // indexed by View
   Box3 face_box;
 

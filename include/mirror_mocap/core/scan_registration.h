@@ -36,8 +36,8 @@ struct ScanMesh {
 
 struct ScanPair {
   Eigen::Vector2d pixel = Eigen::Vector2d::Zero();  // frontal view of the first frame
-  int vertex = -1;                                   // >= 0: this vertex of the scan
-  Eigen::Vector3d point = Eigen::Vector3d::Zero();   // otherwise: this point, scan frame
+  int vertex = -1;                                  // >= 0: this vertex of the scan
+  Eigen::Vector3d point = Eigen::Vector3d::Zero();  // otherwise: this point, scan frame
 };
 
 // Throws std::runtime_error naming the file and key.
@@ -49,11 +49,11 @@ void saveScanPairs(const std::vector<ScanPair>& pairs, const std::string& path, 
 void checkScanUnits(const ScanMesh& scan, const std::string& source);
 
 struct ScanOptions {
-  double pair_pixel_tolerance = 6.0;  // px: a pair's pixel to its marker's frontal blob
+  double pair_pixel_tolerance = 6.0;    // px: a pair's pixel to its marker's frontal blob
   double max_registration_rms = 0.004;  // m: pairs registering worse are refused
-  double match_tolerance = 4.0;       // px: the mirrored scan point to its mirror blob
-  double occlusion_tolerance = 0.003;  // m: a scan point whose mirror ray meets the scan farther
-                                       // from it than this is hidden in that mirror
+  double match_tolerance = 4.0;         // px: the mirrored scan point to its mirror blob
+  double occlusion_tolerance = 0.003;   // m: a scan point whose mirror ray meets the scan farther
+                                        // from it than this is hidden in that mirror
 };
 
 struct ScanResult {
@@ -68,8 +68,8 @@ struct ScanResult {
 };
 
 // Throws InitialisationError (pairs that do not name a marker, do not register, a scan no ray meets).
-ScanResult markersFromScan(const ScanMesh& scan, const std::vector<ScanPair>& pairs, const RigConfig& rig,
-                           const BlobFrame& blobs, const CandidateFrame& candidates, const ScanOptions& options = {});
+ScanResult markersFromScan(const ScanMesh& scan, const std::vector<ScanPair>& pairs, const RigConfig& rig, const BlobFrame& blobs,
+                           const CandidateFrame& candidates, const ScanOptions& options = {});
 
 // Where the ray origin + s·direction (s > 0) first meets the mesh; false if nowhere.
 bool castRay(const std::vector<Eigen::Vector3d>& vertices, const std::vector<std::array<int, 3>>& triangles,

@@ -35,9 +35,9 @@ namespace mirror_mocap {
 namespace core {
 
 struct TrackerParams {
-  NeighbourParams neighbours;      // ε, α, k, kc, RBF kernel
-  double jf_threshold = 2.5;       // eq. 7: JF above it = invalid tracking
-  double search_radius = 0.005;    // association gate around the prediction, metres
+  NeighbourParams neighbours;    // ε, α, k, kc, RBF kernel
+  double jf_threshold = 2.5;     // eq. 7: JF above it = invalid tracking
+  double search_radius = 0.005;  // association gate around the prediction, metres
   EstimationMethod estimation = EstimationMethod::InverseDistance;
   // After a frame's estimation passes, every estimated marker is estimated again this many times
   // from all its known neighbours (tracked and estimated) at once, with eq. 9. 0: off.
@@ -51,8 +51,8 @@ struct TrackerParams {
   // so that a marker missing for long follows the face instead of coasting away.
   double process_noise = 2.0;
   double measurement_sigma = 0.0003;
-  double nominal_dt = 1.0 / 29.97; // seconds, for the first frame after a reset
-  double max_dt = 0.5;             // a longer gap resets the velocities (the face may have moved anyhow)
+  double nominal_dt = 1.0 / 29.97;  // seconds, for the first frame after a reset
+  double max_dt = 0.5;              // a longer gap resets the velocities (the face may have moved anyhow)
   // Layouts denser than the defaults were set for: search_radius and neighbours.radius shrink by
   // the layout's median nearest-neighbour distance (facial markers) over this spacing, never
   // grow. A gate that holds several markers' candidates only adds work and chances of a wrong
@@ -107,7 +107,11 @@ class MarkerTracker {
   const TrackerStats& lastStats() const { return stats_; }
 
  private:
-  struct Pair { double distance; std::uint32_t marker; std::uint32_t candidate; };
+  struct Pair {
+    double distance;
+    std::uint32_t marker;
+    std::uint32_t candidate;
+  };
 
   // The phases of process(), in order.
   // The step since the last frame (seconds, at most max_dt; a reset when time went back) and
@@ -180,13 +184,13 @@ class MarkerTracker {
 
   // Per-frame scratch (kept to avoid allocations).
   std::vector<Eigen::Vector3d> predicted_;
-  std::vector<int> assigned_;               // candidate index or -1
+  std::vector<int> assigned_;  // candidate index or -1
   std::vector<double> assigned_distance_;
   std::vector<std::uint8_t> valid_;
   std::vector<Eigen::Vector3d> motion_;
   std::vector<std::uint8_t> usable_;
   std::vector<double> jf_;
-  std::vector<double> jf_layout_;           // jf_ in layout order, for lastJudgement()
+  std::vector<double> jf_layout_;  // jf_ in layout order, for lastJudgement()
   std::vector<std::uint8_t> candidate_used_;
   CandidateGrid grid_;  // this frame's candidates, cells twice the search radius
   double gate_scale_ = 1.0;
@@ -199,13 +203,13 @@ class MarkerTracker {
   std::vector<std::uint8_t> estimated_;
   std::vector<std::uint8_t> next_known_;
   std::vector<Eigen::Vector3d> refined_motion_;  // the motions a refinement round reads
-  std::vector<std::uint8_t> reliable_;      // prediction from last frame's tracking: own gate
-  std::vector<Eigen::Vector3d> reprediction_;  // from this frame's tracked neighbours
+  std::vector<std::uint8_t> reliable_;           // prediction from last frame's tracking: own gate
+  std::vector<Eigen::Vector3d> reprediction_;    // from this frame's tracked neighbours
   std::vector<std::uint8_t> repredicted_;
   std::vector<std::uint8_t> accepted_now_;
-  std::vector<std::uint32_t> preferred_;    // similar-neighbour mask of each pending marker
+  std::vector<std::uint32_t> preferred_;         // similar-neighbour mask of each pending marker
   std::vector<std::uint8_t> preferred_current_;  // its mask still holds (untracked since it was found)
-  std::vector<std::uint32_t> pending_;      // facial markers without a valid tracking yet
+  std::vector<std::uint32_t> pending_;           // facial markers without a valid tracking yet
   std::vector<std::uint32_t> examined_;
   std::vector<std::uint32_t> just_accepted_;
   // The nearest (d1, index) and second-nearest (d2) squared distances offered so far.

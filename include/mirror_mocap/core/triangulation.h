@@ -55,8 +55,8 @@ struct TriangulationOptions {
   // depth_gate_margin 0: off.
   double depth_gate_margin = 0.005;
   double depth_gate_face_speed = 0.15;  // m/s
-  double depth_gate_cell_px = 12.0;  // gate grid cell, ideal px; a blob reads its cell and the 8 around it
-  double depth_gate_max_age = 0.2;   // seconds: an older prior is not used
+  double depth_gate_cell_px = 12.0;     // gate grid cell, ideal px; a blob reads its cell and the 8 around it
+  double depth_gate_max_age = 0.2;      // seconds: an older prior is not used
 };
 
 // Throws std::invalid_argument naming the option (band_px not positive and finite, etc.).
@@ -77,23 +77,22 @@ Ray frontalRay(const Eigen::Vector2d& normalised);
 // (distance from each ray divided by the range along it). Returns false when the rays are
 // (nearly) parallel. rms_distance: RMS distance of the point from the rays, metres;
 // max_angle: the largest angular residual, radians.
-bool triangulateRays(const Ray* rays, int count, Eigen::Vector3d* point, double* rms_distance,
-                     double* max_angle = nullptr);
+bool triangulateRays(const Ray* rays, int count, Eigen::Vector3d* point, double* rms_distance, double* max_angle = nullptr);
 
 // Counters of the last triangulate() call (for tests, benchmarks and diagnostics).
 struct TriangulationStats {
   int frontal_blobs = 0;
-  int mirror_blobs[2] = {0, 0};      // left, right
-  int band_tests = 0;                // mirror blobs tested exactly against a band
-  int in_band_pairs = 0;             // pairs inside the band (before the face-box filter)
-  int outside_face_box = 0;          // pairs dropped by the face box
-  int two_view = 0;                  // 2-ray candidates output
-  int three_view = 0;                // 3-ray candidates output
-  int unbucketed_blobs = 0;          // mirror blobs outside the epipole's half-plane (tested linearly)
-  bool depth_gate = false;           // a depth prior was used this frame
+  int mirror_blobs[2] = {0, 0};        // left, right
+  int band_tests = 0;                  // mirror blobs tested exactly against a band
+  int in_band_pairs = 0;               // pairs inside the band (before the face-box filter)
+  int outside_face_box = 0;            // pairs dropped by the face box
+  int two_view = 0;                    // 2-ray candidates output
+  int three_view = 0;                  // 3-ray candidates output
+  int unbucketed_blobs = 0;            // mirror blobs outside the epipole's half-plane (tested linearly)
+  bool depth_gate = false;             // a depth prior was used this frame
   double depth_gate_half_width = 0.0;  // its depth allowance beyond the prior's depths, metres
-  int gated_frontal_blobs = 0;       // frontal blobs with a depth interval from the prior
-  int outside_depth_gate = 0;        // pairs dropped by the depth gate
+  int gated_frontal_blobs = 0;         // frontal blobs with a depth interval from the prior
+  int outside_depth_gate = 0;          // pairs dropped by the depth gate
   // The share of frontal blobs the depth gate bounded (0 without frontal blobs).
   double depthBoundedFraction() const {
     return frontal_blobs > 0 ? static_cast<double>(gated_frontal_blobs) / frontal_blobs : 0.0;
@@ -121,8 +120,8 @@ class CandidateTriangulator {
  public:
   // Throws std::invalid_argument on invalid options.
   CandidateTriangulator(const RigConfig& rig, const TriangulationOptions& options = {});
-  CandidateTriangulator(const CameraModel& camera, const MirrorPlane& left, const MirrorPlane& right,
-                        const Box3& face_box, const TriangulationOptions& options = {});
+  CandidateTriangulator(const CameraModel& camera, const MirrorPlane& left, const MirrorPlane& right, const Box3& face_box,
+                        const TriangulationOptions& options = {});
 
   // Replaces `out.candidates` with this frame's candidates (out.stamp/frame copied from blobs).
   // Blob indices in the candidates refer to blobs.blobs.
@@ -137,8 +136,8 @@ class CandidateTriangulator {
   // Non-finite velocities count as zero. Only the first `bounding` points bound the depths near
   // them; the others only widen the bounds the first ones set (see depthPriorPoints). Throws
   // std::invalid_argument when the sizes differ.
-  void setDepthPrior(const std::vector<Eigen::Vector3d>& points, const std::vector<Eigen::Vector3d>& velocities,
-                     double stamp, std::size_t bounding = std::numeric_limits<std::size_t>::max());
+  void setDepthPrior(const std::vector<Eigen::Vector3d>& points, const std::vector<Eigen::Vector3d>& velocities, double stamp,
+                     std::size_t bounding = std::numeric_limits<std::size_t>::max());
   void clearDepthPrior();
   bool hasDepthPrior() const { return prior_points_ > 0; }
 
@@ -150,8 +149,7 @@ class CandidateTriangulator {
 
   // The band segment of a frontal normalised point in mirror `side` (0 left, 1 right) in ideal
   // pixels; false when no part of the ray inside the face box is seen in the finite mirror.
-  bool bandSegment(int side, const Eigen::Vector2d& frontal_normalised, Eigen::Vector2d* a,
-                   Eigen::Vector2d* b) const;
+  bool bandSegment(int side, const Eigen::Vector2d& frontal_normalised, Eigen::Vector2d* a, Eigen::Vector2d* b) const;
   // Distorted pixel -> normalised coordinates, and the Jacobian d(distorted pixel)/d(ideal pixel)
   // at that point (Newton with the analytic Jacobian of the plumb_bob model).
   Eigen::Vector2d undistort(const Eigen::Vector2d& pixel, Eigen::Matrix2d* jacobian = nullptr) const;
@@ -170,13 +168,13 @@ class CandidateTriangulator {
   };
   // A mirror blob as the band test and the pair solve read it; the band test's fields first.
   struct MirrorBlob {
-    Eigen::Vector2d ideal;           // ideal pixel
-    Eigen::Matrix2d jacobian_inv_t;  // (d distorted / d ideal)^-T
-    double key = 0.0;                // pencil coordinate; -inf: none (tested against every band)
-    double along = 0.0;              // position along the mirror's axis, ideal px (cells sort by it)
-    Eigen::Vector3d ray_direction;   // of the reflected ray (unit)
+    Eigen::Vector2d ideal;              // ideal pixel
+    Eigen::Matrix2d jacobian_inv_t;     // (d distorted / d ideal)^-T
+    double key = 0.0;                   // pencil coordinate; -inf: none (tested against every band)
+    double along = 0.0;                 // position along the mirror's axis, ideal px (cells sort by it)
+    Eigen::Vector3d ray_direction;      // of the reflected ray (unit)
     double direction_dot_centre = 0.0;  // ray_direction · virtual camera centre
-    std::int32_t index = -1;         // into BlobFrame::blobs
+    std::int32_t index = -1;            // into BlobFrame::blobs
     std::uint8_t colour = 0;
   };
   struct Partner {
@@ -192,8 +190,7 @@ class CandidateTriangulator {
   bool boxInterval(const Eigen::Vector3d& p, double* s_min, double* s_max) const;
   // Clips [s_min, s_max] to the depths whose mirror image is seen through the finite mirror.
   bool clipRay(const MirrorGeometry& g, const Eigen::Vector3d& ray, double* s_min, double* s_max) const;
-  bool bandSegment(int side, const Eigen::Vector2d& n, double s0, double s1, Eigen::Vector2d* a,
-                   Eigen::Vector2d* b) const;
+  bool bandSegment(int side, const Eigen::Vector2d& n, double s0, double s1, Eigen::Vector2d* a, Eigen::Vector2d* b) const;
   Eigen::Vector2d idealOf(const Eigen::Vector3d& point) const;
   // Undistorts, reflects and keys this frame's mirror blobs and groups them into cells, each cell
   // sorted by `along` when the frame is depth-gated (an ungated query reads whole cells).
@@ -202,8 +199,8 @@ class CandidateTriangulator {
   // ray s·p (p.z = 1), in cell order; s_ref: a depth inside the face box. With finite depths
   // [depth_lo, depth_hi] (a depth gate) keyed blobs beyond that part of the line are skipped.
   template <typename Visit>
-  void forEachInBand(int side, const Eigen::Vector3d& p, double s_ref, std::uint8_t colour, double depth_lo,
-                     double depth_hi, Visit&& visit);
+  void forEachInBand(int side, const Eigen::Vector3d& p, double s_ref, std::uint8_t colour, double depth_lo, double depth_hi,
+                     Visit&& visit);
   // Position along the mirror's axis of ideal pixel u (monotone along every mirrored epipolar line).
   static double alongOf(const MirrorGeometry& g, const Eigen::Vector2d& u) {
     return (g.epipole_finite ? u - g.epipole : u).dot(g.axis);
@@ -240,8 +237,8 @@ class CandidateTriangulator {
 
   // Per-frame scratch (kept to avoid allocation; the vectors only grow).
   std::array<std::vector<MirrorBlob>, 2> frame_order_;  // this frame's mirror blobs in frame order
-  std::array<std::int32_t, 2> mirror_count_ = {0, 0};  // blobs in frame_order_ (finite undistorted position)
-  std::array<double, 2> inv_min_along_ = {0.0, 0.0};  // 1 / smallest distance of a keyed blob from the epipole
+  std::array<std::int32_t, 2> mirror_count_ = {0, 0};   // blobs in frame_order_ (finite undistorted position)
+  std::array<double, 2> inv_min_along_ = {0.0, 0.0};    // 1 / smallest distance of a keyed blob from the epipole
   // Keyed mirror blobs grouped by (colour, pencil-coordinate bin) cell, cell_start_ indexing
   // mirror_blobs_, followed by the blobs without a key up to loose_end_: a band query reads
   // consecutive blobs of one or two cells, found by arithmetic instead of a search. Each cell is
@@ -270,8 +267,8 @@ class CandidateTriangulator {
   // at each gated frame's stamp.
   std::vector<Eigen::Vector3d> prior_position_, prior_velocity_;
   std::size_t prior_bounding_ = 0;  // prior_position_[0, prior_bounding_) bound, the rest widen
-  bool prior_moving_ = false;  // some velocity is not zero
-  double gate_half_width_ = 0.0;  // this frame's depth allowance (see depth_gate_face_speed)
+  bool prior_moving_ = false;       // some velocity is not zero
+  double gate_half_width_ = 0.0;    // this frame's depth allowance (see depth_gate_face_speed)
   void buildGate(double dt);
   void clearGate();
   // The gate grid cell of ideal pixel u; false outside the grid.

@@ -80,8 +80,7 @@ class YamlFileReader {
   // A sequence (n > 0: of exactly n elements).
   void sequence(const YAML::Node& node, const std::string& key, std::size_t n = 0) const;
   std::vector<double> numbers(const YAML::Node& node, const std::string& key, std::size_t n) const;
-  std::vector<double> numbers(const YAML::Node& node, const std::string& key, std::size_t n, double min,
-                              double max) const;
+  std::vector<double> numbers(const YAML::Node& node, const std::string& key, std::size_t n, double min, double max) const;
   Eigen::Vector3d vec3(const YAML::Node& node, const std::string& key) const;
   Eigen::Vector3d vec3(const YAML::Node& node, const std::string& key, double min, double max) const;
 

@@ -23,11 +23,11 @@ struct BlendshapeBarLayout {
   // Left end of the first (top) bar: beside the subject's left cheek in the head frame
   // (sim/face_model.h: x the subject's left, y down, z away from the camera).
   Eigen::Vector3d origin = Eigen::Vector3d(0.15, -0.12, 0.0);
-  double row_pitch = 0.0045;    // between bars, along +y
-  double full_length = 0.06;    // a bar at weight 1, along +x
+  double row_pitch = 0.0045;  // between bars, along +y
+  double full_length = 0.06;  // a bar at weight 1, along +x
   double thickness = 0.0035;
   double text_height = 0.004;
-  double name_gap = 0.003;      // between a name's right end and its bar
+  double name_gap = 0.003;  // between a name's right end and its bar
 };
 
 // weights and observable: per name (observable may be empty: all seen). Weights are clamped to

@@ -67,8 +67,7 @@ geometry_msgs::PoseStamped toPoseStamped(const Eigen::Isometry3d& pose, const st
 Eigen::Isometry3d fromPoseMsg(const geometry_msgs::Pose& msg);
 
 // A head pose estimate, stamped with the given header (stamp, camera frame), head frame named.
-HeadPose toHeadPoseMsg(const core::HeadPoseEstimate& estimate, const std_msgs::Header& header,
-                       const std::string& head_frame);
+HeadPose toHeadPoseMsg(const core::HeadPoseEstimate& estimate, const std_msgs::Header& header, const std::string& head_frame);
 
 // Points (metres).
 geometry_msgs::Point toPoint(const Eigen::Vector3d& p);

@@ -16,8 +16,7 @@ namespace conversions {
 // Fills `marker`'s geometry (points, colours, type, pose, scale); header, ns and id are the caller's.
 // Reuses the marker's storage from frame to frame.
 void toFaceMeshMarker(const core::MeshVertices& vertices, const core::MeshVertices& rest,
-                      const std::vector<std::array<int, 3>>& triangles, double full_scale,
-                      visualization_msgs::Marker& marker);
+                      const std::vector<std::array<int, 3>>& triangles, double full_scale, visualization_msgs::Marker& marker);
 
 }  // namespace conversions
 }  // namespace mirror_mocap

@@ -84,8 +84,7 @@ class FrameStatistics {
     if (idle < 0.0 || idle < warn_after) return;
     char text[64];
     std::snprintf(text, sizeof text, "no input for %.0f s", std::floor(idle));
-    status.mergeSummary(idle >= error_after ? diagnostic_msgs::DiagnosticStatus::ERROR
-                                            : diagnostic_msgs::DiagnosticStatus::WARN,
+    status.mergeSummary(idle >= error_after ? diagnostic_msgs::DiagnosticStatus::ERROR : diagnostic_msgs::DiagnosticStatus::WARN,
                         text);
   }
 

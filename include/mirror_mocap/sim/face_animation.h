@@ -17,11 +17,11 @@ namespace mirror_mocap {
 namespace sim {
 
 struct FaceAnimationSetup {
-  std::string face_mesh;         // OBJ (head frame, metres); empty: the ICT neutral
-  std::string target_mesh;       // OBJ (metres) to retarget onto; empty: none
+  std::string face_mesh;                 // OBJ (head frame, metres); empty: the ICT neutral
+  std::string target_mesh;               // OBJ (metres) to retarget onto; empty: none
   std::string target_landmarks = "ict";  // "ict" or a YAML file of point pairs (core::loadPointPairs)
   core::RbfDistance distance = core::RbfDistance::Geodesic;
-  std::string data_dir;          // the package's data folder (default: sim::dataDirectory())
+  std::string data_dir;  // the package's data folder (default: sim::dataDirectory())
 };
 
 class FaceAnimator {

@@ -26,14 +26,14 @@ struct TriangleMesh {
 TriangleMesh loadObj(const std::string& path);
 
 // Area-weighted unit vertex normals.
-void computeVertexNormals(const std::vector<Eigen::Vector3d>& vertices,
-                          const std::vector<std::array<int, 3>>& triangles, std::vector<Eigen::Vector3d>* normals);
+void computeVertexNormals(const std::vector<Eigen::Vector3d>& vertices, const std::vector<std::array<int, 3>>& triangles,
+                          std::vector<Eigen::Vector3d>* normals);
 
 struct FaceModel {
-  TriangleMesh mesh;                          // head frame, metres
-  std::vector<Eigen::Vector3d> normals;       // neutral vertex normals (outward)
-  std::vector<bool> skin;                     // per triangle: facial skin (false: eye or mouth opening)
-  std::vector<double> triangle_area;          // m^2
+  TriangleMesh mesh;                     // head frame, metres
+  std::vector<Eigen::Vector3d> normals;  // neutral vertex normals (outward)
+  std::vector<bool> skin;                // per triangle: facial skin (false: eye or mouth opening)
+  std::vector<double> triangle_area;     // m^2
   // AnimFace marker name -> mesh vertex (the landmark table).
   std::map<std::string, int> animface_landmarks;
   // Rigid head-marker name -> mesh vertex (ears/temples, nasion, nose column, forehead edges).
@@ -52,8 +52,8 @@ struct FaceModel {
 // The landmark table (data/face/landmarks.yaml) as written: vertex numbers are 0-based mesh
 // vertex indices, positions in mesh coordinates and units.
 struct LandmarkTable {
-  std::string mesh_file;          // beside the table
-  double mesh_units_m = 0.0;      // metres per mesh unit
+  std::string mesh_file;                                  // beside the table
+  double mesh_units_m = 0.0;                              // metres per mesh unit
   Eigen::Vector3d head_centre = Eigen::Vector3d::Zero();  // mesh coordinates
   std::vector<std::pair<std::string, int>> head_markers;  // name -> vertex, in file order
   std::map<std::string, int> anatomy;

@@ -22,9 +22,9 @@ struct FaceScanOptions {
 };
 
 struct FaceScan {
-  core::ScanMesh mesh;                 // scan frame, metres
-  Eigen::Isometry3d scan_from_head;    // the scan's frame (truth)
-  std::vector<core::ScanPair> pairs;   // points (scan frame, without noise)
+  core::ScanMesh mesh;                // scan frame, metres
+  Eigen::Isometry3d scan_from_head;   // the scan's frame (truth)
+  std::vector<core::ScanPair> pairs;  // points (scan frame, without noise)
   std::vector<std::uint32_t> pair_marker_ids;
 };
 

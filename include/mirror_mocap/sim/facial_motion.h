@@ -16,10 +16,10 @@ namespace sim {
 // "frame,time_s,<M>_X,<M>_Y,<M>_Z,...", then one row per sample; centimetres, Y up, 60 Hz.
 struct MarkerTrajectories {
   std::vector<std::string> names;
-  std::vector<double> times;                               // seconds, strictly increasing
-  std::vector<std::vector<Eigen::Vector3d>> frames;        // [sample][marker], metres, file axes
+  std::vector<double> times;                         // seconds, strictly increasing
+  std::vector<std::vector<Eigen::Vector3d>> frames;  // [sample][marker], metres, file axes
   double duration() const { return times.empty() ? 0.0 : times.back() - times.front(); }
-  int indexOf(const std::string& name) const;              // -1 when absent
+  int indexOf(const std::string& name) const;  // -1 when absent
   // Linear interpolation at time t (seconds from the first sample; clamped to the clip).
   void sample(double t, std::vector<Eigen::Vector3d>* out) const;
 };
@@ -37,8 +37,7 @@ struct Similarity {
   double rms = 0.0;  // residual, same units as dst
   Eigen::Vector3d apply(const Eigen::Vector3d& p) const { return scale * (R * p) + t; }
 };
-Similarity fitSimilarity(const std::vector<Eigen::Vector3d>& src, const std::vector<Eigen::Vector3d>& dst,
-                         bool with_scale);
+Similarity fitSimilarity(const std::vector<Eigen::Vector3d>& src, const std::vector<Eigen::Vector3d>& dst, bool with_scale);
 
 // Biharmonic (phi(r) = r) radial basis interpolation with an affine term over fixed centres:
 // f(q) = sum_j w_j |q - c_j| + a0 + A q, exact at the centres. The interpolation is linear in

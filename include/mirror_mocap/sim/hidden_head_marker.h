@@ -25,8 +25,8 @@ struct HiddenHeadMarker {
   std::uint32_t id = 0;           // layout id of the head marker
   std::uint32_t first_frame = 0;  // frames first_frame..last_frame (inclusive)
   std::uint32_t last_frame = 0;
-  std::uint8_t views = 0;         // core::viewBit mask of the views it stays visible in
-  double decoy_offset = 0.004;    // m: decoy to head marker
+  std::uint8_t views = 0;       // core::viewBit mask of the views it stays visible in
+  double decoy_offset = 0.004;  // m: decoy to head marker
 };
 
 // Parses "ID:FROM:TO:VIEWS", VIEWS a comma-separated list of frontal, left, right (or "none").
@@ -34,14 +34,13 @@ struct HiddenHeadMarker {
 HiddenHeadMarker parseHiddenHeadMarker(const std::string& spec);
 
 // The decoy's position (camera frame) for a head marker at `head_marker` (camera frame).
-Eigen::Vector3d decoyPosition(const core::RigConfig& rig, const HiddenHeadMarker& hidden,
-                              const Eigen::Vector3d& head_marker);
+Eigen::Vector3d decoyPosition(const core::RigConfig& rig, const HiddenHeadMarker& hidden, const Eigen::Vector3d& head_marker);
 
 // Applies the spans to one frame's visibility (indexed like the layout, views by core::View):
 // the head marker at `head_index` keeps only its views, its decoy at `decoy_index` is seen in the
 // others (where it is visible at all) inside the span and nowhere outside it.
-void applyHiddenHeadMarker(const HiddenHeadMarker& hidden, std::uint32_t frame, std::size_t head_index,
-                           std::size_t decoy_index, std::vector<std::array<bool, core::kNumViews>>* visible);
+void applyHiddenHeadMarker(const HiddenHeadMarker& hidden, std::uint32_t frame, std::size_t head_index, std::size_t decoy_index,
+                           std::vector<std::array<bool, core::kNumViews>>* visible);
 
 }  // namespace sim
 }  // namespace mirror_mocap

@@ -23,10 +23,10 @@ struct IctFace {
   // Neutral (identity applied), head frame, metres; skin = the narrow face area (markers go
   // there); head markers, eye and inner-lip contours from data/ict_face/landmarks.json.
   FaceModel face;
-  std::vector<std::string> expression_names;               // ICT order (browDown_L .. noseSneer_R)
-  std::vector<std::vector<Eigen::Vector3d>> expressions;   // [shape][vertex] offsets, head frame, m
+  std::vector<std::string> expression_names;                 // ICT order (browDown_L .. noseSneer_R)
+  std::vector<std::vector<Eigen::Vector3d>> expressions;     // [shape][vertex] offsets, head frame, m
   std::vector<std::vector<Eigen::Vector3d>> identity_modes;  // [mode][vertex], head frame, m
-  std::vector<int> landmarks_68;                           // iBUG 68-point landmark vertices
+  std::vector<int> landmarks_68;                             // iBUG 68-point landmark vertices
 
   int expressionIndex(const std::string& name) const;  // -1 when absent
   // Neutral + sum w_i expressions_i (weights per expression_names; missing trailing ones 0).
@@ -38,8 +38,7 @@ struct IctFace {
 // Loads data/ict_face from data_dir (default: sim::dataDirectory()). `scale` multiplies the face
 // about the head centre; identity_weights (up to 12, w_k ~ N(0, 1)) shape another person.
 // Throws std::runtime_error naming the file and line on any problem.
-IctFace loadIctFace(const std::string& data_dir = "", double scale = 1.0,
-                    const std::vector<double>& identity_weights = {});
+IctFace loadIctFace(const std::string& data_dir = "", double scale = 1.0, const std::vector<double>& identity_weights = {});
 
 // Identity weights drawn from N(0, 1) with this seed (as upstream's sample_random.py draws them).
 std::vector<double> randomIdentityWeights(std::uint32_t seed, int count = 12);

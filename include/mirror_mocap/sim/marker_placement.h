@@ -20,17 +20,16 @@ struct SurfacePoint {
 };
 
 struct PlacementOptions {
-  int candidates = 12000;                // dense random samples the markers are chosen from
-  double eye_clearance_m = 0.004;        // keep off the eye openings
-  double lip_clearance_m = 0.0015;       // keep off the inner lip line
+  int candidates = 12000;                  // dense random samples the markers are chosen from
+  double eye_clearance_m = 0.004;          // keep off the eye openings
+  double lip_clearance_m = 0.0015;         // keep off the inner lip line
   double head_marker_clearance_m = 0.008;  // facial markers keep this far from head markers
 };
 
 // Chooses `count` facial markers spread evenly over the skin triangles: farthest-point sampling
 // over area-weighted random surface samples, seeded with the fixed points (the head markers) so
 // that facial markers keep clear of them. Deterministic for a given rng state.
-std::vector<SurfacePoint> placeFacialMarkers(const FaceModel& face, int count,
-                                             const std::vector<Eigen::Vector3d>& fixed_points,
+std::vector<SurfacePoint> placeFacialMarkers(const FaceModel& face, int count, const std::vector<Eigen::Vector3d>& fixed_points,
                                              const PlacementOptions& options, std::mt19937& rng);
 
 // Colour classes so that markers of one class are as far apart as possible: greedy max-min

@@ -42,27 +42,27 @@ std::array<double, 3> classRgb(int colour_class, int num_colour_classes);
 std::vector<core::ColourClass> renderedColourClasses(int num_colour_classes, double marker_gain = 1.0);
 
 struct SimOptions {
-  int num_markers = 300;          // facial markers, 50..3000
+  int num_markers = 300;                       // facial markers, 50..3000
   int num_colour_classes = kNumColourClasses;  // 1..kMaxColourClasses (see classRgb)
-  int num_head_markers = 7;       // rigid head markers (ears, nose column, forehead edges)
-  std::uint32_t seed = 1;         // everything random (layout, brightness, noise) follows from it
-  double noise_sigma = 2.0;       // Gaussian pixel noise, 8-bit grey levels
-  bool interlaced = false;        // odd rows one field period later (moving markers comb)
-  std::string motion_file;        // AnimFace-format CSV of real facial motion; empty: built-in expressions
-  std::string expression = "talking";  // built-in: talking, jaw_open, smile, pucker, brow_raise, cheek_puff, all, neutral
-  double head_rotation_deg = 25.0;     // amplitude of smooth head rotation about each axis
-  double head_translation_m = 0.03;    // amplitude of head translation along each axis
+  int num_head_markers = 7;                    // rigid head markers (ears, nose column, forehead edges)
+  std::uint32_t seed = 1;                      // everything random (layout, brightness, noise) follows from it
+  double noise_sigma = 2.0;                    // Gaussian pixel noise, 8-bit grey levels
+  bool interlaced = false;                     // odd rows one field period later (moving markers comb)
+  std::string motion_file;                     // AnimFace-format CSV of real facial motion; empty: built-in expressions
+  std::string expression = "talking";          // built-in: talking, jaw_open, smile, pucker, brow_raise, cheek_puff, all, neutral
+  double head_rotation_deg = 25.0;             // amplitude of smooth head rotation about each axis
+  double head_translation_m = 0.03;            // amplitude of head translation along each axis
   double marker_diameter_m = 0.0035;
-  double neutral_seconds = 0.0;        // a still neutral face for this long at the start
-  double motion_start_s = 0.0;         // where in the motion file the clip starts (seconds)
+  double neutral_seconds = 0.0;  // a still neutral face for this long at the start
+  double motion_start_s = 0.0;   // where in the motion file the clip starts (seconds)
   // The paper's initialisation sequence (Sect. 3.2) for this long at the start: a neutral face whose
   // head moves slowly right-up, right-down, left-up and left-down (each out and back to the
   // neutral pose), then the head motion and facial motion as without it.
   double neutral_start_s = 0.0;
   // >= 0: the head markers wear this colour class and no facial marker does (a class of their own).
   int head_colour = -1;
-  double face_scale = 1.0;             // scale of the canonical face mesh (1: its adult size)
-  bool occlusion = true;               // depth test against the face (false: only facing and mirror extent)
+  double face_scale = 1.0;  // scale of the canonical face mesh (1: its adult size)
+  bool occlusion = true;    // depth test against the face (false: only facing and mirror extent)
 
   // Realism, chosen against the physically rendered clip (docs/simulator.md, "Realism options");
   // the defaults keep the original look.
@@ -121,12 +121,12 @@ int shutterSamples(double shutter);
 // Everything true about one frame.
 struct FrameTruth {
   std::uint32_t frame = 0;
-  double stamp = 0.0;                                   // seconds from the clip start
-  Eigen::Isometry3d head_pose = Eigen::Isometry3d::Identity();  // camera <- head: p_cam = R p_head + t
-  std::vector<Eigen::Vector3d> positions;               // per layout marker, camera frame, metres
-  std::vector<std::array<bool, core::kNumViews>> visible;       // indexed by core::View
+  double stamp = 0.0;                                                // seconds from the clip start
+  Eigen::Isometry3d head_pose = Eigen::Isometry3d::Identity();       // camera <- head: p_cam = R p_head + t
+  std::vector<Eigen::Vector3d> positions;                            // per layout marker, camera frame, metres
+  std::vector<std::array<bool, core::kNumViews>> visible;            // indexed by core::View
   std::vector<std::array<Eigen::Vector2d, core::kNumViews>> pixels;  // true centroid per view (distorted image)
-  std::vector<Eigen::Vector3d> mesh_vertices;           // the deformed face mesh, camera frame (for rendering)
+  std::vector<Eigen::Vector3d> mesh_vertices;                        // the deformed face mesh, camera frame (for rendering)
   // The ICT face's expression weights (Simulator::blendshapeNames() order); empty otherwise.
   std::vector<double> blendshape_weights;
 

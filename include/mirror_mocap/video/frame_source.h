@@ -21,10 +21,10 @@ namespace mirror_mocap {
 namespace core {
 
 struct SourceFrame {
-  cv::Mat image;           // CV_8UC3, BGR
-  double stamp = 0.0;      // seconds
+  cv::Mat image;            // CV_8UC3, BGR
+  double stamp = 0.0;       // seconds
   std::uint32_t index = 0;  // position in the input (counting skipped frames)
-  std::string name;        // the image file, or "<video>#index"
+  std::string name;         // the image file, or "<video>#index"
 };
 
 struct FrameSourceOptions {
@@ -45,7 +45,7 @@ class FrameSource {
   virtual long size() const = 0;
   virtual const std::string& description() const = 0;
   double fps() const { return fps_; }
-  int width() const { return width_; }    // 0 before the first frame
+  int width() const { return width_; }  // 0 before the first frame
   int height() const { return height_; }
   std::size_t skipped() const { return skipped_names_.size(); }
   const std::vector<std::string>& skippedNames() const { return skipped_names_; }
