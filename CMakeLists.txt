@@ -109,11 +109,18 @@ endforeach()
 # The package's files are found at run time in <lib>/../share/mirror_mocap, beside the libraries
 # (sim::dataDirectory, packageDirectory): no build path is compiled into a library or program, so
 # that the installed package uses its own share folder. In the build tree that folder links to
-# the source's files.
-set(MIRROR_MOCAP_SHARE_ITEMS config data launch rviz nodelet_plugins.xml)
+# the source's config/ and data/, the folders the code reads. Not launch/ or rviz/: roslaunch looks
+# for "mirror_mocap track.launch" in the devel share folder and in the source, and refuses a name
+# it finds twice (links made by an earlier build are removed).
+set(MIRROR_MOCAP_SHARE_ITEMS config data)
 file(MAKE_DIRECTORY ${MIRROR_MOCAP_BUILD_SHARE_DIR})
 foreach(item ${MIRROR_MOCAP_SHARE_ITEMS})
   file(CREATE_LINK ${MIRROR_MOCAP_REAL_SOURCE_DIR}/${item} ${MIRROR_MOCAP_BUILD_SHARE_DIR}/${item} SYMBOLIC)
+endforeach()
+foreach(item launch rviz nodelet_plugins.xml)
+  if(IS_SYMLINK ${MIRROR_MOCAP_BUILD_SHARE_DIR}/${item})
+    file(REMOVE ${MIRROR_MOCAP_BUILD_SHARE_DIR}/${item})
+  endif()
 endforeach()
 
 # ---- Layer 1: ROS-free core (Eigen, OpenCV, std) and simulator -------------------------------

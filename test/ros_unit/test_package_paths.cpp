@@ -5,6 +5,7 @@
 #include <limits.h>
 #include <stdlib.h>
 
+#include <cstdio>
 #include <string>
 
 #include "mirror_mocap/ros/package_paths.h"
@@ -66,6 +67,22 @@ TEST_F(PackagePaths, TheSimulatorIsPointedAtThePackagesDataUnlessTheUserSaidOthe
   setenv("MIRROR_MOCAP_DATA_DIR", "/users/data", 1);
   mirror_mocap::usePackageDataDirectory();
   EXPECT_EQ(mirror_mocap::sim::dataDirectory(), "/users/data");
+}
+
+// What a user types in a devel workspace: roslaunch must find exactly one track.launch (it refuses
+// a launch file it finds both in the devel share folder and in the source).
+TEST(PackageLaunchFiles, RoslaunchFindsOneTrackLaunch) {
+  FILE* pipe = popen("roslaunch --files mirror_mocap track.launch 2>&1", "r");
+  ASSERT_NE(pipe, nullptr);
+  std::string output;
+  char buffer[512];
+  while (std::fgets(buffer, sizeof(buffer), pipe) != nullptr) output += buffer;
+  const int status = pclose(pipe);
+  ASSERT_EQ(status, 0) << output;
+  // --files lists the launch file and the files it includes: track.launch once.
+  std::size_t count = 0;
+  for (std::size_t at = output.find("/track.launch"); at != std::string::npos; at = output.find("/track.launch", at + 1)) ++count;
+  EXPECT_EQ(count, 1u) << output;
 }
 
 }  // namespace

@@ -7,7 +7,7 @@ namespace mirror_mocap {
 
 // The package's share folder, the first of: $MIRROR_MOCAP_PACKAGE_DIR if set; the share folder
 // beside this library (<lib>/../share/mirror_mocap: an install prefix, or a catkin devel space,
-// where the build links config/, data/, launch/ and rviz/ to the source's), when it holds config/;
+// where the build links config/ and data/ to the source's), when it holds config/;
 // the path rospack knows. No build path is compiled in, so that an installed or relocated package
 // uses its own files.
 std::string packageDirectory();

@@ -17,8 +17,8 @@ std::string dataDirectory();
 void setDataDirectory(const std::string& dir);
 
 // <folder of libmirror_mocap_sim.so>/../share/mirror_mocap: the install prefix's share folder, or in
-// a catkin devel space the folder where the build links the source's config/, data/, launch/ and
-// rviz/. The package's libraries are installed side by side, so it is every library's share folder.
+// a catkin devel space the folder where the build links the source's config/ and data/ (the
+// folders the code reads). The package's libraries are installed side by side, so it is every library's share folder.
 // Empty when the library's own path cannot be found.
 std::string libraryShareDirectory();
 
