@@ -78,7 +78,13 @@ void writeFileBytes(const std::string& path, const std::string& what, const std:
 
 OutputFiles::~OutputFiles() {
   for (const Output& o : outputs_) {
-    if (!o.in_place && !committed_) std::remove(o.write_path.c_str());
+    if (o.in_place || committed_) continue;
+    if (o.is_folder) {
+      std::error_code ec;
+      fs::remove_all(o.write_path, ec);
+    } else {
+      std::remove(o.write_path.c_str());
+    }
   }
 }
 
@@ -95,7 +101,7 @@ void OutputFiles::addInput(const std::string& path, const std::string& what) {
   inputs_.push_back(in);
 }
 
-std::string OutputFiles::addOutput(const std::string& path, const std::string& what) {
+OutputFiles::Output OutputFiles::describe(const std::string& path, const std::string& what, struct stat* st) const {
   if (path.empty()) throw std::invalid_argument(what + ": empty file name");
   if (committed_) throw std::logic_error("OutputFiles: output added after commit");
   Output o;
@@ -104,63 +110,95 @@ std::string OutputFiles::addOutput(const std::string& path, const std::string& w
   std::error_code ec;
   o.target = fs::weakly_canonical(fs::path(path), ec).string();  // symbolic links resolved
   if (ec || o.target.empty()) o.target = path;
-  struct stat st {};
-  if (stat(o.target.c_str(), &st) == 0) {
-    if (S_ISDIR(st.st_mode)) throw OutputClash(what + " '" + path + "' is a folder, not a file");
+  if (stat(o.target.c_str(), st) == 0) {
     o.exists = true;
-    o.id = {st.st_dev, st.st_ino};
-    o.in_place = !S_ISREG(st.st_mode);
+    o.id = {st->st_dev, st->st_ino};
+    o.in_place = !S_ISREG(st->st_mode) && !S_ISDIR(st->st_mode);
   }
-  const auto [folder, name] = splitPath(o.target);
-  o.name = name;
-  if (!o.in_place) {
-    struct stat dir {};
-    errno = 0;
-    if (stat(folder.c_str(), &dir) != 0)
-      throw WriteError(cannotWrite(what, path, "folder '" + folder + "': " + reasonOr("missing")));
-    if (!S_ISDIR(dir.st_mode)) throw WriteError(cannotWrite(what, path, "'" + folder + "' is not a folder"));
-    o.folder = {dir.st_dev, dir.st_ino};
-  }
+  o.name = splitPath(o.target).second;
+  return o;
+}
 
+std::string OutputFiles::checkFolder(Output& o) const {
+  const std::string folder = splitPath(o.target).first;
+  struct stat dir {};
+  errno = 0;
+  if (stat(folder.c_str(), &dir) != 0)
+    throw WriteError(cannotWrite(o.what, o.path, "folder '" + folder + "': " + reasonOr("missing")));
+  if (!S_ISDIR(dir.st_mode)) throw WriteError(cannotWrite(o.what, o.path, "'" + folder + "' is not a folder"));
+  o.folder = {dir.st_dev, dir.st_ino};
+  return folder;
+}
+
+void OutputFiles::checkClashes(const Output& o) const {
   const auto clash = [&](const std::string& other_what, const std::string& other_path) {
-    throw OutputClash(what + " '" + path + "' is the same file as " + other_what + " '" + other_path +
+    throw OutputClash(o.what + " '" + o.path + "' is the same file as " + other_what + " '" + other_path +
                       "'; nothing was written (write to another name)");
   };
-  if (!o.in_place) {
-    for (const Input& in : inputs_) {
-      if (o.exists && in.id.device == o.id.device && in.id.inode == o.id.inode) clash(in.what, in.path);
-    }
-    for (const Output& other : outputs_) {
-      if (other.in_place) continue;
-      const bool same = o.exists ? other.exists && other.id.device == o.id.device && other.id.inode == o.id.inode
-                                 : !other.exists && other.folder.device == o.folder.device &&
-                                       other.folder.inode == o.folder.inode && other.name == o.name;
-      if (same) clash(other.what, other.path);
-    }
+  for (const Input& in : inputs_) {
+    if (o.exists && in.id.device == o.id.device && in.id.inode == o.id.inode) clash(in.what, in.path);
   }
+  for (const Output& other : outputs_) {
+    if (other.in_place) continue;
+    const bool same = o.exists ? other.exists && other.id.device == o.id.device && other.id.inode == o.id.inode
+                               : !other.exists && other.folder.device == o.folder.device &&
+                                     other.folder.inode == o.folder.inode && other.name == o.name;
+    if (same) clash(other.what, other.path);
+  }
+}
 
+std::string OutputFiles::addOutput(const std::string& path, const std::string& what) {
+  struct stat st {};
+  Output o = describe(path, what, &st);
+  if (o.exists && S_ISDIR(st.st_mode)) throw OutputClash(what + " '" + path + "' is a folder, not a file");
   if (o.in_place) {
     o.write_path = o.target;
-  } else {
-    // The temporary file beside the target, so that the rename stays on one file system.
-    std::string temp = (fs::path(folder) / (o.name + ".tmp-XXXXXX")).string();
-    errno = 0;
-    const int fd = mkstemp(temp.data());
-    if (fd < 0) throw WriteError(cannotWrite(what, path, reasonOr("cannot create a file in '" + folder + "'")));
-    // mkstemp makes the file private (0600); the output gets the mode of the file it replaces,
-    // or the one a new file would get.
-    mode_t mode = 0;
-    if (o.exists) {
-      mode = st.st_mode & 07777;
-    } else {
-      const mode_t mask = umask(0);
-      umask(mask);
-      mode = 0666 & ~mask;
-    }
-    fchmod(fd, mode);
-    close(fd);
-    o.write_path = temp;
+    outputs_.push_back(o);
+    return outputs_.back().write_path;
   }
+  const std::string folder = checkFolder(o);
+  checkClashes(o);
+  // The temporary file beside the target, so that the rename stays on one file system.
+  std::string temp = (fs::path(folder) / (o.name + ".tmp-XXXXXX")).string();
+  errno = 0;
+  const int fd = mkstemp(temp.data());
+  if (fd < 0) throw WriteError(cannotWrite(what, path, reasonOr("cannot create a file in '" + folder + "'")));
+  // mkstemp makes the file private (0600); the output gets the mode of the file it replaces,
+  // or the one a new file would get.
+  mode_t mode = 0;
+  if (o.exists) {
+    mode = st.st_mode & 07777;
+  } else {
+    const mode_t mask = umask(0);
+    umask(mask);
+    mode = 0666 & ~mask;
+  }
+  fchmod(fd, mode);
+  close(fd);
+  o.write_path = temp;
+  outputs_.push_back(o);
+  return outputs_.back().write_path;
+}
+
+std::string OutputFiles::addOutputFolder(const std::string& path, const std::string& what) {
+  struct stat st {};
+  Output o = describe(path, what, &st);
+  if (o.exists) {
+    throw OutputClash(what + " '" + path + "' exists already; nothing was written (give a folder that does not exist)");
+  }
+  const std::string folder = checkFolder(o);
+  checkClashes(o);
+  o.is_folder = true;
+  std::string temp = (fs::path(folder) / (o.name + ".tmp-XXXXXX")).string();
+  errno = 0;
+  if (mkdtemp(temp.data()) == nullptr) {
+    throw WriteError(cannotWrite(what, path, reasonOr("cannot create a folder in '" + folder + "'")));
+  }
+  // mkdtemp makes the folder private (0700); it gets the mode a new folder would get.
+  const mode_t mask = umask(0);
+  umask(mask);
+  chmod(temp.c_str(), 0777 & ~mask);
+  o.write_path = temp;
   outputs_.push_back(o);
   return outputs_.back().write_path;
 }

@@ -15,15 +15,10 @@
 
 #include <boost/foreach.hpp>
 
-#include <sys/stat.h>
-#include <unistd.h>
-
 #include <algorithm>
 #include <chrono>
 #include <cmath>
-#include <cerrno>
 #include <cstdio>
-#include <cstring>
 #include <filesystem>
 #include <fstream>
 #include <iostream>
@@ -342,33 +337,21 @@ class BlendshapeWriter {
   std::size_t fitted_ = 0;
 };
 
-// The face mesh the markers drive by RBF (--face, --target): one OBJ a frame (--obj-sequence) and
-// the glTF export's compact morph targets. Set up before the clip is read, so that a bad mesh or
-// correspondence file stops the run before anything is written.
+// The face mesh the markers drive by RBF (--face, --target): one OBJ a frame (--obj-sequence,
+// into the temporary folder `files` gives it) and the glTF export's compact morph targets. Set up
+// before the clip is read, so that a bad mesh or correspondence file stops the run before anything
+// is written.
 class FaceMeshWriter {
  public:
-  FaceMeshWriter(const Options& o, const core::MarkerLayout& layout)
-      : o_(o), animator_(o.face, layout), gltf_(!o.gltf.empty() && (!o.face.face_mesh.empty() || !o.face.target_mesh.empty())) {
+  FaceMeshWriter(const Options& o, const core::MarkerLayout& layout, const core::OutputFiles& files)
+      : o_(o), animator_(o.face, layout), gltf_(!o.gltf.empty() && (!o.face.face_mesh.empty() || !o.face.target_mesh.empty())),
+        obj_dir_(o.obj_sequence.empty() ? std::string() : files.writePath(o.obj_sequence)) {
     std::printf("process: face mesh: %s\n", animator_.description().c_str());
-    if (!o.obj_sequence.empty()) {
-      if (std::ifstream(o.obj_sequence).good() || ::access(o.obj_sequence.c_str(), F_OK) == 0) {
-        throw std::runtime_error("--obj-sequence '" + o.obj_sequence + "' exists already");
-      }
-      partial_dir_ = o.obj_sequence + ".partial";
-      if (::mkdir(partial_dir_.c_str(), 0755) != 0) {
-        throw std::runtime_error("cannot create folder '" + partial_dir_ + "': " + std::strerror(errno));
-      }
-    }
-  }
-  ~FaceMeshWriter() {
-    if (partial_dir_.empty()) return;  // finished (renamed) or never asked for
-    for (std::size_t f = 0; f < written_; ++f) std::remove(objPath(partial_dir_, f).c_str());
-    ::rmdir(partial_dir_.c_str());
   }
 
   void write(const core::PipelineFrame& f, const ros::Time& stamp) {
     animator_.deform(f.markers, &vertices_);
-    if (!partial_dir_.empty()) core::writeObj(vertices_, animator_.output().triangles(), objPath(partial_dir_, written_));
+    if (!obj_dir_.empty()) core::writeObj(vertices_, animator_.output().triangles(), objPath(obj_dir_, written_));
     if (gltf_) {
       displacements_.push_back(animator_.lastCentreDisplacements());
       times_.push_back(stamp.toSec());
@@ -383,13 +366,7 @@ class FaceMeshWriter {
       std::printf("process: glTF %s (%d vertices, %zu morph targets, %zu frames)\n", o_.gltf.c_str(),
                   animator_.output().numVertices(), anim.targets.size(), anim.times.size());
     }
-    if (!partial_dir_.empty()) {
-      if (std::rename(partial_dir_.c_str(), o_.obj_sequence.c_str()) != 0) {
-        throw std::runtime_error("cannot rename '" + partial_dir_ + "' to '" + o_.obj_sequence + "': " + std::strerror(errno));
-      }
-      partial_dir_.clear();
-      std::printf("process: OBJ  %s (%zu frames)\n", o_.obj_sequence.c_str(), written_);
-    }
+    if (!obj_dir_.empty()) std::printf("process: OBJ  %s (%zu frames)\n", o_.obj_sequence.c_str(), written_);
   }
 
  private:
@@ -405,7 +382,7 @@ class FaceMeshWriter {
   core::MeshVertices vertices_;
   std::vector<core::MeshVertices> displacements_;
   std::vector<double> times_;
-  std::string partial_dir_;
+  std::string obj_dir_;  // the --obj-sequence folder's temporary folder
   std::size_t written_ = 0;
 };
 
@@ -714,6 +691,7 @@ void stageFiles(const Options& o, core::OutputFiles& files) {
   for (const auto& [path, what] : exports) {
     if (!path->empty()) files.addOutput(*path, what);
   }
+  if (!o.obj_sequence.empty()) files.addOutputFolder(o.obj_sequence, "the OBJ sequence (--obj-sequence)");
 }
 
 int run(const Options& o) {
@@ -754,7 +732,7 @@ int run(const Options& o) {
   std::vector<core::MarkerFrame> exported;
   std::unique_ptr<FaceMeshWriter> face_mesh;
   if (!o.obj_sequence.empty() || !o.face.face_mesh.empty() || !o.face.target_mesh.empty()) {
-    face_mesh = std::make_unique<FaceMeshWriter>(o, config.layout);
+    face_mesh = std::make_unique<FaceMeshWriter>(o, config.layout, files);
   }
   if (isBag(o.inputs.front())) {
     try {

@@ -152,8 +152,18 @@ TEST(ProcessFaceMesh, GltfOfTheArkitFaceAndOfAnRbfMeshWithAnObjSequence) {
   std::size_t objs = 0;
   for (const auto& e : fs::directory_iterator(dir + "/objs")) objs += e.path().extension() == ".obj";
   EXPECT_EQ(objs, 20u);
-  EXPECT_FALSE(fs::exists(dir + "/objs.partial"));
-  EXPECT_FALSE(fs::exists(dir + "/rbf.glb.partial"));
+  for (const auto& e : fs::directory_iterator(dir)) {
+    const std::string name = e.path().filename().string();
+    EXPECT_EQ(name.find(".tmp-"), std::string::npos) << "temporary output left: " << name;
+    EXPECT_EQ(name.find(".partial"), std::string::npos) << "temporary output left: " << name;
+  }
+  // The folder exists now: a second run is refused before anything is written and leaves it as it is.
+  fs::remove(dir + "/again.bag");
+  EXPECT_THROW(run(parseArguments({dir + "/frames", fps, "--out", dir + "/again.bag", "--face", dir + "/scan.obj",
+                                   "--obj-sequence", dir + "/objs", "--no-progress"})),
+               core::OutputClash);
+  EXPECT_FALSE(fs::exists(dir + "/again.bag"));
+  EXPECT_TRUE(fs::exists(dir + "/objs/frame_000000.obj"));
 }
 
 TEST(ProcessFaceMesh, BadMeshesAndCorrespondencesStopBeforeAnythingIsWritten) {
@@ -189,6 +199,8 @@ TEST(ProcessFaceMesh, BadMeshesAndCorrespondencesStopBeforeAnythingIsWritten) {
     EXPECT_FALSE(fs::exists(dir + "/bad.bag")) << expected;
     EXPECT_FALSE(fs::exists(dir + "/bad.glb")) << expected;
     EXPECT_FALSE(fs::exists(dir + "/bad_objs")) << expected;
-    EXPECT_FALSE(fs::exists(dir + "/bad_objs.partial")) << expected;
+    for (const auto& e : fs::directory_iterator(dir)) {
+      EXPECT_EQ(e.path().filename().string().find("bad_objs."), std::string::npos) << expected << ": " << e.path();
+    }
   }
 }

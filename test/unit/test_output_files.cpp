@@ -1,7 +1,8 @@
 // core::OutputFiles: an output that is an input or another output is refused, compared as files
 // (also under another name, through a symbolic link or a hard link); outputs are written under a
 // temporary name and appear only on commit (a run that fails keeps the file the name held);
-// write errors name the file and the system's reason.
+// write errors name the file and the system's reason; an output folder is made under a temporary
+// name too, and never merged into one that exists.
 #include <gtest/gtest.h>
 
 #include <filesystem>
@@ -125,6 +126,43 @@ TEST(OutputFiles, OutputsAppearOnlyOnCommit) {
   }
   EXPECT_TRUE(fs::is_symlink(dir + "/link.csv"));
   EXPECT_EQ(readFile(target), "through the link");
+}
+
+TEST(OutputFiles, AnOutputFolderAppearsWholeOnCommitAndIsNeverMergedInto) {
+  const std::string dir = freshDir("folder");
+  const std::string target = dir + "/frames";
+  {
+    OutputFiles files;
+    const std::string temp = files.addOutputFolder(target, "--obj-sequence");
+    EXPECT_NE(temp, target);
+    EXPECT_EQ(fs::path(temp).parent_path(), fs::path(target).parent_path());
+    EXPECT_TRUE(fs::is_directory(temp));
+    writeText(temp + "/frame_0.obj", "v 0 0 0\n");
+    EXPECT_FALSE(fs::exists(target));
+    // No commit: the run failed, the folder goes with what was written into it.
+  }
+  EXPECT_EQ(std::distance(fs::directory_iterator(dir), fs::directory_iterator()), 0) << "a temporary folder was left";
+  {
+    OutputFiles files;
+    const std::string temp = files.addOutputFolder(target, "--obj-sequence");
+    writeText(temp + "/frame_0.obj", "v 0 0 0\n");
+    EXPECT_EQ(files.writePath(target), temp);
+    files.commit();
+  }
+  EXPECT_EQ(readFile(target + "/frame_0.obj"), "v 0 0 0\n");
+  EXPECT_EQ(std::distance(fs::directory_iterator(dir), fs::directory_iterator()), 1);
+  // A folder that exists (the last run's) is refused, and so is one that another output names.
+  OutputFiles files;
+  try {
+    files.addOutputFolder(target, "--obj-sequence");
+    ADD_FAILURE() << "an existing folder was accepted";
+  } catch (const OutputClash& e) {
+    EXPECT_NE(std::string(e.what()).find("exists already"), std::string::npos) << e.what();
+  }
+  EXPECT_EQ(readFile(target + "/frame_0.obj"), "v 0 0 0\n");
+  files.addOutput(dir + "/new", "--csv");
+  EXPECT_THROW(files.addOutputFolder(dir + "/new", "--obj-sequence"), OutputClash);
+  EXPECT_THROW(files.addOutputFolder(dir + "/missing/frames", "--obj-sequence"), WriteError);
 }
 
 TEST(OutputFiles, WriteErrorsNameTheFileAndTheReason) {

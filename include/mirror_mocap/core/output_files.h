@@ -1,7 +1,8 @@
 // The files a program writes, kept from harming what it reads and from being left half written:
 //   - an output may be neither one of the run's inputs nor another of its outputs, compared as
 //     files (device and inode), so also under another name, through a symbolic link or a hard link;
-//   - each output is written under a temporary name in its own folder and renamed into place only
+//   - each output (a file, or a folder of files) is written under a temporary name in its own
+//     folder and renamed into place only
 //     when the whole run has succeeded (commit), so that a failed run leaves no half-written file
 //     and keeps the file the name held before;
 //   - every write error is a WriteError naming the file and the system's reason.
@@ -9,6 +10,7 @@
 // pipe) is written in place: it cannot be renamed over, and it holds no data to lose.
 #pragma once
 
+#include <sys/stat.h>
 #include <sys/types.h>
 
 #include <opencv2/core.hpp>
@@ -65,7 +67,12 @@ class OutputFiles {
   // WriteError when its folder is missing or not writable. Creates its temporary file and
   // returns the path to write to.
   std::string addOutput(const std::string& path, const std::string& what);
-  // The path to write an added output to (its temporary file, or the path itself in place).
+  // An output folder the run fills with files of its own ("--obj-sequence DIR"): OutputClash when
+  // it exists already (a folder is neither replaced nor written into) or is another output;
+  // WriteError as addOutput. Creates its temporary folder and returns its path; commit renames it
+  // into place, and without a commit it is removed with everything written into it.
+  std::string addOutputFolder(const std::string& path, const std::string& what);
+  // The path to write an added output to (its temporary file or folder, or the path itself in place).
   const std::string& writePath(const std::string& path) const;
   // Runs `write(writePath(path))`; any exception it throws becomes a WriteError that names
   // `path` (not the temporary file) and keeps the reason.
@@ -87,12 +94,21 @@ class OutputFiles {
     std::string target;      // where the file ends up: the path with its symbolic links resolved
     std::string write_path;  // the temporary file, or target when written in place
     bool in_place = false;
+    bool is_folder = false;
     bool exists = false;  // target existed (then id is its file)
     FileId id;
     FileId folder;  // the target's folder, with name: the identity of a new file
     std::string name;
   };
   const Output& find(const std::string& path) const;
+  // A new output's target, whether it exists (then *st is its status) and whether it is written
+  // in place.
+  Output describe(const std::string& path, const std::string& what, struct stat* st) const;
+  // Sets o.folder to the target's folder and returns its path; WriteError when it is missing or
+  // not a folder.
+  std::string checkFolder(Output& o) const;
+  // OutputClash when `o` is one of the inputs or another output.
+  void checkClashes(const Output& o) const;
 
   std::vector<Input> inputs_;
   std::vector<Output> outputs_;
