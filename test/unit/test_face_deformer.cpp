@@ -1,6 +1,7 @@
 // RBF interpolation, the face deformer (Euclidean and geodesic distances) and retargeting on the
 // ICT face (data/ict_face), their bad inputs, and the glTF / OBJ exports (validated with the
-// Khronos validator when node and the npm package are present, and read back with tinygltf).
+// Khronos validator and played with three.js when node and the npm packages are present, and read
+// back with tinygltf).
 #include <gtest/gtest.h>
 #include <tiny_gltf.h>
 #include <unistd.h>
@@ -12,7 +13,9 @@
 #include <fstream>
 #include <iterator>
 #include <random>
+#include <sstream>
 #include <string>
+#include <utility>
 #include <vector>
 
 #include "mirror_mocap/core/face_deformer.h"
@@ -231,26 +234,76 @@ TEST(FaceRetarget, ReadsPointPairsFromYaml) {
   std::remove(path.c_str());
 }
 
+namespace {
+
+// A 30-frame clip of the geodesic deformer (jaw and smile in turn) as a compact morph animation.
+const core::MorphAnimation& clipAnimation() {
+  static const core::MorphAnimation anim = [] {
+    core::FaceDeformer& d = deformer(core::RbfDistance::Geodesic);
+    d.reset();
+    std::vector<core::MeshVertices> frames;
+    std::vector<double> times;
+    for (int f = 0; f < 30; ++f) {
+      const double s = 0.5 + 0.5 * std::sin(0.3 * f);
+      core::MeshVertices disp;
+      d.centreDisplacements(sim::ictMarkerFrame(ictFace(), ictMarkers(), weightsOf({{"jawOpen", s}, {"mouthSmile_L", 1 - s}})),
+                            &disp);
+      frames.push_back(disp);
+      times.push_back(1.0 + f / 30.0);
+    }
+    d.reset();
+    return core::compactMorphAnimation(d, frames, times);
+  }();
+  return anim;
+}
+
+// The folder of an npm package that scripts/setup installs into the cache folder
+// (~/.cache/mirror_mocap/node), or `override_variable`'s value; "" with *why_not set when node or
+// the package is missing.
+std::string nodePackage(const std::string& name, const char* override_variable, std::string* why_not) {
+  const char* cache = std::getenv("XDG_CACHE_HOME");
+  const char* home = std::getenv("HOME");
+  const char* env = std::getenv(override_variable);
+  const std::string dir =
+      env ? env
+          : (cache ? std::string(cache) : std::string(home ? home : "") + "/.cache") + "/mirror_mocap/node/node_modules/" + name;
+  if (std::system("command -v node > /dev/null 2>&1") != 0) {
+    *why_not = "node is not installed";
+    return "";
+  }
+  if (!std::ifstream(dir + "/package.json").good()) {
+    *why_not = name + " is not installed in " + dir + " (scripts/setup installs it with npm)";
+    return "";
+  }
+  return dir;
+}
+
+// Runs `command` with its standard output into a file; returns the exit status and the output.
+std::pair<int, std::string> runCapturing(const std::string& command, const std::string& output_file) {
+  const int rc = std::system((command + " > '" + output_file + "'").c_str());
+  std::ifstream in(output_file);
+  std::string text((std::istreambuf_iterator<char>(in)), std::istreambuf_iterator<char>());
+  std::remove(output_file.c_str());
+  return {rc, text};
+}
+
+}  // namespace
+
 TEST(GltfExport, WritesAValidAnimatedGlbThatReadsBack) {
   core::FaceDeformer& d = deformer(core::RbfDistance::Geodesic);
-  d.reset();
-  std::vector<core::MeshVertices> frames;
-  std::vector<double> times;
-  for (int f = 0; f < 30; ++f) {
-    const double s = 0.5 + 0.5 * std::sin(0.3 * f);
-    core::MeshVertices disp;
-    d.centreDisplacements(sim::ictMarkerFrame(ictFace(), ictMarkers(), weightsOf({{"jawOpen", s}, {"mouthSmile_L", 1 - s}})),
-                          &disp);
-    frames.push_back(disp);
-    times.push_back(1.0 + f / 30.0);
-  }
-  const core::MorphAnimation anim = core::compactMorphAnimation(d, frames, times);
+  const core::MorphAnimation& anim = clipAnimation();
   ASSERT_GE(anim.targets.size(), 2u);
   ASSERT_LE(anim.targets.size(), 32u);
   // The compact set reproduces the frames.
-  for (int f : {0, 7, 29}) {
+  d.reset();
+  for (int f = 0; f < 30; ++f) {
+    core::MeshVertices disp;
+    const double s = 0.5 + 0.5 * std::sin(0.3 * f);
+    d.centreDisplacements(sim::ictMarkerFrame(ictFace(), ictMarkers(), weightsOf({{"jawOpen", s}, {"mouthSmile_L", 1 - s}})),
+                          &disp);
+    if (f != 0 && f != 7 && f != 29) continue;
     core::MeshVertices direct, compact = anim.base;
-    d.deform(frames[f], &direct);
+    d.deform(disp, &direct);
     for (size_t k = 0; k < anim.targets.size(); ++k) {
       EXPECT_GE(anim.weights[f][k], 0.0f);
       EXPECT_LE(anim.weights[f][k], 1.0f);
@@ -275,32 +328,69 @@ TEST(GltfExport, WritesAValidAnimatedGlbThatReadsBack) {
   EXPECT_TRUE(model.meshes[0].extras.Has("targetNames"));
 
   // The Khronos validator (scripts/setup installs it into the cache folder).
-  const char* cache = std::getenv("XDG_CACHE_HOME");
-  const char* home = std::getenv("HOME");
-  const char* env = std::getenv("MIRROR_MOCAP_GLTF_VALIDATOR");
-  const std::string validator = env ? env
-                                    : (cache ? std::string(cache) : std::string(home ? home : "") + "/.cache") +
-                                          "/mirror_mocap/node/node_modules/gltf-validator";
-  if (std::system("command -v node > /dev/null 2>&1") != 0) {
+  std::string why_not;
+  const std::string validator = nodePackage("gltf-validator", "MIRROR_MOCAP_GLTF_VALIDATOR", &why_not);
+  if (validator.empty()) {
     std::remove(path.c_str());
-    GTEST_SKIP() << "node is not installed: the glTF file was read back but not validated";
+    GTEST_SKIP() << why_not << ": the glTF file was read back but not validated";
   }
-  if (!std::ifstream(validator + "/package.json").good()) {
-    std::remove(path.c_str());
-    GTEST_SKIP() << "gltf-validator is not installed in " << validator
-                 << " (scripts/setup installs it with npm): the glTF file was read back but not validated";
-  }
-  const std::string report = tempPath("report.json");
-  const int rc = std::system(
-      ("node " MIRROR_MOCAP_SOURCE_DIR "/test/unit/validate_gltf.js '" + validator + "' '" + path + "' > '" + report + "'")
-          .c_str());
-  std::ifstream in(report);
-  const std::string text((std::istreambuf_iterator<char>(in)), std::istreambuf_iterator<char>());
+  const auto [rc, text] = runCapturing(
+      "node " MIRROR_MOCAP_SOURCE_DIR "/test/unit/validate_gltf.js '" + validator + "' '" + path + "'", tempPath("report.json"));
   EXPECT_EQ(rc, 0) << text;
   EXPECT_NE(text.find("\"numErrors\":0"), std::string::npos) << text;
   EXPECT_NE(text.find("\"numWarnings\":0"), std::string::npos) << text;
-  std::remove(report.c_str());
   std::remove(path.c_str());
+}
+
+// three.js plays the file as a web page would: GLTFLoader, an AnimationMixer advanced frame by
+// frame, the mesh's morphTargetInfluences against the weights written for each frame.
+TEST(GltfExport, PlaysInThreeJsWithTheWrittenWeights) {
+  std::string why_not;
+  const std::string three = nodePackage("three", "MIRROR_MOCAP_THREE", &why_not);
+  if (three.empty()) GTEST_SKIP() << why_not << ": the glTF file was not played with three.js";
+  const core::MorphAnimation& anim = clipAnimation();
+  const std::string path = tempPath("three.glb");
+  core::writeGltfAnimation(anim, path);
+  // Every frame's time from the clip's start (the file's times start at 0).
+  std::string times;
+  for (double t : anim.times) times += " " + std::to_string(t - anim.times.front());
+  const auto [rc, text] =
+      runCapturing("node " MIRROR_MOCAP_SOURCE_DIR "/test/unit/play_gltf_three.mjs '" + three + "' '" + path + "'" + times,
+                   tempPath("three.json"));
+  std::remove(path.c_str());
+  ASSERT_EQ(rc, 0) << text;
+  int vertices = 0;
+  double duration = 0.0;
+  std::vector<std::string> names;
+  std::vector<std::vector<double>> influences;  // [frame][target]
+  std::istringstream lines(text);
+  for (std::string line; std::getline(lines, line);) {
+    std::istringstream words(line);
+    std::string key;
+    words >> key;
+    if (key == "vertices") words >> vertices;
+    if (key == "duration") words >> duration;
+    for (std::string name; key == "names" && words >> name;) names.push_back(name);
+    if (key == "frame") {
+      double t = 0.0;
+      words >> t;
+      influences.emplace_back(std::istream_iterator<double>(words), std::istream_iterator<double>());
+    }
+  }
+  EXPECT_EQ(vertices, 9409);
+  EXPECT_NEAR(duration, anim.times.back() - anim.times.front(), 1e-5);
+  EXPECT_EQ(names, anim.target_names);
+  ASSERT_EQ(influences.size(), anim.weights.size());
+  double largest_change = 0.0;
+  for (size_t f = 0; f < influences.size(); ++f) {
+    ASSERT_EQ(influences[f].size(), anim.targets.size());
+    for (size_t k = 0; k < anim.targets.size(); ++k) {
+      EXPECT_NEAR(influences[f][k], anim.weights[f][k], 1e-4) << "frame " << f << " target " << anim.target_names[k];
+      largest_change = std::max(largest_change, std::abs(influences[f][k] - influences[0][k]));
+    }
+  }
+  // The clip moves: some influence sweeps most of its 0..1 range.
+  EXPECT_GT(largest_change, 0.5);
 }
 
 TEST(GltfExport, BadAnimationsAreRefusedWithoutAFile) {
