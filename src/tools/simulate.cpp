@@ -70,6 +70,7 @@ struct Args {
   std::string out, rig_file, layout_out, colours_out, rig_out;
   long random_rig = -1;  // >= 0: draw the rig from this seed
   std::string scan_out;  // --scan-out
+  std::string face_out;  // --face-out
   sim::FaceScanOptions scan;
   long frames = -1;
   double start_stamp = 1.0;
@@ -143,6 +144,9 @@ po::options_description describeOptions(Args& a, long& seed, std::vector<std::st
           "scan-out", po::value(&a.scan_out)->value_name("FILE.obj"),
           "also write the neutral face as a 3D scanner gives it (OBJ, metres, a frame of its own, --scan-noise) and "
           "the true pairs for init_layout --scan (FILE.pairs.yaml: frontal pixels of the first frame, scan points)")(
+          "face-out", po::value(&a.face_out)->value_name("FILE.obj"),
+          "also write the face's neutral mesh (OBJ, head frame, metres), as process --face / --target and "
+          "track.launch face:= / target:= take it (with --face ict --identity: another person's ICT face)")(
           "scan-noise", tools::withDefault(tools::inRange(&a.scan.noise_sigma, 0.0, 0.01), a.scan.noise_sigma)->value_name("M"),
           "the scan's noise, sigma per vertex coordinate, metres")("interlaced", po::bool_switch(&s.interlaced),
                                                                    "interlaced fields: odd rows exposed half a frame later")(
@@ -257,6 +261,7 @@ int simulate(const Args& args) {
     files.addOutput(args.scan_out, "the scan (--scan-out)");
     files.addOutput(scan_pairs_out, "the scan's true pairs");
   }
+  if (!args.face_out.empty()) files.addOutput(args.face_out, "the face mesh (--face-out)");
   for (const auto& [k, file] : args.png_frames) files.addOutput(file, "the PNG of frame " + std::to_string(k) + " (--png-frame)");
 
   files.write(args.layout_out, [&](const std::string& path) { core::saveLayout(simulator.layout(), path); });
@@ -268,6 +273,11 @@ int simulate(const Args& args) {
     files.write(args.scan_out, [&](const std::string& path) { sim::writeObj(scan.mesh, path); });
     files.write(scan_pairs_out, [&](const std::string& path) {
       core::saveScanPairs(scan.pairs, path, "the true pairs of the simulated scan " + args.scan_out);
+    });
+  }
+  if (!args.face_out.empty()) {
+    files.write(args.face_out, [&](const std::string& path) {
+      sim::writeObj(core::ScanMesh{simulator.neutralMeshVertices(), simulator.meshTriangles()}, path);
     });
   }
   if (!args.colours_out.empty()) {
