@@ -307,6 +307,17 @@ if(CATKIN_ENABLE_TESTING)
     DEPENDS mirror_mocap_simulate)
   add_custom_target(mirror_mocap_test_clip DEPENDS ${MIRROR_MOCAP_TEST_CLIP})
   add_dependencies(tests mirror_mocap_test_clip)
+  # The face meshes of the target:= rostest: the ICT neutral and another person's ICT face.
+  set(MIRROR_MOCAP_TEST_FACE ${CMAKE_CURRENT_BINARY_DIR}/test_face_ict.obj)
+  set(MIRROR_MOCAP_TEST_TARGET ${CMAKE_CURRENT_BINARY_DIR}/test_face_ict_identity7.obj)
+  add_custom_command(OUTPUT ${MIRROR_MOCAP_TEST_FACE} ${MIRROR_MOCAP_TEST_TARGET}
+    COMMAND mirror_mocap_simulate --face ict --frames 1 --quiet --out ${CMAKE_CURRENT_BINARY_DIR}/test_face_ict.bag
+            --face-out ${MIRROR_MOCAP_TEST_FACE}
+    COMMAND mirror_mocap_simulate --face ict --identity 7 --frames 1 --quiet
+            --out ${CMAKE_CURRENT_BINARY_DIR}/test_face_ict_identity7.bag --face-out ${MIRROR_MOCAP_TEST_TARGET}
+    DEPENDS mirror_mocap_simulate)
+  add_custom_target(mirror_mocap_test_faces DEPENDS ${MIRROR_MOCAP_TEST_FACE} ${MIRROR_MOCAP_TEST_TARGET})
+  add_dependencies(tests mirror_mocap_test_faces)
   file(GLOB MIRROR_MOCAP_ROSTESTS CONFIGURE_DEPENDS test/ros/*.test)
   foreach(rostest_file ${MIRROR_MOCAP_ROSTESTS})
     get_filename_component(test_name ${rostest_file} NAME_WE)
@@ -316,6 +327,7 @@ if(CATKIN_ENABLE_TESTING)
     elseif(EXISTS "${PROJECT_SOURCE_DIR}/test/ros/${test_name}.cpp")
       # add_rostest_gtest without its limits: launch arguments for the tests that need them.
       set(rostest_args "")
+      set(rostest_deps "")
       if(test_name STREQUAL "track_launch_video")
         # The clip lies beside the checkout, not in it: without it the launch starts no graph and
         # the test skips (CMake looks once; re-run it after adding the clip).
@@ -325,6 +337,10 @@ if(CATKIN_ENABLE_TESTING)
           set(clip_present true)
         endif()
         set(rostest_args ARGS clip:=${clip_dir} clip_present:=${clip_present})
+      elseif(test_name STREQUAL "track_launch_target")
+        # One folder argument: the test's target name holds its arguments, and four paths make it too long.
+        set(rostest_args ARGS made:=${CMAKE_CURRENT_BINARY_DIR})
+        set(rostest_deps mirror_mocap_test_clip mirror_mocap_test_faces)
       endif()
       add_executable(mirror_mocap_${test_name} EXCLUDE_FROM_ALL test/ros/${test_name}.cpp)
       target_include_directories(mirror_mocap_${test_name} SYSTEM PRIVATE ${GTEST_INCLUDE_DIRS})
@@ -334,7 +350,7 @@ if(CATKIN_ENABLE_TESTING)
       target_compile_options(mirror_mocap_${test_name} PRIVATE ${MIRROR_MOCAP_WARNINGS})
       target_compile_definitions(mirror_mocap_${test_name} PRIVATE ${MIRROR_MOCAP_TEST_DEFINITIONS})
       add_dependencies(tests mirror_mocap_${test_name})
-      add_rostest(test/ros/${test_name}.test ${rostest_args} DEPENDENCIES mirror_mocap_${test_name})
+      add_rostest(test/ros/${test_name}.test ${rostest_args} DEPENDENCIES mirror_mocap_${test_name} ${rostest_deps})
     else()
       add_rostest(test/ros/${test_name}.test)
     endif()
