@@ -548,6 +548,55 @@ MarkerLayout LayoutInitialiser::run(LayoutInitReport* report_out) const {
   return layout;
 }
 
+// ---- LayoutInitSequence -------------------------------------------------------------------------
+
+LayoutInitSequence::LayoutInitSequence(const RigConfig& rig, const LayoutInitOptions& options) : rig_(rig), options_(options) {
+  validateLayoutInitOptions(options_);
+}
+
+std::size_t LayoutInitSequence::frames() const { return initialiser_ ? initialiser_->frames() : 0; }
+
+std::size_t LayoutInitSequence::framesNeeded() const { return LayoutInitialiser(rig_, options_).framesWanted(); }
+
+std::string LayoutInitSequence::progress() const {
+  const std::size_t neutral = static_cast<std::size_t>(options_.auto_init.frames);
+  const std::size_t k = frames();
+  if (k < neutral || options_.head_source != HeadMarkerSource::Automatic) {
+    return "neutral frames: " + std::to_string(std::min(k, neutral)) + " of " + std::to_string(neutral);
+  }
+  return "frames watched for the rigid head markers: " + std::to_string(k - neutral) + " of " +
+         std::to_string(options_.rigidity_frames);
+}
+
+LayoutInitSequence::Step LayoutInitSequence::addFrame(const BlobFrame& blobs, const CandidateFrame& candidates) {
+  if (!layout_.markers.empty()) return Step::Done;
+  if (!initialiser_) initialiser_ = std::make_unique<LayoutInitialiser>(rig_, options_);
+  initialiser_->addFrame(blobs, candidates);
+  if (!initialiser_->ready()) return Step::Collecting;
+  ++attempts_;
+  try {
+    LayoutInitReport report;
+    MarkerLayout layout = initialiser_->run(&report);
+    first_stamp_ = initialiser_->firstCandidates().stamp;
+    layout_ = std::move(layout);
+    report_ = std::move(report);
+    initialiser_.reset();
+    return Step::Done;
+  } catch (const std::exception& e) {
+    error_ = e.what();
+    initialiser_.reset();
+    return Step::Failed;
+  }
+}
+
+bool useHeadColourOf(const std::string& colours_path, LayoutInitOptions& options) {
+  const int head_colour = loadHeadColour(colours_path);
+  if (head_colour < 0) return false;
+  options.head_source = HeadMarkerSource::Colour;
+  options.head_colour = head_colour;
+  return true;
+}
+
 std::vector<int> LayoutInitialiser::automaticHeadMarkers(const MarkerLayout& all, std::size_t start,
                                                          const Eigen::Isometry3d& before_start,
                                                          const Eigen::Isometry3d& last_before_start,

@@ -238,13 +238,8 @@ int run(Options& o) {
   core::PipelineConfig config;
   config.rig = core::loadRig(o.rig);
   config.colours = core::loadColourClasses(o.colours);
-  if (o.init.head_source == core::HeadMarkerSource::Automatic && !o.pick) {
-    const int file_head_colour = core::loadHeadColour(o.colours);
-    if (file_head_colour >= 0) {
-      o.init.head_source = core::HeadMarkerSource::Colour;
-      o.init.head_colour = file_head_colour;
-      std::printf("init_layout: head markers: colour class %d (head_colour of %s)\n", file_head_colour, o.colours.c_str());
-    }
+  if (o.init.head_source == core::HeadMarkerSource::Automatic && !o.pick && core::useHeadColourOf(o.colours, o.init)) {
+    std::printf("init_layout: head markers: colour class %d (head_colour of %s)\n", o.init.head_colour, o.colours.c_str());
   }
   if (o.init.head_source == core::HeadMarkerSource::Colour && o.init.head_colour >= static_cast<int>(config.colours.size())) {
     throw UsageError("option '--head-colour' needs a class of " + o.colours + " (0.." +

@@ -729,11 +729,7 @@ int run(const Options& o) {
     clip.image_topic = o.image_topic;
     clip.frames = o.frames;
     core::LayoutInitOptions init;
-    const int head_colour = core::loadHeadColour(o.colours);
-    if (head_colour >= 0) {
-      init.head_source = core::HeadMarkerSource::Colour;
-      init.head_colour = head_colour;
-    }
+    core::useHeadColourOf(o.colours, init);
     core::LayoutInitReport report;
     try {
       config.layout = tools::initialiseLayoutFromClip(clip, config, init, &report);

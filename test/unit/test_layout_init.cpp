@@ -53,8 +53,9 @@ SyntheticFace makeFace(int head, bool collinear = false, bool head_colour = true
 }
 
 // Frame k: the head turned slowly about the face centre; facial markers displaced by `facial(k, i)`.
-void addFrames(LayoutInitialiser& init, const SyntheticFace& f, int frames, int first,
-               const std::function<Eigen::Vector3d(int, std::size_t)>& facial) {
+std::vector<std::pair<BlobFrame, CandidateFrame>> makeFrames(const SyntheticFace& f, int frames, int first,
+                                                             const std::function<Eigen::Vector3d(int, std::size_t)>& facial) {
+  std::vector<std::pair<BlobFrame, CandidateFrame>> out;
   for (int k = first; k < first + frames; ++k) {
     const double a = 0.12 * std::sin(2.0 * M_PI * k / 60.0), b = 0.08 * std::sin(2.0 * M_PI * k / 45.0);
     Eigen::Isometry3d pose = Eigen::Isometry3d::Identity();
@@ -78,8 +79,14 @@ void addFrames(LayoutInitialiser& init, const SyntheticFace& f, int frames, int 
       c.frontal_blob = static_cast<std::int32_t>(i);
       candidates.candidates.push_back(c);
     }
-    init.addFrame(blobs, candidates);
+    out.emplace_back(std::move(blobs), std::move(candidates));
   }
+  return out;
+}
+
+void addFrames(LayoutInitialiser& init, const SyntheticFace& f, int frames, int first,
+               const std::function<Eigen::Vector3d(int, std::size_t)>& facial) {
+  for (const auto& [blobs, candidates] : makeFrames(f, frames, first, facial)) init.addFrame(blobs, candidates);
 }
 
 RigConfig anyRig() { return loadRig(MIRROR_MOCAP_SOURCE_DIR "/config/rig.yaml"); }
@@ -229,12 +236,53 @@ TEST(AutoInitSequence, FailsOnEmptyFramesAndStartsOver) {
   EXPECT_EQ(seq.addFrame(empty), AutoInitSequence::Step::Collecting);
 }
 
+TEST(LayoutInitSequence, ReportsProgressAndAFailedAttemptStartsOver) {
+  // The live graph's sequencing: a still face first (head markers cannot be told), then one whose
+  // face moves after the neutral frames.
+  const SyntheticFace f = makeFace(7, false, false);
+  LayoutInitSequence seq(anyRig(), options(HeadMarkerSource::Automatic));
+  EXPECT_EQ(seq.framesNeeded(), 120u);
+  const auto still = makeFrames(f, 120, 0, kStill);
+  LayoutInitSequence::Step step = LayoutInitSequence::Step::Collecting;
+  for (std::size_t k = 0; k < still.size(); ++k) {
+    step = seq.addFrame(still[k].first, still[k].second);
+    if (k == 9) {
+      EXPECT_EQ(seq.progress(), "neutral frames: 10 of 60");
+    }
+    if (k == 69) {
+      EXPECT_EQ(seq.progress(), "frames watched for the rigid head markers: 10 of 60");
+    }
+    if (k + 1 < still.size()) {
+      EXPECT_EQ(step, LayoutInitSequence::Step::Collecting) << k;
+    }
+  }
+  ASSERT_EQ(step, LayoutInitSequence::Step::Failed);
+  EXPECT_NE(seq.error().find("did not move"), std::string::npos) << seq.error();
+  EXPECT_EQ(seq.attempts(), 1u);
+  EXPECT_EQ(seq.frames(), 0u);
+  for (const auto& [blobs, candidates] : makeFrames(f, 120, 120, movingFrom(180))) step = seq.addFrame(blobs, candidates);
+  ASSERT_EQ(step, LayoutInitSequence::Step::Done) << seq.error();
+  EXPECT_EQ(seq.attempts(), 2u);
+  EXPECT_EQ(seq.report().head_markers, 7u);
+  EXPECT_EQ(seq.layout().headMarkerIndices().size(), 7u);
+  EXPECT_DOUBLE_EQ(seq.firstStamp(), 1.0 + 120 / 30.0);
+  // Once done it stays done.
+  EXPECT_EQ(seq.addFrame(still[0].first, still[0].second), LayoutInitSequence::Step::Done);
+}
+
 TEST(LayoutInit, HeadColourOfTheColoursFile) {
   const std::string path = ::testing::TempDir() + "/head_colour_colours.yaml";
   std::ofstream(path)
       << "head_colour: 1\nclasses:\n  - name: a\n    samples: [[1.0, 0.0, 0.0]]\n  - name: b\n    samples: [[0.0, 1.0, 0.0]]\n";
   EXPECT_EQ(loadHeadColour(path), 1);
   EXPECT_EQ(loadColourClasses(path).size(), 2u);
+  LayoutInitOptions o;
+  EXPECT_TRUE(useHeadColourOf(path, o));
+  EXPECT_EQ(o.head_source, HeadMarkerSource::Colour);
+  EXPECT_EQ(o.head_colour, 1);
+  LayoutInitOptions unchanged;
+  EXPECT_FALSE(useHeadColourOf(MIRROR_MOCAP_SOURCE_DIR "/config/colours.yaml", unchanged));
+  EXPECT_EQ(unchanged.head_source, HeadMarkerSource::Automatic);
   std::ofstream(path) << "head_colour: 2\nclasses:\n  - name: a\n    samples: [[1.0, 0.0, 0.0]]\n";
   EXPECT_THROW(loadHeadColour(path), std::runtime_error);
   EXPECT_EQ(loadHeadColour(MIRROR_MOCAP_SOURCE_DIR "/config/colours.yaml"), -1);

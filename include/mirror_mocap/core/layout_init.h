@@ -177,6 +177,45 @@ class LayoutInitialiser {
   MarkerLayout first_frame_markers_;
 };
 
+// The live graph's sequencing of LayoutInitialiser (the tracking nodelet without a layout): frames
+// go in until it has what it needs (neutral frames, then the frames watched for head markers found
+// automatically); then the layout comes out, or the error, and a failed attempt starts over with
+// the next frame.
+class LayoutInitSequence {
+ public:
+  enum class Step { Collecting, Done, Failed };
+  // Throws std::invalid_argument for bad options.
+  LayoutInitSequence(const RigConfig& rig, const LayoutInitOptions& options);
+  // One frame's blobs and camera-frame candidates (their blob indices refer to `blobs`).
+  Step addFrame(const BlobFrame& blobs, const CandidateFrame& candidates);
+  // Done: the layout (head frame: the camera's axes at firstStamp(), origin at the head markers'
+  // centroid) and its report.
+  const MarkerLayout& layout() const { return layout_; }
+  const LayoutInitReport& report() const { return report_; }
+  double firstStamp() const { return first_stamp_; }
+  // Failed: why, and what to do.
+  const std::string& error() const { return error_; }
+  // What the attempt under way waits for, e.g. "neutral frames: 12 of 60".
+  std::string progress() const;
+  std::size_t frames() const;
+  std::size_t framesNeeded() const;
+  std::size_t attempts() const { return attempts_; }
+
+ private:
+  RigConfig rig_;
+  LayoutInitOptions options_;
+  std::unique_ptr<LayoutInitialiser> initialiser_;
+  MarkerLayout layout_;
+  LayoutInitReport report_;
+  double first_stamp_ = 0.0;
+  std::string error_;
+  std::size_t attempts_ = 0;
+};
+
+// The head markers by the colours file's head_colour (loadHeadColour) when it has one: sets
+// options.head_source and head_colour and returns true; otherwise leaves options as they are.
+bool useHeadColourOf(const std::string& colours_path, LayoutInitOptions& options);
+
 // The rigid motion of a frame's candidates relative to reference points (nearest same-colour
 // candidate to predicted * reference within gate, trimmed Arun fits at shrinking gates).
 // Returns false (and leaves pose) with fewer than 4 pairs.
