@@ -1,9 +1,13 @@
 <!-- The whole Mirror MoCap pipeline in one nodelet manager:
        extraction -> triangulation -> head pose (tf2) -> tracking.
-     With no arguments it runs on the built-in simulated rig.
+     With no arguments it runs on the built-in simulated rig. Without layout:= on any other source
+     it first initialises the layout from the stream's neutral start (as init_layout does), writes
+     it to layout_out:= and then tracks.
        roslaunch mirror_mocap track.launch                      # simulated rig
        roslaunch mirror_mocap track.launch camera:=/my_camera   # live camera: /my_camera/image_raw + camera_info
-       roslaunch mirror_mocap track.launch bag:=/path/clip.bag  # recorded clip (use_sim_time)
+       roslaunch mirror_mocap track.launch bag:=/path/clip.bag  # recorded clip (use_sim_time); no layout:
+                                                                 # initialised, written to /path/clip.layout.yaml
+       roslaunch mirror_mocap track.launch bag:=/path/clip.bag layout:=/path/clip.layout.yaml   # reuse it
        roslaunch mirror_mocap track.launch video:=/path/clip.mp4 rig:=/path/rig.yaml   # a video file
        roslaunch mirror_mocap track.launch video:='/path/frames/*.png' fps:=30          # image files
        roslaunch mirror_mocap track.launch rviz:=true           # and show it in rviz
@@ -21,7 +25,8 @@
   <arg name="rviz" default="false" doc="open rviz with the package's view"/>
   <arg name="rig" default="$(find mirror_mocap)/config/rig.yaml" doc="rig file: mirrors, view regions, face box (and camera for the simulator)"/>
   <arg name="colours" default="$(find mirror_mocap)/config/colours.yaml" doc="colour classes of the markers"/>
-  <arg name="layout" default="$(find mirror_mocap)/config/simulated_layout.yaml" doc="marker layout: ids, colours, head markers, neutral positions"/>
+  <arg name="layout" default="" doc="marker layout: ids, colours, head markers, neutral positions; empty: the built-in simulated rig's layout on that rig, otherwise one initialised from the stream's first frames (a neutral face with slow head motion), written to layout_out"/>
+  <arg name="layout_out" default="" doc="where the initialised layout is written (no layout:=); empty: beside the bag as CLIP.layout.yaml (unless that exists), otherwise $ROS_HOME/mirror_mocap/layout-DATE-TIME.yaml"/>
   <arg name="manager" default="mirror_mocap_manager" doc="name of the nodelet manager the stages are loaded into (unless standalone)"/>
   <arg name="camera_frame" default="camera_optical_frame" doc="tf frame of the camera (optical: x right, y down, z forward); parent of the head frame"/>
   <arg name="head_frame" default="head" doc="tf frame published for the estimated head pose"/>
@@ -30,6 +35,7 @@
   <arg name="sim_head_distance" default="0.55" doc="simulated rig: distance of the neutral head centre from the camera, m (a drawn rig's, as simulate --random-rig prints it)"/>
   <arg name="trail_length" default="15" doc="frames of motion trail drawn behind each marker in rviz (0: none)"/>
   <arg name="bag_delay" default="0.2" doc="rosbag play --delay: seconds it waits after advertising each topic (lets subscribers connect)"/>
+  <arg name="bag_rate" default="1" doc="rosbag play --rate: the bag's speed (below 1 leaves a slow machine time, e.g. for the layout initialisation)"/>
   <arg name="standalone" default="false" doc="run each stage as its own process instead of nodelets in one manager"/>
   <arg name="respawn_delay" default="3" doc="seconds before a dead manager or stage is started again"/>
   <arg name="animate" default="false" doc="fit the ICT face's ARKit blendshape weights to the markers (topic blendshapes) and drive a face mesh (topic face_mesh)"/>
@@ -41,6 +47,9 @@
   <arg name="extraction_env_loader" default="" doc="extraction_machine:= the env-loader on that host: a script that sets up the ROS environment with mirror_mocap and runs its arguments, e.g. the workspace's devel/env.sh (see docs/real_rig.md)"/>
 
   <arg name="simulated" value="$(eval camera == '' and bag == '' and video == '')" doc="(derived) true when no camera, bag or video is given: the simulated rig is the camera"/>
+  <arg name="layout_file" value="$(eval layout if layout != '' else (find('mirror_mocap') + '/config/simulated_layout.yaml' if simulated else ''))" doc="(derived) the layout the stages read; empty: initialised"/>
+  <arg name="initialise" value="$(eval layout_file == '')" doc="(derived) true when the tracking stage initialises the layout"/>
+  <arg name="layout_out_path" value="$(eval layout_out if layout_out != '' else (bag[:-4] + '.layout.yaml' if bag.endswith('.bag') else ''))" doc="(derived) the tracking stage's ~layout_out"/>
   <arg name="camera_ns" value="$(eval camera if camera != '' else 'camera')" doc="(derived) namespace the stages read image_raw and camera_info from"/>
   <arg name="remote_extraction" value="$(eval extraction_machine != '')" doc="(derived) true when extraction runs on extraction_machine"/>
   <arg name="extraction_manager" value="$(eval manager + '_camera' if extraction_machine != '' else manager)" doc="(derived) the manager the camera side is loaded into"/>
@@ -85,7 +94,7 @@
     <param name="frame_id" value="$(arg camera_frame)"/>
     <param name="start_delay" value="$(arg video_delay)" type="double"/>
   </node>
-  <node if="$(eval bag != '')" pkg="rosbag" type="play" name="player" args="--clock --quiet --delay=$(arg bag_delay) $(arg bag)" required="true"/>
+  <node if="$(eval bag != '')" pkg="rosbag" type="play" name="player" args="--clock --quiet --delay=$(arg bag_delay) --rate=$(arg bag_rate) $(arg bag)" required="true"/>
 
   <node pkg="nodelet" type="nodelet" name="extraction" output="screen" respawn="true" respawn_delay="$(arg respawn_delay)"
         machine="camera_host"
@@ -104,20 +113,30 @@
 
   <node pkg="nodelet" type="nodelet" name="head_pose" output="screen" respawn="true" respawn_delay="$(arg respawn_delay)"
         args="$(eval ('standalone' if standalone else 'load') + ' mirror_mocap/HeadPoseNodelet ' + ('' if standalone else manager))">
-    <param name="layout_file" value="$(arg layout)"/>
+    <param name="layout_file" value="$(arg layout_file)"/>
+    <param if="$(arg initialise)" name="layout_topic" value="layout"/>
     <param name="camera_frame" value="$(arg camera_frame)"/>
     <param name="head_frame" value="$(arg head_frame)"/>
   </node>
 
   <node pkg="nodelet" type="nodelet" name="tracking" output="screen" respawn="true" respawn_delay="$(arg respawn_delay)"
         args="$(eval ('standalone' if standalone else 'load') + ' mirror_mocap/TrackingNodelet ' + ('' if standalone else manager))">
-    <param name="layout_file" value="$(arg layout)"/>
+    <param name="layout_file" value="$(arg layout_file)"/>
     <param name="trail_length" value="$(arg trail_length)"/>
+    <!-- No layout: initialised from the stream (CLIP.layout.yaml beside a bag is not replaced: a
+         layout of the clip may be there already). -->
+    <param if="$(arg initialise)" name="initialise" value="true"/>
+    <param if="$(arg initialise)" name="layout_out" value="$(arg layout_out_path)"/>
+    <param if="$(arg initialise)" name="layout_out_replace" value="$(eval layout_out != '')"/>
+    <param if="$(arg initialise)" name="rig_file" value="$(arg rig)"/>
+    <param if="$(arg initialise)" name="colours_file" value="$(arg colours)"/>
+    <param if="$(arg initialise)" name="head_frame" value="$(arg head_frame)"/>
   </node>
 
   <node if="$(arg animate)" pkg="nodelet" type="nodelet" name="face_animation" output="screen"
         args="$(eval ('standalone' if standalone else 'load') + ' mirror_mocap/FaceAnimationNodelet ' + ('' if standalone else manager))">
-    <param name="layout_file" value="$(arg layout)"/>
+    <param name="layout_file" value="$(arg layout_file)"/>
+    <param if="$(arg initialise)" name="layout_topic" value="layout"/>
     <param name="head_frame" value="$(arg head_frame)"/>
     <param name="face" value="$(arg face)"/>
     <param name="target" value="$(arg target)"/>

@@ -9,7 +9,8 @@
 //             blendshape_bars (visualization_msgs/MarkerArray: the weights as bars beside the head,
 //                           ros/blendshape_bars.h; built only while someone subscribes)
 //             /diagnostics  fit residual, markers used, shapes the layout cannot see, units
-// Parameters  ~layout_file (required), ~head_frame (default head), ~temporal_weight, ~sparsity,
+// Parameters  ~layout_file (or ~layout_topic: the layout latched on that topic, the tracking stage's
+//             initialised one), ~head_frame (default head), ~temporal_weight, ~sparsity,
 //             ~estimated_weight (core::BlendshapeSolverOptions);
 //             ~face_mesh (default true: publish face_mesh), ~face (OBJ, head frame, metres; empty:
 //             the ICT neutral), ~target (OBJ to retarget onto; empty: none), ~target_landmarks
@@ -47,25 +48,52 @@ namespace mirror_mocap {
 class FaceAnimationNodelet : public nodelet::Nodelet {
  private:
   void onInit() override {
-    ros::NodeHandle& nh = getNodeHandle();
     ros::NodeHandle& pnh = getPrivateNodeHandle();
-    std::string layout_file;
-    if (!pnh.getParam("layout_file", layout_file) || layout_file.empty()) {
-      fail("parameter ~layout_file is required (the marker layout the markers follow)");
+    std::string layout_file, layout_topic;
+    pnh.param<std::string>("layout_file", layout_file, "");
+    pnh.param<std::string>("layout_topic", layout_topic, "");
+    if (layout_file.empty() && layout_topic.empty()) {
+      fail(
+          "parameter ~layout_file is required (the marker layout the markers follow) unless ~layout_topic names the "
+          "topic the layout comes on");
       return;
     }
+    if (layout_file.empty()) {
+      // The layout the tracking stage initialised (latched): the rest starts when it comes.
+      layout_sub_ = getNodeHandle().subscribe<MarkerArray>(layout_topic, 1, [this](const MarkerArray::ConstPtr& msg) {
+        std::lock_guard<std::mutex> lock(mutex_);
+        if (solver_) return;
+        layout_sub_.shutdown();
+        start(conversions::layoutFromMsg(*msg), "the layout on " + layout_sub_.getTopic());
+      });
+      NODELET_INFO("face animation: waiting for the layout on %s", layout_sub_.getTopic().c_str());
+      return;
+    }
+    core::MarkerLayout layout;
+    try {
+      layout = core::loadLayout(layout_file);
+    } catch (const std::exception& e) {
+      fail("parameter ~layout_file '" + layout_file + "' unusable: " + e.what());
+      return;
+    }
+    start(layout, "'" + layout_file + "'");
+  }
+
+  // The solver, the face mesh and the topics for the layout from `source`.
+  void start(const core::MarkerLayout& layout, const std::string& source) {
+    ros::NodeHandle& nh = getNodeHandle();
+    ros::NodeHandle& pnh = getPrivateNodeHandle();
     pnh.param<std::string>("head_frame", head_frame_, "head");
     core::BlendshapeSolverOptions options;
     pnh.param("temporal_weight", options.temporal_weight, options.temporal_weight);
     pnh.param("sparsity", options.sparsity, options.sparsity);
     pnh.param("estimated_weight", options.estimated_weight, options.estimated_weight);
-    core::MarkerLayout layout;
     try {
-      layout = core::loadLayout(layout_file);
+      core::validateLayout(layout, 254, false, source);
       const sim::IctFace ict = sim::loadIctFace();
       solver_ = std::make_unique<core::BlendshapeSolver>(ict.basis(), layout, options);
     } catch (const std::exception& e) {
-      fail("parameter ~layout_file '" + layout_file + "', the ICT face or the solver parameters unusable: " + e.what());
+      fail("the layout " + source + ", the ICT face or the solver parameters unusable (~layout_file): " + e.what());
       return;
     }
     if (!initFaceMesh(layout)) return;
@@ -82,8 +110,8 @@ class FaceAnimationNodelet : public nodelet::Nodelet {
       std::lock_guard<std::mutex> lock(mutex_);
       updater_->update();
     });
-    NODELET_INFO("face animation: %zu ICT shapes on %d of %zu layout markers of '%s' (registration rms %.2f mm)%s%s",
-                 solver_->names().size(), solver_->numAttached(), layout.markers.size(), layout_file.c_str(),
+    NODELET_INFO("face animation: %zu ICT shapes on %d of %zu layout markers of %s (registration rms %.2f mm)%s%s",
+                 solver_->names().size(), solver_->numAttached(), layout.markers.size(), source.c_str(),
                  1e3 * solver_->registrationRms(), unobservable_.empty() ? "" : "; not seen: ", unobservable_.c_str());
   }
 
@@ -209,7 +237,7 @@ class FaceAnimationNodelet : public nodelet::Nodelet {
   std::unique_ptr<core::BlendshapeSolver> solver_;
   std::unique_ptr<diagnostic_updater::Updater> updater_;
   ros::Publisher pub_;
-  ros::Subscriber sub_;
+  ros::Subscriber sub_, layout_sub_;
   ros::Publisher bars_pub_;
   visualization::BlendshapeBarLayout bar_layout_;
   std::vector<bool> bar_observable_;

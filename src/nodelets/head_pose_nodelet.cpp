@@ -2,6 +2,9 @@
 // candidates re-expressed in the head frame. The maths is core::HeadPoseEstimator.
 //
 // Subscribes  candidates        (mirror_mocap/Candidates, camera optical frame)
+//             ~layout_topic     (mirror_mocap/MarkerArray, latched: the layout, when no ~layout_file is
+//                               given; from the tracking stage's initialisation; candidates are
+//                               subscribed once it came)
 // Publishes   tf2               camera_frame -> head_frame (Measured or Predicted only)
 //             head_pose         (geometry_msgs/PoseStamped, camera_frame; Measured or Predicted only)
 //             head_pose_status  (mirror_mocap/HeadPose, every frame: status, pose, head markers used,
@@ -27,6 +30,7 @@
 #include "mirror_mocap/ros/startup_failure.h"
 #include "mirror_mocap/Candidates.h"
 #include "mirror_mocap/HeadPose.h"
+#include "mirror_mocap/MarkerArray.h"
 #include "mirror_mocap/core/head_pose.h"
 #include "mirror_mocap/core/marker_layout.h"
 #include "mirror_mocap/ros/conversions.h"
@@ -43,8 +47,12 @@ class HeadPoseNodelet : public nodelet::Nodelet {
     ros::NodeHandle& pnh = getPrivateNodeHandle();
 
     std::string layout_file;
-    if (!pnh.getParam("layout_file", layout_file) || layout_file.empty()) {
-      fail("parameter ~layout_file is required (a marker layout YAML with head markers)");
+    pnh.param<std::string>("layout_file", layout_file, "");
+    pnh.param<std::string>("layout_topic", layout_topic_, "");
+    if (layout_file.empty() && layout_topic_.empty()) {
+      fail(
+          "parameter ~layout_file is required (a marker layout YAML with head markers) unless ~layout_topic names the "
+          "topic the layout comes on");
       return;
     }
     pnh.param<std::string>("camera_frame", camera_frame_, "camera_optical_frame");
@@ -81,9 +89,12 @@ class HeadPoseNodelet : public nodelet::Nodelet {
     pnh.param("adaptive_noise", adaptive, adaptive);
     for (auto& f : params.filters) f.adaptive.enabled = adaptive;
 
+    params_ = params;
     try {
-      const core::MarkerLayout layout = core::loadLayout(layout_file, 254, true);
-      estimator_ = std::make_unique<core::HeadPoseEstimator>(layout, params);
+      if (!layout_file.empty()) {
+        const core::MarkerLayout layout = core::loadLayout(layout_file, 254, true);
+        estimator_ = std::make_unique<core::HeadPoseEstimator>(layout, params);
+      }  // else: the parameters are checked with the layout when it comes
     } catch (const std::exception& e) {
       // Parameter errors name the HeadPoseParams field, which is the parameter's name.
       fail("parameter ~layout_file '" + layout_file + "' or head pose parameters unusable: " + e.what());
@@ -98,13 +109,41 @@ class HeadPoseNodelet : public nodelet::Nodelet {
     status_pub_ = nh.advertise<HeadPose>("head_pose_status", 10);
     head_candidates_pub_ = nh.advertise<Candidates>("candidates_head", 10);
     if (publish_tf_) broadcaster_ = std::make_unique<tf2_ros::TransformBroadcaster>();
-    sub_ = nh.subscribe("candidates", 10, &HeadPoseNodelet::onCandidates, this);
     diag_timer_ = nh.createWallTimer(ros::WallDuration(0.5), [this](const ros::WallTimerEvent&) {
       std::lock_guard<std::mutex> lock(mutex_);
       updater_->update();
     });
+    if (!estimator_) {
+      layout_sub_ = nh.subscribe(layout_topic_, 1, &HeadPoseNodelet::onLayout, this);
+      NODELET_INFO("head pose: waiting for the layout on %s, %s -> %s", layout_sub_.getTopic().c_str(), camera_frame_.c_str(),
+                   head_frame_.c_str());
+      return;
+    }
+    sub_ = nh.subscribe("candidates", 10, &HeadPoseNodelet::onCandidates, this);
     NODELET_INFO("head pose: %zu head markers from '%s', %s -> %s", estimator_->headMarkerIndices().size(), layout_file.c_str(),
                  camera_frame_.c_str(), head_frame_.c_str());
+  }
+
+  // ~layout_topic: the layout, then the candidates. An unusable one is reported and the next is
+  // awaited; a new one (the tracking stage started again and initialised another) replaces it.
+  void onLayout(const MarkerArray::ConstPtr& msg) {
+    std::lock_guard<std::mutex> lock(mutex_);
+    const std::string source = "the layout on " + layout_sub_.getTopic();
+    try {
+      const core::MarkerLayout layout = conversions::layoutFromMsg(*msg);
+      core::validateLayout(layout, 254, true, source);
+      estimator_ = std::make_unique<core::HeadPoseEstimator>(layout, params_);
+    } catch (const std::exception& e) {
+      layout_error_ = e.what();
+      NODELET_ERROR("%s or the head pose parameters unusable: %s; waiting for another layout", source.c_str(), e.what());
+      updater_->force_update();
+      return;
+    }
+    layout_error_.clear();
+    has_last_ = false;
+    if (!sub_) sub_ = getNodeHandle().subscribe("candidates", 10, &HeadPoseNodelet::onCandidates, this);
+    NODELET_INFO("head pose: %zu head markers from %s", estimator_->headMarkerIndices().size(), source.c_str());
+    updater_->force_update();
   }
 
   // A fatal start-up error: logged, and reported on /diagnostics at ERROR.
@@ -200,6 +239,13 @@ class HeadPoseNodelet : public nodelet::Nodelet {
   }
 
   void diagnoseFrames(diagnostic_updater::DiagnosticStatusWrapper& stat) {
+    if (!estimator_) {
+      stat.add("layout topic", layout_sub_.getTopic());
+      stat.summary(diagnostic_msgs::DiagnosticStatus::WARN,
+                   layout_error_.empty() ? "waiting for the layout on " + layout_sub_.getTopic()
+                                         : "the layout on " + layout_sub_.getTopic() + " is unusable: " + layout_error_);
+      return;
+    }
     stat.add("frames", frames_);
     stat.add("acquisitions (full searches that locked)", acquisitions_);
     stat.add("filter resets (stamp went backwards)", resets_);
@@ -258,6 +304,9 @@ class HeadPoseNodelet : public nodelet::Nodelet {
   std::string camera_frame_, head_frame_;
   bool publish_tf_ = true;
   std::unique_ptr<core::HeadPoseEstimator> estimator_;
+  core::HeadPoseParams params_;
+  std::string layout_topic_, layout_error_;
+  ros::Subscriber layout_sub_;
   std::unique_ptr<diagnostic_updater::Updater> updater_;
   std::unique_ptr<tf2_ros::TransformBroadcaster> broadcaster_;
   ros::Publisher pose_pub_, status_pub_, head_candidates_pub_;

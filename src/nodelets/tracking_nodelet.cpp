@@ -1,5 +1,11 @@
 // TrackingNodelet: head-frame candidates -> every layout marker every frame (core::MarkerTracker),
 // with an rviz view and diagnostics. Optionally re-expressed in the camera frame through tf.
+//
+// Without a layout (~initialise: true) it first builds one from the stream's neutral start as
+// init_layout does (core::LayoutInitSequence over `blobs` and camera-frame `candidates`; head
+// markers by the colours file's head_colour, ~head_pixels, or automatically), writes it to
+// ~layout_out, publishes it latched on `layout` (the head-pose stage waits for it there), and then
+// tracks. Its progress is on /diagnostics.
 #include <diagnostic_updater/diagnostic_updater.h>
 #include <nodelet/nodelet.h>
 #include <pluginlib/class_list_macros.hpp>
@@ -10,15 +16,20 @@
 
 #include <array>
 #include <cmath>
+#include <cstdlib>
+#include <ctime>
 #include <deque>
+#include <filesystem>
 #include <memory>
 #include <mutex>
 #include <string>
 
+#include "mirror_mocap/Blobs.h"
 #include "mirror_mocap/Candidates.h"
 #include "mirror_mocap/MarkerArray.h"
 #include "mirror_mocap/core/layout_init.h"
 #include "mirror_mocap/core/marker_layout.h"
+#include "mirror_mocap/core/rig.h"
 #include "mirror_mocap/core/tracker.h"
 #include "mirror_mocap/ros/conversions.h"
 #include "mirror_mocap/ros/frame_rejection.h"
@@ -34,6 +45,25 @@ namespace {
 constexpr std::array<std::array<float, 3>, 4> kClassColour = {
     {{1.0f, 0.35f, 0.7f}, {0.2f, 0.95f, 0.75f}, {0.2f, 0.3f, 1.0f}, {0.65f, 0.3f, 0.95f}}};
 constexpr int kVisualisationClasses = 16;
+
+// Where an initialised layout goes when ~layout_out is not given: ROS_HOME (default ~/.ros),
+// named by the local time it was made.
+std::string defaultLayoutOut() {
+  std::string home;
+  if (const char* ros_home = std::getenv("ROS_HOME"); ros_home && *ros_home) {
+    home = ros_home;
+  } else if (const char* user_home = std::getenv("HOME"); user_home && *user_home) {
+    home = std::string(user_home) + "/.ros";
+  } else {
+    home = ".";
+  }
+  const std::time_t now = std::time(nullptr);
+  std::tm local{};
+  localtime_r(&now, &local);
+  char name[64];
+  std::strftime(name, sizeof(name), "layout-%Y%m%d-%H%M%S.yaml", &local);
+  return home + "/mirror_mocap/" + name;
+}
 }  // namespace
 
 class TrackingNodelet : public nodelet::Nodelet {
@@ -49,6 +79,7 @@ class TrackingNodelet : public nodelet::Nodelet {
     pnh.param("layout_file", layout_file, std::string());
     pnh.param("auto_init", auto_init_, false);
     pnh.param("layout_out", layout_out_, std::string());
+    pnh.param("initialise", initialise_, false);
     pnh.param("head_layout_file", head_layout_file, std::string());
     pnh.param("auto_init_frames", auto_params_.frames, auto_params_.frames);
     pnh.param("auto_init_cluster_radius", auto_params_.cluster_radius, auto_params_.cluster_radius);
@@ -81,10 +112,15 @@ class TrackingNodelet : public nodelet::Nodelet {
       return fail("parameter 'estimation' must be 'idw' or 'rbf', got '" + estimation + "'");
     }
     if (trail_length_ < 0 || trail_length_ > 300) return fail("parameter 'trail_length' must be in 0..300 frames");
+    if (initialise_ && (auto_init_ || !layout_file.empty())) {
+      return fail("parameter 'initialise' builds the layout from the stream: give neither 'layout_file' nor 'auto_init'");
+    }
     try {
       core::validateTrackerParams(p);
       params_ = p;
-      if (auto_init_) {
+      if (initialise_) {
+        if (!setUpInitialisation(pnh)) return;
+      } else if (auto_init_) {
         // The head markers (which define the head frame) come from a layout if one is given.
         if (!head_layout_file.empty()) {
           head_layout_ = core::loadLayout(head_layout_file);
@@ -95,11 +131,12 @@ class TrackingNodelet : public nodelet::Nodelet {
         initialiser_ = std::make_unique<core::AutoInitSequence>(auto_params_, head_layout_);
       } else {
         if (layout_file.empty()) {
-          return fail("parameter 'layout_file' is required (a marker layout YAML) unless auto_init is true");
+          return fail("parameter 'layout_file' is required (a marker layout YAML) unless auto_init or initialise is true");
         }
         tracker_ = std::make_unique<core::MarkerTracker>(core::loadLayout(layout_file), p);
       }
     } catch (const std::exception& e) {
+      if (initialise_) return fail(std::string("initialisation or tracker parameters unusable: ") + e.what());
       const std::string file = auto_init_ ? (head_layout_file.empty() ? layout_file : head_layout_file) : layout_file;
       return fail("parameter ~layout_file '" + file + "' or tracker parameters unusable: " + e.what());
     }
@@ -115,7 +152,15 @@ class TrackingNodelet : public nodelet::Nodelet {
     if (publish_camera_frame_) camera_pub_ = nh.advertise<MarkerArray>("markers_camera", 5);
     markers_pub_ = nh.advertise<MarkerArray>("markers", 5);
     visualisation_pub_ = nh.advertise<visualization_msgs::MarkerArray>("markers/visualization", 2);
-    candidates_sub_ = nh.subscribe("candidates_head", 5, &TrackingNodelet::onCandidates, this);
+    if (sequence_) {
+      layout_pub_ = nh.advertise<MarkerArray>("layout", 1, true);
+      // Frames of the whole initialisation may queue up while it runs.
+      blobs_sub_ = nh.subscribe("blobs", 30, &TrackingNodelet::onBlobs, this);
+      camera_candidates_sub_ = nh.subscribe("candidates", 30, &TrackingNodelet::onCameraCandidates, this);
+      status_message_ = "initialising the layout: waiting for blobs and candidates";
+    } else {
+      candidates_sub_ = nh.subscribe("candidates_head", 5, &TrackingNodelet::onCandidates, this);
+    }
     // Frames drive the diagnostics; the timer keeps them coming (and going stale) when none do.
     diagnostics_timer_ = nh.createWallTimer(ros::WallDuration(0.5), [this](const ros::WallTimerEvent&) {
       std::lock_guard<std::mutex> lock(mutex_);
@@ -127,9 +172,61 @@ class TrackingNodelet : public nodelet::Nodelet {
           "%.1f mm)",
           tracker_->layout().markers.size(), layout_file.c_str(), p.rectification ? "on" : "off", estimation.c_str(),
           1e3 * tracker_->params().search_radius, 1e3 * tracker_->params().neighbours.radius);
+    } else if (sequence_) {
+      NODELET_INFO(
+          "no layout: initialising one from the stream's first %zu frames (%d of a neutral face with slow head motion; "
+          "head markers %s); it will be written to %s",
+          sequence_->framesNeeded(), init_options_.auto_init.frames,
+          init_options_.head_source == core::HeadMarkerSource::Colour
+              ? ("of colour class " + std::to_string(init_options_.head_colour)).c_str()
+          : init_options_.head_source == core::HeadMarkerSource::Pixels ? "at ~head_pixels"
+                                                                        : "found automatically",
+          layout_out_.c_str());
     } else {
       NODELET_INFO("initialising the marker layout automatically from %d frames of a neutral face", auto_params_.frames);
     }
+  }
+
+  // ~initialise: the options of core::LayoutInitSequence from the parameters. False after fail().
+  bool setUpInitialisation(ros::NodeHandle& pnh) {
+    core::LayoutInitOptions& o = init_options_;
+    std::string rig_file, colours_file;
+    pnh.param("rig_file", rig_file, std::string());
+    pnh.param("colours_file", colours_file, std::string());
+    pnh.param("head_frame", init_frame_id_, std::string("head"));
+    pnh.param("init_neutral_frames", o.auto_init.frames, o.auto_init.frames);
+    pnh.param("init_watch_frames", o.rigidity_frames, o.rigidity_frames);
+    pnh.param("init_rigidity_tolerance", o.rigidity_tolerance, o.rigidity_tolerance);
+    pnh.param("init_accept_motion", o.accept_motion, o.accept_motion);
+    std::vector<double> pixels;
+    pnh.param("head_pixels", pixels, pixels);
+    if (pixels.size() % 2 != 0) {
+      fail("parameter 'head_pixels' must list x, y pairs (frontal-view pixels of the first frame)");
+      return false;
+    }
+    for (std::size_t i = 0; i + 1 < pixels.size(); i += 2) o.head_pixels.emplace_back(pixels[i], pixels[i + 1]);
+    core::RigConfig& rig = init_rig_;
+    if (!rig_file.empty()) rig = core::loadRig(rig_file);
+    if (!o.head_pixels.empty()) {
+      if (rig_file.empty()) {
+        fail("parameter 'head_pixels' needs 'rig_file' (the camera that maps the markers to pixels)");
+        return false;
+      }
+      o.head_source = core::HeadMarkerSource::Pixels;
+    } else if (!colours_file.empty()) {
+      core::useHeadColourOf(colours_file, o);
+    }
+    bool replace = true;
+    pnh.param("layout_out_replace", replace, replace);
+    if (!layout_out_.empty() && !replace && std::filesystem::exists(layout_out_)) {
+      const std::string existing = layout_out_;
+      layout_out_ = defaultLayoutOut();
+      NODELET_WARN("%s exists (give it as layout:= to use it); the initialised layout goes to %s instead", existing.c_str(),
+                   layout_out_.c_str());
+    }
+    if (layout_out_.empty()) layout_out_ = defaultLayoutOut();
+    sequence_ = std::make_unique<core::LayoutInitSequence>(rig, o);
+    return true;
   }
 
   // A fatal start-up error: logged, and reported on /diagnostics at ERROR.
@@ -192,6 +289,99 @@ class TrackingNodelet : public nodelet::Nodelet {
     } else {
       diagnostics_->update();
     }
+  }
+
+  // ~initialise: the blobs a candidates message refers to come first (extraction, then
+  // triangulation); a few frames of them are kept.
+  void onBlobs(const Blobs::ConstPtr& msg) {
+    std::lock_guard<std::mutex> lock(mutex_);
+    if (!sequence_) return;
+    recent_blobs_.push_back(msg);
+    while (recent_blobs_.size() > 30) recent_blobs_.pop_front();
+  }
+
+  void onCameraCandidates(const Candidates::ConstPtr& msg) {
+    std::lock_guard<std::mutex> lock(mutex_);
+    if (!sequence_) return;
+    stats_.received();
+    Blobs::ConstPtr blobs;
+    for (const Blobs::ConstPtr& b : recent_blobs_) {
+      if (b->header.stamp == msg->header.stamp && b->frame == msg->frame) blobs = b;
+    }
+    if (!blobs) {
+      NODELET_WARN_THROTTLE(5.0,
+                            "candidates: no blobs message of frame %u (stamp %.6f) kept; frame skipped by the initialisation",
+                            msg->frame, msg->header.stamp.toSec());
+      stats_.skipped("candidates", "no blobs message of the same frame (initialisation)");
+      return;
+    }
+    const core::CandidateFrame candidates = conversions::fromMsg(*msg);
+    for (const core::Candidate& c : candidates.candidates) {
+      if (!c.position.allFinite()) return skip("a candidate position is not finite");
+    }
+    const ros::WallTime work_start = ros::WallTime::now();
+    const core::LayoutInitSequence::Step step = sequence_->addFrame(conversions::fromMsg(*blobs), candidates);
+    if (step == core::LayoutInitSequence::Step::Collecting) {
+      status_message_ = "initialising the layout: " + sequence_->progress();
+      if (sequence_->frames() % 30 == 0) NODELET_INFO("%s", status_message_.c_str());
+      return diagnostics_->update();
+    }
+    NODELET_INFO("layout initialisation attempt %zu over %zu frames took %.2f s", sequence_->attempts(),
+                 sequence_->framesNeeded(), (ros::WallTime::now() - work_start).toSec());
+    if (step == core::LayoutInitSequence::Step::Failed) {
+      NODELET_ERROR("no layout from the stream's start (attempt %zu): %s; trying again with the next %zu frames",
+                    sequence_->attempts(), sequence_->error().c_str(), sequence_->framesNeeded());
+      status_level_ = diagnostic_msgs::DiagnosticStatus::WARN;
+      status_message_ = "layout initialisation failed (attempt " + std::to_string(sequence_->attempts()) +
+                        "), trying again: " + sequence_->error();
+      return diagnostics_->force_update();
+    }
+    startTracking();
+  }
+
+  // ~initialise, done: the layout written, published for the head-pose stage, and tracked.
+  void startTracking() {
+    core::MarkerLayout layout = sequence_->layout();
+    layout.frame_id = init_frame_id_;
+    const core::LayoutInitReport& report = sequence_->report();
+    std::string written = " and written to " + layout_out_;
+    try {
+      const std::filesystem::path parent = std::filesystem::path(layout_out_).parent_path();
+      if (!parent.empty()) std::filesystem::create_directories(parent);
+      core::saveLayout(layout, layout_out_);
+    } catch (const std::exception& e) {
+      // Tracking goes on with the layout in memory; only the file for the next run is missing.
+      NODELET_ERROR("the initialised layout could not be written to ~layout_out '%s': %s", layout_out_.c_str(), e.what());
+      written = " (not written: " + std::string(e.what()) + ")";
+    }
+    try {
+      tracker_ = std::make_unique<core::MarkerTracker>(layout, params_);
+    } catch (const std::exception& e) {
+      NODELET_ERROR("the initialised layout is unusable (%s); initialising again", e.what());
+      sequence_ = std::make_unique<core::LayoutInitSequence>(init_rig_, init_options_);
+      status_level_ = diagnostic_msgs::DiagnosticStatus::WARN;
+      status_message_ = std::string("the initialised layout is unusable: ") + e.what();
+      return;
+    }
+    NODELET_INFO(
+        "layout initialised from %zu frames: %zu markers (%zu head markers, rigid within %.3f mm), %zu suspected ghosts%s; "
+        "reuse it with layout:=%s",
+        report.frames, report.markers, report.head_markers, 1e3 * report.head_rigidity, report.suspected_ghosts, written.c_str(),
+        layout_out_.c_str());
+    for (const std::string& w : report.warnings) NODELET_WARN("layout initialisation: %s", w.c_str());
+    MarkerArray::Ptr msg = boost::make_shared<MarkerArray>();
+    conversions::layoutToMsg(layout, *msg);
+    msg->header.stamp = ros::Time(sequence_->firstStamp());
+    layout_pub_.publish(msg);
+    initialised_ = "layout initialised from the stream" + written;
+    sequence_.reset();
+    recent_blobs_.clear();
+    blobs_sub_.shutdown();
+    camera_candidates_sub_.shutdown();
+    candidates_sub_ = getNodeHandle().subscribe("candidates_head", 5, &TrackingNodelet::onCandidates, this);
+    status_level_ = diagnostic_msgs::DiagnosticStatus::OK;
+    status_message_ = "layout initialised; waiting for candidates_head";
+    diagnostics_->force_update();
   }
 
   void initialise(const core::CandidateFrame& frame) {
@@ -340,6 +530,12 @@ class TrackingNodelet : public nodelet::Nodelet {
     stats_.addTo(stat);
     stats_.addStaleness(stat);
     order_.addTo(stat, "candidates_head");
+    if (sequence_) {
+      stat.add("initialisation", sequence_->progress());
+      stat.add("initialisation attempts", sequence_->attempts());
+      if (!sequence_->error().empty()) stat.add("initialisation: last error", sequence_->error());
+    }
+    if (!initialised_.empty()) stat.add("initialisation", initialised_);
     if (!tracker_) return;
     stat.add("markers", tracker_->layout().markers.size());
     stat.add("resets", tracker_->resets());
@@ -357,6 +553,15 @@ class TrackingNodelet : public nodelet::Nodelet {
   std::mutex mutex_;
   std::unique_ptr<core::MarkerTracker> tracker_;
   std::unique_ptr<core::AutoInitSequence> initialiser_;  // the core's sequencing
+  // ~initialise: the layout from the stream's start, and the frames' blobs it needs
+  bool initialise_ = false;
+  core::LayoutInitOptions init_options_;
+  core::RigConfig init_rig_;  // the camera, for ~head_pixels
+  std::unique_ptr<core::LayoutInitSequence> sequence_;
+  std::deque<Blobs::ConstPtr> recent_blobs_;
+  std::string init_frame_id_ = "head", initialised_;
+  ros::Subscriber blobs_sub_, camera_candidates_sub_;
+  ros::Publisher layout_pub_;
   core::TrackerParams params_;
   core::AutoInitParams auto_params_;
   core::MarkerLayout head_layout_;

@@ -140,6 +140,42 @@ core::MarkerFrame fromMsg(const MarkerArray& in) {
   return out;
 }
 
+void layoutToMsg(const core::MarkerLayout& in, MarkerArray& out) {
+  out.header.frame_id = in.frame_id;
+  out.markers.resize(in.markers.size());
+  for (size_t i = 0; i < in.markers.size(); ++i) {
+    const core::MarkerSpec& s = in.markers[i];
+    Marker& m = out.markers[i];
+    m.id = s.id;
+    m.name = s.name;
+    m.colour_class = s.colour_class;
+    m.head_marker = s.head_marker;
+    m.position = toPoint(s.neutral_position);
+    m.status = Marker::TRACKED;
+    m.quality = 1.0f;
+    m.views = 0;
+    m.candidate = -1;
+  }
+  out.num_tracked = static_cast<std::uint32_t>(in.markers.size());
+  out.num_estimated = out.num_lost = out.num_false_tracking = out.num_conflicts = 0;
+}
+
+core::MarkerLayout layoutFromMsg(const MarkerArray& in) {
+  core::MarkerLayout out;
+  out.frame_id = in.header.frame_id;
+  out.markers.resize(in.markers.size());
+  for (size_t i = 0; i < in.markers.size(); ++i) {
+    const Marker& m = in.markers[i];
+    core::MarkerSpec& s = out.markers[i];
+    s.id = m.id;
+    s.name = m.name;
+    s.colour_class = m.colour_class;
+    s.head_marker = m.head_marker;
+    s.neutral_position = fromPoint(m.position);
+  }
+  return out;
+}
+
 sensor_msgs::CameraInfo toCameraInfo(const core::CameraModel& camera, const std::string& frame_id) {
   sensor_msgs::CameraInfo info;
   info.header.frame_id = frame_id;

@@ -17,6 +17,7 @@
 #include "mirror_mocap/MarkerArray.h"
 #include "mirror_mocap/core/camera_model.h"
 #include "mirror_mocap/core/head_pose.h"
+#include "mirror_mocap/core/marker_layout.h"
 #include "mirror_mocap/core/rig.h"
 #include "mirror_mocap/core/types.h"
 
@@ -34,6 +35,11 @@ core::CandidateFrame fromMsg(const Candidates& in);
 // Markers
 void toMsg(const core::MarkerFrame& in, MarkerArray& out);
 core::MarkerFrame fromMsg(const MarkerArray& in);
+
+// A marker layout as the markers of its neutral face: positions are the neutral positions,
+// header.frame_id the layout's frame, every status TRACKED (the latched `layout` topic).
+void layoutToMsg(const core::MarkerLayout& in, MarkerArray& out);
+core::MarkerLayout layoutFromMsg(const MarkerArray& in);
 
 // camera_info <-> camera model. fromCameraInfo throws std::invalid_argument naming the field
 // (K all zero or NaN, unsupported distortion model, zero size).
