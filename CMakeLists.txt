@@ -305,7 +305,16 @@ if(CATKIN_ENABLE_TESTING)
     COMMAND mirror_mocap_simulate --out ${MIRROR_MOCAP_TEST_CLIP} --frames 300 --seed 1
             --layout-out ${CMAKE_CURRENT_BINARY_DIR}/test_clip.layout.yaml
     DEPENDS mirror_mocap_simulate)
-  add_custom_target(mirror_mocap_test_clip DEPENDS ${MIRROR_MOCAP_TEST_CLIP})
+  # Another face with the paper's neutral start and head markers of a colour class of their own
+  # (named by the colours file's head_colour), for track.launch without a layout.
+  set(MIRROR_MOCAP_INIT_CLIP ${CMAKE_CURRENT_BINARY_DIR}/init_clip.bag)
+  file(READ ${PROJECT_SOURCE_DIR}/config/colours.yaml MIRROR_MOCAP_COLOURS)
+  file(WRITE ${CMAKE_CURRENT_BINARY_DIR}/init_clip.colours.yaml "head_colour: 3\n${MIRROR_MOCAP_COLOURS}")
+  add_custom_command(OUTPUT ${MIRROR_MOCAP_INIT_CLIP}
+    COMMAND mirror_mocap_simulate --out ${MIRROR_MOCAP_INIT_CLIP} --frames 360 --seed 3 --neutral-start 3 --head-colour 3
+            --layout-out ${CMAKE_CURRENT_BINARY_DIR}/init_clip.truth.layout.yaml
+    DEPENDS mirror_mocap_simulate)
+  add_custom_target(mirror_mocap_test_clip DEPENDS ${MIRROR_MOCAP_TEST_CLIP} ${MIRROR_MOCAP_INIT_CLIP})
   add_dependencies(tests mirror_mocap_test_clip)
   file(GLOB MIRROR_MOCAP_ROSTESTS CONFIGURE_DEPENDS test/ros/*.test)
   foreach(rostest_file ${MIRROR_MOCAP_ROSTESTS})
@@ -316,7 +325,12 @@ if(CATKIN_ENABLE_TESTING)
     elseif(EXISTS "${PROJECT_SOURCE_DIR}/test/ros/${test_name}.cpp")
       # add_rostest_gtest without its limits: launch arguments for the tests that need them.
       set(rostest_args "")
-      if(test_name STREQUAL "track_launch_video")
+      set(rostest_clip "")
+      if(test_name STREQUAL "track_launch_init")
+        set(rostest_clip mirror_mocap_test_clip)
+        # One argument (the target's name holds it): the clip's stem, beside which its files lie.
+        set(rostest_args ARGS clip:=${CMAKE_CURRENT_BINARY_DIR}/init_clip)
+      elseif(test_name STREQUAL "track_launch_video")
         # The clip lies beside the checkout, not in it: without it the launch starts no graph and
         # the test skips (CMake looks once; re-run it after adding the clip).
         set(clip_dir ${MIRROR_MOCAP_SHARED_DATA_DIR}/rendered/blender_jaw)
@@ -334,7 +348,7 @@ if(CATKIN_ENABLE_TESTING)
       target_compile_options(mirror_mocap_${test_name} PRIVATE ${MIRROR_MOCAP_WARNINGS})
       target_compile_definitions(mirror_mocap_${test_name} PRIVATE ${MIRROR_MOCAP_TEST_DEFINITIONS})
       add_dependencies(tests mirror_mocap_${test_name})
-      add_rostest(test/ros/${test_name}.test ${rostest_args} DEPENDENCIES mirror_mocap_${test_name})
+      add_rostest(test/ros/${test_name}.test ${rostest_args} DEPENDENCIES mirror_mocap_${test_name} ${rostest_clip})
     else()
       add_rostest(test/ros/${test_name}.test)
     endif()
