@@ -9,7 +9,9 @@
 // >= 80 % of the neutral frames, and of those the share recovered within 1.5 mm; ghosts (found
 // markers with no true marker within 1.5 mm); then tracking the rest of the clip: identity swaps
 // and the RMS error of TRACKED markers.
-//   evaluate_init [--seeds 2,3] [--quick]
+// --misses lists, per clip and way, the true markers seen enough but not recovered and the true head
+// markers not found as head markers (with how often they were seen and the nearest found marker).
+//   evaluate_init [--seeds 2,3] [--quick] [--misses]
 #include <opencv2/imgcodecs.hpp>
 
 #include <cmath>
@@ -33,6 +35,7 @@ using namespace mirror_mocap;
 namespace {
 
 constexpr double kMatch = 0.0015;  // m: a found marker to its true one
+bool g_misses = false;             // --misses
 
 struct ClipTruth {
   std::vector<bool> head;
@@ -183,6 +186,42 @@ Figures evaluate(const Clip& clip, const core::LayoutInitOptions& options, const
       }
     }
   }
+  if (g_misses) {
+    for (std::size_t t = 0; t < clip.truth.head.size(); ++t) {
+      std::size_t seen = 0, left = 0, right = 0;
+      for (std::size_t k = 0; k < window; ++k) {
+        const auto& v = clip.truth.visible[k][t];
+        seen += v[0] && (v[1] || v[2]);
+        left += v[0] && v[1];
+        right += v[0] && v[2];
+      }
+      bool found_head = false;
+      for (std::size_t f = 0; f < layout.markers.size(); ++f) {
+        found_head = found_head || (truth_of[f] == static_cast<int>(t) && layout.markers[f].head_marker);
+      }
+      const bool missed = seen >= 0.8 * window && !recovered[t];
+      const bool head_missed = clip.truth.head[t] && !found_head;
+      if (!missed && !head_missed) continue;
+      int nearest = -1;
+      double best = 1e9;
+      for (std::size_t f = 0; f < found.size(); ++f) {
+        const double d = (found[f] - clip.truth.positions[0][t]).norm();
+        if (d < best) best = d, nearest = static_cast<int>(f);
+      }
+      std::printf(
+          "[ miss ] %s: true marker %zu (%s, colour %d) %s: frontal+mirror in %zu of %zu neutral frames (left %zu, right %zu)",
+          clip.name.c_str(), t, clip.truth.head[t] ? "head" : "facial", clip.truth.colour[t],
+          missed ? "not recovered" : "recovered, not a head marker", seen, window, left, right);
+      if (nearest >= 0) {
+        std::printf("; nearest found %s (colour %d%s) at %.2f mm%s", layout.markers[nearest].name.c_str(),
+                    layout.markers[nearest].colour_class, layout.markers[nearest].head_marker ? ", head" : "", 1e3 * best,
+                    truth_of[nearest] >= 0 && truth_of[nearest] != static_cast<int>(t)
+                        ? (" (matched to true " + std::to_string(truth_of[nearest]) + ")").c_str()
+                        : "");
+      }
+      std::printf("\n");
+    }
+  }
   std::size_t matched = 0;
   for (const int t : truth_of) matched += t >= 0;
   fig.layout_rms = matched ? std::sqrt(sq / matched) : 0.0;
@@ -280,7 +319,9 @@ int main(int argc, char** argv) {
   std::vector<std::uint32_t> seeds = {2, 3};
   double seconds = 8.0;
   for (int i = 1; i < argc; ++i) {
-    if (std::strcmp(argv[i], "--quick") == 0) {
+    if (std::strcmp(argv[i], "--misses") == 0) {
+      g_misses = true;
+    } else if (std::strcmp(argv[i], "--quick") == 0) {
       seeds = {2};
       seconds = 6.0;
     } else if (std::strcmp(argv[i], "--seeds") == 0 && i + 1 < argc) {
@@ -291,7 +332,7 @@ int main(int argc, char** argv) {
         p = *end == ',' ? end + 1 : end;
       }
     } else {
-      std::fprintf(stderr, "usage: evaluate_init [--seeds 2,3] [--quick]\n");
+      std::fprintf(stderr, "usage: evaluate_init [--seeds 2,3] [--quick] [--misses]\n");
       return 2;
     }
   }
