@@ -118,50 +118,6 @@ class ScalarRowPixels {
   const std::uint8_t* row_ = nullptr;
 };
 
-// The SIMD pixel pass (extraction_pixels.h): a row's bright pixels, their brightest channels and
-// classes at once, read back in column order by the run building.
-class SimdRowPixels {
- public:
-  SimdRowPixels(const cv::Mat& image, PixelFormat format, const ColourLookup& lookup, int threshold,
-                std::vector<std::int32_t>& columns, std::vector<std::uint8_t>& bytes)
-      : image_(image), channels_(channelsOf(format)), red_(format == PixelFormat::Rgb8 || format == PixelFormat::Rgba8 ? 0 : 2),
-        width_(image.cols),
-        threshold_(threshold), tables_{lookup.reciprocalTable(), lookup.classTable(), ColourLookup::kShift, ColourLookup::kBins} {
-    const std::size_t size = static_cast<std::size_t>(pixelRowBufferSize(width_));
-    if (columns.size() < size) columns.resize(size);
-    if (bytes.size() < 2 * size) bytes.resize(2 * size);
-    columns_ = columns.data();
-    intensity_ = bytes.data();
-    classes_ = intensity_ + size;
-  }
-  void start(int y) {
-    count_ = classifyPixelRow(image_.ptr<std::uint8_t>(y), width_, channels_, red_, threshold_, tables_, columns_, intensity_,
-                              classes_);
-    next_ = 0;
-  }
-  // The first bright pixel at or after x (width: none).
-  int next(int x) {
-    while (next_ < count_ && columns_[next_] < x) ++next_;
-    return next_ < count_ ? columns_[next_] : width_;
-  }
-  // Pixels are asked for in increasing columns: the next bright one is x or x is dark.
-  bool pixel(int x, int* intensity, int* cls) {
-    if (next_ >= count_ || columns_[next_] != x) return false;
-    *intensity = intensity_[next_];
-    *cls = classes_[next_];
-    ++next_;
-    return true;
-  }
-
- private:
-  const cv::Mat& image_;
-  const int channels_, red_, width_, threshold_;
-  const PixelRowTables tables_;
-  std::int32_t* columns_;
-  std::uint8_t *intensity_, *classes_;
-  int count_ = 0, next_ = 0;
-};
-
 }  // namespace
 
 template <class RowPixels>
@@ -271,6 +227,97 @@ void MarkerExtractor::label(const cv::Mat& image, RowPixels&& pixels) {
   stats_.components = components_.size();
 }
 
+// The SIMD pass's labelling: the same components, runs and touching pairs as label() (the
+// scalar reference), built from the bright pixels of a block of rows at a time
+// (extraction_pixels.h) instead of from the image pixel by pixel. PCCL's choices at a run's
+// first pixel need no label rows: its left neighbour is dark (a stretch's start) or of another
+// class (a run's start within a stretch), so the label is that of the first same-class run of
+// the row above over columns x-1 .. x+1; runs of a row are disjoint and ordered, so the first
+// such run is the one covering the first of those columns of the class.
+void MarkerExtractor::labelBlocks(const cv::Mat& image, PixelFormat format) {
+  const int width = image.cols;
+  const int threshold = thresholdLevel();
+  const int channels = channelsOf(format);
+  const int red = format == PixelFormat::Rgb8 || format == PixelFormat::Rgba8 ? 0 : 2;
+  const PixelRowTables tables{lookup_.reciprocalTable(), lookup_.classTable(), ColourLookup::kShift, ColourLookup::kBins};
+  // Rows per block: the block's bright pixels stay in the caches between the two passes; fewer
+  // when rows are so long that a block's byte offsets would not fit 31 bits.
+  const int block_rows = static_cast<int>(std::clamp<std::size_t>((std::size_t{1} << 31) / (image.step[0] + 1) - 1,
+                                                                  std::size_t{1}, static_cast<std::size_t>(kBlockRows)));
+  const std::size_t size = pixelBlockBufferSize(width, block_rows);
+  if (block_columns_.size() < 2 * size) block_columns_.resize(2 * size);
+  if (block_bytes_.size() < 2 * size) block_bytes_.resize(2 * size);
+  block_row_end_.resize(block_rows);
+  const BrightPixels bright{block_columns_.data(), block_columns_.data() + size, block_bytes_.data(), block_bytes_.data() + size,
+                            block_row_end_.data()};
+  std::size_t bright_count = 0;
+  for (int y0 = 0; y0 < image.rows; y0 += block_rows) {
+    const int rows = std::min(block_rows, image.rows - y0);
+    brightPixelsOfBlock(image.ptr<std::uint8_t>(y0), image.step[0], rows, width, channels, red, threshold, tables, bright);
+    int i = 0;
+    for (int r = 0; r < rows; ++r) {
+      const int y = y0 + r;
+      const int row_end = bright.row_end[r];
+      bright_count += static_cast<std::size_t>(row_end - i);
+      std::size_t prev_run = y > 0 ? row_runs_[y - 1] : 0;
+      const std::size_t prev_end = runs_.size();
+      row_runs_[y] = static_cast<std::int32_t>(runs_.size());
+      while (i < row_end) {
+        // A run: consecutive columns of one class. Integer sums as label()'s, the y terms
+        // factored out.
+        const int run_begin = bright.columns[i];
+        const int cls = bright.classes[i];
+        const int first = i;
+        std::int64_t sw = 0, swx = 0, swxx = 0, si = 0;
+        do {
+          const std::int64_t x = bright.columns[i], intensity = bright.intensity[i];
+          const std::int64_t w = intensity - threshold + 1;
+          sw += w;
+          swx += w * x;
+          swxx += w * x * x;
+          si += intensity;
+          ++i;
+        } while (i < row_end && bright.columns[i] == run_begin + (i - first) && bright.classes[i] == cls);
+        const int run_end = run_begin + (i - first);
+        while (prev_run < prev_end && runs_[prev_run].end < run_begin) ++prev_run;
+        std::int32_t label = -1;
+        for (std::size_t q = prev_run; q < prev_end && runs_[q].begin <= run_begin + 1; ++q) {
+          if ((runs_[q].label & 0xFF) == cls) {
+            label = runs_[q].label;
+            break;
+          }
+        }
+        if (label < 0) {
+          label = static_cast<std::int32_t>(components_.size()) * 256 + cls;
+          components_.emplace_back();
+          components_.back().colour_class = static_cast<std::uint8_t>(cls);
+        }
+        Component& c = components_[label >> 8];
+        c.sum_w += sw;
+        c.sum_wx += swx;
+        c.sum_wy += sw * y;
+        c.sum_wxx += swxx;
+        c.sum_wyy += sw * y * y;
+        c.sum_wxy += swx * y;
+        c.sum_i += si;
+        c.area += i - first;
+        const std::int64_t odd = y & 1;
+        c.sum_w_odd += odd * sw;
+        c.sum_wx_odd += odd * swx;
+        c.sum_wy_odd += odd * sw * y;
+        for (std::size_t q = prev_run; q < prev_end && runs_[q].begin <= run_end; ++q) {
+          const std::int32_t other = runs_[q].label;
+          if ((other & 0xFF) == cls && other != label) noteTouching(label >> 8, other >> 8);
+        }
+        runs_.push_back({run_begin, run_end, label});
+      }
+    }
+  }
+  row_runs_[image.rows] = static_cast<std::int32_t>(runs_.size());
+  stats_.bright_pixels = bright_count;
+  stats_.components = components_.size();
+}
+
 void MarkerExtractor::extract(const cv::Mat& image, PixelFormat format, BlobFrame& out) {
   if (image.empty()) throw std::invalid_argument("empty image");
   const int channels = channelsOf(format);
@@ -284,16 +331,16 @@ void MarkerExtractor::extract(const cv::Mat& image, PixelFormat format, BlobFram
   components_.clear();
   components_.reserve(4096);
   touching_.clear();
-  row_a_.assign(image.cols + 2, -1);
-  row_b_.assign(image.cols + 2, -1);
-  written_a_.clear();
-  written_b_.clear();
   runs_.clear();
-  row_runs_.assign(image.rows + 1, 0);
+  row_runs_.resize(image.rows + 1);
   const int threshold = thresholdLevel();
   if (pixel_pass_ == PixelPass::Simd) {
-    label(image, SimdRowPixels(image, format, lookup_, threshold, pixel_columns_, pixel_bytes_));
+    labelBlocks(image, format);
   } else {
+    row_a_.assign(image.cols + 2, -1);
+    row_b_.assign(image.cols + 2, -1);
+    written_a_.clear();
+    written_b_.clear();
     switch (format) {
       case PixelFormat::Bgr8: label(image, ScalarRowPixels<3, 2, 1, 0>(image, lookup_, threshold)); break;
       case PixelFormat::Rgb8: label(image, ScalarRowPixels<3, 0, 1, 2>(image, lookup_, threshold)); break;

@@ -1,9 +1,10 @@
 // The per-pixel pass of extraction in SIMD (see extraction_pixels.h). Highway compiles this file
-// once per instruction set (foreach_target re-includes it); classifyPixelRow calls the best one
+// once per instruction set (foreach_target re-includes it); brightPixelsOfBlock calls the best one
 // the machine supports.
 #include "src/core/extraction_pixels.h"
 
 #include <algorithm>
+#include <cstring>
 #include <string>
 #include <vector>
 
@@ -24,26 +25,24 @@ inline std::uint8_t classifyOne(unsigned r, unsigned g, unsigned b, const PixelR
   return t.classes[((r * inv) >> t.shift) * (t.bins + 1) + ((g * inv) >> t.shift)];
 }
 
-template <int kChannels, int kRed>
-int ClassifyRowT(const std::uint8_t* HWY_RESTRICT row, int width, int threshold, const PixelRowTables& t,
-                 std::int32_t* HWY_RESTRICT columns, std::uint8_t* HWY_RESTRICT intensity, std::uint8_t* HWY_RESTRICT classes) {
-  const hn::ScalableTag<std::uint8_t> d8;
-  const hn::ScalableTag<std::uint32_t> d32;
-  const hn::RebindToSigned<decltype(d32)> di32;
-  const hn::Rebind<std::uint8_t, decltype(d32)> d8q;  // as many bytes as d32 has lanes
+// The bright columns of one row, a vector of pixels at a time (at most 64: one mask word), the
+// last pixels from a copy padded with dark ones. Each column's byte offset (from the block's first
+// row, `row_offset` for this row) goes beside it for the gathers of ClassifyPixels.
+template <int kChannels>
+HWY_INLINE int BrightColumnsOfRow(const std::uint8_t* HWY_RESTRICT row, int width, int threshold, std::int32_t row_offset,
+                                  std::int32_t* HWY_RESTRICT columns, std::int32_t* HWY_RESTRICT offsets) {
+  const hn::CappedTag<std::uint8_t, 64> d8;
+  const hn::Repartition<std::uint32_t, decltype(d8)> d32;
+  constexpr int kMaxLanes = 64;
   const int n = static_cast<int>(hn::Lanes(d8));
-  const int n32 = static_cast<int>(hn::Lanes(d32));
-  int count = 0;
-  int x = 0;
-  // 1. The bright columns, a vector of pixels at a time while the mask fits a 64-bit word.
   const auto thr = hn::Set(d8, static_cast<std::uint8_t>(threshold));
-  const auto colour_bytes = hn::BitCast(d8, hn::Set(d32, kChannels == 4 ? 0x00FFFFFFu : 0xFFFFFFFFu));
-  for (; n % 8 == 0 && n <= 64 && x + n <= width; x += n) {
-    const std::uint8_t* p = row + x * kChannels;
-    // Dark stretches first, on the raw bytes: no colour byte of these pixels reaches the threshold.
-    auto brightest = hn::And(hn::Max(hn::LoadU(d8, p), hn::Max(hn::LoadU(d8, p + n), hn::LoadU(d8, p + 2 * n))), colour_bytes);
-    if (kChannels == 4) brightest = hn::Max(brightest, hn::And(hn::LoadU(d8, p + 3 * n), colour_bytes));
-    if (hn::AllFalse(d8, hn::Eq(hn::Max(brightest, thr), brightest))) continue;
+  const auto colour_bytes = hn::BitCast(d8, hn::Set(d32, 0x00FFFFFFu));  // 4 channels: not alpha
+  // Bit k: pixel k of the vector at p is bright.
+  auto brightBits = [&](const std::uint8_t* HWY_RESTRICT p) -> std::uint64_t {
+    // Dark vectors first, on the raw bytes: no colour byte of these pixels reaches the threshold.
+    auto brightest = hn::Max(hn::LoadU(d8, p), hn::Max(hn::LoadU(d8, p + n), hn::LoadU(d8, p + 2 * n)));
+    if (kChannels == 4) brightest = hn::And(hn::Max(brightest, hn::LoadU(d8, p + 3 * n)), colour_bytes);
+    if (hn::AllFalse(d8, hn::Eq(hn::Max(brightest, thr), brightest))) return 0;
     hn::Vec<decltype(d8)> c0, c1, c2, c3;
     if (kChannels == 4) {
       hn::LoadInterleaved4(d8, p, c0, c1, c2, c3);
@@ -53,32 +52,54 @@ int ClassifyRowT(const std::uint8_t* HWY_RESTRICT row, int width, int threshold,
     const auto max_channel = hn::Max(c0, hn::Max(c1, c2));
     std::uint64_t bits = 0;
     hn::StoreMaskBits(d8, hn::Eq(hn::Max(max_channel, thr), max_channel), reinterpret_cast<std::uint8_t*>(&bits));
-    for (; bits != 0; bits &= bits - 1) columns[count++] = x + __builtin_ctzll(bits);
+    return bits;
+  };
+  int count = 0;
+  auto emit = [&](int x, std::uint64_t bits) {
+    for (; bits != 0; bits &= bits - 1) {
+      const int column = x + static_cast<int>(hwy::Num0BitsBelowLS1Bit_Nonzero64(bits));
+      columns[count] = column;
+      // 3 channels: the word ending with the pixel, so that it stays inside the row.
+      offsets[count] = row_offset + column * kChannels - (kChannels == 3 ? 1 : 0);
+      ++count;
+    }
+  };
+  int x = 0;
+  for (; x + n <= width; x += n) emit(x, brightBits(row + x * kChannels));
+  if (x < width) {
+    alignas(64) std::uint8_t tail[kMaxLanes * kChannels] = {};  // zero: dark (threshold >= 1)
+    std::memcpy(tail, row + x * kChannels, static_cast<std::size_t>(width - x) * kChannels);
+    emit(x, brightBits(tail));
   }
-  for (; x < width; ++x) {
-    const std::uint8_t* p = row + x * kChannels;
-    if (std::max(p[0], std::max(p[1], p[2])) >= threshold) columns[count++] = x;
-  }
-  if (count == 0) return 0;
-  // 2. Their channels, brightest channel and class, a vector of 32-bit lanes at a time: each
-  // pixel's bytes gathered as one word (3 channels: the word ending with the pixel, so that it
-  // stays inside the row; column 0 has no byte before it and is done on its own).
+  return count;
+}
+
+// Each bright pixel's brightest channel and class, a vector of 32-bit lanes at a time: the
+// pixel's bytes gathered as one word from its offset, the reciprocal and the class gathered from
+// the tables. `offsets` holds whole vectors (the caller repeats the last). A negative offset (3
+// channels: column 0 of the block's first row, which has no byte before it) can only be the first
+// and is done on its own.
+template <int kChannels, int kRed>
+HWY_INLINE void ClassifyPixels(const std::uint8_t* HWY_RESTRICT block, const std::int32_t* HWY_RESTRICT offsets, int count,
+                               const PixelRowTables& t, std::uint8_t* HWY_RESTRICT intensity,
+                               std::uint8_t* HWY_RESTRICT classes) {
+  const hn::ScalableTag<std::uint32_t> d32;
+  const hn::RebindToSigned<decltype(d32)> di32;
+  const hn::Rebind<std::uint8_t, decltype(d32)> d8q;  // as many bytes as d32 has lanes
+  const int n32 = static_cast<int>(hn::Lanes(d32));
   int i = 0;
-  if (kChannels == 3 && columns[0] == 0) {
-    const unsigned r = row[kRed], g = row[1], b = row[2 - kRed];
+  if (kChannels == 3 && offsets[0] < 0) {
+    const unsigned r = block[kRed], g = block[1], b = block[2 - kRed];
     intensity[0] = static_cast<std::uint8_t>(std::max(r, std::max(g, b)));
     classes[0] = classifyOne(r, g, b, t);
     i = 1;
   }
-  for (int k = count; k < count + n32; ++k) columns[k] = columns[count - 1];  // whole vectors
-  constexpr int kFirstByte = kChannels == 3 ? 8 : 0;                          // bit of the pixel's first channel in the word
+  constexpr int kFirstByte = kChannels == 3 ? 8 : 0;  // bit of the pixel's first channel in the word
   const auto low_byte = hn::Set(d32, 0xFFu);
   const auto cell_row = hn::Set(d32, static_cast<std::uint32_t>(t.bins + 1));
-  const auto* words = reinterpret_cast<const std::uint32_t*>(row);
+  const auto* words = reinterpret_cast<const std::uint32_t*>(block);
   for (; i < count; i += n32) {
-    const auto column = hn::LoadU(di32, columns + i);
-    const auto offset = kChannels == 3 ? hn::Sub(hn::Mul(column, hn::Set(di32, 3)), hn::Set(di32, 1)) : hn::ShiftLeft<2>(column);
-    const auto word = hn::GatherOffset(d32, words, offset);
+    const auto word = hn::GatherOffset(d32, words, hn::LoadU(di32, offsets + i));
     const auto ch0 = hn::And(hn::ShiftRight<kFirstByte>(word), low_byte);
     const auto g = hn::And(hn::ShiftRight<kFirstByte + 8>(word), low_byte);
     const auto ch2 = hn::And(hn::ShiftRight<kFirstByte + 16>(word), low_byte);
@@ -91,17 +112,35 @@ int ClassifyRowT(const std::uint8_t* HWY_RESTRICT row, int width, int threshold,
     hn::StoreU(hn::DemoteTo(d8q, hn::BitCast(di32, hn::Max(r, hn::Max(g, b)))), d8q, intensity + i);
     hn::StoreU(hn::DemoteTo(d8q, hn::BitCast(di32, cls)), d8q, classes + i);
   }
+}
+
+// All rows' bright pixels first, then their classes in one loop: the gathers of many rows
+// overlap, where a row's few would wait on each other's latency.
+template <int kChannels, int kRed>
+int BrightPixelsOfBlockT(const std::uint8_t* block, std::size_t step, int rows, int width, int threshold, const PixelRowTables& t,
+                         const BrightPixels& out) {
+  int count = 0;
+  for (int r = 0; r < rows; ++r) {
+    const std::size_t row_offset = static_cast<std::size_t>(r) * step;
+    count += BrightColumnsOfRow<kChannels>(block + row_offset, width, threshold, static_cast<std::int32_t>(row_offset),
+                                           out.columns + count, out.offsets + count);
+    out.row_end[r] = count;
+  }
+  if (count == 0) return 0;
+  const int n32 = static_cast<int>(hn::Lanes(hn::ScalableTag<std::uint32_t>()));
+  for (int k = count; k < count + n32; ++k) out.offsets[k] = out.offsets[count - 1];  // whole vectors
+  ClassifyPixels<kChannels, kRed>(block, out.offsets, count, t, out.intensity, out.classes);
   return count;
 }
 
-int ClassifyRow(const std::uint8_t* row, int width, int channels, int red, int threshold, const PixelRowTables& t,
-                std::int32_t* columns, std::uint8_t* intensity, std::uint8_t* classes) {
+int BrightPixelsOfBlock(const std::uint8_t* block, std::size_t step, int rows, int width, int channels, int red, int threshold,
+                        const PixelRowTables& t, const BrightPixels& out) {
   if (channels == 4) {
-    return red == 0 ? ClassifyRowT<4, 0>(row, width, threshold, t, columns, intensity, classes)
-                    : ClassifyRowT<4, 2>(row, width, threshold, t, columns, intensity, classes);
+    return red == 0 ? BrightPixelsOfBlockT<4, 0>(block, step, rows, width, threshold, t, out)
+                    : BrightPixelsOfBlockT<4, 2>(block, step, rows, width, threshold, t, out);
   }
-  return red == 0 ? ClassifyRowT<3, 0>(row, width, threshold, t, columns, intensity, classes)
-                  : ClassifyRowT<3, 2>(row, width, threshold, t, columns, intensity, classes);
+  return red == 0 ? BrightPixelsOfBlockT<3, 0>(block, step, rows, width, threshold, t, out)
+                  : BrightPixelsOfBlockT<3, 2>(block, step, rows, width, threshold, t, out);
 }
 
 }  // namespace HWY_NAMESPACE
@@ -115,8 +154,7 @@ namespace core {
 
 namespace {
 
-using ClassifyRowFn = int (*)(const std::uint8_t*, int, int, int, int, const PixelRowTables&, std::int32_t*, std::uint8_t*,
-                              std::uint8_t*);
+using BlockFn = int (*)(const std::uint8_t*, std::size_t, int, int, int, int, int, const PixelRowTables&, const BrightPixels&);
 
 // The instruction sets compiled, best first, with what the CPU (and the system, for the wider
 // registers' state) must support for each (Highway's requirements of the target). The choice is
@@ -125,7 +163,7 @@ using ClassifyRowFn = int (*)(const std::uint8_t*, int, int, int, int, const Pix
 struct PixelTarget {
   const char* name;
   bool (*supported)();
-  ClassifyRowFn classify;
+  BlockFn classify;
 };
 const PixelTarget kTargets[] = {
     {"AVX3",
@@ -133,17 +171,17 @@ const PixelTarget kTargets[] = {
        return __builtin_cpu_supports("avx512f") && __builtin_cpu_supports("avx512vl") && __builtin_cpu_supports("avx512dq") &&
               __builtin_cpu_supports("avx512bw");
      },
-     HWY_CHOOSE_AVX3(ClassifyRow)},
+     HWY_CHOOSE_AVX3(BrightPixelsOfBlock)},
     {"AVX2",
      [] {
        return __builtin_cpu_supports("avx2") && __builtin_cpu_supports("bmi") && __builtin_cpu_supports("bmi2") &&
               __builtin_cpu_supports("fma");
      },
-     HWY_CHOOSE_AVX2(ClassifyRow)},
+     HWY_CHOOSE_AVX2(BrightPixelsOfBlock)},
     {"SSE4", [] { return __builtin_cpu_supports("sse4.2") && __builtin_cpu_supports("pclmul") && __builtin_cpu_supports("aes"); },
-     HWY_CHOOSE_SSE4(ClassifyRow)},
-    {"SSSE3", [] { return __builtin_cpu_supports("ssse3") != 0; }, HWY_CHOOSE_SSSE3(ClassifyRow)},
-    {"EMU128", [] { return true; }, HWY_CHOOSE_FALLBACK(ClassifyRow)},
+     HWY_CHOOSE_SSE4(BrightPixelsOfBlock)},
+    {"SSSE3", [] { return __builtin_cpu_supports("ssse3") != 0; }, HWY_CHOOSE_SSSE3(BrightPixelsOfBlock)},
+    {"EMU128", [] { return true; }, HWY_CHOOSE_FALLBACK(BrightPixelsOfBlock)},
 };
 
 const PixelTarget* bestTarget() {
@@ -160,14 +198,14 @@ const PixelTarget*& chosenTarget() {
 
 }  // namespace
 
-int classifyPixelRow(const std::uint8_t* row, int width, int channels, int red, int threshold, const PixelRowTables& tables,
-                     std::int32_t* columns, std::uint8_t* intensity, std::uint8_t* classes) {
-  return chosenTarget()->classify(row, width, channels, red, threshold, tables, columns, intensity, classes);
+int brightPixelsOfBlock(const std::uint8_t* block, std::size_t step, int rows, int width, int channels, int red, int threshold,
+                        const PixelRowTables& tables, const BrightPixels& out) {
+  return chosenTarget()->classify(block, step, rows, width, channels, red, threshold, tables, out);
 }
 
-// The row's pixels, and whole vectors of the widest instruction set (AVX-512: 16 lanes of 32 bits)
-// past the last.
-int pixelRowBufferSize(int width) { return width + 64; }
+// Every pixel, and whole vectors of the widest instruction set (AVX-512: 16 lanes of 32 bits) past
+// the last.
+std::size_t pixelBlockBufferSize(int width, int rows) { return static_cast<std::size_t>(width) * rows + 64; }
 
 const char* pixelPassTarget() { return chosenTarget()->name; }
 

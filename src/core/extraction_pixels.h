@@ -1,10 +1,12 @@
-// The per-pixel pass of marker extraction in SIMD (Highway), one image row at a time: each pixel's
-// brightest colour channel, the brightness test and the pixel's colour class, for the run
+// The per-pixel pass of marker extraction in SIMD (Highway), a block of image rows at a time: the
+// bright pixels of each row (brightest colour channel >= threshold) found from a bit mask of a
+// vector of pixels, then each bright pixel's brightest channel and colour class, for the run
 // building of MarkerExtractor (extraction.cpp). Compiled for every x86 instruction set Highway
 // knows (SSSE3, SSE4, AVX2, AVX-512, and a portable fallback) and dispatched at run time to the
 // best the machine has, so that one binary runs on all of them.
 #pragma once
 
+#include <cstddef>
 #include <cstdint>
 #include <string>
 #include <vector>
@@ -19,22 +21,30 @@ struct PixelRowTables {
   int bins;                         // cells per chromaticity axis
 };
 
-// Row of `width` pixels of `channels` (3 or 4) bytes, red at byte `red` (0 or 2) of a pixel, green
-// at 1, blue at 2 - red. Finds the row's bright pixels (brightest colour channel >= threshold) and
-// returns how many, n; columns[0..n) are their columns in increasing order, intensity[0..n) their
-// brightest channels and classes[0..n) their colour classes (ColourLookup::classify).
-int classifyPixelRow(const std::uint8_t* row, int width, int channels, int red, int threshold, const PixelRowTables& tables,
-                     std::int32_t* columns, std::uint8_t* intensity, std::uint8_t* classes);
+// Where the bright pixels of a block of rows go; each array has pixelBlockBufferSize entries.
+struct BrightPixels {
+  std::int32_t* columns;    // in row order, then increasing column
+  std::int32_t* offsets;    // scratch: each pixel's byte offset from the block's first row
+  std::uint8_t* intensity;  // brightest colour channel
+  std::uint8_t* classes;    // ColourLookup::classify
+  std::int32_t* row_end;    // per row of the block: the count of bright pixels up to its end
+};
 
-// Entries each output array of classifyPixelRow needs for a row of `width` pixels (the row's
-// pixels, and room for whole vectors).
-int pixelRowBufferSize(int width);
+// The `rows` rows of `width` pixels of `channels` (3 or 4) bytes from `block` on, rows `step`
+// bytes apart (step * rows < 2^31), red at byte `red` (0 or 2) of a pixel, green at 1, blue at
+// 2 - red. Fills `out` and returns the number of bright pixels.
+int brightPixelsOfBlock(const std::uint8_t* block, std::size_t step, int rows, int width, int channels, int red, int threshold,
+                        const PixelRowTables& tables, const BrightPixels& out);
 
-// The instruction set classifyPixelRow runs on here (e.g. "AVX2", "AVX3" for AVX-512).
+// Entries each array of BrightPixels needs for `rows` rows of `width` pixels (every pixel, and
+// room for whole vectors); row_end needs `rows`.
+std::size_t pixelBlockBufferSize(int width, int rows);
+
+// The instruction set brightPixelsOfBlock runs on here (e.g. "AVX2", "AVX3" for AVX-512).
 const char* pixelPassTarget();
 // The instruction sets it is compiled for that this machine runs, best first.
 std::vector<std::string> pixelPassTargets();
-// Runs classifyPixelRow on that one from now on (a name of pixelPassTargets(); empty: the best
+// Runs brightPixelsOfBlock on that one from now on (a name of pixelPassTargets(); empty: the best
 // again); false for another name. For tests; not thread-safe.
 bool usePixelPassTarget(const std::string& name);
 

@@ -120,9 +120,12 @@ class MarkerExtractor {
   };
 
   int thresholdLevel() const;  // brightness_threshold as a grey level 1..255
-  // PCCL over the rows of `pixels` (ScalarRowPixels or SimdRowPixels in extraction.cpp).
+  // PCCL over the rows of `pixels` (ScalarRowPixels in extraction.cpp: the scalar reference).
   template <class RowPixels>
   void label(const cv::Mat& image, RowPixels&& pixels);
+  // The same from the SIMD pass's bright pixels (extraction_pixels.h), a block of rows at a time.
+  void labelBlocks(const cv::Mat& image, PixelFormat format);
+  static constexpr int kBlockRows = 16;
   void noteTouching(std::int32_t component, std::int32_t other);
   void joinTouching();
   void measure(Merged& m) const;
@@ -154,8 +157,10 @@ class MarkerExtractor {
   ExtractionParams params_;
   Stats stats_;
   PixelPass pixel_pass_ = PixelPass::Simd;
-  std::vector<std::int32_t> pixel_columns_;  // the SIMD pass's row buffers
-  std::vector<std::uint8_t> pixel_bytes_;
+  // The SIMD pass's bright pixels of a block of rows: columns and offsets, brightest channels and
+  // classes, each row's end.
+  std::vector<std::int32_t> block_columns_, block_row_end_;
+  std::vector<std::uint8_t> block_bytes_;
 
   std::vector<Component> components_;
   std::vector<std::pair<std::int32_t, std::int32_t>> touching_;  // component pairs that touch
