@@ -153,3 +153,24 @@ TEST(ExtractionSimd, RenderedClipMatchesTheScalarReference) {
     EXPECT_GT(compareOnEveryTarget(extractor, rt::frames()[k], core::PixelFormat::Bgr8, what), 100u) << what;
   }
 }
+
+TEST(ExtractionSimd, BlockEdgesMatchTheScalarReference) {
+  // The SIMD pass works a block of rows at a time: markers across the blocks' first and last rows,
+  // and a bright first pixel of a block's first row (3 channels: no byte before it in the block),
+  // alone in its block or with others, in images whose rows end inside a vector.
+  const core::RigConfig rig = defaultRig();
+  MarkerExtractor extractor(shippedColours(), rig, core::ExtractionParams{});
+  for (const int width : {1, 2, 17, 100}) {
+    cv::Mat image(70, width, CV_8UC3, cv::Scalar::all(0));
+    for (int y = 0; y < image.rows; y += 16) image.at<cv::Vec3b>(y, 0) = cv::Vec3b(40, 200, 90);  // alone at first
+    if (width > 2) {
+      cv::circle(image, cv::Point(width / 2, 16), 3, cv::Scalar(220, 60, 30), cv::FILLED);  // across rows 15 and 16
+      cv::circle(image, cv::Point(width - 1, 47), 2, cv::Scalar(30, 60, 220), cv::FILLED);  // across rows 47 and 48
+    }
+    const std::string what = "block edges, width " + std::to_string(width);
+    compareOnEveryTarget(extractor, image, core::PixelFormat::Bgr8, what);
+    EXPECT_GE(extractor.lastStats().components, width > 2 ? 7u : 5u) << what;  // compared above, with the blobs
+    compareOnEveryTarget(extractor, inFormat(image, core::PixelFormat::Rgb8), core::PixelFormat::Rgb8, what + " rgb");
+    compareOnEveryTarget(extractor, inFormat(image, core::PixelFormat::Bgra8), core::PixelFormat::Bgra8, what + " bgra");
+  }
+}
