@@ -441,7 +441,9 @@ TEST(HeadPose, WrongFitIsRejectedAndTheFilterPredicts) {
                   e.rejection == HeadFitRejection::TooFewMarkers)
           << "frame " << f << ": " << headFitRejectionName(e.rejection);
       EXPECT_EQ(e.fit_rejected, e.rejection != HeadFitRejection::TooFewMarkers) << "frame " << f;
-      if (f == 50) EXPECT_TRUE(e.fit_rejected);  // the first wrong fit is found, and rejected
+      if (f == 50) {
+        EXPECT_TRUE(e.fit_rejected);  // the first wrong fit is found, and rejected
+      }
       gated += e.rejection == HeadFitRejection::Gate;
       rejected += e.fit_rejected;
       EXPECT_FALSE(e.has_fit);
@@ -488,13 +490,19 @@ TEST(HeadPose, LossIsFlaggedWhenThePredictionNoLongerExplainsTheFrame) {
       continue;
     }
     if (e.status == HeadPoseStatus::Lost && lost_at < 0) lost_at = static_cast<int>(f);
-    if (e.status == HeadPoseStatus::Lost) EXPECT_TRUE(e.pose.matrix().array().isNaN().all());
-    if (e.status == HeadPoseStatus::Predicted) EXPECT_LT(e.facial_support, params.min_support) << "frame " << f;
+    if (e.status == HeadPoseStatus::Lost) {
+      EXPECT_TRUE(e.pose.matrix().array().isNaN().all());
+    }
+    if (e.status == HeadPoseStatus::Predicted) {
+      EXPECT_LT(e.facial_support, params.min_support) << "frame " << f;
+    }
     if (f >= 45 && e.status == HeadPoseStatus::Measured && found_at < 0) {
       found_at = static_cast<int>(f);
       EXPECT_TRUE(e.acquired);
     }
-    if (found_at >= 0) EXPECT_LT(rotErrDeg(e.pose, truth), 0.6) << "frame " << f;
+    if (found_at >= 0) {
+      EXPECT_LT(rotErrDeg(e.pose, truth), 0.6) << "frame " << f;
+    }
   }
   std::printf(
       "[head pose] a 30 degree jump with two head markers seen: lost after %d frame(s), found again %d "

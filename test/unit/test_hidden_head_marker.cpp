@@ -58,7 +58,9 @@ TEST(HiddenHeadMarker, TheHeadMarkerKeepsItsViewsAndTheDecoyTakesTheOthers) {
     const bool inside = f >= 10 && f <= 20;
     for (std::size_t i = 0; i < n; ++i) {  // the rest of the clip is unchanged
       EXPECT_EQ((a.positions[i] - b.positions[i]).norm(), 0.0);
-      if (i != head) EXPECT_EQ(a.visible[i], b.visible[i]) << i;
+      if (i != head) {
+        EXPECT_EQ(a.visible[i], b.visible[i]) << i;
+      }
     }
     EXPECT_EQ(b.visible[head][0], a.visible[head][0]);
     for (int v : {1, 2}) {
