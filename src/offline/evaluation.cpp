@@ -44,6 +44,7 @@ bool outputs(MarkerStatus s) { return s == MarkerStatus::Tracked || s == MarkerS
 struct SwapRun {
   int start = -1;  // truth frame index
   int length = 0;
+  int tracked = 0;  // frames of the run in which the marker was TRACKED
   std::map<std::uint32_t, int> others;
 };
 
@@ -190,6 +191,7 @@ class Evaluation {
     ff.num_markers = static_cast<int>(truth_markers_.size());
 
     confused_.assign(marker_index_.size(), false);
+    confused_tracked_.assign(marker_index_.size(), false);
     confused_with_.assign(marker_index_.size(), 0);
     if (match_[k] >= 0) {
       compareFrame(tf, result_[static_cast<std::size_t>(match_[k])], ff);
@@ -242,7 +244,7 @@ class Evaluation {
         const double e = (in_head - truth_head_[static_cast<std::size_t>(i)]).norm();
         (tracked ? tracked_head_ : estimated_head_).push_back(e);
         (tracked ? frame_tracked : frame_estimated).push_back(e);
-        markConfusion(i, in_head, e);
+        markConfusion(i, in_head, e, tracked);
       }
       if (have_camera) {
         const double e = (in_camera - truth_cam_[static_cast<std::size_t>(i)]).norm();
@@ -265,7 +267,7 @@ class Evaluation {
   }
 
   // Marker i's output (head frame, `error` from its own truth) closer to another marker's truth?
-  void markConfusion(int i, const Eigen::Vector3d& in_head, double error) {
+  void markConfusion(int i, const Eigen::Vector3d& in_head, double error, bool tracked) {
     double best = error;
     int other = -1;
     for (int j : truth_markers_) {
@@ -278,6 +280,7 @@ class Evaluation {
     }
     if (other >= 0) {
       confused_[static_cast<std::size_t>(i)] = true;
+      confused_tracked_[static_cast<std::size_t>(i)] = tracked;
       confused_with_[static_cast<std::size_t>(i)] = ids_by_index_[static_cast<std::size_t>(other)];
     }
   }
@@ -289,6 +292,7 @@ class Evaluation {
         SwapRun& run = runs_[i];
         if (run.length == 0) run.start = static_cast<int>(k);
         ++run.length;
+        run.tracked += confused_tracked_[i] ? 1 : 0;
         ++run.others[confused_with_[i]];
       } else if (runs_[i].length > 0) {
         closeRun(static_cast<int>(i));
@@ -311,6 +315,7 @@ class Evaluation {
       ev.first_frame = rep_.frames[static_cast<std::size_t>(run.start)].frame;
       ev.last_frame = rep_.frames[static_cast<std::size_t>(run.start + run.length - 1)].frame;
       ev.length = run.length;
+      ev.tracked_frames = run.tracked;
       rep_.swaps.push_back(ev);
       ever_swapped_[static_cast<std::size_t>(marker)] = true;
       for (int k = run.start; k < run.start + run.length; ++k) ++rep_.frames[static_cast<std::size_t>(k)].num_swapped;
@@ -323,6 +328,8 @@ class Evaluation {
       return a.first_frame != b.first_frame ? a.first_frame < b.first_frame : a.marker_id < b.marker_id;
     });
     rep_.identity_swaps = rep_.swaps.size();
+    rep_.tracked_identity_swaps = static_cast<std::size_t>(
+        std::count_if(rep_.swaps.begin(), rep_.swaps.end(), [](const SwapEvent& s) { return s.tracked_frames > 0; }));
     rep_.swapped_markers = static_cast<std::size_t>(std::count(ever_swapped_.begin(), ever_swapped_.end(), true));
 
     rep_.tracked_head = computeStats(tracked_head_);
@@ -361,6 +368,7 @@ class Evaluation {
   std::vector<Eigen::Vector3d> truth_cam_, truth_head_;
   std::vector<int> truth_markers_;
   std::vector<bool> confused_;
+  std::vector<bool> confused_tracked_;  // ... and TRACKED there
   std::vector<std::uint32_t> confused_with_;
 
   std::vector<double> tracked_head_, estimated_head_, tracked_camera_, estimated_camera_, rotation_, translation_;
@@ -489,7 +497,8 @@ std::string summaryTable(const Report& r, const std::vector<StageTime>& stages) 
     << num(r.min_output_fraction * 100.0, 2) << " %): tracked " << num(r.tracked_fraction * 100.0, 2) << " %, estimated "
     << num(r.estimated_fraction * 100.0, 2) << " %\n";
   o << "  lost samples              " << r.lost_samples << " (at most " << r.max_lost_in_frame << " in a frame)\n";
-  o << "  identity swaps            " << r.identity_swaps << " (" << r.swapped_markers << " markers)\n";
+  o << "  identity swaps            " << r.identity_swaps << " (" << r.swapped_markers << " markers; " << r.tracked_identity_swaps
+    << " while TRACKED)\n";
   if (!stages.empty()) {
     const double total = totalSeconds(stages);
     o << "\n  CPU time by stage (total " << num(total, 3) << " s";
@@ -530,11 +539,13 @@ std::string toJson(const Report& r, bool include_frames, const std::vector<Stage
   o << "  \"max_lost_in_frame\": " << r.max_lost_in_frame << ",\n";
   o << "  \"identity_swaps\": " << r.identity_swaps << ",\n";
   o << "  \"swapped_markers\": " << r.swapped_markers << ",\n";
+  o << "  \"tracked_identity_swaps\": " << r.tracked_identity_swaps << ",\n";
   o << "  \"swaps\": [";
   for (std::size_t k = 0; k < r.swaps.size(); ++k) {
     const SwapEvent& s = r.swaps[k];
     o << (k ? ", " : "") << "{\"marker_id\": " << s.marker_id << ", \"other_id\": " << s.other_id
-      << ", \"first_frame\": " << s.first_frame << ", \"last_frame\": " << s.last_frame << ", \"length\": " << s.length << "}";
+      << ", \"first_frame\": " << s.first_frame << ", \"last_frame\": " << s.last_frame << ", \"length\": " << s.length
+      << ", \"tracked_frames\": " << s.tracked_frames << "}";
   }
   o << "]";
   if (!stages.empty()) {

@@ -229,6 +229,30 @@ TEST(Evaluation, IdentitySwapsNeedMoreThanThreeFrames) {
   EXPECT_EQ(evaluate(truth, result, strict).identity_swaps, 5u);
 }
 
+TEST(Evaluation, SwapsWhileTrackedAreCountedApart) {
+  const auto truth = makeTruth(40);
+  auto result = perfectResult(truth);
+  // Marker 20 sits on 21's truth in frames 5..10 while ESTIMATED; marker 23 sits on 24's truth in
+  // frames 20..25, TRACKED in frame 22 only.
+  for (int f = 5; f <= 10; ++f) {
+    auto& ms = result[static_cast<std::size_t>(f)].markers.markers;
+    ms[0].position = ms[1].position;
+    ms[0].status = MarkerStatus::Estimated;
+  }
+  for (int f = 20; f <= 25; ++f) {
+    auto& ms = result[static_cast<std::size_t>(f)].markers.markers;
+    ms[3].position = ms[4].position;
+    ms[3].status = f == 22 ? MarkerStatus::Tracked : MarkerStatus::Estimated;
+  }
+  const Report r = evaluate(truth, result);
+  ASSERT_EQ(r.identity_swaps, 2u);
+  EXPECT_EQ(r.tracked_identity_swaps, 1u);
+  EXPECT_EQ(r.swaps[0].tracked_frames, 0);
+  EXPECT_EQ(r.swaps[1].marker_id, 23u);
+  EXPECT_EQ(r.swaps[1].tracked_frames, 1);
+  EXPECT_NE(toJson(r).find("\"tracked_identity_swaps\": 1"), std::string::npos);
+}
+
 TEST(Evaluation, StampPairingCountsAndLostMarkers) {
   const auto truth = makeTruth(20);
   const auto result = perfectResult(truth);

@@ -17,7 +17,8 @@
 //
 // Identity swap: a marker whose output lies closer to another marker's true position than to its
 // own (head frame) for more than `swap_min_frames - 1` consecutive frames. Each such run of one
-// marker counts once, so two markers exchanging identities count as two.
+// marker counts once, so two markers exchanging identities count as two. A swap is "while TRACKED"
+// when the marker was TRACKED in any frame of it.
 //
 // Everything is SI (metres, radians, seconds); summaryTable() prints mm and degrees for people.
 #pragma once
@@ -69,7 +70,8 @@ struct SwapEvent {
   std::uint32_t other_id = 0;  // the marker whose truth it sat closest to (most often in the run)
   std::uint32_t first_frame = 0;
   std::uint32_t last_frame = 0;
-  int length = 0;  // frames
+  int length = 0;          // frames
+  int tracked_frames = 0;  // of them, frames in which the marker was TRACKED (not ESTIMATED)
 };
 
 struct FrameFigures {
@@ -120,6 +122,9 @@ struct Report {
 
   std::size_t identity_swaps = 0;
   std::size_t swapped_markers = 0;  // distinct markers with at least one swap
+  // Swaps with the marker TRACKED in at least one of their frames: a wrong candidate taken, not
+  // only an estimate nearer a neighbour's truth.
+  std::size_t tracked_identity_swaps = 0;
   std::vector<SwapEvent> swaps;
 
   std::vector<FrameFigures> frames;  // one per truth frame, in stamp order
