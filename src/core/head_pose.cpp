@@ -411,14 +411,20 @@ double HeadPoseEstimator::spread(const std::vector<int>& hs) const {
 
 double HeadPoseEstimator::facialSupport(const CandidateFrame& frame, const Eigen::Isometry3d& pose) const {
   if (facial_.empty()) return kNaN;
+  support_grid_.build(frame, 2.0 * params_.support_radius);
+  return facialSupport(frame, pose, support_grid_);
+}
+
+double HeadPoseEstimator::facialSupport(const CandidateFrame& frame, const Eigen::Isometry3d& pose,
+                                        const CandidateGrid& grid) const {
+  if (facial_.empty()) return kNaN;
   const double r = params_.support_radius;
-  support_grid_.build(frame, 2.0 * r);
   int supported = 0;
   for (int i : facial_) {
     const MarkerSpec& spec = layout_.markers[static_cast<std::size_t>(i)];
     const Eigen::Vector3d p = pose * spec.neutral_position;
     bool found = false;
-    support_grid_.forEachNear(p, r, spec.colour_class, [&](std::uint32_t c) {
+    grid.forEachNear(p, r, spec.colour_class, [&](std::uint32_t c) {
       if (!found && (frame.candidates[c].position - p).squaredNorm() <= r * r) found = true;
     });
     supported += found;
@@ -541,10 +547,25 @@ HeadPoseEstimator::Match HeadPoseEstimator::acquire(const CandidateFrame& frame)
   best.candidate.assign(head_.size(), -1);
   long tests = 0;
   const int enough_three_view = std::max(need, n - 1);
-  searchTriples(frame, grid, compact_triples_, three_view, enough_three_view, params_.max_acquire_tests, best, tests);
+  searchTriples(frame, grid, compact_triples_, three_view, need, enough_three_view, false, params_.max_acquire_tests, best,
+                tests);
   // (Every candidate 3-view: the first pass has tried every hypothesis already.)
   if (best.valid < enough_three_view && num_three_view < num_all) {
-    searchTriples(frame, grid, triples_, all, std::max(need, n - 2), params_.max_acquire_tests, best, tests);
+    searchTriples(frame, grid, triples_, all, need, std::max(need, n - 2), false, params_.max_acquire_tests, best, tests);
+  }
+  // Fewer head markers in view than a full search asks for (a rig whose mirrors or image cut off
+  // the head's sides, a head turned far): the hypotheses of min_markers or more are judged by the
+  // face instead. A chance pattern of candidates that passes for a few head markers puts the
+  // layout's facial markers where no candidates are; the head puts them on their candidates.
+  if (best.valid < need && params_.min_markers < need) {
+    Match supported;
+    supported.candidate.assign(head_.size(), -1);
+    searchTriples(frame, grid, compact_triples_, three_view, params_.min_markers, n, true, params_.max_acquire_tests, supported,
+                  tests);
+    if (supported.support < params_.min_support && num_three_view < num_all) {
+      searchTriples(frame, grid, triples_, all, params_.min_markers, n, true, params_.max_acquire_tests, supported, tests);
+    }
+    if (supported.valid > 0 && supported.support >= params_.min_support) best = supported;
   }
   best.tests = tests;
   return best;
@@ -552,12 +573,12 @@ HeadPoseEstimator::Match HeadPoseEstimator::acquire(const CandidateFrame& frame)
 
 void HeadPoseEstimator::searchTriples(const CandidateFrame& frame, const CandidateGrid& grid,
                                       const std::vector<std::array<int, 3>>& triples,
-                                      const std::vector<std::vector<int>>& by_colour, int enough, long budget, Match& best,
-                                      long& spent) const {
+                                      const std::vector<std::vector<int>>& by_colour, int need, int enough, bool by_support,
+                                      long budget, Match& best, long& spent) const {
   const int n = static_cast<int>(head_.size());
   const double tol = params_.acquire_tolerance;
-  const int need = std::min(params_.min_markers_acquire, n);
-  auto better = [](const Match& a, const Match& b) {
+  auto better = [&](const Match& a, const Match& b) {
+    if (by_support && a.support != b.support) return a.support > b.support;
     return a.valid > b.valid || (a.valid == b.valid && a.valid > 0 && a.fit.rms < b.fit.rms);
   };
   const long start = spent;
@@ -603,10 +624,12 @@ void HeadPoseEstimator::searchTriples(const CandidateFrame& frame, const Candida
             taken.push_back(found);
             ++explained;
           }
-          if (explained < need || explained < best.valid) continue;
+          if (explained < need || (!by_support && explained < best.valid)) continue;
           consolidate(frame, m, &grid);
-          if (m.valid >= need && better(m, best)) best = m;
-          if (best.valid == n) return;  // every head marker explained: nothing can beat it
+          if (m.valid < need) continue;
+          if (by_support) m.support = facialSupport(frame, m.fit.isometry(), grid);
+          if (better(m, best)) best = m;
+          if (!by_support && best.valid == n) return;  // every head marker explained: nothing can beat it
         }
       }
     }

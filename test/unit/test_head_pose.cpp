@@ -122,6 +122,47 @@ TEST(HeadPose, FullSearchFindsTheHeadWithTwoHeadMarkersMissing) {
   }
 }
 
+// A rig whose mirrors or image cut off the sides of the head: only three or four head markers are
+// in two views. The full search takes a hypothesis of so few head markers only when the facial
+// candidates agree with it; a frame without the face gives no head.
+TEST(HeadPose, FullSearchFindsTheHeadWithOnlyThreeOrFourHeadMarkersInView) {
+  const MarkerLayout layout = makeLayout(300);
+  std::mt19937 rng(21);
+  for (int trial = 0; trial < 8; ++trial) {
+    SceneOptions opt;
+    // The left or the right side of the head out of view (ears, above the ears, a forehead edge),
+    // and for half the trials the nose column too.
+    opt.hidden = trial % 2 == 0 ? std::vector<int>{0, 2, 5} : std::vector<int>{1, 3, 6};
+    if (trial >= 4) opt.hidden.push_back(4);
+    opt.ghost_ratio = 1.0;
+    const SceneFrame s = makeFrame(layout, 0, 0.9 * trial, opt, rng);
+    HeadPoseEstimator est(layout);
+    const HeadPoseEstimate e = est.process(s.candidates);
+    ASSERT_EQ(e.status, HeadPoseStatus::Measured) << trial;
+    EXPECT_TRUE(e.acquired);
+    EXPECT_GE(e.num_valid, 3) << trial;
+    EXPECT_LE(e.num_valid, 7 - static_cast<int>(opt.hidden.size())) << trial;
+    // The head, not a chance pattern (those are tens of degrees off); three or four head markers on
+    // one side of the head with 0.2 mm of noise leave about a degree of it.
+    EXPECT_LT(rotErrDeg(e.pose, s.truth), 1.5) << trial;
+    EXPECT_LT(transErrMm(e.pose, s.truth), 2.0) << trial;
+  }
+  // The same head markers without the face: nothing supports so few of them.
+  MarkerLayout head_only;
+  for (const MarkerSpec& m : layout.markers)
+    if (m.head_marker) head_only.markers.push_back(m);
+  for (int i = 0; i < 150; ++i) {  // facial markers in the layout, none in the frame
+    MarkerSpec m = layout.markers[7 + static_cast<std::size_t>(i)];
+    m.neutral_position.x() += 0.3;
+    head_only.markers.push_back(m);
+  }
+  SceneOptions opt;
+  opt.hidden = {0, 2, 5};
+  const SceneFrame s = makeFrame(layout, 0, 0.4, opt, rng);
+  HeadPoseEstimator est(head_only);
+  EXPECT_EQ(est.process(s.candidates).status, HeadPoseStatus::Lost);
+}
+
 TEST(HeadPose, TwoHeadMarkersHiddenOrReplacedForThirtyFrames) {
   const MarkerLayout layout = makeLayout();
   for (const bool replace : {false, true}) {

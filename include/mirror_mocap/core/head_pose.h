@@ -42,7 +42,10 @@
 // least min_markers_acquire of them. Seeds are first the 3-view candidates, compact triangles
 // first; only when no hypothesis explains all head markers but one, all candidates, widest
 // triangles first. Each pass stops after max_acquire_tests distance tests (dense layouts: the search grows
-// with the cube of the candidates per colour). The filters restart at an acquired pose.
+// with the cube of the candidates per colour). When no hypothesis explains min_markers_acquire head
+// markers (mirrors or image edges that cut off the sides of the head), those of min_markers or
+// more are judged by the face: the one with the most facial support wins, with min_support at
+// least. The filters restart at an acquired pose.
 // A stamp that does not increase (a rosbag loop) resets the estimator.
 #pragma once
 
@@ -178,6 +181,7 @@ class HeadPoseEstimator {
     int matched = 0;
     long tests = 0;                                 // distance tests a full search spent
     HeadFitRejection why = HeadFitRejection::None;  // why there is no fit
+    double support = -1.0;                          // facial support, when a full search judged by it
   };
 
   Match localSearch(const CandidateFrame& frame, const Eigen::Isometry3d& predicted, double* widest_radius) const;
@@ -188,14 +192,19 @@ class HeadPoseEstimator {
   // Share of the layout's facial markers with a same-colour candidate within support_radius of
   // pose * neutral position (NaN without facial markers).
   double facialSupport(const CandidateFrame& frame, const Eigen::Isometry3d& pose) const;
+  // The same through a grid of the frame's candidates.
+  double facialSupport(const CandidateFrame& frame, const Eigen::Isometry3d& pose, const CandidateGrid& grid) const;
   // Height of the widest triangle of the given head markers (neutral positions), metres.
   double spread(const std::vector<int>& hs) const;
   Match acquire(const CandidateFrame& frame) const;
   // The triple search of acquire() over the given candidates per colour, until a hypothesis
   // explains every head marker, `enough` of them after a whole triple, or `budget` distance tests
-  // are spent. Keeps the best hypothesis in `best`.
+  // are spent. Keeps the best hypothesis explaining at least `need` head markers in `best`: the
+  // one explaining the most (then the lowest residual), or with `by_support` the one the facial
+  // candidates support most.
   void searchTriples(const CandidateFrame& frame, const CandidateGrid& grid, const std::vector<std::array<int, 3>>& triples,
-                     const std::vector<std::vector<int>>& by_colour, int enough, long budget, Match& best, long& spent) const;
+                     const std::vector<std::vector<int>>& by_colour, int need, int enough, bool by_support, long budget,
+                     Match& best, long& spent) const;
   // Consensus, fit, residual pruning and re-search near the fit, starting from matched candidates.
   // RANSAC over the matched head markers: the pose of every well-spread triple, and the head
   // markers within max_marker_residual of it; unmatches those outside the chosen one's inliers
