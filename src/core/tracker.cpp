@@ -1,5 +1,7 @@
 #include "mirror_mocap/core/tracker.h"
 
+#include <Eigen/LU>
+
 #include <algorithm>
 #include <array>
 #include <cmath>
@@ -33,6 +35,15 @@ constexpr std::uint32_t kRelockFrames = 15;
 // rival (candidate or marker) is at least this many times farther.
 constexpr double kSeedRivalRatio = 1.6;
 constexpr int kMaxPropagationRounds = 12;
+// The learnt neighbour model (NeighbourGain): running means at this rate per tracked frame, used
+// after this many frames; the gain is pulled towards 1 by a motion variance of kGainPrior² (so
+// a marker that hardly moved keeps eq. 9), and departs from 1 by at most kMaxGainDeparture
+// (Frobenius norm), its offset at most kMaxGainOffset.
+constexpr double kGainRate = 0.05;
+constexpr std::uint32_t kMinGainSamples = 30;
+constexpr double kGainPrior = 0.002;  // metres
+constexpr double kMaxGainDeparture = 1.5;
+constexpr double kMaxGainOffset = 0.003;  // metres
 
 std::uint8_t viewsOf(const Candidate& c) {
   std::uint8_t views = 0;
@@ -196,6 +207,7 @@ void MarkerTracker::reset() {
   std::fill(preferred_current_.begin(), preferred_current_.end(), 0);
   std::fill(missing_for_.begin(), missing_for_.end(), 0u);
   std::fill(lost_for_.begin(), lost_for_.end(), 0u);
+  gains_.assign(tracks_.size(), NeighbourGain());
   frames_ = 0;
   last_stamp_ = 0.0;
   frame_period_ = params_.nominal_dt;
@@ -402,7 +414,7 @@ std::size_t MarkerTracker::propagate(const CandidateFrame& frame, bool all) {
     repredicted_[i] = 0;
     if (usableNeighbours(i) < 2) continue;
     Eigen::Vector3d v;
-    if (!model_.estimate(i, EstimationMethod::InverseDistance, motion_, usable_, preferred_[i], &v, nullptr)) continue;
+    if (!estimateFromNeighbours(i, EstimationMethod::InverseDistance, motion_, usable_, preferred_[i], &v, nullptr)) continue;
     reprediction_[i] = neutral_[i] + v;
     repredicted_[i] = 1;
     examined_.push_back(i);
@@ -656,6 +668,7 @@ void MarkerTracker::estimateMissing(const CandidateFrame& frame) {
   estimated_.assign(n, 0);
   if (!params_.rectification) return;
   updateSimilarity();
+  learnGains();
   // Until nothing changes: a region seen in no view is filled from its border inwards.
   bool relaxed = false;
   for (std::size_t pass = 0; pass < 2 * n; ++pass) {
@@ -677,7 +690,7 @@ void MarkerTracker::estimateMissing(const CandidateFrame& frame) {
           continue;
         }
       }
-      if (!model_.estimate(i, params_.estimation, motion_, known, preferred, &v, &s)) continue;
+      if (!estimateFromNeighbours(i, params_.estimation, motion_, known, preferred, &v, &s)) continue;
       motion_[i] = v;
       support[i] = pass == 0 ? s : 0.5 * s;
       estimated_[i] = 1;
@@ -700,11 +713,50 @@ void MarkerTracker::estimateMissing(const CandidateFrame& frame) {
     for (std::size_t i = 0; i < n; ++i) {
       if (!estimated_[i]) continue;
       Eigen::Vector3d v;
-      if (model_.estimate(i, EstimationMethod::InverseDistance, refined_motion_, known, preferred_[i], &v, nullptr)) {
+      if (estimateFromNeighbours(i, EstimationMethod::InverseDistance, refined_motion_, known, preferred_[i], &v, nullptr)) {
         motion_[i] = v;
       }
     }
   }
+}
+
+void MarkerTracker::learnGains() {
+  // known (usable_) holds this frame's tracked facial markers, motion_ their motions.
+  const std::vector<std::uint8_t>& tracked = usable_;
+  const Eigen::Matrix3d prior = kGainPrior * kGainPrior * Eigen::Matrix3d::Identity();
+  for (std::size_t i = 0; i < tracks_.size(); ++i) {
+    if (!tracked[i]) continue;
+    const std::uint32_t similar = similarity_samples_[i] >= kMinSimilaritySamples ? similarNeighbours(i) : 0u;
+    Eigen::Vector3d m;
+    if (!model_.estimate(i, EstimationMethod::InverseDistance, motion_, tracked, similar, &m, nullptr)) continue;
+    NeighbourGain& g = gains_[i];
+    const Eigen::Vector3d& v = motion_[i];
+    const double r = g.samples == 0 ? 1.0 : std::max(kGainRate, 1.0 / (g.samples + 1));
+    const Eigen::Vector3d dm = m - g.mean_m, dv = v - g.mean_v;
+    g.mean_m += r * dm;
+    g.mean_v += r * dv;
+    // Exponentially weighted covariances (West's update: the new sample about the new mean).
+    g.cov_mm = (1.0 - r) * (g.cov_mm + r * dm * dm.transpose());
+    g.cov_vm = (1.0 - r) * (g.cov_vm + r * dv * dm.transpose());
+    ++g.samples;
+    Eigen::Matrix3d gain = (g.cov_vm + prior) * (g.cov_mm + prior).inverse();
+    Eigen::Matrix3d departure = gain - Eigen::Matrix3d::Identity();
+    const double size = departure.norm();
+    if (size > kMaxGainDeparture) departure *= kMaxGainDeparture / size;
+    g.gain = Eigen::Matrix3d::Identity() + departure;
+    g.offset = g.mean_v - g.gain * g.mean_m;
+    const double offset = g.offset.norm();
+    if (offset > kMaxGainOffset) g.offset *= kMaxGainOffset / offset;
+  }
+}
+
+bool MarkerTracker::estimateFromNeighbours(std::size_t i, EstimationMethod method, const std::vector<Eigen::Vector3d>& motions,
+                                           const std::vector<std::uint8_t>& known, std::uint32_t preferred, Eigen::Vector3d* v,
+                                           double* support) const {
+  if (!model_.estimate(i, method, motions, known, preferred, v, support)) return false;
+  const NeighbourGain& g = gains_[i];
+  if (g.samples >= kMinGainSamples) *v = g.gain * *v + g.offset;
+  return true;
 }
 
 void MarkerTracker::writeMarkers(const CandidateFrame& frame, MarkerFrame& out) {

@@ -380,6 +380,52 @@ TEST(MarkerTracker, EstimatesOfAHoleAreRefinedFromTheirWholeNeighbourhood) {
   EXPECT_LT(refined, 0.6 * passes_only);
 }
 
+// The middle of a bulge (a puffed cheek) moves twice as far as the grid's edge; its neighbours'
+// mean lags behind it. Once it has been tracked through a few cycles of the motion, the marker's
+// learnt neighbour model carries its own share of the motion into its estimate while it is hidden:
+// far nearer its truth than its neighbours' mean, which is where eq. 9 alone puts it.
+TEST(MarkerTracker, AHiddenMarkerKeepsTheShareOfTheMotionItHadWhenTracked) {
+  const MarkerLayout layout = gridLayout();
+  MarkerTracker tracker(layout, TrackerParams());
+  auto truthAt = [&](int f) {
+    std::vector<Eigen::Vector3d> truth = neutral(layout);
+    const double swell = 0.006 * std::sin(2.0 * M_PI * f / 40.0);  // 6 mm at the edge, 12 mm in the middle
+    for (std::size_t i = 3; i < truth.size(); ++i) {
+      const double r2 = (layout.markers[i].neutral_position - layout.markers[kGridCentre].neutral_position).squaredNorm();
+      truth[i].z() -= swell * (1.0 + std::exp(-r2 / (0.01 * 0.01)));
+    }
+    return truth;
+  };
+  double sq_estimate = 0.0, sq_mean = 0.0;
+  int hidden_frames = 0;
+  for (int f = 0; f < 200; ++f) {
+    const std::vector<Eigen::Vector3d> truth = truthAt(f);
+    const bool hidden = f >= 120;
+    const MarkerFrame out = tracker.process(perfectCandidates(
+        layout, truth, f * kFrame, hidden ? std::vector<int>{static_cast<int>(kGridCentre)} : std::vector<int>{}));
+    if (!hidden) continue;
+    ASSERT_EQ(out.markers[kGridCentre].status, MarkerStatus::Estimated) << f;
+    sq_estimate += (out.markers[kGridCentre].position - truth[kGridCentre]).squaredNorm();
+    // Eq. 9 over the 8 nearest neighbours (the grid's first two rings, all tracked).
+    Eigen::Vector3d mean = Eigen::Vector3d::Zero();
+    double weight = 0.0;
+    for (std::size_t i = 3; i < truth.size(); ++i) {
+      const double d = (layout.markers[i].neutral_position - layout.markers[kGridCentre].neutral_position).norm();
+      if (i == kGridCentre || d > 0.012) continue;
+      const double w = 1.0 / (d + TrackerParams().neighbours.kc);
+      mean += w * (truth[i] - layout.markers[i].neutral_position);
+      weight += w;
+    }
+    sq_mean += (layout.markers[kGridCentre].neutral_position + mean / weight - truth[kGridCentre]).squaredNorm();
+    ++hidden_frames;
+  }
+  const double rms_estimate = std::sqrt(sq_estimate / hidden_frames), rms_mean = std::sqrt(sq_mean / hidden_frames);
+  std::printf("[ bulge ] hidden middle of a bulge: estimate RMS %.3f mm, its neighbours' mean %.3f mm off\n", 1e3 * rms_estimate,
+              1e3 * rms_mean);
+  EXPECT_GT(rms_mean, 0.001);  // the neighbours' mean lags by millimetres
+  EXPECT_LT(rms_estimate, 0.3 * rms_mean);
+}
+
 TEST(MarkerTracker, StatsCountTheWorkOfTheFrame) {
   const MarkerLayout layout = gridLayout();
   MarkerTracker tracker(layout, TrackerParams());
@@ -616,8 +662,8 @@ TEST(TrackerGateScale, ShippedLayoutsKeepTheirGatesDenseOnesShrink) {
 }
 
 // 3000 markers on the synthetic talking face (2.3 mm apart): with the gate and neighbourhood fixed
-// in millimetres a gate holds several markers' candidates and identities swap (88 in 60 frames);
-// scaled to the spacing, far fewer swap (7) and the TRACKED error falls (0.38 -> 0.29 mm).
+// in millimetres a gate holds several markers' candidates and identities swap; scaled to the
+// spacing, far fewer swap and the TRACKED error falls.
 TEST(TrackerGateScale, DenseFaceSwapsFarLessWithScaledGates) {
   const RigConfig rig = loadRig(kRig);
   const SyntheticFace face(3000, 3);

@@ -128,6 +128,14 @@ class MarkerTracker {
   void retryFalseTracks(const CandidateFrame& frame);
   // Rectification: the motions of the markers without a valid tracking, from their neighbours'.
   void estimateMissing(const CandidateFrame& frame);
+  // Each tracked facial marker's linear model of its motion from its similar neighbours' (gains_),
+  // updated with this frame's motions.
+  void learnGains();
+  // Marker i's motion from its neighbours' (NeighbourModel::estimate), through its learnt model
+  // once it has one.
+  bool estimateFromNeighbours(std::size_t i, EstimationMethod method, const std::vector<Eigen::Vector3d>& motions,
+                              const std::vector<std::uint8_t>& known, std::uint32_t preferred, Eigen::Vector3d* v,
+                              double* support) const;
   // The output, and the tracks updated with it.
   void writeMarkers(const CandidateFrame& frame, MarkerFrame& out);
 
@@ -178,7 +186,19 @@ class MarkerTracker {
   // Per neighbour pair (i, j): running mean ‖v_i - v_j‖², the same for both (one update per pair).
   std::vector<float> dissimilarity_;
   std::vector<std::array<std::uint32_t, 2>> similarity_pairs_;
-  std::vector<std::uint32_t> slot_pair_;    // per marker and neighbour slot: its pair
+  std::vector<std::uint32_t> slot_pair_;  // per marker and neighbour slot: its pair
+  // Per marker: v_i ≈ gain m_i + offset, m_i the neighbour estimate of its motion (eq. 9 over its
+  // similar neighbours), fitted by running means over the frames it was tracked in. A marker that
+  // moves more than its neighbours' mean (the middle of a puffed cheek, a lip corner) keeps doing
+  // so when it is estimated, instead of lagging at its neighbours' mean.
+  struct NeighbourGain {
+    Eigen::Vector3d mean_m = Eigen::Vector3d::Zero(), mean_v = Eigen::Vector3d::Zero();
+    Eigen::Matrix3d cov_mm = Eigen::Matrix3d::Zero(), cov_vm = Eigen::Matrix3d::Zero();
+    Eigen::Matrix3d gain = Eigen::Matrix3d::Identity();
+    Eigen::Vector3d offset = Eigen::Vector3d::Zero();
+    std::uint32_t samples = 0;
+  };
+  std::vector<NeighbourGain> gains_;
   std::vector<std::uint32_t> missing_for_;  // frames since the last valid tracking
   std::vector<std::uint32_t> lost_for_;     // consecutive frames without even an estimate
 
