@@ -111,10 +111,10 @@ FaceDeformer::FaceDeformer(const std::vector<Eigen::Vector3d>& vertices, const s
     : opt_(options), layout_(layout), triangles_(triangles) {
   validateFaceMesh(vertices, triangles, "face mesh");
   if (opt_.registration_iterations < 1 || !(opt_.max_attach_distance > 0.0) || !(opt_.max_registration_rms > 0.0) ||
-      !(opt_.regularisation >= 0.0) || !(opt_.support_spacings >= 0.0)) {
+      !(opt_.regularisation >= 0.0) || !(opt_.support_spacings >= 0.0) || !(opt_.falloff_spacings >= 0.0)) {
     throw std::invalid_argument(
         "FaceDeformer: iterations, max_attach_distance and max_registration_rms must be positive, "
-        "regularisation and support >= 0");
+        "regularisation, support and falloff >= 0");
   }
   const int nm = static_cast<int>(layout.markers.size());
   if (nm < 4) throw std::invalid_argument("FaceDeformer: the layout has fewer than 4 markers");
@@ -192,6 +192,7 @@ FaceDeformer::FaceDeformer(const std::vector<Eigen::Vector3d>& vertices, const s
     }
     std::nth_element(nearest.begin(), nearest.begin() + nc / 2, nearest.end());
     support_ = opt_.support_spacings * nearest[nc / 2];
+    falloff_radius_ = opt_.falloff_spacings * nearest[nc / 2];
   }
   // Kernel distances: between the centres (nc x nc) and from every vertex to every centre (nv x nc).
   Eigen::MatrixXd between, to_vertices;
@@ -222,22 +223,36 @@ FaceDeformer::FaceDeformer(const std::vector<Eigen::Vector3d>& vertices, const s
       for (int a = 0; a < nc; ++a) to_vertices(v, a) = (rest[v] - centre_position_[a]).norm();
     }
   }
+  // The falloff of every vertex's displacement with its distance to the nearest centre: Wendland's
+  // function, C2 where it leaves 1 and where it reaches 0.
+  falloff_ = Eigen::VectorXf::Ones(nv);
+  if (falloff_radius_ > 0.0) {
+    const RbfInterpolator fade({Eigen::Vector3d::Zero()}, 0.0, falloff_radius_);
+    for (int v = 0; v < nv; ++v) {
+      const double beyond = to_vertices.row(v).minCoeff() - falloff_radius_;
+      if (beyond > 0.0) falloff_[v] = static_cast<float>(fade.kernel(beyond));
+    }
+  }
   const RbfInterpolator rbf(centre_position_, between, opt_.regularisation, support_);
   if (support_ > 0.0) {
     coefficient_map_ = rbf.coefficientMap().cast<float>();
     std::vector<Eigen::Triplet<float>> entries;
     affine_rows_.resize(nv, 4);
     for (int v = 0; v < nv; ++v) {
+      const float f = falloff_[v];
       for (int a = 0; a < nc; ++a) {
-        if (to_vertices(v, a) < support_) entries.emplace_back(v, a, static_cast<float>(rbf.kernel(to_vertices(v, a))));
+        if (f > 0.0f && to_vertices(v, a) < support_) {
+          entries.emplace_back(v, a, f * static_cast<float>(rbf.kernel(to_vertices(v, a))));
+        }
       }
       affine_rows_.row(v) << 1.0f, static_cast<float>(rest[v].x()), static_cast<float>(rest[v].y()),
           static_cast<float>(rest[v].z());
+      affine_rows_.row(v) *= f;
     }
     kernel_rows_.resize(nv, nc);
     kernel_rows_.setFromTriplets(entries.begin(), entries.end());
   } else {
-    weights_ = rbf.evaluationWeights(rest, to_vertices).cast<float>();
+    weights_ = falloff_.asDiagonal() * rbf.evaluationWeights(rest, to_vertices).cast<float>();
   }
   neutral_.resize(nv, 3);
   for (int v = 0; v < nv; ++v) neutral_.row(v) = rest[v].cast<float>().transpose();

@@ -12,6 +12,7 @@
 #include <cstdlib>
 #include <fstream>
 #include <iterator>
+#include <limits>
 #include <random>
 #include <sstream>
 #include <string>
@@ -125,6 +126,40 @@ TEST(FaceDeformer, GeodesicKeepsTheLipsApart) {
   const double euclidean = meshError(deformer(core::RbfDistance::Euclidean), w, lips).rms;
   const double geodesic = meshError(deformer(core::RbfDistance::Geodesic), w, lips).rms;
   EXPECT_LT(geodesic, 0.7 * euclidean) << "geodesic " << geodesic << " m, euclidean " << euclidean << " m";
+}
+
+TEST(FaceDeformer, SkinBeyondTheMarkersReachStaysStill) {
+  // The jaw opens and a brow rises: the markers move by centimetres; skin 5 cm or farther from
+  // every marker (the top of the head, the neck's base: several of the markers' spacings away)
+  // must not follow them (the skin between them follows: RestsAtTheNeutralAndFollowsTheMarkers).
+  const double far_distance = 0.05;  // m
+  const auto w = weightsOf({{"jawOpen", 1.0}, {"browInnerUp_L", 0.8}});
+  const core::MarkerFrame frame = sim::ictMarkerFrame(ictFace(), ictMarkers(), w);
+  for (auto distance : {core::RbfDistance::Euclidean, core::RbfDistance::Geodesic}) {
+    core::FaceDeformer& d = deformer(distance);
+    core::MeshVertices displacements, moved;
+    d.reset();
+    d.centreDisplacements(frame, &displacements);
+    d.deform(displacements, &moved);
+    const double largest_marker = displacements.rowwise().norm().maxCoeff();
+    ASSERT_GT(largest_marker, 0.005);
+    int far = 0;
+    double largest_far = 0.0;
+    for (int v = 0; v < d.numVertices(); ++v) {
+      const Eigen::Vector3d p = d.neutral().row(v).cast<double>().transpose();
+      double nearest = std::numeric_limits<double>::infinity();
+      for (const auto& c : d.centrePositions()) nearest = std::min(nearest, (p - c).norm());
+      if (nearest < far_distance) continue;
+      ++far;
+      largest_far = std::max(largest_far, static_cast<double>((moved.row(v) - d.neutral().row(v)).norm()));
+    }
+    ASSERT_GT(far, 100) << core::rbfDistanceName(distance);
+    EXPECT_LT(largest_far, 0.01 * largest_marker) << core::rbfDistanceName(distance) << ": " << far << " far vertices";
+    for (int v = 0; v < d.numVertices(); ++v) {
+      EXPECT_GE(d.falloff()[v], 0.0f);
+      EXPECT_LE(d.falloff()[v], 1.0f);
+    }
+  }
 }
 
 TEST(FaceDeformer, LostMarkersHoldAndHeadMarkersStayPinned) {

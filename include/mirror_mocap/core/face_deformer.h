@@ -7,10 +7,11 @@
 // centre (core/rbf.h, phi(r) = r with an affine term). The interpolant's weights from the centres
 // to every vertex are precomputed, so that a frame is one product
 //   vertices = neutral + W D,   W: vertices x centres (float),  D: centres x 3
-// of the centres' head-frame displacements from the layout. With the compactly supported kernel
-// (the default) the product runs as C = S D ((centres + 4) x 3, S the kernel's inverse) and then
-// a sparse product with the kernel rows of the vertices (each vertex sees only the centres within
-// the support), plus the affine part.
+// of the centres' head-frame displacements from the layout, W's rows scaled by a smooth falloff
+// to zero beyond the markers' reach (the skin no marker reaches stays still). With the compactly
+// supported kernel (the default) the product runs as C = S D ((centres + 4) x 3, S the kernel's
+// inverse) and then a sparse product with the kernel rows of the vertices (each vertex sees only
+// the centres within the support), plus the affine part (both scaled by the falloff).
 //
 // Distances: Euclidean, or geodesic on the mesh (shortest paths along its edges from each
 // centre's surface point), which follow the mesh's cuts: the mouth and eye openings lie between
@@ -56,6 +57,13 @@ struct FaceDeformerOptions {
   // centres: each marker moves the skin around it and none pulls skin beyond its neighbours' reach;
   // 0: the biharmonic kernel phi(r) = r (global support).
   double support_spacings = 4.0;
+  // Skin beyond the markers' reach stays still: a vertex's displacement is scaled by a falloff of
+  // its distance d to the nearest centre (the kernel's distance), 1 for d <= r and Wendland's
+  // (1 - q)^4 (4 q + 1), q = (d - r) / r, down to 0 at d = 2 r, with r this many median
+  // nearest-neighbour spacings of the centres. Without it the interpolant's affine term (and the
+  // biharmonic kernel's growth) carries the markers' motion linearly on to the mesh's far edges
+  // (the top of the forehead, the neck). 0: no falloff.
+  double falloff_spacings = 1.5;
 };
 
 // Checks a face mesh: triangles present, indices in range, finite vertices, every edge on at most
@@ -89,7 +97,10 @@ class FaceDeformer {
   // W X: the interpolant at every vertex of values X at the centres (centres x 3); deform() is
   // neutral + W D.
   void interpolate(const MeshVertices& centre_values, MeshVertices* vertex_values) const;
-  double support() const { return support_; }  // m, 0: biharmonic
+  double support() const { return support_; }               // m, 0: biharmonic
+  double falloffRadius() const { return falloff_radius_; }  // m: r of FaceDeformerOptions::falloff_spacings
+  // Per vertex: the factor of its displacement (1 within the markers' reach, 0 beyond).
+  const Eigen::VectorXf& falloff() const { return falloff_; }
   const FaceDeformerOptions& options() const { return opt_; }
 
   double registrationScale() const { return scale_; }
@@ -113,7 +124,8 @@ class FaceDeformer {
   std::vector<Eigen::Vector3d> centre_position_;
   std::vector<int> centre_of_marker_;  // per layout marker: centre or -1
   std::unordered_map<std::uint32_t, int> index_of_id_;
-  double support_ = 0.0;
+  double support_ = 0.0, falloff_radius_ = 0.0;
+  Eigen::VectorXf falloff_;
   Eigen::MatrixXf weights_;                                  // biharmonic: vertices x centres
   Eigen::MatrixXf coefficient_map_;                          // compact: (centres + 4) x centres
   Eigen::SparseMatrix<float, Eigen::RowMajor> kernel_rows_;  // compact: vertices x centres
