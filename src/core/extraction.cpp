@@ -16,6 +16,28 @@
 namespace mirror_mocap {
 namespace core {
 
+namespace {
+
+// One run's sums (row y) into its component, for both pixel passes. The odd rows' share is
+// multiplied in without a branch: rows alternate.
+inline void addRunSums(MarkerExtractor::Component& c, std::int64_t y, std::int64_t sw, std::int64_t swx, std::int64_t swxx,
+                       std::int64_t si, std::int32_t area) {
+  c.sum_w += sw;
+  c.sum_wx += swx;
+  c.sum_wy += sw * y;
+  c.sum_wxx += swxx;
+  c.sum_wyy += sw * y * y;
+  c.sum_wxy += swx * y;
+  c.sum_i += si;
+  c.area += area;
+  const std::int64_t odd = y & 1;
+  c.sum_w_odd += odd * sw;
+  c.sum_wx_odd += odd * swx;
+  c.sum_wy_odd += odd * sw * y;
+}
+
+}  // namespace
+
 bool pixelFormatFromEncoding(const std::string& encoding, PixelFormat* format) {
   if (encoding == "bgr8")
     *format = PixelFormat::Bgr8;
@@ -157,19 +179,7 @@ void MarkerExtractor::label(const cv::Mat& image, RowPixels&& pixels) {
       std::int64_t sw = 0, swx = 0, swxx = 0, si = 0;
       std::int32_t area = 0;
       auto flush = [&]() {
-        Component& c = components_[label >> 8];
-        c.sum_w += sw;
-        c.sum_wx += swx;
-        c.sum_wy += sw * y;
-        c.sum_wxx += swxx;
-        c.sum_wyy += sw * y * y;
-        c.sum_wxy += swx * y;
-        c.sum_i += si;
-        c.area += area;
-        const std::int64_t odd = y & 1;  // without a branch: rows alternate
-        c.sum_w_odd += odd * sw;
-        c.sum_wx_odd += odd * swx;
-        c.sum_wy_odd += odd * sw * y;
+        addRunSums(components_[label >> 8], y, sw, swx, swxx, si, area);
         // The runs of the row above within columns run_begin-1 .. x touch this one: another
         // label of its class among them is noted (a run at a time, off the per-pixel path).
         while (prev_run < prev_end && runs_[prev_run].end < run_begin) ++prev_run;
@@ -292,19 +302,7 @@ void MarkerExtractor::labelBlocks(const cv::Mat& image, PixelFormat format) {
           components_.emplace_back();
           components_.back().colour_class = static_cast<std::uint8_t>(cls);
         }
-        Component& c = components_[label >> 8];
-        c.sum_w += sw;
-        c.sum_wx += swx;
-        c.sum_wy += sw * y;
-        c.sum_wxx += swxx;
-        c.sum_wyy += sw * y * y;
-        c.sum_wxy += swx * y;
-        c.sum_i += si;
-        c.area += i - first;
-        const std::int64_t odd = y & 1;
-        c.sum_w_odd += odd * sw;
-        c.sum_wx_odd += odd * swx;
-        c.sum_wy_odd += odd * sw * y;
+        addRunSums(components_[label >> 8], y, sw, swx, swxx, si, i - first);
         for (std::size_t q = prev_run; q < prev_end && runs_[q].begin <= run_end; ++q) {
           const std::int32_t other = runs_[q].label;
           if ((other & 0xFF) == cls && other != label) noteTouching(label >> 8, other >> 8);
