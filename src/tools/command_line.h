@@ -8,7 +8,9 @@
 
 #include <algorithm>
 #include <cmath>
+#include <cstdlib>
 #include <functional>
+#include <iostream>
 #include <limits>
 #include <ostream>
 #include <sstream>
@@ -243,6 +245,25 @@ inline std::string helpText(const std::string& head, const po::options_descripti
   out << '\n' << text.substr(std::min(text.find_first_not_of('\n'), text.size()));
   if (!tail.empty()) out << '\n' << tail << (tail.back() == '\n' ? "" : "\n");
   return out.str();
+}
+
+// The command line of a tool that reads a clip (one bag, one video, or image files / a folder /
+// a glob): the positional arguments are the clip's inputs, stored into `inputs` and left out of
+// the option table. --help prints helpText(head, options, tail) on stdout and exits with status 0;
+// no input at all is a UsageError.
+inline CommandLine parseClipCommandLine(int argc, const char* const* argv, const po::options_description& options,
+                                        std::vector<std::string>* inputs, const std::string& head, const std::string& tail) {
+  po::options_description hidden;
+  hidden.add_options()("clip", po::value(inputs), "one bag, one video, or image files / a folder / a glob");
+  po::positional_options_description positional;
+  positional.add("clip", -1);
+  CommandLine line = parseCommandLine(arguments(argc, argv), options, positional, hidden);
+  if (line.help) {
+    std::cout << helpText(head, options, tail);
+    std::exit(0);
+  }
+  if (inputs->empty()) throw UsageError("no input clip given");
+  return line;
 }
 
 // Reports a usage error: "TOOL: error: MESSAGE" and "(see TOOL --help)". Returns kUsageExitCode.

@@ -95,16 +95,7 @@ Options parse(int argc, char** argv) {
       "image-topic", po::value(&o.clip.image_topic)->default_value(o.clip.image_topic)->value_name("T"), "image topic of a bag")(
       "fps", tools::finite(&o.clip.frames.fps)->value_name("F"), "videos and images: frames per second, Hz");
   tools::addHelpOption(options);
-  po::options_description hidden;
-  hidden.add_options()("clip", po::value(&o.clip.inputs), "the clip");
-  po::positional_options_description positional;
-  positional.add("clip", -1);
-  const tools::CommandLine line = tools::parseCommandLine(tools::arguments(argc, argv), options, positional, hidden);
-  if (line.help) {
-    std::cout << tools::helpText(kHead, options, kTail);
-    std::exit(0);
-  }
-  if (o.clip.inputs.empty()) throw UsageError("no input clip given");
+  const tools::CommandLine line = tools::parseClipCommandLine(argc, argv, options, &o.clip.inputs, kHead, kTail);
   const int ways = line.given("head-colour") + line.given("head-pixels") + o.pick;
   if (ways > 1) throw UsageError("give one of --head-colour, --head-pixels and --pick");
   if (o.scan.empty() != o.pairs.empty()) throw UsageError("--scan and --pairs go together");

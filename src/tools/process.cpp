@@ -159,15 +159,7 @@ Options parse(int argc, char** argv) {
       "more read and extract on threads of their own (default: the machine's cores; the output is the same)")(
       "no-progress", po::bool_switch(&no_progress), "no progress bar");
   tools::addHelpOption(options);
-  po::options_description hidden;
-  hidden.add_options()("clip", po::value(&o.inputs), "one bag, one video, or image files / a folder / a glob");
-  po::positional_options_description positional;
-  positional.add("clip", -1);
-  const tools::CommandLine line = tools::parseCommandLine(tools::arguments(argc, argv), options, positional, hidden);
-  if (line.help) {
-    std::cout << tools::helpText(kHead, options, kTail);
-    std::exit(0);
-  }
+  const tools::CommandLine line = tools::parseClipCommandLine(argc, argv, options, &o.inputs, kHead, kTail);
   o.progress = !no_progress;
   try {
     o.face.distance = core::rbfDistanceFromName(line.values["face-distance"].as<std::string>());
@@ -180,7 +172,6 @@ Options parse(int argc, char** argv) {
   if (!o.face.face_mesh.empty() && o.gltf.empty() && o.obj_sequence.empty()) {
     throw UsageError("--face needs --gltf or --obj-sequence");
   }
-  if (o.inputs.empty()) throw UsageError("no input clip given");
   for (const std::string& in : o.inputs) {
     if (isBag(in) && o.inputs.size() > 1) throw UsageError("a bag must be the only input, got '" + in + "' and others");
   }
