@@ -4,13 +4,15 @@
 //   rosrun mirror_mocap process clip.bag --out result.bag [--csv F] [--trc F] [--c3d F]
 //   rosrun mirror_mocap process clip.mp4 --rig my_rig.yaml --out result.bag
 //   rosrun mirror_mocap process 'frames/*.png' --fps 30 --rig my_rig.yaml --out result.bag
-#include <cv_bridge/cv_bridge.h>
 #include <geometry_msgs/PoseStamped.h>
+#include <opencv2/core.hpp>
 #include <rosbag/bag.h>
 #include <rosbag/view.h>
+#include <ros/serialization.h>
 #include <ros/time.h>
 #include <sensor_msgs/CameraInfo.h>
 #include <sensor_msgs/Image.h>
+#include <std_msgs/Header.h>
 #include <tf2_msgs/TFMessage.h>
 
 #include <boost/foreach.hpp>
@@ -23,6 +25,7 @@
 #include <fstream>
 #include <iostream>
 #include <memory>
+#include <mutex>
 #include <sstream>
 #include <stdexcept>
 #include <string>
@@ -378,12 +381,13 @@ class FaceMeshWriter {
 };
 
 // Writes each processed frame to the results bag (under the temporary name `files` gives it) and
-// keeps what the exports need.
+// keeps what the exports need. The bag's chunks are not compressed: the messages are mostly
+// doubles, which LZ4 shrinks little for a large share of the run's CPU time.
 class ResultWriter {
  public:
   ResultWriter(const Options& o, std::string camera_frame, const core::OutputFiles& files)
       : o_(o), camera_frame_(std::move(camera_frame)), files_(files),
-        out_(files.writePath(o.output), o.output, "the results bag (--out)", true) {}
+        out_(files.writePath(o.output), o.output, "the results bag (--out)") {}
   // Fit blendshapes as well (--blendshapes, --blendshapes-json).
   void addBlendshapes(const core::MarkerLayout& layout, double fps) {
     blendshapes_ = std::make_unique<BlendshapeWriter>(layout, fps);
@@ -499,6 +503,81 @@ bool needsBlendshapes(const Options& o) {
          (!o.gltf.empty() && o.face.face_mesh.empty() && o.face.target_mesh.empty());
 }
 
+// A bag's sensor_msgs/Image with its pixels left in the serialized message: a fresh
+// sensor_msgs::Image would allocate and zero a frame's worth of memory every frame, then copy the
+// pixels into it.
+struct BagImage {
+  std::vector<std::uint8_t> bytes;  // the serialized message
+  std_msgs::Header header;
+  std::uint32_t height = 0, width = 0, step = 0;
+  std::string encoding;
+  const std::uint8_t* data = nullptr;  // in `bytes`
+  std::uint32_t data_size = 0;
+
+  // The pixels as an 8-bit image of `format`'s channels (std::runtime_error when the rows do not fit).
+  cv::Mat pixels(core::PixelFormat format) const {
+    const int channels = core::channelsOf(format);
+    if (step < static_cast<std::uint64_t>(width) * channels || data_size < static_cast<std::uint64_t>(step) * height) {
+      throw std::runtime_error("step " + std::to_string(step) + " and " + std::to_string(data_size) + " bytes do not hold " +
+                               std::to_string(height) + " rows of " + std::to_string(width) + " pixels of " +
+                               std::to_string(channels) + " bytes");
+    }
+    return cv::Mat(static_cast<int>(height), static_cast<int>(width), CV_8UC(channels), const_cast<std::uint8_t*>(data), step);
+  }
+};
+
+// Reads BagImages into buffers that are used again once the runner is done with their frame (the
+// last holder of a frame's image hands it back, on whichever thread).
+class BagImageReader {
+ public:
+  // The message `m` (a sensor_msgs/Image); std::runtime_error when it does not parse as one.
+  std::shared_ptr<const BagImage> read(const rosbag::MessageInstance& m) {
+    std::unique_ptr<BagImage> image = pool_->take();
+    image->bytes.resize(m.size());  // its size rarely changes: then it neither allocates nor zeroes
+    ros::serialization::OStream out(image->bytes.data(), static_cast<std::uint32_t>(image->bytes.size()));
+    m.write(out);
+    namespace ser = ros::serialization;
+    try {
+      ser::IStream in(image->bytes.data(), static_cast<std::uint32_t>(image->bytes.size()));
+      std::uint8_t is_bigendian = 0;
+      ser::deserialize(in, image->header);
+      ser::deserialize(in, image->height);
+      ser::deserialize(in, image->width);
+      ser::deserialize(in, image->encoding);
+      ser::deserialize(in, is_bigendian);  // 8-bit pixels only: no byte order
+      ser::deserialize(in, image->step);
+      ser::deserialize(in, image->data_size);
+      image->data = in.advance(image->data_size);
+    } catch (const ros::serialization::StreamOverrunException& e) {
+      throw std::runtime_error("a malformed sensor_msgs/Image at " + std::to_string(m.getTime().toSec()) + " s: " + e.what());
+    }
+    const std::shared_ptr<Pool> pool = pool_;
+    return std::shared_ptr<const BagImage>(
+        image.release(), [pool](const BagImage* done) { pool->give(std::unique_ptr<BagImage>(const_cast<BagImage*>(done))); });
+  }
+
+ private:
+  class Pool {
+   public:
+    std::unique_ptr<BagImage> take() {
+      std::lock_guard<std::mutex> lock(mutex_);
+      if (free_.empty()) return std::make_unique<BagImage>();
+      std::unique_ptr<BagImage> image = std::move(free_.back());
+      free_.pop_back();
+      return image;
+    }
+    void give(std::unique_ptr<BagImage> image) {
+      std::lock_guard<std::mutex> lock(mutex_);
+      free_.push_back(std::move(image));
+    }
+
+   private:
+    std::mutex mutex_;
+    std::vector<std::unique_ptr<BagImage>> free_;
+  };
+  std::shared_ptr<Pool> pool_ = std::make_shared<Pool>();  // outlives the reader while frames hold images
+};
+
 void processBag(const Options& o, core::PipelineConfig& config, const std::string& camera_frame, const core::OutputFiles& files,
                 RunSummary& summary, core::StageTimes& times, std::vector<core::MarkerFrame>& exported,
                 FaceMeshWriter* face_mesh) {
@@ -548,11 +627,13 @@ void processBag(const Options& o, core::PipelineConfig& config, const std::strin
   std::uint32_t frame_number = 0;
   std::size_t read = 0;
   rosbag::View::iterator next = images.begin();
-  // Reads the next usable image (on the runner's reader thread); the image keeps its message.
+  BagImageReader reader;
+  // Reads the next usable image (on the runner's reader thread); the frame keeps its message.
   auto readImage = [&](core::RunnerFrame& f) {
     for (; next != images.end() && read < total; ++next) {
-      const sensor_msgs::Image::ConstPtr image = next->instantiate<sensor_msgs::Image>();
-      if (!image) throw std::runtime_error(o.image_topic + " does not hold sensor_msgs/Image messages");
+      if (!next->isType<sensor_msgs::Image>())
+        throw std::runtime_error(o.image_topic + " does not hold sensor_msgs/Image messages");
+      const std::shared_ptr<const BagImage> image = reader.read(*next);
       try {
         requireBagTime(image->header.stamp, o.image_topic);
         if (!core::pixelFormatFromEncoding(image->encoding, &f.format)) {
@@ -563,9 +644,8 @@ void processBag(const Options& o, core::PipelineConfig& config, const std::strin
           throw std::runtime_error("image size " + std::to_string(image->width) + "x" + std::to_string(image->height) +
                                    " differs from the camera's");
         }
-        const cv_bridge::CvImageConstPtr cv_image = cv_bridge::toCvShare(image);
-        f.image = cv_image->image;
-        f.source_data = std::shared_ptr<const void>(cv_image.get(), [cv_image](const void*) {});  // keeps it
+        f.image = image->pixels(f.format);
+        f.source_data = image;
       } catch (const std::exception& e) {
         ++summary.skipped;
         std::cerr << "\nprocess: frame " << frame_number << " (stamp " << image->header.stamp << ") skipped: " << e.what()
@@ -582,7 +662,7 @@ void processBag(const Options& o, core::PipelineConfig& config, const std::strin
     return false;
   };
   core::PipelineRunner(pipeline, o.threads).run(readImage, [&](const core::PipelineFrame& out, const core::RunnerFrame& f) {
-    writer.write(out, static_cast<const cv_bridge::CvImage*>(f.source_data.get())->header, f.frame);
+    writer.write(out, static_cast<const BagImage*>(f.source_data.get())->header, f.frame);
     bar.update(writer.written());
   });
   bar.update(writer.written(), true);
