@@ -4,10 +4,12 @@
 #include <deque>
 #include <exception>
 #include <mutex>
+#include <memory>
 #include <optional>
 #include <stdexcept>
 #include <thread>
 #include <utility>
+#include <vector>
 
 namespace mirror_mocap {
 namespace core {
@@ -21,23 +23,25 @@ struct Item {
   double extraction_seconds = 0.0;
 };
 
-// A bounded hand-over between two threads. close() ends it for both sides: push() then drops, and
-// pop() returns nothing once it is empty.
+// A bounded hand-over between two threads. close() ends it for both sides: push() then drops (and
+// says so), and pop() returns nothing once it is empty.
+template <class T>
 class Queue {
  public:
   explicit Queue(std::size_t depth) : depth_(depth) {}
-  void push(Item&& item) {
+  bool push(T&& item) {
     std::unique_lock<std::mutex> lock(mutex_);
     not_full_.wait(lock, [&] { return closed_ || items_.size() < depth_; });
-    if (closed_) return;
+    if (closed_) return false;
     items_.push_back(std::move(item));
     not_empty_.notify_one();
+    return true;
   }
-  std::optional<Item> pop() {
+  std::optional<T> pop() {
     std::unique_lock<std::mutex> lock(mutex_);
     not_empty_.wait(lock, [&] { return closed_ || !items_.empty(); });
     if (items_.empty()) return std::nullopt;
-    Item item = std::move(items_.front());
+    T item = std::move(items_.front());
     items_.pop_front();
     not_full_.notify_one();
     return item;
@@ -53,8 +57,35 @@ class Queue {
   std::size_t depth_;
   std::mutex mutex_;
   std::condition_variable not_full_, not_empty_;
-  std::deque<Item> items_;
+  std::deque<T> items_;
   bool closed_ = false;
+};
+
+// A frame's output on its way to the sink's thread: a copy of the pipeline's (which the next frame
+// overwrites), kept for the next frame once written so that its vectors keep their memory.
+struct Output {
+  PipelineFrame result;
+  RunnerFrame frame;
+};
+
+class SpareOutputs {
+ public:
+  std::unique_ptr<Output> take() {
+    std::lock_guard<std::mutex> lock(mutex_);
+    if (spare_.empty()) return std::make_unique<Output>();
+    std::unique_ptr<Output> o = std::move(spare_.back());
+    spare_.pop_back();
+    return o;
+  }
+  void give(std::unique_ptr<Output> o) {
+    o->frame = RunnerFrame();  // lets the frame's image go
+    std::lock_guard<std::mutex> lock(mutex_);
+    spare_.push_back(std::move(o));
+  }
+
+ private:
+  std::mutex mutex_;
+  std::vector<std::unique_ptr<Output>> spare_;
 };
 
 void extractInto(MarkerExtractor& extractor, Item& item) {
@@ -104,18 +135,21 @@ void PipelineRunner::run(const Source& source, const Sink& sink) {
   }
   extractor_->setParams(pipeline_.config().extraction);
   FirstError error;
-  Queue read(queue_depth_), extracted(queue_depth_);
+  Queue<Item> read(queue_depth_), extracted(queue_depth_);
+  Queue<std::unique_ptr<Output>> outputs(queue_depth_);
+  SpareOutputs spares;
   std::vector<std::thread> workers;
   // Each worker closes the queue it fills when it ends (its input's end, an error, or a closed
-  // queue downstream), so that the next stage ends too.
+  // queue downstream), so that the next stage ends too; an error also closes the queues upstream,
+  // so that the stages before it stop.
   auto reader = [&](bool extract) {
-    Queue& out = extract ? extracted : read;
+    Queue<Item>& out = extract ? extracted : read;
     try {
       for (;;) {
         Item item;
         if (!source(item.frame)) break;
         if (extract) extractInto(*extractor_, item);
-        out.push(std::move(item));
+        if (!out.push(std::move(item))) break;
       }
     } catch (...) {
       error.keep(std::current_exception());
@@ -127,13 +161,27 @@ void PipelineRunner::run(const Source& source, const Sink& sink) {
     try {
       while (std::optional<Item> item = read.pop()) {
         extractInto(*extractor_, *item);
-        extracted.push(std::move(*item));
+        if (!extracted.push(std::move(*item))) break;
+      }
+    } catch (...) {
+      error.keep(std::current_exception());
+    }
+    read.close();
+    extracted.close();
+  };
+  // The sink writes frame k while the calling thread tracks frame k+1.
+  auto writer = [&] {
+    try {
+      while (std::optional<std::unique_ptr<Output>> output = outputs.pop()) {
+        sink((*output)->result, (*output)->frame);
+        spares.give(std::move(*output));
       }
     } catch (...) {
       error.keep(std::current_exception());
       read.close();
+      extracted.close();
     }
-    extracted.close();
+    outputs.close();
   };
   if (threads_ == 2) {
     workers.emplace_back(reader, true);
@@ -141,16 +189,23 @@ void PipelineRunner::run(const Source& source, const Sink& sink) {
     workers.emplace_back(reader, false);
     workers.emplace_back(extractor);
   }
+  std::thread writing(writer);
   try {
     while (std::optional<Item> item = extracted.pop()) {
-      sink(pipeline_.processExtracted(item->blobs, item->extraction_seconds), item->frame);
+      std::unique_ptr<Output> output = spares.take();
+      output->result = pipeline_.processExtracted(item->blobs, item->extraction_seconds);
+      output->frame = std::move(item->frame);
+      if (!outputs.push(std::move(output))) break;
     }
   } catch (...) {
     error.keep(std::current_exception());
   }
-  // Stops the workers however the loop ended (a worker's error closed only its own side).
+  // Stops the workers however the loop ended (a worker's error closed only its own side); the
+  // sink first writes every frame handed to it.
   read.close();
   extracted.close();
+  outputs.close();
+  writing.join();
   for (std::thread& t : workers) t.join();
   error.rethrow();
 }

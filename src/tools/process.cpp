@@ -158,9 +158,9 @@ Options parse(int argc, char** argv) {
                            "videos and images: stamp of the first frame, seconds (ROS reads a zero stamp as 'no time')")(
       "max-frames", tools::atLeast(&o.max_frames, 1L)->value_name("N"), "stop after N images")(
       "threads", tools::withDefault(tools::atLeast(&o.threads, 1), o.threads)->value_name("N"),
-      "threads: 1 runs every stage in turn; 2 reads and extracts the next frames while one is tracked; 3 or "
-      "more read and extract on threads of their own (default: the machine's cores; the output is the same)")(
-      "no-progress", po::bool_switch(&no_progress), "no progress bar");
+      "threads: 1 runs every stage in turn; 2 reads and extracts the next frames while one is tracked (and "
+      "writes the last on a thread of its own); 3 or more read and extract on threads of their own (default: "
+      "the machine's cores; the output is the same)")("no-progress", po::bool_switch(&no_progress), "no progress bar");
   tools::addHelpOption(options);
   const tools::CommandLine line = tools::parseClipCommandLine(argc, argv, options, &o.inputs, kHead, kTail);
   o.progress = !no_progress;

@@ -1,6 +1,7 @@
 // `process --threads N`: the stages of successive frames overlapped on N threads write the same
 // results bag, message for message and byte for byte, as every stage in turn on one thread, for a
-// bag (with a frame to skip) and for a folder of image files.
+// bag (with a frame to skip) and for a folder of image files; an error while reading or writing
+// stops every thread.
 #include <gtest/gtest.h>
 
 #include <opencv2/imgcodecs.hpp>
@@ -145,5 +146,41 @@ TEST(ProcessThreads, AnErrorWhileReadingStopsEveryThread) {
     } catch (const std::runtime_error& e) {
       EXPECT_NE(std::string(e.what()).find("does not hold sensor_msgs/Image"), std::string::npos) << e.what();
     }
+  }
+}
+
+TEST(ProcessThreads, AnErrorWhileWritingStopsEveryThread) {
+  // The sink (the results bag's writer, on a thread of its own with 2 or more) fails at frame 5:
+  // run() throws its error, the frames before were written in order, and reading stops soon after.
+  core::PipelineConfig config;
+  config.rig = core::loadRig(kSource + "/config/rig.yaml");
+  config.colours = core::loadColourClasses(kSource + "/config/colours.yaml");
+  config.layout = core::loadLayout(kSource + "/config/simulated_layout.yaml", static_cast<int>(config.colours.size()), true);
+  const std::vector<cv::Mat> images = simulatedImages(2);
+  constexpr std::uint32_t kFrames = 200, kFailing = 5;
+  for (const int threads : {1, 2, 3}) {
+    core::Pipeline pipeline(config);
+    std::uint32_t read = 0;
+    std::vector<std::uint32_t> written;
+    const auto source = [&](core::RunnerFrame& f) {
+      if (read == kFrames) return false;
+      f.image = images[read % images.size()];
+      f.stamp = 1.0 + read / 30.0;
+      f.frame = read++;
+      return true;
+    };
+    const auto sink = [&](const core::PipelineFrame& out, const core::RunnerFrame& f) {
+      EXPECT_EQ(out.markers.frame, f.frame);
+      if (f.frame == kFailing) throw std::runtime_error("cannot write frame 5");
+      written.push_back(f.frame);
+    };
+    try {
+      core::PipelineRunner(pipeline, threads).run(source, sink);
+      ADD_FAILURE() << "no error with " << threads << " threads";
+    } catch (const std::runtime_error& e) {
+      EXPECT_STREQ(e.what(), "cannot write frame 5");
+    }
+    EXPECT_EQ(written, std::vector<std::uint32_t>({0, 1, 2, 3, 4})) << threads << " threads";
+    EXPECT_LT(read, kFrames / 2) << threads << " threads: reading went on after the error";
   }
 }

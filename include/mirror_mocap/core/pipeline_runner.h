@@ -3,6 +3,7 @@
 // triangulated, its head pose found and its markers tracked. Triangulation waits for the last
 // frame's markers (its depth gate), so every stage after extraction runs in frame order on the
 // calling thread, and the output is the same, to the bit, as Pipeline::process frame by frame.
+// Frame k-1's output is handed to the sink (written out) on a thread of its own meanwhile.
 #pragma once
 
 #include <opencv2/core.hpp>
@@ -32,6 +33,7 @@ class PipelineRunner {
  public:
   // threads: 1 runs everything on the calling thread; 2 reads and extracts on a second thread
   // while the calling thread runs the rest; 3 or more read on one thread and extract on another.
+  // With 2 or more the sink runs on a thread of its own as well.
   // queue_depth: frames each hand-over holds at most (bounds the memory of frames read ahead).
   // Throws std::invalid_argument for threads or queue_depth < 1.
   PipelineRunner(Pipeline& pipeline, int threads, std::size_t queue_depth = 8);
@@ -39,7 +41,8 @@ class PipelineRunner {
   // Fills the next frame; false at the end. Called on a reader thread (threads > 1), one call at
   // a time. An exception ends the run and is thrown again by run().
   using Source = std::function<bool(RunnerFrame&)>;
-  // Called in frame order on the calling thread with the pipeline's output for each frame.
+  // Called in frame order, one call at a time, with the pipeline's output for each frame: on the
+  // calling thread when threads is 1, else on the sink's thread (on a copy of the output).
   using Sink = std::function<void(const PipelineFrame&, const RunnerFrame&)>;
 
   // Runs until the source ends or the source or the sink throws (then throws that, after every
