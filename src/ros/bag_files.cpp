@@ -39,12 +39,11 @@ void requireBagTime(const ros::Time& time, const std::string& topic) {
   throw std::runtime_error(text.str());
 }
 
-BagWriter::BagWriter(const std::string& write_path, const std::string& name, const std::string& what, bool compress)
+BagWriter::BagWriter(const std::string& write_path, const std::string& name, const std::string& what)
     : bag_(std::make_unique<rosbag::Bag>()), name_(name), what_(what) {
   errno = 0;
   try {
     bag_->open(write_path, rosbag::bagmode::Write);
-    if (compress) bag_->setCompression(rosbag::compression::LZ4);
   } catch (const rosbag::BagException& e) {
     // Its destructor would write to the file again and throw out of itself: it is let go.
     (void)bag_.release();

@@ -28,9 +28,9 @@ void requireBagTime(const ros::Time& time, const std::string& topic);
 
 class BagWriter {
  public:
-  // Creates `write_path` (LZ4 chunks when compress); `name` and `what` ("--out", the results bag)
+  // Creates `write_path` (uncompressed chunks); `name` and `what` ("--out", the results bag)
   // name the file in errors: the file the user asked for, which write_path may stand in for.
-  BagWriter(const std::string& write_path, const std::string& name, const std::string& what, bool compress = false);
+  BagWriter(const std::string& write_path, const std::string& name, const std::string& what);
   BagWriter(const BagWriter&) = delete;
   BagWriter& operator=(const BagWriter&) = delete;
   ~BagWriter();
