@@ -51,6 +51,8 @@ HWY_INLINE int BrightPixelsOfRow(const std::uint8_t* HWY_RESTRICT row, int width
   const int n32 = static_cast<int>(hn::Lanes(d32));
   const auto thr = hn::Set(d8, static_cast<std::uint8_t>(threshold));
   const auto colour_bytes = hn::BitCast(d8, hn::Set(d32, 0x00FFFFFFu));  // 4 channels: not alpha
+  // Made once: Highway builds an Iota lane by lane in memory.
+  const auto lane = hn::Iota(d32, 0);
   auto* HWY_RESTRICT column_out = reinterpret_cast<std::uint32_t*>(columns);
   int count = 0;
   auto pixels = [&](const std::uint8_t* HWY_RESTRICT p, int x) {
@@ -76,7 +78,7 @@ HWY_INLINE int BrightPixelsOfRow(const std::uint8_t* HWY_RESTRICT row, int width
     for (int k = 0; k < 4; ++k) {
       const std::uint64_t quarter = bits >> (k * n32);
       const auto m = hn::LoadMaskBits(d32, reinterpret_cast<const std::uint8_t*>(&quarter));
-      hn::StoreU(hn::Compress(hn::Iota(d32, static_cast<std::uint32_t>(x + k * n32)), m), d32, column_out + count);
+      hn::StoreU(hn::Compress(hn::Add(lane, hn::Set(d32, static_cast<std::uint32_t>(x + k * n32))), m), d32, column_out + count);
       count += static_cast<int>(hn::CountTrue(d32, m));
     }
   };
