@@ -174,3 +174,20 @@ TEST(ExtractionSimd, BlockEdgesMatchTheScalarReference) {
     compareOnEveryTarget(extractor, inFormat(image, core::PixelFormat::Bgra8), core::PixelFormat::Bgra8, what + " bgra");
   }
 }
+
+TEST(ExtractionSimd, EveryPixelBrightMatchesTheScalarReference) {
+  // Every pixel bright: every lane of every vector compressed into the block's lists, which then
+  // hold a pixel for each of the block's pixels; rows one pixel shorter or longer than whole vectors.
+  const core::RigConfig rig = defaultRig();
+  MarkerExtractor extractor(shippedColours(), rig, core::ExtractionParams{});
+  for (const int width : {63, 64, 65, 129, 255}) {
+    cv::Mat image(40, width, CV_8UC3);
+    cv::randu(image, 0, 256);
+    for (int y = 0; y < image.rows; ++y)
+      for (int x = 0; x < width; ++x) image.at<cv::Vec3b>(y, x)[(x + y) % 3] = 200;  // brightest >= threshold
+    const std::string what = "every pixel bright, width " + std::to_string(width);
+    compareOnEveryTarget(extractor, image, core::PixelFormat::Bgr8, what);
+    EXPECT_EQ(extractor.lastStats().bright_pixels, static_cast<std::size_t>(width) * image.rows) << what;
+    compareOnEveryTarget(extractor, inFormat(image, core::PixelFormat::Rgba8), core::PixelFormat::Rgba8, what + " rgba");
+  }
+}
