@@ -250,14 +250,22 @@ void MarkerExtractor::labelBlocks(const cv::Mat& image, PixelFormat format) {
   const int channels = channelsOf(format);
   const int red = format == PixelFormat::Rgb8 || format == PixelFormat::Rgba8 ? 0 : 2;
   const PixelRowTables tables{lookup_.reciprocalTable(), lookup_.classTable(), ColourLookup::kShift, ColourLookup::kBins};
-  // Rows per block: the block's bright pixels stay in the caches between the two passes.
-  const int block_rows = kBlockRows;
+  // Rows per block: the block's bright pixels stay in the caches between the two passes; fewer
+  // when rows are so long that a block's byte offsets would not fit 31 bits.
+  const int block_rows = static_cast<int>(std::clamp<std::size_t>((std::size_t{1} << 31) / (image.step[0] + 1) - 1,
+                                                                  std::size_t{1}, static_cast<std::size_t>(kBlockRows)));
   const std::size_t size = pixelBlockBufferSize(width, block_rows);
-  if (block_columns_.size() < size) block_columns_.resize(size);
+  if (block_columns_.size() < 2 * size) block_columns_.resize(2 * size);
   if (block_bytes_.size() < 5 * size) block_bytes_.resize(5 * size);
   block_row_end_.resize(block_rows);
   std::uint8_t* bytes = block_bytes_.data();
-  const BrightPixels bright{block_columns_.data(), bytes, bytes + size, bytes + 2 * size, bytes + 3 * size, bytes + 4 * size,
+  const BrightPixels bright{block_columns_.data(),
+                            bytes,
+                            bytes + size,
+                            bytes + 2 * size,
+                            block_columns_.data() + size,
+                            bytes + 3 * size,
+                            bytes + 4 * size,
                             block_row_end_.data()};
   std::size_t bright_count = 0;
   for (int y0 = 0; y0 < image.rows; y0 += block_rows) {

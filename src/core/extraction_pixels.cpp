@@ -23,6 +23,8 @@ namespace core {
 namespace HWY_NAMESPACE {
 namespace hn = hwy::HWY_NAMESPACE;
 
+#if HWY_TARGET <= HWY_AVX3  // AVX-512: a native 32-bit compress
+
 // Stores the lanes of v that m selects at p on (Lanes(d) may be written: the buffers have room).
 // Into a register, then stored: compressing straight to memory is slow on some CPUs; 8-bit lanes
 // without VBMI2 are compressed as 32-bit lanes by Highway, a quarter at a time, to memory.
@@ -119,6 +121,105 @@ HWY_INLINE void ClassifyPixels(const BrightPixels& px, int count, const PixelRow
   }
 }
 
+#else  // no native compress (Highway's would cost more than it saves): bit scans and gathers
+
+// The same integer arithmetic as ColourLookup::classify (the scalar reference).
+inline std::uint8_t classifyOne(unsigned r, unsigned g, unsigned b, const PixelRowTables& t) {
+  const std::uint32_t inv = t.reciprocal[r + g + b];
+  return t.classes[((r * inv) >> t.shift) * (t.bins + 1) + ((g * inv) >> t.shift)];
+}
+
+// The bright columns of one row, a vector of pixels at a time (at most 64: one mask word), the
+// last pixels from a copy padded with dark ones. Each column's byte offset (from the block's first
+// row, `row_offset` for this row) goes beside it for the gathers of ClassifyPixels.
+template <int kChannels>
+HWY_INLINE int BrightColumnsOfRow(const std::uint8_t* HWY_RESTRICT row, int width, int threshold, std::int32_t row_offset,
+                                  std::int32_t* HWY_RESTRICT columns, std::int32_t* HWY_RESTRICT offsets) {
+  const hn::CappedTag<std::uint8_t, 64> d8;
+  const hn::Repartition<std::uint32_t, decltype(d8)> d32;
+  constexpr int kMaxLanes = 64;
+  const int n = static_cast<int>(hn::Lanes(d8));
+  const auto thr = hn::Set(d8, static_cast<std::uint8_t>(threshold));
+  const auto colour_bytes = hn::BitCast(d8, hn::Set(d32, 0x00FFFFFFu));  // 4 channels: not alpha
+  // Bit k: pixel k of the vector at p is bright.
+  auto brightBits = [&](const std::uint8_t* HWY_RESTRICT p) -> std::uint64_t {
+    // Dark vectors first, on the raw bytes: no colour byte of these pixels reaches the threshold.
+    auto brightest = hn::Max(hn::LoadU(d8, p), hn::Max(hn::LoadU(d8, p + n), hn::LoadU(d8, p + 2 * n)));
+    if (kChannels == 4) brightest = hn::And(hn::Max(brightest, hn::LoadU(d8, p + 3 * n)), colour_bytes);
+    if (hn::AllFalse(d8, hn::Eq(hn::Max(brightest, thr), brightest))) return 0;
+    hn::Vec<decltype(d8)> c0, c1, c2, c3;
+    if (kChannels == 4) {
+      hn::LoadInterleaved4(d8, p, c0, c1, c2, c3);
+    } else {
+      hn::LoadInterleaved3(d8, p, c0, c1, c2);
+    }
+    const auto max_channel = hn::Max(c0, hn::Max(c1, c2));
+    std::uint64_t bits = 0;
+    hn::StoreMaskBits(d8, hn::Eq(hn::Max(max_channel, thr), max_channel), reinterpret_cast<std::uint8_t*>(&bits));
+    return bits;
+  };
+  int count = 0;
+  auto emit = [&](int x, std::uint64_t bits) {
+    for (; bits != 0; bits &= bits - 1) {
+      const int column = x + static_cast<int>(hwy::Num0BitsBelowLS1Bit_Nonzero64(bits));
+      columns[count] = column;
+      // 3 channels: the word ending with the pixel, so that it stays inside the row.
+      offsets[count] = row_offset + column * kChannels - (kChannels == 3 ? 1 : 0);
+      ++count;
+    }
+  };
+  int x = 0;
+  for (; x + n <= width; x += n) emit(x, brightBits(row + x * kChannels));
+  if (x < width) {
+    alignas(64) std::uint8_t tail[kMaxLanes * kChannels] = {};  // zero: dark (threshold >= 1)
+    std::memcpy(tail, row + x * kChannels, static_cast<std::size_t>(width - x) * kChannels);
+    emit(x, brightBits(tail));
+  }
+  return count;
+}
+
+// Each bright pixel's brightest channel and class, a vector of 32-bit lanes at a time: the
+// pixel's bytes gathered as one word from its offset, the reciprocal and the class gathered from
+// the tables. `offsets` holds whole vectors (the caller repeats the last). A negative offset (3
+// channels: column 0 of the block's first row, which has no byte before it) can only be the first
+// and is done on its own.
+template <int kChannels, int kRed>
+HWY_INLINE void ClassifyGatheredPixels(const std::uint8_t* HWY_RESTRICT block, const std::int32_t* HWY_RESTRICT offsets,
+                                       int count, const PixelRowTables& t, std::uint8_t* HWY_RESTRICT intensity,
+                                       std::uint8_t* HWY_RESTRICT classes) {
+  const hn::ScalableTag<std::uint32_t> d32;
+  const hn::RebindToSigned<decltype(d32)> di32;
+  const hn::Rebind<std::uint8_t, decltype(d32)> d8q;  // as many bytes as d32 has lanes
+  const int n32 = static_cast<int>(hn::Lanes(d32));
+  int i = 0;
+  if (kChannels == 3 && offsets[0] < 0) {
+    const unsigned r = block[kRed], g = block[1], b = block[2 - kRed];
+    intensity[0] = static_cast<std::uint8_t>(std::max(r, std::max(g, b)));
+    classes[0] = classifyOne(r, g, b, t);
+    i = 1;
+  }
+  constexpr int kFirstByte = kChannels == 3 ? 8 : 0;  // bit of the pixel's first channel in the word
+  const auto low_byte = hn::Set(d32, 0xFFu);
+  const auto cell_row = hn::Set(d32, static_cast<std::uint32_t>(t.bins + 1));
+  const auto* words = reinterpret_cast<const std::uint32_t*>(block);
+  for (; i < count; i += n32) {
+    const auto word = hn::GatherOffset(d32, words, hn::LoadU(di32, offsets + i));
+    const auto ch0 = hn::And(hn::ShiftRight<kFirstByte>(word), low_byte);
+    const auto g = hn::And(hn::ShiftRight<kFirstByte + 8>(word), low_byte);
+    const auto ch2 = hn::And(hn::ShiftRight<kFirstByte + 16>(word), low_byte);
+    const auto r = kRed == 0 ? ch0 : ch2, b = kRed == 0 ? ch2 : ch0;
+    const auto inv = hn::GatherIndex(d32, t.reciprocal, hn::BitCast(di32, hn::Add(r, hn::Add(g, b))));
+    const auto u = hn::ShiftRightSame(hn::Mul(r, inv), t.shift);
+    const auto v = hn::ShiftRightSame(hn::Mul(g, inv), t.shift);
+    const auto cell = hn::BitCast(di32, hn::Add(hn::Mul(u, cell_row), v));
+    const auto cls = hn::And(hn::GatherOffset(d32, reinterpret_cast<const std::uint32_t*>(t.classes), cell), low_byte);
+    hn::StoreU(hn::DemoteTo(d8q, hn::BitCast(di32, hn::Max(r, hn::Max(g, b)))), d8q, intensity + i);
+    hn::StoreU(hn::DemoteTo(d8q, hn::BitCast(di32, cls)), d8q, classes + i);
+  }
+}
+
+#endif
+
 // All rows' bright pixels first, then their classes in one loop: the gathers of many rows
 // overlap, where a row's few would wait on each other's latency.
 template <int kChannels, int kRed>
@@ -126,11 +227,24 @@ int BrightPixelsOfBlockT(const std::uint8_t* block, std::size_t step, int rows, 
                          const BrightPixels& out) {
   int count = 0;
   for (int r = 0; r < rows; ++r) {
-    count += BrightPixelsOfRow<kChannels>(block + static_cast<std::size_t>(r) * step, width, threshold, out.columns + count,
-                                          out.channel0 + count, out.channel1 + count, out.channel2 + count);
+    const std::size_t row_offset = static_cast<std::size_t>(r) * step;
+#if HWY_TARGET <= HWY_AVX3
+    count += BrightPixelsOfRow<kChannels>(block + row_offset, width, threshold, out.columns + count, out.channel0 + count,
+                                          out.channel1 + count, out.channel2 + count);
+#else
+    count += BrightColumnsOfRow<kChannels>(block + row_offset, width, threshold, static_cast<std::int32_t>(row_offset),
+                                           out.columns + count, out.offsets + count);
+#endif
     out.row_end[r] = count;
   }
+#if HWY_TARGET <= HWY_AVX3
   ClassifyPixels<kRed>(out, count, t);
+#else
+  if (count == 0) return 0;
+  const int n32 = static_cast<int>(hn::Lanes(hn::ScalableTag<std::uint32_t>()));
+  for (int k = count; k < count + n32; ++k) out.offsets[k] = out.offsets[count - 1];  // whole vectors
+  ClassifyGatheredPixels<kChannels, kRed>(block, out.offsets, count, t, out.intensity, out.classes);
+#endif
   return count;
 }
 

@@ -24,15 +24,17 @@ struct PixelRowTables {
 // Where the bright pixels of a block of rows go; each array has pixelBlockBufferSize entries.
 struct BrightPixels {
   std::int32_t* columns;  // in row order, then increasing column
-  // Scratch: each pixel's colour bytes in the image's order (red first or blue first).
+  // Scratch: each pixel's colour bytes in the image's order (red first or blue first), or, on
+  // instruction sets without a native compress, its byte offset from the block's first row.
   std::uint8_t *channel0, *channel1, *channel2;
+  std::int32_t* offsets;
   std::uint8_t* intensity;  // brightest colour channel
   std::uint8_t* classes;    // ColourLookup::classify
   std::int32_t* row_end;    // per row of the block: the count of bright pixels up to its end
 };
 
 // The `rows` rows of `width` pixels of `channels` (3 or 4) bytes from `block` on, rows `step`
-// bytes apart, red at byte `red` (0 or 2) of a pixel, green at 1, blue at
+// bytes apart (step * rows < 2^31), red at byte `red` (0 or 2) of a pixel, green at 1, blue at
 // 2 - red. Fills `out` and returns the number of bright pixels.
 int brightPixelsOfBlock(const std::uint8_t* block, std::size_t step, int rows, int width, int channels, int red, int threshold,
                         const PixelRowTables& tables, const BrightPixels& out);
