@@ -3,6 +3,8 @@
 // the machine supports.
 #include "src/core/extraction_pixels.h"
 
+#include <cpuid.h>
+
 #include <algorithm>
 #include <cstring>
 #include <string>
@@ -269,6 +271,14 @@ namespace core {
 
 namespace {
 
+// A feature bit of CPUID leaf 7 (registers EAX, EBX, ECX, EDX: 0..3), for the features that some
+// compilers' __builtin_cpu_supports does not name (Clang 14: VAES, AVX-VNNI).
+bool cpuidLeaf7Bit(unsigned subleaf, int reg, int bit) {
+  unsigned r[4] = {0, 0, 0, 0};
+  if (!__get_cpuid_count(7, subleaf, &r[0], &r[1], &r[2], &r[3])) return false;
+  return ((r[reg] >> bit) & 1u) != 0;
+}
+
 using BlockFn = int (*)(const std::uint8_t*, std::size_t, int, int, int, int, int, const PixelRowTables&, const BrightPixels&);
 
 // The instruction sets compiled, best first, with what the CPU (and the system, for the wider
@@ -286,8 +296,9 @@ const PixelTarget kTargets[] = {
        return __builtin_cpu_supports("avx512f") && __builtin_cpu_supports("avx512vl") && __builtin_cpu_supports("avx512dq") &&
               __builtin_cpu_supports("avx512bw") && __builtin_cpu_supports("avx512vbmi") &&
               __builtin_cpu_supports("avx512vbmi2") && __builtin_cpu_supports("avx512vnni") &&
-              __builtin_cpu_supports("avxvnni") && __builtin_cpu_supports("avx512bitalg") &&
-              __builtin_cpu_supports("avx512vpopcntdq") && __builtin_cpu_supports("vpclmulqdq") && __builtin_cpu_supports("vaes");
+              __builtin_cpu_supports("avx512bitalg") && __builtin_cpu_supports("avx512vpopcntdq") &&
+              __builtin_cpu_supports("vpclmulqdq") && cpuidLeaf7Bit(0, 2, 9) /* VAES */ &&
+              cpuidLeaf7Bit(1, 0, 4) /* AVX-VNNI, in Highway's AVX3_DL flags */;
      },
      HWY_CHOOSE_AVX3_DL(BrightPixelsOfBlock)},
     {"AVX3",
