@@ -23,8 +23,11 @@ struct PixelRowTables {
 
 // Where the bright pixels of a block of rows go; each array has pixelBlockBufferSize entries.
 struct BrightPixels {
-  std::int32_t* columns;    // in row order, then increasing column
-  std::int32_t* offsets;    // scratch: each pixel's byte offset from the block's first row
+  std::int32_t* columns;  // in row order, then increasing column
+  // Scratch: each pixel's colour bytes in the image's order (red first or blue first), or, on
+  // instruction sets without a native compress, its byte offset from the block's first row.
+  std::uint8_t *channel0, *channel1, *channel2;
+  std::int32_t* offsets;
   std::uint8_t* intensity;  // brightest colour channel
   std::uint8_t* classes;    // ColourLookup::classify
   std::int32_t* row_end;    // per row of the block: the count of bright pixels up to its end
