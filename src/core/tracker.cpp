@@ -32,8 +32,9 @@ constexpr double kMaxExtrapolationSteps = 2.0;
 // A marker without even an estimate for this long is predicted at its neutral (layout) position.
 constexpr std::uint32_t kRelockFrames = 15;
 // Seeding accepts a marker-candidate pair only if each is the other's nearest and the next nearest
-// rival (candidate or marker) is at least this many times farther.
-constexpr double kSeedRivalRatio = 1.6;
+// rival (candidate or marker) is at least this many times farther; propagation leaves a candidate
+// alone when another untracked marker's prediction is less than this many times farther from it.
+constexpr double kRivalRatio = 1.6;
 constexpr int kMaxPropagationRounds = 12;
 // The learnt neighbour model (NeighbourGain): running means at this rate per tracked frame, used
 // after this many frames; the gain is pulled towards 1 by a motion variance of kGainPrior² (so
@@ -395,6 +396,35 @@ void MarkerTracker::accept(const CandidateFrame& frame, std::size_t i, std::uint
   accepted_now_[i] = 1;
 }
 
+void MarkerTracker::buildRivalGrid() {
+  rival_points_.candidates.clear();
+  rival_marker_.clear();
+  for (const std::uint32_t j : pending_) {
+    if (valid_[j]) continue;
+    Candidate c;
+    c.position = repredicted_[j] ? reprediction_[j] : predicted_[j];
+    c.colour_class = colour_[j];
+    rival_points_.candidates.push_back(c);
+    rival_marker_.push_back(j);
+  }
+  rival_grid_.build(rival_points_, 2.0 * params_.search_radius);
+}
+
+bool MarkerTracker::claimedByAnother(std::size_t i, const Eigen::Vector3d& position, double d2) const {
+  // Every untracked marker of the colour, not only i's neighbours: under a large expression skin
+  // folds together, and a marker far from i on the neutral face may lie beside it now. Both
+  // predictions are estimates from neighbours, millimetres off under such motion, so a rival
+  // within kRivalRatio of i's distance leaves the candidate ambiguous, and it is left alone.
+  const double reach2 = kRivalRatio * kRivalRatio * d2;
+  bool claimed = false;
+  rival_grid_.forEachNear(position, std::sqrt(reach2), colour_[i], [&](std::uint32_t k) {
+    const std::uint32_t j = rival_marker_[k];
+    if (claimed || j == i || valid_[j]) return;
+    claimed = (rival_points_.candidates[k].position - position).squaredNorm() < reach2;
+  });
+  return claimed;
+}
+
 std::size_t MarkerTracker::propagate(const CandidateFrame& frame, bool all) {
   // One round: every facial marker without a valid tracking but with tracked neighbours is
   // predicted from their motion (eq. 9 on this frame's measurements only), and takes the nearest
@@ -421,27 +451,17 @@ std::size_t MarkerTracker::propagate(const CandidateFrame& frame, bool all) {
   }
   for (const std::uint32_t i : just_accepted_) accepted_now_[i] = 0;
   just_accepted_.clear();
+  if (!examined_.empty()) buildRivalGrid();
   ++stats_.propagation_rounds;
   stats_.propagation_examined += static_cast<std::uint32_t>(examined_.size());
   for (const std::uint32_t i : examined_) {
-    const std::uint8_t colour = colour_[i];
     retry_.clear();
     gatePairs(frame, i, reprediction_[i], true, &retry_);
     std::sort(retry_.begin(), retry_.end(), [](const Pair& a, const Pair& b) { return a.distance < b.distance; });
     for (const Pair& pr : retry_) {
       const Candidate& cand = frame.candidates[pr.candidate];
       if (!blobsFree(cand)) continue;
-      bool rival = false;
-      for (const Neighbour& nb : model_.neighbours(i)) {
-        const std::uint32_t j = nb.index;
-        if (valid_[j] || colour_[j] != colour) continue;
-        const Eigen::Vector3d& q = repredicted_[j] ? reprediction_[j] : predicted_[j];
-        if ((cand.position - q).squaredNorm() < pr.distance) {
-          rival = true;
-          break;
-        }
-      }
-      if (rival) continue;
+      if (claimedByAnother(i, cand.position, pr.distance)) continue;
       double jf = -1.0;
       if (!isValid(i, cand.position, &jf) || jf < 0.0) continue;
       accept(frame, i, pr.candidate, std::sqrt(pr.distance), jf);
@@ -482,7 +502,7 @@ std::size_t MarkerTracker::seed(const CandidateFrame& frame, bool gap, bool judg
       candidate_best_[c].offer(d2, static_cast<std::int32_t>(i));
     });
   }
-  const double ratio2 = kSeedRivalRatio * kSeedRivalRatio;
+  const double ratio2 = kRivalRatio * kRivalRatio;
   std::fill(usable_.begin(), usable_.end(), 0);
   for (std::size_t i = 0; i < n; ++i) {
     if (valid_[i]) {

@@ -543,6 +543,70 @@ TEST(MarkerTracker, BadCandidatesAreIgnored) {
   EXPECT_EQ(out.markers.size(), layout.markers.size());
 }
 
+// Two patches of skin that fold together (a large expression): each a 3x3 grid 8 mm apart, one
+// colour, their nearest markers 24 mm apart on the neutral face, beyond each other's neighbourhood.
+// The second patch slides until its marker b lies 1 mm beside the first patch's marker a. Both go
+// missing, and are estimated where they are; then b's candidate alone comes back. It lies in a's
+// gate and passes a's JF test (a's neighbours hold still, and 1 mm is within the test), but b's
+// prediction is nearer: it is b's, and a must not take it.
+namespace {
+MarkerLayout foldLayout() {
+  MarkerLayout layout;
+  std::uint32_t id = 0;
+  for (int h = 0; h < 3; ++h) {
+    MarkerSpec s;
+    s.id = id++;
+    s.name = "head" + std::to_string(h);
+    s.head_marker = true;
+    s.neutral_position = Eigen::Vector3d(-0.08 + 0.08 * h, -0.08, -0.02);
+    layout.markers.push_back(s);
+  }
+  for (int patch = 0; patch < 2; ++patch) {
+    for (int r = 0; r < 3; ++r) {
+      for (int c = 0; c < 3; ++c) {
+        MarkerSpec s;
+        s.id = id++;
+        s.name = "p" + std::to_string(patch) + "_" + std::to_string(r) + "_" + std::to_string(c);
+        // Patch 0: x -8..8 mm, y -16..0 mm; patch 1: x 32..48 mm, y 0..16 mm.
+        s.neutral_position = patch == 0 ? Eigen::Vector3d(0.008 * (c - 1), 0.008 * (r - 2), -0.05)
+                                        : Eigen::Vector3d(0.032 + 0.008 * c, 0.008 * r, -0.05);
+        layout.markers.push_back(s);
+      }
+    }
+  }
+  return layout;
+}
+constexpr int kFoldA = 3 + 2 * 3 + 2;  // patch 0, row 2 (y 0), column 2 (x 8 mm)
+constexpr int kFoldB = 3 + 9;          // patch 1, row 0 (y 0), column 0 (x 32 mm)
+
+// The fold's truth at frame f: patch 1 slides 23 mm towards patch 0 over frames 0..59, then holds.
+std::vector<Eigen::Vector3d> foldTruth(const MarkerLayout& layout, int f) {
+  std::vector<Eigen::Vector3d> truth = neutral(layout);
+  const double slide = -0.023 * std::min(1.0, f / 59.0);
+  for (int i = kFoldB; i < kFoldB + 9; ++i) truth[i].x() += slide;
+  return truth;
+}
+}  // namespace
+
+TEST(MarkerTracker, ACandidateNearerAnotherMissingMarkersPredictionIsNotTaken) {
+  const MarkerLayout layout = foldLayout();
+  ASSERT_NEAR((foldTruth(layout, 80)[kFoldA] - foldTruth(layout, 80)[kFoldB]).norm(), 0.001, 1e-9);
+  {
+    MarkerTracker tracker(layout, TrackerParams());
+    for (int f = 0; f < 80; ++f) {
+      const MarkerFrame out = tracker.process(perfectCandidates(layout, foldTruth(layout, f), f * kFrame,
+                                                                f >= 60 ? std::vector<int>{kFoldA, kFoldB} : std::vector<int>{}));
+      ASSERT_EQ(out.num_tracked, layout.markers.size() - (f >= 60 ? 2 : 0)) << f;
+    }
+    const MarkerFrame out = tracker.process(perfectCandidates(layout, foldTruth(layout, 80), 80 * kFrame, {kFoldA}));
+    const std::vector<Eigen::Vector3d> truth = foldTruth(layout, 80);
+    EXPECT_EQ(out.markers[kFoldA].status, MarkerStatus::Estimated);
+    EXPECT_LT((out.markers[kFoldA].position - truth[kFoldA]).norm(), 1e-6);
+    EXPECT_NE(out.markers[kFoldB].status, MarkerStatus::Lost);
+    EXPECT_LT((out.markers[kFoldB].position - truth[kFoldB]).norm(), 1e-6);
+  }
+}
+
 // ---- Whole clips against the truth --------------------------------------------------------------
 // 90 s of talking with expressions and head motion, 300 facial + 7 head markers, ghosts from wrong
 // pairings in the epipolar bands, dropped blobs.

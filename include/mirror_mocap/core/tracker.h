@@ -7,12 +7,12 @@
 // Only a marker tracked in the previous frame (of an unbroken sequence) is associated by its own
 // prediction. A marker that was estimated or lost is re-acquired from the markers tracked in this
 // frame: its position predicted from their motion, a candidate accepted only if it passes the JF
-// test and no other missing marker's prediction is nearer to it. Where fewer than two neighbours
-// are tracked (after the whole face was hidden, after dropped frames, or a group of a sparse layout
-// missing together) markers are re-seeded from a globally one-to-one assignment: mutually nearest
-// pairs with no close rival, from the last position or, after a long loss, from the layout's
-// neutral face; in an unbroken sequence a seed must also pass the JF test against tracked or
-// seeded neighbours.
+// test and no other missing marker of its colour (a neighbour or not) predicts it within 1.6 times
+// the distance. Where fewer than two neighbours are tracked (after the whole face was hidden, after
+// dropped frames, or a group of a sparse layout missing together) markers are re-seeded from a
+// globally one-to-one assignment: mutually nearest pairs with no close rival, from the last
+// position or, after a long loss, from the layout's neutral face; in an unbroken sequence a seed
+// must also pass the JF test against tracked or seeded neighbours.
 //
 // Inside, the markers are kept in a spatial order of their own (a Morton curve of their neutral
 // positions, ties by id): the greedy steps take markers in turn, and so the result does not depend
@@ -170,6 +170,11 @@ class MarkerTracker {
   // then by seeding where fewer than two neighbours are tracked.
   void reacquire(const CandidateFrame& frame, bool gap);
   std::size_t propagate(const CandidateFrame& frame, bool all);
+  // The predictions of the markers still without a valid tracking, for claimedByAnother().
+  void buildRivalGrid();
+  // Whether another untracked marker of i's colour predicts `position` nearly as well as i does
+  // (i's squared distance d2): the candidate may as well be that marker's.
+  bool claimedByAnother(std::size_t i, const Eigen::Vector3d& position, double d2) const;
   std::size_t seed(const CandidateFrame& frame, bool gap, bool judged_only);
 
   MarkerLayout layout_;  // as given; everything else below is in the internal order
@@ -232,6 +237,9 @@ class MarkerTracker {
   std::vector<std::uint32_t> pending_;           // facial markers without a valid tracking yet
   std::vector<std::uint32_t> examined_;
   std::vector<std::uint32_t> just_accepted_;
+  CandidateFrame rival_points_;              // the untracked markers' predictions, as points
+  std::vector<std::uint32_t> rival_marker_;  // rival_points_ index -> marker
+  CandidateGrid rival_grid_;
   // The nearest (d1, index) and second-nearest (d2) squared distances offered so far.
   struct Best {
     double d1, d2;
