@@ -1,12 +1,13 @@
 <!-- The whole Mirror MoCap pipeline in one nodelet manager:
        extraction -> triangulation -> head pose (tf2) -> tracking.
-     With no arguments it runs on the built-in simulated rig. Without layout:= on any other source
-     it first initialises the layout from the stream's neutral start (as init_layout does), writes
-     it to layout_out:= and then tracks.
+     With no arguments it runs on the built-in simulated rig. Without layout:= it decides as process
+     does: a bag's own CLIP.layout.yaml beside it, else the built-in layout on the built-in rig (no
+     rig:=), else it first initialises the layout from the stream's neutral start (as init_layout
+     does), writes it to layout_out:= and then tracks.
        roslaunch mirror_mocap track.launch                      # simulated rig
        roslaunch mirror_mocap track.launch camera:=/my_camera   # live camera: /my_camera/image_raw + camera_info
-       roslaunch mirror_mocap track.launch bag:=/path/clip.bag  # recorded clip (use_sim_time); no layout:
-                                                                 # initialised, written to /path/clip.layout.yaml
+       roslaunch mirror_mocap track.launch bag:=/path/clip.bag rig:=/path/rig.yaml  # recorded clip (use_sim_time):
+                                                                 # /path/clip.layout.yaml if there, else initialised and written there
        roslaunch mirror_mocap track.launch bag:=/path/clip.bag layout:=/path/clip.layout.yaml   # reuse it
        roslaunch mirror_mocap track.launch video:=/path/clip.mp4 rig:=/path/rig.yaml   # a video file
        roslaunch mirror_mocap track.launch video:='/path/frames/*.png' fps:=30          # image files
@@ -23,9 +24,9 @@
   <arg name="fps" default="0" doc="video:= frame rate (images need it; 0 takes a video's own rate)"/>
   <arg name="video_delay" default="0.5" doc="video:= seconds to wait before the first frame (lets subscribers connect)"/>
   <arg name="rviz" default="false" doc="open rviz with the package's view"/>
-  <arg name="rig" default="$(find mirror_mocap)/config/rig.yaml" doc="rig file: mirrors, view regions, face box (and camera for the simulator)"/>
+  <arg name="rig" default="" doc="rig file: mirrors, view regions, face box (and camera for the simulator); empty: the built-in simulated rig, config/rig.yaml"/>
   <arg name="colours" default="$(find mirror_mocap)/config/colours.yaml" doc="colour classes of the markers"/>
-  <arg name="layout" default="" doc="marker layout: ids, colours, head markers, neutral positions; empty: the built-in simulated rig's layout on that rig, otherwise one initialised from the stream's first frames (a neutral face with slow head motion), written to layout_out"/>
+  <arg name="layout" default="" doc="marker layout: ids, colours, head markers, neutral positions; empty: as process decides (core::chooseLayoutSource): a bag's own CLIP.layout.yaml beside it, else the built-in simulated face's layout on the built-in rig (no rig:=) or the simulated rig, otherwise one initialised from the stream's first frames (a neutral face with slow head motion), written to layout_out"/>
   <arg name="layout_out" default="" doc="where the initialised layout is written (no layout:=); empty: beside the bag as CLIP.layout.yaml (unless that exists), otherwise $ROS_HOME/mirror_mocap/layout-DATE-TIME.yaml"/>
   <arg name="manager" default="mirror_mocap_manager" doc="name of the nodelet manager the stages are loaded into (unless standalone)"/>
   <arg name="camera_frame" default="camera_optical_frame" doc="tf frame of the camera (optical: x right, y down, z forward); parent of the head frame"/>
@@ -46,9 +47,11 @@
   <arg name="extraction_machine" default="" doc="host (ROS machine address) of the camera: the simulated rig or video:= player and the extraction nodelet run there, in a nodelet manager of their own, so that only blobs, not images, cross the network; empty: this host"/>
   <arg name="extraction_env_loader" default="" doc="extraction_machine:= the env-loader on that host: a script that sets up the ROS environment with mirror_mocap and runs its arguments, e.g. the workspace's devel/env.sh (see docs/real_rig.md)"/>
 
+  <arg name="rig_file" value="$(eval rig if rig != '' else find('mirror_mocap') + '/config/rig.yaml')" doc="(derived) the rig file the stages read"/>
+  <arg name="builtin_layout" value="$(find mirror_mocap)/config/simulated_layout.yaml" doc="(derived) the built-in simulated face's layout"/>
   <arg name="simulated" value="$(eval camera == '' and bag == '' and video == '')" doc="(derived) true when no camera, bag or video is given: the simulated rig is the camera"/>
-  <arg name="layout_file" value="$(eval layout if layout != '' else (find('mirror_mocap') + '/config/simulated_layout.yaml' if simulated else ''))" doc="(derived) the layout the stages read; empty: initialised"/>
-  <arg name="initialise" value="$(eval layout_file == '')" doc="(derived) true when the tracking stage initialises the layout"/>
+  <arg name="layout_file" value="$(eval layout if layout != '' else (builtin_layout if simulated else ''))" doc="(derived) the layout the stages read; empty: the tracking stage decides (the clip's own, the built-in one or initialised) and publishes it on layout"/>
+  <arg name="initialise" value="$(eval layout_file == '')" doc="(derived) true when the tracking stage decides about the layout (and initialises one when there is none)"/>
   <arg name="layout_out_path" value="$(eval layout_out if layout_out != '' else (bag[:-4] + '.layout.yaml' if bag.endswith('.bag') else ''))" doc="(derived) the tracking stage's ~layout_out"/>
   <arg name="camera_ns" value="$(eval camera if camera != '' else 'camera')" doc="(derived) namespace the stages read image_raw and camera_info from"/>
   <arg name="remote_extraction" value="$(eval extraction_machine != '')" doc="(derived) true when extraction runs on extraction_machine"/>
@@ -80,7 +83,7 @@
     <node pkg="nodelet" type="nodelet" name="simulated_rig" output="screen" respawn="true" respawn_delay="$(arg respawn_delay)"
           machine="camera_host"
           args="$(eval ('standalone' if standalone else 'load') + ' mirror_mocap/SimulatedRigNodelet ' + ('' if standalone else extraction_manager))">
-      <param name="rig_file" value="$(arg rig)"/>
+      <param name="rig_file" value="$(arg rig_file)"/>
       <param name="frames" value="$(arg sim_frames)"/>
       <param name="seed" value="$(arg sim_seed)"/>
       <param name="head_distance" value="$(arg sim_head_distance)" type="double"/>
@@ -90,7 +93,7 @@
         machine="camera_host">
     <param name="input" value="$(arg video)"/>
     <param name="fps" value="$(arg fps)" type="double"/>
-    <param name="rig_file" value="$(arg rig)"/>
+    <param name="rig_file" value="$(arg rig_file)"/>
     <param name="frame_id" value="$(arg camera_frame)"/>
     <param name="start_delay" value="$(arg video_delay)" type="double"/>
   </node>
@@ -101,14 +104,14 @@
         args="$(eval ('standalone' if standalone else 'load') + ' mirror_mocap/ExtractionNodelet ' + ('' if standalone else extraction_manager))">
     <remap from="camera/image_raw" to="$(arg camera_ns)/image_raw"/>
     <remap from="camera/camera_info" to="$(arg camera_ns)/camera_info"/>
-    <param name="rig_file" value="$(arg rig)"/>
+    <param name="rig_file" value="$(arg rig_file)"/>
     <param name="colours_file" value="$(arg colours)"/>
   </node>
 
   <node pkg="nodelet" type="nodelet" name="triangulation" output="screen" respawn="true" respawn_delay="$(arg respawn_delay)"
         args="$(eval ('standalone' if standalone else 'load') + ' mirror_mocap/TriangulationNodelet ' + ('' if standalone else manager))">
     <remap from="camera/camera_info" to="$(arg camera_ns)/camera_info"/>
-    <param name="rig_file" value="$(arg rig)"/>
+    <param name="rig_file" value="$(arg rig_file)"/>
   </node>
 
   <node pkg="nodelet" type="nodelet" name="head_pose" output="screen" respawn="true" respawn_delay="$(arg respawn_delay)"
@@ -123,12 +126,15 @@
         args="$(eval ('standalone' if standalone else 'load') + ' mirror_mocap/TrackingNodelet ' + ('' if standalone else manager))">
     <param name="layout_file" value="$(arg layout_file)"/>
     <param name="trail_length" value="$(arg trail_length)"/>
-    <!-- No layout: initialised from the stream (CLIP.layout.yaml beside a bag is not replaced: a
-         layout of the clip may be there already). -->
+    <!-- No layout: the clip's own CLIP.layout.yaml beside the bag, the built-in one on the built-in
+         rig, else initialised from the stream (an existing CLIP.layout.yaml is not replaced). -->
     <param if="$(arg initialise)" name="initialise" value="true"/>
+    <param if="$(arg initialise)" name="clip" value="$(eval bag if bag != '' else video)"/>
+    <param if="$(arg initialise)" name="builtin_rig" value="$(eval rig == '')"/>
+    <param if="$(arg initialise)" name="builtin_layout" value="$(arg builtin_layout)"/>
     <param if="$(arg initialise)" name="layout_out" value="$(arg layout_out_path)"/>
     <param if="$(arg initialise)" name="layout_out_replace" value="$(eval layout_out != '')"/>
-    <param if="$(arg initialise)" name="rig_file" value="$(arg rig)"/>
+    <param if="$(arg initialise)" name="rig_file" value="$(arg rig_file)"/>
     <param if="$(arg initialise)" name="colours_file" value="$(arg colours)"/>
     <param if="$(arg initialise)" name="head_frame" value="$(arg head_frame)"/>
   </node>
@@ -148,7 +154,7 @@
   <node pkg="tf2_ros" type="static_transform_publisher" name="world_to_camera"
         args="0 0 1.0 -1.5708 0 -1.5708 world $(arg camera_frame)"/>
   <node pkg="mirror_mocap" type="rig_visualization" name="rig_visualization">
-    <param name="rig_file" value="$(arg rig)"/>
+    <param name="rig_file" value="$(arg rig_file)"/>
   </node>
   <node if="$(arg rviz)" pkg="rviz" type="rviz" name="rviz" args="-d $(find mirror_mocap)/rviz/mirror_mocap.rviz"/>
 </launch>

@@ -1,11 +1,13 @@
 // TrackingNodelet: head-frame candidates -> every layout marker every frame (core::MarkerTracker),
 // with an rviz view and diagnostics. Optionally re-expressed in the camera frame through tf.
 //
-// Without a layout (~initialise: true) it first builds one from the stream's neutral start as
-// init_layout does (core::LayoutInitSequence over `blobs` and camera-frame `candidates`; head
-// markers by the colours file's head_colour, ~head_pixels, or automatically), writes it to
-// ~layout_out, publishes it latched on `layout` (the head-pose stage waits for it there), and then
-// tracks. Its progress is on /diagnostics.
+// Without a layout file (~initialise: true) the layout comes by core::chooseLayoutSource, the rule
+// `process` follows: the clip's own CLIP.layout.yaml beside ~clip (a bag), else the built-in
+// simulated face's ~builtin_layout on the built-in rig (~builtin_rig), else one initialised from
+// the stream. A file found so is published latched on `layout` and tracked. Initialising, it first
+// builds one from the stream's neutral start as init_layout does (core::LayoutInitSequence over `blobs` and camera-frame
+// `candidates`; head markers by the colours file's head_colour, ~head_pixels, or automatically), writes it to ~layout_out,
+// publishes it latched on `layout` (the head-pose stage waits for it there), and then tracks. Its progress is on /diagnostics.
 #include <diagnostic_updater/diagnostic_updater.h>
 #include <nodelet/nodelet.h>
 #include <pluginlib/class_list_macros.hpp>
@@ -28,6 +30,7 @@
 #include "mirror_mocap/Candidates.h"
 #include "mirror_mocap/MarkerArray.h"
 #include "mirror_mocap/core/layout_init.h"
+#include "mirror_mocap/core/layout_source.h"
 #include "mirror_mocap/core/marker_layout.h"
 #include "mirror_mocap/core/rig.h"
 #include "mirror_mocap/core/tracker.h"
@@ -119,7 +122,18 @@ class TrackingNodelet : public nodelet::Nodelet {
       core::validateTrackerParams(p);
       params_ = p;
       if (initialise_) {
-        if (!setUpInitialisation(pnh)) return;
+        std::string clip, builtin_layout;
+        bool builtin_rig = false;
+        pnh.param("clip", clip, std::string());
+        pnh.param("builtin_rig", builtin_rig, false);
+        pnh.param("builtin_layout", builtin_layout, std::string());
+        layout_choice_ = core::chooseLayoutSource("", clip, builtin_rig, builtin_layout);
+        if (layout_choice_.source == core::LayoutSource::Initialise) {
+          if (!setUpInitialisation(pnh)) return;
+        } else {
+          layout_file = layout_choice_.path;
+          tracker_ = std::make_unique<core::MarkerTracker>(core::loadLayout(layout_file), p);
+        }
       } else if (auto_init_) {
         // The head markers (which define the head frame) come from a layout if one is given.
         if (!head_layout_file.empty()) {
@@ -136,6 +150,9 @@ class TrackingNodelet : public nodelet::Nodelet {
         tracker_ = std::make_unique<core::MarkerTracker>(core::loadLayout(layout_file), p);
       }
     } catch (const std::exception& e) {
+      if (initialise_ && !layout_file.empty()) {
+        return fail(layout_choice_.reason + ": unusable (" + e.what() + "); give layout:= or remove it to initialise one");
+      }
       if (initialise_) return fail(std::string("initialisation or tracker parameters unusable: ") + e.what());
       const std::string file = auto_init_ ? (head_layout_file.empty() ? layout_file : head_layout_file) : layout_file;
       return fail("parameter ~layout_file '" + file + "' or tracker parameters unusable: " + e.what());
@@ -152,6 +169,16 @@ class TrackingNodelet : public nodelet::Nodelet {
     if (publish_camera_frame_) camera_pub_ = nh.advertise<MarkerArray>("markers_camera", 5);
     markers_pub_ = nh.advertise<MarkerArray>("markers", 5);
     visualisation_pub_ = nh.advertise<visualization_msgs::MarkerArray>("markers/visualization", 2);
+    if (initialise_ && tracker_) {
+      // The layout the rule found goes where an initialised one would: the head-pose and
+      // face-animation stages wait for it on `layout`.
+      layout_pub_ = nh.advertise<MarkerArray>("layout", 1, true);
+      MarkerArray::Ptr msg = boost::make_shared<MarkerArray>();
+      conversions::layoutToMsg(tracker_->layout(), *msg);
+      msg->header.stamp = ros::Time::now();
+      layout_pub_.publish(msg);
+      initialised_ = layout_choice_.reason;
+    }
     if (sequence_) {
       layout_pub_ = nh.advertise<MarkerArray>("layout", 1, true);
       // Frames of the whole initialisation may queue up while it runs.
@@ -166,6 +193,7 @@ class TrackingNodelet : public nodelet::Nodelet {
       std::lock_guard<std::mutex> lock(mutex_);
       diagnostics_->update();
     });
+    if (initialise_) NODELET_INFO("layout: %s", layout_choice_.reason.c_str());
     if (tracker_) {
       NODELET_INFO(
           "tracking %zu markers of '%s' (rectification %s, %s estimation; gate %.1f mm, neighbourhood "
@@ -560,6 +588,7 @@ class TrackingNodelet : public nodelet::Nodelet {
   std::unique_ptr<core::LayoutInitSequence> sequence_;
   std::deque<Blobs::ConstPtr> recent_blobs_;
   std::string init_frame_id_ = "head", initialised_;
+  core::LayoutChoice layout_choice_;  // ~initialise: where the layout comes from
   ros::Subscriber blobs_sub_, camera_candidates_sub_;
   ros::Publisher layout_pub_;
   core::TrackerParams params_;

@@ -46,6 +46,7 @@
 #include "command_line.h"
 #include "tool_main.h"
 #include "layout_initialisation.h"
+#include "mirror_mocap/core/layout_source.h"
 
 namespace {
 
@@ -192,22 +193,14 @@ Options parse(int argc, char** argv) {
   if (o.colours.empty()) o.colours = defaultConfigFile("colours.yaml");
   // A clip's own rig and layout beside it: clip.bag / clip.mp4 -> clip.rig.yaml, clip.layout.yaml;
   // frames/ -> frames.rig.yaml, frames.layout.yaml.
-  std::string stem = o.inputs.front();
-  while (stem.size() > 1 && stem.back() == '/') stem.pop_back();
-  const std::size_t dot = stem.find_last_of('.'), slash = stem.find_last_of('/');
-  if (dot != std::string::npos && (slash == std::string::npos || dot > slash)) stem.resize(dot);
+  const std::string stem = core::clipStem(o.inputs.front());
   const bool builtin_rig = o.rig.empty() && !fileExists(stem + ".rig.yaml");
   if (o.rig.empty()) o.rig = fileExists(stem + ".rig.yaml") ? stem + ".rig.yaml" : defaultConfigFile("rig.yaml");
-  if (o.layout.empty()) {
-    if (fileExists(stem + ".layout.yaml")) {
-      o.layout = stem + ".layout.yaml";
-    } else if (builtin_rig) {
-      o.layout = defaultConfigFile("simulated_layout.yaml");  // the built-in simulated face
-    } else {
-      o.initialise = true;  // a rig of one's own: the clip's neutral start gives the layout
-      o.layout = resultStem(o.output) + ".layout.yaml";
-    }
-  }
+  const core::LayoutChoice layout =
+      core::chooseLayoutSource(o.layout, o.inputs.front(), builtin_rig, defaultConfigFile("simulated_layout.yaml"));
+  o.initialise = layout.source == core::LayoutSource::Initialise;
+  // Initialised: the layout is written beside the results.
+  o.layout = o.initialise ? resultStem(o.output) + ".layout.yaml" : layout.path;
   return o;
 }
 
