@@ -11,11 +11,19 @@
 // and the RMS error of TRACKED markers.
 // --misses lists, per clip and way, the true markers seen enough but not recovered and the true head
 // markers not found as head markers (with how often they were seen and the nearest found marker).
-//   evaluate_init [--seeds 2,3] [--quick] [--misses]
+// --seconds sets the simulated clips' length (8 s; --quick 6 s), --watch-frames the frames watched
+// and --rigidity the tolerance (metres) at --rigidity-percentile for automatic head markers (the
+// options' defaults),
+// --automatic-only skips the other ways.
+//   evaluate_init [--seeds 2,3] [--quick] [--misses] [--seconds S] [--watch-frames N] [--rigidity M]
+//                 [--rigidity-percentile Q] [--automatic-only]
 #include <opencv2/imgcodecs.hpp>
 
+#include <algorithm>
+#include <array>
 #include <cmath>
 #include <cstdio>
+#include <cstdlib>
 #include <cstring>
 #include <functional>
 #include <map>
@@ -25,6 +33,7 @@
 #include "../test/unit/rendered_truth.h"
 #include "mirror_mocap/core/layout_init.h"
 #include "mirror_mocap/core/pipeline.h"
+#include "mirror_mocap/core/rigid_transform.h"
 #include "mirror_mocap/core/scan_registration.h"
 #include "mirror_mocap/sim/face_scan.h"
 #include "mirror_mocap/sim/sim_data.h"
@@ -36,6 +45,7 @@ namespace {
 
 constexpr double kMatch = 0.0015;  // m: a found marker to its true one
 bool g_misses = false;             // --misses
+bool g_automatic_only = false;     // --automatic-only: the simulated clips' automatic head markers only
 
 struct ClipTruth {
   std::vector<bool> head;
@@ -56,6 +66,10 @@ struct Clip {
 struct Figures {
   int head_true = 0, head_found = 0, head_true_found = 0;
   int head_recoverable = 0, head_recoverable_found = 0;  // true head markers seen enough to be found
+  int facial_as_head = 0;                                // found head markers matched to a true facial marker
+  int facial_rigid_watched = 0;  // true facial markers that stayed within the rigidity tolerance of the head (watched frames)
+  std::size_t watched = 0;
+  double rigidity_tolerance = 0.0;  // m
   std::size_t recoverable = 0, recovered = 0, found = 0, ghosts = 0;
   double layout_rms = 0.0, unexplained = 0.0, head_rigidity = 0.0;
   long tracked = 0, swaps = 0;
@@ -88,6 +102,29 @@ std::vector<int> matchToTruth(const std::vector<Eigen::Vector3d>& found, const s
     *sq_sum += p.d * p.d;
   }
   return truth_of;
+}
+
+// Per true marker: its largest displacement relative to the head (the true head markers' rigid
+// motion from frame 0) over frames [from, to).
+std::vector<double> motionRelativeToHead(const ClipTruth& truth, std::size_t from, std::size_t to) {
+  std::vector<double> largest(truth.head.size(), 0.0);
+  std::vector<Eigen::Vector3d> head0;
+  for (std::size_t t = 0; t < truth.head.size(); ++t) {
+    if (truth.head[t]) head0.push_back(truth.positions[0][t]);
+  }
+  for (std::size_t k = from; k < std::min(to, truth.positions.size()); ++k) {
+    std::vector<Eigen::Vector3d> head_k;
+    for (std::size_t t = 0; t < truth.head.size(); ++t) {
+      if (truth.head[t]) head_k.push_back(truth.positions[k][t]);
+    }
+    const core::RigidFit fit = core::fitRigidTransform(head0, head_k);
+    if (!fit.ok) continue;
+    const Eigen::Isometry3d pose = fit.isometry();
+    for (std::size_t t = 0; t < truth.head.size(); ++t) {
+      largest[t] = std::max(largest[t], (truth.positions[k][t] - pose * truth.positions[0][t]).norm());
+    }
+  }
+  return largest;
 }
 
 Figures evaluate(const Clip& clip, const core::LayoutInitOptions& options, const core::ScanMesh* scan = nullptr,
@@ -168,6 +205,17 @@ Figures evaluate(const Clip& clip, const core::LayoutInitOptions& options, const
     }
   }
   fig.found = layout.markers.size();
+  fig.watched = report.watched_frames;
+  for (std::size_t f = 0; f < layout.markers.size(); ++f) {
+    fig.facial_as_head += layout.markers[f].head_marker && truth_of[f] >= 0 && !clip.truth.head[truth_of[f]];
+  }
+  // The truth's ceiling for the automatic search: facial markers that moved no more than 0.5 mm
+  // relative to the head (the true head markers' rigid motion) over the frames it watched.
+  const std::vector<double> head_motion = motionRelativeToHead(clip.truth, neutral, neutral + report.watched_frames);
+  for (std::size_t t = 0; t < clip.truth.head.size(); ++t) {
+    fig.facial_rigid_watched += !clip.truth.head[t] && head_motion[t] <= options.rigidity_tolerance;
+  }
+  fig.rigidity_tolerance = options.rigidity_tolerance;
   const std::size_t window = std::max<std::size_t>(neutral, 1);
   for (std::size_t t = 0; t < clip.truth.head.size(); ++t) {
     std::size_t seen = 0;
@@ -265,14 +313,16 @@ void print(const std::string& clip, const std::string& how, const Figures& f) {
     return;
   }
   std::printf(
-      "[ init ] %-28s %-22s head markers %d found, %d of %d true (%d of the %d seen in >= 80 %%) | recovered %zu of %zu (%.1f "
+      "[ init ] %-28s %-22s head markers %d found, %d of %d true (%d of the %d seen in >= 80 %%), %d facial "
+      "(%d facial markers within %.2f mm of the head over the %zu frames watched) | recovered %zu of %zu (%.1f "
       "%%) within 1.5 mm, "
       "layout RMS %.3f mm | ghosts %zu of %zu (%.2f %%) | unexplained %.1f %% | head rigidity %.3f mm | rest of clip: "
       "swaps %ld, TRACKED RMS %.3f mm (%ld samples)\n",
       clip.c_str(), how.c_str(), f.head_found, f.head_true_found, f.head_true, f.head_recoverable_found, f.head_recoverable,
-      f.recovered, f.recoverable, f.recoverable ? 100.0 * f.recovered / f.recoverable : 0.0, 1e3 * f.layout_rms, f.ghosts,
-      f.found, f.found ? 100.0 * f.ghosts / f.found : 0.0, 100.0 * f.unexplained, 1e3 * f.head_rigidity, f.swaps,
-      1e3 * f.tracked_rms, f.tracked);
+      f.facial_as_head, f.facial_rigid_watched, 1e3 * f.rigidity_tolerance, f.watched, f.recovered, f.recoverable,
+      f.recoverable ? 100.0 * f.recovered / f.recoverable : 0.0, 1e3 * f.layout_rms, f.ghosts, f.found,
+      f.found ? 100.0 * f.ghosts / f.found : 0.0, 100.0 * f.unexplained, 1e3 * f.head_rigidity, f.swaps, 1e3 * f.tracked_rms,
+      f.tracked);
 }
 
 Clip simulatedClip(std::uint32_t seed, int head_colour, double seconds, std::unique_ptr<sim::Simulator>* keep) {
@@ -306,10 +356,16 @@ Clip simulatedClip(std::uint32_t seed, int head_colour, double seconds, std::uni
   return clip;
 }
 
+int g_watch_frames = 0;     // --watch-frames; 0: the options' default
+double g_rigidity = 0.0;    // --rigidity (m); 0: the options' default
+double g_percentile = 0.0;  // --rigidity-percentile; 0: the options' default
+
 core::LayoutInitOptions simulatedOptions(const Clip& clip) {
   core::LayoutInitOptions o;
   o.auto_init.frames = static_cast<int>(std::floor(3.0 * clip.fps));
-  o.rigidity_frames = 90;
+  if (g_watch_frames > 0) o.rigidity_frames = g_watch_frames;
+  if (g_rigidity > 0.0) o.rigidity_tolerance = g_rigidity;
+  if (g_percentile > 0.0) o.rigidity_percentile = g_percentile;
   return o;
 }
 
@@ -324,6 +380,16 @@ int main(int argc, char** argv) {
     } else if (std::strcmp(argv[i], "--quick") == 0) {
       seeds = {2};
       seconds = 6.0;
+    } else if (std::strcmp(argv[i], "--seconds") == 0 && i + 1 < argc) {
+      seconds = std::atof(argv[++i]);
+    } else if (std::strcmp(argv[i], "--watch-frames") == 0 && i + 1 < argc) {
+      g_watch_frames = std::atoi(argv[++i]);
+    } else if (std::strcmp(argv[i], "--rigidity") == 0 && i + 1 < argc) {
+      g_rigidity = std::atof(argv[++i]);
+    } else if (std::strcmp(argv[i], "--rigidity-percentile") == 0 && i + 1 < argc) {
+      g_percentile = std::atof(argv[++i]);
+    } else if (std::strcmp(argv[i], "--automatic-only") == 0) {
+      g_automatic_only = true;
     } else if (std::strcmp(argv[i], "--seeds") == 0 && i + 1 < argc) {
       seeds.clear();
       for (const char* p = argv[++i]; *p;) {
@@ -332,7 +398,9 @@ int main(int argc, char** argv) {
         p = *end == ',' ? end + 1 : end;
       }
     } else {
-      std::fprintf(stderr, "usage: evaluate_init [--seeds 2,3] [--quick] [--misses]\n");
+      std::fprintf(stderr,
+                   "usage: evaluate_init [--seeds 2,3] [--quick] [--misses] [--seconds S] [--watch-frames N] "
+                   "[--rigidity M] [--rigidity-percentile Q] [--automatic-only]\n");
       return 2;
     }
   }
@@ -343,6 +411,7 @@ int main(int argc, char** argv) {
       const Clip clip = simulatedClip(seed, -1, seconds, &simulator);
       print(clip.name, "automatic", evaluate(clip, simulatedOptions(clip)));
     }
+    if (g_automatic_only) continue;
     const int head_colour = 3;
     const Clip clip = simulatedClip(seed, head_colour, seconds, &simulator);
     core::LayoutInitOptions by_colour = simulatedOptions(clip);
@@ -363,6 +432,7 @@ int main(int argc, char** argv) {
     print(clip.name, "scan 1 mm, 6 pairs", f);
   }
 
+  if (g_automatic_only) return 0;
   if (rendered_truth::clipPresent()) {
     const rendered_truth::Truth& t = rendered_truth::truth();
     Clip clip;

@@ -207,6 +207,8 @@ void validateLayoutInitOptions(const LayoutInitOptions& o) {
   require(o.rigidity_frames >= 10, "rigidity_frames", "must be >= 10");
   require(o.rigidity_tolerance > 0.0 && std::isfinite(o.rigidity_tolerance), "rigidity_tolerance", "must be > 0 (metres)");
   require(o.rigidity_min_seen > 0.0 && o.rigidity_min_seen <= 1.0, "rigidity_min_seen", "must be in (0, 1]");
+  require(o.rigidity_percentile > 0.0 && o.rigidity_percentile <= 1.0, "rigidity_percentile", "must be in (0, 1]");
+  require(o.rigidity_smoothing >= 1 && o.rigidity_smoothing <= 31, "rigidity_smoothing", "must be in 1..31 frames");
   require(o.min_head_markers >= 3, "min_head_markers", "must be >= 3");
   require(o.min_head_spread >= 0.0 && std::isfinite(o.min_head_spread), "min_head_spread", "must be >= 0 (metres)");
   require(o.max_unexplained > 0.0 && o.max_unexplained <= 1.0, "max_unexplained", "must be in (0, 1]");
@@ -442,12 +444,41 @@ MarkerLayout LayoutInitialiser::run(LayoutInitReport* report_out) const {
     // frame's clustering found is a head marker too.
     for (MarkerSpec& s : layout.markers) s.head_marker = s.head_marker || s.colour_class == o.head_colour;
   }
+  if (o.head_source == HeadMarkerSource::Automatic && report.neutral_motion.size() >= 2) {
+    // Likewise a marker that step A missed (one seen in a mirror only now and then, say) but the
+    // head frame's clustering found: the rigid set over every marker of the layout takes it in.
+    MarkerLayout first_frame = layout;
+    for (MarkerSpec& s : first_frame.markers) s.neutral_position = report.camera_from_head * s.neutral_position;
+    LayoutInitReport again;
+    std::vector<int> rigid;
+    try {
+      rigid = automaticHeadMarkers(first_frame, neutral, report.neutral_motion[report.neutral_motion.size() - 2],
+                                   report.neutral_motion.back(), again);
+    } catch (const InitialisationError&) {
+      rigid.clear();  // the first search's head markers stand
+    }
+    std::size_t kept = 0;
+    for (const int i : rigid) kept += layout.markers[i].head_marker;
+    // Only a set that keeps the head markers found (the head frame is theirs) adds to them.
+    if (kept == head_layout.markers.size()) {
+      for (const int i : rigid) layout.markers[i].head_marker = true;
+      report.head_rigidity = again.head_rigidity;
+    }
+  }
   report.stats = sequence.stats();
   report.markers = layout.markers.size();
   for (const MarkerSpec& s : layout.markers) {
     if (s.head_marker) report.head_ids.push_back(s.id);
   }
   report.head_markers = report.head_ids.size();
+  if (o.head_source == HeadMarkerSource::Automatic && report.head_markers > 4u * static_cast<std::size_t>(o.min_head_markers)) {
+    // Skin that did not move while watched is rigid with the head too: the set holds it.
+    report.warnings.push_back(std::to_string(report.head_markers) + " markers stayed rigid together over the " +
+                              std::to_string(report.watched_frames) +
+                              " frames watched: facial markers that did not move are among the head markers; watch more "
+                              "of a moving face (more frames), or " +
+                              std::string(kHeadAdvice));
+  }
 
   // Views per marker, suspected ghosts and the neutral check over the neutral frames.
   const double radius = o.auto_init.cluster_radius;
@@ -642,16 +673,37 @@ std::vector<int> LayoutInitialiser::automaticHeadMarkers(const MarkerLayout& all
   const std::size_t m = nodes.size();
   std::vector<std::vector<double>> change(m, std::vector<double>(m, 0.0));
   std::vector<std::vector<bool>> rigid(m, std::vector<bool>(m, false));
+  // A pair's change of distance, frame by frame, as the median over rigidity_smoothing frames:
+  // triangulation noise and a frame or two of a wrong candidate (a marker out of a mirror's view
+  // followed to a ghost) drop out, a face's motion (which lasts longer) stays.
+  const int half = o.rigidity_smoothing / 2;
+  std::vector<double> signed_change(watched), dev, window;
+  std::vector<std::uint8_t> both(watched);
   for (std::size_t a = 0; a < m; ++a) {
     for (std::size_t b = a + 1; b < m; ++b) {
       const int i = nodes[a], j = nodes[b];
       const double d0 = (points[i] - points[j]).norm();
-      std::vector<double> dev;
+      std::size_t together = 0;
       for (std::size_t w = 0; w < watched; ++w) {
-        if (seen[w][i].allFinite() && seen[w][j].allFinite()) dev.push_back(std::abs((seen[w][i] - seen[w][j]).norm() - d0));
+        both[w] = seen[w][i].allFinite() && seen[w][j].allFinite();
+        signed_change[w] = both[w] ? (seen[w][i] - seen[w][j]).norm() - d0 : 0.0;
+        together += both[w];
       }
-      const double q =
-          dev.size() >= o.rigidity_min_seen * watched * 0.5 ? percentile(dev, 0.9) : std::numeric_limits<double>::infinity();
+      double q = std::numeric_limits<double>::infinity();
+      if (together >= o.rigidity_min_seen * watched * 0.5) {
+        dev.clear();
+        for (std::size_t w = 0; w < watched; ++w) {
+          if (!both[w]) continue;
+          window.clear();
+          const std::size_t from = w >= static_cast<std::size_t>(half) ? w - half : 0;
+          for (std::size_t v = from; v <= std::min(watched - 1, w + half); ++v) {
+            if (both[v]) window.push_back(signed_change[v]);
+          }
+          std::nth_element(window.begin(), window.begin() + window.size() / 2, window.end());
+          dev.push_back(std::abs(window[window.size() / 2]));
+        }
+        q = percentile(dev, o.rigidity_percentile);
+      }
       change[a][b] = change[b][a] = q;
       rigid[a][b] = rigid[b][a] = q <= o.rigidity_tolerance;
     }

@@ -136,9 +136,10 @@ inline void printInitReport(std::ostream& out, const std::string& tool, const co
     ids += (ids.empty() ? "" : ", ") + (i >= 0 ? layout.markers[i].name : std::to_string(r.head_ids[k]));
   }
   std::snprintf(line, sizeof(line),
-                "%s: head markers: %zu (%s); their distances changed by at most %.3f mm (90th percentile), %.1f mm "
+                "%s: head markers: %zu (%s); their distances changed by at most %.3f mm (%s), %.1f mm "
                 "across their main axis\n",
-                tool.c_str(), r.head_markers, ids.c_str(), 1e3 * r.head_rigidity, 1e3 * r.head_spread);
+                tool.c_str(), r.head_markers, ids.c_str(), 1e3 * r.head_rigidity,
+                r.watched_frames ? "over the watched frames" : "90th percentile over the neutral frames", 1e3 * r.head_spread);
   out << line;
   std::snprintf(line, sizeof(line), "%s: frontal markers with a mirror partner left unexplained: %.1f %%\n", tool.c_str(),
                 100.0 * r.unexplained);

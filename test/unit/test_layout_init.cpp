@@ -113,6 +113,17 @@ std::function<Eigen::Vector3d(int, std::size_t)> movingFrom(int from, bool all =
   };
 }
 
+// Every head marker of the layout is one of the face's head markers.
+void expectTrueHeadMarkersOnly(const SyntheticFace& f, const MarkerLayout& layout, const LayoutInitReport& report) {
+  for (const MarkerSpec& s : layout.markers) {
+    if (!s.head_marker) continue;
+    const Eigen::Vector3d p = report.camera_from_head * s.neutral_position;
+    bool is_head = false;
+    for (std::size_t i = 0; i < f.points.size(); ++i) is_head = is_head || (f.head[i] && (f.points[i] - p).norm() < 1e-5);
+    EXPECT_TRUE(is_head) << s.name;
+  }
+}
+
 std::string errorOf(const LayoutInitialiser& init) {
   try {
     init.run();
@@ -168,13 +179,26 @@ TEST(LayoutInit, AutomaticHeadMarkersAreTheRigidSet) {
   LayoutInitReport report;
   const MarkerLayout layout = init.run(&report);
   ASSERT_EQ(report.head_markers, 7u);
-  for (const MarkerSpec& s : layout.markers) {
-    if (!s.head_marker) continue;
-    const Eigen::Vector3d p = report.camera_from_head * s.neutral_position;
-    bool is_head = false;
-    for (std::size_t i = 0; i < f.points.size(); ++i) is_head = is_head || (f.head[i] && (f.points[i] - p).norm() < 1e-5);
-    EXPECT_TRUE(is_head) << s.name;
-  }
+  expectTrueHeadMarkersOnly(f, layout, report);
+}
+
+TEST(LayoutInit, AutomaticHeadMarkersKeepOneFollowedToAWrongCandidateNowAndThen) {
+  // A head marker out of a mirror's view is followed to another candidate for a frame now and then
+  // (every 7th watched frame, 3 mm off): its distances change in 14 % of the frames, yet it is
+  // rigid. The face moves throughout.
+  const SyntheticFace f = makeFace(7, false, false);
+  auto frames = makeFrames(f, 120, 0, movingFrom(60));
+  std::size_t spiked = 0;
+  while (!f.head[spiked]) ++spiked;
+  for (std::size_t k = 60; k < frames.size(); k += 7)
+    frames[k].second.candidates[spiked].position += Eigen::Vector3d(0.003, 0.0, 0.0);
+  LayoutInitialiser init(anyRig(), options(HeadMarkerSource::Automatic));
+  for (const auto& [blobs, candidates] : frames) init.addFrame(blobs, candidates);
+  ASSERT_TRUE(init.ready());
+  LayoutInitReport report;
+  const MarkerLayout layout = init.run(&report);
+  EXPECT_EQ(report.head_markers, 7u);
+  expectTrueHeadMarkersOnly(f, layout, report);
 }
 
 TEST(LayoutInit, AutomaticWithoutFacialMotionSaysWhatToDo) {

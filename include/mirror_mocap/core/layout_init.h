@@ -85,7 +85,9 @@ struct LayoutInitOptions {
   std::vector<Eigen::Vector2d> head_pixels;  // Pixels: frontal view of the first frame
   double pixel_tolerance = 6.0;              // px: a designated pixel to its marker's frontal image
   int rigidity_frames = 90;                  // Automatic: frames after the neutral ones watched
-  double rigidity_tolerance = 0.0005;        // m: |d_ij - d_ij(neutral)| of head markers (90th percentile)
+  double rigidity_tolerance = 0.0005;        // m: |d_ij - d_ij(neutral)| of head markers (at rigidity_percentile)
+  double rigidity_percentile = 0.9;          // of the watched frames' smoothed |d_ij - d_ij(neutral)|
+  int rigidity_smoothing = 5;                // frames: d_ij - d_ij(neutral) as the median of this many
   double rigidity_min_seen = 0.6;            // fraction of the watched frames a head marker must be followed in
   int min_head_markers = 4;
   double min_head_spread = 0.008;  // m: RMS extent of the head markers across their main axis
@@ -118,8 +120,9 @@ struct LayoutInitReport {
   std::size_t first_frame_blobs = 0;  // frontal blobs of the first frame
   std::size_t markers = 0, head_markers = 0;
   std::vector<std::uint32_t> head_ids;
-  // m: the largest 90th-percentile change of a distance between two head markers, over the watched
-  // frames (automatic) or the neutral frames (head frame; otherwise)
+  // m: the largest change of a distance between two head markers: automatically, its smoothed
+  // change at rigidity_percentile over the watched frames; otherwise its 90th percentile over the
+  // neutral frames (head frame)
   double head_rigidity = 0.0;
   double head_spread = 0.0;  // m: RMS extent across their main axis
   double unexplained = 0.0;  // the neutral check's share
