@@ -459,8 +459,8 @@ MarkerLayout LayoutInitialiser::run(LayoutInitReport* report_out) const {
     }
     std::size_t kept = 0;
     for (const int i : rigid) kept += layout.markers[i].head_marker;
-    // Only a set that keeps the head markers found (the head frame is theirs) adds to them.
-    if (kept == head_layout.markers.size()) {
+    // Only the same rigid body adds to them: a set that keeps most of the head markers found.
+    if (2 * kept >= head_layout.markers.size()) {
       for (const int i : rigid) layout.markers[i].head_marker = true;
       report.head_rigidity = again.head_rigidity;
     }
