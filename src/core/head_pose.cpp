@@ -432,6 +432,40 @@ double HeadPoseEstimator::facialSupport(const CandidateFrame& frame, const Eigen
   return static_cast<double>(supported) / static_cast<double>(facial_.size());
 }
 
+RigidFit HeadPoseEstimator::facialFit(const CandidateFrame& frame, const Eigen::Isometry3d& pose) const {
+  RigidFit fit;
+  if (facial_.empty()) return fit;
+  support_grid_.build(frame, 2.0 * params_.support_radius);
+  Eigen::Isometry3d current = pose;
+  constexpr int kIterations = 3;
+  for (int it = 0; it < kIterations; ++it) {
+    // Pairs within support_radius of the prediction, then, from the fitted pose, only the nearer
+    // half of that: facial markers moved by the expression drop out.
+    const double r = it == 0 ? params_.support_radius : 0.5 * params_.support_radius;
+    std::vector<Eigen::Vector3d> from, to;
+    for (int i : facial_) {
+      const MarkerSpec& spec = layout_.markers[static_cast<std::size_t>(i)];
+      const Eigen::Vector3d p = current * spec.neutral_position;
+      double best = r * r;
+      int nearest = -1;
+      support_grid_.forEachNear(p, r, spec.colour_class, [&](std::uint32_t c) {
+        const double d2 = (frame.candidates[c].position - p).squaredNorm();
+        if (d2 <= best) {
+          best = d2;
+          nearest = static_cast<int>(c);
+        }
+      });
+      if (nearest < 0) continue;
+      from.push_back(spec.neutral_position);
+      to.push_back(frame.candidates[static_cast<std::size_t>(nearest)].position);
+    }
+    fit = fitRigidTransform(from, to);
+    if (!fit.ok) return fit;
+    current = fit.isometry();
+  }
+  return fit;
+}
+
 void HeadPoseEstimator::ransac(const CandidateFrame& frame, const Eigen::Isometry3d& predicted, Match& m) const {
   std::vector<int> matched;
   for (std::size_t h = 0; h < head_.size(); ++h)
@@ -773,8 +807,18 @@ HeadPoseEstimate HeadPoseEstimator::process(const CandidateFrame& frame) {
   } else if (tracking_) {
     ++frames_without_fit_;
     // The prediction must still explain the frame: the facial candidates must agree with it.
-    const Eigen::Isometry3d predicted =
+    Eigen::Isometry3d predicted =
         poseFromEulerZYX(hint, Eigen::Vector3d(filters_[3].position(), filters_[4].position(), filters_[5].position()));
+    // A constant-velocity prediction carries the last velocity error on, frame after frame: the
+    // facial candidates near the prediction pull it back onto the head.
+    const RigidFit facial = facialFit(frame, predicted);
+    if (facial.ok) {
+      const Eigen::Vector3d facial_angles = eulerZYXFromRotation(facial.rotation, hint);
+      for (int i = 0; i < kNumHeadPoseAxes; ++i)
+        filters_[static_cast<std::size_t>(i)].update(i < 3 ? facial_angles(i) : facial.translation(i - 3));
+      predicted = poseFromEulerZYX(Eigen::Vector3d(filters_[0].position(), filters_[1].position(), filters_[2].position()),
+                                   Eigen::Vector3d(filters_[3].position(), filters_[4].position(), filters_[5].position()));
+    }
     out.facial_support = facialSupport(frame, predicted);
     unsupported_frames_ = out.facial_support < params_.min_support ? unsupported_frames_ + 1 : 0;
     if (frames_without_fit_ > params_.max_frames_without_fit || unsupported_frames_ >= params_.max_unsupported_frames) {

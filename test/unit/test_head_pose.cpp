@@ -231,6 +231,29 @@ TEST(HeadPose, AllHiddenForTenFramesIsPredictedAndReLocks) {
   EXPECT_LT(relock_frame, 163);  // re-lock within 3 frames
 }
 
+// A constant-velocity prediction carries the velocity error of its last fit on while the head
+// keeps turning; the facial candidates near the prediction hold it on the head.
+TEST(HeadPose, PredictionWithAllHeadMarkersHiddenFollowsTheFacialCandidates) {
+  const MarkerLayout layout = makeLayout();
+  HeadPoseEstimator est(layout);
+  std::mt19937 rng(5);
+  double max_pred_rot = 0.0;
+  for (std::uint32_t f = 0; f < 160; ++f) {
+    SceneOptions opt;
+    opt.facial_motion = 0.001;  // a face talking a little
+    const bool hidden = f >= 150;
+    if (hidden) opt.hidden = {0, 1, 2, 3, 4, 5, 6};
+    const SceneFrame s = makeFrame(layout, f, f / kFps, opt, rng);
+    const HeadPoseEstimate e = est.process(s.candidates);
+    if (!hidden) continue;
+    ASSERT_EQ(e.status, HeadPoseStatus::Predicted) << "frame " << f;
+    max_pred_rot = std::max(max_pred_rot, rotErrDeg(e.pose, s.truth));
+  }
+  std::printf("[head pose] all head markers hidden 10 frames, facial markers moving 1 mm: prediction error up to %.2f deg\n",
+              max_pred_rot);
+  EXPECT_LT(max_pred_rot, 0.6);  // issue 26's limit in every frame
+}
+
 TEST(HeadPose, LostAfterTooManyFramesNeverReportsAStalePoseAndReAcquires) {
   const MarkerLayout layout = makeLayout();
   HeadPoseParams params;

@@ -76,10 +76,11 @@ inline Eigen::Isometry3d truePose(double t) {
 }
 
 struct SceneOptions {
-  double noise_sigma = 0.2e-3;  // m, per coordinate
-  double ghost_ratio = 0.5;     // false candidates per true marker
-  std::vector<int> hidden;      // layout indices without a candidate this frame
-  std::vector<int> replaced;    // layout indices whose candidate is a false one 3-8 mm off
+  double noise_sigma = 0.2e-3;   // m, per coordinate
+  double ghost_ratio = 0.5;      // false candidates per true marker
+  std::vector<int> hidden;       // layout indices without a candidate this frame
+  std::vector<int> replaced;     // layout indices whose candidate is a false one 3-8 mm off
+  double facial_motion = 0.003;  // m: amplitude of each facial marker's motion along each axis
 };
 
 struct SceneFrame {
@@ -103,8 +104,9 @@ inline SceneFrame makeFrame(const MarkerLayout& layout, std::uint32_t frame, dou
     if (in(opt.hidden, static_cast<int>(i))) continue;
     Eigen::Vector3d p = m.neutral_position;
     if (!m.head_marker) {  // expressions: a few mm of facial motion
-      p += 0.003 * Eigen::Vector3d(std::sin(2.0 * M_PI * 0.7 * stamp + i), std::sin(2.0 * M_PI * 0.9 * stamp + 2.0 * i),
-                                   std::sin(2.0 * M_PI * 0.5 * stamp + 3.0 * i));
+      p += opt.facial_motion * Eigen::Vector3d(std::sin(2.0 * M_PI * 0.7 * stamp + i),
+                                               std::sin(2.0 * M_PI * 0.9 * stamp + 2.0 * i),
+                                               std::sin(2.0 * M_PI * 0.5 * stamp + 3.0 * i));
     }
     Candidate c;
     c.colour_class = m.colour_class;

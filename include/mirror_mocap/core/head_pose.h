@@ -194,6 +194,11 @@ class HeadPoseEstimator {
   double facialSupport(const CandidateFrame& frame, const Eigen::Isometry3d& pose) const;
   // The same through a grid of the frame's candidates.
   double facialSupport(const CandidateFrame& frame, const Eigen::Isometry3d& pose, const CandidateGrid& grid) const;
+  // The pose that best explains the facial candidates near `pose`: each facial marker paired with
+  // its nearest same-colour candidate within support_radius of where the pose puts it, a rigid
+  // fit over the pairs, then twice again from the fitted pose with half that radius (markers the
+  // expression moved drop out). Not ok with fewer than 3 pairs.
+  RigidFit facialFit(const CandidateFrame& frame, const Eigen::Isometry3d& pose) const;
   // Height of the widest triangle of the given head markers (neutral positions), metres.
   double spread(const std::vector<int>& hs) const;
   Match acquire(const CandidateFrame& frame) const;
