@@ -31,7 +31,9 @@
 //      the filters: the pose is the prediction (Predicted, fit_rejected says why);
 //   6. extract the angles (continuous with the prediction) and update the filters.
 // Status: Measured (an accepted fit this frame); Predicted (no accepted fit: the pose is the
-// filter's prediction, for at most max_frames_without_fit frames); Lost (after that, when the
+// filter's prediction, for at most max_frames_without_fit frames, pulled onto the face each frame:
+// the filters are updated with facialFit() of the prediction, as a constant-velocity prediction
+// would carry the last velocity error on while the head keeps turning); Lost (after that, when the
 // predicted pose has too little facial support for max_unsupported_frames frames, or before the
 // first fit: pose NaN, the filters are cleared, nothing stale is reported; the next frame runs the
 // full search).
