@@ -31,7 +31,9 @@
 //      the filters: the pose is the prediction (Predicted, fit_rejected says why);
 //   6. extract the angles (continuous with the prediction) and update the filters.
 // Status: Measured (an accepted fit this frame); Predicted (no accepted fit: the pose is the
-// filter's prediction, for at most max_frames_without_fit frames); Lost (after that, when the
+// filter's prediction, for at most max_frames_without_fit frames, pulled onto the face each frame:
+// the filters are updated with facialFit() of the prediction, as a constant-velocity prediction
+// would carry the last velocity error on while the head keeps turning); Lost (after that, when the
 // predicted pose has too little facial support for max_unsupported_frames frames, or before the
 // first fit: pose NaN, the filters are cleared, nothing stale is reported; the next frame runs the
 // full search).
@@ -194,6 +196,11 @@ class HeadPoseEstimator {
   double facialSupport(const CandidateFrame& frame, const Eigen::Isometry3d& pose) const;
   // The same through a grid of the frame's candidates.
   double facialSupport(const CandidateFrame& frame, const Eigen::Isometry3d& pose, const CandidateGrid& grid) const;
+  // The pose that best explains the facial candidates near `pose`: each facial marker paired with
+  // its nearest same-colour candidate within support_radius of where the pose puts it, a rigid
+  // fit over the pairs, then twice again from the fitted pose with half that radius (markers the
+  // expression moved drop out). Not ok with fewer than 3 pairs.
+  RigidFit facialFit(const CandidateFrame& frame, const Eigen::Isometry3d& pose) const;
   // Height of the widest triangle of the given head markers (neutral positions), metres.
   double spread(const std::vector<int>& hs) const;
   Match acquire(const CandidateFrame& frame) const;
