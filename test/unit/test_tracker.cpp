@@ -37,10 +37,8 @@ void print(const char* what, const ClipReport& r) {
   }
 }
 
-// A flat 7x7 grid of facial markers 8 mm apart (one colour) plus three head markers.
-MarkerLayout gridLayout(int colours = 1) {
-  MarkerLayout layout;
-  std::uint32_t id = 0;
+// Three head markers along x, below the test faces; `id` is the next free id.
+void addHeadMarkers(MarkerLayout& layout, std::uint32_t& id) {
   for (int h = 0; h < 3; ++h) {
     MarkerSpec s;
     s.id = id++;
@@ -49,6 +47,13 @@ MarkerLayout gridLayout(int colours = 1) {
     s.neutral_position = Eigen::Vector3d(-0.08 + 0.08 * h, -0.08, -0.02);
     layout.markers.push_back(s);
   }
+}
+
+// A flat 7x7 grid of facial markers 8 mm apart (one colour) plus three head markers.
+MarkerLayout gridLayout(int colours = 1) {
+  MarkerLayout layout;
+  std::uint32_t id = 0;
+  addHeadMarkers(layout, id);
   for (int r = 0; r < 7; ++r) {
     for (int c = 0; c < 7; ++c) {
       MarkerSpec s;
@@ -553,14 +558,7 @@ namespace {
 MarkerLayout foldLayout() {
   MarkerLayout layout;
   std::uint32_t id = 0;
-  for (int h = 0; h < 3; ++h) {
-    MarkerSpec s;
-    s.id = id++;
-    s.name = "head" + std::to_string(h);
-    s.head_marker = true;
-    s.neutral_position = Eigen::Vector3d(-0.08 + 0.08 * h, -0.08, -0.02);
-    layout.markers.push_back(s);
-  }
+  addHeadMarkers(layout, id);
   for (int patch = 0; patch < 2; ++patch) {
     for (int r = 0; r < 3; ++r) {
       for (int c = 0; c < 3; ++c) {
