@@ -68,26 +68,6 @@ struct Output {
   RunnerFrame frame;
 };
 
-class SpareOutputs {
- public:
-  std::unique_ptr<Output> take() {
-    std::lock_guard<std::mutex> lock(mutex_);
-    if (spare_.empty()) return std::make_unique<Output>();
-    std::unique_ptr<Output> o = std::move(spare_.back());
-    spare_.pop_back();
-    return o;
-  }
-  void give(std::unique_ptr<Output> o) {
-    o->frame = RunnerFrame();  // lets the frame's image go
-    std::lock_guard<std::mutex> lock(mutex_);
-    spare_.push_back(std::move(o));
-  }
-
- private:
-  std::mutex mutex_;
-  std::vector<std::unique_ptr<Output>> spare_;
-};
-
 void extractInto(MarkerExtractor& extractor, Item& item) {
   const double t0 = threadCpuSeconds();
   item.blobs.stamp = item.frame.stamp;
@@ -137,7 +117,7 @@ void PipelineRunner::run(const Source& source, const Sink& sink) {
   FirstError error;
   Queue<Item> read(queue_depth_), extracted(queue_depth_);
   Queue<std::unique_ptr<Output>> outputs(queue_depth_);
-  SpareOutputs spares;
+  FreeList<Output> spares;
   std::vector<std::thread> workers;
   // Each worker closes the queue it fills when it ends (its input's end, an error, or a closed
   // queue downstream), so that the next stage ends too; an error also closes the queues upstream,
@@ -174,6 +154,7 @@ void PipelineRunner::run(const Source& source, const Sink& sink) {
     try {
       while (std::optional<std::unique_ptr<Output>> output = outputs.pop()) {
         sink((*output)->result, (*output)->frame);
+        (*output)->frame = RunnerFrame();  // lets the frame's image go
         spares.give(std::move(*output));
       }
     } catch (...) {

@@ -25,7 +25,6 @@
 #include <fstream>
 #include <iostream>
 #include <memory>
-#include <mutex>
 #include <sstream>
 #include <stdexcept>
 #include <string>
@@ -550,24 +549,7 @@ class BagImageReader {
   }
 
  private:
-  class Pool {
-   public:
-    std::unique_ptr<BagImage> take() {
-      std::lock_guard<std::mutex> lock(mutex_);
-      if (free_.empty()) return std::make_unique<BagImage>();
-      std::unique_ptr<BagImage> image = std::move(free_.back());
-      free_.pop_back();
-      return image;
-    }
-    void give(std::unique_ptr<BagImage> image) {
-      std::lock_guard<std::mutex> lock(mutex_);
-      free_.push_back(std::move(image));
-    }
-
-   private:
-    std::mutex mutex_;
-    std::vector<std::unique_ptr<BagImage>> free_;
-  };
+  using Pool = core::FreeList<BagImage>;
   std::shared_ptr<Pool> pool_ = std::make_shared<Pool>();  // outlives the reader while frames hold images
 };
 

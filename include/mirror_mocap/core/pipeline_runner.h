@@ -12,11 +12,35 @@
 #include <cstdint>
 #include <functional>
 #include <memory>
+#include <mutex>
+#include <vector>
 
 #include "mirror_mocap/core/pipeline.h"
 
 namespace mirror_mocap {
 namespace core {
+
+// Objects handed between threads and kept once done with, so that their buffers keep their
+// memory for the next frame: take() gives a kept one (or a new one), give() keeps one.
+template <class T>
+class FreeList {
+ public:
+  std::unique_ptr<T> take() {
+    std::lock_guard<std::mutex> lock(mutex_);
+    if (free_.empty()) return std::make_unique<T>();
+    std::unique_ptr<T> object = std::move(free_.back());
+    free_.pop_back();
+    return object;
+  }
+  void give(std::unique_ptr<T> object) {
+    std::lock_guard<std::mutex> lock(mutex_);
+    free_.push_back(std::move(object));
+  }
+
+ private:
+  std::mutex mutex_;
+  std::vector<std::unique_ptr<T>> free_;
+};
 
 // One frame on its way through the runner.
 struct RunnerFrame {
