@@ -354,12 +354,12 @@ TEST_F(TriangulationRos, InvalidParametersAreFatalAndNotSubscribed) {
   Inbox<rosgraph_msgs::Log> log(nh, "/rosout");
   std::ifstream in(kRigFile);
   const std::string text((std::istreambuf_iterator<char>(in)), std::istreambuf_iterator<char>());
-  const std::string zero_normal = "/tmp/triangulation_rostest_zero_normal.yaml";
+  const std::string zero_normal = ::testing::TempDir() + "triangulation_rostest_zero_normal.yaml";
   std::ofstream(zero_normal) << replaced(text, "normal: [0.994427700126074, 0.0, -0.10542081967983043]",
                                          "normal: [0.0, 0.0, 0.0]");
-  const std::string behind = "/tmp/triangulation_rostest_behind.yaml";
+  const std::string behind = ::testing::TempDir() + "triangulation_rostest_behind.yaml";
   std::ofstream(behind) << replaced(text, "distance: 0.19495151071131417", "distance: -0.19495151071131417");
-  const std::string nan_normal = "/tmp/triangulation_rostest_nan.yaml";
+  const std::string nan_normal = ::testing::TempDir() + "triangulation_rostest_nan.yaml";
   std::ofstream(nan_normal) << replaced(text, "normal: [0.994427700126074, 0.0, -0.10542081967983043]",
                                         "normal: [.nan, 0.0, -0.10542081967983043]");
 

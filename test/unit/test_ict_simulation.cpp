@@ -31,7 +31,9 @@ sim::SimOptions ictOptions(const std::string& curves) {
   return o;
 }
 
-std::string tempPath(const std::string& name) { return "/tmp/mirror_mocap_test_" + std::to_string(::getpid()) + "_" + name; }
+std::string tempPath(const std::string& name) {
+  return ::testing::TempDir() + "mirror_mocap_test_" + std::to_string(::getpid()) + "_" + name;
+}
 
 // Head-frame marker positions of a truth.
 std::vector<Eigen::Vector3d> headFrame(const sim::FrameTruth& t) {

@@ -22,7 +22,9 @@ namespace {
 
 core::RigConfig defaultRig() { return core::loadRig(MIRROR_MOCAP_SOURCE_DIR "/config/rig.yaml"); }
 
-std::string tempPath(const std::string& name) { return "/tmp/mirror_mocap_test_" + std::to_string(::getpid()) + "_" + name; }
+std::string tempPath(const std::string& name) {
+  return ::testing::TempDir() + "mirror_mocap_test_" + std::to_string(::getpid()) + "_" + name;
+}
 
 std::string fileText(const std::string& path) {
   std::ifstream in(path);
