@@ -33,11 +33,14 @@ if(NOT EIGEN3_INCLUDE_DIRS)
   set(EIGEN3_INCLUDE_DIRS ${EIGEN3_INCLUDE_DIR})
 endif()
 find_package(OpenCV REQUIRED COMPONENTS core imgproc imgcodecs calib3d videoio)
-# The core needs no video codecs: videoio (FFmpeg, GStreamer and the libraries they bring) is linked
-# by the footage library alone, so that the nodelets, the simulator and the benchmarks load without
-# it. (It also brings libhwy, whose start-up code runs RDTSCP: valgrind announces that instruction
-# but cannot run it on a CPU without it, so count_pipeline could not be counted there.)
-set(MIRROR_MOCAP_CORE_OPENCV_LIBS opencv_core opencv_imgproc opencv_imgcodecs opencv_calib3d)
+# The core needs no codecs: videoio (FFmpeg, GStreamer and the libraries they bring) is linked by
+# the footage library alone, imgcodecs (GDAL, OpenEXR, ...) by it and the image codecs library; the
+# core opens those two at run time when a run reads footage or encodes an image
+# (core/run_time_library.h), so that the nodelets, the simulator, the benchmarks and `process` on a
+# bag load without them. (videoio also brings libhwy, whose start-up code runs RDTSCP: valgrind
+# announces that instruction but cannot run it on a CPU without it, so count_pipeline could not be
+# counted there.)
+set(MIRROR_MOCAP_CORE_OPENCV_LIBS opencv_core opencv_imgproc opencv_calib3d)
 # Every file the package reads or writes is YAML through yaml-cpp (target yaml-cpp).
 find_package(yaml-cpp REQUIRED)
 # Face animation exports glTF 2.0 (core/gltf_export.h) through Debian's tinygltf.
@@ -51,6 +54,7 @@ file(GLOB MIRROR_MOCAP_CORE_SOURCES CONFIGURE_DEPENDS src/core/*.cpp)
 file(GLOB MIRROR_MOCAP_OFFLINE_SOURCES CONFIGURE_DEPENDS src/offline/*.cpp)
 file(GLOB MIRROR_MOCAP_SIM_SOURCES CONFIGURE_DEPENDS src/sim/*.cpp)
 file(GLOB MIRROR_MOCAP_VIDEO_SOURCES CONFIGURE_DEPENDS src/video/*.cpp)
+file(GLOB MIRROR_MOCAP_IMAGE_CODEC_SOURCES CONFIGURE_DEPENDS src/image_codecs/*.cpp)
 file(GLOB MIRROR_MOCAP_UNIT_TEST_SOURCES CONFIGURE_DEPENDS test/unit/*.cpp)
 file(GLOB MIRROR_MOCAP_BENCH_SOURCES CONFIGURE_DEPENDS bench/*.cpp)
 
@@ -79,7 +83,7 @@ if(NOT MIRROR_MOCAP_CORE_ONLY)
   list(REMOVE_ITEM CATKIN_WORKSPACES ${CATKIN_DEVEL_PREFIX})
   catkin_package(
     INCLUDE_DIRS include
-    LIBRARIES mirror_mocap_core mirror_mocap_offline mirror_mocap_sim mirror_mocap_video mirror_mocap_ros
+    LIBRARIES mirror_mocap_core mirror_mocap_offline mirror_mocap_sim mirror_mocap_video mirror_mocap_image_codecs mirror_mocap_ros
               mirror_mocap_nodelets
     CATKIN_DEPENDS roscpp nodelet std_msgs sensor_msgs geometry_msgs visualization_msgs
                    diagnostic_updater dynamic_reconfigure tf2 tf2_ros cv_bridge image_transport
@@ -128,7 +132,7 @@ endforeach()
 add_library(mirror_mocap_core SHARED ${MIRROR_MOCAP_CORE_SOURCES})
 target_include_directories(mirror_mocap_core PUBLIC include)
 target_include_directories(mirror_mocap_core SYSTEM PUBLIC ${EIGEN3_INCLUDE_DIR} ${OpenCV_INCLUDE_DIRS})
-target_link_libraries(mirror_mocap_core PUBLIC ${MIRROR_MOCAP_CORE_OPENCV_LIBS} yaml-cpp PRIVATE TinyGLTF::TinyGLTF)
+target_link_libraries(mirror_mocap_core PUBLIC ${MIRROR_MOCAP_CORE_OPENCV_LIBS} yaml-cpp PRIVATE TinyGLTF::TinyGLTF ${CMAKE_DL_LIBS})
 # Highway's foreach_target includes the SIMD file again by its path from the package's root.
 target_include_directories(mirror_mocap_core PRIVATE ${CMAKE_CURRENT_SOURCE_DIR})
 target_compile_options(mirror_mocap_core PRIVATE ${MIRROR_MOCAP_WARNINGS})
@@ -148,11 +152,21 @@ target_compile_options(mirror_mocap_sim PRIVATE ${MIRROR_MOCAP_WARNINGS})
 set_target_properties(mirror_mocap_sim PROPERTIES POSITION_INDEPENDENT_CODE ON)
 target_link_libraries(mirror_mocap_sim PRIVATE ${CMAKE_DL_LIBS})  # dladdr: the library's own path
 
-# Recorded footage (video files, image sequences) for the tools that read it.
+# Recorded footage (video files, image sequences): core::openFrameSource opens this library at run
+# time, and a program may link it for its sources.
 add_library(mirror_mocap_video SHARED ${MIRROR_MOCAP_VIDEO_SOURCES})
-target_link_libraries(mirror_mocap_video PUBLIC mirror_mocap_core opencv_videoio)
+target_link_libraries(mirror_mocap_video PUBLIC mirror_mocap_core opencv_videoio opencv_imgcodecs)
+target_include_directories(mirror_mocap_video PRIVATE ${CMAKE_CURRENT_SOURCE_DIR})
 target_compile_options(mirror_mocap_video PRIVATE ${MIRROR_MOCAP_WARNINGS})
 set_target_properties(mirror_mocap_video PROPERTIES POSITION_INDEPENDENT_CODE ON)
+
+# Image file codecs in memory (core::encodeImage / decodeImage open this library at run time).
+add_library(mirror_mocap_image_codecs SHARED ${MIRROR_MOCAP_IMAGE_CODEC_SOURCES})
+target_link_libraries(mirror_mocap_image_codecs PRIVATE opencv_core opencv_imgcodecs)
+target_include_directories(mirror_mocap_image_codecs PRIVATE ${CMAKE_CURRENT_SOURCE_DIR} SYSTEM ${OpenCV_INCLUDE_DIRS})
+target_compile_options(mirror_mocap_image_codecs PRIVATE ${MIRROR_MOCAP_WARNINGS})
+# Opened, not linked: every program built with the core builds them too.
+add_dependencies(mirror_mocap_core mirror_mocap_image_codecs)
 
 # Real third-party data the tests and benchmarks need is in the checkout (test/data); only the
 # large rendered clip is read from the shared data folder, and its tests skip without it.
@@ -171,7 +185,8 @@ if(benchmark_FOUND)
     get_filename_component(bench_name ${bench_src} NAME_WE)
     add_executable(mirror_mocap_${bench_name} ${bench_src})
     set_target_properties(mirror_mocap_${bench_name} PROPERTIES OUTPUT_NAME ${bench_name})
-    target_link_libraries(mirror_mocap_${bench_name} mirror_mocap_sim benchmark::benchmark)
+    # imgcodecs: the rendered clip's frames (test/unit/rendered_truth.h)
+    target_link_libraries(mirror_mocap_${bench_name} mirror_mocap_sim opencv_imgcodecs benchmark::benchmark)
     if(bench_name STREQUAL "rendered_jaw_open")
       target_link_libraries(mirror_mocap_${bench_name} mirror_mocap_offline)  # its plot
     endif()
@@ -204,7 +219,8 @@ endif()
 
 # ---- Layer 3: nodelets (one file each) and their standalone nodes -----------------------------
 file(GLOB MIRROR_MOCAP_NODELET_SOURCES CONFIGURE_DEPENDS src/nodelets/*.cpp)
-set(MIRROR_MOCAP_LIBRARIES mirror_mocap_core mirror_mocap_offline mirror_mocap_sim mirror_mocap_video mirror_mocap_ros)
+set(MIRROR_MOCAP_LIBRARIES mirror_mocap_core mirror_mocap_offline mirror_mocap_sim mirror_mocap_video mirror_mocap_image_codecs
+    mirror_mocap_ros)
 if(MIRROR_MOCAP_NODELET_SOURCES)
   add_library(mirror_mocap_nodelets SHARED ${MIRROR_MOCAP_NODELET_SOURCES})
   target_link_libraries(mirror_mocap_nodelets mirror_mocap_ros ${catkin_LIBRARIES})
@@ -227,6 +243,7 @@ endforeach()
 find_package(Boost REQUIRED COMPONENTS program_options)
 file(GLOB MIRROR_MOCAP_TOOL_SOURCES CONFIGURE_DEPENDS src/tools/*.cpp)
 set(MIRROR_MOCAP_FOOTAGE_TOOLS process play_frames init_layout)  # the tools that read recorded footage
+set(MIRROR_MOCAP_IMAGE_FILE_TOOLS calibrate_mirrors train_colours)  # imread
 set(MIRROR_MOCAP_OFFLINE_TOOLS process evaluate calibrate_mirrors)  # C3D, evaluation, mirror calibration
 foreach(tool_src ${MIRROR_MOCAP_TOOL_SOURCES})
   get_filename_component(tool_name ${tool_src} NAME_WE)
@@ -234,7 +251,10 @@ foreach(tool_src ${MIRROR_MOCAP_TOOL_SOURCES})
   set_target_properties(mirror_mocap_${tool_name} PROPERTIES OUTPUT_NAME ${tool_name})
   target_link_libraries(mirror_mocap_${tool_name} mirror_mocap_ros ${catkin_LIBRARIES} Boost::program_options)
   if(tool_name IN_LIST MIRROR_MOCAP_FOOTAGE_TOOLS)
-    target_link_libraries(mirror_mocap_${tool_name} mirror_mocap_video)
+    add_dependencies(mirror_mocap_${tool_name} mirror_mocap_video)  # opened for footage (core::openFrameSource)
+  endif()
+  if(tool_name IN_LIST MIRROR_MOCAP_IMAGE_FILE_TOOLS)
+    target_link_libraries(mirror_mocap_${tool_name} opencv_imgcodecs)
   endif()
   if(tool_name IN_LIST MIRROR_MOCAP_OFFLINE_TOOLS)
     target_link_libraries(mirror_mocap_${tool_name} mirror_mocap_offline)

@@ -1,6 +1,6 @@
 #include "mirror_mocap/core/output_files.h"
 
-#include <opencv2/imgcodecs.hpp>
+#include "mirror_mocap/core/image_codecs.h"
 
 #include <sys/stat.h>
 #include <unistd.h>
@@ -62,7 +62,7 @@ void writeImageFile(const std::string& path, const std::string& what, const cv::
   std::vector<unsigned char> bytes;
   bool ok = false;
   try {
-    ok = cv::imencode(format, image, bytes);
+    ok = encodeImage(format, image, bytes);
   } catch (const cv::Exception& e) {
     throw std::runtime_error("cannot encode " + what + " '" + path + "' as " + format + ": " + e.what());
   }

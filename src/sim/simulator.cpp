@@ -1,6 +1,6 @@
 #include "mirror_mocap/sim/simulator.h"
 
-#include <opencv2/imgcodecs.hpp>
+#include <opencv2/imgcodecs.hpp>  // the codec flags only: the codecs are core::encodeImage's
 #include <opencv2/imgproc.hpp>
 
 #include <algorithm>
@@ -10,6 +10,7 @@
 #include <stdexcept>
 
 #include "mirror_mocap/core/blendshape_export.h"
+#include "mirror_mocap/core/image_codecs.h"
 #include "mirror_mocap/sim/face_model.h"
 #include "mirror_mocap/sim/facial_motion.h"
 #include "mirror_mocap/sim/ict_face.h"
@@ -1194,8 +1195,8 @@ void applyRecordingEffects(const SimOptions& opt, cv::Mat& bgr) {
   }
   if (opt.jpeg_quality > 0) {
     std::vector<std::uint8_t> encoded;
-    cv::imencode(".jpg", bgr, encoded, {cv::IMWRITE_JPEG_QUALITY, opt.jpeg_quality});
-    bgr = cv::imdecode(encoded, cv::IMREAD_COLOR);
+    core::encodeImage(".jpg", bgr, encoded, {cv::IMWRITE_JPEG_QUALITY, opt.jpeg_quality});
+    bgr = core::decodeImage(encoded, cv::IMREAD_COLOR);
   }
 }
 

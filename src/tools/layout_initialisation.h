@@ -3,7 +3,6 @@
 // report.
 #pragma once
 
-#include <cv_bridge/cv_bridge.h>
 #include <rosbag/bag.h>
 #include <rosbag/view.h>
 #include <sensor_msgs/Image.h>
@@ -19,7 +18,7 @@
 #include <vector>
 
 #include "mirror_mocap/core/layout_init.h"
-#include "mirror_mocap/video/frame_source.h"
+#include "mirror_mocap/core/frame_source.h"
 
 namespace mirror_mocap {
 namespace tools {
@@ -51,7 +50,17 @@ inline void forEachClipImage(const ClipInput& clip,
       if (!core::pixelFormatFromEncoding(image->encoding, &format)) {
         throw std::runtime_error(clip.image_topic + ": unsupported encoding '" + image->encoding + "'");
       }
-      if (!visit(cv_bridge::toCvShare(image)->image, format, image->header.stamp.toSec(), index++)) return;
+      // The message's pixels where they lie (no codec library: cv_bridge would bring OpenCV's).
+      const int channels = core::channelsOf(format);
+      if (image->step < static_cast<std::uint64_t>(image->width) * channels ||
+          image->data.size() < static_cast<std::uint64_t>(image->step) * image->height) {
+        throw std::runtime_error(clip.image_topic + ": an image whose " + std::to_string(image->data.size()) + " bytes (step " +
+                                 std::to_string(image->step) + ") do not hold its " + std::to_string(image->height) +
+                                 " rows of " + std::to_string(image->width) + " pixels");
+      }
+      const cv::Mat pixels(static_cast<int>(image->height), static_cast<int>(image->width), CV_8UC(channels),
+                           const_cast<std::uint8_t*>(image->data.data()), image->step);
+      if (!visit(pixels, format, image->header.stamp.toSec(), index++)) return;
     }
     return;
   }

@@ -22,7 +22,7 @@
 #include "mirror_mocap/core/rig.h"
 #include "mirror_mocap/ros/conversions.h"
 #include "mirror_mocap/ros/package_paths.h"
-#include "mirror_mocap/video/frame_source.h"
+#include "mirror_mocap/core/frame_source.h"
 
 int main(int argc, char** argv) {
   using namespace mirror_mocap;

@@ -44,7 +44,7 @@
 #include "mirror_mocap/core/gltf_export.h"
 #include "mirror_mocap/sim/face_animation.h"
 #include "mirror_mocap/sim/ict_face.h"
-#include "mirror_mocap/video/frame_source.h"
+#include "mirror_mocap/core/frame_source.h"
 #include "command_line.h"
 #include "tool_main.h"
 #include "layout_initialisation.h"

@@ -1,49 +1,20 @@
 #include "mirror_mocap/video/frame_source.h"
 
-#include <opencv2/core/utility.hpp>
 #include <opencv2/imgcodecs.hpp>
 #include <opencv2/imgproc.hpp>
 
-#include <algorithm>
-#include <cctype>
 #include <cmath>
 #include <filesystem>
-#include <fstream>
 #include <stdexcept>
+
+#include "src/video/frame_source_entry.h"
 
 namespace mirror_mocap {
 namespace core {
 
 namespace fs = std::filesystem;
 
-void validate(const FrameSourceOptions& options) {
-  if (!std::isfinite(options.fps) || options.fps < 0.0)
-    throw std::invalid_argument("FrameSourceOptions.fps must be >= 0 and finite, got " + std::to_string(options.fps));
-  if (!std::isfinite(options.start_stamp)) throw std::invalid_argument("FrameSourceOptions.start_stamp must be finite");
-}
-
-bool isImageFileName(const std::string& path) {
-  std::string ext = fs::path(path).extension().string();
-  std::transform(ext.begin(), ext.end(), ext.begin(), [](unsigned char c) { return char(std::tolower(c)); });
-  static const char* kExtensions[] = {".png", ".jpg", ".jpeg", ".bmp",  ".tif", ".tiff", ".ppm",
-                                      ".pgm", ".pnm", ".pbm",  ".webp", ".exr", ".hdr"};
-  for (const char* e : kExtensions)
-    if (ext == e) return true;
-  return false;
-}
-
 namespace {
-
-bool hasGlobCharacters(const std::string& s) { return s.find_first_of("*?[") != std::string::npos; }
-
-// A file that exists and can be opened for reading; throws naming it otherwise.
-void requireReadable(const std::string& path) {
-  std::error_code ec;
-  if (!fs::exists(path, ec)) throw std::runtime_error("no such file: " + path);
-  if (fs::is_directory(path, ec)) throw std::runtime_error("is a folder, not a file: " + path);
-  std::ifstream in(path, std::ios::binary);
-  if (!in) throw std::runtime_error("cannot read file: " + path);
-}
 
 // Any 8-bit or 16-bit, 1/3/4-channel decoded image as 8-bit BGR.
 cv::Mat toBgr8(const cv::Mat& image) {
@@ -58,39 +29,32 @@ cv::Mat toBgr8(const cv::Mat& image) {
   return bgr;
 }
 
-}  // namespace
-
-std::vector<std::string> listImageFiles(const std::string& input) {
-  std::vector<std::string> files;
-  std::error_code ec;
-  if (hasGlobCharacters(fs::path(input).filename().string())) {
-    std::vector<cv::String> matches;
-    const fs::path dir = fs::path(input).parent_path();
-    if (!dir.empty() && !fs::is_directory(dir, ec))
-      throw std::runtime_error("no such folder: " + dir.string() + " (in " + input + ")");
-    cv::glob(input, matches, false);
-    for (const auto& m : matches)
-      if (!fs::is_directory(std::string(m), ec)) files.push_back(m);
-    if (files.empty()) throw std::runtime_error("no file matches " + input);
-  } else if (fs::is_directory(input, ec)) {
-    for (const auto& entry : fs::directory_iterator(input, ec))
-      if (entry.is_regular_file() && isImageFileName(entry.path().string())) files.push_back(entry.path().string());
-    if (files.empty()) throw std::runtime_error("no image file in folder " + input);
-  } else {
-    requireReadable(input);
-    if (!isImageFileName(input)) throw std::runtime_error("not an image file name: " + input);
-    files.push_back(input);
+// A source for the inputs (core::openFrameSource has checked the options).
+std::unique_ptr<FrameSource> openHere(const std::vector<std::string>& inputs, const FrameSourceOptions& options) {
+  if (inputs.empty()) throw std::runtime_error("no input given");
+  if (inputs.size() == 1) {
+    const std::string& in = inputs.front();
+    std::error_code ec;
+    const bool glob = hasGlobCharacters(fs::path(in).filename().string());
+    if (glob || fs::is_directory(in, ec) || isImageFileName(in))
+      return std::make_unique<ImageSequenceSource>(listImageFiles(in), options);
+    return std::make_unique<VideoFileSource>(in, options);
   }
-  std::sort(files.begin(), files.end());
-  return files;
+  for (const auto& f : inputs) {
+    requireReadableFile(f);
+    if (!isImageFileName(f)) throw std::runtime_error("several inputs must all be image files, not " + f);
+  }
+  return std::make_unique<ImageSequenceSource>(inputs, options);
 }
+
+}  // namespace
 
 ImageSequenceSource::ImageSequenceSource(std::vector<std::string> files, const FrameSourceOptions& options)
     : files_(std::move(files)) {
   validate(options);
   if (files_.empty()) throw std::runtime_error("no image files given");
   if (!(options.fps > 0.0)) throw std::invalid_argument("image files need a frame rate (fps > 0) for their stamps");
-  for (const auto& f : files_) requireReadable(f);
+  for (const auto& f : files_) requireReadableFile(f);
   fps_ = options.fps;
   start_ = options.start_stamp;
   description_ = std::to_string(files_.size()) + " image file(s) from " + files_.front();
@@ -124,7 +88,7 @@ bool ImageSequenceSource::next(SourceFrame& frame) {
 
 VideoFileSource::VideoFileSource(const std::string& path, const FrameSourceOptions& options) : path_(path) {
   validate(options);
-  requireReadable(path);
+  requireReadableFile(path);
   if (!capture_.open(path) || !capture_.isOpened()) throw std::runtime_error("cannot open video file: " + path);
   const double count = capture_.get(cv::CAP_PROP_FRAME_COUNT);
   frame_count_ = count > 0.0 && std::isfinite(count) ? static_cast<long>(std::llround(count)) : -1;
@@ -165,23 +129,14 @@ bool VideoFileSource::next(SourceFrame& frame) {
   }
 }
 
-std::unique_ptr<FrameSource> openFrameSource(const std::vector<std::string>& inputs, const FrameSourceOptions& options) {
-  validate(options);
-  if (inputs.empty()) throw std::runtime_error("no input given");
-  if (inputs.size() == 1) {
-    const std::string& in = inputs.front();
-    std::error_code ec;
-    const bool glob = hasGlobCharacters(fs::path(in).filename().string());
-    if (glob || fs::is_directory(in, ec) || isImageFileName(in))
-      return std::make_unique<ImageSequenceSource>(listImageFiles(in), options);
-    return std::make_unique<VideoFileSource>(in, options);
-  }
-  for (const auto& f : inputs) {
-    requireReadable(f);
-    if (!isImageFileName(f)) throw std::runtime_error("several inputs must all be image files, not " + f);
-  }
-  return std::make_unique<ImageSequenceSource>(inputs, options);
-}
-
 }  // namespace core
 }  // namespace mirror_mocap
+
+// The entry point core::openFrameSource finds by name.
+extern "C" mirror_mocap::core::FrameSource* mirror_mocap_open_frame_source(
+    const std::vector<std::string>& inputs, const mirror_mocap::core::FrameSourceOptions& options) {
+  return mirror_mocap::core::openHere(inputs, options).release();
+}
+
+// The type the core casts it to: a mismatch does not compile.
+[[maybe_unused]] constexpr mirror_mocap::video::OpenFunction kOpen = &mirror_mocap_open_frame_source;

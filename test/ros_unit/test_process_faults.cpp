@@ -2,6 +2,7 @@
 // CSV / TRC / C3D in stamp order; a camera_info for another image size than the rig's is an error
 // naming both; a malformed first camera_info is skipped (a later good one is used); a calibration
 // that differs from the rig's is a warning naming both values.
+#include <cv_bridge/cv_bridge.h>
 #include <gtest/gtest.h>
 
 #include <filesystem>

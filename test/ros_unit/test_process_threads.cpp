@@ -2,6 +2,7 @@
 // results bag, message for message and byte for byte, as every stage in turn on one thread, for a
 // bag (with a frame to skip) and for a folder of image files; an error while reading or writing
 // stops every thread.
+#include <cv_bridge/cv_bridge.h>
 #include <gtest/gtest.h>
 
 #include <opencv2/imgcodecs.hpp>

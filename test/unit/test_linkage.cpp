@@ -1,8 +1,9 @@
 // The libraries' direct dependencies, read from the shared objects the tests run against: the core
 // and the simulator must not need OpenCV's videoio, which brings FFmpeg, GStreamer and their codec
 // libraries into every nodelet and benchmark (and libhwy, whose start-up code valgrind cannot run
-// on a CPU without RDTSCP). Only the footage library reads videos. The offline code (C3D,
-// evaluation, mirror calibration) is a library of its own, which no library the nodelets load
+// on a CPU without RDTSCP), nor its imgcodecs (GDAL, OpenEXR, ...). Only the footage library reads
+// videos; it and the image codecs library are opened at run time when needed. The offline code
+// (C3D, evaluation, mirror calibration) is a library of its own, which no library the nodelets load
 // needs.
 #include <dlfcn.h>
 #include <elf.h>
@@ -12,6 +13,7 @@
 #include <filesystem>
 #include <fstream>
 #include <iterator>
+#include <stdexcept>
 #include <string>
 #include <vector>
 
@@ -19,6 +21,7 @@
 #include "mirror_mocap/core/evaluation.h"
 #include "mirror_mocap/core/mirror_calibration.h"
 #include "mirror_mocap/core/rig.h"
+#include "mirror_mocap/core/run_time_library.h"
 #include "mirror_mocap/sim/face_model.h"
 #include "mirror_mocap/video/frame_source.h"
 
@@ -63,6 +66,11 @@ std::vector<std::string> neededLibraries(const std::string& path) {
   return needed;
 }
 
+// The footage library, opened as core::openFrameSource opens it.
+std::string videoLibraryPath() {
+  return objectPath(mirror_mocap::core::runTimeLibrarySymbol("mirror_mocap_video", "mirror_mocap_open_frame_source", "the test"));
+}
+
 bool needsVideoio(const std::vector<std::string>& needed) {
   for (const std::string& name : needed) {
     if (name.find("opencv_videoio") != std::string::npos) return true;
@@ -70,10 +78,18 @@ bool needsVideoio(const std::vector<std::string>& needed) {
   return false;
 }
 
+// OpenCV's image codecs, directly or through cv_bridge.
+bool needsImgcodecs(const std::vector<std::string>& needed) {
+  for (const std::string& name : needed) {
+    if (name.find("opencv_imgcodecs") != std::string::npos || name.find("cv_bridge") != std::string::npos) return true;
+  }
+  return false;
+}
+
 TEST(Linkage, OnlyTheFootageLibraryNeedsOpenCvVideoio) {
   const std::string core = objectPath(reinterpret_cast<const void*>(&mirror_mocap::core::loadRig));
   const std::string sim = objectPath(reinterpret_cast<const void*>(&mirror_mocap::sim::loadObj));
-  const std::string video = objectPath(reinterpret_cast<const void*>(&mirror_mocap::core::openFrameSource));
+  const std::string video = videoLibraryPath();
   ASSERT_NE(core.find("libmirror_mocap_core"), std::string::npos) << core;
   ASSERT_NE(sim.find("libmirror_mocap_sim"), std::string::npos) << sim;
   ASSERT_NE(video.find("libmirror_mocap_video"), std::string::npos) << video;
@@ -90,6 +106,28 @@ TEST(Linkage, OnlyTheFootageLibraryNeedsOpenCvVideoio) {
   EXPECT_FALSE(needsVideoio(neededLibraries(sim))) << sim << " needs opencv_videoio";
   // The core's SIMD pass uses Highway's headers only: libhwy's start-up code would stop valgrind.
   for (const std::string& name : core_needed) EXPECT_EQ(name.find("libhwy"), std::string::npos) << core << " needs " << name;
+}
+
+TEST(Linkage, OnlyTheCodecLibrariesNeedOpenCvImgcodecs) {
+  const std::string core = objectPath(reinterpret_cast<const void*>(&mirror_mocap::core::loadRig));
+  const std::string video = videoLibraryPath();
+  ASSERT_NE(video.find("libmirror_mocap_video"), std::string::npos) << video;
+  EXPECT_TRUE(needsImgcodecs(neededLibraries(video))) << video;  // the reader finds what is there
+  const std::filesystem::path dir = std::filesystem::path(core).parent_path();
+  const std::filesystem::path codecs = dir / "libmirror_mocap_image_codecs.so";
+  ASSERT_TRUE(std::filesystem::exists(codecs)) << codecs;
+  EXPECT_TRUE(needsImgcodecs(neededLibraries(codecs.string()))) << codecs;
+  // The libraries `process` loads for a bag (the ROS one only in a catkin build), and the program itself.
+  std::vector<std::filesystem::path> bag_only = {core, dir / "libmirror_mocap_sim.so", dir / "libmirror_mocap_offline.so",
+                                                 dir / "libmirror_mocap_ros.so", dir / "mirror_mocap" / "process"};
+  for (const std::filesystem::path& path : bag_only) {
+    if (!std::filesystem::exists(path)) continue;
+    const std::vector<std::string> needed = neededLibraries(path.string());
+    EXPECT_FALSE(needed.empty()) << path << ": no dependencies read";
+    EXPECT_FALSE(needsImgcodecs(needed)) << path << " needs OpenCV's image codecs";
+    EXPECT_FALSE(needsVideoio(needed)) << path << " needs OpenCV's videoio";
+    for (const std::string& name : needed) EXPECT_EQ(name.find("mirror_mocap_video"), std::string::npos) << path;
+  }
 }
 
 bool needsOffline(const std::vector<std::string>& needed) {
@@ -117,6 +155,28 @@ TEST(Linkage, NoLibraryOfTheNodeletsNeedsTheOfflineLibrary) {
     EXPECT_FALSE(needed.empty()) << path << ": no dependencies read";
     EXPECT_FALSE(needsOffline(needed)) << path << " needs the offline library";
   }
+}
+
+TEST(RunTimeLibrary, AMissingLibraryOrSymbolIsAnErrorSayingWhatNeedsIt) {
+  using mirror_mocap::core::runTimeLibrarySymbol;
+  try {
+    runTimeLibrarySymbol("mirror_mocap_no_such_library", "anything", "reading the test's footage");
+    FAIL() << "no error";
+  } catch (const std::runtime_error& e) {
+    const std::string what = e.what();
+    EXPECT_NE(what.find("reading the test's footage needs the library"), std::string::npos) << what;
+    EXPECT_NE(what.find("libmirror_mocap_no_such_library.so"), std::string::npos) << what;
+  }
+  try {
+    runTimeLibrarySymbol("mirror_mocap_image_codecs", "no_such_symbol", "encoding the test's image");
+    FAIL() << "no error";
+  } catch (const std::runtime_error& e) {
+    const std::string what = e.what();
+    EXPECT_NE(what.find("encoding the test's image needs no_such_symbol"), std::string::npos) << what;
+  }
+  // The same library and symbol twice: the same address (opened once).
+  EXPECT_EQ(runTimeLibrarySymbol("mirror_mocap_video", "mirror_mocap_open_frame_source", "a"),
+            runTimeLibrarySymbol("mirror_mocap_video", "mirror_mocap_open_frame_source", "b"));
 }
 
 }  // namespace

@@ -1,12 +1,6 @@
-// Frames from the files users record: a video file (AVI/MP4/MKV/... through OpenCV's
-// VideoCapture) or a sequence of image files (a folder, a glob pattern or a list of files, in
-// name order). Each frame comes as an 8-bit BGR image with a stamp start + index / fps, where the
-// index counts every frame of the input, so that a frame skipped because it failed to decode
-// leaves a gap in the stamps instead of shifting the following frames in time.
-//
-// Errors: a missing or unreadable file, an input that matches no image, a video that cannot be
-// opened, an image whose size differs from the first one's: std::runtime_error naming the file.
-// A frame that exists but fails to decode is skipped and counted (skipped(), skippedNames()).
+// The decoders behind core::openFrameSource (core/frame_source.h): video files through OpenCV's
+// VideoCapture and image files through imread. This library is opened at run time by
+// openFrameSource; a program may also link it and use the sources directly.
 #pragma once
 
 #include <opencv2/core.hpp>
@@ -17,44 +11,10 @@
 #include <string>
 #include <vector>
 
+#include "mirror_mocap/core/frame_source.h"
+
 namespace mirror_mocap {
 namespace core {
-
-struct SourceFrame {
-  cv::Mat image;            // CV_8UC3, BGR
-  double stamp = 0.0;       // seconds
-  std::uint32_t index = 0;  // position in the input (counting skipped frames)
-  std::string name;         // the image file, or "<video>#index"
-};
-
-struct FrameSourceOptions {
-  // Frames per second for the stamps. Image files need it (> 0); for a video, 0 takes the
-  // container's rate (an error when it has none).
-  double fps = 0.0;
-  double start_stamp = 0.0;  // stamp of frame 0, seconds
-};
-// Throws std::invalid_argument naming the field: fps negative or not finite, start_stamp not finite.
-void validate(const FrameSourceOptions& options);
-
-class FrameSource {
- public:
-  virtual ~FrameSource() = default;
-  // The next decodable frame; false at the end of the input.
-  virtual bool next(SourceFrame& frame) = 0;
-  // Frames in the input (-1 when the container does not say), for progress display.
-  virtual long size() const = 0;
-  virtual const std::string& description() const = 0;
-  double fps() const { return fps_; }
-  int width() const { return width_; }  // 0 before the first frame
-  int height() const { return height_; }
-  std::size_t skipped() const { return skipped_names_.size(); }
-  const std::vector<std::string>& skippedNames() const { return skipped_names_; }
-
- protected:
-  double fps_ = 0.0;
-  int width_ = 0, height_ = 0;
-  std::vector<std::string> skipped_names_;
-};
 
 class ImageSequenceSource : public FrameSource {
  public:
@@ -87,18 +47,6 @@ class VideoFileSource : public FrameSource {
   double start_ = 0.0;
   std::string description_;
 };
-
-// Whether a file name has an image extension OpenCV's imread handles (png, jpg, jpeg, bmp, tif,
-// tiff, ppm, pgm, pnm, pbm, webp, exr, hdr; any case).
-bool isImageFileName(const std::string& path);
-// The image files an input names, sorted: a folder (its image files), a glob pattern (* ? [ in
-// the last component), or one image file. Throws std::runtime_error naming the input when it
-// does not exist or names no image file.
-std::vector<std::string> listImageFiles(const std::string& input);
-
-// A source for one input: a folder, a glob pattern or an image file -> ImageSequenceSource;
-// any other existing file -> VideoFileSource. Several inputs must all be image files (a list).
-std::unique_ptr<FrameSource> openFrameSource(const std::vector<std::string>& inputs, const FrameSourceOptions& options);
 
 }  // namespace core
 }  // namespace mirror_mocap
