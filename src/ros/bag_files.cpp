@@ -1,5 +1,8 @@
 #include "mirror_mocap/ros/bag_files.h"
 
+#include <fcntl.h>
+#include <unistd.h>
+
 #include <sstream>
 
 #include "mirror_mocap/core/output_files.h"
@@ -49,6 +52,12 @@ BagWriter::BagWriter(const std::string& write_path, const std::string& name, con
     (void)bag_.release();
     fail("creating it", e);
   }
+  // rosbag truncates the file it opens (OutputFiles made it already), and ext4 then writes a file
+  // truncated to nothing back to disk when it is closed (auto_da_alloc), so that closing a large
+  // results bag would wait for the disk. The first close after the truncation does it, and this one
+  // finds the file still empty.
+  const int descriptor = ::open(write_path.c_str(), O_RDONLY | O_CLOEXEC);
+  if (descriptor >= 0) ::close(descriptor);
 }
 
 BagWriter::~BagWriter() {
