@@ -150,7 +150,6 @@ add_library(mirror_mocap_sim SHARED ${MIRROR_MOCAP_SIM_SOURCES})
 target_link_libraries(mirror_mocap_sim PUBLIC mirror_mocap_core)
 target_compile_options(mirror_mocap_sim PRIVATE ${MIRROR_MOCAP_WARNINGS})
 set_target_properties(mirror_mocap_sim PROPERTIES POSITION_INDEPENDENT_CODE ON)
-target_link_libraries(mirror_mocap_sim PRIVATE ${CMAKE_DL_LIBS})  # dladdr: the library's own path
 
 # Recorded footage (video files, image sequences): core::openFrameSource opens this library at run
 # time, and a program may link it for its sources.

@@ -13,7 +13,7 @@ std::string coreLibraryDirectory() {
   // dladdr names the object holding an address, here one of this library's own variables.
   static const char anchor = 0;
   Dl_info info{};
-  if (dladdr(&anchor, &info) == 0 || info.dli_fname == nullptr) return ".";
+  if (dladdr(&anchor, &info) == 0 || info.dli_fname == nullptr) return "";
   const std::string library = info.dli_fname;
   const std::string::size_type slash = library.find_last_of('/');
   return slash == std::string::npos ? "." : library.substr(0, slash);
@@ -23,7 +23,9 @@ void* runTimeLibrarySymbol(const std::string& library, const std::string& symbol
   static std::mutex mutex;
   static std::map<std::string, void*> opened;  // never closed: their objects may outlive any caller
   std::lock_guard<std::mutex> lock(mutex);
-  const std::string path = coreLibraryDirectory() + "/lib" + library + ".so";
+  // Beside the core library; where the loader does not say where that is, on its search path.
+  const std::string dir = coreLibraryDirectory();
+  const std::string path = (dir.empty() ? "" : dir + "/") + "lib" + library + ".so";
   void*& handle = opened[path];
   if (handle == nullptr) {
     handle = dlopen(path.c_str(), RTLD_NOW | RTLD_LOCAL);

@@ -1,9 +1,9 @@
 #include "mirror_mocap/sim/sim_data.h"
 
-#include <dlfcn.h>
-
 #include <cstdlib>
 #include <mutex>
+
+#include "mirror_mocap/core/run_time_library.h"
 
 namespace mirror_mocap {
 namespace sim {
@@ -27,15 +27,9 @@ void setDataDirectory(const std::string& dir) {
 }
 
 std::string libraryShareDirectory() {
-  // The path the dynamic loader opened this library from: dladdr names the object holding an
-  // address, here one of this library's own variables.
-  static const char anchor = 0;
-  Dl_info info{};
-  if (dladdr(&anchor, &info) == 0 || info.dli_fname == nullptr) return "";
-  const std::string library = info.dli_fname;
-  const std::string::size_type slash = library.find_last_of('/');
-  const std::string library_dir = slash == std::string::npos ? "." : library.substr(0, slash);
-  return library_dir + "/../share/mirror_mocap";
+  // This library lies beside the core library (a build's devel space, an installed lib folder).
+  const std::string library_dir = core::coreLibraryDirectory();
+  return library_dir.empty() ? "" : library_dir + "/../share/mirror_mocap";
 }
 
 std::string libraryDataDirectory() {

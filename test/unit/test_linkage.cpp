@@ -157,24 +157,24 @@ TEST(Linkage, NoLibraryOfTheNodeletsNeedsTheOfflineLibrary) {
   }
 }
 
+// The message of the std::runtime_error that opening `symbol` of `library` throws ("" if none).
+std::string runTimeLibraryError(const std::string& library, const std::string& symbol, const std::string& what) {
+  try {
+    mirror_mocap::core::runTimeLibrarySymbol(library, symbol, what);
+  } catch (const std::runtime_error& e) {
+    return e.what();
+  }
+  return "";
+}
+
 TEST(RunTimeLibrary, AMissingLibraryOrSymbolIsAnErrorSayingWhatNeedsIt) {
-  using mirror_mocap::core::runTimeLibrarySymbol;
-  try {
-    runTimeLibrarySymbol("mirror_mocap_no_such_library", "anything", "reading the test's footage");
-    FAIL() << "no error";
-  } catch (const std::runtime_error& e) {
-    const std::string what = e.what();
-    EXPECT_NE(what.find("reading the test's footage needs the library"), std::string::npos) << what;
-    EXPECT_NE(what.find("libmirror_mocap_no_such_library.so"), std::string::npos) << what;
-  }
-  try {
-    runTimeLibrarySymbol("mirror_mocap_image_codecs", "no_such_symbol", "encoding the test's image");
-    FAIL() << "no error";
-  } catch (const std::runtime_error& e) {
-    const std::string what = e.what();
-    EXPECT_NE(what.find("encoding the test's image needs no_such_symbol"), std::string::npos) << what;
-  }
+  const std::string no_library = runTimeLibraryError("mirror_mocap_no_such_library", "anything", "reading the test's footage");
+  EXPECT_NE(no_library.find("reading the test's footage needs the library"), std::string::npos) << no_library;
+  EXPECT_NE(no_library.find("libmirror_mocap_no_such_library.so"), std::string::npos) << no_library;
+  const std::string no_symbol = runTimeLibraryError("mirror_mocap_image_codecs", "no_such_symbol", "encoding the test's image");
+  EXPECT_NE(no_symbol.find("encoding the test's image needs no_such_symbol"), std::string::npos) << no_symbol;
   // The same library and symbol twice: the same address (opened once).
+  using mirror_mocap::core::runTimeLibrarySymbol;
   EXPECT_EQ(runTimeLibrarySymbol("mirror_mocap_video", "mirror_mocap_open_frame_source", "a"),
             runTimeLibrarySymbol("mirror_mocap_video", "mirror_mocap_open_frame_source", "b"));
 }

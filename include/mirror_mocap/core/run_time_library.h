@@ -15,7 +15,7 @@ namespace core {
 // the symbol.
 void* runTimeLibrarySymbol(const std::string& library, const std::string& symbol, const std::string& what);
 
-// The folder of the core library itself ("." when the loader does not say).
+// The folder of the core library itself ("" when the loader does not say).
 std::string coreLibraryDirectory();
 
 }  // namespace core
