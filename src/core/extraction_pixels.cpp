@@ -222,6 +222,78 @@ HWY_INLINE void ClassifyGatheredPixels(const std::uint8_t* HWY_RESTRICT block, c
 
 #endif
 
+// The block's runs and their sums' prefix sums (BrightPixels::run_starts, sum_w, ...), from its
+// listed pixels: a pixel starts a run when its column does not follow the previous pixel's or its
+// class differs, or it is its row's first. Whole vectors are read: past `count` the bits are
+// cleared; entry -1 of the lists is read for pixel 0, a row's first.
+HWY_INLINE void RunsOfBlock(const BrightPixels& px, int rows, int count, int threshold) {
+  const hn::ScalableTag<std::uint32_t> d32;
+  const hn::RebindToSigned<decltype(d32)> di32;
+  const hn::Rebind<std::uint8_t, decltype(d32)> d8q;
+  const int n32 = static_cast<int>(hn::Lanes(d32));
+  const auto one = hn::Set(d32, 1u);
+  for (int word = 0; word * 64 < count; ++word) {
+    std::uint64_t bits = 0;
+    for (int j = 0; j < 64; j += n32) {  // 64 / n32 vectors: a fixed count
+      const int i = word * 64 + j;
+      const auto x = hn::BitCast(d32, hn::LoadU(di32, px.columns + i));
+      const auto x_before = hn::BitCast(d32, hn::LoadU(di32, px.columns + i - 1));
+      const auto cls = hn::PromoteTo(d32, hn::LoadU(d8q, px.classes + i));
+      const auto cls_before = hn::PromoteTo(d32, hn::LoadU(d8q, px.classes + i - 1));
+      const auto starts = hn::Or(hn::Ne(x, hn::Add(x_before, one)), hn::Ne(cls, cls_before));
+      std::uint64_t lanes = 0;
+      hn::StoreMaskBits(d32, starts, reinterpret_cast<std::uint8_t*>(&lanes));
+      bits |= lanes << j;
+    }
+    px.run_starts[word] = bits;
+  }
+  const int last = count >> 6;
+  px.run_starts[last] = (count & 63) == 0 ? 0 : px.run_starts[last] & ((std::uint64_t{1} << (count & 63)) - 1);
+  px.run_starts[last] |= std::uint64_t{1} << (count & 63);
+  for (int r = 0, begin = 0; r < rows; begin = px.row_end[r++]) {
+    if (begin < px.row_end[r]) px.run_starts[begin >> 6] |= std::uint64_t{1} << (begin & 63);
+  }
+  // Modulo 2^32: a run's sums are recovered from their bounds (MarkerExtractor::labelBlocks).
+  // Each vector's sums up to each lane in log2(lanes) steps of adding the lanes s before (lane
+  // lookups across the whole vector), then the sums of the vectors before.
+  const auto lane = hn::Iota(di32, 0);
+  const auto last_lane = hn::IndicesFromVec(d32, hn::Set(di32, n32 - 1));
+  auto inclusiveSums = [&](hn::Vec<decltype(d32)> v) {
+    for (int step = 1; step < n32; step *= 2) {
+      const auto from = hn::IndicesFromVec(d32, hn::Max(hn::Sub(lane, hn::Set(di32, step)), hn::Zero(di32)));
+      v = hn::Add(v,
+                  hn::IfThenElseZero(hn::RebindMask(d32, hn::Gt(lane, hn::Set(di32, step - 1))), hn::TableLookupLanes(v, from)));
+    }
+    return v;
+  };
+  const auto w_offset = hn::Set(d32, static_cast<std::uint32_t>(threshold) - 1u);
+  auto sw = hn::Zero(d32), swx = hn::Zero(d32), swxx = hn::Zero(d32);  // all lanes: the sums before
+  for (int i = 0; i < count; i += n32) {
+    const auto x = hn::BitCast(d32, hn::LoadU(di32, px.columns + i));
+    const auto w = hn::Sub(hn::PromoteTo(d32, hn::LoadU(d8q, px.intensity + i)), w_offset);
+    const auto wx = hn::Mul(w, x), wxx = hn::Mul(wx, x);
+    const auto sw_to = hn::Add(sw, inclusiveSums(w)), swx_to = hn::Add(swx, inclusiveSums(wx)),
+               swxx_to = hn::Add(swxx, inclusiveSums(wxx));
+    hn::StoreU(hn::Sub(sw_to, w), d32, px.sum_w + i);
+    hn::StoreU(hn::Sub(swx_to, wx), d32, px.sum_wx + i);
+    hn::StoreU(hn::Sub(swxx_to, wxx), d32, px.sum_wxx + i);
+    sw = hn::TableLookupLanes(sw_to, last_lane);
+    swx = hn::TableLookupLanes(swx_to, last_lane);
+    swxx = hn::TableLookupLanes(swxx_to, last_lane);
+  }
+  // Entry `count`: the whole vectors' sums counted pixels past it (stale bytes); sum up to it.
+  if (count > 0) {
+    const int i = count - 1;
+    const std::uint32_t x = static_cast<std::uint32_t>(px.columns[i]),
+                        w = px.intensity[i] - (static_cast<std::uint32_t>(threshold) - 1u);
+    px.sum_w[count] = px.sum_w[i] + w;
+    px.sum_wx[count] = px.sum_wx[i] + w * x;
+    px.sum_wxx[count] = px.sum_wxx[i] + w * x * x;
+  } else {
+    px.sum_w[0] = px.sum_wx[0] = px.sum_wxx[0] = 0;
+  }
+}
+
 // All rows' bright pixels first, then their classes in one loop: the gathers of many rows
 // overlap, where a row's few would wait on each other's latency.
 template <int kChannels, int kRed>
@@ -242,11 +314,13 @@ int BrightPixelsOfBlockT(const std::uint8_t* block, std::size_t step, int rows, 
 #if HWY_TARGET <= HWY_AVX3
   ClassifyPixels<kRed>(out, count, t);
 #else
-  if (count == 0) return 0;
-  const int n32 = static_cast<int>(hn::Lanes(hn::ScalableTag<std::uint32_t>()));
-  for (int k = count; k < count + n32; ++k) out.offsets[k] = out.offsets[count - 1];  // whole vectors
-  ClassifyGatheredPixels<kChannels, kRed>(block, out.offsets, count, t, out.intensity, out.classes);
+  if (count > 0) {
+    const int n32 = static_cast<int>(hn::Lanes(hn::ScalableTag<std::uint32_t>()));
+    for (int k = count; k < count + n32; ++k) out.offsets[k] = out.offsets[count - 1];  // whole vectors
+    ClassifyGatheredPixels<kChannels, kRed>(block, out.offsets, count, t, out.intensity, out.classes);
+  }
 #endif
+  RunsOfBlock(out, rows, count, threshold);
   return count;
 }
 

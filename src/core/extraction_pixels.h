@@ -31,11 +31,18 @@ struct BrightPixels {
   std::uint8_t* intensity;  // brightest colour channel
   std::uint8_t* classes;    // ColourLookup::classify
   std::int32_t* row_end;    // per row of the block: the count of bright pixels up to its end
+  // The runs (consecutive columns of one class in a row): bit i set where pixel i starts one, and
+  // bit `count` (the end); pixelBlockBufferSize / 64 + 2 words.
+  std::uint64_t* run_starts;
+  // Exclusive prefix sums, modulo 2^32, of each pixel's weight w = intensity - threshold + 1, w x
+  // and w x^2 (x its column): a run's sums from two entries each (count + 1 entries).
+  std::uint32_t *sum_w, *sum_wx, *sum_wxx;
 };
 
 // The `rows` rows of `width` pixels of `channels` (3 or 4) bytes from `block` on, rows `step`
 // bytes apart (step * rows < 2^31), red at byte `red` (0 or 2) of a pixel, green at 1, blue at
-// 2 - red. Fills `out` and returns the number of bright pixels.
+// 2 - red. Fills `out` and returns the number of bright pixels. Entry -1 of `columns` and
+// `classes` is read (any value).
 int brightPixelsOfBlock(const std::uint8_t* block, std::size_t step, int rows, int width, int channels, int red, int threshold,
                         const PixelRowTables& tables, const BrightPixels& out);
 

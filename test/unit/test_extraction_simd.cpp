@@ -191,3 +191,27 @@ TEST(ExtractionSimd, EveryPixelBrightMatchesTheScalarReference) {
     compareOnEveryTarget(extractor, inFormat(image, core::PixelFormat::Rgba8), core::PixelFormat::Rgba8, what + " rgba");
   }
 }
+
+TEST(ExtractionSimd, LongRunsMatchTheScalarReference) {
+  // The SIMD pass takes a run's sums from prefix sums modulo 2^32 and the bounds its first and
+  // last columns give; runs whose bounds lie 2^32 or more apart (long, far from column 0) are
+  // summed pixel by pixel. Both kinds side by side, in a row longer than 2^11 pixels.
+  cv::Mat image(48, 3000, CV_8UC3, cv::Scalar::all(0));
+  core::RigConfig rig = defaultRig();
+  const double sx = static_cast<double>(image.cols) / rig.camera.width(),
+               sy = static_cast<double>(image.rows) / rig.camera.height();
+  for (core::ImageRegion& r : rig.view_regions)
+    r = {r.x_min * sx, r.y_min * sy, r.x_max * sx, r.y_max * sy};  // the views' blobs count
+  MarkerExtractor extractor(shippedColours(), rig, core::ExtractionParams{});
+  cv::rectangle(image, cv::Rect(100, 3, 2890, 6), cv::Scalar(220, 60, 30), cv::FILLED);  // 2890 pixels a row
+  cv::rectangle(image, cv::Rect(2600, 14, 390, 5), cv::Scalar(30, 60, 220), cv::FILLED);
+  for (int x = 20; x < 2980; x += 45)  // short and middling runs, near column 0 and far from it
+    cv::rectangle(image, cv::Rect(x, 24 + x % 7, 1 + x % 41, 3 + x % 5), cv::Scalar(40, 200, 90), cv::FILLED);
+  cv::Mat shade(image.size(), CV_8UC3);
+  cv::randu(shade, 0, 30);  // brightness varies along the runs: every pixel's weight counts
+  image -= shade;           // saturating: the dark pixels stay black
+  compareOnEveryTarget(extractor, image, core::PixelFormat::Bgr8, "long runs");
+  EXPECT_GE(extractor.lastStats().components, 60u);  // compared above, with the blobs
+  EXPECT_EQ(extractor.lastStats().outside_views, 0u);
+  compareOnEveryTarget(extractor, inFormat(image, core::PixelFormat::Rgba8), core::PixelFormat::Rgba8, "long runs rgba");
+}

@@ -158,9 +158,11 @@ class MarkerExtractor {
   Stats stats_;
   PixelPass pixel_pass_ = PixelPass::Simd;
   // The SIMD pass's bright pixels of a block of rows: columns and offsets, brightest channels and
-  // classes, each row's end.
+  // classes, each row's end, run starts and prefix sums.
   std::vector<std::int32_t> block_columns_, block_row_end_;
   std::vector<std::uint8_t> block_bytes_;
+  std::vector<std::uint64_t> block_run_starts_;
+  std::vector<std::uint32_t> block_sums_;
 
   std::vector<Component> components_;
   std::vector<std::pair<std::int32_t, std::int32_t>> touching_;  // component pairs that touch
