@@ -239,46 +239,6 @@ void MarkerExtractor::label(const cv::Mat& image, RowPixels&& pixels) {
 
 namespace {
 
-// Label-row cells written or compared at once by the SIMD pass's labelling: whole chunks, so that
-// no loop ends at an unpredictable cell.
-constexpr int kLabelChunk = 16;
-
-// Cells p[0 .. n) (n >= 1) set to `value`, and up to the next whole chunk past them.
-inline void fillLabelChunks(std::int32_t* p, int n, std::int32_t value) {
-  do {
-    for (int k = 0; k < kLabelChunk; ++k) p[k] = value;
-    p += kLabelChunk;
-    n -= kLabelChunk;
-  } while (n > 0);
-}
-
-// True when a cell of p[0 .. n) holds a label of class `cls` other than `label` (cells up to the
-// next whole chunk are read).
-inline bool holdsOtherLabel(const std::int32_t* p, int n, std::int32_t cls, std::int32_t label) {
-#if defined(__SSE2__)
-  const __m128i low_byte = _mm_set1_epi32(0xFF), cls_v = _mm_set1_epi32(cls), label_v = _mm_set1_epi32(label);
-  const __m128i lane = _mm_setr_epi32(0, 1, 2, 3), four = _mm_set1_epi32(4);
-  __m128i any = _mm_setzero_si128();
-  do {
-    __m128i remaining = _mm_sub_epi32(_mm_set1_epi32(n), lane);  // > 0: a cell of the n
-    for (int k = 0; k < kLabelChunk; k += 4) {
-      const __m128i v = _mm_loadu_si128(reinterpret_cast<const __m128i*>(p + k));
-      const __m128i of_class = _mm_cmpeq_epi32(_mm_and_si128(v, low_byte), cls_v);
-      const __m128i other = _mm_andnot_si128(_mm_cmpeq_epi32(v, label_v), of_class);
-      any = _mm_or_si128(any, _mm_and_si128(other, _mm_cmpgt_epi32(remaining, _mm_setzero_si128())));
-      remaining = _mm_sub_epi32(remaining, four);
-    }
-    p += kLabelChunk;
-    n -= kLabelChunk;
-  } while (n > 0);
-  return _mm_movemask_epi8(any) != 0;
-#else
-  bool other = false;
-  for (int k = 0; k < n; ++k) other = other || ((p[k] & 0xFF) == cls && p[k] != label);
-  return other;
-#endif
-}
-
 // The index of the first bit set after bit i (one is: the end's).
 inline int nextRunStart(const std::uint64_t* bits, int i) {
   int k = i + 1;
@@ -290,6 +250,8 @@ inline int nextRunStart(const std::uint64_t* bits, int i) {
   return k + static_cast<int>(__builtin_ctzll(word));
 }
 
+const MarkerExtractor::Component kNoSums{};
+
 // A sum of a run known modulo 2^32 (`low`) and to lie in [lo, lo + range] with range < 2^32.
 inline std::int64_t sumFromBounds(std::uint32_t low, std::uint64_t lo) {
   return static_cast<std::int64_t>(lo + static_cast<std::uint32_t>(low - static_cast<std::uint32_t>(lo)));
@@ -299,11 +261,13 @@ inline std::int64_t sumFromBounds(std::uint32_t low, std::uint64_t lo) {
 
 // The SIMD pass's labelling: the same components, runs and touching pairs as label() (the
 // scalar reference), built from the bright pixels of a block of rows at a time
-// (extraction_pixels.h) a run at a time instead of from the image pixel by pixel. A run's sums
-// come from the prefix sums at its ends, and its PCCL label, as in label(), from the label rows
-// at columns x-1 .. x+1 of its first pixel x (its left neighbour is dark or of another class);
-// the row above's other labels of its class over its columns are its touching pairs. The label
-// rows are written and compared in whole chunks, so that a run costs no branch on its length.
+// (extraction_pixels.h), a run at a time from the run starts the pixel pass marks, instead of
+// from the image pixel by pixel. With AVX-512 a run's sums come from the prefix sums at its ends
+// (no branch on its length). PCCL's choices at a run's first pixel need no label rows: its left
+// neighbour is dark (a stretch's start) or of another class (a run's start within a stretch), so
+// the label is that of the first same-class run of the row above over columns x-1 .. x+1; runs
+// of a row are disjoint and ordered, so the first such run is the one covering the first of those
+// columns of the class.
 void MarkerExtractor::labelBlocks(const cv::Mat& image, PixelFormat format) {
   const int width = image.cols;
   const int threshold = thresholdLevel();
@@ -335,14 +299,8 @@ void MarkerExtractor::labelBlocks(const cv::Mat& image, PixelFormat format) {
                             block_sums_.data(),
                             block_sums_.data() + size,
                             block_sums_.data() + 2 * size};
-  // The label rows (id * 256 + class, -1: dark) of the row above and this one: columns -1 ..
-  // width, and whole chunks past them.
-  const std::size_t row_cells = static_cast<std::size_t>(width) + 2 + 2 * kLabelChunk;
-  row_a_.assign(row_cells, -1);
-  row_b_.assign(row_cells, -1);
-  std::int32_t* prev = row_a_.data() + 1;
-  std::int32_t* cur = row_b_.data() + 1;
   const std::int64_t intensity_offset = threshold - 1;  // intensity = w + threshold - 1
+  const bool prefix_sums = pixelPassPrefixSums();
   std::size_t bright_count = 0;
   for (int y0 = 0; y0 < image.rows; y0 += block_rows) {
     const int rows = std::min(block_rows, image.rows - y0);
@@ -352,11 +310,9 @@ void MarkerExtractor::labelBlocks(const cv::Mat& image, PixelFormat format) {
       const int y = y0 + r;
       const int row_end = bright.row_end[r];
       bright_count += static_cast<std::size_t>(row_end - i);
-      std::swap(prev, cur);
-      if (y >= 2) {  // row y-2's labels out of the row now written
-        for (std::int32_t q = row_runs_[y - 2]; q < row_runs_[y - 1]; ++q)
-          fillLabelChunks(cur + runs_[q].begin, runs_[q].end - runs_[q].begin, -1);
-      }
+      // The first run of the row above that may touch the next run, and the end of that row's.
+      std::size_t prev_run = y > 0 ? row_runs_[y - 1] : 0;
+      const std::size_t prev_end = runs_.size();
       row_runs_[y] = static_cast<std::int32_t>(runs_.size());
       while (i < row_end) {
         const int next = nextRunStart(bright.run_starts, i);
@@ -365,58 +321,46 @@ void MarkerExtractor::labelBlocks(const cv::Mat& image, PixelFormat format) {
         const int cls = bright.classes[i];
         // The run's sums: exact modulo 2^32 from the prefix sums, and exact when their bounds
         // (the run's first and last column) lie less than 2^32 apart; else pixel by pixel.
-        const std::int64_t sw = static_cast<std::uint32_t>(bright.sum_w[next] - bright.sum_w[i]);
-        std::int64_t swx, swxx;
-        const std::uint64_t first = static_cast<std::uint64_t>(run_begin), last = static_cast<std::uint64_t>(run_end - 1);
-        if (last < 65536 && (last * last - first * first) * static_cast<std::uint64_t>(sw) < (std::uint64_t{1} << 32)) {
-          swx = sumFromBounds(bright.sum_wx[next] - bright.sum_wx[i], first * static_cast<std::uint64_t>(sw));
-          swxx = sumFromBounds(bright.sum_wxx[next] - bright.sum_wxx[i], first * first * static_cast<std::uint64_t>(sw));
-        } else {
-          swx = swxx = 0;
+        std::int64_t sw = 0, swx = 0, swxx = 0;
+        bool summed = false;
+        if (prefix_sums) {
+          sw = static_cast<std::uint32_t>(bright.sum_w[next] - bright.sum_w[i]);
+          const std::uint64_t first = static_cast<std::uint64_t>(run_begin), last = static_cast<std::uint64_t>(run_end - 1);
+          if (last < 65536 && (last * last - first * first) * static_cast<std::uint64_t>(sw) < (std::uint64_t{1} << 32)) {
+            swx = sumFromBounds(bright.sum_wx[next] - bright.sum_wx[i], first * static_cast<std::uint64_t>(sw));
+            swxx = sumFromBounds(bright.sum_wxx[next] - bright.sum_wxx[i], first * first * static_cast<std::uint64_t>(sw));
+            summed = true;
+          }
+        }
+        if (!summed) {
+          sw = swx = swxx = 0;
           for (int k = i; k < next; ++k) {
             const std::int64_t x = bright.columns[k], w = bright.intensity[k] - intensity_offset;
+            sw += w;
             swx += w * x;
             swxx += w * x * x;
           }
         }
-        // PCCL: the first of the row above's columns x-1, x, x+1 labelled with the class (selected
-        // without branches, the first last so that it wins), else a new component.
-        const std::int32_t n1 = prev[run_begin - 1], n2 = prev[run_begin], n3 = prev[run_begin + 1];
-        std::int32_t label = (n3 & 0xFF) == cls ? n3 : -1;
-        label = (n2 & 0xFF) == cls ? n2 : label;
-        label = (n1 & 0xFF) == cls ? n1 : label;
-        const std::int64_t si = sw + length * intensity_offset;
-        if (label < 0) {  // a new component: the run's sums (every field set: no zeroing first)
-          label = static_cast<std::int32_t>(components_.size()) * 256 + cls;
-          Component c;
-          const std::int64_t odd = y & 1;
-          c.sum_w = sw;
-          c.sum_wx = swx;
-          c.sum_wy = sw * y;
-          c.sum_wxx = swxx;
-          c.sum_wyy = sw * y * y;
-          c.sum_wxy = swx * y;
-          c.sum_i = si;
-          c.sum_w_odd = odd * sw;
-          c.sum_wx_odd = odd * swx;
-          c.sum_wy_odd = odd * sw * y;
-          c.area = length;
-          c.colour_class = static_cast<std::uint8_t>(cls);
-          components_.push_back(c);
-        } else {
-          addRunSums(components_[label >> 8], y, sw, swx, swxx, si, length);
-        }
-        // Touching: the row above's other labels of the class over columns x-1 .. run_end, in
-        // column order as label() notes them run by run.
-        if (holdsOtherLabel(prev + run_begin - 1, length + 2, cls, label)) {
-          for (int x = run_begin - 1; x <= run_end; ++x) {
-            const std::int32_t other = prev[x];
-            if ((other & 0xFF) == cls && other != label) noteTouching(label >> 8, other >> 8);
+        // PCCL: the first run of the row above over columns x-1 .. x+1 of the class, else a new
+        // component; the row above's other runs of the class over its columns touch it.
+        while (prev_run < prev_end && runs_[prev_run].end < run_begin) ++prev_run;
+        std::int32_t label = -1;
+        for (std::size_t q = prev_run; q < prev_end && runs_[q].begin <= run_begin + 1; ++q) {
+          if ((runs_[q].label & 0xFF) == cls) {
+            label = runs_[q].label;
+            break;
           }
         }
-        // This row's labels: the run's, then dark after it until a later run is written.
-        fillLabelChunks(cur + run_begin, length, label);
-        fillLabelChunks(cur + run_end, 1, -1);
+        if (label < 0) {
+          label = static_cast<std::int32_t>(components_.size()) * 256 + cls;
+          components_.push_back(kNoSums);  // copied: value-initialising one is a slow string store
+          components_.back().colour_class = static_cast<std::uint8_t>(cls);
+        }
+        addRunSums(components_[label >> 8], y, sw, swx, swxx, sw + length * intensity_offset, length);
+        for (std::size_t q = prev_run; q < prev_end && runs_[q].begin <= run_end; ++q) {
+          const std::int32_t other = runs_[q].label;
+          if ((other & 0xFF) == cls && other != label) noteTouching(label >> 8, other >> 8);
+        }
         runs_.push_back({run_begin, run_end, label});
         i = next;
       }

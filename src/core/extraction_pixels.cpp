@@ -89,8 +89,14 @@ HWY_INLINE int BrightPixelsOfRow(const std::uint8_t* HWY_RESTRICT row, int width
   int x = 0;
   for (; x + n <= width; x += n) pixels(row + x * kChannels, x);
   if (x < width) {
-    alignas(64) std::uint8_t tail[kMaxLanes * kChannels] = {};  // zero: dark (threshold >= 1)
-    std::memcpy(tail, row + x * kChannels, static_cast<std::size_t>(width - x) * kChannels);
+    // Masked loads: no byte past the row is read (AVX-512 suppresses their faults), and the lanes
+    // past it are zero: dark (threshold >= 1). A call to memcpy would spill the loop's constants.
+    alignas(64) std::uint8_t tail[kMaxLanes * kChannels];
+    const int bytes = (width - x) * kChannels;
+    for (int k = 0; k < kChannels; ++k) {
+      const auto in_row = hn::FirstN(d8, static_cast<std::size_t>(std::max(0, bytes - k * n)));
+      hn::Store(hn::MaskedLoad(in_row, d8, row + x * kChannels + k * n), d8, tail + k * n);
+    }
     pixels(tail, x);
   }
   return count;
@@ -222,7 +228,8 @@ HWY_INLINE void ClassifyGatheredPixels(const std::uint8_t* HWY_RESTRICT block, c
 
 #endif
 
-// The block's runs and their sums' prefix sums (BrightPixels::run_starts, sum_w, ...), from its
+// The block's runs and, with AVX-512, their sums' prefix sums (BrightPixels::run_starts, sum_w,
+// ...), from its
 // listed pixels: a pixel starts a run when its column does not follow the previous pixel's or its
 // class differs, or it is its row's first. Whole vectors are read: past `count` the bits are
 // cleared; entry -1 of the lists is read for pixel 0, a row's first.
@@ -253,6 +260,7 @@ HWY_INLINE void RunsOfBlock(const BrightPixels& px, int rows, int count, int thr
   for (int r = 0, begin = 0; r < rows; begin = px.row_end[r++]) {
     if (begin < px.row_end[r]) px.run_starts[begin >> 6] |= std::uint64_t{1} << (begin & 63);
   }
+#if HWY_TARGET <= HWY_AVX3  // below, the prefix sums cost more instructions than summing each run
   // Modulo 2^32: a run's sums are recovered from their bounds (MarkerExtractor::labelBlocks).
   // Each vector's sums up to each lane in log2(lanes) steps of adding the lanes s before (lane
   // lookups across the whole vector), then the sums of the vectors before.
@@ -292,6 +300,9 @@ HWY_INLINE void RunsOfBlock(const BrightPixels& px, int rows, int count, int thr
   } else {
     px.sum_w[0] = px.sum_wx[0] = px.sum_wxx[0] = 0;
   }
+#else
+  (void)threshold;
+#endif
 }
 
 // All rows' bright pixels first, then their classes in one loop: the gathers of many rows
@@ -363,6 +374,7 @@ struct PixelTarget {
   const char* name;
   bool (*supported)();
   BlockFn classify;
+  bool prefix_sums;  // BrightPixels::sum_w, ... filled
 };
 const PixelTarget kTargets[] = {
     {"AVX3_DL",
@@ -374,23 +386,23 @@ const PixelTarget kTargets[] = {
               __builtin_cpu_supports("vpclmulqdq") && cpuidLeaf7Bit(0, 2, 9) /* VAES */ &&
               cpuidLeaf7Bit(1, 0, 4) /* AVX-VNNI, in Highway's AVX3_DL flags */;
      },
-     HWY_CHOOSE_AVX3_DL(BrightPixelsOfBlock)},
+     HWY_CHOOSE_AVX3_DL(BrightPixelsOfBlock), true},
     {"AVX3",
      [] {
        return __builtin_cpu_supports("avx512f") && __builtin_cpu_supports("avx512vl") && __builtin_cpu_supports("avx512dq") &&
               __builtin_cpu_supports("avx512bw");
      },
-     HWY_CHOOSE_AVX3(BrightPixelsOfBlock)},
+     HWY_CHOOSE_AVX3(BrightPixelsOfBlock), true},
     {"AVX2",
      [] {
        return __builtin_cpu_supports("avx2") && __builtin_cpu_supports("bmi") && __builtin_cpu_supports("bmi2") &&
               __builtin_cpu_supports("fma");
      },
-     HWY_CHOOSE_AVX2(BrightPixelsOfBlock)},
+     HWY_CHOOSE_AVX2(BrightPixelsOfBlock), false},
     {"SSE4", [] { return __builtin_cpu_supports("sse4.2") && __builtin_cpu_supports("pclmul") && __builtin_cpu_supports("aes"); },
-     HWY_CHOOSE_SSE4(BrightPixelsOfBlock)},
-    {"SSSE3", [] { return __builtin_cpu_supports("ssse3") != 0; }, HWY_CHOOSE_SSSE3(BrightPixelsOfBlock)},
-    {"EMU128", [] { return true; }, HWY_CHOOSE_FALLBACK(BrightPixelsOfBlock)},
+     HWY_CHOOSE_SSE4(BrightPixelsOfBlock), false},
+    {"SSSE3", [] { return __builtin_cpu_supports("ssse3") != 0; }, HWY_CHOOSE_SSSE3(BrightPixelsOfBlock), false},
+    {"EMU128", [] { return true; }, HWY_CHOOSE_FALLBACK(BrightPixelsOfBlock), false},
 };
 
 const PixelTarget* bestTarget() {
@@ -417,6 +429,8 @@ int brightPixelsOfBlock(const std::uint8_t* block, std::size_t step, int rows, i
 std::size_t pixelBlockBufferSize(int width, int rows) { return static_cast<std::size_t>(width) * rows + 64; }
 
 const char* pixelPassTarget() { return chosenTarget()->name; }
+
+bool pixelPassPrefixSums() { return chosenTarget()->prefix_sums; }
 
 std::vector<std::string> pixelPassTargets() {
   std::vector<std::string> names;

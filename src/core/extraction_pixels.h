@@ -35,7 +35,8 @@ struct BrightPixels {
   // bit `count` (the end); pixelBlockBufferSize / 64 + 2 words.
   std::uint64_t* run_starts;
   // Exclusive prefix sums, modulo 2^32, of each pixel's weight w = intensity - threshold + 1, w x
-  // and w x^2 (x its column): a run's sums from two entries each (count + 1 entries).
+  // and w x^2 (x its column): a run's sums from two entries each (count + 1 entries). Filled only
+  // when pixelPassPrefixSums() (AVX-512: below it, they cost more than summing each run).
   std::uint32_t *sum_w, *sum_wx, *sum_wxx;
 };
 
@@ -50,6 +51,9 @@ int brightPixelsOfBlock(const std::uint8_t* block, std::size_t step, int rows, i
 // room for whole vectors); row_end needs `rows`.
 std::size_t pixelBlockBufferSize(int width, int rows);
 
+// Whether brightPixelsOfBlock fills BrightPixels::sum_w, sum_wx and sum_wxx (on the instruction
+// set it runs on now).
+bool pixelPassPrefixSums();
 // The instruction set brightPixelsOfBlock runs on here (e.g. "AVX2", "AVX3" for AVX-512).
 const char* pixelPassTarget();
 // The instruction sets it is compiled for that this machine runs, best first.
