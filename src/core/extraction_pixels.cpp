@@ -56,7 +56,12 @@ HWY_INLINE int BrightPixelsOfRow(const std::uint8_t* HWY_RESTRICT row, int width
   const auto thr = hn::Set(d8, static_cast<std::uint8_t>(threshold));
   const auto colour_bytes = hn::BitCast(d8, hn::Set(d32, 0x00FFFFFFu));  // 4 channels: not alpha
   // Made once: Highway builds an Iota lane by lane in memory.
+#if HWY_TARGET == HWY_AVX3_DL
+  const hn::Rebind<std::uint8_t, decltype(d32)> d8q;  // a quarter of d8
+  const auto byte_lane = hn::Iota(d8, 0);
+#else
   const auto lane = hn::Iota(d32, 0);
+#endif
   auto* HWY_RESTRICT column_out = reinterpret_cast<std::uint32_t*>(columns);
   int count = 0;
   auto pixels = [&](const std::uint8_t* HWY_RESTRICT p, int x) {
@@ -76,6 +81,18 @@ HWY_INLINE int BrightPixelsOfRow(const std::uint8_t* HWY_RESTRICT row, int width
     CompressTo(d8, c0, bright, ch0 + count);
     CompressTo(d8, c1, bright, ch1 + count);
     CompressTo(d8, c2, bright, ch2 + count);
+#if HWY_TARGET == HWY_AVX3_DL
+    // The columns: the bright lanes' numbers compressed as bytes, widened to 32 bits a quarter at
+    // a time; all four quarters stored (past the bright ones, stale entries in the buffer).
+    alignas(64) std::uint8_t bright_lanes[kMaxLanes];
+    hn::Store(hn::Compress(byte_lane, bright), d8, bright_lanes);
+    const auto first_column = hn::Set(d32, static_cast<std::uint32_t>(x));
+    for (int k = 0; k < 4; ++k) {
+      hn::StoreU(hn::Add(hn::PromoteTo(d32, hn::Load(d8q, bright_lanes + k * n32)), first_column), d32,
+                 column_out + count + k * n32);
+    }
+    count += static_cast<int>(hn::CountTrue(d8, bright));
+#else
     std::uint64_t bits = 0;
     hn::StoreMaskBits(d8, bright, reinterpret_cast<std::uint8_t*>(&bits));
     // The columns a quarter of the vector at a time (32-bit lanes).
@@ -85,6 +102,7 @@ HWY_INLINE int BrightPixelsOfRow(const std::uint8_t* HWY_RESTRICT row, int width
       hn::StoreU(hn::Compress(hn::Add(lane, hn::Set(d32, static_cast<std::uint32_t>(x + k * n32))), m), d32, column_out + count);
       count += static_cast<int>(hn::CountTrue(d32, m));
     }
+#endif
   };
   int x = 0;
   for (; x + n <= width; x += n) pixels(row + x * kChannels, x);
