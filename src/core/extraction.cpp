@@ -237,13 +237,37 @@ void MarkerExtractor::label(const cv::Mat& image, RowPixels&& pixels) {
   stats_.components = components_.size();
 }
 
+namespace {
+
+// The index of the first bit set after bit i (one is: the end's).
+inline int nextRunStart(const std::uint64_t* bits, int i) {
+  int k = i + 1;
+  std::uint64_t word = bits[k >> 6] >> (k & 63);
+  while (word == 0) {
+    k = (k | 63) + 1;
+    word = bits[k >> 6];
+  }
+  return k + static_cast<int>(__builtin_ctzll(word));
+}
+
+const MarkerExtractor::Component kNoSums{};
+
+// A sum of a run known modulo 2^32 (`low`) and to lie in [lo, lo + range] with range < 2^32.
+inline std::int64_t sumFromBounds(std::uint32_t low, std::uint64_t lo) {
+  return static_cast<std::int64_t>(lo + static_cast<std::uint32_t>(low - static_cast<std::uint32_t>(lo)));
+}
+
+}  // namespace
+
 // The SIMD pass's labelling: the same components, runs and touching pairs as label() (the
 // scalar reference), built from the bright pixels of a block of rows at a time
-// (extraction_pixels.h) instead of from the image pixel by pixel. PCCL's choices at a run's
-// first pixel need no label rows: its left neighbour is dark (a stretch's start) or of another
-// class (a run's start within a stretch), so the label is that of the first same-class run of
-// the row above over columns x-1 .. x+1; runs of a row are disjoint and ordered, so the first
-// such run is the one covering the first of those columns of the class.
+// (extraction_pixels.h), a run at a time from the run starts the pixel pass marks, instead of
+// from the image pixel by pixel. With AVX-512 a run's sums come from the prefix sums at its ends
+// (no branch on its length). PCCL's choices at a run's first pixel need no label rows: its left
+// neighbour is dark (a stretch's start) or of another class (a run's start within a stretch), so
+// the label is that of the first same-class run of the row above over columns x-1 .. x+1; runs
+// of a row are disjoint and ordered, so the first such run is the one covering the first of those
+// columns of the class.
 void MarkerExtractor::labelBlocks(const cv::Mat& image, PixelFormat format) {
   const int width = image.cols;
   const int threshold = thresholdLevel();
@@ -255,18 +279,28 @@ void MarkerExtractor::labelBlocks(const cv::Mat& image, PixelFormat format) {
   const int block_rows = static_cast<int>(std::clamp<std::size_t>((std::size_t{1} << 31) / (image.step[0] + 1) - 1,
                                                                   std::size_t{1}, static_cast<std::size_t>(kBlockRows)));
   const std::size_t size = pixelBlockBufferSize(width, block_rows);
-  if (block_columns_.size() < 2 * size) block_columns_.resize(2 * size);
-  if (block_bytes_.size() < 5 * size) block_bytes_.resize(5 * size);
+  // Each list with one entry before it (read, any value) and room for whole vectors after it.
+  const std::size_t lead = 16;
+  if (block_columns_.size() < 2 * (size + lead)) block_columns_.resize(2 * (size + lead));
+  if (block_bytes_.size() < 5 * (size + lead)) block_bytes_.resize(5 * (size + lead));
+  if (block_sums_.size() < 3 * size) block_sums_.resize(3 * size);
+  block_run_starts_.resize(size / 64 + 2);
   block_row_end_.resize(block_rows);
-  std::uint8_t* bytes = block_bytes_.data();
-  const BrightPixels bright{block_columns_.data(),
+  std::uint8_t* bytes = block_bytes_.data() + lead;
+  const BrightPixels bright{block_columns_.data() + lead,
                             bytes,
-                            bytes + size,
-                            bytes + 2 * size,
-                            block_columns_.data() + size,
-                            bytes + 3 * size,
-                            bytes + 4 * size,
-                            block_row_end_.data()};
+                            bytes + (size + lead),
+                            bytes + 2 * (size + lead),
+                            block_columns_.data() + (size + lead) + lead,
+                            bytes + 3 * (size + lead),
+                            bytes + 4 * (size + lead),
+                            block_row_end_.data(),
+                            block_run_starts_.data(),
+                            block_sums_.data(),
+                            block_sums_.data() + size,
+                            block_sums_.data() + 2 * size};
+  const std::int64_t intensity_offset = threshold - 1;  // intensity = w + threshold - 1
+  const bool prefix_sums = pixelPassPrefixSums();
   std::size_t bright_count = 0;
   for (int y0 = 0; y0 < image.rows; y0 += block_rows) {
     const int rows = std::min(block_rows, image.rows - y0);
@@ -276,26 +310,39 @@ void MarkerExtractor::labelBlocks(const cv::Mat& image, PixelFormat format) {
       const int y = y0 + r;
       const int row_end = bright.row_end[r];
       bright_count += static_cast<std::size_t>(row_end - i);
+      // The first run of the row above that may touch the next run, and the end of that row's.
       std::size_t prev_run = y > 0 ? row_runs_[y - 1] : 0;
       const std::size_t prev_end = runs_.size();
       row_runs_[y] = static_cast<std::int32_t>(runs_.size());
       while (i < row_end) {
-        // A run: consecutive columns of one class. Integer sums as label()'s, the y terms
-        // factored out.
-        const int run_begin = bright.columns[i];
+        const int next = nextRunStart(bright.run_starts, i);
+        const int length = next - i;
+        const int run_begin = bright.columns[i], run_end = run_begin + length;
         const int cls = bright.classes[i];
-        const int first = i;
-        std::int64_t sw = 0, swx = 0, swxx = 0, si = 0;
-        do {
-          const std::int64_t x = bright.columns[i], intensity = bright.intensity[i];
-          const std::int64_t w = intensity - threshold + 1;
-          sw += w;
-          swx += w * x;
-          swxx += w * x * x;
-          si += intensity;
-          ++i;
-        } while (i < row_end && bright.columns[i] == run_begin + (i - first) && bright.classes[i] == cls);
-        const int run_end = run_begin + (i - first);
+        // The run's sums: exact modulo 2^32 from the prefix sums, and exact when their bounds
+        // (the run's first and last column) lie less than 2^32 apart; else pixel by pixel.
+        std::int64_t sw = 0, swx = 0, swxx = 0;
+        bool summed = false;
+        if (prefix_sums) {
+          sw = static_cast<std::uint32_t>(bright.sum_w[next] - bright.sum_w[i]);
+          const std::uint64_t first = static_cast<std::uint64_t>(run_begin), last = static_cast<std::uint64_t>(run_end - 1);
+          if (last < 65536 && (last * last - first * first) * static_cast<std::uint64_t>(sw) < (std::uint64_t{1} << 32)) {
+            swx = sumFromBounds(bright.sum_wx[next] - bright.sum_wx[i], first * static_cast<std::uint64_t>(sw));
+            swxx = sumFromBounds(bright.sum_wxx[next] - bright.sum_wxx[i], first * first * static_cast<std::uint64_t>(sw));
+            summed = true;
+          }
+        }
+        if (!summed) {
+          sw = swx = swxx = 0;
+          for (int k = i; k < next; ++k) {
+            const std::int64_t x = bright.columns[k], w = bright.intensity[k] - intensity_offset;
+            sw += w;
+            swx += w * x;
+            swxx += w * x * x;
+          }
+        }
+        // PCCL: the first run of the row above over columns x-1 .. x+1 of the class, else a new
+        // component; the row above's other runs of the class over its columns touch it.
         while (prev_run < prev_end && runs_[prev_run].end < run_begin) ++prev_run;
         std::int32_t label = -1;
         for (std::size_t q = prev_run; q < prev_end && runs_[q].begin <= run_begin + 1; ++q) {
@@ -306,15 +353,16 @@ void MarkerExtractor::labelBlocks(const cv::Mat& image, PixelFormat format) {
         }
         if (label < 0) {
           label = static_cast<std::int32_t>(components_.size()) * 256 + cls;
-          components_.emplace_back();
+          components_.push_back(kNoSums);  // copied: value-initialising one is a slow string store
           components_.back().colour_class = static_cast<std::uint8_t>(cls);
         }
-        addRunSums(components_[label >> 8], y, sw, swx, swxx, si, i - first);
+        addRunSums(components_[label >> 8], y, sw, swx, swxx, sw + length * intensity_offset, length);
         for (std::size_t q = prev_run; q < prev_end && runs_[q].begin <= run_end; ++q) {
           const std::int32_t other = runs_[q].label;
           if ((other & 0xFF) == cls && other != label) noteTouching(label >> 8, other >> 8);
         }
         runs_.push_back({run_begin, run_end, label});
+        i = next;
       }
     }
   }

@@ -56,7 +56,12 @@ HWY_INLINE int BrightPixelsOfRow(const std::uint8_t* HWY_RESTRICT row, int width
   const auto thr = hn::Set(d8, static_cast<std::uint8_t>(threshold));
   const auto colour_bytes = hn::BitCast(d8, hn::Set(d32, 0x00FFFFFFu));  // 4 channels: not alpha
   // Made once: Highway builds an Iota lane by lane in memory.
+#if HWY_TARGET == HWY_AVX3_DL
+  const hn::Rebind<std::uint8_t, decltype(d32)> d8q;  // a quarter of d8
+  const auto byte_lane = hn::Iota(d8, 0);
+#else
   const auto lane = hn::Iota(d32, 0);
+#endif
   auto* HWY_RESTRICT column_out = reinterpret_cast<std::uint32_t*>(columns);
   int count = 0;
   auto pixels = [&](const std::uint8_t* HWY_RESTRICT p, int x) {
@@ -76,6 +81,18 @@ HWY_INLINE int BrightPixelsOfRow(const std::uint8_t* HWY_RESTRICT row, int width
     CompressTo(d8, c0, bright, ch0 + count);
     CompressTo(d8, c1, bright, ch1 + count);
     CompressTo(d8, c2, bright, ch2 + count);
+#if HWY_TARGET == HWY_AVX3_DL
+    // The columns: the bright lanes' numbers compressed as bytes, widened to 32 bits a quarter at
+    // a time; all four quarters stored (past the bright ones, stale entries in the buffer).
+    alignas(64) std::uint8_t bright_lanes[kMaxLanes];
+    hn::Store(hn::Compress(byte_lane, bright), d8, bright_lanes);
+    const auto first_column = hn::Set(d32, static_cast<std::uint32_t>(x));
+    for (int k = 0; k < 4; ++k) {
+      hn::StoreU(hn::Add(hn::PromoteTo(d32, hn::Load(d8q, bright_lanes + k * n32)), first_column), d32,
+                 column_out + count + k * n32);
+    }
+    count += static_cast<int>(hn::CountTrue(d8, bright));
+#else
     std::uint64_t bits = 0;
     hn::StoreMaskBits(d8, bright, reinterpret_cast<std::uint8_t*>(&bits));
     // The columns a quarter of the vector at a time (32-bit lanes).
@@ -85,12 +102,19 @@ HWY_INLINE int BrightPixelsOfRow(const std::uint8_t* HWY_RESTRICT row, int width
       hn::StoreU(hn::Compress(hn::Add(lane, hn::Set(d32, static_cast<std::uint32_t>(x + k * n32))), m), d32, column_out + count);
       count += static_cast<int>(hn::CountTrue(d32, m));
     }
+#endif
   };
   int x = 0;
   for (; x + n <= width; x += n) pixels(row + x * kChannels, x);
   if (x < width) {
-    alignas(64) std::uint8_t tail[kMaxLanes * kChannels] = {};  // zero: dark (threshold >= 1)
-    std::memcpy(tail, row + x * kChannels, static_cast<std::size_t>(width - x) * kChannels);
+    // Masked loads: no byte past the row is read (AVX-512 suppresses their faults), and the lanes
+    // past it are zero: dark (threshold >= 1). A call to memcpy would spill the loop's constants.
+    alignas(64) std::uint8_t tail[kMaxLanes * kChannels];
+    const int bytes = (width - x) * kChannels;
+    for (int k = 0; k < kChannels; ++k) {
+      const auto in_row = hn::FirstN(d8, static_cast<std::size_t>(std::max(0, bytes - k * n)));
+      hn::Store(hn::MaskedLoad(in_row, d8, row + x * kChannels + k * n), d8, tail + k * n);
+    }
     pixels(tail, x);
   }
   return count;
@@ -222,6 +246,83 @@ HWY_INLINE void ClassifyGatheredPixels(const std::uint8_t* HWY_RESTRICT block, c
 
 #endif
 
+// The block's runs and, with AVX-512, their sums' prefix sums (BrightPixels::run_starts, sum_w,
+// ...), from its
+// listed pixels: a pixel starts a run when its column does not follow the previous pixel's or its
+// class differs, or it is its row's first. Whole vectors are read: past `count` the bits are
+// cleared; entry -1 of the lists is read for pixel 0, a row's first.
+HWY_INLINE void RunsOfBlock(const BrightPixels& px, int rows, int count, int threshold) {
+  const hn::ScalableTag<std::uint32_t> d32;
+  const hn::RebindToSigned<decltype(d32)> di32;
+  const hn::Rebind<std::uint8_t, decltype(d32)> d8q;
+  const int n32 = static_cast<int>(hn::Lanes(d32));
+  const auto one = hn::Set(d32, 1u);
+  for (int word = 0; word * 64 < count; ++word) {
+    std::uint64_t bits = 0;
+    for (int j = 0; j < 64; j += n32) {  // 64 / n32 vectors: a fixed count
+      const int i = word * 64 + j;
+      const auto x = hn::BitCast(d32, hn::LoadU(di32, px.columns + i));
+      const auto x_before = hn::BitCast(d32, hn::LoadU(di32, px.columns + i - 1));
+      const auto cls = hn::PromoteTo(d32, hn::LoadU(d8q, px.classes + i));
+      const auto cls_before = hn::PromoteTo(d32, hn::LoadU(d8q, px.classes + i - 1));
+      const auto starts = hn::Or(hn::Ne(x, hn::Add(x_before, one)), hn::Ne(cls, cls_before));
+      std::uint64_t lanes = 0;
+      hn::StoreMaskBits(d32, starts, reinterpret_cast<std::uint8_t*>(&lanes));
+      bits |= lanes << j;
+    }
+    px.run_starts[word] = bits;
+  }
+  const int last = count >> 6;
+  px.run_starts[last] = (count & 63) == 0 ? 0 : px.run_starts[last] & ((std::uint64_t{1} << (count & 63)) - 1);
+  px.run_starts[last] |= std::uint64_t{1} << (count & 63);
+  for (int r = 0, begin = 0; r < rows; begin = px.row_end[r++]) {
+    if (begin < px.row_end[r]) px.run_starts[begin >> 6] |= std::uint64_t{1} << (begin & 63);
+  }
+#if HWY_TARGET <= HWY_AVX3  // below, the prefix sums cost more instructions than summing each run
+  // Modulo 2^32: a run's sums are recovered from their bounds (MarkerExtractor::labelBlocks).
+  // Each vector's sums up to each lane in log2(lanes) steps of adding the lanes s before (lane
+  // lookups across the whole vector), then the sums of the vectors before.
+  const auto lane = hn::Iota(di32, 0);
+  const auto last_lane = hn::IndicesFromVec(d32, hn::Set(di32, n32 - 1));
+  auto inclusiveSums = [&](hn::Vec<decltype(d32)> v) {
+    for (int step = 1; step < n32; step *= 2) {
+      const auto from = hn::IndicesFromVec(d32, hn::Max(hn::Sub(lane, hn::Set(di32, step)), hn::Zero(di32)));
+      v = hn::Add(v,
+                  hn::IfThenElseZero(hn::RebindMask(d32, hn::Gt(lane, hn::Set(di32, step - 1))), hn::TableLookupLanes(v, from)));
+    }
+    return v;
+  };
+  const auto w_offset = hn::Set(d32, static_cast<std::uint32_t>(threshold) - 1u);
+  auto sw = hn::Zero(d32), swx = hn::Zero(d32), swxx = hn::Zero(d32);  // all lanes: the sums before
+  for (int i = 0; i < count; i += n32) {
+    const auto x = hn::BitCast(d32, hn::LoadU(di32, px.columns + i));
+    const auto w = hn::Sub(hn::PromoteTo(d32, hn::LoadU(d8q, px.intensity + i)), w_offset);
+    const auto wx = hn::Mul(w, x), wxx = hn::Mul(wx, x);
+    const auto sw_to = hn::Add(sw, inclusiveSums(w)), swx_to = hn::Add(swx, inclusiveSums(wx)),
+               swxx_to = hn::Add(swxx, inclusiveSums(wxx));
+    hn::StoreU(hn::Sub(sw_to, w), d32, px.sum_w + i);
+    hn::StoreU(hn::Sub(swx_to, wx), d32, px.sum_wx + i);
+    hn::StoreU(hn::Sub(swxx_to, wxx), d32, px.sum_wxx + i);
+    sw = hn::TableLookupLanes(sw_to, last_lane);
+    swx = hn::TableLookupLanes(swx_to, last_lane);
+    swxx = hn::TableLookupLanes(swxx_to, last_lane);
+  }
+  // Entry `count`: the whole vectors' sums counted pixels past it (stale bytes); sum up to it.
+  if (count > 0) {
+    const int i = count - 1;
+    const std::uint32_t x = static_cast<std::uint32_t>(px.columns[i]),
+                        w = px.intensity[i] - (static_cast<std::uint32_t>(threshold) - 1u);
+    px.sum_w[count] = px.sum_w[i] + w;
+    px.sum_wx[count] = px.sum_wx[i] + w * x;
+    px.sum_wxx[count] = px.sum_wxx[i] + w * x * x;
+  } else {
+    px.sum_w[0] = px.sum_wx[0] = px.sum_wxx[0] = 0;
+  }
+#else
+  (void)threshold;
+#endif
+}
+
 // All rows' bright pixels first, then their classes in one loop: the gathers of many rows
 // overlap, where a row's few would wait on each other's latency.
 template <int kChannels, int kRed>
@@ -242,11 +343,13 @@ int BrightPixelsOfBlockT(const std::uint8_t* block, std::size_t step, int rows, 
 #if HWY_TARGET <= HWY_AVX3
   ClassifyPixels<kRed>(out, count, t);
 #else
-  if (count == 0) return 0;
-  const int n32 = static_cast<int>(hn::Lanes(hn::ScalableTag<std::uint32_t>()));
-  for (int k = count; k < count + n32; ++k) out.offsets[k] = out.offsets[count - 1];  // whole vectors
-  ClassifyGatheredPixels<kChannels, kRed>(block, out.offsets, count, t, out.intensity, out.classes);
+  if (count > 0) {
+    const int n32 = static_cast<int>(hn::Lanes(hn::ScalableTag<std::uint32_t>()));
+    for (int k = count; k < count + n32; ++k) out.offsets[k] = out.offsets[count - 1];  // whole vectors
+    ClassifyGatheredPixels<kChannels, kRed>(block, out.offsets, count, t, out.intensity, out.classes);
+  }
 #endif
+  RunsOfBlock(out, rows, count, threshold);
   return count;
 }
 
@@ -289,6 +392,7 @@ struct PixelTarget {
   const char* name;
   bool (*supported)();
   BlockFn classify;
+  bool prefix_sums;  // BrightPixels::sum_w, ... filled
 };
 const PixelTarget kTargets[] = {
     {"AVX3_DL",
@@ -300,23 +404,23 @@ const PixelTarget kTargets[] = {
               __builtin_cpu_supports("vpclmulqdq") && cpuidLeaf7Bit(0, 2, 9) /* VAES */ &&
               cpuidLeaf7Bit(1, 0, 4) /* AVX-VNNI, in Highway's AVX3_DL flags */;
      },
-     HWY_CHOOSE_AVX3_DL(BrightPixelsOfBlock)},
+     HWY_CHOOSE_AVX3_DL(BrightPixelsOfBlock), true},
     {"AVX3",
      [] {
        return __builtin_cpu_supports("avx512f") && __builtin_cpu_supports("avx512vl") && __builtin_cpu_supports("avx512dq") &&
               __builtin_cpu_supports("avx512bw");
      },
-     HWY_CHOOSE_AVX3(BrightPixelsOfBlock)},
+     HWY_CHOOSE_AVX3(BrightPixelsOfBlock), true},
     {"AVX2",
      [] {
        return __builtin_cpu_supports("avx2") && __builtin_cpu_supports("bmi") && __builtin_cpu_supports("bmi2") &&
               __builtin_cpu_supports("fma");
      },
-     HWY_CHOOSE_AVX2(BrightPixelsOfBlock)},
+     HWY_CHOOSE_AVX2(BrightPixelsOfBlock), false},
     {"SSE4", [] { return __builtin_cpu_supports("sse4.2") && __builtin_cpu_supports("pclmul") && __builtin_cpu_supports("aes"); },
-     HWY_CHOOSE_SSE4(BrightPixelsOfBlock)},
-    {"SSSE3", [] { return __builtin_cpu_supports("ssse3") != 0; }, HWY_CHOOSE_SSSE3(BrightPixelsOfBlock)},
-    {"EMU128", [] { return true; }, HWY_CHOOSE_FALLBACK(BrightPixelsOfBlock)},
+     HWY_CHOOSE_SSE4(BrightPixelsOfBlock), false},
+    {"SSSE3", [] { return __builtin_cpu_supports("ssse3") != 0; }, HWY_CHOOSE_SSSE3(BrightPixelsOfBlock), false},
+    {"EMU128", [] { return true; }, HWY_CHOOSE_FALLBACK(BrightPixelsOfBlock), false},
 };
 
 const PixelTarget* bestTarget() {
@@ -343,6 +447,8 @@ int brightPixelsOfBlock(const std::uint8_t* block, std::size_t step, int rows, i
 std::size_t pixelBlockBufferSize(int width, int rows) { return static_cast<std::size_t>(width) * rows + 64; }
 
 const char* pixelPassTarget() { return chosenTarget()->name; }
+
+bool pixelPassPrefixSums() { return chosenTarget()->prefix_sums; }
 
 std::vector<std::string> pixelPassTargets() {
   std::vector<std::string> names;

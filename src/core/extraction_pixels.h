@@ -31,11 +31,19 @@ struct BrightPixels {
   std::uint8_t* intensity;  // brightest colour channel
   std::uint8_t* classes;    // ColourLookup::classify
   std::int32_t* row_end;    // per row of the block: the count of bright pixels up to its end
+  // The runs (consecutive columns of one class in a row): bit i set where pixel i starts one, and
+  // bit `count` (the end); pixelBlockBufferSize / 64 + 2 words.
+  std::uint64_t* run_starts;
+  // Exclusive prefix sums, modulo 2^32, of each pixel's weight w = intensity - threshold + 1, w x
+  // and w x^2 (x its column): a run's sums from two entries each (count + 1 entries). Filled only
+  // when pixelPassPrefixSums() (AVX-512: below it, they cost more than summing each run).
+  std::uint32_t *sum_w, *sum_wx, *sum_wxx;
 };
 
 // The `rows` rows of `width` pixels of `channels` (3 or 4) bytes from `block` on, rows `step`
 // bytes apart (step * rows < 2^31), red at byte `red` (0 or 2) of a pixel, green at 1, blue at
-// 2 - red. Fills `out` and returns the number of bright pixels.
+// 2 - red. Fills `out` and returns the number of bright pixels. Entry -1 of `columns` and
+// `classes` is read (any value).
 int brightPixelsOfBlock(const std::uint8_t* block, std::size_t step, int rows, int width, int channels, int red, int threshold,
                         const PixelRowTables& tables, const BrightPixels& out);
 
@@ -43,6 +51,9 @@ int brightPixelsOfBlock(const std::uint8_t* block, std::size_t step, int rows, i
 // room for whole vectors); row_end needs `rows`.
 std::size_t pixelBlockBufferSize(int width, int rows);
 
+// Whether brightPixelsOfBlock fills BrightPixels::sum_w, sum_wx and sum_wxx (on the instruction
+// set it runs on now).
+bool pixelPassPrefixSums();
 // The instruction set brightPixelsOfBlock runs on here (e.g. "AVX2", "AVX3" for AVX-512).
 const char* pixelPassTarget();
 // The instruction sets it is compiled for that this machine runs, best first.
