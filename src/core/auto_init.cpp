@@ -46,7 +46,10 @@ AutoInitialiser::AutoInitialiser(const AutoInitParams& params, const MarkerLayou
 
 void AutoInitialiser::addFrame(const CandidateFrame& frame) {
   // Each cluster takes at most one candidate a frame, the closest pairs first; the candidates
-  // left over start new clusters.
+  // left over start new clusters. Candidates of one frontal blob this close together are one
+  // marker seen through one mirror or both: once one of them is taken or starts a cluster, the
+  // others are done too. (Left over, they would start clusters of their own next to the marker's,
+  // which then share its candidates, frame by frame, and none of them has the support.)
   const double r = params_.cluster_radius;
   const double inv_cell = 1.0 / r;
   std::unordered_map<std::int64_t, std::vector<std::uint32_t>> grid;
@@ -77,9 +80,23 @@ void AutoInitialiser::addFrame(const CandidateFrame& frame) {
   }
   std::sort(pairs.begin(), pairs.end(), [](const Pair& a, const Pair& b) { return a.d2 < b.d2; });
   std::vector<std::uint8_t> candidate_done(frame.candidates.size(), 0), cluster_done(clusters_.size(), 0);
+  std::unordered_map<std::int32_t, std::vector<std::uint32_t>> of_frontal_blob;
+  for (std::size_t c = 0; c < frame.candidates.size(); ++c) {
+    if (frame.candidates[c].frontal_blob >= 0)
+      of_frontal_blob[frame.candidates[c].frontal_blob].push_back(static_cast<std::uint32_t>(c));
+  }
+  const auto done = [&](std::size_t c) {
+    candidate_done[c] = 1;
+    const Candidate& cand = frame.candidates[c];
+    if (cand.frontal_blob < 0) return;
+    for (const std::uint32_t other : of_frontal_blob[cand.frontal_blob]) {
+      if ((frame.candidates[other].position - cand.position).squaredNorm() <= r * r) candidate_done[other] = 1;
+    }
+  };
   for (const Pair& p : pairs) {
     if (candidate_done[p.candidate] || cluster_done[p.cluster]) continue;
-    candidate_done[p.candidate] = cluster_done[p.cluster] = 1;
+    done(p.candidate);
+    cluster_done[p.cluster] = 1;
     Cluster& cl = clusters_[p.cluster];
     const Eigen::Vector3d& x = frame.candidates[p.candidate].position;
     ++cl.count;
@@ -89,6 +106,7 @@ void AutoInitialiser::addFrame(const CandidateFrame& frame) {
   for (std::size_t c = 0; c < frame.candidates.size(); ++c) {
     const Candidate& cand = frame.candidates[c];
     if (candidate_done[c] || !cand.position.allFinite()) continue;
+    done(c);
     Cluster cl;
     cl.colour = cand.colour_class;
     cl.count = 1;

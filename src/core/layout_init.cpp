@@ -91,6 +91,51 @@ std::string percent(double share) {
   return text;
 }
 
+// Per node (points[nodes[a]], followed as seen[w][nodes[a]]): how far it moved from the rigid
+// motion of the nodes in `set`, fitted frame by frame; per frame the distance, then the median over
+// `smoothing` frames, at `percentile` over the frames. Infinity for a node seen in fewer than
+// `min_frames` of the fitted frames.
+std::vector<double> motionAgainstSet(const std::vector<std::vector<Eigen::Vector3d>>& seen,
+                                     const std::vector<Eigen::Vector3d>& points, const std::vector<int>& nodes,
+                                     const std::vector<int>& set, int smoothing, double percentile_q, double min_frames) {
+  const std::size_t watched = seen.size(), m = nodes.size();
+  std::vector<std::vector<double>> away(m, std::vector<double>(watched, NAN));
+  std::vector<Eigen::Vector3d> from, to;
+  for (std::size_t w = 0; w < watched; ++w) {
+    from.clear();
+    to.clear();
+    for (const int a : set) {
+      if (!seen[w][nodes[a]].allFinite()) continue;
+      from.push_back(points[nodes[a]]);
+      to.push_back(seen[w][nodes[a]]);
+    }
+    if (from.size() < 4) continue;
+    const RigidFit fit = fitRigidTransform(from, to);
+    if (!fit.ok) continue;
+    const Eigen::Isometry3d pose = fit.isometry();
+    for (std::size_t a = 0; a < m; ++a) {
+      if (seen[w][nodes[a]].allFinite()) away[a][w] = (seen[w][nodes[a]] - pose * points[nodes[a]]).norm();
+    }
+  }
+  const int half = smoothing / 2;
+  std::vector<double> out(m, std::numeric_limits<double>::infinity()), dev, window;
+  for (std::size_t a = 0; a < m; ++a) {
+    dev.clear();
+    for (std::size_t w = 0; w < watched; ++w) {
+      if (!std::isfinite(away[a][w])) continue;
+      window.clear();
+      const std::size_t first = w >= static_cast<std::size_t>(half) ? w - half : 0;
+      for (std::size_t v = first; v <= std::min(watched - 1, w + half); ++v) {
+        if (std::isfinite(away[a][v])) window.push_back(away[a][v]);
+      }
+      std::nth_element(window.begin(), window.begin() + window.size() / 2, window.end());
+      dev.push_back(window[window.size() / 2]);
+    }
+    if (static_cast<double>(dev.size()) >= min_frames) out[a] = percentile(dev, percentile_q);
+  }
+  return out;
+}
+
 const char* const kHeadAdvice =
     "designate the head markers instead: a colour class of their own (--head-colour K, or head_colour in the "
     "colours file), their pixels in the first frame (--head-pixels x,y ...), or --pick";
@@ -721,11 +766,44 @@ std::vector<int> LayoutInitialiser::automaticHeadMarkers(const MarkerLayout& all
                               "told from facial ones: give a clip whose face moves after its neutral start, or " +
                               std::string(kHeadAdvice));
   }
+  // A distance only sees motion along the pair: skin that moved across every pair but one stays in
+  // the clique, and pushes out the marker of that pair, a head marker as likely as not. So the set
+  // is chosen again, marker by marker from the one that moved least relative to the set's rigid
+  // motion, each one taken only when it is rigid with those taken before it; then again from that
+  // set's motion, until the set stays the same.
+  const std::vector<int> refined = [&] {
+    std::vector<int> set = clique;
+    for (int round = 0; round < 4; ++round) {
+      const std::vector<double> moved = motionAgainstSet(seen, points, nodes, set, o.rigidity_smoothing, o.rigidity_percentile,
+                                                         0.5 * o.rigidity_min_seen * static_cast<double>(watched));
+      std::vector<int> order;
+      for (std::size_t a = 0; a < m; ++a) {
+        if (moved[a] <= o.rigidity_tolerance) order.push_back(static_cast<int>(a));
+      }
+      std::stable_sort(order.begin(), order.end(), [&](int a, int b) { return moved[a] < moved[b]; });
+      std::vector<int> next;
+      for (const int a : order) {
+        bool with_all = true;
+        for (const int b : next) with_all = with_all && rigid[a][b];
+        if (with_all) next.push_back(a);
+      }
+      if (static_cast<int>(next.size()) < o.min_head_markers) break;
+      std::vector<Eigen::Vector3d> p;
+      for (const int a : next) p.push_back(points[nodes[a]]);
+      if (spreadAcrossMainAxis(p) < o.min_head_spread) break;
+      std::sort(next.begin(), next.end());
+      std::vector<int> sorted_set = set;
+      std::sort(sorted_set.begin(), sorted_set.end());
+      if (next == sorted_set) break;
+      set = next;
+    }
+    return set;
+  }();
   std::vector<int> head;
   double worst = 0.0;
-  for (const int a : clique) {
+  for (const int a : refined) {
     head.push_back(nodes[a]);
-    for (const int b : clique) {
+    for (const int b : refined) {
       if (a != b) worst = std::max(worst, change[a][b]);
     }
   }

@@ -8,7 +8,18 @@ namespace core {
 std::string clipStem(const std::string& clip) {
   std::string stem = clip;
   while (stem.size() > 1 && stem.back() == '/') stem.pop_back();
-  const std::size_t dot = stem.find_last_of('.'), slash = stem.find_last_of('/');
+  std::size_t slash = stem.find_last_of('/');
+  const std::size_t start_of_name = slash == std::string::npos ? 0 : slash + 1;
+  if (stem.find_first_of("*?[", start_of_name) != std::string::npos) {
+    // A pattern of image files (frames/*.png): its folder's stem, as for the folder itself.
+    if (slash == std::string::npos) return "";
+    stem.resize(slash);
+    while (stem.size() > 1 && stem.back() == '/') stem.pop_back();
+    slash = stem.find_last_of('/');
+    const std::string folder = stem.substr(slash == std::string::npos ? 0 : slash + 1);
+    if (folder.empty() || folder == "." || folder == "..") return "";  // no name of its own
+  }
+  const std::size_t dot = stem.find_last_of('.');
   // A dot that starts the last component (".hidden", "./") is not an extension.
   const std::size_t start = slash == std::string::npos ? 0 : slash + 1;
   if (dot != std::string::npos && dot > start) stem.resize(dot);

@@ -185,7 +185,7 @@ Options parse(int argc, char** argv) {
   }
   if (o.colours.empty()) o.colours = defaultConfigFile("colours.yaml");
   // A clip's own rig and layout beside it: clip.bag / clip.mp4 -> clip.rig.yaml, clip.layout.yaml;
-  // frames/ -> frames.rig.yaml, frames.layout.yaml.
+  // frames/ and frames/*.png -> frames.rig.yaml, frames.layout.yaml.
   const std::string stem = core::clipStem(o.inputs.front());
   const bool builtin_rig = o.rig.empty() && !fileExists(stem + ".rig.yaml");
   if (o.rig.empty()) o.rig = fileExists(stem + ".rig.yaml") ? stem + ".rig.yaml" : defaultConfigFile("rig.yaml");

@@ -3,6 +3,7 @@
 #include <gtest/gtest.h>
 
 #include <cstdio>
+#include <random>
 #include <stdexcept>
 
 #include "mirror_mocap/core/auto_init.h"
@@ -112,6 +113,48 @@ TEST(AutoInitialiser, StaticMarkersStayAndMovingGhostsGo) {
   EXPECT_LT((layout.markers[0].neutral_position - Eigen::Vector3d(0.01, 0.02, -0.05)).norm(), 1e-12);
   EXPECT_EQ(stats.rejected_duplicate, 1u);
   EXPECT_GT(stats.rejected_support, 0u);
+}
+
+// A marker seen in the right mirror in every frame and in both mirrors in a few: in those frames
+// its frontal blob gives three candidates (frontal and left, frontal and right, all three views)
+// within a tenth of a millimetre. They are one marker: the two not taken must not start clusters
+// of their own beside it, which would share its candidates frame by frame and leave none of them
+// the support.
+TEST(AutoInitialiser, TheCandidatesOfOneFrontalBlobAreOneMarker) {
+  AutoInitParams p;
+  p.frames = 60;
+  AutoInitialiser init(p);
+  const Eigen::Vector3d marker(0.02, -0.01, -0.03);
+  std::mt19937 rng(3);
+  std::normal_distribution<double> noise(0.0, 0.00005);
+  const auto near = [&]() -> Eigen::Vector3d { return marker + Eigen::Vector3d(noise(rng), noise(rng), noise(rng)); };
+  for (int f = 0; f < p.frames; ++f) {
+    CandidateFrame frame;
+    Candidate right;
+    right.position = near();
+    right.colour_class = 1;
+    right.mirrors = kMirrorRightBit;
+    right.frontal_blob = 4;
+    right.right_blob = 7;
+    frame.candidates.push_back(right);
+    if (f >= 10 && f < 16) {
+      Candidate left = right, both = right;
+      left.position = near();
+      left.mirrors = kMirrorLeftBit;
+      left.right_blob = -1;
+      left.left_blob = 9;
+      both.position = near();
+      both.mirrors = kMirrorLeftBit | kMirrorRightBit;
+      both.left_blob = 9;
+      frame.candidates.insert(frame.candidates.begin(), {left, both});
+    }
+    init.addFrame(frame);
+  }
+  AutoInitStats stats;
+  const MarkerLayout layout = init.layout(&stats);
+  ASSERT_EQ(layout.markers.size(), 1u);
+  EXPECT_LT((layout.markers[0].neutral_position - marker).norm(), 0.0001);
+  EXPECT_EQ(stats.clusters, 1u);
 }
 
 // The synthetic face, neutral, while the head turns slowly: 2 s of candidates with ghosts.

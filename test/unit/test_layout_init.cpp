@@ -201,6 +201,63 @@ TEST(LayoutInit, AutomaticHeadMarkersKeepOneFollowedToAWrongCandidateNowAndThen)
   expectTrueHeadMarkersOnly(f, layout, report);
 }
 
+TEST(LayoutInit, AutomaticHeadMarkersAreNotPushedOutBySkinThatMovedAlongTheirPairOnly) {
+  // Head markers, skin that stays rigid with them, and below the brow two markers that move 0.65 mm
+  // down once the face moves: their distance changes stay within the tolerance to every rigid
+  // marker but the head marker right above them, whose pairs with them are the only ones nearly
+  // along their motion. Two against one, the largest rigid set by distances alone is the skin's.
+  SyntheticFace f;
+  const auto add = [&f](double x_mm, double y_mm, bool head) {
+    const double x = 1e-3 * x_mm, y = 1e-3 * y_mm;
+    f.points.emplace_back(x, y, 0.62 - std::sqrt(0.09 * 0.09 - x * x - y * y));
+    f.colours.push_back(static_cast<std::uint8_t>(f.points.size() % 3));
+    f.head.push_back(head);
+  };
+  for (const auto& [x, y] :
+       std::vector<std::pair<double, double>>{{0, -55}, {-45, -45}, {45, -45}, {-65, 0}, {65, 0}, {-60, 35}, {60, 35}})
+    add(x, y, true);
+  const std::size_t rigid_skin = f.points.size();
+  for (const auto& [x, y] : std::vector<std::pair<double, double>>{
+           {-30, -20}, {-15, -20}, {15, -20}, {30, -20}, {-45, -10}, {45, -10}, {-25, -40}, {25, -40}})
+    add(x, y, false);
+  const std::size_t slight = f.points.size();
+  add(-6, -30, false), add(6, -30, false);
+  const std::size_t moving = f.points.size();
+  for (double y = 0; y <= 55; y += 11) {
+    for (double x = -44; x <= 44; x += 11) {
+      if (x * x + y * y < 70.0 * 70.0 && (std::abs(x) < 30 || y > 10)) add(x, y, false);
+    }
+  }
+  ASSERT_GT(f.points.size() - moving, 30u);
+  const auto motion = [&](int k, std::size_t i) -> Eigen::Vector3d {
+    if (k < 60 || i < slight) return Eigen::Vector3d::Zero();
+    if (i < moving) return Eigen::Vector3d(0.0, 0.00065, 0.0);
+    return movingFrom(60)(k, i);
+  };
+  // The premise: of the rigid markers, only the head marker above them sees them move too much.
+  for (std::size_t a = slight; a < moving; ++a) {
+    for (std::size_t b = 0; b < slight; ++b) {
+      const double change = std::abs((f.points[a] + motion(100, a) - f.points[b]).norm() - (f.points[a] - f.points[b]).norm());
+      EXPECT_EQ(change > 0.0005, b == 0) << "pair " << a << ", " << b << ": " << change;
+    }
+  }
+  (void)rigid_skin;
+  LayoutInitialiser init(anyRig(), options(HeadMarkerSource::Automatic));
+  addFrames(init, f, 120, 0, motion);
+  ASSERT_TRUE(init.ready());
+  LayoutInitReport report;
+  const MarkerLayout layout = init.run(&report);
+  // Every head marker is found; the two markers that moved are not head markers.
+  for (std::size_t i = 0; i < slight + 2; ++i) {
+    bool found_as_head = false;
+    for (const MarkerSpec& s : layout.markers)
+      found_as_head =
+          found_as_head || (s.head_marker && (report.camera_from_head * s.neutral_position - f.points[i]).norm() < 1e-5);
+    EXPECT_EQ(found_as_head, i < slight) << "marker " << i;
+  }
+  EXPECT_LE(report.head_rigidity, 0.0005);
+}
+
 TEST(LayoutInit, AutomaticWithoutFacialMotionSaysWhatToDo) {
   LayoutInitialiser init(anyRig(), options(HeadMarkerSource::Automatic));
   addFrames(init, makeFace(7, false, false), 120, 0, kStill);

@@ -33,6 +33,23 @@ TEST(LayoutSource, ClipStemDropsTheLastExtensionAndTrailingSlashes) {
   EXPECT_EQ(clipStem(""), "");
 }
 
+TEST(LayoutSource, APatternsStemIsItsFolders) {
+  EXPECT_EQ(clipStem("/data/frames/*.png"), "/data/frames");
+  EXPECT_EQ(clipStem("/data/frames//frame_??.png"), "/data/frames");
+  EXPECT_EQ(clipStem("frames/[0-9]*.jpg"), "frames");
+  EXPECT_EQ(clipStem("/data/take1.d/*.png"), "/data/take1");
+  EXPECT_EQ(clipStem("*.png"), "");
+  EXPECT_EQ(clipStem("./*.png"), "");
+  EXPECT_EQ(clipStem("/*.png"), "");
+  // The pattern's folder's layout, as for the folder: frames/*.png -> frames.layout.yaml.
+  const LayoutChoice c = chooseLayoutSource("", "/data/frames/*.png", false, kBuiltIn, holding({"/data/frames.layout.yaml"}));
+  EXPECT_EQ(c.source, LayoutSource::BesideClip);
+  EXPECT_EQ(c.path, "/data/frames.layout.yaml");
+  const LayoutChoice none = chooseLayoutSource("", "/data/frames/*.png", false, kBuiltIn, holding({"/data/frames/*.layout.yaml"}));
+  EXPECT_EQ(none.source, LayoutSource::Initialise);
+  EXPECT_NE(none.reason.find("/data/frames.layout.yaml"), std::string::npos) << none.reason;
+}
+
 TEST(LayoutSource, AGivenLayoutWinsOverEverything) {
   const LayoutChoice c =
       chooseLayoutSource("/my/layout.yaml", "/data/take1.bag", true, kBuiltIn, holding({"/data/take1.layout.yaml"}));

@@ -1,6 +1,6 @@
 // Which marker layout a run uses, decided once for `process` and the tracking nodelet
 // (track.launch): the layout named by the user; else the clip's own, CLIP.layout.yaml beside it
-// (clip.bag / clip.mp4 -> clip.layout.yaml, frames/ -> frames.layout.yaml); else, on the built-in
+// (clip.bag / clip.mp4 -> clip.layout.yaml, frames/ and frames/*.png -> frames.layout.yaml); else, on the built-in
 // simulated rig, the built-in simulated face's layout; else one initialised from the footage's
 // neutral start.
 #pragma once
@@ -20,7 +20,9 @@ struct LayoutChoice {
 };
 
 // A clip's stem: its path without the extension of its last component and without trailing
-// slashes (clip.bag -> clip, frames/ -> frames); empty for an empty path (a live camera).
+// slashes (clip.bag -> clip, frames/ -> frames); for a pattern of image files (glob characters in
+// its last component) its folder's (frames/*.png -> frames, as frames/); empty for an empty path
+// (a live camera) and for a pattern in a folder without a name of its own (*.png, ./*.png).
 std::string clipStem(const std::string& clip);
 
 // given: the layout the user named (empty: none); clip: the clip's input path (empty: a live
