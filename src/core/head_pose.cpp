@@ -97,6 +97,7 @@ HeadPoseEstimator::HeadPoseEstimator(const MarkerLayout& layout, const HeadPoseP
   if (params_.max_frames_without_fit < 0) throw std::invalid_argument("HeadPoseParams.max_frames_without_fit must be >= 0");
   if (params_.acquire_after_misses < 0) throw std::invalid_argument("HeadPoseParams.acquire_after_misses must be >= 0");
   if (params_.max_acquire_triples < 1) throw std::invalid_argument("HeadPoseParams.max_acquire_triples must be >= 1");
+  if (params_.max_ransac_markers < 3) throw std::invalid_argument("HeadPoseParams.max_ransac_markers must be >= 3");
   if (params_.max_acquire_tests < 1) throw std::invalid_argument("HeadPoseParams.max_acquire_tests must be >= 1");
 
   head_ = layout_.headMarkerIndices();
@@ -481,13 +482,38 @@ void HeadPoseEstimator::ransac(const CandidateFrame& frame, const Eigen::Isometr
     double residual_sum = 0.0;
     double off_prediction = 0.0;  // mean distance of the inliers' candidates from the prediction
   };
+  // With many head markers (a layout whose automatic head markers hold rigid skin) the triples grow
+  // with the cube of their number: they are then drawn from the most spread of them (farthest
+  // points in the layout, from the one farthest from their centroid), the inliers still counted
+  // over all.
+  std::vector<int> drawn = matched;
+  if (k > params_.max_ransac_markers) {
+    Eigen::Vector3d centroid = Eigen::Vector3d::Zero();
+    for (const int h : matched) centroid += neutral_[static_cast<std::size_t>(h)];
+    centroid /= static_cast<double>(k);
+    std::vector<double> nearest(matched.size(), std::numeric_limits<double>::infinity());
+    for (std::size_t i = 0; i < matched.size(); ++i)
+      nearest[i] = (neutral_[static_cast<std::size_t>(matched[i])] - centroid).squaredNorm();
+    drawn.clear();
+    while (static_cast<int>(drawn.size()) < params_.max_ransac_markers) {
+      const std::size_t next = static_cast<std::size_t>(std::max_element(nearest.begin(), nearest.end()) - nearest.begin());
+      drawn.push_back(matched[next]);
+      for (std::size_t i = 0; i < matched.size(); ++i) {
+        const double d2 =
+            (neutral_[static_cast<std::size_t>(matched[i])] - neutral_[static_cast<std::size_t>(matched[next])]).squaredNorm();
+        nearest[i] = drawn.size() == 1 ? d2 : std::min(nearest[i], d2);
+      }
+      nearest[next] = -1.0;
+    }
+  }
+  const int drawn_count = static_cast<int>(drawn.size());
   std::vector<Hypothesis> hyps;
   int best_count = 0;
-  for (int a = 0; a < k; ++a)
-    for (int b = a + 1; b < k; ++b)
-      for (int c = b + 1; c < k; ++c) {
-        const std::vector<int> tri{matched[static_cast<std::size_t>(a)], matched[static_cast<std::size_t>(b)],
-                                   matched[static_cast<std::size_t>(c)]};
+  for (int a = 0; a < drawn_count; ++a)
+    for (int b = a + 1; b < drawn_count; ++b)
+      for (int c = b + 1; c < drawn_count; ++c) {
+        const std::vector<int> tri{drawn[static_cast<std::size_t>(a)], drawn[static_cast<std::size_t>(b)],
+                                   drawn[static_cast<std::size_t>(c)]};
         if (spread(tri) < params_.min_spread) continue;
         Eigen::Matrix3d from, to;
         for (int q = 0; q < 3; ++q) {

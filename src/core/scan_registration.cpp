@@ -119,6 +119,20 @@ bool castRay(const std::vector<Eigen::Vector3d>& vertices, const std::vector<std
   return true;
 }
 
+bool nearestOnRay(const std::vector<Eigen::Vector3d>& vertices, const Eigen::Vector3d& origin, const Eigen::Vector3d& direction,
+                  double gap, Eigen::Vector3d* point) {
+  const Eigen::Vector3d d = direction.normalized();
+  double best = gap;
+  bool found = false;
+  for (const Eigen::Vector3d& v : vertices) {
+    const double along = (v - origin).dot(d);
+    if (along <= 0.0) continue;
+    const double off = (v - origin - along * d).norm();
+    if (off <= best) best = off, *point = origin + along * d, found = true;
+  }
+  return found;
+}
+
 ScanResult markersFromScan(const ScanMesh& scan, const std::vector<ScanPair>& pairs, const RigConfig& rig, const BlobFrame& blobs,
                            const CandidateFrame& candidates, const ScanOptions& options) {
   if (pairs.size() < 4) {
@@ -207,7 +221,11 @@ ScanResult markersFromScan(const ScanMesh& scan, const std::vector<ScanPair>& pa
     if (frontal.view != View::Frontal) continue;
     ++result.frontal_blobs;
     Eigen::Vector3d m;
-    if (!castRay(vertices, scan.triangles, Eigen::Vector3d::Zero(), rig.camera.pixelToRay({frontal.x, frontal.y}), &m)) continue;
+    const Eigen::Vector3d ray = rig.camera.pixelToRay({frontal.x, frontal.y});
+    if (!castRay(vertices, scan.triangles, Eigen::Vector3d::Zero(), ray, &m) &&
+        !nearestOnRay(vertices, Eigen::Vector3d::Zero(), ray, options.edge_gap, &m)) {
+      continue;
+    }
     ++result.cast;
     // Per mirror: the mirrored hit's image, and of the mirror blobs that pair with this frontal
     // blob (its candidates: same colour, inside the mirrored epipolar band) the nearest to it

@@ -406,6 +406,23 @@ TEST(ScanRegistration, SimulatedScanGivesTheFirstFrameCorrespondences) {
   }
   ASSERT_GT(result.blobs.size(), 200u);
   EXPECT_GE(static_cast<double>(right), 0.99 * result.blobs.size());
+  // Every head marker seen directly and in a mirror is among them, though head markers sit at the
+  // scan's edge, where a frontal ray can pass just beside the noisy mesh.
+  int head_markers = 0;
+  for (const MarkerSpec& s : simulator.layout().markers) {
+    if (!s.head_marker) continue;
+    bool frontal = false, mirror = false, found = false;
+    for (const Blob& b : blobs.blobs) {
+      if (b.marker_id != static_cast<std::int32_t>(s.id)) continue;
+      frontal = frontal || b.view == View::Frontal;
+      mirror = mirror || b.view != View::Frontal;
+    }
+    if (!frontal || !mirror) continue;
+    ++head_markers;
+    for (const auto& b : result.blobs) found = found || blobs.blobs[b[0]].marker_id == static_cast<std::int32_t>(s.id);
+    EXPECT_TRUE(found) << "head marker " << s.name;
+  }
+  EXPECT_GE(head_markers, 6);
 
   // The same pairs in the wrong order do not register.
   std::vector<ScanPair> shuffled = scan.pairs;

@@ -109,6 +109,9 @@ struct HeadPoseParams {
   int max_frames_without_fit = 15;      // Predicted for at most this many frames, then Lost
   int acquire_after_misses = 1;         // full search after this many frames without a local fit
   int max_acquire_triples = 35;         // head marker triples tried by a full search (all of 7)
+  int max_ransac_markers = 12;          // the local fit's triples come from at most this many of the
+                                        // matched head markers (the most spread): bounds a frame's
+                                        // time with many head markers
   long max_acquire_tests = 50000000;    // distance tests each pass of a full search may spend (bounds
                                         // a frame's time): past them it gives up until the next frame
 

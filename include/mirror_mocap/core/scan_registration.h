@@ -52,6 +52,9 @@ struct ScanOptions {
   double pair_pixel_tolerance = 6.0;    // px: a pair's pixel to its marker's frontal blob
   double max_registration_rms = 0.004;  // m: pairs registering worse are refused
   double match_tolerance = 4.0;         // px: the mirrored scan point to its mirror blob
+  double edge_gap = 0.005;              // m: a frontal ray that misses the scan (past its edge, where
+                                        // head markers sit) but passes this close to one of its
+                                        // vertices is taken at that vertex's depth
   double occlusion_tolerance = 0.003;   // m: a scan point whose mirror ray meets the scan farther
                                         // from it than this is hidden in that mirror
 };
@@ -74,6 +77,11 @@ ScanResult markersFromScan(const ScanMesh& scan, const std::vector<ScanPair>& pa
 // Where the ray origin + s·direction (s > 0) first meets the mesh; false if nowhere.
 bool castRay(const std::vector<Eigen::Vector3d>& vertices, const std::vector<std::array<int, 3>>& triangles,
              const Eigen::Vector3d& origin, const Eigen::Vector3d& direction, Eigen::Vector3d* hit);
+
+// The point of the ray origin + s·direction (s > 0) at the depth of the vertex nearest to it, when
+// that vertex is within `gap` of it; false otherwise.
+bool nearestOnRay(const std::vector<Eigen::Vector3d>& vertices, const Eigen::Vector3d& origin, const Eigen::Vector3d& direction,
+                  double gap, Eigen::Vector3d* point);
 
 }  // namespace core
 }  // namespace mirror_mocap
