@@ -340,6 +340,10 @@ if(CATKIN_ENABLE_TESTING)
     if(test_name STREQUAL "track_launch_bag")
       add_rostest(test/ros/${test_name}.test ARGS bag:=${MIRROR_MOCAP_TEST_CLIP}
                   layout:=${CMAKE_CURRENT_BINARY_DIR}/test_clip.layout.yaml DEPENDENCIES mirror_mocap_test_clip)
+    elseif(test_name STREQUAL "track_launch_init_automatic")
+      # The clip of track_launch_init with head markers found automatically: that test's program.
+      add_rostest(test/ros/${test_name}.test ARGS clip:=${CMAKE_CURRENT_BINARY_DIR}/init_clip
+                  DEPENDENCIES mirror_mocap_track_launch_init mirror_mocap_test_clip)
     elseif(EXISTS "${PROJECT_SOURCE_DIR}/test/ros/${test_name}.cpp")
       # add_rostest_gtest without its limits: launch arguments for the tests that need them.
       set(rostest_args "")

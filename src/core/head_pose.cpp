@@ -12,6 +12,11 @@ namespace mirror_mocap {
 namespace core {
 
 namespace {
+
+// More head markers than this: a layout whose automatic head markers hold rigid skin (the search
+// for them warns above this many), whose acquisition asks more of a hypothesis.
+constexpr int kManyHeadMarkers = 16;
+
 constexpr double kNaN = std::numeric_limits<double>::quiet_NaN();
 constexpr double kDeg2 = (M_PI / 180.0) * (M_PI / 180.0);
 
@@ -579,7 +584,11 @@ HeadPoseEstimator::Match HeadPoseEstimator::localSearch(const CandidateFrame& fr
 
 HeadPoseEstimator::Match HeadPoseEstimator::acquire(const CandidateFrame& frame) const {
   const int n = static_cast<int>(head_.size());
-  const int need = std::min(params_.min_markers_acquire, n);
+  // A layout with many head markers (an automatic one holding rigid skin) asks a hypothesis to
+  // explain a third of them: a chance pattern of candidates explains min_markers_acquire of a
+  // hundred easily, and ends the search on a wrong pose. Up to kManyHeadMarkers nothing changes.
+  const bool many = n > kManyHeadMarkers;
+  const int need = std::min(n, many ? std::max(params_.min_markers_acquire, n / 3) : params_.min_markers_acquire);
   // Neighbour queries of radius acquire_tolerance and max_marker_residual: cells twice that wide.
   CandidateGrid grid;
   grid.build(frame, 2.0 * std::max(params_.acquire_tolerance, params_.max_marker_residual));
@@ -606,12 +615,14 @@ HeadPoseEstimator::Match HeadPoseEstimator::acquire(const CandidateFrame& frame)
   Match best;
   best.candidate.assign(head_.size(), -1);
   long tests = 0;
-  const int enough_three_view = std::max(need, n - 1);
+  // (Of many head markers, a quarter may be hidden.)
+  const int enough_three_view = std::max(need, n - (many ? n / 4 : 1));
   searchTriples(frame, grid, compact_triples_, three_view, need, enough_three_view, false, params_.max_acquire_tests, best,
                 tests);
   // (Every candidate 3-view: the first pass has tried every hypothesis already.)
   if (best.valid < enough_three_view && num_three_view < num_all) {
-    searchTriples(frame, grid, triples_, all, need, std::max(need, n - 2), false, params_.max_acquire_tests, best, tests);
+    searchTriples(frame, grid, triples_, all, need, std::max(need, n - (many ? n / 4 : 2)), false, params_.max_acquire_tests,
+                  best, tests);
   }
   // Fewer head markers in view than a full search asks for (a rig whose mirrors or image cut off
   // the head's sides, a head turned far): the hypotheses of min_markers or more are judged by the

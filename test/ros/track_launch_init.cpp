@@ -1,10 +1,13 @@
 // track.launch without layout:= on a recorded clip of another face (simulate --seed 3
-// --neutral-start 3 --head-colour 3, and a colours file with head_colour: 3): the tracking stage
-// initialises the layout from the clip's neutral start,
-// writes it and publishes it, the head-pose stage takes it, and the rest of the clip is tracked.
+// --neutral-start 3 --head-colour 3): the tracking stage initialises the layout from the clip's
+// neutral start, writes it and publishes it, the head-pose stage takes it, and the rest of the clip
+// is tracked. The head markers come from the colours file's head_colour: 3 (track_launch_init),
+// or, with ~automatic, without it: found automatically, as the rigid set once the face moves
+// (track_launch_init_automatic).
 // Checked against the clip's own ground truth (read from the bag): the layout's markers and head
-// markers, then the tracked markers (identity swaps, TRACKED error) and the progress on
-// /diagnostics.
+// markers (automatically: every true head marker among them, and the facial markers among them
+// rigid with the true head while watched), then the tracked markers (identity swaps, TRACKED
+// error) and the progress on /diagnostics.
 #include <gtest/gtest.h>
 #include <diagnostic_msgs/DiagnosticArray.h>
 #include <ros/ros.h>
@@ -25,6 +28,7 @@
 #include "marker_comparison.h"
 #include "mirror_mocap/MarkerArray.h"
 #include "mirror_mocap/core/marker_layout.h"
+#include "mirror_mocap/core/rigid_transform.h"
 #include "mirror_mocap/ros/conversions.h"
 
 namespace {
@@ -60,6 +64,8 @@ TEST(TrackLaunchInit, InitialisesTheLayoutThenTracks) {
   pnh.param("frames", frames_expected, 80);
   double timeout = 0;
   pnh.param("timeout", timeout, 200.0);
+  bool automatic = false;
+  pnh.param("automatic", automatic, false);
   const ros::WallTime start = ros::WallTime::now();
 
   mirror_mocap_test::GraphOutput c;
@@ -157,18 +163,54 @@ TEST(TrackLaunchInit, InitialisesTheLayoutThenTracks) {
     taken[p.id] = true;
   }
   int head_found = 0, head_right = 0;
+  std::vector<std::uint32_t> facial_as_head;  // true ids
   for (const core::MarkerSpec& s : layout.markers) {
     if (!s.head_marker) continue;
     ++head_found;
     const auto it = truth_of.find(s.id);
-    head_right += it != truth_of.end() && truth_layout.markers[truth_layout.indexOf(it->second)].head_marker;
+    const bool matched = it != truth_of.end();
+    const bool right = matched && truth_layout.markers[truth_layout.indexOf(it->second)].head_marker;
+    head_right += right;
+    if (matched && !right) facial_as_head.push_back(it->second);
   }
   std::printf(
       "track.launch, initialised: %zu markers (%d head markers, %d of them true), %zu matched to the %zu true markers "
       "within %.1f mm\n",
       layout.markers.size(), head_found, head_right, truth_of.size(), truth_layout.markers.size(), 1e3 * kMatch);
-  EXPECT_EQ(head_found, true_heads);
   EXPECT_EQ(head_right, true_heads);
+  if (!automatic) {
+    EXPECT_EQ(head_found, true_heads);
+  } else {
+    // Every head marker is a true marker; the facial ones among them are skin that stayed rigid with
+    // the head: over the frames used (neutral and watched), each one's 90th percentile distance
+    // from where the true head's rigid motion puts it.
+    EXPECT_EQ(head_found, head_right + static_cast<int>(facial_as_head.size())) << "head markers matching no true marker";
+    std::vector<Eigen::Vector3d> head_at_start;
+    std::vector<std::uint32_t> head_ids;
+    for (const core::MarkerSpec& t : truth_layout.markers) {
+      if (t.head_marker) head_ids.push_back(t.id), head_at_start.push_back(at_start.at(t.id));
+    }
+    std::map<std::uint32_t, std::vector<double>> moved;
+    std::size_t used = 0;
+    for (auto it = truth.find(published_layout->header.stamp); it != truth.end() && used < 150; ++it, ++used) {
+      std::vector<Eigen::Vector3d> head_now;
+      for (const std::uint32_t id : head_ids) head_now.push_back(it->second.at(id));
+      const core::RigidFit fit = core::fitRigidTransform(head_at_start, head_now);
+      ASSERT_TRUE(fit.ok);
+      for (const std::uint32_t id : facial_as_head)
+        moved[id].push_back((it->second.at(id) - fit.isometry() * at_start.at(id)).norm());
+    }
+    double worst = 0.0;
+    for (auto& [id, distances] : moved) {
+      std::sort(distances.begin(), distances.end());
+      worst = std::max(worst, distances[distances.size() * 9 / 10]);
+    }
+    std::printf(
+        "track.launch, initialised: %zu facial markers among the head markers, moved at most %.3f mm from the head "
+        "(90th percentile over %zu frames)\n",
+        facial_as_head.size(), 1e3 * worst, used);
+    EXPECT_LE(worst, 0.0006);
+  }
   // Nearly every marker found is a true one; most true ones are found (some are seen in too few
   // views during the neutral frames).
   EXPECT_GE(truth_of.size(), layout.markers.size() * 97 / 100);
