@@ -12,6 +12,11 @@ namespace mirror_mocap {
 namespace core {
 
 namespace {
+
+// More head markers than this: a layout whose automatic head markers hold rigid skin (the search
+// for them warns above this many), whose acquisition asks more of a hypothesis.
+constexpr int kManyHeadMarkers = 16;
+
 constexpr double kNaN = std::numeric_limits<double>::quiet_NaN();
 constexpr double kDeg2 = (M_PI / 180.0) * (M_PI / 180.0);
 
@@ -97,6 +102,7 @@ HeadPoseEstimator::HeadPoseEstimator(const MarkerLayout& layout, const HeadPoseP
   if (params_.max_frames_without_fit < 0) throw std::invalid_argument("HeadPoseParams.max_frames_without_fit must be >= 0");
   if (params_.acquire_after_misses < 0) throw std::invalid_argument("HeadPoseParams.acquire_after_misses must be >= 0");
   if (params_.max_acquire_triples < 1) throw std::invalid_argument("HeadPoseParams.max_acquire_triples must be >= 1");
+  if (params_.max_ransac_markers < 3) throw std::invalid_argument("HeadPoseParams.max_ransac_markers must be >= 3");
   if (params_.max_acquire_tests < 1) throw std::invalid_argument("HeadPoseParams.max_acquire_tests must be >= 1");
 
   head_ = layout_.headMarkerIndices();
@@ -481,13 +487,38 @@ void HeadPoseEstimator::ransac(const CandidateFrame& frame, const Eigen::Isometr
     double residual_sum = 0.0;
     double off_prediction = 0.0;  // mean distance of the inliers' candidates from the prediction
   };
+  // With many head markers (a layout whose automatic head markers hold rigid skin) the triples grow
+  // with the cube of their number: they are then drawn from the most spread of them (farthest
+  // points in the layout, from the one farthest from their centroid), the inliers still counted
+  // over all.
+  std::vector<int> drawn = matched;
+  if (k > params_.max_ransac_markers) {
+    Eigen::Vector3d centroid = Eigen::Vector3d::Zero();
+    for (const int h : matched) centroid += neutral_[static_cast<std::size_t>(h)];
+    centroid /= static_cast<double>(k);
+    std::vector<double> nearest(matched.size(), std::numeric_limits<double>::infinity());
+    for (std::size_t i = 0; i < matched.size(); ++i)
+      nearest[i] = (neutral_[static_cast<std::size_t>(matched[i])] - centroid).squaredNorm();
+    drawn.clear();
+    while (static_cast<int>(drawn.size()) < params_.max_ransac_markers) {
+      const std::size_t next = static_cast<std::size_t>(std::max_element(nearest.begin(), nearest.end()) - nearest.begin());
+      drawn.push_back(matched[next]);
+      for (std::size_t i = 0; i < matched.size(); ++i) {
+        const double d2 =
+            (neutral_[static_cast<std::size_t>(matched[i])] - neutral_[static_cast<std::size_t>(matched[next])]).squaredNorm();
+        nearest[i] = drawn.size() == 1 ? d2 : std::min(nearest[i], d2);
+      }
+      nearest[next] = -1.0;
+    }
+  }
+  const int drawn_count = static_cast<int>(drawn.size());
   std::vector<Hypothesis> hyps;
   int best_count = 0;
-  for (int a = 0; a < k; ++a)
-    for (int b = a + 1; b < k; ++b)
-      for (int c = b + 1; c < k; ++c) {
-        const std::vector<int> tri{matched[static_cast<std::size_t>(a)], matched[static_cast<std::size_t>(b)],
-                                   matched[static_cast<std::size_t>(c)]};
+  for (int a = 0; a < drawn_count; ++a)
+    for (int b = a + 1; b < drawn_count; ++b)
+      for (int c = b + 1; c < drawn_count; ++c) {
+        const std::vector<int> tri{drawn[static_cast<std::size_t>(a)], drawn[static_cast<std::size_t>(b)],
+                                   drawn[static_cast<std::size_t>(c)]};
         if (spread(tri) < params_.min_spread) continue;
         Eigen::Matrix3d from, to;
         for (int q = 0; q < 3; ++q) {
@@ -553,7 +584,11 @@ HeadPoseEstimator::Match HeadPoseEstimator::localSearch(const CandidateFrame& fr
 
 HeadPoseEstimator::Match HeadPoseEstimator::acquire(const CandidateFrame& frame) const {
   const int n = static_cast<int>(head_.size());
-  const int need = std::min(params_.min_markers_acquire, n);
+  // A layout with many head markers (an automatic one holding rigid skin) asks a hypothesis to
+  // explain a third of them: a chance pattern of candidates explains min_markers_acquire of a
+  // hundred easily, and ends the search on a wrong pose. Up to kManyHeadMarkers nothing changes.
+  const bool many = n > kManyHeadMarkers;
+  const int need = std::min(n, many ? std::max(params_.min_markers_acquire, n / 3) : params_.min_markers_acquire);
   // Neighbour queries of radius acquire_tolerance and max_marker_residual: cells twice that wide.
   CandidateGrid grid;
   grid.build(frame, 2.0 * std::max(params_.acquire_tolerance, params_.max_marker_residual));
@@ -580,12 +615,14 @@ HeadPoseEstimator::Match HeadPoseEstimator::acquire(const CandidateFrame& frame)
   Match best;
   best.candidate.assign(head_.size(), -1);
   long tests = 0;
-  const int enough_three_view = std::max(need, n - 1);
+  // (Of many head markers, a quarter may be hidden.)
+  const int enough_three_view = std::max(need, n - (many ? n / 4 : 1));
   searchTriples(frame, grid, compact_triples_, three_view, need, enough_three_view, false, params_.max_acquire_tests, best,
                 tests);
   // (Every candidate 3-view: the first pass has tried every hypothesis already.)
   if (best.valid < enough_three_view && num_three_view < num_all) {
-    searchTriples(frame, grid, triples_, all, need, std::max(need, n - 2), false, params_.max_acquire_tests, best, tests);
+    searchTriples(frame, grid, triples_, all, need, std::max(need, n - (many ? n / 4 : 2)), false, params_.max_acquire_tests,
+                  best, tests);
   }
   // Fewer head markers in view than a full search asks for (a rig whose mirrors or image cut off
   // the head's sides, a head turned far): the hypotheses of min_markers or more are judged by the
