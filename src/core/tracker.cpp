@@ -36,6 +36,13 @@ constexpr std::uint32_t kRelockFrames = 15;
 // alone when another untracked marker's prediction is less than this many times farther from it.
 constexpr double kRivalRatio = 1.6;
 constexpr int kMaxPropagationRounds = 12;
+// Two markers close together in one view give up to four pairings with the other view's blobs:
+// the two true ones, whose rays meet, and two crossed ones, whose rays miss each other. A
+// candidate sharing a blob with one of at least as many views whose ray residual is this many
+// times smaller, and smaller by at least kDominanceMargin, is such a crossed pairing (a ghost
+// that follows a real marker) and is taken by no marker.
+constexpr double kDominanceRatio = 3.0;
+constexpr double kDominanceMargin = 0.00005;  // metres
 // The learnt neighbour model (NeighbourGain): running means at this rate per tracked frame, used
 // after this many frames; the gain is pulled towards 1 by a motion variance of kGainPrior² (so
 // a marker that hardly moved keeps eq. 9), and departs from 1 by at most kMaxGainDeparture
@@ -234,10 +241,42 @@ void MarkerTracker::gatePairs(const CandidateFrame& frame, std::uint32_t i, cons
                               std::vector<Pair>* pairs) const {
   const double r2 = params_.search_radius * params_.search_radius;
   forEachNear(p, params_.search_radius, colour_[i], [&](std::uint32_t c) {
-    if (free_only && candidate_used_[c]) return;
+    if ((free_only && candidate_used_[c]) || dominated_[c]) return;
     const double d2 = (frame.candidates[c].position - p).squaredNorm();
     if (d2 <= r2) pairs->push_back({d2, i, c});
   });
+}
+
+void MarkerTracker::findDominated(const CandidateFrame& frame) {
+  const std::size_t m = frame.candidates.size();
+  dominated_.assign(m, 0);
+  int max_blob = -1;
+  for (const Candidate& c : frame.candidates) max_blob = std::max({max_blob, c.frontal_blob, c.left_blob, c.right_blob});
+  blob_stride_ = static_cast<std::size_t>(max_blob + 1);
+  if (!params_.rectification) return;  // the plain baseline takes any candidate
+  // The candidates of each blob slot, as linked lists: slot_first_[slot], then blob_next_ of each
+  // entry (entries are (candidate, slot) in the order of the candidates' blobs).
+  slot_first_.assign(blob_stride_ * kNumViews, -1);
+  blob_entries_.clear();
+  blob_next_.clear();
+  for (std::size_t c = 0; c < m; ++c) {
+    forEachBlobSlot(frame.candidates[c], [&](std::size_t b) {
+      blob_entries_.push_back(static_cast<std::uint32_t>(c));
+      blob_next_.push_back(slot_first_[b]);
+      slot_first_[b] = static_cast<std::int32_t>(blob_entries_.size() - 1);
+    });
+  }
+  auto views = [](const Candidate& c) { return (c.frontal_blob >= 0) + (c.left_blob >= 0) + (c.right_blob >= 0); };
+  for (std::size_t c = 0; c < m; ++c) {
+    const Candidate& ca = frame.candidates[c];
+    forEachBlobSlot(ca, [&](std::size_t b) {
+      for (std::int32_t e = slot_first_[b]; e >= 0 && !dominated_[c]; e = blob_next_[e]) {
+        const Candidate& cb = frame.candidates[blob_entries_[e]];
+        if (blob_entries_[e] == c || cb.colour_class != ca.colour_class || views(cb) < views(ca)) continue;
+        if (kDominanceRatio * cb.residual < ca.residual && ca.residual - cb.residual > kDominanceMargin) dominated_[c] = 1;
+      }
+    });
+  }
 }
 
 void MarkerTracker::associate(const CandidateFrame& frame) {
@@ -246,6 +285,7 @@ void MarkerTracker::associate(const CandidateFrame& frame) {
   std::fill(jf_.begin(), jf_.end(), -1.0);
   candidate_used_.assign(frame.candidates.size(), 0);
   grid_.build(frame, 2.0 * params_.search_radius);
+  findDominated(frame);
   // All (marker, candidate) pairs inside the gate, then greedy by distance: each marker and each
   // candidate is used at most once, and the closest pairs are settled first.
   pairs_.clear();
@@ -332,11 +372,8 @@ std::uint32_t MarkerTracker::similarNeighbours(std::size_t i) const {
 void MarkerTracker::resolveConflicts(const CandidateFrame& frame, std::uint32_t* num_conflicts) {
   // Tracking conflicts: two valid motions sharing a 2D blob in any view. Settle them in order of
   // closeness to the prediction; a motion whose blob is already taken is dropped.
-  int max_blob = -1;
-  for (const Candidate& c : frame.candidates) max_blob = std::max({max_blob, c.frontal_blob, c.left_blob, c.right_blob});
-  const std::size_t stride = static_cast<std::size_t>(max_blob + 1);
-  blob_stride_ = stride;
-  blob_owner_.assign(stride * kNumViews, -1);
+  // blob_stride_ is this frame's, from findDominated().
+  blob_owner_.assign(blob_stride_ * kNumViews, -1);
   // A motion whose blobs no other valid motion uses can neither lose nor win a conflict: it claims
   // them at once, and only the motions sharing a blob are ordered. blob_owner_ counts the claims
   // first (-1 - count); an unshared motion's blobs are no other motion's, so claiming them does

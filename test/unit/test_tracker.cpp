@@ -507,6 +507,33 @@ TEST(MarkerTracker, TwoValidMotionsSharingABlobAreAConflict) {
   EXPECT_EQ(out.num_false_tracking, 0u);
 }
 
+// Two markers close together in the frontal view: a's frontal blob also pairs with b's mirror blob,
+// a crossed pairing whose rays miss each other by 0.15 mm. The face moves 0.6 mm at once, and the
+// crossed pairing lies nearer a's prediction than a's own candidate: a must still take its own
+// (whose rays meet), and b keeps its mirror blob.
+TEST(MarkerTracker, ACrossedPairingIsNotTakenOverTheTruePairingOfItsBlob) {
+  const MarkerLayout layout = gridLayout();
+  MarkerTracker tracker(layout, TrackerParams());
+  const int a = kGridCentre, b = a + 1;
+  for (int f = 0; f < 5; ++f) tracker.process(perfectCandidates(layout, neutral(layout), f * kFrame));
+  const std::vector<Eigen::Vector3d> truth = neutral(layout, Eigen::Vector3d(0.0006, 0.0, 0.0));
+  CandidateFrame frame = perfectCandidates(layout, truth, 5 * kFrame);
+  for (Candidate& c : frame.candidates) c.residual = 0.00001;
+  Candidate crossed;
+  crossed.position = layout.markers[a].neutral_position + Eigen::Vector3d(0.0001, 0.0, 0.0);
+  crossed.frontal_blob = a;
+  crossed.left_blob = b;
+  crossed.mirrors = kMirrorLeftBit;
+  crossed.residual = 0.00015;
+  frame.candidates.push_back(crossed);
+  const MarkerFrame out = tracker.process(frame);
+  EXPECT_EQ(out.markers[a].status, MarkerStatus::Tracked);
+  EXPECT_LT((out.markers[a].position - truth[a]).norm(), 1e-9);
+  EXPECT_EQ(out.markers[b].status, MarkerStatus::Tracked);
+  EXPECT_LT((out.markers[b].position - truth[b]).norm(), 1e-9);
+  EXPECT_EQ(out.num_conflicts, 0u);
+}
+
 TEST(MarkerTracker, HeadMarkersAreTrackedAndHeldRigid) {
   const MarkerLayout layout = gridLayout();
   MarkerTracker tracker(layout, TrackerParams());

@@ -3,6 +3,8 @@
 // detection of false tracking by the motion of the most similar neighbours (JF, eq. 7-8),
 // resolution of tracking conflicts (one 2D blob, one marker), and estimation of invalid or missing
 // markers from their neighbours' motion (eq. 9 or RBF). Every layout marker is output every frame.
+// Crossed pairings (a 2D blob paired with another marker's blob in the other view, beside the true
+// pairing whose rays meet far better) are taken by no marker.
 //
 // Only a marker tracked in the previous frame (of an unbroken sequence) is associated by its own
 // prediction. A marker that was estimated or lost is re-acquired from the markers tracked in this
@@ -121,6 +123,9 @@ class MarkerTracker {
   void predict(double dt, bool gap);
   // Each reliable marker's nearest candidate in its gate (assigned_), one-to-one.
   void associate(const CandidateFrame& frame);
+  // The crossed pairings (dominated_): candidates sharing a 2D blob with one of at least as many
+  // views whose rays meet far better. No marker takes them.
+  void findDominated(const CandidateFrame& frame);
   // Rectification: the JF judgement of each association (valid_); returns the false ones.
   std::uint32_t judgeAssociations(const CandidateFrame& frame);
   // A falsely tracked marker gives its candidate back and takes the nearest other free one in its
@@ -217,7 +222,11 @@ class MarkerTracker {
   std::vector<double> jf_;
   std::vector<double> jf_layout_;  // jf_ in layout order, for lastJudgement()
   std::vector<std::uint8_t> candidate_used_;
-  CandidateGrid grid_;  // this frame's candidates, cells twice the search radius
+  std::vector<std::uint8_t> dominated_;      // per candidate: a crossed pairing
+  std::vector<std::int32_t> slot_first_;     // per blob slot: its first entry in blob_entries_, or -1
+  std::vector<std::uint32_t> blob_entries_;  // candidate of each (candidate, blob) entry
+  std::vector<std::int32_t> blob_next_;      // the slot's next entry, or -1
+  CandidateGrid grid_;                       // this frame's candidates, cells twice the search radius
   double gate_scale_ = 1.0;
   TrackerStats stats_;
   std::vector<Pair> pairs_;
