@@ -1,6 +1,6 @@
 // Head pose estimation against ground truth on a synthetic scene (test_head_pose_scene.h): accuracy,
-// hidden and false head markers, prediction and re-lock, loss, stamps going backwards, and the
-// Kalman-filtered pose compared with the raw per-frame Kabsch fit.
+// hidden and false head markers, prediction and re-lock, loss, stamps going backwards, the full search of a
+// layout with many head markers, and the Kalman-filtered pose compared with the raw per-frame Kabsch fit.
 #include <gtest/gtest.h>
 
 #include <cmath>
@@ -593,4 +593,104 @@ TEST(HeadPose, CollinearHeadMarkersAreAClearError) {
   // Nearly collinear (2 mm off the row): no better.
   layout.markers[0].neutral_position.y() += 0.002;
   EXPECT_THROW(HeadPoseEstimator est(layout), std::invalid_argument);
+}
+
+// A layout with many head markers (an automatic one, holding rigid skin): a chance pattern of
+// candidates that explains five of them with a wrong pose must not pass for the head, as five
+// (min_markers_acquire) would for seven head markers; the head explaining a third of them must.
+namespace {
+struct ManyHeadMarkers {
+  MarkerLayout layout;
+  std::vector<int> head;  // layout indices of the head markers
+};
+
+ManyHeadMarkers makeManyHeadMarkerLayout(int num_head, int num_facial, unsigned seed) {
+  ManyHeadMarkers out;
+  std::mt19937 rng(seed);
+  std::uniform_real_distribution<double> u(-1.0, 1.0);
+  // Head markers on the forehead, temples and nose bridge; facial ones below (an ellipsoid of
+  // semi-axes 75, 95, 90 mm about the head centre, camera axes: y down, z away).
+  auto onHead = [&](double el_low, double el_high) {
+    const double az = 1.2 * u(rng);
+    const double el = el_low + (el_high - el_low) * 0.5 * (u(rng) + 1.0);
+    return Eigen::Vector3d(0.075 * std::sin(az) * std::cos(el), 0.095 * std::sin(el), -0.090 * std::cos(az) * std::cos(el));
+  };
+  for (int i = 0; i < num_head + num_facial; ++i) {
+    MarkerSpec m;
+    m.id = static_cast<std::uint32_t>(i);
+    m.name = "m" + std::to_string(i);
+    m.colour_class = static_cast<std::uint8_t>(rng() % 4);
+    m.head_marker = i < num_head;
+    m.neutral_position = m.head_marker ? onHead(-1.1, -0.1) : onHead(0.0, 0.9);
+    if (m.head_marker) out.head.push_back(i);
+    out.layout.markers.push_back(m);
+  }
+  return out;
+}
+
+// A 3-view candidate of the given colour at p.
+Candidate threeViewCandidate(std::uint8_t colour, const Eigen::Vector3d& p) {
+  Candidate c;
+  c.colour_class = colour;
+  c.mirrors = kMirrorLeftBit | kMirrorRightBit;
+  c.position = p;
+  return c;
+}
+}  // namespace
+
+TEST(HeadPose, FullSearchWithManyHeadMarkersRejectsAChancePatternOfFive) {
+  constexpr int kNumHead = 60;
+  const ManyHeadMarkers lay = makeManyHeadMarkerLayout(kNumHead, 60, 5);
+  HeadPoseParams params;
+  // Every triple of head markers is a seed, whichever five the chance pattern explains.
+  params.max_acquire_triples = kNumHead * (kNumHead - 1) * (kNumHead - 2) / 6;
+  const Eigen::Isometry3d truth = truePose(0.8);
+  // The chance pattern: 0.1 m and 30 degrees away from the head.
+  const Eigen::Isometry3d wrong =
+      poseFromEulerZYX(Eigen::Vector3d(0.3, -0.4, 0.2), truth.translation() + Eigen::Vector3d(0.1, 0.0, 0.0));
+  std::mt19937 rng(7);
+  std::normal_distribution<double> noise(0.0, 0.2e-3);
+  auto noisy = [&](const Eigen::Vector3d& p) -> Eigen::Vector3d {
+    Eigen::Vector3d q = p;
+    for (int k = 0; k < 3; ++k) q(k) += noise(rng);
+    return q;
+  };
+  // Candidates: the facial markers at the true pose, `head_in_view` head markers at the true pose,
+  // five at the wrong pose.
+  auto frameWith = [&](int head_in_view) {
+    CandidateFrame f;
+    for (std::size_t i = 0; i < lay.layout.markers.size(); ++i) {
+      const MarkerSpec& m = lay.layout.markers[i];
+      if (!m.head_marker) f.candidates.push_back(threeViewCandidate(m.colour_class, noisy(truth * m.neutral_position)));
+    }
+    for (int h = 0; h < head_in_view; ++h) {
+      const MarkerSpec& m = lay.layout.markers[static_cast<std::size_t>(lay.head[static_cast<std::size_t>(h)])];
+      f.candidates.push_back(threeViewCandidate(m.colour_class, noisy(truth * m.neutral_position)));
+    }
+    for (int h = kNumHead - 5; h < kNumHead; ++h) {
+      const MarkerSpec& m = lay.layout.markers[static_cast<std::size_t>(lay.head[static_cast<std::size_t>(h)])];
+      f.candidates.push_back(threeViewCandidate(m.colour_class, noisy(wrong * m.neutral_position)));
+    }
+    return f;
+  };
+  {
+    // No true head marker in view: the five of the chance pattern are all a hypothesis explains.
+    HeadPoseEstimator est(lay.layout, params);
+    const HeadPoseEstimate e = est.process(frameWith(0));
+    EXPECT_FALSE(e.has_fit);
+    EXPECT_NE(e.status, HeadPoseStatus::Measured) << headPoseStatusName(e.status);
+    if (e.has_fit) {
+      EXPECT_GT(transErrMm(e.measured_pose, wrong), 10.0) << "the chance pattern passed for the head";
+    }
+  }
+  for (int head_in_view : {kNumHead / 3, kNumHead / 2}) {
+    // A third of the head markers or more explained by the true pose: the head is found.
+    HeadPoseEstimator est(lay.layout, params);
+    const HeadPoseEstimate e = est.process(frameWith(head_in_view));
+    ASSERT_EQ(e.status, HeadPoseStatus::Measured) << head_in_view;
+    EXPECT_TRUE(e.acquired);
+    EXPECT_GE(e.num_valid, head_in_view) << head_in_view;
+    EXPECT_LT(rotErrDeg(e.pose, truth), 0.5) << head_in_view;
+    EXPECT_LT(transErrMm(e.pose, truth), 1.0) << head_in_view;
+  }
 }
