@@ -45,7 +45,8 @@ TEST(LayoutSource, APatternsStemIsItsFolders) {
   const LayoutChoice c = chooseLayoutSource("", "/data/frames/*.png", false, kBuiltIn, holding({"/data/frames.layout.yaml"}));
   EXPECT_EQ(c.source, LayoutSource::BesideClip);
   EXPECT_EQ(c.path, "/data/frames.layout.yaml");
-  const LayoutChoice none = chooseLayoutSource("", "/data/frames/*.png", false, kBuiltIn, holding({"/data/frames/*.layout.yaml"}));
+  const LayoutChoice none =
+      chooseLayoutSource("", "/data/frames/*.png", false, kBuiltIn, holding({"/data/frames/*.layout.yaml"}));
   EXPECT_EQ(none.source, LayoutSource::Initialise);
   EXPECT_NE(none.reason.find("/data/frames.layout.yaml"), std::string::npos) << none.reason;
 }
