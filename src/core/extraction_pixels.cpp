@@ -25,6 +25,28 @@ namespace core {
 namespace HWY_NAMESPACE {
 namespace hn = hwy::HWY_NAMESPACE;
 
+// The test that opens both kernels, on one vector of pixels at p: false for a dark vector (no
+// colour byte of its pixels reaches the threshold, found on the raw bytes first); otherwise the
+// pixels' colour bytes de-interleaved into c0, c1, c2 (the image's channel order) and which pixels
+// are bright (brightest colour channel >= threshold). `colour_bytes` masks out the alpha bytes.
+template <int kChannels, class D>
+HWY_INLINE bool BrightVector(D d8, const std::uint8_t* HWY_RESTRICT p, hn::Vec<D> thr, hn::Vec<D> colour_bytes, hn::Vec<D>& c0,
+                             hn::Vec<D>& c1, hn::Vec<D>& c2, hn::Mask<D>& bright) {
+  const std::size_t n = hn::Lanes(d8);
+  auto brightest = hn::Max(hn::LoadU(d8, p), hn::Max(hn::LoadU(d8, p + n), hn::LoadU(d8, p + 2 * n)));
+  if (kChannels == 4) brightest = hn::And(hn::Max(brightest, hn::LoadU(d8, p + 3 * n)), colour_bytes);
+  if (hn::AllFalse(d8, hn::Eq(hn::Max(brightest, thr), brightest))) return false;
+  if (kChannels == 4) {
+    hn::Vec<D> c3;
+    hn::LoadInterleaved4(d8, p, c0, c1, c2, c3);
+  } else {
+    hn::LoadInterleaved3(d8, p, c0, c1, c2);
+  }
+  const auto max_channel = hn::Max(c0, hn::Max(c1, c2));
+  bright = hn::Eq(hn::Max(max_channel, thr), max_channel);
+  return true;
+}
+
 #if HWY_TARGET <= HWY_AVX3  // AVX-512: a native 32-bit compress
 
 // Stores the lanes of v that m selects at p on (Lanes(d) may be written: the buffers have room).
@@ -65,19 +87,9 @@ HWY_INLINE int BrightPixelsOfRow(const std::uint8_t* HWY_RESTRICT row, int width
   auto* HWY_RESTRICT column_out = reinterpret_cast<std::uint32_t*>(columns);
   int count = 0;
   auto pixels = [&](const std::uint8_t* HWY_RESTRICT p, int x) {
-    // Dark vectors first, on the raw bytes: no colour byte of these pixels reaches the threshold.
-    // Otherwise some pixel is bright.
-    auto brightest = hn::Max(hn::LoadU(d8, p), hn::Max(hn::LoadU(d8, p + n), hn::LoadU(d8, p + 2 * n)));
-    if (kChannels == 4) brightest = hn::And(hn::Max(brightest, hn::LoadU(d8, p + 3 * n)), colour_bytes);
-    if (hn::AllFalse(d8, hn::Eq(hn::Max(brightest, thr), brightest))) return;
-    hn::Vec<decltype(d8)> c0, c1, c2, c3;
-    if (kChannels == 4) {
-      hn::LoadInterleaved4(d8, p, c0, c1, c2, c3);
-    } else {
-      hn::LoadInterleaved3(d8, p, c0, c1, c2);
-    }
-    const auto max_channel = hn::Max(c0, hn::Max(c1, c2));
-    const auto bright = hn::Eq(hn::Max(max_channel, thr), max_channel);
+    hn::Vec<decltype(d8)> c0, c1, c2;
+    hn::Mask<decltype(d8)> bright;
+    if (!BrightVector<kChannels>(d8, p, thr, colour_bytes, c0, c1, c2, bright)) return;
     CompressTo(d8, c0, bright, ch0 + count);
     CompressTo(d8, c1, bright, ch1 + count);
     CompressTo(d8, c2, bright, ch2 + count);
@@ -169,19 +181,11 @@ HWY_INLINE int BrightColumnsOfRow(const std::uint8_t* HWY_RESTRICT row, int widt
   const auto colour_bytes = hn::BitCast(d8, hn::Set(d32, 0x00FFFFFFu));  // 4 channels: not alpha
   // Bit k: pixel k of the vector at p is bright.
   auto brightBits = [&](const std::uint8_t* HWY_RESTRICT p) -> std::uint64_t {
-    // Dark vectors first, on the raw bytes: no colour byte of these pixels reaches the threshold.
-    auto brightest = hn::Max(hn::LoadU(d8, p), hn::Max(hn::LoadU(d8, p + n), hn::LoadU(d8, p + 2 * n)));
-    if (kChannels == 4) brightest = hn::And(hn::Max(brightest, hn::LoadU(d8, p + 3 * n)), colour_bytes);
-    if (hn::AllFalse(d8, hn::Eq(hn::Max(brightest, thr), brightest))) return 0;
-    hn::Vec<decltype(d8)> c0, c1, c2, c3;
-    if (kChannels == 4) {
-      hn::LoadInterleaved4(d8, p, c0, c1, c2, c3);
-    } else {
-      hn::LoadInterleaved3(d8, p, c0, c1, c2);
-    }
-    const auto max_channel = hn::Max(c0, hn::Max(c1, c2));
+    hn::Vec<decltype(d8)> c0, c1, c2;
+    hn::Mask<decltype(d8)> bright;
+    if (!BrightVector<kChannels>(d8, p, thr, colour_bytes, c0, c1, c2, bright)) return 0;
     std::uint64_t bits = 0;
-    hn::StoreMaskBits(d8, hn::Eq(hn::Max(max_channel, thr), max_channel), reinterpret_cast<std::uint8_t*>(&bits));
+    hn::StoreMaskBits(d8, bright, reinterpret_cast<std::uint8_t*>(&bits));
     return bits;
   };
   int count = 0;
