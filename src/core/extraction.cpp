@@ -922,21 +922,25 @@ void MarkerExtractor::mergeAndMeasure(const cv::Mat& image, PixelFormat format, 
       ++stats_.outside_views;
       continue;
     }
-    Blob b;
-    b.x = m.x;
-    b.y = m.y;
-    b.area = static_cast<float>(m.sums.area);
-    b.intensity = static_cast<float>(static_cast<double>(m.sums.sum_i) / (255.0 * m.sums.area));
-    b.colour_class = m.sums.colour_class;
-    b.view = static_cast<View>(m.view);
-    // A split part must lie in the image and in the blob's view (a thin blob along the image's
-    // edge would be split past it: a fuzz finding).
-    auto liesInBlobView = [&](double x, double y) {
-      View v;
-      return x >= 0.0 && x < out.image_width && y >= 0.0 && y < out.image_height && rig_.viewOf(x, y, &v) && v == b.view;
-    };
-    // Two or more markers?
+    // Written in place: a copy of a blob just written field by field waits on store forwarding.
+    Blob& whole = out.blobs.emplace_back();
+    whole.x = m.x;
+    whole.y = m.y;
+    whole.area = static_cast<float>(m.sums.area);
+    whole.intensity = static_cast<float>(static_cast<double>(m.sums.sum_i) / (255.0 * m.sums.area));
+    whole.colour_class = m.sums.colour_class;
+    whole.view = static_cast<View>(m.view);
+    // Two or more markers? The few blobs looked at again are taken back out, and go in again
+    // whole when no split is kept.
     if (slot >= 0) {
+      const Blob b = whole;
+      out.blobs.pop_back();
+      // A split part must lie in the image and in the blob's view (a thin blob along the image's
+      // edge would be split past it: a fuzz finding).
+      auto liesInBlobView = [&](double x, double y) {
+        View v;
+        return x >= 0.0 && x < out.image_width && y >= 0.0 && y < out.image_height && rig_.viewOf(x, y, &v) && v == b.view;
+      };
       const TwoDiscShape shape = twoDiscShapeOf(m.sums, true);
       // A row or a pair: either way its own pixels place the parts.
       gatherPixels(image, format, slot);
@@ -980,8 +984,8 @@ void MarkerExtractor::mergeAndMeasure(const cv::Mat& image, PixelFormat format, 
         ++stats_.split;
         continue;
       }
+      out.blobs.push_back(b);
     }
-    out.blobs.push_back(b);
   }
 }
 
