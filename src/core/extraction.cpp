@@ -922,70 +922,73 @@ void MarkerExtractor::mergeAndMeasure(const cv::Mat& image, PixelFormat format, 
       ++stats_.outside_views;
       continue;
     }
-    // Written in place: a copy of a blob just written field by field waits on store forwarding.
-    Blob& whole = out.blobs.emplace_back();
-    whole.x = m.x;
-    whole.y = m.y;
-    whole.area = static_cast<float>(m.sums.area);
-    whole.intensity = static_cast<float>(static_cast<double>(m.sums.sum_i) / (255.0 * m.sums.area));
-    whole.colour_class = m.sums.colour_class;
-    whole.view = static_cast<View>(m.view);
-    // Two or more markers? The few blobs looked at again are taken back out, and go in again
-    // whole when no split is kept.
-    if (slot >= 0) {
-      const Blob b = whole;
-      out.blobs.pop_back();
-      // A split part must lie in the image and in the blob's view (a thin blob along the image's
-      // edge would be split past it: a fuzz finding).
-      auto liesInBlobView = [&](double x, double y) {
-        View v;
-        return x >= 0.0 && x < out.image_width && y >= 0.0 && y < out.image_height && rig_.viewOf(x, y, &v) && v == b.view;
-      };
-      const TwoDiscShape shape = twoDiscShapeOf(m.sums, true);
-      // A row or a pair: either way its own pixels place the parts.
-      gatherPixels(image, format, slot);
-      // Long enough for three touching markers? Then the pixels tell how many lie in the row.
-      if (shape.separation >= 2.0 * params_.split_distance) {
-        const int k = splitRow(m, shape.angle, &row_centres_, &row_areas_);
-        if (k >= 3) {
-          bool inside = true;
-          for (int j = 0; j < k && inside; ++j) inside = liesInBlobView(row_centres_[2 * j], row_centres_[2 * j + 1]);
-          if (inside) {
-            for (int j = 0; j < k; ++j) {
-              Blob part = b;
-              part.x = row_centres_[2 * j];
-              part.y = row_centres_[2 * j + 1];
-              part.area = row_areas_[j];
-              out.blobs.push_back(part);
-            }
-            ++stats_.split;
-            continue;
+    auto measured = [&](Blob& b) {
+      b.x = m.x;
+      b.y = m.y;
+      b.area = static_cast<float>(m.sums.area);
+      b.intensity = static_cast<float>(static_cast<double>(m.sums.sum_i) / (255.0 * m.sums.area));
+      b.colour_class = m.sums.colour_class;
+      b.view = static_cast<View>(m.view);
+    };
+    // One marker: written in place (a copy of a blob just written field by field would wait on
+    // store forwarding).
+    if (slot < 0) {
+      measured(out.blobs.emplace_back());
+      continue;
+    }
+    // Two or more markers?
+    Blob b;
+    measured(b);
+    // A split part must lie in the image and in the blob's view (a thin blob along the image's
+    // edge would be split past it: a fuzz finding).
+    auto liesInBlobView = [&](double x, double y) {
+      View v;
+      return x >= 0.0 && x < out.image_width && y >= 0.0 && y < out.image_height && rig_.viewOf(x, y, &v) && v == b.view;
+    };
+    const TwoDiscShape shape = twoDiscShapeOf(m.sums, true);
+    // A row or a pair: either way its own pixels place the parts.
+    gatherPixels(image, format, slot);
+    // Long enough for three touching markers? Then the pixels tell how many lie in the row.
+    if (shape.separation >= 2.0 * params_.split_distance) {
+      const int k = splitRow(m, shape.angle, &row_centres_, &row_areas_);
+      if (k >= 3) {
+        bool inside = true;
+        for (int j = 0; j < k && inside; ++j) inside = liesInBlobView(row_centres_[2 * j], row_centres_[2 * j + 1]);
+        if (inside) {
+          for (int j = 0; j < k; ++j) {
+            Blob part = b;
+            part.x = row_centres_[2 * j];
+            part.y = row_centres_[2 * j + 1];
+            part.area = row_areas_[j];
+            out.blobs.push_back(part);
           }
+          ++stats_.split;
+          continue;
         }
       }
-      double centres[4];
-      if (!splitPair(m, shape.angle, centres)) {  // no pixels or no elongation seen in them: symmetric
-        const double dx = 0.5 * shape.separation * std::cos(shape.angle);
-        const double dy = 0.5 * shape.separation * std::sin(shape.angle);
-        centres[0] = b.x - dx;
-        centres[1] = b.y - dy;
-        centres[2] = b.x + dx;
-        centres[3] = b.y + dy;
-      }
-      Blob first = b, second = b;
-      first.area = second.area = 0.5f * b.area;
-      first.x = centres[0];
-      first.y = centres[1];
-      second.x = centres[2];
-      second.y = centres[3];
-      if (liesInBlobView(first.x, first.y) && liesInBlobView(second.x, second.y)) {
-        out.blobs.push_back(first);
-        out.blobs.push_back(second);
-        ++stats_.split;
-        continue;
-      }
-      out.blobs.push_back(b);
     }
+    double centres[4];
+    if (!splitPair(m, shape.angle, centres)) {  // no pixels or no elongation seen in them: symmetric
+      const double dx = 0.5 * shape.separation * std::cos(shape.angle);
+      const double dy = 0.5 * shape.separation * std::sin(shape.angle);
+      centres[0] = b.x - dx;
+      centres[1] = b.y - dy;
+      centres[2] = b.x + dx;
+      centres[3] = b.y + dy;
+    }
+    Blob first = b, second = b;
+    first.area = second.area = 0.5f * b.area;
+    first.x = centres[0];
+    first.y = centres[1];
+    second.x = centres[2];
+    second.y = centres[3];
+    if (liesInBlobView(first.x, first.y) && liesInBlobView(second.x, second.y)) {
+      out.blobs.push_back(first);
+      out.blobs.push_back(second);
+      ++stats_.split;
+      continue;
+    }
+    out.blobs.push_back(b);
   }
 }
 
