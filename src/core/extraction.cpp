@@ -18,8 +18,8 @@ namespace core {
 
 namespace {
 
-// One run's sums (row y) into its component, for both pixel passes. The odd rows' share is
-// multiplied in without a branch: rows alternate.
+// One run's sums (row y) into its component, for both pixel passes; the odd rows' share only on
+// odd rows (a branch that changes once a row: the runs of a row come one after another).
 inline void addRunSums(MarkerExtractor::Component& c, std::int64_t y, std::int64_t sw, std::int64_t swx, std::int64_t swxx,
                        std::int64_t si, std::int32_t area) {
   c.sum_w += sw;
@@ -30,10 +30,11 @@ inline void addRunSums(MarkerExtractor::Component& c, std::int64_t y, std::int64
   c.sum_wxy += swx * y;
   c.sum_i += si;
   c.area += area;
-  const std::int64_t odd = y & 1;
-  c.sum_w_odd += odd * sw;
-  c.sum_wx_odd += odd * swx;
-  c.sum_wy_odd += odd * sw * y;
+  if (y & 1) {
+    c.sum_w_odd += sw;
+    c.sum_wx_odd += swx;
+    c.sum_wy_odd += sw * y;
+  }
 }
 
 }  // namespace
