@@ -24,25 +24,14 @@ AutoInitSequence::AutoInitSequence(const AutoInitParams& params, const MarkerLay
   validateAutoInitParams(params);
 }
 
-std::size_t AutoInitSequence::frames() const { return initialiser_ ? initialiser_->frames() : 0; }
-
 AutoInitSequence::Step AutoInitSequence::addFrame(const CandidateFrame& head_frame) {
-  if (!layout_.markers.empty()) return Step::Done;
-  if (!initialiser_) initialiser_ = std::make_unique<AutoInitialiser>(params_, head_layout_);
-  initialiser_->addFrame(head_frame);
-  if (!initialiser_->ready()) return Step::Collecting;
-  ++attempts_;
-  try {
-    layout_ = initialiser_->layout(&stats_);
-    layout_.frame_id = head_layout_.markers.empty() ? std::string("head") : head_layout_.frame_id;
-    initialiser_.reset();
-    return Step::Done;
-  } catch (const std::exception& e) {
-    // Not enough consistent candidates (no face in view, say): the next frame starts over.
-    error_ = e.what();
-    initialiser_.reset();
-    return Step::Failed;
-  }
+  // A failed attempt: not enough consistent candidates (no face in view, say).
+  return attempts_.addFrame([&] { return std::make_unique<AutoInitialiser>(params_, head_layout_); },
+                            [&](AutoInitialiser& initialiser) { initialiser.addFrame(head_frame); },
+                            [&](const AutoInitialiser& initialiser) {
+                              layout_ = initialiser.layout(&stats_);
+                              layout_.frame_id = head_layout_.markers.empty() ? std::string("head") : head_layout_.frame_id;
+                            });
 }
 
 // ---- helpers ------------------------------------------------------------------------------------
@@ -630,8 +619,6 @@ LayoutInitSequence::LayoutInitSequence(const RigConfig& rig, const LayoutInitOpt
   validateLayoutInitOptions(options_);
 }
 
-std::size_t LayoutInitSequence::frames() const { return initialiser_ ? initialiser_->frames() : 0; }
-
 std::size_t LayoutInitSequence::framesNeeded() const { return LayoutInitialiser(rig_, options_).framesWanted(); }
 
 std::string LayoutInitSequence::progress() const {
@@ -645,24 +632,15 @@ std::string LayoutInitSequence::progress() const {
 }
 
 LayoutInitSequence::Step LayoutInitSequence::addFrame(const BlobFrame& blobs, const CandidateFrame& candidates) {
-  if (!layout_.markers.empty()) return Step::Done;
-  if (!initialiser_) initialiser_ = std::make_unique<LayoutInitialiser>(rig_, options_);
-  initialiser_->addFrame(blobs, candidates);
-  if (!initialiser_->ready()) return Step::Collecting;
-  ++attempts_;
-  try {
-    LayoutInitReport report;
-    MarkerLayout layout = initialiser_->run(&report);
-    first_stamp_ = initialiser_->firstCandidates().stamp;
-    layout_ = std::move(layout);
-    report_ = std::move(report);
-    initialiser_.reset();
-    return Step::Done;
-  } catch (const std::exception& e) {
-    error_ = e.what();
-    initialiser_.reset();
-    return Step::Failed;
-  }
+  return attempts_.addFrame([&] { return std::make_unique<LayoutInitialiser>(rig_, options_); },
+                            [&](LayoutInitialiser& initialiser) { initialiser.addFrame(blobs, candidates); },
+                            [&](const LayoutInitialiser& initialiser) {
+                              LayoutInitReport report;
+                              MarkerLayout layout = initialiser.run(&report);
+                              first_stamp_ = initialiser.firstCandidates().stamp;
+                              layout_ = std::move(layout);
+                              report_ = std::move(report);
+                            });
 }
 
 bool useHeadColourOf(const std::string& colours_path, LayoutInitOptions& options) {

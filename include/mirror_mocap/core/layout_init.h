@@ -36,6 +36,7 @@
 #include "mirror_mocap/core/auto_init.h"
 #include "mirror_mocap/core/extraction.h"
 #include "mirror_mocap/core/head_pose.h"
+#include "mirror_mocap/core/init_attempts.h"
 #include "mirror_mocap/core/marker_layout.h"
 #include "mirror_mocap/core/pipeline.h"
 #include "mirror_mocap/core/rig.h"
@@ -53,26 +54,24 @@ class InitialisationError : public std::runtime_error {
 
 class AutoInitSequence {
  public:
-  enum class Step { Collecting, Done, Failed };
+  using Step = InitStep;
   AutoInitSequence(const AutoInitParams& params, const MarkerLayout& head_layout);
   // Head-frame candidates of one frame. Done: layout() holds the layout; Failed: error() says why,
   // and the next frame starts a new attempt.
   Step addFrame(const CandidateFrame& head_frame);
   const MarkerLayout& layout() const { return layout_; }
   const AutoInitStats& stats() const { return stats_; }
-  const std::string& error() const { return error_; }
-  std::size_t frames() const;
+  const std::string& error() const { return attempts_.error(); }
+  std::size_t frames() const { return attempts_.frames(); }
   std::size_t framesNeeded() const { return static_cast<std::size_t>(params_.frames); }
-  std::size_t attempts() const { return attempts_; }
+  std::size_t attempts() const { return attempts_.attempts(); }
 
  private:
   AutoInitParams params_;
   MarkerLayout head_layout_;
-  std::unique_ptr<AutoInitialiser> initialiser_;
+  InitAttempts<AutoInitialiser> attempts_;
   MarkerLayout layout_;
   AutoInitStats stats_;
-  std::string error_;
-  std::size_t attempts_ = 0;
 };
 
 enum class HeadMarkerSource { Layout, Colour, Pixels, Automatic };
@@ -186,7 +185,7 @@ class LayoutInitialiser {
 // the next frame.
 class LayoutInitSequence {
  public:
-  enum class Step { Collecting, Done, Failed };
+  using Step = InitStep;
   // Throws std::invalid_argument for bad options.
   LayoutInitSequence(const RigConfig& rig, const LayoutInitOptions& options);
   // One frame's blobs and camera-frame candidates (their blob indices refer to `blobs`).
@@ -197,22 +196,20 @@ class LayoutInitSequence {
   const LayoutInitReport& report() const { return report_; }
   double firstStamp() const { return first_stamp_; }
   // Failed: why, and what to do.
-  const std::string& error() const { return error_; }
+  const std::string& error() const { return attempts_.error(); }
   // What the attempt under way waits for, e.g. "neutral frames: 12 of 60".
   std::string progress() const;
-  std::size_t frames() const;
+  std::size_t frames() const { return attempts_.frames(); }
   std::size_t framesNeeded() const;
-  std::size_t attempts() const { return attempts_; }
+  std::size_t attempts() const { return attempts_.attempts(); }
 
  private:
   RigConfig rig_;
   LayoutInitOptions options_;
-  std::unique_ptr<LayoutInitialiser> initialiser_;
+  InitAttempts<LayoutInitialiser> attempts_;
   MarkerLayout layout_;
   LayoutInitReport report_;
   double first_stamp_ = 0.0;
-  std::string error_;
-  std::size_t attempts_ = 0;
 };
 
 // The head markers by the colours file's head_colour (loadHeadColour) when it has one: sets
