@@ -94,8 +94,8 @@ class MarkerComparison {
   mutable bool evaluated_ = false;
 };
 
-// The graph's MarkerArrays ("markers") and head poses ("head_pose") by stamp, collected by a
-// spinner the test runs; a test's own subscribers lock `mutex` too.
+// The graph's MarkerArrays ("markers") and head poses ("head_pose") by stamp, collected while the
+// test spins (spinUntilResults); a test's own subscribers lock `mutex` too.
 struct GraphOutput {
   std::mutex mutex;
   std::map<ros::Time, mirror_mocap::MarkerArray::ConstPtr> result;
@@ -116,14 +116,10 @@ struct GraphOutput {
     return subscribers;
   }
 
-  // Until `count` MarkerArrays arrived or `timeout` seconds of wall time passed.
-  void waitForResults(std::size_t count, double timeout) {
-    waitFor(
-        [&] {
-          std::lock_guard<std::mutex> lock(mutex);
-          return result.size() >= count;
-        },
-        timeout, 0.2);
+  // Whether `count` MarkerArrays arrived (for spinUntilResults).
+  bool hasResults(std::size_t count) {
+    std::lock_guard<std::mutex> lock(mutex);
+    return result.size() >= count;
   }
 };
 

@@ -1,5 +1,5 @@
-// Helpers the rostests share: waiting for a condition in wall time, collecting a topic's
-// messages, and main() with a spinner.
+// Helpers the rostests share: waiting for a condition in wall time, spinning until a graph's
+// results arrived, collecting a topic's messages, and main() with a spinner.
 #pragma once
 
 #include <gtest/gtest.h>
@@ -34,6 +34,20 @@ inline bool spinUntil(const std::function<bool()>& done, double seconds, double 
         return done();
       },
       seconds, poll);
+}
+
+// For the tests of a whole launched graph (track_launch*), whose callbacks run only while they
+// wait: the global callback queue is spun on `threads` threads until `done` holds or `seconds` of
+// wall time have passed (checked every `poll` seconds), then `settle` seconds more, so that what
+// was published by then arrives too. Returns done() at the end of the wait.
+inline bool spinUntilResults(const std::function<bool()>& done, double seconds, double settle = 0.0, double poll = 0.2,
+                             int threads = 2) {
+  ros::AsyncSpinner spinner(threads);
+  spinner.start();
+  const bool arrived = waitFor(done, seconds, poll);
+  if (settle > 0.0) ros::WallDuration(settle).sleep();
+  spinner.stop();
+  return arrived;
 }
 
 // Every message of one type on one topic, in order of arrival.

@@ -53,10 +53,8 @@ TEST(TrackLaunch, MarkersMatchGroundTruth) {
   ros::Subscriber s2 = nh.subscribe<diagnostic_msgs::DiagnosticArray>("/diagnostics", 100, on_diagnostics);
   const std::vector<ros::Subscriber> graph = c.subscribe(nh);
 
-  ros::AsyncSpinner spinner(2);
-  spinner.start();
-  c.waitForResults(static_cast<std::size_t>(std::max(0, frames_expected)), timeout);
-  spinner.stop();
+  const std::size_t results = static_cast<std::size_t>(std::max(0, frames_expected));
+  mirror_mocap_test::spinUntilResults([&] { return c.hasResults(results); }, timeout);
 
   std::lock_guard<std::mutex> lock(c.mutex);
   // The subscriber connects a moment after the rig starts: allow a few frames missed at the start.

@@ -91,10 +91,8 @@ TEST(TrackLaunchInit, InitialisesTheLayoutThenTracks) {
       });
   const std::vector<ros::Subscriber> graph = c.subscribe(nh);
 
-  ros::AsyncSpinner spinner(2);
-  spinner.start();
-  c.waitForResults(static_cast<std::size_t>(std::max(0, frames_expected)), timeout);
-  spinner.stop();
+  const std::size_t results = static_cast<std::size_t>(std::max(0, frames_expected));
+  mirror_mocap_test::spinUntilResults([&] { return c.hasResults(results); }, timeout);
 
   std::lock_guard<std::mutex> lock(c.mutex);
   ASSERT_TRUE(published_layout) << "no layout published on 'layout'";

@@ -55,9 +55,8 @@ TEST(TrackLaunchTarget, TheTargetsFaceMeshFollowsTheRetargetingCore) {
   mirror_mocap_test::Inbox<MarkerArray> markers(nh, "markers");
   mirror_mocap_test::Inbox<sensor_msgs::CameraInfo> camera(nh, "camera/camera_info");
   Inbox meshes(nh, "face_mesh");
-  mirror_mocap_test::waitFor([&] { return meshes.size() >= static_cast<std::size_t>(frames_expected); }, timeout);
-  // The clip's last frames: what was published by now arrives.
-  ros::WallDuration(1.0).sleep();
+  // Settling: the clip's last frames, what was published by then arrives.
+  mirror_mocap_test::spinUntilResults([&] { return meshes.size() >= static_cast<std::size_t>(frames_expected); }, timeout, 1.0);
   const auto marker_msgs = markers.all();
   const auto mesh_msgs = meshes.all();
   const auto camera_msgs = camera.all();
@@ -138,4 +137,8 @@ TEST(TrackLaunchTarget, TheTargetsFaceMeshFollowsTheRetargetingCore) {
   EXPECT_GT(largest_motion, 1e-3);
 }
 
-int main(int argc, char** argv) { return mirror_mocap_test::runTestsWithSpinner(argc, argv, "track_launch_target_test"); }
+int main(int argc, char** argv) {
+  testing::InitGoogleTest(&argc, argv);
+  ros::init(argc, argv, "track_launch_target_test");
+  return RUN_ALL_TESTS();
+}

@@ -33,11 +33,8 @@ TEST(TrackLaunchVideo, RenderedClipMatchesItsTruth) {
   };
   ros::Subscriber s1 = nh.subscribe<sensor_msgs::Image>("camera/image_raw", 1000, on_image);
   const std::vector<ros::Subscriber> graph = c.subscribe(nh);
-  ros::AsyncSpinner spinner(2);
-  spinner.start();
-  c.waitForResults(frames, timeout);
-  ros::WallDuration(0.5).sleep();  // the last frame's head pose
-  spinner.stop();
+  // Settling: the last frame's head pose.
+  mirror_mocap_test::spinUntilResults([&] { return c.hasResults(frames); }, timeout, 0.5);
 
   std::lock_guard<std::mutex> lock(c.mutex);
   ASSERT_EQ(frames, image_stamps.size()) << "the test must see every image the player publishes";
