@@ -99,8 +99,21 @@ VideoFileSource::VideoFileSource(const std::string& path, const FrameSourceOptio
   description_ = "video file " + path;
 }
 
+cv::Mat& VideoFileSource::freeBuffer() {
+  // Frames in flight in the pipeline runner's queues and threads, with room to spare; a source
+  // whose frames are kept longer allocates as before.
+  constexpr std::size_t kMaxBuffers = 16;
+  for (cv::Mat& buffer : buffers_) {
+    // Empty (a frame that did not decode), or held by this list only: no frame handed out still
+    // refers to it (the count is atomic, and only this thread hands out new references).
+    if (buffer.u == nullptr || __atomic_load_n(&buffer.u->refcount, __ATOMIC_ACQUIRE) == 1) return buffer;
+  }
+  if (buffers_.size() < kMaxBuffers) return buffers_.emplace_back();
+  unkept_ = cv::Mat();
+  return unkept_;
+}
+
 bool VideoFileSource::next(SourceFrame& frame) {
-  cv::Mat decoded;
   while (true) {
     const std::uint32_t index = position_;
     if (frame_count_ >= 0 && long(index) >= frame_count_) return false;
@@ -111,6 +124,7 @@ bool VideoFileSource::next(SourceFrame& frame) {
       return false;
     }
     ++position_;
+    cv::Mat& decoded = freeBuffer();
     if (!capture_.retrieve(decoded) || decoded.empty()) {
       skipped_names_.push_back(path_ + "#" + std::to_string(index));
       continue;

@@ -7,6 +7,7 @@
 
 #include <filesystem>
 #include <fstream>
+#include <vector>
 
 #include "mirror_mocap/video/frame_source.h"
 
@@ -173,6 +174,28 @@ TEST_F(FrameSourceTest, VideoFileFramesAndStamps) {
   ASSERT_TRUE(slow->next(f));
   ASSERT_TRUE(slow->next(f));
   EXPECT_NEAR(f.stamp, 5.1, 1e-12);
+}
+
+// The source decodes into images again once no frame holds them: frames still held (here every
+// other one, more of them than the source keeps for reuse) keep their own pixels.
+TEST_F(FrameSourceTest, VideoFramesStillHeldAreNotDecodedInto) {
+  const std::string path = (dir_ / "clip.avi").string();
+  const int frames = 60;
+  {
+    cv::VideoWriter writer(path, cv::VideoWriter::fourcc('M', 'J', 'P', 'G'), 30.0, cv::Size(64, 48));
+    ASSERT_TRUE(writer.isOpened());
+    for (int k = 0; k < frames; ++k) writer.write(cv::Mat(48, 64, CV_8UC3, cv::Scalar(4 * k, 100, 200)));
+  }
+  auto source = openFrameSource({path}, FrameSourceOptions{});
+  std::vector<SourceFrame> held;
+  SourceFrame f;
+  while (source->next(f)) {
+    EXPECT_NEAR(f.image.at<cv::Vec3b>(24, 32)[0], 4 * int(f.index), 6) << "frame " << f.index;
+    if (f.index % 2 == 0) held.push_back(f);
+    f = SourceFrame();
+  }
+  ASSERT_EQ(held.size(), std::size_t(frames / 2));
+  for (const SourceFrame& h : held) EXPECT_NEAR(h.image.at<cv::Vec3b>(24, 32)[0], 4 * int(h.index), 6) << "frame " << h.index;
 }
 
 }  // namespace

@@ -40,8 +40,16 @@ class VideoFileSource : public FrameSource {
   const std::string& description() const override { return description_; }
 
  private:
+  // A decoded image no frame handed out holds any more (decoded into again), or a new one.
+  cv::Mat& freeBuffer();
+
   std::string path_;
   cv::VideoCapture capture_;
+  // The images decoded into, reused once every frame holding one is gone: a new 1 MB image a
+  // frame costs a page fault per 4 kB when the frames are freed on another thread (the pipeline
+  // runner's writer), whose heap gives the memory back to the system each time.
+  std::vector<cv::Mat> buffers_;
+  cv::Mat unkept_;  // decoded into when every buffer is held
   long frame_count_ = -1;
   std::uint32_t position_ = 0;
   double start_ = 0.0;
