@@ -154,7 +154,12 @@ set_target_properties(mirror_mocap_sim PROPERTIES POSITION_INDEPENDENT_CODE ON)
 # Recorded footage (video files, image sequences): core::openFrameSource opens this library at run
 # time, and a program may link it for its sources.
 add_library(mirror_mocap_video SHARED ${MIRROR_MOCAP_VIDEO_SOURCES})
-target_link_libraries(mirror_mocap_video PUBLIC mirror_mocap_core opencv_videoio opencv_imgcodecs)
+# Video files are decoded through FFmpeg's libraries themselves (src/video/frame_source.cpp), whose
+# decoder threads can be set; videoio stays for the programs and tests that write videos.
+find_package(PkgConfig REQUIRED)
+pkg_check_modules(MIRROR_MOCAP_FFMPEG REQUIRED IMPORTED_TARGET libavformat libavcodec libavutil libswscale)
+target_link_libraries(mirror_mocap_video PUBLIC mirror_mocap_core opencv_videoio opencv_imgcodecs
+                      PRIVATE PkgConfig::MIRROR_MOCAP_FFMPEG)
 target_include_directories(mirror_mocap_video PRIVATE ${CMAKE_CURRENT_SOURCE_DIR})
 target_compile_options(mirror_mocap_video PRIVATE ${MIRROR_MOCAP_WARNINGS})
 set_target_properties(mirror_mocap_video PROPERTIES POSITION_INDEPENDENT_CODE ON)

@@ -35,6 +35,10 @@
   <depend>rosbag</depend>
   <depend>eigen</depend>
   <depend>libopencv-dev</depend>
+  <!-- Video files are decoded through FFmpeg's libraries (src/video); Debian libavformat-dev,
+       libavcodec-dev, libavutil-dev, libswscale-dev -->
+  <depend>ffmpeg</depend>
+  <build_depend>pkg-config</build_depend>
   <depend>boost</depend>
   <depend>yaml-cpp</depend>
   <!-- glTF export (core/gltf_export.h); Debian libtinygltf-dev -->

@@ -655,7 +655,11 @@ void processBag(const Options& o, core::PipelineConfig& config, const std::strin
 void processFrames(const Options& o, core::PipelineConfig& config, const std::string& camera_frame,
                    const core::OutputFiles& files, RunSummary& summary, core::StageTimes& times,
                    std::vector<core::MarkerFrame>& exported, FaceMeshWriter* face_mesh) {
-  const std::unique_ptr<core::FrameSource> source = core::openFrameSource(o.inputs, o.frames);
+  core::FrameSourceOptions frame_options = o.frames;
+  // With threads of its own the pipeline keeps the processors busy: a video's decoder may split a
+  // frame over its threads but not decode frames ahead on them (core::FrameSourceOptions).
+  if (o.threads > 1) frame_options.decoder_frame_threads = false;
+  const std::unique_ptr<core::FrameSource> source = core::openFrameSource(o.inputs, frame_options);
   core::Pipeline pipeline(config);
   ResultWriter writer(o, camera_frame, files);
   if (needsBlendshapes(o)) writer.addBlendshapes(config.layout, source->fps());

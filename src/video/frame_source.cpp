@@ -7,6 +7,15 @@
 #include <filesystem>
 #include <stdexcept>
 
+#include <unistd.h>
+
+extern "C" {
+#include <libavcodec/avcodec.h>
+#include <libavformat/avformat.h>
+#include <libavutil/frame.h>
+#include <libswscale/swscale.h>
+}
+
 #include "src/video/frame_source_entry.h"
 
 namespace mirror_mocap {
@@ -86,18 +95,118 @@ bool ImageSequenceSource::next(SourceFrame& frame) {
   return false;
 }
 
-VideoFileSource::VideoFileSource(const std::string& path, const FrameSourceOptions& options) : path_(path) {
+// FFmpeg's demuxer, decoder and colour conversion for one video stream. Each step is OpenCV's
+// (VideoCapture's FFmpeg back end) so that the frames, their number and the rate are the ones
+// OpenCV gives: the first video stream, frame count from the stream or its duration, rate as
+// av_guess_frame_rate says, BGR by a bicubic swscale context of the coded size into a buffer
+// aligned to 32 bytes.
+struct VideoFileSource::Decoder {
+  AVFormatContext* format = nullptr;
+  AVCodecContext* codec = nullptr;
+  AVPacket* packet = nullptr;
+  AVFrame* picture = nullptr;
+  AVFrame* bgr = nullptr;
+  SwsContext* convert = nullptr;
+  int stream = -1;
+  bool draining = false;  // the demuxer ended: the decoder gives what it holds
+
+  ~Decoder() {
+    sws_freeContext(convert);
+    av_frame_free(&bgr);
+    av_frame_free(&picture);
+    av_packet_free(&packet);
+    avcodec_free_context(&codec);
+    avformat_close_input(&format);
+  }
+
+  static double seconds(AVRational r) { return r.num == 0 || r.den == 0 ? 0.0 : double(r.num) / double(r.den); }
+
+  bool open(const std::string& path, bool frame_threads) {
+    if (avformat_open_input(&format, path.c_str(), nullptr, nullptr) < 0) return false;
+    if (avformat_find_stream_info(format, nullptr) < 0) return false;
+    for (unsigned i = 0; i < format->nb_streams && stream < 0; ++i) {
+      if (format->streams[i]->codecpar->codec_type == AVMEDIA_TYPE_VIDEO) stream = static_cast<int>(i);
+    }
+    if (stream < 0) return false;
+    const AVCodecParameters* parameters = format->streams[stream]->codecpar;
+    const AVCodec* decoder = avcodec_find_decoder(parameters->codec_id);
+    if (decoder == nullptr) return false;
+    codec = avcodec_alloc_context3(decoder);
+    if (codec == nullptr || avcodec_parameters_to_context(codec, parameters) < 0) return false;
+    // A thread a processor online, as OpenCV gives it.
+    codec->thread_count = static_cast<int>(sysconf(_SC_NPROCESSORS_ONLN));
+    if (!frame_threads) codec->thread_type = FF_THREAD_SLICE;
+    if (avcodec_open2(codec, decoder, nullptr) < 0) return false;
+    packet = av_packet_alloc();
+    picture = av_frame_alloc();
+    bgr = av_frame_alloc();
+    return packet != nullptr && picture != nullptr && bgr != nullptr;
+  }
+
+  double fps() const { return seconds(av_guess_frame_rate(format, format->streams[stream], nullptr)); }
+
+  long frameCount() const {
+    const AVStream* st = format->streams[stream];
+    if (st->nb_frames > 0) return static_cast<long>(st->nb_frames);
+    double duration = double(format->duration) / AV_TIME_BASE;
+    if (duration < 1e-6) duration = double(st->duration) * seconds(st->time_base);
+    const double count = std::floor(duration * fps() + 0.5);
+    return count > 0.0 ? static_cast<long>(count) : -1;
+  }
+
+  // The next picture in decoding output order; false at the end of the stream.
+  bool decode() {
+    for (;;) {
+      const int received = avcodec_receive_frame(codec, picture);
+      if (received >= 0) return true;
+      if (received != AVERROR(EAGAIN)) return false;  // AVERROR_EOF: drained; or a decoding error
+      if (draining) return false;
+      const int read = av_read_frame(format, packet);
+      if (read == AVERROR(EAGAIN)) continue;
+      if (read < 0) {
+        draining = true;
+        avcodec_send_packet(codec, nullptr);
+        continue;
+      }
+      if (packet->stream_index == stream) avcodec_send_packet(codec, packet);  // a bad packet: its frame is missing
+      av_packet_unref(packet);
+    }
+  }
+
+  // The picture as 8-bit BGR in `image`.
+  bool convertTo(cv::Mat& image) {
+    if (picture->data[0] == nullptr) return false;
+    if (bgr->data[0] == nullptr || bgr->width != codec->coded_width || bgr->height != codec->coded_height) {
+      convert =
+          sws_getCachedContext(convert, codec->coded_width, codec->coded_height, static_cast<AVPixelFormat>(picture->format),
+                               codec->coded_width, codec->coded_height, AV_PIX_FMT_BGR24, SWS_BICUBIC, nullptr, nullptr, nullptr);
+      if (convert == nullptr) return false;
+      av_frame_unref(bgr);
+      bgr->format = AV_PIX_FMT_BGR24;
+      bgr->width = codec->coded_width;
+      bgr->height = codec->coded_height;
+      if (av_frame_get_buffer(bgr, 32) != 0) return false;
+    }
+    sws_scale(convert, picture->data, picture->linesize, 0, picture->height, bgr->data, bgr->linesize);
+    cv::Mat(codec->height, codec->width, CV_8UC3, bgr->data[0], static_cast<std::size_t>(bgr->linesize[0])).copyTo(image);
+    return true;
+  }
+};
+
+VideoFileSource::VideoFileSource(const std::string& path, const FrameSourceOptions& options)
+    : path_(path), decoder_(std::make_unique<Decoder>()) {
   validate(options);
   requireReadableFile(path);
-  if (!capture_.open(path) || !capture_.isOpened()) throw std::runtime_error("cannot open video file: " + path);
-  const double count = capture_.get(cv::CAP_PROP_FRAME_COUNT);
-  frame_count_ = count > 0.0 && std::isfinite(count) ? static_cast<long>(std::llround(count)) : -1;
-  fps_ = options.fps > 0.0 ? options.fps : capture_.get(cv::CAP_PROP_FPS);
+  if (!decoder_->open(path, options.decoder_frame_threads)) throw std::runtime_error("cannot open video file: " + path);
+  frame_count_ = decoder_->frameCount();
+  fps_ = options.fps > 0.0 ? options.fps : decoder_->fps();
   if (!(fps_ > 0.0) || !std::isfinite(fps_))
     throw std::runtime_error("video file " + path + " gives no frame rate: pass one (fps)");
   start_ = options.start_stamp;
   description_ = "video file " + path;
 }
+
+VideoFileSource::~VideoFileSource() = default;
 
 cv::Mat& VideoFileSource::freeBuffer() {
   // Frames in flight in the pipeline runner's queues and threads, with room to spare; a source
@@ -117,7 +226,7 @@ bool VideoFileSource::next(SourceFrame& frame) {
   while (true) {
     const std::uint32_t index = position_;
     if (frame_count_ >= 0 && long(index) >= frame_count_) return false;
-    if (!capture_.grab()) {
+    if (!decoder_->decode()) {
       // A container that knows its length and stops early lost its remaining frames: count them.
       for (long k = index; k < frame_count_; ++k) skipped_names_.push_back(path_ + "#" + std::to_string(k));
       frame_count_ = index;
@@ -125,7 +234,7 @@ bool VideoFileSource::next(SourceFrame& frame) {
     }
     ++position_;
     cv::Mat& decoded = freeBuffer();
-    if (!capture_.retrieve(decoded) || decoded.empty()) {
+    if (!decoder_->convertTo(decoded) || decoded.empty()) {
       skipped_names_.push_back(path_ + "#" + std::to_string(index));
       continue;
     }

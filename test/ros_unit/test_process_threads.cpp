@@ -1,11 +1,12 @@
 // `process --threads N`: the stages of successive frames overlapped on N threads write the same
 // results bag, message for message and byte for byte, as every stage in turn on one thread, for a
-// bag (with a frame to skip) and for a folder of image files; an error while reading or writing
+// bag (with a frame to skip), for a folder of image files and for a video; an error while reading or writing
 // stops every thread.
 #include <cv_bridge/cv_bridge.h>
 #include <gtest/gtest.h>
 
 #include <opencv2/imgcodecs.hpp>
+#include <opencv2/videoio.hpp>
 #include <topic_tools/shape_shifter.h>
 
 #include <filesystem>
@@ -125,6 +126,23 @@ TEST(ProcessThreads, ImageFilesOnSeveralThreadsWriteTheSameBagAsOne) {
   expectSameBags(dir + "/one.bag", dir + "/two.bag");
   runProcess({dir + "/frames", "--fps", "30", "--out", dir + "/three.bag", "--threads", "3"});
   expectSameBags(dir + "/one.bag", dir + "/three.bag");
+}
+
+// With threads of its own, process decodes a video without frame threading: the frames are the same.
+TEST(ProcessThreads, VideoOnSeveralThreadsWritesTheSameBagAsOne) {
+  const std::string dir = freshDir("video");
+  const std::vector<cv::Mat> images = simulatedImages(30);
+  const std::string clip = dir + "/clip.mp4";
+  {
+    // H.264, whose decoder threads decode frames ahead (frame threading).
+    cv::VideoWriter writer(clip, cv::VideoWriter::fourcc('a', 'v', 'c', '1'), 30.0, images.front().size());
+    ASSERT_TRUE(writer.isOpened()) << "no H.264 encoder";
+    for (const cv::Mat& image : images) writer.write(image);
+  }
+  runProcess({clip, "--out", dir + "/one.bag", "--threads", "1"});
+  ASSERT_GT(messagesOf(dir + "/one.bag").size(), 30u * 4u);
+  runProcess({clip, "--out", dir + "/two.bag", "--threads", "2"});
+  expectSameBags(dir + "/one.bag", dir + "/two.bag");
 }
 
 TEST(ProcessThreads, AnErrorWhileReadingStopsEveryThread) {

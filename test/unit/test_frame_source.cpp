@@ -176,6 +176,45 @@ TEST_F(FrameSourceTest, VideoFileFramesAndStamps) {
   EXPECT_NEAR(f.stamp, 5.1, 1e-12);
 }
 
+// The frames, their number and rate are those OpenCV's VideoCapture gives for the same file, bit
+// for bit, with frame threading or without.
+TEST_F(FrameSourceTest, VideoFramesAreVideoCapturesWithOrWithoutFrameThreads) {
+  const std::string path = (dir_ / "noise.avi").string();
+  const int frames = 12;
+  {
+    cv::VideoWriter writer(path, cv::VideoWriter::fourcc('M', 'J', 'P', 'G'), 25.0, cv::Size(96, 64));
+    ASSERT_TRUE(writer.isOpened());
+    cv::RNG rng(7);
+    for (int k = 0; k < frames; ++k) {
+      cv::Mat noise(64, 96, CV_8UC3);
+      rng.fill(noise, cv::RNG::UNIFORM, 0, 256);  // every pixel's colour differs: chroma conversion shows
+      writer.write(noise);
+    }
+  }
+  std::vector<cv::Mat> expected;
+  cv::VideoCapture capture(path);
+  ASSERT_TRUE(capture.isOpened());
+  const double fps = capture.get(cv::CAP_PROP_FPS);
+  for (cv::Mat image; capture.read(image);) expected.push_back(image.clone());
+  ASSERT_EQ(expected.size(), std::size_t(frames));
+  for (const bool frame_threads : {true, false}) {
+    FrameSourceOptions options;
+    options.decoder_frame_threads = frame_threads;
+    auto source = openFrameSource({path}, options);
+    EXPECT_EQ(source->size(), frames);
+    EXPECT_EQ(source->fps(), fps);
+    SourceFrame f;
+    std::size_t n = 0;
+    while (source->next(f)) {
+      ASSERT_LT(n, expected.size());
+      ASSERT_EQ(f.image.size(), expected[n].size());
+      EXPECT_EQ(cv::norm(f.image, expected[n], cv::NORM_INF), 0.0) << "frame " << n << ", frame threads " << frame_threads;
+      ++n;
+    }
+    EXPECT_EQ(n, expected.size()) << "frame threads " << frame_threads;
+  }
+}
+
 // The source decodes into images again once no frame holds them: frames still held (here every
 // other one, more of them than the source keeps for reuse) keep their own pixels.
 TEST_F(FrameSourceTest, VideoFramesStillHeldAreNotDecodedInto) {

@@ -1,6 +1,6 @@
 // The libraries' direct dependencies, read from the shared objects the tests run against: the core
-// and the simulator must not need OpenCV's videoio, which brings FFmpeg, GStreamer and their codec
-// libraries into every nodelet and benchmark (and libhwy, whose start-up code valgrind cannot run
+// and the simulator must not need OpenCV's videoio or FFmpeg, which bring FFmpeg, GStreamer and their
+// codec libraries into every nodelet and benchmark (and libhwy, whose start-up code valgrind cannot run
 // on a CPU without RDTSCP), nor its imgcodecs (GDAL, OpenEXR, ...). Only the footage library reads
 // videos; it and the image codecs library are opened at run time when needed. The offline code
 // (C3D, evaluation, mirror calibration) is a library of its own, which no library the nodelets load
@@ -71,9 +71,11 @@ std::string videoLibraryPath() {
   return objectPath(mirror_mocap::core::runTimeLibrarySymbol("mirror_mocap_video", "mirror_mocap_open_frame_source", "the test"));
 }
 
+// OpenCV's videoio or FFmpeg's decoders (which the footage library uses itself).
 bool needsVideoio(const std::vector<std::string>& needed) {
   for (const std::string& name : needed) {
-    if (name.find("opencv_videoio") != std::string::npos) return true;
+    if (name.find("opencv_videoio") != std::string::npos || name.rfind("libavcodec", 0) == 0 || name.rfind("libavformat", 0) == 0)
+      return true;
   }
   return false;
 }
@@ -96,10 +98,13 @@ TEST(Linkage, OnlyTheFootageLibraryNeedsOpenCvVideoio) {
 
   const std::vector<std::string> core_needed = neededLibraries(core);
   const std::vector<std::string> video_needed = neededLibraries(video);
-  // The reader finds what is there: the core needs OpenCV's core module, the footage library videoio.
-  bool core_needs_opencv_core = false;
+  // The reader finds what is there: the core needs OpenCV's core module, the footage library
+  // FFmpeg's decoders.
+  bool core_needs_opencv_core = false, video_needs_libavcodec = false;
   for (const std::string& name : core_needed) core_needs_opencv_core |= name.rfind("libopencv_core.so", 0) == 0;
+  for (const std::string& name : video_needed) video_needs_libavcodec |= name.rfind("libavcodec.so", 0) == 0;
   EXPECT_TRUE(core_needs_opencv_core) << core;
+  EXPECT_TRUE(video_needs_libavcodec) << video;
   EXPECT_TRUE(needsVideoio(video_needed)) << video;
 
   EXPECT_FALSE(needsVideoio(core_needed)) << core << " needs opencv_videoio";

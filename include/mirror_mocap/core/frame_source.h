@@ -1,12 +1,12 @@
-// Frames from the files users record: a video file (AVI/MP4/MKV/... through OpenCV's
-// VideoCapture) or a sequence of image files (a folder, a glob pattern or a list of files, in
+// Frames from the files users record: a video file (AVI/MP4/MKV/... through FFmpeg's libraries,
+// as OpenCV's VideoCapture reads them) or a sequence of image files (a folder, a glob pattern or a list of files, in
 // name order). Each frame comes as an 8-bit BGR image with a stamp start + index / fps, where the
 // index counts every frame of the input, so that a frame skipped because it failed to decode
 // leaves a gap in the stamps instead of shifting the following frames in time.
 //
 // The decoding itself is the library mirror_mocap_video's (video/frame_source.h), which
-// openFrameSource opens at run time (core/run_time_library.h): it brings OpenCV's video and image
-// codecs and their libraries, which the programs that read only bags never load.
+// openFrameSource opens at run time (core/run_time_library.h): it brings FFmpeg, OpenCV's video and
+// image codecs and their libraries, which the programs that read only bags never load.
 //
 // Errors: a missing or unreadable file, an input that matches no image, a video that cannot be
 // opened, an image whose size differs from the first one's: std::runtime_error naming the file.
@@ -35,6 +35,11 @@ struct FrameSourceOptions {
   // container's rate (an error when it has none).
   double fps = 0.0;
   double start_stamp = 0.0;  // stamp of frame 0, seconds
+  // A video's decoder has a thread a processor. Whether it may decode frames ahead on them
+  // (frame threading), or only split each frame's slices over them. A program that keeps the
+  // processors busy itself (process --threads 2) says false: frames held on decoder threads that
+  // wait for a processor stall the reading, while a frame's slices end with the frame.
+  bool decoder_frame_threads = true;
 };
 // Throws std::invalid_argument naming the field: fps negative or not finite, start_stamp not finite.
 void validate(const FrameSourceOptions& options);

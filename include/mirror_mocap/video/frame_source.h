@@ -1,10 +1,9 @@
-// The decoders behind core::openFrameSource (core/frame_source.h): video files through OpenCV's
-// VideoCapture and image files through imread. This library is opened at run time by
+// The decoders behind core::openFrameSource (core/frame_source.h): video files through FFmpeg's
+// libraries and image files through imread. This library is opened at run time by
 // openFrameSource; a program may also link it and use the sources directly.
 #pragma once
 
 #include <opencv2/core.hpp>
-#include <opencv2/videoio.hpp>
 
 #include <cstdint>
 #include <memory>
@@ -32,19 +31,24 @@ class ImageSequenceSource : public FrameSource {
   std::string description_;
 };
 
+// A video file through FFmpeg's libraries (libavformat, libavcodec, libswscale), decoded and
+// converted to BGR as OpenCV's VideoCapture does it (the same pixels, frame count and rate), with
+// frame threading as FrameSourceOptions::decoder_frame_threads says.
 class VideoFileSource : public FrameSource {
  public:
   VideoFileSource(const std::string& path, const FrameSourceOptions& options);
+  ~VideoFileSource() override;
   bool next(SourceFrame& frame) override;
   long size() const override { return frame_count_; }
   const std::string& description() const override { return description_; }
 
  private:
+  struct Decoder;  // FFmpeg's state
   // A decoded image no frame handed out holds any more (decoded into again), or a new one.
   cv::Mat& freeBuffer();
 
   std::string path_;
-  cv::VideoCapture capture_;
+  std::unique_ptr<Decoder> decoder_;
   // The images decoded into, reused once every frame holding one is gone: a new 1 MB image a
   // frame costs a page fault per 4 kB when the frames are freed on another thread (the pipeline
   // runner's writer), whose heap gives the memory back to the system each time.
