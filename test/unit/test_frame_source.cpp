@@ -7,6 +7,7 @@
 
 #include <filesystem>
 #include <fstream>
+#include <vector>
 
 #include "mirror_mocap/video/frame_source.h"
 
@@ -173,6 +174,67 @@ TEST_F(FrameSourceTest, VideoFileFramesAndStamps) {
   ASSERT_TRUE(slow->next(f));
   ASSERT_TRUE(slow->next(f));
   EXPECT_NEAR(f.stamp, 5.1, 1e-12);
+}
+
+// The frames, their number and rate are those OpenCV's VideoCapture gives for the same file, bit
+// for bit, with frame threading or without.
+TEST_F(FrameSourceTest, VideoFramesAreVideoCapturesWithOrWithoutFrameThreads) {
+  const std::string path = (dir_ / "noise.avi").string();
+  const int frames = 12;
+  {
+    cv::VideoWriter writer(path, cv::VideoWriter::fourcc('M', 'J', 'P', 'G'), 25.0, cv::Size(96, 64));
+    ASSERT_TRUE(writer.isOpened());
+    cv::RNG rng(7);
+    for (int k = 0; k < frames; ++k) {
+      cv::Mat noise(64, 96, CV_8UC3);
+      rng.fill(noise, cv::RNG::UNIFORM, 0, 256);  // every pixel's colour differs: chroma conversion shows
+      writer.write(noise);
+    }
+  }
+  std::vector<cv::Mat> expected;
+  cv::VideoCapture capture(path);
+  ASSERT_TRUE(capture.isOpened());
+  const double fps = capture.get(cv::CAP_PROP_FPS);
+  for (cv::Mat image; capture.read(image);) expected.push_back(image.clone());
+  ASSERT_EQ(expected.size(), std::size_t(frames));
+  for (const bool frame_threads : {true, false}) {
+    FrameSourceOptions options;
+    options.decoder_frame_threads = frame_threads;
+    auto source = openFrameSource({path}, options);
+    EXPECT_EQ(source->size(), frames);
+    EXPECT_EQ(source->fps(), fps);
+    SourceFrame f;
+    std::size_t n = 0;
+    while (source->next(f)) {
+      ASSERT_LT(n, expected.size());
+      ASSERT_EQ(f.image.size(), expected[n].size());
+      EXPECT_EQ(cv::norm(f.image, expected[n], cv::NORM_INF), 0.0) << "frame " << n << ", frame threads " << frame_threads;
+      ++n;
+    }
+    EXPECT_EQ(n, expected.size()) << "frame threads " << frame_threads;
+  }
+}
+
+// The source decodes into images again once no frame holds them: frames still held (here every
+// other one, more of them than the source keeps for reuse) keep their own pixels.
+TEST_F(FrameSourceTest, VideoFramesStillHeldAreNotDecodedInto) {
+  const std::string path = (dir_ / "clip.avi").string();
+  const int frames = 60;
+  {
+    cv::VideoWriter writer(path, cv::VideoWriter::fourcc('M', 'J', 'P', 'G'), 30.0, cv::Size(64, 48));
+    ASSERT_TRUE(writer.isOpened());
+    for (int k = 0; k < frames; ++k) writer.write(cv::Mat(48, 64, CV_8UC3, cv::Scalar(4 * k, 100, 200)));
+  }
+  auto source = openFrameSource({path}, FrameSourceOptions{});
+  std::vector<SourceFrame> held;
+  SourceFrame f;
+  while (source->next(f)) {
+    EXPECT_NEAR(f.image.at<cv::Vec3b>(24, 32)[0], 4 * int(f.index), 6) << "frame " << f.index;
+    if (f.index % 2 == 0) held.push_back(f);
+    f = SourceFrame();
+  }
+  ASSERT_EQ(held.size(), std::size_t(frames / 2));
+  for (const SourceFrame& h : held) EXPECT_NEAR(h.image.at<cv::Vec3b>(24, 32)[0], 4 * int(h.index), 6) << "frame " << h.index;
 }
 
 }  // namespace
