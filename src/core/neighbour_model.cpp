@@ -33,6 +33,7 @@ void validateNeighbourParams(const NeighbourParams& p) {
   require(std::isfinite(p.kc) && p.kc > 0.0, "kc", "must be > 0 (metres)");
   require(std::isfinite(p.rbf_width) && p.rbf_width > 0.0, "rbf_width", "must be > 0 (metres)");
   require(std::isfinite(p.rbf_regularisation) && p.rbf_regularisation >= 0.0, "rbf_regularisation", "must be >= 0");
+  require(std::isfinite(p.gradient_ridge) && p.gradient_ridge >= 0.0, "gradient_ridge", "must be >= 0 (metres)");
 }
 
 NeighbourModel::NeighbourModel(const MarkerLayout& layout, const NeighbourParams& params) : params_(params) {
@@ -169,11 +170,42 @@ bool NeighbourModel::estimate(std::size_t i, EstimationMethod method, const std:
   }
   *v = sum / weight;
   if (support) *support = total_weight_[i] > 0.0 ? weight / total_weight_[i] : 0.0;
+  if (method == EstimationMethod::LinearField && num_used >= 4) {
+    Eigen::Vector3d linear;
+    if (estimateLinear(i, used.data(), num_used, motions, &linear)) *v = linear;
+  }
   if (method == EstimationMethod::RadialBasis && num_used >= 3) {
     Eigen::Vector3d rbf;
     if (estimateRbf(i, used.data(), num_used, motions, &rbf)) *v = rbf;
   }
   return true;
+}
+
+bool NeighbourModel::estimateLinear(std::size_t i, const std::uint32_t* used, int num_used,
+                                    const std::vector<Eigen::Vector3d>& motions, Eigen::Vector3d* v) const {
+  // v(p) = v_i + G (p - p_i) fitted to the neighbours with eq. 9's weights: a marker between a
+  // moving and a still region, or beyond its neighbours (the chin below the tracked lip), takes
+  // the motion's slope into account, which a weighted mean cannot. The ridge keeps G near 0 where
+  // the neighbours do not span the face around i (a row of them, one side only).
+  const std::vector<Neighbour>& list = neighbours_[i];
+  Eigen::Matrix4d normal = Eigen::Matrix4d::Zero();
+  Eigen::Matrix<double, 4, 3> rhs = Eigen::Matrix<double, 4, 3>::Zero();
+  double weight = 0.0;
+  for (int u = 0; u < num_used; ++u) {
+    const Neighbour& nb = list[used[u]];
+    Eigen::Vector4d x;
+    x << 1.0, neutral_[nb.index] - neutral_[i];
+    normal.noalias() += nb.weight * x * x.transpose();
+    rhs.noalias() += nb.weight * x * motions[nb.index].transpose();
+    weight += nb.weight;
+  }
+  const double ridge = weight * params_.gradient_ridge * params_.gradient_ridge;
+  for (int k = 1; k < 4; ++k) normal(k, k) += ridge;
+  const Eigen::LDLT<Eigen::Matrix4d> ldlt(normal);
+  if (ldlt.info() != Eigen::Success) return false;
+  const Eigen::Matrix<double, 4, 3> coefficients = ldlt.solve(rhs);
+  *v = coefficients.row(0).transpose();
+  return v->allFinite();
 }
 
 bool NeighbourModel::estimateRbf(std::size_t i, const std::uint32_t* used, int num_used,

@@ -52,6 +52,21 @@ constexpr std::uint32_t kMinGainSamples = 30;
 constexpr double kGainPrior = 0.002;  // metres
 constexpr double kMaxGainDeparture = 1.5;
 constexpr double kMaxGainOffset = 0.003;  // metres
+// The learnt pair relations (PairRelation): running moments at this rate per frame both markers
+// were tracked in (faster while young), used after this many such frames and from at least
+// kMinRelationSources known neighbours. The per-axis gain is pulled towards 1 by a motion variance
+// of kRelationPrior² and kept within [kMinRelationGain, kMaxRelationGain]; a relation's weight is
+// its neighbour's distance weight over its residual variance plus kRelationFloor² (relations that
+// held better than that count alike: their in-sample residual says little about a motion they
+// have not seen), and a neighbour that is itself estimated counts kEstimatedSourceWeight as much.
+constexpr float kRelationRate = 0.02f;
+constexpr std::uint32_t kMinRelationSamples = 30;
+constexpr int kMinRelationSources = 2;
+constexpr float kRelationPrior = 0.001f;  // metres
+constexpr float kMinRelationGain = 0.0f;
+constexpr float kMaxRelationGain = 2.0f;
+constexpr double kRelationFloor = 0.001;  // metres
+constexpr double kEstimatedSourceWeight = 0.5;
 
 std::uint8_t viewsOf(const Candidate& c) {
   std::uint8_t views = 0;
@@ -184,6 +199,7 @@ MarkerTracker::MarkerTracker(const MarkerLayout& layout, const TrackerParams& pa
     slot_pair_[slots[k][2]] = static_cast<std::uint32_t>(similarity_pairs_.size() - 1);
   }
   dissimilarity_.assign(similarity_pairs_.size(), 0.0f);
+  relations_.resize(similarity_pairs_.size());
   similarity_samples_.assign(n, 0u);
   missing_for_.assign(n, 0);
   lost_for_.assign(n, 0);
@@ -211,6 +227,7 @@ void MarkerTracker::reset() {
     tracks_[i].reset(neutral_[i]);
   }
   std::fill(dissimilarity_.begin(), dissimilarity_.end(), 0.0f);
+  std::fill(relations_.begin(), relations_.end(), PairRelation());
   std::fill(similarity_samples_.begin(), similarity_samples_.end(), 0u);
   std::fill(preferred_current_.begin(), preferred_current_.end(), 0);
   std::fill(missing_for_.begin(), missing_for_.end(), 0u);
@@ -352,6 +369,17 @@ void MarkerTracker::updateSimilarity() {
     if (!valid_[pair[0]] || !valid_[pair[1]]) continue;
     const float d2 = static_cast<float>((motion_[pair[0]] - motion_[pair[1]]).squaredNorm());
     dissimilarity_[k] += kSimilarityRate * (d2 - dissimilarity_[k]);
+    PairRelation& rel = relations_[k];
+    const float r = std::max(kRelationRate, 1.0f / static_cast<float>(rel.samples + 1));
+    const Eigen::Array3f da = motion_[pair[0]].cast<float>().array() - rel.mean_a;
+    const Eigen::Array3f db = motion_[pair[1]].cast<float>().array() - rel.mean_b;
+    rel.mean_a += r * da;
+    rel.mean_b += r * db;
+    // Exponentially weighted moments (West's update: the new sample about the new mean).
+    rel.var_a = (1.0f - r) * (rel.var_a + r * da * da);
+    rel.var_b = (1.0f - r) * (rel.var_b + r * db * db);
+    rel.cov = (1.0f - r) * (rel.cov + r * da * db);
+    ++rel.samples;
   }
 }
 
@@ -726,6 +754,10 @@ void MarkerTracker::estimateMissing(const CandidateFrame& frame) {
   if (!params_.rectification) return;
   updateSimilarity();
   learnGains();
+  // Eq. 9's neighbours with the motion's slope across them (LinearField) where no learnt relations
+  // speak for the marker; re-acquisition keeps eq. 9 itself (its predictions only open a gate).
+  const EstimationMethod fill_method =
+      params_.estimation == EstimationMethod::InverseDistance ? EstimationMethod::LinearField : params_.estimation;
   // Until nothing changes: a region seen in no view is filled from its border inwards.
   bool relaxed = false;
   for (std::size_t pass = 0; pass < 2 * n; ++pass) {
@@ -747,7 +779,10 @@ void MarkerTracker::estimateMissing(const CandidateFrame& frame) {
           continue;
         }
       }
-      if (!estimateFromNeighbours(i, params_.estimation, motion_, known, preferred, &v, &s)) continue;
+      if (!estimateFromRelations(i, motion_, known, &v, &s) &&
+          !estimateFromNeighbours(i, fill_method, motion_, known, preferred, &v, &s)) {
+        continue;
+      }
       motion_[i] = v;
       support[i] = pass == 0 ? s : 0.5 * s;
       estimated_[i] = 1;
@@ -770,7 +805,8 @@ void MarkerTracker::estimateMissing(const CandidateFrame& frame) {
     for (std::size_t i = 0; i < n; ++i) {
       if (!estimated_[i]) continue;
       Eigen::Vector3d v;
-      if (estimateFromNeighbours(i, EstimationMethod::InverseDistance, refined_motion_, known, preferred_[i], &v, nullptr)) {
+      if (estimateFromRelations(i, refined_motion_, known, &v, nullptr) ||
+          estimateFromNeighbours(i, EstimationMethod::LinearField, refined_motion_, known, preferred_[i], &v, nullptr)) {
         motion_[i] = v;
       }
     }
@@ -813,6 +849,43 @@ bool MarkerTracker::estimateFromNeighbours(std::size_t i, EstimationMethod metho
   if (!model_.estimate(i, method, motions, known, preferred, v, support)) return false;
   const NeighbourGain& g = gains_[i];
   if (g.samples >= kMinGainSamples) *v = g.gain * *v + g.offset;
+  return true;
+}
+
+bool MarkerTracker::estimateFromRelations(std::size_t i, const std::vector<Eigen::Vector3d>& motions,
+                                          const std::vector<std::uint8_t>& known, Eigen::Vector3d* v, double* support) const {
+  const std::vector<Neighbour>& list = model_.neighbours(i);
+  const std::uint32_t* pair = &slot_pair_[i * static_cast<std::size_t>(params_.neighbours.max_neighbours)];
+  const float prior = kRelationPrior * kRelationPrior;
+  const double floor = kRelationFloor * kRelationFloor;
+  Eigen::Vector3d sum = Eigen::Vector3d::Zero();
+  double weight = 0.0, used_distance_weight = 0.0, total_distance_weight = 0.0;
+  int sources = 0;
+  for (std::size_t b = 0; b < list.size(); ++b) {
+    const Neighbour& nb = list[b];
+    total_distance_weight += nb.weight;
+    if (!known[nb.index]) continue;
+    const PairRelation& rel = relations_[pair[b]];
+    if (rel.samples < kMinRelationSamples) continue;
+    const bool i_first = similarity_pairs_[pair[b]][0] == i;
+    const Eigen::Array3f& mean_i = i_first ? rel.mean_a : rel.mean_b;
+    const Eigen::Array3f& mean_j = i_first ? rel.mean_b : rel.mean_a;
+    const Eigen::Array3f& var_i = i_first ? rel.var_a : rel.var_b;
+    const Eigen::Array3f& var_j = i_first ? rel.var_b : rel.var_a;
+    const Eigen::Array3f gain = ((rel.cov + prior) / (var_j + prior)).cwiseMax(kMinRelationGain).cwiseMin(kMaxRelationGain);
+    // The residual variance of v_i about the relation, over the frames it was learnt from.
+    const double residual = (var_i - 2.0f * gain * rel.cov + gain * gain * var_j).max(0.0f).sum();
+    const Eigen::Array3f predicted = mean_i + gain * (motions[nb.index].cast<float>().array() - mean_j);
+    double w = nb.weight / (residual + floor);
+    if (estimated_[nb.index]) w *= kEstimatedSourceWeight;
+    sum += w * predicted.cast<double>().matrix();
+    weight += w;
+    used_distance_weight += nb.weight;
+    ++sources;
+  }
+  if (sources < kMinRelationSources) return false;
+  *v = sum / weight;
+  if (support) *support = total_distance_weight > 0.0 ? used_distance_weight / total_distance_weight : 0.0;
   return true;
 }
 

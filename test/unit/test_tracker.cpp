@@ -266,6 +266,20 @@ TEST(TrackerNeighbourModel, InverseDistanceAndRbfEstimates) {
   ASSERT_TRUE(model.estimate(centre, EstimationMethod::RadialBasis, motions, source, 0u, &rbf, &support));
   EXPECT_LT((rbf - motions[centre]).norm(), (idw - motions[centre]).norm());
   EXPECT_LT((rbf - motions[centre]).norm(), 0.0005);
+  // The linear field reads the slope off the one-sided neighbours: nearly exact, where their mean
+  // lags by the slope times their mean distance (only the gradient's ridge holds it back).
+  Eigen::Vector3d linear;
+  ASSERT_TRUE(model.estimate(centre, EstimationMethod::LinearField, motions, source, 0u, &linear, &support));
+  std::printf("[ linear ] one-sided neighbours of a linear field: IDW %.4f mm off, linear field %.4f mm off\n",
+              1e3 * (idw - motions[centre]).norm(), 1e3 * (linear - motions[centre]).norm());
+  EXPECT_GT((idw - motions[centre]).norm(), 0.0005);
+  EXPECT_LT((linear - motions[centre]).norm(), 0.1 * (idw - motions[centre]).norm());
+  // With fewer than 4 sources it is eq. 9.
+  std::fill(source.begin(), source.end(), 0);
+  source[a.index] = source[b.index] = 1;
+  ASSERT_TRUE(model.estimate(centre, EstimationMethod::LinearField, motions, source, 0u, &linear, &support));
+  ASSERT_TRUE(model.estimate(centre, EstimationMethod::InverseDistance, motions, source, 0u, &idw, &support));
+  EXPECT_LT((linear - idw).norm(), 1e-12);
 }
 
 TEST(TrackerParamsValidation, BadValuesNameTheParameter) {
@@ -348,10 +362,11 @@ TEST(MarkerTracker, MissingMarkerIsEstimatedFromNeighboursAndKeepsFollowing) {
 }
 
 // A 3x3 hole in a face whose motion grows linearly across it. The passes fill the hole's ring from
-// the tracked markers outside it, all on one side of each ring marker, so the ring takes the
-// outside's motion and the centre the ring's; estimated again from the whole filled neighbourhood
-// (tracked and estimated), the hole comes nearer the linear field. Twelve neighbours: the 8, 11.3
-// and 16 mm rings of the grid, symmetric about every marker of the hole.
+// the tracked markers outside it, all on one side of each ring marker; the linear field they are
+// fitted with extrapolates the slope, held back a little by its ridge, and the centre leans on the
+// ring. Estimated again from the whole filled neighbourhood (tracked and estimated), the hole comes
+// nearer still. Twelve neighbours: the 8, 11.3 and 16 mm rings of the grid, symmetric about every
+// marker of the hole.
 TEST(MarkerTracker, EstimatesOfAHoleAreRefinedFromTheirWholeNeighbourhood) {
   const MarkerLayout layout = gridLayout();
   std::vector<int> hole;
@@ -381,7 +396,8 @@ TEST(MarkerTracker, EstimatesOfAHoleAreRefinedFromTheirWholeNeighbourhood) {
   const double passes_only = holeRms(0), refined = holeRms(2);
   std::printf("[ hole ] 3x3 hole in a linear motion field: estimate RMS %.3f mm after the passes, %.3f mm refined twice\n",
               1e3 * passes_only, 1e3 * refined);
-  EXPECT_GT(passes_only, 0.0002);  // the passes leave the ring on its tracked side's motion
+  EXPECT_LT(passes_only, 0.0001);  // eq. 9's mean of one side's motions lags by about 0.4 mm here
+  EXPECT_GT(passes_only, 1e-6);    // one-sided fits are not exact
   EXPECT_LT(refined, 0.6 * passes_only);
 }
 
@@ -429,6 +445,42 @@ TEST(MarkerTracker, AHiddenMarkerKeepsTheShareOfTheMotionItHadWhenTracked) {
               1e3 * rms_mean);
   EXPECT_GT(rms_mean, 0.001);  // the neighbours' mean lags by millimetres
   EXPECT_LT(rms_estimate, 0.3 * rms_mean);
+}
+
+// A stretch: the grid's right side moves, its left side stays, and the middle column (a marker
+// between a moving chin and a still cheek) moves half as far. Hidden together with the still column
+// beside it, the middle marker's nearest known neighbours are moving ones; their mean, and a gain on
+// it learnt while every neighbour was tracked, put it where they are. The relation each neighbour
+// kept with it (half the right side's motion, nothing of the left's) puts it where it is.
+TEST(MarkerTracker, AHiddenMarkerBetweenAMovingAndAStillSideStretchesWithThem) {
+  const MarkerLayout layout = gridLayout();
+  MarkerTracker tracker(layout, TrackerParams());
+  std::vector<int> hidden_set;
+  for (std::size_t i = 3; i < layout.markers.size(); ++i) {
+    const int column = static_cast<int>((i - 3) % 7);
+    if (column == 2 || column == 3) hidden_set.push_back(static_cast<int>(i));
+  }
+  double sq = 0.0;
+  int hidden_frames = 0;
+  for (int f = 0; f < 240; ++f) {
+    std::vector<Eigen::Vector3d> truth = neutral(layout);
+    const double opening = 0.006 * (0.5 - 0.5 * std::cos(2.0 * M_PI * f / 45.0));  // 0..6 mm
+    for (std::size_t i = 3; i < truth.size(); ++i) {
+      const int column = static_cast<int>((i - 3) % 7);
+      truth[i].y() -= opening * (column < 3 ? 0.0 : column == 3 ? 0.5 : 1.0);
+    }
+    const bool hidden = f >= 150;
+    const MarkerFrame out =
+        tracker.process(perfectCandidates(layout, truth, f * kFrame, hidden ? hidden_set : std::vector<int>{}));
+    if (!hidden) continue;
+    ASSERT_EQ(out.markers[kGridCentre].status, MarkerStatus::Estimated) << f;
+    sq += (out.markers[kGridCentre].position - truth[kGridCentre]).squaredNorm();
+    ++hidden_frames;
+  }
+  const double rms = std::sqrt(sq / hidden_frames);
+  std::printf("[ stretch ] hidden marker between a moving and a still side (3 mm of its own motion): estimate RMS %.3f mm\n",
+              1e3 * rms);
+  EXPECT_LT(rms, 0.0003);
 }
 
 TEST(MarkerTracker, StatsCountTheWorkOfTheFrame) {

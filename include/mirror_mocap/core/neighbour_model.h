@@ -14,7 +14,9 @@
 namespace mirror_mocap {
 namespace core {
 
-enum class EstimationMethod { InverseDistance, RadialBasis };
+// LinearField: eq. 9's neighbours fitted with a motion that varies linearly across the face (a
+// weighted least-squares affine field, its gradient held back by a ridge), read at the marker.
+enum class EstimationMethod { InverseDistance, RadialBasis, LinearField };
 
 struct NeighbourParams {
   double radius = 0.02;              // ε: neighbours lie within this neutral distance, metres
@@ -26,6 +28,7 @@ struct NeighbourParams {
   double kc = 0.002;                 // eq. 9's kc, metres: caps the weight of very close neighbours
   double rbf_width = 0.012;          // Gaussian kernel width of the RBF estimate, metres
   double rbf_regularisation = 1e-3;  // ridge on the kernel matrix (noisy motions need no exact fit)
+  double gradient_ridge = 0.001;     // LinearField: ridge on the motion's slope, as a neighbour spread (metres)
 };
 
 // Throws std::invalid_argument naming the parameter.
@@ -63,6 +66,8 @@ class NeighbourModel {
                 const std::vector<std::uint8_t>& source, std::uint32_t preferred, Eigen::Vector3d* v, double* support) const;
 
  private:
+  bool estimateLinear(std::size_t i, const std::uint32_t* used, int num_used, const std::vector<Eigen::Vector3d>& motions,
+                      Eigen::Vector3d* v) const;
   bool estimateRbf(std::size_t i, const std::uint32_t* used, int num_used, const std::vector<Eigen::Vector3d>& motions,
                    Eigen::Vector3d* v) const;
 

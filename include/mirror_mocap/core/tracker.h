@@ -42,7 +42,7 @@ struct TrackerParams {
   double search_radius = 0.005;  // association gate around the prediction, metres
   EstimationMethod estimation = EstimationMethod::InverseDistance;
   // After a frame's estimation passes, every estimated marker is estimated again this many times
-  // from all its known neighbours (tracked and estimated) at once, with eq. 9. 0: off.
+  // from all its known neighbours (tracked and estimated) at once, as in the passes. 0: off.
   int estimate_refinements = 2;
   // Off: plain nearest-candidate Kalman tracking (no JF test, no conflict resolution, missing
   // markers coast on their prediction) - the baseline that shows what rectification buys.
@@ -141,6 +141,10 @@ class MarkerTracker {
   bool estimateFromNeighbours(std::size_t i, EstimationMethod method, const std::vector<Eigen::Vector3d>& motions,
                               const std::vector<std::uint8_t>& known, std::uint32_t preferred, Eigen::Vector3d* v,
                               double* support) const;
+  // Marker i's motion from the learnt relations (relations_) of its known neighbours; false when
+  // fewer than kMinRelationSources of them have one.
+  bool estimateFromRelations(std::size_t i, const std::vector<Eigen::Vector3d>& motions, const std::vector<std::uint8_t>& known,
+                             Eigen::Vector3d* v, double* support) const;
   // The output, and the tracks updated with it.
   void writeMarkers(const CandidateFrame& frame, MarkerFrame& out);
 
@@ -209,6 +213,18 @@ class MarkerTracker {
     std::uint32_t samples = 0;
   };
   std::vector<NeighbourGain> gains_;
+  // Per neighbour pair (a, b) = similarity_pairs_[k], over the frames both were tracked in: running
+  // per-axis means, variances and covariance of their motions. Each of the two predicts the other
+  // through the linear relation they kept (v_a ≈ mean_a + s (v_b - mean_b), s per axis), weighted
+  // by how well it held, so that a marker hidden for long is estimated from the neighbours that
+  // explained its motion, whichever of them are known now, and stretches between a moving and a
+  // still neighbour instead of taking their mean.
+  struct PairRelation {
+    Eigen::Array3f mean_a = Eigen::Array3f::Zero(), mean_b = Eigen::Array3f::Zero();
+    Eigen::Array3f var_a = Eigen::Array3f::Zero(), var_b = Eigen::Array3f::Zero(), cov = Eigen::Array3f::Zero();
+    std::uint32_t samples = 0;
+  };
+  std::vector<PairRelation> relations_;
   std::vector<std::uint32_t> missing_for_;  // frames since the last valid tracking
   std::vector<std::uint32_t> lost_for_;     // consecutive frames without even an estimate
 
