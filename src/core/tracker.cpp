@@ -55,10 +55,11 @@ constexpr double kMaxGainOffset = 0.003;  // metres
 // The learnt pair relations (PairRelation): running moments at this rate per frame both markers
 // were tracked in (faster while young), used after this many such frames and from at least
 // kMinRelationSources known neighbours. The per-axis gain is pulled towards 1 by a motion variance
-// of kRelationPrior² and kept within [kMinRelationGain, kMaxRelationGain]; a relation's weight is
-// its neighbour's distance weight over its residual variance plus kRelationFloor² (relations that
-// held better than that count alike: their in-sample residual says little about a motion they
-// have not seen), and a neighbour that is itself estimated counts kEstimatedSourceWeight as much.
+// of kRelationPrior² on both sides and kept within [kMinRelationGain, kMaxRelationGain]; a
+// relation's weight is its neighbour's distance weight over its residual variance plus
+// kRelationFloor² (relations that held better than that count alike: their in-sample residual
+// says little about a motion they have not seen), and a neighbour that is itself estimated counts
+// kEstimatedSourceWeight as much.
 constexpr float kRelationRate = 0.02f;
 constexpr std::uint32_t kMinRelationSamples = 30;
 constexpr int kMinRelationSources = 2;
@@ -872,7 +873,14 @@ bool MarkerTracker::estimateFromRelations(std::size_t i, const std::vector<Eigen
     const Eigen::Array3f& mean_j = i_first ? rel.mean_b : rel.mean_a;
     const Eigen::Array3f& var_i = i_first ? rel.var_a : rel.var_b;
     const Eigen::Array3f& var_j = i_first ? rel.var_b : rel.var_a;
-    const Eigen::Array3f gain = ((rel.cov + prior) / (var_j + prior)).cwiseMax(kMinRelationGain).cwiseMin(kMaxRelationGain);
+    // The ratio of the two motions' spreads (a reduced major axis), not the regression slope
+    // cov / var_j: a neighbour's own independent motion lowers that slope, and a relation is used
+    // most where it is extrapolated (a marker hidden while the expression grows). None where the
+    // two moved against each other.
+    const Eigen::Array3f gain = (rel.cov + prior > 0.0f)
+                                    .select(((var_i + prior) / (var_j + prior)).sqrt(), Eigen::Array3f::Zero())
+                                    .cwiseMax(kMinRelationGain)
+                                    .cwiseMin(kMaxRelationGain);
     // The residual variance of v_i about the relation, over the frames it was learnt from.
     const double residual = (var_i - 2.0f * gain * rel.cov + gain * gain * var_j).max(0.0f).sum();
     const Eigen::Array3f predicted = mean_i + gain * (motions[nb.index].cast<float>().array() - mean_j);

@@ -480,7 +480,7 @@ TEST(MarkerTracker, AHiddenMarkerBetweenAMovingAndAStillSideStretchesWithThem) {
   const double rms = std::sqrt(sq / hidden_frames);
   std::printf("[ stretch ] hidden marker between a moving and a still side (3 mm of its own motion): estimate RMS %.3f mm\n",
               1e3 * rms);
-  EXPECT_LT(rms, 0.0003);
+  EXPECT_LT(rms, 0.0001);  // eq. 9 through a gain learnt on the neighbours' mean stays above
 }
 
 TEST(MarkerTracker, StatsCountTheWorkOfTheFrame) {

@@ -1,6 +1,7 @@
 // Spatial coherence of the face (paper §5.2-5.3): each marker's neighbours in the neutral face, the
 // validity test JF(i,t) of a tracked motion against its most similar neighbours (eq. 7-8), and the
-// estimation of a missing marker's motion from its neighbours (eq. 9, or RBF interpolation).
+// estimation of a missing marker's motion from its neighbours (eq. 9, a linear field fitted to
+// them, or RBF interpolation).
 // Motions are v_i(t) = m_i(t) - m_i(1): displacements from the neutral position.
 #pragma once
 

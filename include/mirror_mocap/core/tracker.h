@@ -2,7 +2,9 @@
 // filter per marker, association to the nearest free same-colour candidate near the prediction,
 // detection of false tracking by the motion of the most similar neighbours (JF, eq. 7-8),
 // resolution of tracking conflicts (one 2D blob, one marker), and estimation of invalid or missing
-// markers from their neighbours' motion (eq. 9 or RBF). Every layout marker is output every frame.
+// markers from their neighbours' motion: through the linear relations each neighbour kept with the
+// marker while both were tracked, else eq. 9's neighbours fitted with a linear motion field (or
+// RBF). Every layout marker is output every frame.
 // Crossed pairings (a 2D blob paired with another marker's blob in the other view, beside the true
 // pairing whose rays meet far better) are taken by no marker.
 //
