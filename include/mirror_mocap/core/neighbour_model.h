@@ -1,6 +1,7 @@
 // Spatial coherence of the face (paper §5.2-5.3): each marker's neighbours in the neutral face, the
 // validity test JF(i,t) of a tracked motion against its most similar neighbours (eq. 7-8), and the
-// estimation of a missing marker's motion from its neighbours (eq. 9, or RBF interpolation).
+// estimation of a missing marker's motion from its neighbours (eq. 9, a linear field fitted to
+// them, or RBF interpolation).
 // Motions are v_i(t) = m_i(t) - m_i(1): displacements from the neutral position.
 #pragma once
 
@@ -14,7 +15,9 @@
 namespace mirror_mocap {
 namespace core {
 
-enum class EstimationMethod { InverseDistance, RadialBasis };
+// LinearField: eq. 9's neighbours fitted with a motion that varies linearly across the face (a
+// weighted least-squares affine field, its gradient held back by a ridge), read at the marker.
+enum class EstimationMethod { InverseDistance, RadialBasis, LinearField };
 
 struct NeighbourParams {
   double radius = 0.02;              // ε: neighbours lie within this neutral distance, metres
@@ -26,6 +29,7 @@ struct NeighbourParams {
   double kc = 0.002;                 // eq. 9's kc, metres: caps the weight of very close neighbours
   double rbf_width = 0.012;          // Gaussian kernel width of the RBF estimate, metres
   double rbf_regularisation = 1e-3;  // ridge on the kernel matrix (noisy motions need no exact fit)
+  double gradient_ridge = 0.001;     // LinearField: ridge on the motion's slope, as a neighbour spread (metres)
 };
 
 // Throws std::invalid_argument naming the parameter.
@@ -63,6 +67,8 @@ class NeighbourModel {
                 const std::vector<std::uint8_t>& source, std::uint32_t preferred, Eigen::Vector3d* v, double* support) const;
 
  private:
+  bool estimateLinear(std::size_t i, const std::uint32_t* used, int num_used, const std::vector<Eigen::Vector3d>& motions,
+                      Eigen::Vector3d* v) const;
   bool estimateRbf(std::size_t i, const std::uint32_t* used, int num_used, const std::vector<Eigen::Vector3d>& motions,
                    Eigen::Vector3d* v) const;
 
