@@ -247,15 +247,81 @@ void MarkerTracker::gatePairs(const CandidateFrame& frame, std::uint32_t i, cons
   });
 }
 
+namespace {
+int blobViews(const Candidate& c) { return (c.frontal_blob >= 0) + (c.left_blob >= 0) + (c.right_blob >= 0); }
+// Whether a candidate of residual `own` is a crossed pairing beside one of residual `best`.
+bool dominates(double best, double own) { return kDominanceRatio * best < own && own - best > kDominanceMargin; }
+}  // namespace
+
 void MarkerTracker::findDominated(const CandidateFrame& frame) {
   const std::size_t m = frame.candidates.size();
   dominated_.assign(m, 0);
-  int max_blob = -1;
-  for (const Candidate& c : frame.candidates) max_blob = std::max({max_blob, c.frontal_blob, c.left_blob, c.right_blob});
-  blob_stride_ = static_cast<std::size_t>(max_blob + 1);
+  // Blob indices of each view, for blob_stride_ (shared by all views) and a compact slot table
+  // (each view's range of indices only).
+  std::array<int, kNumViews> lo, hi;
+  lo.fill(std::numeric_limits<int>::max());
+  hi.fill(-1);
+  for (const Candidate& c : frame.candidates) {
+    const int blobs[kNumViews] = {c.frontal_blob, c.left_blob, c.right_blob};
+    for (int v = 0; v < kNumViews; ++v) {
+      if (blobs[v] < 0) continue;
+      lo[v] = std::min(lo[v], blobs[v]);
+      hi[v] = std::max(hi[v], blobs[v]);
+    }
+  }
+  blob_stride_ = static_cast<std::size_t>(std::max({hi[0], hi[1], hi[2]}) + 1);
   if (!params_.rectification) return;  // the plain baseline takes any candidate
-  // The candidates of each blob slot, as linked lists: slot_first_[slot], then blob_next_ of each
-  // entry (entries are (candidate, slot) in the order of the candidates' blobs).
+  std::array<int, kNumViews> base;
+  int slots = 0;
+  for (int v = 0; v < kNumViews; ++v) {
+    base[v] = slots - lo[v];
+    if (hi[v] >= 0) slots += hi[v] - lo[v] + 1;
+  }
+  auto forEachSlot = [&](const Candidate& c, auto&& f) {
+    const int blobs[kNumViews] = {c.frontal_blob, c.left_blob, c.right_blob};
+    for (int v = 0; v < kNumViews; ++v) {
+      if (blobs[v] >= 0) f(static_cast<std::size_t>(base[v] + blobs[v]));
+    }
+  };
+  // Both conditions of dominates() hold for a residual if they hold for any larger one, so a
+  // candidate is dominated in a blob exactly when the smallest residual there among the candidates
+  // of its colour with at least as many views dominates it (its own residual never does). One pass
+  // gathers each blob's smallest residual over the candidates of at least 1, 2 and 3 views; a
+  // second reads them, without visiting the other candidates of a blob.
+  const std::size_t table = static_cast<std::size_t>(slots);
+  slot_min_residual_.assign(table * kNumViews, std::numeric_limits<double>::infinity());
+  slot_colour_.assign(table, -1);
+  bool one_colour = true;  // every blob's candidates have its colour (as triangulation makes them)
+  for (const Candidate& c : frame.candidates) {
+    const int views = blobViews(c);
+    forEachSlot(c, [&](std::size_t s) {
+      double* best = &slot_min_residual_[s * kNumViews];
+      for (int k = 0; k < views; ++k) {
+        if (c.residual < best[k]) best[k] = c.residual;  // a NaN residual dominates nothing
+      }
+      if (slot_colour_[s] < 0) slot_colour_[s] = c.colour_class;
+      one_colour = one_colour && slot_colour_[s] == c.colour_class;
+    });
+  }
+  if (!one_colour) {
+    findDominatedByColour(frame);
+    return;
+  }
+  for (std::size_t c = 0; c < m; ++c) {
+    const Candidate& ca = frame.candidates[c];
+    const int views = blobViews(ca);
+    if (views == 0) continue;
+    const std::size_t k = static_cast<std::size_t>(views - 1);
+    std::uint8_t dominated = 0;
+    forEachSlot(ca, [&](std::size_t s) { dominated |= dominates(slot_min_residual_[s * kNumViews + k], ca.residual) ? 1 : 0; });
+    dominated_[c] = dominated;
+  }
+}
+
+void MarkerTracker::findDominatedByColour(const CandidateFrame& frame) {
+  // Blobs shared by candidates of several colours: each candidate against the others of its
+  // colour in each of its blobs, through per-slot linked lists (slot_first_, then blob_next_).
+  const std::size_t m = frame.candidates.size();
   slot_first_.assign(blob_stride_ * kNumViews, -1);
   blob_entries_.clear();
   blob_next_.clear();
@@ -266,14 +332,13 @@ void MarkerTracker::findDominated(const CandidateFrame& frame) {
       slot_first_[b] = static_cast<std::int32_t>(blob_entries_.size() - 1);
     });
   }
-  auto views = [](const Candidate& c) { return (c.frontal_blob >= 0) + (c.left_blob >= 0) + (c.right_blob >= 0); };
   for (std::size_t c = 0; c < m; ++c) {
     const Candidate& ca = frame.candidates[c];
     forEachBlobSlot(ca, [&](std::size_t b) {
       for (std::int32_t e = slot_first_[b]; e >= 0 && !dominated_[c]; e = blob_next_[e]) {
         const Candidate& cb = frame.candidates[blob_entries_[e]];
-        if (blob_entries_[e] == c || cb.colour_class != ca.colour_class || views(cb) < views(ca)) continue;
-        if (kDominanceRatio * cb.residual < ca.residual && ca.residual - cb.residual > kDominanceMargin) dominated_[c] = 1;
+        if (cb.colour_class != ca.colour_class || blobViews(cb) < blobViews(ca)) continue;
+        if (dominates(cb.residual, ca.residual)) dominated_[c] = 1;
       }
     });
   }

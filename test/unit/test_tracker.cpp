@@ -534,6 +534,32 @@ TEST(MarkerTracker, ACrossedPairingIsNotTakenOverTheTruePairingOfItsBlob) {
   EXPECT_EQ(out.num_conflicts, 0u);
 }
 
+// A candidate whose rays meet far better makes another of its blob a crossed pairing only if both
+// are of one colour: a candidate of another colour sharing a's frontal blob (not from
+// triangulation, which gives a blob's candidates its colour) leaves a's candidate alone.
+TEST(MarkerTracker, OnlyACandidateOfTheSameColourMakesACrossedPairing) {
+  const MarkerLayout layout = gridLayout(2);
+  const int a = kGridCentre;
+  for (const bool same_colour : {false, true}) {
+    MarkerTracker tracker(layout, TrackerParams());
+    for (int f = 0; f < 5; ++f) tracker.process(perfectCandidates(layout, neutral(layout), f * kFrame));
+    CandidateFrame frame = perfectCandidates(layout, neutral(layout), 5 * kFrame);
+    for (Candidate& c : frame.candidates) c.residual = c.frontal_blob == a ? 0.0002 : 0.00001;
+    Candidate other;
+    other.position = layout.markers[a].neutral_position + Eigen::Vector3d(0.0, 0.0, 0.05);  // in no gate
+    other.colour_class =
+        static_cast<std::uint8_t>(same_colour ? layout.markers[a].colour_class : 1 - layout.markers[a].colour_class);
+    other.frontal_blob = a;
+    other.left_blob = 800;
+    other.mirrors = kMirrorLeftBit;
+    other.residual = 0.00001;
+    frame.candidates.push_back(other);
+    const MarkerFrame out = tracker.process(frame);
+    EXPECT_EQ(out.markers[a].status, same_colour ? MarkerStatus::Estimated : MarkerStatus::Tracked) << same_colour;
+    EXPECT_EQ(out.markers[a].candidate >= 0, !same_colour) << same_colour;
+  }
+}
+
 TEST(MarkerTracker, HeadMarkersAreTrackedAndHeldRigid) {
   const MarkerLayout layout = gridLayout();
   MarkerTracker tracker(layout, TrackerParams());

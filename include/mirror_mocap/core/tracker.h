@@ -126,6 +126,8 @@ class MarkerTracker {
   // The crossed pairings (dominated_): candidates sharing a 2D blob with one of at least as many
   // views whose rays meet far better. No marker takes them.
   void findDominated(const CandidateFrame& frame);
+  // The same where a blob's candidates differ in colour (not from triangulation).
+  void findDominatedByColour(const CandidateFrame& frame);
   // Rectification: the JF judgement of each association (valid_); returns the false ones.
   std::uint32_t judgeAssociations(const CandidateFrame& frame);
   // A falsely tracked marker gives its candidate back and takes the nearest other free one in its
@@ -223,6 +225,8 @@ class MarkerTracker {
   std::vector<double> jf_layout_;  // jf_ in layout order, for lastJudgement()
   std::vector<std::uint8_t> candidate_used_;
   std::vector<std::uint8_t> dominated_;      // per candidate: a crossed pairing
+  std::vector<double> slot_min_residual_;    // per blob and k: the least residual of k + 1 views or more
+  std::vector<std::int16_t> slot_colour_;    // per blob: its candidates' colour, or -1
   std::vector<std::int32_t> slot_first_;     // per blob slot: its first entry in blob_entries_, or -1
   std::vector<std::uint32_t> blob_entries_;  // candidate of each (candidate, blob) entry
   std::vector<std::int32_t> blob_next_;      // the slot's next entry, or -1
