@@ -641,7 +641,7 @@ std::size_t MarkerTracker::seed(const CandidateFrame& frame, bool gap, bool judg
       continue;
     }
     const Best& mb = marker_best_[i];
-    if (mb.index < 0 || candidate_used_[mb.index]) continue;
+    if (mb.index < 0 || candidate_used_[mb.index] || dominated_[mb.index]) continue;
     const Best& cb = candidate_best_[mb.index];
     if (cb.index != static_cast<std::int32_t>(i)) continue;
     if (mb.d2 < ratio2 * mb.d1 || cb.d2 < ratio2 * cb.d1) continue;

@@ -586,6 +586,38 @@ TEST(MarkerTracker, ACrossedPairingIsNotTakenOverTheTruePairingOfItsBlob) {
   EXPECT_EQ(out.num_conflicts, 0u);
 }
 
+// Seeding (the face seen again after it was lost, nothing tracked to propagate from) takes no
+// crossed pairing either: marker a's own candidate is missing and the nearest to it pairs b's
+// frontal blob with a's left one, while b's true pairing of that frontal blob meets far better.
+// Taken, the ghost would also have kept b's blob from b.
+TEST(MarkerTracker, SeedingTakesNoCrossedPairing) {
+  const MarkerLayout layout = gridLayout();
+  MarkerTracker tracker(layout, TrackerParams());
+  const int a = kGridCentre, b = a + 1;
+  const std::vector<Eigen::Vector3d> truth = neutral(layout);
+  int f = 0;
+  for (; f < 5; ++f) tracker.process(perfectCandidates(layout, truth, f * kFrame));
+  for (; f < 45; ++f) {
+    CandidateFrame hidden;
+    hidden.stamp = f * kFrame;
+    tracker.process(hidden);
+  }
+  CandidateFrame frame = perfectCandidates(layout, truth, f * kFrame, {a});
+  for (Candidate& c : frame.candidates) c.residual = 0.00001;
+  Candidate crossed;
+  crossed.position = layout.markers[a].neutral_position + Eigen::Vector3d(0.0001, 0.0, 0.0);
+  crossed.frontal_blob = b;
+  crossed.left_blob = a;
+  crossed.mirrors = kMirrorLeftBit;
+  crossed.residual = 0.00015;
+  frame.candidates.push_back(crossed);
+  const MarkerFrame out = tracker.process(frame);
+  EXPECT_NE(out.markers[a].status, MarkerStatus::Tracked);
+  EXPECT_LT(out.markers[a].candidate, 0);
+  EXPECT_EQ(out.markers[b].status, MarkerStatus::Tracked);
+  EXPECT_LT((out.markers[b].position - truth[b]).norm(), 1e-9);
+}
+
 // A candidate whose rays meet far better makes another of its blob a crossed pairing only if both
 // are of one colour: a candidate of another colour sharing a's frontal blob (not from
 // triangulation, which gives a blob's candidates its colour) leaves a's candidate alone.
