@@ -96,6 +96,19 @@ std::vector<Eigen::Vector3d> neutral(const MarkerLayout& layout, const Eigen::Ve
 }
 
 constexpr double kFrame = 1.0 / 30.0;
+
+// Gives every candidate of `frame` rays that meet (residual 0.01 mm) and adds a crossed pairing at
+// `position`: frontal blob `frontal_blob` with left blob `left_blob`, whose rays miss by 0.15 mm.
+void addCrossedPairing(CandidateFrame& frame, const Eigen::Vector3d& position, int frontal_blob, int left_blob) {
+  for (Candidate& c : frame.candidates) c.residual = 0.00001;
+  Candidate crossed;
+  crossed.position = position;
+  crossed.frontal_blob = frontal_blob;
+  crossed.left_blob = left_blob;
+  crossed.mirrors = kMirrorLeftBit;
+  crossed.residual = 0.00015;
+  frame.candidates.push_back(crossed);
+}
 }  // namespace
 
 // ---- Neighbour model ---------------------------------------------------------------------------
@@ -570,14 +583,7 @@ TEST(MarkerTracker, ACrossedPairingIsNotTakenOverTheTruePairingOfItsBlob) {
   for (int f = 0; f < 5; ++f) tracker.process(perfectCandidates(layout, neutral(layout), f * kFrame));
   const std::vector<Eigen::Vector3d> truth = neutral(layout, Eigen::Vector3d(0.0006, 0.0, 0.0));
   CandidateFrame frame = perfectCandidates(layout, truth, 5 * kFrame);
-  for (Candidate& c : frame.candidates) c.residual = 0.00001;
-  Candidate crossed;
-  crossed.position = layout.markers[a].neutral_position + Eigen::Vector3d(0.0001, 0.0, 0.0);
-  crossed.frontal_blob = a;
-  crossed.left_blob = b;
-  crossed.mirrors = kMirrorLeftBit;
-  crossed.residual = 0.00015;
-  frame.candidates.push_back(crossed);
+  addCrossedPairing(frame, layout.markers[a].neutral_position + Eigen::Vector3d(0.0001, 0.0, 0.0), a, b);
   const MarkerFrame out = tracker.process(frame);
   EXPECT_EQ(out.markers[a].status, MarkerStatus::Tracked);
   EXPECT_LT((out.markers[a].position - truth[a]).norm(), 1e-9);
@@ -603,14 +609,7 @@ TEST(MarkerTracker, SeedingTakesNoCrossedPairing) {
     tracker.process(hidden);
   }
   CandidateFrame frame = perfectCandidates(layout, truth, f * kFrame, {a});
-  for (Candidate& c : frame.candidates) c.residual = 0.00001;
-  Candidate crossed;
-  crossed.position = layout.markers[a].neutral_position + Eigen::Vector3d(0.0001, 0.0, 0.0);
-  crossed.frontal_blob = b;
-  crossed.left_blob = a;
-  crossed.mirrors = kMirrorLeftBit;
-  crossed.residual = 0.00015;
-  frame.candidates.push_back(crossed);
+  addCrossedPairing(frame, layout.markers[a].neutral_position + Eigen::Vector3d(0.0001, 0.0, 0.0), b, a);
   const MarkerFrame out = tracker.process(frame);
   EXPECT_NE(out.markers[a].status, MarkerStatus::Tracked);
   EXPECT_LT(out.markers[a].candidate, 0);
