@@ -80,6 +80,30 @@ std::string percent(double share) {
   return text;
 }
 
+// A rigidity figure of one series over the watched frames (NaN: not seen in that frame): at each
+// seen frame the median of the seen values within `smoothing` frames around it, its magnitude at
+// `percentile_q` over the seen frames, so that triangulation noise and a frame or two of a wrong
+// candidate drop out while a face's motion (which lasts longer) stays. Infinity when fewer than
+// `min_frames` frames were seen. `dev` and `window` are scratch.
+double smoothedPercentile(const std::vector<double>& series, int smoothing, double percentile_q, double min_frames,
+                          std::vector<double>& dev, std::vector<double>& window) {
+  const std::size_t watched = series.size();
+  const std::size_t half = static_cast<std::size_t>(smoothing / 2);
+  dev.clear();
+  for (std::size_t w = 0; w < watched; ++w) {
+    if (!std::isfinite(series[w])) continue;
+    window.clear();
+    const std::size_t first = w >= half ? w - half : 0;
+    for (std::size_t v = first; v <= std::min(watched - 1, w + half); ++v) {
+      if (std::isfinite(series[v])) window.push_back(series[v]);
+    }
+    std::nth_element(window.begin(), window.begin() + window.size() / 2, window.end());
+    dev.push_back(std::abs(window[window.size() / 2]));
+  }
+  if (static_cast<double>(dev.size()) < min_frames) return std::numeric_limits<double>::infinity();
+  return percentile(dev, percentile_q);
+}
+
 // Per node (points[nodes[a]], followed as seen[w][nodes[a]]): how far it moved from the rigid
 // motion of the nodes in `set`, fitted frame by frame; per frame the distance, then the median over
 // `smoothing` frames, at `percentile` over the frames. Infinity for a node seen in fewer than
@@ -106,22 +130,8 @@ std::vector<double> motionAgainstSet(const std::vector<std::vector<Eigen::Vector
       if (seen[w][nodes[a]].allFinite()) away[a][w] = (seen[w][nodes[a]] - pose * points[nodes[a]]).norm();
     }
   }
-  const int half = smoothing / 2;
-  std::vector<double> out(m, std::numeric_limits<double>::infinity()), dev, window;
-  for (std::size_t a = 0; a < m; ++a) {
-    dev.clear();
-    for (std::size_t w = 0; w < watched; ++w) {
-      if (!std::isfinite(away[a][w])) continue;
-      window.clear();
-      const std::size_t first = w >= static_cast<std::size_t>(half) ? w - half : 0;
-      for (std::size_t v = first; v <= std::min(watched - 1, w + half); ++v) {
-        if (std::isfinite(away[a][v])) window.push_back(away[a][v]);
-      }
-      std::nth_element(window.begin(), window.begin() + window.size() / 2, window.end());
-      dev.push_back(window[window.size() / 2]);
-    }
-    if (static_cast<double>(dev.size()) >= min_frames) out[a] = percentile(dev, percentile_q);
-  }
+  std::vector<double> out(m), dev, window;
+  for (std::size_t a = 0; a < m; ++a) out[a] = smoothedPercentile(away[a], smoothing, percentile_q, min_frames, dev, window);
   return out;
 }
 
@@ -699,34 +709,17 @@ std::vector<int> LayoutInitialiser::automaticHeadMarkers(const MarkerLayout& all
   // A pair's change of distance, frame by frame, as the median over rigidity_smoothing frames:
   // triangulation noise and a frame or two of a wrong candidate (a marker out of a mirror's view
   // followed to a ghost) drop out, a face's motion (which lasts longer) stays.
-  const int half = o.rigidity_smoothing / 2;
   std::vector<double> signed_change(watched), dev, window;
-  std::vector<std::uint8_t> both(watched);
   for (std::size_t a = 0; a < m; ++a) {
     for (std::size_t b = a + 1; b < m; ++b) {
       const int i = nodes[a], j = nodes[b];
       const double d0 = (points[i] - points[j]).norm();
-      std::size_t together = 0;
       for (std::size_t w = 0; w < watched; ++w) {
-        both[w] = seen[w][i].allFinite() && seen[w][j].allFinite();
-        signed_change[w] = both[w] ? (seen[w][i] - seen[w][j]).norm() - d0 : 0.0;
-        together += both[w];
+        const bool both = seen[w][i].allFinite() && seen[w][j].allFinite();
+        signed_change[w] = both ? (seen[w][i] - seen[w][j]).norm() - d0 : NAN;
       }
-      double q = std::numeric_limits<double>::infinity();
-      if (together >= o.rigidity_min_seen * watched * 0.5) {
-        dev.clear();
-        for (std::size_t w = 0; w < watched; ++w) {
-          if (!both[w]) continue;
-          window.clear();
-          const std::size_t from = w >= static_cast<std::size_t>(half) ? w - half : 0;
-          for (std::size_t v = from; v <= std::min(watched - 1, w + half); ++v) {
-            if (both[v]) window.push_back(signed_change[v]);
-          }
-          std::nth_element(window.begin(), window.begin() + window.size() / 2, window.end());
-          dev.push_back(std::abs(window[window.size() / 2]));
-        }
-        q = percentile(dev, o.rigidity_percentile);
-      }
+      const double q = smoothedPercentile(signed_change, o.rigidity_smoothing, o.rigidity_percentile,
+                                          o.rigidity_min_seen * watched * 0.5, dev, window);
       change[a][b] = change[b][a] = q;
       rigid[a][b] = rigid[b][a] = q <= o.rigidity_tolerance;
     }
