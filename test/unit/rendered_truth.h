@@ -12,6 +12,7 @@
 #include <algorithm>
 #include <array>
 #include <cstdio>
+#include <filesystem>
 #include <fstream>
 #include <limits>
 #include <stdexcept>
@@ -216,7 +217,8 @@ inline mirror_mocap::core::MarkerLayout layoutFromTruth(const Truth& t) {
 inline const std::vector<cv::Mat>& frames() {
   static const std::vector<cv::Mat> images = [] {
     std::vector<cv::Mat> v;
-    for (int k = 0;; ++k) {
+    // Up to the first frame number with no file (imread would warn about the missing one).
+    for (int k = 0; std::filesystem::exists(framePath(k)); ++k) {
       cv::Mat img = cv::imread(framePath(k), cv::IMREAD_COLOR);
       if (img.empty()) break;
       v.push_back(img);
