@@ -16,7 +16,7 @@
 // options' defaults),
 // --automatic-only skips the other ways.
 //   evaluate_init [--seeds 2,3] [--quick] [--misses] [--seconds S] [--watch-frames N] [--rigidity M]
-//                 [--rigidity-percentile Q] [--automatic-only]
+//                 [--rigidity-percentile Q] [--automatic-only]   (evaluate_init --help lists them)
 #include <opencv2/imgcodecs.hpp>
 
 #include <algorithm>
@@ -24,8 +24,9 @@
 #include <cmath>
 #include <cstdio>
 #include <cstdlib>
-#include <cstring>
 #include <functional>
+#include <iostream>
+#include <limits>
 #include <map>
 #include <string>
 #include <vector>
@@ -38,6 +39,7 @@
 #include "mirror_mocap/sim/face_scan.h"
 #include "mirror_mocap/sim/sim_data.h"
 #include "mirror_mocap/sim/simulator.h"
+#include "../src/tools/tool_main.h"
 
 using namespace mirror_mocap;
 
@@ -369,40 +371,52 @@ core::LayoutInitOptions simulatedOptions(const Clip& clip) {
   return o;
 }
 
-}  // namespace
+// The seeds of --seeds: a comma-separated list of whole numbers ("2,3").
+std::vector<std::uint32_t> parseSeeds(const std::string& text) {
+  std::vector<std::uint32_t> seeds;
+  std::size_t start = 0;
+  while (start <= text.size()) {
+    const std::size_t comma = std::min(text.find(',', start), text.size());
+    seeds.push_back(tools::number<std::uint32_t>("--seeds", text.substr(start, comma - start), 0u,
+                                                 std::numeric_limits<std::uint32_t>::max()));
+    start = comma + 1;
+  }
+  return seeds;
+}
 
-int main(int argc, char** argv) {
-  std::vector<std::uint32_t> seeds = {2, 3};
+int run(int argc, char** argv) {
+  std::string seed_list = "2,3";
   double seconds = 8.0;
-  for (int i = 1; i < argc; ++i) {
-    if (std::strcmp(argv[i], "--misses") == 0) {
-      g_misses = true;
-    } else if (std::strcmp(argv[i], "--quick") == 0) {
-      seeds = {2};
-      seconds = 6.0;
-    } else if (std::strcmp(argv[i], "--seconds") == 0 && i + 1 < argc) {
-      seconds = std::atof(argv[++i]);
-    } else if (std::strcmp(argv[i], "--watch-frames") == 0 && i + 1 < argc) {
-      g_watch_frames = std::atoi(argv[++i]);
-    } else if (std::strcmp(argv[i], "--rigidity") == 0 && i + 1 < argc) {
-      g_rigidity = std::atof(argv[++i]);
-    } else if (std::strcmp(argv[i], "--rigidity-percentile") == 0 && i + 1 < argc) {
-      g_percentile = std::atof(argv[++i]);
-    } else if (std::strcmp(argv[i], "--automatic-only") == 0) {
-      g_automatic_only = true;
-    } else if (std::strcmp(argv[i], "--seeds") == 0 && i + 1 < argc) {
-      seeds.clear();
-      for (const char* p = argv[++i]; *p;) {
-        char* end = nullptr;
-        seeds.push_back(static_cast<std::uint32_t>(std::strtoul(p, &end, 10)));
-        p = *end == ',' ? end + 1 : end;
-      }
-    } else {
-      std::fprintf(stderr,
-                   "usage: evaluate_init [--seeds 2,3] [--quick] [--misses] [--seconds S] [--watch-frames N] "
-                   "[--rigidity M] [--rigidity-percentile Q] [--automatic-only]\n");
-      return 2;
-    }
+  bool quick = false;
+  namespace po = tools::po;
+  po::options_description options = tools::optionGroup("Options");
+  tools::addHelpOption(options);
+  options.add_options()                                                                                      //
+      ("seeds", po::value(&seed_list)->default_value(seed_list), "simulated clips' seeds, comma-separated")  //
+      ("quick", po::bool_switch(&quick), "seed 2 only, 6 s")                                                 //
+      ("misses", po::bool_switch(&g_misses), "list the true markers seen enough but not recovered")          //
+      ("seconds", tools::withDefault(tools::inRange(&seconds, 4.0, 600.0), seconds),
+       "simulated clips' length (s; the first 3 s are neutral)")  //
+      ("watch-frames", tools::atLeast(&g_watch_frames, 1),
+       "frames watched for automatic head markers (default: the options')")  //
+      ("rigidity", tools::inRange(&g_rigidity, 1e-5, 0.05),
+       "rigidity tolerance for automatic head markers (m; default: the options')")  //
+      ("rigidity-percentile", tools::inRange(&g_percentile, 1.0, 100.0),
+       "percentile the tolerance applies at (default: the options')")  //
+      ("automatic-only", po::bool_switch(&g_automatic_only), "the simulated clips' automatic head markers only");
+  const tools::CommandLine line = tools::parseCommandLine(tools::arguments(argc, argv), options);
+  if (line.help) {
+    std::cout << tools::helpText(
+        "usage: evaluate_init [options]\nHow well a layout is initialised from footage, and "
+        "how the rest of the clip is tracked with it.",
+        options);
+    return 0;
+  }
+  std::vector<std::uint32_t> seeds = parseSeeds(seed_list);
+  if (quick) {
+    if (line.given("seeds") || line.given("seconds")) throw tools::UsageError("--quick sets --seeds and --seconds");
+    seeds = {2};
+    seconds = 6.0;
   }
   sim::setDataDirectory(MIRROR_MOCAP_SOURCE_DIR "/data");
   for (const std::uint32_t seed : seeds) {
@@ -468,4 +482,10 @@ int main(int argc, char** argv) {
     std::printf("[ init ] rendered clip: skipped (%s)\n", rendered_truth::kClipMissing);
   }
   return 0;
+}
+
+}  // namespace
+
+int main(int argc, char** argv) {
+  return tools::runReportingErrors("evaluate_init", [&] { return run(argc, argv); });
 }
