@@ -57,11 +57,12 @@ const PipelineFrame& Pipeline::processBlobs(const BlobFrame& blobs) {
   return out_;
 }
 
-const PipelineFrame& Pipeline::processExtracted(BlobFrame& blobs, double extraction_seconds) {
+void Pipeline::processExtracted(BlobFrame& blobs, double extraction_seconds, PipelineFrame& result) {
   std::swap(out_.blobs, blobs);
   out_.times.extraction = extraction_seconds;
   runAfterExtraction();
-  return out_;
+  // Every field of out_ is written again by the next frame, so what result held can take its place.
+  std::swap(out_, result);
 }
 
 void Pipeline::runAfterExtraction() {

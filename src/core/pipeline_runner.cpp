@@ -61,8 +61,9 @@ class Queue {
   bool closed_ = false;
 };
 
-// A frame's output on its way to the sink's thread: a copy of the pipeline's (which the next frame
-// overwrites), kept for the next frame once written so that its vectors keep their memory.
+// A frame's output on its way to the sink's thread: the pipeline's, swapped out of it (its vectors
+// go back to the pipeline for a later frame), kept for the next frame once written so that its
+// vectors keep their memory.
 struct Output {
   PipelineFrame result;
   RunnerFrame frame;
@@ -74,6 +75,9 @@ void extractInto(MarkerExtractor& extractor, Item& item) {
   item.blobs.frame = item.frame.frame;
   extractor.extract(item.frame.image, item.frame.format, item.blobs);
   item.extraction_seconds = threadCpuSeconds() - t0;
+  // The blobs are all the later stages need of the image.
+  item.frame.image = cv::Mat();
+  item.frame.image_data.reset();
 }
 
 // The first exception of any thread, thrown again on the calling thread.
@@ -174,7 +178,7 @@ void PipelineRunner::run(const Source& source, const Sink& sink) {
   try {
     while (std::optional<Item> item = extracted.pop()) {
       std::unique_ptr<Output> output = spares.take();
-      output->result = pipeline_.processExtracted(item->blobs, item->extraction_seconds);
+      pipeline_.processExtracted(item->blobs, item->extraction_seconds, output->result);
       output->frame = std::move(item->frame);
       if (!outputs.push(std::move(output))) break;
     }

@@ -603,7 +603,8 @@ void processBag(const Options& o, core::PipelineConfig& config, const std::strin
   std::size_t read = 0;
   rosbag::View::iterator next = images.begin();
   BagImageReader reader;
-  // Reads the next usable image (on the runner's reader thread); the frame keeps its message.
+  // Reads the next usable image (on the runner's reader thread). The frame holds its message until
+  // its blobs are extracted, and a copy of its header until it is written.
   auto readImage = [&](core::RunnerFrame& f) {
     for (; next != images.end() && read < total; ++next) {
       if (!next->isType<sensor_msgs::Image>())
@@ -620,7 +621,8 @@ void processBag(const Options& o, core::PipelineConfig& config, const std::strin
                                    " differs from the camera's");
         }
         f.image = image->pixels(f.format);
-        f.source_data = image;
+        f.image_data = image;
+        f.source_data = std::make_shared<const std_msgs::Header>(image->header);
       } catch (const std::exception& e) {
         ++summary.skipped;
         std::cerr << "\nprocess: frame " << frame_number << " (stamp " << image->header.stamp << ") skipped: " << e.what()
@@ -637,7 +639,7 @@ void processBag(const Options& o, core::PipelineConfig& config, const std::strin
     return false;
   };
   core::PipelineRunner(pipeline, o.threads).run(readImage, [&](const core::PipelineFrame& out, const core::RunnerFrame& f) {
-    writer.write(out, static_cast<const BagImage*>(f.source_data.get())->header, f.frame);
+    writer.write(out, *static_cast<const std_msgs::Header*>(f.source_data.get()), f.frame);
     bar.update(writer.written());
   });
   bar.update(writer.written(), true);

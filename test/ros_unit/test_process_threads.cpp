@@ -203,3 +203,41 @@ TEST(ProcessThreads, AnErrorWhileWritingStopsEveryThread) {
     EXPECT_LT(read, kFrames / 2) << threads << " threads: reading went on after the error";
   }
 }
+
+TEST(ProcessThreads, AFrameLetsItsImageGoOnceItsBlobsAreExtracted) {
+  // The image's owner (a bag message, a decoder's buffer) is free for the next frames while the
+  // frame waits to be tracked and written: the sink sees neither the image nor its owner.
+  core::PipelineConfig config;
+  config.rig = core::loadRig(kSource + "/config/rig.yaml");
+  config.colours = core::loadColourClasses(kSource + "/config/colours.yaml");
+  config.layout = core::loadLayout(kSource + "/config/simulated_layout.yaml", static_cast<int>(config.colours.size()), true);
+  const std::vector<cv::Mat> images = simulatedImages(2);
+  constexpr std::uint32_t kFrames = 40;
+  for (const int threads : {2, 3}) {
+    core::Pipeline pipeline(config);
+    std::vector<std::weak_ptr<const void>> owners;
+    std::uint32_t read = 0, written = 0;
+    const auto source = [&](core::RunnerFrame& f) {
+      if (read == kFrames) return false;
+      auto owner = std::make_shared<const cv::Mat>(images[read % images.size()].clone());
+      owners.push_back(owner);
+      f.image = *owner;
+      f.image_data = owner;
+      f.source_data = std::make_shared<const std::uint32_t>(read);
+      f.stamp = 1.0 + read / 30.0;
+      f.frame = read++;
+      return true;
+    };
+    const auto sink = [&](const core::PipelineFrame& out, const core::RunnerFrame& f) {
+      EXPECT_EQ(out.markers.frame, f.frame);
+      EXPECT_TRUE(f.image.empty()) << "frame " << f.frame;
+      EXPECT_FALSE(f.image_data) << "frame " << f.frame;
+      ASSERT_TRUE(f.source_data) << "frame " << f.frame;  // what the sink needs stays
+      EXPECT_EQ(*static_cast<const std::uint32_t*>(f.source_data.get()), f.frame);
+      ++written;
+    };
+    core::PipelineRunner(pipeline, threads).run(source, sink);
+    EXPECT_EQ(written, kFrames) << threads << " threads";
+    for (std::size_t k = 0; k < owners.size(); ++k) EXPECT_TRUE(owners[k].expired()) << "frame " << k;
+  }
+}

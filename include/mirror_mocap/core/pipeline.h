@@ -61,8 +61,9 @@ class Pipeline {
   // Runs the stages after extraction (for blobs from elsewhere, e.g. a Blobs topic or ground truth).
   const PipelineFrame& processBlobs(const BlobFrame& blobs);
   // The same for blobs extracted elsewhere (PipelineRunner's extraction thread), taken over (swapped
-  // with the last frame's), with the CPU seconds their extraction took.
-  const PipelineFrame& processExtracted(BlobFrame& blobs, double extraction_seconds);
+  // with the last frame's), with the CPU seconds their extraction took. The output is swapped into
+  // `result` rather than copied: the pipeline keeps result's old vectors for their memory.
+  void processExtracted(BlobFrame& blobs, double extraction_seconds, PipelineFrame& result);
   // Forget all temporal state (head filters, marker tracks).
   void reset();
 

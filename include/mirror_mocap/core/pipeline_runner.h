@@ -48,8 +48,10 @@ struct RunnerFrame {
   PixelFormat format = PixelFormat::Bgr8;
   double stamp = 0.0;
   std::uint32_t frame = 0;
-  // What the source wants back with the frame (e.g. the message the image's pixels belong to,
-  // which keeps them alive until the frame is done).
+  // What keeps the image's pixels alive (e.g. the message they belong to): let go, with the image,
+  // as soon as the frame's blobs are extracted, so that its buffer can take another frame.
+  std::shared_ptr<const void> image_data;
+  // What the source wants back with the frame in the sink (e.g. the image's header).
   std::shared_ptr<const void> source_data;
 };
 
@@ -66,7 +68,7 @@ class PipelineRunner {
   // a time. An exception ends the run and is thrown again by run().
   using Source = std::function<bool(RunnerFrame&)>;
   // Called in frame order, one call at a time, with the pipeline's output for each frame: on the
-  // calling thread when threads is 1, else on the sink's thread (on a copy of the output).
+  // calling thread when threads is 1, else on the sink's thread.
   using Sink = std::function<void(const PipelineFrame&, const RunnerFrame&)>;
 
   // Runs until the source ends or the source or the sink throws (then throws that, after every
