@@ -4,6 +4,7 @@
 #include <opencv2/imgproc.hpp>
 
 #include <cmath>
+#include <cstdint>
 #include <filesystem>
 #include <stdexcept>
 
@@ -107,6 +108,7 @@ struct VideoFileSource::Decoder {
   AVFrame* picture = nullptr;
   AVFrame* bgr = nullptr;
   SwsContext* convert = nullptr;
+  int bgr_width = 0, bgr_height = 0, bgr_stride = 0;  // what `convert` converts to
   int stream = -1;
   bool draining = false;  // the demuxer ended: the decoder gives what it holds
 
@@ -173,22 +175,33 @@ struct VideoFileSource::Decoder {
     }
   }
 
-  // The picture as 8-bit BGR in `image`.
-  bool convertTo(cv::Mat& image) {
+  // The picture as 8-bit BGR, converted straight into `storage`: rows of the stride an FFmpeg frame
+  // buffer aligned to 32 bytes has (what OpenCV converts into and then copies out of), so that
+  // swscale writes the same bytes without the copy. `image` is storage's visible part and shares its
+  // reference count.
+  bool convertTo(cv::Mat& storage, cv::Mat& image) {
     if (picture->data[0] == nullptr) return false;
-    if (bgr->data[0] == nullptr || bgr->width != codec->coded_width || bgr->height != codec->coded_height) {
+    if (convert == nullptr || bgr_width != codec->coded_width || bgr_height != codec->coded_height) {
       convert =
           sws_getCachedContext(convert, codec->coded_width, codec->coded_height, static_cast<AVPixelFormat>(picture->format),
                                codec->coded_width, codec->coded_height, AV_PIX_FMT_BGR24, SWS_BICUBIC, nullptr, nullptr, nullptr);
       if (convert == nullptr) return false;
+      // The stride FFmpeg's allocator gives such a frame.
       av_frame_unref(bgr);
       bgr->format = AV_PIX_FMT_BGR24;
       bgr->width = codec->coded_width;
       bgr->height = codec->coded_height;
       if (av_frame_get_buffer(bgr, 32) != 0) return false;
+      bgr_stride = bgr->linesize[0];
+      av_frame_unref(bgr);
+      bgr_width = codec->coded_width;
+      bgr_height = codec->coded_height;
     }
-    sws_scale(convert, picture->data, picture->linesize, 0, picture->height, bgr->data, bgr->linesize);
-    cv::Mat(codec->height, codec->width, CV_8UC3, bgr->data[0], static_cast<std::size_t>(bgr->linesize[0])).copyTo(image);
+    storage.create(bgr_height, bgr_stride, CV_8U);
+    std::uint8_t* const rows[4] = {storage.data, nullptr, nullptr, nullptr};
+    const int strides[4] = {bgr_stride, 0, 0, 0};
+    sws_scale(convert, picture->data, picture->linesize, 0, picture->height, rows, strides);
+    image = storage(cv::Rect(0, 0, 3 * codec->width, codec->height)).reshape(3);
     return true;
   }
 };
@@ -233,8 +246,8 @@ bool VideoFileSource::next(SourceFrame& frame) {
       return false;
     }
     ++position_;
-    cv::Mat& decoded = freeBuffer();
-    if (!decoder_->convertTo(decoded) || decoded.empty()) {
+    cv::Mat decoded;
+    if (!decoder_->convertTo(freeBuffer(), decoded) || decoded.empty()) {
       skipped_names_.push_back(path_ + "#" + std::to_string(index));
       continue;
     }

@@ -44,7 +44,8 @@ class VideoFileSource : public FrameSource {
 
  private:
   struct Decoder;  // FFmpeg's state
-  // A decoded image no frame handed out holds any more (decoded into again), or a new one.
+  // A buffer no frame handed out holds any more (converted into again), or a new one. A frame's
+  // image is its buffer's visible part (the buffer's rows have FFmpeg's stride).
   cv::Mat& freeBuffer();
 
   std::string path_;
