@@ -42,6 +42,15 @@ std::vector<cv::Mat> simulatedImages(int frames) {
   return images;
 }
 
+// The simulated rig's pipeline configuration (the package's rig, colours and layout).
+core::PipelineConfig simulatedRigConfig() {
+  core::PipelineConfig config;
+  config.rig = core::loadRig(kSource + "/config/rig.yaml");
+  config.colours = core::loadColourClasses(kSource + "/config/colours.yaml");
+  config.layout = core::loadLayout(kSource + "/config/simulated_layout.yaml", static_cast<int>(config.colours.size()), true);
+  return config;
+}
+
 void runProcess(std::vector<std::string> args) {
   args.insert(args.begin(), "process");
   args.push_back("--no-progress");
@@ -171,10 +180,7 @@ TEST(ProcessThreads, AnErrorWhileReadingStopsEveryThread) {
 TEST(ProcessThreads, AnErrorWhileWritingStopsEveryThread) {
   // The sink (the results bag's writer, on a thread of its own with 2 or more) fails at frame 5:
   // run() throws its error, the frames before were written in order, and reading stops soon after.
-  core::PipelineConfig config;
-  config.rig = core::loadRig(kSource + "/config/rig.yaml");
-  config.colours = core::loadColourClasses(kSource + "/config/colours.yaml");
-  config.layout = core::loadLayout(kSource + "/config/simulated_layout.yaml", static_cast<int>(config.colours.size()), true);
+  const core::PipelineConfig config = simulatedRigConfig();
   const std::vector<cv::Mat> images = simulatedImages(2);
   constexpr std::uint32_t kFrames = 200, kFailing = 5;
   for (const int threads : {1, 2, 3}) {
@@ -207,10 +213,7 @@ TEST(ProcessThreads, AnErrorWhileWritingStopsEveryThread) {
 TEST(ProcessThreads, AFrameLetsItsImageGoOnceItsBlobsAreExtracted) {
   // The image's owner (a bag message, a decoder's buffer) is free for the next frames while the
   // frame waits to be tracked and written: the sink sees neither the image nor its owner.
-  core::PipelineConfig config;
-  config.rig = core::loadRig(kSource + "/config/rig.yaml");
-  config.colours = core::loadColourClasses(kSource + "/config/colours.yaml");
-  config.layout = core::loadLayout(kSource + "/config/simulated_layout.yaml", static_cast<int>(config.colours.size()), true);
+  const core::PipelineConfig config = simulatedRigConfig();
   const std::vector<cv::Mat> images = simulatedImages(2);
   constexpr std::uint32_t kFrames = 40;
   for (const int threads : {2, 3}) {
