@@ -23,6 +23,7 @@
   <arg name="video" default="" doc="a video file, a folder or a glob of image files to play as the camera (camera model from rig)"/>
   <arg name="fps" default="0" doc="video:= frame rate (images need it; 0 takes a video's own rate)"/>
   <arg name="video_delay" default="0.5" doc="video:= seconds to wait before the first frame (lets subscribers connect)"/>
+  <arg name="video_wait_for_subscribers" default="0" doc="video:= subscribers of the image topic to wait for before the first frame"/>
   <arg name="rviz" default="false" doc="open rviz with the package's view"/>
   <arg name="rig" default="" doc="rig file: mirrors, view regions, face box (and camera for the simulator); empty: the built-in simulated rig, config/rig.yaml"/>
   <arg name="colours" default="$(find mirror_mocap)/config/colours.yaml" doc="colour classes of the markers"/>
@@ -96,6 +97,7 @@
     <param name="rig_file" value="$(arg rig_file)"/>
     <param name="frame_id" value="$(arg camera_frame)"/>
     <param name="start_delay" value="$(arg video_delay)" type="double"/>
+    <param name="wait_for_subscribers" value="$(arg video_wait_for_subscribers)" type="int"/>
   </node>
   <node if="$(eval bag != '')" pkg="rosbag" type="play" name="player" args="--clock --quiet --delay=$(arg bag_delay) --rate=$(arg bag_rate) $(arg bag)" required="true"/>
 

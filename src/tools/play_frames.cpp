@@ -7,7 +7,9 @@
 // Parameters  ~input (required: video file, folder, glob or one image), ~rig_file (default: the
 //             package's config/rig.yaml), ~fps (images need it; a video defaults to its container's
 //             rate), ~loop (start again at the end), ~frame_id (default: the rig's camera frame),
-//             ~start_delay (seconds to wait after advertising, so that subscribers connect; 0.5).
+//             ~wait_for_subscribers (wait until the image topic has this many subscribers, as
+//             rosbag play --wait-for-subscribers does; 0), ~start_delay (seconds to wait after
+//             advertising and after those subscribers connected, so that the rest connect; 0.5).
 // Frames that fail to decode are skipped and counted in the log; the node exits at the end of the
 // input unless ~loop is set.
 #include <cv_bridge/cv_bridge.h>
@@ -15,6 +17,7 @@
 #include <ros/ros.h>
 
 #include <cmath>
+#include <cstdint>
 #include <stdexcept>
 #include <memory>
 #include <string>
@@ -38,10 +41,12 @@ int main(int argc, char** argv) {
   options.fps = pnh.param("fps", 0.0);
   const bool loop = pnh.param("loop", false);
   const double start_delay = pnh.param("start_delay", 0.5);
+  const int wait_for_subscribers = pnh.param("wait_for_subscribers", 0);
   core::RigConfig rig;
   try {
     core::validate(options);
     if (!(start_delay >= 0.0 && start_delay < 3600.0)) throw std::invalid_argument("parameter ~start_delay must be in 0..3600 s");
+    if (wait_for_subscribers < 0) throw std::invalid_argument("parameter ~wait_for_subscribers must be >= 0");
     rig = core::loadRig(rig_file);
   } catch (const std::exception& e) {
     ROS_FATAL("play_frames: %s", e.what());
@@ -53,6 +58,12 @@ int main(int argc, char** argv) {
   image_transport::ImageTransport it(nh);
   image_transport::CameraPublisher pub = it.advertiseCamera("camera/image_raw", 5);
   std::size_t published = 0, skipped = 0;
+  if (wait_for_subscribers > 0) {
+    ROS_INFO("play_frames: waiting for %d subscribers on %s", wait_for_subscribers, pub.getTopic().c_str());
+    while (ros::ok() && pub.getNumSubscribers() < static_cast<std::uint32_t>(wait_for_subscribers)) {
+      ros::WallDuration(0.05).sleep();
+    }
+  }
   ros::WallDuration(start_delay).sleep();
   do {
     std::unique_ptr<core::FrameSource> source;
