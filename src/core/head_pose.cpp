@@ -116,8 +116,11 @@ HeadPoseEstimator::HeadPoseEstimator(const MarkerLayout& layout, const HeadPoseP
     colour_.push_back(layout_.markers[static_cast<std::size_t>(h)].colour_class);
     max_lever_ = std::max(max_lever_, neutral_.back().norm());
   }
-  for (std::size_t i = 0; i < layout_.markers.size(); ++i)
-    if (!layout_.markers[i].head_marker) facial_.push_back(static_cast<int>(i));
+  for (std::size_t i = 0; i < layout_.markers.size(); ++i) {
+    if (layout_.markers[i].head_marker) continue;
+    facial_.push_back(static_cast<int>(i));
+    facial_shape_.push_back(layout_.markers[i].neutral_position);
+  }
   neutral_distance_.resize(n, n);
   for (int i = 0; i < n; ++i)
     for (int j = 0; j < n; ++j)
@@ -168,6 +171,8 @@ void HeadPoseEstimator::reset() {
   has_stamp_ = false;
   frames_without_fit_ = 0;
   unsupported_frames_ = 0;
+  for (std::size_t k = 0; k < facial_.size(); ++k)
+    facial_shape_[k] = layout_.markers[static_cast<std::size_t>(facial_[k])].neutral_position;
 }
 
 int HeadPoseEstimator::nearestCandidate(const CandidateFrame& frame, int head, const Eigen::Vector3d& p, double radius,
@@ -426,9 +431,9 @@ double HeadPoseEstimator::facialSupport(const CandidateFrame& frame, const Eigen
   if (facial_.empty()) return kNaN;
   const double r = params_.support_radius;
   int supported = 0;
-  for (int i : facial_) {
-    const MarkerSpec& spec = layout_.markers[static_cast<std::size_t>(i)];
-    const Eigen::Vector3d p = pose * spec.neutral_position;
+  for (std::size_t k = 0; k < facial_.size(); ++k) {
+    const MarkerSpec& spec = layout_.markers[static_cast<std::size_t>(facial_[k])];
+    const Eigen::Vector3d p = pose * facial_shape_[k];
     bool found = false;
     grid.forEachNear(p, r, spec.colour_class, [&](std::uint32_t c) {
       if (!found && (frame.candidates[c].position - p).squaredNorm() <= r * r) found = true;
@@ -436,6 +441,21 @@ double HeadPoseEstimator::facialSupport(const CandidateFrame& frame, const Eigen
     supported += found;
   }
   return static_cast<double>(supported) / static_cast<double>(facial_.size());
+}
+
+int HeadPoseEstimator::nearestFacialCandidate(const CandidateFrame& frame, std::size_t k, const Eigen::Vector3d& p,
+                                              double radius) const {
+  const std::uint8_t colour = layout_.markers[static_cast<std::size_t>(facial_[k])].colour_class;
+  double best = radius * radius;
+  int nearest = -1;
+  support_grid_.forEachNear(p, radius, colour, [&](std::uint32_t c) {
+    const double d2 = (frame.candidates[c].position - p).squaredNorm();
+    if (d2 <= best) {
+      best = d2;
+      nearest = static_cast<int>(c);
+    }
+  });
+  return nearest;
 }
 
 RigidFit HeadPoseEstimator::facialFit(const CandidateFrame& frame, const Eigen::Isometry3d& pose) const {
@@ -446,23 +466,15 @@ RigidFit HeadPoseEstimator::facialFit(const CandidateFrame& frame, const Eigen::
   constexpr int kIterations = 3;
   for (int it = 0; it < kIterations; ++it) {
     // Pairs within support_radius of the prediction, then, from the fitted pose, only the nearer
-    // half of that: facial markers moved by the expression drop out.
+    // half of that: facial markers moved by the expression drop out. (Not from where they were
+    // last seen: that carries the last fit's error, which the neutral layout does not.)
     const double r = it == 0 ? params_.support_radius : 0.5 * params_.support_radius;
     std::vector<Eigen::Vector3d> from, to;
-    for (int i : facial_) {
-      const MarkerSpec& spec = layout_.markers[static_cast<std::size_t>(i)];
-      const Eigen::Vector3d p = current * spec.neutral_position;
-      double best = r * r;
-      int nearest = -1;
-      support_grid_.forEachNear(p, r, spec.colour_class, [&](std::uint32_t c) {
-        const double d2 = (frame.candidates[c].position - p).squaredNorm();
-        if (d2 <= best) {
-          best = d2;
-          nearest = static_cast<int>(c);
-        }
-      });
+    for (std::size_t k = 0; k < facial_.size(); ++k) {
+      const Eigen::Vector3d& neutral = layout_.markers[static_cast<std::size_t>(facial_[k])].neutral_position;
+      const int nearest = nearestFacialCandidate(frame, k, current * neutral, r);
       if (nearest < 0) continue;
-      from.push_back(spec.neutral_position);
+      from.push_back(neutral);
       to.push_back(frame.candidates[static_cast<std::size_t>(nearest)].position);
     }
     fit = fitRigidTransform(from, to);
@@ -470,6 +482,18 @@ RigidFit HeadPoseEstimator::facialFit(const CandidateFrame& frame, const Eigen::
     current = fit.isometry();
   }
   return fit;
+}
+
+void HeadPoseEstimator::followFacialShape(const CandidateFrame& frame, const Eigen::Isometry3d& pose) {
+  if (facial_.empty()) return;
+  support_grid_.build(frame, 2.0 * params_.support_radius);
+  const Eigen::Isometry3d head_from_camera = pose.inverse();
+  for (std::size_t k = 0; k < facial_.size(); ++k) {
+    const int nearest = nearestFacialCandidate(frame, k, pose * facial_shape_[k], params_.support_radius);
+    // A marker not found keeps where it was last seen (hidden now, it is likely there when it
+    // comes back).
+    if (nearest >= 0) facial_shape_[k] = head_from_camera * frame.candidates[static_cast<std::size_t>(nearest)].position;
+  }
 }
 
 void HeadPoseEstimator::ransac(const CandidateFrame& frame, const Eigen::Isometry3d& predicted, Match& m) const {
@@ -841,6 +865,7 @@ HeadPoseEstimate HeadPoseEstimator::process(const CandidateFrame& frame) {
     frames_without_fit_ = 0;
     unsupported_frames_ = 0;
     out.status = HeadPoseStatus::Measured;
+    followFacialShape(frame, out.measured_pose);
   } else if (tracking_) {
     ++frames_without_fit_;
     // The prediction must still explain the frame: the facial candidates must agree with it.

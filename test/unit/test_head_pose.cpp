@@ -3,6 +3,7 @@
 // layout with many head markers, and the Kalman-filtered pose compared with the raw per-frame Kabsch fit.
 #include <gtest/gtest.h>
 
+#include <algorithm>
 #include <cmath>
 #include <cstdio>
 #include <random>
@@ -161,6 +162,40 @@ TEST(HeadPose, FullSearchFindsTheHeadWithOnlyThreeOrFourHeadMarkersInView) {
   const SceneFrame s = makeFrame(layout, 0, 0.4, opt, rng);
   HeadPoseEstimator est(head_only);
   EXPECT_EQ(est.process(s.candidates).status, HeadPoseStatus::Lost);
+}
+
+// The same rig (four head markers in view, so every fit needs the facial candidates' support) and
+// an expression that moves every facial marker 8 mm from the neutral layout within two seconds
+// (a cheek puff, a smile): the facial markers support the head where they were last seen, not
+// where the neutral layout has them, and the head is measured in every frame.
+TEST(HeadPose, AFaceFarFromItsNeutralShapeStillSupportsFourHeadMarkers) {
+  const MarkerLayout layout = makeLayout(300);
+  HeadPoseEstimator est(layout);
+  std::mt19937 rng(23);
+  ErrorStats stats;
+  double max_rot = 0.0;
+  SceneOptions opt;
+  opt.hidden = std::vector<int>{0, 2, 5};  // the left side of the head out of view
+  opt.facial_motion = 0.001;
+  // The noise of a rendered clip's candidates: with 0.2 mm, three or four head markers on one side of
+  // the head leave about a degree of rotation unmeasured.
+  opt.noise_sigma = 0.05e-3;
+  for (std::uint32_t f = 0; f < 150; ++f) {
+    opt.expression = 0.008 * std::min(1.0, f / 60.0);
+    const SceneFrame s = makeFrame(layout, f, f / kFps, opt, rng);
+    const HeadPoseEstimate e = est.process(s.candidates);
+    ASSERT_EQ(e.status, HeadPoseStatus::Measured) << "frame " << f << ": " << headFitRejectionName(e.rejection);
+    EXPECT_GE(e.num_valid, 3) << "frame " << f;
+    EXPECT_LE(e.num_valid, 4) << "frame " << f;
+    EXPECT_GE(e.facial_support, HeadPoseParams().min_support) << "frame " << f;
+    stats.add(e.pose, s.truth);
+    max_rot = std::max(max_rot, rotErrDeg(e.pose, s.truth));
+  }
+  std::printf(
+      "[head pose] four head markers, facial markers 8 mm from the neutral face: rot RMS %.3f deg (max %.3f), "
+      "trans RMS %.3f mm\n",
+      stats.rotRmsDeg(), max_rot, stats.transRmsMm());
+  EXPECT_LT(max_rot, 0.6);  // issue 26's limit in every frame
 }
 
 TEST(HeadPose, TwoHeadMarkersHiddenOrReplacedForThirtyFrames) {

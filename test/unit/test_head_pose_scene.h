@@ -1,7 +1,8 @@
 // A synthetic head-pose scene for tests (used until/besides the rig simulator): a layout of 7 rigid
 // head markers (ears, nose column, forehead edges) and facial markers in 4 colour classes, a smooth
 // head trajectory (+-25 deg, +-30 mm about a start pose that is not the identity), facial markers
-// moving a little (expressions), and per frame candidates = true positions + Gaussian noise + ghosts.
+// moving a little (expressions) or held far from the neutral face, and per frame candidates = true positions + Gaussian noise +
+// ghosts.
 #pragma once
 
 #include <Eigen/Core>
@@ -81,6 +82,8 @@ struct SceneOptions {
   std::vector<int> hidden;       // layout indices without a candidate this frame
   std::vector<int> replaced;     // layout indices whose candidate is a false one 3-8 mm off
   double facial_motion = 0.003;  // m: amplitude of each facial marker's motion along each axis
+  double expression = 0.0;       // m: a held expression, each facial marker this far from its
+                                 // neutral position (in a direction of its own)
 };
 
 struct SceneFrame {
@@ -107,6 +110,8 @@ inline SceneFrame makeFrame(const MarkerLayout& layout, std::uint32_t frame, dou
       p += opt.facial_motion * Eigen::Vector3d(std::sin(2.0 * M_PI * 0.7 * stamp + i),
                                                std::sin(2.0 * M_PI * 0.9 * stamp + 2.0 * i),
                                                std::sin(2.0 * M_PI * 0.5 * stamp + 3.0 * i));
+      const double k = static_cast<double>(i);
+      p += opt.expression * Eigen::Vector3d(std::sin(1.3 * k), std::cos(1.7 * k), std::sin(2.1 * k)).normalized();
     }
     Candidate c;
     c.colour_class = m.colour_class;

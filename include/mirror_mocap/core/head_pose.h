@@ -195,7 +195,7 @@ class HeadPoseEstimator {
   // Mahalanobis distance sqrt(sum nu_i^2 / S_i) of a measured pose against the prediction.
   double mahalanobis(const Eigen::Vector3d& angles, const Eigen::Vector3d& t) const;
   // Share of the layout's facial markers with a same-colour candidate within support_radius of
-  // pose * neutral position (NaN without facial markers).
+  // pose * where the marker was last seen (facial_shape_; NaN without facial markers).
   double facialSupport(const CandidateFrame& frame, const Eigen::Isometry3d& pose) const;
   // The same through a grid of the frame's candidates.
   double facialSupport(const CandidateFrame& frame, const Eigen::Isometry3d& pose, const CandidateGrid& grid) const;
@@ -204,6 +204,14 @@ class HeadPoseEstimator {
   // fit over the pairs, then twice again from the fitted pose with half that radius (markers the
   // expression moved drop out). Not ok with fewer than 3 pairs.
   RigidFit facialFit(const CandidateFrame& frame, const Eigen::Isometry3d& pose) const;
+  // The nearest candidate of facial marker k's colour within radius of p, through support_grid_
+  // (built for this frame), or -1.
+  int nearestFacialCandidate(const CandidateFrame& frame, std::size_t k, const Eigen::Vector3d& p, double radius) const;
+  // After an accepted fit: each facial marker with a same-colour candidate within support_radius
+  // of pose * its last seen position is now seen there (head frame). The face's expression moves
+  // its markers away from the neutral layout, and a rig that shows few head markers depends on
+  // the facial support of every fit.
+  void followFacialShape(const CandidateFrame& frame, const Eigen::Isometry3d& pose);
   // Height of the widest triangle of the given head markers (neutral positions), metres.
   double spread(const std::vector<int>& hs) const;
   Match acquire(const CandidateFrame& frame) const;
@@ -240,6 +248,8 @@ class HeadPoseEstimator {
   std::vector<Eigen::Vector3d> neutral_;             // per head marker, head frame
   std::vector<std::uint8_t> colour_;                 // per head marker
   std::vector<int> facial_;                          // layout indices of the facial markers
+  std::vector<Eigen::Vector3d> facial_shape_;        // per facial marker: where it was last seen
+                                                     // (head frame; the neutral layout at first)
   double max_lever_ = 0.0;                           // m: farthest head marker from the head origin
   mutable CandidateGrid support_grid_;               // this frame's candidates, for facialSupport()
   Eigen::MatrixXd neutral_distance_;                 // head marker pairwise distances
