@@ -27,7 +27,9 @@
 //      more passes whatever the prediction: so many agreeing head markers are the head, however
 //      fast it moved), and, for a fit from fewer than trusted_markers, the support of the facial
 //      candidates: the share of the layout's facial markers with a same-colour candidate within
-//      support_radius of where the pose puts them (min_support). A rejected fit is not given to
+//      support_radius of where the pose puts them (min_support) — where each was last seen (head
+//      frame, followed after every accepted fit), since an expression moves them from the neutral
+//      layout. A rejected fit is not given to
 //      the filters: the pose is the prediction (Predicted, fit_rejected says why);
 //   6. extract the angles (continuous with the prediction) and update the filters.
 // Status: Measured (an accepted fit this frame); Predicted (no accepted fit: the pose is the
