@@ -106,7 +106,6 @@ struct VideoFileSource::Decoder {
   AVCodecContext* codec = nullptr;
   AVPacket* packet = nullptr;
   AVFrame* picture = nullptr;
-  AVFrame* bgr = nullptr;
   SwsContext* convert = nullptr;
   int bgr_width = 0, bgr_height = 0, bgr_stride = 0;  // what `convert` converts to
   int stream = -1;
@@ -114,7 +113,6 @@ struct VideoFileSource::Decoder {
 
   ~Decoder() {
     sws_freeContext(convert);
-    av_frame_free(&bgr);
     av_frame_free(&picture);
     av_packet_free(&packet);
     avcodec_free_context(&codec);
@@ -141,8 +139,7 @@ struct VideoFileSource::Decoder {
     if (avcodec_open2(codec, decoder, nullptr) < 0) return false;
     packet = av_packet_alloc();
     picture = av_frame_alloc();
-    bgr = av_frame_alloc();
-    return packet != nullptr && picture != nullptr && bgr != nullptr;
+    return packet != nullptr && picture != nullptr;
   }
 
   double fps() const { return seconds(av_guess_frame_rate(format, format->streams[stream], nullptr)); }
@@ -186,14 +183,16 @@ struct VideoFileSource::Decoder {
           sws_getCachedContext(convert, codec->coded_width, codec->coded_height, static_cast<AVPixelFormat>(picture->format),
                                codec->coded_width, codec->coded_height, AV_PIX_FMT_BGR24, SWS_BICUBIC, nullptr, nullptr, nullptr);
       if (convert == nullptr) return false;
-      // The stride FFmpeg's allocator gives such a frame.
-      av_frame_unref(bgr);
-      bgr->format = AV_PIX_FMT_BGR24;
-      bgr->width = codec->coded_width;
-      bgr->height = codec->coded_height;
-      if (av_frame_get_buffer(bgr, 32) != 0) return false;
-      bgr_stride = bgr->linesize[0];
-      av_frame_unref(bgr);
+      // The stride FFmpeg's allocator gives such a frame, asked of a frame allocated once for it.
+      AVFrame* probe = av_frame_alloc();
+      if (probe == nullptr) return false;
+      probe->format = AV_PIX_FMT_BGR24;
+      probe->width = codec->coded_width;
+      probe->height = codec->coded_height;
+      const bool allocated = av_frame_get_buffer(probe, 32) == 0;
+      bgr_stride = probe->linesize[0];
+      av_frame_free(&probe);
+      if (!allocated) return false;
       bgr_width = codec->coded_width;
       bgr_height = codec->coded_height;
     }
