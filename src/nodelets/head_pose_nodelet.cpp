@@ -4,7 +4,7 @@
 // Subscribes  candidates        (mirror_mocap/Candidates, camera optical frame)
 //             ~layout_topic     (mirror_mocap/MarkerArray, latched: the layout, when no ~layout_file is
 //                               given; from the tracking stage's initialisation; candidates are
-//                               subscribed once it came)
+//                               skipped until it came)
 // Publishes   tf2               camera_frame -> head_frame (Measured or Predicted only)
 //             head_pose         (geometry_msgs/PoseStamped, camera_frame; Measured or Predicted only)
 //             head_pose_status  (mirror_mocap/HeadPose, every frame: status, pose, head markers used,
@@ -113,13 +113,17 @@ class HeadPoseNodelet : public nodelet::Nodelet {
       std::lock_guard<std::mutex> lock(mutex_);
       updater_->update();
     });
+    // Subscribed now even while the layout is awaited: a subscription made later, from the layout's
+    // callback, can be lost. The tracking stage drops its own subscription to `candidates` when it
+    // publishes the layout, and roscpp shares one subscription per topic within a process, so a
+    // callback added while the last other one is being removed goes with it.
+    sub_ = nh.subscribe("candidates", 10, &HeadPoseNodelet::onCandidates, this);
     if (!estimator_) {
       layout_sub_ = nh.subscribe(layout_topic_, 1, &HeadPoseNodelet::onLayout, this);
       NODELET_INFO("head pose: waiting for the layout on %s, %s -> %s", layout_sub_.getTopic().c_str(), camera_frame_.c_str(),
                    head_frame_.c_str());
       return;
     }
-    sub_ = nh.subscribe("candidates", 10, &HeadPoseNodelet::onCandidates, this);
     NODELET_INFO("head pose: %zu head markers from '%s', %s -> %s", estimator_->headMarkerIndices().size(), layout_file.c_str(),
                  camera_frame_.c_str(), head_frame_.c_str());
   }
@@ -141,7 +145,6 @@ class HeadPoseNodelet : public nodelet::Nodelet {
     }
     layout_error_.clear();
     has_last_ = false;
-    if (!sub_) sub_ = getNodeHandle().subscribe("candidates", 10, &HeadPoseNodelet::onCandidates, this);
     NODELET_INFO("head pose: %zu head markers from %s", estimator_->headMarkerIndices().size(), source.c_str());
     updater_->force_update();
   }
@@ -162,6 +165,7 @@ class HeadPoseNodelet : public nodelet::Nodelet {
 
   void onCandidates(const Candidates::ConstPtr& msg) {
     std::lock_guard<std::mutex> lock(mutex_);
+    if (!estimator_) return;  // no layout yet: the diagnostics say that it is awaited
     ++frames_;
     stats_.received();
     const ros::WallTime work_start = ros::WallTime::now();
