@@ -450,16 +450,23 @@ void MarkerTracker::updateSimilarity() {
 }
 
 std::uint32_t MarkerTracker::similarNeighbours(std::size_t i) const {
-  const std::vector<Neighbour>& list = model_.neighbours(i);
-  const std::size_t count = list.size();
+  const std::size_t count = model_.neighbours(i).size();
   if (count == 0) return 0;
   const std::uint32_t* pair = &slot_pair_[i * static_cast<std::size_t>(params_.neighbours.max_neighbours)];
-  std::array<std::pair<float, int>, 32> order;
-  for (std::size_t b = 0; b < count; ++b) order[b] = {dissimilarity_[pair[b]], static_cast<int>(b)};
-  const std::size_t kept = std::max<std::size_t>(1, static_cast<std::size_t>(std::lround(params_.neighbours.alpha * count)));
-  std::nth_element(order.begin(), order.begin() + (kept - 1), order.begin() + count);
+  float d[32];
+  for (std::size_t b = 0; b < count; ++b) d[b] = dissimilarity_[pair[b]];
+  const int kept = std::max(1, static_cast<int>(std::lround(params_.neighbours.alpha * count)));
+  // The `kept` least dissimilar neighbours, ties to the earlier slot: neighbour u is one when fewer
+  // than `kept` others come before it in that order. Counting takes no unpredictable branches (a
+  // selection does, on every tracked marker every frame).
   std::uint32_t mask = 0;
-  for (std::size_t k = 0; k < kept; ++k) mask |= 1u << order[k].second;
+  for (std::size_t u = 0; u < count; ++u) {
+    const float du = d[u];
+    int before = 0;
+    for (std::size_t w = 0; w < u; ++w) before += d[w] <= du;
+    for (std::size_t w = u + 1; w < count; ++w) before += d[w] < du;
+    mask |= static_cast<std::uint32_t>(before < kept) << u;
+  }
   return mask;
 }
 
