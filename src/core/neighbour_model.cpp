@@ -71,11 +71,24 @@ NeighbourModel::NeighbourModel(const MarkerLayout& layout, const NeighbourParams
     if (static_cast<int>(list.size()) > params.max_neighbours) list.resize(params.max_neighbours);
     for (const Neighbour& nb : list) total_weight_[i] += nb.weight;
   }
+  stride_ = static_cast<std::size_t>(params.max_neighbours);
+  count_.assign(n, 0);
+  slot_index_.assign(n * stride_, 0u);
+  slot_weight_.assign(n * stride_, 0.0);
+  for (std::size_t i = 0; i < n; ++i) {
+    const std::vector<Neighbour>& list = neighbours_[i];
+    count_[i] = static_cast<std::uint8_t>(list.size());
+    for (std::size_t b = 0; b < list.size(); ++b) {
+      slot_index_[i * stride_ + b] = list[b].index;
+      slot_weight_[i * stride_ + b] = list[b].weight;
+    }
+  }
 }
 
 double NeighbourModel::judge(std::size_t i, const Eigen::Vector3d& v, const std::vector<Eigen::Vector3d>& motions,
                              const std::vector<std::uint8_t>& usable, std::uint32_t* omega) const {
-  const std::vector<Neighbour>& list = neighbours_[i];
+  const std::size_t num = count_[i];
+  const std::uint32_t* neighbour = neighbourIndices(i);
   // The nearest usable neighbours, in slot order (nearest first). Uninitialised on purpose: filled
   // up to `count` (this runs for every association). The ranking below costs count², and on a
   // dense face the farther neighbours cost more than they tell.
@@ -84,8 +97,8 @@ double NeighbourModel::judge(std::size_t i, const Eigen::Vector3d& v, const std:
   std::uint8_t slot[kMaxNeighbours];
   int count = 0;
   const int cap = params_.jf_neighbours;
-  for (std::size_t b = 0; b < list.size() && count < cap; ++b) {
-    const std::uint32_t j = list[b].index;
+  for (std::size_t b = 0; b < num && count < cap; ++b) {
+    const std::uint32_t j = neighbour[b];
     if (!usable[j]) continue;
     distance2[count] = (motions[j] - v).squaredNorm();
     index[count] = j;
@@ -147,16 +160,23 @@ double NeighbourModel::judge(std::size_t i, const Eigen::Vector3d& v, const std:
 bool NeighbourModel::estimate(std::size_t i, EstimationMethod method, const std::vector<Eigen::Vector3d>& motions,
                               const std::vector<std::uint8_t>& source, std::uint32_t preferred, Eigen::Vector3d* v,
                               double* support) const {
-  const std::vector<Neighbour>& list = neighbours_[i];
+  const std::size_t num = count_[i];
+  const std::uint32_t* neighbour = neighbourIndices(i);
+  const double* neighbour_weight = neighbourWeights(i);
+  // The sources among the preferred neighbours, else among all, in slot order. Each slot is
+  // written and counted only if it is a source: no branch on the flags.
   std::array<std::uint32_t, kMaxNeighbours> used;
   int num_used = 0;
-  for (int pass = 0; pass < 2 && num_used == 0; ++pass) {
-    const std::uint32_t mask = pass == 0 ? preferred : ~0u;
-    if (pass == 0 && preferred == 0) continue;
-    for (std::size_t b = 0; b < list.size(); ++b) {
-      if ((mask >> b) & 1u) {
-        if (source[list[b].index]) used[num_used++] = static_cast<std::uint32_t>(b);
-      }
+  const std::uint32_t slots = num < 32 ? (1u << num) - 1u : ~0u;
+  for (std::uint32_t bits = preferred & slots; bits != 0; bits &= bits - 1u) {
+    const std::uint32_t b = static_cast<std::uint32_t>(__builtin_ctz(bits));
+    used[num_used] = b;
+    num_used += source[neighbour[b]] != 0;
+  }
+  if (num_used == 0) {
+    for (std::uint32_t b = 0; b < num; ++b) {
+      used[num_used] = b;
+      num_used += source[neighbour[b]] != 0;
     }
   }
   if (num_used == 0) return false;
@@ -164,9 +184,9 @@ bool NeighbourModel::estimate(std::size_t i, EstimationMethod method, const std:
   double weight = 0.0;
   Eigen::Vector3d sum = Eigen::Vector3d::Zero();
   for (int u = 0; u < num_used; ++u) {
-    const Neighbour& nb = list[used[u]];
-    sum += nb.weight * motions[nb.index];
-    weight += nb.weight;
+    const double w = neighbour_weight[used[u]];
+    sum += w * motions[neighbour[used[u]]];
+    weight += w;
   }
   *v = sum / weight;
   if (support) *support = total_weight_[i] > 0.0 ? weight / total_weight_[i] : 0.0;
@@ -187,17 +207,19 @@ bool NeighbourModel::estimateLinear(std::size_t i, const std::uint32_t* used, in
   // moving and a still region, or beyond its neighbours (the chin below the tracked lip), takes
   // the motion's slope into account, which a weighted mean cannot. The ridge keeps G near 0 where
   // the neighbours do not span the face around i (a row of them, one side only).
-  const std::vector<Neighbour>& list = neighbours_[i];
+  const std::uint32_t* neighbour = neighbourIndices(i);
+  const double* neighbour_weight = neighbourWeights(i);
   Eigen::Matrix4d normal = Eigen::Matrix4d::Zero();
   Eigen::Matrix<double, 4, 3> rhs = Eigen::Matrix<double, 4, 3>::Zero();
   double weight = 0.0;
   for (int u = 0; u < num_used; ++u) {
-    const Neighbour& nb = list[used[u]];
+    const std::uint32_t j = neighbour[used[u]];
+    const double w = neighbour_weight[used[u]];
     Eigen::Vector4d x;
-    x << 1.0, neutral_[nb.index] - neutral_[i];
-    normal.noalias() += nb.weight * x * x.transpose();
-    rhs.noalias() += nb.weight * x * motions[nb.index].transpose();
-    weight += nb.weight;
+    x << 1.0, neutral_[j] - neutral_[i];
+    normal.noalias() += w * x * x.transpose();
+    rhs.noalias() += w * x * motions[j].transpose();
+    weight += w;
   }
   const double ridge = weight * params_.gradient_ridge * params_.gradient_ridge;
   for (int k = 1; k < 4; ++k) normal(k, k) += ridge;
@@ -212,20 +234,20 @@ bool NeighbourModel::estimateRbf(std::size_t i, const std::uint32_t* used, int n
                                  const std::vector<Eigen::Vector3d>& motions, Eigen::Vector3d* v) const {
   // Gaussian RBF on the neutral positions of the neighbours, interpolating their motions about
   // the mean motion (so that far from every neighbour the estimate falls back to the mean).
-  const std::vector<Neighbour>& list = neighbours_[i];
+  const std::uint32_t* neighbour = neighbourIndices(i);
   const double inv_w2 = 1.0 / (params_.rbf_width * params_.rbf_width);
   Eigen::MatrixXd phi(num_used, num_used);
   Eigen::MatrixXd values(num_used, 3);
   Eigen::VectorXd phi_i(num_used);
   Eigen::Vector3d mean = Eigen::Vector3d::Zero();
-  for (int a = 0; a < num_used; ++a) mean += motions[list[used[a]].index];
+  for (int a = 0; a < num_used; ++a) mean += motions[neighbour[used[a]]];
   mean /= num_used;
   for (int a = 0; a < num_used; ++a) {
-    const std::uint32_t ja = list[used[a]].index;
+    const std::uint32_t ja = neighbour[used[a]];
     values.row(a) = (motions[ja] - mean).transpose();
     phi_i(a) = std::exp(-(neutral_[ja] - neutral_[i]).squaredNorm() * inv_w2);
     for (int b = a; b < num_used; ++b) {
-      const std::uint32_t jb = list[used[b]].index;
+      const std::uint32_t jb = neighbour[used[b]];
       const double value = std::exp(-(neutral_[ja] - neutral_[jb]).squaredNorm() * inv_w2);
       phi(a, b) = value;
       phi(b, a) = value;

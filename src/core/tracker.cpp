@@ -927,17 +927,19 @@ bool MarkerTracker::estimateFromNeighbours(std::size_t i, EstimationMethod metho
 
 bool MarkerTracker::estimateFromRelations(std::size_t i, const std::vector<Eigen::Vector3d>& motions,
                                           const std::vector<std::uint8_t>& known, Eigen::Vector3d* v, double* support) const {
-  const std::vector<Neighbour>& list = model_.neighbours(i);
+  const std::size_t count = model_.numNeighbours(i);
+  const std::uint32_t* neighbour = model_.neighbourIndices(i);
+  const double* neighbour_weight = model_.neighbourWeights(i);
   const std::uint32_t* pair = &slot_pair_[i * static_cast<std::size_t>(params_.neighbours.max_neighbours)];
   const float prior = kRelationPrior * kRelationPrior;
   const double floor = kRelationFloor * kRelationFloor;
   Eigen::Vector3d sum = Eigen::Vector3d::Zero();
   double weight = 0.0, used_distance_weight = 0.0, total_distance_weight = 0.0;
   int sources = 0;
-  for (std::size_t b = 0; b < list.size(); ++b) {
-    const Neighbour& nb = list[b];
-    total_distance_weight += nb.weight;
-    if (!known[nb.index]) continue;
+  for (std::size_t b = 0; b < count; ++b) {
+    const std::uint32_t j = neighbour[b];
+    total_distance_weight += neighbour_weight[b];
+    if (!known[j]) continue;
     const PairRelation& rel = relations_[pair[b]];
     if (rel.samples < kMinRelationSamples) continue;
     const bool i_first = similarity_pairs_[pair[b]][0] == i;
@@ -955,12 +957,12 @@ bool MarkerTracker::estimateFromRelations(std::size_t i, const std::vector<Eigen
                                     .cwiseMin(kMaxRelationGain);
     // The residual variance of v_i about the relation, over the frames it was learnt from.
     const double residual = (var_i - 2.0f * gain * rel.cov + gain * gain * var_j).max(0.0f).sum();
-    const Eigen::Array3f predicted = mean_i + gain * (motions[nb.index].cast<float>().array() - mean_j);
-    double w = nb.weight / (residual + floor);
-    if (estimated_[nb.index]) w *= kEstimatedSourceWeight;
+    const Eigen::Array3f predicted = mean_i + gain * (motions[j].cast<float>().array() - mean_j);
+    double w = neighbour_weight[b] / (residual + floor);
+    if (estimated_[j]) w *= kEstimatedSourceWeight;
     sum += w * predicted.cast<double>().matrix();
     weight += w;
-    used_distance_weight += nb.weight;
+    used_distance_weight += neighbour_weight[b];
     ++sources;
   }
   if (sources < kMinRelationSources) return false;

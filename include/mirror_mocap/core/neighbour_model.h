@@ -51,6 +51,11 @@ class NeighbourModel {
   const NeighbourParams& params() const { return params_; }
   std::size_t size() const { return neighbours_.size(); }
   const std::vector<Neighbour>& neighbours(std::size_t i) const { return neighbours_[i]; }
+  // The same lists as flat arrays (for the loops that run for many markers every frame):
+  // neighbourIndices(i)[b] and neighbourWeights(i)[b] are neighbours(i)[b]'s index and weight.
+  std::size_t numNeighbours(std::size_t i) const { return count_[i]; }
+  const std::uint32_t* neighbourIndices(std::size_t i) const { return &slot_index_[i * stride_]; }
+  const double* neighbourWeights(std::size_t i) const { return &slot_weight_[i * stride_]; }
 
   // JF(i,t) of motion v against the motions of the nearest `jf_neighbours` usable neighbours (one
   // motion per layout marker; a neighbour whose `usable` flag is false is skipped). Writes the bit
@@ -76,6 +81,10 @@ class NeighbourModel {
   std::vector<Eigen::Vector3d> neutral_;
   std::vector<std::vector<Neighbour>> neighbours_;
   std::vector<double> total_weight_;
+  std::size_t stride_ = 0;  // slots per marker in the flat arrays: max_neighbours
+  std::vector<std::uint8_t> count_;
+  std::vector<std::uint32_t> slot_index_;
+  std::vector<double> slot_weight_;
 };
 
 }  // namespace core
