@@ -35,7 +35,7 @@ void CandidateGrid::build(const CandidateFrame& frame, double cell) {
       occupied_min_[a] = std::min(occupied_min_[a], at[a]);
       occupied_max_[a] = std::max(occupied_max_[a], at[a]);
     }
-    const std::uint32_t bucket = hashCell(item.x, item.y, item.z, item.colour, mask_);
+    const std::uint32_t bucket = bucketOf(columnHash(item.x, item.y, item.colour), item.z, mask_);
     candidate_cell_[c] = bucket;
     ++cell_start_[bucket + 1];
   }

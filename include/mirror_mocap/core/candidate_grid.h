@@ -47,16 +47,29 @@ class CandidateGrid {
       }
       return;
     }
-    // Distinct cells (or colours) may hash alike: a bucket's items are matched to the cell visited,
-    // so that each candidate is visited once, from its own cell.
+    // A column of cells (x, y, z lo..hi) lies in consecutive buckets, in z order (two runs where
+    // it wraps around the table): one range of items per (x, y), read in the order of the cells.
+    // Distinct cells (or colours) may hash alike: a bucket's items are matched to the cells
+    // visited, so that each candidate is visited once, from its own cell.
+    const std::uint64_t column_cells = static_cast<std::uint64_t>(hi[2] - lo[2]) + 1;
     for (std::int64_t x = lo[0]; x <= hi[0]; ++x) {
       for (std::int64_t y = lo[1]; y <= hi[1]; ++y) {
-        for (std::int64_t z = lo[2]; z <= hi[2]; ++z) {
-          const std::uint32_t cell = hashCell(x, y, z, colour, mask_);
-          for (std::uint32_t k = cell_start_[cell]; k < cell_start_[cell + 1]; ++k) {
-            const Item& item = cell_items_[k];
-            if (item.z == z && item.y == y && item.x == x && item.colour == colour) visit(item.candidate);
+        const std::uint32_t column = columnHash(x, y, colour);
+        if (column_cells > mask_) {
+          // More cells than buckets: the column wraps onto itself, so its cells are read in turn.
+          for (std::int64_t z = lo[2]; z <= hi[2]; ++z) {
+            const std::uint32_t cell = bucketOf(column, z, mask_);
+            visitRange(cell_start_[cell], cell_start_[cell + 1], x, y, z, z, colour, visit);
           }
+          continue;
+        }
+        const std::uint32_t first = bucketOf(column, lo[2], mask_);
+        const std::uint64_t end = first + column_cells;
+        if (end <= static_cast<std::uint64_t>(mask_) + 1) {
+          visitRange(cell_start_[first], cell_start_[end], x, y, lo[2], hi[2], colour, visit);
+        } else {
+          visitRange(cell_start_[first], cell_start_[mask_ + 1], x, y, lo[2], hi[2], colour, visit);
+          visitRange(cell_start_[0], cell_start_[end - (mask_ + 1)], x, y, lo[2], hi[2], colour, visit);
         }
       }
     }
@@ -68,11 +81,25 @@ class CandidateGrid {
     std::uint32_t candidate;
     std::uint8_t colour;
   };
-  // Same-colour candidates share a bucket only with their own colour: every query is for one colour.
-  static std::uint32_t hashCell(std::int64_t x, std::int64_t y, std::int64_t z, std::uint8_t colour, std::uint32_t mask) {
+  // Same-colour candidates share a bucket only with their own colour: every query is for one
+  // colour. A cell's bucket is its column's hash plus its z, so that a column's cells take
+  // consecutive buckets.
+  static std::uint32_t columnHash(std::int64_t x, std::int64_t y, std::uint8_t colour) {
     const std::uint64_t h = static_cast<std::uint64_t>(x) * 73856093ull ^ static_cast<std::uint64_t>(y) * 19349663ull ^
-                            static_cast<std::uint64_t>(z) * 83492791ull ^ static_cast<std::uint64_t>(colour) * 2654435761ull;
-    return static_cast<std::uint32_t>(h ^ (h >> 29)) & mask;
+                            static_cast<std::uint64_t>(colour) * 2654435761ull;
+    return static_cast<std::uint32_t>(h ^ (h >> 29));
+  }
+  static std::uint32_t bucketOf(std::uint32_t column, std::int64_t z, std::uint32_t mask) {
+    return (column + static_cast<std::uint32_t>(static_cast<std::uint64_t>(z))) & mask;
+  }
+  // Visits the items of [begin, end) in cell (x, y, z_lo..z_hi) of the colour.
+  template <typename Visit>
+  void visitRange(std::uint32_t begin, std::uint32_t end, std::int64_t x, std::int64_t y, std::int64_t z_lo, std::int64_t z_hi,
+                  std::uint8_t colour, Visit& visit) const {
+    for (std::uint32_t k = begin; k < end; ++k) {
+      const Item& item = cell_items_[k];
+      if (item.x == x && item.y == y && item.z >= z_lo && item.z <= z_hi && item.colour == colour) visit(item.candidate);
+    }
   }
   // floor(x) as an integer for finite x in range, without the libm call std::floor is on x86-64
   // without SSE4.1 (several per query).
