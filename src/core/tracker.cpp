@@ -450,16 +450,23 @@ void MarkerTracker::updateSimilarity() {
 }
 
 std::uint32_t MarkerTracker::similarNeighbours(std::size_t i) const {
-  const std::vector<Neighbour>& list = model_.neighbours(i);
-  const std::size_t count = list.size();
+  const std::size_t count = model_.neighbours(i).size();
   if (count == 0) return 0;
   const std::uint32_t* pair = &slot_pair_[i * static_cast<std::size_t>(params_.neighbours.max_neighbours)];
-  std::array<std::pair<float, int>, 32> order;
-  for (std::size_t b = 0; b < count; ++b) order[b] = {dissimilarity_[pair[b]], static_cast<int>(b)};
-  const std::size_t kept = std::max<std::size_t>(1, static_cast<std::size_t>(std::lround(params_.neighbours.alpha * count)));
-  std::nth_element(order.begin(), order.begin() + (kept - 1), order.begin() + count);
+  float d[32];
+  for (std::size_t b = 0; b < count; ++b) d[b] = dissimilarity_[pair[b]];
+  const int kept = std::max(1, static_cast<int>(std::lround(params_.neighbours.alpha * count)));
+  // The `kept` least dissimilar neighbours, ties to the earlier slot: neighbour u is one when fewer
+  // than `kept` others come before it in that order. Counting takes no unpredictable branches (a
+  // selection does, on every tracked marker every frame).
   std::uint32_t mask = 0;
-  for (std::size_t k = 0; k < kept; ++k) mask |= 1u << order[k].second;
+  for (std::size_t u = 0; u < count; ++u) {
+    const float du = d[u];
+    int before = 0;
+    for (std::size_t w = 0; w < u; ++w) before += d[w] <= du;
+    for (std::size_t w = u + 1; w < count; ++w) before += d[w] < du;
+    mask |= static_cast<std::uint32_t>(before < kept) << u;
+  }
   return mask;
 }
 
@@ -920,17 +927,19 @@ bool MarkerTracker::estimateFromNeighbours(std::size_t i, EstimationMethod metho
 
 bool MarkerTracker::estimateFromRelations(std::size_t i, const std::vector<Eigen::Vector3d>& motions,
                                           const std::vector<std::uint8_t>& known, Eigen::Vector3d* v, double* support) const {
-  const std::vector<Neighbour>& list = model_.neighbours(i);
+  const std::size_t count = model_.numNeighbours(i);
+  const std::uint32_t* neighbour = model_.neighbourIndices(i);
+  const double* neighbour_weight = model_.neighbourWeights(i);
   const std::uint32_t* pair = &slot_pair_[i * static_cast<std::size_t>(params_.neighbours.max_neighbours)];
   const float prior = kRelationPrior * kRelationPrior;
   const double floor = kRelationFloor * kRelationFloor;
   Eigen::Vector3d sum = Eigen::Vector3d::Zero();
   double weight = 0.0, used_distance_weight = 0.0, total_distance_weight = 0.0;
   int sources = 0;
-  for (std::size_t b = 0; b < list.size(); ++b) {
-    const Neighbour& nb = list[b];
-    total_distance_weight += nb.weight;
-    if (!known[nb.index]) continue;
+  for (std::size_t b = 0; b < count; ++b) {
+    const std::uint32_t j = neighbour[b];
+    total_distance_weight += neighbour_weight[b];
+    if (!known[j]) continue;
     const PairRelation& rel = relations_[pair[b]];
     if (rel.samples < kMinRelationSamples) continue;
     const bool i_first = similarity_pairs_[pair[b]][0] == i;
@@ -948,12 +957,12 @@ bool MarkerTracker::estimateFromRelations(std::size_t i, const std::vector<Eigen
                                     .cwiseMin(kMaxRelationGain);
     // The residual variance of v_i about the relation, over the frames it was learnt from.
     const double residual = (var_i - 2.0f * gain * rel.cov + gain * gain * var_j).max(0.0f).sum();
-    const Eigen::Array3f predicted = mean_i + gain * (motions[nb.index].cast<float>().array() - mean_j);
-    double w = nb.weight / (residual + floor);
-    if (estimated_[nb.index]) w *= kEstimatedSourceWeight;
+    const Eigen::Array3f predicted = mean_i + gain * (motions[j].cast<float>().array() - mean_j);
+    double w = neighbour_weight[b] / (residual + floor);
+    if (estimated_[j]) w *= kEstimatedSourceWeight;
     sum += w * predicted.cast<double>().matrix();
     weight += w;
-    used_distance_weight += nb.weight;
+    used_distance_weight += neighbour_weight[b];
     ++sources;
   }
   if (sources < kMinRelationSources) return false;
