@@ -35,6 +35,12 @@ constexpr std::uint32_t kRelockFrames = 15;
 // rival (candidate or marker) is at least this many times farther; propagation leaves a candidate
 // alone when another untracked marker's prediction is less than this many times farther from it.
 constexpr double kRivalRatio = 1.6;
+// A marker tracked in the previous frame keeps the candidate its own gate gave it unless at least
+// this many of its neighbours are usable to judge it. From fewer, Ω is two motions: their spread
+// says nothing of how far the neighbourhood's motion spreads (two neighbours that agree give none
+// at all), and such a verdict would overrule the marker's own track on no evidence.
+// Re-acquisition, which has no track of the marker's to go by, judges from two.
+constexpr std::size_t kMinTrackJudges = 4;
 constexpr int kMaxPropagationRounds = 12;
 // Two markers close together in one view give up to four pairings with the other view's blobs:
 // the two true ones, whose rays meet, and two crossed ones, whose rays miss each other. A
@@ -776,6 +782,10 @@ std::uint32_t MarkerTracker::judgeAssociations(const CandidateFrame& frame) {
     if (assigned_[i] < 0) continue;
     double jf = -1.0;
     valid_[i] = isValid(i, frame.candidates[assigned_[i]].position, &jf) ? 1 : 0;
+    if (!valid_[i] && !is_head_[i] && usableNeighbours(i) < kMinTrackJudges) {
+      valid_[i] = 1;  // too few neighbours to judge the marker's own track: the gate decides
+      jf = -1.0;
+    }
     jf_[i] = jf;
     if (!valid_[i]) ++false_tracking;
   }

@@ -552,6 +552,43 @@ TEST(MarkerTracker, GhostInPlaceOfAMissingMarkerIsFalseTracking) {
   EXPECT_LT((derailed.markers[victim].position - ghost.position).norm(), 1e-12);
 }
 
+// The middle of a cheek puff rises away from the two neighbours still in view (the others are
+// hidden): two motions that agree give Ω no spread, and JF alone would call the marker's own
+// candidate, right where its track predicts it, a false tracking. Too few neighbours to overrule
+// the marker's own track: it stays tracked. With its neighbours in view the same rise is judged.
+TEST(MarkerTracker, TwoNeighboursInViewDoNotOverruleAMarkersOwnTrack) {
+  const MarkerLayout layout = gridLayout();
+  const int victim = static_cast<int>(kGridCentre);
+  // Every facial marker within the neighbour radius of the victim but the two beside it in its row.
+  std::vector<int> hidden;
+  const double radius = TrackerParams().neighbours.radius;
+  for (std::size_t j = 0; j < layout.markers.size(); ++j) {
+    const double d = (layout.markers[j].neutral_position - layout.markers[victim].neutral_position).norm();
+    if (!layout.markers[j].head_marker && j != kGridCentre && j != kGridCentre - 1 && j != kGridCentre + 1 && d <= radius)
+      hidden.push_back(static_cast<int>(j));
+  }
+  ASSERT_EQ(hidden.size(), 18u);
+  const auto rise = [&](int f) { return Eigen::Vector3d(0.0, 0.0, f < 10 ? 0.0 : -0.0003 * (f - 9)); };
+  MarkerTracker tracker(layout, TrackerParams());
+  for (int f = 0; f < 30; ++f) {
+    std::vector<Eigen::Vector3d> truth = neutral(layout);
+    truth[victim] += rise(f);
+    const MarkerFrame out = tracker.process(perfectCandidates(layout, truth, f * kFrame, f >= 5 ? hidden : std::vector<int>{}));
+    EXPECT_EQ(out.markers[victim].status, MarkerStatus::Tracked) << f;
+    EXPECT_LT((out.markers[victim].position - truth[victim]).norm(), 1e-9) << f;
+  }
+  // The same rise with every neighbour in view is a motion none of them shares: JF rejects it.
+  MarkerTracker seen(layout, TrackerParams());
+  bool rejected = false;
+  for (int f = 0; f < 30; ++f) {
+    std::vector<Eigen::Vector3d> truth = neutral(layout);
+    truth[victim] += rise(f);
+    rejected =
+        rejected || seen.process(perfectCandidates(layout, truth, f * kFrame)).markers[victim].status != MarkerStatus::Tracked;
+  }
+  EXPECT_TRUE(rejected);
+}
+
 TEST(MarkerTracker, TwoValidMotionsSharingABlobAreAConflict) {
   const MarkerLayout layout = gridLayout();
   MarkerTracker tracker(layout, TrackerParams());

@@ -6,7 +6,8 @@
 // marker while both were tracked, else eq. 9's neighbours fitted with a linear motion field (or
 // RBF). Every layout marker is output every frame.
 // Crossed pairings (a 2D blob paired with another marker's blob in the other view, beside the true
-// pairing whose rays meet far better) are taken by no marker.
+// pairing whose rays meet far better) are taken by no marker. A marker's own-gate association is
+// judged by JF only when at least four of its neighbours are usable (fewer: its gate decides).
 //
 // Only a marker tracked in the previous frame (of an unbroken sequence) is associated by its own
 // prediction. A marker that was estimated or lost is re-acquired from the markers tracked in this
