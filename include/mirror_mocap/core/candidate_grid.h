@@ -62,7 +62,22 @@ class CandidateGrid {
     }
   }
 
+  // The cell of a scaled coordinate (position / cell), clamped to +-2^52 cells so that the
+  // conversion is defined and cell ranges cannot overflow (farther positions share the outermost
+  // cell). x not NaN.
+  static std::int64_t cellIndex(double x) {
+    constexpr double kMaxCell = 4503599627370496.0;  // 2^52
+    return floorToInt(std::min(std::max(x, -kMaxCell), kMaxCell));
+  }
+
  private:
+  // floor(x) as an integer for finite x in range, without the libm call std::floor is on x86-64
+  // without SSE4.1 (several per query), and without a branch (taken for half the coordinates of a
+  // face around x = 0: mispredicted).
+  static std::int64_t floorToInt(double x) {
+    const std::int64_t t = static_cast<std::int64_t>(x);  // towards zero
+    return t - static_cast<std::int64_t>(static_cast<double>(t) > x);
+  }
   struct Item {
     std::int64_t x, y, z;  // the candidate's cell
     std::uint32_t candidate;
@@ -73,18 +88,6 @@ class CandidateGrid {
     const std::uint64_t h = static_cast<std::uint64_t>(x) * 73856093ull ^ static_cast<std::uint64_t>(y) * 19349663ull ^
                             static_cast<std::uint64_t>(z) * 83492791ull ^ static_cast<std::uint64_t>(colour) * 2654435761ull;
     return static_cast<std::uint32_t>(h ^ (h >> 29)) & mask;
-  }
-  // floor(x) as an integer for finite x in range, without the libm call std::floor is on x86-64
-  // without SSE4.1 (several per query).
-  static std::int64_t floorToInt(double x) {
-    const std::int64_t t = static_cast<std::int64_t>(x);  // towards zero
-    return static_cast<double>(t) > x ? t - 1 : t;
-  }
-  // The cell of a scaled coordinate, clamped to +-2^52 cells so that the conversion is defined
-  // and cell ranges cannot overflow (farther positions share the outermost cell). x not NaN.
-  static std::int64_t cellIndex(double x) {
-    constexpr double kMaxCell = 4503599627370496.0;  // 2^52
-    return floorToInt(std::min(std::max(x, -kMaxCell), kMaxCell));
   }
   // A query whose cube spans this many more cells than there are candidates scans the candidates.
   static constexpr double kCellsBeforeScan = 64.0;
