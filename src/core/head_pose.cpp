@@ -119,8 +119,10 @@ HeadPoseEstimator::HeadPoseEstimator(const MarkerLayout& layout, const HeadPoseP
   for (std::size_t i = 0; i < layout_.markers.size(); ++i) {
     if (layout_.markers[i].head_marker) continue;
     facial_.push_back(static_cast<int>(i));
+    facial_colour_.push_back(layout_.markers[i].colour_class);
     facial_shape_.push_back(layout_.markers[i].neutral_position);
   }
+  facial_index_ = FacialCandidateIndex(facial_colour_);
   neutral_distance_.resize(n, n);
   for (int i = 0; i < n; ++i)
     for (int j = 0; j < n; ++j)
@@ -420,48 +422,27 @@ double HeadPoseEstimator::spread(const std::vector<int>& hs) const {
   return best;
 }
 
+const FacialCandidateIndex& HeadPoseEstimator::facialIndex(const CandidateFrame& frame) const {
+  if (!facial_index_built_) {
+    facial_index_.build(frame, 2.0 * params_.support_radius);
+    facial_index_built_ = true;
+  }
+  return facial_index_;
+}
+
 double HeadPoseEstimator::facialSupport(const CandidateFrame& frame, const Eigen::Isometry3d& pose) const {
   if (facial_.empty()) return kNaN;
-  support_grid_.build(frame, 2.0 * params_.support_radius);
-  return facialSupport(frame, pose, support_grid_);
-}
-
-double HeadPoseEstimator::facialSupport(const CandidateFrame& frame, const Eigen::Isometry3d& pose,
-                                        const CandidateGrid& grid) const {
-  if (facial_.empty()) return kNaN;
-  const double r = params_.support_radius;
+  const FacialCandidateIndex& index = facialIndex(frame);
   int supported = 0;
-  for (std::size_t k = 0; k < facial_.size(); ++k) {
-    const MarkerSpec& spec = layout_.markers[static_cast<std::size_t>(facial_[k])];
-    const Eigen::Vector3d p = pose * facial_shape_[k];
-    bool found = false;
-    grid.forEachNear(p, r, spec.colour_class, [&](std::uint32_t c) {
-      if (!found && (frame.candidates[c].position - p).squaredNorm() <= r * r) found = true;
-    });
-    supported += found;
-  }
+  for (std::size_t k = 0; k < facial_.size(); ++k)
+    supported += index.anyWithin(pose * facial_shape_[k], params_.support_radius, facial_colour_[k]);
   return static_cast<double>(supported) / static_cast<double>(facial_.size());
-}
-
-int HeadPoseEstimator::nearestFacialCandidate(const CandidateFrame& frame, std::size_t k, const Eigen::Vector3d& p,
-                                              double radius) const {
-  const std::uint8_t colour = layout_.markers[static_cast<std::size_t>(facial_[k])].colour_class;
-  double best = radius * radius;
-  int nearest = -1;
-  support_grid_.forEachNear(p, radius, colour, [&](std::uint32_t c) {
-    const double d2 = (frame.candidates[c].position - p).squaredNorm();
-    if (d2 <= best) {
-      best = d2;
-      nearest = static_cast<int>(c);
-    }
-  });
-  return nearest;
 }
 
 RigidFit HeadPoseEstimator::facialFit(const CandidateFrame& frame, const Eigen::Isometry3d& pose) const {
   RigidFit fit;
   if (facial_.empty()) return fit;
-  support_grid_.build(frame, 2.0 * params_.support_radius);
+  const FacialCandidateIndex& index = facialIndex(frame);
   Eigen::Isometry3d current = pose;
   constexpr int kIterations = 3;
   for (int it = 0; it < kIterations; ++it) {
@@ -472,7 +453,7 @@ RigidFit HeadPoseEstimator::facialFit(const CandidateFrame& frame, const Eigen::
     std::vector<Eigen::Vector3d> from, to;
     for (std::size_t k = 0; k < facial_.size(); ++k) {
       const Eigen::Vector3d& neutral = layout_.markers[static_cast<std::size_t>(facial_[k])].neutral_position;
-      const int nearest = nearestFacialCandidate(frame, k, current * neutral, r);
+      const int nearest = index.nearest(current * neutral, r, facial_colour_[k]);
       if (nearest < 0) continue;
       from.push_back(neutral);
       to.push_back(frame.candidates[static_cast<std::size_t>(nearest)].position);
@@ -486,10 +467,10 @@ RigidFit HeadPoseEstimator::facialFit(const CandidateFrame& frame, const Eigen::
 
 void HeadPoseEstimator::followFacialShape(const CandidateFrame& frame, const Eigen::Isometry3d& pose) {
   if (facial_.empty()) return;
-  support_grid_.build(frame, 2.0 * params_.support_radius);
+  const FacialCandidateIndex& index = facialIndex(frame);
   const Eigen::Isometry3d head_from_camera = pose.inverse();
   for (std::size_t k = 0; k < facial_.size(); ++k) {
-    const int nearest = nearestFacialCandidate(frame, k, pose * facial_shape_[k], params_.support_radius);
+    const int nearest = index.nearest(pose * facial_shape_[k], params_.support_radius, facial_colour_[k]);
     // A marker not found keeps where it was last seen (hidden now, it is likely there when it
     // comes back).
     if (nearest >= 0) facial_shape_[k] = head_from_camera * frame.candidates[static_cast<std::size_t>(nearest)].position;
@@ -722,7 +703,7 @@ void HeadPoseEstimator::searchTriples(const CandidateFrame& frame, const Candida
           if (explained < need || (!by_support && explained < best.valid)) continue;
           consolidate(frame, m, &grid);
           if (m.valid < need) continue;
-          if (by_support) m.support = facialSupport(frame, m.fit.isometry(), grid);
+          if (by_support) m.support = facialSupport(frame, m.fit.isometry());
           if (better(m, best)) best = m;
           if (!by_support && best.valid == n) return;  // every head marker explained: nothing can beat it
         }
@@ -789,6 +770,7 @@ HeadPoseEstimate HeadPoseEstimator::process(const CandidateFrame& frame) {
   if (!std::isfinite(frame.stamp)) {
     throw std::invalid_argument("HeadPoseEstimator::process: stamp is not finite");
   }
+  facial_index_built_ = false;  // (a new frame)
   if (has_stamp_ && !(frame.stamp > last_stamp_)) {
     reset();
     out.was_reset = true;

@@ -61,6 +61,7 @@
 #include <vector>
 
 #include "mirror_mocap/core/candidate_grid.h"
+#include "mirror_mocap/core/head_pose_facial_index.h"
 #include "mirror_mocap/core/kalman.h"
 #include "mirror_mocap/core/marker_layout.h"
 #include "mirror_mocap/core/rigid_transform.h"
@@ -199,16 +200,14 @@ class HeadPoseEstimator {
   // Share of the layout's facial markers with a same-colour candidate within support_radius of
   // pose * where the marker was last seen (facial_shape_; NaN without facial markers).
   double facialSupport(const CandidateFrame& frame, const Eigen::Isometry3d& pose) const;
-  // The same through a grid of the frame's candidates.
-  double facialSupport(const CandidateFrame& frame, const Eigen::Isometry3d& pose, const CandidateGrid& grid) const;
   // The pose that best explains the facial candidates near `pose`: each facial marker paired with
   // its nearest same-colour candidate within support_radius of where the pose puts it, a rigid
   // fit over the pairs, then twice again from the fitted pose with half that radius (markers the
   // expression moved drop out). Not ok with fewer than 3 pairs.
   RigidFit facialFit(const CandidateFrame& frame, const Eigen::Isometry3d& pose) const;
-  // The nearest candidate of facial marker k's colour within radius of p, through support_grid_
-  // (built for this frame), or -1.
-  int nearestFacialCandidate(const CandidateFrame& frame, std::size_t k, const Eigen::Vector3d& p, double radius) const;
+  // The index of this frame's candidates for the facial lookups: built on the frame's first
+  // lookup, shared by every later one in the frame.
+  const FacialCandidateIndex& facialIndex(const CandidateFrame& frame) const;
   // After an accepted fit: each facial marker with a same-colour candidate within support_radius
   // of pose * its last seen position is now seen there (head frame). The face's expression moves
   // its markers away from the neutral layout, and a rig that shows few head markers depends on
@@ -250,10 +249,12 @@ class HeadPoseEstimator {
   std::vector<Eigen::Vector3d> neutral_;             // per head marker, head frame
   std::vector<std::uint8_t> colour_;                 // per head marker
   std::vector<int> facial_;                          // layout indices of the facial markers
+  std::vector<std::uint8_t> facial_colour_;          // per facial marker
   std::vector<Eigen::Vector3d> facial_shape_;        // per facial marker: where it was last seen
                                                      // (head frame; the neutral layout at first)
   double max_lever_ = 0.0;                           // m: farthest head marker from the head origin
-  mutable CandidateGrid support_grid_;               // this frame's candidates, for facialSupport()
+  mutable FacialCandidateIndex facial_index_;        // this frame's candidates, for the facial lookups
+  mutable bool facial_index_built_ = false;          // ... for the frame in process() (false between frames)
   Eigen::MatrixXd neutral_distance_;                 // head marker pairwise distances
   std::vector<std::array<int, 3>> triples_;          // acquisition order: widest triangles first
   std::vector<std::array<int, 3>> compact_triples_;  // the 3-view seeds' order: shortest longest side first
