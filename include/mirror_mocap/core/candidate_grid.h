@@ -75,7 +75,22 @@ class CandidateGrid {
     }
   }
 
+  // The cell of a scaled coordinate (position / cell), clamped to +-2^52 cells so that the
+  // conversion is defined and cell ranges cannot overflow (farther positions share the outermost
+  // cell). x not NaN.
+  static std::int64_t cellIndex(double x) {
+    constexpr double kMaxCell = 4503599627370496.0;  // 2^52
+    return floorToInt(std::min(std::max(x, -kMaxCell), kMaxCell));
+  }
+
  private:
+  // floor(x) as an integer for finite x in range, without the libm call std::floor is on x86-64
+  // without SSE4.1 (several per query), and without a branch (taken for half the coordinates of a
+  // face around x = 0: mispredicted).
+  static std::int64_t floorToInt(double x) {
+    const std::int64_t t = static_cast<std::int64_t>(x);  // towards zero
+    return t - static_cast<std::int64_t>(static_cast<double>(t) > x);
+  }
   struct Item {
     std::int64_t x, y, z;  // the candidate's cell
     std::uint32_t candidate;
@@ -100,18 +115,6 @@ class CandidateGrid {
       const Item& item = cell_items_[k];
       if (item.x == x && item.y == y && item.z >= z_lo && item.z <= z_hi && item.colour == colour) visit(item.candidate);
     }
-  }
-  // floor(x) as an integer for finite x in range, without the libm call std::floor is on x86-64
-  // without SSE4.1 (several per query).
-  static std::int64_t floorToInt(double x) {
-    const std::int64_t t = static_cast<std::int64_t>(x);  // towards zero
-    return static_cast<double>(t) > x ? t - 1 : t;
-  }
-  // The cell of a scaled coordinate, clamped to +-2^52 cells so that the conversion is defined
-  // and cell ranges cannot overflow (farther positions share the outermost cell). x not NaN.
-  static std::int64_t cellIndex(double x) {
-    constexpr double kMaxCell = 4503599627370496.0;  // 2^52
-    return floorToInt(std::min(std::max(x, -kMaxCell), kMaxCell));
   }
   // A query whose cube spans this many more cells than there are candidates scans the candidates.
   static constexpr double kCellsBeforeScan = 64.0;
