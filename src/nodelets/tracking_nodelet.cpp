@@ -18,6 +18,7 @@
 
 #include <array>
 #include <cmath>
+#include <cstdint>
 #include <cstdlib>
 #include <ctime>
 #include <deque>
@@ -166,8 +167,11 @@ class TrackingNodelet : public nodelet::Nodelet {
       tf_buffer_ = std::make_unique<tf2_ros::Buffer>();
       tf_listener_ = std::make_unique<tf2_ros::TransformListener>(*tf_buffer_, nh);
     }
-    if (publish_camera_frame_) camera_pub_ = nh.advertise<MarkerArray>("markers_camera", 5);
-    markers_pub_ = nh.advertise<MarkerArray>("markers", 5);
+    // The results: a second of frames may wait for a subscriber in another process (a recorder on
+    // a busy machine) before the oldest is dropped.
+    constexpr std::uint32_t kResultQueue = 30;
+    if (publish_camera_frame_) camera_pub_ = nh.advertise<MarkerArray>("markers_camera", kResultQueue);
+    markers_pub_ = nh.advertise<MarkerArray>("markers", kResultQueue);
     visualisation_pub_ = nh.advertise<visualization_msgs::MarkerArray>("markers/visualization", 2);
     if (initialise_ && tracker_) {
       // The layout the rule found goes where an initialised one would: the head-pose and
