@@ -69,7 +69,7 @@ if(NOT MIRROR_MOCAP_CORE_ONLY)
     diagnostic_msgs diagnostic_updater dynamic_reconfigure tf2 tf2_ros tf2_msgs
     cv_bridge image_transport rosbag message_generation)
 
-  add_message_files(FILES Blob2D.msg Blobs.msg Blendshapes.msg Candidate.msg Candidates.msg HeadPose.msg Marker.msg MarkerArray.msg)
+  add_message_files(FILES Blob2D.msg Blobs.msg Blendshapes.msg Candidate.msg Candidates.msg HeadPose.msg Marker.msg MarkerArray.msg Ray.msg)
   generate_messages(DEPENDENCIES std_msgs geometry_msgs)
 
   file(GLOB MIRROR_MOCAP_CFG_FILES RELATIVE "${PROJECT_SOURCE_DIR}" CONFIGURE_DEPENDS cfg/*.cfg)

@@ -907,6 +907,10 @@ CandidateFrame toHeadFrame(const CandidateFrame& frame, const Eigen::Isometry3d&
   CandidateFrame out = frame;
   const Eigen::Isometry3d head_from_camera = camera_from_head.inverse();
   for (Candidate& c : out.candidates) c.position = head_from_camera * c.position;
+  for (BlobRay& r : out.rays) {
+    r.origin = head_from_camera * r.origin;
+    r.direction = head_from_camera.linear() * r.direction;
+  }
   return out;
 }
 

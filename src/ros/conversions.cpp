@@ -70,6 +70,18 @@ void toMsg(const core::CandidateFrame& in, Candidates& out) {
     m.right_blob = c.right_blob;
     m.residual = static_cast<float>(c.residual);
   }
+  out.rays.resize(in.rays.size());
+  for (size_t i = 0; i < in.rays.size(); ++i) {
+    const core::BlobRay& r = in.rays[i];
+    Ray& m = out.rays[i];
+    m.origin = toPoint(r.origin);
+    m.direction.x = r.direction.x();
+    m.direction.y = r.direction.y();
+    m.direction.z = r.direction.z();
+    m.colour_class = r.colour_class;
+    m.view = static_cast<std::uint8_t>(r.view);
+    m.blob = r.blob;
+  }
 }
 
 core::CandidateFrame fromMsg(const Candidates& in) {
@@ -87,6 +99,16 @@ core::CandidateFrame fromMsg(const Candidates& in) {
     c.left_blob = m.left_blob;
     c.right_blob = m.right_blob;
     c.residual = m.residual;
+  }
+  out.rays.resize(in.rays.size());
+  for (size_t i = 0; i < in.rays.size(); ++i) {
+    const Ray& m = in.rays[i];
+    core::BlobRay& r = out.rays[i];
+    r.origin = fromPoint(m.origin);
+    r.direction = Eigen::Vector3d(m.direction.x, m.direction.y, m.direction.z);
+    r.colour_class = m.colour_class;
+    r.view = m.view <= 2 ? static_cast<core::View>(m.view) : core::View::Frontal;
+    r.blob = m.blob;
   }
   return out;
 }

@@ -69,6 +69,29 @@ TEST(Conversions, CandidatesAndMarkersRoundTrip) {
   EXPECT_EQ(mb.num_estimated, 1u);
 }
 
+TEST(Conversions, CandidateRaysRoundTrip) {
+  core::CandidateFrame cf;
+  core::BlobRay r;
+  r.origin = {-0.3, 0.01, 0.02};
+  r.direction = Eigen::Vector3d(0.6, -0.1, 0.79).normalized();
+  r.colour_class = 2;
+  r.view = core::View::LeftMirror;
+  r.blob = 17;
+  cf.rays = {r};
+  Candidates cm;
+  conversions::toMsg(cf, cm);
+  ASSERT_EQ(cm.rays.size(), 1u);
+  EXPECT_EQ(cm.rays[0].view, Blob2D::VIEW_LEFT_MIRROR);
+  EXPECT_EQ(cm.rays[0].blob, 17);
+  const core::CandidateFrame back = conversions::fromMsg(cm);
+  ASSERT_EQ(back.rays.size(), 1u);
+  EXPECT_EQ(back.rays[0].origin, r.origin);
+  EXPECT_EQ(back.rays[0].direction, r.direction);
+  EXPECT_EQ(back.rays[0].colour_class, 2);
+  EXPECT_EQ(back.rays[0].view, core::View::LeftMirror);
+  EXPECT_EQ(back.rays[0].blob, 17);
+}
+
 TEST(Conversions, CameraInfoRoundTripAndValidation) {
   const core::CameraModel cam(720, 480, {560, 0, 359.5, 0, 560, 239.5, 0, 0, 1}, {-0.06, 0.02, 0.0005, -0.0003, 0});
   const sensor_msgs::CameraInfo info = conversions::toCameraInfo(cam, "camera_optical_frame");

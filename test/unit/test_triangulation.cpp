@@ -377,6 +377,75 @@ TEST(Triangulation, EmptyAndOneSidedFrames) {
   EXPECT_TRUE(out.candidates.empty());
 }
 
+// Every blob that no candidate uses comes out as a ray, and only those; a marker whose frontal
+// blob is gone (no candidate can hold it) lies on the rays of its mirror blobs, reflected off
+// their mirrors, and a marker seen frontally only on its frontal ray.
+TEST(Triangulation, UnusedBlobsAreRaysThroughTheirMarkers) {
+  const RigConfig rig = loadRig(kRig);
+  SyntheticFace face(rig, 300, 11);
+  SyntheticFrame frame = face.frame(0, 0.0);
+  // A tenth of the markers seen in the mirrors only, another tenth frontally only.
+  int mirrors_only = 0, frontal_only = 0;
+  for (std::size_t k = 0; k < frame.markers.size(); ++k) {
+    const auto& m = frame.markers[k];
+    if (k % 10 == 0 && m.blob[0] >= 0 && (m.blob[1] >= 0 || m.blob[2] >= 0)) {
+      frame.blobs.blobs[m.blob[0]].x = std::numeric_limits<double>::quiet_NaN();
+      ++mirrors_only;
+    } else if (k % 10 == 5 && m.blob[0] >= 0) {
+      for (int v = 1; v < kNumViews; ++v) {
+        if (m.blob[v] >= 0) frame.blobs.blobs[m.blob[v]].x = std::numeric_limits<double>::quiet_NaN();
+      }
+      ++frontal_only;
+    }
+  }
+  ASSERT_GT(mirrors_only, 10);
+  ASSERT_GT(frontal_only, 10);
+  CandidateTriangulator t(rig);
+  CandidateFrame out;
+  t.triangulate(frame.blobs, out);
+  std::vector<int> used(frame.blobs.blobs.size(), 0);
+  for (const Candidate& c : out.candidates) {
+    for (const int b : {c.frontal_blob, c.left_blob, c.right_blob}) {
+      if (b >= 0) used[b] = 1;
+    }
+  }
+  std::vector<int> ray_of(frame.blobs.blobs.size(), -1);
+  for (std::size_t k = 0; k < out.rays.size(); ++k) {
+    const BlobRay& r = out.rays[k];
+    ASSERT_GE(r.blob, 0);
+    ASSERT_LT(r.blob, static_cast<int>(frame.blobs.blobs.size()));
+    EXPECT_EQ(used[r.blob], 0) << r.blob;
+    EXPECT_EQ(r.view, frame.blobs.blobs[r.blob].view);
+    EXPECT_EQ(r.colour_class, frame.blobs.blobs[r.blob].colour_class);
+    EXPECT_NEAR(r.direction.norm(), 1.0, 1e-12);
+    if (k > 0) {
+      EXPECT_GT(r.blob, out.rays[k - 1].blob);  // in blob order
+    }
+    ray_of[r.blob] = static_cast<int>(k);
+  }
+  EXPECT_EQ(t.lastStats().unused_rays, static_cast<int>(out.rays.size()));
+  int unused = 0;
+  for (std::size_t b = 0; b < frame.blobs.blobs.size(); ++b) {
+    if (used[b] || !std::isfinite(frame.blobs.blobs[b].x)) continue;
+    ++unused;
+    EXPECT_GE(ray_of[b], 0) << b;
+  }
+  EXPECT_EQ(unused, static_cast<int>(out.rays.size()));
+  int on_ray = 0;
+  for (const auto& m : frame.markers) {
+    for (int v = 0; v < kNumViews; ++v) {
+      if (m.blob[v] < 0 || ray_of[m.blob[v]] < 0) continue;
+      const BlobRay& r = out.rays[ray_of[m.blob[v]]];
+      const Eigen::Vector3d w = m.position - r.origin;
+      EXPECT_GT(w.dot(r.direction), 0.0);
+      EXPECT_LT((w - w.dot(r.direction) * r.direction).norm(), 1e-6) << viewName(static_cast<View>(v));
+      ++on_ray;
+    }
+  }
+  // Some of their blobs are in false pairs with other markers' blobs (no ray then): most are not.
+  EXPECT_GT(2 * on_ray, mirrors_only + frontal_only);
+}
+
 TEST(TriangulationDepthGate, RejectsInvalidOptions) {
   const RigConfig rig = loadRig(kRig);
   const double nan = std::nan(""), inf = std::numeric_limits<double>::infinity();

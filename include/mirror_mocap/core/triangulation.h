@@ -93,6 +93,7 @@ struct TriangulationStats {
   double depth_gate_half_width = 0.0;  // its depth allowance beyond the prior's depths, metres
   int gated_frontal_blobs = 0;         // frontal blobs with a depth interval from the prior
   int outside_depth_gate = 0;          // pairs dropped by the depth gate
+  int unused_rays = 0;                 // blobs no candidate uses, output as rays
   // The share of frontal blobs the depth gate bounded (0 without frontal blobs).
   double depthBoundedFraction() const {
     return frontal_blobs > 0 ? static_cast<double>(gated_frontal_blobs) / frontal_blobs : 0.0;
@@ -123,8 +124,9 @@ class CandidateTriangulator {
   CandidateTriangulator(const CameraModel& camera, const MirrorPlane& left, const MirrorPlane& right, const Box3& face_box,
                         const TriangulationOptions& options = {});
 
-  // Replaces `out.candidates` with this frame's candidates (out.stamp/frame copied from blobs).
-  // Blob indices in the candidates refer to blobs.blobs.
+  // Replaces `out.candidates` with this frame's candidates (out.stamp/frame copied from blobs),
+  // and `out.rays` with the ray of each blob that no candidate uses (camera frame; a mirror blob's
+  // reflected off its mirror). Blob indices in the candidates and rays refer to blobs.blobs.
   void triangulate(const BlobFrame& blobs, CandidateFrame& out);
 
   // The depth gate's prior: camera-frame positions (metres) of the markers of the frame at
@@ -195,6 +197,8 @@ class CandidateTriangulator {
   // Undistorts, reflects and keys this frame's mirror blobs and groups them into cells, each cell
   // sorted by `along` when the frame is depth-gated (an ungated query reads whole cells).
   void prepareMirrorBlobs(const BlobFrame& frame, int colours, bool sort_along);
+  // out.rays from the blobs that none of out.candidates uses.
+  void collectUnusedRays(const BlobFrame& frame, CandidateFrame& out);
   // Calls visit(i) for each same-colour blob mirror_blobs_[side][i] within the band of the frontal
   // ray s·p (p.z = 1), in cell order; s_ref: a depth inside the face box. With finite depths
   // [depth_lo, depth_hi] (a depth gate) keyed blobs beyond that part of the line are skipped.
@@ -253,6 +257,9 @@ class CandidateTriangulator {
   std::vector<std::int32_t> blob_cell_;  // cell of each blob in frame_order_[side], -1: no key
   std::array<double, 2> key_min_ = {0.0, 0.0}, bin_scale_ = {0.0, 0.0};
   std::array<std::vector<Partner>, 2> partners_;
+  std::vector<Eigen::Vector3d> frontal_direction_;  // per blob: its frontal ray's direction (frontal blobs)
+  std::vector<std::int8_t> blob_use_;               // per blob: -1 no ray, 0 unused, 1 used by a candidate
+  std::vector<Ray> blob_mirror_ray_;                // per blob: its reflected ray (unused mirror blobs)
   TriangulationStats stats_;
 
   // Depth gate grid over the image in ideal pixels: per cell, the depth range of the prior's points

@@ -57,10 +57,22 @@ struct Candidate {
   double residual = 0.0;  // metres
 };
 
+// The ray of a blob that no candidate of its frame uses (a marker seen in one view only, or in
+// both mirrors but not frontally): the marker lies on it. A mirror blob's ray is reflected off its
+// mirror and starts at the virtual camera centre.
+struct BlobRay {
+  Eigen::Vector3d origin = Eigen::Vector3d::Zero();      // metres
+  Eigen::Vector3d direction = Eigen::Vector3d::UnitZ();  // unit
+  std::uint8_t colour_class = 0;
+  View view = View::Frontal;
+  std::int32_t blob = -1;  // index into the source BlobFrame::blobs
+};
+
 struct CandidateFrame {
   double stamp = 0.0;
   std::uint32_t frame = 0;
   std::vector<Candidate> candidates;
+  std::vector<BlobRay> rays;  // the blobs no candidate uses, in blob order
 };
 
 // Values equal Marker.msg's status constants.
