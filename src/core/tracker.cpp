@@ -130,6 +130,7 @@ void validateTrackerParams(const TrackerParams& p) {
   require(p.estimate_refinements >= 0 && p.estimate_refinements <= 10, "estimate_refinements", "must be in 0..10");
   require(std::isfinite(p.reference_spacing) && p.reference_spacing >= 0.0, "reference_spacing",
           "must be >= 0 (metres; 0: radii as given)");
+  require(std::isfinite(p.ray_gate) && p.ray_gate > 0.0, "ray_gate", "must be > 0 (metres)");
 }
 
 double layoutGateScale(const MarkerLayout& layout, double reference_spacing) {
@@ -160,6 +161,7 @@ MarkerTracker::MarkerTracker(const MarkerLayout& layout, const TrackerParams& pa
   gate_scale_ = layoutGateScale(layout, params.reference_spacing);
   params_.search_radius *= gate_scale_;
   params_.neighbours.radius *= gate_scale_;
+  params_.ray_gate *= gate_scale_;
   const std::size_t n = layout.markers.size();
   layout_index_ = spatialOrder(layout);
   MarkerLayout internal;
@@ -1011,6 +1013,7 @@ void MarkerTracker::writeMarkers(const CandidateFrame& frame, MarkerFrame& out) 
       s.position = neutral_[i] + motion_[i];
       s.status = MarkerStatus::Estimated;
       s.quality = static_cast<float>(0.5 * support[i] * age);
+      s.views = ray_views_[i];
       // The estimate holds the track without a velocity of its own: an estimate's error must not
       // integrate into a drift of the prediction.
       tracks_[i].reset(s.position);
@@ -1047,6 +1050,7 @@ MarkerFrame MarkerTracker::process(const CandidateFrame& frame) {
     for (std::size_t i = 0; i < valid_.size(); ++i) valid_[i] = assigned_[i] >= 0 ? 1 : 0;
   }
   estimateMissing(frame);
+  placeOnRays(frame);
   writeMarkers(frame, out);
   return out;
 }

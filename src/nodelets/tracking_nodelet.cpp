@@ -99,6 +99,8 @@ class TrackingNodelet : public nodelet::Nodelet {
     pnh.param("reference_spacing", p.reference_spacing, p.reference_spacing);
     pnh.param("estimation", estimation, estimation);
     pnh.param("estimate_refinements", p.estimate_refinements, p.estimate_refinements);
+    pnh.param("blob_rays", p.blob_rays, p.blob_rays);
+    pnh.param("ray_gate", p.ray_gate, p.ray_gate);
     pnh.param("rectification", p.rectification, p.rectification);
     pnh.param("head_marker_tolerance", p.head_marker_tolerance, p.head_marker_tolerance);
     pnh.param("process_noise", p.process_noise, p.process_noise);

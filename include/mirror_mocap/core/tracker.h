@@ -57,6 +57,13 @@ struct TrackerParams {
   double measurement_sigma = 0.0003;
   double nominal_dt = 1.0 / 29.97;  // seconds, for the first frame after a reset
   double max_dt = 0.5;              // a longer gap resets the velocities (the face may have moved anyhow)
+  // An estimated facial marker whose blob is in the image but in no candidate (seen in one view
+  // only, or in both mirrors but not frontally) is moved onto that blob's ray (CandidateFrame::rays)
+  // when the ray passes within ray_gate of its estimate and the pairing is unambiguous: the image
+  // fixes two of its three coordinates, the neighbours only its depth along the ray. It stays
+  // ESTIMATED. ray_gate scales with the layout like search_radius.
+  bool blob_rays = true;
+  double ray_gate = 0.010;  // metres
   // Layouts denser than the defaults were set for: search_radius and neighbours.radius shrink by
   // the layout's median nearest-neighbour distance (facial markers) over this spacing, never
   // grow. A gate that holds several markers' candidates only adds work and chances of a wrong
@@ -137,6 +144,10 @@ class MarkerTracker {
   void retryFalseTracks(const CandidateFrame& frame);
   // Rectification: the motions of the markers without a valid tracking, from their neighbours'.
   void estimateMissing(const CandidateFrame& frame);
+  // After estimateMissing: each estimated facial marker that pairs unambiguously with a
+  // same-colour unused blob's ray near its estimate is moved to the ray's point nearest to the
+  // estimate (to the rays' meeting point when it has two or three); ray_views_ says which views.
+  void placeOnRays(const CandidateFrame& frame);
   // Each tracked facial marker's linear model of its motion from its similar neighbours' (gains_),
   // updated with this frame's motions.
   void learnGains();
@@ -257,6 +268,13 @@ class MarkerTracker {
   std::vector<std::uint32_t> order_;
   std::vector<double> estimate_support_;
   std::vector<std::uint8_t> estimated_;
+  std::vector<std::uint8_t> ray_views_;  // per marker: viewBit()s of the rays placeOnRays() put it on
+  struct RayChoice {
+    double d1, d2;  // squared distances of the nearest and second-nearest ray of one view
+    std::int32_t ray;
+  };
+  std::vector<std::array<RayChoice, kNumViews>> ray_choice_;  // per marker and view
+  std::vector<Eigen::Vector3d> ray_point_;                    // per marker: its point on the ray(s)
   std::vector<std::uint8_t> next_known_;
   std::vector<Eigen::Vector3d> refined_motion_;  // the motions a refinement round reads
   std::vector<std::uint8_t> reliable_;           // prediction from last frame's tracking: own gate
