@@ -63,7 +63,7 @@ struct TrackerParams {
   // fixes two of its three coordinates, the neighbours only its depth along the ray. It stays
   // ESTIMATED. ray_gate scales with the layout like search_radius.
   bool blob_rays = true;
-  double ray_gate = 0.010;  // metres
+  double ray_gate = 0.005;  // metres
   // Layouts denser than the defaults were set for: search_radius and neighbours.radius shrink by
   // the layout's median nearest-neighbour distance (facial markers) over this spacing, never
   // grow. A gate that holds several markers' candidates only adds work and chances of a wrong
