@@ -858,7 +858,7 @@ void CandidateTriangulator::triangulate(const BlobFrame& frame, CandidateFrame& 
     buildGate(dt);
   }
   prepareMirrorBlobs(frame, colours, gate);
-  frontal_direction_.resize(frame.blobs.size());
+  blob_ray_.resize(frame.blobs.size());
 
   const double consistency_px = options_.three_view_max_px > 0.0 ? options_.three_view_max_px : options_.band_px;
   // (8 ε)², ε the allowed angular residual of a 3-ray candidate.
@@ -871,11 +871,11 @@ void CandidateTriangulator::triangulate(const BlobFrame& frame, CandidateFrame& 
     ++stats_.frontal_blobs;
     const Eigen::Vector2d n = undistortBlob({blob.x, blob.y}, nullptr);
     if (!n.allFinite()) {
-      frontal_direction_[fi] = Eigen::Vector3d::Constant(std::numeric_limits<double>::quiet_NaN());
+      blob_ray_[fi].direction = Eigen::Vector3d::Constant(std::numeric_limits<double>::quiet_NaN());
       continue;
     }
     const Ray front = frontalRay(n);
-    frontal_direction_[fi] = front.direction;
+    blob_ray_[fi] = front;
     const Eigen::Vector3d p(n.x(), n.y(), 1.0);
     // Depth interval of the pair points (depth s = z, as p.z = 1); unbounded without a gate.
     double gate_lo = -kInf, gate_hi = kInf;
@@ -963,25 +963,22 @@ void CandidateTriangulator::triangulate(const BlobFrame& frame, CandidateFrame& 
 }
 
 void CandidateTriangulator::collectUnusedRays(const BlobFrame& frame, CandidateFrame& out) {
-  // -1: no ray (not undistorted); 0: a ray, unused so far; 1: used by a candidate.
+  // -1: no ray (not undistorted); 0: a ray (blob_ray_), unused so far; 1: used by a candidate.
   blob_use_.assign(frame.blobs.size(), -1);
   for (std::size_t i = 0; i < frame.blobs.size(); ++i) {
-    if (frame.blobs[i].view == View::Frontal && frontal_direction_[i].allFinite()) blob_use_[i] = 0;
+    if (frame.blobs[i].view == View::Frontal && blob_ray_[i].direction.allFinite()) blob_use_[i] = 0;
   }
+  // Mirror blobs' reflected rays, by blob index (a blob is in at most one mirror).
   for (int side = 0; side < 2; ++side) {
-    for (std::int32_t k = 0; k < mirror_count_[side]; ++k) blob_use_[frame_order_[side][k].index] = 0;
+    for (std::int32_t k = 0; k < mirror_count_[side]; ++k) {
+      const MirrorBlob& m = frame_order_[side][k];
+      blob_ray_[m.index] = {geometry_[side].virtual_centre, m.ray_direction};
+      blob_use_[m.index] = 0;
+    }
   }
   for (const Candidate& c : out.candidates) {
     for (const std::int32_t b : {c.frontal_blob, c.left_blob, c.right_blob}) {
       if (b >= 0) blob_use_[b] = 1;
-    }
-  }
-  // Mirror blobs' reflected rays, by blob index (a blob is in at most one mirror).
-  blob_mirror_ray_.resize(frame.blobs.size());
-  for (int side = 0; side < 2; ++side) {
-    for (std::int32_t k = 0; k < mirror_count_[side]; ++k) {
-      const MirrorBlob& m = frame_order_[side][k];
-      if (blob_use_[m.index] == 0) blob_mirror_ray_[m.index] = {geometry_[side].virtual_centre, m.ray_direction};
     }
   }
   out.rays.clear();
@@ -989,13 +986,8 @@ void CandidateTriangulator::collectUnusedRays(const BlobFrame& frame, CandidateF
     if (blob_use_[i] != 0) continue;
     const Blob& blob = frame.blobs[i];
     BlobRay& r = out.rays.emplace_back();
-    if (blob.view == View::Frontal) {
-      r.origin = Eigen::Vector3d::Zero();
-      r.direction = frontal_direction_[i];
-    } else {
-      r.origin = blob_mirror_ray_[i].origin;
-      r.direction = blob_mirror_ray_[i].direction;
-    }
+    r.origin = blob_ray_[i].origin;
+    r.direction = blob_ray_[i].direction;
     r.colour_class = blob.colour_class;
     r.view = blob.view;
     r.blob = static_cast<std::int32_t>(i);

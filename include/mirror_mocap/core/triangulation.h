@@ -257,9 +257,8 @@ class CandidateTriangulator {
   std::vector<std::int32_t> blob_cell_;  // cell of each blob in frame_order_[side], -1: no key
   std::array<double, 2> key_min_ = {0.0, 0.0}, bin_scale_ = {0.0, 0.0};
   std::array<std::vector<Partner>, 2> partners_;
-  std::vector<Eigen::Vector3d> frontal_direction_;  // per blob: its frontal ray's direction (frontal blobs)
-  std::vector<std::int8_t> blob_use_;               // per blob: -1 no ray, 0 unused, 1 used by a candidate
-  std::vector<Ray> blob_mirror_ray_;                // per blob: its reflected ray (unused mirror blobs)
+  std::vector<Ray> blob_ray_;          // per blob: its ray (frontal, or reflected off its mirror)
+  std::vector<std::int8_t> blob_use_;  // per blob: -1 no ray, 0 unused, 1 used by a candidate
   TriangulationStats stats_;
 
   // Depth gate grid over the image in ideal pixels: per cell, the depth range of the prior's points
