@@ -132,18 +132,48 @@ HWY_INLINE int BrightPixelsOfRow(const std::uint8_t* HWY_RESTRICT row, int width
   return count;
 }
 
-// Each bright pixel's brightest channel and class, a vector of 32-bit lanes at a time, with the
-// same integer arithmetic as ColourLookup::classify: the reciprocal and the class gathered from the
-// tables. Whole vectors are read and written: past `count` the bytes are stale but in the buffers,
-// and any bytes index inside the tables.
+// `previous`'s last lane in lane 0, then v's lanes moved up by one (valignd).
+template <class V>
+HWY_INLINE V ShiftUpOneLane(V v, V previous) {
+  return V{_mm512_alignr_epi32(v.raw, previous.raw, 15)};
+}
+// v's lanes moved up by `k` (1..15), zeros shifted in.
+template <int k, class V>
+HWY_INLINE V ShiftUpLanesZero(V v) {
+  return V{_mm512_alignr_epi32(v.raw, _mm512_setzero_si512(), 16 - k)};
+}
+// Each lane the sum of v's lanes up to it (4 shifts and adds for 16 lanes).
+template <class V>
+HWY_INLINE V InclusiveSums(V v) {
+  v = hn::Add(v, ShiftUpLanesZero<1>(v));
+  v = hn::Add(v, ShiftUpLanesZero<2>(v));
+  v = hn::Add(v, ShiftUpLanesZero<4>(v));
+  return hn::Add(v, ShiftUpLanesZero<8>(v));
+}
+
+// One loop over the block's bright pixels, a vector of 16 pixels (32-bit lanes) at a time: each
+// pixel's brightest channel and class, with the same integer arithmetic as ColourLookup::classify
+// (the reciprocal and the class gathered from the tables); the bits of the pixels that start a run
+// (their column does not follow the previous pixel's, or their class differs: the class before
+// lane 0 carried over from the vector before); and the prefix sums, modulo 2^32, of each pixel's
+// weight w, w x and w x^2 (in-vector sums by lane shifts, then the sums of the vectors before).
+// Whole vectors are read and written: past `count` the bytes are stale but in the buffers, and
+// any bytes index inside the tables; entry -1 of the lists is read for pixel 0.
 template <int kRed>
-HWY_INLINE void ClassifyPixels(const BrightPixels& px, int count, const PixelRowTables& t) {
+HWY_INLINE void ClassifyAndSumPixels(const BrightPixels& px, int count, int threshold, const PixelRowTables& t) {
   const hn::ScalableTag<std::uint32_t> d32;
+  static_assert(hn::MaxLanes(d32) == 16, "AVX-512: 16 lanes of 32 bits");
   const hn::RebindToSigned<decltype(d32)> di32;
   const hn::Rebind<std::uint8_t, decltype(d32)> d8q;  // as many bytes as d32 has lanes
-  const int n32 = static_cast<int>(hn::Lanes(d32));
+  constexpr int n32 = 16;
   const auto low_byte = hn::Set(d32, 0xFFu);
+  const auto one = hn::Set(d32, 1u);
   const auto cell_row = hn::Set(d32, static_cast<std::uint32_t>(t.bins + 1));
+  const auto w_offset = hn::Set(d32, static_cast<std::uint32_t>(threshold) - 1u);
+  const auto last_lane = hn::IndicesFromVec(d32, hn::Set(di32, n32 - 1));
+  auto* HWY_RESTRICT start_bytes = reinterpret_cast<std::uint8_t*>(px.run_starts);
+  auto cls_before_lanes = hn::Set(d32, px.classes[-1]);                // its last lane: the class before pixel 0
+  auto sw = hn::Zero(d32), swx = hn::Zero(d32), swxx = hn::Zero(d32);  // all lanes: the sums before
   for (int i = 0; i < count; i += n32) {
     const auto ch0 = hn::PromoteTo(d32, hn::LoadU(d8q, px.channel0 + i));
     const auto g = hn::PromoteTo(d32, hn::LoadU(d8q, px.channel1 + i));
@@ -154,8 +184,35 @@ HWY_INLINE void ClassifyPixels(const BrightPixels& px, int count, const PixelRow
     const auto v = hn::ShiftRightSame(hn::Mul(g, inv), t.shift);
     const auto cell = hn::BitCast(di32, hn::Add(hn::Mul(u, cell_row), v));
     const auto cls = hn::And(hn::GatherOffset(d32, reinterpret_cast<const std::uint32_t*>(t.classes), cell), low_byte);
-    hn::StoreU(hn::DemoteTo(d8q, hn::BitCast(di32, hn::Max(r, hn::Max(g, b)))), d8q, px.intensity + i);
+    const auto intensity = hn::Max(r, hn::Max(g, b));
+    hn::StoreU(hn::DemoteTo(d8q, hn::BitCast(di32, intensity)), d8q, px.intensity + i);
     hn::StoreU(hn::DemoteTo(d8q, hn::BitCast(di32, cls)), d8q, px.classes + i);
+    const auto x = hn::BitCast(d32, hn::LoadU(di32, px.columns + i));
+    const auto x_before = hn::BitCast(d32, hn::LoadU(di32, px.columns + i - 1));
+    const auto starts = hn::Or(hn::Ne(x, hn::Add(x_before, one)), hn::Ne(cls, ShiftUpOneLane(cls, cls_before_lanes)));
+    hn::StoreMaskBits(d32, starts, start_bytes + i / 8);  // 16 bits: i / 8 is a whole byte
+    cls_before_lanes = cls;
+    const auto w = hn::Sub(intensity, w_offset);
+    const auto wx = hn::Mul(w, x), wxx = hn::Mul(wx, x);
+    const auto sw_to = hn::Add(sw, InclusiveSums(w)), swx_to = hn::Add(swx, InclusiveSums(wx)),
+               swxx_to = hn::Add(swxx, InclusiveSums(wxx));
+    hn::StoreU(hn::Sub(sw_to, w), d32, px.sum_w + i);
+    hn::StoreU(hn::Sub(swx_to, wx), d32, px.sum_wx + i);
+    hn::StoreU(hn::Sub(swxx_to, wxx), d32, px.sum_wxx + i);
+    sw = hn::TableLookupLanes(sw_to, last_lane);
+    swx = hn::TableLookupLanes(swx_to, last_lane);
+    swxx = hn::TableLookupLanes(swxx_to, last_lane);
+  }
+  // Entry `count`: the whole vectors' sums counted pixels past it (stale bytes); sum up to it.
+  if (count > 0) {
+    const int i = count - 1;
+    const std::uint32_t x = static_cast<std::uint32_t>(px.columns[i]),
+                        w = px.intensity[i] - (static_cast<std::uint32_t>(threshold) - 1u);
+    px.sum_w[count] = px.sum_w[i] + w;
+    px.sum_wx[count] = px.sum_wx[i] + w * x;
+    px.sum_wxx[count] = px.sum_wxx[i] + w * x * x;
+  } else {
+    px.sum_w[0] = px.sum_wx[0] = px.sum_wxx[0] = 0;
   }
 }
 
@@ -250,12 +307,11 @@ HWY_INLINE void ClassifyGatheredPixels(const std::uint8_t* HWY_RESTRICT block, c
 
 #endif
 
-// The block's runs and, with AVX-512, their sums' prefix sums (BrightPixels::run_starts, sum_w,
-// ...), from its
-// listed pixels: a pixel starts a run when its column does not follow the previous pixel's or its
-// class differs, or it is its row's first. Whole vectors are read: past `count` the bits are
-// cleared; entry -1 of the lists is read for pixel 0, a row's first.
-HWY_INLINE void RunsOfBlock(const BrightPixels& px, int rows, int count, int threshold) {
+#if HWY_TARGET > HWY_AVX3
+// The bits of the block's listed pixels that start a run: a pixel's column does not follow the
+// previous pixel's, or its class differs. Whole vectors are read; entry -1 of the lists is read
+// for pixel 0. (With AVX-512, ClassifyAndSumPixels sets them.)
+HWY_INLINE void MarkRunStarts(const BrightPixels& px, int count) {
   const hn::ScalableTag<std::uint32_t> d32;
   const hn::RebindToSigned<decltype(d32)> di32;
   const hn::Rebind<std::uint8_t, decltype(d32)> d8q;
@@ -276,55 +332,18 @@ HWY_INLINE void RunsOfBlock(const BrightPixels& px, int rows, int count, int thr
     }
     px.run_starts[word] = bits;
   }
+}
+#endif
+
+// The run starts completed: the bits past `count` cleared, bit `count` (the end) and each row's
+// first pixel set.
+HWY_INLINE void FinishRunStarts(const BrightPixels& px, int rows, int count) {
   const int last = count >> 6;
   px.run_starts[last] = (count & 63) == 0 ? 0 : px.run_starts[last] & ((std::uint64_t{1} << (count & 63)) - 1);
   px.run_starts[last] |= std::uint64_t{1} << (count & 63);
   for (int r = 0, begin = 0; r < rows; begin = px.row_end[r++]) {
     if (begin < px.row_end[r]) px.run_starts[begin >> 6] |= std::uint64_t{1} << (begin & 63);
   }
-#if HWY_TARGET <= HWY_AVX3  // below, the prefix sums cost more instructions than summing each run
-  // Modulo 2^32: a run's sums are recovered from their bounds (MarkerExtractor::labelBlocks).
-  // Each vector's sums up to each lane in log2(lanes) steps of adding the lanes s before (lane
-  // lookups across the whole vector), then the sums of the vectors before.
-  const auto lane = hn::Iota(di32, 0);
-  const auto last_lane = hn::IndicesFromVec(d32, hn::Set(di32, n32 - 1));
-  auto inclusiveSums = [&](hn::Vec<decltype(d32)> v) {
-    for (int step = 1; step < n32; step *= 2) {
-      const auto from = hn::IndicesFromVec(d32, hn::Max(hn::Sub(lane, hn::Set(di32, step)), hn::Zero(di32)));
-      v = hn::Add(v,
-                  hn::IfThenElseZero(hn::RebindMask(d32, hn::Gt(lane, hn::Set(di32, step - 1))), hn::TableLookupLanes(v, from)));
-    }
-    return v;
-  };
-  const auto w_offset = hn::Set(d32, static_cast<std::uint32_t>(threshold) - 1u);
-  auto sw = hn::Zero(d32), swx = hn::Zero(d32), swxx = hn::Zero(d32);  // all lanes: the sums before
-  for (int i = 0; i < count; i += n32) {
-    const auto x = hn::BitCast(d32, hn::LoadU(di32, px.columns + i));
-    const auto w = hn::Sub(hn::PromoteTo(d32, hn::LoadU(d8q, px.intensity + i)), w_offset);
-    const auto wx = hn::Mul(w, x), wxx = hn::Mul(wx, x);
-    const auto sw_to = hn::Add(sw, inclusiveSums(w)), swx_to = hn::Add(swx, inclusiveSums(wx)),
-               swxx_to = hn::Add(swxx, inclusiveSums(wxx));
-    hn::StoreU(hn::Sub(sw_to, w), d32, px.sum_w + i);
-    hn::StoreU(hn::Sub(swx_to, wx), d32, px.sum_wx + i);
-    hn::StoreU(hn::Sub(swxx_to, wxx), d32, px.sum_wxx + i);
-    sw = hn::TableLookupLanes(sw_to, last_lane);
-    swx = hn::TableLookupLanes(swx_to, last_lane);
-    swxx = hn::TableLookupLanes(swxx_to, last_lane);
-  }
-  // Entry `count`: the whole vectors' sums counted pixels past it (stale bytes); sum up to it.
-  if (count > 0) {
-    const int i = count - 1;
-    const std::uint32_t x = static_cast<std::uint32_t>(px.columns[i]),
-                        w = px.intensity[i] - (static_cast<std::uint32_t>(threshold) - 1u);
-    px.sum_w[count] = px.sum_w[i] + w;
-    px.sum_wx[count] = px.sum_wx[i] + w * x;
-    px.sum_wxx[count] = px.sum_wxx[i] + w * x * x;
-  } else {
-    px.sum_w[0] = px.sum_wx[0] = px.sum_wxx[0] = 0;
-  }
-#else
-  (void)threshold;
-#endif
 }
 
 // All rows' bright pixels first, then their classes in one loop: the gathers of many rows
@@ -345,15 +364,16 @@ int BrightPixelsOfBlockT(const std::uint8_t* block, std::size_t step, int rows, 
     out.row_end[r] = count;
   }
 #if HWY_TARGET <= HWY_AVX3
-  ClassifyPixels<kRed>(out, count, t);
+  ClassifyAndSumPixels<kRed>(out, count, threshold, t);
 #else
   if (count > 0) {
     const int n32 = static_cast<int>(hn::Lanes(hn::ScalableTag<std::uint32_t>()));
     for (int k = count; k < count + n32; ++k) out.offsets[k] = out.offsets[count - 1];  // whole vectors
     ClassifyGatheredPixels<kChannels, kRed>(block, out.offsets, count, t, out.intensity, out.classes);
   }
+  MarkRunStarts(out, count);
 #endif
-  RunsOfBlock(out, rows, count, threshold);
+  FinishRunStarts(out, rows, count);
   return count;
 }
 
