@@ -518,6 +518,48 @@ void MarkerTracker::resolveConflicts(const CandidateFrame& frame, std::uint32_t*
   }
 }
 
+void MarkerTracker::yieldToRivals(const CandidateFrame& frame, std::uint32_t* num_conflicts) {
+  // Two markers that come within a marker diameter of each other share their blobs, in every view
+  // at worst: one candidate between them, which the marker still tracked takes while the other is
+  // estimated beside it. As they part, the tracked one's prediction has followed that common
+  // centroid, and the nearest candidate in its gate may be the other's. A candidate that a marker
+  // without a candidate this frame predicts within kRivalRatio of the holder's distance is as
+  // likely that one's: the holder gives it up, and re-acquisition, which leaves a candidate that
+  // two markers predict alike alone, settles it for both. The decisions are made on this frame's
+  // associations and applied together, so the order of the markers does not matter.
+  rival_points_.candidates.clear();
+  rival_marker_.clear();
+  for (std::size_t j = 0; j < valid_.size(); ++j) {
+    if (valid_[j] || is_head_[j]) continue;
+    Candidate c;
+    c.position = predicted_[j];
+    c.colour_class = colour_[j];
+    rival_points_.candidates.push_back(c);
+    rival_marker_.push_back(static_cast<std::uint32_t>(j));
+  }
+  yielded_.clear();
+  if (rival_marker_.empty()) return;
+  rival_grid_.build(rival_points_, 2.0 * params_.search_radius);
+  for (std::size_t i = 0; i < valid_.size(); ++i) {
+    if (!valid_[i] || is_head_[i]) continue;
+    const Eigen::Vector3d& position = frame.candidates[assigned_[i]].position;
+    const double reach2 = kRivalRatio * kRivalRatio * (position - predicted_[i]).squaredNorm();
+    bool nearer = false;
+    rival_grid_.forEachNear(position, std::sqrt(reach2), colour_[i], [&](std::uint32_t k) {
+      nearer = nearer || (rival_points_.candidates[k].position - position).squaredNorm() < reach2;
+    });
+    if (nearer) yielded_.push_back(static_cast<std::uint32_t>(i));
+  }
+  for (const std::uint32_t i : yielded_) {
+    forEachBlobSlot(frame.candidates[assigned_[i]], [&](std::size_t b) {
+      if (blob_owner_[b] == static_cast<std::int32_t>(i)) blob_owner_[b] = -1;
+    });
+    candidate_used_[assigned_[i]] = 0;
+    valid_[i] = 0;
+    ++*num_conflicts;
+  }
+}
+
 bool MarkerTracker::blobsFree(const Candidate& c) const {
   bool free = true;
   forEachBlobSlot(c, [&](std::size_t b) { free = free && blob_owner_[b] < 0; });
@@ -1064,6 +1106,7 @@ MarkerFrame MarkerTracker::process(const CandidateFrame& frame) {
     out.num_false_tracking = judgeAssociations(frame);
     retryFalseTracks(frame);
     resolveConflicts(frame, &out.num_conflicts);
+    yieldToRivals(frame, &out.num_conflicts);
     reacquire(frame, gap);
   } else {
     for (std::size_t i = 0; i < valid_.size(); ++i) valid_[i] = assigned_[i] >= 0 ? 1 : 0;

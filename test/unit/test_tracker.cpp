@@ -778,6 +778,28 @@ TEST(MarkerTracker, ACandidateNearerAnotherMissingMarkersPredictionIsNotTaken) {
   }
 }
 
+// The same fold with a tracked throughout and b missing once the patches meet: b is estimated 1 mm
+// beside a, where its patch holds it. Then a's blob is lost and b's comes back. b's candidate lies
+// in a's own gate, 1 mm from a's prediction, and passes a's JF test, but b's prediction is nearer:
+// a must give it up (ESTIMATED where it is) and b takes it.
+TEST(MarkerTracker, ACandidateAnotherMarkerPredictsBetterIsGivenUp) {
+  const MarkerLayout layout = foldLayout();
+  MarkerTracker tracker(layout, TrackerParams());
+  for (int f = 0; f < 80; ++f) {
+    const MarkerFrame out = tracker.process(
+        perfectCandidates(layout, foldTruth(layout, f), f * kFrame, f >= 60 ? std::vector<int>{kFoldB} : std::vector<int>{}));
+    ASSERT_EQ(out.markers[kFoldA].status, MarkerStatus::Tracked) << f;
+    ASSERT_LT((out.markers[kFoldA].position - foldTruth(layout, f)[kFoldA]).norm(), 1e-9) << f;
+  }
+  const std::vector<Eigen::Vector3d> truth = foldTruth(layout, 80);
+  const MarkerFrame out = tracker.process(perfectCandidates(layout, truth, 80 * kFrame, {kFoldA}));
+  EXPECT_EQ(out.markers[kFoldA].status, MarkerStatus::Estimated);
+  EXPECT_LT((out.markers[kFoldA].position - truth[kFoldA]).norm(), 0.0003);
+  EXPECT_EQ(out.markers[kFoldB].status, MarkerStatus::Tracked);
+  EXPECT_LT((out.markers[kFoldB].position - truth[kFoldB]).norm(), 1e-9);
+  EXPECT_EQ(out.num_conflicts, 1u);
+}
+
 // ---- Whole clips against the truth --------------------------------------------------------------
 // 90 s of talking with expressions and head motion, 300 facial + 7 head markers, ghosts from wrong
 // pairings in the epipolar bands, dropped blobs.
@@ -897,9 +919,10 @@ TEST(TrackerGateScale, ShippedLayoutsKeepTheirGatesDenseOnesShrink) {
 }
 
 // 3000 markers on the synthetic talking face (2.3 mm apart): with the gate and neighbourhood fixed
-// in millimetres a gate holds several markers' candidates and identities swap; scaled to the
-// spacing, far fewer swap and the TRACKED error falls.
-TEST(TrackerGateScale, DenseFaceSwapsFarLessWithScaledGates) {
+// in millimetres a gate holds several markers' candidates, and JF rejects many more of them;
+// scaled to the spacing, far fewer are rejected and the TRACKED error falls. Either way a marker
+// gives up a candidate that a marker without one predicts about as well, so few identities swap.
+TEST(TrackerGateScale, DenseFaceFalselyTracksFarLessWithScaledGates) {
   const RigConfig rig = loadRig(kRig);
   const SyntheticFace face(3000, 3);
   const auto truth = [&](std::uint32_t f) { return face.truth(f); };
@@ -910,9 +933,11 @@ TEST(TrackerGateScale, DenseFaceSwapsFarLessWithScaledGates) {
   print("dense 3000, gates fixed", a);
   print("dense 3000, gates scaled", b);
   EXPECT_EQ(b.missing_outputs, 0u);
-  EXPECT_GT(a.identity_swaps, 40u);  // the clip is dense enough to show it
-  EXPECT_LT(5 * b.identity_swaps, a.identity_swaps);
+  EXPECT_GT(a.false_tracking_rate, 0.004);  // the clip is dense enough to show it
+  EXPECT_LT(4 * b.false_tracking_rate, a.false_tracking_rate);
+  EXPECT_LE(a.identity_swaps, 10u);
+  EXPECT_LE(b.identity_swaps, 6u);
   EXPECT_LT(b.tracked_rms, 0.0005);
-  EXPECT_LT(b.tracked_rms, 0.85 * a.tracked_rms);
+  EXPECT_LT(b.tracked_rms, 0.97 * a.tracked_rms);
   EXPECT_GE(b.tracked, a.tracked * 99 / 100);
 }

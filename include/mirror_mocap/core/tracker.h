@@ -176,6 +176,8 @@ class MarkerTracker {
   void updateSimilarity();
   std::uint32_t similarNeighbours(std::size_t i) const;
   void resolveConflicts(const CandidateFrame& frame, std::uint32_t* num_conflicts);
+  // A marker whose candidate another marker without one predicts about as well gives it up (step 5).
+  void yieldToRivals(const CandidateFrame& frame, std::uint32_t* num_conflicts);
   bool blobsFree(const Candidate& c) const;
   void claimBlobs(const Candidate& c, std::size_t i);
   // Calls f(slot) with the blob_owner_ slot of each view's blob of c.
@@ -287,6 +289,7 @@ class MarkerTracker {
   std::vector<std::uint32_t> pending_;           // facial markers without a valid tracking yet
   std::vector<std::uint32_t> examined_;
   std::vector<std::uint32_t> just_accepted_;
+  std::vector<std::uint32_t> yielded_;       // markers giving up their candidate to a nearer rival
   CandidateFrame rival_points_;              // the untracked markers' predictions, as points
   std::vector<std::uint32_t> rival_marker_;  // rival_points_ index -> marker
   CandidateGrid rival_grid_;
