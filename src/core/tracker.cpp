@@ -74,6 +74,9 @@ constexpr float kMinRelationGain = 0.0f;
 constexpr float kMaxRelationGain = 2.0f;
 constexpr double kRelationFloor = 0.001;  // metres
 constexpr double kEstimatedSourceWeight = 0.5;
+// A marker's step per frame between two observations (tracked or placed on rays or a candidate)
+// at most this many frames apart; farther apart, none.
+constexpr std::uint32_t kObservedStepFrames = 3;
 
 std::uint8_t viewsOf(const Candidate& c) {
   std::uint8_t views = 0;
@@ -241,6 +244,9 @@ void MarkerTracker::reset() {
   std::fill(preferred_current_.begin(), preferred_current_.end(), 0);
   std::fill(missing_for_.begin(), missing_for_.end(), 0u);
   std::fill(lost_for_.begin(), lost_for_.end(), 0u);
+  observed_position_.assign(tracks_.size(), Eigen::Vector3d::Zero());
+  observed_step_.assign(tracks_.size(), Eigen::Vector3d::Zero());
+  observed_age_.assign(tracks_.size(), std::numeric_limits<std::uint32_t>::max());
   gains_.assign(tracks_.size(), NeighbourGain());
   frames_ = 0;
   last_stamp_ = 0.0;
@@ -983,6 +989,15 @@ bool MarkerTracker::estimateFromRelations(std::size_t i, const std::vector<Eigen
   return true;
 }
 
+void MarkerTracker::observe(std::size_t i, const Eigen::Vector3d& position) {
+  // The mean step per frame since the previous observation, when that one is recent.
+  const std::uint32_t age = observed_age_[i];
+  observed_step_[i] =
+      age < kObservedStepFrames ? Eigen::Vector3d((position - observed_position_[i]) / (age + 1.0)) : Eigen::Vector3d::Zero();
+  observed_position_[i] = position;
+  observed_age_[i] = 0;
+}
+
 void MarkerTracker::writeMarkers(const CandidateFrame& frame, MarkerFrame& out) {
   const std::vector<double>& support = estimate_support_;
   for (std::size_t i = 0; i < tracks_.size(); ++i) {
@@ -1004,9 +1019,12 @@ void MarkerTracker::writeMarkers(const CandidateFrame& frame, MarkerFrame& out) 
       tracks_[i].update(c.position);
       missing_for_[i] = 0;
       lost_for_[i] = 0;
+      observe(i, c.position);
       ++out.num_tracked;
       continue;
     }
+    // (A marker placed on rays or a candidate is observed below.)
+    if (!ray_views_[i] && observed_age_[i] < std::numeric_limits<std::uint32_t>::max()) ++observed_age_[i];
     ++missing_for_[i];
     // Quality of an estimate falls with the time since the marker was last measured.
     const double age = 1.0 / (1.0 + missing_for_[i] / 30.0);
@@ -1033,6 +1051,7 @@ void MarkerTracker::writeMarkers(const CandidateFrame& frame, MarkerFrame& out) 
       s.status = MarkerStatus::Estimated;
       s.quality = static_cast<float>(0.5 * support[i] * age);
       s.views = ray_views_[i];
+      if (ray_views_[i]) observe(i, s.position);
       // The estimate holds the track without a velocity of its own: an estimate's error must not
       // integrate into a drift of the prediction.
       tracks_[i].reset(s.position);

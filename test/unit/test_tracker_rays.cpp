@@ -2,6 +2,7 @@
 // moved onto that blob's ray when the pairing is unambiguous, and left alone otherwise.
 #include <gtest/gtest.h>
 
+#include <algorithm>
 #include <cstdio>
 #include <functional>
 #include <vector>
@@ -52,9 +53,10 @@ BlobRay rayThrough(const Eigen::Vector3d& origin, const Eigen::Vector3d& point, 
 }
 
 // Every marker a candidate at its truth, except the hidden one from kHiddenFrom on; `rays` adds the
-// frame's rays (given the hidden marker's truth). Returns the last frame's output.
+// frame's rays (given the hidden marker's truth) from frame rays_from on. Returns the last frame's
+// output.
 MarkerFrame run(const TrackerParams& params, const Eigen::Vector3d& offset,
-                const std::function<std::vector<BlobRay>(const Eigen::Vector3d&)>& rays) {
+                const std::function<std::vector<BlobRay>(const Eigen::Vector3d&)>& rays, int rays_from = kHiddenFrom) {
   const MarkerLayout layout = grid();
   MarkerTracker tracker(layout, params);
   MarkerFrame out;
@@ -70,7 +72,7 @@ MarkerFrame run(const TrackerParams& params, const Eigen::Vector3d& offset,
       c.mirrors = kMirrorLeftBit;
       frame.candidates.push_back(c);
     }
-    if (f >= kHiddenFrom) frame.rays = rays(hiddenTruth(layout, f, offset));
+    if (f >= std::max(kHiddenFrom, rays_from)) frame.rays = rays(hiddenTruth(layout, f, offset));
     out = tracker.process(frame);
   }
   return out;
@@ -124,21 +126,27 @@ TEST(TrackerRays, RaysOfBothMirrorsPlaceAMarkerSeenInNoFrontalBlobWhereTheyMeet)
 }
 
 TEST(TrackerRays, AnAmbiguousRayIsLeftAlone) {
+  // The rays come in the last frame only: placed on a ray earlier, the marker would look for it
+  // around its last position there, where the pairing is no longer ambiguous.
+  constexpr int kLast = kFrames - 1;
   const MarkerFrame before = run(TrackerParams(), kOffset, none);
   // A second same-colour ray of the view within 1.6 times the distance of the first.
-  const MarkerFrame two_rays = run(TrackerParams(), kOffset, [](const Eigen::Vector3d& p) {
-    return std::vector<BlobRay>{rayThrough(kCamera, p, View::Frontal, 60),
-                                rayThrough(kCamera, p + Eigen::Vector3d(0.0015, -0.001, 0.0), View::Frontal, 61)};
-  });
+  const MarkerFrame two_rays = run(
+      TrackerParams(), kOffset,
+      [](const Eigen::Vector3d& p) {
+        return std::vector<BlobRay>{rayThrough(kCamera, p, View::Frontal, 60),
+                                    rayThrough(kCamera, p + Eigen::Vector3d(0.0015, -0.001, 0.0), View::Frontal, 61)};
+      },
+      kLast);
   EXPECT_EQ(two_rays.markers[kHidden].position, before.markers[kHidden].position);
   EXPECT_EQ(two_rays.markers[kHidden].views, 0);
   // A ray passing as near a tracked neighbour as the hidden marker's estimate: it may be that
   // neighbour's blob in a view its candidate does not use.
   const Eigen::Vector3d towards_neighbour(0.004, 0.0, 0.0);
   const MarkerFrame alone = run(TrackerParams(), towards_neighbour, none);
-  const MarkerFrame rival = run(TrackerParams(), towards_neighbour, [](const Eigen::Vector3d& p) {
-    return std::vector<BlobRay>{rayThrough(kCamera, p, View::Frontal, 60)};
-  });
+  const MarkerFrame rival = run(
+      TrackerParams(), towards_neighbour,
+      [](const Eigen::Vector3d& p) { return std::vector<BlobRay>{rayThrough(kCamera, p, View::Frontal, 60)}; }, kLast);
   EXPECT_EQ(rival.markers[kHidden].position, alone.markers[kHidden].position);
   EXPECT_EQ(rival.markers[kHidden].views, 0);
   // Another colour's ray is no ray of this marker.
@@ -148,6 +156,82 @@ TEST(TrackerRays, AnAmbiguousRayIsLeftAlone) {
     return rays;
   });
   EXPECT_EQ(other_colour.markers[kHidden].position, before.markers[kHidden].position);
+}
+
+namespace {
+// Every marker a candidate at its truth, the moving one (kHidden) too: from kHiddenFrom it moves
+// by `offset` over 10 frames while its neighbours stay still, so JF judges its candidate false
+// tracking and leaves it free. Returns every frame's output.
+std::vector<MarkerFrame> runWithFreeCandidate(const TrackerParams& params, const Eigen::Vector3d& offset) {
+  const MarkerLayout layout = grid();
+  MarkerTracker tracker(layout, params);
+  std::vector<MarkerFrame> out;
+  for (int f = 0; f < kFrames; ++f) {
+    CandidateFrame frame;
+    frame.stamp = f * kStep;
+    for (std::size_t i = 0; i < layout.markers.size(); ++i) {
+      Candidate c;
+      c.position = i == kHidden ? hiddenTruth(layout, f, offset) : layout.markers[i].neutral_position;
+      c.frontal_blob = static_cast<int>(i);
+      c.left_blob = static_cast<int>(layout.markers.size() + i);
+      c.mirrors = kMirrorLeftBit;
+      frame.candidates.push_back(c);
+    }
+    out.push_back(tracker.process(frame));
+  }
+  return out;
+}
+}  // namespace
+
+TEST(TrackerRays, AMarkerWhoseFreeCandidateMovesUnlikeItsNeighboursIsPlacedOnIt) {
+  // Its candidate is judged false tracking (it moves unlike its still neighbours), so no marker
+  // takes it; the estimate from the neighbours stays near the neutral position, within ray_gate.
+  const MarkerLayout layout = grid();
+  const Eigen::Vector3d offset(0.002, 0.0015, 0.001);
+  const Eigen::Vector3d truth = hiddenTruth(layout, kFrames - 1, offset);
+  TrackerParams off;
+  off.blob_rays = false;
+  const MarkerState before = runWithFreeCandidate(off, offset).back().markers[kHidden];
+  const MarkerState s = runWithFreeCandidate(TrackerParams(), offset).back().markers[kHidden];
+  ASSERT_EQ(before.status, MarkerStatus::Estimated);
+  ASSERT_EQ(s.status, MarkerStatus::Estimated);
+  std::printf("[ rays ] free candidate: %.3f mm off from the neighbours, %.3f mm placed on it\n",
+              1e3 * (before.position - truth).norm(), 1e3 * (s.position - truth).norm());
+  EXPECT_GT((before.position - truth).norm(), 0.5 * offset.norm());
+  EXPECT_LT((s.position - truth).norm(), 1e-9);
+  EXPECT_EQ(s.views, viewBit(View::Frontal) | viewBit(View::LeftMirror));
+}
+
+TEST(TrackerRays, AMarkerPlacedOnItsCandidateFollowsItBeyondTheGateOfItsEstimate) {
+  // Out of the face's plane by 8 mm, farther from the neighbours' estimate than ray_gate: found
+  // again each frame around its last placed position.
+  const MarkerLayout layout = grid();
+  const Eigen::Vector3d offset(0.0, 0.0, -0.008);
+  TrackerParams off;
+  off.blob_rays = false;
+  const std::vector<MarkerFrame> before = runWithFreeCandidate(off, offset);
+  const std::vector<MarkerFrame> after = runWithFreeCandidate(TrackerParams(), offset);
+  double worst_before = 0.0, worst_after = 0.0;
+  for (int f = kHiddenFrom; f < kFrames; ++f) {
+    const Eigen::Vector3d truth = hiddenTruth(layout, f, offset);
+    const MarkerState& s = after[f].markers[kHidden];
+    worst_before = std::max(worst_before, (before[f].markers[kHidden].position - truth).norm());
+    worst_after = std::max(worst_after, (s.position - truth).norm());
+    if (s.status == MarkerStatus::Estimated) {
+      EXPECT_NE(s.views, 0) << f;
+    }
+  }
+  std::printf("[ rays ] free candidate beyond the gate: worst %.3f mm from the neighbours, %.3f mm followed\n",
+              1e3 * worst_before, 1e3 * worst_after);
+  EXPECT_GT(worst_before, 0.006);
+  EXPECT_LT(worst_after, 1e-9);
+  EXPECT_EQ(after.back().markers[kHidden].status, MarkerStatus::Estimated);
+  // Its neighbours are untouched.
+  for (std::size_t i = 0; i < layout.markers.size(); ++i) {
+    if (i == kHidden) continue;
+    EXPECT_EQ(after.back().markers[i].status, MarkerStatus::Tracked) << i;
+    EXPECT_EQ(after.back().markers[i].position, before.back().markers[i].position) << i;
+  }
 }
 
 TEST(TrackerRays, OffGivesTheResultWithoutRays) {

@@ -61,8 +61,9 @@ struct TrackerParams {
   // An estimated facial marker whose blob is in the image but in no candidate (seen in one view
   // only, or in both mirrors but not frontally) is moved onto that blob's ray (CandidateFrame::rays)
   // when the ray passes within ray_gate of its estimate and the pairing is unambiguous: the image
-  // fixes two of its three coordinates, the neighbours only its depth along the ray. It stays
-  // ESTIMATED. ray_gate scales with the layout like search_radius.
+  // fixes two of its three coordinates, the neighbours only its depth along the ray. A marker
+  // observed lately (tracked or so placed) also follows an unambiguous free candidate right at its
+  // last observed position. It stays ESTIMATED. ray_gate scales with the layout like search_radius.
   bool blob_rays = true;
   double ray_gate = 0.005;  // metres
   // Layouts denser than the defaults were set for: search_radius and neighbours.radius shrink by
@@ -148,7 +149,22 @@ class MarkerTracker {
   // After estimateMissing: each estimated facial marker that pairs unambiguously with a
   // same-colour unused blob's ray near its estimate is moved to the ray's point nearest to the
   // estimate (to the rays' meeting point when it has two or three); ray_views_ says which views.
+  // A marker observed lately (tracked or placed) first looks around its last observed position:
+  // for a free candidate there, else for rays.
   void placeOnRays(const CandidateFrame& frame);
+  // Marker i's last observed position carried on to this frame by its step then.
+  Eigen::Vector3d lastObservedNow(std::size_t i) const;
+  // Step 7 for marker i: an unambiguous free candidate very near its last observed position
+  // (lastObservedNow()), and nearer to it than its neighbours' estimate is.
+  bool followCandidate(std::size_t i, const CandidateFrame& frame, const Eigen::Vector3d& estimate, Eigen::Vector3d* point,
+                       std::uint8_t* views) const;
+  // Step 7 for marker i around `reference`: the unambiguous rays near it (on a single ray, the
+  // point nearest `depth_from`); the point and the views used.
+  bool choosePlacement(std::size_t i, const CandidateFrame& frame, const Eigen::Vector3d& reference,
+                       const Eigen::Vector3d& depth_from, Eigen::Vector3d* point, std::uint8_t* views) const;
+  // Whether another marker with a position this frame lies within kRayRivalRatio of the distance
+  // sqrt(d2) of `ray` (when given) or of `point`.
+  bool rivalNear(std::size_t i, const CandidateFrame& frame, const BlobRay* ray, const Eigen::Vector3d& point, double d2) const;
   // Each tracked facial marker's linear model of its motion from its similar neighbours' (gains_),
   // updated with this frame's motions.
   void learnGains();
@@ -161,6 +177,8 @@ class MarkerTracker {
   // fewer than kMinRelationSources of them have one.
   bool estimateFromRelations(std::size_t i, const std::vector<Eigen::Vector3d>& motions, const std::vector<std::uint8_t>& known,
                              Eigen::Vector3d* v, double* support) const;
+  // Marker i was observed at `position` this frame (tracked, or placed by placeOnRays()).
+  void observe(std::size_t i, const Eigen::Vector3d& position);
   // The output, and the tracks updated with it.
   void writeMarkers(const CandidateFrame& frame, MarkerFrame& out);
 
@@ -274,8 +292,12 @@ class MarkerTracker {
     double d1, d2;  // squared distances of the nearest and second-nearest ray of one view
     std::int32_t ray;
   };
-  std::vector<std::array<RayChoice, kNumViews>> ray_choice_;  // per marker and view
-  std::vector<Eigen::Vector3d> ray_point_;                    // per marker: its point on the ray(s)
+  std::vector<Eigen::Vector3d> ray_point_;  // per marker: its point on the ray(s) or free candidate
+  // Per marker: its last position tracked or placed by placeOnRays(), its mean step per frame
+  // from the observation before, and the frames since (observe()).
+  std::vector<Eigen::Vector3d> observed_position_;
+  std::vector<Eigen::Vector3d> observed_step_;
+  std::vector<std::uint32_t> observed_age_;
   std::vector<std::uint8_t> next_known_;
   std::vector<Eigen::Vector3d> refined_motion_;  // the motions a refinement round reads
   std::vector<std::uint8_t> reliable_;           // prediction from last frame's tracking: own gate
