@@ -499,11 +499,11 @@ bool needsBlendshapes(const Options& o) {
 // sensor_msgs::Image would allocate and zero a frame's worth of memory every frame, then copy the
 // pixels into it.
 struct BagImage {
-  std::vector<std::uint8_t> bytes;  // the serialized message
+  std::vector<std::uint8_t> bytes;  // the serialized message, when copied out of the bag
   std_msgs::Header header;
   std::uint32_t height = 0, width = 0, step = 0;
   std::string encoding;
-  const std::uint8_t* data = nullptr;  // in `bytes`
+  const std::uint8_t* data = nullptr;  // in `bytes`, or in the bag's buffer of its chunk
   std::uint32_t data_size = 0;
 
   // The pixels as an 8-bit image of `format`'s channels (std::runtime_error when the rows do not fit).
@@ -518,38 +518,75 @@ struct BagImage {
   }
 };
 
-// Reads BagImages into buffers that are used again once the runner is done with their frame (the
-// last holder of a frame's image hands it back, on whichever thread).
+}  // namespace
+
+// A BagImage is read as a sensor_msgs/Image is, its pixels left where the stream holds them.
+namespace ros {
+namespace message_traits {
+template <>
+struct MD5Sum<BagImage> {
+  static const char* value() { return MD5Sum<sensor_msgs::Image>::value(); }
+  static const char* value(const BagImage&) { return value(); }
+};
+template <>
+struct DataType<BagImage> {
+  static const char* value() { return DataType<sensor_msgs::Image>::value(); }
+  static const char* value(const BagImage&) { return value(); }
+};
+}  // namespace message_traits
+namespace serialization {
+template <>
+struct Serializer<BagImage> {
+  template <typename Stream>
+  static void read(Stream& in, BagImage& image) {
+    std::uint8_t is_bigendian = 0;
+    deserialize(in, image.header);
+    deserialize(in, image.height);
+    deserialize(in, image.width);
+    deserialize(in, image.encoding);
+    deserialize(in, is_bigendian);  // 8-bit pixels only: no byte order
+    deserialize(in, image.step);
+    deserialize(in, image.data_size);
+    image.data = in.advance(image.data_size);
+  }
+};
+}  // namespace serialization
+}  // namespace ros
+
+namespace {
+
+// Reads BagImages. In place: the pixels stay in the bag's buffer, which its next read overwrites
+// (for a runner that extracts each frame before it reads the next). Else into buffers that are used
+// again once the runner is done with their frame (the last holder of a frame's image hands it back,
+// on whichever thread).
 class BagImageReader {
  public:
+  explicit BagImageReader(bool in_place) : in_place_(in_place) {}
+
   // The message `m` (a sensor_msgs/Image); std::runtime_error when it does not parse as one.
   std::shared_ptr<const BagImage> read(const rosbag::MessageInstance& m) {
-    std::unique_ptr<BagImage> image = pool_->take();
-    image->bytes.resize(m.size());  // its size rarely changes: then it neither allocates nor zeroes
-    ros::serialization::OStream out(image->bytes.data(), static_cast<std::uint32_t>(image->bytes.size()));
-    m.write(out);
-    namespace ser = ros::serialization;
     try {
-      ser::IStream in(image->bytes.data(), static_cast<std::uint32_t>(image->bytes.size()));
-      std::uint8_t is_bigendian = 0;
-      ser::deserialize(in, image->header);
-      ser::deserialize(in, image->height);
-      ser::deserialize(in, image->width);
-      ser::deserialize(in, image->encoding);
-      ser::deserialize(in, is_bigendian);  // 8-bit pixels only: no byte order
-      ser::deserialize(in, image->step);
-      ser::deserialize(in, image->data_size);
-      image->data = in.advance(image->data_size);
+      if (in_place_) {
+        const boost::shared_ptr<const BagImage> image = m.instantiate<BagImage>();
+        return std::shared_ptr<const BagImage>(image.get(), [image](const BagImage*) {});
+      }
+      std::unique_ptr<BagImage> image = pool_->take();
+      image->bytes.resize(m.size());  // its size rarely changes: then it neither allocates nor zeroes
+      ros::serialization::OStream out(image->bytes.data(), static_cast<std::uint32_t>(image->bytes.size()));
+      m.write(out);
+      ros::serialization::IStream in(image->bytes.data(), static_cast<std::uint32_t>(image->bytes.size()));
+      ros::serialization::deserialize(in, *image);
+      const std::shared_ptr<Pool> pool = pool_;
+      return std::shared_ptr<const BagImage>(
+          image.release(), [pool](const BagImage* done) { pool->give(std::unique_ptr<BagImage>(const_cast<BagImage*>(done))); });
     } catch (const ros::serialization::StreamOverrunException& e) {
       throw std::runtime_error("a malformed sensor_msgs/Image at " + std::to_string(m.getTime().toSec()) + " s: " + e.what());
     }
-    const std::shared_ptr<Pool> pool = pool_;
-    return std::shared_ptr<const BagImage>(
-        image.release(), [pool](const BagImage* done) { pool->give(std::unique_ptr<BagImage>(const_cast<BagImage*>(done))); });
   }
 
  private:
   using Pool = core::FreeList<BagImage>;
+  bool in_place_;
   std::shared_ptr<Pool> pool_ = std::make_shared<Pool>();  // outlives the reader while frames hold images
 };
 
@@ -602,7 +639,8 @@ void processBag(const Options& o, core::PipelineConfig& config, const std::strin
   std::uint32_t frame_number = 0;
   std::size_t read = 0;
   rosbag::View::iterator next = images.begin();
-  BagImageReader reader;
+  core::PipelineRunner runner(pipeline, o.threads);
+  BagImageReader reader(runner.extractsBeforeNextRead());
   // Reads the next usable image (on the runner's reader thread). The frame holds its message until
   // its blobs are extracted, and a copy of its header until it is written.
   auto readImage = [&](core::RunnerFrame& f) {
@@ -638,7 +676,7 @@ void processBag(const Options& o, core::PipelineConfig& config, const std::strin
     }
     return false;
   };
-  core::PipelineRunner(pipeline, o.threads).run(readImage, [&](const core::PipelineFrame& out, const core::RunnerFrame& f) {
+  runner.run(readImage, [&](const core::PipelineFrame& out, const core::RunnerFrame& f) {
     writer.write(out, *static_cast<const std_msgs::Header*>(f.source_data.get()), f.frame);
     bar.update(writer.written());
   });

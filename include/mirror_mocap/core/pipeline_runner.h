@@ -75,6 +75,10 @@ class PipelineRunner {
   // thread has stopped).
   void run(const Source& source, const Sink& sink);
 
+  // True when each frame's blobs are extracted before the source is called for the next frame (1 or
+  // 2 threads): the source may then hand over pixels that its next call overwrites.
+  bool extractsBeforeNextRead() const { return threads_ <= 2; }
+
   // The number of threads the machine runs at once (at least 1).
   static int machineThreads();
 
