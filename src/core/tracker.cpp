@@ -532,29 +532,22 @@ void MarkerTracker::yieldToRivals(const CandidateFrame& frame, std::uint32_t* nu
   // without a candidate this frame predicts within kRivalRatio of the holder's distance is as
   // likely that one's: the holder gives it up, and re-acquisition, which leaves a candidate that
   // two markers predict alike alone, settles it for both. The decisions are made on this frame's
-  // associations and applied together, so the order of the markers does not matter.
-  rival_points_.candidates.clear();
-  rival_marker_.clear();
+  // associations and applied together, so the order of the markers does not matter. The rivals
+  // are re-acquisition's, at their own predictions: no marker is predicted again yet this frame.
+  pending_.clear();
   for (std::size_t j = 0; j < valid_.size(); ++j) {
     if (valid_[j] || is_head_[j]) continue;
-    Candidate c;
-    c.position = predicted_[j];
-    c.colour_class = colour_[j];
-    rival_points_.candidates.push_back(c);
-    rival_marker_.push_back(static_cast<std::uint32_t>(j));
+    pending_.push_back(static_cast<std::uint32_t>(j));
+    repredicted_[j] = 0;
   }
   yielded_.clear();
-  if (rival_marker_.empty()) return;
-  rival_grid_.build(rival_points_, 2.0 * params_.search_radius);
+  if (pending_.empty()) return;
+  buildRivalGrid();
   for (std::size_t i = 0; i < valid_.size(); ++i) {
     if (!valid_[i] || is_head_[i]) continue;
     const Eigen::Vector3d& position = frame.candidates[assigned_[i]].position;
-    const double reach2 = kRivalRatio * kRivalRatio * (position - predicted_[i]).squaredNorm();
-    bool nearer = false;
-    rival_grid_.forEachNear(position, std::sqrt(reach2), colour_[i], [&](std::uint32_t k) {
-      nearer = nearer || (rival_points_.candidates[k].position - position).squaredNorm() < reach2;
-    });
-    if (nearer) yielded_.push_back(static_cast<std::uint32_t>(i));
+    if (claimedByAnother(i, position, (position - predicted_[i]).squaredNorm()))
+      yielded_.push_back(static_cast<std::uint32_t>(i));
   }
   for (const std::uint32_t i : yielded_) {
     forEachBlobSlot(frame.candidates[assigned_[i]], [&](std::size_t b) {
