@@ -305,7 +305,10 @@ void MarkerExtractor::labelBlocks(const cv::Mat& image, PixelFormat format) {
   std::size_t bright_count = 0;
   for (int y0 = 0; y0 < image.rows; y0 += block_rows) {
     const int rows = std::min(block_rows, image.rows - y0);
-    brightPixelsOfBlock(image.ptr<std::uint8_t>(y0), image.step[0], rows, width, channels, red, threshold, tables, bright);
+    // The next block's rows are fetched while this one's runs are built (no image read then).
+    const int next_rows = std::min(block_rows, image.rows - y0 - rows);
+    brightPixelsOfBlock(image.ptr<std::uint8_t>(y0), image.step[0], rows, width, channels, red, threshold, next_rows, tables,
+                        bright);
     int i = 0;
     for (int r = 0; r < rows; ++r) {
       const int y = y0 + r;

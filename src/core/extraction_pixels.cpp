@@ -47,6 +47,14 @@ HWY_INLINE bool BrightVector(D d8, const std::uint8_t* HWY_RESTRICT p, hn::Vec<D
   return true;
 }
 
+// The cache lines of `pixels` pixels from column x of the row at `ahead` (none when null): a row
+// of the next block, fetched while this block's bright pixels are worked on, which reads no image.
+template <int kChannels>
+HWY_INLINE void PrefetchVector(const std::uint8_t* ahead, int x, int pixels) {
+  if (ahead == nullptr) return;
+  for (int k = 0; k < pixels * kChannels; k += 64) __builtin_prefetch(ahead + x * kChannels + k, 0, 2);
+}
+
 #if HWY_TARGET <= HWY_AVX3  // AVX-512: a native 32-bit compress
 
 // Stores the lanes of v that m selects at p on (Lanes(d) may be written: the buffers have room).
@@ -67,7 +75,7 @@ HWY_INLINE void CompressTo(D d, V v, M m, T* HWY_RESTRICT p) {
 // last pixels from a copy padded with dark ones: their columns, and their colour bytes in the
 // image's channel order, compressed out of the de-interleaved channels.
 template <int kChannels>
-HWY_INLINE int BrightPixelsOfRow(const std::uint8_t* HWY_RESTRICT row, int width, int threshold,
+HWY_INLINE int BrightPixelsOfRow(const std::uint8_t* HWY_RESTRICT row, const std::uint8_t* ahead, int width, int threshold,
                                  std::int32_t* HWY_RESTRICT columns, std::uint8_t* HWY_RESTRICT ch0,
                                  std::uint8_t* HWY_RESTRICT ch1, std::uint8_t* HWY_RESTRICT ch2) {
   const hn::CappedTag<std::uint8_t, 64> d8;
@@ -117,8 +125,12 @@ HWY_INLINE int BrightPixelsOfRow(const std::uint8_t* HWY_RESTRICT row, int width
 #endif
   };
   int x = 0;
-  for (; x + n <= width; x += n) pixels(row + x * kChannels, x);
+  for (; x + n <= width; x += n) {
+    PrefetchVector<kChannels>(ahead, x, n);
+    pixels(row + x * kChannels, x);
+  }
   if (x < width) {
+    PrefetchVector<kChannels>(ahead, x, width - x);
     // Masked loads: no byte past the row is read (AVX-512 suppresses their faults), and the lanes
     // past it are zero: dark (threshold >= 1). A call to memcpy would spill the loop's constants.
     alignas(64) std::uint8_t tail[kMaxLanes * kChannels];
@@ -228,8 +240,9 @@ inline std::uint8_t classifyOne(unsigned r, unsigned g, unsigned b, const PixelR
 // last pixels from a copy padded with dark ones. Each column's byte offset (from the block's first
 // row, `row_offset` for this row) goes beside it for the gathers of ClassifyPixels.
 template <int kChannels>
-HWY_INLINE int BrightColumnsOfRow(const std::uint8_t* HWY_RESTRICT row, int width, int threshold, std::int32_t row_offset,
-                                  std::int32_t* HWY_RESTRICT columns, std::int32_t* HWY_RESTRICT offsets) {
+HWY_INLINE int BrightColumnsOfRow(const std::uint8_t* HWY_RESTRICT row, const std::uint8_t* ahead, int width, int threshold,
+                                  std::int32_t row_offset, std::int32_t* HWY_RESTRICT columns,
+                                  std::int32_t* HWY_RESTRICT offsets) {
   const hn::CappedTag<std::uint8_t, 64> d8;
   const hn::Repartition<std::uint32_t, decltype(d8)> d32;
   constexpr int kMaxLanes = 64;
@@ -256,8 +269,12 @@ HWY_INLINE int BrightColumnsOfRow(const std::uint8_t* HWY_RESTRICT row, int widt
     }
   };
   int x = 0;
-  for (; x + n <= width; x += n) emit(x, brightBits(row + x * kChannels));
+  for (; x + n <= width; x += n) {
+    PrefetchVector<kChannels>(ahead, x, n);
+    emit(x, brightBits(row + x * kChannels));
+  }
   if (x < width) {
+    PrefetchVector<kChannels>(ahead, x, width - x);
     alignas(64) std::uint8_t tail[kMaxLanes * kChannels] = {};  // zero: dark (threshold >= 1)
     std::memcpy(tail, row + x * kChannels, static_cast<std::size_t>(width - x) * kChannels);
     emit(x, brightBits(tail));
@@ -349,16 +366,17 @@ HWY_INLINE void FinishRunStarts(const BrightPixels& px, int rows, int count) {
 // All rows' bright pixels first, then their classes in one loop: the gathers of many rows
 // overlap, where a row's few would wait on each other's latency.
 template <int kChannels, int kRed>
-int BrightPixelsOfBlockT(const std::uint8_t* block, std::size_t step, int rows, int width, int threshold, const PixelRowTables& t,
-                         const BrightPixels& out) {
+int BrightPixelsOfBlockT(const std::uint8_t* block, std::size_t step, int rows, int width, int threshold, int prefetch_rows,
+                         const PixelRowTables& t, const BrightPixels& out) {
   int count = 0;
   for (int r = 0; r < rows; ++r) {
     const std::size_t row_offset = static_cast<std::size_t>(r) * step;
+    const std::uint8_t* ahead = r < prefetch_rows ? block + row_offset + static_cast<std::size_t>(rows) * step : nullptr;
 #if HWY_TARGET <= HWY_AVX3
-    count += BrightPixelsOfRow<kChannels>(block + row_offset, width, threshold, out.columns + count, out.channel0 + count,
+    count += BrightPixelsOfRow<kChannels>(block + row_offset, ahead, width, threshold, out.columns + count, out.channel0 + count,
                                           out.channel1 + count, out.channel2 + count);
 #else
-    count += BrightColumnsOfRow<kChannels>(block + row_offset, width, threshold, static_cast<std::int32_t>(row_offset),
+    count += BrightColumnsOfRow<kChannels>(block + row_offset, ahead, width, threshold, static_cast<std::int32_t>(row_offset),
                                            out.columns + count, out.offsets + count);
 #endif
     out.row_end[r] = count;
@@ -378,13 +396,13 @@ int BrightPixelsOfBlockT(const std::uint8_t* block, std::size_t step, int rows, 
 }
 
 int BrightPixelsOfBlock(const std::uint8_t* block, std::size_t step, int rows, int width, int channels, int red, int threshold,
-                        const PixelRowTables& t, const BrightPixels& out) {
+                        int prefetch_rows, const PixelRowTables& t, const BrightPixels& out) {
   if (channels == 4) {
-    return red == 0 ? BrightPixelsOfBlockT<4, 0>(block, step, rows, width, threshold, t, out)
-                    : BrightPixelsOfBlockT<4, 2>(block, step, rows, width, threshold, t, out);
+    return red == 0 ? BrightPixelsOfBlockT<4, 0>(block, step, rows, width, threshold, prefetch_rows, t, out)
+                    : BrightPixelsOfBlockT<4, 2>(block, step, rows, width, threshold, prefetch_rows, t, out);
   }
-  return red == 0 ? BrightPixelsOfBlockT<3, 0>(block, step, rows, width, threshold, t, out)
-                  : BrightPixelsOfBlockT<3, 2>(block, step, rows, width, threshold, t, out);
+  return red == 0 ? BrightPixelsOfBlockT<3, 0>(block, step, rows, width, threshold, prefetch_rows, t, out)
+                  : BrightPixelsOfBlockT<3, 2>(block, step, rows, width, threshold, prefetch_rows, t, out);
 }
 
 }  // namespace HWY_NAMESPACE
@@ -406,7 +424,8 @@ bool cpuidLeaf7Bit(unsigned subleaf, int reg, int bit) {
   return ((r[reg] >> bit) & 1u) != 0;
 }
 
-using BlockFn = int (*)(const std::uint8_t*, std::size_t, int, int, int, int, int, const PixelRowTables&, const BrightPixels&);
+using BlockFn = int (*)(const std::uint8_t*, std::size_t, int, int, int, int, int, int, const PixelRowTables&,
+                        const BrightPixels&);
 
 // The instruction sets compiled, best first, with what the CPU (and the system, for the wider
 // registers' state) must support for each (Highway's requirements of the target). The choice is
@@ -462,8 +481,8 @@ const PixelTarget*& chosenTarget() {
 }  // namespace
 
 int brightPixelsOfBlock(const std::uint8_t* block, std::size_t step, int rows, int width, int channels, int red, int threshold,
-                        const PixelRowTables& tables, const BrightPixels& out) {
-  return chosenTarget()->classify(block, step, rows, width, channels, red, threshold, tables, out);
+                        int prefetch_rows, const PixelRowTables& tables, const BrightPixels& out) {
+  return chosenTarget()->classify(block, step, rows, width, channels, red, threshold, prefetch_rows, tables, out);
 }
 
 // Every pixel, and whole vectors of the widest instruction set (AVX-512: 16 lanes of 32 bits) past

@@ -43,9 +43,10 @@ struct BrightPixels {
 // The `rows` rows of `width` pixels of `channels` (3 or 4) bytes from `block` on, rows `step`
 // bytes apart (step * rows < 2^31), red at byte `red` (0 or 2) of a pixel, green at 1, blue at
 // 2 - red. Fills `out` and returns the number of bright pixels. Entry -1 of `columns` and
-// `classes` is read (any value).
+// `classes` is read (any value). The first `prefetch_rows` rows after the block (those of the next
+// call) are prefetched into the caches as the block is read.
 int brightPixelsOfBlock(const std::uint8_t* block, std::size_t step, int rows, int width, int channels, int red, int threshold,
-                        const PixelRowTables& tables, const BrightPixels& out);
+                        int prefetch_rows, const PixelRowTables& tables, const BrightPixels& out);
 
 // Entries each array of BrightPixels needs for `rows` rows of `width` pixels (every pixel, and
 // room for whole vectors); row_end needs `rows`.
