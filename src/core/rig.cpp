@@ -11,14 +11,27 @@
 namespace mirror_mocap {
 namespace core {
 
+namespace {
+
+// 1 when the region holds the pixel, else 0, without branches (the four comparisons counted).
+inline int holds(const ImageRegion& g, double x, double y) {
+  return (static_cast<int>(x >= g.x_min) + static_cast<int>(x < g.x_max) + static_cast<int>(y >= g.y_min) +
+          static_cast<int>(y < g.y_max)) >>
+         2;
+}
+
+}  // namespace
+
+// Without branches: extraction asks for every blob, and which view the next blob lies in (left
+// mirror, face, right mirror along a row) is not predictable. No pixel lies in two regions
+// (validateRig), so the view is the sum of each region's test times its number.
 bool RigConfig::viewOf(double x, double y, View* view) const {
-  for (View v : {View::LeftMirror, View::RightMirror, View::Frontal}) {
-    if (view_regions[static_cast<int>(v)].contains(x, y)) {
-      *view = v;
-      return true;
-    }
-  }
-  return false;
+  const int left = holds(view_regions[static_cast<int>(View::LeftMirror)], x, y);
+  const int right = holds(view_regions[static_cast<int>(View::RightMirror)], x, y);
+  const int frontal = holds(view_regions[static_cast<int>(View::Frontal)], x, y);
+  *view = static_cast<View>(left * static_cast<int>(View::LeftMirror) + right * static_cast<int>(View::RightMirror) +
+                            frontal * static_cast<int>(View::Frontal));
+  return (left | right | frontal) != 0;
 }
 
 void validateRig(const RigConfig& rig, const std::string& source) {

@@ -37,8 +37,8 @@ struct RigConfig {
   Box3 face_box;
 
   const MirrorPlane& mirror(View v) const { return v == View::LeftMirror ? left_mirror : right_mirror; }
-  // The view whose region holds the pixel (validateRig keeps the regions apart; mirror regions are
-  // checked first). Returns false when none holds it.
+  // The view whose region holds the pixel (validateRig keeps the regions apart). Returns false when
+  // none holds it (*view is then Frontal, not to be used).
   bool viewOf(double x, double y, View* view) const;
 };
 
