@@ -47,8 +47,9 @@ HWY_INLINE bool BrightVector(D d8, const std::uint8_t* HWY_RESTRICT p, hn::Vec<D
   return true;
 }
 
-// The cache lines of `pixels` pixels from column x of the row at `ahead` (none when null): a row
-// of the next block, fetched while this block's bright pixels are worked on, which reads no image.
+// Prefetches the cache lines of `pixels` pixels from column x of the row at `ahead` (none when
+// null) into L2: a row of the next block, fetched while this block's bright pixels are worked on,
+// which reads no image; L2, not L1: a block's rows would push its lists out of L1.
 template <int kChannels>
 HWY_INLINE void PrefetchVector(const std::uint8_t* ahead, int x, int pixels) {
   if (ahead == nullptr) return;

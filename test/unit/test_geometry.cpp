@@ -4,6 +4,7 @@
 #include <cmath>
 #include <fstream>
 #include <random>
+#include <utility>
 
 #include "mirror_mocap/core/camera_model.h"
 #include "mirror_mocap/core/marker_layout.h"
@@ -137,6 +138,32 @@ TEST(Mirror, RejectsBadPlanes) {
   // Camera behind the mirror (normal facing away from the camera).
   EXPECT_THROW(MirrorPlane("m", Eigen::Vector3d(1, 0, 0), -0.16, c, 0.2, 0.3), std::invalid_argument);
   EXPECT_THROW(MirrorPlane("m", Eigen::Vector3d(-1, 0, 0), 0.16, c, 0.0, 0.3), std::invalid_argument);
+}
+
+TEST(Rig, ViewOfHoldsEachRegionsMinimaAndNotItsMaxima) {
+  const RigConfig rig = loadRig(kRig);
+  for (const View v : {View::Frontal, View::LeftMirror, View::RightMirror}) {
+    const ImageRegion& g = rig.view_regions[static_cast<int>(v)];
+    View seen;
+    ASSERT_TRUE(rig.viewOf(g.x_min, g.y_min, &seen)) << viewName(v);
+    EXPECT_EQ(seen, v);
+    const double below_x = std::nextafter(g.x_max, g.x_min), below_y = std::nextafter(g.y_max, g.y_min);
+    ASSERT_TRUE(rig.viewOf(below_x, below_y, &seen)) << viewName(v);
+    EXPECT_EQ(seen, v);
+    ASSERT_TRUE(rig.viewOf(0.5 * (g.x_min + g.x_max), 0.5 * (g.y_min + g.y_max), &seen)) << viewName(v);
+    EXPECT_EQ(seen, v);
+    // Past the region's maxima (half-open) or just before its minima: another view or none.
+    for (const auto& [x, y] : {std::pair<double, double>{g.x_max, g.y_min},
+                               {g.x_min, g.y_max},
+                               {std::nextafter(g.x_min, -1e9), g.y_min},
+                               {g.x_min, std::nextafter(g.y_min, -1e9)}}) {
+      EXPECT_FALSE(rig.viewOf(x, y, &seen) && seen == v) << viewName(v) << " at " << x << ", " << y;
+    }
+  }
+  View seen;
+  EXPECT_FALSE(rig.viewOf(-1.0, -1.0, &seen));
+  EXPECT_FALSE(rig.viewOf(1e9, 240.0, &seen));
+  EXPECT_FALSE(rig.viewOf(std::nan(""), 240.0, &seen));
 }
 
 TEST(Rig, LoadsDefaultAndRoundTrips) {
