@@ -559,6 +559,31 @@ void MarkerTracker::yieldToRivals(const CandidateFrame& frame, std::uint32_t* nu
   }
 }
 
+bool MarkerTracker::crossingNearer(const CandidateFrame& frame, std::size_t i, std::uint32_t candidate, const Eigen::Vector3d& p,
+                                   double d2) const {
+  // A blob merged from two markers' images lies between them, and of its pairings with each
+  // marker's own blob in another view the one whose rays meet worse is set aside as crossed
+  // (step 2), although it is a true one: the marker whose pairing it is would take the other
+  // marker's. A crossed pairing of the candidate's blobs that lies clearly nearer the marker's
+  // prediction than the candidate, and whose other blobs no other valid marker uses (else it is
+  // that marker's ghost), makes the candidate as likely another marker's.
+  const Candidate& taken = frame.candidates[candidate];
+  const double reach2 = d2 / (kRivalRatio * kRivalRatio);
+  const std::int32_t self = static_cast<std::int32_t>(i);
+  bool nearer = false;
+  forEachNear(p, std::sqrt(reach2), colour_[i], [&](std::uint32_t k) {
+    if (nearer || !dominated_[k] || (frame.candidates[k].position - p).squaredNorm() >= reach2) return;
+    const Candidate& crossed = frame.candidates[k];
+    const bool shares = (crossed.frontal_blob >= 0 && crossed.frontal_blob == taken.frontal_blob) ||
+                        (crossed.left_blob >= 0 && crossed.left_blob == taken.left_blob) ||
+                        (crossed.right_blob >= 0 && crossed.right_blob == taken.right_blob);
+    bool unexplained = true;
+    forEachBlobSlot(crossed, [&](std::size_t b) { unexplained = unexplained && (blob_owner_[b] < 0 || blob_owner_[b] == self); });
+    nearer = shares && unexplained;
+  });
+  return nearer;
+}
+
 bool MarkerTracker::blobsFree(const Candidate& c) const {
   bool free = true;
   forEachBlobSlot(c, [&](std::size_t b) { free = free && blob_owner_[b] < 0; });
@@ -649,6 +674,7 @@ std::size_t MarkerTracker::propagate(const CandidateFrame& frame, bool all) {
       const Candidate& cand = frame.candidates[pr.candidate];
       if (!blobsFree(cand)) continue;
       if (claimedByAnother(i, cand.position, pr.distance)) continue;
+      if (crossingNearer(frame, i, pr.candidate, reprediction_[i], pr.distance)) continue;
       double jf = -1.0;
       if (!isValid(i, cand.position, &jf) || jf < 0.0) continue;
       accept(frame, i, pr.candidate, std::sqrt(pr.distance), jf);

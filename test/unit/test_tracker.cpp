@@ -800,6 +800,61 @@ TEST(MarkerTracker, ACandidateAnotherMarkerPredictsBetterIsGivenUp) {
   EXPECT_EQ(out.num_conflicts, 1u);
 }
 
+// Two markers whose images merge in the frontal view, beside two more of their neighbours. b was
+// hidden while it slid from 7 mm to 2.5 mm beside a (and c 2 mm its way), so its estimate
+// stayed behind; a was hidden for a frame. Then the merged frontal blob pairs with a's and with
+// b's left blob: a's pairing (0.5 mm off a, the merged blob's centroid lies between them) meets
+// worse than b's and is set aside as crossed, and b's lies in a's gate, nearer a's prediction
+// than b's, and moves like c. Re-acquiring, a must not take b's candidate: both stay ESTIMATED.
+TEST(MarkerTracker, AMergedBlobsPairingWithAnotherMarkersBlobIsNotTaken) {
+  MarkerLayout layout;
+  std::uint32_t id = 0;
+  addHeadMarkers(layout, id);
+  const Eigen::Vector3d origin(0.0, 0.0, -0.05);
+  const Eigen::Vector3d offsets[4] = {{0.0, 0.0, 0.0}, {0.007, 0.0, 0.0}, {0.0, -0.008, 0.0}, {-0.008, 0.0, 0.0}};
+  for (const Eigen::Vector3d& o : offsets) {
+    MarkerSpec s;
+    s.id = id++;
+    s.name = "m" + std::to_string(s.id);
+    s.neutral_position = origin + o;
+    layout.markers.push_back(s);
+  }
+  const int a = 3, b = 4, c = 5;
+  TrackerParams params;
+  params.reference_spacing = 0.0;
+  MarkerTracker tracker(layout, params);
+  std::vector<Eigen::Vector3d> truth = neutral(layout);
+  int f = 0;
+  for (; f < 5; ++f) tracker.process(perfectCandidates(layout, truth, f * kFrame));
+  for (; f < 11; ++f) {
+    truth[b].x() -= 0.00075;  // hidden in every view while it slides towards a
+    truth[c].x() += 0.002 / 6.0;
+    const MarkerFrame out =
+        tracker.process(perfectCandidates(layout, truth, f * kFrame, f < 10 ? std::vector<int>{b} : std::vector<int>{a, b}));
+    ASSERT_EQ(out.markers[a].status, f < 10 ? MarkerStatus::Tracked : MarkerStatus::Estimated) << f;
+  }
+  ASSERT_NEAR((truth[b] - truth[a]).norm(), 0.0025, 1e-9);
+  CandidateFrame frame = perfectCandidates(layout, truth, f * kFrame, {a, b});
+  for (Candidate& cand : frame.candidates) cand.residual = 0.00001;
+  Candidate own, other;
+  own.position = truth[a] + Eigen::Vector3d(0.0005, 0.0, 0.0);
+  own.frontal_blob = a;  // the merged blob
+  own.left_blob = a;
+  own.mirrors = kMirrorLeftBit;
+  own.residual = 0.00008;
+  other = own;
+  other.position = truth[b];
+  other.left_blob = b;
+  other.residual = 0.00001;
+  frame.candidates.push_back(own);
+  frame.candidates.push_back(other);
+  const MarkerFrame out = tracker.process(frame);
+  EXPECT_NE(out.markers[a].status, MarkerStatus::Tracked);
+  EXPECT_LT((out.markers[a].position - truth[a]).norm(), (out.markers[a].position - truth[b]).norm());
+  EXPECT_NE(out.markers[b].status, MarkerStatus::Lost);
+  EXPECT_LT((out.markers[b].position - truth[b]).norm(), (out.markers[b].position - truth[a]).norm());
+}
+
 // ---- Whole clips against the truth --------------------------------------------------------------
 // 90 s of talking with expressions and head motion, 300 facial + 7 head markers, ghosts from wrong
 // pairings in the epipolar bands, dropped blobs.

@@ -220,6 +220,11 @@ class MarkerTracker {
   // Whether another untracked marker of i's colour predicts `position` nearly as well as i does
   // (i's squared distance d2): the candidate may as well be that marker's.
   bool claimedByAnother(std::size_t i, const Eigen::Vector3d& position, double d2) const;
+  // Whether a crossed pairing (dominated_) sharing a blob with `candidate` lies nearer marker i's
+  // prediction p than 1 / kRivalRatio of the candidate's distance sqrt(d2): the pairings of a
+  // blob merged from two markers' images, of which the candidate may be the other marker's.
+  bool crossingNearer(const CandidateFrame& frame, std::size_t i, std::uint32_t candidate, const Eigen::Vector3d& p,
+                      double d2) const;
   std::size_t seed(const CandidateFrame& frame, bool gap, bool judged_only);
 
   MarkerLayout layout_;  // as given; everything else below is in the internal order
