@@ -77,6 +77,13 @@ constexpr double kEstimatedSourceWeight = 0.5;
 // A marker's step per frame between two observations (tracked or placed on rays or a candidate)
 // at most this many frames apart; farther apart, none.
 constexpr std::uint32_t kObservedStepFrames = 3;
+// The errors of the neighbour estimate and of the low-rank read-off on each tracked marker: running
+// means at this rate per tracked frame (faster while young), trusted after this many frames; each
+// is taken at least kEstimateErrorFloor² (errors below it, measured with the marker's whole
+// neighbourhood in view, say little of a hidden marker's).
+constexpr double kEstimateErrorRate = 0.05;
+constexpr std::uint32_t kMinEstimateErrorSamples = 10;
+constexpr double kEstimateErrorFloor = 0.001;  // metres
 
 std::uint8_t viewsOf(const Candidate& c) {
   std::uint8_t views = 0;
@@ -128,6 +135,7 @@ std::vector<std::uint32_t> spatialOrder(const MarkerLayout& layout) {
 
 void validateTrackerParams(const TrackerParams& p) {
   validateNeighbourParams(p.neighbours);
+  validateLowRankMotionParams(p.low_rank);
   require(std::isfinite(p.jf_threshold) && p.jf_threshold > 0.0, "jf_threshold", "must be > 0");
   require(std::isfinite(p.search_radius) && p.search_radius > 0.0, "search_radius", "must be > 0 (metres)");
   require(std::isfinite(p.head_marker_tolerance) && p.head_marker_tolerance > 0.0, "head_marker_tolerance",
@@ -230,6 +238,11 @@ MarkerTracker::MarkerTracker(const MarkerLayout& layout, const TrackerParams& pa
   usable_.resize(n);
   jf_.resize(n);
   jf_layout_.assign(n, -1.0);
+  for (std::size_t i = 0; i < n; ++i) {
+    if (!is_head_[i]) facial_.push_back(static_cast<std::uint32_t>(i));
+  }
+  facial_motion_.resize(facial_.size());
+  facial_observed_.resize(facial_.size());
   reset();
   resets_ = 0;
 }
@@ -248,6 +261,11 @@ void MarkerTracker::reset() {
   observed_step_.assign(tracks_.size(), Eigen::Vector3d::Zero());
   observed_age_.assign(tracks_.size(), std::numeric_limits<std::uint32_t>::max());
   gains_.assign(tracks_.size(), NeighbourGain());
+  neighbour_error_.assign(tracks_.size(), 0.0);
+  low_rank_error_.assign(tracks_.size(), 0.0);
+  error_samples_.assign(tracks_.size(), 0u);
+  low_rank_fitted_ = false;
+  low_rank_ = LowRankMotionModel(facial_.size(), params_.low_rank);
   frames_ = 0;
   last_stamp_ = 0.0;
   frame_period_ = params_.nominal_dt;
@@ -884,6 +902,7 @@ void MarkerTracker::estimateMissing(const CandidateFrame& frame) {
   // speak for the marker; re-acquisition keeps eq. 9 itself (its predictions only open a gate).
   const EstimationMethod fill_method =
       params_.estimation == EstimationMethod::InverseDistance ? EstimationMethod::LinearField : params_.estimation;
+  scoreEstimates(fill_method);
   // Until nothing changes: a region seen in no view is filled from its border inwards.
   bool relaxed = false;
   for (std::size_t pass = 0; pass < 2 * n; ++pass) {
@@ -937,6 +956,63 @@ void MarkerTracker::estimateMissing(const CandidateFrame& frame) {
       }
     }
   }
+  if (stats_.estimation_passes > 0) fillFromLowRank();
+}
+
+void MarkerTracker::scoreEstimates(EstimationMethod fill_method) {
+  // known (usable_) holds this frame's tracked facial markers, motion_ their motions.
+  low_rank_fitted_ = false;
+  if (!low_rank_.ready()) return;
+  for (std::size_t f = 0; f < facial_.size(); ++f) {
+    const std::uint32_t i = facial_[f];
+    facial_motion_[f] = motion_[i];
+    facial_observed_[f] = valid_[i];
+  }
+  low_rank_fitted_ = low_rank_.fit(facial_motion_, facial_observed_);
+  if (!low_rank_fitted_) return;
+  const std::vector<std::uint8_t>& tracked = usable_;
+  for (std::size_t f = 0; f < facial_.size(); ++f) {
+    const std::uint32_t i = facial_[f];
+    if (!tracked[i]) continue;
+    Eigen::Vector3d v;
+    if (!estimateFromRelations(i, motion_, tracked, &v, nullptr) &&
+        !estimateFromNeighbours(i, fill_method, motion_, tracked, 0u, &v, nullptr)) {
+      continue;
+    }
+    const double neighbour = (v - motion_[i]).squaredNorm();
+    const double low_rank = (low_rank_.readOffWithout(f, motion_[i]) - motion_[i]).squaredNorm();
+    const double r = std::max(kEstimateErrorRate, 1.0 / (error_samples_[i] + 1.0));
+    neighbour_error_[i] += r * (neighbour - neighbour_error_[i]);
+    low_rank_error_[i] += r * (low_rank - low_rank_error_[i]);
+    ++error_samples_[i];
+  }
+}
+
+void MarkerTracker::fillFromLowRank() {
+  if (!low_rank_fitted_) return;
+  const double floor = kEstimateErrorFloor * kEstimateErrorFloor;
+  for (std::size_t f = 0; f < facial_.size(); ++f) {
+    const std::uint32_t i = facial_[f];
+    if (!estimated_[i]) continue;
+    // Each estimate weighted by the other's error on this marker: the one that explained it better
+    // while it was seen speaks for it. A marker scored too little keeps its neighbours' estimate:
+    // the model knows of it only the estimates it was given.
+    if (error_samples_[i] < kMinEstimateErrorSamples) continue;
+    const double neighbour = neighbour_error_[i] + floor, low_rank = low_rank_error_[i] + floor;
+    const double share = neighbour / (neighbour + low_rank);
+    motion_[i] = share * low_rank_.readOff(f) + (1.0 - share) * motion_[i];
+  }
+}
+
+void MarkerTracker::learnLowRank() {
+  if (!params_.rectification || params_.low_rank.modes == 0) return;
+  for (std::size_t f = 0; f < facial_.size(); ++f) {
+    const std::uint32_t i = facial_[f];
+    // A frame with a lost marker has no motion for it: not learnt from.
+    facial_motion_[f] = valid_[i] || estimated_[i] ? motion_[i] : Eigen::Vector3d::Constant(kNaN);
+    facial_observed_[f] = valid_[i];
+  }
+  low_rank_.addFrame(facial_motion_, facial_observed_);
 }
 
 void MarkerTracker::learnGains() {
@@ -1125,6 +1201,7 @@ MarkerFrame MarkerTracker::process(const CandidateFrame& frame) {
   }
   estimateMissing(frame);
   placeOnRays(frame);
+  learnLowRank();
   writeMarkers(frame, out);
   return out;
 }

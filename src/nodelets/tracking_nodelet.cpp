@@ -100,6 +100,7 @@ class TrackingNodelet : public nodelet::Nodelet {
     pnh.param("reference_spacing", p.reference_spacing, p.reference_spacing);
     pnh.param("estimation", estimation, estimation);
     pnh.param("estimate_refinements", p.estimate_refinements, p.estimate_refinements);
+    pnh.param("low_rank_modes", p.low_rank.modes, p.low_rank.modes);
     pnh.param("blob_rays", p.blob_rays, p.blob_rays);
     pnh.param("ray_gate", p.ray_gate, p.ray_gate);
     pnh.param("rectification", p.rectification, p.rectification);

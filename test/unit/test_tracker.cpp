@@ -331,6 +331,11 @@ TEST(TrackerParamsValidation, BadValuesNameTheParameter) {
   p = TrackerParams();
   p.estimate_refinements = -1;
   expectNamed(p, "estimate_refinements");
+  p = TrackerParams();
+  p.low_rank.modes = -1;
+  expectNamed(p, "low_rank_modes");
+  p.low_rank.modes = 65;
+  expectNamed(p, "low_rank_modes");
   EXPECT_THROW(MarkerTracker(MarkerLayout(), TrackerParams()), std::invalid_argument);
 }
 
@@ -494,6 +499,59 @@ TEST(MarkerTracker, AHiddenMarkerBetweenAMovingAndAStillSideStretchesWithThem) {
   std::printf("[ stretch ] hidden marker between a moving and a still side (3 mm of its own motion): estimate RMS %.3f mm\n",
               1e3 * rms);
   EXPECT_LT(rms, 0.0001);  // eq. 9 through a gain learnt on the neighbours' mean stays above
+}
+
+// A puffed cheek hidden with its whole neighbourhood: the middle swells far more than the known
+// neighbours around the hidden patch (more than a relation's largest gain), while the jaw opens
+// independently. Its neighbours' relations put it at a share of the swell; the low-rank model of the
+// whole face, learnt while every marker was tracked, reads the swell off every marker that sees
+// some of it; blended with the neighbours' estimate by how well each explained the middle while it
+// was seen, it takes a good part of the miss away.
+TEST(MarkerTracker, AMarkerHiddenWithItsNeighbourhoodFollowsTheWholeFacesMotion) {
+  const MarkerLayout layout = gridLayout();
+  const Eigen::Vector3d centre = layout.markers[kGridCentre].neutral_position;
+  std::vector<int> hidden_set;
+  for (std::size_t i = 3; i < layout.markers.size(); ++i) {
+    const Eigen::Vector3d d = layout.markers[i].neutral_position - centre;
+    if (std::abs(d.x()) < 0.009 && std::abs(d.y()) < 0.009) hidden_set.push_back(static_cast<int>(i));
+  }
+  auto truthAt = [&](int f) {
+    std::vector<Eigen::Vector3d> truth = neutral(layout);
+    const double swell = 0.004 * (1.0 - std::cos(2.0 * M_PI * f / 50.0));    // 0..8 mm in the middle
+    const double opening = 0.002 * (1.0 - std::cos(2.0 * M_PI * f / 37.0));  // 0..4 mm at the bottom row
+    for (std::size_t i = 3; i < truth.size(); ++i) {
+      const Eigen::Vector3d d = layout.markers[i].neutral_position - centre;
+      truth[i].z() -= swell * std::exp(-d.squaredNorm() / (0.014 * 0.014));
+      truth[i].y() -= opening * std::max(0.0, -d.y() / 0.024);
+    }
+    return truth;
+  };
+  auto hiddenRms = [&](int modes) {
+    TrackerParams params;
+    params.low_rank.modes = modes;
+    MarkerTracker tracker(layout, params);
+    double sq = 0.0;
+    int frames = 0;
+    for (int f = 0; f < 300; ++f) {
+      const std::vector<Eigen::Vector3d> truth = truthAt(f);
+      const bool hidden = f >= 180;
+      const MarkerFrame out =
+          tracker.process(perfectCandidates(layout, truth, f * kFrame, hidden ? hidden_set : std::vector<int>{}));
+      if (!hidden) continue;
+      EXPECT_EQ(out.markers[kGridCentre].status, MarkerStatus::Estimated) << f;
+      sq += (out.markers[kGridCentre].position - truth[kGridCentre]).squaredNorm();
+      ++frames;
+    }
+    return std::sqrt(sq / frames);
+  };
+  const double without = hiddenRms(0), with = hiddenRms(TrackerParams().low_rank.modes);
+  std::printf(
+      "[ puff ] middle of a swell hidden with its neighbourhood: estimate RMS %.3f mm from the neighbours, %.3f mm "
+      "with the low-rank model\n",
+      1e3 * without, 1e3 * with);
+  EXPECT_GT(without, 0.0012);  // the neighbours' relations miss over a millimetre of the swell
+  EXPECT_LT(with, 0.75 * without);
+  EXPECT_LT(with, 0.0011);
 }
 
 TEST(MarkerTracker, StatsCountTheWorkOfTheFrame) {

@@ -32,6 +32,7 @@
 
 #include "mirror_mocap/core/candidate_grid.h"
 #include "mirror_mocap/core/kalman.h"
+#include "mirror_mocap/core/low_rank_motion.h"
 #include "mirror_mocap/core/marker_layout.h"
 #include "mirror_mocap/core/neighbour_model.h"
 #include "mirror_mocap/core/types.h"
@@ -71,6 +72,10 @@ struct TrackerParams {
   // grow. A gate that holds several markers' candidates only adds work and chances of a wrong
   // pick, and a neighbourhood of the nearest 16 stays local. 0: use the radii as given.
   double reference_spacing = 0.0075;  // metres (about a 300-marker face's spacing: those keep the radii)
+  // A low-rank (PCA) model of the whole face's motion learnt from the frames where most markers
+  // were tracked (LowRankMotionModel): once it has enough frames and explains the tracked markers,
+  // each estimated marker's neighbour estimate is blended with its read-off. low_rank.modes 0: off.
+  LowRankMotionParams low_rank;
 };
 
 // The factor (<= 1) MarkerTracker scales its gates by for `layout`: the facial markers' median
@@ -177,6 +182,15 @@ class MarkerTracker {
   // fewer than kMinRelationSources of them have one.
   bool estimateFromRelations(std::size_t i, const std::vector<Eigen::Vector3d>& motions, const std::vector<std::uint8_t>& known,
                              Eigen::Vector3d* v, double* support) const;
+  // The low-rank model fitted to this frame's tracked markers, and each tracked marker's running
+  // error of both estimates as if it were hidden: its neighbours' (relations, else the linear
+  // field) and the model's read-off from the others.
+  void scoreEstimates(EstimationMethod fill_method);
+  // Blends each estimated marker's neighbour estimate with the low-rank read-off, by the errors
+  // the two had on it while it was tracked.
+  void fillFromLowRank();
+  // This frame's final motions into the low-rank model.
+  void learnLowRank();
   // Marker i was observed at `position` this frame (tracked, or placed by placeOnRays()).
   void observe(std::size_t i, const Eigen::Vector3d& position);
   // The output, and the tracks updated with it.
@@ -261,6 +275,15 @@ class MarkerTracker {
     std::uint32_t samples = 0;
   };
   std::vector<PairRelation> relations_;
+  LowRankMotionModel low_rank_;                 // over the facial markers, in facial_ order
+  std::vector<std::uint32_t> facial_;           // internal indices of the facial markers
+  std::vector<Eigen::Vector3d> facial_motion_;  // scratch: motions in facial_ order
+  std::vector<std::uint8_t> facial_observed_;
+  bool low_rank_fitted_ = false;  // this frame's fit to the tracked markers holds
+  // Per marker (internal order): running mean squared errors of the neighbour estimate and of the
+  // low-rank read-off over the frames it was tracked in, and how many such frames.
+  std::vector<double> neighbour_error_, low_rank_error_;
+  std::vector<std::uint32_t> error_samples_;
   std::vector<std::uint32_t> missing_for_;  // frames since the last valid tracking
   std::vector<std::uint32_t> lost_for_;     // consecutive frames without even an estimate
 
