@@ -2,6 +2,7 @@
 
 #include <Eigen/Cholesky>
 #include <Eigen/Eigenvalues>
+#include <Eigen/QR>
 
 #include <algorithm>
 #include <cmath>
@@ -17,6 +18,11 @@ void require(bool ok, const std::string& name, const std::string& what) {
 }
 // Components whose spread is below this (m², per frame) carry only rounding.
 constexpr double kMinComponentVariance = 1e-14;
+// Subspace iteration for the leading components: this many beyond those kept, until the Ritz
+// values change by less than this share of the largest, at most this many rounds.
+constexpr Eigen::Index kExtraSubspace = 4;
+constexpr double kSubspaceTolerance = 1e-6;
+constexpr int kMaxSubspaceIterations = 20;
 }  // namespace
 
 void validateLowRankMotionParams(const LowRankMotionParams& p) {
@@ -47,7 +53,8 @@ void LowRankMotionModel::addFrame(const std::vector<Eigen::Vector3d>& motions, c
   }
   if (seen < params_.min_observed * num_markers_) return;
   const Eigen::Index slot = static_cast<Eigen::Index>(next_);
-  for (std::size_t i = 0; i < num_markers_; ++i) frames_.block<1, 3>(slot, static_cast<Eigen::Index>(3 * i)) = motions[i].transpose();
+  for (std::size_t i = 0; i < num_markers_; ++i)
+    frames_.block<1, 3>(slot, static_cast<Eigen::Index>(3 * i)) = motions[i].transpose();
   count_ = std::min<std::size_t>(count_ + 1, static_cast<std::size_t>(params_.frames));
   next_ = (next_ + 1) % static_cast<std::size_t>(params_.frames);
   // Only the new frame's row and column of the Gram matrix change.
@@ -64,7 +71,7 @@ void LowRankMotionModel::addFrame(const std::vector<Eigen::Vector3d>& motions, c
 
 void LowRankMotionModel::computeComponents() {
   // PCA by the frames' Gram matrix (frames x frames, far smaller than the markers' covariance):
-  // centred, its eigenvectors e give the components X_cᵀ e / sqrt(λ).
+  // centred, its leading eigenvectors e give the components X_cᵀ e / sqrt(λ).
   const Eigen::Index k = static_cast<Eigen::Index>(count_);
   const Eigen::MatrixXd g = gram_.topLeftCorner(k, k);
   const Eigen::VectorXd row_mean = g.rowwise().mean();
@@ -73,20 +80,42 @@ void LowRankMotionModel::computeComponents() {
   centred.colwise() -= row_mean;
   centred.rowwise() -= row_mean.transpose();
   centred.array() += all_mean;
-  const Eigen::SelfAdjointEigenSolver<Eigen::MatrixXd> eig(centred);
-  if (eig.info() != Eigen::Success) return;
+  // Only the leading components are wanted: subspace iteration on a few more than those, started
+  // from the last ones (the kept frames change by a few between two computations), then
+  // Rayleigh-Ritz. A full eigendecomposition of the frames x frames matrix would cost tens of
+  // times more.
+  const Eigen::Index p = std::min<Eigen::Index>(k, params_.modes + kExtraSubspace);
+  if (subspace_.rows() != k || subspace_.cols() != p) {
+    subspace_ = centred.leftCols(p);
+    subspace_.diagonal().array() += 1.0;  // not rank-deficient where the frames barely moved
+  }
+  Eigen::VectorXd ritz = Eigen::VectorXd::Zero(p);
+  Eigen::MatrixXd small;
+  for (int iteration = 0; iteration < kMaxSubspaceIterations; ++iteration) {
+    const Eigen::HouseholderQR<Eigen::MatrixXd> qr(centred * subspace_);
+    subspace_ = qr.householderQ() * Eigen::MatrixXd::Identity(k, p);
+    small = subspace_.transpose() * centred * subspace_;
+    const Eigen::VectorXd diagonal = small.diagonal();
+    const bool converged = (diagonal - ritz).cwiseAbs().maxCoeff() <= kSubspaceTolerance * diagonal.cwiseAbs().maxCoeff();
+    ritz = diagonal;
+    if (converged) break;
+  }
+  const Eigen::SelfAdjointEigenSolver<Eigen::MatrixXd> eig_small(small);
+  if (eig_small.info() != Eigen::Success) return;
+  const Eigen::VectorXd& values = eig_small.eigenvalues();  // ascending
+  subspace_ = subspace_ * eig_small.eigenvectors();
   mean_ = frames_.topRows(k).colwise().mean().transpose();
   const int wanted = std::min<int>(params_.modes, static_cast<int>(k) - 1);
   std::vector<Eigen::Index> kept;
-  for (Eigen::Index c = k - 1; c >= 0 && static_cast<int>(kept.size()) < wanted; --c) {
-    if (eig.eigenvalues()(c) / static_cast<double>(k) < kMinComponentVariance) break;
+  for (Eigen::Index c = p - 1; c >= 0 && static_cast<int>(kept.size()) < wanted; --c) {
+    if (values(c) / static_cast<double>(k) < kMinComponentVariance) break;
     kept.push_back(c);
   }
   basis_.resize(mean_.size(), static_cast<Eigen::Index>(kept.size()));
   variance_.resize(static_cast<Eigen::Index>(kept.size()));
   for (std::size_t m = 0; m < kept.size(); ++m) {
-    const Eigen::VectorXd e = eig.eigenvectors().col(kept[m]);
-    const double lambda = eig.eigenvalues()(kept[m]);
+    const Eigen::VectorXd e = subspace_.col(kept[m]);
+    const double lambda = values(kept[m]);
     const Eigen::Index col = static_cast<Eigen::Index>(m);
     basis_.col(col) = (frames_.topRows(k).transpose() * e - mean_ * e.sum()) / std::sqrt(lambda);
     variance_(col) = lambda / static_cast<double>(k);
@@ -106,8 +135,10 @@ bool LowRankMotionModel::fit(const std::vector<Eigen::Vector3d>& motions, const 
     if (!observed[i] || !motions[i].allFinite()) continue;
     const Eigen::Index row = static_cast<Eigen::Index>(3 * i);
     const auto block = basis_.middleRows(row, 3);
-    normal_.noalias() += block.transpose() * block;
-    rhs_.noalias() += block.transpose() * (motions[i] - mean_.segment<3>(row));
+    // Coefficient-wise products: these are 3-row blocks, for which a general matrix product's
+    // set-up costs more than the arithmetic.
+    normal_.noalias() += block.transpose().lazyProduct(block);
+    rhs_.noalias() += block.transpose().lazyProduct(motions[i] - mean_.segment<3>(row));
     ++used;
   }
   if (used < params_.min_observed_for_fit) return false;
@@ -117,6 +148,7 @@ bool LowRankMotionModel::fit(const std::vector<Eigen::Vector3d>& motions, const 
   if (ldlt.info() != Eigen::Success) return false;
   weights_ = ldlt.solve(rhs_);
   if (!weights_.allFinite()) return false;
+  normal_inverse_ = ldlt.solve(Eigen::MatrixXd::Identity(r, r));
   double sq = 0.0;
   for (std::size_t i = 0; i < num_markers_; ++i) {
     if (!observed[i] || !motions[i].allFinite()) continue;
@@ -128,17 +160,18 @@ bool LowRankMotionModel::fit(const std::vector<Eigen::Vector3d>& motions, const 
 
 Eigen::Vector3d LowRankMotionModel::readOff(std::size_t i) const {
   const Eigen::Index row = static_cast<Eigen::Index>(3 * i);
-  return mean_.segment<3>(row) + basis_.middleRows(row, 3) * weights_;
+  return mean_.segment<3>(row) + basis_.middleRows(row, 3).lazyProduct(weights_);
 }
 
 Eigen::Vector3d LowRankMotionModel::readOffWithout(std::size_t i, const Eigen::Vector3d& motion) const {
-  // The fit's normal equations less marker i's share.
+  // Ridge regression's leave-one-out residual: the fit's residual at marker i divided by
+  // (I - H_ii), H_ii = B_i N⁻¹ B_iᵀ its 3x3 block of the hat matrix; no refit.
   const Eigen::Index row = static_cast<Eigen::Index>(3 * i);
   const auto block = basis_.middleRows(row, 3);
-  const Eigen::MatrixXd normal = normal_ - block.transpose() * block;
-  const Eigen::VectorXd rhs = rhs_ - block.transpose() * (motion - mean_.segment<3>(row));
-  const Eigen::VectorXd weights = normal.ldlt().solve(rhs);
-  return mean_.segment<3>(row) + block * weights;
+  const Eigen::Matrix<double, 3, Eigen::Dynamic> spread = block.lazyProduct(normal_inverse_);
+  const Eigen::Matrix3d leverage = spread.lazyProduct(block.transpose());
+  const Eigen::Vector3d residual = motion - readOff(i);
+  return motion - (Eigen::Matrix3d::Identity() - leverage).inverse() * residual;
 }
 
 bool LowRankMotionModel::fill(std::vector<Eigen::Vector3d>& motions, const std::vector<std::uint8_t>& observed) {

@@ -18,14 +18,14 @@ namespace mirror_mocap {
 namespace core {
 
 struct LowRankMotionParams {
-  int modes = 8;                     // principal components kept (0: no model)
-  int frames = 120;                  // frames kept to learn them from (the most recent qualifying ones)
-  int min_frames = 40;               // frames needed before the model is used
-  int update_interval = 10;          // frames between two computations of the components
-  double min_observed = 0.8;         // a frame is learnt from when this share of the markers is tracked
-  double noise = 0.0005;             // metres: motion not explained by the components (the ridge's scale)
-  double max_residual = 0.0015;      // metres: RMS misfit of the observed markers above which no read-off is given
-  int min_observed_for_fit = 8;      // observed markers needed for a read-off
+  int modes = 8;                 // principal components kept (0: no model)
+  int frames = 120;              // frames kept to learn them from (the most recent qualifying ones)
+  int min_frames = 40;           // frames needed before the model is used
+  int update_interval = 10;      // frames between two computations of the components
+  double min_observed = 0.8;     // a frame is learnt from when this share of the markers is tracked
+  double noise = 0.0005;         // metres: motion not explained by the components (the ridge's scale)
+  double max_residual = 0.0015;  // metres: RMS misfit of the observed markers above which no read-off is given
+  int min_observed_for_fit = 8;  // observed markers needed for a read-off
 };
 
 // Throws std::invalid_argument naming the parameter.
@@ -68,12 +68,13 @@ class LowRankMotionModel {
   std::size_t count_ = 0;   // frames stored (at most params_.frames)
   std::size_t next_ = 0;    // ring slot of the next frame
   std::size_t since_update_ = 0;
-  Eigen::VectorXd mean_;       // 3 num_markers
-  Eigen::MatrixXd basis_;      // 3 num_markers x modes, orthonormal columns
-  Eigen::VectorXd variance_;   // per component: the frames' variance along it
+  Eigen::VectorXd mean_;      // 3 num_markers
+  Eigen::MatrixXd basis_;     // 3 num_markers x modes, orthonormal columns
+  Eigen::VectorXd variance_;  // per component: the frames' variance along it
   // The last fit: its normal matrix and right-hand side (for the leave-one-out read-offs), weights.
-  Eigen::MatrixXd normal_;
+  Eigen::MatrixXd normal_, normal_inverse_;
   Eigen::VectorXd rhs_, weights_;
+  Eigen::MatrixXd subspace_;  // frames x a few more than modes: the last leading eigenvectors
   double misfit_ = -1.0;
 };
 
