@@ -78,12 +78,15 @@ constexpr double kEstimatedSourceWeight = 0.5;
 // at most this many frames apart; farther apart, none.
 constexpr std::uint32_t kObservedStepFrames = 3;
 // The errors of the neighbour estimate and of the low-rank read-off on each tracked marker: running
-// means at this rate per tracked frame (faster while young), trusted after this many frames; each
-// is taken at least kEstimateErrorFloor² (errors below it, measured with the marker's whole
-// neighbourhood in view, say little of a hidden marker's).
+// means at this rate per sample (faster while young), trusted after this many samples; each is
+// taken at least kEstimateErrorFloor² (errors below it, measured with the marker's whole
+// neighbourhood in view, say little of a hidden marker's). Sampled every kEstimateScoringPeriod
+// frames: the errors change over many frames, and scoring every tracked marker costs about as much
+// as estimating them all.
 constexpr double kEstimateErrorRate = 0.05;
 constexpr std::uint32_t kMinEstimateErrorSamples = 10;
 constexpr double kEstimateErrorFloor = 0.001;  // metres
+constexpr std::uint32_t kEstimateScoringPeriod = 4;
 
 std::uint8_t viewsOf(const Candidate& c) {
   std::uint8_t views = 0;
@@ -995,7 +998,7 @@ void MarkerTracker::scoreEstimates(EstimationMethod fill_method) {
     facial_observed_[f] = valid_[i];
   }
   low_rank_fitted_ = low_rank_.fit(facial_motion_, facial_observed_);
-  if (!low_rank_fitted_) return;
+  if (!low_rank_fitted_ || frames_ % kEstimateScoringPeriod != 0) return;
   const std::vector<std::uint8_t>& tracked = usable_;
   for (std::size_t f = 0; f < facial_.size(); ++f) {
     const std::uint32_t i = facial_[f];
